@@ -1,0 +1,1 @@
+"""pytest plugin that collects scenario files as tests (hooks come with the runner)."""
