@@ -1,0 +1,3 @@
+from smartbrake.cli import main
+import sys
+sys.exit(main())

@@ -1,0 +1,52 @@
+"""The ``smartbrake`` command line: one verb per job.
+
+Every verb is a function ``(argv) -> exit code`` in the module that owns the job; this
+module only dispatches and turns a :class:`SmartbrakeError` into one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable
+
+from smartbrake.errors import SmartbrakeError
+
+#: verb -> (module, function, one-line help)
+VERBS: dict[str, tuple[str, str, str]] = {
+    "build": ("smartbrake.fmu_src.build", "main", "build the FMUs from fmu_src/"),
+    "demo": ("smartbrake.master.demo", "main", "build the plant FMU and simulate valve steps in ME and CS"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: smartbrake VERB [options]", "", "verbs:"]
+    lines += [f"  {verb:<10} {text}" for verb, (_, _, text) in VERBS.items()]
+    lines += ["", "smartbrake VERB --help shows a verb's options."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one verb and return its exit code (0 ok, 1 a check failed, 2 bad input or error)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0 if argv else 2
+    verb, rest = argv[0], argv[1:]
+    if verb not in VERBS:
+        print(f"smartbrake: unknown verb {verb!r}; one of {', '.join(VERBS)}", file=sys.stderr)
+        return 2
+    module, name, _ = VERBS[verb]
+    func: Callable[[list[str]], int] = getattr(importlib.import_module(module), name)
+    try:
+        return func(rest)
+    except SmartbrakeError as exc:
+        print(f"smartbrake {verb}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"smartbrake {verb}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
