@@ -38,6 +38,7 @@ Ts = 1 ms, first order), where the sampled w2 oscillator becomes aliased;
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -183,7 +184,11 @@ def eigenvector_parameters(Phi_reference: np.ndarray, H: np.ndarray, poles: np.n
     A_dual = Phi_reference.T
     B_dual = (H @ Phi_reference).T
     try:
-        placed = scipy.signal.place_poles(A_dual, B_dual, poles, method="YT")
+        with warnings.catch_warnings():
+            # Tits-Yang may stop before its robustness optimum; that only affects how
+            # well-conditioned the directions are, and the placement is verified after.
+            warnings.simplefilter("ignore", UserWarning)
+            placed = scipy.signal.place_poles(A_dual, B_dual, poles, method="YT")
     except ValueError as exc:
         raise InputError(f"estimator_poles cannot be placed: {exc}") from None
     ordered = np.asarray(placed.requested_poles, dtype=complex)

@@ -1,0 +1,145 @@
+"""``smartbrake design``: compute a controller design and write its JSON file.
+
+Usage::
+
+    smartbrake design [--k-pc K] [--k-po K] [--k-dc K] [--ts S] [--design-speed-rpm N]
+                      [--w2-order N] [--poles Z Z Z Z Z] -o FILE
+
+Poles are Python complex literals, e.g. ``0.8673+0.05554j``; write a pole with a
+negative real part in parentheses, ``(-0.5+0.1j)``, so it is not taken for an option.
+Bad input gives one line on stderr naming the option, and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import NoReturn
+
+from smartbrake.errors import InputError
+
+from .design import DEFAULT_ESTIMATOR_POLES, design, rpm_to_rad_s
+
+PROG = "smartbrake design"
+
+#: design() keyword -> command-line option, used to name the option in error messages.
+_OPTION_OF = {
+    "k_pc": "--k-pc",
+    "k_po": "--k-po",
+    "k_dc": "--k-dc",
+    "Ts": "--ts",
+    "design_speed": "--design-speed-rpm",
+    "w2_order": "--w2-order",
+    "estimator_poles": "--poles",
+    "estimator pole": "--poles",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that raises InputError instead of printing usage and exiting."""
+
+    def error(self, message: str) -> NoReturn:
+        raise InputError(message)
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def _pole(text: str) -> complex:
+    try:
+        return complex(text.strip().replace("i", "j").replace(" ", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a complex number: {text!r}") from None
+
+
+def _format_pole(z: complex) -> str:
+    return f"{z.real:g}{z.imag:+g}j"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``smartbrake design`` (its ``error`` raises InputError).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    p = _Parser(prog=PROG, description="Compute the controller design and write its JSON design file.")
+    p.add_argument("--k-pc", type=_number, default=40.0, metavar="K", help="line/caliper constant in 1/s (default 40)")
+    p.add_argument("--k-po", type=_number, default=70.0, metavar="K", help="valve regulation constant in 1/s (default 70)")
+    p.add_argument("--k-dc", type=_number, default=0.35, metavar="K", help="valve gain in MPa/V (default 0.35)")
+    p.add_argument("--ts", type=_number, default=1e-3, metavar="S", help="sample time in s (default 0.001)")
+    p.add_argument(
+        "--design-speed-rpm", type=_number, default=0.0, metavar="N", help="shaft speed of the w2 model in rpm (default 0)"
+    )
+    p.add_argument("--w2-order", type=_number, default=1.0, metavar="N", help="w2 periods per revolution (default 1)")
+    p.add_argument(
+        "--poles",
+        type=_pole,
+        nargs=5,
+        default=None,
+        metavar="Z",
+        help="5 estimator poles in the z-plane (default " + " ".join(_format_pole(z) for z in DEFAULT_ESTIMATOR_POLES) + ")",
+    )
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="design file to write")
+    return p
+
+
+def _option_for(message: str) -> str:
+    for key, option in _OPTION_OF.items():
+        if message.startswith(key + " ") or message.startswith(key + ":"):
+            return option
+    return ""
+
+
+def design_command(args: list[str]) -> int:
+    """Run ``smartbrake design`` with the arguments after the verb.
+
+    Parameters
+    ----------
+    args : list of str
+        Command-line arguments, e.g. ``["--design-speed-rpm", "200", "-o", "d.json"]``.
+
+    Returns
+    -------
+    int
+        0 on success; 2 on bad input, after one line on stderr naming the option.
+    """
+    try:
+        ns = build_parser().parse_args(args)
+    except InputError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    if ns.design_speed_rpm < 0.0:
+        print(f"{PROG}: error: --design-speed-rpm: must be >= 0 rpm (got {ns.design_speed_rpm:g})", file=sys.stderr)
+        return 2
+    try:
+        d = design(
+            k_pc=ns.k_pc,
+            k_po=ns.k_po,
+            k_dc=ns.k_dc,
+            Ts=ns.ts,
+            design_speed=rpm_to_rad_s(ns.design_speed_rpm),
+            w2_order=ns.w2_order,
+            estimator_poles=ns.poles,
+        )
+    except InputError as exc:
+        message = str(exc)
+        option = _option_for(message)
+        print(f"{PROG}: error: {option + ': ' if option else ''}{message}", file=sys.stderr)
+        return 2
+    try:
+        d.to_json(ns.output)
+    except OSError as exc:
+        print(f"{PROG}: error: -o/--output: cannot write {ns.output!r}: {exc.strerror}", file=sys.stderr)
+        return 2
+    return 0
