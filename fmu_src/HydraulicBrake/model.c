@@ -221,17 +221,13 @@ void model_completed_step(ModelInstance *m) {
     (void)m;
 }
 
+/* No time events: a dead-time step is a jump in the derivative only (the states stay
+ * continuous), which a variable-step integrator's error control resolves. Reporting it as
+ * a time event lands events a rounding error away from output points, which importers
+ * such as fmpy refuse ("tout too close to t0"). */
 void model_event_update(ModelInstance *m, fmi2EventInfo *info) {
-    int k;
-    double now = m->v.time, next = HUGE_VAL;
-    for (k = 1; k < m->v.model.count; k++) {
-        double e = entry(m, k)->eff;
-        if (e > now && e < next) next = e;
-    }
-    if (next < HUGE_VAL) {
-        info->nextEventTimeDefined = fmi2True;
-        info->nextEventTime = next;
-    }
+    (void)m;
+    (void)info;
 }
 
 fmi2Status model_do_step(ModelInstance *m, double t, double h) {

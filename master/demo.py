@@ -1,0 +1,55 @@
+"""``smartbrake demo``: build the FMUs and show what they do, with plots."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from smartbrake.fmu_src.build import build
+
+
+def valve_steps(fmu: Path, out: Path) -> Path:
+    """Simulate valve steps 7 -> 8, 9, 10 V in Model Exchange (CVode) and Co-Simulation."""
+    import fmpy
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, fmi_type, solver in ((axes[0], "ModelExchange", "CVode"), (axes[1], "CoSimulation", None)):
+        for volts in (8.0, 9.0, 10.0):
+            signal = np.array([(0.0, 7.0, 0.0), (0.1, 7.0, 0.0), (0.1, volts, 0.0), (1.0, volts, 0.0)],
+                              dtype=[("time", float), ("u_v", float), ("shaft_speed", float)])
+            extra = {"solver": solver} if solver else {}
+            r = fmpy.simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=1.0, output_interval=1e-3,
+                                  input=signal, output=["p_c", "p_o"], **extra)
+            line, = ax.plot(r["time"], r["p_c"] * 1e-6, label=f"p_c, {volts:g} V")
+            ax.plot(r["time"], r["p_o"] * 1e-6, "--", color=line.get_color(), label=f"p_o, {volts:g} V")
+            print(f"{fmi_type:<14} {volts:4.1f} V: p_c(1 s) = {r['p_c'][-1] * 1e-6:.4f} MPa", file=sys.stderr)
+        ax.set_title(f"{fmi_type}" + (f" ({solver})" if solver else " (internal RK4)"))
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("pressure [MPa]")
+    axes[1].legend(fontsize=8)
+    fig.suptitle("HydraulicBrake: valve steps 7 V -> 8, 9, 10 V at t = 0.1 s")
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / "valve_steps.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="smartbrake demo", description=__doc__)
+    parser.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="where the plots go")
+    args = parser.parse_args(argv)
+    plant = build("HydraulicBrake", Path("build/fmu"))
+    print(f"built {plant.path}", file=sys.stderr)
+    png = valve_steps(plant.path, args.output)
+    print(f"plot: {png}")
+    return 0
