@@ -364,7 +364,7 @@ def _estimator_at_speed(
     if observability_margin(model.Phi, model.H) < OBSERVABILITY_TOLERANCE:
         raise InputError(
             f"design_speed {speed!r} rad/s: the sampled model is not observable "
-            f"(omega0*Ts = {omega0 * inputs.Ts:.6g} is near a multiple of pi)"
+            f"(omega0*Ts = {omega0 * inputs.Ts:.6g} is near a multiple of 2 pi)"
         )
     L_c = place_with_parameters(model.Phi, model.H, parameters)
     achieved = np.linalg.eigvals(error_dynamics(model.Phi, model.H, L_c))

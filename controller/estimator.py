@@ -30,10 +30,13 @@ Observability, also at standstill
 At ``omega0 = 0`` the w2 model is a double integrator. The augmented model is still
 observable from ``y = [p_c, p_o]``: ``dp_c/dt = k_pc (p_o + w2 - p_c)`` gives w2 (and hence
 dw2/dt) from the measured pressures, and ``dp_o/dt`` gives w1 because ``k_po k_dc != 0``.
-The continuous PBH test holds for every ``omega0 >= 0``. The sampled model loses
-observability only when ``omega0 Ts`` is a non-zero multiple of pi (e.g. 30 000 rpm at
-Ts = 1 ms, first order), where the sampled w2 oscillator becomes aliased;
-:func:`current_estimator_gain` refuses such designs.
+The continuous PBH test holds for every ``omega0 >= 0``. Both measurements are needed:
+from p_c alone the standstill model is unobservable (w1 and w2 both act as constants on
+p_c). The sampled model loses observability only when ``omega0 Ts`` is a non-zero
+multiple of 2 pi (w2 completes whole periods between samples, 60 000 rpm at Ts = 1 ms
+for the first order); at ``omega0 Ts = pi`` the two outputs still see w2 and dw2/dt
+through the inter-sample response of the plant. :func:`current_estimator_gain` refuses
+unobservable designs (:func:`observability_margin` below ``OBSERVABILITY_TOLERANCE``).
 """
 
 from __future__ import annotations
@@ -283,7 +286,7 @@ def current_estimator_gain(
     for name, M in (("design model", Phi), ("reference model", reference)):
         if observability_margin(M, H) < OBSERVABILITY_TOLERANCE:
             raise InputError(
-                f"the {name} is not observable from y (omega0*Ts near a multiple of pi?); "
+                f"the {name} is not observable from y (omega0*Ts near a non-zero multiple of 2 pi?); "
                 "choose another design_speed or Ts"
             )
     L_c = place_with_parameters(Phi, H, eigenvector_parameters(reference, H, z))
