@@ -59,6 +59,9 @@ BITRATE = 1_000_000
 MASTER = "Master"
 RIG = "Rig"
 
+#: Unit of counters, flags, states and the CRC (every signal carries a unit).
+DIMENSIONLESS = "-"
+
 #: Largest tolerated counter step: one lost frame is reported and its successor used.
 MAX_DELTA_COUNTER = 2
 
@@ -109,18 +112,18 @@ class MessageSpec:
 def _e2e_header() -> tuple[SignalSpec, ...]:
     return (
         SignalSpec("Crc", 0, 8, "E2E profile 2 CRC8H2F over bytes 1..N-1 and the data ID.",
-                   unit="", minimum=0, maximum=255),
+                   unit=DIMENSIONLESS, minimum=0, maximum=255),
         SignalSpec("AliveCounter", 8, 4, "E2E alive counter, +1 mod 16 per frame.",
-                   unit="", minimum=0, maximum=15),
+                   unit=DIMENSIONLESS, minimum=0, maximum=15),
     )
 
 
 def _flag(name: str, start: int, comment: str) -> SignalSpec:
-    return SignalSpec(name, start, 1, comment, unit="", minimum=0, maximum=1)
+    return SignalSpec(name, start, 1, comment, unit=DIMENSIONLESS, minimum=0, maximum=1)
 
 
 def _state(name: str, start: int, length: int, comment: str) -> SignalSpec:
-    return SignalSpec(name, start, length, comment, unit="", minimum=0,
+    return SignalSpec(name, start, length, comment, unit=DIMENSIONLESS, minimum=0,
                       maximum=max(NODE_STATES), choices=dict(NODE_STATES))
 
 
@@ -136,7 +139,7 @@ MESSAGES: tuple[MessageSpec, ...] = (
         _e2e_header() + (
             _flag("Enable", 12, "1: drive the valve with ValveVoltage; 0: valve at 0 V."),
             SignalSpec("Sequence", 16, 8, "Control step index mod 256, echoed in RigFeedback.",
-                       unit="", minimum=0, maximum=255),
+                       unit=DIMENSIONLESS, minimum=0, maximum=255),
             SignalSpec("ValveVoltage", 24, 16, "Proportional valve input voltage u_v.",
                        unit="V", scale=0.0002, minimum=0.0, maximum=10.0),
         ),
@@ -147,10 +150,10 @@ MESSAGES: tuple[MessageSpec, ...] = (
         _e2e_header() + (
             SignalSpec("EchoAliveCounter", 12, 4,
                        "AliveCounter of the last ValveCommand the rig applied.",
-                       unit="", minimum=0, maximum=15),
+                       unit=DIMENSIONLESS, minimum=0, maximum=15),
             SignalSpec("EchoSequence", 16, 8,
                        "Sequence of the last ValveCommand the rig applied (loop delay).",
-                       unit="", minimum=0, maximum=255),
+                       unit=DIMENSIONLESS, minimum=0, maximum=255),
             _pressure("CaliperPressure", 24, "Caliper pressure p_c (transducer 0-25 MPa)."),
             _pressure("OutletPressure", 44, "Valve outlet pressure p_o (transducer 0-25 MPa)."),
         ),

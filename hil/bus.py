@@ -1,0 +1,141 @@
+"""Open the brake-rig CAN bus from python-can's own configuration.
+
+:func:`open_bus` hands its arguments to ``can.Bus``, which merges them over python-can's
+configuration sources (``can.rc``, the ``CAN_INTERFACE`` / ``CAN_CHANNEL`` /
+``CAN_BITRATE`` / ``CAN_CONFIG`` environment, ``~/.canrc`` and friends, with an
+optional section via ``context``). So socketcan, pcan, kvaser, socketcand or any other
+python-can interface is chosen by configuration, with no code change; explicit
+arguments win over the configuration.
+
+Two things are added on top:
+
+* the bit rate defaults to the DBC's (1 Mbit/s) when no source sets one;
+* for ``socketcand`` the TCP port is probed once with a short timeout before
+  python-can connects, because python-can's client retries a refused connection for
+  10 s and then raises a bare ``TimeoutError``; and ``tcp_tune`` (TCP_NODELAY) is on
+  unless configured, since Nagle's algorithm delays back-to-back 1 kHz frames.
+
+Every failure becomes a :class:`~smartbrake.errors.BusError` whose message is one line
+naming the interface and channel.
+"""
+
+from __future__ import annotations
+
+import socket
+from typing import Any
+
+import can
+
+from smartbrake.errors import BusError
+from smartbrake.hil.make_dbc import BITRATE
+
+#: How long the socketcand port probe waits for the server to accept [s].
+PROBE_TIMEOUT_S = 1.0
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def describe(config: dict[str, Any]) -> str:
+    """``interface 'x' channel 'y'`` (plus ``at host:port`` for network interfaces)."""
+    text = f"interface {config.get('interface')!r} channel {config.get('channel')!r}"
+    if config.get("host") is not None or config.get("port") is not None:
+        text += f" at {config.get('host')}:{config.get('port')}"
+    return text
+
+
+def resolve_config(
+    interface: str | None = None,
+    channel: str | int | None = None,
+    bitrate: int | None = None,
+    *,
+    context: str | None = None,
+    **kwargs: Any,
+) -> dict[str, Any]:
+    """The bus configuration :func:`open_bus` would use, without opening anything.
+
+    Parameters
+    ----------
+    interface, channel, bitrate
+        Overrides; ``None`` leaves the value to python-can's configuration.
+    context
+        Section of the python-can configuration file to read.
+    **kwargs
+        Further interface-specific overrides (``host``, ``port``, ``receive_own_messages``...).
+
+    Raises
+    ------
+    BusError
+        For an unknown interface or a malformed configuration value.
+    """
+    given = {k: v for k, v in kwargs.items() if v is not None}
+    for key, value in (("interface", interface), ("channel", channel), ("bitrate", bitrate)):
+        if value is not None:
+            given[key] = value
+    try:
+        config = dict(can.util.load_config(config=given, context=context))
+    except (can.CanError, ValueError, TypeError) as exc:
+        raise BusError(f"bad CAN bus configuration ({describe(given)}): {_one_line(exc)}") from None
+    if config.get("interface") is None:
+        raise BusError(
+            "no CAN interface configured: pass interface=..., set CAN_INTERFACE, "
+            "or write a python-can config file"
+        )
+    if config.get("bitrate") is None:
+        config["bitrate"] = BITRATE
+    if config["interface"] == "socketcand":
+        config.setdefault("tcp_tune", True)
+    return config
+
+
+def _probe_socketcand(config: dict[str, Any]) -> None:
+    missing = [key for key in ("channel", "host", "port") if config.get(key) is None]
+    if missing:
+        raise BusError(f"socketcand needs {', '.join(missing)} ({describe(config)})")
+    try:
+        with socket.create_connection((config["host"], int(config["port"])), PROBE_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        raise BusError(
+            f"cannot reach a socketcand server ({describe(config)}): {_one_line(exc)}"
+        ) from None
+
+
+def open_bus(
+    interface: str | None = None,
+    channel: str | int | None = None,
+    bitrate: int | None = None,
+    *,
+    context: str | None = None,
+    **kwargs: Any,
+) -> can.BusABC:
+    """Open a python-can bus from its configuration plus explicit overrides.
+
+    Parameters
+    ----------
+    interface, channel, bitrate, context, **kwargs
+        As for :func:`resolve_config`.
+
+    Returns
+    -------
+    can.BusABC
+        The open bus; the caller shuts it down (it is a context manager).
+
+    Raises
+    ------
+    BusError
+        If the interface is unknown or cannot be loaded, the channel is missing, or the
+        bus cannot be opened; the message is one line naming interface and channel.
+
+    Examples
+    --------
+    >>> bus = open_bus("socketcand", "can0", host="127.0.0.1", port=29536)  # doctest: +SKIP
+    """
+    config = resolve_config(interface, channel, bitrate, context=context, **kwargs)
+    if config["interface"] == "socketcand":
+        _probe_socketcand(config)
+    try:
+        return can.Bus(ignore_config=True, **config)
+    except (can.CanError, OSError, ValueError, TypeError, ImportError, NotImplementedError) as exc:
+        raise BusError(f"cannot open CAN bus ({describe(config)}): {_one_line(exc)}") from None
