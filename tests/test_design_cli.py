@@ -1,0 +1,69 @@
+"""Tests of ``smartbrake design`` (controller.cli.design_command)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from smartbrake.controller import Design, design
+from smartbrake.controller.cli import design_command
+
+
+def test_writes_the_design_it_was_asked_for(tmp_path, capsys) -> None:
+    out = tmp_path / "d.json"
+    rc = design_command(["--k-pc", "45", "--ts", "0.002", "--design-speed-rpm", "200", "-o", str(out)])
+    assert rc == 0
+    got = Design.from_json(out)
+    assert got.inputs.design_speed == pytest.approx(200 * 2 * math.pi / 60, rel=1e-15)
+    expected = design(k_pc=45.0, Ts=0.002, design_speed=got.inputs.design_speed)
+    assert got.inputs == expected.inputs
+    np.testing.assert_array_equal(got.L_c, expected.L_c)
+    assert capsys.readouterr().err == ""
+
+
+def test_poles_are_complex_literals(tmp_path) -> None:
+    out = tmp_path / "d.json"
+    poles = ["0.9+0.1j", "0.9-0.1i", "(-0.5+0.2j)", "(-0.5-0.2j)", "0.3"]
+    assert design_command(["--poles", *poles, "-o", str(out)]) == 0
+    assert Design.from_json(out).inputs.estimator_poles == (0.9 + 0.1j, 0.9 - 0.1j, -0.5 + 0.2j, -0.5 - 0.2j, 0.3 + 0j)
+
+
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["--k-pc", "-1"], "--k-pc"),
+        (["--k-po", "abc"], "--k-po"),
+        (["--k-dc", "0"], "--k-dc"),
+        (["--ts", "nan"], "--ts"),
+        (["--design-speed-rpm", "-5"], "--design-speed-rpm"),
+        (["--poles", "0.5", "0.5", "0.5", "0.4", "0.3"], "--poles"),
+        (["--poles", "1.5", "0.5", "0.6", "0.4", "0.3"], "--poles"),
+        (["--poles", "0.5", "0.4"], "--poles"),
+        (["--bogus", "1"], "--bogus"),
+    ],
+)
+def test_bad_input_is_one_line_naming_the_option(tmp_path, capsys, args: list[str], option: str) -> None:
+    out = tmp_path / "d.json"
+    assert design_command([*args, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and option in err
+    assert not out.exists()
+
+
+def test_missing_output_is_reported(capsys) -> None:
+    assert design_command([]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "-o" in err
+
+
+def test_unwritable_output_is_reported(tmp_path, capsys) -> None:
+    assert design_command(["-o", str(tmp_path / "no" / "such" / "d.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--output" in err
+
+
+def test_help_exits_zero(capsys) -> None:
+    assert design_command(["--help"]) == 0
+    assert "--design-speed-rpm" in capsys.readouterr().out
