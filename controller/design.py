@@ -30,15 +30,15 @@ import numpy as np
 from smartbrake.errors import InputError
 
 from .estimator import (
+    OBSERVABILITY_TOLERANCE,
+    PLACEMENT_TOLERANCE,
     EigenvectorParameters,
     eigenvector_parameters,
+    error_dynamics,
     observability_margin,
-    OBSERVABILITY_TOLERANCE,
     place_with_parameters,
     pole_distance,
-    error_dynamics,
     validate_poles,
-    PLACEMENT_TOLERANCE,
 )
 from .filter import butterworth_sos
 from .lqr import lqr_gain, reference_gain, validate_weights

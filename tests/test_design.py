@@ -113,7 +113,7 @@ OTHER_POLES = (0.9 + 0.1j, 0.9 - 0.1j, 0.5 + 0.2j, 0.5 - 0.2j, 0.3)
 REPEATED_POLES = (0.8673 + 0.05554j, 0.8673 - 0.05554j, 0.6, 0.6, 0.5)
 
 
-@pytest.mark.parametrize("rpm", [0.0, 200.0, 400.0])
+@pytest.mark.parametrize("rpm", [0.0, 200.0, 400.0, 1000.0])
 @pytest.mark.parametrize("poles", [DEFAULT_ESTIMATOR_POLES, OTHER_POLES, REPEATED_POLES], ids=["default", "two-pairs", "repeated"])
 def test_error_dynamics_have_the_requested_poles(rpm: float, poles: tuple[complex, ...]) -> None:
     d = design(design_speed=rpm * RPM, estimator_poles=poles)
