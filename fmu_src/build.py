@@ -34,14 +34,21 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
 SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
                   "-fno-sanitize-recover=undefined")
 
-#: Extra start values for a model's table (array parameters filled from a default design).
-DefaultsHook = Callable[[], Mapping[str, Any]]
+#: A model's inputs from elsewhere: start values for its table (array parameters filled
+#: from the controller's default design) and generated C files (name -> text).
+DefaultsHook = Callable[[], tuple[Mapping[str, Any], Mapping[str, str]]]
 _DEFAULTS: dict[str, DefaultsHook] = {}
 
 
 def register_defaults(identifier: str, hook: DefaultsHook) -> None:
-    """Let a model's table take start values from elsewhere (the controller's default design)."""
+    """Let a model take start values and generated sources from elsewhere."""
     _DEFAULTS[identifier] = hook
+
+
+def _model_inputs(identifier: str) -> tuple[Mapping[str, Any], Mapping[str, str]]:
+    if identifier == "BrakeController" and identifier not in _DEFAULTS:
+        from smartbrake.fmu_src import controller_defaults  # noqa: F401  (registers the hook)
+    return _DEFAULTS[identifier]() if identifier in _DEFAULTS else ({}, {})
 
 
 def models() -> list[str]:
@@ -67,10 +74,7 @@ def table_of(identifier: str) -> Table:
     model_dir = SRC / identifier
     if not (model_dir / "variables.toml").is_file():
         raise BuildError(f"no model {identifier!r} in {SRC} (have: {', '.join(models())})")
-    if identifier == "BrakeController" and identifier not in _DEFAULTS:
-        from smartbrake.fmu_src import controller_defaults  # noqa: F401  (registers the hook)
-    defaults = _DEFAULTS[identifier]() if identifier in _DEFAULTS else {}
-    return load_table(model_dir / "variables.toml", defaults)
+    return load_table(model_dir / "variables.toml", _model_inputs(identifier)[0])
 
 
 def write_sources(identifier: str, dest: Path) -> Table:
@@ -80,6 +84,8 @@ def write_sources(identifier: str, dest: Path) -> Table:
     for f in sorted(LAYER.glob("*.[ch]")) + sorted((SRC / identifier).glob("*.[ch]")):
         shutil.copy2(f, dest / f.name)
     (dest / "model_vars.h").write_text(generate.header(table))
+    for name, text in _model_inputs(identifier)[1].items():
+        (dest / name).write_text(text)
     return table
 
 

@@ -18,6 +18,11 @@
 
 #define INTERNAL_STEP 1e-4 /* s, RK4 step of the Co-Simulation integrator */
 
+/* Times closer than this count as the same instant: importers place time events on their own
+ * grid (fmpy steps to 0.12 for an event at 0.1 + 0.02 = 0.12000000000000001), and a command
+ * due a rounding error later must still take effect in that event. */
+#define SAME_INSTANT(t) (1e-12 * (1.0 + fabs(t)))
+
 /* ---------------------------------------------------------------- valve-input history */
 
 static double valve_command(const ModelInstance *m) {
@@ -73,7 +78,7 @@ static double delayed_command(ModelInstance *m, double t) {
     int k;
     for (k = m->v.model.count - 1; k > 0; k--) {
         const HistoryEntry *e = entry(m, k);
-        if (e->eff <= t) return e->u;
+        if (e->eff <= t + SAME_INSTANT(t)) return e->u;
     }
     return entry(m, 0)->u;
 }

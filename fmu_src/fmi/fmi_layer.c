@@ -37,11 +37,32 @@ static const char *state_name(int s) {
 
 /* ---------------------------------------------------------------- logging */
 
-static void log_v(ModelInstance *m, fmi2Status status, const char *category, const char *fmt, va_list ap) {
-    char buf[512];
-    if (m == NULL || m->cb.logger == NULL) return;
+/* Format, double every '%' (the message is the logger's format string: importers that print
+ * it as it is, like fmpy, and importers that format it both show it right), and emit. */
+static void emit(const fmi2CallbackFunctions *cb, const char *name, fmi2Status status, const char *category,
+                 const char *fmt, va_list ap) {
+    char buf[512], msg[1024];
+    size_t i, j = 0;
+    if (cb == NULL || cb->logger == NULL) return;
     vsnprintf(buf, sizeof buf, fmt, ap);
-    m->cb.logger(m->cb.componentEnvironment, m->instance_name ? m->instance_name : "?", status, category, "%s", buf);
+    for (i = 0; buf[i] != '\0' && j + 2 < sizeof msg; i++) {
+        if (buf[i] == '%') msg[j++] = '%';
+        msg[j++] = buf[i];
+    }
+    msg[j] = '\0';
+    cb->logger(cb->componentEnvironment, name ? name : "?", status, category, msg);
+}
+
+static void log_v(ModelInstance *m, fmi2Status status, const char *category, const char *fmt, va_list ap) {
+    if (m == NULL) return;
+    emit(&m->cb, m->instance_name, status, category, fmt, ap);
+}
+
+static void instantiate_error(const fmi2CallbackFunctions *cb, const char *name, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    emit(cb, name, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
 }
 
 void fmu_log_error(ModelInstance *m, const char *fmt, ...) {
@@ -73,7 +94,7 @@ void fmu_log_info(ModelInstance *m, const char *fmt, ...) {
 static int guard(ModelInstance *m, const char *fn, int mask) {
     if (m == NULL) return 0;
     if (m->log_calls && m->logging_on && m->cb.logger)
-        m->cb.logger(m->cb.componentEnvironment, m->instance_name, fmi2OK, "logCalls", "%s", fn);
+        m->cb.logger(m->cb.componentEnvironment, m->instance_name, fmi2OK, "logCalls", fn);
     if (!(m->v.call_state & mask)) {
         fmu_log_error(m, "%s: illegal call sequence: not allowed in state %s", fn, state_name(m->v.call_state));
         return 0;
@@ -147,22 +168,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)visible;
     if (functions == NULL || functions->allocateMemory == NULL || functions->freeMemory == NULL) return NULL;
     if (instanceName == NULL || instanceName[0] == '\0') {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, "?", fmi2Error, "logStatusError",
-                              "fmi2Instantiate: missing instance name");
+        instantiate_error(functions, "?", "fmi2Instantiate: missing instance name");
         return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                              "fmi2Instantiate: wrong GUID %s, expected %s", fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+        instantiate_error(functions, instanceName, "fmi2Instantiate: wrong GUID %s, expected %s",
+                          fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
         return NULL;
     }
     if ((fmuType == fmi2ModelExchange && !HAS_ME) || (fmuType == fmi2CoSimulation && !HAS_CS) ||
         (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation)) {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                              "fmi2Instantiate: %s does not support this interface type", MODEL_IDENTIFIER_STR);
+        instantiate_error(functions, instanceName, "fmi2Instantiate: %s does not support this interface type",
+                          MODEL_IDENTIFIER_STR);
         return NULL;
     }
     m = (ModelInstance *)functions->allocateMemory(1, sizeof(ModelInstance));

@@ -1,0 +1,23 @@
+/* BrakeController: the controller's own state, plain values only (serialized as bytes). */
+#ifndef MODEL_H
+#define MODEL_H
+
+#define NXA 5          /* augmented states: p_c, p_o, w1, w2, dw2/dt (MPa, MPa, V, MPa, MPa/s) */
+#define NY 2           /* measurements: p_c, p_o (MPa) */
+#define NSOS 4         /* second-order sections of the w1 filter (order <= 8) */
+#define MAX_DELAY 1024 /* ticks of valve-input history for delay_estimator_input */
+
+typedef struct {
+    double phi[NXA][NXA]; /* the design in use: parameters, or the design_speed grid */
+    double gamma[NXA];
+    double lc[NXA][NY];
+    double x_hat[NXA];     /* current estimate x_hat[k] */
+    double u_prev;         /* input fed to the prediction, V above u_zero */
+    double z[NSOS][2];     /* filter states, Direct Form II transposed */
+    double u_hist[MAX_DELAY];
+    int hist_pos;
+    int delay_ticks;
+    long long ticks;
+} ModelState;
+
+#endif
