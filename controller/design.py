@@ -512,9 +512,12 @@ def design_grid(speeds_rad_s: Sequence[float] | np.ndarray | None = None, **inpu
     Returns
     -------
     dict
-        ``"speeds_rad_s"`` (n,), ``"Phi"`` (n, 5, 5), ``"Gamma"`` (n, 5) and
-        ``"L_c"`` (n, 5, 2). Entry i equals ``design(design_speed=speeds_rad_s[i],
-        **inputs)``. K, N_bar and the filter do not depend on speed.
+        ``"speeds_rad_s"`` (n,) shaft speeds, ``"omega0_rad_s"`` (n,) the w2 angular
+        frequencies ``w2_order * speeds_rad_s`` the models were built for, ``"Phi"``
+        (n, 5, 5), ``"Gamma"`` (n, 5) and ``"L_c"`` (n, 5, 2). Entry i equals
+        ``design(design_speed=speeds_rad_s[i], **inputs)``. K, N_bar and the filter do
+        not depend on speed. Interpolate on shaft speed, or on omega0; the two differ
+        when ``w2_order != 1``.
     """
     if "design_speed" in inputs:
         raise TypeError("design_grid() takes the speeds as speeds_rad_s, not design_speed")
@@ -531,7 +534,7 @@ def design_grid(speeds_rad_s: Sequence[float] | np.ndarray | None = None, **inpu
     L_c = np.empty((speeds.size, n, p))
     for i, speed in enumerate(speeds):
         Phi[i], Gamma[i], _, L_c[i] = _estimator_at_speed(base, parameters, float(speed))
-    return {"speeds_rad_s": speeds, "Phi": Phi, "Gamma": Gamma, "L_c": L_c}
+    return {"speeds_rad_s": speeds, "omega0_rad_s": base.w2_order * speeds, "Phi": Phi, "Gamma": Gamma, "L_c": L_c}
 
 
 def interpolate_grid(grid: dict[str, np.ndarray], speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -434,3 +434,12 @@ def test_interpolate_grid_is_linear_and_clamped(grid: dict[str, np.ndarray]) -> 
 def test_L_c_varies_smoothly_with_speed(grid: dict[str, np.ndarray]) -> None:
     second_difference = np.abs(np.diff(grid["L_c"], n=2, axis=0)).max()
     assert second_difference < 1e-2 * np.abs(grid["L_c"]).max()
+
+
+def test_grid_records_the_w2_frequency_of_each_point() -> None:
+    speeds = np.array([0.0, 100.0, 300.0]) * RPM
+    g = design_grid(speeds, w2_order=2.0)
+    np.testing.assert_array_equal(g["speeds_rad_s"], speeds)
+    np.testing.assert_allclose(g["omega0_rad_s"], 2.0 * speeds, rtol=1e-15)
+    c = math.cos(2.0 * speeds[2] * TS)
+    assert g["Phi"][2, 3, 3] == pytest.approx(c, abs=1e-14)
