@@ -1,0 +1,590 @@
+"""The scenario file schema: pydantic models of a TOML scenario, every table strict.
+
+Each table rejects unknown keys, every physical value is converted to an SI float at
+load time (see :mod:`.units`), and per-field rules (a positive duration, a
+communication step that is a whole multiple of the controller's Ts) are checked here.
+Rules that relate several tables (a check window inside the duration, a pressure
+reference the valve can reach) live in :mod:`.rules`; :func:`~.load.load_scenario`
+applies both.
+
+Relative paths (CSV profiles, FMUs, design files) are resolved against the directory
+passed as ``base_dir`` in the validation context (the scenario file's directory).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationInfo,
+    create_model,
+    field_validator,
+    model_validator,
+)
+
+from .checks import METRICS, bound_dimension
+from .parameters import (
+    CONTROLLER_PARAMETERS,
+    CONTROLLER_TS,
+    PLANT_PARAMETERS,
+    U_V_MAX,
+    U_V_MIN,
+    ControllerParameters,
+    DesignInputs,
+    ParameterTable,
+    PlantParameters,
+)
+from .profiles import Constant, profile_type
+from .signals import resolve_signal, signal_dimension
+from .units import (
+    AngularSpeed,
+    Dimension,
+    Dimensionless,
+    Duration,
+    Pressure,
+    Voltage,
+    quantity_type,
+    to_si,
+)
+
+__all__ = [
+    "Strict",
+    "FmuPlant",
+    "BusConfig",
+    "RigPlant",
+    "Plant",
+    "Controller",
+    "Inputs",
+    "SetParameter",
+    "RigFault",
+    "DropFault",
+    "DelayFault",
+    "CorruptCrcFault",
+    "FreezeCounterFault",
+    "SilenceFault",
+    "OutOfRangeFault",
+    "DieFault",
+    "Event",
+    "Check",
+    "GridSweep",
+    "MonteCarloSweep",
+    "Uniform",
+    "Normal",
+    "Choice",
+    "Sweep",
+    "Scenario",
+]
+
+#: Relative tolerance for "a whole multiple of Ts".
+STEP_TOLERANCE = 1e-9
+
+
+class Strict(BaseModel):
+    """Base of every scenario table: unknown keys are errors, values are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _resolve_path(path: Path, info: ValidationInfo, what: str) -> Path:
+    """Resolve ``path`` against the context's ``base_dir`` and check that it exists."""
+    base = (info.context or {}).get("base_dir")
+    resolved = (Path(base) / path if base is not None else path).resolve()
+    if not resolved.is_file():
+        raise ValueError(f"{what} {str(path)!r} not found (looked for {resolved})")
+    return resolved
+
+
+# -- plant ------------------------------------------------------------------------------
+
+
+class FmuPlant(Strict):
+    """``[plant] kind = "fmu"``: the ``HydraulicBrake`` FMU."""
+
+    kind: Literal["fmu"]
+    #: The FMU file; None means the one built from ``fmu_src``.
+    fmu: Path | None = None
+    #: A named parameter set applied first; ``parameters`` override it.
+    parameter_set: Literal["rig-fit"] | None = None
+    parameters: PlantParameters = Field(default_factory=PlantParameters)  # type: ignore[valid-type]
+
+    @field_validator("fmu")
+    @classmethod
+    def _fmu_exists(cls, path: Path | None, info: ValidationInfo) -> Path | None:
+        return None if path is None else _resolve_path(path, info, "FMU")
+
+
+#: Keyword options passed through to ``can.Bus``.
+BusOption = str | int | float | bool
+
+
+class BusConfig(Strict):
+    """``[plant.bus]``: how to open the CAN bus with python-can (``can.Bus(**...)``)."""
+
+    interface: str
+    channel: str | int
+    bitrate: int | None = Field(default=None, gt=0)
+    fd: bool = False
+    data_bitrate: int | None = Field(default=None, gt=0)
+    #: Any other keyword of ``can.Bus`` for this interface.
+    options: dict[str, BusOption] = Field(default_factory=dict)
+
+    @field_validator("interface")
+    @classmethod
+    def _known_interface(cls, interface: str) -> str:
+        from can.interfaces import VALID_INTERFACES  # python-can's plug-in names
+
+        if interface not in VALID_INTERFACES:
+            known = ", ".join(sorted(VALID_INTERFACES))
+            raise ValueError(f"unknown python-can interface {interface!r}; known: {known}")
+        return interface
+
+    def bus_kwargs(self) -> dict[str, BusOption]:
+        """Keyword arguments for ``can.Bus``."""
+        kwargs: dict[str, BusOption] = {"interface": self.interface, "channel": self.channel}
+        if self.bitrate is not None:
+            kwargs["bitrate"] = self.bitrate
+        if self.fd:
+            kwargs["fd"] = True
+        if self.data_bitrate is not None:
+            kwargs["data_bitrate"] = self.data_bitrate
+        return {**kwargs, **self.options}
+
+
+class RigPlant(Strict):
+    """``[plant] kind = "rig"``: the CAN rig, on a real bus or its emulator.
+
+    Exactly one of ``bus`` and ``emulator = true``; ``parameters`` and
+    ``parameter_set`` configure the emulator's plant model only.
+    """
+
+    kind: Literal["rig"]
+    bus: BusConfig | None = None
+    emulator: bool = False
+    parameter_set: Literal["rig-fit"] | None = None
+    parameters: PlantParameters = Field(default_factory=PlantParameters)  # type: ignore[valid-type]
+
+
+Plant = Annotated[FmuPlant | RigPlant, Field(discriminator="kind")]
+
+
+# -- controller -------------------------------------------------------------------------
+
+
+def _design_kind(value: Any) -> str:
+    return "<table>" if isinstance(value, dict | DesignInputs) else "<file>"
+
+
+class Controller(Strict):
+    """``[controller]``: the ``BrakeController`` FMU.
+
+    ``mode``: 0 open loop (``u_v`` follows ``inputs.u_v``), 1 the paper's LQR with w1
+    rejection, 2 with w2 cancellation. ``design``: a design file (path, relative to
+    the scenario) or a ``[controller.design]`` table of design inputs; none means the
+    controller's shipped default design.
+    """
+
+    fmu: Path | None = None
+    mode: Literal[0, 1, 2] = 1
+    design: (
+        Annotated[
+            Union[Annotated[Path, Tag("<file>")], Annotated[DesignInputs, Tag("<table>")]],  # type: ignore[valid-type]  # noqa: UP007
+            Discriminator(_design_kind),
+        ]
+        | None
+    ) = None
+    parameters: ControllerParameters = Field(default_factory=ControllerParameters)  # type: ignore[valid-type]
+
+    @field_validator("fmu")
+    @classmethod
+    def _fmu_exists(cls, path: Path | None, info: ValidationInfo) -> Path | None:
+        return None if path is None else _resolve_path(path, info, "FMU")
+
+    @field_validator("design")
+    @classmethod
+    def _design_exists(cls, design: Any, info: ValidationInfo) -> Any:
+        if isinstance(design, Path):
+            return _resolve_path(design, info, "design file")
+        return design
+
+
+# -- inputs -----------------------------------------------------------------------------
+
+PressureProfile = profile_type(Pressure)
+SpeedProfile = profile_type(AngularSpeed)
+VoltageProfile = profile_type(Voltage)
+
+
+class Inputs(Strict):
+    """``[inputs.*]``: the profiles driving the loop.
+
+    ``p_ref`` (Pa) is needed in modes 1 and 2, ``u_v`` (V) in mode 0 only;
+    ``shaft_speed`` (rad/s) defaults to standstill.
+    """
+
+    p_ref: PressureProfile | None = None  # type: ignore[valid-type]
+    shaft_speed: SpeedProfile | None = None  # type: ignore[valid-type]
+    u_v: VoltageProfile | None = None  # type: ignore[valid-type]
+
+    def shaft_speed_profile(self) -> Any:
+        """The shaft speed profile, or a constant 0 rad/s if none is given."""
+        if self.shaft_speed is not None:
+            return self.shaft_speed
+        return Constant[AngularSpeed](kind="constant", value=0.0)
+
+
+# -- events -----------------------------------------------------------------------------
+
+
+def _parameter_table(target: str) -> ParameterTable[str, Dimension]:
+    return PLANT_PARAMETERS if target == "plant" else CONTROLLER_PARAMETERS
+
+
+class SetParameter(Strict):
+    """``action = "set_parameter"``: at time ``at``, set ``target``'s parameter ``name``."""
+
+    action: Literal["set_parameter"]
+    at: Duration = Field(ge=0)
+    target: Literal["plant", "controller"]
+    name: str
+    value: float
+
+    @field_validator("name")
+    @classmethod
+    def _known_name(cls, name: str, info: ValidationInfo) -> str:
+        target = info.data.get("target")
+        if target is not None and name not in _parameter_table(target):
+            known = ", ".join(_parameter_table(target))
+            raise ValueError(f"{target} has no parameter {name!r}; known: {known}")
+        return name
+
+    @field_validator("value", mode="before")
+    @classmethod
+    def _convert(cls, value: Any, info: ValidationInfo) -> float:
+        target, name = info.data.get("target"), info.data.get("name")
+        if target is None or name is None:
+            return math.nan  # the target or name is reported already
+        return to_si(value, _parameter_table(target)[name])
+
+
+class _FaultBase(Strict):
+    action: Literal["rig_fault"]
+    at: Duration = Field(ge=0)
+    #: Which frames the fault hits: commands to the rig, feedback from it, or both.
+    frames: Literal["command", "feedback", "both"] = "both"
+
+
+class _TimedFault(_FaultBase):
+    duration: Duration = Field(gt=0)
+
+
+class DropFault(_TimedFault):
+    """Drop frames, each with ``probability``."""
+
+    kind: Literal["drop"]
+    probability: Dimensionless = Field(default=1.0, ge=0, le=1)
+
+
+class DelayFault(_TimedFault):
+    """Deliver frames ``delay`` late."""
+
+    kind: Literal["delay"]
+    delay: Duration = Field(gt=0)
+
+
+class CorruptCrcFault(_TimedFault):
+    """Send frames with a wrong CRC, each with ``probability``."""
+
+    kind: Literal["corrupt_crc"]
+    probability: Dimensionless = Field(default=1.0, ge=0, le=1)
+
+
+class FreezeCounterFault(_TimedFault):
+    """Stop incrementing the alive counter."""
+
+    kind: Literal["freeze_counter"]
+
+
+class SilenceFault(_TimedFault):
+    """Send nothing at all."""
+
+    kind: Literal["silence"]
+
+
+class OutOfRangeFault(_TimedFault):
+    """Report ``signal`` as ``value`` (outside its valid range)."""
+
+    kind: Literal["out_of_range"]
+    signal: Literal["p_c", "p_o", "shaft_speed", "u_v"]
+    value: float
+
+    @field_validator("value", mode="before")
+    @classmethod
+    def _convert(cls, value: Any, info: ValidationInfo) -> float:
+        signal = info.data.get("signal")
+        return math.nan if signal is None else to_si(value, signal_dimension(signal))
+
+
+class DieFault(_FaultBase):
+    """The rig stops for good (no ``duration``)."""
+
+    kind: Literal["die"]
+
+
+RigFault = Annotated[
+    DropFault | DelayFault | CorruptCrcFault | FreezeCounterFault | SilenceFault | OutOfRangeFault | DieFault,
+    Field(discriminator="kind"),
+]
+Event = Annotated[SetParameter | RigFault, Field(discriminator="action")]
+
+
+# -- checks -----------------------------------------------------------------------------
+
+
+class Check(Strict):
+    """``[[checks]]``: a metric of a signal over ``[t_start, t_end]`` with bounds.
+
+    ``signal`` defaults to the metric's usual signal; ``reference`` (for error and
+    step metrics) defaults to ``p_ref``; ``"none"`` makes a step metric take its
+    initial and final values from the signal. ``t_end`` defaults to the end of the
+    run. ``max`` / ``min`` are in the metric's unit: the signal's (e.g. ``"20 kPa"``),
+    seconds (``"300 ms"``), percent (``5`` or ``"5 %"``), or a count.
+    """
+
+    name: str = Field(min_length=1)
+    metric: str
+    signal: str
+    reference: str | None = None
+    t_start: Duration = Field(default=0.0, ge=0)
+    t_end: Duration | None = None
+    tolerance: Dimensionless = Field(default=0.02, gt=0, lt=1)
+    order: Dimensionless = Field(default=1.0, gt=0)
+    detrend: Literal["mean", "linear"] = "linear"
+    lower: float = U_V_MIN
+    upper: float = U_V_MAX
+    initial: float | None = None
+    final: float | None = None
+    max: float | None = None
+    min: float | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_signal(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "signal" not in data:
+            spec = METRICS.get(data.get("metric"))  # type: ignore[arg-type]
+            # an unknown metric is reported at "metric"; do not also report the signal
+            data = {**data, "signal": spec.default_signal if spec is not None else "p_c"}
+        return data
+
+    @field_validator("metric")
+    @classmethod
+    def _known_metric(cls, metric: str) -> str:
+        if metric not in METRICS:
+            raise ValueError(f"unknown metric {metric!r}; known: {', '.join(METRICS)}")
+        return metric
+
+    @field_validator("signal")
+    @classmethod
+    def _known_signal(cls, signal: str) -> str:
+        return resolve_signal(signal)
+
+    @field_validator("reference")
+    @classmethod
+    def _known_reference(cls, reference: str | None) -> str | None:
+        if reference is None or reference == "none":
+            return reference
+        return resolve_signal(reference)
+
+    @field_validator("t_end")
+    @classmethod
+    def _after_start(cls, t_end: float | None, info: ValidationInfo) -> float | None:
+        t_start = info.data.get("t_start")
+        if t_end is not None and t_start is not None and t_end <= t_start:
+            raise ValueError(f"t_end ({t_end:g} s) must be after t_start ({t_start:g} s)")
+        return t_end
+
+    @field_validator("lower", "upper", "initial", "final", mode="before")
+    @classmethod
+    def _signal_value(cls, value: Any, info: ValidationInfo) -> float | None:
+        signal = info.data.get("signal")
+        if value is None:
+            return None
+        return math.nan if signal is None else to_si(value, signal_dimension(signal))
+
+    @field_validator("max", "min", mode="before")
+    @classmethod
+    def _bound_value(cls, value: Any, info: ValidationInfo) -> float | None:
+        metric, signal = info.data.get("metric"), info.data.get("signal")
+        if value is None:
+            return None
+        if metric is None or signal is None:
+            return math.nan  # reported at metric / signal already
+        return to_si(value, bound_dimension(metric, signal))
+
+    @model_validator(mode="after")
+    def _bounded(self) -> Check:
+        if self.max is None and self.min is None:
+            raise ValueError("a check needs a bound: max, min or both")
+        if self.max is not None and self.min is not None and self.min > self.max:
+            raise ValueError(f"min ({self.min:g}) is above max ({self.max:g})")
+        return self
+
+
+# -- sweeps -----------------------------------------------------------------------------
+
+
+class Uniform(Strict):
+    """Uniform on ``[low, high]`` (values already in SI)."""
+
+    distribution: Literal["uniform"]
+    low: float
+    high: float
+
+
+class Normal(Strict):
+    """Normal with ``mean`` and standard deviation ``std`` (SI)."""
+
+    distribution: Literal["normal"]
+    mean: float
+    std: float = Field(gt=0)
+
+
+class Choice(Strict):
+    """One of ``values``, equally likely (SI)."""
+
+    distribution: Literal["choice"]
+    values: list[float] = Field(min_length=1)
+
+
+def _distribution_type(dimension: Dimension) -> Any:
+    """Uniform / Normal / Choice whose values are of ``dimension``."""
+    value = quantity_type(dimension)
+    uniform = create_model(f"Uniform_{dimension.name}", __base__=Uniform, low=(value, ...), high=(value, ...))
+    normal = create_model(
+        f"Normal_{dimension.name}",
+        __base__=Normal,
+        mean=(value, ...),
+        std=(Annotated[value, Field(gt=0)], ...),  # type: ignore[valid-type]
+    )
+    choice = create_model(
+        f"Choice_{dimension.name}", __base__=Choice, values=(Annotated[list[value], Field(min_length=1)], ...)  # type: ignore[valid-type]
+    )
+    return Annotated[uniform | normal | choice, Field(discriminator="distribution")]
+
+
+def _axes_model(name: str, table: ParameterTable[str, Dimension], kind: Literal["grid", "monte_carlo"]) -> Any:
+    fields: dict[str, Any] = {}
+    for key, dimension in table.items():
+        if kind == "grid":
+            axis: Any = Annotated[list[quantity_type(dimension)], Field(min_length=1)]  # type: ignore[misc]
+        else:
+            axis = _distribution_type(dimension)
+        fields[key] = (axis | None, None)
+    model = create_model(name, __base__=Strict, **fields)
+    model.__module__ = __name__
+    return model
+
+
+PlantGrid = _axes_model("PlantGrid", PLANT_PARAMETERS, "grid")
+ControllerGrid = _axes_model("ControllerGrid", CONTROLLER_PARAMETERS, "grid")
+PlantDistributions = _axes_model("PlantDistributions", PLANT_PARAMETERS, "monte_carlo")
+ControllerDistributions = _axes_model("ControllerDistributions", CONTROLLER_PARAMETERS, "monte_carlo")
+
+
+class GridSweep(Strict):
+    """``[sweep] method = "grid"``: every combination of the listed values."""
+
+    method: Literal["grid"]
+    plant: PlantGrid = Field(default_factory=PlantGrid)  # type: ignore[valid-type]
+    controller: ControllerGrid = Field(default_factory=ControllerGrid)  # type: ignore[valid-type]
+
+    def axes(self) -> dict[tuple[str, str], list[float]]:
+        """``{(target, name): values}`` of every swept parameter."""
+        return _set_axes(self.plant, self.controller)
+
+
+class MonteCarloSweep(Strict):
+    """``[sweep] method = "monte_carlo"``: ``samples`` draws from seeded distributions."""
+
+    method: Literal["monte_carlo"]
+    seed: int
+    samples: int = Field(gt=0)
+    plant: PlantDistributions = Field(default_factory=PlantDistributions)  # type: ignore[valid-type]
+    controller: ControllerDistributions = Field(default_factory=ControllerDistributions)  # type: ignore[valid-type]
+
+    def axes(self) -> dict[tuple[str, str], Any]:
+        """``{(target, name): distribution}`` of every swept parameter."""
+        return _set_axes(self.plant, self.controller)
+
+
+def _set_axes(plant: BaseModel, controller: BaseModel) -> dict[tuple[str, str], Any]:
+    axes: dict[tuple[str, str], Any] = {}
+    for target, table in (("plant", plant), ("controller", controller)):
+        for name in type(table).model_fields:
+            value = getattr(table, name)
+            if value is not None:
+                axes[(target, name)] = value
+    return axes
+
+
+Sweep = Annotated[GridSweep | MonteCarloSweep, Field(discriminator="method")]
+
+
+# -- the scenario -----------------------------------------------------------------------
+
+
+class Scenario(Strict):
+    """A whole scenario file.
+
+    Times are in s, pressures in Pa, speeds in rad/s, voltages in V.
+    """
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    duration: Duration = Field(gt=0)
+    #: Communication step of the master (s): a whole multiple of Ts = 1 ms.
+    communication_step: Duration = Field(default=CONTROLLER_TS, gt=0)
+    plant: Plant = Field(default_factory=lambda: FmuPlant(kind="fmu"))
+    controller: Controller = Field(default_factory=Controller)
+    inputs: Inputs
+    events: list[Event] = Field(default_factory=list)
+    checks: list[Check] = Field(default_factory=list)
+    sweep: Sweep | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_checks(cls, data: Any) -> Any:
+        """Give unnamed checks the name ``<metric>_<index>``."""
+        if isinstance(data, dict) and isinstance(data.get("checks"), list):
+            checks = [
+                {"name": f"{check.get('metric', 'check')}_{index}", **check}
+                if isinstance(check, dict) and "name" not in check
+                else check
+                for index, check in enumerate(data["checks"])
+            ]
+            data = {**data, "checks": checks}
+        return data
+
+    @field_validator("communication_step")
+    @classmethod
+    def _multiple_of_ts(cls, step: float) -> float:
+        ratio = step / CONTROLLER_TS
+        if ratio < 1 - STEP_TOLERANCE or abs(ratio - round(ratio)) > STEP_TOLERANCE * max(1.0, ratio):
+            raise ValueError(
+                f"must be a whole multiple of the controller sample time Ts = {CONTROLLER_TS * 1e3:g} ms "
+                f"(got {step * 1e3:g} ms)"
+            )
+        return round(ratio) * CONTROLLER_TS
+
+    def steps(self) -> int:
+        """Number of communication steps in the run (the last one ends at or after ``duration``)."""
+        return math.ceil(self.duration / self.communication_step - STEP_TOLERANCE)
+
+
+
