@@ -76,12 +76,12 @@ def resolve_config(
     try:
         config = dict(can.util.load_config(config=given, context=context))
     except (can.CanError, ValueError, TypeError) as exc:
+        if "interface" not in given and '"None"' in str(exc):  # no source names one
+            raise BusError(
+                "no CAN interface configured: pass interface=..., set CAN_INTERFACE, "
+                "or write a python-can config file (~/.canrc)"
+            ) from None
         raise BusError(f"bad CAN bus configuration ({describe(given)}): {_one_line(exc)}") from None
-    if config.get("interface") is None:
-        raise BusError(
-            "no CAN interface configured: pass interface=..., set CAN_INTERFACE, "
-            "or write a python-can config file"
-        )
     if config.get("bitrate") is None:
         config["bitrate"] = BITRATE
     if config["interface"] == "socketcand":
@@ -137,5 +137,7 @@ def open_bus(
         _probe_socketcand(config)
     try:
         return can.Bus(ignore_config=True, **config)
-    except (can.CanError, OSError, ValueError, TypeError, ImportError, NotImplementedError) as exc:
-        raise BusError(f"cannot open CAN bus ({describe(config)}): {_one_line(exc)}") from None
+    except Exception as exc:  # an interface plug-in may raise anything (kvaser: NameError)
+        raise BusError(
+            f"cannot open CAN bus ({describe(config)}): {type(exc).__name__}: {_one_line(exc)}"
+        ) from None

@@ -1,0 +1,164 @@
+"""Bus configuration: python-can's sources, overrides, and one-line BusErrors."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import can
+import pytest
+
+from smartbrake.errors import BusError
+from smartbrake.hil.bus import open_bus, resolve_config
+from smartbrake.hil.socketcand_server import SocketcandServer
+
+
+@pytest.fixture(autouse=True)
+def isolated_config(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Iterator[Path]:
+    """No CAN_* variables and a fresh HOME, so only what a test sets is configured."""
+    for key in list(os.environ):
+        if key.startswith("CAN_"):
+            monkeypatch.delenv(key)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    yield tmp_path
+
+
+def closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def exchange(bus: can.BusABC, channel: str) -> None:
+    """``bus`` really is the virtual channel ``channel``: a frame reaches a second bus on it."""
+    with can.Bus(interface="virtual", channel=channel) as peer:
+        bus.send(can.Message(arbitration_id=0x42, is_extended_id=False, data=b"\x01"))
+        got = peer.recv(1.0)
+    assert got is not None and got.arbitration_id == 0x42
+
+
+def test_environment_chooses_the_interface(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", "from-env")
+    with open_bus() as bus:
+        exchange(bus, "from-env")
+
+
+def test_config_file_and_context(isolated_config: Path) -> None:
+    (isolated_config / ".canrc").write_text(
+        "[default]\ninterface = virtual\nchannel = from-file\n"
+        "[rig]\ninterface = virtual\nchannel = rig-section\nbitrate = 500000\n"
+    )
+    with open_bus() as bus:
+        exchange(bus, "from-file")
+    assert resolve_config(context="rig")["channel"] == "rig-section"
+    assert resolve_config(context="rig")["bitrate"] == 500000
+
+
+def test_explicit_arguments_win(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", "from-env")
+    monkeypatch.setenv("CAN_BITRATE", "250000")
+    config = resolve_config(channel="explicit", bitrate=125000)
+    assert (config["interface"], config["channel"], config["bitrate"]) == ("virtual", "explicit", 125000)
+    with open_bus(channel="explicit") as bus:
+        exchange(bus, "explicit")
+
+
+def test_bitrate_defaults_to_the_dbc(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert resolve_config("virtual", "x")["bitrate"] == 1_000_000
+    monkeypatch.setenv("CAN_BITRATE", "500000")
+    assert resolve_config("virtual", "x")["bitrate"] == 500000
+
+
+def test_socketcand_gets_tcp_nodelay_unless_configured() -> None:
+    assert resolve_config("socketcand", "can0", host="127.0.0.1", port=1)["tcp_tune"] is True
+    assert resolve_config("socketcand", "can0", host="h", port=1, tcp_tune=False)["tcp_tune"] is False
+
+
+def assert_one_line(exc: BusError, *needles: str) -> None:
+    text = str(exc)
+    assert "\n" not in text
+    for needle in needles:
+        assert needle in text, text
+
+
+def test_unknown_interface() -> None:
+    with pytest.raises(BusError) as info:
+        open_bus("no-such-interface", "can0")
+    assert_one_line(info.value, "no-such-interface")
+
+
+def test_no_interface_configured() -> None:
+    with pytest.raises(BusError, match="no CAN interface configured"):
+        open_bus()
+
+
+def test_interface_whose_driver_is_missing() -> None:
+    # A known python-can interface without its vendor library on this machine.
+    with pytest.raises(BusError) as info:
+        open_bus("kvaser", 0)
+    assert_one_line(info.value, "kvaser")
+
+
+def test_socketcand_port_where_nothing_listens_fails_fast() -> None:
+    port = closed_port()
+    start = time.monotonic()
+    with pytest.raises(BusError) as info:
+        open_bus("socketcand", "can0", host="127.0.0.1", port=port)
+    assert time.monotonic() - start < 3.0  # python-can alone would retry for 10 s
+    assert_one_line(info.value, "socketcand", f"127.0.0.1:{port}")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "missing"),
+    [({"host": "127.0.0.1", "port": 29536}, "channel"), ({"channel": "can0", "port": 1}, "host")],
+)
+def test_socketcand_missing_settings(kwargs: dict, missing: str) -> None:
+    with pytest.raises(BusError) as info:
+        open_bus("socketcand", **kwargs)
+    assert_one_line(info.value, missing)
+
+
+def test_socketcand_unknown_channel_on_a_live_server() -> None:
+    with can.Bus(interface="virtual", channel="srv") as served, SocketcandServer(
+        served, "can0", port=0
+    ) as server:
+        with pytest.raises(BusError) as info:
+            open_bus("socketcand", "vcan9", host="127.0.0.1", port=server.port)
+    assert_one_line(info.value, "vcan9")
+
+
+def run_server_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "smartbrake.hil.socketcand_server", *args],
+        capture_output=True, text=True, timeout=30,
+    )
+
+
+def test_cli_reports_a_bad_bridge_bus_in_one_line() -> None:
+    done = run_server_cli("--port", "0", "--bridge-interface", "no-such-interface")
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert done.stderr.count("\n") == 1 and "no-such-interface" in done.stderr
+
+
+def test_cli_reports_a_busy_port_in_one_line() -> None:
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        done = run_server_cli("--port", str(port))
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert done.stderr.count("\n") == 1 and f"127.0.0.1:{port}" in done.stderr
+
+
+def test_cli_refuses_a_non_loopback_address() -> None:
+    done = run_server_cli("--host", "0.0.0.0", "--port", "0")
+    assert done.returncode == 2 and "loopback" in done.stderr and "Traceback" not in done.stderr
