@@ -1,0 +1,336 @@
+"""Test helpers for our FMUs: a thin importer over fmpy's FMI 2.0 wrappers, a log capture,
+simple fixed-step drivers, the sanitizer subprocess and the linear reference of the paper.
+
+Nothing here reuses the FMUs' C code: the reference solutions are computed from the paper's
+equations (Hansen et al., eqs. 1-6) with scipy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import zipfile
+from ctypes import byref
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from fmpy import calloc, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+
+MPa = 1e6
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+
+
+# ---------------------------------------------------------------- unpacking
+
+@lru_cache(maxsize=None)
+def unpack(fmu: str | Path) -> Path:
+    """Extract an FMU once per process into a private temporary folder."""
+    d = Path(tempfile.mkdtemp(prefix=Path(fmu).stem + "-"))
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(d)
+    return d
+
+
+@lru_cache(maxsize=None)
+def description(fmu: str | Path):
+    return read_model_description(str(fmu))
+
+
+def vr_map(fmu: str | Path) -> dict[str, tuple[int, str]]:
+    """name -> (value reference, type) of every variable."""
+    return {v.name: (v.valueReference, v.type) for v in description(fmu).modelVariables}
+
+
+# ---------------------------------------------------------------- log capture
+
+@dataclass
+class Log:
+    """Every message an FMU sent to the logger callback."""
+
+    messages: list[tuple[int, str, str]] = field(default_factory=list)
+
+    def __call__(self, env, instance, status, category, message):  # the C callback
+        self.messages.append((int(status), (category or b"").decode(errors="replace"),
+                              (message or b"").decode(errors="replace")))
+
+    def errors(self) -> list[str]:
+        return [m for s, _, m in self.messages if s >= ERROR]
+
+    def clear(self) -> None:
+        self.messages.clear()
+
+
+def callbacks(log: Log) -> fmi2CallbackFunctions:
+    """Callbacks with ``log`` as the logger (fmpy's C proxy formats the variadic message)."""
+    from fmpy.logging import addLoggerProxy
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(log)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))
+    return cb
+
+
+# ---------------------------------------------------------------- an instance
+
+class Instance:
+    """One FMU instance: fmpy's low-level object, the captured log, access by name.
+
+    ``kind`` is ``"CS"`` or ``"ME"``. Bad statuses raise fmpy's ``FMICallException``.
+    """
+
+    def __init__(self, fmu: str | Path, kind: str = "CS", name: str = "inst", guid: str | None = None,
+                 logging_on: bool = False):
+        self.path = Path(fmu)
+        md = description(fmu)
+        self.md = md
+        self.kind = kind
+        self.vrs = vr_map(fmu)
+        self.log = Log()
+        self._cb = callbacks(self.log)
+        ident = (md.coSimulation if kind == "CS" else md.modelExchange).modelIdentifier
+        cls = FMU2Slave if kind == "CS" else FMU2Model
+        self.fmu = cls(guid=guid or md.guid, unzipDirectory=str(unpack(fmu)), modelIdentifier=ident,
+                       instanceName=name)
+        self.fmu.instantiate(callbacks=self._cb, loggingOn=logging_on)
+        self.nx = md.numberOfContinuousStates
+        self.time = 0.0
+
+    # -- values by name
+    def set(self, **values: float | int | bool) -> None:
+        for name, value in values.items():
+            vr, t = self.vrs[name]
+            if t == "Real":
+                self.fmu.setReal([vr], [float(value)])
+            elif t == "Integer":
+                self.fmu.setInteger([vr], [int(value)])
+            else:
+                self.fmu.setBoolean([vr], [bool(value)])
+
+    def get(self, *names: str) -> list[float]:
+        out = []
+        for name in names:
+            vr, t = self.vrs[name]
+            getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[t]
+            out.append(getter([vr])[0])
+        return out
+
+    def initialize(self, start: float = 0.0, **params: float | int | bool) -> None:
+        self.fmu.setupExperiment(startTime=start)
+        self.set(**params)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start
+        if self.kind == "ME":
+            self.fmu.enterContinuousTimeMode()
+
+    def free(self) -> None:
+        if self.fmu.component is not None:
+            self.fmu.fmi2FreeInstance(self.fmu.component)
+            self.fmu.component = None
+
+    def __enter__(self) -> "Instance":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.free()
+
+
+def status_of(call, *args) -> int:
+    """The FMI status of one call of fmpy's wrapper (0 when it did not raise)."""
+    try:
+        call(*args)
+    except FMICallException as exc:
+        return exc.status
+    return OK
+
+
+# ---------------------------------------------------------------- drivers
+
+Schedule = Sequence[tuple[float, Mapping[str, float]]]
+
+
+def cs_run(inst: Instance, t_end: float, h: float, outputs: Sequence[str],
+           schedule: Schedule = ()) -> dict[str, np.ndarray]:
+    """Step a CS instance from its time to ``t_end`` with step ``h``; apply ``schedule``
+    (time, {input: value}) at the first communication point at or after each time.
+    Returns the outputs at every communication point, the start included."""
+    n = int(round((t_end - inst.time) / h))
+    pending = sorted(schedule, key=lambda e: e[0])
+    t0 = inst.time
+    times, rows = [], []
+    for k in range(n + 1):
+        t = t0 + k * h
+        while pending and pending[0][0] <= t + 1e-12:
+            inst.set(**pending.pop(0)[1])
+        times.append(t)
+        rows.append(inst.get(*outputs))
+        if k < n:
+            inst.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+    inst.time = t0 + n * h
+    data = np.array(rows)
+    res = {"time": np.array(times)}
+    res.update({name: data[:, j] for j, name in enumerate(outputs)})
+    return res
+
+
+def me_euler_run(inst: Instance, t_end: float, h: float, outputs: Sequence[str],
+                 schedule: Schedule = ()) -> dict[str, np.ndarray]:
+    """A deterministic forward-Euler ME driver with time events (for exact-replay tests):
+    inputs of ``schedule`` are set in event mode, the FMU's time events are hit exactly."""
+    from fmpy.fmi2 import fmi2EventInfo
+
+    fmu = inst.fmu
+    pending = sorted(schedule, key=lambda e: e[0])
+    x = np.zeros(inst.nx)
+    dx = np.zeros(inst.nx)
+    from ctypes import c_double
+    xb = (c_double * inst.nx)()
+    dxb = (c_double * inst.nx)()
+    t = inst.time
+    times, rows = [t], [inst.get(*outputs)]
+    next_event = getattr(inst, "_next_event", np.inf)
+
+    def event_mode():
+        nonlocal next_event
+        fmu.enterEventMode()
+        while pending and pending[0][0] <= t + 1e-12:
+            inst.set(**pending.pop(0)[1])
+        info = fmi2EventInfo()
+        info.newDiscreteStatesNeeded = 1
+        while info.newDiscreteStatesNeeded:
+            fmu.fmi2NewDiscreteStates(fmu.component, byref(info))
+        next_event = info.nextEventTime if info.nextEventTimeDefined else np.inf
+        fmu.enterContinuousTimeMode()
+
+    n_grid = int(round((t_end - t) / h))
+    t0 = t
+    for k in range(1, n_grid + 1):
+        t_target = t0 + k * h
+        while True:
+            t_stop = t_target
+            sched = pending[0][0] if pending else np.inf
+            t_ev = min(next_event, sched)
+            if t_ev < t_stop - 1e-12:
+                t_stop = t_ev
+            fmu.fmi2GetContinuousStates(fmu.component, xb, inst.nx)
+            fmu.fmi2GetDerivatives(fmu.component, dxb, inst.nx)
+            x[:] = xb
+            dx[:] = dxb
+            x = x + (t_stop - t) * dx
+            xb[:] = x
+            t = t_stop
+            fmu.setTime(t)
+            fmu.fmi2SetContinuousStates(fmu.component, xb, inst.nx)
+            fmu.completedIntegratorStep()
+            if abs(t - min(next_event, sched)) <= 1e-12:
+                event_mode()
+            if t >= t_target - 1e-12:
+                break
+        times.append(t)
+        rows.append(inst.get(*outputs))
+    inst.time = t
+    inst._next_event = next_event
+    data = np.array(rows)
+    res = {"time": np.array(times)}
+    res.update({name: data[:, j] for j, name in enumerate(outputs)})
+    return res
+
+
+# ---------------------------------------------------------------- the paper's linear model
+
+@dataclass(frozen=True)
+class Linear:
+    """Eqs. (1)-(2) of the paper with x = [p_c, p_o] in Pa, u = u_v - u_zero in V,
+    w = [w1 (V), w2 (Pa)]."""
+
+    k_pc: float = 40.0
+    k_po: float = 70.0
+    k_dc: float = 0.35e6
+
+    @property
+    def A(self) -> np.ndarray:
+        return np.array([[-self.k_pc, self.k_pc], [self.k_pc, -self.k_pc - self.k_po]])
+
+    @property
+    def Bu(self) -> np.ndarray:
+        return np.array([0.0, self.k_po * self.k_dc])
+
+    @property
+    def Bw2(self) -> np.ndarray:
+        return np.array([self.k_pc, 0.0])
+
+    def zoh_step(self, x0: np.ndarray, u: float, dt: float) -> np.ndarray:
+        """x(dt) from x0 under a constant u, exactly: expm of the augmented [[A, B], [0, 0]]."""
+        M = np.zeros((3, 3))
+        M[:2, :2] = self.A
+        M[:2, 2] = self.Bu
+        E = scipy.linalg.expm(M * dt)
+        return E[:2, :2] @ x0 + E[:2, 2] * u
+
+    def step_response(self, t: np.ndarray, u0: float, u1: float, t_step: float, dead_time: float) -> np.ndarray:
+        """[p_c, p_o] at times t: at rest under u0, the command u1 from t_step, acting after the dead time."""
+        x_rest = np.array([self.k_dc * u0, self.k_dc * u0])
+        t_act = t_step + dead_time
+        out = np.empty((len(t), 2))
+        for i, ti in enumerate(t):
+            out[i] = x_rest if ti <= t_act else self.zoh_step(x_rest, u1, ti - t_act)
+        return out
+
+    def w2_gain(self, omega: float) -> complex:
+        """G(j omega) from w2 (at the caliper, eq. 1) to p_c."""
+        G = np.linalg.solve(1j * omega * np.eye(2) - self.A, self.Bw2)
+        return complex(G[0])
+
+
+# ---------------------------------------------------------------- sanitizer subprocess
+
+def sanitizer_env(extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment that runs Python with an ASan+UBSan FMU loaded."""
+    libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True,
+                             check=True).stdout.strip()
+    env = dict(os.environ)
+    env.update({
+        "LD_PRELOAD": libasan,
+        "ASAN_OPTIONS": "detect_leaks=0",
+        "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1",
+        "PYTHONPATH": os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")]).rstrip(os.pathsep),
+    })
+    env.update(extra or {})
+    return env
+
+
+SANITIZER_MARKS = ("ERROR: AddressSanitizer", "runtime error", "ERROR: LeakSanitizer",
+                   "UndefinedBehaviorSanitizer")
+
+
+def sanitizer_reports(stderr: str) -> list[str]:
+    return [line for line in stderr.splitlines() if any(m in line for m in SANITIZER_MARKS)]
+
+
+def run_python(args: Iterable[str], sanitized: bool = False, timeout: float = 300,
+               env: Mapping[str, str] | None = None, cwd: Path | None = None,
+               input: str | None = None) -> subprocess.CompletedProcess:
+    e = sanitizer_env(env) if sanitized else {**os.environ,
+                                              "PYTHONPATH": str(TESTS), **(env or {})}
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=e,
+                          timeout=timeout, cwd=cwd or REPO, input=input)
+
+
+def dump(obj) -> str:
+    return json.dumps(obj)
