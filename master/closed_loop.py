@@ -1,0 +1,50 @@
+"""The closed loop of the product: the controller FMU and a plant (FMU or rig) in a master.
+
+Wiring (Gauss-Seidel order: controller, then plant)::
+
+    p_ref, u_v_open_loop -----------------> controller
+    plant.p_c, plant.p_o -----------------> controller.p_c, controller.p_o
+    controller.u_v -----------------------> plant.u_v
+    shaft_speed --------------------------> plant.shaft_speed
+    plant.shaft_speed (a rig measures it)   -> controller.shaft_speed, else the signal
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, check_fmu
+from smartbrake.master.fmu_slot import FMUSlot
+from smartbrake.master.master import Algorithm, Master
+from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS, Slot
+
+CONTROLLER_INPUTS: tuple[str, ...] = ("p_ref", "p_c", "p_o", "shaft_speed", "u_v_open_loop")
+CONTROLLER_OUTPUTS: tuple[str, ...] = ("u_v", "p_c_hat", "p_o_hat", "w1_hat", "w1_filtered", "w2_hat", "w2_dot_hat")
+#: The external signals of the closed loop.
+SIGNALS: tuple[str, ...] = ("p_ref", "shaft_speed", "u_v_open_loop")
+
+
+def plant_fmu_slot(path: str | Path, name: str = "plant") -> FMUSlot:
+    """The plant FMU (HydraulicBrake or any FMU with the plant's variables) in the plant slot."""
+    return FMUSlot(check_fmu(path, PLANT_CONTRACT, name), name, PLANT_INPUTS, PLANT_OUTPUTS)
+
+
+def controller_fmu_slot(path: str | Path, name: str = "controller") -> FMUSlot:
+    """The controller FMU (BrakeController) in the controller slot."""
+    return FMUSlot(check_fmu(path, CONTROLLER_CONTRACT, name), name, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+
+
+def closed_loop(plant: Slot, controller: Slot, step: float, algorithm: Algorithm = "gauss-seidel") -> Master:
+    """A master with the product's closed-loop wiring; run it with the :data:`SIGNALS`."""
+    m = Master([controller, plant], step, algorithm)
+    m.connect(f"{plant.name}.p_c", f"{controller.name}.p_c")
+    m.connect(f"{plant.name}.p_o", f"{controller.name}.p_o")
+    m.connect(f"{controller.name}.u_v", f"{plant.name}.u_v")
+    m.feed("shaft_speed", f"{plant.name}.shaft_speed")
+    if "shaft_speed" in plant.output_names:
+        m.connect(f"{plant.name}.shaft_speed", f"{controller.name}.shaft_speed")
+    else:
+        m.feed("shaft_speed", f"{controller.name}.shaft_speed")
+    m.feed("p_ref", f"{controller.name}.p_ref")
+    m.feed("u_v_open_loop", f"{controller.name}.u_v_open_loop")
+    return m

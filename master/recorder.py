@@ -1,0 +1,99 @@
+"""The recorder: every output of every slot and every external input, per communication point.
+
+Row k holds the values at ``t_k = start + k * step``: external inputs at t_k and each slot's
+outputs after the step that ended at t_k (row 0: after initialization), as an FMI observer
+sees them. The result is a numpy structured array with named columns ``time``,
+``input.<name>`` and ``<slot>.<output>``.
+
+With a ``stream`` file the rows also go to a CSV file as the run goes, flushed every
+``flush_every`` rows, so a run that dies keeps everything up to that point.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+
+@dataclass
+class Result:
+    """A recorded run: the data, the unit of each column, and free-form metadata."""
+
+    data: np.ndarray
+    units: Mapping[str, str]
+    metadata: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return tuple(self.data.dtype.names or ())
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        return self.data[column]
+
+    def to_csv(self, path: Path) -> Path:
+        """Write the result as CSV; the header row is ``name [unit]``."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", newline="") as f:
+            _write_header(f, self.columns, self.units)
+            np.savetxt(f, _as_matrix(self.data), delimiter=",", fmt="%.10g")
+        return path
+
+
+def _write_header(f: IO[str], columns: Sequence[str], units: Mapping[str, str]) -> None:
+    csv.writer(f).writerow([f"{c} [{units[c]}]" if units.get(c) else c for c in columns])
+
+
+def _as_matrix(data: np.ndarray) -> np.ndarray:
+    return np.column_stack([data[c] for c in data.dtype.names or ()]) if len(data) else np.zeros((0, 0))
+
+
+class Recorder:
+    """Preallocated storage for ``n_rows`` rows of the given columns."""
+
+    def __init__(self, columns: Sequence[str], units: Mapping[str, str], n_rows: int,
+                 stream: Path | None = None, flush_every: int = 100) -> None:
+        self.columns = tuple(columns)
+        self.units = dict(units)
+        self.matrix = np.full((n_rows, len(self.columns)), np.nan)
+        self.rows = 0
+        self._stream: IO[str] | None = None
+        self._flushed = 0
+        self._flush_every = flush_every
+        if stream is not None:
+            stream.parent.mkdir(parents=True, exist_ok=True)
+            self._stream = stream.open("w", newline="")
+            _write_header(self._stream, self.columns, self.units)
+            self._stream.flush()
+
+    def record(self, row: np.ndarray) -> None:
+        """Append one row (values in ``columns`` order)."""
+        self.matrix[self.rows] = row
+        self.rows += 1
+        if self._stream is not None and self.rows - self._flushed >= self._flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._stream is None:
+            return
+        np.savetxt(self._stream, self.matrix[self._flushed:self.rows], delimiter=",", fmt="%.10g")
+        self._stream.flush()
+        self._flushed = self.rows
+
+    def close(self) -> None:
+        self.flush()
+        if self._stream is not None:
+            self._stream.close()
+            self._stream = None
+
+    def result(self, metadata: dict[str, object] | None = None) -> Result:
+        """The rows recorded so far as a :class:`Result`."""
+        dtype = np.dtype([(c, np.float64) for c in self.columns])
+        data = np.empty(self.rows, dtype=dtype)
+        for i, c in enumerate(self.columns):
+            data[c] = self.matrix[: self.rows, i]
+        return Result(data, self.units, dict(metadata or {}))
