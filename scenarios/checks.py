@@ -198,7 +198,9 @@ def _step_values(check: Check, t: np.ndarray, y_all: np.ndarray, r_all: np.ndarr
     final = check.final
     if final is None:
         if r_all is not None:
-            final = float(r_all[last])
+            # just before t_end: a window may end where the reference steps again
+            ahead = np.flatnonzero(in_window & (t < t[last] - metrics.TIME_SLACK))
+            final = float(r_all[ahead[-1] if ahead.size else last])
         else:
             t_w, y_w = t[in_window], y_all[in_window]
             tail = t_w >= t_w[-1] - FINAL_FRACTION * (t_w[-1] - t_w[0])

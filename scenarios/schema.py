@@ -351,8 +351,11 @@ class Check(Strict):
     """``[[checks]]``: a metric of a signal over ``[t_start, t_end]`` with bounds.
 
     ``signal`` defaults to the metric's usual signal; ``reference`` (for error and
-    step metrics) defaults to ``p_ref``; ``"none"`` makes a step metric take its
-    initial and final values from the signal. ``t_end`` defaults to the end of the
+    step metrics) defaults to ``p_ref``. A step metric (overshoot, settling time)
+    measures a step at ``t_start``: from ``initial`` (default: the reference just
+    before ``t_start``) to ``final`` (default: the reference just before ``t_end``);
+    ``reference = "none"`` takes them from the signal instead (its value before
+    ``t_start``, and its mean over the last 10 % of the window). ``t_end`` defaults to the end of the
     run. ``max`` / ``min`` are in the metric's unit: the signal's (e.g. ``"20 kPa"``),
     seconds (``"300 ms"``), percent (``5`` or ``"5 %"``), or a count.
     """
