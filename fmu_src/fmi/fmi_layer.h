@@ -12,6 +12,15 @@
 #include <stddef.h>
 #include "fmi2Functions.h"
 
+/* The layer's and the models' internal functions stay hidden even when an importer
+ * compiles sources/ without -fvisibility=hidden (fmpy's CMake source-FMU path does):
+ * the binary exports the fmi2 API and nothing else. */
+#if defined(__GNUC__) && !defined(_WIN32)
+#define FMU_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define FMU_INTERNAL
+#endif
+
 typedef enum {
     CAUS_PARAMETER, CAUS_CALCULATED_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL
 } Causality;
@@ -75,34 +84,34 @@ typedef struct {
 #define B(m, name) ((m)->v.b[VR_##name - VR_BOOL_BASE])
 
 /* Logging for models: errors and warnings always go to the logger, info only with debug logging. */
-void fmu_log_error(ModelInstance *m, const char *fmt, ...);
-void fmu_log_warning(ModelInstance *m, const char *fmt, ...);
-void fmu_log_info(ModelInstance *m, const char *fmt, ...);
+FMU_INTERNAL void fmu_log_error(ModelInstance *m, const char *fmt, ...);
+FMU_INTERNAL void fmu_log_warning(ModelInstance *m, const char *fmt, ...);
+FMU_INTERNAL void fmu_log_info(ModelInstance *m, const char *fmt, ...);
 
 /* ---- callbacks that every model.c implements ---- */
 
 /* Reset the model's own state after the start values were (re)applied: fmi2Instantiate, fmi2Reset. */
-void model_reset(ModelInstance *m);
+FMU_INTERNAL void model_reset(ModelInstance *m);
 
 /* Check the parameters and compute initial states and outputs: fmi2ExitInitializationMode. */
-fmi2Status model_initialize(ModelInstance *m);
+FMU_INTERNAL fmi2Status model_initialize(ModelInstance *m);
 
 /* Compute outputs and (ME) derivatives from the current states, inputs and time. */
-void model_update(ModelInstance *m);
+FMU_INTERNAL void model_update(ModelInstance *m);
 
 /* After an input or parameter was set, at the instance's current time. */
-void model_inputs_changed(ModelInstance *m);
+FMU_INTERNAL void model_inputs_changed(ModelInstance *m);
 
 /* CS: advance from t to t + h; the layer sets the time afterwards. */
-fmi2Status model_do_step(ModelInstance *m, double t, double h);
+FMU_INTERNAL fmi2Status model_do_step(ModelInstance *m, double t, double h);
 
 /* ME: the discrete update in event mode, and the next time event. */
-void model_event_update(ModelInstance *m, fmi2EventInfo *info);
+FMU_INTERNAL void model_event_update(ModelInstance *m, fmi2EventInfo *info);
 
 /* ME: after a completed integrator step, at the instance's current time. */
-void model_completed_step(ModelInstance *m);
+FMU_INTERNAL void model_completed_step(ModelInstance *m);
 
 /* The exact partial derivative d(unknown)/d(known) at the current point; 0 where independent. */
-double model_partial(ModelInstance *m, unsigned unknown_vr, unsigned known_vr);
+FMU_INTERNAL double model_partial(ModelInstance *m, unsigned unknown_vr, unsigned known_vr);
 
 #endif
