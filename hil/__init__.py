@@ -1,1 +1,23 @@
-"""hil"""
+"""Hardware in the loop over CAN: the brake rig's link layer.
+
+Modules
+-------
+e2e
+    AUTOSAR E2E profile 2: CRC8H2F, :class:`~smartbrake.hil.e2e.E2EProtector` (sender),
+    :class:`~smartbrake.hil.e2e.E2EChecker` (receiver classification and timeouts).
+make_dbc
+    The message tables and the generator of the shipped ``brake_rig.dbc``.
+messages
+    One typed dataclass per DBC message, node states and fault bits.
+codec
+    The DBC loaded once; :class:`~smartbrake.hil.codec.Codec` between dataclasses and
+    ``can.Message`` with E2E and range checks; :func:`~smartbrake.hil.codec.quantize`.
+bus
+    :func:`~smartbrake.hil.bus.open_bus` from python-can's configuration, errors as
+    :class:`~smartbrake.errors.BusError`.
+bus_load
+    Frame lengths and the bus load of the DBC's cyclic messages.
+socketcand_server
+    A loopback socketcand-protocol server that exposes a python-can bus to another
+    process.
+"""

@@ -13,7 +13,9 @@ what this server does:
   which makes the client raise ``CanError``). The client compares each whole
   ``recv()`` with the expected text, so nothing may follow an ``< ok >`` in the same TCP
   segment: frames for a new raw-mode client are held for ``handshake_grace_s`` after the
-  last ``< ok >`` and then sent in order;
+  last ``< ok >`` and then sent in order. This narrows, but cannot close, a race in the
+  client (the real socketcand has it too): a client descheduled for longer than the
+  grace between sending ``< rawmode >`` and reading the ``< ok >`` fails to connect;
 * bus -> client: ``< frame ID SECONDS.USEC DATA >``, ID as 3 (standard) or 8 (extended)
   hex digits, DATA as contiguous hex, as socketcand does;
 * client -> bus: ``< send ID DLC B0 B1 ... >``, with hex fields;
@@ -125,7 +127,7 @@ class SocketcandServer:
         host: str = "127.0.0.1",
         port: int = DEFAULT_PORT,
         *,
-        handshake_grace_s: float = 0.02,
+        handshake_grace_s: float = 0.05,
         send_timeout_s: float = 1.0,
     ) -> None:
         try:
@@ -345,7 +347,7 @@ class SocketcandServer:
     # -- bus side ---------------------------------------------------------------------
 
     def _pump_bus(self) -> None:
-        poll_s = max(self._grace_ns / 1e9, 0.005)
+        poll_s = 0.01  # also the latency of flushing frames held during a handshake grace
         while not self._stop.is_set():
             try:
                 msg = self.bus.recv(timeout=poll_s)
@@ -356,7 +358,8 @@ class SocketcandServer:
             except Exception:  # the bus was shut down under us, or similar
                 if self._stop.is_set():
                     return
-                raise
+                log.exception("bridged bus receive failed; no more frames to the clients")
+                return
             if msg is None:
                 self._fan_out(None)
                 continue
