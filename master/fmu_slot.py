@@ -14,6 +14,7 @@ import tempfile
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import fmpy
 import numpy as np
@@ -29,6 +30,9 @@ from fmpy.fmi2 import (
 from smartbrake.errors import FMUError
 from smartbrake.master.fmu_check import CheckedFMU, check_fmu
 from smartbrake.master.slot import ParameterValue
+
+if TYPE_CHECKING:
+    from smartbrake.master.fast_loop import LoopSlot
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _libc = ctypes.CDLL(None)
@@ -196,6 +200,20 @@ class FMUSlot:
         if status > 1:
             raise self._fail("fmi2GetReal", status)
         return self._out
+
+    def loop_slot(self) -> "LoopSlot":
+        """The slot for the C step loop (:mod:`smartbrake.master.fast_loop`), after :meth:`start`."""
+        from smartbrake.master.fast_loop import LoopSlot
+
+        addr = lambda f: ctypes.cast(f, ctypes.c_void_p).value  # noqa: E731
+        self._prev = np.zeros(len(self.output_names))
+        return LoopSlot(self._component.value, addr(self._c_set), addr(self._c_get), addr(self._c_step),
+                        self._n_in, ctypes.addressof(self._in_vr), self._in.ctypes.data,
+                        self._n_out, ctypes.addressof(self._out_vr), self._out.ctypes.data, self._prev.ctypes.data)
+
+    def describe_failure(self, call: str, t_ns: int, status: int) -> FMUError:
+        """The error for a failed call of the C step loop."""
+        return self._fail(f"{call} at t = {t_ns * 1e-9:.6f} s", status)
 
     def stop(self) -> None:
         slave, self._slave = self._slave, None

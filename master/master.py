@@ -20,6 +20,8 @@ Data flow: external signals and slot outputs -> slot inputs -> step -> recorder.
 
 from __future__ import annotations
 
+import ctypes
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +30,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from smartbrake.errors import InputError, SmartbrakeError
+from smartbrake.master import fast_loop
 from smartbrake.master.recorder import Recorder, Result
 from smartbrake.master.slot import ParameterValue, Slot
 
@@ -268,6 +271,10 @@ class Master:
                 pacer.start(self.step_ns)
             ev = 0
             jacobi = self.algorithm == "jacobi"
+            fast = None if pacer is not None or os.environ.get("SMARTBRAKE_PYTHON_LOOP") else fast_loop.library()
+            if fast is not None and all(hasattr(s, "loop_slot") for s in self.slots):
+                k = self._run_fast(fast, wiring, values, start_ns, n, recorder, pending, event_ns, progress)
+                n = 0  # done: skip the Python loop
             for k in range(n):
                 t_ns = start_ns + k * self.step_ns
                 while ev < len(pending) and event_ns[ev] <= t_ns:
@@ -309,3 +316,40 @@ class Master:
             s.stop()
         recorder.close()
         return recorder.result(metadata)
+
+    def _run_fast(self, lib: ctypes.CDLL, wiring: list[_Wiring], values: np.ndarray, start_ns: int, n: int,
+                  recorder: Recorder, pending: list[Event], event_ns: list[int],
+                  progress: Callable[[int, int], None] | None) -> int:
+        """Steps 0..n-1 in the C loop, in segments split at events and progress points."""
+        slots = (fast_loop.LoopSlot * len(self.slots))(*(s.loop_slot() for s in self.slots))  # type: ignore[attr-defined]
+        links = []
+        for i, w in enumerate(wiring):
+            for j, d, s in w.from_slots:
+                links += [fast_loop.Link(0, j, int(si), i, int(di)) for di, si in zip(d, s)]
+            links += [fast_loop.Link(1, 0, sig, i, d) for d, sig in w.from_signals]
+        c_links = (fast_loop.Link * max(1, len(links)))(*links)
+        signals = np.ascontiguousarray(values)
+        matrix = recorder.matrix
+        failed_slot, failed_call, failed_k = ctypes.c_int(), ctypes.c_int(), ctypes.c_long()
+        step_of_event = [max(0, -(-(t - start_ns) // self.step_ns)) for t in event_ns]
+        every = max(1, n // 100)
+        cuts = sorted({0, n, *(k for k in step_of_event if k < n), *range(every, n, every)})
+        ev = 0
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            while ev < len(pending) and step_of_event[ev] <= a:
+                self._slot(pending[ev].target).set_parameters(pending[ev].values)
+                ev += 1
+            status = lib.sb_run(slots, len(self.slots), c_links, len(links), int(self.algorithm == "jacobi"),
+                                signals.ctypes.data, signals.shape[0], signals.shape[1], start_ns, self.step_ns,
+                                a, b, matrix.ctypes.data, matrix.shape[1],
+                                ctypes.byref(failed_slot), ctypes.byref(failed_call), ctypes.byref(failed_k))
+            if status:
+                recorder.rows = int(failed_k.value) + 1
+                slot = self.slots[failed_slot.value]
+                call = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")[failed_call.value]
+                raise slot.describe_failure(call, start_ns + failed_k.value * self.step_ns, status)  # type: ignore[attr-defined]
+            recorder.rows = b + 1
+            recorder.flush()
+            if progress is not None:
+                progress(b, n)
+        return n

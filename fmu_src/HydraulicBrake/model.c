@@ -100,8 +100,10 @@ typedef struct {
 } States;
 
 static double w2_at(const ModelInstance *m, double theta) {
-    return R(m, w2_amplitude) * (1.0 + R(m, w2_modulation) * sin(theta - R(m, w2_pad_angle))) *
-           sin(R(m, w2_order) * theta + R(m, w2_phase));
+    double a = R(m, w2_amplitude), mod = R(m, w2_modulation);
+    if (a == 0.0) return 0.0;
+    if (mod != 0.0) a *= 1.0 + mod * sin(theta - R(m, w2_pad_angle));
+    return a * sin(R(m, w2_order) * theta + R(m, w2_phase));
 }
 
 static double dw2_dtheta(const ModelInstance *m, double theta) {
