@@ -181,7 +181,7 @@ class _Entry:
         return self.checker
 
 
-def e2e_config(message: Message, timeout_cycles: float, database: Database) -> E2EConfig:
+def read_e2e_config(message: Message, timeout_cycles: float, database: Database) -> E2EConfig:
     """A message's E2E parameters from its DBC attributes.
 
     Parameters
@@ -230,7 +230,7 @@ class Codec:
         self._by_id: dict[int, _Entry] = {}
         for name, kind in MESSAGE_TYPES.items():
             message = db.get_message_by_name(name)
-            entry = _Entry(message, kind, e2e_config(message, timeout_cycles, db))
+            entry = _Entry(message, kind, read_e2e_config(message, timeout_cycles, db))
             self._by_name[name] = entry
             self._by_id[message.frame_id] = entry
 
