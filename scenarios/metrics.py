@@ -31,9 +31,10 @@ peak-to-peak residual
     or its least-squares straight line (``detrend="linear"``).
 amplitude at a frequency
     Single-bin DFT: ``|2/T * integral (y - mean) exp(-i 2 pi f t) dt|`` over the
-    largest whole number of periods ``1/f`` that fits in the window (the window end
-    is interpolated), or over the whole window if not even one period fits. A pure
-    sine of amplitude A gives A.
+    largest whole number of periods ``1/f`` that fits in the window, computed as a
+    trapezoid-weighted least-squares fit of offset, cosine and sine at ``f`` (the
+    same over whole periods, and exact for a pure sine even when the last period
+    ends between samples). A pure sine of amplitude A gives A.
 saturation time
     Total time the signal sits at a limit: the sum of the sample intervals
     ``[t_i, t_{i+1})`` whose starting sample is within ``tolerance`` of ``lower`` or
@@ -284,33 +285,37 @@ def amplitude_at_frequency(t: np.ndarray, y: np.ndarray, frequency: float) -> fl
     Returns
     -------
     float
-        ``|2/T * integral (y - mean) exp(-i 2 pi f (t - t0)) dt|`` by the trapezoidal
-        rule over the largest whole number of periods that fits (``T = k / f``, the
-        end point interpolated), or over the whole window if less than one period fits.
+        ``sqrt(a**2 + b**2)`` of the fit ``y ~ c + a cos(w t) + b sin(w t)``,
+        ``w = 2 pi frequency``, over the samples of the largest whole number of periods
+        that fits in the window (all samples if less than one period fits), weighted
+        by the trapezoidal rule. Over whole periods the basis is orthogonal, so this
+        is the single-bin DFT ``|2/T * integral (y - mean) exp(-i w t) dt|``; unlike
+        a plain DFT it stays exact for a pure sine when the window end falls between
+        samples.
 
     Raises
     ------
     ValueError
-        If ``frequency`` is not positive and finite, or there are fewer than 2 samples.
+        If ``frequency`` is not positive and finite, or there are fewer than 3 samples.
     """
     t, y = _arrays(t, y)
     if not (math.isfinite(frequency) and frequency > 0):
         raise ValueError(f"the frequency must be positive (got {frequency:g} Hz)")
-    if t.size < 2:
-        raise ValueError("need at least two samples")
-    span = t[-1] - t[0]
-    periods = math.floor(span * frequency + 1e-9)
+    periods = math.floor((t[-1] - t[0]) * frequency + 1e-9)
     if periods >= 1:
-        end = t[0] + periods / frequency
-        keep = t < end - TIME_SLACK
-        y = np.append(y[keep], np.interp(end, t, y))
-        t = np.append(t[keep], end)
-    length = t[-1] - t[0]
+        keep = t <= t[0] + periods / frequency + TIME_SLACK
+        t, y = t[keep], y[keep]
+    if t.size < 3:
+        raise ValueError("need at least three samples")
+    weights = np.zeros_like(t)
+    intervals = np.diff(t)
+    weights[:-1] += intervals / 2
+    weights[1:] += intervals / 2
     phase = 2.0 * math.pi * frequency * (t - t[0])
-    residual = y - np.trapezoid(y, t) / length
-    in_phase = np.trapezoid(residual * np.cos(phase), t)
-    quadrature = np.trapezoid(residual * np.sin(phase), t)
-    return float(2.0 / length * math.hypot(in_phase, quadrature))
+    basis = np.column_stack([np.ones_like(t), np.cos(phase), np.sin(phase)])
+    root = np.sqrt(weights)[:, None]
+    coefficients, *_ = np.linalg.lstsq(basis * root, y * root[:, 0], rcond=None)
+    return float(math.hypot(coefficients[1], coefficients[2]))
 
 
 def saturation_time(
