@@ -399,16 +399,26 @@ typedef struct {
     char magic[8];
     unsigned int layout_size;
     unsigned int guid_hash;
+    unsigned int body_hash; /* FNV-1a of the InstanceValues bytes: corrupt bytes are refused */
+    unsigned int reserved;
 } StateHeader;
 
-static unsigned int guid_hash(void) {
-    const char *p = MODEL_GUID;
-    unsigned int h = 2166136261u;
-    while (*p) {
-        h ^= (unsigned char)*p++;
+static unsigned int fnv1a(const unsigned char *p, size_t n, unsigned int h) {
+    size_t k;
+    for (k = 0; k < n; k++) {
+        h ^= p[k];
         h *= 16777619u;
     }
     return h;
+}
+
+static unsigned int guid_hash(void) {
+    return fnv1a((const unsigned char *)MODEL_GUID, strlen(MODEL_GUID), 2166136261u);
+}
+
+/* A call state that fmi2GetFMUstate can have captured: exactly one bit of its mask. */
+static int valid_saved_state(int call_state) {
+    return (call_state & MASK_FMUSTATE_GET) != 0 && (call_state & (call_state - 1)) == 0;
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -429,7 +439,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     const InstanceValues *copy = (const InstanceValues *)FMUstate;
     GUARD("fmi2SetFMUstate", MASK_FMUSTATE_SET);
     if (copy == NULL) FAIL("fmi2SetFMUstate: FMUstate is NULL");
-    if (!(copy->call_state & MASK_FMUSTATE_GET)) FAIL("fmi2SetFMUstate: not a state of this FMU");
+    if (!valid_saved_state(copy->call_state)) FAIL("fmi2SetFMUstate: not a state of this FMU");
     m->v = *copy;
     return fmi2OK;
 }
@@ -460,6 +470,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     memcpy(h.magic, "SBFMUST", 8);
     h.layout_size = (unsigned int)sizeof(InstanceValues);
     h.guid_hash = guid_hash();
+    h.body_hash = fnv1a((const unsigned char *)FMUstate, sizeof(InstanceValues), 2166136261u);
     memcpy(serializedState, &h, sizeof h);
     memcpy(serializedState + sizeof h, FMUstate, sizeof(InstanceValues));
     return fmi2OK;
@@ -469,6 +480,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                    fmi2FMUstate *FMUstate) {
     StateHeader h;
     InstanceValues *copy;
+    int saved_call_state;
     GUARD("fmi2DeSerializeFMUstate", MASK_FMUSTATE_SET);
     if (serializedState == NULL || FMUstate == NULL) FAIL("fmi2DeSerializeFMUstate: NULL argument");
     if (size != sizeof h + sizeof(InstanceValues))
@@ -476,16 +488,16 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     memcpy(&h, serializedState, sizeof h);
     if (memcmp(h.magic, "SBFMUST", 8) != 0 || h.layout_size != sizeof(InstanceValues) || h.guid_hash != guid_hash())
         FAIL("fmi2DeSerializeFMUstate: the state was serialized by another FMU or version");
+    if (h.body_hash != fnv1a((const unsigned char *)serializedState + sizeof h, sizeof(InstanceValues), 2166136261u))
+        FAIL("fmi2DeSerializeFMUstate: corrupt state (checksum mismatch)");
+    memcpy(&saved_call_state, serializedState + sizeof h + offsetof(InstanceValues, call_state), sizeof saved_call_state);
+    if (!valid_saved_state(saved_call_state)) FAIL("fmi2DeSerializeFMUstate: corrupt state");
     copy = (InstanceValues *)*FMUstate;
     if (copy == NULL) {
         copy = (InstanceValues *)m->cb.allocateMemory(1, sizeof(InstanceValues));
         if (copy == NULL) FAIL("fmi2DeSerializeFMUstate: out of memory");
     }
     memcpy(copy, serializedState + sizeof h, sizeof(InstanceValues));
-    if (!(copy->call_state & MASK_FMUSTATE_GET)) {
-        if (*FMUstate == NULL) m->cb.freeMemory(copy);
-        FAIL("fmi2DeSerializeFMUstate: corrupt state");
-    }
     *FMUstate = copy;
     return fmi2OK;
 }
