@@ -1,0 +1,201 @@
+"""Bad calls return fmi2Error with a logged message, and never crash.
+
+(The same tests run against the ASan+UBSan build in test_plant_sanitized.py.)"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import pytest
+from fmpy.fmi2 import fmi2ValueReference
+
+from fmu_harness import ERROR, OK, Instance, cs_run, status_of
+
+BAD_REAL_VALUES = [math.nan, math.inf, -math.inf]
+
+
+@pytest.fixture
+def cs(plant_fmu):
+    with Instance(plant_fmu, "CS") as inst:
+        yield inst
+
+
+@pytest.fixture
+def running(cs):
+    cs.initialize()
+    cs.log.clear()
+    return cs
+
+
+def _vr(inst, name):
+    return inst.vrs[name][0]
+
+
+def _expect_error(inst, call, *args, words: tuple[str, ...]):
+    inst.log.clear()
+    assert status_of(call, *args) == ERROR
+    errors = inst.log.errors()
+    assert errors, "no message was logged"
+    text = " ".join(errors)
+    for w in words:
+        assert w in text, text
+
+
+@pytest.mark.parametrize("value", BAD_REAL_VALUES)
+@pytest.mark.parametrize("name", ["u_v", "shaft_speed", "k_pc", "w2_amplitude"])
+def test_non_finite_values_are_refused(running, name, value):
+    before = running.get(name)
+    _expect_error(running, running.fmu.setReal, [_vr(running, name)], [value], words=(name, "not a finite"))
+    # the instance is in the Error state now: it refuses to step, but getters still work
+    assert running.get(name) == before
+
+
+@pytest.mark.parametrize("name, value", [("k_pc", -1.0), ("k_pc", 1e9), ("dead_time", 2.0),
+                                         ("shaft_speed", 1e4), ("w2_modulation", 1.5)])
+def test_out_of_range_reals_are_refused(cs, name, value):
+    _expect_error(cs, cs.fmu.setReal, [_vr(cs, name)], [value], words=(name, "out of range"))
+
+
+def test_out_of_range_integer_is_refused(cs):
+    _expect_error(cs, cs.fmu.setInteger, [_vr(cs, "valve_order")], [3], words=("valve_order", "out of range"))
+
+
+def test_setters_are_all_or_nothing(cs):
+    vrs = [_vr(cs, "k_pc"), _vr(cs, "k_po")]
+    _expect_error(cs, cs.fmu.setReal, vrs, [55.0, -1.0], words=("k_po",))
+    cs.fmu.reset()
+    cs.initialize()
+    assert cs.get("k_pc", "k_po") == [40.0, 70.0]
+
+
+@pytest.mark.parametrize("vr", [10_000, 2**32 - 1])
+def test_bad_value_references_are_refused(running, vr):
+    _expect_error(running, running.fmu.getReal, [vr], words=("bad value reference",))
+    _expect_error(running, running.fmu.getInteger, [vr], words=("bad value reference",))
+
+
+def test_value_reference_of_another_type_is_refused(running):
+    _expect_error(running, running.fmu.getInteger, [_vr(running, "p_c")], words=("bad value reference",))
+    _expect_error(running, running.fmu.getBoolean, [_vr(running, "valve_order")], words=("bad value reference",))
+
+
+def test_do_step_before_initialization(cs):
+    _expect_error(cs, cs.fmu.doStep, 0.0, 1e-3, words=("fmi2DoStep", "illegal call sequence"))
+
+
+def test_exit_initialization_without_enter(cs):
+    _expect_error(cs, cs.fmu.exitInitializationMode, words=("illegal call sequence",))
+
+
+def test_get_before_initialization(cs):
+    _expect_error(cs, cs.fmu.getReal, [_vr(cs, "p_c")], words=("fmi2GetReal", "illegal call sequence"))
+
+
+def test_fixed_parameter_after_initialization(running):
+    _expect_error(running, running.fmu.setReal, [_vr(running, "dead_time")], [0.01],
+                  words=("dead_time", "cannot be set"))
+    running.fmu.reset()
+    running.initialize()
+    _expect_error(running, running.fmu.setInteger, [_vr(running, "valve_order")], [2],
+                  words=("valve_order", "cannot be set"))
+
+
+def test_tunable_parameter_after_initialization_is_fine(running):
+    assert status_of(running.fmu.setReal, [_vr(running, "k_pc")], [30.0]) == OK
+    assert running.get("k_pc") == [30.0]
+
+
+def test_wrong_guid(plant_fmu):
+    with pytest.raises(Exception, match="instantiate"):
+        Instance(plant_fmu, "CS", guid="{00000000-0000-0000-0000-000000000000}")
+
+
+def test_wrong_guid_is_logged(plant_fmu):
+    inst = Instance(plant_fmu, "CS")
+    try:
+        inst.log.clear()
+        c = inst.fmu.fmi2Instantiate(b"x", 1, b"{bad}", b"", ctypes.byref(inst._cb), 0, 0)
+        assert not c
+        assert any("GUID" in m for m in inst.log.errors())
+    finally:
+        inst.free()
+
+
+@pytest.mark.parametrize("t", [0.5, 0.0005, -1.0])
+def test_do_step_at_a_mismatched_communication_point(running, t):
+    running.fmu.doStep(0.0, 1e-3)
+    _expect_error(running, running.fmu.doStep, t, 1e-3, words=("currentCommunicationPoint",))
+
+
+@pytest.mark.parametrize("h", [0.0, -1e-3, math.nan, math.inf])
+def test_do_step_with_a_bad_step_size(running, h):
+    _expect_error(running, running.fmu.doStep, 0.0, h, words=("fmi2DoStep",))
+
+
+def test_do_step_after_an_error_is_refused(running):
+    _expect_error(running, running.fmu.setReal, [_vr(running, "u_v")], [math.nan], words=("u_v",))
+    _expect_error(running, running.fmu.doStep, 0.0, 1e-3, words=("illegal call sequence",))
+    # reset recovers
+    running.fmu.reset()
+    running.initialize()
+    running.fmu.doStep(0.0, 1e-3)
+
+
+# ---------------------------------------------------------------- serialization
+
+def _state_blob(inst):
+    cs_run(inst, 0.105, 1e-3, ["p_c"], [(0.1, {"u_v": 9.0})])
+    state = inst.fmu.getFMUstate()
+    blob = inst.fmu.serializeFMUstate(state)
+    return state, blob
+
+
+def test_serialization_buffer_too_small(running):
+    state, blob = _state_blob(running)
+    buf = ctypes.create_string_buffer(len(blob) - 1)
+    _expect_error(running, running.fmu.fmi2SerializeFMUstate, running.fmu.component, state, buf, len(blob) - 1,
+                  words=("too small",))
+
+
+@pytest.mark.parametrize("mutate", ["truncate", "extend", "zeros", "magic", "flip_body", "flip_end", "flip_every"])
+def test_corrupt_serialized_state(running, mutate):
+    state, blob = _state_blob(running)
+    running.fmu.freeFMUstate(state)
+    b = bytearray(blob)
+    if mutate == "truncate":
+        b = b[:-8]
+    elif mutate == "extend":
+        b += b"\0" * 8
+    elif mutate == "zeros":
+        b = bytearray(len(b))
+    elif mutate == "magic":
+        b[0] ^= 0xFF
+    elif mutate == "flip_body":
+        b[len(b) // 2] ^= 0x40
+    elif mutate == "flip_end":  # the model's own state sits at the end (the dead-time history)
+        for k in range(1, 17):
+            b[-k] ^= 0xA5
+    else:
+        for k in range(32, len(b), 97):
+            b[k] ^= 0xFF
+    _expect_error(running, running.fmu.deSerializeFMUstate, bytes(b), words=("fmi2DeSerializeFMUstate",))
+
+
+def test_null_arguments_are_refused(running):
+    fmu = running.fmu
+    _expect_error(running, fmu.fmi2GetReal, fmu.component, (fmi2ValueReference * 1)(0), 1, None,
+                  words=("NULL",))
+    _expect_error(running, fmu.fmi2SetFMUstate, fmu.component, None, words=("NULL",))
+
+
+def test_me_calls_on_a_co_simulation_instance_and_vice_versa(plant_fmu):
+    with Instance(plant_fmu, "ME") as me:
+        me.initialize()
+        me.log.clear()
+        # Co-Simulation only function on an ME instance
+        lib = me.fmu.dll
+        lib.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        lib.fmi2DoStep.restype = ctypes.c_int
+        assert lib.fmi2DoStep(me.fmu.component, 0.0, 1e-3, 1) == ERROR
+        assert me.log.errors()
