@@ -15,7 +15,15 @@ from smartbrake.errors import SmartbrakeError
 #: verb -> (module, function, one-line help)
 VERBS: dict[str, tuple[str, str, str]] = {
     "build": ("smartbrake.fmu_src.build", "main", "build the FMUs from fmu_src/"),
-    "demo": ("smartbrake.master.demo", "main", "build the plant FMU and simulate valve steps in ME and CS"),
+    "design": ("smartbrake.controller.cli", "design_command", "design the controller and write a design file"),
+    "demo": ("smartbrake.master.demo", "main", "the showcase: build, simulate, report"),
+    "simulate": ("smartbrake.master.cli", "simulate_main", "run the closed loop (controller FMU + plant FMU) once"),
+    "export": ("smartbrake.master.export", "main", "write the closed loop as SSP and OSP system structures"),
+    "validate": ("smartbrake.scenarios.cli", "validate_main", "check scenario files without running them"),
+    "run": ("smartbrake.scenarios.cli", "run_main", "run scenario files and write reports"),
+    "sweep": ("smartbrake.scenarios.cli", "sweep_main", "run a scenario's parameter sweep on Dask"),
+    "rig": ("smartbrake.hil.cli", "rig_main", "run the rig emulator: the plant FMU behind a CAN bus"),
+    "hil": ("smartbrake.hil.cli", "hil_main", "run the controller against a rig over CAN, in real time"),
 }
 
 
@@ -37,7 +45,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"smartbrake: unknown verb {verb!r}; one of {', '.join(VERBS)}", file=sys.stderr)
         return 2
     module, name, _ = VERBS[verb]
-    func: Callable[[list[str]], int] = getattr(importlib.import_module(module), name)
+    try:
+        func: Callable[[list[str]], int] = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError):
+        print(f"smartbrake: {verb} is not available in this version", file=sys.stderr)
+        return 2
     try:
         return func(rest)
     except SmartbrakeError as exc:
