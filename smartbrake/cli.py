@@ -47,7 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     module, name, _ = VERBS[verb]
     try:
         func: Callable[[list[str]], int] = getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError):
+    except ModuleNotFoundError as exc:
+        if exc.name != module:
+            raise
         print(f"smartbrake: {verb} is not available in this version", file=sys.stderr)
         return 2
     try:
