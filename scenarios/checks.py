@@ -211,7 +211,7 @@ def _step_values(check: Check, t: np.ndarray, y_all: np.ndarray, r_all: np.ndarr
 def _metric_value(check: Check, result: np.ndarray, t_end: float) -> float:
     spec = METRICS[check.metric]
     t_all = np.asarray(result[TIME], dtype=np.float64)
-    y_all = _column(result, check.signal, check)
+    y_all = _column(result, check.column, check)
     mask = metrics.window_mask(t_all, check.t_start, t_end)
     if not mask.any():
         raise ValueError(f"no samples in the window [{check.t_start:g}, {t_end:g}] s")
@@ -288,7 +288,7 @@ def evaluate_check(check: Check, result: np.ndarray) -> CheckResult:
         passed = passed and value >= check.min
     if check.max is not None:
         passed = passed and value <= check.max
-    dimension = bound_dimension(check.metric, check.signal)
+    dimension = bound_dimension(check.metric, check.column)
     unit = {"percent": "%", "dimensionless": "-"}.get(dimension.si_unit, dimension.si_unit)
     return CheckResult(
         name=check.name,
@@ -297,7 +297,7 @@ def evaluate_check(check: Check, result: np.ndarray) -> CheckResult:
         bound=(check.min, check.max),
         passed=bool(passed),
         unit=unit,
-        signal=resolve_signal(check.signal),
+        signal=check.column,
         window=(check.t_start, t_end),
         message=message,
     )

@@ -140,7 +140,8 @@ def _checks(scenario: Scenario) -> Iterator[Finding]:
                 yield ((*path, option), f"metric {check.metric!r} does not use {option!r}")
         if "reference" in check.model_fields_set and spec.reference == "none":
             yield ((*path, "reference"), f"metric {check.metric!r} does not use a reference")
-        for key, column in (("signal", check.signal), ("reference", check.reference)):
+        signal_key = "signal" if check.signal is not None else "metric"  # the metric's default
+        for key, column in ((signal_key, check.column), ("reference", check.reference)):
             if column in RIG_COLUMNS and not on_rig:
                 yield ((*path, key), f"{column!r} is recorded on a rig only (plant.kind = \"rig\")")
         uses_p_ref = spec.reference == "error" or (

@@ -347,6 +347,14 @@ Event = Annotated[SetParameter | RigFault, Field(discriminator="action")]
 # -- checks -----------------------------------------------------------------------------
 
 
+def _signal_so_far(info: ValidationInfo) -> str | None:
+    """The check's signal (given or the metric's default); None if it is invalid."""
+    if "signal" not in info.data or "metric" not in info.data:
+        return None  # reported at its own key
+    signal = info.data["signal"]
+    return signal if signal is not None else METRICS[info.data["metric"]].default_signal
+
+
 class Check(Strict):
     """``[[checks]]``: a metric of a signal over ``[t_start, t_end]`` with bounds.
 
@@ -362,7 +370,7 @@ class Check(Strict):
 
     name: str = Field(min_length=1)
     metric: str
-    signal: str
+    signal: str | None = None
     reference: str | None = None
     t_start: Duration = Field(default=0.0, ge=0)
     t_end: Duration | None = None
@@ -376,15 +384,6 @@ class Check(Strict):
     max: float | None = None
     min: float | None = None
 
-    @model_validator(mode="before")
-    @classmethod
-    def _default_signal(cls, data: Any) -> Any:
-        if isinstance(data, dict) and "signal" not in data:
-            spec = METRICS.get(data.get("metric"))  # type: ignore[arg-type]
-            # an unknown metric is reported at "metric"; do not also report the signal
-            data = {**data, "signal": spec.default_signal if spec is not None else "p_c"}
-        return data
-
     @field_validator("metric")
     @classmethod
     def _known_metric(cls, metric: str) -> str:
@@ -394,8 +393,13 @@ class Check(Strict):
 
     @field_validator("signal")
     @classmethod
-    def _known_signal(cls, signal: str) -> str:
-        return resolve_signal(signal)
+    def _known_signal(cls, signal: str | None) -> str | None:
+        return None if signal is None else resolve_signal(signal)
+
+    @property
+    def column(self) -> str:
+        """The result column the metric reads: ``signal``, or the metric's default."""
+        return self.signal if self.signal is not None else resolve_signal(METRICS[self.metric].default_signal)
 
     @field_validator("reference")
     @classmethod
@@ -415,17 +419,17 @@ class Check(Strict):
     @field_validator("lower", "upper", "initial", "final", mode="before")
     @classmethod
     def _signal_value(cls, value: Any, info: ValidationInfo) -> float | None:
-        signal = info.data.get("signal")
         if value is None:
             return None
+        signal = _signal_so_far(info)
         return math.nan if signal is None else to_si(value, signal_dimension(signal))
 
     @field_validator("max", "min", mode="before")
     @classmethod
     def _bound_value(cls, value: Any, info: ValidationInfo) -> float | None:
-        metric, signal = info.data.get("metric"), info.data.get("signal")
         if value is None:
             return None
+        metric, signal = info.data.get("metric"), _signal_so_far(info)
         if metric is None or signal is None:
             return math.nan  # reported at metric / signal already
         return to_si(value, bound_dimension(metric, signal))
