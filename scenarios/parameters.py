@@ -9,6 +9,7 @@ the FMU gains one.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any, Final
 
@@ -60,7 +61,8 @@ NOMINAL_PLANT: Final = MappingProxyType(
 #: Named parameter sets of the plant FMU.
 PARAMETER_SETS: Final = ("rig-fit",)
 
-ParameterTable = MappingProxyType
+#: A parameter table: name -> what it holds.
+ParameterTable = Mapping
 
 #: Tunable parameters of the ``HydraulicBrake`` FMU.
 PLANT_PARAMETERS: Final[ParameterTable[str, Dimension]] = MappingProxyType(

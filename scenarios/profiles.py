@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Generic, Literal, TypeVar, Union
+from typing import Annotated, Any, ClassVar, Generic, Literal, TypeVar, Union
 
 import numpy as np
 import scipy.signal
@@ -54,7 +54,7 @@ from pydantic import (
     model_validator,
 )
 
-from .units import DURATION, Angle, Dimension, Duration, Frequency, dimension_of, to_si
+from .units import DURATION, Angle, AngularSpeed, Dimension, Duration, Frequency, Pressure, Voltage, dimension_of, to_si
 
 __all__ = [
     "KeyPath",
@@ -68,6 +68,9 @@ __all__ = [
     "CsvProfile",
     "profile_type",
     "read_two_column_csv",
+    "PressureProfile",
+    "SpeedProfile",
+    "VoltageProfile",
 ]
 
 #: A path of keys and list indices inside a TOML table, e.g. ``("steps", 2, 1)``.
@@ -80,6 +83,9 @@ class Profile(BaseModel):
     """Base of every profile: unknown keys rejected, immutable once validated."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    #: What the values are; set on the concrete classes made by :func:`profile_type`.
+    dimension: ClassVar[Dimension]
 
     kind: str
 
@@ -97,7 +103,7 @@ class Profile(BaseModel):
 
     def value_dimension(self) -> Dimension:
         """What the profile's values are (pressure, angular speed, voltage)."""
-        return dimension_of(type(self).__pydantic_generic_metadata__["args"][0])
+        return type(self).dimension
 
 
 def _strictly_increasing(pairs: list[tuple[float, float]], what: str) -> list[tuple[float, float]]:
@@ -269,7 +275,7 @@ class CsvProfile(Profile, Generic[V]):
     @classmethod
     def _check_value_unit(cls, unit: str | None) -> str | None:
         if unit is not None:
-            to_si(f"1 {unit}", _dimension_of_class(cls))
+            to_si(f"1 {unit}", cls.dimension)
         return unit
 
     @field_validator("path")
@@ -296,10 +302,6 @@ class CsvProfile(Profile, Generic[V]):
 
     def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
         return [(("path",), float(self._value.min())), (("path",), float(self._value.max()))]
-
-
-def _dimension_of_class(cls: type[Profile]) -> Dimension:
-    return dimension_of(cls.__pydantic_generic_metadata__["args"][0])
 
 
 def read_two_column_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -349,20 +351,42 @@ def read_two_column_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0].copy(), data[:, 1].copy()
 
 
-def profile_type(quantity: Any) -> Any:
-    """Return the discriminated union of every profile kind carrying ``quantity``.
+_KINDS = (Constant, Steps, Ramp, PiecewiseLinear, Sine, Chirp, CsvProfile)
+
+
+def profile_type(quantity: Any, prefix: str) -> Any:
+    """Make the profile classes carrying ``quantity`` and their discriminated union.
+
+    The classes are named ``<prefix><Kind>`` (``PressureSteps``) and registered in
+    this module, so that scenarios pickle (for Dask workers).
 
     Parameters
     ----------
     quantity : typing.Annotated
         A type made by :func:`~.units.quantity_type`, e.g. :data:`~.units.Pressure`.
+    prefix : str
+        Name prefix of the classes, unique per quantity.
 
     Returns
     -------
     typing.Annotated
         A pydantic field type that picks the profile class by ``kind``.
     """
-    dimension_of(quantity)  # fail early on a non-quantity type
-    kinds = (Constant, Steps, Ramp, PiecewiseLinear, Sine, Chirp, CsvProfile)
-    return Annotated[Union[tuple(kind[quantity] for kind in kinds)], Field(discriminator="kind")]  # noqa: UP007
+    dimension = dimension_of(quantity)
+    classes = []
+    for kind in _KINDS:
+        name = f"{prefix}{kind.__name__.removesuffix('Profile')}"
+        if name in globals():
+            raise ValueError(f"profile classes with prefix {prefix!r} exist already")
+        cls = type(name, (kind[quantity],), {"__module__": __name__, "__qualname__": name, "dimension": dimension})
+        globals()[name] = cls
+        classes.append(cls)
+    return Annotated[Union[tuple(classes)], Field(discriminator="kind")]  # noqa: UP007
 
+
+#: Profiles of the pressure reference p_ref (Pa).
+PressureProfile = profile_type(Pressure, "Pressure")
+#: Profiles of the shaft speed (rad/s).
+SpeedProfile = profile_type(AngularSpeed, "Speed")
+#: Profiles of the valve voltage u_v (V).
+VoltageProfile = profile_type(Voltage, "Voltage")

@@ -41,15 +41,12 @@ from .parameters import (
     ParameterTable,
     PlantParameters,
 )
-from .profiles import Constant, profile_type
+from .profiles import PressureProfile, SpeedProfile, VoltageProfile
 from .signals import resolve_signal, signal_dimension
 from .units import (
-    AngularSpeed,
     Dimension,
     Dimensionless,
     Duration,
-    Pressure,
-    Voltage,
     quantity_type,
     to_si,
 )
@@ -216,9 +213,6 @@ class Controller(Strict):
 
 # -- inputs -----------------------------------------------------------------------------
 
-PressureProfile = profile_type(Pressure)
-SpeedProfile = profile_type(AngularSpeed)
-VoltageProfile = profile_type(Voltage)
 
 
 class Inputs(Strict):
@@ -236,7 +230,9 @@ class Inputs(Strict):
         """The shaft speed profile, or a constant 0 rad/s if none is given."""
         if self.shaft_speed is not None:
             return self.shaft_speed
-        return Constant[AngularSpeed](kind="constant", value=0.0)
+        from . import profiles
+
+        return profiles.SpeedConstant(kind="constant", value=0.0)  # type: ignore[attr-defined]
 
 
 # -- events -----------------------------------------------------------------------------
@@ -469,18 +465,29 @@ class Choice(Strict):
     values: list[float] = Field(min_length=1)
 
 
+def _registered(model: type[BaseModel]) -> Any:
+    """Register a generated model in this module, so that it pickles."""
+    model.__module__ = __name__
+    model.__qualname__ = model.__name__
+    globals().setdefault(model.__name__, model)
+    return model
+
+
 def _distribution_type(dimension: Dimension) -> Any:
     """Uniform / Normal / Choice whose values are of ``dimension``."""
     value = quantity_type(dimension)
-    uniform = create_model(f"Uniform_{dimension.name}", __base__=Uniform, low=(value, ...), high=(value, ...))
-    normal = create_model(
-        f"Normal_{dimension.name}",
-        __base__=Normal,
-        mean=(value, ...),
-        std=(Annotated[value, Field(gt=0)], ...),  # type: ignore[valid-type]
+    suffix = dimension.name.title().replace(" ", "")
+    uniform = _registered(create_model(f"Uniform{suffix}", __base__=Uniform, low=(value, ...), high=(value, ...)))
+    normal = _registered(
+        create_model(
+            f"Normal{suffix}",
+            __base__=Normal,
+            mean=(value, ...),
+            std=(Annotated[value, Field(gt=0)], ...),  # type: ignore[valid-type]
+        )
     )
-    choice = create_model(
-        f"Choice_{dimension.name}", __base__=Choice, values=(Annotated[list[value], Field(min_length=1)], ...)  # type: ignore[valid-type]
+    choice = _registered(
+        create_model(f"Choice{suffix}", __base__=Choice, values=(Annotated[list[value], Field(min_length=1)], ...))  # type: ignore[valid-type]
     )
     return Annotated[uniform | normal | choice, Field(discriminator="distribution")]
 
@@ -493,9 +500,7 @@ def _axes_model(name: str, table: ParameterTable[str, Dimension], kind: Literal[
         else:
             axis = _distribution_type(dimension)
         fields[key] = (axis | None, None)
-    model = create_model(name, __base__=Strict, **fields)
-    model.__module__ = __name__
-    return model
+    return _registered(create_model(name, __base__=Strict, **fields))
 
 
 PlantGrid = _axes_model("PlantGrid", PLANT_PARAMETERS, "grid")

@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 from pydantic import TypeAdapter, ValidationError
 
-from smartbrake.scenarios.profiles import profile_type
-from smartbrake.scenarios.units import AngularSpeed, Pressure, Voltage
+from smartbrake.scenarios.profiles import PressureProfile, SpeedProfile, VoltageProfile
 
-PRESSURE_PROFILE = TypeAdapter(profile_type(Pressure))
-VOLTAGE_PROFILE = TypeAdapter(profile_type(Voltage))
-SPEED_PROFILE = TypeAdapter(profile_type(AngularSpeed))
+PRESSURE_PROFILE = TypeAdapter(PressureProfile)
+VOLTAGE_PROFILE = TypeAdapter(VoltageProfile)
+SPEED_PROFILE = TypeAdapter(SpeedProfile)
 RPM = 2 * math.pi / 60
 
 

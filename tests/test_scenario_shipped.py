@@ -52,3 +52,11 @@ def test_tracking_staircases_run_at_their_speed(rpm: int) -> None:
     scenario = load_scenario(SCENARIO_DIR / f"tracking_staircase_{rpm}rpm.toml")
     assert scenario.inputs.shaft_speed.value == pytest.approx(rpm * 2 * math.pi / 60)
     assert scenario.controller.mode == 1
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[path.name for path in SHIPPED])
+def test_scenarios_pickle_for_dask_workers(path: Path) -> None:
+    import pickle
+
+    scenario = load_scenario(path)
+    assert pickle.loads(pickle.dumps(scenario)) == scenario
