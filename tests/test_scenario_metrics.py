@@ -190,3 +190,9 @@ def test_single_bin_amplitude_equals_the_dft_integral_over_whole_periods_for_any
     residual = y - np.trapezoid(y, t) / 0.96
     dft = 2 / 0.96 * np.trapezoid(residual * np.exp(-2j * math.pi * frequency * t), t)
     assert metrics.amplitude_at_frequency(t, y, frequency) == pytest.approx(abs(dft), rel=1e-9)
+
+
+def test_saturation_time_holds_each_sample_until_the_next_on_an_uneven_grid() -> None:
+    t = np.array([0.0, 1.0, 3.0, 6.0, 10.0])
+    u = np.array([10.0, 8.0, 10.0, 0.0, 10.0])  # the last sample closes the window
+    assert metrics.saturation_time(t, u) == pytest.approx(1.0 + 3.0 + 4.0)
