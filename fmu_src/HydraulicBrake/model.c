@@ -9,6 +9,7 @@
  * With valve_order = 2 the valve's regulated pressure s is the output of a second-order
  * lag (valve_omega, valve_zeta) of its set point instead of the set point itself.
  * Everything else is the shared FMI layer (fmi_layer.c). */
+#include <limits.h>
 #include <math.h>
 #include "fmi_layer.h"
 
@@ -240,6 +241,11 @@ void model_event_update(ModelInstance *m, fmi2EventInfo *info) {
 fmi2Status model_do_step(ModelInstance *m, double t, double h) {
     States x = get_states(m);
     double t_end = t + h, now = t;
+    if (h / INTERNAL_STEP >= (double)INT_MAX) { /* the internal step count would overflow an int */
+        fmu_log_error(m, "fmi2DoStep: communicationStepSize = %g s is too long (at most %g s)", h,
+                      (double)INT_MAX * INTERNAL_STEP);
+        return fmi2Error;
+    }
     while (now < t_end) {
         /* integrate up to the next instant at which a delayed command takes effect */
         double seg_end = t_end, len;
