@@ -128,7 +128,7 @@ def test_do_step_at_a_mismatched_communication_point(running, t):
     _expect_error(running, running.fmu.doStep, t, 1e-3, words=("currentCommunicationPoint",))
 
 
-@pytest.mark.parametrize("h", [0.0, -1e-3, math.nan, math.inf])
+@pytest.mark.parametrize("h", [0.0, -1e-3, math.nan, math.inf, 1e12])
 def test_do_step_with_a_bad_step_size(running, h):
     _expect_error(running, running.fmu.doStep, 0.0, h, words=("fmi2DoStep",))
 
@@ -187,6 +187,18 @@ def test_null_arguments_are_refused(running):
     _expect_error(running, fmu.fmi2GetReal, fmu.component, (fmi2ValueReference * 1)(0), 1, None,
                   words=("NULL",))
     _expect_error(running, fmu.fmi2SetFMUstate, fmu.component, None, words=("NULL",))
+
+
+def test_runs_against_the_intended_build(plant_fmu):
+    """In the sanitizer re-run, plant_fmu really is the instrumented binary."""
+    import os
+    import subprocess
+
+    from fmu_harness import unpack
+
+    so = next((unpack(plant_fmu) / "binaries").glob("*/*.so"))
+    symbols = subprocess.run(["nm", "-D", str(so)], capture_output=True, text=True, check=True).stdout
+    assert ("__asan_init" in symbols) == (os.environ.get("SMARTBRAKE_TEST_SANITIZED") == "1")
 
 
 def test_me_calls_on_a_co_simulation_instance_and_vice_versa(plant_fmu):

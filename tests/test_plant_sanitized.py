@@ -1,0 +1,117 @@
+"""The plant FMU under AddressSanitizer and UndefinedBehaviorSanitizer.
+
+* The step-response, state and bad-call tests run again, in a subprocess, against the
+  sanitizer build (LD_PRELOAD of libasan; leaks off, since Python itself leaks).
+* A hypothesis fuzz drives random FMI call sequences through the sanitizer build in a
+  persistent worker subprocess (tests/fmu_fuzz.py, shared with benchmarks/fuzz_fmu.py).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import fmu_fuzz
+from fmu_harness import REPO, TESTS, sanitizer_env, sanitizer_reports
+
+pytestmark = pytest.mark.sanitize
+
+RERUN = ["test_plant_response.py", "test_plant_state.py", "test_plant_errors.py"]
+
+
+@pytest.mark.skipif(os.environ.get("SMARTBRAKE_TEST_SANITIZED") == "1", reason="already the sanitizer run")
+def test_plant_tests_pass_under_the_sanitizers(plant_fmu_sanitized, fmu_build):
+    env = sanitizer_env({
+        "SMARTBRAKE_TEST_SANITIZED": "1",
+        "SMARTBRAKE_FMU_SANITIZE_DIR": str(plant_fmu_sanitized.parent),
+        "SMARTBRAKE_FMU_DIR": str(fmu_build("HydraulicBrake").parent),
+        "SMARTBRAKE_FMU_REUSE": "1",
+    })
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
+                           "-k", "not libcosim", *(str(TESTS / f) for f in RERUN)],
+                          capture_output=True, text=True, env=env, cwd=REPO, timeout=600)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-4000:]
+    assert sanitizer_reports(proc.stderr) == [], proc.stderr[-4000:]
+    assert " passed" in proc.stdout and "failed" not in proc.stdout.splitlines()[-1]
+
+
+class Worker:
+    """A fuzz worker subprocess on the sanitizer build; restarted after a crash."""
+
+    def __init__(self, fmu):
+        self.fmu = fmu
+        self.proc = None
+
+    def start(self):
+        self.proc = subprocess.Popen([sys.executable, str(TESTS / "fmu_fuzz.py"), "worker", str(self.fmu)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, env=sanitizer_env(), cwd=REPO)
+        assert self.proc.stdout.readline().strip() == "ready", self.proc.stderr.read()
+
+    def run(self, ops) -> str | None:
+        """None if the sequence ran cleanly, else the crash report."""
+        if self.proc is None or self.proc.poll() is not None:
+            self.start()
+        try:
+            self.proc.stdin.write(json.dumps(ops) + "\n")
+            self.proc.stdin.flush()
+            line = self.proc.stdout.readline()
+        except BrokenPipeError:
+            line = ""
+        if line.strip() == "ok":
+            return None
+        self.proc.wait(timeout=30)
+        err = self.proc.stderr.read()
+        rc, self.proc = self.proc.returncode, None
+        return f"exit code {rc}\n{err[-4000:]}"
+
+    def stop(self) -> str:
+        if self.proc is None:
+            return ""
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+        err = self.proc.stderr.read()
+        rc = self.proc.returncode
+        self.proc = None
+        assert rc == 0, err[-4000:]
+        return err
+
+
+@pytest.fixture(scope="module")
+def fuzz_worker(plant_fmu_sanitized):
+    w = Worker(plant_fmu_sanitized)
+    yield w
+    err = w.stop()
+    assert sanitizer_reports(err) == [], err[-4000:]
+
+
+@pytest.fixture(scope="module")
+def plant_shape(plant_fmu_sanitized):
+    return fmu_fuzz.Shape(plant_fmu_sanitized)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+@given(data=st.data())
+def test_fuzz_random_call_sequences_under_the_sanitizers(fuzz_worker, plant_shape, data):
+    ops = fmu_fuzz.draw_sequence(plant_shape, fmu_fuzz.HypothesisChooser(data), max_len=25)
+    problem = fuzz_worker.run(ops)
+    assert problem is None, problem
+
+
+def test_fuzz_driver_catches_a_crash(plant_fmu_sanitized, tmp_path):
+    """The worker protocol notices a dying process (the fuzz test could not fail otherwise)."""
+    w = Worker(plant_fmu_sanitized)
+    w.start()
+    w.proc.stdin.write("not json\n")
+    w.proc.stdin.flush()
+    assert w.proc.stdout.readline() == ""
+    w.proc.wait(timeout=30)
+    assert w.proc.returncode != 0
+    w.proc = None
