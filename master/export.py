@@ -1,0 +1,466 @@
+"""``smartbrake export``: the closed loop as an SSP archive and as an OSP system structure.
+
+Both files describe the same system as :func:`smartbrake.master.closed_loop.closed_loop`:
+the two FMUs, the three connections ``plant.p_c -> controller.p_c``,
+``plant.p_o -> controller.p_o`` and ``controller.u_v -> plant.u_v``, and the start
+values of every parameter that was set.
+
+External signals
+----------------
+The closed loop has three external signals (``p_ref``, ``shaft_speed``,
+``u_v_open_loop``). An SSP or OSP system has no time-varying sources, so in the
+exported system they are **constant start values of the unconnected inputs**:
+``controller.p_ref``, ``controller.shaft_speed``, ``controller.u_v_open_loop`` and
+``plant.shaft_speed``. FMI 2.0 keeps an input at its last set value, so a start value is
+a constant signal. A time-varying reference needs the engine's own mechanism (libcosim
+scenarios or override manipulators, Ecos scenarios, fmpy.ssp's ``input``), which is not
+part of either file format.
+
+What each engine makes of it
+----------------------------
+libcosim (SSP and OSP), Ecos (SSP) and fmpy.ssp all step every FMU on the values of the
+previous communication point: a connected value arrives one step late. That is the
+project master's ``algorithm="jacobi"``, and the exported system reproduces a Jacobi run
+of the master, not a Gauss-Seidel one.
+
+The SSP archive is written so that all three readers accept it unchanged:
+
+- the usual prefixes ``ssd:``, ``ssc:``, ``ssv:`` literally (libcosim and Ecos match
+  element names, not namespaces);
+- component connectors for the connected inputs and for every output, but *not* for the
+  unconnected inputs (fmpy.ssp sets every declared input connector before each step,
+  to 0.0 when nothing drives it, which would override the start values);
+- parameter values in one ``.ssv`` file per component, bound on the component (names
+  relative to the component), in a parameter set named :data:`PARAMETER_SET`
+  (libcosim applies the first set of each component by default; Ecos applies the set
+  named in ``init``; fmpy.ssp ignores bindings and takes a ``parameter_set`` argument
+  whose names are prefixed with the component name: :func:`fmpy_parameter_set`);
+- the step size in the OSP annotation of ``ssd:DefaultExperiment``, which libcosim reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import zipfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from smartbrake.errors import InputError
+from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
+from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
+from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS, ParameterValue
+
+#: Name of the parameter set in the SSP archive (one per component, same name).
+PARAMETER_SET = "smartbrake"
+#: Component / simulator names, as in the project's master.
+PLANT, CONTROLLER = "plant", "controller"
+#: The connections of the closed loop: (source slot, output, destination slot, input).
+CONNECTIONS: tuple[tuple[str, str, str, str], ...] = (
+    (PLANT, "p_c", CONTROLLER, "p_c"),
+    (PLANT, "p_o", CONTROLLER, "p_o"),
+    (CONTROLLER, "u_v", PLANT, "u_v"),
+)
+#: Inputs no connection drives: the external signals, exported as start values.
+UNCONNECTED_INPUTS: Mapping[str, tuple[str, ...]] = {
+    PLANT: tuple(n for n in PLANT_INPUTS if (PLANT, n) not in {(c[2], c[3]) for c in CONNECTIONS}),
+    CONTROLLER: tuple(n for n in CONTROLLER_INPUTS if (CONTROLLER, n) not in {(c[2], c[3]) for c in CONNECTIONS}),
+}
+_OUTPUTS = {PLANT: PLANT_OUTPUTS, CONTROLLER: CONTROLLER_OUTPUTS}
+
+DEFAULT_PLANT_FMU = Path("build/fmu/HydraulicBrake.fmu")
+DEFAULT_CONTROLLER_FMU = Path("build/fmu/BrakeController.fmu")
+MPA = 1e6
+RPM = 2.0 * math.pi / 60.0
+
+
+@dataclass(frozen=True)
+class ClosedLoopSystem:
+    """The closed loop with constant external signals, ready to be written out.
+
+    Parameters
+    ----------
+    plant_fmu, controller_fmu
+        The two FMUs.
+    step
+        Communication step in s.
+    p_ref
+        Constant caliper-pressure reference in Pa.
+    shaft_speed
+        Constant shaft speed in rad/s (drives both the plant and the controller input).
+    u_v_open_loop
+        Constant open-loop valve voltage in V (used by controller mode 0).
+    parameters
+        Start values by slot name (``"plant"``, ``"controller"``) and variable name.
+    stop_time
+        Stop time of the default experiment in s.
+    """
+
+    plant_fmu: Path
+    controller_fmu: Path
+    step: float = 1e-3
+    p_ref: float = 0.0
+    shaft_speed: float = 0.0
+    u_v_open_loop: float = 7.0
+    parameters: Mapping[str, Mapping[str, ParameterValue]] = field(default_factory=dict)
+    stop_time: float = 2.0
+
+    def signals(self) -> dict[str, float]:
+        """The external signals of :data:`smartbrake.master.closed_loop.SIGNALS` as constants."""
+        return {"p_ref": self.p_ref, "shaft_speed": self.shaft_speed, "u_v_open_loop": self.u_v_open_loop}
+
+
+@dataclass(frozen=True)
+class _Component:
+    name: str
+    fmu: CheckedFMU
+    start_values: dict[str, ParameterValue]
+
+    @property
+    def resource(self) -> str:
+        return f"resources/{self.fmu.path.name}"
+
+
+def _components(system: ClosedLoopSystem) -> list[_Component]:
+    """Check both FMUs (before anything reads a binary) and type every start value."""
+    if not (math.isfinite(system.step) and system.step > 0):
+        raise InputError(f"step {system.step} s must be a positive number")
+    if not (math.isfinite(system.stop_time) and system.stop_time > 0):
+        raise InputError(f"stop time {system.stop_time} s must be a positive number")
+    for name, value in system.signals().items():
+        if not math.isfinite(value):
+            raise InputError(f"{name} = {value} is not finite")
+    unknown = set(system.parameters) - {PLANT, CONTROLLER}
+    if unknown:
+        raise InputError(f"parameters for unknown slot(s) {', '.join(sorted(unknown))}: use plant or controller")
+    checked = {PLANT: check_fmu(system.plant_fmu, PLANT_CONTRACT, PLANT),
+               CONTROLLER: check_fmu(system.controller_fmu, CONTROLLER_CONTRACT, CONTROLLER)}
+    if checked[PLANT].path.name == checked[CONTROLLER].path.name:
+        raise InputError(f"the plant and the controller FMU have the same file name {checked[PLANT].path.name!r}")
+    signals = system.signals()
+    external: dict[str, dict[str, ParameterValue]] = {
+        PLANT: {"shaft_speed": signals["shaft_speed"]},
+        CONTROLLER: {n: signals[n] for n in UNCONNECTED_INPUTS[CONTROLLER]},
+    }
+    components = []
+    for name in (CONTROLLER, PLANT):
+        fmu = checked[name]
+        values: dict[str, ParameterValue] = dict(external[name])
+        for var, value in system.parameters.get(name, {}).items():
+            values[var] = typed_value(fmu, name, var, value)
+        components.append(_Component(name, fmu, values))
+    return components
+
+
+def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | str) -> ParameterValue:
+    """``value`` as the type of variable ``name``; refuse variables that cannot take a start value.
+
+    Raises
+    ------
+    InputError
+        The variable does not exist, is an output, a connected input or a local, or the
+        value does not fit its type.
+    """
+    v = fmu.variables.get(name)
+    if v is None:
+        raise InputError(f"{slot}.{name}: {fmu.path.name} has no variable {name!r}")
+    connected = {(c[2], c[3]) for c in CONNECTIONS}
+    if (slot, name) in connected:
+        raise InputError(f"{slot}.{name} is driven by a connection; it cannot be set")
+    if v.causality not in ("parameter", "input"):
+        raise InputError(f"{slot}.{name} is {v.causality}; only parameters and inputs take a start value")
+    if v.variability == "constant":
+        raise InputError(f"{slot}.{name} is a constant")
+    try:
+        if v.type == "Real":
+            out: ParameterValue = float(value)
+            if not math.isfinite(out):
+                raise ValueError
+        elif v.type == "Integer":
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError
+            out = int(value) if not isinstance(value, str) else int(value, 10)
+        elif v.type == "Boolean":
+            if isinstance(value, str):
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError
+                out = value.lower() in ("true", "1")
+            else:
+                out = bool(value)
+        else:
+            raise InputError(f"{slot}.{name} has type {v.type}; only Real, Integer and Boolean can be set")
+    except (TypeError, ValueError):
+        raise InputError(f"{slot}.{name} = {value!r} is not a valid {v.type}") from None
+    return out
+
+
+# ---------------------------------------------------------------------------- XML helpers
+
+def _xml_value(value: ParameterValue) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    return repr(float(value))  # shortest round-trip form
+
+
+def _type_name(value: ParameterValue) -> str:
+    return "Boolean" if isinstance(value, bool) else "Integer" if isinstance(value, int) else "Real"
+
+
+def _ssv(component: _Component) -> str:
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
+             f' version="1.0" name={quoteattr(PARAMETER_SET)}>',
+             "  <ssv:Parameters>"]
+    for name, value in component.start_values.items():
+        lines.append(f"    <ssv:Parameter name={quoteattr(name)}>"
+                     f"<ssv:{_type_name(value)} value={quoteattr(_xml_value(value))}/></ssv:Parameter>")
+    lines += ["  </ssv:Parameters>", "</ssv:ParameterSet>", ""]
+    return "\n".join(lines)
+
+
+def _connector_lines(component: _Component) -> list[str]:
+    lines = ["        <ssd:Connectors>"]
+    inputs = [c[3] for c in CONNECTIONS if c[2] == component.name]
+    for name in inputs:
+        lines.append(f'          <ssd:Connector name={quoteattr(name)} kind="input"><ssc:Real/></ssd:Connector>')
+    for name in _OUTPUTS[component.name]:
+        lines.append(f'          <ssd:Connector name={quoteattr(name)} kind="output"><ssc:Real/></ssd:Connector>')
+    lines.append("        </ssd:Connectors>")
+    return lines
+
+
+def ssd_text(system: ClosedLoopSystem, components: Sequence[_Component] | None = None) -> str:
+    """The ``SystemStructure.ssd`` of the closed loop (SSP 1.0)."""
+    components = list(components or _components(system))
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<!-- The smartbrake closed loop (written by smartbrake export). Connected values are exchanged",
+        "     at communication points: every engine that reads this steps the FMUs on the values of the",
+        "     previous point (the master's algorithm 'jacobi'). The external signals p_ref, shaft_speed",
+        "     and u_v_open_loop are constant start values of the unconnected inputs. -->",
+        '<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"'
+        ' xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"'
+        ' xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
+        ' xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations"'
+        ' name="smartbrake" version="1.0" generationTool="smartbrake export">',
+        '  <ssd:System name="closed_loop" description="BrakeController and HydraulicBrake in closed loop">',
+        "    <ssd:Elements>",
+    ]
+    for c in components:
+        lines.append(f"      <ssd:Component name={quoteattr(c.name)} type=\"application/x-fmu-sharedlibrary\""
+                     f" source={quoteattr(c.resource)}>")
+        lines += _connector_lines(c)
+        lines += ["        <ssd:ParameterBindings>",
+                  f"          <ssd:ParameterBinding source={quoteattr(f'resources/{c.name}.ssv')}/>",
+                  "        </ssd:ParameterBindings>",
+                  "      </ssd:Component>"]
+    lines += ["    </ssd:Elements>", "    <ssd:Connections>"]
+    for s_slot, s_var, d_slot, d_var in CONNECTIONS:
+        lines.append(f"      <ssd:Connection startElement={quoteattr(s_slot)} startConnector={quoteattr(s_var)}"
+                     f" endElement={quoteattr(d_slot)} endConnector={quoteattr(d_var)}/>")
+    lines += [
+        "    </ssd:Connections>",
+        "  </ssd:System>",
+        f'  <ssd:DefaultExperiment startTime="0.0" stopTime={quoteattr(repr(float(system.stop_time)))}>',
+        "    <ssd:Annotations>",
+        '      <ssc:Annotation type="com.opensimulationplatform">',
+        "        <osp:Algorithm>",
+        f"          <osp:FixedStepAlgorithm baseStepSize={quoteattr(repr(float(system.step)))}/>",
+        "        </osp:Algorithm>",
+        "      </ssc:Annotation>",
+        "    </ssd:Annotations>",
+        "  </ssd:DefaultExperiment>",
+        "</ssd:SystemStructureDescription>",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_ssp(system: ClosedLoopSystem, path: Path) -> Path:
+    """Write the closed loop as an SSP 1.0 archive at ``path`` (``.ssp``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    FMUError
+        An FMU does not fit its slot.
+    InputError
+        A parameter does not exist or does not fit its variable.
+    """
+    components = _components(system)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd_text(system, components))
+        for c in components:
+            z.write(c.fmu.path, c.resource)
+            z.writestr(f"resources/{c.name}.ssv", _ssv(c))
+    tmp.replace(path)
+    return path
+
+
+def osp_text(system: ClosedLoopSystem, components: Sequence[_Component] | None = None) -> str:
+    """The ``OspSystemStructure.xml`` of the closed loop (libcosim's format, FMUs beside it)."""
+    components = list(components or _components(system))
+    step = repr(float(system.step))
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<!-- The smartbrake closed loop (written by smartbrake export): libcosim's fixed-step algorithm",
+        "     delivers a connected value one step late (the master's algorithm 'jacobi'). The external",
+        "     signals are constant initial values of the unconnected inputs. -->",
+        '<OspSystemStructure xmlns="http://opensimulationplatform.com/MSMI/OSPSystemStructure" version="0.1">',
+        "  <StartTime>0.0</StartTime>",
+        f"  <BaseStepSize>{step}</BaseStepSize>",
+        "  <Algorithm>fixedStep</Algorithm>",
+        "  <Simulators>",
+    ]
+    for c in components:
+        lines.append(f"    <Simulator name={quoteattr(c.name)} source={quoteattr(c.fmu.path.name)}"
+                     f" stepSize={quoteattr(step)}>")
+        lines.append("      <InitialValues>")
+        for name, value in c.start_values.items():
+            lines.append(f"        <InitialValue variable={quoteattr(name)}>"
+                         f"<{_type_name(value)} value={quoteattr(_xml_value(value))}/></InitialValue>")
+        lines += ["      </InitialValues>", "    </Simulator>"]
+    lines += ["  </Simulators>", "  <Connections>"]
+    for s_slot, s_var, d_slot, d_var in CONNECTIONS:
+        lines += ["    <VariableConnection>",
+                  f"      <Variable simulator={quoteattr(s_slot)} name={quoteattr(s_var)}/>",
+                  f"      <Variable simulator={quoteattr(d_slot)} name={quoteattr(d_var)}/>",
+                  "    </VariableConnection>"]
+    lines += ["  </Connections>", "</OspSystemStructure>", ""]
+    return "\n".join(lines)
+
+
+def write_osp(system: ClosedLoopSystem, folder: Path) -> Path:
+    """Write ``folder/OspSystemStructure.xml`` and copies of both FMUs beside it.
+
+    Returns
+    -------
+    Path
+        The path of ``OspSystemStructure.xml``.
+    """
+    components = _components(system)
+    folder.mkdir(parents=True, exist_ok=True)
+    for c in components:
+        target = folder / c.fmu.path.name
+        if target.resolve() != c.fmu.path.resolve():
+            shutil.copyfile(c.fmu.path, target)
+    out = folder / "OspSystemStructure.xml"
+    out.write_text(osp_text(system, components))
+    return out
+
+
+def fmpy_parameter_set(ssp: Path) -> object:
+    """The archive's parameter values as the one ``parameter_set`` fmpy.ssp takes.
+
+    fmpy.ssp does not apply the ``ssd:ParameterBinding`` of a component; it applies one
+    parameter set whose names start with the component's name (``controller.mode``).
+    This reads every component's ``.ssv`` from the archive and prefixes the names.
+    """
+    from fmpy.ssp.ssd import ParameterSet, read_ssd, read_ssv
+
+    ssd = read_ssd(str(ssp))
+    merged = ParameterSet(name=PARAMETER_SET)
+    for component in ssd.system.elements:
+        for binding in getattr(component, "parameterBindings", []):
+            if binding.source is None:
+                continue
+            for p in read_ssv(str(ssp), resource=binding.source).parameters:
+                p.name = f"{component.name}.{p.name}"
+                merged.parameters.append(p)
+    return merged
+
+
+# ---------------------------------------------------------------------------- command line
+
+def parse_assignment(text: str) -> tuple[str, str, str]:
+    """``"plant.k_pc=45"`` -> ``("plant", "k_pc", "45")``.
+
+    Raises
+    ------
+    InputError
+        Not of the form ``plant.NAME=VALUE`` or ``controller.NAME=VALUE``.
+    """
+    target, sep, value = text.partition("=")
+    slot, dot, name = target.strip().partition(".")
+    if not sep or not dot or not name or not value.strip():
+        raise InputError(f"--set {text!r}: use plant.NAME=VALUE or controller.NAME=VALUE")
+    if slot not in (PLANT, CONTROLLER):
+        raise InputError(f"--set {text!r}: unknown slot {slot!r}, use plant or controller")
+    return slot, name.strip(), value.strip()
+
+
+def assignments(texts: Sequence[str], mode: int | None = None) -> dict[str, dict[str, ParameterValue | str]]:
+    """``--set`` options (and ``--mode``) as parameters by slot; values stay text until typed."""
+    out: dict[str, dict[str, ParameterValue | str]] = {}
+    if mode is not None:
+        out.setdefault(CONTROLLER, {})["mode"] = mode
+    for text in texts:
+        slot, name, value = parse_assignment(text)
+        out.setdefault(slot, {})[name] = value
+    return out
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not finite")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises InputError (one line, exit 2 through the dispatcher)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError(message)
+
+
+def common_options(parser: argparse.ArgumentParser) -> None:
+    """The options ``export`` and ``simulate`` share."""
+    parser.add_argument("--plant", type=Path, default=DEFAULT_PLANT_FMU, help="plant FMU (default %(default)s)")
+    parser.add_argument("--controller", type=Path, default=DEFAULT_CONTROLLER_FMU,
+                        help="controller FMU (default %(default)s)")
+    parser.add_argument("--step", type=_finite, default=1e-3, help="communication step in s (default %(default)s)")
+    parser.add_argument("--duration", type=_finite, default=2.0, help="duration in s (default %(default)s)")
+    parser.add_argument("--speed-rpm", type=_finite, default=0.0, help="constant shaft speed in rpm (default 0)")
+    parser.add_argument("--mode", type=int, default=None, help="controller mode (0 open loop, 1 closed loop)")
+    parser.add_argument("--u-v-open-loop", type=_finite, default=7.0, help="valve voltage for mode 0 in V")
+    parser.add_argument("--set", action="append", default=[], metavar="SLOT.NAME=VALUE",
+                        help="a parameter start value, e.g. plant.k_pc=45 or controller.mode=1 (repeatable)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``smartbrake export``: write DIR/smartbrake.ssp and DIR/osp/OspSystemStructure.xml."""
+    parser = _Parser(prog="smartbrake export", description=__doc__.split("\n\n")[0],
+                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                     epilog="External signals are constant start values of the unconnected inputs; "
+                            "every engine reading these files exchanges values one step late (jacobi).")
+    parser.add_argument("-o", "--output", type=Path, default=Path("out/export"), help="output folder")
+    parser.add_argument("--p-ref", type=_finite, default=0.5, help="constant pressure reference in MPa")
+    common_options(parser)
+    args = parser.parse_args(argv)
+    params = assignments(args.set, args.mode)
+    system = ClosedLoopSystem(args.plant, args.controller, step=args.step, p_ref=args.p_ref * MPA,
+                              shaft_speed=args.speed_rpm * RPM, u_v_open_loop=args.u_v_open_loop,
+                              parameters=params, stop_time=args.duration)  # type: ignore[arg-type]
+    ssp = write_ssp(system, args.output / "smartbrake.ssp")
+    osp = write_osp(system, args.output / "osp")
+    print(f"SSP: {ssp}")
+    print(f"OSP: {osp}")
+    print("note: p_ref, shaft_speed and u_v_open_loop are constant start values; engines exchange "
+          "connected values one step late (the master's jacobi)", file=sys.stderr)
+    return 0
