@@ -7,7 +7,9 @@
  *   w2     = A (1 + m sin(theta - theta_pad0)) sin(n theta + phi),   dtheta = shaft_speed
  *
  * With valve_order = 2 the valve's regulated pressure s is the output of a second-order
- * lag (valve_omega, valve_zeta) of its set point instead of the set point itself.
+ * lag (valve_omega, valve_zeta) of its set point instead of the set point itself; while the
+ * command in effect is a fall, the damping is valve_zeta_fall (the paper's rig overshoots on
+ * rising steps only, III.A and III.D).
  * Everything else is the shared FMI layer (fmi_layer.c). */
 #include <limits.h>
 #include <math.h>
@@ -84,6 +86,16 @@ static double delayed_command(ModelInstance *m, double t) {
     return entry(m, 0)->u;
 }
 
+/* Whether the command in effect at time t fell relative to the one before it. */
+static int falling_at(ModelInstance *m, double t) {
+    int k;
+    for (k = m->v.model.count - 1; k > 0; k--) {
+        const HistoryEntry *e = entry(m, k);
+        if (e->eff <= t) return e->u < entry(m, k - 1)->u;
+    }
+    return 0;
+}
+
 static void reset_history(ModelInstance *m) {
     ModelState *s = &m->v.model;
     s->first = 0;
@@ -119,7 +131,11 @@ static double valve_setpoint(const ModelInstance *m, double u) {
     return s;
 }
 
-static States derivatives(const ModelInstance *m, const States *x, double u) {
+static double valve_damping(const ModelInstance *m, int falling) {
+    return falling ? R(m, valve_zeta_fall) : R(m, valve_zeta);
+}
+
+static States derivatives(const ModelInstance *m, const States *x, double u, int falling) {
     States d;
     double k_pc = R(m, k_pc), k_po = R(m, k_po), target = valve_setpoint(m, u);
     double s = I(m, valve_order) == 2 ? x->vp : target;
@@ -129,7 +145,7 @@ static States derivatives(const ModelInstance *m, const States *x, double u) {
     if (I(m, valve_order) == 2) {
         double w = R(m, valve_omega);
         d.vp = x->vr;
-        d.vr = w * w * (target - x->vp) - 2.0 * R(m, valve_zeta) * w * x->vr;
+        d.vr = w * w * (target - x->vp) - 2.0 * valve_damping(m, falling) * w * x->vr;
     } else {
         d.vp = 0.0;
         d.vr = 0.0;
@@ -166,13 +182,13 @@ static States axpy(const States *x, double h, const States *d) {
 }
 
 /* One classical Runge-Kutta step with the delayed command constant over it. */
-static void rk4(const ModelInstance *m, States *x, double h, double u) {
-    States k1 = derivatives(m, x, u), y = axpy(x, h / 2, &k1);
-    States k2 = derivatives(m, &y, u), k3, k4;
+static void rk4(const ModelInstance *m, States *x, double h, double u, int falling) {
+    States k1 = derivatives(m, x, u, falling), y = axpy(x, h / 2, &k1);
+    States k2 = derivatives(m, &y, u, falling), k3, k4;
     y = axpy(x, h / 2, &k2);
-    k3 = derivatives(m, &y, u);
+    k3 = derivatives(m, &y, u, falling);
     y = axpy(x, h, &k3);
-    k4 = derivatives(m, &y, u);
+    k4 = derivatives(m, &y, u, falling);
     x->p_c += h / 6 * (k1.p_c + 2 * k2.p_c + 2 * k3.p_c + k4.p_c);
     x->p_o += h / 6 * (k1.p_o + 2 * k2.p_o + 2 * k3.p_o + k4.p_o);
     x->theta += h / 6 * (k1.theta + 2 * k2.theta + 2 * k3.theta + k4.theta);
@@ -206,7 +222,7 @@ fmi2Status model_initialize(ModelInstance *m) {
 void model_update(ModelInstance *m) {
     States x = get_states(m), d;
     double u = delayed_command(m, m->v.time);
-    d = derivatives(m, &x, u);
+    d = derivatives(m, &x, u, falling_at(m, m->v.time));
     R(m, der_p_c) = d.p_c;
     R(m, der_p_o) = d.p_o;
     R(m, der_theta) = d.theta;
@@ -259,7 +275,8 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
         if (n < 1) n = 1;
         {
             double u = delayed_command(m, now + 0.5 * len);
-            for (j = 0; j < n; j++) rk4(m, &x, len / n, u);
+            int falling = falling_at(m, now + 0.5 * len);
+            for (j = 0; j < n; j++) rk4(m, &x, len / n, u, falling);
         }
         now = seg_end;
     }
@@ -293,7 +310,7 @@ double model_partial(ModelInstance *m, unsigned unknown, unsigned known) {
     case VR_der_valve_rate:
         if (!second) return 0.0;
         if (known == VR_valve_pressure) return -w * w;
-        if (known == VR_valve_rate) return -2.0 * R(m, valve_zeta) * w;
+        if (known == VR_valve_rate) return -2.0 * valve_damping(m, falling_at(m, m->v.time)) * w;
         return 0.0;
     case VR_p_c:
         return known == VR_p_c ? 1.0 : 0.0;
