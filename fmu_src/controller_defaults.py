@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from smartbrake.controller.design import design_grid, load_default_design
-from smartbrake.fmu_src.build import register_defaults
+from smartbrake.controller.design import Design, design_grid, load_default_design
+from smartbrake.fmu_src.build import SRC, register_defaults
+from smartbrake.fmu_src.vartable import Table, load_table
 
 N_SOS = 4  # sections of the filter parameter (model.h NSOS)
 
@@ -39,21 +40,47 @@ def grid_header(grid: Mapping[str, np.ndarray]) -> str:
     return "\n".join(lines)
 
 
-def controller_inputs() -> tuple[dict[str, Any], dict[str, str]]:
-    """Start values from the default design and the generated grid header."""
-    d = load_default_design()
+def design_starts(d: Design) -> dict[str, Any]:
+    """The BrakeController start values a design sets, by variable name (arrays as nested lists).
+
+    The one mapping from a :class:`~smartbrake.controller.design.Design` to the FMU's
+    parameters: the build uses it for the shipped default design, the scenario runner for
+    a scenario's design. ``filter_sos`` is padded to :data:`N_SOS` sections with the
+    identity section ``[1, 0, 0, 1, 0, 0]``.
+    """
     sos = np.tile(np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]), (N_SOS, 1))
     sos[: len(d.filter_sos)] = d.filter_sos
     inputs = d.inputs
-    starts: dict[str, Any] = {
+    return {
         "Phi": d.Phi.tolist(), "Gamma": d.Gamma.tolist(), "H": d.H.tolist(), "L_c": d.L_c.tolist(),
         "K": np.ravel(d.K).tolist(), "N_bar": float(d.N_bar), "filter_sos": sos.tolist(),
         "Ts": inputs.Ts, "design_speed": inputs.design_speed, "w2_order": inputs.w2_order,
         "u_zero": inputs.u_zero, "u_v_min": inputs.u_v_min, "u_v_max": inputs.u_v_max,
     }
+
+
+def design_table(d: Design | None = None) -> Table:
+    """The BrakeController variable table with the start values of ``d`` (default: the shipped design).
+
+    Cheap (no design grid): for tools that need the variables, not the build.
+    """
+    return load_table(SRC / "BrakeController" / "variables.toml", design_starts(d or load_default_design()))
+
+
+def design_parameters(d: Design) -> dict[str, float]:
+    """The scalar FMU parameters (``Phi[1,1]``, ``K[2]``, ``N_bar``, ...) that set design ``d``."""
+    starts = design_starts(d)
+    return {v.name: float(v.start) for v in design_table(d).variables  # type: ignore[arg-type]
+            if (v.array or v.name) in starts}
+
+
+def controller_inputs() -> tuple[dict[str, Any], dict[str, str]]:
+    """Start values from the default design and the generated grid header."""
+    d = load_default_design()
+    inputs = d.inputs
     grid = design_grid(None, w2_order=1.0, k_pc=inputs.k_pc, k_po=inputs.k_po, k_dc=inputs.k_dc,
                        Ts=inputs.Ts, estimator_poles=inputs.estimator_poles)
-    return starts, {"design_grid.h": grid_header(grid)}
+    return design_starts(d), {"design_grid.h": grid_header(grid)}
 
 
 register_defaults("BrakeController", controller_inputs)
