@@ -7,6 +7,7 @@ names the FMU and the problem.
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -42,6 +43,17 @@ class CheckedFMU:
         return self.model_description.coSimulation.modelIdentifier
 
 
+def _fmi_version(path: Path) -> str | None:
+    """The ``fmiVersion`` attribute of the root element, or None if it cannot be read."""
+    try:
+        with zipfile.ZipFile(path) as z, z.open("modelDescription.xml") as f:
+            for _, element in ET.iterparse(f, events=("start",)):
+                return element.get("fmiVersion")
+    except (ET.ParseError, KeyError, OSError, zipfile.BadZipFile):
+        return None
+    return None
+
+
 def check_fmu(path: str | Path, contract: Mapping[str, str], slot: str) -> CheckedFMU:
     """Refuse an FMU that does not fit ``slot``; return its model description otherwise.
 
@@ -69,6 +81,10 @@ def check_fmu(path: str | Path, contract: Mapping[str, str], slot: str) -> Check
             raise FMUError(f"{where}: unsafe path {name!r} in the archive")
     if "modelDescription.xml" not in names:
         raise FMUError(f"{where}: no modelDescription.xml")
+    version = _fmi_version(path)
+    if version is not None and version != "2.0":
+        # before fmpy parses the rest: a 1.0 or 3.0 description does not read as 2.0
+        raise FMUError(f"{where}: FMI version {version}, the master needs 2.0")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises bare Exceptions for malformed XML

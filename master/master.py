@@ -21,6 +21,7 @@ Data flow: external signals and slot outputs -> slot inputs -> step -> recorder.
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -76,8 +77,20 @@ class _Wiring:
 
 
 def to_ns(seconds: float) -> int:
-    """Seconds to integer nanoseconds, rounded to the nearest nanosecond."""
-    return int(round(seconds * NS))
+    """Seconds to integer nanoseconds, rounded to the nearest nanosecond.
+
+    Raises
+    ------
+    InputError
+        ``seconds`` is not a finite number.
+    """
+    try:
+        value = float(seconds)
+    except (TypeError, ValueError):
+        raise InputError(f"time {seconds!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"time {seconds!r} s is not finite")
+    return int(round(value * NS))
 
 
 class Master:
@@ -306,9 +319,11 @@ class Master:
             if pacer is not None:
                 pacer.stop()
             recorder.close()
-            metadata["aborted"] = f"at t = {(start_ns + k * self.step_ns) * 1e-9:.6f} s: {exc}"
+            # the step that failed starts at the last recorded row (the C loop does not update k)
+            t_fail = (start_ns + max(recorder.rows - 1, 0) * self.step_ns) * 1e-9
+            metadata["aborted"] = f"at t = {t_fail:.6f} s: {exc}"
             reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else str(exc)
-            raise RunAborted(f"run aborted at t = {(start_ns + k * self.step_ns) * 1e-9:.6f} s: {reason}",
+            raise RunAborted(f"run aborted at t = {t_fail:.6f} s: {reason}",
                              recorder.result(metadata)) from exc
         if pacer is not None:
             pacer.stop()
