@@ -104,10 +104,10 @@ METRICS: Final = MappingProxyType(
         "max_value": MetricSpec("largest value of the signal", "p_c", "none", "signal"),
         "min_value": MetricSpec("smallest value of the signal", "p_c", "none", "signal"),
         "mean_value": MetricSpec("time mean of the signal", "p_c", "none", "signal"),
-        "counter_increase": MetricSpec("growth of a cumulative counter", "rig.overruns", "none", "count"),
-        "overruns": MetricSpec("real-time overruns in the window (HIL)", "rig.overruns", "none", "count"),
-        "max_feedback_age": MetricSpec("oldest feedback used (HIL)", "rig.feedback_age", "none", "time"),
-        "max_loop_delay": MetricSpec("longest loop delay (HIL)", "rig.loop_delay", "none", "time"),
+        "counter_increase": MetricSpec("growth of a cumulative counter", "plant.overruns", "none", "count"),
+        "overruns": MetricSpec("real-time overruns in the window (HIL)", "plant.overruns", "none", "count"),
+        "max_feedback_age": MetricSpec("oldest feedback used (HIL)", "plant.feedback_age", "none", "time"),
+        "max_loop_delay": MetricSpec("longest loop delay (HIL)", "plant.loop_delay", "none", "time"),
     }
 )
 

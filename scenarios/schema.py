@@ -14,6 +14,9 @@ passed as ``base_dir`` in the validation context (the scenario file's directory)
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping
+from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -33,11 +36,13 @@ from .checks import METRICS, bound_dimension
 from .parameters import (
     CONTROLLER_PARAMETERS,
     CONTROLLER_TS,
+    DESIGN_INPUTS,
+    PARAMETER_SETS,
     PLANT_PARAMETERS,
     U_V_MAX,
     U_V_MIN,
     ControllerParameters,
-    DesignInputs,
+    DesignTable,
     ParameterTable,
     PlantParameters,
 )
@@ -108,13 +113,24 @@ class FmuPlant(Strict):
     #: The FMU file; None means the one built from ``fmu_src``.
     fmu: Path | None = None
     #: A named parameter set applied first; ``parameters`` override it.
-    parameter_set: Literal["rig-fit"] | None = None
+    parameter_set: str | None = None
     parameters: PlantParameters = Field(default_factory=PlantParameters)  # type: ignore[valid-type]
 
     @field_validator("fmu")
     @classmethod
     def _fmu_exists(cls, path: Path | None, info: ValidationInfo) -> Path | None:
         return None if path is None else _resolve_path(path, info, "FMU")
+
+    @field_validator("parameter_set")
+    @classmethod
+    def _known_set(cls, name: str | None) -> str | None:
+        return _known_parameter_set(name)
+
+
+def _known_parameter_set(name: str | None) -> str | None:
+    if name is not None and name not in PARAMETER_SETS:
+        raise ValueError(f"unknown parameter set {name!r}; known: {', '.join(PARAMETER_SETS) or 'none'}")
+    return name
 
 
 #: Keyword options passed through to ``can.Bus``.
@@ -157,15 +173,24 @@ class BusConfig(Strict):
 class RigPlant(Strict):
     """``[plant] kind = "rig"``: the CAN rig, on a real bus or its emulator.
 
-    Exactly one of ``bus`` and ``emulator = true``; ``parameters`` and
-    ``parameter_set`` configure the emulator's plant model only.
+    Exactly one of ``bus`` and ``emulator = true``; ``parameters``, ``parameter_set`` and
+    ``noise_seed`` configure the emulator's plant model only. ``real_time = false`` runs the
+    emulator in lock-step with the master (deterministic, as fast as the machine allows;
+    a real rig always runs in real time).
     """
 
     kind: Literal["rig"]
     bus: BusConfig | None = None
     emulator: bool = False
-    parameter_set: Literal["rig-fit"] | None = None
+    real_time: bool = True
+    noise_seed: int | None = None
+    parameter_set: str | None = None
     parameters: PlantParameters = Field(default_factory=PlantParameters)  # type: ignore[valid-type]
+
+    @field_validator("parameter_set")
+    @classmethod
+    def _known_set(cls, name: str | None) -> str | None:
+        return _known_parameter_set(name)
 
 
 Plant = Annotated[FmuPlant | RigPlant, Field(discriminator="kind")]
@@ -175,7 +200,7 @@ Plant = Annotated[FmuPlant | RigPlant, Field(discriminator="kind")]
 
 
 def _design_kind(value: Any) -> str:
-    return "<table>" if isinstance(value, dict | DesignInputs) else "<file>"
+    return "<table>" if isinstance(value, dict | DesignTable) else "<file>"
 
 
 class Controller(Strict):
@@ -191,7 +216,7 @@ class Controller(Strict):
     mode: Literal[0, 1, 2] = 1
     design: (
         Annotated[
-            Union[Annotated[Path, Tag("<file>")], Annotated[DesignInputs, Tag("<table>")]],  # type: ignore[valid-type]  # noqa: UP007
+            Union[Annotated[Path, Tag("<file>")], Annotated[DesignTable, Tag("<table>")]],  # type: ignore[valid-type]  # noqa: UP007
             Discriminator(_design_kind),
         ]
         | None
@@ -238,7 +263,7 @@ class Inputs(Strict):
 # -- events -----------------------------------------------------------------------------
 
 
-def _parameter_table(target: str) -> ParameterTable[str, Dimension]:
+def _parameter_table(target: str) -> ParameterTable:
     return PLANT_PARAMETERS if target == "plant" else CONTROLLER_PARAMETERS
 
 
@@ -249,7 +274,7 @@ class SetParameter(Strict):
     at: Duration = Field(ge=0)
     target: Literal["plant", "controller"]
     name: str
-    value: float
+    value: float | int | bool
 
     @field_validator("name")
     @classmethod
@@ -262,11 +287,11 @@ class SetParameter(Strict):
 
     @field_validator("value", mode="before")
     @classmethod
-    def _convert(cls, value: Any, info: ValidationInfo) -> float:
+    def _convert(cls, value: Any, info: ValidationInfo) -> float | int | bool:
         target, name = info.data.get("target"), info.data.get("name")
         if target is None or name is None:
             return math.nan  # the target or name is reported already
-        return to_si(value, _parameter_table(target)[name])
+        return _parameter_table(target)[name].convert(value)
 
 
 class _FaultBase(Strict):
@@ -473,10 +498,11 @@ def _registered(model: type[BaseModel]) -> Any:
     return model
 
 
+@cache
 def _distribution_type(dimension: Dimension) -> Any:
     """Uniform / Normal / Choice whose values are of ``dimension``."""
     value = quantity_type(dimension)
-    suffix = dimension.name.title().replace(" ", "")
+    suffix = re.sub(r"\W", "_", dimension.name.title().replace(" ", ""))
     uniform = _registered(create_model(f"Uniform{suffix}", __base__=Uniform, low=(value, ...), high=(value, ...)))
     normal = _registered(
         create_model(
@@ -492,21 +518,34 @@ def _distribution_type(dimension: Dimension) -> Any:
     return Annotated[uniform | normal | choice, Field(discriminator="distribution")]
 
 
-def _axes_model(name: str, table: ParameterTable[str, Dimension], kind: Literal["grid", "monte_carlo"]) -> Any:
+def _axes_model(name: str, dimensions: Mapping[str, Dimension], kind: Literal["grid", "monte_carlo"]) -> Any:
     fields: dict[str, Any] = {}
-    for key, dimension in table.items():
+    for key, dimension in dimensions.items():
         if kind == "grid":
             axis: Any = Annotated[list[quantity_type(dimension)], Field(min_length=1)]  # type: ignore[misc]
         else:
             axis = _distribution_type(dimension)
-        fields[key] = (axis | None, None)
+        fields[re.sub(r"\W", "_", key)] = (axis | None, Field(default=None, alias=key))
     return _registered(create_model(name, __base__=Strict, **fields))
 
 
-PlantGrid = _axes_model("PlantGrid", PLANT_PARAMETERS, "grid")
-ControllerGrid = _axes_model("ControllerGrid", CONTROLLER_PARAMETERS, "grid")
-PlantDistributions = _axes_model("PlantDistributions", PLANT_PARAMETERS, "monte_carlo")
-ControllerDistributions = _axes_model("ControllerDistributions", CONTROLLER_PARAMETERS, "monte_carlo")
+def _real(table: ParameterTable) -> dict[str, Dimension]:
+    """The Real parameters of a table, the ones a sweep can vary."""
+    return {name: parameter.dimension for name, parameter in table.items() if parameter.type == "Real"}
+
+
+_DESIGN_AXES = {key: dimension for key, dimension in DESIGN_INPUTS.items() if key != "w1_filter_order"}
+
+PlantGrid = _axes_model("PlantGrid", _real(PLANT_PARAMETERS), "grid")
+ControllerGrid = _axes_model("ControllerGrid", _real(CONTROLLER_PARAMETERS), "grid")
+DesignGrid = _axes_model("DesignGrid", _DESIGN_AXES, "grid")
+PlantDistributions = _axes_model("PlantDistributions", _real(PLANT_PARAMETERS), "monte_carlo")
+ControllerDistributions = _axes_model("ControllerDistributions", _real(CONTROLLER_PARAMETERS), "monte_carlo")
+DesignDistributions = _axes_model("DesignDistributions", _DESIGN_AXES, "monte_carlo")
+
+#: What a sweep axis changes: a plant or controller FMU parameter, or a design input
+#: (the controller is redesigned for every run).
+SweepTarget = Literal["plant", "controller", "design"]
 
 
 class GridSweep(Strict):
@@ -515,10 +554,11 @@ class GridSweep(Strict):
     method: Literal["grid"]
     plant: PlantGrid = Field(default_factory=PlantGrid)  # type: ignore[valid-type]
     controller: ControllerGrid = Field(default_factory=ControllerGrid)  # type: ignore[valid-type]
+    design: DesignGrid = Field(default_factory=DesignGrid)  # type: ignore[valid-type]
 
-    def axes(self) -> dict[tuple[str, str], list[float]]:
+    def axes(self) -> dict[tuple[SweepTarget, str], list[float]]:
         """``{(target, name): values}`` of every swept parameter."""
-        return _set_axes(self.plant, self.controller)
+        return _set_axes(self.plant, self.controller, self.design)
 
 
 class MonteCarloSweep(Strict):
@@ -529,19 +569,21 @@ class MonteCarloSweep(Strict):
     samples: int = Field(gt=0)
     plant: PlantDistributions = Field(default_factory=PlantDistributions)  # type: ignore[valid-type]
     controller: ControllerDistributions = Field(default_factory=ControllerDistributions)  # type: ignore[valid-type]
+    design: DesignDistributions = Field(default_factory=DesignDistributions)  # type: ignore[valid-type]
 
-    def axes(self) -> dict[tuple[str, str], Any]:
+    def axes(self) -> dict[tuple[SweepTarget, str], Any]:
         """``{(target, name): distribution}`` of every swept parameter."""
-        return _set_axes(self.plant, self.controller)
+        return _set_axes(self.plant, self.controller, self.design)
 
 
-def _set_axes(plant: BaseModel, controller: BaseModel) -> dict[tuple[str, str], Any]:
-    axes: dict[tuple[str, str], Any] = {}
-    for target, table in (("plant", plant), ("controller", controller)):
-        for name in type(table).model_fields:
+def _set_axes(plant: BaseModel, controller: BaseModel, design: BaseModel) -> dict[tuple[SweepTarget, str], Any]:
+    axes: dict[tuple[SweepTarget, str], Any] = {}
+    targets: tuple[tuple[SweepTarget, BaseModel], ...] = (("plant", plant), ("controller", controller), ("design", design))
+    for target, table in targets:
+        for name, info in type(table).model_fields.items():
             value = getattr(table, name)
             if value is not None:
-                axes[(target, name)] = value
+                axes[(target, info.alias or name)] = value
     return axes
 
 

@@ -5,7 +5,8 @@ column per recorded variable, named ``<slot>.<variable>``. Checks name their sig
 with these names, or with a short alias: ``p_c`` means ``plant.p_c``, ``p_ref`` means
 ``input.p_ref``, ``u_v`` means ``controller.u_v`` (the voltage actually sent to the
 valve, in every mode), ``w1_hat`` means ``controller.w1_hat``, and so on; see
-:data:`ALIASES`.
+:data:`ALIASES`. Rig columns also answer to ``rig.<name>`` (``rig.overruns``), and the
+rig's measured shaft speed ``plant.shaft_speed`` to ``measured_shaft_speed``.
 """
 
 from __future__ import annotations
@@ -58,17 +59,23 @@ SIMULATION_COLUMNS: Final = MappingProxyType(
     }
 )
 
-#: Columns of HIL runs only (``kind = "rig"``). Counters are cumulative counts.
+#: Columns of HIL runs only (``kind = "rig"``): the rig slot (named ``plant``) reports the
+#: measured shaft speed, the timing of the loop and cumulative error counters. ``w2`` is
+#: NaN on a rig (not measurable).
 RIG_COLUMNS: Final = MappingProxyType(
     {
-        "rig.feedback_age": DURATION,
-        "rig.loop_delay": DURATION,
-        "rig.overruns": COUNT,
-        "rig.crc_errors": COUNT,
-        "rig.counter_errors": COUNT,
-        "rig.dropped_frames": COUNT,
-        "rig.timeouts": COUNT,
-        "rig.out_of_range": COUNT,
+        "plant.shaft_speed": ANGULAR_SPEED,
+        "plant.feedback_age": DURATION,
+        "plant.loop_delay": DURATION,
+        "plant.crc_errors": COUNT,
+        "plant.counter_errors": COUNT,
+        "plant.repeated": COUNT,
+        "plant.timeouts": COUNT,
+        "plant.range_errors": COUNT,
+        "plant.rig_state": COUNT,
+        "plant.rig_faults": COUNT,
+        "plant.overruns": COUNT,
+        "plant.lateness": DURATION,
     }
 )
 
@@ -92,7 +99,9 @@ ALIASES: Final = MappingProxyType(
         "w1_filtered": "controller.w1_filtered",
         "w2_hat": "controller.w2_hat",
         "w2_dot_hat": "controller.w2_dot_hat",
-        **{name.removeprefix("rig."): name for name in RIG_COLUMNS},
+        "measured_shaft_speed": "plant.shaft_speed",
+        **{name.removeprefix("plant."): name for name in RIG_COLUMNS if name != "plant.shaft_speed"},
+        **{"rig." + name.removeprefix("plant."): name for name in RIG_COLUMNS},
     }
 )
 

@@ -91,7 +91,7 @@ def test_shaft_order_amplitude_at_standstill_is_nan_and_fails() -> None:
 def test_saturation_time_and_hil_counters() -> None:
     t = times()
     u_v = np.where((t >= 0.2 - 1e-9) & (t < 0.3 - 1e-9), 10.0, 8.0)
-    data = result(controller__u_v=u_v, rig__overruns=np.floor(t * 3), rig__feedback_age=0.002 + 0.001 * (t > 1))
+    data = result(controller__u_v=u_v, plant__overruns=np.floor(t * 3), plant__feedback_age=0.002 + 0.001 * (t > 1))
     assert evaluate_check(check(metric="saturation_time", max="0.2 s"), data).value == pytest.approx(0.1)
     assert evaluate_check(check(metric="overruns", max=5), data).value == 6
     assert evaluate_check(check(metric="max_feedback_age", max="5 ms"), data).value == pytest.approx(0.003)
