@@ -4,8 +4,12 @@ The DBC is the interface contract with the rig firmware, so it is generated from
 tables below and shipped; a test checks that the shipped file equals this output.
 Regenerate after changing a table::
 
-    python -m smartbrake.hil.make_dbc            # writes hil/brake_rig.dbc
+    python -m smartbrake.hil.make_dbc            # writes hil/brake_rig.dbc and hil/emulator_control.dbc
     python -m smartbrake.hil.make_dbc --check    # exit 1 if the shipped file is stale
+
+The rig emulator's test-only ``EmulatorControl`` message (fault injection, sync, reset)
+lives in a database of its own, ``emulator_control.dbc`` (:data:`EMULATOR_MESSAGES`), so
+the contract with real rigs holds only what real rigs implement.
 
 Bus: classic CAN, 11-bit identifiers, 1 Mbit/s, nodes ``Master`` and ``Rig``. Lower
 identifiers win arbitration, so the 1 kHz loop pair comes first, the 10 ms pair next,
@@ -137,7 +141,7 @@ MESSAGES: tuple[MessageSpec, ...] = (
         "ValveCommand", 0x100, 5, MASTER, 1,
         "Proportional valve command, sent by the master every control period (1 kHz).",
         _e2e_header() + (
-            _flag("Enable", 12, "1: drive the valve with ValveVoltage; 0: valve at 0 V."),
+            _flag("Enable", 12, "1: drive the valve with ValveVoltage; 0: valve at its safe voltage (u_zero, no pressure)."),
             SignalSpec("Sequence", 16, 8, "Control step index mod 256, echoed in RigFeedback.",
                        unit=DIMENSIONLESS, minimum=0, maximum=255),
             SignalSpec("ValveVoltage", 24, 16, "Proportional valve input voltage u_v.",
@@ -203,6 +207,36 @@ MESSAGES: tuple[MessageSpec, ...] = (
 )
 
 
+#: Test-only messages of the rig emulator, in their own database (``emulator_control.dbc``):
+#: real rigs do not implement them, and the rig's contract (``brake_rig.dbc``) stays free of
+#: them. 0x7F0 is above every rig message (lowest priority) and outside the OBD range.
+EMULATOR_MESSAGES: tuple[MessageSpec, ...] = (
+    MessageSpec(
+        "EmulatorControl", 0x7F0, 8, MASTER, 0,
+        "Test-only request to the rig emulator: synchronise, reset, inject or clear a fault.",
+        _e2e_header() + (
+            SignalSpec("Request", 12, 4, "What to do.", unit=DIMENSIONLESS, minimum=0, maximum=3,
+                       choices={0: "Sync", 1: "Inject", 2: "Clear", 3: "Reset"}),
+            SignalSpec("FaultKind", 16, 4, "Fault to inject (Inject).", unit=DIMENSIONLESS, minimum=0,
+                       maximum=7, choices={0: "None", 1: "Drop", 2: "Delay", 3: "Crc", 4: "Counter",
+                                           5: "Silent", 6: "Range", 7: "Die"}),
+            SignalSpec("FaultTarget", 20, 4, "Rig message affected (0: all).", unit=DIMENSIONLESS,
+                       minimum=0, maximum=3,
+                       choices={0: "All", 1: "RigFeedback", 2: "RigStatus", 3: "RigHeartbeat"}),
+            SignalSpec("FaultValue", 24, 16, "Fraction of frames (drop, crc, range) or delay in s.",
+                       unit=DIMENSIONLESS, scale=0.0001, minimum=0.0, maximum=6.5535),
+            SignalSpec("FaultDuration", 40, 16, "How long the fault lasts (0: until cleared).",
+                       unit="s", scale=0.001, minimum=0.0, maximum=65.535),
+            SignalSpec("Sequence", 56, 8, "Echoed as EchoSequence in the RigFeedback answering a Sync or Reset.",
+                       unit=DIMENSIONLESS, minimum=0, maximum=255),
+        ),
+    ),
+)
+
+#: Where the emulator's database is shipped.
+EMULATOR_DBC_PATH = Path(__file__).with_name("emulator_control.dbc")
+
+
 def data_id_list(frame_id: int) -> tuple[int, ...]:
     """The 16 E2E data IDs of a message, derived from its frame id.
 
@@ -249,12 +283,12 @@ def _message(spec: MessageSpec) -> Message:
     )
 
 
-def build_database() -> Database:
-    """The brake-rig database as cantools objects."""
+def build_database(messages: tuple[MessageSpec, ...] = MESSAGES) -> Database:
+    """The brake-rig database (or, with ``EMULATOR_MESSAGES``, the emulator's) as cantools objects."""
     definitions: OrderedDict = OrderedDict(
         E2EDataIDList=_DATA_ID_DEF, E2EMaxDeltaCounter=_MAX_DELTA_DEF)
     return Database(
-        messages=[_message(m) for m in MESSAGES],
+        messages=[_message(m) for m in messages],
         nodes=[Node(MASTER, comment="Co-simulation master (HIL host)."),
                Node(RIG, comment="Brake test rig controller (or its emulator).")],
         buses=[Bus(BUS_NAME, comment="Brake rig CAN, classic frames", baudrate=BITRATE)],
@@ -263,9 +297,20 @@ def build_database() -> Database:
     )
 
 
-def render() -> str:
-    """The DBC text that :data:`DBC_PATH` must hold."""
-    return build_database().as_dbc_string()
+def render(messages: tuple[MessageSpec, ...] = MESSAGES) -> str:
+    """The DBC text that :data:`DBC_PATH` (or, for ``EMULATOR_MESSAGES``, :data:`EMULATOR_DBC_PATH`) must hold."""
+    return build_database(messages).as_dbc_string()
+
+
+def _write_or_check(path: Path, text: str, check: bool) -> int:
+    if check:
+        stale = not path.exists() or path.read_bytes() != text.encode()
+        if stale:
+            print(f"{path} is stale: run python -m smartbrake.hil.make_dbc", file=sys.stderr)
+        return int(stale)
+    path.write_bytes(text.encode())
+    cantools.database.load_file(path)  # the written file must load back
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -273,16 +318,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="compare instead of writing")
     parser.add_argument("--output", type=Path, default=DBC_PATH)
+    parser.add_argument("--emulator-output", type=Path, default=EMULATOR_DBC_PATH)
     args = parser.parse_args(argv)
-    text = render()
-    if args.check:
-        stale = not args.output.exists() or args.output.read_bytes() != text.encode()
-        if stale:
-            print(f"{args.output} is stale: run python -m smartbrake.hil.make_dbc", file=sys.stderr)
-        return int(stale)
-    args.output.write_bytes(text.encode())
-    cantools.database.load_file(args.output)  # the written file must load back
-    return 0
+    return (_write_or_check(args.output, render(), args.check)
+            | _write_or_check(args.emulator_output, render(EMULATOR_MESSAGES), args.check))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,64 @@
+"""The CAN log of a run: a BLF file written as the run goes, so a killed run keeps it.
+
+python-can's :class:`can.BLFWriter` collects frames in memory and writes a compressed
+container only when 128 KiB have accumulated, and fills in the file header on ``stop``.
+:class:`CanLog` calls the writer inline (no listener thread) and flushes a container to
+the operating system every ``flush_interval`` of frame time (default 100 ms). A process
+killed with SIGKILL therefore loses at most that much; python-can's ``BLFReader`` (and
+``can_logconvert``) read such a file up to its last whole container, since they read
+containers until the end of the file and do not rely on the header's counts.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import can
+
+
+class CanLog:
+    """Frames to a BLF file, flushed periodically.
+
+    Parameters
+    ----------
+    path
+        The BLF file (its folder is created).
+    flush_interval
+        Longest span of frame timestamps (s) kept in memory before a flush.
+    """
+
+    def __init__(self, path: Path, flush_interval: float = 0.1) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.flush_interval = flush_interval
+        self.frames = 0
+        self._writer: can.BLFWriter | None = can.BLFWriter(str(path))
+        self._last_flush = time.time()
+
+    def log(self, msg: can.Message) -> None:
+        """Append one frame (its ``timestamp`` must be set; 0 means now)."""
+        writer = self._writer
+        if writer is None:
+            return
+        if not msg.timestamp:
+            msg.timestamp = time.time()
+        writer.on_message_received(msg)
+        self.frames += 1
+        if msg.timestamp - self._last_flush >= self.flush_interval:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the frames collected so far as one container and hand them to the OS."""
+        writer = self._writer
+        if writer is None:
+            return
+        writer._flush()  # python-can has no public per-container flush (4.6)
+        writer.file.flush()
+        self._last_flush = time.time()
+
+    def close(self) -> None:
+        """Flush, write the BLF header, close. Safe to call twice."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.stop()

@@ -1,0 +1,301 @@
+"""Real-time pacing of the co-simulation loop against an absolute monotonic clock.
+
+:class:`RealTimePacer` implements the master's ``Pacer`` protocol
+(``start(step_ns)``, ``wait(k)``, ``stop()``). Step k may start at
+``t0 + (k + skipped) * step``:
+
+* the pacer sleeps with ``clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`` (through
+  ctypes, so the GIL is released and the wake-up time does not drift with the time the
+  call takes) until ``busy_tail`` before the deadline, then spins on the same clock for
+  the rest; it never spins a whole period;
+* a step that is called after its deadline is an *overrun*; one called a whole period
+  or more late has *missed periods*. Missed periods are skipped (the schedule moves on,
+  the loop does not burst to catch up) unless ``catch_up`` is set;
+* ``SCHED_FIFO`` and ``mlockall`` are requested where permitted, with a clean fallback;
+  :attr:`RealTimePacer.notes` says what applied. ``stop`` restores the scheduling policy
+  and unlocks memory.
+
+The lateness of every wake-up (the time past its deadline at which ``wait`` returned)
+is recorded; :meth:`RealTimePacer.statistics` gives its distribution.
+
+:class:`OverrunPolicy` says what to do about overruns and stale feedback: count them,
+or abort the run with a :class:`DeadlineError` / :class:`FeedbackAgeError`; the master
+then stops every slot (the rig slot commands the safe valve voltage) and raises
+``RunAborted`` with the partial result.
+"""
+
+from __future__ import annotations
+
+import array
+import ctypes
+import ctypes.util
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from smartbrake.errors import BusError, InputError, SmartbrakeError
+
+CLOCK_MONOTONIC = 1
+TIMER_ABSTIME = 1
+EINTR = 4
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+NS = 1_000_000_000
+
+
+class DeadlineError(SmartbrakeError):
+    """The loop overran its deadline more often in a row than the policy allows."""
+
+
+class FeedbackAgeError(BusError):
+    """The rig's feedback (or its loop delay) got older than the policy allows."""
+
+
+@dataclass(frozen=True)
+class OverrunPolicy:
+    """What a real-time run does about late steps and stale feedback.
+
+    Attributes
+    ----------
+    max_consecutive_overruns
+        Abort after this many overruns in a row (``None``: only count them).
+    max_feedback_age
+        Abort when the newest valid rig feedback is older than this, in s (``None``:
+        only count timeouts). In lock-step the age is counted in simulated time.
+    max_loop_delay
+        Abort when the measured loop delay (command sent -> its echo received) exceeds
+        this, in s (``None``: only record it).
+    """
+
+    max_consecutive_overruns: int | None = None
+    max_feedback_age: float | None = None
+    max_loop_delay: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.max_consecutive_overruns is not None and self.max_consecutive_overruns < 1:
+            raise InputError(f"max_consecutive_overruns must be >= 1, got {self.max_consecutive_overruns}")
+        for name in ("max_feedback_age", "max_loop_delay"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise InputError(f"{name} must be > 0 s, got {v}")
+
+    @property
+    def counts_only(self) -> bool:
+        """Whether nothing aborts the run."""
+        return (self.max_consecutive_overruns, self.max_feedback_age, self.max_loop_delay) == (None, None, None)
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+
+
+_LIBC = _libc()
+_clock_nanosleep = _LIBC.clock_nanosleep
+_clock_nanosleep.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(_Timespec), ctypes.c_void_p]
+_clock_nanosleep.restype = ctypes.c_int
+
+
+def sleep_until(deadline_ns: int) -> None:
+    """Sleep until CLOCK_MONOTONIC reads ``deadline_ns`` (absolute; retried on EINTR).
+
+    ``time.monotonic_ns()`` reads the same clock on Linux.
+    """
+    ts = _Timespec(deadline_ns // NS, deadline_ns % NS)
+    while True:
+        err = _clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ctypes.byref(ts), None)
+        if err != EINTR:
+            return
+
+
+def percentiles(values: np.ndarray | array.array, prefix: str, scale: float = 1.0) -> dict[str, float]:
+    """``{prefix}_p50``, ``_p99``, ``_max`` (and ``_mean``) of ``values`` times ``scale``; NaN if empty."""
+    a = np.asarray(values, dtype=float) * scale
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return {f"{prefix}_{s}": float("nan") for s in ("p50", "p99", "max", "mean")}
+    p50, p99 = np.percentile(a, [50, 99])
+    return {f"{prefix}_p50": float(p50), f"{prefix}_p99": float(p99), f"{prefix}_max": float(a.max()),
+            f"{prefix}_mean": float(a.mean())}
+
+
+@dataclass
+class PacerStatistics:
+    """What one paced run measured.
+
+    Attributes
+    ----------
+    wakeups
+        Steps paced.
+    overruns
+        Steps whose ``wait`` was called after their deadline.
+    missed_periods
+        Whole periods skipped (or, with ``catch_up``, run late in a burst).
+    max_consecutive_overruns
+        Longest run of overruns in a row.
+    lateness
+        Per wake-up, ns past the deadline (negative: returned early, should not happen).
+    notes
+        What real-time measures applied (``SCHED_FIFO 10``, ``mlockall``) or why not.
+    """
+
+    wakeups: int = 0
+    overruns: int = 0
+    missed_periods: int = 0
+    max_consecutive_overruns: int = 0
+    lateness: array.array = field(default_factory=lambda: array.array("q"))
+    notes: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict[str, float | int]:
+        """Counts and lateness percentiles in s, flat."""
+        out: dict[str, float | int] = {"wakeups": self.wakeups, "overruns": self.overruns,
+                                       "missed_periods": self.missed_periods,
+                                       "max_consecutive_overruns": self.max_consecutive_overruns}
+        out.update(percentiles(self.lateness, "lateness", 1e-9))
+        return out
+
+
+class RealTimePacer:
+    """Paces the master's steps to the monotonic clock (the master's ``Pacer`` protocol).
+
+    Parameters
+    ----------
+    policy
+        Abort after too many consecutive overruns (the feedback limits of the policy are
+        applied by the rig slot).
+    priority
+        ``SCHED_FIFO`` priority to request for the calling thread (``None``: leave the
+        scheduling alone).
+    lock_memory
+        Request ``mlockall(MCL_CURRENT | MCL_FUTURE)``.
+    busy_tail
+        Spin this long (s) before each deadline instead of sleeping.
+    catch_up
+        Run missed periods late, back to back (default: skip them).
+    lead
+        Time (s) from :meth:`start` to the deadline of step 0.
+    """
+
+    def __init__(self, policy: OverrunPolicy | None = None, *, priority: int | None = 10, lock_memory: bool = True,
+                 busy_tail: float = 100e-6, catch_up: bool = False, lead: float | None = None) -> None:
+        self.policy = policy or OverrunPolicy()
+        self.priority = priority
+        self.lock_memory = lock_memory
+        self.busy_tail_ns = int(busy_tail * NS)
+        self.catch_up = catch_up
+        self.lead = lead
+        self.stats = PacerStatistics()
+        self.last_lateness_ns = 0
+        self._t0 = 0
+        self._step = 0
+        self._skipped = 0
+        self._consecutive = 0
+        self._saved_policy: tuple[int, os.sched_param] | None = None
+        self._locked = False
+        self._running = False
+
+    @property
+    def notes(self) -> list[str]:
+        """What real-time measures applied, or why not."""
+        return self.stats.notes
+
+    def start(self, step_ns: int) -> None:
+        """Apply the real-time measures and anchor the schedule (step 0 one period from now)."""
+        if step_ns <= 0:
+            raise InputError(f"pacer step must be positive, got {step_ns} ns")
+        self.stop()
+        self.stats = PacerStatistics()
+        self._step = step_ns
+        self._skipped = 0
+        self._consecutive = 0
+        self.last_lateness_ns = 0
+        self._apply_realtime()
+        self._running = True
+        lead = step_ns if self.lead is None else int(self.lead * NS)
+        self._t0 = time.monotonic_ns() + lead
+
+    def _apply_realtime(self) -> None:
+        notes = self.stats.notes
+        if self.priority is not None:
+            try:
+                self._saved_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                notes.append(f"SCHED_FIFO {self.priority}")
+            except (OSError, AttributeError) as exc:
+                self._saved_policy = None
+                notes.append(f"SCHED_OTHER (SCHED_FIFO refused: {getattr(exc, 'strerror', None) or exc})")
+        else:
+            notes.append("SCHED_OTHER (not requested)")
+        if self.lock_memory:
+            if _LIBC.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
+                self._locked = True
+                notes.append("mlockall")
+            else:
+                notes.append(f"memory not locked (mlockall: {os.strerror(ctypes.get_errno())})")
+
+    def deadline_ns(self, k: int) -> int:
+        """CLOCK_MONOTONIC time at which step ``k`` is due."""
+        return self._t0 + (k + self._skipped) * self._step
+
+    def wait(self, k: int) -> None:
+        """Return when step ``k`` may start; count an overrun if it is already late.
+
+        Raises
+        ------
+        DeadlineError
+            After ``policy.max_consecutive_overruns`` overruns in a row.
+        """
+        deadline = self.deadline_ns(k)
+        now = time.monotonic_ns()
+        stats = self.stats
+        if now > deadline:
+            stats.overruns += 1
+            self._consecutive += 1
+            stats.max_consecutive_overruns = max(stats.max_consecutive_overruns, self._consecutive)
+            missed = (now - deadline) // self._step
+            if missed:
+                stats.missed_periods += int(missed)
+                if not self.catch_up:
+                    self._skipped += int(missed)
+                    deadline += int(missed) * self._step
+            limit = self.policy.max_consecutive_overruns
+            if limit is not None and self._consecutive >= limit:
+                raise DeadlineError(f"{self._consecutive} consecutive overruns of the {self._step * 1e-6:g} ms period "
+                                    f"at step {k} ({(now - self.deadline_ns(k)) * 1e-6:.3f} ms late)")
+        else:
+            self._consecutive = 0
+            if deadline - now > self.busy_tail_ns:
+                sleep_until(deadline - self.busy_tail_ns)
+        while (now := time.monotonic_ns()) < deadline:
+            pass
+        late = now - deadline
+        self.last_lateness_ns = late
+        stats.lateness.append(late)
+        stats.wakeups += 1
+
+    def stop(self) -> None:
+        """Restore the scheduling policy and unlock memory. Safe to call twice."""
+        if self._saved_policy is not None:
+            policy, param = self._saved_policy
+            self._saved_policy = None
+            try:
+                os.sched_setscheduler(0, policy, param)
+            except OSError:
+                pass
+        if self._locked:
+            _LIBC.munlockall()
+            self._locked = False
+        self._running = False
+
+    def statistics(self) -> PacerStatistics:
+        """The measurements of the current (or last) run."""
+        return self.stats
+
+    def summary(self) -> Mapping[str, float | int]:
+        """Flat counts and lateness percentiles in s."""
+        return self.stats.summary()
