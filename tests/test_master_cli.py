@@ -1,0 +1,86 @@
+"""``smartbrake simulate``: result files, the reference staircase, options and bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartbrake.cli import main as smartbrake
+from smartbrake.errors import InputError
+from smartbrake.master.cli import parse_reference, simulate_main, staircase
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_build) -> list[str]:
+    return ["--plant", str(fmu_build("HydraulicBrake")), "--controller", str(fmu_build("BrakeController"))]
+
+
+def _csv(path: Path) -> dict[str, np.ndarray]:
+    header = path.read_text().splitlines()[0].split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {h.split(" [")[0]: data[:, i] for i, h in enumerate(header)}
+
+
+def test_simulate_writes_the_result_and_the_plot(fmus, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    assert simulate_main([*fmus, "-o", str(out), "--duration", "0.6", "--p-ref", "0:0.2,0.3:0.6",
+                          "--speed-rpm", "400", "--mode", "1", "--set", "plant.k_pc=45"]) == 0
+    printed = capsys.readouterr().out
+    assert str(out / "result.csv") in printed and str(out / "result.png") in printed
+    assert (out / "result.png").stat().st_size > 10_000
+    r = _csv(out / "result.csv")
+    assert len(r["time"]) == 601
+    np.testing.assert_allclose(r["input.p_ref"][[0, 299, 300, 600]], [0.2e6, 0.2e6, 0.6e6, 0.6e6])
+    np.testing.assert_allclose(r["input.shaft_speed"], 400 * 2 * np.pi / 60, rtol=1e-9)
+    assert r["plant.p_c"][-1] > 0.3e6
+
+
+def test_the_algorithm_option_changes_the_run(fmus, tmp_path: Path) -> None:
+    for algorithm in ("gauss-seidel", "jacobi"):
+        assert simulate_main([*fmus, "-o", str(tmp_path / algorithm), "--duration", "0.3", "--no-plot",
+                              "--algorithm", algorithm]) == 0
+    gs, j = _csv(tmp_path / "gauss-seidel" / "result.csv"), _csv(tmp_path / "jacobi" / "result.csv")
+    assert np.max(np.abs(gs["plant.p_c"] - j["plant.p_c"])) > 1e3
+    # the controller's first command reaches the plant one step later with jacobi
+    assert not (tmp_path / "jacobi" / "result.png").exists()
+
+
+def test_mode_0_passes_the_open_loop_voltage_through(fmus, tmp_path: Path) -> None:
+    assert simulate_main([*fmus, "-o", str(tmp_path), "--duration", "0.05", "--no-plot", "--mode", "0",
+                          "--u-v-open-loop", "8.25"]) == 0
+    assert np.all(_csv(tmp_path / "result.csv")["controller.u_v"][1:] == 8.25)
+
+
+def test_a_staircase_holds_each_value_from_its_time() -> None:
+    steps = parse_reference("0:0.1, 0.0015:0.4 ,1:0.2")
+    t = np.arange(5) * 1e-3 / 1.0
+    np.testing.assert_allclose(staircase(steps, t), [0.1e6, 0.1e6, 0.4e6, 0.4e6, 0.4e6])
+    assert parse_reference("0.7") == [(0.0, 0.7)]
+
+
+@pytest.mark.parametrize("text", ["abc", "0:1,x:2", "0.1:1", "0:1,0:2", "0:1,0.5:inf", "nan"])
+def test_a_bad_reference_is_an_input_error(text: str) -> None:
+    with pytest.raises(InputError):
+        parse_reference(text)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--duration", "0.0015"], "not a positive whole number"),
+    (["--duration", "-1"], "not a positive whole number"),
+    (["--step", "0"], "must be positive"),
+    (["--p-ref", "0:1,0:2"], "times must increase"),
+    (["--set", "plant.k_pc"], "use plant.NAME=VALUE"),
+    (["--set", "plant.u_v=3"], "is an input the loop drives"),
+    (["--set", "controller.nope=3"], "has no variable 'nope'"),
+    (["--set", "controller.mode=one"], "not a valid Integer"),
+    (["--algorithm", "newton"], "invalid choice"),
+    (["--speed-rpm", "fast"], "is not a number"),
+    (["--mode", "2"], "mode 2 (w2 cancellation) is not available"),
+])
+def test_bad_input_exits_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
+    assert smartbrake(["simulate", *fmus, "-o", str(tmp_path), "--no-plot", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert message in err[-1] and err[-1].startswith("smartbrake simulate: ")
+    assert len(err) <= 2  # the line, and for a run that started, where its partial result is
