@@ -1,0 +1,234 @@
+"""Steps per second of the closed loop in the project's master and in three other engines.
+
+The same closed loop (BrakeController + HydraulicBrake, p_ref = 0.5 MPa, 400 rpm, mode 1),
+10 s at 1 ms (10,000 communication steps), in one run:
+
+- the project's master: the C step loop (Gauss-Seidel and Jacobi) and the Python loop;
+- fmpy.ssp, libcosimpy (SSP and OSP) and ecospy, each loading ``smartbrake export``'s files.
+
+Only the stepping is timed (the FMUs are loaded and initialized first); a second column
+gives the whole run with loading. Then the cost of single FMU calls, measured in the C step
+loop with one slot, so the reader sees where the time goes: how much of a closed-loop step
+is the FMUs' own work and how much is the engine's.
+
+Run: ``.venv/bin/python benchmarks/bench_master.py [--steps N] [--repeat R]``. It prints
+figures; it asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from smartbrake.fmu_src.build import build
+from smartbrake.master import fast_loop
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
+from smartbrake.master.export import ClosedLoopSystem, fmpy_parameter_set, write_osp, write_ssp
+from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, check_fmu
+from smartbrake.master.master import Master
+
+STEP = 1e-3
+P_REF = 0.5e6
+SPEED = 400 * 2 * math.pi / 60
+
+
+def _signals(n: int) -> dict[str, np.ndarray]:
+    return {"p_ref": np.full(n + 1, P_REF), "shaft_speed": np.full(n + 1, SPEED), "u_v_open_loop": np.full(n + 1, 7.0)}
+
+
+def master_run(fmus: tuple[Path, Path], n: int, algorithm: str, python_loop: bool) -> tuple[float, float]:
+    """(stepping time, whole run) in s. Stepping is timed between the first and last progress call."""
+    if python_loop:
+        os.environ["SMARTBRAKE_PYTHON_LOOP"] = "1"
+    else:
+        os.environ.pop("SMARTBRAKE_PYTHON_LOOP", None)
+    marks: list[tuple[int, float]] = []
+    m = closed_loop(plant_fmu_slot(fmus[0]), controller_fmu_slot(fmus[1]), STEP, algorithm)  # type: ignore[arg-type]
+    t0 = time.perf_counter()
+    m.run(n * STEP, _signals(n), {"controller": {"mode": 1}}, progress=lambda k, _: marks.append((k, time.perf_counter())))
+    total = time.perf_counter() - t0
+    os.environ.pop("SMARTBRAKE_PYTHON_LOOP", None)
+    (k0, a), (k1, b) = marks[0], marks[-1]
+    return (b - a) * n / (k1 - k0), total
+
+
+def libcosim_run(config: Path, n: int, kind: str) -> tuple[float, float]:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.ERROR)
+    t0 = time.perf_counter()
+    ex = CosimExecution.from_ssp_file(str(config), int(STEP * 1e9)) if kind == "ssp" \
+        else CosimExecution.from_osp_config_file(str(config))
+    ex.step(1)  # initialization happens in the first step
+    a = time.perf_counter()
+    ex.step(n - 1)
+    b = time.perf_counter()
+    del ex
+    return (b - a) * n / (n - 1), b - t0
+
+
+def ecos_run(ssp: Path, n: int) -> tuple[float, float]:
+    from ecospy import EcosSimulation
+
+    t0 = time.perf_counter()
+    sim = EcosSimulation(ssp_path=str(ssp), step_size=STEP)
+    sim.init(parameter_set="smartbrake")
+    a = time.perf_counter()
+    sim.step(n)
+    b = time.perf_counter()
+    sim.terminate()
+    sim.free()
+    return b - a, b - t0
+
+
+def fmpy_ssp_run(ssp: Path, n: int) -> tuple[float, float]:
+    from fmpy.ssp.simulation import simulate_ssp
+
+    parameters = fmpy_parameter_set(ssp)
+    t0 = time.perf_counter()
+    simulate_ssp(str(ssp), stop_time=n * STEP, step_size=STEP, parameter_set=parameters)
+    total = time.perf_counter() - t0
+    return total, total  # no hook between loading and stepping: both columns are the whole run
+
+
+# ---------------------------------------------------------------------------- single FMU calls
+
+def call_cost(fmu: Path, name: str, inputs: tuple[str, ...], outputs: tuple[str, ...],
+              contract: dict[str, str], n: int, signal: Callable[[np.ndarray], np.ndarray] | None = None,
+              parameters: dict | None = None, io: bool = True) -> float:
+    """Seconds per step of one FMU alone in the C step loop.
+
+    With ``io=False`` the slot sets and reads nothing: the cost of fmi2DoStep (plus one
+    empty fmi2GetReal call). With ``signal``, the first input follows it (e.g. a command
+    that changes every step, as in the closed loop).
+    """
+    from smartbrake.master.fmu_slot import FMUSlot
+
+    slot = FMUSlot(check_fmu(fmu, contract, name), name, inputs if io else (), outputs if io else ())
+    m = Master([slot], STEP)
+    t = np.arange(n + 1) * STEP
+    names = []
+    if io:
+        for i, var in enumerate(inputs):
+            m.feed(var, f"{name}.{var}")
+            names.append(var)
+    sig = {var: (signal(t) if (signal is not None and i == 0) else np.full(n + 1, SPEED if var == "shaft_speed" else 0.0))
+           for i, var in enumerate(names)}
+    marks: list[tuple[int, float]] = []
+    m.run(n * STEP, sig, {name: parameters or {}}, progress=lambda k, _: marks.append((k, time.perf_counter())))
+    (k0, a), (k1, b) = marks[0], marks[-1]
+    return (b - a) / (k1 - k0)
+
+
+def ctypes_call_cost(n: int = 200_000) -> float:
+    """Seconds per call of a trivial C function through ctypes (libc ``labs``): the floor of
+    any per-step FMI call made from Python."""
+    labs = ctypes.CDLL(None).labs
+    labs.argtypes, labs.restype = [ctypes.c_long], ctypes.c_long
+    t0 = time.perf_counter()
+    for _ in range(n):
+        labs(-1)
+    return (time.perf_counter() - t0) / n
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=10_000, help="communication steps (default 10,000 = 10 s)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per engine; the best is reported")
+    args = parser.parse_args(argv)
+    n, repeat = args.steps, args.repeat
+    if fast_loop.library() is None:
+        print("warning: the C step loop is not available; the master's C rows use the Python loop", file=sys.stderr)
+
+    work = Path(tempfile.mkdtemp(prefix="smartbrake-bench-"))
+    plant = build("HydraulicBrake", work / "fmu").path
+    controller = build("BrakeController", work / "fmu").path
+    check_fmu(plant, PLANT_CONTRACT, "plant")
+    check_fmu(controller, CONTROLLER_CONTRACT, "controller")
+    system = ClosedLoopSystem(plant, controller, step=STEP, p_ref=P_REF, shaft_speed=SPEED,
+                              parameters={"controller": {"mode": 1}}, stop_time=n * STEP)
+    ssp = write_ssp(system, work / "smartbrake.ssp")
+    osp = write_osp(system, work / "osp")
+    fmus = (plant, controller)
+
+    engines: list[tuple[str, Callable[[], tuple[float, float]]]] = [
+        ("master, C loop, gauss-seidel", lambda: master_run(fmus, n, "gauss-seidel", False)),
+        ("master, C loop, jacobi", lambda: master_run(fmus, n, "jacobi", False)),
+        ("master, Python loop, gauss-seidel", lambda: master_run(fmus, n, "gauss-seidel", True)),
+        ("master, Python loop, jacobi", lambda: master_run(fmus, n, "jacobi", True)),
+    ]
+    try:
+        import libcosimpy  # noqa: F401
+
+        engines += [("libcosim 0.0.6, SSP", lambda: libcosim_run(ssp, n, "ssp")),
+                    ("libcosim 0.0.6, OSP", lambda: libcosim_run(osp.parent, n, "osp"))]
+    except ImportError as exc:
+        print(f"libcosimpy not available: {exc}", file=sys.stderr)
+    try:
+        import ecospy  # noqa: F401
+
+        engines.append(("ecos 0.7.2, SSP", lambda: ecos_run(ssp, n)))
+    except (ImportError, OSError) as exc:
+        print(f"ecospy not available: {exc}", file=sys.stderr)
+    engines.append(("fmpy.ssp", lambda: fmpy_ssp_run(ssp, n)))
+
+    print(f"closed loop, {n} steps of {STEP * 1e3:g} ms ({n * STEP:g} s simulated), best of {repeat}\n")
+    results: dict[str, tuple[float, float]] = {}
+    for label, fn in engines:
+        best = min((fn() for _ in range(repeat if label != "fmpy.ssp" else 1)), key=lambda r: r[0])
+        results[label] = best
+    base = results["master, C loop, gauss-seidel"][0]
+    print(f"{'engine':<36}{'steps/s':>12}{'us/step':>10}{'vs master C':>13}{'whole run [s]':>15}")
+    for label, (stepping, total) in results.items():
+        rate = n / stepping
+        print(f"{label:<36}{rate:>12.3g}{stepping / n * 1e6:>10.2f}{base / stepping:>12.3g}x{total:>15.3f}")
+    print("(vs master C: the engine's steps/s divided by the master's C loop, gauss-seidel; "
+          "fmpy.ssp is timed with its loading)\n")
+
+    # where the time goes
+    m_calls = 50_000
+    plant_in, plant_out = ("u_v", "shaft_speed"), ("p_c", "p_o", "brake_torque", "w2")
+    ctrl_in = ("p_ref", "p_c", "p_o", "shaft_speed", "u_v_open_loop")
+    ctrl_out = ("u_v", "p_c_hat", "p_o_hat", "w1_hat", "w1_filtered", "w2_hat", "w2_dot_hat")
+    rows = [
+        ("BrakeController fmi2DoStep (1 tick)", call_cost(controller, "controller", ctrl_in, ctrl_out,
+                                                          dict(CONTROLLER_CONTRACT), m_calls, io=False,
+                                                          parameters={"p_ref": P_REF})),
+        ("BrakeController set 5 + doStep + get 7", call_cost(controller, "controller", ctrl_in, ctrl_out,
+                                                             dict(CONTROLLER_CONTRACT), m_calls)),
+        ("HydraulicBrake fmi2DoStep, constant u_v", call_cost(plant, "plant", plant_in, plant_out,
+                                                              dict(PLANT_CONTRACT), m_calls, io=False,
+                                                              parameters={"u_v": 8.0, "shaft_speed": SPEED})),
+        ("HydraulicBrake set 2 + doStep + get 4, constant u_v",
+         call_cost(plant, "plant", plant_in, plant_out, dict(PLANT_CONTRACT), m_calls,
+                   signal=lambda t: np.full(t.shape, 8.0))),
+        ("HydraulicBrake set 2 + doStep + get 4, u_v new every step",
+         call_cost(plant, "plant", plant_in, plant_out, dict(PLANT_CONTRACT), m_calls,
+                   signal=lambda t: 8.0 + 0.5 * np.sin(2 * np.pi * 5 * t))),
+        ("HydraulicBrake same, dead_time = 0", call_cost(plant, "plant", plant_in, plant_out, dict(PLANT_CONTRACT),
+                                                          m_calls, signal=lambda t: 8.0 + 0.5 * np.sin(2 * np.pi * 5 * t),
+                                                          parameters={"dead_time": 0.0})),
+        ("one ctypes call from Python (floor per FMI call)", ctypes_call_cost()),
+    ]
+    print(f"{'single FMU, C step loop, per step':<58}{'us':>8}")
+    for label, seconds in rows:
+        print(f"{label:<58}{seconds * 1e6:>8.3f}")
+    fmus_only = rows[1][1] + rows[4][1]
+    print(f"\nthe two FMUs' own work per closed-loop step (controller + plant with a new command): "
+          f"{fmus_only * 1e6:.2f} us -> at most {1 / fmus_only:.3g} steps/s for any engine")
+    print(f"master C loop overhead per step: {(base / n - fmus_only) * 1e6:.2f} us")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
