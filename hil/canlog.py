@@ -37,10 +37,15 @@ class CanLog:
         self._last_flush = time.time()
 
     def log(self, msg: can.Message) -> None:
-        """Append one frame (its ``timestamp`` must be set; 0 means now)."""
+        """Append one frame (its ``timestamp`` must be set; 0 means now).
+
+        Every frame goes to BLF channel 1: the frame's ``channel`` is cleared (python-can
+        channel names such as a virtual bus's do not map to BLF channel numbers).
+        """
         writer = self._writer
         if writer is None:
             return
+        msg.channel = None
         if not msg.timestamp:
             msg.timestamp = time.time()
         writer.on_message_received(msg)

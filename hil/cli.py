@@ -1,0 +1,257 @@
+"""``smartbrake rig`` (the rig emulator behind a bus) and ``smartbrake hil`` (a HIL run).
+
+``smartbrake rig`` serves the emulated rig as a socketcand endpoint on loopback (or on
+any python-can bus with ``--interface``); it prints ``listening HOST:PORT`` once clients
+may connect. Exit codes: 0 stopped, 3 died by fault injection, 2 bad input.
+
+``smartbrake hil`` runs the controller FMU against a rig over CAN: by default the
+built-in emulator as a ``smartbrake rig`` subprocess on a free loopback port, or a rig
+on ``--interface/--channel/--bitrate`` (anything python-can's configuration allows).
+It prints the timing and link health, and writes ``run.csv``, ``can.blf``,
+``health.json`` and ``hil.png`` to ``-o DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+
+import numpy as np
+
+from smartbrake.errors import InputError, SmartbrakeError
+from smartbrake.hil.faults import parse_fault
+from smartbrake.master.slot import ParameterValue
+
+RPM = 2.0 * math.pi / 60.0
+
+
+def _parameter(text: str) -> tuple[str, ParameterValue]:
+    name, sep, raw = text.partition("=")
+    if not sep or not name:
+        raise InputError(f"parameter {text!r}: expected NAME=VALUE")
+    low = raw.strip().lower()
+    if low in ("true", "false"):
+        return name.strip(), low == "true"
+    try:
+        return name.strip(), int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
+    except ValueError:
+        raise InputError(f"parameter {text!r}: {raw!r} is not a number") from None
+
+
+class _Stop:
+    """SIGTERM/SIGINT and a dead parent, as a flag the emulator polls."""
+
+    def __init__(self, with_parent: bool) -> None:
+        self.flag = False
+        self.parent = os.getppid() if with_parent else None
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        self.flag = True
+
+    def __call__(self) -> bool:
+        return self.flag or (self.parent is not None and os.getppid() != self.parent)
+
+
+def rig_main(argv: Sequence[str]) -> int:
+    """``smartbrake rig``: run the rig emulator until stopped (SIGTERM, Ctrl-C) or killed by a ``die`` fault."""
+    from smartbrake.hil.bus import open_bus
+    from smartbrake.hil.emulator import RigEmulator
+    from smartbrake.hil.session import DEFAULT_PLANT_FMU
+    from smartbrake.hil.socketcand_server import DEFAULT_PORT, SocketcandServer
+
+    p = argparse.ArgumentParser(prog="smartbrake rig", description="The rig emulator: the plant FMU behind a CAN bus.")
+    p.add_argument("--plant-fmu", type=Path, default=DEFAULT_PLANT_FMU)
+    p.add_argument("--step", type=float, default=1e-3, help="period in s (default 1 ms)")
+    p.add_argument("--lockstep", action="store_true", help="one period per ValveCommand, no wall clock")
+    p.add_argument("--watchdog", type=float, default=0.01, help="command watchdog in s (default 10 ms)")
+    p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="plant parameter")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], e.g. drop:0.3@2.0+1.0")
+    p.add_argument("--fault-seed", type=int, default=0)
+    p.add_argument("--priority", type=int, default=None, help="SCHED_FIFO priority of the real-time loop")
+    p.add_argument("--host", default="127.0.0.1", help="socketcand listening address (loopback)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help="socketcand port (0: a free one)")
+    p.add_argument("--socketcand-channel", default="can0", help="channel name socketcand clients open")
+    p.add_argument("--interface", default=None, help="run on this python-can interface instead of serving socketcand")
+    p.add_argument("--channel", default=None, help="python-can channel (with --interface)")
+    p.add_argument("--bitrate", type=int, default=None)
+    p.add_argument("--exit-with-parent", action="store_true", help="exit when the parent process dies")
+    args = p.parse_args(list(argv))
+    stop = _Stop(args.exit_with_parent)
+    signal.signal(signal.SIGTERM, stop.handler)
+    signal.signal(signal.SIGINT, stop.handler)
+    faults = [parse_fault(f) for f in args.fault]
+    params = dict(_parameter(t) for t in args.param)
+
+    def emulator(bus: dict[str, object]) -> RigEmulator:
+        return RigEmulator(args.plant_fmu, bus, step=args.step, lockstep=args.lockstep, plant_parameters=params,
+                           noise_seed=args.noise_seed, watchdog=args.watchdog, faults=faults,
+                           fault_seed=args.fault_seed, priority=args.priority, should_stop=stop)
+
+    if args.interface is not None:
+        rig = emulator({k: v for k, v in (("interface", args.interface), ("channel", args.channel),
+                                          ("bitrate", args.bitrate)) if v is not None})
+        rig.open()
+        print(f"running on {args.interface} {args.channel}", flush=True)
+        ended = rig.run()
+    else:
+        channel = f"smartbrake-rig-{os.getpid()}"
+        rig = emulator({"interface": "virtual", "channel": channel})
+        rig.open()
+        with open_bus("virtual", channel) as served, SocketcandServer(served, args.socketcand_channel, args.host,
+                                                                      args.port) as server:
+            print(f"listening {server.host}:{server.port}", flush=True)
+            ended = rig.run()
+    if ended == "died":
+        print("smartbrake rig: died (fault injection)", file=sys.stderr)
+        return 3
+    return 0
+
+
+# ---------------------------------------------------------------------------------- hil
+def staircase(t: np.ndarray) -> np.ndarray:
+    """The default reference: 0.2, 0.4, 0.6, 0.4 MPa steps every 0.5 s from t = 0.25 s."""
+    levels = np.array([0.0, 0.2e6, 0.4e6, 0.6e6, 0.4e6])
+    index = np.clip(np.floor((t - 0.25) / 0.5) + 1, 0, len(levels) - 1).astype(int)
+    return levels[index]
+
+
+def load_profile(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A two-column CSV (time s, p_ref Pa; an optional header line; ``#`` comments)."""
+    try:
+        rows = [line for line in path.read_text().splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    except OSError as exc:
+        raise InputError(f"profile {path}: {exc.strerror}") from None
+    values = []
+    for i, line in enumerate(rows):
+        try:
+            values.append([float(x) for x in line.split(",")[:2]])
+        except ValueError:
+            if i == 0:
+                continue  # header
+            raise InputError(f"profile {path}: line {line!r} is not two numbers") from None
+    a = np.array(values)
+    if a.ndim != 2 or a.shape[1] != 2 or len(a) < 1 or np.any(np.diff(a[:, 0]) <= 0):
+        raise InputError(f"profile {path}: needs rows 'time, p_ref' with increasing times")
+    return a[:, 0], a[:, 1]
+
+
+def hil_main(argv: Sequence[str]) -> int:
+    """``smartbrake hil``: run the controller FMU against a rig over CAN and report timing and health."""
+    from smartbrake.hil.bus import resolve_config
+    from smartbrake.hil.plot import plot_run
+    from smartbrake.hil.realtime import OverrunPolicy
+    from smartbrake.hil.session import DEFAULT_PLANT_FMU, RigOptions, open_rig
+    from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+    from smartbrake.master.master import Event, RunAborted
+
+    p = argparse.ArgumentParser(prog="smartbrake hil", description="Run the controller FMU against a rig over CAN.")
+    p.add_argument("-o", "--output", type=Path, default=Path("out/hil"), help="folder for CSV, BLF, JSON and PNG")
+    p.add_argument("--controller-fmu", type=Path, default=Path("build/fmu/BrakeController.fmu"))
+    p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE")
+    p.add_argument("--duration", type=float, default=2.5, help="s (default 2.5)")
+    p.add_argument("--step", type=float, default=1e-3, help="communication step in s (default 1 ms)")
+    p.add_argument("--profile", type=Path, default=None, help="CSV time [s], p_ref [Pa] (default: a staircase)")
+    p.add_argument("--shaft-speed-rpm", type=float, default=0.0)
+    g = p.add_argument_group("rig bus (default: the built-in emulator over loopback socketcand)")
+    g.add_argument("--interface", default=None, help="python-can interface of a real rig")
+    g.add_argument("--channel", default=None)
+    g.add_argument("--bitrate", type=int, default=None)
+    g.add_argument("--bus-option", action="append", default=[], metavar="NAME=VALUE",
+                   help="further python-can bus option (host=..., port=...)")
+    g.add_argument("--context", default=None, help="section of the python-can configuration file")
+    e = p.add_argument_group("built-in emulator")
+    e.add_argument("--transport", choices=("socketcand", "virtual"), default="socketcand")
+    e.add_argument("--lockstep", action="store_true", help="deterministic lock-step instead of real time")
+    e.add_argument("--plant-fmu", type=Path, default=DEFAULT_PLANT_FMU)
+    e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="emulator plant parameter")
+    e.add_argument("--noise-seed", type=int, default=None)
+    e.add_argument("--watchdog", type=float, default=0.01)
+    e.add_argument("--fault", action="append", default=[], metavar="SPEC", help="fault KIND[:VALUE]@TIME[+DURATION][/TARGET]")
+    r = p.add_argument_group("overrun policy (default: count)")
+    r.add_argument("--max-consecutive-overruns", type=int, default=None)
+    r.add_argument("--max-feedback-age", type=float, default=None, help="s")
+    r.add_argument("--max-loop-delay", type=float, default=None, help="s")
+    args = p.parse_args(list(argv))
+
+    bus = None
+    if args.interface is not None or args.channel is not None or args.bus_option or args.context is not None:
+        options = dict(_parameter(t) for t in args.bus_option)
+        bus = {k: v for k, v in {"interface": args.interface, "channel": args.channel, "bitrate": args.bitrate,
+                                 "context": args.context, **options}.items() if v is not None}
+        resolve_config(**bus)
+    if not args.controller_fmu.is_file():
+        raise InputError(f"no controller FMU at {args.controller_fmu} (run smartbrake build)")
+    n = round(args.duration / args.step)
+    if n < 1:
+        raise InputError(f"duration {args.duration} s is shorter than one step")
+    duration = n * args.step
+    if args.profile is not None:
+        t_p, v_p = load_profile(args.profile)
+        p_ref = lambda t: np.interp(t, t_p, v_p)  # noqa: E731
+    else:
+        p_ref = staircase
+    speed = args.shaft_speed_rpm * RPM
+    signals = {"p_ref": p_ref, "shaft_speed": lambda t: np.full_like(t, speed),
+               "u_v_open_loop": lambda t: np.full_like(t, 7.0)}
+    out: Path = args.output
+    out.mkdir(parents=True, exist_ok=True)
+    csv, blf = out / "run.csv", out / "can.blf"
+    policy = OverrunPolicy(args.max_consecutive_overruns, args.max_feedback_age, args.max_loop_delay)
+    opts = RigOptions(bus=bus, transport=args.transport, lockstep=args.lockstep, plant_fmu=args.plant_fmu,
+                      plant_parameters=dict(_parameter(t) for t in args.param), noise_seed=args.noise_seed,
+                      watchdog=args.watchdog, overrun_policy=policy, can_log=blf,
+                      faults=[parse_fault(f) for f in args.fault])
+    controller = controller_fmu_slot(args.controller_fmu)
+    aborted: RunAborted | None = None
+    t0 = time.monotonic()
+    with open_rig(opts, args.step) as rig:
+        print(f"rig: {rig.endpoint} ({'lock-step' if args.lockstep else 'real time'})", file=sys.stderr)
+        master = closed_loop(rig.slot, controller, args.step)
+        params = {"controller": dict(_parameter(t) for t in args.controller_param)}
+        try:
+            result = master.run(duration, signals, params, (), pacer=rig.pacer, stream=csv)
+        except RunAborted as exc:
+            aborted, result = exc, exc.result
+        health = rig.health()
+        notes = list(rig.pacer.notes) if rig.pacer is not None else ["lock-step: no pacing"]
+        lateness = np.asarray(rig.pacer.stats.lateness, dtype=float) * 1e-9 if rig.pacer is not None else np.zeros(0)
+    wall = time.monotonic() - t0
+    health["wall_time"] = wall
+    health["rows"] = len(result.data)
+    (out / "health.json").write_text(json.dumps({"notes": notes, **health,
+                                                 "aborted": str(aborted) if aborted else None}, indent=2) + "\n")
+    png = plot_run(result, lateness, out / "hil.png")
+    print(_report(health, notes))
+    print(f"wrote {csv}, {blf}, {out / 'health.json'}, {png}")
+    if aborted is not None:
+        if isinstance(aborted.__cause__, KeyboardInterrupt):
+            print("smartbrake hil: interrupted; outputs kept", file=sys.stderr)
+            return 130
+        raise aborted
+    return 0
+
+
+def _report(h: dict[str, float | int], notes: list[str]) -> str:
+    ms = lambda key: f"{h.get(key, float('nan')) * 1e3:7.3f}"  # noqa: E731
+    lines = [
+        f"real time   : {', '.join(notes)}",
+        f"lateness    : p50 {ms('lateness_p50')} ms  p99 {ms('lateness_p99')} ms  max {ms('lateness_max')} ms"
+        f"   overruns {h.get('overruns', 0)}  missed periods {h.get('missed_periods', 0)}",
+        f"loop delay  : p50 {ms('loop_delay_p50')} ms  p99 {ms('loop_delay_p99')} ms  max {ms('loop_delay_max')} ms",
+        f"round trip  : p50 {ms('round_trip_p50')} ms  p99 {ms('round_trip_p99')} ms  max {ms('round_trip_max')} ms",
+        f"feedback age: p50 {ms('feedback_age_p50')} ms  p99 {ms('feedback_age_p99')} ms  max {ms('feedback_age_max')} ms",
+        f"link        : crc {h['crc_errors']}  counter {h['counter_errors']}  repeated {h['repeated']}  "
+        f"timeouts {h['timeouts']}  range {h['range_errors']}  lost {h['lost_frames']}  send errors {h['send_errors']}",
+        f"rig         : state {h['rig_state']}  fault bits {h['rig_faults']}  commands sent {h['commands_sent']}",
+    ]
+    return "\n".join(lines)

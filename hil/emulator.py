@@ -1,0 +1,573 @@
+"""The rig emulator: the plant FMU behind a CAN bus, as the rig's own controller runs it.
+
+:class:`RigEmulator` owns one bus (any python-can configuration; in one process the
+``virtual`` interface, between processes a ``virtual`` bus that a
+:class:`~smartbrake.hil.socketcand_server.SocketcandServer` bridges to loopback TCP) and
+one instance of the plant FMU in Co-Simulation. Per period it
+
+* applies the newest valid ValveCommand (enable off, or the watchdog tripped: the safe
+  voltage u_zero) and the newest RigSetpoint (an ideal servo: the shaft runs at the set
+  point; with the motor disabled it coasts down);
+* steps the plant one period;
+* sends RigFeedback (p_c, p_o, echoing the applied command's alive counter and
+  sequence), every 10 ms RigStatus (shaft speed, brake torque, disc temperature, state,
+  fault bits) and every 100 ms RigHeartbeat. Values are quantized by the DBC; optional
+  Gaussian sensor noise comes from ``noise_seed``.
+
+Modes
+-----
+real time
+    the loop is paced by its own :class:`~smartbrake.hil.realtime.RealTimePacer` (a
+    period late is caught up: the plant's time follows the wall clock); the watchdog is
+    wall-clock: no valid command for ``watchdog`` s -> valve at the safe voltage, state
+    SAFE, fault bit WATCHDOG. The rig returns to RUNNING with the next valid command;
+    every trip is reported in at least one RigStatus.
+lock-step
+    one period per ValveCommand frame received (a frame that fails E2E is counted and
+    the previous command held), and its answer right after; the watchdog counts
+    periods without a valid command. Nothing depends on the wall clock.
+
+Fault injection (:mod:`smartbrake.hil.faults`) acts on the frames the rig sends, on the
+emulator's own schedule (``faults=``, times from its first valid command) or on request
+over the test-only EmulatorControl message (:mod:`smartbrake.hil.emulator_control`).
+
+Threads: :meth:`RigEmulator.start` runs the loop in one thread, joined by
+:meth:`RigEmulator.stop`; :meth:`RigEmulator.run` runs it in the calling thread.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+import can
+import numpy as np
+
+from smartbrake.errors import InputError
+from smartbrake.hil.bus import open_bus
+from smartbrake.hil.codec import Codec, load_database, raw_limits
+from smartbrake.hil.e2e import COUNTER_MASK, compute_crc
+from smartbrake.hil.emulator_control import ControlCodec, ControlRequest, Request, frame_id as control_frame_id
+from smartbrake.hil.faults import FaultKind, FaultSpec
+from smartbrake.hil.messages import (MasterHeartbeat, NodeState, RigFault, RigFeedback, RigHeartbeat, RigSetpoint,
+                                     RigStatus, ValveCommand)
+from smartbrake.hil.realtime import RealTimePacer
+from smartbrake.master.slot import ParameterValue
+
+NS = 1_000_000_000
+
+#: Standard deviation of the sensor noise (with a ``noise_seed``), SI units.
+DEFAULT_NOISE: dict[str, float] = {"p_c": 2.0e3, "p_o": 2.0e3, "shaft_speed": 0.02, "brake_torque": 0.1,
+                                   "disc_temperature": 0.2}
+#: Out-of-range values sent by the ``range`` fault: inside what the bits carry, outside the valid range.
+RANGE_FAULT_VALUES: dict[str, float] = {"p_c": 25.1e6, "p_o": 25.1e6, "shaft_speed": 155.0}
+
+#: Thermal model of the disc: heat capacity [J/K], cooling time constant [s], ambient [degC].
+DISC_HEAT_CAPACITY = 4.0e3
+DISC_COOLING_TIME = 300.0
+AMBIENT = 25.0
+
+
+@dataclass
+class EmulatorCounts:
+    """What the emulator did: the independent truth for the master's counts.
+
+    Every dict is keyed by DBC message name.
+    """
+
+    steps: int = 0
+    commands_valid: int = 0
+    commands_invalid: int = 0
+    controls: int = 0
+    watchdog_trips: int = 0
+    sent: dict[str, int] = field(default_factory=dict)
+    dropped: dict[str, int] = field(default_factory=dict)
+    delayed: dict[str, int] = field(default_factory=dict)
+    corrupted: dict[str, int] = field(default_factory=dict)
+    frozen: dict[str, int] = field(default_factory=dict)
+    out_of_range: dict[str, int] = field(default_factory=dict)
+    silenced: dict[str, int] = field(default_factory=dict)
+
+    def bump(self, table: str, message: str) -> None:
+        d: dict[str, int] = getattr(self, table)
+        d[message] = d.get(message, 0) + 1
+
+
+@dataclass
+class _Active:
+    spec: FaultSpec
+    start: int  # run step
+    end: int | None
+
+    def covers(self, message: str, n: int) -> bool:
+        return self.start <= n and (self.end is None or n < self.end) and self.spec.target in (None, message)
+
+
+@dataclass
+class EmulatorTrace:
+    """Per emulated period: run step, applied valve voltage, safe flag and the true pressures."""
+
+    n: list[int] = field(default_factory=list)
+    u_applied: list[float] = field(default_factory=list)
+    safe: list[bool] = field(default_factory=list)
+    p_c: list[float] = field(default_factory=list)
+    p_o: list[float] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+class RigEmulator:
+    """The plant FMU behind a CAN bus.
+
+    Parameters
+    ----------
+    plant_fmu
+        The plant (HydraulicBrake or any FMU with the plant's variables).
+    bus
+        python-can configuration of the emulator's side of the bus.
+    step
+        The rig controller's period in s.
+    lockstep
+        One period per ValveCommand received, no wall clock.
+    plant_parameters
+        Start values of the plant FMU's parameters.
+    noise_seed
+        Seed of Gaussian sensor noise (:data:`DEFAULT_NOISE`, or ``noise``); ``None``: none.
+    noise
+        Noise standard deviations overriding :data:`DEFAULT_NOISE`.
+    watchdog
+        Longest time without a valid ValveCommand before the valve goes safe, in s.
+    faults
+        Scheduled faults.
+    fault_seed
+        Seed of the random choices of fractional faults.
+    safe_voltage
+        Valve voltage of the safe state (u_zero: no pressure).
+    priority
+        SCHED_FIFO priority of the real-time loop (``None``: normal scheduling).
+    should_stop
+        Called about every 100 ms by the loop; ``True`` ends it (e.g. the parent died).
+    """
+
+    def __init__(self, plant_fmu: Path | str, bus: Mapping[str, Any], *, step: float = 1e-3, lockstep: bool = False,
+                 plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None,
+                 noise: Mapping[str, float] | None = None, watchdog: float = 0.01, faults: Sequence[FaultSpec] = (),
+                 fault_seed: int = 0, safe_voltage: float = 7.0, priority: int | None = None,
+                 should_stop: Callable[[], bool] | None = None) -> None:
+        from smartbrake.master.closed_loop import plant_fmu_slot
+
+        if not step > 0:
+            raise InputError(f"emulator step must be positive, got {step}")
+        if not watchdog > 0:
+            raise InputError(f"watchdog must be positive, got {watchdog}")
+        self.plant = plant_fmu_slot(plant_fmu, name="rig")
+        self.bus_config = dict(bus)
+        self.step_ns = round(step * NS)
+        self.lockstep = lockstep
+        self.plant_parameters = dict(plant_parameters or {})
+        self.noise_std = {**DEFAULT_NOISE, **(noise or {})}
+        self.noise_seed = noise_seed
+        self.watchdog_ns = round(watchdog * NS)
+        self.schedule = sorted(faults, key=lambda f: f.time)
+        self.fault_seed = fault_seed
+        self.safe_voltage = safe_voltage
+        self.priority = priority
+        self.should_stop = should_stop
+        self.counts = EmulatorCounts()
+        self.trace = EmulatorTrace()
+        self.ended: str | None = None
+        self._bus: can.BusABC | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._status_every = max(1, round(10_000_000 / self.step_ns))
+        self._heartbeat_every = max(1, round(100_000_000 / self.step_ns))
+        self._pacer: RealTimePacer | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop()
+
+    def open(self) -> None:
+        """Open the bus and start the plant (done by :meth:`start` and :meth:`run` if needed)."""
+        if self._bus is None:
+            self._bus = open_bus(**self.bus_config)
+            self._codec = Codec(timeout_cycles=10.0)
+            self._control = ControlCodec()
+            self._reset()
+
+    def start(self) -> Self:
+        """Open the bus and run the loop in a new thread (joined by :meth:`stop`)."""
+        self.open()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._thread_main, name="rig-emulator", daemon=True)
+        self._thread.start()
+        self._ready.wait(5.0)
+        return self
+
+    def _thread_main(self) -> None:
+        try:
+            self.run()
+        except BaseException as exc:  # noqa: BLE001 - reported by stop()
+            self._error = exc
+
+    def stop(self) -> None:
+        """End the loop, join its thread, free the plant and close the bus. Safe to call twice.
+
+        Raises
+        ------
+        SmartbrakeError
+            What ended the loop's thread, if it failed.
+        """
+        self._stop.set()
+        thread, self._thread = self._thread, None
+        if thread is not None:
+            thread.join(10.0)
+        self._close()
+        error, self._error = self._error, None
+        if error is not None:
+            raise error
+
+    def _close(self) -> None:
+        self.plant.stop()
+        bus, self._bus = self._bus, None
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except (OSError, can.CanError):
+                pass
+
+    @property
+    def alive(self) -> bool:
+        """Whether the loop's thread is running."""
+        return self._thread is not None and self._thread.is_alive()
+
+    # ------------------------------------------------------------------ state
+    def _reset(self) -> None:
+        """Fresh plant at t = 0, no faults, no command, watchdog clear."""
+        self.plant.start(0, self.step_ns, self.plant_parameters)
+        self._n = 0  # periods stepped since the reset
+        self._origin: int | None = 0 if self.lockstep else None  # period of the first valid command
+        self._cmd: ValveCommand | None = None
+        self._cmd_counter = 0
+        self._last_valid_cmd = 0  # monotonic ns (real time) or period (lock-step)
+        self._speed_sp, self._motor = 0.0, False
+        self._speed = 0.0
+        self._temperature = AMBIENT
+        self._safe = False
+        self._master_safe = False
+        self._sticky = RigFault.NONE
+        self._active: list[_Active] = []
+        self._pending = list(self.schedule)
+        self._delayed: list[tuple[int, int, str, can.Message]] = []
+        self._delay_seq = 0
+        self._frozen: dict[str, int] = {}
+        self._last_counter: dict[str, int] = {}
+        self._rng_noise = np.random.default_rng(self.noise_seed) if self.noise_seed is not None else None
+        self._rng_fault = np.random.default_rng(self.fault_seed)
+        self._started_wall = time.time()
+        self._outputs = np.array(self.plant.get_outputs(), dtype=float)
+        self._die = False
+        self._tx_step = 0
+
+    @property
+    def state(self) -> NodeState:
+        """The rig's state now."""
+        if self._safe or self._master_safe:
+            return NodeState.SAFE
+        return NodeState.RUNNING if self._cmd is not None else NodeState.READY
+
+    def _run_step(self) -> int:
+        return -1 if self._origin is None else self._n - self._origin
+
+    # ------------------------------------------------------------------ receive
+    def _receive(self, msg: can.Message, now: int) -> bool:
+        """Take one frame; ``True`` if it was a ValveCommand frame (valid or not)."""
+        if msg.arbitration_id == control_frame_id():
+            request = self._control.decode(msg, now)
+            if request is not None:
+                self.counts.controls += 1
+                self._request(request)
+            return False
+        rec = self._codec.decode(msg, now)
+        if rec is None:
+            return False
+        if rec.name == "ValveCommand":
+            if rec.value is None:
+                self.counts.commands_invalid += 1
+                self._sticky |= RigFault.RANGE if rec.out_of_range else (
+                    RigFault.CRC if rec.e2e.status.name in ("WRONG_CRC", "WRONG_LENGTH") else RigFault.COUNTER)
+                return True
+            assert isinstance(rec.value, ValveCommand)
+            self.counts.commands_valid += 1
+            self._cmd, self._cmd_counter = rec.value, rec.e2e.counter
+            self._last_valid_cmd = self._n if self.lockstep else now
+            self._safe = False
+            self._master_safe = False
+            if self._origin is None:
+                self._origin = self._n
+            return True
+        if isinstance(rec.value, RigSetpoint):
+            self._speed_sp, self._motor = rec.value.shaft_speed, rec.value.motor_enable
+        elif isinstance(rec.value, MasterHeartbeat):
+            self._master_safe = rec.value.state == NodeState.SAFE
+        return False
+
+    def _request(self, request: ControlRequest) -> None:
+        self._tx_step = max(0, self._run_step())
+        if request.request in (Request.SYNC, Request.RESET):
+            if request.request == Request.RESET:
+                self.plant.stop()
+                self._reset()
+            self._send_status()
+            self._send_feedback(request.counter, request.sequence)
+        elif request.request == Request.CLEAR:
+            self._active.clear()
+            self._frozen.clear()
+        elif request.fault is not None:
+            self._activate(request.fault, max(0, self._run_step()))
+
+    def _activate(self, spec: FaultSpec, start: int) -> None:
+        end = None if not spec.duration else start + max(1, round(spec.duration * NS / self.step_ns))
+        self._active.append(_Active(spec, start, end))
+
+    # ------------------------------------------------------------------ one period
+    def _period(self, now: int) -> None:
+        n_run = self._run_step()
+        self._tx_step = n_run
+        if n_run >= 0:
+            while self._pending and round(self._pending[0].time * NS / self.step_ns) <= n_run:
+                self._activate(self._pending.pop(0), n_run)
+        self._active = [a for a in self._active if a.end is None or n_run < a.end]
+        if self._frozen and not any(a.spec.kind == FaultKind.COUNTER and a.start <= n_run for a in self._active):
+            self._frozen.clear()
+        if any(a.spec.kind == FaultKind.DIE and a.start <= n_run for a in self._active):
+            self._die = True
+            return
+        if self._cmd is not None and not self._safe:
+            elapsed = (self._n - self._last_valid_cmd) * self.step_ns if self.lockstep else now - self._last_valid_cmd
+            if elapsed > self.watchdog_ns:
+                self._safe = True
+                self._sticky |= RigFault.WATCHDOG
+                self.counts.watchdog_trips += 1
+        cmd = self._cmd
+        drive = cmd is not None and cmd.enable and not self._safe and not self._master_safe
+        u = cmd.voltage if drive and cmd is not None else self.safe_voltage
+        h = self.step_ns / NS
+        self._speed = self._speed_sp if self._motor else self._speed * max(0.0, 1.0 - h / 2.0)
+        self.plant.set_inputs((u, self._speed))
+        self.plant.do_step(self._n * self.step_ns, self.step_ns)
+        self._outputs = np.array(self.plant.get_outputs(), dtype=float)
+        torque = self._outputs[2]
+        self._temperature += h * (abs(torque * self._speed) / DISC_HEAT_CAPACITY
+                                  - (self._temperature - AMBIENT) / DISC_COOLING_TIME)
+        self._n += 1
+        self.counts.steps += 1
+        tr = self.trace
+        tr.n.append(self._run_step())
+        tr.u_applied.append(u)
+        tr.safe.append(not drive)
+        tr.p_c.append(float(self._outputs[0]))
+        tr.p_o.append(float(self._outputs[1]))
+        k = self._n - 1
+        if k % self._status_every == 0:
+            self._send_status()
+        if k % self._heartbeat_every == 0:
+            self._emit("RigHeartbeat", self._codec.encode(RigHeartbeat(self.state, self._uptime())))
+        counter, sequence = (self._cmd_counter, cmd.sequence) if cmd is not None else (0, 0)
+        self._send_feedback(counter, sequence)
+
+    def _uptime(self) -> float:
+        return min(time.time() - self._started_wall, 4.0e8)
+
+    def _noisy(self, name: str, value: float) -> float:
+        if self._rng_noise is None:
+            return value
+        return value + float(self._rng_noise.normal(0.0, self.noise_std[name]))
+
+    def _range_fault(self, message: str) -> bool:
+        n = self._tx_step
+        for a in self._active:
+            if a.spec.kind == FaultKind.RANGE and a.covers(message, n) and self._rng_fault.random() < a.spec.fraction:
+                self.counts.bump("out_of_range", message)
+                return True
+        return False
+
+    def _send_feedback(self, counter: int, sequence: int) -> None:
+        p_c, p_o = self._noisy("p_c", self._outputs[0]), self._noisy("p_o", self._outputs[1])
+        if self._range_fault("RigFeedback"):
+            p_c, p_o = RANGE_FAULT_VALUES["p_c"], RANGE_FAULT_VALUES["p_o"]
+        fb = RigFeedback(_carry("RigFeedback", "CaliperPressure", p_c), _carry("RigFeedback", "OutletPressure", p_o),
+                         counter, sequence)
+        self._emit("RigFeedback", self._codec.encode(fb, check_range=False))
+
+    def _send_status(self) -> None:
+        speed = self._noisy("shaft_speed", self._speed)
+        if self._range_fault("RigStatus"):
+            speed = RANGE_FAULT_VALUES["shaft_speed"]
+        bits = self._sticky | (RigFault.WATCHDOG if self._safe else RigFault.NONE)
+        status = RigStatus(_carry("RigStatus", "ShaftSpeed", speed),
+                           _carry("RigStatus", "BrakeTorque", self._noisy("brake_torque", self._outputs[2])),
+                           _carry("RigStatus", "DiscTemperature", self._noisy("disc_temperature", self._temperature)),
+                           self.state, bits)
+        self._sticky = RigFault.NONE
+        self._emit("RigStatus", self._codec.encode(status, check_range=False))
+
+    # ------------------------------------------------------------------ transmit, with faults
+    def _emit(self, message: str, frame: can.Message) -> None:
+        assert self._bus is not None
+        n = self._tx_step
+        self._last_counter.setdefault(message, frame.data[1] & COUNTER_MASK)
+        delay = 0.0
+        for a in self._active:
+            if not a.covers(message, n):
+                continue
+            kind = a.spec.kind
+            if kind == FaultKind.SILENT:
+                self.counts.bump("silenced", message)
+                return
+            if kind == FaultKind.DROP and self._rng_fault.random() < a.spec.fraction:
+                self.counts.bump("dropped", message)
+                return
+            if kind == FaultKind.CRC and self._rng_fault.random() < a.spec.fraction:
+                frame.data[0] ^= 0xFF
+                self.counts.bump("corrupted", message)
+            elif kind == FaultKind.COUNTER:
+                frozen = self._frozen.setdefault(message, self._last_counter[message])
+                frame.data[1] = (frame.data[1] & ~COUNTER_MASK & 0xFF) | frozen
+                frame.data[0] = compute_crc(frame.data, frozen, self._codec.e2e_config(message))
+                self.counts.bump("frozen", message)
+            elif kind == FaultKind.DELAY and a.spec.value:
+                delay = max(delay, a.spec.value)
+        self._last_counter[message] = frame.data[1] & COUNTER_MASK
+        if delay > 0:
+            self.counts.bump("delayed", message)
+            self._delay_seq += 1
+            heapq.heappush(self._delayed, (time.monotonic_ns() + round(delay * NS), self._delay_seq, message, frame))
+            return
+        self._transmit(message, frame)
+
+    def _transmit(self, message: str, frame: can.Message) -> None:
+        assert self._bus is not None
+        try:
+            self._bus.send(frame)
+            self.counts.bump("sent", message)
+        except (OSError, can.CanError):
+            pass
+
+    def _release(self, now: int) -> None:
+        while self._delayed and self._delayed[0][0] <= now:
+            _, _, message, frame = heapq.heappop(self._delayed)
+            self._transmit(message, frame)
+
+    # ------------------------------------------------------------------ loops
+    def run(self) -> str:
+        """Run the loop in the calling thread until stopped, told to stop, or a ``die`` fault.
+
+        Returns
+        -------
+        str
+            ``"stopped"`` or ``"died"``.
+        """
+        self.open()
+        try:
+            self.ended = self._lockstep_loop() if self.lockstep else self._realtime_loop()
+        finally:
+            self._close()
+        return self.ended
+
+    def _told_to_stop(self) -> bool:
+        return self._stop.is_set() or (self.should_stop is not None and self.should_stop())
+
+    def _lockstep_loop(self) -> str:
+        assert self._bus is not None
+        self._ready.set()
+        last_check = time.monotonic()
+        while True:
+            now_wall = time.monotonic()
+            if now_wall - last_check > 0.1:
+                last_check = now_wall
+                if self._told_to_stop():
+                    return "stopped"
+            timeout = 0.05
+            if self._delayed:
+                timeout = min(timeout, max(0.0, (self._delayed[0][0] - time.monotonic_ns()) / NS))
+            try:
+                msg = self._bus.recv(timeout=timeout)
+            except (OSError, can.CanError):
+                return "stopped"
+            self._release(time.monotonic_ns())
+            if msg is None:
+                if self._stop.is_set():
+                    return "stopped"
+                continue
+            if self._receive(msg, self._n * self.step_ns):
+                self._period(self._n * self.step_ns)
+                if self._die:
+                    return "died"
+
+    def _realtime_loop(self) -> str:
+        assert self._bus is not None
+        pacer = RealTimePacer(priority=self.priority, lock_memory=False, catch_up=True, lead=0.0)
+        self._pacer = pacer
+        pacer.start(self.step_ns)
+        self._ready.set()
+        k = 0
+        try:
+            while True:
+                pacer.wait(k)
+                k += 1
+                if k % 100 == 0 and self._told_to_stop():
+                    return "stopped"
+                now = time.monotonic_ns()
+                while True:
+                    try:
+                        msg = self._bus.recv(timeout=0.0)
+                    except (OSError, can.CanError):
+                        return "stopped"
+                    if msg is None:
+                        break
+                    self._receive(msg, now)
+                self._period(now)
+                self._release(time.monotonic_ns())
+                if self._die:
+                    return "died"
+        finally:
+            pacer.stop()
+
+    def pacer_summary(self) -> dict[str, float | int]:
+        """Lateness statistics of the real-time loop (empty in lock-step)."""
+        return dict(self._pacer.summary()) if self._pacer is not None else {}
+
+
+def _carry(message: str, signal: str, value: float) -> float:
+    """``value`` clipped to what the signal's bits carry (a sensor saturates; NaN -> 0)."""
+    if not math.isfinite(value):
+        value = 0.0
+    lo, hi = _carrier(message, signal)
+    return min(max(value, lo), hi)
+
+
+_CARRIER: dict[tuple[str, str], tuple[float, float]] = {}
+
+
+def _carrier(message: str, signal: str) -> tuple[float, float]:
+    key = (message, signal)
+    if key not in _CARRIER:
+        s = load_database().get_message_by_name(message).get_signal_by_name(signal)
+        lo, hi = (float(s.conversion.raw_to_scaled(r, decode_choices=False)) for r in raw_limits(s))
+        _CARRIER[key] = (lo, hi)
+    return _CARRIER[key]
