@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import signal
@@ -44,6 +45,17 @@ def _parameter(text: str) -> tuple[str, ParameterValue]:
         return name.strip(), int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
     except ValueError:
         raise InputError(f"parameter {text!r}: {raw!r} is not a number") from None
+
+
+def _bus_option(text: str) -> tuple[str, object]:
+    """``NAME=VALUE`` of a python-can bus option: an int, a bool, or the text."""
+    name, sep, raw = text.partition("=")
+    if not sep or not name:
+        raise InputError(f"bus option {text!r}: expected NAME=VALUE")
+    raw = raw.strip()
+    if raw.lower() in ("true", "false"):
+        return name.strip(), raw.lower() == "true"
+    return name.strip(), int(raw) if raw.lstrip("-").isdigit() else raw
 
 
 class _Stop:
@@ -182,10 +194,12 @@ def hil_main(argv: Sequence[str]) -> int:
     r.add_argument("--max-feedback-age", type=float, default=None, help="s")
     r.add_argument("--max-loop-delay", type=float, default=None, help="s")
     args = p.parse_args(list(argv))
+    # python-can's socketcand client warns about every TCP segment that splits a frame
+    logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
 
     bus = None
     if args.interface is not None or args.channel is not None or args.bus_option or args.context is not None:
-        options = dict(_parameter(t) for t in args.bus_option)
+        options = dict(_bus_option(t) for t in args.bus_option)
         bus = {k: v for k, v in {"interface": args.interface, "channel": args.channel, "bitrate": args.bitrate,
                                  "context": args.context, **options}.items() if v is not None}
         resolve_config(**bus)

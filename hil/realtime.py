@@ -197,6 +197,8 @@ class RealTimePacer:
         self._consecutive = 0
         self._saved_policy: tuple[int, os.sched_param] | None = None
         self._locked = False
+        self._persistent = False
+        self._lock_note = ""
         self._running = False
 
     @property
@@ -219,6 +221,34 @@ class RealTimePacer:
         lead = step_ns if self.lead is None else int(self.lead * NS)
         self._t0 = time.monotonic_ns() + lead
 
+    def prepare(self) -> None:
+        """Lock memory now, ahead of the run (``mlockall`` of a large process takes tens of ms).
+
+        The lock is then kept over runs until :meth:`release`; without ``prepare``,
+        :meth:`start` locks and :meth:`stop` unlocks.
+        """
+        self._lock(persistent=True)
+
+    def release(self) -> None:
+        """Undo :meth:`prepare`: unlock memory."""
+        self._persistent = False
+        self._unlock()
+
+    def _lock(self, persistent: bool = False) -> None:
+        self._persistent = self._persistent or persistent
+        if not self.lock_memory or self._locked:
+            return
+        if _LIBC.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
+            self._locked = True
+            self._lock_note = "mlockall"
+        else:
+            self._lock_note = f"memory not locked (mlockall: {os.strerror(ctypes.get_errno())})"
+
+    def _unlock(self) -> None:
+        if self._locked:
+            _LIBC.munlockall()
+            self._locked = False
+
     def _apply_realtime(self) -> None:
         notes = self.stats.notes
         if self.priority is not None:
@@ -232,11 +262,8 @@ class RealTimePacer:
         else:
             notes.append("SCHED_OTHER (not requested)")
         if self.lock_memory:
-            if _LIBC.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
-                self._locked = True
-                notes.append("mlockall")
-            else:
-                notes.append(f"memory not locked (mlockall: {os.strerror(ctypes.get_errno())})")
+            self._lock()
+            notes.append(self._lock_note)
 
     def deadline_ns(self, k: int) -> int:
         """CLOCK_MONOTONIC time at which step ``k`` is due."""
@@ -287,9 +314,8 @@ class RealTimePacer:
                 os.sched_setscheduler(0, policy, param)
             except OSError:
                 pass
-        if self._locked:
-            _LIBC.munlockall()
-            self._locked = False
+        if not self._persistent:
+            self._unlock()
         self._running = False
 
     def statistics(self) -> PacerStatistics:

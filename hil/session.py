@@ -30,7 +30,7 @@ from types import TracebackType
 from typing import Any, Literal, Self
 
 from smartbrake.errors import BusError, InputError
-from smartbrake.hil.bus import resolve_config
+from smartbrake.hil.bus import open_bus
 from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.faults import FaultSpec
 from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer
@@ -125,6 +125,8 @@ class RigSession:
             finally:
                 if process is not None:
                     _end_process(process)
+                if self.pacer is not None:
+                    self.pacer.release()
 
     def __enter__(self) -> Self:
         return self
@@ -203,7 +205,8 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
     Raises
     ------
     BusError
-        A bus configuration that python-can refuses, or an emulator that does not start.
+        A bus that cannot be opened (it is opened once and closed again to check), or
+        an emulator that does not start.
     InputError
         Lock-step against a bus (lock-step needs the emulator), or a bad option.
     """
@@ -212,11 +215,13 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
     if options.transport not in ("virtual", "socketcand"):
         raise InputError(f"transport {options.transport!r}: use virtual or socketcand")
     pacer = None if options.lockstep else RealTimePacer(options.overrun_policy)
+    if pacer is not None:
+        pacer.prepare()
     emulator: RigEmulator | None = None
     process: subprocess.Popen[str] | None = None
     if options.bus is not None:
         bus = dict(options.bus)
-        resolve_config(**bus)  # an unknown interface fails here, before any run
+        open_bus(**bus).shutdown()  # a bad configuration fails here, in one line, before any run
         endpoint = str(bus)
     elif options.transport == "virtual":
         channel = f"smartbrake-rig-{os.getpid()}-{time.monotonic_ns()}"
