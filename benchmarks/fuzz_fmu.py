@@ -1,11 +1,12 @@
 """Fuzz our FMUs: 10^5 random FMI call sequences (seeded) through the ASan+UBSan build.
 
-    .venv/bin/python benchmarks/fuzz_fmu.py [FMU] [--count 100000] [--seed 0] [--chunk 20000]
+    .venv/bin/python benchmarks/fuzz_fmu.py [FMU] [--count 100000] [--seed 0]
 
 The FMU defaults to build/fmu-sanitize/HydraulicBrake.fmu (built if missing). Sequences
-come from tests/fmu_fuzz.py, the driver the CI fuzz test uses too; they run in chunks in
-subprocesses with the sanitizer runtime preloaded. A crashed chunk is bisected down to
-the crashing sequence, which is printed; the run then goes on after it. Prints the count
+come from tests/fmu_fuzz.py, the driver the CI fuzz test uses too; they run in
+a subprocess with the sanitizer runtime preloaded. A crash or a hang (a sequence longer
+than fmu_fuzz.SEQUENCE_TIMEOUT) is reported with the sequence's number; the run then goes on
+after it in a new subprocess. Prints the count
 and the number of problems; the exit code is 1 if there were any.
 """
 
@@ -23,12 +24,17 @@ sys.path.insert(0, str(REPO / "tests"))
 from fmu_harness import TESTS, run_python, sanitizer_reports  # noqa: E402
 
 
-def run_chunk(fmu: Path, seed: int, start: int, stop: int, max_len: int):
+def run_from(fmu: Path, seed: int, start: int, count: int, max_len: int):
     proc = run_python([str(TESTS / "fmu_fuzz.py"), "run", str(fmu), "--seed", str(seed), "--start", str(start),
-                       "--count", str(stop), "--max-len", str(max_len)], sanitized=True, timeout=3600)
+                       "--count", str(count), "--max-len", str(max_len)], sanitized=True, timeout=None)
     reports = sanitizer_reports(proc.stderr)
     summary = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 and proc.stdout else None
     return proc, reports, summary
+
+
+def last_sequence(stderr: str) -> int:
+    marks = [line for line in stderr.splitlines() if line.startswith("#seq ")]
+    return int(marks[-1].split()[1]) if marks else -1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,7 +42,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("fmu", nargs="?", type=Path, default=REPO / "build" / "fmu-sanitize" / "HydraulicBrake.fmu")
     p.add_argument("--count", type=int, default=100_000)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--chunk", type=int, default=20_000)
     p.add_argument("--max-len", type=int, default=40)
     a = p.parse_args(argv)
     if not a.fmu.is_file():
@@ -46,22 +51,19 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     problems: list[str] = []
     driver_errors = 0
-    pending = [(k, min(k + a.chunk, a.count)) for k in range(0, a.count, a.chunk)]
-    while pending:
-        start, stop = pending.pop(0)
-        proc, reports, summary = run_chunk(a.fmu, a.seed, start, stop, a.max_len)
+    start = 0
+    while start < a.count:
+        proc, reports, summary = run_from(a.fmu, a.seed, start, a.count, a.max_len)
         if summary is not None and not reports:
             driver_errors += summary["n_driver_errors"]
-            for e in summary["driver_errors"]:
-                problems.append(f"driver error in sequence {e['sequence']}: {e['error']}")
-            continue
-        if stop - start == 1:
-            problems.append(f"sequence {start} (seed {a.seed}): exit code {proc.returncode}\n"
-                            + "\n".join(reports or proc.stderr.splitlines()[-20:]))
-            print(problems[-1], file=sys.stderr)
-            continue
-        mid = (start + stop) // 2  # bisect the crashing chunk
-        pending[:0] = [(start, mid), (mid, stop)]
+            problems += [f"driver error in sequence {e['sequence']}: {e['error']}" for e in summary["driver_errors"]]
+            break
+        k = last_sequence(proc.stderr)
+        hang = "Timeout" in proc.stderr
+        problems.append(f"sequence {k} (seed {a.seed}): {'hang' if hang else 'crash'}, exit code {proc.returncode}\n"
+                        + "\n".join(reports[:5] or proc.stderr.splitlines()[-15:]))
+        print(problems[-1], file=sys.stderr)
+        start = max(k, start) + 1  # go on after the culprit
     dt = time.monotonic() - t0
     print(f"{a.fmu.name}: {a.count} sequences in {dt:.0f} s, {len(problems)} problems"
           f" ({driver_errors} driver errors)")

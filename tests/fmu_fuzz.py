@@ -16,12 +16,15 @@ Command line (run it in a subprocess with the sanitizer environment of fmu_harne
 
     python fmu_fuzz.py run FMU --count N --seed S     # generate and execute, print a summary
     python fmu_fuzz.py worker FMU                      # execute JSON sequences read line by line
+
+A sequence running longer than SEQUENCE_TIMEOUT counts as a hang: the process exits 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import ctypes
+import faulthandler
 import json
 import math
 import random
@@ -469,13 +472,25 @@ class _Bound:
 
 # ---------------------------------------------------------------- command line
 
+#: a sequence that runs longer than this is a hang: the process dumps its stack and exits 1
+SEQUENCE_TIMEOUT = 20.0
+
+
+def _guarded(ex: Executor, ops: list[list[Any]]) -> None:
+    faulthandler.dump_traceback_later(SEQUENCE_TIMEOUT, exit=True)
+    try:
+        ex.run(ops)
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+
+
 def _worker(fmu: str) -> int:
     ex = Executor(fmu)
     out = sys.stdout
     out.write("ready\n")
     out.flush()
     for line in sys.stdin:
-        ex.run(json.loads(line))
+        _guarded(ex, json.loads(line))
         out.write("ok\n")
         out.flush()
     return 0
@@ -488,9 +503,10 @@ def _run(fmu: str, count: int, seed: int, start: int, max_len: int) -> int:
     for k in range(start, count):
         sub = seed * 1_000_003 + k
         ops = draw_sequence(ex.shape, RandomChooser(sub), max_len)
-        sys.stderr.write(f"#seq {k}\n") if k % 1000 == 0 else None
+        sys.stderr.write(f"#seq {k}\n")  # the parent finds a crashing or hanging sequence by it
+        sys.stderr.flush()
         try:
-            ex.run(ops)
+            _guarded(ex, ops)
         except Exception as exc:  # a driver problem, not an FMU crash: report and go on
             driver_errors.append({"sequence": k, "error": repr(exc), "ops": ops})
     print(json.dumps({"count": count - start, "messages": ex.messages, "driver_errors": driver_errors[:10],
