@@ -24,7 +24,7 @@ from .profiles import KeyPath
 from .rules import cross_field_problems
 from .schema import Scenario
 
-__all__ = ["Problem", "ScenarioError", "validate", "validate_text", "load_scenario"]
+__all__ = ["Problem", "ScenarioError", "validate", "validate_text", "load_scenario", "is_scenario_file", "scenario_files"]
 
 #: Keys whose value picks a table's type; pydantic puts that value in error locations.
 _DISCRIMINATORS = ("kind", "action", "method", "distribution")
@@ -229,3 +229,44 @@ def load_scenario(path: str | Path) -> Scenario:
     if problems or scenario is None:
         raise ScenarioError(problems)
     return scenario
+
+
+#: A line that opens a ``[[checks]]`` table: what makes a TOML file a scenario to run.
+_CHECKS_TABLE = re.compile(r"^[ \t]*\[\[[ \t]*checks[ \t]*\]\]", re.MULTILINE)
+
+
+def is_scenario_file(path: str | Path) -> bool:
+    """Whether ``path`` is a scenario to run: a ``*.toml`` file with a ``[[checks]]`` table.
+
+    The test is on the text, not the parsed TOML, so that a scenario with a syntax error
+    is still recognised (and reported) rather than skipped; ``pyproject.toml`` and other
+    TOML files have no ``[[checks]]`` and are left alone.
+    """
+    path = Path(path)
+    if path.suffix != ".toml" or not path.is_file():
+        return False
+    try:
+        return _CHECKS_TABLE.search(path.read_text(encoding="utf-8", errors="replace")) is not None
+    except OSError:
+        return False
+
+
+def scenario_files(paths: list[str | Path]) -> list[Path]:
+    """Expand files and directories into scenario files (directories: :func:`is_scenario_file`, sorted).
+
+    Files named explicitly are kept whatever their content; a missing path is an error.
+
+    Raises
+    ------
+    InputError
+        If a path does not exist.
+    """
+    found: list[Path] = []
+    for entry in map(Path, paths):
+        if entry.is_dir():
+            found += sorted(p for p in entry.glob("*.toml") if is_scenario_file(p))
+        elif entry.is_file():
+            found.append(entry)
+        else:
+            raise InputError(f"{entry}: no such scenario file or directory")
+    return found

@@ -21,7 +21,7 @@ by :func:`design_inputs`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from types import MappingProxyType
 from typing import Annotated, Any, Final, Literal
@@ -248,34 +248,35 @@ def _design_model() -> type[_ParameterModel]:
 DesignTable = _design_model()
 
 
-def design_inputs(values: Mapping[str, Any]) -> Any:
-    """The :class:`smartbrake.controller.design.DesignInputs` for a ``[controller.design]`` table.
+def design_inputs(values: Mapping[str, Any], base: Any = None) -> Any:
+    """The :class:`smartbrake.controller.design.DesignInputs` for ``[controller.design]`` values.
 
     Parameters
     ----------
     values : mapping
-        Design inputs by scenario key, SI (``DesignTable.values()``).
+        Design inputs by scenario key, SI (``DesignTable.values()``, or a sweep's).
+    base : smartbrake.controller.design.DesignInputs, optional
+        What the missing inputs are taken from (default: the design's defaults).
 
     Returns
     -------
     smartbrake.controller.design.DesignInputs
-        In the design's units (MPa/V for ``k_dc``); missing inputs take its defaults.
+        In the design's units (MPa/V for ``k_dc``).
     """
     from smartbrake.controller.design import DesignInputs
 
-    defaults = DesignInputs()
-    q_pc = values.get("q_pc", defaults.Q[0][0])
-    q_po = values.get("q_po", defaults.Q[1][1])
-    kwargs: dict[str, Any] = {
-        "Q": ((float(q_pc), 0.0), (0.0, float(q_po))),
-        "R": float(values.get("r", defaults.R)),
-    }
+    base = base if base is not None else DesignInputs()
+    changes: dict[str, Any] = {}
+    if "q_pc" in values or "q_po" in values:
+        q_pc, q_po = values.get("q_pc", base.Q[0][0]), values.get("q_po", base.Q[1][1])
+        changes["Q"] = ((float(q_pc), 0.0), (0.0, float(q_po)))
+    if "r" in values:
+        changes["R"] = float(values["r"])
     renamed = {"w1_filter_cutoff": "filter_cutoff_hz", "w1_filter_order": "filter_order"}
     for key, value in values.items():
-        if key in ("q_pc", "q_po", "r"):
-            continue
-        kwargs[renamed.get(key, key)] = value * 1e-6 if key == "k_dc" else value
-    return DesignInputs(**kwargs)
+        if key not in ("q_pc", "q_po", "r"):
+            changes[renamed.get(key, key)] = value * 1e-6 if key == "k_dc" else value
+    return replace(base, **changes)
 
 
 @cache

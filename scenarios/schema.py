@@ -49,6 +49,7 @@ from .parameters import (
 from .profiles import PressureProfile, SpeedProfile, VoltageProfile
 from .signals import resolve_signal, signal_dimension
 from .units import (
+    ANGULAR_SPEED,
     Dimension,
     Dimensionless,
     Duration,
@@ -68,10 +69,10 @@ __all__ = [
     "RigFault",
     "DropFault",
     "DelayFault",
-    "CorruptCrcFault",
-    "FreezeCounterFault",
-    "SilenceFault",
-    "OutOfRangeFault",
+    "CrcFault",
+    "CounterFault",
+    "SilentFault",
+    "RangeFault",
     "DieFault",
     "Event",
     "Check",
@@ -294,11 +295,34 @@ class SetParameter(Strict):
         return _parameter_table(target)[name].convert(value)
 
 
+#: Messages the rig sends, which a fault can hit (``"all"``: every one).
+RIG_MESSAGES = ("all", "RigFeedback", "RigStatus", "RigHeartbeat")
+
+
 class _FaultBase(Strict):
+    """A fault the rig emulator injects into what it transmits (the master's view of a sick rig).
+
+    The kinds and their meaning are the rig emulator's (:mod:`smartbrake.hil.faults`).
+    """
+
     action: Literal["rig_fault"]
     at: Duration = Field(ge=0)
-    #: Which frames the fault hits: commands to the rig, feedback from it, or both.
-    frames: Literal["command", "feedback", "both"] = "both"
+    #: Which of the rig's messages the fault hits.
+    message: Literal["all", "RigFeedback", "RigStatus", "RigHeartbeat"] = "all"
+
+    def request(self) -> dict[str, float | str]:
+        """The rig slot's fault request: ``{"fault": kind, "value": ..., "duration": ..., "target": ...}``."""
+        request: dict[str, float | str] = {"fault": self.kind}  # type: ignore[attr-defined]
+        value = self._value()
+        if value is not None:
+            request["value"] = value
+        request["duration"] = getattr(self, "duration", 0.0)
+        if self.message != "all":
+            request["target"] = self.message
+        return request
+
+    def _value(self) -> float | None:
+        return None
 
 
 class _TimedFault(_FaultBase):
@@ -311,45 +335,50 @@ class DropFault(_TimedFault):
     kind: Literal["drop"]
     probability: Dimensionless = Field(default=1.0, ge=0, le=1)
 
+    def _value(self) -> float | None:
+        return self.probability
+
 
 class DelayFault(_TimedFault):
-    """Deliver frames ``delay`` late."""
+    """Hold every frame back by ``delay``."""
 
     kind: Literal["delay"]
     delay: Duration = Field(gt=0)
 
+    def _value(self) -> float | None:
+        return self.delay
 
-class CorruptCrcFault(_TimedFault):
-    """Send frames with a wrong CRC, each with ``probability``."""
 
-    kind: Literal["corrupt_crc"]
+class CrcFault(_TimedFault):
+    """Corrupt the E2E CRC of frames, each with ``probability``."""
+
+    kind: Literal["crc"]
     probability: Dimensionless = Field(default=1.0, ge=0, le=1)
 
-
-class FreezeCounterFault(_TimedFault):
-    """Stop incrementing the alive counter."""
-
-    kind: Literal["freeze_counter"]
+    def _value(self) -> float | None:
+        return self.probability
 
 
-class SilenceFault(_TimedFault):
-    """Send nothing at all."""
+class CounterFault(_TimedFault):
+    """Freeze the E2E alive counter (the master sees repeated frames)."""
 
-    kind: Literal["silence"]
+    kind: Literal["counter"]
 
 
-class OutOfRangeFault(_TimedFault):
-    """Report ``signal`` as ``value`` (outside its valid range)."""
+class SilentFault(_TimedFault):
+    """Transmit nothing (the rig keeps running and applying commands)."""
 
-    kind: Literal["out_of_range"]
-    signal: Literal["p_c", "p_o", "shaft_speed", "u_v"]
-    value: float
+    kind: Literal["silent"]
 
-    @field_validator("value", mode="before")
-    @classmethod
-    def _convert(cls, value: Any, info: ValidationInfo) -> float:
-        signal = info.data.get("signal")
-        return math.nan if signal is None else to_si(value, signal_dimension(signal))
+
+class RangeFault(_TimedFault):
+    """Transmit out-of-range sensor values (with a correct CRC), each frame with ``probability``."""
+
+    kind: Literal["range"]
+    probability: Dimensionless = Field(default=1.0, ge=0, le=1)
+
+    def _value(self) -> float | None:
+        return self.probability
 
 
 class DieFault(_FaultBase):
@@ -359,7 +388,7 @@ class DieFault(_FaultBase):
 
 
 RigFault = Annotated[
-    DropFault | DelayFault | CorruptCrcFault | FreezeCounterFault | SilenceFault | OutOfRangeFault | DieFault,
+    DropFault | DelayFault | CrcFault | CounterFault | SilentFault | RangeFault | DieFault,
     Field(discriminator="kind"),
 ]
 Event = Annotated[SetParameter | RigFault, Field(discriminator="action")]
@@ -535,6 +564,8 @@ def _real(table: ParameterTable) -> dict[str, Dimension]:
 
 
 _DESIGN_AXES = {key: dimension for key, dimension in DESIGN_INPUTS.items() if key != "w1_filter_order"}
+#: Inputs a sweep can set: a constant shaft speed in place of the scenario's profile.
+_INPUT_AXES = {"shaft_speed": ANGULAR_SPEED}
 
 PlantGrid = _axes_model("PlantGrid", _real(PLANT_PARAMETERS), "grid")
 ControllerGrid = _axes_model("ControllerGrid", _real(CONTROLLER_PARAMETERS), "grid")
@@ -542,10 +573,13 @@ DesignGrid = _axes_model("DesignGrid", _DESIGN_AXES, "grid")
 PlantDistributions = _axes_model("PlantDistributions", _real(PLANT_PARAMETERS), "monte_carlo")
 ControllerDistributions = _axes_model("ControllerDistributions", _real(CONTROLLER_PARAMETERS), "monte_carlo")
 DesignDistributions = _axes_model("DesignDistributions", _DESIGN_AXES, "monte_carlo")
+InputsGrid = _axes_model("InputsGrid", _INPUT_AXES, "grid")
+InputsDistributions = _axes_model("InputsDistributions", _INPUT_AXES, "monte_carlo")
 
-#: What a sweep axis changes: a plant or controller FMU parameter, or a design input
-#: (the controller is redesigned for every run).
-SweepTarget = Literal["plant", "controller", "design"]
+#: What a sweep axis changes: a plant or controller FMU parameter, a design input (the
+#: controller is redesigned for every run), or an input (``inputs.shaft_speed``: a
+#: constant speed instead of the scenario's profile).
+SweepTarget = Literal["plant", "controller", "design", "inputs"]
 
 
 class GridSweep(Strict):
@@ -555,10 +589,11 @@ class GridSweep(Strict):
     plant: PlantGrid = Field(default_factory=PlantGrid)  # type: ignore[valid-type]
     controller: ControllerGrid = Field(default_factory=ControllerGrid)  # type: ignore[valid-type]
     design: DesignGrid = Field(default_factory=DesignGrid)  # type: ignore[valid-type]
+    inputs: InputsGrid = Field(default_factory=InputsGrid)  # type: ignore[valid-type]
 
     def axes(self) -> dict[tuple[SweepTarget, str], list[float]]:
-        """``{(target, name): values}`` of every swept parameter."""
-        return _set_axes(self.plant, self.controller, self.design)
+        """``{(target, name): values}`` of every swept parameter (plant, controller, design, inputs)."""
+        return _set_axes(self.plant, self.controller, self.design, self.inputs)
 
 
 class MonteCarloSweep(Strict):
@@ -570,15 +605,17 @@ class MonteCarloSweep(Strict):
     plant: PlantDistributions = Field(default_factory=PlantDistributions)  # type: ignore[valid-type]
     controller: ControllerDistributions = Field(default_factory=ControllerDistributions)  # type: ignore[valid-type]
     design: DesignDistributions = Field(default_factory=DesignDistributions)  # type: ignore[valid-type]
+    inputs: InputsDistributions = Field(default_factory=InputsDistributions)  # type: ignore[valid-type]
 
     def axes(self) -> dict[tuple[SweepTarget, str], Any]:
         """``{(target, name): distribution}`` of every swept parameter."""
-        return _set_axes(self.plant, self.controller, self.design)
+        return _set_axes(self.plant, self.controller, self.design, self.inputs)
 
 
-def _set_axes(plant: BaseModel, controller: BaseModel, design: BaseModel) -> dict[tuple[SweepTarget, str], Any]:
+def _set_axes(plant: BaseModel, controller: BaseModel, design: BaseModel, inputs: BaseModel) -> dict[tuple[SweepTarget, str], Any]:
     axes: dict[tuple[SweepTarget, str], Any] = {}
-    targets: tuple[tuple[SweepTarget, BaseModel], ...] = (("plant", plant), ("controller", controller), ("design", design))
+    targets: tuple[tuple[SweepTarget, BaseModel], ...] = (
+        ("plant", plant), ("controller", controller), ("design", design), ("inputs", inputs))
     for target, table in targets:
         for name, info in type(table).model_fields.items():
             value = getattr(table, name)

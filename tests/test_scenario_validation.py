@@ -87,7 +87,7 @@ CASES = {
     "u_v in closed loop": (BASE + '\n[inputs.u_v]\nkind = "constant"\nvalue = "8 V"\n', "inputs.u_v", 27, "open loop only"),
     "open loop without u_v": (change("mode = 1", "mode = 0").replace("[[checks]]", "[[checksX]]"), "checksX", 22, "unknown key"),
     "fault on an FMU plant": (
-        BASE + '\n[[events]]\naction = "rig_fault"\nkind = "silence"\nat = 1\nduration = "10 ms"\n',
+        BASE + '\n[[events]]\naction = "rig_fault"\nkind = "silent"\nat = 1\nduration = "10 ms"\n',
         "events[0].action", 28, "rig plant",
     ),
     "unknown fault kind": (

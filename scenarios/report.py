@@ -1,0 +1,361 @@
+"""What a scenario run leaves behind: data files, plots, a summary and HTML, and JUnit XML.
+
+Per scenario, in its own folder::
+
+    timeseries.csv     every column; header "name [unit]"
+    timeseries.mf4     the same in ASAM MDF 4 (asammdf), each channel with its unit
+    can.blf            the CAN traffic (rig runs only)
+    summary.json       verdict, every check and metric, parameters, FMU checksums, design
+    pressures.png      reference and pressures (failed check windows shaded)
+    valve.png          valve voltage
+    estimates.png      estimator outputs against the measured pressures, w1 estimate
+    disturbance.png    w2 and its estimate, shaft speed
+    report.html        all of the above on one page
+
+Per invocation: ``index.html`` (one row per scenario) and, when asked, a JUnit XML file
+with one test case per check (a scenario that could not run is one test case with an
+error).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .checks import CheckResult
+from .runner import Outcome
+
+__all__ = ["ScenarioReport", "write_scenario_report", "write_index", "write_junit", "folder_name", "format_value"]
+
+CSV_NAME = "timeseries.csv"
+MF4_NAME = "timeseries.mf4"
+CAN_LOG_NAME = "can.blf"
+SUMMARY_NAME = "summary.json"
+HTML_NAME = "report.html"
+INDEX_NAME = "index.html"
+PLOTS = ("pressures.png", "valve.png", "estimates.png", "disturbance.png")
+
+_SCALES = {"Pa": (1e-6, "MPa"), "s": (1.0, "s"), "%": (1.0, "%"), "-": (1.0, ""), "rad/s": (60 / (2 * math.pi), "rpm")}
+
+
+def folder_name(name: str, taken: set[str]) -> str:
+    """A file-system-safe folder name for a scenario, unique among ``taken`` (which it joins)."""
+    base = re.sub(r"[^A-Za-z0-9._-]+", "-", name).strip("-.") or "scenario"
+    candidate, n = base, 2
+    while candidate in taken:
+        candidate, n = f"{base}-{n}", n + 1
+    taken.add(candidate)
+    return candidate
+
+
+def format_value(value: float | None, unit: str) -> str:
+    """A metric value for people: pressures in MPa, speeds in rpm, 4 significant digits."""
+    if value is None:
+        return ""
+    if not math.isfinite(value):
+        return str(value)
+    scale, shown = _SCALES.get(unit, (1.0, unit))
+    return f"{value * scale:.4g} {shown}".strip()
+
+
+def describe_check(check: CheckResult) -> str:
+    """One line: ``name: metric of signal = value, bound [min, max]: passed/FAILED``."""
+    low, high = check.bound
+    bound = " and ".join(
+        part for part in (f">= {format_value(low, check.unit)}" if low is not None else "",
+                          f"<= {format_value(high, check.unit)}" if high is not None else "") if part
+    )
+    text = (f"{check.name}: {check.metric} of {check.signal} over [{check.window[0]:g}, {check.window[1]:g}] s "
+            f"= {format_value(check.value, check.unit)}, must be {bound}")
+    if check.message:
+        text += f" ({check.message})"
+    return text
+
+
+# ---------------------------------------------------------------------------- data files
+def _write_mf4(result: Any, path: Path) -> None:
+    from asammdf import MDF, Signal
+
+    time = np.asarray(result.data["time"], dtype=np.float64)
+    signals = [
+        Signal(samples=np.asarray(result.data[column], dtype=np.float64), timestamps=time, name=column,
+               unit=result.units.get(column, ""))
+        for column in result.columns if column != "time"
+    ]
+    mdf = MDF(version="4.10")
+    mdf.append(signals, comment="smartbrake scenario run")
+    mdf.save(path, overwrite=True)
+    mdf.close()
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, np.generic):
+        return _jsonable(value.item())
+    return value
+
+
+def summary(outcome: Outcome) -> dict[str, Any]:
+    """The content of ``summary.json``."""
+    scenario = outcome.scenario
+    return _jsonable({
+        "scenario": scenario.name,
+        "description": scenario.description.strip(),
+        "file": str(outcome.source) if outcome.source else None,
+        "target": outcome.target,
+        "verdict": outcome.verdict,
+        "error": outcome.error,
+        "duration_s": scenario.duration,
+        "communication_step_s": scenario.communication_step,
+        "elapsed_s": round(outcome.elapsed, 4),
+        "rows": 0 if outcome.result is None else len(outcome.result.data),
+        "checks": [check.to_dict() for check in outcome.checks],
+        "metrics": {check.name: {"metric": check.metric, "signal": check.signal, "value": check.value,
+                                 "unit": check.unit} for check in outcome.checks},
+        "passed": sum(check.passed for check in outcome.checks),
+        "failed": sum(not check.passed for check in outcome.checks),
+        "plant_parameters": outcome.plant_parameters,
+        "controller_parameters": outcome.controller_parameters,
+        "fmus": {slot: {"path": str(f.path), "sha256": f.sha256} for slot, f in outcome.fmus.items()},
+        "design": outcome.design,
+        "rig_health": outcome.rig_health,
+    })
+
+
+# ---------------------------------------------------------------------------- plots
+def _plots(outcome: Outcome, folder: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = outcome.result.data
+    names = set(data.dtype.names or ())
+    t = data["time"]
+    made: list[str] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(folder / name, dpi=90)
+        plt.close(fig)
+        made.append(name)
+
+    def line(ax: Any, column: str, scale: float = 1.0, **kwargs: Any) -> None:
+        if column in names and np.any(np.isfinite(data[column])):
+            ax.plot(t, data[column] * scale, **kwargs)
+
+    title = outcome.scenario.name
+    fig, ax = plt.subplots(figsize=(9, 4))
+    if outcome.scenario.inputs.p_ref is not None:
+        line(ax, "input.p_ref", 1e-6, color="k", ls="--", lw=1, label="p_ref")
+    line(ax, "plant.p_c", 1e-6, label="p_c")
+    line(ax, "plant.p_o", 1e-6, alpha=0.7, label="p_o")
+    for check in outcome.failed:
+        ax.axvspan(*check.window, color="tab:red", alpha=0.12)
+    ax.set(xlabel="time [s]", ylabel="pressure [MPa]", title=f"{title}: reference and pressures")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    save(fig, PLOTS[0])
+
+    fig, ax = plt.subplots(figsize=(9, 3))
+    line(ax, "controller.u_v", label="u_v (to the valve)")
+    if outcome.scenario.controller.mode == 0:
+        line(ax, "input.u_v_open_loop", color="k", ls="--", lw=1, label="u_v open loop")
+    ax.set(xlabel="time [s]", ylabel="voltage [V]", title=f"{title}: valve voltage", ylim=(-0.3, 10.3))
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    save(fig, PLOTS[1])
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    line(top, "plant.p_c", 1e-6, label="p_c")
+    line(top, "controller.p_c_hat", 1e-6, ls="--", label="p_c estimate")
+    line(top, "plant.p_o", 1e-6, label="p_o")
+    line(top, "controller.p_o_hat", 1e-6, ls="--", label="p_o estimate")
+    top.set(ylabel="pressure [MPa]", title=f"{title}: estimates")
+    line(bottom, "controller.w1_hat", label="w1 estimate")
+    line(bottom, "controller.w1_filtered", label="w1 filtered (fed back)")
+    bottom.set(xlabel="time [s]", ylabel="voltage [V]")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    save(fig, PLOTS[2])
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    line(top, "plant.w2", 1e-6, label="w2 (plant)")
+    line(top, "controller.w2_hat", 1e-6, ls="--", label="w2 estimate")
+    top.set(ylabel="pressure [MPa]", title=f"{title}: disturbance")
+    line(bottom, "input.shaft_speed", 60 / (2 * math.pi), label="shaft speed (set)")
+    line(bottom, "plant.shaft_speed", 60 / (2 * math.pi), ls="--", label="shaft speed (measured)")
+    bottom.set(xlabel="time [s]", ylabel="speed [rpm]")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(loc="best", fontsize=8)
+    save(fig, PLOTS[3])
+    return made
+
+
+# ---------------------------------------------------------------------------- HTML
+_STYLE = """body{font-family:sans-serif;margin:2em;max-width:70em}table{border-collapse:collapse}
+td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left}.pass{color:#176c2b;font-weight:bold}
+.fail{color:#b00020;font-weight:bold}.error{color:#8a4b00;font-weight:bold}img{max-width:100%}
+code{font-size:90%}"""
+
+
+def _page(title: str, body: str) -> str:
+    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
+            f"<style>{_STYLE}</style></head><body>\n{body}\n</body></html>\n")
+
+
+def _verdict(verdict: str) -> str:
+    return f'<span class="{verdict}">{verdict.upper()}</span>'
+
+
+def _bound(check: CheckResult) -> str:
+    low, high = check.bound
+    return f"[{format_value(low, check.unit) or '-inf'}, {format_value(high, check.unit) or 'inf'}]"
+
+
+def _scenario_html(outcome: Outcome, files: Sequence[str], plots: Sequence[str]) -> str:
+    e = html.escape
+    s = outcome.scenario
+    rows = "\n".join(
+        f"<tr><td>{e(c.name)}</td><td>{e(c.metric)}</td><td><code>{e(c.signal)}</code></td>"
+        f"<td>{c.window[0]:g} - {c.window[1]:g} s</td><td>{e(format_value(c.value, c.unit))}</td>"
+        f"<td>{e(_bound(c))}</td><td>{_verdict('pass' if c.passed else 'fail')}"
+        f"{' ' + e(c.message) if c.message else ''}</td></tr>"
+        for c in outcome.checks
+    )
+    parts = [
+        f"<h1>{e(s.name)} {_verdict(outcome.verdict)}</h1>",
+        f"<p>{e(s.description.strip())}</p>" if s.description.strip() else "",
+        f"<p>Target <b>{e(outcome.target)}</b>, {s.duration:g} s at a {s.communication_step * 1e3:g} ms step, "
+        f"run in {outcome.elapsed:.2f} s. Scenario file: <code>{e(str(outcome.source or ''))}</code>.</p>",
+        f'<p class="error">Error: {e(outcome.error)}</p>' if outcome.error else "",
+        "<h2>Checks</h2>" if outcome.checks else "",
+        ("<table><tr><th>check</th><th>metric</th><th>signal</th><th>window</th><th>value</th>"
+         f"<th>bound</th><th>verdict</th></tr>\n{rows}</table>") if outcome.checks else "",
+        "<h2>Plots</h2>" if plots else "",
+        *(f'<p><img src="{e(p)}" alt="{e(p)}"></p>' for p in plots),
+        "<h2>Files</h2><ul>" + "".join(f'<li><a href="{e(f)}">{e(f)}</a></li>' for f in files) + "</ul>",
+        "<h2>FMUs</h2><table><tr><th>slot</th><th>file</th><th>SHA-256</th></tr>"
+        + "".join(f"<tr><td>{e(k)}</td><td><code>{e(str(v.path))}</code></td><td><code>{v.sha256}</code></td></tr>"
+                  for k, v in outcome.fmus.items()) + "</table>",
+        f"<h2>Design</h2><p>{e(str(outcome.design.get('source', '')))}</p>",
+        f"<pre>{e(json.dumps(_jsonable({k: outcome.design.get(k) for k in ('inputs', 'K', 'N_bar')}), indent=1))}</pre>"
+        if outcome.design else "",
+        f"<h2>Parameters</h2><pre>{e(json.dumps(_jsonable({'plant': outcome.plant_parameters, 'controller': outcome.controller_parameters}), indent=1))}</pre>",
+    ]
+    if outcome.rig_health is not None:
+        parts.append(f"<h2>Rig health</h2><pre>{e(json.dumps(_jsonable(outcome.rig_health), indent=1))}</pre>")
+    return _page(s.name, "\n".join(p for p in parts if p))
+
+
+@dataclass(frozen=True)
+class ScenarioReport:
+    """The files written for one outcome (paths relative to ``folder``)."""
+
+    outcome: Outcome
+    folder: Path
+    files: tuple[str, ...]
+
+    @property
+    def html(self) -> Path:
+        return self.folder / HTML_NAME
+
+
+def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True) -> ScenarioReport:
+    """Write every file of one scenario run into ``folder`` (created).
+
+    A run that failed before recording anything gets a summary and a page only. The
+    CAN log (``can.blf``) is expected in ``folder`` already (the runner writes it there).
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    files: list[str] = []
+    made: list[str] = []
+    result = outcome.result
+    if result is not None and len(result.data):
+        result.to_csv(folder / CSV_NAME)
+        _write_mf4(result, folder / MF4_NAME)
+        files += [CSV_NAME, MF4_NAME]
+        if plots:
+            made = _plots(outcome, folder)
+    if (folder / CAN_LOG_NAME).is_file():
+        files.append(CAN_LOG_NAME)
+    (folder / SUMMARY_NAME).write_text(json.dumps(summary(outcome), indent=2) + "\n", encoding="utf-8")
+    files.append(SUMMARY_NAME)
+    (folder / HTML_NAME).write_text(_scenario_html(outcome, files, made), encoding="utf-8")
+    return ScenarioReport(outcome, folder, (*files, *made, HTML_NAME))
+
+
+def write_index(reports: Sequence[ScenarioReport], out_dir: Path) -> Path:
+    """Write ``out_dir/index.html``: one row per scenario with its verdict and a link to its page."""
+    e = html.escape
+    rows = []
+    for report in reports:
+        o = report.outcome
+        link = report.html.relative_to(out_dir).as_posix()
+        detail = e(o.error) if o.error else "; ".join(e(c.name) for c in o.failed)
+        rows.append(
+            f'<tr><td><a href="{e(link)}">{e(o.scenario.name)}</a></td><td>{e(o.target)}</td>'
+            f"<td>{_verdict(o.verdict)}</td><td>{sum(c.passed for c in o.checks)}/{len(o.checks)}</td>"
+            f"<td>{o.elapsed:.2f} s</td><td>{detail}</td></tr>"
+        )
+    counts = {v: sum(r.outcome.verdict == v for r in reports) for v in ("pass", "fail", "error")}
+    body = (
+        "<h1>smartbrake scenario runs</h1>"
+        f"<p>{len(reports)} scenarios: {counts['pass']} passed, {counts['fail']} failed, {counts['error']} errors.</p>"
+        "<table><tr><th>scenario</th><th>target</th><th>verdict</th><th>checks passed</th><th>run time</th>"
+        "<th>failed checks / error</th></tr>\n" + "\n".join(rows) + "</table>"
+    )
+    path = out_dir / INDEX_NAME
+    path.write_text(_page("smartbrake scenario runs", body), encoding="utf-8")
+    return path
+
+
+def write_junit(outcomes: Sequence[Outcome], path: Path) -> Path:
+    """Write JUnit XML: a test suite per scenario, a test case per check."""
+    suites = ET.Element("testsuites", name="smartbrake")
+    totals = {"tests": 0, "failures": 0, "errors": 0}
+    for outcome in outcomes:
+        name = outcome.scenario.name
+        suite = ET.SubElement(suites, "testsuite", name=name, timestamp="", time=f"{outcome.elapsed:.3f}")
+        counts = {"tests": 0, "failures": 0, "errors": 0}
+        if outcome.error:
+            case = ET.SubElement(suite, "testcase", classname=name, name="run", time=f"{outcome.elapsed:.3f}")
+            ET.SubElement(case, "error", message=outcome.error, type="error").text = outcome.error
+            counts["tests"] += 1
+            counts["errors"] += 1
+        for check in outcome.checks:
+            case = ET.SubElement(suite, "testcase", classname=name, name=check.name, time="0")
+            counts["tests"] += 1
+            if not check.passed:
+                text = describe_check(check)
+                ET.SubElement(case, "failure", message=text, type="check").text = text
+                counts["failures"] += 1
+        if outcome.source is not None:
+            suite.set("file", str(outcome.source))
+        for key, value in counts.items():
+            suite.set(key, str(value))
+            totals[key] += value
+    for key, value in totals.items():
+        suites.set(key, str(value))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ET.ElementTree(suites).write(path, encoding="utf-8", xml_declaration=True)
+    return path

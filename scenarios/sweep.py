@@ -1,0 +1,391 @@
+"""Parameter sweeps on Dask: a scenario's ``[sweep]`` table, one run per parameter point.
+
+:func:`sweep_runs` expands the table into runs, on the client and before anything is
+sent anywhere, so the runs (and their results) depend on the scenario and the seed only,
+never on the number of workers or the order they finish in:
+
+- ``method = "grid"``: every combination of the listed values, the first axis slowest;
+- ``method = "monte_carlo"``: ``samples`` draws, one numpy ``default_rng(seed)`` stream,
+  the axes drawn one after the other in the order they are written (``samples`` values
+  each).
+
+:func:`run_sweep` runs them in chunks on a Dask cluster: a ``LocalCluster`` of worker
+processes on the loopback interface (one thread each) by default, or the cluster at
+``scheduler``. The FMUs travel with the tasks (scattered once to every worker), so a
+remote cluster needs no shared file system. The results come back as a
+:class:`SweepTable` (one row per run: the swept values, every check's value and
+verdict, the run's verdict), written as ``results.parquet`` and ``results.csv``, with
+summary plots: ``worst_case.png`` (and a full report of the worst run in
+``worst_case/``) and ``check_<n>.png``, each check's value against each parameter.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smartbrake.errors import InputError
+
+from .schema import Choice, GridSweep, Normal, Scenario, Uniform
+from .runner import CONTROLLER_MODEL, PLANT_MODEL, Outcome, Overrides, Runner
+
+__all__ = ["SweepRun", "SweepTable", "sweep_runs", "run_sweep", "run_chunk", "local_cluster"]
+
+#: Columns every results table has besides the swept parameters and the checks.
+RUN, VERDICT, ERROR = "run", "verdict", "error"
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One point of a sweep: its index and the values it sets (column -> SI value)."""
+
+    index: int
+    values: Mapping[str, float]
+
+    def overrides(self) -> Overrides:
+        """The values by target, for :meth:`Runner.run`."""
+        by_target: dict[str, dict[str, float]] = {"plant": {}, "controller": {}, "design": {}, "inputs": {}}
+        for column, value in self.values.items():
+            target, _, name = column.partition(".")
+            by_target[target][name] = value
+        return Overrides(**by_target)
+
+
+def _draw(distribution: Any, rng: np.random.Generator, n: int) -> np.ndarray:
+    if isinstance(distribution, Uniform):
+        return rng.uniform(distribution.low, distribution.high, n)
+    if isinstance(distribution, Normal):
+        return rng.normal(distribution.mean, distribution.std, n)
+    if isinstance(distribution, Choice):
+        return np.asarray(distribution.values, dtype=np.float64)[rng.integers(0, len(distribution.values), n)]
+    raise AssertionError(f"no sampler for {type(distribution).__name__}")
+
+
+def sweep_runs(scenario: Scenario) -> list[SweepRun]:
+    """Every run of the scenario's sweep, in run order.
+
+    Raises
+    ------
+    InputError
+        If the scenario has no ``[sweep]``.
+    """
+    sweep = scenario.sweep
+    if sweep is None:
+        raise InputError(f"scenario {scenario.name!r} has no [sweep] table")
+    axes = {f"{target}.{name}": axis for (target, name), axis in sweep.axes().items()}
+    columns = list(axes)
+    if isinstance(sweep, GridSweep):
+        points = itertools.product(*(axes[c] for c in columns))
+        return [SweepRun(i, dict(zip(columns, map(float, point)))) for i, point in enumerate(points)]
+    rng = np.random.default_rng(sweep.seed)
+    draws = {c: _draw(axes[c], rng, sweep.samples) for c in columns}
+    return [SweepRun(i, {c: float(draws[c][i]) for c in columns}) for i in range(sweep.samples)]
+
+
+# ---------------------------------------------------------------------------- worker side
+_RUNNERS: dict[tuple[str, ...], Runner] = {}
+
+
+def _fmu_on_disk(data: bytes) -> Path:
+    """Write an FMU this worker received to its cache (by SHA-256), once."""
+    digest = hashlib.sha256(data).hexdigest()
+    folder = Path(tempfile.gettempdir()) / f"smartbrake-sweep-{os.getuid()}"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{digest}.fmu"
+    if not path.is_file():
+        tmp = path.with_suffix(f".{os.getpid()}.part")
+        tmp.write_bytes(data)
+        tmp.replace(path)
+    return path
+
+
+def _row(run: SweepRun, outcome: Outcome) -> dict[str, Any]:
+    row: dict[str, Any] = {RUN: run.index, **run.values}
+    for index, check in enumerate(outcome.scenario.checks):
+        result = outcome.checks[index] if outcome.checks else None
+        row[check.name] = result.value if result is not None else math.nan
+        row[f"{check.name} passed"] = bool(result.passed) if result is not None else False
+    row[VERDICT] = outcome.verdict
+    row[ERROR] = outcome.error
+    return row
+
+
+def run_chunk(scenario: Scenario, runs: Sequence[SweepRun], fmus: Mapping[str, bytes]) -> list[dict[str, Any]]:
+    """Run some points of a sweep (on a worker); one results row each.
+
+    ``fmus`` holds the FMU files' bytes by model identifier; each worker keeps one
+    :class:`Runner` per set of FMUs.
+    """
+    key = tuple(sorted(hashlib.sha256(data).hexdigest() for data in fmus.values()))
+    runner = _RUNNERS.get(key)
+    if runner is None:
+        runner = _RUNNERS[key] = Runner(fmus={name: _fmu_on_disk(data) for name, data in fmus.items()})
+    return [_row(run, runner.run(scenario, overrides=run.overrides())) for run in runs]
+
+
+# ---------------------------------------------------------------------------- the table
+@dataclass
+class SweepTable:
+    """The results of a sweep: one row per run, in run order.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    rows : list of dict
+        ``run``, the swept values (``plant.k_pc``, ...), per check its value (column: the
+        check's name) and ``"<name> passed"``, then ``verdict`` and ``error``.
+    parameters : list of str
+        The swept columns.
+    elapsed : float
+        Wall-clock seconds of the runs.
+    workers : int
+    """
+
+    scenario: Scenario
+    rows: list[dict[str, Any]]
+    parameters: list[str]
+    elapsed: float = 0.0
+    workers: int = 0
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def failed(self) -> int:
+        """Runs that did not pass (a failed check or an error)."""
+        return sum(row[VERDICT] != "pass" for row in self.rows)
+
+    def to_arrow(self) -> Any:
+        import pyarrow as pa
+
+        return pa.Table.from_pylist(self.rows)
+
+    def worst(self) -> dict[str, Any] | None:
+        """The run furthest outside a bound (an error counts as infinitely far); None if empty.
+
+        The distance of a check is its excess over the bound in units of the bound's
+        magnitude (1 for a zero bound); negative inside the bounds.
+        """
+        def score(row: dict[str, Any]) -> float:
+            if row[VERDICT] == "error":
+                return math.inf
+            worst = -math.inf
+            for check in self.scenario.checks:
+                value = row[check.name]
+                if not math.isfinite(value):
+                    return math.inf
+                for bound, sign in ((check.max, 1.0), (check.min, -1.0)):
+                    if bound is not None:
+                        worst = max(worst, sign * (value - bound) / (abs(bound) or 1.0))
+            return worst
+
+        return max(self.rows, key=lambda row: (score(row), -row[RUN])) if self.rows else None
+
+    def describe(self) -> str:
+        """A few lines for the terminal."""
+        n = len(self.rows)
+        rate = n / self.elapsed if self.elapsed > 0 else math.nan
+        lines = [f"{self.scenario.name}: {n} runs on {self.workers} workers in {self.elapsed:.1f} s "
+                 f"({rate:.1f} runs/s): {n - self.failed} passed, {self.failed} failed"]
+        worst = self.worst()
+        if worst is not None:
+            values = ", ".join(f"{p} = {worst[p]:.4g}" for p in self.parameters)
+            lines.append(f"worst case: run {worst[RUN]} ({values}): {worst[VERDICT]}")
+        lines += [f"wrote {path}" for path in self.files]
+        return "\n".join(lines)
+
+
+def _plots(table: SweepTable, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    params = table.parameters
+    for index, check in enumerate(table.scenario.checks):
+        fig, axes = plt.subplots(1, len(params), figsize=(4 * len(params), 3.4), squeeze=False, sharey=True)
+        values = np.array([row[check.name] for row in table.rows], dtype=float)
+        passed = np.array([row[f"{check.name} passed"] for row in table.rows], dtype=bool)
+        for ax, param in zip(axes[0], params):
+            x = np.array([row[param] for row in table.rows], dtype=float)
+            ax.scatter(x[passed], values[passed], s=12, color="tab:green", label="passed")
+            ax.scatter(x[~passed], values[~passed], s=14, color="tab:red", marker="x", label="failed")
+            for bound in (check.min, check.max):
+                if bound is not None:
+                    ax.axhline(bound, color="k", ls="--", lw=1)
+            ax.set(xlabel=param)
+            ax.grid(alpha=0.3)
+        axes[0][0].set(ylabel=f"{check.metric} of {check.column}")
+        axes[0][0].legend(fontsize=8)
+        fig.suptitle(f"{table.scenario.name}: {check.name}")
+        fig.tight_layout()
+        path = out / f"check_{index}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def _worst_case(table: SweepTable, out: Path, runner: Runner, source: Path | None) -> list[Path]:
+    """Run the worst case again here, with its full report, and plot it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .report import write_scenario_report
+
+    worst = table.worst()
+    if worst is None:
+        return []
+    run = SweepRun(worst[RUN], {p: worst[p] for p in table.parameters})
+    outcome = runner.run(table.scenario, source, overrides=run.overrides())
+    report = write_scenario_report(outcome, out / "worst_case")
+    written = [report.html]
+    if outcome.result is not None and len(outcome.result.data):
+        data = outcome.result.data
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+        if table.scenario.inputs.p_ref is not None:
+            top.plot(data["time"], data["input.p_ref"] * 1e-6, "k--", lw=1, label="p_ref")
+        top.plot(data["time"], data["plant.p_c"] * 1e-6, label="p_c")
+        top.plot(data["time"], data["plant.p_o"] * 1e-6, alpha=0.7, label="p_o")
+        top.set(ylabel="pressure [MPa]")
+        top.legend(fontsize=8)
+        bottom.plot(data["time"], data["controller.u_v"], label="u_v")
+        bottom.set(xlabel="time [s]", ylabel="voltage [V]")
+        values = ", ".join(f"{p} = {worst[p]:.4g}" for p in table.parameters)
+        top.set_title(f"{table.scenario.name}: worst case, run {worst[RUN]} ({values}): {outcome.verdict}", fontsize=9)
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+        fig.tight_layout()
+        path = out / "worst_case.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+# ---------------------------------------------------------------------------- the client side
+def local_cluster(workers: int | None = None) -> Any:
+    """A Dask ``LocalCluster``: worker processes with one thread each, on the loopback interface only."""
+    import logging
+
+    from distributed import LocalCluster
+
+    n = workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=None, silence_logs=logging.ERROR)
+
+
+def _chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
+    """About four chunks per worker (for balance), at most 25 runs each (for progress)."""
+    size = max(1, min(25, math.ceil(len(runs) / (4 * max(1, workers)))))
+    return [runs[i:i + size] for i in range(0, len(runs), size)]
+
+
+def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | None = None,
+              scheduler: str | None = None, workers: int | None = None, client: Any = None,
+              fmus: Mapping[str, Path] | None = None, progress: bool = False, plots: bool = True) -> SweepTable:
+    """Run a scenario's sweep on Dask and write its results.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With a ``[sweep]`` table.
+    out : pathlib.Path, optional
+        Where ``results.parquet``, ``results.csv`` and the plots go; None writes nothing.
+    source : pathlib.Path, optional
+        The scenario file (for the worst case's report).
+    scheduler : str, optional
+        Address of a running Dask scheduler.
+    workers : int, optional
+        Worker processes of the local cluster (default: the CPU count).
+    client : distributed.Client, optional
+        A client to use as it is (``scheduler`` and ``workers`` are then ignored).
+    fmus : mapping, optional
+        Prebuilt FMUs by model identifier; the others are built (into ``out/fmu``, or a
+        temporary folder).
+    progress : bool
+        A progress bar over the runs (on a terminal only).
+    plots : bool
+        Write the summary plots and the worst case's report.
+
+    Returns
+    -------
+    SweepTable
+    """
+    import time
+
+    from distributed import Client, as_completed
+
+    runs = sweep_runs(scenario)
+    with tempfile.TemporaryDirectory(prefix="smartbrake-sweep-") as tmp:
+        runner = Runner(out / "fmu" if out is not None else Path(tmp), fmus=fmus)
+        files = {name: runner.fmu(name).path for name in (PLANT_MODEL, CONTROLLER_MODEL)}
+        if scenario.plant.kind == "fmu" and scenario.plant.fmu is not None:
+            files[PLANT_MODEL] = scenario.plant.fmu
+        if scenario.controller.fmu is not None:
+            files[CONTROLLER_MODEL] = scenario.controller.fmu
+        blobs = {name: path.read_bytes() for name, path in files.items()}
+
+        own_cluster = None
+        if client is None:
+            if scheduler is None:
+                own_cluster = local_cluster(workers)
+                client = Client(own_cluster)
+            else:
+                client = Client(scheduler)
+            own_client = True
+        else:
+            own_client = False
+        try:
+            n_workers = len(client.scheduler_info()["workers"])
+            started = time.perf_counter()
+            shared = client.scatter(blobs, broadcast=True)
+            futures = [client.submit(run_chunk, scenario, chunk, shared, pure=False)
+                       for chunk in _chunks(runs, n_workers)]
+            rows: list[dict[str, Any]] = []
+            from tqdm import tqdm
+
+            with tqdm(total=len(runs), desc=scenario.name, unit="run", disable=None if progress else True,
+                      leave=False) as bar:
+                for future in as_completed(futures):
+                    chunk_rows = future.result()
+                    rows += chunk_rows
+                    bar.update(len(chunk_rows))
+            elapsed = time.perf_counter() - started
+        finally:
+            if own_client:
+                client.close()
+            if own_cluster is not None:
+                own_cluster.close()
+        rows.sort(key=lambda row: row[RUN])
+        parameters = list(runs[0].values) if runs else []
+        table = SweepTable(scenario, rows, parameters, elapsed, n_workers)
+        if out is not None:
+            table.files = _write(table, out, runner, source, plots)
+    return table
+
+
+def _write(table: SweepTable, out: Path, runner: Runner, source: Path | None, plots: bool) -> list[Path]:
+    import pyarrow.csv
+    import pyarrow.parquet
+
+    out.mkdir(parents=True, exist_ok=True)
+    arrow = table.to_arrow()
+    parquet, csv = out / "results.parquet", out / "results.csv"
+    pyarrow.parquet.write_table(arrow, parquet)
+    pyarrow.csv.write_csv(arrow, csv)
+    written = [parquet, csv]
+    if plots and table.rows:
+        written += _plots(table, out)
+        written += _worst_case(table, out, runner, source)
+    return written
