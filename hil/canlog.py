@@ -67,3 +67,18 @@ class CanLog:
         writer, self._writer = self._writer, None
         if writer is not None:
             writer.stop()
+
+
+def read_log(path: Path) -> list[can.Message]:
+    """Every frame of a BLF file, also of one whose writer was killed (up to its last container)."""
+    with can.BLFReader(str(path)) as reader:
+        return list(reader)
+
+
+def valve_commands(path: Path) -> list[dict[str, float]]:
+    """The ValveCommands the master sent, in order, decoded from its BLF log (physical values)."""
+    from smartbrake.hil.codec import load_database
+
+    message = load_database().get_message_by_name("ValveCommand")
+    return [dict(message.decode(bytes(m.data), decode_choices=False))  # type: ignore[arg-type]
+            for m in read_log(path) if m.arbitration_id == message.frame_id and not m.is_rx]

@@ -1,0 +1,191 @@
+"""Fault injection over the emulated rig: each kind is detected, counted, and gets its reaction.
+
+Truth: the emulator's own tallies of what it did to its frames (an independent count),
+its trace of the true plant values and of the valve voltage it applied, and the BLF log
+of what the master sent. Lock-step runs, so everything is exact and independent of the
+wall clock (except the reply timeout that turns a silent rig into a BusError).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartbrake.errors import BusError
+from smartbrake.hil.canlog import valve_commands as commands_in_log
+from smartbrake.hil.codec import quantize
+from smartbrake.hil.emulator import EmulatorCounts, EmulatorTrace
+from smartbrake.hil.faults import FaultKind, FaultSpec
+from smartbrake.hil.realtime import FeedbackAgeError, OverrunPolicy
+from smartbrake.hil.session import RigOptions, open_rig
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+from smartbrake.master.master import Event, RunAborted
+from smartbrake.master.recorder import Result
+
+STEP = 1e-3
+SIGNALS = {
+    "p_ref": lambda t: np.where(t >= 0.02, 0.4e6, 0.0),
+    "shaft_speed": lambda t: np.full_like(t, 20.94),
+    "u_v_open_loop": lambda t: np.full_like(t, 7.0),
+}
+T0 = 0.1  # s, fault start
+K0 = round(T0 / STEP)
+
+
+@dataclass
+class Run:
+    result: Result
+    aborted: RunAborted | None
+    health: dict
+    counts: EmulatorCounts
+    trace: EmulatorTrace
+    emulator_ended: str | None
+    csv: Path
+    blf: Path
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_build) -> tuple[Path, Path]:
+    return fmu_build("HydraulicBrake"), fmu_build("BrakeController")
+
+
+def run(fmus: tuple[Path, Path], tmp_path: Path, events: list[Event] = (), *, duration: float = 0.2,
+        policy: OverrunPolicy | None = None, faults: tuple[FaultSpec, ...] = (), transport: str = "virtual") -> Run:
+    plant, controller = fmus
+    opts = RigOptions(transport=transport, lockstep=True, plant_fmu=plant, can_log=tmp_path / "can.blf",
+                      overrun_policy=policy or OverrunPolicy(), faults=faults)
+    aborted = None
+    with open_rig(opts, STEP) as rig:
+        emulator = rig.emulator
+        try:
+            result = closed_loop(rig.slot, controller_fmu_slot(controller), STEP).run(
+                duration, SIGNALS, events=events, stream=tmp_path / "run.csv")
+        except RunAborted as exc:
+            aborted, result = exc, exc.result
+        health = rig.health()
+        process = rig.process
+    if emulator is not None:
+        counts, trace, ended = emulator.counts, emulator.trace, emulator.ended
+    else:
+        assert process is not None
+        counts, trace, ended = EmulatorCounts(), EmulatorTrace(), f"exit {process.returncode}"
+    return Run(result, aborted, health, counts, trace, ended, tmp_path / "run.csv", tmp_path / "can.blf")
+
+
+def csv_rows(path: Path) -> int:
+    return len(path.read_text().splitlines()) - 1
+
+
+def fault_event(kind: str, duration: float, target: str | None = "RigFeedback", **extra: float) -> list[Event]:
+    values = {"fault": kind, "duration": duration, **extra}
+    if target:
+        values["target"] = target
+    return [Event(T0, "plant", values)]
+
+
+def assert_held_exactly(r: Run, held: set[int]) -> None:
+    """Row k+1 answers command k: the emulator's true value, quantized, or (held) the row before."""
+    p_c = r.result["plant.p_c"]
+    true = np.asarray(r.trace.p_c)
+    for k in range(len(p_c) - 1):
+        if k in held:
+            assert p_c[k + 1] == p_c[k], f"command {k}: a rejected answer reached the outputs"
+        else:
+            assert p_c[k + 1] == quantize("RigFeedback", "CaliperPressure", true[k]), f"command {k}"
+
+
+@pytest.mark.parametrize("kind, table, health_key, resync", [
+    ("crc", "corrupted", "crc_errors", 1),
+    ("counter", "frozen", "repeated", 1),
+    ("range", "out_of_range", "range_errors", 0),
+])
+def test_feedback_fault_is_counted_and_never_reaches_the_controller(
+        fmus, tmp_path: Path, kind: str, table: str, health_key: str, resync: int) -> None:
+    n_bad = 30
+    r = run(fmus, tmp_path, fault_event(kind, n_bad * STEP))
+    assert r.aborted is None  # the default policy counts
+    assert getattr(r.counts, table)["RigFeedback"] == n_bad
+    assert r.health[health_key] == n_bad
+    # after a CRC or frozen-counter episode the sender's counter has moved on: one frame
+    # with a wrong sequence, discarded, before the receiver resynchronises
+    assert r.health["counter_errors"] == resync
+    assert_held_exactly(r, set(range(K0, K0 + n_bad + resync)))
+    assert np.max(r.result["plant.p_c"]) < 25e6  # the range fault's 25.1 MPa never got through
+    assert r.result["plant.range_errors"][-1] == r.health["range_errors"]
+
+
+def test_dropped_status_frames_are_counted_as_lost(fmus, tmp_path: Path) -> None:
+    r = run(fmus, tmp_path, fault_event("drop", 0.06, "RigStatus", value=0.5), duration=0.2)
+    dropped = r.counts.dropped.get("RigStatus", 0)
+    assert 0 < dropped < 6
+    assert r.health["lost_frames"] == dropped
+    assert r.health["counter_errors"] >= 1
+    assert r.counts.dropped.get("RigFeedback", 0) == 0 and r.aborted is None
+
+
+def test_delay_in_lockstep_changes_only_the_round_trip(fmus, tmp_path: Path) -> None:
+    clean = run(fmus, tmp_path / "clean")
+    r = run(fmus, tmp_path / "delay", fault_event("delay", 0.01, "RigFeedback", value=0.02))
+    assert r.counts.delayed["RigFeedback"] == 10
+    assert r.health["round_trip_max"] >= 0.02  # a lower bound: the frames were held back that long
+    for column in ("plant.p_c", "plant.p_o", "controller.u_v"):
+        np.testing.assert_array_equal(r.result[column], clean.result[column])
+
+
+def assert_safe_after(r: Run, last_enabled: int) -> None:
+    """The master's log: enabled commands up to ``last_enabled``, then only safe ones (7 V, enable off)."""
+    commands = [c for c in commands_in_log(r.blf) if c["Sequence"] != 255 or c["Enable"]]
+    enabled = [c for c in commands if c["Enable"]]
+    assert enabled[-1]["Sequence"] == last_enabled % 256
+    tail = commands[len(enabled):]
+    assert len(tail) >= 3 and all(not c["Enable"] and c["ValveVoltage"] == pytest.approx(7.0) for c in tail)
+    assert commands[: len(enabled)] == enabled  # nothing enabled after the first safe command
+
+
+def test_stale_feedback_aborts_and_commands_the_safe_state_within_3_periods(fmus, tmp_path: Path) -> None:
+    limit = 2.5e-3
+    r = run(fmus, tmp_path, fault_event("crc", 0.0), policy=OverrunPolicy(max_feedback_age=limit))
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, FeedbackAgeError)
+    k_detect = K0 + int(limit / STEP)  # ages 1, 2, 3 ms after the answers to K0, K0+1, K0+2
+    assert k_detect - K0 <= 3
+    assert len(r.result.data) == k_detect + 1  # rows up to the last completed step
+    assert_safe_after(r, k_detect)
+    # the emulator applied the safe voltage from the first safe command on
+    assert r.trace.u_applied[k_detect + 1:] == [7.0] * (len(r.trace.u_applied) - k_detect - 1)
+    assert not r.trace.safe[k_detect]
+    assert csv_rows(r.csv) == len(r.result.data)
+
+
+def test_silent_rig_in_lockstep_is_a_bus_error_and_the_master_commands_safe(fmus, tmp_path: Path) -> None:
+    r = run(fmus, tmp_path, fault_event("silent", 0.0, None))
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, BusError)
+    assert "no RigFeedback answered ValveCommand 100" in str(r.aborted)
+    assert r.counts.silenced["RigFeedback"] >= 1
+    assert len(r.result.data) == K0 + 1
+    assert_safe_after(r, K0)
+    assert r.trace.safe[-1] and r.trace.u_applied[-1] == 7.0  # silent, but still listening
+    assert csv_rows(r.csv) == K0 + 1
+
+
+def test_dying_emulator_thread(fmus, tmp_path: Path) -> None:
+    r = run(fmus, tmp_path, fault_event("die", 0.0, None))
+    assert r.emulator_ended == "died"
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, BusError)
+    assert len(r.result.data) == K0 + 1 and csv_rows(r.csv) == K0 + 1
+    assert_safe_after(r, K0)
+
+
+def test_dying_emulator_process_over_socketcand(fmus, tmp_path: Path) -> None:
+    r = run(fmus, tmp_path, faults=(FaultSpec(FaultKind.DIE, time=T0),), transport="socketcand")
+    assert r.emulator_ended == "exit 3"  # smartbrake rig exits with 3 when killed by a fault
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, BusError)
+    assert len(r.result.data) == K0 + 1 and csv_rows(r.csv) == K0 + 1
+    assert commands_in_log(r.blf)[-1]["Enable"] == 0  # the master still tried to command safe
+
+
+def test_fault_request_needs_a_fault(fmus, tmp_path: Path) -> None:
+    r = run(fmus, tmp_path, [Event(T0, "plant", {"w1": 0.3})])
+    assert r.aborted is not None and "only fault requests" in str(r.aborted)
