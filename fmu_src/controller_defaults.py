@@ -4,6 +4,8 @@
   (``controller/default_design.json``).
 - ``design_grid.h``: Phi, Gamma and L_c over a grid of w2 angular frequencies, which the
   FMU interpolates when a user sets only ``design_speed``.
+- The mode-2 schedule (``sched_*``, ``adapt_*``): parameters, not compiled in, so another
+  design applies as parameter values (:func:`design_parameters`) without a rebuild.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from smartbrake.controller.cancellation import Mode2Design, default_mode2_design, design_mode2
 from smartbrake.controller.design import Design, design_grid, load_default_design
 from smartbrake.fmu_src.build import SRC, register_defaults
 from smartbrake.fmu_src.vartable import Table, load_table
@@ -40,14 +43,20 @@ def grid_header(grid: Mapping[str, np.ndarray]) -> str:
     return "\n".join(lines)
 
 
-def design_starts(d: Design) -> dict[str, Any]:
+def design_starts(d: Design, mode2: Mode2Design | None = None) -> dict[str, Any]:
     """The BrakeController start values a design sets, by variable name (arrays as nested lists).
 
     The one mapping from a :class:`~smartbrake.controller.design.Design` to the FMU's
     parameters: the build uses it for the shipped default design, the scenario runner for
     a scenario's design. ``filter_sos`` is padded to :data:`N_SOS` sections with the
-    identity section ``[1, 0, 0, 1, 0, 0]``.
+    identity section ``[1, 0, 0, 1, 0, 0]``. The mode-2 schedule is ``mode2``, or
+    :func:`~smartbrake.controller.cancellation.design_mode2` of ``d`` by default.
     """
+    if mode2 is None:
+        default = default_mode2_design()
+        mode2 = default if d.to_dict() == default.base.to_dict() else design_mode2(d)
+    elif mode2.base is not d and mode2.base.to_dict() != d.to_dict():
+        raise ValueError("design_starts: mode2 was designed for another base design")
     sos = np.tile(np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]), (N_SOS, 1))
     sos[: len(d.filter_sos)] = d.filter_sos
     inputs = d.inputs
@@ -56,22 +65,38 @@ def design_starts(d: Design) -> dict[str, Any]:
         "K": np.ravel(d.K).tolist(), "N_bar": float(d.N_bar), "filter_sos": sos.tolist(),
         "Ts": inputs.Ts, "design_speed": inputs.design_speed, "w2_order": inputs.w2_order,
         "u_zero": inputs.u_zero, "u_v_min": inputs.u_v_min, "u_v_max": inputs.u_v_max,
+        **mode2.parameters(),
     }
 
 
-def design_table(d: Design | None = None) -> Table:
+def design_table(d: Design | None = None, mode2: Mode2Design | None = None) -> Table:
     """The BrakeController variable table with the start values of ``d`` (default: the shipped design).
 
-    Cheap (no design grid): for tools that need the variables, not the build.
+    Cheap (no design grid for mode 1; the mode-2 schedule takes about 0.3 s unless it is
+    the cached default): for tools that need the variables, not the build.
     """
-    return load_table(SRC / "BrakeController" / "variables.toml", design_starts(d or load_default_design()))
+    d = d or (mode2.base if mode2 is not None else load_default_design())
+    return load_table(SRC / "BrakeController" / "variables.toml", design_starts(d, mode2))
 
 
-def design_parameters(d: Design) -> dict[str, float]:
-    """The scalar FMU parameters (``Phi[1,1]``, ``K[2]``, ``N_bar``, ...) that set design ``d``."""
-    starts = design_starts(d)
-    return {v.name: float(v.start) for v in design_table(d).variables  # type: ignore[arg-type]
-            if (v.array or v.name) in starts}
+def design_parameters(d: Design, mode2: Mode2Design | None = None) -> dict[str, float]:
+    """The scalar FMU parameters (``Phi[1,1]``, ``K[2]``, ``N_bar``, ``sched_L[3,1]``, ...) that set design ``d``.
+
+    Parameters
+    ----------
+    d : Design
+        The mode-1 design.
+    mode2 : Mode2Design, optional
+        Its mode-2 schedule (default: :func:`~smartbrake.controller.cancellation.design_mode2` of ``d``).
+
+    Returns
+    -------
+    dict
+        Parameter name -> value, to pass as the controller's parameters of a run.
+    """
+    starts = design_starts(d, mode2)
+    return {v.name: float(v.start) for v in load_table(SRC / "BrakeController" / "variables.toml", starts).variables
+            if (v.array or v.name) in starts}  # type: ignore[arg-type]
 
 
 def controller_inputs() -> tuple[dict[str, Any], dict[str, str]]:

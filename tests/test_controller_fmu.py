@@ -146,8 +146,20 @@ def test_open_loop_passes_the_voltage_through_and_estimates(controller_fmu: Path
     assert abs(w1_hat) < 1e-3
 
 
-def test_mode_2_is_refused_until_it_exists(controller_fmu: Path) -> None:
+def test_mode_2_starts_with_the_default_schedule(controller_fmu: Path) -> None:
     slot = controller_fmu_slot(controller_fmu)
-    with pytest.raises(FMUError, match="mode 2"):
-        slot.start(0, 1_000_000, {"mode": 2})
+    slot.start(0, 1_000_000, {"mode": 2})
+    try:
+        slot.set_inputs([0.7 * MPA, 0.0, 0.0, 20.0, 7.0])
+        slot.do_step(0, 1_000_000)
+        assert 7.0 <= slot.get_outputs()[0] <= 10.0
+        assert slot.get(["w2_omega"])[0] == pytest.approx(20.0)
+    finally:
+        slot.stop()
+
+
+def test_mode_2_refuses_a_schedule_that_is_not_increasing(controller_fmu: Path) -> None:
+    slot = controller_fmu_slot(controller_fmu)
+    with pytest.raises(FMUError, match="sched_omega"):
+        slot.start(0, 1_000_000, {"mode": 2, "sched_omega[3]": 0.0})
     slot.stop()

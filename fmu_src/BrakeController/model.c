@@ -10,8 +10,19 @@
  *   u_v      = clamp(u + u_zero, u_v_min, u_v_max)
  *   u[k]     = max(u_v - u_zero, 0)                          (the applied input, as the valve sees it)
  * Mode 0 (open loop) passes u_v_open_loop through and runs the estimator on it.
+ *
+ * Mode 2 cancels the brake-disc disturbance w2 (controller.cancellation): per tick the
+ * estimator model is scheduled at omega = w2_order |shaft_speed| (oscillator block exact,
+ * w2 coupling and L_c interpolated on the sched_* parameters), the estimator input is the
+ * applied input delayed by the dead time D, and
+ *   u = N_bar r - K (x_hat_p - Pi w_c) + L S^D w_c - w1_f,   w_c = c w_hat,
+ * w_hat the estimated oscillator state through a narrow tracking filter at omega,
+ * with the complex correction c adapted from the p_c residual demodulated by the estimated
+ * oscillator phasor (frozen while saturated, near standstill and for a negligible w2).
+ *
  * A communication step of n * Ts runs n ticks on the inputs sampled at its start.
- * The same order of operations is controller.reference.ControllerReference. */
+ * The same order of operations is controller.reference.ControllerReference (modes 0, 1) and
+ * controller.reference_mode2.Mode2Reference (mode 2). */
 #include <math.h>
 #include "fmi_layer.h"
 #include "design_grid.h"
@@ -56,6 +67,25 @@ static void design_from_parameters(ModelInstance *m) {
     }
 }
 
+/* Transition matrix of the oscillator d2w/dt2 = -omega^2 w over tau (cancellation.oscillator). */
+static void oscillator(double omega, double tau, double out[2][2]) {
+    double c = cos(omega * tau), s = sin(omega * tau);
+    out[0][0] = c;
+    out[0][1] = omega == 0.0 ? tau : s / omega;
+    out[1][0] = -omega * s;
+    out[1][1] = c;
+}
+
+/* Why the mode-2 schedule cannot be used, or NULL if it can. */
+static const char *schedule_problem(const ModelInstance *m) {
+    int i;
+    if (m->v.r[VR_sched_omega] < 0.0) return "sched_omega[1] must be >= 0";
+    for (i = 0; i + 1 < SCHED_N; i++)
+        if (!(m->v.r[VR_sched_omega + i + 1] > m->v.r[VR_sched_omega + i])) return "sched_omega must be strictly increasing";
+    if (floor(R(m, dead_time) / R(m, Ts) + 0.5) > MAX_DELAY) return "dead_time / Ts exceeds the ticks the FMU can delay";
+    return 0;
+}
+
 static double clamp(double x, double lo, double hi) {
     return x < lo ? lo : (x > hi ? hi : x);
 }
@@ -67,6 +97,9 @@ static void publish(ModelInstance *m) {
     R(m, w1_hat) = s->x_hat[2];
     R(m, w2_hat) = s->x_hat[3] * MPA;
     R(m, w2_dot_hat) = s->x_hat[4] * MPA;
+    R(m, w2_correction_re) = s->c_re;
+    R(m, w2_correction_im) = s->c_im;
+    R(m, w2_tracked) = s->wf[0] * MPA;
 }
 
 /* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
@@ -84,16 +117,27 @@ static double filter_w1(ModelInstance *m, double x) {
     return x;
 }
 
-static void tick(ModelInstance *m) {
+/* Push the applied input into the dead-time history; returns the input the estimator
+ * predicts with next tick: u_applied[k-D] when delayed, else u_applied[k]. */
+static double store_input(ModelInstance *m, double u_applied, int delayed) {
     ModelState *s = &m->v.model;
-    double y[NY], x_bar[NXA], innov[NY], u, u_v, u_applied, u_est;
+    double u_old = u_applied;
+    if (s->delay_ticks > 0) {
+        u_old = s->u_hist[s->hist_pos];
+        s->u_hist[s->hist_pos] = u_applied;
+        s->hist_pos = (s->hist_pos + 1) % s->delay_ticks;
+    }
+    return delayed ? u_old : u_applied;
+}
+
+/* Predict with (phi, gamma), correct with lc: eqs. (7)-(8), the reference's order. */
+static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double lc[NXA][NY], const double y[NY]) {
+    ModelState *s = &m->v.model;
+    double x_bar[NXA], innov[NY];
     int r, c;
-    y[0] = R(m, p_c) / MPA;
-    y[1] = R(m, p_o) / MPA;
-    /* the arithmetic order is controller.reference's, so the two agree to the last bit */
     for (r = 0; r < NXA; r++) {
         double acc = 0.0;
-        for (c = 0; c < NXA; c++) acc = acc + s->phi[r][c] * s->x_hat[c];
+        for (c = 0; c < NXA; c++) acc = acc + phi[r][c] * s->x_hat[c];
         x_bar[r] = acc + s->gamma[r] * s->u_prev;
     }
     for (r = 0; r < NY; r++) {
@@ -101,9 +145,19 @@ static void tick(ModelInstance *m) {
         for (c = 0; c < NXA; c++) acc = acc + m->v.r[VR_H + r * NXA + c] * x_bar[c];
         innov[r] = y[r] - acc;
     }
-    for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r] + (s->lc[r][0] * innov[0] + s->lc[r][1] * innov[1]);
+    for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r] + (lc[r][0] * innov[0] + lc[r][1] * innov[1]);
+}
+
+static void tick(ModelInstance *m) {
+    ModelState *s = &m->v.model;
+    double y[NY], u, u_v, u_applied;
+    int mode = I(m, mode);
+    y[0] = R(m, p_c) / MPA;
+    y[1] = R(m, p_o) / MPA;
+    /* the arithmetic order is controller.reference's, so the two agree to the last bit */
+    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y);
     R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
-    if (I(m, mode) == 0) {
+    if (mode == 0) {
         u_v = R(m, u_v_open_loop);
         R(m, u_unsaturated) = u_v;
     } else {
@@ -114,14 +168,106 @@ static void tick(ModelInstance *m) {
     }
     R(m, u_v) = u_v;
     u_applied = u_v - R(m, u_zero); /* in mode 1 u_v >= u_v_min; the valve ignores u < 0 */
-    if (I(m, mode) == 0 && u_applied < 0.0) u_applied = 0.0;
-    u_est = u_applied;
-    if (B(m, delay_estimator_input) && s->delay_ticks > 0) {
-        u_est = s->u_hist[s->hist_pos];
-        s->u_hist[s->hist_pos] = u_applied;
-        s->hist_pos = (s->hist_pos + 1) % s->delay_ticks;
+    if (mode == 0 && u_applied < 0.0) u_applied = 0.0;
+    s->u_prev = store_input(m, u_applied, B(m, delay_estimator_input));
+    R(m, u_ff) = 0.0;
+    s->ticks++;
+}
+
+/* One mode-2 tick, in controller.reference_mode2.Mode2Reference's order of operations. */
+static void tick_mode2(ModelInstance *m) {
+    ModelState *s = &m->v.model;
+    const double *om = &m->v.r[VR_sched_omega];
+    double y[NY], phi[NXA][NXA], lc[NXA][NY], S[2][2], SD[2][2];
+    double omega, t, sf, a_e, b_e, J0, J1, wc0, wc1, wd0, wd1, Pi0, Pi1, L0, L1, k_re, k_im;
+    double r_ref, u, u_ff, u_v_raw, u_v;
+    double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
+    int i = 0, r, c, saturated;
+    r_ref = R(m, p_ref) / MPA;
+    y[0] = R(m, p_c) / MPA;
+    y[1] = R(m, p_o) / MPA;
+    omega = R(m, w2_order) * fabs(R(m, shaft_speed));
+    if (omega <= om[0]) omega = om[0];
+    if (omega >= om[SCHED_N - 1]) omega = om[SCHED_N - 1];
+    while (i < SCHED_N - 2 && om[i + 1] <= omega) i++;
+    t = (omega - om[i]) / (om[i + 1] - om[i]);
+#define SCHED(name, stride, j) \
+    (m->v.r[VR_##name + i * (stride) + (j)] + \
+     t * (m->v.r[VR_##name + (i + 1) * (stride) + (j)] - m->v.r[VR_##name + i * (stride) + (j)]))
+    for (r = 0; r < NXA; r++)
+        for (c = 0; c < NXA; c++) phi[r][c] = s->phi[r][c];
+    for (r = 0; r < 2; r++)
+        for (c = 0; c < 2; c++) phi[r][3 + c] = SCHED(sched_Phi_w2, 4, 2 * r + c);
+    oscillator(omega, R(m, Ts), S);
+    for (r = 0; r < 2; r++)
+        for (c = 0; c < 2; c++) phi[3 + r][3 + c] = S[r][c];
+    for (r = 0; r < NXA; r++)
+        for (c = 0; c < NY; c++) lc[r][c] = SCHED(sched_L_c, 10, 2 * r + c);
+    estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y);
+    R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
+    { /* the tracking filter: a narrow observer of the oscillator at omega, input x_hat[3] */
+        double rho = exp(-R(m, track_sigma) * R(m, Ts));
+        double l0 = 1.0 - rho * rho, l1 = S[0][0] * ((1.0 - rho) * (1.0 - rho)) / S[0][1];
+        double v0 = S[0][0] * s->wf[0] + S[0][1] * s->wf[1], v1 = S[1][0] * s->wf[0] + S[1][1] * s->wf[1];
+        double d = s->x_hat[3] - v0;
+        s->wf[0] = v0 + l0 * d;
+        s->wf[1] = v1 + l1 * d;
     }
-    s->u_prev = u_est;
+    /* cancellation: the fade of the correction near standstill */
+    if (om_min > 0.0) {
+        if (omega <= om_min) sf = 0.0;
+        else if (omega >= 2.0 * om_min) sf = 1.0;
+        else sf = (omega - om_min) / om_min;
+    } else {
+        sf = omega > 0.0 ? 1.0 : 0.0;
+    }
+    a_e = 1.0 + sf * (s->c_re - 1.0);
+    b_e = sf * s->c_im;
+    J0 = omega > 0.0 ? s->wf[1] / omega : 0.0;
+    J1 = -omega * s->wf[0];
+    wc0 = a_e * s->wf[0] + b_e * J0;
+    wc1 = a_e * s->wf[1] + b_e * J1;
+    oscillator(omega, (double)s->delay_ticks * R(m, Ts), SD);
+    wd0 = SD[0][0] * wc0 + SD[0][1] * wc1;
+    wd1 = SD[1][0] * wc0 + SD[1][1] * wc1;
+    Pi0 = SCHED(sched_Pi_po, 2, 0);
+    Pi1 = SCHED(sched_Pi_po, 2, 1);
+    L0 = SCHED(sched_L, 2, 0);
+    L1 = SCHED(sched_L, 2, 1);
+    u_ff = m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1) + (L0 * wd0 + L1 * wd1);
+    u = ((R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) + u_ff) -
+        R(m, w1_filtered);
+    u_v_raw = u + R(m, u_zero);
+    u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
+    saturated = u_v != u_v_raw;
+    s->u_prev = store_input(m, u_v - R(m, u_zero), 1);
+    /* adaptation of c: a Newton step on the demodulated p_c residual, frozen while saturated */
+    if (sf > 0.0 && !saturated && gain > 0.0) {
+        double q_re = s->wf[1] / omega, q_im = s->wf[0];
+        double q2 = q_re * q_re + q_im * q_im;
+        if (q2 > R(m, adapt_q2_min)) {
+            double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im, gs = gain * sf;
+            double a, b, d_re, d2, c_max = R(m, adapt_c_max);
+            k_re = SCHED(sched_kappa_inv, 2, 0);
+            k_im = SCHED(sched_kappa_inv, 2, 1);
+            a = s->c_re - gs * (E_re * k_re - E_im * k_im);
+            b = s->c_im - gs * (E_re * k_im + E_im * k_re);
+            d_re = a - 1.0;
+            d2 = d_re * d_re + b * b;
+            if (d2 > c_max * c_max) {
+                double f2 = c_max / sqrt(d2);
+                a = 1.0 + d_re * f2;
+                b = b * f2;
+            }
+            s->c_re = a;
+            s->c_im = b;
+        }
+    }
+#undef SCHED
+    R(m, u_ff) = u_ff;
+    R(m, u_unsaturated) = u_v_raw;
+    R(m, u_v) = u_v;
+    R(m, w2_omega) = omega;
     s->ticks++;
 }
 
@@ -144,16 +290,17 @@ fmi2Status model_initialize(ModelInstance *m) {
             fmu_log_error(m, "filter_sos[%d,4] (a0) must not be zero", k + 1);
             return fmi2Error;
         }
-    if (I(m, mode) == 2) {
-        fmu_log_error(m, "mode 2 (w2 cancellation) is not available in this version of BrakeController");
-        return fmi2Error;
-    }
     delay = R(m, dead_time) / R(m, Ts);
     s->delay_ticks = (int)floor(delay + 0.5);
-    if (B(m, delay_estimator_input) && s->delay_ticks > MAX_DELAY) {
+    if ((B(m, delay_estimator_input) || I(m, mode) == 2) && s->delay_ticks > MAX_DELAY) {
         fmu_log_error(m, "dead_time / Ts = %d ticks exceeds the %d ticks the FMU can delay", s->delay_ticks, MAX_DELAY);
         return fmi2Error;
     }
+    if (I(m, mode) == 2 && schedule_problem(m)) {
+        fmu_log_error(m, "mode 2: %s", schedule_problem(m));
+        return fmi2Error;
+    }
+    if (s->delay_ticks > MAX_DELAY) s->delay_ticks = 0; /* no history: modes 0/1 without the delay */
     if (design_set_explicitly(m)) {
         design_from_parameters(m);
         fmu_log_info(m, "using the Phi, Gamma and L_c parameters as set");
@@ -169,6 +316,11 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->ticks = 0;
     for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = 0.0;
     for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = 0.0;
+    s->c_re = 1.0;
+    s->c_im = 0.0;
+    s->wf[0] = s->wf[1] = 0.0;
+    R(m, u_ff) = 0.0;
+    R(m, w2_omega) = 0.0;
     R(m, u_v) = I(m, mode) == 0 ? R(m, u_v_open_loop) : clamp(R(m, u_zero), R(m, u_v_min), R(m, u_v_max));
     R(m, u_unsaturated) = R(m, u_v);
     R(m, w1_filtered) = 0.0;
@@ -181,8 +333,9 @@ void model_update(ModelInstance *m) {
 }
 
 void model_inputs_changed(ModelInstance *m) {
-    if (I(m, mode) == 2 && !(m->v.call_state & (ST_INSTANTIATED | ST_INIT))) {
-        fmu_log_warning(m, "mode 2 (w2 cancellation) is not available; staying in mode 1");
+    const char *why;
+    if (I(m, mode) == 2 && !(m->v.call_state & (ST_INSTANTIATED | ST_INIT)) && (why = schedule_problem(m)) != 0) {
+        fmu_log_warning(m, "mode 2 is not available (%s); switching to mode 1", why);
         I(m, mode) = 1;
     }
 }
@@ -195,7 +348,10 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
         fmu_log_error(m, "fmi2DoStep: communication step %g s is not a whole multiple of Ts = %g s", h, R(m, Ts));
         return fmi2Error;
     }
-    for (k = 0; k < n; k++) tick(m);
+    for (k = 0; k < n; k++) {
+        if (I(m, mode) == 2) tick_mode2(m);
+        else tick(m);
+    }
     publish(m);
     return fmi2OK;
 }

@@ -5,7 +5,8 @@
 #define NXA 5          /* augmented states: p_c, p_o, w1, w2, dw2/dt (MPa, MPa, V, MPa, MPa/s) */
 #define NY 2           /* measurements: p_c, p_o (MPa) */
 #define NSOS 4         /* second-order sections of the w1 filter (order <= 8) */
-#define MAX_DELAY 1024 /* ticks of valve-input history for delay_estimator_input */
+#define MAX_DELAY 1024 /* ticks of valve-input history for delay_estimator_input and mode 2 */
+#define SCHED_N 51     /* points of the mode-2 speed schedule (controller.cancellation.SCHED_N) */
 
 typedef struct {
     double phi[NXA][NXA]; /* the design in use: parameters, or the design_speed grid */
@@ -15,6 +16,8 @@ typedef struct {
     double u_prev;         /* input fed to the prediction, V above u_zero */
     double z[NSOS][2];     /* filter states, Direct Form II transposed */
     double u_hist[MAX_DELAY];
+    double c_re, c_im;     /* mode 2: adapted correction c of the cancelling signal */
+    double wf[2];          /* mode 2: tracking filter of the oscillator state (MPa, MPa/s) */
     int hist_pos;
     int delay_ticks;
     long long ticks;

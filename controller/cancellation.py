@@ -1,0 +1,427 @@
+"""Mode 2: cancellation of the brake-disc disturbance w2 (design side).
+
+The paper's controller (section V) rejects the input-equivalent disturbance w1 but not
+w2, which enters at the caliper (``dp_c/dt = k_pc (p_o + w2 - p_c)``) and so cannot be
+rewritten as an input disturbance (section VI). Mode 2 cancels it by making the valve
+outlet pressure p_o carry ``-w2`` ahead of time. Four pieces, all computed here; the C FMU
+and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
+
+1. **Speed-scheduled estimator.** Per tick the w2 oscillator frequency is
+   ``omega = w2_order * |shaft_speed|``. The estimator of section IV runs on the model at
+   that frequency: the oscillator block ``S(omega, Ts)`` of ``Phi`` is computed
+   analytically per tick (:func:`oscillator`), the coupling of w2 into the pressures,
+   ``Phi[0:2, 3:5]``, and the current-estimator gain ``L_c`` are linearly interpolated on
+   a grid of ``omega`` (default 0 to 1000 rpm every 20 rpm: interpolation error below
+   1e-4 of the gains, see ``benchmarks/w2_cancellation.py --grid``). The estimator is fed
+   the applied valve input delayed by the dead time D (always, in mode 2: the cancelling
+   input is large and a model without the dead time would explain its effect as w2).
+
+2. **Regulator equations** (discrete output regulation, Francis/Davison). With the
+   plant ``x[k+1] = Phi_p x[k] + Gamma_p u_valve[k] + Gamma_w w[k]``, the exosystem
+   ``w[k+1] = S w[k]`` (``w = [w2, dw2/dt]``) and the regulated output p_c, the pair
+   ``(Pi, L)`` solving ::
+
+        Pi S = Phi_p Pi + Gamma_p L + Gamma_w,     C_pc Pi = 0
+
+   is the steady state ``x = Pi w`` in which p_c is free of w2 and the valve input that
+   holds it, ``u_valve = L w``. It inverts the valve and line dynamics at the disturbance
+   frequency exactly (including the zero-order hold). ``Pi`` has a zero p_c row, so only
+   its p_o row ``Pi_po`` is needed. With a second-order valve model the plant has 4 states
+   (valve pressure and rate); they are not estimated or fed back, they only shape ``Pi``
+   and ``L``.
+
+3. **Dead time and control law.** The valve acts D ticks after the command, so the
+   command must be ``L w[k+D] = L S^D w[k]``; the oscillator states predict w2 exactly
+   when the model holds. The state feedback regulates around the cancelling trajectory
+   instead of fighting it::
+
+        u = N_bar r - K (x_hat_p - Pi w_c) + L S^D w_c - w1_f
+
+   where ``w_c = c * w_hat`` is the estimated oscillator state times a complex correction
+   ``c`` (below); ``K Pi w_c = K[1] Pi_po w_c`` because ``Pi_pc = 0``.
+
+4. **Adaptive correction (internal model).** The model-based feed-forward is exact only
+   for the design model. A slow complex correction ``c = a + jb`` (amplitude and phase of
+   the cancelling signal) is adapted from the residual p_c error at the disturbance
+   frequency, demodulated with the estimated oscillator phasor
+   ``q = dw2_hat/omega + j w2_hat``::
+
+        E   = 2 (p_c - r) conj(q) / |q|^2           (instantaneous phasor of the residual)
+        c  <- c - mu E / kappa(omega)
+
+   ``kappa = dE/dc`` is the nominal closed-loop response of p_c to the cancelling signal
+   (:func:`adaptation_direction`), so the update is a Newton step that moves ``c`` at the
+   rate ``mu`` per tick towards the value that zeroes the residual, whatever the plant
+   error (stable for a phase error of ``kappa`` below 90 degrees). Because ``q`` comes from
+   the estimator, it rotates at the *true* disturbance frequency even when the measured
+   shaft speed is off (a w2_order error): ``c`` is then a constant and no separate
+   frequency adaptation is needed. Adaptation is frozen while the valve is saturated (no
+   wind-up), below ``adapt_omega_min`` (the phase is meaningless near standstill; ``c``
+   fades to 1 between ``omega_min`` and ``2 omega_min``) and when ``|q|`` is negligible, and
+   ``|c - 1|`` is bounded by ``adapt_c_max``.
+
+Units: the paper's (MPa, V, s, rad/s), like :mod:`smartbrake.controller.design`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from smartbrake.errors import InputError
+
+from .design import RPM_TO_RAD_S, Design, design_grid, load_default_design
+from .model import plant_matrices
+from .reference import DEFAULT_DEAD_TIME, delay_ticks
+
+#: Number of points of the mode-2 schedule (fixed in the C FMU, model.h SCHED_N).
+SCHED_N = 51
+#: Default adaptation rate per tick: c moves towards its target with a 0.25 s time constant.
+DEFAULT_ADAPT_GAIN = 1e-3 / 0.25
+#: Below this w2 frequency (rad/s, 30 rpm at order 1) the correction is frozen and faded.
+DEFAULT_ADAPT_OMEGA_MIN = 30.0 * RPM_TO_RAD_S
+#: Bound on |c - 1|.
+DEFAULT_ADAPT_C_MAX = 2.0
+#: Adaptation pauses while |q|^2 is below this (MPa^2): w2 under 1 kPa is not worth it.
+DEFAULT_ADAPT_Q2_MIN = 1e-6
+#: Decay rate (1/s) of the tracking filter between the estimator and the cancellation.
+DEFAULT_TRACK_SIGMA = 10.0
+
+
+def default_schedule_omegas(w2_order: float = 1.0) -> np.ndarray:
+    """Default schedule: ``w2_order`` times 0 to 1000 rpm every 20 rpm, in rad/s (51 points).
+
+    Parameters
+    ----------
+    w2_order : float
+        Disturbance periods per shaft revolution.
+
+    Returns
+    -------
+    ndarray, shape (51,)
+    """
+    return float(w2_order) * np.linspace(0.0, 1000.0, SCHED_N) * RPM_TO_RAD_S
+
+
+def oscillator(omega: float, tau: float) -> np.ndarray:
+    """Transition matrix of ``d2w/dt2 = -omega^2 w`` over ``tau``, state ``[w, dw/dt]``.
+
+    Parameters
+    ----------
+    omega : float
+        Angular frequency in rad/s (>= 0; 0 gives the double integrator).
+    tau : float
+        Time in s.
+
+    Returns
+    -------
+    ndarray, shape (2, 2)
+        ``[[cos(omega tau), sin(omega tau)/omega], [-omega sin(omega tau), cos(omega tau)]]``,
+        evaluated exactly as the C FMU does (``sin(omega tau)/omega`` is ``tau`` at 0).
+    """
+    c = math.cos(omega * tau)
+    s = math.sin(omega * tau)
+    s_over = tau if omega == 0.0 else s / omega
+    return np.array([[c, s_over], [-omega * s, c]])
+
+
+@dataclass(frozen=True)
+class ValveModel:
+    """Optional second-order valve in the cancellation design: the valve's regulated
+    pressure follows ``k_dc u`` through ``omega^2 / (s^2 + 2 zeta omega s + omega^2)``
+    (HydraulicBrake's ``valve_order = 2``). ``None`` in a design means the paper's
+    first-order valve."""
+
+    omega: float
+    zeta: float
+
+
+def _continuous_plant(k_pc: float, k_po: float, k_dc: float, valve: ValveModel | None) -> tuple[np.ndarray, ...]:
+    """A, B_u, B_w2 of the plant used for the cancellation (2 or 4 states; p_c first)."""
+    A2, B_u2, B_w, _ = plant_matrices(k_pc, k_po, k_dc)
+    if valve is None:
+        return A2, B_u2, B_w[:, 1]
+    w, z = float(valve.omega), float(valve.zeta)
+    if not (math.isfinite(w) and w > 0 and math.isfinite(z) and z > 0):
+        raise InputError(f"valve model needs omega > 0 and zeta > 0 (got {valve})")
+    # x = [p_c, p_o, v, dv/dt]; dp_o = k_po (v - p_o) + k_pc (p_c - p_o); v'' = w^2 (k_dc u - v) - 2 z w v'
+    A = np.zeros((4, 4))
+    A[:2, :2] = A2
+    A[1, 2] = k_po
+    A[2, 3] = 1.0
+    A[3, 2] = -w * w
+    A[3, 3] = -2.0 * z * w
+    B_u = np.array([0.0, 0.0, 0.0, w * w * k_dc])
+    B_w2 = np.array([k_pc, 0.0, 0.0, 0.0])
+    return A, B_u, B_w2
+
+
+def _discrete_with_oscillator(A: np.ndarray, B_u: np.ndarray, B_w2: np.ndarray, omega: float,
+                              Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ZOH: Phi_p, Gamma_p, Gamma_w (n x 2, the effect of the oscillator state over one tick)."""
+    import scipy.linalg
+
+    n = A.shape[0]
+    M = np.zeros((n + 3, n + 3))
+    M[:n, :n] = A
+    M[:n, n] = B_u
+    M[:n, n + 1] = B_w2
+    M[n + 1, n + 2] = 1.0
+    M[n + 2, n + 1] = -omega * omega
+    E = scipy.linalg.expm(M * Ts)
+    return E[:n, :n], E[:n, n], E[:n, n + 1:n + 3]
+
+
+def regulator_equations(Phi_p: np.ndarray, Gamma_p: np.ndarray, Gamma_w: np.ndarray,
+                        S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve ``Pi S = Phi_p Pi + Gamma_p L + Gamma_w`` with ``Pi[0, :] = 0`` (p_c row).
+
+    Parameters
+    ----------
+    Phi_p : ndarray, shape (n, n)
+        Discrete plant, p_c is state 0.
+    Gamma_p : ndarray, shape (n,)
+        Discrete input vector (of the valve input, after the dead time).
+    Gamma_w : ndarray, shape (n, 2)
+        Effect of the exosystem state ``[w2, dw2/dt]`` over one tick.
+    S : ndarray, shape (2, 2)
+        Exosystem transition matrix over one tick.
+
+    Returns
+    -------
+    Pi : ndarray, shape (n, 2)
+        Steady state ``x = Pi w``; ``Pi[0] == 0``.
+    L : ndarray, shape (2,)
+        Valve input ``u_valve = L w`` that holds it.
+
+    Raises
+    ------
+    InputError
+        The equations are singular (a transmission zero of u -> p_c at the disturbance
+        frequency; does not happen for this plant).
+    """
+    n = Phi_p.shape[0]
+    m = S.shape[0]
+    # unknowns: vec of Pi[1:, :] (row-major, (n-1)*m) then L (m)
+    nu = (n - 1) * m + m
+    A = np.zeros((n * m, nu))
+    b = np.zeros(n * m)
+    for i in range(n):
+        for j in range(m):
+            row = i * m + j
+            b[row] = Gamma_w[i, j]
+            # (Pi S)[i, j] = sum_l Pi[i, l] S[l, j]
+            if i > 0:
+                for l_ in range(m):
+                    A[row, (i - 1) * m + l_] += S[l_, j]
+            # - (Phi_p Pi)[i, j] = - sum_r Phi_p[i, r] Pi[r, j]
+            for r in range(1, n):
+                A[row, (r - 1) * m + j] -= Phi_p[i, r]
+            # - Gamma_p[i] L[j]
+            A[row, (n - 1) * m + j] -= Gamma_p[i]
+    if np.linalg.cond(A) > 1e12:
+        raise InputError("the regulator equations are singular at this disturbance frequency")
+    x = np.linalg.solve(A, b)
+    Pi = np.zeros((n, m))
+    Pi[1:] = x[: (n - 1) * m].reshape(n - 1, m)
+    return Pi, x[(n - 1) * m:]
+
+
+def adaptation_direction(Phi_p: np.ndarray, Gamma_p: np.ndarray, K: np.ndarray, D: int, omega: float,
+                         Ts: float, g: np.ndarray) -> complex:
+    """``kappa = dE/dc``: the p_c phasor produced by the cancelling signal per unit of ``c``.
+
+    Parameters
+    ----------
+    Phi_p, Gamma_p : ndarray
+        Discrete plant (p_c first, p_o second).
+    K : ndarray, shape (2,)
+        State feedback on ``[p_c, p_o]``.
+    D : int
+        Dead time in ticks.
+    omega : float
+        Disturbance frequency (rad/s).
+    Ts : float
+        Sample time (s).
+    g : ndarray, shape (2,)
+        The cancelling signal per oscillator state, ``u_ff = g . w``
+        (``g = K[1] Pi_po + L S^D``).
+
+    Returns
+    -------
+    complex
+        With ``q = dw2/omega + j w2`` and a signal ``x[k] = Re(X q[k])``: the cancelling
+        signal is ``Re(U q)``, ``U = -j g[0] + omega g[1]``, and the closed loop
+        ``x[k+1] = Phi_p x + Gamma_p u[k-D]``, ``u = -K [p_c, p_o] + u_ff`` turns it into
+        ``p_c = Re(T(z) U q)``, ``kappa = T(e^{j omega Ts}) U``.
+    """
+    n = Phi_p.shape[0]
+    z = complex(math.cos(omega * Ts), math.sin(omega * Ts))
+    zd = z ** (-D)
+    Kfull = np.zeros(n)
+    Kfull[:2] = K
+    M = z * np.eye(n) - Phi_p + zd * np.outer(Gamma_p, Kfull)
+    T = np.linalg.solve(M.astype(complex), Gamma_p.astype(complex) * zd)[0]
+    U = -1j * g[0] + omega * g[1]
+    return complex(T * U)
+
+
+@dataclass(frozen=True, eq=False)
+class Mode2Design:
+    """Everything mode 2 needs beyond the mode-1 design.
+
+    Attributes
+    ----------
+    base : Design
+        The mode-1 design (``Phi``, ``Gamma``, ``H``, ``K``, ``N_bar``, filter, limits);
+        its ``Phi`` supplies the speed-independent blocks.
+    dead_time : float
+        Valve dead time (s) the schedule was computed for; ``D = delay_ticks(dead_time, Ts)``.
+    valve : ValveModel or None
+        Valve model of the cancellation design (None: the paper's first-order valve).
+    omega : ndarray, shape (SCHED_N,)
+        Schedule points, w2 angular frequencies in rad/s, strictly increasing.
+    Phi_w2 : ndarray, shape (SCHED_N, 2, 2)
+        ``Phi[0:2, 3:5]`` of the estimator model at each point.
+    L_c : ndarray, shape (SCHED_N, 5, 2)
+        Current-estimator gain at each point.
+    Pi_po : ndarray, shape (SCHED_N, 2)
+        p_o row of ``Pi``.
+    L : ndarray, shape (SCHED_N, 2)
+        Valve input of the regulator equations.
+    kappa_inv : ndarray, shape (SCHED_N, 2)
+        ``1 / kappa`` as ``[re, im]``.
+    adapt_gain, adapt_omega_min, adapt_c_max, adapt_q2_min : float
+        Adaptation rate per tick, frequency below which it is frozen (rad/s), bound on
+        ``|c - 1|``, and the ``|q|^2`` (MPa^2) below which it pauses.
+    track_sigma : float
+        Decay rate (1/s) of the tracking filter: a second, narrow observer of the
+        oscillator at omega, driven by the estimator's w2. It passes the disturbance
+        frequency with unit gain and zero phase, and attenuates everything else the fast
+        estimator lets through (model mismatch, noise) by about ``track_sigma / |delta omega|``,
+        which keeps the cancelling loop from exciting unmodelled valve dynamics.
+    """
+
+    base: Design
+    dead_time: float
+    valve: ValveModel | None
+    omega: np.ndarray
+    Phi_w2: np.ndarray
+    L_c: np.ndarray
+    Pi_po: np.ndarray
+    L: np.ndarray
+    kappa_inv: np.ndarray
+    adapt_gain: float = DEFAULT_ADAPT_GAIN
+    adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN
+    adapt_c_max: float = DEFAULT_ADAPT_C_MAX
+    adapt_q2_min: float = DEFAULT_ADAPT_Q2_MIN
+    track_sigma: float = DEFAULT_TRACK_SIGMA
+    extra: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def delay_ticks(self) -> int:
+        """Dead time in ticks, D."""
+        return delay_ticks(self.dead_time, self.base.inputs.Ts)
+
+    def with_adaptation(self, **changes: float) -> Mode2Design:
+        """A copy with other adaptation settings (``adapt_gain=0`` gives the plain feed-forward)."""
+        return replace(self, **changes)
+
+    def parameters(self) -> dict[str, Any]:
+        """The BrakeController start values of the mode-2 schedule, by array name."""
+        return {
+            "sched_omega": self.omega.tolist(),
+            "sched_Phi_w2": self.Phi_w2.tolist(),
+            "sched_L_c": self.L_c.tolist(),
+            "sched_Pi_po": self.Pi_po.tolist(),
+            "sched_L": self.L.tolist(),
+            "sched_kappa_inv": self.kappa_inv.tolist(),
+            "adapt_gain": float(self.adapt_gain),
+            "adapt_omega_min": float(self.adapt_omega_min),
+            "adapt_c_max": float(self.adapt_c_max),
+            "adapt_q2_min": float(self.adapt_q2_min),
+            "track_sigma": float(self.track_sigma),
+            "dead_time": float(self.dead_time),
+        }
+
+
+def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_TIME,
+                 valve: ValveModel | None = None, omegas: np.ndarray | None = None,
+                 adapt_gain: float = DEFAULT_ADAPT_GAIN, adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN,
+                 adapt_c_max: float = DEFAULT_ADAPT_C_MAX, adapt_q2_min: float = DEFAULT_ADAPT_Q2_MIN,
+                 track_sigma: float = DEFAULT_TRACK_SIGMA) -> Mode2Design:
+    """Compute the mode-2 schedule for a mode-1 design.
+
+    Parameters
+    ----------
+    base : Design, optional
+        The mode-1 design (default: the shipped default design). Its plant constants,
+        Ts, estimator poles and K are used.
+    dead_time : float
+        Valve dead time in s (default 0.02).
+    valve : ValveModel, optional
+        Second-order valve for the cancellation (regulator equations and kappa); the
+        estimator keeps the paper's model.
+    omegas : array_like, shape (SCHED_N,), optional
+        Schedule points in rad/s, strictly increasing, from 0 (default
+        :func:`default_schedule_omegas` at the design's ``w2_order``).
+    adapt_gain, adapt_omega_min, adapt_c_max, adapt_q2_min : float
+        Adaptation settings (see :class:`Mode2Design`).
+    track_sigma : float
+        Decay rate (1/s) of the tracking filter (see :class:`Mode2Design`).
+
+    Returns
+    -------
+    Mode2Design
+
+    Raises
+    ------
+    InputError
+        Bad schedule points or settings.
+    """
+    base = load_default_design() if base is None else base
+    inp = base.inputs
+    om = default_schedule_omegas(inp.w2_order) if omegas is None else np.asarray(omegas, dtype=float).reshape(-1)
+    if om.size != SCHED_N or not np.all(np.isfinite(om)) or om[0] != 0.0 or np.any(np.diff(om) <= 0.0):
+        raise InputError(f"the mode-2 schedule needs {SCHED_N} strictly increasing frequencies from 0 rad/s")
+    for name, value in (("adapt_gain", adapt_gain), ("adapt_omega_min", adapt_omega_min),
+                        ("adapt_c_max", adapt_c_max), ("adapt_q2_min", adapt_q2_min),
+                        ("track_sigma", track_sigma)):
+        if not math.isfinite(float(value)) or float(value) < 0.0:
+            raise InputError(f"{name} must be a finite number >= 0 (got {value!r})")
+    if float(adapt_gain) >= 0.5:
+        raise InputError(f"adapt_gain must be below 0.5 per tick (got {adapt_gain!r})")
+    D = delay_ticks(dead_time, inp.Ts)
+    grid = design_grid(om / inp.w2_order, k_pc=inp.k_pc, k_po=inp.k_po, k_dc=inp.k_dc, Ts=inp.Ts,
+                       w2_order=inp.w2_order, estimator_poles=inp.estimator_poles, Q=inp.Q, R=inp.R)
+    A, B_u, B_w2 = _continuous_plant(inp.k_pc, inp.k_po, inp.k_dc, valve)
+    Pi_po = np.empty((SCHED_N, 2))
+    L = np.empty((SCHED_N, 2))
+    kinv = np.empty((SCHED_N, 2))
+    for i, w in enumerate(om):
+        Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, float(w), inp.Ts)
+        S = oscillator(float(w), inp.Ts)
+        Pi, L[i] = regulator_equations(Phi_p, Gamma_p, Gamma_w, S)
+        Pi_po[i] = Pi[1]
+        g = base.K[1] * Pi[1] + L[i] @ oscillator(float(w), D * inp.Ts)
+        if w > 0.0:
+            kappa = adaptation_direction(Phi_p, Gamma_p, base.K, D, float(w), inp.Ts, g)
+            kinv[i] = [(1 / kappa).real, (1 / kappa).imag]
+        else:
+            kinv[i] = [0.0, 0.0]
+    return Mode2Design(base=base, dead_time=float(dead_time), valve=valve, omega=om,
+                       Phi_w2=np.ascontiguousarray(grid["Phi"][:, 0:2, 3:5]),
+                       L_c=np.ascontiguousarray(grid["L_c"]), Pi_po=Pi_po, L=L, kappa_inv=kinv,
+                       adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
+                       adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
+                       track_sigma=float(track_sigma))
+
+
+@cache
+def default_mode2_design() -> Mode2Design:
+    """The mode-2 schedule of the shipped default design (the FMU's start values)."""
+    return design_mode2(load_default_design())

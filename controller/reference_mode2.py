@@ -1,0 +1,266 @@
+"""Pure-Python float64 reference of one mode-2 tick (w2 cancellation); the C FMU equals it
+to rounding. The design behind it is :mod:`smartbrake.controller.cancellation`.
+
+Order of operations in tick k (all arithmetic float64, evaluated exactly as written)
+-----------------------------------------------------------------------------------
+(a) read ``y = [p_c, p_o]`` and ``r`` (MPa) and the shaft speed (rad/s);
+    ``omega = w2_order * |speed|``, clamped to ``[sched_omega[0], sched_omega[N-1]]``;
+(b) schedule: the largest ``i <= N-2`` with ``sched_omega[i] <= omega``,
+    ``t = (omega - sched_omega[i]) / (sched_omega[i+1] - sched_omega[i])`` and
+    ``M = M[i] + t * (M[i+1] - M[i])`` for ``Phi_w2``, ``L_c``, ``Pi_po``, ``L`` and
+    ``kappa_inv``;
+(c) the estimator model: ``Phi`` (the parameter) with ``Phi[0:2, 3:5] = Phi_w2`` and
+    ``Phi[3:5, 3:5] = oscillator(omega, Ts)``
+    (:func:`~smartbrake.controller.cancellation.oscillator`);
+(d) predict and correct exactly as mode 1 (:mod:`smartbrake.controller.reference`), with
+    ``u_est = u_applied[k-1-D]`` (always delayed in mode 2);
+(e) ``w1_f = SOS(x_hat[2])``;
+(e') the tracking filter of the oscillator state (a narrow observer at omega driven by the
+    estimate ``x_hat[3]``): ``rho = exp(-track_sigma * Ts)``, ``S = oscillator(omega, Ts)``,
+    ``l0 = 1 - rho * rho``, ``l1 = S[0][0] * ((1 - rho) * (1 - rho)) / S[0][1]``;
+    ``v0 = S[0][0] * wf0 + S[0][1] * wf1``, ``v1 = S[1][0] * wf0 + S[1][1] * wf1``,
+    ``d = x_hat[3] - v0``, ``wf0 = v0 + l0 * d``, ``wf1 = v1 + l1 * d``. Below, ``w`` means
+    ``[wf0, wf1]`` (in place of ``x_hat[3:5]``);
+(f) fade ``s`` (0 up to ``omega_min``, linear to 1 at ``2 omega_min``, 1 above; with
+    ``omega_min = 0``: 1 for ``omega > 0``), ``a_e = 1 + s (a - 1)``, ``b_e = s b``;
+    ``J0 = w[1] / omega`` (0 when ``omega == 0``), ``J1 = -omega * w[0]``;
+    ``wc0 = a_e w[0] + b_e J0``, ``wc1 = a_e w[1] + b_e J1``;
+    ``[wd0, wd1] = oscillator(omega, D Ts) [wc0, wc1]`` (row by row, ``m0 * wc0 + m1 * wc1``);
+    ``u_ff = K[1] * (Pi_po[0] * wc0 + Pi_po[1] * wc1) + (L[0] * wd0 + L[1] * wd1)``;
+    ``u = ((N_bar r - (K[0] x_hat[0] + K[1] x_hat[1])) + u_ff) - w1_f``;
+    ``u_v = clamp(u + u_zero, u_v_min, u_v_max)``, saturated when ``u_v != u + u_zero``;
+    ``u_applied = u_v - u_zero`` into the delay buffer;
+(g) adapt, if ``s > 0``, not saturated and ``adapt_gain > 0``: ``q_re = w[1] / omega``,
+    ``q_im = w[0]``, ``q2 = q_re * q_re + q_im * q_im``; if ``q2 > adapt_q2_min``:
+    ``e = y[0] - r``, ``f = 2 e / q2``, ``E_re = f q_re``, ``E_im = -f q_im``,
+    ``g = adapt_gain * s``, ``a = a - g (E_re k_re - E_im k_im)``,
+    ``b = b - g (E_re k_im + E_im k_re)`` (``[k_re, k_im] = kappa_inv``); then if
+    ``(a - 1)^2 + b^2 > c_max^2`` scale ``a - 1`` and ``b`` by ``c_max / sqrt(...)``.
+
+Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .cancellation import Mode2Design, oscillator
+from .filter import SosFilter
+
+
+def _f(M: np.ndarray) -> list:
+    return np.asarray(M, dtype=float).tolist()
+
+
+class Mode2Reference:
+    """One mode-2 tick at a time, exactly as the C FMU computes it.
+
+    Parameters
+    ----------
+    design : Mode2Design
+        The mode-2 schedule and its mode-1 base design.
+    w2_order : float, optional
+        Disturbance order the controller assumes (default: the base design's).
+
+    Examples
+    --------
+    >>> from smartbrake.controller.cancellation import default_mode2_design
+    >>> ctrl = Mode2Reference(default_mode2_design())
+    >>> u_v = ctrl.tick(0.7, 0.0, 0.0, 20.9)
+    """
+
+    def __init__(self, design: Mode2Design, w2_order: float | None = None) -> None:
+        b = design.base
+        self.design = design
+        self._Phi = _f(b.Phi)
+        self._Gamma = _f(b.Gamma)
+        self._H = _f(b.H)
+        self._K = _f(b.K)
+        self._N_bar = float(b.N_bar)
+        self._u_zero = float(b.inputs.u_zero)
+        self._u_v_min = float(b.inputs.u_v_min)
+        self._u_v_max = float(b.inputs.u_v_max)
+        self._Ts = float(b.inputs.Ts)
+        self._order = float(b.inputs.w2_order if w2_order is None else w2_order)
+        self._om = _f(design.omega)
+        self._sched = {
+            "Phi_w2": _f(design.Phi_w2.reshape(len(self._om), -1)),
+            "L_c": _f(design.L_c.reshape(len(self._om), -1)),
+            "Pi_po": _f(design.Pi_po),
+            "L": _f(design.L),
+            "kappa_inv": _f(design.kappa_inv),
+        }
+        self.D = design.delay_ticks
+        self._gain = float(design.adapt_gain)
+        self._om_min = float(design.adapt_omega_min)
+        self._c_max = float(design.adapt_c_max)
+        self._q2_min = float(design.adapt_q2_min)
+        self._sigma = float(design.track_sigma)
+        self._filter = SosFilter(b.filter_sos)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial values."""
+        self._x_hat = [0.0] * 5
+        self._buffer = [0.0] * (self.D + 1)
+        self._head = 0
+        self._filter.reset()
+        self._wf = [0.0, 0.0]
+        self.a = 1.0
+        self.b = 0.0
+        self.w1_filtered = 0.0
+        self.u_ff = 0.0
+        self.u_unsaturated = 0.0
+        self.saturated = False
+        self.omega = 0.0
+        self.u_v = self._u_zero
+
+    def _interp(self, x: float) -> dict[str, list[float]]:
+        s = self._om
+        n = len(s)
+        if x <= s[0]:
+            x = s[0]
+        if x >= s[n - 1]:
+            x = s[n - 1]
+        i = 0
+        while i < n - 2 and s[i + 1] <= x:
+            i += 1
+        t = (x - s[i]) / (s[i + 1] - s[i])
+        out = {}
+        for key, M in self._sched.items():
+            lo, hi = M[i], M[i + 1]
+            out[key] = [lo[j] + t * (hi[j] - lo[j]) for j in range(len(lo))]
+        return out
+
+    def tick(self, p_ref_MPa: float, p_c_MPa: float, p_o_MPa: float, shaft_speed: float) -> float:
+        """Run one tick; returns the saturated valve voltage u_v in V.
+
+        Parameters
+        ----------
+        p_ref_MPa, p_c_MPa, p_o_MPa : float
+            Reference and measured pressures in MPa.
+        shaft_speed : float
+            Measured shaft speed in rad/s (sign ignored).
+
+        Returns
+        -------
+        float
+        """
+        r = float(p_ref_MPa)
+        y = (float(p_c_MPa), float(p_o_MPa))
+        omega = self._order * abs(float(shaft_speed))
+        if omega <= self._om[0]:
+            omega = self._om[0]
+        if omega >= self._om[-1]:
+            omega = self._om[-1]
+        g = self._interp(omega)
+        phi = [row[:] for row in self._Phi]
+        for i in range(2):
+            for j in range(2):
+                phi[i][3 + j] = g["Phi_w2"][2 * i + j]
+        S = oscillator(omega, self._Ts)
+        for i in range(2):
+            for j in range(2):
+                phi[3 + i][3 + j] = float(S[i, j])
+        lc = g["L_c"]
+        # predict, correct
+        u_est = self._buffer[self._head]
+        xh = self._x_hat
+        x_bar = [0.0] * 5
+        for i in range(5):
+            acc = 0.0
+            for j in range(5):
+                acc = acc + phi[i][j] * xh[j]
+            x_bar[i] = acc + self._Gamma[i] * u_est
+        innov = [0.0, 0.0]
+        for m in range(2):
+            acc = 0.0
+            for j in range(5):
+                acc = acc + self._H[m][j] * x_bar[j]
+            innov[m] = y[m] - acc
+        xh = [x_bar[i] + (lc[2 * i] * innov[0] + lc[2 * i + 1] * innov[1]) for i in range(5)]
+        w1f = self._filter.step(xh[2])
+        rho = math.exp(-self._sigma * self._Ts)
+        S00, S01, S10, S11 = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
+        l0 = 1.0 - rho * rho
+        l1 = S00 * ((1.0 - rho) * (1.0 - rho)) / S01
+        wf0, wf1 = self._wf
+        v0 = S00 * wf0 + S01 * wf1
+        v1 = S10 * wf0 + S11 * wf1
+        d = xh[3] - v0
+        w = [v0 + l0 * d, v1 + l1 * d]
+        self._wf = w
+        # cancellation
+        om_min = self._om_min
+        if om_min > 0.0:
+            if omega <= om_min:
+                s = 0.0
+            elif omega >= 2.0 * om_min:
+                s = 1.0
+            else:
+                s = (omega - om_min) / om_min
+        else:
+            s = 1.0 if omega > 0.0 else 0.0
+        a_e = 1.0 + s * (self.a - 1.0)
+        b_e = s * self.b
+        J0 = w[1] / omega if omega > 0.0 else 0.0
+        J1 = -omega * w[0]
+        wc0 = a_e * w[0] + b_e * J0
+        wc1 = a_e * w[1] + b_e * J1
+        SD = oscillator(omega, self.D * self._Ts)
+        wd0 = float(SD[0, 0]) * wc0 + float(SD[0, 1]) * wc1
+        wd1 = float(SD[1, 0]) * wc0 + float(SD[1, 1]) * wc1
+        Pi, L, K = g["Pi_po"], g["L"], self._K
+        u_ff = K[1] * (Pi[0] * wc0 + Pi[1] * wc1) + (L[0] * wd0 + L[1] * wd1)
+        u = ((self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) + u_ff) - w1f
+        u_v_raw = u + self._u_zero
+        u_v = min(max(u_v_raw, self._u_v_min), self._u_v_max)
+        saturated = u_v != u_v_raw
+        self._buffer[self._head] = u_v - self._u_zero
+        self._head = (self._head + 1) % len(self._buffer)
+        # adaptation
+        if s > 0.0 and not saturated and self._gain > 0.0:
+            q_re = w[1] / omega
+            q_im = w[0]
+            q2 = q_re * q_re + q_im * q_im
+            if q2 > self._q2_min:
+                e = y[0] - r
+                f = 2.0 * e / q2
+                E_re = f * q_re
+                E_im = -f * q_im
+                k_re, k_im = g["kappa_inv"]
+                gs = self._gain * s
+                a = self.a - gs * (E_re * k_re - E_im * k_im)
+                b = self.b - gs * (E_re * k_im + E_im * k_re)
+                d_re = a - 1.0
+                d2 = d_re * d_re + b * b
+                if d2 > self._c_max * self._c_max:
+                    f2 = self._c_max / math.sqrt(d2)
+                    a = 1.0 + d_re * f2
+                    b = b * f2
+                self.a, self.b = a, b
+        self._x_hat = xh
+        self.w1_filtered = w1f
+        self.u_ff = u_ff
+        self.u_unsaturated = u_v_raw
+        self.saturated = saturated
+        self.omega = omega
+        self.u_v = u_v
+        return u_v
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Current estimate ``[p_c, p_o, w1, w2, dw2/dt]`` (copy)."""
+        return np.array(self._x_hat)
+
+    @property
+    def w_tracked(self) -> np.ndarray:
+        """The tracking filter's oscillator state ``[w2, dw2/dt]`` (copy)."""
+        return np.array(self._wf)
+
+    @property
+    def correction(self) -> complex:
+        """The adapted correction ``c = a + jb``."""
+        return complex(self.a, self.b)
