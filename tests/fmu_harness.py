@@ -304,9 +304,13 @@ def sanitizer_env(extra: Mapping[str, str] | None = None) -> dict[str, str]:
     """The environment that runs Python with an ASan+UBSan FMU loaded."""
     libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True,
                              check=True).stdout.strip()
+    # libstdc++ right after libasan: otherwise ASan's __cxa_throw interceptor finds no real
+    # __cxa_throw and aborts when any C++ extension (matplotlib's ft2font) throws
+    libstdcxx = subprocess.run(["gcc", "-print-file-name=libstdc++.so.6"], capture_output=True, text=True,
+                               check=True).stdout.strip()
     env = dict(os.environ)
     env.update({
-        "LD_PRELOAD": libasan,
+        "LD_PRELOAD": " ".join(p for p in (libasan, libstdcxx) if os.path.isabs(p)),
         "ASAN_OPTIONS": "detect_leaks=0",
         "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1",
         "PYTHONPATH": os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")]).rstrip(os.pathsep),

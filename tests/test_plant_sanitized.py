@@ -32,6 +32,7 @@ def test_plant_tests_pass_under_the_sanitizers(plant_fmu_sanitized, fmu_build):
         "SMARTBRAKE_FMU_SANITIZE_DIR": str(plant_fmu_sanitized.parent),
         "SMARTBRAKE_FMU_DIR": str(fmu_build("HydraulicBrake").parent),
         "SMARTBRAKE_FMU_REUSE": "1",
+        "PYTEST_DISABLE_PLUGIN_AUTOLOAD": "1",  # only what the plant tests need under ASan
     })
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
                            "-k", "not libcosim", *(str(TESTS / f) for f in RERUN)],
