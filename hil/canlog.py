@@ -3,8 +3,9 @@
 python-can's :class:`can.BLFWriter` collects frames in memory and writes a compressed
 container only when 128 KiB have accumulated, and fills in the file header on ``stop``.
 :class:`CanLog` calls the writer inline (no listener thread) and flushes a container to
-the operating system every ``flush_interval`` of frame time (default 100 ms). A process
-killed with SIGKILL therefore loses at most that much; python-can's ``BLFReader`` (and
+the operating system every ``flush_interval`` of frame time (default 100 ms), with the
+file header rewritten to match. A process killed with SIGKILL therefore loses at most
+that much; python-can's ``BLFReader`` (and
 ``can_logconvert``) read such a file up to its last whole container, since they read
 containers until the end of the file and do not rely on the header's counts.
 """
@@ -33,6 +34,7 @@ class CanLog:
         self.path = path
         self.flush_interval = flush_interval
         self.frames = 0
+        self._start: float | None = None
         self._writer: can.BLFWriter | None = can.BLFWriter(str(path))
         self._last_flush = time.time()
 
@@ -48,6 +50,10 @@ class CanLog:
         msg.channel = None
         if not msg.timestamp:
             msg.timestamp = time.time()
+        if self._start is None:
+            self._start = msg.timestamp
+        elif msg.timestamp < self._start:  # a frame queued before the log began: BLF times are unsigned
+            msg.timestamp = self._start
         writer.on_message_received(msg)
         self.frames += 1
         if msg.timestamp - self._last_flush >= self.flush_interval:
@@ -59,6 +65,12 @@ class CanLog:
         if writer is None:
             return
         writer._flush()  # python-can has no public per-container flush (4.6)
+        # keep the header (start time, size, object count) true as of this flush, so a
+        # killed run's file has absolute timestamps too; stop() rewrites it at the end
+        end = writer.file.tell()
+        writer.file.seek(0)
+        writer._write_header(end)
+        writer.file.seek(end)
         writer.file.flush()
         self._last_flush = time.time()
 

@@ -1,0 +1,214 @@
+"""Real-time mode: the pacer, a short paced run, faults counted, abort, a killed run's logs.
+
+Nothing here asserts timing quality (this VM stalls for milliseconds): only counts,
+bounds that hold whatever the scheduling (a frame held back 20 ms arrives at least
+20 ms late), and that the statistics exist and are consistent.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartbrake.hil.canlog import read_log, valve_commands
+from smartbrake.hil.faults import FaultKind, FaultSpec
+from smartbrake.hil.realtime import DeadlineError, FeedbackAgeError, OverrunPolicy, RealTimePacer
+from smartbrake.hil.rig_slot import OUTPUT_NAMES, UNITS
+from smartbrake.hil.session import RigOptions, open_rig
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+from smartbrake.master.master import RunAborted
+
+STEP = 1e-3
+SIGNALS = {
+    "p_ref": lambda t: np.where(t >= 0.05, 0.4e6, 0.0),
+    "shaft_speed": lambda t: np.full_like(t, 20.94),
+    "u_v_open_loop": lambda t: np.full_like(t, 7.0),
+}
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_build) -> tuple[Path, Path]:
+    return fmu_build("HydraulicBrake"), fmu_build("BrakeController")
+
+
+# ------------------------------------------------------------------ the pacer alone
+def test_pacer_never_returns_early_and_sleeps_most_of_the_period() -> None:
+    pacer = RealTimePacer(priority=None, lock_memory=False)
+    step = 1_000_000
+    pacer.start(step)
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    for k in range(200):
+        pacer.wait(k)
+        assert time.monotonic_ns() >= pacer.deadline_ns(k)
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+    pacer.stop()
+    stats = pacer.statistics()
+    assert stats.wakeups == 200 and len(stats.lateness) == 200
+    assert min(stats.lateness) >= 0
+    assert wall >= 0.199 - 0.001  # 200 periods of an absolute schedule (step 0 one period after start)
+    assert cpu < 0.5 * wall  # no busy-wait of whole periods
+    summary = pacer.summary()
+    assert summary["lateness_p50"] <= summary["lateness_p99"] <= summary["lateness_max"]
+    assert pacer.notes == ["SCHED_OTHER (not requested)"]
+
+
+def test_pacer_counts_overruns_and_skips_missed_periods() -> None:
+    pacer = RealTimePacer(priority=None, lock_memory=False)
+    pacer.start(1_000_000)
+    pacer.wait(0)
+    time.sleep(0.0035)  # a step that takes 3.5 periods
+    pacer.wait(1)
+    pacer.wait(2)
+    pacer.stop()
+    stats = pacer.statistics()
+    assert stats.overruns >= 1 and stats.missed_periods >= 2
+    assert pacer.deadline_ns(2) - pacer.deadline_ns(1) == 1_000_000  # the schedule moved on, no burst
+
+
+def test_pacer_policy_aborts_after_consecutive_overruns() -> None:
+    pacer = RealTimePacer(OverrunPolicy(max_consecutive_overruns=2), priority=None, lock_memory=False)
+    pacer.start(1_000_000)
+    pacer.wait(0)
+    with pytest.raises(DeadlineError, match="2 consecutive overruns"):
+        for k in range(1, 5):
+            time.sleep(0.0025)
+            pacer.wait(k)
+    pacer.stop()
+
+
+def test_pacer_applies_and_restores_the_realtime_measures() -> None:
+    import os
+
+    before = os.sched_getscheduler(0)
+    pacer = RealTimePacer(priority=5)
+    pacer.start(1_000_000)
+    applied = os.sched_getscheduler(0)
+    pacer.stop()
+    assert os.sched_getscheduler(0) == before
+    assert pacer.notes[0] in ("SCHED_FIFO 5",) or pacer.notes[0].startswith("SCHED_OTHER (SCHED_FIFO refused")
+    if pacer.notes[0] == "SCHED_FIFO 5":
+        assert applied == os.SCHED_FIFO
+    assert pacer.notes[1] == "mlockall" or pacer.notes[1].startswith("memory not locked")
+
+
+# ------------------------------------------------------------------ paced runs
+def run_realtime(fmus, tmp_path: Path, duration: float, **options):
+    plant, controller = fmus
+    opts = RigOptions(transport="virtual", plant_fmu=plant, can_log=tmp_path / "can.blf", **options)
+    with open_rig(opts, STEP) as rig:
+        emulator = rig.emulator
+        assert rig.pacer is not None
+        aborted = None
+        try:
+            result = closed_loop(rig.slot, controller_fmu_slot(controller), STEP).run(
+                duration, SIGNALS, pacer=rig.pacer, stream=tmp_path / "run.csv")
+        except RunAborted as exc:
+            aborted, result = exc, exc.result
+        return result, rig.health(), emulator, aborted
+
+
+def test_realtime_run_counts_and_statistics(fmus, tmp_path: Path) -> None:
+    result, health, emulator, aborted = run_realtime(fmus, tmp_path, 0.4)
+    n = 400
+    assert aborted is None and len(result.data) == n + 1
+    assert health["wakeups"] == n
+    assert health["commands_sent"] >= n + 3  # every step, the safe ones at stop (and those before the run)
+    for key in ("lateness_p50", "lateness_p99", "lateness_max", "loop_delay_p50", "loop_delay_p99",
+                "loop_delay_max", "feedback_age_max"):
+        assert np.isfinite(health[key]) and health[key] >= 0, key
+    assert health["lateness_p50"] <= health["lateness_p99"] <= health["lateness_max"]
+    assert health["overruns"] == result["plant.overruns"][-1]
+    assert health["missed_periods"] >= 0 and health["crc_errors"] == 0 and health["range_errors"] == 0
+    # outputs sane: finite, the pressure was raised by the controller, w2 not measurable
+    for name in OUTPUT_NAMES:
+        column = result[f"plant.{name}"]
+        assert result.units[f"plant.{name}"] == UNITS[name]
+        assert name == "w2" or np.all(np.isfinite(column[1:])), name
+    assert np.all(np.isnan(result["plant.w2"]))
+    assert 0.05e6 < np.max(result["plant.p_c"]) < 25e6
+    delay = result["plant.loop_delay"][1:]
+    assert np.all(delay > 0)  # a command's echo never arrives before it was sent
+    assert emulator.counts.commands_valid >= n
+    rows = (tmp_path / "run.csv").read_text().splitlines()
+    assert len(rows) == n + 2 and "plant.loop_delay [s]" in rows[0]
+
+
+def test_realtime_dropped_feedback_frames_are_all_counted(fmus, tmp_path: Path) -> None:
+    fault = FaultSpec(FaultKind.DROP, 0.3, time=0.05, duration=0.15, target="RigFeedback")
+    result, health, emulator, aborted = run_realtime(fmus, tmp_path, 0.3, faults=(fault,))
+    dropped = emulator.counts.dropped["RigFeedback"]
+    assert aborted is None and dropped > 10
+    assert health["lost_frames"] == dropped  # every dropped frame seen as a counter gap
+    assert health["counter_errors"] >= 1 and result["plant.counter_errors"][-1] == health["counter_errors"]
+
+
+def test_realtime_delayed_frames_raise_the_measured_loop_delay(fmus, tmp_path: Path) -> None:
+    fault = FaultSpec(FaultKind.DELAY, 0.02, time=0.05, duration=0.1, target="RigFeedback")
+    result, health, emulator, aborted = run_realtime(fmus, tmp_path, 0.3, faults=(fault,))
+    assert emulator.counts.delayed["RigFeedback"] > 50
+    assert health["loop_delay_max"] >= 0.02  # held back 20 ms: at least 20 ms from command to echo
+
+
+def test_realtime_silent_rig_aborts_on_feedback_age_and_commands_safe(fmus, tmp_path: Path) -> None:
+    fault = FaultSpec(FaultKind.SILENT, time=0.1)
+    policy = OverrunPolicy(max_feedback_age=0.05)
+    result, health, emulator, aborted = run_realtime(fmus, tmp_path, 1.0, faults=(fault,), overrun_policy=policy)
+    assert aborted is not None and isinstance(aborted.__cause__, FeedbackAgeError)
+    assert health["timeouts"] >= 1  # the E2E timeout of RigFeedback was counted on the way
+    commands = valve_commands(tmp_path / "can.blf")
+    last_enabled = max(i for i, c in enumerate(commands) if c["Enable"])
+    assert len(commands) - last_enabled - 1 >= 3
+    assert all(not c["Enable"] and c["ValveVoltage"] == pytest.approx(7.0) for c in commands[last_enabled + 1:])
+    # the emulator (silent, not deaf) applied the safe voltage at the end
+    assert emulator.trace.u_applied[-1] == 7.0
+
+
+# ------------------------------------------------------------------ nothing lost
+KILLED_RUN = """
+import sys
+from pathlib import Path
+import numpy as np
+from smartbrake.hil.session import RigOptions, open_rig
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+out = Path(sys.argv[3])
+signals = {"p_ref": lambda t: np.full_like(t, 0.3e6), "shaft_speed": lambda t: 0 * t,
+           "u_v_open_loop": lambda t: 0 * t + 7.0}
+with open_rig(RigOptions(transport="virtual", plant_fmu=Path(sys.argv[1]), can_log=out / "can.blf"), 1e-3) as rig:
+    closed_loop(rig.slot, controller_fmu_slot(sys.argv[2]), 1e-3).run(
+        60.0, signals, pacer=rig.pacer, stream=out / "run.csv")
+"""
+
+
+def test_sigkilled_run_keeps_its_csv_and_blf(fmus, tmp_path: Path) -> None:
+    plant, controller = fmus
+    script = tmp_path / "run.py"
+    script.write_text(KILLED_RUN)
+    proc = subprocess.Popen([sys.executable, str(script), str(plant), str(controller), str(tmp_path)])
+    csv = tmp_path / "run.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not csv.exists() or len(csv.read_text().splitlines()) < 600):
+        assert proc.poll() is None, "the run ended by itself"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    killed_at = time.time()
+    proc.wait(10)
+    rows = csv.read_text().splitlines()
+    assert len(rows) >= 600 and rows[0].startswith("time")
+    last = [float(x) for x in rows[-1].split(",")]
+    assert len(last) == len(rows[0].split(","))  # whole rows only
+    frames = read_log(tmp_path / "can.blf")
+    commands = [m for m in frames if m.arbitration_id == 0x100]
+    assert len(commands) >= len(rows) - 1 - 300  # both flushed every 100 ms / 100 rows
+    assert 0 <= killed_at - frames[-1].timestamp < 1.0  # the log runs up to its death, in absolute time
+    assert any(m.is_rx for m in frames) and any(not m.is_rx for m in frames)
+    asc = tmp_path / "can.asc"
+    done = subprocess.run([str(Path(sys.executable).with_name("can_logconvert")), str(tmp_path / "can.blf"),
+                           str(asc)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert sum(" 100 " in line or "100x" in line or " 100  " in line for line in asc.read_text().splitlines()) > 0
