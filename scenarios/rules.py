@@ -69,14 +69,18 @@ def _timing(scenario: Scenario) -> Iterator[Finding]:
 
 def _plant(scenario: Scenario) -> Iterator[Finding]:
     plant = scenario.plant
+    if scenario.expect_safe_stop and not isinstance(plant, RigPlant):
+        yield (("expect_safe_stop",), 'a safe stop needs a rig plant (plant.kind = "rig")')
     if not isinstance(plant, RigPlant):
         return
     if plant.bus is None and not plant.emulator:
         yield (("plant",), "a rig plant needs a [plant.bus] table or emulator = true")
     if plant.bus is not None and plant.emulator:
         yield (("plant", "emulator"), "give either [plant.bus] or emulator = true, not both")
+    if plant.bus is not None and not plant.real_time:
+        yield (("plant", "real_time"), "a real rig runs in real time only (real_time = false is for the emulator)")
     if plant.bus is not None and not plant.emulator:
-        for key in ("parameters", "parameter_set"):
+        for key in ("parameters", "parameter_set", "noise_seed", "transport"):
             if key in plant.model_fields_set:
                 yield (("plant", key), "plant parameters apply to the rig emulator only, not to a real rig")
 

@@ -95,6 +95,10 @@ class Outcome:
     fmus : dict of str to FmuFile
     rig_health : dict or None
         ``rig.health()`` after a rig run.
+    aborted, aborted_at : str, float or None
+        Why and at which time a run that expects a safe stop stopped.
+    rig_final_state : str or None
+        ``"SAFE"``, ``"RUNNING"``, ... of the in-process emulator after the master stopped.
     """
 
     scenario: Scenario
@@ -109,6 +113,11 @@ class Outcome:
     design: dict[str, Any] = field(default_factory=dict)
     fmus: dict[str, FmuFile] = field(default_factory=dict)
     rig_health: dict[str, Any] | None = None
+    #: Why and when the run stopped early, where the scenario expects a safe stop.
+    aborted: str = ""
+    aborted_at: float | None = None
+    #: The rig emulator's own state after the master stopped (in-process emulator only).
+    rig_final_state: str | None = None
 
     @property
     def verdict(self) -> Verdict:
@@ -178,6 +187,33 @@ def _with_input_units(result: Any) -> Any:
             units[column] = COLUMNS[column].symbol
     result.units = units
     return result
+
+
+#: How long the in-process emulator gets to take the master's safe commands [s].
+_SAFE_SETTLE = 0.05
+
+
+def _final_state(rig: Any) -> str | None:
+    """Stop the rig slot (the safe commands) and read the in-process emulator's own state."""
+    rig.slot.stop()
+    if rig.emulator is None:
+        return None
+    time.sleep(_SAFE_SETTLE)
+    return rig.emulator.state.name
+
+
+def _safe_stop(outcome: Outcome) -> CheckResult:
+    """The check of ``expect_safe_stop``: the run stopped before its end, and the rig is SAFE where known."""
+    duration = outcome.scenario.duration
+    at = outcome.aborted_at
+    passed = at is not None and outcome.rig_final_state in (None, "SAFE")
+    if at is None:
+        message = "the run did not stop: the fault went unnoticed"
+    else:
+        state = f"; rig state afterwards {outcome.rig_final_state}" if outcome.rig_final_state else ""
+        message = f"{outcome.aborted}{state}"
+    return CheckResult("safe stop", "stop_time", at if at is not None else math.inf, (None, duration), passed, "s",
+                       "time", (0.0, duration), message)
 
 
 class Runner:
@@ -267,11 +303,17 @@ class Runner:
 
             if isinstance(exc, RunAborted):
                 outcome.result = _with_input_units(exc.result)
-            outcome.error = str(exc) or type(exc).__name__
+            if isinstance(exc, RunAborted) and scenario.expect_safe_stop and len(exc.result.data):
+                outcome.aborted = str(exc)
+                outcome.aborted_at = float(exc.result.data["time"][-1])
+            else:
+                outcome.error = str(exc) or type(exc).__name__
         finally:
             outcome.elapsed = time.perf_counter() - started
         if not outcome.error:
             outcome.checks = [self._check(check, outcome.result) for check in scenario.checks]
+            if scenario.expect_safe_stop:
+                outcome.checks.append(_safe_stop(outcome))
         return outcome
 
     @staticmethod
@@ -320,21 +362,31 @@ class Runner:
                     raise InputError("set_parameter events on the plant cannot run on a rig (the rig slot takes faults only)")
                 from smartbrake.hil.session import RigOptions, open_rig
 
-                real_time = plant.real_time if isinstance(plant, RigPlant) else self.real_time
-                bus = plant.bus.bus_kwargs() if isinstance(plant, RigPlant) and plant.bus is not None else None
-                options = RigOptions(
-                    bus=bus, lockstep=not real_time, plant_fmu=None if bus else plant_file.path,
-                    plant_parameters=plant_parameters if bus is None else {},
-                    noise_seed=plant.noise_seed if isinstance(plant, RigPlant) else None, can_log=can_log,
-                )
-                with open_rig(options, step) as rig:
+                with open_rig(self._rig_options(plant, plant_file.path, plant_parameters, can_log), step) as rig:
                     master = closed_loop(rig.slot, controller, step)
                     try:
-                        result = master.run(duration, _signals(scenario, overrides.inputs), {"controller": start_values}, events,
-                                            pacer=rig.pacer, progress=progress)
+                        result = master.run(duration, _signals(scenario, overrides.inputs), {"controller": start_values},
+                                            events, pacer=rig.pacer, progress=progress)
                     finally:
                         outcome.rig_health = rig.health()
+                        outcome.rig_final_state = _final_state(rig)
         outcome.result = _with_input_units(result)
+
+    def _rig_options(self, plant: Any, plant_fmu: Path, plant_parameters: Mapping[str, Any],
+                     can_log: Path | None) -> Any:
+        """The rig session's options: the scenario's rig, or the emulator for ``target="rig"``."""
+        from smartbrake.hil.realtime import OverrunPolicy
+        from smartbrake.hil.session import RigOptions
+
+        if not isinstance(plant, RigPlant):
+            return RigOptions(lockstep=not self.real_time, plant_fmu=plant_fmu, plant_parameters=plant_parameters,
+                              can_log=can_log)
+        if plant.bus is not None:
+            return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log,
+                              overrun_policy=OverrunPolicy(max_feedback_age=plant.max_feedback_age))
+        return RigOptions(transport=plant.transport, lockstep=not plant.real_time, plant_fmu=plant_fmu,
+                          plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
+                          overrun_policy=OverrunPolicy(max_feedback_age=plant.max_feedback_age))
 
     def _progress(self, scenario: Scenario, duration: float) -> Any:
         """A context manager yielding the master's progress callback (or None)."""

@@ -177,14 +177,21 @@ class RigPlant(Strict):
     Exactly one of ``bus`` and ``emulator = true``; ``parameters``, ``parameter_set`` and
     ``noise_seed`` configure the emulator's plant model only. ``real_time = false`` runs the
     emulator in lock-step with the master (deterministic, as fast as the machine allows;
-    a real rig always runs in real time).
+    a real rig always runs in real time). ``max_feedback_age`` makes the master abort
+    into the safe state (valve at its safe voltage, enable off, SAFE heartbeat) when the
+    rig's feedback is older than that.
     """
 
     kind: Literal["rig"]
     bus: BusConfig | None = None
     emulator: bool = False
     real_time: bool = True
+    #: How the master reaches the emulator: a python-can virtual bus in this process, or
+    #: a ``smartbrake rig`` subprocess over socketcand (loopback TCP).
+    transport: Literal["virtual", "socketcand"] = "socketcand"
     noise_seed: int | None = None
+    #: Abort the run (and command the safe state) when the newest valid feedback is older.
+    max_feedback_age: Duration | None = Field(default=None, gt=0)
     parameter_set: str | None = None
     parameters: PlantParameters = Field(default_factory=PlantParameters)  # type: ignore[valid-type]
 
@@ -645,6 +652,9 @@ class Scenario(Strict):
     controller: Controller = Field(default_factory=Controller)
     inputs: Inputs
     events: list[Event] = Field(default_factory=list)
+    #: The run must end early in the safe state (a rig fault the master detects): the
+    #: abort is then a pass, reported as the check ``safe stop``, not an error.
+    expect_safe_stop: bool = False
     checks: list[Check] = Field(default_factory=list)
     sweep: Sweep | None = None
 
