@@ -1,0 +1,80 @@
+"""``smartbrake hil`` and ``smartbrake rig`` in subprocesses: outputs, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from smartbrake.hil.canlog import valve_commands
+
+
+def smartbrake(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "smartbrake", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def assert_one_line_error(done: subprocess.CompletedProcess[str], *needles: str) -> None:
+    assert done.returncode == 2, done
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert "Traceback" not in done.stderr
+    for needle in needles:
+        assert needle in lines[0]
+
+
+@pytest.mark.parametrize("args, needles", [
+    (["--interface", "nosuchbus"], ["nosuchbus", "Unknown interface"]),
+    (["--interface", "socketcand", "--channel", "can0", "--bus-option", "host=127.0.0.1",
+      "--bus-option", "port={port}"], ["cannot reach a socketcand server", "127.0.0.1"]),
+    (["--interface", "socketcand", "--channel", "can0"], ["socketcand needs", "host", "port"]),
+])
+def test_hil_bad_bus_configuration_is_one_line_and_exit_2(tmp_path: Path, args: list[str], needles: list[str],
+                                                           fmu_build) -> None:
+    controller = fmu_build("BrakeController")
+    port = free_port()
+    argv = ["hil", "-o", str(tmp_path), "--controller-fmu", str(controller), *(a.format(port=port) for a in args)]
+    assert_one_line_error(smartbrake(*argv, timeout=60), *needles)
+    assert not (tmp_path / "run.csv").exists()
+
+
+def test_rig_bad_bus_configuration_and_bad_fault(fmu_build) -> None:
+    plant = str(fmu_build("HydraulicBrake"))
+    assert_one_line_error(smartbrake("rig", "--plant-fmu", plant, "--interface", "nosuchbus"), "nosuchbus")
+    assert_one_line_error(smartbrake("rig", "--plant-fmu", plant, "--fault", "explode@1"), "unknown fault kind")
+
+
+def test_hil_lockstep_run_over_socketcand_writes_everything(tmp_path: Path, fmu_build) -> None:
+    plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
+    done = smartbrake("hil", "--lockstep", "--duration", "0.6", "-o", str(tmp_path), "--plant-fmu", str(plant),
+                      "--controller-fmu", str(controller), "--fault", "range:1@0.3+0.01/RigFeedback")
+    assert done.returncode == 0, done.stderr
+    assert "socketcand 127.0.0.1:" in done.stderr
+    for key in ("lateness", "loop delay", "round trip", "link", "range 10"):
+        assert key in done.stdout
+    health = json.loads((tmp_path / "health.json").read_text())
+    assert health["range_errors"] == 10 and health["rows"] == 601 and health["aborted"] is None
+    assert (tmp_path / "hil.png").stat().st_size > 10_000
+    assert len((tmp_path / "run.csv").read_text().splitlines()) == 602
+    commands = valve_commands(tmp_path / "can.blf")
+    assert sum(c["Enable"] for c in commands) == 600 and not commands[-1]["Enable"]
+
+
+def test_hil_real_time_run_prints_timing(tmp_path: Path, fmu_build) -> None:
+    plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
+    done = smartbrake("hil", "--duration", "0.3", "--transport", "virtual", "-o", str(tmp_path),
+                      "--plant-fmu", str(plant), "--controller-fmu", str(controller))
+    assert done.returncode == 0, done.stderr
+    health = json.loads((tmp_path / "health.json").read_text())
+    assert health["wakeups"] == 300 and health["lateness_max"] >= health["lateness_p50"] >= 0
+    assert health["notes"] and "lateness    : p50" in done.stdout
