@@ -20,4 +20,24 @@ bus_load
 socketcand_server
     A loopback socketcand-protocol server that exposes a python-can bus to another
     process.
+faults
+    Fault-injection vocabulary: kinds, targets, ``drop:0.3@2.0+1.0`` specs.
+emulator_control
+    The emulator's test-only EmulatorControl message (sync, reset, inject, clear).
+realtime
+    :class:`~smartbrake.hil.realtime.RealTimePacer` (the master's Pacer, absolute
+    ``clock_nanosleep``) and :class:`~smartbrake.hil.realtime.OverrunPolicy`.
+canlog
+    The BLF log of a run, flushed as it goes.
+rig_slot
+    :class:`~smartbrake.hil.rig_slot.RigSlot`: a rig over CAN in the plant slot
+    (real time or lock-step).
+emulator
+    :class:`~smartbrake.hil.emulator.RigEmulator`: the plant FMU behind a bus, with
+    watchdog and fault injection.
+session
+    :func:`~smartbrake.hil.session.open_rig` and
+    :class:`~smartbrake.hil.session.RigOptions`: what callers use.
+plot, cli
+    The figure of a run; ``smartbrake rig`` and ``smartbrake hil``.
 """

@@ -78,3 +78,27 @@ def test_hil_real_time_run_prints_timing(tmp_path: Path, fmu_build) -> None:
     health = json.loads((tmp_path / "health.json").read_text())
     assert health["wakeups"] == 300 and health["lateness_max"] >= health["lateness_p50"] >= 0
     assert health["notes"] and "lateness    : p50" in done.stdout
+
+
+def test_ctrl_c_stops_a_real_time_run_safely_and_keeps_the_outputs(tmp_path: Path, fmu_build) -> None:
+    import signal
+    import time
+
+    plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
+    proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "hil", "--duration", "60", "--transport", "virtual",
+                             "-o", str(tmp_path), "--plant-fmu", str(plant), "--controller-fmu", str(controller)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv = tmp_path / "run.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not csv.exists() or len(csv.read_text().splitlines()) < 300):
+        assert proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    health = json.loads((tmp_path / "health.json").read_text())
+    assert "interrupted" in health["aborted"] and health["rows"] >= 300
+    commands = valve_commands(tmp_path / "can.blf")
+    assert [c["Enable"] for c in commands[-3:]] == [0, 0, 0]
+    assert (tmp_path / "hil.png").exists()
