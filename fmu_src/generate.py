@@ -111,7 +111,7 @@ def model_description(table: Table) -> bytes:
     caps = {
         "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
         "providesDirectionalDerivative": "true" if table.capabilities.get("directional_derivative", True) else "false",
-        "canNotUseMemoryManagementFunctions": "true",
+        "canNotUseMemoryManagementFunctions": "false",
     }
     for interface in table.interfaces:
         attrs = {"modelIdentifier": table.identifier, **caps}

@@ -45,6 +45,20 @@ static double delay_for(const ModelInstance *m, double u_new, double u_old) {
     return R(m, dead_time);
 }
 
+/* Entries older than the command in effect at t can never be selected again (time only
+ * moves on from t; fmi2SetFMUstate restores the history with the time), so the one in
+ * effect becomes the oldest. This keeps the history as short as the dead time. */
+static void prune(ModelInstance *m, double t) {
+    ModelState *s = &m->v.model;
+    int k;
+    for (k = s->count - 1; k > 0; k--)
+        if (entry(m, k)->eff <= t) break;
+    if (k > 0) {
+        s->first = (s->first + k) % HISTORY_LEN;
+        s->count -= k;
+    }
+}
+
 /* Record the command if it changed; an entry at the same instant is replaced. */
 static void record_command(ModelInstance *m) {
     ModelState *s = &m->v.model;
@@ -58,9 +72,11 @@ static void record_command(ModelInstance *m) {
         }
         last->u = u;
         last->eff = t + delay_for(m, u, prev->u);
+        last->falling = u < prev->u;
         return;
     }
     if (u == last->u) return;
+    prune(m, t);
     if (s->count == HISTORY_LEN) {
         if (!s->overflow_warned)
             fmu_log_warning(m, "valve command changes faster than the dead-time history holds; "
@@ -73,6 +89,7 @@ static void record_command(ModelInstance *m) {
     last->t = t;
     last->u = u;
     last->eff = t + delay_for(m, u, entry(m, s->count - 1)->u);
+    last->falling = u < entry(m, s->count - 1)->u;
     s->count++;
 }
 
@@ -91,9 +108,9 @@ static int falling_at(ModelInstance *m, double t) {
     int k;
     for (k = m->v.model.count - 1; k > 0; k--) {
         const HistoryEntry *e = entry(m, k);
-        if (e->eff <= t) return e->u < entry(m, k - 1)->u;
+        if (e->eff <= t) return e->falling;
     }
-    return 0;
+    return entry(m, 0)->falling;
 }
 
 static void reset_history(ModelInstance *m) {
@@ -104,6 +121,7 @@ static void reset_history(ModelInstance *m) {
     s->h[0].t = -HUGE_VAL;
     s->h[0].eff = -HUGE_VAL;
     s->h[0].u = valve_command(m);
+    s->h[0].falling = 0;
 }
 
 /* ---------------------------------------------------------------- the equations */
@@ -242,7 +260,7 @@ void model_inputs_changed(ModelInstance *m) {
 }
 
 void model_completed_step(ModelInstance *m) {
-    (void)m;
+    prune(m, m->v.time);
 }
 
 /* No time events: a dead-time step is a jump in the derivative only (the states stay
@@ -286,6 +304,7 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
         return fmi2Error;
     }
     put_states(m, &x);
+    prune(m, t_end);
     return fmi2OK;
 }
 
