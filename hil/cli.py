@@ -27,7 +27,7 @@ from types import FrameType
 
 import numpy as np
 
-from smartbrake.errors import InputError, SmartbrakeError
+from smartbrake.errors import InputError
 from smartbrake.hil.faults import parse_fault
 from smartbrake.master.slot import ParameterValue
 
@@ -164,7 +164,7 @@ def hil_main(argv: Sequence[str]) -> int:
     from smartbrake.hil.realtime import OverrunPolicy
     from smartbrake.hil.session import DEFAULT_PLANT_FMU, RigOptions, open_rig
     from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
-    from smartbrake.master.master import Event, RunAborted
+    from smartbrake.master.master import RunAborted
 
     p = argparse.ArgumentParser(prog="smartbrake hil", description="Run the controller FMU against a rig over CAN.")
     p.add_argument("-o", "--output", type=Path, default=Path("out/hil"), help="folder for CSV, BLF, JSON and PNG")

@@ -159,6 +159,8 @@ class RigSlot:
         self.rig_restarts = 0
         self.faults_requested = 0
         self._rig_uptime = -1.0
+        self._fresh_echo = -1
+        self.rig_status: RigStatus | None = None
         self._out[:] = np.nan
         self._out[_O["feedback_age"]] = 0.0
         for name in ("crc_errors", "counter_errors", "repeated", "timeouts", "range_errors", "overruns", "lateness"):
@@ -268,8 +270,6 @@ class RigSlot:
         self._bus = open_bus(**self.bus_config)
         if self.can_log_path is not None:
             self._log = CanLog(self.can_log_path)
-        self._fresh_echo = -1
-        self.rig_status: RigStatus | None = None
         self._send(self.codec.encode(MasterHeartbeat(NodeState.READY, 0.0)))
         deadline = time.monotonic() + self.connect_timeout
         if self.lockstep:

@@ -208,7 +208,8 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
         A bus that cannot be opened (it is opened once and closed again to check), or
         an emulator that does not start.
     InputError
-        Lock-step against a bus (lock-step needs the emulator), or a bad option.
+        A bad option. (Lock-step against a ``bus`` works only if an emulator in
+        lock-step mode is on it, e.g. ``smartbrake rig --lockstep --interface ...``.)
     """
     if not step > 0:
         raise InputError(f"communication step must be positive, got {step}")
