@@ -332,16 +332,28 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2OK;
 }
 
-/* Setters check everything first and write nothing unless every value is acceptable. */
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+typedef enum { KIND_REAL, KIND_INTEGER, KIND_BOOLEAN } ValueKind;
+
+/* Every setter: check every value reference, the call state of each variable and every
+ * value first, and write nothing unless all are acceptable. */
+static fmi2Status set_values(ModelInstance *m, const char *fn, ValueKind kind, const fmi2ValueReference vr[],
+                             size_t nvr, const void *values) {
+    static const unsigned lo[] = {0, VR_INT_BASE, VR_BOOL_BASE};
+    static const unsigned hi[] = {NR, VR_INT_BASE + NI, VR_BOOL_BASE + NB};
+    const fmi2Real *r = (const fmi2Real *)values;
+    const fmi2Integer *i = (const fmi2Integer *)values;
+    const fmi2Boolean *b = (const fmi2Boolean *)values;
     size_t k;
-    GUARD("fmi2SetReal", MASK_SET);
-    if (!check_vrs(m, "fmi2SetReal", vr, nvr, value, 0, NR)) return escalate(m, fmi2Error);
-    for (k = 0; k < nvr; k++)
-        if (!settable(m, "fmi2SetReal", vr[k]) || !in_range(m, "fmi2SetReal", vr[k], value[k]))
-            return escalate(m, fmi2Error);
+    if (!check_vrs(m, fn, vr, nvr, values, lo[kind], hi[kind])) return escalate(m, fmi2Error);
     for (k = 0; k < nvr; k++) {
-        m->v.r[vr[k]] = value[k];
+        if (!settable(m, fn, vr[k])) return escalate(m, fmi2Error);
+        if (kind == KIND_REAL && !in_range(m, fn, vr[k], r[k])) return escalate(m, fmi2Error);
+        if (kind == KIND_INTEGER && !in_range(m, fn, vr[k], (double)i[k])) return escalate(m, fmi2Error);
+    }
+    for (k = 0; k < nvr; k++) {
+        if (kind == KIND_REAL) m->v.r[vr[k]] = r[k];
+        else if (kind == KIND_INTEGER) m->v.i[vr[k] - VR_INT_BASE] = i[k];
+        else m->v.b[vr[k] - VR_BOOL_BASE] = b[k] != fmi2False;
         m->v.set_by_user[vr[k]] = 1;
     }
     if (nvr > 0) {
@@ -349,41 +361,21 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         model_inputs_changed(m);
     }
     return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    GUARD("fmi2SetReal", MASK_SET);
+    return set_values(m, "fmi2SetReal", KIND_REAL, vr, nvr, value);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    size_t k;
     GUARD("fmi2SetInteger", MASK_SET);
-    if (!check_vrs(m, "fmi2SetInteger", vr, nvr, value, VR_INT_BASE, VR_INT_BASE + NI)) return escalate(m, fmi2Error);
-    for (k = 0; k < nvr; k++)
-        if (!settable(m, "fmi2SetInteger", vr[k]) || !in_range(m, "fmi2SetInteger", vr[k], (double)value[k]))
-            return escalate(m, fmi2Error);
-    for (k = 0; k < nvr; k++) {
-        m->v.i[vr[k] - VR_INT_BASE] = value[k];
-        m->v.set_by_user[vr[k]] = 1;
-    }
-    if (nvr > 0) {
-        m->v.dirty = 1;
-        model_inputs_changed(m);
-    }
-    return fmi2OK;
+    return set_values(m, "fmi2SetInteger", KIND_INTEGER, vr, nvr, value);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    size_t k;
     GUARD("fmi2SetBoolean", MASK_SET);
-    if (!check_vrs(m, "fmi2SetBoolean", vr, nvr, value, VR_BOOL_BASE, VR_BOOL_BASE + NB)) return escalate(m, fmi2Error);
-    for (k = 0; k < nvr; k++)
-        if (!settable(m, "fmi2SetBoolean", vr[k])) return escalate(m, fmi2Error);
-    for (k = 0; k < nvr; k++) {
-        m->v.b[vr[k] - VR_BOOL_BASE] = value[k] != fmi2False;
-        m->v.set_by_user[vr[k]] = 1;
-    }
-    if (nvr > 0) {
-        m->v.dirty = 1;
-        model_inputs_changed(m);
-    }
-    return fmi2OK;
+    return set_values(m, "fmi2SetBoolean", KIND_BOOLEAN, vr, nvr, value);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
