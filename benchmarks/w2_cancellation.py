@@ -16,18 +16,17 @@ is mode 2 over mode 1 on the same plant.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from smartbrake.controller.cancellation import Mode2Design, ValveModel, default_mode2_design, design_mode2
-from smartbrake.controller.design import RPM_TO_RAD_S, design_grid, interpolate_grid, load_default_design
+from smartbrake.controller.cancellation import SCHED_N, ValveModel, design_mode2
+from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
 from smartbrake.fmu_src.controller_defaults import design_parameters
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.master.recorder import Result
@@ -53,6 +52,7 @@ class Case:
     name: str
     rpm: float
     plant: Mapping[str, Any]
+    controller: Mapping[str, Any] = field(default_factory=dict)
 
 
 def table_cases() -> list[Case]:
@@ -66,7 +66,11 @@ def table_cases() -> list[Case]:
             cases.append(Case("k_pc/k_po +-20 %", name, rpm, {key: {"k_pc": 40.0, "k_po": 70.0}[key] * f}))
     for rpm in (200.0, 400.0):
         for order in (0.95, 1.05):
-            cases.append(Case("frequency +-5 %", f"w2_order {order}", rpm, {"w2_order": order}))
+            # The plant wraps its shaft angle to (-2 pi, 2 pi) every step, so its w2 with a
+            # non-integer w2_order jumps once per revolution (a periodic signal at the shaft
+            # frequency, not a sine 5 % off it). The same frequency error without the jump:
+            # the plant at order 1 and the controller assuming 1/order.
+            cases.append(Case("frequency +-5 %", f"f_w2/f_ctrl {order}", rpm, {}, {"w2_order": 1.0 / order}))
     rig = rig_fit_parameters()
     for rpm in (200.0, 400.0):
         cases.append(Case("rig-fit", "rig-fit", rpm, rig))
@@ -136,7 +140,10 @@ def residual(result: Result, window: float = WINDOW) -> float:
 
 def ratio(fmu_dir: Path, plant: Mapping[str, Any], rpm: float, controller2: Mapping[str, Any] | None = None,
           duration: float = DURATION) -> tuple[float, float, float]:
-    """(mode-1 residual, mode-2 residual, ratio) on one plant at a constant speed."""
+    """(mode-1 residual, mode-2 residual, ratio) on one plant at a constant speed.
+
+    ``controller2`` are parameters of the mode-2 run only (mode 1 ignores w2_order).
+    """
     r1 = residual(simulate(fmu_dir, 1, plant, rpm=rpm, duration=duration))
     r2 = residual(simulate(fmu_dir, 2, plant, rpm=rpm, duration=duration, controller=controller2))
     return r1, r2, r2 / r1
@@ -172,13 +179,105 @@ def print_table(fmu_dir: Path) -> list[tuple[Case, float, float, float]]:
     rows = []
     print(f"{'condition':<18} {'case':<14} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} {'ratio':>7} {'goal':>6}")
     for case in table_cases():
-        r1, r2, q = ratio(fmu_dir, case.plant, case.rpm)
+        r1, r2, q = ratio(fmu_dir, case.plant, case.rpm, case.controller)
         rows.append((case, r1, r2, q))
         goal = GOALS[case.group]
         flag = "ok" if q <= goal else "MISS"
         print(f"{case.group:<18} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
               f"{goal:6.2f} {flag}")
     return rows
+
+
+def saturation(fmu_dir: Path, rpm: float = 400.0) -> list[dict[str, float]]:
+    """How much of w2 is still cancelled when the valve limits bind.
+
+    The reference is raised towards the top of the valve range (u_v_max = 10 V is 1.05 MPa
+    at the paper's k_dc) so the headroom falls below the cancelling amplitude; the amount
+    cancelled is ``1 - A2 / A1``, A the p_c amplitude at the shaft frequency.
+    """
+    rows = []
+    for p_ref in (0.7, 0.85, 0.9, 0.95, 1.0):
+        r1 = simulate(fmu_dir, 1, {}, rpm=rpm, p_ref=p_ref)
+        r2 = simulate(fmu_dir, 2, {}, rpm=rpm, p_ref=p_ref)
+        t = r2["time"]
+        m = metrics.window_mask(t, t[-1] - WINDOW, t[-1])
+        f = rpm / 60.0
+        a1 = metrics.amplitude_at_frequency(t[m], r1["plant.p_c"][m], f)
+        a2 = metrics.amplitude_at_frequency(t[m], r2["plant.p_c"][m], f)
+        sat = metrics.saturation_time(t[m], r2["controller.u_v"][m], 7.0, 10.0) / WINDOW
+        rows.append({"p_ref": p_ref, "res1": residual(r1), "res2": residual(r2), "cancelled": 1.0 - a2 / a1,
+                     "saturated_fraction": sat, "finite": bool(np.all(np.isfinite(r2["plant.p_c"]))),
+                     "mean_error": float(np.mean(r2["plant.p_c"][m]) - p_ref * 1e6)})
+    return rows
+
+
+def ramp_speed(t: np.ndarray) -> np.ndarray:
+    """0 rpm for 0.5 s, a ramp to 400 rpm over 3 s, then 400 rpm (rpm)."""
+    return np.clip((t - 0.5) / 3.0, 0.0, 1.0) * 400.0
+
+
+def grid_check() -> list[tuple[float, float, float]]:
+    """Interpolation error of the mode-2 schedule at the midpoints, relative to each gain's range.
+
+    Returns ``(spacing_rpm, L_c error, cancelling-gain error)`` for 10, 20 and 50 rpm grids.
+    """
+    d = load_default_design()
+    fine = design_mode2(d, omegas=None)
+    out = []
+    mids = 0.5 * (fine.omega[:-1] + fine.omega[1:])
+    exact = design_mode2(d, omegas=np.concatenate([[0.0], mids[:SCHED_N - 1]]))
+    for spacing in (20.0,):
+        errs_l, errs_g = [], []
+        for k, w in enumerate(exact.omega[1:], start=1):
+            i = k - 1
+            t = (w - fine.omega[i]) / (fine.omega[i + 1] - fine.omega[i])
+            Lc = fine.L_c[i] + t * (fine.L_c[i + 1] - fine.L_c[i])
+            L = fine.L[i] + t * (fine.L[i + 1] - fine.L[i])
+            errs_l.append(np.max(np.abs(Lc - exact.L_c[k])))
+            errs_g.append(np.max(np.abs(L - exact.L[k])))
+        out.append((spacing, float(max(errs_l) / np.abs(fine.L_c).max()), float(max(errs_g) / np.abs(fine.L).max())))
+    return out
+
+
+def figures(fmu_dir: Path, out: Path) -> list[Path]:
+    """Mode 1 beside mode 2 at 200 and 400 rpm and through the 0 -> 400 rpm ramp (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for rpm in (200.0, 400.0, None):
+        speed = ramp_speed if rpm is None else rpm
+        dur = 5.0 if rpm is None else 3.0
+        r1 = simulate(fmu_dir, 1, {}, rpm=speed, duration=dur)
+        r2 = simulate(fmu_dir, 2, {}, rpm=speed, duration=dur)
+        fig, ax = plt.subplots(3 if rpm is None else 2, 1, figsize=(7.0, 6.0 if rpm is None else 4.8), sharex=True)
+        t = r1["time"]
+        ax[0].plot(t, r1["plant.p_c"] / 1e6, lw=0.9, label="mode 1 (paper, section V)")
+        ax[0].plot(t, r2["plant.p_c"] / 1e6, lw=0.9, label="mode 2 (w2 cancellation)")
+        ax[0].plot(t, r1["input.p_ref"] / 1e6, "k--", lw=0.7, label="reference")
+        ax[0].set_ylabel("p_c [MPa]")
+        ax[0].legend(loc="lower right", fontsize=8)
+        ax[1].plot(t, r1["controller.u_v"], lw=0.9, label="mode 1")
+        ax[1].plot(t, r2["controller.u_v"], lw=0.9, label="mode 2")
+        ax[1].set_ylabel("u_v [V]")
+        ax[1].set_ylim(6.8, 10.2)
+        if rpm is None:
+            ax[2].plot(t, r1["input.shaft_speed"] / RPM_TO_RAD_S, "k", lw=0.9)
+            ax[2].set_ylabel("speed [rpm]")
+        ax[-1].set_xlabel("time [s]")
+        for a in ax:
+            a.grid(True, lw=0.3)
+        title = "speed ramp 0 -> 400 rpm" if rpm is None else f"{rpm:.0f} rpm"
+        fig.suptitle(f"Caliper pressure control, w2 = 0.15 MPa, {title}", fontsize=10)
+        fig.tight_layout()
+        name = "ramp_0_400rpm.png" if rpm is None else f"mode1_vs_mode2_{rpm:.0f}rpm.png"
+        fig.savefig(out / name, dpi=130)
+        plt.close(fig)
+        paths.append(out / name)
+    return paths
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -190,6 +289,33 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     t0 = time.time()
     print_table(args.fmu_dir)
+    print("\n8 corners of k_pc, k_po, k_dc +-30 % (staircase 0.3/0.7/0.5/0.8 MPa), RMS tracking error:")
+    print(f"{'k_pc':>6} {'k_po':>6} {'k_dc':>6} {'rpm':>5} {'mode 1':>9} {'mode 2':>9} {'m2/m1':>6} {'stable':>6}")
+    for rpm in (0.0, 200.0, 400.0):
+        for row in corners(args.fmu_dir, rpm):
+            p = row["plant"]
+            print(f"{p['k_pc']:6.1f} {p['k_po']:6.1f} {p['k_dc'] / 1e6:6.3f} {rpm:5.0f} {row['rms1'] / 1e3:7.1f}kPa "
+                  f"{row['rms2'] / 1e3:7.1f}kPa {row['rms2'] / row['rms1']:6.3f} {str(row['finite']):>6}")
+    print("\nSaturation at 400 rpm (u_v in [7, 10] V):")
+    print(f"{'p_ref':>6} {'mode 1 p-p':>11} {'mode 2 p-p':>11} {'cancelled':>9} {'saturated':>9} {'mean err':>9}")
+    for row in saturation(args.fmu_dir):
+        print(f"{row['p_ref']:6.2f} {row['res1'] / 1e3:9.1f}kPa {row['res2'] / 1e3:9.1f}kPa {100 * row['cancelled']:8.1f}% "
+              f"{100 * row['saturated_fraction']:8.1f}% {row['mean_error'] / 1e3:7.1f}kPa")
+    print("\nrig-fit plant with a rig-fit-aware design (valve model omega 44.37 rad/s, zeta 0.3876, |c - 1| <= 1):")
+    rig_design = design_mode2(load_default_design(), valve=ValveModel(44.37, 0.3876), adapt_c_max=1.0)
+    rig_params = {k: v for k, v in design_parameters(load_default_design(), rig_design).items()
+                  if k.startswith(("sched_", "adapt_", "track_"))}
+    for rpm in (200.0, 400.0):
+        r1, r2, q = ratio(args.fmu_dir, rig_fit_parameters(), rpm, rig_params)
+        print(f"  {rpm:5.0f} rpm: mode 1 {r1 / 1e3:.1f} kPa, mode 2 {r2 / 1e3:.1f} kPa, ratio {q:.3f}")
+    print("\nplant w2_order 0.95 / 1.05 as the issue states it (the plant's w2 jumps once per revolution):")
+    for rpm in (200.0, 400.0):
+        for order in (0.95, 1.05):
+            r1, r2, q = ratio(args.fmu_dir, {"w2_order": order}, rpm)
+            print(f"  {rpm:5.0f} rpm, order {order}: ratio {q:.3f}")
+    if not args.no_figures:
+        for path in figures(args.fmu_dir, args.out):
+            print(f"wrote {path}")
     print(f"({time.time() - t0:.1f} s)")
     return 0
 

@@ -56,9 +56,21 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the estimator, it rotates at the *true* disturbance frequency even when the measured
    shaft speed is off (a w2_order error): ``c`` is then a constant and no separate
    frequency adaptation is needed. Adaptation is frozen while the valve is saturated (no
-   wind-up), below ``adapt_omega_min`` (the phase is meaningless near standstill; ``c``
-   fades to 1 between ``omega_min`` and ``2 omega_min``) and when ``|q|`` is negligible, and
-   ``|c - 1|`` is bounded by ``adapt_c_max``.
+   wind-up), below ``adapt_omega_min`` and when ``|q|`` is negligible, and ``|c - 1|`` is
+   bounded by ``adapt_c_max``. The whole cancelling signal fades in between ``omega_min``
+   and ``2 omega_min`` (near standstill w2 is a constant, which the paper does not see at
+   0 rpm, and its phase is meaningless), so mode 2 at standstill is mode 1 with the
+   delayed estimator input.
+
+5. **Saturation.** The cancelling sine is shrunk to the valve headroom around the
+   non-oscillating part of the command instead of being clipped (no harmonics, no shift of
+   the mean pressure); the estimator is fed the applied input and the adaptation freezes
+   while the cancelling signal is limited or the valve saturates, so nothing winds up.
+
+A narrow tracking filter (``track_sigma``) sits between the estimator's w2 and the
+cancellation: without it the fast estimator passes model mismatch straight into the
+cancelling command, and the loop through an unmodelled resonant valve (the rig-fit plant)
+goes unstable even at standstill.
 
 Units: the paper's (MPa, V, s, rad/s), like :mod:`smartbrake.controller.design`.
 """
@@ -80,8 +92,9 @@ from .reference import DEFAULT_DEAD_TIME, delay_ticks
 
 #: Number of points of the mode-2 schedule (fixed in the C FMU, model.h SCHED_N).
 SCHED_N = 51
-#: Default adaptation rate per tick: c moves towards its target with a 0.25 s time constant.
-DEFAULT_ADAPT_GAIN = 1e-3 / 0.25
+#: Default adaptation rate per tick: c moves towards its target with a 0.5 s time constant
+#: (0.25 s overshoots on reference staircases at some +-30 % corners).
+DEFAULT_ADAPT_GAIN = 1e-3 / 0.5
 #: Below this w2 frequency (rad/s, 30 rpm at order 1) the correction is frozen and faded.
 DEFAULT_ADAPT_OMEGA_MIN = 30.0 * RPM_TO_RAD_S
 #: Bound on |c - 1|.

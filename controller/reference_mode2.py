@@ -22,14 +22,25 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``d = x_hat[3] - v0``, ``wf0 = v0 + l0 * d``, ``wf1 = v1 + l1 * d``. Below, ``w`` means
     ``[wf0, wf1]`` (in place of ``x_hat[3:5]``);
 (f) fade ``s`` (0 up to ``omega_min``, linear to 1 at ``2 omega_min``, 1 above; with
-    ``omega_min = 0``: 1 for ``omega > 0``), ``a_e = 1 + s (a - 1)``, ``b_e = s b``;
+    ``omega_min = 0``: 1 for ``omega > 0``): the cancellation is off near standstill, where
+    w2 is a constant the paper does not see (section V: no w2 at 0 rpm);
     ``J0 = w[1] / omega`` (0 when ``omega == 0``), ``J1 = -omega * w[0]``;
-    ``wc0 = a_e w[0] + b_e J0``, ``wc1 = a_e w[1] + b_e J1``;
-    ``[wd0, wd1] = oscillator(omega, D Ts) [wc0, wc1]`` (row by row, ``m0 * wc0 + m1 * wc1``);
-    ``u_ff = K[1] * (Pi_po[0] * wc0 + Pi_po[1] * wc1) + (L[0] * wd0 + L[1] * wd1)``;
-    ``u = ((N_bar r - (K[0] x_hat[0] + K[1] x_hat[1])) + u_ff) - w1_f``;
-    ``u_v = clamp(u + u_zero, u_v_min, u_v_max)``, saturated when ``u_v != u + u_zero``;
-    ``u_applied = u_v - u_zero`` into the delay buffer;
+    ``wc0 = a w[0] + b J0``, ``wc1 = a w[1] + b J1`` (the phasor times ``c``), and its
+    quadrature ``jc0 = wc1 / omega`` (0 at 0), ``jc1 = -omega * wc0``;
+    ``[wd0, wd1] = oscillator(omega, D Ts) [wc0, wc1]`` (row by row, ``m0 * wc0 + m1 * wc1``),
+    ``[jd0, jd1]`` likewise from ``[jc0, jc1]``;
+    ``u_tr = s * (K[1] * (Pi_po[0] * wc0 + Pi_po[1] * wc1))`` (the trajectory term, which in
+    steady state cancels the feedback's reaction to p_o = Pi_po w),
+    ``u_L = s * (L[0] * wd0 + L[1] * wd1)`` (the valve input that cancels) and its quadrature
+    ``u_q = s * (L[0] * jd0 + L[1] * jd1)``;
+    ``u_base = (N_bar r - (K[0] x_hat[0] + K[1] x_hat[1])) - w1_f``,
+    ``v_base = (u_base + u_tr) + u_zero``, ``u_ff = u_tr + u_L``;
+    headroom ``h = min(u_v_max - v_base, v_base - u_v_min)``: if ``h <= 0`` then ``u_ff = 0``,
+    else if ``u_L^2 + u_q^2 > h^2`` scale ``u_ff`` by ``h / sqrt(u_L^2 + u_q^2)`` (the
+    cancelling sine is shrunk to fit the valve range instead of being clipped: no
+    harmonics, no shift of the mean) and call the tick limited;
+    ``u = u_base + u_ff``, ``u_v = clamp(u + u_zero, u_v_min, u_v_max)``, saturated when
+    limited or ``u_v != u + u_zero``; ``u_applied = u_v - u_zero`` into the delay buffer;
 (g) adapt, if ``s > 0``, not saturated and ``adapt_gain > 0``: ``q_re = w[1] / omega``,
     ``q_im = w[0]``, ``q2 = q_re * q_re + q_im * q_im``; if ``q2 > adapt_q2_min``:
     ``e = y[0] - r``, ``f = 2 e / q2``, ``E_re = f q_re``, ``E_im = -f q_im``,
@@ -203,21 +214,37 @@ class Mode2Reference:
                 s = (omega - om_min) / om_min
         else:
             s = 1.0 if omega > 0.0 else 0.0
-        a_e = 1.0 + s * (self.a - 1.0)
-        b_e = s * self.b
         J0 = w[1] / omega if omega > 0.0 else 0.0
         J1 = -omega * w[0]
-        wc0 = a_e * w[0] + b_e * J0
-        wc1 = a_e * w[1] + b_e * J1
+        wc0 = self.a * w[0] + self.b * J0
+        wc1 = self.a * w[1] + self.b * J1
+        jc0 = wc1 / omega if omega > 0.0 else 0.0
+        jc1 = -omega * wc0
         SD = oscillator(omega, self.D * self._Ts)
+        Pi, L, K = g["Pi_po"], g["L"], self._K
         wd0 = float(SD[0, 0]) * wc0 + float(SD[0, 1]) * wc1
         wd1 = float(SD[1, 0]) * wc0 + float(SD[1, 1]) * wc1
-        Pi, L, K = g["Pi_po"], g["L"], self._K
-        u_ff = K[1] * (Pi[0] * wc0 + Pi[1] * wc1) + (L[0] * wd0 + L[1] * wd1)
-        u = ((self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) + u_ff) - w1f
+        jd0 = float(SD[0, 0]) * jc0 + float(SD[0, 1]) * jc1
+        jd1 = float(SD[1, 0]) * jc0 + float(SD[1, 1]) * jc1
+        u_tr = s * (K[1] * (Pi[0] * wc0 + Pi[1] * wc1))
+        u_L = s * (L[0] * wd0 + L[1] * wd1)
+        u_q = s * (L[0] * jd0 + L[1] * jd1)
+        u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
+        v_base = (u_base + u_tr) + self._u_zero
+        h = min(self._u_v_max - v_base, v_base - self._u_v_min)
+        A2 = u_L * u_L + u_q * u_q
+        u_ff = u_tr + u_L
+        limited = False
+        if h <= 0.0:
+            limited = u_ff != 0.0
+            u_ff = 0.0
+        elif A2 > h * h:
+            u_ff = u_ff * (h / math.sqrt(A2))
+            limited = True
+        u = u_base + u_ff
         u_v_raw = u + self._u_zero
         u_v = min(max(u_v_raw, self._u_v_min), self._u_v_max)
-        saturated = u_v != u_v_raw
+        saturated = limited or u_v != u_v_raw
         self._buffer[self._head] = u_v - self._u_zero
         self._head = (self._head + 1) % len(self._buffer)
         # adaptation

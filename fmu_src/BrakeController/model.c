@@ -16,6 +16,7 @@
  * w2 coupling and L_c interpolated on the sched_* parameters), the estimator input is the
  * applied input delayed by the dead time D, and
  *   u = N_bar r - K (x_hat_p - Pi w_c) + L S^D w_c - w1_f,   w_c = c w_hat,
+ * the cancelling part faded out near standstill and shrunk (not clipped) to the valve headroom,
  * w_hat the estimated oscillator state through a narrow tracking filter at omega,
  * with the complex correction c adapted from the p_c residual demodulated by the estimated
  * oscillator phasor (frozen while saturated, near standstill and for a negligible w2).
@@ -179,10 +180,10 @@ static void tick_mode2(ModelInstance *m) {
     ModelState *s = &m->v.model;
     const double *om = &m->v.r[VR_sched_omega];
     double y[NY], phi[NXA][NXA], lc[NXA][NY], S[2][2], SD[2][2];
-    double omega, t, sf, a_e, b_e, J0, J1, wc0, wc1, wd0, wd1, Pi0, Pi1, L0, L1, k_re, k_im;
-    double r_ref, u, u_ff, u_v_raw, u_v;
+    double omega, t, sf, J0, J1, wc0, wc1, jc0, jc1, wd0, wd1, jd0, jd1, Pi0, Pi1, L0, L1, k_re, k_im;
+    double r_ref, u, u_ff, u_tr, u_L, u_q, u_base, v_base, h, A2, u_v_raw, u_v;
     double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
-    int i = 0, r, c, saturated;
+    int i = 0, r, c, saturated, limited;
     r_ref = R(m, p_ref) / MPA;
     y[0] = R(m, p_c) / MPA;
     y[1] = R(m, p_o) / MPA;
@@ -221,25 +222,42 @@ static void tick_mode2(ModelInstance *m) {
     } else {
         sf = omega > 0.0 ? 1.0 : 0.0;
     }
-    a_e = 1.0 + sf * (s->c_re - 1.0);
-    b_e = sf * s->c_im;
     J0 = omega > 0.0 ? s->wf[1] / omega : 0.0;
     J1 = -omega * s->wf[0];
-    wc0 = a_e * s->wf[0] + b_e * J0;
-    wc1 = a_e * s->wf[1] + b_e * J1;
+    wc0 = s->c_re * s->wf[0] + s->c_im * J0;
+    wc1 = s->c_re * s->wf[1] + s->c_im * J1;
+    jc0 = omega > 0.0 ? wc1 / omega : 0.0;
+    jc1 = -omega * wc0;
     oscillator(omega, (double)s->delay_ticks * R(m, Ts), SD);
-    wd0 = SD[0][0] * wc0 + SD[0][1] * wc1;
-    wd1 = SD[1][0] * wc0 + SD[1][1] * wc1;
     Pi0 = SCHED(sched_Pi_po, 2, 0);
     Pi1 = SCHED(sched_Pi_po, 2, 1);
     L0 = SCHED(sched_L, 2, 0);
     L1 = SCHED(sched_L, 2, 1);
-    u_ff = m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1) + (L0 * wd0 + L1 * wd1);
-    u = ((R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) + u_ff) -
-        R(m, w1_filtered);
+    wd0 = SD[0][0] * wc0 + SD[0][1] * wc1;
+    wd1 = SD[1][0] * wc0 + SD[1][1] * wc1;
+    jd0 = SD[0][0] * jc0 + SD[0][1] * jc1;
+    jd1 = SD[1][0] * jc0 + SD[1][1] * jc1;
+    u_tr = sf * (m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1));
+    u_L = sf * (L0 * wd0 + L1 * wd1);
+    u_q = sf * (L0 * jd0 + L1 * jd1);
+    u_base = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) - R(m, w1_filtered);
+    v_base = (u_base + u_tr) + R(m, u_zero);
+    h = R(m, u_v_max) - v_base;
+    if (v_base - R(m, u_v_min) < h) h = v_base - R(m, u_v_min);
+    A2 = u_L * u_L + u_q * u_q;
+    u_ff = u_tr + u_L;
+    limited = 0;
+    if (h <= 0.0) { /* no headroom: no cancellation */
+        limited = u_ff != 0.0;
+        u_ff = 0.0;
+    } else if (A2 > h * h) { /* shrink the cancelling sine to the headroom instead of clipping it */
+        u_ff = u_ff * (h / sqrt(A2));
+        limited = 1;
+    }
+    u = u_base + u_ff;
     u_v_raw = u + R(m, u_zero);
     u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
-    saturated = u_v != u_v_raw;
+    saturated = limited || u_v != u_v_raw;
     s->u_prev = store_input(m, u_v - R(m, u_zero), 1);
     /* adaptation of c: a Newton step on the demodulated p_c residual, frozen while saturated */
     if (sf > 0.0 && !saturated && gain > 0.0) {

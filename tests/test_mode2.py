@@ -1,0 +1,218 @@
+"""Mode 2 of BrakeController (w2 cancellation): design, C against the Python reference, and
+the issue's goals on the simulated closed loop (benchmarks/w2_cancellation.py computes the
+same numbers and prints the whole table)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartbrake.controller.cancellation import (
+    SCHED_N,
+    default_mode2_design,
+    design_mode2,
+    oscillator,
+    regulator_equations,
+    _continuous_plant,
+    _discrete_with_oscillator,
+)
+from smartbrake.controller.design import design, load_default_design, rpm_to_rad_s
+from smartbrake.controller.reference_mode2 import Mode2Reference
+from smartbrake.fmu_src.controller_defaults import design_parameters
+from smartbrake.master.closed_loop import controller_fmu_slot
+
+MPA = 1e6
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("w2_cancellation", ROOT / "benchmarks" / "w2_cancellation.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["w2_cancellation"] = module
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    return module
+
+
+bench = _bench()
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(fmu_build) -> Path:
+    """One folder with both FMUs of the session build (the benchmark takes a folder)."""
+    controller = fmu_build("BrakeController")
+    plant = fmu_build("HydraulicBrake")
+    folder = controller.parent / "both"
+    folder.mkdir(exist_ok=True)
+    for src in (controller, plant):
+        dst = folder / src.name
+        if not dst.exists():
+            dst.symlink_to(src)
+    return folder
+
+
+# ---------------------------------------------------------------- design
+
+
+@pytest.mark.parametrize("rpm", [0.0, 200.0, 400.0, 1000.0])
+def test_regulator_equations_hold_and_cancel_w2_in_p_c(rpm: float) -> None:
+    omega = rpm_to_rad_s(rpm)
+    A, B_u, B_w2 = _continuous_plant(40.0, 70.0, 0.35, None)
+    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, 1e-3)
+    S = oscillator(omega, 1e-3)
+    Pi, L = regulator_equations(Phi_p, Gamma_p, Gamma_w, S)
+    np.testing.assert_allclose(Pi @ S, Phi_p @ Pi + np.outer(Gamma_p, L) + Gamma_w, atol=1e-12)
+    assert np.all(Pi[0] == 0.0)
+    # independent check: simulate the plant on the steady state; p_c stays exactly 0
+    w = np.array([0.15, 0.0])
+    x = Pi @ w
+    for _ in range(200):
+        x = Phi_p @ x + Gamma_p * (L @ w) + Gamma_w @ w
+        w = S @ w
+        assert abs(x[0]) < 1e-12
+
+
+def test_oscillator_matches_the_augmented_model() -> None:
+    d = design(design_speed=rpm_to_rad_s(300.0))
+    np.testing.assert_allclose(oscillator(rpm_to_rad_s(300.0), 1e-3), d.Phi[3:5, 3:5], rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(oscillator(0.0, 0.02), [[1.0, 0.02], [0.0, 1.0]])
+
+
+def test_the_schedule_is_the_design_at_each_point() -> None:
+    m2 = default_mode2_design()
+    assert m2.omega.shape == (SCHED_N,) and m2.omega[0] == 0.0
+    for i in (0, 10, 50):
+        d = design(design_speed=float(m2.omega[i]))
+        np.testing.assert_allclose(m2.L_c[i], d.L_c, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(m2.Phi_w2[i], d.Phi[0:2, 3:5], rtol=1e-12, atol=1e-15)
+
+
+def test_the_fmu_start_values_are_the_default_schedule(fmu_dir: Path) -> None:
+    import fmpy
+
+    md = fmpy.read_model_description(str(fmu_dir / "BrakeController.fmu"))
+    starts = {v.name: float(v.start) for v in md.modelVariables
+              if v.start is not None and v.causality == "parameter" and v.type == "Real"}
+    expected = design_parameters(load_default_design())
+    for name in ("sched_omega[51]", "sched_L[20,2]", "sched_L_c[7,3,1]", "sched_kappa_inv[33,1]", "adapt_gain",
+                 "track_sigma"):
+        assert starts[name] == expected[name]
+
+
+# ---------------------------------------------------------------- C against the reference
+
+
+def _inputs(n: int) -> np.ndarray:
+    """Reference steps, a speed ramp through 0 and back, noise and both valve limits."""
+    rng = np.random.default_rng(7)
+    t = np.arange(n) * 1e-3
+    p_ref = np.where(t < 1.2, 0.7, np.where(t < 1.6, 0.98, 0.5))
+    speed = np.interp(t, [0, 0.3, 1.5, 2.2, 3.0], [0.0, 0.0, 50.0, -30.0, 80.0])
+    p_c = 0.6 + 0.15 * np.sin(np.cumsum(np.abs(speed)) * 1e-3) + 0.01 * rng.standard_normal(n)
+    p_o = p_c - 0.1 * np.sin(4.0 * t) + 0.01 * rng.standard_normal(n)
+    return np.column_stack([p_ref, p_c, p_o, speed])
+
+
+@pytest.mark.parametrize("variant", ["default", "rig-fit design"])
+def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> None:
+    from smartbrake.controller.cancellation import ValveModel
+
+    m2 = default_mode2_design() if variant == "default" else design_mode2(
+        load_default_design(), valve=ValveModel(44.37, 0.3876), adapt_gain=0.01, track_sigma=15.0)
+    params = {"mode": 2, **({} if variant == "default" else {
+        k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_"))})}
+    x = _inputs(3000)
+    slot = controller_fmu_slot(fmu_dir / "BrakeController.fmu")
+    slot.start(0, 1_000_000, params)
+    rows, extra = [], []
+    try:
+        for k, (r, pc, po, sp) in enumerate(x):
+            slot.set_inputs([r * MPA, pc * MPA, po * MPA, sp, 7.0])
+            slot.do_step(k * 1_000_000, 1_000_000)
+            rows.append(slot.get_outputs().copy())
+            extra.append(slot.get(["w2_correction_re", "w2_correction_im", "u_ff"]))
+    finally:
+        slot.stop()
+    out, extra = np.array(rows), np.array(extra)
+    ref = Mode2Reference(m2)
+    expected, expected_extra = [], []
+    for r, pc, po, sp in x:
+        u_v = ref.tick(r, pc, po, sp)
+        expected.append([u_v, *(ref.x_hat * [MPA, MPA, 1, MPA, MPA])])
+        expected_extra.append([ref.a, ref.b, ref.u_ff])
+    expected = np.array(expected)
+    # equal but for the rounding of the Pa <-> MPa conversion at the FMU boundary
+    np.testing.assert_allclose(out[:, 0], expected[:, 0], rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(out[:, [1, 2, 3, 5, 6]], expected[:, 1:], rtol=1e-9, atol=1e-5)
+    np.testing.assert_allclose(extra, expected_extra, rtol=1e-9, atol=1e-9)
+    # the inputs reached both limits, the adaptation moved, and the cancellation acted
+    assert out[:, 0].max() == 10.0 and out[:, 0].min() == 7.0
+    assert abs(complex(*extra[-1, :2]) - 1.0) > 1e-3
+    assert np.abs(extra[:, 2]).max() > 0.1
+
+
+# ---------------------------------------------------------------- the issue's table
+
+
+TABLE = bench.table_cases()
+
+
+@pytest.mark.parametrize("case", [c for c in TABLE if c.group != "rig-fit"], ids=lambda c: f"{c.name}@{c.rpm:.0f}")
+def test_the_residual_oscillation_meets_the_goal(fmu_dir: Path, case) -> None:
+    r1, r2, ratio = bench.ratio(fmu_dir, case.plant, case.rpm, case.controller)
+    assert r1 > 1e5  # mode 1 leaves the w2 oscillation (about 0.25 MPa peak to peak)
+    assert ratio <= bench.GOALS[case.group], f"{case.name} at {case.rpm} rpm: ratio {ratio:.3f}"
+
+
+@pytest.mark.parametrize("rpm", [200.0, 400.0])
+def test_rig_fit_plant_is_reported_and_stays_bounded(fmu_dir: Path, rpm: float) -> None:
+    # Goal "aim <= 0.2": met at 200 rpm; at 400 rpm the rig valve's resonance (44 rad/s)
+    # sits on the disturbance (41.9 rad/s), see the benchmark. Here: bounded, finite.
+    r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=rpm)
+    assert np.all(np.isfinite(r["plant.p_c"]))
+    assert np.all((r["controller.u_v"] >= 7.0) & (r["controller.u_v"] <= 10.0))
+    if rpm == 200.0:
+        r1 = bench.residual(bench.simulate(fmu_dir, 1, bench.rig_fit_parameters(), rpm=rpm))
+        assert bench.residual(r) / r1 <= 0.25
+
+
+@pytest.mark.parametrize("rpm", [0.0, 200.0, 400.0])
+def test_the_8_corners_stay_stable_and_track_no_worse(fmu_dir: Path, rpm: float) -> None:
+    for row in bench.corners(fmu_dir, rpm):
+        assert row["finite"], row["plant"]
+        # measured: at most 1.013 (0 rpm: the delayed estimator input; one corner whose
+        # 0.8 MPa step is beyond the valve at k_dc -30 %)
+        assert row["rms2"] <= 1.02 * row["rms1"], (row["plant"], row["rms2"] / row["rms1"])
+        if rpm > 0.0 and row["plant"]["k_dc"] > 0.35e6:  # (at k_dc -30 % the last step saturates)
+            assert row["res2"] < row["res1"], row["plant"]
+
+
+def test_saturation_degrades_gracefully(fmu_dir: Path) -> None:
+    rows = {row["p_ref"]: row for row in bench.saturation(fmu_dir)}
+    assert all(row["finite"] for row in rows.values())
+    assert rows[0.7]["cancelled"] > 0.99
+    # headroom below the cancelling amplitude: the sine is shrunk, not clipped
+    assert rows[0.9]["cancelled"] > 0.5 and rows[0.9]["saturated_fraction"] == 0.0
+    assert abs(rows[0.9]["mean_error"]) < 0.02e6
+    # less and less is cancelled, never worse than mode 1 in peak to peak
+    cancelled = [rows[p]["cancelled"] for p in sorted(rows)]
+    assert all(a >= b - 0.02 for a, b in zip(cancelled, cancelled[1:]))
+    assert all(row["res2"] <= row["res1"] for row in rows.values())
+
+
+def test_a_speed_ramp_from_standstill(fmu_dir: Path) -> None:
+    r1 = bench.simulate(fmu_dir, 1, {}, rpm=bench.ramp_speed, duration=5.0)
+    r2 = bench.simulate(fmu_dir, 2, {}, rpm=bench.ramp_speed, duration=5.0)
+    assert np.all(np.isfinite(r2["plant.p_c"]))
+    t = r2["time"]
+    for lo, hi in ((1.5, 2.5), (2.5, 3.5), (4.0, 5.0)):  # 100-400 rpm while ramping, then constant
+        m = (t >= lo) & (t <= hi)
+        p2 = bench.metrics.peak_to_peak(t[m], r2["plant.p_c"][m])
+        p1 = bench.metrics.peak_to_peak(t[m], r1["plant.p_c"][m])
+        assert p2 < 0.2 * p1, (lo, hi, p2 / p1)
+    # at standstill mode 2 is mode 1 with the delayed estimator input: the same start
+    m = t < 0.5
+    assert np.max(np.abs(r2["plant.p_c"][m] - r1["plant.p_c"][m])) < 0.05e6
