@@ -244,7 +244,7 @@ class Runner:
         self.progress = progress
         self._given = dict(fmus or {})
         self._files: dict[Path, FmuFile] = {}
-        self._slots: dict[tuple[str, Path], Any] = {}
+        self._checked: dict[tuple[str, Path], Any] = {}
 
     def fmu(self, identifier: str) -> FmuFile:
         """The built FMU ``identifier`` (built into ``fmu_dir`` on first use)."""
@@ -262,13 +262,22 @@ class Runner:
         return self._files[path]
 
     def _slot(self, kind: str, path: Path) -> Any:
-        """The FMU slot for ``path``, checked once and reused by every run (``start`` restarts it)."""
-        from smartbrake.master.closed_loop import controller_fmu_slot, plant_fmu_slot
+        """A fresh FMU slot for ``path``; the FMU is checked (its model description read) once.
+
+        Slots are not reused across runs: a restarted slot would begin with the previous
+        run's last inputs.
+        """
+        from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
+        from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, check_fmu
+        from smartbrake.master.fmu_slot import FMUSlot
+        from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS
 
         key = (kind, path)
-        if key not in self._slots:
-            self._slots[key] = (plant_fmu_slot if kind == "plant" else controller_fmu_slot)(path)
-        return self._slots[key]
+        if key not in self._checked:
+            self._checked[key] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
+        if kind == "plant":
+            return FMUSlot(self._checked[key], kind, PLANT_INPUTS, PLANT_OUTPUTS)
+        return FMUSlot(self._checked[key], kind, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
 
     # ------------------------------------------------------------------ one run
     def run(self, scenario: Scenario, source: Path | None = None, *, overrides: Overrides | None = None,
