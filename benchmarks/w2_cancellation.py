@@ -280,6 +280,28 @@ def figures(fmu_dir: Path, out: Path) -> list[Path]:
     return paths
 
 
+#: The designs compared (mode-2 parameters on top of the default schedule).
+DESIGNS: dict[str, dict[str, float]] = {
+    "feed-forward only (regulator equations, no filter, no adaptation)": {"adapt_gain": 0.0, "track_sigma": 1e5},
+    "feed-forward + tracking filter": {"adapt_gain": 0.0},
+    "feed-forward + tracking filter + adaptive c (default)": {},
+}
+
+
+def compare_designs(fmu_dir: Path) -> None:
+    """Print the designs side by side on the hard rows."""
+    rows = [("k_po -20 %", 400.0, {"k_po": 56.0}, {}), ("k_pc +20 %", 200.0, {"k_pc": 48.0}, {}),
+            ("f_w2/f_ctrl 0.95", 400.0, {}, {"w2_order": 1 / 0.95}), ("rig-fit", 200.0, rig_fit_parameters(), {}),
+            ("rig-fit", 400.0, rig_fit_parameters(), {})]
+    for label, extra in DESIGNS.items():
+        cells = []
+        for name, rpm, plant, ctrl in rows:
+            _, _, q = ratio(fmu_dir, plant, rpm, {**extra, **ctrl})
+            cells.append(f"{name}@{rpm:.0f}: {q:.3f}")
+        worst = max(row["rms2"] / row["rms1"] for rpm in (0.0, 400.0) for row in corners(fmu_dir, rpm, extra))
+        print(f"  {label}\n    " + ", ".join(cells) + f"; worst corner tracking m2/m1 {worst:.3f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -313,6 +335,8 @@ def main(argv: list[str] | None = None) -> int:
         for order in (0.95, 1.05):
             r1, r2, q = ratio(args.fmu_dir, {"w2_order": order}, rpm)
             print(f"  {rpm:5.0f} rpm, order {order}: ratio {q:.3f}")
+    print("\ndesign comparison (ratio mode 2 / mode 1):")
+    compare_designs(args.fmu_dir)
     if not args.no_figures:
         for path in figures(args.fmu_dir, args.out):
             print(f"wrote {path}")
