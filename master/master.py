@@ -76,6 +76,12 @@ class _Wiring:
     from_signals: list[tuple[int, int]] = field(default_factory=list)
 
 
+def _timing(pacer: Pacer) -> dict[str, object]:
+    """The pacer's statistics (lateness, overruns, missed periods), where it keeps them."""
+    summary = getattr(pacer, "summary", None)
+    return dict(summary()) if callable(summary) else {}
+
+
 def to_ns(seconds: float) -> int:
     """Seconds to integer nanoseconds, rounded to the nearest nanosecond.
 
@@ -318,6 +324,7 @@ class Master:
                     pass
             if pacer is not None:
                 pacer.stop()
+                metadata["timing"] = _timing(pacer)
             recorder.close()
             # the step that failed starts at the last recorded row (the C loop does not update k)
             t_fail = (start_ns + max(recorder.rows - 1, 0) * self.step_ns) * 1e-9
@@ -327,6 +334,7 @@ class Master:
                              recorder.result(metadata)) from exc
         if pacer is not None:
             pacer.stop()
+            metadata["timing"] = _timing(pacer)
         for s in reversed(started):
             s.stop()
         recorder.close()
