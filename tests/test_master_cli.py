@@ -77,7 +77,7 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
     (["--set", "controller.mode=one"], "not a valid Integer"),
     (["--algorithm", "newton"], "invalid choice"),
     (["--speed-rpm", "fast"], "is not a number"),
-    (["--mode", "2"], "mode 2 (w2 cancellation) is not available"),
+    (["--mode", "3"], "mode = 3 is out of range [0, 2]"),
 ])
 def test_bad_input_exits_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
     assert smartbrake(["simulate", *fmus, "-o", str(tmp_path), "--no-plot", *argv]) == 2

@@ -29,6 +29,7 @@
 #include "design_grid.h"
 
 #define MPA 1e6
+#define MAX_TICKS_PER_STEP 10000000L /* 10^4 s at 1 ms: a step that long is a mistake */
 
 static int design_set_explicitly(const ModelInstance *m) {
     unsigned k;
@@ -360,8 +361,14 @@ void model_inputs_changed(ModelInstance *m) {
 
 fmi2Status model_do_step(ModelInstance *m, double t, double h) {
     double n_real = h / R(m, Ts);
-    long n = (long)floor(n_real + 0.5), k;
+    long n, k;
     (void)t;
+    if (!(n_real <= MAX_TICKS_PER_STEP)) {
+        fmu_log_error(m, "fmi2DoStep: communication step %g s is more than %g ticks of Ts = %g s", h,
+                      (double)MAX_TICKS_PER_STEP, R(m, Ts));
+        return fmi2Error;
+    }
+    n = (long)floor(n_real + 0.5);
     if (n < 1 || fabs(n_real - (double)n) > 1e-6 * (n_real > 1.0 ? n_real : 1.0)) {
         fmu_log_error(m, "fmi2DoStep: communication step %g s is not a whole multiple of Ts = %g s", h, R(m, Ts));
         return fmi2Error;

@@ -15,9 +15,6 @@
 #include <math.h>
 #include "fmi_layer.h"
 
-#ifndef M_PI
-#define M_PI 3.14159265358979323846
-#endif
 
 #define INTERNAL_STEP 1e-4 /* s, RK4 step of the Co-Simulation integrator */
 
@@ -298,7 +295,8 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
         }
         now = seg_end;
     }
-    x.theta = fmod(x.theta, 2.0 * M_PI);
+    /* theta is not wrapped: sin(w2_order * theta) with a non-integer order would jump at
+     * each wrap, and a double keeps 1e-9 rad resolution up to 10^7 rad (a day at 100 rad/s). */
     if (!isfinite(x.p_c) || !isfinite(x.p_o)) {
         fmu_log_error(m, "fmi2DoStep: the state is no longer finite at t = %g s", t_end);
         return fmi2Error;
