@@ -6,8 +6,11 @@ never on the number of workers or the order they finish in:
 
 - ``method = "grid"``: every combination of the listed values, the first axis slowest;
 - ``method = "monte_carlo"``: ``samples`` draws, one numpy ``default_rng(seed)`` stream,
-  the axes drawn one after the other in the order they are written (``samples`` values
-  each).
+  the axes drawn one after the other (``samples`` values each).
+
+The axes are in a fixed order, whatever the order in the file: plant parameters, then
+controller parameters, design inputs and inputs, each in the order of its table (the
+FMU's variable table for the FMU parameters).
 
 :func:`run_sweep` runs them in chunks on a Dask cluster: a ``LocalCluster`` of worker
 processes on the loopback interface (one thread each) by default, or the cluster at
@@ -282,7 +285,7 @@ def local_cluster(workers: int | None = None) -> Any:
 
     n = workers or os.cpu_count() or 1
     return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=logging.ERROR)
+                        dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
 
 
 def _chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:

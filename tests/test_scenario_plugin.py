@@ -1,0 +1,68 @@
+"""The pytest plugin: scenario files collected as tests, one item per check; the shipped scenarios pass."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import smartbrake.scenarios
+from test_scenario_runner import scenario_text
+
+SCENARIO_DIR = Path(smartbrake.scenarios.__file__).parent
+
+
+def run_pytest(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rA", *args],
+                          cwd=cwd, capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(fmu_build) -> Path:  # noqa: ANN001
+    plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
+    assert plant.parent == controller.parent
+    return plant.parent
+
+
+def test_scenario_files_are_collected_one_item_per_check(tmp_path: Path, fmu_dir: Path) -> None:
+    (tmp_path / "passing.toml").write_text(scenario_text("passing", limit=0.8))
+    (tmp_path / "failing.toml").write_text(scenario_text("failing", limit=0.5))
+    (tmp_path / "pyproject.toml").write_text('[project]\nname = "not-a-scenario"\n')
+    (tmp_path / "other.toml").write_text('[tool]\nchecks = 1\n')
+    proc = run_pytest([".", "--smartbrake-fmu-dir", str(fmu_dir)], tmp_path)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert re.search(r"\b1 failed, 3 passed\b", proc.stdout), proc.stdout
+    assert "PASSED passing.toml::final pressure" in proc.stdout
+    assert "PASSED failing.toml::final pressure" in proc.stdout
+    assert "FAILED failing.toml::stays below 0.5 MPa" in proc.stdout
+    # the failure names the metric, its value and the bound
+    assert re.search(r"check failed: stays below 0\.5 MPa: max_value of plant\.p_c over \[0, 1\] s = 0\.7 MPa, "
+                     r"must be <= 0\.5 MPa", proc.stdout), proc.stdout
+    assert "pyproject" not in proc.stdout and "other.toml" not in proc.stdout
+
+
+def test_a_bad_scenario_file_is_one_failing_item_listing_its_problems(tmp_path: Path, fmu_dir: Path) -> None:
+    text = scenario_text("bad").replace("mode = 0", "mode = 5").replace('duration = "1 s"', 'duration = "1 V"')
+    (tmp_path / "bad.toml").write_text(text)
+    proc = run_pytest([".", "--smartbrake-fmu-dir", str(fmu_dir)], tmp_path)
+    assert proc.returncode == 1
+    assert re.search(r"\b1 failed\b", proc.stdout)
+    assert f"{tmp_path / 'bad.toml'}:2: duration: " in proc.stdout
+    assert f"{tmp_path / 'bad.toml'}:{text.splitlines().index('mode = 5') + 1}: controller.mode: " in proc.stdout
+
+
+def test_the_shipped_scenarios_pass(fmu_dir: Path, tmp_path: Path) -> None:
+    """Every shipped scenario, HIL ones included (emulator, real time), through the plugin."""
+    proc = run_pytest([str(SCENARIO_DIR), "--smartbrake-fmu-dir", str(fmu_dir), "--smartbrake-report",
+                       str(tmp_path / "report")], tmp_path)
+    assert proc.returncode == 0, proc.stdout[-5000:] + proc.stderr[-2000:]
+    shipped = sorted(SCENARIO_DIR.glob("*.toml"))
+    for path in shipped:
+        assert f"{path.name}::" in proc.stdout, f"{path.name} was not collected"
+    assert "hil_fault_silent_safe_stop.toml::safe stop" in proc.stdout
+    assert (tmp_path / "report" / "index.html").is_file()

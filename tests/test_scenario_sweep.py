@@ -1,0 +1,123 @@
+"""Sweeps: the runs a [sweep] table expands to, and the same table on any number of Dask workers."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet
+import pytest
+
+from smartbrake.scenarios.load import validate_text
+from smartbrake.scenarios.sweep import run_chunk, run_sweep, sweep_runs
+from test_scenario_runner import scenario_text
+
+GRID = scenario_text("grid") + """
+[sweep]
+method = "grid"
+
+[sweep.plant]
+k_dc = ["0.3 MPa/V", "0.35 MPa/V", "0.4 MPa/V"]
+k_pc = ["30 1/s", "40 1/s"]
+"""
+
+MONTE_CARLO = scenario_text("mc") + """
+[sweep]
+method = "monte_carlo"
+seed = 7
+samples = 10
+
+[sweep.plant.k_dc]
+distribution = "uniform"
+low = "0.245 MPa/V"
+high = "0.455 MPa/V"
+
+[sweep.plant.k_po]
+distribution = "normal"
+mean = "70 1/s"
+std = "5 1/s"
+"""
+
+
+def load(text: str):  # noqa: ANN201
+    scenario, problems = validate_text(text, "sweep.toml", Path("."))
+    assert problems == [], problems
+    return scenario
+
+
+def test_a_grid_is_every_combination_first_axis_slowest() -> None:
+    """Axes in the FMU's variable-table order (k_pc before k_dc), whatever the file's order."""
+    runs = sweep_runs(load(GRID))
+    assert [list(r.values) for r in runs] == [["plant.k_pc", "plant.k_dc"]] * 6
+    assert [(r.values["plant.k_pc"], r.values["plant.k_dc"]) for r in runs] == [
+        (30.0, 3e5), (30.0, 3.5e5), (30.0, 4e5), (40.0, 3e5), (40.0, 3.5e5), (40.0, 4e5)]
+    assert [r.index for r in runs] == list(range(6))
+
+
+def test_monte_carlo_draws_come_from_the_seed_in_axis_order() -> None:
+    scenario = load(MONTE_CARLO)
+    runs = sweep_runs(scenario)
+    rng = np.random.default_rng(7)
+    k_po, k_dc = rng.normal(70.0, 5.0, 10), rng.uniform(0.245e6, 0.455e6, 10)  # table order: k_po, then k_dc
+    assert [r.values["plant.k_dc"] for r in runs] == pytest.approx(k_dc, rel=1e-12)
+    assert [r.values["plant.k_po"] for r in runs] == pytest.approx(k_po, rel=1e-12)
+    assert sweep_runs(scenario) == runs
+    assert sweep_runs(load(MONTE_CARLO.replace("seed = 7", "seed = 8"))) != runs
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_build) -> dict[str, Path]:  # noqa: ANN001
+    return {"HydraulicBrake": fmu_build("HydraulicBrake"), "BrakeController": fmu_build("BrakeController")}
+
+
+@pytest.fixture(scope="module")
+def client():  # noqa: ANN201
+    """One local cluster of two worker processes for the module (its start-up is slow)."""
+    from distributed import Client
+
+    from smartbrake.scenarios.sweep import local_cluster
+
+    with local_cluster(2) as cluster, Client(cluster) as c:
+        yield c
+
+
+def test_the_table_is_the_same_on_two_workers_one_worker_and_in_process(client, fmus, tmp_path: Path) -> None:  # noqa: ANN001
+    from distributed import Client, LocalCluster
+
+    scenario = load(MONTE_CARLO)
+    two = run_sweep(scenario, tmp_path / "two", client=client, fmus=fmus)
+    assert two.workers == 2
+    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address="127.0.0.1:0") as cluster, \
+            Client(cluster) as one_client:
+        one = run_sweep(scenario, None, client=one_client, fmus=fmus)
+    assert one.workers == 1
+    serial = run_chunk(scenario, sweep_runs(scenario), {k: p.read_bytes() for k, p in fmus.items()})
+    assert two.rows == one.rows == serial
+    # the physics: the final pressure of the open-loop step is k_dc * 2 V in every run
+    for row in two.rows:
+        assert row["final pressure"] == pytest.approx(row["plant.k_dc"] * 2.0, rel=1e-3)
+        assert row["final pressure passed"] == (0.69e6 <= row["final pressure"] <= 0.71e6)
+        assert row["verdict"] == ("pass" if row["final pressure passed"] and row["stays below 0.8 MPa passed"] else "fail")
+    table = pyarrow.parquet.read_table(tmp_path / "two" / "results.parquet").to_pylist()
+    assert table == two.rows
+    assert (tmp_path / "two" / "results.csv").read_text().splitlines()[0].startswith('"run","plant.k_po","plant.k_dc"')
+    for name in ("check_0.png", "check_1.png", "worst_case.png", "worst_case/report.html"):
+        assert (tmp_path / "two" / name).is_file(), name
+
+
+def test_the_worst_case_is_the_run_furthest_outside_a_bound(client, fmus) -> None:  # noqa: ANN001
+    table = run_sweep(load(GRID), None, client=client, fmus=fmus)
+    worst = table.worst()
+    # final pressure 2 V * k_dc: furthest from [0.69, 0.71] MPa at k_dc = 0.3 MPa/V (0.6 MPa, 13 % below)
+    # or 0.4 MPa/V (0.8 MPa, 12.7 % above the max; also at the 0.8 MPa limit): the low one
+    assert worst["plant.k_dc"] == 3e5
+    assert table.failed == 4
+    assert math.isfinite(worst["final pressure"])
+
+
+def test_the_local_cluster_listens_on_loopback_only(client) -> None:  # noqa: ANN001
+    info = client.scheduler_info()
+    assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+    assert len(info["workers"]) == 2
+    assert all(address.startswith("tcp://127.0.0.1:") for address in info["workers"])
