@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import smartbrake.scenarios
-from test_scenario_runner import scenario_text
+from test_scenario_runner import fmu_dir, fmus, scenario_text  # noqa: F401  (fixtures)
 
 SCENARIO_DIR = Path(smartbrake.scenarios.__file__).parent
 
@@ -20,13 +20,6 @@ def run_pytest(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rA", *args],
                           cwd=cwd, capture_output=True, text=True, timeout=600,
                           env={**os.environ, "PYTHONWARNINGS": "ignore"})
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(fmu_build) -> Path:  # noqa: ANN001
-    plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
-    assert plant.parent == controller.parent
-    return plant.parent
 
 
 def test_scenario_files_are_collected_one_item_per_check(tmp_path: Path, fmu_dir: Path) -> None:

@@ -123,12 +123,12 @@ def smartbrake(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(fmus: dict[str, Path]) -> Path:
+def fmu_dir(fmus: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One folder with both FMUs, for ``--fmu-dir`` / ``--smartbrake-fmu-dir``."""
     folders = {path.parent for path in fmus.values()}
     if len(folders) == 1:
         return folders.pop()
-    folder = Path(os.environ.get("TMPDIR", "/tmp")) / f"smartbrake-test-fmu-{os.getpid()}"
-    folder.mkdir(exist_ok=True)
+    folder = tmp_path_factory.mktemp("fmu-pair")
     for name, path in fmus.items():
         (folder / f"{name}.fmu").write_bytes(path.read_bytes())
     return folder
