@@ -1,4 +1,13 @@
-"""``smartbrake demo``: build the FMUs and show what they do, with plots."""
+"""``smartbrake demo``: the showcase. Build the FMUs, run the paper's experiments and HIL, write the reports.
+
+1. Build ``HydraulicBrake.fmu`` and ``BrakeController.fmu`` into ``build/fmu``.
+2. Plot the plant's valve steps in Model Exchange (CVode) and Co-Simulation.
+3. Run every shipped scenario (``scenarios/*.toml``) with ``smartbrake run``: the paper's
+   open-loop steps, tracking at 0, 200 and 400 rpm, the speed ramp, the emergency stop,
+   the rig-fit plant against the paper's controller, and the HIL scenarios against the
+   built-in rig emulator over CAN (real time, and a rig fault that ends in the safe
+   state). Reports land in ``out/demo/scenarios``, with an index page and JUnit XML.
+"""
 
 from __future__ import annotations
 
@@ -45,11 +54,26 @@ def valve_steps(fmu: Path, out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="smartbrake demo", description=__doc__)
-    parser.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="where the plots go")
+    """Run the showcase; the exit code is ``smartbrake run``'s (0: every check passed)."""
+    import time
+
+    import smartbrake.scenarios
+    from smartbrake.scenarios.cli import run_main
+
+    parser = argparse.ArgumentParser(prog="smartbrake demo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="where the plots and reports go")
     args = parser.parse_args(argv)
-    plant = build("HydraulicBrake", Path("build/fmu"))
-    print(f"built {plant.path}", file=sys.stderr)
-    png = valve_steps(plant.path, args.output)
+    started = time.perf_counter()
+    fmu_dir = Path("build/fmu")
+    for identifier in ("HydraulicBrake", "BrakeController"):
+        built = build(identifier, fmu_dir)
+        print(f"built {built.path}", file=sys.stderr)
+    png = valve_steps(fmu_dir / "HydraulicBrake.fmu", args.output)
     print(f"plot: {png}")
-    return 0
+    scenarios = Path(smartbrake.scenarios.__file__).parent
+    reports = args.output / "scenarios"
+    code = run_main([str(scenarios), "-o", str(reports), "--fmu-dir", str(fmu_dir),
+                     "--junit", str(reports / "junit.xml")])
+    print(f"showcase done in {time.perf_counter() - started:.0f} s; open {reports / 'index.html'}")
+    return code
