@@ -66,14 +66,15 @@ def table_cases() -> list[Case]:
             cases.append(Case("k_pc/k_po +-20 %", name, rpm, {key: {"k_pc": 40.0, "k_po": 70.0}[key] * f}))
     for rpm in (200.0, 400.0):
         for order in (0.95, 1.05):
-            # The plant wraps its shaft angle to (-2 pi, 2 pi) every step, so its w2 with a
-            # non-integer w2_order jumps once per revolution (a periodic signal at the shaft
-            # frequency, not a sine 5 % off it). The same frequency error without the jump:
-            # the plant at order 1 and the controller assuming 1/order.
-            cases.append(Case("frequency +-5 %", f"f_w2/f_ctrl {order}", rpm, {}, {"w2_order": 1.0 / order}))
+            # as the issue states it: the plant's w2 at 0.95 / 1.05 x the shaft frequency,
+            # the controller assuming order 1 (a clean sine 5 % off since the plant stopped
+            # wrapping its shaft angle)
+            cases.append(Case("frequency +-5 %", f"plant order {order}", rpm, {"w2_order": order}))
+    rig = rig_fit_parameters()
     rig = rig_fit_parameters()
     for rpm in (200.0, 400.0):
-        cases.append(Case("rig-fit", "rig-fit", rpm, rig))
+        # a user with the rig-fit plant uses the rig-fit design (parameters, no rebuild)
+        cases.append(Case("rig-fit", "rig-fit design", rpm, rig, rig_fit_controller()))
     return cases
 
 
@@ -82,6 +83,14 @@ def rig_fit_parameters() -> dict[str, Any]:
     from smartbrake.fmu_src.parameter_sets import load_parameter_set
 
     return dict(load_parameter_set("rig-fit"))
+
+
+def rig_fit_controller() -> dict[str, float]:
+    """The mode-2 parameters of the rig-fit design (``cancellation.rig_fit_mode2_design``)."""
+    from smartbrake.controller.cancellation import rig_fit_mode2_design
+
+    m2 = rig_fit_mode2_design()
+    return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_"))}
 
 
 def corner_plants() -> list[dict[str, float]]:
@@ -291,12 +300,13 @@ DESIGNS: dict[str, dict[str, float]] = {
 def compare_designs(fmu_dir: Path) -> None:
     """Print the designs side by side on the hard rows."""
     rows = [("k_po -20 %", 400.0, {"k_po": 56.0}, {}), ("k_pc +20 %", 200.0, {"k_pc": 48.0}, {}),
-            ("f_w2/f_ctrl 0.95", 400.0, {}, {"w2_order": 1 / 0.95}), ("rig-fit", 200.0, rig_fit_parameters(), {}),
-            ("rig-fit", 400.0, rig_fit_parameters(), {})]
+            ("plant order 0.95", 400.0, {"w2_order": 0.95}, {}), ("rig-fit", 200.0, rig_fit_parameters(), {}),
+            ("rig-fit", 400.0, rig_fit_parameters(), {}), ("rig-fit, rig-fit design", 400.0, rig_fit_parameters(),
+                                                            rig_fit_controller())]
     for label, extra in DESIGNS.items():
         cells = []
         for name, rpm, plant, ctrl in rows:
-            _, _, q = ratio(fmu_dir, plant, rpm, {**extra, **ctrl})
+            _, _, q = ratio(fmu_dir, plant, rpm, {**ctrl, **extra})
             cells.append(f"{name}@{rpm:.0f}: {q:.3f}")
         worst = max(row["rms2"] / row["rms1"] for rpm in (0.0, 400.0) for row in corners(fmu_dir, rpm, extra))
         print(f"  {label}\n    " + ", ".join(cells) + f"; worst corner tracking m2/m1 {worst:.3f}")
@@ -323,18 +333,17 @@ def main(argv: list[str] | None = None) -> int:
     for row in saturation(args.fmu_dir):
         print(f"{row['p_ref']:6.2f} {row['res1'] / 1e3:9.1f}kPa {row['res2'] / 1e3:9.1f}kPa {100 * row['cancelled']:8.1f}% "
               f"{100 * row['saturated_fraction']:8.1f}% {row['mean_error'] / 1e3:7.1f}kPa")
-    print("\nrig-fit plant with a rig-fit-aware design (valve model omega 44.37 rad/s, zeta 0.3876, |c - 1| <= 1):")
-    rig_design = design_mode2(load_default_design(), valve=ValveModel(44.37, 0.3876), adapt_c_max=1.0)
-    rig_params = {k: v for k, v in design_parameters(load_default_design(), rig_design).items()
-                  if k.startswith(("sched_", "adapt_", "track_"))}
+    print("\nextra: the rig-fit plant with the default (paper-model) design, and the rig-fit design on the paper's plant:")
     for rpm in (200.0, 400.0):
-        r1, r2, q = ratio(args.fmu_dir, rig_fit_parameters(), rpm, rig_params)
-        print(f"  {rpm:5.0f} rpm: mode 1 {r1 / 1e3:.1f} kPa, mode 2 {r2 / 1e3:.1f} kPa, ratio {q:.3f}")
-    print("\nplant w2_order 0.95 / 1.05 as the issue states it (the plant's w2 jumps once per revolution):")
+        r1, r2, q = ratio(args.fmu_dir, rig_fit_parameters(), rpm)
+        _, r2n, qn = ratio(args.fmu_dir, {}, rpm, rig_fit_controller())
+        print(f"  {rpm:5.0f} rpm: rig-fit plant, default design: mode 1 {r1 / 1e3:.1f} kPa, mode 2 {r2 / 1e3:.1f} kPa, "
+              f"ratio {q:.3f}; paper's plant, rig-fit design: ratio {qn:.3f}")
+    print("\nextra: the same frequency error the other way round (plant order 1, controller assuming 1/0.95, 1/1.05):")
     for rpm in (200.0, 400.0):
         for order in (0.95, 1.05):
-            r1, r2, q = ratio(args.fmu_dir, {"w2_order": order}, rpm)
-            print(f"  {rpm:5.0f} rpm, order {order}: ratio {q:.3f}")
+            r1, r2, q = ratio(args.fmu_dir, {}, rpm, {"w2_order": 1.0 / order})
+            print(f"  {rpm:5.0f} rpm, f_w2/f_ctrl {order}: ratio {q:.3f}")
     print("\ndesign comparison (ratio mode 2 / mode 1):")
     compare_designs(args.fmu_dir)
     if not args.no_figures:

@@ -67,6 +67,22 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the mean pressure); the estimator is fed the applied input and the adaptation freezes
    while the cancelling signal is limited or the valve saturates, so nothing winds up.
 
+6. **Loop-aware design for a known plant** (``loop_plant``, :func:`rig_fit_mode2_design`).
+   ``kappa`` above assumes the estimator's w2 is the true w2. On a plant that differs
+   from the estimator's model (the rig-fit plant's resonant valve) the estimator explains
+   part of the cancelling input's effect as w2, the cancelling signal feeds back into its
+   own reference, and the true ``dE/dc`` can point the other way (rig-fit at 400 rpm: 160
+   degrees off; ``c`` then runs to its bound). With a :class:`LoopPlant`, the design
+   solves the whole linear loop at each schedule point in phasors (plant with its valve
+   and dead time, the 5-state estimator, the w1 filter, the tracking filter and the
+   control law; :func:`loop_residual`): ``E(c)`` is affine in ``c``, so ``kappa = E(1) - E(0)``
+   and the correction that cancels, ``c* = -E(0) / kappa``, come out exactly for that
+   plant. ``c*`` is folded into ``Pi_po`` and ``L`` (multiplying the oscillator state by a
+   complex number commutes with ``S``), ``kappa_inv = 1 / (kappa c*)``: the FMU's
+   parameters change, the C code does not, and the adaptation starts at ``c = 1`` from the
+   loop-aware cancellation. For the paper's plant the loop-aware design is the plain one
+   (``c* = 1``, the same ``kappa``).
+
 A narrow tracking filter (``track_sigma``) sits between the estimator's w2 and the
 cancellation: without it the fast estimator passes model mismatch straight into the
 cancelling command, and the loop through an unmodelled resonant valve (the rig-fit plant)
@@ -151,6 +167,28 @@ class ValveModel:
 
     omega: float
     zeta: float
+
+
+@dataclass(frozen=True)
+class LoopPlant:
+    """The plant a loop-aware mode-2 design is made for (see the module docstring, 6).
+
+    Attributes
+    ----------
+    k_pc, k_po, k_dc : float
+        Line, valve and gain constants (1/s, 1/s, MPa/V).
+    valve : ValveModel or None
+        Second-order valve (None: the paper's first-order valve).
+    dead_time : float
+        Valve dead time (s); need not be a whole number of ticks (a phase lag
+        ``exp(-j omega dead_time)`` on the held input).
+    """
+
+    k_pc: float = 40.0
+    k_po: float = 70.0
+    k_dc: float = 0.35
+    valve: ValveModel | None = None
+    dead_time: float = DEFAULT_DEAD_TIME
 
 
 def _continuous_plant(k_pc: float, k_po: float, k_dc: float, valve: ValveModel | None) -> tuple[np.ndarray, ...]:
@@ -283,6 +321,83 @@ def adaptation_direction(Phi_p: np.ndarray, Gamma_p: np.ndarray, K: np.ndarray, 
     return complex(T * U)
 
 
+def _sos_response(sos: np.ndarray, z: complex) -> complex:
+    out = complex(1.0)
+    for row in np.asarray(sos, dtype=float):
+        out *= (row[0] + row[1] / z + row[2] / z**2) / (row[3] + row[4] / z + row[5] / z**2)
+    return out
+
+
+def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray, L_c: np.ndarray,
+                  Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, c: complex) -> complex:
+    """The demodulated p_c residual ``E`` of the closed loop at one w2 frequency, correction ``c``.
+
+    The loop is linear for a fixed ``c`` (no saturation), so its steady state under the
+    plant's w2 at ``omega`` is one complex linear solve: unknowns are the phasors of the
+    plant state, the estimate ``x_hat``, the tracking filter state ``w`` and the valve
+    input ``u``. The result is ``E = P_c / (j W_0)``, the mean of the adaptation's
+    ``2 (p_c - r) conj(q) / |q|^2``.
+
+    Parameters
+    ----------
+    base : Design
+        The mode-1 design (``Phi``, ``Gamma``, ``H``, ``K``, filter).
+    D : int
+        Controller dead time in ticks (estimator input delay, prediction horizon).
+    track_sigma : float
+        Tracking filter decay rate (1/s).
+    omega : float
+        w2 angular frequency (rad/s, > 0).
+    Phi_w2, L_c, Pi_po, L : ndarray
+        The schedule at ``omega``.
+    plant : LoopPlant
+        The plant in the loop.
+    c : complex
+        The correction.
+
+    Returns
+    -------
+    complex
+    """
+    Ts = base.inputs.Ts
+    z = complex(math.cos(omega * Ts), math.sin(omega * Ts))
+    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, Ts)
+    n = Phi_p.shape[0]
+    phi = np.array(base.Phi, dtype=float)
+    phi[0:2, 3:5] = Phi_w2
+    S = oscillator(omega, Ts)
+    phi[3:5, 3:5] = S
+    K = np.ravel(base.K)
+    rho = math.exp(-track_sigma * Ts)
+    lt = np.array([1.0 - rho * rho, S[0, 0] * (1.0 - rho) ** 2 / S[0, 1]])
+    g = K[1] * np.asarray(Pi_po) + np.asarray(L) @ oscillator(omega, D * Ts)
+    Cc = np.array([[c.real, c.imag / omega], [-c.imag * omega, c.real]])
+    iX, iE, iW, iU = 0, n, n + 5, n + 7
+    M = np.zeros((n + 8, n + 8), complex)
+    rhs = np.zeros(n + 8, complex)
+    M[iX:iX + n, iX:iX + n] = z * np.eye(n) - Phi_p
+    M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * omega * plant.dead_time)
+    rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
+    IL = np.eye(5) - L_c @ base.H
+    M[iE:iE + 5, iE:iE + 5] = np.eye(5) - IL @ phi / z
+    M[iE:iE + 5, iU] = -(IL @ base.Gamma) * z ** (-1 - D)
+    M[iE:iE + 5, iX:iX + 2] = -L_c
+    M[iW:iW + 2, iW:iW + 2] = np.eye(2) - (np.eye(2) - np.outer(lt, [1.0, 0.0])) @ S / z
+    M[iW:iW + 2, iE + 3] = -lt
+    M[iU, iU] = 1.0
+    M[iU, iE:iE + 2] = K
+    M[iU, iE + 2] += _sos_response(base.filter_sos, z)
+    M[iU, iW:iW + 2] = -(g @ Cc)
+    x = np.linalg.solve(M, rhs)
+    return complex(x[iX] / (1j * x[iW]))
+
+
+def _fold(c: complex, omega: float, v: np.ndarray) -> np.ndarray:
+    """``v C(c)``: the gain row ``v`` applied to ``c`` times the oscillator state."""
+    return np.asarray(v) @ np.array([[c.real, c.imag / omega], [-c.imag * omega, c.real]])
+
+
 @dataclass(frozen=True, eq=False)
 class Mode2Design:
     """Everything mode 2 needs beyond the mode-1 design.
@@ -366,7 +481,7 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
                  valve: ValveModel | None = None, omegas: np.ndarray | None = None,
                  adapt_gain: float = DEFAULT_ADAPT_GAIN, adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN,
                  adapt_c_max: float = DEFAULT_ADAPT_C_MAX, adapt_q2_min: float = DEFAULT_ADAPT_Q2_MIN,
-                 track_sigma: float = DEFAULT_TRACK_SIGMA) -> Mode2Design:
+                 track_sigma: float = DEFAULT_TRACK_SIGMA, loop_plant: LoopPlant | None = None) -> Mode2Design:
     """Compute the mode-2 schedule for a mode-1 design.
 
     Parameters
@@ -386,6 +501,9 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
         Adaptation settings (see :class:`Mode2Design`).
     track_sigma : float
         Decay rate (1/s) of the tracking filter (see :class:`Mode2Design`).
+    loop_plant : LoopPlant, optional
+        Make the design loop-aware for this plant (module docstring, 6): the correction
+        that cancels on it and its ``kappa`` are folded into the schedule.
 
     Returns
     -------
@@ -426,9 +544,22 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
             kinv[i] = [(1 / kappa).real, (1 / kappa).imag]
         else:
             kinv[i] = [0.0, 0.0]
+    Phi_w2 = np.ascontiguousarray(grid["Phi"][:, 0:2, 3:5])
+    L_c = np.ascontiguousarray(grid["L_c"])
+    if loop_plant is not None:
+        for i, w in enumerate(om):
+            if w <= 0.0:
+                continue
+            args = (base, D, float(track_sigma), float(w), Phi_w2[i], L_c[i], Pi_po[i], L[i], loop_plant)
+            E0 = loop_residual(*args, 0j)
+            kappa = loop_residual(*args, 1 + 0j) - E0
+            c_star = -E0 / kappa
+            Pi_po[i] = _fold(c_star, float(w), Pi_po[i])
+            L[i] = _fold(c_star, float(w), L[i])
+            k = 1.0 / (kappa * c_star)
+            kinv[i] = [k.real, k.imag]
     return Mode2Design(base=base, dead_time=float(dead_time), valve=valve, omega=om,
-                       Phi_w2=np.ascontiguousarray(grid["Phi"][:, 0:2, 3:5]),
-                       L_c=np.ascontiguousarray(grid["L_c"]), Pi_po=Pi_po, L=L, kappa_inv=kinv,
+                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv,
                        adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
                        adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
                        track_sigma=float(track_sigma))
@@ -438,3 +569,43 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
 def default_mode2_design() -> Mode2Design:
     """The mode-2 schedule of the shipped default design (the FMU's start values)."""
     return design_mode2(load_default_design())
+
+
+def rig_fit_loop_plant(parameters: dict[str, Any] | None = None) -> LoopPlant:
+    """The linear plant a loop-aware design uses for HydraulicBrake's "rig-fit" parameter set.
+
+    The rig-fit valve is asymmetric (damping ``valve_zeta`` rising, ``valve_zeta_fall``
+    falling; dead time ``dead_time`` rising, ``dead_time_fall`` falling). Under the
+    cancelling sine it rises half the time and falls the other half, so the linear design
+    plant takes the mean of each (zeta 0.694, dead time 15 ms). On the rig-fit plant at
+    400 rpm this puts the start of the adaptation next to the correction that cancels
+    (measured ``c*`` about ``j`` in the plain design's terms) where the rising values alone
+    (zeta 0.39, 20 ms) are 0.6 away and the adaptation does not find it.
+
+    Parameters
+    ----------
+    parameters : dict, optional
+        HydraulicBrake parameters (SI: k_dc in Pa/V); default the "rig-fit" set on top of
+        the paper's constants.
+    """
+    if parameters is None:
+        from smartbrake.fmu_src.parameter_sets import load_parameter_set
+
+        parameters = dict(load_parameter_set("rig-fit"))
+    p = {"k_pc": 40.0, "k_po": 70.0, "k_dc": 0.35e6, "valve_order": 1, "valve_omega": 44.37, "valve_zeta": 0.3876,
+         "dead_time": DEFAULT_DEAD_TIME, "dead_time_asymmetric": False, **parameters}
+    zeta = float(p["valve_zeta"])
+    zeta = 0.5 * (zeta + float(p.get("valve_zeta_fall", zeta)))
+    dead = float(p["dead_time"])
+    if p["dead_time_asymmetric"]:
+        dead = 0.5 * (dead + float(p.get("dead_time_fall", dead)))
+    valve = ValveModel(float(p["valve_omega"]), zeta) if int(p["valve_order"]) == 2 else None
+    return LoopPlant(float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6, valve, dead)
+
+
+@cache
+def rig_fit_mode2_design() -> Mode2Design:
+    """The mode-2 schedule for the rig-fit plant: the shipped design, loop-aware for
+    :func:`rig_fit_loop_plant` (apply it with
+    :func:`smartbrake.fmu_src.controller_defaults.design_parameters`, no rebuild)."""
+    return design_mode2(load_default_design(), loop_plant=rig_fit_loop_plant())

@@ -118,10 +118,10 @@ def _inputs(n: int) -> np.ndarray:
 
 @pytest.mark.parametrize("variant", ["default", "rig-fit design"])
 def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> None:
-    from smartbrake.controller.cancellation import ValveModel
+    from smartbrake.controller.cancellation import rig_fit_mode2_design
 
-    m2 = default_mode2_design() if variant == "default" else design_mode2(
-        load_default_design(), valve=ValveModel(44.37, 0.3876), adapt_gain=0.01, track_sigma=15.0)
+    m2 = default_mode2_design() if variant == "default" else rig_fit_mode2_design().with_adaptation(
+        adapt_gain=0.01, track_sigma=15.0)
     params = {"mode": 2, **({} if variant == "default" else {
         k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_"))})}
     x = _inputs(3000)
@@ -167,16 +167,24 @@ def test_the_residual_oscillation_meets_the_goal(fmu_dir: Path, case) -> None:
     assert ratio <= bench.GOALS[case.group], f"{case.name} at {case.rpm} rpm: ratio {ratio:.3f}"
 
 
-@pytest.mark.parametrize("rpm", [200.0, 400.0])
-def test_rig_fit_plant_is_reported_and_stays_bounded(fmu_dir: Path, rpm: float) -> None:
-    # Goal "aim <= 0.2": met at 200 rpm; at 400 rpm the rig valve's resonance (44 rad/s)
-    # sits on the disturbance (41.9 rad/s), see the benchmark. Here: bounded, finite.
-    r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=rpm)
+@pytest.mark.parametrize("case", [c for c in TABLE if c.group == "rig-fit"], ids=lambda c: f"{c.name}@{c.rpm:.0f}")
+def test_rig_fit_plant_with_the_rig_fit_design(fmu_dir: Path, case) -> None:
+    # Goal "aim <= 0.2": met at 400 rpm (measured 0.072; the default design gives 1.233);
+    # at 200 rpm 0.209, all of it the second harmonic of the asymmetric valve.
+    r = bench.simulate(fmu_dir, 2, case.plant, rpm=case.rpm, controller=case.controller)
     assert np.all(np.isfinite(r["plant.p_c"]))
     assert np.all((r["controller.u_v"] >= 7.0) & (r["controller.u_v"] <= 10.0))
-    if rpm == 200.0:
-        r1 = bench.residual(bench.simulate(fmu_dir, 1, bench.rig_fit_parameters(), rpm=rpm))
-        assert bench.residual(r) / r1 <= 0.25
+    r1 = bench.residual(bench.simulate(fmu_dir, 1, case.plant, rpm=case.rpm))
+    assert bench.residual(r) / r1 <= (0.2 if case.rpm == 400.0 else 0.25)
+
+
+def test_loop_aware_design_on_the_papers_plant_is_the_plain_design() -> None:
+    from smartbrake.controller.cancellation import LoopPlant
+
+    plain = default_mode2_design()
+    aware = design_mode2(load_default_design(), loop_plant=LoopPlant())
+    for name in ("Pi_po", "L", "kappa_inv"):
+        np.testing.assert_allclose(getattr(aware, name), getattr(plain, name), rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("rpm", [0.0, 200.0, 400.0])
