@@ -8,8 +8,12 @@ are SI floats once loaded.
 Modules: :mod:`.units` (the unit registry and SI conversion), :mod:`.schema` (the
 models), :mod:`.profiles` (input time courses), :mod:`.metrics` (pure metric
 functions), :mod:`.checks` (checks on a result), :mod:`.signals` (result columns),
-:mod:`.parameters` (plant and controller parameters), :mod:`.rules` (cross-field
-rules), :mod:`.locate` (key-to-line locator), :mod:`.load` (reading files).
+:mod:`.parameters` (plant and controller parameters, from the FMUs' variable tables),
+:mod:`.rules` (cross-field rules), :mod:`.locate` (key-to-line locator), :mod:`.load`
+(reading files), :mod:`.runner` (running a scenario: FMUs, slots, master, checks,
+verdict), :mod:`.report` (CSV, MF4, plots, summary, HTML, index, JUnit), :mod:`.sweep`
+(parameter sweeps on Dask), :mod:`.cli` (``smartbrake validate/run/sweep``) and
+:mod:`.pytest_plugin` (scenario files as pytest items).
 """
 
 from .checks import METRICS, CheckResult, evaluate_check

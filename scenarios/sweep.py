@@ -288,6 +288,11 @@ def local_cluster(workers: int | None = None) -> Any:
                         dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
 
 
+def _warm_up() -> None:
+    """Import the runner on a worker (the scenario schema reads the FMUs' variable tables)."""
+    from . import runner  # noqa: F401
+
+
 def _chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
     """About four chunks per worker (for balance), at most 25 runs each (for progress)."""
     size = max(1, min(25, math.ceil(len(runs) / (4 * max(1, workers)))))
@@ -351,6 +356,7 @@ def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | Non
             own_client = False
         try:
             n_workers = len(client.scheduler_info()["workers"])
+            client.run(_warm_up)  # imports and tables, outside the timed part
             started = time.perf_counter()
             shared = client.scatter(blobs, broadcast=True)
             futures = [client.submit(run_chunk, scenario, chunk, shared, pure=False)
