@@ -80,7 +80,7 @@ def run_main(argv: list[str]) -> int:
         return EXIT_ERROR
     scenarios = [(path, load_scenario(path)) for path in paths]
 
-    from .report import CAN_LOG_NAME, folder_name, write_index, write_junit, write_scenario_report
+    from .report import CAN_LOG_NAME, describe_check, folder_name, write_index, write_junit, write_scenario_report
     from .runner import Runner
 
     out: Path = args.output
@@ -98,8 +98,6 @@ def run_main(argv: list[str]) -> int:
               f"{outcome.elapsed:.2f} s): {report.html}")
         if outcome.error:
             print(f"      error: {outcome.error}")
-        from .report import describe_check
-
         for check in outcome.failed:
             print(f"      failed: {describe_check(check)}")
     index = write_index(reports, out)

@@ -361,7 +361,7 @@ class Runner:
         step = scenario.communication_step
         duration = scenario.steps() * step
         events = _events(scenario)
-        with self._progress(scenario, duration) as progress:
+        with self._progress(scenario) as progress:
             if not on_rig:
                 master = closed_loop(self._slot("plant", plant_file.path), controller, step)
                 result = master.run(duration, _signals(scenario, overrides.inputs), {"plant": plant_parameters, "controller": start_values},
@@ -397,7 +397,7 @@ class Runner:
                           plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
                           overrun_policy=OverrunPolicy(max_feedback_age=plant.max_feedback_age))
 
-    def _progress(self, scenario: Scenario, duration: float) -> Any:
+    def _progress(self, scenario: Scenario) -> Any:
         """A context manager yielding the master's progress callback (or None)."""
         from contextlib import contextmanager, nullcontext
 
