@@ -21,6 +21,7 @@ naming the interface and channel.
 
 from __future__ import annotations
 
+import logging
 import socket
 from typing import Any
 
@@ -28,6 +29,17 @@ import can
 
 from smartbrake.errors import BusError
 from smartbrake.hil.make_dbc import BITRATE
+
+
+class _SplitFrameNotice(logging.Filter):
+    """python-can's socketcand client warns whenever a frame arrives split across two TCP
+    reads, which is normal on a stream socket; it then waits for the rest, losing nothing."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Got incomplete message")
+
+
+logging.getLogger("can.interfaces.socketcand.socketcand").addFilter(_SplitFrameNotice())
 
 #: How long the socketcand port probe waits for the server to accept [s].
 PROBE_TIMEOUT_S = 1.0
