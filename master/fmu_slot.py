@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import shutil
 import tempfile
+import weakref
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -75,6 +76,8 @@ class FMUSlot:
             if n not in fmu.variables:
                 raise FMUError(f"{fmu.path} ({name} slot): missing variable {n!r}")
         self.units = {n: _unit(fmu.variables[n]) for n in self.output_names}
+        self.input_units = {n: _unit(fmu.variables[n]) for n in self.input_names}
+        self._input_starts = [float(fmu.variables[n].start or 0.0) for n in self.input_names]
         self.messages: deque[str] = deque(maxlen=200)
         self._slave: FMU2Slave | None = None
         self._unzip: str | None = None
@@ -103,8 +106,11 @@ class FMUSlot:
         self.stop()
         self._last_error = ""
         md = self.fmu.model_description
-        self._unzip = tempfile.mkdtemp(prefix=f"smartbrake-{self.name}-")
-        fmpy.extract(str(self.fmu.path), self._unzip)
+        if self._unzip is None:  # unpacked once per slot, removed when the slot goes away
+            self._unzip = tempfile.mkdtemp(prefix=f"smartbrake-{self.name}-")
+            fmpy.extract(str(self.fmu.path), self._unzip)
+            self._cleanup = weakref.finalize(self, shutil.rmtree, self._unzip, True)
+        self._in[:] = self._input_starts  # a restarted slot starts from the FMU's start values again
         slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip,
                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
         self._slave = slave
@@ -120,7 +126,6 @@ class FMUSlot:
             slave.setupExperiment(startTime=start_ns * 1e-9)
             slave.enterInitializationMode()
             self._apply(parameters)
-            self._set_real_now()
             slave.exitInitializationMode()
         except FMUError:
             raise
@@ -139,12 +144,6 @@ class FMUSlot:
         self._component = ctypes.c_void_p(slave.component)
         self._n_in = len(self.input_names)
         self._n_out = len(self.output_names)
-
-    def _set_real_now(self) -> None:
-        """Apply the input buffer through fmpy (used during initialization)."""
-        assert self._slave is not None
-        if self.input_names:
-            self._slave.setReal(list(self._in_vr), list(self._in))
 
     def _apply(self, parameters: Mapping[str, ParameterValue]) -> None:
         assert self._slave is not None
@@ -226,9 +225,6 @@ class FMUSlot:
                 slave.freeInstance()
             except Exception:  # noqa: BLE001
                 pass
-        if self._unzip:
-            shutil.rmtree(self._unzip, ignore_errors=True)
-            self._unzip = None
 
 
 def _unit(v: object) -> str:

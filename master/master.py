@@ -245,6 +245,8 @@ class Master:
 
         columns = ["time", *(f"input.{s}" for s in names)]
         units = {"time": "s"}
+        for signal, d_slot, d_var in self._feeds:  # a signal has the unit of the input it drives
+            units.setdefault(f"input.{signal}", getattr(self._slot(d_slot), "input_units", {}).get(d_var, ""))
         for s in self.slots:
             slot_units = getattr(s, "units", {})
             for o in s.output_names:

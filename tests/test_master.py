@@ -313,3 +313,14 @@ def test_bad_signals_and_unknown_names_are_input_errors(fmus) -> None:
         m.run(0.01, signals(10), events=[Event(0.0, "rig", {"x": 1})])
     with pytest.raises(InputError, match="unknown algorithm"):
         Master([], STEP, "newton")  # type: ignore[arg-type]
+
+
+def test_a_restarted_loop_reproduces_its_first_run(fmus) -> None:
+    """Slots keep nothing from one run to the next (inputs start from the FMUs' start values)."""
+    plant, controller = fmus
+    loop = closed_loop(plant_fmu_slot(plant), controller_fmu_slot(controller), 1e-3)
+    first = loop.run(0.3, signals(300))
+    second = loop.run(0.3, signals(300))
+    for column in first.columns:
+        np.testing.assert_array_equal(first[column], second[column], err_msg=column)
+    assert first.units["input.p_ref"] == "Pa" and first.units["input.shaft_speed"] == "rad/s"
