@@ -71,7 +71,6 @@ def table_cases() -> list[Case]:
             # wrapping its shaft angle)
             cases.append(Case("frequency +-5 %", f"plant order {order}", rpm, {"w2_order": order}))
     rig = rig_fit_parameters()
-    rig = rig_fit_parameters()
     for rpm in (200.0, 400.0):
         # a user with the rig-fit plant uses the rig-fit design (parameters, no rebuild)
         cases.append(Case("rig-fit", "rig-fit design", rpm, rig, rig_fit_controller()))
@@ -90,7 +89,7 @@ def rig_fit_controller() -> dict[str, float]:
     from smartbrake.controller.cancellation import rig_fit_mode2_design
 
     m2 = rig_fit_mode2_design()
-    return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_"))}
+    return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_", "guard_"))}
 
 
 def corner_plants() -> list[dict[str, float]]:
@@ -180,6 +179,28 @@ def corners(fmu_dir: Path, rpm: float, controller2: Mapping[str, Any] | None = N
         finite = bool(np.all(np.isfinite(r2["plant.p_c"])))
         rows.append({"plant": plant, "rpm": rpm, "rms1": e1, "rms2": e2, "finite": finite,
                      "res1": residual(r1, 0.9), "res2": residual(r2, 0.9)})
+    return rows
+
+
+#: The guard switched off (for the comparison rows).
+GUARD_OFF = {"guard_fade_out": 0.0}
+
+
+def mismatched(fmu_dir: Path) -> list[dict[str, Any]]:
+    """A design that does not match the plant, with and without the guard.
+
+    Rows: the default (paper-model) design on the rig-fit plant, the rig-fit design on the
+    paper's plant, at 200 and 400 rpm; ``off`` and ``on`` are the residual ratios mode 2 /
+    mode 1 with the guard switched off and with the default guard.
+    """
+    rows = []
+    for name, plant, ctrl in (("rig-fit plant, paper design", rig_fit_parameters(), {}),
+                              ("paper's plant, rig-fit design", {}, rig_fit_controller())):
+        for rpm in (200.0, 400.0):
+            r1 = residual(simulate(fmu_dir, 1, plant, rpm=rpm))
+            off = residual(simulate(fmu_dir, 2, plant, rpm=rpm, controller={**ctrl, **GUARD_OFF}))
+            on = residual(simulate(fmu_dir, 2, plant, rpm=rpm, controller=ctrl))
+            rows.append({"name": name, "rpm": rpm, "res1": r1, "off": off / r1, "on": on / r1})
     return rows
 
 
@@ -333,12 +354,9 @@ def main(argv: list[str] | None = None) -> int:
     for row in saturation(args.fmu_dir):
         print(f"{row['p_ref']:6.2f} {row['res1'] / 1e3:9.1f}kPa {row['res2'] / 1e3:9.1f}kPa {100 * row['cancelled']:8.1f}% "
               f"{100 * row['saturated_fraction']:8.1f}% {row['mean_error'] / 1e3:7.1f}kPa")
-    print("\nextra: the rig-fit plant with the default (paper-model) design, and the rig-fit design on the paper's plant:")
-    for rpm in (200.0, 400.0):
-        r1, r2, q = ratio(args.fmu_dir, rig_fit_parameters(), rpm)
-        _, r2n, qn = ratio(args.fmu_dir, {}, rpm, rig_fit_controller())
-        print(f"  {rpm:5.0f} rpm: rig-fit plant, default design: mode 1 {r1 / 1e3:.1f} kPa, mode 2 {r2 / 1e3:.1f} kPa, "
-              f"ratio {q:.3f}; paper's plant, rig-fit design: ratio {qn:.3f}")
+    print("\nthe guard: mismatched designs (mode 2 / mode 1 residual; guard off = guard_fade_out 0):")
+    for row in mismatched(args.fmu_dir):
+        print(f"  {row['name']:<36} {row['rpm']:5.0f} rpm: guard off {row['off']:.3f}, guard on {row['on']:.3f}")
     print("\nextra: the same frequency error the other way round (plant order 1, controller assuming 1/0.95, 1/1.05):")
     for rpm in (200.0, 400.0):
         for order in (0.95, 1.05):

@@ -13,8 +13,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``Phi[0:2, 3:5]``, and the current-estimator gain ``L_c`` are linearly interpolated on
    a grid of ``omega`` (default 0 to 1000 rpm every 20 rpm: interpolation error below
    1e-4 of the gains, see ``benchmarks/w2_cancellation.py --grid``). The estimator is fed
-   the applied valve input delayed by the dead time D (always, in mode 2: the cancelling
-   input is large and a model without the dead time would explain its effect as w2).
+   the applied valve input of the last tick, as in mode 1, except for its cancelling part
+   ``u_L``, which it gets delayed by the dead time D (that part is large and fast, and a
+   model without the dead time would explain its effect as w2). With nothing cancelled
+   (near standstill, guard faded out) the estimator is mode 1's.
 
 2. **Regulator equations** (discrete output regulation, Francis/Davison). With the
    plant ``x[k+1] = Phi_p x[k] + Gamma_p u_valve[k] + Gamma_w w[k]``, the exosystem
@@ -83,6 +85,22 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    loop-aware cancellation. For the paper's plant the loop-aware design is the plain one
    (``c* = 1``, the same ``kappa``).
 
+7. **Guard: never worse than mode 1.** A cancellation that does not fit the plant (a
+   design for another plant: the paper design on the rig-fit plant at 400 rpm, 1.2 x mode
+   1's residual; the rig-fit design on the paper's plant, 2.2 x) drives ``c`` the wrong way
+   until the valve saturates. Two monitors at the rate ``guard_sigma``: the fraction of the
+   time the valve is saturated, and the residual phasor ``P = 2 e conj(q)`` against
+   ``|q|^2`` (``|E|`` weighted by the disturbance, so start-up transients with a small ``q``
+   do not count). The guard trips when ``c`` sits at its bound, or when the valve is
+   saturated more than ``guard_sat_max`` of the time while the residual exceeds
+   ``guard_e_max`` times the estimated w2 (the adaptation is frozen then and cannot bring
+   it down). A tripped guard fades the cancellation (``c`` times a gain 1 -> 0) out over
+   ``guard_fade_out`` and resets ``c`` to 1 (nothing winds up: the adaptation runs at the
+   rate ``adapt_gain * guard``); mode 2 is then mode 1 but for the estimator's
+   frequency. It re-arms when the w2 frequency or the reference moves by ``guard_rearm``
+   (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
+   step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
+
 A narrow tracking filter (``track_sigma``) sits between the estimator's w2 and the
 cancellation: without it the fast estimator passes model mismatch straight into the
 cancelling command, and the loop through an unmodelled resonant valve (the rig-fit plant)
@@ -119,6 +137,16 @@ DEFAULT_ADAPT_C_MAX = 2.0
 DEFAULT_ADAPT_Q2_MIN = 1e-6
 #: Decay rate (1/s) of the tracking filter between the estimator and the cancellation.
 DEFAULT_TRACK_SIGMA = 10.0
+#: Guard (module docstring, 7): rate (1/s) of its monitors of the residual phasor and the
+#: valve saturation, the residual phasor magnitude it tolerates, the fraction of the time
+#: the valve may sit at a limit, and the fade-out / fade-in times of the cancellation (s).
+DEFAULT_GUARD_SIGMA = 1.0
+DEFAULT_GUARD_E_MAX = 1.0
+DEFAULT_GUARD_SAT_MAX = 0.2
+DEFAULT_GUARD_FADE_OUT = 0.5
+DEFAULT_GUARD_FADE_IN = 1.0
+#: Relative change of the w2 frequency or the reference that re-arms a tripped guard.
+DEFAULT_GUARD_REARM = 0.1
 
 
 def default_schedule_omegas(w2_order: float = 1.0) -> np.ndarray:
@@ -381,7 +409,10 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
     IL = np.eye(5) - L_c @ base.H
     M[iE:iE + 5, iE:iE + 5] = np.eye(5) - IL @ phi / z
-    M[iE:iE + 5, iU] = -(IL @ base.Gamma) * z ** (-1 - D)
+    # the estimator's input: the applied input of the last tick, its cancelling part u_L D ticks older
+    gL = (np.asarray(L) @ oscillator(omega, D * Ts)) @ Cc
+    M[iE:iE + 5, iU] = -(IL @ base.Gamma) / z
+    M[iE:iE + 5, iW:iW + 2] = -np.outer(IL @ base.Gamma, gL) * (z ** (-1 - D) - 1.0 / z)
     M[iE:iE + 5, iX:iX + 2] = -L_c
     M[iW:iW + 2, iW:iW + 2] = np.eye(2) - (np.eye(2) - np.outer(lt, [1.0, 0.0])) @ S / z
     M[iW:iW + 2, iE + 3] = -lt
@@ -426,6 +457,10 @@ class Mode2Design:
     adapt_gain, adapt_omega_min, adapt_c_max, adapt_q2_min : float
         Adaptation rate per tick, frequency below which it is frozen (rad/s), bound on
         ``|c - 1|``, and the ``|q|^2`` (MPa^2) below which it pauses.
+    guard_sigma, guard_e_max, guard_sat_max, guard_fade_out, guard_fade_in, guard_rearm : float
+        The guard (module docstring, 7): monitor rate (1/s), tolerated residual phasor
+        ``|E|``, tolerated saturated fraction, fade-out and fade-in times (s; fade-out 0: no
+        guard), relative change of the operating point that re-arms it.
     track_sigma : float
         Decay rate (1/s) of the tracking filter: a second, narrow observer of the
         oscillator at omega, driven by the estimator's w2. It passes the disturbance
@@ -448,6 +483,12 @@ class Mode2Design:
     adapt_c_max: float = DEFAULT_ADAPT_C_MAX
     adapt_q2_min: float = DEFAULT_ADAPT_Q2_MIN
     track_sigma: float = DEFAULT_TRACK_SIGMA
+    guard_sigma: float = DEFAULT_GUARD_SIGMA
+    guard_e_max: float = DEFAULT_GUARD_E_MAX
+    guard_sat_max: float = DEFAULT_GUARD_SAT_MAX
+    guard_fade_out: float = DEFAULT_GUARD_FADE_OUT
+    guard_fade_in: float = DEFAULT_GUARD_FADE_IN
+    guard_rearm: float = DEFAULT_GUARD_REARM
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -456,7 +497,8 @@ class Mode2Design:
         return delay_ticks(self.dead_time, self.base.inputs.Ts)
 
     def with_adaptation(self, **changes: float) -> Mode2Design:
-        """A copy with other adaptation settings (``adapt_gain=0`` gives the plain feed-forward)."""
+        """A copy with other adaptation or guard settings (``adapt_gain=0`` gives the plain
+        feed-forward, ``guard_fade_out=0`` switches the guard off)."""
         return replace(self, **changes)
 
     def parameters(self) -> dict[str, Any]:
@@ -473,6 +515,12 @@ class Mode2Design:
             "adapt_c_max": float(self.adapt_c_max),
             "adapt_q2_min": float(self.adapt_q2_min),
             "track_sigma": float(self.track_sigma),
+            "guard_sigma": float(self.guard_sigma),
+            "guard_e_max": float(self.guard_e_max),
+            "guard_sat_max": float(self.guard_sat_max),
+            "guard_fade_out": float(self.guard_fade_out),
+            "guard_fade_in": float(self.guard_fade_in),
+            "guard_rearm": float(self.guard_rearm),
             "dead_time": float(self.dead_time),
         }
 
@@ -481,7 +529,10 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
                  valve: ValveModel | None = None, omegas: np.ndarray | None = None,
                  adapt_gain: float = DEFAULT_ADAPT_GAIN, adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN,
                  adapt_c_max: float = DEFAULT_ADAPT_C_MAX, adapt_q2_min: float = DEFAULT_ADAPT_Q2_MIN,
-                 track_sigma: float = DEFAULT_TRACK_SIGMA, loop_plant: LoopPlant | None = None) -> Mode2Design:
+                 track_sigma: float = DEFAULT_TRACK_SIGMA, loop_plant: LoopPlant | None = None,
+                 guard_sigma: float = DEFAULT_GUARD_SIGMA, guard_e_max: float = DEFAULT_GUARD_E_MAX,
+                 guard_sat_max: float = DEFAULT_GUARD_SAT_MAX, guard_fade_out: float = DEFAULT_GUARD_FADE_OUT,
+                 guard_fade_in: float = DEFAULT_GUARD_FADE_IN, guard_rearm: float = DEFAULT_GUARD_REARM) -> Mode2Design:
     """Compute the mode-2 schedule for a mode-1 design.
 
     Parameters
@@ -504,6 +555,8 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
     loop_plant : LoopPlant, optional
         Make the design loop-aware for this plant (module docstring, 6): the correction
         that cancels on it and its ``kappa`` are folded into the schedule.
+    guard_sigma, guard_e_max, guard_sat_max, guard_fade_out, guard_fade_in, guard_rearm : float
+        The guard (see :class:`Mode2Design`; ``guard_fade_out = 0`` switches it off).
 
     Returns
     -------
@@ -521,7 +574,9 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
         raise InputError(f"the mode-2 schedule needs {SCHED_N} strictly increasing frequencies from 0 rad/s")
     for name, value in (("adapt_gain", adapt_gain), ("adapt_omega_min", adapt_omega_min),
                         ("adapt_c_max", adapt_c_max), ("adapt_q2_min", adapt_q2_min),
-                        ("track_sigma", track_sigma)):
+                        ("track_sigma", track_sigma), ("guard_sigma", guard_sigma), ("guard_e_max", guard_e_max),
+                        ("guard_sat_max", guard_sat_max), ("guard_fade_out", guard_fade_out),
+                        ("guard_fade_in", guard_fade_in), ("guard_rearm", guard_rearm)):
         if not math.isfinite(float(value)) or float(value) < 0.0:
             raise InputError(f"{name} must be a finite number >= 0 (got {value!r})")
     if float(adapt_gain) >= 0.5:
@@ -562,7 +617,10 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
                        Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv,
                        adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
                        adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
-                       track_sigma=float(track_sigma))
+                       track_sigma=float(track_sigma), guard_sigma=float(guard_sigma),
+                       guard_e_max=float(guard_e_max), guard_sat_max=float(guard_sat_max),
+                       guard_fade_out=float(guard_fade_out), guard_fade_in=float(guard_fade_in),
+                       guard_rearm=float(guard_rearm))
 
 
 @cache
@@ -609,3 +667,44 @@ def rig_fit_mode2_design() -> Mode2Design:
     :func:`rig_fit_loop_plant` (apply it with
     :func:`smartbrake.fmu_src.controller_defaults.design_parameters`, no rebuild)."""
     return design_mode2(load_default_design(), loop_plant=rig_fit_loop_plant())
+
+
+#: The mode-2 designs a scenario can select by name (:func:`named_mode2_design`).
+MODE2_DESIGN_NAMES: tuple[str, ...] = ("paper", "rig-fit")
+
+#: The FMU parameters a mode-2 design sets (prefixes of their names).
+MODE2_PARAMETER_PREFIXES: tuple[str, ...] = ("sched_", "adapt_", "track_", "guard_")
+
+
+def named_mode2_design(name: str = "paper") -> dict[str, float]:
+    """The BrakeController parameters of a named mode-2 design, for a scenario to apply.
+
+    Parameters
+    ----------
+    name : str
+        ``"paper"`` (the default: the schedule of the shipped design on the paper's plant,
+        the FMU's start values) or ``"rig-fit"`` (:func:`rig_fit_mode2_design`, loop-aware
+        for HydraulicBrake's "rig-fit" parameter set).
+
+    Returns
+    -------
+    dict
+        Scalar FMU parameter name (``sched_L[3,1]``, ``adapt_gain``, ``guard_e_max``, ...)
+        -> value: every ``sched_*``, ``adapt_*``, ``track_*`` and ``guard_*`` parameter.
+        Applied as the controller's parameters of a run; no rebuild.
+
+    Raises
+    ------
+    InputError
+        ``name`` is not one of :data:`MODE2_DESIGN_NAMES`.
+    """
+    from smartbrake.fmu_src.controller_defaults import design_parameters
+
+    if name == "paper":
+        m2 = default_mode2_design()
+    elif name == "rig-fit":
+        m2 = rig_fit_mode2_design()
+    else:
+        known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
+        raise InputError(f"unknown mode-2 design {name!r} (known: {known})")
+    return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(MODE2_PARAMETER_PREFIXES)}

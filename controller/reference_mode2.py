@@ -13,7 +13,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``Phi[3:5, 3:5] = oscillator(omega, Ts)``
     (:func:`~smartbrake.controller.cancellation.oscillator`);
 (d) predict and correct exactly as mode 1 (:mod:`smartbrake.controller.reference`), with
-    ``u_est = u_applied[k-1-D]`` (always delayed in mode 2);
+    ``u_est = u_slow[k-1] + u_La[k-1-D]`` (only the cancelling part delayed; see (f));
 (e) ``w1_f = SOS(x_hat[2])``;
 (e') the tracking filter of the oscillator state (a narrow observer at omega driven by the
     estimate ``x_hat[3]``): ``rho = exp(-track_sigma * Ts)``, ``S = oscillator(omega, Ts)``,
@@ -40,15 +40,30 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     cancelling sine is shrunk to fit the valve range instead of being clipped: no
     harmonics, no shift of the mean) and call the tick limited;
     ``u = u_base + u_ff``, ``u_v = clamp(u + u_zero, u_v_min, u_v_max)``, saturated when
-    limited or ``u_v != u + u_zero``; ``u_applied = u_v - u_zero`` into the delay buffer;
-(g) adapt, if ``s > 0``, not saturated and ``adapt_gain > 0``: ``q_re = w[1] / omega``,
+    limited or ``u_v != u + u_zero``; ``u_applied = u_v - u_zero``; ``u_La`` is ``u_L``
+    times the same shrink factor (0 when ``h <= 0``) and goes into the delay buffer,
+    ``u_slow = u_applied - u_La`` is kept for the next tick. All of ``u_tr``, ``u_L``,
+    ``u_q`` carry the factor ``s * guard`` (computed as ``sg = s * guard`` first);
+(g) monitors: ``alpha = 1 - exp(-guard_sigma Ts)``, ``sat_f += alpha (saturated - sat_f)``;
+    ``q`` as below (``q_re = 0`` at ``omega = 0``); if ``s > 0`` and ``q2 > adapt_q2_min``:
+    ``P0 += alpha ((2 e) q_re - P0)``, ``P1 += alpha (-(2 e) q_im - P1)``,
+    ``Q += alpha (q2 - Q)``, else all three decay (``P -= alpha P``). Then the adaptation
+    (below, with ``E`` scaled to ``|E| <= 1`` and ``g = adapt_gain * s * guard``), then the
+    guard (if ``guard_fade_out > 0``; code of :meth:`Mode2Reference.tick`): re-arm if
+    tripped and the frequency or the reference moved by ``guard_rearm`` (monitors reset);
+    trouble = ``c`` at its bound (``|c-1|^2 >= 0.999 c_max^2``) or ``sat_f > guard_sat_max``
+    and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
+    tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else
+    ``guard += Ts / guard_fade_in`` (to 1).
+    Adapt, if ``s > 0``, not saturated and ``adapt_gain > 0``: ``q_re = w[1] / omega``,
     ``q_im = w[0]``, ``q2 = q_re * q_re + q_im * q_im``; if ``q2 > adapt_q2_min``:
     ``e = y[0] - r``, ``f = 2 e / q2``, ``E_re = f q_re``, ``E_im = -f q_im``,
     ``g = adapt_gain * s``, ``a = a - g (E_re k_re - E_im k_im)``,
     ``b = b - g (E_re k_im + E_im k_re)`` (``[k_re, k_im] = kappa_inv``); then if
     ``(a - 1)^2 + b^2 > c_max^2`` scale ``a - 1`` and ``b`` by ``c_max / sqrt(...)``.
 
-Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``.
+Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
+``guard = 1``, monitors 0, not tripped.
 """
 
 from __future__ import annotations
@@ -109,6 +124,12 @@ class Mode2Reference:
         self._c_max = float(design.adapt_c_max)
         self._q2_min = float(design.adapt_q2_min)
         self._sigma = float(design.track_sigma)
+        self._g_sigma = float(design.guard_sigma)
+        self._g_e_max = float(design.guard_e_max)
+        self._g_sat_max = float(design.guard_sat_max)
+        self._g_out = float(design.guard_fade_out)
+        self._g_in = float(design.guard_fade_in)
+        self._g_rearm = float(design.guard_rearm)
         self._filter = SosFilter(b.filter_sos)
         self.reset()
 
@@ -119,8 +140,16 @@ class Mode2Reference:
         self._head = 0
         self._filter.reset()
         self._wf = [0.0, 0.0]
+        self._slow_prev = 0.0
         self.a = 1.0
         self.b = 0.0
+        self.guard = 1.0
+        self.sat_f = 0.0
+        self.P_f = [0.0, 0.0, 0.0]
+        self.trouble = False
+        self.tripped = False
+        self.trip_omega = 0.0
+        self.trip_ref = 0.0
         self.w1_filtered = 0.0
         self.u_ff = 0.0
         self.u_unsaturated = 0.0
@@ -177,7 +206,7 @@ class Mode2Reference:
                 phi[3 + i][3 + j] = float(S[i, j])
         lc = g["L_c"]
         # predict, correct
-        u_est = self._buffer[self._head]
+        u_est = self._slow_prev + self._buffer[self._head]
         xh = self._x_hat
         x_bar = [0.0] * 5
         for i in range(5):
@@ -226,39 +255,58 @@ class Mode2Reference:
         wd1 = float(SD[1, 0]) * wc0 + float(SD[1, 1]) * wc1
         jd0 = float(SD[0, 0]) * jc0 + float(SD[0, 1]) * jc1
         jd1 = float(SD[1, 0]) * jc0 + float(SD[1, 1]) * jc1
-        u_tr = s * (K[1] * (Pi[0] * wc0 + Pi[1] * wc1))
-        u_L = s * (L[0] * wd0 + L[1] * wd1)
-        u_q = s * (L[0] * jd0 + L[1] * jd1)
+        sg = s * self.guard
+        u_tr = sg * (K[1] * (Pi[0] * wc0 + Pi[1] * wc1))
+        u_L = sg * (L[0] * wd0 + L[1] * wd1)
+        u_q = sg * (L[0] * jd0 + L[1] * jd1)
         u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
         v_base = (u_base + u_tr) + self._u_zero
         h = min(self._u_v_max - v_base, v_base - self._u_v_min)
         A2 = u_L * u_L + u_q * u_q
         u_ff = u_tr + u_L
         limited = False
+        u_La = u_L
         if h <= 0.0:
             limited = u_ff != 0.0
             u_ff = 0.0
+            u_La = 0.0
         elif A2 > h * h:
-            u_ff = u_ff * (h / math.sqrt(A2))
+            scale = h / math.sqrt(A2)
+            u_ff = u_ff * scale
+            u_La = u_L * scale
             limited = True
         u = u_base + u_ff
         u_v_raw = u + self._u_zero
         u_v = min(max(u_v_raw, self._u_v_min), self._u_v_max)
-        saturated = limited or u_v != u_v_raw
-        self._buffer[self._head] = u_v - self._u_zero
+        railed = u_v != u_v_raw
+        saturated = limited or railed
+        u_applied = u_v - self._u_zero
+        self._slow_prev = u_applied - u_La
+        self._buffer[self._head] = u_La
         self._head = (self._head + 1) % len(self._buffer)
-        # adaptation
-        if s > 0.0 and not saturated and self._gain > 0.0:
-            q_re = w[1] / omega
-            q_im = w[0]
-            q2 = q_re * q_re + q_im * q_im
-            if q2 > self._q2_min:
-                e = y[0] - r
-                f = 2.0 * e / q2
-                E_re = f * q_re
-                E_im = -f * q_im
+        # monitors of the saturation and of the residual phasor, and the adaptation
+        alpha = 1.0 - math.exp(-self._g_sigma * self._Ts)
+        self.sat_f = self.sat_f + alpha * ((1.0 if saturated else 0.0) - self.sat_f)
+        q_re = w[1] / omega if omega > 0.0 else 0.0
+        q_im = w[0]
+        q2 = q_re * q_re + q_im * q_im
+        P0, P1, Q = self.P_f
+        if s > 0.0 and q2 > self._q2_min:
+            e = y[0] - r
+            f = 2.0 * e / q2
+            E_re = f * q_re
+            E_im = -f * q_im
+            P0 = P0 + alpha * ((2.0 * e) * q_re - P0)
+            P1 = P1 + alpha * (-(2.0 * e) * q_im - P1)
+            Q = Q + alpha * (q2 - Q)
+            if not saturated and self._gain > 0.0:
+                E2 = E_re * E_re + E_im * E_im
+                if E2 > 1.0:  # a Newton step of at most the rate: |E| > 1 is a transient
+                    fe = 1.0 / math.sqrt(E2)
+                    E_re = E_re * fe
+                    E_im = E_im * fe
                 k_re, k_im = g["kappa_inv"]
-                gs = self._gain * s
+                gs = (self._gain * s) * self.guard
                 a = self.a - gs * (E_re * k_re - E_im * k_im)
                 b = self.b - gs * (E_re * k_im + E_im * k_re)
                 d_re = a - 1.0
@@ -268,6 +316,37 @@ class Mode2Reference:
                     a = 1.0 + d_re * f2
                     b = b * f2
                 self.a, self.b = a, b
+        else:
+            P0 = P0 - alpha * P0
+            P1 = P1 - alpha * P1
+            Q = Q - alpha * Q
+        self.P_f = [P0, P1, Q]
+        # the guard: fade the cancellation out while the adaptation cannot reduce the residual
+        if self._g_out > 0.0:
+            if self.tripped:
+                if abs(omega - self.trip_omega) > self._g_rearm * self.trip_omega or \
+                        abs(r - self.trip_ref) > self._g_rearm * abs(self.trip_ref):
+                    self.tripped = False  # a new operating point: the monitors start afresh
+                    self.sat_f = 0.0
+                    P0 = P1 = Q = 0.0
+                    self.P_f = [0.0, 0.0, 0.0]
+            d_re = self.a - 1.0
+            at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
+            trouble = at_bound or (self.sat_f > self._g_sat_max and
+                                   P0 * P0 + P1 * P1 > (self._g_e_max * self._g_e_max) * (Q * Q))
+            if trouble and not self.tripped:
+                self.tripped = True
+                self.trip_omega = omega
+                self.trip_ref = r
+            if self.tripped:
+                gd = self.guard - self._Ts / self._g_out
+                self.guard = gd if gd > 0.0 else 0.0
+                if self.guard == 0.0:
+                    self.a, self.b = 1.0, 0.0
+            else:
+                gd = self.guard + (self._Ts / self._g_in if self._g_in > 0.0 else 1.0)
+                self.guard = gd if gd < 1.0 else 1.0
+            self.trouble = trouble
         self._x_hat = xh
         self.w1_filtered = w1f
         self.u_ff = u_ff

@@ -133,7 +133,7 @@ def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> 
             slot.set_inputs([r * MPA, pc * MPA, po * MPA, sp, 7.0])
             slot.do_step(k * 1_000_000, 1_000_000)
             rows.append(slot.get_outputs().copy())
-            extra.append(slot.get(["w2_correction_re", "w2_correction_im", "u_ff"]))
+            extra.append(slot.get(["w2_correction_re", "w2_correction_im", "u_ff", "w2_guard"]))
     finally:
         slot.stop()
     out, extra = np.array(rows), np.array(extra)
@@ -142,16 +142,18 @@ def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> 
     for r, pc, po, sp in x:
         u_v = ref.tick(r, pc, po, sp)
         expected.append([u_v, *(ref.x_hat * [MPA, MPA, 1, MPA, MPA])])
-        expected_extra.append([ref.a, ref.b, ref.u_ff])
+        expected_extra.append([ref.a, ref.b, ref.u_ff, ref.guard])
     expected = np.array(expected)
     # equal but for the rounding of the Pa <-> MPa conversion at the FMU boundary
     np.testing.assert_allclose(out[:, 0], expected[:, 0], rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(out[:, [1, 2, 3, 5, 6]], expected[:, 1:], rtol=1e-9, atol=1e-5)
     np.testing.assert_allclose(extra, expected_extra, rtol=1e-9, atol=1e-9)
-    # the inputs reached both limits, the adaptation moved, and the cancellation acted
+    # the inputs reached both limits, the adaptation moved, the cancellation acted and the
+    # guard faded it (these inputs are no plant: the residual does not follow c)
     assert out[:, 0].max() == 10.0 and out[:, 0].min() == 7.0
-    assert abs(complex(*extra[-1, :2]) - 1.0) > 1e-3
+    assert np.abs(extra[:, 0] + 1j * extra[:, 1] - 1.0).max() > 1e-3
     assert np.abs(extra[:, 2]).max() > 0.1
+    assert extra[:, 3].min() < 0.9 and extra[:, 3].max() == 1.0
 
 
 # ---------------------------------------------------------------- the table
@@ -169,13 +171,49 @@ def test_the_residual_oscillation_meets_the_goal(fmu_dir: Path, case) -> None:
 
 @pytest.mark.parametrize("case", [c for c in TABLE if c.group == "rig-fit"], ids=lambda c: f"{c.name}@{c.rpm:.0f}")
 def test_rig_fit_plant_with_the_rig_fit_design(fmu_dir: Path, case) -> None:
-    # Goal "aim <= 0.2": met at 400 rpm (measured 0.072; the default design gives 1.233);
-    # at 200 rpm 0.209, all of it the second harmonic of the asymmetric valve.
+    # Goal "aim <= 0.2": measured 0.185 at 200 rpm (the rest is the second harmonic of the
+    # asymmetric valve), 0.115 at 400 rpm
     r = bench.simulate(fmu_dir, 2, case.plant, rpm=case.rpm, controller=case.controller)
     assert np.all(np.isfinite(r["plant.p_c"]))
     assert np.all((r["controller.u_v"] >= 7.0) & (r["controller.u_v"] <= 10.0))
     r1 = bench.residual(bench.simulate(fmu_dir, 1, case.plant, rpm=case.rpm))
-    assert bench.residual(r) / r1 <= (0.2 if case.rpm == 400.0 else 0.25)
+    assert bench.residual(r) / r1 <= 0.2
+
+
+@pytest.fixture(scope="module")
+def mismatched(fmu_dir: Path) -> list[dict]:
+    return bench.mismatched(fmu_dir)
+
+
+def test_the_guard_keeps_a_mismatched_design_no_worse_than_mode_1(mismatched) -> None:
+    # measured: guard off 0.180 / 1.205 (paper design on the rig-fit plant, 200 / 400 rpm) and
+    # 0.006 / 2.195 (rig-fit design on the paper's plant); guard on 0.180 / 0.999, 0.006 / 1.000
+    for row in mismatched:
+        assert row["on"] <= 1.005, row
+    # where the design still cancels, the guard leaves it alone; where it cannot, it acts
+    worse = [row for row in mismatched if row["off"] > 1.05]
+    assert len(worse) >= 2
+    for row in mismatched:
+        if row["off"] < 0.5:
+            assert row["on"] <= row["off"] + 0.01, row
+
+
+def test_the_guard_fades_out_and_back_in(fmu_dir: Path) -> None:
+    from smartbrake.fmu_src.parameter_sets import load_parameter_set
+
+    # the paper design on the rig-fit plant: faded out at 400 rpm, back in after the speed
+    # drops to 200 rpm (re-armed by the change of frequency), where it cancels again
+    def speed(t):
+        return np.interp(t, [0.0, 3.0, 4.0, 8.0], [400.0, 400.0, 200.0, 200.0])
+
+    plant = dict(load_parameter_set("rig-fit"))
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=speed, duration=8.0)
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=speed, duration=8.0)
+    t = r2["time"]
+    m400, m200 = (t >= 2.0) & (t < 3.0), t >= 7.0
+    p2p = bench.metrics.peak_to_peak
+    assert p2p(t[m400], r2["plant.p_c"][m400]) <= 1.005 * p2p(t[m400], r1["plant.p_c"][m400])
+    assert p2p(t[m200], r2["plant.p_c"][m200]) <= 0.3 * p2p(t[m200], r1["plant.p_c"][m200])
 
 
 def test_loop_aware_design_on_the_papers_plant_is_the_plain_design() -> None:
@@ -183,19 +221,42 @@ def test_loop_aware_design_on_the_papers_plant_is_the_plain_design() -> None:
 
     plain = default_mode2_design()
     aware = design_mode2(load_default_design(), loop_plant=LoopPlant())
-    for name in ("Pi_po", "L", "kappa_inv"):
+    # the same cancellation (c* = 1); kappa differs, since the estimator sees the undelayed
+    # input but for its cancelling part: the loop's kappa is within 25 % and 15 degrees
+    for name in ("Pi_po", "L"):
         np.testing.assert_allclose(getattr(aware, name), getattr(plain, name), rtol=1e-9, atol=1e-12)
+    k_plain = plain.kappa_inv[1:, 0] + 1j * plain.kappa_inv[1:, 1]
+    k_aware = aware.kappa_inv[1:, 0] + 1j * aware.kappa_inv[1:, 1]
+    q = k_plain / k_aware
+    assert np.all(np.abs(np.abs(q) - 1.0) < 0.25) and np.all(np.abs(np.angle(q)) < np.radians(15.0))
 
 
 @pytest.mark.parametrize("rpm", [0.0, 200.0, 400.0])
 def test_the_8_corners_stay_stable_and_track_no_worse(fmu_dir: Path, rpm: float) -> None:
     for row in bench.corners(fmu_dir, rpm):
         assert row["finite"], row["plant"]
-        # measured: at most 1.013 (0 rpm: the delayed estimator input; one corner whose
-        # 0.8 MPa step is beyond the valve at k_dc -30 %)
-        assert row["rms2"] <= 1.02 * row["rms1"], (row["plant"], row["rms2"] / row["rms1"])
+        # mode 2 never tracks worse than mode 1 (0.5 % for numerical noise); at 0 rpm it is
+        # mode 1 (the estimator sees the undelayed input as long as nothing is cancelled)
+        assert row["rms2"] <= 1.005 * row["rms1"], (row["plant"], row["rms2"] / row["rms1"])
+        if rpm == 0.0:
+            assert row["rms2"] == pytest.approx(row["rms1"], rel=1e-6)
         if rpm > 0.0 and row["plant"]["k_dc"] > 0.35e6:  # (at k_dc -30 % the last step saturates)
             assert row["res2"] < row["res1"], row["plant"]
+
+
+def test_named_mode2_designs() -> None:
+    from smartbrake.controller.cancellation import named_mode2_design, rig_fit_mode2_design
+    from smartbrake.errors import InputError
+
+    paper = named_mode2_design("paper")
+    assert paper == named_mode2_design()
+    assert paper == {k: v for k, v in design_parameters(load_default_design()).items()
+                     if k.startswith(("sched_", "adapt_", "track_", "guard_"))}
+    rig = named_mode2_design("rig-fit")
+    assert rig.keys() == paper.keys() and rig["sched_L[20,1]"] == rig_fit_mode2_design().L[19, 0]
+    assert rig["sched_L[20,1]"] != paper["sched_L[20,1]"]
+    with pytest.raises(InputError, match="'rig_fit'"):
+        named_mode2_design("rig_fit")
 
 
 def test_saturation_degrades_gracefully(fmu_dir: Path) -> None:

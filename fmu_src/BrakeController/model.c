@@ -19,7 +19,10 @@
  * the cancelling part faded out near standstill and shrunk (not clipped) to the valve headroom,
  * w_hat the estimated oscillator state through a narrow tracking filter at omega,
  * with the complex correction c adapted from the p_c residual demodulated by the estimated
- * oscillator phasor (frozen while saturated, near standstill and for a negligible w2).
+ * oscillator phasor (frozen while saturated, near standstill and for a negligible w2), and a
+ * guard that fades the cancellation out (mode-1 behaviour) while the adaptation cannot reduce
+ * the residual, back in when the operating point moves. Only the cancelling part of the input
+ * reaches the estimator delayed by D, so with nothing cancelled the estimator is mode 1's.
  *
  * A communication step of n * Ts runs n ticks on the inputs sampled at its start.
  * The same order of operations is controller.reference.ControllerReference (modes 0, 1) and
@@ -102,6 +105,7 @@ static void publish(ModelInstance *m) {
     R(m, w2_correction_re) = s->c_re;
     R(m, w2_correction_im) = s->c_im;
     R(m, w2_tracked) = s->wf[0] * MPA;
+    R(m, w2_guard) = s->guard;
 }
 
 /* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
@@ -182,7 +186,7 @@ static void tick_mode2(ModelInstance *m) {
     const double *om = &m->v.r[VR_sched_omega];
     double y[NY], phi[NXA][NXA], lc[NXA][NY], S[2][2], SD[2][2];
     double omega, t, sf, J0, J1, wc0, wc1, jc0, jc1, wd0, wd1, jd0, jd1, Pi0, Pi1, L0, L1, k_re, k_im;
-    double r_ref, u, u_ff, u_tr, u_L, u_q, u_base, v_base, h, A2, u_v_raw, u_v;
+    double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A2, u_v_raw, u_v, u_applied, u_slow, sg;
     double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
     int i = 0, r, c, saturated, limited;
     r_ref = R(m, p_ref) / MPA;
@@ -238,9 +242,10 @@ static void tick_mode2(ModelInstance *m) {
     wd1 = SD[1][0] * wc0 + SD[1][1] * wc1;
     jd0 = SD[0][0] * jc0 + SD[0][1] * jc1;
     jd1 = SD[1][0] * jc0 + SD[1][1] * jc1;
-    u_tr = sf * (m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1));
-    u_L = sf * (L0 * wd0 + L1 * wd1);
-    u_q = sf * (L0 * jd0 + L1 * jd1);
+    sg = sf * s->guard;
+    u_tr = sg * (m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1));
+    u_L = sg * (L0 * wd0 + L1 * wd1);
+    u_q = sg * (L0 * jd0 + L1 * jd1);
     u_base = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) - R(m, w1_filtered);
     v_base = (u_base + u_tr) + R(m, u_zero);
     h = R(m, u_v_max) - v_base;
@@ -248,38 +253,99 @@ static void tick_mode2(ModelInstance *m) {
     A2 = u_L * u_L + u_q * u_q;
     u_ff = u_tr + u_L;
     limited = 0;
+    u_La = u_L;
     if (h <= 0.0) { /* no headroom: no cancellation */
         limited = u_ff != 0.0;
         u_ff = 0.0;
+        u_La = 0.0;
     } else if (A2 > h * h) { /* shrink the cancelling sine to the headroom instead of clipping it */
-        u_ff = u_ff * (h / sqrt(A2));
+        double scale = h / sqrt(A2);
+        u_ff = u_ff * scale;
+        u_La = u_L * scale;
         limited = 1;
     }
     u = u_base + u_ff;
     u_v_raw = u + R(m, u_zero);
     u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
     saturated = limited || u_v != u_v_raw;
-    s->u_prev = store_input(m, u_v - R(m, u_zero), 1);
-    /* adaptation of c: a Newton step on the demodulated p_c residual, frozen while saturated */
-    if (sf > 0.0 && !saturated && gain > 0.0) {
-        double q_re = s->wf[1] / omega, q_im = s->wf[0];
+    /* the estimator's next input: this tick's applied input, its cancelling part D ticks older */
+    u_applied = u_v - R(m, u_zero);
+    u_slow = u_applied - u_La;
+    s->u_prev = u_slow + store_input(m, u_La, 1);
+    { /* monitors of the saturation and of the residual phasor; the adaptation of c (a Newton
+       * step on the demodulated p_c residual, frozen while saturated) */
+        double alpha = 1.0 - exp(-R(m, guard_sigma) * R(m, Ts));
+        double q_re = omega > 0.0 ? s->wf[1] / omega : 0.0, q_im = s->wf[0];
         double q2 = q_re * q_re + q_im * q_im;
-        if (q2 > R(m, adapt_q2_min)) {
-            double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im, gs = gain * sf;
-            double a, b, d_re, d2, c_max = R(m, adapt_c_max);
-            k_re = SCHED(sched_kappa_inv, 2, 0);
-            k_im = SCHED(sched_kappa_inv, 2, 1);
-            a = s->c_re - gs * (E_re * k_re - E_im * k_im);
-            b = s->c_im - gs * (E_re * k_im + E_im * k_re);
-            d_re = a - 1.0;
-            d2 = d_re * d_re + b * b;
-            if (d2 > c_max * c_max) {
-                double f2 = c_max / sqrt(d2);
-                a = 1.0 + d_re * f2;
-                b = b * f2;
+        double P0 = s->p_f[0], P1 = s->p_f[1], Q = s->p_f[2];
+        s->sat_f = s->sat_f + alpha * ((saturated ? 1.0 : 0.0) - s->sat_f);
+        if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
+            double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
+            P0 = P0 + alpha * ((2.0 * e) * q_re - P0);
+            P1 = P1 + alpha * (-(2.0 * e) * q_im - P1);
+            Q = Q + alpha * (q2 - Q);
+            if (!saturated && gain > 0.0) {
+                double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
+                double E2 = E_re * E_re + E_im * E_im;
+                if (E2 > 1.0) { /* a Newton step of at most the rate: |E| > 1 is a transient */
+                    double fe = 1.0 / sqrt(E2);
+                    E_re = E_re * fe;
+                    E_im = E_im * fe;
+                }
+                k_re = SCHED(sched_kappa_inv, 2, 0);
+                k_im = SCHED(sched_kappa_inv, 2, 1);
+                a = s->c_re - gs * (E_re * k_re - E_im * k_im);
+                b = s->c_im - gs * (E_re * k_im + E_im * k_re);
+                d_re = a - 1.0;
+                d2 = d_re * d_re + b * b;
+                if (d2 > c_max * c_max) {
+                    double f2 = c_max / sqrt(d2);
+                    a = 1.0 + d_re * f2;
+                    b = b * f2;
+                }
+                s->c_re = a;
+                s->c_im = b;
             }
-            s->c_re = a;
-            s->c_im = b;
+        } else {
+            P0 = P0 - alpha * P0;
+            P1 = P1 - alpha * P1;
+            Q = Q - alpha * Q;
+        }
+        s->p_f[0] = P0;
+        s->p_f[1] = P1;
+        s->p_f[2] = Q;
+        /* the guard: fade the cancellation out while the adaptation cannot reduce the residual
+         * (c at its bound, or the valve saturated and the residual phasor above guard_e_max),
+         * hold it off once faded out until the operating point moves by guard_rearm */
+        if (R(m, guard_fade_out) > 0.0) {
+            double c_max = R(m, adapt_c_max), e_max = R(m, guard_e_max), rearm = R(m, guard_rearm);
+            double d_re = s->c_re - 1.0, gd;
+            int at_bound, trouble;
+            if (s->tripped && (fabs(omega - s->trip_omega) > rearm * s->trip_omega ||
+                               fabs(r_ref - s->trip_ref) > rearm * fabs(s->trip_ref))) {
+                s->tripped = 0; /* a new operating point: the monitors start afresh */
+                s->sat_f = 0.0;
+                P0 = P1 = Q = 0.0;
+                s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
+            }
+            at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
+            trouble = at_bound || (s->sat_f > R(m, guard_sat_max) && P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
+            if (trouble && !s->tripped) {
+                s->tripped = 1;
+                s->trip_omega = omega;
+                s->trip_ref = r_ref;
+            }
+            if (s->tripped) {
+                gd = s->guard - R(m, Ts) / R(m, guard_fade_out);
+                s->guard = gd > 0.0 ? gd : 0.0;
+                if (s->guard == 0.0) {
+                    s->c_re = 1.0;
+                    s->c_im = 0.0;
+                }
+            } else {
+                gd = s->guard + (R(m, guard_fade_in) > 0.0 ? R(m, Ts) / R(m, guard_fade_in) : 1.0);
+                s->guard = gd < 1.0 ? gd : 1.0;
+            }
         }
     }
 #undef SCHED
@@ -338,6 +404,11 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->c_re = 1.0;
     s->c_im = 0.0;
     s->wf[0] = s->wf[1] = 0.0;
+    s->guard = 1.0;
+    s->sat_f = 0.0;
+    s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
+    s->trip_omega = s->trip_ref = 0.0;
+    s->tripped = 0;
     R(m, u_ff) = 0.0;
     R(m, w2_omega) = 0.0;
     R(m, u_v) = I(m, mode) == 0 ? R(m, u_v_open_loop) : clamp(R(m, u_zero), R(m, u_v_min), R(m, u_v_max));

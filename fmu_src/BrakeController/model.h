@@ -18,6 +18,11 @@ typedef struct {
     double u_hist[MAX_DELAY];
     double c_re, c_im;     /* mode 2: adapted correction c of the cancelling signal */
     double wf[2];          /* mode 2: tracking filter of the oscillator state (MPa, MPa/s) */
+    double guard;          /* mode 2: guard gain of the cancellation, 0..1 */
+    double sat_f;          /* mode 2: low-passed saturation flag */
+    double p_f[3];         /* mode 2: low-passed residual phasor times |q|^2 (re, im) and |q|^2 */
+    double trip_omega, trip_ref; /* mode 2: operating point where the guard tripped */
+    int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     int hist_pos;
     int delay_ticks;
     long long ticks;
