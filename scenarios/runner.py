@@ -342,11 +342,18 @@ class Runner:
         plant_parameters.update(overrides.plant)
         design, origin, set_design = _design(scenario, overrides.design)
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}
+        mode2_parameters: dict[str, Any] = {}
+        if scenario.controller.mode2_design is not None:
+            from smartbrake.controller.cancellation import named_mode2_design
+
+            mode2_parameters = named_mode2_design(scenario.controller.mode2_design)
         controller_parameters.update(scenario.controller.parameters.values())
         controller_parameters.update(overrides.controller)
         outcome.plant_parameters = plant_parameters
         outcome.controller_parameters = controller_parameters
         outcome.design = {"source": origin, **design.to_dict()}
+        if scenario.controller.mode2_design is not None:
+            outcome.design["mode2_design"] = scenario.controller.mode2_design
 
         controller_file = self._file(scenario.controller.fmu) if scenario.controller.fmu else self.fmu(CONTROLLER_MODEL)
         plant_file = self._file(plant.fmu) if isinstance(plant, FmuPlant) and plant.fmu else self.fmu(PLANT_MODEL)
@@ -357,7 +364,8 @@ class Runner:
             outcome.fmus["plant"] = plant_file
 
         controller = self._slot("controller", controller_file.path)
-        start_values = {**(design_parameters(design) if set_design else {}), **controller_parameters}
+        start_values = {**(design_parameters(design) if set_design else {}), **mode2_parameters,
+                        **controller_parameters}
         step = scenario.communication_step
         duration = scenario.steps() * step
         events = _events(scenario)

@@ -217,11 +217,14 @@ class Controller(Strict):
     ``mode``: 0 open loop (``u_v`` follows ``inputs.u_v``), 1 the paper's LQR with w1
     rejection, 2 with w2 cancellation. ``design``: a design file (path, relative to
     the scenario) or a ``[controller.design]`` table of design inputs; none means the
-    controller's shipped default design.
+    controller's shipped default design. ``mode2_design``: the named w2-cancellation
+    design (``"paper"``, the default, or ``"rig-fit"`` for the rig-fit plant), applied
+    as parameter values.
     """
 
     fmu: Path | None = None
     mode: Literal[0, 1, 2] = 1
+    mode2_design: Literal["paper", "rig-fit"] | None = None
     design: (
         Annotated[
             Union[Annotated[Path, Tag("<file>")], Annotated[DesignTable, Tag("<table>")]],  # type: ignore[valid-type]  # noqa: UP007
