@@ -72,6 +72,17 @@ class _Stop:
         return self.flag or (self.parent is not None and os.getppid() != self.parent)
 
 
+def _port(text: str) -> int:
+    """A TCP port for argparse: 0 (a free one) to 65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is not a port (0 to 65535)")
+    return port
+
+
 def rig_main(argv: Sequence[str]) -> int:
     """``smartbrake rig``: run the rig emulator until stopped (SIGTERM, Ctrl-C) or killed by a ``die`` fault."""
     from smartbrake.hil.bus import open_bus
@@ -91,7 +102,7 @@ def rig_main(argv: Sequence[str]) -> int:
     p.add_argument("--fault-seed", type=int, default=0)
     p.add_argument("--priority", type=int, default=None, help="SCHED_FIFO priority of the real-time loop")
     p.add_argument("--host", default="127.0.0.1", help="socketcand listening address (loopback)")
-    p.add_argument("--port", type=int, default=DEFAULT_PORT, help="socketcand port (0: a free one)")
+    p.add_argument("--port", type=_port, default=DEFAULT_PORT, help="socketcand port (0: a free one)")
     p.add_argument("--socketcand-channel", default="can0", help="channel name socketcand clients open")
     p.add_argument("--interface", default=None, help="run on this python-can interface instead of serving socketcand")
     p.add_argument("--channel", default=None, help="python-can channel (with --interface)")
@@ -119,10 +130,13 @@ def rig_main(argv: Sequence[str]) -> int:
         channel = f"smartbrake-rig-{os.getpid()}"
         rig = emulator({"interface": "virtual", "channel": channel})
         rig.open()
-        with open_bus("virtual", channel) as served, SocketcandServer(served, args.socketcand_channel, args.host,
-                                                                      args.port) as server:
-            print(f"listening {server.host}:{server.port}", flush=True)
-            ended = rig.run()
+        try:
+            with open_bus("virtual", channel) as served, SocketcandServer(served, args.socketcand_channel,
+                                                                          args.host, args.port) as server:
+                print(f"listening {server.host}:{server.port}", flush=True)
+                ended = rig.run()
+        finally:
+            rig.stop()  # closes the plant and the bus where run() never started (safe twice)
     if ended == "died":
         print("smartbrake rig: died (fault injection)", file=sys.stderr)
         return 3
