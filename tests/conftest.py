@@ -7,8 +7,8 @@ be tested by mistake. Environment variables:
 ``SMARTBRAKE_FMU_DIR`` / ``SMARTBRAKE_FMU_SANITIZE_DIR``
     use (and build into) these folders instead, e.g. ``build/fmu`` and ``build/fmu-sanitize``;
 ``SMARTBRAKE_TEST_SANITIZED=1``
-    hand the sanitizer build out as ``plant_fmu`` (the sanitizer re-run of the plant tests
-    sets it, together with ``LD_PRELOAD`` of libasan).
+    hand the sanitizer builds out by default (``fmu_build(name)``, ``plant_fmu``): the
+    sanitizer re-runs of the FMU tests set it, together with ``LD_PRELOAD`` of libasan.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def fmu_build(tmp_path_factory: pytest.TempPathFactory) -> FmuBuild:
     cache: dict[tuple[str, bool], Path] = {}
     dirs = {False: os.environ.get("SMARTBRAKE_FMU_DIR"), True: os.environ.get("SMARTBRAKE_FMU_SANITIZE_DIR")}
 
-    def get(identifier: str, sanitize: bool = False) -> Path:
+    def get(identifier: str, sanitize: bool = SANITIZED_RUN) -> Path:
         key = (identifier, sanitize)
         if key not in cache:
             out = Path(dirs[sanitize]) if dirs[sanitize] else tmp_path_factory.mktemp(

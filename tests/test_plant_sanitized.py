@@ -1,4 +1,4 @@
-"""The plant FMU under AddressSanitizer and UndefinedBehaviorSanitizer.
+"""Both FMUs under AddressSanitizer and UndefinedBehaviorSanitizer.
 
 * The step-response, state and bad-call tests run again, in a subprocess, against the
   sanitizer build (LD_PRELOAD of libasan; leaks off, since Python itself leaks).
@@ -22,20 +22,28 @@ from fmu_harness import REPO, TESTS, sanitizer_env, sanitizer_reports
 
 pytestmark = pytest.mark.sanitize
 
-RERUN = ["test_plant_response.py", "test_plant_state.py", "test_plant_errors.py"]
+RERUN = {
+    "HydraulicBrake": (["test_plant_response.py", "test_plant_state.py", "test_plant_errors.py",
+                        "test_plant_history.py", "test_plant_w2.py"], "not libcosim"),
+    "BrakeController": (["test_controller_fmu.py", "test_controller_state.py", "test_mode2.py"],
+                        "equal_the_python_reference or start_values or ticks or step or state or explicit or open_loop"),
+}
 
 
 @pytest.mark.skipif(os.environ.get("SMARTBRAKE_TEST_SANITIZED") == "1", reason="already the sanitizer run")
-def test_plant_tests_pass_under_the_sanitizers(plant_fmu_sanitized, fmu_build):
+@pytest.mark.parametrize("identifier", sorted(RERUN))
+def test_fmu_tests_pass_under_the_sanitizers(identifier, fmu_build):
+    files, selection = RERUN[identifier]
+    sanitized = fmu_build(identifier, sanitize=True)
     env = sanitizer_env({
         "SMARTBRAKE_TEST_SANITIZED": "1",
-        "SMARTBRAKE_FMU_SANITIZE_DIR": str(plant_fmu_sanitized.parent),
-        "SMARTBRAKE_FMU_DIR": str(fmu_build("HydraulicBrake").parent),
+        "SMARTBRAKE_FMU_SANITIZE_DIR": str(sanitized.parent),
+        "SMARTBRAKE_FMU_DIR": str(fmu_build(identifier, sanitize=False).parent),
         "SMARTBRAKE_FMU_REUSE": "1",
-        "PYTEST_DISABLE_PLUGIN_AUTOLOAD": "1",  # only what the plant tests need under ASan
+        "PYTEST_DISABLE_PLUGIN_AUTOLOAD": "1",  # only what the FMU tests need under ASan
     })
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
-                           "-k", "not libcosim", *(str(TESTS / f) for f in RERUN)],
+                           "-k", selection, *(str(TESTS / f) for f in files)],
                           capture_output=True, text=True, env=env, cwd=REPO, timeout=600)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-4000:]
@@ -85,24 +93,22 @@ class Worker:
         return err
 
 
-@pytest.fixture(scope="module")
-def fuzz_worker(plant_fmu_sanitized):
-    w = Worker(plant_fmu_sanitized)
-    yield w
+@pytest.fixture(scope="module", params=["HydraulicBrake", "BrakeController"])
+def fuzz_target(request, fmu_build):
+    """A fuzz worker on one FMU's sanitizer build, and the FMU's shape."""
+    fmu = fmu_build(request.param, sanitize=True)
+    w = Worker(fmu)
+    yield w, fmu_fuzz.Shape(fmu)
     err = w.stop()
     assert sanitizer_reports(err) == [], err[-4000:]
 
 
-@pytest.fixture(scope="module")
-def plant_shape(plant_fmu_sanitized):
-    return fmu_fuzz.Shape(plant_fmu_sanitized)
-
-
-@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+@settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 @given(data=st.data())
-def test_fuzz_random_call_sequences_under_the_sanitizers(fuzz_worker, plant_shape, data):
-    ops = fmu_fuzz.draw_sequence(plant_shape, fmu_fuzz.HypothesisChooser(data), max_len=25)
-    problem = fuzz_worker.run(ops)
+def test_fuzz_random_call_sequences_under_the_sanitizers(fuzz_target, data):
+    worker, shape = fuzz_target
+    ops = fmu_fuzz.draw_sequence(shape, fmu_fuzz.HypothesisChooser(data), max_len=25)
+    problem = worker.run(ops)
     assert problem is None, problem
 
 
