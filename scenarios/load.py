@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
+from pydantic_core import ErrorDetails
 
 from smartbrake.errors import InputError
 
@@ -94,7 +95,7 @@ def _clean_location(loc: tuple[Any, ...], data: Any) -> KeyPath:
     return tuple(path)
 
 
-def _describe(error: dict[str, Any]) -> tuple[str, str | None]:
+def _describe(error: ErrorDetails) -> tuple[str, str | None]:
     """Message for one pydantic error, and a key to append to its location (or None)."""
     kind, ctx = error["type"], error.get("ctx") or {}
     if kind == "missing":

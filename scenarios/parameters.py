@@ -24,7 +24,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import cache
 from types import MappingProxyType
-from typing import Annotated, Any, Final, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Final, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
@@ -229,10 +229,18 @@ def _table_model(name: str, table: ParameterTable, doc: str) -> type[_ParameterM
     return model
 
 
-PlantParameters = _table_model("PlantParameters", PLANT_PARAMETERS, "Plant parameter values set by a scenario.")
-ControllerParameters = _table_model(
-    "ControllerParameters", CONTROLLER_PARAMETERS, "Controller parameter overrides set by a scenario."
-)
+if TYPE_CHECKING:
+    # The tables are made at run time from the parameter tables above; what a type checker
+    # can know of them is that they are parameter models.
+    class PlantParameters(_ParameterModel): ...
+
+    class ControllerParameters(_ParameterModel): ...
+
+else:
+    PlantParameters = _table_model("PlantParameters", PLANT_PARAMETERS, "Plant parameter values set by a scenario.")
+    ControllerParameters = _table_model(
+        "ControllerParameters", CONTROLLER_PARAMETERS, "Controller parameter overrides set by a scenario."
+    )
 
 
 def _design_model() -> type[_ParameterModel]:
@@ -245,7 +253,12 @@ def _design_model() -> type[_ParameterModel]:
     return model
 
 
-DesignTable = _design_model()
+if TYPE_CHECKING:
+
+    class DesignTable(_ParameterModel): ...
+
+else:
+    DesignTable = _design_model()
 
 
 def design_inputs(values: Mapping[str, Any], base: Any = None) -> Any:

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Generic, Literal, TypeVar, Union
+from typing import Annotated, Any, ClassVar, Generic, Literal, TypeVar, Union, cast
 
 import numpy as np
 import scipy.signal
@@ -76,7 +76,8 @@ __all__ = [
 #: A path of keys and list indices inside a TOML table, e.g. ``("steps", 2, 1)``.
 KeyPath = tuple[str | int, ...]
 
-V = TypeVar("V")
+#: The quantity a profile carries: a float type made by :func:`~.units.quantity_type`.
+V = TypeVar("V", bound=float)
 
 
 class Profile(BaseModel):
@@ -378,7 +379,9 @@ def profile_type(quantity: Any, prefix: str) -> Any:
         name = f"{prefix}{kind.__name__.removesuffix('Profile')}"
         if name in globals():
             raise ValueError(f"profile classes with prefix {prefix!r} exist already")
-        cls = type(name, (kind[quantity],), {"__module__": __name__, "__qualname__": name, "dimension": dimension})
+        # pydantic parametrizes a generic model to a subclass, not to a typing alias
+        base = cast("type[Profile]", kind[quantity])
+        cls = type(name, (base,), {"__module__": __name__, "__qualname__": name, "dimension": dimension})
         globals()[name] = cls
         classes.append(cls)
     return Annotated[Union[tuple(classes)], Field(discriminator="kind")]  # noqa: UP007

@@ -115,7 +115,7 @@ class FmuPlant(Strict):
     fmu: Path | None = None
     #: A named parameter set applied first; ``parameters`` override it.
     parameter_set: str | None = None
-    parameters: PlantParameters = Field(default_factory=PlantParameters)  # type: ignore[valid-type]
+    parameters: PlantParameters = Field(default_factory=PlantParameters)
 
     @field_validator("fmu")
     @classmethod
@@ -193,7 +193,7 @@ class RigPlant(Strict):
     #: Abort the run (and command the safe state) when the newest valid feedback is older.
     max_feedback_age: Duration | None = Field(default=None, gt=0)
     parameter_set: str | None = None
-    parameters: PlantParameters = Field(default_factory=PlantParameters)  # type: ignore[valid-type]
+    parameters: PlantParameters = Field(default_factory=PlantParameters)
 
     @field_validator("parameter_set")
     @classmethod
@@ -227,12 +227,12 @@ class Controller(Strict):
     mode2_design: Literal["paper", "rig-fit"] | None = None
     design: (
         Annotated[
-            Union[Annotated[Path, Tag("<file>")], Annotated[DesignTable, Tag("<table>")]],  # type: ignore[valid-type]  # noqa: UP007
+            Union[Annotated[Path, Tag("<file>")], Annotated[DesignTable, Tag("<table>")]],  # noqa: UP007
             Discriminator(_design_kind),
         ]
         | None
     ) = None
-    parameters: ControllerParameters = Field(default_factory=ControllerParameters)  # type: ignore[valid-type]
+    parameters: ControllerParameters = Field(default_factory=ControllerParameters)
 
     @field_validator("fmu")
     @classmethod
@@ -258,9 +258,9 @@ class Inputs(Strict):
     ``shaft_speed`` (rad/s) defaults to standstill.
     """
 
-    p_ref: PressureProfile | None = None  # type: ignore[valid-type]
-    shaft_speed: SpeedProfile | None = None  # type: ignore[valid-type]
-    u_v: VoltageProfile | None = None  # type: ignore[valid-type]
+    p_ref: PressureProfile | None = None
+    shaft_speed: SpeedProfile | None = None
+    u_v: VoltageProfile | None = None
 
     def shaft_speed_profile(self) -> Any:
         """The shaft speed profile, or a constant 0 rad/s if none is given."""
@@ -548,7 +548,7 @@ def _distribution_type(dimension: Dimension) -> Any:
             f"Normal{suffix}",
             __base__=Normal,
             mean=(value, ...),
-            std=(Annotated[value, Field(gt=0)], ...),  # type: ignore[valid-type]
+            std=(Annotated[value, Field(gt=0)], ...),
         )
     )
     choice = _registered(

@@ -122,7 +122,8 @@ def _article(noun: str) -> str:
 def _radian_exponent(quantity: pint.Quantity) -> float:
     """Power of the radian in ``quantity``'s root units (pint's radian is dimensionless)."""
     root = quantity.to_root_units()
-    return float(dict(root._units).get("radian", 0))
+    # pint types unit exponents as any Scalar, complex included; they are real numbers
+    return float(dict(root._units).get("radian", 0))  # type: ignore[arg-type]
 
 
 def to_si(value: Any, dimension: Dimension) -> float:
@@ -166,7 +167,7 @@ def to_si(value: Any, dimension: Dimension) -> float:
 def _parse_string(text: str, dimension: Dimension) -> float:
     ureg = unit_registry()
     try:
-        quantity = ureg.Quantity(text.strip())
+        quantity: pint.Quantity = ureg.Quantity(text.strip())
     except (pint.PintError, ValueError, TypeError, AttributeError, SyntaxError) as exc:
         raise ValueError(
             f"cannot read {text!r} as {_article(dimension.name)} ({exc}); "
