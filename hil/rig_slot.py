@@ -56,7 +56,7 @@ from smartbrake.hil.faults import FaultSpec, fault_from_parameters
 from smartbrake.hil.messages import (MasterHeartbeat, NodeState, RigFault, RigFeedback, RigHeartbeat,
                                      RigSetpoint, RigStatus, ValveCommand)
 from smartbrake.hil.realtime import FeedbackAgeError, OverrunPolicy, RealTimePacer, percentiles
-from smartbrake.master.slot import ParameterValue
+from smartbrake.master.slot import EventValue, ParameterValue
 
 NS = 1_000_000_000
 
@@ -409,7 +409,7 @@ class RigSlot:
         return self._out
 
     # ------------------------------------------------------------------ faults
-    def set_parameters(self, parameters: Mapping[str, ParameterValue]) -> None:
+    def set_parameters(self, parameters: Mapping[str, EventValue]) -> None:
         """Forward a fault-injection request to the emulator: ``{"fault": kind | "clear", ...}``.
 
         Raises

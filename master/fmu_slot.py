@@ -30,7 +30,7 @@ from fmpy.fmi2 import (
 
 from smartbrake.errors import FMUError
 from smartbrake.master.fmu_check import CheckedFMU, check_fmu
-from smartbrake.master.slot import ParameterValue
+from smartbrake.master.slot import EventValue, ParameterValue
 
 if TYPE_CHECKING:
     from smartbrake.master.fast_loop import LoopSlot
@@ -145,7 +145,7 @@ class FMUSlot:
         self._n_in = len(self.input_names)
         self._n_out = len(self.output_names)
 
-    def _apply(self, parameters: Mapping[str, ParameterValue]) -> None:
+    def _apply(self, parameters: Mapping[str, EventValue]) -> None:
         assert self._slave is not None
         for name, value in parameters.items():
             v = self.fmu.variables.get(name)
@@ -166,7 +166,7 @@ class FMUSlot:
                 raise FMUError(f"{self.name} ({self.fmu.path.name}): setting {name} = {value!r} failed: "
                                f"{self._last_error or 'no message logged'}") from None
 
-    def set_parameters(self, parameters: Mapping[str, ParameterValue]) -> None:
+    def set_parameters(self, parameters: Mapping[str, EventValue]) -> None:
         """Change tunable parameters during the run."""
         self._apply(parameters)
 

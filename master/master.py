@@ -33,7 +33,7 @@ import numpy as np
 from smartbrake.errors import InputError, SmartbrakeError
 from smartbrake.master import fast_loop
 from smartbrake.master.recorder import Recorder, Result
-from smartbrake.master.slot import ParameterValue, Slot
+from smartbrake.master.slot import EventValue, ParameterValue, Slot
 
 Algorithm = Literal["gauss-seidel", "jacobi"]
 Signal = np.ndarray | Callable[[np.ndarray], np.ndarray]
@@ -54,7 +54,7 @@ class Event:
 
     time: float
     target: str
-    values: Mapping[str, ParameterValue]
+    values: Mapping[str, EventValue]
 
 
 class Pacer(Protocol):
@@ -273,8 +273,8 @@ class Master:
             buf = inputs[i]
             for j, d, s in w.from_slots:
                 buf[d] = source[j][s]
-            for d, sig in w.from_signals:
-                buf[d] = values[sig, k]
+            for index, sig in w.from_signals:
+                buf[index] = values[sig, k]
             return buf
 
         started: list[Slot] = []

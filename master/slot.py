@@ -16,6 +16,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 ParameterValue = float | int | bool
+#: What a timed event may set on a slot: parameter values, or for the rig slot a fault
+#: request, whose kind and target are strings (``{"fault": "drop", "target": "RigStatus"}``).
+EventValue = ParameterValue | str
 
 #: Names the plant slot must provide (inputs, outputs). Contract with the controller.
 PLANT_INPUTS: tuple[str, ...] = ("u_v", "shaft_speed")
@@ -46,7 +49,7 @@ class Slot(Protocol):
     def get_outputs(self) -> np.ndarray:
         """Every output, in ``output_names`` order, at the slot's current time."""
 
-    def set_parameters(self, parameters: Mapping[str, ParameterValue]) -> None:
+    def set_parameters(self, parameters: Mapping[str, EventValue]) -> None:
         """Change tunable parameters during a run (timed events)."""
 
     def stop(self) -> None:
