@@ -89,8 +89,8 @@ def read_log(path: Path) -> list[can.Message]:
 
 def valve_commands(path: Path) -> list[dict[str, float]]:
     """The ValveCommands the master sent, in order, decoded from its BLF log (physical values)."""
-    from smartbrake.hil.codec import load_database
+    from smartbrake.hil.codec import decode_numbers, load_database
 
     message = load_database().get_message_by_name("ValveCommand")
-    return [dict(message.decode(bytes(m.data), decode_choices=False))  # type: ignore[arg-type]
+    return [decode_numbers(message, bytes(m.data))
             for m in read_log(path) if m.arbitration_id == message.frame_id and not m.is_rx]

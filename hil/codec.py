@@ -18,7 +18,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Generic
+from typing import Generic, cast
 
 import can
 import cantools
@@ -73,6 +73,20 @@ def raw_limits(signal: Signal) -> tuple[int, int]:
     return 0, (1 << signal.length) - 1
 
 
+def scaled(signal: Signal, raw: float) -> float:
+    """The physical value of a raw value of ``signal`` (choices not decoded)."""
+    # cantools types a scaled value as int | float | str | NamedSignalValue; without
+    # decode_choices it is a number
+    return cast(float, signal.conversion.raw_to_scaled(raw, decode_choices=False))
+
+
+def decode_numbers(message: Message, data: bytes) -> dict[str, float]:
+    """The physical values of the signals of ``message`` in ``data``, by name (choices not decoded)."""
+    # cantools types decode() for container messages (a list) and named choices too;
+    # a plain message decoded without choices gives a dict of numbers
+    return cast("dict[str, float]", message.decode(data, decode_choices=False, scaling=True))
+
+
 def _to_raw(message: str, signal: Signal, value: float) -> int:
     if not math.isfinite(value):
         raise SignalRangeError(message, signal.name, value, "not a finite number")
@@ -115,9 +129,7 @@ def quantize(message_name: str, signal_name: str, value: float) -> float:
         If the signal's bits cannot carry ``value``.
     """
     signal = _signal(message_name, signal_name)
-    return float(
-        signal.conversion.raw_to_scaled(_to_raw(message_name, signal, value), decode_choices=False)
-    )
+    return float(scaled(signal, _to_raw(message_name, signal, value)))
 
 
 def resolution(message_name: str, signal_name: str) -> float:
@@ -199,7 +211,10 @@ def read_e2e_config(message: Message, timeout_cycles: float, database: Database)
     if "E2EMaxDeltaCounter" in attributes:
         max_delta = int(attributes["E2EMaxDeltaCounter"].value)
     else:
-        max_delta = int(definitions["E2EMaxDeltaCounter"].default_value)
+        default = definitions["E2EMaxDeltaCounter"].default_value
+        if default is None:
+            raise TypeError("E2EMaxDeltaCounter has neither a value nor a default")
+        max_delta = int(default)
     cycle_ns = int(message.cycle_time or 0) * 1_000_000
     return E2EConfig(
         data_id_list=tuple(int(x, 16) for x in str(ids_text).split(",")),
@@ -321,18 +336,18 @@ class Codec:
         result = entry.receiver().check(data, time.monotonic_ns() if rx_ns is None else rx_ns)
         if not result.status.usable:
             return Reception(entry.message.name, result, None)
-        physical = entry.message.decode(data, decode_choices=False, scaling=True)
+        physical = decode_numbers(entry.message, data)
         bad = tuple(
             signal.name
             for signal in entry.message.signals
-            if _outside_valid_range(signal, float(physical[signal.name]))  # type: ignore[arg-type]
+            if _outside_valid_range(signal, float(physical[signal.name]))
         )
         if bad:
             entry.out_of_range += 1
             for name in bad:
                 entry.out_of_range_by_signal[name] = entry.out_of_range_by_signal.get(name, 0) + 1
             return Reception(entry.message.name, result, None, bad)
-        value = entry.kind.from_signals(physical)  # type: ignore[arg-type]
+        value = entry.kind.from_signals(physical)
         return Reception(entry.message.name, result, value)
 
     def arm_timeouts(self, now_ns: int, message_names: tuple[str, ...]) -> None:

@@ -52,7 +52,7 @@ import numpy as np
 
 from smartbrake.errors import InputError
 from smartbrake.hil.bus import open_bus
-from smartbrake.hil.codec import Codec, load_database, raw_limits
+from smartbrake.hil.codec import Codec, load_database, raw_limits, scaled
 from smartbrake.hil.e2e import COUNTER_MASK, compute_crc
 from smartbrake.hil.emulator_control import ControlCodec, ControlRequest, Request, frame_id as control_frame_id
 from smartbrake.hil.faults import FaultKind, FaultSpec
@@ -568,6 +568,6 @@ def _carrier(message: str, signal: str) -> tuple[float, float]:
     key = (message, signal)
     if key not in _CARRIER:
         s = load_database().get_message_by_name(message).get_signal_by_name(signal)
-        lo, hi = (float(s.conversion.raw_to_scaled(r, decode_choices=False)) for r in raw_limits(s))
+        lo, hi = (float(scaled(s, r)) for r in raw_limits(s))
         _CARRIER[key] = (lo, hi)
     return _CARRIER[key]

@@ -28,7 +28,7 @@ import can
 import cantools
 from cantools.database import Database, Message
 
-from smartbrake.hil.codec import read_e2e_config
+from smartbrake.hil.codec import decode_numbers, read_e2e_config
 from smartbrake.hil.e2e import E2EChecker, E2EProtector
 from smartbrake.hil.faults import FRACTION_KINDS, TARGET_CODES, TARGETS, FaultKind, FaultSpec
 from smartbrake.hil.make_dbc import EMULATOR_DBC_PATH
@@ -127,13 +127,13 @@ class ControlCodec:
         result = self._checker.check(data, rx_ns)
         if not (result.status.usable or result.status.name in ("REPEATED", "WRONG_SEQUENCE")):
             return None
-        s = self._message.decode(data, decode_choices=False, scaling=True)
+        s = decode_numbers(self._message, data)
         request = Request(int(s["Request"]))
         fault = None
         if request == Request.INJECT:
             kind = FaultKind(int(s["FaultKind"]))
-            value = float(s["FaultValue"])  # type: ignore[arg-type]
+            value = float(s["FaultValue"])
             keep = kind in FRACTION_KINDS or kind == FaultKind.DELAY
             fault = FaultSpec(kind, value if keep else None, 0.0,
-                              float(s["FaultDuration"]), TARGETS[int(s["FaultTarget"])])  # type: ignore[arg-type]
-        return ControlRequest(request, fault, int(s["Sequence"]), result.counter)  # type: ignore[arg-type]
+                              float(s["FaultDuration"]), TARGETS[int(s["FaultTarget"])])
+        return ControlRequest(request, fault, int(s["Sequence"]), result.counter)

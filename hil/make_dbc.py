@@ -263,7 +263,8 @@ def _signal(spec: SignalSpec, receiver: str) -> Signal:
     return Signal(
         name=spec.name, start=spec.start, length=spec.length, byte_order="little_endian",
         is_signed=spec.signed,
-        conversion=BaseConversion.factory(spec.scale, spec.offset, spec.choices),
+        # cantools annotates choices as an OrderedDict of str | NamedSignalValue; a dict of str is what it reads
+        conversion=BaseConversion.factory(spec.scale, spec.offset, spec.choices),  # type: ignore[arg-type]
         minimum=spec.minimum,
         maximum=spec.maximum, unit=spec.unit, comment=spec.comment,
         receivers=[receiver],
