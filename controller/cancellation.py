@@ -114,7 +114,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from functools import cache
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 
@@ -429,6 +429,22 @@ def _fold(c: complex, omega: float, v: np.ndarray) -> np.ndarray:
     return np.asarray(v) @ np.array([[c.real, c.imag / omega], [-c.imag * omega, c.real]])
 
 
+class AdaptationSettings(TypedDict, total=False):
+    """The settings :meth:`Mode2Design.with_adaptation` may change (see its attributes)."""
+
+    adapt_gain: float
+    adapt_omega_min: float
+    adapt_c_max: float
+    adapt_q2_min: float
+    track_sigma: float
+    guard_sigma: float
+    guard_e_max: float
+    guard_sat_max: float
+    guard_fade_out: float
+    guard_fade_in: float
+    guard_rearm: float
+
+
 @dataclass(frozen=True, eq=False)
 class Mode2Design:
     """Everything mode 2 needs beyond the mode-1 design.
@@ -496,7 +512,7 @@ class Mode2Design:
         """Dead time in ticks, D."""
         return delay_ticks(self.dead_time, self.base.inputs.Ts)
 
-    def with_adaptation(self, **changes: float) -> Mode2Design:
+    def with_adaptation(self, **changes: Unpack[AdaptationSettings]) -> Mode2Design:
         """A copy with other adaptation or guard settings (``adapt_gain=0`` gives the plain
         feed-forward, ``guard_fade_out=0`` switches the guard off)."""
         return replace(self, **changes)

@@ -18,7 +18,7 @@ import numpy as np
 from smartbrake.controller.cancellation import Mode2Design, default_mode2_design, design_mode2
 from smartbrake.controller.design import Design, design_grid, load_default_design
 from smartbrake.fmu_src.build import SRC, register_defaults
-from smartbrake.fmu_src.vartable import Table, load_table
+from smartbrake.fmu_src.vartable import Table, Variable, load_table
 
 N_SOS = 4  # sections of the filter parameter (model.h NSOS)
 
@@ -95,8 +95,14 @@ def design_parameters(d: Design, mode2: Mode2Design | None = None) -> dict[str, 
         Parameter name -> value, to pass as the controller's parameters of a run.
     """
     starts = design_starts(d, mode2)
-    return {v.name: float(v.start) for v in load_table(SRC / "BrakeController" / "variables.toml", starts).variables
-            if (v.array or v.name) in starts}  # type: ignore[arg-type]
+    return {v.name: _start(v) for v in load_table(SRC / "BrakeController" / "variables.toml", starts).variables
+            if (v.array or v.name) in starts}
+
+
+def _start(v: Variable) -> float:
+    # load_table gives every parameter a start value: here, the one from ``starts``
+    assert v.start is not None, f"{v.name} has no start value"
+    return float(v.start)
 
 
 def controller_inputs() -> tuple[dict[str, Any], dict[str, str]]:

@@ -127,7 +127,7 @@ def fit(rig: Rig) -> dict[str, float | int | bool]:
         return [(m.rise - TARGET_RISE) / 0.005, (m.overshoot - TARGET_OVERSHOOT) / 0.004e6,
                 0.2 * (m.settle - TARGET_SETTLE) / 0.05]
 
-    r = least_squares(rising, x0=[60.0, 0.3], bounds=([10.0, 0.05], [500.0, 1.0]), diff_step=1e-3)
+    r = least_squares(rising, x0=[60.0, 0.3], bounds=([10.0, 0.05], [500.0, 1.0]), diff_step=[1e-3, 1e-3])
     omega, zeta = (float(v) for v in r.x)
     base.update(valve_omega=round(omega, 2), valve_zeta=round(zeta, 4))
 
@@ -135,7 +135,7 @@ def fit(rig: Rig) -> dict[str, float | int | bool]:
         t, p = rig.step({**base, "valve_zeta_fall": x[0]}, 9.0, 7.0)
         return [(metrics(t, p, 0.7e6, 0.0).settle - TARGET_SETTLE_FALL) / 0.02]
 
-    rf = least_squares(falling, x0=[1.2], bounds=([1.0], [5.0]), diff_step=1e-2)
+    rf = least_squares(falling, x0=[1.2], bounds=([1.0], [5.0]), diff_step=[1e-2])
     base["valve_zeta_fall"] = round(float(rf.x[0]), 4)
     return base
 
