@@ -32,8 +32,12 @@ import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from smartbrake.errors import InputError
+
+if TYPE_CHECKING:
+    from smartbrake.master.slot import EventValue
 
 
 class FaultKind(enum.IntEnum):
@@ -149,7 +153,7 @@ def parse_fault(text: str) -> FaultSpec:
                      number("duration") or 0.0, m.group("target"))
 
 
-def fault_from_parameters(parameters: Mapping[str, object]) -> FaultSpec | None:
+def fault_from_parameters(parameters: Mapping[str, EventValue]) -> FaultSpec | None:
     """The fault requested by ``set_parameters({"fault": kind, ...})``; ``None`` for ``"clear"``.
 
     Keys: ``fault`` (a kind name, or ``"clear"``), optional ``value``, ``duration`` (s),
@@ -164,8 +168,8 @@ def fault_from_parameters(parameters: Mapping[str, object]) -> FaultSpec | None:
     value = parameters.get("value")
     target = parameters.get("target")
     try:
-        return FaultSpec(FaultKind.parse(kind), None if value is None else float(value),  # type: ignore[arg-type]
-                         0.0, float(parameters.get("duration", 0.0)),  # type: ignore[arg-type]
+        return FaultSpec(FaultKind.parse(kind), None if value is None else float(value),
+                         0.0, float(parameters.get("duration", 0.0)),
                          None if target in (None, "", "all") else str(target))
     except (TypeError, ValueError) as exc:
         if isinstance(exc, InputError):

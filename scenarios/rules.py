@@ -21,7 +21,7 @@ from collections.abc import Iterator
 
 from .checks import METRICS, NO_REFERENCE
 from .parameters import U_V_MAX, U_V_MIN, max_reference_pressure
-from .profiles import KeyPath
+from .profiles import KeyPath, Profile
 from .schema import RigPlant, Scenario, SetParameter
 from .signals import RIG_COLUMNS
 
@@ -85,8 +85,8 @@ def _plant(scenario: Scenario) -> Iterator[Finding]:
                 yield (("plant", key), "plant parameters apply to the rig emulator only, not to a real rig")
 
 
-def _range(profile: object, path: KeyPath, low: float, high: float, what: str, unit: str, scale: float) -> Iterator[Finding]:
-    for relative, value in profile.extremes():  # type: ignore[attr-defined]
+def _range(profile: Profile, path: KeyPath, low: float, high: float, what: str, unit: str, scale: float) -> Iterator[Finding]:
+    for relative, value in profile.extremes():
         if value < low - _SLACK * max(1.0, abs(low)) or value > high + _SLACK * max(1.0, abs(high)):
             yield (
                 (*path, *relative),
@@ -113,7 +113,7 @@ def _inputs(scenario: Scenario) -> Iterator[Finding]:
 def _events(scenario: Scenario) -> Iterator[Finding]:
     plant = scenario.plant
     on_rig = isinstance(plant, RigPlant)
-    real_rig = on_rig and not plant.emulator  # type: ignore[union-attr]
+    real_rig = isinstance(plant, RigPlant) and not plant.emulator
     for index, event in enumerate(scenario.events):
         path: KeyPath = ("events", index)
         if event.at > scenario.duration:
