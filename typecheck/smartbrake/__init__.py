@@ -1,0 +1,1 @@
+../../smartbrake/__init__.py

@@ -1,0 +1,1 @@
+../../smartbrake/__main__.py

@@ -1,0 +1,1 @@
+../../smartbrake/cli.py
