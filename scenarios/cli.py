@@ -65,6 +65,8 @@ def run_main(argv: list[str]) -> int:
                         help="sim: as written; rig: the plant runs in the built-in rig emulator behind a CAN bus "
                         "(lock-step unless --real-time)")
     parser.add_argument("--real-time", action="store_true", help="with --target rig: pace the loop in real time")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="run the built-in rig emulator in lock-step, also where a scenario asks for real time")
     parser.add_argument("--junit", type=Path, help="also write JUnit XML (a test case per check) to this file")
     parser.add_argument("--fmu-dir", type=Path, help="use the FMUs in this folder where present (default: build them)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -84,7 +86,7 @@ def run_main(argv: list[str]) -> int:
     from .runner import Runner
 
     out: Path = args.output
-    runner = Runner(out / "fmu", fmus=_fmus(args.fmu_dir), target=args.target, real_time=args.real_time,
+    runner = Runner(out / "fmu", fmus=_fmus(args.fmu_dir), target=args.target, real_time=args.real_time, lockstep=args.lockstep,
                     progress=True)
     reports, taken = [], {"fmu"}
     for path, scenario in scenarios:

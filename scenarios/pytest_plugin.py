@@ -48,6 +48,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                     help="rig: run simulation scenarios against the rig emulator (lock-step)")
     group.addoption("--smartbrake-real-rig", action="store_true", default=False,
                     help="also run scenarios that need a real rig on a CAN bus")
+    group.addoption("--smartbrake-lockstep", action="store_true", default=False,
+                    help="run the built-in rig emulator in lock-step also where a scenario asks for real "
+                         "time (deterministic on a machine with unreliable timing)")
 
 
 def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Collector | None:
@@ -66,7 +69,8 @@ class _Session:
         fmu_dir: Path | None = config.getoption("--smartbrake-fmu-dir")
         self.report_dir: Path | None = config.getoption("--smartbrake-report")
         build_dir = (self.report_dir / "fmu") if self.report_dir else Path(tempfile.mkdtemp(prefix="smartbrake-fmu-"))
-        self.runner = Runner(build_dir, fmus=_fmus(fmu_dir), target=config.getoption("--smartbrake-target"))
+        self.runner = Runner(build_dir, fmus=_fmus(fmu_dir), target=config.getoption("--smartbrake-target"),
+                             lockstep=config.getoption("--smartbrake-lockstep"))
         self.reports: list[Any] = []
         self.taken: set[str] = {"fmu"}
 

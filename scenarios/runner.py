@@ -229,18 +229,23 @@ class Runner:
         ``"rig"`` runs simulation scenarios against the rig emulator over CAN.
     real_time : bool
         With ``target="rig"``: pace the run in real time instead of lock-step.
+    lockstep : bool
+        Run every built-in-emulator rig in lock-step, also where a scenario asks for real
+        time: deterministic, whatever the machine's timing (the project's own test suite).
     progress : bool
         Show a progress bar (tqdm; only on a terminal, and only for runs longer than a
         second).
     """
 
     def __init__(self, fmu_dir: Path | None = None, *, fmus: Mapping[str, Path] | None = None,
-                 target: Target = "sim", real_time: bool = False, progress: bool = False) -> None:
+                 target: Target = "sim", real_time: bool = False, lockstep: bool = False,
+                 progress: bool = False) -> None:
         if target not in ("sim", "rig"):
             raise InputError(f"unknown target {target!r}: use sim or rig")
         self.fmu_dir = fmu_dir if fmu_dir is not None else Path("build") / "fmu"
         self.target: Target = target
-        self.real_time = real_time
+        self.real_time = real_time and not lockstep
+        self.lockstep = lockstep
         self.progress = progress
         self._given = dict(fmus or {})
         self._files: dict[Path, FmuFile] = {}
@@ -401,7 +406,7 @@ class Runner:
         if plant.bus is not None:
             return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log,
                               overrun_policy=OverrunPolicy(max_feedback_age=plant.max_feedback_age))
-        return RigOptions(transport=plant.transport, lockstep=not plant.real_time, plant_fmu=plant_fmu,
+        return RigOptions(transport=plant.transport, lockstep=self.lockstep or not plant.real_time, plant_fmu=plant_fmu,
                           plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
                           overrun_policy=OverrunPolicy(max_feedback_age=plant.max_feedback_age))
 

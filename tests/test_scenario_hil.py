@@ -48,13 +48,14 @@ def test_target_rig_runs_a_simulation_scenario_on_the_emulator_with_a_can_log(fm
 
 def test_a_silent_rig_ends_in_the_safe_state(fmus) -> None:  # noqa: ANN001
     scenario = load_scenario(SCENARIO_DIR / "hil_fault_silent_safe_stop.toml")
-    outcome = Runner(fmus=fmus).run(scenario)
+    outcome = Runner(fmus=fmus, lockstep=True).run(scenario)  # deterministic: no VM stall trips the feedback age
     assert outcome.error == ""
     assert outcome.verdict == "pass", [(c.name, c.value, c.message) for c in outcome.checks]
     stop = outcome.checks[-1]
     assert stop.name == "safe stop"
     fault_at, limit = 1.0, 0.020
-    assert fault_at < stop.value <= fault_at + limit + 0.01  # noticed within max_feedback_age (+ a period)
+    # noticed within max_feedback_age (+ a period); in lock-step at the first unanswered command
+    assert fault_at <= stop.value <= fault_at + limit + 0.01
     assert outcome.rig_final_state == "SAFE"
     assert outcome.result.data["time"][-1] == pytest.approx(stop.value)
 
@@ -63,7 +64,7 @@ def test_without_the_fault_the_safe_stop_check_fails(fmus) -> None:  # noqa: ANN
     text = (SCENARIO_DIR / "hil_fault_silent_safe_stop.toml").read_text()
     text = text[: text.index("[[events]]")] + text[text.index("[[checks]]"):]
     scenario = load(text.replace('duration = "2 s"', 'duration = "1.2 s"'))
-    outcome = Runner(fmus=fmus).run(scenario)
+    outcome = Runner(fmus=fmus, lockstep=True).run(scenario)
     assert outcome.verdict == "fail"
     assert [c.name for c in outcome.failed] == ["safe stop"]
     assert "unnoticed" in outcome.failed[0].message

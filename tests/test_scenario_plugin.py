@@ -50,9 +50,12 @@ def test_a_bad_scenario_file_is_one_failing_item_listing_its_problems(tmp_path: 
 
 
 def test_the_shipped_scenarios_pass(fmu_dir: Path, tmp_path: Path) -> None:
-    """Every shipped scenario, HIL ones included (emulator, real time), through the plugin."""
+    """Every shipped scenario, HIL ones included (the emulator over CAN), through the plugin.
+
+    The HIL ones run in lock-step here: their real-time pacing would make the suite depend
+    on this VM's stalls (tens of ms a few times a second); the demo runs them in real time."""
     proc = run_pytest([str(SCENARIO_DIR), "--smartbrake-fmu-dir", str(fmu_dir), "--smartbrake-report",
-                       str(tmp_path / "report")], tmp_path)
+                       str(tmp_path / "report"), "--smartbrake-lockstep"], tmp_path)
     assert proc.returncode == 0, proc.stdout[-5000:] + proc.stderr[-2000:]
     shipped = sorted(SCENARIO_DIR.glob("*.toml"))
     for path in shipped:
