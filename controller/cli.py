@@ -13,10 +13,9 @@ Bad input gives one line on stderr naming the option, and exit code 2.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
-from typing import NoReturn
 
+from smartbrake.arguments import Parser, finite
 from smartbrake.errors import InputError
 
 from .design import DEFAULT_ESTIMATOR_POLES, design, rpm_to_rad_s
@@ -34,23 +33,6 @@ _OPTION_OF = {
     "estimator_poles": "--poles",
     "estimator pole": "--poles",
 }
-
-
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser that raises InputError instead of printing usage and exiting."""
-
-    def error(self, message: str) -> NoReturn:
-        raise InputError(message)
-
-
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return value
 
 
 def _pole(text: str) -> complex:
@@ -71,15 +53,15 @@ def build_parser() -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
-    p = _Parser(prog=PROG, description="Compute the controller design and write its JSON design file.")
-    p.add_argument("--k-pc", type=_number, default=40.0, metavar="K", help="line/caliper constant in 1/s (default 40)")
-    p.add_argument("--k-po", type=_number, default=70.0, metavar="K", help="valve regulation constant in 1/s (default 70)")
-    p.add_argument("--k-dc", type=_number, default=0.35, metavar="K", help="valve gain in MPa/V (default 0.35)")
-    p.add_argument("--ts", type=_number, default=1e-3, metavar="S", help="sample time in s (default 0.001)")
+    p = Parser(prog=PROG, description="Compute the controller design and write its JSON design file.")
+    p.add_argument("--k-pc", type=finite, default=40.0, metavar="K", help="line/caliper constant in 1/s (default 40)")
+    p.add_argument("--k-po", type=finite, default=70.0, metavar="K", help="valve regulation constant in 1/s (default 70)")
+    p.add_argument("--k-dc", type=finite, default=0.35, metavar="K", help="valve gain in MPa/V (default 0.35)")
+    p.add_argument("--ts", type=finite, default=1e-3, metavar="S", help="sample time in s (default 0.001)")
     p.add_argument(
-        "--design-speed-rpm", type=_number, default=0.0, metavar="N", help="shaft speed of the w2 model in rpm (default 0)"
+        "--design-speed-rpm", type=finite, default=0.0, metavar="N", help="shaft speed of the w2 model in rpm (default 0)"
     )
-    p.add_argument("--w2-order", type=_number, default=1.0, metavar="N", help="w2 periods per revolution (default 1)")
+    p.add_argument("--w2-order", type=finite, default=1.0, metavar="N", help="w2 periods per revolution (default 1)")
     p.add_argument(
         "--poles",
         type=_pole,

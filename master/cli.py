@@ -17,7 +17,8 @@ import numpy as np
 
 from smartbrake.errors import InputError
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
-from smartbrake.master.export import MPA, RPM, _Parser, assignments, common_options, typed_value
+from smartbrake.arguments import Parser
+from smartbrake.master.export import MPA, RPM, assignments, common_options, typed_value
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import RunAborted, to_ns
 from smartbrake.master.recorder import Result
@@ -115,7 +116,7 @@ def plot(result: Result, png: Path, title: str) -> Path:
 
 def simulate_main(argv: list[str] | None = None) -> int:
     """``smartbrake simulate``: one closed-loop run; writes result.csv and result.png."""
-    parser = _Parser(prog="smartbrake simulate", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="smartbrake simulate", description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--output", type=Path, default=Path("out/simulate"), help="output folder")
     parser.add_argument("--p-ref", default="0.5",
                         help="pressure reference in MPa, or a staircase T:MPA,... (e.g. 0:0.2,0.5:0.6)")

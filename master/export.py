@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from smartbrake.arguments import Parser, finite
 from smartbrake.errors import InputError
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
@@ -412,45 +413,28 @@ def assignments(texts: Sequence[str], mode: int | None = None) -> dict[str, dict
     return out
 
 
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r} is not finite")
-    return value
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse that raises InputError (one line, exit 2 through the dispatcher)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise InputError(message)
-
-
 def common_options(parser: argparse.ArgumentParser) -> None:
     """The options ``export`` and ``simulate`` share."""
     parser.add_argument("--plant", type=Path, default=DEFAULT_PLANT_FMU, help="plant FMU (default %(default)s)")
     parser.add_argument("--controller", type=Path, default=DEFAULT_CONTROLLER_FMU,
                         help="controller FMU (default %(default)s)")
-    parser.add_argument("--step", type=_finite, default=1e-3, help="communication step in s (default %(default)s)")
-    parser.add_argument("--duration", type=_finite, default=2.0, help="duration in s (default %(default)s)")
-    parser.add_argument("--speed-rpm", type=_finite, default=0.0, help="constant shaft speed in rpm (default 0)")
+    parser.add_argument("--step", type=finite, default=1e-3, help="communication step in s (default %(default)s)")
+    parser.add_argument("--duration", type=finite, default=2.0, help="duration in s (default %(default)s)")
+    parser.add_argument("--speed-rpm", type=finite, default=0.0, help="constant shaft speed in rpm (default 0)")
     parser.add_argument("--mode", type=int, default=None, help="controller mode (0 open loop, 1 closed loop)")
-    parser.add_argument("--u-v-open-loop", type=_finite, default=7.0, help="valve voltage for mode 0 in V")
+    parser.add_argument("--u-v-open-loop", type=finite, default=7.0, help="valve voltage for mode 0 in V")
     parser.add_argument("--set", action="append", default=[], metavar="SLOT.NAME=VALUE",
                         help="a parameter start value, e.g. plant.k_pc=45 or controller.mode=1 (repeatable)")
 
 
 def main(argv: list[str] | None = None) -> int:
     """``smartbrake export``: write DIR/smartbrake.ssp and DIR/osp/OspSystemStructure.xml."""
-    parser = _Parser(prog="smartbrake export", description=__doc__.split("\n\n")[0],
+    parser = Parser(prog="smartbrake export", description=__doc__.split("\n\n")[0],
                      formatter_class=argparse.RawDescriptionHelpFormatter,
                      epilog="External signals are constant start values of the unconnected inputs; "
                             "every engine reading these files exchanges values one step late (jacobi).")
     parser.add_argument("-o", "--output", type=Path, default=Path("out/export"), help="output folder")
-    parser.add_argument("--p-ref", type=_finite, default=0.5, help="constant pressure reference in MPa")
+    parser.add_argument("--p-ref", type=finite, default=0.5, help="constant pressure reference in MPa")
     common_options(parser)
     args = parser.parse_args(argv)
     params = assignments(args.set, args.mode)

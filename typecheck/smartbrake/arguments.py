@@ -1,0 +1,1 @@
+../../smartbrake/arguments.py
