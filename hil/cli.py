@@ -276,7 +276,8 @@ def _report(h: dict[str, float | int], notes: list[str]) -> str:
         f"lateness    : p50 {ms('lateness_p50')} ms  p99 {ms('lateness_p99')} ms  max {ms('lateness_max')} ms"
         f"   overruns {h.get('overruns', 0)}  missed periods {h.get('missed_periods', 0)}",
         f"loop delay  : p50 {ms('loop_delay_p50')} ms  p99 {ms('loop_delay_p99')} ms  max {ms('loop_delay_max')} ms",
-        f"round trip  : p50 {ms('round_trip_p50')} ms  p99 {ms('round_trip_p99')} ms  max {ms('round_trip_max')} ms",
+        *([f"round trip  : p50 {ms('round_trip_p50')} ms  p99 {ms('round_trip_p99')} ms  max {ms('round_trip_max')} ms"]
+          if math.isfinite(h.get("round_trip_p50", math.nan)) else []),  # lock-step only: real time does not wait
         f"feedback age: p50 {ms('feedback_age_p50')} ms  p99 {ms('feedback_age_p99')} ms  max {ms('feedback_age_max')} ms",
         f"link        : crc {h['crc_errors']}  counter {h['counter_errors']}  repeated {h['repeated']}  "
         f"timeouts {h['timeouts']}  range {h['range_errors']}  lost {h['lost_frames']}  send errors {h['send_errors']}",

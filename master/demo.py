@@ -5,8 +5,12 @@
 3. Run every shipped scenario (``scenarios/*.toml``) with ``smartbrake run``: the paper's
    open-loop steps, tracking at 0, 200 and 400 rpm, the speed ramp, the emergency stop,
    the rig-fit plant against the paper's controller, and the HIL scenarios against the
-   built-in rig emulator over CAN (real time, and a rig fault that ends in the safe
-   state). Reports land in ``out/demo/scenarios``, with an index page and JUnit XML.
+   built-in rig emulator over a cross-process CAN bus (a rig fault among them must end in
+   the safe state). Reports land in ``out/demo/scenarios``, with an index page and JUnit
+   XML. The rig runs in lock-step there, so that the verdicts do not depend on how well
+   this machine keeps time.
+4. Run the controller against the emulated rig in real time (``smartbrake hil``) and print
+   its jitter and health figures; plot and logs in ``out/demo/hil``.
 """
 
 from __future__ import annotations
@@ -74,6 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = Path(smartbrake.scenarios.__file__).parent
     reports = args.output / "scenarios"
     code = run_main([str(scenarios), "-o", str(reports), "--fmu-dir", str(fmu_dir),
-                     "--junit", str(reports / "junit.xml")])
+                     "--junit", str(reports / "junit.xml"), "--lockstep"])
+    from smartbrake.hil.cli import hil_main
+
+    print("real-time HIL against the emulated rig (timing figures of this machine):")
+    hil_code = hil_main(["-o", str(args.output / "hil"), "--plant-fmu", str(fmu_dir / "HydraulicBrake.fmu"),
+                         "--controller-fmu", str(fmu_dir / "BrakeController.fmu")])
     print(f"showcase done in {time.perf_counter() - started:.0f} s; open {reports / 'index.html'}")
-    return code
+    return code or hil_code
