@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.realtime import RealTimePacer, percentiles, sleep_until
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
@@ -67,7 +68,7 @@ def bare(n: int, step_ns: int, busy: bool) -> dict[str, float]:
 
 def hil(duration: float, step: float, plant: Path, controller: Path) -> tuple[dict[str, float], list[str]]:
     signals = {"p_ref": lambda t: np.where(t > 0.2, 0.4e6, 0.0), "shaft_speed": lambda t: 0 * t,
-               "u_v_open_loop": lambda t: 0 * t + 7.0}
+               "u_v_open_loop": lambda t: 0 * t + U_ZERO}
     with open_rig(RigOptions(transport="virtual", plant_fmu=plant), step) as rig:
         closed_loop(rig.slot, controller_fmu_slot(controller), step).run(duration, signals, pacer=rig.pacer)
         h = rig.health()
@@ -99,7 +100,7 @@ def main() -> None:
           f"max {h['loop_delay_max'] * 1e3:.3f} ms")
     for ref in ("busy", "nanosleep"):
         r = rows[ref]
-        ratio = lambda key: h[key] / r[key] if r[key] > 0 else float("inf")  # noqa: E731
+        ratio = lambda key, r=r: h[key] / r[key] if r[key] > 0 else float("inf")  # noqa: E731
         print(f"hil / {ref:<9}: lateness p50 x{ratio('lateness_p50'):.2f}  p99 x{ratio('lateness_p99'):.2f}  "
               f"max x{ratio('lateness_max'):.2f}  missed {h['missed']} vs {r['missed']}")
 

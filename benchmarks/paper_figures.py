@@ -21,13 +21,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from smartbrake.fmu_src.build import build  # noqa: E402
-from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot  # noqa: E402
-from smartbrake.master.recorder import Result  # noqa: E402
-from smartbrake.scenarios import metrics  # noqa: E402
+from smartbrake.fmu_src.build import build
+from smartbrake.fmu_src.plant_defaults import K_DC, U_ZERO
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
+from smartbrake.master.recorder import Result
+from smartbrake.scenarios import metrics
 
 MPA = 1e6
 RPM = 2 * math.pi / 60
@@ -61,11 +62,11 @@ def open_loop_figures(plant: Path, controller: Path, out: Path) -> None:
     for ax, rpm in zip(axes, (0.0, 200.0, 400.0)):
         for volts in (8.0, 9.0, 10.0):
             r = run(plant, controller, 3.0, mode=0, rpm=rpm,
-                    u_v=lambda t, v=volts: np.where(t >= 0.1, v, 7.0),
+                    u_v=lambda t, v=volts: np.where(t >= 0.1, v, U_ZERO),
                     plant_parameters={"w2_amplitude": 1.5e5 if rpm else 0.0})
             t, p_c, p_o = r["time"], r["plant.p_c"] / MPA, r["plant.p_o"] / MPA
             final = float(np.mean(p_c[t > 2.0]))
-            over = metrics.overshoot(p_o[t < 1.0], 0.0, 0.35 * (volts - 7))
+            over = metrics.overshoot(p_o[t < 1.0], 0.0, K_DC / MPA * (volts - U_ZERO))
             late = t >= 1.0
             ptp = metrics.peak_to_peak(t[late], p_c[late])
             print(f"  {rpm:6.0f} rpm {volts:4.0f} V {final:8.3f} MPa {over:11.4f} MPa {ptp:17.3f} MPa")
@@ -85,7 +86,7 @@ def open_loop_figures(plant: Path, controller: Path, out: Path) -> None:
 
 
 def estimate_figure(plant: Path, controller: Path, out: Path) -> None:
-    r = run(plant, controller, 3.0, mode=0, rpm=400.0, u_v=lambda t: np.where(t >= 0.1, 10.0, 7.0),
+    r = run(plant, controller, 3.0, mode=0, rpm=400.0, u_v=lambda t: np.where(t >= 0.1, 10.0, U_ZERO),
             plant_parameters={"w2_amplitude": 1.5e5, "w1": 0.3})
     t = r["time"]
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
@@ -121,7 +122,7 @@ def tracking_figure(plant: Path, controller: Path, out: Path, rpm: float, number
     print(f"  tracking RMS error {metrics.rms_error(t, p_c, ref):.4f} MPa over the whole run")
     print(f"  {'step':>12} {'overshoot':>10} {'settling 2 %':>13} {'ss error':>10} {'p-p residual':>13}")
     edges = [s[0] for s in STAIRS[1:]] + [STAIR_END]
-    for (t0, value), (prev_t, prev) , t1 in zip(STAIRS[1:], STAIRS[:-1], edges[1:]):
+    for (t0, value), (_, prev), t1 in zip(STAIRS[1:], STAIRS[:-1], edges[1:]):
         w = (t >= t0) & (t <= t1)
         tail = (t >= t1 - 0.4) & (t <= t1)
         over = metrics.overshoot(p_c[w], prev, value)

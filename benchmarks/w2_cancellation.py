@@ -25,9 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from smartbrake.controller.cancellation import SCHED_N, ValveModel, design_mode2
+from smartbrake.controller.cancellation import SCHED_N, design_mode2
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
-from smartbrake.fmu_src.controller_defaults import design_parameters
+from smartbrake.fmu_src.controller_defaults import design_parameters, rig_fit_mode2_design
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_ZERO
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
@@ -63,7 +64,7 @@ def table_cases() -> list[Case]:
     for rpm in (200.0, 400.0):
         for name, key, f in (("k_pc +20 %", "k_pc", 1.2), ("k_pc -20 %", "k_pc", 0.8),
                              ("k_po +20 %", "k_po", 1.2), ("k_po -20 %", "k_po", 0.8)):
-            cases.append(Case("k_pc/k_po +-20 %", name, rpm, {key: {"k_pc": 40.0, "k_po": 70.0}[key] * f}))
+            cases.append(Case("k_pc/k_po +-20 %", name, rpm, {key: {"k_pc": K_PC, "k_po": K_PO}[key] * f}))
     for rpm in (200.0, 400.0):
         for order in (0.95, 1.05):
             # as the issue states it: the plant's w2 at 0.95 / 1.05 x the shaft frequency,
@@ -85,9 +86,7 @@ def rig_fit_parameters() -> dict[str, Any]:
 
 
 def rig_fit_controller() -> dict[str, float]:
-    """The mode-2 parameters of the rig-fit design (``cancellation.rig_fit_mode2_design``)."""
-    from smartbrake.controller.cancellation import rig_fit_mode2_design
-
+    """The mode-2 parameters of the rig-fit design (``controller_defaults.rig_fit_mode2_design``)."""
     m2 = rig_fit_mode2_design()
     return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_", "guard_"))}
 
@@ -98,7 +97,7 @@ def corner_plants() -> list[dict[str, float]]:
     for s_pc in (0.7, 1.3):
         for s_po in (0.7, 1.3):
             for s_dc in (0.7, 1.3):
-                out.append({"k_pc": 40.0 * s_pc, "k_po": 70.0 * s_po, "k_dc": 0.35e6 * s_dc})
+                out.append({"k_pc": K_PC * s_pc, "k_po": K_PO * s_po, "k_dc": K_DC * s_dc})
     return out
 
 
@@ -134,7 +133,7 @@ def simulate(fmu_dir: Path, mode: int, plant: Mapping[str, Any], *, rpm: float |
     ref = (lambda t: p_ref(t) * 1e6) if callable(p_ref) else (lambda t: np.full_like(t, p_ref * 1e6))
     loop = closed_loop(plant_fmu_slot(fmu_dir / "HydraulicBrake.fmu"), controller_fmu_slot(fmu_dir / "BrakeController.fmu"),
                        1e-3)
-    return loop.run(duration, {"p_ref": ref, "shaft_speed": speed, "u_v_open_loop": lambda t: np.full_like(t, 7.0)},
+    return loop.run(duration, {"p_ref": ref, "shaft_speed": speed, "u_v_open_loop": lambda t: np.full_like(t, U_ZERO)},
                     parameters={"plant": {"w2_amplitude": w2_amplitude, **plant},
                                 "controller": {"mode": mode, **(controller or {})}})
 
@@ -234,7 +233,7 @@ def saturation(fmu_dir: Path, rpm: float = 400.0) -> list[dict[str, float]]:
         f = rpm / 60.0
         a1 = metrics.amplitude_at_frequency(t[m], r1["plant.p_c"][m], f)
         a2 = metrics.amplitude_at_frequency(t[m], r2["plant.p_c"][m], f)
-        sat = metrics.saturation_time(t[m], r2["controller.u_v"][m], 7.0, 10.0) / WINDOW
+        sat = metrics.saturation_time(t[m], r2["controller.u_v"][m], U_ZERO, 10.0) / WINDOW
         rows.append({"p_ref": p_ref, "res1": residual(r1), "res2": residual(r2), "cancelled": 1.0 - a2 / a1,
                      "saturated_fraction": sat, "finite": bool(np.all(np.isfinite(r2["plant.p_c"]))),
                      "mean_error": float(np.mean(r2["plant.p_c"][m]) - p_ref * 1e6)})
@@ -348,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         for row in corners(args.fmu_dir, rpm):
             p = row["plant"]
             print(f"{p['k_pc']:6.1f} {p['k_po']:6.1f} {p['k_dc'] / 1e6:6.3f} {rpm:5.0f} {row['rms1'] / 1e3:7.1f}kPa "
-                  f"{row['rms2'] / 1e3:7.1f}kPa {row['rms2'] / row['rms1']:6.3f} {str(row['finite']):>6}")
+                  f"{row['rms2'] / 1e3:7.1f}kPa {row['rms2'] / row['rms1']:6.3f} {row['finite']!s:>6}")
     print("\nSaturation at 400 rpm (u_v in [7, 10] V):")
     print(f"{'p_ref':>6} {'mode 1 p-p':>11} {'mode 2 p-p':>11} {'cancelled':>9} {'saturated':>9} {'mean err':>9}")
     for row in saturation(args.fmu_dir):
@@ -360,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\nextra: the same frequency error the other way round (plant order 1, controller assuming 1/0.95, 1/1.05):")
     for rpm in (200.0, 400.0):
         for order in (0.95, 1.05):
-            r1, r2, q = ratio(args.fmu_dir, {}, rpm, {"w2_order": 1.0 / order})
+            _, _, q = ratio(args.fmu_dir, {}, rpm, {"w2_order": 1.0 / order})
             print(f"  {rpm:5.0f} rpm, f_w2/f_ctrl {order}: ratio {q:.3f}")
     print("\ndesign comparison (ratio mode 2 / mode 1):")
     compare_designs(args.fmu_dir)

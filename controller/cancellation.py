@@ -69,7 +69,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the mean pressure); the estimator is fed the applied input and the adaptation freezes
    while the cancelling signal is limited or the valve saturates, so nothing winds up.
 
-6. **Loop-aware design for a known plant** (``loop_plant``, :func:`rig_fit_mode2_design`).
+6. **Loop-aware design for a known plant** (``loop_plant``; :func:`smartbrake.fmu_src.controller_defaults.rig_fit_mode2_design`).
    ``kappa`` above assumes the estimator's w2 is the true w2. On a plant that differs
    from the estimator's model (the rig-fit plant's resonant valve) the estimator explains
    part of the cancelling input's effect as w2, the cancelling signal feeds back into its
@@ -113,12 +113,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from functools import cache
 from typing import Any, TypedDict, Unpack
 
 import numpy as np
 
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 
 from .design import RPM_TO_RAD_S, Design, design_grid, load_default_design
 from .model import plant_matrices
@@ -212,9 +212,9 @@ class LoopPlant:
         ``exp(-j omega dead_time)`` on the held input).
     """
 
-    k_pc: float = 40.0
-    k_po: float = 70.0
-    k_dc: float = 0.35
+    k_pc: float = K_PC
+    k_po: float = K_PO
+    k_dc: float = K_DC * 1e-6
     valve: ValveModel | None = None
     dead_time: float = DEFAULT_DEAD_TIME
 
@@ -637,90 +637,3 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
                        guard_e_max=float(guard_e_max), guard_sat_max=float(guard_sat_max),
                        guard_fade_out=float(guard_fade_out), guard_fade_in=float(guard_fade_in),
                        guard_rearm=float(guard_rearm))
-
-
-@cache
-def default_mode2_design() -> Mode2Design:
-    """The mode-2 schedule of the shipped default design (the FMU's start values)."""
-    return design_mode2(load_default_design())
-
-
-def rig_fit_loop_plant(parameters: dict[str, Any] | None = None) -> LoopPlant:
-    """The linear plant a loop-aware design uses for HydraulicBrake's "rig-fit" parameter set.
-
-    The rig-fit valve is asymmetric (damping ``valve_zeta`` rising, ``valve_zeta_fall``
-    falling; dead time ``dead_time`` rising, ``dead_time_fall`` falling). Under the
-    cancelling sine it rises half the time and falls the other half, so the linear design
-    plant takes the mean of each (zeta 0.694, dead time 15 ms). On the rig-fit plant at
-    400 rpm this puts the start of the adaptation next to the correction that cancels
-    (measured ``c*`` about ``j`` in the plain design's terms) where the rising values alone
-    (zeta 0.39, 20 ms) are 0.6 away and the adaptation does not find it.
-
-    Parameters
-    ----------
-    parameters : dict, optional
-        HydraulicBrake parameters (SI: k_dc in Pa/V); default the "rig-fit" set on top of
-        the paper's constants.
-    """
-    if parameters is None:
-        from smartbrake.fmu_src.parameter_sets import load_parameter_set
-
-        parameters = dict(load_parameter_set("rig-fit"))
-    p = {"k_pc": 40.0, "k_po": 70.0, "k_dc": 0.35e6, "valve_order": 1, "valve_omega": 44.37, "valve_zeta": 0.3876,
-         "dead_time": DEFAULT_DEAD_TIME, "dead_time_asymmetric": False, **parameters}
-    zeta = float(p["valve_zeta"])
-    zeta = 0.5 * (zeta + float(p.get("valve_zeta_fall", zeta)))
-    dead = float(p["dead_time"])
-    if p["dead_time_asymmetric"]:
-        dead = 0.5 * (dead + float(p.get("dead_time_fall", dead)))
-    valve = ValveModel(float(p["valve_omega"]), zeta) if int(p["valve_order"]) == 2 else None
-    return LoopPlant(float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6, valve, dead)
-
-
-@cache
-def rig_fit_mode2_design() -> Mode2Design:
-    """The mode-2 schedule for the rig-fit plant: the shipped design, loop-aware for
-    :func:`rig_fit_loop_plant` (apply it with
-    :func:`smartbrake.fmu_src.controller_defaults.design_parameters`, no rebuild)."""
-    return design_mode2(load_default_design(), loop_plant=rig_fit_loop_plant())
-
-
-#: The mode-2 designs a scenario can select by name (:func:`named_mode2_design`).
-MODE2_DESIGN_NAMES: tuple[str, ...] = ("paper", "rig-fit")
-
-#: The FMU parameters a mode-2 design sets (prefixes of their names).
-MODE2_PARAMETER_PREFIXES: tuple[str, ...] = ("sched_", "adapt_", "track_", "guard_")
-
-
-def named_mode2_design(name: str = "paper") -> dict[str, float]:
-    """The BrakeController parameters of a named mode-2 design, for a scenario to apply.
-
-    Parameters
-    ----------
-    name : str
-        ``"paper"`` (the default: the schedule of the shipped design on the paper's plant,
-        the FMU's start values) or ``"rig-fit"`` (:func:`rig_fit_mode2_design`, loop-aware
-        for HydraulicBrake's "rig-fit" parameter set).
-
-    Returns
-    -------
-    dict
-        Scalar FMU parameter name (``sched_L[3,1]``, ``adapt_gain``, ``guard_e_max``, ...)
-        -> value: every ``sched_*``, ``adapt_*``, ``track_*`` and ``guard_*`` parameter.
-        Applied as the controller's parameters of a run; no rebuild.
-
-    Raises
-    ------
-    InputError
-        ``name`` is not one of :data:`MODE2_DESIGN_NAMES`.
-    """
-    from smartbrake.fmu_src.controller_defaults import design_parameters
-
-    if name == "paper":
-        m2 = default_mode2_design()
-    elif name == "rig-fit":
-        m2 = rig_fit_mode2_design()
-    else:
-        known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
-        raise InputError(f"unknown mode-2 design {name!r} (known: {known})")
-    return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(MODE2_PARAMETER_PREFIXES)}

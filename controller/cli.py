@@ -17,6 +17,7 @@ import sys
 
 from smartbrake.arguments import Parser, finite
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 
 from .design import DEFAULT_ESTIMATOR_POLES, design, rpm_to_rad_s
 
@@ -54,9 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
     """
     p = Parser(prog=PROG, description="Compute the controller design and write its JSON design file.")
-    p.add_argument("--k-pc", type=finite, default=40.0, metavar="K", help="line/caliper constant in 1/s (default 40)")
-    p.add_argument("--k-po", type=finite, default=70.0, metavar="K", help="valve regulation constant in 1/s (default 70)")
-    p.add_argument("--k-dc", type=finite, default=0.35, metavar="K", help="valve gain in MPa/V (default 0.35)")
+    p.add_argument("--k-pc", type=finite, default=K_PC, metavar="K", help=f"line/caliper constant in 1/s (default {K_PC:g})")
+    p.add_argument("--k-po", type=finite, default=K_PO, metavar="K", help=f"valve regulation constant in 1/s (default {K_PO:g})")
+    p.add_argument("--k-dc", type=finite, default=K_DC * 1e-6, metavar="K",
+                   help=f"valve gain in MPa/V (default {K_DC * 1e-6:g})")
     p.add_argument("--ts", type=finite, default=1e-3, metavar="S", help="sample time in s (default 0.001)")
     p.add_argument(
         "--design-speed-rpm", type=finite, default=0.0, metavar="N", help="shaft speed of the w2 model in rpm (default 0)"
@@ -124,4 +126,7 @@ def design_command(args: list[str]) -> int:
     except OSError as exc:
         print(f"{PROG}: error: -o/--output: cannot write {ns.output!r}: {exc.strerror}", file=sys.stderr)
         return 2
+    gains = ", ".join(f"{k:.4g}" for k in d.K)
+    print(f"wrote {ns.output}: K = [{gains}] V/MPa, N_bar = {d.N_bar:.4g} V/MPa, "
+          f"design speed {ns.design_speed_rpm:g} rpm, Ts = {ns.ts * 1e3:g} ms")
     return 0

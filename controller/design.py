@@ -21,14 +21,15 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_ZERO
 
+from .design_file import DESIGN_FORMAT, check_design_object, default_design_path, read_design_file
 from .estimator import (
     OBSERVABILITY_TOLERANCE,
     PLACEMENT_TOLERANCE,
@@ -51,10 +52,9 @@ from .model import (
 )
 
 #: Value of the ``format`` key of a design file.
-DESIGN_FORMAT = "smartbrake-design/1"
 
 #: Default estimator poles (z-plane). The dominant pair is the paper's (section IV):
-#: |z| = 0.8691, i.e. s = -140 +/- 64j rad/s at Ts = 1 ms, an error envelope time
+#: ``|z|`` = 0.8691, i.e. s = -140 +/- 64j rad/s at Ts = 1 ms, an error envelope time
 #: constant of 7.1 ms. The other three are real and 2.5 to 3.6 times faster (time
 #: constants 2.8, 2.3 and 2.0 ms), so after a few ticks only the paper's pair is left;
 #: they are distinct (a 2-output placement can repeat a pole at most twice) and away
@@ -74,9 +74,6 @@ DEFAULT_R: float = 0.1
 #: Speed at which the free eigenvector directions of the estimator placement are fixed
 #: (standstill); see :mod:`smartbrake.controller.estimator`.
 EIGENVECTOR_REFERENCE_SPEED: float = 0.0
-
-#: The shipped default design, ``design()`` with every default.
-DEFAULT_DESIGN_FILE = "default_design.json"
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
@@ -111,9 +108,9 @@ def default_speed_grid() -> np.ndarray:
 class DesignInputs:
     """Everything ``design()`` depends on. Units: MPa, V, s, rad/s."""
 
-    k_pc: float = 40.0
-    k_po: float = 70.0
-    k_dc: float = 0.35
+    k_pc: float = K_PC
+    k_po: float = K_PO
+    k_dc: float = K_DC * 1e-6
     Ts: float = 1e-3
     design_speed: float = 0.0
     w2_order: float = 1.0
@@ -122,8 +119,8 @@ class DesignInputs:
     R: float = DEFAULT_R
     filter_order: int = 4
     filter_cutoff_hz: float = 3.0
-    u_zero: float = 7.0
-    u_v_min: float = 7.0
+    u_zero: float = U_ZERO
+    u_v_min: float = U_ZERO
     u_v_max: float = 10.0
 
     def to_dict(self) -> dict[str, Any]:
@@ -227,10 +224,7 @@ class Design:
         InputError
             Wrong format, missing key, wrong shape or non-finite value (named in the message).
         """
-        if not isinstance(d, dict) or d.get("format") != DESIGN_FORMAT:
-            raise InputError(f"design file: format must be {DESIGN_FORMAT!r}")
-        if not isinstance(d.get("inputs"), dict):
-            raise InputError("design file: missing object 'inputs'")
+        check_design_object(d)
         n, p = N_AUGMENTED_STATES, N_OUTPUTS
         if "N_bar" not in d:
             raise InputError("design file: missing key 'N_bar'")
@@ -279,15 +273,7 @@ class Design:
         InputError
             Unreadable file, invalid JSON, or a layout error (see :meth:`from_dict`).
         """
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise InputError(f"cannot read design file {os.fspath(path)!r}: {exc.strerror}") from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"design file {os.fspath(path)!r} is not valid JSON: {exc}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_design_file(path))
 
 
 def _format_json(d: dict[str, Any]) -> str:
@@ -392,9 +378,9 @@ def _make_inputs(overrides: dict[str, Any]) -> DesignInputs:
 
 
 def design(
-    k_pc: float = 40.0,
-    k_po: float = 70.0,
-    k_dc: float = 0.35,
+    k_pc: float = K_PC,
+    k_po: float = K_PO,
+    k_dc: float = K_DC * 1e-6,
     Ts: float = 1e-3,
     design_speed: float = 0.0,
     w2_order: float = 1.0,
@@ -403,8 +389,8 @@ def design(
     R: float | None = None,
     filter_order: int = 4,
     filter_cutoff_hz: float = 3.0,
-    u_zero: float = 7.0,
-    u_v_min: float = 7.0,
+    u_zero: float = U_ZERO,
+    u_v_min: float = U_ZERO,
     u_v_max: float = 10.0,
 ) -> Design:
     """Compute the complete controller design.
@@ -570,11 +556,6 @@ def interpolate_grid(grid: dict[str, np.ndarray], speed: float) -> tuple[np.ndar
         M = np.asarray(grid[key], dtype=float)
         out.append(M[i] + t * (M[i + 1] - M[i]))
     return out[0], out[1], out[2]
-
-
-def default_design_path() -> Path:
-    """Path of the shipped default design file, ``controller/default_design.json``."""
-    return Path(str(resources.files("smartbrake.controller").joinpath(DEFAULT_DESIGN_FILE)))
 
 
 def load_default_design() -> Design:

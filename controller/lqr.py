@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 import numpy.typing as npt
 
@@ -62,6 +61,8 @@ def lqr_gain(Phi_p: np.ndarray, Gamma_p: np.ndarray, Q: np.ndarray, R: float) ->
         ``u = -K x`` minimises ``sum x^T Q x + R u^2``;
         ``K = (R + Gamma^T P Gamma)^{-1} Gamma^T P Phi`` with P the DARE solution.
     """
+    import control  # heavy (it imports matplotlib.pyplot): only a design pays for it
+
     n = Phi_p.shape[0]
     Q, R = validate_weights(Q, R, n)
     try:

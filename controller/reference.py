@@ -55,12 +55,13 @@ import math
 import numpy as np
 
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.plant_defaults import DEAD_TIME
 
 from .design import Design
 from .filter import SosFilter
 
 #: Default dead time of the valve in s (paper, section III.D).
-DEFAULT_DEAD_TIME = 0.02
+DEFAULT_DEAD_TIME = DEAD_TIME  # s, the plant's (HydraulicBrake's dead_time)
 
 
 def _rows(M: np.ndarray) -> tuple[tuple[float, ...], ...]:
@@ -102,7 +103,8 @@ class ControllerReference:
 
     Examples
     --------
-    >>> from smartbrake.controller import ControllerReference, design
+    >>> from smartbrake.controller.design import design
+    >>> from smartbrake.controller.reference import ControllerReference
     >>> ctrl = ControllerReference(design())
     >>> u_v = ctrl.tick(0.5, 0.0, 0.0)
     """

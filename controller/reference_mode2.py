@@ -92,7 +92,7 @@ class Mode2Reference:
 
     Examples
     --------
-    >>> from smartbrake.controller.cancellation import default_mode2_design
+    >>> from smartbrake.fmu_src.controller_defaults import default_mode2_design
     >>> ctrl = Mode2Reference(default_mode2_design())
     >>> u_v = ctrl.tick(0.7, 0.0, 0.0, 20.9)
     """
@@ -270,7 +270,7 @@ class Mode2Reference:
             limited = u_ff != 0.0
             u_ff = 0.0
             u_La = 0.0
-        elif A2 > h * h:
+        elif h * h < A2:
             scale = h / math.sqrt(A2)
             u_ff = u_ff * scale
             u_La = u_L * scale
@@ -323,17 +323,16 @@ class Mode2Reference:
         self.P_f = [P0, P1, Q]
         # the guard: fade the cancellation out while the adaptation cannot reduce the residual
         if self._g_out > 0.0:
-            if self.tripped:
-                if abs(omega - self.trip_omega) > self._g_rearm * self.trip_omega or \
-                        abs(r - self.trip_ref) > self._g_rearm * abs(self.trip_ref):
-                    self.tripped = False  # a new operating point: the monitors start afresh
-                    self.sat_f = 0.0
-                    P0 = P1 = Q = 0.0
-                    self.P_f = [0.0, 0.0, 0.0]
+            if self.tripped and (abs(omega - self.trip_omega) > self._g_rearm * self.trip_omega or
+                                 abs(r - self.trip_ref) > self._g_rearm * abs(self.trip_ref)):
+                self.tripped = False  # a new operating point: the monitors start afresh
+                self.sat_f = 0.0
+                P0 = P1 = Q = 0.0
+                self.P_f = [0.0, 0.0, 0.0]
             d_re = self.a - 1.0
             at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
             trouble = at_bound or (self.sat_f > self._g_sat_max and
-                                   P0 * P0 + P1 * P1 > (self._g_e_max * self._g_e_max) * (Q * Q))
+                                   (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
             if trouble and not self.tripped:
                 self.tripped = True
                 self.trip_omega = omega

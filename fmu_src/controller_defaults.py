@@ -6,19 +6,26 @@
   FMU interpolates when a user sets only ``design_speed``.
 - The mode-2 schedule (``sched_*``, ``adapt_*``): parameters, not compiled in, so another
   design applies as parameter values (:func:`design_parameters`) without a rebuild.
+- The named mode-2 designs a scenario selects (:func:`named_mode2_design`): the schedule of
+  the shipped design (:func:`default_mode2_design`) and the loop-aware one for the plant's
+  "rig-fit" parameter set (:func:`rig_fit_mode2_design`). Their maths is
+  :mod:`smartbrake.controller.cancellation`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import cache
 from typing import Any
 
 import numpy as np
 
-from smartbrake.controller.cancellation import Mode2Design, default_mode2_design, design_mode2
+from smartbrake.controller.cancellation import LoopPlant, Mode2Design, ValveModel, design_mode2
 from smartbrake.controller.design import Design, design_grid, load_default_design
-from smartbrake.fmu_src.build import SRC, register_defaults
-from smartbrake.fmu_src.vartable import Table, Variable, load_table
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.parameter_sets import load_parameter_set
+from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
+from smartbrake.fmu_src.vartable import Table, Variable, load_table, table_path
 
 N_SOS = 4  # sections of the filter parameter (model.h NSOS)
 
@@ -76,7 +83,7 @@ def design_table(d: Design | None = None, mode2: Mode2Design | None = None) -> T
     the cached default): for tools that need the variables, not the build.
     """
     d = d or (mode2.base if mode2 is not None else load_default_design())
-    return load_table(SRC / "BrakeController" / "variables.toml", design_starts(d, mode2))
+    return load_table(table_path("BrakeController"), design_starts(d, mode2))
 
 
 def design_parameters(d: Design, mode2: Mode2Design | None = None) -> dict[str, float]:
@@ -95,7 +102,7 @@ def design_parameters(d: Design, mode2: Mode2Design | None = None) -> dict[str, 
         Parameter name -> value, to pass as the controller's parameters of a run.
     """
     starts = design_starts(d, mode2)
-    return {v.name: _start(v) for v in load_table(SRC / "BrakeController" / "variables.toml", starts).variables
+    return {v.name: _start(v) for v in load_table(table_path("BrakeController"), starts).variables
             if (v.array or v.name) in starts}
 
 
@@ -114,4 +121,84 @@ def controller_inputs() -> tuple[dict[str, Any], dict[str, str]]:
     return design_starts(d), {"design_grid.h": grid_header(grid)}
 
 
-register_defaults("BrakeController", controller_inputs)
+
+@cache
+def default_mode2_design() -> Mode2Design:
+    """The mode-2 schedule of the shipped default design (the FMU's start values)."""
+    return design_mode2(load_default_design())
+
+
+def rig_fit_loop_plant(parameters: dict[str, Any] | None = None) -> LoopPlant:
+    """The linear plant a loop-aware design uses for HydraulicBrake's "rig-fit" parameter set.
+
+    The rig-fit valve is asymmetric (damping ``valve_zeta`` rising, ``valve_zeta_fall``
+    falling; dead time ``dead_time`` rising, ``dead_time_fall`` falling). Under the
+    cancelling sine it rises half the time and falls the other half, so the linear design
+    plant takes the mean of each (zeta 0.694, dead time 15 ms). On the rig-fit plant at
+    400 rpm this puts the start of the adaptation next to the correction that cancels
+    (measured ``c*`` about ``j`` in the plain design's terms) where the rising values alone
+    (zeta 0.39, 20 ms) are 0.6 away and the adaptation does not find it.
+
+    Parameters
+    ----------
+    parameters : dict, optional
+        HydraulicBrake parameters (SI: k_dc in Pa/V); default the "rig-fit" set. Missing
+        ones take the FMU's start values (the paper's constants, :data:`PLANT_STARTS`).
+    """
+    if parameters is None:
+        parameters = dict(load_parameter_set("rig-fit"))
+    p = {**PLANT_STARTS, **parameters}
+    zeta = float(p["valve_zeta"])
+    zeta = 0.5 * (zeta + float(p.get("valve_zeta_fall", zeta)))
+    dead = float(p["dead_time"])
+    if p["dead_time_asymmetric"]:
+        dead = 0.5 * (dead + float(p.get("dead_time_fall", dead)))
+    valve = ValveModel(float(p["valve_omega"]), zeta) if int(p["valve_order"]) == 2 else None
+    return LoopPlant(float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6, valve, dead)
+
+
+@cache
+def rig_fit_mode2_design() -> Mode2Design:
+    """The mode-2 schedule for the rig-fit plant: the shipped design, loop-aware for
+    :func:`rig_fit_loop_plant` (apply it with
+    :func:`smartbrake.fmu_src.controller_defaults.design_parameters`, no rebuild)."""
+    return design_mode2(load_default_design(), loop_plant=rig_fit_loop_plant())
+
+
+#: The mode-2 designs a scenario can select by name (:func:`named_mode2_design`).
+MODE2_DESIGN_NAMES: tuple[str, ...] = ("paper", "rig-fit")
+
+#: The FMU parameters a mode-2 design sets (prefixes of their names).
+MODE2_PARAMETER_PREFIXES: tuple[str, ...] = ("sched_", "adapt_", "track_", "guard_")
+
+
+def named_mode2_design(name: str = "paper") -> dict[str, float]:
+    """The BrakeController parameters of a named mode-2 design, for a scenario to apply.
+
+    Parameters
+    ----------
+    name : str
+        ``"paper"`` (the default: the schedule of the shipped design on the paper's plant,
+        the FMU's start values) or ``"rig-fit"`` (:func:`rig_fit_mode2_design`, loop-aware
+        for HydraulicBrake's "rig-fit" parameter set).
+
+    Returns
+    -------
+    dict
+        Scalar FMU parameter name (``sched_L[3,1]``, ``adapt_gain``, ``guard_e_max``, ...)
+        -> value: every ``sched_*``, ``adapt_*``, ``track_*`` and ``guard_*`` parameter.
+        Applied as the controller's parameters of a run; no rebuild.
+
+    Raises
+    ------
+    InputError
+        ``name`` is not one of :data:`MODE2_DESIGN_NAMES`.
+    """
+    if name == "paper":
+        m2 = default_mode2_design()
+    elif name == "rig-fit":
+        m2 = rig_fit_mode2_design()
+    else:
+        known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
+        raise InputError(f"unknown mode-2 design {name!r} (known: {known})")
+    return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(MODE2_PARAMETER_PREFIXES)}

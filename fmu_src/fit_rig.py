@@ -11,7 +11,7 @@ the FMU itself (Co-Simulation, through fmpy) and fits
 
 and prints the ``[rig-fit]`` table of ``fmu_src/HydraulicBrake/parameter_sets.toml``.
 
-    .venv/bin/python -m smartbrake.fmu_src.fit_rig [--fmu build/fmu/HydraulicBrake.fmu]
+    .venv/bin/python -m smartbrake.fmu_src.fit_rig [--fmu FMU]
 """
 
 from __future__ import annotations
@@ -21,10 +21,13 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 from scipy.optimize import least_squares
+
+from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.plant_defaults import DEAD_TIME, K_DC, U_ZERO
 
 MPa = 1e6
 T_STEP = 0.1
@@ -39,7 +42,7 @@ TARGET_SETTLE_FALL = 0.2  # s
 #: fixed choices of the set (not fitted): the paper's model dead time for rising steps,
 #: the short end of the observed 0.01-0.02 s for falling ones
 FIXED: dict[str, float | int | bool] = {
-    "valve_order": 2, "dead_time": 0.02, "dead_time_asymmetric": True, "dead_time_fall": 0.01,
+    "valve_order": 2, "dead_time": DEAD_TIME, "dead_time_asymmetric": True, "dead_time_fall": 0.01,
 }
 
 
@@ -88,7 +91,7 @@ class Rig:
         """p_o(t) for a step u0 -> u1 at T_STEP, starting at rest."""
         from fmpy.fmi2 import FMU2Slave
 
-        p_rest = 0.35e6 * max(u0 - 7.0, 0.0)
+        p_rest = K_DC * max(u0 - U_ZERO, 0.0)
         values = {**params, "u_v": u0, "p_c_start": p_rest, "p_o_start": p_rest}
         fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
                         modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="rig")
@@ -97,9 +100,12 @@ class Rig:
             fmu.setupExperiment(startTime=0.0)
             for name, value in values.items():
                 vr, type_ = self.vr[name]
-                {"Real": lambda: fmu.setReal([vr], [float(value)]),
-                 "Integer": lambda: fmu.setInteger([vr], [int(value)]),
-                 "Boolean": lambda: fmu.setBoolean([vr], [bool(value)])}[type_]()
+                if type_ == "Integer":
+                    fmu.setInteger([vr], [int(value)])
+                elif type_ == "Boolean":
+                    fmu.setBoolean([vr], [bool(value)])
+                else:
+                    fmu.setReal([vr], [float(value)])
             fmu.enterInitializationMode()
             fmu.exitInitializationMode()
             n = int(round(t_end / H))
@@ -122,7 +128,7 @@ def fit(rig: Rig) -> dict[str, float | int | bool]:
     base = dict(FIXED)
 
     def rising(x):
-        t, p = rig.step({**base, "valve_omega": x[0], "valve_zeta": x[1]}, 7.0, 9.0)
+        t, p = rig.step({**base, "valve_omega": x[0], "valve_zeta": x[1]}, U_ZERO, 9.0)
         m = metrics(t, p, 0.0, 0.7e6)
         return [(m.rise - TARGET_RISE) / 0.005, (m.overshoot - TARGET_OVERSHOOT) / 0.004e6,
                 0.2 * (m.settle - TARGET_SETTLE) / 0.05]
@@ -132,7 +138,7 @@ def fit(rig: Rig) -> dict[str, float | int | bool]:
     base.update(valve_omega=round(omega, 2), valve_zeta=round(zeta, 4))
 
     def falling(x):
-        t, p = rig.step({**base, "valve_zeta_fall": x[0]}, 9.0, 7.0)
+        t, p = rig.step({**base, "valve_zeta_fall": x[0]}, 9.0, U_ZERO)
         return [(metrics(t, p, 0.7e6, 0.0).settle - TARGET_SETTLE_FALL) / 0.02]
 
     rf = least_squares(falling, x0=[1.2], bounds=([1.0], [5.0]), diff_step=[1e-2])
@@ -143,10 +149,10 @@ def fit(rig: Rig) -> dict[str, float | int | bool]:
 def report(rig: Rig, params: Mapping[str, float | int | bool]) -> str:
     lines = []
     for u in (8.0, 9.0, 10.0):
-        t, p = rig.step(params, 7.0, u)
-        m = metrics(t, p, 0.0, 0.35e6 * (u - 7.0))
-        tf, pf = rig.step(params, u, 7.0)
-        mf = metrics(tf, pf, 0.35e6 * (u - 7.0), 0.0)
+        t, p = rig.step(params, U_ZERO, u)
+        m = metrics(t, p, 0.0, K_DC * (u - U_ZERO))
+        tf, pf = rig.step(params, u, U_ZERO)
+        mf = metrics(tf, pf, K_DC * (u - U_ZERO), 0.0)
         lines.append(f"7->{u:g} V: rise {m.rise:.3f} s, overshoot {m.overshoot / MPa:.4f} MPa, settle {m.settle:.3f} s;"
                      f"  {u:g}->7 V: overshoot {mf.overshoot / MPa:.4f} MPa, settle {mf.settle:.3f} s")
     return "\n".join(lines)
@@ -161,9 +167,9 @@ def toml_table(params: Mapping[str, float | int | bool]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--fmu", type=Path, default=Path("build/fmu/HydraulicBrake.fmu"))
+    p.add_argument("--fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
     a = p.parse_args(argv)
-    rig = Rig(a.fmu)
+    rig = Rig(a.fmu or fmu_cache.fmu(fmu_cache.PLANT))
     params = fit(rig)
     print(report(rig, params))
     print(toml_table(params))

@@ -6,8 +6,7 @@ import datetime as _dt
 import math
 import xml.etree.ElementTree as ET
 
-from smartbrake import __version__
-from smartbrake.fmu_src import units
+from smartbrake import __version__, units
 from smartbrake.fmu_src.vartable import Table, Variable
 
 _CAUSALITY_C = {
@@ -47,8 +46,10 @@ def header(table: Table) -> str:
         f'#define MODEL_GUID "{table.guid}"',
         f"#define HAS_ME {1 if 'ModelExchange' in table.interfaces else 0}",
         f"#define HAS_CS {1 if 'CoSimulation' in table.interfaces else 0}",
+        f"#define HAS_DIRECTIONAL_DERIVATIVE {1 if _directional(table) else 0}",
         f"#define NR {len(reals)}", f"#define NI {len(ints)}", f"#define NB {len(bools)}",
         f"#define NX {len(table.states)}",
+        f"#define NZ {table.event_indicators}",
         "#define NVARS (NR + NI + NB)",
         "#define VR_INT_BASE NR", "#define VR_BOOL_BASE (NR + NI)", "",
         "enum {",
@@ -88,9 +89,9 @@ def _unit_definitions(table: Table) -> ET.Element:
     root = ET.Element("UnitDefinitions")
     names = sorted({v.unit for v in table.variables if v.unit})
     for name in names:
-        u = units.parse(name)
+        u = units.parse_fmi_unit(name)
         el = ET.SubElement(root, "Unit", name=name)
-        attrs = {b: str(e) for b, e in zip(units.BASE, u.exponents) if e}
+        attrs = {b: str(e) for b, e in zip(units.FMI_BASE_UNITS, u.exponents) if e}
         if u.factor != 1.0:
             attrs["factor"] = repr(u.factor)
         ET.SubElement(el, "BaseUnit", attrs)
@@ -99,30 +100,45 @@ def _unit_definitions(table: Table) -> ET.Element:
     return root
 
 
-def model_description(table: Table) -> bytes:
-    """The ``modelDescription.xml`` text of an FMU built from ``table``."""
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": table.identifier, "guid": table.guid,
+def _directional(table: Table) -> bool:
+    return bool(table.capabilities.get("directional_derivative", True))
+
+
+def _root(table: Table, fmi_version: int) -> ET.Element:
+    token = {"guid": table.guid} if fmi_version == 2 else {"instantiationToken": table.guid}
+    extra = {"numberOfEventIndicators": str(table.event_indicators)} if fmi_version == 2 else {}
+    return ET.Element("fmiModelDescription", {
+        "fmiVersion": f"{fmi_version}.0", "modelName": table.identifier, **token,
         "description": table.description, "author": "The smartbrake developers",
         "version": __version__, "license": "MIT", "generationTool": f"smartbrake {__version__}",
-        "generationDateAndTime": _dt.datetime(2026, 1, 1, tzinfo=_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "variableNamingConvention": "structured", "numberOfEventIndicators": "0",
+        "generationDateAndTime": _dt.datetime(2026, 1, 1, tzinfo=_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "variableNamingConvention": "structured", **extra,
     })
-    caps = {
-        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "true" if table.capabilities.get("directional_derivative", True) else "false",
-        "canNotUseMemoryManagementFunctions": "false",
-    }
+
+
+def _interfaces(root: ET.Element, table: Table, fmi_version: int) -> None:
+    directional = "true" if _directional(table) else "false"
+    if fmi_version == 2:
+        caps = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+                "providesDirectionalDerivative": directional, "canNotUseMemoryManagementFunctions": "false"}
+    else:
+        caps = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
+                "providesDirectionalDerivatives": directional, "providesAdjointDerivatives": directional}
     for interface in table.interfaces:
         attrs = {"modelIdentifier": table.identifier, **caps}
         if interface == "CoSimulation":
             attrs["canHandleVariableCommunicationStepSize"] = (
                 "true" if table.capabilities.get("variable_step", True) else "false")
+            if fmi_version == 3:
+                attrs["hasEventMode"] = "false"
         el = ET.SubElement(root, interface, attrs)
-        files = ET.SubElement(el, "SourceFiles")
-        for f in table.source_files:
-            ET.SubElement(files, "File", name=f)
-    root.append(_unit_definitions(table))
+        if fmi_version == 2:
+            files = ET.SubElement(el, "SourceFiles")
+            for f in table.source_files:
+                ET.SubElement(files, "File", name=f)
+
+
+def _log_categories_and_experiment(root: ET.Element, table: Table) -> None:
     cats = ET.SubElement(root, "LogCategories")
     for name, text in (("logStatusError", "errors"), ("logStatusWarning", "warnings"),
                        ("logEvents", "initialization, steps and events"), ("logCalls", "every FMI call")):
@@ -132,54 +148,126 @@ def model_description(table: Table) -> bytes:
         ET.SubElement(root, "DefaultExperiment", {
             k2: _num(de[k]) for k, k2 in (("start", "startTime"), ("stop", "stopTime"),
                                             ("tolerance", "tolerance"), ("step", "stepSize")) if k in de})
+
+
+def _type_attributes(v: Variable, derivative: str | None) -> dict[str, str]:
+    """unit, displayUnit, derivative, min, max, start: the same attributes in FMI 2.0 and 3.0."""
+    attrs: dict[str, str] = {}
+    if v.type == "Real":
+        if v.unit:
+            attrs["unit"] = v.unit
+            if v.display_unit:
+                attrs["displayUnit"] = v.display_unit
+        if derivative is not None:
+            attrs["derivative"] = derivative
+    if v.min is not None:
+        attrs["min"] = _num(v.min)
+    if v.max is not None:
+        attrs["max"] = _num(v.max)
+    if v.start is not None and v.initial != "calculated":
+        attrs["start"] = _num(v.start)
+    return attrs
+
+
+def _initial_unknowns(table: Table) -> list[Variable]:
+    """Outputs and states with initial approx or calculated, derivatives, calculated parameters."""
+    return [v for v in table.variables
+            if (v.causality == "output" and v.initial in ("approx", "calculated"))
+            or v.derivative_of or v.causality == "calculatedParameter"
+            or (v.state and v.initial in ("approx", "calculated"))]
+
+
+def fmi3_event_indicators(table: Table) -> list[tuple[int, str]]:
+    """(value reference, name) of the FMI 3.0 event-indicator variables: after ``time``
+    (``VR_Z_BASE`` of the FMI 3 layer); FMI 2.0 has no variables for them."""
+    base = len(table.variables) + 1
+    return [(base + k, f"event_indicator_{k + 1}") for k in range(table.event_indicators)]
+
+
+#: FMI 3.0 type elements of the table's types.
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+
+
+def model_description(table: Table, fmi_version: int = 2) -> bytes:
+    """The ``modelDescription.xml`` text of an FMU built from ``table``: FMI 2.0, or FMI 3.0
+    with Float64/Int32/Boolean variables, value-reference dependencies and the independent
+    variable ``time`` at the value reference after the table's (``VR_TIME`` of the FMI 3 layer)."""
+    if fmi_version not in (2, 3):
+        raise ValueError(f"FMI version {fmi_version} is not 2 or 3")
+    root = _root(table, fmi_version)
+    _interfaces(root, table, fmi_version)
+    root.append(_unit_definitions(table))
+    _log_categories_and_experiment(root, table)
     mv = ET.SubElement(root, "ModelVariables")
+    by_name = {v.name: v for v in table.variables}
     index = {v.name: i + 1 for i, v in enumerate(table.variables)}
+    # how a dependency or a derivative names a variable: its index (FMI 2) or value reference (FMI 3)
+    ref = (lambda name: index[name]) if fmi_version == 2 else (lambda name: by_name[name].vr)
+    if fmi_version == 3:
+        ET.SubElement(mv, "Float64", name="time", valueReference=str(len(table.variables)),
+                      causality="independent", variability="continuous", description="simulation time")
+        for vr, name in fmi3_event_indicators(table):
+            ET.SubElement(mv, "Float64", name=name, valueReference=str(vr), causality="local",
+                          variability="continuous", description="event indicator (state events cross zero)")
     for v in table.variables:
         attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
                  "causality": v.causality, "variability": v.variability}
         if v.initial is not None:
             attrs["initial"] = v.initial
-        sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        tattrs: dict[str, str] = {}
-        if v.type == "Real":
-            if v.unit:
-                tattrs["unit"] = v.unit
-                if v.display_unit:
-                    tattrs["displayUnit"] = v.display_unit
-            if v.derivative_of:
-                tattrs["derivative"] = str(index[v.derivative_of])
-        if v.min is not None:
-            tattrs["min"] = _num(v.min)
-        if v.max is not None:
-            tattrs["max"] = _num(v.max)
-        if v.start is not None and v.initial != "calculated":
-            tattrs["start"] = _num(v.start)
-        ET.SubElement(sv, v.type, tattrs)
+        tattrs = _type_attributes(v, str(ref(v.derivative_of)) if v.derivative_of else None)
+        if fmi_version == 2:
+            ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), v.type, tattrs)
+        else:
+            ET.SubElement(mv, FMI3_TYPES[v.type], {**attrs, **tattrs})
     ms = ET.SubElement(root, "ModelStructure")
 
-    def unknown(parent: ET.Element, v: Variable, deps: bool = True) -> None:
-        attrs = {"index": str(index[v.name])}
-        if deps and v.depends is not None:
-            attrs["dependencies"] = " ".join(str(index[d]) for d in v.depends)
-        ET.SubElement(parent, "Unknown", attrs)
+    def unknown(parent: ET.Element, tag: str, v: Variable, depends: tuple[str, ...] | None) -> None:
+        attrs = {"index": str(index[v.name])} if fmi_version == 2 else {"valueReference": str(v.vr)}
+        if depends is not None:  # sorted, as FMI 2.0 asks
+            attrs["dependencies"] = " ".join(str(i) for i in sorted(ref(d) for d in depends))
+        ET.SubElement(parent, tag, attrs)
 
-    outputs = [v for v in table.variables if v.causality == "output"]
-    if outputs:
-        el = ET.SubElement(ms, "Outputs")
-        for v in outputs:
-            unknown(el, v)
-    ders = [v for v in table.variables if v.derivative_of]
-    if ders:
-        el = ET.SubElement(ms, "Derivatives")
-        for v in ders:
-            unknown(el, v)
-    initial = [v for v in table.variables
-               if (v.causality == "output" and v.initial in ("approx", "calculated"))
-               or v.derivative_of or v.causality == "calculatedParameter"
-               or (v.state and v.initial in ("approx", "calculated"))]
-    if initial:
-        el = ET.SubElement(ms, "InitialUnknowns")
-        for v in sorted(initial, key=lambda x: index[x.name]):
-            unknown(el, v, deps=False)
+    groups = (
+        ("Outputs", "Output", [v for v in table.variables if v.causality == "output"], "depends"),
+        ("Derivatives", "ContinuousStateDerivative", [v for v in table.variables if v.derivative_of], "depends"),
+        ("InitialUnknowns", "InitialUnknown", sorted(_initial_unknowns(table), key=lambda x: index[x.name]),
+         "init_depends"),
+    )
+    for list_tag, fmi3_tag, members, attr in groups:
+        if not members:
+            continue
+        parent = ET.SubElement(ms, list_tag) if fmi_version == 2 else ms
+        for v in members:
+            unknown(parent, "Unknown" if fmi_version == 2 else fmi3_tag, v, getattr(v, attr))
+    if fmi_version == 3:
+        for vr, _ in fmi3_event_indicators(table):
+            ET.SubElement(ms, "EventIndicator", valueReference=str(vr))
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+#: What ``sources/`` needs to build, beyond its C files: one list for ``buildDescription.xml``
+#: and for smartbrake's own compiler command (``build.compile_command``).
+BUILD_INCLUDE_DIRS = (".",)           # relative to sources/
+BUILD_DEFINITIONS: dict[str, str] = {}  # none: the sources build as they are
+BUILD_LIBRARIES = ("m",)              # libm: sin, cos, exp, floor, sqrt (in the C runtime on Windows)
+
+
+def build_description(table: Table) -> bytes:
+    """``sources/buildDescription.xml`` (the FMI 3.0 build description, read for FMI 2.0 too):
+    the source files, include directories, preprocessor definitions and libraries."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=table.identifier,
+                       description=f"{table.identifier}: C99, every platform")
+    fs = ET.SubElement(bc, "SourceFileSet", language="C99")
+    for f in table.source_files:
+        ET.SubElement(fs, "SourceFile", name=f)
+    for name, value in BUILD_DEFINITIONS.items():
+        ET.SubElement(fs, "PreprocessorDefinition", name=name, value=value)
+    for d in BUILD_INCLUDE_DIRS:
+        ET.SubElement(fs, "IncludeDirectory", name=d)
+    for lib in BUILD_LIBRARIES:
+        ET.SubElement(bc, "Library", name=lib, external="true",
+                      description="the C maths library: link with -lm (part of the C runtime on Windows)")
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"

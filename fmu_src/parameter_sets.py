@@ -6,8 +6,7 @@ import tomllib
 from pathlib import Path
 
 from smartbrake.errors import InputError
-
-SRC = Path(__file__).resolve().parent
+from smartbrake.fmu_src.vartable import SRC, ParameterValue
 
 
 def _file(model: str) -> Path:
@@ -20,7 +19,7 @@ def parameter_set_names(model: str = "HydraulicBrake") -> list[str]:
     return sorted(tomllib.loads(path.read_text())) if path.is_file() else []
 
 
-def load_parameter_set(name: str, model: str = "HydraulicBrake") -> dict[str, float | int | bool]:
+def load_parameter_set(name: str, model: str = "HydraulicBrake") -> dict[str, ParameterValue]:
     """The start values of one named set, without its description.
 
     Parameters

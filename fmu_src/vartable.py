@@ -21,12 +21,17 @@ A table looks like::
     state = true                   # a continuous state: a der(p_c) variable is generated
     depends = ["p_c"]              # ModelStructure dependencies of an output
     der_depends = ["p_c", "p_o"]   # dependencies of der(p_c)
+    init_depends = ["p_c_start"]   # InitialUnknowns dependencies: the inputs and initial="exact"
+    der_init_depends = ["k_pc"]    # variables (parameters) its initial value is computed from
     description = "caliper pressure"
 
 An array variable has ``dims = [5, 5]`` and expands to ``Phi[1,1]`` ... ``Phi[5,5]``
 (structured naming, row-major). Its start values come from ``start`` (a nested list) or
 from ``start_from = "Phi"``, a key of the defaults mapping handed to :func:`load_table`.
 ``unit`` of an array may be a nested list of per-element units.
+
+An initial unknown without ``init_depends`` (``der_init_depends`` for the derivative of a
+state) gets no ``dependencies`` attribute: FMI's "depends on every known", safe but coarse.
 
 Value references are global and grouped by type: Reals first, then Integers, then
 Booleans, each in table order, so every type's values sit in one contiguous C array.
@@ -36,6 +41,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+from collections import Counter
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -43,6 +49,12 @@ from pathlib import Path
 from typing import Any
 
 from smartbrake.errors import InputError
+
+#: ``fmu_src/``: one folder per model, each with its ``variables.toml``.
+SRC = Path(__file__).resolve().parent
+
+#: A value of an FMU parameter or start value: a Real, an Integer or a Boolean.
+ParameterValue = float | int | bool
 
 TYPES = ("Real", "Integer", "Boolean")
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
@@ -60,7 +72,7 @@ class Variable:
     variability: str
     description: str
     vr: int
-    start: float | int | bool | None = None
+    start: ParameterValue | None = None
     unit: str | None = None
     display_unit: str | None = None
     min: float | int | None = None
@@ -68,6 +80,7 @@ class Variable:
     state: bool = False
     derivative_of: str | None = None
     depends: tuple[str, ...] | None = None
+    init_depends: tuple[str, ...] | None = None
     c_name: str = ""
     array: str | None = None
 
@@ -101,6 +114,11 @@ class Table:
     source_files: tuple[str, ...]
     capabilities: Mapping[str, Any] = field(default_factory=dict)
 
+    @property
+    def event_indicators(self) -> int:
+        """How many ME event indicators the model has (``[model] capabilities.event_indicators``)."""
+        return int(self.capabilities.get("event_indicators", 0))
+
     def of_type(self, type_: str) -> list[Variable]:
         return [v for v in self.variables if v.type == type_]
 
@@ -119,7 +137,7 @@ class Table:
         """A GUID that changes whenever anything in the table changes."""
         text = repr((self.identifier, self.interfaces, self.variables))
         h = hashlib.sha256(text.encode()).hexdigest()
-        return "{%s-%s-%s-%s-%s}" % (h[:8], h[8:12], h[12:16], h[16:20], h[20:32])
+        return f"{{{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}}}"
 
 
 def _expand_names(name: str, dims: Sequence[int]) -> list[tuple[str, tuple[int, ...]]]:
@@ -148,7 +166,12 @@ def _per_second(unit: str | None) -> str:
     return f"{num}/s2" if den == "s" else f"{num}/({den.strip('()')}.s)"
 
 
-def load_table(path: Path, defaults: Mapping[str, Any] | None = None) -> Table:
+def table_path(identifier: str) -> Path:
+    """The variable table of one model: ``fmu_src/<identifier>/variables.toml``."""
+    return SRC / identifier / "variables.toml"
+
+
+def load_table(path: Path, defaults: Mapping[str, Any] | None = None, *, require_starts: bool = True) -> Table:
     """Read a variable table and expand it into scalar variables with value references.
 
     Parameters
@@ -157,6 +180,9 @@ def load_table(path: Path, defaults: Mapping[str, Any] | None = None) -> Table:
         The TOML table.
     defaults
         Start values for array variables that say ``start_from = KEY``.
+    require_starts
+        False: a ``start_from`` key missing from ``defaults`` leaves the start value None
+        (for tools that need names, types, units and ranges, not the start values).
 
     Raises
     ------
@@ -180,11 +206,11 @@ def load_table(path: Path, defaults: Mapping[str, Any] | None = None) -> Table:
             raise InputError(f"{where}: every variable needs a description")
         start = entry.get("start")
         if "start_from" in entry:
-            if entry["start_from"] not in defaults:
+            if entry["start_from"] not in defaults and require_starts:
                 raise InputError(f"{where}: start_from {entry['start_from']!r} is not in the defaults")
-            start = defaults[entry["start_from"]]
+            start = defaults.get(entry["start_from"])
         dims = entry.get("dims")
-        base = {k: v for k, v in entry.items() if k not in ("dims", "start", "start_from", "unit")}
+        base = {k: v for k, v in entry.items() if k not in ("dims", "start", "start_from", "unit", "der_init_depends")}
         if dims:
             for name, idx in _expand_names(entry["name"], dims):
                 unit = entry.get("unit")
@@ -199,33 +225,43 @@ def load_table(path: Path, defaults: Mapping[str, Any] | None = None) -> Table:
                 "name": f"der({entry['name']})", "type": "Real", "causality": "local",
                 "variability": "continuous", "unit": _per_second(entry.get("unit")),
                 "description": f"time derivative of {entry['name']}", "derivative_of": entry["name"],
-                "depends": entry.get("der_depends"),
+                "depends": entry.get("der_depends"), "init_depends": entry.get("der_init_depends"),
             })
     names = [s["name"] for s in scalars]
-    duplicates = {n for n in names if names.count(n) > 1}
+    duplicates = {n for n, count in Counter(names).items() if count > 1}
     if duplicates:
         raise InputError(f"{path}: duplicate variable names {sorted(duplicates)}")
     ordered = [s for t in TYPES for s in scalars if s["type"] == t]
     variables = []
     for vr, s in enumerate(ordered):
-        if s["causality"] in ("parameter", "input") and s.get("start") is None:
+        if s["causality"] in ("parameter", "input") and s.get("start") is None and require_starts:
             raise InputError(f"{path}: variable {s['name']!r} needs a start value")
         start = s.get("start")
         if start is not None:
             start = {"Real": float, "Integer": int, "Boolean": bool}[s["type"]](start)
         depends = s.get("depends")
+        init_depends = s.get("init_depends")
         variables.append(Variable(
             name=s["name"], type=s["type"], causality=s["causality"], variability=s["variability"],
             description=s["description"], vr=vr, start=start, unit=s.get("unit"),
             display_unit=s.get("display_unit"), min=s.get("min"), max=s.get("max"),
             state=bool(s.get("state", False)), derivative_of=s.get("derivative_of"),
-            depends=tuple(depends) if depends is not None else None, c_name=_c_name(s["name"]),
+            depends=tuple(depends) if depends is not None else None,
+            init_depends=tuple(init_depends) if init_depends is not None else None, c_name=_c_name(s["name"]),
             array=s.get("array"),
         ))
+    # sets, once: the controller's table has over a thousand variables (a scan per variable
+    # made reading it quadratic, a second at every import of the scenario schema)
+    name_set = set(names)
+    known = {w.name for w in variables if w.causality == "input" or w.initial == "exact"}
     for v in variables:
         for dep in v.depends or ():
-            if dep not in names:
+            if dep not in name_set:
                 raise InputError(f"{path}: {v.name} depends on unknown variable {dep!r}")
+        for dep in v.init_depends or ():
+            if dep not in known:
+                raise InputError(f"{path}: the initial value of {v.name} depends on {dep!r}, "
+                                 "which is not an input or a variable with initial=\"exact\"")
     interfaces = tuple(model["interfaces"])
     for i in interfaces:
         if i not in INTERFACES:

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import can
 
+from smartbrake.hil.codec import decode_numbers, load_database
+
 
 class CanLog:
     """Frames to a BLF file, flushed periodically.
@@ -39,7 +41,8 @@ class CanLog:
         self._last_flush = time.time()
 
     def log(self, msg: can.Message) -> None:
-        """Append one frame (its ``timestamp`` must be set; 0 means now).
+        """Append one frame (its ``timestamp`` must be set; 0 means now): one that was on the bus,
+        or an error frame for one that could not be sent.
 
         Every frame goes to BLF channel 1: the frame's ``channel`` is cleared (python-can
         channel names such as a virtual bus's do not map to BLF channel numbers).
@@ -88,9 +91,10 @@ def read_log(path: Path) -> list[can.Message]:
 
 
 def valve_commands(path: Path) -> list[dict[str, float]]:
-    """The ValveCommands the master sent, in order, decoded from its BLF log (physical values)."""
-    from smartbrake.hil.codec import decode_numbers, load_database
+    """The ValveCommands the master sent, in order, decoded from its BLF log (physical values).
 
+    A send that failed is in the log as an error frame and is not one of them.
+    """
     message = load_database().get_message_by_name("ValveCommand")
     return [decode_numbers(message, bytes(m.data))
-            for m in read_log(path) if m.arbitration_id == message.frame_id and not m.is_rx]
+            for m in read_log(path) if m.arbitration_id == message.frame_id and not m.is_rx and not m.is_error_frame]

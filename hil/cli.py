@@ -27,8 +27,20 @@ from types import FrameType
 
 import numpy as np
 
-from smartbrake.errors import InputError
+from smartbrake.arguments import Parser, finite
+from smartbrake.errors import InputError, RunAborted
+from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.hil.bus import open_bus, resolve_config
+from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.faults import parse_fault
+from smartbrake.hil.messages import NodeState
+from smartbrake.hil.stop_signals import interrupted, terminate_as_interrupt
+from smartbrake.hil.plot import plot_run
+from smartbrake.hil.realtime import OverrunPolicy
+from smartbrake.hil.session import RIG_DIED_EXIT, RigOptions, open_rig
+from smartbrake.hil.socketcand_server import DEFAULT_PORT, SocketcandServer
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.master.slot import ParameterValue
 
 RPM = 2.0 * math.pi / 60.0
@@ -58,6 +70,10 @@ def _bus_option(text: str) -> tuple[str, object]:
     return name.strip(), int(raw) if raw.lstrip("-").isdigit() else raw
 
 
+#: How often a dead rig looks whether its clients have left [s].
+_DEAD_POLL = 0.02
+
+
 class _Stop:
     """SIGTERM/SIGINT and a dead parent, as a flag the emulator polls."""
 
@@ -70,6 +86,36 @@ class _Stop:
 
     def __call__(self) -> bool:
         return self.flag or (self.parent is not None and os.getppid() != self.parent)
+
+
+def _bitrate(text: str) -> int:
+    """A CAN bit rate for argparse: a whole number of bit/s > 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a bit rate (a whole number of bit/s)") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{value} is not a bit rate (must be > 0 bit/s)")
+    return value
+
+
+def _positive(text: str) -> float:
+    """A finite number > 0 for argparse (a time in s)."""
+    value = finite(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return value
+
+
+def _count(text: str) -> int:
+    """A whole number >= 1 for argparse."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
 
 
 def _port(text: str) -> int:
@@ -85,28 +131,24 @@ def _port(text: str) -> int:
 
 def rig_main(argv: Sequence[str]) -> int:
     """``smartbrake rig``: run the rig emulator until stopped (SIGTERM, Ctrl-C) or killed by a ``die`` fault."""
-    from smartbrake.hil.bus import open_bus
-    from smartbrake.hil.emulator import RigEmulator
-    from smartbrake.hil.session import DEFAULT_PLANT_FMU
-    from smartbrake.hil.socketcand_server import DEFAULT_PORT, SocketcandServer
-
-    p = argparse.ArgumentParser(prog="smartbrake rig", description="The rig emulator: the plant FMU behind a CAN bus.")
-    p.add_argument("--plant-fmu", type=Path, default=DEFAULT_PLANT_FMU)
-    p.add_argument("--step", type=float, default=1e-3, help="period in s (default 1 ms)")
+    p = Parser(prog="smartbrake rig", description="The rig emulator: the plant FMU behind a CAN bus.")
+    p.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
+    p.add_argument("--step", type=_positive, default=1e-3, help="period in s (default 1 ms)")
     p.add_argument("--lockstep", action="store_true", help="one period per ValveCommand, no wall clock")
-    p.add_argument("--watchdog", type=float, default=0.01, help="command watchdog in s (default 10 ms)")
+    p.add_argument("--watchdog", type=_positive, default=0.01, help="command watchdog in s (default 10 ms)")
     p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="plant parameter")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], e.g. drop:0.3@2.0+1.0")
     p.add_argument("--fault-seed", type=int, default=0)
     p.add_argument("--priority", type=int, default=None, help="SCHED_FIFO priority of the real-time loop")
+    p.add_argument("--lock-memory", action="store_true", help="mlockall for the real-time loop (where permitted)")
     p.add_argument("--host", default="127.0.0.1", help="socketcand listening address (loopback)")
     p.add_argument("--port", type=_port, default=DEFAULT_PORT, help="socketcand port (0: a free one)")
     p.add_argument("--socketcand-channel", default="can0", help="channel name socketcand clients open")
     p.add_argument("--interface", default=None, help="run on this python-can interface instead of serving socketcand")
     p.add_argument("--channel", default=None, help="python-can channel (with --interface)")
-    p.add_argument("--bitrate", type=int, default=None)
+    p.add_argument("--bitrate", type=_bitrate, default=None, help="bit/s (> 0)")
     p.add_argument("--exit-with-parent", action="store_true", help="exit when the parent process dies")
     args = p.parse_args(list(argv))
     stop = _Stop(args.exit_with_parent)
@@ -116,9 +158,10 @@ def rig_main(argv: Sequence[str]) -> int:
     params = dict(_parameter(t) for t in args.param)
 
     def emulator(bus: dict[str, object]) -> RigEmulator:
-        return RigEmulator(args.plant_fmu, bus, step=args.step, lockstep=args.lockstep, plant_parameters=params,
+        return RigEmulator(args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=args.step, lockstep=args.lockstep, plant_parameters=params,
                            noise_seed=args.noise_seed, watchdog=args.watchdog, faults=faults,
-                           fault_seed=args.fault_seed, priority=args.priority, should_stop=stop)
+                           fault_seed=args.fault_seed, priority=args.priority, lock_memory=args.lock_memory,
+                           should_stop=stop)
 
     if args.interface is not None:
         rig = emulator({k: v for k, v in (("interface", args.interface), ("channel", args.channel),
@@ -135,11 +178,19 @@ def rig_main(argv: Sequence[str]) -> int:
                                                                           args.host, args.port) as server:
                 print(f"listening {server.host}:{server.port}", flush=True)
                 ended = rig.run()
+                # a dead rig is a silent node: the bus stays (as a CAN bus does when a node dies), so
+                # the master sees a rig that stopped answering, on this transport as on any other
+                # (not a closed socket); it ends when its clients leave, or when it is stopped
+                while ended == "died" and server.client_count > 0 and not stop():
+                    time.sleep(_DEAD_POLL)
         finally:
             rig.stop()  # closes the plant and the bus where run() never started (safe twice)
+    c = rig.counts
+    print("counts " + json.dumps({"stalls": c.stalls, "watchdog_trips": c.watchdog_trips, "trips": c.trips,
+                                  "steps": c.steps}), flush=True)
     if ended == "died":
         print("smartbrake rig: died (fault injection)", file=sys.stderr)
-        return 3
+        return RIG_DIED_EXIT
     return 0
 
 
@@ -173,40 +224,35 @@ def load_profile(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 def hil_main(argv: Sequence[str]) -> int:
     """``smartbrake hil``: run the controller FMU against a rig over CAN and report timing and health."""
-    from smartbrake.hil.bus import resolve_config
-    from smartbrake.hil.plot import plot_run
-    from smartbrake.hil.realtime import OverrunPolicy
-    from smartbrake.hil.session import DEFAULT_PLANT_FMU, RigOptions, open_rig
-    from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
-    from smartbrake.master.master import RunAborted
-
-    p = argparse.ArgumentParser(prog="smartbrake hil", description="Run the controller FMU against a rig over CAN.")
+    p = Parser(prog="smartbrake hil", description="Run the controller FMU against a rig over CAN.")
     p.add_argument("-o", "--output", type=Path, default=Path("out/hil"), help="folder for CSV, BLF, JSON and PNG")
-    p.add_argument("--controller-fmu", type=Path, default=Path("build/fmu/BrakeController.fmu"))
+    p.add_argument("--controller-fmu", type=Path, default=None, help="the controller FMU (default: from the FMU cache)")
     p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE")
-    p.add_argument("--duration", type=float, default=2.5, help="s (default 2.5)")
-    p.add_argument("--step", type=float, default=1e-3, help="communication step in s (default 1 ms)")
+    p.add_argument("--duration", type=_positive, default=2.5, help="s (default 2.5)")
+    p.add_argument("--step", type=_positive, default=1e-3, help="communication step in s (default 1 ms)")
     p.add_argument("--profile", type=Path, default=None, help="CSV time [s], p_ref [Pa] (default: a staircase)")
-    p.add_argument("--shaft-speed-rpm", type=float, default=0.0)
+    p.add_argument("--shaft-speed-rpm", type=finite, default=0.0)
     g = p.add_argument_group("rig bus (default: the built-in emulator over loopback socketcand)")
     g.add_argument("--interface", default=None, help="python-can interface of a real rig")
     g.add_argument("--channel", default=None)
-    g.add_argument("--bitrate", type=int, default=None)
+    g.add_argument("--bitrate", type=_bitrate, default=None, help="bit/s (> 0)")
     g.add_argument("--bus-option", action="append", default=[], metavar="NAME=VALUE",
                    help="further python-can bus option (host=..., port=...)")
     g.add_argument("--context", default=None, help="section of the python-can configuration file")
     e = p.add_argument_group("built-in emulator")
     e.add_argument("--transport", choices=("socketcand", "virtual"), default="socketcand")
     e.add_argument("--lockstep", action="store_true", help="deterministic lock-step instead of real time")
-    e.add_argument("--plant-fmu", type=Path, default=DEFAULT_PLANT_FMU)
+    e.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
     e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="emulator plant parameter")
     e.add_argument("--noise-seed", type=int, default=None)
-    e.add_argument("--watchdog", type=float, default=0.01)
+    e.add_argument("--watchdog", type=_positive, default=0.01, help="the emulator's command watchdog, s")
     e.add_argument("--fault", action="append", default=[], metavar="SPEC", help="fault KIND[:VALUE]@TIME[+DURATION][/TARGET]")
-    r = p.add_argument_group("overrun policy (default: count)")
-    r.add_argument("--max-consecutive-overruns", type=int, default=None)
-    r.add_argument("--max-feedback-age", type=float, default=None, help="s")
-    r.add_argument("--max-loop-delay", type=float, default=None, help="s")
+    r = p.add_argument_group("fail-safe bounds (abort into the safe state; defaults from the period and watchdog)")
+    r.add_argument("--max-consecutive-overruns", type=_count, default=None, help="(default: count only)")
+    r.add_argument("--max-feedback-age", type=_positive, default=None,
+                   help="data age bound, s (default: max(10 periods, watchdog))")
+    r.add_argument("--max-loop-delay", type=_positive, default=None, help="loop delay bound, s (default: 5 periods)")
+    r.add_argument("--max-send-errors", type=_count, default=3, help="failed sends in a row (default 3)")
     args = p.parse_args(list(argv))
     # python-can's socketcand client warns about every TCP segment that splits a frame
     logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
@@ -217,8 +263,10 @@ def hil_main(argv: Sequence[str]) -> int:
         bus = {k: v for k, v in {"interface": args.interface, "channel": args.channel, "bitrate": args.bitrate,
                                  "context": args.context, **options}.items() if v is not None}
         resolve_config(**bus)
-    if not args.controller_fmu.is_file():
-        raise InputError(f"no controller FMU at {args.controller_fmu} (run smartbrake build)")
+    if args.controller_fmu is None:
+        args.controller_fmu = fmu_cache.fmu(fmu_cache.CONTROLLER)
+    elif not args.controller_fmu.is_file():
+        raise InputError(f"{args.controller_fmu}: no such controller FMU")
     n = round(args.duration / args.step)
     if n < 1:
         raise InputError(f"duration {args.duration} s is shorter than one step")
@@ -230,11 +278,12 @@ def hil_main(argv: Sequence[str]) -> int:
         p_ref = staircase
     speed = args.shaft_speed_rpm * RPM
     signals = {"p_ref": p_ref, "shaft_speed": lambda t: np.full_like(t, speed),
-               "u_v_open_loop": lambda t: np.full_like(t, 7.0)}
+               "u_v_open_loop": lambda t: np.full_like(t, U_ZERO)}
     out: Path = args.output
     out.mkdir(parents=True, exist_ok=True)
     csv, blf = out / "run.csv", out / "can.blf"
-    policy = OverrunPolicy(args.max_consecutive_overruns, args.max_feedback_age, args.max_loop_delay)
+    policy = OverrunPolicy(args.max_consecutive_overruns, args.max_feedback_age, args.max_loop_delay,
+                           args.max_send_errors)
     opts = RigOptions(bus=bus, transport=args.transport, lockstep=args.lockstep, plant_fmu=args.plant_fmu,
                       plant_parameters=dict(_parameter(t) for t in args.param), noise_seed=args.noise_seed,
                       watchdog=args.watchdog, overrun_policy=policy, can_log=blf,
@@ -242,31 +291,42 @@ def hil_main(argv: Sequence[str]) -> int:
     controller = controller_fmu_slot(args.controller_fmu)
     aborted: RunAborted | None = None
     t0 = time.monotonic()
-    with open_rig(opts, args.step) as rig:
-        print(f"rig: {rig.endpoint} ({'lock-step' if args.lockstep else 'real time'})", file=sys.stderr)
-        master = closed_loop(rig.slot, controller, args.step)
-        params = {"controller": dict(_parameter(t) for t in args.controller_param)}
-        try:
-            result = master.run(duration, signals, params, (), pacer=rig.pacer, stream=csv)
-        except RunAborted as exc:
-            aborted, result = exc, exc.result
+    params = {"controller": dict(_parameter(t) for t in args.controller_param)}
+    with terminate_as_interrupt():
+        with open_rig(opts, args.step) as rig:
+            print(f"rig: {rig.endpoint} ({'lock-step' if args.lockstep else 'real time'})", file=sys.stderr)
+            rig_name = f"the rig at {rig.endpoint}"
+            master = closed_loop(rig.slot, controller, args.step)
+            try:
+                result = master.run(duration, signals, params, (), pacer=rig.pacer, stream=csv)
+            except RunAborted as exc:
+                aborted, result = exc, exc.result
         health = rig.health()
-        notes = list(rig.pacer.notes) if rig.pacer is not None else ["lock-step: no pacing"]
-        lateness = np.asarray(rig.pacer.stats.lateness, dtype=float) * 1e-9 if rig.pacer is not None else np.zeros(0)
-    wall = time.monotonic() - t0
-    health["wall_time"] = wall
+    notes = list(rig.pacer.notes) if rig.pacer is not None else ["lock-step: no pacing"]
+    lateness = np.asarray(rig.pacer.stats.lateness, dtype=float) * 1e-9 if rig.pacer is not None else np.zeros(0)
+    health["wall_time"] = time.monotonic() - t0
     health["rows"] = len(result.data)
-    (out / "health.json").write_text(json.dumps({"notes": notes, **health,
+    verdict = "pass" if aborted is None else "interrupted" if interrupted(aborted) else "aborted"
+    (out / "health.json").write_text(json.dumps({"verdict": verdict, "notes": notes, **health,
+                                                 "rig": rig.slot.rig_health(), "rig_died": rig.rig_died(),
                                                  "aborted": str(aborted) if aborted else None}, indent=2) + "\n")
-    png = plot_run(result, lateness, out / "hil.png")
+    png = plot_run(result, lateness, out / "hil.png", f"controller FMU against {rig_name}")
     print(_report(health, notes))
     print(f"wrote {csv}, {blf}, {out / 'health.json'}, {png}")
     if aborted is not None:
-        if isinstance(aborted.__cause__, KeyboardInterrupt):
-            print("smartbrake hil: interrupted; outputs kept", file=sys.stderr)
+        if interrupted(aborted):
+            print("smartbrake hil: interrupted; the rig was commanded to its safe state; outputs kept", file=sys.stderr)
             return 130
-        raise aborted
+        raise aborted  # one line and exit 2: the rig was commanded to its safe state
     return 0
+
+
+def _state_name(state: float | int) -> str:
+    """A RigState by name (``RUNNING``), or the number where it is no known state."""
+    try:
+        return NodeState(int(state)).name
+    except ValueError:
+        return str(state)
 
 
 def _report(h: dict[str, float | int], notes: list[str]) -> str:
@@ -280,7 +340,8 @@ def _report(h: dict[str, float | int], notes: list[str]) -> str:
           if math.isfinite(h.get("round_trip_p50", math.nan)) else []),  # lock-step only: real time does not wait
         f"feedback age: p50 {ms('feedback_age_p50')} ms  p99 {ms('feedback_age_p99')} ms  max {ms('feedback_age_max')} ms",
         f"link        : crc {h['crc_errors']}  counter {h['counter_errors']}  repeated {h['repeated']}  "
-        f"timeouts {h['timeouts']}  range {h['range_errors']}  lost {h['lost_frames']}  send errors {h['send_errors']}",
-        f"rig         : state {h['rig_state']}  fault bits {h['rig_faults']}  commands sent {h['commands_sent']}",
+        f"timeouts {h['timeouts']}  range {h['range_errors']}  lost {h['lost_frames']}  late {h['late_frames']}  "
+        f"send errors {h['send_errors']}",
+        f"rig         : state {_state_name(h['rig_state'])}  fault bits {h['rig_faults']}  commands sent {h['commands_sent']}",
     ]
     return "\n".join(lines)

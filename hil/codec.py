@@ -24,31 +24,13 @@ import can
 import cantools
 from cantools.database import Database, Message, Signal
 
-from smartbrake.errors import InputError
+from smartbrake.errors import InputError, SignalRangeError
 from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2ECounts, E2EProtector, E2EResult
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.messages import MESSAGE_TYPES, MessageT, RigMessage
 
 #: Signals of the E2E header, filled by the codec, not by the dataclasses.
 E2E_SIGNALS = ("Crc", "AliveCounter")
-
-
-class SignalRangeError(InputError):
-    """A value that a signal cannot carry, or outside its valid range.
-
-    Attributes
-    ----------
-    message, signal
-        DBC names.
-    value
-        The offending physical value.
-    """
-
-    def __init__(self, message: str, signal: str, value: float, reason: str) -> None:
-        super().__init__(f"{message}.{signal} = {value!r}: {reason}")
-        self.message = message
-        self.signal = signal
-        self.value = value
 
 
 @functools.cache

@@ -20,12 +20,21 @@ real time
     the loop is paced by its own :class:`~smartbrake.hil.realtime.RealTimePacer` (a
     period late is caught up: the plant's time follows the wall clock); the watchdog is
     wall-clock: no valid command for ``watchdog`` s -> valve at the safe voltage, state
-    SAFE, fault bit WATCHDOG. The rig returns to RUNNING with the next valid command;
-    every trip is reported in at least one RigStatus.
+    SAFE, fault bit WATCHDOG. The trip *latches*: the rig stays SAFE (and reports the
+    bit in every RigStatus) until the master re-enables it explicitly with a valid
+    ValveCommand whose Enable is 0; a SAFE MasterHeartbeat latches the same way. The
+    loop gets the master's real-time treatment (SCHED_FIFO ``priority``, memory locked,
+    where permitted); a wake-up a whole period or more late is one of its own *stalls*
+    (``counts.stalls``), reported apart from the master's overruns.
 lock-step
     one period per ValveCommand frame received (a frame that fails E2E is counted and
-    the previous command held), and its answer right after; the watchdog counts
-    periods without a valid command. Nothing depends on the wall clock.
+    the previous command held), its answer right after, then an EmulatorPeriodEnd
+    marker that closes the period (:mod:`~smartbrake.hil.emulator_control`); the watchdog
+    counts periods without a valid command and a ``delay`` fault holds frames for whole
+    periods of simulated time. Nothing depends on the wall clock.
+
+Held (delayed) frames leave in the order they were sent, also when the delay ends: a
+fresh frame waits behind the held ones.
 
 Fault injection (:mod:`smartbrake.hil.faults`) acts on the frames the rig sends, on the
 emulator's own schedule (``faults=``, times from its first valid command) or on request
@@ -51,17 +60,22 @@ import can
 import numpy as np
 
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.bus import open_bus
 from smartbrake.hil.codec import Codec, load_database, raw_limits, scaled
 from smartbrake.hil.e2e import COUNTER_MASK, compute_crc
-from smartbrake.hil.emulator_control import ControlCodec, ControlRequest, Request, frame_id as control_frame_id
+from smartbrake.hil.emulator_control import (ControlCodec, ControlRequest, PeriodEndCodec, Request,
+                                             frame_id as control_frame_id)
 from smartbrake.hil.faults import FaultKind, FaultSpec
 from smartbrake.hil.messages import (MasterHeartbeat, NodeState, RigFault, RigFeedback, RigHeartbeat, RigSetpoint,
                                      RigStatus, ValveCommand)
 from smartbrake.hil.realtime import RealTimePacer
+from smartbrake.master.closed_loop import plant_fmu_slot
 from smartbrake.master.slot import ParameterValue
 
 NS = 1_000_000_000
+#: Name under which the lock-step marker is counted in ``counts.sent``.
+PERIOD_END_NAME = "EmulatorPeriodEnd"
 
 #: Standard deviation of the sensor noise (with a ``noise_seed``), SI units.
 DEFAULT_NOISE: dict[str, float] = {"p_c": 2.0e3, "p_o": 2.0e3, "shaft_speed": 0.02, "brake_torque": 0.1,
@@ -87,6 +101,10 @@ class EmulatorCounts:
     commands_invalid: int = 0
     controls: int = 0
     watchdog_trips: int = 0
+    #: Real-time loop wake-ups a whole period or more late (the emulator's own stalls).
+    stalls: int = 0
+    #: Per watchdog trip: (run time it tripped, run time the master re-enabled it or None), s.
+    trips: list[tuple[float, float | None]] = field(default_factory=list)
     sent: dict[str, int] = field(default_factory=dict)
     dropped: dict[str, int] = field(default_factory=dict)
     delayed: dict[str, int] = field(default_factory=dict)
@@ -153,6 +171,8 @@ class RigEmulator:
         Valve voltage of the safe state (u_zero: no pressure).
     priority
         SCHED_FIFO priority of the real-time loop (``None``: normal scheduling).
+    lock_memory
+        ``mlockall`` for the real-time loop (where permitted).
     should_stop
         Called about every 100 ms by the loop; ``True`` ends it (e.g. the parent died).
     """
@@ -160,10 +180,8 @@ class RigEmulator:
     def __init__(self, plant_fmu: Path | str, bus: Mapping[str, Any], *, step: float = 1e-3, lockstep: bool = False,
                  plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None,
                  noise: Mapping[str, float] | None = None, watchdog: float = 0.01, faults: Sequence[FaultSpec] = (),
-                 fault_seed: int = 0, safe_voltage: float = 7.0, priority: int | None = None,
-                 should_stop: Callable[[], bool] | None = None) -> None:
-        from smartbrake.master.closed_loop import plant_fmu_slot
-
+                 fault_seed: int = 0, safe_voltage: float = U_ZERO, priority: int | None = None,
+                 lock_memory: bool = False, should_stop: Callable[[], bool] | None = None) -> None:
         if not step > 0:
             raise InputError(f"emulator step must be positive, got {step}")
         if not watchdog > 0:
@@ -180,6 +198,7 @@ class RigEmulator:
         self.fault_seed = fault_seed
         self.safe_voltage = safe_voltage
         self.priority = priority
+        self.lock_memory = lock_memory
         self.should_stop = should_stop
         self.counts = EmulatorCounts()
         self.trace = EmulatorTrace()
@@ -207,6 +226,7 @@ class RigEmulator:
             self._bus = open_bus(**self.bus_config)
             self._codec = Codec(timeout_cycles=10.0)
             self._control = ControlCodec()
+            self._period_end = PeriodEndCodec()
             self._reset()
 
     def start(self) -> Self:
@@ -221,7 +241,7 @@ class RigEmulator:
     def _thread_main(self) -> None:
         try:
             self.run()
-        except BaseException as exc:  # noqa: BLE001 - reported by stop()
+        except BaseException as exc:  # reported by stop()
             self._error = exc
 
     def stop(self) -> None:
@@ -315,8 +335,11 @@ class RigEmulator:
             self.counts.commands_valid += 1
             self._cmd, self._cmd_counter = rec.value, rec.e2e.counter
             self._last_valid_cmd = self._n if self.lockstep else now
-            self._safe = False
-            self._master_safe = False
+            if not rec.value.enable:  # the explicit re-enable of a latched safe state
+                if self._safe and self.counts.trips and self.counts.trips[-1][1] is None:
+                    self.counts.trips[-1] = (self.counts.trips[-1][0], self._run_time())
+                self._safe = False
+                self._master_safe = False
             if self._origin is None:
                 self._origin = self._n
             return True
@@ -363,6 +386,7 @@ class RigEmulator:
                 self._safe = True
                 self._sticky |= RigFault.WATCHDOG
                 self.counts.watchdog_trips += 1
+                self.counts.trips.append((self._run_time(), None))
         cmd = self._cmd
         drive = cmd is not None and cmd.enable and not self._safe and not self._master_safe
         u = cmd.voltage if drive and cmd is not None else self.safe_voltage
@@ -392,6 +416,14 @@ class RigEmulator:
 
     def _uptime(self) -> float:
         return min(time.time() - self._started_wall, 4.0e8)
+
+    def _run_time(self) -> float:
+        """Run time now, s (0 at the first valid command)."""
+        return max(0, self._run_step()) * self.step_ns / NS
+
+    def _clock(self) -> int:
+        """Now, ns: simulated in lock-step (periods stepped), monotonic in real time."""
+        return self._n * self.step_ns if self.lockstep else time.monotonic_ns()
 
     def _noisy(self, name: str, value: float) -> float:
         if self._rng_noise is None:
@@ -453,10 +485,15 @@ class RigEmulator:
             elif kind == FaultKind.DELAY and a.spec.value:
                 delay = max(delay, a.spec.value)
         self._last_counter[message] = frame.data[1] & COUNTER_MASK
-        if delay > 0:
-            self.counts.bump("delayed", message)
+        if delay > 0 or self._delayed:
+            # behind every held frame: a delay that ends must not let fresh frames overtake
+            due = self._clock() + round(delay * NS)
+            if self._delayed:
+                due = max(due, max(entry[0] for entry in self._delayed))
+            if delay > 0:
+                self.counts.bump("delayed", message)
             self._delay_seq += 1
-            heapq.heappush(self._delayed, (time.monotonic_ns() + round(delay * NS), self._delay_seq, message, frame))
+            heapq.heappush(self._delayed, (due, self._delay_seq, message, frame))
             return
         self._transmit(message, frame)
 
@@ -502,33 +539,35 @@ class RigEmulator:
                 last_check = now_wall
                 if self._told_to_stop():
                     return "stopped"
-            timeout = 0.05
-            if self._delayed:
-                timeout = min(timeout, max(0.0, (self._delayed[0][0] - time.monotonic_ns()) / NS))
             try:
-                msg = self._bus.recv(timeout=timeout)
+                msg = self._bus.recv(timeout=0.05)
             except (OSError, can.CanError):
                 return "stopped"
-            self._release(time.monotonic_ns())
             if msg is None:
                 if self._stop.is_set():
                     return "stopped"
                 continue
             if self._receive(msg, self._n * self.step_ns):
+                sequence = self._cmd.sequence if self._cmd is not None else 0
                 self._period(self._n * self.step_ns)
+                self._release(self._clock())
+                self._transmit(PERIOD_END_NAME, self._period_end.encode(sequence, dead=self._die))
                 if self._die:
                     return "died"
 
     def _realtime_loop(self) -> str:
         assert self._bus is not None
-        pacer = RealTimePacer(priority=self.priority, lock_memory=False, catch_up=True, lead=0.0)
+        pacer = RealTimePacer(priority=self.priority, lock_memory=self.lock_memory, catch_up=True, lead=0.0)
         self._pacer = pacer
         pacer.start(self.step_ns)
         self._ready.set()
         k = 0
         try:
             while True:
+                missed = pacer.stats.missed_periods
                 pacer.wait(k)
+                if pacer.stats.missed_periods > missed:
+                    self.counts.stalls += 1
                 k += 1
                 if k % 100 == 0 and self._told_to_stop():
                     return "stopped"

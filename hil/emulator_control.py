@@ -16,6 +16,14 @@ Requests
     start a fault now (kind, target, value, duration);
 ``Clear``
     end every fault.
+
+Lock-step answer
+----------------
+``EmulatorPeriodEnd`` (0x7F1, emulator -> master) closes the period of one ValveCommand:
+every frame the emulator sent for that period (RigFeedback, RigStatus, RigHeartbeat, and
+delayed frames released in it) precedes it on the bus. The master waits for it instead
+of for a RigFeedback, so a dropped, corrupted or held reply is a fault of that period and
+never a wall-clock wait. ``Dead = 1``: the emulator dies after this period (``die``).
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ from smartbrake.hil.faults import FRACTION_KINDS, TARGET_CODES, TARGETS, FaultKi
 from smartbrake.hil.make_dbc import EMULATOR_DBC_PATH
 
 MESSAGE = "EmulatorControl"
+PERIOD_END = "EmulatorPeriodEnd"
 
 
 class Request(enum.IntEnum):
@@ -137,3 +146,45 @@ class ControlCodec:
             fault = FaultSpec(kind, value if keep else None, 0.0,
                               float(s["FaultDuration"]), TARGETS[int(s["FaultTarget"])])
         return ControlRequest(request, fault, int(s["Sequence"]), result.counter)
+
+
+@dataclass(frozen=True)
+class PeriodEnd:
+    """One decoded EmulatorPeriodEnd frame: the command's ``sequence``, and whether the emulator died."""
+
+    sequence: int
+    dead: bool
+
+
+def period_end_frame_id() -> int:
+    """Arbitration id of EmulatorPeriodEnd."""
+    return int(load_database().get_message_by_name(PERIOD_END).frame_id)
+
+
+class PeriodEndCodec:
+    """Encoder (emulator side) and decoder (master side) of EmulatorPeriodEnd, with E2E."""
+
+    def __init__(self) -> None:
+        self._message = load_database().get_message_by_name(PERIOD_END)
+        self.frame_id = int(self._message.frame_id)
+        config = read_e2e_config(self._message, 0.0, load_database())
+        self._protector = E2EProtector(config)
+        self._checker = E2EChecker(config, self._message.length)
+
+    def encode(self, sequence: int, dead: bool = False) -> can.Message:
+        """The frame ending the period of ValveCommand ``sequence``."""
+        signals = {"Crc": 0, "AliveCounter": 0, "Dead": int(dead), "Sequence": sequence % 256}
+        data = bytearray(self._message.encode(signals, scaling=True, padding=False, strict=True))
+        self._protector.protect(data)
+        return can.Message(arbitration_id=self._message.frame_id, is_extended_id=False, data=data, dlc=len(data))
+
+    def decode(self, frame: can.Message) -> PeriodEnd | None:
+        """The marker in ``frame``, or ``None`` if it is another message or fails its CRC."""
+        if frame.arbitration_id != self._message.frame_id or frame.is_extended_id:
+            return None
+        data = bytes(frame.data[: frame.dlc])
+        result = self._checker.check(data, 0)
+        if result.status.name in ("WRONG_CRC", "WRONG_LENGTH"):
+            return None
+        s = decode_numbers(self._message, data)
+        return PeriodEnd(int(s["Sequence"]), bool(s["Dead"]))

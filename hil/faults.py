@@ -30,14 +30,8 @@ from __future__ import annotations
 import enum
 import math
 import re
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
 from smartbrake.errors import InputError
-
-if TYPE_CHECKING:
-    from smartbrake.master.slot import EventValue
 
 
 class FaultKind(enum.IntEnum):
@@ -151,27 +145,3 @@ def parse_fault(text: str) -> FaultSpec:
 
     return FaultSpec(FaultKind.parse(m.group("kind")), number("value"), number("time") or 0.0,
                      number("duration") or 0.0, m.group("target"))
-
-
-def fault_from_parameters(parameters: Mapping[str, EventValue]) -> FaultSpec | None:
-    """The fault requested by ``set_parameters({"fault": kind, ...})``; ``None`` for ``"clear"``.
-
-    Keys: ``fault`` (a kind name, or ``"clear"``), optional ``value``, ``duration`` (s),
-    ``target`` (message name).
-    """
-    unknown = set(parameters) - {"fault", "value", "duration", "target"}
-    if unknown:
-        raise InputError(f"fault request: unknown keys {sorted(unknown)} (use fault, value, duration, target)")
-    kind = str(parameters["fault"])
-    if kind.lower() == "clear":
-        return None
-    value = parameters.get("value")
-    target = parameters.get("target")
-    try:
-        return FaultSpec(FaultKind.parse(kind), None if value is None else float(value),
-                         0.0, float(parameters.get("duration", 0.0)),
-                         None if target in (None, "", "all") else str(target))
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, InputError):
-            raise
-        raise InputError(f"fault request {dict(parameters)!r}: {exc}") from None

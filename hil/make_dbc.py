@@ -231,6 +231,16 @@ EMULATOR_MESSAGES: tuple[MessageSpec, ...] = (
                        unit=DIMENSIONLESS, minimum=0, maximum=255),
         ),
     ),
+    MessageSpec(
+        "EmulatorPeriodEnd", 0x7F1, 4, RIG, 0,
+        "Test-only, lock-step: the emulator finished the period of one ValveCommand; every frame "
+        "it sent for that period came before this one.",
+        _e2e_header() + (
+            _flag("Dead", 12, "1: the emulator dies after this period (die fault): nothing follows."),
+            SignalSpec("Sequence", 16, 8, "Sequence of the ValveCommand whose period ended.",
+                       unit=DIMENSIONLESS, minimum=0, maximum=255),
+        ),
+    ),
 )
 
 #: Where the emulator's database is shipped.

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import array
 import ctypes
+import math
 import ctypes.util
 import os
 import time
@@ -36,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smartbrake.errors import BusError, InputError, SmartbrakeError
+from smartbrake.errors import DeadlineError, InputError
 
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
@@ -45,46 +46,58 @@ _MCL_CURRENT, _MCL_FUTURE = 1, 2
 NS = 1_000_000_000
 
 
-class DeadlineError(SmartbrakeError):
-    """The loop overran its deadline more often in a row than the policy allows."""
-
-
-class FeedbackAgeError(BusError):
-    """The rig's feedback (or its loop delay) got older than the policy allows."""
+#: Default data-age bound: this many periods, and never less than the rig's watchdog.
+DEFAULT_AGE_PERIODS = 10
+#: Default loop-delay bound, periods.
+DEFAULT_DELAY_PERIODS = 5
+#: Default number of failed sends in a row that abort the run.
+DEFAULT_SEND_ERRORS = 3
 
 
 @dataclass(frozen=True)
 class OverrunPolicy:
-    """What a real-time run does about late steps and stale feedback.
+    """What a HIL run does about late steps, stale feedback and a failing bus.
+
+    The feedback bounds are never off: an unset one takes its default from the period
+    and the rig's watchdog (:meth:`bounds`). Each applies in real time and in lock-step
+    alike (lock-step counts simulated time).
 
     Attributes
     ----------
     max_consecutive_overruns
         Abort after this many overruns in a row (``None``: only count them).
     max_feedback_age
-        Abort when the newest valid rig feedback is older than this, in s (``None``:
-        only count timeouts). In lock-step the age is counted in simulated time.
+        Abort when the data in use is older than this, in s: now minus the send time of
+        the command its RigFeedback echoes (``None``: :data:`DEFAULT_AGE_PERIODS`
+        periods, at least the rig's watchdog).
     max_loop_delay
-        Abort when the measured loop delay (command sent -> its echo received) exceeds
-        this, in s (``None``: only record it).
+        A RigFeedback received later than this after the command it echoes is a late
+        frame: not used, and the run aborts, in s (``None``:
+        :data:`DEFAULT_DELAY_PERIODS` periods).
+    max_send_errors
+        Abort after this many failed sends in a row.
     """
 
     max_consecutive_overruns: int | None = None
     max_feedback_age: float | None = None
     max_loop_delay: float | None = None
+    max_send_errors: int = DEFAULT_SEND_ERRORS
 
     def __post_init__(self) -> None:
         if self.max_consecutive_overruns is not None and self.max_consecutive_overruns < 1:
             raise InputError(f"max_consecutive_overruns must be >= 1, got {self.max_consecutive_overruns}")
+        if self.max_send_errors < 1:
+            raise InputError(f"max_send_errors must be >= 1, got {self.max_send_errors}")
         for name in ("max_feedback_age", "max_loop_delay"):
             v = getattr(self, name)
-            if v is not None and not v > 0:
-                raise InputError(f"{name} must be > 0 s, got {v}")
+            if v is not None and not (v > 0 and math.isfinite(v)):
+                raise InputError(f"{name} must be a finite number > 0 s, got {v}")
 
-    @property
-    def counts_only(self) -> bool:
-        """Whether nothing aborts the run."""
-        return (self.max_consecutive_overruns, self.max_feedback_age, self.max_loop_delay) == (None, None, None)
+    def bounds(self, step: float, watchdog: float) -> tuple[float, float]:
+        """``(max_feedback_age, max_loop_delay)`` in s for period ``step`` and rig watchdog ``watchdog`` (s)."""
+        age = self.max_feedback_age if self.max_feedback_age is not None else max(DEFAULT_AGE_PERIODS * step, watchdog)
+        delay = self.max_loop_delay if self.max_loop_delay is not None else DEFAULT_DELAY_PERIODS * step
+        return age, delay
 
 
 class _Timespec(ctypes.Structure):
@@ -292,8 +305,9 @@ class RealTimePacer:
                     deadline += int(missed) * self._step
             limit = self.policy.max_consecutive_overruns
             if limit is not None and self._consecutive >= limit:
+                late = (now - self.deadline_ns(k)) * 1e-9
                 raise DeadlineError(f"{self._consecutive} consecutive overruns of the {self._step * 1e-6:g} ms period "
-                                    f"at step {k} ({(now - self.deadline_ns(k)) * 1e-6:.3f} ms late)")
+                                    f"at step {k} ({late * 1e3:.3f} ms late)", overruns=self._consecutive, step=k, late=late)
         else:
             self._consecutive = 0
             if deadline - now > self.busy_tail_ns:

@@ -1,6 +1,7 @@
 """The rig interface: a CAN-connected brake rig (or its emulator) in the master's plant slot.
 
-:class:`RigSlot` implements the master's ``Slot`` protocol. Every period (``do_step``) it
+:class:`RigSlot` is a master :class:`~smartbrake.master.slot.Slot` with
+:attr:`~smartbrake.master.slot.Capability.FAULTS`. Every period (``do_step``) it
 sends a ValveCommand (voltage, enable, sequence = step index mod 256), every 10 ms a
 RigSetpoint (the shaft speed set point, its ``shaft_speed`` input) and every 100 ms a
 MasterHeartbeat, and it takes in everything the rig sent, decoded by the
@@ -12,26 +13,50 @@ Modes
 real time (default)
     ``do_step`` never waits for the rig: it sends, then polls the bus without blocking.
     The outputs are the newest valid feedback, normally the answer to the previous
-    period's command. The loop delay is measured from the echoed sequence: the time from
-    sending a command to receiving the RigFeedback that echoes it (frame timestamps).
+    period's command.
 lock-step (deterministic, for tests against the emulator)
-    ``do_step`` sends command k and blocks until the RigFeedback answering it arrives
-    (``reply_timeout`` -> :class:`~smartbrake.errors.BusError`); the emulator steps its
-    plant one period per command. Ages and E2E timeouts are counted in simulated time,
-    so the result does not depend on the wall clock. An answer that fails E2E or the
-    range check is counted and the outputs hold the last valid values.
+    ``do_step`` sends command k and takes frames until the emulator's EmulatorPeriodEnd
+    marker for k: whatever the rig sent for that period is in, nothing else is waited
+    for. A dropped, corrupted, held or out-of-range answer is a fault of that period,
+    counted and judged by the same policy as in real time; only an emulator that does
+    not close the period within ``reply_timeout`` (wall clock: not in lock-step, or
+    gone) is a :class:`~smartbrake.errors.BusError`. Times are simulated: command k is
+    sent at its step's start, everything the rig sent for it arrives at the step's end.
+
+Data age and loop delay
+-----------------------
+The master knows when it sent each sequence number, and every RigFeedback echoes the
+sequence of the command the rig had applied. The *loop delay* of a feedback is its
+reception time minus the send time of the command it echoes; the *data age*
+(``feedback_age``) of the values in use is now minus that send time: how old the
+information the controller acts on really is (an upper bound: the rig sampled after
+applying the command). A feedback that echoes an older command than the one in use
+(reordered) is not used (``stale_answers``); one whose loop delay exceeds the policy's
+bound is a *late frame* (``late_frames``), not used, and aborts the run.
+
+Fail safe (every mode, every entry point)
+-----------------------------------------
+``do_step`` raises, and the master then stops every slot (``stop``: the safe state),
+when the data age exceeds ``max_feedback_age``, a loop delay exceeds ``max_loop_delay``
+(defaults: :meth:`~smartbrake.hil.realtime.OverrunPolicy.bounds`, from the period and the
+rig's watchdog; never off), ``max_send_errors`` sends in a row failed, or the rig
+reports SAFE by itself (its watchdog tripped: the trip latches until re-enabled).
 
 Outputs are ``p_c, p_o, brake_torque, w2`` (the plant contract; ``w2`` is NaN: a rig
 cannot measure it), the measured ``shaft_speed``, and the link's health as cumulative
 counts and seconds (see :data:`OUTPUT_NAMES` and :data:`UNITS`). ``brake_torque`` and
 ``shaft_speed`` come with RigStatus every 10 ms and are held in between.
 
-Faults are injected into the emulator through its test-only EmulatorControl message:
-``set_parameters({"fault": "crc", "value": 1.0, "duration": 0.05})`` (see
-:func:`~smartbrake.hil.faults.fault_from_parameters`), or scheduled with ``faults=``.
+Faults are injected into the emulator through its test-only EmulatorControl message: a
+:class:`~smartbrake.master.master.FaultEvent` with a :class:`~smartbrake.hil.faults.FaultSpec`
+(``inject_fault``), or scheduled with ``faults=``. The rig has no parameters to set.
 
 ``stop`` commands the safe valve voltage (enable off) a few times, sends a SAFE
 heartbeat, closes the bus and the CAN log; it is safe to call twice.
+
+The CAN log holds what was on the bus: a frame whose send failed is logged as an error
+frame (same id and data; python-can's BLF reader returns it with ``is_error_frame``),
+never as a sent frame.
 """
 
 from __future__ import annotations
@@ -46,30 +71,35 @@ from typing import Any
 import can
 import numpy as np
 
-from smartbrake.errors import BusError, InputError
+from smartbrake.errors import BusError, FeedbackAgeError, InputError, SignalRangeError
+from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.bus import describe, open_bus
 from smartbrake.hil.canlog import CanLog
-from smartbrake.hil.codec import Codec, SignalRangeError
+from smartbrake.hil.codec import Codec
 from smartbrake.hil.e2e import E2EStatus
-from smartbrake.hil.emulator_control import ControlCodec, Request, frame_id as control_frame_id
-from smartbrake.hil.faults import FaultSpec, fault_from_parameters
+from smartbrake.hil.emulator_control import (ControlCodec, PeriodEndCodec, Request, frame_id as control_frame_id,
+                                             period_end_frame_id)
+from smartbrake.hil.faults import FaultSpec
 from smartbrake.hil.messages import (MasterHeartbeat, NodeState, RigFault, RigFeedback, RigHeartbeat,
                                      RigSetpoint, RigStatus, ValveCommand)
-from smartbrake.hil.realtime import FeedbackAgeError, OverrunPolicy, RealTimePacer, percentiles
-from smartbrake.master.slot import EventValue, ParameterValue
+from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer, percentiles
+from smartbrake.master.slot import Capability, Fault, ParameterValue, Slot
 
 NS = 1_000_000_000
 
 INPUT_NAMES: tuple[str, ...] = ("u_v", "shaft_speed")
+INPUT_UNITS: dict[str, str] = {"u_v": "V", "shaft_speed": "rad/s"}
 OUTPUT_NAMES: tuple[str, ...] = (
     "p_c", "p_o", "brake_torque", "w2", "shaft_speed", "feedback_age", "loop_delay", "crc_errors",
     "counter_errors", "repeated", "timeouts", "range_errors", "rig_state", "rig_faults", "overruns", "lateness",
+    "late_frames", "send_errors", "stale_steps", "watchdog_trips", "rig_faults_seen",
 )
 #: Unit of every output ("1": a count or a code).
 UNITS: dict[str, str] = {
     "p_c": "Pa", "p_o": "Pa", "brake_torque": "N.m", "w2": "Pa", "shaft_speed": "rad/s",
     "feedback_age": "s", "loop_delay": "s", "crc_errors": "1", "counter_errors": "1", "repeated": "1",
     "timeouts": "1", "range_errors": "1", "rig_state": "1", "rig_faults": "1", "overruns": "1", "lateness": "s",
+    "late_frames": "1", "send_errors": "1", "stale_steps": "1", "watchdog_trips": "1", "rig_faults_seen": "1",
 }
 #: What the rig sends.
 RIG_MESSAGES: tuple[str, ...] = ("RigFeedback", "RigStatus", "RigHeartbeat")
@@ -77,9 +107,11 @@ RIG_MESSAGES: tuple[str, ...] = ("RigFeedback", "RigStatus", "RigHeartbeat")
 _O = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 #: Sequence of the Sync/Reset request that precedes command 0 (its answer is not command 0's).
 SYNC_SEQUENCE = 255
+#: Step index of a sequence never sent.
+_NEVER = -(1 << 40)
 
 
-class RigSlot:
+class RigSlot(Slot):
     """A brake rig over CAN in the plant slot.
 
     Parameters
@@ -93,7 +125,8 @@ class RigSlot:
     pacer
         The real-time pacer of the run, for the ``overruns`` and ``lateness`` outputs.
     policy
-        Abort limits on feedback age and loop delay.
+        Abort limits on data age, loop delay and send errors (unset limits take their
+        defaults from the period and ``rig_watchdog``).
     can_log
         BLF file of every frame sent and received, flushed every 100 ms.
     faults
@@ -107,19 +140,19 @@ class RigSlot:
         Lock-step: how long ``do_step`` waits for the answer to its command, in s.
     safe_voltage
         Valve voltage commanded (with enable off) by :meth:`stop` and before the run.
+    rig_watchdog
+        The rig's command watchdog, s (for the default data-age bound).
     name
         Slot name.
     """
 
-    input_names = INPUT_NAMES
-    output_names = OUTPUT_NAMES
+    capabilities = Capability.FAULTS
 
     def __init__(self, bus: Mapping[str, Any], *, lockstep: bool = False, pacer: RealTimePacer | None = None,
                  policy: OverrunPolicy | None = None, can_log: Path | None = None, faults: Sequence[FaultSpec] = (),
                  timeout_cycles: float = 10.0, connect_timeout: float = 2.0, reply_timeout: float = 1.0,
-                 safe_voltage: float = 7.0, name: str = "plant") -> None:
-        self.name = name
-        self.units = dict(UNITS)
+                 safe_voltage: float = U_ZERO, rig_watchdog: float = 0.01, name: str = "plant") -> None:
+        super().__init__(name, INPUT_NAMES, OUTPUT_NAMES, INPUT_UNITS, UNITS)
         self.bus_config = dict(bus)
         self.lockstep = lockstep
         self.pacer = pacer
@@ -130,6 +163,7 @@ class RigSlot:
         self.connect_timeout = connect_timeout
         self.reply_timeout = reply_timeout
         self.safe_voltage = safe_voltage
+        self.rig_watchdog = rig_watchdog
         self._bus: can.BusABC | None = None
         self._log: CanLog | None = None
         self._out = np.full(len(OUTPUT_NAMES), np.nan)
@@ -141,14 +175,31 @@ class RigSlot:
     def _reset_state(self) -> None:
         self.codec = Codec(timeout_cycles=self.timeout_cycles)
         self.control = ControlCodec()
-        self._tx_wall = np.full(256, np.nan)
+        self.period_end = PeriodEndCodec()
+        self._tx_ns = np.zeros(256, dtype=np.int64)  # send time of each sequence (monotonic, or simulated)
+        self._tx_step = np.full(256, _NEVER, dtype=np.int64)  # step index of each sequence's last send
+        self._fresh_step = _NEVER  # step of the command echoed by the feedback in use
+        self._data_age = 0.0
+        self._first_step_ns: int | None = None
+        self._late = 0.0  # loop delay of a late frame in this step (0: none)
+        self.late_frames = 0
+        self.stale_steps = 0  # steps that ended without new usable feedback
+        self.safe_commands_sent = 0
+        self._send_errors_in_row = 0
+        self._last_send_error = ""
+        self.rig_dead = False
+        self.states_seen: set[str] = set()
+        self.fault_bits_seen = 0
+        #: Rig watchdog trips seen in RigStatus: [start s, end s or None] of run time.
+        self.watchdog_trips: list[tuple[float, float | None]] = []
+        self._age_limit, self._delay_limit = self.policy.bounds(1e-3, self.rig_watchdog)
         self._loop_delays = array.array("d")
         self._round_trips = array.array("d")
         self._ages = array.array("d")
-        self._fb_time_ns = 0  # reception of the newest valid feedback (monotonic, or simulated in lock-step)
         self._loop_delay = float("nan")
         self._pending_faults = list(self.faults)
         self._start_ns = 0
+        self._origin_ns = 0  # run time 0 on the clock of the received frames
         self._step_ns = 1
         self._started_wall = time.time()
         self._mono_minus_wall = time.monotonic_ns() - time.time_ns()
@@ -168,22 +219,32 @@ class RigSlot:
 
     # ------------------------------------------------------------------ bus
     def _send(self, msg: can.Message) -> bool:
+        """Send one frame; log it as sent only if it was, else as an error frame (counted)."""
         assert self._bus is not None
         msg.timestamp = time.time()
+        msg.is_rx = False
         try:
             self._bus.send(msg)
-        except (OSError, can.CanError):  # socketcand client: BrokenPipeError once the server is gone
+        except (OSError, can.CanError) as exc:  # socketcand client: BrokenPipeError once the server is gone
             self.send_errors += 1
-            return False
-        finally:
+            self._send_errors_in_row += 1
+            self._last_send_error = " ".join(str(exc).split())[:120] or type(exc).__name__
             if self._log is not None:
-                msg.is_rx = False
-                self._log.log(msg)
+                self._log.log(can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
+                                          is_extended_id=msg.is_extended_id, is_error_frame=True, is_rx=False,
+                                          data=msg.data, dlc=msg.dlc))
+            return False
+        self._send_errors_in_row = 0
+        if self._log is not None:
+            self._log.log(msg)
         return True
 
-    def _send_command(self, voltage: float, enable: bool, sequence: int) -> bool:
-        ok = self._send(self.codec.encode(ValveCommand(voltage, enable, sequence % 256)))
-        self._tx_wall[sequence % 256] = time.time()
+    def _send_command(self, voltage: float, enable: bool, sequence: int, step: int, sent_ns: int) -> bool:
+        """Send one ValveCommand; remember when (``sent_ns``) and for which ``step`` its sequence went out."""
+        seq = sequence % 256
+        self._tx_ns[seq] = sent_ns
+        self._tx_step[seq] = step
+        ok = self._send(self.codec.encode(ValveCommand(voltage, enable, seq)))
         self.commands_sent += 1
         return ok
 
@@ -212,45 +273,64 @@ class RigSlot:
 
     def _handle(self, msg: can.Message, rx_ns: int) -> str | None:
         """Decode one received frame into the state; the DBC name of a rig message, else None."""
-        if msg.arbitration_id == control_frame_id():
+        if msg.arbitration_id in (control_frame_id(), period_end_frame_id()):
             return None
         rec = self.codec.decode(msg, rx_ns)
         if rec is None:
             return None
         value = rec.value
         if isinstance(value, RigFeedback):
+            seq = value.echo_sequence
+            step = int(self._tx_step[seq])
+            if step == _NEVER:  # echoes nothing this master sent (a rig that has no command yet)
+                return rec.name
+            if step < self._fresh_step:  # echoes an older command than the values in use: reordered
+                self.stale_answers += 1
+                return rec.name
+            delay = max(0.0, (rx_ns - int(self._tx_ns[seq])) / NS)
+            self._loop_delay = delay
+            self._loop_delays.append(delay)
+            if delay > self._delay_limit and step >= 0:  # answers to start()'s commands are not run data
+                self.late_frames += 1
+                self._late = max(self._late, delay)
+                return rec.name
             self._out[_O["p_c"]] = value.caliper_pressure
             self._out[_O["p_o"]] = value.outlet_pressure
-            self._fb_time_ns = rx_ns
-            self._fresh_echo = value.echo_sequence
-            tx = self._tx_wall[value.echo_sequence]
-            if math.isfinite(tx) and not self.lockstep:
-                rx_wall = msg.timestamp or time.time()
-                delay = rx_wall - tx
-                now_wall = time.time()
-                if not 0.0 <= delay <= now_wall - tx + 1e-3:
-                    delay = now_wall - tx
-                self._loop_delay = delay
-                self._loop_delays.append(delay)
+            self._fresh_step = step
+            self._fresh_echo = seq
         elif isinstance(value, RigStatus):
             self._out[_O["shaft_speed"]] = value.shaft_speed
             self._out[_O["brake_torque"]] = value.brake_torque
             self._out[_O["rig_state"]] = int(value.state)
             self._out[_O["rig_faults"]] = int(value.faults)
             self.rig_status = value
+            self._note_status(value, rx_ns)
         elif isinstance(value, RigHeartbeat):
             if value.uptime < self._rig_uptime - 0.05:
                 self.rig_restarts += 1
             self._rig_uptime = value.uptime
         return rec.name
 
+    def _note_status(self, status: RigStatus, rx_ns: int) -> None:
+        """Rig health from one RigStatus: states visited, fault bits seen, watchdog trips (run time)."""
+        self.states_seen.add(status.state.name)
+        self.fault_bits_seen |= int(status.faults)
+        t = max(0.0, (rx_ns - self._origin_ns) / NS)
+        tripped = bool(RigFault(int(status.faults)) & RigFault.WATCHDOG)
+        open_trip = bool(self.watchdog_trips) and self.watchdog_trips[-1][1] is None
+        if tripped and not open_trip:
+            self.watchdog_trips.append((t, None))
+        elif not tripped and open_trip:
+            self.watchdog_trips[-1] = (self.watchdog_trips[-1][0], t)
+
     # ------------------------------------------------------------------ lifecycle
-    def start(self, start_ns: int, step_ns: int, parameters: Mapping[str, ParameterValue]) -> None:
+    def _start(self, start_ns: int, step_ns: int, parameters: Mapping[str, ParameterValue]) -> None:
         """Open the bus and establish the link: the rig's first valid feedback and status.
 
         Lock-step resets the emulator (EmulatorControl Reset) and takes its answer as the
-        values at ``start_ns``; real time sends safe commands (enable off) each period
-        until the rig answers.
+        values at ``start_ns``; real time sends safe commands (enable off, which also
+        re-enables a rig whose safe state latched) each period until the rig answers and
+        reports a state other than SAFE.
 
         Raises
         ------
@@ -264,15 +344,16 @@ class RigSlot:
         if parameters:
             raise InputError(f"the rig slot takes no start parameters (got {', '.join(parameters)}): "
                              "a rig's physics cannot be set; give the emulator's plant_parameters instead")
-        self.stop()
         self._reset_state()
         self._start_ns, self._step_ns = start_ns, step_ns
+        self._age_limit, self._delay_limit = self.policy.bounds(step_ns / NS, self.rig_watchdog)
         self._bus = open_bus(**self.bus_config)
         if self.can_log_path is not None:
             self._log = CanLog(self.can_log_path)
         self._send(self.codec.encode(MasterHeartbeat(NodeState.READY, 0.0)))
         deadline = time.monotonic() + self.connect_timeout
         if self.lockstep:
+            self._tx_ns[SYNC_SEQUENCE], self._tx_step[SYNC_SEQUENCE] = start_ns - step_ns, -1
             self._send(self.control.encode(Request.RESET, sequence=SYNC_SEQUENCE))
             while time.monotonic() < deadline:
                 msg = self._receive(max(0.0, deadline - time.monotonic()))
@@ -281,28 +362,35 @@ class RigSlot:
                     break
             else:
                 self._no_answer()
-            self._fb_time_ns = start_ns
             self.codec.arm_timeouts(start_ns, RIG_MESSAGES)
+            self._origin_ns = start_ns
         else:
-            seq = SYNC_SEQUENCE
+            seq, step = SYNC_SEQUENCE, -(1 << 20)  # steps before the run, increasing in time like the run's
             next_send = time.monotonic()
-            while self._fresh_echo < 0 or self.rig_status is None:
+            while self._fresh_echo < 0 or self.rig_status is None or self.rig_status.state == NodeState.SAFE:
                 now = time.monotonic()
                 if now > deadline:
                     self._no_answer()
                 if now >= next_send:
-                    self._send_command(self.safe_voltage, False, seq)
-                    seq = (seq - 1) % 256
+                    self._send_command(self.safe_voltage, False, seq, step, time.monotonic_ns())
+                    seq, step = (seq - 1) % 256, step + 1
                     next_send = now + step_ns / NS
                 msg = self._receive(max(0.0, min(next_send, deadline) - time.monotonic()))
                 if msg is not None:
                     self._handle(msg, self._rx_ns(msg, time.monotonic_ns()))
-            self.codec.arm_timeouts(time.monotonic_ns(), RIG_MESSAGES)
+            self._origin_ns = time.monotonic_ns()
+            self.codec.arm_timeouts(self._origin_ns, RIG_MESSAGES)
+        self.states_seen.clear()
+        self.fault_bits_seen = 0
+        self.watchdog_trips.clear()
         self._out[_O["feedback_age"]] = 0.0
         self._update_counts()
 
     def _no_answer(self) -> None:
-        got = "a status but no feedback" if self.rig_status is not None else "nothing valid"
+        if self.rig_status is not None and self.rig_status.state == NodeState.SAFE and self._fresh_echo >= 0:
+            got = "it stays SAFE"
+        else:
+            got = "a status but no feedback" if self.rig_status is not None else "nothing valid"
         config = describe(self.bus_config)
         self.stop()
         raise BusError(f"no rig answered on {config} within {self.connect_timeout:g} s ({got})")
@@ -313,14 +401,15 @@ class RigSlot:
         self._speed = float(values[1])
 
     def do_step(self, t_ns: int, step_ns: int) -> None:
-        """Send this period's frames, then take in the rig's (lock-step: wait for its answer).
+        """Send this period's frames, take in the rig's (lock-step: its whole period), judge the link.
 
         Raises
         ------
-        BusError
-            Lock-step: no answer within ``reply_timeout``, or the bus failed.
         FeedbackAgeError
-            The policy's feedback-age or loop-delay limit was exceeded.
+            The data age or a loop delay exceeded the policy's bound.
+        BusError
+            ``max_send_errors`` sends in a row failed, the rig reports SAFE by itself,
+            the bus failed, or (lock-step) the emulator did not close the period.
         InputError
             The valve command is not a number.
         """
@@ -336,51 +425,72 @@ class RigSlot:
             self._send(self.codec.encode(RigSetpoint(speed, True)))
         if k % max(1, round(100_000_000 / step_ns)) == 0:
             self._send(self.codec.encode(MasterHeartbeat(NodeState.RUNNING, self._uptime())))
+        self._late = 0.0
+        used_before = self._fresh_step
         sent_at = time.monotonic()
-        ok = self._send_command(min(max(self._u, 0.0), 10.0), True, k)
+        ok = self._send_command(min(max(self._u, 0.0), 10.0), True, k, k, t_ns if self.lockstep else time.monotonic_ns())
         if self.lockstep:
-            if not ok:
-                raise BusError(f"cannot send to the rig ({describe(self.bus_config)}) at t = {t_ns / NS:.6f} s")
-            self._await_answer(k, t_ns + step_ns, sent_at)
-            age = (t_ns + step_ns - self._fb_time_ns) / NS
+            now = t_ns + step_ns
+            if ok and not self.rig_dead:
+                self._await_period_end(k, now, sent_at)
+            self.codec.check_timeouts(now)
         else:
             while (msg := self._receive(0.0)) is not None:
                 self._handle(msg, self._rx_ns(msg, time.monotonic_ns()))
             now = time.monotonic_ns()
             self.codec.check_timeouts(now)
-            age = max(0.0, (now - self._fb_time_ns) / NS)
+        if self._first_step_ns is None:
+            self._first_step_ns = now - step_ns if self.lockstep else now
+        # counted from the run's first step at most: start() answers were not to run commands
+        sent = max(int(self._tx_ns[self._fresh_echo]), self._first_step_ns) if self._fresh_echo >= 0 else self._first_step_ns
+        age = max(0.0, (now - sent) / NS)
+        self._data_age = age
+        if self._fresh_step == used_before:
+            self.stale_steps += 1
         self._out[_O["feedback_age"]] = age
         self._ages.append(age)
-        self._out[_O["loop_delay"]] = 0.0 if self.lockstep else self._loop_delay
+        self._out[_O["loop_delay"]] = self._loop_delay
         self._update_counts()
-        limit = self.policy.max_feedback_age
-        if limit is not None and age > limit:
-            raise FeedbackAgeError(f"rig feedback is {age * 1e3:.1f} ms old at t = {(t_ns + step_ns) / NS:.6f} s "
-                                   f"(limit {limit * 1e3:g} ms)")
-        limit = self.policy.max_loop_delay
-        if limit is not None and self._loop_delay > limit:
-            raise FeedbackAgeError(f"loop delay {self._loop_delay * 1e3:.1f} ms at t = {(t_ns + step_ns) / NS:.6f} s "
-                                   f"(limit {limit * 1e3:g} ms)")
+        self._judge(k, (t_ns + step_ns) / NS)
 
-    def _await_answer(self, k: int, sim_ns: int, sent_at: float) -> None:
-        """Lock-step: take frames until the RigFeedback answering command k (valid or not)."""
+    def _judge(self, k: int, t: float) -> None:
+        """Abort (raise) where the policy says so; the master then commands the safe state."""
+        if self._send_errors_in_row >= self.policy.max_send_errors:
+            raise BusError(f"{self._send_errors_in_row} sends to the rig failed in a row at t = {t:.6f} s "
+                           f"({describe(self.bus_config)}: {self._last_send_error})")
+        if self._late:
+            raise FeedbackAgeError(f"late rig feedback at t = {t:.6f} s: loop delay {self._late * 1e3:.1f} ms "
+                                   f"(limit {self._delay_limit * 1e3:g} ms)",
+                                   what="loop delay", age=self._late, limit=self._delay_limit, time=t)
+        if self._data_age > self._age_limit:
+            raise FeedbackAgeError(f"rig feedback data is {self._data_age * 1e3:.1f} ms old at t = {t:.6f} s "
+                                   f"(limit {self._age_limit * 1e3:g} ms)",
+                                   what="feedback", age=self._data_age, limit=self._age_limit, time=t)
+        status = self.rig_status
+        if status is not None and status.state in (NodeState.SAFE, NodeState.FAULT):
+            bits = ", ".join(b.name or "" for b in RigFault if b and b in RigFault(int(status.faults))) or "no fault bits"
+            raise BusError(f"the rig went to its {status.state.name} state by itself at t = {t:.6f} s ({bits})")
+
+    def _await_period_end(self, k: int, sim_ns: int, sent_at: float) -> None:
+        """Lock-step: take frames (as received at ``sim_ns``) until the emulator closes period k."""
         deadline = sent_at + self.reply_timeout
-        self._fresh_echo = -1
+        marker = self.period_end.frame_id
         while True:
             remaining = deadline - time.monotonic()
             msg = self._receive(max(0.0, remaining)) if remaining > 0 else None
             if msg is None:
-                raise BusError(f"lock-step: no RigFeedback answered ValveCommand {k} (t = {(sim_ns - self._step_ns) / NS:.6f} s) "
-                               f"within {self.reply_timeout:g} s ({describe(self.bus_config)})")
-            if msg.arbitration_id == self.codec.frame_id("RigFeedback"):
-                self._round_trips.append(time.monotonic() - sent_at)
-                self._handle(msg, sim_ns)
-                if self._fresh_echo == k % 256:
-                    self.fresh_feedback += 1
-                elif self._fresh_echo >= 0:  # valid values, but echoing another command
-                    self.stale_answers += 1
-                self.codec.check_timeouts(sim_ns)
-                return
+                raise BusError(f"lock-step: the emulator did not end the period of ValveCommand {k} "
+                               f"(t = {(sim_ns - self._step_ns) / NS:.6f} s) within {self.reply_timeout:g} s "
+                               f"({describe(self.bus_config)}; is it in lock-step?)")
+            if msg.arbitration_id == marker:
+                end = self.period_end.decode(msg)
+                if end is not None and end.sequence == k % 256:
+                    self.rig_dead = end.dead
+                    self._round_trips.append(time.monotonic() - sent_at)
+                    if self._fresh_echo == k % 256 and self._fresh_step == k:
+                        self.fresh_feedback += 1
+                    return
+                continue
             self._handle(msg, sim_ns)
 
     def _update_counts(self) -> None:
@@ -399,6 +509,11 @@ class RigSlot:
         out[_O["repeated"]] = repeated
         out[_O["timeouts"]] = timeouts
         out[_O["range_errors"]] = out_of_range
+        out[_O["late_frames"]] = self.late_frames
+        out[_O["send_errors"]] = self.send_errors
+        out[_O["stale_steps"]] = self.stale_steps
+        out[_O["watchdog_trips"]] = len(self.watchdog_trips)
+        out[_O["rig_faults_seen"]] = self.fault_bits_seen
         pacer = self.pacer
         if pacer is not None and not self.lockstep:
             out[_O["overruns"]] = pacer.stats.overruns
@@ -409,19 +524,17 @@ class RigSlot:
         return self._out
 
     # ------------------------------------------------------------------ faults
-    def set_parameters(self, parameters: Mapping[str, EventValue]) -> None:
-        """Forward a fault-injection request to the emulator: ``{"fault": kind | "clear", ...}``.
+    def _inject_fault(self, fault: Fault | None) -> None:
+        """Forward a fault request (or ``None``: clear every fault) to the emulator.
 
         Raises
         ------
         InputError
-            For anything but a fault request, or before :meth:`start`.
+            ``fault`` is not a :class:`~smartbrake.hil.faults.FaultSpec`.
         """
-        if "fault" not in parameters:
-            raise InputError(f"the rig slot takes only fault requests {{'fault': kind, ...}}, got {dict(parameters)!r}")
-        if self._bus is None:
-            raise InputError("fault request before the rig slot was started")
-        self._request_fault(fault_from_parameters(parameters))
+        if fault is not None and not isinstance(fault, FaultSpec):
+            raise InputError(f"the rig slot injects FaultSpec faults, got {fault!r}")
+        self._request_fault(fault)
 
     def _request_fault(self, fault: FaultSpec | None) -> None:
         self.faults_requested += 1
@@ -429,14 +542,15 @@ class RigSlot:
         self._send(frame)
 
     # ------------------------------------------------------------------ end
-    def stop(self) -> None:
-        """Command the safe valve voltage, send a SAFE heartbeat, close bus and log. Safe to call twice."""
+    def _stop(self) -> None:
+        """Command the safe valve voltage, send a SAFE heartbeat, close bus and log (``stop``)."""
         bus, self._bus = self._bus, None
         if bus is not None:
             self._bus = bus
             try:
                 for i in range(3):
-                    self._send_command(self.safe_voltage, False, self.commands_sent)
+                    self.safe_commands_sent += self._send_command(self.safe_voltage, False, self.commands_sent,
+                                                                  self.commands_sent, time.monotonic_ns())
                     if not self.lockstep and i < 2:
                         time.sleep(self._step_ns / NS)
                 self._send(self.codec.encode(MasterHeartbeat(NodeState.SAFE, self._uptime())))
@@ -464,14 +578,35 @@ class RigSlot:
             wrong_sequence += e2e.by_status[E2EStatus.WRONG_SEQUENCE]
             out[f"{name}_valid"] = sum(e2e.by_status[s] for s in (E2EStatus.INITIAL, E2EStatus.OK, E2EStatus.OK_SOME_LOST))
         out.update(lost_frames=lost, wrong_sequence=wrong_sequence, commands_sent=self.commands_sent,
-                   send_errors=self.send_errors, stale_answers=self.stale_answers, rig_restarts=self.rig_restarts,
-                   faults_requested=self.faults_requested,
+                   send_errors=self.send_errors, late_frames=self.late_frames, stale_steps=self.stale_steps,
+                   watchdog_trips=len(self.watchdog_trips), stale_answers=self.stale_answers,
+                   rig_restarts=self.rig_restarts, faults_requested=self.faults_requested,
                    rig_state=int(self._out[_O["rig_state"]]) if math.isfinite(self._out[_O["rig_state"]]) else -1,
                    rig_faults=int(self._out[_O["rig_faults"]]) if math.isfinite(self._out[_O["rig_faults"]]) else 0)
         out.update(percentiles(self._loop_delays, "loop_delay"))
         out.update(percentiles(self._round_trips, "round_trip"))
         out.update(percentiles(self._ages, "feedback_age"))
+        out["feedback_age_limit"] = self._age_limit
+        out["loop_delay_limit"] = self._delay_limit
         return out
+
+    def rig_health(self) -> dict[str, Any]:
+        """What the master saw of the rig: states visited, fault bits seen, watchdog trips, worst data age.
+
+        Trips are ``{"start": s, "end": s or None, "duration": s or None}`` in run time
+        (the master's clock, from RigStatus every 10 ms: resolution 10 ms).
+        """
+        ages = np.asarray(self._ages, dtype=float)
+        finite = ages[np.isfinite(ages)]
+        trips = [{"start": a, "end": b, "duration": None if b is None else b - a} for a, b in self.watchdog_trips]
+        return {
+            "states_seen": sorted(self.states_seen),
+            "fault_bits_seen": [b.name or "" for b in RigFault if b and b in RigFault(self.fault_bits_seen)],
+            "watchdog_trips": trips,
+            "worst_data_age": float(finite.max()) if finite.size else None,
+            "died": self.rig_dead,
+            "safe_commands_sent": self.safe_commands_sent,
+        }
 
     def rig_fault_names(self) -> list[str]:
         """The fault bits of the newest valid RigStatus, by name."""

@@ -18,6 +18,7 @@ emulator started elsewhere.
 
 from __future__ import annotations
 
+import json
 import os
 import select
 import subprocess
@@ -30,16 +31,21 @@ from types import TracebackType
 from typing import Any, Literal, Self
 
 from smartbrake.errors import BusError, InputError
+from smartbrake.fmu_src import fmu_cache
 from smartbrake.hil.bus import open_bus
 from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.faults import FaultSpec
 from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer
 from smartbrake.hil.rig_slot import RigSlot
 
-#: The plant FMU the emulator runs by default.
-DEFAULT_PLANT_FMU = Path("build/fmu/HydraulicBrake.fmu")
 #: How long the session waits for a ``smartbrake rig`` subprocess to listen [s].
 SPAWN_TIMEOUT = 20.0
+#: Exit code of ``smartbrake rig`` that died by fault injection.
+RIG_DIED_EXIT = 3
+#: How long a rig subprocess that died by fault injection gets to exit by itself before it is terminated [s].
+DIED_EXIT_GRACE = 5.0
+#: SCHED_FIFO priority of the built-in emulator's real-time loop (the master's pacer's default).
+RIG_PRIORITY = 10
 
 
 @dataclass
@@ -57,7 +63,7 @@ class RigOptions:
     lockstep
         Lock-step (deterministic, emulator only) instead of real time.
     plant_fmu
-        The emulator's plant (default :data:`DEFAULT_PLANT_FMU`).
+        The emulator's plant (default: from the FMU cache, :mod:`smartbrake.fmu_src.fmu_cache`).
     plant_parameters
         Start values of the emulator's plant parameters.
     noise_seed
@@ -98,6 +104,9 @@ class RigSession:
         self.process = process
         #: Where the rig is, for messages (``virtual:...``, ``socketcand 127.0.0.1:PORT``, or the bus).
         self.endpoint = endpoint
+        self._died = False
+        #: The emulator's own counts (``steps``, ``watchdog_trips``, ``stalls``); a subprocess's once closed.
+        self._rig_counts: dict[str, int] = {}
 
     def health(self) -> dict[str, float | int]:
         """Link counts, loop-delay, round-trip and lateness statistics (p50/p99/max), overruns, missed periods."""
@@ -108,12 +117,26 @@ class RigSession:
             out.update(wakeups=0, overruns=0, missed_periods=0)
         if self.emulator is not None:
             c = self.emulator.counts
-            out.update(rig_steps=c.steps, rig_watchdog_trips=c.watchdog_trips,
-                       rig_commands_invalid=c.commands_invalid)
+            self._rig_counts = {"steps": c.steps, "watchdog_trips": c.watchdog_trips, "stalls": c.stalls}
+        out.update({f"rig_{name}": value for name, value in self._rig_counts.items()})
         return out
+
+    def rig_died(self) -> bool:
+        """Whether the built-in emulator ended by a ``die`` fault (thread or process); False for a bus."""
+        if self.slot.rig_dead:
+            return True
+        if self.emulator is not None:
+            return self.emulator.ended == "died"
+        if self.process is not None:
+            return self.process.poll() == RIG_DIED_EXIT
+        return self._died
 
     def close(self) -> None:
         """Stop the slot, the emulator thread or subprocess. Safe to call twice."""
+        self._died = self.rig_died()
+        self._close()
+
+    def _close(self) -> None:
         try:
             self.slot.stop()
         finally:
@@ -124,7 +147,9 @@ class RigSession:
                     emulator.stop()
             finally:
                 if process is not None:
-                    _end_process(process)
+                    # a rig that died by fault injection is exiting by itself (exit code 3): let it
+                    # finish, so that its exit code and its own counts say what happened
+                    self._rig_counts = _end_process(process, grace=DIED_EXIT_GRACE if self._died else 0.0)
                 if self.pacer is not None:
                     self.pacer.release()
 
@@ -138,11 +163,13 @@ class RigSession:
 
 def rig_command(options: RigOptions, step: float, port: int = 0) -> list[str]:
     """The ``smartbrake rig`` command line of the built-in emulator for ``options``."""
-    plant = options.plant_fmu or DEFAULT_PLANT_FMU
+    plant = options.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT)
     cmd = [sys.executable, "-m", "smartbrake", "rig", "--port", str(port), "--step", repr(step),
            "--plant-fmu", str(plant), "--watchdog", repr(options.watchdog), "--exit-with-parent"]
     if options.lockstep:
         cmd.append("--lockstep")
+    else:  # a real-time peer of the master: the same priority and locked memory, where permitted
+        cmd += ["--priority", str(RIG_PRIORITY), "--lock-memory"]
     if options.noise_seed is not None:
         cmd += ["--noise-seed", str(options.noise_seed)]
     for name, value in options.plant_parameters.items():
@@ -174,7 +201,16 @@ def _spawn(options: RigOptions, step: float) -> tuple[subprocess.Popen[str], int
                    + (f": {err}" if err else ""))
 
 
-def _end_process(process: subprocess.Popen[str]) -> None:
+def _end_process(process: subprocess.Popen[str], grace: float = 0.0) -> dict[str, int]:
+    """End a ``smartbrake rig`` subprocess; its own counts from its last ``counts {...}`` line (or empty).
+
+    ``grace`` [s] is how long a process that is exiting by itself gets before it is terminated.
+    """
+    if grace > 0.0:
+        try:
+            process.wait(grace)
+        except subprocess.TimeoutExpired:
+            pass
     if process.poll() is None:
         process.terminate()
         try:
@@ -182,9 +218,19 @@ def _end_process(process: subprocess.Popen[str]) -> None:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(5.0)
+    counts: dict[str, int] = {}
+    if process.stdout is not None:
+        for line in process.stdout.read().splitlines():
+            if line.startswith("counts "):
+                try:
+                    data = json.loads(line[len("counts "):])
+                except ValueError:
+                    continue
+                counts = {k: int(v) for k, v in data.items() if isinstance(v, int)}
     for stream in (process.stdout, process.stderr):
         if stream is not None:
             stream.close()
+    return counts
 
 
 def open_rig(options: RigOptions, step: float) -> RigSession:
@@ -227,9 +273,10 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
     elif options.transport == "virtual":
         channel = f"smartbrake-rig-{os.getpid()}-{time.monotonic_ns()}"
         bus = {"interface": "virtual", "channel": channel}
-        emulator = RigEmulator(options.plant_fmu or DEFAULT_PLANT_FMU, bus, step=step, lockstep=options.lockstep,
+        emulator = RigEmulator(options.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=step, lockstep=options.lockstep,
                                plant_parameters=options.plant_parameters, noise_seed=options.noise_seed,
-                               watchdog=options.watchdog)
+                               watchdog=options.watchdog, priority=None if options.lockstep else RIG_PRIORITY,
+                               lock_memory=not options.lockstep)
         emulator.start()
         endpoint = f"virtual:{channel}"
     else:
@@ -237,5 +284,5 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
         bus = {"interface": "socketcand", "channel": "can0", "host": "127.0.0.1", "port": port}
         endpoint = f"socketcand 127.0.0.1:{port}"
     slot = RigSlot(bus, lockstep=options.lockstep, pacer=pacer, policy=options.overrun_policy,
-                   can_log=options.can_log, faults=options.faults)
+                   can_log=options.can_log, faults=options.faults, rig_watchdog=options.watchdog)
     return RigSession(slot, pacer, emulator, process, endpoint)

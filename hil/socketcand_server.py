@@ -52,6 +52,7 @@ from typing import Self
 import can
 
 from smartbrake.errors import BusError, InputError, SmartbrakeError
+from smartbrake.hil.bus import open_bus
 
 log = logging.getLogger(__name__)
 
@@ -275,9 +276,7 @@ class SocketcandServer:
             start = client.buffer.find("<")
             end = client.buffer.find(">", start + 1)
             if start == -1 or end == -1:
-                if start == -1:
-                    client.buffer = ""
-                elif len(client.buffer) > 1024:  # no '>' in a kilobyte: garbage
+                if start == -1 or len(client.buffer) > 1024:  # no '<', or no '>' in a kilobyte: garbage
                     client.buffer = ""
                 break
             command = client.buffer[start + 1 : end].strip()
@@ -387,8 +386,6 @@ class SocketcandServer:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Serve a python-can bus on loopback until interrupted (``python -m ...``)."""
-    from smartbrake.hil.bus import open_bus
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=DEFAULT_PORT)

@@ -8,60 +8,27 @@ the rows recorded before the failure, then reports the failure in one line (exit
 
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from smartbrake.errors import InputError
-from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.arguments import Parser
-from smartbrake.master.export import MPA, RPM, assignments, common_options, typed_value
+from smartbrake.errors import InputError, RunAborted
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
+from smartbrake.master.export import (MPA, REFERENCE_HELP, RPM, assignments, common_options, fmu_paths, parse_reference,
+                                      typed_value)
 from smartbrake.master.fmu_slot import FMUSlot
-from smartbrake.master.master import RunAborted, to_ns
+from smartbrake.master.master import to_ns
 from smartbrake.master.recorder import Result
 from smartbrake.master.slot import ParameterValue
-
-
-def parse_reference(text: str) -> list[tuple[float, float]]:
-    """``"0.5"`` (MPa, constant) or a staircase ``"0:0.2,0.5:0.6,1:0.3"`` (from T s on, V MPa).
-
-    Returns
-    -------
-    list of (time in s, value in MPa)
-        Sorted by time; the first step is at 0 s.
-
-    Raises
-    ------
-    InputError
-        Not a number or a staircase with finite values and increasing times from 0.
-    """
-    text = text.strip()
-    steps: list[tuple[float, float]] = []
-    try:
-        if ":" not in text:
-            steps = [(0.0, float(text))]
-        else:
-            for part in text.split(","):
-                t, _, v = part.partition(":")
-                steps.append((float(t), float(v)))
-    except ValueError:
-        raise InputError(f"--p-ref {text!r}: use MPa (0.5) or a staircase T:MPA,T:MPA (0:0.2,0.5:0.6)") from None
-    if not all(math.isfinite(t) and math.isfinite(v) for t, v in steps):
-        raise InputError(f"--p-ref {text!r}: times and values must be finite")
-    times = [t for t, _ in steps]
-    if times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:])):
-        raise InputError(f"--p-ref {text!r}: the staircase must start at 0 s and its times must increase")
-    return steps
 
 
 def staircase(steps: list[tuple[float, float]], time: np.ndarray) -> np.ndarray:
     """The staircase in Pa at ``time`` (s): each value holds from its time (to the ns) on."""
     t_ns = np.rint(time * 1e9).astype(np.int64)
     starts = np.array([to_ns(t) for t, _ in steps], dtype=np.int64)
-    values = np.array([v for _, v in steps]) * MPA
+    values = np.array([v for _, v in steps])
     return values[np.searchsorted(starts, t_ns, side="right") - 1]
 
 
@@ -118,19 +85,19 @@ def simulate_main(argv: list[str] | None = None) -> int:
     """``smartbrake simulate``: one closed-loop run; writes result.csv and result.png."""
     parser = Parser(prog="smartbrake simulate", description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--output", type=Path, default=Path("out/simulate"), help="output folder")
-    parser.add_argument("--p-ref", default="0.5",
-                        help="pressure reference in MPa, or a staircase T:MPA,... (e.g. 0:0.2,0.5:0.6)")
+    parser.add_argument("--p-ref", default="0.5 MPa", help=REFERENCE_HELP + " (default 0.5 MPa)")
     parser.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                         help="gauss-seidel (default) or jacobi (a connected value arrives one step late)")
     parser.add_argument("--no-plot", action="store_true", help="write result.csv only")
     common_options(parser)
     args = parser.parse_args(argv)
-    steps = parse_reference(args.p_ref)
     params = assignments(args.set, args.mode)
-    plant = plant_fmu_slot(args.plant)
-    controller = controller_fmu_slot(args.controller)
+    plant_fmu, controller_fmu = fmu_paths(args)
+    plant = plant_fmu_slot(plant_fmu)
+    controller = controller_fmu_slot(controller_fmu)
     parameters = {"plant": _parameters(plant, params.get("plant", {})),
                   "controller": _parameters(controller, params.get("controller", {}))}
+    steps = parse_reference(args.p_ref, parameters["plant"])
     master = closed_loop(plant, controller, args.step, args.algorithm)
     speed = args.speed_rpm * RPM
     signals = {"p_ref": lambda t: staircase(steps, t), "shaft_speed": lambda t: np.full(t.shape, speed),

@@ -41,6 +41,7 @@ The SSP archive is written so that all three readers accept it unchanged:
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import shutil
 import sys
@@ -52,9 +53,12 @@ from xml.sax.saxutils import quoteattr
 
 from smartbrake.arguments import Parser, finite
 from smartbrake.errors import InputError
+from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.plant_defaults import U_ZERO, max_reference_pressure
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
 from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS, ParameterValue
+from smartbrake.units import DURATION, PRESSURE, dimension_for, to_si
 
 #: Name of the parameter set in the SSP archive (one per component, same name).
 PARAMETER_SET = "smartbrake"
@@ -73,8 +77,6 @@ UNCONNECTED_INPUTS: Mapping[str, tuple[str, ...]] = {
 }
 _OUTPUTS = {PLANT: PLANT_OUTPUTS, CONTROLLER: CONTROLLER_OUTPUTS}
 
-DEFAULT_PLANT_FMU = Path("build/fmu/HydraulicBrake.fmu")
-DEFAULT_CONTROLLER_FMU = Path("build/fmu/BrakeController.fmu")
 MPA = 1e6
 RPM = 2.0 * math.pi / 60.0
 
@@ -106,7 +108,7 @@ class ClosedLoopSystem:
     step: float = 1e-3
     p_ref: float = 0.0
     shaft_speed: float = 0.0
-    u_v_open_loop: float = 7.0
+    u_v_open_loop: float = U_ZERO
     parameters: Mapping[str, Mapping[str, ParameterValue]] = field(default_factory=dict)
     stop_time: float = 2.0
 
@@ -157,6 +159,61 @@ def _components(system: ClosedLoopSystem) -> list[_Component]:
     return components
 
 
+#: What --p-ref takes (simulate: a staircase too; export: one value).
+REFERENCE_HELP = ("pressure reference as in a scenario file: a bare number in Pa or a number with a unit "
+                  "('0.5 MPa', '5 bar'), or (simulate) a staircase T:P,T:P,... ('0:0.2 MPa,500 ms:0.6 MPa'); "
+                  "within [0, k_dc * (10 V - u_zero)], 1.05 MPa for the nominal plant")
+
+
+def parse_reference(text: str, plant: Mapping[str, ParameterValue] | None = None) -> list[tuple[float, float]]:
+    """``--p-ref``: one pressure, or a staircase ``T:P,T:P,...`` (each P from its time T on).
+
+    Values as in a scenario file, through the one unit module: a bare number is SI (s, Pa),
+    a string has a unit (``"0.7 MPa"``, ``"7bar"``, ``"500 ms"``). The same range check as a
+    file's ``inputs.p_ref``: within [0, :func:`~smartbrake.fmu_src.plant_defaults.max_reference_pressure`]
+    for the plant parameters ``plant`` (SI; the FMU's start values where missing).
+
+    Returns
+    -------
+    list of (time in s, pressure in Pa)
+        Sorted by time; the first step is at 0 s.
+
+    Raises
+    ------
+    InputError
+        Not a pressure or a staircase, times not increasing from 0, or a value out of range.
+    """
+    text = text.strip()
+    parts = [part.partition(":") for part in text.split(",")] if ":" in text else [("0", ":", text)]
+    try:
+        steps = [(to_si(_number_or_text(t), DURATION), to_si(_number_or_text(v), PRESSURE)) for t, _, v in parts]
+    except ValueError as exc:
+        raise InputError(f"--p-ref {text!r}: {exc}") from None
+    times = [t for t, _ in steps]
+    if times[0] != 0.0 or any(b <= a for a, b in itertools.pairwise(times)):
+        raise InputError(f"--p-ref {text!r}: the staircase must start at 0 s and its times must increase")
+    p_max = max_reference_pressure(plant or {})
+    for _, value in steps:
+        if not 0.0 <= value <= p_max * (1 + 1e-9):
+            raise InputError(f"--p-ref {text!r}: the pressure reference reaches {value / MPA:g} MPa, "
+                             f"outside [0, {p_max / MPA:g}] MPa")
+    return steps
+
+
+def _number_or_text(text: str) -> float | str:
+    """A command-line value as a scenario file holds it: a number (SI) or a string with a unit."""
+    text = text.strip()
+    return float(text) if _is_number(text) else text
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | str) -> ParameterValue:
     """``value`` as the type of variable ``name``; refuse variables that cannot take a start value.
 
@@ -178,9 +235,17 @@ def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | s
         raise InputError(f"{slot}.{name} is a constant")
     try:
         if v.type == "Real":
-            out: ParameterValue = float(value)
-            if not math.isfinite(out):
-                raise ValueError
+            # as in a scenario file: a bare number in the variable's SI unit, or a number with a unit
+            dimension = dimension_for(v.unit or getattr(v.declaredType, "unit", None))
+            try:
+                out: ParameterValue = to_si(_number_or_text(value) if isinstance(value, str) else float(value),
+                                            dimension)
+            except ValueError as exc:
+                raise InputError(f"{slot}.{name} = {value!r}: {exc}") from None
+            low, high = (float(b) if b is not None else None for b in (v.min, v.max))
+            if (low is not None and out < low) or (high is not None and out > high):
+                raise InputError(f"{slot}.{name} = {out:g} {dimension.symbol} is outside {fmu.path.name}'s range "
+                                 f"[{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}]")
         elif v.type == "Integer":
             if isinstance(value, float) and not value.is_integer():
                 raise ValueError
@@ -194,6 +259,8 @@ def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | s
                 out = bool(value)
         else:
             raise InputError(f"{slot}.{name} has type {v.type}; only Real, Integer and Boolean can be set")
+    except InputError:
+        raise
     except (TypeError, ValueError):
         raise InputError(f"{slot}.{name} = {value!r} is not a valid {v.type}") from None
     return out
@@ -415,16 +482,25 @@ def assignments(texts: Sequence[str], mode: int | None = None) -> dict[str, dict
 
 def common_options(parser: argparse.ArgumentParser) -> None:
     """The options ``export`` and ``simulate`` share."""
-    parser.add_argument("--plant", type=Path, default=DEFAULT_PLANT_FMU, help="plant FMU (default %(default)s)")
-    parser.add_argument("--controller", type=Path, default=DEFAULT_CONTROLLER_FMU,
-                        help="controller FMU (default %(default)s)")
+    parser.add_argument("--plant", type=Path, default=None,
+                        help="plant FMU (default: built from fmu_src/ once, into the FMU cache)")
+    parser.add_argument("--controller", type=Path, default=None,
+                        help="controller FMU (default: built from fmu_src/ once, into the FMU cache)")
     parser.add_argument("--step", type=finite, default=1e-3, help="communication step in s (default %(default)s)")
     parser.add_argument("--duration", type=finite, default=2.0, help="duration in s (default %(default)s)")
     parser.add_argument("--speed-rpm", type=finite, default=0.0, help="constant shaft speed in rpm (default 0)")
-    parser.add_argument("--mode", type=int, default=None, help="controller mode (0 open loop, 1 closed loop)")
-    parser.add_argument("--u-v-open-loop", type=finite, default=7.0, help="valve voltage for mode 0 in V")
+    parser.add_argument("--mode", type=int, default=None, help="controller mode (0 open loop, 1 the paper's controller, 2 w2 cancellation)")
+    parser.add_argument("--u-v-open-loop", type=finite, default=U_ZERO,
+                        help=f"valve voltage for mode 0 in V (default {U_ZERO:g}, the valve's zero)")
     parser.add_argument("--set", action="append", default=[], metavar="SLOT.NAME=VALUE",
-                        help="a parameter start value, e.g. plant.k_pc=45 or controller.mode=1 (repeatable)")
+                        help="a parameter start value as in a scenario file: a bare number in the variable's SI "
+                        "unit or a number with a unit, e.g. plant.k_pc=45, plant.w2_amplitude='0.2 MPa', "
+                        "controller.mode=1 (repeatable)")
+
+
+def fmu_paths(args: argparse.Namespace) -> tuple[Path, Path]:
+    """The plant and controller FMUs of :func:`common_options`: as given, else from the FMU cache."""
+    return (args.plant or fmu_cache.fmu(fmu_cache.PLANT), args.controller or fmu_cache.fmu(fmu_cache.CONTROLLER))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -434,11 +510,17 @@ def main(argv: list[str] | None = None) -> int:
                      epilog="External signals are constant start values of the unconnected inputs; "
                             "every engine reading these files exchanges values one step late (jacobi).")
     parser.add_argument("-o", "--output", type=Path, default=Path("out/export"), help="output folder")
-    parser.add_argument("--p-ref", type=finite, default=0.5, help="constant pressure reference in MPa")
+    parser.add_argument("--p-ref", default="0.5 MPa", help=REFERENCE_HELP + " (default 0.5 MPa)")
     common_options(parser)
     args = parser.parse_args(argv)
     params = assignments(args.set, args.mode)
-    system = ClosedLoopSystem(args.plant, args.controller, step=args.step, p_ref=args.p_ref * MPA,
+    plant_fmu, controller_fmu = fmu_paths(args)
+    plant = check_fmu(plant_fmu, PLANT_CONTRACT, "plant")
+    steps = parse_reference(args.p_ref, {name: typed_value(plant, PLANT, name, value)
+                                         for name, value in params.get(PLANT, {}).items()})
+    if len(steps) > 1:
+        raise InputError(f"--p-ref {args.p_ref!r}: export takes one constant reference, not a staircase")
+    system = ClosedLoopSystem(plant_fmu, controller_fmu, step=args.step, p_ref=steps[0][1],
                               shaft_speed=args.speed_rpm * RPM, u_v_open_loop=args.u_v_open_loop,
                               parameters=params, stop_time=args.duration)  # type: ignore[arg-type]
     ssp = write_ssp(system, args.output / "smartbrake.ssp")

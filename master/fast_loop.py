@@ -1,22 +1,26 @@
-"""The C step loop (``fast_loop.c``): compiled once per machine, bound through ctypes.
+"""The C step loop (``fast_loop.c``): compiled by the package build, bound through ctypes.
 
-The master uses it when every slot is an FMU and nothing has to happen in Python between
-two steps (no pacer); events and progress split the run into segments. Where no C
-compiler is available the master falls back to its Python loop, which computes the same
-values.
+The package build (``setup.py``) compiles ``fast_loop.c`` into the extension module
+``smartbrake.master._fast_loop``; :func:`library` loads that file with ctypes and declares
+``sb_run``. Nothing is compiled at run time. The master uses the loop when every slot is an
+FMU and nothing has to happen in Python between two steps (no pacer). A run is one call of
+``sb_run``, split only at events; progress (and a streamed recording) is a callback every N
+steps inside the loop. Where the extension is missing (a source tree that was never
+installed), the master uses its Python loop, which computes the same values.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
-import subprocess
+import importlib.util
 import sys
-import tempfile
 from functools import cache
 from pathlib import Path
 
+#: The extension module that the package build makes from fast_loop.c.
+EXTENSION = "smartbrake.master._fast_loop"
+#: The source, installed beside this module.
 SOURCE = Path(__file__).with_name("fast_loop.c")
 
 
@@ -36,43 +40,32 @@ class LoopSlot(ctypes.Structure):
     ]
 
 
+#: ``int progress(long steps_done)``: called every N steps inside the loop; non-zero stops it.
+PROGRESS = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_long)
+
+
 class Link(ctypes.Structure):
     _fields_ = [("kind", ctypes.c_int), ("src_slot", ctypes.c_int), ("src_index", ctypes.c_int),
                 ("dst_slot", ctypes.c_int), ("dst_index", ctypes.c_int)]
 
 
-def _cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "smartbrake"
-
-
 @cache
 def library() -> ctypes.CDLL | None:
-    """The compiled loop, or None where it cannot be built (no C compiler)."""
-    text = SOURCE.read_bytes()
-    digest = hashlib.sha256(text).hexdigest()[:16]
-    for folder in (_cache_dir(), Path(tempfile.gettempdir()) / f"smartbrake-{os.getuid()}"):
-        lib = folder / f"fast_loop-{digest}.so"
-        if not lib.is_file():
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-                tmp = lib.with_suffix(f".{os.getpid()}.tmp")
-                cc = os.environ.get("CC", "cc")
-                proc = subprocess.run([cc, "-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
-                                       str(SOURCE), "-o", str(tmp)], capture_output=True, text=True)
-                if proc.returncode != 0:
-                    print(f"smartbrake: the C step loop did not compile, using the Python loop:\n{proc.stderr}",
-                          file=sys.stderr)
-                    return None
-                tmp.replace(lib)
-            except OSError:
-                continue
-        dll = ctypes.CDLL(str(lib))
-        fn = dll.sb_run
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.POINTER(LoopSlot), ctypes.c_int, ctypes.POINTER(Link), ctypes.c_int, ctypes.c_int,
-                       ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_longlong, ctypes.c_longlong,
-                       ctypes.c_long, ctypes.c_long, ctypes.c_void_p, ctypes.c_int,
-                       ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_long)]
-        return dll
-    return None
+    """The compiled loop, or None where the package was installed without it or before a
+    change of ``fast_loop.c`` (an editable install not yet rebuilt: ``make`` rebuilds it)."""
+    spec = importlib.util.find_spec(EXTENSION)
+    if spec is None or spec.origin is None:
+        return None
+    dll = ctypes.CDLL(spec.origin)
+    built_from = (ctypes.c_char * 65).in_dll(dll, "sb_fast_loop_sha256").value.decode()
+    if SOURCE.is_file() and hashlib.sha256(SOURCE.read_bytes()).hexdigest() != built_from:
+        print(f"smartbrake: {spec.origin} was compiled from another {SOURCE.name} than {SOURCE.resolve()}; "
+              "using the Python loop until the package is rebuilt (make, or pip install)", file=sys.stderr)
+        return None
+    fn = dll.sb_run
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.POINTER(LoopSlot), ctypes.c_int, ctypes.POINTER(Link), ctypes.c_int, ctypes.c_int,
+                   ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_longlong, ctypes.c_longlong,
+                   ctypes.c_long, ctypes.c_long, ctypes.c_void_p, ctypes.c_int, PROGRESS, ctypes.c_long,
+                   ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_long)]
+    return dll

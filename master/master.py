@@ -9,8 +9,13 @@ Data flow: external signals and slot outputs -> slot inputs -> step -> recorder.
   zero-order hold, no extra delay). ``"jacobi"`` steps every slot on the outputs of the
   previous communication point, so a connected value arrives one step late: the
   semantics of libcosim's fixed-step algorithm and of fmpy.ssp.
-- **Events** change slot parameters (or inject rig faults) at given times, before the
-  step that starts there.
+- **Events** change slot parameters (:class:`Event`) or inject faults (:class:`FaultEvent`,
+  into a slot with :attr:`~smartbrake.master.slot.Capability.FAULTS`) at given times,
+  before the step that starts there.
+- **Loops.** A run is prepared (signals, wiring, columns and units, events on the step
+  grid), its slots are started, then it steps in the C loop (:mod:`.fast_loop`, when every
+  slot has :attr:`~smartbrake.master.slot.Capability.FAST_LOOP` and nothing paces it) or
+  in the Python loop; both compute the same values bit for bit. Any number of slots.
 - **Pacing.** An optional pacer is called before every step (real-time HIL); without one
   the master runs as fast as it can.
 - **Abort.** Any failure or Ctrl-C stops every slot (a rig slot commands the safe valve
@@ -21,6 +26,7 @@ Data flow: external signals and slot outputs -> slot inputs -> step -> recorder.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -30,22 +36,17 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from smartbrake.errors import InputError, SmartbrakeError
+from smartbrake.errors import InputError, RunAborted
 from smartbrake.master import fast_loop
 from smartbrake.master.recorder import Recorder, Result
-from smartbrake.master.slot import EventValue, ParameterValue, Slot
+from smartbrake.master.slot import Capability, Fault, ParameterValue, Slot
 
 Algorithm = Literal["gauss-seidel", "jacobi"]
 Signal = np.ndarray | Callable[[np.ndarray], np.ndarray]
+Progress = Callable[[int, int], None]
 NS = 1_000_000_000
-
-
-class RunAborted(SmartbrakeError):
-    """A run that stopped early; ``result`` holds every row recorded before it stopped."""
-
-    def __init__(self, message: str, result: Result) -> None:
-        super().__init__(message)
-        self.result = result
+#: The C loop's names of the FMI calls it reports failed (``SB_CALL_*`` in fast_loop.c).
+_C_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,23 @@ class Event:
 
     time: float
     target: str
-    values: Mapping[str, EventValue]
+    values: Mapping[str, ParameterValue]
+
+
+@dataclass(frozen=True)
+class FaultEvent:
+    """At ``time`` (s), inject ``fault`` into the slot ``target`` (``None`` clears every fault).
+
+    The slot must declare :attr:`~smartbrake.master.slot.Capability.FAULTS`; the run refuses
+    the event before it starts otherwise.
+    """
+
+    time: float
+    target: str
+    fault: Fault | None
+
+
+AnyEvent = Event | FaultEvent
 
 
 class Pacer(Protocol):
@@ -66,6 +83,10 @@ class Pacer(Protocol):
 
     def stop(self) -> None: ...
 
+    def summary(self) -> Mapping[str, float | int]:
+        """Statistics of the run (lateness, overruns, missed periods), for the metadata."""
+        ...
+
 
 @dataclass
 class _Wiring:
@@ -76,10 +97,25 @@ class _Wiring:
     from_signals: list[tuple[int, int]] = field(default_factory=list)
 
 
-def _timing(pacer: Pacer) -> dict[str, object]:
-    """The pacer's statistics (lateness, overruns, missed periods), where it keeps them."""
-    summary = getattr(pacer, "summary", None)
-    return dict(summary()) if callable(summary) else {}
+@dataclass
+class _Plan:
+    """One run, worked out before any slot starts."""
+
+    n: int
+    start_ns: int
+    time: np.ndarray  # s, n + 1 communication points
+    values: np.ndarray  # external signals, one row per signal, n + 1 columns
+    wiring: list[_Wiring]
+    #: (step from which on it applies, event), in time order
+    events: list[tuple[int, AnyEvent]]
+    recorder: Recorder
+    metadata: dict[str, object]
+    #: progress every this many steps (about a hundred times per run)
+    progress_every: int
+    #: each slot's outputs at the newest communication point
+    outputs: list[np.ndarray] = field(default_factory=list)
+    #: the row being recorded (reused: no allocation per step)
+    row: np.ndarray = field(default_factory=lambda: np.empty(0))
 
 
 def to_ns(seconds: float) -> int:
@@ -118,6 +154,9 @@ class Master:
         self.step_ns = to_ns(step)
         if self.step_ns <= 0:
             raise InputError(f"communication step {step} s must be positive")
+        for s in slots:
+            if not isinstance(s, Slot):
+                raise TypeError(f"{s!r} is not a smartbrake.master.slot.Slot")
         names = [s.name for s in slots]
         if len(set(names)) != len(names) or "input" in names or "time" in names:
             raise InputError(f"slot names must be unique and not 'input' or 'time': {names}")
@@ -186,8 +225,8 @@ class Master:
 
     def run(self, duration: float, signals: Mapping[str, Signal] | None = None,
             parameters: Mapping[str, Mapping[str, ParameterValue]] | None = None,
-            events: Sequence[Event] = (), *, start: float = 0.0, stream: Path | None = None,
-            pacer: Pacer | None = None, progress: Callable[[int, int], None] | None = None) -> Result:
+            events: Sequence[AnyEvent] = (), *, start: float = 0.0, stream: Path | None = None,
+            pacer: Pacer | None = None, progress: Progress | None = None) -> Result:
         """Run from ``start`` for ``duration`` seconds.
 
         Parameters
@@ -200,26 +239,52 @@ class Master:
         parameters
             Start values per slot name, applied during initialization.
         events
-            Timed parameter changes.
+            Timed parameter changes and fault injections.
         stream
             Also write the rows to this CSV file as the run goes.
         pacer
             Real-time pacing (HIL); None runs as fast as possible.
         progress
-            Called as ``progress(k, n)`` about a hundred times per run.
+            Called as ``progress(k, n)`` about a hundred times per run, and at its end.
 
         Returns
         -------
         Result
-            Columns ``time``, ``input.<signal>``, ``<slot>.<output>``.
+            Columns ``time``, ``input.<signal>``, ``<slot>.<output>``, each with its unit.
 
         Raises
         ------
+        InputError
+            Bad arguments, found before any slot starts.
         RunAborted
-            On any failure or interrupt, with the rows recorded so far.
+            On any failure or interrupt once the slots start, with the rows recorded so far.
         """
-        signals = dict(signals or {})
         parameters = dict(parameters or {})
+        plan = self._prepare(duration, start, dict(signals or {}), parameters, events, stream)
+        try:
+            self._start_slots(plan, parameters)
+            if pacer is not None:
+                pacer.start(self.step_ns)
+            lib = self._c_loop_library(pacer)
+            if lib is not None:
+                self._c_loop(lib, plan, progress)
+            else:
+                self._python_loop(plan, pacer, progress)
+            if pacer is not None:
+                pacer.stop()
+                plan.metadata["timing"] = dict(pacer.summary())
+            for s in reversed(self.slots):
+                s.stop()
+        except BaseException as exc:
+            raise self._abort(plan, exc, pacer) from exc
+        plan.recorder.close()
+        return plan.recorder.result(plan.metadata)
+
+    # ------------------------------------------------------------------ preparing
+    def _prepare(self, duration: float, start: float, signals: Mapping[str, Signal],
+                 parameters: Mapping[str, Mapping[str, ParameterValue]], events: Sequence[AnyEvent],
+                 stream: Path | None) -> _Plan:
+        """Check every argument and lay out the run; starts nothing."""
         duration_ns, start_ns = to_ns(duration), to_ns(start)
         if duration_ns <= 0 or duration_ns % self.step_ns:
             raise InputError(f"duration {duration} s is not a positive whole number of {self.step_ns * 1e-9:g} s steps")
@@ -237,37 +302,78 @@ class Master:
             values[i] = arr
         for target in parameters:
             self._slot(target)
-        for e in events:
-            self._slot(e.target)
+        on_grid: list[tuple[int, AnyEvent]] = []
+        for e in sorted(events, key=lambda e: e.time):
+            slot = self._slot(e.target)
+            if isinstance(e, FaultEvent) and Capability.FAULTS not in slot.capabilities:
+                raise InputError(f"fault event at {e.time:g} s: the {e.target} slot ({type(slot).__name__}) "
+                                 "cannot inject faults")
+            # the first step that starts at or after the event
+            on_grid.append((max(0, -(-(to_ns(e.time) - start_ns) // self.step_ns)), e))
         wiring = self._wiring(names)
-        pending = sorted(events, key=lambda e: e.time)
-        event_ns = [to_ns(e.time) for e in pending]
-
-        columns = ["time", *(f"input.{s}" for s in names)]
-        units = {"time": "s"}
-        for signal, d_slot, d_var in self._feeds:  # a signal has the unit of the input it drives
-            units.setdefault(f"input.{signal}", getattr(self._slot(d_slot), "input_units", {}).get(d_var, ""))
-        for s in self.slots:
-            slot_units = getattr(s, "units", {})
-            for o in s.output_names:
-                columns.append(f"{s.name}.{o}")
-                units[f"{s.name}.{o}"] = slot_units.get(o, "")
-        recorder = Recorder(columns, units, n + 1, stream=stream)
-        outputs = [np.zeros(len(s.output_names)) for s in self.slots]
-        inputs = [np.zeros(len(s.input_names)) for s in self.slots]
-        row = np.empty(len(columns))
-        n_sig = len(names)
+        columns, units = self._columns(names)
         metadata: dict[str, object] = {"algorithm": self.algorithm, "step": self.step_ns * 1e-9,
                                        "start": start_ns * 1e-9, "duration": duration_ns * 1e-9}
+        return _Plan(n, start_ns, time, values, wiring, on_grid, Recorder(columns, units, n + 1, stream=stream,
+                                                                          # a streamed file is flushed every 100 ms of
+                                                                          # run time (a killed run loses no more)
+                                                                          flush_every=max(1, int(0.1 * NS // self.step_ns))),
+                     metadata, max(1, n // 100), row=np.empty(len(columns)))
 
-        def snapshot(k: int) -> None:
-            row[0] = time[k]
-            row[1:1 + n_sig] = values[:, k]
-            pos = 1 + n_sig
-            for out in outputs:
-                row[pos:pos + len(out)] = out
-                pos += len(out)
-            recorder.record(row)
+    def _columns(self, signal_names: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+        """The result's columns and their units: a signal has the unit of the inputs it drives."""
+        columns = ["time", *(f"input.{s}" for s in signal_names)]
+        units = {"time": "s"}
+        driven: dict[str, tuple[str, str]] = {}
+        for signal, d_slot, d_var in self._feeds:
+            unit = self._slot(d_slot).input_units[d_var]
+            if signal in driven and driven[signal][1] != unit:
+                raise InputError(f"signal {signal!r} drives {driven[signal][0]} [{driven[signal][1]}] "
+                                 f"and {d_slot}.{d_var} [{unit}]: one signal has one unit")
+            driven.setdefault(signal, (f"{d_slot}.{d_var}", unit))
+        for signal in signal_names:
+            units[f"input.{signal}"] = driven[signal][1] if signal in driven else ""
+        for s in self.slots:
+            for o in s.output_names:
+                columns.append(f"{s.name}.{o}")
+                units[f"{s.name}.{o}"] = s.output_units[o]
+        return columns, units
+
+    def _start_slots(self, plan: _Plan, parameters: Mapping[str, Mapping[str, ParameterValue]]) -> None:
+        """Start every slot (connected inputs begin at their start values) and record row 0."""
+        for s in self.slots:
+            s.start(plan.start_ns, self.step_ns, parameters.get(s.name, {}))
+        plan.outputs = [np.array(s.get_outputs(), dtype=float) for s in self.slots]
+        self._record(plan, 0)
+
+    @staticmethod
+    def _record(plan: _Plan, k: int) -> None:
+        row = plan.row
+        row[0] = plan.time[k]
+        pos = 1 + len(plan.values)
+        row[1:pos] = plan.values[:, k]
+        for out in plan.outputs:
+            row[pos:pos + len(out)] = out
+            pos += len(out)
+        plan.recorder.record(row)
+
+    def _apply_events(self, plan: _Plan, ev: int, k: int) -> int:
+        """Apply the events due at the start of step ``k`` from index ``ev`` on; the next index."""
+        while ev < len(plan.events) and plan.events[ev][0] <= k:
+            event = plan.events[ev][1]
+            slot = self._slot(event.target)
+            if isinstance(event, FaultEvent):
+                slot.inject_fault(event.fault)
+            else:
+                slot.set_parameters(event.values)
+            ev += 1
+        return ev
+
+    # ------------------------------------------------------------------ the Python loop
+    def _python_loop(self, plan: _Plan, pacer: Pacer | None, progress: Progress | None) -> None:
+        """Steps 0..n-1 in Python: any slot, paced or not."""
+        outputs, wiring, values = plan.outputs, plan.wiring, plan.values
+        inputs = [np.zeros(len(s.input_names)) for s in self.slots]
 
         def gather(i: int, w: _Wiring, k: int, source: list[np.ndarray]) -> np.ndarray:
             buf = inputs[i]
@@ -277,104 +383,116 @@ class Master:
                 buf[index] = values[sig, k]
             return buf
 
-        started: list[Slot] = []
-        every = max(1, n // 100)
-        k = 0
-        try:
-            for i, s in enumerate(self.slots):
-                # initial inputs from the signals; connected inputs start at their start values
-                s.start(start_ns, self.step_ns, parameters.get(s.name, {}))
-                started.append(s)
-            for i, s in enumerate(self.slots):
-                outputs[i] = np.array(s.get_outputs(), dtype=float)
-            snapshot(0)
+        ev = 0
+        jacobi = self.algorithm == "jacobi"
+        previous = [np.empty(len(s.output_names)) for s in self.slots]  # Jacobi: the last point's outputs
+        for k in range(plan.n):
+            t_ns = plan.start_ns + k * self.step_ns
+            ev = self._apply_events(plan, ev, k)
             if pacer is not None:
-                pacer.start(self.step_ns)
-            ev = 0
-            jacobi = self.algorithm == "jacobi"
-            fast = None if pacer is not None or os.environ.get("SMARTBRAKE_PYTHON_LOOP") else fast_loop.library()
-            if fast is not None and all(hasattr(s, "loop_slot") for s in self.slots):
-                k = self._run_fast(fast, wiring, values, start_ns, n, recorder, pending, event_ns, progress)
-                n = 0  # done: skip the Python loop
-            for k in range(n):
-                t_ns = start_ns + k * self.step_ns
-                while ev < len(pending) and event_ns[ev] <= t_ns:
-                    self._slot(pending[ev].target).set_parameters(pending[ev].values)
-                    ev += 1
-                if pacer is not None:
-                    pacer.wait(k)
-                if jacobi:
-                    previous = [o.copy() for o in outputs]
-                    for i, w in enumerate(wiring):
-                        w.slot.set_inputs(gather(i, w, k, previous))
-                        w.slot.do_step(t_ns, self.step_ns)
-                    for i, w in enumerate(wiring):
-                        outputs[i] = w.slot.get_outputs()
-                else:
-                    for i, w in enumerate(wiring):
-                        w.slot.set_inputs(gather(i, w, k, outputs))
-                        w.slot.do_step(t_ns, self.step_ns)
-                        outputs[i] = w.slot.get_outputs()
-                snapshot(k + 1)
-                if progress is not None and (k + 1) % every == 0:
-                    progress(k + 1, n)
-        except BaseException as exc:
-            for s in reversed(started):
-                try:
-                    s.stop()
-                except Exception:  # noqa: BLE001 - keep stopping the others
-                    pass
-            if pacer is not None:
-                pacer.stop()
-                metadata["timing"] = _timing(pacer)
-            recorder.close()
-            # the step that failed starts at the last recorded row (the C loop does not update k)
-            t_fail = (start_ns + max(recorder.rows - 1, 0) * self.step_ns) * 1e-9
-            metadata["aborted"] = f"at t = {t_fail:.6f} s: {exc}"
-            reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else str(exc)
-            raise RunAborted(f"run aborted at t = {t_fail:.6f} s: {reason}",
-                             recorder.result(metadata)) from exc
-        if pacer is not None:
-            pacer.stop()
-            metadata["timing"] = _timing(pacer)
-        for s in reversed(started):
-            s.stop()
-        recorder.close()
-        return recorder.result(metadata)
+                pacer.wait(k)
+            if jacobi:
+                for held, out in zip(previous, outputs, strict=True):
+                    held[:] = out
+                for i, w in enumerate(wiring):
+                    w.slot.set_inputs(gather(i, w, k, previous))
+                    w.slot.do_step(t_ns, self.step_ns)
+                for i, w in enumerate(wiring):
+                    outputs[i] = w.slot.get_outputs()
+            else:
+                for i, w in enumerate(wiring):
+                    w.slot.set_inputs(gather(i, w, k, outputs))
+                    w.slot.do_step(t_ns, self.step_ns)
+                    outputs[i] = w.slot.get_outputs()
+            self._record(plan, k + 1)
+            if progress is not None and ((k + 1) % plan.progress_every == 0 or k + 1 == plan.n):
+                progress(k + 1, plan.n)
 
-    def _run_fast(self, lib: ctypes.CDLL, wiring: list[_Wiring], values: np.ndarray, start_ns: int, n: int,
-                  recorder: Recorder, pending: list[Event], event_ns: list[int],
-                  progress: Callable[[int, int], None] | None) -> int:
-        """Steps 0..n-1 in the C loop, in segments split at events and progress points."""
-        slots = (fast_loop.LoopSlot * len(self.slots))(*(s.loop_slot() for s in self.slots))  # type: ignore[attr-defined]
+    # ------------------------------------------------------------------ the C loop
+    def _c_loop_library(self, pacer: Pacer | None) -> ctypes.CDLL | None:
+        """The C loop, where it applies: no pacer, every slot capable, and it compiled."""
+        if pacer is not None or os.environ.get("SMARTBRAKE_PYTHON_LOOP"):
+            return None
+        if not all(Capability.FAST_LOOP in s.capabilities for s in self.slots):
+            return None
+        return fast_loop.library()
+
+    def _c_links(self, wiring: list[_Wiring]) -> tuple[ctypes.Array[fast_loop.Link], int]:
+        """Every connection as a C link, sorted by destination slot (the order fast_loop.c needs)."""
         links = []
         for i, w in enumerate(wiring):
             for j, d, s in w.from_slots:
                 links += [fast_loop.Link(0, j, int(si), i, int(di)) for di, si in zip(d, s)]
             links += [fast_loop.Link(1, 0, sig, i, d) for d, sig in w.from_signals]
-        c_links = (fast_loop.Link * max(1, len(links)))(*links)
-        signals = np.ascontiguousarray(values)
-        matrix = recorder.matrix
+        return (fast_loop.Link * max(1, len(links)))(*links), len(links)
+
+    def _c_loop(self, lib: ctypes.CDLL, plan: _Plan, progress: Progress | None) -> None:
+        """Steps 0..n-1 in the C loop: one call, split only at events.
+
+        Progress and a streamed recording are a callback every N steps inside the loop; an
+        exception in it (an interrupt) stops the loop and is raised here.
+        """
+        n, recorder = plan.n, plan.recorder
+        slots = (fast_loop.LoopSlot * len(self.slots))(*(s.loop_slot() for s in self.slots))
+        links, n_links = self._c_links(plan.wiring)
+        signals = np.ascontiguousarray(plan.values)
+        every_progress = plan.progress_every if progress is not None else 0
+        every = math.gcd(every_progress, recorder.flush_every or 0)
+        raised: list[BaseException] = []
+
+        def on_progress(done: int) -> int:
+            try:
+                recorder.commit(done + 1 - recorder.rows)
+                if progress is not None and done % every_progress == 0:
+                    progress(done, n)
+            except BaseException as exc:  # a ctypes callback cannot raise: hand it over to the loop
+                raised.append(exc)
+                return 1
+            return 0
+
+        callback = fast_loop.PROGRESS(on_progress) if every else fast_loop.PROGRESS()
         failed_slot, failed_call, failed_k = ctypes.c_int(), ctypes.c_int(), ctypes.c_long()
-        step_of_event = [max(0, -(-(t - start_ns) // self.step_ns)) for t in event_ns]
-        every = max(1, n // 100)
-        cuts = sorted({0, n, *(k for k in step_of_event if k < n), *range(every, n, every)})
+        cuts = sorted({0, n, *(k for k, _ in plan.events if k < n)})
         ev = 0
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            while ev < len(pending) and step_of_event[ev] <= a:
-                self._slot(pending[ev].target).set_parameters(pending[ev].values)
-                ev += 1
-            status = lib.sb_run(slots, len(self.slots), c_links, len(links), int(self.algorithm == "jacobi"),
-                                signals.ctypes.data, signals.shape[0], signals.shape[1], start_ns, self.step_ns,
-                                a, b, matrix.ctypes.data, matrix.shape[1],
+        for a, b in itertools.pairwise(cuts):
+            ev = self._apply_events(plan, ev, a)
+            block = recorder.reserve(b - a)
+            status = lib.sb_run(slots, len(self.slots), links, n_links, int(self.algorithm == "jacobi"),
+                                signals.ctypes.data, signals.shape[0], signals.shape[1], plan.start_ns, self.step_ns,
+                                a, b, block.ctypes.data, block.shape[1], callback, every,
                                 ctypes.byref(failed_slot), ctypes.byref(failed_call), ctypes.byref(failed_k))
             if status:
-                recorder.rows = int(failed_k.value) + 1
+                k = int(failed_k.value)
+                if raised:  # step k and its row are done
+                    recorder.commit(max(0, k + 2 - recorder.rows))
+                    raise raised[0]
+                recorder.commit(k + 1 - recorder.rows)  # rows 0..k: step k failed
                 slot = self.slots[failed_slot.value]
-                call = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")[failed_call.value]
-                raise slot.describe_failure(call, start_ns + failed_k.value * self.step_ns, status)  # type: ignore[attr-defined]
-            recorder.rows = b + 1
-            recorder.flush()
-            if progress is not None:
-                progress(b, n)
-        return n
+                raise slot.loop_failure(_C_CALLS[failed_call.value], plan.start_ns + k * self.step_ns, status)
+            recorder.commit(b + 1 - recorder.rows)
+        if progress is not None and n % every_progress:
+            progress(n, n)
+
+    # ------------------------------------------------------------------ the abort path
+    def _abort(self, plan: _Plan, exc: BaseException, pacer: Pacer | None) -> RunAborted:
+        """Stop every slot (a rig slot commands its safe state) and the pacer, keep the rows."""
+        problems = []
+        for s in reversed(self.slots):
+            try:
+                s.stop()
+            except Exception as stop_exc:  # keep stopping the others; say what went wrong
+                problems.append(f"stopping {s.name} failed too: {stop_exc}")
+        if pacer is not None:
+            pacer.stop()
+            plan.metadata["timing"] = dict(pacer.summary())
+        recorder = plan.recorder
+        recorder.close()
+        # the step that failed starts at the last recorded row
+        t_fail = (plan.start_ns + max(recorder.rows - 1, 0) * self.step_ns) * 1e-9
+        plan.metadata["aborted"] = f"at t = {t_fail:.6f} s: {exc}"
+        reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        aborted = RunAborted(f"run aborted at t = {t_fail:.6f} s: {reason}", recorder.result(plan.metadata),
+                             time=t_fail, reason=reason)
+        for problem in problems:
+            aborted.add_note(problem)
+        return aborted

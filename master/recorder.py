@@ -73,9 +73,27 @@ class Recorder:
     def record(self, row: np.ndarray) -> None:
         """Append one row (values in ``columns`` order)."""
         self.matrix[self.rows] = row
-        self.rows += 1
+        self.commit(1)
+
+    def reserve(self, n: int) -> np.ndarray:
+        """A writable, C-contiguous view of the next ``n`` rows, for a writer outside Python
+        (the C step loop). The rows count as recorded once :meth:`commit` says so."""
+        if not 0 <= n <= len(self.matrix) - self.rows:
+            raise ValueError(f"cannot reserve {n} rows: {len(self.matrix) - self.rows} of {len(self.matrix)} are left")
+        return self.matrix[self.rows:self.rows + n]
+
+    def commit(self, n: int) -> None:
+        """Count the next ``n`` rows, written into the view of :meth:`reserve`, as recorded."""
+        if not 0 <= n <= len(self.matrix) - self.rows:
+            raise ValueError(f"cannot commit {n} rows: {len(self.matrix) - self.rows} of {len(self.matrix)} are left")
+        self.rows += n
         if self._stream is not None and self.rows - self._flushed >= self._flush_every:
             self.flush()
+
+    @property
+    def flush_every(self) -> int | None:
+        """Rows between two writes of the stream file; None without one."""
+        return self._flush_every if self._stream is not None else None
 
     def flush(self) -> None:
         if self._stream is None:

@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, Any, Final, Literal
 import numpy as np
 
 from smartbrake.errors import InputError
+from smartbrake.units import COUNT, DURATION, PERCENT, Dimension
 
 from . import metrics
 from .signals import TIME, resolve_signal, signal_dimension
-from .units import COUNT, DURATION, PERCENT, Dimension
 
 if TYPE_CHECKING:
     from .schema import Check

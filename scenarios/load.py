@@ -11,60 +11,23 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 from pydantic_core import ErrorDetails
 
-from smartbrake.errors import InputError
+from smartbrake.errors import InputError, Problem, ScenarioError
 
 from .locate import KeyLocator, format_key_path
 from .profiles import KeyPath
 from .rules import cross_field_problems
 from .schema import Scenario
 
-__all__ = ["Problem", "ScenarioError", "validate", "validate_text", "load_scenario", "is_scenario_file", "scenario_files"]
+__all__ = ["validate", "validate_text", "validate_file", "load_scenario"]
 
 #: Keys whose value picks a table's type; pydantic puts that value in error locations.
 _DISCRIMINATORS = ("kind", "action", "method", "distribution")
-
-
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong with a scenario file.
-
-    Parameters
-    ----------
-    file : str
-        The file as given.
-    line : int
-        1-based line of the key (or of its nearest ancestor written in the file).
-    key : str
-        Dotted key path such as ``inputs.p_ref.steps[2][1]``; ``""`` for the file
-        itself (a TOML syntax error).
-    message : str
-        What is wrong.
-    """
-
-    file: str
-    line: int
-    key: str
-    message: str
-
-    def __str__(self) -> str:
-        if self.key:
-            return f"{self.file}:{self.line}: {self.key}: {self.message}"
-        return f"{self.file}:{self.line}: {self.message}"
-
-
-class ScenarioError(InputError):
-    """A scenario file with problems; ``problems`` holds them, ``str()`` is one line each."""
-
-    def __init__(self, problems: list[Problem]) -> None:
-        self.problems = list(problems)
-        super().__init__("\n".join(str(problem) for problem in self.problems))
 
 
 def _clean_location(loc: tuple[Any, ...], data: Any) -> KeyPath:
@@ -182,8 +145,8 @@ def _read(path: Path) -> str:
         raise InputError(f"{path}: cannot read scenario file: {exc}") from None
 
 
-def validate(path: str | Path) -> list[Problem]:
-    """Return every problem of a scenario file (empty if it is valid).
+def validate_file(path: str | Path) -> tuple[Scenario | None, list[Problem]]:
+    """Read and validate a scenario file once: the scenario (if valid) and every problem.
 
     Parameters
     ----------
@@ -192,7 +155,8 @@ def validate(path: str | Path) -> list[Problem]:
 
     Returns
     -------
-    list of Problem
+    tuple of (Scenario or None, list of Problem)
+        As :func:`validate_text`.
 
     Raises
     ------
@@ -200,8 +164,12 @@ def validate(path: str | Path) -> list[Problem]:
         If the file cannot be read at all.
     """
     path = Path(path)
-    _, problems = validate_text(_read(path), str(path), path.parent)
-    return problems
+    return validate_text(_read(path), str(path), path.parent)
+
+
+def validate(path: str | Path) -> list[Problem]:
+    """Return every problem of a scenario file (empty if it is valid); see :func:`validate_file`."""
+    return validate_file(path)[1]
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -225,49 +193,7 @@ def load_scenario(path: str | Path) -> Scenario:
         (An InputError) if the file has any problem; its message lists every
         problem, one ``FILE:LINE: key: message`` per line.
     """
-    path = Path(path)
-    scenario, problems = validate_text(_read(path), str(path), path.parent)
+    scenario, problems = validate_file(path)
     if problems or scenario is None:
         raise ScenarioError(problems)
     return scenario
-
-
-#: A line that opens a ``[[checks]]`` table: what makes a TOML file a scenario to run.
-_CHECKS_TABLE = re.compile(r"^[ \t]*\[\[[ \t]*checks[ \t]*\]\]", re.MULTILINE)
-
-
-def is_scenario_file(path: str | Path) -> bool:
-    """Whether ``path`` is a scenario to run: a ``*.toml`` file with a ``[[checks]]`` table.
-
-    The test is on the text, not the parsed TOML, so that a scenario with a syntax error
-    is still recognised (and reported) rather than skipped; ``pyproject.toml`` and other
-    TOML files have no ``[[checks]]`` and are left alone.
-    """
-    path = Path(path)
-    if path.suffix != ".toml" or not path.is_file():
-        return False
-    try:
-        return _CHECKS_TABLE.search(path.read_text(encoding="utf-8", errors="replace")) is not None
-    except OSError:
-        return False
-
-
-def scenario_files(paths: list[str | Path]) -> list[Path]:
-    """Expand files and directories into scenario files (directories: :func:`is_scenario_file`, sorted).
-
-    Files named explicitly are kept whatever their content; a missing path is an error.
-
-    Raises
-    ------
-    InputError
-        If a path does not exist.
-    """
-    found: list[Path] = []
-    for entry in map(Path, paths):
-        if entry.is_dir():
-            found += sorted(p for p in entry.glob("*.toml") if is_scenario_file(p))
-        elif entry.is_file():
-            found.append(entry)
-        else:
-            raise InputError(f"{entry}: no such scenario file or directory")
-    return found

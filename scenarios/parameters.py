@@ -6,7 +6,7 @@ There is one source of truth: the variable tables the FMUs are generated from
 (array elements by their FMI names, ``"K[1]"``, ``"Phi[2,3]"``) except ``mode`` (the
 ``[controller] mode`` key) and ``Ts`` (fixed by the design; the communication step is a
 whole multiple of it). Each entry knows its type, unit, range and start value, so the
-pydantic models of ``[plant.parameters]`` and ``[controller.parameters]`` report an unknown
+tables (:class:`KeyedTable`) of ``[plant.parameters]`` and ``[controller.parameters]`` report an unknown
 name, a wrong unit or a value out of the FMU's range at its own key, and the runner hands
 the values to the FMU as they are.
 
@@ -15,37 +15,46 @@ arrays are in the paper's units, MPa and V); a string with a unit is converted t
 
 ``[controller.design]`` holds the inputs of a controller design computed for the scenario
 (:data:`DESIGN_INPUTS`, SI), turned into :class:`smartbrake.controller.design.DesignInputs`
-by :func:`design_inputs`.
+by :func:`smartbrake.scenarios.runner.design_inputs`.
+
+Cheap to import: the tables are read for names, types, units and ranges, without the
+start values that the controller design computes (the FMU's own start values are its
+business; a scenario that sets nothing keeps them).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from functools import cache
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Annotated, Any, Final, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainSerializer,
+    PlainValidator,
+    TypeAdapter,
+    ValidationError,
+    WithJsonSchema,
+    create_model,
+)
 
-from smartbrake.fmu_src.build import table_of
-from smartbrake.fmu_src.controller_defaults import design_table
+from smartbrake.controller.design_file import default_sample_time
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_names
-from smartbrake.fmu_src.vartable import Table
-
-from .units import (
-    ANGLE,
+from smartbrake.fmu_src.plant_defaults import U_V_MAX, U_V_MIN, max_reference_pressure
+from smartbrake.fmu_src.vartable import ParameterValue, Table, load_table, table_path
+from smartbrake.units import (
     ANGULAR_SPEED,
     DIMENSIONLESS,
-    DURATION,
     FREQUENCY,
-    PRESSURE,
     PRESSURE_PER_VOLT,
     RATE,
-    TORQUE,
-    TORQUE_PER_PRESSURE,
     VOLTAGE,
     Dimension,
+    dimension_for,
     quantity_type,
     to_si,
 )
@@ -53,6 +62,8 @@ from .units import (
 __all__ = [
     "Parameter",
     "ParameterTable",
+    "KeyedTable",
+    "keyed_table",
     "CONTROLLER_TS",
     "U_V_MIN",
     "U_V_MAX",
@@ -64,36 +75,9 @@ __all__ = [
     "PlantParameters",
     "ControllerParameters",
     "DesignTable",
-    "design_inputs",
     "plant_values",
     "max_reference_pressure",
 ]
-
-ParameterValue = float | int | bool
-
-#: Dimensions of the FMU units that scenarios write most, with their examples.
-_KNOWN_UNITS: Final = {
-    "Pa": PRESSURE,
-    "rad/s": ANGULAR_SPEED,
-    "s": DURATION,
-    "V": VOLTAGE,
-    "1/s": RATE,
-    "Pa/V": PRESSURE_PER_VOLT,
-    "N.m": TORQUE,
-    "N.m/Pa": TORQUE_PER_PRESSURE,
-    "rad": ANGLE,
-    "1": DIMENSIONLESS,
-}
-
-
-def _dimension(unit: str | None) -> Dimension:
-    """The :class:`Dimension` whose plain numbers are in the FMU unit ``unit``."""
-    if not unit or unit in _KNOWN_UNITS:
-        return _KNOWN_UNITS[unit or "1"]
-    pint_unit = unit.replace(".", "*")
-    angle = 1 if "rad" in unit else 0
-    return Dimension(f"quantity in {unit}", pint_unit, angle, f"1 {unit}")
-
 
 @dataclass(frozen=True)
 class Parameter:
@@ -106,8 +90,9 @@ class Parameter:
     type : {"Real", "Integer", "Boolean"}
     dimension : Dimension
         What a Real holds and the unit its plain numbers are in; DIMENSIONLESS otherwise.
-    start : float, int or bool
-        The FMU's start value.
+    start : float, int, bool or None
+        The FMU's start value (None for the controller's design parameters, whose start
+        values the design computes at build time).
     min, max : float or None
         The FMU's range.
     description : str
@@ -116,7 +101,7 @@ class Parameter:
     name: str
     type: Literal["Real", "Integer", "Boolean"]
     dimension: Dimension
-    start: ParameterValue
+    start: ParameterValue | None
     min: float | None
     max: float | None
     description: str
@@ -156,29 +141,28 @@ ParameterTable = Mapping[str, Parameter]
 def _parameters(table: Table, exclude: frozenset[str] = frozenset()) -> ParameterTable:
     return MappingProxyType(
         {
-            v.name: Parameter(v.name, v.type, _dimension(v.unit), v.start, v.min, v.max, v.description)  # type: ignore[arg-type]
+            v.name: Parameter(v.name, v.type, dimension_for(v.unit), v.start, v.min, v.max, v.description)  # type: ignore[arg-type]
             for v in table.variables
             if v.causality == "parameter" and v.name not in exclude
         }
     )
 
 
-_CONTROLLER_TABLE = design_table()
-
 #: Every parameter of the ``HydraulicBrake`` FMU.
-PLANT_PARAMETERS: Final[ParameterTable] = _parameters(table_of("HydraulicBrake"))
+PLANT_PARAMETERS: Final[ParameterTable] = _parameters(load_table(table_path("HydraulicBrake")))
 #: Every parameter of the ``BrakeController`` FMU but ``mode`` and ``Ts``.
-CONTROLLER_PARAMETERS: Final[ParameterTable] = _parameters(_CONTROLLER_TABLE, frozenset({"mode", "Ts"}))
+CONTROLLER_PARAMETERS: Final[ParameterTable] = _parameters(
+    load_table(table_path("BrakeController"), require_starts=False), frozenset({"mode", "Ts"})
+)
 
 #: The controller's sample time Ts (s) of the shipped design. Communication steps are
 #: whole multiples of it.
-CONTROLLER_TS: Final = float(_CONTROLLER_TABLE.by_name("Ts").start)  # type: ignore[arg-type]
-#: Valve voltage limits (V): the plant clips its command to them.
-U_V_MIN: Final = 0.0
-U_V_MAX: Final = 10.0
+CONTROLLER_TS: Final = default_sample_time()
 
 #: The plant FMU's start values: the paper's identified plant.
-NOMINAL_PLANT: Final = MappingProxyType({name: p.start for name, p in PLANT_PARAMETERS.items()})
+NOMINAL_PLANT: Final[Mapping[str, ParameterValue]] = MappingProxyType(
+    {name: p.start for name, p in PLANT_PARAMETERS.items() if p.start is not None}
+)
 
 #: Named parameter sets of the plant FMU.
 PARAMETER_SETS: Final = tuple(parameter_set_names("HydraulicBrake"))
@@ -215,32 +199,97 @@ class _ParameterModel(BaseModel):
         return {name: value for name, value in self.model_dump(by_alias=True).items() if value is not None}
 
 
-def _python_name(name: str) -> str:
-    return name.replace("[", "_").replace("]", "").replace(",", "_")
+class KeyedTable:
+    """The values of a table whose keys are an FMU's variable names, SI once validated.
+
+    ``[plant.parameters]``, ``[controller.parameters]`` and a sweep's ``plant`` and
+    ``controller`` axes. The controller has over a thousand parameters (array elements by
+    their FMI names): a pydantic model with a field for each takes seconds to build at
+    import, so these tables are validated key by key, when a file has them (see
+    :func:`keyed_table`). A problem is still reported at its own key.
+    """
+
+    def __init__(self, items: Mapping[str, Any] | None = None) -> None:
+        self._items = dict(items or {})
+
+    def values(self) -> dict[str, Any]:
+        """The values that are set, by name (SI floats, ints, bools; lists or distributions for sweeps)."""
+        return dict(self._items)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, KeyedTable) and other._items == self._items
+
+    __hash__ = None  # type: ignore[assignment]  # mutable values (lists): not hashable
+
+    def __repr__(self) -> str:
+        return f"KeyedTable({self._items!r})"
 
 
-def _table_model(name: str, table: ParameterTable, doc: str) -> type[_ParameterModel]:
-    fields: dict[str, Any] = {
-        _python_name(key): (parameter.field_type() | None, Field(default=None, alias=key))
-        for key, parameter in table.items()
-    }
-    model = create_model(name, __base__=_ParameterModel, __doc__=doc, **fields)
-    model.__module__ = __name__
-    return model
+def keyed_table(type_of: Mapping[str, Callable[[], Any]], what: str) -> Any:
+    """The pydantic type of a :class:`KeyedTable` with the keys of ``type_of``.
+
+    Parameters
+    ----------
+    type_of : mapping of str to callable
+        Key -> a function returning the pydantic type of its value (called on first use
+        of the key; keys in the order a table lists them).
+    what : str
+        What the table holds, for the JSON schema.
+
+    Returns
+    -------
+    typing.Annotated
+        A field type: an unknown key is an ``extra_forbidden`` error at that key, a bad
+        value the error of its type at that key, as for a model with ``extra="forbid"``.
+    """
+    adapters: dict[str, TypeAdapter[Any]] = {}
+
+    def adapter(key: str) -> TypeAdapter[Any]:
+        if key not in adapters:
+            adapters[key] = TypeAdapter(type_of[key]())
+        return adapters[key]
+
+    def validate(raw: Any) -> KeyedTable:
+        if isinstance(raw, KeyedTable):
+            return raw
+        if not isinstance(raw, dict):
+            raise ValidationError.from_exception_data(what, [{"type": "dict_type", "loc": (), "input": raw}])
+        errors: list[Any] = []
+        values: dict[str, Any] = {}
+        for key, value in raw.items():
+            if key not in type_of:
+                errors.append({"type": "extra_forbidden", "loc": (key,), "input": value})
+                continue
+            try:
+                values[key] = adapter(key).validate_python(value)
+            except ValidationError as exc:
+                errors += [{**error, "loc": (key, *error["loc"])} for error in exc.errors(include_url=False)]
+        if errors:
+            raise ValidationError.from_exception_data(what, errors)
+        return KeyedTable({key: values[key] for key in type_of if key in values})
+
+    return Annotated[
+        KeyedTable,
+        PlainValidator(validate),
+        PlainSerializer(lambda table: table.values()),
+        WithJsonSchema({"type": "object", "description": what}),
+    ]
+
+
+def _parameter_types(table: ParameterTable) -> dict[str, Callable[[], Any]]:
+    return {name: parameter.field_type for name, parameter in table.items()}
 
 
 if TYPE_CHECKING:
-    # The tables are made at run time from the parameter tables above; what a type checker
-    # can know of them is that they are parameter models.
-    class PlantParameters(_ParameterModel): ...
-
-    class ControllerParameters(_ParameterModel): ...
-
+    # The tables are made at run time from the parameter tables above.
+    PlantParameters = KeyedTable
+    ControllerParameters = KeyedTable
 else:
-    PlantParameters = _table_model("PlantParameters", PLANT_PARAMETERS, "Plant parameter values set by a scenario.")
-    ControllerParameters = _table_model(
-        "ControllerParameters", CONTROLLER_PARAMETERS, "Controller parameter overrides set by a scenario."
-    )
+    #: ``[plant.parameters]``: values of HydraulicBrake's parameters, by name.
+    PlantParameters = keyed_table(_parameter_types(PLANT_PARAMETERS), "plant parameter values set by a scenario")
+    #: ``[controller.parameters]``: values of BrakeController's parameters, by FMI name.
+    ControllerParameters = keyed_table(_parameter_types(CONTROLLER_PARAMETERS),
+                                       "controller parameter overrides set by a scenario")
 
 
 def _design_model() -> type[_ParameterModel]:
@@ -261,37 +310,6 @@ else:
     DesignTable = _design_model()
 
 
-def design_inputs(values: Mapping[str, Any], base: Any = None) -> Any:
-    """The :class:`smartbrake.controller.design.DesignInputs` for ``[controller.design]`` values.
-
-    Parameters
-    ----------
-    values : mapping
-        Design inputs by scenario key, SI (``DesignTable.values()``, or a sweep's).
-    base : smartbrake.controller.design.DesignInputs, optional
-        What the missing inputs are taken from (default: the design's defaults).
-
-    Returns
-    -------
-    smartbrake.controller.design.DesignInputs
-        In the design's units (MPa/V for ``k_dc``).
-    """
-    from smartbrake.controller.design import DesignInputs
-
-    base = base if base is not None else DesignInputs()
-    changes: dict[str, Any] = {}
-    if "q_pc" in values or "q_po" in values:
-        q_pc, q_po = values.get("q_pc", base.Q[0][0]), values.get("q_po", base.Q[1][1])
-        changes["Q"] = ((float(q_pc), 0.0), (0.0, float(q_po)))
-    if "r" in values:
-        changes["R"] = float(values["r"])
-    renamed = {"w1_filter_cutoff": "filter_cutoff_hz", "w1_filter_order": "filter_order"}
-    for key, value in values.items():
-        if key not in ("q_pc", "q_po", "r"):
-            changes[renamed.get(key, key)] = value * 1e-6 if key == "k_dc" else value
-    return replace(base, **changes)
-
-
 @cache
 def _parameter_set(name: str) -> Mapping[str, ParameterValue]:
     return MappingProxyType(load_parameter_set(name, "HydraulicBrake"))
@@ -304,20 +322,3 @@ def plant_values(parameter_set: str | None, overrides: Mapping[str, ParameterVal
     return values
 
 
-def max_reference_pressure(plant: Mapping[str, ParameterValue]) -> float:
-    """Highest caliper pressure the valve can hold in steady state: k_dc * (10 V - u_zero).
-
-    Parameters
-    ----------
-    plant : mapping of str to value
-        Plant parameter values set by the scenario (SI); missing ones take the FMU's start
-        values (:data:`NOMINAL_PLANT`).
-
-    Returns
-    -------
-    float
-        Pressure in Pa (1.05 MPa for the nominal plant).
-    """
-    k_dc = float(plant.get("k_dc", NOMINAL_PLANT["k_dc"]))
-    u_zero = float(plant.get("u_zero", NOMINAL_PLANT["u_zero"]))
-    return k_dc * (U_V_MAX - u_zero)

@@ -27,8 +27,9 @@ Kinds
 ``chirp``
     ``offset + amplitude * cos(theta(t - t0) + phase)`` on ``[t0, t1]``, where theta
     is the phase of a linear frequency sweep from ``f0`` at ``t0`` to ``f1`` at ``t1``
-    (exactly ``scipy.signal.chirp(t - t0, f0, t1 - t0, f1, method="linear",
-    phi=degrees(phase))``); ``offset`` outside ``[t0, t1]``. Use
+    (equal to ``scipy.signal.chirp(t - t0, f0, t1 - t0, f1, method="linear",
+    phi=degrees(phase))``, computed here in closed form so that loading a scenario does
+    not import scipy.signal); ``offset`` outside ``[t0, t1]``. Use
     ``phase = "-90 deg"`` for a sweep that starts at the offset.
 ``csv``
     ``path`` to a two-column CSV file (time, value; relative to the scenario file; an
@@ -43,7 +44,6 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar, Generic, Literal, TypeVar, Union, cast
 
 import numpy as np
-import scipy.signal
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -54,7 +54,7 @@ from pydantic import (
     model_validator,
 )
 
-from .units import DURATION, Angle, AngularSpeed, Dimension, Duration, Frequency, Pressure, Voltage, dimension_of, to_si
+from smartbrake.units import DURATION, Angle, AngularSpeed, Dimension, Duration, Frequency, Pressure, Voltage, dimension_of, to_si
 
 __all__ = [
     "KeyPath",
@@ -134,10 +134,10 @@ class Constant(Profile, Generic[V]):
     kind: Literal["constant"]
     value: V
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:  # noqa: D102
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
         return np.full(np.shape(t), self.value, dtype=np.float64)
 
-    def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
+    def extremes(self) -> list[tuple[KeyPath, float]]:
         return [(("value",), float(self.value))]
 
 
@@ -153,12 +153,12 @@ class Steps(Profile, Generic[V]):
     def _check_times(cls, steps: list[tuple[float, float]]) -> list[tuple[float, float]]:
         return _strictly_increasing(steps, "step")
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:  # noqa: D102
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
         times = np.array([time for time, _ in self.steps], dtype=np.float64)
         values = np.array([self.initial] + [value for _, value in self.steps], dtype=np.float64)
         return values[np.searchsorted(times, np.asarray(t, dtype=np.float64), side="right")]
 
-    def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
+    def extremes(self) -> list[tuple[KeyPath, float]]:
         points: list[tuple[KeyPath, float]] = [(("initial",), float(self.initial))]
         points += [(("steps", i, 1), float(value)) for i, (_, value) in enumerate(self.steps)]
         return points
@@ -178,12 +178,12 @@ class Ramp(Profile, Generic[V]):
     def _check_order(cls, t_end: float, info: ValidationInfo) -> float:
         return _after(t_end, info, "t_end", "t_start")
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:  # noqa: D102
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
         return np.interp(
             np.asarray(t, dtype=np.float64), [self.t_start, self.t_end], [self.initial, self.final]
         )
 
-    def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
+    def extremes(self) -> list[tuple[KeyPath, float]]:
         return [(("initial",), float(self.initial)), (("final",), float(self.final))]
 
 
@@ -198,12 +198,12 @@ class PiecewiseLinear(Profile, Generic[V]):
     def _check_times(cls, points: list[tuple[float, float]]) -> list[tuple[float, float]]:
         return _strictly_increasing(points, "point")
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:  # noqa: D102
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
         times = [time for time, _ in self.points]
         values = [value for _, value in self.points]
         return np.interp(np.asarray(t, dtype=np.float64), times, values)
 
-    def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
+    def extremes(self) -> list[tuple[KeyPath, float]]:
         return [(("points", i, 1), float(value)) for i, (_, value) in enumerate(self.points)]
 
 
@@ -216,11 +216,11 @@ class Sine(Profile, Generic[V]):
     frequency: Frequency = Field(gt=0)
     phase: Angle = 0.0
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:  # noqa: D102
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=np.float64)
         return self.offset + self.amplitude * np.sin(2 * math.pi * self.frequency * t + self.phase)
 
-    def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
+    def extremes(self) -> list[tuple[KeyPath, float]]:
         half = abs(float(self.amplitude))
         return [(("amplitude",), self.offset - half), (("amplitude",), self.offset + half)]
 
@@ -242,15 +242,15 @@ class Chirp(Profile, Generic[V]):
     def _check_order(cls, t1: float, info: ValidationInfo) -> float:
         return _after(t1, info, "t1", "t0")
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:  # noqa: D102
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=np.float64)
         inside = (t >= self.t0) & (t <= self.t1)
-        sweep = scipy.signal.chirp(
-            t - self.t0, self.f0, self.t1 - self.t0, self.f1, method="linear", phi=math.degrees(self.phase)
-        )
+        tau = t - self.t0
+        theta = 2.0 * math.pi * (self.f0 * tau + (self.f1 - self.f0) * tau**2 / (2.0 * (self.t1 - self.t0)))
+        sweep = np.cos(theta + self.phase)
         return np.where(inside, self.offset + self.amplitude * sweep, self.offset)
 
-    def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
+    def extremes(self) -> list[tuple[KeyPath, float]]:
         half = abs(float(self.amplitude))
         return [(("amplitude",), self.offset - half), (("amplitude",), self.offset + half)]
 
@@ -298,10 +298,10 @@ class CsvProfile(Profile, Generic[V]):
         self._value = value * value_factor
         return self
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:  # noqa: D102
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
         return np.interp(np.asarray(t, dtype=np.float64), self._time, self._value)
 
-    def extremes(self) -> list[tuple[KeyPath, float]]:  # noqa: D102
+    def extremes(self) -> list[tuple[KeyPath, float]]:
         return [(("path",), float(self._value.min())), (("path",), float(self._value.max()))]
 
 

@@ -22,19 +22,25 @@ from __future__ import annotations
 import html
 import json
 import math
+import os
 import re
+import time
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
+from datetime import datetime, UTC
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from smartbrake.units import CONVERTED_UNITS, format_quantity
+
 from .checks import CheckResult
+from .plots import plot_outcome
 from .runner import Outcome
 
-__all__ = ["ScenarioReport", "write_scenario_report", "write_index", "write_junit", "folder_name", "format_value"]
+__all__ = ["ScenarioReport", "write_scenario_report", "write_index", "write_junit", "write_links_page", "folder_name", "format_value"]
 
 CSV_NAME = "timeseries.csv"
 MF4_NAME = "timeseries.mf4"
@@ -42,10 +48,6 @@ CAN_LOG_NAME = "can.blf"
 SUMMARY_NAME = "summary.json"
 HTML_NAME = "report.html"
 INDEX_NAME = "index.html"
-PLOTS = ("pressures.png", "valve.png", "estimates.png", "disturbance.png")
-
-_SCALES = {"Pa": (1e-6, "MPa"), "s": (1.0, "s"), "%": (1.0, "%"), "-": (1.0, ""), "rad/s": (60 / (2 * math.pi), "rpm")}
-
 
 def folder_name(name: str, taken: set[str]) -> str:
     """A file-system-safe folder name for a scenario, unique among ``taken`` (which it joins)."""
@@ -58,13 +60,12 @@ def folder_name(name: str, taken: set[str]) -> str:
 
 
 def format_value(value: float | None, unit: str) -> str:
-    """A metric value for people: pressures in MPa, speeds in rpm, 4 significant digits."""
+    """A value for people, 4 significant digits with an SI prefix: ``27.3 kPa``, ``690 ms``, ``412 rpm``."""
     if value is None:
         return ""
     if not math.isfinite(value):
-        return str(value)
-    scale, shown = _SCALES.get(unit, (1.0, unit))
-    return f"{value * scale:.4g} {shown}".strip()
+        return f"{value} {unit}".strip() if unit not in CONVERTED_UNITS else str(value)
+    return format_quantity(value, unit)
 
 
 def describe_check(check: CheckResult) -> str:
@@ -135,80 +136,8 @@ def summary(outcome: Outcome) -> dict[str, Any]:
         "fmus": {slot: {"path": str(f.path), "sha256": f.sha256} for slot, f in outcome.fmus.items()},
         "design": outcome.design,
         "rig_health": outcome.rig_health,
+        "timing": outcome.timing_summary(),
     })
-
-
-# ---------------------------------------------------------------------------- plots
-def _plots(outcome: Outcome, folder: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    data = outcome.result.data
-    names = set(data.dtype.names or ())
-    t = data["time"]
-    made: list[str] = []
-
-    def save(fig: Any, name: str) -> None:
-        fig.tight_layout()
-        fig.savefig(folder / name, dpi=90)
-        plt.close(fig)
-        made.append(name)
-
-    def line(ax: Any, column: str, scale: float = 1.0, **kwargs: Any) -> None:
-        if column in names and np.any(np.isfinite(data[column])):
-            ax.plot(t, data[column] * scale, **kwargs)
-
-    title = outcome.scenario.name
-    fig, ax = plt.subplots(figsize=(9, 4))
-    if outcome.scenario.inputs.p_ref is not None:
-        line(ax, "input.p_ref", 1e-6, color="k", ls="--", lw=1, label="p_ref")
-    line(ax, "plant.p_c", 1e-6, label="p_c")
-    line(ax, "plant.p_o", 1e-6, alpha=0.7, label="p_o")
-    for check in outcome.failed:
-        ax.axvspan(*check.window, color="tab:red", alpha=0.12)
-    ax.set(xlabel="time [s]", ylabel="pressure [MPa]", title=f"{title}: reference and pressures")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    save(fig, PLOTS[0])
-
-    fig, ax = plt.subplots(figsize=(9, 3))
-    line(ax, "controller.u_v", label="u_v (to the valve)")
-    if outcome.scenario.controller.mode == 0:
-        line(ax, "input.u_v_open_loop", color="k", ls="--", lw=1, label="u_v open loop")
-    ax.set(xlabel="time [s]", ylabel="voltage [V]", title=f"{title}: valve voltage", ylim=(-0.3, 10.3))
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    save(fig, PLOTS[1])
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-    line(top, "plant.p_c", 1e-6, label="p_c")
-    line(top, "controller.p_c_hat", 1e-6, ls="--", label="p_c estimate")
-    line(top, "plant.p_o", 1e-6, label="p_o")
-    line(top, "controller.p_o_hat", 1e-6, ls="--", label="p_o estimate")
-    top.set(ylabel="pressure [MPa]", title=f"{title}: estimates")
-    line(bottom, "controller.w1_hat", label="w1 estimate")
-    line(bottom, "controller.w1_filtered", label="w1 filtered (fed back)")
-    bottom.set(xlabel="time [s]", ylabel="voltage [V]")
-    for ax in (top, bottom):
-        ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    save(fig, PLOTS[2])
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-    line(top, "plant.w2", 1e-6, label="w2 (plant)")
-    line(top, "controller.w2_hat", 1e-6, ls="--", label="w2 estimate")
-    top.set(ylabel="pressure [MPa]", title=f"{title}: disturbance")
-    line(bottom, "input.shaft_speed", 60 / (2 * math.pi), label="shaft speed (set)")
-    line(bottom, "plant.shaft_speed", 60 / (2 * math.pi), ls="--", label="shaft speed (measured)")
-    bottom.set(xlabel="time [s]", ylabel="speed [rpm]")
-    for ax in (top, bottom):
-        ax.grid(alpha=0.3)
-        if ax.lines:
-            ax.legend(loc="best", fontsize=8)
-    save(fig, PLOTS[3])
-    return made
 
 
 # ---------------------------------------------------------------------------- HTML
@@ -229,27 +158,30 @@ def _verdict(verdict: str) -> str:
 
 def _bound(check: CheckResult) -> str:
     low, high = check.bound
-    return f"[{format_value(low, check.unit) or '-inf'}, {format_value(high, check.unit) or 'inf'}]"
+    return " and ".join(part for part in (f"≥ {format_value(low, check.unit)}" if low is not None else "",
+                                          f"≤ {format_value(high, check.unit)}" if high is not None else "") if part)
 
 
 def _scenario_html(outcome: Outcome, files: Sequence[str], plots: Sequence[str]) -> str:
     e = html.escape
     s = outcome.scenario
     rows = "\n".join(
-        f"<tr><td>{e(c.name)}</td><td>{e(c.metric)}</td><td><code>{e(c.signal)}</code></td>"
+        f"<tr><td>{number}</td><td>{e(c.name)}</td><td>{e(c.metric)}</td><td><code>{e(c.signal)}</code></td>"
         f"<td>{c.window[0]:g} - {c.window[1]:g} s</td><td>{e(format_value(c.value, c.unit))}</td>"
         f"<td>{e(_bound(c))}</td><td>{_verdict('pass' if c.passed else 'fail')}"
         f"{' ' + e(c.message) if c.message else ''}</td></tr>"
-        for c in outcome.checks
+        for number, c in enumerate(outcome.checks, start=1)
     )
     parts = [
         f"<h1>{e(s.name)} {_verdict(outcome.verdict)}</h1>",
         f"<p>{e(s.description.strip())}</p>" if s.description.strip() else "",
         f"<p>Target <b>{e(outcome.target)}</b>, {s.duration:g} s at a {s.communication_step * 1e3:g} ms step, "
         f"run in {outcome.elapsed:.2f} s. Scenario file: <code>{e(str(outcome.source or ''))}</code>.</p>",
+        f"<p>Timing: <b>{e(outcome.timing_text())}</b>.</p>",
         f'<p class="error">Error: {e(outcome.error)}</p>' if outcome.error else "",
         "<h2>Checks</h2>" if outcome.checks else "",
-        ("<table><tr><th>check</th><th>metric</th><th>signal</th><th>window</th><th>value</th>"
+        ("<p>The number of a check marks its window on the plots.</p>"
+         "<table><tr><th>#</th><th>check</th><th>metric</th><th>signal</th><th>window</th><th>value</th>"
          f"<th>bound</th><th>verdict</th></tr>\n{rows}</table>") if outcome.checks else "",
         "<h2>Plots</h2>" if plots else "",
         *(f'<p><img src="{e(p)}" alt="{e(p)}"></p>' for p in plots),
@@ -260,7 +192,8 @@ def _scenario_html(outcome: Outcome, files: Sequence[str], plots: Sequence[str])
         f"<h2>Design</h2><p>{e(str(outcome.design.get('source', '')))}</p>",
         f"<pre>{e(json.dumps(_jsonable({k: outcome.design.get(k) for k in ('inputs', 'K', 'N_bar')}), indent=1))}</pre>"
         if outcome.design else "",
-        f"<h2>Parameters</h2><pre>{e(json.dumps(_jsonable({'plant': outcome.plant_parameters, 'controller': outcome.controller_parameters}), indent=1))}</pre>",
+        "<h2>Parameters</h2><pre>"
+        f"{e(json.dumps(_jsonable({'plant': outcome.plant_parameters, 'controller': outcome.controller_parameters}), indent=1))}</pre>",
     ]
     if outcome.rig_health is not None:
         parts.append(f"<h2>Rig health</h2><pre>{e(json.dumps(_jsonable(outcome.rig_health), indent=1))}</pre>")
@@ -280,6 +213,23 @@ class ScenarioReport:
         return self.folder / HTML_NAME
 
 
+def write_running_summary(scenario: Any, source: Path | None, folder: Path) -> Path:
+    """Write ``summary.json`` with the verdict ``"running"`` before a run starts.
+
+    The report overwrites it when the run ends; a run killed outright (SIGKILL) leaves
+    this one, which says truthfully that the run never finished, next to its streamed
+    ``timeseries.csv`` and ``can.blf``.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / SUMMARY_NAME
+    path.write_text(json.dumps(_jsonable({
+        "scenario": scenario.name, "file": str(source) if source else None, "verdict": "running",
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "duration_s": scenario.duration, "communication_step_s": scenario.communication_step,
+    }), indent=2) + "\n", encoding="utf-8")
+    return path
+
+
 def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True) -> ScenarioReport:
     """Write every file of one scenario run into ``folder`` (created).
 
@@ -295,7 +245,7 @@ def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True)
         _write_mf4(result, folder / MF4_NAME)
         files += [CSV_NAME, MF4_NAME]
         if plots:
-            made = _plots(outcome, folder)
+            made = plot_outcome(outcome, folder)
     if (folder / CAN_LOG_NAME).is_file():
         files.append(CAN_LOG_NAME)
     (folder / SUMMARY_NAME).write_text(json.dumps(summary(outcome), indent=2) + "\n", encoding="utf-8")
@@ -315,13 +265,13 @@ def write_index(reports: Sequence[ScenarioReport], out_dir: Path) -> Path:
         rows.append(
             f'<tr><td><a href="{e(link)}">{e(o.scenario.name)}</a></td><td>{e(o.target)}</td>'
             f"<td>{_verdict(o.verdict)}</td><td>{sum(c.passed for c in o.checks)}/{len(o.checks)}</td>"
-            f"<td>{o.elapsed:.2f} s</td><td>{detail}</td></tr>"
+            f"<td>{e(o.timing_text())}</td><td>{o.elapsed:.2f} s</td><td>{detail}</td></tr>"
         )
-    counts = {v: sum(r.outcome.verdict == v for r in reports) for v in ("pass", "fail", "error")}
+    counts = {v: sum(r.outcome.verdict == v for r in reports) for v in ("pass", "fail", "error", "interrupted")}
     body = (
         "<h1>smartbrake scenario runs</h1>"
         f"<p>{len(reports)} scenarios: {counts['pass']} passed, {counts['fail']} failed, {counts['error']} errors.</p>"
-        "<table><tr><th>scenario</th><th>target</th><th>verdict</th><th>checks passed</th><th>run time</th>"
+        "<table><tr><th>scenario</th><th>target</th><th>verdict</th><th>checks passed</th><th>timing</th><th>run time</th>"
         "<th>failed checks / error</th></tr>\n" + "\n".join(rows) + "</table>"
     )
     path = out_dir / INDEX_NAME
@@ -329,21 +279,56 @@ def write_index(reports: Sequence[ScenarioReport], out_dir: Path) -> Path:
     return path
 
 
+def write_links_page(path: Path, title: str, intro: str, links: Sequence[tuple[str, Path, str]]) -> Path:
+    """Write a page of links: one row per ``(label, file, what it is)``; images are shown inline.
+
+    Links are relative to the page; a file that does not exist is listed as missing,
+    never linked.
+    """
+    e = html.escape
+    rows = []
+    for label, target, what in links:
+        if not target.exists():
+            rows.append(f"<li>{e(label)}: <i>missing</i> ({e(what)})</li>")
+            continue
+        href = Path(os.path.relpath(target, path.parent)).as_posix()
+        row = f'<li><a href="{e(href)}">{e(label)}</a>: {e(what)}'
+        if target.suffix == ".png":
+            row += f'<br><img src="{e(href)}" alt="{e(label)}">'
+        rows.append(row + "</li>")
+    body = f"<h1>{e(title)}</h1><p>{e(intro)}</p><ul>\n" + "\n".join(rows) + "</ul>"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(_page(title, body), encoding="utf-8")
+    return path
+
+
 def write_junit(outcomes: Sequence[Outcome], path: Path) -> Path:
-    """Write JUnit XML: a test suite per scenario, a test case per check."""
+    """Write JUnit XML: a test suite per scenario, a test case per check.
+
+    A suite's ``timestamp`` is when its run started (UTC, ISO 8601), its ``time`` the run's
+    wall-clock seconds with its checks; a case's ``time`` is its check's evaluation. The
+    suite's properties hold the target and the timing (mode, and in real time the
+    measured wake-up lateness, overruns and missed periods).
+    """
     suites = ET.Element("testsuites", name="smartbrake")
     totals = {"tests": 0, "failures": 0, "errors": 0}
     for outcome in outcomes:
         name = outcome.scenario.name
-        suite = ET.SubElement(suites, "testsuite", name=name, timestamp="", time=f"{outcome.elapsed:.3f}")
+        started = datetime.fromtimestamp(outcome.started_at, tz=UTC).isoformat(timespec="seconds")
+        suite = ET.SubElement(suites, "testsuite", name=name, timestamp=started,
+                              time=f"{outcome.elapsed + sum(outcome.check_seconds):.3f}")
+        properties = ET.SubElement(suite, "properties")
+        for key, value in {"target": outcome.target, **outcome.timing_summary()}.items():
+            ET.SubElement(properties, "property", name=f"timing.{key}" if key != "target" else key,
+                          value=str(value))
         counts = {"tests": 0, "failures": 0, "errors": 0}
         if outcome.error:
             case = ET.SubElement(suite, "testcase", classname=name, name="run", time=f"{outcome.elapsed:.3f}")
             ET.SubElement(case, "error", message=outcome.error, type="error").text = outcome.error
             counts["tests"] += 1
             counts["errors"] += 1
-        for check in outcome.checks:
-            case = ET.SubElement(suite, "testcase", classname=name, name=check.name, time="0")
+        for check, took in zip(outcome.checks, outcome.check_seconds, strict=True):
+            case = ET.SubElement(suite, "testcase", classname=name, name=check.name, time=f"{took:.6f}")
             counts["tests"] += 1
             if not check.passed:
                 text = describe_check(check)

@@ -13,8 +13,13 @@ Data flow of one run::
              --> checks          --> verdict: "pass", "fail" or "error"
 
 Targets: ``"sim"`` runs the scenario as written; ``"rig"`` runs a simulation scenario
-against the built-in rig emulator over CAN, with the scenario's plant parameters, in
-lock-step (deterministic, as fast as the machine allows) unless ``real_time=True``.
+against the built-in rig emulator over CAN, with the scenario's plant parameters.
+
+Timing: the built-in rig emulator runs in lock-step (deterministic, as fast as the
+machine allows) unless the runner is asked for real time (``real_time=True``) or the
+scenario says ``real_time = true``; ``lockstep=True`` forces lock-step whatever the file
+says. A real rig on a bus always runs in real time. :attr:`Outcome.timing` records the
+mode, and :meth:`Outcome.timing_summary` the measured lateness and missed deadlines.
 """
 
 from __future__ import annotations
@@ -22,29 +27,45 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import AbstractContextManager, contextmanager, nullcontext
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from smartbrake.errors import InputError, SmartbrakeError
+from smartbrake.controller.design import Design, DesignInputs, design_from_inputs, load_default_design
+from smartbrake.errors import InputError, RunAborted, SmartbrakeError
+from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.build import build
+from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
+from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.hil.realtime import OverrunPolicy
+from smartbrake.hil.session import RigOptions, RigSession, open_rig
+from smartbrake.hil.stop_signals import interrupted
+from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, closed_loop
+from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
+from smartbrake.master.fmu_slot import FMUSlot
+from smartbrake.master.master import AnyEvent, Event, FaultEvent
+from smartbrake.master.recorder import Result
+from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS
 
 from .checks import CheckResult, evaluate_check
-from .parameters import design_inputs, plant_values
-from .schema import FmuPlant, RigPlant, Scenario, SetParameter
-from .signals import COLUMNS
+from .parameters import plant_values
+from .schema import Check, FmuPlant, RigPlant, Scenario, SetParameter
 
-__all__ = ["Target", "Verdict", "FmuFile", "Overrides", "Outcome", "Runner", "PLANT_MODEL", "CONTROLLER_MODEL"]
+__all__ = ["Target", "Verdict", "Timing", "FmuFile", "Overrides", "Outcome", "Runner", "PLANT_MODEL", "CONTROLLER_MODEL"]
 
 Target = Literal["sim", "rig"]
-Verdict = Literal["pass", "fail", "error"]
+Verdict = Literal["pass", "fail", "error", "interrupted"]
+#: How a run was paced: ``"simulation"`` (no rig), ``"lock-step"`` or ``"real-time"``.
+Timing = Literal["simulation", "lock-step", "real-time"]
 
 PLANT_MODEL = "HydraulicBrake"
 CONTROLLER_MODEL = "BrakeController"
 #: The valve voltage fed to the controller's open-loop input outside mode 0 (its u_zero).
-_IDLE_VOLTAGE = 7.0
+_IDLE_VOLTAGE = U_ZERO
 
 
 @dataclass(frozen=True)
@@ -98,7 +119,16 @@ class Outcome:
     aborted, aborted_at : str, float or None
         Why and at which time a run that expects a safe stop stopped.
     rig_final_state : str or None
-        ``"SAFE"``, ``"RUNNING"``, ... of the in-process emulator after the master stopped.
+        ``"SAFE"``, ``"RUNNING"``, ... of the in-process emulator after the master stopped,
+        ``"DIED"`` for an emulator (thread or process) that died by a ``die`` fault.
+    abort_cause : str
+        The exception type that stopped the run (``FeedbackAgeError``, ``DeadlineError``, ...).
+    interrupted : bool
+        SIGINT or SIGTERM ended the run (after the safe state was commanded).
+    timing : {"simulation", "lock-step", "real-time"}
+        How the run was paced.
+    started_at : float
+        Wall-clock time (s since the epoch) the run started.
     """
 
     scenario: Scenario
@@ -118,10 +148,18 @@ class Outcome:
     aborted_at: float | None = None
     #: The rig emulator's own state after the master stopped (in-process emulator only).
     rig_final_state: str | None = None
+    abort_cause: str = ""
+    interrupted: bool = False
+    timing: Timing = "simulation"
+    started_at: float = 0.0
+    #: Wall-clock seconds each check's evaluation took (in the order of ``checks``).
+    check_seconds: list[float] = field(default_factory=list)
 
     @property
     def verdict(self) -> Verdict:
-        """``"error"`` if the run failed, ``"fail"`` if a check failed, else ``"pass"``."""
+        """``"interrupted"`` (SIGINT/SIGTERM), ``"error"`` if the run failed, ``"fail"`` if a check failed, else ``"pass"``."""
+        if self.interrupted:
+            return "interrupted"
         if self.error:
             return "error"
         return "pass" if all(check.passed for check in self.checks) else "fail"
@@ -130,12 +168,70 @@ class Outcome:
     def failed(self) -> list[CheckResult]:
         return [check for check in self.checks if not check.passed]
 
+    def timing_summary(self) -> dict[str, Any]:
+        """The timing mode and, in real time, what the pacer measured.
 
-def _design(scenario: Scenario, overrides: Mapping[str, Any]) -> tuple[Any, str, bool]:
+        Keys: ``mode``; in real time also ``lateness_p50_s``, ``lateness_p99_s``,
+        ``lateness_max_s`` (wake-up lateness), ``overruns``, ``missed_periods`` and
+        ``deadlines_missed`` (True when the machine missed a period or overran one: a
+        failed control check may then be the machine's, not the controller's).
+        """
+        out: dict[str, Any] = {"mode": self.timing}
+        if self.timing == "real-time":
+            health = self.rig_health or {}
+            for key in ("lateness_p50", "lateness_p99", "lateness_max"):
+                out[f"{key}_s"] = float(health.get(key, math.nan))
+            out["overruns"] = int(health.get("overruns", 0))
+            out["missed_periods"] = int(health.get("missed_periods", 0))
+            out["deadlines_missed"] = out["overruns"] > 0 or out["missed_periods"] > 0
+        return out
+
+    def timing_text(self) -> str:
+        """One line for people: ``lock-step``, or ``real time, wake-up lateness p99 0.41 ms, ...``."""
+        timing = self.timing_summary()
+        if timing["mode"] != "real-time":
+            return str(timing["mode"])
+        text = (f"real time, wake-up lateness p99 {timing['lateness_p99_s'] * 1e3:.3g} ms, "
+                f"max {timing['lateness_max_s'] * 1e3:.3g} ms, {timing['overruns']} overruns, "
+                f"{timing['missed_periods']} missed periods")
+        if timing["deadlines_missed"]:
+            text += " (the machine missed deadlines: a failed control check may be the machine's)"
+        return text
+
+
+def design_inputs(values: Mapping[str, Any], base: DesignInputs | None = None) -> DesignInputs:
+    """The :class:`smartbrake.controller.design.DesignInputs` for ``[controller.design]`` values.
+
+    Parameters
+    ----------
+    values : mapping
+        Design inputs by scenario key, SI (``DesignTable.values()``, or a sweep's).
+    base : smartbrake.controller.design.DesignInputs, optional
+        What the missing inputs are taken from (default: the design's defaults).
+
+    Returns
+    -------
+    smartbrake.controller.design.DesignInputs
+        In the design's units (MPa/V for ``k_dc``).
+    """
+    base = base if base is not None else DesignInputs()
+    changes: dict[str, Any] = {}
+    if "q_pc" in values or "q_po" in values:
+        q_pc, q_po = values.get("q_pc", base.Q[0][0]), values.get("q_po", base.Q[1][1])
+        changes["Q"] = ((float(q_pc), 0.0), (0.0, float(q_po)))
+    if "r" in values:
+        changes["R"] = float(values["r"])
+    renamed = {"w1_filter_cutoff": "filter_cutoff_hz", "w1_filter_order": "filter_order"}
+    for key, value in values.items():
+        if key not in ("q_pc", "q_po", "r"):
+            changes[renamed.get(key, key)] = value * 1e-6 if key == "k_dc" else value
+    return replace(base, **changes)
+
+
+def _design(scenario: Scenario, overrides: Mapping[str, Any]) -> tuple[Design, str, bool]:
     """The design a run uses, where it came from, and whether it must be set on the FMU."""
-    from smartbrake.controller.design import Design, design_from_inputs, load_default_design
-
     source = scenario.controller.design
+    design: Design | None
     if isinstance(source, Path):
         design, origin = Design.from_json(source), str(source)
     elif source is not None:
@@ -150,19 +246,14 @@ def _design(scenario: Scenario, overrides: Mapping[str, Any]) -> tuple[Any, str,
             origin += " with " + ", ".join(f"{key} = {value:g}" for key, value in overrides.items())
     # The FMU's start values are the default design: set the design only when it differs,
     # so that a design_speed override alone still interpolates the built-in design grid.
+    assert design is not None  # a [controller.design] table, or overrides, made one above
     return design, origin, source is not None or bool(overrides)
 
 
-def _events(scenario: Scenario) -> list[Any]:
-    from smartbrake.master.master import Event
-
-    events = []
-    for event in scenario.events:
-        if isinstance(event, SetParameter):
-            events.append(Event(event.at, event.target, {event.name: event.value}))
-        else:
-            events.append(Event(event.at, "plant", event.request()))
-    return events
+def _events(scenario: Scenario) -> list[AnyEvent]:
+    """The master's events: parameter changes, and rig faults for the plant slot."""
+    return [Event(event.at, event.target, {event.name: event.value}) if isinstance(event, SetParameter)
+            else FaultEvent(event.at, "plant", event.fault()) for event in scenario.events]
 
 
 def _signals(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str, Callable[[np.ndarray], np.ndarray]]:
@@ -179,40 +270,50 @@ def _signals(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str, Ca
     }
 
 
-def _with_input_units(result: Any) -> Any:
-    """Give the ``input.*`` columns their units (the recorder knows only slot outputs)."""
-    units = dict(result.units)
-    for column in result.columns:
-        if column in COLUMNS and not units.get(column):
-            units[column] = COLUMNS[column].symbol
-    result.units = units
-    return result
-
-
 #: How long the in-process emulator gets to take the master's safe commands [s].
 _SAFE_SETTLE = 0.05
 
 
-def _final_state(rig: Any) -> str | None:
-    """Stop the rig slot (the safe commands) and read the in-process emulator's own state."""
+def _final_state(rig: RigSession) -> str | None:
+    """Stop the rig slot (the safe commands) and read the emulator's own state: ``"DIED"`` after a ``die``
+    on any transport, else the in-process emulator's state (``None`` for a subprocess or a real rig)."""
     rig.slot.stop()
+    if rig.rig_died():
+        return "DIED"
     if rig.emulator is None:
         return None
     time.sleep(_SAFE_SETTLE)
-    return rig.emulator.state.name
+    return str(rig.emulator.state.name)
+
+
+#: Causes of an abort that a rig fault can produce (the link's policy); a
+#: ``DeadlineError`` (the machine stalled) or an FMU error is not the fault's doing.
+LINK_CAUSES = frozenset({"FeedbackAgeError", "BusError"})
+
+
+def _first_fault(scenario: Scenario) -> float | None:
+    """Start (s) of the scenario's first rig fault, if any."""
+    times = [event.at for event in scenario.events if not isinstance(event, SetParameter)]
+    return min(times) if times else None
 
 
 def _safe_stop(outcome: Outcome) -> CheckResult:
-    """The check of ``expect_safe_stop``: the run stopped before its end, and the rig is SAFE where known."""
+    """The check of ``expect_safe_stop``: the run stopped because of the fault, at or after its start,
+    through the link's policy (not a machine stall), and the rig is SAFE (or died) where known."""
     duration = outcome.scenario.duration
     at = outcome.aborted_at
-    passed = at is not None and outcome.rig_final_state in (None, "SAFE")
+    fault = _first_fault(outcome.scenario)
+    state = f"; rig state afterwards {outcome.rig_final_state}" if outcome.rig_final_state else ""
     if at is None:
-        message = "the run did not stop: the fault went unnoticed"
+        passed, message = False, "the run did not stop: the fault went unnoticed"
+    elif fault is None or at < fault:
+        passed, message = False, f"stopped before the fault (due at {fault} s), for another reason: {outcome.aborted}"
+    elif outcome.abort_cause not in LINK_CAUSES:
+        passed, message = False, f"stopped by {outcome.abort_cause or 'an error'}, not by the fault: {outcome.aborted}"
     else:
-        state = f"; rig state afterwards {outcome.rig_final_state}" if outcome.rig_final_state else ""
+        passed = outcome.rig_final_state in (None, "SAFE", "DIED")
         message = f"{outcome.aborted}{state}"
-    return CheckResult("safe stop", "stop_time", at if at is not None else math.inf, (None, duration), passed, "s",
+    return CheckResult("safe stop", "stop_time", at if at is not None else math.inf, (fault, duration), passed, "s",
                        "time", (0.0, duration), message)
 
 
@@ -221,43 +322,49 @@ class Runner:
 
     Parameters
     ----------
-    fmu_dir : pathlib.Path
-        Where the FMUs are built (once, on first use), unless ``fmus`` gives them.
+    fmu_dir : pathlib.Path, optional
+        Where the FMUs are built (once, on first use), unless ``fmus`` gives them; default:
+        the FMU cache (:mod:`smartbrake.fmu_src.fmu_cache`), built there once per source.
     fmus : mapping of str to pathlib.Path, optional
         Prebuilt FMUs by model identifier (``"HydraulicBrake"``, ``"BrakeController"``).
     target : {"sim", "rig"}
         ``"rig"`` runs simulation scenarios against the rig emulator over CAN.
     real_time : bool
-        With ``target="rig"``: pace the run in real time instead of lock-step.
+        Pace every run on the built-in rig emulator in real time instead of lock-step
+        (``target="rig"`` and ``kind = "rig"`` scenarios alike).
     lockstep : bool
         Run every built-in-emulator rig in lock-step, also where a scenario asks for real
-        time: deterministic, whatever the machine's timing (the project's own test suite).
+        time: deterministic, whatever the machine's timing.
     progress : bool
         Show a progress bar (tqdm; only on a terminal, and only for runs longer than a
         second).
+    keep_loaded : bool
+        Keep one instance per FMU and slot for every run, reset with ``fmi2Reset`` between
+        runs (sweep workers): the FMU is unpacked and loaded once, and the rows are the
+        same as with fresh instances.
     """
 
     def __init__(self, fmu_dir: Path | None = None, *, fmus: Mapping[str, Path] | None = None,
                  target: Target = "sim", real_time: bool = False, lockstep: bool = False,
-                 progress: bool = False) -> None:
+                 progress: bool = False, keep_loaded: bool = False) -> None:
         if target not in ("sim", "rig"):
             raise InputError(f"unknown target {target!r}: use sim or rig")
-        self.fmu_dir = fmu_dir if fmu_dir is not None else Path("build") / "fmu"
+        self.fmu_dir = fmu_dir
         self.target: Target = target
         self.real_time = real_time and not lockstep
         self.lockstep = lockstep
         self.progress = progress
         self._given = dict(fmus or {})
         self._files: dict[Path, FmuFile] = {}
-        self._checked: dict[tuple[str, Path], Any] = {}
+        self._checked: dict[tuple[str, Path], CheckedFMU] = {}
+        self.keep_loaded = keep_loaded
+        self._kept: dict[tuple[str, Path], FMUSlot] = {}
 
     def fmu(self, identifier: str) -> FmuFile:
-        """The built FMU ``identifier`` (built into ``fmu_dir`` on first use)."""
+        """The built FMU ``identifier`` (built into ``fmu_dir``, or taken from the FMU cache, on first use)."""
         path = self._given.get(identifier)
         if path is None:
-            from smartbrake.fmu_src.build import build
-
-            path = build(identifier, self.fmu_dir).path
+            path = build(identifier, self.fmu_dir).path if self.fmu_dir is not None else fmu_cache.fmu(identifier)
             self._given[identifier] = path
         return self._file(path)
 
@@ -266,27 +373,26 @@ class Runner:
             self._files[path] = FmuFile.of(path)
         return self._files[path]
 
-    def _slot(self, kind: str, path: Path) -> Any:
-        """A fresh FMU slot for ``path``; the FMU is checked (its model description read) once.
+    def _slot(self, kind: str, path: Path) -> FMUSlot:
+        """The FMU slot for ``path``; the FMU is checked (its model description read) once.
 
-        Slots are not reused across runs: a restarted slot would begin with the previous
-        run's last inputs.
+        A fresh slot per run, or with ``keep_loaded`` the one slot of ``(kind, path)``, whose
+        instance is reset at its next start (with the FMU's start values for its inputs).
         """
-        from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
-        from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, check_fmu
-        from smartbrake.master.fmu_slot import FMUSlot
-        from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS
-
         key = (kind, path)
+        if key in self._kept:
+            return self._kept[key]
         if key not in self._checked:
             self._checked[key] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
-        if kind == "plant":
-            return FMUSlot(self._checked[key], kind, PLANT_INPUTS, PLANT_OUTPUTS)
-        return FMUSlot(self._checked[key], kind, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+        inputs, outputs = (PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+        slot = FMUSlot(self._checked[key], kind, inputs, outputs, keep_loaded=self.keep_loaded)
+        if self.keep_loaded:
+            self._kept[key] = slot
+        return slot
 
     # ------------------------------------------------------------------ one run
     def run(self, scenario: Scenario, source: Path | None = None, *, overrides: Overrides | None = None,
-            can_log: Path | None = None) -> Outcome:
+            can_log: Path | None = None, stream: Path | None = None) -> Outcome:
         """Run one scenario and evaluate its checks.
 
         Parameters
@@ -299,49 +405,61 @@ class Runner:
             Parameter values of one sweep run.
         can_log : pathlib.Path, optional
             Where a rig run logs the CAN traffic (BLF).
+        stream : pathlib.Path, optional
+            CSV file the rows go to as the run goes (flushed every 100 ms of run time),
+            so a killed run keeps them.
 
         Returns
         -------
         Outcome
             A failed run (an FMU that refuses a value, a rig that does not answer) has
-            ``verdict == "error"`` and the rows recorded before it failed; it raises nothing
-            but :class:`KeyboardInterrupt`.
+            ``verdict == "error"`` and the rows recorded before it failed; one that SIGINT or
+            SIGTERM ended inside the master's loop has ``verdict == "interrupted"`` (the
+            safe state commanded first). It raises nothing but :class:`KeyboardInterrupt`
+            from outside that loop.
         """
         overrides = overrides or Overrides()
-        outcome = Outcome(scenario, source, self.target)
+        outcome = Outcome(scenario, source, self.target, started_at=time.time())
         started = time.perf_counter()
         try:
-            self._run(scenario, overrides, can_log, outcome)
+            self._run(scenario, overrides, can_log, stream, outcome)
         except SmartbrakeError as exc:
-            from smartbrake.master.master import RunAborted
-
             if isinstance(exc, RunAborted):
-                outcome.result = _with_input_units(exc.result)
-            if isinstance(exc, RunAborted) and scenario.expect_safe_stop and len(exc.result.data):
+                outcome.result = exc.result
+                outcome.abort_cause = type(exc.__cause__).__name__ if exc.__cause__ is not None else ""
+                outcome.interrupted = interrupted(exc)
+            if outcome.interrupted:
+                outcome.error = str(exc)
+            elif isinstance(exc, RunAborted) and scenario.expect_safe_stop and len(exc.result.data):
                 outcome.aborted = str(exc)
                 outcome.aborted_at = float(exc.result.data["time"][-1])
             else:
                 outcome.error = str(exc) or type(exc).__name__
         finally:
             outcome.elapsed = time.perf_counter() - started
-        if not outcome.error:
-            outcome.checks = [self._check(check, outcome.result) for check in scenario.checks]
+        if not outcome.error and not outcome.interrupted:
+            for check in scenario.checks:
+                began = time.perf_counter()
+                outcome.checks.append(self._check(check, outcome.result))
+                outcome.check_seconds.append(time.perf_counter() - began)
             if scenario.expect_safe_stop:
+                began = time.perf_counter()
                 outcome.checks.append(_safe_stop(outcome))
+                outcome.check_seconds.append(time.perf_counter() - began)
         return outcome
 
     @staticmethod
-    def _check(check: Any, result: Any) -> CheckResult:
+    def _check(check: Check, result: Result | None) -> CheckResult:
         try:
+            if result is None:
+                raise InputError("the run recorded nothing")
             return evaluate_check(check, result.data)
         except InputError as exc:
             return CheckResult(check.name, check.metric, math.nan, (check.min, check.max), False, "",
                                check.column, (check.t_start, check.t_end or math.nan), str(exc))
 
-    def _run(self, scenario: Scenario, overrides: Overrides, can_log: Path | None, outcome: Outcome) -> None:
-        from smartbrake.fmu_src.controller_defaults import design_parameters
-        from smartbrake.master.closed_loop import closed_loop
-
+    def _run(self, scenario: Scenario, overrides: Overrides, can_log: Path | None, stream: Path | None,
+             outcome: Outcome) -> None:
         plant = scenario.plant
         plant_parameters = plant_values(plant.parameter_set, plant.parameters.values())
         plant_parameters.update(overrides.plant)
@@ -349,8 +467,6 @@ class Runner:
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}
         mode2_parameters: dict[str, Any] = {}
         if scenario.controller.mode2_design is not None:
-            from smartbrake.controller.cancellation import named_mode2_design
-
             mode2_parameters = named_mode2_design(scenario.controller.mode2_design)
         controller_parameters.update(scenario.controller.parameters.values())
         controller_parameters.update(overrides.controller)
@@ -364,6 +480,8 @@ class Runner:
         plant_file = self._file(plant.fmu) if isinstance(plant, FmuPlant) and plant.fmu else self.fmu(PLANT_MODEL)
         on_rig = isinstance(plant, RigPlant) or self.target == "rig"
         outcome.target = "rig" if on_rig else "sim"
+        if on_rig:
+            outcome.timing = "lock-step" if self._rig_lockstep(plant) else "real-time"
         outcome.fmus = {"controller": controller_file}
         if not (isinstance(plant, RigPlant) and plant.bus is not None):
             outcome.fmus["plant"] = plant_file
@@ -378,47 +496,51 @@ class Runner:
             if not on_rig:
                 master = closed_loop(self._slot("plant", plant_file.path), controller, step)
                 result = master.run(duration, _signals(scenario, overrides.inputs), {"plant": plant_parameters, "controller": start_values},
-                                    events, progress=progress)
+                                    events, progress=progress, stream=stream)
             else:
                 if any(isinstance(e, SetParameter) and e.target == "plant" for e in scenario.events):
                     raise InputError("set_parameter events on the plant cannot run on a rig (the rig slot takes faults only)")
-                from smartbrake.hil.session import RigOptions, open_rig
-
                 with open_rig(self._rig_options(plant, plant_file.path, plant_parameters, can_log), step) as rig:
                     master = closed_loop(rig.slot, controller, step)
                     try:
                         result = master.run(duration, _signals(scenario, overrides.inputs), {"controller": start_values},
-                                            events, pacer=rig.pacer, progress=progress)
+                                            events, pacer=rig.pacer, progress=progress, stream=stream)
                     finally:
-                        outcome.rig_health = rig.health()
+                        link = rig.health()
                         outcome.rig_final_state = _final_state(rig)
-        outcome.result = _with_input_units(result)
+                        # and what the master saw of the rig: states, fault bits, watchdog trips, worst data age
+                        outcome.rig_health = {**link, "rig": {**rig.slot.rig_health(),
+                                                              "final_state": outcome.rig_final_state}}
+        outcome.result = result
 
-    def _rig_options(self, plant: Any, plant_fmu: Path, plant_parameters: Mapping[str, Any],
-                     can_log: Path | None) -> Any:
+    def _rig_options(self, plant: FmuPlant | RigPlant, plant_fmu: Path, plant_parameters: Mapping[str, Any],
+                     can_log: Path | None) -> RigOptions:
         """The rig session's options: the scenario's rig, or the emulator for ``target="rig"``."""
-        from smartbrake.hil.realtime import OverrunPolicy
-        from smartbrake.hil.session import RigOptions
-
         if not isinstance(plant, RigPlant):
-            return RigOptions(lockstep=not self.real_time, plant_fmu=plant_fmu, plant_parameters=plant_parameters,
-                              can_log=can_log)
+            return RigOptions(lockstep=self._rig_lockstep(plant), plant_fmu=plant_fmu,
+                              plant_parameters=plant_parameters, can_log=can_log)
+        policy = OverrunPolicy(max_feedback_age=plant.max_feedback_age, max_loop_delay=plant.max_loop_delay)
         if plant.bus is not None:
-            return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log,
-                              overrun_policy=OverrunPolicy(max_feedback_age=plant.max_feedback_age))
-        return RigOptions(transport=plant.transport, lockstep=self.lockstep or not plant.real_time, plant_fmu=plant_fmu,
+            return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log, overrun_policy=policy)
+        return RigOptions(transport=plant.transport, lockstep=self._rig_lockstep(plant), plant_fmu=plant_fmu,
                           plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
-                          overrun_policy=OverrunPolicy(max_feedback_age=plant.max_feedback_age))
+                          overrun_policy=policy, watchdog=plant.watchdog)
 
-    def _progress(self, scenario: Scenario) -> Any:
+    def _rig_lockstep(self, plant: FmuPlant | RigPlant) -> bool:
+        """Whether a rig run is in lock-step: the emulator unless real time is asked for; a real rig never."""
+        if isinstance(plant, RigPlant) and plant.bus is not None:
+            return False
+        if self.lockstep:
+            return True
+        return not (self.real_time or (isinstance(plant, RigPlant) and plant.real_time))
+
+    def _progress(self, scenario: Scenario) -> AbstractContextManager[Callable[[int, int], None] | None]:
         """A context manager yielding the master's progress callback (or None)."""
-        from contextlib import contextmanager, nullcontext
-
         if not self.progress:
             return nullcontext(None)
 
         @contextmanager
-        def bar() -> Any:
+        def bar() -> Iterator[Callable[[int, int], None]]:
             from tqdm import tqdm
 
             with tqdm(total=scenario.steps(), desc=scenario.name, unit="step", leave=False, disable=None,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from functools import cache
+from functools import cache, partial
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -32,6 +32,17 @@ from pydantic import (
     model_validator,
 )
 
+from smartbrake.hil.faults import FaultKind, FaultSpec
+from smartbrake.units import (
+    ANGULAR_SPEED,
+    Dimension,
+    Dimensionless,
+    Duration,
+    quantity_type,
+    to_si,
+)
+
+from . import profiles
 from .checks import METRICS, bound_dimension
 from .parameters import (
     CONTROLLER_PARAMETERS,
@@ -43,19 +54,13 @@ from .parameters import (
     U_V_MIN,
     ControllerParameters,
     DesignTable,
+    KeyedTable,
     ParameterTable,
     PlantParameters,
+    keyed_table,
 )
 from .profiles import PressureProfile, SpeedProfile, VoltageProfile
 from .signals import resolve_signal, signal_dimension
-from .units import (
-    ANGULAR_SPEED,
-    Dimension,
-    Dimensionless,
-    Duration,
-    quantity_type,
-    to_si,
-)
 
 __all__ = [
     "Strict",
@@ -115,7 +120,7 @@ class FmuPlant(Strict):
     fmu: Path | None = None
     #: A named parameter set applied first; ``parameters`` override it.
     parameter_set: str | None = None
-    parameters: PlantParameters = Field(default_factory=PlantParameters)
+    parameters: PlantParameters = Field(default_factory=KeyedTable)
 
     @field_validator("fmu")
     @classmethod
@@ -177,9 +182,12 @@ class RigPlant(Strict):
     Exactly one of ``bus`` and ``emulator = true``; ``parameters``, ``parameter_set`` and
     ``noise_seed`` configure the emulator's plant model only. ``real_time = false`` runs the
     emulator in lock-step with the master (deterministic, as fast as the machine allows;
-    a real rig always runs in real time). ``max_feedback_age`` makes the master abort
-    into the safe state (valve at its safe voltage, enable off, SAFE heartbeat) when the
-    rig's feedback is older than that.
+    a real rig always runs in real time). The master aborts into the safe state (valve
+    at its safe voltage, enable off, SAFE heartbeat) when the data in use is older than
+    ``max_feedback_age`` (age from the echoed sequence; default max(10 periods,
+    ``watchdog``)) or a feedback's loop delay exceeds ``max_loop_delay`` (default 5
+    periods); neither can be switched off. ``watchdog`` is the emulator's command
+    watchdog (a real rig has its own).
     """
 
     kind: Literal["rig"]
@@ -190,10 +198,14 @@ class RigPlant(Strict):
     #: a ``smartbrake rig`` subprocess over socketcand (loopback TCP).
     transport: Literal["virtual", "socketcand"] = "socketcand"
     noise_seed: int | None = None
-    #: Abort the run (and command the safe state) when the newest valid feedback is older.
+    #: Abort the run (and command the safe state) when the data in use is older.
     max_feedback_age: Duration | None = Field(default=None, gt=0)
+    #: Abort the run (and command the safe state) on a feedback later than this after its command.
+    max_loop_delay: Duration | None = Field(default=None, gt=0)
+    #: The emulator's command watchdog.
+    watchdog: Duration = Field(default=0.01, gt=0)
     parameter_set: str | None = None
-    parameters: PlantParameters = Field(default_factory=PlantParameters)
+    parameters: PlantParameters = Field(default_factory=KeyedTable)
 
     @field_validator("parameter_set")
     @classmethod
@@ -232,7 +244,7 @@ class Controller(Strict):
         ]
         | None
     ) = None
-    parameters: ControllerParameters = Field(default_factory=ControllerParameters)
+    parameters: ControllerParameters = Field(default_factory=KeyedTable)
 
     @field_validator("fmu")
     @classmethod
@@ -266,8 +278,6 @@ class Inputs(Strict):
         """The shaft speed profile, or a constant 0 rad/s if none is given."""
         if self.shaft_speed is not None:
             return self.shaft_speed
-        from . import profiles
-
         return profiles.SpeedConstant(kind="constant", value=0.0)  # type: ignore[attr-defined]
 
 
@@ -320,16 +330,10 @@ class _FaultBase(Strict):
     #: Which of the rig's messages the fault hits.
     message: Literal["all", "RigFeedback", "RigStatus", "RigHeartbeat"] = "all"
 
-    def request(self) -> dict[str, float | str]:
-        """The rig slot's fault request: ``{"fault": kind, "value": ..., "duration": ..., "target": ...}``."""
-        request: dict[str, float | str] = {"fault": self.kind}  # type: ignore[attr-defined]
-        value = self._value()
-        if value is not None:
-            request["value"] = value
-        request["duration"] = getattr(self, "duration", 0.0)
-        if self.message != "all":
-            request["target"] = self.message
-        return request
+    def fault(self) -> FaultSpec:
+        """The rig slot's fault request (its time is the event's)."""
+        return FaultSpec(FaultKind.parse(self.kind), self._value(), 0.0,  # type: ignore[attr-defined]
+                         getattr(self, "duration", 0.0), None if self.message == "all" else self.message)
 
     def _value(self) -> float | None:
         return None
@@ -557,15 +561,18 @@ def _distribution_type(dimension: Dimension) -> Any:
     return Annotated[uniform | normal | choice, Field(discriminator="distribution")]
 
 
+@cache
+def _grid_axis_type(dimension: Dimension) -> Any:
+    """A grid axis: a non-empty list of values of ``dimension``."""
+    return Annotated[list[quantity_type(dimension)], Field(min_length=1)]  # type: ignore[misc]
+
+
 def _axes_model(name: str, dimensions: Mapping[str, Dimension], kind: Literal["grid", "monte_carlo"]) -> Any:
-    fields: dict[str, Any] = {}
-    for key, dimension in dimensions.items():
-        if kind == "grid":
-            axis: Any = Annotated[list[quantity_type(dimension)], Field(min_length=1)]  # type: ignore[misc]
-        else:
-            axis = _distribution_type(dimension)
-        fields[re.sub(r"\W", "_", key)] = (axis | None, Field(default=None, alias=key))
-    return _registered(create_model(name, __base__=Strict, **fields))
+    """A sweep's axes of one target: a :class:`KeyedTable` of lists (grid) or distributions."""
+    axis = _grid_axis_type if kind == "grid" else _distribution_type
+    for dimension in set(dimensions.values()):
+        axis(dimension)  # the distribution models exist at import, so that a Dask worker unpickles them
+    return keyed_table({key: partial(axis, dimension) for key, dimension in dimensions.items()}, f"{name}: sweep axes")
 
 
 def _real(table: ParameterTable) -> dict[str, Dimension]:
@@ -596,10 +603,10 @@ class GridSweep(Strict):
     """``[sweep] method = "grid"``: every combination of the listed values."""
 
     method: Literal["grid"]
-    plant: PlantGrid = Field(default_factory=PlantGrid)  # type: ignore[valid-type]
-    controller: ControllerGrid = Field(default_factory=ControllerGrid)  # type: ignore[valid-type]
-    design: DesignGrid = Field(default_factory=DesignGrid)  # type: ignore[valid-type]
-    inputs: InputsGrid = Field(default_factory=InputsGrid)  # type: ignore[valid-type]
+    plant: PlantGrid = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
+    controller: ControllerGrid = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
+    design: DesignGrid = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
+    inputs: InputsGrid = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
 
     def axes(self) -> dict[tuple[SweepTarget, str], list[float]]:
         """``{(target, name): values}`` of every swept parameter (plant, controller, design, inputs)."""
@@ -612,25 +619,24 @@ class MonteCarloSweep(Strict):
     method: Literal["monte_carlo"]
     seed: int
     samples: int = Field(gt=0)
-    plant: PlantDistributions = Field(default_factory=PlantDistributions)  # type: ignore[valid-type]
-    controller: ControllerDistributions = Field(default_factory=ControllerDistributions)  # type: ignore[valid-type]
-    design: DesignDistributions = Field(default_factory=DesignDistributions)  # type: ignore[valid-type]
-    inputs: InputsDistributions = Field(default_factory=InputsDistributions)  # type: ignore[valid-type]
+    plant: PlantDistributions = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
+    controller: ControllerDistributions = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
+    design: DesignDistributions = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
+    inputs: InputsDistributions = Field(default_factory=KeyedTable)  # type: ignore[valid-type]
 
     def axes(self) -> dict[tuple[SweepTarget, str], Any]:
         """``{(target, name): distribution}`` of every swept parameter."""
         return _set_axes(self.plant, self.controller, self.design, self.inputs)
 
 
-def _set_axes(plant: BaseModel, controller: BaseModel, design: BaseModel, inputs: BaseModel) -> dict[tuple[SweepTarget, str], Any]:
+def _set_axes(plant: KeyedTable, controller: KeyedTable, design: KeyedTable,
+              inputs: KeyedTable) -> dict[tuple[SweepTarget, str], Any]:
     axes: dict[tuple[SweepTarget, str], Any] = {}
-    targets: tuple[tuple[SweepTarget, BaseModel], ...] = (
+    targets: tuple[tuple[SweepTarget, KeyedTable], ...] = (
         ("plant", plant), ("controller", controller), ("design", design), ("inputs", inputs))
     for target, table in targets:
-        for name, info in type(table).model_fields.items():
-            value = getattr(table, name)
-            if value is not None:
-                axes[(target, info.alias or name)] = value
+        for name, value in table.values().items():
+            axes[(target, name)] = value
     return axes
 
 

@@ -15,8 +15,7 @@ from types import MappingProxyType
 from typing import Final
 
 from smartbrake.errors import InputError
-
-from .units import (
+from smartbrake.units import (
     ANGULAR_SPEED,
     COUNT,
     DURATION,
@@ -60,8 +59,10 @@ SIMULATION_COLUMNS: Final = MappingProxyType(
 )
 
 #: Columns of HIL runs only (``kind = "rig"``): the rig slot (named ``plant``) reports the
-#: measured shaft speed, the timing of the loop and cumulative error counters. ``w2`` is
-#: NaN on a rig (not measurable).
+#: measured shaft speed, the timing of the loop (``feedback_age`` is the age of the data in
+#: use, from the echoed sequence) and cumulative error counters; ``watchdog_trips`` counts
+#: the rig's watchdog trips seen in RigStatus, ``rig_faults_seen`` ORs every fault bit seen.
+#: ``w2`` is NaN on a rig (not measurable).
 RIG_COLUMNS: Final = MappingProxyType(
     {
         "plant.shaft_speed": ANGULAR_SPEED,
@@ -76,6 +77,11 @@ RIG_COLUMNS: Final = MappingProxyType(
         "plant.rig_faults": COUNT,
         "plant.overruns": COUNT,
         "plant.lateness": DURATION,
+        "plant.late_frames": COUNT,
+        "plant.send_errors": COUNT,
+        "plant.stale_steps": COUNT,
+        "plant.watchdog_trips": COUNT,
+        "plant.rig_faults_seen": COUNT,
     }
 )
 

@@ -19,16 +19,19 @@ remote cluster needs no shared file system. The results come back as a
 :class:`SweepTable` (one row per run: the swept values, every check's value and
 verdict, the run's verdict), written as ``results.parquet`` and ``results.csv``, with
 summary plots: ``worst_case.png`` (and a full report of the worst run in
-``worst_case/``) and ``check_<n>.png``, each check's value against each parameter.
+``worst_case/``) and ``<check name>.png``, each check's value against each parameter.
 """
 
 from __future__ import annotations
 
 import hashlib
 import itertools
+import logging
 import math
+import multiprocessing
 import os
 import tempfile
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,10 +41,12 @@ import numpy as np
 
 from smartbrake.errors import InputError
 
-from .schema import Choice, GridSweep, Normal, Scenario, Uniform
+from .plots import parameter_unit, plot_sweep_checks, plot_worst_case
+from .report import format_value, write_scenario_report
 from .runner import CONTROLLER_MODEL, PLANT_MODEL, Outcome, Overrides, Runner
+from .schema import Choice, GridSweep, Normal, Scenario, Uniform
 
-__all__ = ["SweepRun", "SweepTable", "sweep_runs", "run_sweep", "run_chunk", "local_cluster"]
+__all__ = ["SweepRun", "SweepTable", "SweepInterrupted", "sweep_runs", "run_sweep", "run_chunk", "local_cluster"]
 
 #: Columns every results table has besides the swept parameters and the checks.
 RUN, VERDICT, ERROR = "run", "verdict", "error"
@@ -95,7 +100,7 @@ def sweep_runs(scenario: Scenario) -> list[SweepRun]:
 
 
 # ---------------------------------------------------------------------------- worker side
-_RUNNERS: dict[tuple[str, ...], Runner] = {}
+_RUNNERS: dict[tuple[object, ...], Runner] = {}
 
 
 def _fmu_on_disk(data: bytes) -> Path:
@@ -122,17 +127,29 @@ def _row(run: SweepRun, outcome: Outcome) -> dict[str, Any]:
     return row
 
 
-def run_chunk(scenario: Scenario, runs: Sequence[SweepRun], fmus: Mapping[str, bytes]) -> list[dict[str, Any]]:
+def run_chunk(scenario: Scenario, runs: Sequence[SweepRun], fmus: Mapping[str, bytes], *,
+              keep_loaded: bool = True, reports: str | None = None) -> list[dict[str, Any]]:
     """Run some points of a sweep (on a worker); one results row each.
 
     ``fmus`` holds the FMU files' bytes by model identifier; each worker keeps one
-    :class:`Runner` per set of FMUs.
+    :class:`Runner` per set of FMUs, which with ``keep_loaded`` keeps one instance per FMU,
+    loaded once and reset with ``fmi2Reset`` between runs (the rows are bit-identical to
+    fresh instances'; ``keep_loaded=False`` loads fresh ones for every run). With
+    ``reports`` (a folder the worker can write), each run's full report goes to
+    ``<reports>/run_<index>`` (without plots).
     """
-    key = tuple(sorted(hashlib.sha256(data).hexdigest() for data in fmus.values()))
+    key = (keep_loaded, *sorted(hashlib.sha256(data).hexdigest() for data in fmus.values()))
     runner = _RUNNERS.get(key)
     if runner is None:
-        runner = _RUNNERS[key] = Runner(fmus={name: _fmu_on_disk(data) for name, data in fmus.items()})
-    return [_row(run, runner.run(scenario, overrides=run.overrides())) for run in runs]
+        runner = _RUNNERS[key] = Runner(fmus={name: _fmu_on_disk(data) for name, data in fmus.items()},
+                                        keep_loaded=keep_loaded)
+    rows = []
+    for run in runs:
+        outcome = runner.run(scenario, overrides=run.overrides())
+        if reports is not None:
+            write_scenario_report(outcome, Path(reports) / f"run_{run.index:05d}", plots=False)
+        rows.append(_row(run, outcome))
+    return rows
 
 
 # ---------------------------------------------------------------------------- the table
@@ -149,8 +166,10 @@ class SweepTable:
     parameters : list of str
         The swept columns.
     elapsed : float
-        Wall-clock seconds of the runs.
+        Wall-clock seconds of the runs (from their submission, after the cluster's start).
     workers : int
+    total : int
+        The runs of the sweep; more than ``len(rows)`` when it was interrupted.
     """
 
     scenario: Scenario
@@ -159,6 +178,16 @@ class SweepTable:
     elapsed: float = 0.0
     workers: int = 0
     files: list[Path] = field(default_factory=list)
+    total: int = -1
+
+    def __post_init__(self) -> None:
+        if self.total < 0:
+            self.total = len(self.rows)
+
+    @property
+    def partial(self) -> bool:
+        """Whether some runs did not finish (the sweep was interrupted)."""
+        return len(self.rows) < self.total
 
     @property
     def failed(self) -> int:
@@ -166,9 +195,13 @@ class SweepTable:
         return sum(row[VERDICT] != "pass" for row in self.rows)
 
     def to_arrow(self) -> Any:
+        """The rows as an Arrow table; its schema metadata says whether it is partial."""
         import pyarrow as pa
 
-        return pa.Table.from_pylist(self.rows)
+        table = pa.Table.from_pylist(self.rows)
+        return table.replace_schema_metadata({"smartbrake.partial": str(self.partial).lower(),
+                                              "smartbrake.runs": str(self.total)})
+
 
     def worst(self) -> dict[str, Any] | None:
         """The run furthest outside a bound (an error counts as infinitely far); None if empty.
@@ -197,6 +230,8 @@ class SweepTable:
         rate = n / self.elapsed if self.elapsed > 0 else math.nan
         lines = [f"{self.scenario.name}: {n} runs on {self.workers} workers in {self.elapsed:.1f} s "
                  f"({rate:.1f} runs/s): {n - self.failed} passed, {self.failed} failed"]
+        if self.partial:
+            lines.append(f"interrupted: partial results, {n} of {self.total} runs finished")
         worst = self.worst()
         if worst is not None:
             values = ", ".join(f"{p} = {worst[p]:.4g}" for p in self.parameters)
@@ -205,47 +240,16 @@ class SweepTable:
         return "\n".join(lines)
 
 
-def _plots(table: SweepTable, out: Path) -> list[Path]:
-    import matplotlib
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep, after the finished runs were written (``table.partial`` is true)."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    written = []
-    params = table.parameters
-    for index, check in enumerate(table.scenario.checks):
-        fig, axes = plt.subplots(1, len(params), figsize=(4 * len(params), 3.4), squeeze=False, sharey=True)
-        values = np.array([row[check.name] for row in table.rows], dtype=float)
-        passed = np.array([row[f"{check.name} passed"] for row in table.rows], dtype=bool)
-        for ax, param in zip(axes[0], params):
-            x = np.array([row[param] for row in table.rows], dtype=float)
-            ax.scatter(x[passed], values[passed], s=12, color="tab:green", label="passed")
-            ax.scatter(x[~passed], values[~passed], s=14, color="tab:red", marker="x", label="failed")
-            for bound in (check.min, check.max):
-                if bound is not None:
-                    ax.axhline(bound, color="k", ls="--", lw=1)
-            ax.set(xlabel=param)
-            ax.grid(alpha=0.3)
-        axes[0][0].set(ylabel=f"{check.metric} of {check.column}")
-        axes[0][0].legend(fontsize=8)
-        fig.suptitle(f"{table.scenario.name}: {check.name}")
-        fig.tight_layout()
-        path = out / f"check_{index}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        written.append(path)
-    return written
+    def __init__(self, table: SweepTable) -> None:
+        super().__init__(f"sweep interrupted after {len(table.rows)} of {table.total} runs")
+        self.table = table
 
 
 def _worst_case(table: SweepTable, out: Path, runner: Runner, source: Path | None) -> list[Path]:
     """Run the worst case again here, with its full report, and plot it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .report import write_scenario_report
-
     worst = table.worst()
     if worst is None:
         return []
@@ -254,43 +258,32 @@ def _worst_case(table: SweepTable, out: Path, runner: Runner, source: Path | Non
     report = write_scenario_report(outcome, out / "worst_case")
     written = [report.html]
     if outcome.result is not None and len(outcome.result.data):
-        data = outcome.result.data
-        fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-        if table.scenario.inputs.p_ref is not None:
-            top.plot(data["time"], data["input.p_ref"] * 1e-6, "k--", lw=1, label="p_ref")
-        top.plot(data["time"], data["plant.p_c"] * 1e-6, label="p_c")
-        top.plot(data["time"], data["plant.p_o"] * 1e-6, alpha=0.7, label="p_o")
-        top.set(ylabel="pressure [MPa]")
-        top.legend(fontsize=8)
-        bottom.plot(data["time"], data["controller.u_v"], label="u_v")
-        bottom.set(xlabel="time [s]", ylabel="voltage [V]")
-        values = ", ".join(f"{p} = {worst[p]:.4g}" for p in table.parameters)
-        top.set_title(f"{table.scenario.name}: worst case, run {worst[RUN]} ({values}): {outcome.verdict}", fontsize=9)
-        for ax in (top, bottom):
-            ax.grid(alpha=0.3)
-        fig.tight_layout()
-        path = out / "worst_case.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        written.append(path)
+        values = ", ".join(f"{p} = {format_value(worst[p], parameter_unit(p))}" for p in table.parameters)
+        written.append(plot_worst_case(outcome, f"worst case, run {worst[RUN]} ({values})", out))
     return written
 
 
 # ---------------------------------------------------------------------------- the client side
 def local_cluster(workers: int | None = None) -> Any:
-    """A Dask ``LocalCluster``: worker processes with one thread each, on the loopback interface only."""
-    import logging
+    """A Dask ``LocalCluster``: worker processes with one thread each, on the loopback interface only.
 
+    The workers start from a fork server where the platform has one (a clean single-threaded
+    process), never by forking this process: a fork of a process with threads (a Dask client,
+    a CAN bus, a test runner) can inherit a lock that some thread held, and the worker then
+    hangs for ever (seen in the test suite).
+    """
+    import dask
     from distributed import LocalCluster
 
     n = workers or os.cpu_count() or 1
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
 
 
 def _warm_up() -> None:
-    """Import the runner on a worker (the scenario schema reads the FMUs' variable tables)."""
-    from . import runner  # noqa: F401
+    """Nothing: unpickling this function on a worker imports this module, and with it the runner."""
 
 
 def _chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
@@ -301,7 +294,8 @@ def _chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
 
 def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | None = None,
               scheduler: str | None = None, workers: int | None = None, client: Any = None,
-              fmus: Mapping[str, Path] | None = None, progress: bool = False, plots: bool = True) -> SweepTable:
+              fmus: Mapping[str, Path] | None = None, progress: bool = False, plots: bool = True,
+              reports: bool = False) -> SweepTable:
     """Run a scenario's sweep on Dask and write its results.
 
     Parameters
@@ -322,66 +316,96 @@ def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | Non
         Prebuilt FMUs by model identifier; the others are built (into ``out/fmu``, or a
         temporary folder).
     progress : bool
-        A progress bar over the runs (on a terminal only).
+        A progress bar over the runs (on a terminal only), shown from the start: building
+        the FMUs, starting the cluster and importing on the workers are its first stages.
     plots : bool
         Write the summary plots and the worst case's report.
+    reports : bool
+        Also write every run's report (data and summary, no plots) into ``out/runs/run_<index>``,
+        written by the workers (so a remote cluster needs ``out`` on a shared file system).
+        Off by default: the worst case's report is the only per-run output.
 
     Returns
     -------
     SweepTable
-    """
-    import time
 
-    from distributed import Client, as_completed
+    Raises
+    ------
+    SweepInterrupted
+        On Ctrl-C, after the finished runs were written to ``out`` (``results.*`` with the
+        schema metadata ``smartbrake.partial = "true"``, and a ``PARTIAL`` note; no plots).
+    """
+    from tqdm import tqdm
 
     runs = sweep_runs(scenario)
-    with tempfile.TemporaryDirectory(prefix="smartbrake-sweep-") as tmp:
-        runner = Runner(out / "fmu" if out is not None else Path(tmp), fmus=fmus)
+    # the bar is there from the first second: building the FMUs and starting the cluster
+    # are its first stages
+    with tqdm(total=len(runs), desc=scenario.name, unit="run", disable=None if progress else True,
+              leave=False, dynamic_ncols=True) as bar:
+        bar.set_postfix_str("building the FMUs")
+        runner = Runner(fmus=fmus)  # the FMUs not given come from the FMU cache
         files = {name: runner.fmu(name).path for name in (PLANT_MODEL, CONTROLLER_MODEL)}
         if scenario.plant.kind == "fmu" and scenario.plant.fmu is not None:
             files[PLANT_MODEL] = scenario.plant.fmu
         if scenario.controller.fmu is not None:
             files[CONTROLLER_MODEL] = scenario.controller.fmu
         blobs = {name: path.read_bytes() for name, path in files.items()}
+        rows: list[dict[str, Any]] = []
+        cluster: dict[str, float] = {"workers": 0, "started": math.nan}
+        interrupted = False
+        try:
+            report_dir = str((out / "runs").resolve()) if reports and out is not None else None
+            _run_on_cluster(scenario, runs, blobs, rows, cluster, bar, scheduler, workers, client, report_dir)
+        except KeyboardInterrupt:
+            interrupted = True
+        elapsed = time.perf_counter() - cluster["started"] if math.isfinite(cluster["started"]) else 0.0
+        rows.sort(key=lambda row: row[RUN])
+        parameters = list(runs[0].values) if runs else []
+        table = SweepTable(scenario, rows, parameters, elapsed, int(cluster["workers"]), total=len(runs))
+        if out is not None:
+            bar.set_postfix_str("writing the results")
+            table.files = _write(table, out, runner, source, plots and not interrupted)
+    if interrupted:
+        raise SweepInterrupted(table)
+    return table
 
-        own_cluster = None
+
+def _run_on_cluster(scenario: Scenario, runs: list[SweepRun], blobs: Mapping[str, bytes],
+                    rows: list[dict[str, Any]], cluster: dict[str, float], bar: Any, scheduler: str | None,
+                    workers: int | None, client: Any, reports: str | None) -> None:
+    """Run the sweep's chunks on a cluster, adding the rows of every finished chunk to
+    ``rows`` as it comes in (they stay there on Ctrl-C). Sets ``cluster["workers"]`` and
+    ``cluster["started"]`` (perf_counter when the runs were submitted, after the imports)."""
+    from distributed import Client, as_completed
+
+    own_cluster = None
+    own_client = client is None
+    try:
         if client is None:
             if scheduler is None:
+                bar.set_postfix_str(f"starting {workers or os.cpu_count() or 1} local workers")
                 own_cluster = local_cluster(workers)
                 client = Client(own_cluster)
             else:
+                bar.set_postfix_str(f"connecting to {scheduler}")
                 client = Client(scheduler)
-            own_client = True
-        else:
-            own_client = False
-        try:
-            n_workers = len(client.scheduler_info()["workers"])
-            client.run(_warm_up)  # imports and tables, outside the timed part
-            started = time.perf_counter()
-            shared = client.scatter(blobs, broadcast=True)
-            futures = [client.submit(run_chunk, scenario, chunk, shared, pure=False)
-                       for chunk in _chunks(runs, n_workers)]
-            rows: list[dict[str, Any]] = []
-            from tqdm import tqdm
-
-            with tqdm(total=len(runs), desc=scenario.name, unit="run", disable=None if progress else True,
-                      leave=False) as bar:
-                for future in as_completed(futures):
-                    chunk_rows = future.result()
-                    rows += chunk_rows
-                    bar.update(len(chunk_rows))
-            elapsed = time.perf_counter() - started
-        finally:
-            if own_client:
-                client.close()
-            if own_cluster is not None:
-                own_cluster.close()
-        rows.sort(key=lambda row: row[RUN])
-        parameters = list(runs[0].values) if runs else []
-        table = SweepTable(scenario, rows, parameters, elapsed, n_workers)
-        if out is not None:
-            table.files = _write(table, out, runner, source, plots)
-    return table
+        n_workers = cluster["workers"] = len(client.scheduler_info()["workers"])
+        bar.set_postfix_str(f"importing on {n_workers} workers")
+        client.run(_warm_up)  # imports and tables, once per worker
+        cluster["started"] = time.perf_counter()
+        shared = client.scatter(dict(blobs), broadcast=True)
+        futures = [client.submit(run_chunk, scenario, chunk, shared, reports=reports, pure=False)
+                   for chunk in _chunks(runs, n_workers)]
+        bar.set_postfix_str(f"{n_workers} workers")
+        for future in as_completed(futures):
+            chunk_rows = future.result()
+            rows += chunk_rows
+            bar.update(len(chunk_rows))
+    finally:
+        if own_client and client is not None:
+            client.close()
+        if own_cluster is not None:
+            own_cluster.close()
 
 
 def _write(table: SweepTable, out: Path, runner: Runner, source: Path | None, plots: bool) -> list[Path]:
@@ -394,7 +418,14 @@ def _write(table: SweepTable, out: Path, runner: Runner, source: Path | None, pl
     pyarrow.parquet.write_table(arrow, parquet)
     pyarrow.csv.write_csv(arrow, csv)
     written = [parquet, csv]
+    marker = out / "PARTIAL"
+    if table.partial:
+        marker.write_text(f"interrupted: {len(table.rows)} of {table.total} runs finished; "
+                          f"results.parquet and results.csv hold those\n", encoding="utf-8")
+        written.append(marker)
+    elif marker.exists():
+        marker.unlink()
     if plots and table.rows:
-        written += _plots(table, out)
+        written += plot_sweep_checks(table.scenario, table.rows, table.parameters, out)
         written += _worst_case(table, out, runner, source)
     return written

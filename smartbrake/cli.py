@@ -2,33 +2,42 @@
 
 Every verb is a function ``(argv) -> exit code`` in the module that owns the job; this
 module only dispatches and turns a :class:`SmartbrakeError` into one line and exit 2.
+Output cut short by a closed pipe (``smartbrake -h | head -2``) ends quietly, with exit
+code 141 as for a command killed by SIGPIPE.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from collections.abc import Callable
 
+from smartbrake import __version__
 from smartbrake.errors import SmartbrakeError
+
+#: The exit code of output cut short by a closed pipe: 128 + SIGPIPE, as a shell reports it.
+EXIT_BROKEN_PIPE = 141
 
 #: verb -> (module, function, one-line help)
 VERBS: dict[str, tuple[str, str, str]] = {
     "build": ("smartbrake.fmu_src.build", "main", "build the FMUs from fmu_src/"),
     "design": ("smartbrake.controller.cli", "design_command", "design the controller and write a design file"),
-    "demo": ("smartbrake.master.demo", "main", "the showcase: build, simulate, report"),
+    "demo": ("smartbrake.demo", "main", "the showcase: build, simulate, report"),
     "simulate": ("smartbrake.master.cli", "simulate_main", "run the closed loop (controller FMU + plant FMU) once"),
     "export": ("smartbrake.master.export", "main", "write the closed loop as SSP and OSP system structures"),
-    "validate": ("smartbrake.scenarios.cli", "validate_main", "check scenario files without running them"),
+    "validate": ("smartbrake.scenarios.validate_cli", "validate_main", "check scenario files without running them"),
     "run": ("smartbrake.scenarios.cli", "run_main", "run scenario files and write reports"),
     "sweep": ("smartbrake.scenarios.cli", "sweep_main", "run a scenario's parameter sweep on Dask"),
+    "scenarios": ("smartbrake.scenarios.shipped_cli", "scenarios_main", "list the shipped scenario files, or copy them out"),
+    "compare": ("smartbrake.scenarios.compare", "main", "emergency stops with full, soft and smart braking, compared"),
     "rig": ("smartbrake.hil.cli", "rig_main", "run the rig emulator: the plant FMU behind a CAN bus"),
     "hil": ("smartbrake.hil.cli", "hil_main", "run the controller against a rig over CAN, in real time"),
 }
 
 
 def _usage() -> str:
-    lines = ["usage: smartbrake VERB [options]", "", "verbs:"]
+    lines = ["usage: smartbrake [--version] VERB [options]", "", "verbs:"]
     lines += [f"  {verb:<10} {text}" for verb, (_, _, text) in VERBS.items()]
     lines += ["", "smartbrake VERB --help shows a verb's options."]
     return "\n".join(lines)
@@ -36,10 +45,23 @@ def _usage() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run one verb and return its exit code (0 ok, 1 a check failed, 2 bad input or error)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        code = _dispatch(list(sys.argv[1:] if argv is None else argv))
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # The reader went away: drop what is still buffered (flushing it at exit would raise again).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    return code
+
+
+def _dispatch(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
         return 0 if argv else 2
+    if argv[0] in ("-V", "--version"):
+        print(f"smartbrake {__version__}")
+        return 0
     verb, rest = argv[0], argv[1:]
     if verb not in VERBS:
         print(f"smartbrake: unknown verb {verb!r}; one of {', '.join(VERBS)}", file=sys.stderr)

@@ -1,8 +1,9 @@
 """Shared fixtures: every FMU of ``fmu_src/`` is built once per test session.
 
-``fmu_build(identifier, sanitize=False)`` builds (or reuses) one FMU and returns its path.
-By default the FMUs land in a session temporary folder, so a stale ``build/fmu`` can never
-be tested by mistake. Environment variables:
+``fmu_build(identifier, sanitize=False, fmi_version=2)`` builds (or reuses) one FMU and returns its path.
+By default they come from the FMU cache (:mod:`smartbrake.fmu_src.fmu_cache`), keyed by
+the hash of their sources, so a stale build can never be tested by mistake and an
+unchanged source is built once, not per session. Environment variables:
 
 ``SMARTBRAKE_FMU_DIR`` / ``SMARTBRAKE_FMU_SANITIZE_DIR``
     use (and build into) these folders instead, e.g. ``build/fmu`` and ``build/fmu-sanitize``;
@@ -16,9 +17,12 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import pytest
+
+from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.build import build
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -28,23 +32,24 @@ FmuBuild = Callable[..., Path]
 
 
 @pytest.fixture(scope="session")
-def fmu_build(tmp_path_factory: pytest.TempPathFactory) -> FmuBuild:
-    """A function ``(identifier, sanitize=False) -> Path`` that builds each FMU at most once."""
-    from smartbrake.fmu_src.build import build
-
-    cache: dict[tuple[str, bool], Path] = {}
+def fmu_build() -> FmuBuild:
+    """A function ``(identifier, sanitize=False, fmi_version=2) -> Path`` that builds each FMU
+    at most once (FMI 3.0 builds in a folder of their own: the file names are the same)."""
+    cache: dict[tuple[str, bool, int], Path] = {}
     dirs = {False: os.environ.get("SMARTBRAKE_FMU_DIR"), True: os.environ.get("SMARTBRAKE_FMU_SANITIZE_DIR")}
 
-    def get(identifier: str, sanitize: bool = SANITIZED_RUN) -> Path:
-        key = (identifier, sanitize)
+    def get(identifier: str, sanitize: bool = SANITIZED_RUN, fmi_version: int = 2) -> Path:
+        key = (identifier, sanitize, fmi_version)
         if key not in cache:
-            out = Path(dirs[sanitize]) if dirs[sanitize] else tmp_path_factory.mktemp(
-                "fmu-sanitize" if sanitize else "fmu", numbered=True)
-            existing = out / f"{identifier}.fmu"
-            if dirs[sanitize] and existing.is_file() and os.environ.get("SMARTBRAKE_FMU_REUSE") == "1":
-                cache[key] = existing
+            folder = dirs[sanitize]
+            if folder is None:
+                cache[key] = fmu_cache.fmu(identifier, sanitize=sanitize, fmi_version=fmi_version)
             else:
-                cache[key] = build(identifier, out, sanitize=sanitize).path
+                out = Path(folder) if fmi_version == 2 else Path(folder) / f"fmi{fmi_version}"
+                if (out / f"{identifier}.fmu").is_file() and os.environ.get("SMARTBRAKE_FMU_REUSE") == "1":
+                    cache[key] = out / f"{identifier}.fmu"
+                else:
+                    cache[key] = build(identifier, out, sanitize=sanitize, fmi_version=fmi_version).path
         return cache[key]
 
     return get

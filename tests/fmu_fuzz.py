@@ -32,7 +32,8 @@ import sys
 import zipfile
 from ctypes import byref, c_double, c_int, c_size_t, c_uint
 from pathlib import Path
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol
+from collections.abc import Sequence
 
 SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 5e-324, 1e-300, -1.0, 1e9, -1e9]
 STEP_SIZES = [1e-3] * 8 + [1e-4, 0.013, 0.05, 0.5, 2.0, 1e-12, 0.0, -1e-3, math.nan, math.inf, 1e12, 5e-324]
@@ -286,7 +287,7 @@ class Executor:
         self.states.clear()
 
     # the operations -------------------------------------------------------------------
-    def _op(self, op: list[Any]) -> None:  # noqa: C901 - one dispatcher, flat on purpose
+    def _op(self, op: list[Any]) -> None:  # one dispatcher, flat on purpose
         name, args = op[0], op[1:]
         if name == "instantiate":
             kind, logging_on, wrong_guid = args

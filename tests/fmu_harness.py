@@ -15,9 +15,9 @@ import tempfile
 import zipfile
 from ctypes import byref
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -36,7 +36,7 @@ OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
 # ---------------------------------------------------------------- unpacking
 
-@lru_cache(maxsize=None)
+@cache
 def unpack(fmu: str | Path) -> Path:
     """Extract an FMU once per process into a private temporary folder."""
     d = Path(tempfile.mkdtemp(prefix=Path(fmu).stem + "-"))
@@ -45,7 +45,7 @@ def unpack(fmu: str | Path) -> Path:
     return d
 
 
-@lru_cache(maxsize=None)
+@cache
 def description(fmu: str | Path):
     return read_model_description(str(fmu))
 
@@ -144,7 +144,7 @@ class Instance:
             self.fmu.fmi2FreeInstance(self.fmu.component)
             self.fmu.component = None
 
-    def __enter__(self) -> "Instance":
+    def __enter__(self) -> Instance:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -128,9 +128,8 @@ def test_socketcand_missing_settings(kwargs: dict, missing: str) -> None:
 def test_socketcand_unknown_channel_on_a_live_server() -> None:
     with can.Bus(interface="virtual", channel="srv") as served, SocketcandServer(
         served, "can0", port=0
-    ) as server:
-        with pytest.raises(BusError) as info:
-            open_bus("socketcand", "vcan9", host="127.0.0.1", port=server.port)
+    ) as server, pytest.raises(BusError) as info:
+        open_bus("socketcand", "vcan9", host="127.0.0.1", port=server.port)
     assert_one_line(info.value, "vcan9")
 
 

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smartbrake.errors import InputError
-from smartbrake.hil.codec import Codec, SignalRangeError, quantize, resolution
+from smartbrake.errors import InputError, SignalRangeError
+from smartbrake.hil.codec import Codec, quantize, resolution
 from smartbrake.hil.e2e import E2EStatus, compute_crc, crc8h2f
 from smartbrake.hil.messages import (
     MasterHeartbeat,
@@ -135,7 +135,7 @@ def test_encode_rejects_out_of_range_naming_the_signal(message: object, signal: 
 
 
 def test_unrepresentable_is_rejected_even_without_range_check() -> None:
-    with pytest.raises(SignalRangeError, match="ValveVoltage.*representable"):
+    with pytest.raises(SignalRangeError, match=r"ValveVoltage.*representable"):
         Codec().encode(ValveCommand(13.2), check_range=False)
 
 

@@ -56,7 +56,8 @@ def test_get_set_fmu_state_replays_exactly(controller_fmu):
 REPLAY = r"""
 import base64, json, sys
 from fmu_harness import Instance, cs_run
-fmu, blob, t_save, out, inputs, later = sys.argv[1], sys.stdin.read(), float(sys.argv[2]), json.loads(sys.argv[3]), json.loads(sys.argv[4]), json.loads(sys.argv[5])
+fmu, blob, t_save = sys.argv[1], sys.stdin.read(), float(sys.argv[2])
+out, inputs, later = json.loads(sys.argv[3]), json.loads(sys.argv[4]), json.loads(sys.argv[5])
 with Instance(fmu, "CS", name="fresh") as inst:
     state = inst.fmu.deSerializeFMUstate(base64.b64decode(blob))
     inst.fmu.setFMUstate(state)

@@ -10,9 +10,8 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from smartbrake.controller import (
+from smartbrake.controller.design import (
     DEFAULT_ESTIMATOR_POLES,
-    ControllerReference,
     Design,
     default_design_path,
     design,
@@ -20,6 +19,7 @@ from smartbrake.controller import (
     interpolate_grid,
     load_default_design,
 )
+from smartbrake.controller.reference import ControllerReference
 from smartbrake.controller.estimator import pole_distance
 from smartbrake.controller.filter import SosFilter
 from smartbrake.controller.model import augmented_model
@@ -425,7 +425,7 @@ def test_interpolated_estimator_keeps_its_poles_between_grid_points(grid: dict[s
 
 def test_interpolate_grid_is_linear_and_clamped(grid: dict[str, np.ndarray]) -> None:
     s = grid["speeds_rad_s"]
-    Phi, Gamma, L_c = interpolate_grid(grid, float(0.25 * s[3] + 0.75 * s[4]))
+    _, _, L_c = interpolate_grid(grid, float(0.25 * s[3] + 0.75 * s[4]))
     np.testing.assert_allclose(L_c, 0.25 * grid["L_c"][3] + 0.75 * grid["L_c"][4], rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(interpolate_grid(grid, -5.0)[2], grid["L_c"][0])
     np.testing.assert_array_equal(interpolate_grid(grid, 1e6)[2], grid["L_c"][-1])

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from smartbrake.controller import Design, design
+from smartbrake.controller.design import Design, design
 from smartbrake.controller.cli import design_command
 
 
@@ -20,7 +20,10 @@ def test_writes_the_design_it_was_asked_for(tmp_path, capsys) -> None:
     expected = design(k_pc=45.0, Ts=0.002, design_speed=got.inputs.design_speed)
     assert got.inputs == expected.inputs
     np.testing.assert_array_equal(got.L_c, expected.L_c)
-    assert capsys.readouterr().err == ""
+    printed = capsys.readouterr()
+    assert printed.err == ""
+    assert printed.out == (f"wrote {out}: K = [{expected.K[0]:.4g}, {expected.K[1]:.4g}] V/MPa, "
+                           f"N_bar = {expected.N_bar:.4g} V/MPa, design speed 200 rpm, Ts = 2 ms\n")
 
 
 def test_poles_are_complex_literals(tmp_path) -> None:

@@ -11,7 +11,8 @@ from fmpy.ssp.ssd import read_ssd, read_ssv
 
 from smartbrake.cli import main as smartbrake
 from smartbrake.errors import FMUError, InputError
-from smartbrake.master.export import ClosedLoopSystem, fmpy_parameter_set, main, write_osp, write_ssp
+from smartbrake.master.export import ClosedLoopSystem, fmpy_parameter_set, main, typed_value, write_osp, write_ssp
+from smartbrake.master.fmu_check import PLANT_CONTRACT, check_fmu
 
 OSP_NS = {"o": "http://opensimulationplatform.com/MSMI/OSPSystemStructure"}
 
@@ -86,7 +87,7 @@ def test_the_osp_structure_has_simulators_initial_values_and_connections(fmus, t
     ({"controller": {"p_c": 1.0}}, "driven by a connection"),
     ({"plant": {"u_v": 8.0}}, "driven by a connection"),
     ({"controller": {"mode": "1.5"}}, "not a valid Integer"),
-    ({"plant": {"k_pc": "fast"}}, "not a valid Real"),
+    ({"plant": {"k_pc": "fast"}}, "k_pc = 'fast': "),  # read as a quantity, like a scenario value
     ({"plant": {"supply_limit": "maybe"}}, "not a valid Boolean"),
     ({"rig": {"x": 1.0}}, "unknown slot"),
 ])
@@ -110,7 +111,7 @@ def test_an_fmu_without_its_binary_is_refused_before_anything_is_written(fmus, t
 
 def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    assert main(["-o", str(out), "--plant", str(fmus[0]), "--controller", str(fmus[1]), "--p-ref", "0.6",
+    assert main(["-o", str(out), "--plant", str(fmus[0]), "--controller", str(fmus[1]), "--p-ref", "0.6 MPa",
                  "--speed-rpm", "400", "--mode", "1", "--set", "plant.k_pc=41", "--step", "0.001"]) == 0
     printed = capsys.readouterr().out
     assert str(out / "smartbrake.ssp") in printed and str(out / "osp" / "OspSystemStructure.xml") in printed
@@ -123,7 +124,9 @@ def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) 
     (["--set", "k_pc=4"], "use plant.NAME=VALUE"),
     (["--set", "plant.nope=4"], "no variable 'nope'"),
     (["--step", "-1"], "step -1.0 s must be a positive number"),
-    (["--p-ref", "nan"], "not finite"),
+    (["--p-ref", "nan"], "finite"),
+    (["--p-ref", "2 MPa"], "outside [0, 1.05] MPa"),
+    (["--p-ref", "0:0.2 MPa,1:0.4 MPa"], "not a staircase"),
     (["--plant", "missing.fmu"], "no such file"),
 ])
 def test_bad_command_lines_exit_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
@@ -131,3 +134,14 @@ def test_bad_command_lines_exit_2_with_one_line(fmus, tmp_path: Path, capsys, ar
     assert smartbrake(base + argv) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+def test_set_takes_a_unit_as_a_scenario_file_does_and_the_fmus_range(fmus) -> None:
+    plant = check_fmu(fmus[0], PLANT_CONTRACT, "plant")
+    assert typed_value(plant, "plant", "w2_amplitude", "0.2 MPa") == pytest.approx(0.2e6)
+    assert typed_value(plant, "plant", "w2_amplitude", "2 bar") == pytest.approx(0.2e6)
+    assert typed_value(plant, "plant", "w2_amplitude", "2e5") == 2e5  # a bare number is SI (Pa)
+    with pytest.raises(InputError, match=r"plant\.w2_amplitude = '3 V': .*pressure"):
+        typed_value(plant, "plant", "w2_amplitude", "3 V")
+    with pytest.raises(InputError, match=r"plant\.w2_amplitude = -1 Pa is outside HydraulicBrake\.fmu's range \[0, 1e\+07\]"):
+        typed_value(plant, "plant", "w2_amplitude", "-1e-6 MPa")

@@ -11,11 +11,16 @@ from pathlib import Path
 import pytest
 
 from smartbrake.hil.canlog import valve_commands
+from smartbrake.hil.messages import NodeState
 
 
 def smartbrake(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "smartbrake", *args], capture_output=True, text=True,
                           timeout=timeout)
+
+
+#: Real-time runs on a shared VM (stalls of 100 ms happen) where the test is not about the bounds.
+VM_BOUNDS = ("--max-feedback-age", "0.5", "--max-loop-delay", "0.5", "--watchdog", "0.5")
 
 
 def free_port() -> int:
@@ -38,6 +43,12 @@ def assert_one_line_error(done: subprocess.CompletedProcess[str], *needles: str)
     (["--interface", "socketcand", "--channel", "can0", "--bus-option", "host=127.0.0.1",
       "--bus-option", "port={port}"], ["cannot reach a socketcand server", "127.0.0.1"]),
     (["--interface", "socketcand", "--channel", "can0"], ["socketcand needs", "host", "port"]),
+    # bad bus settings: one line, exit 2, before any bus (here: a live-looking one) is opened
+    (["--interface", "socketcand", "--channel", "can0", "--bitrate", "0"], ["--bitrate", "must be > 0"]),
+    (["--interface", "socketcand", "--channel", "can0", "--bitrate", "-5"], ["--bitrate", "must be > 0"]),
+    (["--bitrate", "fast"], ["--bitrate", "'fast' is not a bit rate"]),
+    (["--duration", "nan"], ["--duration", "not finite"]),
+    (["--max-feedback-age", "0"], ["--max-feedback-age", "must be > 0"]),
 ])
 def test_hil_bad_bus_configuration_is_one_line_and_exit_2(tmp_path: Path, args: list[str], needles: list[str],
                                                            fmu_build) -> None:
@@ -57,13 +68,15 @@ def test_rig_bad_bus_configuration_and_bad_fault(fmu_build) -> None:
 def test_hil_lockstep_run_over_socketcand_writes_everything(tmp_path: Path, fmu_build) -> None:
     plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
     done = smartbrake("hil", "--lockstep", "--duration", "0.6", "-o", str(tmp_path), "--plant-fmu", str(plant),
-                      "--controller-fmu", str(controller), "--fault", "range:1@0.3+0.01/RigFeedback")
+                      "--controller-fmu", str(controller), "--fault", "range:1@0.3+0.005/RigFeedback")
     assert done.returncode == 0, done.stderr
     assert "socketcand 127.0.0.1:" in done.stderr
-    for key in ("lateness", "loop delay", "round trip", "link", "range 10"):
+    for key in ("lateness", "loop delay", "round trip", "link", "range 5"):
         assert key in done.stdout
     health = json.loads((tmp_path / "health.json").read_text())
-    assert health["range_errors"] == 10 and health["rows"] == 601 and health["aborted"] is None
+    assert health["range_errors"] == 5 and health["rows"] == 601 and health["aborted"] is None
+    assert health["verdict"] == "pass" and health["rig"]["states_seen"] == ["RUNNING"]
+    assert f"rig         : state {NodeState(int(health['rig_state'])).name}  fault bits" in done.stdout  # by name
     assert (tmp_path / "hil.png").stat().st_size > 10_000
     assert len((tmp_path / "run.csv").read_text().splitlines()) == 602
     commands = valve_commands(tmp_path / "can.blf")
@@ -73,7 +86,7 @@ def test_hil_lockstep_run_over_socketcand_writes_everything(tmp_path: Path, fmu_
 def test_hil_real_time_run_prints_timing(tmp_path: Path, fmu_build) -> None:
     plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
     done = smartbrake("hil", "--duration", "0.3", "--transport", "virtual", "-o", str(tmp_path),
-                      "--plant-fmu", str(plant), "--controller-fmu", str(controller))
+                      "--plant-fmu", str(plant), "--controller-fmu", str(controller), *VM_BOUNDS)
     assert done.returncode == 0, done.stderr
     health = json.loads((tmp_path / "health.json").read_text())
     assert health["wakeups"] == 300 and health["lateness_max"] >= health["lateness_p50"] >= 0
@@ -86,7 +99,8 @@ def test_ctrl_c_stops_a_real_time_run_safely_and_keeps_the_outputs(tmp_path: Pat
 
     plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
     proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "hil", "--duration", "60", "--transport", "virtual",
-                             "-o", str(tmp_path), "--plant-fmu", str(plant), "--controller-fmu", str(controller)],
+                             "-o", str(tmp_path), "--plant-fmu", str(plant), "--controller-fmu", str(controller),
+                             *VM_BOUNDS],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     csv = tmp_path / "run.csv"
     deadline = time.monotonic() + 60
@@ -94,7 +108,7 @@ def test_ctrl_c_stops_a_real_time_run_safely_and_keeps_the_outputs(tmp_path: Pat
         assert proc.poll() is None
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     health = json.loads((tmp_path / "health.json").read_text())

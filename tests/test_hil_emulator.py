@@ -13,7 +13,7 @@ from smartbrake.errors import InputError
 from smartbrake.hil.codec import Codec
 from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.emulator_control import ControlCodec, Request
-from smartbrake.hil.faults import FaultKind, FaultSpec, fault_from_parameters, parse_fault
+from smartbrake.hil.faults import FaultKind, FaultSpec, parse_fault
 from smartbrake.hil.messages import NodeState, RigFault, RigFeedback, RigStatus, ValveCommand
 
 
@@ -126,8 +126,5 @@ def test_fault_text() -> None:
     for bad in ("explode@1", "drop:2", "delay@1", "drop@x", "crc/Nothing"):
         with pytest.raises(InputError):
             parse_fault(bad)
-    assert fault_from_parameters({"fault": "clear"}) is None
-    with pytest.raises(InputError, match="unknown keys"):
-        fault_from_parameters({"fault": "drop", "fraction": 0.2})
     request = ControlCodec().decode(ControlCodec().encode(Request.INJECT, f), 0)
     assert request is not None and request.fault == FaultSpec(FaultKind.DROP, 0.3, 0.0, 1.0, None)

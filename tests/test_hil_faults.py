@@ -3,7 +3,8 @@
 Truth: the emulator's own tallies of what it did to its frames (an independent count),
 its trace of the true plant values and of the valve voltage it applied, and the BLF log
 of what the master sent. Lock-step runs, so everything is exact and independent of the
-wall clock (except the reply timeout that turns a silent rig into a BusError).
+wall clock: the emulator closes every period with a marker, so a missing answer is a
+fault of that period, never a wait.
 """
 
 from __future__ import annotations
@@ -14,15 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smartbrake.errors import BusError
-from smartbrake.hil.canlog import valve_commands as commands_in_log
+from smartbrake.errors import FeedbackAgeError, RunAborted
+from smartbrake.hil.canlog import read_log, valve_commands as commands_in_log
 from smartbrake.hil.codec import quantize
 from smartbrake.hil.emulator import EmulatorCounts, EmulatorTrace
 from smartbrake.hil.faults import FaultKind, FaultSpec
-from smartbrake.hil.realtime import FeedbackAgeError, OverrunPolicy
+from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
-from smartbrake.master.master import Event, RunAborted
+from smartbrake.master.master import Event, FaultEvent
 from smartbrake.master.recorder import Result
 
 STEP = 1e-3
@@ -79,11 +80,9 @@ def csv_rows(path: Path) -> int:
     return len(path.read_text().splitlines()) - 1
 
 
-def fault_event(kind: str, duration: float, target: str | None = "RigFeedback", **extra: float) -> list[Event]:
-    values = {"fault": kind, "duration": duration, **extra}
-    if target:
-        values["target"] = target
-    return [Event(T0, "plant", values)]
+def fault_event(kind: str, duration: float, target: str | None = "RigFeedback",
+                value: float | None = None) -> list[FaultEvent]:
+    return [FaultEvent(T0, "plant", FaultSpec(FaultKind.parse(kind), value, 0.0, duration, target))]
 
 
 def assert_held_exactly(r: Run, held: set[int]) -> None:
@@ -104,9 +103,9 @@ def assert_held_exactly(r: Run, held: set[int]) -> None:
 ])
 def test_feedback_fault_is_counted_and_never_reaches_the_controller(
         fmus, tmp_path: Path, kind: str, table: str, health_key: str, resync: int) -> None:
-    n_bad = 30
+    n_bad = 5  # data age 1 + 5 + resync periods: under the default bound of 10, ridden through
     r = run(fmus, tmp_path, fault_event(kind, n_bad * STEP))
-    assert r.aborted is None  # the default policy counts
+    assert r.aborted is None
     assert getattr(r.counts, table)["RigFeedback"] == n_bad
     assert r.health[health_key] == n_bad
     # after a CRC or frozen-counter episode the sender's counter has moved on: one frame
@@ -126,13 +125,22 @@ def test_dropped_status_frames_are_counted_as_lost(fmus, tmp_path: Path) -> None
     assert r.counts.dropped.get("RigFeedback", 0) == 0 and r.aborted is None
 
 
-def test_delay_in_lockstep_changes_only_the_round_trip(fmus, tmp_path: Path) -> None:
-    clean = run(fmus, tmp_path / "clean")
-    r = run(fmus, tmp_path / "delay", fault_event("delay", 0.01, "RigFeedback", value=0.02))
+def test_short_delay_in_lockstep_is_seen_in_data_age_and_ends_without_reordering(fmus, tmp_path: Path) -> None:
+    hold = 3  # periods: under the default loop-delay bound of 5, so ridden through
+    r = run(fmus, tmp_path / "delay", fault_event("delay", 0.01, "RigFeedback", value=hold * STEP))
+    assert r.aborted is None
     assert r.counts.delayed["RigFeedback"] == 10
-    assert r.health["round_trip_max"] >= 0.02  # a lower bound: the frames were held back that long
-    for column in ("plant.p_c", "plant.p_o", "controller.u_v"):
-        np.testing.assert_array_equal(r.result[column], clean.result[column])
+    delay, age = r.result["plant.loop_delay"], r.result["plant.feedback_age"]
+    # answer k arrives in period k + hold: loop delay (1 + hold) periods while held, 1 outside
+    assert np.nanmax(delay) == pytest.approx((1 + hold) * STEP, abs=1e-12)
+    assert np.max(age) == pytest.approx((1 + hold) * STEP, abs=1e-12)
+    assert age[K0 + 1] == pytest.approx((1 + 1) * STEP) and age[-1] == pytest.approx(STEP)
+    # held frames leave in order when the delay ends: nothing reordered, lost or late
+    for key in ("stale_answers", "counter_errors", "wrong_sequence", "lost_frames", "late_frames"):
+        assert r.health[key] == 0, key
+    # the values shown are the true ones of the command echoed, never a fresher one
+    true, p_c = np.asarray(r.trace.p_c), r.result["plant.p_c"]
+    assert p_c[K0 + hold + 1] == quantize("RigFeedback", "CaliperPressure", true[K0])
 
 
 def assert_safe_after(r: Run, last_enabled: int) -> None:
@@ -149,9 +157,13 @@ def test_stale_feedback_aborts_and_commands_the_safe_state_within_3_periods(fmus
     limit = 2.5e-3
     r = run(fmus, tmp_path, fault_event("crc", 0.0), policy=OverrunPolicy(max_feedback_age=limit))
     assert r.aborted is not None and isinstance(r.aborted.__cause__, FeedbackAgeError)
-    k_detect = K0 + int(limit / STEP)  # ages 1, 2, 3 ms after the answers to K0, K0+1, K0+2
+    k_detect = K0 + int(limit / STEP) - 1  # data ages 2, 3 ms after the lost answers to K0, K0+1
     assert k_detect - K0 <= 3
     assert len(r.result.data) == k_detect + 1  # rows up to the last completed step
+    cause = r.aborted.__cause__
+    assert (cause.what, cause.limit) == ("feedback", limit) and cause.age > limit
+    assert cause.time == pytest.approx((k_detect + 1) * STEP)  # the end of the step that found it
+    assert r.aborted.time == pytest.approx(k_detect * STEP) and r.aborted.reason == str(cause)
     assert_safe_after(r, k_detect)
     # the emulator applied the safe voltage from the first safe command on
     assert r.trace.u_applied[k_detect + 1:] == [7.0] * (len(r.trace.u_applied) - k_detect - 1)
@@ -159,33 +171,42 @@ def test_stale_feedback_aborts_and_commands_the_safe_state_within_3_periods(fmus
     assert csv_rows(r.csv) == len(r.result.data)
 
 
-def test_silent_rig_in_lockstep_is_a_bus_error_and_the_master_commands_safe(fmus, tmp_path: Path) -> None:
+#: The step at which the default data-age bound (10 periods) aborts a rig silent from K0:
+#: data age (k - K0 + 2) periods after step k > 10 periods.
+K_DEFAULT_ABORT = K0 + 9
+
+
+def test_silent_rig_in_lockstep_aborts_on_data_age_without_waiting(fmus, tmp_path: Path) -> None:
     r = run(fmus, tmp_path, fault_event("silent", 0.0, None))
-    assert r.aborted is not None and isinstance(r.aborted.__cause__, BusError)
-    assert "no RigFeedback answered ValveCommand 100" in str(r.aborted)
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, FeedbackAgeError)
+    assert "11.0 ms old" in str(r.aborted)
     assert r.counts.silenced["RigFeedback"] >= 1
-    assert len(r.result.data) == K0 + 1
-    assert_safe_after(r, K0)
+    assert len(r.result.data) == K_DEFAULT_ABORT + 1
+    assert_safe_after(r, K_DEFAULT_ABORT)
     assert r.trace.safe[-1] and r.trace.u_applied[-1] == 7.0  # silent, but still listening
-    assert csv_rows(r.csv) == K0 + 1
+    assert csv_rows(r.csv) == K_DEFAULT_ABORT + 1
+    assert r.health["round_trip_max"] < 1.0  # no reply timeout was waited for
 
 
 def test_dying_emulator_thread(fmus, tmp_path: Path) -> None:
     r = run(fmus, tmp_path, fault_event("die", 0.0, None))
     assert r.emulator_ended == "died"
-    assert r.aborted is not None and isinstance(r.aborted.__cause__, BusError)
-    assert len(r.result.data) == K0 + 1 and csv_rows(r.csv) == K0 + 1
-    assert_safe_after(r, K0)
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, FeedbackAgeError)
+    assert len(r.result.data) == K_DEFAULT_ABORT + 1 and csv_rows(r.csv) == K_DEFAULT_ABORT + 1
+    assert_safe_after(r, K_DEFAULT_ABORT)
 
 
 def test_dying_emulator_process_over_socketcand(fmus, tmp_path: Path) -> None:
     r = run(fmus, tmp_path, faults=(FaultSpec(FaultKind.DIE, time=T0),), transport="socketcand")
     assert r.emulator_ended == "exit 3"  # smartbrake rig exits with 3 when killed by a fault
-    assert r.aborted is not None and isinstance(r.aborted.__cause__, BusError)
-    assert len(r.result.data) == K0 + 1 and csv_rows(r.csv) == K0 + 1
-    assert commands_in_log(r.blf)[-1]["Enable"] == 0  # the master still tried to command safe
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, FeedbackAgeError)
+    assert len(r.result.data) == K_DEFAULT_ABORT + 1 and csv_rows(r.csv) == K_DEFAULT_ABORT + 1
+    # the master tried to command safe; a send to the dead process is an error frame, never a sent frame
+    frames = [m for m in read_log(r.blf) if m.arbitration_id == 0x100]
+    tail = frames[-3:]
+    assert all(m.is_error_frame or (m.data[1] >> 4) & 1 == 0 for m in tail)
 
 
-def test_fault_request_needs_a_fault(fmus, tmp_path: Path) -> None:
+def test_the_rig_slot_has_no_parameters_to_set(fmus, tmp_path: Path) -> None:
     r = run(fmus, tmp_path, [Event(T0, "plant", {"w1": 0.3})])
-    assert r.aborted is not None and "only fault requests" in str(r.aborted)
+    assert r.aborted is not None and "plant slot (RigSlot) has no parameters to set (got w1)" in str(r.aborted)

@@ -9,7 +9,7 @@ quantizes exactly as the DBC does, must agree with the rig loop to rounding.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.recorder import Result
+from smartbrake.master.slot import ParameterValue, Slot
 
 STEP = 1e-3
 DURATION = 0.8
@@ -50,7 +51,7 @@ def fmu_loop(fmus: tuple[Path, Path]) -> Result:
     return closed_loop(plant_fmu_slot(plant), controller_fmu_slot(controller), STEP).run(DURATION, SIGNALS)
 
 
-class QuantizedPlant:
+class QuantizedPlant(Slot):
     """The plant FMU seen through the DBC: quantized command, set point and pressures.
 
     RigStatus values (shaft speed, brake torque) are not compared, so they are passed on.
@@ -58,16 +59,15 @@ class QuantizedPlant:
 
     def __init__(self, fmu: Path) -> None:
         self.inner: FMUSlot = plant_fmu_slot(fmu)
-        self.name = "plant"
-        self.input_names = self.inner.input_names
-        self.output_names = self.inner.output_names
+        super().__init__("plant", self.inner.input_names, self.inner.output_names,
+                         self.inner.input_units, self.inner.output_units)
         self._out = np.zeros(len(self.output_names))
 
-    def start(self, start_ns: int, step_ns: int, parameters: dict) -> None:
+    def _start(self, start_ns: int, step_ns: int, parameters: Mapping[str, ParameterValue]) -> None:
         self.inner.start(start_ns, step_ns, parameters)
         self._quantize()
 
-    def set_inputs(self, values: Sequence[float]) -> None:
+    def set_inputs(self, values: Sequence[float] | np.ndarray) -> None:
         self.inner.set_inputs([quantize("ValveCommand", "ValveVoltage", min(max(values[0], 0.0), 10.0)),
                                quantize("RigSetpoint", "ShaftSpeedSetpoint", values[1])])
 
@@ -84,10 +84,10 @@ class QuantizedPlant:
     def get_outputs(self) -> np.ndarray:
         return self._out
 
-    def set_parameters(self, parameters: dict) -> None:
+    def _set_parameters(self, parameters: Mapping[str, ParameterValue]) -> None:
         self.inner.set_parameters(parameters)
 
-    def stop(self) -> None:
+    def _stop(self) -> None:
         self.inner.stop()
 
 
@@ -123,7 +123,11 @@ def test_virtual_lockstep_reproduces_the_plant_fmu_loop(fmus, fmu_loop: Result, 
     for key in ("crc_errors", "counter_errors", "repeated", "timeouts", "range_errors", "lost_frames"):
         assert health[key] == 0, key
     assert np.all(np.isnan(result["plant.w2"]))
-    assert np.all(result["plant.feedback_age"] == 0.0)
+    # data age: the values after step k answer command k, sent one period before the step's end
+    assert result["plant.feedback_age"][0] == 0.0
+    np.testing.assert_allclose(result["plant.feedback_age"][1:], STEP, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result["plant.loop_delay"][1:], STEP, rtol=0, atol=1e-12)
+    assert health["late_frames"] == health["send_errors"] == health["stale_answers"] == 0
     # the measured shaft speed (RigStatus, from the first status after the set point) is the set point
     assert np.all(result["plant.shaft_speed"][1:] == pytest.approx(SPEED, abs=1e-9))
 

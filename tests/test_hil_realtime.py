@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from smartbrake.errors import DeadlineError, FeedbackAgeError, RunAborted
 from smartbrake.hil.canlog import read_log, valve_commands
 from smartbrake.hil.faults import FaultKind, FaultSpec
-from smartbrake.hil.realtime import DeadlineError, FeedbackAgeError, OverrunPolicy, RealTimePacer
+from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer
 from smartbrake.hil.rig_slot import OUTPUT_NAMES, UNITS
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
-from smartbrake.master.master import RunAborted
 
 STEP = 1e-3
 SIGNALS = {
@@ -75,11 +75,13 @@ def test_pacer_policy_aborts_after_consecutive_overruns() -> None:
     pacer = RealTimePacer(OverrunPolicy(max_consecutive_overruns=2), priority=None, lock_memory=False)
     pacer.start(1_000_000)
     pacer.wait(0)
-    with pytest.raises(DeadlineError, match="2 consecutive overruns"):
+    with pytest.raises(DeadlineError, match="2 consecutive overruns") as info:
         for k in range(1, 5):
             time.sleep(0.0025)
             pacer.wait(k)
     pacer.stop()
+    # the error says what happened as fields: two overruns in a row, the last at step 2, late
+    assert (info.value.overruns, info.value.step) == (2, 2) and info.value.late > 0
 
 
 def test_pacer_applies_and_restores_the_realtime_measures() -> None:
@@ -98,8 +100,14 @@ def test_pacer_applies_and_restores_the_realtime_measures() -> None:
 
 
 # ------------------------------------------------------------------ paced runs
+#: Bounds for real-time runs on a shared VM, where stalls of 100 ms happen: tests of
+#: counting and timing keep them off the abort path (tests of the bounds set their own).
+VM_POLICY = OverrunPolicy(max_feedback_age=0.5, max_loop_delay=0.5)
+
+
 def run_realtime(fmus, tmp_path: Path, duration: float, **options):
     plant, controller = fmus
+    options = {"overrun_policy": VM_POLICY, "watchdog": 0.5, **options}
     opts = RigOptions(transport="virtual", plant_fmu=plant, can_log=tmp_path / "can.blf", **options)
     with open_rig(opts, STEP) as rig:
         emulator = rig.emulator
@@ -150,15 +158,27 @@ def test_realtime_dropped_feedback_frames_are_all_counted(fmus, tmp_path: Path) 
 
 def test_realtime_delayed_frames_raise_the_measured_loop_delay(fmus, tmp_path: Path) -> None:
     fault = FaultSpec(FaultKind.DELAY, 0.02, time=0.05, duration=0.1, target="RigFeedback")
-    result, health, emulator, aborted = run_realtime(fmus, tmp_path, 0.3, faults=(fault,))
+    _, health, emulator, _ = run_realtime(fmus, tmp_path, 0.3, faults=(fault,))
     assert emulator.counts.delayed["RigFeedback"] > 50
     assert health["loop_delay_max"] >= 0.02  # held back 20 ms: at least 20 ms from command to echo
+    assert health["stale_answers"] == 0 and health["wrong_sequence"] == 0  # nothing reordered when it ended
+
+
+def test_realtime_delay_aborts_with_the_default_bounds(fmus, tmp_path: Path) -> None:
+    fault = FaultSpec(FaultKind.DELAY, 0.02, time=0.05, target="RigFeedback")
+    _, health, _, aborted = run_realtime(fmus, tmp_path, 1.0, faults=(fault,), overrun_policy=OverrunPolicy(),
+                                         watchdog=0.01)
+    # 20 ms held: the data in use gets older than 10 periods before the first late answer arrives
+    assert aborted is not None and isinstance(aborted.__cause__, FeedbackAgeError), aborted
+    assert health["feedback_age_limit"] == pytest.approx(0.01) and health["loop_delay_limit"] == pytest.approx(0.005)
+    commands = valve_commands(tmp_path / "can.blf")
+    assert not commands[-1]["Enable"]
 
 
 def test_realtime_silent_rig_aborts_on_feedback_age_and_commands_safe(fmus, tmp_path: Path) -> None:
     fault = FaultSpec(FaultKind.SILENT, time=0.1)
     policy = OverrunPolicy(max_feedback_age=0.05)
-    result, health, emulator, aborted = run_realtime(fmus, tmp_path, 1.0, faults=(fault,), overrun_policy=policy)
+    _, health, emulator, aborted = run_realtime(fmus, tmp_path, 1.0, faults=(fault,), overrun_policy=policy)
     assert aborted is not None and isinstance(aborted.__cause__, FeedbackAgeError)
     assert health["timeouts"] >= 1  # the E2E timeout of RigFeedback was counted on the way
     commands = valve_commands(tmp_path / "can.blf")
@@ -179,7 +199,10 @@ from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 out = Path(sys.argv[3])
 signals = {"p_ref": lambda t: np.full_like(t, 0.3e6), "shaft_speed": lambda t: 0 * t,
            "u_v_open_loop": lambda t: 0 * t + 7.0}
-with open_rig(RigOptions(transport="virtual", plant_fmu=Path(sys.argv[1]), can_log=out / "can.blf"), 1e-3) as rig:
+from smartbrake.hil.realtime import OverrunPolicy
+vm = OverrunPolicy(max_feedback_age=0.5, max_loop_delay=0.5)  # a shared VM stalls: keep the run going
+with open_rig(RigOptions(transport="virtual", plant_fmu=Path(sys.argv[1]), can_log=out / "can.blf",
+                         overrun_policy=vm, watchdog=0.5), 1e-3) as rig:
     closed_loop(rig.slot, controller_fmu_slot(sys.argv[2]), 1e-3).run(
         60.0, signals, pacer=rig.pacer, stream=out / "run.csv")
 """

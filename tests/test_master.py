@@ -32,9 +32,10 @@ from scipy.linalg import expm
 
 from smartbrake.controller.design import load_default_design
 from smartbrake.controller.reference import ControllerReference
-from smartbrake.errors import FMUError, InputError
+from smartbrake.errors import FMUError, InputError, RunAborted
 from smartbrake.master.closed_loop import SIGNALS, closed_loop, controller_fmu_slot, plant_fmu_slot
-from smartbrake.master.master import Event, Master, RunAborted
+from smartbrake.master import fast_loop
+from smartbrake.master.master import Event, Master
 
 STEP = 1e-3
 N = 2000
@@ -261,14 +262,16 @@ def test_not_a_zip_and_no_file_are_refused(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------- aborted runs
 
 def test_a_failing_fmu_mid_run_aborts_with_the_partial_result(fmus, loop: str) -> None:
-    # k_pc = 1e5 1/s makes the plant's internal RK4 (1e-4 s) unstable: in its first step the
+    # a valve gain of 100 MPa/V with the fastest line and valve: in its first step the
     # pressure leaves any sensor's range, and the controller refuses it in fmi2SetReal
     with pytest.raises(RunAborted) as info:
-        run(fmus, n=1000, events=[Event(0.3, "plant", {"k_pc": 1e5})])
+        run(fmus, n=1000, events=[Event(0.3, "plant", {"k_pc": 1e5, "k_po": 1e5, "k_dc": 1e8})])
     exc = info.value
     assert "\n" not in str(exc)
     assert str(exc).startswith("run aborted at t = 0.301000 s: controller (BrakeController.fmu): fmi2SetReal")
     assert "is out of range" in str(exc)
+    cause = exc.__cause__  # the C loop and the Python loop name the same call and status
+    assert isinstance(cause, FMUError) and (cause.function, cause.status) == ("fmi2SetReal", 3)
     r = exc.result
     assert len(r["time"]) == 302  # rows 0..301: the plant's bad step is recorded, the failed one not
     np.testing.assert_array_equal(r["time"], np.arange(len(r["time"])) * 1_000_000 * 1e-9)
@@ -324,3 +327,111 @@ def test_a_restarted_loop_reproduces_its_first_run(fmus) -> None:
     for column in first.columns:
         np.testing.assert_array_equal(first[column], second[column], err_msg=column)
     assert first.units["input.p_ref"] == "Pa" and first.units["input.shaft_speed"] == "rad/s"
+
+
+# ---------------------------------------------------------------------------- the C loop's calls
+
+class CountingLoop:
+    """The compiled C loop, with every call of ``sb_run`` counted (its step range)."""
+
+    def __init__(self) -> None:
+        self.lib = fast_loop.library()
+        assert self.lib is not None, "no C compiler: the C loop cannot be tested here"
+        self.calls: list[tuple[int, int]] = []
+
+    def sb_run(self, *args):  # type: ignore[no-untyped-def]
+        self.calls.append((args[10], args[11]))
+        return self.lib.sb_run(*args)
+
+
+@pytest.fixture
+def counting(monkeypatch) -> CountingLoop:
+    monkeypatch.delenv("SMARTBRAKE_PYTHON_LOOP", raising=False)
+    loop = CountingLoop()
+    monkeypatch.setattr(fast_loop, "library", lambda: loop)
+    return loop
+
+
+def test_the_c_loop_runs_in_one_call_when_nothing_asks_for_progress(fmus, counting: CountingLoop) -> None:
+    run(fmus, n=1000)
+    assert counting.calls == [(0, 1000)]
+
+
+def test_events_alone_split_the_c_loop(fmus, counting: CountingLoop) -> None:
+    run(fmus, n=1000, events=[Event(0.25, "controller", {"mode": 0}), Event(0.2504, "plant", {"k_pc": 41.0})])
+    assert counting.calls == [(0, 250), (250, 251), (251, 1000)]
+
+
+def test_progress_is_a_callback_inside_the_one_c_call(fmus, counting: CountingLoop, monkeypatch) -> None:
+    seen: list[tuple[int, int]] = []
+    fast = run(fmus, n=1050, progress=lambda k, n: seen.append((k, n)))
+    assert counting.calls == [(0, 1050)]
+    expected = [(k, 1050) for k in range(10, 1051, 10)]  # every n // 100 steps, and at the end
+    assert seen == expected
+    # the same calls from the Python loop, and the same rows as a run without progress
+    monkeypatch.setenv("SMARTBRAKE_PYTHON_LOOP", "1")
+    seen_python: list[tuple[int, int]] = []
+    slow = run(fmus, n=1050, progress=lambda k, n: seen_python.append((k, n)))
+    assert seen_python == expected
+    for c in fast.columns:
+        np.testing.assert_array_equal(fast[c], slow[c], err_msg=c)
+
+
+def test_an_interrupt_in_the_progress_callback_aborts_with_the_rows_so_far(fmus, loop: str) -> None:
+    def interrupt(k: int, n: int) -> None:
+        if k == 300:
+            raise KeyboardInterrupt
+
+    with pytest.raises(RunAborted, match=r"run aborted at t = 0.300000 s: interrupted") as info:
+        run(fmus, n=1000, progress=interrupt)
+    r = info.value.result
+    assert len(r["time"]) == 301  # rows 0..300: the step that reported 300 steps done is kept
+    np.testing.assert_allclose(r["plant.p_c"], truth(300, P_REF, SPEED)["p_c"], rtol=0, atol=TOLERANCE_PA)
+
+
+def test_a_streamed_c_loop_run_writes_every_row(fmus, tmp_path: Path, counting: CountingLoop) -> None:
+    r = run(fmus, n=1234, stream=tmp_path / "run.csv")
+    assert counting.calls == [(0, 1234)]
+    lines = (tmp_path / "run.csv").read_text().splitlines()
+    assert lines[0].split(",")[:2] == ["time [s]", "input.p_ref [Pa]"]
+    rows = np.loadtxt(lines[1:], delimiter=",")
+    assert rows.shape == (1235, len(r.columns))
+    np.testing.assert_allclose(rows[:, r.columns.index("plant.p_c")], r["plant.p_c"], rtol=1e-9)
+
+
+def test_three_slots_in_both_loops(fmus, monkeypatch) -> None:
+    """A second plant on the same command: the master is not built for two slots."""
+    def three() -> Master:
+        m = closed_loop(plant_fmu_slot(fmus[0]), controller_fmu_slot(fmus[1]), STEP)
+        twin = plant_fmu_slot(fmus[0], name="twin")
+        m = Master([*m.slots, twin], STEP)
+        for source, destination in (("plant.p_c", "controller.p_c"), ("plant.p_o", "controller.p_o"),
+                                    ("controller.u_v", "plant.u_v"), ("controller.u_v", "twin.u_v")):
+            m.connect(source, destination)
+        for signal, destination in (("shaft_speed", "plant.shaft_speed"), ("shaft_speed", "twin.shaft_speed"),
+                                    ("shaft_speed", "controller.shaft_speed"), ("p_ref", "controller.p_ref"),
+                                    ("u_v_open_loop", "controller.u_v_open_loop")):
+            m.feed(signal, destination)
+        return m
+
+    results = {}
+    for name in ("c", "python"):
+        if name == "python":
+            monkeypatch.setenv("SMARTBRAKE_PYTHON_LOOP", "1")
+        else:
+            monkeypatch.delenv("SMARTBRAKE_PYTHON_LOOP", raising=False)
+        results[name] = three().run(500 * STEP, signals(500))
+    fast, slow = results["c"], results["python"]
+    for c in fast.columns:
+        np.testing.assert_array_equal(fast[c], slow[c], err_msg=c)
+    np.testing.assert_array_equal(fast["twin.p_c"], fast["plant.p_c"])  # same inputs, same outputs
+    assert np.max(np.abs(fast["plant.p_c"] - truth(500, P_REF, SPEED)["p_c"])) < TOLERANCE_PA
+    assert fast.units["twin.p_c"] == "Pa"
+
+
+def test_a_signal_has_one_unit(fmus) -> None:
+    m = Master([controller_fmu_slot(fmus[1]), plant_fmu_slot(fmus[0])], STEP)
+    m.feed("p_ref", "controller.p_ref")
+    m.feed("p_ref", "plant.u_v")  # Pa into V
+    with pytest.raises(InputError, match=r"signal 'p_ref' drives controller.p_ref \[Pa\] and plant.u_v \[V\]"):
+        m.run(10 * STEP, signals(10))

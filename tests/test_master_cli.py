@@ -25,7 +25,7 @@ def _csv(path: Path) -> dict[str, np.ndarray]:
 
 def test_simulate_writes_the_result_and_the_plot(fmus, tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
-    assert simulate_main([*fmus, "-o", str(out), "--duration", "0.6", "--p-ref", "0:0.2,0.3:0.6",
+    assert simulate_main([*fmus, "-o", str(out), "--duration", "0.6", "--p-ref", "0:0.2 MPa,0.3:6 bar",
                           "--speed-rpm", "400", "--mode", "1", "--set", "plant.k_pc=45"]) == 0
     printed = capsys.readouterr().out
     assert str(out / "result.csv") in printed and str(out / "result.png") in printed
@@ -54,10 +54,23 @@ def test_mode_0_passes_the_open_loop_voltage_through(fmus, tmp_path: Path) -> No
 
 
 def test_a_staircase_holds_each_value_from_its_time() -> None:
-    steps = parse_reference("0:0.1, 0.0015:0.4 ,1:0.2")
+    steps = parse_reference("0:0.1MPa, 1.5 ms:400 kPa ,1:0.2 MPa")
     t = np.arange(5) * 1e-3 / 1.0
     np.testing.assert_allclose(staircase(steps, t), [0.1e6, 0.1e6, 0.4e6, 0.4e6, 0.4e6])
-    assert parse_reference("0.7") == [(0.0, 0.7)]
+    assert parse_reference("7 bar") == [(0.0, pytest.approx(0.7e6))]
+    assert parse_reference("7e5") == [(0.0, 7e5)]  # a bare number is SI (Pa), as in a scenario file
+
+
+def test_the_reference_has_the_range_of_a_scenario_file() -> None:
+    """[0, k_dc * (10 V - u_zero)]: 1.05 MPa for the nominal plant, more with a larger k_dc."""
+    assert parse_reference("1.05 MPa") == [(0.0, pytest.approx(1.05e6))]
+    with pytest.raises(InputError, match=r"--p-ref '5 MPa': the pressure reference reaches 5 MPa, outside \[0, 1.05\] MPa"):
+        parse_reference("5 MPa")
+    with pytest.raises(InputError, match="outside"):
+        parse_reference("0:0.2 MPa,1:-1 bar")
+    assert parse_reference("1.2 MPa", {"k_dc": 0.5e6}) == [(0.0, pytest.approx(1.2e6))]  # 0.5 MPa/V * 3 V
+    with pytest.raises(InputError, match="pressure"):
+        parse_reference("3 V")
 
 
 @pytest.mark.parametrize("text", ["abc", "0:1,x:2", "0.1:1", "0:1,0:2", "0:1,0.5:inf", "nan"])
@@ -71,6 +84,7 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
     (["--duration", "-1"], "not a positive whole number"),
     (["--step", "0"], "must be positive"),
     (["--p-ref", "0:1,0:2"], "times must increase"),
+    (["--p-ref", "5 MPa"], "outside [0, 1.05] MPa"),
     (["--set", "plant.k_pc"], "use plant.NAME=VALUE"),
     (["--set", "plant.u_v=3"], "is an input the loop drives"),
     (["--set", "controller.nope=3"], "has no variable 'nope'"),

@@ -13,7 +13,7 @@ import pytest
 
 from smartbrake.controller.cancellation import (
     SCHED_N,
-    default_mode2_design,
+    LoopPlant,
     design_mode2,
     oscillator,
     regulator_equations,
@@ -22,8 +22,15 @@ from smartbrake.controller.cancellation import (
 )
 from smartbrake.controller.design import design, load_default_design, rpm_to_rad_s
 from smartbrake.controller.reference_mode2 import Mode2Reference
-from smartbrake.fmu_src.controller_defaults import design_parameters
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.controller_defaults import (
+    default_mode2_design,
+    design_parameters,
+    named_mode2_design,
+    rig_fit_mode2_design,
+)
 from smartbrake.master.closed_loop import controller_fmu_slot
+import itertools
 
 MPA = 1e6
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,8 +125,6 @@ def _inputs(n: int) -> np.ndarray:
 
 @pytest.mark.parametrize("variant", ["default", "rig-fit design"])
 def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> None:
-    from smartbrake.controller.cancellation import rig_fit_mode2_design
-
     m2 = default_mode2_design() if variant == "default" else rig_fit_mode2_design().with_adaptation(
         adapt_gain=0.01, track_sigma=15.0)
     params = {"mode": 2, **({} if variant == "default" else {
@@ -164,7 +169,7 @@ TABLE = bench.table_cases()
 
 @pytest.mark.parametrize("case", [c for c in TABLE if c.group != "rig-fit"], ids=lambda c: f"{c.name}@{c.rpm:.0f}")
 def test_the_residual_oscillation_meets_the_goal(fmu_dir: Path, case) -> None:
-    r1, r2, ratio = bench.ratio(fmu_dir, case.plant, case.rpm, case.controller)
+    r1, _, ratio = bench.ratio(fmu_dir, case.plant, case.rpm, case.controller)
     assert r1 > 1e5  # mode 1 leaves the w2 oscillation (about 0.25 MPa peak to peak)
     assert ratio <= bench.GOALS[case.group], f"{case.name} at {case.rpm} rpm: ratio {ratio:.3f}"
 
@@ -217,8 +222,6 @@ def test_the_guard_fades_out_and_back_in(fmu_dir: Path) -> None:
 
 
 def test_loop_aware_design_on_the_papers_plant_is_the_plain_design() -> None:
-    from smartbrake.controller.cancellation import LoopPlant
-
     plain = default_mode2_design()
     aware = design_mode2(load_default_design(), loop_plant=LoopPlant())
     # the same cancellation (c* = 1); kappa differs, since the estimator sees the undelayed
@@ -245,9 +248,6 @@ def test_the_8_corners_stay_stable_and_track_no_worse(fmu_dir: Path, rpm: float)
 
 
 def test_named_mode2_designs() -> None:
-    from smartbrake.controller.cancellation import named_mode2_design, rig_fit_mode2_design
-    from smartbrake.errors import InputError
-
     paper = named_mode2_design("paper")
     assert paper == named_mode2_design()
     assert paper == {k: v for k, v in design_parameters(load_default_design()).items()
@@ -268,7 +268,7 @@ def test_saturation_degrades_gracefully(fmu_dir: Path) -> None:
     assert abs(rows[0.9]["mean_error"]) < 0.02e6
     # less and less is cancelled, never worse than mode 1 in peak to peak
     cancelled = [rows[p]["cancelled"] for p in sorted(rows)]
-    assert all(a >= b - 0.02 for a, b in zip(cancelled, cancelled[1:]))
+    assert all(a >= b - 0.02 for a, b in itertools.pairwise(cancelled))
     assert all(row["res2"] <= row["res1"] for row in rows.values())
 
 

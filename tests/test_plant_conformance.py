@@ -49,7 +49,7 @@ def test_validator_reports_nothing(plant_fmu):
 
 def test_exports_exactly_the_fmi2_api(plant_fmu):
     names = exported(binary(unpack(plant_fmu)))
-    assert FMI2_API <= names, sorted(FMI2_API - names)
+    assert names >= FMI2_API, sorted(FMI2_API - names)
     assert names - FMI2_API == set()
 
 
@@ -96,7 +96,7 @@ def rebuilt(plant_fmu, tmp_path_factory) -> Path:
 def test_source_fmu_rebuilds_and_simulates_identically(plant_fmu, rebuilt):
     assert validate_fmu(str(rebuilt)) == []
     so = binary(unpack(rebuilt))
-    assert FMI2_API <= exported(so)
+    assert exported(so) >= FMI2_API
     a, b = _valve_step(plant_fmu), _valve_step(rebuilt)
     for name in ("p_c", "p_o", "w2"):
         # different compiler flags (-O2 vs CMake Release -O3): equal to rounding

@@ -10,11 +10,20 @@ from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_names
 
 
+SETTLE = 1.0  # s: a u_v set before initialisation acts one dead time after the start
+
+
 def _step(fmu, params, u0, u1):
+    """At rest under u0 (settled for SETTLE), the step to u1 at 0.1 s; time from the settled point.
+    Without the pressure bounds, so an undershoot below 0 MPa would show."""
     p0 = 0.35 * MPa * (u0 - 7.0)
     with Instance(fmu, "CS") as inst:
-        inst.initialize(**params, u_v=u0, p_c_start=p0, p_o_start=p0)
-        return cs_run(inst, 0.8, 1e-3, ["p_c", "p_o"], [(0.1, {"u_v": u1})])
+        inst.initialize(**{"pressure_bounds": False, **params}, u_v=u0, p_c_start=p0, p_o_start=p0)
+        r = cs_run(inst, SETTLE + 0.8, 1e-3, ["p_c", "p_o"], [(SETTLE + 0.1, {"u_v": u1})])
+    keep = r["time"] >= SETTLE - 1e-9
+    r = {name: values[keep] for name, values in r.items()}
+    r["time"] = r["time"] - SETTLE
+    return r
 
 
 def _rise_time(t, y, y0, y1):

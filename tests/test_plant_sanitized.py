@@ -1,4 +1,4 @@
-"""Both FMUs under AddressSanitizer and UndefinedBehaviorSanitizer.
+"""Every FMU under AddressSanitizer and UndefinedBehaviorSanitizer.
 
 * The step-response, state and bad-call tests run again, in a subprocess, against the
   sanitizer build (LD_PRELOAD of libasan; leaks off, since Python itself leaks).
@@ -24,9 +24,11 @@ pytestmark = pytest.mark.sanitize
 
 RERUN = {
     "HydraulicBrake": (["test_plant_response.py", "test_plant_state.py", "test_plant_errors.py",
-                        "test_plant_history.py", "test_plant_w2.py"], "not libcosim"),
+                        "test_plant_history.py", "test_plant_w2.py", "test_plant_exact.py"], "not libcosim"),
     "BrakeController": (["test_controller_fmu.py", "test_controller_state.py", "test_mode2.py"],
                         "equal_the_python_reference or start_values or ticks or step or state or explicit or open_loop"),
+    "Drivetrain": (["test_drivetrain_fmu.py", "test_drivetrain_physics.py"], "not validator"),
+    "BrakeSupervisor": (["test_brake_supervisor.py"], "not validator"),
 }
 
 
@@ -93,7 +95,7 @@ class Worker:
         return err
 
 
-@pytest.fixture(scope="module", params=["HydraulicBrake", "BrakeController"])
+@pytest.fixture(scope="module", params=["HydraulicBrake", "BrakeController", "Drivetrain", "BrakeSupervisor"])
 def fuzz_target(request, fmu_build):
     """A fuzz worker on one FMU's sanitizer build, and the FMU's shape."""
     fmu = fmu_build(request.param, sanitize=True)

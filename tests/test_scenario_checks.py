@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from smartbrake.errors import InputError
-from smartbrake.scenarios import Check, CheckResult, evaluate_check
+from smartbrake.scenarios.checks import CheckResult, evaluate_check
+from smartbrake.scenarios.schema import Check
 from smartbrake.scenarios.signals import COLUMNS, TIME
 
 DT = 1e-3
@@ -99,7 +100,7 @@ def test_saturation_time_and_hil_counters() -> None:
 
 def test_a_missing_column_is_an_input_error() -> None:
     data = np.zeros(3, dtype=[(TIME, np.float64), ("plant.p_c", np.float64)])
-    with pytest.raises(InputError, match="input.p_ref"):
+    with pytest.raises(InputError, match=r"input\.p_ref"):
         evaluate_check(check(metric="rms_error", max=1), data)
 
 

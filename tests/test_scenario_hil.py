@@ -8,19 +8,19 @@ from pathlib import Path
 import pytest
 
 import smartbrake.scenarios
-from smartbrake.scenarios import load_scenario
+from smartbrake.scenarios.load import load_scenario
 from smartbrake.scenarios.runner import Runner
-from test_scenario_runner import K_DC, load, scenario_text
+from test_scenario_runner import load, scenario_text
 
 SCENARIO_DIR = Path(smartbrake.scenarios.__file__).parent
 
 
 @pytest.fixture(scope="module")
-def fmus(fmu_build) -> dict[str, Path]:  # noqa: ANN001
+def fmus(fmu_build) -> dict[str, Path]:
     return {"HydraulicBrake": fmu_build("HydraulicBrake"), "BrakeController": fmu_build("BrakeController")}
 
 
-def test_target_rig_runs_a_simulation_scenario_on_the_emulator_with_a_can_log(fmus, tmp_path: Path) -> None:  # noqa: ANN001
+def test_target_rig_runs_a_simulation_scenario_on_the_emulator_with_a_can_log(fmus, tmp_path: Path) -> None:
     from smartbrake.scenarios.report import write_scenario_report
 
     scenario = load(scenario_text("rig step", limit=0.8).replace('kind = "fmu"', 'kind = "fmu"\nparameters = { k_dc = "0.3 MPa/V" }'))
@@ -33,6 +33,9 @@ def test_target_rig_runs_a_simulation_scenario_on_the_emulator_with_a_can_log(fm
     assert final == pytest.approx(sim.checks[0].value, rel=2e-3)
     assert outcome.verdict == "fail"  # the bound is for k_dc = 0.35 MPa/V
     assert outcome.rig_health["crc_errors"] == 0 and outcome.rig_health["commands_sent"] >= 1000
+    rig = outcome.rig_health["rig"]  # rig health in the summary
+    assert rig["states_seen"] == ["RUNNING"] and rig["fault_bits_seen"] == [] and rig["watchdog_trips"] == []
+    assert rig["worst_data_age"] == pytest.approx(1e-3)  # lock-step: every answer is one period old
     assert "plant.feedback_age" in outcome.result.columns and "plant.rig_state" in outcome.result.columns
     import can
 
@@ -46,7 +49,7 @@ def test_target_rig_runs_a_simulation_scenario_on_the_emulator_with_a_can_log(fm
     assert summary["target"] == "rig" and "can.blf" in (tmp_path / "report.html").read_text()
 
 
-def test_a_silent_rig_ends_in_the_safe_state(fmus) -> None:  # noqa: ANN001
+def test_a_silent_rig_ends_in_the_safe_state(fmus) -> None:
     scenario = load_scenario(SCENARIO_DIR / "hil_fault_silent_safe_stop.toml")
     outcome = Runner(fmus=fmus, lockstep=True).run(scenario)  # deterministic: no VM stall trips the feedback age
     assert outcome.error == ""
@@ -60,7 +63,7 @@ def test_a_silent_rig_ends_in_the_safe_state(fmus) -> None:  # noqa: ANN001
     assert outcome.result.data["time"][-1] == pytest.approx(stop.value)
 
 
-def test_without_the_fault_the_safe_stop_check_fails(fmus) -> None:  # noqa: ANN001
+def test_without_the_fault_the_safe_stop_check_fails(fmus) -> None:
     text = (SCENARIO_DIR / "hil_fault_silent_safe_stop.toml").read_text()
     text = text[: text.index("[[events]]")] + text[text.index("[[checks]]"):]
     scenario = load(text.replace('duration = "2 s"', 'duration = "1.2 s"'))

@@ -16,7 +16,7 @@ from test_scenario_runner import scenario_text
     ("HydraulicBrake", PLANT_PARAMETERS, set()),
     ("BrakeController", CONTROLLER_PARAMETERS, {"mode", "Ts"}),
 ])
-def test_every_parameter_of_the_built_fmu_and_no_other(fmu_build, model: str, table, excluded: set[str]) -> None:  # noqa: ANN001
+def test_every_parameter_of_the_built_fmu_and_no_other(fmu_build, model: str, table, excluded: set[str]) -> None:
     md = read_model_description(str(fmu_build(model)))
     parameters = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
     assert set(table) == set(parameters) - excluded

@@ -8,8 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 import smartbrake.scenarios
 from test_scenario_runner import fmu_dir, fmus, scenario_text  # noqa: F401  (fixtures)
 
@@ -34,8 +32,8 @@ def test_scenario_files_are_collected_one_item_per_check(tmp_path: Path, fmu_dir
     assert "PASSED failing.toml::final pressure" in proc.stdout
     assert "FAILED failing.toml::stays below 0.5 MPa" in proc.stdout
     # the failure names the metric, its value and the bound
-    assert re.search(r"check failed: stays below 0\.5 MPa: max_value of plant\.p_c over \[0, 1\] s = 0\.7 MPa, "
-                     r"must be <= 0\.5 MPa", proc.stdout), proc.stdout
+    assert re.search(r"check failed: stays below 0\.5 MPa: max_value of plant\.p_c over \[0, 1\] s = 700 kPa, "
+                     r"must be <= 500 kPa", proc.stdout), proc.stdout
     assert "pyproject" not in proc.stdout and "other.toml" not in proc.stdout
 
 

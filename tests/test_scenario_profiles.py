@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.signal
 from pydantic import TypeAdapter, ValidationError
 
 from smartbrake.scenarios.profiles import PressureProfile, SpeedProfile, VoltageProfile
@@ -69,6 +70,10 @@ def test_chirp_is_a_linear_sweep_with_the_documented_phase_outside_the_window_of
     theta = 2 * math.pi * (f0 * tau + (f1 - f0) * tau**2 / (2 * (t1 - t0)))
     expected = np.where((t >= t0) & (t <= t1), 3e5 + 1e5 * np.cos(theta + phase), 3e5)
     assert profile.evaluate(t) == pytest.approx(expected, abs=1e-6)
+    # and the same as scipy's linear chirp, a second implementation
+    inside = (t >= t0) & (t <= t1)
+    scipy_chirp = scipy.signal.chirp(tau[inside], f0, t1 - t0, f1, method="linear", phi=math.degrees(phase))
+    assert profile.evaluate(t)[inside] == pytest.approx(3e5 + 1e5 * scipy_chirp, abs=1e-6)
     # instantaneous frequency f0 -> f1: d(theta)/dt / 2 pi at the two ends
     assert (theta[1001] - theta[1000]) / (2 * math.pi * 1e-3) == pytest.approx(f0 + (f1 - f0) * 0.5005 / 2, rel=1e-6)
 

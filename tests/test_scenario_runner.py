@@ -14,8 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smartbrake.scenarios.load import validate_text
+from smartbrake.scenarios import cli, validate_cli
+from smartbrake.scenarios import load as load_module
+from smartbrake.scenarios.load import Problem, validate_text
 from smartbrake.scenarios.runner import Overrides, Runner
+from smartbrake.scenarios.schema import Scenario
 
 K_DC = 0.35e6  # Pa/V, the plant FMU's start value: open loop settles at k_dc * (u_v - 7 V)
 
@@ -54,14 +57,14 @@ def scenario_text(name: str = "step", limit: float = 0.8) -> str:
     return STEP.format(name=name, limit=limit)
 
 
-def load(text: str, base: Path = Path(".")):  # noqa: ANN201
+def load(text: str, base: Path = Path(".")):
     scenario, problems = validate_text(text, "test.toml", base)
     assert problems == [], problems
     return scenario
 
 
 @pytest.fixture(scope="module")
-def fmus(fmu_build) -> dict[str, Path]:  # noqa: ANN001
+def fmus(fmu_build) -> dict[str, Path]:
     return {"HydraulicBrake": fmu_build("HydraulicBrake"), "BrakeController": fmu_build("BrakeController")}
 
 
@@ -142,13 +145,13 @@ def passing_run(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> tupl
     return work, proc
 
 
-def test_run_exit_code_0_when_every_check_passes(passing_run) -> None:  # noqa: ANN001
+def test_run_exit_code_0_when_every_check_passes(passing_run) -> None:
     _, proc = passing_run
     assert proc.returncode == 0, proc.stderr
     assert "PASS  open loop step (2/2 checks" in proc.stdout
 
 
-def test_run_writes_csv_with_units_and_mf4_with_units(passing_run) -> None:  # noqa: ANN001
+def test_run_writes_csv_with_units_and_mf4_with_units(passing_run) -> None:
     from asammdf import MDF
 
     work, _ = passing_run
@@ -169,7 +172,7 @@ def test_run_writes_csv_with_units_and_mf4_with_units(passing_run) -> None:  # n
     assert p_c_csv[-1] == pytest.approx(K_DC * 2.0, rel=1e-3)
 
 
-def test_run_summary_holds_checks_verdict_checksums_and_design(passing_run, fmu_dir: Path) -> None:  # noqa: ANN001
+def test_run_summary_holds_checks_verdict_checksums_and_design(passing_run, fmu_dir: Path) -> None:
     work, _ = passing_run
     summary = json.loads((work / "out" / "open-loop-step" / "summary.json").read_text())
     assert summary["verdict"] == "pass"
@@ -183,7 +186,7 @@ def test_run_summary_holds_checks_verdict_checksums_and_design(passing_run, fmu_
     assert summary["controller_parameters"] == {"mode": 0}
 
 
-def test_run_html_shows_every_check_and_plot_and_the_index_links_it(passing_run) -> None:  # noqa: ANN001
+def test_run_html_shows_every_check_and_plot_and_the_index_links_it(passing_run) -> None:
     work, proc = passing_run
     folder = work / "out" / "open-loop-step"
     page = (folder / "report.html").read_text()
@@ -208,7 +211,7 @@ def test_run_exit_code_1_and_junit_failures_when_a_check_fails(tmp_path: Path, f
     assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("4", "1", "0")
     failures = root.findall(".//testcase/failure")
     assert len(failures) == 1
-    assert "0.7 MPa" in failures[0].get("message") and "<= 0.5 MPa" in failures[0].get("message")
+    assert "= 700 kPa" in failures[0].get("message") and "<= 500 kPa" in failures[0].get("message")
     suites = {s.get("name"): s for s in root.findall("testsuite")}
     assert suites["a"].get("failures") == "1" and suites["b"].get("failures") == "0"
 
@@ -241,3 +244,41 @@ def test_validate_verb(tmp_path: Path) -> None:
     proc = smartbrake("validate", "good.toml", cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"good.toml:{text.splitlines().index('mode = 7') + 1}: controller.mode: must be 0, 1 or 2, not 7"
+
+
+def test_validate_run_and_sweep_parse_each_file_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    parsed: list[str] = []
+    real = load_module.validate_text
+
+    def counting(text: str, file: str = "<scenario>", base_dir: Path | None = None) -> tuple[Scenario | None, list[Problem]]:
+        parsed.append(file)
+        return real(text, file, base_dir)
+
+    monkeypatch.setattr(load_module, "validate_text", counting)
+    good = tmp_path / "good.toml"
+    good.write_text(scenario_text("good"))
+    assert validate_cli.validate_main([str(good)]) == validate_cli.EXIT_PASS
+    assert parsed == [str(good)]
+    parsed.clear()
+    assert cli.sweep_main([str(good)]) == cli.EXIT_ERROR  # no [sweep] table: known from the one parse
+    assert parsed == [str(good)]
+    parsed.clear()
+
+    class Stop(Exception):
+        pass
+
+    def stop_at_the_runner(*args: object, **kwargs: object) -> None:
+        raise Stop
+
+    monkeypatch.setattr(cli, "Runner", stop_at_the_runner)
+    with pytest.raises(Stop):
+        cli.run_main([str(good), "-o", str(tmp_path / "out")])
+    assert parsed == [str(good)]
+
+
+def test_run_names_the_folder_that_holds_no_scenario(tmp_path: Path) -> None:
+    folder = tmp_path / "some.toml"
+    folder.mkdir()
+    proc = smartbrake("run", "some.toml/", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("some.toml/: no scenario files"), proc.stderr

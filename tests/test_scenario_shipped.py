@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import smartbrake.scenarios
-from smartbrake.scenarios import Scenario, load_scenario, validate
+from smartbrake.scenarios.load import load_scenario, validate
+from smartbrake.scenarios.schema import Scenario
 
 SCENARIO_DIR = Path(smartbrake.scenarios.__file__).parent
 SHIPPED = sorted(SCENARIO_DIR.glob("*.toml"))

@@ -40,7 +40,7 @@ std = "5 1/s"
 """
 
 
-def load(text: str):  # noqa: ANN201
+def load(text: str):
     scenario, problems = validate_text(text, "sweep.toml", Path("."))
     assert problems == [], problems
     return scenario
@@ -67,12 +67,12 @@ def test_monte_carlo_draws_come_from_the_seed_in_axis_order() -> None:
 
 
 @pytest.fixture(scope="module")
-def fmus(fmu_build) -> dict[str, Path]:  # noqa: ANN001
+def fmus(fmu_build) -> dict[str, Path]:
     return {"HydraulicBrake": fmu_build("HydraulicBrake"), "BrakeController": fmu_build("BrakeController")}
 
 
 @pytest.fixture(scope="module")
-def client():  # noqa: ANN201
+def client():
     """One local cluster of two worker processes for the module (its start-up is slow)."""
     from distributed import Client
 
@@ -82,7 +82,7 @@ def client():  # noqa: ANN201
         yield c
 
 
-def test_the_table_is_the_same_on_two_workers_one_worker_and_in_process(client, fmus, tmp_path: Path) -> None:  # noqa: ANN001
+def test_the_table_is_the_same_on_two_workers_one_worker_and_in_process(client, fmus, tmp_path: Path) -> None:
     from distributed import Client, LocalCluster
 
     scenario = load(MONTE_CARLO)
@@ -102,11 +102,12 @@ def test_the_table_is_the_same_on_two_workers_one_worker_and_in_process(client, 
     table = pyarrow.parquet.read_table(tmp_path / "two" / "results.parquet").to_pylist()
     assert table == two.rows
     assert (tmp_path / "two" / "results.csv").read_text().splitlines()[0].startswith('"run","plant.k_po","plant.k_dc"')
-    for name in ("check_0.png", "check_1.png", "worst_case.png", "worst_case/report.html"):
+    # one plot per check, named after it
+    for name in ("final-pressure.png", "stays-below-0.8-mpa.png", "worst_case.png", "worst_case/report.html"):
         assert (tmp_path / "two" / name).is_file(), name
 
 
-def test_the_worst_case_is_the_run_furthest_outside_a_bound(client, fmus) -> None:  # noqa: ANN001
+def test_the_worst_case_is_the_run_furthest_outside_a_bound(client, fmus) -> None:
     table = run_sweep(load(GRID), None, client=client, fmus=fmus)
     worst = table.worst()
     # final pressure 2 V * k_dc: furthest from [0.69, 0.71] MPa at k_dc = 0.3 MPa/V (0.6 MPa, 13 % below)
@@ -116,8 +117,71 @@ def test_the_worst_case_is_the_run_furthest_outside_a_bound(client, fmus) -> Non
     assert math.isfinite(worst["final pressure"])
 
 
-def test_the_local_cluster_listens_on_loopback_only(client) -> None:  # noqa: ANN001
+def test_the_local_cluster_listens_on_loopback_only(client) -> None:
     info = client.scheduler_info()
     assert client.scheduler.address.startswith("tcp://127.0.0.1:")
     assert len(info["workers"]) == 2
     assert all(address.startswith("tcp://127.0.0.1:") for address in info["workers"])
+
+
+def test_kept_instances_give_the_rows_of_fresh_ones_bit_for_bit(fmus: dict[str, Path]) -> None:
+    """A worker keeps one instance per FMU, reset with fmi2Reset between runs."""
+    from smartbrake.scenarios import sweep
+
+    scenario = load(MONTE_CARLO)
+    runs = sweep_runs(scenario)
+    blobs = {k: p.read_bytes() for k, p in fmus.items()}
+    fresh = run_chunk(scenario, runs, blobs, keep_loaded=False)
+    kept = run_chunk(scenario, runs[:4], blobs) + run_chunk(scenario, runs[4:], blobs)
+    assert kept == fresh
+    runner = next(r for key, r in sweep._RUNNERS.items() if key[0] is True)
+    slots = list(runner._kept.values())
+    assert sorted(s.name for s in slots) == ["controller", "plant"]
+    instances = [s._component.value for s in slots]
+    assert all(instances)
+    # the same instances again (not reloaded), in reverse order: the same rows
+    again = [row for run in reversed(runs) for row in run_chunk(scenario, [run], blobs)]
+    assert [s._component.value for s in slots] == instances
+    assert again[::-1] == fresh
+
+
+def test_ctrl_c_writes_the_finished_rows_marked_partial(fmus: dict[str, Path], tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    import tqdm
+    from distributed import Client, LocalCluster
+
+    from smartbrake.scenarios.sweep import SweepInterrupted
+
+    class Interrupting(tqdm.tqdm):  # type: ignore[misc]
+        def update(self, n: float | None = 1) -> bool | None:  # Ctrl-C right after the first chunk came in
+            super().update(n)
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(tqdm, "tqdm", Interrupting)
+    scenario = load(MONTE_CARLO)
+    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address="127.0.0.1:0") as cluster, \
+            Client(cluster) as c, pytest.raises(SweepInterrupted) as info:
+        run_sweep(scenario, tmp_path / "cut", client=c, fmus=fmus)
+    table = info.value.table
+    assert table.partial and 0 < len(table.rows) < table.total == 10
+    stored = pyarrow.parquet.read_table(tmp_path / "cut" / "results.parquet")
+    assert stored.to_pylist() == table.rows
+    assert stored.schema.metadata[b"smartbrake.partial"] == b"true"
+    assert f"{len(table.rows)} of 10 runs" in (tmp_path / "cut" / "PARTIAL").read_text()
+    assert "interrupted: partial results" in table.describe()
+    assert not (tmp_path / "cut" / "worst_case.png").exists()
+
+
+def test_per_run_reports_only_on_request(client, fmus: dict[str, Path], tmp_path: Path) -> None:
+    import json
+
+    scenario = load(GRID)
+    table = run_sweep(scenario, tmp_path / "plain", client=client, fmus=fmus, plots=False)
+    assert not (tmp_path / "plain" / "runs").exists()
+    table = run_sweep(scenario, tmp_path / "all", client=client, fmus=fmus, plots=False, reports=True)
+    folders = sorted((tmp_path / "all" / "runs").iterdir())
+    assert [f.name for f in folders] == [f"run_{i:05d}" for i in range(6)]
+    for row, folder in zip(table.rows, folders, strict=True):
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["verdict"] == row["verdict"]
+        assert any(folder.glob("*.csv")), folder

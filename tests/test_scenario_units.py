@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from smartbrake.scenarios import load_scenario, validate
-from smartbrake.scenarios import units
-from smartbrake.scenarios.units import to_si
+from smartbrake import units
+from smartbrake.scenarios.load import load_scenario, validate
+from smartbrake.units import to_si
 
 
 @pytest.mark.parametrize(

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from smartbrake.scenarios import ScenarioError, load_scenario, validate
+from smartbrake.errors import ScenarioError
+from smartbrake.scenarios.load import load_scenario, validate
 from smartbrake.scenarios.locate import KeyLocator
 
 # A valid closed-loop scenario; each case below changes it in one place. The line

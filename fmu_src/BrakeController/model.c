@@ -24,7 +24,8 @@
  * the residual, back in when the operating point moves. Only the cancelling part of the input
  * reaches the estimator delayed by D, so with nothing cancelled the estimator is mode 1's.
  *
- * A communication step of n * Ts runs n ticks on the inputs sampled at its start.
+ * A communication step of n * Ts runs n ticks on the inputs sampled at its start (n = 0 for a
+ * step shorter than the rounding tolerance, a no-op).
  * The same order of operations is controller.reference.ControllerReference (modes 0, 1) and
  * controller.reference_mode2.Mode2Reference (mode 2). */
 #include <math.h>
@@ -33,6 +34,7 @@
 
 #define MPA 1e6
 #define MAX_TICKS_PER_STEP 10000000L /* 10^4 s at 1 ms: a step that long is a mistake */
+#define STEP_TOLERANCE 1e-6          /* of a tick: what rounding of a communication step may leave */
 
 static int design_set_explicitly(const ModelInstance *m) {
     unsigned k;
@@ -440,9 +442,15 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
         return fmi2Error;
     }
     n = (long)floor(n_real + 0.5);
-    if (n < 1 || fabs(n_real - (double)n) > 1e-6 * (n_real > 1.0 ? n_real : 1.0)) {
+    /* a multiple of Ts within rounding (a float sum of Ts steps) is n ticks; a step shorter
+     * than the rounding tolerance (OMSimulator ends a run with one of 2e-13 s) is none */
+    if (fabs(n_real - (double)n) > STEP_TOLERANCE * (n_real > 1.0 ? n_real : 1.0)) {
         fmu_log_error(m, "fmi2DoStep: communication step %g s is not a whole multiple of Ts = %g s", h, R(m, Ts));
         return fmi2Error;
+    }
+    if (n == 0) {
+        fmu_log_info(m, "fmi2DoStep: a step of %g s is below the rounding of Ts = %g s: no tick", h, R(m, Ts));
+        return fmi2OK;
     }
     for (k = 0; k < n; k++) {
         if (I(m, mode) == 2) tick_mode2(m);

@@ -20,21 +20,6 @@
 #define MASK_ME_GET (ST_INIT | ST_EVENT | ST_CONT | ST_TERMINATED | ST_ERROR)
 #define MASK_STATUS (ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED)
 
-static const char *state_name(int s) {
-    switch (s) {
-    case ST_START_END: return "StartAndEnd";
-    case ST_INSTANTIATED: return "Instantiated";
-    case ST_INIT: return "InitializationMode";
-    case ST_EVENT: return "EventMode";
-    case ST_CONT: return "ContinuousTimeMode";
-    case ST_STEP_COMPLETE: return "StepComplete";
-    case ST_STEP_FAILED: return "StepFailed";
-    case ST_TERMINATED: return "Terminated";
-    case ST_ERROR: return "Error";
-    default: return "unknown";
-    }
-}
-
 /* ---------------------------------------------------------------- logging */
 
 /* Format, double every '%' (the message is the logger's format string: importers that print
@@ -89,18 +74,14 @@ void fmu_log_info(ModelInstance *m, const char *fmt, ...) {
 
 /* ---------------------------------------------------------------- the guard */
 
-/* Every entry point that takes an instance starts here: a NULL instance, or a call in a
- * state outside the function's mask, is refused with a logged "illegal call sequence". */
-static int guard(ModelInstance *m, const char *fn, int mask) {
-    if (m == NULL) return 0;
-    if (m->log_calls && m->logging_on && m->cb.logger)
-        m->cb.logger(m->cb.componentEnvironment, m->instance_name, fmi2OK, "logCalls", fn);
-    if (!(m->v.call_state & mask)) {
-        fmu_log_error(m, "%s: illegal call sequence: not allowed in state %s", fn, state_name(m->v.call_state));
-        return 0;
-    }
-    return 1;
+/* The logCalls message of one entry point (layer_common.h's guard). */
+static void log_call(ModelInstance *m, const char *fn) {
+    if (m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->instance_name, fmi2OK, "logCalls", fn);
 }
+
+#define STATE_MAGIC "SBFMUST"
+#define STEP_STATE_NAME "StepComplete"
+#include "layer_common.h"
 
 /* One place that escalates: Error puts the instance into the Error state. */
 static fmi2Status escalate(ModelInstance *m, fmi2Status status) {
@@ -114,27 +95,6 @@ static fmi2Status escalate(ModelInstance *m, fmi2Status status) {
     if (!guard(m, fn, mask)) return fmi2Error
 
 #define FAIL(...) do { fmu_log_error(m, __VA_ARGS__); return escalate(m, fmi2Error); } while (0)
-
-static void apply_start_values(ModelInstance *m) {
-    unsigned k;
-    for (k = 0; k < NVARS; k++) {
-        if (k < NR) m->v.r[k] = VARS[k].start;
-        else if (k < NR + NI) m->v.i[k - VR_INT_BASE] = (fmi2Integer)VARS[k].start;
-        else m->v.b[k - VR_BOOL_BASE] = VARS[k].start != 0.0;
-        m->v.set_by_user[k] = 0;
-    }
-    m->v.time = 0.0;
-    m->v.dirty = 1;
-    memset(&m->v.model, 0, sizeof m->v.model);
-    model_reset(m);
-}
-
-static void update_if_dirty(ModelInstance *m) {
-    if (m->v.dirty) {
-        model_update(m);
-        m->v.dirty = 0;
-    }
-}
 
 /* ---------------------------------------------------------------- common functions */
 
@@ -271,36 +231,6 @@ static int check_vrs(ModelInstance *m, const char *fn, const fmi2ValueReference 
     return 1;
 }
 
-/* Whether the variable at vr may be set in the current state (FMI 2.0 tables 2.2.7 and 4.2.4). */
-static int settable(ModelInstance *m, const char *fn, unsigned vr) {
-    const VarInfo *vi = &VARS[vr];
-    int s = m->v.call_state;
-    int ok = 0;
-    if (vi->causality == CAUS_PARAMETER) {
-        if (vi->variability == VAR_FIXED) ok = (s & (ST_INSTANTIATED | ST_INIT)) != 0;
-        else if (vi->variability == VAR_TUNABLE) ok = (s & (ST_INSTANTIATED | ST_INIT | ST_EVENT | ST_STEP_COMPLETE)) != 0;
-    } else if (vi->causality == CAUS_INPUT) {
-        ok = (s & (ST_INSTANTIATED | ST_INIT | ST_EVENT | ST_STEP_COMPLETE)) != 0 ||
-             ((s & ST_CONT) && vi->variability == VAR_CONTINUOUS);
-    }
-    if (!ok) fmu_log_error(m, "%s: variable %s (vr %u) cannot be set in state %s", fn, vi->name, vr, state_name(s));
-    return ok;
-}
-
-static int in_range(ModelInstance *m, const char *fn, unsigned vr, double x) {
-    const VarInfo *vi = &VARS[vr];
-    if (!isfinite(x)) {
-        fmu_log_error(m, "%s: %s = %g is not a finite number", fn, vi->name, x);
-        return 0;
-    }
-    if ((vi->has_min && x < vi->min) || (vi->has_max && x > vi->max)) {
-        fmu_log_error(m, "%s: %s = %g is out of range [%g, %g]", fn, vi->name, x,
-                      vi->has_min ? vi->min : -HUGE_VAL, vi->has_max ? vi->max : HUGE_VAL);
-        return 0;
-    }
-    return 1;
-}
-
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     size_t k;
     GUARD("fmi2GetReal", MASK_GET);
@@ -386,33 +316,6 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---------------------------------------------------------------- FMU state */
 
-/* Serialized layout: header, then the InstanceValues bytes (values only, no pointers). */
-typedef struct {
-    char magic[8];
-    unsigned int layout_size;
-    unsigned int guid_hash;
-    unsigned int body_hash; /* FNV-1a of the InstanceValues bytes: corrupt bytes are refused */
-    unsigned int reserved;
-} StateHeader;
-
-static unsigned int fnv1a(const unsigned char *p, size_t n, unsigned int h) {
-    size_t k;
-    for (k = 0; k < n; k++) {
-        h ^= p[k];
-        h *= 16777619u;
-    }
-    return h;
-}
-
-static unsigned int guid_hash(void) {
-    return fnv1a((const unsigned char *)MODEL_GUID, strlen(MODEL_GUID), 2166136261u);
-}
-
-/* A call state that fmi2GetFMUstate can have captured: exactly one bit of its mask. */
-static int valid_saved_state(int call_state) {
-    return (call_state & MASK_FMUSTATE_GET) != 0 && (call_state & (call_state - 1)) == 0;
-}
-
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     InstanceValues *copy;
     GUARD("fmi2GetFMUstate", MASK_FMUSTATE_GET);
@@ -447,49 +350,33 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     GUARD("fmi2SerializedFMUstateSize", MASK_FMUSTATE_SET);
     if (FMUstate == NULL || size == NULL) FAIL("fmi2SerializedFMUstateSize: NULL argument");
-    *size = sizeof(StateHeader) + sizeof(InstanceValues);
+    *size = SERIALIZED_SIZE;
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    StateHeader h;
     GUARD("fmi2SerializeFMUstate", MASK_FMUSTATE_SET);
     if (FMUstate == NULL || serializedState == NULL) FAIL("fmi2SerializeFMUstate: NULL argument");
-    if (size < sizeof h + sizeof(InstanceValues))
-        FAIL("fmi2SerializeFMUstate: buffer of %u bytes is too small, need %u", (unsigned)size,
-             (unsigned)(sizeof h + sizeof(InstanceValues)));
-    memset(&h, 0, sizeof h);
-    memcpy(h.magic, "SBFMUST", 8);
-    h.layout_size = (unsigned int)sizeof(InstanceValues);
-    h.guid_hash = guid_hash();
-    h.body_hash = fnv1a((const unsigned char *)FMUstate, sizeof(InstanceValues), 2166136261u);
-    memcpy(serializedState, &h, sizeof h);
-    memcpy(serializedState + sizeof h, FMUstate, sizeof(InstanceValues));
+    if (size < SERIALIZED_SIZE)
+        FAIL("fmi2SerializeFMUstate: buffer of %u bytes is too small, need %u", (unsigned)size, (unsigned)SERIALIZED_SIZE);
+    serialize_values((const InstanceValues *)FMUstate, (unsigned char *)serializedState);
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    StateHeader h;
     InstanceValues *copy;
-    int saved_call_state;
+    const char *problem;
     GUARD("fmi2DeSerializeFMUstate", MASK_FMUSTATE_SET);
     if (serializedState == NULL || FMUstate == NULL) FAIL("fmi2DeSerializeFMUstate: NULL argument");
-    if (size != sizeof h + sizeof(InstanceValues))
-        FAIL("fmi2DeSerializeFMUstate: %u bytes is not a serialized state of %s", (unsigned)size, MODEL_IDENTIFIER_STR);
-    memcpy(&h, serializedState, sizeof h);
-    if (memcmp(h.magic, "SBFMUST", 8) != 0 || h.layout_size != sizeof(InstanceValues) || h.guid_hash != guid_hash())
-        FAIL("fmi2DeSerializeFMUstate: the state was serialized by another FMU or version");
-    if (h.body_hash != fnv1a((const unsigned char *)serializedState + sizeof h, sizeof(InstanceValues), 2166136261u))
-        FAIL("fmi2DeSerializeFMUstate: corrupt state (checksum mismatch)");
-    memcpy(&saved_call_state, serializedState + sizeof h + offsetof(InstanceValues, call_state), sizeof saved_call_state);
-    if (!valid_saved_state(saved_call_state)) FAIL("fmi2DeSerializeFMUstate: corrupt state");
+    problem = deserialize_problem((const unsigned char *)serializedState, size);
+    if (problem != NULL) FAIL("fmi2DeSerializeFMUstate: %s", problem);
     copy = (InstanceValues *)*FMUstate;
     if (copy == NULL) {
         copy = (InstanceValues *)m->cb.allocateMemory(1, sizeof(InstanceValues));
         if (copy == NULL) FAIL("fmi2DeSerializeFMUstate: out of memory");
     }
-    memcpy(copy, serializedState + sizeof h, sizeof(InstanceValues));
+    memcpy(copy, (const unsigned char *)serializedState + sizeof(StateHeader), sizeof(InstanceValues));
     *FMUstate = copy;
     return fmi2OK;
 }
@@ -563,10 +450,7 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     size_t k;
     GUARD("fmi2SetContinuousStates", ST_CONT);
-    if (nx != NX) FAIL("fmi2SetContinuousStates: nx = %u, expected %u", (unsigned)nx, (unsigned)NX);
-    if (nx > 0 && x == NULL) FAIL("fmi2SetContinuousStates: x is NULL");
-    for (k = 0; k < nx; k++)
-        if (!isfinite(x[k])) FAIL("fmi2SetContinuousStates: state %s = %g is not finite", VARS[STATE_VRS[k]].name, x[k]);
+    if (!check_states(m, "fmi2SetContinuousStates", x, nx, 1)) return escalate(m, fmi2Error);
     for (k = 0; k < nx; k++) m->v.r[STATE_VRS[k]] = x[k];
     m->v.dirty = 1;
     return fmi2OK;
@@ -575,8 +459,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     size_t k;
     GUARD("fmi2GetDerivatives", MASK_ME_GET);
-    if (nx != NX) FAIL("fmi2GetDerivatives: nx = %u, expected %u", (unsigned)nx, (unsigned)NX);
-    if (nx > 0 && derivatives == NULL) FAIL("fmi2GetDerivatives: derivatives is NULL");
+    if (!check_states(m, "fmi2GetDerivatives", derivatives, nx, 0)) return escalate(m, fmi2Error);
     update_if_dirty(m);
     for (k = 0; k < nx; k++) derivatives[k] = m->v.r[DER_VRS[k]];
     return fmi2OK;
@@ -584,16 +467,21 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
     GUARD("fmi2GetEventIndicators", MASK_ME_GET);
+    if (ni != NZ) FAIL("fmi2GetEventIndicators: ni = %u, this FMU has %u event indicators", (unsigned)ni, (unsigned)NZ);
+#if NZ > 0
+    if (eventIndicators == NULL) FAIL("fmi2GetEventIndicators: eventIndicators is NULL");
+    if (m->v.call_state != ST_ERROR) update_if_dirty(m);
+    model_event_indicators(m, eventIndicators);
+#else
     (void)eventIndicators;
-    if (ni != 0) FAIL("fmi2GetEventIndicators: ni = %u, this FMU has no event indicators", (unsigned)ni);
+#endif
     return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     size_t k;
     GUARD("fmi2GetContinuousStates", MASK_ME_GET);
-    if (nx != NX) FAIL("fmi2GetContinuousStates: nx = %u, expected %u", (unsigned)nx, (unsigned)NX);
-    if (nx > 0 && x == NULL) FAIL("fmi2GetContinuousStates: x is NULL");
+    if (!check_states(m, "fmi2GetContinuousStates", x, nx, 0)) return escalate(m, fmi2Error);
     for (k = 0; k < nx; k++) x[k] = m->v.r[STATE_VRS[k]];
     return fmi2OK;
 }
@@ -601,8 +489,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     size_t k;
     GUARD("fmi2GetNominalsOfContinuousStates", MASK_ME_GET | ST_INSTANTIATED);
-    if (nx != NX) FAIL("fmi2GetNominalsOfContinuousStates: nx = %u, expected %u", (unsigned)nx, (unsigned)NX);
-    if (nx > 0 && x_nominal == NULL) FAIL("fmi2GetNominalsOfContinuousStates: x_nominal is NULL");
+    if (!check_states(m, "fmi2GetNominalsOfContinuousStates", x_nominal, nx, 0)) return escalate(m, fmi2Error);
     for (k = 0; k < nx; k++) x_nominal[k] = 1.0;
     return fmi2OK;
 }

@@ -1,0 +1,55 @@
+"""Which files are scenarios: ``*.toml`` files with a ``[[checks]]`` table.
+
+Reads text only (no schema), so that the pytest plugin can decide what to collect
+without importing the scenario models.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from smartbrake.errors import InputError
+
+__all__ = ["is_scenario_file", "scenario_files"]
+
+
+#: A line that opens a ``[[checks]]`` table: what makes a TOML file a scenario to run.
+_CHECKS_TABLE = re.compile(r"^[ \t]*\[\[[ \t]*checks[ \t]*\]\]", re.MULTILINE)
+
+
+def is_scenario_file(path: str | Path) -> bool:
+    """Whether ``path`` is a scenario to run: a ``*.toml`` file with a ``[[checks]]`` table.
+
+    The test is on the text, not the parsed TOML, so that a scenario with a syntax error
+    is still recognised (and reported) rather than skipped; ``pyproject.toml`` and other
+    TOML files have no ``[[checks]]`` and are left alone.
+    """
+    path = Path(path)
+    if path.suffix != ".toml" or not path.is_file():
+        return False
+    try:
+        return _CHECKS_TABLE.search(path.read_text(encoding="utf-8", errors="replace")) is not None
+    except OSError:
+        return False
+
+
+def scenario_files(paths: list[str | Path]) -> list[Path]:
+    """Expand files and directories into scenario files (directories: :func:`is_scenario_file`, sorted).
+
+    Files named explicitly are kept whatever their content; a missing path is an error.
+
+    Raises
+    ------
+    InputError
+        If a path does not exist.
+    """
+    found: list[Path] = []
+    for entry in map(Path, paths):
+        if entry.is_dir():
+            found += sorted(p for p in entry.glob("*.toml") if is_scenario_file(p))
+        elif entry.is_file():
+            found.append(entry)
+        else:
+            raise InputError(f"{entry}: no such scenario file or directory")
+    return found

@@ -1,0 +1,78 @@
+"""The ``smartbrake`` dispatcher and ``smartbrake scenarios``: --version, a closed pipe, the shipped scenarios."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from smartbrake.cli import EXIT_BROKEN_PIPE, main
+from smartbrake.scenarios.shipped_cli import SHIPPED
+from smartbrake.scenarios.load import validate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def smartbrake(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "smartbrake", *args], cwd=cwd, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONWARNINGS": "ignore"}, timeout=300)
+
+
+def test_version_is_the_installed_distributions(tmp_path: Path) -> None:
+    for flag in ("--version", "-V"):
+        proc = smartbrake(flag, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout == f"smartbrake {importlib.metadata.version('smartbrake')}\n"
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert "version" not in declared and "version" in declared["dynamic"]  # one source: smartbrake.__version__
+
+
+def test_help_into_a_closed_pipe_ends_quietly(tmp_path: Path) -> None:
+    """``smartbrake -h | head -0``: the reader is gone before the first line is written."""
+    proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "-h"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # long before the interpreter has started and printed
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == EXIT_BROKEN_PIPE, err
+    assert err == ""
+
+
+def test_help_lists_every_verb(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: smartbrake [--version] VERB")
+    assert "  scenarios " in out and "  run " in out
+
+
+def test_scenarios_list_shows_each_shipped_file_with_its_name(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenarios", "list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    shipped = sorted(p for p in SHIPPED.glob("*.toml") if "[[checks]]" in p.read_text())
+    assert len(shipped) >= 10
+    assert [line.split()[0] for line in lines] == [p.name for p in shipped]
+    for line, path in zip(lines, shipped):
+        assert line.split()[1] == tomllib.loads(path.read_text())["name"]
+
+
+def test_scenarios_copy_writes_valid_scenarios_and_never_overwrites_unasked(tmp_path: Path,
+                                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    dest = tmp_path / "mine"
+    assert main(["scenarios", "copy", str(dest)]) == 0
+    copied = sorted(p.name for p in dest.iterdir())
+    assert copied == sorted(p.name for p in SHIPPED.glob("*.toml") if "[[checks]]" in p.read_text())
+    assert all(validate(dest / name) == [] for name in copied)
+    assert str(dest) in capsys.readouterr().out
+    mine = dest / copied[0]
+    mine.write_text(mine.read_text() + "\n# my edit\n")
+    assert main(["scenarios", "copy", str(dest)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"smartbrake scenarios: {dest}: would overwrite ") and len(err.splitlines()) == 1
+    assert mine.read_text().endswith("# my edit\n")
+    assert main(["scenarios", "copy", "--force", str(dest)]) == 0
+    assert not mine.read_text().endswith("# my edit\n")

@@ -1,1 +1,0 @@
-../../smartbrake/__init__.py

@@ -1,1 +1,0 @@
-../../smartbrake/__main__.py

@@ -1,1 +1,0 @@
-../../smartbrake/arguments.py

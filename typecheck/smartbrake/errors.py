@@ -1,1 +1,0 @@
-../../smartbrake/errors.py
