@@ -5,9 +5,11 @@ cached in the interpreter; the OS file cache is warm after the first run, which 
 user meets from the second call on): the wall time, and the CPU time (user + system) of
 the subprocess, which does not grow when other work shares the machine. The bare
 interpreter start (``python -c pass``) is measured in the same run, as the baseline the
-figures include.
+figures include. Then ``python -X importtime`` of ``smartbrake validate`` names what its
+start-up time goes to: the import time per package (a module's own time, summed over the
+package's modules; ``smartbrake.scenarios.schema`` counts as its own package).
 
-    python benchmarks/bench_startup.py [--runs N]
+    python benchmarks/bench_startup.py [--runs N] [--top N]
 
 Bounds (issue 12): ``smartbrake --help`` <= 0.3 s, ``smartbrake validate FILE`` <= 1.0 s,
 ``import smartbrake.scenarios`` <= 0.5 s, and the pytest plugin adds <= 0.2 s to a
@@ -58,6 +60,7 @@ def timed(cmd: Sequence[str], runs: int, cwd: Path | None = None) -> tuple[float
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7, help="runs per figure (default 7); the median is printed")
+    parser.add_argument("--top", type=int, default=8, help="packages listed by import time (default 8)")
     args = parser.parse_args(argv)
     n = args.runs
     py = sys.executable
@@ -75,16 +78,41 @@ def main(argv: Sequence[str] | None = None) -> int:
             ("pytest, one test, with the plugin", timed(pytest_cmd, n, Path(tmp)), None),
             ("pytest, one test, -p no:smartbrake_scenarios", timed([*pytest_cmd, "-p", "no:smartbrake_scenarios"], n, Path(tmp)),
              None),
+            ("import pytest, then the plugin", timed([py, "-c", "import pytest, smartbrake.scenarios.pytest_plugin"], n), None),
+            ("import pytest", timed([py, "-c", "import pytest"], n), None),
         ]
     print(f"start-up, median of {n} runs in subprocesses ({py})")
     print(f"  {'':<48} {'wall':>8} {'CPU':>8}  bound")
     print(f"  {'python -c pass (baseline)':<48} {bare[0]:7.3f}s {bare[1]:7.3f}s")
     for name, (wall, cpu), bound in figures:
         print(f"  {name:<48} {wall:7.3f}s {cpu:7.3f}s  {_verdict(wall, cpu, bound)}")
-    (wall_with, cpu_with), (wall_without, cpu_without) = figures[-2][1], figures[-1][1]
-    print(f"  {'the plugin adds':<48} {wall_with - wall_without:7.3f}s {cpu_with - cpu_without:7.3f}s  "
-          f"{_verdict(wall_with - wall_without, cpu_with - cpu_without, 0.2)}")
+    # What the plugin adds: the difference of two pytest runs (noisy on a loaded machine, where a
+    # pytest run's CPU time varies by more than the plugin's cost), and of its import alone.
+    for label, (with_, without) in (("the plugin adds to the pytest run", (figures[-4][1], figures[-3][1])),
+                                    ("the plugin's import adds", (figures[-2][1], figures[-1][1]))):
+        wall, cpu = with_[0] - without[0], with_[1] - without[1]
+        print(f"  {label:<48} {wall:7.3f}s {cpu:7.3f}s  {_verdict(wall, cpu, 0.2)}")
+    validate = [py, "-X", "importtime", "-m", "smartbrake", "validate", str(EXAMPLE)]
+    offenders = import_times(subprocess.run(validate, capture_output=True, text=True, check=True).stderr)
+    total = sum(offenders.values())
+    print(f"import time of smartbrake validate by package (-X importtime, wall, one run): {total:.3f} s in all")
+    for package, seconds in sorted(offenders.items(), key=lambda item: -item[1])[: args.top]:
+        print(f"  {package:<48} {seconds:7.3f}s {seconds / total:6.1%}")
     return 0
+
+
+def import_times(report: str) -> dict[str, float]:
+    """Seconds of import per package from ``-X importtime``'s report: each module's own time,
+    summed over the top-level package (over the first two names for ``smartbrake.*``)."""
+    totals: dict[str, float] = {}
+    for line in report.splitlines():
+        fields = line.removeprefix("import time:").split("|")
+        if len(fields) != 3 or not fields[0].strip().isdigit():
+            continue  # the header, or another line on stderr
+        names = fields[2].strip().split(".")
+        package = ".".join(names[:3] if names[0] == "smartbrake" else names[:1])
+        totals[package] = totals.get(package, 0.0) + int(fields[0]) * 1e-6
+    return totals
 
 
 def _verdict(wall: float, cpu: float, bound: float | None) -> str:

@@ -192,7 +192,7 @@ DESIGN_INPUTS: Final[Mapping[str, Dimension]] = MappingProxyType(
 class _ParameterModel(BaseModel):
     """Base of the generated parameter tables: every field optional, unknown keys rejected."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, defer_build=True)
 
     def values(self) -> dict[str, Any]:
         """Return the parameters that are set, by name (SI floats, ints, bools)."""

@@ -83,7 +83,7 @@ V = TypeVar("V", bound=float)
 class Profile(BaseModel):
     """Base of every profile: unknown keys rejected, immutable once validated."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, defer_build=True)
 
     #: What the values are; set on the concrete classes made by :func:`profile_type`.
     dimension: ClassVar[Dimension]

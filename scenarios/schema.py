@@ -97,7 +97,7 @@ STEP_TOLERANCE = 1e-9
 class Strict(BaseModel):
     """Base of every scenario table: unknown keys are errors, values are immutable."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, defer_build=True)
 
 
 def _resolve_path(path: Path, info: ValidationInfo, what: str) -> Path:

@@ -45,6 +45,9 @@ def _usage() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run one verb and return its exit code (0 ok, 1 a check failed, 2 bad input or error)."""
+    # pydantic looks for plugins in every installed distribution's entry points when it builds
+    # its first validator (a tenth of `smartbrake validate`'s CPU time); the commands use none.
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
     try:
         code = _dispatch(list(sys.argv[1:] if argv is None else argv))
         sys.stdout.flush()

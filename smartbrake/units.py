@@ -24,10 +24,13 @@ elements of the FMUs, and how reports show a value (SI prefixes, rpm for rad/s).
 
 from __future__ import annotations
 
+import importlib
 import math
 import re
+import sys
 from dataclasses import dataclass
 from functools import cache
+from types import ModuleType
 from typing import TYPE_CHECKING, Annotated, Any, get_args
 
 from pydantic import BeforeValidator, WithJsonSchema
@@ -41,6 +44,7 @@ __all__ = [
     "Dimension",
     "unit_registry",
     "to_si",
+    "COMMON_UNITS",
     "quantity_type",
     "dimension_of",
     "dimension_for",
@@ -77,6 +81,26 @@ __all__ = [
 ]
 
 
+#: Optional libraries that pint's import loads when they are installed (``pint.compat``), for
+#: formatting (babel) and for arrays of other libraries (dask, scipy, uncertainties). A string
+#: converted to a float needs none of them, and dask alone is a third of ``smartbrake
+#: validate``'s CPU time, so pint is imported with those not yet loaded hidden.
+_PINT_OPTIONAL = ("babel", "dask", "scipy", "uncertainties")
+
+
+def _import_pint() -> ModuleType:
+    """Import pint without the optional libraries of :data:`_PINT_OPTIONAL` not yet loaded."""
+    hidden = [name for name in _PINT_OPTIONAL if name not in sys.modules]
+    for name in hidden:
+        sys.modules[name] = None  # type: ignore[assignment]  # None in sys.modules: ImportError
+    try:
+        return importlib.import_module("pint")
+    finally:
+        for name in hidden:
+            if sys.modules.get(name, ...) is None:
+                del sys.modules[name]
+
+
 @cache
 def unit_registry() -> pint.UnitRegistry:
     """Return the package's single pint unit registry, created on first use.
@@ -86,9 +110,9 @@ def unit_registry() -> pint.UnitRegistry:
     pint.UnitRegistry
         The same registry on every call.
     """
-    # pint is imported here, on the first string with a unit: importing it imports dask
-    # (pint.compat), which a plain number, or a tool that only reads units, must not pay for.
-    import pint
+    # pint is imported here, on the first string with a unit, so that a plain number, or a
+    # tool that only reads units, pays nothing for it.
+    pint = _import_pint()
 
     try:
         # pint's own cache of the parsed definitions (in the user's cache folder): a fifth of
@@ -219,7 +243,33 @@ def to_si(value: Any, dimension: Dimension) -> float:
     return result
 
 
+#: pint's answers for the units that scenario files and command lines write most, so that such
+#: a value converts without importing pint (a fifth of a second of CPU): (unit as written, the
+#: field's SI unit) -> factor. Every other string, a unit of another dimension than the field's
+#: included, goes to pint, which converts it or says why not. tests/test_scenario_units.py
+#: checks each entry against pint.
+COMMON_UNITS: dict[tuple[str, str], float] = {
+    ("Pa", "Pa"): 1.0, ("kPa", "Pa"): 1e3, ("MPa", "Pa"): 1e6, ("bar", "Pa"): 1e5,
+    ("s", "s"): 1.0, ("ms", "s"): 1e-3,
+    ("V", "V"): 1.0, ("mV", "V"): 1e-3,
+    ("rpm", "rad/s"): 2.0 * math.pi / 60.0, ("rad/s", "rad/s"): 1.0,
+    ("Hz", "Hz"): 1.0, ("1/s", "1/s"): 1.0,
+    ("MPa/V", "Pa/V"): 1e6,
+    ("%", "percent"): 1.0, ("%", "dimensionless"): 0.01,
+}
+_NUMBER_AND_UNIT = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(\S+)\s*")
+
+
 def _parse_string(text: str, dimension: Dimension) -> float:
+    match = _NUMBER_AND_UNIT.fullmatch(text)
+    if match:
+        factor = COMMON_UNITS.get((match.group(2), dimension.si_unit))
+        if factor is not None:
+            return float(match.group(1)) * factor
+    return _parse_with_pint(text, dimension)
+
+
+def _parse_with_pint(text: str, dimension: Dimension) -> float:
     ureg = unit_registry()
     import pint  # imported by unit_registry() (see there)
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -106,3 +108,36 @@ def test_a_wrong_dimension_names_the_key(tmp_path: Path, field: str, value: str,
     (problem,) = validate(write(tmp_path, **{field: value}))
     assert (problem.key, problem.line) == (key, line)
     assert "is not a" in problem.message
+
+
+_DIMENSIONS = {d.si_unit: d for d in (units.PRESSURE, units.ANGULAR_SPEED, units.DURATION, units.VOLTAGE,
+                                      units.FREQUENCY, units.RATE, units.PRESSURE_PER_VOLT, units.DIMENSIONLESS,
+                                      units.PERCENT)}
+
+
+@pytest.mark.parametrize(("unit", "si_unit"), sorted(units.COMMON_UNITS))
+def test_common_units_convert_as_pint_does(unit: str, si_unit: str) -> None:
+    """The table that spares a typical file the pint import holds pint's own answers."""
+    dimension = _DIMENSIONS[si_unit]
+    for number in ("1", "0.7", "-2.5e-3", "400", ".5", "7"):
+        for text in (f"{number} {unit}", f"{number}{unit}"):
+            assert to_si(text, dimension) == pytest.approx(units._parse_with_pint(text, dimension), rel=1e-15, abs=0)
+
+
+def test_validate_imports_neither_pint_nor_the_heavy_libraries() -> None:
+    """`smartbrake validate` of the example loads the schema only; pint, when a unit needs it,
+    comes without the optional libraries it would import (dask, scipy), which stay importable."""
+    code = (
+        "import sys\n"
+        "from smartbrake.cli import main\n"
+        "assert main(['validate', sys.argv[1]]) == 0\n"
+        "heavy = ('pint', 'dask', 'scipy', 'control', 'matplotlib', 'pandas', 'fmpy')\n"
+        "assert not [m for m in heavy if m in sys.modules], [m for m in heavy if m in sys.modules]\n"
+        "from smartbrake.units import PRESSURE, to_si\n"
+        "assert to_si('7 atm', PRESSURE) == 709275.0\n"
+        "assert 'pint' in sys.modules and 'dask' not in sys.modules and 'scipy' not in sys.modules\n"
+        "import dask, scipy\n"
+    )
+    example = Path(__file__).resolve().parents[1] / "scenarios" / "example.toml"
+    proc = subprocess.run([sys.executable, "-c", code, str(example)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
