@@ -2,8 +2,11 @@
 
 Usage::
 
-    smartbrake design [--k-pc K] [--k-po K] [--k-dc K] [--ts S] [--design-speed-rpm N]
+    smartbrake design [--k-pc K] [--k-po K] [--k-dc K] [--ts T] [--design-speed W]
                       [--w2-order N] [--poles Z Z Z Z Z] -o FILE
+
+Values with a unit are read as in a scenario file: a bare number in SI (1/s, Pa/V, s,
+rad/s) or a number with a unit (``--k-dc "0.35 MPa/V"``, ``--design-speed "200 rpm"``).
 
 Poles are Python complex literals, e.g. ``0.8673+0.05554j``; write a pole with a
 negative real part in parentheses, ``(-0.5+0.1j)``, so it is not taken for an option.
@@ -15,11 +18,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from smartbrake.arguments import Parser, finite
+from smartbrake.arguments import Parser, Quantity, finite
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
+from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE_PER_VOLT, RATE, format_quantity
 
-from .design import DEFAULT_ESTIMATOR_POLES, design, rpm_to_rad_s
+from .design import DEFAULT_ESTIMATOR_POLES, design
 
 PROG = "smartbrake design"
 
@@ -29,7 +33,7 @@ _OPTION_OF = {
     "k_po": "--k-po",
     "k_dc": "--k-dc",
     "Ts": "--ts",
-    "design_speed": "--design-speed-rpm",
+    "design_speed": "--design-speed",
     "w2_order": "--w2-order",
     "estimator_poles": "--poles",
     "estimator pole": "--poles",
@@ -55,14 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
     """
     p = Parser(prog=PROG, description="Compute the controller design and write its JSON design file.")
-    p.add_argument("--k-pc", type=finite, default=K_PC, metavar="K", help=f"line/caliper constant in 1/s (default {K_PC:g})")
-    p.add_argument("--k-po", type=finite, default=K_PO, metavar="K", help=f"valve regulation constant in 1/s (default {K_PO:g})")
-    p.add_argument("--k-dc", type=finite, default=K_DC * 1e-6, metavar="K",
-                   help=f"valve gain in MPa/V (default {K_DC * 1e-6:g})")
-    p.add_argument("--ts", type=finite, default=1e-3, metavar="S", help="sample time in s (default 0.001)")
-    p.add_argument(
-        "--design-speed-rpm", type=finite, default=0.0, metavar="N", help="shaft speed of the w2 model in rpm (default 0)"
-    )
+    rate, gain, time, speed = Quantity(RATE), Quantity(PRESSURE_PER_VOLT), Quantity(DURATION), Quantity(ANGULAR_SPEED, 0.0)
+    p.add_argument("--k-pc", type=rate, default=K_PC, metavar="K", help=rate.help("line/caliper constant", f"{K_PC:g} 1/s"))
+    p.add_argument("--k-po", type=rate, default=K_PO, metavar="K", help=rate.help("valve regulation constant", f"{K_PO:g} 1/s"))
+    p.add_argument("--k-dc", type=gain, default=K_DC, metavar="K", help=gain.help("valve gain", f"{K_DC * 1e-6:g} MPa/V"))
+    p.add_argument("--ts", type=time, default=1e-3, metavar="T", help=time.help("sample time", "1 ms"))
+    p.add_argument("--design-speed", type=speed, default=0.0, metavar="W",
+                   help=speed.help("shaft speed of the w2 model, >= 0", "0, standstill"))
     p.add_argument("--w2-order", type=finite, default=1.0, metavar="N", help="w2 periods per revolution (default 1)")
     p.add_argument(
         "--poles",
@@ -103,16 +106,13 @@ def design_command(args: list[str]) -> int:
         return 2
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
-    if ns.design_speed_rpm < 0.0:
-        print(f"{PROG}: error: --design-speed-rpm: must be >= 0 rpm (got {ns.design_speed_rpm:g})", file=sys.stderr)
-        return 2
     try:
         d = design(
             k_pc=ns.k_pc,
             k_po=ns.k_po,
-            k_dc=ns.k_dc,
+            k_dc=ns.k_dc * 1e-6,  # design() takes the paper's MPa/V
             Ts=ns.ts,
-            design_speed=rpm_to_rad_s(ns.design_speed_rpm),
+            design_speed=ns.design_speed,
             w2_order=ns.w2_order,
             estimator_poles=ns.poles,
         )
@@ -128,5 +128,5 @@ def design_command(args: list[str]) -> int:
         return 2
     gains = ", ".join(f"{k:.4g}" for k in d.K)
     print(f"wrote {ns.output}: K = [{gains}] V/MPa, N_bar = {d.N_bar:.4g} V/MPa, "
-          f"design speed {ns.design_speed_rpm:g} rpm, Ts = {ns.ts * 1e3:g} ms")
+          f"design speed {format_quantity(ns.design_speed, 'rad/s')}, Ts = {ns.ts * 1e3:g} ms")
     return 0

@@ -27,13 +27,13 @@ from types import FrameType
 
 import numpy as np
 
-from smartbrake.arguments import Parser, finite
+from smartbrake.arguments import Parser, Quantity, number_or_text
 from smartbrake.errors import InputError, RunAborted
 from smartbrake.fmu_src import fmu_cache
-from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.fmu_src.plant_defaults import U_ZERO, max_reference_pressure
 from smartbrake.hil.bus import open_bus, resolve_config
 from smartbrake.hil.emulator import RigEmulator
-from smartbrake.hil.faults import parse_fault
+from smartbrake.hil.faults import FaultKind, parse_fault
 from smartbrake.hil.messages import NodeState
 from smartbrake.hil.stop_signals import interrupted, terminate_as_interrupt
 from smartbrake.hil.plot import plot_run
@@ -42,8 +42,13 @@ from smartbrake.hil.session import RIG_DIED_EXIT, RigOptions, open_rig
 from smartbrake.hil.socketcand_server import DEFAULT_PORT, SocketcandServer
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.master.slot import ParameterValue
+from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, to_si
 
-RPM = 2.0 * math.pi / 60.0
+#: The fault syntax of ``rig --fault`` and ``hil --fault`` (both read by :func:`parse_fault`).
+FAULT_HELP = ("a scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], times in s, e.g. drop:0.3@2.0+1.0 "
+              "(kinds: " + ", ".join(kind.name.lower() for kind in FaultKind) + "; repeatable)")
+#: A time > 0 (a period, a duration, a bound), as a scenario file takes it.
+TIME = Quantity(DURATION, positive=True)
 
 
 def _parameter(text: str) -> tuple[str, ParameterValue]:
@@ -59,11 +64,11 @@ def _parameter(text: str) -> tuple[str, ParameterValue]:
         raise InputError(f"parameter {text!r}: {raw!r} is not a number") from None
 
 
-def _bus_option(text: str) -> tuple[str, object]:
-    """``NAME=VALUE`` of a python-can bus option: an int, a bool, or the text."""
+def _bus_kwarg(text: str) -> tuple[str, object]:
+    """``NAME=VALUE`` of a python-can bus option (``--bus-kwargs``): an int, a bool, or the text."""
     name, sep, raw = text.partition("=")
     if not sep or not name:
-        raise InputError(f"bus option {text!r}: expected NAME=VALUE")
+        raise InputError(f"--bus-kwargs {text!r}: expected NAME=VALUE")
     raw = raw.strip()
     if raw.lower() in ("true", "false"):
         return name.strip(), raw.lower() == "true"
@@ -99,14 +104,6 @@ def _bitrate(text: str) -> int:
     return value
 
 
-def _positive(text: str) -> float:
-    """A finite number > 0 for argparse (a time in s)."""
-    value = finite(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-    return value
-
-
 def _count(text: str) -> int:
     """A whole number >= 1 for argparse."""
     try:
@@ -133,22 +130,24 @@ def rig_main(argv: Sequence[str]) -> int:
     """``smartbrake rig``: run the rig emulator until stopped (SIGTERM, Ctrl-C) or killed by a ``die`` fault."""
     p = Parser(prog="smartbrake rig", description="The rig emulator: the plant FMU behind a CAN bus.")
     p.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
-    p.add_argument("--step", type=_positive, default=1e-3, help="period in s (default 1 ms)")
+    p.add_argument("--step", type=TIME, default=1e-3, help=TIME.help("period", "1 ms"))
     p.add_argument("--lockstep", action="store_true", help="one period per ValveCommand, no wall clock")
-    p.add_argument("--watchdog", type=_positive, default=0.01, help="command watchdog in s (default 10 ms)")
-    p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="plant parameter")
-    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
-                   help="scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], e.g. drop:0.3@2.0+1.0")
-    p.add_argument("--fault-seed", type=int, default=0)
-    p.add_argument("--priority", type=int, default=None, help="SCHED_FIFO priority of the real-time loop")
+    p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("command watchdog", "10 ms"))
+    p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a plant parameter start value, a number in the variable's SI unit (repeatable)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
+    p.add_argument("--fault-seed", type=int, default=0, help="seed of the faults' random draws (default 0)")
+    p.add_argument("--priority", type=int, default=None,
+                   help="SCHED_FIFO priority of the real-time loop (default: the normal scheduler)")
     p.add_argument("--lock-memory", action="store_true", help="mlockall for the real-time loop (where permitted)")
-    p.add_argument("--host", default="127.0.0.1", help="socketcand listening address (loopback)")
-    p.add_argument("--port", type=_port, default=DEFAULT_PORT, help="socketcand port (0: a free one)")
-    p.add_argument("--socketcand-channel", default="can0", help="channel name socketcand clients open")
+    p.add_argument("--host", default="127.0.0.1", help="socketcand listening address (default 127.0.0.1, loopback)")
+    p.add_argument("--port", type=_port, default=DEFAULT_PORT,
+                   help=f"socketcand port (default {DEFAULT_PORT}; 0: a free one)")
+    p.add_argument("--socketcand-channel", default="can0", help="channel name socketcand clients open (default can0)")
     p.add_argument("--interface", default=None, help="run on this python-can interface instead of serving socketcand")
     p.add_argument("--channel", default=None, help="python-can channel (with --interface)")
-    p.add_argument("--bitrate", type=_bitrate, default=None, help="bit/s (> 0)")
+    p.add_argument("--bitrate", type=_bitrate, default=None, help="CAN bit rate in bit/s (> 0; with --interface)")
     p.add_argument("--exit-with-parent", action="store_true", help="exit when the parent process dies")
     args = p.parse_args(list(argv))
     stop = _Stop(args.exit_with_parent)
@@ -202,64 +201,91 @@ def staircase(t: np.ndarray) -> np.ndarray:
     return levels[index]
 
 
-def load_profile(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """A two-column CSV (time s, p_ref Pa; an optional header line; ``#`` comments)."""
+def load_profile(path: Path, plant: dict[str, ParameterValue]) -> tuple[np.ndarray, np.ndarray]:
+    """``--profile``: a CSV of ``time, p_ref`` rows (an optional header line; ``#`` comments),
+    each value as in a scenario file (a number in s or Pa, or with a unit), times increasing,
+    p_ref within [0, :func:`~smartbrake.fmu_src.plant_defaults.max_reference_pressure`] for the
+    plant parameters ``plant``, as a file's ``inputs.p_ref``.
+
+    Returns
+    -------
+    (times in s, p_ref in Pa)
+    """
     try:
-        rows = [line for line in path.read_text().splitlines() if line.strip() and not line.lstrip().startswith("#")]
+        lines = path.read_text().splitlines()
     except OSError as exc:
-        raise InputError(f"profile {path}: {exc.strerror}") from None
+        raise InputError(f"{path}: {exc.strerror}") from None
+    rows = [(n, line) for n, line in enumerate(lines, 1) if line.strip() and not line.lstrip().startswith("#")]
     values = []
-    for i, line in enumerate(rows):
+    for i, (n, line) in enumerate(rows):
+        if i == 0 and not any(c.isdigit() for c in line):
+            continue  # header
+        cells = [number_or_text(cell) for cell in line.split(",")]
         try:
-            values.append([float(x) for x in line.split(",")[:2]])
-        except ValueError:
-            if i == 0:
-                continue  # header
-            raise InputError(f"profile {path}: line {line!r} is not two numbers") from None
+            if len(cells) != 2:
+                raise ValueError("expected two values, time and p_ref")
+            values.append([to_si(cells[0], DURATION), to_si(cells[1], PRESSURE)])
+        except ValueError as exc:
+            raise InputError(f"{path}:{n}: {exc}") from None
     a = np.array(values)
-    if a.ndim != 2 or a.shape[1] != 2 or len(a) < 1 or np.any(np.diff(a[:, 0]) <= 0):
-        raise InputError(f"profile {path}: needs rows 'time, p_ref' with increasing times")
+    if len(a) < 1 or np.any(np.diff(a[:, 0]) <= 0):
+        raise InputError(f"{path}: needs rows 'time, p_ref' with increasing times")
+    p_max = max_reference_pressure(plant)
+    outside = np.flatnonzero((a[:, 1] < 0) | (a[:, 1] > p_max * (1 + 1e-9)))
+    if outside.size:
+        raise InputError(f"{path}: p_ref {a[outside[0], 1] / 1e6:g} MPa at {a[outside[0], 0]:g} s is outside "
+                         f"[0, {p_max / 1e6:g}] MPa")
     return a[:, 0], a[:, 1]
 
 
 def hil_main(argv: Sequence[str]) -> int:
     """``smartbrake hil``: run the controller FMU against a rig over CAN and report timing and health."""
     p = Parser(prog="smartbrake hil", description="Run the controller FMU against a rig over CAN.")
-    p.add_argument("-o", "--output", type=Path, default=Path("out/hil"), help="folder for CSV, BLF, JSON and PNG")
+    p.add_argument("-o", "--output", type=Path, default=Path("out/hil"),
+                   help="folder for CSV, BLF, JSON and PNG (default out/hil)")
     p.add_argument("--controller-fmu", type=Path, default=None, help="the controller FMU (default: from the FMU cache)")
-    p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE")
-    p.add_argument("--duration", type=_positive, default=2.5, help="s (default 2.5)")
-    p.add_argument("--step", type=_positive, default=1e-3, help="communication step in s (default 1 ms)")
-    p.add_argument("--profile", type=Path, default=None, help="CSV time [s], p_ref [Pa] (default: a staircase)")
-    p.add_argument("--shaft-speed-rpm", type=finite, default=0.0)
+    p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a controller parameter start value, a number in the variable's SI unit (repeatable)")
+    p.add_argument("--duration", type=TIME, default=2.5, help=TIME.help("duration", "2.5 s"))
+    p.add_argument("--step", type=TIME, default=1e-3, help=TIME.help("communication step", "1 ms"))
+    p.add_argument("--profile", type=Path, default=None,
+                   help="CSV of time, p_ref rows (a header line and # comments allowed), each a number in SI "
+                   "(s, Pa) or with a unit as in a scenario file, e.g. 0.5 s, 0.4 MPa; p_ref within "
+                   "[0, k_dc * (10 V - u_zero)] (default: a staircase of 0.2, 0.4, 0.6, 0.4 MPa)")
+    speed = Quantity(ANGULAR_SPEED)
+    p.add_argument("--shaft-speed", type=speed, default=0.0, help=speed.help("constant shaft speed", "0, standstill"))
     g = p.add_argument_group("rig bus (default: the built-in emulator over loopback socketcand)")
     g.add_argument("--interface", default=None, help="python-can interface of a real rig")
-    g.add_argument("--channel", default=None)
-    g.add_argument("--bitrate", type=_bitrate, default=None, help="bit/s (> 0)")
-    g.add_argument("--bus-option", action="append", default=[], metavar="NAME=VALUE",
-                   help="further python-can bus option (host=..., port=...)")
+    g.add_argument("--channel", default=None, help="python-can channel of a real rig")
+    g.add_argument("--bitrate", type=_bitrate, default=None, help="CAN bit rate in bit/s (> 0)")
+    g.add_argument("--bus-kwargs", action="append", default=[], metavar="NAME=VALUE",
+                   help="a further python-can bus option, as python-can's own --bus-kwargs (host=..., port=...; "
+                   "repeatable)")
     g.add_argument("--context", default=None, help="section of the python-can configuration file")
     e = p.add_argument_group("built-in emulator")
-    e.add_argument("--transport", choices=("socketcand", "virtual"), default="socketcand")
+    e.add_argument("--transport", choices=("socketcand", "virtual"), default="socketcand",
+                   help="socketcand: a smartbrake rig subprocess on loopback TCP (default); virtual: in this process")
     e.add_argument("--lockstep", action="store_true", help="deterministic lock-step instead of real time")
     e.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
-    e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="emulator plant parameter")
-    e.add_argument("--noise-seed", type=int, default=None)
-    e.add_argument("--watchdog", type=_positive, default=0.01, help="the emulator's command watchdog, s")
-    e.add_argument("--fault", action="append", default=[], metavar="SPEC", help="fault KIND[:VALUE]@TIME[+DURATION][/TARGET]")
+    e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="an emulator plant parameter start value, a number in the variable's SI unit (repeatable)")
+    e.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
+    e.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("the emulator's command watchdog", "10 ms"))
+    e.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     r = p.add_argument_group("fail-safe bounds (abort into the safe state; defaults from the period and watchdog)")
-    r.add_argument("--max-consecutive-overruns", type=_count, default=None, help="(default: count only)")
-    r.add_argument("--max-feedback-age", type=_positive, default=None,
-                   help="data age bound, s (default: max(10 periods, watchdog))")
-    r.add_argument("--max-loop-delay", type=_positive, default=None, help="loop delay bound, s (default: 5 periods)")
+    r.add_argument("--max-consecutive-overruns", type=_count, default=None,
+                   help="overrun periods in a row (default: counted only)")
+    r.add_argument("--max-feedback-age", type=TIME, default=None,
+                   help=TIME.help("data age bound", "max(10 periods, watchdog)"))
+    r.add_argument("--max-loop-delay", type=TIME, default=None, help=TIME.help("loop delay bound", "5 periods"))
     r.add_argument("--max-send-errors", type=_count, default=3, help="failed sends in a row (default 3)")
     args = p.parse_args(list(argv))
     # python-can's socketcand client warns about every TCP segment that splits a frame
     logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
 
     bus = None
-    if args.interface is not None or args.channel is not None or args.bus_option or args.context is not None:
-        options = dict(_bus_option(t) for t in args.bus_option)
+    if args.interface is not None or args.channel is not None or args.bus_kwargs or args.context is not None:
+        options = dict(_bus_kwarg(t) for t in args.bus_kwargs)
         bus = {k: v for k, v in {"interface": args.interface, "channel": args.channel, "bitrate": args.bitrate,
                                  "context": args.context, **options}.items() if v is not None}
         resolve_config(**bus)
@@ -272,11 +298,11 @@ def hil_main(argv: Sequence[str]) -> int:
         raise InputError(f"duration {args.duration} s is shorter than one step")
     duration = n * args.step
     if args.profile is not None:
-        t_p, v_p = load_profile(args.profile)
+        t_p, v_p = load_profile(args.profile, dict(_parameter(t) for t in args.param))
         p_ref = lambda t: np.interp(t, t_p, v_p)  # noqa: E731
     else:
         p_ref = staircase
-    speed = args.shaft_speed_rpm * RPM
+    speed = args.shaft_speed
     signals = {"p_ref": p_ref, "shaft_speed": lambda t: np.full_like(t, speed),
                "u_v_open_loop": lambda t: np.full_like(t, U_ZERO)}
     out: Path = args.output

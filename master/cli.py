@@ -16,12 +16,13 @@ import numpy as np
 from smartbrake.arguments import Parser
 from smartbrake.errors import InputError, RunAborted
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
-from smartbrake.master.export import (MPA, REFERENCE_HELP, RPM, assignments, common_options, fmu_paths, parse_reference,
+from smartbrake.master.export import (MPA, REFERENCE_HELP, assignments, common_options, fmu_paths, parse_reference,
                                       typed_value)
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import to_ns
 from smartbrake.master.recorder import Result
 from smartbrake.master.slot import ParameterValue
+from smartbrake.units import format_quantity
 
 
 def staircase(steps: list[tuple[float, float]], time: np.ndarray) -> np.ndarray:
@@ -38,7 +39,7 @@ def _parameters(slot: FMUSlot, values: dict[str, ParameterValue | str]) -> dict[
         v = slot.fmu.variables.get(name)
         if v is not None and v.causality == "input":
             raise InputError(f"{slot.name}.{name} is an input the loop drives every step; "
-                             "use --p-ref, --speed-rpm or --u-v-open-loop")
+                             "use --p-ref, --shaft-speed or --u-v-open-loop")
         out[name] = typed_value(slot.fmu, slot.name, name, value)
     return out
 
@@ -84,7 +85,7 @@ def plot(result: Result, png: Path, title: str) -> Path:
 def simulate_main(argv: list[str] | None = None) -> int:
     """``smartbrake simulate``: one closed-loop run; writes result.csv and result.png."""
     parser = Parser(prog="smartbrake simulate", description=__doc__.split("\n\n")[0])
-    parser.add_argument("-o", "--output", type=Path, default=Path("out/simulate"), help="output folder")
+    parser.add_argument("-o", "--output", type=Path, default=Path("out/simulate"), help="output folder (default out/simulate)")
     parser.add_argument("--p-ref", default="0.5 MPa", help=REFERENCE_HELP + " (default 0.5 MPa)")
     parser.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                         help="gauss-seidel (default) or jacobi (a connected value arrives one step late)")
@@ -99,8 +100,7 @@ def simulate_main(argv: list[str] | None = None) -> int:
                   "controller": _parameters(controller, params.get("controller", {}))}
     steps = parse_reference(args.p_ref, parameters["plant"])
     master = closed_loop(plant, controller, args.step, args.algorithm)
-    speed = args.speed_rpm * RPM
-    signals = {"p_ref": lambda t: staircase(steps, t), "shaft_speed": lambda t: np.full(t.shape, speed),
+    signals = {"p_ref": lambda t: staircase(steps, t), "shaft_speed": lambda t: np.full(t.shape, args.shaft_speed),
                "u_v_open_loop": lambda t: np.full(t.shape, args.u_v_open_loop)}
     csv = args.output / "result.csv"
     try:
@@ -113,7 +113,7 @@ def simulate_main(argv: list[str] | None = None) -> int:
     print(f"result: {csv}")
     if not args.no_plot:
         title = (f"closed loop, {args.algorithm}, step {args.step * 1e3:g} ms, "
-                 f"{args.speed_rpm:g} rpm, mode {parameters['controller'].get('mode', 'default')}")
+                 f"{format_quantity(args.shaft_speed, 'rad/s')}, mode {parameters['controller'].get('mode', 'default')}")
         print(f"plot: {plot(result, args.output / 'result.png', title)}")
     p_c = result["plant.p_c"]
     tail = p_c[-max(1, len(p_c) // 10):]

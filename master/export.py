@@ -51,14 +51,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from smartbrake.arguments import Parser, finite
+from smartbrake.arguments import Parser, Quantity, number_or_text
 from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
-from smartbrake.fmu_src.plant_defaults import U_ZERO, max_reference_pressure
+from smartbrake.fmu_src.plant_defaults import U_V_MAX, U_V_MIN, U_ZERO, max_reference_pressure
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
 from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS, ParameterValue
-from smartbrake.units import DURATION, PRESSURE, dimension_for, to_si
+from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, VOLTAGE, dimension_for, to_si
 
 #: Name of the parameter set in the SSP archive (one per component, same name).
 PARAMETER_SET = "smartbrake"
@@ -78,7 +78,8 @@ UNCONNECTED_INPUTS: Mapping[str, tuple[str, ...]] = {
 _OUTPUTS = {PLANT: PLANT_OUTPUTS, CONTROLLER: CONTROLLER_OUTPUTS}
 
 MPA = 1e6
-RPM = 2.0 * math.pi / 60.0
+#: The controller's modes (BrakeController's ``mode``, min to max), as ``--mode`` lists them.
+CONTROLLER_MODES = {0: "open loop", 1: "the paper's controller", 2: "the paper's controller with w2 cancellation"}
 
 
 @dataclass(frozen=True)
@@ -186,7 +187,7 @@ def parse_reference(text: str, plant: Mapping[str, ParameterValue] | None = None
     text = text.strip()
     parts = [part.partition(":") for part in text.split(",")] if ":" in text else [("0", ":", text)]
     try:
-        steps = [(to_si(_number_or_text(t), DURATION), to_si(_number_or_text(v), PRESSURE)) for t, _, v in parts]
+        steps = [(to_si(number_or_text(t), DURATION), to_si(number_or_text(v), PRESSURE)) for t, _, v in parts]
     except ValueError as exc:
         raise InputError(f"--p-ref {text!r}: {exc}") from None
     times = [t for t, _ in steps]
@@ -198,20 +199,6 @@ def parse_reference(text: str, plant: Mapping[str, ParameterValue] | None = None
             raise InputError(f"--p-ref {text!r}: the pressure reference reaches {value / MPA:g} MPa, "
                              f"outside [0, {p_max / MPA:g}] MPa")
     return steps
-
-
-def _number_or_text(text: str) -> float | str:
-    """A command-line value as a scenario file holds it: a number (SI) or a string with a unit."""
-    text = text.strip()
-    return float(text) if _is_number(text) else text
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | str) -> ParameterValue:
@@ -238,7 +225,7 @@ def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | s
             # as in a scenario file: a bare number in the variable's SI unit, or a number with a unit
             dimension = dimension_for(v.unit or getattr(v.declaredType, "unit", None))
             try:
-                out: ParameterValue = to_si(_number_or_text(value) if isinstance(value, str) else float(value),
+                out: ParameterValue = to_si(number_or_text(value) if isinstance(value, str) else float(value),
                                             dimension)
             except ValueError as exc:
                 raise InputError(f"{slot}.{name} = {value!r}: {exc}") from None
@@ -486,12 +473,17 @@ def common_options(parser: argparse.ArgumentParser) -> None:
                         help="plant FMU (default: built from fmu_src/ once, into the FMU cache)")
     parser.add_argument("--controller", type=Path, default=None,
                         help="controller FMU (default: built from fmu_src/ once, into the FMU cache)")
-    parser.add_argument("--step", type=finite, default=1e-3, help="communication step in s (default %(default)s)")
-    parser.add_argument("--duration", type=finite, default=2.0, help="duration in s (default %(default)s)")
-    parser.add_argument("--speed-rpm", type=finite, default=0.0, help="constant shaft speed in rpm (default 0)")
-    parser.add_argument("--mode", type=int, default=None, help="controller mode (0 open loop, 1 the paper's controller, 2 w2 cancellation)")
-    parser.add_argument("--u-v-open-loop", type=finite, default=U_ZERO,
-                        help=f"valve voltage for mode 0 in V (default {U_ZERO:g}, the valve's zero)")
+    step, duration = Quantity(DURATION, positive=True), Quantity(DURATION, positive=True)
+    parser.add_argument("--step", type=step, default=1e-3, help=step.help("communication step", "1 ms"))
+    parser.add_argument("--duration", type=duration, default=2.0, help=duration.help("duration", "2 s"))
+    speed = Quantity(ANGULAR_SPEED)
+    parser.add_argument("--shaft-speed", type=speed, default=0.0, help=speed.help("constant shaft speed", "0, standstill"))
+    parser.add_argument("--mode", type=int, choices=CONTROLLER_MODES, default=None,
+                        help="controller mode: " + ", ".join(f"{m} {text}" for m, text in CONTROLLER_MODES.items())
+                        + " (default: the FMU's start value)")
+    u_v = Quantity(VOLTAGE, U_V_MIN, U_V_MAX)
+    parser.add_argument("--u-v-open-loop", type=u_v, default=U_ZERO,
+                        help=u_v.help("valve voltage of mode 0", f"{U_ZERO:g} V, the valve's zero"))
     parser.add_argument("--set", action="append", default=[], metavar="SLOT.NAME=VALUE",
                         help="a parameter start value as in a scenario file: a bare number in the variable's SI "
                         "unit or a number with a unit, e.g. plant.k_pc=45, plant.w2_amplitude='0.2 MPa', "
@@ -521,7 +513,7 @@ def main(argv: list[str] | None = None) -> int:
     if len(steps) > 1:
         raise InputError(f"--p-ref {args.p_ref!r}: export takes one constant reference, not a staircase")
     system = ClosedLoopSystem(plant_fmu, controller_fmu, step=args.step, p_ref=steps[0][1],
-                              shaft_speed=args.speed_rpm * RPM, u_v_open_loop=args.u_v_open_loop,
+                              shaft_speed=args.shaft_speed, u_v_open_loop=args.u_v_open_loop,
                               parameters=params, stop_time=args.duration)  # type: ignore[arg-type]
     ssp = write_ssp(system, args.output / "smartbrake.ssp")
     osp = write_osp(system, args.output / "osp")

@@ -1,24 +1,45 @@
 """What every verb's argument parsing shares: a parser whose errors are InputErrors (one
-line, exit code 2 through the dispatcher) and a finite-number argument type."""
+line, exit code 2 through the dispatcher), a finite-number argument type, and
+:class:`Quantity`, the argument type of every option that carries a unit."""
 
 from __future__ import annotations
 
 import argparse
 import math
-from typing import NoReturn
+import re
+from dataclasses import dataclass
+from typing import Any, NoReturn
 
 from smartbrake.errors import InputError
+from smartbrake.units import Dimension, format_quantity, to_si
+
+
+_ROLE = re.compile(r":[a-z]+:`~?([^`]*?)`")
+
+
+def plain_text(text: str | None) -> str | None:
+    """A docstring's reStructuredText inline markup as a terminal shows it: ````x```` as x,
+    ``:mod:`~a.b``` as b, ``:func:`f``` as f."""
+    if text is None:
+        return None
+    text = _ROLE.sub(lambda m: m.group(1).rsplit(".", 1)[-1] if "~" in m.group(0) else m.group(1), text)
+    return text.replace("``", "")
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse that raises InputError instead of printing usage and exiting."""
+    """argparse that raises InputError instead of printing usage and exiting; its description
+    and epilog (often a module's docstring) show no reStructuredText markup."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.description, self.epilog = plain_text(self.description), plain_text(self.epilog)
 
     def error(self, message: str) -> NoReturn:
         raise InputError(message)
 
 
 def finite(text: str) -> float:
-    """An argparse type: a finite float."""
+    """An argparse type: a finite float (for numbers without a unit)."""
     try:
         value = float(text)
     except ValueError:
@@ -26,3 +47,53 @@ def finite(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not finite")
     return value
+
+
+def number_or_text(text: str) -> float | str:
+    """A command-line value as a scenario file holds it: a number (SI) or a string with a unit."""
+    text = text.strip()
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """An argparse type for a value with a unit, read as a scenario file reads it: a bare
+    number in the SI unit of ``dimension`` or a number with a unit (``7bar``, ``'500 ms'``),
+    through :func:`smartbrake.units.to_si`, then checked against the same bounds as in a file.
+
+    Parameters
+    ----------
+    dimension : Dimension
+        What the option holds.
+    low, high : float or None
+        Bounds in SI (inclusive), none where None.
+    positive : bool
+        The value must be > 0 (as a file's durations).
+    """
+
+    dimension: Dimension
+    low: float | None = None
+    high: float | None = None
+    positive: bool = False
+
+    def __call__(self, text: str) -> float:
+        try:
+            value = to_si(number_or_text(text), self.dimension)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        unit = self.dimension.si_unit
+        if self.positive and not value > 0:
+            raise argparse.ArgumentTypeError(f"{text!r} must be > 0 {self.dimension.symbol}")
+        if (self.low is not None and value < self.low) or (self.high is not None and value > self.high):
+            low = "-inf" if self.low is None else format_quantity(self.low, unit)
+            high = "inf" if self.high is None else format_quantity(self.high, unit)
+            raise argparse.ArgumentTypeError(f"{text!r} is out of range: {self.dimension.name} within [{low}, {high}]")
+        return value
+
+    def help(self, what: str, default: str | None = None) -> str:
+        """Help text naming the unit: ``what``, in the SI unit or with one, and the default."""
+        tail = f" (default {default})" if default is not None else ""
+        return f"{what}: a number in {self.dimension.symbol} or with a unit, e.g. '{self.dimension.example}'{tail}"

@@ -27,6 +27,7 @@ import fmpy
 import numpy as np
 
 import smartbrake.scenarios
+from smartbrake.arguments import Parser
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.cli import hil_main
@@ -69,8 +70,8 @@ def valve_steps(fmu: Path, out: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the showcase; 0 when every scenario check, the HIL run and the comparison's goals passed."""
-    parser = argparse.ArgumentParser(prog="smartbrake demo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="smartbrake demo", description=__doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="where the plots and reports go")
     args = parser.parse_args(argv)
     started = time.perf_counter()
@@ -91,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                          # the timing figures of a shared VM, not a verdict: bounds above its stalls
                          # (~100 ms), so the fail-safe defaults (10 periods of data age, 5 of loop
                          # delay, 10 ms watchdog) do not end it
-                         "--max-feedback-age", "0.25", "--max-loop-delay", "0.25", "--watchdog", "0.25"])
+                         "--max-feedback-age", "250 ms", "--max-loop-delay", "250 ms", "--watchdog", "250 ms"])
     hil = args.output / "hil"
     index = write_links_page(args.output / "index.html", "smartbrake showcase",
                              "Everything the showcase wrote, in the order it ran.", [

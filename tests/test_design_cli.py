@@ -13,7 +13,7 @@ from smartbrake.controller.cli import design_command
 
 def test_writes_the_design_it_was_asked_for(tmp_path, capsys) -> None:
     out = tmp_path / "d.json"
-    rc = design_command(["--k-pc", "45", "--ts", "0.002", "--design-speed-rpm", "200", "-o", str(out)])
+    rc = design_command(["--k-pc", "45", "--ts", "0.002", "--design-speed", "200 rpm", "-o", str(out)])
     assert rc == 0
     got = Design.from_json(out)
     assert got.inputs.design_speed == pytest.approx(200 * 2 * math.pi / 60, rel=1e-15)
@@ -40,7 +40,8 @@ def test_poles_are_complex_literals(tmp_path) -> None:
         (["--k-po", "abc"], "--k-po"),
         (["--k-dc", "0"], "--k-dc"),
         (["--ts", "nan"], "--ts"),
-        (["--design-speed-rpm", "-5"], "--design-speed-rpm"),
+        (["--design-speed", "-5 rpm"], "--design-speed"),
+        (["--k-dc", "3 V"], "--k-dc"),
         (["--poles", "0.5", "0.5", "0.5", "0.4", "0.3"], "--poles"),
         (["--poles", "1.5", "0.5", "0.6", "0.4", "0.3"], "--poles"),
         (["--poles", "0.5", "0.4"], "--poles"),
@@ -69,4 +70,4 @@ def test_unwritable_output_is_reported(tmp_path, capsys) -> None:
 
 def test_help_exits_zero(capsys) -> None:
     assert design_command(["--help"]) == 0
-    assert "--design-speed-rpm" in capsys.readouterr().out
+    assert "--design-speed" in capsys.readouterr().out

@@ -112,7 +112,7 @@ def test_an_fmu_without_its_binary_is_refused_before_anything_is_written(fmus, t
 def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     assert main(["-o", str(out), "--plant", str(fmus[0]), "--controller", str(fmus[1]), "--p-ref", "0.6 MPa",
-                 "--speed-rpm", "400", "--mode", "1", "--set", "plant.k_pc=41", "--step", "0.001"]) == 0
+                 "--shaft-speed", "400 rpm", "--mode", "1", "--set", "plant.k_pc=41", "--step", "0.001"]) == 0
     printed = capsys.readouterr().out
     assert str(out / "smartbrake.ssp") in printed and str(out / "osp" / "OspSystemStructure.xml") in printed
     values = {p.name: p.value for p in read_ssv(str(out / "smartbrake.ssp"), resource="resources/controller.ssv").parameters}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -10,7 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.plant_defaults import K_DC
 from smartbrake.hil.canlog import valve_commands
+from smartbrake.hil.cli import load_profile
 from smartbrake.hil.messages import NodeState
 
 
@@ -40,14 +44,16 @@ def assert_one_line_error(done: subprocess.CompletedProcess[str], *needles: str)
 
 @pytest.mark.parametrize("args, needles", [
     (["--interface", "nosuchbus"], ["nosuchbus", "Unknown interface"]),
-    (["--interface", "socketcand", "--channel", "can0", "--bus-option", "host=127.0.0.1",
-      "--bus-option", "port={port}"], ["cannot reach a socketcand server", "127.0.0.1"]),
+    (["--interface", "socketcand", "--channel", "can0", "--bus-kwargs", "host=127.0.0.1",
+      "--bus-kwargs", "port={port}"], ["cannot reach a socketcand server", "127.0.0.1"]),
     (["--interface", "socketcand", "--channel", "can0"], ["socketcand needs", "host", "port"]),
     # bad bus settings: one line, exit 2, before any bus (here: a live-looking one) is opened
     (["--interface", "socketcand", "--channel", "can0", "--bitrate", "0"], ["--bitrate", "must be > 0"]),
     (["--interface", "socketcand", "--channel", "can0", "--bitrate", "-5"], ["--bitrate", "must be > 0"]),
     (["--bitrate", "fast"], ["--bitrate", "'fast' is not a bit rate"]),
-    (["--duration", "nan"], ["--duration", "not finite"]),
+    (["--duration", "nan"], ["--duration", "expected a finite time"]),
+    (["--shaft-speed", "3 V"], ["--shaft-speed", "'3 V' is not an angular speed"]),
+    (["--watchdog", "-2 ms"], ["--watchdog", "'-2 ms' must be > 0 s"]),
     (["--max-feedback-age", "0"], ["--max-feedback-age", "must be > 0"]),
 ])
 def test_hil_bad_bus_configuration_is_one_line_and_exit_2(tmp_path: Path, args: list[str], needles: list[str],
@@ -116,3 +122,22 @@ def test_ctrl_c_stops_a_real_time_run_safely_and_keeps_the_outputs(tmp_path: Pat
     commands = valve_commands(tmp_path / "can.blf")
     assert [c["Enable"] for c in commands[-3:]] == [0, 0, 0]
     assert (tmp_path / "hil.png").exists()
+
+
+def test_profile_values_are_read_as_in_a_scenario_file(tmp_path: Path) -> None:
+    path = tmp_path / "profile.csv"
+    path.write_text("time, p_ref\n# a comment\n0, 0\n500 ms, 0.4 MPa\n1.0, 6 bar\n")
+    times, p_ref = load_profile(path, {})
+    assert times.tolist() == [0.0, 0.5, 1.0] and p_ref.tolist() == [0.0, 4e5, 6e5]
+    path.write_text("0 s, 0 Pa\n1 s, 0.2 MPa\n")
+    assert load_profile(path, {})[1].tolist() == [0.0, 2e5]  # a first row with numbers is no header
+    for text, message in (("0, 0\n1, 5 MPa\n", r": p_ref 5 MPa at 1 s is outside \[0, 1.05\] MPa"),
+                          ("0, 0\n1, 3 V\n", r":2: '3 V' is not a pressure"),
+                          ("0, 0\n1\n", r":2: expected two values"),
+                          ("0, 0\n0, 1\n", ": needs rows .* increasing times")):
+        path.write_text(text)
+        with pytest.raises(InputError, match=re.escape(str(path)) + message):
+            load_profile(path, {})
+    # the bound follows the plant: a valve gain of twice the nominal doubles it
+    path.write_text("0, 0\n1, 2 MPa\n")
+    assert load_profile(path, {"k_dc": 2 * K_DC})[1][-1] == 2e6

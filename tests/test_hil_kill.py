@@ -63,7 +63,7 @@ def start_rig(plant: Path, watchdog: float) -> tuple[subprocess.Popen[str], int]
 def start_master(fmus: tuple[Path, Path], out: Path, port: int, *extra: str) -> subprocess.Popen[str]:
     _, controller = fmus
     return subprocess.Popen([sys.executable, "-m", "smartbrake", "hil", "--interface", "socketcand", "--channel", "can0",
-                             "--bus-option", "host=127.0.0.1", "--bus-option", f"port={port}", "--duration", "30",
+                             "--bus-kwargs", "host=127.0.0.1", "--bus-kwargs", f"port={port}", "--duration", "30",
                              "-o", str(out), "--controller-fmu", str(controller), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

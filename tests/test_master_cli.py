@@ -26,7 +26,7 @@ def _csv(path: Path) -> dict[str, np.ndarray]:
 def test_simulate_writes_the_result_and_the_plot(fmus, tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
     assert simulate_main([*fmus, "-o", str(out), "--duration", "0.6", "--p-ref", "0:0.2 MPa,0.3:6 bar",
-                          "--speed-rpm", "400", "--mode", "1", "--set", "plant.k_pc=45"]) == 0
+                          "--shaft-speed", "400 rpm", "--mode", "1", "--set", "plant.k_pc=45"]) == 0
     printed = capsys.readouterr().out
     assert str(out / "result.csv") in printed and str(out / "result.png") in printed
     assert (out / "result.png").stat().st_size > 10_000
@@ -81,8 +81,11 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
 
 @pytest.mark.parametrize("argv, message", [
     (["--duration", "0.0015"], "not a positive whole number"),
-    (["--duration", "-1"], "not a positive whole number"),
-    (["--step", "0"], "must be positive"),
+    (["--duration", "-1"], "argument --duration: '-1' must be > 0 s"),
+    (["--step", "0"], "argument --step: '0' must be > 0 s"),
+    (["--step", "2 V"], "argument --step: '2 V' is not a time"),
+    (["--u-v-open-loop", "12"], "'12' is out of range: voltage within [0 V, 10 V]"),
+    (["--u-v-open-loop", "12000 mV"], "'12000 mV' is out of range"),
     (["--p-ref", "0:1,0:2"], "times must increase"),
     (["--p-ref", "5 MPa"], "outside [0, 1.05] MPa"),
     (["--set", "plant.k_pc"], "use plant.NAME=VALUE"),
@@ -90,8 +93,9 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
     (["--set", "controller.nope=3"], "has no variable 'nope'"),
     (["--set", "controller.mode=one"], "not a valid Integer"),
     (["--algorithm", "newton"], "invalid choice"),
-    (["--speed-rpm", "fast"], "is not a number"),
-    (["--mode", "3"], "mode = 3 is out of range [0, 2]"),
+    (["--shaft-speed", "fast"], "cannot read"),
+    (["--mode", "3"], "argument --mode: invalid choice: 3"),
+    (["--set", "controller.mode=3"], "mode = 3 is out of range [0, 2]"),
 ])
 def test_bad_input_exits_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
     assert smartbrake(["simulate", *fmus, "-o", str(tmp_path), "--no-plot", *argv]) == 2
