@@ -123,7 +123,7 @@ def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) 
 @pytest.mark.parametrize("argv, message", [
     (["--set", "k_pc=4"], "use plant.NAME=VALUE"),
     (["--set", "plant.nope=4"], "no variable 'nope'"),
-    (["--step", "-1"], "step -1.0 s must be a positive number"),
+    (["--step", "-1"], "argument --step: '-1' must be > 0 s"),
     (["--p-ref", "nan"], "finite"),
     (["--p-ref", "2 MPa"], "outside [0, 1.05] MPa"),
     (["--p-ref", "0:0.2 MPa,1:0.4 MPa"], "not a staircase"),
