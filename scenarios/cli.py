@@ -61,10 +61,6 @@ def run_main(argv: list[str]) -> int:
     if problems:
         report_problems(problems)
         return EXIT_ERROR
-    if not scenarios:
-        looked_in = ", ".join(args.scenarios)
-        print(f"{looked_in}: no scenario files (a scenario is a *.toml file with a [[checks]] table)", file=sys.stderr)
-        return EXIT_ERROR
     out: Path = args.output
     runner = Runner(fmus=fmu_files(args.fmu_dir), target=args.target, real_time=args.real_time, lockstep=args.lockstep,
                     progress=True)
@@ -107,7 +103,7 @@ def sweep_main(argv: list[str]) -> int:
         "interface by default, or an existing cluster with --scheduler. Writes results.parquet, results.csv "
         "and summary plots.",
     )
-    parser.add_argument("scenario", type=Path, help="a scenario file with a [sweep] table")
+    parser.add_argument("scenario", help="a scenario file with a [sweep] table")
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
     parser.add_argument("-o", "--output", type=Path, default=None, help="output folder (default out/sweeps/<name>)")
@@ -126,17 +122,14 @@ def sweep_main(argv: list[str]) -> int:
     if problems:
         report_problems(problems)
         return EXIT_ERROR
-    if not loaded:
-        print(f"{args.scenario}: no scenario file (a scenario is a *.toml file with a [[checks]] table)", file=sys.stderr)
-        return EXIT_ERROR
-    scenario = loaded[0][1]
+    source, scenario = loaded[0]
     if scenario.sweep is None:
-        print(f"{args.scenario}: the scenario has no [sweep] table", file=sys.stderr)
+        print(f"{source}: the scenario has no [sweep] table", file=sys.stderr)
         return EXIT_ERROR
 
     out: Path = args.output or Path("out/sweeps") / folder_name(scenario.name, set())
     try:
-        table = run_sweep(scenario, out, source=args.scenario, scheduler=args.scheduler, workers=args.workers,
+        table = run_sweep(scenario, out, source=source, scheduler=args.scheduler, workers=args.workers,
                           fmus=fmu_files(args.fmu_dir), progress=True, reports=args.reports)
     except SweepInterrupted as stop:
         print(stop.table.describe(), file=sys.stderr)

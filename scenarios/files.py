@@ -37,19 +37,25 @@ def is_scenario_file(path: str | Path) -> bool:
 def scenario_files(paths: list[str | Path]) -> list[Path]:
     """Expand files and directories into scenario files (directories: :func:`is_scenario_file`, sorted).
 
-    Files named explicitly are kept whatever their content; a missing path is an error.
+    Files named explicitly are kept whatever their content.
 
     Raises
     ------
     InputError
-        If a path does not exist.
+        If a path does not exist, or is a directory that holds no scenario file; the message
+        names the path as given.
     """
     found: list[Path] = []
-    for entry in map(Path, paths):
+    for text in map(str, paths):
+        entry = Path(text)
         if entry.is_dir():
-            found += sorted(p for p in entry.glob("*.toml") if is_scenario_file(p))
+            inside = sorted(p for p in entry.glob("*.toml") if is_scenario_file(p))
+            if not inside:
+                raise InputError(f"{text}: a folder with no scenario files (a scenario is a *.toml file "
+                                 "with a [[checks]] table)")
+            found += inside
         elif entry.is_file():
             found.append(entry)
         else:
-            raise InputError(f"{entry}: no such scenario file or directory")
+            raise InputError(f"{text}: no such scenario file or directory")
     return found

@@ -276,9 +276,12 @@ def test_validate_run_and_sweep_parse_each_file_once(tmp_path: Path, monkeypatch
     assert parsed == [str(good)]
 
 
-def test_run_names_the_folder_that_holds_no_scenario(tmp_path: Path) -> None:
+@pytest.mark.parametrize("verb", ["run", "validate", "sweep"])
+def test_every_scenario_verb_names_the_folder_that_holds_no_scenario(tmp_path: Path, verb: str) -> None:
     folder = tmp_path / "some.toml"
     folder.mkdir()
-    proc = smartbrake("run", "some.toml/", cwd=tmp_path)
+    (folder / "pyproject.toml").write_text("[project]\nname = 'x'\n")  # TOML, but no scenario
+    proc = smartbrake(verb, "some.toml/", cwd=tmp_path)
     assert proc.returncode == 2
-    assert proc.stderr.strip().startswith("some.toml/: no scenario files"), proc.stderr
+    assert proc.stderr == f"smartbrake {verb}: some.toml/: a folder with no scenario files (a scenario is a *.toml " \
+                          "file with a [[checks]] table)\n"
