@@ -339,11 +339,11 @@ INPUT_KEYS = {
 }  # fmt: skip
 
 
-def assert_designs_equal(a: Design, b: Design, atol: float) -> None:
+def assert_designs_equal(a: Design, b: Design, atol: float, rtol: float = 0.0) -> None:
     assert a.inputs == b.inputs
     for key in ("Phi", "Gamma", "H", "L_c", "K", "filter_sos"):
-        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=0, atol=atol, err_msg=key)
-    assert a.N_bar == pytest.approx(b.N_bar, rel=0, abs=atol)
+        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=rtol, atol=atol, err_msg=key)
+    assert a.N_bar == pytest.approx(b.N_bar, rel=rtol, abs=atol)
 
 
 def test_design_file_round_trip_is_exact(tmp_path, default: Design) -> None:
@@ -362,7 +362,10 @@ def test_design_file_round_trip_is_exact(tmp_path, default: Design) -> None:
 
 def test_shipped_default_design_equals_a_fresh_design(default: Design) -> None:
     assert default_design_path().is_file()
-    assert_designs_equal(load_default_design(), default, atol=1e-12)
+    # The same inputs through the same design code; what differs is LAPACK's rounding in the pole
+    # placement and the Riccati solution (5e-11 relative seen between two machines), far below
+    # what any change of an input or of the design would make.
+    assert_designs_equal(load_default_design(), default, atol=1e-12, rtol=1e-8)
 
 
 @pytest.mark.parametrize(
