@@ -141,3 +141,17 @@ def test_validate_imports_neither_pint_nor_the_heavy_libraries() -> None:
     example = Path(__file__).resolve().parents[1] / "scenarios" / "example.toml"
     proc = subprocess.run([sys.executable, "-c", code, str(example)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_the_pytest_plugin_and_the_scenario_package_import_no_library() -> None:
+    """Every pytest run in the venv loads the plugin: it, and `import smartbrake.scenarios`, load
+    none of numpy, pydantic, pint, control, matplotlib, dask or scipy (the design table included)."""
+    code = (
+        "import sys\n"
+        "import smartbrake.scenarios, smartbrake.scenarios.pytest_plugin\n"
+        "heavy = ('numpy', 'pydantic', 'pint', 'control', 'matplotlib', 'dask', 'scipy')\n"
+        "loaded = sorted({m.split('.')[0] for m in sys.modules} & set(heavy))\n"
+        "assert not loaded, loaded\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
