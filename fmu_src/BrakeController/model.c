@@ -459,19 +459,3 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
     publish(m);
     return fmi2OK;
 }
-
-void model_event_update(ModelInstance *m, fmi2EventInfo *info) {
-    (void)m;
-    (void)info;
-}
-
-void model_completed_step(ModelInstance *m) {
-    (void)m;
-}
-
-double model_partial(ModelInstance *m, unsigned unknown, unsigned known) {
-    (void)m;
-    (void)unknown;
-    (void)known;
-    return 0.0;
-}

@@ -113,7 +113,8 @@ FMU_INTERNAL void fmu_log_error(ModelInstance *m, const char *fmt, ...);
 FMU_INTERNAL void fmu_log_warning(ModelInstance *m, const char *fmt, ...);
 FMU_INTERNAL void fmu_log_info(ModelInstance *m, const char *fmt, ...);
 
-/* ---- callbacks that every model.c implements ---- */
+/* ---- callbacks that every model.c implements (those of Model Exchange only with an ME
+ * interface, model_partial only with directional derivatives) ---- */
 
 /* Reset the model's own state after the start values were (re)applied: fmi2Instantiate, fmi2Reset. */
 FMU_INTERNAL void model_reset(ModelInstance *m);
@@ -130,18 +131,24 @@ FMU_INTERNAL void model_inputs_changed(ModelInstance *m);
 /* CS: advance from t to t + h; the layer sets the time afterwards. */
 FMU_INTERNAL FmuStatus model_do_step(ModelInstance *m, double t, double h);
 
+#if HAS_ME
 /* ME: the discrete update in event mode, and the next time event. */
 FMU_INTERNAL void model_event_update(ModelInstance *m, FmuEventInfo *info);
 
 /* ME: after a completed integrator step, at the instance's current time. */
 FMU_INTERNAL void model_completed_step(ModelInstance *m);
+#endif
 
 #if NZ > 0
 /* ME: the NZ event indicators at the current point (a model with capabilities.event_indicators). */
 FMU_INTERNAL void model_event_indicators(ModelInstance *m, double z[]);
 #endif
 
-/* The exact partial derivative d(unknown)/d(known) at the current point; 0 where independent. */
+#if HAS_DIRECTIONAL_DERIVATIVE
+/* The exact partial derivative d(unknown)/d(known) at the current point; 0 where independent.
+ * A model without directional derivatives (capabilities.directional_derivative = false)
+ * has none: the layers take every partial as 0. */
 FMU_INTERNAL double model_partial(ModelInstance *m, unsigned unknown_vr, unsigned known_vr);
+#endif
 
 #endif

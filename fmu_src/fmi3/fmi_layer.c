@@ -1,7 +1,8 @@
 /* The shared FMI 3.0 layer: every fmi3 entry point, written once for all smartbrake FMUs,
  * over the model callbacks of fmu_model.h. See fmi_layer.h. C99; no allocation or I/O in
  * the step path. The call-state machine, the argument checks and the escalation to the
- * Error state follow the FMI 2.0 layer (fmu_src/fmi/fmi_layer.c) function by function. */
+ * Error state are those of the FMI 2.0 layer (fmu_src/fmi/fmi_layer.c), written once in
+ * fmu_src/fmi/layer_common.h. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -43,50 +44,30 @@ static void instantiate_error(fmi3LogMessageCallback log, fmi3InstanceEnvironmen
     va_end(ap);
 }
 
-void fmu_log_error(ModelInstance *m, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    log_v(m, fmi3Error, "logStatusError", fmt, ap);
-    va_end(ap);
-}
-
-void fmu_log_warning(ModelInstance *m, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    log_v(m, fmi3Warning, "logStatusWarning", fmt, ap);
-    va_end(ap);
-}
-
-void fmu_log_info(ModelInstance *m, const char *fmt, ...) {
-    va_list ap;
-    if (m == NULL || !m->logging_on) return;
-    va_start(ap, fmt);
-    log_v(m, fmi3OK, "logEvents", fmt, ap);
-    va_end(ap);
-}
-
-/* ---------------------------------------------------------------- the guard */
-
 /* The logCalls message of one entry point (layer_common.h's guard). */
 static void log_call(ModelInstance *m, const char *fn) {
     if (m->log_message) m->log_message(m->environment, fmi3OK, "logCalls", fn);
 }
 
-#define STATE_MAGIC "SBFMU3S"
-#define STEP_STATE_NAME "StepMode"
-#include "layer_common.h"
-
-static fmi3Status escalate(ModelInstance *m, fmi3Status status) {
-    if (status == fmi3Error || status == fmi3Fatal) m->v.call_state = ST_ERROR;
-    return status;
+/* FMU-state copies: FMI 3.0 has no memory callbacks. */
+static void *layer_alloc(ModelInstance *m, size_t n) {
+    (void)m;
+    return malloc(n);
 }
 
-#define GUARD(fn, mask) \
-    ModelInstance *m = (ModelInstance *)c; \
-    if (m == NULL) return fmi3Error; \
-    if (!guard(m, fn, mask)) return fmi3Error
+static void layer_free(ModelInstance *m, void *p) {
+    (void)m;
+    free(p);
+}
 
-#define FAIL(...) do { fmu_log_error(m, __VA_ARGS__); return escalate(m, fmi3Error); } while (0)
+typedef fmi3ValueReference FmuValueReference;
+typedef fmi3Float64 FmuReal;
+typedef fmi3Int32 FmuInteger;
+typedef fmi3Boolean FmuBoolean;
+#define STATE_MAGIC "SBFMU3S"
+#define STEP_STATE_NAME "StepMode"
+#define FMUSTATE_ARG "FMUState"
+#include "layer_common.h"
 
 /* ---------------------------------------------------------------- common functions */
 
@@ -94,19 +75,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    size_t k;
     GUARD("fmi3SetDebugLogging", ANY_INSTANCE);
-    if (nCategories > 0 && categories == NULL) FAIL("fmi3SetDebugLogging: categories is NULL");
-    m->logging_on = loggingOn ? 1 : 0;
-    m->log_calls = 0;
-    for (k = 0; k < nCategories; k++) {
-        if (categories[k] == NULL) FAIL("fmi3SetDebugLogging: category %u is NULL", (unsigned)k);
-        if (strcmp(categories[k], "logCalls") == 0) m->log_calls = 1;
-        else if (strcmp(categories[k], "logStatusError") != 0 && strcmp(categories[k], "logStatusWarning") != 0 &&
-                 strcmp(categories[k], "logEvents") != 0)
-            FAIL("fmi3SetDebugLogging: unknown log category \"%s\"", categories[k]);
-    }
-    return fmi3OK;
+    return CHECKED(set_debug_logging(m, "fmi3SetDebugLogging", loggingOn, nCategories, categories));
 }
 
 static ModelInstance *instantiate(fmi3String name, fmi3String token, Interface type, int supported,
@@ -138,10 +108,7 @@ static ModelInstance *instantiate(fmi3String name, fmi3String token, Interface t
     m->type = type;
     m->environment = env;
     m->log_message = log;
-    m->logging_on = loggingOn ? 1 : 0;
-    apply_start_values(m);
-    m->v.call_state = ST_INSTANTIATED;
-    fmu_log_info(m, "fmi3Instantiate: %s instantiated", MODEL_IDENTIFIER_STR);
+    start_instance(m, "fmi3Instantiate", loggingOn);
     return m;
 }
 
@@ -213,23 +180,15 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefi
     GUARD("fmi3EnterInitializationMode", ST_INSTANTIATED);
     (void)toleranceDefined;
     (void)tolerance;
-    if (!isfinite(startTime)) FAIL("fmi3EnterInitializationMode: startTime is not finite");
-    if (stopTimeDefined && (!isfinite(stopTime) || stopTime < startTime))
-        FAIL("fmi3EnterInitializationMode: stopTime %g is before startTime %g", stopTime, startTime);
-    m->v.time = startTime;
+    if (setup_experiment(m, "fmi3EnterInitializationMode", startTime, stopTimeDefined, stopTime) != fmi3OK)
+        return fmi3Error;
     m->v.call_state = ST_INIT;
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    fmi3Status s;
     GUARD("fmi3ExitInitializationMode", ST_INIT);
-    s = model_initialize(m);
-    if (s > fmi3Warning) return escalate(m, s);
-    m->v.dirty = 1;
-    update_if_dirty(m);
-    m->v.call_state = m->type == IF_MODEL_EXCHANGE ? ST_EVENT : ST_STEP_COMPLETE;
-    return s;
+    return exit_initialization(m);
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance c) {
@@ -246,34 +205,11 @@ fmi3Status fmi3Terminate(fmi3Instance c) {
 
 fmi3Status fmi3Reset(fmi3Instance c) {
     GUARD("fmi3Reset", ANY_INSTANCE);
-    apply_start_values(m);
-    m->v.call_state = ST_INSTANTIATED;
+    restart(m);
     return fmi3OK;
 }
 
 /* ---------------------------------------------------------------- variable access */
-
-static int check_vrs(ModelInstance *m, const char *fn, const fmi3ValueReference vr[], size_t nvr, const void *values,
-                     size_t nValues, unsigned lo, unsigned hi) {
-    size_t k;
-    if (nvr == 0) return 1;
-    if (vr == NULL || values == NULL) {
-        fmu_log_error(m, "%s: NULL value-reference or value array", fn);
-        return 0;
-    }
-    if (nValues != nvr) { /* every variable is a scalar */
-        fmu_log_error(m, "%s: nValues = %u, expected %u (one per scalar variable)", fn, (unsigned)nValues,
-                      (unsigned)nvr);
-        return 0;
-    }
-    for (k = 0; k < nvr; k++) {
-        if (vr[k] < lo || vr[k] >= hi) {
-            fmu_log_error(m, "%s: bad value reference %u for this type", fn, (unsigned)vr[k]);
-            return 0;
-        }
-    }
-    return 1;
-}
 
 /* A Float64 by value reference: a variable of the table, the independent time (VR_TIME)
  * or an event indicator (VR_Z_BASE ...); 0 for any other value reference. */
@@ -312,64 +248,26 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
 
 fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
                         size_t nValues) {
-    size_t k;
     GUARD("fmi3GetInt32", MASK_GET);
-    if (!check_vrs(m, "fmi3GetInt32", vr, nvr, values, nValues, VR_INT_BASE, VR_INT_BASE + NI))
-        return escalate(m, fmi3Error);
-    for (k = 0; k < nvr; k++) values[k] = (fmi3Int32)m->v.i[vr[k] - VR_INT_BASE];
-    return fmi3OK;
+    return get_values(m, "fmi3GetInt32", KIND_INTEGER, vr, nvr, values, nValues);
 }
 
 fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nValues) {
-    size_t k;
     GUARD("fmi3GetBoolean", MASK_GET);
-    if (!check_vrs(m, "fmi3GetBoolean", vr, nvr, values, nValues, VR_BOOL_BASE, VR_BOOL_BASE + NB))
-        return escalate(m, fmi3Error);
-    for (k = 0; k < nvr; k++) values[k] = m->v.b[vr[k] - VR_BOOL_BASE] ? fmi3True : fmi3False;
-    return fmi3OK;
-}
-
-enum { KIND_FLOAT64, KIND_INT32, KIND_BOOLEAN };
-
-/* All or nothing: every value is checked before any is stored. */
-static fmi3Status set_values(ModelInstance *m, const char *fn, int kind, const fmi3ValueReference vr[], size_t nvr,
-                             const void *values, size_t nValues) {
-    static const unsigned lo[] = {0, VR_INT_BASE, VR_BOOL_BASE};
-    static const unsigned hi[] = {NR, VR_INT_BASE + NI, VR_BOOL_BASE + NB};
-    const fmi3Float64 *r = (const fmi3Float64 *)values;
-    const fmi3Int32 *i = (const fmi3Int32 *)values;
-    const fmi3Boolean *b = (const fmi3Boolean *)values;
-    size_t k;
-    if (!check_vrs(m, fn, vr, nvr, values, nValues, lo[kind], hi[kind])) return escalate(m, fmi3Error);
-    for (k = 0; k < nvr; k++) {
-        if (!settable(m, fn, vr[k])) return escalate(m, fmi3Error);
-        if (kind == KIND_FLOAT64 && !in_range(m, fn, vr[k], r[k])) return escalate(m, fmi3Error);
-        if (kind == KIND_INT32 && !in_range(m, fn, vr[k], (double)i[k])) return escalate(m, fmi3Error);
-    }
-    for (k = 0; k < nvr; k++) {
-        if (kind == KIND_FLOAT64) m->v.r[vr[k]] = r[k];
-        else if (kind == KIND_INT32) m->v.i[vr[k] - VR_INT_BASE] = (int)i[k];
-        else m->v.b[vr[k] - VR_BOOL_BASE] = b[k] ? 1 : 0;
-        m->v.set_by_user[vr[k]] = 1;
-    }
-    if (nvr > 0) {
-        m->v.dirty = 1;
-        model_inputs_changed(m);
-    }
-    return fmi3OK;
+    return get_values(m, "fmi3GetBoolean", KIND_BOOLEAN, vr, nvr, values, nValues);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 values[],
                           size_t nValues) {
     GUARD("fmi3SetFloat64", MASK_SET);
-    return set_values(m, "fmi3SetFloat64", KIND_FLOAT64, vr, nvr, values, nValues);
+    return set_values(m, "fmi3SetFloat64", KIND_REAL, vr, nvr, values, nValues);
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
                         size_t nValues) {
     GUARD("fmi3SetInt32", MASK_SET);
-    return set_values(m, "fmi3SetInt32", KIND_INT32, vr, nvr, values, nValues);
+    return set_values(m, "fmi3SetInt32", KIND_INTEGER, vr, nvr, values, nValues);
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Boolean values[],
@@ -378,25 +276,28 @@ fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     return set_values(m, "fmi3SetBoolean", KIND_BOOLEAN, vr, nvr, values, nValues);
 }
 
-/* The types this FMU has no variables of: any value reference is refused. */
-#define NO_VARIABLES(T, CT)                                                                                   \
-    fmi3Status fmi3Get##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, CT values[],             \
-                          size_t nValues) {                                                                   \
-        GUARD("fmi3Get" #T, MASK_GET);                                                                        \
-        (void)vr;                                                                                             \
-        (void)values;                                                                                         \
-        (void)nValues;                                                                                        \
-        if (nvr != 0) FAIL("fmi3Get" #T ": this FMU has no " #T " variables");                                \
-        return fmi3OK;                                                                                        \
-    }                                                                                                         \
-    fmi3Status fmi3Set##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const CT values[],       \
-                          size_t nValues) {                                                                   \
-        GUARD("fmi3Set" #T, MASK_SET);                                                                        \
-        (void)vr;                                                                                             \
-        (void)values;                                                                                         \
-        (void)nValues;                                                                                        \
-        if (nvr != 0) FAIL("fmi3Set" #T ": this FMU has no " #T " variables");                                \
-        return fmi3OK;                                                                                        \
+/* The types this FMU has no variables of, and clocks: any value reference is refused. */
+static fmi3Status no_variables(ModelInstance *m, const char *fn, size_t nvr, const char *what) {
+    if (nvr != 0) FAIL("%s: this FMU has no %s", fn, what);
+    return fmi3OK;
+}
+
+#define NO_VARIABLES(T, CT)                                                                             \
+    fmi3Status fmi3Get##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, CT values[],       \
+                          size_t nValues) {                                                             \
+        GUARD("fmi3Get" #T, MASK_GET);                                                                  \
+        (void)vr;                                                                                       \
+        (void)values;                                                                                   \
+        (void)nValues;                                                                                  \
+        return no_variables(m, "fmi3Get" #T, nvr, #T " variables");                                     \
+    }                                                                                                   \
+    fmi3Status fmi3Set##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const CT values[], \
+                          size_t nValues) {                                                             \
+        GUARD("fmi3Set" #T, MASK_SET);                                                                  \
+        (void)vr;                                                                                       \
+        (void)values;                                                                                   \
+        (void)nValues;                                                                                  \
+        return no_variables(m, "fmi3Set" #T, nvr, #T " variables");                                     \
     }
 
 NO_VARIABLES(Float32, fmi3Float32)
@@ -416,8 +317,7 @@ fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t n
     (void)valueSizes;
     (void)values;
     (void)nValues;
-    if (nvr != 0) FAIL("fmi3GetBinary: this FMU has no Binary variables");
-    return fmi3OK;
+    return no_variables(m, "fmi3GetBinary", nvr, "Binary variables");
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const size_t valueSizes[],
@@ -427,35 +327,34 @@ fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t n
     (void)valueSizes;
     (void)values;
     (void)nValues;
-    if (nvr != 0) FAIL("fmi3SetBinary: this FMU has no Binary variables");
-    return fmi3OK;
+    return no_variables(m, "fmi3SetBinary", nvr, "Binary variables");
 }
 
 fmi3Status fmi3GetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
     GUARD("fmi3GetClock", MASK_GET);
     (void)vr;
     (void)values;
-    if (nvr != 0) FAIL("fmi3GetClock: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3GetClock", nvr, "clocks");
 }
 
 fmi3Status fmi3SetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]) {
     GUARD("fmi3SetClock", MASK_SET);
     (void)vr;
     (void)values;
-    if (nvr != 0) FAIL("fmi3SetClock: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3SetClock", nvr, "clocks");
 }
 
 /* ---------------------------------------------------------------- dependencies */
+
+#define NO_DEPENDENCIES "not provided (providesPerElementDependencies is false; the dependencies are in " \
+                        "modelDescription.xml)"
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance c, fmi3ValueReference valueReference,
                                                size_t *nDependencies) {
     GUARD("fmi3GetNumberOfVariableDependencies", ANY_INSTANCE & ~ST_ERROR);
     (void)valueReference;
     (void)nDependencies;
-    FAIL("fmi3GetNumberOfVariableDependencies: not provided (providesPerElementDependencies is false; "
-         "the dependencies are in modelDescription.xml)");
+    FAIL("fmi3GetNumberOfVariableDependencies: " NO_DEPENDENCIES);
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference dependent,
@@ -469,82 +368,50 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference depend
     (void)elementIndicesOfIndependents;
     (void)dependencyKinds;
     (void)nDependencies;
-    FAIL("fmi3GetVariableDependencies: not provided (providesPerElementDependencies is false; "
-         "the dependencies are in modelDescription.xml)");
+    FAIL("fmi3GetVariableDependencies: " NO_DEPENDENCIES);
 }
 
 /* ---------------------------------------------------------------- FMU state */
 
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    InstanceValues *copy;
     GUARD("fmi3GetFMUState", MASK_FMUSTATE_GET);
-    if (FMUState == NULL) FAIL("fmi3GetFMUState: FMUState is NULL");
-    copy = (InstanceValues *)*FMUState;
-    if (copy == NULL) {
-        copy = (InstanceValues *)malloc(sizeof(InstanceValues));
-        if (copy == NULL) FAIL("fmi3GetFMUState: out of memory");
-    }
-    *copy = m->v;
-    *FMUState = copy;
-    return fmi3OK;
+    return get_fmu_state(m, "fmi3GetFMUState", FMUState);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState) {
-    const InstanceValues *copy = (const InstanceValues *)FMUState;
     GUARD("fmi3SetFMUState", MASK_FMUSTATE_SET);
-    if (copy == NULL) FAIL("fmi3SetFMUState: FMUState is NULL");
-    if (!valid_saved_state(copy->call_state)) FAIL("fmi3SetFMUState: not a state of this FMU");
-    m->v = *copy;
-    return fmi3OK;
+    return set_fmu_state(m, "fmi3SetFMUState", FMUState);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
     GUARD("fmi3FreeFMUState", MASK_FMUSTATE_SET);
-    if (FMUState == NULL) FAIL("fmi3FreeFMUState: FMUState is NULL");
-    free(*FMUState);
-    *FMUState = NULL;
-    return fmi3OK;
+    return free_fmu_state(m, "fmi3FreeFMUState", FMUState);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size) {
     GUARD("fmi3SerializedFMUStateSize", MASK_FMUSTATE_SET);
-    if (FMUState == NULL || size == NULL) FAIL("fmi3SerializedFMUStateSize: NULL argument");
-    *size = SERIALIZED_SIZE;
-    return fmi3OK;
+    return serialized_size(m, "fmi3SerializedFMUStateSize", FMUState, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size) {
     GUARD("fmi3SerializeFMUState", MASK_FMUSTATE_SET);
-    if (FMUState == NULL || serializedState == NULL) FAIL("fmi3SerializeFMUState: NULL argument");
-    if (size < SERIALIZED_SIZE)
-        FAIL("fmi3SerializeFMUState: buffer of %u bytes is too small, need %u", (unsigned)size, (unsigned)SERIALIZED_SIZE);
-    serialize_values((const InstanceValues *)FMUState, serializedState);
-    return fmi3OK;
+    return serialize_state(m, "fmi3SerializeFMUState", FMUState, (unsigned char *)serializedState, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    InstanceValues *copy;
-    const char *problem;
     GUARD("fmi3DeserializeFMUState", MASK_FMUSTATE_SET);
-    if (serializedState == NULL || FMUState == NULL) FAIL("fmi3DeserializeFMUState: NULL argument");
-    problem = deserialize_problem(serializedState, size);
-    if (problem != NULL) FAIL("fmi3DeserializeFMUState: %s", problem);
-    copy = (InstanceValues *)*FMUState;
-    if (copy == NULL) {
-        copy = (InstanceValues *)malloc(sizeof(InstanceValues));
-        if (copy == NULL) FAIL("fmi3DeserializeFMUState: out of memory");
-    }
-    memcpy(copy, serializedState + sizeof(StateHeader), sizeof(InstanceValues));
-    *FMUState = copy;
-    return fmi3OK;
+    return deserialize_state(m, "fmi3DeserializeFMUState", (const unsigned char *)serializedState, size, FMUState);
 }
 
 /* ---------------------------------------------------------------- directional and adjoint derivatives */
 
+/* The lengths of seed and sensitivity against those the derivative wants (want_seed,
+ * want_sensitivity), then the value references of the unknowns and of the knowns, with the
+ * array of one entry per unknown (per_unknown) and per known (per_known). */
 static int check_derivative_args(ModelInstance *m, const char *fn, const fmi3ValueReference unknowns[],
                                  size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
-                                 const fmi3Float64 seed[], size_t nSeed, const fmi3Float64 sensitivity[],
+                                 const fmi3Float64 per_unknown[], const fmi3Float64 per_known[], size_t nSeed,
                                  size_t nSensitivity, size_t want_seed, size_t want_sensitivity) {
     if (!HAS_DIRECTIONAL_DERIVATIVE) {
         fmu_log_error(m, "%s: not provided by %s", fn, MODEL_IDENTIFIER_STR);
@@ -555,24 +422,18 @@ static int check_derivative_args(ModelInstance *m, const char *fn, const fmi3Val
                       (unsigned)nSensitivity, (unsigned)want_seed, (unsigned)want_sensitivity);
         return 0;
     }
-    return check_vrs(m, fn, unknowns, nUnknowns, sensitivity, nUnknowns, 0, NR) &&
-           check_vrs(m, fn, knowns, nKnowns, seed, nKnowns, 0, NR);
+    return check_vrs(m, fn, unknowns, nUnknowns, per_unknown, nUnknowns, 0, NR) &&
+           check_vrs(m, fn, knowns, nKnowns, per_known, nKnowns, 0, NR);
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    size_t i, j;
     GUARD("fmi3GetDirectionalDerivative", MASK_GET & ~ST_ERROR);
-    if (!check_derivative_args(m, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns, nKnowns, seed, nSeed,
-                               sensitivity, nSensitivity, nKnowns, nUnknowns))
+    if (!check_derivative_args(m, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns, nKnowns, sensitivity,
+                               seed, nSeed, nSensitivity, nKnowns, nUnknowns))
         return escalate(m, fmi3Error);
-    update_if_dirty(m);
-    for (i = 0; i < nUnknowns; i++) { /* sensitivity = J seed */
-        double sum = 0.0;
-        for (j = 0; j < nKnowns; j++) sum += model_partial(m, unknowns[i], knowns[j]) * seed[j];
-        sensitivity[i] = sum;
-    }
+    directional_derivative(m, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity);
     return fmi3OK;
 }
 
@@ -581,19 +442,14 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unk
                                     size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
     size_t i, j;
     GUARD("fmi3GetAdjointDerivative", MASK_GET & ~ST_ERROR);
-    /* seed has one entry per unknown, sensitivity one per known: the check of check_derivative_args
-     * with the roles of the arrays' lengths swapped */
-    if (!HAS_DIRECTIONAL_DERIVATIVE) FAIL("fmi3GetAdjointDerivative: not provided by %s", MODEL_IDENTIFIER_STR);
-    if (nSeed != nUnknowns || nSensitivity != nKnowns)
-        FAIL("fmi3GetAdjointDerivative: nSeed = %u and nSensitivity = %u, expected %u and %u", (unsigned)nSeed,
-             (unsigned)nSensitivity, (unsigned)nUnknowns, (unsigned)nKnowns);
-    if (!check_vrs(m, "fmi3GetAdjointDerivative", unknowns, nUnknowns, seed, nUnknowns, 0, NR) ||
-        !check_vrs(m, "fmi3GetAdjointDerivative", knowns, nKnowns, sensitivity, nKnowns, 0, NR))
+    /* seed has one entry per unknown, sensitivity one per known */
+    if (!check_derivative_args(m, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity,
+                               nSeed, nSensitivity, nUnknowns, nKnowns))
         return escalate(m, fmi3Error);
     update_if_dirty(m);
     for (j = 0; j < nKnowns; j++) { /* sensitivity = seed^T J */
         double sum = 0.0;
-        for (i = 0; i < nUnknowns; i++) sum += seed[i] * model_partial(m, unknowns[i], knowns[j]);
+        for (i = 0; i < nUnknowns; i++) sum += seed[i] * partial(m, unknowns[i], knowns[j]);
         sensitivity[j] = sum;
     }
     return fmi3OK;
@@ -612,80 +468,74 @@ fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
     return fmi3Error;
 }
 
+#define MASK_CLOCKS (ANY_INSTANCE & ~ST_ERROR)
+
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 intervals[],
                                   fmi3IntervalQualifier qualifiers[]) {
-    GUARD("fmi3GetIntervalDecimal", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3GetIntervalDecimal", MASK_CLOCKS);
     (void)vr;
     (void)intervals;
     (void)qualifiers;
-    if (nvr != 0) FAIL("fmi3GetIntervalDecimal: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3GetIntervalDecimal", nvr, "clocks");
 }
 
 fmi3Status fmi3GetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 counters[],
                                    fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
-    GUARD("fmi3GetIntervalFraction", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3GetIntervalFraction", MASK_CLOCKS);
     (void)vr;
     (void)counters;
     (void)resolutions;
     (void)qualifiers;
-    if (nvr != 0) FAIL("fmi3GetIntervalFraction: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3GetIntervalFraction", nvr, "clocks");
 }
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 shifts[]) {
-    GUARD("fmi3GetShiftDecimal", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3GetShiftDecimal", MASK_CLOCKS);
     (void)vr;
     (void)shifts;
-    if (nvr != 0) FAIL("fmi3GetShiftDecimal: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3GetShiftDecimal", nvr, "clocks");
 }
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 counters[],
                                 fmi3UInt64 resolutions[]) {
-    GUARD("fmi3GetShiftFraction", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3GetShiftFraction", MASK_CLOCKS);
     (void)vr;
     (void)counters;
     (void)resolutions;
-    if (nvr != 0) FAIL("fmi3GetShiftFraction: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3GetShiftFraction", nvr, "clocks");
 }
 
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                   const fmi3Float64 intervals[]) {
-    GUARD("fmi3SetIntervalDecimal", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3SetIntervalDecimal", MASK_CLOCKS);
     (void)vr;
     (void)intervals;
-    if (nvr != 0) FAIL("fmi3SetIntervalDecimal: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3SetIntervalDecimal", nvr, "clocks");
 }
 
 fmi3Status fmi3SetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                    const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    GUARD("fmi3SetIntervalFraction", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3SetIntervalFraction", MASK_CLOCKS);
     (void)vr;
     (void)counters;
     (void)resolutions;
-    if (nvr != 0) FAIL("fmi3SetIntervalFraction: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3SetIntervalFraction", nvr, "clocks");
 }
 
 fmi3Status fmi3SetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 shifts[]) {
-    GUARD("fmi3SetShiftDecimal", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3SetShiftDecimal", MASK_CLOCKS);
     (void)vr;
     (void)shifts;
-    if (nvr != 0) FAIL("fmi3SetShiftDecimal: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3SetShiftDecimal", nvr, "clocks");
 }
 
 fmi3Status fmi3SetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                 const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    GUARD("fmi3SetShiftFraction", ANY_INSTANCE & ~ST_ERROR);
+    GUARD("fmi3SetShiftFraction", MASK_CLOCKS);
     (void)vr;
     (void)counters;
     (void)resolutions;
-    if (nvr != 0) FAIL("fmi3SetShiftFraction: this FMU has no clocks");
-    return fmi3OK;
+    return no_variables(m, "fmi3SetShiftFraction", nvr, "clocks");
 }
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) {
@@ -702,9 +552,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *discreteStatesN
     if (discreteStatesNeedUpdate == NULL || terminateSimulation == NULL || nominalsOfContinuousStatesChanged == NULL ||
         valuesOfContinuousStatesChanged == NULL || nextEventTimeDefined == NULL || nextEventTime == NULL)
         FAIL("fmi3UpdateDiscreteStates: NULL argument");
-    memset(&info, 0, sizeof info);
-    model_event_update(m, &info);
-    m->v.dirty = 1;
+    event_update(m, &info);
     *discreteStatesNeedUpdate = info.newDiscreteStatesNeeded ? fmi3True : fmi3False;
     *terminateSimulation = info.terminateSimulation ? fmi3True : fmi3False;
     *nominalsOfContinuousStatesChanged = info.nominalsOfContinuousStatesChanged ? fmi3True : fmi3False;
@@ -727,7 +575,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUState
     GUARD("fmi3CompletedIntegratorStep", ST_CONT);
     (void)noSetFMUStatePriorToCurrentPoint;
     if (enterEventMode == NULL || terminateSimulation == NULL) FAIL("fmi3CompletedIntegratorStep: NULL argument");
-    model_completed_step(m);
+    completed_step(m);
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
     return fmi3OK;
@@ -735,71 +583,50 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUState
 
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) {
     GUARD("fmi3SetTime", ST_EVENT | ST_CONT);
-    if (!isfinite(time)) FAIL("fmi3SetTime: time is not finite");
-    m->v.time = time;
-    m->v.dirty = 1;
-    return fmi3OK;
+    return set_time(m, "fmi3SetTime", time);
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t nx) {
-    size_t k;
     GUARD("fmi3SetContinuousStates", ST_CONT);
-    if (!check_states(m, "fmi3SetContinuousStates", x, nx, 1)) return escalate(m, fmi3Error);
-    for (k = 0; k < nx; k++) m->v.r[STATE_VRS[k]] = x[k];
-    m->v.dirty = 1;
-    return fmi3OK;
+    return set_continuous_states(m, "fmi3SetContinuousStates", x, nx);
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 derivatives[], size_t nx) {
-    size_t k;
     GUARD("fmi3GetContinuousStateDerivatives", MASK_ME_GET);
-    if (!check_states(m, "fmi3GetContinuousStateDerivatives", derivatives, nx, 0)) return escalate(m, fmi3Error);
-    update_if_dirty(m);
-    for (k = 0; k < nx; k++) derivatives[k] = m->v.r[DER_VRS[k]];
-    return fmi3OK;
+    return get_continuous(m, "fmi3GetContinuousStateDerivatives", OF_DERIVATIVES, derivatives, nx);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 eventIndicators[], size_t ni) {
     GUARD("fmi3GetEventIndicators", MASK_ME_GET);
     if (ni != NZ) FAIL("fmi3GetEventIndicators: nEventIndicators = %u, this FMU has %u", (unsigned)ni, (unsigned)NZ);
-#if NZ > 0
-    if (eventIndicators == NULL) FAIL("fmi3GetEventIndicators: eventIndicators is NULL");
-    if (m->v.call_state != ST_ERROR) update_if_dirty(m);
-    model_event_indicators(m, eventIndicators);
-#else
-    (void)eventIndicators;
-#endif
-    return fmi3OK;
+    return get_event_indicators(m, "fmi3GetEventIndicators", eventIndicators);
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx) {
-    size_t k;
     GUARD("fmi3GetContinuousStates", MASK_ME_GET);
-    if (!check_states(m, "fmi3GetContinuousStates", x, nx, 0)) return escalate(m, fmi3Error);
-    for (k = 0; k < nx; k++) x[k] = m->v.r[STATE_VRS[k]];
-    return fmi3OK;
+    return get_continuous(m, "fmi3GetContinuousStates", OF_STATES, x, nx);
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 nominals[], size_t nx) {
-    size_t k;
     GUARD("fmi3GetNominalsOfContinuousStates", MASK_ME_GET | ST_INSTANTIATED);
-    if (!check_states(m, "fmi3GetNominalsOfContinuousStates", nominals, nx, 0)) return escalate(m, fmi3Error);
-    for (k = 0; k < nx; k++) nominals[k] = 1.0;
+    return get_continuous(m, "fmi3GetNominalsOfContinuousStates", OF_NOMINALS, nominals, nx);
+}
+
+/* The number of event indicators or of continuous states. */
+static fmi3Status get_count(ModelInstance *m, const char *fn, size_t *out, size_t n) {
+    if (out == NULL) FAIL("%s: NULL argument", fn);
+    *out = n;
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *nEventIndicators) {
     GUARD("fmi3GetNumberOfEventIndicators", ANY_INSTANCE & ~ST_ERROR);
-    if (nEventIndicators == NULL) FAIL("fmi3GetNumberOfEventIndicators: NULL argument");
-    *nEventIndicators = NZ;
-    return fmi3OK;
+    return get_count(m, "fmi3GetNumberOfEventIndicators", nEventIndicators, NZ);
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *nContinuousStates) {
     GUARD("fmi3GetNumberOfContinuousStates", ANY_INSTANCE & ~ST_ERROR);
-    if (nContinuousStates == NULL) FAIL("fmi3GetNumberOfContinuousStates: NULL argument");
-    *nContinuousStates = NX;
-    return fmi3OK;
+    return get_count(m, "fmi3GetNumberOfContinuousStates", nContinuousStates, NX);
 }
 
 /* ---------------------------------------------------------------- Co-Simulation */
@@ -833,10 +660,8 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint, fmi
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
     *lastSuccessfulTime = m->v.time;
-    if (!isfinite(t) || !isfinite(h)) FAIL("fmi3DoStep: communication point or step size is not finite");
-    if (h <= 0.0) FAIL("fmi3DoStep: communicationStepSize = %g must be positive", h);
-    if (fabs(t - m->v.time) > 1e-9 * (1.0 + fabs(t)))
-        FAIL("fmi3DoStep: currentCommunicationPoint = %.17g, but the FMU is at time %.17g", t, m->v.time);
+    s = check_step(m, "fmi3DoStep", t, h);
+    if (s != fmi3OK) return s;
     s = model_do_step(m, t, h);
     if (s > fmi3Warning) return escalate(m, s);
     m->v.time = t + h;
