@@ -31,10 +31,12 @@ from smartbrake.fmu_src.vartable import SRC, Table, load_table
 LAYER = SRC / "fmi"
 #: The FMI layer of each standard version: the files copied into ``sources/`` beside the
 #: model's own. Both share fmu_model.h, the model-facing API, so model.c is compiled as it is,
-#: and layer_common.h, what the two layers do alike.
+#: fmu_states.h, the models' continuous states from one list, and layer_common.h, what the
+#: two layers do alike.
+_SHARED = (LAYER / "fmu_model.h", LAYER / "fmu_states.h", LAYER / "layer_common.h")
 LAYER_FILES = {
-    2: (LAYER / "fmu_model.h", LAYER / "layer_common.h", LAYER / "fmi_layer.h", LAYER / "fmi_layer.c"),
-    3: (LAYER / "fmu_model.h", LAYER / "layer_common.h", SRC / "fmi3" / "fmi_layer.h", SRC / "fmi3" / "fmi_layer.c"),
+    2: (*_SHARED, LAYER / "fmi_layer.h", LAYER / "fmi_layer.c"),
+    3: (*_SHARED, SRC / "fmi3" / "fmi_layer.h", SRC / "fmi3" / "fmi_layer.c"),
 }
 FMI_VERSIONS = tuple(LAYER_FILES)
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"

@@ -30,9 +30,10 @@
 
 /* ---------------------------------------------------------------- the equations */
 
-typedef struct {
-    double th_r, w_r, th_g, w_g, e_disc, e_damp, temp;
-} States;
+#define MODEL_STATES(X)                                                                             \
+    X(th_r, rotor_angle) X(w_r, rotor_speed) X(th_g, disc_angle) X(w_g, disc_speed) X(e_disc, disc_energy) \
+    X(e_damp, damping_energy) X(temp, disc_temperature)
+#include "fmu_states.h"
 
 /* Everything that follows from the states, the inputs and the friction state. */
 typedef struct {
@@ -140,56 +141,15 @@ static int settle(ModelInstance *m, States *x) {
     return changed;
 }
 
-static States get_states(const ModelInstance *m) {
-    States x;
-    x.th_r = R(m, rotor_angle);
-    x.w_r = R(m, rotor_speed);
-    x.th_g = R(m, disc_angle);
-    x.w_g = R(m, disc_speed);
-    x.e_disc = R(m, disc_energy);
-    x.e_damp = R(m, damping_energy);
-    x.temp = R(m, disc_temperature);
-    return x;
-}
-
-static void put_states(ModelInstance *m, const States *x) {
-    R(m, rotor_angle) = x->th_r;
-    R(m, rotor_speed) = x->w_r;
-    R(m, disc_angle) = x->th_g;
-    R(m, disc_speed) = x->w_g;
-    R(m, disc_energy) = x->e_disc;
-    R(m, damping_energy) = x->e_damp;
-    R(m, disc_temperature) = x->temp;
-}
-
-static States axpy(const States *x, double h, const States *d) {
-    States y;
-    y.th_r = x->th_r + h * d->th_r;
-    y.w_r = x->w_r + h * d->w_r;
-    y.th_g = x->th_g + h * d->th_g;
-    y.w_g = x->w_g + h * d->w_g;
-    y.e_disc = x->e_disc + h * d->e_disc;
-    y.e_damp = x->e_damp + h * d->e_damp;
-    y.temp = x->temp + h * d->temp;
-    return y;
-}
-
 /* One classical Runge-Kutta step with the friction state constant over it. */
 static States rk4(const ModelInstance *m, const States *x, double h, int dir) {
     States k1 = derivatives(m, x, dir), y = axpy(x, h / 2, &k1);
-    States k2 = derivatives(m, &y, dir), k3, k4, out;
+    States k2 = derivatives(m, &y, dir), k3, k4;
     y = axpy(x, h / 2, &k2);
     k3 = derivatives(m, &y, dir);
     y = axpy(x, h, &k3);
     k4 = derivatives(m, &y, dir);
-    out.th_r = x->th_r + h / 6 * (k1.th_r + 2 * k2.th_r + 2 * k3.th_r + k4.th_r);
-    out.w_r = x->w_r + h / 6 * (k1.w_r + 2 * k2.w_r + 2 * k3.w_r + k4.w_r);
-    out.th_g = x->th_g + h / 6 * (k1.th_g + 2 * k2.th_g + 2 * k3.th_g + k4.th_g);
-    out.w_g = x->w_g + h / 6 * (k1.w_g + 2 * k2.w_g + 2 * k3.w_g + k4.w_g);
-    out.e_disc = x->e_disc + h / 6 * (k1.e_disc + 2 * k2.e_disc + 2 * k3.e_disc + k4.e_disc);
-    out.e_damp = x->e_damp + h / 6 * (k1.e_damp + 2 * k2.e_damp + 2 * k3.e_damp + k4.e_damp);
-    out.temp = x->temp + h / 6 * (k1.temp + 2 * k2.temp + 2 * k3.temp + k4.temp);
-    return out;
+    return rk4_sum(x, h, &k1, &k2, &k3, &k4);
 }
 
 /* Advance x by len through every stick/slip event inside: an RK4 step to the end, and when
@@ -264,13 +224,7 @@ void model_update(ModelInstance *m) {
     int dir = m->v.model.dir;
     Point p = evaluate(m, &x, dir);
     d = derivatives(m, &x, dir);
-    R(m, der_rotor_angle) = d.th_r;
-    R(m, der_rotor_speed) = d.w_r;
-    R(m, der_disc_angle) = d.th_g;
-    R(m, der_disc_speed) = d.w_g;
-    R(m, der_disc_energy) = d.e_disc;
-    R(m, der_damping_energy) = d.e_damp;
-    R(m, der_disc_temperature) = d.temp;
+    put_derivatives(m, &d);
     R(m, lss_torque) = p.t_lss;
     R(m, shaft_twist) = p.twist;
     R(m, friction_torque) = p.t_f;

@@ -161,9 +161,8 @@ static void reset_history(ModelInstance *m) {
 
 /* ---------------------------------------------------------------- the equations */
 
-typedef struct {
-    double p_c, p_o, theta, vp, vr;
-} States;
+#define MODEL_STATES(X) X(p_c, p_c) X(p_o, p_o) X(theta, theta) X(vp, valve_pressure) X(vr, valve_rate)
+#include "fmu_states.h"
 
 /* The terms of w2 = A (1 + m sin(theta - pad)) sin(n theta + phi):
  *   A sin(n theta + phi) + (A m / 2) cos((1 - n) theta - pad - phi) - (A m / 2) cos((1 + n) theta + phi - pad),
@@ -258,34 +257,6 @@ static States derivatives(ModelInstance *m, const States *x, double u, int falli
     return d;
 }
 
-static States get_states(const ModelInstance *m) {
-    States x;
-    x.p_c = R(m, p_c);
-    x.p_o = R(m, p_o);
-    x.theta = R(m, theta);
-    x.vp = R(m, valve_pressure);
-    x.vr = R(m, valve_rate);
-    return x;
-}
-
-static void put_states(ModelInstance *m, const States *x) {
-    R(m, p_c) = x->p_c;
-    R(m, p_o) = x->p_o;
-    R(m, theta) = x->theta;
-    R(m, valve_pressure) = x->vp;
-    R(m, valve_rate) = x->vr;
-}
-
-static States axpy(const States *x, double h, const States *d) {
-    States y;
-    y.p_c = x->p_c + h * d->p_c;
-    y.p_o = x->p_o + h * d->p_o;
-    y.theta = x->theta + h * d->theta;
-    y.vp = x->vp + h * d->vp;
-    y.vr = x->vr + h * d->vr;
-    return y;
-}
-
 /* One classical Runge-Kutta step with the delayed command constant over it; with
  * pressure_bounds the pressures end at or above their bounds. */
 static void rk4(ModelInstance *m, States *x, double h, double u, int falling) {
@@ -295,11 +266,7 @@ static void rk4(ModelInstance *m, States *x, double h, double u, int falling) {
     k3 = derivatives(m, &y, u, falling);
     y = axpy(x, h, &k3);
     k4 = derivatives(m, &y, u, falling);
-    x->p_c += h / 6 * (k1.p_c + 2 * k2.p_c + 2 * k3.p_c + k4.p_c);
-    x->p_o += h / 6 * (k1.p_o + 2 * k2.p_o + 2 * k3.p_o + k4.p_o);
-    x->theta += h / 6 * (k1.theta + 2 * k2.theta + 2 * k3.theta + k4.theta);
-    x->vp += h / 6 * (k1.vp + 2 * k2.vp + 2 * k3.vp + k4.vp);
-    x->vr += h / 6 * (k1.vr + 2 * k2.vr + 2 * k3.vr + k4.vr);
+    *x = rk4_sum(x, h, &k1, &k2, &k3, &k4);
     if (B(m, pressure_bounds)) {
         x->p_c = fmax(x->p_c, R(m, p_c_min));
         x->p_o = fmax(x->p_o, R(m, p_tank));
@@ -436,11 +403,7 @@ void model_update(ModelInstance *m) {
      * tells the interface under either FMI layer) */
     if (!(m->v.call_state & (ST_STEP_COMPLETE | ST_STEP_FAILED))) {
         States d = derivatives(m, &x, u, falling_at(m, m->v.time));
-        R(m, der_p_c) = d.p_c;
-        R(m, der_p_o) = d.p_o;
-        R(m, der_theta) = d.theta;
-        R(m, der_valve_pressure) = d.vp;
-        R(m, der_valve_rate) = d.vr;
+        put_derivatives(m, &d);
     }
     R(m, u_eff) = u;
     R(m, w2) = w2_at(m, x.theta);
