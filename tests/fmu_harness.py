@@ -7,6 +7,7 @@ equations (Hansen et al., eqs. 1-6) with scipy.
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import subprocess
@@ -17,6 +18,7 @@ from ctypes import byref
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
+from typing import ClassVar
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -88,47 +90,73 @@ def callbacks(log: Log) -> fmi2CallbackFunctions:
 
 # ---------------------------------------------------------------- an instance
 
-class Instance:
-    """One FMU instance: fmpy's low-level object, the captured log, access by name.
+class Importer:
+    """What an instance of either FMI version offers the tests: fmpy's low-level object
+    (``fmu``), the captured log, access by name, ``initialize``, a context manager.
 
-    ``kind`` is ``"CS"`` or ``"ME"``. Bad statuses raise fmpy's ``FMICallException``.
+    A subclass names fmpy's setters and getters per variable type (``ACCESS``), creates
+    ``self.fmu`` and frees it. ``kind`` is ``"CS"`` or ``"ME"``. Bad statuses raise fmpy's
+    ``FMICallException``.
     """
 
-    def __init__(self, fmu: str | Path, kind: str = "CS", name: str = "inst", guid: str | None = None,
-                 logging_on: bool = False):
+    #: variable type -> (fmpy's setter, fmpy's getter, the Python type of a value)
+    ACCESS: ClassVar[Mapping[str, tuple[str, str, type]]] = {}
+
+    def __init__(self, fmu: str | Path, kind: str):
         self.path = Path(fmu)
-        md = description(fmu)
-        self.md = md
+        self.md = description(fmu)
         self.kind = kind
         self.vrs = vr_map(fmu)
         self.log = Log()
-        self._cb = callbacks(self.log)
-        ident = (md.coSimulation if kind == "CS" else md.modelExchange).modelIdentifier
-        cls = FMU2Slave if kind == "CS" else FMU2Model
-        self.fmu = cls(guid=guid or md.guid, unzipDirectory=str(unpack(fmu)), modelIdentifier=ident,
-                       instanceName=name)
-        self.fmu.instantiate(callbacks=self._cb, loggingOn=logging_on)
-        self.nx = md.numberOfContinuousStates
+        self.nx = self.md.numberOfContinuousStates
         self.time = 0.0
 
-    # -- values by name
+    def _identifier(self) -> str:
+        return (self.md.coSimulation if self.kind == "CS" else self.md.modelExchange).modelIdentifier
+
     def set(self, **values: float | int | bool) -> None:
         for name, value in values.items():
             vr, t = self.vrs[name]
-            if t == "Real":
-                self.fmu.setReal([vr], [float(value)])
-            elif t == "Integer":
-                self.fmu.setInteger([vr], [int(value)])
-            else:
-                self.fmu.setBoolean([vr], [bool(value)])
+            setter, _, cast = self.ACCESS[t]
+            getattr(self.fmu, setter)([vr], [cast(value)])
 
     def get(self, *names: str) -> list[float]:
         out = []
         for name in names:
             vr, t = self.vrs[name]
-            getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[t]
-            out.append(getter([vr])[0])
+            out.append(getattr(self.fmu, self.ACCESS[t][1])([vr])[0])
         return out
+
+    def _free_instance(self) -> None:
+        raise NotImplementedError
+
+    def free(self) -> None:
+        if self.fmu.component is not None:
+            self._free_instance()
+            self.fmu.component = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.free()
+
+
+class Instance(Importer):
+    """One FMI 2.0 instance (fmpy's FMU2Slave or FMU2Model)."""
+
+    ACCESS: ClassVar[Mapping[str, tuple[str, str, type]]] = {
+        "Real": ("setReal", "getReal", float), "Integer": ("setInteger", "getInteger", int),
+        "Boolean": ("setBoolean", "getBoolean", bool)}
+
+    def __init__(self, fmu: str | Path, kind: str = "CS", name: str = "inst", guid: str | None = None,
+                 logging_on: bool = False):
+        super().__init__(fmu, kind)
+        self._cb = callbacks(self.log)
+        cls = FMU2Slave if kind == "CS" else FMU2Model
+        self.fmu = cls(guid=guid or self.md.guid, unzipDirectory=str(unpack(fmu)), modelIdentifier=self._identifier(),
+                       instanceName=name)
+        self.fmu.instantiate(callbacks=self._cb, loggingOn=logging_on)
 
     def initialize(self, start: float = 0.0, **params: float | int | bool) -> None:
         self.fmu.setupExperiment(startTime=start)
@@ -139,16 +167,8 @@ class Instance:
         if self.kind == "ME":
             self.fmu.enterContinuousTimeMode()
 
-    def free(self) -> None:
-        if self.fmu.component is not None:
-            self.fmu.fmi2FreeInstance(self.fmu.component)
-            self.fmu.component = None
-
-    def __enter__(self) -> Instance:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.free()
+    def _free_instance(self) -> None:
+        self.fmu.fmi2FreeInstance(self.fmu.component)
 
 
 def status_of(call, *args) -> int:
@@ -187,6 +207,32 @@ def cs_run(inst: Instance, t_end: float, h: float, outputs: Sequence[str],
     res = {"time": np.array(times)}
     res.update({name: data[:, j] for j, name in enumerate(outputs)})
     return res
+
+
+#: cs_run in a new process, from a fresh instance set to a serialized state (stdin, base64);
+#: the outputs go back as float.hex, so the comparison is exact.
+_REPLAY = r"""
+import base64, json, sys
+from fmu_harness import Instance, cs_run
+fmu, t, t_end, h, outputs = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
+with Instance(fmu, "CS", name="fresh") as inst:
+    state = inst.fmu.deSerializeFMUstate(base64.b64decode(sys.stdin.read()))
+    inst.fmu.setFMUstate(state)
+    inst.time = t
+    r = cs_run(inst, t_end, h, json.loads(outputs))
+    inst.fmu.freeFMUstate(state)
+print(json.dumps({k: [float(x).hex() for x in v] for k, v in r.items()}))
+"""
+
+
+def replay_in_fresh_process(fmu: str | Path, blob: bytes, t: float, t_end: float, h: float,
+                            outputs: Sequence[str]) -> dict[str, np.ndarray]:
+    """``cs_run(inst, t_end, h, outputs)`` of a fresh instance in another process, set to the
+    serialized FMU state ``blob`` taken at time ``t``: what the state carries, and nothing else."""
+    proc = run_python(["-c", _REPLAY, str(fmu), repr(t), repr(t_end), repr(h), json.dumps(list(outputs))],
+                      input=base64.b64encode(blob).decode())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return {k: np.array([float.fromhex(x) for x in v]) for k, v in json.loads(proc.stdout).items()}
 
 
 def me_euler_run(inst: Instance, t_end: float, h: float, outputs: Sequence[str],

@@ -3,15 +3,13 @@ derivatives (against central differences), FMU state and serialization, bad call
 
 from __future__ import annotations
 
-import base64
-import json
 from ctypes import c_double
 
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from fmu_harness import ERROR, Instance, cs_run, me_euler_run, run_python, status_of, unpack
+from fmu_harness import ERROR, Instance, cs_run, me_euler_run, replay_in_fresh_process, status_of, unpack
 from test_plant_conformance import FMI2_API, exported
 
 STATES = ["rotor_angle", "rotor_speed", "disc_angle", "disc_speed", "disc_energy", "damping_energy",
@@ -119,30 +117,17 @@ def test_me_state_get_set_replays_exactly(drivetrain_fmu):
             np.testing.assert_array_equal(first[name], second[name], err_msg=name)
 
 
-REPLAY = r"""
-import base64, json, sys
-from fmu_harness import Instance, cs_run
-fmu, blob = sys.argv[1], sys.stdin.read()
-with Instance(fmu, "CS", name="fresh") as inst:
-    state = inst.fmu.deSerializeFMUstate(base64.b64decode(blob))
-    inst.fmu.setFMUstate(state)
-    inst.time = float(sys.argv[2])
-    r = cs_run(inst, 6.0, 0.01, json.loads(sys.argv[3]))
-    print(json.dumps({k: v.tolist() for k, v in r.items()}))
-"""
-
-
 def test_serialized_state_replays_exactly_in_a_fresh_process(drivetrain_fmu):
     with Instance(drivetrain_fmu, "CS") as inst:
         inst.initialize(**FREE_DISC, brake_torque=24.0)
         cs_run(inst, 2.0, 0.01, OUT)
-        blob = base64.b64encode(bytes(inst.fmu.serializeFMUstate(inst.fmu.getFMUstate()))).decode()
+        state = inst.fmu.getFMUstate()
+        blob = bytes(inst.fmu.serializeFMUstate(state))
+        inst.fmu.freeFMUstate(state)
         here = cs_run(inst, 6.0, 0.01, OUT)
-    proc = run_python(["-c", REPLAY, str(drivetrain_fmu), "2.0", json.dumps(OUT)], input=blob)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    there = json.loads(proc.stdout)
+    there = replay_in_fresh_process(drivetrain_fmu, blob, 2.0, 6.0, 0.01, OUT)
     for name in OUT:
-        np.testing.assert_array_equal(np.array(there[name]), here[name], err_msg=name)
+        np.testing.assert_array_equal(there[name], here[name], err_msg=name)
 
 
 def test_out_of_range_parameters_are_refused_by_name(drivetrain_fmu):

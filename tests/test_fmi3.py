@@ -123,30 +123,27 @@ def test_state_and_serialization_round_trip(fmu3, model):
     with Instance3(fmu3(model), "CS", "a") as a, Instance3(fmu3(model), "CS", "b") as b:
         a.initialize()
         a.set(**inputs)
-        for k in range(100):
-            a.fmu.doStep(k * 1e-3, 1e-3)
+        _steps(a, out, 0, 100)
         state = a.fmu.getFMUState()
         blob = a.fmu.serializeFMUState(state)
-        trail = []
-        for k in range(100, 200):
-            a.fmu.doStep(k * 1e-3, 1e-3)
-            trail.append(a.get(out)[0])
+        trail = _steps(a, out, 100, 200)
         a.fmu.setFMUState(state)
-        again = []
-        for k in range(100, 200):
-            a.fmu.doStep(k * 1e-3, 1e-3)
-            again.append(a.get(out)[0])
-        assert again == trail
+        assert _steps(a, out, 100, 200) == trail
         a.fmu.freeFMUState(state)
         b.initialize()
         restored = b.fmu.deserializeFMUState(blob)
         b.fmu.setFMUState(restored)
-        other = []
-        for k in range(100, 200):
-            b.fmu.doStep(k * 1e-3, 1e-3)
-            other.append(b.get(out)[0])
-        assert other == trail
+        assert _steps(b, out, 100, 200) == trail
         b.fmu.freeFMUState(restored)
+
+
+def _steps(inst: Instance3, out: str, first: int, last: int) -> list[float]:
+    """Steps first .. last - 1 of 1 ms; ``out`` after each."""
+    values = []
+    for k in range(first, last):
+        inst.fmu.doStep(k * 1e-3, 1e-3)
+        values.append(inst.get(out)[0])
+    return values
 
 
 def test_a_serialized_fmi2_state_is_refused(fmu3, fmu2):

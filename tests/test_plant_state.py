@@ -5,13 +5,11 @@ saved at 0.105 s), so the dead-time history must travel with the state."""
 
 from __future__ import annotations
 
-import base64
-import json
 
 import numpy as np
 import pytest
 
-from fmu_harness import Instance, cs_run, me_euler_run, run_python
+from fmu_harness import Instance, cs_run, me_euler_run, replay_in_fresh_process
 
 OUT = ["p_c", "p_o", "w2", "u_eff", "valve_pressure"]
 PARAMS = dict(valve_order=2, shaft_speed=25.0, w2_modulation=0.3)
@@ -48,20 +46,6 @@ def test_get_set_fmu_state_replays_exactly_across_the_dead_time(plant_fmu, kind)
         inst.fmu.freeFMUstate(state)
 
 
-REPLAY = r"""
-import base64, json, sys
-from fmu_harness import Instance, cs_run
-fmu, blob = sys.argv[1], sys.stdin.read()
-with Instance(fmu, "CS", name="fresh") as inst:
-    state = inst.fmu.deSerializeFMUstate(base64.b64decode(blob))
-    inst.fmu.setFMUstate(state)
-    inst.time = float(sys.argv[2])
-    r = cs_run(inst, 0.4, 1e-3, json.loads(sys.argv[3]))
-    inst.fmu.freeFMUstate(state)
-print(json.dumps({k: [float(x).hex() for x in v] for k, v in r.items()}))
-"""
-
-
 def test_serialized_state_replays_exactly_in_a_fresh_process(plant_fmu):
     with Instance(plant_fmu, "CS") as inst:
         inst.initialize(**PARAMS)
@@ -70,10 +54,7 @@ def test_serialized_state_replays_exactly_in_a_fresh_process(plant_fmu):
         blob = inst.fmu.serializeFMUstate(state)
         inst.fmu.freeFMUstate(state)
         first = cs_run(inst, 0.4, 1e-3, OUT)
-    proc = run_python(["-c", REPLAY, str(plant_fmu), repr(T_SAVE), json.dumps(OUT)],
-                      input=base64.b64encode(blob).decode())
-    assert proc.returncode == 0, proc.stderr
-    second = {k: np.array([float.fromhex(x) for x in v]) for k, v in json.loads(proc.stdout).items()}
+    second = replay_in_fresh_process(plant_fmu, blob, T_SAVE, 0.4, 1e-3, OUT)
     _assert_same(first, second)
     assert first["u_eff"][0] == 0.0 and first["u_eff"][-1] == pytest.approx(2.5)
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from urllib.parse import unquote, urlparse
 
 import pytest
+from scenario_texts import scenario_text
 
 from smartbrake.scenarios.cli import run_main
 from smartbrake.scenarios.plots import PLOTS
@@ -31,36 +32,6 @@ PROBE = """<script>window.addEventListener("load", () => {
   const out = document.createElement("pre"); out.id = "probe"; out.textContent = JSON.stringify(images);
   document.body.appendChild(out);
 });</script>"""
-
-STEP = """\
-name = "{name}"
-duration = "1 s"
-
-[plant]
-kind = "fmu"
-
-[controller]
-mode = 0
-
-[inputs.u_v]
-kind = "steps"
-initial = "7 V"
-steps = [["0.2 s", "9 V"]]
-
-[[checks]]
-name = "final pressure"
-metric = "mean_value"
-signal = "p_c"
-t_start = "0.8 s"
-min = "0.69 MPa"
-max = "0.71 MPa"
-
-[[checks]]
-name = "stays below {limit} MPa"
-metric = "max_value"
-signal = "p_c"
-max = "{limit} MPa"
-"""
 
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (make system-deps)")
 
@@ -114,8 +85,8 @@ def reports(fmu_build, tmp_path_factory: pytest.TempPathFactory) -> Path:
     fmus.mkdir()
     for name in ("HydraulicBrake", "BrakeController"):
         shutil.copy(fmu_build(name), fmus / f"{name}.fmu")
-    (folder / "pass.toml").write_text(STEP.format(name="passes", limit=0.8))
-    (folder / "fail.toml").write_text(STEP.format(name="fails", limit=0.5))
+    (folder / "pass.toml").write_text(scenario_text("passes", limit=0.8))
+    (folder / "fail.toml").write_text(scenario_text("fails", limit=0.5))
     code = run_main([str(folder / "pass.toml"), str(folder / "fail.toml"), "-o", str(folder / "out"),
                      "--fmu-dir", str(fmus), "--junit", str(folder / "out" / "junit.xml")])
     assert code == 1  # one check fails, by design

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenario_texts import scenario_text
 
 from smartbrake.scenarios import cli, validate_cli
 from smartbrake.scenarios import load as load_module
@@ -21,40 +22,6 @@ from smartbrake.scenarios.runner import Overrides, Runner
 from smartbrake.scenarios.schema import Scenario
 
 K_DC = 0.35e6  # Pa/V, the plant FMU's start value: open loop settles at k_dc * (u_v - 7 V)
-
-STEP = """\
-name = "{name}"
-duration = "1 s"
-
-[plant]
-kind = "fmu"
-
-[controller]
-mode = 0
-
-[inputs.u_v]
-kind = "steps"
-initial = "7 V"
-steps = [["0.2 s", "9 V"]]
-
-[[checks]]
-name = "final pressure"
-metric = "mean_value"
-signal = "p_c"
-t_start = "0.8 s"
-min = "0.69 MPa"
-max = "0.71 MPa"
-
-[[checks]]
-name = "stays below {limit} MPa"
-metric = "max_value"
-signal = "p_c"
-max = "{limit} MPa"
-"""
-
-
-def scenario_text(name: str = "step", limit: float = 0.8) -> str:
-    return STEP.format(name=name, limit=limit)
 
 
 def load(text: str, base: Path = Path(".")):
