@@ -240,23 +240,15 @@ class Executor:
         self.cb = self._callbacks()
 
     def _callbacks(self):
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
-        from fmpy.logging import addLoggerProxy
+        from fmu_harness import callbacks
 
         def logger(env, name, status, category, message):
             self.messages += 1
             if message is not None:
                 message.decode(errors="replace")
 
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
         self._logger_ref = logger
-        return cb
+        return callbacks(logger)
 
     def run(self, ops: list[list[Any]]) -> None:
         """Execute one sequence; FMI error statuses are expected and ignored."""

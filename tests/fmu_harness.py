@@ -18,8 +18,8 @@ from ctypes import byref
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import ClassVar
-from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, ClassVar
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -76,8 +76,9 @@ class Log:
         self.messages.clear()
 
 
-def callbacks(log: Log) -> fmi2CallbackFunctions:
-    """Callbacks with ``log`` as the logger (fmpy's C proxy formats the variadic message)."""
+def callbacks(log: Callable[[Any, Any, int, Any, Any], None]) -> fmi2CallbackFunctions:
+    """Callbacks with ``log`` (a Log, or any callable of its signature) as the logger (fmpy's
+    C proxy formats the variadic message), fmpy's calloc and free as the memory functions."""
     from fmpy.logging import addLoggerProxy
 
     cb = fmi2CallbackFunctions()

@@ -89,32 +89,32 @@ FREE_DISC = dict(rotor_inertia=1.0, hss_inertia=2.0, gear_ratio=1.0, lss_stiffne
                  rotor_speed_start=30.0, start_in_equilibrium=False)
 
 
-def test_cs_state_get_set_replays_exactly_across_a_stick(drivetrain_fmu):
-    with Instance(drivetrain_fmu, "CS") as inst:
+def _replayed(fmu, kind: str, run, t_save: float, t_end: float, h: float):
+    """Run to t_save, get the FMU state, run on to t_end; set the state back and run again:
+    the two runs after the save."""
+    with Instance(fmu, kind) as inst:
         inst.initialize(**FREE_DISC, brake_torque=24.0)
-        cs_run(inst, 2.0, 0.01, OUT)
+        run(inst, t_save, h, OUT)
         state = inst.fmu.getFMUstate()
-        first = cs_run(inst, 6.0, 0.01, OUT)
-        assert 0 in first["slip_state"]  # the disc sticks after the save
+        first = run(inst, t_end, h, OUT)
         inst.fmu.setFMUstate(state)
-        inst.time = 2.0
-        second = cs_run(inst, 6.0, 0.01, OUT)
-        for name in OUT:
-            np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+        inst.time = t_save
+        second = run(inst, t_end, h, OUT)
         inst.fmu.freeFMUstate(state)
+    return first, second
+
+
+def test_cs_state_get_set_replays_exactly_across_a_stick(drivetrain_fmu):
+    first, second = _replayed(drivetrain_fmu, "CS", cs_run, 2.0, 6.0, 0.01)
+    assert 0 in first["slip_state"]  # the disc sticks after the save
+    for name in OUT:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
 
 
 def test_me_state_get_set_replays_exactly(drivetrain_fmu):
-    with Instance(drivetrain_fmu, "ME") as inst:
-        inst.initialize(**FREE_DISC, brake_torque=24.0)
-        me_euler_run(inst, 0.5, 1e-3, OUT)
-        state = inst.fmu.getFMUstate()
-        first = me_euler_run(inst, 1.0, 1e-3, OUT)
-        inst.fmu.setFMUstate(state)
-        inst.time = 0.5
-        second = me_euler_run(inst, 1.0, 1e-3, OUT)
-        for name in OUT:
-            np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+    first, second = _replayed(drivetrain_fmu, "ME", me_euler_run, 0.5, 1.0, 1e-3)
+    for name in OUT:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
 
 
 def test_serialized_state_replays_exactly_in_a_fresh_process(drivetrain_fmu):
