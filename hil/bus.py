@@ -13,7 +13,11 @@ Two things are added on top:
 * for ``socketcand`` the TCP port is probed once with a short timeout before
   python-can connects, because python-can's client retries a refused connection for
   10 s and then raises a bare ``TimeoutError``; and ``tcp_tune`` (TCP_NODELAY) is on
-  unless configured, since Nagle's algorithm delays back-to-back 1 kHz frames.
+  unless configured, since Nagle's algorithm delays back-to-back 1 kHz frames;
+* the socketcand client is python-can's with a handshake that takes frames arriving in
+  the same read as the last ``< ok >`` (:class:`SocketcandClient`): python-can's own
+  fails to connect when it reads that ``< ok >`` later than the server's grace, e.g. on a
+  loaded machine that descheduled it, whenever the bus carries frames.
 
 Every failure becomes a :class:`~smartbrake.errors.BusError` whose message is one line
 naming the interface and channel.
@@ -26,6 +30,7 @@ import socket
 from typing import Any
 
 import can
+from can.interfaces.socketcand.socketcand import SocketCanDaemonBus, convert_ascii_message_to_can_message
 
 from smartbrake.errors import BusError
 from smartbrake.hil.make_dbc import BITRATE
@@ -43,6 +48,34 @@ logging.getLogger("can.interfaces.socketcand.socketcand").addFilter(_SplitFrameN
 
 #: How long the socketcand port probe waits for the server to accept [s].
 PROBE_TIMEOUT_S = 1.0
+
+
+class SocketcandClient(SocketCanDaemonBus):
+    """python-can's socketcand client; its handshake reads until the whole reply it expects.
+
+    Whatever follows that reply in the same read (the frames a server sends once raw mode
+    is on) is kept for :meth:`recv`, in order, instead of failing the handshake.
+    """
+
+    def _expect_msg(self, msg: str) -> None:
+        state = vars(self)  # python-can's private socket and frame queue (name-mangled)
+        sock: socket.socket = state["_SocketCanDaemonBus__socket"]
+        queue = state["_SocketCanDaemonBus__message_buffer"]
+        got = ""
+        while len(got) < len(msg) or ("<" in got[len(msg):] and not got.endswith(">")):
+            chunk = sock.recv(256).decode("ascii")
+            if not chunk:
+                raise can.CanError(f"Expected '{msg}', the server closed the connection after '{got}'")
+            got += chunk
+        if not got.startswith(msg):
+            raise can.CanError(f"Expected '{msg}' got: '{got}'")
+        rest = got[len(msg):]
+        while (start := rest.find("<")) != -1 and (end := rest.find(">", start)) != -1:
+            frame = convert_ascii_message_to_can_message(rest[start:end + 1])
+            if frame is not None:
+                frame.channel = self.channel
+                queue.append(frame)
+            rest = rest[end + 1:]
 
 
 def _one_line(exc: BaseException) -> str:
@@ -148,6 +181,9 @@ def open_bus(
     if config["interface"] == "socketcand":
         _probe_socketcand(config)
     try:
+        if config["interface"] == "socketcand":  # what can.Bus(ignore_config=True) does, with our client
+            options = {k: v for k, v in config.items() if k not in ("interface", "channel")}
+            return SocketcandClient(config["channel"], **options)
         return can.Bus(ignore_config=True, **config)
     except Exception as exc:  # an interface plug-in may raise anything (kvaser: NameError)
         raise BusError(

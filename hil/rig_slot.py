@@ -137,7 +137,9 @@ class RigSlot(Slot):
     connect_timeout
         How long :meth:`start` waits for the rig's first feedback and status, in s.
     reply_timeout
-        Lock-step: how long ``do_step`` waits for the answer to its command, in s.
+        Lock-step: how long ``do_step`` waits for the answer to its command, in s. It only
+        bounds a hang (an emulator not in lock-step, or gone): a loaded machine may
+        deschedule the emulator for far longer than a period, and lock-step must not care.
     safe_voltage
         Valve voltage commanded (with enable off) by :meth:`stop` and before the run.
     rig_watchdog
@@ -150,7 +152,7 @@ class RigSlot(Slot):
 
     def __init__(self, bus: Mapping[str, Any], *, lockstep: bool = False, pacer: RealTimePacer | None = None,
                  policy: OverrunPolicy | None = None, can_log: Path | None = None, faults: Sequence[FaultSpec] = (),
-                 timeout_cycles: float = 10.0, connect_timeout: float = 2.0, reply_timeout: float = 1.0,
+                 timeout_cycles: float = 10.0, connect_timeout: float = 10.0, reply_timeout: float = 30.0,
                  safe_voltage: float = U_ZERO, rig_watchdog: float = 0.01, name: str = "plant") -> None:
         super().__init__(name, INPUT_NAMES, OUTPUT_NAMES, INPUT_UNITS, UNITS)
         self.bus_config = dict(bus)
@@ -179,6 +181,7 @@ class RigSlot(Slot):
         self._tx_ns = np.zeros(256, dtype=np.int64)  # send time of each sequence (monotonic, or simulated)
         self._tx_step = np.full(256, _NEVER, dtype=np.int64)  # step index of each sequence's last send
         self._fresh_step = _NEVER  # step of the command echoed by the feedback in use
+        self._fresh_sent_ns = 0  # its send time, kept: the 8-bit sequence's slot is reused 256 sends later
         self._data_age = 0.0
         self._first_step_ns: int | None = None
         self._late = 0.0  # loop delay of a late frame in this step (0: none)
@@ -298,6 +301,7 @@ class RigSlot(Slot):
             self._out[_O["p_o"]] = value.outlet_pressure
             self._fresh_step = step
             self._fresh_echo = seq
+            self._fresh_sent_ns = int(self._tx_ns[seq])
         elif isinstance(value, RigStatus):
             self._out[_O["shaft_speed"]] = value.shaft_speed
             self._out[_O["brake_torque"]] = value.brake_torque
@@ -442,7 +446,7 @@ class RigSlot(Slot):
         if self._first_step_ns is None:
             self._first_step_ns = now - step_ns if self.lockstep else now
         # counted from the run's first step at most: start() answers were not to run commands
-        sent = max(int(self._tx_ns[self._fresh_echo]), self._first_step_ns) if self._fresh_echo >= 0 else self._first_step_ns
+        sent = max(self._fresh_sent_ns, self._first_step_ns) if self._fresh_echo >= 0 else self._first_step_ns
         age = max(0.0, (now - sent) / NS)
         self._data_age = age
         if self._fresh_step == used_before:

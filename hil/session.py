@@ -38,8 +38,9 @@ from smartbrake.hil.faults import FaultSpec
 from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer
 from smartbrake.hil.rig_slot import RigSlot
 
-#: How long the session waits for a ``smartbrake rig`` subprocess to listen [s].
-SPAWN_TIMEOUT = 20.0
+#: How long the session waits for a ``smartbrake rig`` subprocess to listen [s]: it only bounds a
+#: hang (one that exits is seen at once); a loaded machine took over 20 s to start one.
+SPAWN_TIMEOUT = 120.0
 #: Exit code of ``smartbrake rig`` that died by fault injection.
 RIG_DIED_EXIT = 3
 #: How long a rig subprocess that died by fault injection gets to exit by itself before it is terminated [s].

@@ -41,6 +41,7 @@ from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
 from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.hil.messages import NodeState
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RigOptions, RigSession, open_rig
 from smartbrake.hil.stop_signals import interrupted
@@ -270,8 +271,10 @@ def _signals(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str, Ca
     }
 
 
-#: How long the in-process emulator gets to take the master's safe commands [s].
-_SAFE_SETTLE = 0.05
+#: How long the in-process emulator gets to take the master's safe commands and go SAFE [s]: it does
+#: as soon as its thread is scheduled, which a loaded machine may delay by far more than a period;
+#: this bounds only a rig that never goes safe (then reported in the state it stays in).
+_SAFE_SETTLE = 5.0
 
 
 def _final_state(rig: RigSession) -> str | None:
@@ -282,7 +285,9 @@ def _final_state(rig: RigSession) -> str | None:
         return "DIED"
     if rig.emulator is None:
         return None
-    time.sleep(_SAFE_SETTLE)
+    deadline = time.monotonic() + _SAFE_SETTLE
+    while rig.emulator.state != NodeState.SAFE and time.monotonic() < deadline:
+        time.sleep(0.001)
     return str(rig.emulator.state.name)
 
 

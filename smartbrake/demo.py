@@ -88,10 +88,11 @@ def main(argv: list[str] | None = None) -> int:
     print("real-time HIL against the emulated rig (timing figures of this machine):")
     hil_code = hil_main(["-o", str(args.output / "hil"), "--plant-fmu", str(fmus[fmu_cache.PLANT]),
                          "--controller-fmu", str(fmus[fmu_cache.CONTROLLER]),
-                         # the timing figures of a shared VM, not a verdict: bounds above its stalls
-                         # (~100 ms), so the fail-safe defaults (10 periods of data age, 5 of loop
-                         # delay, 10 ms watchdog) do not end it
-                         "--max-feedback-age", "0.25", "--max-loop-delay", "0.25", "--watchdog", "0.25"])
+                         # the timing figures of a shared VM, not a verdict: bounds far above its
+                         # stalls (~100 ms, longer under load), so neither the fail-safe defaults (10
+                         # periods of data age, 5 of loop delay, 10 ms watchdog) nor a stall decide
+                         # the showcase's exit code
+                         "--max-feedback-age", "2", "--max-loop-delay", "2", "--watchdog", "2"])
     hil = args.output / "hil"
     index = write_links_page(args.output / "index.html", "smartbrake showcase",
                              "Everything the showcase wrote, in the order it ran.", [

@@ -6,7 +6,6 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import can
 import pytest
 
 from smartbrake.errors import BusError
+from smartbrake.hil import bus as bus_module
 from smartbrake.hil.bus import open_bus, resolve_config
 from smartbrake.hil.socketcand_server import SocketcandServer
 
@@ -106,12 +106,19 @@ def test_interface_whose_driver_is_missing() -> None:
     assert_one_line(info.value, "kvaser")
 
 
-def test_socketcand_port_where_nothing_listens_fails_fast() -> None:
+def test_socketcand_port_where_nothing_listens_fails_fast(monkeypatch: pytest.MonkeyPatch) -> None:
     port = closed_port()
-    start = time.monotonic()
+    asked: list[dict] = []
+
+    def python_can_bus(*args: object, **config: object) -> None:  # python-can's client would retry for 10 s
+        asked.append(config)
+        raise AssertionError("python-can was asked to connect")
+
+    monkeypatch.setattr(can, "Bus", python_can_bus)
+    monkeypatch.setattr(bus_module, "SocketcandClient", python_can_bus)
     with pytest.raises(BusError) as info:
         open_bus("socketcand", "can0", host="127.0.0.1", port=port)
-    assert time.monotonic() - start < 3.0  # python-can alone would retry for 10 s
+    assert asked == []  # refused by the one probe, before python-can's retrying client (no clock read)
     assert_one_line(info.value, "socketcand", f"127.0.0.1:{port}")
 
 

@@ -14,13 +14,16 @@ from collections.abc import Iterator
 
 import can
 import pytest
-from can.interfaces.socketcand.socketcand import convert_ascii_message_to_can_message
+from can.interfaces.socketcand.socketcand import SocketCanDaemonBus, convert_ascii_message_to_can_message
 
-from smartbrake.hil.bus import open_bus
+from smartbrake.hil.bus import SocketcandClient, open_bus
 from smartbrake.hil.codec import Codec
 from smartbrake.hil.e2e import E2EStatus
 from smartbrake.hil.messages import RigFeedback, ValveCommand
 from smartbrake.hil.socketcand_server import SocketcandServer, parse_send
+
+#: s: waits for a frame or an event end as soon as it comes; this long only bounds a hang (a loaded VM stalls).
+HANG = 60.0
 
 
 @pytest.fixture
@@ -34,7 +37,7 @@ def served() -> Iterator[tuple[SocketcandServer, can.BusABC]]:
 
 
 def raw_client(port: int) -> socket.socket:
-    sock = socket.create_connection(("127.0.0.1", port), timeout=2.0)
+    sock = socket.create_connection(("127.0.0.1", port), timeout=HANG)
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     return sock
 
@@ -77,7 +80,7 @@ def test_send_commands_reach_the_bus_intact(served: tuple[SocketcandServer, can.
     with raw_client(server.port) as sock:
         handshake(sock)
         sock.sendall(b"< send 123 0 >< send 7FF 8 0 1 a b c d ee ff >< send 1ABCDEF0 3 de ad 1 >")
-        frames = [rig.recv(2.0) for _ in range(3)]
+        frames = [rig.recv(HANG) for _ in range(3)]
     assert [(f.arbitration_id, f.is_extended_id, f.dlc, bytes(f.data)) for f in frames] == [
         (0x123, False, 0, b""),
         (0x7FF, False, 8, bytes([0, 1, 0xA, 0xB, 0xC, 0xD, 0xEE, 0xFF])),
@@ -92,7 +95,7 @@ def test_malformed_sends_are_dropped_and_the_link_lives(
     with raw_client(server.port) as sock:
         handshake(sock)
         sock.sendall(b"< send 123 2 1 >< send 800 0 >< send zz 0 >< bcmmode >< send 321 1 55 >")
-        got = rig.recv(2.0)
+        got = rig.recv(HANG)
         sock.sendall(b"< echo >")
         assert read_until(sock, 1) == ["< echo >"]
     assert got is not None and (got.arbitration_id, bytes(got.data)) == (0x321, b"\x55")
@@ -141,10 +144,53 @@ def test_python_can_client_connects_during_a_frame_storm(
     try:
         for _ in range(20):
             with open_bus("socketcand", "can0", host="127.0.0.1", port=server.port) as bus:
-                assert bus.recv(2.0) is not None
+                assert bus.recv(HANG) is not None
     finally:
         stop.set()
         thread.join()
+
+
+def test_client_handshake_takes_frames_in_the_same_read_as_its_last_ok() -> None:
+    """A client descheduled past the server's grace reads ``< ok >`` and frames at once (a loaded
+    machine): python-can's own client fails to connect; ours connects and hands the frames out."""
+    with socket.create_server(("127.0.0.1", 0)) as listener:
+        port = listener.getsockname()[1]
+
+        def serve_late_reader() -> None:
+            while True:
+                conn, _ = listener.accept()
+                with conn:
+                    try:
+                        conn.sendall(b"< hi >")
+                        if not conn.recv(1, socket.MSG_PEEK):
+                            continue  # open_bus's port probe, which closes at once
+                    except OSError:
+                        continue
+                    expect(conn, "< open can0 >")
+                    conn.sendall(b"< ok >")
+                    expect(conn, "< rawmode >")
+                    # the reply and two frames, as one segment, split inside the second frame
+                    conn.sendall(b"< ok >< frame 0AB 1.000000 01FE >< frame 000")
+                    time.sleep(0.01)
+                    conn.sendall(b"12345 2.000000  >")
+                    return
+
+        for client, connects in ((SocketCanDaemonBus, False), (None, True)):
+            server = threading.Thread(target=serve_late_reader)
+            server.start()
+            try:
+                if connects:
+                    with open_bus("socketcand", "can0", host="127.0.0.1", port=port) as bus:
+                        frames = [bus.recv(HANG), bus.recv(HANG)]
+                        assert isinstance(bus, SocketcandClient)
+                else:
+                    with pytest.raises(can.CanError, match="Expected '< ok >'"):
+                        assert client is not None
+                        client("can0", "127.0.0.1", port).shutdown()
+            finally:
+                server.join(HANG)
+    assert [(f.arbitration_id, f.is_extended_id, bytes(f.data), f.timestamp) for f in frames if f] == [
+        (0x0AB, False, b"\x01\xfe", 1.0), (0x12345, True, b"", 2.0)]
 
 
 def test_frames_between_clients_like_a_bus(served: tuple[SocketcandServer, can.BusABC]) -> None:
@@ -154,7 +200,7 @@ def test_frames_between_clients_like_a_bus(served: tuple[SocketcandServer, can.B
     ) as b:
         time.sleep(0.05)
         a.send(can.Message(arbitration_id=0x55, is_extended_id=False, data=b"\x07"))
-        at_b, at_rig = b.recv(2.0), rig.recv(2.0)
+        at_b, at_rig = b.recv(HANG), rig.recv(HANG)
         assert a.recv(0.05) is None  # no echo to the sender
     for got in (at_b, at_rig):
         assert got is not None and (got.arbitration_id, bytes(got.data)) == (0x55, b"\x07")
@@ -167,8 +213,8 @@ def test_disconnects_leave_the_server_serving(served: tuple[SocketcandServer, ca
             expect(sock, "< hi >")  # and go away mid-handshake
     with open_bus("socketcand", "can0", host="127.0.0.1", port=server.port) as bus:
         bus.send(can.Message(arbitration_id=0x1, is_extended_id=False, data=b""))
-        assert rig.recv(2.0) is not None
-    deadline = time.monotonic() + 2.0
+        assert rig.recv(HANG) is not None
+    deadline = time.monotonic() + HANG
     while server.client_count and time.monotonic() < deadline:
         time.sleep(0.01)
     assert server.client_count == 0
@@ -190,7 +236,7 @@ RIG_PROCESS = textwrap.dedent(
             SocketcandServer(served, "can0", port=0) as server:
         print(server.port, flush=True)
         while True:
-            frame = rig.recv(10.0)
+            frame = rig.recv(60.0)
             if frame is None or frame.arbitration_id == 0x7FF:
                 break
             reception = codec.decode(frame)
@@ -230,7 +276,7 @@ def test_frames_round_trip_between_processes(rig_process: int) -> None:
     with open_bus("socketcand", "can0", host="127.0.0.1", port=rig_process) as bus:
         for sent in frames:
             bus.send(sent)
-            got = bus.recv(5.0)
+            got = bus.recv(HANG)
             assert got is not None
             assert (got.arbitration_id, got.is_extended_id, got.dlc) == (
                 sent.arbitration_id, sent.is_extended_id, sent.dlc)
@@ -246,7 +292,7 @@ def test_command_reply_round_trip_between_processes(rig_process: int) -> None:
             start = time.perf_counter_ns()
             frame = codec.encode(command)
             bus.send(frame)
-            reply = bus.recv(5.0)
+            reply = bus.recv(HANG)
             assert reply is not None
             reception = codec.decode(reply)
             round_trips_ns.append(time.perf_counter_ns() - start)

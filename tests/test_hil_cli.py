@@ -19,8 +19,9 @@ def smartbrake(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[
                           timeout=timeout)
 
 
-#: Real-time runs on a shared VM (stalls of 100 ms happen) where the test is not about the bounds.
-VM_BOUNDS = ("--max-feedback-age", "0.5", "--max-loop-delay", "0.5", "--watchdog", "0.5")
+#: Real-time runs on a shared VM (stalls of 100 ms happen, far longer on a loaded 2-core machine)
+#: where the test is not about the bounds: no stall may abort them.
+VM_BOUNDS = ("--max-feedback-age", "2", "--max-loop-delay", "2", "--watchdog", "2")
 
 
 def free_port() -> int:

@@ -161,7 +161,7 @@ def test_drop_counters_are_exact(fmus, tmp_path_factory) -> None:
         stale = int(column(r, "plant.stale_steps")[-1])
         assert 0 < stale < (40 if name == "drop-10%" else 8)
         assert r.health["RigFeedback_valid"] == round(DURATION / STEP) + 1 - stale
-        assert r.health["round_trip_max"] < 1.0  # no reply timeout waited for
+        assert r.health["aborted"] is None  # no reply timeout waited for: that aborts a lock-step run
 
 
 def outcome(at: float | None, cause: str, fault_at: float = 1.0) -> Outcome:

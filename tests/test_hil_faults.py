@@ -185,7 +185,19 @@ def test_silent_rig_in_lockstep_aborts_on_data_age_without_waiting(fmus, tmp_pat
     assert_safe_after(r, K_DEFAULT_ABORT)
     assert r.trace.safe[-1] and r.trace.u_applied[-1] == 7.0  # silent, but still listening
     assert csv_rows(r.csv) == K_DEFAULT_ABORT + 1
-    assert r.health["round_trip_max"] < 1.0  # no reply timeout was waited for
+    assert "did not end the period" not in str(r.aborted)  # no reply timeout was waited for (that aborts too)
+
+
+def test_silent_rig_aborts_on_data_age_with_a_bound_longer_than_the_sequence_wrap(fmus, tmp_path: Path) -> None:
+    """ValveCommand's sequence counts to 256: with a bound of 300 periods the data in use must
+    still grow old (before, the echo's send time was looked up by sequence, overwritten every 256
+    sends, so the age never passed 256 ms and a silent rig went unnoticed)."""
+    r = run(fmus, tmp_path, fault_event("silent", 0.0, None), duration=0.6, policy=OverrunPolicy(max_feedback_age=0.3))
+    abort = K0 + 299  # data age (k - K0 + 2) periods after step k > 300 periods
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, FeedbackAgeError), r.aborted
+    assert "301.0 ms old" in str(r.aborted)
+    assert len(r.result.data) == abort + 1
+    assert_safe_after(r, abort)
 
 
 def test_dying_emulator_thread(fmus, tmp_path: Path) -> None:
