@@ -112,7 +112,7 @@ def test_an_fmu_without_its_binary_is_refused_before_anything_is_written(fmus, t
 def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     assert main(["-o", str(out), "--plant", str(fmus[0]), "--controller", str(fmus[1]), "--p-ref", "0.6 MPa",
-                 "--speed-rpm", "400", "--mode", "1", "--set", "plant.k_pc=41", "--step", "0.001"]) == 0
+                 "--shaft-speed", "400 rpm", "--mode", "1", "--set", "plant.k_pc=41", "--step", "0.001"]) == 0
     printed = capsys.readouterr().out
     assert str(out / "smartbrake.ssp") in printed and str(out / "osp" / "OspSystemStructure.xml") in printed
     values = {p.name: p.value for p in read_ssv(str(out / "smartbrake.ssp"), resource="resources/controller.ssv").parameters}
@@ -123,7 +123,7 @@ def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) 
 @pytest.mark.parametrize("argv, message", [
     (["--set", "k_pc=4"], "use plant.NAME=VALUE"),
     (["--set", "plant.nope=4"], "no variable 'nope'"),
-    (["--step", "-1"], "step -1.0 s must be a positive number"),
+    (["--step", "-1"], "argument --step: '-1' must be > 0 s"),
     (["--p-ref", "nan"], "finite"),
     (["--p-ref", "2 MPa"], "outside [0, 1.05] MPa"),
     (["--p-ref", "0:0.2 MPa,1:0.4 MPa"], "not a staircase"),
