@@ -46,8 +46,6 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
-import scipy.signal
-from scipy.optimize import linear_sum_assignment
 
 from smartbrake.errors import InputError
 
@@ -184,6 +182,8 @@ def eigenvector_parameters(Phi_reference: np.ndarray, H: np.ndarray, poles: np.n
     EigenvectorParameters
         Poles in the order used, with one unit-norm parameter vector each.
     """
+    import scipy.signal  # heavy (1-2 s, 60 MB): only where a design is computed
+
     A_dual = Phi_reference.T
     B_dual = (H @ Phi_reference).T
     try:
@@ -308,6 +308,8 @@ def pole_distance(a: np.ndarray, b: np.ndarray) -> float:
     float
         ``max_i |a_i - b_pi(i)|`` for the matching ``pi`` that minimises the total distance.
     """
+    from scipy.optimize import linear_sum_assignment  # heavy, as scipy.signal above
+
     a = np.asarray(a, dtype=complex)
     b = np.asarray(b, dtype=complex)
     cost = np.abs(a[:, None] - b[None, :])

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
 
 from smartbrake.errors import InputError
 
@@ -47,6 +46,8 @@ def butterworth_sos(order: int, cutoff_hz: float, Ts: float) -> np.ndarray:
     cutoff_hz = float(cutoff_hz)
     if not math.isfinite(cutoff_hz) or not 0.0 < cutoff_hz < 0.5 / Ts:
         raise InputError(f"filter_cutoff_hz must be in (0, {0.5 / Ts:g}) Hz (got {cutoff_hz!r})")
+    import scipy.signal  # heavy (1-2 s, 60 MB): only where a filter is designed
+
     return np.asarray(scipy.signal.butter(int(order), cutoff_hz, btype="low", fs=1.0 / Ts, output="sos"))
 
 

@@ -15,7 +15,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import scipy.signal
 
 from smartbrake.errors import InputError
 
@@ -173,6 +172,8 @@ def discretize_zoh(model: StateSpace, Ts: float) -> DiscreteModel:
     Ts = _check_positive("Ts", Ts)
     A, B, C = model
     n = A.shape[0]
+    import scipy.signal  # heavy (1-2 s, 60 MB): only where a design is computed
+
     Phi, Gamma, H, _, _ = scipy.signal.cont2discrete(
         (A, B.reshape(n, 1), C, np.zeros((C.shape[0], 1))), Ts, method="zoh"
     )

@@ -41,8 +41,6 @@ from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
 from smartbrake.fmu_src.plant_defaults import U_ZERO
-from smartbrake.hil.realtime import OverrunPolicy
-from smartbrake.hil.session import RigOptions, RigSession, open_rig
 from smartbrake.hil.stop_signals import interrupted
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, closed_loop
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
@@ -270,22 +268,6 @@ def _signals(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str, Ca
     }
 
 
-#: How long the in-process emulator gets to take the master's safe commands [s].
-_SAFE_SETTLE = 0.05
-
-
-def _final_state(rig: RigSession) -> str | None:
-    """Stop the rig slot (the safe commands) and read the emulator's own state: ``"DIED"`` after a ``die``
-    on any transport, else the in-process emulator's state (``None`` for a subprocess or a real rig)."""
-    rig.slot.stop()
-    if rig.rig_died():
-        return "DIED"
-    if rig.emulator is None:
-        return None
-    time.sleep(_SAFE_SETTLE)
-    return str(rig.emulator.state.name)
-
-
 #: Causes of an abort that a rig fault can produce (the link's policy); a
 #: ``DeadlineError`` (the machine stalled) or an FMU error is not the fault's doing.
 LINK_CAUSES = frozenset({"FeedbackAgeError", "BusError"})
@@ -500,31 +482,12 @@ class Runner:
             else:
                 if any(isinstance(e, SetParameter) and e.target == "plant" for e in scenario.events):
                     raise InputError("set_parameter events on the plant cannot run on a rig (the rig slot takes faults only)")
-                with open_rig(self._rig_options(plant, plant_file.path, plant_parameters, can_log), step) as rig:
-                    master = closed_loop(rig.slot, controller, step)
-                    try:
-                        result = master.run(duration, _signals(scenario, overrides.inputs), {"controller": start_values},
-                                            events, pacer=rig.pacer, progress=progress, stream=stream)
-                    finally:
-                        link = rig.health()
-                        outcome.rig_final_state = _final_state(rig)
-                        # and what the master saw of the rig: states, fault bits, watchdog trips, worst data age
-                        outcome.rig_health = {**link, "rig": {**rig.slot.rig_health(),
-                                                              "final_state": outcome.rig_final_state}}
-        outcome.result = result
+                from . import rig_run  # python-can and what it imports, for a rig run only
 
-    def _rig_options(self, plant: FmuPlant | RigPlant, plant_fmu: Path, plant_parameters: Mapping[str, Any],
-                     can_log: Path | None) -> RigOptions:
-        """The rig session's options: the scenario's rig, or the emulator for ``target="rig"``."""
-        if not isinstance(plant, RigPlant):
-            return RigOptions(lockstep=self._rig_lockstep(plant), plant_fmu=plant_fmu,
-                              plant_parameters=plant_parameters, can_log=can_log)
-        policy = OverrunPolicy(max_feedback_age=plant.max_feedback_age, max_loop_delay=plant.max_loop_delay)
-        if plant.bus is not None:
-            return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log, overrun_policy=policy)
-        return RigOptions(transport=plant.transport, lockstep=self._rig_lockstep(plant), plant_fmu=plant_fmu,
-                          plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
-                          overrun_policy=policy, watchdog=plant.watchdog)
+                options = rig_run.rig_options(plant, plant_file.path, plant_parameters, can_log, self._rig_lockstep(plant))
+                result = rig_run.run_on_rig(options, controller, step, duration, _signals(scenario, overrides.inputs),
+                                            start_values, events, progress, stream, outcome)
+        outcome.result = result
 
     def _rig_lockstep(self, plant: FmuPlant | RigPlant) -> bool:
         """Whether a rig run is in lock-step: the emulator unless real time is asked for; a real rig never."""

@@ -35,7 +35,10 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
 #: (importer, imported): function-local imports with a reason. The pytest plugin is the
 #: ``pytest11`` entry point every pytest run loads; it imports its items (the runner, the
 #: master, the rig) only when it collects a scenario file.
-LAZY_ALLOWED = {("smartbrake.scenarios.pytest_plugin", "smartbrake.scenarios.pytest_items")}
+#: The runner imports its rig branch only for a rig run: the rig's layer imports python-can, and
+#: with it asammdf, pandas and pyarrow (about 1 s and 100 MB), which a simulation never needs.
+LAZY_ALLOWED = {("smartbrake.scenarios.pytest_plugin", "smartbrake.scenarios.pytest_items"),
+                ("smartbrake.scenarios.runner", "smartbrake.scenarios.rig_run")}
 
 
 def _modules() -> dict[str, Path]:
