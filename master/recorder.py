@@ -53,13 +53,20 @@ def _as_matrix(data: np.ndarray) -> np.ndarray:
 
 
 class Recorder:
-    """Preallocated storage for ``n_rows`` rows of the given columns."""
+    """Preallocated storage for ``n_rows`` rows of the given columns.
+
+    The rows live in one structured array (one float64 field per column), which
+    :attr:`matrix` views as an ``(n_rows, n_columns)`` float matrix for the writers;
+    :meth:`result` hands out a view of the recorded rows, not a copy.
+    """
 
     def __init__(self, columns: Sequence[str], units: Mapping[str, str], n_rows: int,
                  stream: Path | None = None, flush_every: int = 100) -> None:
         self.columns = tuple(columns)
         self.units = dict(units)
-        self.matrix = np.full((n_rows, len(self.columns)), np.nan)
+        self._data = np.empty(n_rows, dtype=np.dtype([(c, np.float64) for c in self.columns]))
+        self.matrix = self._data.view(np.float64).reshape(n_rows, len(self.columns))
+        self.matrix.fill(np.nan)
         self.rows = 0
         self._stream: IO[str] | None = None
         self._flushed = 0
@@ -109,9 +116,5 @@ class Recorder:
             self._stream = None
 
     def result(self, metadata: dict[str, object] | None = None) -> Result:
-        """The rows recorded so far as a :class:`Result`."""
-        dtype = np.dtype([(c, np.float64) for c in self.columns])
-        data = np.empty(self.rows, dtype=dtype)
-        for i, c in enumerate(self.columns):
-            data[c] = self.matrix[: self.rows, i]
-        return Result(data, self.units, dict(metadata or {}))
+        """The rows recorded so far as a :class:`Result` (a view of the recorder's rows)."""
+        return Result(self._data[: self.rows], self.units, dict(metadata or {}))

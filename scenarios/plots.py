@@ -109,7 +109,7 @@ def plot_outcome(outcome: Outcome, folder: Path) -> list[str]:
     on = {figure: [(n, c) for n, c in numbered if _figure_of(c) == figure] for figure in PLOTS[:2]}
 
     def save(fig: Any, name: str) -> None:
-        fig.savefig(folder / name, dpi=90, bbox_inches="tight")
+        fig.savefig(folder / name, dpi=90)
         plt.close(fig)
         made.append(name)
 

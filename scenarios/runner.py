@@ -341,6 +341,7 @@ class Runner:
         self._checked: dict[tuple[str, Path], CheckedFMU] = {}
         self.keep_loaded = keep_loaded
         self._kept: dict[tuple[str, Path], FMUSlot] = {}
+        self._designs: dict[tuple[Any, ...], tuple[str, dict[str, Any], dict[str, float]]] = {}
 
     def fmu(self, identifier: str) -> FmuFile:
         """The built FMU ``identifier`` (built into ``fmu_dir``, or taken from the FMU cache, on first use)."""
@@ -445,7 +446,7 @@ class Runner:
         plant = scenario.plant
         plant_parameters = plant_values(plant.parameter_set, plant.parameters.values())
         plant_parameters.update(overrides.plant)
-        design, origin, set_design = _design(scenario, overrides.design)
+        origin, design_dict, design_values = self._controller_design(scenario, overrides.design)
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}
         mode2_parameters: dict[str, Any] = {}
         if scenario.controller.mode2_design is not None:
@@ -454,7 +455,7 @@ class Runner:
         controller_parameters.update(overrides.controller)
         outcome.plant_parameters = plant_parameters
         outcome.controller_parameters = controller_parameters
-        outcome.design = {"source": origin, **design.to_dict()}
+        outcome.design = {"source": origin, **design_dict}
         if scenario.controller.mode2_design is not None:
             outcome.design["mode2_design"] = scenario.controller.mode2_design
 
@@ -469,7 +470,7 @@ class Runner:
             outcome.fmus["plant"] = plant_file
 
         controller = self._slot("controller", controller_file.path)
-        start_values = {**(design_parameters(design) if set_design else {}), **mode2_parameters,
+        start_values = {**design_values, **mode2_parameters,
                         **controller_parameters}
         step = scenario.communication_step
         duration = scenario.steps() * step
@@ -488,6 +489,21 @@ class Runner:
                 result = rig_run.run_on_rig(options, controller, step, duration, _signals(scenario, overrides.inputs),
                                             start_values, events, progress, stream, outcome)
         outcome.result = result
+
+    def _controller_design(self, scenario: Scenario, overrides: Mapping[str, Any]
+                           ) -> tuple[str, dict[str, Any], dict[str, float]]:
+        """The design of a run: where it came from, ``Design.to_dict()``, and the controller parameters
+        that set it (empty for the FMU's built-in default). Computed once per design source and
+        overrides: the runs of a sweep that varies no design input share it."""
+        source = scenario.controller.design
+        source_key = (str(source) if isinstance(source, Path) or source is None
+                      else tuple(sorted(source.values().items())))
+        key = (source_key, *sorted(overrides.items()))
+        if key not in self._designs:
+            design, origin, set_design = _design(scenario, overrides)
+            self._designs[key] = (origin, design.to_dict(), design_parameters(design) if set_design else {})
+        origin, as_dict, values = self._designs[key]
+        return origin, dict(as_dict), dict(values)  # new top-level dicts: a run may add keys to its own
 
     def _rig_lockstep(self, plant: FmuPlant | RigPlant) -> bool:
         """Whether a rig run is in lock-step: the emulator unless real time is asked for; a real rig never."""

@@ -185,3 +185,30 @@ def test_per_run_reports_only_on_request(client, fmus: dict[str, Path], tmp_path
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["verdict"] == row["verdict"]
         assert any(folder.glob("*.csv")), folder
+
+
+DESIGNED = scenario_text("designed").replace("mode = 0", "mode = 1\n\n[controller.design]\nk_pc = \"40 1/s\"\n"
+                                             "q_pc = 5").replace(
+    '[inputs.u_v]\nkind = "steps"\ninitial = "7 V"\nsteps = [["0.2 s", "9 V"]]',
+    '[inputs.p_ref]\nkind = "steps"\nsteps = [["0.2 s", "0.7 MPa"]]')
+
+
+def test_a_runner_computes_each_design_once_and_runs_it_as_a_fresh_runner_would(fmus: dict[str, Path]) -> None:
+    """The runner keeps the design of each design source and overrides (a sweep that varies no
+    design input designs once); a kept design gives the rows and the summary a fresh runner gives."""
+    from smartbrake.scenarios.runner import Overrides, Runner
+
+    scenario = load(DESIGNED)
+    weights = [0.1, 0.2, 0.1, 0.2]
+    kept = Runner(fmus=fmus)
+    outcomes = [kept.run(scenario, overrides=Overrides(design={"r": r})) for r in weights]
+    assert len(kept._designs) == 2
+    for r, outcome in zip(weights, outcomes):
+        fresh = Runner(fmus=fmus).run(scenario, overrides=Overrides(design={"r": r}))
+        assert outcome.verdict == fresh.verdict == "pass", fresh.checks
+        assert outcome.result.data.tobytes() == fresh.result.data.tobytes()
+        assert outcome.design == fresh.design
+        assert outcome.design["source"].endswith(f"with r = {r:g}")
+    # the two weights are two designs: different gains, different rows
+    assert outcomes[0].design != outcomes[1].design
+    assert outcomes[0].result.data.tobytes() != outcomes[1].result.data.tobytes()
