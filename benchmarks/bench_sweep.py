@@ -5,12 +5,17 @@ Usage: ``.venv/bin/python benchmarks/bench_sweep.py [SCENARIO] [--workers 1 2] [
 Prints, in one run:
 
 - per worker count, the runs per second of the sweep itself (from the first task submitted
-  to the last result), the wall time including the cluster's start-up, and whether every
-  worker count gives the same table; and runs/s per worker against the bare stepping cost
-  (the scenario's steps at the master's C-loop cost per step, measured here);
+  to the last result) and with the cluster's start-up; the workers' CPU seconds for the
+  runs and the runs per CPU second of a worker; whether every worker count gives the same
+  table; runs/s per core against the bare stepping cost (the scenario's steps at the
+  master's C-loop cost per step, measured here);
+- the scaling from the first to the last worker count: by wall clock (>= 1.8x on an idle
+  machine for 1 -> 2) and, for a loaded machine, by CPU time (the workers' total CPU for the
+  same runs: 1.0 means no work is added by spreading them);
 - a Monte Carlo of ``--samples`` runs of the scenario stretched to 10 s, run as
-  ``smartbrake sweep`` in a child process on 2 workers: the whole process's wall and CPU time
-  (the machine is shared: the CPU time and the ratios are what to read);
+  ``smartbrake sweep`` in a child process on 2 workers: the whole process tree's wall and
+  CPU time, per process (read from /proc while it runs: the Dask workers are not children
+  that a wait could account for). The machine is shared: read the CPU time and the ratios;
 - the peak RSS of one ``smartbrake run`` of the scenario (the nominal run, no sweep).
 """
 
@@ -18,36 +23,77 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
-import resource
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from distributed import Client
 
 from smartbrake.fmu_src.build import build
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.scenarios.load import load_scenario
-from smartbrake.scenarios.sweep import run_sweep, sweep_runs
+from smartbrake.scenarios.sweep import _warm_up, local_cluster, run_sweep, sweep_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 SMARTBRAKE = Path(sys.executable).with_name("smartbrake")
 
 
-def _child(argv: list[str]) -> tuple[float, float, int]:
-    """(wall s, CPU s of the child and its children, exit code) of one command."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _session_cpu(session: int, seen: dict[int, tuple[float, str]]) -> None:
+    """Add every process of ``session`` to ``seen``: pid -> (CPU s so far, its command line)."""
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+            fields = stat[stat.rindex(")") + 2:].split()
+            if int(fields[3]) != session:
+                continue
+            cpu = (int(fields[11]) + int(fields[12])) / _TICK  # utime + stime
+            command = seen[int(entry)][1] if int(entry) in seen else \
+                Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError, IndexError):
+            continue  # it ended meanwhile
+        seen[int(entry)] = (cpu, command)
+
+
+def _process_tree(argv: list[str]) -> tuple[float, dict[int, tuple[float, str]], int]:
+    """(wall s, pid -> (CPU s, command) of every process of the command's tree, exit code).
+
+    The command runs in a session of its own, whose processes are read from /proc every
+    20 ms (a process's last 20 ms can be missed)."""
     started = time.perf_counter()
-    proc = subprocess.run(argv, capture_output=True, text=True)
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    seen: dict[int, tuple[float, str]] = {}
+    while proc.poll() is None:
+        _session_cpu(proc.pid, seen)
+        time.sleep(0.02)
     wall = time.perf_counter() - started
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    stderr = proc.stderr.read().decode() if proc.stderr is not None else ""
     if proc.returncode not in (0, 1):
-        print(proc.stderr, file=sys.stderr)
-    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-    return wall, cpu, proc.returncode
+        print(stderr, file=sys.stderr)
+    return wall, seen, proc.returncode
+
+
+def _role(command: str) -> str:
+    if "forkserver" in command:
+        return "forked (Dask worker or fork server)"
+    if "resource_tracker" in command:
+        return "resource tracker"
+    return "smartbrake sweep (client, scheduler)"
+
+
+def _workers_cpu(client: Any) -> float:
+    """The CPU seconds every worker of ``client`` has used so far, summed."""
+    return float(sum(client.run(time.process_time).values()))
 
 
 def peak_rss_mb(argv: list[str]) -> float:
@@ -85,21 +131,32 @@ def main() -> int:
         bare_run = per_step * scenario.steps()
         print(f"{scenario.name}: {n} runs of {scenario.duration:g} s at {scenario.communication_step * 1e3:g} ms; "
               f"the master's C loop steps a run in {bare_run * 1e3:.1f} ms of CPU ({per_step * 1e9:.0f} ns/step)")
-        print(f"{'workers':>7} {'runs/s':>8} {'runs/s/worker':>14} {'vs bare stepping':>17} {'sweep [s]':>10} "
-              f"{'with start-up [s]':>18}")
-        tables = []
+        print(f"{'workers':>7} {'runs/s':>8} {'with start-up':>14} {'worker CPU [s]':>15} {'runs/CPU s':>11} "
+              f"{'runs/s/core vs bare':>20}")
+        tables, rates, cpus = [], [], []
         for workers in args.workers:
             started = time.perf_counter()
-            table = run_sweep(scenario, None, workers=workers, fmus=fmus, plots=False)
+            with local_cluster(workers) as cluster, Client(cluster) as client:
+                client.run(_warm_up)  # the imports, so that the CPU below is the runs'
+                before = _workers_cpu(client)
+                table = run_sweep(scenario, None, client=client, fmus=fmus, plots=False)
+                cpu = _workers_cpu(client) - before
             total = time.perf_counter() - started
             tables.append(table.rows)
             rate = n / table.elapsed
-            print(f"{workers:>7} {rate:>8.1f} {rate / workers:>14.1f} {rate / workers * bare_run:>16.3f}x "
-                  f"{table.elapsed:>10.2f} {total:>18.2f}")
+            rates.append(rate)
+            cpus.append(cpu)
+            print(f"{workers:>7} {rate:>8.1f} {n / total:>14.1f} {cpu:>15.2f} {n / cpu:>11.1f} "
+                  f"{rate / workers * bare_run:>19.3f}x")
         same = all(rows == tables[0] for rows in tables)
         print(f"same table on every worker count: {same}")
-        if len(args.workers) >= 2 and tables:
-            print("(vs bare stepping: the share of a worker's time that is the closed loop's stepping)")
+        print("(runs/s/core vs bare: the share of a core's time that is the closed loop's bare stepping; "
+              "runs/CPU s: runs per CPU second of a worker, the measure that load does not halve)")
+        if len(args.workers) >= 2:
+            a, b = args.workers[0], args.workers[-1]
+            print(f"scaling {a} -> {b} workers: {rates[-1] / rates[0]:.2f}x by wall clock (>= 1.8x on an idle "
+                  f"machine); by CPU time the runs cost {cpus[-1] / cpus[0]:.2f}x the workers' CPU, so on {b} idle "
+                  f"cores (CPU the only limit) the runs would go {b / a * cpus[0] / cpus[-1]:.2f}x as fast")
 
         if args.samples > 0:
             text = args.scenario.read_text(encoding="utf-8")
@@ -107,12 +164,18 @@ def main() -> int:
             text = re.sub(r"(?m)^samples = .*$", f"samples = {args.samples}", text, count=1)
             mc = Path(tmp) / "monte_carlo_10s.toml"
             mc.write_text(text, encoding="utf-8")
-            wall, cpu, rc = _child([str(SMARTBRAKE), "sweep", str(mc), "--workers", "2", "--fmu-dir",
-                                    str(Path(tmp) / "fmu"), "-o", str(Path(tmp) / "mc")])
+            wall, tree, rc = _process_tree([str(SMARTBRAKE), "sweep", str(mc), "--workers", "2", "--fmu-dir",
+                                            str(Path(tmp) / "fmu"), "-o", str(Path(tmp) / "mc")])
+            cpu = sum(c for c, _ in tree.values())
             steps = args.samples * 10_000
             print(f"\nMonte Carlo, {args.samples} runs of 10 s on 2 workers, whole `smartbrake sweep` process: "
-                  f"{wall:.1f} s wall, {cpu:.1f} s CPU (all processes), exit {rc}; "
+                  f"{wall:.1f} s wall, {cpu:.1f} s CPU (all its processes), exit {rc}; "
                   f"{steps:.3g} closed-loop steps, {steps * per_step:.1f} s of them at the C loop's cost")
+            roles: dict[str, list[float]] = {}
+            for c, command in tree.values():
+                roles.setdefault(_role(command), []).append(c)
+            for role, values in sorted(roles.items()):
+                print(f"  {role}: {len(values)} process(es), CPU s " + ", ".join(f"{v:.2f}" for v in sorted(values)))
 
         rss = peak_rss_mb([str(SMARTBRAKE), "run", str(args.scenario), "--fmu-dir", str(Path(tmp) / "fmu"),
                            "-o", str(Path(tmp) / "one")])

@@ -202,8 +202,12 @@ def plot_sweep_checks(scenario: Scenario, rows: Sequence[Mapping[str, Any]], par
     taken: set[str] = set()
     for check in scenario.checks:
         columns = max(1, len(parameters))
-        fig, axes = plt.subplots(1, columns, figsize=(max(4.5, 3.6 * columns), 3.6), squeeze=False,
-                                 sharey=True, layout="constrained")
+        width = max(4.5, 3.6 * columns)
+        # fixed margins (in inches, so they hold for any number of axes) instead of a layout
+        # engine: a sweep's figures are drawn once each, at the end of every sweep
+        fig, axes = plt.subplots(1, columns, figsize=(width, 3.6), squeeze=False, sharey=True,
+                                 gridspec_kw={"left": 0.75 / width, "right": 1 - 0.15 / width, "bottom": 0.15,
+                                              "top": 0.88, "wspace": 0.08})
         unit = units.get(check.name) or _check_unit(check)
         scale, shown = _axis_unit(unit)
         values = np.array([row[check.name] for row in rows], dtype=float) * scale
