@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from smartbrake.hil.messages import NodeState
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RigOptions, RigSession, open_rig
 from smartbrake.master.closed_loop import closed_loop
@@ -29,8 +30,10 @@ if TYPE_CHECKING:
 
 __all__ = ["rig_options", "run_on_rig"]
 
-#: How long the in-process emulator gets to take the master's safe commands [s].
-_SAFE_SETTLE = 0.05
+#: How long the in-process emulator gets to take the master's safe commands and go SAFE [s]: it does
+#: as soon as its thread is scheduled, which a loaded machine may delay by far more than a period;
+#: this bounds only a rig that never goes safe (then reported in the state it stays in).
+_SAFE_SETTLE = 5.0
 
 
 def _final_state(rig: RigSession) -> str | None:
@@ -41,7 +44,9 @@ def _final_state(rig: RigSession) -> str | None:
         return "DIED"
     if rig.emulator is None:
         return None
-    time.sleep(_SAFE_SETTLE)
+    deadline = time.monotonic() + _SAFE_SETTLE
+    while rig.emulator.state != NodeState.SAFE and time.monotonic() < deadline:
+        time.sleep(0.001)
     return str(rig.emulator.state.name)
 
 
