@@ -13,8 +13,25 @@ same rule for missed slots (skip them) as the pacer.
   process, paced by :class:`~smartbrake.hil.realtime.RealTimePacer`.
 
 Printed: missed slots, overruns, lateness p50/p99/max per loop, and the HIL loop's
-figures as ratios to the bare loops. This VM stalls for milliseconds a few times a
-second, so only the ratios mean anything; nothing is asserted.
+figures as ratios to the bare loops, with the two goals of the HIL period: missed slots
+of the HIL loop / the bare ``clock_nanosleep`` loop's (goal <= 1.2) and the HIL loop
+delay p50 (goal <= 0.15 ms); garbage collections during the HIL run (the pacer pauses
+the collector: 0 expected).
+
+Then the per-period CPU cost of the master's side of a HIL period, part by part, measured
+in the same process with ``perf_counter_ns`` (best of 5 batches: what a part costs when
+nothing preempts it) and ``thread_time_ns`` (CPU time of all batches): encode (frame
+layout + ``can.Message``), E2E (protect + check), decode (layout + range check +
+dataclass), controller (the controller FMU's set_inputs/do_step/get_outputs), record
+(a recorder row and the rig slot's sample buffers). "before" is cantools' generic
+``Message.encode``/``decode`` per frame and the CRC over a concatenated copy, the path
+the codec had; "after" is the compiled layout and the table CRC without copies. With the
+in-process emulator the rig side adds one more encode, decode and E2E pair per period.
+
+This VM is shared and stalls for milliseconds a few times a second: read the ratios and
+the CPU figures, not the wall-clock ones; nothing is asserted. The HIL run's abort bounds
+are relaxed (``--max-feedback-age``, ``--max-loop-delay``) so a stall is measured, not
+aborted on.
 
 Run: ``.venv/bin/python benchmarks/bench_realtime.py [--duration 3] [--step 1e-3]``.
 """
@@ -22,15 +39,23 @@ Run: ``.venv/bin/python benchmarks/bench_realtime.py [--duration 3] [--step 1e-3
 from __future__ import annotations
 
 import argparse
+import gc
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+import can
 import numpy as np
 
 from smartbrake.fmu_src.plant_defaults import U_ZERO
-from smartbrake.hil.realtime import RealTimePacer, percentiles, sleep_until
+from smartbrake.hil.codec import load_database, read_e2e_config
+from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2EProtector, crc8h2f
+from smartbrake.hil.layout import FrameLayout
+from smartbrake.hil.messages import RigFeedback, ValveCommand
+from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer, Samples, percentiles, sleep_until
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+from smartbrake.master.recorder import Recorder
 
 
 def bare(n: int, step_ns: int, busy: bool) -> dict[str, float]:
@@ -66,18 +91,117 @@ def bare(n: int, step_ns: int, busy: bool) -> dict[str, float]:
     return out
 
 
-def hil(duration: float, step: float, plant: Path, controller: Path) -> tuple[dict[str, float], list[str]]:
+def hil(duration: float, step: float, plant: Path, controller: Path,
+        policy: OverrunPolicy) -> tuple[dict[str, float], list[str]]:
     signals = {"p_ref": lambda t: np.where(t > 0.2, 0.4e6, 0.0), "shaft_speed": lambda t: 0 * t,
                "u_v_open_loop": lambda t: 0 * t + U_ZERO}
-    with open_rig(RigOptions(transport="virtual", plant_fmu=plant), step) as rig:
-        closed_loop(rig.slot, controller_fmu_slot(controller), step).run(duration, signals, pacer=rig.pacer)
+    with open_rig(RigOptions(transport="virtual", plant_fmu=plant, overrun_policy=policy), step) as rig:
+        master = closed_loop(rig.slot, controller_fmu_slot(controller), step)
+        collections = sum(g["collections"] for g in gc.get_stats())
+        master.run(duration, signals, pacer=rig.pacer)
+        collections = sum(g["collections"] for g in gc.get_stats()) - collections
         h = rig.health()
         assert rig.pacer is not None
         notes = list(rig.pacer.notes)
-    out = {"missed": h["missed_periods"], "overruns": h["overruns"]}
+    out = {"missed": h["missed_periods"], "overruns": h["overruns"], "collections": collections}
     out.update({k: h[k] for k in ("lateness_p50", "lateness_p99", "lateness_max", "lateness_mean",
                                   "loop_delay_p50", "loop_delay_p99", "loop_delay_max")})
     return out, notes
+
+
+def cost(fn: Callable[[int], object], n: int) -> tuple[float, float]:
+    """``(best wall ns per call over 5 batches, CPU ns per call over all)`` of ``fn(i)``."""
+    best = float("inf")
+    cpu0 = time.thread_time_ns()
+    for _ in range(5):
+        t0 = time.perf_counter_ns()
+        for i in range(n):
+            fn(i)
+        best = min(best, (time.perf_counter_ns() - t0) / n)
+    return best, (time.thread_time_ns() - cpu0) / (5 * n)
+
+
+def breakdown(controller: Path, step_ns: int, n: int) -> dict[str, tuple[tuple[float, float], tuple[float, float]]]:
+    """Per-period cost of each part of the master's HIL period, before (cantools) and after (compiled)."""
+    db = load_database()
+    vc, fb = db.get_message_by_name("ValveCommand"), db.get_message_by_name("RigFeedback")
+    vc_layout, fb_layout = FrameLayout(vc, ValveCommand.SIGNALS), FrameLayout(fb, RigFeedback.SIGNALS)
+    vc_config, fb_config = read_e2e_config(vc, 10.0, db), read_e2e_config(fb, 10.0, db)
+    protector, checker = E2EProtector(vc_config), E2EChecker(fb_config, fb.length)
+    feedback = [bytes(f) for f in _feedback_frames(fb_layout, fb_config, n)]
+    header = {"Crc": 0, "AliveCounter": 0}
+
+    def encode_after(i: int) -> object:
+        data = vc_layout.encode(ValveCommand(7.5, True, i & 0xFF).to_values())
+        return can.Message(arbitration_id=vc_layout.frame_id, is_extended_id=False, data=data, dlc=vc_layout.length)
+
+    def encode_before(i: int) -> object:
+        values = dict(zip(ValveCommand.SIGNALS, ValveCommand(7.5, True, i & 0xFF).to_values(), strict=True))
+        data = bytearray(vc.encode(values | header, scaling=True, padding=False, strict=True))
+        return can.Message(arbitration_id=vc.frame_id, is_extended_id=False, data=data, dlc=vc.length)
+
+    payload = vc_layout.encode((7.5, 1, 0))
+
+    def e2e_after(i: int) -> object:
+        protector.protect(payload)
+        return checker.check(feedback[i], i)
+
+    def e2e_before(i: int) -> object:  # the CRC over a concatenated copy, as the codec had it
+        crc8h2f(bytes(payload[1:]) + bytes((vc_config.data_id_list[i & 0xF],)))
+        data = feedback[i]
+        return data[0] == crc8h2f(bytes(data[1:]) + bytes((fb_config.data_id_list[data[1] & 0xF],)))
+
+    def decode_after(i: int) -> object:
+        values = fb_layout.decode(feedback[i])
+        return None if fb_layout.out_of_range(values) else RigFeedback.from_values(values)
+
+    def decode_before(i: int) -> object:
+        d = fb.decode(feedback[i], decode_choices=False, scaling=True)
+        bad = [s.name for s in fb.signals if (s.minimum is not None and d[s.name] < s.minimum)
+               or (s.maximum is not None and d[s.name] > s.maximum)]
+        return None if bad else RigFeedback.from_values([d[name] for name in RigFeedback.SIGNALS])
+
+    slot = controller_fmu_slot(controller)
+    slot.start(0, step_ns, {})
+    inputs = np.array([0.4e6, 0.3e6, 0.2e6, 0.0, U_ZERO])
+
+    def control(i: int) -> object:
+        slot.set_inputs(inputs)
+        slot.do_step(i * step_ns, step_ns)
+        return slot.get_outputs()
+
+    columns = [f"c{j}" for j in range(36)]  # time, 3 signals, 7 controller and 21 rig outputs, margin
+    recorder = Recorder(columns, dict.fromkeys(columns, "1"), 5 * n + 1)
+    row, ages, delays = np.zeros(len(columns)), Samples(), Samples()
+
+    def record(i: int) -> object:
+        recorder.record(row)
+        ages.append(1e-3)
+        delays.append(5e-4)
+        return None
+
+    try:
+        parts = {"encode": (cost(encode_before, n), cost(encode_after, n)),
+                 "E2E": (cost(e2e_before, n), cost(e2e_after, n)),
+                 "decode": (cost(decode_before, n), cost(decode_after, n))}
+        control_cost = cost(control, n)
+        record_cost = cost(record, n)
+    finally:
+        slot.stop()
+    parts["controller"] = (control_cost, control_cost)
+    parts["record"] = (record_cost, record_cost)
+    return parts
+
+
+def _feedback_frames(layout: FrameLayout, config: E2EConfig, n: int) -> list[bytearray]:
+    """``n`` RigFeedback payloads with E2E headers, counters in sequence."""
+    protector = E2EProtector(config)
+    frames = []
+    for i in range(n):
+        data = layout.encode((1.0e6 + i, 2.0e5, i & 0xF, i & 0xFF))
+        protector.protect(data)
+        frames.append(data)
+    return frames
 
 
 def main() -> None:
@@ -86,10 +210,14 @@ def main() -> None:
     p.add_argument("--step", type=float, default=1e-3)
     p.add_argument("--plant-fmu", type=Path, default=Path("build/fmu/HydraulicBrake.fmu"))
     p.add_argument("--controller-fmu", type=Path, default=Path("build/fmu/BrakeController.fmu"))
+    p.add_argument("--max-feedback-age", type=float, default=0.2, help="abort bound of the HIL run, s")
+    p.add_argument("--max-loop-delay", type=float, default=0.1, help="abort bound of the HIL run, s")
+    p.add_argument("--calls", type=int, default=2000, help="calls per batch of the cost breakdown")
     args = p.parse_args()
     n, step_ns = round(args.duration / args.step), round(args.step * 1e9)
     rows = {"busy": bare(n, step_ns, busy=True), "nanosleep": bare(n, step_ns, busy=False)}
-    rows["hil"], notes = hil(args.duration, args.step, args.plant_fmu, args.controller_fmu)
+    policy = OverrunPolicy(max_feedback_age=args.max_feedback_age, max_loop_delay=args.max_loop_delay)
+    rows["hil"], notes = hil(args.duration, args.step, args.plant_fmu, args.controller_fmu, policy)
     print(f"{n} periods of {args.step * 1e3:g} ms per loop; HIL pacer: {', '.join(notes)}")
     print(f"{'loop':<10} {'missed':>7} {'overruns':>9} {'p50 [us]':>10} {'p99 [us]':>10} {'max [us]':>10}")
     for name, r in rows.items():
@@ -97,12 +225,25 @@ def main() -> None:
               f"{r['lateness_p99'] * 1e6:>10.1f} {r['lateness_max'] * 1e6:>10.1f}")
     h = rows["hil"]
     print(f"hil loop delay: p50 {h['loop_delay_p50'] * 1e3:.3f} ms  p99 {h['loop_delay_p99'] * 1e3:.3f} ms  "
-          f"max {h['loop_delay_max'] * 1e3:.3f} ms")
+          f"max {h['loop_delay_max'] * 1e3:.3f} ms; garbage collections in the HIL run: {h['collections']}")
     for ref in ("busy", "nanosleep"):
         r = rows[ref]
         ratio = lambda key, r=r: h[key] / r[key] if r[key] > 0 else float("inf")  # noqa: E731
         print(f"hil / {ref:<9}: lateness p50 x{ratio('lateness_p50'):.2f}  p99 x{ratio('lateness_p99'):.2f}  "
               f"max x{ratio('lateness_max'):.2f}  missed {h['missed']} vs {r['missed']}")
+    bare_missed = rows["nanosleep"]["missed"]
+    missed_ratio = f"{h['missed'] / bare_missed:.2f}" if bare_missed else ("1.00" if not h["missed"] else "inf")
+    print(f"goal ratios: missed slots hil / nanosleep = {missed_ratio} (goal <= 1.2; {h['missed']} vs {bare_missed}); "
+          f"loop delay p50 = {h['loop_delay_p50'] * 1e3:.3f} ms (goal <= 0.15 ms)")
+    print(f"per-period cost of the master's side, ns per period (best of 5 batches of {args.calls} / CPU time):")
+    print(f"{'part':<11} {'before best':>12} {'before CPU':>11} {'after best':>11} {'after CPU':>10} {'before/after':>13}")
+    total = [0.0, 0.0, 0.0, 0.0]
+    for part, (before, after) in breakdown(args.controller_fmu, step_ns, args.calls).items():
+        total = [a + b for a, b in zip(total, (*before, *after), strict=True)]
+        print(f"{part:<11} {before[0]:>12.0f} {before[1]:>11.0f} {after[0]:>11.0f} {after[1]:>10.0f} "
+              f"{before[0] / after[0]:>12.2f}x")
+    print(f"{'total':<11} {total[0]:>12.0f} {total[1]:>11.0f} {total[2]:>11.0f} {total[3]:>10.0f} "
+          f"{total[0] / total[2]:>12.2f}x  ({total[2] / step_ns * 100:.1f} % of the period after, best)")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,9 @@
 """The one place that turns brake-rig message dataclasses into CAN frames and back.
 
-The DBC (:data:`DBC_PATH`) is loaded once per process (:func:`load_database`). A
+The DBC (:data:`DBC_PATH`) is loaded once per process (:func:`load_database`), and each
+message's frame layout is compiled from it once per codec
+(:class:`~smartbrake.hil.layout.FrameLayout`: masks and shifts, no cantools call per
+frame). A
 :class:`Codec` belongs to one node (the master's rig interface, or the rig emulator):
 it owns an :class:`~smartbrake.hil.e2e.E2EProtector` per message it sends and an
 :class:`~smartbrake.hil.e2e.E2EChecker` per message it receives, created on first use,
@@ -15,7 +18,6 @@ for a value the frame cannot carry (or, by default, outside the signal's valid r
 from __future__ import annotations
 
 import functools
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Generic, cast
@@ -24,13 +26,14 @@ import can
 import cantools
 from cantools.database import Database, Message, Signal
 
-from smartbrake.errors import InputError, SignalRangeError
-from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2ECounts, E2EProtector, E2EResult
+from smartbrake.errors import InputError
+from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2ECounts, E2EProtector, E2EResult, E2EStatus
+from smartbrake.hil.layout import FrameLayout, SignalLayout, raw_limits, signal_layout
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.messages import MESSAGE_TYPES, MessageT, RigMessage
 
-#: Signals of the E2E header, filled by the codec, not by the dataclasses.
-E2E_SIGNALS = ("Crc", "AliveCounter")
+__all__ = ["Codec", "Reception", "ReceiveCounts", "decode_numbers", "load_database", "quantize", "raw_limits",
+           "read_e2e_config", "resolution", "scaled"]
 
 
 @functools.cache
@@ -41,18 +44,24 @@ def load_database() -> Database:
     return db
 
 
-def _signal(message_name: str, signal_name: str) -> Signal:
+def _layouts(database: Database) -> dict[str, FrameLayout]:
+    """The compiled layout of every rig message, in its dataclass's signal order."""
+    return {name: FrameLayout(database.get_message_by_name(name), kind.SIGNALS) for name, kind in MESSAGE_TYPES.items()}
+
+
+@functools.cache
+def _shipped_layouts() -> dict[str, FrameLayout]:
+    """:func:`_layouts` of the shipped DBC, compiled once per process (layouts are immutable)."""
+    return _layouts(load_database())
+
+
+def _signal(message_name: str, signal_name: str) -> tuple[Signal, SignalLayout]:
     try:
-        return load_database().get_message_by_name(message_name).get_signal_by_name(signal_name)
+        message = load_database().get_message_by_name(message_name)
+        signal = message.get_signal_by_name(signal_name)
     except KeyError:
         raise InputError(f"no signal {message_name}.{signal_name} in {DBC_PATH.name}") from None
-
-
-def raw_limits(signal: Signal) -> tuple[int, int]:
-    """Smallest and largest raw value the signal's bits can hold."""
-    if signal.is_signed:
-        return -(1 << (signal.length - 1)), (1 << (signal.length - 1)) - 1
-    return 0, (1 << signal.length) - 1
+    return signal, signal_layout(message, signal)
 
 
 def scaled(signal: Signal, raw: float) -> float:
@@ -67,24 +76,6 @@ def decode_numbers(message: Message, data: bytes) -> dict[str, float]:
     # cantools types decode() for container messages (a list) and named choices too;
     # a plain message decoded without choices gives a dict of numbers
     return cast("dict[str, float]", message.decode(data, decode_choices=False, scaling=True))
-
-
-def _to_raw(message: str, signal: Signal, value: float) -> int:
-    if not math.isfinite(value):
-        raise SignalRangeError(message, signal.name, value, "not a finite number")
-    raw = signal.conversion.numeric_scaled_to_raw(value)
-    low, high = raw_limits(signal)
-    if not low <= raw <= high:
-        lo = signal.conversion.raw_to_scaled(low, decode_choices=False)
-        hi = signal.conversion.raw_to_scaled(high, decode_choices=False)
-        raise SignalRangeError(message, signal.name, value, f"not representable in [{lo}, {hi}]")
-    return int(raw)
-
-
-def _outside_valid_range(signal: Signal, value: float) -> bool:
-    return (signal.minimum is not None and value < signal.minimum) or (
-        signal.maximum is not None and value > signal.maximum
-    )
 
 
 def quantize(message_name: str, signal_name: str, value: float) -> float:
@@ -110,13 +101,13 @@ def quantize(message_name: str, signal_name: str, value: float) -> float:
     SignalRangeError
         If the signal's bits cannot carry ``value``.
     """
-    signal = _signal(message_name, signal_name)
-    return float(scaled(signal, _to_raw(message_name, signal, value)))
+    layout = _signal(message_name, signal_name)[1]
+    return float(layout.scaled(layout.to_raw(message_name, value)))
 
 
 def resolution(message_name: str, signal_name: str) -> float:
     """The signal's quantization step (its DBC scale) in physical units."""
-    return float(_signal(message_name, signal_name).conversion.scale)
+    return float(_signal(message_name, signal_name)[1].scale)
 
 
 @dataclass(frozen=True)
@@ -161,6 +152,7 @@ class ReceiveCounts:
 @dataclass
 class _Entry:
     message: Message
+    layout: FrameLayout
     kind: type[RigMessage]
     config: E2EConfig
     protector: E2EProtector | None = None
@@ -168,11 +160,6 @@ class _Entry:
     out_of_range: int = 0
     out_of_range_by_signal: dict[str, int] = field(default_factory=dict)
 
-    def receiver(self) -> E2EChecker:
-        """The message's checker, created on first use."""
-        if self.checker is None:
-            self.checker = E2EChecker(self.config, self.message.length)
-        return self.checker
 
 
 def read_e2e_config(message: Message, timeout_cycles: float, database: Database) -> E2EConfig:
@@ -223,11 +210,18 @@ class Codec:
 
     def __init__(self, *, timeout_cycles: float = 3.0, database: Database | None = None) -> None:
         db = database or load_database()
+        layouts = _shipped_layouts() if database is None else _layouts(db)
         self._by_name: dict[str, _Entry] = {}
         self._by_id: dict[int, _Entry] = {}
+        self._checkers: list[tuple[str, E2EChecker]] = []  # created on a message's first reception or arm
+        #: Grows whenever a count that :meth:`receive_counts` reports may have changed by other
+        #: than a good frame (a bad E2E status, a range failure, a timeout): a caller that sums
+        #: the counts each period compares it instead of summing.
+        self.anomalies = 0
         for name, kind in MESSAGE_TYPES.items():
             message = db.get_message_by_name(name)
-            entry = _Entry(message, kind, read_e2e_config(message, timeout_cycles, db))
+            entry = _Entry(message, layouts[name], kind,
+                           read_e2e_config(message, timeout_cycles, db))
             self._by_name[name] = entry
             self._by_id[message.frame_id] = entry
 
@@ -267,30 +261,12 @@ class Codec:
             Naming the first offending signal. The alive counter does not advance.
         """
         entry = self._entry(message.MESSAGE)
-        raw = self._raw_signals(entry, message, check_range)
-        data = bytearray(entry.message.encode(raw, scaling=False, padding=False, strict=False))
+        layout = entry.layout
+        data = layout.encode(message.to_values(), check_range)
         if entry.protector is None:
             entry.protector = E2EProtector(entry.config)
         entry.protector.protect(data)
-        return can.Message(
-            arbitration_id=entry.message.frame_id, is_extended_id=False, data=data,
-            dlc=len(data),
-        )
-
-    @staticmethod
-    def _raw_signals(entry: _Entry, message: RigMessage, check_range: bool) -> dict[str, int]:
-        name = entry.message.name
-        physical = message.to_signals()
-        raw = dict.fromkeys(E2E_SIGNALS, 0)
-        for signal_name, value in physical.items():
-            signal = entry.message.get_signal_by_name(signal_name)
-            if check_range and _outside_valid_range(signal, value):
-                raise SignalRangeError(
-                    name, signal_name, value,
-                    f"outside the valid range [{signal.minimum}, {signal.maximum}] {signal.unit}",
-                )
-            raw[signal_name] = _to_raw(name, signal, value)
-        return raw
+        return can.Message(arbitration_id=layout.frame_id, is_extended_id=False, data=data, dlc=layout.length)
 
     def decode(self, frame: can.Message, rx_ns: int | None = None) -> Reception[RigMessage] | None:
         """Classify and decode one received frame.
@@ -315,39 +291,48 @@ class Codec:
         if entry is None:
             return None
         data = bytes(frame.data[: frame.dlc])
-        result = entry.receiver().check(data, time.monotonic_ns() if rx_ns is None else rx_ns)
-        if not result.status.usable:
-            return Reception(entry.message.name, result, None)
-        physical = decode_numbers(entry.message, data)
-        bad = tuple(
-            signal.name
-            for signal in entry.message.signals
-            if _outside_valid_range(signal, float(physical[signal.name]))
-        )
+        result = self._receiver(entry).check(data, time.monotonic_ns() if rx_ns is None else rx_ns)
+        status = result.status
+        if status is not E2EStatus.OK:
+            self.anomalies += 1
+            if not status.usable:
+                return Reception(entry.message.name, result, None)
+        layout = entry.layout
+        physical = layout.decode(data)
+        bad = layout.out_of_range(physical)
         if bad:
+            self.anomalies += 1
             entry.out_of_range += 1
             for name in bad:
                 entry.out_of_range_by_signal[name] = entry.out_of_range_by_signal.get(name, 0) + 1
-            return Reception(entry.message.name, result, None, bad)
-        value = entry.kind.from_signals(physical)
-        return Reception(entry.message.name, result, value)
+            return Reception(layout.name, result, None, bad)
+        return Reception(layout.name, result, entry.kind.from_values(physical))
 
     def arm_timeouts(self, now_ns: int, message_names: tuple[str, ...]) -> None:
         """Start the timeout clock of messages expected from now on, before their first frame."""
         for name in message_names:
-            self._entry(name).receiver().arm(now_ns)
+            self._receiver(self._entry(name)).arm(now_ns)
+
+    def _receiver(self, entry: _Entry) -> E2EChecker:
+        """The message's checker, created on first use."""
+        if entry.checker is None:
+            entry.checker = E2EChecker(entry.config, entry.message.length)
+            self._checkers.append((entry.message.name, entry.checker))
+        return entry.checker
 
     def check_timeouts(self, now_ns: int) -> tuple[str, ...]:
         """Names of the received (or armed) messages that are timed out at ``now_ns``."""
-        return tuple(
-            name
-            for name, entry in self._by_name.items()
-            if entry.checker is not None and entry.checker.check_timeout(now_ns)
-        )
+        timed_out: tuple[str, ...] = ()
+        for name, checker in self._checkers:
+            if checker.check_timeout(now_ns):
+                timed_out += (name,)
+        if timed_out:
+            self.anomalies += 1
+        return timed_out
 
     def receive_counts(self, message_name: str) -> ReceiveCounts:
         """Counts of E2E classifications, lost frames, timeouts and range failures."""
         entry = self._entry(message_name)
         return ReceiveCounts(
-            entry.receiver().counts, entry.out_of_range, dict(entry.out_of_range_by_signal)
+            self._receiver(entry).counts, entry.out_of_range, dict(entry.out_of_range_by_signal)
         )

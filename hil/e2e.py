@@ -51,7 +51,8 @@ def _crc8h2f_table() -> tuple[int, ...]:
     return tuple(table)
 
 
-_CRC8H2F_TABLE = _crc8h2f_table()
+#: CRC8H2F of every byte value from a zero register: the CRC takes one lookup per byte.
+CRC8H2F_TABLE = _crc8h2f_table()
 
 
 def crc8h2f(data: bytes | bytearray | memoryview) -> int:
@@ -67,9 +68,10 @@ def crc8h2f(data: bytes | bytearray | memoryview) -> int:
     int
         The CRC, 0..255. ``crc8h2f(b"123456789") == 0xDF`` (the published check value).
     """
+    table = CRC8H2F_TABLE
     crc = CRC8H2F_INIT
     for byte in data:
-        crc = _CRC8H2F_TABLE[crc ^ byte]
+        crc = table[crc ^ byte]
     return crc ^ CRC8H2F_XOR_OUT
 
 
@@ -105,8 +107,15 @@ class E2EConfig:
 
 
 def compute_crc(payload: bytes | bytearray, counter: int, config: E2EConfig) -> int:
-    """The profile-2 CRC of ``payload`` (its byte 0 is ignored) for alive counter ``counter``."""
-    return crc8h2f(bytes(payload[1:]) + bytes((config.data_id_list[counter],)))
+    """The profile-2 CRC of ``payload`` (its byte 0 is ignored) for alive counter ``counter``.
+
+    The same as ``crc8h2f(payload[1:] + data_id)``, without building that string.
+    """
+    table = CRC8H2F_TABLE
+    crc = CRC8H2F_INIT
+    for i in range(1, len(payload)):
+        crc = table[crc ^ payload[i]]
+    return table[crc ^ config.data_id_list[counter]] ^ CRC8H2F_XOR_OUT
 
 
 class E2EProtector:
@@ -199,6 +208,16 @@ class E2EResult:
     lost: int = 0
 
 
+#: The results with no lost frames, shared (they are frozen): none is built per frame.
+_PLAIN: dict[E2EStatus, tuple[E2EResult, ...]] = {
+    status: tuple(E2EResult(status, counter) for counter in range(COUNTER_MODULUS))
+    for status in (E2EStatus.INITIAL, E2EStatus.OK, E2EStatus.REPEATED, E2EStatus.WRONG_CRC)
+}
+_WRONG_LENGTH = E2EResult(E2EStatus.WRONG_LENGTH, -1)
+_INITIAL, _OK, _REPEATED, _WRONG_CRC = (_PLAIN[s] for s in (E2EStatus.INITIAL, E2EStatus.OK, E2EStatus.REPEATED,
+                                                            E2EStatus.WRONG_CRC))
+
+
 @dataclass
 class E2ECounts:
     """Running totals of a checker."""
@@ -243,30 +262,31 @@ class E2EChecker:
         E2EResult
             Status, counter and number of frames lost before it.
         """
-        data = bytes(payload)
+        data = payload if isinstance(payload, (bytes, bytearray)) else bytes(payload)
         if len(data) < MIN_LENGTH or (self.length is not None and len(data) != self.length):
-            return self._count(E2EResult(E2EStatus.WRONG_LENGTH, -1))
+            return self._count(_WRONG_LENGTH)
         counter = data[COUNTER_BYTE] & COUNTER_MASK
         if data[CRC_BYTE] != compute_crc(data, counter, self.config):
-            return self._count(E2EResult(E2EStatus.WRONG_CRC, counter))
+            return self._count(_WRONG_CRC[counter])
         last = self._last_counter
         if last is None:
-            result = E2EResult(E2EStatus.INITIAL, counter)
+            result = _INITIAL[counter]
         else:
             delta = (counter - last) % COUNTER_MODULUS
             if delta == 0:
-                return self._count(E2EResult(E2EStatus.REPEATED, counter))
+                return self._count(_REPEATED[counter])
             if delta == 1:
-                result = E2EResult(E2EStatus.OK, counter)
-            elif delta <= self.config.max_delta_counter:
-                result = E2EResult(E2EStatus.OK_SOME_LOST, counter, delta - 1)
+                result = _OK[counter]
             else:
-                result = E2EResult(E2EStatus.WRONG_SEQUENCE, counter, delta - 1)
+                ok = delta <= self.config.max_delta_counter
+                result = E2EResult(E2EStatus.OK_SOME_LOST if ok else E2EStatus.WRONG_SEQUENCE, counter, delta - 1)
+                self.counts.lost_frames += delta - 1
+                if not ok:
+                    self._last_counter = counter
+                    return self._count(result)
         self._last_counter = counter
-        if result.status.usable:
-            self._last_valid_ns = rx_ns
-            self._timed_out = False
-        self.counts.lost_frames += result.lost
+        self._last_valid_ns = rx_ns
+        self._timed_out = False
         return self._count(result)
 
     def _count(self, result: E2EResult) -> E2EResult:

@@ -2,18 +2,19 @@
 
 The dataclasses hold physical values in SI units (V, Pa, rad/s, N.m; temperatures in
 degC) and know nothing about bits: :class:`smartbrake.hil.codec.Codec` turns them into
-frames. The E2E header (CRC and alive counter) is not part of them; the codec fills it
+frames. Each names its DBC signals once (``SIGNALS``) and gives and takes their values
+as a tuple in that order, so the per-frame path builds no dict. The E2E header (CRC and alive counter) is not part of them; the codec fills it
 when sending and reports it when receiving.
 """
 
 from __future__ import annotations
 
 import enum
-from collections.abc import Mapping
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar, Protocol, Self, TypeVar
 
-SignalValues = Mapping[str, float]
+SignalValues = Sequence[float]
 
 
 class NodeState(enum.IntEnum):
@@ -54,14 +55,16 @@ class RigMessage(Protocol):
 
     #: Name of the DBC message.
     MESSAGE: ClassVar[str]
+    #: DBC names of the data signals, in the order of :meth:`to_values`.
+    SIGNALS: ClassVar[tuple[str, ...]]
 
-    def to_signals(self) -> dict[str, float]:
-        """Physical value of every data signal, by DBC signal name."""
+    def to_values(self) -> tuple[float, ...]:
+        """Physical value of every data signal, in :attr:`SIGNALS` order."""
         ...
 
     @classmethod
-    def from_signals(cls, signals: SignalValues) -> Self:
-        """Build from decoded physical values (extra keys, e.g. the E2E header, ignored)."""
+    def from_values(cls, values: SignalValues) -> Self:
+        """Build from decoded physical values in :attr:`SIGNALS` order (values after them ignored)."""
         ...
 
 
@@ -83,16 +86,17 @@ class ValveCommand:
     """
 
     MESSAGE: ClassVar[str] = "ValveCommand"
+    SIGNALS: ClassVar[tuple[str, ...]] = ("ValveVoltage", "Enable", "Sequence")
     voltage: float
     enable: bool = True
     sequence: int = 0
 
-    def to_signals(self) -> dict[str, float]:
-        return {"ValveVoltage": self.voltage, "Enable": int(self.enable), "Sequence": self.sequence}
+    def to_values(self) -> tuple[float, ...]:
+        return self.voltage, int(self.enable), self.sequence
 
     @classmethod
-    def from_signals(cls, signals: SignalValues) -> Self:
-        return cls(float(signals["ValveVoltage"]), bool(signals["Enable"]), int(signals["Sequence"]))
+    def from_values(cls, values: SignalValues) -> Self:
+        return cls(float(values[0]), bool(values[1]), int(values[2]))
 
 
 @dataclass(frozen=True)
@@ -108,27 +112,18 @@ class RigFeedback:
     """
 
     MESSAGE: ClassVar[str] = "RigFeedback"
+    SIGNALS: ClassVar[tuple[str, ...]] = ("CaliperPressure", "OutletPressure", "EchoAliveCounter", "EchoSequence")
     caliper_pressure: float
     outlet_pressure: float
     echo_counter: int = 0
     echo_sequence: int = 0
 
-    def to_signals(self) -> dict[str, float]:
-        return {
-            "CaliperPressure": self.caliper_pressure,
-            "OutletPressure": self.outlet_pressure,
-            "EchoAliveCounter": self.echo_counter,
-            "EchoSequence": self.echo_sequence,
-        }
+    def to_values(self) -> tuple[float, ...]:
+        return self.caliper_pressure, self.outlet_pressure, self.echo_counter, self.echo_sequence
 
     @classmethod
-    def from_signals(cls, signals: SignalValues) -> Self:
-        return cls(
-            float(signals["CaliperPressure"]),
-            float(signals["OutletPressure"]),
-            int(signals["EchoAliveCounter"]),
-            int(signals["EchoSequence"]),
-        )
+    def from_values(cls, values: SignalValues) -> Self:
+        return cls(float(values[0]), float(values[1]), int(values[2]), int(values[3]))
 
 
 @dataclass(frozen=True)
@@ -150,36 +145,26 @@ class RigStatus:
     """
 
     MESSAGE: ClassVar[str] = "RigStatus"
+    SIGNALS: ClassVar[tuple[str, ...]] = ("ShaftSpeed", "BrakeTorque", "DiscTemperature", "RigState",
+                                          *FAULT_SIGNALS.values())
     shaft_speed: float
     brake_torque: float
     disc_temperature: float
     state: NodeState = NodeState.INIT
     faults: RigFault = RigFault.NONE
 
-    def to_signals(self) -> dict[str, float]:
-        signals: dict[str, float] = {
-            "ShaftSpeed": self.shaft_speed,
-            "BrakeTorque": self.brake_torque,
-            "DiscTemperature": self.disc_temperature,
-            "RigState": int(self.state),
-        }
-        for bit, name in FAULT_SIGNALS.items():
-            signals[name] = int(bit in self.faults)
-        return signals
+    def to_values(self) -> tuple[float, ...]:
+        bits = int(self.faults)
+        return (self.shaft_speed, self.brake_torque, self.disc_temperature, int(self.state),
+                *(int(bits & bit != 0) for bit in FAULT_SIGNALS))
 
     @classmethod
-    def from_signals(cls, signals: SignalValues) -> Self:
-        faults = RigFault.NONE
-        for bit, name in FAULT_SIGNALS.items():
-            if signals[name]:
+    def from_values(cls, values: SignalValues) -> Self:
+        faults = 0
+        for i, bit in enumerate(FAULT_SIGNALS, 4):
+            if values[i]:
                 faults |= bit
-        return cls(
-            float(signals["ShaftSpeed"]),
-            float(signals["BrakeTorque"]),
-            float(signals["DiscTemperature"]),
-            NodeState(int(signals["RigState"])),
-            faults,
-        )
+        return cls(float(values[0]), float(values[1]), float(values[2]), NodeState(int(values[3])), RigFault(faults))
 
 
 @dataclass(frozen=True)
@@ -195,15 +180,16 @@ class RigSetpoint:
     """
 
     MESSAGE: ClassVar[str] = "RigSetpoint"
+    SIGNALS: ClassVar[tuple[str, ...]] = ("ShaftSpeedSetpoint", "MotorEnable")
     shaft_speed: float
     motor_enable: bool = True
 
-    def to_signals(self) -> dict[str, float]:
-        return {"ShaftSpeedSetpoint": self.shaft_speed, "MotorEnable": int(self.motor_enable)}
+    def to_values(self) -> tuple[float, ...]:
+        return self.shaft_speed, int(self.motor_enable)
 
     @classmethod
-    def from_signals(cls, signals: SignalValues) -> Self:
-        return cls(float(signals["ShaftSpeedSetpoint"]), bool(signals["MotorEnable"]))
+    def from_values(cls, values: SignalValues) -> Self:
+        return cls(float(values[0]), bool(values[1]))
 
 
 @dataclass(frozen=True)
@@ -218,15 +204,16 @@ class _Heartbeat:
         Time since the node started [s] (0.1 s resolution; a decrease means a restart).
     """
 
+    SIGNALS: ClassVar[tuple[str, ...]] = ("NodeState", "Uptime")
     state: NodeState
     uptime: float
 
-    def to_signals(self) -> dict[str, float]:
-        return {"NodeState": int(self.state), "Uptime": self.uptime}
+    def to_values(self) -> tuple[float, ...]:
+        return int(self.state), self.uptime
 
     @classmethod
-    def from_signals(cls, signals: SignalValues) -> Self:
-        return cls(NodeState(int(signals["NodeState"])), float(signals["Uptime"]))
+    def from_values(cls, values: SignalValues) -> Self:
+        return cls(NodeState(int(values[0])), float(values[1]))
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,9 @@
   the loop does not burst to catch up) unless ``catch_up`` is set;
 * ``SCHED_FIFO`` and ``mlockall`` are requested where permitted, with a clean fallback;
   :attr:`RealTimePacer.notes` says what applied. ``stop`` restores the scheduling policy
-  and unlocks memory.
+  and unlocks memory;
+* the garbage collector is frozen and disabled from ``start`` to ``stop``
+  (:data:`COLLECTOR`); ``prepare`` collects before the run.
 
 The lateness of every wake-up (the time past its deadline at which ``wait`` returned)
 is recorded; :meth:`RealTimePacer.statistics` gives its distribution.
@@ -28,12 +30,15 @@ from __future__ import annotations
 
 import array
 import ctypes
-import math
 import ctypes.util
+import gc
+import math
 import os
+import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +131,57 @@ def sleep_until(deadline_ns: int) -> None:
             return
 
 
-def percentiles(values: np.ndarray | array.array, prefix: str, scale: float = 1.0) -> dict[str, float]:
+class Samples:
+    """Per-period samples in preallocated fixed-size chunks: appending never copies what is stored.
+
+    ``array.array.append`` reallocates as it grows, and a reallocation copies the whole
+    series (megabytes, inside one period, on a long run); here a full chunk is kept and a
+    new one of :data:`CHUNK` samples is allocated, zero-filled at once (with ``mlockall``
+    its pages are locked as it is made). ``np.asarray(samples)`` gives the values.
+
+    Parameters
+    ----------
+    typecode
+        ``array`` type code: ``"d"`` (float) or ``"q"`` (int64).
+    """
+
+    #: Samples per chunk (64 KiB of float64).
+    CHUNK = 8192
+
+    def __init__(self, typecode: str = "d") -> None:
+        self.typecode = typecode
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget every sample; keep one empty chunk."""
+        self._full: list[array.array[Any]] = []
+        self._chunk: array.array[Any] = array.array(self.typecode, bytes(self.CHUNK * array.array(self.typecode).itemsize))
+        self._n = 0
+
+    def append(self, value: float) -> None:
+        """Store one sample."""
+        n = self._n
+        if n == self.CHUNK:
+            self._full.append(self._chunk)
+            self._chunk = array.array(self.typecode, bytes(self.CHUNK * self._chunk.itemsize))
+            n = 0
+        self._chunk[n] = value
+        self._n = n + 1
+
+    def __len__(self) -> int:
+        return len(self._full) * self.CHUNK + self._n
+
+    def __array__(self, dtype: np.dtype | None = None, copy: bool | None = None) -> np.ndarray:
+        parts = [np.frombuffer(c, dtype=np.dtype(self.typecode)) for c in self._full]
+        parts.append(np.frombuffer(self._chunk, dtype=np.dtype(self.typecode))[:self._n])
+        out = np.concatenate(parts)
+        return out if dtype is None else out.astype(dtype)
+
+    def __iter__(self) -> Iterator[float]:
+        return iter(np.asarray(self).tolist())
+
+
+def percentiles(values: np.ndarray | array.array | Samples, prefix: str, scale: float = 1.0) -> dict[str, float]:
     """``{prefix}_p50``, ``_p99``, ``_max`` (and ``_mean``) of ``values`` times ``scale``; NaN if empty."""
     a = np.asarray(values, dtype=float) * scale
     a = a[np.isfinite(a)]
@@ -161,7 +216,7 @@ class PacerStatistics:
     overruns: int = 0
     missed_periods: int = 0
     max_consecutive_overruns: int = 0
-    lateness: array.array = field(default_factory=lambda: array.array("q"))
+    lateness: Samples = field(default_factory=lambda: Samples("q"))
     notes: list[str] = field(default_factory=list)
 
     def summary(self) -> dict[str, float | int]:
@@ -171,6 +226,42 @@ class PacerStatistics:
                                        "max_consecutive_overruns": self.max_consecutive_overruns}
         out.update(percentiles(self.lateness, "lateness", 1e-9))
         return out
+
+
+class _CollectorPause:
+    """The garbage collector paused while any paced loop of the process runs (nested: counted).
+
+    The first :meth:`pause` freezes every object alive (``gc.freeze``: a later collection
+    does not walk the set-up's objects) and disables the collector, so no collection
+    stalls a period; the last :meth:`resume` unfreezes and restores the collector's
+    previous state. Collect between runs (:meth:`RealTimePacer.prepare`), not at their
+    end: a collection before the safe-state commands would delay them.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._depth = 0
+        self._was_enabled = True
+
+    def pause(self) -> None:
+        with self._lock:
+            if self._depth == 0:
+                self._was_enabled = gc.isenabled()
+                gc.disable()
+                gc.freeze()
+            self._depth += 1
+
+    def resume(self) -> None:
+        with self._lock:
+            self._depth -= 1
+            if self._depth == 0:
+                gc.unfreeze()
+                if self._was_enabled:
+                    gc.enable()
+
+
+#: The process's one collector pause (the master's pacer and an in-process emulator's share it).
+COLLECTOR = _CollectorPause()
 
 
 class RealTimePacer:
@@ -213,6 +304,7 @@ class RealTimePacer:
         self._persistent = False
         self._lock_note = ""
         self._running = False
+        self._gc_paused = False
 
     @property
     def notes(self) -> list[str]:
@@ -231,15 +323,19 @@ class RealTimePacer:
         self.last_lateness_ns = 0
         self._apply_realtime()
         self._running = True
+        COLLECTOR.pause()
+        self._gc_paused = True
         lead = step_ns if self.lead is None else int(self.lead * NS)
         self._t0 = time.monotonic_ns() + lead
 
     def prepare(self) -> None:
-        """Lock memory now, ahead of the run (``mlockall`` of a large process takes tens of ms).
+        """Collect garbage and lock memory now, ahead of the run (``mlockall`` of a large
+        process takes tens of ms, and so can a full collection).
 
         The lock is then kept over runs until :meth:`release`; without ``prepare``,
         :meth:`start` locks and :meth:`stop` unlocks.
         """
+        gc.collect()
         self._lock(persistent=True)
 
     def release(self) -> None:
@@ -320,7 +416,10 @@ class RealTimePacer:
         stats.wakeups += 1
 
     def stop(self) -> None:
-        """Restore the scheduling policy and unlock memory. Safe to call twice."""
+        """Restore the garbage collector and the scheduling policy, unlock memory. Safe to call twice."""
+        if self._gc_paused:
+            self._gc_paused = False
+            COLLECTOR.resume()
         if self._saved_policy is not None:
             policy, param = self._saved_policy
             self._saved_policy = None

@@ -61,7 +61,6 @@ never as a sent frame.
 
 from __future__ import annotations
 
-import array
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -82,7 +81,7 @@ from smartbrake.hil.emulator_control import (ControlCodec, PeriodEndCodec, Reque
 from smartbrake.hil.faults import FaultSpec
 from smartbrake.hil.messages import (MasterHeartbeat, NodeState, RigFault, RigFeedback, RigHeartbeat,
                                      RigSetpoint, RigStatus, ValveCommand)
-from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer, percentiles
+from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer, Samples, percentiles
 from smartbrake.master.slot import Capability, Fault, ParameterValue, Slot
 
 NS = 1_000_000_000
@@ -105,6 +104,11 @@ UNITS: dict[str, str] = {
 RIG_MESSAGES: tuple[str, ...] = ("RigFeedback", "RigStatus", "RigHeartbeat")
 
 _O = {name: i for i, name in enumerate(OUTPUT_NAMES)}
+# indices of the outputs written per frame or per period (no dict lookup there)
+_P_C, _P_O, _SPEED, _TORQUE, _STATE, _FAULTS, _AGE, _DELAY = (
+    _O[n] for n in ("p_c", "p_o", "shaft_speed", "brake_torque", "rig_state", "rig_faults", "feedback_age", "loop_delay"))
+_COUNTS = tuple(_O[n] for n in ("crc_errors", "counter_errors", "repeated", "timeouts", "range_errors"))
+_OWN_COUNTS = tuple(_O[n] for n in ("late_frames", "send_errors", "stale_steps", "watchdog_trips", "rig_faults_seen"))
 #: Sequence of the Sync/Reset request that precedes command 0 (its answer is not command 0's).
 SYNC_SEQUENCE = 255
 #: Step index of a sequence never sent.
@@ -176,8 +180,10 @@ class RigSlot(Slot):
         self.codec = Codec(timeout_cycles=self.timeout_cycles)
         self.control = ControlCodec()
         self.period_end = PeriodEndCodec()
-        self._tx_ns = np.zeros(256, dtype=np.int64)  # send time of each sequence (monotonic, or simulated)
-        self._tx_step = np.full(256, _NEVER, dtype=np.int64)  # step index of each sequence's last send
+        self._tx_ns = [0] * 256  # send time of each sequence (monotonic, or simulated)
+        self._tx_step = [_NEVER] * 256  # step index of each sequence's last send
+        self._not_rig = (control_frame_id(), period_end_frame_id())
+        self._anomalies = -1  # the codec's anomaly count when the E2E counts were last summed
         self._fresh_step = _NEVER  # step of the command echoed by the feedback in use
         self._data_age = 0.0
         self._first_step_ns: int | None = None
@@ -193,9 +199,10 @@ class RigSlot(Slot):
         #: Rig watchdog trips seen in RigStatus: [start s, end s or None] of run time.
         self.watchdog_trips: list[tuple[float, float | None]] = []
         self._age_limit, self._delay_limit = self.policy.bounds(1e-3, self.rig_watchdog)
-        self._loop_delays = array.array("d")
-        self._round_trips = array.array("d")
-        self._ages = array.array("d")
+        self._loop_delays = Samples()
+        self._round_trips = Samples()
+        self._ages = Samples()
+        self._setpoint_every = self._heartbeat_every = 1
         self._loop_delay = float("nan")
         self._pending_faults = list(self.faults)
         self._start_ns = 0
@@ -273,7 +280,7 @@ class RigSlot(Slot):
 
     def _handle(self, msg: can.Message, rx_ns: int) -> str | None:
         """Decode one received frame into the state; the DBC name of a rig message, else None."""
-        if msg.arbitration_id in (control_frame_id(), period_end_frame_id()):
+        if msg.arbitration_id in self._not_rig:
             return None
         rec = self.codec.decode(msg, rx_ns)
         if rec is None:
@@ -281,28 +288,28 @@ class RigSlot(Slot):
         value = rec.value
         if isinstance(value, RigFeedback):
             seq = value.echo_sequence
-            step = int(self._tx_step[seq])
+            step = self._tx_step[seq]
             if step == _NEVER:  # echoes nothing this master sent (a rig that has no command yet)
                 return rec.name
             if step < self._fresh_step:  # echoes an older command than the values in use: reordered
                 self.stale_answers += 1
                 return rec.name
-            delay = max(0.0, (rx_ns - int(self._tx_ns[seq])) / NS)
+            delay = max(0.0, (rx_ns - self._tx_ns[seq]) / NS)
             self._loop_delay = delay
             self._loop_delays.append(delay)
             if delay > self._delay_limit and step >= 0:  # answers to start()'s commands are not run data
                 self.late_frames += 1
                 self._late = max(self._late, delay)
                 return rec.name
-            self._out[_O["p_c"]] = value.caliper_pressure
-            self._out[_O["p_o"]] = value.outlet_pressure
+            self._out[_P_C] = value.caliper_pressure
+            self._out[_P_O] = value.outlet_pressure
             self._fresh_step = step
             self._fresh_echo = seq
         elif isinstance(value, RigStatus):
-            self._out[_O["shaft_speed"]] = value.shaft_speed
-            self._out[_O["brake_torque"]] = value.brake_torque
-            self._out[_O["rig_state"]] = int(value.state)
-            self._out[_O["rig_faults"]] = int(value.faults)
+            self._out[_SPEED] = value.shaft_speed
+            self._out[_TORQUE] = value.brake_torque
+            self._out[_STATE] = int(value.state)
+            self._out[_FAULTS] = int(value.faults)
             self.rig_status = value
             self._note_status(value, rx_ns)
         elif isinstance(value, RigHeartbeat):
@@ -346,6 +353,8 @@ class RigSlot(Slot):
                              "a rig's physics cannot be set; give the emulator's plant_parameters instead")
         self._reset_state()
         self._start_ns, self._step_ns = start_ns, step_ns
+        self._setpoint_every = max(1, round(10_000_000 / step_ns))
+        self._heartbeat_every = max(1, round(100_000_000 / step_ns))
         self._age_limit, self._delay_limit = self.policy.bounds(step_ns / NS, self.rig_watchdog)
         self._bus = open_bus(**self.bus_config)
         if self.can_log_path is not None:
@@ -420,10 +429,10 @@ class RigSlot(Slot):
             self._request_fault(self._pending_faults.pop(0))
         if not math.isfinite(self._u):
             raise InputError(f"valve command u_v = {self._u} at t = {t_ns / NS:.6f} s is not a number")
-        if k % max(1, round(10_000_000 / step_ns)) == 0:
+        if k % self._setpoint_every == 0:
             speed = min(max(self._speed, -150.0), 150.0) if math.isfinite(self._speed) else 0.0
             self._send(self.codec.encode(RigSetpoint(speed, True)))
-        if k % max(1, round(100_000_000 / step_ns)) == 0:
+        if k % self._heartbeat_every == 0:
             self._send(self.codec.encode(MasterHeartbeat(NodeState.RUNNING, self._uptime())))
         self._late = 0.0
         used_before = self._fresh_step
@@ -442,14 +451,15 @@ class RigSlot(Slot):
         if self._first_step_ns is None:
             self._first_step_ns = now - step_ns if self.lockstep else now
         # counted from the run's first step at most: start() answers were not to run commands
-        sent = max(int(self._tx_ns[self._fresh_echo]), self._first_step_ns) if self._fresh_echo >= 0 else self._first_step_ns
+        sent = max(self._tx_ns[self._fresh_echo], self._first_step_ns) if self._fresh_echo >= 0 else self._first_step_ns
         age = max(0.0, (now - sent) / NS)
         self._data_age = age
         if self._fresh_step == used_before:
             self.stale_steps += 1
-        self._out[_O["feedback_age"]] = age
+        out = self._out
+        out[_AGE] = age
         self._ages.append(age)
-        self._out[_O["loop_delay"]] = self._loop_delay
+        out[_DELAY] = self._loop_delay
         self._update_counts()
         self._judge(k, (t_ns + step_ns) / NS)
 
@@ -495,25 +505,22 @@ class RigSlot(Slot):
 
     def _update_counts(self) -> None:
         out = self._out
-        crc = counter = repeated = timeouts = out_of_range = 0
-        for name in RIG_MESSAGES:
-            counts = self.codec.receive_counts(name)
-            by = counts.e2e.by_status
-            crc += by[E2EStatus.WRONG_CRC] + by[E2EStatus.WRONG_LENGTH]
-            counter += by[E2EStatus.WRONG_SEQUENCE] + by[E2EStatus.OK_SOME_LOST]
-            repeated += by[E2EStatus.REPEATED]
-            timeouts += counts.e2e.timeouts
-            out_of_range += counts.out_of_range
-        out[_O["crc_errors"]] = crc
-        out[_O["counter_errors"]] = counter
-        out[_O["repeated"]] = repeated
-        out[_O["timeouts"]] = timeouts
-        out[_O["range_errors"]] = out_of_range
-        out[_O["late_frames"]] = self.late_frames
-        out[_O["send_errors"]] = self.send_errors
-        out[_O["stale_steps"]] = self.stale_steps
-        out[_O["watchdog_trips"]] = len(self.watchdog_trips)
-        out[_O["rig_faults_seen"]] = self.fault_bits_seen
+        if self.codec.anomalies != self._anomalies:  # the E2E and range counts changed: sum them again
+            self._anomalies = self.codec.anomalies
+            crc = counter = repeated = timeouts = out_of_range = 0
+            for name in RIG_MESSAGES:
+                counts = self.codec.receive_counts(name)
+                by = counts.e2e.by_status
+                crc += by[E2EStatus.WRONG_CRC] + by[E2EStatus.WRONG_LENGTH]
+                counter += by[E2EStatus.WRONG_SEQUENCE] + by[E2EStatus.OK_SOME_LOST]
+                repeated += by[E2EStatus.REPEATED]
+                timeouts += counts.e2e.timeouts
+                out_of_range += counts.out_of_range
+            for i, v in zip(_COUNTS, (crc, counter, repeated, timeouts, out_of_range), strict=True):
+                out[i] = v
+        for i, v in zip(_OWN_COUNTS, (self.late_frames, self.send_errors, self.stale_steps, len(self.watchdog_trips),
+                                      self.fault_bits_seen), strict=True):
+            out[i] = v
         pacer = self.pacer
         if pacer is not None and not self.lockstep:
             out[_O["overruns"]] = pacer.stats.overruns
