@@ -78,8 +78,14 @@ class SocketcandClient(SocketCanDaemonBus):
             rest = rest[end + 1:]
 
 
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
+def error_text(exc: BaseException, limit: int = 200) -> str:
+    """An exception as one line of at most ``limit`` characters, for a user's message.
+
+    python-can's socketcand interface puts the formatted traceback of the socket error into its
+    exception's text; that part is cut off (the user gets the error, not our stack).
+    """
+    text = str(exc).split("Traceback (most recent call last)", 1)[0]
+    return " ".join(text.split())[:limit] or type(exc).__name__
 
 
 def describe(config: dict[str, Any]) -> str:
@@ -126,7 +132,7 @@ def resolve_config(
                 "no CAN interface configured: pass interface=..., set CAN_INTERFACE, "
                 "or write a python-can config file (~/.canrc)"
             ) from None
-        raise BusError(f"bad CAN bus configuration ({describe(given)}): {_one_line(exc)}") from None
+        raise BusError(f"bad CAN bus configuration ({describe(given)}): {error_text(exc)}") from None
     if config.get("bitrate") is None:
         config["bitrate"] = BITRATE
     if config["interface"] == "socketcand":
@@ -143,7 +149,7 @@ def _probe_socketcand(config: dict[str, Any]) -> None:
             pass
     except OSError as exc:
         raise BusError(
-            f"cannot reach a socketcand server ({describe(config)}): {_one_line(exc)}"
+            f"cannot reach a socketcand server ({describe(config)}): {error_text(exc)}"
         ) from None
 
 
@@ -187,5 +193,5 @@ def open_bus(
         return can.Bus(ignore_config=True, **config)
     except Exception as exc:  # an interface plug-in may raise anything (kvaser: NameError)
         raise BusError(
-            f"cannot open CAN bus ({describe(config)}): {type(exc).__name__}: {_one_line(exc)}"
+            f"cannot open CAN bus ({describe(config)}): {type(exc).__name__}: {error_text(exc)}"
         ) from None

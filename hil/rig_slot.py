@@ -72,7 +72,7 @@ import numpy as np
 
 from smartbrake.errors import BusError, FeedbackAgeError, InputError, SignalRangeError
 from smartbrake.fmu_src.plant_defaults import U_ZERO
-from smartbrake.hil.bus import describe, open_bus
+from smartbrake.hil.bus import describe, error_text, open_bus
 from smartbrake.hil.canlog import CanLog
 from smartbrake.hil.codec import Codec
 from smartbrake.hil.e2e import E2EStatus
@@ -238,7 +238,7 @@ class RigSlot(Slot):
         except (OSError, can.CanError) as exc:  # socketcand client: BrokenPipeError once the server is gone
             self.send_errors += 1
             self._send_errors_in_row += 1
-            self._last_send_error = " ".join(str(exc).split())[:120] or type(exc).__name__
+            self._last_send_error = error_text(exc, 120)
             if self._log is not None:
                 self._log.log(can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
                                           is_extended_id=msg.is_extended_id, is_error_frame=True, is_rx=False,
@@ -267,7 +267,7 @@ class RigSlot(Slot):
             msg = self._bus.recv(timeout=timeout)
         except (OSError, can.CanError) as exc:
             raise BusError(f"receiving from the rig failed ({describe(self.bus_config)}): "
-                           f"{' '.join(str(exc).split())[:200]}") from None
+                           f"{error_text(exc)}") from None
         if msg is not None and self._log is not None:
             msg.is_rx = True
             self._log.log(msg)

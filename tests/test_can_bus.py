@@ -14,7 +14,7 @@ import pytest
 
 from smartbrake.errors import BusError
 from smartbrake.hil import bus as bus_module
-from smartbrake.hil.bus import open_bus, resolve_config
+from smartbrake.hil.bus import error_text, open_bus, resolve_config
 from smartbrake.hil.socketcand_server import SocketcandServer
 
 
@@ -168,3 +168,12 @@ def test_cli_reports_a_busy_port_in_one_line() -> None:
 def test_cli_refuses_a_non_loopback_address() -> None:
     done = run_server_cli("--host", "0.0.0.0", "--port", "0")
     assert done.returncode == 2 and "loopback" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_an_error_from_the_bus_reads_as_one_line_without_the_interfaces_traceback() -> None:
+    # python-can's socketcand interface appends the formatted traceback of the socket error.
+    exc = can.CanOperationError("Failed to receive: [Errno 104] Connection reset by peer  Traceback "
+                                "(most recent call last):\n  File \"socketcand.py\", line 285, in _recv_internal\n")
+    assert error_text(exc) == "Failed to receive: [Errno 104] Connection reset by peer"
+    assert error_text(OSError("a\n b " * 100), limit=9) == "a b a b a"
+    assert error_text(ConnectionResetError()) == "ConnectionResetError"
