@@ -27,7 +27,7 @@ import numpy as np
 from smartbrake.controller.torque import design_smart_brake
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
-from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.fmu_src.plant_defaults import DEAD_TIME, K_PC, K_PO, U_ZERO
 from smartbrake.master.closed_loop import controller_fmu_slot
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import Master
@@ -103,6 +103,8 @@ def turbines() -> dict[str, Turbine]:
 
 
 STRATEGY_NUMBER: Mapping[str, int] = {"full": 1, "soft": 2, "smart": 3}
+#: s, the pressure loop's delay from p_ref to the brake torque: the dead time and the plant's two time constants
+PRESSURE_DELAY: float = DEAD_TIME + 1.0 / K_PC + 1.0 / K_PO
 
 
 def strategy(turbine: Turbine, kind: str) -> dict[str, ParameterValue]:
@@ -115,7 +117,8 @@ def strategy(turbine: Turbine, kind: str) -> dict[str, ParameterValue]:
         "p_max": turbine.p_max, "gear_ratio": turbine.drivetrain["gear_ratio"],
         **{f"soft_{k}": v for k, v in turbine.soft.items()}}
     if kind == "smart":
-        parameters.update(design_smart_brake(turbine.drivetrain, turbine.torque_gain, turbine.p_max).parameters())
+        parameters.update(design_smart_brake(turbine.drivetrain, turbine.torque_gain, turbine.p_max,
+                                             PRESSURE_DELAY).parameters())
     return parameters
 
 
@@ -144,9 +147,11 @@ def loop(fmus: Mapping[str, Path], step: float) -> Master:
     return m
 
 
-def run(fmus: Mapping[str, Path], turbine: Turbine, kind: str, designed_for: Turbine | None = None) -> Result:
+def run(fmus: Mapping[str, Path], turbine: Turbine, kind: str, designed_for: Turbine | None = None,
+        brake: Mapping[str, ParameterValue] | None = None) -> Result:
     """One emergency stop; the brake is designed for ``designed_for`` (default: the turbine
-    itself), so a sweep runs the nominal design on a turbine that differs from it."""
+    itself), so a sweep runs the nominal design on a turbine that differs from it; ``brake``
+    overrides BrakeSupervisor parameters of the design."""
     m = loop(fmus, turbine.step)
     signals: dict[str, Callable[[np.ndarray], np.ndarray]] = {
         "aero_torque": turbine.aero_torque,
@@ -158,7 +163,7 @@ def run(fmus: Mapping[str, Path], turbine: Turbine, kind: str, designed_for: Tur
                        "generator_torque": turbine.generator_torque},
         "plant": dict(turbine.brake),
         "controller": {"mode": 1},
-        "brake": strategy(designed_for or turbine, kind),
+        "brake": {**strategy(designed_for or turbine, kind), **(brake or {})},
     }
     return m.run(turbine.duration, signals, parameters)
 
@@ -227,7 +232,7 @@ def plot(results: Mapping[str, Result], turbine: Turbine, path: Path) -> Path:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[0].legend()
-    axes[0].set_title(f"Emergency stop after a grid loss, {turbine.name}: full, soft and smart braking")
+    axes[0].set_title(f"Emergency stop after a grid loss, {turbine.name}: full, soft and smart braking", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -32,7 +32,7 @@ def test_validator_and_api(supervisor_fmu):
 
 def test_start_values_are_the_python_design_for_the_reference_turbine():
     nrel = emergency.turbines()["nrel-5mw"]
-    design = design_smart_brake(nrel.drivetrain, nrel.torque_gain, nrel.p_max).parameters()
+    design = design_smart_brake(nrel.drivetrain, nrel.torque_gain, nrel.p_max, emergency.PRESSURE_DELAY).parameters()
     table = table_of("BrakeSupervisor")
     for name, value in design.items():
         assert table.by_name(name).start == pytest.approx(value, rel=1e-15), name
@@ -66,7 +66,7 @@ def test_soft_is_two_ramps_with_a_hold(supervisor_fmu):
 def test_smart_rises_lands_and_damps_by_the_formula(supervisor_fmu):
     d = table_of("BrakeSupervisor")
     start = {v.name: v.start for v in d.variables if v.start is not None}
-    n, w = start["gear_ratio"], 6.0  # a disc speed below the landing speed: landing = sqrt(w / w_land)
+    n, w = start["gear_ratio"], 11.5  # a disc speed below the landing speed: landing = sqrt(w / w_land)
     landing = math.sqrt(w / start["landing_speed"])
     with Instance(supervisor_fmu, "CS") as inst:
         inst.initialize(strategy=3, disc_speed=w, rotor_speed=w / n, torque_feedback_time=0.0)
@@ -79,8 +79,32 @@ def test_smart_rises_lands_and_damps_by_the_formula(supervisor_fmu):
     expected = np.where(t >= TRIP - 1e-12, start["stop_torque"] * np.minimum(landing, 1.0) * rise, 0.0)
     np.testing.assert_allclose(r["torque_command"], expected, rtol=1e-12, atol=1e-9)
     assert r2["torque_command"][-1] == pytest.approx(start["stop_torque"] * landing - start["damping_gain"] * 0.01, rel=1e-12)
-    assert 0.12 < landing < 1.0
+    assert start["landing_floor"] < landing < 1.0
     assert set(r["phase"][t >= TRIP]) == {1}
+
+
+def test_smart_steps_to_the_shaper_ratio_half_a_period_before_the_stop(supervisor_fmu):
+    """A disc decelerating at 2 rad/s2 on the landing's floor L: the torque steps to L / 2
+    at the first decision whose measured speed is at most 2 rad/s2 (delay + half period / 2),
+    the speed it loses in that time at half the deceleration."""
+    start = {v.name: v.start for v in table_of("BrakeSupervisor").variables if v.start is not None}
+    w0, a, n = 5.0, 2.0, start["gear_ratio"]
+    times = np.arange(0.0, 3.0, H)
+    speed = np.maximum(w0 - a * np.clip(times - TRIP, 0.0, None), 0.0)
+    schedule = [(t, {"disc_speed": w, "rotor_speed": w / n}) for t, w in zip(times, speed)]
+    with Instance(supervisor_fmu, "CS") as inst:
+        inst.initialize(strategy=3, disc_speed=w0, rotor_speed=w0 / n, torque_feedback_time=0.0)
+        r = cs_run(inst, 2.95, H, OUT, schedule)
+    floor = start["landing_floor"] * start["stop_torque"]
+    threshold = a * (start["shaper_delay"] + start["shaper_ratio"] * start["shaper_half_period"])
+    seen = np.interp(r["time"] - H, times, speed)  # a decision at t uses the speed set at t - H
+    expected_at = r["time"][np.nonzero((r["time"] > TRIP + start["rise_time"]) & (seen <= threshold))[0][0]]
+    stepped = r["time"][np.nonzero(r["phase"] == 4)[0][0]]
+    assert stepped == pytest.approx(expected_at, abs=1e-9)
+    before = (r["time"] > TRIP + start["rise_time"] + 0.01) & (r["time"] < stepped)
+    np.testing.assert_allclose(r["torque_command"][before], floor, rtol=1e-12)
+    np.testing.assert_allclose(r["torque_command"][r["time"] >= stepped], start["shaper_ratio"] * floor, rtol=1e-12)
+    assert 0.2 < threshold < 0.5  # well inside the run: the step is taken at about 2.8 s
 
 
 def test_smart_holds_low_after_the_stop_then_parks(supervisor_fmu):

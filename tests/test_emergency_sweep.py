@@ -37,5 +37,20 @@ def test_sweep_on_dask_equals_the_runs_in_process(fmu_build):
     assert results[1].metrics == here.metrics
     # more friction stops sooner; the design is the nominal one at both points
     assert results[0].metrics["full"].stopping_time < results[1].metrics["full"].stopping_time
-    held = dict(emergency_sweep.goals_held(results))
+    held = emergency_sweep.goals_held(results)
     assert len(held) == 3
+    # the nominal design holds the goals at two of the corners where the square-root landing alone did not
+    assert all(ok for _, ok in held), held
+
+
+def test_without_the_shaped_last_half_period_the_residual_goal_fails(fmu_build):
+    """shaper_ratio 1 (no step down): the disc sticks with the shaft twisted by the landing
+    torque, and the ringing after standstill is far above 25 % of the soft brake's."""
+    fmus = {k: fmu_build(k) for k in ("Drivetrain", "HydraulicBrake", "BrakeController", "BrakeSupervisor")}
+    nominal = emergency.turbines()["nrel-5mw"]
+    turbine = emergency_sweep.perturbed(nominal, {"friction": -0.3, "stiffness": 0.2, "rotor_inertia": 0.1})
+    soft = emergency.metrics(emergency.run(fmus, turbine, "soft", nominal), turbine)
+    shaped = emergency.metrics(emergency.run(fmus, turbine, "smart", nominal), turbine)
+    unshaped = emergency.metrics(emergency.run(fmus, turbine, "smart", nominal, {"shaper_ratio": 1.0}), turbine)
+    assert shaped.residual_over_nominal <= 0.25 * soft.residual_over_nominal
+    assert unshaped.residual_over_nominal > 0.5 * soft.residual_over_nominal

@@ -10,11 +10,20 @@
  *       T = hold_torque - damping_gain w_r            from the first instant the disc is stuck
  *                                                      (disc_speed exactly 0) for settle_time,
  *       then a ramp over park_ramp from hold_torque to the full torque (parking).
+ *     The shaped landing (a posicast of the torsional mode) comes between: from the instant
+ *     the landing reaches its floor L = landing_floor stop_torque, the disc's deceleration a
+ *     is measured, a = (w_landed - |w_g|) / (t - t_landed); once the floor has lasted
+ *     2 shaper_half_period and |w_g| <= a (shaper_delay + shaper_ratio shaper_half_period),
+ *     the torque steps to T = shaper_ratio L with no damping term (phase 4): the shaft,
+ *     twisted by L, swings freely to the twist of (2 shaper_ratio - 1) L, zero for a ratio of
+ *     1/2, in half a period, when the disc, braked at shaper_ratio a from shaper_delay later
+ *     (the pressure loop's delay), stops.
  * The smart brake closes a slow loop on the torque it gets: the command is corrected by the
  * integral of (T - torque_gain p_c) / torque_feedback_time, frozen while p_ref is clipped.
  * p_ref is clipped to [0, p_max]. The output at the end of a step uses the inputs set before
- * it (the measurements of the last communication point); there is no other state than the
- * instant of the stop. Everything else is the shared FMI layer (fmi_layer.c). */
+ * it (the measurements of the last communication point); the state is the integral and the
+ * instants of the floor, the shaping step and the stop. Everything else is the shared FMI
+ * layer (fmi_layer.c). */
 #include <math.h>
 #include "fmi_layer.h"
 
@@ -30,6 +39,26 @@ static double soft_pressure(const ModelInstance *m, double s) {
     if (s < 0.0) return p * first;
     s = first + (1.0 - first) * s / R(m, soft_second_ramp);
     return p * (s < 1.0 ? s : 1.0);
+}
+
+/* On the landing's floor: note when it began, and step down for the last half period once
+ * the disc's speed is what the measured deceleration takes off in that time. */
+static void landed(ModelInstance *m, double t, double w) {
+    ModelState *st = &m->v.model;
+    double half = R(m, shaper_half_period), a;
+    if (!st->landed) {
+        st->landed = 1;
+        st->landed_at = t;
+        st->landed_speed = w;
+        return;
+    }
+    if (!(R(m, shaper_ratio) < 1.0) || t - st->landed_at < 2.0 * half) return;
+    a = (st->landed_speed - w) / (t - st->landed_at);
+    if (a > 0.0 && w <= a * (R(m, shaper_delay) + R(m, shaper_ratio) * half)) {
+        st->shaping = 1;
+        st->shaped_at = t;
+        fmu_log_info(m, "t = %g s: disc at %g rad/s, decelerating at %g rad/s2: the last half period", t, w, a);
+    }
 }
 
 static double smart_torque(ModelInstance *m, double t, double s) {
@@ -53,6 +82,11 @@ static double smart_torque(ModelInstance *m, double t, double s) {
         return hold - d * twist_rate;
     } else {
         double x = s / R(m, rise_time), rise, landing = sqrt(fabs(w_g) / R(m, landing_speed));
+        if (!st->shaping && x >= 1.0 && landing <= R(m, landing_floor)) landed(m, t, fabs(w_g));
+        if (st->shaping) {
+            I(m, phase) = 4;
+            return R(m, shaper_ratio) * R(m, landing_floor) * R(m, stop_torque);
+        }
         rise = 0.5 * (1.0 - cos(PI * (x < 1.0 ? x : 1.0)));
         if (landing < R(m, landing_floor)) landing = R(m, landing_floor);
         if (landing > 1.0) landing = 1.0;
@@ -94,6 +128,11 @@ void model_reset(ModelInstance *m) {
     m->v.model.stopped = 0;
     m->v.model.stopped_at = 0.0;
     m->v.model.integral = 0.0;
+    m->v.model.landed = 0;
+    m->v.model.landed_at = 0.0;
+    m->v.model.landed_speed = 0.0;
+    m->v.model.shaping = 0;
+    m->v.model.shaped_at = 0.0;
 }
 
 fmi2Status model_initialize(ModelInstance *m) {
