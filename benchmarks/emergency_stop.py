@@ -7,7 +7,8 @@ Prints the comparison table (peak low-speed-shaft torque over nominal, oscillati
 standstill over nominal, stopping time, rotor angle to stop, peak disc temperature), the
 full brake's peak on each set with the figures that explain it (the brake torque on the
 low-speed side over the nominal, the rotor's share of it, the torsional mode's damping
-ratio), the reference turbine's goals, and with ``--sweep`` the smart brake at every corner
+ratio), the reference turbine's goals, the lab rig's shaft torque oscillation at the 200 and
+400 rpm disturbance with the servo holding the speed (mode 1 against mode 2), and with ``--sweep`` the smart brake at every corner
 of friction +-30 %, stiffness +-20 %, rotor inertia +-10 % against full and soft there,
 with the worst case's plot.
 """
@@ -55,6 +56,14 @@ def main() -> int:
         for what, held in checks:
             print(f"{'PASS' if held else 'FAIL'}  smart brake, nrel-5mw: {what}")
         ok = all(held for _, held in checks)
+        for rpm in (200, 400):
+            amp = {mode: emergency.shaft_oscillation(emergency.rig_hold(fmus, rpm * math.pi / 30, mode))
+                   for mode in (1, 2)}
+            held = amp[2] < 5.0
+            ok = ok and held
+            print(f"{'PASS' if held else 'FAIL'}  lab-rig at {rpm} rpm, smart brake at "
+                  f"{emergency.RIG_HOLD_PRESSURE * 1e-6:g} MPa, servo-held: shaft torque oscillation mode 2 "
+                  f"+-{amp[2]:.2f} N.m < +-5 N.m (mode 1 +-{amp[1]:.1f} N.m; the paper measured +-20 N.m)")
         if args.sweep:
             started = time.perf_counter()
             results = emergency_sweep.run_sweep(fmus, workers=args.workers)

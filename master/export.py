@@ -3,7 +3,9 @@
 Both files describe the same system as :func:`smartbrake.master.closed_loop.closed_loop`:
 the two FMUs, the three connections ``plant.p_c -> controller.p_c``,
 ``plant.p_o -> controller.p_o`` and ``controller.u_v -> plant.u_v``, and the start
-values of every parameter that was set.
+values of every parameter that was set. Another wiring of checked FMUs is a
+:class:`System` of components (:class:`Component`), written by the same functions (the emergency
+stop's four FMUs: :func:`smartbrake.scenarios.emergency.export_system`).
 
 External signals
 ----------------
@@ -64,8 +66,10 @@ from smartbrake.units import DURATION, PRESSURE, dimension_for, to_si
 PARAMETER_SET = "smartbrake"
 #: Component / simulator names, as in the project's master.
 PLANT, CONTROLLER = "plant", "controller"
-#: The connections of the closed loop: (source slot, output, destination slot, input).
-CONNECTIONS: tuple[tuple[str, str, str, str], ...] = (
+#: A connection: (source slot, output, destination slot, input).
+Connection = tuple[str, str, str, str]
+#: The connections of the closed loop.
+CONNECTIONS: tuple[Connection, ...] = (
     (PLANT, "p_c", CONTROLLER, "p_c"),
     (PLANT, "p_o", CONTROLLER, "p_o"),
     (CONTROLLER, "u_v", PLANT, "u_v"),
@@ -118,22 +122,50 @@ class ClosedLoopSystem:
 
 
 @dataclass(frozen=True)
-class _Component:
+class Component:
+    """One FMU of an exported system: its slot name, the checked FMU, its typed start values
+    (:func:`typed_value`) and the outputs it offers as connectors."""
+
     name: str
     fmu: CheckedFMU
     start_values: dict[str, ParameterValue]
+    outputs: tuple[str, ...]
 
     @property
     def resource(self) -> str:
         return f"resources/{self.fmu.path.name}"
 
 
-def _components(system: ClosedLoopSystem) -> list[_Component]:
+@dataclass(frozen=True)
+class System:
+    """What the files describe: components wired by connections, a step and a stop time.
+    :class:`ClosedLoopSystem` makes the closed loop's; any other wiring of checked FMUs
+    (the emergency stop's four) is written the same way."""
+
+    name: str  # the ssd:System's name
+    description: str
+    components: tuple[Component, ...]
+    connections: tuple[Connection, ...]
+    step: float
+    stop_time: float
+
+    @staticmethod
+    def check_times(step: float, stop_time: float) -> None:
+        if not (math.isfinite(step) and step > 0):
+            raise InputError(f"step {step} s must be a positive number")
+        if not (math.isfinite(stop_time) and stop_time > 0):
+            raise InputError(f"stop time {stop_time} s must be a positive number")
+
+    def __post_init__(self) -> None:
+        self.check_times(self.step, self.stop_time)
+        files = [c.fmu.path.name for c in self.components]
+        if len(set(files)) != len(files):
+            raise InputError(f"two components have the same FMU file name ({', '.join(files)})")
+
+
+def _components(system: ClosedLoopSystem) -> list[Component]:
     """Check both FMUs (before anything reads a binary) and type every start value."""
-    if not (math.isfinite(system.step) and system.step > 0):
-        raise InputError(f"step {system.step} s must be a positive number")
-    if not (math.isfinite(system.stop_time) and system.stop_time > 0):
-        raise InputError(f"stop time {system.stop_time} s must be a positive number")
+    System.check_times(system.step, system.stop_time)
     for name, value in system.signals().items():
         if not math.isfinite(value):
             raise InputError(f"{name} = {value} is not finite")
@@ -155,8 +187,15 @@ def _components(system: ClosedLoopSystem) -> list[_Component]:
         values: dict[str, ParameterValue] = dict(external[name])
         for var, value in system.parameters.get(name, {}).items():
             values[var] = typed_value(fmu, name, var, value)
-        components.append(_Component(name, fmu, values))
+        components.append(Component(name, fmu, values, _OUTPUTS[name]))
     return components
+
+
+def _resolved(system: ClosedLoopSystem | System) -> System:
+    if isinstance(system, System):
+        return system
+    return System("closed_loop", "BrakeController and HydraulicBrake in closed loop", tuple(_components(system)),
+                  CONNECTIONS, system.step, system.stop_time)
 
 
 #: What --p-ref takes (simulate: a staircase too; export: one value).
@@ -214,8 +253,10 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | str) -> ParameterValue:
-    """``value`` as the type of variable ``name``; refuse variables that cannot take a start value.
+def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | str,
+                connections: Sequence[Connection] = CONNECTIONS) -> ParameterValue:
+    """``value`` as the type of variable ``name``; refuse variables that cannot take a start
+    value (``connections``: the system's, the closed loop's by default).
 
     Raises
     ------
@@ -226,7 +267,7 @@ def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | s
     v = fmu.variables.get(name)
     if v is None:
         raise InputError(f"{slot}.{name}: {fmu.path.name} has no variable {name!r}")
-    connected = {(c[2], c[3]) for c in CONNECTIONS}
+    connected = {(c[2], c[3]) for c in connections}
     if (slot, name) in connected:
         raise InputError(f"{slot}.{name} is driven by a connection; it cannot be set")
     if v.causality not in ("parameter", "input"):
@@ -280,7 +321,7 @@ def _type_name(value: ParameterValue) -> str:
     return "Boolean" if isinstance(value, bool) else "Integer" if isinstance(value, int) else "Real"
 
 
-def _ssv(component: _Component) -> str:
+def _ssv(component: Component) -> str:
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
              f' version="1.0" name={quoteattr(PARAMETER_SET)}>',
@@ -292,20 +333,20 @@ def _ssv(component: _Component) -> str:
     return "\n".join(lines)
 
 
-def _connector_lines(component: _Component) -> list[str]:
+def _connector_lines(component: Component, connections: Sequence[Connection]) -> list[str]:
     lines = ["        <ssd:Connectors>"]
-    inputs = [c[3] for c in CONNECTIONS if c[2] == component.name]
+    inputs = [c[3] for c in connections if c[2] == component.name]
     for name in inputs:
         lines.append(f'          <ssd:Connector name={quoteattr(name)} kind="input"><ssc:Real/></ssd:Connector>')
-    for name in _OUTPUTS[component.name]:
+    for name in component.outputs:
         lines.append(f'          <ssd:Connector name={quoteattr(name)} kind="output"><ssc:Real/></ssd:Connector>')
     lines.append("        </ssd:Connectors>")
     return lines
 
 
-def ssd_text(system: ClosedLoopSystem, components: Sequence[_Component] | None = None) -> str:
-    """The ``SystemStructure.ssd`` of the closed loop (SSP 1.0)."""
-    components = list(components or _components(system))
+def ssd_text(system: ClosedLoopSystem | System) -> str:
+    """The ``SystemStructure.ssd`` of the system (SSP 1.0)."""
+    system = _resolved(system)
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<!-- The smartbrake closed loop (written by smartbrake export). Connected values are exchanged",
@@ -317,19 +358,19 @@ def ssd_text(system: ClosedLoopSystem, components: Sequence[_Component] | None =
         ' xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
         ' xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations"'
         ' name="smartbrake" version="1.0" generationTool="smartbrake export">',
-        '  <ssd:System name="closed_loop" description="BrakeController and HydraulicBrake in closed loop">',
+        f"  <ssd:System name={quoteattr(system.name)} description={quoteattr(system.description)}>",
         "    <ssd:Elements>",
     ]
-    for c in components:
+    for c in system.components:
         lines.append(f"      <ssd:Component name={quoteattr(c.name)} type=\"application/x-fmu-sharedlibrary\""
                      f" source={quoteattr(c.resource)}>")
-        lines += _connector_lines(c)
+        lines += _connector_lines(c, system.connections)
         lines += ["        <ssd:ParameterBindings>",
                   f"          <ssd:ParameterBinding source={quoteattr(f'resources/{c.name}.ssv')}/>",
                   "        </ssd:ParameterBindings>",
                   "      </ssd:Component>"]
     lines += ["    </ssd:Elements>", "    <ssd:Connections>"]
-    for s_slot, s_var, d_slot, d_var in CONNECTIONS:
+    for s_slot, s_var, d_slot, d_var in system.connections:
         lines.append(f"      <ssd:Connection startElement={quoteattr(s_slot)} startConnector={quoteattr(s_var)}"
                      f" endElement={quoteattr(d_slot)} endConnector={quoteattr(d_var)}/>")
     lines += [
@@ -350,8 +391,8 @@ def ssd_text(system: ClosedLoopSystem, components: Sequence[_Component] | None =
     return "\n".join(lines)
 
 
-def write_ssp(system: ClosedLoopSystem, path: Path) -> Path:
-    """Write the closed loop as an SSP 1.0 archive at ``path`` (``.ssp``).
+def write_ssp(system: ClosedLoopSystem | System, path: Path) -> Path:
+    """Write the system as an SSP 1.0 archive at ``path`` (``.ssp``).
 
     Returns
     -------
@@ -365,21 +406,21 @@ def write_ssp(system: ClosedLoopSystem, path: Path) -> Path:
     InputError
         A parameter does not exist or does not fit its variable.
     """
-    components = _components(system)
+    system = _resolved(system)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd_text(system, components))
-        for c in components:
+        z.writestr("SystemStructure.ssd", ssd_text(system))
+        for c in system.components:
             z.write(c.fmu.path, c.resource)
             z.writestr(f"resources/{c.name}.ssv", _ssv(c))
     tmp.replace(path)
     return path
 
 
-def osp_text(system: ClosedLoopSystem, components: Sequence[_Component] | None = None) -> str:
-    """The ``OspSystemStructure.xml`` of the closed loop (libcosim's format, FMUs beside it)."""
-    components = list(components or _components(system))
+def osp_text(system: ClosedLoopSystem | System) -> str:
+    """The ``OspSystemStructure.xml`` of the system (libcosim's format, FMUs beside it)."""
+    system = _resolved(system)
     step = repr(float(system.step))
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
@@ -392,7 +433,7 @@ def osp_text(system: ClosedLoopSystem, components: Sequence[_Component] | None =
         "  <Algorithm>fixedStep</Algorithm>",
         "  <Simulators>",
     ]
-    for c in components:
+    for c in system.components:
         lines.append(f"    <Simulator name={quoteattr(c.name)} source={quoteattr(c.fmu.path.name)}"
                      f" stepSize={quoteattr(step)}>")
         lines.append("      <InitialValues>")
@@ -401,7 +442,7 @@ def osp_text(system: ClosedLoopSystem, components: Sequence[_Component] | None =
                          f"<{_type_name(value)} value={quoteattr(_xml_value(value))}/></InitialValue>")
         lines += ["      </InitialValues>", "    </Simulator>"]
     lines += ["  </Simulators>", "  <Connections>"]
-    for s_slot, s_var, d_slot, d_var in CONNECTIONS:
+    for s_slot, s_var, d_slot, d_var in system.connections:
         lines += ["    <VariableConnection>",
                   f"      <Variable simulator={quoteattr(s_slot)} name={quoteattr(s_var)}/>",
                   f"      <Variable simulator={quoteattr(d_slot)} name={quoteattr(d_var)}/>",
@@ -410,22 +451,22 @@ def osp_text(system: ClosedLoopSystem, components: Sequence[_Component] | None =
     return "\n".join(lines)
 
 
-def write_osp(system: ClosedLoopSystem, folder: Path) -> Path:
-    """Write ``folder/OspSystemStructure.xml`` and copies of both FMUs beside it.
+def write_osp(system: ClosedLoopSystem | System, folder: Path) -> Path:
+    """Write ``folder/OspSystemStructure.xml`` and copies of the FMUs beside it.
 
     Returns
     -------
     Path
         The path of ``OspSystemStructure.xml``.
     """
-    components = _components(system)
+    system = _resolved(system)
     folder.mkdir(parents=True, exist_ok=True)
-    for c in components:
+    for c in system.components:
         target = folder / c.fmu.path.name
         if target.resolve() != c.fmu.path.resolve():
             shutil.copyfile(c.fmu.path, target)
     out = folder / "OspSystemStructure.xml"
-    out.write_text(osp_text(system, components))
+    out.write_text(osp_text(system))
     return out
 
 

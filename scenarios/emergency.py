@@ -28,9 +28,11 @@ from smartbrake.controller.torque import design_smart_brake
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
 from smartbrake.fmu_src.plant_defaults import DEAD_TIME, K_PC, K_PO, U_ZERO
-from smartbrake.master.closed_loop import controller_fmu_slot
+from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
+from smartbrake.master.export import Component, System, typed_value
+from smartbrake.master.fmu_check import check_fmu
 from smartbrake.master.fmu_slot import FMUSlot
-from smartbrake.master.master import Master
+from smartbrake.master.master import Algorithm, Master
 from smartbrake.master.recorder import Result
 from smartbrake.master.slot import ParameterValue
 
@@ -122,29 +124,81 @@ def strategy(turbine: Turbine, kind: str) -> dict[str, ParameterValue]:
     return parameters
 
 
-def loop(fmus: Mapping[str, Path], step: float) -> Master:
+#: The slots: name -> (model identifier, inputs, outputs), in the loop's Gauss-Seidel order.
+SLOTS: Mapping[str, tuple[str, tuple[str, ...], tuple[str, ...]]] = {
+    "brake": ("BrakeSupervisor", ("disc_speed", "rotor_speed", "p_c"), ("p_ref", "torque_command")),
+    "controller": ("BrakeController", CONTROLLER_INPUTS, CONTROLLER_OUTPUTS),
+    "plant": ("HydraulicBrake", ("u_v", "shaft_speed"), PLANT_OUTPUTS),
+    "drivetrain": ("Drivetrain", ("aero_torque", "generator_torque", "brake_torque"), DRIVETRAIN_OUTPUTS),
+}
+#: The wiring of the module docstring: (source slot, output, destination slot, input).
+CONNECTIONS: tuple[tuple[str, str, str, str], ...] = (
+    ("drivetrain", "disc_speed", "brake", "disc_speed"),
+    ("drivetrain", "rotor_speed", "brake", "rotor_speed"),
+    ("plant", "p_c", "brake", "p_c"),
+    ("brake", "p_ref", "controller", "p_ref"),
+    ("plant", "p_c", "controller", "p_c"),
+    ("plant", "p_o", "controller", "p_o"),
+    ("drivetrain", "disc_speed", "controller", "shaft_speed"),
+    ("controller", "u_v", "plant", "u_v"),
+    ("drivetrain", "disc_speed", "plant", "shaft_speed"),
+    ("plant", "brake_torque", "drivetrain", "brake_torque"),
+)
+#: The external signals: name -> (slot, input).
+FEEDS: Mapping[str, tuple[str, str]] = {
+    "u_v_open_loop": ("controller", "u_v_open_loop"),
+    "aero_torque": ("drivetrain", "aero_torque"),
+    "generator_torque": ("drivetrain", "generator_torque"),
+}
+
+
+def loop(fmus: Mapping[str, Path], step: float, algorithm: Algorithm = "gauss-seidel") -> Master:
     """The four FMUs wired as in the module docstring."""
-    brake = FMUSlot(fmus["BrakeSupervisor"], "brake", ("disc_speed", "rotor_speed", "p_c"),
-                    ("p_ref", "torque_command"))
-    drivetrain = FMUSlot(fmus["Drivetrain"], "drivetrain", ("aero_torque", "generator_torque", "brake_torque"),
-                         DRIVETRAIN_OUTPUTS)
-    plant = FMUSlot(fmus["HydraulicBrake"], "plant", ("u_v", "shaft_speed"), PLANT_OUTPUTS)
-    controller = controller_fmu_slot(fmus["BrakeController"])
-    m = Master([brake, controller, plant, drivetrain], step)
-    m.connect("drivetrain.disc_speed", "brake.disc_speed")
-    m.connect("drivetrain.rotor_speed", "brake.rotor_speed")
-    m.connect("plant.p_c", "brake.p_c")
-    m.connect("brake.p_ref", "controller.p_ref")
-    m.connect("plant.p_c", "controller.p_c")
-    m.connect("plant.p_o", "controller.p_o")
-    m.connect("drivetrain.disc_speed", "controller.shaft_speed")
-    m.feed("u_v_open_loop", "controller.u_v_open_loop")
-    m.connect("controller.u_v", "plant.u_v")
-    m.connect("drivetrain.disc_speed", "plant.shaft_speed")
-    m.connect("plant.brake_torque", "drivetrain.brake_torque")
-    m.feed("aero_torque", "drivetrain.aero_torque")
-    m.feed("generator_torque", "drivetrain.generator_torque")
+    slots = [FMUSlot(fmus[identifier], name, inputs, outputs) for name, (identifier, inputs, outputs) in SLOTS.items()]
+    m = Master(slots, step, algorithm)
+    for source, output, destination, name in CONNECTIONS:
+        m.connect(f"{source}.{output}", f"{destination}.{name}")
+    for signal, (slot, name) in FEEDS.items():
+        m.feed(signal, f"{slot}.{name}")
     return m
+
+
+def _parameters(turbine: Turbine, kind: str, designed_for: Turbine | None = None,
+                brake: Mapping[str, ParameterValue] | None = None) -> dict[str, dict[str, ParameterValue]]:
+    return {
+        "drivetrain": {**turbine.drivetrain, "aero_torque": turbine.driving_torque,
+                       "generator_torque": turbine.generator_torque},
+        "plant": dict(turbine.brake),
+        "controller": {"mode": 1},
+        "brake": {**strategy(designed_for or turbine, kind), **(brake or {})},
+    }
+
+
+def export_system(fmus: Mapping[str, Path], turbine: Turbine, kind: str, duration: float) -> System:
+    """The emergency stop as an SSP/OSP system (:func:`smartbrake.master.export.write_ssp`,
+    ``write_osp``): the four FMUs wired as in :func:`loop`, every parameter of :func:`run` as a
+    start value. A file has no time-varying source, so the external signals are constant: the
+    grid is lost and the blades pitched out from the start (generator and aerodynamic torque
+    0), and the valve's open-loop voltage is its zero; the trip is BrakeSupervisor's own
+    ``trip_time``. A master run of :func:`loop` with those constants is the same system."""
+    parameters = export_parameters(turbine, kind)
+    components = []
+    for name, (identifier, inputs, outputs) in SLOTS.items():
+        contract = {**{n: "input" for n in inputs}, **{n: "output" for n in outputs}}
+        fmu = check_fmu(fmus[identifier], contract, name)  # before anything reads a binary
+        values = {var: typed_value(fmu, name, var, value, CONNECTIONS) for var, value in parameters[name].items()}
+        components.append(Component(name, fmu, values, outputs))
+    return System("emergency_stop", f"An emergency stop of {turbine.name}: {kind} brake", tuple(components),
+                  CONNECTIONS, turbine.step, duration)
+
+
+def export_parameters(turbine: Turbine, kind: str) -> dict[str, dict[str, ParameterValue]]:
+    """The start values of :func:`export_system`: :func:`run`'s, the external signals as the
+    constants there (so a master run with these parameters and signals is the exported system)."""
+    parameters = _parameters(turbine, kind)
+    parameters["drivetrain"].update(aero_torque=0.0, generator_torque=0.0)
+    parameters["controller"]["u_v_open_loop"] = U_ZERO
+    return parameters
 
 
 def run(fmus: Mapping[str, Path], turbine: Turbine, kind: str, designed_for: Turbine | None = None,
@@ -158,14 +212,45 @@ def run(fmus: Mapping[str, Path], turbine: Turbine, kind: str, designed_for: Tur
         "generator_torque": turbine.generator_torque_signal,
         "u_v_open_loop": lambda t: np.full_like(t, U_ZERO),
     }
-    parameters: dict[str, dict[str, ParameterValue]] = {
-        "drivetrain": {**turbine.drivetrain, "aero_torque": turbine.driving_torque,
-                       "generator_torque": turbine.generator_torque},
-        "plant": dict(turbine.brake),
-        "controller": {"mode": 1},
-        "brake": {**strategy(designed_for or turbine, kind), **(brake or {})},
+    return m.run(turbine.duration, signals, _parameters(turbine, kind, designed_for, brake))
+
+
+#: rad/s, the speed-loop bandwidth assumed for the rig's servo motor (the paper gives none):
+#: 50 Hz, well above the disc disturbance (6.7 Hz at 400 rpm), so the shaft carries it
+RIG_SERVO_BANDWIDTH: float = 2 * math.pi * 50.0
+#: Pa, the caliper pressure of the rig's disturbance test (the paper's tracking level)
+RIG_HOLD_PRESSURE: float = 0.7e6
+
+
+def rig_hold(fmus: Mapping[str, Path], speed: float, mode: int, duration: float = 2.0) -> Result:
+    """The paper's disturbance test on the lab rig: its servo motor holds the disc at
+    ``speed`` (rad/s) while, from the trip, the smart brake asks for the torque of
+    :data:`RIG_HOLD_PRESSURE` (the servo's feed-forward), w1 and w2 on; BrakeController in
+    ``mode`` 1 (w2 passes to the pressure) or 2 (w2 cancelled), set by its parameter only."""
+    rig = turbines()["lab-rig"]
+    d = rig.drivetrain
+    torque = rig.torque_gain * RIG_HOLD_PRESSURE
+    m = loop(fmus, rig.step)
+    signals: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+        "aero_torque": lambda t: np.where(t >= rig.grid_loss, torque, 0.0),
+        "generator_torque": lambda t: np.zeros_like(t),
+        "u_v_open_loop": lambda t: np.full_like(t, U_ZERO),
     }
-    return m.run(turbine.duration, signals, parameters)
+    parameters: dict[str, dict[str, ParameterValue]] = {
+        "drivetrain": {**d, "rotor_speed_start": speed / d["gear_ratio"], "aero_torque": 0.0,
+                       "speed_hold_gain": RIG_SERVO_BANDWIDTH * (d["rotor_inertia"] + d["hss_inertia"])},
+        "plant": dict(rig.brake),
+        "controller": {"mode": mode},
+        "brake": {**strategy(rig, "smart"), "stop_torque": torque},
+    }
+    return m.run(duration, signals, parameters)
+
+
+def shaft_oscillation(result: Result, last: float = 1.0) -> float:
+    """Half the peak-to-peak shaft torque over the last ``last`` seconds, N.m."""
+    t, lss = result["time"], result["drivetrain.lss_torque"]
+    tail = lss[t >= t[-1] - last]
+    return float(0.5 * (np.max(tail) - np.min(tail)))
 
 
 @dataclass(frozen=True)

@@ -53,7 +53,8 @@ def _point(inst: Instance, x: np.ndarray, u: dict[str, float]) -> np.ndarray:
 
 @pytest.mark.parametrize("case", ["slipping", "stuck"])
 def test_directional_derivatives_equal_central_differences(drivetrain_fmu, case):
-    params = dict(mu_temperature_coefficient=-2e-3, mu_speed_coefficient=-1e-3, disc_cooling=80.0)
+    params = dict(mu_temperature_coefficient=-2e-3, mu_speed_coefficient=-1e-3, disc_cooling=80.0,
+                  speed_hold_gain=4e6)
     if case == "stuck":
         params.update(rotor_speed_start=0.0)
     u = dict(aero_torque=3.0e6, generator_torque=2.0e4, brake_torque=2.5e4)

@@ -5,6 +5,8 @@ figures are checked against the inertia split that explains them."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -121,3 +123,29 @@ def test_compare_writes_plot_table_and_passes_the_goals(nrel, fmus, tmp_path, mo
     assert (tmp_path / "comparison.txt").read_text().strip() == text
     assert f"{m['smart'].stopping_time:11.3f}" in text
     assert plots == [tmp_path / "comparison_nrel-5mw.png"] and plots[0].stat().st_size > 10000
+
+
+@pytest.fixture(scope="module")
+def rig_holds(fmus):
+    return {(rpm, mode): emergency.rig_hold(fmus, rpm * math.pi / 30, mode) for rpm in (200, 400) for mode in (1, 2)}
+
+
+@pytest.mark.parametrize("rpm", [200, 400])
+def test_rig_shaft_carries_the_w2_torque_in_mode_1_as_the_paper_measured(rig_holds, rpm):
+    """The servo holds the disc's speed, so the shaft carries the brake torque's oscillation,
+    torque_gain times p_c's (w2, 0.15 MPa, the paper's +-20 N.m order)."""
+    r = rig_holds[(rpm, 1)]
+    rig = emergency.turbines()["lab-rig"]
+    tail = r["time"] >= r["time"][-1] - 1.0
+    brake = 0.5 * rig.torque_gain * (np.max(r["plant.p_c"][tail]) - np.min(r["plant.p_c"][tail]))
+    shaft = emergency.shaft_oscillation(r)
+    assert shaft == pytest.approx(brake, rel=0.1)
+    assert 10.0 < shaft < 25.0
+    speed = r["drivetrain.disc_speed"][tail] * 30 / math.pi
+    assert np.all(np.abs(speed - rpm) < 0.02 * rpm)
+
+
+@pytest.mark.parametrize("rpm", [200, 400])
+def test_rig_smart_brake_with_mode_2_keeps_the_shaft_within_5_nm(rig_holds, rpm):
+    assert emergency.shaft_oscillation(rig_holds[(rpm, 2)]) < 5.0
+    assert emergency.shaft_oscillation(rig_holds[(rpm, 2)]) < 0.1 * emergency.shaft_oscillation(rig_holds[(rpm, 1)])

@@ -2,9 +2,11 @@
  * the high-speed shaft (the reference paper, section I and fig. 1).
  *
  *   twist  = theta_r - theta_g / N,      T_lss = k twist + c d(twist)/dt
- *   J_r dw_r/dt = T_aero - T_lss                                    (rotor, low-speed shaft)
+ *   J_r dw_r/dt = T_aero + K_s (w_r0 - w_r) - T_lss                 (rotor, low-speed shaft)
  *   J_g dw_g/dt = T_lss / N - T_gen - T_f                           (generator + disc, HSS)
  *
+ * K_s = speed_hold_gain is a speed-controlled drive on the rotor side (the rig's servo motor
+ * holding rotor_speed_start, w_r0, with T_aero its feed-forward); 0 for a turbine.
  * Friction is Coulomb friction with a static limit. Tb = max(brake_torque, 0) is the brake's
  * torque at the nominal friction coefficient; the coefficient scales with the disc
  * temperature and the slip speed, f = max(0, 1 + a_T (T - T_ref)) max(0, 1 + a_w |w_g|).
@@ -83,7 +85,8 @@ static States derivatives(const ModelInstance *m, const States *x, int dir) {
     States d;
     Point p = evaluate(m, x, dir);
     d.th_r = x->w_r;
-    d.w_r = (R(m, aero_torque) - p.t_lss) / R(m, rotor_inertia);
+    d.w_r = (R(m, aero_torque) + R(m, speed_hold_gain) * (R(m, rotor_speed_start) - x->w_r) - p.t_lss) /
+            R(m, rotor_inertia);
     d.th_g = x->w_g;
     d.w_g = dir != 0 ? (p.t_hold - p.t_f) / R(m, hss_inertia) : 0.0;
     d.e_disc = p.power;
@@ -388,7 +391,8 @@ double model_partial(ModelInstance *m, unsigned unknown, unsigned known) {
     case VR_der_rotor_angle:
         return known == VR_rotor_speed ? 1.0 : 0.0;
     case VR_der_rotor_speed:
-        return ((known == VR_aero_torque ? 1.0 : 0.0) - d_lss(m, known)) / R(m, rotor_inertia);
+        return ((known == VR_aero_torque ? 1.0 : 0.0) - (known == VR_rotor_speed ? R(m, speed_hold_gain) : 0.0) -
+                d_lss(m, known)) / R(m, rotor_inertia);
     case VR_der_disc_angle:
         return known == VR_disc_speed ? 1.0 : 0.0;
     case VR_der_disc_speed:
