@@ -1,7 +1,7 @@
 """Emergency stops after a grid loss: full, soft and smart braking on both parameter sets,
 and the smart brake over uncertainty (Dask).
 
-Usage: ``.venv/bin/python benchmarks/emergency_stop.py [--sweep] [--workers N] [-o DIR]``
+Usage: ``.venv/bin/python benchmarks/emergency_stop.py [--sweep [--interior N --seed S]] [--workers N] [-o DIR]``
 
 Prints the comparison table (peak low-speed-shaft torque over nominal, oscillation after
 standstill over nominal, stopping time, rotor angle to stop, peak disc temperature), the
@@ -42,6 +42,9 @@ def main() -> int:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sweep", action="store_true", help="also run the uncertainty sweep on Dask")
+    parser.add_argument("--interior", type=int, default=0, metavar="N",
+                        help="with --sweep: also N random points inside the box (seed --seed)")
+    parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/bench_emergency_stop"))
     args = parser.parse_args()
@@ -66,7 +69,8 @@ def main() -> int:
                   f"+-{amp[2]:.2f} N.m < +-5 N.m (mode 1 +-{amp[1]:.1f} N.m; the paper measured +-20 N.m)")
         if args.sweep:
             started = time.perf_counter()
-            results = emergency_sweep.run_sweep(fmus, workers=args.workers)
+            points = emergency_sweep.sweep_points() + emergency_sweep.interior_points(args.interior, args.seed)
+            results = emergency_sweep.run_sweep(fmus, workers=args.workers, points=points)
             print(f"sweep: {len(results)} points x 3 brakes on {args.workers} workers in "
                   f"{time.perf_counter() - started:.0f} s")
             print(emergency_sweep.describe(results))

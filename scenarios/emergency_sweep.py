@@ -17,6 +17,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from smartbrake.scenarios import emergency
 from smartbrake.scenarios.sweep import local_cluster
 
@@ -41,6 +43,12 @@ def sweep_points() -> list[dict[str, float]]:
     corners = [dict(zip([a[0] for a in AXES], signs))
                for signs in itertools.product(*[(-a[1], a[1]) for a in AXES])]
     return [{a[0]: 0.0 for a in AXES}, *corners]
+
+
+def interior_points(count: int, seed: int) -> list[dict[str, float]]:
+    """``count`` points drawn uniformly inside the box (reproducible from ``seed``)."""
+    rng = np.random.default_rng(seed)
+    return [{name: float(rng.uniform(-spread, spread)) for name, spread, _, _ in AXES} for _ in range(count)]
 
 
 def perturbed(turbine: emergency.Turbine, deviations: Mapping[str, float]) -> emergency.Turbine:

@@ -16,6 +16,14 @@ def test_points_are_the_centre_and_every_corner():
                                                       for j in (-0.1, 0.1)}
 
 
+def test_interior_points_are_inside_the_box_and_reproducible():
+    points = emergency_sweep.interior_points(20, seed=3)
+    assert points == emergency_sweep.interior_points(20, seed=3) != emergency_sweep.interior_points(20, seed=4)
+    for name, spread, _, _ in emergency_sweep.AXES:
+        values = [p[name] for p in points]
+        assert max(abs(v) for v in values) <= spread and max(values) - min(values) > spread  # spread over the box
+
+
 def test_perturbed_scales_the_right_parameters_only():
     nominal = emergency.turbines()["nrel-5mw"]
     t = emergency_sweep.perturbed(nominal, {"friction": 0.3, "stiffness": -0.2, "rotor_inertia": 0.1})
