@@ -4,7 +4,10 @@ the 8 corners, saturation, and the figures.
 Usage::
 
     .venv/bin/python benchmarks/w2_cancellation.py [--fmu-dir build/fmu] [--out out/w2_cancellation]
-                                                  [--no-figures] [--grid]
+                                                  [--no-figures] [--grid] [--adaptive]
+
+``--adaptive`` prints only the table of the adaptive canceller's goals (online
+identification, the 2x harmonic, convergence after a change; :func:`adaptive_table`).
 
 Every number is a closed-loop co-simulation of BrakeController.fmu and HydraulicBrake.fmu
 (``master.closed_loop``, 1 ms steps). Metric: the residual peak-to-peak of p_c
@@ -332,14 +335,96 @@ def compare_designs(fmu_dir: Path) -> None:
         print(f"  {label}\n    " + ", ".join(cells) + f"; worst corner tracking m2/m1 {worst:.3f}")
 
 
+#: Goals of the adaptive canceller (ratio mode 2 / mode 1; issue 15).
+ADAPTIVE_GOALS = {"paper design, +-30 % corner": 0.2, "paper design, rig-fit plant": 0.2,
+                  "rig-fit design, rig-fit plant": 0.1, "paper design, nominal": 0.01}
+#: Convergence: a change at CHANGE_AT s, the residual then measured over sliding windows.
+CHANGE_AT = 3.0
+CONVERGENCE_GOAL = 1.0
+
+
+def adaptive_cases() -> list[Case]:
+    """The rows of the adaptive goals: nominal, the 8 corners, the rig-fit plant with both designs."""
+    cases = [Case("paper design, nominal", "nominal", rpm, {}) for rpm in (200.0, 400.0)]
+    for rpm in (200.0, 400.0):
+        for plant in corner_plants():
+            name = "/".join(f"{plant[k] / v:.1f}" for k, v in (("k_pc", K_PC), ("k_po", K_PO), ("k_dc", K_DC)))
+            cases.append(Case("paper design, +-30 % corner", name, rpm, plant))
+    rig = rig_fit_parameters()
+    cases += [Case("paper design, rig-fit plant", "rig-fit", rpm, rig) for rpm in (200.0, 400.0)]
+    cases += [Case("rig-fit design, rig-fit plant", "rig-fit", rpm, rig, rig_fit_controller()) for rpm in (200.0, 400.0)]
+    return cases
+
+
+def settling_time(result: Result, t_change: float, floor: float) -> tuple[float, float]:
+    """(time after ``t_change`` from which the residual stays within 2x its final value, final p-p).
+
+    The residual is the p_c peak-to-peak over sliding windows of 0.3 s (one w2 period at
+    200 rpm) every 0.05 s; the final value is the last 1 s's. A final value below ``floor``
+    counts as ``floor`` (a residual of nearly nothing has no meaningful "2x").
+    """
+    t = result["time"]
+    p = result["plant.p_c"]
+    final = residual(result)
+    bound = 2.0 * max(final, floor)
+    ends = np.arange(t_change + 0.3, t[-1] + 1e-9, 0.05)
+    ok = np.array([metrics.peak_to_peak(t[m], p[m]) <= bound for m in (metrics.window_mask(t, e - 0.3, e) for e in ends)])
+    bad = np.nonzero(~ok)[0]
+    last_bad = ends[bad[-1]] if bad.size else t_change
+    return float(last_bad - t_change), final
+
+
+def convergence_rows(fmu_dir: Path) -> list[dict[str, Any]]:
+    """Settling after a speed step (200 -> 400 rpm) and a reference step (0.7 -> 0.5 MPa) at
+    :data:`CHANGE_AT`, on the nominal plant, a k_dc x 0.7 corner and the rig-fit plant."""
+    rows = []
+    corner = {"k_pc": K_PC * 0.7, "k_po": K_PO * 0.7, "k_dc": K_DC * 0.7}
+    changes: dict[str, dict[str, Any]] = {
+        "speed 200 -> 400 rpm": {"rpm": lambda t: np.where(t < CHANGE_AT, 200.0, 400.0)},
+        "p_ref 0.7 -> 0.5 MPa": {"rpm": 400.0, "p_ref": lambda t: np.where(t < CHANGE_AT, 0.7, 0.5)}}
+    for pname, plant in (("nominal", {}), ("corner 0.7/0.7/0.7", corner), ("rig-fit", rig_fit_parameters())):
+        for cname, kw in changes.items():
+            r1 = simulate(fmu_dir, 1, plant, duration=CHANGE_AT + 3.0, **kw)
+            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + 3.0, **kw)
+            floor = 0.02 * residual(r1)
+            settle, final = settling_time(r2, CHANGE_AT, floor)
+            rows.append({"plant": pname, "change": cname, "settle": settle, "final": final, "res1": residual(r1)})
+    return rows
+
+
+def adaptive_table(fmu_dir: Path) -> list[tuple[Case, float]]:
+    """Print and return the adaptive canceller's goals (ratio per case) and the convergence rows."""
+    print(f"{'condition':<30} {'plant k_pc/k_po/k_dc':<20} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
+          f"{'ratio':>7} {'goal':>6}")
+    rows = []
+    for case in adaptive_cases():
+        r1, r2, q = ratio(fmu_dir, case.plant, case.rpm, case.controller)
+        goal = ADAPTIVE_GOALS[case.group]
+        rows.append((case, q))
+        print(f"{case.group:<30} {case.name:<20} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
+              f"{goal:6.2f} {'ok' if q <= goal else 'MISS'}")
+    print(f"\nconvergence: time after the change until the residual stays within 2x its final value "
+          f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under 2 % of mode 1's counts as 2 %):")
+    for row in convergence_rows(fmu_dir):
+        flag = "ok" if row["settle"] <= CONVERGENCE_GOAL else "MISS"
+        print(f"  {row['plant']:<20} {row['change']:<22} {row['settle']:5.2f} s  final {row['final'] / 1e3:6.2f} kPa "
+              f"(mode 1 {row['res1'] / 1e3:5.1f} kPa) {flag}")
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"))
     p.add_argument("--out", type=Path, default=Path("out/w2_cancellation"))
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--adaptive", action="store_true", help="only the adaptive canceller's goals")
     args = p.parse_args(argv)
     t0 = time.time()
+    if args.adaptive:
+        adaptive_table(args.fmu_dir)
+        print(f"({time.time() - t0:.1f} s)")
+        return 0
     print_table(args.fmu_dir)
     print("\n8 corners of k_pc, k_po, k_dc +-30 % (staircase 0.3/0.7/0.5/0.8 MPa), RMS tracking error:")
     print(f"{'k_pc':>6} {'k_po':>6} {'k_dc':>6} {'rpm':>5} {'mode 1':>9} {'mode 2':>9} {'m2/m1':>6} {'stable':>6}")

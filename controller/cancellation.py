@@ -101,6 +101,59 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
+8. **Online identification of the loop's response** (``adapt_id_*``). The guard keeps a
+   design that does not fit the plant from doing harm, but then it cancels nothing (the
+   paper design on the rig-fit plant at 400 rpm: 0.999 x mode 1's residual), and at the
+   k_dc x 0.7 corners ``c`` runs to its bound: the design's ``kappa`` points the wrong way
+   for that loop. Since the residual is affine in the applied correction,
+   ``E = E0 + kappa c`` (6), the loop's ``kappa`` can be measured while it runs: a complex
+   recursive least-squares fit of ``E = E0 + rho (kappa_design s guard c)`` with forgetting
+   (rate ``adapt_id_sigma``) identifies ``rho``, the true response over the design's, and the
+   residual ``E0`` the loop would have without cancellation. The Newton step then uses
+   ``rho kappa_design``: ``c <- c - mu E / (rho kappa_design)``. This is the secondary-path
+   identification of FxLMS with online secondary-path modelling, done in the phasor domain
+   at the one frequency that matters: why this scheme and not the others --
+
+   - the quantity is the one the Newton step needs (``dE/dc`` at omega), measured on the
+     loop as closed, estimator, tracking filter and dead time included; a model of the
+     plant (an identified ``k_dc``, say) would still need the loop-aware solve of (6)
+     to turn into ``kappa``, and that solve is exactly what goes wrong on a mismatched plant;
+   - no probe signal: the adaptation itself moves ``c`` (and the guard's fade moves the
+     applied ``s guard c``), and one complex increment of ``c`` determines the complex
+     ``rho`` (magnitude and phase); a converged loop, which needs no new estimate, gets
+     none, and the covariance is capped (trace at most its initial value) so it does not
+     wind up while nothing moves. A harmonic extremum-seeking loop would need a dither
+     on ``c`` that stays in the residual and is slower by the dither's averaging;
+   - ``rho`` is relative to the design, and the design's ``kappa`` follows the speed
+     schedule: after a speed change the estimate still applies (the plant's error is what
+     is identified, and it varies slowly with omega), while ``E0`` (which changes with the
+     operating point) has a weak prior (``adapt_id_p_e0``) and is re-learnt at once;
+   - the prior on ``rho`` is tight (``adapt_id_p_rho``): on the design's plant ``rho``
+     stays 1 and mode 2 is the plain design; ``|rho|`` is kept in [0.1, 10].
+
+   The fit runs only when the adaptation does (not saturated, above ``omega_min``, a w2
+   worth cancelling, fresh feedback); ``adapt_id_sigma = 0`` is the design's ``kappa``.
+
+9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
+   of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
+   omega does not reach. Harmonic ``h >= 2`` is a plain adaptive feed-forward on the valve
+   input, ``u_h = s guard Re(U_h z^h)``, ``z = q / |q|`` the estimated w2 phase (so the
+   harmonic follows the true disturbance frequency like ``c``), with the residual phasor
+   ``eps_h = 2 e conj(z^h) / |q|`` and ``U_h <- U_h - mu |q| eps_h / (rho_h G_h)``:
+   ``G_h`` is the nominal closed-loop response of p_c to a valve input at ``h omega``
+   (state feedback and dead time; the estimator gets ``u_h`` with the dead time, as the
+   cancelling part of the fundamental, so it predicts its effect), and ``rho_h`` is
+   identified online exactly as ``rho``. ``|U_h| <= adapt_harm_u_max``; the headroom
+   shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
+
+10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
+    data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).
+    While it is above the bound the measurements are not news: the estimator predicts
+    without correcting, the tracking filter predicts, and the monitors, the
+    identification, the adaptation and the guard hold their state; the cancellation goes
+    on from the predicted oscillator. When fresh feedback returns the estimator corrects
+    from where the prediction is, with the adapted ``c`` and ``U_h`` of before.
+
 A narrow tracking filter (``track_sigma``) sits between the estimator's w2 and the
 cancellation: without it the fast estimator passes model mismatch straight into the
 cancelling command, and the loop through an unmodelled resonant valve (the rig-fit plant)
@@ -147,6 +200,23 @@ DEFAULT_GUARD_FADE_OUT = 0.5
 DEFAULT_GUARD_FADE_IN = 1.0
 #: Relative change of the w2 frequency or the reference that re-arms a tripped guard.
 DEFAULT_GUARD_REARM = 0.1
+#: Harmonics of the w2 frequency cancelled (module docstring, 9; at most MAX_HARMONICS).
+DEFAULT_ADAPT_HARMONICS = 1
+#: Fixed in the C FMU (model.h MAX_HARM).
+MAX_HARMONICS = 3
+#: Online identification (module docstring, 8): forgetting rate (1/s), initial variances of
+#: E0 and rho.
+DEFAULT_ADAPT_ID_SIGMA = 0.0
+DEFAULT_ADAPT_ID_P_E0 = 10.0
+DEFAULT_ADAPT_ID_P_RHO = 0.1
+#: |rho| is kept within these bounds (model.c ID_RHO_MIN, ID_RHO_MAX).
+ID_RHO_MIN = 0.1
+ID_RHO_MAX = 10.0
+#: Bound on each harmonic's cancelling valve input amplitude (V).
+DEFAULT_ADAPT_HARM_U_MAX = 1.0
+#: Feedback older than this (s) is stale (module docstring, 10): 2.5 ticks at 1 ms, where a
+#: lock-step HIL period's feedback is 1 tick old.
+DEFAULT_FEEDBACK_AGE_MAX = 0.0025
 
 
 def default_schedule_omegas(w2_order: float = 1.0) -> np.ndarray:
@@ -443,6 +513,12 @@ class AdaptationSettings(TypedDict, total=False):
     guard_fade_out: float
     guard_fade_in: float
     guard_rearm: float
+    adapt_harmonics: int
+    adapt_id_sigma: float
+    adapt_id_p_e0: float
+    adapt_id_p_rho: float
+    adapt_harm_u_max: float
+    feedback_age_max: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -505,6 +581,12 @@ class Mode2Design:
     guard_fade_out: float = DEFAULT_GUARD_FADE_OUT
     guard_fade_in: float = DEFAULT_GUARD_FADE_IN
     guard_rearm: float = DEFAULT_GUARD_REARM
+    adapt_harmonics: int = DEFAULT_ADAPT_HARMONICS
+    adapt_id_sigma: float = DEFAULT_ADAPT_ID_SIGMA
+    adapt_id_p_e0: float = DEFAULT_ADAPT_ID_P_E0
+    adapt_id_p_rho: float = DEFAULT_ADAPT_ID_P_RHO
+    adapt_harm_u_max: float = DEFAULT_ADAPT_HARM_U_MAX
+    feedback_age_max: float = DEFAULT_FEEDBACK_AGE_MAX
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -537,6 +619,12 @@ class Mode2Design:
             "guard_fade_out": float(self.guard_fade_out),
             "guard_fade_in": float(self.guard_fade_in),
             "guard_rearm": float(self.guard_rearm),
+            "adapt_harmonics": int(self.adapt_harmonics),
+            "adapt_id_sigma": float(self.adapt_id_sigma),
+            "adapt_id_p_e0": float(self.adapt_id_p_e0),
+            "adapt_id_p_rho": float(self.adapt_id_p_rho),
+            "adapt_harm_u_max": float(self.adapt_harm_u_max),
+            "feedback_age_max": float(self.feedback_age_max),
             "dead_time": float(self.dead_time),
         }
 

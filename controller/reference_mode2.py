@@ -72,8 +72,59 @@ import math
 
 import numpy as np
 
-from .cancellation import Mode2Design, oscillator
+from .cancellation import ID_RHO_MAX, ID_RHO_MIN, MAX_HARMONICS, Mode2Design, oscillator
 from .filter import SosFilter
+
+Cplx = tuple[float, float]
+
+
+def _cmul(a: Cplx, b: Cplx) -> Cplx:
+    return (a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0])
+
+
+def _cdiv(a: Cplx, b: Cplx) -> Cplx:
+    d = b[0] * b[0] + b[1] * b[1]
+    return ((a[0] * b[0] + a[1] * b[1]) / d, (a[1] * b[0] - a[0] * b[1]) / d)
+
+
+def identify(th: list[float], P: list[float], X: Cplx, y: Cplx, lam: float, p_cap: float) -> None:
+    """One step of the complex recursive least-squares fit of ``y = E0 + rho X`` (in place).
+
+    ``th = [E0 re, E0 im, rho re, rho im]``, ``P`` the Hermitian covariance
+    ``[p00, p11, p01 re, p01 im]`` with forgetting ``lam``, its trace capped at ``p_cap``,
+    ``|rho|`` kept within ``[ID_RHO_MIN, ID_RHO_MAX]`` (model.c ``identify``).
+    """
+    g0_re = P[0] + (P[2] * X[0] + P[3] * X[1])
+    g0_im = P[3] * X[0] - P[2] * X[1]
+    g1_re = P[2] + P[1] * X[0]
+    g1_im = -P[3] - P[1] * X[1]
+    den = lam + (g0_re + (X[0] * g1_re - X[1] * g1_im))
+    if not den > 0.0:
+        return
+    e_re = y[0] - (th[0] + (th[2] * X[0] - th[3] * X[1]))
+    e_im = y[1] - (th[1] + (th[2] * X[1] + th[3] * X[0]))
+    k0_re, k0_im, k1_re, k1_im = g0_re / den, g0_im / den, g1_re / den, g1_im / den
+    th[0] = th[0] + (k0_re * e_re - k0_im * e_im)
+    th[1] = th[1] + (k0_re * e_im + k0_im * e_re)
+    th[2] = th[2] + (k1_re * e_re - k1_im * e_im)
+    th[3] = th[3] + (k1_re * e_im + k1_im * e_re)
+    c_re = g0_re * g1_re + g0_im * g1_im
+    c_im = g0_im * g1_re - g0_re * g1_im
+    P[0] = (P[0] - (g0_re * g0_re + g0_im * g0_im) / den) / lam
+    P[1] = (P[1] - (g1_re * g1_re + g1_im * g1_im) / den) / lam
+    P[2] = (P[2] - c_re / den) / lam
+    P[3] = (P[3] - c_im / den) / lam
+    tr = P[0] + P[1]
+    if tr > p_cap:
+        f = p_cap / tr
+        P[0], P[1], P[2], P[3] = P[0] * f, P[1] * f, P[2] * f, P[3] * f
+    r2 = th[2] * th[2] + th[3] * th[3]
+    if r2 < ID_RHO_MIN * ID_RHO_MIN or r2 > ID_RHO_MAX * ID_RHO_MAX:
+        if r2 == 0.0:
+            th[2], th[3] = ID_RHO_MIN, 0.0
+        else:
+            f = (ID_RHO_MIN if r2 < ID_RHO_MIN * ID_RHO_MIN else ID_RHO_MAX) / math.sqrt(r2)
+            th[2], th[3] = th[2] * f, th[3] * f
 
 
 def _f(M: np.ndarray) -> list:
@@ -130,6 +181,13 @@ class Mode2Reference:
         self._g_out = float(design.guard_fade_out)
         self._g_in = float(design.guard_fade_in)
         self._g_rearm = float(design.guard_rearm)
+        self._n_h = min(max(int(design.adapt_harmonics), 1), MAX_HARMONICS)
+        self._id_sigma = float(design.adapt_id_sigma)
+        self._p_e0 = float(design.adapt_id_p_e0)
+        self._p_rho = float(design.adapt_id_p_rho)
+        self._u_h_max = float(design.adapt_harm_u_max)
+        self._age_max = float(design.feedback_age_max)
+        self._Phi_p = [row[:2] for row in self._Phi[:2]]
         self._filter = SosFilter(b.filter_sos)
         self.reset()
 
@@ -156,6 +214,30 @@ class Mode2Reference:
         self.saturated = False
         self.omega = 0.0
         self.u_v = self._u_zero
+        self.fresh = True
+        #: per harmonic: identified [E0 re, E0 im, rho re, rho im] and covariance [p00, p11, p01 re, p01 im]
+        self.id_th = [[0.0, 0.0, 1.0, 0.0] for _ in range(MAX_HARMONICS)]
+        self.id_P = [[self._p_e0, self._p_rho, 0.0, 0.0] for _ in range(MAX_HARMONICS)]
+        #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V)
+        self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
+
+    def loop_response(self, w: float) -> Cplx:
+        """The nominal closed-loop response of p_c to a valve input at ``w`` (rad/s), model.c's
+        ``loop_response``: ``[(zI - Phi + z^-D Gamma K)^-1 Gamma z^-D]_pc``, ``z = exp(j w Ts)``."""
+        a = w * self._Ts
+        ad = a * float(self.D)
+        z = (math.cos(a), math.sin(a))
+        zd = (math.cos(ad), -math.sin(ad))
+        P, G, K = self._Phi_p, self._Gamma, self._K
+        M00 = ((z[0] - P[0][0]) + zd[0] * (G[0] * K[0]), z[1] + zd[1] * (G[0] * K[0]))
+        M01 = (-P[0][1] + zd[0] * (G[0] * K[1]), zd[1] * (G[0] * K[1]))
+        M10 = (-P[1][0] + zd[0] * (G[1] * K[0]), zd[1] * (G[1] * K[0]))
+        M11 = ((z[0] - P[1][1]) + zd[0] * (G[1] * K[1]), z[1] + zd[1] * (G[1] * K[1]))
+        det = _cmul(M00, M11)
+        num = _cmul(M01, M10)
+        det = (det[0] - num[0], det[1] - num[1])
+        num = (M11[0] * G[0] - M01[0] * G[1], M11[1] * G[0] - M01[1] * G[1])
+        return _cdiv(_cmul(zd, num), det)
 
     def _interp(self, x: float) -> dict[str, list[float]]:
         s = self._om
@@ -174,7 +256,8 @@ class Mode2Reference:
             out[key] = [lo[j] + t * (hi[j] - lo[j]) for j in range(len(lo))]
         return out
 
-    def tick(self, p_ref_MPa: float, p_c_MPa: float, p_o_MPa: float, shaft_speed: float) -> float:
+    def tick(self, p_ref_MPa: float, p_c_MPa: float, p_o_MPa: float, shaft_speed: float,
+             feedback_age: float = 0.0) -> float:
         """Run one tick; returns the saturated valve voltage u_v in V.
 
         Parameters
@@ -183,6 +266,8 @@ class Mode2Reference:
             Reference and measured pressures in MPa.
         shaft_speed : float
             Measured shaft speed in rad/s (sign ignored).
+        feedback_age : float
+            Age of the measurements in s (above ``feedback_age_max``: stale, (h) below).
 
         Returns
         -------
@@ -190,6 +275,7 @@ class Mode2Reference:
         """
         r = float(p_ref_MPa)
         y = (float(p_c_MPa), float(p_o_MPa))
+        fresh = float(feedback_age) <= self._age_max
         omega = self._order * abs(float(shaft_speed))
         if omega <= self._om[0]:
             omega = self._om[0]
@@ -205,7 +291,7 @@ class Mode2Reference:
             for j in range(2):
                 phi[3 + i][3 + j] = float(S[i, j])
         lc = g["L_c"]
-        # predict, correct
+        # predict, correct (prediction only on stale feedback)
         u_est = self._slow_prev + self._buffer[self._head]
         xh = self._x_hat
         x_bar = [0.0] * 5
@@ -214,13 +300,16 @@ class Mode2Reference:
             for j in range(5):
                 acc = acc + phi[i][j] * xh[j]
             x_bar[i] = acc + self._Gamma[i] * u_est
-        innov = [0.0, 0.0]
-        for m in range(2):
-            acc = 0.0
-            for j in range(5):
-                acc = acc + self._H[m][j] * x_bar[j]
-            innov[m] = y[m] - acc
-        xh = [x_bar[i] + (lc[2 * i] * innov[0] + lc[2 * i + 1] * innov[1]) for i in range(5)]
+        if fresh:
+            innov = [0.0, 0.0]
+            for m in range(2):
+                acc = 0.0
+                for j in range(5):
+                    acc = acc + self._H[m][j] * x_bar[j]
+                innov[m] = y[m] - acc
+            xh = [x_bar[i] + (lc[2 * i] * innov[0] + lc[2 * i + 1] * innov[1]) for i in range(5)]
+        else:
+            xh = x_bar
         w1f = self._filter.step(xh[2])
         rho = math.exp(-self._sigma * self._Ts)
         S00, S01, S10, S11 = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
@@ -229,7 +318,7 @@ class Mode2Reference:
         wf0, wf1 = self._wf
         v0 = S00 * wf0 + S01 * wf1
         v1 = S10 * wf0 + S11 * wf1
-        d = xh[3] - v0
+        d = xh[3] - v0 if fresh else 0.0
         w = [v0 + l0 * d, v1 + l1 * d]
         self._wf = w
         # cancellation
@@ -259,21 +348,37 @@ class Mode2Reference:
         u_tr = sg * (K[1] * (Pi[0] * wc0 + Pi[1] * wc1))
         u_L = sg * (L[0] * wd0 + L[1] * wd1)
         u_q = sg * (L[0] * jd0 + L[1] * jd1)
+        # the phasor of the estimated w2 and its harmonics' unit phasors
+        q_re = w[1] / omega if omega > 0.0 else 0.0
+        q_im = w[0]
+        q2 = q_re * q_re + q_im * q_im
+        qa = math.sqrt(q2)
+        zh = [(q_re / qa, q_im / qa) if qa > 0.0 else (1.0, 0.0)]
+        u_hsum = 0.0
+        A_h = 0.0
+        for k in range(1, MAX_HARMONICS):
+            zh.append(_cmul(zh[k - 1], zh[0]))
+            u_k = 0.0
+            if k < self._n_h:
+                U = self.harm_u[k]
+                u_k = sg * (U[0] * zh[k][0] - U[1] * zh[k][1])
+                A_h = A_h + sg * math.sqrt(U[0] * U[0] + U[1] * U[1])
+            u_hsum = u_hsum + u_k
         u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
         v_base = (u_base + u_tr) + self._u_zero
         h = min(self._u_v_max - v_base, v_base - self._u_v_min)
-        A2 = u_L * u_L + u_q * u_q
-        u_ff = u_tr + u_L
+        A = math.sqrt(u_L * u_L + u_q * u_q) + A_h
+        u_ff = (u_tr + u_L) + u_hsum
         limited = False
-        u_La = u_L
+        u_La = u_L + u_hsum
         if h <= 0.0:
             limited = u_ff != 0.0
             u_ff = 0.0
             u_La = 0.0
-        elif h * h < A2:
-            scale = h / math.sqrt(A2)
+        elif h < A:
+            scale = h / A
             u_ff = u_ff * scale
-            u_La = u_L * scale
+            u_La = u_La * scale
             limited = True
         u = u_base + u_ff
         u_v_raw = u + self._u_zero
@@ -284,15 +389,27 @@ class Mode2Reference:
         self._slow_prev = u_applied - u_La
         self._buffer[self._head] = u_La
         self._head = (self._head + 1) % len(self._buffer)
-        # monitors of the saturation and of the residual phasor, and the adaptation
+        if fresh:
+            self._adapt(g, y[0] - r, omega, r, s, sg, saturated, q_re, q_im, q2, qa, zh)
+        self._x_hat = xh
+        self.w1_filtered = w1f
+        self.u_ff = u_ff
+        self.u_unsaturated = u_v_raw
+        self.saturated = saturated
+        self.omega = omega
+        self.u_v = u_v
+        self.fresh = fresh
+        return u_v
+
+    def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float,
+               saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:
+        """(g) of a tick with fresh feedback: the monitors, the identification, the adaptation, the guard."""
         alpha = 1.0 - math.exp(-self._g_sigma * self._Ts)
+        lam = math.exp(-self._id_sigma * self._Ts)
+        p_cap = self._p_e0 + self._p_rho
         self.sat_f = self.sat_f + alpha * ((1.0 if saturated else 0.0) - self.sat_f)
-        q_re = w[1] / omega if omega > 0.0 else 0.0
-        q_im = w[0]
-        q2 = q_re * q_re + q_im * q_im
         P0, P1, Q = self.P_f
         if s > 0.0 and q2 > self._q2_min:
-            e = y[0] - r
             f = 2.0 * e / q2
             E_re = f * q_re
             E_im = -f * q_im
@@ -300,15 +417,22 @@ class Mode2Reference:
             P1 = P1 + alpha * (-(2.0 * e) * q_im - P1)
             Q = Q + alpha * (q2 - Q)
             if not saturated and self._gain > 0.0:
+                gs = (self._gain * s) * self.guard
+                k_re, k_im = g["kappa_inv"]
+                if self._id_sigma > 0.0 and (k_re != 0.0 or k_im != 0.0):
+                    X = _cdiv((sg * self.a, sg * self.b), (k_re, k_im))
+                    identify(self.id_th[0], self.id_P[0], X, (E_re, E_im), lam, p_cap)
                 E2 = E_re * E_re + E_im * E_im
                 if E2 > 1.0:  # a Newton step of at most the rate: |E| > 1 is a transient
                     fe = 1.0 / math.sqrt(E2)
                     E_re = E_re * fe
                     E_im = E_im * fe
-                k_re, k_im = g["kappa_inv"]
-                gs = (self._gain * s) * self.guard
-                a = self.a - gs * (E_re * k_re - E_im * k_im)
-                b = self.b - gs * (E_re * k_im + E_im * k_re)
+                rho_re, rho_im = self.id_th[0][2], self.id_th[0][3]
+                rr = rho_re * rho_re + rho_im * rho_im
+                ki_re = (k_re * rho_re + k_im * rho_im) / rr
+                ki_im = (k_im * rho_re - k_re * rho_im) / rr
+                a = self.a - gs * (E_re * ki_re - E_im * ki_im)
+                b = self.b - gs * (E_re * ki_im + E_im * ki_re)
                 d_re = a - 1.0
                 d2 = d_re * d_re + b * b
                 if d2 > self._c_max * self._c_max:
@@ -316,6 +440,25 @@ class Mode2Reference:
                     a = 1.0 + d_re * f2
                     b = b * f2
                 self.a, self.b = a, b
+                for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / (rho_h G_h)
+                    G = self.loop_response(float(k + 1) * omega)
+                    eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
+                    U = self.harm_u[k]
+                    X = _cmul(G, (sg * U[0], sg * U[1]))
+                    X = (X[0] / qa, X[1] / qa)
+                    if self._id_sigma > 0.0:
+                        identify(self.id_th[k], self.id_P[k], X, eps, lam, p_cap)
+                    e2 = eps[0] * eps[0] + eps[1] * eps[1]
+                    if e2 > 1.0:
+                        fe = 1.0 / math.sqrt(e2)
+                        eps = (eps[0] * fe, eps[1] * fe)
+                    st = _cdiv(eps, _cmul((self.id_th[k][2], self.id_th[k][3]), G))
+                    U[0] = U[0] - (gs * qa) * st[0]
+                    U[1] = U[1] - (gs * qa) * st[1]
+                    ue = U[0] * U[0] + U[1] * U[1]
+                    if ue > self._u_h_max * self._u_h_max:
+                        f2 = self._u_h_max / math.sqrt(ue)
+                        U[0], U[1] = U[0] * f2, U[1] * f2
         else:
             P0 = P0 - alpha * P0
             P1 = P1 - alpha * P1
@@ -342,18 +485,11 @@ class Mode2Reference:
                 self.guard = gd if gd > 0.0 else 0.0
                 if self.guard == 0.0:
                     self.a, self.b = 1.0, 0.0
+                    self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
             else:
                 gd = self.guard + (self._Ts / self._g_in if self._g_in > 0.0 else 1.0)
                 self.guard = gd if gd < 1.0 else 1.0
             self.trouble = trouble
-        self._x_hat = xh
-        self.w1_filtered = w1f
-        self.u_ff = u_ff
-        self.u_unsaturated = u_v_raw
-        self.saturated = saturated
-        self.omega = omega
-        self.u_v = u_v
-        return u_v
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -369,3 +505,13 @@ class Mode2Reference:
     def correction(self) -> complex:
         """The adapted correction ``c = a + jb``."""
         return complex(self.a, self.b)
+
+    @property
+    def kappa_ratio(self) -> complex:
+        """``rho``: the identified response of the residual to ``c`` over the design's."""
+        return complex(self.id_th[0][2], self.id_th[0][3])
+
+    @property
+    def harmonic(self) -> complex:
+        """The cancelling valve-input phasor at twice the w2 frequency (V)."""
+        return complex(*self.harm_u[1])

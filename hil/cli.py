@@ -288,7 +288,7 @@ def hil_main(argv: Sequence[str]) -> int:
                       plant_parameters=dict(_parameter(t) for t in args.param), noise_seed=args.noise_seed,
                       watchdog=args.watchdog, overrun_policy=policy, can_log=blf,
                       faults=[parse_fault(f) for f in args.fault])
-    controller = controller_fmu_slot(args.controller_fmu)
+    controller = controller_fmu_slot(args.controller_fmu, feedback_age=True)
     aborted: RunAborted | None = None
     t0 = time.monotonic()
     params = {"controller": dict(_parameter(t) for t in args.controller_param)}

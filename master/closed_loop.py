@@ -7,6 +7,9 @@ Wiring (Gauss-Seidel order: controller, then plant)::
     controller.u_v -----------------------> plant.u_v
     shaft_speed --------------------------> plant.shaft_speed
     plant.shaft_speed (a rig measures it)   -> controller.shaft_speed, else the signal
+    plant.feedback_age (a rig's data age)   -> controller.feedback_age, where the controller
+                                               slot has that input (controller_fmu_slot(...,
+                                               feedback_age=True)); else the FMU's 0 s: fresh
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from smartbrake.master.master import Algorithm, Master
 from smartbrake.master.slot import PLANT_INPUTS, PLANT_OUTPUTS, Slot
 
 CONTROLLER_INPUTS: tuple[str, ...] = ("p_ref", "p_c", "p_o", "shaft_speed", "u_v_open_loop")
+#: The controller's inputs in a HIL run: also the age of the rig's feedback (mode 2 freezes on stale data).
+HIL_CONTROLLER_INPUTS: tuple[str, ...] = (*CONTROLLER_INPUTS, "feedback_age")
 CONTROLLER_OUTPUTS: tuple[str, ...] = ("u_v", "p_c_hat", "p_o_hat", "w1_hat", "w1_filtered", "w2_hat", "w2_dot_hat")
 #: The external signals of the closed loop.
 SIGNALS: tuple[str, ...] = ("p_ref", "shaft_speed", "u_v_open_loop")
@@ -29,9 +34,11 @@ def plant_fmu_slot(path: str | Path, name: str = "plant") -> FMUSlot:
     return FMUSlot(check_fmu(path, PLANT_CONTRACT, name), name, PLANT_INPUTS, PLANT_OUTPUTS)
 
 
-def controller_fmu_slot(path: str | Path, name: str = "controller") -> FMUSlot:
-    """The controller FMU (BrakeController) in the controller slot."""
-    return FMUSlot(check_fmu(path, CONTROLLER_CONTRACT, name), name, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+def controller_fmu_slot(path: str | Path, name: str = "controller", *, feedback_age: bool = False) -> FMUSlot:
+    """The controller FMU (BrakeController) in the controller slot; with ``feedback_age`` the
+    slot also takes that input (:data:`HIL_CONTROLLER_INPUTS`), for a plant that measures it."""
+    inputs = HIL_CONTROLLER_INPUTS if feedback_age else CONTROLLER_INPUTS
+    return FMUSlot(check_fmu(path, CONTROLLER_CONTRACT, name), name, inputs, CONTROLLER_OUTPUTS)
 
 
 def closed_loop(plant: Slot, controller: Slot, step: float, algorithm: Algorithm = "gauss-seidel") -> Master:
@@ -45,6 +52,8 @@ def closed_loop(plant: Slot, controller: Slot, step: float, algorithm: Algorithm
         m.connect(f"{plant.name}.shaft_speed", f"{controller.name}.shaft_speed")
     else:
         m.feed("shaft_speed", f"{controller.name}.shaft_speed")
+    if "feedback_age" in plant.output_names and "feedback_age" in controller.input_names:
+        m.connect(f"{plant.name}.feedback_age", f"{controller.name}.feedback_age")
     m.feed("p_ref", f"{controller.name}.p_ref")
     m.feed("u_v_open_loop", f"{controller.name}.u_v_open_loop")
     return m

@@ -44,7 +44,7 @@ from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RigOptions, RigSession, open_rig
 from smartbrake.hil.stop_signals import interrupted
-from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, closed_loop
+from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, HIL_CONTROLLER_INPUTS, closed_loop
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import AnyEvent, Event, FaultEvent
@@ -358,7 +358,7 @@ class Runner:
         self._files: dict[Path, FmuFile] = {}
         self._checked: dict[tuple[str, Path], CheckedFMU] = {}
         self.keep_loaded = keep_loaded
-        self._kept: dict[tuple[str, Path], FMUSlot] = {}
+        self._kept: dict[tuple[str, Path, bool], FMUSlot] = {}
 
     def fmu(self, identifier: str) -> FmuFile:
         """The built FMU ``identifier`` (built into ``fmu_dir``, or taken from the FMU cache, on first use)."""
@@ -373,19 +373,21 @@ class Runner:
             self._files[path] = FmuFile.of(path)
         return self._files[path]
 
-    def _slot(self, kind: str, path: Path) -> FMUSlot:
+    def _slot(self, kind: str, path: Path, *, rig: bool = False) -> FMUSlot:
         """The FMU slot for ``path``; the FMU is checked (its model description read) once.
 
         A fresh slot per run, or with ``keep_loaded`` the one slot of ``(kind, path)``, whose
         instance is reset at its next start (with the FMU's start values for its inputs).
+        A controller for a rig also takes the rig's ``feedback_age``.
         """
-        key = (kind, path)
+        key = (kind, path, rig)
         if key in self._kept:
             return self._kept[key]
-        if key not in self._checked:
-            self._checked[key] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
-        inputs, outputs = (PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
-        slot = FMUSlot(self._checked[key], kind, inputs, outputs, keep_loaded=self.keep_loaded)
+        if (kind, path) not in self._checked:
+            self._checked[(kind, path)] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
+        inputs, outputs = ((PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else
+                           (HIL_CONTROLLER_INPUTS if rig else CONTROLLER_INPUTS, CONTROLLER_OUTPUTS))
+        slot = FMUSlot(self._checked[(kind, path)], kind, inputs, outputs, keep_loaded=self.keep_loaded)
         if self.keep_loaded:
             self._kept[key] = slot
         return slot
@@ -486,7 +488,7 @@ class Runner:
         if not (isinstance(plant, RigPlant) and plant.bus is not None):
             outcome.fmus["plant"] = plant_file
 
-        controller = self._slot("controller", controller_file.path)
+        controller = self._slot("controller", controller_file.path, rig=on_rig)
         start_values = {**(design_parameters(design) if set_design else {}), **mode2_parameters,
                         **controller_parameters}
         step = scenario.communication_step

@@ -108,6 +108,10 @@ static void publish(ModelInstance *m) {
     R(m, w2_correction_im) = s->c_im;
     R(m, w2_tracked) = s->wf[0] * MPA;
     R(m, w2_guard) = s->guard;
+    R(m, w2_kappa_ratio_re) = s->id_th[0][2];
+    R(m, w2_kappa_ratio_im) = s->id_th[0][3];
+    R(m, w2_harmonic2_re) = s->harm_u[1][0];
+    R(m, w2_harmonic2_im) = s->harm_u[1][1];
 }
 
 /* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
@@ -138,8 +142,10 @@ static double store_input(ModelInstance *m, double u_applied, int delayed) {
     return delayed ? u_old : u_applied;
 }
 
-/* Predict with (phi, gamma), correct with lc: eqs. (7)-(8), the reference's order. */
-static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double lc[NXA][NY], const double y[NY]) {
+/* Predict with (phi, gamma), correct with lc: eqs. (7)-(8), the reference's order. With
+ * stale feedback (fresh == 0) only the prediction: x_hat = x_bar. */
+static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double lc[NXA][NY], const double y[NY],
+                     int fresh) {
     ModelState *s = &m->v.model;
     double x_bar[NXA], innov[NY];
     int r, c;
@@ -147,6 +153,10 @@ static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double 
         double acc = 0.0;
         for (c = 0; c < NXA; c++) acc = acc + phi[r][c] * s->x_hat[c];
         x_bar[r] = acc + s->gamma[r] * s->u_prev;
+    }
+    if (!fresh) {
+        for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r];
+        return;
     }
     for (r = 0; r < NY; r++) {
         double acc = 0.0;
@@ -156,6 +166,104 @@ static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double 
     for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r] + (lc[r][0] * innov[0] + lc[r][1] * innov[1]);
 }
 
+/* Complex numbers as two doubles (complex.h's I would shadow the I() accessor). */
+typedef struct {
+    double re, im;
+} cplx;
+
+static cplx cmul(cplx a, cplx b) {
+    cplx out;
+    out.re = a.re * b.re - a.im * b.im;
+    out.im = a.re * b.im + a.im * b.re;
+    return out;
+}
+
+static cplx cdiv(cplx a, cplx b) {
+    double d = b.re * b.re + b.im * b.im;
+    cplx out;
+    out.re = (a.re * b.re + a.im * b.im) / d;
+    out.im = (a.im * b.re - a.re * b.im) / d;
+    return out;
+}
+
+/* One step of the complex recursive least-squares fit of y = E0 + rho X with forgetting lam
+ * (controller.cancellation, module docstring 8): th = [E0 re, E0 im, rho re, rho im], P its
+ * Hermitian covariance [p00, p11, p01 re, p01 im], its trace capped at p_cap, |rho| kept in
+ * [ID_RHO_MIN, ID_RHO_MAX]. */
+#define ID_RHO_MIN 0.1
+#define ID_RHO_MAX 10.0
+static void identify(double th[4], double P[4], cplx X, cplx y, double lam, double p_cap) {
+    double g0_re = P[0] + (P[2] * X.re + P[3] * X.im), g0_im = P[3] * X.re - P[2] * X.im;
+    double g1_re = P[2] + P[1] * X.re, g1_im = -P[3] - P[1] * X.im;
+    double den = lam + (g0_re + (X.re * g1_re - X.im * g1_im));
+    double e_re, e_im, k0_re, k0_im, k1_re, k1_im, c_re, c_im, tr, r2;
+    if (!(den > 0.0)) return;
+    e_re = y.re - (th[0] + (th[2] * X.re - th[3] * X.im));
+    e_im = y.im - (th[1] + (th[2] * X.im + th[3] * X.re));
+    k0_re = g0_re / den;
+    k0_im = g0_im / den;
+    k1_re = g1_re / den;
+    k1_im = g1_im / den;
+    th[0] = th[0] + (k0_re * e_re - k0_im * e_im);
+    th[1] = th[1] + (k0_re * e_im + k0_im * e_re);
+    th[2] = th[2] + (k1_re * e_re - k1_im * e_im);
+    th[3] = th[3] + (k1_re * e_im + k1_im * e_re);
+    c_re = g0_re * g1_re + g0_im * g1_im;
+    c_im = g0_im * g1_re - g0_re * g1_im;
+    P[0] = (P[0] - (g0_re * g0_re + g0_im * g0_im) / den) / lam;
+    P[1] = (P[1] - (g1_re * g1_re + g1_im * g1_im) / den) / lam;
+    P[2] = (P[2] - c_re / den) / lam;
+    P[3] = (P[3] - c_im / den) / lam;
+    tr = P[0] + P[1];
+    if (tr > p_cap) {
+        double f = p_cap / tr;
+        P[0] = P[0] * f;
+        P[1] = P[1] * f;
+        P[2] = P[2] * f;
+        P[3] = P[3] * f;
+    }
+    r2 = th[2] * th[2] + th[3] * th[3];
+    if (r2 < ID_RHO_MIN * ID_RHO_MIN || r2 > ID_RHO_MAX * ID_RHO_MAX) {
+        double f = (r2 < ID_RHO_MIN * ID_RHO_MIN ? ID_RHO_MIN : ID_RHO_MAX) / sqrt(r2);
+        if (r2 == 0.0) {
+            th[2] = ID_RHO_MIN;
+            th[3] = 0.0;
+        } else {
+            th[2] = th[2] * f;
+            th[3] = th[3] * f;
+        }
+    }
+}
+
+/* The nominal closed-loop response of p_c to a valve input at angular frequency w: the
+ * estimator's plant block (p_c, p_o) under u = -K x + v, v acting D ticks late,
+ * T = [(zI - Phi + z^-D Gamma K)^-1 Gamma z^-D]_pc at z = exp(j w Ts). */
+static cplx loop_response(const ModelInstance *m, double w) {
+    const ModelState *s = &m->v.model;
+    double a = w * R(m, Ts), ad = a * (double)s->delay_ticks;
+    cplx z, zd, M00, M01, M10, M11, det, num;
+    const double *K = &m->v.r[VR_K];
+    z.re = cos(a);
+    z.im = sin(a);
+    zd.re = cos(ad);
+    zd.im = -sin(ad);
+    M00.re = (z.re - s->phi[0][0]) + zd.re * (s->gamma[0] * K[0]);
+    M00.im = z.im + zd.im * (s->gamma[0] * K[0]);
+    M01.re = -s->phi[0][1] + zd.re * (s->gamma[0] * K[1]);
+    M01.im = zd.im * (s->gamma[0] * K[1]);
+    M10.re = -s->phi[1][0] + zd.re * (s->gamma[1] * K[0]);
+    M10.im = zd.im * (s->gamma[1] * K[0]);
+    M11.re = (z.re - s->phi[1][1]) + zd.re * (s->gamma[1] * K[1]);
+    M11.im = z.im + zd.im * (s->gamma[1] * K[1]);
+    det = cmul(M00, M11);
+    num = cmul(M01, M10);
+    det.re = det.re - num.re;
+    det.im = det.im - num.im;
+    num.re = M11.re * s->gamma[0] - M01.re * s->gamma[1];
+    num.im = M11.im * s->gamma[0] - M01.im * s->gamma[1];
+    return cdiv(cmul(zd, num), det);
+}
+
 static void tick(ModelInstance *m) {
     ModelState *s = &m->v.model;
     double y[NY], u, u_v, u_applied;
@@ -163,7 +271,7 @@ static void tick(ModelInstance *m) {
     y[0] = R(m, p_c) / MPA;
     y[1] = R(m, p_o) / MPA;
     /* the arithmetic order is controller.reference's, so the two agree to the last bit */
-    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y);
+    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, 1);
     R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
     if (mode == 0) {
         u_v = R(m, u_v_open_loop);
@@ -188,9 +296,14 @@ static void tick_mode2(ModelInstance *m) {
     const double *om = &m->v.r[VR_sched_omega];
     double y[NY], phi[NXA][NXA], lc[NXA][NY], S[2][2], SD[2][2];
     double omega, t, sf, J0, J1, wc0, wc1, jc0, jc1, wd0, wd1, jd0, jd1, Pi0, Pi1, L0, L1, k_re, k_im;
-    double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A2, u_v_raw, u_v, u_applied, u_slow, sg;
+    double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A, u_v_raw, u_v, u_applied, u_slow, sg;
+    double u_h[MAX_HARM], u_hsum, A_h, scale, q_re, q_im, q2, qa;
     double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
-    int i = 0, r, c, saturated, limited;
+    int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
+    int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
+    cplx zh[MAX_HARM];
+    if (n_h < 1) n_h = 1;
+    if (n_h > MAX_HARM) n_h = MAX_HARM;
     r_ref = R(m, p_ref) / MPA;
     y[0] = R(m, p_c) / MPA;
     y[1] = R(m, p_o) / MPA;
@@ -211,13 +324,14 @@ static void tick_mode2(ModelInstance *m) {
         for (c = 0; c < 2; c++) phi[3 + r][3 + c] = S[r][c];
     for (r = 0; r < NXA; r++)
         for (c = 0; c < NY; c++) lc[r][c] = SCHED(sched_L_c, 10, 2 * r + c);
-    estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y);
+    estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y, fresh);
     R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
-    { /* the tracking filter: a narrow observer of the oscillator at omega, input x_hat[3] */
+    { /* the tracking filter: a narrow observer of the oscillator at omega, input x_hat[3]
+       * (prediction only on stale feedback) */
         double rho = exp(-R(m, track_sigma) * R(m, Ts));
         double l0 = 1.0 - rho * rho, l1 = S[0][0] * ((1.0 - rho) * (1.0 - rho)) / S[0][1];
         double v0 = S[0][0] * s->wf[0] + S[0][1] * s->wf[1], v1 = S[1][0] * s->wf[0] + S[1][1] * s->wf[1];
-        double d = s->x_hat[3] - v0;
+        double d = fresh ? s->x_hat[3] - v0 : 0.0;
         s->wf[0] = v0 + l0 * d;
         s->wf[1] = v1 + l1 * d;
     }
@@ -248,22 +362,42 @@ static void tick_mode2(ModelInstance *m) {
     u_tr = sg * (m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1));
     u_L = sg * (L0 * wd0 + L1 * wd1);
     u_q = sg * (L0 * jd0 + L1 * jd1);
+    /* the phasor of the estimated w2, q = dw2/omega + j w2, and its harmonics' unit phasors */
+    q_re = omega > 0.0 ? s->wf[1] / omega : 0.0;
+    q_im = s->wf[0];
+    q2 = q_re * q_re + q_im * q_im;
+    qa = sqrt(q2);
+    zh[0].re = qa > 0.0 ? q_re / qa : 1.0;
+    zh[0].im = qa > 0.0 ? q_im / qa : 0.0;
+    u_hsum = 0.0;
+    A_h = 0.0;
+    for (k = 1; k < MAX_HARM; k++) {
+        zh[k] = cmul(zh[k - 1], zh[0]);
+        u_h[k] = 0.0;
+        if (k < n_h) {
+            u_h[k] = sg * (s->harm_u[k][0] * zh[k].re - s->harm_u[k][1] * zh[k].im);
+            A_h = A_h + sg * sqrt(s->harm_u[k][0] * s->harm_u[k][0] + s->harm_u[k][1] * s->harm_u[k][1]);
+        }
+        u_hsum = u_hsum + u_h[k];
+    }
     u_base = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) - R(m, w1_filtered);
     v_base = (u_base + u_tr) + R(m, u_zero);
     h = R(m, u_v_max) - v_base;
     if (v_base - R(m, u_v_min) < h) h = v_base - R(m, u_v_min);
-    A2 = u_L * u_L + u_q * u_q;
-    u_ff = u_tr + u_L;
+    A = sqrt(u_L * u_L + u_q * u_q) + A_h;
+    u_ff = (u_tr + u_L) + u_hsum;
     limited = 0;
-    u_La = u_L;
+    u_La = u_L + u_hsum;
+    scale = 1.0;
     if (h <= 0.0) { /* no headroom: no cancellation */
         limited = u_ff != 0.0;
         u_ff = 0.0;
         u_La = 0.0;
-    } else if (A2 > h * h) { /* shrink the cancelling sine to the headroom instead of clipping it */
-        double scale = h / sqrt(A2);
+        scale = 0.0;
+    } else if (A > h) { /* shrink the cancelling signal to the headroom instead of clipping it */
+        scale = h / A;
         u_ff = u_ff * scale;
-        u_La = u_L * scale;
+        u_La = u_La * scale;
         limited = 1;
     }
     u = u_base + u_ff;
@@ -274,12 +408,13 @@ static void tick_mode2(ModelInstance *m) {
     u_applied = u_v - R(m, u_zero);
     u_slow = u_applied - u_La;
     s->u_prev = u_slow + store_input(m, u_La, 1);
-    { /* monitors of the saturation and of the residual phasor; the adaptation of c (a Newton
-       * step on the demodulated p_c residual, frozen while saturated) */
+    if (fresh) { /* monitors of the saturation and of the residual phasor; the identification of
+                  * the loop's response and the adaptation of c and U_h (Newton steps on the
+                  * demodulated p_c residual, frozen while saturated); all frozen on stale feedback */
         double alpha = 1.0 - exp(-R(m, guard_sigma) * R(m, Ts));
-        double q_re = omega > 0.0 ? s->wf[1] / omega : 0.0, q_im = s->wf[0];
-        double q2 = q_re * q_re + q_im * q_im;
         double P0 = s->p_f[0], P1 = s->p_f[1], Q = s->p_f[2];
+        double id_sigma = R(m, adapt_id_sigma), lam = exp(-id_sigma * R(m, Ts));
+        double p_cap = R(m, adapt_id_p_e0) + R(m, adapt_id_p_rho);
         s->sat_f = s->sat_f + alpha * ((saturated ? 1.0 : 0.0) - s->sat_f);
         if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
             double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
@@ -287,17 +422,38 @@ static void tick_mode2(ModelInstance *m) {
             P1 = P1 + alpha * (-(2.0 * e) * q_im - P1);
             Q = Q + alpha * (q2 - Q);
             if (!saturated && gain > 0.0) {
-                double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
-                double E2 = E_re * E_re + E_im * E_im;
+                double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max), rr;
+                double E2;
+                cplx kinv, step, rho;
+                k_re = SCHED(sched_kappa_inv, 2, 0);
+                k_im = SCHED(sched_kappa_inv, 2, 1);
+                kinv.re = k_re;
+                kinv.im = k_im;
+                if (id_sigma > 0.0 && (k_re != 0.0 || k_im != 0.0)) {
+                    cplx X, Ey;
+                    X.re = sg * s->c_re;
+                    X.im = sg * s->c_im;
+                    X = cdiv(X, kinv); /* kappa_design times the applied correction */
+                    Ey.re = E_re;
+                    Ey.im = E_im;
+                    identify(s->id_th[0], s->id_P[0], X, Ey, lam, p_cap);
+                }
+                E2 = E_re * E_re + E_im * E_im;
                 if (E2 > 1.0) { /* a Newton step of at most the rate: |E| > 1 is a transient */
                     double fe = 1.0 / sqrt(E2);
                     E_re = E_re * fe;
                     E_im = E_im * fe;
                 }
-                k_re = SCHED(sched_kappa_inv, 2, 0);
-                k_im = SCHED(sched_kappa_inv, 2, 1);
-                a = s->c_re - gs * (E_re * k_re - E_im * k_im);
-                b = s->c_im - gs * (E_re * k_im + E_im * k_re);
+                /* c -= gs E / (rho kappa_design) */
+                rho.re = s->id_th[0][2];
+                rho.im = s->id_th[0][3];
+                rr = rho.re * rho.re + rho.im * rho.im;
+                kinv.re = (k_re * rho.re + k_im * rho.im) / rr;
+                kinv.im = (k_im * rho.re - k_re * rho.im) / rr;
+                step.re = E_re * kinv.re - E_im * kinv.im;
+                step.im = E_re * kinv.im + E_im * kinv.re;
+                a = s->c_re - gs * step.re;
+                b = s->c_im - gs * step.im;
                 d_re = a - 1.0;
                 d2 = d_re * d_re + b * b;
                 if (d2 > c_max * c_max) {
@@ -307,6 +463,35 @@ static void tick_mode2(ModelInstance *m) {
                 }
                 s->c_re = a;
                 s->c_im = b;
+                for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / (rho_h G_h) */
+                    cplx G = loop_response(m, (double)(k + 1) * omega), eps, X, U, rho_h, st;
+                    double ue, u_max = R(m, adapt_harm_u_max), e2;
+                    eps.re = ((2.0 * e) * zh[k].re) / qa;
+                    eps.im = (-(2.0 * e) * zh[k].im) / qa;
+                    U.re = sg * s->harm_u[k][0];
+                    U.im = sg * s->harm_u[k][1];
+                    X = cmul(G, U);
+                    X.re = X.re / qa;
+                    X.im = X.im / qa;
+                    if (id_sigma > 0.0) identify(s->id_th[k], s->id_P[k], X, eps, lam, p_cap);
+                    e2 = eps.re * eps.re + eps.im * eps.im;
+                    if (e2 > 1.0) {
+                        double fe = 1.0 / sqrt(e2);
+                        eps.re = eps.re * fe;
+                        eps.im = eps.im * fe;
+                    }
+                    rho_h.re = s->id_th[k][2];
+                    rho_h.im = s->id_th[k][3];
+                    st = cdiv(eps, cmul(rho_h, G));
+                    s->harm_u[k][0] = s->harm_u[k][0] - (gs * qa) * st.re;
+                    s->harm_u[k][1] = s->harm_u[k][1] - (gs * qa) * st.im;
+                    ue = s->harm_u[k][0] * s->harm_u[k][0] + s->harm_u[k][1] * s->harm_u[k][1];
+                    if (ue > u_max * u_max) {
+                        double f2 = u_max / sqrt(ue);
+                        s->harm_u[k][0] = s->harm_u[k][0] * f2;
+                        s->harm_u[k][1] = s->harm_u[k][1] * f2;
+                    }
+                }
             }
         } else {
             P0 = P0 - alpha * P0;
@@ -343,6 +528,7 @@ static void tick_mode2(ModelInstance *m) {
                 if (s->guard == 0.0) {
                     s->c_re = 1.0;
                     s->c_im = 0.0;
+                    for (k = 1; k < MAX_HARM; k++) s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                 }
             } else {
                 gd = s->guard + (R(m, guard_fade_in) > 0.0 ? R(m, Ts) / R(m, guard_fade_in) : 1.0);
@@ -355,10 +541,26 @@ static void tick_mode2(ModelInstance *m) {
     R(m, u_unsaturated) = u_v_raw;
     R(m, u_v) = u_v;
     R(m, w2_omega) = omega;
+    R(m, feedback_fresh) = fresh ? 1.0 : 0.0;
     s->ticks++;
 }
 
 /* ---------------------------------------------------------------- model callbacks */
+
+/* The identification starts at the design (rho = 1, E0 = 0) with covariance diag(p_e0, p_rho);
+ * the harmonics' phasors at 0. */
+static void init_identification(ModelInstance *m) {
+    ModelState *s = &m->v.model;
+    int k;
+    for (k = 0; k < MAX_HARM; k++) {
+        s->id_th[k][0] = s->id_th[k][1] = s->id_th[k][3] = 0.0;
+        s->id_th[k][2] = 1.0;
+        s->id_P[k][0] = R(m, adapt_id_p_e0);
+        s->id_P[k][1] = R(m, adapt_id_p_rho);
+        s->id_P[k][2] = s->id_P[k][3] = 0.0;
+        s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
+    }
+}
 
 void model_reset(ModelInstance *m) {
     (void)m; /* the layer zeroes ModelState; initialization fills it */
@@ -411,11 +613,13 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
+    init_identification(m);
     R(m, u_ff) = 0.0;
     R(m, w2_omega) = 0.0;
     R(m, u_v) = I(m, mode) == 0 ? R(m, u_v_open_loop) : clamp(R(m, u_zero), R(m, u_v_min), R(m, u_v_max));
     R(m, u_unsaturated) = R(m, u_v);
     R(m, w1_filtered) = 0.0;
+    R(m, feedback_fresh) = 1.0;
     publish(m);
     return fmi2OK;
 }

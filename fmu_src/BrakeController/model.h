@@ -7,6 +7,7 @@
 #define NSOS 4         /* second-order sections of the w1 filter (order <= 8) */
 #define MAX_DELAY 1024 /* ticks of valve-input history for delay_estimator_input and mode 2 */
 #define SCHED_N 51     /* points of the mode-2 speed schedule (controller.cancellation.SCHED_N) */
+#define MAX_HARM 3     /* mode 2: cancelled harmonics of the shaft frequency at most (w2_harmonics) */
 
 typedef struct {
     double phi[NXA][NXA]; /* the design in use: parameters, or the design_speed grid */
@@ -22,6 +23,9 @@ typedef struct {
     double sat_f;          /* mode 2: low-passed saturation flag */
     double p_f[3];         /* mode 2: low-passed residual phasor times |q|^2 (re, im) and |q|^2 */
     double trip_omega, trip_ref; /* mode 2: operating point where the guard tripped */
+    double id_th[MAX_HARM][4]; /* mode 2: identified [E0 re, E0 im, rho re, rho im] per harmonic */
+    double id_P[MAX_HARM][4];  /* mode 2: their covariance [p00, p11, p01 re, p01 im] */
+    double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V; [0] unused) */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     int hist_pos;
     int delay_ticks;
