@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from smartbrake.controller.cancellation import SCHED_N, design_mode2
+from smartbrake.controller.cancellation import SCHED_N, LoopPlant, cancelling_input_range, design_mode2
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
-from smartbrake.fmu_src.controller_defaults import design_parameters, rig_fit_mode2_design
+from smartbrake.fmu_src.controller_defaults import design_parameters, rig_fit_loop_plant, rig_fit_mode2_design
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_ZERO
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.master.recorder import Result
@@ -385,25 +385,57 @@ def convergence_rows(fmu_dir: Path) -> list[dict[str, Any]]:
     for pname, plant in (("nominal", {}), ("corner 0.7/0.7/0.7", corner), ("rig-fit", rig_fit_parameters())):
         for cname, kw in changes.items():
             r1 = simulate(fmu_dir, 1, plant, duration=CHANGE_AT + 3.0, **kw)
-            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + 3.0, **kw)
+            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + 3.0, controller=ADAPTIVE_VARIANTS[SEARCH], **kw)
             floor = 0.02 * residual(r1)
             settle, final = settling_time(r2, CHANGE_AT, floor)
             rows.append({"plant": pname, "change": cname, "settle": settle, "final": final, "res1": residual(r1)})
     return rows
 
 
-def adaptive_table(fmu_dir: Path) -> list[tuple[Case, float]]:
-    """Print and return the adaptive canceller's goals (ratio per case) and the convergence rows."""
-    print(f"{'condition':<30} {'plant k_pc/k_po/k_dc':<20} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
-          f"{'ratio':>7} {'goal':>6}")
+#: The adaptive variants compared: the default (the design's kappa, w2 only), the phase
+#: search, and the phase search with the 2x harmonic.
+ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
+    "default: the design's kappa (adapt_id_dwell 0)": {},
+    "phase search (adapt_id_dwell 0.5 s)": {"adapt_id_dwell": 0.5},
+    "phase search + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.5, "adapt_harmonics": 2},
+}
+#: The variant the convergence rows run.
+SEARCH = "phase search (adapt_id_dwell 0.5 s)"
+#: Simulated time of the adaptive table's runs (s): the phase search may need a few windows.
+ADAPTIVE_DURATION = 6.0
+
+
+def valve_peak(case: Case) -> float:
+    """The valve voltage (V) the exact cancellation needs at its peak on the case's plant
+    (:func:`~smartbrake.controller.cancellation.cancelling_input_range`; the rig-fit valve
+    with its mean damping and dead time)."""
+    p = {"k_pc": K_PC, "k_po": K_PO, "k_dc": K_DC, **case.plant}
+    plant = rig_fit_loop_plant(dict(case.plant)) if "valve_order" in case.plant else LoopPlant(
+        float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6)
+    _, high = cancelling_input_range(plant, case.rpm * RPM_TO_RAD_S, P_REF, W2_AMPLITUDE / 1e6, 1e-3)
+    return U_ZERO + high
+
+
+def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
+    """Print and return the adaptive canceller's goals (ratio per variant and case) and the convergence rows.
+
+    ``needs`` is the valve voltage the exact cancellation needs at its peak: above the valve's
+    10 V no controller cancels w2 there (:func:`valve_peak`).
+    """
     rows = []
-    for case in adaptive_cases():
-        r1, r2, q = ratio(fmu_dir, case.plant, case.rpm, case.controller)
-        goal = ADAPTIVE_GOALS[case.group]
-        rows.append((case, q))
-        print(f"{case.group:<30} {case.name:<20} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
-              f"{goal:6.2f} {'ok' if q <= goal else 'MISS'}")
-    print(f"\nconvergence: time after the change until the residual stays within 2x its final value "
+    for variant, extra in ADAPTIVE_VARIANTS.items():
+        print(f"{variant}:")
+        print(f"  {'condition':<30} {'k_pc/k_po/k_dc':<14} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
+              f"{'ratio':>7} {'goal':>6} {'needs':>7}")
+        for case in adaptive_cases():
+            r1, r2, q = ratio(fmu_dir, case.plant, case.rpm, {**case.controller, **extra}, ADAPTIVE_DURATION)
+            goal = ADAPTIVE_GOALS[case.group]
+            rows.append((variant, case, q))
+            need = valve_peak(case)
+            flag = "ok" if q <= goal else ("MISS" if need <= 10.0 else "MISS (needs > 10 V)")
+            print(f"  {case.group:<30} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
+                  f"{goal:6.2f} {need:6.2f}V {flag}")
+    print(f"\nconvergence (phase search): time after the change until the residual stays within 2x its final value "
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under 2 % of mode 1's counts as 2 %):")
     for row in convergence_rows(fmu_dir):
         flag = "ok" if row["settle"] <= CONVERGENCE_GOAL else "MISS"

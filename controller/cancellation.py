@@ -101,38 +101,46 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
-8. **Online identification of the loop's response** (``adapt_id_*``). The guard keeps a
-   design that does not fit the plant from doing harm, but then it cancels nothing (the
-   paper design on the rig-fit plant at 400 rpm: 0.999 x mode 1's residual), and at the
-   k_dc x 0.7 corners ``c`` runs to its bound: the design's ``kappa`` points the wrong way
-   for that loop. Since the residual is affine in the applied correction,
-   ``E = E0 + kappa c`` (6), the loop's ``kappa`` can be measured while it runs: a complex
-   recursive least-squares fit of ``E = E0 + rho (kappa_design s guard c)`` with forgetting
-   (rate ``adapt_id_sigma``) identifies ``rho``, the true response over the design's, and the
-   residual ``E0`` the loop would have without cancellation. The Newton step then uses
-   ``rho kappa_design``: ``c <- c - mu E / (rho kappa_design)``. This is the secondary-path
-   identification of FxLMS with online secondary-path modelling, done in the phasor domain
-   at the one frequency that matters: why this scheme and not the others --
+8. **Online identification of the loop's response: a phase search** (``adapt_id_*``). The
+   guard keeps a design that does not fit the plant from doing harm, but then it cancels
+   nothing: the paper design on the rig-fit plant at 400 rpm is 0.999 x mode 1's residual,
+   because there the loop's ``kappa`` is about 160 degrees from the design's and the Newton
+   step of 4 drives ``c`` away from the correction that cancels. The Newton step converges
+   for any phase error of ``kappa`` below 90 degrees, so what must be identified online is
+   only which quadrant the loop's response lies in: ``rho = kappa_loop / kappa_design`` is
+   searched among the four candidates 1, -1, j, -j (every true phase is within 45 degrees
+   of one of them), in that order (a sign error is the likely failure). The residual
+   phasor ``E`` is averaged over windows of ``adapt_id_dwell`` (every tick with a w2 worth
+   judging, saturated or not); the start's first window is not judged, each candidate's
+   first window is its reference. A candidate is rejected at the end of a window where
+   the mean ``|E|`` is above ``adapt_id_e_ok`` and has not fallen to 0.9 x the last
+   window's; a candidate that has halved its residual is kept until the residual grows to
+   twice its best (a plant that changed). When the w2 frequency or the reference moves by
+   ``guard_rearm`` (relative) the search judges afresh: the next window is the change's
+   transient, the one after it the reference. A rejected candidate's ``c``
+   goes back to its value where that candidate took over, so a wrong guess costs one or
+   two windows of a residual growing from there. The guard (7) trips on trouble only once
+   the search has rejected three candidates since the operating point was new: never worse
+   than mode 1, after the search has had its chance. Measured (``benchmarks/w2_cancellation.py
+   --adaptive``, 6-s runs): the rig-fit plant at 400 rpm with the paper design from 0.999 to
+   0.181; the design's plant and the +-30 % corners where cancelling is possible unchanged.
+   It is off by default (``adapt_id_dwell = 0``): while it searches the guard waits, so a
+   design that fits nothing (the rig-fit design on the paper's plant at 400 rpm) is 1.42 x
+   mode 1 after 4 s instead of 1.00, and the guard's fade-out and re-arm test changes.
 
-   - the quantity is the one the Newton step needs (``dE/dc`` at omega), measured on the
-     loop as closed, estimator, tracking filter and dead time included; a model of the
-     plant (an identified ``k_dc``, say) would still need the loop-aware solve of (6)
-     to turn into ``kappa``, and that solve is exactly what goes wrong on a mismatched plant;
-   - no probe signal: the adaptation itself moves ``c`` (and the guard's fade moves the
-     applied ``s guard c``), and one complex increment of ``c`` determines the complex
-     ``rho`` (magnitude and phase); a converged loop, which needs no new estimate, gets
-     none, and the covariance is capped (trace at most its initial value) so it does not
-     wind up while nothing moves. A harmonic extremum-seeking loop would need a dither
-     on ``c`` that stays in the residual and is slower by the dither's averaging;
-   - ``rho`` is relative to the design, and the design's ``kappa`` follows the speed
-     schedule: after a speed change the estimate still applies (the plant's error is what
-     is identified, and it varies slowly with omega), while ``E0`` (which changes with the
-     operating point) has a weak prior (``adapt_id_p_e0``) and is re-learnt at once;
-   - the prior on ``rho`` is tight (``adapt_id_p_rho``): on the design's plant ``rho``
-     stays 1 and mode 2 is the plain design; ``|rho|`` is kept in [0.1, 10].
-
-   The fit runs only when the adaptation does (not saturated, above ``omega_min``, a w2
-   worth cancelling, fresh feedback); ``adapt_id_sigma = 0`` is the design's ``kappa``.
+   Why this and not the standard alternatives, both tried here: an LMS/RLS estimate of the
+   complex ``kappa`` from the adaptation's own movement of ``c`` (FxLMS with online
+   secondary-path modelling, no probe) is biased to uselessness in this closed loop: ``c``
+   is driven by the same residual it is regressed against, and on the rig-fit plant at 400
+   rpm the valve saturates a quarter of the time, so the estimate of ``rho`` wandered over
+   every quadrant. With a rotating probe on ``c`` (Eriksson's auxiliary-noise method in
+   phasors, or a harmonic extremum-seeking dither) the probe must be slower than the
+   tracking filter (10 1/s) to measure the response ``c`` has when it moves slowly, the one
+   the Newton step needs; at a useful probe rate (4 rad/s) it identified ``rho`` about 1.8
+   where the slow response is about -1, and the probe stays in the residual. The four-candidate
+   search needs no excitation beyond the adaptation itself, its verdict (the residual fell
+   or it did not) is the quantity the goal is about, and it cannot mis-identify by bias.
+   ``adapt_id_dwell = 0`` is the design's ``kappa`` alone.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
@@ -143,14 +151,14 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``G_h`` is the nominal closed-loop response of p_c to a valve input at ``h omega``
    (state feedback and dead time; the estimator gets ``u_h`` with the dead time, as the
    cancelling part of the fundamental, so it predicts its effect), and ``rho_h`` is
-   identified online exactly as ``rho``. ``|U_h| <= adapt_harm_u_max``; the headroom
+   searched exactly as ``rho`` (8), on ``eps_h``. ``|U_h| <= adapt_harm_u_max``; the headroom
    shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
 
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
     data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).
     While it is above the bound the measurements are not news: the estimator predicts
-    without correcting, the tracking filter predicts, and the monitors, the
-    identification, the adaptation and the guard hold their state; the cancellation goes
+    without correcting, the tracking filter predicts, and the monitors, the phase
+    search, the adaptation and the guard hold their state; the cancellation goes
     on from the predicted oscillator. When fresh feedback returns the estimator corrects
     from where the prediction is, with the adapted ``c`` and ``U_h`` of before.
 
@@ -204,14 +212,18 @@ DEFAULT_GUARD_REARM = 0.1
 DEFAULT_ADAPT_HARMONICS = 1
 #: Fixed in the C FMU (model.h MAX_HARM).
 MAX_HARMONICS = 3
-#: Online identification (module docstring, 8): forgetting rate (1/s), initial variances of
-#: E0 and rho.
-DEFAULT_ADAPT_ID_SIGMA = 0.0
-DEFAULT_ADAPT_ID_P_E0 = 10.0
-DEFAULT_ADAPT_ID_P_RHO = 0.1
-#: |rho| is kept within these bounds (model.c ID_RHO_MIN, ID_RHO_MAX).
-ID_RHO_MIN = 0.1
-ID_RHO_MAX = 10.0
+#: The phase search (module docstring, 8): window (s; 0: none) and the mean residual phasor
+#: (relative to the w2 amplitude) below which no candidate is rejected.
+DEFAULT_ADAPT_ID_DWELL = 0.0
+DEFAULT_ADAPT_ID_E_OK = 0.05
+#: The candidates for rho in the order tried (model.c ID_RHO), and the fall of the residual a
+#: window must show (model.c ID_FALL).
+ID_RHO: tuple[tuple[float, float], ...] = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
+ID_FALL = 0.9
+#: A candidate that halves its residual is kept until it lets it grow to twice its best
+#: (model.c ID_OK, ID_WORSE).
+ID_OK = 0.5
+ID_WORSE = 2.0
 #: Bound on each harmonic's cancelling valve input amplitude (V).
 DEFAULT_ADAPT_HARM_U_MAX = 1.0
 #: Feedback older than this (s) is stale (module docstring, 10): 2.5 ticks at 1 ms, where a
@@ -419,6 +431,23 @@ def adaptation_direction(Phi_p: np.ndarray, Gamma_p: np.ndarray, K: np.ndarray, 
     return complex(T * U)
 
 
+def cancelling_input_range(plant: LoopPlant, omega: float, p_ref: float, amplitude: float,
+                           Ts: float) -> tuple[float, float]:
+    """The valve input (V above u_zero) that cancels a w2 of ``amplitude`` (MPa) at ``omega``
+    exactly on ``plant`` at a constant ``p_ref`` (MPa): its lowest and highest value.
+
+    The regulator equations (2) for the true plant give the cancelling input ``L w``; the
+    steady input that holds ``p_ref`` is ``p_ref / k_dc``. A highest value above the valve's
+    range means no controller can cancel w2 there: the shrunk sine of 5 is the best left.
+    """
+    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, float(omega), Ts)
+    _, L = regulator_equations(Phi_p, Gamma_p, Gamma_w, oscillator(float(omega), Ts))
+    swing = float(amplitude) * math.hypot(L[0], float(omega) * L[1])
+    mean = float(p_ref) / plant.k_dc
+    return mean - swing, mean + swing
+
+
 def _sos_response(sos: np.ndarray, z: complex) -> complex:
     out = complex(1.0)
     for row in np.asarray(sos, dtype=float):
@@ -514,9 +543,8 @@ class AdaptationSettings(TypedDict, total=False):
     guard_fade_in: float
     guard_rearm: float
     adapt_harmonics: int
-    adapt_id_sigma: float
-    adapt_id_p_e0: float
-    adapt_id_p_rho: float
+    adapt_id_dwell: float
+    adapt_id_e_ok: float
     adapt_harm_u_max: float
     feedback_age_max: float
 
@@ -582,9 +610,8 @@ class Mode2Design:
     guard_fade_in: float = DEFAULT_GUARD_FADE_IN
     guard_rearm: float = DEFAULT_GUARD_REARM
     adapt_harmonics: int = DEFAULT_ADAPT_HARMONICS
-    adapt_id_sigma: float = DEFAULT_ADAPT_ID_SIGMA
-    adapt_id_p_e0: float = DEFAULT_ADAPT_ID_P_E0
-    adapt_id_p_rho: float = DEFAULT_ADAPT_ID_P_RHO
+    adapt_id_dwell: float = DEFAULT_ADAPT_ID_DWELL
+    adapt_id_e_ok: float = DEFAULT_ADAPT_ID_E_OK
     adapt_harm_u_max: float = DEFAULT_ADAPT_HARM_U_MAX
     feedback_age_max: float = DEFAULT_FEEDBACK_AGE_MAX
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -620,9 +647,8 @@ class Mode2Design:
             "guard_fade_in": float(self.guard_fade_in),
             "guard_rearm": float(self.guard_rearm),
             "adapt_harmonics": int(self.adapt_harmonics),
-            "adapt_id_sigma": float(self.adapt_id_sigma),
-            "adapt_id_p_e0": float(self.adapt_id_p_e0),
-            "adapt_id_p_rho": float(self.adapt_id_p_rho),
+            "adapt_id_dwell": float(self.adapt_id_dwell),
+            "adapt_id_e_ok": float(self.adapt_id_e_ok),
             "adapt_harm_u_max": float(self.adapt_harm_u_max),
             "feedback_age_max": float(self.feedback_age_max),
             "dead_time": float(self.dead_time),

@@ -62,8 +62,18 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``b = b - g (E_re k_im + E_im k_re)`` (``[k_re, k_im] = kappa_inv``); then if
     ``(a - 1)^2 + b^2 > c_max^2`` scale ``a - 1`` and ``b`` by ``c_max / sqrt(...)``.
 
+(h) stale feedback (``feedback_age > feedback_age_max``; cancellation docstring, 10): (d)
+    predicts only (``x_hat = x_bar``), (e') predicts only (``d = 0``), (g) is skipped;
+(i) harmonics ``h = 2 .. adapt_harmonics`` (cancellation docstring, 9): ``z = q / |q|``,
+    ``u_h = sg Re(U_h z^h)`` added to ``u_ff`` and to the delayed part ``u_La``, the shrink
+    of (f) on ``|u_L + j u_q| + sum sg |U_h|``; in (g), after ``c``, each ``U_h`` takes its
+    Newton step with :meth:`Mode2Reference.loop_response` at ``h omega``;
+(j) the phase search (cancellation docstring, 8; :class:`PhaseSearch`) after the steps of
+    (g) and (i), on every tick of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard
+    trips only once it has rejected three candidates.
+
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
-``guard = 1``, monitors 0, not tripped.
+``guard = 1``, monitors 0, not tripped, every ``U_h = 0``, every search at its first candidate.
 """
 
 from __future__ import annotations
@@ -72,7 +82,7 @@ import math
 
 import numpy as np
 
-from .cancellation import ID_RHO_MAX, ID_RHO_MIN, MAX_HARMONICS, Mode2Design, oscillator
+from .cancellation import ID_FALL, ID_OK, ID_RHO, ID_WORSE, MAX_HARMONICS, Mode2Design, oscillator
 from .filter import SosFilter
 
 Cplx = tuple[float, float]
@@ -87,48 +97,67 @@ def _cdiv(a: Cplx, b: Cplx) -> Cplx:
     return ((a[0] * b[0] + a[1] * b[1]) / d, (a[1] * b[0] - a[0] * b[1]) / d)
 
 
-def identify(th: list[float], P: list[float], X: Cplx, y: Cplx, lam: float, p_cap: float) -> None:
-    """One step of the complex recursive least-squares fit of ``y = E0 + rho X`` (in place).
-
-    ``th = [E0 re, E0 im, rho re, rho im]``, ``P`` the Hermitian covariance
-    ``[p00, p11, p01 re, p01 im]`` with forgetting ``lam``, its trace capped at ``p_cap``,
-    ``|rho|`` kept within ``[ID_RHO_MIN, ID_RHO_MAX]`` (model.c ``identify``).
-    """
-    g0_re = P[0] + (P[2] * X[0] + P[3] * X[1])
-    g0_im = P[3] * X[0] - P[2] * X[1]
-    g1_re = P[2] + P[1] * X[0]
-    g1_im = -P[3] - P[1] * X[1]
-    den = lam + (g0_re + (X[0] * g1_re - X[1] * g1_im))
-    if not den > 0.0:
-        return
-    e_re = y[0] - (th[0] + (th[2] * X[0] - th[3] * X[1]))
-    e_im = y[1] - (th[1] + (th[2] * X[1] + th[3] * X[0]))
-    k0_re, k0_im, k1_re, k1_im = g0_re / den, g0_im / den, g1_re / den, g1_im / den
-    th[0] = th[0] + (k0_re * e_re - k0_im * e_im)
-    th[1] = th[1] + (k0_re * e_im + k0_im * e_re)
-    th[2] = th[2] + (k1_re * e_re - k1_im * e_im)
-    th[3] = th[3] + (k1_re * e_im + k1_im * e_re)
-    c_re = g0_re * g1_re + g0_im * g1_im
-    c_im = g0_im * g1_re - g0_re * g1_im
-    P[0] = (P[0] - (g0_re * g0_re + g0_im * g0_im) / den) / lam
-    P[1] = (P[1] - (g1_re * g1_re + g1_im * g1_im) / den) / lam
-    P[2] = (P[2] - c_re / den) / lam
-    P[3] = (P[3] - c_im / den) / lam
-    tr = P[0] + P[1]
-    if tr > p_cap:
-        f = p_cap / tr
-        P[0], P[1], P[2], P[3] = P[0] * f, P[1] * f, P[2] * f, P[3] * f
-    r2 = th[2] * th[2] + th[3] * th[3]
-    if r2 < ID_RHO_MIN * ID_RHO_MIN or r2 > ID_RHO_MAX * ID_RHO_MAX:
-        if r2 == 0.0:
-            th[2], th[3] = ID_RHO_MIN, 0.0
-        else:
-            f = (ID_RHO_MIN if r2 < ID_RHO_MIN * ID_RHO_MIN else ID_RHO_MAX) / math.sqrt(r2)
-            th[2], th[3] = th[2] * f, th[3] * f
-
-
 def _f(M: np.ndarray) -> list:
     return np.asarray(M, dtype=float).tolist()
+
+
+class PhaseSearch:
+    """The phase search of one harmonic (model.c ``search_step``; cancellation docstring, 8)."""
+
+    def __init__(self, start: tuple[float, float]) -> None:
+        self.sum = [0.0, 0.0]
+        self.prev = -2.0  # -2: the start's window, not judged; -1: a candidate's first window
+        self.best = 0.0
+        self.start = list(start)
+        self.n = 0
+        self.cand = 0
+        self.ok = False
+        self.tried = 0
+
+    def restart(self) -> None:
+        """A new operating point: the next window is a transient, the one after it the reference."""
+        self.prev = -2.0
+        self.ok = False
+        self.tried = 0
+        self.n = 0
+        self.sum = [0.0, 0.0]
+
+    @property
+    def rho(self) -> Cplx:
+        """The candidate for rho in use."""
+        return ID_RHO[self.cand]
+
+    def step(self, E: Cplx, n_win: int, e_ok: float, x: list[float]) -> None:
+        """Sum ``E``; at a window's end judge the candidate and maybe reject it (``x`` back in place)."""
+        self.sum[0] = self.sum[0] + E[0]
+        self.sum[1] = self.sum[1] + E[1]
+        self.n = self.n + 1
+        if self.n < n_win:
+            return
+        mag = math.sqrt(self.sum[0] * self.sum[0] + self.sum[1] * self.sum[1]) / float(self.n)
+        if self.prev < -1.5:
+            self.prev = -1.0
+        elif self.prev < 0.0:
+            self.prev = mag
+            self.best = mag
+        else:
+            if mag < ID_OK * self.best:
+                self.ok = True
+            if mag > e_ok and (mag > ID_WORSE * self.best if self.ok else mag > ID_FALL * self.prev):
+                self.cand = (self.cand + 1) % 4
+                self.ok = False
+                if self.tried < 3:
+                    self.tried = self.tried + 1
+                x[0], x[1] = self.start
+                self.prev = -1.0
+            else:
+                self.prev = mag
+                if mag < self.best:
+                    self.best = mag
+        if (self.prev < 0.0 or not self.ok) and (self.prev < 0.0 or mag <= self.best):
+            self.start = [x[0], x[1]]
+        self.sum = [0.0, 0.0]
+        self.n = 0
 
 
 class Mode2Reference:
@@ -182,9 +211,8 @@ class Mode2Reference:
         self._g_in = float(design.guard_fade_in)
         self._g_rearm = float(design.guard_rearm)
         self._n_h = min(max(int(design.adapt_harmonics), 1), MAX_HARMONICS)
-        self._id_sigma = float(design.adapt_id_sigma)
-        self._p_e0 = float(design.adapt_id_p_e0)
-        self._p_rho = float(design.adapt_id_p_rho)
+        self._n_win = math.floor(float(design.adapt_id_dwell) / self._Ts + 0.5)
+        self._e_ok = float(design.adapt_id_e_ok)
         self._u_h_max = float(design.adapt_harm_u_max)
         self._age_max = float(design.feedback_age_max)
         self._Phi_p = [row[:2] for row in self._Phi[:2]]
@@ -215,9 +243,9 @@ class Mode2Reference:
         self.omega = 0.0
         self.u_v = self._u_zero
         self.fresh = True
-        #: per harmonic: identified [E0 re, E0 im, rho re, rho im] and covariance [p00, p11, p01 re, p01 im]
-        self.id_th = [[0.0, 0.0, 1.0, 0.0] for _ in range(MAX_HARMONICS)]
-        self.id_P = [[self._p_e0, self._p_rho, 0.0, 0.0] for _ in range(MAX_HARMONICS)]
+        #: per harmonic: the phase search of rho
+        self.search = [PhaseSearch((1.0, 0.0) if k == 0 else (0.0, 0.0)) for k in range(MAX_HARMONICS)]
+        self.id_op = [0.0, 0.0]
         #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V)
         self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
 
@@ -403,10 +431,8 @@ class Mode2Reference:
 
     def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float,
                saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:
-        """(g) of a tick with fresh feedback: the monitors, the identification, the adaptation, the guard."""
+        """(g), (i), (j) of a tick with fresh feedback: monitors, adaptation, harmonics, phase search, guard."""
         alpha = 1.0 - math.exp(-self._g_sigma * self._Ts)
-        lam = math.exp(-self._id_sigma * self._Ts)
-        p_cap = self._p_e0 + self._p_rho
         self.sat_f = self.sat_f + alpha * ((1.0 if saturated else 0.0) - self.sat_f)
         P0, P1, Q = self.P_f
         if s > 0.0 and q2 > self._q2_min:
@@ -419,18 +445,14 @@ class Mode2Reference:
             if not saturated and self._gain > 0.0:
                 gs = (self._gain * s) * self.guard
                 k_re, k_im = g["kappa_inv"]
-                if self._id_sigma > 0.0 and (k_re != 0.0 or k_im != 0.0):
-                    X = _cdiv((sg * self.a, sg * self.b), (k_re, k_im))
-                    identify(self.id_th[0], self.id_P[0], X, (E_re, E_im), lam, p_cap)
                 E2 = E_re * E_re + E_im * E_im
                 if E2 > 1.0:  # a Newton step of at most the rate: |E| > 1 is a transient
                     fe = 1.0 / math.sqrt(E2)
                     E_re = E_re * fe
                     E_im = E_im * fe
-                rho_re, rho_im = self.id_th[0][2], self.id_th[0][3]
-                rr = rho_re * rho_re + rho_im * rho_im
-                ki_re = (k_re * rho_re + k_im * rho_im) / rr
-                ki_im = (k_im * rho_re - k_re * rho_im) / rr
+                rho_re, rho_im = self.search[0].rho
+                ki_re = k_re * rho_re + k_im * rho_im
+                ki_im = k_im * rho_re - k_re * rho_im
                 a = self.a - gs * (E_re * ki_re - E_im * ki_im)
                 b = self.b - gs * (E_re * ki_im + E_im * ki_re)
                 d_re = a - 1.0
@@ -444,21 +466,29 @@ class Mode2Reference:
                     G = self.loop_response(float(k + 1) * omega)
                     eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
                     U = self.harm_u[k]
-                    X = _cmul(G, (sg * U[0], sg * U[1]))
-                    X = (X[0] / qa, X[1] / qa)
-                    if self._id_sigma > 0.0:
-                        identify(self.id_th[k], self.id_P[k], X, eps, lam, p_cap)
                     e2 = eps[0] * eps[0] + eps[1] * eps[1]
                     if e2 > 1.0:
                         fe = 1.0 / math.sqrt(e2)
                         eps = (eps[0] * fe, eps[1] * fe)
-                    st = _cdiv(eps, _cmul((self.id_th[k][2], self.id_th[k][3]), G))
+                    st = _cdiv(eps, _cmul(self.search[k].rho, G))
                     U[0] = U[0] - (gs * qa) * st[0]
                     U[1] = U[1] - (gs * qa) * st[1]
                     ue = U[0] * U[0] + U[1] * U[1]
                     if ue > self._u_h_max * self._u_h_max:
                         f2 = self._u_h_max / math.sqrt(ue)
                         U[0], U[1] = U[0] * f2, U[1] * f2
+            if self._n_win > 0 and self._gain > 0.0:  # the phase search, on every tick with a residual to judge
+                rearm = self._g_rearm
+                if abs(omega - self.id_op[0]) > rearm * self.id_op[0] or abs(r - self.id_op[1]) > rearm * abs(self.id_op[1]):
+                    for search in self.search:  # a new operating point: judged afresh, after its transient
+                        search.restart()
+                    self.id_op = [omega, r]
+                x = [self.a, self.b]
+                self.search[0].step((f * q_re, -f * q_im), self._n_win, self._e_ok, x)
+                self.a, self.b = x
+                for k in range(1, self._n_h):
+                    eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
+                    self.search[k].step(eps, self._n_win, self._e_ok, self.harm_u[k])
         else:
             P0 = P0 - alpha * P0
             P1 = P1 - alpha * P1
@@ -472,10 +502,14 @@ class Mode2Reference:
                 self.sat_f = 0.0
                 P0 = P1 = Q = 0.0
                 self.P_f = [0.0, 0.0, 0.0]
+                for search in self.search:
+                    search.tried = 0
             d_re = self.a - 1.0
             at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
             trouble = at_bound or (self.sat_f > self._g_sat_max and
                                    (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
+            if self._n_win > 0 and self.search[0].tried < 3:  # with the search, once it tried every candidate
+                trouble = False
             if trouble and not self.tripped:
                 self.tripped = True
                 self.trip_omega = omega
@@ -508,8 +542,8 @@ class Mode2Reference:
 
     @property
     def kappa_ratio(self) -> complex:
-        """``rho``: the identified response of the residual to ``c`` over the design's."""
-        return complex(self.id_th[0][2], self.id_th[0][3])
+        """``rho``: the phase candidate of the loop's response to ``c`` over the design's."""
+        return complex(*self.search[0].rho)
 
     @property
     def harmonic(self) -> complex:

@@ -22,7 +22,7 @@ STEP = 1e-3
 #: Controller locals read besides the outputs.
 STATE = ("w2_correction_re", "w2_correction_im", "w2_guard", "w2_kappa_ratio_re", "w2_kappa_ratio_im",
          "w2_harmonic2_re", "w2_harmonic2_im", "u_ff", "feedback_fresh")
-ADAPTIVE = {"adapt_id_sigma": 2.0, "adapt_harmonics": 2}
+ADAPTIVE = {"adapt_id_dwell": 0.1, "adapt_harmonics": 2}
 
 
 def _slot(controller: Path) -> FMUSlot:
@@ -36,14 +36,14 @@ def _inputs(n: int, seed: int = 7) -> np.ndarray:
     rng = np.random.default_rng(seed)
     t = np.arange(n) * STEP
     p_ref = np.where(t < 1.2, 0.7, np.where(t < 1.6, 0.98, 0.5))
-    speed = np.interp(t, [0, 0.3, 1.5, 2.2, 3.0], [0.0, 0.0, 50.0, -30.0, 80.0])
+    speed = np.interp(t, [0, 0.3, 1.5, 2.2, 2.4, 3.0], [0.0, 0.0, 50.0, -30.0, 60.0, 60.0])
     phase = np.cumsum(np.abs(speed)) * STEP
     p_c = 0.6 + 0.15 * np.sin(phase) + 0.03 * np.sin(2 * phase + 0.4) + 0.01 * rng.standard_normal(n)
     p_o = p_c - 0.1 * np.sin(4.0 * t) + 0.01 * rng.standard_normal(n)
     age = np.full(n, STEP)
     age[(t >= 0.9) & (t < 0.95)] = 0.02
     age[(t >= 2.0) & (t < 2.004)] = 1e6
-    age[(t >= 2.5) & (t < 2.6)] = 1.0
+    age[(t >= 1.0) & (t < 1.1)] = 1.0
     return np.column_stack([p_ref, p_c, p_o, speed, age])
 
 
@@ -84,9 +84,10 @@ def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path) -> No
     np.testing.assert_allclose(got[:, 0], expected[:, 0], rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(got[:, 1:6], expected[:, 1:6], rtol=1e-9, atol=1e-5)
     np.testing.assert_allclose(got[:, 6:], expected[:, 6:], rtol=1e-9, atol=1e-9)
-    # the pieces acted: rho identified away from 1, the harmonic adapted, stale ticks seen
+    # the pieces acted: the search rejected a candidate (these inputs are no plant: the
+    # residual does not follow c), the harmonic adapted, stale ticks seen
     fresh = got[:, -1]
-    assert abs(complex(got[-1, 9], got[-1, 10]) - 1.0) > 1e-3
+    assert np.any(got[:, 9] + 1j * got[:, 10] != 1.0)
     assert np.abs(got[:, 11] + 1j * got[:, 12]).max() > 1e-3
     assert fresh.min() == 0.0 and np.count_nonzero(fresh == 0.0) == 50 + 4 + 100
 
@@ -103,7 +104,7 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path) ->
     garbage[stale, 1:3] = rng.uniform(-5.0, 5.0, size=(int(stale.sum()), 2))  # nonsense in the stale ticks
     a, b = _run_fmu(controller, x, params), _run_fmu(controller, garbage, params)
     np.testing.assert_array_equal(a, b)  # bit for bit: the stale measurements were never used
-    window = np.nonzero((np.arange(len(x)) * STEP >= 2.5) & stale)[0]
+    window = np.nonzero((np.arange(len(x)) * STEP >= 1.0) & stale)[0][:100]
     held = a[window][:, 7:14]  # c, guard, rho, U_2
     np.testing.assert_array_equal(held, np.broadcast_to(a[window[0] - 1, 7:14], held.shape))
     assert not np.array_equal(a[window[-1] + 60, 7:9], a[window[0], 7:9])  # and it moves again after

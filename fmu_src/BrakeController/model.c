@@ -11,7 +11,8 @@
  *   u[k]     = max(u_v - u_zero, 0)                          (the applied input, as the valve sees it)
  * Mode 0 (open loop) passes u_v_open_loop through and runs the estimator on it.
  *
- * Mode 2 cancels the brake-disc disturbance w2 (controller.cancellation): per tick the
+ * Mode 2 cancels the brake-disc disturbance w2 (controller.cancellation; its docstring's items
+ * 8-10: the phase search of the loop's response, harmonics, stale feedback): per tick the
  * estimator model is scheduled at omega = w2_order |shaft_speed| (oscillator block exact,
  * w2 coupling and L_c interpolated on the sched_* parameters), the estimator input is the
  * applied input delayed by the dead time D, and
@@ -97,6 +98,10 @@ static double clamp(double x, double lo, double hi) {
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
+/* The candidates for rho, the loop's response at a harmonic over the design's, in the order
+ * tried: the design, its opposite, and the two quadratures (controller.cancellation, 8). */
+static const double ID_RHO[4][2] = {{1.0, 0.0}, {-1.0, 0.0}, {0.0, 1.0}, {0.0, -1.0}};
+
 static void publish(ModelInstance *m) {
     const ModelState *s = &m->v.model;
     R(m, p_c_hat) = s->x_hat[0] * MPA;
@@ -108,8 +113,8 @@ static void publish(ModelInstance *m) {
     R(m, w2_correction_im) = s->c_im;
     R(m, w2_tracked) = s->wf[0] * MPA;
     R(m, w2_guard) = s->guard;
-    R(m, w2_kappa_ratio_re) = s->id_th[0][2];
-    R(m, w2_kappa_ratio_im) = s->id_th[0][3];
+    R(m, w2_kappa_ratio_re) = ID_RHO[s->id_cand[0]][0];
+    R(m, w2_kappa_ratio_im) = ID_RHO[s->id_cand[0]][1];
     R(m, w2_harmonic2_re) = s->harm_u[1][0];
     R(m, w2_harmonic2_im) = s->harm_u[1][1];
 }
@@ -186,53 +191,48 @@ static cplx cdiv(cplx a, cplx b) {
     return out;
 }
 
-/* One step of the complex recursive least-squares fit of y = E0 + rho X with forgetting lam
- * (controller.cancellation, module docstring 8): th = [E0 re, E0 im, rho re, rho im], P its
- * Hermitian covariance [p00, p11, p01 re, p01 im], its trace capped at p_cap, |rho| kept in
- * [ID_RHO_MIN, ID_RHO_MAX]. */
-#define ID_RHO_MIN 0.1
-#define ID_RHO_MAX 10.0
-static void identify(double th[4], double P[4], cplx X, cplx y, double lam, double p_cap) {
-    double g0_re = P[0] + (P[2] * X.re + P[3] * X.im), g0_im = P[3] * X.re - P[2] * X.im;
-    double g1_re = P[2] + P[1] * X.re, g1_im = -P[3] - P[1] * X.im;
-    double den = lam + (g0_re + (X.re * g1_re - X.im * g1_im));
-    double e_re, e_im, k0_re, k0_im, k1_re, k1_im, c_re, c_im, tr, r2;
-    if (!(den > 0.0)) return;
-    e_re = y.re - (th[0] + (th[2] * X.re - th[3] * X.im));
-    e_im = y.im - (th[1] + (th[2] * X.im + th[3] * X.re));
-    k0_re = g0_re / den;
-    k0_im = g0_im / den;
-    k1_re = g1_re / den;
-    k1_im = g1_im / den;
-    th[0] = th[0] + (k0_re * e_re - k0_im * e_im);
-    th[1] = th[1] + (k0_re * e_im + k0_im * e_re);
-    th[2] = th[2] + (k1_re * e_re - k1_im * e_im);
-    th[3] = th[3] + (k1_re * e_im + k1_im * e_re);
-    c_re = g0_re * g1_re + g0_im * g1_im;
-    c_im = g0_im * g1_re - g0_re * g1_im;
-    P[0] = (P[0] - (g0_re * g0_re + g0_im * g0_im) / den) / lam;
-    P[1] = (P[1] - (g1_re * g1_re + g1_im * g1_im) / den) / lam;
-    P[2] = (P[2] - c_re / den) / lam;
-    P[3] = (P[3] - c_im / den) / lam;
-    tr = P[0] + P[1];
-    if (tr > p_cap) {
-        double f = p_cap / tr;
-        P[0] = P[0] * f;
-        P[1] = P[1] * f;
-        P[2] = P[2] * f;
-        P[3] = P[3] * f;
-    }
-    r2 = th[2] * th[2] + th[3] * th[3];
-    if (r2 < ID_RHO_MIN * ID_RHO_MIN || r2 > ID_RHO_MAX * ID_RHO_MAX) {
-        double f = (r2 < ID_RHO_MIN * ID_RHO_MIN ? ID_RHO_MIN : ID_RHO_MAX) / sqrt(r2);
-        if (r2 == 0.0) {
-            th[2] = ID_RHO_MIN;
-            th[3] = 0.0;
+#define ID_FALL 0.9  /* a candidate's window must bring the residual below this times the last one's */
+#define ID_OK 0.5    /* a candidate that halves its residual is kept ... */
+#define ID_WORSE 2.0 /* ... until it lets it grow to twice its best */
+
+/* The phase search of harmonic k: sum the residual phasor (E, or eps_h) over a window of n_win
+ * adaptation ticks; at its end, a candidate that has not reduced the residual (by ID_FALL per
+ * window), or that has since let it grow above twice its best, with the residual above e_ok,
+ * is rejected: the next candidate, and x (c or U_h) back to its value at the window's start. */
+static void search_step(ModelState *s, int k, cplx E, long n_win, double e_ok, double x[2]) {
+    double mag;
+    s->id_sum[k][0] = s->id_sum[k][0] + E.re;
+    s->id_sum[k][1] = s->id_sum[k][1] + E.im;
+    s->id_n[k] = s->id_n[k] + 1;
+    if (s->id_n[k] < n_win) return;
+    mag = sqrt(s->id_sum[k][0] * s->id_sum[k][0] + s->id_sum[k][1] * s->id_sum[k][1]) / (double)s->id_n[k];
+    if (s->id_prev[k] < -1.5) { /* the first window: the start's transient, not judged */
+        s->id_prev[k] = -1.0;
+    } else if (s->id_prev[k] < 0.0) { /* a candidate's first window: its reference */
+        s->id_prev[k] = mag;
+        s->id_best[k] = mag;
+    } else {
+        if (mag < ID_OK * s->id_best[k]) s->id_ok[k] = 1;
+        if (mag > e_ok && (s->id_ok[k] ? mag > ID_WORSE * s->id_best[k] : mag > ID_FALL * s->id_prev[k])) {
+            s->id_cand[k] = (s->id_cand[k] + 1) % 4;
+            s->id_ok[k] = 0;
+            if (s->id_tried[k] < 3) s->id_tried[k] = s->id_tried[k] + 1;
+            x[0] = s->id_start[k][0]; /* back to where the rejected candidate took over */
+            x[1] = s->id_start[k][1];
+            s->id_prev[k] = -1.0;
         } else {
-            th[2] = th[2] * f;
-            th[3] = th[3] * f;
+            s->id_prev[k] = mag;
+            if (mag < s->id_best[k]) s->id_best[k] = mag;
         }
     }
+    if (s->id_prev[k] < 0.0 || !s->id_ok[k]) { /* where the next candidate would start */
+        if (s->id_prev[k] < 0.0 || mag <= s->id_best[k]) {
+            s->id_start[k][0] = x[0];
+            s->id_start[k][1] = x[1];
+        }
+    }
+    s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
+    s->id_n[k] = 0;
 }
 
 /* The nominal closed-loop response of p_c to a valve input at angular frequency w: the
@@ -408,13 +408,13 @@ static void tick_mode2(ModelInstance *m) {
     u_applied = u_v - R(m, u_zero);
     u_slow = u_applied - u_La;
     s->u_prev = u_slow + store_input(m, u_La, 1);
-    if (fresh) { /* monitors of the saturation and of the residual phasor; the identification of
+    if (fresh) { /* monitors of the saturation and of the residual phasor; the phase search of
                   * the loop's response and the adaptation of c and U_h (Newton steps on the
                   * demodulated p_c residual, frozen while saturated); all frozen on stale feedback */
         double alpha = 1.0 - exp(-R(m, guard_sigma) * R(m, Ts));
         double P0 = s->p_f[0], P1 = s->p_f[1], Q = s->p_f[2];
-        double id_sigma = R(m, adapt_id_sigma), lam = exp(-id_sigma * R(m, Ts));
-        double p_cap = R(m, adapt_id_p_e0) + R(m, adapt_id_p_rho);
+        long n_win = (long)floor(R(m, adapt_id_dwell) / R(m, Ts) + 0.5);
+        double e_ok = R(m, adapt_id_e_ok);
         s->sat_f = s->sat_f + alpha * ((saturated ? 1.0 : 0.0) - s->sat_f);
         if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
             double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
@@ -422,34 +422,24 @@ static void tick_mode2(ModelInstance *m) {
             P1 = P1 + alpha * (-(2.0 * e) * q_im - P1);
             Q = Q + alpha * (q2 - Q);
             if (!saturated && gain > 0.0) {
-                double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max), rr;
+                double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step, rho;
                 k_re = SCHED(sched_kappa_inv, 2, 0);
                 k_im = SCHED(sched_kappa_inv, 2, 1);
                 kinv.re = k_re;
                 kinv.im = k_im;
-                if (id_sigma > 0.0 && (k_re != 0.0 || k_im != 0.0)) {
-                    cplx X, Ey;
-                    X.re = sg * s->c_re;
-                    X.im = sg * s->c_im;
-                    X = cdiv(X, kinv); /* kappa_design times the applied correction */
-                    Ey.re = E_re;
-                    Ey.im = E_im;
-                    identify(s->id_th[0], s->id_P[0], X, Ey, lam, p_cap);
-                }
                 E2 = E_re * E_re + E_im * E_im;
                 if (E2 > 1.0) { /* a Newton step of at most the rate: |E| > 1 is a transient */
                     double fe = 1.0 / sqrt(E2);
                     E_re = E_re * fe;
                     E_im = E_im * fe;
                 }
-                /* c -= gs E / (rho kappa_design) */
-                rho.re = s->id_th[0][2];
-                rho.im = s->id_th[0][3];
-                rr = rho.re * rho.re + rho.im * rho.im;
-                kinv.re = (k_re * rho.re + k_im * rho.im) / rr;
-                kinv.im = (k_im * rho.re - k_re * rho.im) / rr;
+                /* c -= gs E / (rho kappa_design), rho a unit candidate: kinv conj(rho) */
+                rho.re = ID_RHO[s->id_cand[0]][0];
+                rho.im = ID_RHO[s->id_cand[0]][1];
+                kinv.re = k_re * rho.re + k_im * rho.im;
+                kinv.im = k_im * rho.re - k_re * rho.im;
                 step.re = E_re * kinv.re - E_im * kinv.im;
                 step.im = E_re * kinv.im + E_im * kinv.re;
                 a = s->c_re - gs * step.re;
@@ -464,24 +454,18 @@ static void tick_mode2(ModelInstance *m) {
                 s->c_re = a;
                 s->c_im = b;
                 for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / (rho_h G_h) */
-                    cplx G = loop_response(m, (double)(k + 1) * omega), eps, X, U, rho_h, st;
+                    cplx G = loop_response(m, (double)(k + 1) * omega), eps, rho_h, st;
                     double ue, u_max = R(m, adapt_harm_u_max), e2;
                     eps.re = ((2.0 * e) * zh[k].re) / qa;
                     eps.im = (-(2.0 * e) * zh[k].im) / qa;
-                    U.re = sg * s->harm_u[k][0];
-                    U.im = sg * s->harm_u[k][1];
-                    X = cmul(G, U);
-                    X.re = X.re / qa;
-                    X.im = X.im / qa;
-                    if (id_sigma > 0.0) identify(s->id_th[k], s->id_P[k], X, eps, lam, p_cap);
                     e2 = eps.re * eps.re + eps.im * eps.im;
                     if (e2 > 1.0) {
                         double fe = 1.0 / sqrt(e2);
                         eps.re = eps.re * fe;
                         eps.im = eps.im * fe;
                     }
-                    rho_h.re = s->id_th[k][2];
-                    rho_h.im = s->id_th[k][3];
+                    rho_h.re = ID_RHO[s->id_cand[k]][0];
+                    rho_h.im = ID_RHO[s->id_cand[k]][1];
                     st = cdiv(eps, cmul(rho_h, G));
                     s->harm_u[k][0] = s->harm_u[k][0] - (gs * qa) * st.re;
                     s->harm_u[k][1] = s->harm_u[k][1] - (gs * qa) * st.im;
@@ -491,6 +475,32 @@ static void tick_mode2(ModelInstance *m) {
                         s->harm_u[k][0] = s->harm_u[k][0] * f2;
                         s->harm_u[k][1] = s->harm_u[k][1] * f2;
                     }
+                }
+            }
+            if (n_win > 0 && gain > 0.0) { /* the phase search, on every tick with a residual to judge */
+                double x[2], rearm = R(m, guard_rearm);
+                cplx Ey;
+                if (fabs(omega - s->id_op[0]) > rearm * s->id_op[0] || fabs(r_ref - s->id_op[1]) > rearm * fabs(s->id_op[1])) {
+                    for (k = 0; k < MAX_HARM; k++) { /* a new operating point: judged afresh, after its transient */
+                        s->id_prev[k] = -2.0;
+                        s->id_ok[k] = s->id_tried[k] = 0;
+                        s->id_n[k] = 0;
+                        s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
+                    }
+                    s->id_op[0] = omega;
+                    s->id_op[1] = r_ref;
+                }
+                Ey.re = f * q_re;
+                Ey.im = -f * q_im;
+                x[0] = s->c_re;
+                x[1] = s->c_im;
+                search_step(s, 0, Ey, n_win, e_ok, x);
+                s->c_re = x[0];
+                s->c_im = x[1];
+                for (k = 1; k < n_h; k++) {
+                    Ey.re = ((2.0 * e) * zh[k].re) / qa;
+                    Ey.im = (-(2.0 * e) * zh[k].im) / qa;
+                    search_step(s, k, Ey, n_win, e_ok, s->harm_u[k]);
                 }
             }
         } else {
@@ -514,9 +524,12 @@ static void tick_mode2(ModelInstance *m) {
                 s->sat_f = 0.0;
                 P0 = P1 = Q = 0.0;
                 s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
+                for (k = 0; k < MAX_HARM; k++) s->id_tried[k] = 0;
             }
             at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
             trouble = at_bound || (s->sat_f > R(m, guard_sat_max) && P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
+            /* with the phase search, only once it has tried every candidate */
+            if (n_win > 0 && s->id_tried[0] < 3) trouble = 0;
             if (trouble && !s->tripped) {
                 s->tripped = 1;
                 s->trip_omega = omega;
@@ -547,17 +560,18 @@ static void tick_mode2(ModelInstance *m) {
 
 /* ---------------------------------------------------------------- model callbacks */
 
-/* The identification starts at the design (rho = 1, E0 = 0) with covariance diag(p_e0, p_rho);
- * the harmonics' phasors at 0. */
-static void init_identification(ModelInstance *m) {
+/* The phase search starts at the design's candidate (rho = 1); the harmonics' phasors at 0. */
+static void init_search(ModelInstance *m) {
     ModelState *s = &m->v.model;
     int k;
     for (k = 0; k < MAX_HARM; k++) {
-        s->id_th[k][0] = s->id_th[k][1] = s->id_th[k][3] = 0.0;
-        s->id_th[k][2] = 1.0;
-        s->id_P[k][0] = R(m, adapt_id_p_e0);
-        s->id_P[k][1] = R(m, adapt_id_p_rho);
-        s->id_P[k][2] = s->id_P[k][3] = 0.0;
+        s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
+        s->id_prev[k] = -2.0;
+        s->id_best[k] = 0.0;
+        s->id_start[k][0] = k == 0 ? 1.0 : 0.0;
+        s->id_start[k][1] = 0.0;
+        s->id_n[k] = 0;
+        s->id_cand[k] = s->id_ok[k] = s->id_tried[k] = 0;
         s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
     }
 }
@@ -613,7 +627,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
-    init_identification(m);
+    init_search(m);
     R(m, u_ff) = 0.0;
     R(m, w2_omega) = 0.0;
     R(m, u_v) = I(m, mode) == 0 ? R(m, u_v_open_loop) : clamp(R(m, u_zero), R(m, u_v_min), R(m, u_v_max));

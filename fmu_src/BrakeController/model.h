@@ -23,8 +23,15 @@ typedef struct {
     double sat_f;          /* mode 2: low-passed saturation flag */
     double p_f[3];         /* mode 2: low-passed residual phasor times |q|^2 (re, im) and |q|^2 */
     double trip_omega, trip_ref; /* mode 2: operating point where the guard tripped */
-    double id_th[MAX_HARM][4]; /* mode 2: identified [E0 re, E0 im, rho re, rho im] per harmonic */
-    double id_P[MAX_HARM][4];  /* mode 2: their covariance [p00, p11, p01 re, p01 im] */
+    double id_sum[MAX_HARM][2];   /* mode 2, phase search per harmonic: residual phasor summed over the window */
+    double id_prev[MAX_HARM];     /* |mean residual| of the last window (-1: none yet) */
+    double id_best[MAX_HARM];     /* the lowest since the candidate was taken */
+    double id_start[MAX_HARM][2]; /* c (or U_h) at the window's start */
+    long id_n[MAX_HARM];          /* ticks in the window */
+    double id_op[2];              /* the operating point (omega, r) the search judges at */
+    int id_cand[MAX_HARM];        /* candidate phase of rho: 0, 180, 90, 270 degrees */
+    int id_ok[MAX_HARM];          /* the candidate has reduced the residual */
+    int id_tried[MAX_HARM];       /* candidates rejected since the operating point was new (to 3) */
     double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V; [0] unused) */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     int hist_pos;
