@@ -11,7 +11,8 @@
  *   u[k]     = max(u_v - u_zero, 0)                          (the applied input, as the valve sees it)
  * Mode 0 (open loop) passes u_v_open_loop through and runs the estimator on it.
  *
- * Mode 2 cancels the brake-disc disturbance w2 (controller.cancellation): per tick the
+ * Mode 2 cancels the brake-disc disturbance w2 (controller.cancellation; its docstring's items
+ * 8-10: the phase search of the loop's response, harmonics, stale feedback): per tick the
  * estimator model is scheduled at omega = w2_order |shaft_speed| (oscillator block exact,
  * w2 coupling and L_c interpolated on the sched_* parameters), the estimator input is the
  * applied input delayed by the dead time D, and
@@ -97,6 +98,10 @@ static double clamp(double x, double lo, double hi) {
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
+/* The candidates for rho, the loop's response at a harmonic over the design's, in the order
+ * tried: the design, its opposite, and the two quadratures (controller.cancellation, 8). */
+static const double ID_RHO[4][2] = {{1.0, 0.0}, {-1.0, 0.0}, {0.0, 1.0}, {0.0, -1.0}};
+
 static void publish(ModelInstance *m) {
     const ModelState *s = &m->v.model;
     R(m, p_c_hat) = s->x_hat[0] * MPA;
@@ -108,6 +113,10 @@ static void publish(ModelInstance *m) {
     R(m, w2_correction_im) = s->c_im;
     R(m, w2_tracked) = s->wf[0] * MPA;
     R(m, w2_guard) = s->guard;
+    R(m, w2_kappa_ratio_re) = ID_RHO[s->id_cand[0]][0];
+    R(m, w2_kappa_ratio_im) = ID_RHO[s->id_cand[0]][1];
+    R(m, w2_harmonic2_re) = s->harm_u[1][0];
+    R(m, w2_harmonic2_im) = s->harm_u[1][1];
 }
 
 /* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
@@ -138,8 +147,10 @@ static double store_input(ModelInstance *m, double u_applied, int delayed) {
     return delayed ? u_old : u_applied;
 }
 
-/* Predict with (phi, gamma), correct with lc: eqs. (7)-(8), the reference's order. */
-static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double lc[NXA][NY], const double y[NY]) {
+/* Predict with (phi, gamma), correct with lc: eqs. (7)-(8), the reference's order. With
+ * stale feedback (fresh == 0) only the prediction: x_hat = x_bar. */
+static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double lc[NXA][NY], const double y[NY],
+                     int fresh) {
     ModelState *s = &m->v.model;
     double x_bar[NXA], innov[NY];
     int r, c;
@@ -147,6 +158,10 @@ static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double 
         double acc = 0.0;
         for (c = 0; c < NXA; c++) acc = acc + phi[r][c] * s->x_hat[c];
         x_bar[r] = acc + s->gamma[r] * s->u_prev;
+    }
+    if (!fresh) {
+        for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r];
+        return;
     }
     for (r = 0; r < NY; r++) {
         double acc = 0.0;
@@ -156,6 +171,99 @@ static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double 
     for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r] + (lc[r][0] * innov[0] + lc[r][1] * innov[1]);
 }
 
+/* Complex numbers as two doubles (complex.h's I would shadow the I() accessor). */
+typedef struct {
+    double re, im;
+} cplx;
+
+static cplx cmul(cplx a, cplx b) {
+    cplx out;
+    out.re = a.re * b.re - a.im * b.im;
+    out.im = a.re * b.im + a.im * b.re;
+    return out;
+}
+
+static cplx cdiv(cplx a, cplx b) {
+    double d = b.re * b.re + b.im * b.im;
+    cplx out;
+    out.re = (a.re * b.re + a.im * b.im) / d;
+    out.im = (a.im * b.re - a.re * b.im) / d;
+    return out;
+}
+
+#define ID_FALL 0.9  /* a candidate's window must bring the residual below this times the last one's */
+#define ID_OK 0.5    /* a candidate that halves its residual is kept ... */
+#define ID_WORSE 2.0 /* ... until it lets it grow to twice its best */
+
+/* The phase search of harmonic k: sum the residual phasor (E, or eps_h) over a window of n_win
+ * adaptation ticks; at its end, a candidate that has not reduced the residual (by ID_FALL per
+ * window), or that has since let it grow above twice its best, with the residual above e_ok,
+ * is rejected: the next candidate, and x (c or U_h) back to its value at the window's start. */
+static void search_step(ModelState *s, int k, cplx E, long n_win, double e_ok, double x[2]) {
+    double mag;
+    s->id_sum[k][0] = s->id_sum[k][0] + E.re;
+    s->id_sum[k][1] = s->id_sum[k][1] + E.im;
+    s->id_n[k] = s->id_n[k] + 1;
+    if (s->id_n[k] < n_win) return;
+    mag = sqrt(s->id_sum[k][0] * s->id_sum[k][0] + s->id_sum[k][1] * s->id_sum[k][1]) / (double)s->id_n[k];
+    if (s->id_prev[k] < -1.5) { /* the first window: the start's transient, not judged */
+        s->id_prev[k] = -1.0;
+    } else if (s->id_prev[k] < 0.0) { /* a candidate's first window: its reference */
+        s->id_prev[k] = mag;
+        s->id_best[k] = mag;
+    } else {
+        if (mag < ID_OK * s->id_best[k]) s->id_ok[k] = 1;
+        if (mag > e_ok && (s->id_ok[k] ? mag > ID_WORSE * s->id_best[k] : mag > ID_FALL * s->id_prev[k])) {
+            s->id_cand[k] = (s->id_cand[k] + 1) % 4;
+            s->id_ok[k] = 0;
+            if (s->id_tried[k] < 3) s->id_tried[k] = s->id_tried[k] + 1;
+            x[0] = s->id_start[k][0]; /* back to where the rejected candidate took over */
+            x[1] = s->id_start[k][1];
+            s->id_prev[k] = -1.0;
+        } else {
+            s->id_prev[k] = mag;
+            if (mag < s->id_best[k]) s->id_best[k] = mag;
+        }
+    }
+    if (s->id_prev[k] < 0.0 || !s->id_ok[k]) { /* where the next candidate would start */
+        if (s->id_prev[k] < 0.0 || mag <= s->id_best[k]) {
+            s->id_start[k][0] = x[0];
+            s->id_start[k][1] = x[1];
+        }
+    }
+    s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
+    s->id_n[k] = 0;
+}
+
+/* The nominal closed-loop response of p_c to a valve input at angular frequency w: the
+ * estimator's plant block (p_c, p_o) under u = -K x + v, v acting D ticks late,
+ * T = [(zI - Phi + z^-D Gamma K)^-1 Gamma z^-D]_pc at z = exp(j w Ts). */
+static cplx loop_response(const ModelInstance *m, double w) {
+    const ModelState *s = &m->v.model;
+    double a = w * R(m, Ts), ad = a * (double)s->delay_ticks;
+    cplx z, zd, M00, M01, M10, M11, det, num;
+    const double *K = &m->v.r[VR_K];
+    z.re = cos(a);
+    z.im = sin(a);
+    zd.re = cos(ad);
+    zd.im = -sin(ad);
+    M00.re = (z.re - s->phi[0][0]) + zd.re * (s->gamma[0] * K[0]);
+    M00.im = z.im + zd.im * (s->gamma[0] * K[0]);
+    M01.re = -s->phi[0][1] + zd.re * (s->gamma[0] * K[1]);
+    M01.im = zd.im * (s->gamma[0] * K[1]);
+    M10.re = -s->phi[1][0] + zd.re * (s->gamma[1] * K[0]);
+    M10.im = zd.im * (s->gamma[1] * K[0]);
+    M11.re = (z.re - s->phi[1][1]) + zd.re * (s->gamma[1] * K[1]);
+    M11.im = z.im + zd.im * (s->gamma[1] * K[1]);
+    det = cmul(M00, M11);
+    num = cmul(M01, M10);
+    det.re = det.re - num.re;
+    det.im = det.im - num.im;
+    num.re = M11.re * s->gamma[0] - M01.re * s->gamma[1];
+    num.im = M11.im * s->gamma[0] - M01.im * s->gamma[1];
+    return cdiv(cmul(zd, num), det);
+}
+
 static void tick(ModelInstance *m) {
     ModelState *s = &m->v.model;
     double y[NY], u, u_v, u_applied;
@@ -163,7 +271,7 @@ static void tick(ModelInstance *m) {
     y[0] = R(m, p_c) / MPA;
     y[1] = R(m, p_o) / MPA;
     /* the arithmetic order is controller.reference's, so the two agree to the last bit */
-    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y);
+    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, 1);
     R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
     if (mode == 0) {
         u_v = R(m, u_v_open_loop);
@@ -188,9 +296,14 @@ static void tick_mode2(ModelInstance *m) {
     const double *om = &m->v.r[VR_sched_omega];
     double y[NY], phi[NXA][NXA], lc[NXA][NY], S[2][2], SD[2][2];
     double omega, t, sf, J0, J1, wc0, wc1, jc0, jc1, wd0, wd1, jd0, jd1, Pi0, Pi1, L0, L1, k_re, k_im;
-    double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A2, u_v_raw, u_v, u_applied, u_slow, sg;
+    double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A, u_v_raw, u_v, u_applied, u_slow, sg;
+    double u_h[MAX_HARM], u_hsum, A_h, scale, q_re, q_im, q2, qa;
     double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
-    int i = 0, r, c, saturated, limited;
+    int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
+    int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
+    cplx zh[MAX_HARM];
+    if (n_h < 1) n_h = 1;
+    if (n_h > MAX_HARM) n_h = MAX_HARM;
     r_ref = R(m, p_ref) / MPA;
     y[0] = R(m, p_c) / MPA;
     y[1] = R(m, p_o) / MPA;
@@ -211,13 +324,14 @@ static void tick_mode2(ModelInstance *m) {
         for (c = 0; c < 2; c++) phi[3 + r][3 + c] = S[r][c];
     for (r = 0; r < NXA; r++)
         for (c = 0; c < NY; c++) lc[r][c] = SCHED(sched_L_c, 10, 2 * r + c);
-    estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y);
+    estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y, fresh);
     R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
-    { /* the tracking filter: a narrow observer of the oscillator at omega, input x_hat[3] */
+    { /* the tracking filter: a narrow observer of the oscillator at omega, input x_hat[3]
+       * (prediction only on stale feedback) */
         double rho = exp(-R(m, track_sigma) * R(m, Ts));
         double l0 = 1.0 - rho * rho, l1 = S[0][0] * ((1.0 - rho) * (1.0 - rho)) / S[0][1];
         double v0 = S[0][0] * s->wf[0] + S[0][1] * s->wf[1], v1 = S[1][0] * s->wf[0] + S[1][1] * s->wf[1];
-        double d = s->x_hat[3] - v0;
+        double d = fresh ? s->x_hat[3] - v0 : 0.0;
         s->wf[0] = v0 + l0 * d;
         s->wf[1] = v1 + l1 * d;
     }
@@ -248,22 +362,42 @@ static void tick_mode2(ModelInstance *m) {
     u_tr = sg * (m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1));
     u_L = sg * (L0 * wd0 + L1 * wd1);
     u_q = sg * (L0 * jd0 + L1 * jd1);
+    /* the phasor of the estimated w2, q = dw2/omega + j w2, and its harmonics' unit phasors */
+    q_re = omega > 0.0 ? s->wf[1] / omega : 0.0;
+    q_im = s->wf[0];
+    q2 = q_re * q_re + q_im * q_im;
+    qa = sqrt(q2);
+    zh[0].re = qa > 0.0 ? q_re / qa : 1.0;
+    zh[0].im = qa > 0.0 ? q_im / qa : 0.0;
+    u_hsum = 0.0;
+    A_h = 0.0;
+    for (k = 1; k < MAX_HARM; k++) {
+        zh[k] = cmul(zh[k - 1], zh[0]);
+        u_h[k] = 0.0;
+        if (k < n_h) {
+            u_h[k] = sg * (s->harm_u[k][0] * zh[k].re - s->harm_u[k][1] * zh[k].im);
+            A_h = A_h + sg * sqrt(s->harm_u[k][0] * s->harm_u[k][0] + s->harm_u[k][1] * s->harm_u[k][1]);
+        }
+        u_hsum = u_hsum + u_h[k];
+    }
     u_base = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) - R(m, w1_filtered);
     v_base = (u_base + u_tr) + R(m, u_zero);
     h = R(m, u_v_max) - v_base;
     if (v_base - R(m, u_v_min) < h) h = v_base - R(m, u_v_min);
-    A2 = u_L * u_L + u_q * u_q;
-    u_ff = u_tr + u_L;
+    A = sqrt(u_L * u_L + u_q * u_q) + A_h;
+    u_ff = (u_tr + u_L) + u_hsum;
     limited = 0;
-    u_La = u_L;
+    u_La = u_L + u_hsum;
+    scale = 1.0;
     if (h <= 0.0) { /* no headroom: no cancellation */
         limited = u_ff != 0.0;
         u_ff = 0.0;
         u_La = 0.0;
-    } else if (A2 > h * h) { /* shrink the cancelling sine to the headroom instead of clipping it */
-        double scale = h / sqrt(A2);
+        scale = 0.0;
+    } else if (A > h) { /* shrink the cancelling signal to the headroom instead of clipping it */
+        scale = h / A;
         u_ff = u_ff * scale;
-        u_La = u_L * scale;
+        u_La = u_La * scale;
         limited = 1;
     }
     u = u_base + u_ff;
@@ -274,12 +408,13 @@ static void tick_mode2(ModelInstance *m) {
     u_applied = u_v - R(m, u_zero);
     u_slow = u_applied - u_La;
     s->u_prev = u_slow + store_input(m, u_La, 1);
-    { /* monitors of the saturation and of the residual phasor; the adaptation of c (a Newton
-       * step on the demodulated p_c residual, frozen while saturated) */
+    if (fresh) { /* monitors of the saturation and of the residual phasor; the phase search of
+                  * the loop's response and the adaptation of c and U_h (Newton steps on the
+                  * demodulated p_c residual, frozen while saturated); all frozen on stale feedback */
         double alpha = 1.0 - exp(-R(m, guard_sigma) * R(m, Ts));
-        double q_re = omega > 0.0 ? s->wf[1] / omega : 0.0, q_im = s->wf[0];
-        double q2 = q_re * q_re + q_im * q_im;
         double P0 = s->p_f[0], P1 = s->p_f[1], Q = s->p_f[2];
+        long n_win = (long)floor(R(m, adapt_id_dwell) / R(m, Ts) + 0.5);
+        double e_ok = R(m, adapt_id_e_ok);
         s->sat_f = s->sat_f + alpha * ((saturated ? 1.0 : 0.0) - s->sat_f);
         if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
             double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
@@ -288,16 +423,27 @@ static void tick_mode2(ModelInstance *m) {
             Q = Q + alpha * (q2 - Q);
             if (!saturated && gain > 0.0) {
                 double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
-                double E2 = E_re * E_re + E_im * E_im;
+                double E2;
+                cplx kinv, step, rho;
+                k_re = SCHED(sched_kappa_inv, 2, 0);
+                k_im = SCHED(sched_kappa_inv, 2, 1);
+                kinv.re = k_re;
+                kinv.im = k_im;
+                E2 = E_re * E_re + E_im * E_im;
                 if (E2 > 1.0) { /* a Newton step of at most the rate: |E| > 1 is a transient */
                     double fe = 1.0 / sqrt(E2);
                     E_re = E_re * fe;
                     E_im = E_im * fe;
                 }
-                k_re = SCHED(sched_kappa_inv, 2, 0);
-                k_im = SCHED(sched_kappa_inv, 2, 1);
-                a = s->c_re - gs * (E_re * k_re - E_im * k_im);
-                b = s->c_im - gs * (E_re * k_im + E_im * k_re);
+                /* c -= gs E / (rho kappa_design), rho a unit candidate: kinv conj(rho) */
+                rho.re = ID_RHO[s->id_cand[0]][0];
+                rho.im = ID_RHO[s->id_cand[0]][1];
+                kinv.re = k_re * rho.re + k_im * rho.im;
+                kinv.im = k_im * rho.re - k_re * rho.im;
+                step.re = E_re * kinv.re - E_im * kinv.im;
+                step.im = E_re * kinv.im + E_im * kinv.re;
+                a = s->c_re - gs * step.re;
+                b = s->c_im - gs * step.im;
                 d_re = a - 1.0;
                 d2 = d_re * d_re + b * b;
                 if (d2 > c_max * c_max) {
@@ -307,6 +453,55 @@ static void tick_mode2(ModelInstance *m) {
                 }
                 s->c_re = a;
                 s->c_im = b;
+                for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / (rho_h G_h) */
+                    cplx G = loop_response(m, (double)(k + 1) * omega), eps, rho_h, st;
+                    double ue, u_max = R(m, adapt_harm_u_max), e2;
+                    eps.re = ((2.0 * e) * zh[k].re) / qa;
+                    eps.im = (-(2.0 * e) * zh[k].im) / qa;
+                    e2 = eps.re * eps.re + eps.im * eps.im;
+                    if (e2 > 1.0) {
+                        double fe = 1.0 / sqrt(e2);
+                        eps.re = eps.re * fe;
+                        eps.im = eps.im * fe;
+                    }
+                    rho_h.re = ID_RHO[s->id_cand[k]][0];
+                    rho_h.im = ID_RHO[s->id_cand[k]][1];
+                    st = cdiv(eps, cmul(rho_h, G));
+                    s->harm_u[k][0] = s->harm_u[k][0] - (gs * qa) * st.re;
+                    s->harm_u[k][1] = s->harm_u[k][1] - (gs * qa) * st.im;
+                    ue = s->harm_u[k][0] * s->harm_u[k][0] + s->harm_u[k][1] * s->harm_u[k][1];
+                    if (ue > u_max * u_max) {
+                        double f2 = u_max / sqrt(ue);
+                        s->harm_u[k][0] = s->harm_u[k][0] * f2;
+                        s->harm_u[k][1] = s->harm_u[k][1] * f2;
+                    }
+                }
+            }
+            if (n_win > 0 && gain > 0.0) { /* the phase search, on every tick with a residual to judge */
+                double x[2], rearm = R(m, guard_rearm);
+                cplx Ey;
+                if (fabs(omega - s->id_op[0]) > rearm * s->id_op[0] || fabs(r_ref - s->id_op[1]) > rearm * fabs(s->id_op[1])) {
+                    for (k = 0; k < MAX_HARM; k++) { /* a new operating point: judged afresh, after its transient */
+                        s->id_prev[k] = -2.0;
+                        s->id_ok[k] = s->id_tried[k] = 0;
+                        s->id_n[k] = 0;
+                        s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
+                    }
+                    s->id_op[0] = omega;
+                    s->id_op[1] = r_ref;
+                }
+                Ey.re = f * q_re;
+                Ey.im = -f * q_im;
+                x[0] = s->c_re;
+                x[1] = s->c_im;
+                search_step(s, 0, Ey, n_win, e_ok, x);
+                s->c_re = x[0];
+                s->c_im = x[1];
+                for (k = 1; k < n_h; k++) {
+                    Ey.re = ((2.0 * e) * zh[k].re) / qa;
+                    Ey.im = (-(2.0 * e) * zh[k].im) / qa;
+                    search_step(s, k, Ey, n_win, e_ok, s->harm_u[k]);
+                }
             }
         } else {
             P0 = P0 - alpha * P0;
@@ -329,9 +524,12 @@ static void tick_mode2(ModelInstance *m) {
                 s->sat_f = 0.0;
                 P0 = P1 = Q = 0.0;
                 s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
+                for (k = 0; k < MAX_HARM; k++) s->id_tried[k] = 0;
             }
             at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
             trouble = at_bound || (s->sat_f > R(m, guard_sat_max) && P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
+            /* with the phase search, only once it has tried every candidate */
+            if (n_win > 0 && s->id_tried[0] < 3) trouble = 0;
             if (trouble && !s->tripped) {
                 s->tripped = 1;
                 s->trip_omega = omega;
@@ -343,6 +541,7 @@ static void tick_mode2(ModelInstance *m) {
                 if (s->guard == 0.0) {
                     s->c_re = 1.0;
                     s->c_im = 0.0;
+                    for (k = 1; k < MAX_HARM; k++) s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                 }
             } else {
                 gd = s->guard + (R(m, guard_fade_in) > 0.0 ? R(m, Ts) / R(m, guard_fade_in) : 1.0);
@@ -355,10 +554,27 @@ static void tick_mode2(ModelInstance *m) {
     R(m, u_unsaturated) = u_v_raw;
     R(m, u_v) = u_v;
     R(m, w2_omega) = omega;
+    R(m, feedback_fresh) = fresh ? 1.0 : 0.0;
     s->ticks++;
 }
 
 /* ---------------------------------------------------------------- model callbacks */
+
+/* The phase search starts at the design's candidate (rho = 1); the harmonics' phasors at 0. */
+static void init_search(ModelInstance *m) {
+    ModelState *s = &m->v.model;
+    int k;
+    for (k = 0; k < MAX_HARM; k++) {
+        s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
+        s->id_prev[k] = -2.0;
+        s->id_best[k] = 0.0;
+        s->id_start[k][0] = k == 0 ? 1.0 : 0.0;
+        s->id_start[k][1] = 0.0;
+        s->id_n[k] = 0;
+        s->id_cand[k] = s->id_ok[k] = s->id_tried[k] = 0;
+        s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
+    }
+}
 
 void model_reset(ModelInstance *m) {
     (void)m; /* the layer zeroes ModelState; initialization fills it */
@@ -411,11 +627,13 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
+    init_search(m);
     R(m, u_ff) = 0.0;
     R(m, w2_omega) = 0.0;
     R(m, u_v) = I(m, mode) == 0 ? R(m, u_v_open_loop) : clamp(R(m, u_zero), R(m, u_v_min), R(m, u_v_max));
     R(m, u_unsaturated) = R(m, u_v);
     R(m, w1_filtered) = 0.0;
+    R(m, feedback_fresh) = 1.0;
     publish(m);
     return fmi2OK;
 }
