@@ -1,4 +1,10 @@
-"""Named parameter sets of our FMUs (``fmu_src/<Model>/parameter_sets.toml``)."""
+"""Parameter sets of our FMUs: named ones (``fmu_src/<Model>/parameter_sets.toml``) and files.
+
+A parameter-set file (``*.toml``, e.g. what ``smartbrake identify`` writes) holds one set
+at its top level: ``description`` and ``name = value`` pairs, plus an optional
+``[identify]`` table of information that is not applied (the fit's intervals and
+residuals). Wherever a set's name is taken, such a file's path is taken too.
+"""
 
 from __future__ import annotations
 
@@ -19,13 +25,48 @@ def parameter_set_names(model: str = "HydraulicBrake") -> list[str]:
     return sorted(tomllib.loads(path.read_text())) if path.is_file() else []
 
 
+#: The table of a parameter-set file that is information, not values.
+INFORMATION_TABLE = "identify"
+
+
+def is_parameter_file(name: str) -> bool:
+    """Whether a set's name is a parameter-set file's path (it ends in ``.toml``)."""
+    return name.lower().endswith(".toml")
+
+
+def _checked(values: dict[str, object], where: str) -> dict[str, ParameterValue]:
+    for k, v in values.items():
+        if not isinstance(v, (bool, int, float)):
+            raise InputError(f"{where} {k} = {v!r} is not a number or a boolean")
+    return values  # type: ignore[return-value]
+
+
+def load_parameter_file(path: Path) -> dict[str, ParameterValue]:
+    """The start values of a parameter-set file, without its description and ``[identify]`` table.
+
+    Raises
+    ------
+    InputError
+        Unreadable or malformed file, or a value that is not a number or a boolean.
+    """
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the parameter-set file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    values = {k: v for k, v in data.items() if k not in ("description", INFORMATION_TABLE)}
+    return _checked(values, f"{path}:")
+
+
 def load_parameter_set(name: str, model: str = "HydraulicBrake") -> dict[str, ParameterValue]:
-    """The start values of one named set, without its description.
+    """The start values of one named set, or of a parameter-set file, without its description.
 
     Parameters
     ----------
     name
-        The set, e.g. ``"rig-fit"``.
+        The set, e.g. ``"rig-fit"``, or a file's path ending in ``.toml``
+        (:func:`load_parameter_file`).
     model
         The FMU whose ``parameter_sets.toml`` holds the set.
 
@@ -34,6 +75,8 @@ def load_parameter_set(name: str, model: str = "HydraulicBrake") -> dict[str, Pa
     InputError
         If the model has no such set, or the file is malformed.
     """
+    if is_parameter_file(name):
+        return load_parameter_file(Path(name))
     path = _file(model)
     try:
         data = tomllib.loads(path.read_text()) if path.is_file() else {}
@@ -43,7 +86,4 @@ def load_parameter_set(name: str, model: str = "HydraulicBrake") -> dict[str, Pa
         known = ", ".join(sorted(data)) or "none"
         raise InputError(f"unknown parameter set {name!r} of {model} (known: {known})")
     values = {k: v for k, v in data[name].items() if k != "description"}
-    for k, v in values.items():
-        if not isinstance(v, (bool, int, float)):
-            raise InputError(f"{path}: [{name}] {k} = {v!r} is not a number or a boolean")
-    return values
+    return _checked(values, f"{path}: [{name}]")

@@ -41,6 +41,7 @@ from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
 from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RigOptions, RigSession, open_rig
 from smartbrake.hil.stop_signals import interrupted
@@ -461,7 +462,8 @@ class Runner:
     def _run(self, scenario: Scenario, overrides: Overrides, can_log: Path | None, stream: Path | None,
              outcome: Outcome) -> None:
         plant = scenario.plant
-        plant_parameters = plant_values(plant.parameter_set, plant.parameters.values())
+        hidden = hidden_plant(plant.hidden_plant) if isinstance(plant, RigPlant) and plant.hidden_plant is not None else {}
+        plant_parameters = {**hidden, **plant_values(plant.parameter_set, plant.parameters.values())}
         plant_parameters.update(overrides.plant)
         design, origin, set_design = _design(scenario, overrides.design)
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}

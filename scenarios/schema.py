@@ -32,6 +32,8 @@ from pydantic import (
     model_validator,
 )
 
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.parameter_sets import is_parameter_file, load_parameter_set
 from smartbrake.hil.faults import FaultKind, FaultSpec
 from smartbrake.units import (
     ANGULAR_SPEED,
@@ -129,13 +131,22 @@ class FmuPlant(Strict):
 
     @field_validator("parameter_set")
     @classmethod
-    def _known_set(cls, name: str | None) -> str | None:
-        return _known_parameter_set(name)
+    def _known_set(cls, name: str | None, info: ValidationInfo) -> str | None:
+        return _known_parameter_set(name, info)
 
 
-def _known_parameter_set(name: str | None) -> str | None:
+def _known_parameter_set(name: str | None, info: ValidationInfo) -> str | None:
+    """A named set, or a parameter-set file (``*.toml``, relative to the scenario) as its resolved path."""
+    if name is not None and is_parameter_file(name):
+        path = str(_resolve_path(Path(name), info, "parameter-set file"))
+        try:
+            load_parameter_set(path)
+        except InputError as exc:
+            raise ValueError(str(exc)) from None
+        return path
     if name is not None and name not in PARAMETER_SETS:
-        raise ValueError(f"unknown parameter set {name!r}; known: {', '.join(PARAMETER_SETS) or 'none'}")
+        raise ValueError(f"unknown parameter set {name!r}; known: {', '.join(PARAMETER_SETS) or 'none'} "
+                         "(or a .toml file)")
     return name
 
 
@@ -206,11 +217,14 @@ class RigPlant(Strict):
     watchdog: Duration = Field(default=0.01, gt=0)
     parameter_set: str | None = None
     parameters: PlantParameters = Field(default_factory=KeyedTable)
+    #: The emulator's plant has hidden parameters drawn from this seed
+    #: (:func:`smartbrake.hil.hidden_plant.hidden_plant`); ``parameters`` override them.
+    hidden_plant: int | None = Field(default=None, ge=0)
 
     @field_validator("parameter_set")
     @classmethod
-    def _known_set(cls, name: str | None) -> str | None:
-        return _known_parameter_set(name)
+    def _known_set(cls, name: str | None, info: ValidationInfo) -> str | None:
+        return _known_parameter_set(name, info)
 
 
 Plant = Annotated[FmuPlant | RigPlant, Field(discriminator="kind")]

@@ -33,6 +33,7 @@ VERBS: dict[str, tuple[str, str, str]] = {
     "compare": ("smartbrake.scenarios.compare", "main", "emergency stops with full, soft and smart braking, compared"),
     "rig": ("smartbrake.hil.cli", "rig_main", "run the rig emulator: the plant FMU behind a CAN bus"),
     "hil": ("smartbrake.hil.cli", "hil_main", "run the controller against a rig over CAN, in real time"),
+    "identify": ("smartbrake.hil.identify_cli", "identify_main", "fit the plant's parameters to a logged run"),
 }
 
 

@@ -1,0 +1,174 @@
+"""The logged run that ``smartbrake identify`` fits: valve command, shaft speed, p_o and p_c.
+
+A run's ``timeseries.csv`` (header ``name [unit]``, as :mod:`smartbrake.scenarios.report`
+writes it) or ``timeseries.mf4`` (asammdf) holds, per communication step ``t_k``,
+
+* ``controller.u_v`` [V]: the valve command the master sent at ``t_k``;
+* ``input.shaft_speed`` [rad/s]: the shaft speed set point (the rig's servo runs at it), or
+  ``plant.shaft_speed``, the rig's measurement, when there is no set point column;
+  from a rig run both inputs are taken as the rig receives them (:func:`as_received`:
+  DBC-quantized, the set point sent every 10 ms and held);
+* ``plant.p_c``, ``plant.p_o`` [Pa]: the newest feedback at ``t_k``;
+* ``plant.loop_delay`` [s] (a rig run): the age of the command that feedback answers.
+
+The feedback at ``t_k`` answers the command sent ``loop_delay`` earlier (one period in
+lock-step, where the rig answers right after its step; two in real time): it is the
+plant's state one period after that command, at ``t_k + (2 - loop_delay / period)``
+periods of a simulation that applies the command at its ``t_k``.
+:attr:`PlantLog.feedback_shift` is that offset (0 for a simulated run), so the fit's dead
+time is the valve's, not the link's.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smartbrake.errors import InputError
+from smartbrake.hil.codec import quantize
+
+#: Column names tried for each signal, first match wins.
+COLUMNS: dict[str, tuple[str, ...]] = {
+    "u_v": ("controller.u_v", "plant.u_v", "u_v"),
+    "shaft_speed": ("input.shaft_speed", "plant.shaft_speed", "shaft_speed"),
+    "p_c": ("plant.p_c", "p_c"),
+    "p_o": ("plant.p_o", "p_o"),
+}
+#: The rig slot sends RigSetpoint every 10 ms (ValveCommand every period), s.
+SETPOINT_PERIOD = 0.01
+#: Periods after the valve command of its row at which a shaft speed set point acts on the
+#: emulator's plant: found by matching an emulator log with the FMU at its known (hidden)
+#: parameters, which leaves the noise level (2 kPa) in every segment with 1 and about
+#: 3 kPa at 200 and 400 rpm with 0 or 2.
+SETPOINT_DELAY = 1
+#: What the rig slot clips each input to before it sends it.
+SIGNAL_LIMITS = {"ValveVoltage": (0.0, 10.0), "ShaftSpeedSetpoint": (-150.0, 150.0)}
+#: The unit each signal must have in the log.
+UNITS = {"u_v": "V", "shaft_speed": "rad/s", "p_c": "Pa", "p_o": "Pa", "loop_delay": "s"}
+
+
+@dataclass(frozen=True)
+class PlantLog:
+    """One run, on a uniform time grid (SI units)."""
+
+    source: str
+    t: np.ndarray  # s
+    u_v: np.ndarray  # V, the command sent at t_k
+    shaft_speed: np.ndarray  # rad/s
+    p_c: np.ndarray  # Pa, measured
+    p_o: np.ndarray  # Pa, measured
+    feedback_shift: int  # the feedback at t_k is the plant's state at t_(k + feedback_shift)
+
+    @property
+    def step(self) -> float:
+        """The sample period, s."""
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def theta(self) -> np.ndarray:
+        """The shaft angle at t_k (rad), from 0 at the start: the speed held over each step."""
+        return np.concatenate(([0.0], np.cumsum(self.shaft_speed[:-1]) * self.step))
+
+
+def _split_header(name: str) -> tuple[str, str]:
+    if name.endswith("]") and " [" in name:
+        base, unit = name[:-1].split(" [", 1)
+        return base, unit
+    return name, ""
+
+
+def _read_csv(path: Path) -> dict[str, tuple[np.ndarray, str]]:
+    try:
+        with path.open(newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader)
+            rows = [row for row in reader if row]
+    except (OSError, StopIteration, csv.Error) as exc:
+        raise InputError(f"{path}: cannot read the log ({exc})") from None
+    try:
+        data = np.array(rows, dtype=float)
+    except ValueError:
+        raise InputError(f"{path}: the log has cells that are not numbers") from None
+    if data.ndim != 2 or data.shape[1] != len(header):
+        raise InputError(f"{path}: rows do not match the header's {len(header)} columns")
+    return {base: (data[:, i], unit) for i, (base, unit) in enumerate(map(_split_header, header))}
+
+
+def _read_mf4(path: Path) -> dict[str, tuple[np.ndarray, str]]:
+    try:
+        from asammdf import MDF  # optional, heavy
+    except ImportError:
+        raise InputError(f"{path}: reading MF4 needs asammdf (pip install asammdf), or give the run's timeseries.csv") from None
+    columns: dict[str, tuple[np.ndarray, str]] = {}
+    with MDF(str(path)) as mdf:
+        for name in mdf.channels_db:
+            signal = mdf.get(name)
+            columns[name] = (np.asarray(signal.samples, dtype=float), str(signal.unit or ""))
+            if "time" not in columns:
+                columns["time"] = (np.asarray(signal.timestamps, dtype=float), "s")
+    return columns
+
+
+def _pick(columns: dict[str, tuple[np.ndarray, str]], what: str, path: Path) -> np.ndarray:
+    for name in COLUMNS[what]:
+        if name in columns:
+            values, unit = columns[name]
+            if unit and unit != UNITS[what]:
+                raise InputError(f"{path}: column {name!r} is in {unit!r}, expected {UNITS[what]!r}")
+            return values
+    raise InputError(f"{path}: no {what} column (looked for {', '.join(COLUMNS[what])})")
+
+
+def as_received(values: np.ndarray, message: str, signal: str, every: int, delay: int) -> np.ndarray:
+    """What the rig's plant gets of a logged input: sent every ``every`` periods and held,
+    DBC-quantized, acting ``delay`` periods after the valve command of the same row."""
+    acting = (np.maximum(np.arange(len(values)) - delay, 0) // every) * every  # the row whose value acts
+    held = values[acting]
+    levels, inverse = np.unique(np.clip(held, *SIGNAL_LIMITS[signal]), return_inverse=True)
+    return np.array([quantize(message, signal, float(v)) for v in levels])[inverse]
+
+
+def read_log(path: Path) -> PlantLog:
+    """The log of one run, from its ``timeseries.csv`` or ``timeseries.mf4``.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, a missing column, a wrong unit, a non-uniform time grid or too
+        short a log (named in the message).
+    """
+    if not path.is_file():
+        raise InputError(f"{path}: no such log file")
+    columns = _read_mf4(path) if path.suffix.lower() == ".mf4" else _read_csv(path)
+    if "time" not in columns:
+        raise InputError(f"{path}: no time column")
+    t = columns["time"][0]
+    if len(t) < 100:
+        raise InputError(f"{path}: {len(t)} samples; the fit needs at least 100")
+    h = np.diff(t)
+    if not np.all(np.isfinite(t)) or np.any(np.abs(h - h[0]) > 1e-6 * h[0]) or h[0] <= 0:
+        raise InputError(f"{path}: the time column is not a uniform grid")
+    signals = {what: _pick(columns, what, path) for what in COLUMNS}
+    for what, values in signals.items():
+        if not np.all(np.isfinite(values)):
+            raise InputError(f"{path}: column {what} has values that are not finite")
+    shift = 0
+    if "plant.loop_delay" in columns:
+        signals["u_v"] = as_received(signals["u_v"], "ValveCommand", "ValveVoltage", 1, 0)
+        signals["shaft_speed"] = as_received(signals["shaft_speed"], "RigSetpoint", "ShaftSpeedSetpoint",
+                                             round(SETPOINT_PERIOD / float(h[0])), SETPOINT_DELAY)
+        delays = columns["plant.loop_delay"][0]
+        delays = delays[np.isfinite(delays)]
+        if delays.size:
+            periods = round(float(np.median(delays)) / float(h[0]))
+            if not 1 <= periods <= 2:
+                raise InputError(f"{path}: plant.loop_delay is {periods} periods; the fit takes 1 (lock-step) or 2")
+            shift = 2 - periods
+    return PlantLog(str(path), t - t[0], signals["u_v"], signals["shaft_speed"], signals["p_c"], signals["p_o"],
+                    shift)
