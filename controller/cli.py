@@ -2,8 +2,14 @@
 
 Usage::
 
-    smartbrake design [--k-pc K] [--k-po K] [--k-dc K] [--ts S] [--design-speed-rpm N]
-                      [--w2-order N] [--poles Z Z Z Z Z] -o FILE
+    smartbrake design [--plant FIT.toml | --k-pc K --k-po K --k-dc K --w2-order N] [--ts S]
+                      [--design-speed-rpm N] [--poles Z Z Z Z Z] -o FILE
+
+``--plant`` takes a plant parameter set (a file from ``smartbrake identify``, or a named
+set such as ``rig-fit``): the paper's controller is designed for its k_pc, k_po, k_dc,
+u_zero and w2 order, and the loop-aware mode-2 schedule for its valve and dead time (a
+scenario applies it with ``[controller] mode2_design = "FIT.toml"`` beside
+``design = "FILE"``).
 
 Poles are Python complex literals, e.g. ``0.8673+0.05554j``; write a pole with a
 negative real part in parentheses, ``(-0.5+0.1j)``, so it is not taken for an option.
@@ -19,7 +25,9 @@ from smartbrake.arguments import Parser, finite
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 
+from .cancellation import design_mode2
 from .design import DEFAULT_ESTIMATOR_POLES, design, rpm_to_rad_s
+from .plant_file import design_keywords, loop_plant, plant_parameters
 
 PROG = "smartbrake design"
 
@@ -55,15 +63,18 @@ def build_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
     """
     p = Parser(prog=PROG, description="Compute the controller design and write its JSON design file.")
-    p.add_argument("--k-pc", type=finite, default=K_PC, metavar="K", help=f"line/caliper constant in 1/s (default {K_PC:g})")
-    p.add_argument("--k-po", type=finite, default=K_PO, metavar="K", help=f"valve regulation constant in 1/s (default {K_PO:g})")
-    p.add_argument("--k-dc", type=finite, default=K_DC * 1e-6, metavar="K",
+    p.add_argument("--plant", default=None, metavar="FIT.toml",
+                   help="design for this plant parameter set (a smartbrake identify file or a named set) "
+                        "instead of --k-pc, --k-po, --k-dc and --w2-order")
+    p.add_argument("--k-pc", type=finite, default=None, metavar="K", help=f"line/caliper constant in 1/s (default {K_PC:g})")
+    p.add_argument("--k-po", type=finite, default=None, metavar="K", help=f"valve regulation constant in 1/s (default {K_PO:g})")
+    p.add_argument("--k-dc", type=finite, default=None, metavar="K",
                    help=f"valve gain in MPa/V (default {K_DC * 1e-6:g})")
     p.add_argument("--ts", type=finite, default=1e-3, metavar="S", help="sample time in s (default 0.001)")
     p.add_argument(
         "--design-speed-rpm", type=finite, default=0.0, metavar="N", help="shaft speed of the w2 model in rpm (default 0)"
     )
-    p.add_argument("--w2-order", type=finite, default=1.0, metavar="N", help="w2 periods per revolution (default 1)")
+    p.add_argument("--w2-order", type=finite, default=None, metavar="N", help="w2 periods per revolution (default 1)")
     p.add_argument(
         "--poles",
         type=_pole,
@@ -106,16 +117,18 @@ def design_command(args: list[str]) -> int:
     if ns.design_speed_rpm < 0.0:
         print(f"{PROG}: error: --design-speed-rpm: must be >= 0 rpm (got {ns.design_speed_rpm:g})", file=sys.stderr)
         return 2
+    plant_options = {"k_pc": ns.k_pc, "k_po": ns.k_po, "k_dc": ns.k_dc, "w2_order": ns.w2_order}
+    given = [_OPTION_OF[k] for k, v in plant_options.items() if v is not None]
+    if ns.plant is not None and given:
+        print(f"{PROG}: error: --plant: give the plant's parameter set or {', '.join(given)}, not both", file=sys.stderr)
+        return 2
     try:
-        d = design(
-            k_pc=ns.k_pc,
-            k_po=ns.k_po,
-            k_dc=ns.k_dc,
-            Ts=ns.ts,
-            design_speed=rpm_to_rad_s(ns.design_speed_rpm),
-            w2_order=ns.w2_order,
-            estimator_poles=ns.poles,
-        )
+        plant = plant_parameters(ns.plant) if ns.plant is not None else {}
+        keywords = design_keywords(plant) if ns.plant is not None else {
+            "k_pc": K_PC if ns.k_pc is None else ns.k_pc, "k_po": K_PO if ns.k_po is None else ns.k_po,
+            "k_dc": K_DC * 1e-6 if ns.k_dc is None else ns.k_dc, "w2_order": 1.0 if ns.w2_order is None else ns.w2_order}
+        d = design(Ts=ns.ts, design_speed=rpm_to_rad_s(ns.design_speed_rpm), estimator_poles=ns.poles, **keywords)
+        mode2 = design_mode2(d, loop_plant=loop_plant(plant)) if ns.plant is not None else None
     except InputError as exc:
         message = str(exc)
         option = _option_for(message)
@@ -127,6 +140,15 @@ def design_command(args: list[str]) -> int:
         print(f"{PROG}: error: -o/--output: cannot write {ns.output!r}: {exc.strerror}", file=sys.stderr)
         return 2
     gains = ", ".join(f"{k:.4g}" for k in d.K)
+    inputs = d.inputs
     print(f"wrote {ns.output}: K = [{gains}] V/MPa, N_bar = {d.N_bar:.4g} V/MPa, "
           f"design speed {ns.design_speed_rpm:g} rpm, Ts = {ns.ts * 1e3:g} ms")
+    if mode2 is not None:
+        lp = loop_plant(plant)
+        valve = f"valve omega {lp.valve.omega:.4g} rad/s, zeta {lp.valve.zeta:.3g}" if lp.valve else "first-order valve"
+        print(f"  for the plant {ns.plant}: k_pc {inputs.k_pc:.4g} 1/s, k_po {inputs.k_po:.4g} 1/s, "
+              f"k_dc {inputs.k_dc:.4g} MPa/V, u_zero {inputs.u_zero:.4g} V, w2 order {inputs.w2_order:.4g}")
+        print(f"  mode 2: loop-aware for {valve}, dead time {lp.dead_time * 1e3:.3g} ms "
+              f"({len(mode2.omega)} schedule points); a scenario applies it with "
+              f'design = "{ns.output}" and mode2_design = "{ns.plant}"')
     return 0

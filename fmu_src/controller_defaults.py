@@ -20,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from smartbrake.controller.cancellation import LoopPlant, Mode2Design, ValveModel, design_mode2
+from smartbrake.controller.cancellation import LoopPlant, Mode2Design, design_mode2
 from smartbrake.controller.design import Design, design_grid, load_default_design
+from smartbrake.controller.plant_file import loop_plant
 from smartbrake.errors import InputError
-from smartbrake.fmu_src.parameter_sets import load_parameter_set
-from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
+from smartbrake.fmu_src.parameter_sets import is_parameter_file, load_parameter_set
 from smartbrake.fmu_src.vartable import Table, Variable, load_table, table_path
 
 N_SOS = 4  # sections of the filter parameter (model.h NSOS)
@@ -134,7 +134,8 @@ def rig_fit_loop_plant(parameters: dict[str, Any] | None = None) -> LoopPlant:
     The rig-fit valve is asymmetric (damping ``valve_zeta`` rising, ``valve_zeta_fall``
     falling; dead time ``dead_time`` rising, ``dead_time_fall`` falling). Under the
     cancelling sine it rises half the time and falls the other half, so the linear design
-    plant takes the mean of each (zeta 0.694, dead time 15 ms). On the rig-fit plant at
+    plant takes the mean of each (zeta 0.694, dead time 15 ms,
+    :func:`smartbrake.controller.plant_file.loop_plant`). On the rig-fit plant at
     400 rpm this puts the start of the adaptation next to the correction that cancels
     (measured ``c*`` about ``j`` in the plain design's terms) where the rising values alone
     (zeta 0.39, 20 ms) are 0.6 away and the adaptation does not find it.
@@ -143,18 +144,9 @@ def rig_fit_loop_plant(parameters: dict[str, Any] | None = None) -> LoopPlant:
     ----------
     parameters : dict, optional
         HydraulicBrake parameters (SI: k_dc in Pa/V); default the "rig-fit" set. Missing
-        ones take the FMU's start values (the paper's constants, :data:`PLANT_STARTS`).
+        ones take the FMU's start values (the paper's constants, :data:`~smartbrake.fmu_src.plant_defaults.PLANT_STARTS`).
     """
-    if parameters is None:
-        parameters = dict(load_parameter_set("rig-fit"))
-    p = {**PLANT_STARTS, **parameters}
-    zeta = float(p["valve_zeta"])
-    zeta = 0.5 * (zeta + float(p.get("valve_zeta_fall", zeta)))
-    dead = float(p["dead_time"])
-    if p["dead_time_asymmetric"]:
-        dead = 0.5 * (dead + float(p.get("dead_time_fall", dead)))
-    valve = ValveModel(float(p["valve_omega"]), zeta) if int(p["valve_order"]) == 2 else None
-    return LoopPlant(float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6, valve, dead)
+    return loop_plant(dict(load_parameter_set("rig-fit")) if parameters is None else parameters)
 
 
 @cache
@@ -172,15 +164,19 @@ MODE2_DESIGN_NAMES: tuple[str, ...] = ("paper", "rig-fit")
 MODE2_PARAMETER_PREFIXES: tuple[str, ...] = ("sched_", "adapt_", "track_", "guard_")
 
 
-def named_mode2_design(name: str = "paper") -> dict[str, float]:
+def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[str, float]:
     """The BrakeController parameters of a named mode-2 design, for a scenario to apply.
 
     Parameters
     ----------
     name : str
         ``"paper"`` (the default: the schedule of the shipped design on the paper's plant,
-        the FMU's start values) or ``"rig-fit"`` (:func:`rig_fit_mode2_design`, loop-aware
-        for HydraulicBrake's "rig-fit" parameter set).
+        the FMU's start values), ``"rig-fit"`` (:func:`rig_fit_mode2_design`, loop-aware
+        for HydraulicBrake's "rig-fit" parameter set), or a parameter-set file (``*.toml``,
+        e.g. from ``smartbrake identify``): loop-aware for that plant, on ``base``.
+    base : Design, optional
+        The mode-1 design a parameter-set file's schedule is made for (default: the
+        shipped design); the design ``smartbrake design --plant`` wrote for the same file.
 
     Returns
     -------
@@ -198,6 +194,8 @@ def named_mode2_design(name: str = "paper") -> dict[str, float]:
         m2 = default_mode2_design()
     elif name == "rig-fit":
         m2 = rig_fit_mode2_design()
+    elif is_parameter_file(name):
+        m2 = design_mode2(base or load_default_design(), loop_plant=loop_plant(load_parameter_set(name)))
     else:
         known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
         raise InputError(f"unknown mode-2 design {name!r} (known: {known})")

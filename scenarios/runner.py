@@ -469,7 +469,7 @@ class Runner:
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}
         mode2_parameters: dict[str, Any] = {}
         if scenario.controller.mode2_design is not None:
-            mode2_parameters = named_mode2_design(scenario.controller.mode2_design)
+            mode2_parameters = named_mode2_design(scenario.controller.mode2_design, base=design)
         controller_parameters.update(scenario.controller.parameters.values())
         controller_parameters.update(overrides.controller)
         outcome.plant_parameters = plant_parameters

@@ -237,6 +237,12 @@ def _design_kind(value: Any) -> str:
     return "<table>" if isinstance(value, dict | DesignTable) else "<file>"
 
 
+#: The named mode-2 designs (``controller_defaults.MODE2_DESIGN_NAMES``, which imports the
+#: design maths: not imported here, so that reading a scenario stays cheap; a test checks
+#: that the two agree).
+MODE2_DESIGN_NAMES: tuple[str, ...] = ("paper", "rig-fit")
+
+
 class Controller(Strict):
     """``[controller]``: the ``BrakeController`` FMU.
 
@@ -244,13 +250,15 @@ class Controller(Strict):
     rejection, 2 with w2 cancellation. ``design``: a design file (path, relative to
     the scenario) or a ``[controller.design]`` table of design inputs; none means the
     controller's shipped default design. ``mode2_design``: the named w2-cancellation
-    design (``"paper"``, the default, or ``"rig-fit"`` for the rig-fit plant), applied
-    as parameter values.
+    design (``"paper"``, the default, or ``"rig-fit"`` for the rig-fit plant), or a
+    parameter-set file (``*.toml``, relative to the scenario, e.g. from ``smartbrake
+    identify``) to make it loop-aware for that plant on the scenario's ``design``;
+    applied as parameter values.
     """
 
     fmu: Path | None = None
     mode: Literal[0, 1, 2] = 1
-    mode2_design: Literal["paper", "rig-fit"] | None = None
+    mode2_design: str | None = None
     design: (
         Annotated[
             Union[Annotated[Path, Tag("<file>")], Annotated[DesignTable, Tag("<table>")]],  # noqa: UP007
@@ -264,6 +272,16 @@ class Controller(Strict):
     @classmethod
     def _fmu_exists(cls, path: Path | None, info: ValidationInfo) -> Path | None:
         return None if path is None else _resolve_path(path, info, "FMU")
+
+    @field_validator("mode2_design")
+    @classmethod
+    def _known_mode2_design(cls, name: str | None, info: ValidationInfo) -> str | None:
+        if name is None or name in MODE2_DESIGN_NAMES:
+            return name
+        if is_parameter_file(name):
+            return _known_parameter_set(name, info)
+        known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
+        raise ValueError(f"unknown mode-2 design {name!r}: one of {known}, or a parameter-set file (.toml)")
 
     @field_validator("design")
     @classmethod
