@@ -1,0 +1,159 @@
+"""``smartbrake identify``: the fit finds a plant it was not told, and says what it cannot find.
+
+The truth is independent of the fit: a plant drawn by :func:`hidden_plant` (or with an
+added modulation), simulated by the plant FMU on the inputs of
+``scenarios/identify_excitation.toml`` with the rig's sensor noise (seeded), then fitted
+from the noisy pressures alone. The HIL path (emulator over CAN, lock-step) is
+``tests/test_identify_e2e.py``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartbrake.cli import main
+from smartbrake.fmu_src.parameter_sets import load_parameter_set
+from smartbrake.hil.emulator import DEFAULT_NOISE
+from smartbrake.hil.hidden_plant import hidden_plant
+from smartbrake.hil.identify import PlantModel, identify, w2_fmu_parameters
+from smartbrake.hil.identify_log import PlantLog, read_log
+from smartbrake.scenarios.load import load_scenario
+from smartbrake.scenarios.schema import MODE2_DESIGN_NAMES
+
+import smartbrake.scenarios
+from smartbrake.fmu_src import controller_defaults
+
+EXCITATION = Path(smartbrake.scenarios.__file__).parent / "identify_excitation.toml"
+#: Relative tolerance of the issue's goal on every identifiable parameter, and the dead time's (s).
+REL, DEAD = 0.03, 1e-3
+
+
+def simulated_log(truth: dict, seed: int, u_v: np.ndarray, speed: np.ndarray, step: float = 1e-3) -> PlantLog:
+    """The plant FMU at ``truth`` on these inputs, with the rig's sensor noise."""
+    t = np.arange(len(u_v)) * step
+    clean = PlantLog("simulated", t, u_v, speed, np.zeros_like(t), np.zeros_like(t), 0)
+    model = PlantModel(clean)
+    try:
+        p_c, p_o = model.simulate(truth)
+    finally:
+        model.close()
+    rng = np.random.default_rng(seed)
+    return PlantLog("simulated", t, u_v, speed, p_c + rng.normal(0, DEFAULT_NOISE["p_c"], len(t)),
+                    p_o + rng.normal(0, DEFAULT_NOISE["p_o"], len(t)), 0)
+
+
+def excitation_inputs() -> tuple[np.ndarray, np.ndarray]:
+    scenario = load_scenario(EXCITATION)
+    t = np.arange(scenario.steps() + 1) * scenario.communication_step
+    return scenario.inputs.u_v.evaluate(t), scenario.inputs.shaft_speed_profile().evaluate(t)
+
+
+def write_csv(log: PlantLog, path: Path) -> Path:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time [s]", "controller.u_v [V]", "input.shaft_speed [rad/s]", "plant.p_c [Pa]", "plant.p_o [Pa]"])
+        w.writerows(zip(log.t, log.u_v, log.shaft_speed, log.p_c, log.p_o, strict=True))
+    return path
+
+
+def test_w2_mapping_reproduces_the_fmus_disturbance() -> None:
+    """The Cartesian harmonics -> (A, phi, m, pad) mapping against the FMU's w2 formula."""
+    A, phi, m, pad, n = 1.5e5, 0.7, 0.25, -1.1, 1.0
+    a1, b1 = A * math.cos(phi), A * math.sin(phi)
+    # -(A m / 2) cos(2 th + phi - pad) = a2 sin(2 th) + b2 cos(2 th)
+    a2, b2 = 0.5 * A * m * math.sin(phi - pad), -0.5 * A * m * math.cos(phi - pad)
+    got = w2_fmu_parameters(a1, b1, a2, b2)
+    th = np.linspace(0.0, 20.0, 500)
+    fmu = A * (1 + m * np.sin(th - pad)) * np.sin(n * th + phi)
+    mine = got["w2_amplitude"] * (1 + got["w2_modulation"] * np.sin(th - got["w2_pad_angle"])) * np.sin(
+        n * th + got["w2_phase"])
+    assert mine == pytest.approx(fmu, abs=1e-6 * A)
+    assert got["w2_second_harmonic_amplitude"] == pytest.approx(A * m / 2)
+
+
+def test_identify_finds_a_hidden_plant_with_a_modulated_w2() -> None:
+    truth = {**hidden_plant(3), "w2_modulation": 0.2, "w2_pad_angle": 0.9}
+    u_v, speed = excitation_inputs()
+    fit = identify(simulated_log(truth, 11, u_v, speed))
+    for name in ("k_pc", "k_po", "k_dc", "u_zero", "valve_omega", "valve_zeta", "valve_zeta_fall", "w2_amplitude",
+                 "w2_order"):
+        assert fit.values[name] == pytest.approx(truth.get(name, 1.0 if name == "w2_order" else 7.0), rel=REL), name
+    for name in ("dead_time", "dead_time_fall"):
+        assert abs(fit.values[name] - truth[name]) < DEAD, name
+    assert fit.values["w2_modulation"] == pytest.approx(0.2, abs=0.01)
+    assert fit.values["w2_pad_angle"] == pytest.approx(0.9, abs=0.05)
+    assert fit.values["w2_phase"] == pytest.approx(truth["w2_phase"], abs=0.01)
+    assert fit.values["w2_second_harmonic_amplitude"] == pytest.approx(0.2 * 1.5e5 / 2, rel=REL)
+    # the residual is the noise, and white
+    assert fit.rms["p_c"] == pytest.approx(DEFAULT_NOISE["p_c"], rel=0.05)
+    assert fit.ljung_box["p_c"][1] > 0.01 and fit.ljung_box["p_o"][1] > 0.01
+    # the 95 % intervals cover the truth for nearly every parameter
+    checked = [n for n in ("k_pc", "k_po", "k_dc", "dead_time", "dead_time_fall", "valve_omega", "valve_zeta",
+                           "valve_zeta_fall", "w2_phase", "w2_modulation", "w2_pad_angle") if n in truth]
+    covered = [n for n in checked if fit.ci95[n][0] <= truth[n] <= fit.ci95[n][1]]
+    assert len(covered) >= len(checked) - 2, set(checked) - set(covered)
+    # w1 apart from u_zero only where a pressure stays at commands below the valve's zero
+    # (here w2's constant at standstill holds one); the truth is 0
+    assert set(fit.unidentified) <= {"w1"}
+    if "w1" not in fit.unidentified:
+        assert fit.ci95["w1"][0] - 0.01 <= 0.0 <= fit.ci95["w1"][1] + 0.01
+
+
+def test_identify_cli_warns_once_per_parameter_the_log_cannot_identify(tmp_path: Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """Rising steps at standstill only: no falling dead time or damping, no w2."""
+    u_v = np.full(3001, 7.0)
+    for at, volts in ((300, 8.0), (1100, 9.0), (1900, 9.5)):
+        u_v[at:] = volts
+    truth = hidden_plant(4)
+    log = simulated_log({**truth, "w2_amplitude": 0.0}, 5, u_v, np.zeros_like(u_v))
+    fit_file = tmp_path / "fit.toml"
+    assert main(["identify", str(write_csv(log, tmp_path / "timeseries.csv")), "-o", str(fit_file)]) == 0
+    err = capsys.readouterr().err
+    warned = [line.split(" not identifiable")[0].rsplit(" ", 1)[1] for line in err.splitlines() if "warning:" in line]
+    assert sorted(warned) == sorted({"dead_time_fall", "valve_zeta_fall", "w1", "w2_order", "w2_amplitude", "w2_phase",
+                                     "w2_modulation", "w2_pad_angle", "w2_second_harmonic_amplitude",
+                                     "w2_second_harmonic_phase"})
+    values = load_parameter_set(str(fit_file))
+    assert float(values["k_dc"]) == pytest.approx(truth["k_dc"], rel=REL)
+    assert abs(float(values["dead_time"]) - truth["dead_time"]) < DEAD
+    assert (tmp_path / "fit.png").stat().st_size > 10_000
+    # and the design takes the file
+    assert main(["design", "--plant", str(fit_file), "-o", str(tmp_path / "design.json")]) == 0
+    assert "mode 2: loop-aware" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("header", "message"), [
+    ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa]", "no p_o column"),
+    ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [MPa],plant.p_o [Pa]", "in 'MPa', expected 'Pa'"),
+])
+def test_identify_cli_bad_log_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                     header: str, message: str) -> None:
+    path = tmp_path / "timeseries.csv"
+    n = header.count(",") + 1
+    path.write_text(header + "\n" + "".join(",".join([f"{k * 1e-3:g}"] + ["0"] * (n - 1)) + "\n" for k in range(200)))
+    assert main(["identify", str(path), "-o", str(tmp_path / "fit.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and str(path) in err[0]
+
+
+def test_a_rig_log_is_aligned_as_the_rig_received_it(tmp_path: Path) -> None:
+    """Lock-step feedback answers the command of its own row (shift 1); the speed set point
+    goes out every 10 ms, DBC-quantized, and acts a period after the valve command."""
+    path = tmp_path / "timeseries.csv"
+    rows = ["time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa],plant.p_o [Pa],plant.loop_delay [s]"]
+    rows += [f"{k * 1e-3:g},7.00013,{20.944 if k >= 100 else 0.0},0,0,0.001" for k in range(300)]
+    path.write_text("\n".join(rows) + "\n")
+    log = read_log(path)
+    assert log.feedback_shift == 1
+    assert log.u_v[0] == pytest.approx(7.0002)  # 0.2 mV resolution
+    assert log.shaft_speed[100] == 0.0 and log.shaft_speed[101] == pytest.approx(20.94)
+
+
+def test_the_schemas_mode2_names_are_the_designs() -> None:
+    assert MODE2_DESIGN_NAMES == controller_defaults.MODE2_DESIGN_NAMES
