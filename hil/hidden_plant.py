@@ -3,8 +3,9 @@
 :func:`hidden_plant` draws, from a seed, a plant that is not the paper's: k_pc, k_po and
 k_dc each uniform within +-30 % of the paper's values, a second-order valve (omega 35-70
 rad/s, damping 0.3-0.7 rising and 0.8-1.3 falling), dead times 15-30 ms rising and falling
-(asymmetric), and the paper's u_zero, w1 = 0 and w2 (0.15 MPa, order 1, no modulation)
-with a random phase. The same seed gives the same plant
+(asymmetric), and the paper's u_zero, w1 = 0 and w2 (0.15 MPa, order 1, phase 0, no
+modulation: zero at standstill, as in the shipped scenarios; a random phase would put a
+constant of up to 0.15 MPa on p_c at 0 rpm, which the paper's controller does not reject). The same seed gives the same plant
 on every machine (numpy's PCG64), so a test or benchmark compares a fit with the truth
 without reading it from the run.
 
@@ -14,8 +15,6 @@ gets the values as its plant's start values, and its sensor noise as usual from
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -46,5 +45,4 @@ def hidden_plant(seed: int) -> dict[str, float | int | bool]:
         "dead_time_fall": float(rng.uniform(*DEAD_TIME_RANGE)),
         "dead_time_asymmetric": True,
         "w2_amplitude": float(PLANT_STARTS["w2_amplitude"]),
-        "w2_phase": float(rng.uniform(-math.pi, math.pi)),
     }

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +41,7 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 from scipy.stats import chi2
 
+from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 from smartbrake.hil.identify_log import PlantLog
@@ -214,12 +215,15 @@ class Fit:
     p_c_fit: np.ndarray
     p_o_fit: np.ndarray
     fmu_runs: int
-    cost_history: list[float] = field(default_factory=list)
+    valve_order: int = 2
 
     def parameter_set(self) -> dict[str, ParameterValue]:
         """The FMU parameters of the fit, as ``[plant] parameter_set`` applies them."""
         out: dict[str, ParameterValue] = {k: v for k, v in self.values.items() if k not in NOT_FMU}
-        out.update(valve_order=2, dead_time_asymmetric=True)
+        if self.valve_order == 1:
+            for name in ("valve_omega", "valve_zeta", "valve_zeta_fall"):
+                out.pop(name)
+        out.update(valve_order=self.valve_order, dead_time_asymmetric=True)
         return out
 
 
@@ -361,12 +365,22 @@ def _identify(log: PlantLog, model: PlantModel, say: Progress) -> Fit:
     scale = np.array([PARAMETERS[INDEX[n]].scale for n in free_all])
     r4 = least_squares(residual, x0, bounds=_bounds(free_all), x_scale=scale, diff_step=np.full(len(free_all), 1e-5),
                        args=(free_all, current, everywhere), xtol=1e-10, ftol=1e-10, max_nfev=20 * len(free_all))
+    # polish by Levenberg-Marquardt from there (inside the bounds): the trust-region steps stop
+    # on a small decrease of the cost while k_dc and u_zero still move along their valley
+    x4 = _clip(r4.x, free_all)
+    r4 = least_squares(residual, x4, method="lm", x_scale=scale, diff_step=np.full(len(free_all), 1e-6),
+                       args=(free_all, current, everywhere), xtol=1e-14, ftol=1e-14, gtol=1e-14,
+                       max_nfev=6 * (len(free_all) + 1))
+    lo, hi = _bounds(free_all)
+    if not np.all((r4.x > lo) & (r4.x < hi)):
+        raise InputError("identify: the fit left the parameters' physical bounds; the log does not fit this plant model")
     current.update({n: float(v) for n, v in zip(free_all, r4.x, strict=True)})
+    say(f"identify: stage 4 status {r4.status}, nfev {r4.nfev}, optimality {r4.optimality:.3g}")
 
     # statistics: residual variance, covariance from the Jacobian, delta method
     dof = max(2 * n_used - len(free_all), 1)
     s2 = float(2.0 * r4.cost / dof)
-    J = np.asarray(r4.jac, dtype=float)
+    J = _jacobian(lambda x: residual(x, free_all, current, everywhere), r4.x, free_all)
     cov = s2 * np.linalg.pinv(J.T @ J)
     fixed = {n: current[n] for n in why}
     values, ci = _report(current, free_all, cov)
@@ -379,13 +393,35 @@ def _identify(log: PlantLog, model: PlantModel, say: Progress) -> Fit:
     if "w2_pad_angle" not in why and values["w2_second_harmonic_amplitude"] < 0.5 * (
             ci["w2_second_harmonic_amplitude"][1] - ci["w2_second_harmonic_amplitude"][0]):
         why["w2_pad_angle"] = "no second harmonic of w2 above the noise: the modulation is about 0, its angle undefined"
+    valve_order = 2
+    if "valve_omega" in free_all and current["valve_omega"] > 0.5 * PARAMETERS[INDEX["valve_omega"]].upper:
+        valve_order = 1  # as fast as the fit allows: the log sees no second-order valve
+        for name in ("valve_omega", "valve_zeta", "valve_zeta_fall"):
+            why[name] = "the valve responds as a first-order one (omega at its bound): valve_order = 1"
     p_c, p_o = simulated(np.zeros(0), [], current)
     r_c, r_o = y_c - p_c, y_o - p_o
     return Fit(log=log, values=values, ci95=ci, unidentified=why, fixed=fixed,
                rms={"p_c": float(np.sqrt(np.mean(r_c**2))), "p_o": float(np.sqrt(np.mean(r_o**2)))},
                noise={"p_c": sigma_c, "p_o": sigma_o},
                ljung_box={"p_c": ljung_box(r_c), "p_o": ljung_box(r_o)},
-               p_c_fit=p_c, p_o_fit=p_o, fmu_runs=model.runs)
+               p_c_fit=p_c, p_o_fit=p_o, fmu_runs=model.runs, valve_order=valve_order)
+
+
+#: Relative step (of each parameter's typical size) of the Jacobian behind the intervals:
+#: large enough to step over the small jumps the dead times make where commands that a
+#: shorter falling dead time lets overtake each other reorder (the chirp's turns).
+JACOBIAN_STEP = 5e-3
+
+
+def _jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, free: Sequence[str]) -> np.ndarray:
+    """Central differences of the weighted residual at the solution (2 runs per parameter)."""
+    cols = []
+    for i, name in enumerate(free):
+        h = JACOBIAN_STEP * PARAMETERS[INDEX[name]].scale
+        dx = np.zeros(len(x))
+        dx[i] = h
+        cols.append((fun(x + dx) - fun(x - dx)) / (2.0 * h))
+    return np.column_stack(cols)
 
 
 def _report(current: Mapping[str, float], free: Sequence[str], cov: np.ndarray

@@ -43,7 +43,7 @@ def fit_toml(fit: Fit) -> str:
         "# Apply with [plant] parameter_set = \"<this file>\"; the [identify] table is information only.",
         f'description = "identified from {Path(log.source).name}: residual RMS p_c {fit.rms["p_c"] / 1e3:.3g} kPa, '
         f'p_o {fit.rms["p_o"] / 1e3:.3g} kPa"',
-        "valve_order = 2",
+        f"valve_order = {fit.valve_order}",
         "dead_time_asymmetric = true",
     ]
     for name, value in fit.parameter_set().items():

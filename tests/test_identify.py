@@ -77,7 +77,7 @@ def test_w2_mapping_reproduces_the_fmus_disturbance() -> None:
 
 
 def test_identify_finds_a_hidden_plant_with_a_modulated_w2() -> None:
-    truth = {**hidden_plant(3), "w2_modulation": 0.2, "w2_pad_angle": 0.9}
+    truth = {**hidden_plant(3), "w2_phase": 0.6, "w2_modulation": 0.2, "w2_pad_angle": 0.9}
     u_v, speed = excitation_inputs()
     fit = identify(simulated_log(truth, 11, u_v, speed))
     for name in ("k_pc", "k_po", "k_dc", "u_zero", "valve_omega", "valve_zeta", "valve_zeta_fall", "w2_amplitude",

@@ -1,0 +1,135 @@
+"""The whole user flow, from a rig to its controller, against the emulated rig in lock-step.
+
+The emulator runs a plant with hidden parameters (:func:`hidden_plant`, seed 7: k_pc,
+k_po, k_dc within +-30 %, dead times 15-30 ms, a second-order valve) and the rig's sensor
+noise. Then, as a user would:
+
+1. ``smartbrake run`` the shipped ``identify_excitation.toml`` against it;
+2. ``smartbrake identify`` its ``timeseries.csv`` -> ``fit.toml``;
+3. ``smartbrake design --plant fit.toml`` -> ``fit.json`` (and the mode-2 schedule);
+4. the tracking and mode-2 scenarios, with that design, pass against the emulator.
+
+Goals (issue 15): the mode-2 residual is at most 0.15 x mode 1's, and the tracking RMS at
+most 1.2 x what the design for the true plant gives on it (the truth written as a
+parameter-set file, designed by the same command). Everything is lock-step, so no figure
+depends on this machine's timing. ``pytest -s`` prints the figures.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import smartbrake.scenarios
+from smartbrake.cli import main
+from smartbrake.hil.hidden_plant import hidden_plant
+
+SCENARIOS = Path(smartbrake.scenarios.__file__).parent
+SEED = 7
+RIG = f"""[plant]
+kind = "rig"
+emulator = true
+real_time = false
+transport = "virtual"
+noise_seed = {SEED}
+hidden_plant = {SEED}
+"""
+TRACKING = """name = "{name}"
+duration = "2.5 s"
+communication_step = "1 ms"
+{rig}
+[controller]
+mode = 1
+design = "{design}"
+
+[inputs.p_ref]
+kind = "steps"
+initial = 0
+steps = [["0.5 s", "0.2 MPa"], ["1.5 s", "0.4 MPa"]]
+
+[[checks]]
+name = "tracking RMS"
+metric = "rms_error"
+t_start = "0.5 s"
+max = "60 kPa"
+
+[[checks]]
+name = "steady state at 0.4 MPa"
+metric = "steady_state_error"
+t_start = "2.1 s"
+min = "-10 kPa"
+max = "10 kPa"
+"""
+W2 = """name = "{name}"
+duration = "3 s"
+communication_step = "1 ms"
+{rig}
+[controller]
+mode = {mode}
+design = "{design}"
+{mode2}
+[inputs.p_ref]
+kind = "constant"
+value = "0.7 MPa"
+
+[inputs.shaft_speed]
+kind = "constant"
+value = "400 rpm"
+
+[[checks]]
+name = "residual at 400 rpm"
+metric = "peak_to_peak"
+signal = "p_c"
+t_start = "2 s"
+t_end = "3 s"
+max = "{bound}"
+"""
+
+
+def run(path: Path, out: Path) -> dict:
+    code = main(["run", str(path), "-o", str(out)])
+    (summary,) = out.glob("*/summary.json")
+    data = json.loads(summary.read_text())
+    assert code == 0, [c for c in data["checks"] if not c["passed"]] or data.get("error")
+    return data
+
+
+def metric(summary: dict, name: str) -> float:
+    (check,) = [c for c in summary["checks"] if c["name"] == name]
+    return float(check["value"])
+
+
+def test_from_the_rig_to_its_controller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    excitation = (SCENARIOS / "identify_excitation.toml").read_text()
+    rig_block = excitation[excitation.index("\n[plant]\n") + 1:excitation.index("\n[controller]\n") + 1]
+    (tmp_path / "excitation.toml").write_text(excitation.replace(rig_block, RIG + "\n"))
+    run(tmp_path / "excitation.toml", tmp_path / "excitation")
+    (log,) = (tmp_path / "excitation").glob("*/timeseries.csv")
+
+    assert main(["identify", str(log), "-o", str(tmp_path / "fit.toml")]) == 0
+    truth = hidden_plant(SEED)
+    (tmp_path / "truth.toml").write_text("".join(
+        f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v)}\n" for k, v in truth.items()))
+    for plant in ("fit", "truth"):
+        assert main(["design", "--plant", str(tmp_path / f"{plant}.toml"), "-o", str(tmp_path / f"{plant}.json")]) == 0
+
+    rms = {}
+    for plant in ("fit", "truth"):
+        path = tmp_path / f"tracking_{plant}.toml"
+        path.write_text(TRACKING.format(name=f"tracking-{plant}", rig=RIG, design=f"{plant}.json"))
+        rms[plant] = metric(run(path, tmp_path / f"tracking_{plant}"), "tracking RMS")
+    residual = {}
+    for mode, mode2 in ((1, ""), (2, 'mode2_design = "fit.toml"')):
+        path = tmp_path / f"mode{mode}.toml"
+        path.write_text(W2.format(name=f"w2-mode{mode}", rig=RIG, mode=mode, design="fit.json", mode2=mode2,
+                                  bound="1 MPa"))
+        residual[mode] = metric(run(path, tmp_path / f"mode{mode}"), "residual at 400 rpm")
+    with capsys.disabled():
+        print(f"\nend to end (hidden plant {SEED}): tracking RMS {rms['fit'] / 1e3:.2f} kPa with the fitted design, "
+              f"{rms['truth'] / 1e3:.2f} kPa with the true plant's: ratio {rms['fit'] / rms['truth']:.3f} (goal <= 1.2); "
+              f"w2 residual at 400 rpm mode 1 {residual[1] / 1e3:.1f} kPa, mode 2 {residual[2] / 1e3:.2f} kPa: "
+              f"ratio {residual[2] / residual[1]:.3f} (goal <= 0.15)")
+    assert rms["fit"] <= 1.2 * rms["truth"]
+    assert residual[2] <= 0.15 * residual[1]
