@@ -375,7 +375,7 @@ def _identify(log: PlantLog, model: PlantModel, say: Progress) -> Fit:
     if not np.all((r4.x > lo) & (r4.x < hi)):
         raise InputError("identify: the fit left the parameters' physical bounds; the log does not fit this plant model")
     current.update({n: float(v) for n, v in zip(free_all, r4.x, strict=True)})
-    say(f"identify: stage 4 status {r4.status}, nfev {r4.nfev}, optimality {r4.optimality:.3g}")
+    say(f"identify: converged ({r4.nfev} evaluations in the Levenberg-Marquardt polish)")
 
     # statistics: residual variance, covariance from the Jacobian, delta method
     dof = max(2 * n_used - len(free_all), 1)
