@@ -25,6 +25,7 @@ import pytest
 import smartbrake.scenarios
 from smartbrake.cli import main
 from smartbrake.hil.hidden_plant import hidden_plant
+from smartbrake.hil.identify_log import read_log
 
 SCENARIOS = Path(smartbrake.scenarios.__file__).parent
 SEED = 7
@@ -107,6 +108,10 @@ def test_from_the_rig_to_its_controller(tmp_path: Path, capsys: pytest.CaptureFi
     (tmp_path / "excitation.toml").write_text(excitation.replace(rig_block, RIG + "\n"))
     run(tmp_path / "excitation.toml", tmp_path / "excitation")
     (log,) = (tmp_path / "excitation").glob("*/timeseries.csv")
+    # the run's MF4 holds the same log (float32 channels: the valve command within one DBC quantum)
+    csv_log, mf4_log = read_log(log), read_log(log.with_suffix(".mf4"))
+    assert mf4_log.feedback_shift == csv_log.feedback_shift == 1
+    assert mf4_log.p_c == pytest.approx(csv_log.p_c) and mf4_log.u_v == pytest.approx(csv_log.u_v, abs=2.1e-4)
 
     assert main(["identify", str(log), "-o", str(tmp_path / "fit.toml")]) == 0
     truth = hidden_plant(SEED)
