@@ -2,8 +2,14 @@
 
 Usage::
 
-    smartbrake design [--k-pc K] [--k-po K] [--k-dc K] [--ts T] [--design-speed W]
-                      [--w2-order N] [--poles Z Z Z Z Z] -o FILE
+    smartbrake design [--plant FIT.toml | --k-pc K --k-po K --k-dc K --w2-order N] [--ts T]
+                      [--design-speed W] [--poles Z Z Z Z Z] -o FILE
+
+``--plant`` takes a plant parameter set (a file from ``smartbrake identify``, or a named
+set such as ``rig-fit``): the paper's controller is designed for its k_pc, k_po, k_dc,
+u_zero and w2 order, and the loop-aware mode-2 schedule for its valve and dead time (a
+scenario applies it with ``[controller] mode2_design = "FIT.toml"`` beside
+``design = "FILE"``).
 
 Values with a unit are read as in a scenario file: a bare number in SI (1/s, Pa/V, s,
 rad/s) or a number with a unit (``--k-dc "0.35 MPa/V"``, ``--design-speed "200 rpm"``).
@@ -23,7 +29,9 @@ from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE_PER_VOLT, RATE, format_quantity
 
+from .cancellation import design_mode2
 from .design import DEFAULT_ESTIMATOR_POLES, design
+from .plant_file import design_keywords, loop_plant, plant_parameters
 
 PROG = "smartbrake design"
 
@@ -60,13 +68,16 @@ def build_parser() -> argparse.ArgumentParser:
     """
     p = Parser(prog=PROG, description="Compute the controller design and write its JSON design file.")
     rate, gain, time, speed = Quantity(RATE), Quantity(PRESSURE_PER_VOLT), Quantity(DURATION), Quantity(ANGULAR_SPEED, 0.0)
-    p.add_argument("--k-pc", type=rate, default=K_PC, metavar="K", help=rate.help("line/caliper constant", f"{K_PC:g} 1/s"))
-    p.add_argument("--k-po", type=rate, default=K_PO, metavar="K", help=rate.help("valve regulation constant", f"{K_PO:g} 1/s"))
-    p.add_argument("--k-dc", type=gain, default=K_DC, metavar="K", help=gain.help("valve gain", f"{K_DC * 1e-6:g} MPa/V"))
+    p.add_argument("--plant", default=None, metavar="FIT.toml",
+                   help="design for this plant parameter set (a smartbrake identify file or a named set) "
+                        "instead of --k-pc, --k-po, --k-dc and --w2-order")
+    p.add_argument("--k-pc", type=rate, default=None, metavar="K", help=rate.help("line/caliper constant", f"{K_PC:g} 1/s"))
+    p.add_argument("--k-po", type=rate, default=None, metavar="K", help=rate.help("valve regulation constant", f"{K_PO:g} 1/s"))
+    p.add_argument("--k-dc", type=gain, default=None, metavar="K", help=gain.help("valve gain", f"{K_DC * 1e-6:g} MPa/V"))
     p.add_argument("--ts", type=time, default=1e-3, metavar="T", help=time.help("sample time", "1 ms"))
     p.add_argument("--design-speed", type=speed, default=0.0, metavar="W",
                    help=speed.help("shaft speed of the w2 model, >= 0", "0, standstill"))
-    p.add_argument("--w2-order", type=finite, default=1.0, metavar="N", help="w2 periods per revolution (default 1)")
+    p.add_argument("--w2-order", type=finite, default=None, metavar="N", help="w2 periods per revolution (default 1)")
     p.add_argument(
         "--poles",
         type=_pole,
@@ -106,16 +117,19 @@ def design_command(args: list[str]) -> int:
         return 2
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
+    plant_options = {"k_pc": ns.k_pc, "k_po": ns.k_po, "k_dc": ns.k_dc, "w2_order": ns.w2_order}
+    given = [_OPTION_OF[k] for k, v in plant_options.items() if v is not None]
+    if ns.plant is not None and given:
+        print(f"{PROG}: error: --plant: give the plant's parameter set or {', '.join(given)}, not both", file=sys.stderr)
+        return 2
     try:
-        d = design(
-            k_pc=ns.k_pc,
-            k_po=ns.k_po,
-            k_dc=ns.k_dc * 1e-6,  # design() takes the paper's MPa/V
-            Ts=ns.ts,
-            design_speed=ns.design_speed,
-            w2_order=ns.w2_order,
-            estimator_poles=ns.poles,
-        )
+        plant = plant_parameters(ns.plant) if ns.plant is not None else {}
+        keywords = design_keywords(plant) if ns.plant is not None else {
+            "k_pc": K_PC if ns.k_pc is None else ns.k_pc, "k_po": K_PO if ns.k_po is None else ns.k_po,
+            # design() takes the paper's MPa/V
+            "k_dc": (K_DC if ns.k_dc is None else ns.k_dc) * 1e-6, "w2_order": 1.0 if ns.w2_order is None else ns.w2_order}
+        d = design(Ts=ns.ts, design_speed=ns.design_speed, estimator_poles=ns.poles, **keywords)
+        mode2 = design_mode2(d, loop_plant=loop_plant(plant)) if ns.plant is not None else None
     except InputError as exc:
         message = str(exc)
         option = _option_for(message)
@@ -129,4 +143,13 @@ def design_command(args: list[str]) -> int:
     gains = ", ".join(f"{k:.4g}" for k in d.K)
     print(f"wrote {ns.output}: K = [{gains}] V/MPa, N_bar = {d.N_bar:.4g} V/MPa, "
           f"design speed {format_quantity(ns.design_speed, 'rad/s')}, Ts = {ns.ts * 1e3:g} ms")
+    if mode2 is not None:
+        inputs = d.inputs
+        lp = loop_plant(plant)
+        valve = f"valve omega {lp.valve.omega:.4g} rad/s, zeta {lp.valve.zeta:.3g}" if lp.valve else "first-order valve"
+        print(f"  for the plant {ns.plant}: k_pc {inputs.k_pc:.4g} 1/s, k_po {inputs.k_po:.4g} 1/s, "
+              f"k_dc {inputs.k_dc:.4g} MPa/V, u_zero {inputs.u_zero:.4g} V, w2 order {inputs.w2_order:.4g}")
+        print(f"  mode 2: loop-aware for {valve}, dead time {lp.dead_time * 1e3:.3g} ms "
+              f"({len(mode2.omega)} schedule points); a scenario applies it with "
+              f'design = "{ns.output}" and mode2_design = "{ns.plant}"')
     return 0

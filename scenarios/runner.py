@@ -41,6 +41,7 @@ from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
 from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.stop_signals import interrupted
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, HIL_CONTROLLER_INPUTS, closed_loop
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
@@ -341,7 +342,7 @@ class Runner:
         self._checked: dict[tuple[str, Path], CheckedFMU] = {}
         self.keep_loaded = keep_loaded
         self._kept: dict[tuple[str, Path, bool], FMUSlot] = {}
-        self._designs: dict[tuple[Any, ...], tuple[str, dict[str, Any], dict[str, float]]] = {}
+        self._designs: dict[tuple[Any, ...], tuple[str, dict[str, Any], dict[str, float], Design]] = {}
 
     def fmu(self, identifier: str) -> FmuFile:
         """The built FMU ``identifier`` (built into ``fmu_dir``, or taken from the FMU cache, on first use)."""
@@ -446,13 +447,14 @@ class Runner:
     def _run(self, scenario: Scenario, overrides: Overrides, can_log: Path | None, stream: Path | None,
              outcome: Outcome) -> None:
         plant = scenario.plant
-        plant_parameters = plant_values(plant.parameter_set, plant.parameters.values())
+        hidden = hidden_plant(plant.hidden_plant) if isinstance(plant, RigPlant) and plant.hidden_plant is not None else {}
+        plant_parameters = {**hidden, **plant_values(plant.parameter_set, plant.parameters.values())}
         plant_parameters.update(overrides.plant)
-        origin, design_dict, design_values = self._controller_design(scenario, overrides.design)
+        origin, design_dict, design_values, design = self._controller_design(scenario, overrides.design)
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}
         mode2_parameters: dict[str, Any] = {}
         if scenario.controller.mode2_design is not None:
-            mode2_parameters = named_mode2_design(scenario.controller.mode2_design)
+            mode2_parameters = named_mode2_design(scenario.controller.mode2_design, base=design)
         controller_parameters.update(scenario.controller.parameters.values())
         controller_parameters.update(overrides.controller)
         outcome.plant_parameters = plant_parameters
@@ -493,9 +495,9 @@ class Runner:
         outcome.result = result
 
     def _controller_design(self, scenario: Scenario, overrides: Mapping[str, Any]
-                           ) -> tuple[str, dict[str, Any], dict[str, float]]:
-        """The design of a run: where it came from, ``Design.to_dict()``, and the controller parameters
-        that set it (empty for the FMU's built-in default). Computed once per design source and
+                           ) -> tuple[str, dict[str, Any], dict[str, float], Design]:
+        """The design of a run: where it came from, ``Design.to_dict()``, the controller parameters
+        that set it (empty for the FMU's built-in default), and the design itself. Computed once per design source and
         overrides: the runs of a sweep that varies no design input share it."""
         source = scenario.controller.design
         source_key = (str(source) if isinstance(source, Path) or source is None
@@ -503,9 +505,9 @@ class Runner:
         key = (source_key, *sorted(overrides.items()))
         if key not in self._designs:
             design, origin, set_design = _design(scenario, overrides)
-            self._designs[key] = (origin, design.to_dict(), design_parameters(design) if set_design else {})
-        origin, as_dict, values = self._designs[key]
-        return origin, dict(as_dict), dict(values)  # new top-level dicts: a run may add keys to its own
+            self._designs[key] = (origin, design.to_dict(), design_parameters(design) if set_design else {}, design)
+        origin, as_dict, values, design = self._designs[key]
+        return origin, dict(as_dict), dict(values), design  # new top-level dicts: a run may add keys to its own
 
     def _rig_lockstep(self, plant: FmuPlant | RigPlant) -> bool:
         """Whether a rig run is in lock-step: the emulator unless real time is asked for; a real rig never."""

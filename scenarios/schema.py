@@ -32,6 +32,8 @@ from pydantic import (
     model_validator,
 )
 
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.parameter_sets import is_parameter_file, load_parameter_set
 from smartbrake.hil.faults import FaultKind, FaultSpec
 from smartbrake.units import (
     ANGULAR_SPEED,
@@ -129,13 +131,22 @@ class FmuPlant(Strict):
 
     @field_validator("parameter_set")
     @classmethod
-    def _known_set(cls, name: str | None) -> str | None:
-        return _known_parameter_set(name)
+    def _known_set(cls, name: str | None, info: ValidationInfo) -> str | None:
+        return _known_parameter_set(name, info)
 
 
-def _known_parameter_set(name: str | None) -> str | None:
+def _known_parameter_set(name: str | None, info: ValidationInfo) -> str | None:
+    """A named set, or a parameter-set file (``*.toml``, relative to the scenario) as its resolved path."""
+    if name is not None and is_parameter_file(name):
+        path = str(_resolve_path(Path(name), info, "parameter-set file"))
+        try:
+            load_parameter_set(path)
+        except InputError as exc:
+            raise ValueError(str(exc)) from None
+        return path
     if name is not None and name not in PARAMETER_SETS:
-        raise ValueError(f"unknown parameter set {name!r}; known: {', '.join(PARAMETER_SETS) or 'none'}")
+        raise ValueError(f"unknown parameter set {name!r}; known: {', '.join(PARAMETER_SETS) or 'none'} "
+                         "(or a .toml file)")
     return name
 
 
@@ -206,11 +217,14 @@ class RigPlant(Strict):
     watchdog: Duration = Field(default=0.01, gt=0)
     parameter_set: str | None = None
     parameters: PlantParameters = Field(default_factory=KeyedTable)
+    #: The emulator's plant has hidden parameters drawn from this seed
+    #: (:func:`smartbrake.hil.hidden_plant.hidden_plant`); ``parameters`` override them.
+    hidden_plant: int | None = Field(default=None, ge=0)
 
     @field_validator("parameter_set")
     @classmethod
-    def _known_set(cls, name: str | None) -> str | None:
-        return _known_parameter_set(name)
+    def _known_set(cls, name: str | None, info: ValidationInfo) -> str | None:
+        return _known_parameter_set(name, info)
 
 
 Plant = Annotated[FmuPlant | RigPlant, Field(discriminator="kind")]
@@ -223,6 +237,12 @@ def _design_kind(value: Any) -> str:
     return "<table>" if isinstance(value, dict | DesignTable) else "<file>"
 
 
+#: The named mode-2 designs (``controller_defaults.MODE2_DESIGN_NAMES``, which imports the
+#: design maths: not imported here, so that reading a scenario stays cheap; a test checks
+#: that the two agree).
+MODE2_DESIGN_NAMES: tuple[str, ...] = ("paper", "rig-fit")
+
+
 class Controller(Strict):
     """``[controller]``: the ``BrakeController`` FMU.
 
@@ -230,13 +250,15 @@ class Controller(Strict):
     rejection, 2 with w2 cancellation. ``design``: a design file (path, relative to
     the scenario) or a ``[controller.design]`` table of design inputs; none means the
     controller's shipped default design. ``mode2_design``: the named w2-cancellation
-    design (``"paper"``, the default, or ``"rig-fit"`` for the rig-fit plant), applied
-    as parameter values.
+    design (``"paper"``, the default, or ``"rig-fit"`` for the rig-fit plant), or a
+    parameter-set file (``*.toml``, relative to the scenario, e.g. from ``smartbrake
+    identify``) to make it loop-aware for that plant on the scenario's ``design``;
+    applied as parameter values.
     """
 
     fmu: Path | None = None
     mode: Literal[0, 1, 2] = 1
-    mode2_design: Literal["paper", "rig-fit"] | None = None
+    mode2_design: str | None = None
     design: (
         Annotated[
             Union[Annotated[Path, Tag("<file>")], Annotated[DesignTable, Tag("<table>")]],  # noqa: UP007
@@ -250,6 +272,16 @@ class Controller(Strict):
     @classmethod
     def _fmu_exists(cls, path: Path | None, info: ValidationInfo) -> Path | None:
         return None if path is None else _resolve_path(path, info, "FMU")
+
+    @field_validator("mode2_design")
+    @classmethod
+    def _known_mode2_design(cls, name: str | None, info: ValidationInfo) -> str | None:
+        if name is None or name in MODE2_DESIGN_NAMES:
+            return name
+        if is_parameter_file(name):
+            return _known_parameter_set(name, info)
+        known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
+        raise ValueError(f"unknown mode-2 design {name!r}: one of {known}, or a parameter-set file (.toml)")
 
     @field_validator("design")
     @classmethod
