@@ -21,9 +21,10 @@ the collector: 0 expected).
 Then the per-period CPU cost of the master's side of a HIL period, part by part, measured
 in the same process with ``perf_counter_ns`` (best of 5 batches: what a part costs when
 nothing preempts it) and ``thread_time_ns`` (CPU time of all batches): encode (frame
-layout + ``can.Message``), E2E (protect + check), decode (layout + range check +
-dataclass), controller (the controller FMU's set_inputs/do_step/get_outputs), record
-(a recorder row and the rig slot's sample buffers). "before" is cantools' generic
+layout + ``can.Message``), decode (layout + range check + dataclass), E2E CRC (the CRCs
+of one protect and one check), E2E state (protect and check whole, the same logic before
+and after), controller (the controller FMU's set_inputs/do_step/get_outputs), record (a
+recorder row and the rig slot's sample buffers). "before" is cantools' generic
 ``Message.encode``/``decode`` per frame and the CRC over a concatenated copy, the path
 the codec had; "after" is the compiled layout and the table CRC without copies. With the
 in-process emulator the rig side adds one more encode, decode and E2E pair per period.
@@ -40,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import itertools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -49,7 +51,7 @@ import numpy as np
 
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.codec import load_database, read_e2e_config
-from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2EProtector, crc8h2f
+from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2EProtector, compute_crc, crc8h2f
 from smartbrake.hil.layout import FrameLayout
 from smartbrake.hil.messages import RigFeedback, ValveCommand
 from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer, Samples, percentiles, sleep_until
@@ -142,14 +144,19 @@ def breakdown(controller: Path, step_ns: int, n: int) -> dict[str, tuple[tuple[f
 
     payload = vc_layout.encode((7.5, 1, 0))
 
-    def e2e_after(i: int) -> object:
-        protector.protect(payload)
-        return checker.check(feedback[i], i)
+    def crc_after(i: int) -> object:  # the CRCs of one protect and one check
+        compute_crc(payload, i & 0xF, vc_config)
+        data = feedback[i]
+        return data[0] == compute_crc(data, data[1] & 0xF, fb_config)
 
-    def e2e_before(i: int) -> object:  # the CRC over a concatenated copy, as the codec had it
+    def crc_before(i: int) -> object:  # the same over a concatenated copy, as the codec had it
         crc8h2f(bytes(payload[1:]) + bytes((vc_config.data_id_list[i & 0xF],)))
         data = feedback[i]
         return data[0] == crc8h2f(bytes(data[1:]) + bytes((fb_config.data_id_list[data[1] & 0xF],)))
+
+    def e2e_state(i: int) -> object:  # protect and check whole: counter, CRC, classification, counts
+        protector.protect(payload)
+        return checker.check(feedback[i], i)
 
     def decode_after(i: int) -> object:
         values = fb_layout.decode(feedback[i])
@@ -164,10 +171,11 @@ def breakdown(controller: Path, step_ns: int, n: int) -> dict[str, tuple[tuple[f
     slot = controller_fmu_slot(controller)
     slot.start(0, step_ns, {})
     inputs = np.array([0.4e6, 0.3e6, 0.2e6, 0.0, U_ZERO])
+    steps = itertools.count()  # the FMU's time goes on over the batches
 
     def control(i: int) -> object:
         slot.set_inputs(inputs)
-        slot.do_step(i * step_ns, step_ns)
+        slot.do_step(next(steps) * step_ns, step_ns)
         return slot.get_outputs()
 
     columns = [f"c{j}" for j in range(36)]  # time, 3 signals, 7 controller and 21 rig outputs, margin
@@ -182,12 +190,14 @@ def breakdown(controller: Path, step_ns: int, n: int) -> dict[str, tuple[tuple[f
 
     try:
         parts = {"encode": (cost(encode_before, n), cost(encode_after, n)),
-                 "E2E": (cost(e2e_before, n), cost(e2e_after, n)),
+                 "E2E CRC": (cost(crc_before, n), cost(crc_after, n)),
                  "decode": (cost(decode_before, n), cost(decode_after, n))}
+        e2e_cost = cost(e2e_state, n)
         control_cost = cost(control, n)
         record_cost = cost(record, n)
     finally:
         slot.stop()
+    parts["E2E state"] = (e2e_cost, e2e_cost)  # the same logic before and after (only its CRC changed)
     parts["controller"] = (control_cost, control_cost)
     parts["record"] = (record_cost, record_cost)
     return parts
@@ -236,14 +246,14 @@ def main() -> None:
     print(f"goal ratios: missed slots hil / nanosleep = {missed_ratio} (goal <= 1.2; {h['missed']} vs {bare_missed}); "
           f"loop delay p50 = {h['loop_delay_p50'] * 1e3:.3f} ms (goal <= 0.15 ms)")
     print(f"per-period cost of the master's side, ns per period (best of 5 batches of {args.calls} / CPU time):")
-    print(f"{'part':<11} {'before best':>12} {'before CPU':>11} {'after best':>11} {'after CPU':>10} {'before/after':>13}")
+    print(f"{'part':<11} {'before best':>12} {'before CPU':>11} {'after best':>11} {'after CPU':>10} {'CPU ratio':>13}")
     total = [0.0, 0.0, 0.0, 0.0]
     for part, (before, after) in breakdown(args.controller_fmu, step_ns, args.calls).items():
         total = [a + b for a, b in zip(total, (*before, *after), strict=True)]
         print(f"{part:<11} {before[0]:>12.0f} {before[1]:>11.0f} {after[0]:>11.0f} {after[1]:>10.0f} "
-              f"{before[0] / after[0]:>12.2f}x")
+              f"{before[1] / after[1]:>12.2f}x")
     print(f"{'total':<11} {total[0]:>12.0f} {total[1]:>11.0f} {total[2]:>11.0f} {total[3]:>10.0f} "
-          f"{total[0] / total[2]:>12.2f}x  ({total[2] / step_ns * 100:.1f} % of the period after, best)")
+          f"{total[1] / total[3]:>12.2f}x  ({total[3] / step_ns * 100:.1f} % of the period after, CPU)")
 
 
 if __name__ == "__main__":
