@@ -62,8 +62,18 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``b = b - g (E_re k_im + E_im k_re)`` (``[k_re, k_im] = kappa_inv``); then if
     ``(a - 1)^2 + b^2 > c_max^2`` scale ``a - 1`` and ``b`` by ``c_max / sqrt(...)``.
 
+(h) stale feedback (``feedback_age > feedback_age_max``; cancellation docstring, 10): (d)
+    predicts only (``x_hat = x_bar``), (e') predicts only (``d = 0``), (g) is skipped;
+(i) harmonics ``h = 2 .. adapt_harmonics`` (cancellation docstring, 9): ``z = q / |q|``,
+    ``u_h = sg Re(U_h z^h)`` added to ``u_ff`` and to the delayed part ``u_La``, the shrink
+    of (f) on ``|u_L + j u_q| + sum sg |U_h|``; in (g), after ``c``, each ``U_h`` takes its
+    Newton step with :meth:`Mode2Reference.loop_response` at ``h omega``;
+(j) the phase search (cancellation docstring, 8; :class:`PhaseSearch`) after the steps of
+    (g) and (i), on every tick of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard
+    trips only once it has rejected three candidates.
+
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
-``guard = 1``, monitors 0, not tripped.
+``guard = 1``, monitors 0, not tripped, every ``U_h = 0``, every search at its first candidate.
 """
 
 from __future__ import annotations
@@ -72,12 +82,82 @@ import math
 
 import numpy as np
 
-from .cancellation import Mode2Design, oscillator
+from .cancellation import ID_FALL, ID_OK, ID_RHO, ID_WORSE, MAX_HARMONICS, Mode2Design, oscillator
 from .filter import SosFilter
+
+Cplx = tuple[float, float]
+
+
+def _cmul(a: Cplx, b: Cplx) -> Cplx:
+    return (a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0])
+
+
+def _cdiv(a: Cplx, b: Cplx) -> Cplx:
+    d = b[0] * b[0] + b[1] * b[1]
+    return ((a[0] * b[0] + a[1] * b[1]) / d, (a[1] * b[0] - a[0] * b[1]) / d)
 
 
 def _f(M: np.ndarray) -> list:
     return np.asarray(M, dtype=float).tolist()
+
+
+class PhaseSearch:
+    """The phase search of one harmonic (model.c ``search_step``; cancellation docstring, 8)."""
+
+    def __init__(self, start: tuple[float, float]) -> None:
+        self.sum = [0.0, 0.0]
+        self.prev = -2.0  # -2: the start's window, not judged; -1: a candidate's first window
+        self.best = 0.0
+        self.start = list(start)
+        self.n = 0
+        self.cand = 0
+        self.ok = False
+        self.tried = 0
+
+    def restart(self) -> None:
+        """A new operating point: the next window is a transient, the one after it the reference."""
+        self.prev = -2.0
+        self.ok = False
+        self.tried = 0
+        self.n = 0
+        self.sum = [0.0, 0.0]
+
+    @property
+    def rho(self) -> Cplx:
+        """The candidate for rho in use."""
+        return ID_RHO[self.cand]
+
+    def step(self, E: Cplx, n_win: int, e_ok: float, x: list[float]) -> None:
+        """Sum ``E``; at a window's end judge the candidate and maybe reject it (``x`` back in place)."""
+        self.sum[0] = self.sum[0] + E[0]
+        self.sum[1] = self.sum[1] + E[1]
+        self.n = self.n + 1
+        if self.n < n_win:
+            return
+        mag = math.sqrt(self.sum[0] * self.sum[0] + self.sum[1] * self.sum[1]) / float(self.n)
+        if self.prev < -1.5:
+            self.prev = -1.0
+        elif self.prev < 0.0:
+            self.prev = mag
+            self.best = mag
+        else:
+            if mag < ID_OK * self.best:
+                self.ok = True
+            if mag > e_ok and (mag > ID_WORSE * self.best if self.ok else mag > ID_FALL * self.prev):
+                self.cand = (self.cand + 1) % 4
+                self.ok = False
+                if self.tried < 3:
+                    self.tried = self.tried + 1
+                x[0], x[1] = self.start
+                self.prev = -1.0
+            else:
+                self.prev = mag
+                if mag < self.best:
+                    self.best = mag
+        if (self.prev < 0.0 or not self.ok) and (self.prev < 0.0 or mag <= self.best):
+            self.start = [x[0], x[1]]
+        self.sum = [0.0, 0.0]
+        self.n = 0
 
 
 class Mode2Reference:
@@ -130,6 +210,12 @@ class Mode2Reference:
         self._g_out = float(design.guard_fade_out)
         self._g_in = float(design.guard_fade_in)
         self._g_rearm = float(design.guard_rearm)
+        self._n_h = min(max(int(design.adapt_harmonics), 1), MAX_HARMONICS)
+        self._n_win = math.floor(float(design.adapt_id_dwell) / self._Ts + 0.5)
+        self._e_ok = float(design.adapt_id_e_ok)
+        self._u_h_max = float(design.adapt_harm_u_max)
+        self._age_max = float(design.feedback_age_max)
+        self._Phi_p = [row[:2] for row in self._Phi[:2]]
         self._filter = SosFilter(b.filter_sos)
         self.reset()
 
@@ -156,6 +242,30 @@ class Mode2Reference:
         self.saturated = False
         self.omega = 0.0
         self.u_v = self._u_zero
+        self.fresh = True
+        #: per harmonic: the phase search of rho
+        self.search = [PhaseSearch((1.0, 0.0) if k == 0 else (0.0, 0.0)) for k in range(MAX_HARMONICS)]
+        self.id_op = [0.0, 0.0]
+        #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V)
+        self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
+
+    def loop_response(self, w: float) -> Cplx:
+        """The nominal closed-loop response of p_c to a valve input at ``w`` (rad/s), model.c's
+        ``loop_response``: ``[(zI - Phi + z^-D Gamma K)^-1 Gamma z^-D]_pc``, ``z = exp(j w Ts)``."""
+        a = w * self._Ts
+        ad = a * float(self.D)
+        z = (math.cos(a), math.sin(a))
+        zd = (math.cos(ad), -math.sin(ad))
+        P, G, K = self._Phi_p, self._Gamma, self._K
+        M00 = ((z[0] - P[0][0]) + zd[0] * (G[0] * K[0]), z[1] + zd[1] * (G[0] * K[0]))
+        M01 = (-P[0][1] + zd[0] * (G[0] * K[1]), zd[1] * (G[0] * K[1]))
+        M10 = (-P[1][0] + zd[0] * (G[1] * K[0]), zd[1] * (G[1] * K[0]))
+        M11 = ((z[0] - P[1][1]) + zd[0] * (G[1] * K[1]), z[1] + zd[1] * (G[1] * K[1]))
+        det = _cmul(M00, M11)
+        num = _cmul(M01, M10)
+        det = (det[0] - num[0], det[1] - num[1])
+        num = (M11[0] * G[0] - M01[0] * G[1], M11[1] * G[0] - M01[1] * G[1])
+        return _cdiv(_cmul(zd, num), det)
 
     def _interp(self, x: float) -> dict[str, list[float]]:
         s = self._om
@@ -174,7 +284,8 @@ class Mode2Reference:
             out[key] = [lo[j] + t * (hi[j] - lo[j]) for j in range(len(lo))]
         return out
 
-    def tick(self, p_ref_MPa: float, p_c_MPa: float, p_o_MPa: float, shaft_speed: float) -> float:
+    def tick(self, p_ref_MPa: float, p_c_MPa: float, p_o_MPa: float, shaft_speed: float,
+             feedback_age: float = 0.0) -> float:
         """Run one tick; returns the saturated valve voltage u_v in V.
 
         Parameters
@@ -183,6 +294,8 @@ class Mode2Reference:
             Reference and measured pressures in MPa.
         shaft_speed : float
             Measured shaft speed in rad/s (sign ignored).
+        feedback_age : float
+            Age of the measurements in s (above ``feedback_age_max``: stale, (h) below).
 
         Returns
         -------
@@ -190,6 +303,7 @@ class Mode2Reference:
         """
         r = float(p_ref_MPa)
         y = (float(p_c_MPa), float(p_o_MPa))
+        fresh = float(feedback_age) <= self._age_max
         omega = self._order * abs(float(shaft_speed))
         if omega <= self._om[0]:
             omega = self._om[0]
@@ -205,7 +319,7 @@ class Mode2Reference:
             for j in range(2):
                 phi[3 + i][3 + j] = float(S[i, j])
         lc = g["L_c"]
-        # predict, correct
+        # predict, correct (prediction only on stale feedback)
         u_est = self._slow_prev + self._buffer[self._head]
         xh = self._x_hat
         x_bar = [0.0] * 5
@@ -214,13 +328,16 @@ class Mode2Reference:
             for j in range(5):
                 acc = acc + phi[i][j] * xh[j]
             x_bar[i] = acc + self._Gamma[i] * u_est
-        innov = [0.0, 0.0]
-        for m in range(2):
-            acc = 0.0
-            for j in range(5):
-                acc = acc + self._H[m][j] * x_bar[j]
-            innov[m] = y[m] - acc
-        xh = [x_bar[i] + (lc[2 * i] * innov[0] + lc[2 * i + 1] * innov[1]) for i in range(5)]
+        if fresh:
+            innov = [0.0, 0.0]
+            for m in range(2):
+                acc = 0.0
+                for j in range(5):
+                    acc = acc + self._H[m][j] * x_bar[j]
+                innov[m] = y[m] - acc
+            xh = [x_bar[i] + (lc[2 * i] * innov[0] + lc[2 * i + 1] * innov[1]) for i in range(5)]
+        else:
+            xh = x_bar
         w1f = self._filter.step(xh[2])
         rho = math.exp(-self._sigma * self._Ts)
         S00, S01, S10, S11 = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
@@ -229,7 +346,7 @@ class Mode2Reference:
         wf0, wf1 = self._wf
         v0 = S00 * wf0 + S01 * wf1
         v1 = S10 * wf0 + S11 * wf1
-        d = xh[3] - v0
+        d = xh[3] - v0 if fresh else 0.0
         w = [v0 + l0 * d, v1 + l1 * d]
         self._wf = w
         # cancellation
@@ -259,21 +376,37 @@ class Mode2Reference:
         u_tr = sg * (K[1] * (Pi[0] * wc0 + Pi[1] * wc1))
         u_L = sg * (L[0] * wd0 + L[1] * wd1)
         u_q = sg * (L[0] * jd0 + L[1] * jd1)
+        # the phasor of the estimated w2 and its harmonics' unit phasors
+        q_re = w[1] / omega if omega > 0.0 else 0.0
+        q_im = w[0]
+        q2 = q_re * q_re + q_im * q_im
+        qa = math.sqrt(q2)
+        zh = [(q_re / qa, q_im / qa) if qa > 0.0 else (1.0, 0.0)]
+        u_hsum = 0.0
+        A_h = 0.0
+        for k in range(1, MAX_HARMONICS):
+            zh.append(_cmul(zh[k - 1], zh[0]))
+            u_k = 0.0
+            if k < self._n_h:
+                U = self.harm_u[k]
+                u_k = sg * (U[0] * zh[k][0] - U[1] * zh[k][1])
+                A_h = A_h + sg * math.sqrt(U[0] * U[0] + U[1] * U[1])
+            u_hsum = u_hsum + u_k
         u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
         v_base = (u_base + u_tr) + self._u_zero
         h = min(self._u_v_max - v_base, v_base - self._u_v_min)
-        A2 = u_L * u_L + u_q * u_q
-        u_ff = u_tr + u_L
+        A = math.sqrt(u_L * u_L + u_q * u_q) + A_h
+        u_ff = (u_tr + u_L) + u_hsum
         limited = False
-        u_La = u_L
+        u_La = u_L + u_hsum
         if h <= 0.0:
             limited = u_ff != 0.0
             u_ff = 0.0
             u_La = 0.0
-        elif h * h < A2:
-            scale = h / math.sqrt(A2)
+        elif h < A:
+            scale = h / A
             u_ff = u_ff * scale
-            u_La = u_L * scale
+            u_La = u_La * scale
             limited = True
         u = u_base + u_ff
         u_v_raw = u + self._u_zero
@@ -284,15 +417,25 @@ class Mode2Reference:
         self._slow_prev = u_applied - u_La
         self._buffer[self._head] = u_La
         self._head = (self._head + 1) % len(self._buffer)
-        # monitors of the saturation and of the residual phasor, and the adaptation
+        if fresh:
+            self._adapt(g, y[0] - r, omega, r, s, sg, saturated, q_re, q_im, q2, qa, zh)
+        self._x_hat = xh
+        self.w1_filtered = w1f
+        self.u_ff = u_ff
+        self.u_unsaturated = u_v_raw
+        self.saturated = saturated
+        self.omega = omega
+        self.u_v = u_v
+        self.fresh = fresh
+        return u_v
+
+    def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float,
+               saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:
+        """(g), (i), (j) of a tick with fresh feedback: monitors, adaptation, harmonics, phase search, guard."""
         alpha = 1.0 - math.exp(-self._g_sigma * self._Ts)
         self.sat_f = self.sat_f + alpha * ((1.0 if saturated else 0.0) - self.sat_f)
-        q_re = w[1] / omega if omega > 0.0 else 0.0
-        q_im = w[0]
-        q2 = q_re * q_re + q_im * q_im
         P0, P1, Q = self.P_f
         if s > 0.0 and q2 > self._q2_min:
-            e = y[0] - r
             f = 2.0 * e / q2
             E_re = f * q_re
             E_im = -f * q_im
@@ -300,15 +443,18 @@ class Mode2Reference:
             P1 = P1 + alpha * (-(2.0 * e) * q_im - P1)
             Q = Q + alpha * (q2 - Q)
             if not saturated and self._gain > 0.0:
+                gs = (self._gain * s) * self.guard
+                k_re, k_im = g["kappa_inv"]
                 E2 = E_re * E_re + E_im * E_im
                 if E2 > 1.0:  # a Newton step of at most the rate: |E| > 1 is a transient
                     fe = 1.0 / math.sqrt(E2)
                     E_re = E_re * fe
                     E_im = E_im * fe
-                k_re, k_im = g["kappa_inv"]
-                gs = (self._gain * s) * self.guard
-                a = self.a - gs * (E_re * k_re - E_im * k_im)
-                b = self.b - gs * (E_re * k_im + E_im * k_re)
+                rho_re, rho_im = self.search[0].rho
+                ki_re = k_re * rho_re + k_im * rho_im
+                ki_im = k_im * rho_re - k_re * rho_im
+                a = self.a - gs * (E_re * ki_re - E_im * ki_im)
+                b = self.b - gs * (E_re * ki_im + E_im * ki_re)
                 d_re = a - 1.0
                 d2 = d_re * d_re + b * b
                 if d2 > self._c_max * self._c_max:
@@ -316,6 +462,33 @@ class Mode2Reference:
                     a = 1.0 + d_re * f2
                     b = b * f2
                 self.a, self.b = a, b
+                for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / (rho_h G_h)
+                    G = self.loop_response(float(k + 1) * omega)
+                    eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
+                    U = self.harm_u[k]
+                    e2 = eps[0] * eps[0] + eps[1] * eps[1]
+                    if e2 > 1.0:
+                        fe = 1.0 / math.sqrt(e2)
+                        eps = (eps[0] * fe, eps[1] * fe)
+                    st = _cdiv(eps, _cmul(self.search[k].rho, G))
+                    U[0] = U[0] - (gs * qa) * st[0]
+                    U[1] = U[1] - (gs * qa) * st[1]
+                    ue = U[0] * U[0] + U[1] * U[1]
+                    if ue > self._u_h_max * self._u_h_max:
+                        f2 = self._u_h_max / math.sqrt(ue)
+                        U[0], U[1] = U[0] * f2, U[1] * f2
+            if self._n_win > 0 and self._gain > 0.0:  # the phase search, on every tick with a residual to judge
+                rearm = self._g_rearm
+                if abs(omega - self.id_op[0]) > rearm * self.id_op[0] or abs(r - self.id_op[1]) > rearm * abs(self.id_op[1]):
+                    for search in self.search:  # a new operating point: judged afresh, after its transient
+                        search.restart()
+                    self.id_op = [omega, r]
+                x = [self.a, self.b]
+                self.search[0].step((f * q_re, -f * q_im), self._n_win, self._e_ok, x)
+                self.a, self.b = x
+                for k in range(1, self._n_h):
+                    eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
+                    self.search[k].step(eps, self._n_win, self._e_ok, self.harm_u[k])
         else:
             P0 = P0 - alpha * P0
             P1 = P1 - alpha * P1
@@ -329,10 +502,14 @@ class Mode2Reference:
                 self.sat_f = 0.0
                 P0 = P1 = Q = 0.0
                 self.P_f = [0.0, 0.0, 0.0]
+                for search in self.search:
+                    search.tried = 0
             d_re = self.a - 1.0
             at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
             trouble = at_bound or (self.sat_f > self._g_sat_max and
                                    (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
+            if self._n_win > 0 and self.search[0].tried < 3:  # with the search, once it tried every candidate
+                trouble = False
             if trouble and not self.tripped:
                 self.tripped = True
                 self.trip_omega = omega
@@ -342,18 +519,11 @@ class Mode2Reference:
                 self.guard = gd if gd > 0.0 else 0.0
                 if self.guard == 0.0:
                     self.a, self.b = 1.0, 0.0
+                    self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
             else:
                 gd = self.guard + (self._Ts / self._g_in if self._g_in > 0.0 else 1.0)
                 self.guard = gd if gd < 1.0 else 1.0
             self.trouble = trouble
-        self._x_hat = xh
-        self.w1_filtered = w1f
-        self.u_ff = u_ff
-        self.u_unsaturated = u_v_raw
-        self.saturated = saturated
-        self.omega = omega
-        self.u_v = u_v
-        return u_v
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -369,3 +539,13 @@ class Mode2Reference:
     def correction(self) -> complex:
         """The adapted correction ``c = a + jb``."""
         return complex(self.a, self.b)
+
+    @property
+    def kappa_ratio(self) -> complex:
+        """``rho``: the phase candidate of the loop's response to ``c`` over the design's."""
+        return complex(*self.search[0].rho)
+
+    @property
+    def harmonic(self) -> complex:
+        """The cancelling valve-input phasor at twice the w2 frequency (V)."""
+        return complex(*self.harm_u[1])

@@ -27,6 +27,7 @@ import fmpy
 import numpy as np
 
 import smartbrake.scenarios
+from smartbrake.arguments import Parser
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.cli import hil_main
@@ -69,8 +70,8 @@ def valve_steps(fmu: Path, out: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the showcase; 0 when every scenario check, the HIL run and the comparison's goals passed."""
-    parser = argparse.ArgumentParser(prog="smartbrake demo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="smartbrake demo", description=__doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="where the plots and reports go")
     args = parser.parse_args(argv)
     started = time.perf_counter()
