@@ -103,7 +103,7 @@ def design_command(args: list[str]) -> int:
     Parameters
     ----------
     args : list of str
-        Command-line arguments, e.g. ``["--design-speed-rpm", "200", "-o", "d.json"]``.
+        Command-line arguments, e.g. ``["--design-speed", "200 rpm", "-o", "d.json"]``.
 
     Returns
     -------

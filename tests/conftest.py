@@ -20,6 +20,7 @@ from pathlib import Path
 from collections.abc import Callable
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.build import build
@@ -27,6 +28,12 @@ from smartbrake.fmu_src.build import build
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 SANITIZED_RUN = os.environ.get("SMARTBRAKE_TEST_SANITIZED") == "1"
+
+# Property tests decide on their examples, never on the machine's speed: no per-example deadline
+# and no "too slow" health check (a stalled VM trips both), and the same examples on every run.
+settings.register_profile("smartbrake", deadline=None, derandomize=True, database=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("smartbrake")
 
 FmuBuild = Callable[..., Path]
 
