@@ -277,7 +277,9 @@ def local_cluster(workers: int | None = None) -> Any:
 
     n = workers or os.cpu_count() or 1
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-    with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+    # workers that start slowly on a loaded machine are not lost: 120 s (Dask: 30 s) only bounds a hang
+    with dask.config.set({"distributed.worker.multiprocessing-method": method,
+                          "distributed.comm.timeouts.connect": "120s"}):
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
 

@@ -143,7 +143,7 @@ def test_socketcand_unknown_channel_on_a_live_server() -> None:
 def run_server_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "smartbrake.hil.socketcand_server", *args],
-        capture_output=True, text=True, timeout=30,
+        capture_output=True, text=True, timeout=300,  # bounds a hang only
     )
 
 

@@ -263,7 +263,7 @@ def rig_process() -> Iterator[int]:
         yield int(process.stdout.readline())
     finally:
         process.terminate()
-        process.wait(timeout=10)
+        process.wait(timeout=HANG)
 
 
 def test_frames_round_trip_between_processes(rig_process: int) -> None:

@@ -34,10 +34,14 @@ def test_version_is_the_installed_distributions(tmp_path: Path) -> None:
 
 def test_help_into_a_closed_pipe_ends_quietly(tmp_path: Path) -> None:
     """``smartbrake -h | head -0``: the reader is gone before the first line is written."""
-    proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "-h"], cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    assert proc.stdout is not None and proc.stderr is not None
-    proc.stdout.close()  # long before the interpreter has started and printed
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the child exists: no race with its start-up
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "-h"], cwd=tmp_path, stdout=write_end,
+                                stderr=subprocess.PIPE, text=True)
+    finally:
+        os.close(write_end)
+    assert proc.stderr is not None
     err = proc.stderr.read()
     assert proc.wait(timeout=120) == EXIT_BROKEN_PIPE, err
     assert err == ""

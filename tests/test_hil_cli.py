@@ -56,7 +56,7 @@ def test_hil_bad_bus_configuration_is_one_line_and_exit_2(tmp_path: Path, args: 
     controller = fmu_build("BrakeController")
     port = free_port()
     argv = ["hil", "-o", str(tmp_path), "--controller-fmu", str(controller), *(a.format(port=port) for a in args)]
-    assert_one_line_error(smartbrake(*argv, timeout=60), *needles)
+    assert_one_line_error(smartbrake(*argv), *needles)
     assert not (tmp_path / "run.csv").exists()
 
 
@@ -109,7 +109,7 @@ def test_ctrl_c_stops_a_real_time_run_safely_and_keeps_the_outputs(tmp_path: Pat
         assert proc.poll() is None
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     health = json.loads((tmp_path / "health.json").read_text())

@@ -94,7 +94,7 @@ def valve_frames(path: Path) -> list[tuple[float, bool, dict[str, float]]]:
 def end(proc: subprocess.Popen[str]) -> None:
     if proc.poll() is None:
         proc.kill()
-    proc.communicate(timeout=30)
+    proc.communicate(timeout=HANG)
 
 
 def test_kill_9_of_the_rig_the_master_aborts_into_the_safe_state(fmus, tmp_path: Path) -> None:

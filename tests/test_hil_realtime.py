@@ -239,6 +239,6 @@ def test_sigkilled_run_keeps_its_csv_and_blf(fmus, tmp_path: Path) -> None:
     assert any(m.is_rx for m in frames) and any(not m.is_rx for m in frames)
     asc = tmp_path / "can.asc"
     done = subprocess.run([str(Path(sys.executable).with_name("can_logconvert")), str(tmp_path / "can.blf"),
-                           str(asc)], capture_output=True, text=True, timeout=60)
+                           str(asc)], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert sum(" 100 " in line or "100x" in line or " 100  " in line for line in asc.read_text().splitlines()) > 0

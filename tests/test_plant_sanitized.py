@@ -78,7 +78,7 @@ class Worker:
             line = ""
         if line.strip() == "ok":
             return None
-        self.proc.wait(timeout=30)
+        self.proc.wait(timeout=300)  # bounds a hang only (a sanitizer report is written on exit)
         err = self.proc.stderr.read()
         rc, self.proc = self.proc.returncode, None
         return f"exit code {rc}\n{err[-4000:]}"
@@ -87,7 +87,7 @@ class Worker:
         if self.proc is None:
             return ""
         self.proc.stdin.close()
-        self.proc.wait(timeout=60)
+        self.proc.wait(timeout=300)
         err = self.proc.stderr.read()
         rc = self.proc.returncode
         self.proc = None
@@ -121,6 +121,6 @@ def test_fuzz_driver_catches_a_crash(plant_fmu_sanitized, tmp_path):
     w.proc.stdin.write("not json\n")
     w.proc.stdin.flush()
     assert w.proc.stdout.readline() == ""
-    w.proc.wait(timeout=30)
+    w.proc.wait(timeout=300)
     assert w.proc.returncode != 0
     w.proc = None

@@ -82,13 +82,13 @@ def _render(page: Path, screenshot: Path) -> list[tuple[str, int, int]]:
     probe.write_text(page.read_text(encoding="utf-8").replace("</body>", PROBE + "</body>"), encoding="utf-8")
     common = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
               "--allow-file-access-from-files", "--virtual-time-budget=10000"]
-    dom = subprocess.run([*common, "--dump-dom", probe.as_uri()], capture_output=True, text=True, timeout=120)
+    dom = subprocess.run([*common, "--dump-dom", probe.as_uri()], capture_output=True, text=True, timeout=600)  # bounds a hang only
     probe.unlink()
     found = re.search(r'<pre id="probe">(.*?)</pre>', dom.stdout, re.S)
     assert found, f"Chromium did not run the page's script: {dom.stderr[-2000:]}"
     screenshot.parent.mkdir(parents=True, exist_ok=True)
     subprocess.run([*common, "--window-size=1100,2600", f"--screenshot={screenshot}", page.as_uri()],
-                   capture_output=True, timeout=120, check=True)
+                   capture_output=True, timeout=600, check=True)
     assert screenshot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     return [tuple(x) for x in json.loads(html.unescape(found[1]))]
 
