@@ -339,11 +339,11 @@ INPUT_KEYS = {
 }  # fmt: skip
 
 
-def assert_designs_equal(a: Design, b: Design, atol: float) -> None:
+def assert_designs_equal(a: Design, b: Design, atol: float, rtol: float = 0.0) -> None:
     assert a.inputs == b.inputs
     for key in ("Phi", "Gamma", "H", "L_c", "K", "filter_sos"):
-        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=0, atol=atol, err_msg=key)
-    assert a.N_bar == pytest.approx(b.N_bar, rel=0, abs=atol)
+        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=rtol, atol=atol, err_msg=key)
+    assert a.N_bar == pytest.approx(b.N_bar, rel=rtol, abs=atol)
 
 
 def test_design_file_round_trip_is_exact(tmp_path, default: Design) -> None:
@@ -362,7 +362,10 @@ def test_design_file_round_trip_is_exact(tmp_path, default: Design) -> None:
 
 def test_shipped_default_design_equals_a_fresh_design(default: Design) -> None:
     assert default_design_path().is_file()
-    assert_designs_equal(load_default_design(), default, atol=1e-12)
+    # the file was computed on another machine: the iterative pole placement's L_c differs in its
+    # ninth digit with OpenBLAS's kernel for the CPU (Haswell vs Sandybridge here: 4.8e-9 vs 4.2e-9
+    # from the file), so 1e-7 relative; a stale file (inputs or method changed) is far beyond that
+    assert_designs_equal(load_default_design(), default, atol=1e-12, rtol=1e-7)
 
 
 @pytest.mark.parametrize(

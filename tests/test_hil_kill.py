@@ -53,7 +53,7 @@ def start_rig(plant: Path, watchdog: float) -> tuple[subprocess.Popen[str], int]
     proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "rig", "--port", "0", "--plant-fmu", str(plant),
                              "--watchdog", str(watchdog)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
-    deadline = time.monotonic() + HANG
+    deadline = time.monotonic() + START
     while time.monotonic() < deadline:
         if select.select([proc.stdout], [], [], 0.1)[0]:
             line = proc.stdout.readline()
@@ -72,7 +72,11 @@ def start_master(fmus: tuple[Path, Path], out: Path, port: int, *extra: str) -> 
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def wait_rows(csv: Path, rows: int, *procs: subprocess.Popen[str], timeout: float = HANG) -> None:
+#: s: the start-up of two Python processes and the first rows took over 60 s on a loaded 2-core machine.
+START = 600.0
+
+
+def wait_rows(csv: Path, rows: int, *procs: subprocess.Popen[str], timeout: float = START) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if csv.exists() and len(csv.read_text().splitlines()) > rows:

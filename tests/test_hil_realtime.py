@@ -168,13 +168,20 @@ def test_realtime_delayed_frames_raise_the_measured_loop_delay(fmus, tmp_path: P
     assert health["stale_answers"] == 0 and health["wrong_sequence"] == 0  # nothing reordered when it ended
 
 
-def test_realtime_delay_aborts_with_the_default_bounds(fmus, tmp_path: Path) -> None:
-    fault = FaultSpec(FaultKind.DELAY, 0.02, time=0.05, target="RigFeedback")
-    _, health, _, aborted = run_realtime(fmus, tmp_path, 1.0, faults=(fault,), overrun_policy=OverrunPolicy(),
-                                         watchdog=0.01)
-    # 20 ms held: the data in use gets older than 10 periods before the first late answer arrives
+def test_realtime_delay_aborts_on_data_age_and_commands_safe(fmus, tmp_path: Path) -> None:
+    # the default bounds (10 / 5 periods, rig watchdog 10 ms) are below a VM stall: any stall ends
+    # such a run, before the fault or by the watchdog, so the verdict would be the machine's. Held
+    # back 1 s against bounds of 0.5 s (far above a stall), only the fault can trip them
+    assert OverrunPolicy().bounds(STEP, 0.01) == (pytest.approx(0.01), pytest.approx(0.005))  # the defaults
+    fault = FaultSpec(FaultKind.DELAY, 1.0, time=0.05, target="RigFeedback")
+    policy = OverrunPolicy(max_feedback_age=0.5, max_loop_delay=0.5)
+    _, health, _, aborted = run_realtime(fmus, tmp_path, 3.0, faults=(fault,), overrun_policy=policy)
+    # held 1 s: the data in use gets older than the bound before the first late answer arrives
     assert aborted is not None and isinstance(aborted.__cause__, FeedbackAgeError), aborted
-    assert health["feedback_age_limit"] == pytest.approx(0.01) and health["loop_delay_limit"] == pytest.approx(0.005)
+    cause = aborted.__cause__
+    assert cause.what == "feedback" and cause.age > cause.limit == pytest.approx(0.5)
+    assert cause.time >= fault.time  # after the fault's start (steps are counted, stalls skip some)
+    assert health["feedback_age_limit"] == pytest.approx(0.5) and health["loop_delay_limit"] == pytest.approx(0.5)
     commands = valve_commands(tmp_path / "can.blf")
     assert not commands[-1]["Enable"]
 
