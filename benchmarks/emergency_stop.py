@@ -1,13 +1,14 @@
 """Emergency stops after a grid loss: full, soft and smart braking on both parameter sets,
 and the smart brake over uncertainty (Dask).
 
-Usage: ``.venv/bin/python benchmarks/emergency_stop.py [--sweep] [--workers N] [-o DIR]``
+Usage: ``.venv/bin/python benchmarks/emergency_stop.py [--sweep [--interior N --seed S]] [--workers N] [-o DIR]``
 
 Prints the comparison table (peak low-speed-shaft torque over nominal, oscillation after
 standstill over nominal, stopping time, rotor angle to stop, peak disc temperature), the
 full brake's peak on each set with the figures that explain it (the brake torque on the
 low-speed side over the nominal, the rotor's share of it, the torsional mode's damping
-ratio), the reference turbine's goals, and with ``--sweep`` the smart brake at every corner
+ratio), the reference turbine's goals, the lab rig's shaft torque oscillation at the 200 and
+400 rpm disturbance with the servo holding the speed (mode 1 against mode 2), and with ``--sweep`` the smart brake at every corner
 of friction +-30 %, stiffness +-20 %, rotor inertia +-10 % against full and soft there,
 with the worst case's plot.
 """
@@ -41,6 +42,9 @@ def main() -> int:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sweep", action="store_true", help="also run the uncertainty sweep on Dask")
+    parser.add_argument("--interior", type=int, default=0, metavar="N",
+                        help="with --sweep: also N random points inside the box (seed --seed)")
+    parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/bench_emergency_stop"))
     args = parser.parse_args()
@@ -55,9 +59,18 @@ def main() -> int:
         for what, held in checks:
             print(f"{'PASS' if held else 'FAIL'}  smart brake, nrel-5mw: {what}")
         ok = all(held for _, held in checks)
+        for rpm in (200, 400):
+            amp = {mode: emergency.shaft_oscillation(emergency.rig_hold(fmus, rpm * math.pi / 30, mode))
+                   for mode in (1, 2)}
+            held = amp[2] < 5.0
+            ok = ok and held
+            print(f"{'PASS' if held else 'FAIL'}  lab-rig at {rpm} rpm, smart brake at "
+                  f"{emergency.RIG_HOLD_PRESSURE * 1e-6:g} MPa, servo-held: shaft torque oscillation mode 2 "
+                  f"+-{amp[2]:.2f} N.m < +-5 N.m (mode 1 +-{amp[1]:.1f} N.m; the paper measured +-20 N.m)")
         if args.sweep:
             started = time.perf_counter()
-            results = emergency_sweep.run_sweep(fmus, workers=args.workers)
+            points = emergency_sweep.sweep_points() + emergency_sweep.interior_points(args.interior, args.seed)
+            results = emergency_sweep.run_sweep(fmus, workers=args.workers, points=points)
             print(f"sweep: {len(results)} points x 3 brakes on {args.workers} workers in "
                   f"{time.perf_counter() - started:.0f} s")
             print(emergency_sweep.describe(results))

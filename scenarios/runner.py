@@ -41,11 +41,8 @@ from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
 from smartbrake.fmu_src.plant_defaults import U_ZERO
-from smartbrake.hil.messages import NodeState
-from smartbrake.hil.realtime import OverrunPolicy
-from smartbrake.hil.session import RigOptions, RigSession, open_rig
 from smartbrake.hil.stop_signals import interrupted
-from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, closed_loop
+from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, HIL_CONTROLLER_INPUTS, closed_loop
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import AnyEvent, Event, FaultEvent
@@ -271,26 +268,6 @@ def _signals(scenario: Scenario, overrides: Mapping[str, float]) -> dict[str, Ca
     }
 
 
-#: How long the in-process emulator gets to take the master's safe commands and go SAFE [s]: it does
-#: as soon as its thread is scheduled, which a loaded machine may delay by far more than a period;
-#: this bounds only a rig that never goes safe (then reported in the state it stays in).
-_SAFE_SETTLE = 5.0
-
-
-def _final_state(rig: RigSession) -> str | None:
-    """Stop the rig slot (the safe commands) and read the emulator's own state: ``"DIED"`` after a ``die``
-    on any transport, else the in-process emulator's state (``None`` for a subprocess or a real rig)."""
-    rig.slot.stop()
-    if rig.rig_died():
-        return "DIED"
-    if rig.emulator is None:
-        return None
-    deadline = time.monotonic() + _SAFE_SETTLE
-    while rig.emulator.state != NodeState.SAFE and time.monotonic() < deadline:
-        time.sleep(0.001)
-    return str(rig.emulator.state.name)
-
-
 #: Causes of an abort that a rig fault can produce (the link's policy); a
 #: ``DeadlineError`` (the machine stalled) or an FMU error is not the fault's doing.
 LINK_CAUSES = frozenset({"FeedbackAgeError", "BusError"})
@@ -363,7 +340,8 @@ class Runner:
         self._files: dict[Path, FmuFile] = {}
         self._checked: dict[tuple[str, Path], CheckedFMU] = {}
         self.keep_loaded = keep_loaded
-        self._kept: dict[tuple[str, Path], FMUSlot] = {}
+        self._kept: dict[tuple[str, Path, bool], FMUSlot] = {}
+        self._designs: dict[tuple[Any, ...], tuple[str, dict[str, Any], dict[str, float]]] = {}
 
     def fmu(self, identifier: str) -> FmuFile:
         """The built FMU ``identifier`` (built into ``fmu_dir``, or taken from the FMU cache, on first use)."""
@@ -378,19 +356,21 @@ class Runner:
             self._files[path] = FmuFile.of(path)
         return self._files[path]
 
-    def _slot(self, kind: str, path: Path) -> FMUSlot:
+    def _slot(self, kind: str, path: Path, *, rig: bool = False) -> FMUSlot:
         """The FMU slot for ``path``; the FMU is checked (its model description read) once.
 
         A fresh slot per run, or with ``keep_loaded`` the one slot of ``(kind, path)``, whose
         instance is reset at its next start (with the FMU's start values for its inputs).
+        A controller for a rig also takes the rig's ``feedback_age``.
         """
-        key = (kind, path)
+        key = (kind, path, rig)
         if key in self._kept:
             return self._kept[key]
-        if key not in self._checked:
-            self._checked[key] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
-        inputs, outputs = (PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
-        slot = FMUSlot(self._checked[key], kind, inputs, outputs, keep_loaded=self.keep_loaded)
+        if (kind, path) not in self._checked:
+            self._checked[(kind, path)] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
+        inputs, outputs = ((PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else
+                           (HIL_CONTROLLER_INPUTS if rig else CONTROLLER_INPUTS, CONTROLLER_OUTPUTS))
+        slot = FMUSlot(self._checked[(kind, path)], kind, inputs, outputs, keep_loaded=self.keep_loaded)
         if self.keep_loaded:
             self._kept[key] = slot
         return slot
@@ -468,7 +448,7 @@ class Runner:
         plant = scenario.plant
         plant_parameters = plant_values(plant.parameter_set, plant.parameters.values())
         plant_parameters.update(overrides.plant)
-        design, origin, set_design = _design(scenario, overrides.design)
+        origin, design_dict, design_values = self._controller_design(scenario, overrides.design)
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}
         mode2_parameters: dict[str, Any] = {}
         if scenario.controller.mode2_design is not None:
@@ -477,7 +457,7 @@ class Runner:
         controller_parameters.update(overrides.controller)
         outcome.plant_parameters = plant_parameters
         outcome.controller_parameters = controller_parameters
-        outcome.design = {"source": origin, **design.to_dict()}
+        outcome.design = {"source": origin, **design_dict}
         if scenario.controller.mode2_design is not None:
             outcome.design["mode2_design"] = scenario.controller.mode2_design
 
@@ -491,8 +471,8 @@ class Runner:
         if not (isinstance(plant, RigPlant) and plant.bus is not None):
             outcome.fmus["plant"] = plant_file
 
-        controller = self._slot("controller", controller_file.path)
-        start_values = {**(design_parameters(design) if set_design else {}), **mode2_parameters,
+        controller = self._slot("controller", controller_file.path, rig=on_rig)
+        start_values = {**design_values, **mode2_parameters,
                         **controller_parameters}
         step = scenario.communication_step
         duration = scenario.steps() * step
@@ -505,31 +485,27 @@ class Runner:
             else:
                 if any(isinstance(e, SetParameter) and e.target == "plant" for e in scenario.events):
                     raise InputError("set_parameter events on the plant cannot run on a rig (the rig slot takes faults only)")
-                with open_rig(self._rig_options(plant, plant_file.path, plant_parameters, can_log), step) as rig:
-                    master = closed_loop(rig.slot, controller, step)
-                    try:
-                        result = master.run(duration, _signals(scenario, overrides.inputs), {"controller": start_values},
-                                            events, pacer=rig.pacer, progress=progress, stream=stream)
-                    finally:
-                        link = rig.health()
-                        outcome.rig_final_state = _final_state(rig)
-                        # and what the master saw of the rig: states, fault bits, watchdog trips, worst data age
-                        outcome.rig_health = {**link, "rig": {**rig.slot.rig_health(),
-                                                              "final_state": outcome.rig_final_state}}
+                from . import rig_run  # python-can and what it imports, for a rig run only
+
+                options = rig_run.rig_options(plant, plant_file.path, plant_parameters, can_log, self._rig_lockstep(plant))
+                result = rig_run.run_on_rig(options, controller, step, duration, _signals(scenario, overrides.inputs),
+                                            start_values, events, progress, stream, outcome)
         outcome.result = result
 
-    def _rig_options(self, plant: FmuPlant | RigPlant, plant_fmu: Path, plant_parameters: Mapping[str, Any],
-                     can_log: Path | None) -> RigOptions:
-        """The rig session's options: the scenario's rig, or the emulator for ``target="rig"``."""
-        if not isinstance(plant, RigPlant):
-            return RigOptions(lockstep=self._rig_lockstep(plant), plant_fmu=plant_fmu,
-                              plant_parameters=plant_parameters, can_log=can_log)
-        policy = OverrunPolicy(max_feedback_age=plant.max_feedback_age, max_loop_delay=plant.max_loop_delay)
-        if plant.bus is not None:
-            return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log, overrun_policy=policy)
-        return RigOptions(transport=plant.transport, lockstep=self._rig_lockstep(plant), plant_fmu=plant_fmu,
-                          plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
-                          overrun_policy=policy, watchdog=plant.watchdog)
+    def _controller_design(self, scenario: Scenario, overrides: Mapping[str, Any]
+                           ) -> tuple[str, dict[str, Any], dict[str, float]]:
+        """The design of a run: where it came from, ``Design.to_dict()``, and the controller parameters
+        that set it (empty for the FMU's built-in default). Computed once per design source and
+        overrides: the runs of a sweep that varies no design input share it."""
+        source = scenario.controller.design
+        source_key = (str(source) if isinstance(source, Path) or source is None
+                      else tuple(sorted(source.values().items())))
+        key = (source_key, *sorted(overrides.items()))
+        if key not in self._designs:
+            design, origin, set_design = _design(scenario, overrides)
+            self._designs[key] = (origin, design.to_dict(), design_parameters(design) if set_design else {})
+        origin, as_dict, values = self._designs[key]
+        return origin, dict(as_dict), dict(values)  # new top-level dicts: a run may add keys to its own
 
     def _rig_lockstep(self, plant: FmuPlant | RigPlant) -> bool:
         """Whether a rig run is in lock-step: the emulator unless real time is asked for; a real rig never."""

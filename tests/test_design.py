@@ -362,10 +362,10 @@ def test_design_file_round_trip_is_exact(tmp_path, default: Design) -> None:
 
 def test_shipped_default_design_equals_a_fresh_design(default: Design) -> None:
     assert default_design_path().is_file()
-    # the file was computed on another machine: the iterative pole placement's L_c differs in its
-    # ninth digit with OpenBLAS's kernel for the CPU (Haswell vs Sandybridge here: 4.8e-9 vs 4.2e-9
-    # from the file), so 1e-7 relative; a stale file (inputs or method changed) is far beyond that
-    assert_designs_equal(load_default_design(), default, atol=1e-12, rtol=1e-7)
+    # The same inputs through the same design code; what differs is LAPACK's rounding in the pole
+    # placement and the Riccati solution (5e-11 relative seen between two machines), far below
+    # what any change of an input or of the design would make.
+    assert_designs_equal(load_default_design(), default, atol=1e-12, rtol=1e-8)
 
 
 @pytest.mark.parametrize(

@@ -3,15 +3,13 @@ derivatives (against central differences), FMU state and serialization, bad call
 
 from __future__ import annotations
 
-import base64
-import json
 from ctypes import c_double
 
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from fmu_harness import ERROR, Instance, cs_run, me_euler_run, run_python, status_of, unpack
+from fmu_harness import ERROR, Instance, cs_run, me_euler_run, replay_in_fresh_process, status_of, unpack
 from test_plant_conformance import FMI2_API, exported
 
 STATES = ["rotor_angle", "rotor_speed", "disc_angle", "disc_speed", "disc_energy", "damping_energy",
@@ -53,7 +51,8 @@ def _point(inst: Instance, x: np.ndarray, u: dict[str, float]) -> np.ndarray:
 
 @pytest.mark.parametrize("case", ["slipping", "stuck"])
 def test_directional_derivatives_equal_central_differences(drivetrain_fmu, case):
-    params = dict(mu_temperature_coefficient=-2e-3, mu_speed_coefficient=-1e-3, disc_cooling=80.0)
+    params = dict(mu_temperature_coefficient=-2e-3, mu_speed_coefficient=-1e-3, disc_cooling=80.0,
+                  speed_hold_gain=4e6)
     if case == "stuck":
         params.update(rotor_speed_start=0.0)
     u = dict(aero_torque=3.0e6, generator_torque=2.0e4, brake_torque=2.5e4)
@@ -91,58 +90,45 @@ FREE_DISC = dict(rotor_inertia=1.0, hss_inertia=2.0, gear_ratio=1.0, lss_stiffne
                  rotor_speed_start=30.0, start_in_equilibrium=False)
 
 
-def test_cs_state_get_set_replays_exactly_across_a_stick(drivetrain_fmu):
-    with Instance(drivetrain_fmu, "CS") as inst:
+def _replayed(fmu, kind: str, run, t_save: float, t_end: float, h: float):
+    """Run to t_save, get the FMU state, run on to t_end; set the state back and run again:
+    the two runs after the save."""
+    with Instance(fmu, kind) as inst:
         inst.initialize(**FREE_DISC, brake_torque=24.0)
-        cs_run(inst, 2.0, 0.01, OUT)
+        run(inst, t_save, h, OUT)
         state = inst.fmu.getFMUstate()
-        first = cs_run(inst, 6.0, 0.01, OUT)
-        assert 0 in first["slip_state"]  # the disc sticks after the save
+        first = run(inst, t_end, h, OUT)
         inst.fmu.setFMUstate(state)
-        inst.time = 2.0
-        second = cs_run(inst, 6.0, 0.01, OUT)
-        for name in OUT:
-            np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+        inst.time = t_save
+        second = run(inst, t_end, h, OUT)
         inst.fmu.freeFMUstate(state)
+    return first, second
+
+
+def test_cs_state_get_set_replays_exactly_across_a_stick(drivetrain_fmu):
+    first, second = _replayed(drivetrain_fmu, "CS", cs_run, 2.0, 6.0, 0.01)
+    assert 0 in first["slip_state"]  # the disc sticks after the save
+    for name in OUT:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
 
 
 def test_me_state_get_set_replays_exactly(drivetrain_fmu):
-    with Instance(drivetrain_fmu, "ME") as inst:
-        inst.initialize(**FREE_DISC, brake_torque=24.0)
-        me_euler_run(inst, 0.5, 1e-3, OUT)
-        state = inst.fmu.getFMUstate()
-        first = me_euler_run(inst, 1.0, 1e-3, OUT)
-        inst.fmu.setFMUstate(state)
-        inst.time = 0.5
-        second = me_euler_run(inst, 1.0, 1e-3, OUT)
-        for name in OUT:
-            np.testing.assert_array_equal(first[name], second[name], err_msg=name)
-
-
-REPLAY = r"""
-import base64, json, sys
-from fmu_harness import Instance, cs_run
-fmu, blob = sys.argv[1], sys.stdin.read()
-with Instance(fmu, "CS", name="fresh") as inst:
-    state = inst.fmu.deSerializeFMUstate(base64.b64decode(blob))
-    inst.fmu.setFMUstate(state)
-    inst.time = float(sys.argv[2])
-    r = cs_run(inst, 6.0, 0.01, json.loads(sys.argv[3]))
-    print(json.dumps({k: v.tolist() for k, v in r.items()}))
-"""
+    first, second = _replayed(drivetrain_fmu, "ME", me_euler_run, 0.5, 1.0, 1e-3)
+    for name in OUT:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
 
 
 def test_serialized_state_replays_exactly_in_a_fresh_process(drivetrain_fmu):
     with Instance(drivetrain_fmu, "CS") as inst:
         inst.initialize(**FREE_DISC, brake_torque=24.0)
         cs_run(inst, 2.0, 0.01, OUT)
-        blob = base64.b64encode(bytes(inst.fmu.serializeFMUstate(inst.fmu.getFMUstate()))).decode()
+        state = inst.fmu.getFMUstate()
+        blob = bytes(inst.fmu.serializeFMUstate(state))
+        inst.fmu.freeFMUstate(state)
         here = cs_run(inst, 6.0, 0.01, OUT)
-    proc = run_python(["-c", REPLAY, str(drivetrain_fmu), "2.0", json.dumps(OUT)], input=blob)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    there = json.loads(proc.stdout)
+    there = replay_in_fresh_process(drivetrain_fmu, blob, 2.0, 6.0, 0.01, OUT)
     for name in OUT:
-        np.testing.assert_array_equal(np.array(there[name]), here[name], err_msg=name)
+        np.testing.assert_array_equal(there[name], here[name], err_msg=name)
 
 
 def test_out_of_range_parameters_are_refused_by_name(drivetrain_fmu):

@@ -67,7 +67,7 @@ def start_rig(plant: Path, watchdog: float) -> tuple[subprocess.Popen[str], int]
 def start_master(fmus: tuple[Path, Path], out: Path, port: int, *extra: str) -> subprocess.Popen[str]:
     _, controller = fmus
     return subprocess.Popen([sys.executable, "-m", "smartbrake", "hil", "--interface", "socketcand", "--channel", "can0",
-                             "--bus-option", "host=127.0.0.1", "--bus-option", f"port={port}", "--duration", "30",
+                             "--bus-kwargs", "host=127.0.0.1", "--bus-kwargs", f"port={port}", "--duration", "30",
                              "-o", str(out), "--controller-fmu", str(controller), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -116,7 +116,10 @@ def test_kill_9_of_the_rig_the_master_aborts_into_the_safe_state(fmus, tmp_path:
     assert master.returncode == 2, err
     lines = err.strip().splitlines()
     assert "Traceback" not in err and lines[-1].startswith("smartbrake hil: run aborted")
-    assert ("ms old" in lines[-1]) or ("sends to the rig failed" in lines[-1]), lines[-1]
+    # The dead rig is noticed by whichever comes first: its data going stale, the sends failing, or
+    # (socketcand) the connection reset on receive.
+    assert any(reason in lines[-1] for reason in ("ms old", "sends to the rig failed",
+                                                   "receiving from the rig failed")), lines[-1]
     health = json.loads((tmp_path / "health.json").read_text())
     assert health["verdict"] == "aborted" and health["rows"] >= 500
     frames = valve_frames(tmp_path / "can.blf")
