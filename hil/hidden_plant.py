@@ -24,6 +24,8 @@ from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, PLANT_STARTS
 SPREAD = 0.3
 #: Dead-time range, s (rising and falling drawn apart).
 DEAD_TIME_RANGE = (0.015, 0.030)
+#: The valve's natural frequency, rad/s (whole numbers: a range, not one of the paper's constants).
+VALVE_OMEGA_RANGE = (35, 70)
 
 
 def hidden_plant(seed: int) -> dict[str, float | int | bool]:
@@ -38,7 +40,7 @@ def hidden_plant(seed: int) -> dict[str, float | int | bool]:
         "k_po": around(K_PO),
         "k_dc": around(K_DC),
         "valve_order": 2,
-        "valve_omega": float(rng.uniform(35.0, 70.0)),
+        "valve_omega": float(rng.uniform(*VALVE_OMEGA_RANGE)),
         "valve_zeta": float(rng.uniform(0.3, 0.7)),
         "valve_zeta_fall": float(rng.uniform(0.8, 1.3)),
         "dead_time": float(rng.uniform(*DEAD_TIME_RANGE)),

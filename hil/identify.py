@@ -43,7 +43,7 @@ from scipy.stats import chi2
 
 from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
-from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, PLANT_STARTS
 from smartbrake.hil.identify_log import PlantLog
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import Master
@@ -63,9 +63,9 @@ class FreeParameter:
 
 #: The parameter vector, in order. w2_a1 ... w2_b2 are the Cartesian w2 coefficients.
 PARAMETERS: tuple[FreeParameter, ...] = (
-    FreeParameter("k_pc", "1/s", 1.0, 1000.0, 40.0),
-    FreeParameter("k_po", "1/s", 1.0, 1000.0, 70.0),
-    FreeParameter("k_dc", "Pa/V", 1e4, 5e6, 3.5e5),
+    FreeParameter("k_pc", "1/s", 1.0, 1000.0, K_PC),
+    FreeParameter("k_po", "1/s", 1.0, 1000.0, K_PO),
+    FreeParameter("k_dc", "Pa/V", 1e4, 5e6, K_DC),
     FreeParameter("u_zero", "V", 0.0, 10.0, 1.0),
     FreeParameter("w1", "V", -2.0, 2.0, 0.1),
     FreeParameter("dead_time", "s", 0.0, 0.2, 0.02),
