@@ -14,6 +14,7 @@ It prints the timing and link health, and writes ``run.csv``, ``can.blf``,
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import logging
 import math
@@ -31,6 +32,7 @@ from smartbrake.arguments import Parser, Quantity, number_or_text
 from smartbrake.errors import InputError, RunAborted
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import U_ZERO, max_reference_pressure
+from smartbrake.fmu_src.vartable import Table, load_table, table_path
 from smartbrake.hil.bus import open_bus, resolve_config
 from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.faults import FaultKind, parse_fault
@@ -42,7 +44,7 @@ from smartbrake.hil.session import RIG_DIED_EXIT, RigOptions, open_rig
 from smartbrake.hil.socketcand_server import DEFAULT_PORT, SocketcandServer
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.master.slot import ParameterValue
-from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, to_si
+from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, dimension_for, to_si
 
 #: The fault syntax of ``rig --fault`` and ``hil --fault`` (both read by :func:`parse_fault`).
 FAULT_HELP = ("a scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], times in s, e.g. drop:0.3@2.0+1.0 "
@@ -51,17 +53,37 @@ FAULT_HELP = ("a scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], times 
 TIME = Quantity(DURATION, positive=True)
 
 
-def _parameter(text: str) -> tuple[str, ParameterValue]:
+@functools.cache
+def _table(model: str) -> Table:
+    return load_table(table_path(model), require_starts=False)
+
+
+def parse_parameter(text: str, model: str = fmu_cache.PLANT) -> tuple[str, ParameterValue]:
+    """``NAME=VALUE`` of a start value of ``model``'s variable ``NAME``: true/false, a number
+    (the variable's SI unit), or a number with a unit (``k_dc=0.35 MPa/V``), read as in a file."""
     name, sep, raw = text.partition("=")
+    name, raw = name.strip(), raw.strip()
     if not sep or not name:
         raise InputError(f"parameter {text!r}: expected NAME=VALUE")
-    low = raw.strip().lower()
-    if low in ("true", "false"):
-        return name.strip(), low == "true"
+    if raw.lower() in ("true", "false"):
+        return name, raw.lower() == "true"
+    if raw.lstrip("-").isdigit():
+        return name, int(raw)
+    value = number_or_text(raw)
+    if isinstance(value, float):
+        return name, value
     try:
-        return name.strip(), int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
-    except ValueError:
-        raise InputError(f"parameter {text!r}: {raw!r} is not a number") from None
+        unit = _table(model).by_name(name).unit
+    except KeyError:
+        raise InputError(f"parameter {text!r}: {model} has no variable {name!r}") from None
+    try:
+        return name, to_si(value, dimension_for(unit))
+    except ValueError as exc:
+        raise InputError(f"parameter {text!r}: {exc}") from None
+
+
+def _param_help(what: str, example: str) -> str:
+    return f"{what}'s start value, NAME=VALUE: a number in the variable's SI unit, or with a unit ({example}); repeatable"
 
 
 def _bus_kwarg(text: str) -> tuple[str, object]:
@@ -135,7 +157,7 @@ def rig_main(argv: Sequence[str]) -> int:
     p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("command watchdog", "10 ms"))
     p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="a plant parameter start value, a number in the variable's SI unit (repeatable)")
+                   help=_param_help("a plant parameter", "k_dc='0.35 MPa/V'"))
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--fault-seed", type=int, default=0, help="seed of the faults' random draws (default 0)")
     p.add_argument("--priority", type=int, default=None,
@@ -154,7 +176,7 @@ def rig_main(argv: Sequence[str]) -> int:
     signal.signal(signal.SIGTERM, stop.handler)
     signal.signal(signal.SIGINT, stop.handler)
     faults = [parse_fault(f) for f in args.fault]
-    params = dict(_parameter(t) for t in args.param)
+    params = dict(parse_parameter(t) for t in args.param)
 
     def emulator(bus: dict[str, object]) -> RigEmulator:
         return RigEmulator(args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=args.step, lockstep=args.lockstep, plant_parameters=params,
@@ -245,7 +267,7 @@ def hil_main(argv: Sequence[str]) -> int:
                    help="folder for CSV, BLF, JSON and PNG (default out/hil)")
     p.add_argument("--controller-fmu", type=Path, default=None, help="the controller FMU (default: from the FMU cache)")
     p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
-                   help="a controller parameter start value, a number in the variable's SI unit (repeatable)")
+                   help=_param_help("a controller parameter", "feedback_age_max='2.5 ms'"))
     p.add_argument("--duration", type=TIME, default=2.5, help=TIME.help("duration", "2.5 s"))
     p.add_argument("--step", type=TIME, default=1e-3, help=TIME.help("communication step", "1 ms"))
     p.add_argument("--profile", type=Path, default=None,
@@ -268,7 +290,7 @@ def hil_main(argv: Sequence[str]) -> int:
     e.add_argument("--lockstep", action="store_true", help="deterministic lock-step instead of real time")
     e.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
     e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="an emulator plant parameter start value, a number in the variable's SI unit (repeatable)")
+                   help=_param_help("an emulator plant parameter", "k_dc='0.35 MPa/V'"))
     e.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
     e.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("the emulator's command watchdog", "10 ms"))
     e.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
@@ -298,7 +320,7 @@ def hil_main(argv: Sequence[str]) -> int:
         raise InputError(f"duration {args.duration} s is shorter than one step")
     duration = n * args.step
     if args.profile is not None:
-        t_p, v_p = load_profile(args.profile, dict(_parameter(t) for t in args.param))
+        t_p, v_p = load_profile(args.profile, dict(parse_parameter(t) for t in args.param))
         p_ref = lambda t: np.interp(t, t_p, v_p)  # noqa: E731
     else:
         p_ref = staircase
@@ -311,13 +333,13 @@ def hil_main(argv: Sequence[str]) -> int:
     policy = OverrunPolicy(args.max_consecutive_overruns, args.max_feedback_age, args.max_loop_delay,
                            args.max_send_errors)
     opts = RigOptions(bus=bus, transport=args.transport, lockstep=args.lockstep, plant_fmu=args.plant_fmu,
-                      plant_parameters=dict(_parameter(t) for t in args.param), noise_seed=args.noise_seed,
+                      plant_parameters=dict(parse_parameter(t) for t in args.param), noise_seed=args.noise_seed,
                       watchdog=args.watchdog, overrun_policy=policy, can_log=blf,
                       faults=[parse_fault(f) for f in args.fault])
     controller = controller_fmu_slot(args.controller_fmu, feedback_age=True)
     aborted: RunAborted | None = None
     t0 = time.monotonic()
-    params = {"controller": dict(_parameter(t) for t in args.controller_param)}
+    params = {"controller": dict(parse_parameter(t, fmu_cache.CONTROLLER) for t in args.controller_param)}
     with terminate_as_interrupt():
         with open_rig(opts, args.step) as rig:
             print(f"rig: {rig.endpoint} ({'lock-step' if args.lockstep else 'real time'})", file=sys.stderr)

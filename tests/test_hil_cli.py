@@ -14,7 +14,7 @@ import pytest
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC
 from smartbrake.hil.canlog import valve_commands
-from smartbrake.hil.cli import load_profile
+from smartbrake.hil.cli import load_profile, parse_parameter
 from smartbrake.hil.messages import NodeState
 
 
@@ -142,3 +142,18 @@ def test_profile_values_are_read_as_in_a_scenario_file(tmp_path: Path) -> None:
     # the bound follows the plant: a valve gain of twice the nominal doubles it
     path.write_text("0, 0\n1, 2 MPa\n")
     assert load_profile(path, {"k_dc": 2 * K_DC})[1][-1] == 2e6
+
+
+def test_a_parameter_on_the_command_line_reads_as_in_a_file() -> None:
+    # The truth: the variable tables' SI units (k_dc in Pa/V, dead_time and feedback_age_max in s).
+    assert parse_parameter("k_dc=0.35 MPa/V") == ("k_dc", pytest.approx(K_DC))
+    assert parse_parameter(" k_dc = 350000 ") == ("k_dc", 350000)
+    assert parse_parameter("dead_time=1.5e-2") == ("dead_time", 0.015)
+    assert parse_parameter("dead_time=20 ms") == ("dead_time", pytest.approx(0.02))
+    assert parse_parameter("dead_time_asymmetric=true") == ("dead_time_asymmetric", True)
+    assert parse_parameter("feedback_age_max=2.5 ms", "BrakeController") == ("feedback_age_max", pytest.approx(2.5e-3))
+    for text, message in [("k_dc=0.35 MPa", "k_dc=0.35 MPa"), ("k_dc", "expected NAME=VALUE"),
+                          ("no_such=3 ms", "HydraulicBrake has no variable 'no_such'"),
+                          ("dead_time=fast", "dead_time=fast")]:
+        with pytest.raises(InputError, match=re.escape(message)):
+            parse_parameter(text)
