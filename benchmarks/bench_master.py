@@ -45,6 +45,7 @@ from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, che
 from smartbrake.master.master import Event, Master
 
 STEP = 1e-3
+OLD_RECORD = "master, Python loop, old row copy"
 P_REF = 0.5e6
 SPEED = 400 * 2 * math.pi / 60
 
@@ -53,14 +54,33 @@ def _signals(n: int) -> dict[str, np.ndarray]:
     return {"p_ref": np.full(n + 1, P_REF), "shaft_speed": np.full(n + 1, SPEED), "u_v_open_loop": np.full(n + 1, U_ZERO)}
 
 
-def master_run(fmus: tuple[Path, Path], n: int, algorithm: str, python_loop: bool) -> tuple[float, float, float]:
-    """(stepping CPU time, stepping wall time, whole run) in s, between the first and last progress call."""
+def _copying_record(plan: Any, k: int) -> None:
+    """The Python loop's record path before it wrote in place (the baseline, kept here only): a
+    reused row filled from numpy slices per period, then copied into the recorder."""
+    matrix = plan.recorder.matrix
+    row = plan.__dict__.setdefault("row", np.empty(matrix.shape[1]))
+    row[0] = plan.time[k]
+    pos = 1 + len(plan.values)
+    row[1:pos] = plan.values[:, k]
+    for out in plan.outputs:
+        row[pos:pos + len(out)] = out
+        pos += len(out)
+    matrix[plan.recorder.rows] = row
+    plan.recorder.commit(1)
+
+
+def master_run(fmus: tuple[Path, Path], n: int, algorithm: str, python_loop: bool,
+               copying_record: bool = False) -> tuple[float, float, float]:
+    """(stepping CPU time, stepping wall time, whole run) in s, between the first and last progress call.
+    ``copying_record``: the Python loop records through the old copying path (baseline)."""
     if python_loop:
         os.environ["SMARTBRAKE_PYTHON_LOOP"] = "1"
     else:
         os.environ.pop("SMARTBRAKE_PYTHON_LOOP", None)
     marks: list[tuple[int, float, float]] = []
     m = closed_loop(plant_fmu_slot(fmus[0]), controller_fmu_slot(fmus[1]), STEP, algorithm)  # type: ignore[arg-type]
+    if copying_record:
+        m._record = _copying_record  # type: ignore[method-assign]
     t0 = time.perf_counter()
     m.run(n * STEP, _signals(n), {"controller": {"mode": 1}},
           progress=lambda k, _: marks.append((k, time.process_time(), time.perf_counter())))
@@ -243,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         ("master, C loop, jacobi", lambda: master_run(fmus, n, "jacobi", False)),
         ("master, Python loop, gauss-seidel", lambda: master_run(fmus, n, "gauss-seidel", True)),
         ("master, Python loop, jacobi", lambda: master_run(fmus, n, "jacobi", True)),
+        (OLD_RECORD, lambda: master_run(fmus, n, "gauss-seidel", True, copying_record=True)),
     ]
     try:
         import libcosimpy  # noqa: F401
@@ -270,7 +291,10 @@ def main(argv: list[str] | None = None) -> int:
     for label, (cpu, wall, total) in results.items():
         print(f"{label:<36}{n / cpu:>12.3g}{cpu / n * 1e6:>12.3f}{base / cpu:>12.3g}x{n / wall:>13.3g}{total:>15.3f}")
     print("(vs master C: the engine's CPU steps/s divided by the master's C loop, gauss-seidel; "
-          "fmpy.ssp is timed with its loading)\n")
+          "fmpy.ssp is timed with its loading)")
+    new, old = results["master, Python loop, gauss-seidel"][0], results[OLD_RECORD][0]
+    print(f"Python loop, record in place vs the old row copy: {new / n * 1e6:.3f} / {old / n * 1e6:.3f} us/step "
+          f"of CPU, ratio {new / old:.3f}\n")
 
     # the bare loop, in this process: the FMUs' own cost and the master's overhead above it
     dll = harness(work)

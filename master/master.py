@@ -114,8 +114,8 @@ class _Plan:
     progress_every: int
     #: each slot's outputs at the newest communication point
     outputs: list[np.ndarray] = field(default_factory=list)
-    #: the row being recorded (reused: no allocation per step)
-    row: np.ndarray = field(default_factory=lambda: np.empty(0))
+    #: each slot's output columns in the recorder, every row (views: a row is written in place)
+    blocks: list[np.ndarray] = field(default_factory=list)
 
 
 def to_ns(seconds: float) -> int:
@@ -314,11 +314,13 @@ class Master:
         columns, units = self._columns(names)
         metadata: dict[str, object] = {"algorithm": self.algorithm, "step": self.step_ns * 1e-9,
                                        "start": start_ns * 1e-9, "duration": duration_ns * 1e-9}
-        return _Plan(n, start_ns, time, values, wiring, on_grid, Recorder(columns, units, n + 1, stream=stream,
-                                                                          # a streamed file is flushed every 100 ms of
-                                                                          # run time (a killed run loses no more)
-                                                                          flush_every=max(1, int(0.1 * NS // self.step_ns))),
-                     metadata, max(1, n // 100), row=np.empty(len(columns)))
+        # a streamed file is flushed every 100 ms of run time (a killed run loses no more)
+        recorder = Recorder(columns, units, n + 1, stream=stream, flush_every=max(1, int(0.1 * NS // self.step_ns)))
+        # time and the external signals are known for every row before the run: written once here
+        known = recorder.column_block(0, 1 + len(names))
+        known[:, 0] = time
+        known[:, 1:] = values.T
+        return _Plan(n, start_ns, time, values, wiring, on_grid, recorder, metadata, max(1, n // 100))
 
     def _columns(self, signal_names: Sequence[str]) -> tuple[list[str], dict[str, str]]:
         """The result's columns and their units: a signal has the unit of the inputs it drives."""
@@ -344,18 +346,18 @@ class Master:
         for s in self.slots:
             s.start(plan.start_ns, self.step_ns, parameters.get(s.name, {}))
         plan.outputs = [np.array(s.get_outputs(), dtype=float) for s in self.slots]
+        pos = 1 + len(plan.values)
+        for out in plan.outputs:
+            plan.blocks.append(plan.recorder.column_block(pos, pos + len(out)))
+            pos += len(out)
         self._record(plan, 0)
 
     @staticmethod
     def _record(plan: _Plan, k: int) -> None:
-        row = plan.row
-        row[0] = plan.time[k]
-        pos = 1 + len(plan.values)
-        row[1:pos] = plan.values[:, k]
-        for out in plan.outputs:
-            row[pos:pos + len(out)] = out
-            pos += len(out)
-        plan.recorder.record(row)
+        """Row ``k`` (time and signals are already there): each slot's outputs, in place."""
+        for block, out in zip(plan.blocks, plan.outputs, strict=True):
+            block[k] = out
+        plan.recorder.commit(1)
 
     def _apply_events(self, plan: _Plan, ev: int, k: int) -> int:
         """Apply the events due at the start of step ``k`` from index ``ev`` on; the next index."""

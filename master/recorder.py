@@ -82,6 +82,11 @@ class Recorder:
         self.matrix[self.rows] = row
         self.commit(1)
 
+    def column_block(self, start: int, stop: int) -> np.ndarray:
+        """A writable view of columns ``start .. stop - 1`` of every row, recorded or not: a
+        writer fills a row in place, and the row counts as recorded once :meth:`commit` says so."""
+        return self.matrix[:, start:stop]
+
     def reserve(self, n: int) -> np.ndarray:
         """A writable, C-contiguous view of the next ``n`` rows, for a writer outside Python
         (the C step loop). The rows count as recorded once :meth:`commit` says so."""
