@@ -3,7 +3,7 @@
 Per scenario, in its own folder::
 
     timeseries.csv     every column; header "name [unit]"
-    timeseries.mf4     the same in ASAM MDF 4 (asammdf), each channel with its unit
+    timeseries.mf4     the same in ASAM MDF 4.10 (scenarios/mf4.py), each channel with its unit
     can.blf            the CAN traffic (rig runs only)
     summary.json       verdict, every check and metric, parameters, FMU checksums, design
     pressures.png      reference and pressures (failed check windows shaded)
@@ -37,6 +37,7 @@ import numpy as np
 from smartbrake.units import CONVERTED_UNITS, format_quantity
 
 from .checks import CheckResult
+from .mf4 import write_mf4
 from .plots import plot_outcome
 from .runner import Outcome
 
@@ -84,18 +85,8 @@ def describe_check(check: CheckResult) -> str:
 
 # ---------------------------------------------------------------------------- data files
 def _write_mf4(result: Any, path: Path) -> None:
-    from asammdf import MDF, Signal
-
-    time = np.asarray(result.data["time"], dtype=np.float64)
-    signals = [
-        Signal(samples=np.asarray(result.data[column], dtype=np.float64), timestamps=time, name=column,
-               unit=result.units.get(column, ""))
-        for column in result.columns if column != "time"
-    ]
-    mdf = MDF(version="4.10")
-    mdf.append(signals, comment="smartbrake scenario run")
-    mdf.save(path, overwrite=True)
-    mdf.close()
+    columns = ["time", *(c for c in result.columns if c != "time")]
+    write_mf4(path, columns, {"time": "s", **result.units}, np.column_stack([result.data[c] for c in columns]))
 
 
 def _jsonable(value: Any) -> Any:
