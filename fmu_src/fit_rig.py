@@ -17,7 +17,6 @@ and prints the ``[rig-fit]`` table of ``fmu_src/HydraulicBrake/parameter_sets.to
 from __future__ import annotations
 
 import argparse
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from scipy.optimize import least_squares
 
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import DEAD_TIME, K_DC, U_ZERO
+from smartbrake.tempdirs import TempFolder
 
 MPa = 1e6
 T_STEP = 0.1
@@ -81,7 +81,8 @@ class Rig:
 
         self.fmu = fmu
         self.md = read_model_description(str(fmu))
-        self.dir = tempfile.mkdtemp(prefix="fit-rig-")
+        self._unzipped = TempFolder("fitrig")  # removed with the rig
+        self.dir = str(self._unzipped.path)
         with zipfile.ZipFile(fmu) as z:
             z.extractall(self.dir)
         self.vr = {v.name: (v.valueReference, v.type) for v in self.md.modelVariables}

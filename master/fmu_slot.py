@@ -12,9 +12,6 @@ its status and the FMU's last logged error.
 from __future__ import annotations
 
 import ctypes
-import shutil
-import tempfile
-import weakref
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -35,6 +32,7 @@ from smartbrake.master.fast_loop import LoopSlot
 from smartbrake.master.fmi2_library import FMI2_COSIMULATION, FMI2Library, library_path
 from smartbrake.master.fmu_check import CheckedFMU, check_fmu
 from smartbrake.master.slot import Capability, ParameterValue, Slot
+from smartbrake.tempdirs import TempFolder
 
 _calloc = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
 _free = fmi2CallbackFreeMemoryTYPE(fmpy.free)
@@ -85,7 +83,7 @@ class FMUSlot(Slot):
         self.messages: deque[str] = deque(maxlen=200)
         self._last_error = ""
         self._library: FMI2Library | None = None
-        self._unzip: str | None = None
+        self._unzip: TempFolder | None = None
         self._component = ctypes.c_void_p()
         self._in = np.zeros(len(self.input_names))
         self._out = np.zeros(len(self.output_names))
@@ -142,10 +140,9 @@ class FMUSlot(Slot):
         if not self._reset():
             self.release()
             if self._unzip is None:  # unpacked once per slot, removed when the slot goes away
-                self._unzip = tempfile.mkdtemp(prefix=f"smartbrake-{self.name}-")
-                self._cleanup = weakref.finalize(self, shutil.rmtree, self._unzip, True)
-                fmpy.extract(str(self.fmu.path), self._unzip)
-            unzip = Path(self._unzip)
+                self._unzip = TempFolder("fmu")
+                fmpy.extract(str(self.fmu.path), str(self._unzip.path))
+            unzip = self._unzip.path
             self._library = FMI2Library(library_path(unzip, identifier), self._label)
             component = self._library["fmi2Instantiate"](self.name.encode(), FMI2_COSIMULATION, md.guid.encode(),
                                                          (unzip / "resources").as_uri().encode(),

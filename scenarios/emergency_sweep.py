@@ -21,6 +21,7 @@ import numpy as np
 
 from smartbrake.scenarios import emergency
 from smartbrake.scenarios.sweep import local_cluster
+from smartbrake.tempdirs import TempFolder
 
 #: The uncertain parameters: (name, relative spread, model, variable).
 AXES: tuple[tuple[str, float, str, str], ...] = (
@@ -79,12 +80,13 @@ def run_sweep(fmus: Mapping[str, Path], set_name: str = "nrel-5mw", *, client: A
     todo = list(points) if points is not None else sweep_points()
     if client is not None:
         return _gather(client, fmus, set_name, todo)
-    cluster = local_cluster(workers)
-    try:
-        with Client(cluster) as own:
-            return _gather(own, fmus, set_name, todo)
-    finally:
-        cluster.close()
+    with TempFolder("dask") as scratch:  # the cluster's files: removed when it has closed
+        cluster = local_cluster(workers, scratch)
+        try:
+            with Client(cluster) as own:
+                return _gather(own, fmus, set_name, todo)
+        finally:
+            cluster.close()
 
 
 def _gather(client: Any, fmus: Mapping[str, Path], set_name: str,

@@ -30,16 +30,18 @@ import logging
 import math
 import multiprocessing
 import os
-import tempfile
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from smartbrake.errors import InputError
+from smartbrake.tempdirs import TempFolder
 
 from .plots import parameter_unit, plot_sweep_checks, plot_worst_case
 from .report import format_value, write_scenario_report
@@ -103,16 +105,19 @@ def sweep_runs(scenario: Scenario) -> list[SweepRun]:
 _RUNNERS: dict[tuple[object, ...], Runner] = {}
 
 
+@cache
+def _worker_folder() -> TempFolder:
+    """This worker process's folder for the FMUs it receives (removed when the process ends)."""
+    return TempFolder("sweep")
+
+
 def _fmu_on_disk(data: bytes) -> Path:
-    """Write an FMU this worker received to its cache (by SHA-256), once."""
-    digest = hashlib.sha256(data).hexdigest()
-    folder = Path(tempfile.gettempdir()) / f"smartbrake-sweep-{os.getuid()}"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{digest}.fmu"
-    if not path.is_file():
-        tmp = path.with_suffix(f".{os.getpid()}.part")
-        tmp.write_bytes(data)
-        tmp.replace(path)
+    """Write an FMU this worker received to its folder (by SHA-256), once."""
+    path = _worker_folder().path / f"{hashlib.sha256(data).hexdigest()}.fmu"
+    if not path.is_file():  # written whole, then renamed: another thread of the worker may read it
+        part = path.with_name(f"{path.name}.{threading.get_ident()}.part")
+        part.write_bytes(data)
+        part.replace(path)
     return path
 
 
@@ -264,13 +269,17 @@ def _worst_case(table: SweepTable, out: Path, runner: Runner, source: Path | Non
 
 
 # ---------------------------------------------------------------------------- the client side
-def local_cluster(workers: int | None = None) -> Any:
+def local_cluster(workers: int | None = None, folder: Path | None = None) -> Any:
     """A Dask ``LocalCluster``: worker processes with one thread each, on the loopback interface only.
 
     The workers start from a fork server where the platform has one (a clean single-threaded
     process), never by forking this process: a fork of a process with threads (a Dask client,
     a CAN bus, a test runner) can inherit a lock that some thread held, and the worker then
     hangs for ever (seen in the test suite).
+
+    With ``folder``, Dask's scratch space and the workers' temporary folder (``TMPDIR``) are
+    inside it, so that removing it after the cluster closed removes all that the workers
+    wrote, also where a worker was killed and could not clean up.
     """
     import dask
     from distributed import LocalCluster
@@ -278,10 +287,12 @@ def local_cluster(workers: int | None = None) -> Any:
     n = workers or os.cpu_count() or 1
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     # workers that start slowly on a loaded machine are not lost: 120 s (Dask: 30 s) only bounds a hang
+    inside = {"temporary-directory": str(folder)} if folder else {}
     with dask.config.set({"distributed.worker.multiprocessing-method": method,
-                          "distributed.comm.timeouts.connect": "120s"}):
+                          "distributed.comm.timeouts.connect": "120s", **inside}):
+        where: dict[str, Any] = {"local_directory": str(folder), "env": {"TMPDIR": str(folder)}} if folder else {}
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, **where)
 
 
 def _warm_up() -> None:
@@ -382,11 +393,12 @@ def _run_on_cluster(scenario: Scenario, runs: list[SweepRun], blobs: Mapping[str
 
     own_cluster = None
     own_client = client is None
+    scratch = TempFolder("dask")  # the local cluster's files: removed when it has closed
     try:
         if client is None:
             if scheduler is None:
                 bar.set_postfix_str(f"starting {workers or os.cpu_count() or 1} local workers")
-                own_cluster = local_cluster(workers)
+                own_cluster = local_cluster(workers, scratch.path)
                 client = Client(own_cluster)
             else:
                 bar.set_postfix_str(f"connecting to {scheduler}")
@@ -408,6 +420,7 @@ def _run_on_cluster(scenario: Scenario, runs: list[SweepRun], blobs: Mapping[str
             client.close()
         if own_cluster is not None:
             own_cluster.close()
+        scratch.remove()
 
 
 def _write(table: SweepTable, out: Path, runner: Runner, source: Path | None, plots: bool) -> list[Path]:

@@ -31,6 +31,7 @@ from smartbrake.arguments import Parser
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.cli import hil_main
+from smartbrake.tempdirs import TempFolder
 from smartbrake.scenarios.cli import run_main
 from smartbrake.scenarios.compare import main as compare_main
 from smartbrake.scenarios.report import write_links_page
@@ -44,12 +45,14 @@ def valve_steps(fmu: Path, out: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    unzipped = TempFolder("demo")  # fmpy would unpack the FMU for every run, and leave it on an error
+    fmpy.extract(str(fmu), str(unzipped.path))
     for ax, fmi_type, solver in ((axes[0], "ModelExchange", "CVode"), (axes[1], "CoSimulation", None)):
         for volts in (8.0, 9.0, 10.0):
             signal = np.array([(0.0, U_ZERO, 0.0), (0.1, U_ZERO, 0.0), (0.1, volts, 0.0), (1.0, volts, 0.0)],
                               dtype=[("time", float), ("u_v", float), ("shaft_speed", float)])
             extra = {"solver": solver} if solver else {}
-            r = fmpy.simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=1.0, output_interval=1e-3,
+            r = fmpy.simulate_fmu(str(unzipped.path), fmi_type=fmi_type, stop_time=1.0, output_interval=1e-3,
                                   input=signal, output=["p_c", "p_o"], **extra)
             line, = ax.plot(r["time"], r["p_c"] * 1e-6, label=f"p_c, {volts:g} V")
             ax.plot(r["time"], r["p_o"] * 1e-6, "--", color=line.get_color(), label=f"p_o, {volts:g} V")
@@ -65,6 +68,7 @@ def valve_steps(fmu: Path, out: Path) -> Path:
     png = out / "valve_steps.png"
     fig.savefig(png, dpi=110)
     plt.close(fig)
+    unzipped.remove()
     return png
 
 

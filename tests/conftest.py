@@ -18,6 +18,7 @@ import os
 import sys
 from pathlib import Path
 from collections.abc import Callable
+from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -72,3 +73,16 @@ def plant_fmu(fmu_build: FmuBuild) -> Path:
 def plant_fmu_sanitized(fmu_build: FmuBuild) -> Path:
     """The ASan+UBSan build of HydraulicBrake."""
     return fmu_build("HydraulicBrake", sanitize=True)
+
+
+@pytest.fixture
+def ecospy(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Any:
+    """The ecospy module (skips the test where it cannot be loaded), with the system's temporary
+    folder pointed at the test's own: Ecos unpacks an SSP archive into an ``ecos_ssp_*`` folder
+    there and leaves it, also after ``free()``."""
+    try:
+        import ecospy
+    except (ImportError, OSError) as exc:  # ecospy needs Debian's libtbb12 (make system-deps)
+        pytest.skip(f"ecospy cannot be loaded: {exc}")
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # read by the C++ library at each call
+    return ecospy

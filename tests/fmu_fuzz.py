@@ -222,12 +222,13 @@ class Executor:
     """Runs sequences against one FMU; the libraries are loaded once per process."""
 
     def __init__(self, fmu: str | Path):
-        import tempfile
-
         from fmpy.fmi2 import FMU2Model, FMU2Slave
 
+        from smartbrake.tempdirs import TempFolder
+
         self.shape = Shape(fmu)
-        self.dir = Path(tempfile.mkdtemp(prefix="fuzz-"))
+        self._unzipped = TempFolder("fuzz")  # removed with the executor, or at exit
+        self.dir = self._unzipped.path
         with zipfile.ZipFile(fmu) as z:
             z.extractall(self.dir)
         self.messages = 0

@@ -12,7 +12,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import zipfile
 from ctypes import byref
 from dataclasses import dataclass, field
@@ -29,6 +28,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from smartbrake.tempdirs import TempFolder
+
 TESTS = Path(__file__).resolve().parent
 REPO = TESTS.parent
 
@@ -38,13 +39,17 @@ OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
 # ---------------------------------------------------------------- unpacking
 
+#: The folders :func:`unpack` made: removed when the process exits.
+_UNPACKED: list[TempFolder] = []
+
+
 @cache
 def unpack(fmu: str | Path) -> Path:
-    """Extract an FMU once per process into a private temporary folder."""
-    d = Path(tempfile.mkdtemp(prefix=Path(fmu).stem + "-"))
+    """Extract an FMU once per process into a private temporary folder (removed at exit)."""
+    _UNPACKED.append(folder := TempFolder("test"))
     with zipfile.ZipFile(fmu) as z:
-        z.extractall(d)
-    return d
+        z.extractall(folder.path)
+    return folder.path
 
 
 @cache

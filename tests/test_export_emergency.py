@@ -141,11 +141,8 @@ def test_libcosim_runs_the_osp_structure_like_the_masters_jacobi(osp: Path, jaco
     _agree(rows, values, jacobi, gauss_seidel)
 
 
-def test_ecos_runs_the_ssp_archive_like_the_masters_jacobi(ssp: Path, jacobi, gauss_seidel) -> None:
-    try:
-        from ecospy import EcosSimulation
-    except (ImportError, OSError) as exc:  # ecospy needs Debian's libtbb12 (make system-deps)
-        pytest.skip(f"ecospy cannot be loaded: {exc}")
+def test_ecos_runs_the_ssp_archive_like_the_masters_jacobi(ssp: Path, jacobi, gauss_seidel, ecospy) -> None:
+    EcosSimulation = ecospy.EcosSimulation
 
     keys = [f"{slot}.{name}" for slot, names in COMPARED.items() for name in names]
     sim = EcosSimulation(ssp_path=str(ssp), step_size=STEP)

@@ -153,11 +153,8 @@ def test_libcosim_runs_the_osp_structure_like_the_masters_jacobi(osp: Path, jaco
 
 # ---------------------------------------------------------------------------- Ecos
 
-def test_ecos_runs_the_ssp_archive_like_the_masters_jacobi(ssp: Path, jacobi, gauss_seidel) -> None:
-    try:
-        from ecospy import EcosSimulation
-    except (ImportError, OSError) as exc:  # ecospy needs Debian's libtbb12 (make system-deps)
-        pytest.skip(f"ecospy cannot be loaded: {exc}")
+def test_ecos_runs_the_ssp_archive_like_the_masters_jacobi(ssp: Path, jacobi, gauss_seidel, ecospy) -> None:
+    EcosSimulation = ecospy.EcosSimulation
 
     sim = EcosSimulation(ssp_path=str(ssp), step_size=STEP)
     try:

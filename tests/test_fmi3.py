@@ -86,11 +86,8 @@ def test_the_fmi3_closed_loop_equals_the_fmi2_loop(fmu3, fmu2, run):
     print(f"\nFMI 3 {run}: max |difference| from FMI 2 = {np.max(np.abs(loop3 - loop2)):.3g}")
 
 
-def test_ecos_runs_the_fmi3_plant_like_the_fmi2_plant(fmu3, fmu2):
-    try:
-        from ecospy import EcosSimulation, EcosSimulationStructure
-    except (ImportError, OSError) as exc:  # ecospy needs Debian's libtbb12 (make system-deps)
-        pytest.skip(f"ecospy cannot be loaded: {exc}")
+def test_ecos_runs_the_fmi3_plant_like_the_fmi2_plant(fmu3, fmu2, ecospy):
+    EcosSimulation, EcosSimulationStructure = ecospy.EcosSimulation, ecospy.EcosSimulationStructure
 
     def run(fmu):
         structure = EcosSimulationStructure()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -71,14 +72,24 @@ def fmus(fmu_build) -> dict[str, Path]:
     return {"HydraulicBrake": fmu_build("HydraulicBrake"), "BrakeController": fmu_build("BrakeController")}
 
 
+@pytest.fixture(scope="module", autouse=True)
+def dask_scratch(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Dask's scratch space (the scheduler's and the workers') in the tests' folder, not in TMPDIR."""
+    import dask
+
+    folder = tmp_path_factory.mktemp("dask")
+    with dask.config.set({"temporary-directory": str(folder)}):
+        yield folder
+
+
 @pytest.fixture(scope="module")
-def client():
+def client(dask_scratch: Path):
     """One local cluster of two worker processes for the module (its start-up is slow)."""
     from distributed import Client
 
     from smartbrake.scenarios.sweep import local_cluster
 
-    with local_cluster(2) as cluster, Client(cluster) as c:
+    with local_cluster(2, dask_scratch) as cluster, Client(cluster) as c:
         yield c
 
 
