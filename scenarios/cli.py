@@ -103,7 +103,7 @@ def sweep_main(argv: list[str]) -> int:
         "interface by default, or an existing cluster with --scheduler. Writes results.parquet, results.csv "
         "and summary plots.",
     )
-    parser.add_argument("scenario", help="a scenario file with a [sweep] table")
+    parser.add_argument("scenario", help="a scenario file with a [sweep] table, or a folder that holds exactly one")
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
     parser.add_argument("-o", "--output", type=Path, default=None, help="output folder (default out/sweeps/<name>)")
@@ -122,10 +122,11 @@ def sweep_main(argv: list[str]) -> int:
     if problems:
         report_problems(problems)
         return EXIT_ERROR
-    source, scenario = loaded[0]
-    if scenario.sweep is None:
-        print(f"{source}: the scenario has no [sweep] table", file=sys.stderr)
+    sweeps = [(path, scenario) for path, scenario in loaded if scenario.sweep is not None]
+    if len(sweeps) != 1:
+        print(_not_one_sweep(args.scenario, [path for path, _ in sweeps]), file=sys.stderr)
         return EXIT_ERROR
+    source, scenario = sweeps[0]
 
     out: Path = args.output or Path("out/sweeps") / folder_name(scenario.name, set())
     try:
@@ -136,3 +137,13 @@ def sweep_main(argv: list[str]) -> int:
         return 130
     print(table.describe())
     return EXIT_FAIL if table.failed else EXIT_PASS
+
+
+def _not_one_sweep(given: str, sweeps: list[Path]) -> str:
+    """Why ``given`` (a file or a folder, as typed) is not one sweep scenario, in one line."""
+    if not Path(given).is_dir():
+        return f"{given}: the scenario has no [sweep] table"
+    if not sweeps:
+        return f"{given}: no scenario in the folder has a [sweep] table"
+    return (f"{given}: {len(sweeps)} scenarios in the folder have a [sweep] table "
+            f"({', '.join(p.name for p in sweeps)}); give one of them")

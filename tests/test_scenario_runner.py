@@ -252,3 +252,34 @@ def test_every_scenario_verb_names_the_folder_that_holds_no_scenario(tmp_path: P
     assert proc.returncode == 2
     assert proc.stderr == f"smartbrake {verb}: some.toml/: a folder with no scenario files (a scenario is a *.toml " \
                           "file with a [[checks]] table)\n"
+
+
+def test_sweep_takes_a_folder_only_with_exactly_one_sweep_scenario(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """As ``run`` takes every scenario of a folder, ``sweep`` takes the folder's sweep scenario; with none
+    or several it names them in one line and exits 2 (never silently the first)."""
+    sweep = '\n[sweep]\nmethod = "grid"\n\n[sweep.plant]\nk_pc = ["30 1/s", "40 1/s"]\n'
+    swept: list[str] = []
+
+    class Done(Exception):
+        pass
+
+    def run_sweep(scenario: Scenario, *args: object, **kwargs: object) -> None:
+        swept.append(scenario.name)
+        raise Done
+
+    monkeypatch.setattr(cli, "run_sweep", run_sweep)
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    (folder / "a_plain.toml").write_text(scenario_text("plain"))
+    assert cli.sweep_main([str(folder)]) == cli.EXIT_ERROR
+    assert capsys.readouterr().err == f"{folder}: no scenario in the folder has a [sweep] table\n"
+    (folder / "b_swept.toml").write_text(scenario_text("swept") + sweep)
+    with pytest.raises(Done):
+        cli.sweep_main([str(folder), "-o", str(tmp_path / "out")])
+    assert swept == ["swept"]  # the sweep scenario, not the first file
+    (folder / "c_swept.toml").write_text(scenario_text("also-swept") + sweep)
+    assert cli.sweep_main([str(folder)]) == cli.EXIT_ERROR
+    assert capsys.readouterr().err == (f"{folder}: 2 scenarios in the folder have a [sweep] table "
+                                       "(b_swept.toml, c_swept.toml); give one of them\n")
+    assert swept == ["swept"]
