@@ -20,7 +20,7 @@ _ := $(shell mkdir -p build && find smartbrake fmu_src controller master hil sce
 EDITABLE   := --config-settings editable_mode=strict
 PIP        := PYTHONWARNINGS="ignore:Editable installation" $(BIN)/pip
 
-.PHONY: all demo test lint fmus sanitize system-deps clean
+.PHONY: all demo test lint docs fmus sanitize system-deps clean
 
 all: fmus
 
@@ -75,6 +75,12 @@ test: $(TEST_STAMP) system-deps
 	$(BIN)/smartbrake build --sanitize
 	@rc=0; $(BIN)/python -m pytest -q || rc=$$?; \
 	  if [ -n "$(PYTEST_RC_FILE)" ]; then echo $$rc > "$(PYTEST_RC_FILE)"; fi; exit $$rc
+
+# The Sphinx site, every warning an error; -E reads every page again, so that a warning of an
+# unchanged page is not hidden by the last build. tests/test_docs.py runs this target.
+DOCS_OUT ?= docs/_build/html
+docs: $(TEST_STAMP)
+	$(BIN)/python -m sphinx -W --keep-going -E -q -b html docs $(DOCS_OUT)
 
 # ruff's rules and mypy's options are in pyproject.toml. mypy runs outside the repository root,
 # where ./smartbrake/ (the top-level modules only) would shadow the installed package; not

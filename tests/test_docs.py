@@ -21,10 +21,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The site as ``make docs`` builds it (into a folder of the test; this interpreter's venv,
+    which make must not reinstall mid-suite: its install stamps are taken as up to date)."""
     out = tmp_path_factory.mktemp("docs-html")
-    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-                           str(ROOT / "docs"), str(out)], capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stdout}\n{proc.stderr}"
+    proc = subprocess.run(["make", "-s", "-o", ".venv/.installed-stamp", "-o", ".venv/.installed-test-stamp", "docs",
+                           f"BIN={Path(sys.executable).parent}", f"DOCS_OUT={out}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, f"make docs failed:\n{proc.stdout}\n{proc.stderr}"
     return out
 
 
