@@ -24,8 +24,8 @@ from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, PLANT_STARTS
 SPREAD = 0.3
 #: Dead-time range, s (rising and falling drawn apart).
 DEAD_TIME_RANGE = (0.015, 0.030)
-#: The valve's natural frequency, rad/s (whole numbers: a range, not one of the paper's constants).
-VALVE_OMEGA_RANGE = (35, 70)
+#: The valve's natural frequency range, rad/s.
+VALVE_OMEGA_RANGE = (35.0, 70.0)
 
 
 def hidden_plant(seed: int) -> dict[str, float | int | bool]:

@@ -60,17 +60,47 @@ def test_the_valve_inputs_start_at_the_valve_zero() -> None:
     assert controller.by_name("u_v_open_loop").start == 6.5  # the design's u_zero, not a number of its own
 
 
+#: (module, name) -> what it is: names assigned a physical quantity that merely shares a value
+#: with one of the paper's constants. A float literal equal to a constant is allowed only in the
+#: value assigned to one of these names.
+OTHER_QUANTITIES = {
+    ("hil/hidden_plant.py", "VALVE_OMEGA_RANGE"): "the hidden valve's natural frequency range, rad/s "
+                                                  "(its 70 rad/s is not k_po's 70 1/s)",
+}
+
+
+def _assigned(tree: ast.Module) -> dict[str, ast.expr]:
+    """Module-level name -> the value assigned to it."""
+    values: dict[str, ast.expr] = {}
+    for node in tree.body:
+        if isinstance(node, ast.Assign | ast.AnnAssign) and node.value is not None:
+            for target in node.targets if isinstance(node, ast.Assign) else [node.target]:
+                if isinstance(target, ast.Name):
+                    values[target.id] = node.value
+    return values
+
+
 def _literals(value: float) -> list[str]:
     found = []
     for folder in PACKAGE_FOLDERS:
         for path in sorted((ROOT / folder).glob("*.py")):
+            module = path.relative_to(ROOT).as_posix()
             tree = ast.parse(path.read_text(encoding="utf-8"))
             negated = {id(node.operand) for node in ast.walk(tree) if isinstance(node, ast.UnaryOp)}
+            assigned = _assigned(tree)
+            allowed = {id(node) for (where, name) in OTHER_QUANTITIES if where == module
+                       for node in ast.walk(assigned[name])}
             for node in ast.walk(tree):
                 if (isinstance(node, ast.Constant) and type(node.value) is float and node.value == value
-                        and id(node) not in negated):  # -40.0 (a temperature offset) is another number
-                    found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+                        and id(node) not in negated  # -40.0 (a temperature offset) is another number
+                        and id(node) not in allowed):
+                    found.append(f"{module}:{node.lineno}")
     return found
+
+
+def test_the_other_quantities_are_assigned_where_listed() -> None:
+    for module, name in OTHER_QUANTITIES:
+        assert name in _assigned(ast.parse((ROOT / module).read_text(encoding="utf-8"))), (module, name)
 
 
 @pytest.mark.parametrize("value", [7.0, 40.0, 70.0, 0.35, 0.35e6])
