@@ -244,10 +244,15 @@ def to_si(value: Any, dimension: Dimension) -> float:
 
 
 #: pint's answers for the units that scenario files and command lines write most, so that such
-#: a value converts without importing pint (a fifth of a second of CPU): (unit as written, the
-#: field's SI unit) -> factor. Every other string, a unit of another dimension than the field's
-#: included, goes to pint, which converts it or says why not. tests/test_scenario_units.py
-#: checks each entry against pint.
+#: a value converts without importing pint: (unit as written, the field's SI unit) -> factor.
+#: Every other string, a unit of another dimension than the field's included, goes to pint,
+#: which converts it or says why not. tests/test_scenario_units.py checks each entry against
+#: pint. A lazily built registry alone would be simpler, but it is not cheap: importing pint and
+#: building the registry from its definitions cache took 0.60-0.80 s of CPU (median 0.66 s, 5
+#: runs, load ~11; the import alone 0.23-0.36 s, ``-X importtime`` agrees) against the ~0.1 s
+#: that would make the table unnecessary, and ``validate`` takes 0.75 s of CPU in all. Measured by
+#: ``.venv/bin/python -c "import time, smartbrake.units as u; t = time.process_time();
+#: u.unit_registry(); print(time.process_time() - t)"``.
 COMMON_UNITS: dict[tuple[str, str], float] = {
     ("Pa", "Pa"): 1.0, ("kPa", "Pa"): 1e3, ("MPa", "Pa"): 1e6, ("bar", "Pa"): 1e5,
     ("s", "s"): 1.0, ("ms", "s"): 1e-3,
