@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smartbrake.arguments import Quantity
 from smartbrake.hil.canlog import read_log
 from smartbrake.hil.codec import decode_numbers, load_database
 from smartbrake.hil.faults import parse_fault
@@ -38,7 +39,10 @@ from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.master.master import RunAborted
+from smartbrake import units
 
+#: Times on the command line, as the CLI reads them: s, or a number with a unit ('50 ms').
+TIME = Quantity(units.DURATION, positive=True)
 STEP = 1e-3  # s
 T0 = 0.2  # s: fault start
 DURATION = 0.5  # s
@@ -93,9 +97,11 @@ def main() -> None:
     p.add_argument("--transport", choices=("socketcand", "virtual"), default="socketcand")
     p.add_argument("--plant-fmu", type=Path, default=Path("build/fmu/HydraulicBrake.fmu"))
     p.add_argument("--controller-fmu", type=Path, default=Path("build/fmu/BrakeController.fmu"))
-    p.add_argument("--max-feedback-age", type=float, default=None, help="s (default: the fail-safe default)")
-    p.add_argument("--max-loop-delay", type=float, default=None, help="s (default: the fail-safe default)")
-    p.add_argument("--watchdog", type=float, default=0.01, help="the emulator's watchdog, s (default 10 ms)")
+    p.add_argument("--max-feedback-age", type=TIME, default=None,
+                   help=TIME.help("the data-age bound", "the fail-safe default"))
+    p.add_argument("--max-loop-delay", type=TIME, default=None,
+                   help=TIME.help("the loop-delay bound", "the fail-safe default"))
+    p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("the emulator's watchdog", "10 ms"))
     args = p.parse_args()
     age, delay = OverrunPolicy(max_feedback_age=args.max_feedback_age,
                                max_loop_delay=args.max_loop_delay).bounds(STEP, args.watchdog)
