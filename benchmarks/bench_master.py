@@ -27,7 +27,6 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -43,6 +42,7 @@ from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plan
 from smartbrake.master.export import ClosedLoopSystem, fmpy_parameter_set, write_osp, write_ssp
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, check_fmu
 from smartbrake.master.master import Event, Master
+from smartbrake.tempdirs import TempFolder
 
 STEP = 1e-3
 P_REF = 0.5e6
@@ -92,6 +92,7 @@ def libcosim_run(config: Path, n: int, kind: str) -> tuple[float, float, float]:
 def ecos_run(ssp: Path, n: int) -> tuple[float, float, float]:
     from ecospy import EcosSimulation
 
+    os.environ["TMPDIR"] = str(ssp.parent)  # Ecos unpacks the archive into the temporary folder and leaves it
     t0 = time.perf_counter()
     sim = EcosSimulation(ssp_path=str(ssp), step_size=STEP)
     sim.init(parameter_set="smartbrake")
@@ -227,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     if fast_loop.library() is None:
         print("warning: the C step loop is not available; the master's C rows use the Python loop", file=sys.stderr)
 
-    work = Path(tempfile.mkdtemp(prefix="smartbrake-bench-"))
+    scratch = TempFolder("bench")  # removed when main returns (or at exit)
+    work = scratch.path
     plant = build("HydraulicBrake", work / "fmu").path
     controller = build("BrakeController", work / "fmu").path
     check_fmu(plant, PLANT_CONTRACT, "plant")
@@ -326,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     for label, seconds in rows:
         print(f"{label:<58}{seconds * 1e6:>8.3f}")
     print("(each row includes the master's C loop around one slot; the bare figures above do not)")
+    scratch.remove()
     return 0
 
 
