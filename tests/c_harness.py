@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from fmu_harness import TESTS, Instance, description, unpack, vr_map
+from smartbrake.fmu_src import build as fmu_build_module
 
 HARNESS = TESTS / "harness"
 FMI_HEADERS = Path(__import__("fmpy").__file__).resolve().parent / "c-code"
@@ -57,6 +58,23 @@ def run(cmd: list[str], env: dict[str, str] | None = None, cwd: Path | None = No
     rows = np.array([[float(x) for x in line.split()] for line in proc.stdout.splitlines() if line.strip()])
     assert rows.shape == (2001, 4), (rows.shape, proc.stdout[:500], proc.stderr[-2000:])
     return rows
+
+
+def static_objects(model: str, tmp: Path, extra: tuple[str, ...] = ()) -> list[Path]:
+    """One model's C files compiled for the native target with ``extra`` flags into object
+    files in ``tmp`` (warnings are errors), to link into a harness."""
+    objects = []
+    src = tmp / model
+    table = fmu_build_module.write_sources(model, src)
+    for f in table.source_files:
+        obj = tmp / f"{model}_{Path(f).stem}.o"
+        cmd = fmu_build_module.compile_command(src, table, obj, fmu_build_module.native_target(), extra=extra)
+        cmd = [a for a in cmd if a != "-shared" and not a.startswith("-l") and not a.endswith(".c")]
+        cmd = [*cmd[:cmd.index("-o")], "-c", str(src / f), *cmd[cmd.index("-o"):]]
+        proc = subprocess.run(cmd, check=False, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        objects.append(obj)
+    return objects
 
 
 def binary(fmu: Path, folder: str) -> Path:

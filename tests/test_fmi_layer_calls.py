@@ -12,7 +12,6 @@ import c_harness
 import numpy as np
 import pytest
 from fmu_harness import ERROR, OK, Instance, status_of
-from smartbrake.fmu_src import build as fmu_build_module
 
 MODELS = ["HydraulicBrake", "BrakeController"]
 
@@ -48,20 +47,7 @@ def test_an_illegal_model_exchange_call_is_escalated_too(fmu_build):
 
 def _static_objects(tmp: Path) -> list[Path]:
     """Both models compiled with FMI2_FUNCTION_PREFIX=<Name>_ into object files."""
-    objects = []
-    native = fmu_build_module.native_target()
-    for model in MODELS:
-        src = tmp / model
-        table = fmu_build_module.write_sources(model, src)
-        for f in table.source_files:
-            obj = tmp / f"{model}_{Path(f).stem}.o"
-            cmd = fmu_build_module.compile_command(src, table, obj, native, extra=(f"-DFMI2_FUNCTION_PREFIX={model}_",))
-            cmd = [a for a in cmd if a != "-shared" and not a.startswith("-l") and not a.endswith(".c")]
-            cmd = [*cmd[:cmd.index("-o")], "-c", str(src / f), *cmd[cmd.index("-o"):]]
-            proc = subprocess.run(cmd, check=False, capture_output=True, text=True)
-            assert proc.returncode == 0, proc.stderr
-            objects.append(obj)
-    return objects
+    return [o for model in MODELS for o in c_harness.static_objects(model, tmp, (f"-DFMI2_FUNCTION_PREFIX={model}_",))]
 
 
 def test_two_fmus_link_statically_into_one_program(fmu_build, tmp_path):

@@ -15,8 +15,11 @@
  *                          as |T_f| <= static_friction_ratio Tb f(T, 0)
  * The disc sticks when its speed crosses zero and the holding torque is within the static
  * limit; it breaks loose when the holding torque leaves it. Model Exchange reports both as
- * state events through two event indicators and switches in event mode; Co-Simulation
- * locates them inside its RK4 step by bisection and switches there.
+ * state events through two event indicators and switches in event mode. Co-Simulation
+ * steps exactly where the model is linear (a constant friction coefficient: exact_advance,
+ * below), locating the events on the exact solution; with a friction coefficient that depends
+ * on temperature or slip speed it integrates by RK4 at internal_step and locates the events by
+ * bisection.
  *
  *   dE_disc/dt = T_f w_g (slipping, 0 stuck),  dE_damp/dt = c (d twist/dt)^2
  *   C dT/dt = dE_disc/dt - G (T - T_amb)
@@ -182,11 +185,428 @@ static int advance(ModelInstance *m, States *x, double len) {
     return 1;
 }
 
+/* ---------------------------------------------------------------- the exact step (Co-Simulation) */
+
+/* With a constant friction coefficient (mu_temperature_coefficient and mu_speed_coefficient 0)
+ * the drivetrain between two stick/slip events is linear with the inputs held over the step:
+ * z = [theta_r, w_r, theta_g, w_g, q, a_r, a_g], dz/dt = A z with the input accelerations
+ *   a_r = (T_aero + K_s w_r0) / J_r,  a_g = (T_gen + dir Tb) / J_g
+ * as constant states, and q' = w_g - lambda q (lambda = G / C), q(0) = 0, so that
+ *   T(tau)      = T_amb + (T(0) - T_amb) exp(-lambda tau) + dir Tb q(tau) / C
+ *   E_disc(tau) = E_disc(0) + dir Tb (theta_g(tau) - theta_g(0))
+ *   E_damp(tau) = E_damp(0) + c z(0)^T Q(tau) z(0),  Q = int_0^tau exp(A^T s) v v^T exp(A s) ds
+ * with v the twist rate's row. A stuck disc has no w_g row (w_g = 0). exp(A tau) and Q come
+ * from one exponential of the block matrix [[-A^T, v v^T], [0, A]] (Van Loan 1978), by
+ * scaling and squaring with the (6, 6) Pade approximant (Moler and Van Loan), computed once per
+ * parameter set, friction state and length (DtHold). The event indicators are affine in the
+ * state: they are watched on the internal_step grid, and a crossing is located by regula falsi
+ * (Illinois) on the exact solution. */
+
+#define MAXN (2 * DT_DIM)
+#define PADE_Q 6
+
+typedef struct {
+    double a[MAXN][MAXN];
+} Mat;
+
+enum { ZTR, ZWR, ZTG, ZWG, ZQ, ZAR, ZAG };
+
+/* Whether this parameter set takes the exact path. */
+static int exact_path(const ModelInstance *m) {
+#ifdef SMARTBRAKE_DRIVETRAIN_RK4
+    (void)m;
+    return 0; /* the benchmark's reference build: RK4 with bisection everywhere */
+#else
+    return R(m, mu_temperature_coefficient) == 0.0 && R(m, mu_speed_coefficient) == 0.0;
+#endif
+}
+
+static void mat_mul(int n, const Mat *a, const Mat *b, Mat *c) {
+    int i, j, k;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            double s = 0.0;
+            for (k = 0; k < n; k++) s += a->a[i][k] * b->a[k][j];
+            c->a[i][j] = s;
+        }
+}
+
+/* Solve d x = b for x in place of b (n right-hand sides), partial pivoting; d is destroyed.
+ * Returns 0 for a singular d. */
+static int solve(int n, Mat *d, Mat *b) {
+    int i, j, k;
+    for (k = 0; k < n; k++) {
+        int p = k;
+        for (i = k + 1; i < n; i++)
+            if (fabs(d->a[i][k]) > fabs(d->a[p][k])) p = i;
+        if (d->a[p][k] == 0.0) return 0;
+        if (p != k)
+            for (j = 0; j < n; j++) {
+                double t = d->a[k][j];
+                d->a[k][j] = d->a[p][j];
+                d->a[p][j] = t;
+                t = b->a[k][j];
+                b->a[k][j] = b->a[p][j];
+                b->a[p][j] = t;
+            }
+        for (i = k + 1; i < n; i++) {
+            double f = d->a[i][k] / d->a[k][k];
+            if (f == 0.0) continue;
+            for (j = k; j < n; j++) d->a[i][j] -= f * d->a[k][j];
+            for (j = 0; j < n; j++) b->a[i][j] -= f * b->a[k][j];
+        }
+    }
+    for (k = n - 1; k >= 0; k--)
+        for (j = 0; j < n; j++) {
+            double s = b->a[k][j];
+            for (i = k + 1; i < n; i++) s -= d->a[k][i] * b->a[i][j];
+            b->a[k][j] = s / d->a[k][k];
+        }
+    return 1;
+}
+
+/* Balance b in place by a diagonal similarity of powers of 2, d^-1 b d (exact in floating
+ * point; the EISPACK balanc iteration, no permutations): the drivetrain's entries span
+ * k / J down to 1, and balanced its norm, and with it the squarings, is far smaller. */
+static void balance(int n, Mat *b, double d[MAXN]) {
+    int i, j, converged = 0;
+    for (i = 0; i < n; i++) d[i] = 1.0;
+    while (!converged) {
+        converged = 1;
+        for (i = 0; i < n; i++) {
+            double c = 0.0, r = 0.0, f = 1.0, g, sum;
+            for (j = 0; j < n; j++)
+                if (j != i) {
+                    c += fabs(b->a[j][i]);
+                    r += fabs(b->a[i][j]);
+                }
+            if (c == 0.0 || r == 0.0) continue;
+            sum = c + r;
+            for (g = r / 2.0; c < g; c *= 4.0) f *= 2.0;
+            for (g = r * 2.0; c >= g; c /= 4.0) f /= 2.0;
+            if ((c + r) / f < 0.95 * sum) {
+                converged = 0;
+                d[i] *= f;
+                for (j = 0; j < n; j++) {
+                    b->a[i][j] /= f;
+                    b->a[j][i] *= f;
+                }
+            }
+        }
+    }
+}
+
+/* out = exp(a tau): balanced, scaled to a 1-norm of at most 1/2, where the (6, 6) Pade
+ * approximant's relative error is below 2e-17, then squared back. Returns 0 when a tau is
+ * not finite. */
+static int expm(int n, const Mat *a, double tau, Mat *out) {
+    Mat b, p, num, den;
+    double norm = 0.0, c = 1.0, scale, d[MAXN];
+    int i, j, k, s = 0;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            b.a[i][j] = a->a[i][j] * tau;
+            if (!isfinite(b.a[i][j])) return 0;
+        }
+    balance(n, &b, d);
+    for (j = 0; j < n; j++) {
+        double col = 0.0;
+        for (i = 0; i < n; i++) col += fabs(b.a[i][j]);
+        if (col > norm) norm = col;
+    }
+    if (!isfinite(norm)) return 0;
+    if (norm > 0.5) {
+        frexp(norm, &s); /* norm < 2^s */
+        s += 1;
+    }
+    scale = ldexp(1.0, -s);
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            b.a[i][j] *= scale;
+            p.a[i][j] = i == j ? 1.0 : 0.0;
+            num.a[i][j] = p.a[i][j];
+            den.a[i][j] = p.a[i][j];
+        }
+    for (k = 1; k <= PADE_Q; k++) {
+        Mat next;
+        c *= (double)(PADE_Q - k + 1) / (double)(k * (2 * PADE_Q - k + 1));
+        mat_mul(n, &p, &b, &next);
+        p = next;
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                num.a[i][j] += c * p.a[i][j];
+                den.a[i][j] += (k % 2 ? -c : c) * p.a[i][j];
+            }
+    }
+    if (!solve(n, &den, &num)) return 0;
+    for (k = 0; k < s; k++) {
+        mat_mul(n, &num, &num, &p);
+        num = p;
+    }
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) out->a[i][j] = num.a[i][j] * d[i] / d[j];
+    return 1;
+}
+
+static double decay_rate(const ModelInstance *m) {
+    return R(m, disc_cooling) / R(m, disc_heat_capacity);
+}
+
+/* A of z for a slipping (slipping = 1) or stuck disc. */
+static void system_matrix(const ModelInstance *m, int slipping, Mat *a) {
+    double jr = R(m, rotor_inertia), jg = R(m, hss_inertia), n = R(m, gear_ratio);
+    double k = R(m, lss_stiffness), c = R(m, lss_damping);
+    int i, j;
+    for (i = 0; i < MAXN; i++)
+        for (j = 0; j < MAXN; j++) a->a[i][j] = 0.0;
+    a->a[ZTR][ZWR] = 1.0;
+    a->a[ZWR][ZTR] = -k / jr;
+    a->a[ZWR][ZWR] = -(R(m, speed_hold_gain) + c) / jr;
+    a->a[ZWR][ZTG] = k / (n * jr);
+    a->a[ZWR][ZWG] = c / (n * jr);
+    a->a[ZWR][ZAR] = 1.0;
+    if (slipping) {
+        a->a[ZTG][ZWG] = 1.0;
+        a->a[ZWG][ZTR] = k / (n * jg);
+        a->a[ZWG][ZWR] = c / (n * jg);
+        a->a[ZWG][ZTG] = -k / (n * n * jg);
+        a->a[ZWG][ZWG] = -c / (n * n * jg);
+        a->a[ZWG][ZAG] = -1.0;
+        a->a[ZQ][ZWG] = 1.0;
+    }
+    a->a[ZQ][ZQ] = -decay_rate(m);
+}
+
+static void hold_key(const ModelInstance *m, double tau, double key[DT_KEY]) {
+    key[0] = R(m, rotor_inertia);
+    key[1] = R(m, hss_inertia);
+    key[2] = R(m, gear_ratio);
+    key[3] = R(m, lss_stiffness);
+    key[4] = R(m, lss_damping);
+    key[5] = R(m, speed_hold_gain);
+    key[6] = R(m, disc_cooling);
+    key[7] = R(m, disc_heat_capacity);
+    key[8] = tau;
+}
+
+static void invalidate_hold(DtHold *h) {
+    int k;
+    for (k = 0; k < DT_KEY; k++) h->key[k] = NAN;
+}
+
+/* Fill h for a length tau from the block exponential [[-A^T, v v^T], [0, A]] tau. Returns 0
+ * when the exponential cannot be computed (parameters that are not finite). */
+static int compute_hold(const ModelInstance *m, int slipping, double tau, DtHold *h) {
+    Mat a, big, f;
+    double v[DT_DIM] = {0.0};
+    int i, j, k;
+    system_matrix(m, slipping, &a);
+    v[ZWR] = 1.0;
+    v[ZWG] = -1.0 / R(m, gear_ratio);
+    for (i = 0; i < MAXN; i++)
+        for (j = 0; j < MAXN; j++) big.a[i][j] = 0.0;
+    for (i = 0; i < DT_DIM; i++)
+        for (j = 0; j < DT_DIM; j++) {
+            big.a[i][j] = -a.a[j][i];
+            big.a[i][DT_DIM + j] = v[i] * v[j];
+            big.a[DT_DIM + i][DT_DIM + j] = a.a[i][j];
+        }
+    if (!expm(MAXN, &big, tau, &f)) return 0;
+    for (i = 0; i < DT_DIM; i++)
+        for (j = 0; j < DT_DIM; j++) {
+            double s = 0.0;
+            h->e[i][j] = f.a[DT_DIM + i][DT_DIM + j];
+            for (k = 0; k < DT_DIM; k++) s += f.a[DT_DIM + k][DT_DIM + i] * f.a[k][DT_DIM + j];
+            h->q[i][j] = s;
+        }
+    h->decay = exp(-decay_rate(m) * tau);
+    hold_key(m, tau, h->key);
+    return 1;
+}
+
+/* The cached hold for tau, computed first when the parameters or tau changed. */
+static const DtHold *hold_for(ModelInstance *m, DtHold *slot, int slipping, double tau) {
+    double key[DT_KEY];
+    int k;
+    hold_key(m, tau, key);
+    for (k = 0; k < DT_KEY; k++)
+        if (!(slot->key[k] == key[k])) break;
+    if (k == DT_KEY) return slot;
+    if (!compute_hold(m, slipping, tau, slot)) {
+        invalidate_hold(slot);
+        return NULL;
+    }
+    return slot;
+}
+
+static void augment(const ModelInstance *m, const States *x, int dir, double z[DT_DIM]) {
+    z[ZTR] = x->th_r;
+    z[ZWR] = x->w_r;
+    z[ZTG] = x->th_g;
+    z[ZWG] = x->w_g;
+    z[ZQ] = 0.0;
+    z[ZAR] = (R(m, aero_torque) + R(m, speed_hold_gain) * R(m, rotor_speed_start)) / R(m, rotor_inertia);
+    z[ZAG] = dir != 0 ? (R(m, generator_torque) + dir * applied_brake(m)) / R(m, hss_inertia) : 0.0;
+}
+
+static double row_times(const double row[DT_DIM], const double z[DT_DIM]) {
+    double s = 0.0;
+    int j;
+    for (j = 0; j < DT_DIM; j++) s += row[j] * z[j];
+    return s;
+}
+
+/* The mechanical states at the end of a hold (energies and temperature kept from x0). */
+static States mechanical(const DtHold *h, const double z[DT_DIM], const States *x0) {
+    States x = *x0;
+    x.th_r = row_times(h->e[ZTR], z);
+    x.w_r = row_times(h->e[ZWR], z);
+    x.th_g = row_times(h->e[ZTG], z);
+    x.w_g = row_times(h->e[ZWG], z);
+    return x;
+}
+
+/* Every state at the end of a hold from x0 (z its augmented state). */
+static States exact_state(const ModelInstance *m, const DtHold *h, const double z[DT_DIM], const States *x0,
+                          int dir) {
+    States x = mechanical(h, z, x0);
+    double u_f = dir * applied_brake(m), qz = 0.0, amb = R(m, ambient_temperature);
+    int i;
+    for (i = 0; i < DT_DIM; i++) qz += z[i] * row_times(h->q[i], z);
+    if (dir == 0) x.w_g = 0.0; /* stays exactly at rest */
+    x.e_disc = x0->e_disc + u_f * (x.th_g - x0->th_g);
+    x.e_damp = x0->e_damp + R(m, lss_damping) * qz;
+    x.temp = amb + (x0->temp - amb) * h->decay + u_f * row_times(h->e[ZQ], z) / R(m, disc_heat_capacity);
+    return x;
+}
+
+/* The lower of the two event indicators at the mechanical state x. */
+static double indicator(const ModelInstance *m, const States *x, int dir) {
+    double z[2];
+    indicators(m, x, dir, z);
+    return z[0] < z[1] ? z[0] : z[1];
+}
+
+/* The lower indicator at tau from the start of a piece (z its augmented state), from an
+ * exponential of A tau (no cache: event location only). Returns 0 if it cannot be computed. */
+static int indicator_at(ModelInstance *m, const double z[DT_DIM], const States *x0, int dir, double tau,
+                        double *g) {
+    DtHold h;
+    Mat a, e;
+    int i, j;
+    system_matrix(m, dir != 0, &a);
+    if (!expm(DT_DIM, &a, tau, &e)) return 0;
+    for (i = 0; i < DT_DIM; i++)
+        for (j = 0; j < DT_DIM; j++) h.e[i][j] = e.a[i][j];
+    {
+        States x = mechanical(&h, z, x0);
+        if (dir == 0) x.w_g = 0.0;
+        *g = indicator(m, &x, dir);
+    }
+    return 1;
+}
+
+/* The first tau in (lo, hi] at which the lower indicator is negative, to the last bit: regula
+ * falsi with the Illinois halving, g(lo) >= 0 > g(hi). Returns 0 if it cannot be computed. */
+static int locate(ModelInstance *m, const double z[DT_DIM], const States *x0, int dir, double lo, double hi,
+                  double g_lo, double g_hi, double *tau) {
+    int side = 0, k;
+    for (k = 0; k < 200; k++) {
+        double mid = lo + (hi - lo) * (g_lo / (g_lo - g_hi)), g;
+        if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
+        if (!(mid > lo && mid < hi)) break; /* lo and hi are neighbours */
+        if (!indicator_at(m, z, x0, dir, mid, &g)) return 0;
+        if (g < 0.0) {
+            hi = mid;
+            g_hi = g;
+            if (side == -1) g_lo *= 0.5;
+            side = -1;
+        } else {
+            lo = mid;
+            g_lo = g;
+            if (side == 1) g_hi *= 0.5;
+            side = 1;
+        }
+    }
+    *tau = hi;
+    return 1;
+}
+
+typedef enum { EXACT_OK, EXACT_CHATTER, EXACT_FAILED } ExactResult;
+
+/* Advance x by h exactly through every stick/slip event: the indicators are watched at
+ * n_grid points of each piece, a crossing is located and switched, and on with the rest. */
+static ExactResult exact_advance(ModelInstance *m, States *x, double h, double grid_step) {
+    double rest = h, events = 0.0, pieces = ceil(h / grid_step - 1e-9);
+    double limit = MAX_EVENTS_PER_STEP * (pieces < 1.0 ? 1.0 : pieces);
+    while (rest > 0.0) {
+        int dir = m->v.model.dir, slipping = dir != 0, n, j;
+        double z[DT_DIM], steps = ceil(rest / grid_step - 1e-9), len, g_prev, g = 0.0, tau;
+        const DtHold *step, *grid;
+        States xg = *x;
+        n = steps < 1.0 ? 1 : (int)steps;
+        len = rest / n;
+        augment(m, x, dir, z);
+        step = hold_for(m, &m->v.model.step[slipping], slipping, rest);
+        if (step == NULL) return EXACT_FAILED;
+        g_prev = indicator(m, x, dir);
+        for (j = 1; j <= n; j++) {
+            /* the grid point j len: its own hold when there are several, else the step's */
+            if (j < n) {
+                double zj[DT_DIM];
+                int i;
+                grid = hold_for(m, &m->v.model.grid[slipping], slipping, len);
+                if (grid == NULL) return EXACT_FAILED;
+                xg = mechanical(grid, z, &xg);
+                if (!slipping) xg.w_g = 0.0;
+                /* the next grid point starts from this one */
+                zj[ZTR] = xg.th_r;
+                zj[ZWR] = xg.w_r;
+                zj[ZTG] = xg.th_g;
+                zj[ZWG] = xg.w_g;
+                zj[ZQ] = 0.0;
+                zj[ZAR] = z[ZAR];
+                zj[ZAG] = z[ZAG];
+                for (i = 0; i < DT_DIM; i++) z[i] = zj[i];
+            } else {
+                double z0[DT_DIM];
+                augment(m, x, dir, z0);
+                xg = mechanical(step, z0, x);
+                if (!slipping) xg.w_g = 0.0;
+            }
+            g = indicator(m, &xg, dir);
+            if (g_prev >= 0.0 && g < 0.0) break;
+            g_prev = g;
+        }
+        augment(m, x, dir, z);
+        if (j > n) { /* no event in the rest of the step */
+            *x = exact_state(m, step, z, x, dir);
+            return EXACT_OK;
+        }
+        events += 1.0;
+        if (events > limit) return EXACT_CHATTER;
+        if (!locate(m, z, x, dir, (j - 1) * len, j == n ? rest : j * len, g_prev, g, &tau)) return EXACT_FAILED;
+        {
+            DtHold piece;
+            if (!compute_hold(m, slipping, tau, &piece)) return EXACT_FAILED;
+            *x = exact_state(m, &piece, z, x, dir);
+        }
+        settle(m, x);
+        rest -= tau;
+    }
+    return EXACT_OK;
+}
+
 /* ---------------------------------------------------------------- model callbacks */
 
 void model_reset(ModelInstance *m) {
+    int k;
     m->v.model.dir = 0;
     m->v.model.events = 0;
+    for (k = 0; k < 2; k++) {
+        invalidate_hold(&m->v.model.grid[k]);
+        invalidate_hold(&m->v.model.step[k]);
+    }
 }
 
 static void publish(ModelInstance *m) {
@@ -276,11 +696,24 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
     n = steps < 1.0 ? 1 : (int)steps;
     len = h / n;
     settle(m, &x); /* the inputs may have changed since the last step */
-    for (j = 0; j < n; j++) {
-        if (!advance(m, &x, len)) {
-            fmu_log_error(m, "fmi2DoStep: more than %d stick/slip events in one internal step at t = %g s",
-                          MAX_EVENTS_PER_STEP, t + j * len);
+    if (exact_path(m)) {
+        ExactResult r = exact_advance(m, &x, h, R(m, internal_step));
+        if (r == EXACT_FAILED) {
+            fmu_log_error(m, "fmi2DoStep: the exact step cannot be computed at t = %g s (parameters not finite)", t);
             return fmi2Error;
+        }
+        if (r == EXACT_CHATTER) {
+            fmu_log_error(m, "fmi2DoStep: more than %d stick/slip events in one internal step at t = %g s",
+                          MAX_EVENTS_PER_STEP, t);
+            return fmi2Error;
+        }
+    } else {
+        for (j = 0; j < n; j++) {
+            if (!advance(m, &x, len)) {
+                fmu_log_error(m, "fmi2DoStep: more than %d stick/slip events in one internal step at t = %g s",
+                              MAX_EVENTS_PER_STEP, t + j * len);
+                return fmi2Error;
+            }
         }
     }
     if (!isfinite(x.th_r) || !isfinite(x.w_r) || !isfinite(x.th_g) || !isfinite(x.w_g) ||

@@ -32,7 +32,24 @@
 /* Times closer than this count as the same instant: importers place time events on their own
  * grid (fmpy steps to 0.12 for an event at 0.1 + 0.02 = 0.12000000000000001), and a command
  * due a rounding error later must still take effect in that event. */
-#define SAME_INSTANT(t) (1e-12 * (1.0 + fabs(t)))
+#ifndef SAME_INSTANT_REL /* a test build sets 0: the rounding before the 1-ulp fix */
+#define SAME_INSTANT_REL 1e-12
+#endif
+#define SAME_INSTANT(t) (SAME_INSTANT_REL * (1.0 + fabs(t)))
+
+/* A test build (-DSMARTBRAKE_TEST_COUNTERS) counts the integration segments of the
+ * Co-Simulation steps and keeps the shortest; hydraulicbrake_test_counters reads them. */
+#ifdef SMARTBRAKE_TEST_COUNTERS
+#define COUNT_SEGMENT(m, len)                                                                      \
+    do {                                                                                           \
+        (m)->v.model.segments++;                                                                   \
+        if ((len) < (m)->v.model.shortest) (m)->v.model.shortest = (len);                          \
+    } while (0)
+#define RESET_COUNTERS(m) ((m)->v.model.segments = 0, (m)->v.model.shortest = HUGE_VAL)
+#else
+#define COUNT_SEGMENT(m, len) ((void)0)
+#define RESET_COUNTERS(m) ((void)0)
+#endif
 
 /* ---------------------------------------------------------------- valve-input history */
 
@@ -372,7 +389,17 @@ static int below_bounds(ModelInstance *m, const States *x) {
 void model_reset(ModelInstance *m) {
     reset_history(m);
     invalidate_exact(&m->v.model.exact);
+    RESET_COUNTERS(m);
 }
+
+#ifdef SMARTBRAKE_TEST_COUNTERS
+void hydraulicbrake_test_counters(void *instance, long *segments, double *shortest);
+void hydraulicbrake_test_counters(void *instance, long *segments, double *shortest) {
+    const ModelInstance *m = instance;
+    *segments = m->v.model.segments;
+    *shortest = m->v.model.shortest;
+}
+#endif
 
 fmi2Status model_initialize(ModelInstance *m) {
     if (I(m, valve_order) != 1 && I(m, valve_order) != 2) {
@@ -447,6 +474,7 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
         if (seg_end >= hi) seg_end = t_end;
         len = seg_end - now;
         mid = now + 0.5 * len;
+        COUNT_SEGMENT(m, len);
         {
             double u = delayed_command(m, mid);
             int falling = falling_at(m, mid), n, j;

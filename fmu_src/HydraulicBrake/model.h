@@ -43,6 +43,10 @@ typedef struct {
     int count;
     int overflow_warned;
     ExactCache exact;
+#ifdef SMARTBRAKE_TEST_COUNTERS
+    long segments;   /* integration segments of the Co-Simulation steps since the reset */
+    double shortest; /* the shortest of them, s */
+#endif
 } ModelState;
 
 #endif
