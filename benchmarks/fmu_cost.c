@@ -141,3 +141,31 @@ done:
     close_fmu(&plant);
     return rc;
 }
+
+/* The Drivetrain alone (CS), an NREL 5-MW emergency stop from rated speed with the inputs set
+ * at every step: aero and generator torque 0 (grid loss), the brake torque ramped to brake_max
+ * over ramp s, as ServoDyn deploys it. vr: aero_torque, generator_torque, brake_torque, then
+ * the 4 outputs recorded (n_steps x 4 doubles into record). Returns 0 or < 0; the CPU seconds
+ * of the n steps in *cpu. */
+int sb_drivetrain_cost(const char *so, const char *guid, const unsigned *vr, long n, double step, double brake_max,
+                       double ramp, double *record, double *cpu) {
+    Fmu dt;
+    double in[3] = {0.0, 0.0, 0.0}, t0;
+    long k;
+    int rc = open_fmu(&dt, so, guid, "drivetrain", 0, 0, 0);
+    if (rc != 0) goto done;
+    t0 = cpu_now();
+    for (k = 0; k < n; k++) {
+        double t = (double)k * step;
+        in[2] = t < ramp ? brake_max * t / ramp : brake_max;
+        if (dt.set_real(dt.c, vr, 3, in) > 1 || dt.do_step(dt.c, t, step, 1) > 1 ||
+            dt.get_real(dt.c, vr + 3, 4, record + 4 * k) > 1) {
+            rc = -21;
+            break;
+        }
+    }
+    *cpu = cpu_now() - t0;
+done:
+    close_fmu(&dt);
+    return rc;
+}

@@ -76,22 +76,24 @@ def _kinetic_and_spring(p: dict, r: dict[str, np.ndarray]) -> np.ndarray:
 
 def test_energy_balance_through_a_full_stop(drivetrain_fmu):
     """From rated speed, no aero or generator torque, the full NREL brake: the drop in kinetic
-    and spring energy equals the disc's friction energy plus the damper's loss, to 1e-6 of
-    the initial energy, through the stop, the stick and the ringing afterwards."""
+    and spring energy equals the disc's friction energy plus the damper's loss, to 1e-10 of
+    the initial energy (the exact step: 2e-13), through the stop, the stick and the ringing
+    afterwards."""
     with Instance(drivetrain_fmu, "CS") as inst:
         inst.initialize(**NREL, rotor_speed_start=RATED_ROTOR, start_in_equilibrium=False, brake_torque=28116.2)
         r = cs_run(inst, 30.0, 1e-2, OUT)
     stored = _kinetic_and_spring(NREL, r)
     e0 = stored[0]
     balance = stored + r["disc_energy"] + r["damping_energy"] - e0
-    assert np.max(np.abs(balance)) <= 1e-6 * e0
+    assert np.max(np.abs(balance)) <= 1e-10 * e0
     assert r["slip_state"][-1] == 0  # it stopped and sticks
     assert r["disc_energy"][-1] > 0.95 * e0  # most of it went into the disc
     assert r["damping_energy"][-1] > 0.0
 
 
 def test_energy_balance_with_fading_friction(drivetrain_fmu):
-    """The same balance with a friction coefficient that falls with temperature and slip speed."""
+    """The same balance with a friction coefficient that falls with temperature and slip speed
+    (the RK4 path of the Co-Simulation step)."""
     with Instance(drivetrain_fmu, "CS") as inst:
         inst.initialize(**NREL, rotor_speed_start=RATED_ROTOR, start_in_equilibrium=False, brake_torque=28116.2,
                         mu_temperature_coefficient=-1e-3, mu_speed_coefficient=-1e-3)
@@ -131,7 +133,7 @@ def test_stick_slip_of_a_free_disc_in_co_simulation(drivetrain_fmu):
     push_2 = t[t >= T_PUSH_2 - 1e-12][0]  # the schedule acts at the first point at or after 8 s
     expected = np.where(t < T_STOP, W0 - T_B / J_DISC * t, 0.0)
     expected = np.where(t > push_2, -(20.0 - T_B) / J_DISC * (t - push_2), expected)
-    np.testing.assert_allclose(r["disc_speed"], expected, atol=1e-9)
+    np.testing.assert_allclose(r["disc_speed"], expected, atol=1e-10)  # the exact step: 1.2e-12
     stuck = (t > T_STOP) & (t < push_2)
     np.testing.assert_allclose(r["disc_angle"][(t > T_STOP) & (t <= push_2)], ANGLE_STOP, rtol=1e-10)
     assert np.all(r["slip_state"][stuck] == 0)

@@ -27,7 +27,7 @@ RERUN = {
                         "test_plant_history.py", "test_plant_w2.py", "test_plant_exact.py"], "not libcosim"),
     "BrakeController": (["test_controller_fmu.py", "test_controller_state.py", "test_mode2.py"],
                         "equal_the_python_reference or start_values or ticks or step or state or explicit or open_loop"),
-    "Drivetrain": (["test_drivetrain_fmu.py", "test_drivetrain_physics.py"], "not validator"),
+    "Drivetrain": (["test_drivetrain_fmu.py", "test_drivetrain_physics.py", "test_drivetrain_exact.py"], "not validator"),
     "BrakeSupervisor": (["test_brake_supervisor.py"], "not validator"),
 }
 

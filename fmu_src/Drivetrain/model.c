@@ -392,11 +392,28 @@ static void hold_key(const ModelInstance *m, double tau, double key[DT_KEY]) {
 static void invalidate_hold(DtHold *h) {
     int k;
     for (k = 0; k < DT_KEY; k++) h->key[k] = NAN;
+    h->grid = -1;
 }
 
-/* Fill h for a length tau from the block exponential [[-A^T, v v^T], [0, A]] tau. Returns 0
- * when the exponential cannot be computed (parameters that are not finite). */
-static int compute_hold(const ModelInstance *m, int slipping, double tau, DtHold *h) {
+/* The row of the quantity the indicators watch: w_g slipping, T_lss / N stuck. */
+static void watched_row(const ModelInstance *m, int slipping, double w[DT_DIM]) {
+    double n = R(m, gear_ratio), k = R(m, lss_stiffness), c = R(m, lss_damping);
+    int j;
+    for (j = 0; j < DT_DIM; j++) w[j] = 0.0;
+    if (slipping) {
+        w[ZWG] = 1.0;
+        return;
+    }
+    w[ZTR] = k / n;
+    w[ZTG] = -k / (n * n);
+    w[ZWR] = c / n;
+    w[ZWG] = -c / (n * n);
+}
+
+/* Fill h for a length tau from the block exponential [[-A^T, v v^T], [0, A]] tau, and the
+ * watched rows at grid interior points (from exp(A tau / (grid + 1)) and its powers).
+ * Returns 0 when an exponential cannot be computed (parameters that are not finite). */
+static int compute_hold(const ModelInstance *m, int slipping, double tau, int grid, DtHold *h) {
     Mat a, big, f;
     double v[DT_DIM] = {0.0};
     int i, j, k;
@@ -420,19 +437,33 @@ static int compute_hold(const ModelInstance *m, int slipping, double tau, DtHold
             h->q[i][j] = s;
         }
     h->decay = exp(-decay_rate(m) * tau);
+    h->grid = grid;
+    if (grid > 0) {
+        Mat g;
+        double w[DT_DIM];
+        if (!expm(DT_DIM, &a, tau / (grid + 1), &g)) return 0;
+        watched_row(m, slipping, w);
+        for (k = 0; k < grid; k++)
+            for (j = 0; j < DT_DIM; j++) {
+                double s = 0.0;
+                for (i = 0; i < DT_DIM; i++) s += (k == 0 ? w[i] : h->rows[k - 1][i]) * g.a[i][j];
+                h->rows[k][j] = s;
+            }
+    }
     hold_key(m, tau, h->key);
     return 1;
 }
 
-/* The cached hold for tau, computed first when the parameters or tau changed. */
-static const DtHold *hold_for(ModelInstance *m, DtHold *slot, int slipping, double tau) {
+/* The cached hold for tau and grid, computed first when the parameters, tau or grid changed. */
+static const DtHold *hold_for(ModelInstance *m, int slipping, double tau, int grid) {
+    DtHold *slot = &m->v.model.piece[slipping];
     double key[DT_KEY];
     int k;
     hold_key(m, tau, key);
     for (k = 0; k < DT_KEY; k++)
         if (!(slot->key[k] == key[k])) break;
-    if (k == DT_KEY) return slot;
-    if (!compute_hold(m, slipping, tau, slot)) {
+    if (k == DT_KEY && slot->grid == grid) return slot;
+    if (!compute_hold(m, slipping, tau, grid, slot)) {
         invalidate_hold(slot);
         return NULL;
     }
@@ -456,66 +487,78 @@ static double row_times(const double row[DT_DIM], const double z[DT_DIM]) {
     return s;
 }
 
-/* The mechanical states at the end of a hold (energies and temperature kept from x0). */
-static States mechanical(const DtHold *h, const double z[DT_DIM], const States *x0) {
+/* The mechanical states after e (energies and temperature kept from x0); a stuck disc stays
+ * exactly at rest. */
+static States mechanical(const DtHold *h, const double z[DT_DIM], const States *x0, int dir) {
     States x = *x0;
     x.th_r = row_times(h->e[ZTR], z);
     x.w_r = row_times(h->e[ZWR], z);
     x.th_g = row_times(h->e[ZTG], z);
-    x.w_g = row_times(h->e[ZWG], z);
+    x.w_g = dir != 0 ? row_times(h->e[ZWG], z) : 0.0;
     return x;
 }
 
 /* Every state at the end of a hold from x0 (z its augmented state). */
 static States exact_state(const ModelInstance *m, const DtHold *h, const double z[DT_DIM], const States *x0,
                           int dir) {
-    States x = mechanical(h, z, x0);
+    States x = mechanical(h, z, x0, dir);
     double u_f = dir * applied_brake(m), qz = 0.0, amb = R(m, ambient_temperature);
     int i;
     for (i = 0; i < DT_DIM; i++) qz += z[i] * row_times(h->q[i], z);
-    if (dir == 0) x.w_g = 0.0; /* stays exactly at rest */
     x.e_disc = x0->e_disc + u_f * (x.th_g - x0->th_g);
     x.e_damp = x0->e_damp + R(m, lss_damping) * qz;
     x.temp = amb + (x0->temp - amb) * h->decay + u_f * row_times(h->e[ZQ], z) / R(m, disc_heat_capacity);
     return x;
 }
 
-/* The lower of the two event indicators at the mechanical state x. */
-static double indicator(const ModelInstance *m, const States *x, int dir) {
-    double z[2];
-    indicators(m, x, dir, z);
-    return z[0] < z[1] ? z[0] : z[1];
+/* The lower event indicator (indicators() for a constant friction coefficient) from the
+ * watched quantity; slipping, without the constant second indicator. */
+static double indicator_of(const ModelInstance *m, double watched, int dir) {
+    if (dir != 0) return dir * watched;
+    return R(m, static_friction_ratio) * applied_brake(m) - fabs(watched - R(m, generator_torque));
+}
+
+/* The watched quantity of a stuck disc at z itself. */
+static double watched_after_start(const ModelInstance *m, const double z[DT_DIM]) {
+    double w[DT_DIM];
+    watched_row(m, 0, w);
+    return row_times(w, z);
+}
+
+/* The watched quantity after e from z. */
+static double watched_after(const ModelInstance *m, const DtHold *h, const double z[DT_DIM], int slipping) {
+    double w[DT_DIM], s = 0.0;
+    int i;
+    watched_row(m, slipping, w);
+    for (i = 0; i < DT_DIM; i++)
+        if (w[i] != 0.0) s += w[i] * row_times(h->e[i], z);
+    return s;
 }
 
 /* The lower indicator at tau from the start of a piece (z its augmented state), from an
  * exponential of A tau (no cache: event location only). Returns 0 if it cannot be computed. */
-static int indicator_at(ModelInstance *m, const double z[DT_DIM], const States *x0, int dir, double tau,
-                        double *g) {
-    DtHold h;
+static int indicator_at(ModelInstance *m, const double z[DT_DIM], int dir, double tau, double *g) {
     Mat a, e;
+    DtHold h;
     int i, j;
     system_matrix(m, dir != 0, &a);
     if (!expm(DT_DIM, &a, tau, &e)) return 0;
     for (i = 0; i < DT_DIM; i++)
         for (j = 0; j < DT_DIM; j++) h.e[i][j] = e.a[i][j];
-    {
-        States x = mechanical(&h, z, x0);
-        if (dir == 0) x.w_g = 0.0;
-        *g = indicator(m, &x, dir);
-    }
+    *g = indicator_of(m, watched_after(m, &h, z, dir != 0), dir);
     return 1;
 }
 
 /* The first tau in (lo, hi] at which the lower indicator is negative, to the last bit: regula
  * falsi with the Illinois halving, g(lo) >= 0 > g(hi). Returns 0 if it cannot be computed. */
-static int locate(ModelInstance *m, const double z[DT_DIM], const States *x0, int dir, double lo, double hi,
-                  double g_lo, double g_hi, double *tau) {
+static int locate(ModelInstance *m, const double z[DT_DIM], int dir, double lo, double hi, double g_lo,
+                  double g_hi, double *tau) {
     int side = 0, k;
     for (k = 0; k < 200; k++) {
         double mid = lo + (hi - lo) * (g_lo / (g_lo - g_hi)), g;
         if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
         if (!(mid > lo && mid < hi)) break; /* lo and hi are neighbours */
-        if (!indicator_at(m, z, x0, dir, mid, &g)) return 0;
+        if (!indicator_at(m, z, dir, mid, &g)) return 0;
         if (g < 0.0) {
             hi = mid;
             g_hi = g;
@@ -534,62 +577,49 @@ static int locate(ModelInstance *m, const double z[DT_DIM], const States *x0, in
 
 typedef enum { EXACT_OK, EXACT_CHATTER, EXACT_FAILED } ExactResult;
 
-/* Advance x by h exactly through every stick/slip event: the indicators are watched at
- * n_grid points of each piece, a crossing is located and switched, and on with the rest. */
+/* Advance x by h exactly through every stick/slip event. The rest of the step is cut into
+ * equal pieces of at most DT_GRID + 1 internal_step intervals; in each, the indicators are
+ * watched at the interval ends, a crossing is located on the exact solution and switched,
+ * and the step goes on from there. */
 static ExactResult exact_advance(ModelInstance *m, States *x, double h, double grid_step) {
-    double rest = h, events = 0.0, pieces = ceil(h / grid_step - 1e-9);
-    double limit = MAX_EVENTS_PER_STEP * (pieces < 1.0 ? 1.0 : pieces);
+    double rest = h, events = 0.0, intervals = ceil(h / grid_step - 1e-9);
+    double limit = MAX_EVENTS_PER_STEP * (intervals < 1.0 ? 1.0 : intervals);
     while (rest > 0.0) {
-        int dir = m->v.model.dir, slipping = dir != 0, n, j;
-        double z[DT_DIM], steps = ceil(rest / grid_step - 1e-9), len, g_prev, g = 0.0, tau;
-        const DtHold *step, *grid;
-        States xg = *x;
-        n = steps < 1.0 ? 1 : (int)steps;
-        len = rest / n;
+        int dir = m->v.model.dir, slipping = dir != 0, n, j, last;
+        double z[DT_DIM], total = ceil(rest / grid_step - 1e-9), pieces, piece, g_prev, g = 0.0, tau;
+        const DtHold *hold;
+        if (total < 1.0) total = 1.0;
+        pieces = ceil(total / (DT_GRID + 1));
+        piece = pieces > 1.0 ? rest / pieces : rest;
+        n = (int)ceil(total / pieces - 1e-9);
+        if (n > DT_GRID + 1) n = DT_GRID + 1;
+        hold = hold_for(m, slipping, piece, n - 1);
+        if (hold == NULL) return EXACT_FAILED;
         augment(m, x, dir, z);
-        step = hold_for(m, &m->v.model.step[slipping], slipping, rest);
-        if (step == NULL) return EXACT_FAILED;
-        g_prev = indicator(m, x, dir);
-        for (j = 1; j <= n; j++) {
-            /* the grid point j len: its own hold when there are several, else the step's */
-            if (j < n) {
-                double zj[DT_DIM];
-                int i;
-                grid = hold_for(m, &m->v.model.grid[slipping], slipping, len);
-                if (grid == NULL) return EXACT_FAILED;
-                xg = mechanical(grid, z, &xg);
-                if (!slipping) xg.w_g = 0.0;
-                /* the next grid point starts from this one */
-                zj[ZTR] = xg.th_r;
-                zj[ZWR] = xg.w_r;
-                zj[ZTG] = xg.th_g;
-                zj[ZWG] = xg.w_g;
-                zj[ZQ] = 0.0;
-                zj[ZAR] = z[ZAR];
-                zj[ZAG] = z[ZAG];
-                for (i = 0; i < DT_DIM; i++) z[i] = zj[i];
-            } else {
-                double z0[DT_DIM];
-                augment(m, x, dir, z0);
-                xg = mechanical(step, z0, x);
-                if (!slipping) xg.w_g = 0.0;
-            }
-            g = indicator(m, &xg, dir);
+        g_prev = indicator_of(m, slipping ? z[ZWG] : watched_after_start(m, z), dir);
+        for (j = 1; j < n; j++) {
+            g = indicator_of(m, row_times(hold->rows[j - 1], z), dir);
             if (g_prev >= 0.0 && g < 0.0) break;
             g_prev = g;
         }
-        augment(m, x, dir, z);
-        if (j > n) { /* no event in the rest of the step */
-            *x = exact_state(m, step, z, x, dir);
-            return EXACT_OK;
+        last = j == n;
+        if (last) {
+            States end = exact_state(m, hold, z, x, dir);
+            g = indicator_of(m, watched_after(m, hold, z, slipping), dir);
+            if (!(g_prev >= 0.0 && g < 0.0)) { /* no event in this piece */
+                *x = end;
+                rest = pieces > 1.0 ? rest - piece : 0.0;
+                continue;
+            }
         }
         events += 1.0;
         if (events > limit) return EXACT_CHATTER;
-        if (!locate(m, z, x, dir, (j - 1) * len, j == n ? rest : j * len, g_prev, g, &tau)) return EXACT_FAILED;
+        if (!locate(m, z, dir, (j - 1) * (piece / n), last ? piece : j * (piece / n), g_prev, g, &tau))
+            return EXACT_FAILED;
         {
-            DtHold piece;
-            if (!compute_hold(m, slipping, tau, &piece)) return EXACT_FAILED;
-            *x = exact_state(m, &piece, z, x, dir);
+            DtHold at;
+            if (!compute_hold(m, slipping, tau, 0, &at)) return EXACT_FAILED;
+            *x = exact_state(m, &at, z, x, dir);
         }
         settle(m, x);
         rest -= tau;
@@ -603,10 +633,7 @@ void model_reset(ModelInstance *m) {
     int k;
     m->v.model.dir = 0;
     m->v.model.events = 0;
-    for (k = 0; k < 2; k++) {
-        invalidate_hold(&m->v.model.grid[k]);
-        invalidate_hold(&m->v.model.step[k]);
-    }
+    for (k = 0; k < 2; k++) invalidate_hold(&m->v.model.piece[k]);
 }
 
 static void publish(ModelInstance *m) {
