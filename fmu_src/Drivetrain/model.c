@@ -670,11 +670,15 @@ fmi2Status model_initialize(ModelInstance *m) {
 }
 
 void model_update(ModelInstance *m) {
-    States x = get_states(m), d;
+    States x = get_states(m);
     int dir = m->v.model.dir;
     Point p = evaluate(m, &x, dir);
-    d = derivatives(m, &x, dir);
-    put_derivatives(m, &d);
+    /* Co-Simulation has no use for the derivatives: its step states skip them (as
+     * HydraulicBrake's) */
+    if (!(m->v.call_state & (ST_STEP_COMPLETE | ST_STEP_FAILED))) {
+        States d = derivatives(m, &x, dir);
+        put_derivatives(m, &d);
+    }
     R(m, lss_torque) = p.t_lss;
     R(m, shaft_twist) = p.twist;
     R(m, friction_torque) = p.t_f;
