@@ -10,7 +10,16 @@ Three loops at the same period (default 1 ms), back to back:
 The bare loops get the same scheduling (SCHED_FIFO, mlockall where permitted) and the
 same rule for missed slots (skip them) as the pacer.
 * ``hil``: the closed loop (controller FMU + RigSlot) against the emulator in this
-  process, paced by :class:`~smartbrake.hil.realtime.RealTimePacer`.
+  process, paced by :class:`~smartbrake.hil.realtime.RealTimePacer`; the emulator answers
+  each command as it arrives and the rig slot waits (blocking) for that answer;
+* ``hil-poll``: the same with the rig slot only polling (``answer_wait=0``: the answer is
+  read in the next period);
+* ``hil-sched``: the emulator on its own 1-ms clock (``answer="schedule"``, the path
+  before: a command waits a random phase of the emulator's period for its answer).
+
+The loop delay (command sent -> its answer sent, from the frames' timestamps) and the data
+age the controller acts on (now -> the send time of the command its feedback answers) are
+printed per HIL loop.
 
 Printed: missed slots, overruns, lateness p50/p99/max per loop, and the HIL loop's
 figures as ratios to the bare loops, with the two goals of the HIL period: missed slots
@@ -51,6 +60,7 @@ import numpy as np
 
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.codec import load_database, read_e2e_config
+from smartbrake.hil.emulator import Answer
 from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2EProtector, compute_crc, crc8h2f
 from smartbrake.hil.layout import FrameLayout
 from smartbrake.hil.messages import RigFeedback, ValveCommand
@@ -93,11 +103,13 @@ def bare(n: int, step_ns: int, busy: bool) -> dict[str, float]:
     return out
 
 
-def hil(duration: float, step: float, plant: Path, controller: Path,
-        policy: OverrunPolicy) -> tuple[dict[str, float], list[str]]:
+def hil(duration: float, step: float, plant: Path, controller: Path, policy: OverrunPolicy,
+        answer: Answer = "command", answer_wait: float | None = None) -> tuple[dict[str, float], list[str]]:
     signals = {"p_ref": lambda t: np.where(t > 0.2, 0.4e6, 0.0), "shaft_speed": lambda t: 0 * t,
                "u_v_open_loop": lambda t: 0 * t + U_ZERO}
-    with open_rig(RigOptions(transport="virtual", plant_fmu=plant, overrun_policy=policy), step) as rig:
+    options = RigOptions(transport="virtual", plant_fmu=plant, overrun_policy=policy, answer=answer)
+    with open_rig(options, step) as rig:
+        rig.slot.answer_wait = answer_wait
         master = closed_loop(rig.slot, controller_fmu_slot(controller), step)
         collections = sum(g["collections"] for g in gc.get_stats())
         master.run(duration, signals, pacer=rig.pacer)
@@ -107,7 +119,8 @@ def hil(duration: float, step: float, plant: Path, controller: Path,
         notes = list(rig.pacer.notes)
     out = {"missed": h["missed_periods"], "overruns": h["overruns"], "collections": collections}
     out.update({k: h[k] for k in ("lateness_p50", "lateness_p99", "lateness_max", "lateness_mean",
-                                  "loop_delay_p50", "loop_delay_p99", "loop_delay_max")})
+                                  "loop_delay_p50", "loop_delay_p99", "loop_delay_max", "feedback_age_p50",
+                                  "feedback_age_p99", "stale_steps")})
     return out, notes
 
 
@@ -228,14 +241,23 @@ def main() -> None:
     rows = {"busy": bare(n, step_ns, busy=True), "nanosleep": bare(n, step_ns, busy=False)}
     policy = OverrunPolicy(max_feedback_age=args.max_feedback_age, max_loop_delay=args.max_loop_delay)
     rows["hil"], notes = hil(args.duration, args.step, args.plant_fmu, args.controller_fmu, policy)
+    hil_rows = {"hil": rows["hil"],
+                "hil-poll": hil(args.duration, args.step, args.plant_fmu, args.controller_fmu, policy, answer_wait=0.0)[0],
+                "hil-sched": hil(args.duration, args.step, args.plant_fmu, args.controller_fmu, policy, "schedule")[0]}
+    rows.update(hil_rows)
     print(f"{n} periods of {args.step * 1e3:g} ms per loop; HIL pacer: {', '.join(notes)}")
     print(f"{'loop':<10} {'missed':>7} {'overruns':>9} {'p50 [us]':>10} {'p99 [us]':>10} {'max [us]':>10}")
     for name, r in rows.items():
         print(f"{name:<10} {r['missed']:>7} {r['overruns']:>9} {r['lateness_p50'] * 1e6:>10.1f} "
               f"{r['lateness_p99'] * 1e6:>10.1f} {r['lateness_max'] * 1e6:>10.1f}")
-    h = rows["hil"]
-    print(f"hil loop delay: p50 {h['loop_delay_p50'] * 1e3:.3f} ms  p99 {h['loop_delay_p99'] * 1e3:.3f} ms  "
-          f"max {h['loop_delay_max'] * 1e3:.3f} ms; garbage collections in the HIL run: {h['collections']}")
+    for name, r in hil_rows.items():
+        print(f"{name:<10} loop delay p50 {r['loop_delay_p50'] * 1e3:.3f} ms  p99 {r['loop_delay_p99'] * 1e3:.3f} ms  "
+              f"max {r['loop_delay_max'] * 1e3:.3f} ms; data age p50 {r['feedback_age_p50'] * 1e3:.3f} ms  "
+              f"p99 {r['feedback_age_p99'] * 1e3:.3f} ms; stale steps {r['stale_steps']}; "
+              f"garbage collections {r['collections']}")
+    h, sched = rows["hil"], rows["hil-sched"]
+    print(f"hil / hil-sched: loop delay p50 x{h['loop_delay_p50'] / sched['loop_delay_p50']:.3f}  "
+          f"data age p50 x{h['feedback_age_p50'] / sched['feedback_age_p50']:.3f}")
     for ref in ("busy", "nanosleep"):
         r = rows[ref]
         ratio = lambda key, r=r: h[key] / r[key] if r[key] > 0 else float("inf")  # noqa: E731

@@ -154,6 +154,8 @@ def rig_main(argv: Sequence[str]) -> int:
     p.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
     p.add_argument("--step", type=TIME, default=1e-3, help=TIME.help("period", "1 ms"))
     p.add_argument("--lockstep", action="store_true", help="one period per ValveCommand, no wall clock")
+    p.add_argument("--answer", choices=("command", "schedule"), default="command",
+                   help="real time: answer each ValveCommand as it arrives, or on the emulator's own period")
     p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("command watchdog", "10 ms"))
     p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -179,7 +181,8 @@ def rig_main(argv: Sequence[str]) -> int:
     params = dict(parse_parameter(t) for t in args.param)
 
     def emulator(bus: dict[str, object]) -> RigEmulator:
-        return RigEmulator(args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=args.step, lockstep=args.lockstep, plant_parameters=params,
+        return RigEmulator(args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=args.step, lockstep=args.lockstep, answer=args.answer,
+                           plant_parameters=params,
                            noise_seed=args.noise_seed, watchdog=args.watchdog, faults=faults,
                            fault_seed=args.fault_seed, priority=args.priority, lock_memory=args.lock_memory,
                            should_stop=stop)

@@ -3,7 +3,8 @@
 :class:`RigEmulator` owns one bus (any python-can configuration; in one process the
 ``virtual`` interface, between processes a ``virtual`` bus that a
 :class:`~smartbrake.hil.socketcand_server.SocketcandServer` bridges to loopback TCP) and
-one instance of the plant FMU in Co-Simulation. Per period it
+one instance of the plant FMU in Co-Simulation. Per period (lock-step, own schedule; see
+Modes for answering each command as it arrives) it
 
 * applies the newest valid ValveCommand (enable off, or the watchdog tripped: the safe
   voltage u_zero) and the newest RigSetpoint (an ideal servo: the shaft runs at the set
@@ -16,11 +17,32 @@ one instance of the plant FMU in Co-Simulation. Per period it
 
 Modes
 -----
-real time
+real time, answering each command (``answer="command"``, the default)
+    as a rig controller triggered by the command frame: the loop blocks on the bus until
+    the next of its own deadlines (RigStatus every 10 ms, RigHeartbeat every 100 ms, the
+    watchdog's expiry, a held frame's release, a scheduled fault, the stop check every
+    100 ms). When a ValveCommand arrives it steps the plant from its last step to now
+    with the voltage that was in force over that time (the previous command, held: a
+    zero-order hold on the wall clock), applies the new command, and sends RigFeedback
+    at once, with the state sampled at the command's arrival. That is the physics of a
+    real rig: the plant moves with the wall clock whether commands come or not, a
+    sample cannot show a command that has only just arrived, and a master that stalls
+    leaves the plant running on its last command (stepping each command by one period
+    instead would stop the plant's time while the master stalls and send states from
+    a period ahead). Own deadlines step the plant to now as well. Plant time is kept
+    in whole microseconds (:data:`EVENT_TICK_NS`) from the loop's start; the plant
+    FMU's Co-Simulation step takes any length (exact step; RK4 below 0.1 ms on the
+    pressure-bound and second-order paths). The run step of a fault's time and of
+    ``trace.n`` is the period the plant time is in.
+real time on the rig's own schedule (``answer="schedule"``)
     the loop is paced by its own :class:`~smartbrake.hil.realtime.RealTimePacer` (a
-    period late is caught up: the plant's time follows the wall clock); the watchdog is
-    wall-clock: no valid command for ``watchdog`` s -> valve at the safe voltage, state
-    SAFE, fault bit WATCHDOG. The trip *latches*: the rig stays SAFE (and reports the
+    period late is caught up: the plant's time follows the wall clock), reads every
+    frame that came since its last period, steps the plant one period with the newest
+    command and answers: a command waits a random phase of up to one period for its
+    answer, as on a rig that runs its own clock.
+
+    In both real-time modes the watchdog is wall-clock: no valid command for
+    ``watchdog`` s -> valve at the safe voltage, state SAFE, fault bit WATCHDOG. The trip *latches*: the rig stays SAFE (and reports the
     bit in every RigStatus) until the master re-enables it explicitly with a valid
     ValveCommand whose Enable is 0; a SAFE MasterHeartbeat latches the same way. The
     loop gets the master's real-time treatment (SCHED_FIFO ``priority``, memory locked,
@@ -54,7 +76,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Self
+from typing import Any, Literal, Self
 
 import can
 import numpy as np
@@ -74,6 +96,12 @@ from smartbrake.master.closed_loop import plant_fmu_slot
 from smartbrake.master.slot import ParameterValue
 
 NS = 1_000_000_000
+#: Resolution of the plant's time when each command is answered as it arrives, ns.
+EVENT_TICK_NS = 1_000
+#: How often the real-time loops ask ``should_stop``, ns.
+STOP_CHECK_NS = 100_000_000
+#: How the real-time emulator answers: each command as it arrives, or on its own schedule.
+Answer = Literal["command", "schedule"]
 #: Name under which the lock-step marker is counted in ``counts.sent``.
 PERIOD_END_NAME = "EmulatorPeriodEnd"
 
@@ -130,13 +158,15 @@ class _Active:
 
 @dataclass
 class EmulatorTrace:
-    """Per emulated period: run step, applied valve voltage, safe flag and the true pressures."""
+    """Per plant step: run step, applied valve voltage, safe flag, the true pressures, and the
+    plant's time at the step's end (s)."""
 
     n: list[int] = field(default_factory=list)
     u_applied: list[float] = field(default_factory=list)
     safe: list[bool] = field(default_factory=list)
     p_c: list[float] = field(default_factory=list)
     p_o: list[float] = field(default_factory=list)
+    t: list[float] = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -150,11 +180,15 @@ class RigEmulator:
     plant_fmu
         The plant (HydraulicBrake or any FMU with the plant's variables).
     bus
-        python-can configuration of the emulator's side of the bus.
+        python-can configuration of the emulator's side of the bus, or an open bus (then
+        the emulator's: it shuts it down when it stops).
     step
         The rig controller's period in s.
     lockstep
         One period per ValveCommand received, no wall clock.
+    answer
+        Real time: ``"command"`` answers each ValveCommand as it arrives, ``"schedule"``
+        on the emulator's own 1-period clock (see the module's Modes).
     plant_parameters
         Start values of the plant FMU's parameters.
     noise_seed
@@ -175,21 +209,31 @@ class RigEmulator:
         ``mlockall`` for the real-time loop (where permitted).
     should_stop
         Called about every 100 ms by the loop; ``True`` ends it (e.g. the parent died).
+    clock
+        The real-time loops' monotonic clock in ns (``time.monotonic_ns``; a test's fake
+        clock with a bus whose ``recv`` advances it).
     """
 
-    def __init__(self, plant_fmu: Path | str, bus: Mapping[str, Any], *, step: float = 1e-3, lockstep: bool = False,
+    def __init__(self, plant_fmu: Path | str, bus: Mapping[str, Any] | can.BusABC, *, step: float = 1e-3,
+                 lockstep: bool = False, answer: Answer = "command",
                  plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None,
                  noise: Mapping[str, float] | None = None, watchdog: float = 0.01, faults: Sequence[FaultSpec] = (),
                  fault_seed: int = 0, safe_voltage: float = U_ZERO, priority: int | None = None,
-                 lock_memory: bool = False, should_stop: Callable[[], bool] | None = None) -> None:
+                 lock_memory: bool = False, should_stop: Callable[[], bool] | None = None,
+                 clock: Callable[[], int] = time.monotonic_ns) -> None:
         if not step > 0:
             raise InputError(f"emulator step must be positive, got {step}")
+        if answer not in ("command", "schedule"):
+            raise InputError(f"emulator answer {answer!r}: use command or schedule")
         if not watchdog > 0:
             raise InputError(f"watchdog must be positive, got {watchdog}")
         self.plant = plant_fmu_slot(plant_fmu, name="rig")
-        self.bus_config = dict(bus)
+        self._given_bus = bus if isinstance(bus, can.BusABC) else None
+        self.bus_config = {} if isinstance(bus, can.BusABC) else dict(bus)
         self.step_ns = round(step * NS)
         self.lockstep = lockstep
+        self.answer = answer
+        self._now = clock
         self.plant_parameters = dict(plant_parameters or {})
         self.noise_std = {**DEFAULT_NOISE, **(noise or {})}
         self.noise_seed = noise_seed
@@ -223,7 +267,8 @@ class RigEmulator:
     def open(self) -> None:
         """Open the bus and start the plant (done by :meth:`start` and :meth:`run` if needed)."""
         if self._bus is None:
-            self._bus = open_bus(**self.bus_config)
+            given, self._given_bus = self._given_bus, None
+            self._bus = given if given is not None else open_bus(**self.bus_config)
             self._codec = Codec(timeout_cycles=10.0)
             self._control = ControlCodec()
             self._period_end = PeriodEndCodec()
@@ -279,7 +324,9 @@ class RigEmulator:
     def _reset(self) -> None:
         """Fresh plant at t = 0, no faults, no command, watchdog clear."""
         self.plant.start(0, self.step_ns, self.plant_parameters)
-        self._n = 0  # periods stepped since the reset
+        self._n = 0  # periods stepped since the reset (answering on arrival: the period the plant time is in)
+        self._plant_ns = 0  # the plant's time
+        self._t0 = self._now()  # answering on arrival: the clock at plant time 0
         self._origin: int | None = 0 if self.lockstep else None  # period of the first valid command
         self._cmd: ValveCommand | None = None
         self._cmd_counter = 0
@@ -369,7 +416,20 @@ class RigEmulator:
 
     # ------------------------------------------------------------------ one period
     def _period(self, now: int) -> None:
-        n_run = self._run_step()
+        """Lock-step and the own schedule: step the plant one period with the newest command, answer."""
+        if self._update_faults(self._run_step()):
+            return
+        self._watch(now)
+        self._step_plant(self.step_ns)
+        k = self._n - 1
+        if k % self._status_every == 0:
+            self._send_status()
+        if k % self._heartbeat_every == 0:
+            self._send_heartbeat()
+        self._answer()
+
+    def _update_faults(self, n_run: int) -> bool:
+        """Start the scheduled faults due by run step ``n_run``, end the expired ones; ``True``: died."""
         self._tx_step = n_run
         if n_run >= 0:
             while self._pending and round(self._pending[0].time * NS / self.step_ns) <= n_run:
@@ -379,7 +439,10 @@ class RigEmulator:
             self._frozen.clear()
         if any(a.spec.kind == FaultKind.DIE and a.start <= n_run for a in self._active):
             self._die = True
-            return
+        return self._die
+
+    def _watch(self, now: int) -> None:
+        """The command watchdog: no valid command for longer than ``watchdog`` -> SAFE (latched)."""
         if self._cmd is not None and not self._safe:
             elapsed = (self._n - self._last_valid_cmd) * self.step_ns if self.lockstep else now - self._last_valid_cmd
             if elapsed > self.watchdog_ns:
@@ -387,18 +450,22 @@ class RigEmulator:
                 self._sticky |= RigFault.WATCHDOG
                 self.counts.watchdog_trips += 1
                 self.counts.trips.append((self._run_time(), None))
+
+    def _step_plant(self, h_ns: int) -> None:
+        """Step the plant ``h_ns`` with the voltage and speed in force now; trace the step."""
         cmd = self._cmd
         drive = cmd is not None and cmd.enable and not self._safe and not self._master_safe
         u = cmd.voltage if drive and cmd is not None else self.safe_voltage
-        h = self.step_ns / NS
+        h = h_ns / NS
         self._speed = self._speed_sp if self._motor else self._speed * max(0.0, 1.0 - h / 2.0)
         self.plant.set_inputs((u, self._speed))
-        self.plant.do_step(self._n * self.step_ns, self.step_ns)
+        self.plant.do_step(self._plant_ns, h_ns)
+        self._plant_ns += h_ns
         self._outputs = np.array(self.plant.get_outputs(), dtype=float)
         torque = self._outputs[2]
         self._temperature += h * (abs(torque * self._speed) / DISC_HEAT_CAPACITY
                                   - (self._temperature - AMBIENT) / DISC_COOLING_TIME)
-        self._n += 1
+        self._n = self._plant_ns // self.step_ns
         self.counts.steps += 1
         tr = self.trace
         tr.n.append(self._run_step())
@@ -406,13 +473,27 @@ class RigEmulator:
         tr.safe.append(not drive)
         tr.p_c.append(float(self._outputs[0]))
         tr.p_o.append(float(self._outputs[1]))
-        k = self._n - 1
-        if k % self._status_every == 0:
-            self._send_status()
-        if k % self._heartbeat_every == 0:
-            self._emit("RigHeartbeat", self._codec.encode(RigHeartbeat(self.state, self._uptime())))
+        tr.t.append(self._plant_ns / NS)
+
+    def _advance(self, now: int) -> bool:
+        """Answering on arrival: step the plant to ``now`` (whole :data:`EVENT_TICK_NS`) with what
+        was in force, then faults and watchdog at ``now``; ``True``: died."""
+        h_ns = (now - self._t0) // EVENT_TICK_NS * EVENT_TICK_NS - self._plant_ns
+        if h_ns > 0:
+            self._step_plant(h_ns)
+        if self._update_faults(self._run_step()):
+            return True
+        self._watch(now)
+        return False
+
+    def _answer(self) -> None:
+        """RigFeedback now, echoing the command in force (nothing valid yet: 0, 0)."""
+        cmd = self._cmd
         counter, sequence = (self._cmd_counter, cmd.sequence) if cmd is not None else (0, 0)
         self._send_feedback(counter, sequence)
+
+    def _send_heartbeat(self) -> None:
+        self._emit("RigHeartbeat", self._codec.encode(RigHeartbeat(self.state, self._uptime())))
 
     def _uptime(self) -> float:
         return min(time.time() - self._started_wall, 4.0e8)
@@ -423,7 +504,7 @@ class RigEmulator:
 
     def _clock(self) -> int:
         """Now, ns: simulated in lock-step (periods stepped), monotonic in real time."""
-        return self._n * self.step_ns if self.lockstep else time.monotonic_ns()
+        return self._n * self.step_ns if self.lockstep else self._now()
 
     def _noisy(self, name: str, value: float) -> float:
         if self._rng_noise is None:
@@ -521,7 +602,10 @@ class RigEmulator:
         """
         self.open()
         try:
-            self.ended = self._lockstep_loop() if self.lockstep else self._realtime_loop()
+            if self.lockstep:
+                self.ended = self._lockstep_loop()
+            else:
+                self.ended = self._event_loop() if self.answer == "command" else self._scheduled_loop()
         finally:
             self._close()
         return self.ended
@@ -555,7 +639,7 @@ class RigEmulator:
                 if self._die:
                     return "died"
 
-    def _realtime_loop(self) -> str:
+    def _scheduled_loop(self) -> str:
         assert self._bus is not None
         pacer = RealTimePacer(priority=self.priority, lock_memory=self.lock_memory, catch_up=True, lead=0.0)
         self._pacer = pacer
@@ -587,9 +671,77 @@ class RigEmulator:
         finally:
             pacer.stop()
 
+    def _event_loop(self) -> str:
+        """Real time, each command answered as it arrives; the bus is read until the next own deadline."""
+        bus = self._bus
+        assert bus is not None
+        # for SCHED_FIFO, mlockall and the paused collector; its schedule is not used
+        measures = RealTimePacer(priority=self.priority, lock_memory=self.lock_memory)
+        self._pacer = measures
+        measures.start(self.step_ns)
+        now = self._now()
+        self._t0 = now - self._plant_ns
+        status_every, heartbeat_every = self._status_every * self.step_ns, self._heartbeat_every * self.step_ns
+        status_at, heartbeat_at, check_at = now, now, now + STOP_CHECK_NS
+        self._ready.set()
+        try:
+            while True:
+                due = min(status_at, heartbeat_at, check_at, self._own_deadline())
+                now = self._now()
+                if now >= due:  # the own schedule
+                    if now - due >= self.step_ns:
+                        self.counts.stalls += 1
+                    if self._advance(now):
+                        return "died"
+                    if now >= status_at:
+                        self._send_status()
+                        status_at = _next(status_at, status_every, now)
+                    if now >= heartbeat_at:
+                        self._send_heartbeat()
+                        heartbeat_at = _next(heartbeat_at, heartbeat_every, now)
+                    if now >= check_at:
+                        check_at = _next(check_at, STOP_CHECK_NS, now)
+                        if self._told_to_stop():
+                            return "stopped"
+                    self._release(now)
+                    continue
+                try:
+                    msg = bus.recv(timeout=(due - now) / NS)
+                except (OSError, can.CanError):
+                    return "stopped"
+                if msg is None:
+                    if self._stop.is_set():
+                        return "stopped"
+                    continue
+                now = self._now()
+                if self._advance(now):
+                    return "died"
+                if self._receive(msg, now):
+                    self._answer()
+                self._release(now)
+        finally:
+            measures.stop()
+
+    def _own_deadline(self) -> int:
+        """Clock time of the next watchdog expiry, held frame's release or scheduled fault (far off: none)."""
+        due = 1 << 62
+        if self._cmd is not None and not self._safe:
+            due = self._last_valid_cmd + self.watchdog_ns + 1
+        if self._delayed:
+            due = min(due, self._delayed[0][0])
+        if self._pending and self._origin is not None:
+            n = self._origin + round(self._pending[0].time * NS / self.step_ns)
+            due = min(due, self._t0 + n * self.step_ns)
+        return due
+
     def pacer_summary(self) -> dict[str, float | int]:
         """Lateness statistics of the real-time loop (empty in lock-step)."""
         return dict(self._pacer.summary()) if self._pacer is not None else {}
+
+
+def _next(at: int, every: int, now: int) -> int:
+    """The first time of the schedule ``at + j * every`` after ``now`` (missed ones are skipped)."""
+    return at + ((now - at) // every + 1) * every
 
 
 def _carry(message: str, signal: str, value: float) -> float:

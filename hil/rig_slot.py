@@ -11,9 +11,13 @@ and never reaches the outputs.
 Modes
 -----
 real time (default)
-    ``do_step`` never waits for the rig: it sends, then polls the bus without blocking.
-    The outputs are the newest valid feedback, normally the answer to the previous
-    period's command.
+    ``do_step`` sends, then waits on the bus for the answer to this command, at most
+    ``answer_wait`` (30 % of the period by default; blocking, not spinning: an emulator
+    in this process needs the interpreter to answer), and takes in whatever else came.
+    The outputs are the newest valid feedback: the answer to this period's command from
+    a rig that answers each command as it arrives (the built-in emulator's default),
+    else the newest one that came in time (from a rig on its own clock, normally the
+    answer to the previous period's command). With ``answer_wait=0`` it only polls.
 lock-step (deterministic, for tests against the emulator)
     ``do_step`` sends command k and takes frames until the emulator's EmulatorPeriodEnd
     marker for k: whatever the rig sent for that period is in, nothing else is waited
@@ -140,6 +144,9 @@ class RigSlot(Slot):
         frame (10: 10 ms for RigFeedback; a non-real-time host stalls for milliseconds).
     connect_timeout
         How long :meth:`start` waits for the rig's first feedback and status, in s.
+    answer_wait
+        Real time: how long ``do_step`` waits at most for the answer to its command, in s
+        (``None``: 30 % of the period; 0: poll only).
     reply_timeout
         Lock-step: how long ``do_step`` waits for the answer to its command, in s. It only
         bounds a hang (an emulator not in lock-step, or gone): a loaded machine may
@@ -156,8 +163,8 @@ class RigSlot(Slot):
 
     def __init__(self, bus: Mapping[str, Any], *, lockstep: bool = False, pacer: RealTimePacer | None = None,
                  policy: OverrunPolicy | None = None, can_log: Path | None = None, faults: Sequence[FaultSpec] = (),
-                 timeout_cycles: float = 10.0, connect_timeout: float = 10.0, reply_timeout: float = 30.0,
-                 safe_voltage: float = U_ZERO, rig_watchdog: float = 0.01, name: str = "plant") -> None:
+                 timeout_cycles: float = 10.0, connect_timeout: float = 10.0, answer_wait: float | None = None,
+                 reply_timeout: float = 30.0, safe_voltage: float = U_ZERO, rig_watchdog: float = 0.01, name: str = "plant") -> None:
         super().__init__(name, INPUT_NAMES, OUTPUT_NAMES, INPUT_UNITS, UNITS)
         self.bus_config = dict(bus)
         self.lockstep = lockstep
@@ -167,6 +174,9 @@ class RigSlot(Slot):
         self.faults = sorted(faults, key=lambda f: f.time)
         self.timeout_cycles = timeout_cycles
         self.connect_timeout = connect_timeout
+        if answer_wait is not None and not (answer_wait >= 0 and math.isfinite(answer_wait)):
+            raise InputError(f"answer_wait must be a finite number >= 0 s, got {answer_wait}")
+        self.answer_wait = answer_wait
         self.reply_timeout = reply_timeout
         self.safe_voltage = safe_voltage
         self.rig_watchdog = rig_watchdog
@@ -211,6 +221,7 @@ class RigSlot(Slot):
         self._start_ns = 0
         self._origin_ns = 0  # run time 0 on the clock of the received frames
         self._step_ns = 1
+        self._answer_wait_ns = 0
         self._started_wall = time.time()
         self._mono_minus_wall = time.monotonic_ns() - time.time_ns()
         self.commands_sent = 0
@@ -357,6 +368,7 @@ class RigSlot(Slot):
                              "a rig's physics cannot be set; give the emulator's plant_parameters instead")
         self._reset_state()
         self._start_ns, self._step_ns = start_ns, step_ns
+        self._answer_wait_ns = round(0.3 * step_ns if self.answer_wait is None else self.answer_wait * NS)
         self._setpoint_every = max(1, round(10_000_000 / step_ns))
         self._heartbeat_every = max(1, round(100_000_000 / step_ns))
         self._age_limit, self._delay_limit = self.policy.bounds(step_ns / NS, self.rig_watchdog)
@@ -448,8 +460,7 @@ class RigSlot(Slot):
                 self._await_period_end(k, now, sent_at)
             self.codec.check_timeouts(now)
         else:
-            while (msg := self._receive(0.0)) is not None:
-                self._handle(msg, self._rx_ns(msg, time.monotonic_ns()))
+            self._await_answer(k, time.monotonic_ns() + self._answer_wait_ns if ok else 0)
             now = time.monotonic_ns()
             self.codec.check_timeouts(now)
         if self._first_step_ns is None:
@@ -484,6 +495,17 @@ class RigSlot(Slot):
         if status is not None and status.state in (NodeState.SAFE, NodeState.FAULT):
             bits = ", ".join(b.name or "" for b in RigFault if b and b in RigFault(int(status.faults))) or "no fault bits"
             raise BusError(f"the rig went to its {status.state.name} state by itself at t = {t:.6f} s ({bits})")
+
+    def _await_answer(self, k: int, until_ns: int) -> None:
+        """Real time: take frames until the feedback of command ``k`` is in use or ``until_ns``
+        passed, then whatever else has come."""
+        while True:
+            now = time.monotonic_ns()
+            wait = 0.0 if self._fresh_step == k else max(0, until_ns - now) / NS
+            msg = self._receive(wait)
+            if msg is None:
+                return
+            self._handle(msg, self._rx_ns(msg, time.monotonic_ns()))
 
     def _await_period_end(self, k: int, sim_ns: int, sent_at: float) -> None:
         """Lock-step: take frames (as received at ``sim_ns``) until the emulator closes period k."""

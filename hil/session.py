@@ -33,7 +33,7 @@ from typing import Any, Literal, Self
 from smartbrake.errors import BusError, InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.hil.bus import open_bus
-from smartbrake.hil.emulator import RigEmulator
+from smartbrake.hil.emulator import Answer, RigEmulator
 from smartbrake.hil.faults import FaultSpec
 from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer
 from smartbrake.hil.rig_slot import RigSlot
@@ -63,6 +63,9 @@ class RigOptions:
         ``"socketcand"`` (a subprocess, over loopback TCP).
     lockstep
         Lock-step (deterministic, emulator only) instead of real time.
+    answer
+        Real time: the built-in emulator answers each command as it arrives
+        (``"command"``) or on its own 1-period clock (``"schedule"``).
     plant_fmu
         The emulator's plant (default: from the FMU cache, :mod:`smartbrake.fmu_src.fmu_cache`).
     plant_parameters
@@ -82,6 +85,7 @@ class RigOptions:
     bus: Mapping[str, Any] | None = None
     transport: Literal["virtual", "socketcand"] = "socketcand"
     lockstep: bool = False
+    answer: Answer = "command"
     plant_fmu: Path | None = None
     plant_parameters: Mapping[str, float | int | bool] = field(default_factory=dict)
     noise_seed: int | None = None
@@ -170,7 +174,7 @@ def rig_command(options: RigOptions, step: float, port: int = 0) -> list[str]:
     if options.lockstep:
         cmd.append("--lockstep")
     else:  # a real-time peer of the master: the same priority and locked memory, where permitted
-        cmd += ["--priority", str(RIG_PRIORITY), "--lock-memory"]
+        cmd += ["--priority", str(RIG_PRIORITY), "--lock-memory", "--answer", options.answer]
     if options.noise_seed is not None:
         cmd += ["--noise-seed", str(options.noise_seed)]
     for name, value in options.plant_parameters.items():
@@ -275,6 +279,7 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
         channel = f"smartbrake-rig-{os.getpid()}-{time.monotonic_ns()}"
         bus = {"interface": "virtual", "channel": channel}
         emulator = RigEmulator(options.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=step, lockstep=options.lockstep,
+                               answer=options.answer,
                                plant_parameters=options.plant_parameters, noise_seed=options.noise_seed,
                                watchdog=options.watchdog, priority=None if options.lockstep else RIG_PRIORITY,
                                lock_memory=not options.lockstep)
