@@ -17,7 +17,12 @@ Two things are added on top:
 * the socketcand client is python-can's with a handshake that takes frames arriving in
   the same read as the last ``< ok >`` (:class:`SocketcandClient`): python-can's own
   fails to connect when it reads that ``< ok >`` later than the server's grace, e.g. on a
-  loaded machine that descheduled it, whenever the bus carries frames.
+  loaded machine that descheduled it, whenever the bus carries frames;
+* the ``virtual`` interface is python-can's (:class:`VirtualClient`: same channels, shared
+  with plain ``can.Bus(interface="virtual")`` instances) with a send that copies a frame by
+  its fields instead of ``copy.deepcopy`` (2.7 instead of 14 us per frame) and an
+  unbounded reception queue in C (``queue.SimpleQueue``: no Python-level locking on put
+  and get); both sit twice on the way from a command to an in-process emulator's answer.
 
 Every failure becomes a :class:`~smartbrake.errors.BusError` whose message is one line
 naming the interface and channel.
@@ -26,11 +31,14 @@ naming the interface and channel.
 from __future__ import annotations
 
 import logging
+import queue
 import socket
+import time
 from typing import Any
 
 import can
 from can.interfaces.socketcand.socketcand import SocketCanDaemonBus, convert_ascii_message_to_can_message
+from can.interfaces.virtual import VirtualBus, channels_lock
 
 from smartbrake.errors import BusError
 from smartbrake.hil.make_dbc import BITRATE
@@ -76,6 +84,41 @@ class SocketcandClient(SocketCanDaemonBus):
                 frame.channel = self.channel
                 queue.append(frame)
             rest = rest[end + 1:]
+
+
+class VirtualClient(VirtualBus):
+    """python-can's virtual bus (same channels, same behaviour), copying each frame sent by
+    its fields rather than by ``copy.deepcopy``, and receiving through a ``queue.SimpleQueue``
+    (unless ``rx_queue_size`` bounds the queue)."""
+
+    def __init__(self, channel: Any = "channel-0", receive_own_messages: bool = False, rx_queue_size: int = 0,
+                 **kwargs: Any) -> None:
+        super().__init__(channel, receive_own_messages, rx_queue_size, **kwargs)
+        if rx_queue_size == 0:
+            with channels_lock:
+                fast: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
+                self.channel[self.channel.index(self.queue)] = fast  # type: ignore[call-overload]
+                self.queue = fast  # type: ignore[assignment]  # the same put/get interface
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        all_sent = True
+        for bus_queue in self.channel:
+            if bus_queue is self.queue and not self.receive_own_messages:
+                continue
+            copy = can.Message(timestamp=timestamp, arbitration_id=msg.arbitration_id,
+                               is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                               is_error_frame=msg.is_error_frame, channel=self.channel_id, dlc=msg.dlc,
+                               data=bytearray(msg.data), is_fd=msg.is_fd, is_rx=bus_queue is not self.queue,
+                               bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
+                               check=False)
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
 
 
 def error_text(exc: BaseException, limit: int = 200) -> str:
@@ -190,6 +233,9 @@ def open_bus(
         if config["interface"] == "socketcand":  # what can.Bus(ignore_config=True) does, with our client
             options = {k: v for k, v in config.items() if k not in ("interface", "channel")}
             return SocketcandClient(config["channel"], **options)
+        if config["interface"] == "virtual":
+            options = {k: v for k, v in config.items() if k not in ("interface", "channel")}
+            return VirtualClient(config["channel"], **options)
         return can.Bus(ignore_config=True, **config)
     except Exception as exc:  # an interface plug-in may raise anything (kvaser: NameError)
         raise BusError(

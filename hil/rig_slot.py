@@ -260,12 +260,14 @@ class RigSlot(Slot):
             self._log.log(msg)
         return True
 
-    def _send_command(self, voltage: float, enable: bool, sequence: int, step: int, sent_ns: int) -> bool:
-        """Send one ValveCommand; remember when (``sent_ns``) and for which ``step`` its sequence went out."""
+    def _send_command(self, voltage: float, enable: bool, sequence: int, step: int, sent_ns: int | None = None) -> bool:
+        """Send one ValveCommand; remember when (``sent_ns``; ``None``: the monotonic clock just
+        before the frame goes to the bus) and for which ``step`` its sequence went out."""
         seq = sequence % 256
-        self._tx_ns[seq] = sent_ns
+        frame = self.codec.encode(ValveCommand(voltage, enable, seq))
+        self._tx_ns[seq] = time.monotonic_ns() if sent_ns is None else sent_ns
         self._tx_step[seq] = step
-        ok = self._send(self.codec.encode(ValveCommand(voltage, enable, seq)))
+        ok = self._send(frame)
         self.commands_sent += 1
         return ok
 
@@ -397,7 +399,7 @@ class RigSlot(Slot):
                 if now > deadline:
                     self._no_answer()
                 if now >= next_send:
-                    self._send_command(self.safe_voltage, False, seq, step, time.monotonic_ns())
+                    self._send_command(self.safe_voltage, False, seq, step)
                     seq, step = (seq - 1) % 256, step + 1
                     next_send = now + step_ns / NS
                 msg = self._receive(max(0.0, min(next_send, deadline) - time.monotonic()))
@@ -453,7 +455,7 @@ class RigSlot(Slot):
         self._late = 0.0
         used_before = self._fresh_step
         sent_at = time.monotonic()
-        ok = self._send_command(min(max(self._u, 0.0), 10.0), True, k, k, t_ns if self.lockstep else time.monotonic_ns())
+        ok = self._send_command(min(max(self._u, 0.0), 10.0), True, k, k, t_ns if self.lockstep else None)
         if self.lockstep:
             now = t_ns + step_ns
             if ok and not self.rig_dead:

@@ -177,3 +177,26 @@ def test_an_error_from_the_bus_reads_as_one_line_without_the_interfaces_tracebac
     assert error_text(exc) == "Failed to receive: [Errno 104] Connection reset by peer"
     assert error_text(OSError("a\n b " * 100), limit=9) == "a b a b a"
     assert error_text(ConnectionResetError()) == "ConnectionResetError"
+
+
+def test_virtual_client_carries_every_field_to_plain_virtual_buses_and_back() -> None:
+    channel = f"client-{os.getpid()}-{id(object())}"
+    frames = [can.Message(arbitration_id=0x101, is_extended_id=False, data=bytearray(b"\x01\x02\x03"), dlc=3),
+              can.Message(arbitration_id=0x1ABCDE, is_extended_id=True, data=bytearray(range(8)), dlc=8),
+              can.Message(arbitration_id=0x7FF, is_extended_id=False, is_remote_frame=True, dlc=4),
+              can.Message(arbitration_id=0x123, is_extended_id=False, is_fd=True, bitrate_switch=True,
+                          error_state_indicator=True, data=bytearray(range(64)), dlc=64)]
+    with open_bus("virtual", channel) as client, can.Bus(interface="virtual", channel=channel) as plain:
+        assert isinstance(client, bus_module.VirtualClient)
+        for frame in frames:
+            for sender, receiver in ((client, plain), (plain, client)):
+                sender.send(frame)
+                got = receiver.recv(5.0)
+                assert got is not None and got.equals(frame, timestamp_delta=None, check_channel=False)
+                assert got.is_rx and got.channel == channel and got.timestamp > 0
+        frame = frames[1]
+        client.send(frame)
+        frame.data[0] ^= 0xFF  # the receiver got a copy, not the sender's buffer
+        got = plain.recv(5.0)
+        assert got is not None and got.data[0] == 0
+        assert client.recv(0.0) is None and plain.recv(0.0) is None  # nothing sent to itself
