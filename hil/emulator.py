@@ -346,7 +346,7 @@ class RigEmulator:
         self._rng_noise = np.random.default_rng(self.noise_seed) if self.noise_seed is not None else None
         self._rng_fault = np.random.default_rng(self.fault_seed)
         self._started_wall = time.time()
-        self._outputs = np.array(self.plant.get_outputs(), dtype=float)
+        self._outputs: list[float] = self.plant.get_outputs().tolist()
         self._die = False
         self._tx_step = 0
 
@@ -431,6 +431,8 @@ class RigEmulator:
     def _update_faults(self, n_run: int) -> bool:
         """Start the scheduled faults due by run step ``n_run``, end the expired ones; ``True``: died."""
         self._tx_step = n_run
+        if not self._pending and not self._active and not self._frozen:
+            return self._die
         if n_run >= 0:
             while self._pending and round(self._pending[0].time * NS / self.step_ns) <= n_run:
                 self._activate(self._pending.pop(0), n_run)
@@ -461,8 +463,8 @@ class RigEmulator:
         self.plant.set_inputs((u, self._speed))
         self.plant.do_step(self._plant_ns, h_ns)
         self._plant_ns += h_ns
-        self._outputs = np.array(self.plant.get_outputs(), dtype=float)
-        torque = self._outputs[2]
+        self._outputs = out = self.plant.get_outputs().tolist()
+        torque = out[2]
         self._temperature += h * (abs(torque * self._speed) / DISC_HEAT_CAPACITY
                                   - (self._temperature - AMBIENT) / DISC_COOLING_TIME)
         self._n = self._plant_ns // self.step_ns
@@ -471,8 +473,8 @@ class RigEmulator:
         tr.n.append(self._run_step())
         tr.u_applied.append(u)
         tr.safe.append(not drive)
-        tr.p_c.append(float(self._outputs[0]))
-        tr.p_o.append(float(self._outputs[1]))
+        tr.p_c.append(out[0])
+        tr.p_o.append(out[1])
         tr.t.append(self._plant_ns / NS)
 
     def _advance(self, now: int) -> bool:
@@ -542,6 +544,10 @@ class RigEmulator:
     # ------------------------------------------------------------------ transmit, with faults
     def _emit(self, message: str, frame: can.Message) -> None:
         assert self._bus is not None
+        if not self._active and not self._delayed:  # no fault acts and nothing is held
+            self._last_counter[message] = frame.data[1] & COUNTER_MASK
+            self._transmit(message, frame)
+            return
         n = self._tx_step
         self._last_counter.setdefault(message, frame.data[1] & COUNTER_MASK)
         delay = 0.0
