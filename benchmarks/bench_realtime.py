@@ -38,10 +38,19 @@ recorder row and the rig slot's sample buffers). "before" is cantools' generic
 the codec had; "after" is the compiled layout and the table CRC without copies. With the
 in-process emulator the rig side adds one more encode, decode and E2E pair per period.
 
+Last, the emulator's CPU per answered command in this process, part by part (thread CPU
+time, mean over ``--calls`` commands): the plant stepped to the arrival, the command
+decoded and applied, the feedback encoded and sent; with the master's encode and send it
+is what a loop delay costs before any scheduling (the rest is the hand-off between the
+two threads, which share one interpreter lock). Python's floor: these ~50-80 us of
+interpreted work per round trip; what would go below it is the period's work in C (the
+master's C loop with the controller FMU, the emulator's step and codec in the same
+library) with python-can's bus I/O left at the edge.
+
 This VM is shared and stalls for milliseconds a few times a second: read the ratios and
 the CPU figures, not the wall-clock ones; nothing is asserted. The HIL run's abort bounds
-are relaxed (``--max-feedback-age``, ``--max-loop-delay``) so a stall is measured, not
-aborted on.
+and the emulator's watchdog are relaxed (``--max-feedback-age``, ``--max-loop-delay``,
+``--watchdog``) so a stall is measured, not aborted on.
 
 Run: ``.venv/bin/python benchmarks/bench_realtime.py [--duration 3] [--step 1e-3]``.
 """
@@ -59,8 +68,9 @@ import can
 import numpy as np
 
 from smartbrake.fmu_src.plant_defaults import U_ZERO
-from smartbrake.hil.codec import load_database, read_e2e_config
-from smartbrake.hil.emulator import Answer
+from smartbrake.hil.codec import Codec, load_database, read_e2e_config
+from smartbrake.hil.bus import open_bus
+from smartbrake.hil.emulator import Answer, RigEmulator
 from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2EProtector, compute_crc, crc8h2f
 from smartbrake.hil.layout import FrameLayout
 from smartbrake.hil.messages import RigFeedback, ValveCommand
@@ -103,11 +113,11 @@ def bare(n: int, step_ns: int, busy: bool) -> dict[str, float]:
     return out
 
 
-def hil(duration: float, step: float, plant: Path, controller: Path, policy: OverrunPolicy,
+def hil(duration: float, step: float, plant: Path, controller: Path, policy: OverrunPolicy, watchdog: float,
         answer: Answer = "command", answer_wait: float | None = None) -> tuple[dict[str, float], list[str]]:
     signals = {"p_ref": lambda t: np.where(t > 0.2, 0.4e6, 0.0), "shaft_speed": lambda t: 0 * t,
                "u_v_open_loop": lambda t: 0 * t + U_ZERO}
-    options = RigOptions(transport="virtual", plant_fmu=plant, overrun_policy=policy, answer=answer)
+    options = RigOptions(transport="virtual", plant_fmu=plant, overrun_policy=policy, watchdog=watchdog, answer=answer)
     with open_rig(options, step) as rig:
         rig.slot.answer_wait = answer_wait
         master = closed_loop(rig.slot, controller_fmu_slot(controller), step)
@@ -216,6 +226,42 @@ def breakdown(controller: Path, step_ns: int, n: int) -> dict[str, tuple[tuple[f
     return parts
 
 
+def answer_cost(plant: Path, n: int) -> dict[str, float]:
+    """The in-process emulator's CPU per answered command, part by part, us (its loop's own steps)."""
+    channel = f"bench-answer-{time.monotonic_ns()}"
+    master, codec = open_bus("virtual", channel), Codec()
+    emulator = RigEmulator(plant, {"interface": "virtual", "channel": channel}, watchdog=1.0)
+    emulator.open()
+    frames = [codec.encode(ValveCommand(7.5 + (k % 20) * 0.1, True, k % 256)) for k in range(n)]
+    parts = dict.fromkeys(("master send", "rig receive", "plant step", "decode + apply", "feedback send"), 0)
+    clock = time.thread_time_ns
+    try:
+        emulator._t0 = time.monotonic_ns()  # the event loop's anchor, set by hand here
+        for k, frame in enumerate(frames):
+            t = [clock()]
+            master.send(frame)
+            t.append(clock())
+            msg = emulator._bus.recv(0.0) if emulator._bus is not None else None
+            t.append(clock())
+            now = time.monotonic_ns()
+            emulator._advance(now)
+            t.append(clock())
+            assert msg is not None and emulator._receive(msg, now)
+            t.append(clock())
+            emulator._answer()
+            t.append(clock())
+            for name, a, b in zip(parts, t, t[1:], strict=False):
+                parts[name] += b - a
+            while master.recv(0.0) is not None:
+                pass
+            if k % 50 == 0:
+                time.sleep(1e-3)  # let the plant's time move on
+    finally:
+        emulator._close()
+        master.shutdown()
+    return {name: v / n / 1e3 for name, v in parts.items()}
+
+
 def _feedback_frames(layout: FrameLayout, config: E2EConfig, n: int) -> list[bytearray]:
     """``n`` RigFeedback payloads with E2E headers, counters in sequence."""
     protector = E2EProtector(config)
@@ -235,15 +281,15 @@ def main() -> None:
     p.add_argument("--controller-fmu", type=Path, default=Path("build/fmu/BrakeController.fmu"))
     p.add_argument("--max-feedback-age", type=float, default=0.2, help="abort bound of the HIL run, s")
     p.add_argument("--max-loop-delay", type=float, default=0.1, help="abort bound of the HIL run, s")
+    p.add_argument("--watchdog", type=float, default=0.2, help="the emulator's command watchdog, s")
     p.add_argument("--calls", type=int, default=2000, help="calls per batch of the cost breakdown")
     args = p.parse_args()
     n, step_ns = round(args.duration / args.step), round(args.step * 1e9)
     rows = {"busy": bare(n, step_ns, busy=True), "nanosleep": bare(n, step_ns, busy=False)}
     policy = OverrunPolicy(max_feedback_age=args.max_feedback_age, max_loop_delay=args.max_loop_delay)
-    rows["hil"], notes = hil(args.duration, args.step, args.plant_fmu, args.controller_fmu, policy)
-    hil_rows = {"hil": rows["hil"],
-                "hil-poll": hil(args.duration, args.step, args.plant_fmu, args.controller_fmu, policy, answer_wait=0.0)[0],
-                "hil-sched": hil(args.duration, args.step, args.plant_fmu, args.controller_fmu, policy, "schedule")[0]}
+    run = (args.duration, args.step, args.plant_fmu, args.controller_fmu, policy, args.watchdog)
+    rows["hil"], notes = hil(*run)
+    hil_rows = {"hil": rows["hil"], "hil-poll": hil(*run, answer_wait=0.0)[0], "hil-sched": hil(*run, "schedule")[0]}
     rows.update(hil_rows)
     print(f"{n} periods of {args.step * 1e3:g} ms per loop; HIL pacer: {', '.join(notes)}")
     print(f"{'loop':<10} {'missed':>7} {'overruns':>9} {'p50 [us]':>10} {'p99 [us]':>10} {'max [us]':>10}")
@@ -276,6 +322,9 @@ def main() -> None:
               f"{before[1] / after[1]:>12.2f}x")
     print(f"{'total':<11} {total[0]:>12.0f} {total[1]:>11.0f} {total[2]:>11.0f} {total[3]:>10.0f} "
           f"{total[1] / total[3]:>12.2f}x  ({total[3] / step_ns * 100:.1f} % of the period after, CPU)")
+    answer = answer_cost(args.plant_fmu, args.calls)
+    print("in-process emulator, CPU per answered command [us]: "
+          + ", ".join(f"{name} {v:.1f}" for name, v in answer.items()) + f"; total {sum(answer.values()):.1f}")
 
 
 if __name__ == "__main__":
