@@ -1,10 +1,11 @@
 """Peak memory (RSS) of one ``smartbrake run`` per shipped scenario (issue 13: <= 200 MB).
 
 Each scenario runs in a fresh process (``smartbrake run FILE -o TMP``, the FMU cache warm),
-with its plots and with ``--no-plots``; the peak RSS is the child's own ``ru_maxrss`` from
-``wait4``. Then the same for a bare interpreter and for the imports a run may pay for
-(``import numpy``, ``import control``, ``import matplotlib.pyplot``, ...), which says where
-the memory goes. It prints figures and the bound; it asserts nothing.
+with its plots and with ``--no-plots``; the peak RSS is ``ru_maxrss`` from ``wait4``: the
+largest of the run's process and the processes it waited for (a rig scenario's ``smartbrake
+rig`` subprocess, which serves the emulator over socketcand, counts as the run's). Then the same for a bare interpreter and for the imports a
+run may pay for (``import numpy``, ``import control``, ``import matplotlib.pyplot``, ...),
+which says where the memory goes. It prints figures and the bound; it asserts nothing.
 
 asammdf is the ``mf4`` extra (reading MF4), installed in the test environment; python-can imports
 it whenever it is installed, so a rig run there carries it (pandas, pyarrow: ~80 MB). With
@@ -40,7 +41,8 @@ def _smartbrake(no_asammdf: bool) -> list[str]:
 
 
 def peak_rss_mb(cmd: Sequence[str]) -> float:
-    """The peak RSS in MB (2**20 bytes) of ``cmd`` run to its end; it must exit 0."""
+    """The peak RSS in MB (2**20 bytes) of ``cmd`` (or its largest waited-for child) run to its end; it must
+    exit 0."""
     with tempfile.TemporaryFile() as out:
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT)
         _, status, usage = os.wait4(proc.pid, 0)
