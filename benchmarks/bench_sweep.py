@@ -1,22 +1,26 @@
-"""Sweep throughput on Dask, a 1000-run Monte Carlo as a whole process, and one run's memory.
+"""The 1000-run Monte Carlo as a user runs it, sweep throughput on 1 and 2 workers, and one run's memory.
 
-Usage: ``.venv/bin/python benchmarks/bench_sweep.py [SCENARIO] [--workers 1 2] [--samples 1000]``
+Usage: ``.venv/bin/python benchmarks/bench_sweep.py [SCENARIO] [--samples 1000] [--workers 1 2] [--quick]``
 
-Prints, in one run:
+The defaults measure issue #13's goal: a Monte Carlo of 1000 runs of the scenario stretched to
+10 s, on 2 workers, in <= 8 s wall for the whole process, and >= 1.8x from 1 to 2 workers.
+``--quick`` is 100 runs of 3 s (a check that it works, not the goal). It prints, in one run:
 
-- per worker count, the runs per second of the sweep itself (from the first task submitted
-  to the last result) and with the cluster's start-up; the workers' CPU seconds for the
-  runs and the runs per CPU second of a worker; whether every worker count gives the same
-  table; runs/s per core against the bare stepping cost (the scenario's steps at the
-  master's C-loop cost per step, measured here);
-- the scaling from the first to the last worker count: by wall clock (>= 1.8x on an idle
-  machine for 1 -> 2) and, for a loaded machine, by CPU time (the workers' total CPU for the
-  same runs: 1.0 means no work is added by spreading them);
-- a Monte Carlo of ``--samples`` runs of the scenario stretched to 10 s, run as
-  ``smartbrake sweep`` in a child process on 2 workers: the whole process tree's wall and
-  CPU time, per process (read from /proc while it runs: the Dask workers are not children
-  that a wait could account for). The machine is shared: read the CPU time and the ratios;
-- the peak RSS of one ``smartbrake run`` of the scenario (the nominal run, no sweep).
+- the whole ``smartbrake sweep`` process, started as a user would (a child process, timed
+  from outside, on 2 workers): its wall time, the CPU of every process of its tree (read from
+  /proc while it runs: the workers are grandchildren that no wait accounts for), split into
+  the client, the fork server and the workers, and the runs' own wall time (from the sweep's
+  summary line) against the rest (start-up, results, figures);
+- per worker count, the same runs in this process on a local pool: runs/s (wall, from the
+  first task to the last result), the workers' CPU for them, runs per CPU second, and the
+  share of that CPU that is the closed loop's bare stepping (the master's C-loop cost per
+  step, measured here, times the steps);
+- the scaling from the first to the last worker count, by wall clock and as projected from
+  the CPU (what the same runs would do on idle cores, CPU the only limit);
+- the peak RSS of one ``smartbrake run`` of the scenario.
+
+The load average is printed beside each figure: on a shared machine read the CPU figures and
+the projection; the wall-clock goals are for an idle one.
 """
 
 from __future__ import annotations
@@ -30,70 +34,78 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-from distributed import Client
 
 from smartbrake.fmu_src.build import build
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.scenarios.load import load_scenario
-from smartbrake.scenarios.sweep import _warm_up, local_cluster, run_sweep, sweep_runs
+from smartbrake.scenarios.sweep import run_sweep, sweep_runs
+from smartbrake.scenarios.sweep_engine import local_engine
 
 ROOT = Path(__file__).resolve().parents[1]
 SMARTBRAKE = Path(sys.executable).with_name("smartbrake")
-
-
 _TICK = os.sysconf("SC_CLK_TCK")
 
 
-def _session_cpu(session: int, seen: dict[int, tuple[float, str]]) -> None:
-    """Add every process of ``session`` to ``seen``: pid -> (CPU s so far, its command line)."""
+def _processes() -> dict[int, tuple[int, int, float, str]]:
+    """Every process: pid -> (parent pid, session, CPU s so far, command line)."""
+    found = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
         try:
             stat = Path(f"/proc/{entry}/stat").read_text()
             fields = stat[stat.rindex(")") + 2:].split()
-            if int(fields[3]) != session:
-                continue
-            cpu = (int(fields[11]) + int(fields[12])) / _TICK  # utime + stime
-            command = seen[int(entry)][1] if int(entry) in seen else \
-                Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except (OSError, ValueError, IndexError):
+            command = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError):
             continue  # it ended meanwhile
-        seen[int(entry)] = (cpu, command)
+        found[int(entry)] = (int(fields[1]), int(fields[3]), (int(fields[11]) + int(fields[12])) / _TICK, command)
+    return found
 
 
-def _process_tree(argv: list[str]) -> tuple[float, dict[int, tuple[float, str]], int]:
-    """(wall s, pid -> (CPU s, command) of every process of the command's tree, exit code).
+def _descendants_cpu(root: int) -> float:
+    """CPU seconds of every living process below ``root``."""
+    table = _processes()
+    below, pending = set(), [root]
+    while pending:
+        parent = pending.pop()
+        children = [pid for pid, (ppid, *_) in table.items() if ppid == parent]
+        below.update(children)
+        pending += children
+    return sum(table[pid][2] for pid in below)
+
+
+def _role(pid: int, client: int, seen: dict[int, tuple[int, int, float, str]]) -> str:
+    ppid, _, _, command = seen[pid]
+    if pid == client:
+        return "client (smartbrake sweep)"
+    if "forkserver" in command and ppid == client:
+        return "fork server"
+    if ppid in seen and "forkserver" in seen[ppid][3]:
+        return "workers"
+    return "other (resource tracker)"
+
+
+def whole_process(argv: list[str]) -> tuple[float, dict[str, list[float]], str, int]:
+    """(wall s, role -> CPU s of each of its processes, stdout, exit code) of one command's tree.
 
     The command runs in a session of its own, whose processes are read from /proc every
     20 ms (a process's last 20 ms can be missed)."""
     started = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    seen: dict[int, tuple[float, str]] = {}
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    seen: dict[int, tuple[int, int, float, str]] = {}
     while proc.poll() is None:
-        _session_cpu(proc.pid, seen)
+        seen.update({pid: info for pid, info in _processes().items() if info[1] == proc.pid})
         time.sleep(0.02)
     wall = time.perf_counter() - started
-    stderr = proc.stderr.read().decode() if proc.stderr is not None else ""
+    stdout = proc.stdout.read().decode() if proc.stdout is not None else ""
     if proc.returncode not in (0, 1):
-        print(stderr, file=sys.stderr)
-    return wall, seen, proc.returncode
-
-
-def _role(command: str) -> str:
-    if "forkserver" in command:
-        return "forked (Dask worker or fork server)"
-    if "resource_tracker" in command:
-        return "resource tracker"
-    return "smartbrake sweep (client, scheduler)"
-
-
-def _workers_cpu(client: Any) -> float:
-    """The CPU seconds every worker of ``client`` has used so far, summed."""
-    return float(sum(client.run(time.process_time).values()))
+        print(proc.stderr.read().decode() if proc.stderr is not None else "", file=sys.stderr)
+    roles: dict[str, list[float]] = {}
+    for pid, (_, _, cpu, _) in seen.items():
+        roles.setdefault(_role(pid, proc.pid, seen), []).append(cpu)
+    return wall, roles, stdout, proc.returncode
 
 
 def peak_rss_mb(argv: list[str]) -> float:
@@ -116,71 +128,77 @@ def stepping_cost(fmus: dict[str, Path], steps: int) -> float:
     return (b - a) / (k1 - k0)
 
 
+def _load() -> str:
+    return "load average " + " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("scenario", nargs="?", type=Path, default=ROOT / "scenarios" / "sweep_plant_tolerance.toml")
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--samples", type=int, default=1000, help="runs of the 10-s Monte Carlo (0: skip it)")
+    parser.add_argument("--samples", type=int, default=1000, help="runs of the Monte Carlo (default 1000)")
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10 s)")
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts to compare")
+    parser.add_argument("--quick", action="store_true", help="100 runs of 3 s: that it works, not the goal")
     args = parser.parse_args()
-    scenario = load_scenario(args.scenario)
-    n = len(sweep_runs(scenario))
-    same = True
+    if args.quick:
+        args.samples, args.duration = 100, 3.0
+    print(f"the machine is shared with other work: {_load()} at the start; the goals are for an idle machine, "
+          "read the CPU figures and the projection here")
     with tempfile.TemporaryDirectory() as tmp:
+        text = args.scenario.read_text(encoding="utf-8")
+        text = re.sub(r'(?m)^duration = .*$', f'duration = "{args.duration:g} s"', text, count=1)
+        text = re.sub(r"(?m)^samples = .*$", f"samples = {args.samples}", text, count=1)
+        mc = Path(tmp) / "monte_carlo.toml"
+        mc.write_text(text, encoding="utf-8")
+        scenario = load_scenario(mc)
+        n = len(sweep_runs(scenario))
         fmus = {name: build(name, Path(tmp) / "fmu").path for name in ("HydraulicBrake", "BrakeController")}
         per_step = stepping_cost(fmus, 10_000)
         bare_run = per_step * scenario.steps()
-        print(f"{scenario.name}: {n} runs of {scenario.duration:g} s at {scenario.communication_step * 1e3:g} ms; "
-              f"the master's C loop steps a run in {bare_run * 1e3:.1f} ms of CPU ({per_step * 1e9:.0f} ns/step)")
-        print(f"{'workers':>7} {'runs/s':>8} {'with start-up':>14} {'worker CPU [s]':>15} {'runs/CPU s':>11} "
-              f"{'runs/s/core vs bare':>20}")
+        print(f"{scenario.name}: {n} runs of {scenario.duration:g} s at {scenario.communication_step * 1e3:g} ms, "
+              f"{n * scenario.steps():.3g} closed-loop steps; the master's C loop steps a run in "
+              f"{bare_run * 1e3:.2f} ms of CPU ({per_step * 1e9:.0f} ns/step)")
+
+        wall, roles, stdout, rc = whole_process([str(SMARTBRAKE), "sweep", str(mc), "--workers", "2", "--fmu-dir",
+                                                 str(Path(tmp) / "fmu"), "-o", str(Path(tmp) / "mc")])
+        cpu = sum(sum(values) for values in roles.values())
+        runs_wall = re.search(r" in ([0-9.]+) s \(", stdout)
+        runs = float(runs_wall[1]) if runs_wall else math.nan
+        print(f"\nMonte Carlo, `smartbrake sweep` on 2 workers, whole process: {wall:.2f} s wall (goal <= 8 s on an "
+              f"idle machine), {cpu:.2f} s CPU in all its processes, exit {rc} ({_load()})")
+        print(f"  the runs {runs:.2f} s wall, the rest (start-up, results, figures) {wall - runs:.2f} s")
+        for role, values in sorted(roles.items()):
+            print(f"  {role}: {len(values)} process(es), CPU s " + ", ".join(f"{v:.2f}" for v in sorted(values)))
+        workers_cpu = sum(roles.get("workers", []))
+        print(f"  workers {workers_cpu:.2f} s CPU = {workers_cpu / n * 1e3:.2f} ms per run, of which bare stepping "
+              f"{bare_run / (workers_cpu / n):.0%}; on 2 idle cores the tree's CPU alone would take "
+              f"{cpu / 2:.2f} s")
+
+        print(f"\n{'workers':>7} {'runs/s':>8} {'worker CPU [s]':>15} {'runs/CPU s':>11} {'bare share':>11}  load")
         tables, rates, cpus = [], [], []
         for workers in args.workers:
-            started = time.perf_counter()
-            with local_cluster(workers) as cluster, Client(cluster) as client:
-                client.run(_warm_up)  # the imports, so that the CPU below is the runs'
-                before = _workers_cpu(client)
-                table = run_sweep(scenario, None, client=client, fmus=fmus, plots=False)
-                cpu = _workers_cpu(client) - before
-            total = time.perf_counter() - started
+            with local_engine(workers) as engine:
+                engine.ready()
+                before = _descendants_cpu(os.getpid())
+                table = run_sweep(scenario, None, engine=engine, fmus=fmus, plots=False)
+                spent = _descendants_cpu(os.getpid()) - before
             tables.append(table.rows)
-            rate = n / table.elapsed
-            rates.append(rate)
-            cpus.append(cpu)
-            print(f"{workers:>7} {rate:>8.1f} {n / total:>14.1f} {cpu:>15.2f} {n / cpu:>11.1f} "
-                  f"{rate / workers * bare_run:>19.3f}x")
+            rates.append(n / table.elapsed)
+            cpus.append(spent)
+            print(f"{workers:>7} {rates[-1]:>8.1f} {spent:>15.2f} {n / spent:>11.1f} {bare_run * n / spent:>10.0%}  "
+                  f"{_load()}")
         same = all(rows == tables[0] for rows in tables)
         print(f"same table on every worker count: {same}")
-        print("(runs/s/core vs bare: the share of a core's time that is the closed loop's bare stepping; "
-              "runs/CPU s: runs per CPU second of a worker, the measure that load does not halve)")
         if len(args.workers) >= 2:
             a, b = args.workers[0], args.workers[-1]
-            print(f"scaling {a} -> {b} workers: {rates[-1] / rates[0]:.2f}x by wall clock (>= 1.8x on an idle "
-                  f"machine); by CPU time the runs cost {cpus[-1] / cpus[0]:.2f}x the workers' CPU, so on {b} idle "
-                  f"cores (CPU the only limit) the runs would go {b / a * cpus[0] / cpus[-1]:.2f}x as fast")
-
-        if args.samples > 0:
-            text = args.scenario.read_text(encoding="utf-8")
-            text = re.sub(r'(?m)^duration = .*$', 'duration = "10 s"', text, count=1)
-            text = re.sub(r"(?m)^samples = .*$", f"samples = {args.samples}", text, count=1)
-            mc = Path(tmp) / "monte_carlo_10s.toml"
-            mc.write_text(text, encoding="utf-8")
-            wall, tree, rc = _process_tree([str(SMARTBRAKE), "sweep", str(mc), "--workers", "2", "--fmu-dir",
-                                            str(Path(tmp) / "fmu"), "-o", str(Path(tmp) / "mc")])
-            cpu = sum(c for c, _ in tree.values())
-            steps = args.samples * 10_000
-            print(f"\nMonte Carlo, {args.samples} runs of 10 s on 2 workers, whole `smartbrake sweep` process: "
-                  f"{wall:.1f} s wall, {cpu:.1f} s CPU (all its processes), exit {rc}; "
-                  f"{steps:.3g} closed-loop steps, {steps * per_step:.1f} s of them at the C loop's cost")
-            roles: dict[str, list[float]] = {}
-            for c, command in tree.values():
-                roles.setdefault(_role(command), []).append(c)
-            for role, values in sorted(roles.items()):
-                print(f"  {role}: {len(values)} process(es), CPU s " + ", ".join(f"{v:.2f}" for v in sorted(values)))
+            print(f"scaling {a} -> {b} workers: {rates[-1] / rates[0]:.2f}x by wall clock (goal >= 1.8x on an idle "
+                  f"machine; {_load()}); by CPU the runs cost {cpus[-1] / cpus[0]:.2f}x the workers' CPU on {b}, "
+                  f"so on {b} idle cores they would go {b / a * cpus[0] / cpus[-1]:.2f}x as fast")
 
         rss = peak_rss_mb([str(SMARTBRAKE), "run", str(args.scenario), "--fmu-dir", str(Path(tmp) / "fmu"),
                            "-o", str(Path(tmp) / "one")])
         print(f"\npeak RSS of one `smartbrake run {args.scenario.name}`: {rss:.0f} MB")
-    return 0 if same and math.isfinite(per_step) else 1
+    return 0 if same and rc in (0, 1) else 1
 
 
 if __name__ == "__main__":

@@ -96,12 +96,12 @@ def run_main(argv: list[str]) -> int:
 
 
 def sweep_main(argv: list[str]) -> int:
-    """``smartbrake sweep SCENARIO [--scheduler ADDRESS] [--workers N] [-o DIR]``."""
+    """``smartbrake sweep SCENARIO [--scheduler ADDRESS] [--workers N] [-o DIR] [--reports] [--mf4]``."""
     parser = Parser(
         prog="smartbrake sweep",
-        description="Run a scenario's [sweep] on Dask: a local cluster of worker processes on the loopback "
-        "interface by default, or an existing cluster with --scheduler. Writes results.parquet, results.csv "
-        "and summary plots.",
+        description="Run a scenario's [sweep] on Dask: a local pool of worker processes by default (Dask's "
+        "process scheduler), or an existing cluster with --scheduler. Writes results.parquet, results.csv, "
+        "summary plots and the worst case's report.",
     )
     parser.add_argument("scenario", help="a scenario file with a [sweep] table")
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
@@ -111,6 +111,8 @@ def sweep_main(argv: list[str]) -> int:
     parser.add_argument("--reports", action="store_true",
                         help="also write every run's report (data and summary) into DIR/runs/run_<index>; "
                              "by default only the worst case's")
+    parser.add_argument("--mf4", action="store_true",
+                        help="also write timeseries.mf4 (ASAM MDF 4) beside each report's timeseries.csv")
     args = parser.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         print("smartbrake sweep: --workers must be at least 1", file=sys.stderr)
@@ -130,7 +132,7 @@ def sweep_main(argv: list[str]) -> int:
     out: Path = args.output or Path("out/sweeps") / folder_name(scenario.name, set())
     try:
         table = run_sweep(scenario, out, source=source, scheduler=args.scheduler, workers=args.workers,
-                          fmus=fmu_files(args.fmu_dir), progress=True, reports=args.reports)
+                          fmus=fmu_files(args.fmu_dir), progress=True, reports=args.reports, mf4=args.mf4)
     except SweepInterrupted as stop:
         print(stop.table.describe(), file=sys.stderr)
         return 130

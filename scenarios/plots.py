@@ -45,13 +45,18 @@ _VALUE_METRICS = {"max_value", "min_value", "mean_value"}
 _ERROR_METRICS = {"steady_state_error", "max_abs_error"}
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def _figure(width: float, height: float, *, top: float = 0.45, bottom: float = 0.5, left: float = 0.8,
+            right: float = 0.2, hspace: float = 0.12) -> Any:
+    """A matplotlib ``Figure`` of its own, not pyplot's: no global state (figures may be drawn in
+    threads of one process), nothing to close, and PNG output through Agg whatever the backend.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Its margins are fixed, in inches (``hspace`` as a fraction of an axes' height), instead of a
+    layout engine's: that halves the time to draw a figure, and a sweep draws a dozen of them.
+    """
+    from matplotlib.figure import Figure, SubplotParams
 
-    return plt
+    return Figure(figsize=(width, height), subplotpars=SubplotParams(
+        left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height, hspace=hspace))
 
 
 def plot_file_name(name: str, taken: set[str]) -> str:
@@ -98,9 +103,9 @@ def _figure_of(check: CheckResult) -> str:
     return PLOTS[0]
 
 
-def plot_outcome(outcome: Outcome, folder: Path) -> list[str]:
-    """Write the four figures of one run into ``folder``; return their file names."""
-    plt = _pyplot()
+def plot_outcome(outcome: Outcome, folder: Path, figures: Sequence[str] = PLOTS) -> list[str]:
+    """Write the figures of one run (:data:`PLOTS`, or those of them in ``figures``) into
+    ``folder``; return their file names."""
     data = outcome.result.data
     names = set(data.dtype.names or ())
     t = data["time"]
@@ -110,7 +115,6 @@ def plot_outcome(outcome: Outcome, folder: Path) -> list[str]:
 
     def save(fig: Any, name: str) -> None:
         fig.savefig(folder / name, dpi=90)
-        plt.close(fig)
         made.append(name)
 
     def line(ax: Any, column: str, scale: float = 1.0, **kwargs: Any) -> None:
@@ -123,61 +127,69 @@ def plot_outcome(outcome: Outcome, folder: Path) -> list[str]:
 
     title = outcome.scenario.name
     windows = " (check windows numbered as in the report: green passed, red failed)" if outcome.checks else ""
-    fig, ax = plt.subplots(figsize=(9, 4), layout="constrained")
-    if outcome.scenario.inputs.p_ref is not None:
-        line(ax, "input.p_ref", _MPA, color="k", ls="--", lw=1, label="p_ref")
-    line(ax, "plant.p_c", _MPA, color="tab:blue", label="p_c")
-    line(ax, "plant.p_o", _MPA, color="tab:orange", alpha=0.7, label="p_o")
-    _windows(ax, on[PLOTS[0]], data, _MPA)
-    ax.set(xlabel="time [s]", ylabel="pressure [MPa]")
-    ax.set_title(f"{title}: reference and pressures{windows}", fontsize=9, pad=14)
-    ax.grid(alpha=0.3)
-    legend(ax)
-    save(fig, PLOTS[0])
-
-    fig, ax = plt.subplots(figsize=(9, 3.2), layout="constrained")
-    ax.axhspan(0, U_V_ZERO, color="0.85", alpha=0.5, lw=0)
-    for level, text in ((U_V_ZERO, f"{U_V_ZERO:g} V: valve zero (dead zone below)"),
-                        (U_V_MAX, f"{U_V_MAX:g} V: valve fully open")):
-        ax.axhline(level, color="0.35", ls="-.", lw=1)
-        ax.text(t[0] if len(t) else 0.0, level, f" {text}", va="bottom", ha="left", fontsize=7, color="0.25")
-    line(ax, "controller.u_v", color="tab:purple", label="u_v (to the valve)")
-    if outcome.scenario.controller.mode == 0:
-        line(ax, "input.u_v_open_loop", color="k", ls="--", lw=1, label="u_v open loop")
-    _windows(ax, on[PLOTS[1]], data, 1.0)
-    ax.set(xlabel="time [s]", ylabel="voltage [V]", ylim=(-0.3, 11.0))
-    ax.set_title(f"{title}: valve voltage", fontsize=9, pad=14)
-    ax.grid(alpha=0.3)
-    legend(ax)
-    save(fig, PLOTS[1])
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.2), sharex=True, layout="constrained")
-    line(top, "plant.p_c", _MPA, color="tab:blue", lw=2.2, alpha=0.55, label="p_c measured")
-    line(top, "controller.p_c_hat", _MPA, color="navy", ls="--", lw=1.1, label="p_c estimate")
-    line(top, "plant.p_o", _MPA, color="tab:orange", lw=2.2, alpha=0.55, label="p_o measured")
-    line(top, "controller.p_o_hat", _MPA, color="darkred", ls=":", lw=1.4, label="p_o estimate")
-    top.set(ylabel="pressure [MPa]")
-    top.set_title(f"{title}: estimates (thick: measured, thin: the controller's estimate)", fontsize=9)
-    line(bottom, "controller.w1_hat", color="tab:green", lw=1.0, label="w1 estimate")
-    line(bottom, "controller.w1_filtered", color="k", ls="--", lw=1.2, label="w1 filtered (fed back)")
-    bottom.set(xlabel="time [s]", ylabel="voltage [V]")
-    for ax in (top, bottom):
+    if PLOTS[0] in figures:
+        fig = _figure(9, 4, top=0.55)
+        ax = fig.subplots()
+        if outcome.scenario.inputs.p_ref is not None:
+            line(ax, "input.p_ref", _MPA, color="k", ls="--", lw=1, label="p_ref")
+        line(ax, "plant.p_c", _MPA, color="tab:blue", label="p_c")
+        line(ax, "plant.p_o", _MPA, color="tab:orange", alpha=0.7, label="p_o")
+        _windows(ax, on[PLOTS[0]], data, _MPA)
+        ax.set(xlabel="time [s]", ylabel="pressure [MPa]")
+        ax.set_title(f"{title}: reference and pressures{windows}", fontsize=9, pad=14)
         ax.grid(alpha=0.3)
         legend(ax)
-    save(fig, PLOTS[2])
+        save(fig, PLOTS[0])
 
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.2), sharex=True, layout="constrained")
-    line(top, "plant.w2", _MPA, color="tab:brown", lw=2.0, alpha=0.6, label="w2 (plant)")
-    line(top, "controller.w2_hat", _MPA, color="k", ls="--", lw=1.0, label="w2 estimate")
-    top.set(ylabel="pressure [MPa]")
-    top.set_title(f"{title}: disturbance", fontsize=9)
-    line(bottom, "input.shaft_speed", _RPM, color="tab:gray", lw=2.0, label="shaft speed (set)")
-    line(bottom, "plant.shaft_speed", _RPM, color="k", ls="--", lw=1.0, label="shaft speed (measured)")
-    bottom.set(xlabel="time [s]", ylabel="speed [rpm]")
-    for ax in (top, bottom):
+    if PLOTS[1] in figures:
+        fig = _figure(9, 3.2, top=0.55)
+        ax = fig.subplots()
+        ax.axhspan(0, U_V_ZERO, color="0.85", alpha=0.5, lw=0)
+        for level, text in ((U_V_ZERO, f"{U_V_ZERO:g} V: valve zero (dead zone below)"),
+                            (U_V_MAX, f"{U_V_MAX:g} V: valve fully open")):
+            ax.axhline(level, color="0.35", ls="-.", lw=1)
+            ax.text(t[0] if len(t) else 0.0, level, f" {text}", va="bottom", ha="left", fontsize=7, color="0.25")
+        line(ax, "controller.u_v", color="tab:purple", label="u_v (to the valve)")
+        if outcome.scenario.controller.mode == 0:
+            line(ax, "input.u_v_open_loop", color="k", ls="--", lw=1, label="u_v open loop")
+        _windows(ax, on[PLOTS[1]], data, 1.0)
+        ax.set(xlabel="time [s]", ylabel="voltage [V]", ylim=(-0.3, 11.0))
+        ax.set_title(f"{title}: valve voltage", fontsize=9, pad=14)
         ax.grid(alpha=0.3)
         legend(ax)
-    save(fig, PLOTS[3])
+        save(fig, PLOTS[1])
+
+    if PLOTS[2] in figures:
+        fig = _figure(9, 5.2, top=0.35)
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        line(top, "plant.p_c", _MPA, color="tab:blue", lw=2.2, alpha=0.55, label="p_c measured")
+        line(top, "controller.p_c_hat", _MPA, color="navy", ls="--", lw=1.1, label="p_c estimate")
+        line(top, "plant.p_o", _MPA, color="tab:orange", lw=2.2, alpha=0.55, label="p_o measured")
+        line(top, "controller.p_o_hat", _MPA, color="darkred", ls=":", lw=1.4, label="p_o estimate")
+        top.set(ylabel="pressure [MPa]")
+        top.set_title(f"{title}: estimates (thick: measured, thin: the controller's estimate)", fontsize=9)
+        line(bottom, "controller.w1_hat", color="tab:green", lw=1.0, label="w1 estimate")
+        line(bottom, "controller.w1_filtered", color="k", ls="--", lw=1.2, label="w1 filtered (fed back)")
+        bottom.set(xlabel="time [s]", ylabel="voltage [V]")
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+            legend(ax)
+        save(fig, PLOTS[2])
+
+    if PLOTS[3] in figures:
+        fig = _figure(9, 5.2, top=0.35)
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        line(top, "plant.w2", _MPA, color="tab:brown", lw=2.0, alpha=0.6, label="w2 (plant)")
+        line(top, "controller.w2_hat", _MPA, color="k", ls="--", lw=1.0, label="w2 estimate")
+        top.set(ylabel="pressure [MPa]")
+        top.set_title(f"{title}: disturbance", fontsize=9)
+        line(bottom, "input.shaft_speed", _RPM, color="tab:gray", lw=2.0, label="shaft speed (set)")
+        line(bottom, "plant.shaft_speed", _RPM, color="k", ls="--", lw=1.0, label="shaft speed (measured)")
+        bottom.set(xlabel="time [s]", ylabel="speed [rpm]")
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+            legend(ax)
+        save(fig, PLOTS[3])
     return made
 
 
@@ -188,26 +200,28 @@ def _axis_unit(unit: str) -> tuple[float, str]:
 
 
 def plot_sweep_checks(scenario: Scenario, rows: Sequence[Mapping[str, Any]], parameters: Sequence[str],
-                      out: Path, units: Mapping[str, str] | None = None) -> list[Path]:
+                      out: Path, units: Mapping[str, str] | None = None,
+                      only: Sequence[int] | None = None) -> list[Path]:
     """One PNG per check of ``scenario``, named after it: its value in every run against each swept parameter.
 
     ``units`` gives the SI unit of each check's value (by check name) and of each parameter
-    (by column); the axes show them with a readable prefix.
+    (by column); the axes show them with a readable prefix. ``only`` draws the checks of
+    those indices alone (each under the name it has among all of them).
     """
     from matplotlib.ticker import MaxNLocator
 
-    plt = _pyplot()
     units = {**{param: parameter_unit(param) for param in parameters}, **(units or {})}
     written = []
     taken: set[str] = set()
-    for check in scenario.checks:
+    names = [plot_file_name(check.name, taken) for check in scenario.checks]
+    for index, check in enumerate(scenario.checks):
+        if only is not None and index not in only:
+            continue
         columns = max(1, len(parameters))
         width = max(4.5, 3.6 * columns)
-        # fixed margins (in inches, so they hold for any number of axes) instead of a layout
-        # engine: a sweep's figures are drawn once each, at the end of every sweep
-        fig, axes = plt.subplots(1, columns, figsize=(width, 3.6), squeeze=False, sharey=True,
-                                 gridspec_kw={"left": 0.75 / width, "right": 1 - 0.15 / width, "bottom": 0.15,
-                                              "top": 0.88, "wspace": 0.08})
+        # margins in inches, so that they hold for any number of axes
+        fig = _figure(width, 3.6, left=0.75, right=0.15, bottom=0.54, top=0.43)
+        axes = fig.subplots(1, columns, squeeze=False, sharey=True, gridspec_kw={"wspace": 0.08})
         unit = units.get(check.name) or _check_unit(check)
         scale, shown = _axis_unit(unit)
         values = np.array([row[check.name] for row in rows], dtype=float) * scale
@@ -215,8 +229,9 @@ def plot_sweep_checks(scenario: Scenario, rows: Sequence[Mapping[str, Any]], par
         for ax, param in zip(axes[0], parameters):
             pscale, punit = _axis_unit(units.get(param, ""))
             x = np.array([row[param] for row in rows], dtype=float) * pscale
-            ax.scatter(x[passed], values[passed], s=12, color="tab:green", label="passed")
-            ax.scatter(x[~passed], values[~passed], s=14, color="tab:red", marker="x", label="failed")
+            # markers of a line, not a scatter collection: the same dots, drawn in a fraction of the time
+            ax.plot(x[passed], values[passed], "o", ms=3.5, color="tab:green", label="passed")
+            ax.plot(x[~passed], values[~passed], "x", ms=3.7, color="tab:red", label="failed")
             for bound, text in ((check.min, "min"), (check.max, "max")):
                 if bound is not None:
                     ax.axhline(bound * scale, color="k", ls="--", lw=1, label=f"bound ({text})")
@@ -228,9 +243,8 @@ def plot_sweep_checks(scenario: Scenario, rows: Sequence[Mapping[str, Any]], par
         axes[0][0].legend(fontsize=7, loc="best")
         fig.suptitle(f"{scenario.name}: {check.name} ({int(passed.sum())} of {len(passed)} runs passed)",
                      fontsize=9)
-        path = out / plot_file_name(check.name, taken)
+        path = out / names[index]
         fig.savefig(path, dpi=90)
-        plt.close(fig)
         written.append(path)
     return written
 
@@ -277,9 +291,9 @@ def parameter_unit(column: str) -> str:
 
 def plot_worst_case(outcome: Outcome, label: str, out: Path) -> Path:
     """``out/worst_case.png``: pressures and valve voltage of a sweep's worst run."""
-    plt = _pyplot()
     data = outcome.result.data
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    fig = _figure(9, 5, top=0.6)
+    top, bottom = fig.subplots(2, 1, sharex=True)
     if outcome.scenario.inputs.p_ref is not None:
         top.plot(data["time"], data["input.p_ref"] * 1e-6, "k--", lw=1, label="p_ref")
     top.plot(data["time"], data["plant.p_c"] * 1e-6, label="p_c")
@@ -294,8 +308,6 @@ def plot_worst_case(outcome: Outcome, label: str, out: Path) -> Path:
     top.set_title(f"{outcome.scenario.name}: {label}: {outcome.verdict}", fontsize=9, wrap=True)
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
-    fig.set_layout_engine("constrained")
     path = out / "worst_case.png"
     fig.savefig(path, dpi=90)
-    plt.close(fig)
     return path

@@ -3,7 +3,8 @@
 Per scenario, in its own folder::
 
     timeseries.csv     every column; header "name [unit]"
-    timeseries.mf4     the same in ASAM MDF 4 (asammdf), each channel with its unit
+    timeseries.mf4     the same in ASAM MDF 4 (asammdf), each channel with its unit (a sweep's
+                       reports: on request)
     can.blf            the CAN traffic (rig runs only)
     summary.json       verdict, every check and metric, parameters, FMU checksums, design
     pressures.png      reference and pressures (failed check windows shaded)
@@ -230,22 +231,27 @@ def write_running_summary(scenario: Any, source: Path | None, folder: Path) -> P
     return path
 
 
-def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True) -> ScenarioReport:
+def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True, mf4: bool = True,
+                          linked: Sequence[str] = ()) -> ScenarioReport:
     """Write every file of one scenario run into ``folder`` (created).
 
     A run that failed before recording anything gets a summary and a page only. The
     CAN log (``can.blf``) is expected in ``folder`` already (the runner writes it there).
+    ``mf4`` writes ``timeseries.mf4`` beside ``timeseries.csv``; ``linked`` names figures
+    that are drawn into ``folder`` elsewhere (a sweep's workers), shown on the page.
     """
     folder.mkdir(parents=True, exist_ok=True)
     files: list[str] = []
-    made: list[str] = []
+    made: list[str] = list(linked)
     result = outcome.result
     if result is not None and len(result.data):
         result.to_csv(folder / CSV_NAME)
-        _write_mf4(result, folder / MF4_NAME)
-        files += [CSV_NAME, MF4_NAME]
+        files.append(CSV_NAME)
+        if mf4:
+            _write_mf4(result, folder / MF4_NAME)
+            files.append(MF4_NAME)
         if plots:
-            made = plot_outcome(outcome, folder)
+            made += plot_outcome(outcome, folder)
     if (folder / CAN_LOG_NAME).is_file():
         files.append(CAN_LOG_NAME)
     (folder / SUMMARY_NAME).write_text(json.dumps(summary(outcome), indent=2) + "\n", encoding="utf-8")

@@ -12,14 +12,16 @@ The axes are in a fixed order, whatever the order in the file: plant parameters,
 controller parameters, design inputs and inputs, each in the order of its table (the
 FMU's variable table for the FMU parameters).
 
-:func:`run_sweep` runs them in chunks on a Dask cluster: a ``LocalCluster`` of worker
-processes on the loopback interface (one thread each) by default, or the cluster at
-``scheduler``. The FMUs travel with the tasks (scattered once to every worker), so a
-remote cluster needs no shared file system. The results come back as a
-:class:`SweepTable` (one row per run: the swept values, every check's value and
-verdict, the run's verdict), written as ``results.parquet`` and ``results.csv``, with
-summary plots: ``worst_case.png`` (and a full report of the worst run in
-``worst_case/``) and ``<check name>.png``, each check's value against each parameter.
+:func:`run_sweep` runs them in chunks on Dask (:mod:`.sweep_engine`): its process scheduler
+on a local pool of pre-warmed worker processes by default, or the cluster at ``scheduler``.
+The FMUs travel with the tasks (on a cluster: scattered once to every worker), so a remote
+cluster needs no shared file system. The results come back as a :class:`SweepTable` (one
+row per run: the swept values, every check's value and verdict, the run's verdict),
+written as ``results.parquet`` and ``results.csv``, with summary plots: ``worst_case.png``
+(and a full report of the worst run in ``worst_case/``) and ``<check name>.png``, each
+check's value against each parameter. The workers draw them (:func:`worst_case_part`,
+:func:`check_figure`: a task per figure) and send the files back; the client never
+imports matplotlib.
 """
 
 from __future__ import annotations
@@ -41,12 +43,14 @@ import numpy as np
 
 from smartbrake.errors import InputError
 
-from .plots import parameter_unit, plot_sweep_checks, plot_worst_case
-from .report import format_value, write_scenario_report
+from .plots import PLOTS, parameter_unit, plot_outcome, plot_sweep_checks, plot_worst_case
+from .report import HTML_NAME, format_value, write_scenario_report
 from .runner import CONTROLLER_MODEL, PLANT_MODEL, Outcome, Overrides, Runner
 from .schema import Choice, GridSweep, Normal, Scenario, Uniform
+from .sweep_engine import Engine, Task, open_engine
 
-__all__ = ["SweepRun", "SweepTable", "SweepInterrupted", "sweep_runs", "run_sweep", "run_chunk", "local_cluster"]
+__all__ = ["SweepRun", "SweepTable", "SweepInterrupted", "sweep_runs", "run_sweep", "run_chunk", "worst_case_part",
+           "check_figure", "local_cluster"]
 
 #: Columns every results table has besides the swept parameters and the checks.
 RUN, VERDICT, ERROR = "run", "verdict", "error"
@@ -101,6 +105,10 @@ def sweep_runs(scenario: Scenario) -> list[SweepRun]:
 
 # ---------------------------------------------------------------------------- worker side
 _RUNNERS: dict[tuple[object, ...], Runner] = {}
+#: What a worker sends back of the files it wrote: path (relative to the sweep's folder) -> content.
+Files = dict[str, bytes]
+#: The worst case's folder and figure in the sweep's folder.
+WORST_CASE, WORST_CASE_PLOT = "worst_case", "worst_case.png"
 
 
 def _fmu_on_disk(data: bytes) -> Path:
@@ -116,6 +124,16 @@ def _fmu_on_disk(data: bytes) -> Path:
     return path
 
 
+def _runner(fmus: Mapping[str, bytes], keep_loaded: bool = True) -> Runner:
+    """This worker's :class:`Runner` of these FMUs (made once)."""
+    key = (keep_loaded, *sorted(hashlib.sha256(data).hexdigest() for data in fmus.values()))
+    runner = _RUNNERS.get(key)
+    if runner is None:
+        runner = _RUNNERS[key] = Runner(fmus={name: _fmu_on_disk(data) for name, data in fmus.items()},
+                                        keep_loaded=keep_loaded)
+    return runner
+
+
 def _row(run: SweepRun, outcome: Outcome) -> dict[str, Any]:
     row: dict[str, Any] = {RUN: run.index, **run.values}
     for index, check in enumerate(outcome.scenario.checks):
@@ -128,7 +146,7 @@ def _row(run: SweepRun, outcome: Outcome) -> dict[str, Any]:
 
 
 def run_chunk(scenario: Scenario, runs: Sequence[SweepRun], fmus: Mapping[str, bytes], *,
-              keep_loaded: bool = True, reports: str | None = None) -> list[dict[str, Any]]:
+              keep_loaded: bool = True, reports: str | None = None, mf4: bool = False) -> list[dict[str, Any]]:
     """Run some points of a sweep (on a worker); one results row each.
 
     ``fmus`` holds the FMU files' bytes by model identifier; each worker keeps one
@@ -136,20 +154,52 @@ def run_chunk(scenario: Scenario, runs: Sequence[SweepRun], fmus: Mapping[str, b
     loaded once and reset with ``fmi2Reset`` between runs (the rows are bit-identical to
     fresh instances'; ``keep_loaded=False`` loads fresh ones for every run). With
     ``reports`` (a folder the worker can write), each run's full report goes to
-    ``<reports>/run_<index>`` (without plots).
+    ``<reports>/run_<index>`` (without plots; with ``timeseries.mf4`` if ``mf4``).
     """
-    key = (keep_loaded, *sorted(hashlib.sha256(data).hexdigest() for data in fmus.values()))
-    runner = _RUNNERS.get(key)
-    if runner is None:
-        runner = _RUNNERS[key] = Runner(fmus={name: _fmu_on_disk(data) for name, data in fmus.items()},
-                                        keep_loaded=keep_loaded)
+    runner = _runner(fmus, keep_loaded)
     rows = []
     for run in runs:
         outcome = runner.run(scenario, overrides=run.overrides())
         if reports is not None:
-            write_scenario_report(outcome, Path(reports) / f"run_{run.index:05d}", plots=False)
+            write_scenario_report(outcome, Path(reports) / f"run_{run.index:05d}", plots=False, mf4=mf4)
         rows.append(_row(run, outcome))
     return rows
+
+
+def _files(folder: Path) -> Files:
+    return {path.relative_to(folder).as_posix(): path.read_bytes() for path in sorted(folder.rglob("*"))
+            if path.is_file()}
+
+
+def worst_case_part(scenario: Scenario, run: SweepRun, fmus: Mapping[str, bytes], part: str, *,
+                    source: Path | None = None, label: str = "", mf4: bool = False) -> Files:
+    """One part of the worst case's files, from a run of it on this worker (as cheap as a sweep run).
+
+    ``part`` is ``"report"`` (``worst_case/``: data, summary and page, which links the
+    figures), one of :data:`~.plots.PLOTS` (that figure in ``worst_case/``) or
+    :data:`WORST_CASE_PLOT` (``worst_case.png``, labelled ``label``); a run that recorded
+    nothing has no figures. The parts are drawn on the workers at once, each its own task.
+    """
+    outcome = _runner(fmus).run(scenario, source, overrides=run.overrides())
+    recorded = outcome.result is not None and len(outcome.result.data) > 0
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        (folder / WORST_CASE).mkdir()
+        if part == "report":
+            write_scenario_report(outcome, folder / WORST_CASE, plots=False, mf4=mf4, linked=PLOTS if recorded else ())
+        elif recorded and part == WORST_CASE_PLOT:
+            plot_worst_case(outcome, label, folder)
+        elif recorded:
+            plot_outcome(outcome, folder / WORST_CASE, figures=(part,))
+        return _files(folder)
+
+
+def check_figure(scenario: Scenario, rows: Sequence[Mapping[str, Any]], parameters: Sequence[str],
+                 index: int) -> Files:
+    """The figure of the sweep's check number ``index`` (see :func:`~.plots.plot_sweep_checks`), drawn on a worker."""
+    with tempfile.TemporaryDirectory() as tmp:
+        plot_sweep_checks(scenario, rows, parameters, Path(tmp), only=(index,))
+        return _files(Path(tmp))
 
 
 # ---------------------------------------------------------------------------- the table
@@ -248,21 +298,6 @@ class SweepInterrupted(KeyboardInterrupt):
         self.table = table
 
 
-def _worst_case(table: SweepTable, out: Path, runner: Runner, source: Path | None) -> list[Path]:
-    """Run the worst case again here, with its full report, and plot it."""
-    worst = table.worst()
-    if worst is None:
-        return []
-    run = SweepRun(worst[RUN], {p: worst[p] for p in table.parameters})
-    outcome = runner.run(table.scenario, source, overrides=run.overrides())
-    report = write_scenario_report(outcome, out / "worst_case")
-    written = [report.html]
-    if outcome.result is not None and len(outcome.result.data):
-        values = ", ".join(f"{p} = {format_value(worst[p], parameter_unit(p))}" for p in table.parameters)
-        written.append(plot_worst_case(outcome, f"worst case, run {worst[RUN]} ({values})", out))
-    return written
-
-
 # ---------------------------------------------------------------------------- the client side
 def local_cluster(workers: int | None = None) -> Any:
     """A Dask ``LocalCluster``: worker processes with one thread each, on the loopback interface only.
@@ -284,20 +319,17 @@ def local_cluster(workers: int | None = None) -> Any:
                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
 
 
-def _warm_up() -> None:
-    """Nothing: unpickling this function on a worker imports this module, and with it the runner."""
-
-
 def _chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
-    """About four chunks per worker (for balance), at most 25 runs each (for progress)."""
+    """About four chunks per worker (for balance), at most 25 runs each (for progress): a
+    1000-run sweep on 2 workers is 40 tasks."""
     size = max(1, min(25, math.ceil(len(runs) / (4 * max(1, workers)))))
     return [runs[i:i + size] for i in range(0, len(runs), size)]
 
 
 def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | None = None,
               scheduler: str | None = None, workers: int | None = None, client: Any = None,
-              fmus: Mapping[str, Path] | None = None, progress: bool = False, plots: bool = True,
-              reports: bool = False) -> SweepTable:
+              engine: Engine | None = None, fmus: Mapping[str, Path] | None = None, progress: bool = False,
+              plots: bool = True, reports: bool = False, mf4: bool = False) -> SweepTable:
     """Run a scenario's sweep on Dask and write its results.
 
     Parameters
@@ -311,21 +343,25 @@ def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | Non
     scheduler : str, optional
         Address of a running Dask scheduler.
     workers : int, optional
-        Worker processes of the local cluster (default: the CPU count).
+        Processes of the local pool (default: the CPU count).
     client : distributed.Client, optional
         A client to use as it is (``scheduler`` and ``workers`` are then ignored).
+    engine : LocalEngine or DistributedEngine, optional
+        An engine to use as it is (before ``client``; see :mod:`.sweep_engine`).
     fmus : mapping, optional
-        Prebuilt FMUs by model identifier; the others are built (into ``out/fmu``, or a
-        temporary folder).
+        Prebuilt FMUs by model identifier; the others come from the FMU cache.
     progress : bool
-        A progress bar over the runs (on a terminal only), shown from the start: building
-        the FMUs, starting the cluster and importing on the workers are its first stages.
+        A progress bar over the runs (on a terminal only), shown from the start: starting the
+        workers, building the FMUs and drawing the figures are its stages.
     plots : bool
-        Write the summary plots and the worst case's report.
+        Write the summary plots and the worst case's report, drawn by the workers (a task per
+        figure, all at once) from a run of the worst case there.
     reports : bool
         Also write every run's report (data and summary, no plots) into ``out/runs/run_<index>``,
         written by the workers (so a remote cluster needs ``out`` on a shared file system).
         Off by default: the worst case's report is the only per-run output.
+    mf4 : bool
+        Write the reports' ``timeseries.mf4`` beside ``timeseries.csv`` (off by default).
 
     Returns
     -------
@@ -340,11 +376,13 @@ def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | Non
     from tqdm import tqdm
 
     runs = sweep_runs(scenario)
-    # the bar is there from the first second: building the FMUs and starting the cluster
+    # the bar is there from the first second: starting the workers and building the FMUs
     # are its first stages
     with tqdm(total=len(runs), desc=scenario.name, unit="run", disable=None if progress else True,
-              leave=False, dynamic_ncols=True) as bar:
-        bar.set_postfix_str("building the FMUs")
+              leave=False, dynamic_ncols=True) as bar, \
+            open_engine(engine=engine, client=client, scheduler=scheduler, workers=workers,
+                        status=bar.set_postfix_str) as pool:
+        bar.set_postfix_str("building the FMUs")  # while the workers start
         runner = Runner(fmus=fmus)  # the FMUs not given come from the FMU cache
         files = {name: runner.fmu(name).path for name in (PLANT_MODEL, CONTROLLER_MODEL)}
         if scenario.plant.kind == "fmu" and scenario.plant.fmu is not None:
@@ -353,64 +391,39 @@ def run_sweep(scenario: Scenario, out: Path | None = None, *, source: Path | Non
             files[CONTROLLER_MODEL] = scenario.controller.fmu
         blobs = {name: path.read_bytes() for name, path in files.items()}
         rows: list[dict[str, Any]] = []
-        cluster: dict[str, float] = {"workers": 0, "started": math.nan}
-        interrupted = False
+        started, shared, interrupted = math.nan, None, False
         try:
+            bar.set_postfix_str(f"starting {pool.workers} workers")
+            pool.ready()
+            started = time.perf_counter()
+            shared = pool.share(blobs)
             report_dir = str((out / "runs").resolve()) if reports and out is not None else None
-            _run_on_cluster(scenario, runs, blobs, rows, cluster, bar, scheduler, workers, client, report_dir)
+            tasks: list[Task] = [(run_chunk, (scenario, chunk, shared), {"reports": report_dir, "mf4": mf4})
+                                 for chunk in _chunks(runs, pool.workers)]
+            bar.set_postfix_str(f"{pool.workers} workers")
+
+            def finished(_: int, chunk_rows: list[dict[str, Any]]) -> None:
+                rows.extend(chunk_rows)
+                bar.update(len(chunk_rows))
+
+            pool.run(tasks, finished)
         except KeyboardInterrupt:
             interrupted = True
-        elapsed = time.perf_counter() - cluster["started"] if math.isfinite(cluster["started"]) else 0.0
+        elapsed = time.perf_counter() - started if math.isfinite(started) else 0.0
         rows.sort(key=lambda row: row[RUN])
         parameters = list(runs[0].values) if runs else []
-        table = SweepTable(scenario, rows, parameters, elapsed, int(cluster["workers"]), total=len(runs))
+        table = SweepTable(scenario, rows, parameters, elapsed, pool.workers, total=len(runs))
         if out is not None:
             bar.set_postfix_str("writing the results")
-            table.files = _write(table, out, runner, source, plots and not interrupted)
+            table.files = _write(table, out)
+            if plots and not interrupted and rows:
+                table.files += _draw_figures(table, out, pool, shared, source, mf4, bar)
     if interrupted:
         raise SweepInterrupted(table)
     return table
 
 
-def _run_on_cluster(scenario: Scenario, runs: list[SweepRun], blobs: Mapping[str, bytes],
-                    rows: list[dict[str, Any]], cluster: dict[str, float], bar: Any, scheduler: str | None,
-                    workers: int | None, client: Any, reports: str | None) -> None:
-    """Run the sweep's chunks on a cluster, adding the rows of every finished chunk to
-    ``rows`` as it comes in (they stay there on Ctrl-C). Sets ``cluster["workers"]`` and
-    ``cluster["started"]`` (perf_counter when the runs were submitted, after the imports)."""
-    from distributed import Client, as_completed
-
-    own_cluster = None
-    own_client = client is None
-    try:
-        if client is None:
-            if scheduler is None:
-                bar.set_postfix_str(f"starting {workers or os.cpu_count() or 1} local workers")
-                own_cluster = local_cluster(workers)
-                client = Client(own_cluster)
-            else:
-                bar.set_postfix_str(f"connecting to {scheduler}")
-                client = Client(scheduler)
-        n_workers = cluster["workers"] = len(client.scheduler_info()["workers"])
-        bar.set_postfix_str(f"importing on {n_workers} workers")
-        client.run(_warm_up)  # imports and tables, once per worker
-        cluster["started"] = time.perf_counter()
-        shared = client.scatter(dict(blobs), broadcast=True)
-        futures = [client.submit(run_chunk, scenario, chunk, shared, reports=reports, pure=False)
-                   for chunk in _chunks(runs, n_workers)]
-        bar.set_postfix_str(f"{n_workers} workers")
-        for future in as_completed(futures):
-            chunk_rows = future.result()
-            rows += chunk_rows
-            bar.update(len(chunk_rows))
-    finally:
-        if own_client and client is not None:
-            client.close()
-        if own_cluster is not None:
-            own_cluster.close()
-
-
-def _write(table: SweepTable, out: Path, runner: Runner, source: Path | None, plots: bool) -> list[Path]:
+def _write(table: SweepTable, out: Path) -> list[Path]:
     import pyarrow.csv
     import pyarrow.parquet
 
@@ -427,7 +440,34 @@ def _write(table: SweepTable, out: Path, runner: Runner, source: Path | None, pl
         written.append(marker)
     elif marker.exists():
         marker.unlink()
-    if plots and table.rows:
-        written += plot_sweep_checks(table.scenario, table.rows, table.parameters, out)
-        written += _worst_case(table, out, runner, source)
     return written
+
+
+def _draw_figures(table: SweepTable, out: Path, pool: Engine, shared: Any, source: Path | None, mf4: bool,
+                  bar: Any) -> list[Path]:
+    """The check figures and the worst case's files, a task each on the workers; written here."""
+    worst = table.worst()
+    assert worst is not None
+    run = SweepRun(worst[RUN], {p: worst[p] for p in table.parameters})
+    values = ", ".join(f"{p} = {format_value(worst[p], parameter_unit(p))}" for p in table.parameters)
+    label = f"worst case, run {worst[RUN]} ({values})"
+    parts = ("report", *PLOTS, WORST_CASE_PLOT)
+    tasks: list[Task] = [(worst_case_part, (table.scenario, run, shared, part),
+                          {"source": source, "label": label, "mf4": mf4}) for part in parts]
+    tasks += [(check_figure, (table.scenario, table.rows, table.parameters, index), {})
+              for index in range(len(table.scenario.checks))]
+    drawn: dict[int, Files] = {}
+
+    def finished(index: int, files: Files) -> None:
+        drawn[index] = files
+        bar.set_postfix_str(f"drawing the figures ({len(drawn)} of {len(tasks)})")
+
+    bar.set_postfix_str(f"drawing the figures (0 of {len(tasks)})")
+    pool.run(tasks, finished)
+    for files in drawn.values():
+        for name, content in files.items():
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
+            (out / name).write_bytes(content)
+    checks = [out / name for index in range(len(parts), len(tasks)) for name in drawn[index]]
+    ends = [out / WORST_CASE / HTML_NAME] + ([out / WORST_CASE_PLOT] if drawn[len(parts) - 1] else [])
+    return checks + ends

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +13,9 @@ import pyarrow.parquet
 import pytest
 
 from smartbrake.scenarios.load import validate_text
+from smartbrake.scenarios.plots import PLOTS
 from smartbrake.scenarios.sweep import run_chunk, run_sweep, sweep_runs
+from smartbrake.scenarios.sweep_engine import local_engine
 from test_scenario_runner import scenario_text
 
 GRID = scenario_text("grid") + """
@@ -72,25 +77,28 @@ def fmus(fmu_build) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="module")
-def client():
-    """One local cluster of two worker processes for the module (its start-up is slow)."""
-    from distributed import Client
+def engine():
+    """The default local pool, two worker processes, for the module."""
+    with local_engine(2) as e:
+        yield e
 
-    from smartbrake.scenarios.sweep import local_cluster
 
-    with local_cluster(2) as cluster, Client(cluster) as c:
+@pytest.fixture()
+def in_process_client():
+    """A Dask cluster in this process (one worker thread): the path of ``--scheduler ADDRESS``."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=None) as cluster, \
+            Client(cluster) as c:
         yield c
 
 
-def test_the_table_is_the_same_on_two_workers_one_worker_and_in_process(client, fmus, tmp_path: Path) -> None:
-    from distributed import Client, LocalCluster
-
+def test_the_table_is_the_same_on_two_workers_one_worker_and_in_process(engine, in_process_client, fmus,
+                                                                          tmp_path: Path) -> None:
     scenario = load(MONTE_CARLO)
-    two = run_sweep(scenario, tmp_path / "two", client=client, fmus=fmus)
+    two = run_sweep(scenario, tmp_path / "two", engine=engine, fmus=fmus)
     assert two.workers == 2
-    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address="127.0.0.1:0") as cluster, \
-            Client(cluster) as one_client:
-        one = run_sweep(scenario, None, client=one_client, fmus=fmus)
+    one = run_sweep(scenario, tmp_path / "one", client=in_process_client, fmus=fmus)
     assert one.workers == 1
     serial = run_chunk(scenario, sweep_runs(scenario), {k: p.read_bytes() for k, p in fmus.items()})
     assert two.rows == one.rows == serial
@@ -102,13 +110,27 @@ def test_the_table_is_the_same_on_two_workers_one_worker_and_in_process(client, 
     table = pyarrow.parquet.read_table(tmp_path / "two" / "results.parquet").to_pylist()
     assert table == two.rows
     assert (tmp_path / "two" / "results.csv").read_text().splitlines()[0].startswith('"run","plant.k_po","plant.k_dc"')
-    # one plot per check, named after it
-    for name in ("final-pressure.png", "stays-below-0.8-mpa.png", "worst_case.png", "worst_case/report.html"):
+    # one plot per check, named after it, and the worst case's report with its figures: drawn by the
+    # workers, the same files from either engine
+    names = ["final-pressure.png", "stays-below-0.8-mpa.png", "worst_case.png", "worst_case/report.html",
+             "worst_case/summary.json", "worst_case/timeseries.csv", *(f"worst_case/{p}" for p in PLOTS)]
+    for name in names:
         assert (tmp_path / "two" / name).is_file(), name
+        assert (tmp_path / "two" / name).stat().st_size == (tmp_path / "one" / name).stat().st_size or \
+            name.endswith((".html", ".json")), name  # the page and summary name the run's time
+    assert [p.name for p in two.files[2:]] == ["final-pressure.png", "stays-below-0.8-mpa.png", "report.html",
+                                               "worst_case.png"]
+    assert not (tmp_path / "two" / "worst_case" / "timeseries.mf4").exists()  # MF4 on request only
+    worst = two.worst()
+    summary = json.loads((tmp_path / "two" / "worst_case" / "summary.json").read_text())
+    assert summary["plant_parameters"]["k_dc"] == worst["plant.k_dc"]
+    assert [c["value"] for c in summary["checks"]] == [worst["final pressure"], worst["stays below 0.8 MPa"]]
+    page = (tmp_path / "two" / "worst_case" / "report.html").read_text()
+    assert all(f'<img src="{p}"' in page for p in PLOTS)
 
 
-def test_the_worst_case_is_the_run_furthest_outside_a_bound(client, fmus) -> None:
-    table = run_sweep(load(GRID), None, client=client, fmus=fmus)
+def test_the_worst_case_is_the_run_furthest_outside_a_bound(engine, fmus) -> None:
+    table = run_sweep(load(GRID), None, engine=engine, fmus=fmus)
     worst = table.worst()
     # final pressure 2 V * k_dc: furthest from [0.69, 0.71] MPa at k_dc = 0.3 MPa/V (0.6 MPa, 13 % below)
     # or 0.4 MPa/V (0.8 MPa, 12.7 % above the max; also at the 0.8 MPa limit): the low one
@@ -117,9 +139,15 @@ def test_the_worst_case_is_the_run_furthest_outside_a_bound(client, fmus) -> Non
     assert math.isfinite(worst["final pressure"])
 
 
-def test_the_local_cluster_listens_on_loopback_only(client) -> None:
-    info = client.scheduler_info()
-    assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+def test_the_local_cluster_listens_on_loopback_only() -> None:
+    """``local_cluster`` (the emergency sweep's) is a Dask cluster on the loopback interface."""
+    from distributed import Client
+
+    from smartbrake.scenarios.sweep import local_cluster
+
+    with local_cluster(2) as cluster, Client(cluster) as client:
+        info = client.scheduler_info()
+        assert client.scheduler.address.startswith("tcp://127.0.0.1:")
     assert len(info["workers"]) == 2
     assert all(address.startswith("tcp://127.0.0.1:") for address in info["workers"])
 
@@ -145,10 +173,10 @@ def test_kept_instances_give_the_rows_of_fresh_ones_bit_for_bit(fmus: dict[str, 
     assert again[::-1] == fresh
 
 
-def test_ctrl_c_writes_the_finished_rows_marked_partial(fmus: dict[str, Path], tmp_path: Path,
-                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("where", ["local pool", "distributed"])
+def test_ctrl_c_writes_the_finished_rows_marked_partial(where: str, fmus: dict[str, Path], tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch, request) -> None:
     import tqdm
-    from distributed import Client, LocalCluster
 
     from smartbrake.scenarios.sweep import SweepInterrupted
 
@@ -159,9 +187,9 @@ def test_ctrl_c_writes_the_finished_rows_marked_partial(fmus: dict[str, Path], t
 
     monkeypatch.setattr(tqdm, "tqdm", Interrupting)
     scenario = load(MONTE_CARLO)
-    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address="127.0.0.1:0") as cluster, \
-            Client(cluster) as c, pytest.raises(SweepInterrupted) as info:
-        run_sweep(scenario, tmp_path / "cut", client=c, fmus=fmus)
+    given = {"workers": 1} if where == "local pool" else {"client": request.getfixturevalue("in_process_client")}
+    with pytest.raises(SweepInterrupted) as info:
+        run_sweep(scenario, tmp_path / "cut", fmus=fmus, **given)
     table = info.value.table
     assert table.partial and 0 < len(table.rows) < table.total == 10
     stored = pyarrow.parquet.read_table(tmp_path / "cut" / "results.parquet")
@@ -172,19 +200,50 @@ def test_ctrl_c_writes_the_finished_rows_marked_partial(fmus: dict[str, Path], t
     assert not (tmp_path / "cut" / "worst_case.png").exists()
 
 
-def test_per_run_reports_only_on_request(client, fmus: dict[str, Path], tmp_path: Path) -> None:
-    import json
-
+def test_per_run_reports_only_on_request(engine, fmus: dict[str, Path], tmp_path: Path) -> None:
     scenario = load(GRID)
-    table = run_sweep(scenario, tmp_path / "plain", client=client, fmus=fmus, plots=False)
+    table = run_sweep(scenario, tmp_path / "plain", engine=engine, fmus=fmus, plots=False)
     assert not (tmp_path / "plain" / "runs").exists()
-    table = run_sweep(scenario, tmp_path / "all", client=client, fmus=fmus, plots=False, reports=True)
+    table = run_sweep(scenario, tmp_path / "all", engine=engine, fmus=fmus, plots=False, reports=True)
     folders = sorted((tmp_path / "all" / "runs").iterdir())
     assert [f.name for f in folders] == [f"run_{i:05d}" for i in range(6)]
     for row, folder in zip(table.rows, folders, strict=True):
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["verdict"] == row["verdict"]
-        assert any(folder.glob("*.csv")), folder
+        assert (folder / "timeseries.csv").is_file() and not (folder / "timeseries.mf4").exists(), folder
+
+
+def test_the_cli_writes_mf4_on_request_and_draws_no_figure_in_the_client(fmus: dict[str, Path], tmp_path: Path) -> None:
+    """``smartbrake sweep --mf4``: the worst case's and every requested run's MF4 hold the CSV's
+    columns; matplotlib (and distributed) are never imported by the client, the workers draw."""
+    from asammdf import MDF
+
+    path = tmp_path / "grid.toml"
+    path.write_text(GRID, encoding="utf-8")
+    fmu_dir = tmp_path / "fmu"
+    fmu_dir.mkdir()
+    for name, fmu in fmus.items():
+        (fmu_dir / f"{name}.fmu").write_bytes(fmu.read_bytes())
+    code = ("import sys; from smartbrake.cli import main; rc = main(sys.argv[1:]); "
+            "print('client imported:', sorted(m for m in ('matplotlib', 'distributed') if m in sys.modules)); "
+            "sys.exit(rc)")
+    done = subprocess.run([sys.executable, "-c", code, "sweep", str(path), "--workers", "2", "--mf4", "--reports",
+                           "--fmu-dir", str(fmu_dir), "-o", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 1, done.stderr  # 4 of the 6 plants fail by design
+    assert "client imported: []" in done.stdout
+    out = tmp_path / "out"
+    for folder in (out / "worst_case", out / "runs" / "run_00000"):
+        csv = (folder / "timeseries.csv").read_text().splitlines()
+        with MDF(folder / "timeseries.mf4") as mdf:
+            names = {name for name in mdf.channels_db if name not in ("time", "t")}
+            column = mdf.get("plant.p_c")
+        assert names >= {"plant.p_c", "controller.u_v"}
+        assert len(column.samples) == len(csv) - 1
+        assert float(csv[-1].split(",")[csv[0].split(",").index("plant.p_c [Pa]")]) == pytest.approx(
+            column.samples[-1], rel=1e-9)  # the CSV keeps 10 digits
+    assert "timeseries.mf4" in (out / "worst_case" / "report.html").read_text()
+    assert (out / "worst_case.png").is_file() and all((out / "worst_case" / p).is_file() for p in PLOTS)
 
 
 DESIGNED = scenario_text("designed").replace("mode = 0", "mode = 1\n\n[controller.design]\nk_pc = \"40 1/s\"\n"
