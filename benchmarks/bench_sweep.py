@@ -96,7 +96,10 @@ def whole_process(argv: list[str]) -> tuple[float, dict[str, list[float]], str, 
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     seen: dict[int, tuple[int, int, float, str]] = {}
     while proc.poll() is None:
-        seen.update({pid: info for pid, info in _processes().items() if info[1] == proc.pid})
+        for pid, (ppid, session, cpu, command) in _processes().items():
+            if session == proc.pid:  # parent and command as first seen (an orphan's parent becomes init,
+                first = seen.get(pid, (ppid, session, cpu, command))  # a zombie's command line empty)
+                seen[pid] = (first[0], session, max(cpu, first[2]), first[3])
         time.sleep(0.02)
     wall = time.perf_counter() - started
     stdout = proc.stdout.read().decode() if proc.stdout is not None else ""
