@@ -32,16 +32,18 @@ import logging
 import math
 import multiprocessing
 import os
-import tempfile
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from smartbrake.errors import InputError
+from smartbrake.tempdirs import TempFolder
 
 from .plots import PLOTS, parameter_unit, plot_outcome, plot_sweep_checks, plot_worst_case
 from .report import HTML_NAME, format_value, write_scenario_report
@@ -111,16 +113,19 @@ Files = dict[str, bytes]
 WORST_CASE, WORST_CASE_PLOT = "worst_case", "worst_case.png"
 
 
+@cache
+def _worker_folder() -> TempFolder:
+    """This worker process's folder for the FMUs it receives (removed when the process ends)."""
+    return TempFolder("sweep")
+
+
 def _fmu_on_disk(data: bytes) -> Path:
-    """Write an FMU this worker received to its cache (by SHA-256), once."""
-    digest = hashlib.sha256(data).hexdigest()
-    folder = Path(tempfile.gettempdir()) / f"smartbrake-sweep-{os.getuid()}"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{digest}.fmu"
-    if not path.is_file():
-        tmp = path.with_suffix(f".{os.getpid()}.part")
-        tmp.write_bytes(data)
-        tmp.replace(path)
+    """Write an FMU this worker received to its folder (by SHA-256), once."""
+    path = _worker_folder().path / f"{hashlib.sha256(data).hexdigest()}.fmu"
+    if not path.is_file():  # written whole, then renamed: another thread of the worker may read it
+        part = path.with_name(f"{path.name}.{threading.get_ident()}.part")
+        part.write_bytes(data)
+        part.replace(path)
     return path
 
 
@@ -182,8 +187,7 @@ def worst_case_part(scenario: Scenario, run: SweepRun, fmus: Mapping[str, bytes]
     """
     outcome = _runner(fmus).run(scenario, source, overrides=run.overrides())
     recorded = outcome.result is not None and len(outcome.result.data) > 0
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp)
+    with TempFolder("figures") as folder:
         (folder / WORST_CASE).mkdir()
         if part == "report":
             write_scenario_report(outcome, folder / WORST_CASE, plots=False, mf4=mf4, linked=PLOTS if recorded else ())
@@ -197,9 +201,9 @@ def worst_case_part(scenario: Scenario, run: SweepRun, fmus: Mapping[str, bytes]
 def check_figure(scenario: Scenario, rows: Sequence[Mapping[str, Any]], parameters: Sequence[str],
                  index: int) -> Files:
     """The figure of the sweep's check number ``index`` (see :func:`~.plots.plot_sweep_checks`), drawn on a worker."""
-    with tempfile.TemporaryDirectory() as tmp:
-        plot_sweep_checks(scenario, rows, parameters, Path(tmp), only=(index,))
-        return _files(Path(tmp))
+    with TempFolder("figures") as folder:
+        plot_sweep_checks(scenario, rows, parameters, folder, only=(index,))
+        return _files(folder)
 
 
 # ---------------------------------------------------------------------------- the table
@@ -299,13 +303,17 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 # ---------------------------------------------------------------------------- the client side
-def local_cluster(workers: int | None = None) -> Any:
+def local_cluster(workers: int | None = None, folder: Path | None = None) -> Any:
     """A Dask ``LocalCluster``: worker processes with one thread each, on the loopback interface only.
 
     The workers start from a fork server where the platform has one (a clean single-threaded
     process), never by forking this process: a fork of a process with threads (a Dask client,
     a CAN bus, a test runner) can inherit a lock that some thread held, and the worker then
     hangs for ever (seen in the test suite).
+
+    With ``folder``, Dask's scratch space and the workers' temporary folder (``TMPDIR``) are
+    inside it, so that removing it after the cluster closed removes all that the workers
+    wrote, also where a worker was killed and could not clean up.
     """
     import dask
     from distributed import LocalCluster
@@ -313,10 +321,12 @@ def local_cluster(workers: int | None = None) -> Any:
     n = workers or os.cpu_count() or 1
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     # workers that start slowly on a loaded machine are not lost: 120 s (Dask: 30 s) only bounds a hang
+    inside = {"temporary-directory": str(folder)} if folder else {}
     with dask.config.set({"distributed.worker.multiprocessing-method": method,
-                          "distributed.comm.timeouts.connect": "120s"}):
+                          "distributed.comm.timeouts.connect": "120s", **inside}):
+        where: dict[str, Any] = {"local_directory": str(folder), "env": {"TMPDIR": str(folder)}} if folder else {}
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, **where)
 
 
 def _chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:

@@ -24,12 +24,16 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import tempfile
 import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from functools import partial
+from pathlib import Path
 from typing import Any
+
+from smartbrake.tempdirs import TempFolder
 
 __all__ = ["Task", "LocalEngine", "DistributedEngine", "Engine", "local_pool", "local_engine", "open_engine",
            "WORKER_MODULES"]
@@ -46,15 +50,24 @@ def _pid() -> int:
     return os.getpid()
 
 
-def local_pool(workers: int | None = None) -> ProcessPoolExecutor:
+def _use_folder(folder: str) -> None:
+    """A worker's start: its temporary files go into ``folder``."""
+    os.environ["TMPDIR"] = tempfile.tempdir = folder
+
+
+def local_pool(workers: int | None = None, folder: Path | None = None) -> ProcessPoolExecutor:
     """A pool of ``workers`` processes (default: the CPU count) forked from a pre-loaded fork
-    server where the platform has one (spawned elsewhere). Its processes start as tasks come."""
+    server where the platform has one (spawned elsewhere). Its processes start as tasks come.
+
+    With ``folder``, the workers' temporary folder (``TMPDIR``) is inside it: a worker ends
+    without running exit handlers, so the caller removes it after the pool has closed."""
     n = workers or os.cpu_count() or 1
+    where: dict[str, Any] = {"initializer": _use_folder, "initargs": (str(folder),)} if folder else {}
     if "forkserver" not in multiprocessing.get_all_start_methods():  # Windows
-        return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+        return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), **where)
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(list(WORKER_MODULES))
-    return ProcessPoolExecutor(n, mp_context=context)
+    return ProcessPoolExecutor(n, mp_context=context, **where)
 
 
 class LocalEngine:
@@ -130,13 +143,14 @@ Engine = LocalEngine | DistributedEngine
 @contextmanager
 def local_engine(workers: int | None = None) -> Iterator[LocalEngine]:
     """A :class:`LocalEngine` on a pool of its own (its workers asked for at once), closed at the
-    end with its queued tasks cancelled."""
+    end with its queued tasks cancelled; the workers' temporary files go with it."""
     n = workers or os.cpu_count() or 1
-    pool = local_pool(n)
-    try:
-        yield LocalEngine(pool, n)
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    with TempFolder("pool") as folder:  # the workers' files: removed when the pool has closed
+        pool = local_pool(n, folder)
+        try:
+            yield LocalEngine(pool, n)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 @contextmanager

@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +77,16 @@ def fmus(fmu_build) -> dict[str, Path]:
     return {"HydraulicBrake": fmu_build("HydraulicBrake"), "BrakeController": fmu_build("BrakeController")}
 
 
+@pytest.fixture(scope="module", autouse=True)
+def dask_scratch(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Dask's scratch space (the scheduler's and the workers') in the tests' folder, not in TMPDIR."""
+    import dask
+
+    folder = tmp_path_factory.mktemp("dask")
+    with dask.config.set({"temporary-directory": str(folder)}):
+        yield folder
+
+
 @pytest.fixture(scope="module")
 def engine():
     """The default local pool, two worker processes, for the module."""
@@ -139,13 +150,13 @@ def test_the_worst_case_is_the_run_furthest_outside_a_bound(engine, fmus) -> Non
     assert math.isfinite(worst["final pressure"])
 
 
-def test_the_local_cluster_listens_on_loopback_only() -> None:
+def test_the_local_cluster_listens_on_loopback_only(dask_scratch: Path) -> None:
     """``local_cluster`` (the emergency sweep's) is a Dask cluster on the loopback interface."""
     from distributed import Client
 
     from smartbrake.scenarios.sweep import local_cluster
 
-    with local_cluster(2) as cluster, Client(cluster) as client:
+    with local_cluster(2, dask_scratch) as cluster, Client(cluster) as client:
         info = client.scheduler_info()
         assert client.scheduler.address.startswith("tcp://127.0.0.1:")
     assert len(info["workers"]) == 2
