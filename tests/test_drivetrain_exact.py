@@ -186,3 +186,22 @@ def test_the_lab_rig_under_a_changing_brake_equals_scipy_expm(drivetrain_fmu):
     print("energies, temperature rise vs DOP853:", rest)
     assert np.all(rest < 1e-9)
     assert np.ptp(got_a[:, 3]) > 1.0  # the brake does move the disc speed
+
+
+def test_a_tunable_stiffness_changed_mid_run_is_followed(drivetrain_fmu):
+    """The step's matrices are cached per parameter set: halving the (tunable) shaft stiffness
+    between two steps gives DOP853's solution for the new stiffness from there on."""
+    with Instance(drivetrain_fmu, "CS") as inst:
+        inst.initialize(**NREL, aero_torque=4.0e6)
+        inst.set(aero_torque=0.0)
+        cs_run(inst, 1.0, 1e-3, OUT)
+        y1 = _fmu_states(inst)
+        inst.set(lss_stiffness=0.5 * NREL["lss_stiffness"])
+        r = cs_run(inst, 2.0, 1e-3, OUT)
+    truth, slip, _ = Reference(dict(NREL, lss_stiffness=0.5 * NREL["lss_stiffness"]), 0.0, 0.0, 0.0).run(
+        y1, 1, r["time"])
+    got = np.column_stack([r[s] for s in STATES])
+    err = np.max(np.abs(got - truth)[:, :4], axis=0) / np.max(np.abs(truth[:, :4]), axis=0)
+    assert slip == 1 and np.all(err < 1e-9), err
+    # the old stiffness would be far off: the torsional period changes by sqrt(2)
+    assert np.ptp(r["lss_torque"]) > 0.0
