@@ -3,7 +3,8 @@
 Per scenario, in its own folder::
 
     timeseries.csv     every column; header "name [unit]"
-    timeseries.mf4     the same in ASAM MDF 4.10 (scenarios/mf4.py), each channel with its unit
+    timeseries.mf4     the same in ASAM MDF 4 (asammdf), each channel with its unit (a sweep's
+                       reports: on request)
     can.blf            the CAN traffic (rig runs only)
     summary.json       verdict, every check and metric, parameters, FMU checksums, design
     pressures.png      reference and pressures (failed check windows shaded)
@@ -37,7 +38,6 @@ import numpy as np
 from smartbrake.units import CONVERTED_UNITS, format_quantity
 
 from .checks import CheckResult
-from .mf4 import write_mf4
 from .plots import plot_outcome
 from .runner import Outcome
 
@@ -85,8 +85,18 @@ def describe_check(check: CheckResult) -> str:
 
 # ---------------------------------------------------------------------------- data files
 def _write_mf4(result: Any, path: Path) -> None:
-    columns = ["time", *(c for c in result.columns if c != "time")]
-    write_mf4(path, columns, {"time": "s", **result.units}, np.column_stack([result.data[c] for c in columns]))
+    from asammdf import MDF, Signal
+
+    time = np.asarray(result.data["time"], dtype=np.float64)
+    signals = [
+        Signal(samples=np.asarray(result.data[column], dtype=np.float64), timestamps=time, name=column,
+               unit=result.units.get(column, ""))
+        for column in result.columns if column != "time"
+    ]
+    mdf = MDF(version="4.10")
+    mdf.append(signals, comment="smartbrake scenario run")
+    mdf.save(path, overwrite=True)
+    mdf.close()
 
 
 def _jsonable(value: Any) -> Any:
@@ -221,22 +231,27 @@ def write_running_summary(scenario: Any, source: Path | None, folder: Path) -> P
     return path
 
 
-def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True) -> ScenarioReport:
+def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True, mf4: bool = True,
+                          linked: Sequence[str] = ()) -> ScenarioReport:
     """Write every file of one scenario run into ``folder`` (created).
 
     A run that failed before recording anything gets a summary and a page only. The
     CAN log (``can.blf``) is expected in ``folder`` already (the runner writes it there).
+    ``mf4`` writes ``timeseries.mf4`` beside ``timeseries.csv``; ``linked`` names figures
+    that are drawn into ``folder`` elsewhere (a sweep's workers), shown on the page.
     """
     folder.mkdir(parents=True, exist_ok=True)
     files: list[str] = []
-    made: list[str] = []
+    made: list[str] = list(linked)
     result = outcome.result
     if result is not None and len(result.data):
         result.to_csv(folder / CSV_NAME)
-        _write_mf4(result, folder / MF4_NAME)
-        files += [CSV_NAME, MF4_NAME]
+        files.append(CSV_NAME)
+        if mf4:
+            _write_mf4(result, folder / MF4_NAME)
+            files.append(MF4_NAME)
         if plots:
-            made = plot_outcome(outcome, folder)
+            made += plot_outcome(outcome, folder)
     if (folder / CAN_LOG_NAME).is_file():
         files.append(CAN_LOG_NAME)
     (folder / SUMMARY_NAME).write_text(json.dumps(summary(outcome), indent=2) + "\n", encoding="utf-8")
