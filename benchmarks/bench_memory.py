@@ -6,8 +6,9 @@ largest of the run's process and the processes it waited for (a rig scenario's `
 rig`` subprocess, which serves the emulator over socketcand, counts as the run's). Then the same for a bare interpreter and for the imports a
 run may pay for (``import numpy``, ``import control``, ``import matplotlib.pyplot``, ...),
 which says where the memory goes. It prints figures and the bound; it asserts nothing.
+Progress goes to stderr while it measures; each table is printed once, at the end of its part.
 
-asammdf is the ``mf4`` extra (reading MF4), installed in the test environment; python-can imports
+asammdf is the ``mf4`` extra (``--mf4``'s timeseries.mf4, not asked for here; reading MF4), installed in the test environment; python-can imports
 it whenever it is installed, so a rig run there carries it (pandas, pyarrow: ~80 MB). With
 ``--no-asammdf`` every run is measured as a plain install has it (``asammdf`` unimportable in
 the child, the same ImportError path python-can takes when it is absent).
@@ -64,23 +65,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise SystemExit(f"no scenario matches scenarios/{args.scenarios}")
     run = [*_smartbrake(args.no_asammdf), "run"]
     how = "installed without asammdf (the mf4 extra)" if args.no_asammdf else "in this environment"
-    print(f"peak RSS of one `smartbrake run FILE` (MB), {how}, bound {BOUND_MB:g} MB\n")
-    print(f"{'scenario':<36}{'with plots':>12}{'--no-plots':>12}  within bound")
-    worst = 0.0
+    rows: list[tuple[str, float, float]] = []
     with tempfile.TemporaryDirectory(prefix="smartbrake-mem-") as tmp:
         for i, f in enumerate(files):
+            print(f"[{i + 1}/{len(files)}] {f.stem}", file=sys.stderr, flush=True)
             out = Path(tmp) / str(i)
-            plots = peak_rss_mb([*run, str(f), "-o", str(out / "plots")])
-            bare = peak_rss_mb([*run, str(f), "-o", str(out / "bare"), "--no-plots"])
-            worst = max(worst, plots, bare)
-            print(f"{f.stem:<36}{plots:>12.1f}{bare:>12.1f}  {'yes' if max(plots, bare) <= BOUND_MB else 'NO'}",
-                  flush=True)
-    print(f"\nworst: {worst:.1f} MB, bound {BOUND_MB:g} MB: {'met' if worst <= BOUND_MB else 'NOT met'}")
+            rows.append((f.stem, peak_rss_mb([*run, str(f), "-o", str(out / "plots")]),
+                         peak_rss_mb([*run, str(f), "-o", str(out / "bare"), "--no-plots"])))
+    worst = max(max(plots, bare) for _, plots, bare in rows)
+    print(f"peak RSS of one `smartbrake run FILE` (MB), {how}, bound {BOUND_MB:g} MB\n")
+    print(f"{'scenario':<36}{'with plots':>12}{'--no-plots':>12}  within bound")
+    for stem, plots, bare in rows:
+        print(f"{stem:<36}{plots:>12.1f}{bare:>12.1f}  {'yes' if max(plots, bare) <= BOUND_MB else 'NO'}")
+    print(f"\nworst: {worst:.1f} MB, bound {BOUND_MB:g} MB: {'met' if worst <= BOUND_MB else 'NOT met'}", flush=True)
     if not args.no_imports:
+        print("measuring the imports", file=sys.stderr, flush=True)
+        imports = [("(nothing)", peak_rss_mb([sys.executable, "-c", "pass"])),
+                   *((module, peak_rss_mb([sys.executable, "-c", f"import {module}"])) for module in IMPORTS)]
         print(f"\n{'where it goes: a fresh interpreter that imports':<52}{'peak RSS [MB]':>14}")
-        print(f"{'(nothing)':<52}{peak_rss_mb([sys.executable, '-c', 'pass']):>14.1f}")
-        for module in IMPORTS:
-            print(f"{module:<52}{peak_rss_mb([sys.executable, '-c', f'import {module}']):>14.1f}", flush=True)
+        for module, mb in imports:
+            print(f"{module:<52}{mb:>14.1f}")
     return 0
 
 

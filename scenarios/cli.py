@@ -15,8 +15,8 @@ from smartbrake.arguments import Parser
 from smartbrake.hil.stop_signals import terminate_as_interrupt
 
 from .files import scenario_files
-from .report import (CAN_LOG_NAME, CSV_NAME, describe_check, folder_name, write_index, write_junit,
-                     write_running_summary, write_scenario_report)
+from .report import (CAN_LOG_NAME, CSV_NAME, MF4_HELP, describe_check, folder_name, require_mf4, write_index,
+                     write_junit, write_running_summary, write_scenario_report)
 from .runner import CONTROLLER_MODEL, PLANT_MODEL, Runner
 from .sweep import SweepInterrupted, run_sweep
 from .validate_cli import EXIT_ERROR, EXIT_FAIL, EXIT_PASS, load_all, report_problems
@@ -35,7 +35,7 @@ def fmu_files(fmu_dir: Path | None) -> dict[str, Path]:
 
 
 def run_main(argv: list[str]) -> int:
-    """``smartbrake run SCENARIO... [-o DIR] [--target sim|rig] [--real-time] [--junit FILE]``."""
+    """``smartbrake run SCENARIO... [-o DIR] [--target sim|rig] [--real-time] [--junit FILE] [--mf4]``."""
     parser = Parser(
         prog="smartbrake run",
         description="Run scenario files and write a report per scenario and an index page. "
@@ -55,7 +55,10 @@ def run_main(argv: list[str]) -> int:
     parser.add_argument("--junit", type=Path, help="also write JUnit XML (a test case per check) to this file")
     parser.add_argument("--fmu-dir", type=Path, help="use the FMUs in this folder where present (default: the FMU cache)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--mf4", action="store_true", help=MF4_HELP)
     args = parser.parse_args(argv)
+    if args.mf4:
+        require_mf4()
 
     scenarios, problems = load_all(scenario_files(args.scenarios))
     if problems:
@@ -70,7 +73,7 @@ def run_main(argv: list[str]) -> int:
         write_running_summary(scenario, path, folder)
         with terminate_as_interrupt():  # SIGTERM ends the run like Ctrl-C: safe state, then the report
             outcome = runner.run(scenario, path, can_log=folder / CAN_LOG_NAME, stream=folder / CSV_NAME)
-        report = write_scenario_report(outcome, folder, plots=not args.no_plots)
+        report = write_scenario_report(outcome, folder, plots=not args.no_plots, mf4=args.mf4)
         reports.append(report)
         passed = sum(c.passed for c in outcome.checks)
         print(f"{outcome.verdict.upper():5} {scenario.name} ({passed}/{len(outcome.checks)} checks, "
@@ -111,9 +114,10 @@ def sweep_main(argv: list[str]) -> int:
     parser.add_argument("--reports", action="store_true",
                         help="also write every run's report (data and summary) into DIR/runs/run_<index>; "
                              "by default only the worst case's")
-    parser.add_argument("--mf4", action="store_true",
-                        help="also write timeseries.mf4 (ASAM MDF 4) beside each report's timeseries.csv")
+    parser.add_argument("--mf4", action="store_true", help=MF4_HELP)
     args = parser.parse_args(argv)
+    if args.mf4:
+        require_mf4()
     if args.workers is not None and args.workers < 1:
         print("smartbrake sweep: --workers must be at least 1", file=sys.stderr)
         return EXIT_ERROR

@@ -38,7 +38,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--smartbrake-fmu-dir", type=Path, default=None,
                     help="use the FMUs in this folder where present (default: the FMU cache)")
     group.addoption("--smartbrake-report", type=Path, default=None,
-                    help="write each scenario's report (CSV, MF4, plots, HTML) and an index page here")
+                    help="write each scenario's report (CSV, plots, HTML) and an index page here")
     group.addoption("--smartbrake-target", choices=("sim", "rig"), default="sim",
                     help="rig: run simulation scenarios against the rig emulator (lock-step)")
     group.addoption("--smartbrake-real-rig", action="store_true", default=False,

@@ -3,8 +3,8 @@
 Per scenario, in its own folder::
 
     timeseries.csv     every column; header "name [unit]"
-    timeseries.mf4     the same in ASAM MDF 4 (asammdf), each channel with its unit (a sweep's
-                       reports: on request)
+    timeseries.mf4     on request (``--mf4``): the same in ASAM MDF 4 (asammdf), each channel
+                       with its unit
     can.blf            the CAN traffic (rig runs only)
     summary.json       verdict, every check and metric, parameters, FMU checksums, design
     pressures.png      reference and pressures (failed check windows shaded)
@@ -21,6 +21,7 @@ error).
 from __future__ import annotations
 
 import html
+import importlib.util
 import json
 import math
 import os
@@ -35,13 +36,15 @@ from typing import Any
 
 import numpy as np
 
+from smartbrake.errors import InputError
 from smartbrake.units import CONVERTED_UNITS, format_quantity
 
 from .checks import CheckResult
 from .plots import plot_outcome
 from .runner import Outcome
 
-__all__ = ["ScenarioReport", "write_scenario_report", "write_index", "write_junit", "write_links_page", "folder_name", "format_value"]
+__all__ = ["ScenarioReport", "write_scenario_report", "require_mf4", "MF4_HELP", "write_index", "write_junit",
+           "write_links_page", "folder_name", "format_value"]
 
 CSV_NAME = "timeseries.csv"
 MF4_NAME = "timeseries.mf4"
@@ -84,8 +87,23 @@ def describe_check(check: CheckResult) -> str:
 
 
 # ---------------------------------------------------------------------------- data files
+#: The help text of every verb's ``--mf4``.
+MF4_HELP = "also write timeseries.mf4 (ASAM MDF 4) beside each report's timeseries.csv"
+
+
+def require_mf4() -> None:
+    """Raise InputError unless asammdf (the ``mf4`` extra) can be imported: checked before a
+    run with ``--mf4`` writes anything, without importing it (it is heavy)."""
+    try:
+        found = importlib.util.find_spec("asammdf") is not None
+    except ValueError:  # sys.modules["asammdf"] is None: blocked
+        found = False
+    if not found:
+        raise InputError("--mf4: needs asammdf; pip install 'smartbrake[mf4]'")
+
+
 def _write_mf4(result: Any, path: Path) -> None:
-    from asammdf import MDF, Signal
+    from asammdf import MDF, Signal  # optional and heavy (pandas, pyarrow): only on request
 
     time = np.asarray(result.data["time"], dtype=np.float64)
     signals = [
@@ -231,7 +249,7 @@ def write_running_summary(scenario: Any, source: Path | None, folder: Path) -> P
     return path
 
 
-def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True, mf4: bool = True,
+def write_scenario_report(outcome: Outcome, folder: Path, *, plots: bool = True, mf4: bool = False,
                           linked: Sequence[str] = ()) -> ScenarioReport:
     """Write every file of one scenario run into ``folder`` (created).
 

@@ -89,8 +89,8 @@ max = "{bound}"
 """
 
 
-def run(path: Path, out: Path) -> dict:
-    code = main(["run", str(path), "-o", str(out)])
+def run(path: Path, out: Path, *options: str) -> dict:
+    code = main(["run", str(path), "-o", str(out), *options])
     (summary,) = out.glob("*/summary.json")
     data = json.loads(summary.read_text())
     assert code == 0, [c for c in data["checks"] if not c["passed"]] or data.get("error")
@@ -106,7 +106,7 @@ def test_from_the_rig_to_its_controller(tmp_path: Path, capsys: pytest.CaptureFi
     excitation = (SCENARIOS / "identify_excitation.toml").read_text()
     rig_block = excitation[excitation.index("\n[plant]\n") + 1:excitation.index("\n[controller]\n") + 1]
     (tmp_path / "excitation.toml").write_text(excitation.replace(rig_block, RIG + "\n"))
-    run(tmp_path / "excitation.toml", tmp_path / "excitation")
+    run(tmp_path / "excitation.toml", tmp_path / "excitation", "--mf4")
     (log,) = (tmp_path / "excitation").glob("*/timeseries.csv")
     # the run's MF4 holds the same log (float32 channels: the valve command within one DBC quantum)
     csv_log, mf4_log = read_log(log), read_log(log.with_suffix(".mf4"))

@@ -108,7 +108,8 @@ def fmu_dir(fmus: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> 
 def passing_run(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> tuple[Path, subprocess.CompletedProcess[str]]:
     work = tmp_path_factory.mktemp("run-pass")
     (work / "step.toml").write_text(scenario_text("open loop step"))
-    proc = smartbrake("run", "step.toml", "-o", "out", "--fmu-dir", str(fmu_dir), "--junit", "junit.xml", cwd=work)
+    proc = smartbrake("run", "step.toml", "-o", "out", "--fmu-dir", str(fmu_dir), "--junit", "junit.xml", "--mf4",
+                      cwd=work)
     return work, proc
 
 
@@ -118,7 +119,7 @@ def test_run_exit_code_0_when_every_check_passes(passing_run) -> None:
     assert "PASS  open loop step (2/2 checks" in proc.stdout
 
 
-def test_run_writes_csv_with_units_and_mf4_with_units(passing_run) -> None:
+def test_run_writes_csv_with_units_and_mf4_on_request_with_the_same_channels(passing_run) -> None:
     from asammdf import MDF
 
     work, _ = passing_run
@@ -129,14 +130,15 @@ def test_run_writes_csv_with_units_and_mf4_with_units(passing_run) -> None:
     assert {"plant.p_c [Pa]", "input.u_v_open_loop [V]", "controller.u_v [V]", "input.shaft_speed [rad/s]"} <= set(header)
     table = np.genfromtxt(folder / "timeseries.csv", delimiter=",", skip_header=1)
     assert table.shape == (1001, len(header))
-    p_c_csv = table[:, header.index("plant.p_c [Pa]")]
-    with MDF(folder / "timeseries.mf4") as mdf:
-        p_c = mdf.get("plant.p_c")
-        assert p_c.unit == "Pa"
-        assert mdf.get("controller.u_v").unit == "V"
-        np.testing.assert_allclose(p_c.samples, p_c_csv, rtol=1e-9)
-        np.testing.assert_allclose(p_c.timestamps, table[:, 0], atol=1e-12)
-    assert p_c_csv[-1] == pytest.approx(K_DC * 2.0, rel=1e-3)
+    with MDF(folder / "timeseries.mf4") as mdf:  # every CSV column, with its unit, and nothing else
+        columns = [(c[:-1].rsplit(" [", 1) if c.endswith("]") else [c, ""]) for c in header[1:]]
+        assert set(mdf.channels_db) - {"time"} == {name for name, _ in columns}
+        for column, (name, unit) in enumerate(columns, start=1):
+            signal = mdf.get(name)
+            assert signal.unit == unit, name
+            np.testing.assert_allclose(signal.samples, table[:, column], rtol=1e-9, err_msg=name)
+            np.testing.assert_allclose(signal.timestamps, table[:, 0], atol=1e-12)
+    assert table[-1, header.index("plant.p_c [Pa]")] == pytest.approx(K_DC * 2.0, rel=1e-3)
 
 
 def test_run_summary_holds_checks_verdict_checksums_and_design(passing_run, fmu_dir: Path) -> None:
