@@ -31,8 +31,10 @@ import numpy as np
 from smartbrake.controller.cancellation import SCHED_N, LoopPlant, cancelling_input_range, design_mode2
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
 from smartbrake.fmu_src.controller_defaults import design_parameters, rig_fit_loop_plant, rig_fit_mode2_design
-from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_ZERO
-from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_V_MAX, U_ZERO
+from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, closed_loop, plant_fmu_slot
+from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, check_fmu
+from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
 
@@ -106,7 +108,8 @@ def corner_plants() -> list[dict[str, float]]:
 
 def simulate(fmu_dir: Path, mode: int, plant: Mapping[str, Any], *, rpm: float | Callable[[np.ndarray], np.ndarray] = 0.0,
              p_ref: float | Callable[[np.ndarray], np.ndarray] = P_REF, duration: float = DURATION,
-             controller: Mapping[str, Any] | None = None, w2_amplitude: float = W2_AMPLITUDE) -> Result:
+             controller: Mapping[str, Any] | None = None, w2_amplitude: float = W2_AMPLITUDE,
+             record: tuple[str, ...] = ()) -> Result:
     """One closed-loop run.
 
     Parameters
@@ -127,6 +130,8 @@ def simulate(fmu_dir: Path, mode: int, plant: Mapping[str, Any], *, rpm: float |
         Further controller parameters (e.g. another design's).
     w2_amplitude : float
         Plant w2 amplitude (Pa).
+    record : tuple of str
+        Further controller variables to record (``controller.NAME`` columns).
 
     Returns
     -------
@@ -134,8 +139,10 @@ def simulate(fmu_dir: Path, mode: int, plant: Mapping[str, Any], *, rpm: float |
     """
     speed = (lambda t: rpm(t) * RPM_TO_RAD_S) if callable(rpm) else (lambda t: np.full_like(t, rpm * RPM_TO_RAD_S))
     ref = (lambda t: p_ref(t) * 1e6) if callable(p_ref) else (lambda t: np.full_like(t, p_ref * 1e6))
-    loop = closed_loop(plant_fmu_slot(fmu_dir / "HydraulicBrake.fmu"), controller_fmu_slot(fmu_dir / "BrakeController.fmu"),
-                       1e-3)
+    path = fmu_dir / "BrakeController.fmu"
+    ctrl = FMUSlot(check_fmu(path, CONTROLLER_CONTRACT, "controller"), "controller", CONTROLLER_INPUTS,
+                   (*CONTROLLER_OUTPUTS, *record))
+    loop = closed_loop(plant_fmu_slot(fmu_dir / "HydraulicBrake.fmu"), ctrl, 1e-3)
     return loop.run(duration, {"p_ref": ref, "shaft_speed": speed, "u_v_open_loop": lambda t: np.full_like(t, U_ZERO)},
                     parameters={"plant": {"w2_amplitude": w2_amplitude, **plant},
                                 "controller": {"mode": mode, **(controller or {})}})
@@ -416,29 +423,106 @@ def valve_peak(case: Case) -> float:
     return U_ZERO + high
 
 
+#: Reference (MPa) of the run that measures the cancelling swing: low enough for the valve
+#: to hold the whole swing at every corner, so the adaptation converges to exact cancellation.
+SWING_P_REF = 0.35
+
+
+@dataclass(frozen=True)
+class VoltageCheck:
+    """What the valve must do to cancel w2 exactly at the table's 0.7 MPa (:func:`voltage_check`).
+
+    Attributes
+    ----------
+    mean : float
+        Valve voltage (V) that holds 0.7 MPa on the case's plant, ``u_zero + p_ref / k_dc``.
+    swing : float
+        Amplitude (V) at the w2 frequency of the valve input that cancels w2, measured on the
+        simulated loop at :data:`SWING_P_REF` (mode 2 converged there; the loop is linear, so
+        the swing does not depend on the reference).
+    residual_ratio : float
+        Mode 2 / mode 1 residual of that measuring run (near 0: the swing is the cancelling one).
+    """
+
+    mean: float
+    swing: float
+    residual_ratio: float
+
+    @property
+    def peak(self) -> float:
+        """The highest valve voltage (V) exact cancellation needs at 0.7 MPa."""
+        return self.mean + self.swing
+
+    @property
+    def limited(self) -> bool:
+        """True when exact cancellation needs more than the valve's top (u_v_max)."""
+        return self.peak > U_V_MAX
+
+    @property
+    def best_ratio(self) -> float:
+        """Linear estimate of the residual left by the best bounded cancellation, the cancelling
+        sine at the headroom ``u_v_max - mean`` (in phase, no clipping): ``1 - headroom / swing``
+        of the uncancelled fundamental. Mode 1 itself rails at 10 V at these corners, so the
+        simulated peak-to-peak ratio against mode 1 comes out a few hundredths lower."""
+        return max(0.0, 1.0 - (U_V_MAX - self.mean) / self.swing)
+
+
+def voltage_check(fmu_dir: Path, case: Case) -> VoltageCheck:
+    """Measure the valve voltage exact cancellation needs on ``case``'s plant (:class:`VoltageCheck`)."""
+    p = {"k_dc": K_DC, **case.plant}
+    r1 = simulate(fmu_dir, 1, case.plant, rpm=case.rpm, p_ref=SWING_P_REF, duration=ADAPTIVE_DURATION)
+    r2 = simulate(fmu_dir, 2, case.plant, rpm=case.rpm, p_ref=SWING_P_REF, duration=ADAPTIVE_DURATION,
+                  controller=case.controller)
+    t = r2["time"]
+    m = metrics.window_mask(t, t[-1] - WINDOW, t[-1])
+    swing = metrics.amplitude_at_frequency(t[m], r2["controller.u_v"][m], case.rpm / 60.0)
+    return VoltageCheck(U_ZERO + P_REF * 1e6 / float(p["k_dc"]), swing, residual(r2) / residual(r1))
+
+
 def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
     """Print and return the adaptive canceller's goals (ratio per variant and case) and the convergence rows.
 
-    ``needs`` is the valve voltage the exact cancellation needs at its peak: above the valve's
-    10 V no controller cancels w2 there (:func:`valve_peak`).
+    First the valve voltage exact cancellation needs at the k_dc x 0.7 corners, measured
+    (:func:`voltage_check`) beside the design's regulator-equation figure (:func:`valve_peak`):
+    above the valve's 10 V no controller cancels w2 there, and a failed goal on such a corner
+    says so, with the ratio the best bounded cancellation leaves.
     """
     rows = []
+    cases = adaptive_cases()
+    print(f"the valve at 0.7 MPa: exact cancellation needs the mean plus the cancelling swing (measured at "
+          f"{SWING_P_REF} MPa, mode 2 converged; 'regulator eq.' is the design's figure for the true plant);\n"
+          f"where that peak is above u_v_max = {U_V_MAX:.0f} V the best a bounded valve does is the sine shrunk "
+          f"to the headroom, linear estimate 1 - headroom / swing:")
+    print(f"  {'k_pc/k_po/k_dc':<14} {'rpm':>5} {'mean':>7} {'swing':>7} {'peak':>7} {'regulator eq.':>13} "
+          f"{'measuring run':>13} {'linear est.':>11}")
+    checks: dict[tuple[str, float], VoltageCheck] = {}
+    for case in cases:
+        if case.group == "paper design, +-30 % corner" and float(case.plant["k_dc"]) < K_DC:
+            v = checks[case.name, case.rpm] = voltage_check(fmu_dir, case)
+            print(f"  {case.name:<14} {case.rpm:5.0f} {v.mean:6.2f}V {v.swing:6.2f}V {v.peak:6.2f}V "
+                  f"{valve_peak(case):12.2f}V {v.residual_ratio:13.3f} {v.best_ratio:11.3f}")
     for variant, extra in ADAPTIVE_VARIANTS.items():
         print(f"{variant}:")
         print(f"  {'condition':<30} {'k_pc/k_po/k_dc':<14} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
-              f"{'ratio':>7} {'goal':>6} {'needs':>7}")
-        for case in adaptive_cases():
+              f"{'ratio':>7} {'goal':>6}  verdict")
+        for case in cases:
             r1, r2, q = ratio(fmu_dir, case.plant, case.rpm, {**case.controller, **extra}, ADAPTIVE_DURATION)
             goal = ADAPTIVE_GOALS[case.group]
             rows.append((variant, case, q))
-            need = valve_peak(case)
-            flag = "ok" if q <= goal else ("MISS" if need <= 10.0 else "MISS (needs > 10 V)")
+            v = checks.get((case.name, case.rpm)) if case.group == "paper design, +-30 % corner" else None
+            if q <= goal:
+                flag = "pass"
+            elif v is not None and v.limited:
+                flag = (f"FAIL, voltage-limited: needs {v.peak:.2f} V, headroom {U_V_MAX - v.mean:.2f} V of the "
+                        f"{v.swing:.2f} V swing (linear estimate {v.best_ratio:.3f})")
+            else:
+                flag = "FAIL"
             print(f"  {case.group:<30} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
-                  f"{goal:6.2f} {need:6.2f}V {flag}")
+                  f"{goal:6.2f}  {flag}")
     print(f"\nconvergence (phase search): time after the change until the residual stays within 2x its final value "
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under 2 % of mode 1's counts as 2 %):")
     for row in convergence_rows(fmu_dir):
-        flag = "ok" if row["settle"] <= CONVERGENCE_GOAL else "MISS"
+        flag = "pass" if row["settle"] <= CONVERGENCE_GOAL else "FAIL"
         print(f"  {row['plant']:<20} {row['change']:<22} {row['settle']:5.2f} s  final {row['final'] / 1e3:6.2f} kPa "
               f"(mode 1 {row['res1'] / 1e3:5.1f} kPa) {flag}")
     return rows

@@ -94,7 +94,14 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    do not count). The guard trips when ``c`` sits at its bound, or when the valve is
    saturated more than ``guard_sat_max`` of the time while the residual exceeds
    ``guard_e_max`` times the estimated w2 (the adaptation is frozen then and cannot bring
-   it down). A tripped guard fades the cancellation (``c`` times a gain 1 -> 0) out over
+   it down). The monitor takes ``|E|`` of at most :data:`GUARD_E_CLIP` per tick, and the
+   saturation trip waits until the monitors have run :data:`GUARD_SETTLE` time constants
+   ``1 / guard_sigma`` since they (re)started: the start's pressure step and a reference
+   step saturate the valve with a residual far above w2, and tripping on them threw away
+   the shrunk cancellation (5) where it is all a bounded valve can do (the k_dc x 0.7
+   corners at 200 rpm: 1.000 x mode 1 with the trip, 0.80-0.82 without; exact cancellation
+   there needs 10.7-11.2 V, ``benchmarks/w2_cancellation.py --adaptive``). ``c`` at its
+   bound trips at once. A tripped guard fades the cancellation (``c`` times a gain 1 -> 0) out over
    ``guard_fade_out`` and resets ``c`` to 1 (nothing winds up: the adaptation runs at the
    rate ``adapt_gain * guard``); mode 2 is then mode 1 but for the estimator's
    frequency. It re-arms when the w2 frequency or the reference moves by ``guard_rearm``
@@ -224,6 +231,12 @@ ID_FALL = 0.9
 #: (model.c ID_OK, ID_WORSE).
 ID_OK = 0.5
 ID_WORSE = 2.0
+#: The guard's monitor of the residual phasor takes ``|E|`` of at most this (model.c GUARD_E_CLIP):
+#: a start or a reference step is a transient the guard must not trip on.
+GUARD_E_CLIP = 2.0
+#: ... and judges the saturation once it has run this many of its time constants 1 / guard_sigma
+#: since it restarted (model.c GUARD_SETTLE).
+GUARD_SETTLE = 1.0
 #: Bound on each harmonic's cancelling valve input amplitude (V).
 DEFAULT_ADAPT_HARM_U_MAX = 1.0
 #: Feedback older than this (s) is stale (module docstring, 10): 2.5 ticks at 1 ms, where a

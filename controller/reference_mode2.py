@@ -46,13 +46,15 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``u_q`` carry the factor ``s * guard`` (computed as ``sg = s * guard`` first);
 (g) monitors: ``alpha = 1 - exp(-guard_sigma Ts)``, ``sat_f += alpha (saturated - sat_f)``;
     ``q`` as below (``q_re = 0`` at ``omega = 0``); if ``s > 0`` and ``q2 > adapt_q2_min``:
-    ``P0 += alpha ((2 e) q_re - P0)``, ``P1 += alpha (-(2 e) q_im - P1)``,
-    ``Q += alpha (q2 - Q)``, else all three decay (``P -= alpha P``). Then the adaptation
+    ``P0 += alpha (p_re - P0)``, ``P1 += alpha (p_im - P1)``, ``Q += alpha (q2 - Q)`` with
+    ``[p_re, p_im] = [(2 e) q_re, -(2 e) q_im]`` times ``GUARD_E_CLIP / |E|`` when ``|E|`` is
+    above GUARD_E_CLIP, else all three decay (``P -= alpha P``); ``mon_t += Ts`` (on every
+    tick of (g)) while below ``settle = GUARD_SETTLE / guard_sigma`` (infinite at 0). Then the adaptation
     (below, with ``E`` scaled to ``|E| <= 1`` and ``g = adapt_gain * s * guard``), then the
     guard (if ``guard_fade_out > 0``; code of :meth:`Mode2Reference.tick`): re-arm if
-    tripped and the frequency or the reference moved by ``guard_rearm`` (monitors reset);
-    trouble = ``c`` at its bound (``|c-1|^2 >= 0.999 c_max^2``) or ``sat_f > guard_sat_max``
-    and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
+    tripped and the frequency or the reference moved by ``guard_rearm`` (monitors and ``mon_t`` reset);
+    trouble = ``c`` at its bound (``|c-1|^2 >= 0.999 c_max^2``) or ``mon_t >= settle``,
+    ``sat_f > guard_sat_max`` and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
     tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else
     ``guard += Ts / guard_fade_in`` (to 1).
     Adapt, if ``s > 0``, not saturated and ``adapt_gain > 0``: ``q_re = w[1] / omega``,
@@ -73,7 +75,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     trips only once it has rejected three candidates.
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
-``guard = 1``, monitors 0, not tripped, every ``U_h = 0``, every search at its first candidate.
+``guard = 1``, monitors 0, ``mon_t = 0``, not tripped, every ``U_h = 0``, every search at its first candidate.
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ import math
 
 import numpy as np
 
-from .cancellation import ID_FALL, ID_OK, ID_RHO, ID_WORSE, MAX_HARMONICS, Mode2Design, oscillator
+from .cancellation import GUARD_E_CLIP, GUARD_SETTLE, ID_FALL, ID_OK, ID_RHO, ID_WORSE, MAX_HARMONICS, Mode2Design, oscillator
 from .filter import SosFilter
 
 Cplx = tuple[float, float]
@@ -205,6 +207,7 @@ class Mode2Reference:
         self._q2_min = float(design.adapt_q2_min)
         self._sigma = float(design.track_sigma)
         self._g_sigma = float(design.guard_sigma)
+        self._settle = GUARD_SETTLE / self._g_sigma if self._g_sigma > 0.0 else math.inf
         self._g_e_max = float(design.guard_e_max)
         self._g_sat_max = float(design.guard_sat_max)
         self._g_out = float(design.guard_fade_out)
@@ -232,6 +235,8 @@ class Mode2Reference:
         self.guard = 1.0
         self.sat_f = 0.0
         self.P_f = [0.0, 0.0, 0.0]
+        #: time (s) the guard's monitors have run since they restarted
+        self.mon_t = 0.0
         self.trouble = False
         self.tripped = False
         self.trip_omega = 0.0
@@ -434,13 +439,22 @@ class Mode2Reference:
         """(g), (i), (j) of a tick with fresh feedback: monitors, adaptation, harmonics, phase search, guard."""
         alpha = 1.0 - math.exp(-self._g_sigma * self._Ts)
         self.sat_f = self.sat_f + alpha * ((1.0 if saturated else 0.0) - self.sat_f)
+        if self.mon_t < self._settle:
+            self.mon_t = self.mon_t + self._Ts
         P0, P1, Q = self.P_f
         if s > 0.0 and q2 > self._q2_min:
             f = 2.0 * e / q2
             E_re = f * q_re
             E_im = -f * q_im
-            P0 = P0 + alpha * ((2.0 * e) * q_re - P0)
-            P1 = P1 + alpha * (-(2.0 * e) * q_im - P1)
+            pr = (2.0 * e) * q_re
+            pi = -(2.0 * e) * q_im
+            Em = E_re * E_re + E_im * E_im
+            if Em > GUARD_E_CLIP * GUARD_E_CLIP:  # a transient (the start, a step) does not trip the guard
+                fm = GUARD_E_CLIP / math.sqrt(Em)
+                pr = pr * fm
+                pi = pi * fm
+            P0 = P0 + alpha * (pr - P0)
+            P1 = P1 + alpha * (pi - P1)
             Q = Q + alpha * (q2 - Q)
             if not saturated and self._gain > 0.0:
                 gs = (self._gain * s) * self.guard
@@ -502,11 +516,12 @@ class Mode2Reference:
                 self.sat_f = 0.0
                 P0 = P1 = Q = 0.0
                 self.P_f = [0.0, 0.0, 0.0]
+                self.mon_t = 0.0
                 for search in self.search:
                     search.tried = 0
             d_re = self.a - 1.0
             at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
-            trouble = at_bound or (self.sat_f > self._g_sat_max and
+            trouble = at_bound or (self.mon_t >= self._settle and self.sat_f > self._g_sat_max and
                                    (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
             if self._n_win > 0 and self.search[0].tried < 3:  # with the search, once it tried every candidate
                 trouble = False

@@ -29,6 +29,7 @@ from smartbrake.fmu_src.controller_defaults import (
     named_mode2_design,
     rig_fit_mode2_design,
 )
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 from smartbrake.master.closed_loop import controller_fmu_slot
 import itertools
 
@@ -125,9 +126,11 @@ def _inputs(n: int) -> np.ndarray:
 
 @pytest.mark.parametrize("variant", ["default", "rig-fit design"])
 def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> None:
-    m2 = default_mode2_design() if variant == "default" else rig_fit_mode2_design().with_adaptation(
-        adapt_gain=0.01, track_sigma=15.0)
-    params = {"mode": 2, **({} if variant == "default" else {
+    # the default schedule with monitors 4x as fast, so the guard's saturation trip (after
+    # GUARD_SETTLE time constants) comes within these 3 s
+    m2 = default_mode2_design().with_adaptation(guard_sigma=4.0) if variant == "default" else \
+        rig_fit_mode2_design().with_adaptation(adapt_gain=0.01, track_sigma=15.0)
+    params = {"mode": 2, **({"guard_sigma": 4.0} if variant == "default" else {
         k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_"))})}
     x = _inputs(3000)
     slot = controller_fmu_slot(fmu_dir / "BrakeController.fmu")
@@ -215,7 +218,9 @@ def test_the_guard_fades_out_and_back_in(fmu_dir: Path) -> None:
     r1 = bench.simulate(fmu_dir, 1, plant, rpm=speed, duration=8.0)
     r2 = bench.simulate(fmu_dir, 2, plant, rpm=speed, duration=8.0)
     t = r2["time"]
-    m400, m200 = (t >= 2.0) & (t < 3.0), t >= 7.0
+    # the guard trips once its monitors have settled (GUARD_SETTLE: 1.1 s here), is faded out
+    # at 1.6 s and the loop has settled to mode 1's residual by 2.5 s (1.005 x)
+    m400, m200 = (t >= 2.5) & (t < 3.0), t >= 7.0
     p2p = bench.metrics.peak_to_peak
     assert p2p(t[m400], r2["plant.p_c"][m400]) <= 1.005 * p2p(t[m400], r1["plant.p_c"][m400])
     assert p2p(t[m200], r2["plant.p_c"][m200]) <= 0.3 * p2p(t[m200], r1["plant.p_c"][m200])
@@ -270,6 +275,33 @@ def test_saturation_degrades_gracefully(fmu_dir: Path) -> None:
     cancelled = [rows[p]["cancelled"] for p in sorted(rows)]
     assert all(a >= b - 0.02 for a, b in itertools.pairwise(cancelled))
     assert all(row["res2"] <= row["res1"] for row in rows.values())
+
+
+def test_no_windup_while_the_valve_limits_the_cancellation(fmu_dir: Path) -> None:
+    # the k_dc x 0.7 corner at 200 rpm: at 0.7 MPa exact cancellation needs about 10.8 V, above
+    # the valve's 10 V (benchmark --adaptive, voltage_check), so the cancelling sine is shrunk
+    # to the headroom and the adaptation of c is frozen: c holds, and the guard keeps the
+    # shrunk cancellation, which is better than mode 1. At 0.35 MPa the valve has the headroom
+    # and c adapts from where it held to the exact cancellation.
+    plant = {"k_pc": K_PC * 0.7, "k_po": K_PO * 0.7, "k_dc": K_DC * 0.7}
+
+    def ref(t):
+        return np.where(t < 3.0, 0.7, 0.35)
+
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=200.0, p_ref=ref, duration=7.0)
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=200.0, p_ref=ref, duration=7.0,
+                        record=("w2_correction_re", "w2_correction_im", "w2_guard"))
+    t = r2["time"]
+    c = r2["controller.w2_correction_re"] + 1j * r2["controller.w2_correction_im"]
+    held = (t >= 1.0) & (t < 3.0)
+    assert np.max(np.abs(c[held] - c[held][0])) < 1e-9
+    assert np.min(r2["controller.w2_guard"][held]) == 1.0
+    p2p = bench.metrics.peak_to_peak
+    m = (t >= 2.0) & (t < 3.0)
+    assert p2p(t[m], r2["plant.p_c"][m]) < 0.9 * p2p(t[m], r1["plant.p_c"][m])
+    m = t >= 6.0
+    assert p2p(t[m], r2["plant.p_c"][m]) < 0.05 * p2p(t[m], r1["plant.p_c"][m])
+    assert abs(c[-1] - c[held][0]) > 0.3  # (measured |c| 1.49: the valve gain alone would be 1 / 0.7)
 
 
 def test_a_speed_ramp_from_standstill(fmu_dir: Path) -> None:

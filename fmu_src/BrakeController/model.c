@@ -194,6 +194,8 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_FALL 0.9  /* a candidate's window must bring the residual below this times the last one's */
 #define ID_OK 0.5    /* a candidate that halves its residual is kept ... */
 #define ID_WORSE 2.0 /* ... until it lets it grow to twice its best */
+#define GUARD_E_CLIP 2.0 /* the guard's monitor takes a residual phasor |E| of at most this */
+#define GUARD_SETTLE 1.0 /* ... and judges saturation after this many of its time constants */
 
 /* The phase search of harmonic k: sum the residual phasor (E, or eps_h) over a window of n_win
  * adaptation ticks; at its end, a candidate that has not reduced the residual (by ID_FALL per
@@ -415,11 +417,19 @@ static void tick_mode2(ModelInstance *m) {
         double P0 = s->p_f[0], P1 = s->p_f[1], Q = s->p_f[2];
         long n_win = (long)floor(R(m, adapt_id_dwell) / R(m, Ts) + 0.5);
         double e_ok = R(m, adapt_id_e_ok);
+        double settle = R(m, guard_sigma) > 0.0 ? GUARD_SETTLE / R(m, guard_sigma) : HUGE_VAL;
         s->sat_f = s->sat_f + alpha * ((saturated ? 1.0 : 0.0) - s->sat_f);
+        if (s->mon_t < settle) s->mon_t = s->mon_t + R(m, Ts);
         if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
             double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
-            P0 = P0 + alpha * ((2.0 * e) * q_re - P0);
-            P1 = P1 + alpha * (-(2.0 * e) * q_im - P1);
+            double pr = (2.0 * e) * q_re, pi = -(2.0 * e) * q_im, Em = E_re * E_re + E_im * E_im;
+            if (Em > GUARD_E_CLIP * GUARD_E_CLIP) { /* a transient (the start, a step) does not trip the guard */
+                double fm = GUARD_E_CLIP / sqrt(Em);
+                pr = pr * fm;
+                pi = pi * fm;
+            }
+            P0 = P0 + alpha * (pr - P0);
+            P1 = P1 + alpha * (pi - P1);
             Q = Q + alpha * (q2 - Q);
             if (!saturated && gain > 0.0) {
                 double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
@@ -524,10 +534,13 @@ static void tick_mode2(ModelInstance *m) {
                 s->sat_f = 0.0;
                 P0 = P1 = Q = 0.0;
                 s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
+                s->mon_t = 0.0;
                 for (k = 0; k < MAX_HARM; k++) s->id_tried[k] = 0;
             }
             at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
-            trouble = at_bound || (s->sat_f > R(m, guard_sat_max) && P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
+            /* the saturation monitors judge once settled: a start or a step is a transient */
+            trouble = at_bound || (s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
+                                   P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
             /* with the phase search, only once it has tried every candidate */
             if (n_win > 0 && s->id_tried[0] < 3) trouble = 0;
             if (trouble && !s->tripped) {
@@ -625,6 +638,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->guard = 1.0;
     s->sat_f = 0.0;
     s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
+    s->mon_t = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
     init_search(m);
