@@ -59,7 +59,12 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    shaft speed is off (a w2_order error): ``c`` is then a constant and no separate
    frequency adaptation is needed. Adaptation is frozen while the valve is saturated (no
    wind-up), below ``adapt_omega_min`` and when ``|q|`` is negligible, and ``|c - 1|`` is
-   bounded by ``adapt_c_max``. The whole cancelling signal fades in between ``omega_min``
+   bounded by ``adapt_c_max``. It also holds while the w2 frequency or the reference is
+   further than ``guard_rearm`` (relative) from its value low-passed at ``track_sigma`` (a
+   step, a fast ramp) and for :data:`ADAPT_HOLD` time constants ``1 / track_sigma`` after:
+   while the tracking filter re-locks, ``E`` is the filter's transient, and the Newton steps
+   it drove pushed ``c`` 0.13 away in 0.1 s, which then took 1.1 s to relax after a
+   200 -> 400 rpm step on the design's plant (0.55 s with the hold). The whole cancelling signal fades in between ``omega_min``
    and ``2 omega_min`` (near standstill w2 is a constant, which the paper does not see at
    0 rpm, and its phase is meaningless), so mode 2 at standstill is mode 1 with the
    delayed estimator input.
@@ -237,6 +242,11 @@ GUARD_E_CLIP = 2.0
 #: ... and judges the saturation once it has run this many of its time constants 1 / guard_sigma
 #: since it restarted (model.c GUARD_SETTLE).
 GUARD_SETTLE = 1.0
+#: While the w2 frequency or the reference is further than guard_rearm (relative) from its
+#: value low-passed at track_sigma (a step, a fast ramp), and for this many time constants
+#: 1 / track_sigma after, c and U_h hold (model.c ADAPT_HOLD): while the tracking filter
+#: re-locks, its residual phasor is a transient that pushed c away (module docstring, 4).
+ADAPT_HOLD = 2.0
 #: Bound on each harmonic's cancelling valve input amplitude (V).
 DEFAULT_ADAPT_HARM_U_MAX = 1.0
 #: Feedback older than this (s) is stale (module docstring, 10): 2.5 ticks at 1 ms, where a

@@ -49,7 +49,10 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``P0 += alpha (p_re - P0)``, ``P1 += alpha (p_im - P1)``, ``Q += alpha (q2 - Q)`` with
     ``[p_re, p_im] = [(2 e) q_re, -(2 e) q_im]`` times ``GUARD_E_CLIP / |E|`` when ``|E|`` is
     above GUARD_E_CLIP, else all three decay (``P -= alpha P``); ``mon_t += Ts`` (on every
-    tick of (g)) while below ``settle = GUARD_SETTLE / guard_sigma`` (infinite at 0). Then the adaptation
+    tick of (g)) while below ``settle = GUARD_SETTLE / guard_sigma`` (infinite at 0); the hold:
+    ``lp = 1 - exp(-track_sigma Ts)``, ``op += lp ([omega, r] - op)``; if ``|omega - op[0]| >
+    guard_rearm op[0]`` or ``|r - op[1]| > guard_rearm |op[1]|`` then ``hold_t = 0``, else
+    ``hold_t += Ts`` while below ``hold = ADAPT_HOLD / track_sigma`` (0 at 0). Then the adaptation
     (below, with ``E`` scaled to ``|E| <= 1`` and ``g = adapt_gain * s * guard``), then the
     guard (if ``guard_fade_out > 0``; code of :meth:`Mode2Reference.tick`): re-arm if
     tripped and the frequency or the reference moved by ``guard_rearm`` (monitors and ``mon_t`` reset);
@@ -57,7 +60,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``sat_f > guard_sat_max`` and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
     tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else
     ``guard += Ts / guard_fade_in`` (to 1).
-    Adapt, if ``s > 0``, not saturated and ``adapt_gain > 0``: ``q_re = w[1] / omega``,
+    Adapt, if ``s > 0``, not saturated, ``adapt_gain > 0`` and ``hold_t >= hold``: ``q_re = w[1] / omega``,
     ``q_im = w[0]``, ``q2 = q_re * q_re + q_im * q_im``; if ``q2 > adapt_q2_min``:
     ``e = y[0] - r``, ``f = 2 e / q2``, ``E_re = f q_re``, ``E_im = -f q_im``,
     ``g = adapt_gain * s``, ``a = a - g (E_re k_re - E_im k_im)``,
@@ -75,7 +78,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     trips only once it has rejected three candidates.
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
-``guard = 1``, monitors 0, ``mon_t = 0``, not tripped, every ``U_h = 0``, every search at its first candidate.
+``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, every search at its first candidate.
 """
 
 from __future__ import annotations
@@ -84,7 +87,7 @@ import math
 
 import numpy as np
 
-from .cancellation import GUARD_E_CLIP, GUARD_SETTLE, ID_FALL, ID_OK, ID_RHO, ID_WORSE, MAX_HARMONICS, Mode2Design, oscillator
+from .cancellation import ADAPT_HOLD, GUARD_E_CLIP, GUARD_SETTLE, ID_FALL, ID_OK, ID_RHO, ID_WORSE, MAX_HARMONICS, Mode2Design, oscillator
 from .filter import SosFilter
 
 Cplx = tuple[float, float]
@@ -208,6 +211,7 @@ class Mode2Reference:
         self._sigma = float(design.track_sigma)
         self._g_sigma = float(design.guard_sigma)
         self._settle = GUARD_SETTLE / self._g_sigma if self._g_sigma > 0.0 else math.inf
+        self._hold = ADAPT_HOLD / self._sigma if self._sigma > 0.0 else 0.0
         self._g_e_max = float(design.guard_e_max)
         self._g_sat_max = float(design.guard_sat_max)
         self._g_out = float(design.guard_fade_out)
@@ -237,6 +241,9 @@ class Mode2Reference:
         self.P_f = [0.0, 0.0, 0.0]
         #: time (s) the guard's monitors have run since they restarted
         self.mon_t = 0.0
+        #: the operating point (omega, r) low-passed at track_sigma, and the time (s) it has been near it
+        self.hold_op = [0.0, 0.0]
+        self.hold_t = 0.0
         self.trouble = False
         self.tripped = False
         self.trip_omega = 0.0
@@ -441,6 +448,15 @@ class Mode2Reference:
         self.sat_f = self.sat_f + alpha * ((1.0 if saturated else 0.0) - self.sat_f)
         if self.mon_t < self._settle:
             self.mon_t = self.mon_t + self._Ts
+        rearm = self._g_rearm  # the operating point low-passed at the tracking filter's rate
+        lp = 1.0 - math.exp(-self._sigma * self._Ts)
+        op = self.hold_op
+        op[0] = op[0] + lp * (omega - op[0])
+        op[1] = op[1] + lp * (r - op[1])
+        if abs(omega - op[0]) > rearm * op[0] or abs(r - op[1]) > rearm * abs(op[1]):
+            self.hold_t = 0.0  # a step or a fast ramp: the tracking filter re-locks first
+        elif self.hold_t < self._hold:
+            self.hold_t = self.hold_t + self._Ts
         P0, P1, Q = self.P_f
         if s > 0.0 and q2 > self._q2_min:
             f = 2.0 * e / q2
@@ -456,7 +472,7 @@ class Mode2Reference:
             P0 = P0 + alpha * (pr - P0)
             P1 = P1 + alpha * (pi - P1)
             Q = Q + alpha * (q2 - Q)
-            if not saturated and self._gain > 0.0:
+            if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:
                 gs = (self._gain * s) * self.guard
                 k_re, k_im = g["kappa_inv"]
                 E2 = E_re * E_re + E_im * E_im

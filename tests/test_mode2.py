@@ -126,12 +126,15 @@ def _inputs(n: int) -> np.ndarray:
 
 @pytest.mark.parametrize("variant", ["default", "rig-fit design"])
 def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> None:
-    # the default schedule with monitors 4x as fast, so the guard's saturation trip (after
-    # GUARD_SETTLE time constants) comes within these 3 s
+    # default: the schedule with monitors 4x as fast, so the guard's saturation trip (after
+    # GUARD_SETTLE time constants) comes within these 3 s. These inputs are no plant and never
+    # settle, so the hold after a change (ADAPT_HOLD) keeps c still there; the rig-fit variant
+    # adapts with guard_rearm 10 (the hold in a closed loop:
+    # test_closed_loop_ticks_equal_the_python_reference)
     m2 = default_mode2_design().with_adaptation(guard_sigma=4.0) if variant == "default" else \
-        rig_fit_mode2_design().with_adaptation(adapt_gain=0.01, track_sigma=15.0)
+        rig_fit_mode2_design().with_adaptation(adapt_gain=0.01, track_sigma=15.0, guard_rearm=10.0)
     params = {"mode": 2, **({"guard_sigma": 4.0} if variant == "default" else {
-        k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_"))})}
+        k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_", "guard_"))})}
     x = _inputs(3000)
     slot = controller_fmu_slot(fmu_dir / "BrakeController.fmu")
     slot.start(0, 1_000_000, params)
@@ -159,7 +162,8 @@ def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> 
     # the inputs reached both limits, the adaptation moved, the cancellation acted and the
     # guard faded it (these inputs are no plant: the residual does not follow c)
     assert out[:, 0].max() == 10.0 and out[:, 0].min() == 7.0
-    assert np.abs(extra[:, 0] + 1j * extra[:, 1] - 1.0).max() > 1e-3
+    if variant != "default":
+        assert np.abs(extra[:, 0] + 1j * extra[:, 1] - 1.0).max() > 1e-3
     assert np.abs(extra[:, 2]).max() > 0.1
     assert extra[:, 3].min() < 0.9 and extra[:, 3].max() == 1.0
 
@@ -317,3 +321,34 @@ def test_a_speed_ramp_from_standstill(fmu_dir: Path) -> None:
     # at standstill mode 2 is mode 1 with the delayed estimator input: the same start
     m = t < 0.5
     assert np.max(np.abs(r2["plant.p_c"][m] - r1["plant.p_c"][m])) < 0.05e6
+
+
+def test_closed_loop_ticks_equal_the_python_reference(fmu_dir: Path) -> None:
+    # the FMU in a real closed loop (the rig-fit plant, the paper's design with the phase search
+    # and the 2x harmonic, a speed step and a reference step), then its recorded inputs through
+    # the Python reference: the same commands and c tick for tick; c held while the tracking
+    # filter re-locked after the speed step, and moved
+    m2 = default_mode2_design().with_adaptation(adapt_id_dwell=0.3, adapt_harmonics=2)
+    ctrl = {"adapt_id_dwell": 0.3, "adapt_harmonics": 2}
+
+    def rpm(t):
+        return np.where(t < 1.5, 200.0, 400.0)
+
+    def ref(t):
+        return np.where(t < 2.5, 0.7, 0.6)
+
+    r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=rpm, p_ref=ref, duration=4.0, controller=ctrl,
+                       record=("w2_correction_re", "w2_correction_im", "w2_guard", "w2_kappa_ratio_re"))
+    reference = Mode2Reference(m2)
+    u_v, c = [], []
+    for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
+                                      strict=True):
+        u_v.append(reference.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed))
+        c.append(reference.correction)
+    # a row holds the inputs at its time and the controller's outputs of the tick before
+    np.testing.assert_allclose(u_v[:-1], r["controller.u_v"][1:], rtol=1e-10, atol=1e-9)
+    fmu_c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
+    np.testing.assert_allclose(c[:-1], fmu_c[1:], rtol=1e-9, atol=1e-9)
+    t = r["time"]
+    assert np.ptp(fmu_c[(t >= 1.5) & (t < 1.6)]) == 0.0  # held while the tracking filter re-locks
+    assert np.abs(fmu_c - 1.0).max() > 0.1

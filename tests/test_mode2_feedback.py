@@ -22,7 +22,9 @@ STEP = 1e-3
 #: Controller locals read besides the outputs.
 STATE = ("w2_correction_re", "w2_correction_im", "w2_guard", "w2_kappa_ratio_re", "w2_kappa_ratio_im",
          "w2_harmonic2_re", "w2_harmonic2_im", "u_ff", "feedback_fresh")
-ADAPTIVE = {"adapt_id_dwell": 0.1, "adapt_harmonics": 2}
+#: guard_rearm 10: these inputs are no plant and never settle, so the hold of the adaptation after
+#: a change (cancellation.ADAPT_HOLD) would keep c still; test_mode2 checks the hold in a closed loop
+ADAPTIVE = {"adapt_id_dwell": 0.1, "adapt_harmonics": 2, "guard_rearm": 10.0}
 
 
 def _slot(controller: Path) -> FMUSlot:
@@ -68,7 +70,7 @@ def controller(fmu_build) -> Path:
 
 def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path) -> None:
     m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **ADAPTIVE)
-    params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith("adapt_")}}
+    params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("adapt_", "guard_"))}}
     x = _inputs(3000)
     out = _run_fmu(controller, x, params)
     ref = Mode2Reference(m2)
@@ -96,7 +98,7 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path) ->
     """While the feedback is stale the controller predicts: its command cannot depend on the
     measurements it was given then, and the adapted state does not move."""
     m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **ADAPTIVE)
-    params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith("adapt_")}}
+    params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("adapt_", "guard_"))}}
     x = _inputs(2700)
     stale = ~(x[:, 4] <= m2.feedback_age_max)
     garbage = x.copy()

@@ -20,7 +20,8 @@
  * the cancelling part faded out near standstill and shrunk (not clipped) to the valve headroom,
  * w_hat the estimated oscillator state through a narrow tracking filter at omega,
  * with the complex correction c adapted from the p_c residual demodulated by the estimated
- * oscillator phasor (frozen while saturated, near standstill and for a negligible w2), and a
+ * oscillator phasor (frozen while saturated, near standstill, for a negligible w2 and while the
+ * tracking filter re-locks after a change of speed or reference), and a
  * guard that fades the cancellation out (mode-1 behaviour) while the adaptation cannot reduce
  * the residual, back in when the operating point moves. Only the cancelling part of the input
  * reaches the estimator delayed by D, so with nothing cancelled the estimator is mode 1's.
@@ -196,6 +197,7 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_WORSE 2.0 /* ... until it lets it grow to twice its best */
 #define GUARD_E_CLIP 2.0 /* the guard's monitor takes a residual phasor |E| of at most this */
 #define GUARD_SETTLE 1.0 /* ... and judges saturation after this many of its time constants */
+#define ADAPT_HOLD 2.0   /* c and U_h adapt this many tracking-filter time constants after a change */
 
 /* The phase search of harmonic k: sum the residual phasor (E, or eps_h) over a window of n_win
  * adaptation ticks; at its end, a candidate that has not reduced the residual (by ID_FALL per
@@ -418,8 +420,20 @@ static void tick_mode2(ModelInstance *m) {
         long n_win = (long)floor(R(m, adapt_id_dwell) / R(m, Ts) + 0.5);
         double e_ok = R(m, adapt_id_e_ok);
         double settle = R(m, guard_sigma) > 0.0 ? GUARD_SETTLE / R(m, guard_sigma) : HUGE_VAL;
+        double hold = R(m, track_sigma) > 0.0 ? ADAPT_HOLD / R(m, track_sigma) : 0.0;
         s->sat_f = s->sat_f + alpha * ((saturated ? 1.0 : 0.0) - s->sat_f);
         if (s->mon_t < settle) s->mon_t = s->mon_t + R(m, Ts);
+        { /* the operating point low-passed at the tracking filter's rate: while (omega, r) is
+           * further from it than guard_rearm (a step, a fast ramp) the filter re-locks, and c
+           * and U_h adapt only from hold after that */
+            double rearm = R(m, guard_rearm), lp = 1.0 - exp(-R(m, track_sigma) * R(m, Ts));
+            s->hold_op[0] = s->hold_op[0] + lp * (omega - s->hold_op[0]);
+            s->hold_op[1] = s->hold_op[1] + lp * (r_ref - s->hold_op[1]);
+            if (fabs(omega - s->hold_op[0]) > rearm * s->hold_op[0] || fabs(r_ref - s->hold_op[1]) > rearm * fabs(s->hold_op[1]))
+                s->hold_t = 0.0;
+            else if (s->hold_t < hold)
+                s->hold_t = s->hold_t + R(m, Ts);
+        }
         if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
             double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
             double pr = (2.0 * e) * q_re, pi = -(2.0 * e) * q_im, Em = E_re * E_re + E_im * E_im;
@@ -431,7 +445,7 @@ static void tick_mode2(ModelInstance *m) {
             P0 = P0 + alpha * (pr - P0);
             P1 = P1 + alpha * (pi - P1);
             Q = Q + alpha * (q2 - Q);
-            if (!saturated && gain > 0.0) {
+            if (!saturated && gain > 0.0 && s->hold_t >= hold) {
                 double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step, rho;
@@ -639,6 +653,8 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->sat_f = 0.0;
     s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
     s->mon_t = 0.0;
+    s->hold_op[0] = s->hold_op[1] = 0.0;
+    s->hold_t = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
     init_search(m);

@@ -24,6 +24,8 @@ typedef struct {
     double p_f[3];         /* mode 2: low-passed residual phasor times |q|^2 (re, im) and |q|^2 */
     double trip_omega, trip_ref; /* mode 2: operating point where the guard tripped */
     double mon_t;          /* mode 2: time (s) the guard's monitors have run since they restarted */
+    double hold_op[2];     /* mode 2: the operating point (omega, r) low-passed at track_sigma */
+    double hold_t;         /* mode 2: time (s) since it changed; c and U_h adapt from ADAPT_HOLD / track_sigma on */
     double id_sum[MAX_HARM][2];   /* mode 2, phase search per harmonic: residual phasor summed over the window */
     double id_prev[MAX_HARM];     /* |mean residual| of the last window (-1: none yet) */
     double id_best[MAX_HARM];     /* the lowest since the candidate was taken */
