@@ -111,7 +111,9 @@ def test_win64_dlls_under_wine(fmus_of, config, linux64, wine_prefix, tmp_path, 
         shutil.copy2(dll, tmp_path / dll.name)
         dlls.append(dll.name)
     got = c_harness.run([wine, str(exe), run, *dlls[: 1 if run == "plant" else 2]],
-                        env={"WINEPREFIX": str(wine_prefix), "WINEDEBUG": "-all"}, cwd=tmp_path)
+                        env={"WINEPREFIX": str(wine_prefix), "WINEDEBUG": "-all",
+                             "TMPDIR": str(wine_prefix)},  # wine's server folder, else left in the system's
+                        cwd=tmp_path)
     _compare(f"FMI {version} {folder} under wine, {run}", got, linux64[run])
 
 
