@@ -33,7 +33,9 @@ real time, answering each command (``answer="command"``, the default)
     in whole microseconds (:data:`EVENT_TICK_NS`) from the loop's start; the plant
     FMU's Co-Simulation step takes any length (exact step; RK4 below 0.1 ms on the
     pressure-bound and second-order paths). The run step of a fault's time and of
-    ``trace.n`` is the period the plant time is in.
+    ``trace.n`` is the period the plant time is in. Told to stop, it first applies (and
+    answers) the frames already received, then steps the plant to now: the trace ends
+    with what was in force at the end.
 real time on the rig's own schedule (``answer="schedule"``)
     the loop is paced by its own :class:`~smartbrake.hil.realtime.RealTimePacer` (a
     period late is caught up: the plant's time follows the wall clock), reads every
@@ -708,7 +710,7 @@ class RigEmulator:
                     if now >= check_at:
                         check_at = _next(check_at, STOP_CHECK_NS, now)
                         if self._told_to_stop():
-                            return "stopped"
+                            return self._finish(bus)
                     self._release(now)
                     continue
                 try:
@@ -717,16 +719,32 @@ class RigEmulator:
                     return "stopped"
                 if msg is None:
                     if self._stop.is_set():
-                        return "stopped"
+                        return self._finish(bus)
                     continue
-                now = self._now()
-                if self._advance(now):
+                if self._on_arrival(msg):
                     return "died"
-                if self._receive(msg, now):
-                    self._answer()
-                self._release(now)
         finally:
             measures.stop()
+
+    def _on_arrival(self, msg: can.Message) -> bool:
+        """One frame received: the plant stepped to now, the frame applied, a command answered; ``True``: died."""
+        now = self._now()
+        if self._advance(now):
+            return True
+        if self._receive(msg, now):
+            self._answer()
+        self._release(now)
+        return False
+
+    def _finish(self, bus: can.BusABC) -> str:
+        """Told to stop: apply (and answer) what has already arrived, step the plant to now."""
+        try:
+            while (msg := bus.recv(timeout=0.0)) is not None:
+                if self._on_arrival(msg):
+                    return "died"
+        except (OSError, can.CanError):
+            return "stopped"
+        return "died" if self._advance(self._now()) else "stopped"
 
     def _own_deadline(self) -> int:
         """Clock time of the next watchdog expiry, held frame's release or scheduled fault (far off: none)."""
