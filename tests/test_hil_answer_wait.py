@@ -60,9 +60,11 @@ class ScriptedRig(can.BusABC):
         return self.recv(timeout), True
 
 
-@pytest.mark.parametrize("answer_wait, lag", [(None, 0), (0.0, 1)])
+# waiting: a bound that only bounds a hang (the slot returns once the answer is in; a stall
+# of the test process longer than the default 30 % of the period must not change the verdict)
+@pytest.mark.parametrize("answer_wait, lag", [(60.0, 0), (0.0, 1)])
 def test_outputs_carry_this_periods_answer_when_the_slot_waits(monkeypatch: pytest.MonkeyPatch,
-                                                               answer_wait: float | None, lag: int) -> None:
+                                                               answer_wait: float, lag: int) -> None:
     rig = ScriptedRig()
     monkeypatch.setattr(rig_slot_module, "open_bus", lambda **_: rig)
     # bounds far above any stall: the verdict is which answer is in use, not when it came
@@ -79,5 +81,5 @@ def test_outputs_carry_this_periods_answer_when_the_slot_waits(monkeypatch: pyte
         slot.stop()
     # waiting: the answer to command k; polling: the answer to command k - 1 (step 0's is start()'s)
     assert used[1:] == [pressure(k - lag) for k in range(1, 40)]
-    if answer_wait is None:
+    if answer_wait:
         assert rig.waits and all(w > 0 for w in rig.waits)
