@@ -45,6 +45,10 @@ _VALUE_METRICS = {"max_value", "min_value", "mean_value"}
 _ERROR_METRICS = {"steady_state_error", "max_abs_error"}
 
 
+#: Top margin of the two stacked-panel figures [in] (room for the upper panel's title only).
+STACKED_TOP_MARGIN = 0.35
+
+
 def _figure(width: float, height: float, *, top: float = 0.45, bottom: float = 0.5, left: float = 0.8,
             right: float = 0.2, hspace: float = 0.12) -> Any:
     """A matplotlib ``Figure`` of its own, not pyplot's: no global state (figures may be drawn in
@@ -160,7 +164,7 @@ def plot_outcome(outcome: Outcome, folder: Path, figures: Sequence[str] = PLOTS)
         save(fig, PLOTS[1])
 
     if PLOTS[2] in figures:
-        fig = _figure(9, 5.2, top=0.35)
+        fig = _figure(9, 5.2, top=STACKED_TOP_MARGIN)
         top, bottom = fig.subplots(2, 1, sharex=True)
         line(top, "plant.p_c", _MPA, color="tab:blue", lw=2.2, alpha=0.55, label="p_c measured")
         line(top, "controller.p_c_hat", _MPA, color="navy", ls="--", lw=1.1, label="p_c estimate")
@@ -177,7 +181,7 @@ def plot_outcome(outcome: Outcome, folder: Path, figures: Sequence[str] = PLOTS)
         save(fig, PLOTS[2])
 
     if PLOTS[3] in figures:
-        fig = _figure(9, 5.2, top=0.35)
+        fig = _figure(9, 5.2, top=STACKED_TOP_MARGIN)
         top, bottom = fig.subplots(2, 1, sharex=True)
         line(top, "plant.w2", _MPA, color="tab:brown", lw=2.0, alpha=0.6, label="w2 (plant)")
         line(top, "controller.w2_hat", _MPA, color="k", ls="--", lw=1.0, label="w2 estimate")

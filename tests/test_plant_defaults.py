@@ -66,6 +66,8 @@ def test_the_valve_inputs_start_at_the_valve_zero() -> None:
 OTHER_QUANTITIES = {
     ("hil/hidden_plant.py", "VALVE_OMEGA_RANGE"): "the hidden valve's natural frequency range, rad/s "
                                                   "(its 70 rad/s is not k_po's 70 1/s)",
+    ("scenarios/plots.py", "STACKED_TOP_MARGIN"): "a figure's top margin in inches "
+                                                   "(its 0.35 in is not k_dc's 0.35 MPa/V)",
 }
 
 
