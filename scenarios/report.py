@@ -112,9 +112,13 @@ def _write_mf4(result: Any, path: Path) -> None:
         for column in result.columns if column != "time"
     ]
     mdf = MDF(version="4.10")
-    mdf.append(signals, comment="smartbrake scenario run")
-    mdf.save(path, overwrite=True)
-    mdf.close()
+    try:
+        mdf.append(signals, comment="smartbrake scenario run")
+        # written beside and renamed: a failed write leaves no half-written timeseries.mf4
+        written = mdf.save(path.with_name(f".{path.stem}.part{path.suffix}"), overwrite=True)
+    finally:
+        mdf.close()
+    os.replace(written, path)
 
 
 def _jsonable(value: Any) -> Any:
