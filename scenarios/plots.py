@@ -28,6 +28,7 @@ from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 
 from .checks import CheckResult, bound_dimension
+from .parameters import CONTROLLER_PARAMETERS, PLANT_PARAMETERS
 from .runner import Outcome
 from .schema import Scenario
 
@@ -274,7 +275,11 @@ def _dimension_of(annotation: Any) -> Any:
 
 def parameter_unit(column: str) -> str:
     """The SI unit of a swept column (``plant.k_pc`` -> ``1/s``), from the scenario schema; "" if it has none."""
-    _, _, name = column.partition(".")
+    prefix, _, name = column.partition(".")
+    fmu_parameters = {"plant": PLANT_PARAMETERS, "controller": CONTROLLER_PARAMETERS}.get(prefix, {})
+    if name in fmu_parameters:
+        unit = str(fmu_parameters[name].dimension.si_unit)
+        return "" if unit in ("1", "dimensionless") else unit
     pending: list[Any] = [Scenario]
     seen: set[Any] = set()
     while pending:

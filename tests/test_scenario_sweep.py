@@ -14,7 +14,7 @@ import pyarrow.parquet
 import pytest
 
 from smartbrake.scenarios.load import validate_text
-from smartbrake.scenarios.plots import PLOTS
+from smartbrake.scenarios.plots import PLOTS, parameter_unit
 from smartbrake.scenarios.sweep import run_chunk, run_sweep, sweep_runs
 from smartbrake.scenarios.sweep_engine import local_engine
 from test_scenario_runner import scenario_text
@@ -282,3 +282,12 @@ def test_a_runner_computes_each_design_once_and_runs_it_as_a_fresh_runner_would(
     # the two weights are two designs: different gains, different rows
     assert outcomes[0].design != outcomes[1].design
     assert outcomes[0].result.data.tobytes() != outcomes[1].result.data.tobytes()
+
+
+@pytest.mark.parametrize(("column", "unit"), [
+    ("plant.k_pc", "1/s"), ("plant.k_dc", "Pa/V"), ("plant.w2_amplitude", "Pa"),
+    ("plant.w2_order", ""), ("inputs.shaft_speed", "rad/s"), ("controller.K[1]", "V/MPa"),
+])
+def test_a_swept_column_has_its_variables_unit(column: str, unit: str) -> None:
+    # the units of the FMUs' own variable tables (w2_amplitude had none on the sweep's axes)
+    assert parameter_unit(column) == unit
