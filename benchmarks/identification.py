@@ -9,9 +9,9 @@ identifiable parameters, the dead-time errors and how many 95 % intervals cover 
 the last lines, the issue's goals (every parameter within 3 %, dead times within 1 ms,
 coverage >= 90 %).
 
-    .venv/bin/python benchmarks/identification.py            # 20 plants (about 20 min here)
-    .venv/bin/python benchmarks/identification.py --short    # 3 plants
-    .venv/bin/python benchmarks/identification.py --simulated  # FMU logs with the same noise, no CAN
+    .venv/bin/python benchmarks/identification.py --emulator --plants 20  # the goal (about 30 min here)
+    .venv/bin/python benchmarks/identification.py --short                 # 3 plants
+    .venv/bin/python benchmarks/identification.py --simulated             # FMU logs with the same noise, no CAN
 """
 
 from __future__ import annotations
@@ -42,6 +42,10 @@ DEFAULTS = {"u_zero": 7.0, "w2_order": 1.0, "w2_phase": 0.0}
 
 
 def emulator_log(seed: int, folder: Path) -> PlantLog:
+    """The emulator run of ``seed`` in ``folder`` (reused when it is already there)."""
+    done = sorted((folder / f"run_{seed}").glob("*/timeseries.csv"))
+    if done:
+        return read_log(done[0])
     text = EXCITATION.read_text()
     block = text[text.index("\n[plant]\n") + 1:text.index("\n[controller]\n") + 1]
     rig = ('[plant]\nkind = "rig"\nemulator = true\nreal_time = false\ntransport = "virtual"\n'
@@ -74,16 +78,24 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--plants", type=int, default=20, help="number of random plants (default 20)")
     p.add_argument("--short", action="store_true", help="3 plants")
-    p.add_argument("--simulated", action="store_true", help="FMU logs with the rig's noise instead of the emulator")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--emulator", action="store_true",
+                        help="lock-step emulator runs of identify_excitation over a virtual CAN bus (the default)")
+    source.add_argument("--simulated", action="store_true", help="FMU logs with the rig's noise instead of the emulator")
+    p.add_argument("--logs", type=Path, default=None, metavar="DIR",
+                   help="keep the emulator runs in DIR and reuse those already there (default: a temporary folder)")
     a = p.parse_args(argv)
     seeds = range(1, (3 if a.short else a.plants) + 1)
     rows, within, dead_ok, covered, compared = [], 0, 0, 0, 0
     print(f"{'plant':>5} {'worst rel. error':>24} {'dead time err (ms)':>20} {'CI covers':>10} "
           f"{'resid/noise':>11} {'LB p':>6}  intervals missing the truth", flush=True)
     with tempfile.TemporaryDirectory(prefix="identification-") as tmp:
+        folder = a.logs or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
-            log = simulated_log(seed) if a.simulated else emulator_log(seed, Path(tmp))
+            print(f"plant {seed} of {len(seeds)}: excitation run and fit ...", file=sys.stderr, flush=True)
+            log = simulated_log(seed) if a.simulated else emulator_log(seed, folder)
             fit = identify(log)
             rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
             dead = {n: abs(fit.values[n] - float(truth[n])) for n in DEAD_TIMES}

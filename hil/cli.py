@@ -36,6 +36,7 @@ from smartbrake.fmu_src.vartable import Table, load_table, table_path
 from smartbrake.hil.bus import open_bus, resolve_config
 from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.faults import FaultKind, parse_fault
+from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.messages import NodeState
 from smartbrake.hil.stop_signals import interrupted, terminate_as_interrupt
 from smartbrake.hil.plot import plot_run
@@ -49,6 +50,11 @@ from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, dimension_for, t
 #: The fault syntax of ``rig --fault`` and ``hil --fault`` (both read by :func:`parse_fault`).
 FAULT_HELP = ("a scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], times in s, e.g. drop:0.3@2.0+1.0 "
               "(kinds: " + ", ".join(kind.name.lower() for kind in FaultKind) + "; repeatable)")
+#: ``--hidden-plant``: what it does, as ``[plant] hidden_plant`` in a scenario.
+HIDDEN_PLANT_HELP = ("emulate a plant with hidden parameters drawn from SEED (a whole number >= 0), as a scenario's "
+                     "[plant] hidden_plant = SEED: k_pc, k_po, k_dc within +-30 %% of the paper's, dead times 15-30 ms "
+                     "rising and falling, a second-order valve (smartbrake.hil.hidden_plant); a rig to identify. "
+                     "--param overrides single values")
 #: A time > 0 (a period, a duration, a bound), as a scenario file takes it.
 TIME = Quantity(DURATION, positive=True)
 
@@ -137,6 +143,23 @@ def _count(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    """A seed for argparse: a whole number >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a seed (a whole number >= 0)") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is not a seed (must be >= 0)")
+    return value
+
+
+def _emulated_plant(args: argparse.Namespace) -> dict[str, ParameterValue]:
+    """The emulator's plant parameters: the hidden plant of ``--hidden-plant``, then each ``--param``."""
+    hidden: dict[str, ParameterValue] = dict(hidden_plant(args.hidden_plant)) if args.hidden_plant is not None else {}
+    return {**hidden, **dict(parse_parameter(t) for t in args.param)}
+
+
 def _port(text: str) -> int:
     """A TCP port for argparse: 0 (a free one) to 65535."""
     try:
@@ -158,6 +181,7 @@ def rig_main(argv: Sequence[str]) -> int:
     p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help=_param_help("a plant parameter", "k_dc='0.35 MPa/V'"))
+    p.add_argument("--hidden-plant", type=_seed, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--fault-seed", type=int, default=0, help="seed of the faults' random draws (default 0)")
     p.add_argument("--priority", type=int, default=None,
@@ -176,7 +200,7 @@ def rig_main(argv: Sequence[str]) -> int:
     signal.signal(signal.SIGTERM, stop.handler)
     signal.signal(signal.SIGINT, stop.handler)
     faults = [parse_fault(f) for f in args.fault]
-    params = dict(parse_parameter(t) for t in args.param)
+    params = _emulated_plant(args)
 
     def emulator(bus: dict[str, object]) -> RigEmulator:
         return RigEmulator(args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=args.step, lockstep=args.lockstep, plant_parameters=params,
@@ -291,6 +315,7 @@ def hil_main(argv: Sequence[str]) -> int:
     e.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
     e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help=_param_help("an emulator plant parameter", "k_dc='0.35 MPa/V'"))
+    e.add_argument("--hidden-plant", type=_seed, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
     e.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
     e.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("the emulator's command watchdog", "10 ms"))
     e.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
@@ -311,6 +336,9 @@ def hil_main(argv: Sequence[str]) -> int:
         bus = {k: v for k, v in {"interface": args.interface, "channel": args.channel, "bitrate": args.bitrate,
                                  "context": args.context, **options}.items() if v is not None}
         resolve_config(**bus)
+        if args.hidden_plant is not None:
+            raise InputError("--hidden-plant: a plant of the built-in emulator; a real rig (--interface, "
+                             "--channel, --bus-kwargs, --context) has its own")
     if args.controller_fmu is None:
         args.controller_fmu = fmu_cache.fmu(fmu_cache.CONTROLLER)
     elif not args.controller_fmu.is_file():
@@ -320,7 +348,7 @@ def hil_main(argv: Sequence[str]) -> int:
         raise InputError(f"duration {args.duration} s is shorter than one step")
     duration = n * args.step
     if args.profile is not None:
-        t_p, v_p = load_profile(args.profile, dict(parse_parameter(t) for t in args.param))
+        t_p, v_p = load_profile(args.profile, _emulated_plant(args))
         p_ref = lambda t: np.interp(t, t_p, v_p)  # noqa: E731
     else:
         p_ref = staircase
@@ -333,7 +361,7 @@ def hil_main(argv: Sequence[str]) -> int:
     policy = OverrunPolicy(args.max_consecutive_overruns, args.max_feedback_age, args.max_loop_delay,
                            args.max_send_errors)
     opts = RigOptions(bus=bus, transport=args.transport, lockstep=args.lockstep, plant_fmu=args.plant_fmu,
-                      plant_parameters=dict(parse_parameter(t) for t in args.param), noise_seed=args.noise_seed,
+                      plant_parameters=_emulated_plant(args), noise_seed=args.noise_seed,
                       watchdog=args.watchdog, overrun_policy=policy, can_log=blf,
                       faults=[parse_fault(f) for f in args.fault])
     controller = controller_fmu_slot(args.controller_fmu, feedback_age=True)

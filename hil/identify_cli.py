@@ -2,10 +2,11 @@
 
 Usage::
 
-    smartbrake identify LOG -o FIT.toml [--plot FIT.png] [--fmu PLANT.fmu]
+    smartbrake identify LOG -o FIT.toml [--plot FIT.png] [--fmu PLANT.fmu] [--dbc RIG.dbc]
 
 ``LOG`` is a run's ``timeseries.csv`` (or ``timeseries.mf4`` with asammdf) holding the
-valve command, the shaft speed, p_o and p_c (:mod:`smartbrake.hil.identify_log`); a run of
+valve command, the shaft speed, p_o and p_c (:mod:`smartbrake.hil.identify_log`), or a rig
+run's CAN log ``can.blf`` decoded through ``--dbc`` (:mod:`smartbrake.hil.identify_blf`); a run of
 ``scenarios/identify_excitation.toml`` makes every parameter identifiable. ``FIT.toml`` is
 a parameter-set file: ``[plant] parameter_set = "FIT.toml"`` in a scenario and
 ``smartbrake design --plant FIT.toml`` take it. It holds the FMU's parameters (SI, the unit
@@ -123,16 +124,20 @@ def summary(fit: Fit) -> list[str]:
 def identify_main(argv: list[str]) -> int:
     """Run ``smartbrake identify``; 0 on success, 2 on bad input."""
     p = Parser(prog=PROG, description="Fit the plant's parameters to a logged run and write a parameter-set file.")
-    p.add_argument("log", type=Path, metavar="LOG", help="the run's timeseries.csv (or timeseries.mf4)")
+    p.add_argument("log", type=Path, metavar="LOG",
+                   help="the run's timeseries.csv (or timeseries.mf4), or a rig run's can.blf (with --dbc)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="FIT.toml", help="parameter-set file to write")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
                    help="the fit plot (default: the output's name with .png)")
     p.add_argument("--fmu", type=Path, default=None, metavar="FMU", help="the plant FMU to fit (default: HydraulicBrake)")
+    p.add_argument("--dbc", type=Path, default=None, metavar="DBC",
+                   help="the CAN database that decodes a BLF log (the shipped rig's: hil/brake_rig.dbc); "
+                        "the master's period is its ValveCommand GenMsgCycleTime")
     try:
         ns = p.parse_args(argv)
         if ns.output.suffix.lower() != ".toml":
             raise InputError(f"-o/--output: {ns.output} must end in .toml (a parameter-set file)")
-        log = read_log(ns.log)
+        log = read_log(ns.log, ns.dbc)
     except InputError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

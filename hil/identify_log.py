@@ -29,6 +29,7 @@ import numpy as np
 
 from smartbrake.errors import InputError
 from smartbrake.hil.codec import quantize
+from smartbrake.hil.identify_blf import FEEDBACK_SHIFT, UNITS, read_blf
 
 #: Column names tried for each signal, first match wins.
 COLUMNS: dict[str, tuple[str, ...]] = {
@@ -46,8 +47,6 @@ SETPOINT_PERIOD = 0.01
 SETPOINT_DELAY = 1
 #: What the rig slot clips each input to before it sends it.
 SIGNAL_LIMITS = {"ValveVoltage": (0.0, 10.0), "ShaftSpeedSetpoint": (-150.0, 150.0)}
-#: The unit each signal must have in the log.
-UNITS = {"u_v": "V", "shaft_speed": "rad/s", "p_c": "Pa", "p_o": "Pa", "loop_delay": "s"}
 
 
 @dataclass(frozen=True)
@@ -134,18 +133,28 @@ def as_received(values: np.ndarray, message: str, signal: str, every: int, delay
     return np.array([quantize(message, signal, float(v)) for v in levels])[inverse]
 
 
-def read_log(path: Path) -> PlantLog:
-    """The log of one run, from its ``timeseries.csv`` or ``timeseries.mf4``.
+def read_log(path: Path, dbc: Path | None = None) -> PlantLog:
+    """The log of one run, from its ``timeseries.csv``, ``timeseries.mf4`` or CAN log
+    (``can.blf``, decoded through ``dbc``: :mod:`smartbrake.hil.identify_blf`).
 
     Raises
     ------
     InputError
         Unreadable file, a missing column, a wrong unit, a non-uniform time grid or too
-        short a log (named in the message).
+        short a log, a BLF without its DBC (named in the message).
     """
     if not path.is_file():
         raise InputError(f"{path}: no such log file")
-    columns = _read_mf4(path) if path.suffix.lower() == ".mf4" else _read_csv(path)
+    suffix = path.suffix.lower()
+    if suffix == ".blf":
+        if dbc is None:
+            raise InputError(f"{path}: a BLF log is decoded through the rig's DBC: give --dbc FILE "
+                             "(the shipped one is hil/brake_rig.dbc)")
+        columns = read_blf(path, dbc)
+    elif dbc is not None:
+        raise InputError(f"--dbc: only a BLF log is decoded through a DBC, not {path.name}")
+    else:
+        columns = _read_mf4(path) if suffix == ".mf4" else _read_csv(path)
     if "time" not in columns:
         raise InputError(f"{path}: no time column")
     t = columns["time"][0]
@@ -158,7 +167,7 @@ def read_log(path: Path) -> PlantLog:
     for what, values in signals.items():
         if not np.all(np.isfinite(values)):
             raise InputError(f"{path}: column {what} has values that are not finite")
-    shift = 0
+    shift = FEEDBACK_SHIFT if suffix == ".blf" else 0  # a BLF's rows are commands and their answers
     if "plant.loop_delay" in columns:
         signals["u_v"] = as_received(signals["u_v"], "ValveCommand", "ValveVoltage", 1, 0)
         signals["shaft_speed"] = as_received(signals["shaft_speed"], "RigSetpoint", "ShaftSpeedSetpoint",

@@ -13,15 +13,19 @@ import csv
 import math
 from pathlib import Path
 
+import can
 import numpy as np
 import pytest
 
 from smartbrake.cli import main
+from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
+from smartbrake.hil.codec import load_database
 from smartbrake.hil.emulator import DEFAULT_NOISE
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify, w2_fmu_parameters
 from smartbrake.hil.identify_log import PlantLog, read_log
+from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.scenarios.load import load_scenario
 from smartbrake.scenarios.schema import MODE2_DESIGN_NAMES
 
@@ -128,15 +132,19 @@ def test_identify_cli_warns_once_per_parameter_the_log_cannot_identify(tmp_path:
     assert "mode 2: loop-aware" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize(("header", "message"), [
-    ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa]", "no p_o column"),
-    ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [MPa],plant.p_o [Pa]", "in 'MPa', expected 'Pa'"),
+FULL = "time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa],plant.p_o [Pa]"
+
+
+@pytest.mark.parametrize(("header", "rows", "message"), [
+    ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa]", 200, "no p_o column"),
+    (FULL.replace("p_c [Pa]", "p_c [MPa]"), 200, "in 'MPa', expected 'Pa'"),
+    (FULL, 60, "60 samples; the fit needs at least 100"),
 ])
 def test_identify_cli_bad_log_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                                     header: str, message: str) -> None:
+                                                     header: str, rows: int, message: str) -> None:
     path = tmp_path / "timeseries.csv"
     n = header.count(",") + 1
-    path.write_text(header + "\n" + "".join(",".join([f"{k * 1e-3:g}"] + ["0"] * (n - 1)) + "\n" for k in range(200)))
+    path.write_text(header + "\n" + "".join(",".join([f"{k * 1e-3:g}"] + ["0"] * (n - 1)) + "\n" for k in range(rows)))
     assert main(["identify", str(path), "-o", str(tmp_path / "fit.toml")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and str(path) in err[0]
@@ -157,3 +165,56 @@ def test_a_rig_log_is_aligned_as_the_rig_received_it(tmp_path: Path) -> None:
 
 def test_the_schemas_mode2_names_are_the_designs() -> None:
     assert MODE2_DESIGN_NAMES == controller_defaults.MODE2_DESIGN_NAMES
+
+
+def write_blf(path: Path, commands: int, setpoints: bool = True) -> Path:
+    """A lock-step rig's CAN log of ``commands`` periods: set point, command, its answer."""
+    db = load_database()
+    frames = []
+    for k in range(commands):
+        if setpoints and k % 10 == 0:
+            frames.append(("RigSetpoint", {"ShaftSpeedSetpoint": 0.0, "MotorEnable": 1}, False))
+        frames.append(("ValveCommand", {"ValveVoltage": 7.0, "Sequence": k % 256, "Enable": 1}, False))
+        frames.append(("RigFeedback", {"CaliperPressure": 0, "OutletPressure": 0, "EchoSequence": k % 256,
+                                       "EchoAliveCounter": 0}, True))
+    writer = can.BLFWriter(str(path))
+    for k, (name, values, rx) in enumerate(frames):
+        message = db.get_message_by_name(name)
+        data = message.encode({"AliveCounter": 0, "Crc": 0, **values}, strict=False)
+        writer.on_message_received(can.Message(timestamp=1.0 + 1e-4 * k, arbitration_id=message.frame_id,
+                                               is_extended_id=False, data=data, is_rx=rx))
+    writer.stop()
+    return path
+
+
+@pytest.mark.parametrize(("commands", "setpoints", "args", "message"), [
+    (300, True, [], "a BLF log is decoded through the rig's DBC: give --dbc FILE"),
+    (300, True, ["--dbc", "{renamed}"], "no signal RigSetpoint.ShaftSpeedSetpoint"),
+    (300, True, ["--dbc", "{missing}"], "--dbc: {missing}: no such file"),
+    (50, True, ["--dbc", "{dbc}"], "50 enabled ValveCommand frames (id 0x100); the fit needs at least 100"),
+    (300, False, ["--dbc", "{dbc}"], "no RigSetpoint frame (id 0x110): no shaft speed in the log"),
+    (300, True, ["--dbc", "{no_feedback}"], "no RigFeedback frame (id 0x7ff) answers a ValveCommand"),
+])
+def test_identify_cli_bad_blf_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                     commands: int, setpoints: bool, args: list[str],
+                                                     message: str) -> None:
+    blf = write_blf(tmp_path / "can.blf", commands, setpoints)
+    names = {"dbc": str(DBC_PATH), "missing": str(tmp_path / "nosuch.dbc"), "renamed": str(tmp_path / "renamed.dbc"),
+             "no_feedback": str(tmp_path / "moved.dbc")}
+    (tmp_path / "renamed.dbc").write_text(DBC_PATH.read_text().replace("ShaftSpeedSetpoint", "ShaftSpeedTarget"))
+    # RigFeedback under another frame id: the log's feedback frames are not it
+    (tmp_path / "moved.dbc").write_text(DBC_PATH.read_text().replace("BO_ 257 ", "BO_ 2047 ").replace(" 257 ", " 2047 "))
+    assert main(["identify", str(blf), "-o", str(tmp_path / "fit.toml"), *(a.format(**names) for a in args)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message.format(**names) in err[0], err
+    assert not (tmp_path / "fit.toml").exists()
+
+
+def test_a_blf_log_has_one_row_per_command_and_its_answer(tmp_path: Path) -> None:
+    """The rows of a lock-step BLF: the command, the set point sent before it, the feedback echoing it."""
+    log = read_log(write_blf(tmp_path / "can.blf", 300), DBC_PATH)
+    assert len(log.t) == 300 and log.step == pytest.approx(1e-3) and log.feedback_shift == 1
+    assert np.all(log.u_v == 7.0) and np.all(log.shaft_speed == 0.0)
+    csv_log = write_csv(PlantLog("x", log.t, log.u_v, log.shaft_speed, log.p_c, log.p_o, 0), tmp_path / "t.csv")
+    with pytest.raises(InputError, match="only a BLF log is decoded through a DBC"):
+        read_log(csv_log, DBC_PATH)
