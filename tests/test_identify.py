@@ -26,7 +26,8 @@ from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify, w2_fmu_parameters
 from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.hil.make_dbc import DBC_PATH
-from smartbrake.scenarios.load import load_scenario
+from smartbrake.scenarios.files import scenario_files
+from smartbrake.scenarios.load import load_scenario, validate
 from smartbrake.scenarios.schema import MODE2_DESIGN_NAMES
 
 import smartbrake.scenarios
@@ -218,3 +219,19 @@ def test_a_blf_log_has_one_row_per_command_and_its_answer(tmp_path: Path) -> Non
     csv_log = write_csv(PlantLog("x", log.t, log.u_v, log.shaft_speed, log.p_c, log.p_o, 0), tmp_path / "t.csv")
     with pytest.raises(InputError, match="only a BLF log is decoded through a DBC"):
         read_log(csv_log, DBC_PATH)
+
+
+def test_the_identified_scenarios_validate_and_use_the_shipped_fit() -> None:
+    """``scenarios/identified/``: the end-to-end goals as checks, on the fit shipped beside them
+    (``tests/test_identify_e2e.py`` checks that the flow still makes that fit and design)."""
+    folder = EXCITATION.parent / "identified"
+    paths = scenario_files([folder])
+    assert [p.name for p in paths] == ["mode2_hidden_plant_7.toml", "tracking_hidden_plant_7.toml"]
+    for path in paths:
+        assert [str(problem) for problem in validate(path)] == []
+        scenario = load_scenario(path)
+        design = scenario.controller.design
+        assert scenario.plant.hidden_plant == 7
+        assert isinstance(design, Path) and design.resolve() == (folder / "hidden_plant_7_design.json").resolve()
+    mode2 = load_scenario(paths[0]).controller.mode2_design
+    assert mode2 is not None and Path(mode2).resolve() == (folder / "hidden_plant_7_fit.toml").resolve()

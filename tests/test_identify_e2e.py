@@ -5,7 +5,9 @@ k_po, k_dc within +-30 %, dead times 15-30 ms, a second-order valve) and the rig
 noise. Then, as a user would:
 
 1. ``smartbrake run`` the shipped ``identify_excitation.toml`` against it;
-2. ``smartbrake identify`` its ``timeseries.csv`` -> ``fit.toml``;
+2. ``smartbrake identify`` its ``timeseries.csv`` -> ``fit.toml`` (and its ``can.blf``
+   through the DBC: the same fit; both the fit and the design are the ones shipped in
+   ``scenarios/identified/``, whose scenarios check the goals below);
 3. ``smartbrake design --plant fit.toml`` -> ``fit.json`` (and the mode-2 schedule);
 4. the tracking and mode-2 scenarios, with that design, pass against the emulator.
 
@@ -18,16 +20,22 @@ depends on this machine's timing. ``pytest -s`` prints the figures.
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import smartbrake.scenarios
 from smartbrake.cli import main
 from smartbrake.hil.hidden_plant import hidden_plant
+from smartbrake.fmu_src.parameter_sets import load_parameter_set
+from smartbrake.hil.codec import resolution
 from smartbrake.hil.identify_log import read_log
+from smartbrake.hil.make_dbc import DBC_PATH
 
 SCENARIOS = Path(smartbrake.scenarios.__file__).parent
+IDENTIFIED = SCENARIOS / "identified"
 SEED = 7
 RIG = f"""[plant]
 kind = "rig"
@@ -89,6 +97,15 @@ max = "{bound}"
 """
 
 
+def numbers(tree: object) -> list[float]:
+    """Every number of a JSON document, in order."""
+    if isinstance(tree, dict):
+        return [x for v in tree.values() for x in numbers(v)]
+    if isinstance(tree, list):
+        return [x for v in tree for x in numbers(v)]
+    return [float(tree)] if isinstance(tree, int | float) and not isinstance(tree, bool) else []
+
+
 def run(path: Path, out: Path) -> dict:
     code = main(["run", str(path), "-o", str(out)])
     (summary,) = out.glob("*/summary.json")
@@ -114,11 +131,34 @@ def test_from_the_rig_to_its_controller(tmp_path: Path, capsys: pytest.CaptureFi
     assert mf4_log.p_c == pytest.approx(csv_log.p_c) and mf4_log.u_v == pytest.approx(csv_log.u_v, abs=2.1e-4)
 
     assert main(["identify", str(log), "-o", str(tmp_path / "fit.toml")]) == 0
+    # the run's CAN log, decoded through the DBC, gives the same fit (its rows are the commands
+    # and their answers: the CSV's from its second row, the valve command to the DBC's resolution)
+    blf = log.with_name("can.blf")
+    blf_log = read_log(blf, DBC_PATH)
+    rows = slice(1, len(blf_log.t) + 1)
+    assert blf_log.feedback_shift == 1 and len(blf_log.t) == len(csv_log.t) - 1
+    assert np.array_equal(blf_log.p_c, csv_log.p_c[rows]) and np.array_equal(blf_log.p_o, csv_log.p_o[rows])
+    assert np.array_equal(blf_log.shaft_speed, csv_log.shaft_speed[rows])
+    quantum = resolution("ValveCommand", "ValveVoltage")
+    assert np.max(np.abs(blf_log.u_v - csv_log.u_v[rows])) <= 1.001 * quantum
+    assert main(["identify", str(blf), "--dbc", str(DBC_PATH), "-o", str(tmp_path / "fit_blf.toml")]) == 0
+    fitted, from_blf = (load_parameter_set(str(tmp_path / f)) for f in ("fit.toml", "fit_blf.toml"))
+    intervals = tomllib.loads((tmp_path / "fit.toml").read_text())["identify"]["ci95"]
+    for name, (lo, hi) in intervals.items():
+        if name in fitted:
+            assert abs(float(from_blf[name]) - float(fitted[name])) <= 0.05 * (hi - lo) / 2, name
+    # the shipped scenarios/identified/ fit and design are this flow's (they check its goals)
+    shipped_fit = load_parameter_set(str(IDENTIFIED / "hidden_plant_7_fit.toml"))
+    assert {k: float(v) for k, v in fitted.items()} == pytest.approx({k: float(v) for k, v in shipped_fit.items()},
+                                                                    rel=1e-6, abs=1e-9)
     truth = hidden_plant(SEED)
     (tmp_path / "truth.toml").write_text("".join(
         f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v)}\n" for k, v in truth.items()))
     for plant in ("fit", "truth"):
         assert main(["design", "--plant", str(tmp_path / f"{plant}.toml"), "-o", str(tmp_path / f"{plant}.json")]) == 0
+    design, shipped_design = (json.loads(p.read_text()) for p in (tmp_path / "fit.json",
+                                                                  IDENTIFIED / "hidden_plant_7_design.json"))
+    assert numbers(design) == pytest.approx(numbers(shipped_design), rel=1e-6, abs=1e-9)
 
     rms = {}
     for plant in ("fit", "truth"):
