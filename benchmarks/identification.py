@@ -7,9 +7,16 @@ times 15-30 ms, a second-order valve), and :func:`smartbrake.hil.identify.identi
 its ``timeseries.csv``. The table gives, per plant, the largest relative error over the
 identifiable parameters, the dead-time errors and how many 95 % intervals cover the truth;
 the last lines, the issue's goals (every parameter within 3 %, dead times within 1 ms,
-coverage >= 90 %).
+coverage >= 90 %). Each plant costs about 25 s of CPU for the lock-step run and 15 s for
+the fit; ``--logs DIR`` keeps the runs, and a second call with the same DIR only fits.
 
-    .venv/bin/python benchmarks/identification.py --emulator --plants 20  # the goal (about 30 min here)
+Measured (``--emulator --plants 20``, seeds 1-20): every identifiable parameter within 3 % on
+20/20 plants (worst 0.210 %, valve_zeta_fall), dead times within 1 ms on 20/20 (worst
+0.070 ms), the 95 % intervals cover the truth in 230/240 = 95.8 %; residual RMS 0.97-1.02 x
+the noise; Ljung-Box p < 0.05 for p_c on 3 of 20 plants (a little colour the intervals,
+from the white-noise Jacobian, still cover).
+
+    .venv/bin/python benchmarks/identification.py --emulator --plants 20  # the goal (50 min on the shared VM)
     .venv/bin/python benchmarks/identification.py --short                 # 3 plants
     .venv/bin/python benchmarks/identification.py --simulated             # FMU logs with the same noise, no CAN
 """
@@ -86,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="keep the emulator runs in DIR and reuse those already there (default: a temporary folder)")
     a = p.parse_args(argv)
     seeds = range(1, (3 if a.short else a.plants) + 1)
-    rows, within, dead_ok, covered, compared = [], 0, 0, 0, 0
+    rows, within, dead_ok, covered, compared, worst_dead = [], 0, 0, 0, 0, 0.0
     print(f"{'plant':>5} {'worst rel. error':>24} {'dead time err (ms)':>20} {'CI covers':>10} "
           f"{'resid/noise':>11} {'LB p':>6}  intervals missing the truth", flush=True)
     with tempfile.TemporaryDirectory(prefix="identification-") as tmp:
@@ -104,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
             worst = max(rel, key=lambda n: rel[n])
             within += max(rel.values()) <= 0.03
             dead_ok += max(dead.values()) <= 1e-3
+            worst_dead = max(worst_dead, *dead.values())
             covered += sum(cover)
             compared += len(cover)
             rows.append((seed, worst, rel[worst]))
@@ -117,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"identification on {n} random plants, {source}:")
     print(f"  every identifiable parameter within 3 %: {within}/{n} plants "
           f"(worst {100 * max(r[2] for r in rows):.3f} %, {max(rows, key=lambda r: r[2])[1]})")
-    print(f"  dead times within 1 ms: {dead_ok}/{n} plants")
+    print(f"  dead times within 1 ms: {dead_ok}/{n} plants (worst {1e3 * worst_dead:.3f} ms)")
     print(f"  95 % intervals covering the truth: {covered}/{compared} = {100 * covered / compared:.1f} % (goal >= 90 %)")
     return 0 if within == n and dead_ok == n and covered >= 0.9 * compared else 1
 
