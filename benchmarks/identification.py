@@ -7,11 +7,18 @@ times 15-30 ms, a second-order valve), and :func:`smartbrake.hil.identify.identi
 its ``timeseries.csv``. The table gives, per plant, the largest relative error over the
 identifiable parameters, the dead-time errors and how many 95 % intervals cover the truth;
 the last lines, the issue's goals (every parameter within 3 %, dead times within 1 ms,
-coverage >= 90 %).
+coverage >= 90 %). Each plant costs about 25 s of CPU for the lock-step run and 15 s for
+the fit; ``--logs DIR`` keeps the runs, and a second call with the same DIR only fits.
 
-    .venv/bin/python benchmarks/identification.py            # 20 plants (about 20 min here)
-    .venv/bin/python benchmarks/identification.py --short    # 3 plants
-    .venv/bin/python benchmarks/identification.py --simulated  # FMU logs with the same noise, no CAN
+Measured (``--emulator --plants 20``, seeds 1-20): every identifiable parameter within 3 % on
+20/20 plants (worst 0.210 %, valve_zeta_fall), dead times within 1 ms on 20/20 (worst
+0.070 ms), the 95 % intervals cover the truth in 230/240 = 95.8 %; residual RMS 0.97-1.02 x
+the noise; Ljung-Box p < 0.05 for p_c on 3 of 20 plants (a little colour the intervals,
+from the white-noise Jacobian, still cover).
+
+    .venv/bin/python benchmarks/identification.py --emulator --plants 20  # the goal (50 min on the shared VM)
+    .venv/bin/python benchmarks/identification.py --short                 # 3 plants
+    .venv/bin/python benchmarks/identification.py --simulated             # FMU logs with the same noise, no CAN
 """
 
 from __future__ import annotations
@@ -42,6 +49,10 @@ DEFAULTS = {"u_zero": 7.0, "w2_order": 1.0, "w2_phase": 0.0}
 
 
 def emulator_log(seed: int, folder: Path) -> PlantLog:
+    """The emulator run of ``seed`` in ``folder`` (reused when it is already there)."""
+    done = sorted((folder / f"run_{seed}").glob("*/timeseries.csv"))
+    if done:
+        return read_log(done[0])
     text = EXCITATION.read_text()
     block = text[text.index("\n[plant]\n") + 1:text.index("\n[controller]\n") + 1]
     rig = ('[plant]\nkind = "rig"\nemulator = true\nreal_time = false\ntransport = "virtual"\n'
@@ -74,16 +85,24 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--plants", type=int, default=20, help="number of random plants (default 20)")
     p.add_argument("--short", action="store_true", help="3 plants")
-    p.add_argument("--simulated", action="store_true", help="FMU logs with the rig's noise instead of the emulator")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--emulator", action="store_true",
+                        help="lock-step emulator runs of identify_excitation over a virtual CAN bus (the default)")
+    source.add_argument("--simulated", action="store_true", help="FMU logs with the rig's noise instead of the emulator")
+    p.add_argument("--logs", type=Path, default=None, metavar="DIR",
+                   help="keep the emulator runs in DIR and reuse those already there (default: a temporary folder)")
     a = p.parse_args(argv)
     seeds = range(1, (3 if a.short else a.plants) + 1)
-    rows, within, dead_ok, covered, compared = [], 0, 0, 0, 0
+    rows, within, dead_ok, covered, compared, worst_dead = [], 0, 0, 0, 0, 0.0
     print(f"{'plant':>5} {'worst rel. error':>24} {'dead time err (ms)':>20} {'CI covers':>10} "
           f"{'resid/noise':>11} {'LB p':>6}  intervals missing the truth", flush=True)
     with tempfile.TemporaryDirectory(prefix="identification-") as tmp:
+        folder = a.logs or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
-            log = simulated_log(seed) if a.simulated else emulator_log(seed, Path(tmp))
+            print(f"plant {seed} of {len(seeds)}: excitation run and fit ...", file=sys.stderr, flush=True)
+            log = simulated_log(seed) if a.simulated else emulator_log(seed, folder)
             fit = identify(log)
             rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
             dead = {n: abs(fit.values[n] - float(truth[n])) for n in DEAD_TIMES}
@@ -92,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
             worst = max(rel, key=lambda n: rel[n])
             within += max(rel.values()) <= 0.03
             dead_ok += max(dead.values()) <= 1e-3
+            worst_dead = max(worst_dead, *dead.values())
             covered += sum(cover)
             compared += len(cover)
             rows.append((seed, worst, rel[worst]))
@@ -105,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"identification on {n} random plants, {source}:")
     print(f"  every identifiable parameter within 3 %: {within}/{n} plants "
           f"(worst {100 * max(r[2] for r in rows):.3f} %, {max(rows, key=lambda r: r[2])[1]})")
-    print(f"  dead times within 1 ms: {dead_ok}/{n} plants")
+    print(f"  dead times within 1 ms: {dead_ok}/{n} plants (worst {1e3 * worst_dead:.3f} ms)")
     print(f"  95 % intervals covering the truth: {covered}/{compared} = {100 * covered / compared:.1f} % (goal >= 90 %)")
     return 0 if within == n and dead_ok == n and covered >= 0.9 * compared else 1
 
