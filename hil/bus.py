@@ -44,15 +44,23 @@ from smartbrake.errors import BusError
 from smartbrake.hil.make_dbc import BITRATE
 
 
-class _SplitFrameNotice(logging.Filter):
-    """python-can's socketcand client warns whenever a frame arrives split across two TCP
-    reads, which is normal on a stream socket; it then waits for the rest, losing nothing."""
+class _SocketcandNotices(logging.Filter):
+    """Two kinds of python-can socketcand log records that would reach the user's terminal
+    (through logging's last-resort handler) with nothing to act on:
+
+    * the warning whenever a frame arrives split across two TCP reads, which is normal on a
+      stream socket; the client then waits for the rest, losing nothing;
+    * the error logged (with a formatted Python traceback in its text) just before it raises
+      ``CanError("Failed to receive: ...")``: the exception carries the same error, and the rig
+      slot reports it as one line (:func:`error_text`) on its way into the safe state.
+    """
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return not record.getMessage().startswith("Got incomplete message")
+        text = record.getMessage()
+        return not (text.startswith("Got incomplete message") or text.startswith("Failed to receive"))
 
 
-logging.getLogger("can.interfaces.socketcand.socketcand").addFilter(_SplitFrameNotice())
+logging.getLogger("can.interfaces.socketcand.socketcand").addFilter(_SocketcandNotices())
 
 #: How long the socketcand port probe waits for the server to accept [s].
 PROBE_TIMEOUT_S = 1.0
