@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import ctypes
 import math
-import os
 import subprocess
 import sys
 import tempfile
@@ -27,9 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from bench_master import harness  # fmu_cost.c compiled, both harness prototypes declared
+
 from smartbrake.fmu_src import build as fmu_build
 
-HARNESS = Path(__file__).with_name("fmu_cost.c")
 STEP = 1e-3
 BRAKE = 28116.2  # N.m, NREL 5-MW ServoDyn HSSBrTqF
 RAMP = 0.6  # s, HSSBrDT
@@ -47,18 +47,6 @@ def library(work: Path, extra: tuple[str, ...]) -> tuple[bytes, bytes, list[int]
     subprocess.run(cmd, check=True)
     vrs = {v.name: v.vr for v in table.variables}
     return str(out).encode(), table.guid.encode(), [vrs[n] for n in (*INPUTS, *OUTPUTS)]
-
-
-def harness(work: Path) -> ctypes.CDLL:
-    lib = work / "fmu_cost.so"
-    subprocess.run([os.environ.get("CC", "cc"), "-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
-                    str(HARNESS), "-o", str(lib), "-ldl"], check=True)
-    dll = ctypes.CDLL(str(lib))
-    dll.sb_drivetrain_cost.restype = ctypes.c_int
-    dll.sb_drivetrain_cost.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_long,
-                                       ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
-                                       ctypes.POINTER(ctypes.c_double)]
-    return dll
 
 
 def run(dll: ctypes.CDLL, lib: tuple[bytes, bytes, list[int]], n: int) -> tuple[float, np.ndarray]:

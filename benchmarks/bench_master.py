@@ -149,6 +149,10 @@ def harness(work: Path) -> ctypes.CDLL:
     dll.sb_fmu_cost.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p,
                                 ctypes.POINTER(ctypes.c_uint), ctypes.c_int, ctypes.c_long, ctypes.c_double,
                                 ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)]
+    dll.sb_drivetrain_cost.restype = ctypes.c_int
+    dll.sb_drivetrain_cost.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_long,
+                                       ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
+                                       ctypes.POINTER(ctypes.c_double)]
     return dll
 
 
