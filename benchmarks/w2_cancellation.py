@@ -344,14 +344,16 @@ def compare_designs(fmu_dir: Path) -> None:
 
 #: Goals of the adaptive canceller (ratio mode 2 / mode 1; issue 15).
 ADAPTIVE_GOALS = {"paper design, +-30 % corner": 0.2, "paper design, rig-fit plant": 0.2,
-                  "rig-fit design, rig-fit plant": 0.1, "paper design, nominal": 0.01}
+                  "rig-fit design, rig-fit plant": 0.1, "paper design, nominal": 0.01,
+                  "rig-fit design, paper's plant": 1.0}
 #: Convergence: a change at CHANGE_AT s, the residual then measured over sliding windows.
 CHANGE_AT = 3.0
 CONVERGENCE_GOAL = 1.0
 
 
 def adaptive_cases() -> list[Case]:
-    """The rows of the adaptive goals: nominal, the 8 corners, the rig-fit plant with both designs."""
+    """The rows of the adaptive goals: nominal, the 8 corners, the rig-fit plant with both designs, and
+    the rig-fit design on the paper's plant (a design that fits nothing)."""
     cases = [Case("paper design, nominal", "nominal", rpm, {}) for rpm in (200.0, 400.0)]
     for rpm in (200.0, 400.0):
         for plant in corner_plants():
@@ -360,6 +362,8 @@ def adaptive_cases() -> list[Case]:
     rig = rig_fit_parameters()
     cases += [Case("paper design, rig-fit plant", "rig-fit", rpm, rig) for rpm in (200.0, 400.0)]
     cases += [Case("rig-fit design, rig-fit plant", "rig-fit", rpm, rig, rig_fit_controller()) for rpm in (200.0, 400.0)]
+    # a design that fits nothing: never worse than mode 1 (goal 1.0)
+    cases += [Case("rig-fit design, paper's plant", "nominal", rpm, {}, rig_fit_controller()) for rpm in (200.0, 400.0)]
     return cases
 
 
@@ -399,16 +403,17 @@ def convergence_rows(fmu_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
-#: The adaptive variants compared: the default (the design's kappa, w2 only), the phase
-#: search, and the phase search with the 2x harmonic.
+#: The adaptive variants compared: the design's kappa (per-tick Newton steps, w2 only), the
+#: online identification of the loop's response (windows, secant), and it with the 2x harmonic.
 ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
-    "default: the design's kappa (adapt_id_dwell 0)": {},
-    "phase search (adapt_id_dwell 0.5 s)": {"adapt_id_dwell": 0.5},
-    "phase search + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.5, "adapt_harmonics": 2},
+    "design's kappa (adapt_id_dwell 0)": {"adapt_id_dwell": 0.0},
+    "identification (adapt_id_dwell 0.15 s, adapt_id_e_ok 0.01)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01},
+    "identification + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01,
+                                                         "adapt_harmonics": 2},
 }
 #: The variant the convergence rows run.
-SEARCH = "phase search (adapt_id_dwell 0.5 s)"
-#: Simulated time of the adaptive table's runs (s): the phase search may need a few windows.
+SEARCH = "identification (adapt_id_dwell 0.15 s, adapt_id_e_ok 0.01)"
+#: Simulated time of the adaptive table's runs (s): the identification needs a few windows.
 ADAPTIVE_DURATION = 6.0
 
 
@@ -519,7 +524,7 @@ def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
                 flag = "FAIL"
             print(f"  {case.group:<30} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
                   f"{goal:6.2f}  {flag}")
-    print(f"\nconvergence (phase search): time after the change until the residual stays within 2x its final value "
+    print(f"\nconvergence (identification): time after the change until the residual stays within 2x its final value "
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under 2 % of mode 1's counts as 2 %):")
     for row in convergence_rows(fmu_dir):
         flag = "pass" if row["settle"] <= CONVERGENCE_GOAL else "FAIL"

@@ -113,46 +113,38 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
-8. **Online identification of the loop's response: a phase search** (``adapt_id_*``). The
-   guard keeps a design that does not fit the plant from doing harm, but then it cancels
-   nothing: the paper design on the rig-fit plant at 400 rpm is 0.999 x mode 1's residual,
-   because there the loop's ``kappa`` is about 160 degrees from the design's and the Newton
-   step of 4 drives ``c`` away from the correction that cancels. The Newton step converges
-   for any phase error of ``kappa`` below 90 degrees, so what must be identified online is
-   only which quadrant the loop's response lies in: ``rho = kappa_loop / kappa_design`` is
-   searched among the four candidates 1, -1, j, -j (every true phase is within 45 degrees
-   of one of them), in that order (a sign error is the likely failure). The residual
-   phasor ``E`` is averaged over windows of ``adapt_id_dwell`` (every tick with a w2 worth
-   judging, saturated or not); the start's first window is not judged, each candidate's
-   first window is its reference. A candidate is rejected at the end of a window where
-   the mean ``|E|`` is above ``adapt_id_e_ok`` and has not fallen to 0.9 x the last
-   window's; a candidate that has halved its residual is kept until the residual grows to
-   twice its best (a plant that changed). When the w2 frequency or the reference moves by
-   ``guard_rearm`` (relative) the search judges afresh: the next window is the change's
-   transient, the one after it the reference. A rejected candidate's ``c``
-   goes back to its value where that candidate took over, so a wrong guess costs one or
-   two windows of a residual growing from there. The guard (7) trips on trouble only once
-   the search has rejected three candidates since the operating point was new: never worse
-   than mode 1, after the search has had its chance. Measured (``benchmarks/w2_cancellation.py
-   --adaptive``, 6-s runs): the rig-fit plant at 400 rpm with the paper design from 0.999 to
-   0.181; the design's plant and the +-30 % corners where cancelling is possible unchanged.
-   It is off by default (``adapt_id_dwell = 0``): while it searches the guard waits, so a
-   design that fits nothing (the rig-fit design on the paper's plant at 400 rpm) is 1.42 x
-   mode 1 after 4 s instead of 1.00, and the guard's fade-out and re-arm test changes.
+8. **Online identification of the loop's response** (``adapt_id_*``; off by default,
+   ``adapt_id_dwell = 0``: per-tick Newton steps with the design's ``kappa``). The guard keeps a
+   design that does not fit the plant from doing harm, but then it cancels nothing: the paper
+   design on the rig-fit plant at 400 rpm is 0.999 x mode 1's residual, because there the
+   loop's ``kappa`` is about 160 degrees from the design's. The residual phasor is affine in
+   the correction, ``E(x) = E0 + kappa x`` (``loop_residual``: to 1e-15), for ``x = c`` and for
+   each harmonic's ``x = U_h`` (9) alike. So ``x`` is held over windows of whole w2 periods (at
+   least ``adapt_id_dwell``, after :data:`ID_SETTLE` tracking-filter time constants), each
+   window's mean ``E`` is a point, and a secant through the last two points gives ``kappa``
+   (the design's until one does; only from steps whose effect is above ``adapt_id_e_ok``).
+   ``E0``, mode 1's residual at this operating point, is measured at ``x = 0`` or extrapolated;
+   the fundamental's first move from a residual above ``guard_e_max`` is ``c = 0``, which is
+   mode 1 and measures it. ``x`` then steps from the best point to ``x - E / kappa``; a step
+   that does not improve on the best halves the next one, and after :data:`ID_FAILS` such
+   steps ``x`` stays at the best point (mode 1 if nothing was better), as it does once the
+   best window is below ``adapt_id_e_ok``. A window whose cancellation the valve limited more
+   than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known
+   (no windup: the k_dc x 0.7 corners), goes halfway back to the best point, or to it at once
+   when it was worse than :data:`ID_MARGIN` ``|E0|``. A move of the operating point by
+   ``guard_rearm`` starts afresh (``kappa`` kept unless the w2 frequency moved by more than
+   :data:`ID_MOVED`). With the identification the guard's saturation trip (7) is off: the
+   comparison with the measured mode-1 level is the guard. Measured
+   (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
+   plant at 400 rpm from 0.999 to 0.15 x mode 1, a design that fits nothing (the rig-fit
+   design on the paper's plant at 400 rpm: 2.2 x mode 1 with ``c = 1``) 0.003.
 
-   Why this and not the standard alternatives, both tried here: an LMS/RLS estimate of the
-   complex ``kappa`` from the adaptation's own movement of ``c`` (FxLMS with online
-   secondary-path modelling, no probe) is biased to uselessness in this closed loop: ``c``
-   is driven by the same residual it is regressed against, and on the rig-fit plant at 400
-   rpm the valve saturates a quarter of the time, so the estimate of ``rho`` wandered over
-   every quadrant. With a rotating probe on ``c`` (Eriksson's auxiliary-noise method in
-   phasors, or a harmonic extremum-seeking dither) the probe must be slower than the
-   tracking filter (10 1/s) to measure the response ``c`` has when it moves slowly, the one
-   the Newton step needs; at a useful probe rate (4 rad/s) it identified ``rho`` about 1.8
-   where the slow response is about -1, and the probe stays in the residual. The four-candidate
-   search needs no excitation beyond the adaptation itself, its verdict (the residual fell
-   or it did not) is the quantity the goal is about, and it cannot mis-identify by bias.
-   ``adapt_id_dwell = 0`` is the design's ``kappa`` alone.
+   Why windows and not the standard alternatives, tried here before: an LMS/RLS estimate of
+   the complex ``kappa`` from the per-tick adaptation's own movement of ``c`` (FxLMS with online
+   secondary-path modelling) is biased to uselessness in this closed loop, since ``c`` is driven
+   by the same residual it is regressed against; a rotating probe on ``c`` must be slower than
+   the tracking filter and stays in the residual. A window at a constant ``x`` measures the
+   steady response the step needs, with no excitation beyond the steps themselves.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
@@ -162,15 +154,15 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``eps_h = 2 e conj(z^h) / |q|`` and ``U_h <- U_h - mu |q| eps_h / (rho_h G_h)``:
    ``G_h`` is the nominal closed-loop response of p_c to a valve input at ``h omega``
    (state feedback and dead time; the estimator gets ``u_h`` with the dead time, as the
-   cancelling part of the fundamental, so it predicts its effect), and ``rho_h`` is
-   searched exactly as ``rho`` (8), on ``eps_h``. ``|U_h| <= adapt_harm_u_max``; the headroom
+   cancelling part of the fundamental, so it predicts its effect); with the identification
+   (8) ``U_h`` steps by its own secant on ``eps_h``, ``G_h / |q|`` the prior. ``|U_h| <= adapt_harm_u_max``; the headroom
    shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
 
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
     data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).
     While it is above the bound the measurements are not news: the estimator predicts
     without correcting, the tracking filter predicts, and the monitors, the phase
-    search, the adaptation and the guard hold their state; the cancellation goes
+    identification, the adaptation and the guard hold their state; the cancellation goes
     on from the predicted oscillator. When fresh feedback returns the estimator corrects
     from where the prediction is, with the adapted ``c`` and ``U_h`` of before.
 
@@ -224,18 +216,24 @@ DEFAULT_GUARD_REARM = 0.1
 DEFAULT_ADAPT_HARMONICS = 1
 #: Fixed in the C FMU (model.h MAX_HARM).
 MAX_HARMONICS = 3
-#: The phase search (module docstring, 8): window (s; 0: none) and the mean residual phasor
-#: (relative to the w2 amplitude) below which no candidate is rejected.
+#: The identification of the loop's response (module docstring, 8): the shortest measuring
+#: window (s; whole w2 periods; 0: none, the design's kappa with per-tick Newton steps), and the
+#: mean residual phasor (relative to the w2 amplitude) at which a harmonic is left alone.
 DEFAULT_ADAPT_ID_DWELL = 0.0
 DEFAULT_ADAPT_ID_E_OK = 0.05
-#: The candidates for rho in the order tried (model.c ID_RHO), and the fall of the residual a
-#: window must show (model.c ID_FALL).
-ID_RHO: tuple[tuple[float, float], ...] = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
-ID_FALL = 0.9
-#: A candidate that halves its residual is kept until it lets it grow to twice its best
-#: (model.c ID_OK, ID_WORSE).
-ID_OK = 0.5
-ID_WORSE = 2.0
+#: model.c's constants of the identification: a window settles ID_SETTLE tracking-filter time
+#: constants before it measures; a point with |E| above ID_MARGIN |E0| + adapt_id_e_ok is worse
+#: than mode 1; after ID_FAILS such steps in a row x stays at the best point; a move of the w2
+#: frequency by more than ID_MOVED (relative) forgets kappa; |c - 1| stays within ID_BOUND
+#: adapt_c_max (the guard trips at it); a window has at most ID_MAX_LEN ticks.
+ID_SETTLE = 1.0
+ID_MARGIN = 1.1
+ID_FAILS = 3
+ID_MOVED = 0.25
+ID_BOUND = 0.99
+ID_MAX_LEN = 1e9
+#: 2 pi as model.c's TWO_PI.
+TWO_PI = 2.0 * 3.14159265358979323846
 #: The guard's monitor of the residual phasor takes ``|E|`` of at most this (model.c GUARD_E_CLIP):
 #: a start or a reference step is a transient the guard must not trip on.
 GUARD_E_CLIP = 2.0

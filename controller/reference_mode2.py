@@ -73,12 +73,13 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``u_h = sg Re(U_h z^h)`` added to ``u_ff`` and to the delayed part ``u_La``, the shrink
     of (f) on ``|u_L + j u_q| + sum sg |U_h|``; in (g), after ``c``, each ``U_h`` takes its
     Newton step with :meth:`Mode2Reference.loop_response` at ``h omega``;
-(j) the phase search (cancellation docstring, 8; :class:`PhaseSearch`) after the steps of
-    (g) and (i), on every tick of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard
-    trips only once it has rejected three candidates.
+(j) with ``adapt_id_dwell > 0`` the identification (cancellation docstring, 8;
+    :meth:`Mode2Reference._window`, :class:`LoopIdentifier`) instead of the per-tick steps of
+    (g) and (i), on every tick of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard's
+    saturation trip is off then.
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
-``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, every search at its first candidate.
+``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, no identified point.
 """
 
 from __future__ import annotations
@@ -87,7 +88,8 @@ import math
 
 import numpy as np
 
-from .cancellation import ADAPT_HOLD, GUARD_E_CLIP, GUARD_SETTLE, ID_FALL, ID_OK, ID_RHO, ID_WORSE, MAX_HARMONICS, Mode2Design, oscillator
+from .cancellation import (ADAPT_HOLD, GUARD_E_CLIP, GUARD_SETTLE, ID_BOUND, ID_FAILS, ID_MARGIN, ID_MAX_LEN, ID_MOVED,
+                           ID_SETTLE, TWO_PI,                            MAX_HARMONICS, Mode2Design, oscillator)
 from .filter import SosFilter
 
 Cplx = tuple[float, float]
@@ -106,63 +108,88 @@ def _f(M: np.ndarray) -> list:
     return np.asarray(M, dtype=float).tolist()
 
 
-class PhaseSearch:
-    """The phase search of one harmonic (model.c ``search_step``; cancellation docstring, 8)."""
+class LoopIdentifier:
+    """The online identification of one harmonic's loop response (model.c ``id_point``;
+    cancellation docstring, 8): points ``(x, E)`` of windows at a constant ``x`` (``c`` or
+    ``U_h``), a secant for ``kappa``, ``E0`` measured at ``x = 0`` or extrapolated."""
 
-    def __init__(self, start: tuple[float, float]) -> None:
-        self.sum = [0.0, 0.0]
-        self.prev = -2.0  # -2: the start's window, not judged; -1: a candidate's first window
-        self.best = 0.0
-        self.start = list(start)
-        self.n = 0
-        self.cand = 0
-        self.ok = False
-        self.tried = 0
+    def __init__(self) -> None:
+        self.kap: Cplx = (0.0, 0.0)
+        self.kknown = False
+        self.e0: Cplx = (0.0, 0.0)
+        self.px: Cplx = (0.0, 0.0)
+        self.pe: Cplx = (0.0, 0.0)
+        self.bx: Cplx = (0.0, 0.0)
+        self.be: Cplx = (0.0, 0.0)
+        self.restart(True)
 
-    def restart(self) -> None:
-        """A new operating point: the next window is a transient, the one after it the reference."""
-        self.prev = -2.0
-        self.ok = False
-        self.tried = 0
-        self.n = 0
-        self.sum = [0.0, 0.0]
+    def restart(self, far_away: bool) -> None:
+        """Forget the points of the last operating point (``kappa`` too if ``far_away``)."""
+        self.have = 0
+        self.e0known = 0  # 1: measured at x = 0; 2: extrapolated by the secant
+        self.best = math.inf
+        self.bx = (0.0, 0.0)  # the fallback before any point: mode 1
+        self.fails = 0
+        if far_away:
+            self.kknown = False
 
-    @property
-    def rho(self) -> Cplx:
-        """The candidate for rho in use."""
-        return ID_RHO[self.cand]
-
-    def step(self, E: Cplx, n_win: int, e_ok: float, x: list[float]) -> None:
-        """Sum ``E``; at a window's end judge the candidate and maybe reject it (``x`` back in place)."""
-        self.sum[0] = self.sum[0] + E[0]
-        self.sum[1] = self.sum[1] + E[1]
-        self.n = self.n + 1
-        if self.n < n_win:
-            return
-        mag = math.sqrt(self.sum[0] * self.sum[0] + self.sum[1] * self.sum[1]) / float(self.n)
-        if self.prev < -1.5:
-            self.prev = -1.0
-        elif self.prev < 0.0:
-            self.prev = mag
-            self.best = mag
+    def point(self, E: Cplx, prior: Cplx, e_ok: float, e_max: float, limited: bool, fundamental: bool, ctr: Cplx,
+              rad: float, x: list[float]) -> None:
+        """A window's point ``(x, E)``; ``x`` takes the next value in place."""
+        mag = math.sqrt(E[0] * E[0] + E[1] * E[1])
+        known_before = self.kknown
+        if x[0] == 0.0 and x[1] == 0.0:  # nothing cancelled: mode 1's residual
+            self.e0 = E
+            self.e0known = 1
+        if not self.kknown:
+            self.kap = prior
+        if self.have > 0:
+            dE = (E[0] - self.pe[0], E[1] - self.pe[1])
+            dx = (x[0] - self.px[0], x[1] - self.px[1])
+            kd = _cmul(self.kap, dx)
+            if dE[0] * dE[0] + dE[1] * dE[1] > e_ok * e_ok and kd[0] * kd[0] + kd[1] * kd[1] > e_ok * e_ok:
+                self.kap = _cdiv(dE, dx)
+                self.kknown = True
+        kap = self.kap
+        if self.e0known != 1 and self.kknown:
+            d = _cmul(kap, (x[0], x[1]))
+            self.e0 = (E[0] - d[0], E[1] - d[1])
+            self.e0known = 2
+        worse = bool(self.e0known) and mag > ID_MARGIN * math.sqrt(self.e0[0] * self.e0[0] + self.e0[1] * self.e0[1]) + e_ok
+        improved = not limited and mag < self.best
+        at_best = x[0] == self.bx[0] and x[1] == self.bx[1] and self.have > 0
+        if improved or (not limited and at_best):
+            self.best = mag  # a better point, or the best one measured again
+            self.bx = (x[0], x[1])
+            self.be = E
+        if improved:
+            self.fails = 0
+        elif known_before and not at_best:
+            self.fails = self.fails + 1  # a step that did not help
+        self.px = (x[0], x[1])
+        self.pe = E
+        self.have = self.have + 1
+        if (self.have > 0 and (self.best <= e_ok or self.fails >= ID_FAILS)) or (limited and worse):
+            x[0], x[1] = self.bx
+        elif fundamental and not self.kknown and self.e0known != 1 and mag > e_max:
+            x[0], x[1] = 0.0, 0.0  # the fundamental, a residual above guard_e_max: measure mode 1's first
+        elif limited and self.best == math.inf:
+            pass  # the valve limits the cancellation, no better point known: x holds (no windup)
+        elif limited:  # halfway back to the best point
+            x[0] = 0.5 * (x[0] + self.bx[0])
+            x[1] = 0.5 * (x[1] + self.bx[1])
         else:
-            if mag < ID_OK * self.best:
-                self.ok = True
-            if mag > e_ok and (mag > ID_WORSE * self.best if self.ok else mag > ID_FALL * self.prev):
-                self.cand = (self.cand + 1) % 4
-                self.ok = False
-                if self.tried < 3:
-                    self.tried = self.tried + 1
-                x[0], x[1] = self.start
-                self.prev = -1.0
-            else:
-                self.prev = mag
-                if mag < self.best:
-                    self.best = mag
-        if (self.prev < 0.0 or not self.ok) and (self.prev < 0.0 or mag <= self.best):
-            self.start = [x[0], x[1]]
-        self.sum = [0.0, 0.0]
-        self.n = 0
+            lam = math.ldexp(1.0, -self.fails)
+            st = _cdiv(self.be, kap)
+            d0 = (self.bx[0] - lam * st[0]) - ctr[0]
+            d1 = (self.bx[1] - lam * st[1]) - ctr[1]
+            r2 = d0 * d0 + d1 * d1
+            if r2 > rad * rad:
+                f = rad / math.sqrt(r2)
+                d0 = d0 * f
+                d1 = d1 * f
+            x[0] = ctr[0] + d0
+            x[1] = ctr[1] + d1
 
 
 class Mode2Reference:
@@ -218,7 +245,9 @@ class Mode2Reference:
         self._g_in = float(design.guard_fade_in)
         self._g_rearm = float(design.guard_rearm)
         self._n_h = min(max(int(design.adapt_harmonics), 1), MAX_HARMONICS)
-        self._n_win = math.floor(float(design.adapt_id_dwell) / self._Ts + 0.5)
+        self._dwell = float(design.adapt_id_dwell)
+        self._windows = self._dwell > 0.0 and self._gain > 0.0
+        self._settle_n = math.floor(ID_SETTLE / self._sigma / self._Ts + 0.5) if self._sigma > 0.0 else 0
         self._e_ok = float(design.adapt_id_e_ok)
         self._u_h_max = float(design.adapt_harm_u_max)
         self._age_max = float(design.feedback_age_max)
@@ -255,9 +284,14 @@ class Mode2Reference:
         self.omega = 0.0
         self.u_v = self._u_zero
         self.fresh = True
-        #: per harmonic: the phase search of rho
-        self.search = [PhaseSearch((1.0, 0.0) if k == 0 else (0.0, 0.0)) for k in range(MAX_HARMONICS)]
+        #: per harmonic: the identification of the loop's response (windows shared by all)
+        self.ident = [LoopIdentifier() for _ in range(MAX_HARMONICS)]
+        self.id_n = 0
+        self.id_len = 0
+        self.id_sat = 0
+        self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_op = [0.0, 0.0]
+        self.id_rho: Cplx = (1.0, 0.0)
         #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V)
         self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
 
@@ -425,6 +459,7 @@ class Mode2Reference:
         u_v = min(max(u_v_raw, self._u_v_min), self._u_v_max)
         railed = u_v != u_v_raw
         saturated = limited or railed
+        self._limited = limited
         u_applied = u_v - self._u_zero
         self._slow_prev = u_applied - u_La
         self._buffer[self._head] = u_La
@@ -443,7 +478,7 @@ class Mode2Reference:
 
     def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float,
                saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:
-        """(g), (i), (j) of a tick with fresh feedback: monitors, adaptation, harmonics, phase search, guard."""
+        """(g), (i), (j) of a tick with fresh feedback: monitors, adaptation, harmonics, identification, guard."""
         alpha = 1.0 - math.exp(-self._g_sigma * self._Ts)
         self.sat_f = self.sat_f + alpha * ((1.0 if saturated else 0.0) - self.sat_f)
         if self.mon_t < self._settle:
@@ -472,7 +507,7 @@ class Mode2Reference:
             P0 = P0 + alpha * (pr - P0)
             P1 = P1 + alpha * (pi - P1)
             Q = Q + alpha * (q2 - Q)
-            if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:
+            if not self._windows and not saturated and self._gain > 0.0 and self.hold_t >= self._hold:
                 gs = (self._gain * s) * self.guard
                 k_re, k_im = g["kappa_inv"]
                 E2 = E_re * E_re + E_im * E_im
@@ -480,11 +515,8 @@ class Mode2Reference:
                     fe = 1.0 / math.sqrt(E2)
                     E_re = E_re * fe
                     E_im = E_im * fe
-                rho_re, rho_im = self.search[0].rho
-                ki_re = k_re * rho_re + k_im * rho_im
-                ki_im = k_im * rho_re - k_re * rho_im
-                a = self.a - gs * (E_re * ki_re - E_im * ki_im)
-                b = self.b - gs * (E_re * ki_im + E_im * ki_re)
+                a = self.a - gs * (E_re * k_re - E_im * k_im)
+                b = self.b - gs * (E_re * k_im + E_im * k_re)
                 d_re = a - 1.0
                 d2 = d_re * d_re + b * b
                 if d2 > self._c_max * self._c_max:
@@ -500,25 +532,15 @@ class Mode2Reference:
                     if e2 > 1.0:
                         fe = 1.0 / math.sqrt(e2)
                         eps = (eps[0] * fe, eps[1] * fe)
-                    st = _cdiv(eps, _cmul(self.search[k].rho, G))
+                    st = _cdiv(eps, G)
                     U[0] = U[0] - (gs * qa) * st[0]
                     U[1] = U[1] - (gs * qa) * st[1]
                     ue = U[0] * U[0] + U[1] * U[1]
                     if ue > self._u_h_max * self._u_h_max:
                         f2 = self._u_h_max / math.sqrt(ue)
                         U[0], U[1] = U[0] * f2, U[1] * f2
-            if self._n_win > 0 and self._gain > 0.0:  # the phase search, on every tick with a residual to judge
-                rearm = self._g_rearm
-                if abs(omega - self.id_op[0]) > rearm * self.id_op[0] or abs(r - self.id_op[1]) > rearm * abs(self.id_op[1]):
-                    for search in self.search:  # a new operating point: judged afresh, after its transient
-                        search.restart()
-                    self.id_op = [omega, r]
-                x = [self.a, self.b]
-                self.search[0].step((f * q_re, -f * q_im), self._n_win, self._e_ok, x)
-                self.a, self.b = x
-                for k in range(1, self._n_h):
-                    eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
-                    self.search[k].step(eps, self._n_win, self._e_ok, self.harm_u[k])
+            if self._windows:  # the identification: windows at a constant x (c, U_h)
+                self._window(g, e, omega, r, sg, f, q_re, q_im, qa, zh)
         else:
             P0 = P0 - alpha * P0
             P1 = P1 - alpha * P1
@@ -533,14 +555,11 @@ class Mode2Reference:
                 P0 = P1 = Q = 0.0
                 self.P_f = [0.0, 0.0, 0.0]
                 self.mon_t = 0.0
-                for search in self.search:
-                    search.tried = 0
+                self._id_restart(False)
             d_re = self.a - 1.0
             at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
-            trouble = at_bound or (self.mon_t >= self._settle and self.sat_f > self._g_sat_max and
+            trouble = at_bound or (not self._windows and self.mon_t >= self._settle and self.sat_f > self._g_sat_max and
                                    (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
-            if self._n_win > 0 and self.search[0].tried < 3:  # with the search, once it tried every candidate
-                trouble = False
             if trouble and not self.tripped:
                 self.tripped = True
                 self.trip_omega = omega
@@ -555,6 +574,58 @@ class Mode2Reference:
                 gd = self.guard + (self._Ts / self._g_in if self._g_in > 0.0 else 1.0)
                 self.guard = gd if gd < 1.0 else 1.0
             self.trouble = trouble
+
+    def _id_restart(self, far_away: bool) -> None:
+        self.id_n = 0
+        for ident in self.ident:
+            ident.restart(far_away)
+
+    def _window(self, g: dict[str, list[float]], e: float, omega: float, r: float, sg: float, f: float,
+                q_re: float, q_im: float, qa: float, zh: list[Cplx]) -> None:
+        """The identification's windows (model.c, ``if (windows)``): restarted at a new operating
+        point, none while faded or re-locking; at a window's end each harmonic's point."""
+        rearm = self._g_rearm
+        if abs(omega - self.id_op[0]) > rearm * self.id_op[0] or abs(r - self.id_op[1]) > rearm * abs(self.id_op[1]):
+            self._id_restart(abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0])
+            self.id_op = [omega, r]
+        if sg != 1.0 or self.hold_t < self._hold:
+            self.id_n = 0
+            return
+        if self.id_n == 0:  # a new window: whole w2 periods, at least adapt_id_dwell
+            periods = float(math.ceil(self._dwell * omega / TWO_PI))
+            if periods < 1.0:
+                periods = 1.0
+            n_len = math.floor(periods * TWO_PI / (omega * self._Ts) + 0.5) if omega * self._Ts > 0.0 else math.inf
+            self.id_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
+            self.id_sat = 0
+            self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
+        self.id_n = self.id_n + 1
+        if self.id_n > self._settle_n:
+            S = self.id_sum
+            S[0][0] = S[0][0] + f * q_re
+            S[0][1] = S[0][1] - f * q_im
+            for k in range(1, self._n_h):
+                S[k][0] = S[k][0] + ((2.0 * e) * zh[k][0]) / qa
+                S[k][1] = S[k][1] + (-(2.0 * e) * zh[k][1]) / qa
+            if self._limited:
+                self.id_sat = self.id_sat + 1
+        if self.id_n >= self._settle_n + self.id_len:
+            lim = float(self.id_sat) > self._g_sat_max * float(self.id_len)
+            n = float(self.id_len)
+            for k in range(self._n_h):
+                Ew = (self.id_sum[k][0] / n, self.id_sum[k][1] / n)
+                if k == 0:  # kappa of c: the design's 1 / kappa_inv
+                    kinv = (g["kappa_inv"][0], g["kappa_inv"][1])
+                    x = [self.a, self.b]
+                    self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
+                                        ID_BOUND * self._c_max, x)
+                    self.a, self.b = x
+                    self.id_rho = _cmul(self.ident[0].kap, kinv)
+                else:  # kappa of U_h: the nominal loop's G_h over |q|
+                    G = self.loop_response(float(k + 1) * omega)
+                    self.ident[k].point(Ew, (G[0] / qa, G[1] / qa), self._e_ok, self._g_e_max, lim, False, (0.0, 0.0),
+                                        self._u_h_max, self.harm_u[k])
+            self.id_n = 0
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -573,8 +644,8 @@ class Mode2Reference:
 
     @property
     def kappa_ratio(self) -> complex:
-        """``rho``: the phase candidate of the loop's response to ``c`` over the design's."""
-        return complex(*self.search[0].rho)
+        """``rho``: the identified loop response to ``c`` over the design's (1 until identified)."""
+        return complex(*self.id_rho)
 
     @property
     def harmonic(self) -> complex:

@@ -48,20 +48,6 @@ def _bench():
 bench = _bench()
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(fmu_build) -> Path:
-    """One folder with both FMUs of the session build (the benchmark takes a folder)."""
-    controller = fmu_build("BrakeController")
-    plant = fmu_build("HydraulicBrake")
-    folder = controller.parent / "both"
-    folder.mkdir(exist_ok=True)
-    for src in (controller, plant):
-        dst = folder / src.name
-        if not dst.exists():
-            dst.symlink_to(src)
-    return folder
-
-
 # ---------------------------------------------------------------- design
 
 
@@ -324,7 +310,7 @@ def test_a_speed_ramp_from_standstill(fmu_dir: Path) -> None:
 
 
 def test_closed_loop_ticks_equal_the_python_reference(fmu_dir: Path) -> None:
-    # the FMU in a real closed loop (the rig-fit plant, the paper's design with the phase search
+    # the FMU in a real closed loop (the rig-fit plant, the paper's design with the identification
     # and the 2x harmonic, a speed step and a reference step), then its recorded inputs through
     # the Python reference: the same commands and c tick for tick; c held while the tracking
     # filter re-locked after the speed step, and moved

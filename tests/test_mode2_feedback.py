@@ -86,7 +86,7 @@ def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path) -> No
     np.testing.assert_allclose(got[:, 0], expected[:, 0], rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(got[:, 1:6], expected[:, 1:6], rtol=1e-9, atol=1e-5)
     np.testing.assert_allclose(got[:, 6:], expected[:, 6:], rtol=1e-9, atol=1e-9)
-    # the pieces acted: the search rejected a candidate (these inputs are no plant: the
+    # the pieces acted: the identification moved rho (these inputs are no plant: the
     # residual does not follow c), the harmonic adapted, stale ticks seen
     fresh = got[:, -1]
     assert np.any(got[:, 9] + 1j * got[:, 10] != 1.0)
@@ -94,10 +94,12 @@ def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path) -> No
     assert fresh.min() == 0.0 and np.count_nonzero(fresh == 0.0) == 50 + 4 + 100
 
 
-def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path) -> None:
+@pytest.mark.parametrize("dwell", [0.0, ADAPTIVE["adapt_id_dwell"]], ids=["per-tick", "identification"])
+def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dwell: float) -> None:
     """While the feedback is stale the controller predicts: its command cannot depend on the
-    measurements it was given then, and the adapted state does not move."""
-    m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **ADAPTIVE)
+    measurements it was given then, and the adapted state does not move (per-tick Newton steps
+    with the design's kappa, or the identification's windows)."""
+    m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **{**ADAPTIVE, "adapt_id_dwell": dwell})
     params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("adapt_", "guard_"))}}
     x = _inputs(2700)
     stale = ~(x[:, 4] <= m2.feedback_age_max)
@@ -109,7 +111,7 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path) ->
     window = np.nonzero((np.arange(len(x)) * STEP >= 1.0) & stale)[0][:100]
     held = a[window][:, 7:14]  # c, guard, rho, U_2
     np.testing.assert_array_equal(held, np.broadcast_to(a[window[0] - 1, 7:14], held.shape))
-    assert not np.array_equal(a[window[-1] + 60, 7:9], a[window[0], 7:9])  # and it moves again after
+    assert np.any(a[window[-1] + 1:, 7:9] != a[window[0], 7:9])  # and it moves again after
     # the control of the feedback that is fresh again is not a jump: the command stays in range
     assert np.all((a[:, 0] >= 7.0) & (a[:, 0] <= 10.0))
 

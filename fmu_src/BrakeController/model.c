@@ -12,7 +12,7 @@
  * Mode 0 (open loop) passes u_v_open_loop through and runs the estimator on it.
  *
  * Mode 2 cancels the brake-disc disturbance w2 (controller.cancellation; its docstring's items
- * 8-10: the phase search of the loop's response, harmonics, stale feedback): per tick the
+ * 8-10: the online identification of the loop's response, harmonics, stale feedback): per tick the
  * estimator model is scheduled at omega = w2_order |shaft_speed| (oscillator block exact,
  * w2 coupling and L_c interpolated on the sched_* parameters), the estimator input is the
  * applied input delayed by the dead time D, and
@@ -99,10 +99,6 @@ static double clamp(double x, double lo, double hi) {
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
-/* The candidates for rho, the loop's response at a harmonic over the design's, in the order
- * tried: the design, its opposite, and the two quadratures (controller.cancellation, 8). */
-static const double ID_RHO[4][2] = {{1.0, 0.0}, {-1.0, 0.0}, {0.0, 1.0}, {0.0, -1.0}};
-
 static void publish(ModelInstance *m) {
     const ModelState *s = &m->v.model;
     R(m, p_c_hat) = s->x_hat[0] * MPA;
@@ -114,8 +110,8 @@ static void publish(ModelInstance *m) {
     R(m, w2_correction_im) = s->c_im;
     R(m, w2_tracked) = s->wf[0] * MPA;
     R(m, w2_guard) = s->guard;
-    R(m, w2_kappa_ratio_re) = ID_RHO[s->id_cand[0]][0];
-    R(m, w2_kappa_ratio_im) = ID_RHO[s->id_cand[0]][1];
+    R(m, w2_kappa_ratio_re) = s->id_rho[0];
+    R(m, w2_kappa_ratio_im) = s->id_rho[1];
     R(m, w2_harmonic2_re) = s->harm_u[1][0];
     R(m, w2_harmonic2_im) = s->harm_u[1][1];
 }
@@ -192,51 +188,126 @@ static cplx cdiv(cplx a, cplx b) {
     return out;
 }
 
-#define ID_FALL 0.9  /* a candidate's window must bring the residual below this times the last one's */
-#define ID_OK 0.5    /* a candidate that halves its residual is kept ... */
-#define ID_WORSE 2.0 /* ... until it lets it grow to twice its best */
 #define GUARD_E_CLIP 2.0 /* the guard's monitor takes a residual phasor |E| of at most this */
 #define GUARD_SETTLE 1.0 /* ... and judges saturation after this many of its time constants */
 #define ADAPT_HOLD 2.0   /* c and U_h adapt this many tracking-filter time constants after a change */
+#define TWO_PI (2.0 * 3.14159265358979323846)
+#define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
+#define ID_MARGIN 1.1    /* a point with |E| above this times |E0| (plus adapt_id_e_ok) is worse than mode 1 */
+#define ID_FAILS 3       /* after this many such steps in a row, x stays at the best point */
+#define ID_MOVED 0.25    /* a move of the w2 frequency by more than this (relative) forgets kappa */
+#define ID_MAX_LEN 1e9   /* ticks: the longest window (a w2 frequency near 0 with adapt_omega_min = 0) */
+#define ID_BOUND 0.99    /* the identification keeps |c - 1| within this times adapt_c_max (the guard trips at it) */
 
-/* The phase search of harmonic k: sum the residual phasor (E, or eps_h) over a window of n_win
- * adaptation ticks; at its end, a candidate that has not reduced the residual (by ID_FALL per
- * window), or that has since let it grow above twice its best, with the residual above e_ok,
- * is rejected: the next candidate, and x (c or U_h) back to its value at the window's start. */
-static void search_step(ModelState *s, int k, cplx E, long n_win, double e_ok, double x[2]) {
-    double mag;
-    s->id_sum[k][0] = s->id_sum[k][0] + E.re;
-    s->id_sum[k][1] = s->id_sum[k][1] + E.im;
-    s->id_n[k] = s->id_n[k] + 1;
-    if (s->id_n[k] < n_win) return;
-    mag = sqrt(s->id_sum[k][0] * s->id_sum[k][0] + s->id_sum[k][1] * s->id_sum[k][1]) / (double)s->id_n[k];
-    if (s->id_prev[k] < -1.5) { /* the first window: the start's transient, not judged */
-        s->id_prev[k] = -1.0;
-    } else if (s->id_prev[k] < 0.0) { /* a candidate's first window: its reference */
-        s->id_prev[k] = mag;
-        s->id_best[k] = mag;
+static double cabs2(cplx a) {
+    return a.re * a.re + a.im * a.im;
+}
+
+/* The identification forgets the points of the last operating point; kappa too if far_away. */
+static void id_restart(ModelState *s, int far_away) {
+    int k;
+    s->id_n = 0;
+    for (k = 0; k < MAX_HARM; k++) {
+        s->id_have[k] = 0;
+        s->id_e0known[k] = 0;
+        s->id_best[k] = HUGE_VAL;
+        s->id_bx[k][0] = s->id_bx[k][1] = 0.0; /* the fallback before any point: mode 1 */
+        s->id_fails[k] = 0;
+        if (far_away) s->id_kknown[k] = 0;
+    }
+}
+
+/* One point (x, E) of harmonic k at a window's end (controller.cancellation, 8): the secant
+ * through the last point gives kappa (the design's, prior, until one does), E0 is measured at
+ * x = 0 or extrapolated, and x steps to the best point's -E/kappa (the fundamental's first
+ * step, from a residual above e_max, is x = 0, mode 1, which measures E0); a step that did not
+ * improve on the best point halves the next one, and after ID_FAILS in a row x stays at the best
+ * point. A window the valve limited is no step: x holds, or goes halfway back to the best point,
+ * or to it at once if worse than mode 1. x stays within rad of ctr. */
+static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, double e_max, int limited,
+                     const double ctr[2], double rad, double x[2]) {
+    cplx xp, kap, d;
+    double mag = sqrt(cabs2(E));
+    int known_before = s->id_kknown[k], worse, improved, at_best;
+    xp.re = x[0];
+    xp.im = x[1];
+    if (x[0] == 0.0 && x[1] == 0.0) { /* nothing cancelled: this is mode 1's residual */
+        s->id_e0[k][0] = E.re;
+        s->id_e0[k][1] = E.im;
+        s->id_e0known[k] = 1;
+    }
+    if (!s->id_kknown[k]) {
+        s->id_kap[k][0] = prior.re;
+        s->id_kap[k][1] = prior.im;
+    }
+    if (s->id_have[k] > 0) { /* the secant, where the step was worth measuring */
+        cplx dE, dx;
+        dE.re = E.re - s->id_pe[k][0];
+        dE.im = E.im - s->id_pe[k][1];
+        dx.re = xp.re - s->id_px[k][0];
+        dx.im = xp.im - s->id_px[k][1];
+        kap.re = s->id_kap[k][0];
+        kap.im = s->id_kap[k][1];
+        if (cabs2(dE) > e_ok * e_ok && cabs2(cmul(kap, dx)) > e_ok * e_ok) {
+            kap = cdiv(dE, dx);
+            s->id_kap[k][0] = kap.re;
+            s->id_kap[k][1] = kap.im;
+            s->id_kknown[k] = 1;
+        }
+    }
+    kap.re = s->id_kap[k][0];
+    kap.im = s->id_kap[k][1];
+    if (s->id_e0known[k] != 1 && s->id_kknown[k]) {
+        d = cmul(kap, xp);
+        s->id_e0[k][0] = E.re - d.re;
+        s->id_e0[k][1] = E.im - d.im;
+        s->id_e0known[k] = 2;
+    }
+    worse = s->id_e0known[k] &&
+            mag > ID_MARGIN * sqrt(s->id_e0[k][0] * s->id_e0[k][0] + s->id_e0[k][1] * s->id_e0[k][1]) + e_ok;
+    improved = !limited && mag < s->id_best[k];
+    at_best = x[0] == s->id_bx[k][0] && x[1] == s->id_bx[k][1] && s->id_have[k] > 0;
+    if (improved || (!limited && at_best)) {
+        s->id_best[k] = mag; /* a better point, or the best one measured again */
+        s->id_bx[k][0] = x[0];
+        s->id_bx[k][1] = x[1];
+        s->id_be[k][0] = E.re;
+        s->id_be[k][1] = E.im;
+    }
+    if (improved) s->id_fails[k] = 0;
+    else if (known_before && !at_best) s->id_fails[k] = s->id_fails[k] + 1; /* a step that did not help */
+    s->id_px[k][0] = x[0];
+    s->id_px[k][1] = x[1];
+    s->id_pe[k][0] = E.re;
+    s->id_pe[k][1] = E.im;
+    s->id_have[k] = s->id_have[k] + 1;
+    if ((s->id_have[k] > 0 && (s->id_best[k] <= e_ok || s->id_fails[k] >= ID_FAILS)) || (limited && worse)) {
+        x[0] = s->id_bx[k][0]; /* good enough, nothing better found, or back from a limited point */
+        x[1] = s->id_bx[k][1];
+    } else if (k == 0 && !s->id_kknown[k] && s->id_e0known[k] != 1 && mag > e_max) {
+        x[0] = x[1] = 0.0; /* a residual above guard_e_max: measure mode 1's first */
+    } else if (limited && s->id_best[k] == HUGE_VAL) {
+        /* the valve limits the cancellation, no better point known: x holds (no windup) */
+    } else if (limited) { /* halfway back to the best point */
+        x[0] = 0.5 * (x[0] + s->id_bx[k][0]);
+        x[1] = 0.5 * (x[1] + s->id_bx[k][1]);
     } else {
-        if (mag < ID_OK * s->id_best[k]) s->id_ok[k] = 1;
-        if (mag > e_ok && (s->id_ok[k] ? mag > ID_WORSE * s->id_best[k] : mag > ID_FALL * s->id_prev[k])) {
-            s->id_cand[k] = (s->id_cand[k] + 1) % 4;
-            s->id_ok[k] = 0;
-            if (s->id_tried[k] < 3) s->id_tried[k] = s->id_tried[k] + 1;
-            x[0] = s->id_start[k][0]; /* back to where the rejected candidate took over */
-            x[1] = s->id_start[k][1];
-            s->id_prev[k] = -1.0;
-        } else {
-            s->id_prev[k] = mag;
-            if (mag < s->id_best[k]) s->id_best[k] = mag;
+        double lam = ldexp(1.0, -s->id_fails[k]), r2;
+        cplx be, st;
+        be.re = s->id_be[k][0];
+        be.im = s->id_be[k][1];
+        st = cdiv(be, kap);
+        d.re = (s->id_bx[k][0] - lam * st.re) - ctr[0];
+        d.im = (s->id_bx[k][1] - lam * st.im) - ctr[1];
+        r2 = cabs2(d);
+        if (r2 > rad * rad) {
+            double f = rad / sqrt(r2);
+            d.re = d.re * f;
+            d.im = d.im * f;
         }
+        x[0] = ctr[0] + d.re;
+        x[1] = ctr[1] + d.im;
     }
-    if (s->id_prev[k] < 0.0 || !s->id_ok[k]) { /* where the next candidate would start */
-        if (s->id_prev[k] < 0.0 || mag <= s->id_best[k]) {
-            s->id_start[k][0] = x[0];
-            s->id_start[k][1] = x[1];
-        }
-    }
-    s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
-    s->id_n[k] = 0;
 }
 
 /* The nominal closed-loop response of p_c to a valve input at angular frequency w: the
@@ -302,6 +373,7 @@ static void tick_mode2(ModelInstance *m) {
     double omega, t, sf, J0, J1, wc0, wc1, jc0, jc1, wd0, wd1, jd0, jd1, Pi0, Pi1, L0, L1, k_re, k_im;
     double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A, u_v_raw, u_v, u_applied, u_slow, sg;
     double u_h[MAX_HARM], u_hsum, A_h, scale, q_re, q_im, q2, qa;
+    cplx kinv_d, kap_now;
     double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
     int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
     int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
@@ -412,12 +484,12 @@ static void tick_mode2(ModelInstance *m) {
     u_applied = u_v - R(m, u_zero);
     u_slow = u_applied - u_La;
     s->u_prev = u_slow + store_input(m, u_La, 1);
-    if (fresh) { /* monitors of the saturation and of the residual phasor; the phase search of
-                  * the loop's response and the adaptation of c and U_h (Newton steps on the
-                  * demodulated p_c residual, frozen while saturated); all frozen on stale feedback */
+    if (fresh) { /* monitors of the saturation and of the residual phasor; the adaptation of c and
+                  * U_h (per-tick Newton steps on the demodulated p_c residual, frozen while
+                  * saturated, or the identification's windows); all frozen on stale feedback */
         double alpha = 1.0 - exp(-R(m, guard_sigma) * R(m, Ts));
         double P0 = s->p_f[0], P1 = s->p_f[1], Q = s->p_f[2];
-        long n_win = (long)floor(R(m, adapt_id_dwell) / R(m, Ts) + 0.5);
+        int windows = R(m, adapt_id_dwell) > 0.0 && gain > 0.0;
         double e_ok = R(m, adapt_id_e_ok);
         double settle = R(m, guard_sigma) > 0.0 ? GUARD_SETTLE / R(m, guard_sigma) : HUGE_VAL;
         double hold = R(m, track_sigma) > 0.0 ? ADAPT_HOLD / R(m, track_sigma) : 0.0;
@@ -445,10 +517,10 @@ static void tick_mode2(ModelInstance *m) {
             P0 = P0 + alpha * (pr - P0);
             P1 = P1 + alpha * (pi - P1);
             Q = Q + alpha * (q2 - Q);
-            if (!saturated && gain > 0.0 && s->hold_t >= hold) {
+            if (!windows && !saturated && gain > 0.0 && s->hold_t >= hold) {
                 double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
-                cplx kinv, step, rho;
+                cplx kinv, step;
                 k_re = SCHED(sched_kappa_inv, 2, 0);
                 k_im = SCHED(sched_kappa_inv, 2, 1);
                 kinv.re = k_re;
@@ -459,11 +531,7 @@ static void tick_mode2(ModelInstance *m) {
                     E_re = E_re * fe;
                     E_im = E_im * fe;
                 }
-                /* c -= gs E / (rho kappa_design), rho a unit candidate: kinv conj(rho) */
-                rho.re = ID_RHO[s->id_cand[0]][0];
-                rho.im = ID_RHO[s->id_cand[0]][1];
-                kinv.re = k_re * rho.re + k_im * rho.im;
-                kinv.im = k_im * rho.re - k_re * rho.im;
+                /* c -= gs E / kappa_design */
                 step.re = E_re * kinv.re - E_im * kinv.im;
                 step.im = E_re * kinv.im + E_im * kinv.re;
                 a = s->c_re - gs * step.re;
@@ -478,7 +546,7 @@ static void tick_mode2(ModelInstance *m) {
                 s->c_re = a;
                 s->c_im = b;
                 for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / (rho_h G_h) */
-                    cplx G = loop_response(m, (double)(k + 1) * omega), eps, rho_h, st;
+                    cplx G = loop_response(m, (double)(k + 1) * omega), eps, st;
                     double ue, u_max = R(m, adapt_harm_u_max), e2;
                     eps.re = ((2.0 * e) * zh[k].re) / qa;
                     eps.im = (-(2.0 * e) * zh[k].im) / qa;
@@ -488,9 +556,7 @@ static void tick_mode2(ModelInstance *m) {
                         eps.re = eps.re * fe;
                         eps.im = eps.im * fe;
                     }
-                    rho_h.re = ID_RHO[s->id_cand[k]][0];
-                    rho_h.im = ID_RHO[s->id_cand[k]][1];
-                    st = cdiv(eps, cmul(rho_h, G));
+                    st = cdiv(eps, G);
                     s->harm_u[k][0] = s->harm_u[k][0] - (gs * qa) * st.re;
                     s->harm_u[k][1] = s->harm_u[k][1] - (gs * qa) * st.im;
                     ue = s->harm_u[k][0] * s->harm_u[k][0] + s->harm_u[k][1] * s->harm_u[k][1];
@@ -501,30 +567,72 @@ static void tick_mode2(ModelInstance *m) {
                     }
                 }
             }
-            if (n_win > 0 && gain > 0.0) { /* the phase search, on every tick with a residual to judge */
-                double x[2], rearm = R(m, guard_rearm);
-                cplx Ey;
+            if (windows) { /* the identification: windows at a constant x (c, U_h), every tick with a residual */
+                double rearm = R(m, guard_rearm);
                 if (fabs(omega - s->id_op[0]) > rearm * s->id_op[0] || fabs(r_ref - s->id_op[1]) > rearm * fabs(s->id_op[1])) {
-                    for (k = 0; k < MAX_HARM; k++) { /* a new operating point: judged afresh, after its transient */
-                        s->id_prev[k] = -2.0;
-                        s->id_ok[k] = s->id_tried[k] = 0;
-                        s->id_n[k] = 0;
-                        s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
-                    }
+                    id_restart(s, fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0]);
                     s->id_op[0] = omega;
                     s->id_op[1] = r_ref;
                 }
-                Ey.re = f * q_re;
-                Ey.im = -f * q_im;
-                x[0] = s->c_re;
-                x[1] = s->c_im;
-                search_step(s, 0, Ey, n_win, e_ok, x);
-                s->c_re = x[0];
-                s->c_im = x[1];
-                for (k = 1; k < n_h; k++) {
-                    Ey.re = ((2.0 * e) * zh[k].re) / qa;
-                    Ey.im = (-(2.0 * e) * zh[k].im) / qa;
-                    search_step(s, k, Ey, n_win, e_ok, s->harm_u[k]);
+                if (sg != 1.0 || s->hold_t < hold) {
+                    s->id_n = 0; /* faded, or the tracking filter re-locks: no window */
+                } else {
+                    long settle_n = R(m, track_sigma) > 0.0 ? (long)floor(ID_SETTLE / R(m, track_sigma) / R(m, Ts) + 0.5) : 0;
+                    if (s->id_n == 0) { /* a new window: whole w2 periods, at least adapt_id_dwell */
+                        double periods = ceil(R(m, adapt_id_dwell) * omega / (TWO_PI));
+                        if (periods < 1.0) periods = 1.0;
+                        double len = floor(periods * TWO_PI / (omega * R(m, Ts)) + 0.5);
+                        s->id_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
+                        s->id_sat = 0;
+                        for (k = 0; k < MAX_HARM; k++) s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
+                    }
+                    s->id_n = s->id_n + 1;
+                    if (s->id_n > settle_n) {
+                        s->id_sum[0][0] = s->id_sum[0][0] + f * q_re;
+                        s->id_sum[0][1] = s->id_sum[0][1] - f * q_im;
+                        for (k = 1; k < n_h; k++) {
+                            s->id_sum[k][0] = s->id_sum[k][0] + ((2.0 * e) * zh[k].re) / qa;
+                            s->id_sum[k][1] = s->id_sum[k][1] + (-(2.0 * e) * zh[k].im) / qa;
+                        }
+                        if (limited) s->id_sat = s->id_sat + 1; /* the cancellation shrunk to the headroom */
+                    }
+                    if (s->id_n >= settle_n + s->id_len) {
+                        { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
+                            int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len;
+                            double x[2], ctr[2], e_max = R(m, guard_e_max);
+                            cplx Ew, prior, one;
+                            one.re = 1.0;
+                            one.im = 0.0;
+                            for (k = 0; k < n_h; k++) {
+                                Ew.re = s->id_sum[k][0] / (double)s->id_len;
+                                Ew.im = s->id_sum[k][1] / (double)s->id_len;
+                                if (k == 0) { /* kappa of c: the design's 1 / kappa_inv */
+                                    kinv_d.re = SCHED(sched_kappa_inv, 2, 0);
+                                    kinv_d.im = SCHED(sched_kappa_inv, 2, 1);
+                                    prior = cdiv(one, kinv_d);
+                                    x[0] = s->c_re;
+                                    x[1] = s->c_im;
+                                    ctr[0] = 1.0;
+                                    ctr[1] = 0.0;
+                                    id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, ID_BOUND * R(m, adapt_c_max), x);
+                                    s->c_re = x[0];
+                                    s->c_im = x[1];
+                                    kap_now.re = s->id_kap[0][0];
+                                    kap_now.im = s->id_kap[0][1];
+                                    kap_now = cmul(kap_now, kinv_d);
+                                    s->id_rho[0] = kap_now.re;
+                                    s->id_rho[1] = kap_now.im;
+                                } else { /* kappa of U_h: the nominal loop's G_h over |q| */
+                                    prior = loop_response(m, (double)(k + 1) * omega);
+                                    prior.re = prior.re / qa;
+                                    prior.im = prior.im / qa;
+                                    ctr[0] = ctr[1] = 0.0;
+                                    id_point(s, k, Ew, prior, e_ok, e_max, lim, ctr, R(m, adapt_harm_u_max), s->harm_u[k]);
+                                }
+                            }
+                        }
+                        s->id_n = 0;
+                    }
                 }
             }
         } else {
@@ -549,14 +657,12 @@ static void tick_mode2(ModelInstance *m) {
                 P0 = P1 = Q = 0.0;
                 s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
                 s->mon_t = 0.0;
-                for (k = 0; k < MAX_HARM; k++) s->id_tried[k] = 0;
+                id_restart(s, 0);
             }
             at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
             /* the saturation monitors judge once settled: a start or a step is a transient */
-            trouble = at_bound || (s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
+            trouble = at_bound || (!windows && s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
                                    P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
-            /* with the phase search, only once it has tried every candidate */
-            if (n_win > 0 && s->id_tried[0] < 3) trouble = 0;
             if (trouble && !s->tripped) {
                 s->tripped = 1;
                 s->trip_omega = omega;
@@ -587,20 +693,23 @@ static void tick_mode2(ModelInstance *m) {
 
 /* ---------------------------------------------------------------- model callbacks */
 
-/* The phase search starts at the design's candidate (rho = 1); the harmonics' phasors at 0. */
-static void init_search(ModelInstance *m) {
+/* The identification starts with the design's kappa and no points; the harmonics' phasors at 0. */
+static void init_identification(ModelInstance *m) {
     ModelState *s = &m->v.model;
     int k;
+    id_restart(s, 1);
     for (k = 0; k < MAX_HARM; k++) {
         s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
-        s->id_prev[k] = -2.0;
-        s->id_best[k] = 0.0;
-        s->id_start[k][0] = k == 0 ? 1.0 : 0.0;
-        s->id_start[k][1] = 0.0;
-        s->id_n[k] = 0;
-        s->id_cand[k] = s->id_ok[k] = s->id_tried[k] = 0;
+        s->id_kap[k][0] = s->id_kap[k][1] = 0.0;
+        s->id_e0[k][0] = s->id_e0[k][1] = 0.0;
+        s->id_px[k][0] = s->id_px[k][1] = s->id_pe[k][0] = s->id_pe[k][1] = 0.0;
+        s->id_bx[k][0] = s->id_bx[k][1] = s->id_be[k][0] = s->id_be[k][1] = 0.0;
         s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
     }
+    s->id_len = s->id_sat = 0;
+    s->id_op[0] = s->id_op[1] = 0.0;
+    s->id_rho[0] = 1.0;
+    s->id_rho[1] = 0.0;
 }
 
 void model_reset(ModelInstance *m) {
@@ -657,7 +766,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->hold_t = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
-    init_search(m);
+    init_identification(m);
     R(m, u_ff) = 0.0;
     R(m, w2_omega) = 0.0;
     R(m, u_v) = I(m, mode) == 0 ? R(m, u_v_open_loop) : clamp(R(m, u_zero), R(m, u_v_min), R(m, u_v_max));

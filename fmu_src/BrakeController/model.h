@@ -26,15 +26,24 @@ typedef struct {
     double mon_t;          /* mode 2: time (s) the guard's monitors have run since they restarted */
     double hold_op[2];     /* mode 2: the operating point (omega, r) low-passed at track_sigma */
     double hold_t;         /* mode 2: time (s) since it changed; c and U_h adapt from ADAPT_HOLD / track_sigma on */
-    double id_sum[MAX_HARM][2];   /* mode 2, phase search per harmonic: residual phasor summed over the window */
-    double id_prev[MAX_HARM];     /* |mean residual| of the last window (-1: none yet) */
-    double id_best[MAX_HARM];     /* the lowest since the candidate was taken */
-    double id_start[MAX_HARM][2]; /* c (or U_h) at the window's start */
-    long id_n[MAX_HARM];          /* ticks in the window */
-    double id_op[2];              /* the operating point (omega, r) the search judges at */
-    int id_cand[MAX_HARM];        /* candidate phase of rho: 0, 180, 90, 270 degrees */
-    int id_ok[MAX_HARM];          /* the candidate has reduced the residual */
-    int id_tried[MAX_HARM];       /* candidates rejected since the operating point was new (to 3) */
+    /* mode 2, the online identification of the loop's response (adapt_id_dwell > 0), per harmonic k
+     * (0: c, the others U_h): the residual phasor E is affine in x, E = E0 + kappa x; windows of
+     * whole w2 periods at a constant x give points, a secant gives kappa, x steps to -E0 / kappa */
+    double id_sum[MAX_HARM][2];   /* residual phasor summed over the window's measuring part */
+    long id_n;                    /* ticks into the window (settling, then measuring) */
+    long id_len;                  /* measuring ticks of this window: whole w2 periods */
+    long id_sat;                  /* saturated ticks in its measuring part */
+    double id_op[2];              /* the operating point (omega, r) the points belong to */
+    double id_kap[MAX_HARM][2];   /* kappa: identified, or the design's */
+    int id_kknown[MAX_HARM];      /* kappa identified (a secant of two points) */
+    double id_e0[MAX_HARM][2];    /* E0, the residual phasor with nothing cancelled (mode 1) */
+    int id_e0known[MAX_HARM];     /* 1: measured at x = 0; 2: extrapolated by the secant */
+    double id_px[MAX_HARM][2], id_pe[MAX_HARM][2]; /* the last point (x, E) */
+    int id_have[MAX_HARM];        /* points at this operating point */
+    double id_best[MAX_HARM];     /* the smallest |E| of those points ... */
+    double id_bx[MAX_HARM][2], id_be[MAX_HARM][2]; /* ... its x and E */
+    int id_fails[MAX_HARM];       /* steps in a row that made it worse than mode 1 */
+    double id_rho[2];             /* kappa of c over the design's */
     double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V; [0] unused) */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     int hist_pos;

@@ -1,0 +1,133 @@
+"""Mode 2's online identification of the loop's response (controller.cancellation, 8): the
+secant on windowed residual phasors against maps whose answer is known, and in a closed loop
+against the loop's response computed from the design's model (``loop_residual``)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartbrake.controller.cancellation import ID_FAILS, LoopPlant, loop_residual
+from smartbrake.controller.design import RPM_TO_RAD_S
+from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
+from smartbrake.fmu_src.controller_defaults import rig_fit_mode2_design
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import w2_cancellation as bench
+
+MPA = 1e6
+E_OK = 0.01
+IDENTIFY = {"adapt_id_dwell": 0.15, "adapt_id_e_ok": E_OK}
+
+
+def _run(ident: LoopIdentifier, E_of, x0: complex, prior: complex, fundamental: bool, n: int,
+         limited=lambda x: False) -> list[tuple[complex, complex]]:
+    """n windows of the identifier on the map ``E_of``: the points (x, E) it visited."""
+    x = [x0.real, x0.imag]
+    ctr = (1.0, 0.0) if fundamental else (0.0, 0.0)
+    points = []
+    for _ in range(n):
+        xc = complex(*x)
+        E = E_of(xc)
+        points.append((xc, E))
+        ident.point((E.real, E.imag), (prior.real, prior.imag), E_OK, 1.0, limited(xc), fundamental, ctr, 10.0, x)
+    return points
+
+
+def test_the_secant_finds_an_affine_loops_correction_in_three_windows() -> None:
+    # E(c) = E0 + kappa c, with the design's kappa 150 degrees off (the paper's design on the
+    # rig-fit plant at 400 rpm is about 160 degrees off): c = 1 (the design), c = 0 (mode 1,
+    # which measures E0, since |E(1)| is above guard_e_max), then -E0 / kappa exactly
+    E0, kappa = 2.0 - 1.0j, 0.8 * np.exp(1j * np.radians(150.0))
+    ident = LoopIdentifier()
+    pts = _run(ident, lambda c: E0 + kappa * c, 1.0 + 0j, 1.0 + 0j, True, 4)
+    assert pts[1][0] == 0j and abs(pts[0][1]) > 1.0
+    assert complex(*ident.e0) == pytest.approx(E0, abs=1e-12) and ident.e0known == 1
+    assert complex(*ident.kap) == pytest.approx(kappa, abs=1e-12)
+    assert pts[2][0] == pytest.approx(-E0 / kappa, abs=1e-12) and abs(pts[2][1]) < 1e-12
+    assert pts[3][0] == pts[2][0]  # converged: it stays
+
+
+def test_a_harmonic_with_a_wrong_prior_falls_back_after_one_window() -> None:
+    # U_h starts at 0 (mode 1 at this harmonic); the prior response has the wrong sign, so its
+    # step doubles the residual; that window's point gives the secant the true kappa, and the
+    # next step goes from the best point (0) to the exact correction
+    E0, kappa = 0.3 + 0.4j, -0.2 + 0.5j
+    ident = LoopIdentifier()
+    pts = _run(ident, lambda u: E0 + kappa * u, 0j, -kappa, False, 3)
+    assert pts[0][0] == 0j and abs(pts[1][1]) == pytest.approx(2.0 * abs(E0))
+    assert pts[2][0] == pytest.approx(-E0 / kappa, abs=1e-12) and abs(pts[2][1]) < 1e-12
+
+
+def test_steps_that_keep_making_it_worse_end_at_the_best_point() -> None:
+    # a map no secant fits: every step away from 0 is worse than mode 1, so after ID_FAILS
+    # halved steps the harmonic stays at 0, which is mode 1
+    E0 = 0.5 + 0j
+
+    def E_of(u: complex) -> complex:
+        return E0 + (0.3 + 0.1j) * u + 5.0 * abs(u) ** 2
+
+    ident = LoopIdentifier()
+    pts = _run(ident, E_of, 0j, 0.3 + 0.1j, False, 12)
+    assert pts[-1][0] == 0j and pts[-2][0] == 0j
+    assert sum(abs(E) > abs(E0) for _, E in pts) <= ID_FAILS + 1
+
+
+def test_a_limited_first_point_holds_c() -> None:
+    # the valve limits the cancellation at the design's c and the residual is below
+    # guard_e_max (the k_dc x 0.7 corners): c holds, nothing winds up
+    ident = LoopIdentifier()
+    pts = _run(ident, lambda c: 0.7 + 0.1 * c, 1.0 + 0j, 1.0 + 0j, True, 5, limited=lambda c: True)
+    assert all(x == 1.0 for x, _ in pts)
+
+
+@pytest.fixture(scope="module")
+def fits_nothing(fmu_dir: Path):
+    """The rig-fit design on the paper's plant at 400 rpm, mode 2 with the identification, and
+    the same run's inputs through the Python reference."""
+    m2 = rig_fit_mode2_design().with_adaptation(adapt_id_dwell=IDENTIFY["adapt_id_dwell"], adapt_id_e_ok=E_OK)
+    r = bench.simulate(fmu_dir, 2, {}, rpm=400.0, duration=4.0, controller={**bench.rig_fit_controller(), **IDENTIFY},
+                       record=("w2_correction_re", "w2_correction_im"))
+    ref = Mode2Reference(m2)
+    for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
+                                      strict=True):
+        ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed)
+    return m2, r, ref
+
+
+def test_the_identified_loop_is_the_one_computed_from_the_model(fits_nothing) -> None:
+    # truth: the loop's steady state in phasors at 400 rpm (loop_residual, affine in c to
+    # 1e-15): mode 1's residual phasor E0 = E(0) and the correction that cancels -E0 / kappa
+    m2, r, ref = fits_nothing
+    i = 20
+    assert m2.omega[i] == pytest.approx(400.0 * RPM_TO_RAD_S)
+    args = (m2.base, m2.delay_ticks, m2.track_sigma, float(m2.omega[i]), m2.Phi_w2[i], m2.L_c[i], m2.Pi_po[i],
+            m2.L[i], LoopPlant())
+    E0 = loop_residual(*args, 0j)
+    kappa = loop_residual(*args, 1 + 0j) - E0
+    c_star = -E0 / kappa
+    assert abs(c_star - 1.0) > 1.0  # the design's c = 1 is far off (2.2 x mode 1's residual)
+    ident = ref.ident[0]
+    assert ident.e0known == 1  # measured at c = 0
+    assert abs(complex(*ident.e0) - E0) < 0.03 * abs(E0)  # (measured 0.5 %)
+    assert abs(complex(*ident.kap) - kappa) < 0.2 * abs(kappa)  # (the last secant, near convergence: 11 %)
+    c = r["controller.w2_correction_re"][-1] + 1j * r["controller.w2_correction_im"][-1]
+    assert abs(c - c_star) < 0.02  # (measured 0.003)
+    assert ref.correction == pytest.approx(c, abs=1e-9)
+
+
+def test_a_design_that_fits_nothing_is_never_worse_than_mode_1(fmu_dir: Path, fits_nothing) -> None:
+    _, r2, _ = fits_nothing
+    r1 = bench.simulate(fmu_dir, 1, {}, rpm=400.0, duration=4.0)
+    t = r2["time"]
+    p2p = bench.metrics.peak_to_peak
+    # every half second from the first window's end on (the design's c = 1 is 2.2 x mode 1's
+    # residual in that window: it takes one window to find out; the guard alone faded it out at 1.6 s)
+    for lo in np.arange(1.0, 3.5, 0.5):
+        m = (t >= lo) & (t < lo + 0.5)
+        assert p2p(t[m], r2["plant.p_c"][m]) <= p2p(t[m], r1["plant.p_c"][m]), lo
+    m = t >= 3.0
+    assert p2p(t[m], r2["plant.p_c"][m]) < 0.02 * p2p(t[m], r1["plant.p_c"][m])  # (measured 0.003)
