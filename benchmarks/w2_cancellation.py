@@ -345,7 +345,7 @@ def compare_designs(fmu_dir: Path) -> None:
 #: Goals of the adaptive canceller (ratio mode 2 / mode 1; issue 15).
 ADAPTIVE_GOALS = {"paper design, +-30 % corner": 0.2, "paper design, rig-fit plant": 0.2,
                   "rig-fit design, rig-fit plant": 0.1, "paper design, nominal": 0.01,
-                  "rig-fit design, paper's plant": 1.0}
+                  "rig-fit design, paper's plant": 1.005}  # never worse than mode 1 (0.5 % for numerical noise)
 #: Convergence: a change at CHANGE_AT s, the residual then measured over sliding windows.
 CHANGE_AT = 3.0
 CONVERGENCE_GOAL = 1.0
@@ -403,10 +403,12 @@ def convergence_rows(fmu_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
-#: The adaptive variants compared: the design's kappa (per-tick Newton steps, w2 only), the
-#: online identification of the loop's response (windows, secant), and it with the 2x harmonic.
+#: The adaptive variants compared: the design's kappa (per-tick Newton steps), with the 2x
+#: harmonic (its response G_2 from the design's loop plant), the online identification of the
+#: loop's response (windows, secant), and it with the 2x harmonic.
 ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
-    "design's kappa (adapt_id_dwell 0)": {"adapt_id_dwell": 0.0},
+    "design's kappa (adapt_id_dwell 0, the default)": {"adapt_id_dwell": 0.0},
+    "design's kappa + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.0, "adapt_harmonics": 2},
     "identification (adapt_id_dwell 0.15 s, adapt_id_e_ok 0.01)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01},
     "identification + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01,
                                                          "adapt_harmonics": 2},

@@ -441,15 +441,22 @@ def adaptation_direction(Phi_p: np.ndarray, Gamma_p: np.ndarray, K: np.ndarray, 
         ``x[k+1] = Phi_p x + Gamma_p u[k-D]``, ``u = -K [p_c, p_o] + u_ff`` turns it into
         ``p_c = Re(T(z) U q)``, ``kappa = T(e^{j omega Ts}) U``.
     """
+    U = -1j * g[0] + omega * g[1]
+    return closed_loop_response(Phi_p, Gamma_p, K, D, omega, Ts) * U
+
+
+def closed_loop_response(Phi_p: np.ndarray, Gamma_p: np.ndarray, K: np.ndarray, D: int, w: float,
+                         Ts: float) -> complex:
+    """The nominal closed-loop response of p_c to a valve input at ``w`` (rad/s): the plant
+    under ``u = -K [p_c, p_o] + v``, ``v`` acting D ticks late,
+    ``T = [(zI - Phi_p + z^-D Gamma_p K)^-1 Gamma_p z^-D]_pc`` at ``z = exp(j w Ts)``."""
     n = Phi_p.shape[0]
-    z = complex(math.cos(omega * Ts), math.sin(omega * Ts))
+    z = complex(math.cos(w * Ts), math.sin(w * Ts))
     zd = z ** (-D)
     Kfull = np.zeros(n)
-    Kfull[:2] = K
+    Kfull[:2] = np.ravel(K)
     M = z * np.eye(n) - Phi_p + zd * np.outer(Gamma_p, Kfull)
-    T = np.linalg.solve(M.astype(complex), Gamma_p.astype(complex) * zd)[0]
-    U = -1j * g[0] + omega * g[1]
-    return complex(T * U)
+    return complex(np.linalg.solve(M.astype(complex), Gamma_p.astype(complex) * zd)[0])
 
 
 def cancelling_input_range(plant: LoopPlant, omega: float, p_ref: float, amplitude: float,
@@ -481,10 +488,8 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     """The demodulated p_c residual ``E`` of the closed loop at one w2 frequency, correction ``c``.
 
     The loop is linear for a fixed ``c`` (no saturation), so its steady state under the
-    plant's w2 at ``omega`` is one complex linear solve: unknowns are the phasors of the
-    plant state, the estimate ``x_hat``, the tracking filter state ``w`` and the valve
-    input ``u``. The result is ``E = P_c / (j W_0)``, the mean of the adaptation's
-    ``2 (p_c - r) conj(q) / |q|^2``.
+    plant's w2 at ``omega`` is one complex linear solve (:func:`_loop_phasors`). The result
+    is ``E = P_c / (j W_0)``, the mean of the adaptation's ``2 (p_c - r) conj(q) / |q|^2``.
 
     Parameters
     ----------
@@ -507,8 +512,31 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     -------
     complex
     """
+    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1)
+    return complex(x[iX] / (1j * x[iW]))
+
+
+def loop_harmonic_response(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray,
+                           L_c: np.ndarray, Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, h: int) -> complex:
+    """The p_c phasor (MPa) per valve-input phasor (V) of harmonic ``h`` of the w2 frequency
+    ``omega``, in the closed loop with ``c = 1`` and no w2 (:func:`_loop_phasors`): the
+    response ``G_h`` the harmonic canceller's Newton step divides by (module docstring, 9).
+    The estimator gets the harmonic's input with the dead time, as the FMU feeds it."""
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h)
+    return complex(x[iX])
+
+
+def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray, L_c: np.ndarray,
+                  Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, c: complex,
+                  h: int) -> tuple[np.ndarray, int, int]:
+    """The loop's steady state in phasors at ``h omega``: unknowns the plant state, the estimate
+    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``h = 1``: under the
+    plant's w2 at ``omega`` (unit w2 amplitude); ``h > 1``: under a unit valve-input phasor at
+    ``h omega`` added to the command (and, D ticks later, to the estimator's input), no w2.
+    Returns the solution and the indices of p_c and of ``w[0]``."""
     Ts = base.inputs.Ts
-    z = complex(math.cos(omega * Ts), math.sin(omega * Ts))
+    wh = h * omega
+    z = complex(math.cos(wh * Ts), math.sin(wh * Ts))
     A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
     Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, Ts)
     n = Phi_p.shape[0]
@@ -525,14 +553,19 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     M = np.zeros((n + 8, n + 8), complex)
     rhs = np.zeros(n + 8, complex)
     M[iX:iX + n, iX:iX + n] = z * np.eye(n) - Phi_p
-    M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * omega * plant.dead_time)
-    rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
+    M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * wh * plant.dead_time)
     IL = np.eye(5) - L_c @ base.H
+    late = z ** (-1 - D) - 1.0 / z  # an input part the estimator gets D ticks late
+    if h == 1:
+        rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
+    else:
+        rhs[iU] = 1.0
+        rhs[iE:iE + 5] = (IL @ base.Gamma) * late
     M[iE:iE + 5, iE:iE + 5] = np.eye(5) - IL @ phi / z
     # the estimator's input: the applied input of the last tick, its cancelling part u_L D ticks older
     gL = (np.asarray(L) @ oscillator(omega, D * Ts)) @ Cc
     M[iE:iE + 5, iU] = -(IL @ base.Gamma) / z
-    M[iE:iE + 5, iW:iW + 2] = -np.outer(IL @ base.Gamma, gL) * (z ** (-1 - D) - 1.0 / z)
+    M[iE:iE + 5, iW:iW + 2] = -np.outer(IL @ base.Gamma, gL) * late
     M[iE:iE + 5, iX:iX + 2] = -L_c
     M[iW:iW + 2, iW:iW + 2] = np.eye(2) - (np.eye(2) - np.outer(lt, [1.0, 0.0])) @ S / z
     M[iW:iW + 2, iE + 3] = -lt
@@ -540,8 +573,7 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     M[iU, iE:iE + 2] = K
     M[iU, iE + 2] += _sos_response(base.filter_sos, z)
     M[iU, iW:iW + 2] = -(g @ Cc)
-    x = np.linalg.solve(M, rhs)
-    return complex(x[iX] / (1j * x[iW]))
+    return np.linalg.solve(M, rhs), iX, iW
 
 
 def _fold(c: complex, omega: float, v: np.ndarray) -> np.ndarray:
@@ -595,6 +627,10 @@ class Mode2Design:
         Valve input of the regulator equations.
     kappa_inv : ndarray, shape (SCHED_N, 2)
         ``1 / kappa`` as ``[re, im]``.
+    harm_G : ndarray, shape (SCHED_N, MAX_HARMONICS - 1, 2)
+        ``G_h`` as ``[re, im]`` (MPa/V) for ``h = 2 .. MAX_HARMONICS``: the loop's response of
+        p_c to the harmonic's valve input (module docstring, 9; :func:`loop_harmonic_response`
+        for a loop-aware design, the nominal closed loop otherwise).
     adapt_gain, adapt_omega_min, adapt_c_max, adapt_q2_min : float
         Adaptation rate per tick, frequency below which it is frozen (rad/s), bound on
         ``|c - 1|``, and the ``|q|^2`` (MPa^2) below which it pauses.
@@ -619,6 +655,7 @@ class Mode2Design:
     Pi_po: np.ndarray
     L: np.ndarray
     kappa_inv: np.ndarray
+    harm_G: np.ndarray
     adapt_gain: float = DEFAULT_ADAPT_GAIN
     adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN
     adapt_c_max: float = DEFAULT_ADAPT_C_MAX
@@ -656,6 +693,7 @@ class Mode2Design:
             "sched_Pi_po": self.Pi_po.tolist(),
             "sched_L": self.L.tolist(),
             "sched_kappa_inv": self.kappa_inv.tolist(),
+            "sched_harm_G": self.harm_G.tolist(),
             "adapt_gain": float(self.adapt_gain),
             "adapt_omega_min": float(self.adapt_omega_min),
             "adapt_c_max": float(self.adapt_c_max),
@@ -764,8 +802,19 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
             L[i] = _fold(c_star, float(w), L[i])
             k = 1.0 / (kappa * c_star)
             kinv[i] = [k.real, k.imag]
+    # the harmonics' responses in the loop the FMU runs (after the fold: c = 1 cancels)
+    harm_G = np.zeros((SCHED_N, MAX_HARMONICS - 1, 2))
+    Phi_n, Gamma_n = np.asarray(base.Phi)[0:2, 0:2], np.asarray(base.Gamma)[0:2]
+    for i, w in enumerate(om):
+        for j in range(MAX_HARMONICS - 1):
+            if loop_plant is not None and w > 0.0:
+                args = (base, D, float(track_sigma), float(w), Phi_w2[i], L_c[i], Pi_po[i], L[i], loop_plant)
+                G = loop_harmonic_response(*args, j + 2)
+            else:
+                G = closed_loop_response(Phi_n, Gamma_n, base.K, D, (j + 2) * float(w), inp.Ts)
+            harm_G[i, j] = [G.real, G.imag]
     return Mode2Design(base=base, dead_time=float(dead_time), valve=valve, omega=om,
-                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv,
+                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G,
                        adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
                        adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
                        track_sigma=float(track_sigma), guard_sigma=float(guard_sigma),

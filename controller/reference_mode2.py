@@ -7,8 +7,8 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``omega = w2_order * |speed|``, clamped to ``[sched_omega[0], sched_omega[N-1]]``;
 (b) schedule: the largest ``i <= N-2`` with ``sched_omega[i] <= omega``,
     ``t = (omega - sched_omega[i]) / (sched_omega[i+1] - sched_omega[i])`` and
-    ``M = M[i] + t * (M[i+1] - M[i])`` for ``Phi_w2``, ``L_c``, ``Pi_po``, ``L`` and
-    ``kappa_inv``;
+    ``M = M[i] + t * (M[i+1] - M[i])`` for ``Phi_w2``, ``L_c``, ``Pi_po``, ``L``,
+    ``kappa_inv`` and ``harm_G``;
 (c) the estimator model: ``Phi`` (the parameter) with ``Phi[0:2, 3:5] = Phi_w2`` and
     ``Phi[3:5, 3:5] = oscillator(omega, Ts)``
     (:func:`~smartbrake.controller.cancellation.oscillator`);
@@ -72,7 +72,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
 (i) harmonics ``h = 2 .. adapt_harmonics`` (cancellation docstring, 9): ``z = q / |q|``,
     ``u_h = sg Re(U_h z^h)`` added to ``u_ff`` and to the delayed part ``u_La``, the shrink
     of (f) on ``|u_L + j u_q| + sum sg |U_h|``; in (g), after ``c``, each ``U_h`` takes its
-    Newton step with :meth:`Mode2Reference.loop_response` at ``h omega``;
+    Newton step with ``G_h`` (``sched_harm_G``, interpolated as in (b));
 (j) with ``adapt_id_dwell > 0`` the identification (cancellation docstring, 8;
     :meth:`Mode2Reference._window`, :class:`LoopIdentifier`) instead of the per-tick steps of
     (g) and (i), on every tick of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard's
@@ -229,6 +229,7 @@ class Mode2Reference:
             "Pi_po": _f(design.Pi_po),
             "L": _f(design.L),
             "kappa_inv": _f(design.kappa_inv),
+            "harm_G": _f(design.harm_G.reshape(len(self._om), -1)),
         }
         self.D = design.delay_ticks
         self._gain = float(design.adapt_gain)
@@ -294,24 +295,6 @@ class Mode2Reference:
         self.id_rho: Cplx = (1.0, 0.0)
         #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V)
         self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
-
-    def loop_response(self, w: float) -> Cplx:
-        """The nominal closed-loop response of p_c to a valve input at ``w`` (rad/s), model.c's
-        ``loop_response``: ``[(zI - Phi + z^-D Gamma K)^-1 Gamma z^-D]_pc``, ``z = exp(j w Ts)``."""
-        a = w * self._Ts
-        ad = a * float(self.D)
-        z = (math.cos(a), math.sin(a))
-        zd = (math.cos(ad), -math.sin(ad))
-        P, G, K = self._Phi_p, self._Gamma, self._K
-        M00 = ((z[0] - P[0][0]) + zd[0] * (G[0] * K[0]), z[1] + zd[1] * (G[0] * K[0]))
-        M01 = (-P[0][1] + zd[0] * (G[0] * K[1]), zd[1] * (G[0] * K[1]))
-        M10 = (-P[1][0] + zd[0] * (G[1] * K[0]), zd[1] * (G[1] * K[0]))
-        M11 = ((z[0] - P[1][1]) + zd[0] * (G[1] * K[1]), z[1] + zd[1] * (G[1] * K[1]))
-        det = _cmul(M00, M11)
-        num = _cmul(M01, M10)
-        det = (det[0] - num[0], det[1] - num[1])
-        num = (M11[0] * G[0] - M01[0] * G[1], M11[1] * G[0] - M01[1] * G[1])
-        return _cdiv(_cmul(zd, num), det)
 
     def _interp(self, x: float) -> dict[str, list[float]]:
         s = self._om
@@ -525,7 +508,7 @@ class Mode2Reference:
                     b = b * f2
                 self.a, self.b = a, b
                 for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / (rho_h G_h)
-                    G = self.loop_response(float(k + 1) * omega)
+                    G = (g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1])
                     eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
                     U = self.harm_u[k]
                     e2 = eps[0] * eps[0] + eps[1] * eps[1]
@@ -621,8 +604,8 @@ class Mode2Reference:
                                         ID_BOUND * self._c_max, x)
                     self.a, self.b = x
                     self.id_rho = _cmul(self.ident[0].kap, kinv)
-                else:  # kappa of U_h: the nominal loop's G_h over |q|
-                    G = self.loop_response(float(k + 1) * omega)
+                else:  # kappa of U_h: the design's G_h over |q|
+                    G = (g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1])
                     self.ident[k].point(Ew, (G[0] / qa, G[1] / qa), self._e_ok, self._g_e_max, lim, False, (0.0, 0.0),
                                         self._u_h_max, self.harm_u[k])
             self.id_n = 0

@@ -131,3 +131,19 @@ def test_a_design_that_fits_nothing_is_never_worse_than_mode_1(fmu_dir: Path, fi
         assert p2p(t[m], r2["plant.p_c"][m]) <= p2p(t[m], r1["plant.p_c"][m]), lo
     m = t >= 3.0
     assert p2p(t[m], r2["plant.p_c"][m]) < 0.02 * p2p(t[m], r1["plant.p_c"][m])  # (measured 0.003)
+
+
+def test_the_2x_canceller_with_the_loop_plants_response_meets_the_goal(fmu_dir: Path) -> None:
+    # the rig-fit design on the rig-fit plant at 200 rpm: what the canceller at omega leaves is
+    # the asymmetric valve's 2 omega (0.190 x mode 1's residual with one harmonic); with G_2 from
+    # the design's loop plant (loop_harmonic_response; the paper plant's nominal response was
+    # 113 degrees off, and the 2x canceller made it worse: 0.31) the goal 0.1 is met
+    rig, ctrl = bench.rig_fit_parameters(), bench.rig_fit_controller()
+    r1 = bench.simulate(fmu_dir, 1, rig, rpm=200.0, duration=6.0)
+    r2 = bench.simulate(fmu_dir, 2, rig, rpm=200.0, duration=6.0, controller={**ctrl, "adapt_harmonics": 2})
+    assert bench.residual(r2) < 0.1 * bench.residual(r1)  # (measured 0.017)
+    t = r2["time"]
+    m = t >= 5.0
+    amp = bench.metrics.amplitude_at_frequency
+    f2 = 2.0 * 200.0 / 60.0
+    assert amp(t[m], r2["plant.p_c"][m], f2) < 0.2 * amp(t[m], r1["plant.p_c"][m], f2)

@@ -310,35 +310,6 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     }
 }
 
-/* The nominal closed-loop response of p_c to a valve input at angular frequency w: the
- * estimator's plant block (p_c, p_o) under u = -K x + v, v acting D ticks late,
- * T = [(zI - Phi + z^-D Gamma K)^-1 Gamma z^-D]_pc at z = exp(j w Ts). */
-static cplx loop_response(const ModelInstance *m, double w) {
-    const ModelState *s = &m->v.model;
-    double a = w * R(m, Ts), ad = a * (double)s->delay_ticks;
-    cplx z, zd, M00, M01, M10, M11, det, num;
-    const double *K = &m->v.r[VR_K];
-    z.re = cos(a);
-    z.im = sin(a);
-    zd.re = cos(ad);
-    zd.im = -sin(ad);
-    M00.re = (z.re - s->phi[0][0]) + zd.re * (s->gamma[0] * K[0]);
-    M00.im = z.im + zd.im * (s->gamma[0] * K[0]);
-    M01.re = -s->phi[0][1] + zd.re * (s->gamma[0] * K[1]);
-    M01.im = zd.im * (s->gamma[0] * K[1]);
-    M10.re = -s->phi[1][0] + zd.re * (s->gamma[1] * K[0]);
-    M10.im = zd.im * (s->gamma[1] * K[0]);
-    M11.re = (z.re - s->phi[1][1]) + zd.re * (s->gamma[1] * K[1]);
-    M11.im = z.im + zd.im * (s->gamma[1] * K[1]);
-    det = cmul(M00, M11);
-    num = cmul(M01, M10);
-    det.re = det.re - num.re;
-    det.im = det.im - num.im;
-    num.re = M11.re * s->gamma[0] - M01.re * s->gamma[1];
-    num.im = M11.im * s->gamma[0] - M01.im * s->gamma[1];
-    return cdiv(cmul(zd, num), det);
-}
-
 static void tick(ModelInstance *m) {
     ModelState *s = &m->v.model;
     double y[NY], u, u_v, u_applied;
@@ -545,9 +516,11 @@ static void tick_mode2(ModelInstance *m) {
                 }
                 s->c_re = a;
                 s->c_im = b;
-                for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / (rho_h G_h) */
-                    cplx G = loop_response(m, (double)(k + 1) * omega), eps, st;
+                for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
+                    cplx G, eps, st;
                     double ue, u_max = R(m, adapt_harm_u_max), e2;
+                    G.re = SCHED(sched_harm_G, 4, 2 * (k - 1));
+                    G.im = SCHED(sched_harm_G, 4, 2 * (k - 1) + 1);
                     eps.re = ((2.0 * e) * zh[k].re) / qa;
                     eps.im = (-(2.0 * e) * zh[k].im) / qa;
                     e2 = eps.re * eps.re + eps.im * eps.im;
@@ -622,8 +595,9 @@ static void tick_mode2(ModelInstance *m) {
                                     kap_now = cmul(kap_now, kinv_d);
                                     s->id_rho[0] = kap_now.re;
                                     s->id_rho[1] = kap_now.im;
-                                } else { /* kappa of U_h: the nominal loop's G_h over |q| */
-                                    prior = loop_response(m, (double)(k + 1) * omega);
+                                } else { /* kappa of U_h: the design's G_h over |q| */
+                                    prior.re = SCHED(sched_harm_G, 4, 2 * (k - 1));
+                                    prior.im = SCHED(sched_harm_G, 4, 2 * (k - 1) + 1);
                                     prior.re = prior.re / qa;
                                     prior.im = prior.im / qa;
                                     ctr[0] = ctr[1] = 0.0;
