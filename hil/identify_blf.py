@@ -1,36 +1,45 @@
 """A rig run's CAN log (BLF) as the log ``smartbrake identify`` fits, decoded through the DBC.
 
-The frames the master sent and received, in the order the BLF holds them, give one row per
-ValveCommand (the master's period):
+The master logs every frame as it sends it and every received frame as it takes it in
+(:class:`~smartbrake.hil.canlog.CanLog`), so the BLF's order is the order in which the
+master saw them. Replayed in that order, the log gives one row per ValveCommand (the
+master's period), the same row as the run's ``timeseries.csv`` one step later, in
+lock-step and in real time alike, whatever the timing was:
 
 * ``u_v``: the command's ``ValveVoltage`` (a send that failed is an error frame: the rig
   kept the previous command, so its row repeats it);
 * ``shaft_speed``: the newest ``RigSetpoint.ShaftSpeedSetpoint`` sent before the
   ValveCommand :data:`SETPOINT_DELAY` rows earlier (the
   alignment :func:`~smartbrake.hil.identify_log.as_received` gives a ``timeseries.csv``);
-* ``p_c``, ``p_o``: the newest ``RigFeedback`` received before the row's ValveCommand (what
-  the master's ``plant.p_c`` and ``plant.p_o`` hold at that step);
-* the loop delay: rows between a feedback's ``EchoSequence`` and its row, as
-  ``plant.loop_delay`` in the CSV.
+* ``p_c``, ``p_o``: the RigFeedback the master had in use when it sent the next
+  ValveCommand (what ``plant.p_c`` and ``plant.p_o`` hold after the row's step): the
+  newest one received before it that the master accepts, judged as the master judges it
+  (:class:`~smartbrake.hil.codec.Codec`: E2E and range checks, in the log's order; an
+  echo of a sequence no logged command or emulator Reset carried, or of an older command
+  than the one in use, is not used). In lock-step that is the answer to the row's own
+  command; in real time, whichever answer came in time. (A late frame, one past the
+  run's loop-delay bound, is not used by the master either, and aborts the run: its
+  row is the last.)
 
 The period is the DBC's ``GenMsgCycleTime`` of ValveCommand: a lock-step run's frame times
 are the wall clock of a paced-by-nothing loop and say nothing about it. The values are the
-DBC's (its resolution), exactly as the master decoded them, so a lock-step run's BLF and its
-``timeseries.csv`` give the same log.
+DBC's (its resolution), exactly as the master decoded them.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import cast
 
 import can
 import cantools
 import numpy as np
-from cantools.database import Database, Message
+from cantools.database import Database
 
 from smartbrake.errors import InputError
+from smartbrake.hil import emulator_control
+from smartbrake.hil.codec import Codec, decode_numbers
+from smartbrake.hil.messages import RigFeedback
 
 #: The feedback that answers a command is the plant's state at the next sample of a
 #: simulation that applies the command at its row: :attr:`PlantLog.feedback_shift` of a BLF log.
@@ -79,8 +88,12 @@ def period(db: Database, path: Path) -> float:
     return float(cycle) * 1e-3
 
 
-def _decode(message: Message, data: bytes) -> dict[str, float]:
-    return {k: float(v) for k, v in cast("dict[str, float]", message.decode(data, decode_choices=False)).items()}
+def rig_codec(db: Database, path: Path) -> Codec:
+    """The master's codec on the given DBC (its E2E attributes), to judge the feedback as the master did."""
+    try:
+        return Codec(database=db)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"--dbc: {path}: not the rig's DBC (no E2E layout of every rig message: {exc})") from None
 
 
 def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
@@ -95,39 +108,57 @@ def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
     """
     db = load_dbc(dbc)
     step = period(db, dbc)
+    codec = rig_codec(db, dbc)
     command, setpoint, feedback = (db.get_message_by_name(n) for n in ("ValveCommand", "RigSetpoint", "RigFeedback"))
+    reset = emulator_control.load_database().get_message_by_name(emulator_control.MESSAGE)
+    reset_id = reset.frame_id
     u_v: list[float] = []
     enabled: list[bool] = []
     sent_speed: list[float] = []  # the newest set point sent before each row's command
-    answer: list[tuple[float, float] | None] = []  # the first feedback echoing each row's command
-    row_of_sequence: dict[int, int] = {}
+    used: list[tuple[float, float] | None] = []  # the feedback in use when the command after each row's went out
+    sent_order: dict[int, int] = {}  # sequence -> when its latest command (or Reset) went out, in send order
+    in_use: tuple[float, float] | None = None
+    in_use_order = -1  # send order of the command the feedback in use echoes
+    sends = 0
     speed = math.nan
     first_speed: float | None = None
     try:
         with can.BLFReader(str(path)) as reader:
             for frame in reader:
                 fid, data = frame.arbitration_id, bytes(frame.data)
-                if fid == command.frame_id and not frame.is_rx:
+                if frame.is_rx:
+                    rec = codec.decode(frame, 0)
+                    value = None if rec is None else rec.value
+                    if isinstance(value, RigFeedback):
+                        order = sent_order.get(value.echo_sequence)
+                        if order is not None and order >= in_use_order:
+                            in_use, in_use_order = (value.caliper_pressure, value.outlet_pressure), order
+                elif fid == command.frame_id:
+                    if u_v:  # the row before ends: this command goes out with that feedback in use
+                        used.append(in_use)
+                    # a failed send's error frame holds its data: the master took its sequence as sent
+                    values = decode_numbers(command, data)
+                    sent_order[int(values[NEEDED["sequence"][1]])] = sends
+                    sends += 1
                     if frame.is_error_frame:  # not sent: the rig kept the previous command
                         u_v.append(u_v[-1] if u_v else math.nan)
                         enabled.append(enabled[-1] if enabled else False)
                     else:
-                        values = _decode(command, data)
-                        u_v.append(values[NEEDED["u_v"][1]])
+                        u_v.append(float(values[NEEDED["u_v"][1]]))
                         enabled.append(bool(values.get("Enable", 1)))
-                        row_of_sequence[int(values[NEEDED["sequence"][1]])] = len(answer)
                     sent_speed.append(speed)
-                    answer.append(None)
-                elif fid == setpoint.frame_id and not frame.is_rx and not frame.is_error_frame:
-                    speed = _decode(setpoint, data)[NEEDED["shaft_speed"][1]]
+                elif fid == reset_id:
+                    request = decode_numbers(reset, data)
+                    if int(request["Request"]) == emulator_control.Request.RESET:  # lock-step's start: echoed
+                        sent_order[int(request["Sequence"])] = sends
+                        sends += 1
+                elif fid == setpoint.frame_id and not frame.is_error_frame:
+                    speed = float(decode_numbers(setpoint, data)[NEEDED["shaft_speed"][1]])
                     first_speed = speed if first_speed is None else first_speed
-                elif fid == feedback.frame_id and frame.is_rx and not frame.is_error_frame:
-                    values = _decode(feedback, data)
-                    row = row_of_sequence.pop(int(values[NEEDED["echo"][1]]), None)
-                    if row is not None and answer[row] is None:
-                        answer[row] = (values[NEEDED["p_c"][1]], values[NEEDED["p_o"][1]])
     except (OSError, ValueError, can.CanError) as exc:
         raise InputError(f"{path}: cannot read the BLF log ({exc})") from None
+    if u_v:
+        used.append(in_use)  # the last command's row: the feedback in use at the end of the log
     on = np.flatnonzero(np.array(enabled, dtype=bool))
     if len(on) < MIN_ROWS:
         raise InputError(f"{path}: {len(on)} enabled ValveCommand frames (id {command.frame_id:#x}); the fit needs "
@@ -139,16 +170,13 @@ def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
                          "of the log, inside the run: not an open-loop excitation run")
     if first_speed is None:
         raise InputError(f"{path}: no RigSetpoint frame (id {setpoint.frame_id:#x}): no shaft speed in the log")
-    answers = answer[run]
+    answers = used[run]
     if all(a is None for a in answers):
         raise InputError(f"{path}: no RigFeedback frame (id {feedback.frame_id:#x}) answers a ValveCommand: "
                          "no pressures in the log")
-    # a command without an answer (a lost frame): the pressures of the one before, as the master held them
+    # rows before the first feedback the master accepted: the first one (it had none in use yet)
     held = next(a for a in answers if a is not None)
-    pressures = np.empty((2, len(answers)))
-    for k, a in enumerate(answers):
-        held = a or held
-        pressures[:, k] = held
+    pressures = np.array([a or held for a in answers]).T
     # the set point sent before a command acts with it
     acting = np.array(sent_speed[run])
     acting[np.isnan(acting)] = first_speed  # commands sent before the first set point

@@ -7,6 +7,7 @@ bounds that hold whatever the scheduling (a frame held back 20 ms arrives at lea
 
 from __future__ import annotations
 
+import csv
 import signal
 import subprocess
 import sys
@@ -18,7 +19,10 @@ import pytest
 
 from smartbrake.errors import DeadlineError, FeedbackAgeError, RunAborted
 from smartbrake.hil.canlog import read_log, valve_commands
+from smartbrake.hil.codec import resolution
 from smartbrake.hil.faults import FaultKind, FaultSpec
+from smartbrake.hil.identify_blf import read_blf
+from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer
 from smartbrake.hil.rig_slot import OUTPUT_NAMES, UNITS
 from smartbrake.hil.session import RigOptions, open_rig
@@ -168,6 +172,28 @@ def test_realtime_delayed_frames_raise_the_measured_loop_delay(fmus, tmp_path: P
     assert health["stale_answers"] == 0 and health["wrong_sequence"] == 0  # nothing reordered when it ended
 
 
+@pytest.mark.parametrize("answer", ["command", "schedule"])
+def test_realtime_blf_rows_are_the_runs_own_csv_rows(fmus, tmp_path: Path, answer: str) -> None:
+    """``smartbrake identify run.blf`` in real time: each row holds the feedback the master used, so the
+    BLF's rows are the same run's ``run.csv`` rows from its second one (answers held back past the next
+    command, dropped and corrupted ones among them); both records are of one run, whatever its timing."""
+    faults = (FaultSpec(FaultKind.DELAY, 0.005, time=0.05, duration=0.05, target="RigFeedback"),
+              FaultSpec(FaultKind.DROP, 0.5, time=0.15, duration=0.03, target="RigFeedback"),
+              FaultSpec(FaultKind.CRC, 0.5, time=0.2, duration=0.03, target="RigFeedback"))
+    _, _, _, aborted = run_realtime(fmus, tmp_path, 0.3, answer=answer, faults=faults)
+    assert aborted is None
+    with (tmp_path / "run.csv").open() as f:
+        table = list(csv.reader(f))
+    columns = {name.split(" [")[0]: np.array(values, dtype=float) for name, *values in zip(*table, strict=True)}
+    blf = read_blf(tmp_path / "can.blf", DBC_PATH)
+    rows = slice(1, len(columns["time"]))
+    assert len(blf["p_c"][0]) == len(columns["time"]) - 1 == 300
+    assert np.array_equal(blf["p_c"][0], columns["plant.p_c"][rows])
+    assert np.array_equal(blf["p_o"][0], columns["plant.p_o"][rows])
+    quantum = resolution("ValveCommand", "ValveVoltage")  # the CSV holds the controller's output, the BLF the frame
+    assert np.max(np.abs(blf["u_v"][0] - columns["controller.u_v"][rows])) <= 0.501 * quantum
+
+
 def test_realtime_delay_aborts_on_data_age_and_commands_safe(fmus, tmp_path: Path) -> None:
     # the default bounds (10 / 5 periods, rig watchdog 10 ms) are below a VM stall: any stall ends
     # such a run, before the fault or by the watchdog, so the verdict would be the machine's. Held
@@ -212,6 +238,8 @@ from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 out = Path(sys.argv[3])
 signals = {"p_ref": lambda t: np.full_like(t, 0.3e6), "shaft_speed": lambda t: 0 * t,
            "u_v_open_loop": lambda t: 0 * t + 7.0}
+from smartbrake.hil.identify_blf import read_blf
+from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.realtime import OverrunPolicy
 vm = OverrunPolicy(max_feedback_age=2.0, max_loop_delay=2.0)  # a shared VM stalls: keep the run going
 with open_rig(RigOptions(transport="virtual", plant_fmu=Path(sys.argv[1]), can_log=out / "can.blf",

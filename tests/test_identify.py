@@ -20,12 +20,13 @@ import pytest
 from smartbrake.cli import main
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
-from smartbrake.hil.codec import load_database
+from smartbrake.hil.codec import Codec
 from smartbrake.hil.emulator import DEFAULT_NOISE
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify, w2_fmu_parameters
 from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.hil.make_dbc import DBC_PATH
+from smartbrake.hil.messages import RigFeedback, RigMessage, RigSetpoint, ValveCommand
 from smartbrake.scenarios.files import scenario_files
 from smartbrake.scenarios.load import load_scenario, validate
 from smartbrake.scenarios.schema import MODE2_DESIGN_NAMES
@@ -168,24 +169,27 @@ def test_the_schemas_mode2_names_are_the_designs() -> None:
     assert MODE2_DESIGN_NAMES == controller_defaults.MODE2_DESIGN_NAMES
 
 
-def write_blf(path: Path, commands: int, setpoints: bool = True) -> Path:
-    """A lock-step rig's CAN log of ``commands`` periods: set point, command, its answer."""
-    db = load_database()
-    frames = []
-    for k in range(commands):
-        if setpoints and k % 10 == 0:
-            frames.append(("RigSetpoint", {"ShaftSpeedSetpoint": 0.0, "MotorEnable": 1}, False))
-        frames.append(("ValveCommand", {"ValveVoltage": 7.0, "Sequence": k % 256, "Enable": 1}, False))
-        frames.append(("RigFeedback", {"CaliperPressure": 0, "OutletPressure": 0, "EchoSequence": k % 256,
-                                       "EchoAliveCounter": 0}, True))
+def blf_of(path: Path, frames: list[tuple[RigMessage | can.Message, bool]]) -> Path:
+    """A CAN log of ``frames`` (a message and whether it was received), E2E-protected as on the bus."""
+    master, rig = Codec(), Codec()
     writer = can.BLFWriter(str(path))
-    for k, (name, values, rx) in enumerate(frames):
-        message = db.get_message_by_name(name)
-        data = message.encode({"AliveCounter": 0, "Crc": 0, **values}, strict=False)
-        writer.on_message_received(can.Message(timestamp=1.0 + 1e-4 * k, arbitration_id=message.frame_id,
-                                               is_extended_id=False, data=data, is_rx=rx))
+    for k, (value, rx) in enumerate(frames):
+        frame = value if isinstance(value, can.Message) else (rig if rx else master).encode(value)
+        frame.timestamp, frame.is_rx = 1.0 + 1e-4 * k, rx
+        writer.on_message_received(frame)
     writer.stop()
     return path
+
+
+def write_blf(path: Path, commands: int, setpoints: bool = True) -> Path:
+    """A lock-step rig's CAN log of ``commands`` periods: set point, command, its answer."""
+    frames: list[tuple[RigMessage | can.Message, bool]] = []
+    for k in range(commands):
+        if setpoints and k % 10 == 0:
+            frames.append((RigSetpoint(0.0, True), False))
+        frames.append((ValveCommand(7.0, True, k % 256), False))
+        frames.append((RigFeedback(0.0, 0.0, 0, k % 256), True))
+    return blf_of(path, frames)
 
 
 @pytest.mark.parametrize(("commands", "setpoints", "args", "message"), [
@@ -212,13 +216,43 @@ def test_identify_cli_bad_blf_is_one_line_and_exit_2(tmp_path: Path, capsys: pyt
 
 
 def test_a_blf_log_has_one_row_per_command_and_its_answer(tmp_path: Path) -> None:
-    """The rows of a lock-step BLF: the command, the set point sent before it, the feedback echoing it."""
+    """The rows of a lock-step BLF: the command, the set point sent before it, the feedback answering it."""
     log = read_log(write_blf(tmp_path / "can.blf", 300), DBC_PATH)
     assert len(log.t) == 300 and log.step == pytest.approx(1e-3) and log.feedback_shift == 1
     assert np.all(log.u_v == 7.0) and np.all(log.shaft_speed == 0.0)
     csv_log = write_csv(PlantLog("x", log.t, log.u_v, log.shaft_speed, log.p_c, log.p_o, 0), tmp_path / "t.csv")
     with pytest.raises(InputError, match="only a BLF log is decoded through a DBC"):
         read_log(csv_log, DBC_PATH)
+
+
+def test_a_blf_row_holds_the_feedback_the_master_had_in_use_when_it_sent_the_next_command(tmp_path: Path) -> None:
+    """Real time: an answer that comes after the next command, a reordered, a corrupted and a
+    foreign one; each row holds what the master used (its outputs after that step), by script."""
+    frames: list[tuple[RigMessage | can.Message, bool]] = []
+
+    def answer(k: int, echo: int | None = None) -> RigFeedback:
+        return RigFeedback(1.0e3 * k, 2.0e3 * k, 0, k % 256 if echo is None else echo)
+
+    expected = []
+    for k in range(120):
+        if k % 10 == 0:
+            frames.append((RigSetpoint(0.0, True), False))
+        frames.append((ValveCommand(7.0, True, k), False))
+        if k == 11:  # command 10's answer came after command 11 was sent: row 10 still holds 9's
+            frames += [(answer(10), True), (answer(11), True)]
+        elif k == 20:  # a reordered answer to the command before: not used
+            frames += [(answer(20), True), (answer(19), True)]
+        elif k == 30:  # a corrupted answer (wrong CRC): not used
+            corrupted = Codec().encode(answer(30))
+            corrupted.data[0] ^= 0xFF
+            frames.append((corrupted, True))
+        elif k == 40:  # echoes a sequence that was never sent: not used
+            frames.append((answer(40, echo=200), True))
+        elif k != 10:
+            frames.append((answer(k), True))
+        expected.append({10: 9, 30: 29, 40: 39}.get(k, k))
+    log = read_log(blf_of(tmp_path / "can.blf", frames), DBC_PATH)
+    assert list(log.p_c) == [1.0e3 * k for k in expected] and list(log.p_o) == [2.0e3 * k for k in expected]
 
 
 def test_the_identified_scenarios_validate_and_use_the_shipped_fit() -> None:
