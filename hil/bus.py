@@ -30,7 +30,6 @@ naming the interface and channel.
 
 from __future__ import annotations
 
-import logging
 import queue
 import socket
 import time
@@ -42,25 +41,7 @@ from can.interfaces.virtual import VirtualBus, channels_lock
 
 from smartbrake.errors import BusError
 from smartbrake.hil.make_dbc import BITRATE
-
-
-class _SocketcandNotices(logging.Filter):
-    """Two kinds of python-can socketcand log records that would reach the user's terminal
-    (through logging's last-resort handler) with nothing to act on:
-
-    * the warning whenever a frame arrives split across two TCP reads, which is normal on a
-      stream socket; the client then waits for the rest, losing nothing;
-    * the error logged (with a formatted Python traceback in its text) just before it raises
-      ``CanError("Failed to receive: ...")``: the exception carries the same error, and the rig
-      slot reports it as one line (:func:`error_text`) on its way into the safe state.
-    """
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        text = record.getMessage()
-        return not (text.startswith("Got incomplete message") or text.startswith("Failed to receive"))
-
-
-logging.getLogger("can.interfaces.socketcand.socketcand").addFilter(_SocketcandNotices())
+from smartbrake.logs import one_line
 
 #: How long the socketcand port probe waits for the server to accept [s].
 PROBE_TIMEOUT_S = 1.0
@@ -135,8 +116,7 @@ def error_text(exc: BaseException, limit: int = 200) -> str:
     python-can's socketcand interface puts the formatted traceback of the socket error into its
     exception's text; that part is cut off (the user gets the error, not our stack).
     """
-    text = str(exc).split("Traceback (most recent call last)", 1)[0]
-    return " ".join(text.split())[:limit] or type(exc).__name__
+    return one_line(str(exc), limit) or type(exc).__name__
 
 
 def describe(config: dict[str, Any]) -> str:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import logging
 import math
 import os
 import signal
@@ -330,8 +329,6 @@ def hil_main(argv: Sequence[str]) -> int:
     r.add_argument("--max-loop-delay", type=TIME, default=None, help=TIME.help("loop delay bound", "5 periods"))
     r.add_argument("--max-send-errors", type=_count, default=3, help="failed sends in a row (default 3)")
     args = p.parse_args(list(argv))
-    # python-can's socketcand client warns about every TCP segment that splits a frame
-    logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
 
     bus = None
     if args.interface is not None or args.channel is not None or args.bus_kwargs or args.context is not None:

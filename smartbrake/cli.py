@@ -1,7 +1,9 @@
 """The ``smartbrake`` command line: one verb per job.
 
 Every verb is a function ``(argv) -> exit code`` in the module that owns the job; this
-module only dispatches and turns a :class:`SmartbrakeError` into one line and exit 2.
+module only dispatches, sets up what library log records show (:mod:`smartbrake.logs`:
+one line each, python-can's dropped), and turns a :class:`SmartbrakeError` into one line
+and exit 2.
 Output cut short by a closed pipe (``smartbrake -h | head -2``) ends quietly, with exit
 code 141 as for a command killed by SIGPIPE.
 """
@@ -13,7 +15,7 @@ import os
 import sys
 from collections.abc import Callable
 
-from smartbrake import __version__
+from smartbrake import __version__, logs
 from smartbrake.errors import SmartbrakeError
 
 #: The exit code of output cut short by a closed pipe: 128 + SIGPIPE, as a shell reports it.
@@ -49,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     # pydantic looks for plugins in every installed distribution's entry points when it builds
     # its first validator (a tenth of `smartbrake validate`'s CPU time); the commands use none.
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
+    logs.configure()
     try:
         code = _dispatch(list(sys.argv[1:] if argv is None else argv))
         sys.stdout.flush()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 import os
 import socket
 import subprocess
@@ -201,18 +200,3 @@ def test_virtual_client_carries_every_field_to_plain_virtual_buses_and_back() ->
         got = plain.recv(5.0)
         assert got is not None and got.data[0] == 0
         assert client.recv(0.0) is None and plain.recv(0.0) is None  # nothing sent to itself
-
-
-def test_python_cans_socketcand_receive_error_log_does_not_reach_the_terminal() -> None:
-    # python-can logs the socket error with a formatted traceback right before it raises it; the
-    # rig slot reports the raised error in one line, so the log record must not print (logging's
-    # last-resort handler would put the traceback on the user's terminal). Others still pass.
-    logger = logging.getLogger("can.interfaces.socketcand.socketcand")
-
-    def passes(text: str, level: int = logging.ERROR) -> bool:
-        return logger.filter(logger.makeRecord(logger.name, level, __file__, 1, text, (), None)) is not False
-
-    assert not passes("Failed to receive: [Errno 104] Connection reset by peer  Traceback (most recent call last):")
-    assert not passes("Got incomplete message => waiting for more data", logging.WARNING)
-    assert passes("Failed to connect to server: <class 'OSError'> Message: refused", logging.WARNING)
-    assert passes("Could not parse ascii message: < frame 1 >", logging.WARNING)

@@ -1,0 +1,53 @@
+"""What library log records show on the user's terminal: one line each, never a traceback.
+
+The ``smartbrake`` command configures this once, at its entry (:func:`configure`):
+
+* every record of level WARNING or above reaches stderr as one line,
+  ``smartbrake: LOGGER: MESSAGE``, with its text cut before any formatted traceback in it,
+  its whitespace folded, and no exception or stack text (:func:`one_line`);
+* python-can's records are dropped: a failure that matters is raised, and the rig slot and
+  :func:`~smartbrake.hil.bus.open_bus` report the raised error in one line on their way
+  into the safe state (a :class:`~smartbrake.errors.BusError`); its records repeat that
+  error, with a traceback in their text (socketcand's receive error, logged right before it
+  raises), or note transport events that lose nothing (a frame split across two TCP reads);
+  a frame lost in transit shows in the link's E2E counts.
+
+Without it (the package used as a library) records go where the application sends them.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+#: Loggers whose records are dropped (see the module's notes).
+DROPPED = ("can",)
+#: A formatted traceback inside a message's text starts here.
+TRACEBACK = "Traceback (most recent call last)"
+
+
+def one_line(text: str, limit: int = 200) -> str:
+    """``text`` as one line of at most ``limit`` characters, cut before a formatted traceback."""
+    return " ".join(text.split(TRACEBACK, 1)[0].split())[:limit]
+
+
+class _OneLine(logging.Handler):
+    """Each record as one line on the current ``sys.stderr`` (looked up per record, as logging's
+    last-resort handler does, so a replaced stderr is followed)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            text = one_line(record.getMessage()) or record.levelname
+            print(f"smartbrake: {record.name}: {text}", file=sys.stderr)
+        except Exception:  # logging's contract: a failing handler reports, never raises
+            self.handleError(record)
+
+
+def configure() -> None:
+    """Route library log records to stderr, one line each; drop :data:`DROPPED`'s. Idempotent."""
+    root = logging.getLogger()
+    for handler in [h for h in root.handlers if isinstance(h, _OneLine)]:
+        root.removeHandler(handler)
+    root.addHandler(_OneLine(logging.WARNING))
+    for name in DROPPED:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
