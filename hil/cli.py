@@ -27,7 +27,7 @@ from types import FrameType
 
 import numpy as np
 
-from smartbrake.arguments import Parser, Quantity, number_or_text
+from smartbrake.arguments import Parser, Quantity, WholeNumber, number_or_text
 from smartbrake.errors import InputError, RunAborted
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import U_ZERO, max_reference_pressure
@@ -120,54 +120,17 @@ class _Stop:
         return self.flag or (self.parent is not None and os.getppid() != self.parent)
 
 
-def _bitrate(text: str) -> int:
-    """A CAN bit rate for argparse: a whole number of bit/s > 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a bit rate (a whole number of bit/s)") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{value} is not a bit rate (must be > 0 bit/s)")
-    return value
-
-
-def _count(text: str) -> int:
-    """A whole number >= 1 for argparse."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
-
-
-def _seed(text: str) -> int:
-    """A seed for argparse: a whole number >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a seed (a whole number >= 0)") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is not a seed (must be >= 0)")
-    return value
+#: The whole-number options' types.
+BIT_RATE = WholeNumber("a bit rate", 1, unit="bit/s")
+COUNT = WholeNumber("a count", 1)
+SEED = WholeNumber("a seed", 0)
+PORT = WholeNumber("a port", 0, 65535)
 
 
 def _emulated_plant(args: argparse.Namespace) -> dict[str, ParameterValue]:
     """The emulator's plant parameters: the hidden plant of ``--hidden-plant``, then each ``--param``."""
     hidden: dict[str, ParameterValue] = dict(hidden_plant(args.hidden_plant)) if args.hidden_plant is not None else {}
     return {**hidden, **dict(parse_parameter(t) for t in args.param)}
-
-
-def _port(text: str) -> int:
-    """A TCP port for argparse: 0 (a free one) to 65535."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"{port} is not a port (0 to 65535)")
-    return port
 
 
 def rig_main(argv: Sequence[str]) -> int:
@@ -179,22 +142,22 @@ def rig_main(argv: Sequence[str]) -> int:
     p.add_argument("--answer", choices=("command", "schedule"), default="command",
                    help="real time: answer each ValveCommand as it arrives, or on the emulator's own period")
     p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("command watchdog", "10 ms"))
-    p.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
+    p.add_argument("--noise-seed", type=SEED, default=None, help="add sensor noise from this seed (default: no noise)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help=_param_help("a plant parameter", "k_dc='0.35 MPa/V'"))
-    p.add_argument("--hidden-plant", type=_seed, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
+    p.add_argument("--hidden-plant", type=SEED, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
-    p.add_argument("--fault-seed", type=int, default=0, help="seed of the faults' random draws (default 0)")
+    p.add_argument("--fault-seed", type=SEED, default=0, help="seed of the faults' random draws (default 0)")
     p.add_argument("--priority", type=int, default=None,
                    help="SCHED_FIFO priority of the real-time loop (default: the normal scheduler)")
     p.add_argument("--lock-memory", action="store_true", help="mlockall for the real-time loop (where permitted)")
     p.add_argument("--host", default="127.0.0.1", help="socketcand listening address (default 127.0.0.1, loopback)")
-    p.add_argument("--port", type=_port, default=DEFAULT_PORT,
+    p.add_argument("--port", type=PORT, default=DEFAULT_PORT,
                    help=f"socketcand port (default {DEFAULT_PORT}; 0: a free one)")
     p.add_argument("--socketcand-channel", default="can0", help="channel name socketcand clients open (default can0)")
     p.add_argument("--interface", default=None, help="run on this python-can interface instead of serving socketcand")
     p.add_argument("--channel", default=None, help="python-can channel (with --interface)")
-    p.add_argument("--bitrate", type=_bitrate, default=None, help="CAN bit rate in bit/s (> 0; with --interface)")
+    p.add_argument("--bitrate", type=BIT_RATE, default=None, help="CAN bit rate in bit/s (> 0; with --interface)")
     p.add_argument("--exit-with-parent", action="store_true", help="exit when the parent process dies")
     args = p.parse_args(list(argv))
     stop = _Stop(args.exit_with_parent)
@@ -305,7 +268,7 @@ def hil_main(argv: Sequence[str]) -> int:
     g = p.add_argument_group("rig bus (default: the built-in emulator over loopback socketcand)")
     g.add_argument("--interface", default=None, help="python-can interface of a real rig")
     g.add_argument("--channel", default=None, help="python-can channel of a real rig")
-    g.add_argument("--bitrate", type=_bitrate, default=None, help="CAN bit rate in bit/s (> 0)")
+    g.add_argument("--bitrate", type=BIT_RATE, default=None, help="CAN bit rate in bit/s (> 0)")
     g.add_argument("--bus-kwargs", action="append", default=[], metavar="NAME=VALUE",
                    help="a further python-can bus option, as python-can's own --bus-kwargs (host=..., port=...; "
                    "repeatable)")
@@ -317,17 +280,17 @@ def hil_main(argv: Sequence[str]) -> int:
     e.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
     e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help=_param_help("an emulator plant parameter", "k_dc='0.35 MPa/V'"))
-    e.add_argument("--hidden-plant", type=_seed, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
-    e.add_argument("--noise-seed", type=int, default=None, help="add sensor noise from this seed (default: no noise)")
+    e.add_argument("--hidden-plant", type=SEED, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
+    e.add_argument("--noise-seed", type=SEED, default=None, help="add sensor noise from this seed (default: no noise)")
     e.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("the emulator's command watchdog", "10 ms"))
     e.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     r = p.add_argument_group("fail-safe bounds (abort into the safe state; defaults from the period and watchdog)")
-    r.add_argument("--max-consecutive-overruns", type=_count, default=None,
+    r.add_argument("--max-consecutive-overruns", type=COUNT, default=None,
                    help="overrun periods in a row (default: counted only)")
     r.add_argument("--max-feedback-age", type=TIME, default=None,
                    help=TIME.help("data age bound", "max(10 periods, watchdog)"))
     r.add_argument("--max-loop-delay", type=TIME, default=None, help=TIME.help("loop delay bound", "5 periods"))
-    r.add_argument("--max-send-errors", type=_count, default=3, help="failed sends in a row (default 3)")
+    r.add_argument("--max-send-errors", type=COUNT, default=3, help="failed sends in a row (default 3)")
     args = p.parse_args(list(argv))
 
     bus = None

@@ -59,6 +59,47 @@ def number_or_text(text: str) -> float | str:
 
 
 @dataclass(frozen=True)
+class WholeNumber:
+    """An argparse type for a whole number within ``[minimum, maximum]``: a count, a seed, a
+    port, a bit rate. Its errors name ``what`` and the range: ``'x' is not a seed (a whole
+    number >= 0)``, ``-1 is not a seed (must be >= 0)``.
+
+    Parameters
+    ----------
+    what : str
+        What the option holds, with its article (``"a seed"``).
+    minimum, maximum : int or None
+        Bounds (inclusive), none where None.
+    unit : str
+        The unit written after the bounds (``"bit/s"``), if any.
+    """
+
+    what: str
+    minimum: int | None = None
+    maximum: int | None = None
+    unit: str = ""
+
+    def _range(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        if self.minimum is not None and self.maximum is not None:
+            return f"{self.minimum} to {self.maximum}{unit}"
+        if self.minimum is not None:
+            return f">= {self.minimum}{unit}"
+        return "" if self.maximum is None else f"<= {self.maximum}{unit}"
+
+    def __call__(self, text: str) -> int:
+        bounds = self._range()
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {self.what} (a whole number{' ' * bool(bounds)}"
+                                             f"{bounds})") from None
+        if (self.minimum is not None and value < self.minimum) or (self.maximum is not None and value > self.maximum):
+            raise argparse.ArgumentTypeError(f"{value} is not {self.what} (must be {bounds})")
+        return value
+
+
+@dataclass(frozen=True)
 class Quantity:
     """An argparse type for a value with a unit, read as a scenario file reads it: a bare
     number in the SI unit of ``dimension`` or a number with a unit (``7bar``, ``'500 ms'``),

@@ -11,8 +11,8 @@ import tomllib
 
 import pytest
 
-from smartbrake.arguments import Quantity, finite
-from smartbrake.cli import VERBS
+from smartbrake.arguments import Quantity, WholeNumber, finite
+from smartbrake.cli import VERBS, main
 from smartbrake.fmu_src.vartable import table_path
 
 #: Options whose numbers carry no unit (the only floats allowed outside a Quantity).
@@ -87,6 +87,31 @@ def test_quantities_convert_and_check_their_range() -> None:
         Quantity(PRESSURE, 0.0, 1e6)("11 bar")
     with pytest.raises(argparse.ArgumentTypeError, match="is not a time"):
         Quantity(DURATION)("3 V")
+
+
+def test_whole_numbers_check_their_range_and_name_what_they_hold() -> None:
+    seed, port, rate = WholeNumber("a seed", 0), WholeNumber("a port", 0, 65535), WholeNumber("a bit rate", 1, unit="bit/s")
+    assert seed("0") == 0 and port("65535") == 65535 and rate("500000") == 500_000
+    for kind, text, message in [(seed, "seven", "'seven' is not a seed (a whole number >= 0)"),
+                                (seed, "-1", "-1 is not a seed (must be >= 0)"),
+                                (seed, "1.5", "'1.5' is not a seed"),
+                                (port, "65536", "65536 is not a port (must be 0 to 65535)"),
+                                (rate, "0", "0 is not a bit rate (must be >= 1 bit/s)")]:
+        with pytest.raises(argparse.ArgumentTypeError) as info:
+            kind(text)
+        assert str(info.value).startswith(message), info.value
+
+
+@pytest.mark.parametrize(("verb", "args", "message"), [
+    # numpy refused a negative seed with a traceback, after the rig had started
+    ("rig", ["--noise-seed", "-1"], "smartbrake rig: argument --noise-seed: -1 is not a seed (must be >= 0)"),
+    ("rig", ["--fault-seed", "-3"], "smartbrake rig: argument --fault-seed: -3 is not a seed (must be >= 0)"),
+    ("hil", ["--max-send-errors", "0"], "smartbrake hil: argument --max-send-errors: 0 is not a count (must be >= 1)"),
+])
+def test_a_bad_whole_number_option_is_one_line_and_exit_2(verb: str, args: list[str], message: str,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([verb, *args]) == 2
+    assert capsys.readouterr().err.splitlines() == [message]
 
 
 @pytest.mark.parametrize("verb", ["simulate", "export"])

@@ -49,8 +49,8 @@ def assert_one_line_error(done: subprocess.CompletedProcess[str], *needles: str)
       "--bus-kwargs", "port={port}"], ["cannot reach a socketcand server", "127.0.0.1"]),
     (["--interface", "socketcand", "--channel", "can0"], ["socketcand needs", "host", "port"]),
     # bad bus settings: one line, exit 2, before any bus (here: a live-looking one) is opened
-    (["--interface", "socketcand", "--channel", "can0", "--bitrate", "0"], ["--bitrate", "must be > 0"]),
-    (["--interface", "socketcand", "--channel", "can0", "--bitrate", "-5"], ["--bitrate", "must be > 0"]),
+    (["--interface", "socketcand", "--channel", "can0", "--bitrate", "0"], ["--bitrate", "must be >= 1 bit/s"]),
+    (["--interface", "socketcand", "--channel", "can0", "--bitrate", "-5"], ["--bitrate", "must be >= 1 bit/s"]),
     (["--bitrate", "fast"], ["--bitrate", "'fast' is not a bit rate"]),
     (["--duration", "nan"], ["--duration", "expected a finite time"]),
     (["--shaft-speed", "3 V"], ["--shaft-speed", "'3 V' is not an angular speed"]),
