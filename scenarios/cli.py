@@ -14,7 +14,7 @@ from pathlib import Path
 from smartbrake.arguments import Parser
 from smartbrake.hil.stop_signals import terminate_as_interrupt
 
-from .files import scenario_files
+from .files import FMU_DIR_HELP, fmu_folder, scenario_files
 from .report import (CAN_LOG_NAME, CSV_NAME, MF4_HELP, describe_check, folder_name, require_mf4, write_index,
                      write_junit, write_running_summary, write_scenario_report)
 from .runner import CONTROLLER_MODEL, PLANT_MODEL, Runner
@@ -53,7 +53,7 @@ def run_main(argv: list[str]) -> int:
     parser.add_argument("--lockstep", action="store_true",
                         help="run the built-in rig emulator in lock-step, also where a scenario asks for real time")
     parser.add_argument("--junit", type=Path, help="also write JUnit XML (a test case per check) to this file")
-    parser.add_argument("--fmu-dir", type=Path, help="use the FMUs in this folder where present (default: the FMU cache)")
+    parser.add_argument("--fmu-dir", type=fmu_folder, help=FMU_DIR_HELP)
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--mf4", action="store_true", help=MF4_HELP)
     args = parser.parse_args(argv)
@@ -110,7 +110,7 @@ def sweep_main(argv: list[str]) -> int:
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
     parser.add_argument("-o", "--output", type=Path, default=None, help="output folder (default out/sweeps/<name>)")
-    parser.add_argument("--fmu-dir", type=Path, help="use the FMUs in this folder where present (default: the FMU cache)")
+    parser.add_argument("--fmu-dir", type=fmu_folder, help=FMU_DIR_HELP)
     parser.add_argument("--reports", action="store_true",
                         help="also write every run's report (data and summary) into DIR/runs/run_<index>; "
                              "by default only the worst case's")

@@ -1,4 +1,5 @@
-"""Which files are scenarios: ``*.toml`` files with a ``[[checks]]`` table.
+"""Which files are scenarios: ``*.toml`` files with a ``[[checks]]`` table; and the folder
+of prebuilt FMUs a run is given (:func:`fmu_folder`).
 
 Reads text only (no schema), so that the pytest plugin can decide what to collect
 without importing the scenario models.
@@ -6,12 +7,17 @@ without importing the scenario models.
 
 from __future__ import annotations
 
+import argparse
 import re
 from pathlib import Path
 
 from smartbrake.errors import InputError
 
-__all__ = ["is_scenario_file", "scenario_files"]
+__all__ = ["FMU_DIR_HELP", "fmu_folder", "is_scenario_file", "scenario_files"]
+
+#: The help of the option that takes :func:`fmu_folder` (``--fmu-dir``, ``--smartbrake-fmu-dir``).
+FMU_DIR_HELP = ("use the FMUs in this folder (an existing one) where present, the others from the FMU cache "
+                "(default: all from the FMU cache)")
 
 
 #: A line that opens a ``[[checks]]`` table: what makes a TOML file a scenario to run.
@@ -59,3 +65,13 @@ def scenario_files(paths: list[str | Path]) -> list[Path]:
         else:
             raise InputError(f"{text}: no such scenario file or directory")
     return found
+
+
+def fmu_folder(text: str) -> Path:
+    """An argparse type (``--fmu-dir``, ``--smartbrake-fmu-dir``): a folder that exists. The FMUs
+    in it are used where present, the others come from the FMU cache; a path that is no folder
+    is an error, not a silent fall-back to the cache."""
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: {'not a folder' if path.exists() else 'no such folder'}")
+    return path

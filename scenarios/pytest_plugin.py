@@ -30,13 +30,12 @@ from pathlib import Path
 
 import pytest
 
-from .files import is_scenario_file
+from .files import FMU_DIR_HELP, fmu_folder, is_scenario_file
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup("smartbrake", "smartbrake scenario files")
-    group.addoption("--smartbrake-fmu-dir", type=Path, default=None,
-                    help="use the FMUs in this folder where present (default: the FMU cache)")
+    group.addoption("--smartbrake-fmu-dir", type=fmu_folder, default=None, help=FMU_DIR_HELP)
     group.addoption("--smartbrake-report", type=Path, default=None,
                     help="write each scenario's report (CSV, plots, HTML) and an index page here")
     group.addoption("--smartbrake-target", choices=("sim", "rig"), default="sim",

@@ -37,6 +37,14 @@ def test_scenario_files_are_collected_one_item_per_check(tmp_path: Path, fmu_dir
     assert "pyproject" not in proc.stdout and "other.toml" not in proc.stdout
 
 
+def test_an_fmu_dir_that_is_no_folder_is_a_usage_error(tmp_path: Path) -> None:
+    (tmp_path / "step.toml").write_text(scenario_text("step"))
+    proc = run_pytest([".", "--smartbrake-fmu-dir", str(tmp_path / "nonexistent")], tmp_path)
+    assert proc.returncode == 4  # pytest's usage error: nothing ran
+    assert f"error: argument --smartbrake-fmu-dir: {tmp_path / 'nonexistent'}: no such folder" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
 def test_a_bad_scenario_file_is_one_failing_item_listing_its_problems(tmp_path: Path, fmu_dir: Path) -> None:
     text = scenario_text("bad").replace("mode = 0", "mode = 5").replace('duration = "1 s"', 'duration = "1 V"')
     (tmp_path / "bad.toml").write_text(text)

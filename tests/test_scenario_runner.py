@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from scenario_texts import scenario_text
 
+from smartbrake.cli import main
 from smartbrake.scenarios import cli, validate_cli
 from smartbrake.scenarios import load as load_module
 from smartbrake.scenarios.load import Problem, validate_text
@@ -200,6 +201,26 @@ def test_run_exit_code_2_one_line_per_problem_and_nothing_written(tmp_path: Path
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()
     assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("verb", ["run", "sweep"])
+def test_an_fmu_dir_that_is_no_folder_is_one_line_and_exit_2(tmp_path: Path, verb: str,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "step.toml").write_text(scenario_text("step"))
+    (tmp_path / "a_file").write_text("")
+    for given, why in ((tmp_path / "nonexistent", "no such folder"), (tmp_path / "a_file", "not a folder")):
+        assert main([verb, str(tmp_path / "step.toml"), "-o", str(tmp_path / "out"), "--fmu-dir", str(given)]) == 2
+        assert capsys.readouterr().err.splitlines() == [f"smartbrake {verb}: argument --fmu-dir: {given}: {why}"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_fmu_dir_without_the_fmus_takes_them_from_the_cache(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "step.toml").write_text(scenario_text("step"))
+    (tmp_path / "empty").mkdir()
+    assert main(["run", str(tmp_path / "step.toml"), "-o", str(tmp_path / "out"), "--fmu-dir", str(tmp_path / "empty"),
+                 "--no-plots"]) == 0
+    assert "PASS  step (2/2 checks" in capsys.readouterr().out
 
 
 def test_validate_verb(tmp_path: Path) -> None:
