@@ -1,8 +1,10 @@
 """``smartbrake scenarios list`` and ``smartbrake scenarios copy DIR``: the shipped scenario files.
 
 The scenarios ship inside the installed package (:data:`SHIPPED`); ``copy`` puts them where
-a user can edit and run them (``smartbrake run DIR``). Light on imports, like
-:mod:`.validate_cli`: it reads the files' ``name`` only.
+a user can edit and run them (``smartbrake run DIR``). A subfolder of scenarios (such as
+``identified/``: scenarios with the fit and design files they name beside them) is listed
+under its folder's name and copied whole, into a folder of that name. Light on imports,
+like :mod:`.validate_cli`: it reads the files' ``name`` only.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from pathlib import Path
 from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 
-from .files import scenario_files
+from .files import is_scenario_file, scenario_files
 from .validate_cli import EXIT_PASS
 
 __all__ = ["SHIPPED", "shipped", "scenarios_main"]
@@ -25,8 +27,18 @@ SHIPPED = Path(__file__).resolve().parent
 
 
 def shipped() -> list[Path]:
-    """The shipped scenario files, sorted."""
-    return scenario_files([SHIPPED])
+    """The shipped scenario files: the top-level ones, then each subfolder's (:func:`groups`), sorted."""
+    return [path for folder in [SHIPPED, *groups()] for path in scenario_files([folder])]
+
+
+def groups() -> list[Path]:
+    """The subfolders of :data:`SHIPPED` that hold scenario files, sorted."""
+    return sorted(d for d in SHIPPED.iterdir() if d.is_dir() and any(is_scenario_file(p) for p in d.glob("*.toml")))
+
+
+def _shown(path: Path) -> str:
+    """A shipped file as ``list`` shows it: its path under :data:`SHIPPED`."""
+    return path.relative_to(SHIPPED).as_posix()
 
 
 def _name(path: Path) -> str:
@@ -47,20 +59,25 @@ def scenarios_main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     files = shipped()
     if args.action == "list":
-        width = max(len(path.name) for path in files)
+        width = max(len(_shown(path)) for path in files)
         for path in files:
-            print(f"{path.name:<{width}}  {_name(path)}")
+            print(f"{_shown(path):<{width}}  {_name(path)}")
         print(f"({len(files)} scenarios in {SHIPPED}; smartbrake scenarios copy DIR copies them)", file=sys.stderr)
         return EXIT_PASS
     folder: Path = args.folder
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder}: not a folder")
-    clash = sorted(path.name for path in files if (folder / path.name).exists())
+    # the top level's profiles that scenarios may name, and each subfolder whole (the files its scenarios name)
+    copied = [*files, *sorted(p for p in SHIPPED.glob("*.csv") if p.is_file()),
+              *sorted(p for d in groups() for p in d.iterdir() if p.is_file() and p not in files)]
+    clash = sorted(_shown(path) for path in copied if (folder / _shown(path)).exists())
     if clash and not args.force:
         raise InputError(f"{folder}: would overwrite {', '.join(clash)} (--force to overwrite)")
-    folder.mkdir(parents=True, exist_ok=True)
-    data = sorted(p for p in SHIPPED.glob("*.csv") if p.is_file())  # profiles that scenarios may name
-    for path in [*files, *data]:
-        shutil.copyfile(path, folder / path.name)
-    print(f"copied {len(files)} scenarios to {folder}; run them with: smartbrake run {folder}")
+    for path in copied:
+        target = folder / _shown(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(path, target)
+    runs = " and ".join(f"smartbrake run {folder / _shown(d)}" if d != SHIPPED else f"smartbrake run {folder}"
+                        for d in [SHIPPED, *groups()])
+    print(f"copied {len(files)} scenarios to {folder}; run them with: {runs}")
     return EXIT_PASS

@@ -54,23 +54,35 @@ def test_help_lists_every_verb(capsys: pytest.CaptureFixture[str]) -> None:
     assert "  scenarios " in out and "  run " in out
 
 
+def scenario_paths(folder: Path) -> list[str]:
+    """The scenario files in ``folder`` and in its subfolders (as ``sub/file.toml``), the top level first."""
+    def inside(d: Path) -> list[Path]:
+        return sorted(p for p in d.glob("*.toml") if "[[checks]]" in p.read_text())
+
+    subfolders = sorted(d for d in folder.iterdir() if d.is_dir() and inside(d))
+    return [p.relative_to(folder).as_posix() for d in [folder, *subfolders] for p in inside(d)]
+
+
 def test_scenarios_list_shows_each_shipped_file_with_its_name(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["scenarios", "list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    shipped = sorted(p for p in SHIPPED.glob("*.toml") if "[[checks]]" in p.read_text())
+    shipped = scenario_paths(SHIPPED)
     assert len(shipped) >= 10
-    assert [line.split()[0] for line in lines] == [p.name for p in shipped]
+    # the identified plant's scenarios (beside the fit and design they name) under their folder's name
+    assert {"identified/tracking_hidden_plant_7.toml", "identified/mode2_hidden_plant_7.toml"} <= set(shipped)
+    assert [line.split()[0] for line in lines] == shipped
     for line, path in zip(lines, shipped):
-        assert line.split()[1] == tomllib.loads(path.read_text())["name"]
+        assert line.split()[1] == tomllib.loads((SHIPPED / path).read_text())["name"]
 
 
 def test_scenarios_copy_writes_valid_scenarios_and_never_overwrites_unasked(tmp_path: Path,
                                                                             capsys: pytest.CaptureFixture[str]) -> None:
     dest = tmp_path / "mine"
     assert main(["scenarios", "copy", str(dest)]) == 0
-    copied = sorted(p.name for p in dest.iterdir())
-    assert copied == sorted(p.name for p in SHIPPED.glob("*.toml") if "[[checks]]" in p.read_text())
-    assert all(validate(dest / name) == [] for name in copied)
+    copied = scenario_paths(dest)
+    assert copied == scenario_paths(SHIPPED)
+    assert all(validate(dest / name) == [] for name in copied)  # the identified ones find their fit and design
+    assert sorted(p.name for p in (dest / "identified").iterdir()) == sorted(p.name for p in (SHIPPED / "identified").iterdir())
     assert str(dest) in capsys.readouterr().out
     mine = dest / copied[0]
     mine.write_text(mine.read_text() + "\n# my edit\n")
