@@ -40,6 +40,7 @@ from smartbrake.errors import InputError
 from smartbrake.hil import emulator_control
 from smartbrake.hil.codec import Codec, decode_numbers
 from smartbrake.hil.messages import RigFeedback
+from smartbrake.logs import one_line
 
 #: The feedback that answers a command is the plant's state at the next sample of a
 #: simulation that applies the command at its row: :attr:`PlantLog.feedback_shift` of a BLF log.
@@ -155,8 +156,8 @@ def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
                 elif fid == setpoint.frame_id and not frame.is_error_frame:
                     speed = float(decode_numbers(setpoint, data)[NEEDED["shaft_speed"][1]])
                     first_speed = speed if first_speed is None else first_speed
-    except (OSError, ValueError, can.CanError) as exc:
-        raise InputError(f"{path}: cannot read the BLF log ({exc})") from None
+    except (OSError, ValueError, can.CanError, cantools.database.DecodeError) as exc:
+        raise InputError(f"{path}: cannot read the BLF log ({one_line(str(exc))})") from None
     if u_v:
         used.append(in_use)  # the last command's row: the feedback in use at the end of the log
     on = np.flatnonzero(np.array(enabled, dtype=bool))

@@ -215,6 +215,16 @@ def test_identify_cli_bad_blf_is_one_line_and_exit_2(tmp_path: Path, capsys: pyt
     assert not (tmp_path / "fit.toml").exists()
 
 
+def test_a_blf_frame_the_dbc_cannot_decode_is_one_line_and_exit_2(tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    short = can.Message(arbitration_id=Codec().frame_id("ValveCommand"), is_extended_id=False,
+                        data=b"\x01\x02")  # a ValveCommand of 2 bytes, not 5
+    blf = blf_of(tmp_path / "can.blf", [(short, False)])
+    assert main(["identify", str(blf), "--dbc", str(DBC_PATH), "-o", str(tmp_path / "fit.toml")]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"smartbrake identify: error: {blf}: cannot read the BLF log (Wrong data size: 2 instead of 5 bytes)"]
+
+
 def test_a_blf_log_has_one_row_per_command_and_its_answer(tmp_path: Path) -> None:
     """The rows of a lock-step BLF: the command, the set point sent before it, the feedback answering it."""
     log = read_log(write_blf(tmp_path / "can.blf", 300), DBC_PATH)
