@@ -5,12 +5,13 @@ The ``smartbrake`` command configures this once, at its entry (:func:`configure`
 * every record of level WARNING or above reaches stderr as one line,
   ``smartbrake: LOGGER: MESSAGE``, with its text cut before any formatted traceback in it,
   its whitespace folded, and no exception or stack text (:func:`one_line`);
-* python-can's records are dropped: a failure that matters is raised, and the rig slot and
-  :func:`~smartbrake.hil.bus.open_bus` report the raised error in one line on their way
-  into the safe state (a :class:`~smartbrake.errors.BusError`); its records repeat that
-  error, with a traceback in their text (socketcand's receive error, logged right before it
-  raises), or note transport events that lose nothing (a frame split across two TCP reads);
-  a frame lost in transit shows in the link's E2E counts.
+* the records of python-can's socketcand client are dropped: they repeat an error that is
+  raised right after them (its receive error, with a formatted traceback in its text), which
+  the rig slot and :func:`~smartbrake.hil.bus.open_bus` report in one line on their way into
+  the safe state (a :class:`~smartbrake.errors.BusError`), or note transport events that lose
+  nothing (a frame split across two TCP reads; a frame lost in transit shows in the link's E2E
+  counts). The rest of python-can (a real rig's interface: its configuration notes) is shown
+  like any library's, one line each.
 
 Without it (the package used as a library) records go where the application sends them.
 """
@@ -21,7 +22,7 @@ import logging
 import sys
 
 #: Loggers whose records are dropped (see the module's notes).
-DROPPED = ("can",)
+DROPPED = ("can.interfaces.socketcand",)
 #: A formatted traceback inside a message's text starts here.
 TRACEBACK = "Traceback (most recent call last)"
 

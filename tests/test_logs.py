@@ -1,8 +1,9 @@
 """The command line's logging set-up: a library's record is at most one line on stderr, never a traceback.
 
 python-can's socketcand client logs its receive error with a formatted traceback in the text, right
-before it raises the same error (which the rig slot reports in one line): such records are dropped;
-any other library's (cantools') becomes one line, also with exception information attached.
+before it raises the same error (which the rig slot reports in one line): its records are dropped;
+any other library's (cantools', the rest of python-can's) becomes one line, also with exception
+information attached.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ SOCKET_ERROR = ("Failed to receive: [Errno 104] Connection reset by peer  Traceb
 @pytest.fixture
 def restored() -> Iterator[None]:
     """Whatever a test sets up is undone afterwards (the root logger's handlers, python-can's level)."""
-    root, can_logger = logging.getLogger(), logging.getLogger("can")
+    root, can_logger = logging.getLogger(), logging.getLogger(logs.DROPPED[0])
     handlers, level = list(root.handlers), can_logger.level
     yield
     root.handlers[:] = handlers
@@ -42,7 +43,7 @@ def raise_and_log(logger: logging.Logger) -> None:
         logger.warning("Ignoring signal %s:\n  it overlaps", "X", exc_info=True, stack_info=True)
 
 
-def test_a_library_record_is_one_line_and_python_cans_are_dropped(configured: None,
+def test_a_library_record_is_one_line_and_socketcands_are_dropped(configured: None,
                                                                   capsys: pytest.CaptureFixture[str]) -> None:
     logging.getLogger("can.interfaces.socketcand.socketcand").error(SOCKET_ERROR)
     logging.getLogger("can.interfaces.socketcand.socketcand").warning("Got incomplete message => waiting")
@@ -51,9 +52,11 @@ def test_a_library_record_is_one_line_and_python_cans_are_dropped(configured: No
     logs.configure()  # once more (every in-process main() call): still one handler
     logging.getLogger("cantools").error(SOCKET_ERROR.replace("Failed to receive", "Bad frame"))
     logging.getLogger("cantools").info("not shown")
+    logging.getLogger("can.interfaces.pcan.pcan").warning("channel %s:\n bit rate ignored", "PCAN_USBBUS1")
     assert capsys.readouterr().err.splitlines() == [
         "smartbrake: cantools.database.can.formats.dbc: Ignoring signal X: it overlaps",
-        "smartbrake: cantools: Bad frame: [Errno 104] Connection reset by peer"]
+        "smartbrake: cantools: Bad frame: [Errno 104] Connection reset by peer",
+        "smartbrake: can.interfaces.pcan.pcan: channel PCAN_USBBUS1: bit rate ignored"]
 
 
 def test_the_cli_entry_sets_it_up(restored: None, capsys: pytest.CaptureFixture[str]) -> None:
