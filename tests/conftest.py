@@ -64,6 +64,20 @@ def fmu_build() -> FmuBuild:
 
 
 @pytest.fixture(scope="session")
+def fmu_dir(fmu_build: FmuBuild) -> Path:
+    """One folder with both FMUs of the session build (the benchmarks take a folder)."""
+    controller = fmu_build("BrakeController")
+    plant = fmu_build("HydraulicBrake")
+    folder = controller.parent / "both"
+    folder.mkdir(exist_ok=True)
+    for src in (controller, plant):
+        dst = folder / src.name
+        if not dst.exists():
+            dst.symlink_to(src)
+    return folder
+
+
+@pytest.fixture(scope="session")
 def plant_fmu(fmu_build: FmuBuild) -> Path:
     """The HydraulicBrake FMU under test (the sanitizer build in a sanitizer re-run)."""
     return fmu_build("HydraulicBrake", sanitize=SANITIZED_RUN)

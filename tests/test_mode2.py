@@ -48,20 +48,6 @@ def _bench():
 bench = _bench()
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(fmu_build) -> Path:
-    """One folder with both FMUs of the session build (the benchmark takes a folder)."""
-    controller = fmu_build("BrakeController")
-    plant = fmu_build("HydraulicBrake")
-    folder = controller.parent / "both"
-    folder.mkdir(exist_ok=True)
-    for src in (controller, plant):
-        dst = folder / src.name
-        if not dst.exists():
-            dst.symlink_to(src)
-    return folder
-
-
 # ---------------------------------------------------------------- design
 
 

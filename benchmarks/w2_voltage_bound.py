@@ -1,0 +1,390 @@
+"""The smallest mode-2 residual any valve voltage allows: a bound beside the adaptive goal table.
+
+Usage::
+
+    .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir build/fmu] [--shooting-iterations 12]
+
+For every plant and speed of ``w2_cancellation.py --adaptive`` (nominal, the 8 corners of
+k_pc, k_po, k_dc +-30 %, the rig-fit plant; 200 and 400 rpm) it prints the smallest residual
+p_c peak to peak (the table's metric, :func:`w2_cancellation.residual`: the last
+``WINDOW`` s of a ``ADAPTIVE_DURATION`` s run, linear detrend) that ANY valve voltage within
+the valve's range reaches in periodic steady state with the mean p_c at ``P_REF``, as a
+ratio to mode 1's residual (the table's own mode-1 runs), beside the goal and mode 2's
+current ratio (the table's default variant).
+
+The first-order valve (the paper's, at the corners and nominal) is linear between the
+valve's limits, so the bound is a linear programme (scipy's HiGHS) over one w2 period of
+voltage samples on the exact zero-order-hold discretisation of the FMU's equations (w2 an
+exact sinusoid), the detrended window of the metric unrolled from the period: a global
+minimum. Above a goal there it proves that no controller, of any structure, meets the goal.
+The dead time only rotates a periodic voltage, so it does not change the bound; it places
+the command of the FMU check. Two checks per row: HydraulicBrake.fmu driven in open loop by
+the optimal voltage gives the LP's figure, and the LP without voltage limits reaches 0 with
+the voltage of the analytic inverse (:func:`analytic_inverse`).
+
+The rig-fit valve (second order, damping and dead time switching between rising and falling
+commands) is not linear. The LP on its mean linearisation (``plant_file.loop_plant``, the
+design's) is a bound for that linear model only; the row's figure is an ACHIEVABLE one, not
+a bound: an iterative shooting on the FMU itself (:func:`shoot`: the periodic voltage updated
+from the FMU's open-loop error through the linear model's inverse, kept in range).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+from w2_cancellation import (
+    ADAPTIVE_DURATION,
+    ADAPTIVE_GOALS,
+    P_REF,
+    W2_AMPLITUDE,
+    WINDOW,
+    Case,
+    adaptive_cases,
+    ratio,
+    residual,
+)
+
+from smartbrake.controller.cancellation import LoopPlant, _continuous_plant, _discrete_with_oscillator
+from smartbrake.controller.design import RPM_TO_RAD_S
+from smartbrake.controller.plant_file import loop_plant
+from smartbrake.fmu_src.plant_defaults import PLANT_STARTS, U_V_MAX, U_V_MIN
+from smartbrake.master.closed_loop import plant_fmu_slot
+from smartbrake.master.master import Master
+from smartbrake.master.recorder import Result
+from smartbrake.scenarios import metrics
+
+#: Iterations of the shooting on a nonlinear valve (:func:`shoot`).
+SHOOTING_ITERATIONS = 20
+#: Communication step of the table's runs (s).
+TS = 1e-3
+MPA = 1e6
+
+
+@dataclass(frozen=True)
+class PeriodicModel:
+    """The plant's periodic steady state on the 1-ms grid, in MPa and V.
+
+    ``p_c[k] = M @ u + p_w`` for the valve input ``u`` (V above u_zero, the command in
+    effect at sample k, one w2 period of ``n`` samples) and w2's own response ``p_w``.
+
+    Attributes
+    ----------
+    M : ndarray, shape (n, n)
+        Circulant map from the periodic valve input to the sampled periodic p_c.
+    p_w : ndarray, shape (n,)
+        p_c of w2 alone (w2 = A sin(omega t), the FMU's angle from 0 at t = 0).
+    n : int
+        Samples per w2 period.
+    dead : int
+        Dead time in samples (the command leads the input in effect by it; an asymmetric
+        valve's mean, as the linear model's).
+    plant : LoopPlant
+        The linear plant (k_dc in MPa/V).
+    w1 : float
+        The plant's constant input disturbance (V).
+    rpm : float
+        Shaft speed (rpm); w2 of order 1.
+    """
+
+    M: np.ndarray
+    p_w: np.ndarray
+    n: int
+    dead: int
+    plant: LoopPlant
+    w1: float
+    rpm: float
+
+    def response(self, u: np.ndarray) -> np.ndarray:
+        """Periodic p_c (MPa) for the periodic valve input ``u`` (V above u_zero)."""
+        return self.M @ (np.asarray(u) + self.w1) + self.p_w
+
+    def transfer(self, m: np.ndarray) -> np.ndarray:
+        """The discrete transfer from the valve input to p_c at harmonics ``m`` of the period."""
+        return np.fft.fft(self.M[:, 0])[m]
+
+
+def periodic_model(plant: LoopPlant, rpm: float, w1: float = 0.0, amplitude: float = W2_AMPLITUDE / MPA) -> PeriodicModel:
+    """The exact discretisation of the FMU's equations in periodic steady state at ``rpm``.
+
+    The ZOH step and w2's effect over one tick come from the design's own discretisation
+    (``cancellation._discrete_with_oscillator``: one matrix exponential with w2 as an
+    oscillator state, exact for a sinusoid); the periodic solution is the DFT of the
+    resolvent at the period's harmonics.
+    """
+    omega = rpm * RPM_TO_RAD_S
+    n = round(2.0 * math.pi / omega / TS)
+    if not math.isclose(n * TS * omega, 2.0 * math.pi, rel_tol=1e-9):
+        raise ValueError(f"{rpm} rpm: the w2 period is not a whole number of {TS} s steps")
+    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi, Gamma, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, TS)
+    eye = np.eye(A.shape[0])
+    z = np.exp(2j * np.pi * np.arange(n) / n)
+    H = np.array([np.linalg.solve(zm * eye - Phi, Gamma)[0] for zm in z])
+    h = np.fft.ifft(H).real
+    M = h[(np.arange(n)[:, None] - np.arange(n)[None, :]) % n]
+    # w2 = Im(a e^{j omega t}), its oscillator state [w2, dw2/dt] = Im(a [1, j omega] e^{j omega t})
+    X = np.linalg.solve(z[1] * eye - Phi, Gamma_w @ np.array([1.0, 1j * omega]) * amplitude)
+    p_w = np.imag(X[0] * z[1] ** np.arange(n))
+    dead = round(plant.dead_time / TS)
+    return PeriodicModel(M, p_w, n, dead, plant, w1, rpm)
+
+
+def window_operator(n: int, duration: float = ADAPTIVE_DURATION, window: float = WINDOW) -> np.ndarray:
+    """The table's metric as a matrix on one period: the detrended window samples of a
+    periodic sequence (``metrics.detrended`` of ``w2_cancellation.residual``'s window)."""
+    t = np.arange(round(duration / TS) + 1) * TS
+    mask = metrics.window_mask(t, t[-1] - window, t[-1])
+    tw = t[mask]
+    phase = np.nonzero(mask)[0] % n
+    select = np.zeros((tw.size, n))
+    select[np.arange(tw.size), phase] = 1.0
+    return np.column_stack([metrics.detrended(tw, select[:, j]) for j in range(n)])
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The LP's optimum: the residual p-p (Pa) and the valve input in effect (V above u_zero)."""
+
+    pp: float
+    u: np.ndarray
+
+
+def lp_bound(model: PeriodicModel, u_range: tuple[float, float] | None, p_ref: float = P_REF) -> Bound:
+    """min (hi - lo) over the periodic valve input ``u`` (V above u_zero, within ``u_range``;
+    None: unlimited) with every detrended window sample of p_c in [lo, hi] and the period's
+    mean p_c at ``p_ref`` (MPa). HiGHS (scipy.optimize.linprog)."""
+    n = model.n
+    W = window_operator(n)
+    G = W @ model.M  # detrended window samples = G u + g
+    g = W @ (model.M @ np.full(n, model.w1) + model.p_w)
+    rows = G.shape[0]
+    # variables [u_0 .. u_{n-1}, hi, lo]: G u + g - hi <= 0, lo - G u - g <= 0
+    A_ub = np.block([[G, -np.ones((rows, 1)), np.zeros((rows, 1))], [-G, np.zeros((rows, 1)), np.ones((rows, 1))]])
+    b_ub = np.concatenate([-g, g])
+    mean_row = model.M.mean(axis=0)
+    A_eq = np.concatenate([mean_row, [0.0, 0.0]])[None, :]
+    b_eq = [p_ref - float(np.mean(model.M @ np.full(n, model.w1) + model.p_w))]
+    cost = np.zeros(n + 2)
+    cost[n], cost[n + 1] = 1.0, -1.0
+    bounds = [u_range if u_range is not None else (None, None)] * n + [(None, None)] * 2
+    res = scipy.optimize.linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
+    if res.status != 0:
+        raise RuntimeError(f"linprog: {res.message}")
+    return Bound(float(res.fun) * MPA, res.x[:n])
+
+
+def analytic_inverse(model: PeriodicModel, p_ref: float = P_REF) -> np.ndarray:
+    """The valve input (V above u_zero) that holds p_c at ``p_ref`` on every sample: the
+    mean ``p_ref / k_dc - w1`` and the sinusoid that cancels w2's response, ``-P_w / H``
+    at the w2 harmonic of the discrete transfer H."""
+    n = model.n
+    Pw = np.fft.fft(model.p_w)
+    U = np.zeros(n, complex)
+    U[0] = n * (p_ref / model.transfer(np.array([0]))[0] - model.w1)
+    m = np.array([1, n - 1])
+    U[m] = -Pw[m] / model.transfer(m)
+    return np.fft.ifft(U).real
+
+
+def valve_range(parameters: Mapping[str, Any]) -> tuple[float, float]:
+    """The valve input range (V above u_zero) that acts: the plant clips u_v to
+    [U_V_MIN, U_V_MAX] and ignores what is below u_zero."""
+    u_zero = float(parameters.get("u_zero", PLANT_STARTS["u_zero"]))
+    return max(U_V_MIN, u_zero) - u_zero, U_V_MAX - u_zero
+
+
+def command(model: PeriodicModel, u: np.ndarray, u_zero: float, steps: int) -> np.ndarray:
+    """The u_v command (V) for ``steps + 1`` samples whose input in effect is the periodic ``u``:
+    ``u`` led by the dead time."""
+    k = np.arange(steps + 1)
+    return u_zero + u[(k + model.dead) % model.n]
+
+
+def drive(fmu_dir: Path, parameters: Mapping[str, Any], rpm: float, u_v: np.ndarray) -> Result:
+    """HydraulicBrake.fmu alone, in open loop: ``u_v`` one value per 1-ms sample, w2 of the table."""
+    m = Master([plant_fmu_slot(fmu_dir / "HydraulicBrake.fmu")], TS)
+    m.feed("u_v", "plant.u_v")
+    m.feed("shaft_speed", "plant.shaft_speed")
+    duration = (len(u_v) - 1) * TS
+    return m.run(duration, {"u_v": u_v, "shaft_speed": np.full(len(u_v), rpm * RPM_TO_RAD_S)},
+                 parameters={"plant": {"w2_amplitude": W2_AMPLITUDE, **parameters}})
+
+
+def run_periodic(fmu_dir: Path, parameters: Mapping[str, Any], model: PeriodicModel, u: np.ndarray) -> tuple[float, np.ndarray]:
+    """HydraulicBrake.fmu in open loop with the periodic input ``u`` in effect, the table's run
+    length: (the table's metric in Pa, the last period's p_c in MPa by phase 0 .. n-1)."""
+    u_zero = float(parameters.get("u_zero", PLANT_STARTS["u_zero"]))
+    steps = round(ADAPTIVE_DURATION / TS)
+    r = drive(fmu_dir, parameters, model.rpm, command(model, u, u_zero, steps))
+    k = np.arange(steps - model.n, steps)
+    p = np.empty(model.n)
+    p[k % model.n] = r["plant.p_c"][k] / MPA
+    return residual(r), p
+
+
+def shoot(fmu_dir: Path, parameters: Mapping[str, Any], model: PeriodicModel, u0: np.ndarray,
+          u_range: tuple[float, float], iterations: int, gain: float = 0.7, harmonics: int = 12) -> tuple[np.ndarray, float]:
+    """An achievable periodic input on the FMU (not a bound): iterative learning on the FMU's
+    open-loop periodic error, ``U_m -= gain E_m / H_m`` on the period's mean and first
+    ``harmonics`` harmonics (H the linear model's transfer), clipped to ``u_range``.
+    Returns the best input met and its metric (Pa)."""
+    n = model.n
+    m = np.concatenate([np.arange(harmonics + 1), n - np.arange(1, harmonics + 1)])
+    H = model.transfer(m)
+    u, best, best_u = u0.copy(), math.inf, u0.copy()
+    for _ in range(iterations + 1):
+        pp, p = run_periodic(fmu_dir, parameters, model, u)
+        if pp < best:
+            best, best_u = pp, u.copy()
+        U = np.fft.fft(u)
+        U[m] -= gain * np.fft.fft(p - P_REF)[m] / H
+        u = np.clip(np.fft.ifft(U).real, *u_range)
+    return best_u, best
+
+
+@dataclass(frozen=True)
+class Row:
+    """One plant and speed: the bound (or, for a nonlinear valve, an achievable figure) and its checks.
+
+    Attributes
+    ----------
+    case : Case
+        The goal table's row.
+    mode1, mode2 : float
+        The table's mode-1 and mode-2 (default variant) residuals (Pa).
+    pp : float
+        The LP's bound (linear valve) or the shooting's achievable residual (Pa).
+    u : ndarray
+        Its valve input in effect over one period (V above u_zero).
+    u_zero : float
+        The plant's u_zero (V).
+    linear : bool
+        Whether the valve is linear between its limits (the LP's figure is a bound).
+    fmu : float
+        The FMU's residual in open loop with ``u`` (Pa).
+    fmu_mean : float
+        The FMU's mean p_c over its last period with ``u`` (Pa).
+    unlimited : float
+        The LP's optimum without voltage limits (Pa; 0 is exact cancellation).
+    inverse_error : float
+        Largest difference (V) between that LP's voltage and :func:`analytic_inverse`'s.
+    inverse_range : tuple of float
+        The analytic inverse's voltage range (V): exact cancellation on the (linearised) model.
+    """
+
+    case: Case
+    mode1: float
+    mode2: float
+    pp: float
+    u: np.ndarray
+    u_zero: float
+    linear: bool
+    fmu: float
+    fmu_mean: float
+    unlimited: float
+    inverse_error: float
+    inverse_range: tuple[float, float]
+
+    @property
+    def ratio(self) -> float:
+        """The bound (or achievable figure) over mode 1's residual."""
+        return self.pp / self.mode1
+
+    @property
+    def goal(self) -> float:
+        """The table's goal for the row."""
+        return ADAPTIVE_GOALS[self.case.group]
+
+
+def is_linear(parameters: Mapping[str, Any]) -> bool:
+    """Whether HydraulicBrake with ``parameters`` is linear between the valve limits: the
+    first-order valve with one dead time (the bounds on p_c and p_o do not act near 0.7 MPa)."""
+    return int(parameters.get("valve_order", PLANT_STARTS["valve_order"])) == 1 and \
+        not parameters.get("dead_time_asymmetric", PLANT_STARTS["dead_time_asymmetric"])
+
+
+def evaluate(fmu_dir: Path, case: Case, shooting_iterations: int) -> Row:
+    """The bound of ``case``'s plant and speed, its checks, and the table's mode-1 and mode-2 figures."""
+    parameters = dict(case.plant)
+    model = periodic_model(loop_plant(parameters), case.rpm, float(parameters.get("w1", PLANT_STARTS["w1"])))
+    u_range = valve_range(parameters)
+    u_zero = float(parameters.get("u_zero", PLANT_STARTS["u_zero"]))
+    inverse = analytic_inverse(model)
+    linear = is_linear(parameters)
+    if linear:
+        bound, free = lp_bound(model, u_range), lp_bound(model, None)
+        pp, u, unlimited, error = bound.pp, bound.u, free.pp, float(np.max(np.abs(free.u - inverse)))
+    else:
+        u, pp = shoot(fmu_dir, parameters, model, np.clip(inverse, *u_range), u_range, shooting_iterations)
+        unlimited, error = math.nan, math.nan
+    fmu, p = run_periodic(fmu_dir, parameters, model, u)
+    r1, r2, _ = ratio(fmu_dir, case.plant, case.rpm, case.controller, ADAPTIVE_DURATION)
+    return Row(case, r1, r2, pp, u, u_zero, linear, fmu, float(np.mean(p)) * MPA, unlimited, error,
+               (u_zero + float(inverse.min()), u_zero + float(inverse.max())))
+
+
+def print_rows(rows: list[Row]) -> None:
+    """The table, one line per plant and speed (and design, for the rig-fit plant)."""
+    print(f"  {'plant':<34} {'rpm':>4} {'mode 1':>9} {'bound':>9} {'ratio':>6} {'goal':>5}  {'verdict':<12} "
+          f"{'u_v mean':>8} {'u_v range':>13} {'mode 2':>6} {'FMU check':>10} {'FMU mean':>8}")
+    for r in rows:
+        name = f"{r.case.group.split(',')[0]}, {r.case.name}" if r.case.group.endswith("rig-fit plant") else r.case.name
+        verdict = ("reachable" if r.ratio <= r.goal else "out of reach") if r.linear else \
+            ("reachable" if r.ratio <= r.goal else "not shown")
+        v = r.u_zero + r.u
+        kind = "" if r.linear else "  achievable (shooting on the FMU), not a bound"
+        check = f"{r.fmu / 1e3:7.2f}kPa" if r.linear else f"{'-':>10}"
+        print(f"  {name:<34} {r.case.rpm:4.0f} {r.mode1 / 1e3:7.1f}kPa {r.pp / 1e3:7.2f}kPa {r.ratio:6.3f} {r.goal:5.2f}  "
+              f"{verdict:<12} {v.mean():7.3f}V {v.min():6.3f}-{v.max():6.3f}V {r.mode2 / r.mode1:6.3f} {check} {r.fmu_mean / MPA:5.3f}MPa{kind}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"))
+    p.add_argument("--shooting-iterations", type=int, default=SHOOTING_ITERATIONS,
+                   help=f"iterations of the shooting on the rig-fit plant (default {SHOOTING_ITERATIONS})")
+    args = p.parse_args(argv)
+    t0 = time.time()
+    cases = adaptive_cases()
+    lo, hi = valve_range({})
+    print(f"the smallest residual p_c p-p any valve voltage in [{U_V_MIN:g}, {U_V_MAX:g}] V reaches (acting above "
+          f"u_zero: {lo + PLANT_STARTS['u_zero']:g}-{hi + PLANT_STARTS['u_zero']:g} V), periodic steady state, mean p_c "
+          f"{P_REF} MPa, w2 {W2_AMPLITUDE / MPA} MPa;\nthe table's metric (last {WINDOW:g} s of {ADAPTIVE_DURATION:g} s, "
+          f"linear detrend); ratio to the table's mode 1; 'mode 2' the table's default variant; 'FMU check' and 'FMU mean' "
+          f"the FMU in open loop with the optimal voltage (its p-p and mean p_c):")
+    rows: list[Row] = []
+    for i, case in enumerate(cases):
+        print(f"  [{i + 1}/{len(cases)}] {case.group}, {case.name}, {case.rpm:.0f} rpm", file=sys.stderr, flush=True)
+        rows.append(evaluate(args.fmu_dir, case, args.shooting_iterations))
+    print_rows(rows)
+    lin = [r for r in rows if r.linear]
+    print(f"\nchecks on the {len(lin)} linear rows: HydraulicBrake.fmu in open loop with the LP's voltage vs the LP, "
+          f"worst |FMU - LP| {max(abs(r.fmu - r.pp) for r in lin):.3g} Pa;\n  without voltage limits the LP reaches "
+          f"{max(r.unlimited for r in lin):.3g} Pa (exact cancellation) with the analytic inverse's voltage, worst "
+          f"|u_LP - u_inverse| {max(r.inverse_error for r in lin):.3g} V; that voltage spans "
+          f"{min(r.inverse_range[0] for r in lin):.2f}-{max(r.inverse_range[1] for r in lin):.2f} V")
+    for r in rows:
+        if not r.linear:
+            lo_v, hi_v = r.inverse_range
+            inside = lo_v >= r.u_zero + valve_range(r.case.plant)[0] and hi_v <= r.u_zero + valve_range(r.case.plant)[1]
+            print(f"  {r.case.group}, {r.case.rpm:.0f} rpm: on the mean linearisation (the design's loop plant) exact "
+                  f"cancellation needs {lo_v:.2f}-{hi_v:.2f} V, {'inside' if inside else 'outside'} the range: its bound "
+                  f"is {'0' if inside else 'above 0'}, for that linear model only; the asymmetric valve's figure is the "
+                  f"shooting's")
+    print(f"({time.time() - t0:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
