@@ -100,18 +100,3 @@ def ecospy(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Any:
         pytest.skip(f"ecospy cannot be loaded: {exc}")
     monkeypatch.setenv("TMPDIR", str(tmp_path))  # read by the C++ library at each call
     return ecospy
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(fmu_build) -> Path:
-    """One folder with BrakeController.fmu and HydraulicBrake.fmu of the session build (the
-    mode-2 benchmark takes a folder)."""
-    controller = fmu_build("BrakeController")
-    plant = fmu_build("HydraulicBrake")
-    folder = controller.parent / "both"
-    folder.mkdir(exist_ok=True)
-    for src in (controller, plant):
-        dst = folder / src.name
-        if not dst.exists():
-            dst.symlink_to(src)
-    return folder
