@@ -413,8 +413,8 @@ ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
     "identification + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01,
                                                          "adapt_harmonics": 2},
 }
-#: The variant the convergence rows run.
-SEARCH = "identification (adapt_id_dwell 0.15 s, adapt_id_e_ok 0.01)"
+#: The variant the convergence rows run (windows for c, per-tick Newton steps for U_2).
+SEARCH = "identification + 2x harmonic (adapt_harmonics 2)"
 #: Simulated time of the adaptive table's runs (s): the identification needs a few windows.
 ADAPTIVE_DURATION = 6.0
 

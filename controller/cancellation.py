@@ -152,10 +152,18 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    input, ``u_h = s guard Re(U_h z^h)``, ``z = q / |q|`` the estimated w2 phase (so the
    harmonic follows the true disturbance frequency like ``c``), with the residual phasor
    ``eps_h = 2 e conj(z^h) / |q|`` and ``U_h <- U_h - mu |q| eps_h / (rho_h G_h)``:
-   ``G_h`` is the nominal closed-loop response of p_c to a valve input at ``h omega``
-   (state feedback and dead time; the estimator gets ``u_h`` with the dead time, as the
-   cancelling part of the fundamental, so it predicts its effect); with the identification
-   (8) ``U_h`` steps by its own secant on ``eps_h``, ``G_h / |q|`` the prior. ``|U_h| <= adapt_harm_u_max``; the headroom
+   ``G_h`` is the design's closed-loop response of p_c to a valve input at ``h omega``
+   (``sched_harm_G``; state feedback and dead time; the estimator gets ``u_h`` with the dead
+   time, as the cancelling part of the fundamental, so it predicts its effect), taken at
+   least ``HARM_G_MIN`` in magnitude so a small response does not make a large step. With
+   the identification (8) ``c`` steps by windows and ``U_h`` keeps its per-tick step, guarded
+   by measurement: once a window of ``c`` has ``|E|`` below ``HARM_C_SETTLED`` (the
+   fundamental's swing, which makes the asymmetric valve's ``2 omega``, near its final
+   value), one window at ``U_h = 0`` measures the residual's mean square; ``U_h`` adapts from
+   then on, and a window whose mean square is above ``ID_MARGIN^2`` times it sets ``U_h``
+   back to 0 and the harmonic off until the operating point moves (a wrong ``G_h`` turns
+   ``U_h`` round in circles, and the valve's non-linearity spreads it to the other
+   harmonics, so ``|eps_h|`` alone does not show it). ``|U_h| <= adapt_harm_u_max``; the headroom
    shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
 
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
@@ -231,6 +239,10 @@ ID_MARGIN = 1.1
 ID_FAILS = 3
 ID_MOVED = 0.25
 ID_BOUND = 0.99
+#: model.c's HARM_G_MIN (MPa/V): a harmonic's Newton step divides by a response at least this large.
+HARM_G_MIN = 0.05
+#: model.c's HARM_C_SETTLED: with windows, U_h starts once a window of c has |E| below this.
+HARM_C_SETTLED = 0.05
 ID_MAX_LEN = 1e9
 #: 2 pi as model.c's TWO_PI.
 TWO_PI = 2.0 * 3.14159265358979323846

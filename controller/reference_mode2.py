@@ -73,10 +73,10 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``u_h = sg Re(U_h z^h)`` added to ``u_ff`` and to the delayed part ``u_La``, the shrink
     of (f) on ``|u_L + j u_q| + sum sg |U_h|``; in (g), after ``c``, each ``U_h`` takes its
     Newton step with ``G_h`` (``sched_harm_G``, interpolated as in (b));
-(j) with ``adapt_id_dwell > 0`` the identification (cancellation docstring, 8;
-    :meth:`Mode2Reference._window`, :class:`LoopIdentifier`) instead of the per-tick steps of
-    (g) and (i), on every tick of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard's
-    saturation trip is off then.
+(j) with ``adapt_id_dwell > 0`` the identification of ``c`` (cancellation docstring, 8 and 9;
+    :meth:`Mode2Reference._window`, :class:`LoopIdentifier`) instead of the per-tick step of
+    ``c`` in (g), and the guard of each ``U_h`` by the windows' mean square, on every tick
+    of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard's saturation trip is off then.
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
 ``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, no identified point.
@@ -88,8 +88,8 @@ import math
 
 import numpy as np
 
-from .cancellation import (ADAPT_HOLD, GUARD_E_CLIP, GUARD_SETTLE, ID_BOUND, ID_FAILS, ID_MARGIN, ID_MAX_LEN, ID_MOVED,
-                           ID_SETTLE, TWO_PI,                            MAX_HARMONICS, Mode2Design, oscillator)
+from .cancellation import (ADAPT_HOLD, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED, HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
+                           ID_MAX_LEN, ID_MOVED, ID_SETTLE, TWO_PI,                            MAX_HARMONICS, Mode2Design, oscillator)
 from .filter import SosFilter
 
 Cplx = tuple[float, float]
@@ -290,6 +290,8 @@ class Mode2Reference:
         self.id_n = 0
         self.id_len = 0
         self.id_sat = 0
+        self.id_sq = 0.0
+        self.id_p0 = [0.0] * MAX_HARMONICS
         self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_op = [0.0, 0.0]
         self.id_rho: Cplx = (1.0, 0.0)
@@ -490,25 +492,18 @@ class Mode2Reference:
             P0 = P0 + alpha * (pr - P0)
             P1 = P1 + alpha * (pi - P1)
             Q = Q + alpha * (q2 - Q)
-            if not self._windows and not saturated and self._gain > 0.0 and self.hold_t >= self._hold:
+            if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:  # c per tick without windows
                 gs = (self._gain * s) * self.guard
-                k_re, k_im = g["kappa_inv"]
-                E2 = E_re * E_re + E_im * E_im
-                if E2 > 1.0:  # a Newton step of at most the rate: |E| > 1 is a transient
-                    fe = 1.0 / math.sqrt(E2)
-                    E_re = E_re * fe
-                    E_im = E_im * fe
-                a = self.a - gs * (E_re * k_re - E_im * k_im)
-                b = self.b - gs * (E_re * k_im + E_im * k_re)
-                d_re = a - 1.0
-                d2 = d_re * d_re + b * b
-                if d2 > self._c_max * self._c_max:
-                    f2 = self._c_max / math.sqrt(d2)
-                    a = 1.0 + d_re * f2
-                    b = b * f2
-                self.a, self.b = a, b
-                for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / (rho_h G_h)
+                if not self._windows:
+                    self._step_c(g, gs, E_re, E_im)
+                for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / G_h
+                    if self._windows and (self.ident[k].e0known != 1 or self.ident[k].fails != 0):
+                        continue  # measuring E0_h at U_h = 0, or off: it made E_h worse
                     G = (g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1])
+                    g2 = G[0] * G[0] + G[1] * G[1]
+                    if g2 < HARM_G_MIN * HARM_G_MIN:  # a small response: the step bounded
+                        fg = HARM_G_MIN / math.sqrt(g2 if g2 > 0.0 else HARM_G_MIN * HARM_G_MIN)
+                        G = (G[0] * fg, G[1] * fg)
                     eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
                     U = self.harm_u[k]
                     e2 = eps[0] * eps[0] + eps[1] * eps[1]
@@ -558,10 +553,30 @@ class Mode2Reference:
                 self.guard = gd if gd < 1.0 else 1.0
             self.trouble = trouble
 
+    def _step_c(self, g: dict[str, list[float]], gs: float, E_re: float, E_im: float) -> None:
+        """(g)'s per-tick Newton step of ``c``: ``c -= gs E / kappa_design``, ``|E|`` at most 1."""
+        k_re, k_im = g["kappa_inv"]
+        E2 = E_re * E_re + E_im * E_im
+        if E2 > 1.0:  # a Newton step of at most the rate: |E| > 1 is a transient
+            fe = 1.0 / math.sqrt(E2)
+            E_re = E_re * fe
+            E_im = E_im * fe
+        a = self.a - gs * (E_re * k_re - E_im * k_im)
+        b = self.b - gs * (E_re * k_im + E_im * k_re)
+        d_re = a - 1.0
+        d2 = d_re * d_re + b * b
+        if d2 > self._c_max * self._c_max:
+            f2 = self._c_max / math.sqrt(d2)
+            a = 1.0 + d_re * f2
+            b = b * f2
+        self.a, self.b = a, b
+
     def _id_restart(self, far_away: bool) -> None:
         self.id_n = 0
         for ident in self.ident:
             ident.restart(far_away)
+        for k in range(1, MAX_HARMONICS):  # U_h measures its E0_h at 0 first
+            self.harm_u[k] = [0.0, 0.0]
 
     def _window(self, g: dict[str, list[float]], e: float, omega: float, r: float, sg: float, f: float,
                 q_re: float, q_im: float, qa: float, zh: list[Cplx]) -> None:
@@ -581,12 +596,14 @@ class Mode2Reference:
             n_len = math.floor(periods * TWO_PI / (omega * self._Ts) + 0.5) if omega * self._Ts > 0.0 else math.inf
             self.id_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
             self.id_sat = 0
+            self.id_sq = 0.0
             self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_n = self.id_n + 1
         if self.id_n > self._settle_n:
             S = self.id_sum
             S[0][0] = S[0][0] + f * q_re
             S[0][1] = S[0][1] - f * q_im
+            self.id_sq = self.id_sq + e * e
             for k in range(1, self._n_h):
                 S[k][0] = S[k][0] + ((2.0 * e) * zh[k][0]) / qa
                 S[k][1] = S[k][1] + (-(2.0 * e) * zh[k][1]) / qa
@@ -595,19 +612,25 @@ class Mode2Reference:
         if self.id_n >= self._settle_n + self.id_len:
             lim = float(self.id_sat) > self._g_sat_max * float(self.id_len)
             n = float(self.id_len)
-            for k in range(self._n_h):
-                Ew = (self.id_sum[k][0] / n, self.id_sum[k][1] / n)
-                if k == 0:  # kappa of c: the design's 1 / kappa_inv
-                    kinv = (g["kappa_inv"][0], g["kappa_inv"][1])
-                    x = [self.a, self.b]
-                    self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
-                                        ID_BOUND * self._c_max, x)
-                    self.a, self.b = x
-                    self.id_rho = _cmul(self.ident[0].kap, kinv)
-                else:  # kappa of U_h: the design's G_h over |q|
-                    G = (g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1])
-                    self.ident[k].point(Ew, (G[0] / qa, G[1] / qa), self._e_ok, self._g_e_max, lim, False, (0.0, 0.0),
-                                        self._u_h_max, self.harm_u[k])
+            Ew = (self.id_sum[0][0] / n, self.id_sum[0][1] / n)
+            kinv = (g["kappa_inv"][0], g["kappa_inv"][1])  # kappa of c: the design's 1 / kappa_inv
+            x = [self.a, self.b]
+            self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
+                                ID_BOUND * self._c_max, x)
+            self.a, self.b = x
+            self.id_rho = _cmul(self.ident[0].kap, kinv)
+            c_settled = Ew[0] * Ew[0] + Ew[1] * Ew[1] < HARM_C_SETTLED * HARM_C_SETTLED
+            for k in range(1, self._n_h):  # U_h's guard: the residual's power with U_h = 0, then each window against it
+                ident = self.ident[k]
+                pw = self.id_sq / n
+                if ident.e0known != 1:  # measured once c cancels, the valve not limited
+                    if not c_settled or lim:
+                        continue
+                    self.id_p0[k] = pw
+                    ident.e0known = 1
+                elif ident.fails == 0 and pw > (ID_MARGIN * ID_MARGIN) * self.id_p0[k]:
+                    ident.fails = 1  # worse than U_h = 0: off until the operating point moves
+                    self.harm_u[k] = [0.0, 0.0]
             self.id_n = 0
 
     @property

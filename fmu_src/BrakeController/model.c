@@ -197,6 +197,8 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_FAILS 3       /* after this many such steps in a row, x stays at the best point */
 #define ID_MOVED 0.25    /* a move of the w2 frequency by more than this (relative) forgets kappa */
 #define ID_MAX_LEN 1e9   /* ticks: the longest window (a w2 frequency near 0 with adapt_omega_min = 0) */
+#define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
+#define HARM_G_MIN 0.05 /* MPa/V: a harmonic's Newton step divides by a response at least this large */
 #define ID_BOUND 0.99    /* the identification keeps |c - 1| within this times adapt_c_max (the guard trips at it) */
 
 static double cabs2(cplx a) {
@@ -214,6 +216,7 @@ static void id_restart(ModelState *s, int far_away) {
         s->id_bx[k][0] = s->id_bx[k][1] = 0.0; /* the fallback before any point: mode 1 */
         s->id_fails[k] = 0;
         if (far_away) s->id_kknown[k] = 0;
+        if (k > 0) s->harm_u[k][0] = s->harm_u[k][1] = 0.0; /* U_h measures its E0_h at 0 first */
     }
 }
 
@@ -488,10 +491,11 @@ static void tick_mode2(ModelInstance *m) {
             P0 = P0 + alpha * (pr - P0);
             P1 = P1 + alpha * (pi - P1);
             Q = Q + alpha * (q2 - Q);
-            if (!windows && !saturated && gain > 0.0 && s->hold_t >= hold) {
+            if (!saturated && gain > 0.0 && s->hold_t >= hold) { /* c per tick without windows, U_h always */
                 double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step;
+                if (!windows) {
                 k_re = SCHED(sched_kappa_inv, 2, 0);
                 k_im = SCHED(sched_kappa_inv, 2, 1);
                 kinv.re = k_re;
@@ -516,11 +520,20 @@ static void tick_mode2(ModelInstance *m) {
                 }
                 s->c_re = a;
                 s->c_im = b;
+                }
                 for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
                     cplx G, eps, st;
-                    double ue, u_max = R(m, adapt_harm_u_max), e2;
+                    double ue, u_max = R(m, adapt_harm_u_max), e2, g2;
+                    if (windows && (s->id_e0known[k] != 1 || s->id_fails[k] != 0))
+                        continue; /* measuring E0_h at U_h = 0, or off: it made E_h worse */
                     G.re = SCHED(sched_harm_G, 4, 2 * (k - 1));
                     G.im = SCHED(sched_harm_G, 4, 2 * (k - 1) + 1);
+                    g2 = G.re * G.re + G.im * G.im;
+                    if (g2 < HARM_G_MIN * HARM_G_MIN) { /* a small response: the step bounded */
+                        double fg = HARM_G_MIN / sqrt(g2 > 0.0 ? g2 : HARM_G_MIN * HARM_G_MIN);
+                        G.re = G.re * fg;
+                        G.im = G.im * fg;
+                    }
                     eps.re = ((2.0 * e) * zh[k].re) / qa;
                     eps.im = (-(2.0 * e) * zh[k].im) / qa;
                     e2 = eps.re * eps.re + eps.im * eps.im;
@@ -557,11 +570,13 @@ static void tick_mode2(ModelInstance *m) {
                         double len = floor(periods * TWO_PI / (omega * R(m, Ts)) + 0.5);
                         s->id_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
                         s->id_sat = 0;
+                        s->id_sq = 0.0;
                         for (k = 0; k < MAX_HARM; k++) s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
                     }
                     s->id_n = s->id_n + 1;
                     if (s->id_n > settle_n) {
                         s->id_sum[0][0] = s->id_sum[0][0] + f * q_re;
+                        s->id_sq = s->id_sq + e * e;
                         s->id_sum[0][1] = s->id_sum[0][1] - f * q_im;
                         for (k = 1; k < n_h; k++) {
                             s->id_sum[k][0] = s->id_sum[k][0] + ((2.0 * e) * zh[k].re) / qa;
@@ -571,37 +586,38 @@ static void tick_mode2(ModelInstance *m) {
                     }
                     if (s->id_n >= settle_n + s->id_len) {
                         { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
-                            int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len;
+                            int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len, c_settled;
                             double x[2], ctr[2], e_max = R(m, guard_e_max);
                             cplx Ew, prior, one;
                             one.re = 1.0;
                             one.im = 0.0;
-                            for (k = 0; k < n_h; k++) {
-                                Ew.re = s->id_sum[k][0] / (double)s->id_len;
-                                Ew.im = s->id_sum[k][1] / (double)s->id_len;
-                                if (k == 0) { /* kappa of c: the design's 1 / kappa_inv */
-                                    kinv_d.re = SCHED(sched_kappa_inv, 2, 0);
-                                    kinv_d.im = SCHED(sched_kappa_inv, 2, 1);
-                                    prior = cdiv(one, kinv_d);
-                                    x[0] = s->c_re;
-                                    x[1] = s->c_im;
-                                    ctr[0] = 1.0;
-                                    ctr[1] = 0.0;
-                                    id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, ID_BOUND * R(m, adapt_c_max), x);
-                                    s->c_re = x[0];
-                                    s->c_im = x[1];
-                                    kap_now.re = s->id_kap[0][0];
-                                    kap_now.im = s->id_kap[0][1];
-                                    kap_now = cmul(kap_now, kinv_d);
-                                    s->id_rho[0] = kap_now.re;
-                                    s->id_rho[1] = kap_now.im;
-                                } else { /* kappa of U_h: the design's G_h over |q| */
-                                    prior.re = SCHED(sched_harm_G, 4, 2 * (k - 1));
-                                    prior.im = SCHED(sched_harm_G, 4, 2 * (k - 1) + 1);
-                                    prior.re = prior.re / qa;
-                                    prior.im = prior.im / qa;
-                                    ctr[0] = ctr[1] = 0.0;
-                                    id_point(s, k, Ew, prior, e_ok, e_max, lim, ctr, R(m, adapt_harm_u_max), s->harm_u[k]);
+                            Ew.re = s->id_sum[0][0] / (double)s->id_len;
+                            Ew.im = s->id_sum[0][1] / (double)s->id_len;
+                            c_settled = cabs2(Ew) < HARM_C_SETTLED * HARM_C_SETTLED;
+                            kinv_d.re = SCHED(sched_kappa_inv, 2, 0); /* kappa of c: the design's 1 / kappa_inv */
+                            kinv_d.im = SCHED(sched_kappa_inv, 2, 1);
+                            prior = cdiv(one, kinv_d);
+                            x[0] = s->c_re;
+                            x[1] = s->c_im;
+                            ctr[0] = 1.0;
+                            ctr[1] = 0.0;
+                            id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, ID_BOUND * R(m, adapt_c_max), x);
+                            s->c_re = x[0];
+                            s->c_im = x[1];
+                            kap_now.re = s->id_kap[0][0];
+                            kap_now.im = s->id_kap[0][1];
+                            kap_now = cmul(kap_now, kinv_d);
+                            s->id_rho[0] = kap_now.re;
+                            s->id_rho[1] = kap_now.im;
+                            for (k = 1; k < n_h; k++) { /* U_h's guard: the residual's power with U_h = 0, then each window against it */
+                                double pw = s->id_sq / (double)s->id_len;
+                                if (s->id_e0known[k] != 1) { /* measured once c cancels, the valve not limited */
+                                    if (!c_settled || lim) continue;
+                                    s->id_p0[k] = pw;
+                                    s->id_e0known[k] = 1;
+                                } else if (s->id_fails[k] == 0 && pw > (ID_MARGIN * ID_MARGIN) * s->id_p0[k]) {
+                                    s->id_fails[k] = 1; /* worse than U_h = 0: off until the operating point moves */
+                                    s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                                 }
                             }
                         }
@@ -681,6 +697,8 @@ static void init_identification(ModelInstance *m) {
         s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
     }
     s->id_len = s->id_sat = 0;
+    s->id_sq = 0.0;
+    for (k = 0; k < MAX_HARM; k++) s->id_p0[k] = 0.0;
     s->id_op[0] = s->id_op[1] = 0.0;
     s->id_rho[0] = 1.0;
     s->id_rho[1] = 0.0;
