@@ -11,15 +11,15 @@ lock-step and in real time alike, whatever the timing was:
 * ``shaft_speed``: the newest ``RigSetpoint.ShaftSpeedSetpoint`` sent before the
   ValveCommand :data:`SETPOINT_DELAY` rows earlier (the
   alignment :func:`~smartbrake.hil.identify_log.as_received` gives a ``timeseries.csv``);
-* ``p_c``, ``p_o``: the RigFeedback the master had in use when it sent the next
-  ValveCommand (what ``plant.p_c`` and ``plant.p_o`` hold after the row's step): the
-  newest one received before it that the master accepts, judged as the master judges it
-  (:class:`~smartbrake.hil.codec.Codec`: E2E and range checks, in the log's order; an
-  echo of a sequence no logged command or emulator Reset carried, or of an older command
-  than the one in use, is not used). In lock-step that is the answer to the row's own
-  command; in real time, whichever answer came in time. (A late frame, one past the
-  run's loop-delay bound, is not used by the master either, and aborts the run: its
-  row is the last.)
+* ``p_c``, ``p_o``: the first RigFeedback echoing the row's command (its answer) that the
+  master accepts, judged as the master judges it (:class:`~smartbrake.hil.codec.Codec`:
+  E2E and range checks, in the log's order; an echo of a sequence no logged command or
+  emulator Reset carried, or of an older command than the one in use, is not used), put
+  on its command's row by :func:`~smartbrake.hil.identify_align.by_command`, the rule a
+  ``timeseries.csv`` follows with its ``plant.echo_step``: in lock-step and in real time
+  alike, whenever the answer came. (A late frame, one past the run's loop-delay bound,
+  is not used by the master either, and aborts the run: its row is the last.)
+* lock-step or not: a lock-step run's log holds the emulator's EmulatorPeriodEnd frames.
 
 The period is the DBC's ``GenMsgCycleTime`` of ValveCommand: a lock-step run's frame times
 are the wall clock of a paced-by-nothing loop and say nothing about it. The values are the
@@ -39,12 +39,10 @@ from cantools.database import Database
 from smartbrake.errors import InputError
 from smartbrake.hil import emulator_control
 from smartbrake.hil.codec import Codec, decode_numbers
+from smartbrake.hil.identify_align import by_command
 from smartbrake.hil.messages import RigFeedback
 from smartbrake.logs import one_line
 
-#: The feedback that answers a command is the plant's state at the next sample of a
-#: simulation that applies the command at its row: :attr:`PlantLog.feedback_shift` of a BLF log.
-FEEDBACK_SHIFT = 1
 #: The unit each signal must have in the log.
 UNITS = {"u_v": "V", "shaft_speed": "rad/s", "p_c": "Pa", "p_o": "Pa", "loop_delay": "s"}
 #: (message, signal, the unit it must have): what the BLF reader decodes.
@@ -97,8 +95,9 @@ def rig_codec(db: Database, path: Path) -> Codec:
         raise InputError(f"--dbc: {path}: not the rig's DBC (no E2E layout of every rig message: {exc})") from None
 
 
-def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
-    """The columns of a BLF log: ``time`` and the signals of :data:`NEEDED`, one row per command.
+def read_blf(path: Path, dbc: Path) -> tuple[dict[str, tuple[np.ndarray, str]], bool]:
+    """The columns of a BLF log (``time`` and the signals of :data:`NEEDED`, one row per
+    command) and whether it is a lock-step run's.
 
     Raises
     ------
@@ -112,13 +111,14 @@ def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
     codec = rig_codec(db, dbc)
     command, setpoint, feedback = (db.get_message_by_name(n) for n in ("ValveCommand", "RigSetpoint", "RigFeedback"))
     reset = emulator_control.load_database().get_message_by_name(emulator_control.MESSAGE)
-    reset_id = reset.frame_id
+    reset_id, period_end_id = reset.frame_id, emulator_control.period_end_frame_id()
+    lockstep = False
     u_v: list[float] = []
     enabled: list[bool] = []
     sent_speed: list[float] = []  # the newest set point sent before each row's command
-    used: list[tuple[float, float] | None] = []  # the feedback in use when the command after each row's went out
+    answers: list[tuple[int, float, float]] = []  # (row of the command echoed, p_c, p_o) of each feedback used
     sent_order: dict[int, int] = {}  # sequence -> when its latest command (or Reset) went out, in send order
-    in_use: tuple[float, float] | None = None
+    sent_row: dict[int, int] = {}  # send order -> the row of that command (a Reset: none)
     in_use_order = -1  # send order of the command the feedback in use echoes
     sends = 0
     speed = math.nan
@@ -128,18 +128,19 @@ def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
             for frame in reader:
                 fid, data = frame.arbitration_id, bytes(frame.data)
                 if frame.is_rx:
+                    lockstep = lockstep or fid == period_end_id
                     rec = codec.decode(frame, 0)
                     value = None if rec is None else rec.value
                     if isinstance(value, RigFeedback):
                         order = sent_order.get(value.echo_sequence)
                         if order is not None and order >= in_use_order:
-                            in_use, in_use_order = (value.caliper_pressure, value.outlet_pressure), order
+                            in_use_order = order
+                            answers.append((sent_row.get(order, -1), value.caliper_pressure, value.outlet_pressure))
                 elif fid == command.frame_id:
-                    if u_v:  # the row before ends: this command goes out with that feedback in use
-                        used.append(in_use)
                     # a failed send's error frame holds its data: the master took its sequence as sent
                     values = decode_numbers(command, data)
                     sent_order[int(values[NEEDED["sequence"][1]])] = sends
+                    sent_row[sends] = len(u_v)
                     sends += 1
                     if frame.is_error_frame:  # not sent: the rig kept the previous command
                         u_v.append(u_v[-1] if u_v else math.nan)
@@ -158,8 +159,6 @@ def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
                     first_speed = speed if first_speed is None else first_speed
     except (OSError, ValueError, can.CanError, cantools.database.DecodeError) as exc:
         raise InputError(f"{path}: cannot read the BLF log ({one_line(str(exc))})") from None
-    if u_v:
-        used.append(in_use)  # the last command's row: the feedback in use at the end of the log
     on = np.flatnonzero(np.array(enabled, dtype=bool))
     if len(on) < MIN_ROWS:
         raise InputError(f"{path}: {len(on)} enabled ValveCommand frames (id {command.frame_id:#x}); the fit needs "
@@ -171,16 +170,19 @@ def read_blf(path: Path, dbc: Path) -> dict[str, tuple[np.ndarray, str]]:
                          "of the log, inside the run: not an open-loop excitation run")
     if first_speed is None:
         raise InputError(f"{path}: no RigSetpoint frame (id {setpoint.frame_id:#x}): no shaft speed in the log")
-    answers = used[run]
-    if all(a is None for a in answers):
+    echoed = np.array([a[0] for a in answers], dtype=np.int64) - run.start
+    p_c, p_o = (np.array([a[i] for a in answers], dtype=float).reshape(-1) for i in (1, 2))
+    n = run.stop - run.start
+    inside = (echoed >= 0) & (echoed < n)
+    if not inside.any():
         raise InputError(f"{path}: no RigFeedback frame (id {feedback.frame_id:#x}) answers a ValveCommand: "
                          "no pressures in the log")
-    # rows before the first feedback the master accepted: the first one (it had none in use yet)
-    held = next(a for a in answers if a is not None)
-    pressures = np.array([a or held for a in answers]).T
+    # rows before the first answered command: its answer (the master had none of the run's in use)
+    first = int(np.flatnonzero(inside)[0])
+    p_c, p_o, rows = by_command(n, echoed, p_c, p_o, np.full(n, p_c[first]), np.full(n, p_o[first]))
     # the set point sent before a command acts with it
-    acting = np.array(sent_speed[run])
+    acting = np.array(sent_speed[run])[:rows]
     acting[np.isnan(acting)] = first_speed  # commands sent before the first set point
-    return {"time": (np.arange(len(answers)) * step, "s"), "u_v": (np.array(u_v[run]), UNITS["u_v"]),
-            "shaft_speed": (acting, UNITS["shaft_speed"]), "p_c": (pressures[0], UNITS["p_c"]),
-            "p_o": (pressures[1], UNITS["p_o"])}
+    return {"time": (np.arange(rows) * step, "s"), "u_v": (np.array(u_v[run])[:rows], UNITS["u_v"]),
+            "shaft_speed": (acting, UNITS["shaft_speed"]), "p_c": (p_c, UNITS["p_c"]),
+            "p_o": (p_o, UNITS["p_o"])}, lockstep

@@ -26,6 +26,7 @@ import numpy as np
 from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 from smartbrake.hil.identify import NOT_FMU, REPORTED, Fit, identify
+from smartbrake.hil.identify_align import SAMPLED
 from smartbrake.hil.identify_log import read_log
 
 PROG = "smartbrake identify"
@@ -133,11 +134,17 @@ def identify_main(argv: list[str]) -> int:
     p.add_argument("--dbc", type=Path, default=None, metavar="DBC",
                    help="the CAN database that decodes a BLF log (the shipped rig's: hil/brake_rig.dbc); "
                         "the master's period is its ValveCommand GenMsgCycleTime")
+    p.add_argument("--sampled", choices=tuple(SAMPLED), default=None,
+                   help="when the rig samples the pressures it answers a command with, in a real-time log: "
+                        "on-arrival (the default: as the command arrives, before it acts; the emulator's "
+                        "--answer command) or after-period (one period after it took effect; the emulator's "
+                        "--answer schedule). A lock-step log is after-period; a wrong statement moves the "
+                        "fitted dead times by one period")
     try:
         ns = p.parse_args(argv)
         if ns.output.suffix.lower() != ".toml":
             raise InputError(f"-o/--output: {ns.output} must end in .toml (a parameter-set file)")
-        log = read_log(ns.log, ns.dbc)
+        log = read_log(ns.log, ns.dbc, ns.sampled)
     except InputError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

@@ -9,14 +9,15 @@ writes it) or ``timeseries.mf4`` (asammdf) holds, per communication step ``t_k``
   from a rig run both inputs are taken as the rig receives them (:func:`as_received`:
   DBC-quantized, the set point sent every 10 ms and held);
 * ``plant.p_c``, ``plant.p_o`` [Pa]: the newest feedback at ``t_k``;
-* ``plant.loop_delay`` [s] (a rig run): the age of the command that feedback answers.
+* ``plant.echo_step`` (a rig run): the step of the command that feedback echoes, and
+  ``plant.loop_delay`` [s], its age when it came.
 
-The feedback at ``t_k`` answers the command sent ``loop_delay`` earlier (one period in
-lock-step, where the rig answers right after its step; two in real time): it is the
-plant's state one period after that command, at ``t_k + (2 - loop_delay / period)``
-periods of a simulation that applies the command at its ``t_k``.
-:attr:`PlantLog.feedback_shift` is that offset (0 for a simulated run), so the fit's dead
-time is the valve's, not the link's.
+A rig run's feedback goes back on the row of the command it echoes, and the rows'
+:attr:`PlantLog.feedback_shift` is when the rig samples (lock-step, which a CSV shows by a
+loop delay of exactly one period on every row, or as stated): the one rule of
+:mod:`smartbrake.hil.identify_align`, for a CSV, an MF4 and a BLF alike. The fit's dead
+time is then the valve's, not the link's. A rig CSV without ``plant.echo_step`` (an older
+log) is taken as each row's feedback answering its own command, as in lock-step.
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ import numpy as np
 
 from smartbrake.errors import InputError
 from smartbrake.hil.codec import quantize
-from smartbrake.hil.identify_blf import FEEDBACK_SHIFT, UNITS, read_blf
+from smartbrake.hil.identify_align import SAMPLED, Sampled, by_command, feedback_shift
+from smartbrake.hil.identify_blf import UNITS, read_blf
 
 #: Column names tried for each signal, first match wins.
 COLUMNS: dict[str, tuple[str, ...]] = {
@@ -133,24 +135,43 @@ def as_received(values: np.ndarray, message: str, signal: str, every: int, delay
     return np.array([quantize(message, signal, float(v)) for v in levels])[inverse]
 
 
-def read_log(path: Path, dbc: Path | None = None) -> PlantLog:
+def _rig_rows(columns: dict[str, tuple[np.ndarray, str]], step: float) -> tuple[np.ndarray, bool]:
+    """A rig CSV's feedback echoes (the row of each row's echoed command, -1: none of the
+    run's) and whether it is lock-step's (every loop delay exactly one period)."""
+    n = len(columns["time"][0])
+    delays = columns["plant.loop_delay"][0][1:]  # row 0: the link's start
+    lockstep = bool(delays.size) and bool(np.all(np.abs(delays - step) <= 1e-9 * step))
+    if "plant.echo_step" not in columns:
+        return np.arange(n), lockstep
+    echo = columns["plant.echo_step"][0]
+    # row k + 1 holds the command of step k and the feedback in use after it
+    return np.where(np.isfinite(echo) & (echo >= 0), np.nan_to_num(echo) + 1, -1).astype(np.int64), lockstep
+
+
+def read_log(path: Path, dbc: Path | None = None, sampled: Sampled | None = None) -> PlantLog:
     """The log of one run, from its ``timeseries.csv``, ``timeseries.mf4`` or CAN log
     (``can.blf``, decoded through ``dbc``: :mod:`smartbrake.hil.identify_blf`).
+    ``sampled``: when the rig samples the feedback of a real-time run
+    (:data:`~smartbrake.hil.identify_align.SAMPLED`; default ``on-arrival``).
 
     Raises
     ------
     InputError
         Unreadable file, a missing column, a wrong unit, a non-uniform time grid or too
-        short a log, a BLF without its DBC (named in the message).
+        short a log, a BLF without its DBC, ``sampled`` for a simulated run's log or
+        against what a lock-step log shows (named in the message).
     """
+    if sampled is not None and sampled not in SAMPLED:
+        raise InputError(f"--sampled {sampled}: use {' or '.join(SAMPLED)}")
     if not path.is_file():
         raise InputError(f"{path}: no such log file")
     suffix = path.suffix.lower()
+    lockstep = False
     if suffix == ".blf":
         if dbc is None:
             raise InputError(f"{path}: a BLF log is decoded through the rig's DBC: give --dbc FILE "
                              "(the shipped one is hil/brake_rig.dbc)")
-        columns = read_blf(path, dbc)
+        columns, lockstep = read_blf(path, dbc)
     elif dbc is not None:
         raise InputError(f"--dbc: only a BLF log is decoded through a DBC, not {path.name}")
     else:
@@ -167,17 +188,27 @@ def read_log(path: Path, dbc: Path | None = None) -> PlantLog:
     for what, values in signals.items():
         if not np.all(np.isfinite(values)):
             raise InputError(f"{path}: column {what} has values that are not finite")
-    shift = FEEDBACK_SHIFT if suffix == ".blf" else 0  # a BLF's rows are commands and their answers
+    rig = suffix == ".blf" or "plant.loop_delay" in columns
+    if not rig:
+        if sampled is not None:
+            raise InputError(f"--sampled: {path} is a simulated run's log (no rig feedback): its p_c and p_o are "
+                             "the plant's at each row")
+        shift = 0
     if "plant.loop_delay" in columns:
+        echo_rows, lockstep = _rig_rows(columns, float(h[0]))
+        n = len(t)
+        p_c, p_o, n = by_command(n, echo_rows, signals["p_c"], signals["p_o"], signals["p_c"], signals["p_o"])
+        if n < 100:
+            raise InputError(f"{path}: {n} rows answered by the rig's feedback; the fit needs at least 100")
+        t = t[:n]
+        signals = {what: values[:n] for what, values in signals.items()} | {"p_c": p_c, "p_o": p_o}
         signals["u_v"] = as_received(signals["u_v"], "ValveCommand", "ValveVoltage", 1, 0)
         signals["shaft_speed"] = as_received(signals["shaft_speed"], "RigSetpoint", "ShaftSpeedSetpoint",
                                              round(SETPOINT_PERIOD / float(h[0])), SETPOINT_DELAY)
-        delays = columns["plant.loop_delay"][0]
-        delays = delays[np.isfinite(delays)]
-        if delays.size:
-            periods = round(float(np.median(delays)) / float(h[0]))
-            if not 1 <= periods <= 2:
-                raise InputError(f"{path}: plant.loop_delay is {periods} periods; the fit takes 1 (lock-step) or 2")
-            shift = 2 - periods
+    if rig:
+        if lockstep and sampled not in (None, "after-period"):
+            raise InputError(f"--sampled {sampled}: {path} is a lock-step run's log, whose emulator samples one "
+                             "period after each command (after-period)")
+        shift = feedback_shift(lockstep, sampled)
     return PlantLog(str(path), t - t[0], signals["u_v"], signals["shaft_speed"], signals["p_c"], signals["p_o"],
                     shift)

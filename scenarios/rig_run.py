@@ -60,7 +60,7 @@ def rig_options(plant: FmuPlant | RigPlant, plant_fmu: Path, plant_parameters: M
         return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log, overrun_policy=policy)
     return RigOptions(transport=plant.transport, lockstep=lockstep, plant_fmu=plant_fmu,
                       plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
-                      overrun_policy=policy, watchdog=plant.watchdog)
+                      overrun_policy=policy, watchdog=plant.watchdog, answer=plant.answer)
 
 
 def run_on_rig(options: RigOptions, controller: Slot, step: float, duration: float,

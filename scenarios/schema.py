@@ -209,6 +209,9 @@ class RigPlant(Strict):
     #: a ``smartbrake rig`` subprocess over socketcand (loopback TCP).
     transport: Literal["virtual", "socketcand"] = "socketcand"
     noise_seed: int | None = None
+    #: The real-time emulator answers each ValveCommand as it arrives (``"command"``) or on its
+    #: own period (``"schedule"``), as ``smartbrake hil --answer``.
+    answer: Literal["command", "schedule"] = "command"
     #: Abort the run (and command the safe state) when the data in use is older.
     max_feedback_age: Duration | None = Field(default=None, gt=0)
     #: Abort the run (and command the safe state) on a feedback later than this after its command.

@@ -82,6 +82,7 @@ RIG_COLUMNS: Final = MappingProxyType(
         "plant.stale_steps": COUNT,
         "plant.watchdog_trips": COUNT,
         "plant.rig_faults_seen": COUNT,
+        "plant.echo_step": COUNT,
     }
 )
 

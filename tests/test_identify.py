@@ -22,6 +22,7 @@ from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
 from smartbrake.hil.codec import Codec
 from smartbrake.hil.emulator import DEFAULT_NOISE
+from smartbrake.hil.emulator_control import PeriodEndCodec
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify, w2_fmu_parameters
 from smartbrake.hil.identify_log import PlantLog, read_log
@@ -182,13 +183,16 @@ def blf_of(path: Path, frames: list[tuple[RigMessage | can.Message, bool]]) -> P
 
 
 def write_blf(path: Path, commands: int, setpoints: bool = True) -> Path:
-    """A lock-step rig's CAN log of ``commands`` periods: set point, command, its answer."""
+    """A lock-step rig's CAN log of ``commands`` periods: set point, command, its answer, the
+    emulator's end of the period."""
     frames: list[tuple[RigMessage | can.Message, bool]] = []
+    period_end = PeriodEndCodec()
     for k in range(commands):
         if setpoints and k % 10 == 0:
             frames.append((RigSetpoint(0.0, True), False))
         frames.append((ValveCommand(7.0, True, k % 256), False))
         frames.append((RigFeedback(0.0, 0.0, 0, k % 256), True))
+        frames.append((period_end.encode(k), True))
     return blf_of(path, frames)
 
 
@@ -235,9 +239,9 @@ def test_a_blf_log_has_one_row_per_command_and_its_answer(tmp_path: Path) -> Non
         read_log(csv_log, DBC_PATH)
 
 
-def test_a_blf_row_holds_the_feedback_the_master_had_in_use_when_it_sent_the_next_command(tmp_path: Path) -> None:
-    """Real time: an answer that comes after the next command, a reordered, a corrupted and a
-    foreign one; each row holds what the master used (its outputs after that step), by script."""
+def test_a_blf_row_holds_the_answer_to_its_own_command_whenever_it_came(tmp_path: Path) -> None:
+    """Real time: an answer that comes after the next command (still its command's row), a
+    reordered, a corrupted and a foreign one (not used: the row before's held), by script."""
     frames: list[tuple[RigMessage | can.Message, bool]] = []
 
     def answer(k: int, echo: int | None = None) -> RigFeedback:
@@ -248,7 +252,7 @@ def test_a_blf_row_holds_the_feedback_the_master_had_in_use_when_it_sent_the_nex
         if k % 10 == 0:
             frames.append((RigSetpoint(0.0, True), False))
         frames.append((ValveCommand(7.0, True, k), False))
-        if k == 11:  # command 10's answer came after command 11 was sent: row 10 still holds 9's
+        if k == 11:  # command 10's answer came after command 11 was sent: still row 10's
             frames += [(answer(10), True), (answer(11), True)]
         elif k == 20:  # a reordered answer to the command before: not used
             frames += [(answer(20), True), (answer(19), True)]
@@ -260,8 +264,9 @@ def test_a_blf_row_holds_the_feedback_the_master_had_in_use_when_it_sent_the_nex
             frames.append((answer(40, echo=200), True))
         elif k != 10:
             frames.append((answer(k), True))
-        expected.append({10: 9, 30: 29, 40: 39}.get(k, k))
+        expected.append({30: 29, 40: 39}.get(k, k))
     log = read_log(blf_of(tmp_path / "can.blf", frames), DBC_PATH)
+    assert log.feedback_shift == 0  # real time (no EmulatorPeriodEnd), stated nothing: sampled on arrival
     assert list(log.p_c) == [1.0e3 * k for k in expected] and list(log.p_o) == [2.0e3 * k for k in expected]
 
 

@@ -1,0 +1,99 @@
+"""Identification from REAL-TIME emulator runs: the fit of each answer mode against the hidden truth.
+
+For each seed and each answer mode of the real-time emulator (``answer = "command"``:
+each ValveCommand answered as it arrives, sampled at its arrival; ``"schedule"``: on the
+emulator's own 1-ms clock, sampled one period after), ``scenarios/identify_excitation.toml``
+runs paced by the wall clock (13 s each) on the hidden plant of that seed with the rig's
+sensor noise, and :func:`smartbrake.hil.identify.identify` fits its ``timeseries.csv`` and
+its ``can.blf`` (through ``hil/brake_rig.dbc``), each with ``--sampled`` stated for the mode
+(``on-arrival``, ``after-period``): the one alignment rule of
+:mod:`smartbrake.hil.identify_align`. A line per fit gives the largest relative error
+over the identifiable parameters (goal 3 %) and the dead-time errors (goal 1 ms); the
+last line counts the fits that meet both. The data-age and loop-delay bounds are set to
+1 s so that a stall of the shared machine does not abort a run. Timing varies from run to
+run: these are measurements, never a test's verdict.
+
+    .venv/bin/python benchmarks/identification_realtime.py            # plant 7, both modes (~2 min)
+    .venv/bin/python benchmarks/identification_realtime.py --plants 3 # plants 1-3
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from identification import DEAD_TIMES, DEFAULTS, EXCITATION, RELATIVE
+
+from smartbrake.cli import main as cli_main
+from smartbrake.hil.hidden_plant import hidden_plant
+from smartbrake.hil.identify import identify
+from smartbrake.hil.identify_log import read_log
+
+DBC = Path(__file__).resolve().parents[1] / "hil" / "brake_rig.dbc"
+#: What each answer mode of the emulator samples, as ``smartbrake identify --sampled`` states it.
+SAMPLED = {"command": "on-arrival", "schedule": "after-period"}
+
+
+def realtime_run(seed: int, answer: str, folder: Path) -> Path:
+    """The real-time excitation run of ``seed`` in ``answer`` mode: its output folder."""
+    text = EXCITATION.read_text()
+    block = text[text.index("\n[plant]\n") + 1:text.index("\n[controller]\n") + 1]
+    rig = ('[plant]\nkind = "rig"\nemulator = true\nreal_time = true\ntransport = "virtual"\n'
+           f'answer = "{answer}"\nmax_feedback_age = "1 s"\nmax_loop_delay = "1 s"\n'
+           f"noise_seed = {seed}\nhidden_plant = {seed}\n\n")
+    path = folder / f"excitation_{seed}_{answer}.toml"
+    path.write_text(text.replace(block, rig))
+    out = folder / f"run_{seed}_{answer}"
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = cli_main(["run", str(path), "-o", str(out)])
+    if code != 0:
+        raise SystemExit(f"the real-time excitation run of plant {seed} ({answer}) failed (exit {code})")
+    return next(out.glob("*/timeseries.csv")).parent
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--plants", type=int, default=0, help="plants 1..N (default: plant 7 alone)")
+    a = p.parse_args(argv)
+    seeds = range(1, a.plants + 1) if a.plants else [7]
+    ok = total = 0
+    print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'worst rel. error':>26} "
+          f"{'dead time err (ms)':>20} {'p50 loop delay':>15}", flush=True)
+    with tempfile.TemporaryDirectory(prefix="identification-rt-") as tmp:
+        for seed in seeds:
+            truth = {**DEFAULTS, **hidden_plant(seed)}
+            for answer, sampled in SAMPLED.items():
+                print(f"plant {seed}, answer {answer}: a 13-s real-time run ...", file=sys.stderr, flush=True)
+                run = realtime_run(seed, answer, Path(tmp))
+                csv = run / "timeseries.csv"
+                for kind, log in (("csv", read_log(csv, None, sampled)),
+                                  ("blf", read_log(run / "can.blf", DBC, sampled))):
+                    fit = identify(log)
+                    rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
+                    dead = {n: fit.values[n] - float(truth[n]) for n in DEAD_TIMES}
+                    worst = max(rel, key=lambda n: rel[n])
+                    good = rel[worst] <= 0.03 and max(map(abs, dead.values())) <= 1e-3
+                    ok, total = ok + good, total + 1
+                    delays = read_log_delays(csv)
+                    print(f"{seed:5d} {answer:>8} {kind:>4} {sampled:>12} {worst:>17} {100 * rel[worst]:7.3f} % "
+                          f"{1e3 * dead['dead_time']:+9.3f} {1e3 * dead['dead_time_fall']:+9.3f} "
+                          f"{1e3 * delays:12.3f} ms", flush=True)
+    print(f"real-time fits within 3 % and dead times within 1 ms of the truth: {ok}/{total}")
+    return 0 if ok == total else 1
+
+
+def read_log_delays(csv: Path) -> float:
+    """The median loop delay of a run's CSV, s (a figure only: the alignment does not use it)."""
+    with csv.open() as f:
+        header = f.readline().strip().split(",")
+    col = header.index("plant.loop_delay [s]")
+    return float(np.nanmedian(np.loadtxt(csv, delimiter=",", skiprows=2, usecols=col)))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

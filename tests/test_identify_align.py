@@ -1,0 +1,127 @@
+"""The alignment rule of ``smartbrake identify`` for rig logs (:mod:`smartbrake.hil.identify_align`).
+
+Nothing here depends on the machine's timing: the logs are scripted, or written by the
+real-time emulator on a fake clock (the pattern of ``tests/test_emulator_answer.py``).
+The truth is the construction of each log, or a second simulation of the plant FMU.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+from test_emulator_answer import MS, FakeClock, ScriptedBus
+from test_identify import blf_of
+
+from smartbrake.cli import main
+from smartbrake.errors import InputError
+from smartbrake.hil.codec import Codec
+from smartbrake.hil.emulator import RigEmulator
+from smartbrake.hil.identify import PlantModel
+from smartbrake.hil.identify_align import by_command
+from smartbrake.hil.identify_log import read_log
+from smartbrake.hil.make_dbc import DBC_PATH
+from smartbrake.hil.messages import RigMessage, RigSetpoint, ValveCommand
+
+HEADER = ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa],plant.p_o [Pa],"
+          "plant.loop_delay [s],plant.echo_step [1]")
+
+
+def test_each_feedback_goes_on_the_row_of_the_command_it_echoes() -> None:
+    """First echo per row wins, an unanswered row holds the row before's, rows before the
+    first answer keep their own values, rows after the last answer are cut."""
+    echo = np.array([-1, 1, 1, 3, 2, 4, 4, 5])  # feedback 4 (echo 2) is reordered: row 2 gets it all the same
+    p = 10.0 * np.arange(len(echo))
+    own = np.full(8, -1.0)
+    p_c, p_o, rows = by_command(8, echo, p, 2 * p, own, own)
+    assert rows == 6
+    assert list(p_c) == [-1.0, 10.0, 40.0, 30.0, 50.0, 70.0] and list(p_o) == [-1.0, 20.0, 80.0, 60.0, 100.0, 140.0]
+    p_c, _, rows = by_command(4, np.array([0, 2]), np.array([1.0, 3.0]), np.array([1.0, 3.0]), own, own)
+    assert rows == 3 and list(p_c) == [1.0, 1.0, 3.0]  # row 1: no answer, row 0's held
+
+
+def write_rig_csv(path: Path, delays: np.ndarray, late: np.ndarray) -> Path:
+    """A real-time rig CSV of ``len(delays)`` rows: row r + 1 holds the command of step r; its
+    feedback answers step r (or r - 1 where ``late``: the answer came after the master's wait)
+    and holds p_c = 1 kPa x the step it echoes."""
+    rows = [HEADER]
+    for r, (delay, is_late) in enumerate(zip(delays, late, strict=True)):
+        echo = -1 if r == 0 else r - 1 - int(is_late)
+        rows.append(f"{r * 1e-3:.3f},8.0,0.0,{1e3 * max(echo, 0)},{2e3 * max(echo, 0)},{delay:.6g},{echo}")
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.15e-3, 0.3e-3, 0.58e-3, 0.5e-3, 3e-3])
+def test_a_realtime_csv_is_accepted_and_aligned_by_its_echoes_whatever_its_loop_delays(
+        tmp_path: Path, delay: float) -> None:
+    rng = np.random.default_rng(round(delay * 1e6))
+    n = 300
+    delays = delay + rng.uniform(-1, 1, n) * min(delay, 0.1e-3)
+    late = rng.random(n) < 0.3  # a rig on its own clock: some answers miss the master's wait
+    late[:2] = False
+    path = write_rig_csv(tmp_path / "timeseries.csv", delays, late)
+    last_echo = n - 2 - int(late[-1])  # the newest step answered: rows after its command's are cut
+    logged = {r - 1 - int(late[r]) for r in range(1, n)}  # a step whose answer no row holds: the one before's
+    held = [max(e for e in logged if e <= r) for r in range(last_echo + 1)]
+    for sampled, shift in ((None, 0), ("on-arrival", 0), ("after-period", 1)):
+        log = read_log(path, sampled=sampled)
+        assert log.feedback_shift == shift
+        assert len(log.t) == last_echo + 2
+        # row r + 1 (the command of step r) holds the answer to step r, whichever row it was logged in
+        assert list(log.p_c[1:]) == [1e3 * e for e in held] and list(log.p_o[1:]) == [2e3 * e for e in held]
+        assert sum(e == r for r, e in enumerate(held)) == len(logged)
+
+
+def test_a_lockstep_csv_is_after_period_and_a_statement_against_it_is_one_line_exit_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    n = 300
+    path = write_rig_csv(tmp_path / "timeseries.csv", np.full(n, 1e-3), np.zeros(n, dtype=bool))
+    assert read_log(path).feedback_shift == 1 and read_log(path, sampled="after-period").feedback_shift == 1
+    assert main(["identify", str(path), "--sampled", "on-arrival", "-o", str(tmp_path / "fit.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "lock-step run's log" in err[0] and "after-period" in err[0]
+    simulated = tmp_path / "sim.csv"
+    simulated.write_text("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa],plant.p_o [Pa]\n"
+                         + "".join(f"{k * 1e-3:.3f},8,0,0,0\n" for k in range(n)))
+    with pytest.raises(InputError, match="simulated run's log"):
+        read_log(simulated, sampled="after-period")
+
+
+def emulator_blf(plant: Path, path: Path, n: int, phase_ns: int) -> Path:
+    """The CAN log of a real-time run against the emulator answering on arrival, on a fake
+    clock: command k arrives ``phase_ns`` after k ms (the voltage a random staircase), the
+    emulator's frames as it sent them."""
+    rng = np.random.default_rng(5)
+    master, clock = Codec(), FakeClock()
+    volts = np.repeat(rng.uniform(7.2, 10.0, n // 20 + 1), 20)[:n]
+    commands = [(k * MS + phase_ns, master.encode(ValveCommand(float(v), True, k % 256))) for k, v in enumerate(volts)]
+    bus = ScriptedBus(clock, list(commands))
+    end = commands[-1][0] + MS // 2
+    rig = RigEmulator(plant, bus, watchdog=1.0, clock=clock, should_stop=lambda: clock.now > end)
+    assert rig.run() == "stopped"
+    frames: list[tuple[float, int, RigMessage | can.Message, bool]] = [
+        (t, 0, master.encode(RigSetpoint(0.0, True)), False) for t, _ in commands[::10]]
+    frames += [(t, 1, msg, False) for t, msg in commands] + [(t, 2, msg, True) for t, msg in bus.sent]
+    frames.sort(key=lambda f: (f[0], f[1]))
+    return blf_of(path, [(msg, rx) for _, _, msg, rx in frames])
+
+
+def test_answer_on_arrival_is_the_plant_at_the_commands_own_row(fmu_build, tmp_path: Path) -> None:
+    """The emulator's default real-time mode samples each command's answer at its arrival:
+    with ``on-arrival`` the BLF's rows match a simulation of the same inputs sample for
+    sample (the DBC's 25 Pa), and the other statement is a whole period off."""
+    plant = fmu_build("HydraulicBrake")
+    n = 400
+    log = read_log(emulator_blf(plant, tmp_path / "can.blf", n, 150_000), DBC_PATH, "on-arrival")
+    assert log.feedback_shift == 0 and len(log.t) == n
+    model = PlantModel(log, plant)
+    try:
+        p_c, p_o = model.simulate({}, n)
+    finally:
+        model.close()
+    np.testing.assert_allclose(log.p_c, p_c, rtol=0, atol=12.5 + 1e-6)
+    np.testing.assert_allclose(log.p_o, p_o, rtol=0, atol=12.5 + 1e-6)
+    assert np.max(np.abs(log.p_c[:-1] - p_c[1:])) > 100 * 12.5  # a period later (after-period): far off
