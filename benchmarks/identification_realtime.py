@@ -10,11 +10,22 @@ its ``can.blf`` (through ``hil/brake_rig.dbc``), each with ``--sampled`` stated 
 :mod:`smartbrake.hil.identify_align`. A line per fit gives the largest relative error
 over the identifiable parameters (goal 3 %) and the dead-time errors (goal 1 ms); the
 last line counts the fits that meet both. The data-age and loop-delay bounds are set to
-1 s so that a stall of the shared machine does not abort a run. Timing varies from run to
+1 s, and the emulator's watchdog too, so that a stall of the shared machine does not
+abort a run; each line gives the run's timing: the median loop delay, the longest
+master lateness and the share of rows whose answer came after the master's wait. Timing varies from run to
 run: these are measurements, never a test's verdict.
 
-    .venv/bin/python benchmarks/identification_realtime.py            # plant 7, both modes (~2 min)
-    .venv/bin/python benchmarks/identification_realtime.py --plants 3 # plants 1-3
+Measured on the shared 2-core VM (4 engineers' jobs running): plants 2 and 3 met both goals
+in both modes from the CSV and the BLF (8/8: worst 2.87 %, k_po; dead times within 0.55 ms;
+in ``schedule`` mode 97.9 % of plant 3's rows hold the answer to the command before, which
+the echo puts right). Other runs of plants 1, 3 and 7 met the dead-time goal (0.06-1.38 ms)
+but not the 3 % one: k_po 3.2-10.6 % off, residual RMS about 1.4x the noise. That part
+varies from run to run with the machine's load, and the alignment does not cause it: the
+fit takes the commands as held for exactly one period each, which a stalled master does
+not do. The CSV and the BLF fits always agree to within 0.1 % and 0.04 ms.
+
+    .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~3 min)
+    .venv/bin/python benchmarks/identification_realtime.py --seeds 1 2 3 # plants 1-3
 """
 
 from __future__ import annotations
@@ -44,7 +55,7 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
     text = EXCITATION.read_text()
     block = text[text.index("\n[plant]\n") + 1:text.index("\n[controller]\n") + 1]
     rig = ('[plant]\nkind = "rig"\nemulator = true\nreal_time = true\ntransport = "virtual"\n'
-           f'answer = "{answer}"\nmax_feedback_age = "1 s"\nmax_loop_delay = "1 s"\n'
+           f'answer = "{answer}"\nmax_feedback_age = "1 s"\nmax_loop_delay = "1 s"\nwatchdog = "1 s"\n'
            f"noise_seed = {seed}\nhidden_plant = {seed}\n\n")
     path = folder / f"excitation_{seed}_{answer}.toml"
     path.write_text(text.replace(block, rig))
@@ -58,18 +69,23 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--plants", type=int, default=0, help="plants 1..N (default: plant 7 alone)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
     a = p.parse_args(argv)
-    seeds = range(1, a.plants + 1) if a.plants else [7]
+    seeds = a.seeds
     ok = total = 0
     print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'worst rel. error':>26} "
-          f"{'dead time err (ms)':>20} {'p50 loop delay':>15}", flush=True)
+          f"{'dead time err (ms)':>20} {'loop delay':>11} {'max late':>9} {'late rows':>9}", flush=True)
     with tempfile.TemporaryDirectory(prefix="identification-rt-") as tmp:
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
             for answer, sampled in SAMPLED.items():
                 print(f"plant {seed}, answer {answer}: a 13-s real-time run ...", file=sys.stderr, flush=True)
-                run = realtime_run(seed, answer, Path(tmp))
+                try:
+                    run = realtime_run(seed, answer, Path(tmp))
+                except SystemExit as exc:  # a run the loaded machine aborted: counted as a miss
+                    print(f"{seed:5d} {answer:>8} {exc}", flush=True)
+                    total += 2
+                    continue
                 csv = run / "timeseries.csv"
                 for kind, log in (("csv", read_log(csv, None, sampled)),
                                   ("blf", read_log(run / "can.blf", DBC, sampled))):
@@ -79,20 +95,23 @@ def main(argv: list[str] | None = None) -> int:
                     worst = max(rel, key=lambda n: rel[n])
                     good = rel[worst] <= 0.03 and max(map(abs, dead.values())) <= 1e-3
                     ok, total = ok + good, total + 1
-                    delays = read_log_delays(csv)
+                    delay, lateness, late_rows = timing(csv)
                     print(f"{seed:5d} {answer:>8} {kind:>4} {sampled:>12} {worst:>17} {100 * rel[worst]:7.3f} % "
                           f"{1e3 * dead['dead_time']:+9.3f} {1e3 * dead['dead_time_fall']:+9.3f} "
-                          f"{1e3 * delays:12.3f} ms", flush=True)
+                          f"{1e3 * delay:8.3f} ms {1e3 * lateness:6.1f} ms {100 * late_rows:7.1f} %", flush=True)
     print(f"real-time fits within 3 % and dead times within 1 ms of the truth: {ok}/{total}")
     return 0 if ok == total else 1
 
 
-def read_log_delays(csv: Path) -> float:
-    """The median loop delay of a run's CSV, s (a figure only: the alignment does not use it)."""
+def timing(csv: Path) -> tuple[float, float, float]:
+    """A run's median loop delay (s), longest master lateness (s) and share of rows whose
+    feedback echoes an older command than the row's (figures only: the fit does not use them)."""
     with csv.open() as f:
         header = f.readline().strip().split(",")
-    col = header.index("plant.loop_delay [s]")
-    return float(np.nanmedian(np.loadtxt(csv, delimiter=",", skiprows=2, usecols=col)))
+    cols = [header.index(f"plant.{name}") for name in ("loop_delay [s]", "lateness [s]", "echo_step [1]")]
+    delay, lateness, echo = np.loadtxt(csv, delimiter=",", skiprows=2, usecols=cols, unpack=True)
+    rows = np.arange(len(echo))  # entry k: the row of the command of step k (row 0 skipped)
+    return float(np.nanmedian(delay)), float(np.nanmax(lateness)), float(np.mean(echo < rows))
 
 
 if __name__ == "__main__":
