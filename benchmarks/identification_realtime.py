@@ -18,8 +18,8 @@ run: these are measurements, never a test's verdict.
 Measured on the shared 2-core VM (4 engineers' jobs running): plants 2 and 3 met both goals
 in both modes from the CSV and the BLF (8/8: worst 2.87 %, k_po; dead times within 0.55 ms;
 in ``schedule`` mode 97.9 % of plant 3's rows hold the answer to the command before, which
-the echo puts right). Other runs of plants 1, 3 and 7 met the dead-time goal (0.06-1.38 ms)
-but not the 3 % one: k_po 3.2-10.6 % off, residual RMS about 1.4x the noise. That part
+the echo puts right). Other runs of plants 1, 3 and 7 missed: k_po 3.2-10.6 % off, dead times up to 1.38 ms
+off (within 1 ms in 3 of those 5 runs), residual RMS about 1.4x the noise. That part
 varies from run to run with the machine's load, and the alignment does not cause it: the
 fit takes the commands as held for exactly one period each, which a stalled master does
 not do. The CSV and the BLF fits always agree to within 0.1 % and 0.04 ms.
