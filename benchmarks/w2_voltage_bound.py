@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir build/fmu] [--shooting-iterations 12]
+    .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir build/fmu]
 
 For every plant and speed of ``w2_cancellation.py --adaptive`` (nominal, the 8 corners of
 k_pc, k_po, k_dc +-30 %, the rig-fit plant; 200 and 400 rpm) it prints the smallest residual
@@ -50,8 +50,8 @@ from w2_cancellation import (
     WINDOW,
     Case,
     adaptive_cases,
-    ratio,
     residual,
+    simulate,
 )
 
 from smartbrake.controller.cancellation import LoopPlant, _continuous_plant, _discrete_with_oscillator
@@ -63,8 +63,6 @@ from smartbrake.master.master import Master
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
 
-#: Iterations of the shooting on a nonlinear valve (:func:`shoot`).
-SHOOTING_ITERATIONS = 20
 #: Communication step of the table's runs (s).
 TS = 1e-3
 MPA = 1e6
@@ -232,24 +230,35 @@ def run_periodic(fmu_dir: Path, parameters: Mapping[str, Any], model: PeriodicMo
     return residual(r), p
 
 
+#: How far from P_REF (MPa) mode 2's mean p_c may be before the bound at its own mean is printed too.
+MEAN_TOLERANCE = 1e-3
+#: The shooting (:func:`shoot`): iterations, learning gain, harmonics of the w2 frequency it
+#: shapes (an accepted input's mean p_c is within MEAN_TOLERANCE of P_REF).
+SHOOTING_ITERATIONS = 25
+SHOOTING_GAIN = 0.3
+SHOOTING_HARMONICS = 3
+
+
 def shoot(fmu_dir: Path, parameters: Mapping[str, Any], model: PeriodicModel, u0: np.ndarray,
-          u_range: tuple[float, float], iterations: int, gain: float = 0.7, harmonics: int = 12) -> tuple[np.ndarray, float]:
+          u_range: tuple[float, float]) -> np.ndarray:
     """An achievable periodic input on the FMU (not a bound): iterative learning on the FMU's
-    open-loop periodic error, ``U_m -= gain E_m / H_m`` on the period's mean and first
-    ``harmonics`` harmonics (H the linear model's transfer), clipped to ``u_range``.
-    Returns the best input met and its metric (Pa)."""
+    open-loop periodic error from ``P_REF``, ``U_m -= gain E_m / H_m`` on the period's mean and
+    first :data:`SHOOTING_HARMONICS` harmonics (H the linear model's transfer; higher
+    harmonics, where the asymmetric valve's response is far from the model's, diverge),
+    clipped to ``u_range``. Returns the input with the lowest metric among those whose mean
+    p_c is within :data:`MEAN_TOLERANCE` of ``P_REF`` (``u0`` if none is)."""
     n = model.n
-    m = np.concatenate([np.arange(harmonics + 1), n - np.arange(1, harmonics + 1)])
+    m = np.concatenate([np.arange(SHOOTING_HARMONICS + 1), n - np.arange(1, SHOOTING_HARMONICS + 1)])
     H = model.transfer(m)
     u, best, best_u = u0.copy(), math.inf, u0.copy()
-    for _ in range(iterations + 1):
+    for _ in range(SHOOTING_ITERATIONS):
         pp, p = run_periodic(fmu_dir, parameters, model, u)
-        if pp < best:
+        if pp < best and abs(np.mean(p) - P_REF) <= MEAN_TOLERANCE:
             best, best_u = pp, u.copy()
         U = np.fft.fft(u)
-        U[m] -= gain * np.fft.fft(p - P_REF)[m] / H
+        U[m] -= SHOOTING_GAIN * np.fft.fft(p - P_REF)[m] / H
         u = np.clip(np.fft.ifft(U).real, *u_range)
-    return best_u, best
+    return best_u
 
 
 @dataclass(frozen=True)
@@ -280,6 +289,11 @@ class Row:
         Largest difference (V) between that LP's voltage and :func:`analytic_inverse`'s.
     inverse_range : tuple of float
         The analytic inverse's voltage range (V): exact cancellation on the (linearised) model.
+    mode2_mean : float
+        Mode 2's mean p_c over the table's window (Pa): below P_REF where the valve rails.
+    at_mode2_mean : float
+        The LP's bound at mode 2's own mean p_c (Pa; NaN where that mean is within
+        :data:`MEAN_TOLERANCE` of P_REF or the valve is not linear).
     """
 
     case: Case
@@ -294,6 +308,8 @@ class Row:
     unlimited: float
     inverse_error: float
     inverse_range: tuple[float, float]
+    mode2_mean: float
+    at_mode2_mean: float
 
     @property
     def ratio(self) -> float:
@@ -313,7 +329,7 @@ def is_linear(parameters: Mapping[str, Any]) -> bool:
         not parameters.get("dead_time_asymmetric", PLANT_STARTS["dead_time_asymmetric"])
 
 
-def evaluate(fmu_dir: Path, case: Case, shooting_iterations: int) -> Row:
+def evaluate(fmu_dir: Path, case: Case) -> Row:
     """The bound of ``case``'s plant and speed, its checks, and the table's mode-1 and mode-2 figures."""
     parameters = dict(case.plant)
     model = periodic_model(loop_plant(parameters), case.rpm, float(parameters.get("w1", PLANT_STARTS["w1"])))
@@ -325,18 +341,26 @@ def evaluate(fmu_dir: Path, case: Case, shooting_iterations: int) -> Row:
         bound, free = lp_bound(model, u_range), lp_bound(model, None)
         pp, u, unlimited, error = bound.pp, bound.u, free.pp, float(np.max(np.abs(free.u - inverse)))
     else:
-        u, pp = shoot(fmu_dir, parameters, model, np.clip(inverse, *u_range), u_range, shooting_iterations)
+        u = shoot(fmu_dir, parameters, model, np.clip(inverse, *u_range), u_range)
         unlimited, error = math.nan, math.nan
     fmu, p = run_periodic(fmu_dir, parameters, model, u)
-    r1, r2, _ = ratio(fmu_dir, case.plant, case.rpm, case.controller, ADAPTIVE_DURATION)
-    return Row(case, r1, r2, pp, u, u_zero, linear, fmu, float(np.mean(p)) * MPA, unlimited, error,
-               (u_zero + float(inverse.min()), u_zero + float(inverse.max())))
+    if not linear:
+        pp = fmu
+    r1 = residual(simulate(fmu_dir, 1, case.plant, rpm=case.rpm, duration=ADAPTIVE_DURATION))
+    run2 = simulate(fmu_dir, 2, case.plant, rpm=case.rpm, duration=ADAPTIVE_DURATION, controller=case.controller)
+    t = run2["time"]
+    mean2 = float(np.mean(run2["plant.p_c"][metrics.window_mask(t, t[-1] - WINDOW, t[-1])]))
+    sags = linear and abs(mean2 / MPA - P_REF) > MEAN_TOLERANCE
+    at_mean2 = lp_bound(model, u_range, mean2 / MPA).pp if sags else math.nan
+    return Row(case, r1, residual(run2), pp, u, u_zero, linear, fmu, float(np.mean(p)) * MPA, unlimited, error,
+               (u_zero + float(inverse.min()), u_zero + float(inverse.max())), mean2, at_mean2)
 
 
 def print_rows(rows: list[Row]) -> None:
     """The table, one line per plant and speed (and design, for the rig-fit plant)."""
     print(f"  {'plant':<34} {'rpm':>4} {'mode 1':>9} {'bound':>9} {'ratio':>6} {'goal':>5}  {'verdict':<12} "
-          f"{'u_v mean':>8} {'u_v range':>13} {'mode 2':>6} {'FMU check':>10} {'FMU mean':>8}")
+          f"{'u_v mean':>8} {'u_v range':>13} {'FMU check':>10} {'FMU mean':>8} {'mode 2':>6} {'its mean':>8} "
+          f"{'bound there':>11}")
     for r in rows:
         name = f"{r.case.group.split(',')[0]}, {r.case.name}" if r.case.group.endswith("rig-fit plant") else r.case.name
         verdict = ("reachable" if r.ratio <= r.goal else "out of reach") if r.linear else \
@@ -344,16 +368,16 @@ def print_rows(rows: list[Row]) -> None:
         v = r.u_zero + r.u
         kind = "" if r.linear else "  achievable (shooting on the FMU), not a bound"
         check = f"{r.fmu / 1e3:7.2f}kPa" if r.linear else f"{'-':>10}"
+        there = f"{r.at_mode2_mean / r.mode1:11.3f}" if math.isfinite(r.at_mode2_mean) else f"{'-':>11}"
         print(f"  {name:<34} {r.case.rpm:4.0f} {r.mode1 / 1e3:7.1f}kPa {r.pp / 1e3:7.2f}kPa {r.ratio:6.3f} {r.goal:5.2f}  "
-              f"{verdict:<12} {v.mean():7.3f}V {v.min():6.3f}-{v.max():6.3f}V {r.mode2 / r.mode1:6.3f} {check} {r.fmu_mean / MPA:5.3f}MPa{kind}")
+              f"{verdict:<12} {v.mean():7.3f}V {v.min():6.3f}-{v.max():6.3f}V {check} {r.fmu_mean / MPA:5.3f}MPa "
+              f"{r.mode2 / r.mode1:6.3f} {r.mode2_mean / MPA:5.3f}MPa {there}{kind}")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"))
-    p.add_argument("--shooting-iterations", type=int, default=SHOOTING_ITERATIONS,
-                   help=f"iterations of the shooting on the rig-fit plant (default {SHOOTING_ITERATIONS})")
     args = p.parse_args(argv)
     t0 = time.time()
     cases = adaptive_cases()
@@ -361,12 +385,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"the smallest residual p_c p-p any valve voltage in [{U_V_MIN:g}, {U_V_MAX:g}] V reaches (acting above "
           f"u_zero: {lo + PLANT_STARTS['u_zero']:g}-{hi + PLANT_STARTS['u_zero']:g} V), periodic steady state, mean p_c "
           f"{P_REF} MPa, w2 {W2_AMPLITUDE / MPA} MPa;\nthe table's metric (last {WINDOW:g} s of {ADAPTIVE_DURATION:g} s, "
-          f"linear detrend); ratio to the table's mode 1; 'mode 2' the table's default variant; 'FMU check' and 'FMU mean' "
-          f"the FMU in open loop with the optimal voltage (its p-p and mean p_c):")
+          f"linear detrend); ratio to the table's mode 1; 'FMU check' and 'FMU mean' "
+          f"the FMU in open loop with the optimal voltage (its p-p and mean p_c);\n'mode 2' the table's default variant "
+          f"(ratio), 'its mean' its mean p_c (below {P_REF} MPa where the valve rails at 10 V), 'bound there' the LP's "
+          f"ratio at that mean:")
     rows: list[Row] = []
     for i, case in enumerate(cases):
         print(f"  [{i + 1}/{len(cases)}] {case.group}, {case.name}, {case.rpm:.0f} rpm", file=sys.stderr, flush=True)
-        rows.append(evaluate(args.fmu_dir, case, args.shooting_iterations))
+        rows.append(evaluate(args.fmu_dir, case))
     print_rows(rows)
     lin = [r for r in rows if r.linear]
     print(f"\nchecks on the {len(lin)} linear rows: HydraulicBrake.fmu in open loop with the LP's voltage vs the LP, "
