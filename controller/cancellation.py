@@ -113,46 +113,38 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
-8. **Online identification of the loop's response: a phase search** (``adapt_id_*``). The
-   guard keeps a design that does not fit the plant from doing harm, but then it cancels
-   nothing: the paper design on the rig-fit plant at 400 rpm is 0.999 x mode 1's residual,
-   because there the loop's ``kappa`` is about 160 degrees from the design's and the Newton
-   step of 4 drives ``c`` away from the correction that cancels. The Newton step converges
-   for any phase error of ``kappa`` below 90 degrees, so what must be identified online is
-   only which quadrant the loop's response lies in: ``rho = kappa_loop / kappa_design`` is
-   searched among the four candidates 1, -1, j, -j (every true phase is within 45 degrees
-   of one of them), in that order (a sign error is the likely failure). The residual
-   phasor ``E`` is averaged over windows of ``adapt_id_dwell`` (every tick with a w2 worth
-   judging, saturated or not); the start's first window is not judged, each candidate's
-   first window is its reference. A candidate is rejected at the end of a window where
-   the mean ``|E|`` is above ``adapt_id_e_ok`` and has not fallen to 0.9 x the last
-   window's; a candidate that has halved its residual is kept until the residual grows to
-   twice its best (a plant that changed). When the w2 frequency or the reference moves by
-   ``guard_rearm`` (relative) the search judges afresh: the next window is the change's
-   transient, the one after it the reference. A rejected candidate's ``c``
-   goes back to its value where that candidate took over, so a wrong guess costs one or
-   two windows of a residual growing from there. The guard (7) trips on trouble only once
-   the search has rejected three candidates since the operating point was new: never worse
-   than mode 1, after the search has had its chance. Measured (``benchmarks/w2_cancellation.py
-   --adaptive``, 6-s runs): the rig-fit plant at 400 rpm with the paper design from 0.999 to
-   0.181; the design's plant and the +-30 % corners where cancelling is possible unchanged.
-   It is off by default (``adapt_id_dwell = 0``): while it searches the guard waits, so a
-   design that fits nothing (the rig-fit design on the paper's plant at 400 rpm) is 1.42 x
-   mode 1 after 4 s instead of 1.00, and the guard's fade-out and re-arm test changes.
+8. **Online identification of the loop's response** (``adapt_id_*``; off by default,
+   ``adapt_id_dwell = 0``: per-tick Newton steps with the design's ``kappa``). The guard keeps a
+   design that does not fit the plant from doing harm, but then it cancels nothing: the paper
+   design on the rig-fit plant at 400 rpm is 0.999 x mode 1's residual, because there the
+   loop's ``kappa`` is about 160 degrees from the design's. The residual phasor is affine in
+   the correction, ``E(x) = E0 + kappa x`` (``loop_residual``: to 1e-15), for ``x = c`` and for
+   each harmonic's ``x = U_h`` (9) alike. So ``x`` is held over windows of whole w2 periods (at
+   least ``adapt_id_dwell``, after :data:`ID_SETTLE` tracking-filter time constants), each
+   window's mean ``E`` is a point, and a secant through the last two points gives ``kappa``
+   (the design's until one does; only from steps whose effect is above ``adapt_id_e_ok``).
+   ``E0``, mode 1's residual at this operating point, is measured at ``x = 0`` or extrapolated;
+   the fundamental's first move from a residual above ``guard_e_max`` is ``c = 0``, which is
+   mode 1 and measures it. ``x`` then steps from the best point to ``x - E / kappa``; a step
+   that does not improve on the best halves the next one, and after :data:`ID_FAILS` such
+   steps ``x`` stays at the best point (mode 1 if nothing was better), as it does once the
+   best window is below ``adapt_id_e_ok``. A window whose cancellation the valve limited more
+   than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known
+   (no windup: the k_dc x 0.7 corners), goes halfway back to the best point, or to it at once
+   when it was worse than :data:`ID_MARGIN` ``|E0|``. A move of the operating point by
+   ``guard_rearm`` starts afresh (``kappa`` kept unless the w2 frequency moved by more than
+   :data:`ID_MOVED`). With the identification the guard's saturation trip (7) is off: the
+   comparison with the measured mode-1 level is the guard. Measured
+   (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
+   plant at 400 rpm from 0.999 to 0.15 x mode 1, a design that fits nothing (the rig-fit
+   design on the paper's plant at 400 rpm: 2.2 x mode 1 with ``c = 1``) 0.003.
 
-   Why this and not the standard alternatives, both tried here: an LMS/RLS estimate of the
-   complex ``kappa`` from the adaptation's own movement of ``c`` (FxLMS with online
-   secondary-path modelling, no probe) is biased to uselessness in this closed loop: ``c``
-   is driven by the same residual it is regressed against, and on the rig-fit plant at 400
-   rpm the valve saturates a quarter of the time, so the estimate of ``rho`` wandered over
-   every quadrant. With a rotating probe on ``c`` (Eriksson's auxiliary-noise method in
-   phasors, or a harmonic extremum-seeking dither) the probe must be slower than the
-   tracking filter (10 1/s) to measure the response ``c`` has when it moves slowly, the one
-   the Newton step needs; at a useful probe rate (4 rad/s) it identified ``rho`` about 1.8
-   where the slow response is about -1, and the probe stays in the residual. The four-candidate
-   search needs no excitation beyond the adaptation itself, its verdict (the residual fell
-   or it did not) is the quantity the goal is about, and it cannot mis-identify by bias.
-   ``adapt_id_dwell = 0`` is the design's ``kappa`` alone.
+   Why windows and not the standard alternatives, tried here before: an LMS/RLS estimate of
+   the complex ``kappa`` from the per-tick adaptation's own movement of ``c`` (FxLMS with online
+   secondary-path modelling) is biased to uselessness in this closed loop, since ``c`` is driven
+   by the same residual it is regressed against; a rotating probe on ``c`` must be slower than
+   the tracking filter and stays in the residual. A window at a constant ``x`` measures the
+   steady response the step needs, with no excitation beyond the steps themselves.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
@@ -162,15 +154,15 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``eps_h = 2 e conj(z^h) / |q|`` and ``U_h <- U_h - mu |q| eps_h / (rho_h G_h)``:
    ``G_h`` is the nominal closed-loop response of p_c to a valve input at ``h omega``
    (state feedback and dead time; the estimator gets ``u_h`` with the dead time, as the
-   cancelling part of the fundamental, so it predicts its effect), and ``rho_h`` is
-   searched exactly as ``rho`` (8), on ``eps_h``. ``|U_h| <= adapt_harm_u_max``; the headroom
+   cancelling part of the fundamental, so it predicts its effect); with the identification
+   (8) ``U_h`` steps by its own secant on ``eps_h``, ``G_h / |q|`` the prior. ``|U_h| <= adapt_harm_u_max``; the headroom
    shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
 
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
     data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).
     While it is above the bound the measurements are not news: the estimator predicts
     without correcting, the tracking filter predicts, and the monitors, the phase
-    search, the adaptation and the guard hold their state; the cancellation goes
+    identification, the adaptation and the guard hold their state; the cancellation goes
     on from the predicted oscillator. When fresh feedback returns the estimator corrects
     from where the prediction is, with the adapted ``c`` and ``U_h`` of before.
 
@@ -224,18 +216,24 @@ DEFAULT_GUARD_REARM = 0.1
 DEFAULT_ADAPT_HARMONICS = 1
 #: Fixed in the C FMU (model.h MAX_HARM).
 MAX_HARMONICS = 3
-#: The phase search (module docstring, 8): window (s; 0: none) and the mean residual phasor
-#: (relative to the w2 amplitude) below which no candidate is rejected.
+#: The identification of the loop's response (module docstring, 8): the shortest measuring
+#: window (s; whole w2 periods; 0: none, the design's kappa with per-tick Newton steps), and the
+#: mean residual phasor (relative to the w2 amplitude) at which a harmonic is left alone.
 DEFAULT_ADAPT_ID_DWELL = 0.0
 DEFAULT_ADAPT_ID_E_OK = 0.05
-#: The candidates for rho in the order tried (model.c ID_RHO), and the fall of the residual a
-#: window must show (model.c ID_FALL).
-ID_RHO: tuple[tuple[float, float], ...] = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
-ID_FALL = 0.9
-#: A candidate that halves its residual is kept until it lets it grow to twice its best
-#: (model.c ID_OK, ID_WORSE).
-ID_OK = 0.5
-ID_WORSE = 2.0
+#: model.c's constants of the identification: a window settles ID_SETTLE tracking-filter time
+#: constants before it measures; a point with |E| above ID_MARGIN |E0| + adapt_id_e_ok is worse
+#: than mode 1; after ID_FAILS such steps in a row x stays at the best point; a move of the w2
+#: frequency by more than ID_MOVED (relative) forgets kappa; |c - 1| stays within ID_BOUND
+#: adapt_c_max (the guard trips at it); a window has at most ID_MAX_LEN ticks.
+ID_SETTLE = 1.0
+ID_MARGIN = 1.1
+ID_FAILS = 3
+ID_MOVED = 0.25
+ID_BOUND = 0.99
+ID_MAX_LEN = 1e9
+#: 2 pi as model.c's TWO_PI.
+TWO_PI = 2.0 * 3.14159265358979323846
 #: The guard's monitor of the residual phasor takes ``|E|`` of at most this (model.c GUARD_E_CLIP):
 #: a start or a reference step is a transient the guard must not trip on.
 GUARD_E_CLIP = 2.0
@@ -443,15 +441,22 @@ def adaptation_direction(Phi_p: np.ndarray, Gamma_p: np.ndarray, K: np.ndarray, 
         ``x[k+1] = Phi_p x + Gamma_p u[k-D]``, ``u = -K [p_c, p_o] + u_ff`` turns it into
         ``p_c = Re(T(z) U q)``, ``kappa = T(e^{j omega Ts}) U``.
     """
+    U = -1j * g[0] + omega * g[1]
+    return closed_loop_response(Phi_p, Gamma_p, K, D, omega, Ts) * U
+
+
+def closed_loop_response(Phi_p: np.ndarray, Gamma_p: np.ndarray, K: np.ndarray, D: int, w: float,
+                         Ts: float) -> complex:
+    """The nominal closed-loop response of p_c to a valve input at ``w`` (rad/s): the plant
+    under ``u = -K [p_c, p_o] + v``, ``v`` acting D ticks late,
+    ``T = [(zI - Phi_p + z^-D Gamma_p K)^-1 Gamma_p z^-D]_pc`` at ``z = exp(j w Ts)``."""
     n = Phi_p.shape[0]
-    z = complex(math.cos(omega * Ts), math.sin(omega * Ts))
+    z = complex(math.cos(w * Ts), math.sin(w * Ts))
     zd = z ** (-D)
     Kfull = np.zeros(n)
-    Kfull[:2] = K
+    Kfull[:2] = np.ravel(K)
     M = z * np.eye(n) - Phi_p + zd * np.outer(Gamma_p, Kfull)
-    T = np.linalg.solve(M.astype(complex), Gamma_p.astype(complex) * zd)[0]
-    U = -1j * g[0] + omega * g[1]
-    return complex(T * U)
+    return complex(np.linalg.solve(M.astype(complex), Gamma_p.astype(complex) * zd)[0])
 
 
 def cancelling_input_range(plant: LoopPlant, omega: float, p_ref: float, amplitude: float,
@@ -483,10 +488,8 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     """The demodulated p_c residual ``E`` of the closed loop at one w2 frequency, correction ``c``.
 
     The loop is linear for a fixed ``c`` (no saturation), so its steady state under the
-    plant's w2 at ``omega`` is one complex linear solve: unknowns are the phasors of the
-    plant state, the estimate ``x_hat``, the tracking filter state ``w`` and the valve
-    input ``u``. The result is ``E = P_c / (j W_0)``, the mean of the adaptation's
-    ``2 (p_c - r) conj(q) / |q|^2``.
+    plant's w2 at ``omega`` is one complex linear solve (:func:`_loop_phasors`). The result
+    is ``E = P_c / (j W_0)``, the mean of the adaptation's ``2 (p_c - r) conj(q) / |q|^2``.
 
     Parameters
     ----------
@@ -509,8 +512,31 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     -------
     complex
     """
+    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1)
+    return complex(x[iX] / (1j * x[iW]))
+
+
+def loop_harmonic_response(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray,
+                           L_c: np.ndarray, Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, h: int) -> complex:
+    """The p_c phasor (MPa) per valve-input phasor (V) of harmonic ``h`` of the w2 frequency
+    ``omega``, in the closed loop with ``c = 1`` and no w2 (:func:`_loop_phasors`): the
+    response ``G_h`` the harmonic canceller's Newton step divides by (module docstring, 9).
+    The estimator gets the harmonic's input with the dead time, as the FMU feeds it."""
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h)
+    return complex(x[iX])
+
+
+def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray, L_c: np.ndarray,
+                  Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, c: complex,
+                  h: int) -> tuple[np.ndarray, int, int]:
+    """The loop's steady state in phasors at ``h omega``: unknowns the plant state, the estimate
+    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``h = 1``: under the
+    plant's w2 at ``omega`` (unit w2 amplitude); ``h > 1``: under a unit valve-input phasor at
+    ``h omega`` added to the command (and, D ticks later, to the estimator's input), no w2.
+    Returns the solution and the indices of p_c and of ``w[0]``."""
     Ts = base.inputs.Ts
-    z = complex(math.cos(omega * Ts), math.sin(omega * Ts))
+    wh = h * omega
+    z = complex(math.cos(wh * Ts), math.sin(wh * Ts))
     A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
     Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, Ts)
     n = Phi_p.shape[0]
@@ -527,14 +553,19 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     M = np.zeros((n + 8, n + 8), complex)
     rhs = np.zeros(n + 8, complex)
     M[iX:iX + n, iX:iX + n] = z * np.eye(n) - Phi_p
-    M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * omega * plant.dead_time)
-    rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
+    M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * wh * plant.dead_time)
     IL = np.eye(5) - L_c @ base.H
+    late = z ** (-1 - D) - 1.0 / z  # an input part the estimator gets D ticks late
+    if h == 1:
+        rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
+    else:
+        rhs[iU] = 1.0
+        rhs[iE:iE + 5] = (IL @ base.Gamma) * late
     M[iE:iE + 5, iE:iE + 5] = np.eye(5) - IL @ phi / z
     # the estimator's input: the applied input of the last tick, its cancelling part u_L D ticks older
     gL = (np.asarray(L) @ oscillator(omega, D * Ts)) @ Cc
     M[iE:iE + 5, iU] = -(IL @ base.Gamma) / z
-    M[iE:iE + 5, iW:iW + 2] = -np.outer(IL @ base.Gamma, gL) * (z ** (-1 - D) - 1.0 / z)
+    M[iE:iE + 5, iW:iW + 2] = -np.outer(IL @ base.Gamma, gL) * late
     M[iE:iE + 5, iX:iX + 2] = -L_c
     M[iW:iW + 2, iW:iW + 2] = np.eye(2) - (np.eye(2) - np.outer(lt, [1.0, 0.0])) @ S / z
     M[iW:iW + 2, iE + 3] = -lt
@@ -542,8 +573,7 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     M[iU, iE:iE + 2] = K
     M[iU, iE + 2] += _sos_response(base.filter_sos, z)
     M[iU, iW:iW + 2] = -(g @ Cc)
-    x = np.linalg.solve(M, rhs)
-    return complex(x[iX] / (1j * x[iW]))
+    return np.linalg.solve(M, rhs), iX, iW
 
 
 def _fold(c: complex, omega: float, v: np.ndarray) -> np.ndarray:
@@ -597,6 +627,10 @@ class Mode2Design:
         Valve input of the regulator equations.
     kappa_inv : ndarray, shape (SCHED_N, 2)
         ``1 / kappa`` as ``[re, im]``.
+    harm_G : ndarray, shape (SCHED_N, MAX_HARMONICS - 1, 2)
+        ``G_h`` as ``[re, im]`` (MPa/V) for ``h = 2 .. MAX_HARMONICS``: the loop's response of
+        p_c to the harmonic's valve input (module docstring, 9; :func:`loop_harmonic_response`
+        for a loop-aware design, the nominal closed loop otherwise).
     adapt_gain, adapt_omega_min, adapt_c_max, adapt_q2_min : float
         Adaptation rate per tick, frequency below which it is frozen (rad/s), bound on
         ``|c - 1|``, and the ``|q|^2`` (MPa^2) below which it pauses.
@@ -621,6 +655,7 @@ class Mode2Design:
     Pi_po: np.ndarray
     L: np.ndarray
     kappa_inv: np.ndarray
+    harm_G: np.ndarray
     adapt_gain: float = DEFAULT_ADAPT_GAIN
     adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN
     adapt_c_max: float = DEFAULT_ADAPT_C_MAX
@@ -658,6 +693,7 @@ class Mode2Design:
             "sched_Pi_po": self.Pi_po.tolist(),
             "sched_L": self.L.tolist(),
             "sched_kappa_inv": self.kappa_inv.tolist(),
+            "sched_harm_G": self.harm_G.tolist(),
             "adapt_gain": float(self.adapt_gain),
             "adapt_omega_min": float(self.adapt_omega_min),
             "adapt_c_max": float(self.adapt_c_max),
@@ -766,8 +802,19 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
             L[i] = _fold(c_star, float(w), L[i])
             k = 1.0 / (kappa * c_star)
             kinv[i] = [k.real, k.imag]
+    # the harmonics' responses in the loop the FMU runs (after the fold: c = 1 cancels)
+    harm_G = np.zeros((SCHED_N, MAX_HARMONICS - 1, 2))
+    Phi_n, Gamma_n = np.asarray(base.Phi)[0:2, 0:2], np.asarray(base.Gamma)[0:2]
+    for i, w in enumerate(om):
+        for j in range(MAX_HARMONICS - 1):
+            if loop_plant is not None and w > 0.0:
+                args = (base, D, float(track_sigma), float(w), Phi_w2[i], L_c[i], Pi_po[i], L[i], loop_plant)
+                G = loop_harmonic_response(*args, j + 2)
+            else:
+                G = closed_loop_response(Phi_n, Gamma_n, base.K, D, (j + 2) * float(w), inp.Ts)
+            harm_G[i, j] = [G.real, G.imag]
     return Mode2Design(base=base, dead_time=float(dead_time), valve=valve, omega=om,
-                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv,
+                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G,
                        adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
                        adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
                        track_sigma=float(track_sigma), guard_sigma=float(guard_sigma),

@@ -310,7 +310,7 @@ def test_a_speed_ramp_from_standstill(fmu_dir: Path) -> None:
 
 
 def test_closed_loop_ticks_equal_the_python_reference(fmu_dir: Path) -> None:
-    # the FMU in a real closed loop (the rig-fit plant, the paper's design with the phase search
+    # the FMU in a real closed loop (the rig-fit plant, the paper's design with the identification
     # and the 2x harmonic, a speed step and a reference step), then its recorded inputs through
     # the Python reference: the same commands and c tick for tick; c held while the tracking
     # filter re-locked after the speed step, and moved
