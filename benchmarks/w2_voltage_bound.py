@@ -362,14 +362,14 @@ def print_rows(rows: list[Row]) -> None:
           f"{'u_v mean':>8} {'u_v range':>13} {'FMU check':>10} {'FMU mean':>8} {'mode 2':>6} {'its mean':>8} "
           f"{'bound there':>11}")
     for r in rows:
-        name = f"{r.case.group.split(',')[0]}, {r.case.name}" if r.case.group.endswith("rig-fit plant") else r.case.name
+        name = r.case.name if "corner" in r.case.group else r.case.group
         verdict = ("reachable" if r.ratio <= r.goal else "out of reach") if r.linear else \
             ("reachable" if r.ratio <= r.goal else "not shown")
         v = r.u_zero + r.u
         kind = "" if r.linear else "  achievable (shooting on the FMU), not a bound"
         check = f"{r.fmu / 1e3:7.2f}kPa" if r.linear else f"{'-':>10}"
         there = f"{r.at_mode2_mean / r.mode1:11.3f}" if math.isfinite(r.at_mode2_mean) else f"{'-':>11}"
-        print(f"  {name:<34} {r.case.rpm:4.0f} {r.mode1 / 1e3:7.1f}kPa {r.pp / 1e3:7.2f}kPa {r.ratio:6.3f} {r.goal:5.2f}  "
+        print(f"  {name:<34} {r.case.rpm:4.0f} {r.mode1 / 1e3:7.1f}kPa {r.pp / 1e3:7.2f}kPa {r.ratio:6.3f} {r.goal:5.3f}  "
               f"{verdict:<12} {v.mean():7.3f}V {v.min():6.3f}-{v.max():6.3f}V {check} {r.fmu_mean / MPA:5.3f}MPa "
               f"{r.mode2 / r.mode1:6.3f} {r.mode2_mean / MPA:5.3f}MPa {there}{kind}")
 
