@@ -4,13 +4,15 @@ Usage::
 
     .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir build/fmu]
 
-For every plant and speed of ``w2_cancellation.py --adaptive`` (nominal, the 8 corners of
+For every row of ``w2_cancellation.py --adaptive`` (the nominal plant, the 8 corners of
 k_pc, k_po, k_dc +-30 %, the rig-fit plant; 200 and 400 rpm) it prints the smallest residual
 p_c peak to peak (the table's metric, :func:`w2_cancellation.residual`: the last
-``WINDOW`` s of a ``ADAPTIVE_DURATION`` s run, linear detrend) that ANY valve voltage within
+``WINDOW`` s of an ``ADAPTIVE_DURATION`` s run, linear detrend) that ANY valve voltage within
 the valve's range reaches in periodic steady state with the mean p_c at ``P_REF``, as a
 ratio to mode 1's residual (the table's own mode-1 runs), beside the goal and mode 2's
-current ratio (the table's default variant).
+current ratio (the table's default variant), its mean p_c and, where that mean is not
+``P_REF`` (the valve rails), the bound at that mean. The valve's range is HydraulicBrake's
+clip limits (``plant_defaults.U_V_MIN``, ``U_V_MAX``) above its ``u_zero``.
 
 The first-order valve (the paper's, at the corners and nominal) is linear between the
 valve's limits, so the bound is a linear programme (scipy's HiGHS) over one w2 period of
@@ -23,10 +25,11 @@ the optimal voltage gives the LP's figure, and the LP without voltage limits rea
 the voltage of the analytic inverse (:func:`analytic_inverse`).
 
 The rig-fit valve (second order, damping and dead time switching between rising and falling
-commands) is not linear. The LP on its mean linearisation (``plant_file.loop_plant``, the
-design's) is a bound for that linear model only; the row's figure is an ACHIEVABLE one, not
-a bound: an iterative shooting on the FMU itself (:func:`shoot`: the periodic voltage updated
-from the FMU's open-loop error through the linear model's inverse, kept in range).
+commands) is not linear. On its mean linearisation (``plant_file.loop_plant``, the design's)
+exact cancellation fits in the range, so that linear model's bound is 0, which says nothing
+of the asymmetric valve; the row's figure is an ACHIEVABLE one, not a bound: an iterative
+shooting on the FMU itself (:func:`shoot`: the periodic voltage updated from the FMU's
+open-loop error through the linear model's inverse, kept in range).
 """
 
 from __future__ import annotations
