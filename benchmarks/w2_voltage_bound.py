@@ -382,6 +382,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"))
     args = p.parse_args(argv)
+    missing = [name for name in ("HydraulicBrake.fmu", "BrakeController.fmu") if not (args.fmu_dir / name).is_file()]
+    if missing:
+        print(f"w2_voltage_bound: no {' or '.join(missing)} in {args.fmu_dir} (build them with `make fmus`)", file=sys.stderr)
+        return 2
     t0 = time.time()
     cases = adaptive_cases()
     lo, hi = valve_range({})
