@@ -415,6 +415,9 @@ ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
 }
 #: The variant the convergence rows run (windows for c, per-tick Newton steps for U_2).
 SEARCH = "identification + 2x harmonic (adapt_harmonics 2)"
+#: A settled residual above this times mode 1's fails the convergence row (the 0.5 % noise
+#: tolerance of the "design that fits nothing" row).
+NEVER_WORSE = 1.005
 #: Simulated time of the adaptive table's runs (s): the identification needs a few windows.
 ADAPTIVE_DURATION = 6.0
 
@@ -529,9 +532,11 @@ def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
     print(f"\nconvergence (identification): time after the change until the residual stays within 2x its final value "
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under 2 % of mode 1's counts as 2 %):")
     for row in convergence_rows(fmu_dir):
-        flag = "pass" if row["settle"] <= CONVERGENCE_GOAL else "FAIL"
+        # settling to a residual above mode 1's is no convergence: it fails "never worse than mode 1"
+        worse = row["final"] > NEVER_WORSE * row["res1"]
+        flag = "FAIL, settles above mode 1" if worse else "pass" if row["settle"] <= CONVERGENCE_GOAL else "FAIL"
         print(f"  {row['plant']:<20} {row['change']:<22} {row['settle']:5.2f} s  final {row['final'] / 1e3:6.2f} kPa "
-              f"(mode 1 {row['res1'] / 1e3:5.1f} kPa) {flag}")
+              f"= {row['final'] / row['res1']:5.3f} x mode 1 ({row['res1'] / 1e3:5.1f} kPa) {flag}")
     return rows
 
 
