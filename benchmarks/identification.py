@@ -48,11 +48,11 @@ DEAD_TIMES = ("dead_time", "dead_time_fall")
 DEFAULTS = {"u_zero": 7.0, "w2_order": 1.0, "w2_phase": 0.0}
 
 
-def emulator_log(seed: int, folder: Path) -> PlantLog:
-    """The emulator run of ``seed`` in ``folder`` (reused when it is already there)."""
+def emulator_run(seed: int, folder: Path) -> Path:
+    """The ``timeseries.csv`` of the emulator run of ``seed`` in ``folder`` (reused when it is already there)."""
     done = sorted((folder / f"run_{seed}").glob("*/timeseries.csv"))
     if done:
-        return read_log(done[0])
+        return done[0]
     text = EXCITATION.read_text()
     block = text[text.index("\n[plant]\n") + 1:text.index("\n[controller]\n") + 1]
     rig = ('[plant]\nkind = "rig"\nemulator = true\nreal_time = false\ntransport = "virtual"\n'
@@ -64,7 +64,7 @@ def emulator_log(seed: int, folder: Path) -> PlantLog:
     if code != 0:
         raise SystemExit(f"the excitation run of plant {seed} failed (exit {code})")
     (csv,) = (folder / f"run_{seed}").glob("*/timeseries.csv")
-    return read_log(csv)
+    return csv
 
 
 def simulated_log(seed: int) -> PlantLog:
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
             print(f"plant {seed} of {len(seeds)}: excitation run and fit ...", file=sys.stderr, flush=True)
-            log = simulated_log(seed) if a.simulated else emulator_log(seed, folder)
+            log = simulated_log(seed) if a.simulated else read_log(emulator_run(seed, folder))
             fit = identify(log)
             rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
             dead = {n: abs(fit.values[n] - float(truth[n])) for n in DEAD_TIMES}

@@ -1,0 +1,373 @@
+"""From the rig to its controller over many hidden plants: issue 15's end-to-end goal table.
+
+For each hidden plant (:func:`smartbrake.hil.hidden_plant.hidden_plant`, seeds 1..N), in
+lock-step against the rig emulator playing that plant with the rig's sensor noise, the
+user's flow, through the CLI as a user types it:
+
+1. ``smartbrake run`` the shipped ``identify_excitation.toml`` (``identification.py``'s runs:
+   ``--logs DIR`` keeps them, and a second call with the same DIR reuses them);
+2. ``smartbrake identify`` its ``timeseries.csv`` -> ``fit.toml``;
+3. ``smartbrake design --plant`` for the fit, and for the TRUE hidden parameters (written as a
+   parameter-set file);
+4. the scenarios of ``scenarios/identified/`` as templates, pointed at this plant and its
+   design: the tracking scenario with the fit's design and with the true plant's, and the
+   w2 scenario in mode 1 and in mode 2 (``mode2_design`` the fit) with the fit's design.
+
+Table 1 gives, per plant, the tracking RMS with the fit's design over the true plant's design's
+(goal <= 1.2) and the mode-2 residual p_c peak-to-peak over mode 1's (goal <= 0.15; 0.7 MPa,
+w2 0.15 MPa, 400 rpm, the last second of 3 s). Each bound is also written into the scenario as
+its check (the reference run first), and a row passes only when its scenario passes every check
+(the steady state, no rig fault bits) and its reference runs pass theirs.
+
+Table 2 runs the paper's shipped design (no design file, mode 2's ``"paper"`` schedule) against
+each hidden plant, a plant it was not designed for: mode 2 with its default settings and with
+the phase search (:data:`ADAPTIVE`), over mode 1 with the same design, in the last second of
+6 s (the phase search needs a few windows); goal <= 0.2 (issue 15, the adaptive canceller on
+plants it was not designed for).
+
+Everything is lock-step, so no figure depends on the machine's timing. Only the excitation runs
+are reused from ``--logs DIR``: every other run is made anew (a changed canceller changes them).
+Per plant about 30 s of simulated lock-step runs (~1 min CPU) after the excitation run (~25 s
+CPU, once). Progress per plant on stderr; the exit code is 0 when every row of table 1 and the
+adaptive column of table 2 pass, 1 otherwise, 2 for bad arguments (one line).
+
+    .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2
+    .venv/bin/python benchmarks/rig_to_design.py --plants 2                 # while developing
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import multiprocessing
+import re
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
+
+import smartbrake.scenarios
+from smartbrake.arguments import Parser
+from smartbrake.cli import main as cli_main
+from smartbrake.errors import InputError
+from smartbrake.hil.hidden_plant import hidden_plant
+
+IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
+#: The shipped end-to-end scenarios (hidden plant 7) the runs are made from.
+TRACKING_TEMPLATE = IDENTIFIED / "tracking_hidden_plant_7.toml"
+W2_TEMPLATE = IDENTIFIED / "mode2_hidden_plant_7.toml"
+#: The issue's goals: tracking RMS fit design / true design, and residual mode 2 / mode 1 of
+#: the end-to-end flow; mode 2 / mode 1 of the paper's design on a plant it was not designed for.
+TRACKING_GOAL = 1.2
+MODE2_GOAL = 0.15
+PAPER_GOAL = 0.2
+#: Mode 2's settings of table 2: the shipped defaults, and the phase search of the loop's
+#: response (as ``w2_cancellation.py --adaptive``'s "phase search" variant and
+#: ``scenarios/mode2_phase_search_rig_fit.toml``).
+PAPER_VARIANTS: dict[str, dict[str, str]] = {"default": {}, "adaptive": {"adapt_id_dwell": "0.5 s"}}
+ADAPTIVE = "adaptive"
+#: Table 2's runs: duration and the window of the residual (s).
+PAPER_DURATION, PAPER_WINDOW = 6.0, 1.0
+#: The bound written into a reference run's first check (it only measures).
+LOOSE_BOUND = "10 MPa"
+#: The quantities the first check of each template measures.
+TRACKING_RMS, RESIDUAL = "tracking RMS", "residual p-p at 400 rpm"
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One scenario of a plant's flow: its template and what the run changes in it."""
+
+    template: Path
+    mode: int
+    design: str | None  # a design file beside the scenario, or None: the controller's shipped design
+    mode2_design: str | None = None
+    parameters: Mapping[str, str] = field(default_factory=dict)
+    duration: float | None = None  # None: the template's
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One scenario run: its first check's value (SI) and the names of the checks that failed."""
+
+    value: float
+    failed: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Ratio:
+    """A figure of the table: a run over its reference against a goal."""
+
+    run: Outcome
+    reference: Outcome
+    goal: float
+    check: str  # the name of the run's first check (its bound is the goal)
+
+    @property
+    def ratio(self) -> float:
+        return self.run.value / self.reference.value
+
+    def failed_checks(self) -> list[str]:
+        """The checks other than the goal's that failed, of the run and of its reference."""
+        return [c for c in self.run.failed if c != self.check] + [f"reference: {c}" for c in self.reference.failed]
+
+    @property
+    def passed(self) -> bool:
+        """The ratio is within its goal, and both runs passed every other check."""
+        return self.ratio <= self.goal and not self.failed_checks()
+
+    def verdict(self) -> str:
+        return "pass" if self.passed else "FAIL"
+
+
+@dataclass(frozen=True)
+class PlantResult:
+    """Both tables' figures of one hidden plant."""
+
+    seed: int
+    tracking: Ratio
+    mode2: Ratio
+    paper: dict[str, Ratio]
+
+
+def set_key(text: str, key: str, value: str | None, after: str = "") -> str:
+    """``text`` (a scenario file) with its first ``key = ...`` line after ``after`` set to
+    ``key = value`` (its comment dropped), or removed for ``None``; a template without it is an error."""
+    start = text.find(after)
+    pattern = re.compile(rf"^{re.escape(key)} = .*$\n?", re.MULTILINE)
+    if start < 0 or not pattern.search(text, start):
+        raise ValueError(f"the template has no {key!r} line" + (f" after {after!r}" if after else ""))
+    return text[:start] + pattern.sub("" if value is None else f"{key} = {value}\n", text[start:], count=1)
+
+
+def scenario_text(template: str, *, name: str, description: str, seed: int, mode: int, design: str | None,
+                  mode2_design: str | None, check: str, bound: str, parameters: Mapping[str, str] | None = None,
+                  duration: float | None = None, window: float = PAPER_WINDOW) -> str:
+    """A shipped end-to-end scenario pointed at hidden plant ``seed`` (and its noise seed), with
+    ``design`` (a file beside it, or the shipped default for ``None``), ``mode``, the mode-2
+    design and ``[controller.parameters]``; its first check named ``check`` with the bound
+    ``bound`` and, given a ``duration``, its window the last ``window`` seconds. The template's
+    leading comment and description (about its own plant) give way to ``description``."""
+    text = re.sub(r"\A(#.*\n)+", "", template)
+    text = re.sub(r'^description = """.*?"""$', f"description = {json.dumps(description)}", text, count=1,
+                  flags=re.MULTILINE | re.DOTALL)
+    text = set_key(text, "name", json.dumps(name))
+    for key, value in (("noise_seed", str(seed)), ("hidden_plant", str(seed)), ("mode", str(mode)),
+                       ("design", None if design is None else json.dumps(design))):
+        text = set_key(text, key, value)
+    if "mode2_design = " in text or mode2_design is not None:
+        text = set_key(text, "mode2_design", None if mode2_design is None else json.dumps(mode2_design))
+    text = set_key(text, "name", json.dumps(check), after="[[checks]]")
+    text = set_key(text, "max", json.dumps(bound), after="[[checks]]")
+    if duration is not None:
+        text = set_key(text, "duration", json.dumps(f"{duration:g} s"))
+        for key, seconds in (("t_start", duration - window), ("t_end", duration)):
+            text = set_key(text, key, json.dumps(f"{seconds:g} s"), after="[[checks]]")
+    if parameters:
+        if "[controller.parameters]" in text:
+            raise ValueError("the template already has [controller.parameters]")
+        table = "[controller.parameters]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in parameters.items())
+        text = text.replace("\n[inputs.", f"\n{table}\n[inputs.", 1)
+    return text
+
+
+def parameter_set_text(values: Mapping[str, float | int | bool]) -> str:
+    """A parameter-set file (TOML) of plant values, SI."""
+    return "".join(f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v)}\n" for k, v in values.items())
+
+
+def cli(args: Sequence[str], log: Path) -> None:
+    """``smartbrake ARGS`` in-process, its output appended to ``log``; a non-zero exit raises."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+        code = cli_main(list(args))
+    with log.open("a") as f:
+        f.write(f"$ smartbrake {' '.join(args)}\n{out.getvalue()}")
+    if code != 0:
+        last = out.getvalue().strip().splitlines()[-1:] or [""]
+        raise RuntimeError(f"smartbrake {args[0]} failed (exit {code}): {last[0]} (see {log})")
+
+
+def run_scenario(path: Path, check: str, log: Path) -> Outcome:
+    """``smartbrake run`` a scenario: its check ``check``'s value and the checks that failed. A run
+    that fails a check exits 1 and is still a measurement; one that reports an error is not."""
+    out = path.with_suffix("")
+    shutil.rmtree(out, ignore_errors=True)  # a summary left from an earlier call is not this run's
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
+        code = cli_main(["run", str(path), "-o", str(out)])
+    with log.open("a") as f:
+        f.write(f"$ smartbrake run {path} -o {out}\n{buffer.getvalue()}")
+    summaries = sorted(out.glob("*/summary.json"))
+    data = json.loads(summaries[0].read_text()) if summaries else {}
+    if code not in (0, 1) or not data or data.get("error"):
+        raise RuntimeError(f"{path.name}: the run failed (exit {code}): {data.get('error') or 'no summary'} (see {log})")
+    values = [float(c["value"]) for c in data["checks"] if c["name"] == check]
+    if len(values) != 1:
+        raise RuntimeError(f"{path.name}: no single check {check!r} in its summary")
+    return Outcome(values[0], tuple(c["name"] for c in data["checks"] if not c["passed"]))
+
+
+def kpa(bound: float) -> str:
+    return f"{bound / 1e3:.6g} kPa"
+
+
+def progress(seed: int, what: str) -> None:
+    print(f"plant {seed}: {what}", file=sys.stderr, flush=True)
+
+
+def plant_flow(seed: int, folder: Path) -> PlantResult:
+    """Identify, design and run both tables' scenarios for hidden plant ``seed`` (files in ``folder``)."""
+    progress(seed, "excitation run (reused when kept) ...")
+    csv = emulator_run(seed, folder)
+    work = folder / f"flow_{seed}"
+    work.mkdir(parents=True, exist_ok=True)
+    log = work / "cli.log"
+    log.write_text("")
+    progress(seed, "identify, design for the fit and for the true plant ...")
+    cli(["identify", str(csv), "-o", str(work / "fit.toml"), "--plot", str(work / "fit.png")], log)
+    (work / "truth.toml").write_text(parameter_set_text(hidden_plant(seed)))
+    for plant in ("fit", "truth"):
+        cli(["design", "--plant", str(work / f"{plant}.toml"), "-o", str(work / f"{plant}.json")], log)
+
+    def measure(stem: str, setup: Setup, check: str, bound: str) -> Outcome:
+        path = work / f"{stem}.toml"
+        path.write_text(scenario_text(
+            setup.template.read_text(), name=stem.replace("_", "-"), seed=seed,
+            description=f"rig_to_design.py: {stem} against hidden plant {seed}, from {setup.template.name}",
+            mode=setup.mode, design=setup.design, mode2_design=setup.mode2_design, parameters=setup.parameters,
+            duration=setup.duration, check=check, bound=bound))
+        return run_scenario(path, check, log)
+
+    def within(goal: float, reference: Outcome, stem: str, setup: Setup, quantity: str) -> Ratio:
+        check = f"{quantity} within {goal:g}x the reference's"
+        return Ratio(measure(stem, setup, check, kpa(goal * reference.value)), reference, goal, check)
+
+    progress(seed, "tracking scenario, the true plant's design and the fit's ...")
+    tracking = Setup(TRACKING_TEMPLATE, mode=1, design="truth.json")
+    true_rms = measure("tracking_truth", tracking, TRACKING_RMS, LOOSE_BOUND)
+    fit_rms = within(TRACKING_GOAL, true_rms, "tracking_fit", replace(tracking, design="fit.json"), TRACKING_RMS)
+    progress(seed, "w2 scenario with the fit's design, mode 1 and mode 2 ...")
+    w2 = Setup(W2_TEMPLATE, mode=1, design="fit.json")
+    mode1 = measure("mode1_fit", w2, RESIDUAL, LOOSE_BOUND)
+    mode2 = within(MODE2_GOAL, mode1, "mode2_fit", replace(w2, mode=2, mode2_design="fit.toml"), RESIDUAL)
+    progress(seed, "the paper's design, mode 1 and mode 2 " + " and ".join(PAPER_VARIANTS) + " ...")
+    paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=PAPER_DURATION)
+    paper1 = measure("mode1_paper", paper, RESIDUAL, LOOSE_BOUND)
+    papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant}", replace(paper, mode=2, parameters=settings),
+                              RESIDUAL)
+              for variant, settings in PAPER_VARIANTS.items()}
+    result = PlantResult(seed, fit_rms, mode2, papers)
+    progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f}, paper's design "
+                   + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + ")")
+    return result
+
+
+def _flow(job: tuple[int, Path]) -> PlantResult:
+    return plant_flow(*job)
+
+
+def results(seeds: Sequence[int], folder: Path, jobs: int) -> Iterator[PlantResult]:
+    """Every plant's results, in the order of ``seeds`` (``jobs`` worker processes)."""
+    if jobs == 1:
+        yield from (plant_flow(seed, folder) for seed in seeds)
+        return
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield from pool.map(_flow, [(seed, folder) for seed in seeds])
+
+
+def flow_header() -> str:
+    return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} | "
+            f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} | other failed checks")
+
+
+def flow_row(r: PlantResult) -> str:
+    t, m = r.tracking, r.mode2
+    why = "; ".join([*(f"tracking: {x}" for x in t.failed_checks()), *(f"mode 2: {x}" for x in m.failed_checks())])
+    return (f"{r.seed:5d} | {t.run.value / 1e3:13.2f} / {t.reference.value / 1e3:13.2f} {t.ratio:6.3f} {t.goal:5g} "
+            f"{t.verdict():4} | {m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
+            f"{m.goal:5g} {m.verdict():4} | {why}")
+
+
+def summary(label: str, ratios: Iterable[tuple[int, Ratio]]) -> str:
+    """``label: worst RATIO (plant SEED), K/N pass (goal <= G)``."""
+    rows = list(ratios)
+    seed, worst = max(rows, key=lambda sr: sr[1].ratio)
+    passing = sum(r.passed for _, r in rows)
+    return f"  {label}: worst {worst.ratio:.3f} (plant {seed}), {passing}/{len(rows)} pass (goal <= {worst.goal:g})"
+
+
+def paper_header() -> str:
+    cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'':4}" for v in PAPER_VARIANTS)
+    return f"{'plant':>5} {'mode 1 (kPa)':>13}{cells} | other failed checks"
+
+
+def paper_row(r: PlantResult) -> str:
+    reference = next(iter(r.paper.values())).reference.value
+    cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {x.verdict():4}" for x in r.paper.values())
+    why = "; ".join(f"{v}: {x}" for v, ratio in r.paper.items() for x in ratio.failed_checks())
+    return f"{r.seed:5d} {reference / 1e3:13.2f}{cells} | {why}"
+
+
+def passed(rows: Sequence[PlantResult]) -> bool:
+    """The benchmark's verdict: every row of table 1 and the adaptive column of table 2 pass."""
+    return all(r.tracking.passed and r.mode2.passed and r.paper[ADAPTIVE].passed for r in rows)
+
+
+def report(rows: Sequence[PlantResult]) -> str:
+    """Both tables with their summary lines."""
+    n = len(rows)
+    lines = [f"end to end over {n} hidden plant{'s' * (n != 1)} (lock-step emulator, the rig's sensor noise): identify -> "
+             "design --plant -> the tracking and w2 scenarios (0.7 MPa, w2 0.15 MPa, 400 rpm, last 1 s of 3 s)",
+             flow_header(), *map(flow_row, rows),
+             summary("tracking fit design / true design", ((r.seed, r.tracking) for r in rows)),
+             summary("mode 2 / mode 1 with the fit's design", ((r.seed, r.mode2) for r in rows)),
+             f"  both goals: {sum(r.tracking.passed and r.mode2.passed for r in rows)}/{n} plants",
+             "",
+             f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
+             f"(0.7 MPa, w2 0.15 MPa, 400 rpm, last {PAPER_WINDOW:g} s of {PAPER_DURATION:g} s; adaptive: "
+             + ", ".join(f"{k} = {v}" for k, v in PAPER_VARIANTS[ADAPTIVE].items()) + ")",
+             paper_header(), *map(paper_row, rows),
+             *(summary(f"mode 2 {v} / mode 1", ((r.seed, r.paper[v]) for r in rows)) for v in PAPER_VARIANTS)]
+    return "\n".join(lines)
+
+
+def parse(argv: Sequence[str] | None) -> tuple[int, Path | None, int]:
+    p = Parser(prog="rig_to_design.py", description=__doc__.splitlines()[0])
+    p.add_argument("--plants", type=int, default=20, help="hidden plants 1..N (default 20)")
+    p.add_argument("--logs", type=Path, default=None, metavar="DIR",
+                   help="keep the runs in DIR, and reuse the excitation runs already there (default: a temporary folder)")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes, one plant each at a time (default 1)")
+    a = p.parse_args(argv)
+    if a.plants < 1:
+        raise InputError(f"--plants must be at least 1, not {a.plants}")
+    if a.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, not {a.jobs}")
+    if a.logs is not None and a.logs.exists() and not a.logs.is_dir():
+        raise InputError(f"--logs {a.logs}: not a folder")
+    return a.plants, a.logs, a.jobs
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        plants, logs, jobs = parse(argv)
+    except InputError as e:
+        print(f"rig_to_design.py: {e}", file=sys.stderr)
+        return 2
+    seeds = list(range(1, plants + 1))
+    with tempfile.TemporaryDirectory(prefix="rig-to-design-") as tmp:
+        folder = (logs or Path(tmp)).resolve()
+        folder.mkdir(parents=True, exist_ok=True)
+        rows = list(results(seeds, folder, min(jobs, plants)))
+    print(report(rows), flush=True)
+    return 0 if passed(rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
