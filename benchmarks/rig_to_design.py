@@ -31,7 +31,7 @@ Per plant about 30 s of simulated lock-step runs (~1 min CPU) after the excitati
 CPU, once). Progress per plant on stderr; the exit code is 0 when every row of table 1 and the
 adaptive column of table 2 pass, 1 otherwise, 2 for bad arguments (one line).
 
-    .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2
+    .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2 --plot out/rig_to_design.png
     .venv/bin/python benchmarks/rig_to_design.py --plants 2                 # while developing
 """
 
@@ -134,6 +134,17 @@ class PlantResult:
     tracking: Ratio
     mode2: Ratio
     paper: dict[str, Ratio]
+
+
+@dataclass(frozen=True)
+class Failed:
+    """A hidden plant whose flow stopped: a run failed or reported an error."""
+
+    seed: int
+    error: str
+
+
+Row = PlantResult | Failed
 
 
 def set_key(text: str, key: str, value: str | None, after: str = "") -> str:
@@ -269,17 +280,24 @@ def plant_flow(seed: int, folder: Path) -> PlantResult:
     return result
 
 
-def _flow(job: tuple[int, Path]) -> PlantResult:
-    return plant_flow(*job)
+def _flow(job: tuple[int, Path]) -> Row:
+    """One plant's flow; a plant whose flow fails is a row saying why, and the others go on."""
+    seed, folder = job
+    try:
+        return plant_flow(seed, folder)
+    except (Exception, SystemExit) as e:  # identification.emulator_run exits with its message
+        progress(seed, f"failed: {e}")
+        return Failed(seed, str(e).splitlines()[0] if str(e) else type(e).__name__)
 
 
-def results(seeds: Sequence[int], folder: Path, jobs: int) -> Iterator[PlantResult]:
-    """Every plant's results, in the order of ``seeds`` (``jobs`` worker processes)."""
+def results(seeds: Sequence[int], folder: Path, jobs: int) -> Iterator[Row]:
+    """Every plant's row, in the order of ``seeds`` (``jobs`` worker processes)."""
+    jobs_list = [(seed, folder) for seed in seeds]
     if jobs == 1:
-        yield from (plant_flow(seed, folder) for seed in seeds)
+        yield from map(_flow, jobs_list)
         return
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        yield from pool.map(_flow, [(seed, folder) for seed in seeds])
+        yield from pool.map(_flow, jobs_list)
 
 
 def flow_header() -> str:
@@ -287,7 +305,9 @@ def flow_header() -> str:
             f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} | other failed checks")
 
 
-def flow_row(r: PlantResult) -> str:
+def flow_row(r: Row) -> str:
+    if isinstance(r, Failed):
+        return f"{r.seed:5d} | the flow failed: {r.error}"
     t, m = r.tracking, r.mode2
     why = "; ".join([*(f"tracking: {x}" for x in t.failed_checks()), *(f"mode 2: {x}" for x in m.failed_checks())])
     return (f"{r.seed:5d} | {t.run.value / 1e3:13.2f} / {t.reference.value / 1e3:13.2f} {t.ratio:6.3f} {t.goal:5g} "
@@ -295,12 +315,16 @@ def flow_row(r: PlantResult) -> str:
             f"{m.goal:5g} {m.verdict():4} | {why}")
 
 
-def summary(label: str, ratios: Iterable[tuple[int, Ratio]]) -> str:
-    """``label: worst RATIO (plant SEED), K/N pass (goal <= G)``."""
+def summary(label: str, ratios: Iterable[tuple[int, Ratio]], plants: int, goal: float) -> str:
+    """``label: worst RATIO (plant SEED), K/N pass (goal <= G)``, over ``plants`` (those whose flow
+    failed count as not passing)."""
     rows = list(ratios)
-    seed, worst = max(rows, key=lambda sr: sr[1].ratio)
     passing = sum(r.passed for _, r in rows)
-    return f"  {label}: worst {worst.ratio:.3f} (plant {seed}), {passing}/{len(rows)} pass (goal <= {worst.goal:g})"
+    worst = "no plant measured"
+    if rows:
+        seed, ratio = max(rows, key=lambda sr: sr[1].ratio)
+        worst = f"worst {ratio.ratio:.3f} (plant {seed})"
+    return f"  {label}: {worst}, {passing}/{plants} pass (goal <= {goal:g})"
 
 
 def paper_header() -> str:
@@ -308,42 +332,88 @@ def paper_header() -> str:
     return f"{'plant':>5} {'mode 1 (kPa)':>13}{cells} | other failed checks"
 
 
-def paper_row(r: PlantResult) -> str:
+def paper_row(r: Row) -> str:
+    if isinstance(r, Failed):
+        return f"{r.seed:5d} the flow failed: {r.error}"
     reference = next(iter(r.paper.values())).reference.value
     cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {x.verdict():4}" for x in r.paper.values())
     why = "; ".join(f"{v}: {x}" for v, ratio in r.paper.items() for x in ratio.failed_checks())
     return f"{r.seed:5d} {reference / 1e3:13.2f}{cells} | {why}"
 
 
-def passed(rows: Sequence[PlantResult]) -> bool:
-    """The benchmark's verdict: every row of table 1 and the adaptive column of table 2 pass."""
-    return all(r.tracking.passed and r.mode2.passed and r.paper[ADAPTIVE].passed for r in rows)
+def passed(rows: Sequence[Row]) -> bool:
+    """The benchmark's verdict: every plant's flow ran, and every row of table 1 and the
+    adaptive column of table 2 pass."""
+    return all(isinstance(r, PlantResult) and r.tracking.passed and r.mode2.passed and r.paper[ADAPTIVE].passed
+               for r in rows)
 
 
-def report(rows: Sequence[PlantResult]) -> str:
+def report(rows: Sequence[Row]) -> str:
     """Both tables with their summary lines."""
     n = len(rows)
+    done = [r for r in rows if isinstance(r, PlantResult)]
     lines = [f"end to end over {n} hidden plant{'s' * (n != 1)} (lock-step emulator, the rig's sensor noise): identify -> "
              "design --plant -> the tracking and w2 scenarios (0.7 MPa, w2 0.15 MPa, 400 rpm, last 1 s of 3 s)",
              flow_header(), *map(flow_row, rows),
-             summary("tracking fit design / true design", ((r.seed, r.tracking) for r in rows)),
-             summary("mode 2 / mode 1 with the fit's design", ((r.seed, r.mode2) for r in rows)),
-             f"  both goals: {sum(r.tracking.passed and r.mode2.passed for r in rows)}/{n} plants",
+             summary("tracking fit design / true design", ((r.seed, r.tracking) for r in done), n, TRACKING_GOAL),
+             summary("mode 2 / mode 1 with the fit's design", ((r.seed, r.mode2) for r in done), n, MODE2_GOAL),
+             f"  both goals: {sum(r.tracking.passed and r.mode2.passed for r in done)}/{n} plants",
              "",
              f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
              f"(0.7 MPa, w2 0.15 MPa, 400 rpm, last {PAPER_WINDOW:g} s of {PAPER_DURATION:g} s; adaptive: "
              + ", ".join(f"{k} = {v}" for k, v in PAPER_VARIANTS[ADAPTIVE].items()) + ")",
              paper_header(), *map(paper_row, rows),
-             *(summary(f"mode 2 {v} / mode 1", ((r.seed, r.paper[v]) for r in rows)) for v in PAPER_VARIANTS)]
+             *(summary(f"mode 2 {v} / mode 1", ((r.seed, r.paper[v]) for r in done), n, PAPER_GOAL)
+               for v in PAPER_VARIANTS)]
     return "\n".join(lines)
 
 
-def parse(argv: Sequence[str] | None) -> tuple[int, Path | None, int]:
+def plot(rows: Sequence[Row], path: Path) -> Path:
+    """The tables' ratios per plant against their goals (PNG): the tracking and mode-2 ratios of
+    the flow, and the paper's design's mode 2 (default and adaptive)."""
+    import matplotlib  # heavy: only for the figure
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = [r for r in rows if isinstance(r, PlantResult)]
+    seeds, failed = [r.seed for r in done], [r.seed for r in rows if isinstance(r, Failed)]
+    panels: list[tuple[str, float, dict[str, list[float]]]] = [
+        ("tracking RMS, fit's design / true plant's", TRACKING_GOAL, {"fit's design": [r.tracking.ratio for r in done]}),
+        ("w2 residual p-p, mode 2 / mode 1, fit's design", MODE2_GOAL, {"fit's design": [r.mode2.ratio for r in done]}),
+        ("w2 residual p-p, mode 2 / mode 1, the paper's design", PAPER_GOAL,
+         {f"mode 2 {v}": [r.paper[v].ratio for r in done] for v in PAPER_VARIANTS}),
+    ]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 8), sharex=True)
+    for ax, (title, goal, series) in zip(axes, panels):
+        for (label, values), marker in zip(series.items(), "os^"):
+            ax.plot(seeds, values, marker, label=label)
+        if failed:
+            ax.plot(failed, [0.0] * len(failed), "x", color="black", label="the flow failed")
+        ax.axhline(goal, color="tab:red", linestyle="--", label=f"goal <= {goal:g}")
+        ax.set_title(title, fontsize=10)
+        ax.set_ylabel("ratio (1)")
+        ax.set_ylim(0.0, 1.15 * max([goal, *(v for values in series.values() for v in values)]))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    axes[-1].set_xlabel("hidden plant (seed)")
+    axes[-1].set_xticks([r.seed for r in rows])
+    fig.suptitle("From the rig to its controller: the end-to-end goals over the hidden plants (lock-step emulator)",
+                 fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def parse(argv: Sequence[str] | None) -> tuple[int, Path | None, int, Path | None]:
     p = Parser(prog="rig_to_design.py", description=__doc__.splitlines()[0])
     p.add_argument("--plants", type=int, default=20, help="hidden plants 1..N (default 20)")
     p.add_argument("--logs", type=Path, default=None, metavar="DIR",
                    help="keep the runs in DIR, and reuse the excitation runs already there (default: a temporary folder)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes, one plant each at a time (default 1)")
+    p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="also draw the ratios per plant into PNG")
     a = p.parse_args(argv)
     if a.plants < 1:
         raise InputError(f"--plants must be at least 1, not {a.plants}")
@@ -351,12 +421,14 @@ def parse(argv: Sequence[str] | None) -> tuple[int, Path | None, int]:
         raise InputError(f"--jobs must be at least 1, not {a.jobs}")
     if a.logs is not None and a.logs.exists() and not a.logs.is_dir():
         raise InputError(f"--logs {a.logs}: not a folder")
-    return a.plants, a.logs, a.jobs
+    if a.plot is not None and a.plot.suffix.lower() != ".png":
+        raise InputError(f"--plot {a.plot}: the figure is a .png file")
+    return a.plants, a.logs, a.jobs, a.plot
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     try:
-        plants, logs, jobs = parse(argv)
+        plants, logs, jobs, figure = parse(argv)
     except InputError as e:
         print(f"rig_to_design.py: {e}", file=sys.stderr)
         return 2
@@ -366,6 +438,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         folder.mkdir(parents=True, exist_ok=True)
         rows = list(results(seeds, folder, min(jobs, plants)))
     print(report(rows), flush=True)
+    if figure is not None:
+        print(f"figure: {plot(rows, figure)}")
     return 0 if passed(rows) else 1
 
 

@@ -69,6 +69,17 @@ def test_the_tables_rows_summary_and_verdict() -> None:
     assert not bench.passed([plant(1, 1.21, 0.08, 0.1, 0.1)])
 
 
+def test_a_plant_whose_flow_failed_is_a_failing_row(tmp_path: Path) -> None:
+    rows = [plant(1, 1.0, 0.08, 1.0, 0.15), bench.Failed(2, "mode2_fit.toml: the run failed (exit 2): no FMU")]
+    text = bench.report(rows)
+    assert "    2 | the flow failed: mode2_fit.toml: the run failed (exit 2): no FMU" in text
+    assert "worst 1.000 (plant 1), 1/2 pass (goal <= 1.2)" in text and "both goals: 1/2 plants" in text
+    assert not bench.passed(rows)
+    assert "no plant measured, 0/1 pass" in bench.report([bench.Failed(3, "x")])
+    figure = bench.plot(rows, tmp_path / "ratios.png")
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
     template = bench.W2_TEMPLATE.read_text()
     text = bench.scenario_text(template, name="mode2-paper-adaptive", description="made", seed=12, mode=2, design=None,
@@ -103,6 +114,7 @@ def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
     (["--plants", "two"], "invalid int value: 'two'"),
     (["--logs", "{file}"], "not a folder"),
     (["--seeds", "3"], "unrecognized arguments: --seeds 3"),
+    (["--plot", "ratios.pdf"], "the figure is a .png file"),
 ])
 def test_bad_arguments_exit_2_in_one_line(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
@@ -110,3 +122,19 @@ def test_bad_arguments_exit_2_in_one_line(argv: list[str], message: str, tmp_pat
     assert bench.main([a.format(file=tmp_path / "file") for a in argv]) == 2
     out, err = capsys.readouterr()
     assert out == "" and err.count("\n") == 1 and err.startswith("rig_to_design.py: ") and message in err
+
+
+def test_main_prints_the_tables_and_a_failed_flow_exits_1(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    def flow(seed: int, folder: Path):
+        if seed == 2:
+            raise RuntimeError("smartbrake identify failed (exit 2): too short a log")
+        return plant(seed, 1.0, 0.05, 1.0, 0.1)
+
+    monkeypatch.setattr(bench, "plant_flow", flow)
+    assert bench.main(["--plants", "2", "--logs", str(tmp_path)]) == 1
+    out, err = capsys.readouterr()
+    assert "    1 |" in out and "    2 | the flow failed: smartbrake identify failed (exit 2): too short a log" in out
+    assert "plant 2: failed: smartbrake identify failed" in err
+    monkeypatch.setattr(bench, "plant_flow", lambda seed, folder: plant(seed, 1.0, 0.05, 1.0, 0.1))
+    assert bench.main(["--plants", "2"]) == 0
