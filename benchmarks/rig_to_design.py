@@ -21,7 +21,7 @@ its check (the reference run first), and a row passes only when its scenario pas
 
 Table 2 runs the paper's shipped design (no design file, mode 2's ``"paper"`` schedule) against
 each hidden plant, a plant it was not designed for: mode 2 with its default settings and with
-the phase search (:data:`ADAPTIVE`), over mode 1 with the same design, in the last second of
+the phase search (:data:`PAPER_VARIANTS`), over mode 1 with the same design, in the last second of
 6 s (the phase search needs a few windows); goal <= 0.2 (issue 15, the adaptive canceller on
 plants it was not designed for).
 
@@ -38,6 +38,7 @@ adaptive column of table 2 pass, 1 otherwise, 2 for bad arguments (one line).
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 import multiprocessing
@@ -50,6 +51,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
 
 import smartbrake.scenarios
@@ -57,6 +59,7 @@ from smartbrake.arguments import Parser
 from smartbrake.cli import main as cli_main
 from smartbrake.errors import InputError
 from smartbrake.hil.hidden_plant import hidden_plant
+from smartbrake.scenarios import metrics
 
 IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
 #: The shipped end-to-end scenarios (hidden plant 7) the runs are made from.
@@ -94,10 +97,12 @@ class Setup:
 
 @dataclass(frozen=True)
 class Outcome:
-    """One scenario run: its first check's value (SI) and the names of the checks that failed."""
+    """One scenario run: its first check's value (SI), the names of the checks that failed, and
+    the share of that check's window the valve command sits at the design's limits (1)."""
 
     value: float
     failed: tuple[str, ...]
+    at_limits: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -219,10 +224,24 @@ def run_scenario(path: Path, check: str, log: Path) -> Outcome:
     data = json.loads(summaries[0].read_text()) if summaries else {}
     if code not in (0, 1) or not data or data.get("error"):
         raise RuntimeError(f"{path.name}: the run failed (exit {code}): {data.get('error') or 'no summary'} (see {log})")
-    values = [float(c["value"]) for c in data["checks"] if c["name"] == check]
-    if len(values) != 1:
+    found = [c for c in data["checks"] if c["name"] == check]
+    if len(found) != 1:
         raise RuntimeError(f"{path.name}: no single check {check!r} in its summary")
-    return Outcome(values[0], tuple(c["name"] for c in data["checks"] if not c["passed"]))
+    window = (float(found[0]["window"][0]), float(found[0]["window"][1]))
+    return Outcome(float(found[0]["value"]), tuple(c["name"] for c in data["checks"] if not c["passed"]),
+                   valve_at_limits(summaries[0].with_name("timeseries.csv"), data["design"]["inputs"], window))
+
+
+def valve_at_limits(timeseries: Path, design: Mapping[str, float], window: tuple[float, float]) -> float:
+    """The share of ``window`` (s) the run's valve command sits at the design's limits
+    (``u_v_min``, ``u_v_max``, within 1 mV): where it does, the cancellation has no headroom."""
+    with timeseries.open() as f:
+        header = next(csv.reader(f))
+    t, u = np.loadtxt(timeseries, delimiter=",", skiprows=1, unpack=True,
+                      usecols=(header.index("time [s]"), header.index("controller.u_v [V]")))
+    mask = metrics.window_mask(t, *window)
+    at = metrics.saturation_time(t[mask], u[mask], float(design["u_v_min"]), float(design["u_v_max"]), tolerance=1e-3)
+    return at / (window[1] - window[0])
 
 
 def kpa(bound: float) -> str:
@@ -302,7 +321,8 @@ def results(seeds: Sequence[int], folder: Path, jobs: int) -> Iterator[Row]:
 
 def flow_header() -> str:
     return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} | "
-            f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} | other failed checks")
+            f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} {'at limits 2/1':>13} | "
+            "other failed checks")
 
 
 def flow_row(r: Row) -> str:
@@ -312,7 +332,12 @@ def flow_row(r: Row) -> str:
     why = "; ".join([*(f"tracking: {x}" for x in t.failed_checks()), *(f"mode 2: {x}" for x in m.failed_checks())])
     return (f"{r.seed:5d} | {t.run.value / 1e3:13.2f} / {t.reference.value / 1e3:13.2f} {t.ratio:6.3f} {t.goal:5g} "
             f"{t.verdict():4} | {m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
-            f"{m.goal:5g} {m.verdict():4} | {why}")
+            f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} | {why}")
+
+
+def limits(*runs: Outcome) -> str:
+    """The runs' share of the window at the valve's limits, in %."""
+    return "/".join(f"{100 * r.at_limits:.0f}%" for r in runs)
 
 
 def summary(label: str, ratios: Iterable[tuple[int, Ratio]], plants: int, goal: float) -> str:
@@ -328,17 +353,18 @@ def summary(label: str, ratios: Iterable[tuple[int, Ratio]], plants: int, goal: 
 
 
 def paper_header() -> str:
-    cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'':4}" for v in PAPER_VARIANTS)
-    return f"{'plant':>5} {'mode 1 (kPa)':>13}{cells} | other failed checks"
+    cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'':4} {'at limits':>9}" for v in PAPER_VARIANTS)
+    return f"{'plant':>5} {'mode 1 (kPa)':>13} {'at limits':>9}{cells} | other failed checks"
 
 
 def paper_row(r: Row) -> str:
     if isinstance(r, Failed):
         return f"{r.seed:5d} the flow failed: {r.error}"
-    reference = next(iter(r.paper.values())).reference.value
-    cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {x.verdict():4}" for x in r.paper.values())
+    reference = next(iter(r.paper.values())).reference
+    cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {x.verdict():4} {limits(x.run):>9}"
+                    for x in r.paper.values())
     why = "; ".join(f"{v}: {x}" for v, ratio in r.paper.items() for x in ratio.failed_checks())
-    return f"{r.seed:5d} {reference / 1e3:13.2f}{cells} | {why}"
+    return f"{r.seed:5d} {reference.value / 1e3:13.2f} {limits(reference):>9}{cells} | {why}"
 
 
 def passed(rows: Sequence[Row]) -> bool:

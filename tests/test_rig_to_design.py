@@ -138,3 +138,14 @@ def test_main_prints_the_tables_and_a_failed_flow_exits_1(tmp_path: Path, monkey
     assert "plant 2: failed: smartbrake identify failed" in err
     monkeypatch.setattr(bench, "plant_flow", lambda seed, folder: plant(seed, 1.0, 0.05, 1.0, 0.1))
     assert bench.main(["--plants", "2"]) == 0
+
+
+def test_the_share_of_the_window_at_the_valves_limits(tmp_path: Path) -> None:
+    t = [i * 1e-3 for i in range(1001)]
+    # 10 V over [0.5, 0.75), the design's lower limit over [0.8, 0.9), inside the range elsewhere
+    u = [10.0 if 0.5 <= x < 0.75 - 1e-9 else 6.9999 if 0.8 <= x < 0.9 - 1e-9 else 8.5 for x in t]
+    lines = ["time [s],plant.p_c [Pa],controller.u_v [V]", *(f"{x:.3f},0.0,{v}" for x, v in zip(t, u))]
+    (tmp_path / "timeseries.csv").write_text("\n".join(lines) + "\n")
+    share = bench.valve_at_limits(tmp_path / "timeseries.csv", {"u_v_min": 6.9999, "u_v_max": 10.0}, (0.4, 1.0))
+    assert share == pytest.approx((0.25 + 0.1) / 0.6, abs=2e-3)
+    assert bench.limits(bench.Outcome(1.0, (), share), bench.Outcome(1.0, (), 0.0)) == "58%/0%"
