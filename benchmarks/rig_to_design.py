@@ -55,7 +55,7 @@ import numpy as np
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
 
 import smartbrake.scenarios
-from smartbrake.arguments import Parser
+from smartbrake.arguments import Parser, WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.errors import InputError
 from smartbrake.hil.hidden_plant import hidden_plant
@@ -435,16 +435,13 @@ def plot(rows: Sequence[Row], path: Path) -> Path:
 
 def parse(argv: Sequence[str] | None) -> tuple[int, Path | None, int, Path | None]:
     p = Parser(prog="rig_to_design.py", description=__doc__.splitlines()[0])
-    p.add_argument("--plants", type=int, default=20, help="hidden plants 1..N (default 20)")
+    p.add_argument("--plants", type=WholeNumber("a number of plants", 1), default=20, help="hidden plants 1..N (default 20)")
     p.add_argument("--logs", type=Path, default=None, metavar="DIR",
                    help="keep the runs in DIR, and reuse the excitation runs already there (default: a temporary folder)")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes, one plant each at a time (default 1)")
+    p.add_argument("--jobs", type=WholeNumber("a number of processes", 1), default=1,
+                   help="worker processes, one plant each at a time (default 1)")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="also draw the ratios per plant into PNG")
     a = p.parse_args(argv)
-    if a.plants < 1:
-        raise InputError(f"--plants must be at least 1, not {a.plants}")
-    if a.jobs < 1:
-        raise InputError(f"--jobs must be at least 1, not {a.jobs}")
     if a.logs is not None and a.logs.exists() and not a.logs.is_dir():
         raise InputError(f"--logs {a.logs}: not a folder")
     if a.plot is not None and a.plot.suffix.lower() != ".png":

@@ -109,9 +109,9 @@ def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--plants", "0"], "--plants must be at least 1, not 0"),
-    (["--jobs", "0"], "--jobs must be at least 1, not 0"),
-    (["--plants", "two"], "invalid int value: 'two'"),
+    (["--plants", "0"], "argument --plants: 0 is not a number of plants (must be >= 1)"),
+    (["--jobs", "0"], "argument --jobs: 0 is not a number of processes (must be >= 1)"),
+    (["--plants", "two"], "'two' is not a number of plants (a whole number >= 1)"),
     (["--logs", "{file}"], "not a folder"),
     (["--seeds", "3"], "unrecognized arguments: --seeds 3"),
     (["--plot", "ratios.pdf"], "the figure is a .png file"),
