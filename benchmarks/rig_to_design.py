@@ -21,9 +21,9 @@ its check (the reference run first), and a row passes only when its scenario pas
 
 Table 2 runs the paper's shipped design (no design file, mode 2's ``"paper"`` schedule) against
 each hidden plant, a plant it was not designed for: mode 2 with its default settings and with
-the phase search (:data:`PAPER_VARIANTS`), over mode 1 with the same design, in the last second of
-6 s (the phase search needs a few windows); goal <= 0.2 (issue 15, the adaptive canceller on
-plants it was not designed for).
+the online identification of the loop's response (:data:`PAPER_VARIANTS`), over mode 1 with the
+same design, in the last second of 6 s (the identification needs a few windows); goal <= 0.2
+(issue 15: the adaptive canceller on plants it was not designed for).
 
 Everything is lock-step, so no figure depends on the machine's timing. Only the excitation runs
 are reused from ``--logs DIR``: every other run is made anew (a changed canceller changes them).
@@ -70,10 +70,11 @@ W2_TEMPLATE = IDENTIFIED / "mode2_hidden_plant_7.toml"
 TRACKING_GOAL = 1.2
 MODE2_GOAL = 0.15
 PAPER_GOAL = 0.2
-#: Mode 2's settings of table 2: the shipped defaults, and the phase search of the loop's
-#: response (as ``w2_cancellation.py --adaptive``'s "phase search" variant and
-#: ``scenarios/mode2_phase_search_rig_fit.toml``).
-PAPER_VARIANTS: dict[str, dict[str, str]] = {"default": {}, "adaptive": {"adapt_id_dwell": "0.5 s"}}
+#: Mode 2's settings of table 2: the shipped defaults, and the online identification of the
+#: loop's response (as ``w2_cancellation.py --adaptive``'s "identification" variant and
+#: ``scenarios/mode2_identification_rig_fit.toml``).
+PAPER_VARIANTS: dict[str, dict[str, str | float]] = {"default": {},
+                                                     "adaptive": {"adapt_id_dwell": "0.15 s", "adapt_id_e_ok": 0.01}}
 ADAPTIVE = "adaptive"
 #: Table 2's runs: duration and the window of the residual (s).
 PAPER_DURATION, PAPER_WINDOW = 6.0, 1.0
@@ -91,7 +92,7 @@ class Setup:
     mode: int
     design: str | None  # a design file beside the scenario, or None: the controller's shipped design
     mode2_design: str | None = None
-    parameters: Mapping[str, str] = field(default_factory=dict)
+    parameters: Mapping[str, str | float] = field(default_factory=dict)
     duration: float | None = None  # None: the template's
 
 
@@ -163,7 +164,7 @@ def set_key(text: str, key: str, value: str | None, after: str = "") -> str:
 
 
 def scenario_text(template: str, *, name: str, description: str, seed: int, mode: int, design: str | None,
-                  mode2_design: str | None, check: str, bound: str, parameters: Mapping[str, str] | None = None,
+                  mode2_design: str | None, check: str, bound: str, parameters: Mapping[str, str | float] | None = None,
                   duration: float | None = None, window: float = PAPER_WINDOW) -> str:
     """A shipped end-to-end scenario pointed at hidden plant ``seed`` (and its noise seed), with
     ``design`` (a file beside it, or the shipped default for ``None``), ``mode``, the mode-2
