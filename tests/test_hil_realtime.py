@@ -21,7 +21,7 @@ from smartbrake.errors import DeadlineError, FeedbackAgeError, RunAborted
 from smartbrake.hil.canlog import read_log, valve_commands
 from smartbrake.hil.codec import resolution
 from smartbrake.hil.faults import FaultKind, FaultSpec
-from smartbrake.hil.identify_blf import read_blf
+from smartbrake.hil.identify_log import read_log as read_plant_log
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer
 from smartbrake.hil.rig_slot import OUTPUT_NAMES, UNITS
@@ -172,26 +172,39 @@ def test_realtime_delayed_frames_raise_the_measured_loop_delay(fmus, tmp_path: P
     assert health["stale_answers"] == 0 and health["wrong_sequence"] == 0  # nothing reordered when it ended
 
 
-@pytest.mark.parametrize("answer", ["command", "schedule"])
-def test_realtime_blf_rows_are_the_runs_own_csv_rows(fmus, tmp_path: Path, answer: str) -> None:
-    """``smartbrake identify run.blf`` in real time: each row holds the feedback the master used, so the
-    BLF's rows are the same run's ``run.csv`` rows from its second one (answers held back past the next
-    command, dropped and corrupted ones among them); both records are of one run, whatever its timing."""
+def test_realtime_blf_and_csv_give_identify_the_same_rows(fmus, tmp_path: Path) -> None:
+    """``smartbrake identify`` of a real-time run: its ``run.blf`` (the frames, through the DBC) and
+    its ``run.csv`` (the feedback the master used, with the echo it carried) put each answer on the
+    row of the command it echoes, answers held back past the next command, dropped and corrupted
+    ones among them: both records are of one run, so the rows agree whatever its timing was. (Against
+    the emulator's ``--answer schedule`` a command can be answered twice, when no new one reached its
+    tick: the BLF's row holds the first answer, the CSV's the one the master used; that mode is not
+    compared here.)"""
     faults = (FaultSpec(FaultKind.DELAY, 0.005, time=0.05, duration=0.05, target="RigFeedback"),
               FaultSpec(FaultKind.DROP, 0.5, time=0.15, duration=0.03, target="RigFeedback"),
               FaultSpec(FaultKind.CRC, 0.5, time=0.2, duration=0.03, target="RigFeedback"))
-    _, _, _, aborted = run_realtime(fmus, tmp_path, 0.3, answer=answer, faults=faults)
+    _, _, _, aborted = run_realtime(fmus, tmp_path, 0.3, answer="command", faults=faults)
     assert aborted is None
+    from_csv = read_plant_log(tmp_path / "run.csv")
+    from_blf = read_plant_log(tmp_path / "can.blf", DBC_PATH)
+    assert from_csv.feedback_shift == from_blf.feedback_shift == 0  # real time: sampled on arrival (the default)
+    # the CSV's first row is the link's start, before the first command: its row k + 1 is the BLF's row k
+    n = len(from_blf.t)
+    assert n >= 290 and len(from_csv.t) >= n + 1  # rows after the last answer are cut: a few at most
+    assert np.array_equal(from_blf.u_v, from_csv.u_v[1:n + 1])  # both as the rig received it (DBC-quantized)
+    # an answer the master took in (the CSV's echoes) is on the same row in both; a command whose
+    # answer came only after the master had moved on holds the row before's in the CSV, while the
+    # BLF, which holds every frame, has that late answer: how many there are is the machine's timing
     with (tmp_path / "run.csv").open() as f:
         table = list(csv.reader(f))
-    columns = {name.split(" [")[0]: np.array(values, dtype=float) for name, *values in zip(*table, strict=True)}
-    blf = read_blf(tmp_path / "can.blf", DBC_PATH)
-    rows = slice(1, len(columns["time"]))
-    assert len(blf["p_c"][0]) == len(columns["time"]) - 1 == 300
-    assert np.array_equal(blf["p_c"][0], columns["plant.p_c"][rows])
-    assert np.array_equal(blf["p_o"][0], columns["plant.p_o"][rows])
-    quantum = resolution("ValveCommand", "ValveVoltage")  # the CSV holds the controller's output, the BLF the frame
-    assert np.max(np.abs(blf["u_v"][0] - columns["controller.u_v"][rows])) <= 0.501 * quantum
+    echoes = next(np.array(values, dtype=float) for name, *values in zip(*table, strict=True)
+                  if name.startswith("plant.echo_step "))
+    answered = np.isin(np.arange(n), echoes[np.isfinite(echoes)].astype(np.int64))
+    assert answered.mean() >= 0.5  # most commands' answers were taken in: the comparison has substance
+    for blf, csv_ in ((from_blf.p_c, from_csv.p_c), (from_blf.p_o, from_csv.p_o)):
+        assert np.array_equal(blf[answered], csv_[1:n + 1][answered])
+        held = np.nonzero(~answered[1:])[0] + 1  # rows whose command the master saw no answer to
+        assert np.array_equal(csv_[1:n + 1][held], csv_[1:n + 1][held - 1])
 
 
 def test_realtime_delay_aborts_on_data_age_and_commands_safe(fmus, tmp_path: Path) -> None:

@@ -68,8 +68,9 @@ def controller(fmu_build) -> Path:
     return fmu_build("BrakeController")
 
 
-def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path) -> None:
-    m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **ADAPTIVE)
+@pytest.mark.parametrize("dwell", [0.0, ADAPTIVE["adapt_id_dwell"]], ids=["per-tick", "identification"])
+def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path, dwell: float) -> None:
+    m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **{**ADAPTIVE, "adapt_id_dwell": dwell})
     params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("adapt_", "guard_"))}}
     x = _inputs(3000)
     out = _run_fmu(controller, x, params)
@@ -86,11 +87,14 @@ def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path) -> No
     np.testing.assert_allclose(got[:, 0], expected[:, 0], rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(got[:, 1:6], expected[:, 1:6], rtol=1e-9, atol=1e-5)
     np.testing.assert_allclose(got[:, 6:], expected[:, 6:], rtol=1e-9, atol=1e-9)
-    # the pieces acted: the identification moved rho (these inputs are no plant: the
-    # residual does not follow c), the harmonic adapted, stale ticks seen
+    # the pieces acted (these inputs are no plant: the residual does not follow c): per tick the
+    # harmonic adapted (with the identification it starts only once c has cancelled the
+    # fundamental, which it cannot here), with the identification rho moved; stale ticks seen
     fresh = got[:, -1]
-    assert np.any(got[:, 9] + 1j * got[:, 10] != 1.0)
-    assert np.abs(got[:, 11] + 1j * got[:, 12]).max() > 1e-3
+    if dwell > 0:
+        assert np.any(got[:, 9] + 1j * got[:, 10] != 1.0)
+    else:
+        assert np.abs(got[:, 11] + 1j * got[:, 12]).max() > 1e-3
     assert fresh.min() == 0.0 and np.count_nonzero(fresh == 0.0) == 50 + 4 + 100
 
 
