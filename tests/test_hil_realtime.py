@@ -19,7 +19,6 @@ import pytest
 
 from smartbrake.errors import DeadlineError, FeedbackAgeError, RunAborted
 from smartbrake.hil.canlog import read_log, valve_commands
-from smartbrake.hil.codec import resolution
 from smartbrake.hil.faults import FaultKind, FaultSpec
 from smartbrake.hil.identify_log import read_log as read_plant_log
 from smartbrake.hil.make_dbc import DBC_PATH
