@@ -23,7 +23,7 @@ FOLDERS = {"smartbrake": "smartbrake", "smartbrake.controller": "controller", "s
 #: Bottom first. A module belongs to the first layer with a prefix that names it or its package.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("smartbrake.errors", "smartbrake.units", "smartbrake.arguments", "smartbrake.tempdirs",
-              "smartbrake.__init__")),
+              "smartbrake.logs", "smartbrake.__init__")),
     ("tables", ("smartbrake.fmu_src.__init__", "smartbrake.fmu_src.vartable", "smartbrake.fmu_src.parameter_sets",
                 "smartbrake.fmu_src.plant_defaults")),
     ("controller", ("smartbrake.controller",)),
