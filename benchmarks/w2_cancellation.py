@@ -155,14 +155,27 @@ def residual(result: Result, window: float = WINDOW) -> float:
     return metrics.peak_to_peak(t[m], result["plant.p_c"][m])
 
 
-def ratio(fmu_dir: Path, plant: Mapping[str, Any], rpm: float, controller2: Mapping[str, Any] | None = None,
-          duration: float = DURATION) -> tuple[float, float, float]:
-    """(mode-1 residual, mode-2 residual, ratio) on one plant at a constant speed.
+def mean_pressure(result: Result, window: float = WINDOW) -> float:
+    """Mean p_c (Pa) over the last ``window`` seconds (the residual's window)."""
+    t = result["time"]
+    return float(np.mean(result["plant.p_c"][metrics.window_mask(t, t[-1] - window, t[-1])]))
+
+
+def runs(fmu_dir: Path, plant: Mapping[str, Any], rpm: float, controller2: Mapping[str, Any] | None = None,
+         duration: float = DURATION) -> tuple[Result, Result]:
+    """The mode-1 and the mode-2 run on one plant at a constant speed.
 
     ``controller2`` are parameters of the mode-2 run only (mode 1 ignores w2_order).
     """
-    r1 = residual(simulate(fmu_dir, 1, plant, rpm=rpm, duration=duration))
-    r2 = residual(simulate(fmu_dir, 2, plant, rpm=rpm, duration=duration, controller=controller2))
+    return (simulate(fmu_dir, 1, plant, rpm=rpm, duration=duration),
+            simulate(fmu_dir, 2, plant, rpm=rpm, duration=duration, controller=controller2))
+
+
+def ratio(fmu_dir: Path, plant: Mapping[str, Any], rpm: float, controller2: Mapping[str, Any] | None = None,
+          duration: float = DURATION) -> tuple[float, float, float]:
+    """(mode-1 residual, mode-2 residual, ratio) of :func:`runs`."""
+    run1, run2 = runs(fmu_dir, plant, rpm, controller2, duration)
+    r1, r2 = residual(run1), residual(run2)
     return r1, r2, r2 / r1
 
 
@@ -415,6 +428,10 @@ ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
 }
 #: The variant the convergence rows run (windows for c, per-tick Newton steps for U_2).
 SEARCH = "identification + 2x harmonic (adapt_harmonics 2)"
+#: The mode-2 run's mean p_c over the residual's window must be within this share of the
+#: reference for a row to pass (where the valve rails at 10 V it sits lower, 30 kPa at the rig-fit
+#: plant's 400 rpm with the design's kappa).
+MEAN_TOLERANCE = 0.02
 #: A settled residual above this times mode 1's fails the convergence row (the 0.5 % noise
 #: tolerance of the "design that fits nothing" row).
 NEVER_WORSE = 1.005
@@ -516,11 +533,18 @@ def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
         print(f"  {'condition':<30} {'k_pc/k_po/k_dc':<14} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
               f"{'ratio':>7} {'goal':>6}  verdict")
         for case in cases:
-            r1, r2, q = ratio(fmu_dir, case.plant, case.rpm, {**case.controller, **extra}, ADAPTIVE_DURATION)
+            run1, run2 = runs(fmu_dir, case.plant, case.rpm, {**case.controller, **extra}, ADAPTIVE_DURATION)
+            r1, r2 = residual(run1), residual(run2)
+            q, mean = r2 / r1, mean_pressure(run2)
             goal = ADAPTIVE_GOALS[case.group]
             rows.append((variant, case, q))
             v = checks.get((case.name, case.rpm)) if case.group == "paper design, +-30 % corner" else None
-            if q <= goal:
+            if abs(mean - P_REF * 1e6) > MEAN_TOLERANCE * P_REF * 1e6:
+                # a small residual around the wrong pressure is no pass: the valve rails and tracking is lost
+                flag = f"FAIL, mean p_c {mean / 1e6:.3f} MPa, not the reference's {P_REF} MPa"
+                if v is not None and v.limited:
+                    flag += f" (voltage-limited: needs {v.peak:.2f} V)"
+            elif q <= goal:
                 flag = "pass"
             elif v is not None and v.limited:
                 flag = (f"FAIL, voltage-limited: needs {v.peak:.2f} V, headroom {U_V_MAX - v.mean:.2f} V of the "
