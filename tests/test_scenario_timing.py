@@ -71,10 +71,11 @@ def test_asked_for_real_time_the_run_records_the_pacers_lateness(fmus, tmp_path:
     outcome = Runner(fmus=fmus, real_time=True).run(load_scenario(HIL_STEP), HIL_STEP)
     assert outcome.timing == "real-time"
     health = outcome.rig_health
-    # Paced (lock-step wakes 0 times), and never more wake-ups plus skipped periods than the 2 s at
-    # 1 ms hold; how many is the machine's business (a VM stall skips periods or aborts the run).
-    assert health is not None and health["wakeups"] > 0
-    assert health["wakeups"] + health["missed_periods"] <= 2001
+    # Paced (lock-step wakes 0 times), one wake-up per step at most: the 2 s at 1 ms hold 2001
+    # steps. A VM stall skips periods on the clock (missed_periods, on top of the steps: the run
+    # then takes longer than 2 s) or aborts the run; how many is the machine's business.
+    assert health is not None and 0 < health["wakeups"] <= 2001
+    assert health["missed_periods"] >= 0
     timing = outcome.timing_summary()
     assert timing["lateness_p99_s"] == health["lateness_p99"]
     assert timing["lateness_max_s"] == health["lateness_max"] >= timing["lateness_p99_s"] >= 0
