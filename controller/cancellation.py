@@ -128,15 +128,21 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    mode 1 and measures it. ``x`` then steps from the best point to ``x - E / kappa``; a step
    that does not improve on the best halves the next one, and after :data:`ID_FAILS` such
    steps ``x`` stays at the best point (mode 1 if nothing was better), as it does once the
-   best window is below ``adapt_id_e_ok``. A window whose cancellation the valve limited more
+   best window is below ``adapt_id_e_ok``. The best point measured again and found better
+   gives back one of those halvings, not all: a re-measurement is no step (with all of them
+   back, ``x`` left the best point again and again on a secant taken near convergence, and
+   the rig-fit design at 400 rpm wandered at 0.10 x mode 1 instead of settling at 0.07). A window whose cancellation the valve limited more
    than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known
    (no windup: the k_dc x 0.7 corners), goes halfway back to the best point, or to it at once
    when it was worse than :data:`ID_MARGIN` ``|E0|``. A move of the operating point by
    ``guard_rearm`` starts afresh (``kappa`` kept unless the w2 frequency moved by more than
-   :data:`ID_MOVED`). With the identification the guard's saturation trip (7) is off: the
+   :data:`ID_MOVED`); with ``kappa`` kept the start is warm: the first point is the ``c`` of
+   before and the fundamental's first step from it a cautious one, :data:`ID_FAILS` - 1
+   halvings (a full step on the old secant overshot: the rig-fit reference step 0.7 -> 0.5 MPa
+   settled in 1.35 s, with this 0.35 s). With the identification the guard's saturation trip (7) is off: the
    comparison with the measured mode-1 level is the guard. Measured
    (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
-   plant at 400 rpm from 0.999 to 0.15 x mode 1, a design that fits nothing (the rig-fit
+   plant at 400 rpm from 0.999 to 0.11 x mode 1, a design that fits nothing (the rig-fit
    design on the paper's plant at 400 rpm: 2.2 x mode 1 with ``c = 1``) 0.003.
 
    Why windows and not the standard alternatives, tried here before: an LMS/RLS estimate of

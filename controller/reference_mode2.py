@@ -123,8 +123,9 @@ class LoopIdentifier:
         self.be: Cplx = (0.0, 0.0)
         self.restart(True)
 
-    def restart(self, far_away: bool) -> None:
-        """Forget the points of the last operating point (``kappa`` too if ``far_away``)."""
+    def restart(self, far_away: bool, fundamental: bool = False) -> None:
+        """Forget the points of the last operating point (``kappa`` too if ``far_away``); the
+        fundamental's warm start (``kappa`` kept) takes a cautious first step."""
         self.have = 0
         self.e0known = 0  # 1: measured at x = 0; 2: extrapolated by the secant
         self.best = math.inf
@@ -132,6 +133,8 @@ class LoopIdentifier:
         self.fails = 0
         if far_away:
             self.kknown = False
+        elif fundamental and self.kknown:
+            self.fails = ID_FAILS - 1  # warm: c and kappa of before, a cautious first step
 
     def point(self, E: Cplx, prior: Cplx, e_ok: float, e_max: float, limited: bool, fundamental: bool, ctr: Cplx,
               rad: float, x: list[float]) -> None:
@@ -156,14 +159,17 @@ class LoopIdentifier:
             self.e0 = (E[0] - d[0], E[1] - d[1])
             self.e0known = 2
         worse = bool(self.e0known) and mag > ID_MARGIN * math.sqrt(self.e0[0] * self.e0[0] + self.e0[1] * self.e0[1]) + e_ok
-        improved = not limited and mag < self.best
         at_best = x[0] == self.bx[0] and x[1] == self.bx[1] and self.have > 0
+        improved = not limited and mag < self.best
+        first = self.best == math.inf
         if improved or (not limited and at_best):
             self.best = mag  # a better point, or the best one measured again
             self.bx = (x[0], x[1])
             self.be = E
-        if improved:
-            self.fails = 0
+        if improved and at_best:
+            self.fails = self.fails - 1 if self.fails > 0 else 0  # measured better again: one more try
+        elif improved:
+            self.fails = self.fails if first else 0  # a first point keeps a warm start's caution
         elif known_before and not at_best:
             self.fails = self.fails + 1  # a step that did not help
         self.px = (x[0], x[1])
@@ -573,8 +579,8 @@ class Mode2Reference:
 
     def _id_restart(self, far_away: bool) -> None:
         self.id_n = 0
-        for ident in self.ident:
-            ident.restart(far_away)
+        for k, ident in enumerate(self.ident):
+            ident.restart(far_away, k == 0)
         for k in range(1, MAX_HARMONICS):  # U_h measures its E0_h at 0 first
             self.harm_u[k] = [0.0, 0.0]
 

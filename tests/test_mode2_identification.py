@@ -13,7 +13,7 @@ import pytest
 from smartbrake.controller.cancellation import ID_FAILS, LoopPlant, loop_residual
 from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
-from smartbrake.fmu_src.controller_defaults import rig_fit_mode2_design
+from smartbrake.fmu_src.controller_defaults import default_mode2_design, rig_fit_mode2_design
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
@@ -84,6 +84,36 @@ def test_a_limited_first_point_holds_c() -> None:
     assert all(x == 1.0 for x, _ in pts)
 
 
+def test_a_warm_start_takes_a_cautious_step_then_the_exact_correction() -> None:
+    # after a reference step the loop's kappa is the same and E0 moved: the identifier keeps c
+    # and kappa (far_away False), measures there, steps a quarter of the Newton step (ID_FAILS - 1
+    # halvings), and the secant of those two points on the affine map gives the exact correction
+    E0, kappa = 2.0 - 1.0j, 0.8 * np.exp(1j * np.radians(150.0))
+    ident = LoopIdentifier()
+    pts = _run(ident, lambda c: E0 + kappa * c, 1.0 + 0j, 1.0 + 0j, True, 4)
+    c0 = pts[-1][0]
+    assert c0 == pytest.approx(-E0 / kappa, abs=1e-12)
+    E1 = 0.5 * E0 + (0.2 + 0.3j)  # the new operating point's mode-1 residual
+    ident.restart(False, True)
+    assert ident.kknown and ident.fails == ID_FAILS - 1
+    pts = _run(ident, lambda c: E1 + kappa * c, c0, 1.0 + 0j, True, 3)
+    assert pts[0][0] == c0  # the c of before is the first guess
+    assert pts[1][0] == pytest.approx(c0 - 0.25 * (E1 + kappa * c0) / kappa, abs=1e-12)
+    assert pts[2][0] == pytest.approx(-E1 / kappa, abs=1e-12) and abs(pts[2][1]) < 1e-12
+
+
+def test_a_warm_start_whose_cautious_step_fails_stays_at_the_c_of_before() -> None:
+    # the cautious first step made it worse (a map no secant fits): c goes back to the first
+    # point, the c of before, and stays there
+    E0, kappa = 0.4 + 0.1j, 0.8 + 0.2j
+    ident = LoopIdentifier()
+    _run(ident, lambda c: E0 + kappa * c, 1.0 + 0j, 1.0 + 0j, True, 4)
+    c0 = complex(*ident.bx)
+    ident.restart(False, True)
+    pts = _run(ident, lambda c: 0.1 + 0.1j + 3.0 * abs(c - c0), c0, 1.0 + 0j, True, 6)
+    assert pts[1][0] != c0 and all(x == c0 for x, _ in pts[2:])
+
+
 @pytest.fixture(scope="module")
 def fits_nothing(fmu_dir: Path):
     """The rig-fit design on the paper's plant at 400 rpm, mode 2 with the identification, and
@@ -147,3 +177,28 @@ def test_the_2x_canceller_with_the_loop_plants_response_meets_the_goal(fmu_dir: 
     amp = bench.metrics.amplitude_at_frequency
     f2 = 2.0 * 200.0 / 60.0
     assert amp(t[m], r2["plant.p_c"][m], f2) < 0.2 * amp(t[m], r1["plant.p_c"][m], f2)
+
+
+def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu_dir: Path) -> None:
+    # the paper's design on the rig-fit plant at 400 rpm, a reference step 0.7 -> 0.5 MPa at 2 s
+    # (a move by guard_rearm: the identification restarts warm); the FMU's c every tick equals
+    # the reference's on the same inputs, and the first window after the step starts from the c
+    # of before (not from mode 1's c = 0)
+    m2 = default_mode2_design().with_adaptation(**IDENTIFY)
+    r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=400.0, duration=3.5, controller=IDENTIFY,
+                       p_ref=lambda t: np.where(t < 2.0, 0.7, 0.5), record=("w2_correction_re", "w2_correction_im"))
+    ref = Mode2Reference(m2)
+    c_ref = []
+    for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
+                                      strict=True):
+        ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed)
+        c_ref.append(ref.correction)
+    c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
+    # (row k of the record holds the outputs of the step from row k - 1: the reference's tick k - 1)
+    assert np.max(np.abs(c[1:] - np.array(c_ref[:-1]))) < 1e-9
+    t = r["time"]
+    before = c[np.searchsorted(t, 2.0) - 1]
+    assert abs(before - 1.0) > 0.1 and ref.ident[0].kknown  # c and kappa were identified at 0.7 MPa
+    after = c[(t > 2.0) & (t < 2.3)]  # the hold (ADAPT_HOLD / track_sigma) and the first window's settling
+    assert np.all(after == before)
+    assert np.any(c[t > 2.3] != before)  # then it steps on from there

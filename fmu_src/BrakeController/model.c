@@ -205,7 +205,8 @@ static double cabs2(cplx a) {
     return a.re * a.re + a.im * a.im;
 }
 
-/* The identification forgets the points of the last operating point; kappa too if far_away. */
+/* The identification forgets the points of the last operating point; kappa too if far_away, else
+ * the fundamental starts warm (its c and kappa of before, a cautious first step). */
 static void id_restart(ModelState *s, int far_away) {
     int k;
     s->id_n = 0;
@@ -216,6 +217,7 @@ static void id_restart(ModelState *s, int far_away) {
         s->id_bx[k][0] = s->id_bx[k][1] = 0.0; /* the fallback before any point: mode 1 */
         s->id_fails[k] = 0;
         if (far_away) s->id_kknown[k] = 0;
+        else if (k == 0 && s->id_kknown[k]) s->id_fails[k] = ID_FAILS - 1; /* warm: c and kappa of before, a cautious first step */
         if (k > 0) s->harm_u[k][0] = s->harm_u[k][1] = 0.0; /* U_h measures its E0_h at 0 first */
     }
 }
@@ -225,13 +227,14 @@ static void id_restart(ModelState *s, int far_away) {
  * x = 0 or extrapolated, and x steps to the best point's -E/kappa (the fundamental's first
  * step, from a residual above e_max, is x = 0, mode 1, which measures E0); a step that did not
  * improve on the best point halves the next one, and after ID_FAILS in a row x stays at the best
- * point. A window the valve limited is no step: x holds, or goes halfway back to the best point,
+ * point (the best point measured better again gives back one halving; a warm restart, kappa
+ * kept, starts at ID_FAILS - 1 and a first point keeps them). A window the valve limited is no step: x holds, or goes halfway back to the best point,
  * or to it at once if worse than mode 1. x stays within rad of ctr. */
 static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, double e_max, int limited,
                      const double ctr[2], double rad, double x[2]) {
     cplx xp, kap, d;
     double mag = sqrt(cabs2(E));
-    int known_before = s->id_kknown[k], worse, improved, at_best;
+    int known_before = s->id_kknown[k], worse, improved, at_best, first;
     xp.re = x[0];
     xp.im = x[1];
     if (x[0] == 0.0 && x[1] == 0.0) { /* nothing cancelled: this is mode 1's residual */
@@ -268,8 +271,9 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     }
     worse = s->id_e0known[k] &&
             mag > ID_MARGIN * sqrt(s->id_e0[k][0] * s->id_e0[k][0] + s->id_e0[k][1] * s->id_e0[k][1]) + e_ok;
-    improved = !limited && mag < s->id_best[k];
     at_best = x[0] == s->id_bx[k][0] && x[1] == s->id_bx[k][1] && s->id_have[k] > 0;
+    improved = !limited && mag < s->id_best[k];
+    first = s->id_best[k] == HUGE_VAL;
     if (improved || (!limited && at_best)) {
         s->id_best[k] = mag; /* a better point, or the best one measured again */
         s->id_bx[k][0] = x[0];
@@ -277,7 +281,8 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
         s->id_be[k][0] = E.re;
         s->id_be[k][1] = E.im;
     }
-    if (improved) s->id_fails[k] = 0;
+    if (improved && at_best) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0; /* measured better again: one more try */
+    else if (improved) s->id_fails[k] = first ? s->id_fails[k] : 0; /* a first point keeps a warm start's caution */
     else if (known_before && !at_best) s->id_fails[k] = s->id_fails[k] + 1; /* a step that did not help */
     s->id_px[k][0] = x[0];
     s->id_px[k][1] = x[1];
