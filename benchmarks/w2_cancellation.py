@@ -206,6 +206,9 @@ def corners(fmu_dir: Path, rpm: float, controller2: Mapping[str, Any] | None = N
 
 #: The guard switched off (for the comparison rows).
 GUARD_OFF = {"guard_fade_out": 0.0}
+#: The per-tick adaptation with the design's kappa (``adapt_id_dwell`` 0, no harmonic), whose guard
+#: :func:`mismatched` shows (the default identification measures mode 1 itself).
+PER_TICK = {"adapt_id_dwell": 0.0, "adapt_harmonics": 1}
 
 
 def mismatched(fmu_dir: Path) -> list[dict[str, Any]]:
@@ -213,11 +216,11 @@ def mismatched(fmu_dir: Path) -> list[dict[str, Any]]:
 
     Rows: the default (paper-model) design on the rig-fit plant, the rig-fit design on the
     paper's plant, at 200 and 400 rpm; ``off`` and ``on`` are the residual ratios mode 2 /
-    mode 1 with the guard switched off and with the default guard.
+    mode 1 with the guard switched off and with the default guard, both per tick (:data:`PER_TICK`).
     """
     rows = []
-    for name, plant, ctrl in (("rig-fit plant, paper design", rig_fit_parameters(), {}),
-                              ("paper's plant, rig-fit design", {}, rig_fit_controller())):
+    for name, plant, ctrl in (("rig-fit plant, paper design", rig_fit_parameters(), PER_TICK),
+                              ("paper's plant, rig-fit design", {}, {**rig_fit_controller(), **PER_TICK})):
         for rpm in (200.0, 400.0):
             r1 = residual(simulate(fmu_dir, 1, plant, rpm=rpm))
             off = residual(simulate(fmu_dir, 2, plant, rpm=rpm, controller={**ctrl, **GUARD_OFF}))
@@ -334,9 +337,11 @@ def figures(fmu_dir: Path, out: Path) -> list[Path]:
 
 #: The designs compared (mode-2 parameters on top of the default schedule).
 DESIGNS: dict[str, dict[str, float]] = {
-    "feed-forward only (regulator equations, no filter, no adaptation)": {"adapt_gain": 0.0, "track_sigma": 1e5},
-    "feed-forward + tracking filter": {"adapt_gain": 0.0},
-    "feed-forward + tracking filter + adaptive c (default)": {},
+    "feed-forward only (regulator equations, no filter, no adaptation)": {"adapt_gain": 0.0, "track_sigma": 1e5,
+                                                                          "adapt_id_dwell": 0.0},
+    "feed-forward + tracking filter": {"adapt_gain": 0.0, "adapt_id_dwell": 0.0},
+    "feed-forward + tracking filter + adaptive c, per tick": {"adapt_id_dwell": 0.0, "adapt_harmonics": 1},
+    "feed-forward + tracking filter + identification + 2x (default)": {},
 }
 
 
@@ -420,14 +425,15 @@ def convergence_rows(fmu_dir: Path) -> list[dict[str, Any]]:
 #: harmonic (its response G_2 from the design's loop plant), the online identification of the
 #: loop's response (windows, secant), and it with the 2x harmonic.
 ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
-    "design's kappa (adapt_id_dwell 0, the default)": {"adapt_id_dwell": 0.0},
+    "design's kappa (adapt_id_dwell 0, per-tick steps)": {"adapt_id_dwell": 0.0, "adapt_harmonics": 1},
     "design's kappa + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.0, "adapt_harmonics": 2},
-    "identification (adapt_id_dwell 0.15 s, adapt_id_e_ok 0.01)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01},
-    "identification + 2x harmonic (adapt_harmonics 2)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01,
-                                                         "adapt_harmonics": 2},
+    "identification (adapt_id_dwell 0.15 s, adapt_id_e_ok 0.01)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01,
+                                                                   "adapt_harmonics": 1},
+    "identification + 2x harmonic (adapt_harmonics 2; the default)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01,
+                                                                      "adapt_harmonics": 2},
 }
-#: The variant the convergence rows run (windows for c, per-tick Newton steps for U_2).
-SEARCH = "identification + 2x harmonic (adapt_harmonics 2)"
+#: The variant the convergence rows run (windows for c, per-tick Newton steps for U_2): the default.
+SEARCH = "identification + 2x harmonic (adapt_harmonics 2; the default)"
 #: The mode-2 run's mean p_c over the residual's window must be within this share of the
 #: reference for a row to pass (where the valve rails at 10 V it sits lower, 30 kPa at the rig-fit
 #: plant's 400 rpm with the design's kappa).
@@ -590,7 +596,7 @@ def main(argv: list[str] | None = None) -> int:
     for row in saturation(args.fmu_dir):
         print(f"{row['p_ref']:6.2f} {row['res1'] / 1e3:9.1f}kPa {row['res2'] / 1e3:9.1f}kPa {100 * row['cancelled']:8.1f}% "
               f"{100 * row['saturated_fraction']:8.1f}% {row['mean_error'] / 1e3:7.1f}kPa")
-    print("\nthe guard: mismatched designs (mode 2 / mode 1 residual; guard off = guard_fade_out 0):")
+    print("\nthe guard: mismatched designs, per tick (mode 2 / mode 1 residual; guard off = guard_fade_out 0):")
     for row in mismatched(args.fmu_dir):
         print(f"  {row['name']:<36} {row['rpm']:5.0f} rpm: guard off {row['off']:.3f}, guard on {row['on']:.3f}")
     print("\nextra: the same frequency error the other way round (plant order 1, controller assuming 1/0.95, 1/1.05):")

@@ -113,8 +113,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
-8. **Online identification of the loop's response** (``adapt_id_*``; off by default,
-   ``adapt_id_dwell = 0``: per-tick Newton steps with the design's ``kappa``). The guard keeps a
+8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
+   2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
+   --adaptive`` at once; ``adapt_id_dwell = 0`` is the per-tick Newton step with the design's
+   ``kappa``, which is exact where the design fits, 0.999 where it does not). The guard keeps a
    design that does not fit the plant from doing harm, but then it cancels nothing: the paper
    design on the rig-fit plant at 400 rpm is 0.999 x mode 1's residual, because there the
    loop's ``kappa`` is about 160 degrees from the design's. The residual phasor is affine in
@@ -227,14 +229,14 @@ DEFAULT_GUARD_FADE_IN = 1.0
 #: Relative change of the w2 frequency or the reference that re-arms a tripped guard.
 DEFAULT_GUARD_REARM = 0.1
 #: Harmonics of the w2 frequency cancelled (module docstring, 9; at most MAX_HARMONICS).
-DEFAULT_ADAPT_HARMONICS = 1
+DEFAULT_ADAPT_HARMONICS = 2
 #: Fixed in the C FMU (model.h MAX_HARM).
 MAX_HARMONICS = 3
 #: The identification of the loop's response (module docstring, 8): the shortest measuring
 #: window (s; whole w2 periods; 0: none, the design's kappa with per-tick Newton steps), and the
 #: mean residual phasor (relative to the w2 amplitude) at which a harmonic is left alone.
-DEFAULT_ADAPT_ID_DWELL = 0.0
-DEFAULT_ADAPT_ID_E_OK = 0.05
+DEFAULT_ADAPT_ID_DWELL = 0.15
+DEFAULT_ADAPT_ID_E_OK = 0.01
 #: model.c's constants of the identification: a window settles ID_SETTLE tracking-filter time
 #: constants before it measures; a point with |E| above ID_MARGIN |E0| + adapt_id_e_ok is worse
 #: than mode 1; after ID_FAILS such steps in a row x stays at the best point; a move of the w2

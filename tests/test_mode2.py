@@ -110,16 +110,20 @@ def _inputs(n: int) -> np.ndarray:
     return np.column_stack([p_ref, p_c, p_o, speed])
 
 
+#: The per-tick adaptation (the design's kappa, no harmonic): the guard's saturation trip is its own.
+PER_TICK = {"adapt_id_dwell": 0.0, "adapt_harmonics": 1}
+
+
 @pytest.mark.parametrize("variant", ["default", "rig-fit design"])
 def test_mode2_ticks_equal_the_python_reference(fmu_dir: Path, variant: str) -> None:
-    # default: the schedule with monitors 4x as fast, so the guard's saturation trip (after
-    # GUARD_SETTLE time constants) comes within these 3 s. These inputs are no plant and never
+    # default: the default schedule, per tick, with monitors 4x as fast, so the guard's saturation
+    # trip (after GUARD_SETTLE time constants) comes within these 3 s. These inputs are no plant and never
     # settle, so the hold after a change (ADAPT_HOLD) keeps c still there; the rig-fit variant
     # adapts with guard_rearm 10 (the hold in a closed loop:
     # test_closed_loop_ticks_equal_the_python_reference)
-    m2 = default_mode2_design().with_adaptation(guard_sigma=4.0) if variant == "default" else \
-        rig_fit_mode2_design().with_adaptation(adapt_gain=0.01, track_sigma=15.0, guard_rearm=10.0)
-    params = {"mode": 2, **({"guard_sigma": 4.0} if variant == "default" else {
+    m2 = default_mode2_design().with_adaptation(guard_sigma=4.0, **PER_TICK) if variant == "default" else \
+        rig_fit_mode2_design().with_adaptation(adapt_gain=0.01, track_sigma=15.0, guard_rearm=10.0, **PER_TICK)
+    params = {"mode": 2, **({"guard_sigma": 4.0, **PER_TICK} if variant == "default" else {
         k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("sched_", "adapt_", "track_", "guard_"))})}
     x = _inputs(3000)
     slot = controller_fmu_slot(fmu_dir / "BrakeController.fmu")

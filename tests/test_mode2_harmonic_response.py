@@ -26,8 +26,8 @@ PERIODS = 3  # whole w2 periods at the end, demodulated
 def _second_harmonic(fmu_dir: Path, design: Mode2Design, plant: dict[str, Any], rpm: float,
                      U2: complex) -> tuple[complex, complex]:
     """(the p_c phasor at 2 omega (MPa), the design's G_2 at this speed (MPa/V)) in the closed
-    loop with U_2 held at ``U2`` (V), c adapting (the same in every run: the loop is linear)."""
-    ref = Mode2Reference(design.with_adaptation(adapt_harmonics=2))
+    loop with U_2 held at ``U2`` (V), c adapting per tick (the same in every run: the loop is linear)."""
+    ref = Mode2Reference(design.with_adaptation(adapt_harmonics=2, adapt_id_dwell=0.0))
     om = rpm * RPM_TO_RAD_S
     slot = plant_fmu_slot(fmu_dir / "HydraulicBrake.fmu")
     n = int(round(DURATION * 1000))

@@ -20,7 +20,8 @@ import w2_cancellation as bench
 
 MPA = 1e6
 E_OK = 0.01
-IDENTIFY = {"adapt_id_dwell": 0.15, "adapt_id_e_ok": E_OK}
+#: The identification of c alone (the default adds the 2x harmonic, test_mode2_harmonic_response)
+IDENTIFY = {"adapt_id_dwell": 0.15, "adapt_id_e_ok": E_OK, "adapt_harmonics": 1}
 
 
 def _run(ident: LoopIdentifier, E_of, x0: complex, prior: complex, fundamental: bool, n: int,
@@ -118,7 +119,7 @@ def test_a_warm_start_whose_cautious_step_fails_stays_at_the_c_of_before() -> No
 def fits_nothing(fmu_dir: Path):
     """The rig-fit design on the paper's plant at 400 rpm, mode 2 with the identification, and
     the same run's inputs through the Python reference."""
-    m2 = rig_fit_mode2_design().with_adaptation(adapt_id_dwell=IDENTIFY["adapt_id_dwell"], adapt_id_e_ok=E_OK)
+    m2 = rig_fit_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, {}, rpm=400.0, duration=4.0, controller={**bench.rig_fit_controller(), **IDENTIFY},
                        record=("w2_correction_re", "w2_correction_im"))
     ref = Mode2Reference(m2)
@@ -184,7 +185,7 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     # (a move by guard_rearm: the identification restarts warm); the FMU's c every tick equals
     # the reference's on the same inputs, and the first window after the step starts from the c
     # of before (not from mode 1's c = 0)
-    m2 = default_mode2_design().with_adaptation(**IDENTIFY)
+    m2 = default_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=400.0, duration=3.5, controller=IDENTIFY,
                        p_ref=lambda t: np.where(t < 2.0, 0.7, 0.5), record=("w2_correction_re", "w2_correction_im"))
     ref = Mode2Reference(m2)
