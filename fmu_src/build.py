@@ -8,7 +8,6 @@ source-FMU path (or any importer's) can rebuild the binary from ``sources/`` alo
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import os
 import shutil
@@ -24,6 +23,7 @@ from typing import Any
 
 import fmpy
 
+from smartbrake.arguments import Parser, WholeNumber
 from smartbrake.errors import BuildError
 from smartbrake.fmu_src import controller_defaults, generate
 from smartbrake.fmu_src.vartable import SRC, Table, load_table
@@ -255,13 +255,14 @@ def output_dir(fmi_version: int, sanitize: bool, output: Path | None = None) -> 
 
 def main(argv: list[str] | None = None) -> int:
     """``smartbrake build [MODEL...] [-o DIR] [--sanitize] [--fmi-version 2|3]``."""
-    parser = argparse.ArgumentParser(prog="smartbrake build", description="Build the FMUs from fmu_src/.")
+    parser = Parser(prog="smartbrake build", description="Build the FMUs from fmu_src/.")
     parser.add_argument("models", nargs="*", help=f"models to build (default: all of {', '.join(models())})")
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="output folder (default: build/fmu and build/fmu3, or build/fmu-sanitize and "
                              "build/fmu3-sanitize with --sanitize; with -o DIR, FMI 3.0 goes to DIR/fmi3)")
     parser.add_argument("--sanitize", action="store_true", help="build with ASan and UBSan")
-    parser.add_argument("--fmi-version", type=int, choices=FMI_VERSIONS, action="append", default=None,
+    parser.add_argument("--fmi-version", type=WholeNumber("an FMI version"), choices=FMI_VERSIONS, action="append",
+                        default=None,
                         help="the FMI version to build, 2 or 3 (repeatable; default: both)")
     args = parser.parse_args(argv)
     targets = [native_target()] if args.sanitize else available_targets(lambda line: print(line, file=sys.stderr))

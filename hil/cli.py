@@ -41,7 +41,7 @@ from smartbrake.hil.stop_signals import interrupted, terminate_as_interrupt
 from smartbrake.hil.plot import plot_run
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RIG_DIED_EXIT, RigOptions, open_rig
-from smartbrake.hil.socketcand_server import DEFAULT_PORT, SocketcandServer
+from smartbrake.hil.socketcand_server import DEFAULT_PORT, PORT, SocketcandServer
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.master.slot import ParameterValue
 from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, dimension_for, to_si
@@ -124,7 +124,7 @@ class _Stop:
 BIT_RATE = WholeNumber("a bit rate", 1, unit="bit/s")
 COUNT = WholeNumber("a count", 1)
 SEED = WholeNumber("a seed", 0)
-PORT = WholeNumber("a port", 0, 65535)
+PRIORITY = WholeNumber("a SCHED_FIFO priority", 1, 99)
 
 
 def _emulated_plant(args: argparse.Namespace) -> dict[str, ParameterValue]:
@@ -148,8 +148,8 @@ def rig_main(argv: Sequence[str]) -> int:
     p.add_argument("--hidden-plant", type=SEED, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--fault-seed", type=SEED, default=0, help="seed of the faults' random draws (default 0)")
-    p.add_argument("--priority", type=int, default=None,
-                   help="SCHED_FIFO priority of the real-time loop (default: the normal scheduler)")
+    p.add_argument("--priority", type=PRIORITY, default=None,
+                   help="SCHED_FIFO priority of the real-time loop, 1 to 99 (default: the normal scheduler)")
     p.add_argument("--lock-memory", action="store_true", help="mlockall for the real-time loop (where permitted)")
     p.add_argument("--host", default="127.0.0.1", help="socketcand listening address (default 127.0.0.1, loopback)")
     p.add_argument("--port", type=PORT, default=DEFAULT_PORT,

@@ -51,6 +51,7 @@ from typing import Self
 
 import can
 
+from smartbrake.arguments import WholeNumber
 from smartbrake.errors import BusError, InputError, SmartbrakeError
 from smartbrake.hil.bus import open_bus
 
@@ -58,6 +59,8 @@ log = logging.getLogger(__name__)
 
 #: Default TCP port (socketcand's own default).
 DEFAULT_PORT = 29536
+#: The argument type of a TCP port (0: a free one).
+PORT = WholeNumber("a port", 0, 65535)
 
 
 def format_frame(msg: can.Message) -> str:
@@ -388,7 +391,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Serve a python-can bus on loopback until interrupted (``python -m ...``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--host", default="127.0.0.1")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT)
+    parser.add_argument("--port", type=PORT, default=DEFAULT_PORT)
     parser.add_argument("--channel", default="can0", help="channel name the clients open")
     parser.add_argument("--bridge-interface", default="virtual",
                         help="python-can interface of the served bus")

@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from smartbrake.arguments import Parser, Quantity, number_or_text
+from smartbrake.arguments import Parser, Quantity, WholeNumber, number_or_text
 from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import U_V_MAX, U_V_MIN, U_ZERO, max_reference_pressure
@@ -519,7 +519,7 @@ def common_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=duration, default=2.0, help=duration.help("duration", "2 s"))
     speed = Quantity(ANGULAR_SPEED)
     parser.add_argument("--shaft-speed", type=speed, default=0.0, help=speed.help("constant shaft speed", "0, standstill"))
-    parser.add_argument("--mode", type=int, choices=CONTROLLER_MODES, default=None,
+    parser.add_argument("--mode", type=WholeNumber("a controller mode"), choices=CONTROLLER_MODES, default=None,
                         help="controller mode: " + ", ".join(f"{m} {text}" for m, text in CONTROLLER_MODES.items())
                         + " (default: the FMU's start value)")
     u_v = Quantity(VOLTAGE, U_V_MIN, U_V_MAX)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from smartbrake.arguments import Parser
+from smartbrake.arguments import Parser, WholeNumber
 from smartbrake.hil.stop_signals import terminate_as_interrupt
 
 from .files import FMU_DIR_HELP, fmu_folder, scenario_files
@@ -108,7 +108,8 @@ def sweep_main(argv: list[str]) -> int:
     )
     parser.add_argument("scenario", help="a scenario file with a [sweep] table, or a folder that holds exactly one")
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
-    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+    parser.add_argument("--workers", type=WholeNumber("a number of workers", 1), default=None,
+                        help="local worker processes (default: CPU count)")
     parser.add_argument("-o", "--output", type=Path, default=None, help="output folder (default out/sweeps/<name>)")
     parser.add_argument("--fmu-dir", type=fmu_folder, help=FMU_DIR_HELP)
     parser.add_argument("--reports", action="store_true",
@@ -118,9 +119,6 @@ def sweep_main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.mf4:
         require_mf4()
-    if args.workers is not None and args.workers < 1:
-        print("smartbrake sweep: --workers must be at least 1", file=sys.stderr)
-        return EXIT_ERROR
     if args.scheduler and args.workers is not None:
         print("smartbrake sweep: give --scheduler or --workers, not both", file=sys.stderr)
         return EXIT_ERROR

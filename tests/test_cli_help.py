@@ -107,6 +107,13 @@ def test_whole_numbers_check_their_range_and_name_what_they_hold() -> None:
     ("rig", ["--noise-seed", "-1"], "smartbrake rig: argument --noise-seed: -1 is not a seed (must be >= 0)"),
     ("rig", ["--fault-seed", "-3"], "smartbrake rig: argument --fault-seed: -3 is not a seed (must be >= 0)"),
     ("hil", ["--max-send-errors", "0"], "smartbrake hil: argument --max-send-errors: 0 is not a count (must be >= 1)"),
+    # sweep's own check printed a line of another form; rig's priority reached sched_setscheduler
+    ("sweep", ["x.toml", "--workers", "0"], "smartbrake sweep: argument --workers: 0 is not a number of workers (must be >= 1)"),
+    ("sweep", ["x.toml", "--workers", "two"],
+     "smartbrake sweep: argument --workers: 'two' is not a number of workers (a whole number >= 1)"),
+    ("rig", ["--priority", "100"], "smartbrake rig: argument --priority: 100 is not a SCHED_FIFO priority (must be 1 to 99)"),
+    ("simulate", ["--mode", "one"], "smartbrake simulate: argument --mode: 'one' is not a controller mode (a whole number)"),
+    ("build", ["--fmi-version", "4"], "smartbrake build: argument --fmi-version: invalid choice: 4 (choose from 2, 3)"),
 ])
 def test_a_bad_whole_number_option_is_one_line_and_exit_2(verb: str, args: list[str], message: str,
                                                            capsys: pytest.CaptureFixture[str]) -> None:
