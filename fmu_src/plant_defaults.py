@@ -20,10 +20,11 @@ from smartbrake.fmu_src.vartable import ParameterValue, load_table, table_path
 __all__ = ["PLANT_STARTS", "K_PC", "K_PO", "K_DC", "U_ZERO", "DEAD_TIME", "U_V_MIN", "U_V_MAX",
            "max_reference_pressure"]
 
+_TABLE = load_table(table_path("HydraulicBrake"))
+
 #: Every parameter of HydraulicBrake -> its start value (SI), the paper's linear model.
 PLANT_STARTS: Final[Mapping[str, ParameterValue]] = MappingProxyType({
-    v.name: v.start for v in load_table(table_path("HydraulicBrake")).variables
-    if v.causality == "parameter" and v.start is not None
+    v.name: v.start for v in _TABLE.variables if v.causality == "parameter" and v.start is not None
 })
 
 
@@ -43,9 +44,18 @@ U_ZERO: Final = _real("u_zero")
 #: Valve dead time [s] (paper: 0.02 s).
 DEAD_TIME: Final = _real("dead_time")
 
-#: Valve voltage limits [V]: the plant clips its command to them.
-U_V_MIN: Final = 0.0
-U_V_MAX: Final = 10.0
+
+
+def _bound(name: str, which: str) -> float:
+    value = getattr(next(v for v in _TABLE.variables if v.name == name), which)
+    if value is None:
+        raise ValueError(f"HydraulicBrake's variable table gives {name} no {which}")
+    return float(value)
+
+
+#: The valve's input range [V]: the table's min and max of ``u_v`` (the FMU refuses a command outside it).
+U_V_MIN: Final = _bound("u_v", "min")
+U_V_MAX: Final = _bound("u_v", "max")
 
 
 def max_reference_pressure(plant: Mapping[str, ParameterValue]) -> float:

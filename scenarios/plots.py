@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from smartbrake.errors import InputError
-from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.fmu_src.plant_defaults import U_V_MAX, U_ZERO
 
 from .checks import CheckResult, bound_dimension
 from .parameters import CONTROLLER_PARAMETERS, PLANT_PARAMETERS
@@ -38,7 +38,7 @@ __all__ = ["PLOTS", "plot_outcome", "plot_sweep_checks", "plot_worst_case", "plo
 #: The figures of one scenario run.
 PLOTS = ("pressures.png", "valve.png", "estimates.png", "disturbance.png")
 #: The valve's virtual zero and its upper limit (V): the controller's output range.
-U_V_ZERO, U_V_MAX = U_ZERO, 10.0
+U_V_ZERO = U_ZERO
 _MPA = 1e-6
 _RPM = 60 / (2 * math.pi)
 #: Metrics whose bounds are values of the signal itself, and those about the reference.

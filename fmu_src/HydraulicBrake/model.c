@@ -1,7 +1,7 @@
 /* HydraulicBrake: proportional valve, hydraulic line and caliper of a wind-turbine disc
  * brake, with the brake-disc disturbance w2 (the reference paper, eqs. 1-6).
  *
- *   u      = max(clip(u_v, 0, 10) - u_zero, 0), delayed by the dead time
+ *   u      = max(u_v - u_zero, 0), delayed by the dead time
  *   dp_c   = k_pc (p_o + w2 - p_c)
  *   dp_o   = k_po (s - p_o) + k_pc (p_c - p_o),   s = min(k_dc (u + w1), p_supply)
  *   w2     = A (1 + m sin(theta - theta_pad0)) sin(n theta + phi),   dtheta = shaft_speed
@@ -53,11 +53,10 @@
 
 /* ---------------------------------------------------------------- valve-input history */
 
+/* u_v is within its range [0, 10] V: the FMI layer refuses a value outside its min/max
+ * (fmi2Error, logged with the value and the range) before it reaches the model. */
 static double valve_command(const ModelInstance *m) {
-    double u = R(m, u_v);
-    if (u < 0.0) u = 0.0;
-    if (u > 10.0) u = 10.0;
-    u -= R(m, u_zero);
+    double u = R(m, u_v) - R(m, u_zero);
     return u > 0.0 ? u : 0.0;
 }
 

@@ -8,7 +8,7 @@
 
 typedef struct {
     double t;   /* when the command was set, s */
-    double u;   /* the command after clipping and the dead zone, V above u_zero */
+    double u;   /* the command after the dead zone, V above u_zero */
     double eff; /* when it takes effect at the valve: t + dead time, s */
     int falling; /* below the command before it */
 } HistoryEntry;
