@@ -33,6 +33,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from smartbrake.errors import InputError
 from smartbrake.tempdirs import TempFolder
 
 __all__ = ["Task", "LocalEngine", "DistributedEngine", "Engine", "local_pool", "local_engine", "open_engine",
@@ -166,7 +167,11 @@ def open_engine(*, engine: Engine | None = None, client: Any = None, scheduler: 
         from distributed import Client
 
         status(f"connecting to {scheduler}")
-        with Client(scheduler) as own:
+        try:
+            own = Client(scheduler)
+        except (OSError, ValueError) as exc:  # no scheduler there (after Dask's connect timeout), a bad address
+            raise InputError(f"--scheduler {scheduler}: no Dask scheduler to connect to ({exc})") from None
+        with own:
             yield DistributedEngine(own)
     else:
         status(f"starting {workers or os.cpu_count() or 1} local workers")

@@ -92,3 +92,13 @@ def test_scenarios_copy_writes_valid_scenarios_and_never_overwrites_unasked(tmp_
     assert mine.read_text().endswith("# my edit\n")
     assert main(["scenarios", "copy", "--force", str(dest)]) == 0
     assert not mine.read_text().endswith("# my edit\n")
+
+
+def test_scenarios_copy_into_a_folder_that_cannot_be_made_is_one_line(tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """Under a file no folder can be made: one line and exit 2 (was mkdir's traceback, exit 1)."""
+    (tmp_path / "a_file").write_text("")
+    dest = tmp_path / "a_file" / "mine"
+    assert main(["scenarios", "copy", str(dest)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"smartbrake scenarios: {dest}: cannot copy ") and "Not a directory" in err[0]

@@ -4,19 +4,23 @@ from __future__ import annotations
 
 import json
 import math
+import socket
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
+import dask
 import numpy as np
 import pyarrow.parquet
 import pytest
 
+from smartbrake.cli import main as smartbrake
+from smartbrake.errors import InputError
 from smartbrake.scenarios.load import validate_text
 from smartbrake.scenarios.plots import PLOTS, parameter_unit
 from smartbrake.scenarios.sweep import run_chunk, run_sweep, sweep_runs
-from smartbrake.scenarios.sweep_engine import local_engine
+from smartbrake.scenarios.sweep_engine import local_engine, open_engine
 from test_scenario_runner import scenario_text
 
 GRID = scenario_text("grid") + """
@@ -291,3 +295,23 @@ def test_a_runner_computes_each_design_once_and_runs_it_as_a_fresh_runner_would(
 def test_a_swept_column_has_its_variables_unit(column: str, unit: str) -> None:
     # the units of the FMUs' own variable tables (w2_amplitude had none on the sweep's axes)
     assert parameter_unit(column) == unit
+
+
+def test_a_scheduler_that_is_not_there_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    """A bad address, and a port nobody listens on (after Dask's connect timeout, shortened
+    here): an InputError naming the address, one line from the command (was distributed's
+    traceback and exit 1)."""
+    import distributed  # noqa: F401 (registers its config, the connect timeout among it)
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        closed = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    with dask.config.set({"distributed.comm.timeouts.connect": "0.2s"}):
+        for address in ("nonsense://x:1", closed):
+            with (pytest.raises(InputError, match=f"--scheduler {address}: no Dask scheduler to connect to"),
+                  open_engine(scheduler=address)):
+                pass
+    shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweep_plant_tolerance.toml"
+    assert smartbrake(["sweep", str(shipped), "--scheduler", "nonsense://x:1"]) == 2
+    assert capsys.readouterr().err.splitlines()[-1].startswith(
+        "smartbrake sweep: --scheduler nonsense://x:1: no Dask scheduler to connect to (unknown address scheme")
