@@ -28,6 +28,7 @@ import numpy as np
 
 from bench_master import harness  # fmu_cost.c compiled, both harness prototypes declared
 
+from smartbrake.arguments import WholeNumber
 from smartbrake.fmu_src import build as fmu_build
 
 STEP = 1e-3
@@ -63,8 +64,8 @@ def run(dll: ctypes.CDLL, lib: tuple[bytes, bytes, list[int]], n: int) -> tuple[
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=30_000, help="communication steps of 1 ms (default 30000: 30 s)")
-    parser.add_argument("--repeat", type=int, default=5, help="runs of each build; the best counts (default 5)")
+    parser.add_argument("--steps", type=WholeNumber("a number of steps", 1), default=30_000, help="communication steps of 1 ms (default 30000: 30 s)")
+    parser.add_argument("--repeat", type=WholeNumber("a number of runs", 1), default=5, help="runs of each build; the best counts (default 5)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)

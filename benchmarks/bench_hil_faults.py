@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smartbrake.arguments import Quantity
+from smartbrake.arguments import Quantity, WholeNumber
 from smartbrake.hil.canlog import read_log
 from smartbrake.hil.codec import decode_numbers, load_database
 from smartbrake.hil.faults import parse_fault
@@ -93,7 +93,7 @@ def stats(values: list[float]) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--repeat", type=int, default=3, help="runs per fault (default 3)")
+    p.add_argument("--repeat", type=WholeNumber("a number of runs", 1), default=3, help="runs per fault (default 3)")
     p.add_argument("--transport", choices=("socketcand", "virtual"), default="socketcand")
     p.add_argument("--plant-fmu", type=Path, default=Path("build/fmu/HydraulicBrake.fmu"))
     p.add_argument("--controller-fmu", type=Path, default=Path("build/fmu/BrakeController.fmu"))

@@ -35,6 +35,7 @@ from typing import Any
 import fmpy
 import numpy as np
 
+from smartbrake.arguments import WholeNumber
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.master import fast_loop
@@ -245,8 +246,8 @@ def ctypes_call_cost(n: int = 200_000) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=10_000, help="communication steps (default 10,000 = 10 s)")
-    parser.add_argument("--repeat", type=int, default=3, help="runs per engine; the best is reported")
+    parser.add_argument("--steps", type=WholeNumber("a number of steps", 1), default=10_000, help="communication steps (default 10,000 = 10 s)")
+    parser.add_argument("--repeat", type=WholeNumber("a number of runs", 1), default=3, help="runs per engine; the best is reported")
     args = parser.parse_args(argv)
     n, repeat = args.steps, args.repeat
     if fast_loop.library() is None:

@@ -67,6 +67,7 @@ from pathlib import Path
 import can
 import numpy as np
 
+from smartbrake.arguments import WholeNumber
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.codec import Codec, load_database, read_e2e_config
 from smartbrake.hil.bus import open_bus
@@ -282,7 +283,7 @@ def main() -> None:
     p.add_argument("--max-feedback-age", type=float, default=0.2, help="abort bound of the HIL run, s")
     p.add_argument("--max-loop-delay", type=float, default=0.1, help="abort bound of the HIL run, s")
     p.add_argument("--watchdog", type=float, default=0.2, help="the emulator's command watchdog, s")
-    p.add_argument("--calls", type=int, default=2000, help="calls per batch of the cost breakdown")
+    p.add_argument("--calls", type=WholeNumber("a number of calls", 1), default=2000, help="calls per batch of the cost breakdown")
     args = p.parse_args()
     n, step_ns = round(args.duration / args.step), round(args.step * 1e9)
     rows = {"busy": bare(n, step_ns, busy=True), "nanosleep": bare(n, step_ns, busy=False)}

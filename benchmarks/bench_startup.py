@@ -29,6 +29,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from smartbrake.arguments import WholeNumber
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "scenarios" / "example.toml"
 
@@ -59,8 +61,8 @@ def timed(cmd: Sequence[str], runs: int, cwd: Path | None = None) -> tuple[float
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=7, help="runs per figure (default 7); the median is printed")
-    parser.add_argument("--top", type=int, default=8, help="packages listed by import time (default 8)")
+    parser.add_argument("--runs", type=WholeNumber("a number of runs", 1), default=7, help="runs per figure (default 7); the median is printed")
+    parser.add_argument("--top", type=WholeNumber("a number of packages", 1), default=8, help="packages listed by import time (default 8)")
     args = parser.parse_args(argv)
     n = args.runs
     py = sys.executable

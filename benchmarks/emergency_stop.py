@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from smartbrake.arguments import WholeNumber
+
 
 def explain(turbine) -> str:  # type: ignore[no-untyped-def]
     d = turbine.drivetrain
@@ -42,10 +44,10 @@ def main() -> int:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sweep", action="store_true", help="also run the uncertainty sweep on Dask")
-    parser.add_argument("--interior", type=int, default=0, metavar="N",
+    parser.add_argument("--interior", type=WholeNumber("a number of interior points", 0), default=0, metavar="N",
                         help="with --sweep: also N random points inside the box (seed --seed)")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=WholeNumber("a seed", 0), default=1)
+    parser.add_argument("--workers", type=WholeNumber("a number of workers", 1), default=2)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/bench_emergency_stop"))
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:

@@ -23,6 +23,8 @@ sys.path.insert(0, str(REPO / "tests"))
 
 from fmu_harness import TESTS, run_python, sanitizer_reports  # noqa: E402
 
+from smartbrake.arguments import WholeNumber  # noqa: E402
+
 
 def run_from(fmu: Path, seed: int, start: int, count: int, max_len: int):
     proc = run_python([str(TESTS / "fmu_fuzz.py"), "run", str(fmu), "--seed", str(seed), "--start", str(start),
@@ -40,9 +42,9 @@ def last_sequence(stderr: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("fmu", nargs="?", type=Path, default=REPO / "build" / "fmu-sanitize" / "HydraulicBrake.fmu")
-    p.add_argument("--count", type=int, default=100_000)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-len", type=int, default=40)
+    p.add_argument("--count", type=WholeNumber("a number of sequences", 1), default=100_000)
+    p.add_argument("--seed", type=WholeNumber("a seed", 0), default=0)
+    p.add_argument("--max-len", type=WholeNumber("a number of calls", 1), default=40)
     a = p.parse_args(argv)
     if not a.fmu.is_file():
         from smartbrake.fmu_src.build import build

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import smartbrake.scenarios
+from smartbrake.arguments import WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.hil.emulator import DEFAULT_NOISE
 from smartbrake.hil.hidden_plant import hidden_plant
@@ -83,7 +84,7 @@ def simulated_log(seed: int) -> PlantLog:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--plants", type=int, default=20, help="number of random plants (default 20)")
+    p.add_argument("--plants", type=WholeNumber("a number of plants", 1), default=20, help="number of random plants (default 20)")
     p.add_argument("--short", action="store_true", help="3 plants")
     source = p.add_mutually_exclusive_group()
     source.add_argument("--emulator", action="store_true",

@@ -40,12 +40,13 @@ from pathlib import Path
 import numpy as np
 from identification import DEAD_TIMES, DEFAULTS, EXCITATION, RELATIVE
 
+from smartbrake.arguments import WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import identify
 from smartbrake.hil.identify_log import read_log
+from smartbrake.hil.make_dbc import DBC_PATH
 
-DBC = Path(__file__).resolve().parents[1] / "hil" / "brake_rig.dbc"
 #: What each answer mode of the emulator samples, as ``smartbrake identify --sampled`` states it.
 SAMPLED = {"command": "on-arrival", "schedule": "after-period"}
 
@@ -69,7 +70,7 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
+    p.add_argument("--seeds", type=WholeNumber("a seed", 0), nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
     a = p.parse_args(argv)
     seeds = a.seeds
     ok = total = 0
@@ -88,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
                     continue
                 csv = run / "timeseries.csv"
                 for kind, log in (("csv", read_log(csv, None, sampled)),
-                                  ("blf", read_log(run / "can.blf", DBC, sampled))):
+                                  ("blf", read_log(run / "can.blf", DBC_PATH, sampled))):
                     fit = identify(log)
                     rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
                     dead = {n: fit.values[n] - float(truth[n]) for n in DEAD_TIMES}
