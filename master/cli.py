@@ -89,7 +89,7 @@ def simulate_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--p-ref", default="0.5 MPa", help=REFERENCE_HELP + " (default 0.5 MPa)")
     parser.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                         help="gauss-seidel (default) or jacobi (a connected value arrives one step late)")
-    parser.add_argument("--no-plot", action="store_true", help="write result.csv only")
+    parser.add_argument("--no-plots", action="store_true", help="write result.csv only (as run --no-plots)")
     common_options(parser)
     args = parser.parse_args(argv)
     params = assignments(args.set, args.mode)
@@ -111,7 +111,7 @@ def simulate_main(argv: list[str] | None = None) -> int:
         raise
     result.to_csv(csv)
     print(f"result: {csv}")
-    if not args.no_plot:
+    if not args.no_plots:
         title = (f"closed loop, {args.algorithm}, step {args.step * 1e3:g} ms, "
                  f"{format_quantity(args.shaft_speed, 'rad/s')}, mode {parameters['controller'].get('mode', 'default')}")
         print(f"plot: {plot(result, args.output / 'result.png', title)}")

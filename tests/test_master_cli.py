@@ -39,7 +39,7 @@ def test_simulate_writes_the_result_and_the_plot(fmus, tmp_path: Path, capsys) -
 
 def test_the_algorithm_option_changes_the_run(fmus, tmp_path: Path) -> None:
     for algorithm in ("gauss-seidel", "jacobi"):
-        assert simulate_main([*fmus, "-o", str(tmp_path / algorithm), "--duration", "0.3", "--no-plot",
+        assert simulate_main([*fmus, "-o", str(tmp_path / algorithm), "--duration", "0.3", "--no-plots",
                               "--algorithm", algorithm]) == 0
     gs, j = _csv(tmp_path / "gauss-seidel" / "result.csv"), _csv(tmp_path / "jacobi" / "result.csv")
     assert np.max(np.abs(gs["plant.p_c"] - j["plant.p_c"])) > 1e3
@@ -48,7 +48,7 @@ def test_the_algorithm_option_changes_the_run(fmus, tmp_path: Path) -> None:
 
 
 def test_mode_0_passes_the_open_loop_voltage_through(fmus, tmp_path: Path) -> None:
-    assert simulate_main([*fmus, "-o", str(tmp_path), "--duration", "0.05", "--no-plot", "--mode", "0",
+    assert simulate_main([*fmus, "-o", str(tmp_path), "--duration", "0.05", "--no-plots", "--mode", "0",
                           "--u-v-open-loop", "8.25"]) == 0
     assert np.all(_csv(tmp_path / "result.csv")["controller.u_v"][1:] == 8.25)
 
@@ -98,7 +98,7 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
     (["--set", "controller.mode=3"], "mode = 3 is out of range [0, 2]"),
 ])
 def test_bad_input_exits_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
-    assert smartbrake(["simulate", *fmus, "-o", str(tmp_path), "--no-plot", *argv]) == 2
+    assert smartbrake(["simulate", *fmus, "-o", str(tmp_path), "--no-plots", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert message in err[-1] and err[-1].startswith("smartbrake simulate: ")
     assert len(err) <= 2  # the line, and for a run that started, where its partial result is
