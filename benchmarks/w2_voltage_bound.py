@@ -12,7 +12,7 @@ the valve's range reaches in periodic steady state with the mean p_c at ``P_REF`
 ratio to mode 1's residual (the table's own mode-1 runs), beside the goal and mode 2's
 current ratio (the table's default variant), its mean p_c and, where that mean is not
 ``P_REF`` (the valve rails), the bound at that mean. The valve's range is HydraulicBrake's
-clip limits (``plant_defaults.U_V_MIN``, ``U_V_MAX``) above its ``u_zero``.
+input range (``u_v``'s min and max, ``plant_defaults.U_V_MIN``, ``U_V_MAX``) above its ``u_zero``.
 
 The first-order valve (the paper's, at the corners and nominal) is linear between the
 valve's limits, so the bound is a linear programme (scipy's HiGHS) over one w2 period of
@@ -198,17 +198,18 @@ def analytic_inverse(model: PeriodicModel, p_ref: float = P_REF) -> np.ndarray:
 
 
 def valve_range(parameters: Mapping[str, Any]) -> tuple[float, float]:
-    """The valve input range (V above u_zero) that acts: the plant clips u_v to
-    [U_V_MIN, U_V_MAX] and ignores what is below u_zero."""
+    """The valve input range (V above u_zero) that acts: the plant takes u_v within
+    [U_V_MIN, U_V_MAX] (it refuses a value outside) and ignores what is below u_zero."""
     u_zero = float(parameters.get("u_zero", PLANT_STARTS["u_zero"]))
     return max(U_V_MIN, u_zero) - u_zero, U_V_MAX - u_zero
 
 
 def command(model: PeriodicModel, u: np.ndarray, u_zero: float, steps: int) -> np.ndarray:
     """The u_v command (V) for ``steps + 1`` samples whose input in effect is the periodic ``u``:
-    ``u`` led by the dead time."""
+    ``u`` led by the dead time, within the valve's range (an LP's solution keeps its bounds
+    only to HiGHS's feasibility tolerance, and the FMU refuses a u_v outside the range)."""
     k = np.arange(steps + 1)
-    return u_zero + u[(k + model.dead) % model.n]
+    return np.clip(u_zero + u[(k + model.dead) % model.n], U_V_MIN, U_V_MAX)
 
 
 def drive(fmu_dir: Path, parameters: Mapping[str, Any], rpm: float, u_v: np.ndarray) -> Result:
