@@ -67,7 +67,7 @@ from pathlib import Path
 import can
 import numpy as np
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Quantity, WholeNumber
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.codec import Codec, load_database, read_e2e_config
 from smartbrake.hil.bus import open_bus
@@ -79,6 +79,7 @@ from smartbrake.hil.realtime import OverrunPolicy, RealTimePacer, Samples, perce
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.master.recorder import Recorder
+from smartbrake.units import DURATION
 
 
 def bare(n: int, step_ns: int, busy: bool) -> dict[str, float]:
@@ -276,13 +277,14 @@ def _feedback_frames(layout: FrameLayout, config: E2EConfig, n: int) -> list[byt
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--duration", type=float, default=3.0)
-    p.add_argument("--step", type=float, default=1e-3)
+    time_ = Quantity(DURATION, positive=True)
+    p.add_argument("--duration", type=time_, default=3.0, help=time_.help("duration of each loop", "3 s"))
+    p.add_argument("--step", type=time_, default=1e-3, help=time_.help("period", "1 ms"))
     p.add_argument("--plant-fmu", type=Path, default=Path("build/fmu/HydraulicBrake.fmu"))
     p.add_argument("--controller-fmu", type=Path, default=Path("build/fmu/BrakeController.fmu"))
-    p.add_argument("--max-feedback-age", type=float, default=0.2, help="abort bound of the HIL run, s")
-    p.add_argument("--max-loop-delay", type=float, default=0.1, help="abort bound of the HIL run, s")
-    p.add_argument("--watchdog", type=float, default=0.2, help="the emulator's command watchdog, s")
+    p.add_argument("--max-feedback-age", type=time_, default=0.2, help=time_.help("data age bound of the HIL run", "200 ms"))
+    p.add_argument("--max-loop-delay", type=time_, default=0.1, help=time_.help("loop delay bound of the HIL run", "100 ms"))
+    p.add_argument("--watchdog", type=time_, default=0.2, help=time_.help("the emulator's command watchdog", "200 ms"))
     p.add_argument("--calls", type=WholeNumber("a number of calls", 1), default=2000, help="calls per batch of the cost breakdown")
     args = p.parse_args()
     n, step_ns = round(args.duration / args.step), round(args.step * 1e9)

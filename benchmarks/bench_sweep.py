@@ -37,12 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Quantity, WholeNumber
 from smartbrake.fmu_src.build import build
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.scenarios.load import load_scenario
 from smartbrake.scenarios.sweep import run_sweep, sweep_runs
 from smartbrake.scenarios.sweep_engine import local_engine
+from smartbrake.units import DURATION
 
 ROOT = Path(__file__).resolve().parents[1]
 SMARTBRAKE = Path(sys.executable).with_name("smartbrake")
@@ -140,7 +141,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("scenario", nargs="?", type=Path, default=ROOT / "scenarios" / "sweep_plant_tolerance.toml")
     parser.add_argument("--samples", type=WholeNumber("a number of samples", 1), default=1000, help="runs of the Monte Carlo (default 1000)")
-    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10 s)")
+    duration = Quantity(DURATION, positive=True)
+    parser.add_argument("--duration", type=duration, default=10.0, help=duration.help("simulated time per run", "10 s"))
     parser.add_argument("--workers", type=WholeNumber("a number of workers", 1), nargs="+", default=[1, 2], help="worker counts to compare")
     parser.add_argument("--quick", action="store_true", help="100 runs of 3 s: that it works, not the goal")
     args = parser.parse_args()
