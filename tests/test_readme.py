@@ -161,6 +161,9 @@ def test_the_readme_quick_start_has_the_two_commands_ci_runs() -> None:
     commands_ = [line.split("#")[0].strip() for line in re.findall(r"```sh\n(.*?)```", quick, flags=re.S)[0].splitlines()]
     assert [c for c in commands_ if c] == ["make demo", "make test"]
     assert "make test" in (ROOT / ".ci" / "run").read_text()
+    # first: the README's first section, and no command before it (they all need the set-up it does)
+    assert re.findall(r"^## .*$", readme, flags=re.M)[0] == "## Quick start"
+    assert readme.index("```sh") > readme.index("## Quick start")
 
 
 # ---------------------------------------------------------------------------- running them
