@@ -510,10 +510,10 @@ def assignments(texts: Sequence[str], mode: int | None = None) -> dict[str, dict
 
 def common_options(parser: argparse.ArgumentParser) -> None:
     """The options ``export`` and ``simulate`` share."""
-    parser.add_argument("--plant", type=Path, default=None,
-                        help="plant FMU (default: built from fmu_src/ once, into the FMU cache)")
-    parser.add_argument("--controller", type=Path, default=None,
-                        help="controller FMU (default: built from fmu_src/ once, into the FMU cache)")
+    parser.add_argument("--plant-fmu", type=Path, default=None,
+                        help="plant FMU, as hil's and rig's (default: built from fmu_src/ once, into the FMU cache)")
+    parser.add_argument("--controller-fmu", type=Path, default=None,
+                        help="controller FMU, as hil's (default: built from fmu_src/ once, into the FMU cache)")
     step, duration = Quantity(DURATION, positive=True), Quantity(DURATION, positive=True)
     parser.add_argument("--step", type=step, default=1e-3, help=step.help("communication step", "1 ms"))
     parser.add_argument("--duration", type=duration, default=2.0, help=duration.help("duration", "2 s"))
@@ -533,7 +533,7 @@ def common_options(parser: argparse.ArgumentParser) -> None:
 
 def fmu_paths(args: argparse.Namespace) -> tuple[Path, Path]:
     """The plant and controller FMUs of :func:`common_options`: as given, else from the FMU cache."""
-    return (args.plant or fmu_cache.fmu(fmu_cache.PLANT), args.controller or fmu_cache.fmu(fmu_cache.CONTROLLER))
+    return (args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), args.controller_fmu or fmu_cache.fmu(fmu_cache.CONTROLLER))
 
 
 def main(argv: list[str] | None = None) -> int:

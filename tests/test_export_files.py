@@ -111,7 +111,7 @@ def test_an_fmu_without_its_binary_is_refused_before_anything_is_written(fmus, t
 
 def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    assert main(["-o", str(out), "--plant", str(fmus[0]), "--controller", str(fmus[1]), "--p-ref", "0.6 MPa",
+    assert main(["-o", str(out), "--plant-fmu", str(fmus[0]), "--controller-fmu", str(fmus[1]), "--p-ref", "0.6 MPa",
                  "--shaft-speed", "400 rpm", "--mode", "1", "--set", "plant.k_pc=41", "--step", "0.001"]) == 0
     printed = capsys.readouterr().out
     assert str(out / "smartbrake.ssp") in printed and str(out / "osp" / "OspSystemStructure.xml") in printed
@@ -127,10 +127,10 @@ def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) 
     (["--p-ref", "nan"], "finite"),
     (["--p-ref", "2 MPa"], "outside [0, 1.05] MPa"),
     (["--p-ref", "0:0.2 MPa,1:0.4 MPa"], "not a staircase"),
-    (["--plant", "missing.fmu"], "no such file"),
+    (["--plant-fmu", "missing.fmu"], "no such file"),
 ])
 def test_bad_command_lines_exit_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
-    base = ["export", "-o", str(tmp_path / "out"), "--plant", str(fmus[0]), "--controller", str(fmus[1])]
+    base = ["export", "-o", str(tmp_path / "out"), "--plant-fmu", str(fmus[0]), "--controller-fmu", str(fmus[1])]
     assert smartbrake(base + argv) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err

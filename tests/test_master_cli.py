@@ -14,7 +14,7 @@ from smartbrake.master.cli import parse_reference, simulate_main, staircase
 
 @pytest.fixture(scope="module")
 def fmus(fmu_build) -> list[str]:
-    return ["--plant", str(fmu_build("HydraulicBrake")), "--controller", str(fmu_build("BrakeController"))]
+    return ["--plant-fmu", str(fmu_build("HydraulicBrake")), "--controller-fmu", str(fmu_build("BrakeController"))]
 
 
 def _csv(path: Path) -> dict[str, np.ndarray]:
