@@ -75,11 +75,8 @@ def scenarios_main(argv: list[str]) -> int:
         raise InputError(f"{folder}: would overwrite {', '.join(clash)} (--force to overwrite)")
     for path in copied:
         target = folder / _shown(path)
-        try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(path, target)
-        except OSError as exc:  # a folder that cannot be made or written
-            raise InputError(f"{folder}: cannot copy {_shown(path)} there: {exc.strerror or exc}") from None
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(path, target)
     runs = " and ".join(f"smartbrake run {folder / _shown(d)}" if d != SHIPPED else f"smartbrake run {folder}"
                         for d in [SHIPPED, *groups()])
     print(f"copied {len(files)} scenarios to {folder}; run them with: {runs}")

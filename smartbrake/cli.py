@@ -2,7 +2,8 @@
 
 Every verb is a function ``(argv) -> exit code`` in the module that owns the job; this
 module only dispatches, sets up what library log records show (:mod:`smartbrake.logs`:
-one line each, python-can's dropped), and turns a :class:`SmartbrakeError` into one line
+one line each, python-can's dropped), and turns a :class:`SmartbrakeError`, or an
+``OSError`` on a file or folder (an output folder that cannot be made), into one line
 and exit 2.
 Output cut short by a closed pipe (``smartbrake -h | head -2``) ends quietly, with exit
 code 141 as for a command killed by SIGPIPE.
@@ -85,6 +86,12 @@ def _dispatch(argv: list[str]) -> int:
         return func(rest)
     except SmartbrakeError as exc:
         print(f"smartbrake {verb}: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        raise  # the reader went away: main() ends quietly
+    except OSError as exc:  # a file or folder the verb could not make, read or write (an -o under a file)
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        print(f"smartbrake {verb}: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"smartbrake {verb}: interrupted", file=sys.stderr)

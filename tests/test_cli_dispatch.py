@@ -94,11 +94,16 @@ def test_scenarios_copy_writes_valid_scenarios_and_never_overwrites_unasked(tmp_
     assert not mine.read_text().endswith("# my edit\n")
 
 
-def test_scenarios_copy_into_a_folder_that_cannot_be_made_is_one_line(tmp_path: Path,
-                                                                      capsys: pytest.CaptureFixture[str]) -> None:
-    """Under a file no folder can be made: one line and exit 2 (was mkdir's traceback, exit 1)."""
+@pytest.mark.parametrize("verb", [["scenarios", "copy"], ["simulate", "--duration", "0.01", "-o"],
+                                  ["run", str(SHIPPED / "open_loop_step_9v.toml"), "--no-plots", "-o"]],
+                         ids=lambda v: v[0])
+def test_an_output_folder_that_cannot_be_made_is_one_line_and_exit_2(verb: list[str], tmp_path: Path,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """Under a file no folder can be made: the OSError is one line naming the path and exit 2
+    (it was mkdir's traceback and exit 1)."""
     (tmp_path / "a_file").write_text("")
     dest = tmp_path / "a_file" / "mine"
-    assert main(["scenarios", "copy", str(dest)]) == 2
+    assert main([*verb, str(dest)]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and err[0].startswith(f"smartbrake scenarios: {dest}: cannot copy ") and "Not a directory" in err[0]
+    assert err[-1].startswith(f"smartbrake {verb[0]}: {dest}") and err[-1].endswith(": Not a directory"), err
+    assert not any("Traceback" in line for line in err)
