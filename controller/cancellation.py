@@ -141,7 +141,19 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    :data:`ID_MOVED`); with ``kappa`` kept the start is warm: the first point is the ``c`` of
    before and the fundamental's first step from it a cautious one, :data:`ID_FAILS` - 1
    halvings (a full step on the old secant overshot: the rig-fit reference step 0.7 -> 0.5 MPa
-   settled in 1.35 s, with this 0.35 s). With the identification the guard's saturation trip (7) is off: the
+   settled in 1.35 s, with this 0.35 s). **The hybrid**: once the identification has a window at or
+   below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
+   with the identified ``kappa`` (the design's if none), bounded to ``ID_BOUND adapt_c_max``: the
+   windows stop at the noise level of their means, the per-tick step goes on to about 0 where it
+   helps. The windows go on measuring meanwhile; a window whose ``|E|`` is above ``adapt_id_e_ok`` and
+   not below the last one's, a window the valve limited, or ``c`` at that bound ends it: windows at a
+   constant ``c`` from where it is, started warm as after a move. A move of the operating point
+   starts with windows. Measured (the default, ``benchmarks/w2_cancellation.py --adaptive``): the
+   corners the design fits from 0.002-0.012 to 0.000-0.002 x mode 1 (but 1.3/1.3/1.3 at 200 rpm
+   0.009 -> 0.006, 0.7/1.3/1.3 0.030 as before), the rig-fit rows unchanged. The end-to-end test's
+   hidden plant 7 stays at 0.103: its noisy windows never get below ``adapt_id_e_ok`` (per tick
+   from the design's kappa there it was 0.038, but that start cost the rig-fit rows their goal).
+   With the identification the guard's saturation trip (7) is off: the
    comparison with the measured mode-1 level is the guard. Measured
    (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
    plant at 400 rpm from 0.999 to 0.11 x mode 1, a design that fits nothing (the rig-fit

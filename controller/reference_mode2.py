@@ -76,7 +76,11 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
 (j) with ``adapt_id_dwell > 0`` the identification of ``c`` (cancellation docstring, 8 and 9;
     :meth:`Mode2Reference._window`, :class:`LoopIdentifier`) instead of the per-tick step of
     ``c`` in (g), and the guard of each ``U_h`` by the windows' mean square, on every tick
-    of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard's saturation trip is off then.
+    of (g) with ``s > 0`` and ``q2 > adapt_q2_min``; the guard's saturation trip is off then. The
+    hybrid (``id_pt``): after a window at or below ``adapt_id_e_ok``, (g)'s per-tick step of ``c``
+    with ``kappa_inv = 1 / kappa`` identified (the design's if none) and ``|c - 1|`` bounded to
+    ``ID_BOUND c_max``; back to windows (:meth:`Mode2Reference._to_windows`) at that bound, or at
+    a window's end that was limited or has ``|E| > adapt_id_e_ok`` and ``|E| >=`` the last one's.
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
 ``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, no identified point.
@@ -301,6 +305,9 @@ class Mode2Reference:
         self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_op = [0.0, 0.0]
         self.id_rho: Cplx = (1.0, 0.0)
+        #: the hybrid: per-tick steps of c while the windows' |E| falls (id_plast: the last one's)
+        self.id_pt = False
+        self.id_plast = math.inf
         #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V)
         self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
 
@@ -501,7 +508,12 @@ class Mode2Reference:
             if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:  # c per tick without windows
                 gs = (self._gain * s) * self.guard
                 if not self._windows:
-                    self._step_c(g, gs, E_re, E_im)
+                    self._step_c(g["kappa_inv"], gs, E_re, E_im, self._c_max)
+                elif self.id_pt:  # the hybrid's per-tick phase: the identified kappa, or the design's
+                    id0 = self.ident[0]
+                    kinv = _cdiv((1.0, 0.0), id0.kap) if id0.kknown else (g["kappa_inv"][0], g["kappa_inv"][1])
+                    if self._step_c(kinv, gs, E_re, E_im, ID_BOUND * self._c_max):
+                        self._to_windows()  # c ran to its bound: the per-tick step does not help
                 for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / G_h
                     if self._windows and (self.ident[k].e0known != 1 or self.ident[k].fails != 0):
                         continue  # measuring E0_h at U_h = 0, or off: it made E_h worse
@@ -559,9 +571,10 @@ class Mode2Reference:
                 self.guard = gd if gd < 1.0 else 1.0
             self.trouble = trouble
 
-    def _step_c(self, g: dict[str, list[float]], gs: float, E_re: float, E_im: float) -> None:
-        """(g)'s per-tick Newton step of ``c``: ``c -= gs E / kappa_design``, ``|E|`` at most 1."""
-        k_re, k_im = g["kappa_inv"]
+    def _step_c(self, kinv: list[float] | Cplx, gs: float, E_re: float, E_im: float, rad: float) -> bool:
+        """(g)'s per-tick Newton step of ``c``: ``c -= gs E kinv``, ``|E|`` at most 1, ``|c - 1|`` at
+        most ``rad``; True if it was bounded there."""
+        k_re, k_im = kinv[0], kinv[1]
         E2 = E_re * E_re + E_im * E_im
         if E2 > 1.0:  # a Newton step of at most the rate: |E| > 1 is a transient
             fe = 1.0 / math.sqrt(E2)
@@ -571,14 +584,24 @@ class Mode2Reference:
         b = self.b - gs * (E_re * k_im + E_im * k_re)
         d_re = a - 1.0
         d2 = d_re * d_re + b * b
-        if d2 > self._c_max * self._c_max:
-            f2 = self._c_max / math.sqrt(d2)
+        bounded = d2 > rad * rad
+        if bounded:
+            f2 = rad / math.sqrt(d2)
             a = 1.0 + d_re * f2
             b = b * f2
         self.a, self.b = a, b
+        return bounded
+
+    def _to_windows(self) -> None:
+        """The hybrid's per-tick phase stops helping: windows at a constant ``c`` from here (warm)."""
+        self.id_pt = False
+        self.id_n = 0
+        self.ident[0].restart(False, True)
 
     def _id_restart(self, far_away: bool) -> None:
         self.id_n = 0
+        self.id_pt = False  # windows first: per tick once a window is good
+        self.id_plast = math.inf
         for k, ident in enumerate(self.ident):
             ident.restart(far_away, k == 0)
         for k in range(1, MAX_HARMONICS):  # U_h measures its E0_h at 0 first
@@ -620,10 +643,20 @@ class Mode2Reference:
             n = float(self.id_len)
             Ew = (self.id_sum[0][0] / n, self.id_sum[0][1] / n)
             kinv = (g["kappa_inv"][0], g["kappa_inv"][1])  # kappa of c: the design's 1 / kappa_inv
-            x = [self.a, self.b]
-            self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
-                                ID_BOUND * self._c_max, x)
-            self.a, self.b = x
+            if self.id_pt:  # per tick: c moved over the window, so it is no point; it helps while |E| falls
+                mag = math.sqrt(Ew[0] * Ew[0] + Ew[1] * Ew[1])
+                if lim or mag > self._g_e_max or (mag > self._e_ok and mag >= self.id_plast):
+                    self._to_windows()
+                else:
+                    self.id_plast = mag
+            else:
+                x = [self.a, self.b]
+                self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
+                                    ID_BOUND * self._c_max, x)
+                self.a, self.b = x
+                if self.ident[0].best <= self._e_ok:  # a good point: per tick from it, the identified kappa
+                    self.id_pt = True
+                    self.id_plast = math.inf
             self.id_rho = _cmul(self.ident[0].kap, kinv)
             c_settled = Ew[0] * Ew[0] + Ew[1] * Ew[1] < HARM_C_SETTLED * HARM_C_SETTLED
             for k in range(1, self._n_h):  # U_h's guard: the residual's power with U_h = 0, then each window against it

@@ -123,16 +123,18 @@ def fits_nothing(fmu_dir: Path):
     r = bench.simulate(fmu_dir, 2, {}, rpm=400.0, duration=4.0, controller={**bench.rig_fit_controller(), **IDENTIFY},
                        record=("w2_correction_re", "w2_correction_im"))
     ref = Mode2Reference(m2)
+    c_ref = []
     for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
                                       strict=True):
         ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed)
-    return m2, r, ref
+        c_ref.append(ref.correction)
+    return m2, r, ref, np.array(c_ref)
 
 
 def test_the_identified_loop_is_the_one_computed_from_the_model(fits_nothing) -> None:
     # truth: the loop's steady state in phasors at 400 rpm (loop_residual, affine in c to
     # 1e-15): mode 1's residual phasor E0 = E(0) and the correction that cancels -E0 / kappa
-    m2, r, ref = fits_nothing
+    m2, r, ref, c_ref = fits_nothing
     i = 20
     assert m2.omega[i] == pytest.approx(400.0 * RPM_TO_RAD_S)
     args = (m2.base, m2.delay_ticks, m2.track_sigma, float(m2.omega[i]), m2.Phi_w2[i], m2.L_c[i], m2.Pi_po[i],
@@ -147,11 +149,14 @@ def test_the_identified_loop_is_the_one_computed_from_the_model(fits_nothing) ->
     assert abs(complex(*ident.kap) - kappa) < 0.2 * abs(kappa)  # (the last secant, near convergence: 11 %)
     c = r["controller.w2_correction_re"][-1] + 1j * r["controller.w2_correction_im"][-1]
     assert abs(c - c_star) < 0.02  # (measured 0.003)
-    assert ref.correction == pytest.approx(c, abs=1e-9)
+    # c takes per-tick steps again once a window is good (the hybrid): the FMU equals the
+    # reference on every tick (row k of the record holds the outputs of the reference's tick k - 1)
+    c_fmu = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
+    assert np.max(np.abs(c_fmu[1:] - c_ref[:-1])) < 1e-9
 
 
 def test_a_design_that_fits_nothing_is_never_worse_than_mode_1(fmu_dir: Path, fits_nothing) -> None:
-    _, r2, _ = fits_nothing
+    _, r2, _, _ = fits_nothing
     r1 = bench.simulate(fmu_dir, 1, {}, rpm=400.0, duration=4.0)
     t = r2["time"]
     p2p = bench.metrics.peak_to_peak

@@ -210,6 +210,8 @@ static double cabs2(cplx a) {
 static void id_restart(ModelState *s, int far_away) {
     int k;
     s->id_n = 0;
+    s->id_pt = 0; /* windows first: per tick once a window is good */
+    s->id_plast = HUGE_VAL;
     for (k = 0; k < MAX_HARM; k++) {
         s->id_have[k] = 0;
         s->id_e0known[k] = 0;
@@ -220,6 +222,18 @@ static void id_restart(ModelState *s, int far_away) {
         else if (k == 0 && s->id_kknown[k]) s->id_fails[k] = ID_FAILS - 1; /* warm: c and kappa of before, a cautious first step */
         if (k > 0) s->harm_u[k][0] = s->harm_u[k][1] = 0.0; /* U_h measures its E0_h at 0 first */
     }
+}
+
+/* The hybrid's per-tick phase stops helping: windows at a constant c from here (the fundamental's
+ * points restarted warm). */
+static void id_to_windows(ModelState *s) {
+    s->id_pt = 0;
+    s->id_n = 0;
+    s->id_have[0] = 0;
+    s->id_e0known[0] = 0;
+    s->id_best[0] = HUGE_VAL;
+    s->id_bx[0][0] = s->id_bx[0][1] = 0.0;
+    s->id_fails[0] = s->id_kknown[0] ? ID_FAILS - 1 : 0;
 }
 
 /* One point (x, E) of harmonic k at a window's end (controller.cancellation, 8): the secant
@@ -500,31 +514,41 @@ static void tick_mode2(ModelInstance *m) {
                 double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step;
-                if (!windows) {
+                if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
+                double rad = windows ? ID_BOUND * c_max : c_max;
                 k_re = SCHED(sched_kappa_inv, 2, 0);
                 k_im = SCHED(sched_kappa_inv, 2, 1);
                 kinv.re = k_re;
                 kinv.im = k_im;
+                if (windows && s->id_kknown[0]) { /* the identified kappa, else the design's */
+                    cplx one1, kap0;
+                    one1.re = 1.0;
+                    one1.im = 0.0;
+                    kap0.re = s->id_kap[0][0];
+                    kap0.im = s->id_kap[0][1];
+                    kinv = cdiv(one1, kap0);
+                }
                 E2 = E_re * E_re + E_im * E_im;
                 if (E2 > 1.0) { /* a Newton step of at most the rate: |E| > 1 is a transient */
                     double fe = 1.0 / sqrt(E2);
                     E_re = E_re * fe;
                     E_im = E_im * fe;
                 }
-                /* c -= gs E / kappa_design */
+                /* c -= gs E kinv, |c - 1| at most rad */
                 step.re = E_re * kinv.re - E_im * kinv.im;
                 step.im = E_re * kinv.im + E_im * kinv.re;
                 a = s->c_re - gs * step.re;
                 b = s->c_im - gs * step.im;
                 d_re = a - 1.0;
                 d2 = d_re * d_re + b * b;
-                if (d2 > c_max * c_max) {
-                    double f2 = c_max / sqrt(d2);
+                if (d2 > rad * rad) {
+                    double f2 = rad / sqrt(d2);
                     a = 1.0 + d_re * f2;
                     b = b * f2;
                 }
                 s->c_re = a;
                 s->c_im = b;
+                if (windows && d2 > rad * rad) id_to_windows(s); /* c ran to its bound: the per-tick step does not help */
                 }
                 for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
                     cplx G, eps, st;
@@ -602,13 +626,25 @@ static void tick_mode2(ModelInstance *m) {
                             kinv_d.re = SCHED(sched_kappa_inv, 2, 0); /* kappa of c: the design's 1 / kappa_inv */
                             kinv_d.im = SCHED(sched_kappa_inv, 2, 1);
                             prior = cdiv(one, kinv_d);
-                            x[0] = s->c_re;
-                            x[1] = s->c_im;
-                            ctr[0] = 1.0;
-                            ctr[1] = 0.0;
-                            id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, ID_BOUND * R(m, adapt_c_max), x);
-                            s->c_re = x[0];
-                            s->c_im = x[1];
+                            if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
+                                double mag = sqrt(cabs2(Ew));
+                                if (lim || mag > e_max || (mag > e_ok && mag >= s->id_plast)) {
+                                    id_to_windows(s);
+                                } else
+                                    s->id_plast = mag;
+                            } else {
+                                x[0] = s->c_re;
+                                x[1] = s->c_im;
+                                ctr[0] = 1.0;
+                                ctr[1] = 0.0;
+                                id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, ID_BOUND * R(m, adapt_c_max), x);
+                                s->c_re = x[0];
+                                s->c_im = x[1];
+                                if (s->id_best[0] <= e_ok) { /* a good point: per tick from it, the identified kappa */
+                                    s->id_pt = 1;
+                                    s->id_plast = HUGE_VAL;
+                                }
+                            }
                             kap_now.re = s->id_kap[0][0];
                             kap_now.im = s->id_kap[0][1];
                             kap_now = cmul(kap_now, kinv_d);

@@ -46,6 +46,8 @@ typedef struct {
     double id_bx[MAX_HARM][2], id_be[MAX_HARM][2]; /* ... its x and E */
     int id_fails[MAX_HARM];       /* steps in a row that made it worse than mode 1 */
     double id_rho[2];             /* kappa of c over the design's */
+    int id_pt;                    /* the hybrid: c takes per-tick steps while the windows' |E| falls */
+    double id_plast;              /* ... the last such window's |E| */
     double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V; [0] unused) */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     int hist_pos;
