@@ -32,7 +32,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
+import math
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -67,14 +70,23 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
     return next(out.glob("*/timeseries.csv")).parent
 
 
+#: The two rules the fit can hold each command by: its real send times, or one period each (the rule before).
+RULES = ("sent", "period")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
     a = p.parse_args(argv)
     seeds = a.seeds
-    ok = total = 0
-    print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'worst rel. error':>26} "
-          f"{'dead time err (ms)':>20} {'loop delay':>11} {'max late':>9} {'late rows':>9}", flush=True)
+    ok = dict.fromkeys(RULES, 0)
+    worst_rel = dict.fromkeys(RULES, 0.0)
+    worst_dead = dict.fromkeys(RULES, 0.0)
+    total = 0
+    print(f"machine load (1-min average) at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores", flush=True)
+    print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'rule':>6} {'worst rel. error':>26} "
+          f"{'dead time err (ms)':>20} {'res/noise':>9} {'loop delay':>11} {'max late':>9} {'late rows':>9} "
+          f"{'held > 1.5 periods':>18}", flush=True)
     with tempfile.TemporaryDirectory(prefix="identification-rt-") as tmp:
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
@@ -87,20 +99,31 @@ def main(argv: list[str] | None = None) -> int:
                     total += 2
                     continue
                 csv = run / "timeseries.csv"
+                delay, lateness, late_rows = timing(csv)
                 for kind, log in (("csv", read_log(csv, None, sampled)),
                                   ("blf", read_log(run / "can.blf", DBC, sampled))):
-                    fit = identify(log)
-                    rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
-                    dead = {n: fit.values[n] - float(truth[n]) for n in DEAD_TIMES}
-                    worst = max(rel, key=lambda n: rel[n])
-                    good = rel[worst] <= 0.03 and max(map(abs, dead.values())) <= 1e-3
-                    ok, total = ok + good, total + 1
-                    delay, lateness, late_rows = timing(csv)
-                    print(f"{seed:5d} {answer:>8} {kind:>4} {sampled:>12} {worst:>17} {100 * rel[worst]:7.3f} % "
-                          f"{1e3 * dead['dead_time']:+9.3f} {1e3 * dead['dead_time_fall']:+9.3f} "
-                          f"{1e3 * delay:8.3f} ms {1e3 * lateness:6.1f} ms {100 * late_rows:7.1f} %", flush=True)
-    print(f"real-time fits within 3 % and dead times within 1 ms of the truth: {ok}/{total}")
-    return 0 if ok == total else 1
+                    total += 1
+                    held = float(np.mean(np.diff(log.sent) > 1.5 * log.step)) if log.sent is not None else math.nan
+                    for rule in RULES:
+                        fit = identify(log if rule == "sent" else dataclasses.replace(log, sent=None))
+                        rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
+                        dead = {n: fit.values[n] - float(truth[n]) for n in DEAD_TIMES}
+                        worst = max(rel, key=lambda n: rel[n])
+                        dead_err = max(map(abs, dead.values()))
+                        ok[rule] += rel[worst] <= 0.03 and dead_err <= 1e-3
+                        worst_rel[rule] = max(worst_rel[rule], rel[worst])
+                        worst_dead[rule] = max(worst_dead[rule], dead_err)
+                        print(f"{seed:5d} {answer:>8} {kind:>4} {sampled:>12} {rule:>6} {worst:>17} "
+                              f"{100 * rel[worst]:7.3f} % {1e3 * dead['dead_time']:+9.3f} "
+                              f"{1e3 * dead['dead_time_fall']:+9.3f} {fit.rms['p_c'] / fit.noise['p_c']:9.2f} "
+                              f"{1e3 * delay:8.3f} ms {1e3 * lateness:6.1f} ms {100 * late_rows:7.1f} % "
+                              f"{100 * held:16.2f} %", flush=True)
+    print(f"machine load (1-min average) at the end: {os.getloadavg()[0]:.1f}")
+    for rule in RULES:
+        print(f"rule {rule!r}: fits within 3 % and dead times within 1 ms of the truth: {ok[rule]}/{total}; "
+              f"worst parameter error {100 * worst_rel[rule]:.2f} %, worst dead-time error "
+              f"{1e3 * worst_dead[rule]:.2f} ms")
+    return 0 if ok["sent"] == total else 1
 
 
 def timing(csv: Path) -> tuple[float, float, float]:

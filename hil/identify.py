@@ -45,6 +45,7 @@ from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, PLANT_STARTS
 from smartbrake.hil.identify_log import PlantLog
+from smartbrake.hil.identify_time import TimeAxis, time_axis
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import Master
 from smartbrake.master.slot import PLANT_INPUTS, ParameterValue
@@ -135,24 +136,37 @@ def _fmu_values(x: np.ndarray, free: Sequence[str], fixed: Mapping[str, float]) 
 
 
 class PlantModel:
-    """The plant FMU driven by a log's inputs: p_c and p_o at the log's instants for given parameters."""
+    """The plant FMU driven by a log's inputs on its :class:`~smartbrake.hil.identify_time.TimeAxis`:
+    p_c and p_o at the grid points, or as each row's feedback, for given parameters."""
 
     def __init__(self, log: PlantLog, fmu: Path | None = None) -> None:
         self.log = log
+        self.axis = time_axis(log)
         self.slot = FMUSlot(fmu or fmu_cache.fmu(fmu_cache.PLANT), "plant", PLANT_INPUTS, ("p_c", "p_o"),
                             keep_loaded=True)
-        self.master = Master([self.slot], log.step)
+        self.master = Master([self.slot], self.axis.step)
         self.master.feed("u_v", "plant.u_v")
         self.master.feed("shaft_speed", "plant.shaft_speed")
         self.runs = 0
 
     def simulate(self, values: Mapping[str, ParameterValue], n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(p_c, p_o) in Pa at the first ``n`` (default all) log samples."""
+        """(p_c, p_o) in Pa at the first ``n`` (default all) grid points (without send times: the log's rows)."""
         self.runs += 1
-        n = len(self.log.t) if n is None else n
-        r = self.master.run(round((n - 1) * self.log.step, 9),
-                            {"u_v": self.log.u_v[:n], "shaft_speed": self.log.shaft_speed[:n]}, {"plant": dict(values)})
+        axis = self.axis
+        n = len(axis.u_v) if n is None else n
+        r = self.master.run(round((n - 1) * axis.step, 9),
+                            {"u_v": axis.u_v[:n], "shaft_speed": axis.shaft_speed[:n]}, {"plant": dict(values)})
         return np.asarray(r["plant.p_c"]), np.asarray(r["plant.p_o"])
+
+    def feedback(self, values: Mapping[str, ParameterValue], n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(p_c, p_o) in Pa as the first ``n`` rows' feedback holds them (the log's ``feedback_shift``)."""
+        if self.log.sent is None:  # the rows themselves: the grid from the shift on
+            shift = self.log.feedback_shift
+            p_c, p_o = self.simulate(values, n + shift)
+            return p_c[shift:], p_o[shift:]
+        rows = self.axis.rows[:n]
+        p_c, p_o = self.simulate(values, self.axis.points(n))
+        return p_c[rows], p_o[rows]
 
     def close(self) -> None:
         self.slot.release()
@@ -175,18 +189,19 @@ def ljung_box(r: np.ndarray, lags: int = LJUNG_BOX_LAGS) -> tuple[float, float]:
     return q, float(chi2.sf(q, lags))
 
 
-def w2_regressors(log: PlantLog, k_pc: float, k_po: float, order: float) -> np.ndarray:
-    """p_c and p_o responses to each unit w2 harmonic, shape (2, 4, n): sin/cos at n and 1 + n.
+def w2_regressors(axis: TimeAxis, k_pc: float, k_po: float, order: float) -> np.ndarray:
+    """p_c and p_o responses to each unit w2 harmonic at the grid points of ``axis``, shape
+    (2, 4, points): sin/cos at n and 1 + n.
 
     The line's 2-state system ``dp_c = k_pc (p_o + w2 - p_c)``, ``dp_o = k_pc (p_c - p_o) - k_po p_o``
     discretised exactly for w2 held at its mid-step value over each step.
     """
-    h = log.step
+    h = axis.step
     A = np.array([[-k_pc, k_pc], [k_pc, -k_pc - k_po]])
     M = expm(np.block([[A, np.array([[k_pc], [0.0]])], [np.zeros((1, 3))]]) * h)
     Ad, Bd = M[:2, :2], M[:2, 2]
-    theta_mid = log.theta() + 0.5 * h * log.shaft_speed
-    out = np.empty((2, 4, len(log.t)))
+    theta_mid = axis.theta() + 0.5 * h * axis.shaft_speed
+    out = np.empty((2, 4, len(axis.u_v)))
     # transfer functions of the discrete system from w2 to each state (z^-1 polynomials)
     a = np.array([1.0, -np.trace(Ad), np.linalg.det(Ad)])
     adj = np.array([[Ad[1, 1], -Ad[0, 1]], [-Ad[1, 0], Ad[0, 0]]])
@@ -309,8 +324,7 @@ def _identify(log: PlantLog, model: PlantModel, say: Progress) -> Fit:
 
     def simulated(x: np.ndarray, free: Sequence[str], fixed: Mapping[str, float], n: int = n_used
                   ) -> tuple[np.ndarray, np.ndarray]:
-        p_c, p_o = model.simulate(_fmu_values(x, free, fixed), n + shift)
-        return p_c[shift:], p_o[shift:]
+        return model.feedback(_fmu_values(x, free, fixed), n)
 
     def residual(x: np.ndarray, free: Sequence[str], fixed: Mapping[str, float], mask: np.ndarray) -> np.ndarray:
         n = len(mask)
@@ -345,12 +359,13 @@ def _identify(log: PlantLog, model: PlantModel, say: Progress) -> Fit:
         p_c, p_o = simulated(np.zeros(0), [], base)
         # only where the shaft turns: at standstill w2 is a constant that can push the
         # pressures to their bounds (at the valve's zero), where it is not linear
-        turning = np.abs(log.shaft_speed[shift:]) > 1.0
+        rows = model.axis.rows
+        turning = np.abs(model.axis.shaft_speed[rows]) > 1.0
         rhs = np.concatenate(((y_c - p_c)[turning] / sigma_c, (y_o - p_o)[turning] / sigma_o))
         best_cost, best_order, best_coef = math.inf, 1.0, np.zeros(4)
         for order in ORDER_GRID:
-            R = w2_regressors(log, current["k_pc"], current["k_po"], float(order))
-            X = np.concatenate((R[0][:, shift:][:, turning] / sigma_c, R[1][:, shift:][:, turning] / sigma_o), axis=1).T
+            R = w2_regressors(model.axis, current["k_pc"], current["k_po"], float(order))[:, :, rows]
+            X = np.concatenate((R[0][:, turning] / sigma_c, R[1][:, turning] / sigma_o), axis=1).T
             coef, *_ = np.linalg.lstsq(X, rhs, rcond=None)
             cost = float(np.sum((rhs - X @ coef) ** 2))
             if cost < best_cost:

@@ -20,6 +20,9 @@ lock-step and in real time alike, whatever the timing was:
   alike, whenever the answer came. (A late frame, one past the run's loop-delay bound,
   is not used by the master either, and aborts the run: its row is the last.)
 * lock-step or not: a lock-step run's log holds the emulator's EmulatorPeriodEnd frames.
+* in real time, when each row's command went out: its frame's time (an error frame's:
+  the rig kept the previous command from then on, the same voltage), the real time axis
+  of :mod:`~smartbrake.hil.identify_time`.
 
 The period is the DBC's ``GenMsgCycleTime`` of ValveCommand: a lock-step run's frame times
 are the wall clock of a paced-by-nothing loop and say nothing about it. The values are the
@@ -54,6 +57,8 @@ NEEDED = {
     "p_o": ("RigFeedback", "OutletPressure", UNITS["p_o"]),
     "echo": ("RigFeedback", "EchoSequence", ""),
 }
+#: The column of each row's send time (s; a real-time log's), as a CSV names it.
+SENT = "plant.command_sent"
 #: Rows a log needs (as for a CSV).
 MIN_ROWS = 100
 
@@ -114,6 +119,7 @@ def read_blf(path: Path, dbc: Path) -> tuple[dict[str, tuple[np.ndarray, str]], 
     reset_id, period_end_id = reset.frame_id, emulator_control.period_end_frame_id()
     lockstep = False
     u_v: list[float] = []
+    sent: list[float] = []  # s, when each row's command went out (the frame's time)
     enabled: list[bool] = []
     sent_speed: list[float] = []  # the newest set point sent before each row's command
     answers: list[tuple[int, float, float]] = []  # (row of the command echoed, p_c, p_o) of each feedback used
@@ -142,6 +148,7 @@ def read_blf(path: Path, dbc: Path) -> tuple[dict[str, tuple[np.ndarray, str]], 
                     sent_order[int(values[NEEDED["sequence"][1]])] = sends
                     sent_row[sends] = len(u_v)
                     sends += 1
+                    sent.append(float(frame.timestamp))
                     if frame.is_error_frame:  # not sent: the rig kept the previous command
                         u_v.append(u_v[-1] if u_v else math.nan)
                         enabled.append(enabled[-1] if enabled else False)
@@ -183,6 +190,8 @@ def read_blf(path: Path, dbc: Path) -> tuple[dict[str, tuple[np.ndarray, str]], 
     # the set point sent before a command acts with it
     acting = np.array(sent_speed[run])[:rows]
     acting[np.isnan(acting)] = first_speed  # commands sent before the first set point
-    return {"time": (np.arange(rows) * step, "s"), "u_v": (np.array(u_v[run])[:rows], UNITS["u_v"]),
-            "shaft_speed": (acting, UNITS["shaft_speed"]), "p_c": (p_c, UNITS["p_c"]),
-            "p_o": (p_o, UNITS["p_o"])}, lockstep
+    columns = {"time": (np.arange(rows) * step, "s"), "u_v": (np.array(u_v[run])[:rows], UNITS["u_v"]),
+               "shaft_speed": (acting, UNITS["shaft_speed"]), "p_c": (p_c, UNITS["p_c"]), "p_o": (p_o, UNITS["p_o"])}
+    if not lockstep:  # lock-step frame times are a paced-by-nothing loop's
+        columns[SENT] = (np.array(sent[run])[:rows], "s")
+    return columns, lockstep

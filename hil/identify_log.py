@@ -10,7 +10,9 @@ writes it) or ``timeseries.mf4`` (asammdf) holds, per communication step ``t_k``
   DBC-quantized, the set point sent every 10 ms and held);
 * ``plant.p_c``, ``plant.p_o`` [Pa]: the newest feedback at ``t_k``;
 * ``plant.echo_step`` (a rig run): the step of the command that feedback echoes, and
-  ``plant.loop_delay`` [s], its age when it came.
+  ``plant.loop_delay`` [s], its age when it came;
+* ``plant.command_sent`` [s] (a real-time rig run): when the row's command was sent, the
+  real time axis the fit simulates on (:mod:`smartbrake.hil.identify_time`).
 
 A rig run's feedback goes back on the row of the command it echoes, and the rows'
 :attr:`PlantLog.feedback_shift` is when the rig samples (lock-step, which a CSV shows by a
@@ -31,7 +33,7 @@ import numpy as np
 from smartbrake.errors import InputError
 from smartbrake.hil.codec import quantize
 from smartbrake.hil.identify_align import SAMPLED, Sampled, by_command, feedback_shift
-from smartbrake.hil.identify_blf import UNITS, read_blf
+from smartbrake.hil.identify_blf import SENT, UNITS, read_blf
 
 #: Column names tried for each signal, first match wins.
 COLUMNS: dict[str, tuple[str, ...]] = {
@@ -62,6 +64,10 @@ class PlantLog:
     p_c: np.ndarray  # Pa, measured
     p_o: np.ndarray  # Pa, measured
     feedback_shift: int  # the feedback at t_k is the plant's state at t_(k + feedback_shift)
+    #: s, when each row's command was really sent, from the first row's (a real-time log);
+    #: ``None``: each command held exactly one period (lock-step, a simulated run).
+    #: :mod:`smartbrake.hil.identify_time` simulates the plant on these times.
+    sent: np.ndarray | None = None
 
     @property
     def step(self) -> float:
@@ -210,5 +216,30 @@ def read_log(path: Path, dbc: Path | None = None, sampled: Sampled | None = None
             raise InputError(f"--sampled {sampled}: {path} is a lock-step run's log, whose emulator samples one "
                              "period after each command (after-period)")
         shift = feedback_shift(lockstep, sampled)
+    sent = None
+    if rig and not lockstep and SENT in columns:  # a real-time log that holds when each command went out
+        times, unit = columns[SENT]
+        if unit and unit != "s":
+            raise InputError(f"{path}: column {SENT!r} is in {unit!r}, expected 's'")
+        sent, signals["u_v"] = send_times(times[:len(t)], signals["u_v"], float(h[0]), path)
     return PlantLog(str(path), t - t[0], signals["u_v"], signals["shaft_speed"], signals["p_c"], signals["p_o"],
-                    shift)
+                    shift, sent)
+
+
+def send_times(sent: np.ndarray, u_v: np.ndarray, step: float, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's send time (s, from the first row's) and the voltage the rig held from then.
+
+    A row without a send time before the first one (the link's start) is taken as one period
+    before the next; a later one is a send that failed: the rig kept the row before's
+    command (the voltage repeats), and its time is between its neighbours'.
+    """
+    times, u = np.array(sent, dtype=float), np.array(u_v, dtype=float)
+    known = np.flatnonzero(np.isfinite(times))
+    if not known.size:
+        raise InputError(f"{path}: column {SENT!r} holds no send time")
+    first = int(known[0])
+    times[:first] = times[first] - step * np.arange(first, 0, -1)
+    for i in np.flatnonzero(~np.isfinite(times)):
+        u[i] = u[i - 1]
+    times = np.interp(np.arange(len(times)), np.flatnonzero(np.isfinite(times)), times[np.isfinite(times)])
+    return times - times[0], u

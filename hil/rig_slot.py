@@ -50,7 +50,10 @@ Outputs are ``p_c, p_o, brake_torque, w2`` (the plant contract; ``w2`` is NaN: a
 cannot measure it), the measured ``shaft_speed``, and the link's health as cumulative
 counts and seconds (see :data:`OUTPUT_NAMES` and :data:`UNITS`), and ``echo_step``: the step
 index of the command the feedback in use echoes (-1: none of the run's), which tells
-``smartbrake identify`` what command each row's p_c and p_o answer. ``brake_torque`` and
+``smartbrake identify`` what command each row's p_c and p_o answer, and ``command_sent``:
+when this period's command went to the bus, s from the run's first command (the clock of
+``feedback_age``: monotonic, or simulated in lock-step; NaN: the send failed), which gives
+``smartbrake identify`` how long each command was really held. ``brake_torque`` and
 ``shaft_speed`` come with RigStatus every 10 ms and are held in between.
 
 Faults are injected into the emulator through its test-only EmulatorControl message: a
@@ -98,6 +101,7 @@ OUTPUT_NAMES: tuple[str, ...] = (
     "p_c", "p_o", "brake_torque", "w2", "shaft_speed", "feedback_age", "loop_delay", "crc_errors",
     "counter_errors", "repeated", "timeouts", "range_errors", "rig_state", "rig_faults", "overruns", "lateness",
     "late_frames", "send_errors", "stale_steps", "watchdog_trips", "rig_faults_seen", "echo_step",
+    "command_sent",
 )
 #: Unit of every output ("1": a count or a code).
 UNITS: dict[str, str] = {
@@ -105,7 +109,7 @@ UNITS: dict[str, str] = {
     "feedback_age": "s", "loop_delay": "s", "crc_errors": "1", "counter_errors": "1", "repeated": "1",
     "timeouts": "1", "range_errors": "1", "rig_state": "1", "rig_faults": "1", "overruns": "1", "lateness": "s",
     "late_frames": "1", "send_errors": "1", "stale_steps": "1", "watchdog_trips": "1", "rig_faults_seen": "1",
-    "echo_step": "1",
+    "echo_step": "1", "command_sent": "s",
 }
 #: What the rig sends.
 RIG_MESSAGES: tuple[str, ...] = ("RigFeedback", "RigStatus", "RigHeartbeat")
@@ -114,7 +118,7 @@ _O = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 # indices of the outputs written per frame or per period (no dict lookup there)
 _P_C, _P_O, _SPEED, _TORQUE, _STATE, _FAULTS, _AGE, _DELAY = (
     _O[n] for n in ("p_c", "p_o", "shaft_speed", "brake_torque", "rig_state", "rig_faults", "feedback_age", "loop_delay"))
-_ECHO = _O["echo_step"]
+_ECHO, _SENT = _O["echo_step"], _O["command_sent"]
 _COUNTS = tuple(_O[n] for n in ("crc_errors", "counter_errors", "repeated", "timeouts", "range_errors"))
 _OWN_COUNTS = tuple(_O[n] for n in ("late_frames", "send_errors", "stale_steps", "watchdog_trips", "rig_faults_seen"))
 #: Sequence of the Sync/Reset request that precedes command 0 (its answer is not command 0's).
@@ -223,6 +227,7 @@ class RigSlot(Slot):
         self._loop_delay = float("nan")
         self._pending_faults = list(self.faults)
         self._start_ns = 0
+        self._sent0_ns = 0  # when the run's first command (step 0) was sent
         self._origin_ns = 0  # run time 0 on the clock of the received frames
         self._step_ns = 1
         self._answer_wait_ns = 0
@@ -483,6 +488,9 @@ class RigSlot(Slot):
         self._ages.append(age)
         out[_DELAY] = self._loop_delay
         out[_ECHO] = self._fresh_step if self._fresh_step >= 0 else -1
+        if k == 0:
+            self._sent0_ns = self._tx_ns[0]
+        out[_SENT] = (self._tx_ns[k % 256] - self._sent0_ns) / NS if ok else math.nan
         self._update_counts()
         self._judge(k, (t_ns + step_ns) / NS)
 

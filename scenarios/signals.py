@@ -83,6 +83,7 @@ RIG_COLUMNS: Final = MappingProxyType(
         "plant.watchdog_trips": COUNT,
         "plant.rig_faults_seen": COUNT,
         "plant.echo_step": COUNT,
+        "plant.command_sent": DURATION,
     }
 )
 

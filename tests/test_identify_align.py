@@ -7,6 +7,7 @@ The truth is the construction of each log, or a second simulation of the plant F
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import can
@@ -24,6 +25,7 @@ from smartbrake.hil.identify_align import by_command
 from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.messages import RigMessage, RigSetpoint, ValveCommand
+from smartbrake.master.slot import ParameterValue
 
 HEADER = ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa],plant.p_o [Pa],"
           "plant.loop_delay [s],plant.echo_step [1]")
@@ -90,23 +92,29 @@ def test_a_lockstep_csv_is_after_period_and_a_statement_against_it_is_one_line_e
         read_log(simulated, sampled="after-period")
 
 
-def emulator_blf(plant: Path, path: Path, n: int, phase_ns: int) -> Path:
+def emulator_blf(plant: Path, path: Path, arrivals: Sequence[int], volts: Sequence[float],
+                 plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None) -> Path:
     """The CAN log of a real-time run against the emulator answering on arrival, on a fake
-    clock: command k arrives ``phase_ns`` after k ms (the voltage a random staircase), the
-    emulator's frames as it sent them."""
-    rng = np.random.default_rng(5)
+    clock: command k (``volts[k]``) arrives at ``arrivals[k]`` ns, every frame is logged at
+    its fake-clock time, the emulator's as it sent them."""
     master, clock = Codec(), FakeClock()
-    volts = np.repeat(rng.uniform(7.2, 10.0, n // 20 + 1), 20)[:n]
-    commands = [(k * MS + phase_ns, master.encode(ValveCommand(float(v), True, k % 256))) for k, v in enumerate(volts)]
+    commands = [(t, master.encode(ValveCommand(float(v), True, k % 256)))
+                for k, (t, v) in enumerate(zip(arrivals, volts, strict=True))]
     bus = ScriptedBus(clock, list(commands))
     end = commands[-1][0] + MS // 2
-    rig = RigEmulator(plant, bus, watchdog=1.0, clock=clock, should_stop=lambda: clock.now > end)
+    rig = RigEmulator(plant, bus, watchdog=1.0, clock=clock, should_stop=lambda: clock.now > end,
+                      plant_parameters=plant_parameters, noise_seed=noise_seed)
     assert rig.run() == "stopped"
     frames: list[tuple[float, int, RigMessage | can.Message, bool]] = [
         (t, 0, master.encode(RigSetpoint(0.0, True)), False) for t, _ in commands[::10]]
     frames += [(t, 1, msg, False) for t, msg in commands] + [(t, 2, msg, True) for t, msg in bus.sent]
     frames.sort(key=lambda f: (f[0], f[1]))
-    return blf_of(path, [(msg, rx) for _, _, msg, rx in frames])
+    return blf_of(path, [(msg, rx) for _, _, msg, rx in frames], [t / 1e9 for t, _, _, _ in frames])
+
+
+def staircase(rng: np.random.Generator, n: int, every: int) -> np.ndarray:
+    """``n`` valve voltages (V), a random level in 7.2-10 V every ``every`` commands."""
+    return np.repeat(rng.uniform(7.2, 10.0, n // every + 1), every)[:n]
 
 
 def test_answer_on_arrival_is_the_plant_at_the_commands_own_row(fmu_build, tmp_path: Path) -> None:
@@ -115,11 +123,13 @@ def test_answer_on_arrival_is_the_plant_at_the_commands_own_row(fmu_build, tmp_p
     sample (the DBC's 25 Pa), and the other statement is a whole period off."""
     plant = fmu_build("HydraulicBrake")
     n = 400
-    log = read_log(emulator_blf(plant, tmp_path / "can.blf", n, 150_000), DBC_PATH, "on-arrival")
+    arrivals = [k * MS + 150_000 for k in range(n)]  # 0.15 ms after each period's start
+    log = read_log(emulator_blf(plant, tmp_path / "can.blf", arrivals, staircase(np.random.default_rng(5), n, 20)),
+                   DBC_PATH, "on-arrival")
     assert log.feedback_shift == 0 and len(log.t) == n
     model = PlantModel(log, plant)
     try:
-        p_c, p_o = model.simulate({}, n)
+        p_c, p_o = model.feedback({}, n)
     finally:
         model.close()
     np.testing.assert_allclose(log.p_c, p_c, rtol=0, atol=12.5 + 1e-6)
