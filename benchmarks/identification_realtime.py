@@ -7,22 +7,21 @@ runs paced by the wall clock (13 s each) on the hidden plant of that seed with t
 sensor noise, and :func:`smartbrake.hil.identify.identify` fits its ``timeseries.csv`` and
 its ``can.blf`` (through ``hil/brake_rig.dbc``), each with ``--sampled`` stated for the mode
 (``on-arrival``, ``after-period``): the one alignment rule of
-:mod:`smartbrake.hil.identify_align`. A line per fit gives the largest relative error
-over the identifiable parameters (goal 3 %) and the dead-time errors (goal 1 ms); the
-last line counts the fits that meet both. The data-age and loop-delay bounds are set to
-1 s, and the emulator's watchdog too, so that a stall of the shared machine does not
-abort a run; each line gives the run's timing: the median loop delay, the longest
-master lateness and the share of rows whose answer came after the master's wait. Timing varies from run to
-run: these are measurements, never a test's verdict.
+:mod:`smartbrake.hil.identify_align`. Each log is fitted by both rules of holding the
+commands: ``sent``, each command held from its real send time to the next one's (the BLF's
+frame times, the CSV's ``plant.command_sent``: :mod:`smartbrake.hil.identify_time`), and
+``period``, each held exactly one period (the rule before, which a stalling master breaks).
+A line per fit gives the largest relative error over the identifiable parameters (goal
+3 %), the dead-time errors (goal 1 ms) and the residual RMS of p_c over the noise; the
+last lines give, per rule, the fits that meet both goals and the worst errors. The
+data-age and loop-delay bounds are set to 1 s, and the emulator's watchdog too, and the
+excitation's 10-ms data-age check is left out, so that a stall of the shared machine does
+not abort a run; each line gives the run's timing: the median loop delay, the longest
+master lateness, the share of rows whose answer came after the master's wait, and the
+share of commands held longer than 1.5 periods. Timing varies from run to run: these are
+measurements, never a test's verdict; the machine's load is printed at the start and end.
 
-Measured on the shared 2-core VM (4 engineers' jobs running): plants 2 and 3 met both goals
-in both modes from the CSV and the BLF (8/8: worst 2.87 %, k_po; dead times within 0.55 ms;
-in ``schedule`` mode 97.9 % of plant 3's rows hold the answer to the command before, which
-the echo puts right). Other runs of plants 1, 3 and 7 missed: k_po 3.2-10.6 % off, dead times up to 1.38 ms
-off (within 1 ms in 3 of those 5 runs), residual RMS about 1.4x the noise. That part
-varies from run to run with the machine's load, and the alignment does not cause it: the
-fit takes the commands as held for exactly one period each, which a stalled master does
-not do. The CSV and the BLF fits always agree to within 0.1 % and 0.04 ms.
+FIGURES
 
     .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~3 min)
     .venv/bin/python benchmarks/identification_realtime.py --seeds 1 2 3 # plants 1-3
@@ -49,6 +48,8 @@ from smartbrake.hil.identify import identify
 from smartbrake.hil.identify_log import read_log
 
 DBC = Path(__file__).resolve().parents[1] / "hil" / "brake_rig.dbc"
+#: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
+AGE_CHECK = 'name = "data age within 10 periods"'
 #: What each answer mode of the emulator samples, as ``smartbrake identify --sampled`` states it.
 SAMPLED = {"command": "on-arrival", "schedule": "after-period"}
 
@@ -61,12 +62,19 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
            f'answer = "{answer}"\nmax_feedback_age = "1 s"\nmax_loop_delay = "1 s"\nwatchdog = "1 s"\n'
            f"noise_seed = {seed}\nhidden_plant = {seed}\n\n")
     path = folder / f"excitation_{seed}_{answer}.toml"
-    path.write_text(text.replace(block, rig))
+    # the data-age check (10 ms) fails a run that a stall of the loaded machine delays: this
+    # benchmark measures the fit of such runs, not the link, as the bounds of 1 s above say
+    head, *checks = text.replace(block, rig).split("\n[[checks]]\n")
+    kept = [c for c in checks if AGE_CHECK not in c]
+    assert len(kept) == len(checks) - 1, f"no check {AGE_CHECK} in {EXCITATION}"
+    path.write_text("\n[[checks]]\n".join([head, *kept]))
     out = folder / f"run_{seed}_{answer}"
-    with contextlib.redirect_stdout(io.StringIO()):
+    said = io.StringIO()
+    with contextlib.redirect_stdout(said):
         code = cli_main(["run", str(path), "-o", str(out)])
     if code != 0:
-        raise SystemExit(f"the real-time excitation run of plant {seed} ({answer}) failed (exit {code})")
+        why = " / ".join(line.strip() for line in said.getvalue().splitlines()[-3:])
+        raise SystemExit(f"the real-time excitation run of plant {seed} ({answer}) failed (exit {code}): {why}")
     return next(out.glob("*/timeseries.csv")).parent
 
 
