@@ -2,7 +2,9 @@
 
 Model: the plant FMU itself (HydraulicBrake in Co-Simulation, one instance kept loaded and
 stepped by the master's C loop, about 3 ms per 13 s of log), driven by the logged valve
-command and shaft speed. Output error in p_c and p_o, each divided by its noise level,
+command and shaft speed, on the log's rows (each command held one period) or, for a
+real-time log with its send times, on the real time axis
+(:mod:`smartbrake.hil.identify_time`). Output error in p_c and p_o, each divided by its noise level,
 minimised by :func:`scipy.optimize.least_squares` (trust region, bounds):
 
 1. the dead time on a grid (0-60 ms, one value for rising and falling), the rest at the

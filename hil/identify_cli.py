@@ -150,7 +150,9 @@ def identify_main(argv: list[str]) -> int:
         return 2
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
-    print(f"{PROG}: {len(log.t)} samples, {log.duration:g} s from {log.source}", file=sys.stderr)
+    held = ("each command held one period" if log.sent is None else
+            f"each command held from its send time to the next ({log.sent[-1]:g} s of real time)")
+    print(f"{PROG}: {len(log.t)} samples, {log.duration:g} s from {log.source}; {held}", file=sys.stderr)
     fit = identify(log, ns.fmu, progress=lambda text: print(text, file=sys.stderr, flush=True))
     for name, reason in fit.unidentified.items():
         print(f"{PROG}: warning: {name} not identifiable: {reason}", file=sys.stderr)

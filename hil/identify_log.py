@@ -242,4 +242,8 @@ def send_times(sent: np.ndarray, u_v: np.ndarray, step: float, path: Path) -> tu
     for i in np.flatnonzero(~np.isfinite(times)):
         u[i] = u[i - 1]
     times = np.interp(np.arange(len(times)), np.flatnonzero(np.isfinite(times)), times[np.isfinite(times)])
+    span, paced = times[-1] - times[0], (len(times) - 1) * step
+    if not span >= 0.5 * paced:  # a paced master sends command k no earlier than k periods after the first
+        raise InputError(f"{path}: the {len(times)} commands' send times ({SENT}) span {span:g} s, not the "
+                         f"{paced:g} s of their periods at least: not the times they were sent at")
     return times - times[0], u

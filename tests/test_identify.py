@@ -174,12 +174,12 @@ def test_the_schemas_mode2_names_are_the_designs() -> None:
 def blf_of(path: Path, frames: list[tuple[RigMessage | can.Message, bool]], times: Sequence[float] | None = None
            ) -> Path:
     """A CAN log of ``frames`` (a message and whether it was received), E2E-protected as on the bus,
-    at ``times`` (s; default 0.1 ms apart)."""
+    at ``times`` (s; default 1 ms apart)."""
     master, rig = Codec(), Codec()
     writer = can.BLFWriter(str(path))
     for k, (value, rx) in enumerate(frames):
         frame = value if isinstance(value, can.Message) else (rig if rx else master).encode(value)
-        frame.timestamp, frame.is_rx = 1.0 + (1e-4 * k if times is None else times[k]), rx
+        frame.timestamp, frame.is_rx = 1.0 + (1e-3 * k if times is None else times[k]), rx
         writer.on_message_received(frame)
     writer.stop()
     return path

@@ -127,6 +127,7 @@ def test_a_realtime_csv_gives_the_send_times_and_a_failed_send_holds_the_command
     assert list(log.u_v[:5]) == pytest.approx([0.0, 1.0, 2.0, 2.0, 4.0])  # row 3's command never went out: row 2's held
     lockstep = read_log(rig_csv(tmp_path / "lockstep.csv", [1e-3 * k for k in range(205)], delay=1e-3))
     assert lockstep.feedback_shift == 1 and lockstep.sent is None  # lock-step: one period each, as before
-    nothing = rig_csv(tmp_path / "none.csv", ["nan"] * 205)
     with pytest.raises(InputError, match="holds no send time"):
-        read_log(nothing)
+        read_log(rig_csv(tmp_path / "none.csv", ["nan"] * 205))
+    with pytest.raises(InputError, match=r"span 0 s, not the 0.204 s of their periods"):
+        read_log(rig_csv(tmp_path / "zeros.csv", [0.0] * 205))  # a log without real times
