@@ -21,10 +21,16 @@ master lateness, the share of rows whose answer came after the master's wait, an
 share of commands held longer than 1.5 periods. Timing varies from run to run: these are
 measurements, never a test's verdict; the machine's load is printed at the start and end.
 
-FIGURES
+Measured with ``--seeds 2 3`` on the shared 2-core VM (load 6.5 at the start, 8.7 at the end;
+other engineers' tests and benchmarks running), 1-1.3 % of the commands held longer than 1.5
+periods: rule ``sent`` 8/8 fits within both goals (worst parameter 0.94 %, k_po; dead times
+within 0.27 ms; residual 1.00-1.19x the noise); rule ``period`` 2/8 (worst 10.57 %, k_po;
+dead times up to 1.43 ms off; residual up to 1.92x the noise), on the same logs. Under
+``sent`` the worst errors of a run's CSV and BLF fits are within 0.33 points and 0.13 ms of
+each other.
 
-    .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~3 min)
-    .venv/bin/python benchmarks/identification_realtime.py --seeds 1 2 3 # plants 1-3
+    .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~8 min)
+    .venv/bin/python benchmarks/identification_realtime.py --seeds 2 3   # plants 2 and 3 (~17 min)
 """
 
 from __future__ import annotations
@@ -42,12 +48,13 @@ from pathlib import Path
 import numpy as np
 from identification import DEAD_TIMES, DEFAULTS, EXCITATION, RELATIVE
 
+from smartbrake.arguments import WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import identify
 from smartbrake.hil.identify_log import read_log
+from smartbrake.hil.make_dbc import DBC_PATH
 
-DBC = Path(__file__).resolve().parents[1] / "hil" / "brake_rig.dbc"
 #: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
 AGE_CHECK = 'name = "data age within 10 periods"'
 #: What each answer mode of the emulator samples, as ``smartbrake identify --sampled`` states it.
@@ -84,7 +91,7 @@ RULES = ("sent", "period")
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
+    p.add_argument("--seeds", type=WholeNumber("a seed", 0), nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
     a = p.parse_args(argv)
     seeds = a.seeds
     ok = dict.fromkeys(RULES, 0)
@@ -109,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                 csv = run / "timeseries.csv"
                 delay, lateness, late_rows = timing(csv)
                 for kind, log in (("csv", read_log(csv, None, sampled)),
-                                  ("blf", read_log(run / "can.blf", DBC, sampled))):
+                                  ("blf", read_log(run / "can.blf", DBC_PATH, sampled))):
                     total += 1
                     held = float(np.mean(np.diff(log.sent) > 1.5 * log.step)) if log.sent is not None else math.nan
                     for rule in RULES:
