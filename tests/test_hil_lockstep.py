@@ -127,6 +127,8 @@ def test_virtual_lockstep_reproduces_the_plant_fmu_loop(fmus, fmu_loop: Result, 
     assert result["plant.feedback_age"][0] == 0.0
     np.testing.assert_allclose(result["plant.feedback_age"][1:], STEP, rtol=0, atol=1e-12)
     np.testing.assert_allclose(result["plant.loop_delay"][1:], STEP, rtol=0, atol=1e-12)
+    # command k went out at its step's start (simulated time): row k + 1 holds it, from the first
+    np.testing.assert_allclose(result["plant.command_sent"][1:], STEP * np.arange(n), rtol=0, atol=1e-12)
     assert health["late_frames"] == health["send_errors"] == health["stale_answers"] == 0
     # the measured shaft speed (RigStatus, from the first status after the set point) is the set point
     assert np.all(result["plant.shaft_speed"][1:] == pytest.approx(SPEED, abs=1e-9))

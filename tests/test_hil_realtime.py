@@ -191,6 +191,10 @@ def test_realtime_blf_and_csv_give_identify_the_same_rows(fmus, tmp_path: Path) 
     n = len(from_blf.t)
     assert n >= 290 and len(from_csv.t) >= n + 1  # rows after the last answer are cut: a few at most
     assert np.array_equal(from_blf.u_v, from_csv.u_v[1:n + 1])  # both as the rig received it (DBC-quantized)
+    # both hold when each command went out (the fit holds each until the next): the CSV on the
+    # monotonic clock, which never goes back, the BLF at each frame's time
+    assert from_csv.sent is not None and from_blf.sent is not None and len(from_blf.sent) == n
+    assert np.all(np.diff(from_csv.sent) >= 0)
     # an answer the master took in (the CSV's echoes) is on the same row in both; a command whose
     # answer came only after the master had moved on holds the row before's in the CSV, while the
     # BLF, which holds every frame, has that late answer: how many there are is the machine's timing
