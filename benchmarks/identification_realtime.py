@@ -27,7 +27,9 @@ periods: rule ``sent`` 8/8 fits within both goals (worst parameter 0.94 %, k_po;
 within 0.27 ms; residual 1.00-1.19x the noise); rule ``period`` 2/8 (worst 10.57 %, k_po;
 dead times up to 1.43 ms off; residual up to 1.92x the noise), on the same logs. Under
 ``sent`` the worst errors of a run's CSV and BLF fits are within 0.33 points and 0.13 ms of
-each other.
+each other. With ``--seeds 1 7`` (load 7.6, then 6.2; 1.0-1.5 % of the commands held longer
+than 1.5 periods) both rules met both goals, 8/8 each: ``sent`` worst 0.81 % and 0.19 ms,
+residual 1.00-1.05x the noise; ``period`` worst 2.91 % and 0.52 ms, residual 1.11-1.58x.
 
     .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~8 min)
     .venv/bin/python benchmarks/identification_realtime.py --seeds 2 3   # plants 2 and 3 (~17 min)
