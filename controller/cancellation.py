@@ -113,8 +113,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
-8. **Online identification of the loop's response** (``adapt_id_*``; off by default,
-   ``adapt_id_dwell = 0``: per-tick Newton steps with the design's ``kappa``). The guard keeps a
+8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
+   2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
+   --adaptive`` at once; ``adapt_id_dwell = 0`` is the per-tick Newton step with the design's
+   ``kappa``, which is exact where the design fits, 0.999 where it does not). The guard keeps a
    design that does not fit the plant from doing harm, but then it cancels nothing: the paper
    design on the rig-fit plant at 400 rpm is 0.999 x mode 1's residual, because there the
    loop's ``kappa`` is about 160 degrees from the design's. The residual phasor is affine in
@@ -128,15 +130,21 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    mode 1 and measures it. ``x`` then steps from the best point to ``x - E / kappa``; a step
    that does not improve on the best halves the next one, and after :data:`ID_FAILS` such
    steps ``x`` stays at the best point (mode 1 if nothing was better), as it does once the
-   best window is below ``adapt_id_e_ok``. A window whose cancellation the valve limited more
+   best window is below ``adapt_id_e_ok``. The best point measured again and found better
+   gives back one of those halvings, not all: a re-measurement is no step (with all of them
+   back, ``x`` left the best point again and again on a secant taken near convergence, and
+   the rig-fit design at 400 rpm wandered at 0.10 x mode 1 instead of settling at 0.07). A window whose cancellation the valve limited more
    than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known
    (no windup: the k_dc x 0.7 corners), goes halfway back to the best point, or to it at once
    when it was worse than :data:`ID_MARGIN` ``|E0|``. A move of the operating point by
    ``guard_rearm`` starts afresh (``kappa`` kept unless the w2 frequency moved by more than
-   :data:`ID_MOVED`). With the identification the guard's saturation trip (7) is off: the
+   :data:`ID_MOVED`); with ``kappa`` kept the start is warm: the first point is the ``c`` of
+   before and the fundamental's first step from it a cautious one, :data:`ID_FAILS` - 1
+   halvings (a full step on the old secant overshot: the rig-fit reference step 0.7 -> 0.5 MPa
+   settled in 1.35 s, with this 0.35 s). With the identification the guard's saturation trip (7) is off: the
    comparison with the measured mode-1 level is the guard. Measured
    (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
-   plant at 400 rpm from 0.999 to 0.15 x mode 1, a design that fits nothing (the rig-fit
+   plant at 400 rpm from 0.999 to 0.11 x mode 1, a design that fits nothing (the rig-fit
    design on the paper's plant at 400 rpm: 2.2 x mode 1 with ``c = 1``) 0.003.
 
    Why windows and not the standard alternatives, tried here before: an LMS/RLS estimate of
@@ -221,14 +229,14 @@ DEFAULT_GUARD_FADE_IN = 1.0
 #: Relative change of the w2 frequency or the reference that re-arms a tripped guard.
 DEFAULT_GUARD_REARM = 0.1
 #: Harmonics of the w2 frequency cancelled (module docstring, 9; at most MAX_HARMONICS).
-DEFAULT_ADAPT_HARMONICS = 1
+DEFAULT_ADAPT_HARMONICS = 2
 #: Fixed in the C FMU (model.h MAX_HARM).
 MAX_HARMONICS = 3
 #: The identification of the loop's response (module docstring, 8): the shortest measuring
 #: window (s; whole w2 periods; 0: none, the design's kappa with per-tick Newton steps), and the
 #: mean residual phasor (relative to the w2 amplitude) at which a harmonic is left alone.
-DEFAULT_ADAPT_ID_DWELL = 0.0
-DEFAULT_ADAPT_ID_E_OK = 0.05
+DEFAULT_ADAPT_ID_DWELL = 0.15
+DEFAULT_ADAPT_ID_E_OK = 0.01
 #: model.c's constants of the identification: a window settles ID_SETTLE tracking-filter time
 #: constants before it measures; a point with |E| above ID_MARGIN |E0| + adapt_id_e_ok is worse
 #: than mode 1; after ID_FAILS such steps in a row x stays at the best point; a move of the w2
