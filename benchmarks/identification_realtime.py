@@ -7,32 +7,42 @@ runs paced by the wall clock (13 s each) on the hidden plant of that seed with t
 sensor noise, and :func:`smartbrake.hil.identify.identify` fits its ``timeseries.csv`` and
 its ``can.blf`` (through ``hil/brake_rig.dbc``), each with ``--sampled`` stated for the mode
 (``on-arrival``, ``after-period``): the one alignment rule of
-:mod:`smartbrake.hil.identify_align`. A line per fit gives the largest relative error
-over the identifiable parameters (goal 3 %) and the dead-time errors (goal 1 ms); the
-last line counts the fits that meet both. The data-age and loop-delay bounds are set to
-1 s, and the emulator's watchdog too, so that a stall of the shared machine does not
-abort a run; each line gives the run's timing: the median loop delay, the longest
-master lateness and the share of rows whose answer came after the master's wait. Timing varies from run to
-run: these are measurements, never a test's verdict.
+:mod:`smartbrake.hil.identify_align`. Each log is fitted by both rules of holding the
+commands: ``sent``, each command held from its real send time to the next one's (the BLF's
+frame times, the CSV's ``plant.command_sent``: :mod:`smartbrake.hil.identify_time`), and
+``period``, each held exactly one period (the rule before, which a stalling master breaks).
+A line per fit gives the largest relative error over the identifiable parameters (goal
+3 %), the dead-time errors (goal 1 ms) and the residual RMS of p_c over the noise; the
+last lines give, per rule, the fits that meet both goals and the worst errors. The
+data-age and loop-delay bounds are set to 1 s, and the emulator's watchdog too, and the
+excitation's 10-ms data-age check is left out, so that a stall of the shared machine does
+not abort a run; each line gives the run's timing: the median loop delay, the longest
+master lateness, the share of rows whose answer came after the master's wait, and the
+share of commands held longer than 1.5 periods. Timing varies from run to run: these are
+measurements, never a test's verdict; the machine's load is printed at the start and end.
 
-Measured on the shared 2-core VM (4 engineers' jobs running): plants 2 and 3 met both goals
-in both modes from the CSV and the BLF (8/8: worst 2.87 %, k_po; dead times within 0.55 ms;
-in ``schedule`` mode 97.9 % of plant 3's rows hold the answer to the command before, which
-the echo puts right). Other runs of plants 1, 3 and 7 missed: k_po 3.2-10.6 % off, dead times up to 1.38 ms
-off (within 1 ms in 3 of those 5 runs), residual RMS about 1.4x the noise. That part
-varies from run to run with the machine's load, and the alignment does not cause it: the
-fit takes the commands as held for exactly one period each, which a stalled master does
-not do. The CSV and the BLF fits always agree to within 0.1 % and 0.04 ms.
+Measured with ``--seeds 2 3`` on the shared 2-core VM (load 6.5 at the start, 8.7 at the end;
+other engineers' tests and benchmarks running), 1-1.3 % of the commands held longer than 1.5
+periods: rule ``sent`` 8/8 fits within both goals (worst parameter 0.94 %, k_po; dead times
+within 0.27 ms; residual 1.00-1.19x the noise); rule ``period`` 2/8 (worst 10.57 %, k_po;
+dead times up to 1.43 ms off; residual up to 1.92x the noise), on the same logs. Under
+``sent`` the worst errors of a run's CSV and BLF fits are within 0.33 points and 0.13 ms of
+each other. With ``--seeds 1 7`` (load 7.6, then 6.2; 1.0-1.5 % of the commands held longer
+than 1.5 periods) both rules met both goals, 8/8 each: ``sent`` worst 0.81 % and 0.19 ms,
+residual 1.00-1.05x the noise; ``period`` worst 2.91 % and 0.52 ms, residual 1.11-1.58x.
 
-    .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~3 min)
-    .venv/bin/python benchmarks/identification_realtime.py --seeds 1 2 3 # plants 1-3
+    .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~8 min)
+    .venv/bin/python benchmarks/identification_realtime.py --seeds 2 3   # plants 2 and 3 (~17 min)
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
+import math
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -47,6 +57,8 @@ from smartbrake.hil.identify import identify
 from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
 
+#: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
+AGE_CHECK = 'name = "data age within 10 periods"'
 #: What each answer mode of the emulator samples, as ``smartbrake identify --sampled`` states it.
 SAMPLED = {"command": "on-arrival", "schedule": "after-period"}
 
@@ -59,13 +71,24 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
            f'answer = "{answer}"\nmax_feedback_age = "1 s"\nmax_loop_delay = "1 s"\nwatchdog = "1 s"\n'
            f"noise_seed = {seed}\nhidden_plant = {seed}\n\n")
     path = folder / f"excitation_{seed}_{answer}.toml"
-    path.write_text(text.replace(block, rig))
+    # the data-age check (10 ms) fails a run that a stall of the loaded machine delays: this
+    # benchmark measures the fit of such runs, not the link, as the bounds of 1 s above say
+    head, *checks = text.replace(block, rig).split("\n[[checks]]\n")
+    kept = [c for c in checks if AGE_CHECK not in c]
+    assert len(kept) == len(checks) - 1, f"no check {AGE_CHECK} in {EXCITATION}"
+    path.write_text("\n[[checks]]\n".join([head, *kept]))
     out = folder / f"run_{seed}_{answer}"
-    with contextlib.redirect_stdout(io.StringIO()):
+    said = io.StringIO()
+    with contextlib.redirect_stdout(said):
         code = cli_main(["run", str(path), "-o", str(out)])
     if code != 0:
-        raise SystemExit(f"the real-time excitation run of plant {seed} ({answer}) failed (exit {code})")
+        why = " / ".join(line.strip() for line in said.getvalue().splitlines()[-3:])
+        raise SystemExit(f"the real-time excitation run of plant {seed} ({answer}) failed (exit {code}): {why}")
     return next(out.glob("*/timeseries.csv")).parent
+
+
+#: The two rules the fit can hold each command by: its real send times, or one period each (the rule before).
+RULES = ("sent", "period")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,9 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=WholeNumber("a seed", 0), nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
     a = p.parse_args(argv)
     seeds = a.seeds
-    ok = total = 0
-    print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'worst rel. error':>26} "
-          f"{'dead time err (ms)':>20} {'loop delay':>11} {'max late':>9} {'late rows':>9}", flush=True)
+    ok = dict.fromkeys(RULES, 0)
+    worst_rel = dict.fromkeys(RULES, 0.0)
+    worst_dead = dict.fromkeys(RULES, 0.0)
+    total = 0
+    print(f"machine load (1-min average) at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores", flush=True)
+    print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'rule':>6} {'worst rel. error':>26} "
+          f"{'dead time err (ms)':>20} {'res/noise':>9} {'loop delay':>11} {'max late':>9} {'late rows':>9} "
+          f"{'held > 1.5 periods':>18}", flush=True)
     with tempfile.TemporaryDirectory(prefix="identification-rt-") as tmp:
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
@@ -88,20 +116,31 @@ def main(argv: list[str] | None = None) -> int:
                     total += 2
                     continue
                 csv = run / "timeseries.csv"
+                delay, lateness, late_rows = timing(csv)
                 for kind, log in (("csv", read_log(csv, None, sampled)),
                                   ("blf", read_log(run / "can.blf", DBC_PATH, sampled))):
-                    fit = identify(log)
-                    rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
-                    dead = {n: fit.values[n] - float(truth[n]) for n in DEAD_TIMES}
-                    worst = max(rel, key=lambda n: rel[n])
-                    good = rel[worst] <= 0.03 and max(map(abs, dead.values())) <= 1e-3
-                    ok, total = ok + good, total + 1
-                    delay, lateness, late_rows = timing(csv)
-                    print(f"{seed:5d} {answer:>8} {kind:>4} {sampled:>12} {worst:>17} {100 * rel[worst]:7.3f} % "
-                          f"{1e3 * dead['dead_time']:+9.3f} {1e3 * dead['dead_time_fall']:+9.3f} "
-                          f"{1e3 * delay:8.3f} ms {1e3 * lateness:6.1f} ms {100 * late_rows:7.1f} %", flush=True)
-    print(f"real-time fits within 3 % and dead times within 1 ms of the truth: {ok}/{total}")
-    return 0 if ok == total else 1
+                    total += 1
+                    held = float(np.mean(np.diff(log.sent) > 1.5 * log.step)) if log.sent is not None else math.nan
+                    for rule in RULES:
+                        fit = identify(log if rule == "sent" else dataclasses.replace(log, sent=None))
+                        rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
+                        dead = {n: fit.values[n] - float(truth[n]) for n in DEAD_TIMES}
+                        worst = max(rel, key=lambda n: rel[n])
+                        dead_err = max(map(abs, dead.values()))
+                        ok[rule] += rel[worst] <= 0.03 and dead_err <= 1e-3
+                        worst_rel[rule] = max(worst_rel[rule], rel[worst])
+                        worst_dead[rule] = max(worst_dead[rule], dead_err)
+                        print(f"{seed:5d} {answer:>8} {kind:>4} {sampled:>12} {rule:>6} {worst:>17} "
+                              f"{100 * rel[worst]:7.3f} % {1e3 * dead['dead_time']:+9.3f} "
+                              f"{1e3 * dead['dead_time_fall']:+9.3f} {fit.rms['p_c'] / fit.noise['p_c']:9.2f} "
+                              f"{1e3 * delay:8.3f} ms {1e3 * lateness:6.1f} ms {100 * late_rows:7.1f} % "
+                              f"{100 * held:16.2f} %", flush=True)
+    print(f"machine load (1-min average) at the end: {os.getloadavg()[0]:.1f}")
+    for rule in RULES:
+        print(f"rule {rule!r}: fits within 3 % and dead times within 1 ms of the truth: {ok[rule]}/{total}; "
+              f"worst parameter error {100 * worst_rel[rule]:.2f} %, worst dead-time error "
+              f"{1e3 * worst_dead[rule]:.2f} ms")
+    return 0 if ok["sent"] == total else 1
 
 
 def timing(csv: Path) -> tuple[float, float, float]:
