@@ -41,23 +41,27 @@ import contextlib
 import csv
 import io
 import json
+import math
 import multiprocessing
-import re
 import shutil
 import sys
 import tempfile
+import tomllib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
 
 import smartbrake.scenarios
 from smartbrake.arguments import Parser, WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.parameter_sets import parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios import metrics
 
@@ -82,6 +86,8 @@ PAPER_DURATION, PAPER_WINDOW = 6.0, 1.0
 LOOSE_BOUND = "10 MPa"
 #: The quantities the first check of each template measures.
 TRACKING_RMS, RESIDUAL = "tracking RMS", "residual p-p at 400 rpm"
+#: The tracking template's check that a held step does not hide a limit cycle (its value is reported).
+LIMIT_CYCLE = "no limit cycle at 0.4 MPa"
 
 
 @dataclass(frozen=True)
@@ -98,12 +104,14 @@ class Setup:
 
 @dataclass(frozen=True)
 class Outcome:
-    """One scenario run: its first check's value (SI), the names of the checks that failed, and
-    the share of that check's window the valve command sits at the design's limits (1)."""
+    """One scenario run: its first check's value (SI), the names of the checks that failed, the
+    share of that check's window the valve command sits at the design's limits (1), and the value
+    of its :data:`LIMIT_CYCLE` check (p_c peak to peak at the held step, Pa; NaN without one)."""
 
     value: float
     failed: tuple[str, ...]
     at_limits: float = 0.0
+    held: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -153,14 +161,21 @@ class Failed:
 Row = PlantResult | Failed
 
 
-def set_key(text: str, key: str, value: str | None, after: str = "") -> str:
-    """``text`` (a scenario file) with its first ``key = ...`` line after ``after`` set to
-    ``key = value`` (its comment dropped), or removed for ``None``; a template without it is an error."""
-    start = text.find(after)
-    pattern = re.compile(rf"^{re.escape(key)} = .*$\n?", re.MULTILINE)
-    if start < 0 or not pattern.search(text, start):
-        raise ValueError(f"the template has no {key!r} line" + (f" after {after!r}" if after else ""))
-    return text[:start] + pattern.sub("" if value is None else f"{key} = {value}\n", text[start:], count=1)
+def _table(data: dict[str, Any], key: str) -> dict[str, Any]:
+    """``data[key]``, a table the template must have."""
+    if not isinstance(data.get(key), dict):
+        raise ValueError(f"the template has no [{key}] table")
+    return data[key]
+
+
+def _set(table: dict[str, Any], key: str, value: Any, where: str) -> None:
+    """Set (or, for ``None``, remove) ``key`` of ``table``; a template without it is an error."""
+    if key not in table:
+        raise ValueError(f"the template has no {key!r} in {where}")
+    if value is None:
+        del table[key]
+    else:
+        table[key] = value
 
 
 def scenario_text(template: str, *, name: str, description: str, seed: int, mode: int, design: str | None,
@@ -170,33 +185,32 @@ def scenario_text(template: str, *, name: str, description: str, seed: int, mode
     ``design`` (a file beside it, or the shipped default for ``None``), ``mode``, the mode-2
     design and ``[controller.parameters]``; its first check named ``check`` with the bound
     ``bound`` and, given a ``duration``, its window the last ``window`` seconds. The template's
-    leading comment and description (about its own plant) give way to ``description``."""
-    text = re.sub(r"\A(#.*\n)+", "", template)
-    text = re.sub(r'^description = """.*?"""$', f"description = {json.dumps(description)}", text, count=1,
-                  flags=re.MULTILINE | re.DOTALL)
-    text = set_key(text, "name", json.dumps(name))
-    for key, value in (("noise_seed", str(seed)), ("hidden_plant", str(seed)), ("mode", str(mode)),
-                       ("design", None if design is None else json.dumps(design))):
-        text = set_key(text, key, value)
-    if "mode2_design = " in text or mode2_design is not None:
-        text = set_key(text, "mode2_design", None if mode2_design is None else json.dumps(mode2_design))
-    text = set_key(text, "name", json.dumps(check), after="[[checks]]")
-    text = set_key(text, "max", json.dumps(bound), after="[[checks]]")
+    description (about its own plant) gives way to ``description``; its comments are not kept."""
+    data = tomllib.loads(template)
+    _set(data, "name", name, "the scenario")
+    _set(data, "description", description, "the scenario")
+    plant, controller = _table(data, "plant"), _table(data, "controller")
+    _set(plant, "noise_seed", seed, "[plant]")
+    _set(plant, "hidden_plant", seed, "[plant]")
+    _set(controller, "mode", mode, "[controller]")
+    _set(controller, "design", design, "[controller]")
+    if "mode2_design" in controller or mode2_design is not None:
+        controller["mode2_design"] = mode2_design
+        if mode2_design is None:
+            del controller["mode2_design"]
+    checks = data.get("checks")
+    if not checks:
+        raise ValueError("the template has no [[checks]]")
+    _set(checks[0], "name", check, "its first check")
+    _set(checks[0], "max", bound, "its first check")
     if duration is not None:
-        text = set_key(text, "duration", json.dumps(f"{duration:g} s"))
-        for key, seconds in (("t_start", duration - window), ("t_end", duration)):
-            text = set_key(text, key, json.dumps(f"{seconds:g} s"), after="[[checks]]")
+        _set(data, "duration", f"{duration:g} s", "the scenario")
+        checks[0]["t_start"], checks[0]["t_end"] = f"{duration - window:g} s", f"{duration:g} s"
     if parameters:
-        if "[controller.parameters]" in text:
+        if "parameters" in controller:
             raise ValueError("the template already has [controller.parameters]")
-        table = "[controller.parameters]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in parameters.items())
-        text = text.replace("\n[inputs.", f"\n{table}\n[inputs.", 1)
-    return text
-
-
-def parameter_set_text(values: Mapping[str, float | int | bool]) -> str:
-    """A parameter-set file (TOML) of plant values, SI."""
-    return "".join(f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v)}\n" for k, v in values.items())
+        controller["parameters"] = dict(parameters)
+    return tomli_w.dumps(data)
 
 
 def cli(args: Sequence[str], log: Path) -> None:
@@ -229,8 +243,10 @@ def run_scenario(path: Path, check: str, log: Path) -> Outcome:
     if len(found) != 1:
         raise RuntimeError(f"{path.name}: no single check {check!r} in its summary")
     window = (float(found[0]["window"][0]), float(found[0]["window"][1]))
+    held = [float(c["value"]) for c in data["checks"] if c["name"] == LIMIT_CYCLE]
     return Outcome(float(found[0]["value"]), tuple(c["name"] for c in data["checks"] if not c["passed"]),
-                   valve_at_limits(summaries[0].with_name("timeseries.csv"), data["design"]["inputs"], window))
+                   valve_at_limits(summaries[0].with_name("timeseries.csv"), data["design"]["inputs"], window),
+                   held[0] if held else math.nan)
 
 
 def valve_at_limits(timeseries: Path, design: Mapping[str, float], window: tuple[float, float]) -> float:
@@ -321,7 +337,8 @@ def results(seeds: Sequence[int], folder: Path, jobs: int) -> Iterator[Row]:
 
 
 def flow_header() -> str:
-    return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} | "
+    return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} "
+            f"{'held p-p fit/true (kPa)':>23} | "
             f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} {'at limits 2/1':>13} | "
             "other failed checks")
 
@@ -332,7 +349,8 @@ def flow_row(r: Row) -> str:
     t, m = r.tracking, r.mode2
     why = "; ".join([*(f"tracking: {x}" for x in t.failed_checks()), *(f"mode 2: {x}" for x in m.failed_checks())])
     return (f"{r.seed:5d} | {t.run.value / 1e3:13.2f} / {t.reference.value / 1e3:13.2f} {t.ratio:6.3f} {t.goal:5g} "
-            f"{t.verdict():4} | {m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
+            f"{t.verdict():4} {t.run.held / 1e3:11.1f}/{t.reference.held / 1e3:<11.1f} | "
+            f"{m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
             f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} | {why}")
 
 

@@ -7,9 +7,11 @@ Usage::
 
 ``--plant`` takes a plant parameter set (a file from ``smartbrake identify``, or a named
 set such as ``rig-fit``): the paper's controller is designed for its k_pc, k_po, k_dc,
-u_zero and w2 order, and the loop-aware mode-2 schedule for its valve and dead time (a
-scenario applies it with ``[controller] mode2_design = "FIT.toml"`` beside
-``design = "FILE"``).
+u_zero and w2 order, tuned (unless ``--poles`` is given) so that the loop with the set's dead
+times and valve has the modulus margin of :mod:`~smartbrake.controller.loop_margin` (the
+design file's ``inputs.tuning`` says which tuning and why), and the loop-aware mode-2
+schedule for its valve and dead time (a scenario applies it with
+``[controller] mode2_design = "FIT.toml"`` beside ``design = "FILE"``).
 
 Values with a unit are read as in a scenario file: a bare number in SI (1/s, Pa/V, s,
 rad/s) or a number with a unit (``--k-dc "0.35 MPa/V"``, ``--design-speed "200 rpm"``).
@@ -31,6 +33,7 @@ from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE_PER_VOLT, RATE, f
 
 from .cancellation import design_mode2
 from .design import DEFAULT_ESTIMATOR_POLES, design
+from .loop_margin import robust_tuning
 from .plant_file import design_keywords, loop_plant, plant_parameters
 
 PROG = "smartbrake design"
@@ -129,6 +132,8 @@ def design_command(args: list[str]) -> int:
             # design() takes the paper's MPa/V
             "k_dc": (K_DC if ns.k_dc is None else ns.k_dc) * 1e-6, "w2_order": 1.0 if ns.w2_order is None else ns.w2_order}
         d = design(Ts=ns.ts, design_speed=ns.design_speed, estimator_poles=ns.poles, **keywords)
+        if ns.plant is not None and ns.poles is None:
+            d = robust_tuning(d.inputs, plant).design
         mode2 = design_mode2(d, loop_plant=loop_plant(plant)) if ns.plant is not None else None
     except InputError as exc:
         message = str(exc)
@@ -149,6 +154,8 @@ def design_command(args: list[str]) -> int:
         valve = f"valve omega {lp.valve.omega:.4g} rad/s, zeta {lp.valve.zeta:.3g}" if lp.valve else "first-order valve"
         print(f"  for the plant {ns.plant}: k_pc {inputs.k_pc:.4g} 1/s, k_po {inputs.k_po:.4g} 1/s, "
               f"k_dc {inputs.k_dc:.4g} MPa/V, u_zero {inputs.u_zero:.4g} V, w2 order {inputs.w2_order:.4g}")
+        if inputs.tuning:
+            print(f"  tuning: {inputs.tuning}")
         print(f"  mode 2: loop-aware for {valve}, dead time {lp.dead_time * 1e3:.3g} ms "
               f"({len(mode2.omega)} schedule points); a scenario applies it with "
               f'design = "{ns.output}" and mode2_design = "{ns.plant}"')

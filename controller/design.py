@@ -122,10 +122,15 @@ class DesignInputs:
     u_zero: float = U_ZERO
     u_v_min: float = U_ZERO
     u_v_max: float = 10.0
+    #: What chose ``R`` and the poles when not the paper's defaults by hand (``design --plant``:
+    #: :mod:`~smartbrake.controller.loop_margin`); empty for a design made from the arguments.
+    tuning: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``inputs`` object of the design file (poles as ``[re, im]`` pairs)."""
+        """The ``inputs`` object of the design file (poles as ``[re, im]`` pairs; ``tuning`` when set)."""
         d = asdict(self)
+        if not self.tuning:
+            del d["tuning"]
         d["estimator_poles"] = [[float(p.real), float(p.imag)] for p in self.estimator_poles]
         d["Q"] = [[float(v) for v in row] for row in self.Q]
         return d
@@ -327,6 +332,7 @@ def _validated_inputs(inputs: DesignInputs) -> DesignInputs:
         u_zero=float(inputs.u_zero),
         u_v_min=float(inputs.u_v_min),
         u_v_max=float(inputs.u_v_max),
+        tuning=str(inputs.tuning),
     )
 
 

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.parameter_sets import parameter_set_text
 from smartbrake.fmu_src.plant_defaults import DEAD_TIME, K_DC, U_ZERO
 from smartbrake.tempdirs import TempFolder
 
@@ -159,13 +160,6 @@ def report(rig: Rig, params: Mapping[str, float | int | bool]) -> str:
     return "\n".join(lines)
 
 
-def toml_table(params: Mapping[str, float | int | bool]) -> str:
-    out = ["[rig-fit]"]
-    for k, v in params.items():
-        out.append(f"{k} = {str(v).lower() if isinstance(v, bool) else v}")
-    return "\n".join(out)
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
@@ -173,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     rig = Rig(a.fmu or fmu_cache.fmu(fmu_cache.PLANT))
     params = fit(rig)
     print(report(rig, params))
-    print(toml_table(params))
+    print(parameter_set_text(params, "rig-fit"), end="")
     return 0
 
 

@@ -9,7 +9,10 @@ residuals). Wherever a set's name is taken, such a file's path is taken too.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
+
+import tomli_w
 
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.vartable import SRC, ParameterValue
@@ -39,6 +42,13 @@ def _checked(values: dict[str, object], where: str) -> dict[str, ParameterValue]
         if not isinstance(v, (bool, int, float)):
             raise InputError(f"{where} {k} = {v!r} is not a number or a boolean")
     return values  # type: ignore[return-value]
+
+
+def parameter_set_text(values: Mapping[str, ParameterValue], table: str | None = None) -> str:
+    """The TOML of a parameter set (values SI): a parameter-set file, or with ``table`` one
+    named set of a ``parameter_sets.toml``."""
+    body = {k: v for k, v in values.items()}
+    return tomli_w.dumps({table: body} if table else body)
 
 
 def load_parameter_file(path: Path) -> dict[str, ParameterValue]:

@@ -28,8 +28,8 @@ import pytest
 
 import smartbrake.scenarios
 from smartbrake.cli import main
+from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
-from smartbrake.fmu_src.parameter_sets import load_parameter_set
 from smartbrake.hil.codec import resolution
 from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
@@ -70,6 +70,14 @@ metric = "steady_state_error"
 t_start = "2.1 s"
 min = "-10 kPa"
 max = "10 kPa"
+
+[[checks]]
+name = "no limit cycle at 0.4 MPa"
+metric = "peak_to_peak"
+signal = "p_c"
+t_start = "2.1 s"
+t_end = "2.5 s"
+max = "100 kPa"
 """
 W2 = """name = "{name}"
 duration = "3 s"
@@ -152,8 +160,7 @@ def test_from_the_rig_to_its_controller(tmp_path: Path, capsys: pytest.CaptureFi
     assert {k: float(v) for k, v in fitted.items()} == pytest.approx({k: float(v) for k, v in shipped_fit.items()},
                                                                     rel=1e-6, abs=1e-9)
     truth = hidden_plant(SEED)
-    (tmp_path / "truth.toml").write_text("".join(
-        f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v)}\n" for k, v in truth.items()))
+    (tmp_path / "truth.toml").write_text(parameter_set_text(truth))
     for plant in ("fit", "truth"):
         assert main(["design", "--plant", str(tmp_path / f"{plant}.toml"), "-o", str(tmp_path / f"{plant}.json")]) == 0
     design, shipped_design = (json.loads(p.read_text()) for p in (tmp_path / "fit.json",

@@ -104,8 +104,10 @@ def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
                                                  mode=1, design="truth.json", mode2_design=None, check="rms",
                                                  bound="63 kPa"))
     assert tracking["checks"][0]["metric"] == "rms_error" and tracking["checks"][0]["max"] == "63 kPa"
-    with pytest.raises(ValueError, match="no 'hidden_plant' line"):
-        bench.set_key("mode = 1\n", "hidden_plant", "3")
+    assert [c["name"] for c in tracking["checks"]][1:] == ["steady state at 0.4 MPa", bench.LIMIT_CYCLE, "no rig fault bits"]
+    with pytest.raises(ValueError, match="no 'hidden_plant' in \\[plant\\]"):
+        bench.scenario_text(template.replace("hidden_plant = 7\n", ""), name="x", description="d", seed=3, mode=1,
+                            design=None, mode2_design=None, check="c", bound="1 MPa")
 
 
 @pytest.mark.parametrize("argv, message", [
