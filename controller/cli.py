@@ -132,8 +132,8 @@ def design_command(args: list[str]) -> int:
             # design() takes the paper's MPa/V
             "k_dc": (K_DC if ns.k_dc is None else ns.k_dc) * 1e-6, "w2_order": 1.0 if ns.w2_order is None else ns.w2_order}
         d = design(Ts=ns.ts, design_speed=ns.design_speed, estimator_poles=ns.poles, **keywords)
-        if ns.plant is not None and ns.poles is None:
-            d = robust_tuning(d.inputs, plant).design
+        tuning = robust_tuning(d.inputs, plant) if ns.plant is not None and ns.poles is None else None
+        d = d if tuning is None else tuning.design
         mode2 = design_mode2(d, loop_plant=loop_plant(plant)) if ns.plant is not None else None
     except InputError as exc:
         message = str(exc)
@@ -156,6 +156,9 @@ def design_command(args: list[str]) -> int:
               f"k_dc {inputs.k_dc:.4g} MPa/V, u_zero {inputs.u_zero:.4g} V, w2 order {inputs.w2_order:.4g}")
         if inputs.tuning:
             print(f"  tuning: {inputs.tuning}")
+        if tuning is not None and not tuning.holds:
+            print(f"{PROG}: warning: --plant: no tuning gives the loop the modulus margin on this plant; "
+                  "the design has the largest one (see its inputs.tuning)", file=sys.stderr)
         print(f"  mode 2: loop-aware for {valve}, dead time {lp.dead_time * 1e3:.3g} ms "
               f"({len(mode2.omega)} schedule points); a scenario applies it with "
               f'design = "{ns.output}" and mode2_design = "{ns.plant}"')

@@ -221,31 +221,46 @@ class Tuning:
     slowdown: float
     margins: tuple[Margin, ...]
 
+    @property
+    def holds(self) -> bool:
+        """Whether the loop has the margin on every direction's model."""
+        return all(m.holds for m in self.margins)
+
     def explanation(self) -> str:
         """One line for the design file's ``inputs`` (why this tuning)."""
-        where = ", ".join(f"{m.direction} {m.modulus:.3f}" for m in self.margins)
-        if self.slowdown == 1.0:
+        where = ", ".join(f"{m.direction} {m.modulus:.3f}" + ("" if m.spectral_radius < 1.0 else " (unstable)")
+                          for m in self.margins)
+        if self.slowdown == 1.0 and self.holds:
             return f"the paper's tuning: modulus margin {where} at the valve input (required {MODULUS_MARGIN:g})"
-        return (f"slowdown {self.slowdown:g} (R x {self.slowdown**2:g}, estimator poles z^(1/{self.slowdown:g})), "
-                f"the fastest of {list(SLOWDOWNS)} with modulus margin >= {MODULUS_MARGIN:g} at the valve input "
+        how = f"slowdown {self.slowdown:g} (R x {self.slowdown**2:g}, estimator poles z^(1/{self.slowdown:g}))"
+        if not self.holds:
+            return (f"{how}, the largest margin of slowdowns {list(SLOWDOWNS)}, and SHORT of the required "
+                    f"{MODULUS_MARGIN:g} at the valve input for the fitted dead time and valve: {where}")
+        return (f"{how}, the fastest of {list(SLOWDOWNS)} with modulus margin >= {MODULUS_MARGIN:g} at the valve input "
                 f"for the fitted dead time and valve, each direction: {where}")
+
+
+def _worst(tuning: Tuning) -> tuple[bool, float]:
+    """A key that orders tunings by their worst direction: stable first, then by modulus margin."""
+    return (all(m.spectral_radius < 1.0 for m in tuning.margins), min(m.modulus for m in tuning.margins))
 
 
 def robust_tuning(inputs: DesignInputs, parameters: Mapping[str, Any],
                   slowdowns: Sequence[float] = SLOWDOWNS) -> Tuning:
     """The fastest tuning of ``slowdowns`` whose loop has the margin on every direction's model
-    of ``parameters`` (the paper's tuning first). ``inputs`` must carry the paper's R and poles."""
+    of ``parameters`` (the paper's tuning first); if none has it, the one with the largest margin
+    (its :attr:`Tuning.holds` is False and its explanation says so). ``inputs`` must carry the
+    paper's R and estimator poles."""
     if inputs.R != DEFAULT_R or tuple(inputs.estimator_poles) != DEFAULT_ESTIMATOR_POLES:
         raise InputError("the robust tuning starts from the paper's R and estimator poles")
-    best: Tuning | None = None
+    tried = []
     for s in slowdowns:
         d = design_from_inputs(slowed(inputs, s))
-        margins = loop_margins(d, parameters)
-        tuning = Tuning(d, s, margins)
-        if all(m.holds for m in margins):
-            return Tuning(design_from_inputs(replace(d.inputs, tuning=tuning.explanation())), s, margins)
-        if best is None or min(m.modulus for m in margins) > min(m.modulus for m in best.margins):
-            best = tuning
-    assert best is not None
-    raise InputError(f"no tuning of slowdown {list(slowdowns)} gives the loop a modulus margin of "
-                     f"{MODULUS_MARGIN:g} on this plant (best: {best.explanation()})")
+        tuning = Tuning(d, s, loop_margins(d, parameters))
+        if tuning.holds:
+            break
+        tried.append(tuning)
+    else:
+        tuning = max(tried, key=_worst)
+    return Tuning(design_from_inputs(replace(tuning.design.inputs, tuning=tuning.explanation())), tuning.slowdown,
+                  tuning.margins)

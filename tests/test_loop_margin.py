@@ -105,3 +105,10 @@ def test_the_worst_hidden_plants_get_a_stable_loop_with_margin(seed: int) -> Non
     tuning = robust_tuning(design(**design_keywords(plant)).inputs, plant)
     assert tuning.slowdown > 1.0
     assert all(m.holds for m in tuning.margins)
+
+
+def test_a_plant_no_tuning_reaches_gets_the_largest_margin_and_says_so() -> None:
+    plant = hidden_plant(SEED)
+    tuning = robust_tuning(design(**design_keywords(plant)).inputs, plant, slowdowns=(1.0, 1.25))
+    assert not tuning.holds  # neither is stable on the rising model (loop_margins above)
+    assert tuning.design.inputs.tuning.startswith("slowdown") and "SHORT of the required 0.4" in tuning.design.inputs.tuning
