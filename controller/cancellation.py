@@ -151,7 +151,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    starts with windows. Measured (the default, ``benchmarks/w2_cancellation.py --adaptive``): the
    corners the design fits from 0.002-0.012 to 0.000-0.002 x mode 1 (but 1.3/1.3/1.3 at 200 rpm
    0.009 -> 0.006, 0.7/1.3/1.3 0.030 as before), the rig-fit rows unchanged. The end-to-end test's
-   hidden plant 7 stays at 0.103: its noisy windows never get below ``adapt_id_e_ok`` (per tick
+   hidden plant 7 is unchanged (0.103 with the paper's tuning, 0.058 with the robust design of
+   ``design --plant``): its noisy windows never get below ``adapt_id_e_ok`` (per tick
    from the design's kappa there it was 0.038, but that start cost the rig-fit rows their goal).
    With the identification the guard's saturation trip (7) is off: the
    comparison with the measured mode-1 level is the guard. Measured
