@@ -10,6 +10,8 @@ The range is checked against the rig's DBC, which states it independently of the
 from __future__ import annotations
 
 import cantools
+import fmpy
+import numpy as np
 import pytest
 from fmi3_harness import Instance3
 from fmpy import read_model_description
@@ -74,3 +76,24 @@ def test_a_command_outside_the_range_is_refused_logged_and_changes_nothing(plant
         text = " ".join(inst.log.errors())
         assert "u_v" in text and "out of range [0, 10]" in text, text
         assert inst.get("u_v") == [8.0]  # the refused value was not written (not clipped to a bound either)
+
+
+@pytest.mark.parametrize("value, bound", [(float(np.nextafter(U_V_MAX, 11.0)), U_V_MAX), (float(np.nextafter(U_V_MIN, -1.0)), U_V_MIN)])
+def test_a_command_a_rounding_off_a_bound_is_taken_as_the_bound(plant, version, value, bound):
+    """An importer's arithmetic lands a few ulps outside: fmpy's linear interpolation of a
+    7 -> 10 V step sets 10.000000000000002 (``make demo`` stopped on it). Within 1e-12 of a
+    bound the value is taken, and stored as the bound."""
+    with VERSIONS[version](plant, "CS") as inst:
+        inst.initialize()
+        set_real, vr = _setter(inst)
+        assert value != bound and status_of(set_real, [vr], [value]) == OK
+        assert inst.get("u_v") == [bound]
+
+
+def test_fmpy_model_exchange_runs_a_step_to_the_top_of_the_range(plant):
+    """The demo's valve step 7 -> 10 V through fmpy's interpolated input, ME with CVode: the
+    steady state is k_dc * 3 V = 1.05 MPa (the slowest mode decays at 21.9 1/s)."""
+    signal = np.array([(0.0, U_ZERO), (0.1, U_ZERO), (0.1, U_V_MAX), (1.0, U_V_MAX)], dtype=[("time", float), ("u_v", float)])
+    r = fmpy.simulate_fmu(str(plant), fmi_type="ModelExchange", solver="CVode", stop_time=1.0, output_interval=1e-3,
+                          input=signal, output=["p_c"], start_values={"w2_amplitude": 0.0})
+    assert r["p_c"][-1] == pytest.approx(K_DC * (U_V_MAX - U_ZERO), rel=1e-3)

@@ -196,13 +196,24 @@ static int settable(ModelInstance *m, const char *fn, unsigned vr) {
     return ok;
 }
 
+/* A value within rounding of a bound is taken as the bound: an importer's arithmetic lands a few
+ * ulps outside (fmpy's linear interpolation of a 7 -> 10 V input step sets u_v = 10.000000000000002). */
+static double range_slack(double bound) { return 1e-12 * fmax(1.0, fabs(bound)); }
+
+static double into_range(unsigned vr, double x) {
+    const VarInfo *vi = &VARS[vr];
+    if (vi->has_min && x < vi->min) return vi->min;
+    if (vi->has_max && x > vi->max) return vi->max;
+    return x;
+}
+
 static int in_range(ModelInstance *m, const char *fn, unsigned vr, double x) {
     const VarInfo *vi = &VARS[vr];
     if (!isfinite(x)) {
         fmu_log_error(m, "%s: %s = %g is not a finite number", fn, vi->name, x);
         return 0;
     }
-    if ((vi->has_min && x < vi->min) || (vi->has_max && x > vi->max)) {
+    if ((vi->has_min && x < vi->min - range_slack(vi->min)) || (vi->has_max && x > vi->max + range_slack(vi->max))) {
         fmu_log_error(m, "%s: %s = %g is out of range [%g, %g]", fn, vi->name, x,
                       vi->has_min ? vi->min : -HUGE_VAL, vi->has_max ? vi->max : HUGE_VAL);
         return 0;
@@ -272,7 +283,7 @@ static FmuStatus set_values(ModelInstance *m, const char *fn, ValueKind kind, co
         if (kind == KIND_INTEGER && !in_range(m, fn, vr[k], (double)i[k])) return escalate(m, fmi2Error);
     }
     for (k = 0; k < nvr; k++) {
-        if (kind == KIND_REAL) m->v.r[vr[k]] = r[k];
+        if (kind == KIND_REAL) m->v.r[vr[k]] = into_range(vr[k], r[k]);
         else if (kind == KIND_INTEGER) m->v.i[vr[k] - VR_INT_BASE] = (int)i[k];
         else m->v.b[vr[k] - VR_BOOL_BASE] = b[k] ? 1 : 0;
         m->v.set_by_user[vr[k]] = 1;
