@@ -115,6 +115,17 @@ def test_a_warm_start_whose_cautious_step_fails_stays_at_the_c_of_before() -> No
     assert pts[1][0] != c0 and all(x == c0 for x, _ in pts[2:])
 
 
+def _replayed(m2, r) -> tuple[Mode2Reference, np.ndarray]:
+    """The Python reference ticked through a run's recorded inputs, and its correction c per tick."""
+    ref = Mode2Reference(m2)
+    c_ref = []
+    for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
+                                      strict=True):
+        ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed)
+        c_ref.append(ref.correction)
+    return ref, np.array(c_ref)
+
+
 @pytest.fixture(scope="module")
 def fits_nothing(fmu_dir: Path):
     """The rig-fit design on the paper's plant at 400 rpm, mode 2 with the identification, and
@@ -122,13 +133,8 @@ def fits_nothing(fmu_dir: Path):
     m2 = rig_fit_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, {}, rpm=400.0, duration=4.0, controller={**bench.rig_fit_controller(), **IDENTIFY},
                        record=("w2_correction_re", "w2_correction_im"))
-    ref = Mode2Reference(m2)
-    c_ref = []
-    for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
-                                      strict=True):
-        ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed)
-        c_ref.append(ref.correction)
-    return m2, r, ref, np.array(c_ref)
+    ref, c_ref = _replayed(m2, r)
+    return m2, r, ref, c_ref
 
 
 def test_the_identified_loop_is_the_one_computed_from_the_model(fits_nothing) -> None:
@@ -193,15 +199,10 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     m2 = default_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=400.0, duration=3.5, controller=IDENTIFY,
                        p_ref=lambda t: np.where(t < 2.0, 0.7, 0.5), record=("w2_correction_re", "w2_correction_im"))
-    ref = Mode2Reference(m2)
-    c_ref = []
-    for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
-                                      strict=True):
-        ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed)
-        c_ref.append(ref.correction)
+    ref, c_ref = _replayed(m2, r)
     c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
     # (row k of the record holds the outputs of the step from row k - 1: the reference's tick k - 1)
-    assert np.max(np.abs(c[1:] - np.array(c_ref[:-1]))) < 1e-9
+    assert np.max(np.abs(c[1:] - c_ref[:-1])) < 1e-9
     t = r["time"]
     before = c[np.searchsorted(t, 2.0) - 1]
     assert abs(before - 1.0) > 0.1 and ref.ident[0].kknown  # c and kappa were identified at 0.7 MPa
