@@ -113,6 +113,37 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
+   **The level monitor** (:data:`LEVEL_DWELL` and the other ``LEVEL_*``; on with the guard, for both
+   the per-tick steps and the identification of 8). Neither trip above sees a cancellation that
+   makes the residual a user sees worse than mode 1's on a plant whose valve resonates at the w2
+   frequency (hidden plant 13 of ``benchmarks/rig_to_design.py``: 36.9 rad/s at 400 rpm's 41.9,
+   its rising and falling loops 2.4x apart in gain there; 2.10 x mode 1 before, and 2.29 x on
+   plant 17): with the identification ``c`` never reaches the bound (8 keeps ``|c - 1|`` within
+   ``ID_BOUND adapt_c_max``) and the saturation trip is off; ``|E|`` is the residual over the
+   *estimated* w2, which the cancellation inflates (``|q|`` 41-464 kPa against the true 150 kPa
+   while p_c's peak to peak went 55 -> 403 kPa, ``|E|`` stayed 0.39-0.45), ``E0`` was never
+   measured (the first ``|E|`` was below ``guard_e_max``) but extrapolated by secants of a loop
+   that is not affine there (0.14-3.3), and the residual grew even at a constant ``c`` (the
+   plain feed-forward ``c = 1``: 94 -> 247 kPa over 3 s). So the monitor judges the residual
+   itself: the mean square of ``p_c - r`` about its least-squares line over windows of whole w2
+   periods (at least ``LEVEL_DWELL``, one after the other while the cancellation is fully on).
+   While the cancellation searches it is compared only with itself: :data:`LEVEL_RISES` windows in
+   a row each above :data:`LEVEL_STEP` times the one before, the last above :data:`LEVEL_GROW`
+   times the lowest at this operating point and above :data:`LEVEL_FLOOR`, say it grows on and on
+   (a search's failed step rises once and settles). Then one window with the cancellation off
+   (after :data:`LEVEL_SETTLE` tracking-filter time constants) measures mode 1's level there; the
+   growing level above :data:`LEVEL_FRAC` times it trips the guard, else each later window is
+   compared with mode 1's level and :data:`LEVEL_WORSE` in a row above it trip. This trip cuts
+   the cancellation at once (no fade: each tick of it is a tick worse than mode 1) and holds mode 1
+   until the operating point moves by ``guard_rearm``; the FMU's ``w2_fallback`` says why
+   (:class:`GuardTrip`) and its log says so once, with both levels. Measured on the rig emulator
+   with the fit's design (last 1 s of 3 s): plant 13 2.099 -> 0.987 x mode 1, plant 17 2.293 ->
+   1.147 (the fall-back comes at 1.9 s and mode 1's loop takes 0.4 s to forget the cancelled
+   oscillation). Mode 2 searching from a poor start (the paper design on the rig-fit plant at 400
+   rpm: 0.8-1.0 x mode 1 for its first second) is let search: judging it against mode 1 from the
+   start failed the goal table's rows it meets. The floor is absolute (0.05 MPa RMS, against the
+   60-145 kPa RMS of mode 1 with w2 0.15 MPa here): a residual below it is not judged.
+
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
    --adaptive`` at once; ``adapt_id_dwell = 0`` is the per-tick Newton step with the design's
@@ -205,6 +236,7 @@ Units: the paper's (MPa, V, s, rad/s), like :mod:`smartbrake.controller.design`.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, TypedDict, Unpack
@@ -273,6 +305,41 @@ GUARD_E_CLIP = 2.0
 #: ... and judges the saturation once it has run this many of its time constants 1 / guard_sigma
 #: since it restarted (model.c GUARD_SETTLE).
 GUARD_SETTLE = 1.0
+#: The guard's level monitor (module docstring, 7; model.c LEVEL_*): windows of whole w2 periods, at
+#: least LEVEL_DWELL (s); LEVEL_RISES windows in a row whose RMS residual is each above LEVEL_STEP times
+#: the one before, the last above LEVEL_GROW times the lowest at this operating point and above
+#: LEVEL_FLOOR (MPa), measure mode 1's; that last one above LEVEL_FRAC times it trips the guard, and so
+#: do, later, LEVEL_WORSE windows in a row above LEVEL_MARGIN times it.
+LEVEL_DWELL = 0.1
+LEVEL_RISES = 3
+LEVEL_STEP = 1.1
+LEVEL_WORSE = 2
+LEVEL_GROW = 2.0
+LEVEL_FLOOR = 0.05
+LEVEL_FRAC = 0.5
+LEVEL_MARGIN = 1.0
+#: ... and the window with the cancellation off settles LEVEL_SETTLE tracking-filter time constants
+#: (mode 1's residual builds up: after ID_SETTLE it measured 0.6 x mode 1's on hidden plant 13).
+LEVEL_SETTLE = 3.0
+
+
+class LevelState(enum.IntEnum):
+    """The guard's level monitor (model.c ``LV_*``)."""
+
+    WATCH = 0  #: the cancellation searches; mode 1's level is not known
+    MEASURE = 1  #: one window with the cancellation off measures mode 1's level
+    ARMED = 2  #: each window is compared with mode 1's level
+
+
+class GuardTrip(enum.IntEnum):
+    """Why the guard holds mode 1 (the FMU's ``w2_fallback``; model.c ``GUARD_WHY_*``)."""
+
+    NONE = 0
+    BOUND = 1  #: the correction c at its bound adapt_c_max
+    SATURATED = 2  #: the valve saturated with the residual above guard_e_max (per-tick steps)
+    LEVEL = 3  #: the residual above mode 1's level, measured at the same operating point
+
+
 #: While the w2 frequency or the reference is further than guard_rearm (relative) from its
 #: value low-passed at track_sigma (a step, a fast ramp), and for this many time constants
 #: 1 / track_sigma after, c and U_h hold (model.c ADAPT_HOLD): while the tracking filter

@@ -56,6 +56,10 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     (below, with ``E`` scaled to ``|E| <= 1`` and ``g = adapt_gain * s * guard``), then the
     guard (if ``guard_fade_out > 0``; code of :meth:`Mode2Reference.tick`): re-arm if
     tripped and the frequency or the reference moved by ``guard_rearm`` (monitors and ``mon_t`` reset);
+    the level monitor (:meth:`Mode2Reference._level_monitor`, model.c ``level_monitor``, after the
+    adaptation; cancellation docstring, 7) on every tick of (g) with ``s > 0`` and ``q2 > adapt_q2_min``,
+    whose trip sets ``guard = 0`` at once; all of ``sg`` and the per-tick step's ``g`` carry a factor
+    0 while it measures mode 1's level (else 1);
     trouble = ``c`` at its bound (``|c-1|^2 >= 0.999 c_max^2``) or ``mon_t >= settle``,
     ``sat_f > guard_sat_max`` and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
     tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else
@@ -93,7 +97,9 @@ import math
 import numpy as np
 
 from .cancellation import (ADAPT_HOLD, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED, HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
-                           ID_MAX_LEN, ID_MOVED, ID_SETTLE, TWO_PI,                            MAX_HARMONICS, Mode2Design, oscillator)
+                           ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
+                           LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
+                           TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
 from .filter import SosFilter
 
 Cplx = tuple[float, float]
@@ -288,6 +294,20 @@ class Mode2Reference:
         self.tripped = False
         self.trip_omega = 0.0
         self.trip_ref = 0.0
+        #: why the guard tripped (GuardTrip.NONE while it has not)
+        self.trip_why = GuardTrip.NONE
+        #: the guard's level monitor: its state, window (ticks, measuring ticks, sums of e, j e, e^2),
+        #: the lowest level at this operating point, mode 1's and the last window's (MPa^2), windows
+        #: in a row above the bound, and the operating point it belongs to
+        self.lv_state = LevelState.WATCH
+        self.lv_best = math.inf
+        self.lv_n = 0
+        self.lv_len = 0
+        self.lv_sum = [0.0, 0.0, 0.0]
+        self.lv_ref = 0.0
+        self.lv_last = 0.0
+        self.lv_worse = 0
+        self.lv_op = [0.0, 0.0]
         self.w1_filtered = 0.0
         self.u_ff = 0.0
         self.u_unsaturated = 0.0
@@ -416,7 +436,8 @@ class Mode2Reference:
         wd1 = float(SD[1, 0]) * wc0 + float(SD[1, 1]) * wc1
         jd0 = float(SD[0, 0]) * jc0 + float(SD[0, 1]) * jc1
         jd1 = float(SD[1, 0]) * jc0 + float(SD[1, 1]) * jc1
-        sg = s * self.guard
+        lv_on = 0.0 if self.lv_state == LevelState.MEASURE else 1.0  # off while the level monitor measures mode 1
+        sg = (s * self.guard) * lv_on
         u_tr = sg * (K[1] * (Pi[0] * wc0 + Pi[1] * wc1))
         u_L = sg * (L[0] * wd0 + L[1] * wd1)
         u_q = sg * (L[0] * jd0 + L[1] * jd1)
@@ -463,7 +484,7 @@ class Mode2Reference:
         self._buffer[self._head] = u_La
         self._head = (self._head + 1) % len(self._buffer)
         if fresh:
-            self._adapt(g, y[0] - r, omega, r, s, sg, saturated, q_re, q_im, q2, qa, zh)
+            self._adapt(g, y[0] - r, omega, r, s, sg, lv_on, saturated, q_re, q_im, q2, qa, zh)
         self._x_hat = xh
         self.w1_filtered = w1f
         self.u_ff = u_ff
@@ -474,7 +495,7 @@ class Mode2Reference:
         self.fresh = fresh
         return u_v
 
-    def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float,
+    def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float, lv_on: float,
                saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:
         """(g), (i), (j) of a tick with fresh feedback: monitors, adaptation, harmonics, identification, guard."""
         alpha = 1.0 - math.exp(-self._g_sigma * self._Ts)
@@ -506,7 +527,7 @@ class Mode2Reference:
             P1 = P1 + alpha * (pi - P1)
             Q = Q + alpha * (q2 - Q)
             if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:  # c per tick without windows
-                gs = (self._gain * s) * self.guard
+                gs = ((self._gain * s) * self.guard) * lv_on
                 if not self._windows:
                     self._step_c(g["kappa_inv"], gs, E_re, E_im, self._c_max)
                 elif self.id_pt:  # the hybrid's per-tick phase: the identified kappa, or the design's
@@ -537,6 +558,13 @@ class Mode2Reference:
                         U[0], U[1] = U[0] * f2, U[1] * f2
             if self._windows:  # the identification: windows at a constant x (c, U_h)
                 self._window(g, e, omega, r, sg, f, q_re, q_im, qa, zh)
+            if self._g_out > 0.0 and self._level_monitor(e, omega, r, sg) and not self.tripped:
+                self.tripped = True  # worse than mode 1: the cancellation off at once, until the operating point moves
+                self.trip_omega = omega
+                self.trip_ref = r
+                self.trip_why = GuardTrip.LEVEL
+                self.guard = 0.0
+                self.lv_state = LevelState.ARMED
         else:
             P0 = P0 - alpha * P0
             P1 = P1 - alpha * P1
@@ -551,6 +579,7 @@ class Mode2Reference:
                 P0 = P1 = Q = 0.0
                 self.P_f = [0.0, 0.0, 0.0]
                 self.mon_t = 0.0
+                self.trip_why = GuardTrip.NONE
                 self._id_restart(False)
             d_re = self.a - 1.0
             at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
@@ -560,6 +589,7 @@ class Mode2Reference:
                 self.tripped = True
                 self.trip_omega = omega
                 self.trip_ref = r
+                self.trip_why = GuardTrip.BOUND if at_bound else GuardTrip.SATURATED
             if self.tripped:
                 gd = self.guard - self._Ts / self._g_out
                 self.guard = gd if gd > 0.0 else 0.0
@@ -570,6 +600,70 @@ class Mode2Reference:
                 gd = self.guard + (self._Ts / self._g_in if self._g_in > 0.0 else 1.0)
                 self.guard = gd if gd < 1.0 else 1.0
             self.trouble = trouble
+
+    def _level_monitor(self, e: float, omega: float, r: float, sg: float) -> bool:
+        """The guard's level monitor on a fresh tick with a residual ``e`` (MPa; model.c ``level_monitor``,
+        cancellation docstring, 7): True when the guard trips."""
+        rearm = self._g_rearm
+        if abs(omega - self.lv_op[0]) > rearm * self.lv_op[0] or abs(r - self.lv_op[1]) > rearm * abs(self.lv_op[1]):
+            self.lv_state = LevelState.WATCH  # a new operating point
+            self.lv_op = [omega, r]
+            self.lv_n = 0
+            self.lv_worse = 0
+            self.lv_best = math.inf
+        if self.hold_t < self._hold or (self.lv_state != LevelState.MEASURE and sg != 1.0):
+            self.lv_n = 0  # settling, or the cancellation is not fully on: no window
+            return False
+        settle_n = self._settle_n if self.lv_state != LevelState.MEASURE else (
+            math.floor(LEVEL_SETTLE / self._sigma / self._Ts + 0.5) if self._sigma > 0.0 else 0)
+        self.lv_n = self.lv_n + 1
+        if self.lv_n <= settle_n:
+            return False  # settling
+        S = self.lv_sum
+        if self.lv_n == settle_n + 1:  # a window's first measuring tick
+            periods = float(math.ceil(LEVEL_DWELL * omega / TWO_PI))
+            if periods < 1.0:
+                periods = 1.0
+            n_len = max(math.floor(periods * TWO_PI / (omega * self._Ts) + 0.5), 1)
+            self.lv_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
+            S = self.lv_sum = [0.0, 0.0, 0.0]
+        j = float(self.lv_n - settle_n - 1)
+        S[0] = S[0] + e
+        S[1] = S[1] + j * e
+        S[2] = S[2] + e * e
+        if self.lv_n < settle_n + self.lv_len:
+            return False
+        n = float(self.lv_len)
+        mj = 0.5 * (n - 1.0)
+        sjj = n * (n * n - 1.0) / 12.0
+        sje = S[1] - mj * S[0]
+        level = (S[2] - S[0] * S[0] / n) - (sje * sje / sjj if sjj > 0.0 else 0.0)
+        level = level / n if level > 0.0 else 0.0
+        self.lv_n = settle_n  # the next window measures on at once
+        if self.lv_state == LevelState.MEASURE:  # mode 1's level: the cancellation goes on again, and settles
+            self.lv_ref = level
+            self.lv_state = LevelState.ARMED
+            self.lv_n = 0
+            self.lv_worse = 0
+            return self.lv_last > (LEVEL_FRAC * LEVEL_FRAC) * level
+        rise = self.lv_best < math.inf and level > (LEVEL_STEP * LEVEL_STEP) * self.lv_last  # above the last here
+        if level < self.lv_best:
+            self.lv_best = level
+        self.lv_last = level
+        if self.lv_state == LevelState.ARMED:
+            self.lv_worse = self.lv_worse + 1 if level > (LEVEL_MARGIN * LEVEL_MARGIN) * self.lv_ref else 0
+            return self.lv_worse >= LEVEL_WORSE
+        self.lv_worse = self.lv_worse + 1 if rise else 0
+        if (self.lv_worse >= LEVEL_RISES and level > (LEVEL_GROW * LEVEL_GROW) * self.lv_best
+                and level > LEVEL_FLOOR * LEVEL_FLOOR):  # the residual grows on and on: measure mode 1's level
+            self.lv_state = LevelState.MEASURE
+            self.lv_n = 0
+        return False
+
+    @property
+    def fallback(self) -> GuardTrip:
+        """Why the guard holds mode 1 (model.c ``w2_fallback``; ``GuardTrip.NONE`` while it does not)."""
+        return self.trip_why if self.tripped else GuardTrip.NONE
 
     def _step_c(self, kinv: list[float] | Cplx, gs: float, E_re: float, E_im: float, rad: float) -> bool:
         """(g)'s per-tick Newton step of ``c``: ``c -= gs E kinv``, ``|E|`` at most 1, ``|c - 1|`` at

@@ -4,16 +4,23 @@ against the loop's response computed from the design's model (``loop_residual``)
 
 from __future__ import annotations
 
+import contextlib
+import io
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from smartbrake.controller.cancellation import ID_FAILS, LoopPlant, loop_residual
-from smartbrake.controller.design import RPM_TO_RAD_S
+from smartbrake.cli import main as cli_main
+from smartbrake.controller.cancellation import ID_FAILS, GuardTrip, LoopPlant, design_mode2, loop_residual
+from smartbrake.controller.design import RPM_TO_RAD_S, Design
+from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
-from smartbrake.fmu_src.controller_defaults import default_mode2_design, rig_fit_mode2_design
+from smartbrake.fmu_src.controller_defaults import (default_mode2_design, design_parameters, named_mode2_design,
+                                                    rig_fit_mode2_design)
+from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
+from smartbrake.hil.hidden_plant import hidden_plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
@@ -209,3 +216,42 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     after = c[(t > 2.0) & (t < 2.3)]  # the hold (ADAPT_HOLD / track_sigma) and the first window's settling
     assert np.all(after == before)
     assert np.any(c[t > 2.3] != before)  # then it steps on from there
+
+
+def test_mode2_falls_back_to_mode_1_on_a_valve_resonant_at_the_shaft_frequency(fmu_dir: Path, tmp_path: Path) -> None:
+    # hidden plant 13 (hil.hidden_plant): its valve resonates at 36.9 rad/s, at 400 rpm's w2
+    # (41.9 rad/s), damped 0.41 rising and 0.92 falling; the design `smartbrake design --plant`
+    # makes for it, mode 2 loop-aware for it (its rising and falling loops differ 2.4x in gain
+    # at w2). Cancelling there makes the residual grow (main: 1.35 x mode 1 in the last second
+    # of 3 s, no noise; 2.1 x on the noisy rig emulator); the guard's level monitor (cancellation
+    # docstring, 7) sees it grow, measures mode 1's level with the cancellation off, and holds mode 1
+    plant = hidden_plant(13)
+    toml = tmp_path / "plant.toml"
+    toml.write_text(parameter_set_text(plant))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp_path / "design.json")]) == 0
+    d = Design.from_json(tmp_path / "design.json")
+    mode1 = design_parameters(d)
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=mode1)
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0,
+                        controller={**mode1, **named_mode2_design(str(toml), base=d)},
+                        record=("w2_fallback", "w2_level_mode1", "w2_correction_re", "w2_correction_im"))
+    # after the fall-back mode 2 is mode 1 but for its estimator (scheduled at the shaft's w2, as
+    # mode 2's), so 1 % for that difference (measured 0.994; no noise in this run)
+    assert bench.residual(r2) <= 1.01 * bench.residual(r1)
+    assert r2["controller.w2_fallback"][-1] == GuardTrip.LEVEL
+    # the level it compared with is mode 1's: the RMS of p_c - p_ref about a straight line over one
+    # w2 period 0.45 s after it switched the cancellation off, against an independent mode-1 run's
+    # over its last second: lower (measured 0.71 x: mode 1's residual is still building up there),
+    # which makes the guard trip sooner, not later
+    t = r1["time"]
+    m = t >= 2.0
+    e = r1["plant.p_c"][m] - r1["input.p_ref"][m]
+    rms1 = np.sqrt(np.mean((e - np.polyval(np.polyfit(t[m], e, 1), t[m])) ** 2))
+    assert 0.6 * rms1 < r2["controller.w2_level_mode1"][-1] < rms1
+    # the FMU and the Python reference agree on every tick, through the trip
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml))))
+    ref, c_ref = _replayed(m2, r2)
+    assert ref.fallback == GuardTrip.LEVEL
+    c = r2["controller.w2_correction_re"] + 1j * r2["controller.w2_correction_im"]
+    assert np.max(np.abs(c[1:] - c_ref[:-1])) < 1e-9

@@ -114,6 +114,9 @@ static void publish(ModelInstance *m) {
     R(m, w2_kappa_ratio_im) = s->id_rho[1];
     R(m, w2_harmonic2_re) = s->harm_u[1][0];
     R(m, w2_harmonic2_im) = s->harm_u[1][1];
+    R(m, w2_fallback) = s->tripped ? (double)s->trip_why : 0.0;
+    R(m, w2_level_mode1) = sqrt(s->lv_ref) * MPA;
+    R(m, w2_level) = sqrt(s->lv_last) * MPA;
 }
 
 /* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
@@ -200,6 +203,21 @@ static cplx cdiv(cplx a, cplx b) {
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
 #define HARM_G_MIN 0.05 /* MPa/V: a harmonic's Newton step divides by a response at least this large */
 #define ID_BOUND 0.99    /* the identification keeps |c - 1| within this times adapt_c_max (the guard trips at it) */
+#define LV_WATCH 0       /* the level monitor watches the cancellation's level (mode 1's unknown) */
+#define LV_MEASURE 1     /* ... measures mode 1's level: the cancellation is off */
+#define LV_ARMED 2       /* ... compares each window with the cancellation on against mode 1's level */
+#define LEVEL_DWELL 0.1  /* s: a level window's shortest length (whole w2 periods) */
+#define LEVEL_RISES 3    /* windows in a row each above LEVEL_STEP times the one before (RMS), the last */
+#define LEVEL_STEP 1.1   /* above LEVEL_GROW times the lowest level and above LEVEL_FLOOR (MPa), measure */
+#define LEVEL_GROW 2.0   /* mode 1's level; the last window above LEVEL_FRAC times it trips the guard */
+#define LEVEL_FLOOR 0.05
+#define LEVEL_FRAC 0.5
+#define LEVEL_WORSE 2    /* then LEVEL_WORSE windows in a row above LEVEL_MARGIN times mode 1's trip it */
+#define LEVEL_MARGIN 1.0
+#define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
+#define GUARD_WHY_BOUND 1     /* the guard tripped: c at its bound */
+#define GUARD_WHY_SATURATED 2 /* ... the valve saturated with a residual above guard_e_max */
+#define GUARD_WHY_LEVEL 3     /* ... the residual above mode 1's */
 
 static double cabs2(cplx a) {
     return a.re * a.re + a.im * a.im;
@@ -332,6 +350,81 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     }
 }
 
+/* The guard's level monitor (controller.cancellation, 7) on a fresh tick with a residual e = p_c - r
+ * (MPa). Its level is the mean square of e about its least-squares line over a window: whole w2
+ * periods, at least LEVEL_DWELL, one after the other, the first after ID_SETTLE tracking-filter time
+ * constants (LEVEL_SETTLE for the one with the cancellation off: mode 1's residual builds up); none while the operating point settles (hold_t < hold) or the cancellation is not
+ * fully on (sg < 1) but for the measuring one. LV_WATCH: the cancellation searches; LEVEL_RISES
+ * windows in a row each above LEVEL_STEP^2 times the one before, the last above LEVEL_GROW^2 times
+ * the lowest level at this operating point and above LEVEL_FLOOR^2, say the residual grows on and
+ * on (a transient dips and settles): LV_MEASURE, one window with the cancellation off, measures
+ * mode 1's level there. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
+ * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
+ * above LEVEL_MARGIN^2 times mode 1's level trip it. A move of the operating point by guard_rearm starts afresh. Returns 1: trip. */
+static int level_monitor(ModelInstance *m, double e, double omega, double r_ref, double sg, double hold) {
+    ModelState *s = &m->v.model;
+    double rearm = R(m, guard_rearm), n, mj, sjj, sje, level;
+    long settle_n;
+    int rise;
+    if (fabs(omega - s->lv_op[0]) > rearm * s->lv_op[0] || fabs(r_ref - s->lv_op[1]) > rearm * fabs(s->lv_op[1])) {
+        s->lv_state = LV_WATCH; /* a new operating point */
+        s->lv_op[0] = omega;
+        s->lv_op[1] = r_ref;
+        s->lv_n = 0;
+        s->lv_worse = 0;
+        s->lv_best = HUGE_VAL;
+    }
+    if (s->hold_t < hold || (s->lv_state != LV_MEASURE && sg != 1.0)) {
+        s->lv_n = 0; /* settling, or the cancellation is not fully on: no window */
+        return 0;
+    }
+    settle_n = R(m, track_sigma) > 0.0 ? (long)floor((s->lv_state == LV_MEASURE ? LEVEL_SETTLE : ID_SETTLE) /
+                                                     R(m, track_sigma) / R(m, Ts) + 0.5) : 0;
+    s->lv_n = s->lv_n + 1;
+    if (s->lv_n <= settle_n) return 0; /* settling */
+    if (s->lv_n == settle_n + 1) { /* a window's first measuring tick */
+        double periods = ceil(LEVEL_DWELL * omega / (TWO_PI)), len;
+        if (periods < 1.0) periods = 1.0;
+        len = floor(periods * TWO_PI / (omega * R(m, Ts)) + 0.5);
+        if (len < 1.0) len = 1.0;
+        s->lv_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
+        s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
+    }
+    n = (double)(s->lv_n - settle_n - 1);
+    s->lv_sum[0] = s->lv_sum[0] + e;
+    s->lv_sum[1] = s->lv_sum[1] + n * e;
+    s->lv_sum[2] = s->lv_sum[2] + e * e;
+    if (s->lv_n < settle_n + s->lv_len) return 0;
+    n = (double)s->lv_len;
+    mj = 0.5 * (n - 1.0);
+    sjj = n * (n * n - 1.0) / 12.0;
+    sje = s->lv_sum[1] - mj * s->lv_sum[0];
+    level = (s->lv_sum[2] - s->lv_sum[0] * s->lv_sum[0] / n) - (sjj > 0.0 ? sje * sje / sjj : 0.0);
+    level = level > 0.0 ? level / n : 0.0;
+    s->lv_n = settle_n; /* the next window measures on at once */
+    if (s->lv_state == LV_MEASURE) { /* mode 1's level: the cancellation goes on again, and settles */
+        s->lv_ref = level;
+        s->lv_state = LV_ARMED;
+        s->lv_n = 0;
+        s->lv_worse = 0;
+        return s->lv_last > (LEVEL_FRAC * LEVEL_FRAC) * level;
+    }
+    rise = s->lv_best < HUGE_VAL && level > (LEVEL_STEP * LEVEL_STEP) * s->lv_last; /* above the last at this point */
+    if (level < s->lv_best) s->lv_best = level;
+    s->lv_last = level;
+    if (s->lv_state == LV_ARMED) {
+        s->lv_worse = level > (LEVEL_MARGIN * LEVEL_MARGIN) * s->lv_ref ? s->lv_worse + 1 : 0;
+        return s->lv_worse >= LEVEL_WORSE;
+    }
+    s->lv_worse = rise ? s->lv_worse + 1 : 0;
+    if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR) {
+        /* the residual grows on and on: measure mode 1's level */
+        s->lv_state = LV_MEASURE;
+        s->lv_n = 0;
+    }
+    return 0;
+}
+
 static void tick(ModelInstance *m) {
     ModelState *s = &m->v.model;
     double y[NY], u, u_v, u_applied;
@@ -368,6 +461,7 @@ static void tick_mode2(ModelInstance *m) {
     double u_h[MAX_HARM], u_hsum, A_h, scale, q_re, q_im, q2, qa;
     cplx kinv_d, kap_now;
     double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
+    double lv_on = s->lv_state == LV_MEASURE ? 0.0 : 1.0; /* off while the level monitor measures mode 1 */
     int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
     int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
     cplx zh[MAX_HARM];
@@ -427,7 +521,7 @@ static void tick_mode2(ModelInstance *m) {
     wd1 = SD[1][0] * wc0 + SD[1][1] * wc1;
     jd0 = SD[0][0] * jc0 + SD[0][1] * jc1;
     jd1 = SD[1][0] * jc0 + SD[1][1] * jc1;
-    sg = sf * s->guard;
+    sg = (sf * s->guard) * lv_on;
     u_tr = sg * (m->v.r[VR_K + 1] * (Pi0 * wc0 + Pi1 * wc1));
     u_L = sg * (L0 * wd0 + L1 * wd1);
     u_q = sg * (L0 * jd0 + L1 * jd1);
@@ -511,7 +605,7 @@ static void tick_mode2(ModelInstance *m) {
             P1 = P1 + alpha * (pi - P1);
             Q = Q + alpha * (q2 - Q);
             if (!saturated && gain > 0.0 && s->hold_t >= hold) { /* c per tick without windows, U_h always */
-                double gs = (gain * sf) * s->guard, a, b, d_re, d2, c_max = R(m, adapt_c_max);
+                double gs = ((gain * sf) * s->guard) * lv_on, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step;
                 if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
@@ -666,6 +760,15 @@ static void tick_mode2(ModelInstance *m) {
                     }
                 }
             }
+            if (R(m, guard_fade_out) > 0.0 && level_monitor(m, e, omega, r_ref, sg, hold) && !s->tripped) {
+                s->tripped = 1; /* worse than mode 1: the cancellation off at once, until the operating point moves */
+                s->trip_omega = omega;
+                s->trip_ref = r_ref;
+                s->trip_why = GUARD_WHY_LEVEL;
+                s->trip_event = 1;
+                s->guard = 0.0;
+                s->lv_state = LV_ARMED;
+            }
         } else {
             P0 = P0 - alpha * P0;
             P1 = P1 - alpha * P1;
@@ -688,6 +791,7 @@ static void tick_mode2(ModelInstance *m) {
                 P0 = P1 = Q = 0.0;
                 s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
                 s->mon_t = 0.0;
+                s->trip_why = 0;
                 id_restart(s, 0);
             }
             at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
@@ -698,6 +802,8 @@ static void tick_mode2(ModelInstance *m) {
                 s->tripped = 1;
                 s->trip_omega = omega;
                 s->trip_ref = r_ref;
+                s->trip_why = at_bound ? GUARD_WHY_BOUND : GUARD_WHY_SATURATED;
+                s->trip_event = 1;
             }
             if (s->tripped) {
                 gd = s->guard - R(m, Ts) / R(m, guard_fade_out);
@@ -799,6 +905,14 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->hold_t = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
+    s->trip_why = s->trip_event = 0;
+    s->lv_state = LV_WATCH;
+    s->lv_best = HUGE_VAL;
+    s->lv_n = s->lv_len = 0;
+    s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
+    s->lv_ref = s->lv_last = 0.0;
+    s->lv_worse = 0;
+    s->lv_op[0] = s->lv_op[1] = 0.0;
     init_identification(m);
     R(m, u_ff) = 0.0;
     R(m, w2_omega) = 0.0;
@@ -845,6 +959,20 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
     for (k = 0; k < n; k++) {
         if (I(m, mode) == 2) tick_mode2(m);
         else tick(m);
+    }
+    if (m->v.model.trip_event) { /* the guard tripped in this step: say so once */
+        const ModelState *s = &m->v.model;
+        m->v.model.trip_event = 0;
+        if (s->trip_why == GUARD_WHY_LEVEL)
+            fmu_log_warning(m, "mode 2 fell back to mode 1 at %g rad/s, %g MPa: the residual p_c (RMS %.3g kPa) was above "
+                               "mode 1's (%.3g kPa, measured there with the cancellation off) in %d windows in a row; "
+                               "mode 1 holds until the w2 frequency or the reference moves by guard_rearm",
+                            s->trip_omega, s->trip_ref, sqrt(s->lv_last) * MPA / 1e3, sqrt(s->lv_ref) * MPA / 1e3, LEVEL_WORSE);
+        else
+            fmu_log_warning(m, "mode 2 fell back to mode 1 at %g rad/s, %g MPa: %s; mode 1 holds until the w2 frequency "
+                               "or the reference moves by guard_rearm", s->trip_omega, s->trip_ref,
+                            s->trip_why == GUARD_WHY_BOUND ? "the correction c reached its bound adapt_c_max"
+                                                           : "the valve saturated with the residual above guard_e_max");
     }
     publish(m);
     return fmi2OK;

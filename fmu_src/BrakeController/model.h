@@ -50,6 +50,18 @@ typedef struct {
     double id_plast;              /* ... the last such window's |E| */
     double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V; [0] unused) */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
+    /* mode 2, the guard's level monitor (controller.cancellation, 7): windows of whole w2 periods
+     * with the cancellation on; when the residual grows, one with it off (mode 1's level) */
+    int lv_state;          /* LV_WATCH, LV_MEASURE (mode 1's level, the cancellation off), LV_ARMED */
+    long lv_n, lv_len;     /* ticks into the window (settling, then measuring); its measuring ticks */
+    double lv_sum[3];      /* sums over the measuring part: e, j e (j its tick), e^2 (MPa, MPa, MPa^2) */
+    double lv_ref;         /* mode 1's level: the mean square of e about its straight line (MPa^2) */
+    double lv_last;        /* the last window's, with the cancellation on (MPa^2; 0 before one) */
+    double lv_best;        /* the lowest such level at this operating point (MPa^2) */
+    int lv_worse;          /* windows in a row above mode 1's level */
+    double lv_op[2];       /* the operating point (omega, r) the level belongs to */
+    int trip_why;          /* why the guard tripped: GUARD_WHY_* (0 while it has not) */
+    int trip_event;        /* a trip to report in the step's log */
     int hist_pos;
     int delay_ticks;
     long long ticks;
