@@ -11,7 +11,11 @@ The ``smartbrake`` command configures this once, at its entry (:func:`configure`
   the safe state (a :class:`~smartbrake.errors.BusError`), or note transport events that lose
   nothing (a frame split across two TCP reads; a frame lost in transit shows in the link's E2E
   counts). The rest of python-can (a real rig's interface: its configuration notes) is shown
-  like any library's, one line each.
+  like any library's, one line each;
+* the records of matplotlib's font manager are dropped: a figure that names a font family the
+  machine lacks logs ``findfont: Font family ... not found`` for each text it draws (16 lines
+  at the top of ``make demo``) and then draws with matplotlib's own DejaVu Sans, which loses
+  nothing a person needs.
 
 Without it (the package used as a library) records go where the application sends them.
 """
@@ -22,7 +26,7 @@ import logging
 import sys
 
 #: Loggers whose records are dropped (see the module's notes).
-DROPPED = ("can.interfaces.socketcand",)
+DROPPED = ("can.interfaces.socketcand", "matplotlib.font_manager")
 #: A formatted traceback inside a message's text starts here.
 TRACEBACK = "Traceback (most recent call last)"
 

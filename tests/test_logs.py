@@ -3,7 +3,7 @@
 python-can's socketcand client logs its receive error with a formatted traceback in the text, right
 before it raises the same error (which the rig slot reports in one line): its records are dropped;
 any other library's (cantools', the rest of python-can's) becomes one line, also with exception
-information attached.
+information attached. matplotlib's font manager's ``findfont`` notes are dropped too.
 """
 
 from __future__ import annotations
@@ -22,12 +22,13 @@ SOCKET_ERROR = ("Failed to receive: [Errno 104] Connection reset by peer  Traceb
 
 @pytest.fixture
 def restored() -> Iterator[None]:
-    """Whatever a test sets up is undone afterwards (the root logger's handlers, python-can's level)."""
-    root, can_logger = logging.getLogger(), logging.getLogger(logs.DROPPED[0])
-    handlers, level = list(root.handlers), can_logger.level
+    """Whatever a test sets up is undone afterwards (the root logger's handlers, the dropped ones' levels)."""
+    root, dropped = logging.getLogger(), [logging.getLogger(name) for name in logs.DROPPED]
+    handlers, levels = list(root.handlers), [logger.level for logger in dropped]
     yield
     root.handlers[:] = handlers
-    can_logger.setLevel(level)
+    for logger, level in zip(dropped, levels, strict=True):
+        logger.setLevel(level)
 
 
 @pytest.fixture
@@ -57,6 +58,15 @@ def test_a_library_record_is_one_line_and_socketcands_are_dropped(configured: No
         "smartbrake: cantools.database.can.formats.dbc: Ignoring signal X: it overlaps",
         "smartbrake: cantools: Bad frame: [Errno 104] Connection reset by peer",
         "smartbrake: can.interfaces.pcan.pcan: channel PCAN_USBBUS1: bit rate ignored"]
+
+
+def test_matplotlibs_font_notes_are_dropped_and_smartbrakes_records_still_shown(
+        configured: None, capsys: pytest.CaptureFixture[str]) -> None:
+    """The record ``make demo`` printed 16 times, logged by matplotlib itself for a family it lacks."""
+    from matplotlib import font_manager  # heavy: only this test needs it
+    font_manager.findfont(font_manager.FontProperties(family="No Such Family For smartbrake"))
+    logging.getLogger("smartbrake.hil.rig").warning("bus %s:\n closed", "vcan0")
+    assert capsys.readouterr().err.splitlines() == ["smartbrake: smartbrake.hil.rig: bus vcan0: closed"]
 
 
 def test_the_cli_entry_sets_it_up(restored: None, capsys: pytest.CaptureFixture[str]) -> None:
