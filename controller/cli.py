@@ -18,7 +18,8 @@ rad/s) or a number with a unit (``--k-dc "0.35 MPa/V"``, ``--design-speed "200 r
 
 Poles are Python complex literals, e.g. ``0.8673+0.05554j``; write a pole with a
 negative real part in parentheses, ``(-0.5+0.1j)``, so it is not taken for an option.
-Bad input gives one line on stderr naming the option, and exit code 2.
+Bad input gives one line on stderr naming the option (``smartbrake design: --k-dc: ...``, as
+every verb's), and exit code 2.
 """
 
 from __future__ import annotations
@@ -111,20 +112,18 @@ def design_command(args: list[str]) -> int:
     Returns
     -------
     int
-        0 on success; 2 on bad input, after one line on stderr naming the option.
+        0 on success.
+
+    Raises
+    ------
+    InputError
+        Bad input, naming the option (the dispatcher prints it in one line, exit code 2).
     """
-    try:
-        ns = build_parser().parse_args(args)
-    except InputError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except SystemExit as exc:  # --help
-        return int(exc.code or 0)
+    ns = build_parser().parse_args(args)
     plant_options = {"k_pc": ns.k_pc, "k_po": ns.k_po, "k_dc": ns.k_dc, "w2_order": ns.w2_order}
     given = [_OPTION_OF[k] for k, v in plant_options.items() if v is not None]
     if ns.plant is not None and given:
-        print(f"{PROG}: error: --plant: give the plant's parameter set or {', '.join(given)}, not both", file=sys.stderr)
-        return 2
+        raise InputError(f"--plant: give the plant's parameter set or {', '.join(given)}, not both")
     try:
         plant = plant_parameters(ns.plant) if ns.plant is not None else {}
         keywords = design_keywords(plant) if ns.plant is not None else {
@@ -136,15 +135,9 @@ def design_command(args: list[str]) -> int:
         d = d if tuning is None else tuning.design
         mode2 = design_mode2(d, loop_plant=loop_plant(plant)) if ns.plant is not None else None
     except InputError as exc:
-        message = str(exc)
-        option = _option_for(message)
-        print(f"{PROG}: error: {option + ': ' if option else ''}{message}", file=sys.stderr)
-        return 2
-    try:
-        d.to_json(ns.output)
-    except OSError as exc:
-        print(f"{PROG}: error: -o/--output: cannot write {ns.output!r}: {exc.strerror}", file=sys.stderr)
-        return 2
+        option = _option_for(str(exc))
+        raise InputError(f"{option + ': ' if option else ''}{exc}") from None
+    d.to_json(ns.output)  # an OSError names the path (the dispatcher)
     gains = ", ".join(f"{k:.4g}" for k in d.K)
     print(f"wrote {ns.output}: K = [{gains}] V/MPa, N_bar = {d.N_bar:.4g} V/MPa, "
           f"design speed {format_quantity(ns.design_speed, 'rad/s')}, Ts = {ns.ts * 1e3:g} ms")

@@ -11,7 +11,7 @@ the FMU itself (Co-Simulation, through fmpy) and fits
 
 and prints the ``[rig-fit]`` table of ``fmu_src/HydraulicBrake/parameter_sets.toml``.
 
-    .venv/bin/python -m smartbrake.fmu_src.fit_rig [--fmu FMU]
+    .venv/bin/python -m smartbrake.fmu_src.fit_rig [--plant-fmu FMU]
 """
 
 from __future__ import annotations
@@ -162,9 +162,9 @@ def report(rig: Rig, params: Mapping[str, float | int | bool]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
+    p.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU, as the verbs' (default: from the FMU cache)")
     a = p.parse_args(argv)
-    rig = Rig(a.fmu or fmu_cache.fmu(fmu_cache.PLANT))
+    rig = Rig(a.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT))
     params = fit(rig)
     print(report(rig, params))
     print(parameter_set_text(params, "rig-fit"), end="")

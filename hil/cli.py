@@ -43,6 +43,7 @@ from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RIG_DIED_EXIT, RigOptions, open_rig
 from smartbrake.hil.socketcand_server import DEFAULT_PORT, PORT, SocketcandServer
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+from smartbrake.master.export import CONTROLLER, PLANT, parse_assignment
 from smartbrake.master.slot import ParameterValue
 from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, dimension_for, to_si
 
@@ -53,7 +54,7 @@ FAULT_HELP = ("a scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], times 
 HIDDEN_PLANT_HELP = ("emulate a plant with hidden parameters drawn from SEED (a whole number >= 0), as a scenario's "
                      "[plant] hidden_plant = SEED: k_pc, k_po, k_dc within +-30 %% of the paper's, dead times 15-30 ms "
                      "rising and falling, a second-order valve (smartbrake.hil.hidden_plant); a rig to identify. "
-                     "--param overrides single values")
+                     "--set plant.NAME=VALUE overrides single values")
 #: A time > 0 (a period, a duration, a bound), as a scenario file takes it.
 TIME = Quantity(DURATION, positive=True)
 
@@ -63,32 +64,52 @@ def _table(model: str) -> Table:
     return load_table(table_path(model), require_starts=False)
 
 
-def parse_parameter(text: str, model: str = fmu_cache.PLANT) -> tuple[str, ParameterValue]:
-    """``NAME=VALUE`` of a start value of ``model``'s variable ``NAME``: true/false, a number
-    (the variable's SI unit), or a number with a unit (``k_dc=0.35 MPa/V``), read as in a file."""
-    name, sep, raw = text.partition("=")
-    name, raw = name.strip(), raw.strip()
-    if not sep or not name:
-        raise InputError(f"parameter {text!r}: expected NAME=VALUE")
+#: The model whose variable table types a slot's ``--set`` values.
+SLOT_MODELS = {PLANT: fmu_cache.PLANT, CONTROLLER: fmu_cache.CONTROLLER}
+
+
+def parse_start_value(text: str, slots: Sequence[str] = (PLANT, CONTROLLER)) -> tuple[str, str, ParameterValue]:
+    """``--set SLOT.NAME=VALUE``, as simulate's and export's (:func:`parse_assignment`): the start
+    value of variable ``NAME`` of slot ``SLOT`` (one of ``slots``): true/false, a number (the
+    variable's SI unit), or a number with a unit (``plant.k_dc=0.35 MPa/V``), read as in a file.
+
+    Returns
+    -------
+    (slot, name, value)
+    """
+    slot, name, raw = parse_assignment(text)
+    if slot not in slots:
+        raise InputError(f"--set {text!r}: no slot {slot!r} here, use " + " or ".join(f"{s}.NAME=VALUE" for s in slots))
     if raw.lower() in ("true", "false"):
-        return name, raw.lower() == "true"
+        return slot, name, raw.lower() == "true"
     if raw.lstrip("-").isdigit():
-        return name, int(raw)
+        return slot, name, int(raw)
     value = number_or_text(raw)
     if isinstance(value, float):
-        return name, value
+        return slot, name, value
+    model = SLOT_MODELS[slot]
     try:
         unit = _table(model).by_name(name).unit
     except KeyError:
-        raise InputError(f"parameter {text!r}: {model} has no variable {name!r}") from None
+        raise InputError(f"--set {text!r}: {model} has no variable {name!r}") from None
     try:
-        return name, to_si(value, dimension_for(unit))
+        return slot, name, to_si(value, dimension_for(unit))
     except ValueError as exc:
-        raise InputError(f"parameter {text!r}: {exc}") from None
+        raise InputError(f"--set {text!r}: {exc}") from None
 
 
-def _param_help(what: str, example: str) -> str:
-    return f"{what}'s start value, NAME=VALUE: a number in the variable's SI unit, or with a unit ({example}); repeatable"
+def start_values(texts: Sequence[str], slots: Sequence[str]) -> dict[str, dict[str, ParameterValue]]:
+    """``--set`` options as start values by slot (every one of ``slots``, empty where none is set)."""
+    out: dict[str, dict[str, ParameterValue]] = {slot: {} for slot in slots}
+    for text in texts:
+        slot, name, value = parse_start_value(text, slots)
+        out[slot][name] = value
+    return out
+
+
+def _set_help(slots: str, example: str) -> str:
+    return (f"a start value, SLOT.NAME=VALUE as simulate's and export's ({slots}): a number in the variable's "
+            f"SI unit, or with a unit, e.g. {example}; repeatable")
 
 
 def _bus_kwarg(text: str) -> tuple[str, object]:
@@ -127,10 +148,11 @@ SEED = WholeNumber("a seed", 0)
 PRIORITY = WholeNumber("a SCHED_FIFO priority", 1, 99)
 
 
-def _emulated_plant(args: argparse.Namespace) -> dict[str, ParameterValue]:
-    """The emulator's plant parameters: the hidden plant of ``--hidden-plant``, then each ``--param``."""
+def _emulated_plant(args: argparse.Namespace, values: dict[str, dict[str, ParameterValue]]) -> dict[str, ParameterValue]:
+    """The emulator's plant parameters: the hidden plant of ``--hidden-plant``, then the ``--set plant.NAME=VALUE``
+    of ``values`` (:func:`start_values`)."""
     hidden: dict[str, ParameterValue] = dict(hidden_plant(args.hidden_plant)) if args.hidden_plant is not None else {}
-    return {**hidden, **dict(parse_parameter(t) for t in args.param)}
+    return {**hidden, **values[PLANT]}
 
 
 def rig_main(argv: Sequence[str]) -> int:
@@ -143,8 +165,8 @@ def rig_main(argv: Sequence[str]) -> int:
                    help="real time: answer each ValveCommand as it arrives, or on the emulator's own period")
     p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("command watchdog", "10 ms"))
     p.add_argument("--noise-seed", type=SEED, default=None, help="add sensor noise from this seed (default: no noise)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help=_param_help("a plant parameter", "k_dc='0.35 MPa/V'"))
+    p.add_argument("--set", action="append", default=[], metavar="plant.NAME=VALUE",
+                   help=_set_help("the emulated plant's", "plant.k_dc='0.35 MPa/V'"))
     p.add_argument("--hidden-plant", type=SEED, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
     p.add_argument("--fault", action="append", default=[], metavar="SPEC", help=FAULT_HELP)
     p.add_argument("--fault-seed", type=SEED, default=0, help="seed of the faults' random draws (default 0)")
@@ -160,11 +182,11 @@ def rig_main(argv: Sequence[str]) -> int:
     p.add_argument("--bitrate", type=BIT_RATE, default=None, help="CAN bit rate in bit/s (> 0; with --interface)")
     p.add_argument("--exit-with-parent", action="store_true", help="exit when the parent process dies")
     args = p.parse_args(list(argv))
+    faults = [parse_fault(f) for f in args.fault]  # bad input first, before the signal handlers
+    params = _emulated_plant(args, start_values(args.set, (PLANT,)))
     stop = _Stop(args.exit_with_parent)
     signal.signal(signal.SIGTERM, stop.handler)
     signal.signal(signal.SIGINT, stop.handler)
-    faults = [parse_fault(f) for f in args.fault]
-    params = _emulated_plant(args)
 
     def emulator(bus: dict[str, object]) -> RigEmulator:
         return RigEmulator(args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=args.step, lockstep=args.lockstep, answer=args.answer,
@@ -255,8 +277,9 @@ def hil_main(argv: Sequence[str]) -> int:
     p.add_argument("-o", "--output", type=Path, default=Path("out/hil"),
                    help="folder for CSV, BLF, JSON and PNG (default out/hil)")
     p.add_argument("--controller-fmu", type=Path, default=None, help="the controller FMU (default: from the FMU cache)")
-    p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
-                   help=_param_help("a controller parameter", "feedback_age_max='2.5 ms'"))
+    p.add_argument("--set", action="append", default=[], metavar="SLOT.NAME=VALUE",
+                   help=_set_help("plant: the built-in emulator's; controller", "plant.k_dc='0.35 MPa/V', "
+                                  "controller.feedback_age_max='2.5 ms'"))
     p.add_argument("--duration", type=TIME, default=2.5, help=TIME.help("duration", "2.5 s"))
     p.add_argument("--step", type=TIME, default=1e-3, help=TIME.help("communication step", "1 ms"))
     p.add_argument("--profile", type=Path, default=None,
@@ -278,8 +301,6 @@ def hil_main(argv: Sequence[str]) -> int:
                    help="socketcand: a smartbrake rig subprocess on loopback TCP (default); virtual: in this process")
     e.add_argument("--lockstep", action="store_true", help="deterministic lock-step instead of real time")
     e.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU (default: from the FMU cache)")
-    e.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help=_param_help("an emulator plant parameter", "k_dc='0.35 MPa/V'"))
     e.add_argument("--hidden-plant", type=SEED, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
     e.add_argument("--noise-seed", type=SEED, default=None, help="add sensor noise from this seed (default: no noise)")
     e.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("the emulator's command watchdog", "10 ms"))
@@ -292,6 +313,8 @@ def hil_main(argv: Sequence[str]) -> int:
     r.add_argument("--max-loop-delay", type=TIME, default=None, help=TIME.help("loop delay bound", "5 periods"))
     r.add_argument("--max-send-errors", type=COUNT, default=3, help="failed sends in a row (default 3)")
     args = p.parse_args(list(argv))
+    values = start_values(args.set, (PLANT, CONTROLLER))
+    plant = _emulated_plant(args, values)
 
     bus = None
     if args.interface is not None or args.channel is not None or args.bus_kwargs or args.context is not None:
@@ -299,9 +322,11 @@ def hil_main(argv: Sequence[str]) -> int:
         bus = {k: v for k, v in {"interface": args.interface, "channel": args.channel, "bitrate": args.bitrate,
                                  "context": args.context, **options}.items() if v is not None}
         resolve_config(**bus)
+        real = "a real rig (--interface, --channel, --bus-kwargs, --context) has its own"
         if args.hidden_plant is not None:
-            raise InputError("--hidden-plant: a plant of the built-in emulator; a real rig (--interface, "
-                             "--channel, --bus-kwargs, --context) has its own")
+            raise InputError(f"--hidden-plant: a plant of the built-in emulator; {real}")
+        if values[PLANT]:
+            raise InputError(f"--set plant.NAME=VALUE: a start value of the built-in emulator's plant; {real}")
     if args.controller_fmu is None:
         args.controller_fmu = fmu_cache.fmu(fmu_cache.CONTROLLER)
     elif not args.controller_fmu.is_file():
@@ -311,7 +336,7 @@ def hil_main(argv: Sequence[str]) -> int:
         raise InputError(f"duration {args.duration} s is shorter than one step")
     duration = n * args.step
     if args.profile is not None:
-        t_p, v_p = load_profile(args.profile, _emulated_plant(args))
+        t_p, v_p = load_profile(args.profile, plant)
         p_ref = lambda t: np.interp(t, t_p, v_p)  # noqa: E731
     else:
         p_ref = staircase
@@ -324,13 +349,13 @@ def hil_main(argv: Sequence[str]) -> int:
     policy = OverrunPolicy(args.max_consecutive_overruns, args.max_feedback_age, args.max_loop_delay,
                            args.max_send_errors)
     opts = RigOptions(bus=bus, transport=args.transport, lockstep=args.lockstep, plant_fmu=args.plant_fmu,
-                      plant_parameters=_emulated_plant(args), noise_seed=args.noise_seed,
+                      plant_parameters=plant, noise_seed=args.noise_seed,
                       watchdog=args.watchdog, overrun_policy=policy, can_log=blf,
                       faults=[parse_fault(f) for f in args.fault])
     controller = controller_fmu_slot(args.controller_fmu, feedback_age=True)
     aborted: RunAborted | None = None
     t0 = time.monotonic()
-    params = {"controller": dict(parse_parameter(t, fmu_cache.CONTROLLER) for t in args.controller_param)}
+    params = {CONTROLLER: values[CONTROLLER]}
     with terminate_as_interrupt():
         with open_rig(opts, args.step) as rig:
             print(f"rig: {rig.endpoint} ({'lock-step' if args.lockstep else 'real time'})", file=sys.stderr)

@@ -2,7 +2,7 @@
 
 Usage::
 
-    smartbrake identify LOG -o FIT.toml [--plot FIT.png] [--fmu PLANT.fmu] [--dbc RIG.dbc]
+    smartbrake identify LOG -o FIT.toml [--plot FIT.png | --no-plots] [--plant-fmu PLANT.fmu] [--dbc RIG.dbc]
 
 ``LOG`` is a run's ``timeseries.csv`` (or ``timeseries.mf4`` with asammdf) holding the
 valve command, the shaft speed, p_o and p_c (:mod:`smartbrake.hil.identify_log`), or a rig
@@ -12,8 +12,9 @@ a parameter-set file: ``[plant] parameter_set = "FIT.toml"`` in a scenario and
 ``smartbrake design --plant FIT.toml`` take it. It holds the FMU's parameters (SI, the unit
 beside each), and an ``[identify]`` table with the 95 % confidence intervals, the residual
 RMS, the Ljung-Box whiteness test and the parameters the log could not identify (one
-warning line each on stderr). The plot (default ``FIT.png``) shows measured and fitted
-p_o and p_c with the residual. Bad input: one line on stderr, exit code 2.
+warning line each on stderr). The plot (default ``FIT.png``; none with ``--no-plots``, as
+``run`` and ``simulate`` take it) shows measured and fitted p_o and p_c with the residual. Bad
+input: one line on stderr (``smartbrake identify: ...``, as every verb's), exit code 2.
 """
 
 from __future__ import annotations
@@ -123,14 +124,17 @@ def summary(fit: Fit) -> list[str]:
 
 
 def identify_main(argv: list[str]) -> int:
-    """Run ``smartbrake identify``; 0 on success, 2 on bad input."""
+    """Run ``smartbrake identify``; 0 on success. Bad input raises InputError (one line and exit 2 through
+    the dispatcher, as every verb's)."""
     p = Parser(prog=PROG, description="Fit the plant's parameters to a logged run and write a parameter-set file.")
     p.add_argument("log", type=Path, metavar="LOG",
                    help="the run's timeseries.csv (or timeseries.mf4), or a rig run's can.blf (with --dbc)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="FIT.toml", help="parameter-set file to write")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
                    help="the fit plot (default: the output's name with .png)")
-    p.add_argument("--fmu", type=Path, default=None, metavar="FMU", help="the plant FMU to fit (default: HydraulicBrake)")
+    p.add_argument("--no-plots", action="store_true", help="write the parameter-set file only (as run --no-plots)")
+    p.add_argument("--plant-fmu", type=Path, default=None, metavar="FMU",
+                   help="the plant FMU to fit, as simulate's and hil's (default: HydraulicBrake from the FMU cache)")
     p.add_argument("--dbc", type=Path, default=None, metavar="DBC",
                    help="the CAN database that decodes a BLF log (the shipped rig's: hil/brake_rig.dbc); "
                         "the master's period is its ValveCommand GenMsgCycleTime")
@@ -140,32 +144,24 @@ def identify_main(argv: list[str]) -> int:
                         "--answer command) or after-period (one period after it took effect; the emulator's "
                         "--answer schedule). A lock-step log is after-period; a wrong statement moves the "
                         "fitted dead times by one period")
-    try:
-        ns = p.parse_args(argv)
-        if ns.output.suffix.lower() != ".toml":
-            raise InputError(f"-o/--output: {ns.output} must end in .toml (a parameter-set file)")
-        log = read_log(ns.log, ns.dbc, ns.sampled)
-    except InputError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except SystemExit as exc:  # --help
-        return int(exc.code or 0)
+    ns = p.parse_args(argv)
+    if ns.output.suffix.lower() != ".toml":
+        raise InputError(f"-o/--output: {ns.output} must end in .toml (a parameter-set file)")
+    if ns.plot is not None and ns.no_plots:
+        raise InputError(f"--plot {ns.plot}: give a plot file or --no-plots, not both")
+    log = read_log(ns.log, ns.dbc, ns.sampled)
     held = ("each command held one period" if log.sent is None else
             f"each command held from its send time to the next ({log.sent[-1]:g} s of real time)")
     print(f"{PROG}: {len(log.t)} samples, {log.duration:g} s from {log.source}; {held}", file=sys.stderr)
-    fit = identify(log, ns.fmu, progress=lambda text: print(text, file=sys.stderr, flush=True))
+    fit = identify(log, ns.plant_fmu, progress=lambda text: print(text, file=sys.stderr, flush=True))
     for name, reason in fit.unidentified.items():
         print(f"{PROG}: warning: {name} not identifiable: {reason}", file=sys.stderr)
-    try:
-        ns.output.parent.mkdir(parents=True, exist_ok=True)
-        ns.output.write_text(fit_toml(fit), encoding="utf-8")
-    except OSError as exc:
-        print(f"{PROG}: error: -o/--output: cannot write {ns.output}: {exc.strerror}", file=sys.stderr)
-        return 2
-    plot = plot_fit(fit, ns.plot or ns.output.with_suffix(".png"))
+    ns.output.parent.mkdir(parents=True, exist_ok=True)  # an OSError names the path (the dispatcher)
+    ns.output.write_text(fit_toml(fit), encoding="utf-8")
+    written = [ns.output] if ns.no_plots else [ns.output, plot_fit(fit, ns.plot or ns.output.with_suffix(".png"))]
     whiteness = ", ".join(f"{s} p = {fit.ljung_box[s][1]:.2f}" for s in ("p_c", "p_o"))
     print("\n".join(summary(fit)))
-    print(f"wrote {ns.output} and {plot}: residual RMS p_c {fit.rms['p_c'] / 1e3:.3g} kPa, "
+    print(f"wrote {' and '.join(map(str, written))}: residual RMS p_c {fit.rms['p_c'] / 1e3:.3g} kPa, "
           f"p_o {fit.rms['p_o'] / 1e3:.3g} kPa (noise {fit.noise['p_c'] / 1e3:.3g} kPa); "
           f"Ljung-Box whiteness {whiteness}; {fit.fmu_runs} FMU runs")
     return 0 if np.isfinite(fit.rms["p_c"]) else 2

@@ -178,7 +178,7 @@ def rig_command(options: RigOptions, step: float, port: int = 0) -> list[str]:
     if options.noise_seed is not None:
         cmd += ["--noise-seed", str(options.noise_seed)]
     for name, value in options.plant_parameters.items():
-        cmd += ["--param", f"{name}={value}"]
+        cmd += ["--set", f"plant.{name}={value}"]
     return cmd
 
 

@@ -1,4 +1,4 @@
-"""Tests of ``smartbrake design`` (controller.cli.design_command)."""
+"""Tests of ``smartbrake design`` (controller.cli.design_command, through the dispatcher for its errors)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from smartbrake.controller.design import Design, design
+from smartbrake.cli import main
 from smartbrake.controller.cli import design_command
+from smartbrake.errors import InputError
 
 
 def test_writes_the_design_it_was_asked_for(tmp_path, capsys) -> None:
@@ -50,24 +52,35 @@ def test_poles_are_complex_literals(tmp_path) -> None:
 )
 def test_bad_input_is_one_line_naming_the_option(tmp_path, capsys, args: list[str], option: str) -> None:
     out = tmp_path / "d.json"
-    assert design_command([*args, "-o", str(out)]) == 2
+    assert main(["design", *args, "-o", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and option in err
+    assert err.count("\n") == 1 and err.startswith("smartbrake design: ") and option in err, err
     assert not out.exists()
+    with pytest.raises(InputError):
+        design_command([*args, "-o", str(out)])
 
 
 def test_missing_output_is_reported(capsys) -> None:
-    assert design_command([]) == 2
+    assert main(["design"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "-o" in err
+    assert err.count("\n") == 1 and err.startswith("smartbrake design: ") and "-o" in err, err
+
+
+def test_a_plant_and_its_gains_both_given_is_one_line(tmp_path, capsys) -> None:
+    assert main(["design", "--plant", "rig-fit", "--k-dc", "0.35 MPa/V", "-o", str(tmp_path / "d.json")]) == 2
+    assert capsys.readouterr().err == ("smartbrake design: --plant: give the plant's parameter set or --k-dc, "
+                                       "not both\n")
 
 
 def test_unwritable_output_is_reported(tmp_path, capsys) -> None:
-    assert design_command(["-o", str(tmp_path / "no" / "such" / "d.json")]) == 2
+    out = tmp_path / "no" / "such" / "d.json"
+    assert main(["design", "-o", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--output" in err
+    assert err == f"smartbrake design: {out}: No such file or directory\n", err
 
 
 def test_help_exits_zero(capsys) -> None:
-    assert design_command(["--help"]) == 0
+    with pytest.raises(SystemExit) as exited:
+        design_command(["--help"])
+    assert exited.value.code == 0
     assert "--design-speed" in capsys.readouterr().out

@@ -11,11 +11,13 @@ from pathlib import Path
 
 import pytest
 
+from smartbrake.cli import main
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC
 from smartbrake.hil.canlog import valve_commands
-from smartbrake.hil.cli import load_profile, parse_parameter
+from smartbrake.hil.cli import load_profile, parse_start_value, start_values
 from smartbrake.hil.messages import NodeState
+from smartbrake.hil.session import RigOptions, rig_command
 
 
 def smartbrake(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
@@ -146,14 +148,52 @@ def test_profile_values_are_read_as_in_a_scenario_file(tmp_path: Path) -> None:
 
 def test_a_parameter_on_the_command_line_reads_as_in_a_file() -> None:
     # The truth: the variable tables' SI units (k_dc in Pa/V, dead_time and feedback_age_max in s).
-    assert parse_parameter("k_dc=0.35 MPa/V") == ("k_dc", pytest.approx(K_DC))
-    assert parse_parameter(" k_dc = 350000 ") == ("k_dc", 350000)
-    assert parse_parameter("dead_time=1.5e-2") == ("dead_time", 0.015)
-    assert parse_parameter("dead_time=20 ms") == ("dead_time", pytest.approx(0.02))
-    assert parse_parameter("dead_time_asymmetric=true") == ("dead_time_asymmetric", True)
-    assert parse_parameter("feedback_age_max=2.5 ms", "BrakeController") == ("feedback_age_max", pytest.approx(2.5e-3))
-    for text, message in [("k_dc=0.35 MPa", "k_dc=0.35 MPa"), ("k_dc", "expected NAME=VALUE"),
-                          ("no_such=3 ms", "HydraulicBrake has no variable 'no_such'"),
-                          ("dead_time=fast", "dead_time=fast")]:
-        with pytest.raises(InputError, match=re.escape(message)):
-            parse_parameter(text)
+    assert parse_start_value("plant.k_dc=0.35 MPa/V") == ("plant", "k_dc", pytest.approx(K_DC))
+    assert parse_start_value(" plant.k_dc = 350000 ") == ("plant", "k_dc", 350000)
+    assert parse_start_value("plant.dead_time=1.5e-2") == ("plant", "dead_time", 0.015)
+    assert parse_start_value("plant.dead_time=20 ms") == ("plant", "dead_time", pytest.approx(0.02))
+    assert parse_start_value("plant.dead_time_asymmetric=true") == ("plant", "dead_time_asymmetric", True)
+    assert parse_start_value("controller.feedback_age_max=2.5 ms") == ("controller", "feedback_age_max",
+                                                                        pytest.approx(2.5e-3))
+    for text, message in [("plant.k_dc=0.35 MPa", "is not a pressure per voltage"),
+                          ("plant.k_dc", "use plant.NAME=VALUE or controller.NAME=VALUE"),
+                          ("k_dc=3", "use plant.NAME=VALUE or controller.NAME=VALUE"),
+                          ("plant.no_such=3 ms", "HydraulicBrake has no variable 'no_such'"),
+                          ("controller.no_such=3 ms", "BrakeController has no variable 'no_such'"),
+                          ("plant.dead_time=fast", "cannot read 'fast' as a time")]:
+        with pytest.raises(InputError, match=re.escape(f"--set {text!r}: ") + ".*" + re.escape(message)):
+            parse_start_value(text)
+    with pytest.raises(InputError, match=re.escape("--set 'controller.mode=1': no slot 'controller' here, "
+                                                   "use plant.NAME=VALUE")):
+        parse_start_value("controller.mode=1", ("plant",))
+
+
+@pytest.mark.parametrize(("verb", "args", "message"), [
+    ("hil", ["--set", "k_dc=3"], "smartbrake hil: --set 'k_dc=3': use plant.NAME=VALUE or controller.NAME=VALUE"),
+    ("hil", ["--set", "controller.nope=1 ms"], "smartbrake hil: --set 'controller.nope=1 ms': BrakeController has "
+                                               "no variable 'nope'"),
+    ("hil", ["--interface", "virtual", "--set", "plant.k_dc=3"],
+     "smartbrake hil: --set plant.NAME=VALUE: a start value of the built-in emulator's plant; a real rig"),
+    ("rig", ["--set", "controller.mode=1"], "smartbrake rig: --set 'controller.mode=1': no slot 'controller' here, "
+                                            "use plant.NAME=VALUE"),
+    ("rig", ["--set", "plant.k_dc=3 V"], "smartbrake rig: --set 'plant.k_dc=3 V': "),
+    ("rig", ["--param", "k_dc=3"], "smartbrake rig: unrecognized arguments: --param k_dc=3"),
+])
+def test_a_bad_start_value_is_one_line_and_exit_2(verb: str, args: list[str], message: str, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """Before anything starts (no rig, no output folder)."""
+    out = tmp_path / "out"
+    assert main([verb, "-o", str(out), *args] if verb == "hil" else [verb, *args]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(message), err
+    assert not out.exists()
+
+
+def test_the_emulator_subprocess_takes_its_plant_parameters_exactly() -> None:
+    """``hil`` starts ``smartbrake rig`` with each plant parameter as ``--set plant.NAME=VALUE``: read back, the
+    same values and types (a float's repr round-trips)."""
+    plant = {"k_dc": 0.1 + 0.2, "dead_time": 0.021, "dead_time_asymmetric": True, "valve_order": 2}
+    cmd = rig_command(RigOptions(lockstep=True, plant_fmu=Path("HydraulicBrake.fmu"), plant_parameters=plant), 1e-3)
+    texts = [cmd[i + 1] for i, arg in enumerate(cmd) if arg == "--set"]
+    got = start_values(texts, ("plant",))["plant"]
+    assert got == plant and [type(v) for v in got.values()] == [type(v) for v in plant.values()]

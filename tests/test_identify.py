@@ -34,7 +34,7 @@ from smartbrake.scenarios.load import load_scenario, validate
 from smartbrake.scenarios.schema import MODE2_DESIGN_NAMES
 
 import smartbrake.scenarios
-from smartbrake.fmu_src import controller_defaults
+from smartbrake.fmu_src import controller_defaults, fmu_cache
 
 EXCITATION = Path(smartbrake.scenarios.__file__).parent / "identify_excitation.toml"
 #: Relative tolerance of the issue's goal on every identifiable parameter, and the dead time's (s).
@@ -136,6 +136,39 @@ def test_identify_cli_warns_once_per_parameter_the_log_cannot_identify(tmp_path:
     assert "mode 2: loop-aware" in capsys.readouterr().out
 
 
+def test_identify_cli_takes_the_plant_fmu_and_no_plots_as_simulate_does(tmp_path: Path,
+                                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """``--plant-fmu`` (as simulate's, hil's, rig's) is the FMU fitted; ``--no-plots`` (as run's) writes no PNG."""
+    u_v = np.full(1201, 7.0)
+    u_v[200:], u_v[700:] = 8.5, 9.0
+    truth = hidden_plant(4)
+    log = write_csv(simulated_log({**truth, "w2_amplitude": 0.0}, 5, u_v, np.zeros_like(u_v)), tmp_path / "ts.csv")
+    fit_file = tmp_path / "fit.toml"
+    assert main(["identify", str(log), "-o", str(fit_file), "--no-plots",
+                 "--plant-fmu", str(fmu_cache.fmu(fmu_cache.PLANT))]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith(f"wrote {fit_file}: residual RMS")
+    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".png"] == []
+    assert float(load_parameter_set(str(fit_file))["k_dc"]) == pytest.approx(truth["k_dc"], rel=REL)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["-o", "{tmp}/fit.json"], "-o/--output: {tmp}/fit.json must end in .toml (a parameter-set file)"),
+    (["-o", "{tmp}/fit.toml", "--plot", "{tmp}/f.png", "--no-plots"],
+     "--plot {tmp}/f.png: give a plot file or --no-plots, not both"),
+    (["-o", "{tmp}/fit.toml", "--fmu", "{tmp}/p.fmu"], "unrecognized arguments: --fmu"),
+    (["-o", "{tmp}/fit.toml", "--plant-fmu"], "argument --plant-fmu: expected one argument"),
+])
+def test_identify_cli_bad_options_are_one_line_as_every_verbs(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                               args: list[str], message: str) -> None:
+    """``smartbrake identify: ...``, as the dispatcher prints every verb's InputError (it was ``...: error: ...``)."""
+    log = tmp_path / "timeseries.csv"
+    log.write_text("time [s]\n0\n")
+    assert main(["identify", str(log), *(a.format(tmp=tmp_path) for a in args)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("smartbrake identify: ") and message.format(tmp=tmp_path) in err[0], err
+    assert list(tmp_path.iterdir()) == [log]
+
+
 FULL = "time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa],plant.p_o [Pa]"
 
 
@@ -229,7 +262,7 @@ def test_a_blf_frame_the_dbc_cannot_decode_is_one_line_and_exit_2(tmp_path: Path
     blf = blf_of(tmp_path / "can.blf", [(short, False)])
     assert main(["identify", str(blf), "--dbc", str(DBC_PATH), "-o", str(tmp_path / "fit.toml")]) == 2
     assert capsys.readouterr().err.splitlines() == [
-        f"smartbrake identify: error: {blf}: cannot read the BLF log (Wrong data size: 2 instead of 5 bytes)"]
+        f"smartbrake identify: {blf}: cannot read the BLF log (Wrong data size: 2 instead of 5 bytes)"]
 
 
 def test_a_blf_log_has_one_row_per_command_and_its_answer(tmp_path: Path) -> None:

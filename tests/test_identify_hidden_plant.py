@@ -32,14 +32,14 @@ def hil(out: Path, *args: str) -> np.ndarray:
 
 
 def test_hil_hidden_plant_is_the_plant_of_its_seed(tmp_path: Path) -> None:
-    """The same run as with every hidden value given by --param, and not the paper's plant."""
+    """The same run as with every hidden value given by --set plant.NAME=VALUE, and not the paper's plant."""
     hidden = hil(tmp_path / "hidden", "--hidden-plant", str(SEED))
-    explicit = [a for name, value in hidden_plant(SEED).items() for a in ("--param", f"{name}={value}")]
+    explicit = [a for name, value in hidden_plant(SEED).items() for a in ("--set", f"plant.{name}={value}")]
     assert np.array_equal(hidden, hil(tmp_path / "explicit", *explicit))
     nominal = hil(tmp_path / "nominal")
     assert np.max(np.abs(hidden - nominal)) > 10e3  # Pa: the hidden k_dc is 7 % above the paper's, k_pc 17 % below
-    # --param overrides one value of the hidden plant
-    overridden = hil(tmp_path / "overridden", "--hidden-plant", str(SEED), "--param", f"k_dc={K_DC}")
+    # --set overrides one value of the hidden plant
+    overridden = hil(tmp_path / "overridden", "--hidden-plant", str(SEED), "--set", f"plant.k_dc={K_DC}")
     assert not np.array_equal(overridden, hidden) and not np.array_equal(overridden, nominal)
 
 
