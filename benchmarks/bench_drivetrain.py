@@ -21,7 +21,6 @@ import ctypes
 import math
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +29,7 @@ from bench_master import harness  # fmu_cost.c compiled, both harness prototypes
 
 from smartbrake.arguments import WholeNumber
 from smartbrake.fmu_src import build as fmu_build
+from smartbrake.tempdirs import TempFolder
 
 STEP = 1e-3
 BRAKE = 28116.2  # N.m, NREL 5-MW ServoDyn HSSBrTqF
@@ -67,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=WholeNumber("a number of steps", 1), default=30_000, help="communication steps of 1 ms (default 30000: 30 s)")
     parser.add_argument("--repeat", type=WholeNumber("a number of runs", 1), default=5, help="runs of each build; the best counts (default 5)")
     args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
+    with TempFolder("drivetrain") as tmp:
+        work = tmp
         dll = harness(work)
         builds = {"exact": library(work, ()), "rk4": library(work, ("-DSMARTBRAKE_DRIVETRAIN_RK4",))}
         best = {name: math.inf for name in builds}

@@ -25,7 +25,6 @@ the detection figures those of the fault, not of the host).
 from __future__ import annotations
 
 import argparse
-import tempfile
 from collections import Counter
 from pathlib import Path
 
@@ -40,6 +39,7 @@ from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.master.master import RunAborted
 from smartbrake import units
+from smartbrake.tempdirs import TempFolder
 
 #: Times on the command line, as the CLI reads them: s, or a number with a unit ('50 ms').
 TIME = Quantity(units.DURATION, positive=True)
@@ -110,9 +110,9 @@ def main() -> None:
           f"rig watchdog {args.watchdog * 1e3:g} ms")
     print(f"{'fault':<11} {'detection periods p50/max':>26} {'periods to safe p50/max':>24}  "
           f"{'verdicts':<40} {'overruns':>8} {'rig stalls':>10}")
-    with tempfile.TemporaryDirectory() as tmp:
+    with TempFolder("hil_faults") as tmp:
         for name, spec in CASES.items():
-            runs = [one(spec, args, Path(tmp) / f"{name}-{i}") for i in range(args.repeat)]
+            runs = [one(spec, args, tmp / f"{name}-{i}") for i in range(args.repeat)]
             detected = [float(r["detected"]) for r in runs if r["detected"] is not None]  # type: ignore[arg-type]
             safe = [float(r["safe"]) for r in runs if r["safe"] is not None]  # type: ignore[arg-type]
             verdicts = ", ".join(f"{cause} x{n}" for cause, n in Counter(str(r["cause"]) for r in runs).items())

@@ -26,6 +26,8 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from smartbrake.tempdirs import TempFolder
+
 ROOT = Path(__file__).resolve().parents[1]
 BOUND_MB = 200.0
 #: imports a run may pay for, each measured alone in a fresh interpreter
@@ -66,10 +68,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     run = [*_smartbrake(args.no_asammdf), "run"]
     how = "installed without asammdf (the mf4 extra)" if args.no_asammdf else "in this environment"
     rows: list[tuple[str, float, float]] = []
-    with tempfile.TemporaryDirectory(prefix="smartbrake-mem-") as tmp:
+    with TempFolder("memory") as tmp:
         for i, f in enumerate(files):
             print(f"[{i + 1}/{len(files)}] {f.stem}", file=sys.stderr, flush=True)
-            out = Path(tmp) / str(i)
+            out = tmp / str(i)
             rows.append((f.stem, peak_rss_mb([*run, str(f), "-o", str(out / "plots")]),
                          peak_rss_mb([*run, str(f), "-o", str(out / "bare"), "--no-plots"])))
     worst = max(max(plots, bare) for _, plots, bare in rows)

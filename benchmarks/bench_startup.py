@@ -24,12 +24,12 @@ import resource
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from smartbrake.arguments import WholeNumber
+from smartbrake.tempdirs import TempFolder
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "scenarios" / "example.toml"
@@ -66,19 +66,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     n = args.runs
     py = sys.executable
-    with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
-        one = Path(tmp) / "test_one.py"
+    with TempFolder("startup") as tmp:
+        one = tmp / "test_one.py"
         one.write_text("def test_one() -> None:\n    assert 1 + 1 == 2\n")
         pytest_cmd = [py, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(one)]
-        timed(pytest_cmd, 1, Path(tmp))  # warm the file cache
+        timed(pytest_cmd, 1, tmp)  # warm the file cache
         bare = timed([py, "-c", "pass"], n)
         figures = [
             ("smartbrake --help", timed([*_smartbrake(), "--help"], n), 0.3),
             (f"smartbrake validate {EXAMPLE.name}", timed([*_smartbrake(), "validate", str(EXAMPLE)], n), 1.0),
             ("import smartbrake.scenarios", timed([py, "-c", "import smartbrake.scenarios"], n), 0.5),
             ("import smartbrake.scenarios.load (the schema)", timed([py, "-c", "import smartbrake.scenarios.load"], n), None),
-            ("pytest, one test, with the plugin", timed(pytest_cmd, n, Path(tmp)), None),
-            ("pytest, one test, -p no:smartbrake_scenarios", timed([*pytest_cmd, "-p", "no:smartbrake_scenarios"], n, Path(tmp)),
+            ("pytest, one test, with the plugin", timed(pytest_cmd, n, tmp), None),
+            ("pytest, one test, -p no:smartbrake_scenarios", timed([*pytest_cmd, "-p", "no:smartbrake_scenarios"], n, tmp),
              None),
             ("import pytest, then the plugin", timed([py, "-c", "import pytest, smartbrake.scenarios.pytest_plugin"], n), None),
             ("import pytest", timed([py, "-c", "import pytest"], n), None),

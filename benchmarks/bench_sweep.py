@@ -31,7 +31,6 @@ import os
 import re
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -43,6 +42,7 @@ from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plan
 from smartbrake.scenarios.load import load_scenario
 from smartbrake.scenarios.sweep import run_sweep, sweep_runs
 from smartbrake.scenarios.sweep_engine import local_engine
+from smartbrake.tempdirs import TempFolder
 from smartbrake.units import DURATION
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,15 +150,15 @@ def main() -> int:
         args.samples, args.duration = 100, 3.0
     print(f"the machine is shared with other work: {_load()} at the start; the goals are for an idle machine, "
           "read the CPU figures and the projection here")
-    with tempfile.TemporaryDirectory() as tmp:
+    with TempFolder("sweep") as tmp:
         text = args.scenario.read_text(encoding="utf-8")
         text = re.sub(r'(?m)^duration = .*$', f'duration = "{args.duration:g} s"', text, count=1)
         text = re.sub(r"(?m)^samples = .*$", f"samples = {args.samples}", text, count=1)
-        mc = Path(tmp) / "monte_carlo.toml"
+        mc = tmp / "monte_carlo.toml"
         mc.write_text(text, encoding="utf-8")
         scenario = load_scenario(mc)
         n = len(sweep_runs(scenario))
-        fmus = {name: build(name, Path(tmp) / "fmu").path for name in ("HydraulicBrake", "BrakeController")}
+        fmus = {name: build(name, tmp / "fmu").path for name in ("HydraulicBrake", "BrakeController")}
         per_step = stepping_cost(fmus, 10_000)
         bare_run = per_step * scenario.steps()
         print(f"{scenario.name}: {n} runs of {scenario.duration:g} s at {scenario.communication_step * 1e3:g} ms, "
@@ -166,7 +166,7 @@ def main() -> int:
               f"{bare_run * 1e3:.2f} ms of CPU ({per_step * 1e9:.0f} ns/step)")
 
         wall, roles, stdout, rc = whole_process([str(SMARTBRAKE), "sweep", str(mc), "--workers", "2", "--fmu-dir",
-                                                 str(Path(tmp) / "fmu"), "-o", str(Path(tmp) / "mc")])
+                                                 str(tmp / "fmu"), "-o", str(tmp / "mc")])
         cpu = sum(sum(values) for values in roles.values())
         runs_wall = re.search(r" in ([0-9.]+) s \(", stdout)
         runs = float(runs_wall[1]) if runs_wall else math.nan
@@ -201,8 +201,8 @@ def main() -> int:
                   f"machine; {_load()}); by CPU the runs cost {cpus[-1] / cpus[0]:.2f}x the workers' CPU on {b}, "
                   f"so on {b} idle cores they would go {b / a * cpus[0] / cpus[-1]:.2f}x as fast")
 
-        rss = peak_rss_mb([str(SMARTBRAKE), "run", str(args.scenario), "--fmu-dir", str(Path(tmp) / "fmu"),
-                           "-o", str(Path(tmp) / "one")])
+        rss = peak_rss_mb([str(SMARTBRAKE), "run", str(args.scenario), "--fmu-dir", str(tmp / "fmu"),
+                           "-o", str(tmp / "one")])
         print(f"\npeak RSS of one `smartbrake run {args.scenario.name}`: {rss:.0f} MB")
     return 0 if same and rc in (0, 1) else 1
 

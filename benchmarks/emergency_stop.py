@@ -18,11 +18,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from smartbrake.arguments import WholeNumber
+from smartbrake.tempdirs import TempFolder
 
 
 def explain(turbine) -> str:  # type: ignore[no-untyped-def]
@@ -50,8 +50,8 @@ def main() -> int:
     parser.add_argument("--workers", type=WholeNumber("a number of workers", 1), default=2)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/bench_emergency_stop"))
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        fmus = {name: build(name, Path(tmp)).path for name in compare.FMUS}
+    with TempFolder("emergency") as tmp:
+        fmus = {name: build(name, tmp).path for name in compare.FMUS}
         started = time.perf_counter()
         text, checks, plots = compare.compare(fmus, list(emergency.turbines()), args.output)
         print(text)

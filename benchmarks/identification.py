@@ -27,7 +27,6 @@ import argparse
 import contextlib
 import io
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,7 @@ from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify
 from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.scenarios.load import load_scenario
+from smartbrake.tempdirs import TempFolder
 
 EXCITATION = Path(smartbrake.scenarios.__file__).parent / "identify_excitation.toml"
 #: The parameters compared with the truth (their true value when the hidden plant keeps the default).
@@ -97,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     rows, within, dead_ok, covered, compared, worst_dead = [], 0, 0, 0, 0, 0.0
     print(f"{'plant':>5} {'worst rel. error':>24} {'dead time err (ms)':>20} {'CI covers':>10} "
           f"{'resid/noise':>11} {'LB p':>6}  intervals missing the truth", flush=True)
-    with tempfile.TemporaryDirectory(prefix="identification-") as tmp:
-        folder = a.logs or Path(tmp)
+    with TempFolder("identification") as tmp:
+        folder = a.logs or tmp
         folder.mkdir(parents=True, exist_ok=True)
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}

@@ -44,7 +44,6 @@ import io
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +55,7 @@ from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import identify
 from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
+from smartbrake.tempdirs import TempFolder
 
 #: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
 AGE_CHECK = 'name = "data age within 10 periods"'
@@ -104,13 +104,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'rule':>6} {'worst rel. error':>26} "
           f"{'dead time err (ms)':>20} {'res/noise':>9} {'loop delay':>11} {'max late':>9} {'late rows':>9} "
           f"{'held > 1.5 periods':>18}", flush=True)
-    with tempfile.TemporaryDirectory(prefix="identification-rt-") as tmp:
+    with TempFolder("identification_rt") as tmp:
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
             for answer, sampled in SAMPLED.items():
                 print(f"plant {seed}, answer {answer}: a 13-s real-time run ...", file=sys.stderr, flush=True)
                 try:
-                    run = realtime_run(seed, answer, Path(tmp))
+                    run = realtime_run(seed, answer, tmp)
                 except SystemExit as exc:  # a run the loaded machine aborted: counted as a miss
                     print(f"{seed:5d} {answer:>8} {exc}", flush=True)
                     total += 2
