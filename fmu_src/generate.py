@@ -140,7 +140,8 @@ def _interfaces(root: ET.Element, table: Table, fmi_version: int) -> None:
 
 def _log_categories_and_experiment(root: ET.Element, table: Table) -> None:
     cats = ET.SubElement(root, "LogCategories")
-    for name, text in (("logStatusError", "errors"), ("logStatusWarning", "warnings"),
+    for name, text in (("logStatusError", "errors"), ("logStatusDiscard", "values refused: outside their range"),
+                       ("logStatusWarning", "warnings"),
                        ("logEvents", "initialization, steps and events"), ("logCalls", "every FMI call")):
         ET.SubElement(cats, "Category", name=name, description=text)
     de = table.default_experiment

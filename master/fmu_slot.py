@@ -107,7 +107,7 @@ class FMUSlot(Slot):
     def _log(self, env: object, instance: bytes, status: int, category: bytes, message: bytes) -> None:
         text = message.decode(errors="replace") if message else ""
         self.messages.append(f"[{fmi_status_name(status)}] {text}")
-        if status >= 3:
+        if status >= 2:  # Discard (a value outside its range: the call changed nothing), Error, Fatal
             self._last_error = text
 
     def _error(self, function: str, status: int, where: str = "") -> FMUError:

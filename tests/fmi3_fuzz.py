@@ -97,8 +97,8 @@ def _ops(inst: Instance3, rng: random.Random) -> list[Callable[[], object]]:
         lambda: derivative(fmu.getAdjointDerivative, adjoint=True),
         lambda: states(True),
         lambda: states(False),
-        lambda: fmu.setDebugLogging(rng.random() < 0.5, rng.sample(["logStatusError", "logEvents", "logCalls",
-                                                                     "nonsense"], rng.randint(0, 2))),
+        lambda: fmu.setDebugLogging(rng.random() < 0.5, rng.sample(["logStatusError", "logStatusDiscard", "logEvents",
+                                                                     "logCalls", "nonsense"], rng.randint(0, 2))),
     ]
     if inst.kind == "CS":
         ops += [step, step, step]

@@ -37,7 +37,7 @@ from collections.abc import Sequence
 
 SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 5e-324, 1e-300, -1.0, 1e9, -1e9]
 STEP_SIZES = [1e-3] * 8 + [1e-4, 0.013, 0.05, 0.5, 2.0, 1e-12, 0.0, -1e-3, math.nan, math.inf, 1e12, 5e-324]
-LOG_CATEGORIES = ["logStatusError", "logStatusWarning", "logEvents", "logCalls", "nonsense", ""]
+LOG_CATEGORIES = ["logStatusError", "logStatusDiscard", "logStatusWarning", "logEvents", "logCalls", "nonsense", ""]
 OPS_ME = ["setTime", "setX", "getX", "getDer", "getNominals", "getZ", "enterEvent", "newDiscrete",
           "enterCT", "completed"]
 OPS_CS = ["doStep"] * 6 + ["status", "cancelStep", "inputDerivatives", "outputDerivatives"]

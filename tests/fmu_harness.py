@@ -75,7 +75,8 @@ class Log:
                               (message or b"").decode(errors="replace")))
 
     def errors(self) -> list[str]:
-        return [m for s, _, m in self.messages if s >= ERROR]
+        """The messages of refused calls: Discard (a value outside its range), Error and Fatal."""
+        return [m for s, _, m in self.messages if s >= DISCARD]
 
     def clear(self) -> None:
         self.messages.clear()

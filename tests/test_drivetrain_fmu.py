@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from fmu_harness import ERROR, Instance, cs_run, me_euler_run, replay_in_fresh_process, status_of, unpack
+from fmu_harness import DISCARD, ERROR, Instance, cs_run, me_euler_run, replay_in_fresh_process, status_of, unpack
 from test_plant_conformance import FMI2_API, exported
 
 STATES = ["rotor_angle", "rotor_speed", "disc_angle", "disc_speed", "disc_energy", "damping_energy",
@@ -135,7 +135,7 @@ def test_out_of_range_parameters_are_refused_by_name(drivetrain_fmu):
     with Instance(drivetrain_fmu, "CS") as inst:
         inst.fmu.setupExperiment(startTime=0.0)
         vr = inst.vrs["static_friction_ratio"][0]
-        assert status_of(inst.fmu.setReal, [vr], [0.5]) == ERROR
+        assert status_of(inst.fmu.setReal, [vr], [0.5]) == DISCARD
         assert any("static_friction_ratio = 0.5 is out of range" in m for m in inst.log.errors())
 
 

@@ -21,7 +21,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, fmi3LogMessageCallback
 from fmpy.validation import validate_fmu
-from fmu_harness import ERROR, OK, Instance, status_of, unpack
+from fmu_harness import DISCARD, ERROR, OK, Instance, status_of, unpack
 from smartbrake.fmu_src.build import models as build_models
 
 MODELS = ["HydraulicBrake", "BrakeController"]
@@ -209,17 +209,18 @@ def test_a_call_after_an_illegal_one_is_refused(fmu3, model):
         assert status_of(inst.fmu.doStep, 0.0, 1e-3) == OK
 
 
-@pytest.mark.parametrize("value", [math.nan, math.inf, 1e12])
-def test_bad_values_are_refused_all_or_nothing(fmu3, value):
+@pytest.mark.parametrize("value, status", [(math.nan, ERROR), (math.inf, ERROR), (1e12, DISCARD)])
+def test_bad_values_are_refused_all_or_nothing(fmu3, value, status):
+    """A non-finite value is an illegal argument (fmi3Error, the Error state); one outside the
+    range a Discard, "the FMU is in the same state as before the call" (FMI 3.0 section 2.2.3)."""
     with Instance3(fmu3("HydraulicBrake"), "CS") as inst:
         inst.initialize()
         vr_u, vr_s = inst.vrs["u_v"][0], inst.vrs["shaft_speed"][0]
         before = inst.fmu.getFloat64([vr_u, vr_s])
-        assert status_of(inst.fmu.setFloat64, [vr_u, vr_s], [8.0, value]) == ERROR
+        assert status_of(inst.fmu.setFloat64, [vr_u, vr_s], [8.0, value]) == status
         assert any("shaft_speed" in m for m in inst.log.errors())
-        inst.fmu.reset()
-        inst.initialize()
         assert inst.fmu.getFloat64([vr_u, vr_s]) == before
+        assert status_of(inst.fmu.doStep, 0.0, 1e-3) == (OK if status == DISCARD else ERROR)
 
 
 def test_value_references_of_another_type_or_none_are_refused(fmu3):

@@ -271,7 +271,9 @@ def test_a_failing_fmu_mid_run_aborts_with_the_partial_result(fmus, loop: str) -
     assert str(exc).startswith("run aborted at t = 0.301000 s: controller (BrakeController.fmu): fmi2SetReal")
     assert "is out of range" in str(exc)
     cause = exc.__cause__  # the C loop and the Python loop name the same call and status
-    assert isinstance(cause, FMUError) and (cause.function, cause.status) == ("fmi2SetReal", 3)
+    # a pressure outside the controller's sensor range is discarded (FMI 2.0 section 2.1.3), and the
+    # master stops on a Discard as on an Error
+    assert isinstance(cause, FMUError) and (cause.function, cause.status, cause.status_name) == ("fmi2SetReal", 2, "Discard")
     r = exc.result
     assert len(r["time"]) == 302  # rows 0..301: the plant's bad step is recorded, the failed one not
     np.testing.assert_array_equal(r["time"], np.arange(len(r["time"])) * 1_000_000 * 1e-9)

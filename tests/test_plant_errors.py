@@ -1,4 +1,7 @@
-"""Bad calls return fmi2Error with a logged message, and never crash.
+"""Bad calls return fmi2Error with a logged message, and never crash; a value outside its
+variable's range returns fmi2Discard (FMI 2.0 section 2.1.3: fmi2SetXXX "could check whether the
+input arguments are in their validity range. If not, these functions could return with
+fmi2Discard"), changes nothing and leaves the instance usable.
 
 (The same tests run against the ASan+UBSan build in test_plant_sanitized.py.)"""
 
@@ -10,7 +13,7 @@ import math
 import pytest
 from fmpy.fmi2 import fmi2ValueReference
 
-from fmu_harness import ERROR, OK, Instance, cs_run, status_of
+from fmu_harness import DISCARD, ERROR, OK, Instance, cs_run, status_of
 
 BAD_REAL_VALUES = [math.nan, math.inf, -math.inf]
 
@@ -32,9 +35,9 @@ def _vr(inst, name):
     return inst.vrs[name][0]
 
 
-def _expect_error(inst, call, *args, words: tuple[str, ...]):
+def _expect_error(inst, call, *args, words: tuple[str, ...], status: int = ERROR):
     inst.log.clear()
-    assert status_of(call, *args) == ERROR
+    assert status_of(call, *args) == status
     errors = inst.log.errors()
     assert errors, "no message was logged"
     text = " ".join(errors)
@@ -51,21 +54,51 @@ def test_non_finite_values_are_refused(running, name, value):
     assert running.get(name) == before
 
 
-@pytest.mark.parametrize("name, value", [("k_pc", -1.0), ("k_pc", 1e9), ("dead_time", 2.0),
-                                         ("shaft_speed", 1e4), ("w2_modulation", 1.5)])
-def test_out_of_range_reals_are_refused(cs, name, value):
-    _expect_error(cs, cs.fmu.setReal, [_vr(cs, name)], [value], words=(name, "out of range"))
+@pytest.mark.parametrize("name, value, valid", [("k_pc", -1.0, 45.0), ("k_pc", 1e9, 45.0), ("dead_time", 2.0, 0.025),
+                                                ("shaft_speed", 1e4, 20.0), ("w2_modulation", 1.5, 0.2)])
+def test_out_of_range_reals_are_discarded_and_the_instance_goes_on(cs, name, value, valid):
+    """Discarded with the range in the message; then, without a reset, the next valid set, the
+    initialization and steps work, and the variable holds the valid value (not the discarded one)."""
+    _expect_error(cs, cs.fmu.setReal, [_vr(cs, name)], [value], words=(name, "out of range"), status=DISCARD)
+    assert [s for s, _, _ in cs.log.messages] == [DISCARD]  # logged as a Discard, no Error
+    assert status_of(cs.fmu.setReal, [_vr(cs, name)], [valid]) == OK
+    cs.initialize()
+    out = cs_run(cs, 0.01, 1e-3, ["p_c"])
+    assert len(out["p_c"]) == 11 and all(math.isfinite(p) for p in out["p_c"])
+    assert cs.get(name) == [valid]
 
 
-def test_out_of_range_integer_is_refused(cs):
-    _expect_error(cs, cs.fmu.setInteger, [_vr(cs, "valve_order")], [3], words=("valve_order", "out of range"))
+def test_a_discard_in_step_mode_leaves_the_run_as_if_it_had_not_been_called(plant_fmu):
+    """A command of 12 V between steps of a 9 V run: discarded, and the run's pressures are those of
+    the run without it, sample for sample (the instance is in the same state as before the call)."""
+    runs = []
+    for bad in (False, True):
+        with Instance(plant_fmu, "CS") as inst:
+            inst.initialize(u_v=9.0, w2_amplitude=0.0)
+            first = cs_run(inst, 0.05, 1e-3, ["p_c"])["p_c"]
+            if bad:
+                assert status_of(inst.fmu.setReal, [_vr(inst, "u_v")], [12.0]) == DISCARD
+            runs.append(list(first) + list(cs_run(inst, 0.1, 1e-3, ["p_c"])["p_c"]))
+    assert runs[1] == runs[0] and runs[0][-1] > 1e5
+
+
+def test_out_of_range_integer_is_discarded(cs):
+    _expect_error(cs, cs.fmu.setInteger, [_vr(cs, "valve_order")], [3], words=("valve_order", "out of range"),
+                  status=DISCARD)
+    assert status_of(cs.fmu.setInteger, [_vr(cs, "valve_order")], [2]) == OK
+
+
+def test_a_non_finite_value_beside_an_out_of_range_one_is_an_error(running):
+    """An illegal argument wins over a range violation, whichever comes first in the call."""
+    vrs = [_vr(running, "k_pc"), _vr(running, "k_po")]
+    _expect_error(running, running.fmu.setReal, vrs, [-1.0, math.nan], words=("k_po", "not a finite"))
+    assert status_of(running.fmu.doStep, 0.0, 1e-3) == ERROR  # the Error state
 
 
 def test_setters_are_all_or_nothing(cs):
     vrs = [_vr(cs, "k_pc"), _vr(cs, "k_po")]
-    _expect_error(cs, cs.fmu.setReal, vrs, [55.0, -1.0], words=("k_po",))
-    cs.fmu.reset()
-    cs.initialize()
+    _expect_error(cs, cs.fmu.setReal, vrs, [55.0, -1.0], words=("k_po",), status=DISCARD)
+    cs.initialize()  # no reset needed after a Discard
     assert cs.get("k_pc", "k_po") == [40.0, 70.0]
 
 

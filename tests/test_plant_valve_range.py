@@ -1,8 +1,9 @@
 """The valve's input range, 0 to 10 V: HydraulicBrake's modelDescription (FMI 2.0 and 3.0)
 gives ``u_v`` that min and max, and the FMU keeps the promise: a command at either end is
 taken and acts as the linear model says, one outside is refused with a logged message
-(fmi2Error / fmi3Error; FMI 2.0 lets the FMU decide what an input outside its range
-returns) and leaves the instance as it was. Before, the model clipped it in silence.
+(fmi2Discard / fmi3Discard: FMI 2.0 section 2.1.3 lets fmi2SetXXX discard an argument outside
+its validity range; FMI 3.0 section 2.2.3 names min/max violations as a use of fmi3Discard)
+and leaves the instance as it was, usable. Before, the model clipped it in silence.
 
 The range is checked against the rig's DBC, which states it independently of the table
 (``ValveVoltage [0|10] "V"``)."""
@@ -16,7 +17,7 @@ import pytest
 from fmi3_harness import Instance3
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-from fmu_harness import ERROR, OK, Importer, Instance, cs_run, status_of
+from fmu_harness import DISCARD, OK, Importer, Instance, cs_run, status_of
 from smartbrake.fmu_src.plant_defaults import K_DC, U_V_MAX, U_V_MIN, U_ZERO
 from smartbrake.hil.make_dbc import DBC_PATH
 
@@ -66,16 +67,20 @@ def test_a_command_at_either_end_is_taken_and_holds_the_linear_steady_state(plan
 
 
 @pytest.mark.parametrize("value", [U_V_MAX + 1e-6, 12.0, U_V_MIN - 1e-6, -3.0])
-def test_a_command_outside_the_range_is_refused_logged_and_changes_nothing(plant, version, value):
+def test_a_command_outside_the_range_is_discarded_logged_and_changes_nothing(plant, version, value):
     with VERSIONS[version](plant, "CS") as inst:
-        inst.initialize()
+        inst.initialize(w2_amplitude=0.0)
         set_real, vr = _setter(inst)
         assert status_of(set_real, [vr], [8.0]) == OK
         inst.log.clear()
-        assert status_of(set_real, [vr], [value]) == ERROR
+        assert status_of(set_real, [vr], [value]) == DISCARD
         text = " ".join(inst.log.errors())
         assert "u_v" in text and "out of range [0, 10]" in text, text
         assert inst.get("u_v") == [8.0]  # the refused value was not written (not clipped to a bound either)
+        # the instance goes on: the next valid command and 1 s of steps, to the linear steady state
+        assert status_of(set_real, [vr], [U_V_MAX]) == OK
+        out = cs_run(inst, 1.0, 1e-3, ["p_c"])
+    assert out["p_c"][-1] == pytest.approx(K_DC * (U_V_MAX - U_ZERO), rel=1e-6)
 
 
 @pytest.mark.parametrize("value, bound", [(float(np.nextafter(U_V_MAX, 11.0)), U_V_MAX), (float(np.nextafter(U_V_MIN, -1.0)), U_V_MIN)])

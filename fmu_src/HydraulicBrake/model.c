@@ -54,7 +54,7 @@
 /* ---------------------------------------------------------------- valve-input history */
 
 /* u_v is within its range [0, 10] V: the FMI layer refuses a value outside its min/max
- * (fmi2Error, logged with the value and the range) before it reaches the model. */
+ * (fmi2Discard, logged with the value and the range) before it reaches the model. */
 static double valve_command(const ModelInstance *m) {
     double u = R(m, u_v) - R(m, u_zero);
     return u > 0.0 ? u : 0.0;

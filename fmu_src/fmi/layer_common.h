@@ -32,6 +32,13 @@ void fmu_log_error(ModelInstance *m, const char *fmt, ...) {
     va_end(ap);
 }
 
+static void fmu_log_discard(ModelInstance *m, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    log_v(m, fmi2Discard, "logStatusDiscard", fmt, ap);
+    va_end(ap);
+}
+
 void fmu_log_warning(ModelInstance *m, const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);
@@ -63,8 +70,8 @@ static int set_debug_logging(ModelInstance *m, const char *fn, int on, size_t n,
         }
         if (strcmp(categories[k], "logCalls") == 0) {
             m->log_calls = 1;
-        } else if (strcmp(categories[k], "logStatusError") != 0 && strcmp(categories[k], "logStatusWarning") != 0 &&
-                   strcmp(categories[k], "logEvents") != 0) {
+        } else if (strcmp(categories[k], "logStatusError") != 0 && strcmp(categories[k], "logStatusDiscard") != 0 &&
+                   strcmp(categories[k], "logStatusWarning") != 0 && strcmp(categories[k], "logEvents") != 0) {
             fmu_log_error(m, "%s: unknown log category \"%s\"", fn, categories[k]);
             return 0;
         }
@@ -105,7 +112,8 @@ static int guard(ModelInstance *m, const char *fn, int mask) {
     return 1;
 }
 
-/* One place that escalates: Error puts the instance into the Error state. */
+/* One place that escalates: Error puts the instance into the Error state. Discard does not: the
+ * call changed nothing and the instance goes on (a value outside its variable's range). */
 static FmuStatus escalate(ModelInstance *m, FmuStatus status) {
     if (status == fmi2Error || status == fmi2Fatal) m->v.call_state = ST_ERROR;
     return status;
@@ -207,15 +215,22 @@ static double into_range(unsigned vr, double x) {
     return x;
 }
 
+/* A number at all: NaN and infinities are illegal arguments (Error). */
+static int finite_value(ModelInstance *m, const char *fn, unsigned vr, double x) {
+    if (isfinite(x)) return 1;
+    fmu_log_error(m, "%s: %s = %g is not a finite number", fn, VARS[vr].name, x);
+    return 0;
+}
+
+/* Within the variable's [min, max] (up to range_slack). A value outside is discarded, not an
+ * error: FMI 2.0 section 2.1.3 lets fmi2SetXXX return fmi2Discard for an argument outside
+ * its validity range, and FMI 3.0 section 2.2.3 names "handling of min/max violation" as a
+ * use of fmi3Discard ("the FMU is in the same state as before the call"). */
 static int in_range(ModelInstance *m, const char *fn, unsigned vr, double x) {
     const VarInfo *vi = &VARS[vr];
-    if (!isfinite(x)) {
-        fmu_log_error(m, "%s: %s = %g is not a finite number", fn, vi->name, x);
-        return 0;
-    }
     if ((vi->has_min && x < vi->min - range_slack(vi->min)) || (vi->has_max && x > vi->max + range_slack(vi->max))) {
-        fmu_log_error(m, "%s: %s = %g is out of range [%g, %g]", fn, vi->name, x,
-                      vi->has_min ? vi->min : -HUGE_VAL, vi->has_max ? vi->max : HUGE_VAL);
+        fmu_log_discard(m, "%s: %s = %g is out of range [%g, %g]", fn, vi->name, x,
+                        vi->has_min ? vi->min : -HUGE_VAL, vi->has_max ? vi->max : HUGE_VAL);
         return 0;
     }
     return 1;
@@ -269,7 +284,9 @@ static FmuStatus get_values(ModelInstance *m, const char *fn, ValueKind kind, co
 }
 
 /* Every setter: check every value reference, the call state of each variable and every
- * value first, and write nothing unless all are acceptable. */
+ * value first, and write nothing unless all are acceptable. A bad reference, a variable that
+ * cannot be set now or a non-finite value is an Error (the Error state); a value outside its
+ * range, with every other argument legal, is a Discard: nothing written, the instance as it was. */
 static FmuStatus set_values(ModelInstance *m, const char *fn, ValueKind kind, const FmuValueReference vr[],
                             size_t nvr, const void *values, size_t n_values) {
     const FmuReal *r = (const FmuReal *)values;
@@ -279,8 +296,11 @@ static FmuStatus set_values(ModelInstance *m, const char *fn, ValueKind kind, co
     if (!check_vrs(m, fn, vr, nvr, values, n_values, KIND_LO[kind], KIND_HI[kind])) return escalate(m, fmi2Error);
     for (k = 0; k < nvr; k++) {
         if (!settable(m, fn, vr[k])) return escalate(m, fmi2Error);
-        if (kind == KIND_REAL && !in_range(m, fn, vr[k], r[k])) return escalate(m, fmi2Error);
-        if (kind == KIND_INTEGER && !in_range(m, fn, vr[k], (double)i[k])) return escalate(m, fmi2Error);
+        if (kind == KIND_REAL && !finite_value(m, fn, vr[k], r[k])) return escalate(m, fmi2Error);
+    }
+    for (k = 0; k < nvr; k++) {
+        if (kind == KIND_REAL && !in_range(m, fn, vr[k], r[k])) return fmi2Discard;
+        if (kind == KIND_INTEGER && !in_range(m, fn, vr[k], (double)i[k])) return fmi2Discard;
     }
     for (k = 0; k < nvr; k++) {
         if (kind == KIND_REAL) m->v.r[vr[k]] = into_range(vr[k], r[k]);
