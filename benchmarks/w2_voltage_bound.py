@@ -57,7 +57,7 @@ from w2_cancellation import (
     simulate,
 )
 
-from smartbrake.controller.cancellation import LoopPlant, _continuous_plant, _discrete_with_oscillator
+from smartbrake.controller.cancellation import LoopPlant, discretize_with_oscillator, valve_plant_matrices
 from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.plant_file import loop_plant
 from smartbrake.fmu_src.plant_defaults import PLANT_STARTS, U_V_MAX, U_V_MIN
@@ -118,7 +118,7 @@ def periodic_model(plant: LoopPlant, rpm: float, w1: float = 0.0, amplitude: flo
     """The exact discretisation of the FMU's equations in periodic steady state at ``rpm``.
 
     The ZOH step and w2's effect over one tick come from the design's own discretisation
-    (``cancellation._discrete_with_oscillator``: one matrix exponential with w2 as an
+    (``cancellation.discretize_with_oscillator``: one matrix exponential with w2 as an
     oscillator state, exact for a sinusoid); the periodic solution is the DFT of the
     resolvent at the period's harmonics.
     """
@@ -126,8 +126,8 @@ def periodic_model(plant: LoopPlant, rpm: float, w1: float = 0.0, amplitude: flo
     n = round(2.0 * math.pi / omega / TS)
     if not math.isclose(n * TS * omega, 2.0 * math.pi, rel_tol=1e-9):
         raise ValueError(f"{rpm} rpm: the w2 period is not a whole number of {TS} s steps")
-    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
-    Phi, Gamma, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, TS)
+    A, B_u, B_w2 = valve_plant_matrices(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi, Gamma, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, omega, TS)
     eye = np.eye(A.shape[0])
     z = np.exp(2j * np.pi * np.arange(n) / n)
     H = np.array([np.linalg.solve(zm * eye - Phi, Gamma)[0] for zm in z])

@@ -355,8 +355,37 @@ class LoopPlant:
     dead_time: float = DEFAULT_DEAD_TIME
 
 
-def _continuous_plant(k_pc: float, k_po: float, k_dc: float, valve: ValveModel | None) -> tuple[np.ndarray, ...]:
-    """A, B_u, B_w2 of the plant used for the cancellation (2 or 4 states; p_c first)."""
+def valve_plant_matrices(k_pc: float, k_po: float, k_dc: float, valve: ValveModel | None) -> tuple[np.ndarray, ...]:
+    """The continuous plant with its valve model: ``dx/dt = A x + B_u u + B_w2 w2``.
+
+    The paper's plant (:func:`~smartbrake.controller.model.plant_matrices`) with, given a
+    ``valve``, HydraulicBrake's second-order valve in front of it. The cancellation design and
+    the loop margins of ``design --plant`` (:mod:`~smartbrake.controller.loop_margin`) use it.
+
+    Parameters
+    ----------
+    k_pc, k_po : float
+        Line and valve constants (1/s).
+    k_dc : float
+        Valve gain (MPa/V).
+    valve : ValveModel or None
+        Second-order valve (None: the paper's first-order valve).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        ``n = 2``: ``x = [p_c, p_o]``; ``n = 4``: ``x = [p_c, p_o, v, dv/dt]``, ``v`` the valve's
+        regulated pressure (MPa).
+    B_u : ndarray, shape (n,)
+        Of the valve input ``u`` (V above u_zero).
+    B_w2 : ndarray, shape (n,)
+        Of w2 (MPa), which enters at the caliper.
+
+    Raises
+    ------
+    InputError
+        A valve model without ``omega > 0`` and ``zeta > 0``.
+    """
     A2, B_u2, B_w, _ = plant_matrices(k_pc, k_po, k_dc)
     if valve is None:
         return A2, B_u2, B_w[:, 1]
@@ -375,9 +404,30 @@ def _continuous_plant(k_pc: float, k_po: float, k_dc: float, valve: ValveModel |
     return A, B_u, B_w2
 
 
-def _discrete_with_oscillator(A: np.ndarray, B_u: np.ndarray, B_w2: np.ndarray, omega: float,
+def discretize_with_oscillator(A: np.ndarray, B_u: np.ndarray, B_w2: np.ndarray, omega: float,
                               Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ZOH: Phi_p, Gamma_p, Gamma_w (n x 2, the effect of the oscillator state over one tick)."""
+    """The exact ZOH discretisation of :func:`valve_plant_matrices` with w2 an oscillator at ``omega``.
+
+    One matrix exponential of the plant augmented with the held input and the oscillator state
+    ``[w2, dw2/dt]``, so w2's effect over a tick is exact for a sinusoid.
+
+    Parameters
+    ----------
+    A, B_u, B_w2 : ndarray
+        The continuous plant (:func:`valve_plant_matrices`).
+    omega : float
+        w2's angular frequency (rad/s).
+    Ts : float
+        Sample time (s).
+
+    Returns
+    -------
+    Phi_p : ndarray, shape (n, n)
+    Gamma_p : ndarray, shape (n,)
+        Of the input held over the tick.
+    Gamma_w : ndarray, shape (n, 2)
+        The effect of the oscillator state at the tick's start over the tick.
+    """
     import scipy.linalg
 
     n = A.shape[0]
@@ -501,8 +551,8 @@ def cancelling_input_range(plant: LoopPlant, omega: float, p_ref: float, amplitu
     steady input that holds ``p_ref`` is ``p_ref / k_dc``. A highest value above the valve's
     range means no controller can cancel w2 there: the shrunk sine of 5 is the best left.
     """
-    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
-    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, float(omega), Ts)
+    A, B_u, B_w2 = valve_plant_matrices(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi_p, Gamma_p, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, float(omega), Ts)
     _, L = regulator_equations(Phi_p, Gamma_p, Gamma_w, oscillator(float(omega), Ts))
     swing = float(amplitude) * math.hypot(L[0], float(omega) * L[1])
     mean = float(p_ref) / plant.k_dc
@@ -570,8 +620,8 @@ def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     Ts = base.inputs.Ts
     wh = h * omega
     z = complex(math.cos(wh * Ts), math.sin(wh * Ts))
-    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
-    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, Ts)
+    A, B_u, B_w2 = valve_plant_matrices(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi_p, Gamma_p, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, omega, Ts)
     n = Phi_p.shape[0]
     phi = np.array(base.Phi, dtype=float)
     phi[0:2, 3:5] = Phi_w2
@@ -806,12 +856,12 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
     D = delay_ticks(dead_time, inp.Ts)
     grid = design_grid(om / inp.w2_order, k_pc=inp.k_pc, k_po=inp.k_po, k_dc=inp.k_dc, Ts=inp.Ts,
                        w2_order=inp.w2_order, estimator_poles=inp.estimator_poles, Q=inp.Q, R=inp.R)
-    A, B_u, B_w2 = _continuous_plant(inp.k_pc, inp.k_po, inp.k_dc, valve)
+    A, B_u, B_w2 = valve_plant_matrices(inp.k_pc, inp.k_po, inp.k_dc, valve)
     Pi_po = np.empty((SCHED_N, 2))
     L = np.empty((SCHED_N, 2))
     kinv = np.empty((SCHED_N, 2))
     for i, w in enumerate(om):
-        Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, float(w), inp.Ts)
+        Phi_p, Gamma_p, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, float(w), inp.Ts)
         S = oscillator(float(w), inp.Ts)
         Pi, L[i] = regulator_equations(Phi_p, Gamma_p, Gamma_w, S)
         Pi_po[i] = Pi[1]

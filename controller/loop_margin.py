@@ -35,7 +35,7 @@ import scipy.linalg
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 
-from .cancellation import ValveModel, _continuous_plant
+from .cancellation import ValveModel, valve_plant_matrices
 from .design import DEFAULT_ESTIMATOR_POLES, DEFAULT_R, Design, DesignInputs, design_from_inputs
 
 #: The modulus margin each linear model of the valve must have (1): |S| <= 2.5 (8 dB), so a gain
@@ -84,7 +84,7 @@ def _plant(parameters: Mapping[str, Any], direction: ValveDirection, Ts: float) 
     """Phi, Gamma0 (this tick's command D ticks old), Gamma1 (D + 1 ticks old), C (p_c, p_o), D."""
     p = {**PLANT_STARTS, **parameters}
     valve = ValveModel(float(p["valve_omega"]), direction.zeta) if int(p["valve_order"]) == 2 else None
-    A, B, _ = _continuous_plant(float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6, valve)
+    A, B, _ = valve_plant_matrices(float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6, valve)
     ticks = direction.dead_time / Ts
     D = int(math.floor(ticks + 1e-9))
     f = max(0.0, (ticks - D)) * Ts

@@ -15,10 +15,10 @@ from smartbrake.controller.cancellation import (
     SCHED_N,
     LoopPlant,
     design_mode2,
+    discretize_with_oscillator,
     oscillator,
     regulator_equations,
-    _continuous_plant,
-    _discrete_with_oscillator,
+    valve_plant_matrices,
 )
 from smartbrake.controller.design import design, load_default_design, rpm_to_rad_s
 from smartbrake.controller.reference_mode2 import Mode2Reference
@@ -54,8 +54,8 @@ bench = _bench()
 @pytest.mark.parametrize("rpm", [0.0, 200.0, 400.0, 1000.0])
 def test_regulator_equations_hold_and_cancel_w2_in_p_c(rpm: float) -> None:
     omega = rpm_to_rad_s(rpm)
-    A, B_u, B_w2 = _continuous_plant(40.0, 70.0, 0.35, None)
-    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, 1e-3)
+    A, B_u, B_w2 = valve_plant_matrices(40.0, 70.0, 0.35, None)
+    Phi_p, Gamma_p, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, omega, 1e-3)
     S = oscillator(omega, 1e-3)
     Pi, L = regulator_equations(Phi_p, Gamma_p, Gamma_w, S)
     np.testing.assert_allclose(Pi @ S, Phi_p @ Pi + np.outer(Gamma_p, L) + Gamma_w, atol=1e-12)
