@@ -16,7 +16,7 @@ and prints the ``[rig-fit]`` table of ``fmu_src/HydraulicBrake/parameter_sets.to
 
 from __future__ import annotations
 
-import argparse
+import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,11 +25,15 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.optimize import least_squares
 
+from smartbrake.arguments import Parser
+from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.parameter_sets import parameter_set_text
 from smartbrake.fmu_src.plant_defaults import DEAD_TIME, K_DC, U_ZERO
 from smartbrake.tempdirs import TempFolder
 
+#: how the script names itself in an error line
+PROG = "fit_rig"
 MPa = 1e6
 T_STEP = 0.1
 H = 1e-3
@@ -45,6 +49,11 @@ TARGET_SETTLE_FALL = 0.2  # s
 FIXED: dict[str, float | int | bool] = {
     "valve_order": 2, "dead_time": DEAD_TIME, "dead_time_asymmetric": True, "dead_time_fall": 0.01,
 }
+
+#: The plant FMU's variables the fit sets or reads, with their causality.
+VARIABLES = {"u_v": "input", "p_o": "output", "p_c_start": "parameter", "p_o_start": "parameter",
+             "valve_omega": "parameter", "valve_zeta": "parameter", "valve_zeta_fall": "parameter",
+             **{name: "parameter" for name in FIXED}}
 
 
 @dataclass(frozen=True)
@@ -78,10 +87,22 @@ class Rig:
     """Valve steps on the FMU (Co-Simulation through fmpy)."""
 
     def __init__(self, fmu: Path):
+        """Unpack ``fmu``; an InputError (one line naming it) if it is not an FMU of HydraulicBrake's variables."""
         from fmpy import read_model_description
 
         self.fmu = fmu
-        self.md = read_model_description(str(fmu))
+        if not fmu.is_file():
+            raise InputError(f"{fmu}: no such file")
+        try:
+            self.md = read_model_description(str(fmu), validate=False)
+        except Exception as exc:  # fmpy raises bare Exceptions for malformed XML; BadZipFile, KeyError
+            raise InputError(f"{fmu}: not an FMU ({type(exc).__name__}: {exc})") from None
+        causality = {v.name: v.causality for v in self.md.modelVariables}
+        for name, needed in VARIABLES.items():
+            if name not in causality:
+                raise InputError(f"{fmu}: not a plant FMU: it has no variable {name!r}")
+            if causality[name] != needed:
+                raise InputError(f"{fmu}: not a plant FMU: its {name!r} is {causality[name]}, not {needed}")
         self._unzipped = TempFolder("fitrig")  # removed with the rig
         self.dir = str(self._unzipped.path)
         with zipfile.ZipFile(fmu) as z:
@@ -161,10 +182,16 @@ def report(rig: Rig, params: Mapping[str, float | int | bool]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    """Fit and print the ``[rig-fit]`` table; 0. Bad input (an option, an FMU that is not a plant): one line on
+    stderr (``fit_rig: ...``), exit 2."""
+    p = Parser(prog=PROG, description=__doc__.splitlines()[0])
     p.add_argument("--plant-fmu", type=Path, default=None, help="the plant FMU, as the verbs' (default: from the FMU cache)")
-    a = p.parse_args(argv)
-    rig = Rig(a.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT))
+    try:
+        a = p.parse_args(argv)
+        rig = Rig(a.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT))
+    except InputError as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 2
     params = fit(rig)
     print(report(rig, params))
     print(parameter_set_text(params, "rig-fit"), end="")
