@@ -14,7 +14,9 @@ beside each), and an ``[identify]`` table with the 95 % confidence intervals, th
 RMS, the Ljung-Box whiteness test and the parameters the log could not identify (one
 warning line each on stderr). The plot (default ``FIT.png``; none with ``--no-plots``, as
 ``run`` and ``simulate`` take it) shows measured and fitted p_o and p_c with the residual. Bad
-input: one line on stderr (``smartbrake identify: ...``, as every verb's), exit code 2.
+input: one line on stderr (``smartbrake identify: ...``, as every verb's), exit code 2. So is a fit
+whose residual is not finite (the plant FMU did not follow the log): ``FIT.toml`` is not written, the
+fit is kept to look at as ``FIT.failed.toml`` (its first line says why) with its plot.
 """
 
 from __future__ import annotations
@@ -156,12 +158,29 @@ def identify_main(argv: list[str]) -> int:
     fit = identify(log, ns.plant_fmu, progress=lambda text: print(text, file=sys.stderr, flush=True))
     for name, reason in fit.unidentified.items():
         print(f"{PROG}: warning: {name} not identifiable: {reason}", file=sys.stderr)
-    ns.output.parent.mkdir(parents=True, exist_ok=True)  # an OSError names the path (the dispatcher)
-    ns.output.write_text(fit_toml(fit), encoding="utf-8")
-    written = [ns.output] if ns.no_plots else [ns.output, plot_fit(fit, ns.plot or ns.output.with_suffix(".png"))]
+    problem = not_finite(fit)
+    target = ns.output if problem is None else failed_path(ns.output)
+    target.parent.mkdir(parents=True, exist_ok=True)  # an OSError names the path (the dispatcher)
+    header = "" if problem is None else f"# NOT A FIT, kept to look at: {problem}\n"
+    target.write_text(header + fit_toml(fit), encoding="utf-8")
+    written = [target] if ns.no_plots else [target, plot_fit(fit, ns.plot or target.with_suffix(".png"))]
+    if problem is not None:
+        raise InputError(f"{ns.log}: {problem}; {ns.output} not written, the failed fit is in "
+                         f"{' and '.join(map(str, written))}")
     whiteness = ", ".join(f"{s} p = {fit.ljung_box[s][1]:.2f}" for s in ("p_c", "p_o"))
     print("\n".join(summary(fit)))
     print(f"wrote {' and '.join(map(str, written))}: residual RMS p_c {fit.rms['p_c'] / 1e3:.3g} kPa, "
           f"p_o {fit.rms['p_o'] / 1e3:.3g} kPa (noise {fit.noise['p_c'] / 1e3:.3g} kPa); "
           f"Ljung-Box whiteness {whiteness}; {fit.fmu_runs} FMU runs")
-    return 0 if np.isfinite(fit.rms["p_c"]) else 2
+    return 0
+
+
+def not_finite(fit: Fit) -> str | None:
+    """What is wrong with a fit whose residual is not a number (the plant FMU did not follow the log), or None."""
+    bad = [f"{s} {fit.rms[s]:g} Pa" for s in ("p_c", "p_o") if not np.isfinite(fit.rms[s])]
+    return None if not bad else f"the fit's residual RMS is not finite ({', '.join(bad)}): the plant FMU did not follow the log"
+
+
+def failed_path(output: Path) -> Path:
+    """Where a fit that is not one is kept: beside ``FIT.toml`` as ``FIT.failed.toml``, which no scenario names."""
+    return output.with_name(f"{output.stem}.failed{output.suffix}")

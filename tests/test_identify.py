@@ -10,7 +10,9 @@ from the noisy pressures alone. The HIL path (emulator over CAN, lock-step) is
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,7 +27,8 @@ from smartbrake.hil.codec import Codec
 from smartbrake.hil.emulator import DEFAULT_NOISE
 from smartbrake.hil.emulator_control import PeriodEndCodec
 from smartbrake.hil.hidden_plant import hidden_plant
-from smartbrake.hil.identify import PlantModel, identify, w2_fmu_parameters
+from smartbrake.hil import identify_cli
+from smartbrake.hil.identify import Fit, PlantModel, identify, w2_fmu_parameters
 from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.messages import RigFeedback, RigMessage, RigSetpoint, ValveCommand
@@ -320,3 +323,29 @@ def test_the_identified_scenarios_validate_and_use_the_shipped_fit() -> None:
         assert isinstance(design, Path) and design.resolve() == (folder / "hidden_plant_7_design.json").resolve()
     mode2 = load_scenario(paths[0]).controller.mode2_design
     assert mode2 is not None and Path(mode2).resolve() == (folder / "hidden_plant_7_fit.toml").resolve()
+
+
+def test_identify_cli_a_fit_whose_residual_is_not_finite_is_one_line_exit_2_and_no_fit_toml(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """It printed ``wrote fit.toml`` and exited 2 without a word. Now FIT.toml is not written (no untrue
+    result under the name a scenario takes); the fit is kept to look at as FIT.failed.toml, which says why."""
+    u_v = np.full(1201, 7.0)
+    u_v[200:], u_v[700:] = 8.5, 9.0
+    log = write_csv(simulated_log({**hidden_plant(4), "w2_amplitude": 0.0}, 5, u_v, np.zeros_like(u_v)),
+                    tmp_path / "ts.csv")
+
+    def diverged(*args: object, **kwargs: object) -> Fit:  # the real fit, as if the FMU had not followed the log
+        fit = identify(*args, **kwargs)  # type: ignore[arg-type]
+        return dataclasses.replace(fit, rms={**fit.rms, "p_c": math.nan})
+
+    monkeypatch.setattr(identify_cli, "identify", diverged)
+    fit_file = tmp_path / "fit.toml"
+    assert main(["identify", str(log), "-o", str(fit_file)]) == 2
+    captured = capsys.readouterr()
+    kept, plot = tmp_path / "fit.failed.toml", tmp_path / "fit.failed.png"
+    assert captured.err.splitlines()[-1] == (
+        f"smartbrake identify: {log}: the fit's residual RMS is not finite (p_c nan Pa): the plant FMU did not "
+        f"follow the log; {fit_file} not written, the failed fit is in {kept} and {plot}")
+    assert "wrote" not in captured.out and not fit_file.exists()
+    assert kept.read_text().startswith("# NOT A FIT, kept to look at: the fit's residual RMS is not finite")
+    assert math.isnan(tomllib.loads(kept.read_text())["identify"]["residual_rms_p_c"]) and plot.stat().st_size > 10_000
