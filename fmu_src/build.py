@@ -14,7 +14,6 @@ import shutil
 import stat
 import subprocess
 import sys
-import tempfile
 import zipfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ from smartbrake.arguments import Parser, WholeNumber
 from smartbrake.errors import BuildError
 from smartbrake.fmu_src import controller_defaults, generate
 from smartbrake.fmu_src.vartable import SRC, Table, load_table
+from smartbrake.tempdirs import TempFolder
 
 LAYER = SRC / "fmi"
 #: The FMI layer of each standard version: the files copied into ``sources/`` beside the
@@ -200,8 +200,7 @@ def build(identifier: str, out_dir: Path, sanitize: bool = False, targets: list[
         ``modelDescription.xml`` of that version.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"{identifier}-") as tmp:
-        root = Path(tmp)
+    with TempFolder("build") as root:  # a build killed by SIGKILL leaves a folder the next one reaps
         table = write_sources(identifier, root / "sources", fmi_version)
         (root / "modelDescription.xml").write_bytes(generate.model_description(table, fmi_version))
         for t in [native_target()] if sanitize else (targets or available_targets()):

@@ -21,13 +21,13 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import fmpy
 
 from smartbrake.errors import BuildError
 from smartbrake.fmu_src import build
+from smartbrake.tempdirs import TempFolder
 
 __all__ = ["PLANT", "CONTROLLER", "PREBUILT", "source_key", "cache_root", "fmu", "fmus", "ship"]
 
@@ -109,10 +109,11 @@ def fmu(identifier: str, sanitize: bool = False, fmi_version: int = 2) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     print(f"smartbrake: building {identifier}.fmu into {folder} (once for these sources)", file=sys.stderr)
     # Build beside the cache entry and move it in: a concurrent build of the same key wins or
-    # loses whole, never leaves half a file.
-    with tempfile.TemporaryDirectory(prefix=f".{identifier}-", dir=folder) as tmp:
+    # loses whole, never leaves half a file; a build killed by SIGKILL leaves a folder that the
+    # next build in this folder reaps (TempFolder).
+    with TempFolder("build", folder) as tmp:
         try:
-            built = build.build(identifier, Path(tmp), sanitize, fmi_version=fmi_version)
+            built = build.build(identifier, tmp, sanitize, fmi_version=fmi_version)
         except BuildError as exc:
             raise BuildError(f"{path}: cannot build it from {build.SRC}: {exc}") from None
         os.replace(built.path, path)

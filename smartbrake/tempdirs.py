@@ -69,14 +69,15 @@ class TempFolder:
 
     Creating one reaps the stale folders of dead processes first (:func:`reap_stale`).
     :meth:`remove` removes it at once; otherwise it goes when the object is collected or
-    the interpreter exits.
+    the interpreter exits. ``root`` is where it is made (default: the system's temporary
+    folder), e.g. beside a file that is to be moved into place atomically (same file system).
     """
 
-    def __init__(self, kind: str) -> None:
+    def __init__(self, kind: str, root: str | Path | None = None) -> None:
         if not re.fullmatch(r"[a-z0-9_]+", kind):
             raise ValueError(f"a temporary folder's kind is lower-case letters, digits and _: {kind!r}")
-        reap_stale()
-        self.path = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{kind}-{_host()}-{os.getpid()}-"))
+        reap_stale(root)
+        self.path = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{kind}-{_host()}-{os.getpid()}-", dir=root))
         self._finalizer = weakref.finalize(self, shutil.rmtree, str(self.path), True)
 
     def remove(self) -> None:

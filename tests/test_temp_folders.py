@@ -12,10 +12,13 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
+from smartbrake.errors import BuildError
+from smartbrake.fmu_src import build, fmu_cache
 from smartbrake.tempdirs import PREFIX, TempFolder, reap_stale
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -116,3 +119,53 @@ def test_the_benchmarks_make_their_folders_as_the_package_does() -> None:
     uses = {path.name for path in (ROOT / "benchmarks").glob("*.py")
             if any(call in path.read_text() for call in ("TemporaryDirectory(", "mkdtemp("))}
     assert uses <= NOT_YET_CONVERTED, sorted(uses - NOT_YET_CONVERTED)
+
+
+def _killed_in(step: str, env: dict[str, str]) -> Path:
+    """The folder a process left that SIGKILL ended at ``build.STEP`` (patched to print its folder and die)."""
+    code = ("import os, signal\nfrom smartbrake.fmu_src import build, fmu_cache\n"
+            "def killed(identifier, folder, *args, **kwargs):\n"
+            "    print(folder, flush=True)\n    os.kill(os.getpid(), signal.SIGKILL)\n"
+            f"build.{step} = killed\nfmu_cache.fmu(fmu_cache.PLANT, sanitize=True)\n")
+    killed = subprocess.run([sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True,
+                            timeout=120)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    return Path(killed.stdout.strip())
+
+
+def test_a_cache_build_killed_by_sigkill_leaves_a_folder_the_next_build_reaps(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """fmu_cache builds in a folder beside the entry and moves the FMU in (atomic); the folder was a
+    tempfile dot-folder that a SIGKILL left in the cache for ever."""
+    cache = tmp_path / "cache"
+    left = _killed_in("build", {"SMARTBRAKE_CACHE": str(cache)})
+    entry = left.parent
+    assert left.is_dir() and entry.parent.parent == cache and left.name.startswith(PREFIX)
+
+    def fake(identifier: str, out_dir: Path, sanitize: bool = False, **kwargs: object) -> build.Built:
+        path = out_dir / f"{identifier}.fmu"
+        path.write_bytes(b"an FMU")
+        return build.Built(identifier, path, sanitize)
+
+    monkeypatch.setenv("SMARTBRAKE_CACHE", str(cache))
+    monkeypatch.setattr(build, "build", fake)
+    assert fmu_cache.fmu(fmu_cache.PLANT, sanitize=True) == entry / "HydraulicBrake.fmu"
+    assert sorted(p.name for p in entry.iterdir()) == ["HydraulicBrake.fmu"]  # reaped; the FMU moved in whole
+
+
+def test_an_fmu_build_killed_by_sigkill_leaves_a_folder_the_next_build_reaps(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """build.build's sources and binaries folder was a tempfile folder that a SIGKILL left for ever."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    left = _killed_in("write_sources", {"TMPDIR": str(tmp), "SMARTBRAKE_CACHE": str(tmp_path / "cache")}).parent
+    assert left.is_dir() and left.parent == tmp and left.name.startswith(PREFIX)
+
+    def fails(*args: object, **kwargs: object) -> None:
+        raise BuildError("no compiler")
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.setattr(build, "write_sources", fails)
+    with pytest.raises(BuildError):
+        build.build(fmu_cache.PLANT, tmp_path / "out")
+    assert list(tmp.iterdir()) == []  # the dead build's folder reaped, the failed one's removed
