@@ -4,21 +4,27 @@ against the loop's response computed from the design's model (``loop_residual``)
 
 from __future__ import annotations
 
+import csv
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from smartbrake.controller.cancellation import ID_FAILS, LoopPlant, loop_residual
-from smartbrake.controller.design import RPM_TO_RAD_S
+import smartbrake.scenarios
+from smartbrake.cli import main as cli_main
+from smartbrake.controller.cancellation import ID_FAILS, LoopPlant, design_mode2, loop_residual
+from smartbrake.controller.design import RPM_TO_RAD_S, Design
+from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
 from smartbrake.fmu_src.controller_defaults import default_mode2_design, rig_fit_mode2_design
+from smartbrake.fmu_src.parameter_sets import load_parameter_set
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
 
 MPA = 1e6
+IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
 E_OK = 0.01
 #: The identification of c alone (the default adds the 2x harmonic, test_mode2_harmonic_response)
 IDENTIFY = {"adapt_id_dwell": 0.15, "adapt_id_e_ok": E_OK, "adapt_harmonics": 1}
@@ -115,15 +121,18 @@ def test_a_warm_start_whose_cautious_step_fails_stays_at_the_c_of_before() -> No
     assert pts[1][0] != c0 and all(x == c0 for x, _ in pts[2:])
 
 
-def _replayed(m2, r) -> tuple[Mode2Reference, np.ndarray]:
-    """The Python reference ticked through a run's recorded inputs, and its correction c per tick."""
+def _replayed(m2, r, speed: str = "input.shaft_speed", feedback_age: str | None = None
+              ) -> tuple[Mode2Reference, np.ndarray, np.ndarray]:
+    """The Python reference ticked through a run's recorded inputs (the shaft speed the controller
+    got from column ``speed``, the feedback age from column ``feedback_age``, else 0), and its
+    correction c and valve command u_v per tick."""
     ref = Mode2Reference(m2)
-    c_ref = []
-    for p_ref, p_c, p_o, speed in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"],
-                                      strict=True):
-        ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, speed)
+    age = r[feedback_age] if feedback_age else np.zeros(len(r["plant.p_c"]))
+    c_ref, u_ref = [], []
+    for p_ref, p_c, p_o, w, a in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r[speed], age, strict=True):
+        u_ref.append(ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, w, a))
         c_ref.append(ref.correction)
-    return ref, np.array(c_ref)
+    return ref, np.array(c_ref), np.array(u_ref)
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +142,7 @@ def fits_nothing(fmu_dir: Path):
     m2 = rig_fit_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, {}, rpm=400.0, duration=4.0, controller={**bench.rig_fit_controller(), **IDENTIFY},
                        record=("w2_correction_re", "w2_correction_im"))
-    ref, c_ref = _replayed(m2, r)
+    ref, c_ref, _ = _replayed(m2, r)
     return m2, r, ref, c_ref
 
 
@@ -199,7 +208,7 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     m2 = default_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=400.0, duration=3.5, controller=IDENTIFY,
                        p_ref=lambda t: np.where(t < 2.0, 0.7, 0.5), record=("w2_correction_re", "w2_correction_im"))
-    ref, c_ref = _replayed(m2, r)
+    ref, c_ref, _ = _replayed(m2, r)
     c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
     # (row k of the record holds the outputs of the step from row k - 1: the reference's tick k - 1)
     assert np.max(np.abs(c[1:] - c_ref[:-1])) < 1e-9
@@ -209,3 +218,29 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     after = c[(t > 2.0) & (t < 2.3)]  # the hold (ADAPT_HOLD / track_sigma) and the first window's settling
     assert np.all(after == before)
     assert np.any(c[t > 2.3] != before)  # then it steps on from there
+
+
+def _timeseries(folder: Path) -> dict[str, np.ndarray]:
+    """A run's ``timeseries.csv`` by column name (units dropped)."""
+    path = next(folder.glob("*/timeseries.csv"))
+    with path.open() as f:
+        header = next(csv.reader(f))
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    return {name.split(" [")[0]: data[:, i] for i, name in enumerate(header)}
+
+
+def test_the_fmu_ticks_as_the_python_reference_on_a_noisy_rig_run(tmp_path: Path) -> None:
+    # the shipped end-to-end mode-2 scenario (hidden plant 7 on the lock-step emulator, the rig's
+    # sensor noise, the identified plant's design, mode 2's default identification and 2x
+    # harmonic): the controller's inputs are the run's recorded measurements (the pressures and
+    # the measured shaft speed, both noisy, and the feedback age), and the FMU's valve command
+    # equals the reference's on every tick to the CSV's 10 digits (row k + 1 holds the command
+    # of the reference's tick k)
+    assert cli_main(["run", str(IDENTIFIED / "mode2_hidden_plant_7.toml"), "-o", str(tmp_path)]) == 0
+    r = _timeseries(tmp_path)
+    m2 = design_mode2(Design.from_json(IDENTIFIED / "hidden_plant_7_design.json"),
+                      loop_plant=loop_plant(load_parameter_set(str(IDENTIFIED / "hidden_plant_7_fit.toml"))))
+    ref, c_ref, u_ref = _replayed(m2, r, speed="plant.shaft_speed", feedback_age="plant.feedback_age")
+    assert np.ptp(r["plant.shaft_speed"]) > 0.0 and np.ptp(r["plant.p_c"][-1000:]) > 10e3  # noisy, and busy
+    assert ref.ident[0].have >= 3 and abs(c_ref[-1] - 1.0) > 0.01  # the identification moved c
+    assert np.max(np.abs(r["controller.u_v"][1:] - u_ref[:-1])) < 1e-8  # (measured 5e-10: the CSV's rounding)
