@@ -152,8 +152,22 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    corners the design fits from 0.002-0.012 to 0.000-0.002 x mode 1 (but 1.3/1.3/1.3 at 200 rpm
    0.009 -> 0.006, 0.7/1.3/1.3 0.030 as before), the rig-fit rows unchanged. The end-to-end test's
    hidden plant 7 is unchanged (0.103 with the paper's tuning, 0.058 with the robust design of
-   ``design --plant``): its noisy windows never get below ``adapt_id_e_ok`` (per tick
+   ``design --plant``): its windows never get below ``adapt_id_e_ok`` (per tick
    from the design's kappa there it was 0.038, but that start cost the rig-fit rows their goal).
+   On the 20 hidden plants of ``benchmarks/rig_to_design.py`` (the fit's design, 3 s) this default
+   has mode 2 <= 0.15 x mode 1 on 4. The sensor noise is not what stops the windows there (its
+   2 kPa rms puts about 0.002 into a window's ``|E|``): at a constant ``c`` the loop settles
+   slowly (hidden plant 20, at one ``c`` from 0.84 s on: its residual at omega went from 4 kPa at
+   1.05 s to 42 kPa at 2.7 s, the estimated w2 from 271 to 326 kPa), so a window measures a
+   transient and the secant after it is wrong; and on plant 1 a quarter or more of every
+   window's ticks are limited, so ``c`` holds at 1. Hand-overs
+   tried there, with their count of plants (none kept): ``adapt_id_e_ok`` 0.05, 4; per tick from
+   the best point once a window is no better than the one before, 4 with the identified kappa
+   (plant 5 to 1.01) and 4 with the design's; per tick with the design's kappa once its first
+   step halved ``|E|``, 4 (plant 5 to 0.12, plant 11 to 1.00), and at a quarter of the rate plant
+   5 lost that too; per tick alone (``adapt_id_dwell = 0``), 7, but 0.999 on the goal table's
+   rig-fit row. Longer runs of this default: 5 at 6 s; at 10 s plants 3, 4 and 18 reach it too
+   (0.106, 0.134, 0.097) and plants 1, 5, 9, 16 and 20 do not (0.155-0.574).
    With the identification the guard's saturation trip (7) is off: the
    comparison with the measured mode-1 level is the guard. Measured
    (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
