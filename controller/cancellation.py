@@ -167,7 +167,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    step halved ``|E|``, 4 (plant 5 to 0.12, plant 11 to 1.00), and at a quarter of the rate plant
    5 lost that too; per tick alone (``adapt_id_dwell = 0``), 7, but 0.999 on the goal table's
    rig-fit row. Longer runs of this default: 5 at 6 s; at 10 s plants 3, 4 and 18 reach it too
-   (0.106, 0.134, 0.097) and plants 1, 5, 9, 16 and 20 do not (0.155-0.574).
+   (0.106, 0.134, 0.097) and plants 1, 5, 9, 16 and 20 do not (0.155-0.574). Windows that
+   settle 4 time constants instead of :data:`ID_SETTLE` (the transient's cause, not a
+   hand-over) add plants 4 and 9 (0.146, 0.138), but cost the goal table its paper design on the
+   rig-fit plant at 200 rpm (0.205) and the rig-fit speed step's convergence (1.80 s).
    With the identification the guard's saturation trip (7) is off: the
    comparison with the measured mode-1 level is the guard. Measured
    (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
