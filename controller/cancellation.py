@@ -183,8 +183,25 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    corners the design fits from 0.002-0.012 to 0.000-0.002 x mode 1 (but 1.3/1.3/1.3 at 200 rpm
    0.009 -> 0.006, 0.7/1.3/1.3 0.030 as before), the rig-fit rows unchanged. The end-to-end test's
    hidden plant 7 is unchanged (0.103 with the paper's tuning, 0.058 with the robust design of
-   ``design --plant``): its noisy windows never get below ``adapt_id_e_ok`` (per tick
+   ``design --plant``): its windows never get below ``adapt_id_e_ok`` (per tick
    from the design's kappa there it was 0.038, but that start cost the rig-fit rows their goal).
+   On the 20 hidden plants of ``benchmarks/rig_to_design.py`` (the fit's design, 3 s) this default
+   has mode 2 <= 0.15 x mode 1 on 4. The sensor noise is not what stops the windows there (its
+   2 kPa rms puts about 0.002 into a window's ``|E|``): at a constant ``c`` the loop settles
+   slowly (hidden plant 20, at one ``c`` from 0.84 s on: its residual at omega went from 4 kPa at
+   1.05 s to 42 kPa at 2.7 s, the estimated w2 from 271 to 326 kPa), so a window measures a
+   transient and the secant after it is wrong; and on plant 1 a quarter or more of every
+   window's ticks are limited, so ``c`` holds at 1. Hand-overs
+   tried there, with their count of plants (none kept): ``adapt_id_e_ok`` 0.05, 4; per tick from
+   the best point once a window is no better than the one before, 4 with the identified kappa
+   (plant 5 to 1.01) and 4 with the design's; per tick with the design's kappa once its first
+   step halved ``|E|``, 4 (plant 5 to 0.12, plant 11 to 1.00), and at a quarter of the rate plant
+   5 lost that too; per tick alone (``adapt_id_dwell = 0``), 7, but 0.999 on the goal table's
+   rig-fit row. Longer runs of this default: 5 at 6 s; at 10 s plants 3, 4 and 18 reach it too
+   (0.106, 0.134, 0.097) and plants 1, 5, 9, 16 and 20 do not (0.155-0.574). Windows that
+   settle 4 time constants instead of :data:`ID_SETTLE` (the transient's cause, not a
+   hand-over) add plants 4 and 9 (0.146, 0.138), but cost the goal table its paper design on the
+   rig-fit plant at 200 rpm (0.205) and the rig-fit speed step's convergence (1.80 s).
    With the identification the guard's saturation trip (7) is off: the
    comparison with the measured mode-1 level is the guard. Measured
    (``benchmarks/w2_cancellation.py --adaptive``, 6-s runs): the paper design on the rig-fit
@@ -422,8 +439,37 @@ class LoopPlant:
     dead_time: float = DEFAULT_DEAD_TIME
 
 
-def _continuous_plant(k_pc: float, k_po: float, k_dc: float, valve: ValveModel | None) -> tuple[np.ndarray, ...]:
-    """A, B_u, B_w2 of the plant used for the cancellation (2 or 4 states; p_c first)."""
+def valve_plant_matrices(k_pc: float, k_po: float, k_dc: float, valve: ValveModel | None) -> tuple[np.ndarray, ...]:
+    """The continuous plant with its valve model: ``dx/dt = A x + B_u u + B_w2 w2``.
+
+    The paper's plant (:func:`~smartbrake.controller.model.plant_matrices`) with, given a
+    ``valve``, HydraulicBrake's second-order valve in front of it. The cancellation design and
+    the loop margins of ``design --plant`` (:mod:`~smartbrake.controller.loop_margin`) use it.
+
+    Parameters
+    ----------
+    k_pc, k_po : float
+        Line and valve constants (1/s).
+    k_dc : float
+        Valve gain (MPa/V).
+    valve : ValveModel or None
+        Second-order valve (None: the paper's first-order valve).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        ``n = 2``: ``x = [p_c, p_o]``; ``n = 4``: ``x = [p_c, p_o, v, dv/dt]``, ``v`` the valve's
+        regulated pressure (MPa).
+    B_u : ndarray, shape (n,)
+        Of the valve input ``u`` (V above u_zero).
+    B_w2 : ndarray, shape (n,)
+        Of w2 (MPa), which enters at the caliper.
+
+    Raises
+    ------
+    InputError
+        A valve model without ``omega > 0`` and ``zeta > 0``.
+    """
     A2, B_u2, B_w, _ = plant_matrices(k_pc, k_po, k_dc)
     if valve is None:
         return A2, B_u2, B_w[:, 1]
@@ -442,9 +488,30 @@ def _continuous_plant(k_pc: float, k_po: float, k_dc: float, valve: ValveModel |
     return A, B_u, B_w2
 
 
-def _discrete_with_oscillator(A: np.ndarray, B_u: np.ndarray, B_w2: np.ndarray, omega: float,
+def discretize_with_oscillator(A: np.ndarray, B_u: np.ndarray, B_w2: np.ndarray, omega: float,
                               Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ZOH: Phi_p, Gamma_p, Gamma_w (n x 2, the effect of the oscillator state over one tick)."""
+    """The exact ZOH discretisation of :func:`valve_plant_matrices` with w2 an oscillator at ``omega``.
+
+    One matrix exponential of the plant augmented with the held input and the oscillator state
+    ``[w2, dw2/dt]``, so w2's effect over a tick is exact for a sinusoid.
+
+    Parameters
+    ----------
+    A, B_u, B_w2 : ndarray
+        The continuous plant (:func:`valve_plant_matrices`).
+    omega : float
+        w2's angular frequency (rad/s).
+    Ts : float
+        Sample time (s).
+
+    Returns
+    -------
+    Phi_p : ndarray, shape (n, n)
+    Gamma_p : ndarray, shape (n,)
+        Of the input held over the tick.
+    Gamma_w : ndarray, shape (n, 2)
+        The effect of the oscillator state at the tick's start over the tick.
+    """
     import scipy.linalg
 
     n = A.shape[0]
@@ -568,8 +635,8 @@ def cancelling_input_range(plant: LoopPlant, omega: float, p_ref: float, amplitu
     steady input that holds ``p_ref`` is ``p_ref / k_dc``. A highest value above the valve's
     range means no controller can cancel w2 there: the shrunk sine of 5 is the best left.
     """
-    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
-    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, float(omega), Ts)
+    A, B_u, B_w2 = valve_plant_matrices(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi_p, Gamma_p, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, float(omega), Ts)
     _, L = regulator_equations(Phi_p, Gamma_p, Gamma_w, oscillator(float(omega), Ts))
     swing = float(amplitude) * math.hypot(L[0], float(omega) * L[1])
     mean = float(p_ref) / plant.k_dc
@@ -637,8 +704,8 @@ def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     Ts = base.inputs.Ts
     wh = h * omega
     z = complex(math.cos(wh * Ts), math.sin(wh * Ts))
-    A, B_u, B_w2 = _continuous_plant(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
-    Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, omega, Ts)
+    A, B_u, B_w2 = valve_plant_matrices(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
+    Phi_p, Gamma_p, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, omega, Ts)
     n = Phi_p.shape[0]
     phi = np.array(base.Phi, dtype=float)
     phi[0:2, 3:5] = Phi_w2
@@ -873,12 +940,12 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
     D = delay_ticks(dead_time, inp.Ts)
     grid = design_grid(om / inp.w2_order, k_pc=inp.k_pc, k_po=inp.k_po, k_dc=inp.k_dc, Ts=inp.Ts,
                        w2_order=inp.w2_order, estimator_poles=inp.estimator_poles, Q=inp.Q, R=inp.R)
-    A, B_u, B_w2 = _continuous_plant(inp.k_pc, inp.k_po, inp.k_dc, valve)
+    A, B_u, B_w2 = valve_plant_matrices(inp.k_pc, inp.k_po, inp.k_dc, valve)
     Pi_po = np.empty((SCHED_N, 2))
     L = np.empty((SCHED_N, 2))
     kinv = np.empty((SCHED_N, 2))
     for i, w in enumerate(om):
-        Phi_p, Gamma_p, Gamma_w = _discrete_with_oscillator(A, B_u, B_w2, float(w), inp.Ts)
+        Phi_p, Gamma_p, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, float(w), inp.Ts)
         S = oscillator(float(w), inp.Ts)
         Pi, L[i] = regulator_equations(Phi_p, Gamma_p, Gamma_w, S)
         Pi_po[i] = Pi[1]
