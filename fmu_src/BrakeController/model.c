@@ -964,10 +964,12 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
         const ModelState *s = &m->v.model;
         m->v.model.trip_event = 0;
         if (s->trip_why == GUARD_WHY_LEVEL)
-            fmu_log_warning(m, "mode 2 fell back to mode 1 at %g rad/s, %g MPa: the residual p_c (RMS %.3g kPa) was above "
-                               "mode 1's (%.3g kPa, measured there with the cancellation off) in %d windows in a row; "
-                               "mode 1 holds until the w2 frequency or the reference moves by guard_rearm",
-                            s->trip_omega, s->trip_ref, sqrt(s->lv_last) * MPA / 1e3, sqrt(s->lv_ref) * MPA / 1e3, LEVEL_WORSE);
+            fmu_log_warning(m, "mode 2 fell back to mode 1 at %g rad/s, %g MPa: the residual p_c (RMS %.3g kPa) %s mode 1's "
+                               "(%.3g kPa, measured there with the cancellation off); mode 1 holds until the w2 frequency "
+                               "or the reference moves by guard_rearm", s->trip_omega, s->trip_ref,
+                            sqrt(s->lv_last) * MPA / 1e3,
+                            s->lv_worse >= LEVEL_WORSE ? "was above, in windows in a row," : "grew on and on to above half of",
+                            sqrt(s->lv_ref) * MPA / 1e3);
         else
             fmu_log_warning(m, "mode 2 fell back to mode 1 at %g rad/s, %g MPa: %s; mode 1 holds until the w2 frequency "
                                "or the reference moves by guard_rearm", s->trip_omega, s->trip_ref,
