@@ -3,7 +3,8 @@
 python-can's :class:`can.BLFWriter` collects frames in memory and writes a compressed
 container only when 128 KiB have accumulated, and fills in the file header on ``stop``.
 :class:`CanLog` calls the writer inline (no listener thread) and flushes a container to
-the operating system every ``flush_interval`` of frame time (default 100 ms), with the
+the operating system every ``flush_interval`` of frame time (default 100 ms; frame times
+only, so a step of the wall clock neither stops nor floods the flushes), with the
 file header rewritten to match. A process killed with SIGKILL therefore loses at most
 that much; python-can's ``BLFReader`` (and
 ``can_logconvert``) read such a file up to its last whole container, since they read
@@ -38,7 +39,7 @@ class CanLog:
         self.frames = 0
         self._start: float | None = None
         self._writer: can.BLFWriter | None = can.BLFWriter(str(path))
-        self._last_flush = time.time()
+        self._last_flush: float | None = None  # frame time of the last flush (the first frame's before one)
 
     def log(self, msg: can.Message) -> None:
         """Append one frame (its ``timestamp`` must be set; 0 means now): one that was on the bus,
@@ -59,8 +60,11 @@ class CanLog:
             msg.timestamp = self._start
         writer.on_message_received(msg)
         self.frames += 1
-        if msg.timestamp - self._last_flush >= self.flush_interval:
+        if self._last_flush is None:
+            self._last_flush = msg.timestamp
+        elif msg.timestamp - self._last_flush >= self.flush_interval:
             self.flush()
+            self._last_flush = msg.timestamp
 
     def flush(self) -> None:
         """Write the frames collected so far as one container and hand them to the OS."""
@@ -75,7 +79,6 @@ class CanLog:
         writer._write_header(end)
         writer.file.seek(end)
         writer.file.flush()
-        self._last_flush = time.time()
 
     def close(self) -> None:
         """Flush, write the BLF header, close. Safe to call twice."""

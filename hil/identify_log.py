@@ -3,7 +3,11 @@
 A run's ``timeseries.csv`` (header ``name [unit]``, as :mod:`smartbrake.scenarios.report`
 writes it) or ``timeseries.mf4`` (asammdf) holds, per communication step ``t_k``,
 
-* ``controller.u_v`` [V]: the valve command the master sent at ``t_k``;
+* ``plant.u_v_sent`` [V] (a rig run): the valve voltage of the newest command that went
+  out at ``t_k``, the one the rig applies (a failed send leaves the one before in force;
+  rows before the first command take the first one), else ``controller.u_v`` [V]: the
+  valve command the controller asked for at ``t_k`` (the same in a simulated run, and on a
+  rig whenever the send went through);
 * ``input.shaft_speed`` [rad/s]: the shaft speed set point (the rig's servo runs at it), or
   ``plant.shaft_speed``, the rig's measurement, when there is no set point column;
   from a rig run both inputs are taken as the rig receives them (:func:`as_received`:
@@ -35,9 +39,11 @@ from smartbrake.hil.codec import quantize
 from smartbrake.hil.identify_align import SAMPLED, Sampled, by_command, feedback_shift
 from smartbrake.hil.identify_blf import SENT, UNITS, read_blf
 
+#: The rig slot's record of the valve voltage that went out (``controller.u_v`` is the wish).
+U_SENT = "plant.u_v_sent"
 #: Column names tried for each signal, first match wins.
 COLUMNS: dict[str, tuple[str, ...]] = {
-    "u_v": ("controller.u_v", "plant.u_v", "u_v"),
+    "u_v": (U_SENT, "controller.u_v", "plant.u_v", "u_v"),
     "shaft_speed": ("input.shaft_speed", "plant.shaft_speed", "shaft_speed"),
     "p_c": ("plant.p_c", "p_c"),
     "p_o": ("plant.p_o", "p_o"),
@@ -132,6 +138,17 @@ def _pick(columns: dict[str, tuple[np.ndarray, str]], what: str, path: Path) -> 
     raise InputError(f"{path}: no {what} column (looked for {', '.join(COLUMNS[what])})")
 
 
+def _from_first_command(u_v: np.ndarray, path: Path) -> np.ndarray:
+    """``plant.u_v_sent`` with its rows before the run's first command (NaN: none sent yet)
+    taking that command's voltage."""
+    sent = np.flatnonzero(np.isfinite(u_v))
+    if not sent.size:
+        raise InputError(f"{path}: column {U_SENT!r} holds no voltage: no valve command went out")
+    out = np.array(u_v, dtype=float)
+    out[:sent[0]] = out[sent[0]]
+    return out
+
+
 def as_received(values: np.ndarray, message: str, signal: str, every: int, delay: int) -> np.ndarray:
     """What the rig's plant gets of a logged input: sent every ``every`` periods and held,
     DBC-quantized, acting ``delay`` periods after the valve command of the same row."""
@@ -191,6 +208,8 @@ def read_log(path: Path, dbc: Path | None = None, sampled: Sampled | None = None
     if not np.all(np.isfinite(t)) or np.any(np.abs(h - h[0]) > 1e-6 * h[0]) or h[0] <= 0:
         raise InputError(f"{path}: the time column is not a uniform grid")
     signals = {what: _pick(columns, what, path) for what in COLUMNS}
+    if U_SENT in columns:
+        signals["u_v"] = _from_first_command(signals["u_v"], path)
     for what, values in signals.items():
         if not np.all(np.isfinite(values)):
             raise InputError(f"{path}: column {what} has values that are not finite")

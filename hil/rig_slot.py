@@ -53,8 +53,13 @@ index of the command the feedback in use echoes (-1: none of the run's), which t
 ``smartbrake identify`` what command each row's p_c and p_o answer, and ``command_sent``:
 when this period's command went to the bus, s from the run's first command (the clock of
 ``feedback_age``: monotonic, or simulated in lock-step; NaN: the send failed), which gives
-``smartbrake identify`` how long each command was really held. ``brake_torque`` and
-``shaft_speed`` come with RigStatus every 10 ms and are held in between.
+``smartbrake identify`` how long each command was really held, and ``u_v_sent``: the valve
+voltage of the newest ValveCommand that went to the bus, V, as the DBC carries it (clipped
+to the valve's 0-10 V, to 0.2 mV): the command the rig applies. On a failed send it keeps
+the voltage sent before, since the rig keeps that command, while the controller's
+``u_v`` (its wish) moves on. It is NaN until the run's first command went out.
+``brake_torque`` and ``shaft_speed`` come with RigStatus every 10 ms and are held in
+between.
 
 Faults are injected into the emulator through its test-only EmulatorControl message: a
 :class:`~smartbrake.master.master.FaultEvent` with a :class:`~smartbrake.hil.faults.FaultSpec`
@@ -66,6 +71,18 @@ heartbeat, closes the bus and the CAN log; it is safe to call twice.
 The CAN log holds what was on the bus: a frame whose send failed is logged as an error
 frame (same id and data; python-can's BLF reader returns it with ``is_error_frame``),
 never as a sent frame.
+
+One clock
+---------
+Every time of the run is on the monotonic clock: send times (``command_sent``), reception
+times, data ages and loop delays. The CAN log's frame times are that clock too, as wall
+time: the wall clock is read once, when the slot starts (the anchor, so the BLF says when
+the run was), and each frame's time is the anchor plus the monotonic time since. A step of
+the wall clock during a run (NTP, a user setting the time) therefore moves neither the
+BLF's times nor the CSV's, and a ValveCommand's BLF time is its ``command_sent`` (the one
+reading of the clock both come from) to the resolution of an epoch time in a double, 0.24 us. A received frame is logged at
+its reception time on the same clock (its bus timestamp, where plausible, else when it
+was taken in).
 """
 
 from __future__ import annotations
@@ -83,7 +100,7 @@ from smartbrake.errors import BusError, FeedbackAgeError, InputError, SignalRang
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.bus import describe, error_text, open_bus
 from smartbrake.hil.canlog import CanLog
-from smartbrake.hil.codec import Codec
+from smartbrake.hil.codec import Codec, quantize
 from smartbrake.hil.e2e import E2EStatus
 from smartbrake.hil.emulator_control import (ControlCodec, PeriodEndCodec, Request, frame_id as control_frame_id,
                                              period_end_frame_id)
@@ -101,7 +118,7 @@ OUTPUT_NAMES: tuple[str, ...] = (
     "p_c", "p_o", "brake_torque", "w2", "shaft_speed", "feedback_age", "loop_delay", "crc_errors",
     "counter_errors", "repeated", "timeouts", "range_errors", "rig_state", "rig_faults", "overruns", "lateness",
     "late_frames", "send_errors", "stale_steps", "watchdog_trips", "rig_faults_seen", "echo_step",
-    "command_sent",
+    "command_sent", "u_v_sent",
 )
 #: Unit of every output ("1": a count or a code).
 UNITS: dict[str, str] = {
@@ -109,7 +126,7 @@ UNITS: dict[str, str] = {
     "feedback_age": "s", "loop_delay": "s", "crc_errors": "1", "counter_errors": "1", "repeated": "1",
     "timeouts": "1", "range_errors": "1", "rig_state": "1", "rig_faults": "1", "overruns": "1", "lateness": "s",
     "late_frames": "1", "send_errors": "1", "stale_steps": "1", "watchdog_trips": "1", "rig_faults_seen": "1",
-    "echo_step": "1", "command_sent": "s",
+    "echo_step": "1", "command_sent": "s", "u_v_sent": "V",
 }
 #: What the rig sends.
 RIG_MESSAGES: tuple[str, ...] = ("RigFeedback", "RigStatus", "RigHeartbeat")
@@ -118,13 +135,14 @@ _O = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 # indices of the outputs written per frame or per period (no dict lookup there)
 _P_C, _P_O, _SPEED, _TORQUE, _STATE, _FAULTS, _AGE, _DELAY = (
     _O[n] for n in ("p_c", "p_o", "shaft_speed", "brake_torque", "rig_state", "rig_faults", "feedback_age", "loop_delay"))
-_ECHO, _SENT = _O["echo_step"], _O["command_sent"]
+_ECHO, _SENT, _U_SENT = _O["echo_step"], _O["command_sent"], _O["u_v_sent"]
 _COUNTS = tuple(_O[n] for n in ("crc_errors", "counter_errors", "repeated", "timeouts", "range_errors"))
 _OWN_COUNTS = tuple(_O[n] for n in ("late_frames", "send_errors", "stale_steps", "watchdog_trips", "rig_faults_seen"))
 #: Sequence of the Sync/Reset request that precedes command 0 (its answer is not command 0's).
 SYNC_SEQUENCE = 255
 #: Step index of a sequence never sent.
 _NEVER = -(1 << 40)
+
 
 
 class RigSlot(Slot):
@@ -231,8 +249,9 @@ class RigSlot(Slot):
         self._origin_ns = 0  # run time 0 on the clock of the received frames
         self._step_ns = 1
         self._answer_wait_ns = 0
-        self._started_wall = time.time()
-        self._mono_minus_wall = time.monotonic_ns() - time.time_ns()
+        # the one clock (see the module's "One clock"): the wall clock read once, here
+        self._anchor_mono = time.monotonic_ns()
+        self._anchor_wall = time.time()
         self.commands_sent = 0
         self.send_errors = 0
         self.stale_answers = 0
@@ -245,14 +264,20 @@ class RigSlot(Slot):
         self._out[:] = np.nan
         self._out[_O["feedback_age"]] = 0.0
         self._out[_ECHO] = -1
+        self._out[_U_SENT] = math.nan
         for name in ("crc_errors", "counter_errors", "repeated", "timeouts", "range_errors", "overruns", "lateness"):
             self._out[_O[name]] = 0
 
     # ------------------------------------------------------------------ bus
-    def _send(self, msg: can.Message) -> bool:
-        """Send one frame; log it as sent only if it was, else as an error frame (counted)."""
+    def _log_time(self, mono_ns: int) -> float:
+        """A monotonic time (ns) as the CAN log's frame time: the anchor's wall time plus the time since."""
+        return self._anchor_wall + (mono_ns - self._anchor_mono) / NS
+
+    def _send(self, msg: can.Message, mono_ns: int | None = None) -> bool:
+        """Send one frame; log it as sent only if it was, else as an error frame (counted), at
+        ``mono_ns`` (``None``: the monotonic clock now) on the log's clock."""
         assert self._bus is not None
-        msg.timestamp = time.time()
+        msg.timestamp = self._log_time(time.monotonic_ns() if mono_ns is None else mono_ns)
         msg.is_rx = False
         try:
             self._bus.send(msg)
@@ -275,14 +300,15 @@ class RigSlot(Slot):
         before the frame goes to the bus) and for which ``step`` its sequence went out."""
         seq = sequence % 256
         frame = self.codec.encode(ValveCommand(voltage, enable, seq))
-        self._tx_ns[seq] = time.monotonic_ns() if sent_ns is None else sent_ns
+        mono = time.monotonic_ns()
+        self._tx_ns[seq] = mono if sent_ns is None else sent_ns
         self._tx_step[seq] = step
-        ok = self._send(frame)
+        ok = self._send(frame, mono)
         self.commands_sent += 1
         return ok
 
     def _uptime(self) -> float:
-        return min(max(0.0, time.time() - self._started_wall), 4.0e8)
+        return min(max(0.0, (time.monotonic_ns() - self._anchor_mono) / NS), 4.0e8)
 
     def _receive(self, timeout: float) -> can.Message | None:
         assert self._bus is not None
@@ -293,13 +319,15 @@ class RigSlot(Slot):
                            f"{error_text(exc)}") from None
         if msg is not None and self._log is not None:
             msg.is_rx = True
+            msg.timestamp = self._log_time(self._rx_ns(msg, time.monotonic_ns()))  # the one clock
             self._log.log(msg)
         return msg
 
     def _rx_ns(self, msg: can.Message, now_ns: int) -> int:
-        """The frame's reception time on the monotonic clock (its timestamp, if plausible)."""
+        """The frame's reception time on the monotonic clock: its timestamp (the bus's wall time,
+        through the anchor) if plausible, else ``now_ns``."""
         if msg.timestamp:
-            t = int(msg.timestamp * NS) + self._mono_minus_wall
+            t = round((msg.timestamp - self._anchor_wall) * NS) + self._anchor_mono
             if now_ns - 10 * NS < t <= now_ns + 1_000_000:
                 return min(t, now_ns)
         return now_ns
@@ -465,7 +493,8 @@ class RigSlot(Slot):
         self._late = 0.0
         used_before = self._fresh_step
         sent_at = time.monotonic()
-        ok = self._send_command(min(max(self._u, 0.0), 10.0), True, k, k, t_ns if self.lockstep else None)
+        voltage = min(max(self._u, 0.0), 10.0)
+        ok = self._send_command(voltage, True, k, k, t_ns if self.lockstep else None)
         if self.lockstep:
             now = t_ns + step_ns
             if ok and not self.rig_dead:
@@ -491,6 +520,8 @@ class RigSlot(Slot):
         if k == 0:
             self._sent0_ns = self._tx_ns[0]
         out[_SENT] = (self._tx_ns[k % 256] - self._sent0_ns) / NS if ok else math.nan
+        if ok:  # what the rig applies: the command sent (a failed one leaves the one before in force)
+            out[_U_SENT] = quantize("ValveCommand", "ValveVoltage", voltage)
         self._update_counts()
         self._judge(k, (t_ns + step_ns) / NS)
 

@@ -3,8 +3,9 @@
 A result is a numpy structured array with a ``time`` column (s, float64) and one
 column per recorded variable, named ``<slot>.<variable>``. Checks name their signal
 with these names, or with a short alias: ``p_c`` means ``plant.p_c``, ``p_ref`` means
-``input.p_ref``, ``u_v`` means ``controller.u_v`` (the voltage actually sent to the
-valve, in every mode), ``w1_hat`` means ``controller.w1_hat``, and so on; see
+``input.p_ref``, ``u_v`` means ``controller.u_v`` (the valve voltage the controller
+commands, in every mode; on a rig ``plant.u_v_sent`` is the one that went out, which
+differs after a failed send), ``w1_hat`` means ``controller.w1_hat``, and so on; see
 :data:`ALIASES`. Rig columns also answer to ``rig.<name>`` (``rig.overruns``), and the
 rig's measured shaft speed ``plant.shaft_speed`` to ``measured_shaft_speed``.
 """
@@ -62,7 +63,8 @@ SIMULATION_COLUMNS: Final = MappingProxyType(
 #: measured shaft speed, the timing of the loop (``feedback_age`` is the age of the data in
 #: use, from the echoed sequence) and cumulative error counters; ``watchdog_trips`` counts
 #: the rig's watchdog trips seen in RigStatus, ``rig_faults_seen`` ORs every fault bit seen.
-#: ``w2`` is NaN on a rig (not measurable).
+#: ``w2`` is NaN on a rig (not measurable). ``command_sent`` is when each period's command
+#: went out (NaN: its send failed), ``u_v_sent`` the voltage of the newest that did.
 RIG_COLUMNS: Final = MappingProxyType(
     {
         "plant.shaft_speed": ANGULAR_SPEED,
@@ -84,6 +86,7 @@ RIG_COLUMNS: Final = MappingProxyType(
         "plant.rig_faults_seen": COUNT,
         "plant.echo_step": COUNT,
         "plant.command_sent": DURATION,
+        "plant.u_v_sent": VOLTAGE,
     }
 )
 

@@ -1,0 +1,142 @@
+"""What a HIL run writes to disk is true: one clock for the CSV and the CAN log, and the
+valve voltage that went out, not only the one the controller wished.
+
+Nothing here depends on the machine's timing. The clock test runs the rig slot in real
+time against a scripted rig (``tests/test_hil_answer_wait.py``'s) with the wall clock
+stepped back an hour and then forward two during the run (a fake ``time.time``): its
+truth is that the BLF and the CSV hold the same readings of the one clock. The
+failed-send test runs in lock-step against the emulator with a bus that refuses chosen
+ValveCommands: its truth is the emulator's own trace of the voltage it applied, and the
+CAN log's error frames.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+import pytest
+from test_hil_answer_wait import ScriptedRig
+
+from smartbrake.hil import rig_slot as rig_slot_module
+from smartbrake.hil.canlog import read_log as read_frames
+from smartbrake.hil.codec import decode_numbers, load_database, quantize
+from smartbrake.hil.identify_blf import SENT, read_blf
+from smartbrake.hil.identify_log import read_log
+from smartbrake.hil.make_dbc import DBC_PATH
+from smartbrake.hil.realtime import OverrunPolicy
+from smartbrake.hil.rig_slot import OUTPUT_NAMES, RigSlot
+from smartbrake.hil.session import RigOptions, open_rig
+from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+
+MS = 1_000_000
+STEP = 1e-3
+SENT_AT = OUTPUT_NAMES.index("command_sent")
+#: The wall clock's steps during the clock test: (step index, seconds added from then on).
+WALL_STEPS = ((80, -3600.0), (150, 7200.0))
+
+
+def test_a_wall_clock_step_moves_neither_the_blf_nor_the_csv(monkeypatch: pytest.MonkeyPatch,
+                                                              tmp_path: Path) -> None:
+    rig = ScriptedRig()
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **_: rig)
+    real_time = time.time
+    offset = [0.0]
+    monkeypatch.setattr(time, "time", lambda: real_time() + offset[0])  # what NTP or a user does to it
+    # bounds far above any stall: the verdict is what the records hold, not when it came
+    slot = RigSlot({"interface": "scripted"}, policy=OverrunPolicy(max_feedback_age=600.0, max_loop_delay=600.0),
+                   answer_wait=60.0, rig_watchdog=600.0, can_log=tmp_path / "can.blf")
+    slot.start(0, MS, {})
+    sent = []
+    steps = dict(WALL_STEPS)
+    try:
+        for k in range(240):
+            offset[0] += steps.get(k, 0.0)
+            slot.set_inputs((7.5 + 0.01 * (k % 50), 0.0))
+            slot.do_step(k * MS, MS)
+            sent.append(float(slot.get_outputs()[SENT_AT]))
+    finally:
+        slot.stop()
+    assert offset[0] == 3600.0 and abs(time.time() - real_time() - 3600.0) < 1.0  # the clock did step
+    columns, lockstep = read_blf(tmp_path / "can.blf", DBC_PATH)
+    blf = columns[SENT][0]
+    assert not lockstep and len(blf) == len(sent) == 240
+    # the CSV's send times (s from the first command) are the BLF's frame times, to the resolution
+    # of an epoch time in a double (0.24 us)
+    np.testing.assert_allclose(blf - blf[0], sent, rtol=0, atol=5e-7)
+    assert np.all(np.diff(sent) > 0)
+    # and every frame of the log, received ones too, is on that clock: no hour jumps anywhere
+    times = np.array([m.timestamp for m in read_frames(tmp_path / "can.blf")])
+    assert np.all(np.diff(times) >= 0) and times[-1] - times[0] < 600.0
+
+
+class FailingSends:
+    """A bus whose send of the chosen enabled ValveCommands (the k-th sent, k in ``fail``) raises,
+    as a bus that has lost its link does; everything else is the real bus's."""
+
+    def __init__(self, bus: can.BusABC, fail: set[int]) -> None:
+        self.bus, self.fail = bus, fail
+        self.message = load_database().get_message_by_name("ValveCommand")
+        self.enabled = 0
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.arbitration_id == self.message.frame_id and decode_numbers(self.message, bytes(msg.data))["Enable"]:
+            self.enabled += 1
+            if self.enabled - 1 in self.fail:
+                raise can.CanOperationError("injected: the frame did not go out")
+        self.bus.send(msg, timeout)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.bus, name)
+
+
+#: The steps whose ValveCommand does not go out (one at a time: two in a row make the next
+#: frame's E2E counter jump by 3, which the emulator refuses, and a lock-step run then waits
+#: for a period that never ends).
+FAILED = {60, 95, 130}
+SIGNALS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "p_ref": lambda t: np.where(t >= 0.02, 0.4e6, 0.0) + np.where(t >= 0.1, 0.2e6, 0.0),
+    "shaft_speed": lambda t: np.full_like(t, 20.94),
+    "u_v_open_loop": lambda t: np.full_like(t, 7.0),
+}
+
+
+def test_a_failed_send_is_recorded_as_the_voltage_the_rig_kept(fmu_build, monkeypatch: pytest.MonkeyPatch,
+                                                                tmp_path: Path) -> None:
+    opened = rig_slot_module.open_bus
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: FailingSends(opened(**config), FAILED))
+    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"),
+                         can_log=tmp_path / "can.blf")
+    with open_rig(options, STEP) as rig:
+        result = closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(
+            0.2, SIGNALS, stream=tmp_path / "run.csv")
+        health = rig.health()
+        assert rig.emulator is not None
+        applied = np.asarray(rig.emulator.trace.u_applied)
+    n = 200
+    assert health["send_errors"] == len(FAILED) and len(result.data) == n + 1
+    sent_at, u_sent, wish = (np.asarray(result[c][1:]) for c in ("plant.command_sent", "plant.u_v_sent",
+                                                                   "controller.u_v"))
+    failed = np.isnan(sent_at)  # row k + 1: command k
+    assert set(np.flatnonzero(failed)) == FAILED
+    assert result.units["plant.u_v_sent"] == "V"
+    # what went out is what the rig applied, period for period (lock-step: one per command it got)
+    np.testing.assert_array_equal(u_sent[~failed], applied[:n - len(FAILED)])
+    np.testing.assert_array_equal(u_sent[~failed], [quantize("ValveCommand", "ValveVoltage", u) for u in wish[~failed]])
+    # a failed send: the record keeps the voltage the rig kept, while the controller's wish moved on
+    for k in sorted(FAILED):
+        assert u_sent[k] == u_sent[k - 1]
+        assert abs(wish[k] - u_sent[k]) > 1e-3, "the test's commands must differ to show anything"
+    # the CAN log agrees: an error frame for each, never a sent frame
+    message = load_database().get_message_by_name("ValveCommand")
+    frames = [m for m in read_frames(tmp_path / "can.blf") if m.arbitration_id == message.frame_id
+              and (m.is_error_frame or not m.is_rx) and decode_numbers(message, bytes(m.data))["Enable"]]
+    assert [i for i, m in enumerate(frames) if m.is_error_frame] == sorted(FAILED)
+    # and `smartbrake identify` reads the CSV's voltage as the rig applied it
+    log = read_log(tmp_path / "run.csv")
+    assert np.array_equal(log.u_v[1:][sorted(FAILED)], u_sent[sorted(FAILED)])
+    assert np.isnan(result["plant.u_v_sent"][0])  # nothing sent before row 1
