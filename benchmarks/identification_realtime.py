@@ -15,8 +15,8 @@ A line per fit gives the largest relative error over the identifiable parameters
 3 %), the dead-time errors (goal 1 ms) and the residual RMS of p_c over the noise; the
 last lines give, per rule, the fits that meet both goals and the worst errors. The
 data-age and loop-delay bounds are set to 1 s, and the emulator's watchdog too, and the
-excitation's 10-ms data-age check is left out, so that a stall of the shared machine does
-not abort a run; each line gives the run's timing: the median loop delay, the longest
+excitation's check that each command was held within its 50-ms watchdog is left out, so
+that even a stall of the shared machine longer than that does not end a run; each line gives the run's timing: the median loop delay, the longest
 master lateness, the share of rows whose answer came after the master's wait, and the
 share of commands held longer than 1.5 periods. Timing varies from run to run: these are
 measurements, never a test's verdict; the machine's load is printed at the start and end.
@@ -58,7 +58,7 @@ from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
 
 #: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
-AGE_CHECK = 'name = "data age within 10 periods"'
+HOLD_CHECK = 'name = "commands held within the rig\'s watchdog"'
 #: What each answer mode of the emulator samples, as ``smartbrake identify --sampled`` states it.
 SAMPLED = {"command": "on-arrival", "schedule": "after-period"}
 
@@ -71,11 +71,12 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
            f'answer = "{answer}"\nmax_feedback_age = "1 s"\nmax_loop_delay = "1 s"\nwatchdog = "1 s"\n'
            f"noise_seed = {seed}\nhidden_plant = {seed}\n\n")
     path = folder / f"excitation_{seed}_{answer}.toml"
-    # the data-age check (10 ms) fails a run that a stall of the loaded machine delays: this
-    # benchmark measures the fit of such runs, not the link, as the bounds of 1 s above say
+    # the hold check (the excitation's 50-ms watchdog) fails a run that a long stall of the loaded
+    # machine delays: this benchmark measures the fit of such runs (a watchdog of 1 s held the
+    # commands), not the link, as the bounds of 1 s above say
     head, *checks = text.replace(block, rig).split("\n[[checks]]\n")
-    kept = [c for c in checks if AGE_CHECK not in c]
-    assert len(kept) == len(checks) - 1, f"no check {AGE_CHECK} in {EXCITATION}"
+    kept = [c for c in checks if HOLD_CHECK not in c]
+    assert len(kept) == len(checks) - 1, f"no check {HOLD_CHECK} in {EXCITATION}"
     path.write_text("\n[[checks]]\n".join([head, *kept]))
     out = folder / f"run_{seed}_{answer}"
     said = io.StringIO()

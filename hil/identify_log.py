@@ -3,11 +3,10 @@
 A run's ``timeseries.csv`` (header ``name [unit]``, as :mod:`smartbrake.scenarios.report`
 writes it) or ``timeseries.mf4`` (asammdf) holds, per communication step ``t_k``,
 
-* ``plant.u_v_sent`` [V] (a rig run): the valve voltage of the newest command that went
-  out at ``t_k``, the one the rig applies (a failed send leaves the one before in force;
-  rows before the first command take the first one), else ``controller.u_v`` [V]: the
-  valve command the controller asked for at ``t_k`` (the same in a simulated run, and on a
-  rig whenever the send went through);
+* ``controller.u_v`` [V]: the valve command the master sent at ``t_k``; on a row whose
+  send failed (a rig run's ``plant.command_sent`` is NaN there) the rig kept the command
+  before, which the rig slot's ``plant.u_v_sent`` [V] records, and which that row takes
+  (a real-time log without ``plant.u_v_sent``, an older one, repeats the row before's);
 * ``input.shaft_speed`` [rad/s]: the shaft speed set point (the rig's servo runs at it), or
   ``plant.shaft_speed``, the rig's measurement, when there is no set point column;
   from a rig run both inputs are taken as the rig receives them (:func:`as_received`:
@@ -43,7 +42,7 @@ from smartbrake.hil.identify_blf import SENT, UNITS, read_blf
 U_SENT = "plant.u_v_sent"
 #: Column names tried for each signal, first match wins.
 COLUMNS: dict[str, tuple[str, ...]] = {
-    "u_v": (U_SENT, "controller.u_v", "plant.u_v", "u_v"),
+    "u_v": ("controller.u_v", "plant.u_v", "u_v"),
     "shaft_speed": ("input.shaft_speed", "plant.shaft_speed", "shaft_speed"),
     "p_c": ("plant.p_c", "p_c"),
     "p_o": ("plant.p_o", "p_o"),
@@ -138,14 +137,23 @@ def _pick(columns: dict[str, tuple[np.ndarray, str]], what: str, path: Path) -> 
     raise InputError(f"{path}: no {what} column (looked for {', '.join(COLUMNS[what])})")
 
 
-def _from_first_command(u_v: np.ndarray, path: Path) -> np.ndarray:
-    """``plant.u_v_sent`` with its rows before the run's first command (NaN: none sent yet)
-    taking that command's voltage."""
-    sent = np.flatnonzero(np.isfinite(u_v))
-    if not sent.size:
-        raise InputError(f"{path}: column {U_SENT!r} holds no voltage: no valve command went out")
-    out = np.array(u_v, dtype=float)
-    out[:sent[0]] = out[sent[0]]
+def kept_on_failed_sends(wish: np.ndarray, kept: np.ndarray, sent: np.ndarray) -> np.ndarray:
+    """The valve voltage the rig had on each row: the controller's (``wish``), except on a row
+    whose send failed (``sent`` NaN after the first send time), which has the voltage the rig
+    kept (``kept``: ``plant.u_v_sent``).
+
+    (Elsewhere both carry the same command, but the CSV's six significant digits of
+    ``controller.u_v`` round a value within 5 uV of half a DBC quantum to the wrong side: a
+    quantum (0.2 mV) off on 151 of the 13001 rows of a lock-step excitation run. The shipped
+    fits (``scenarios/identified/``) were made from ``controller.u_v``; reading
+    ``plant.u_v_sent`` throughout moved hidden plant 1's fit by up to 0.09 %, its w2 harmonics.)
+    """
+    out = np.array(wish, dtype=float)
+    known = np.flatnonzero(np.isfinite(sent))
+    if known.size:
+        failed = ~np.isfinite(sent)
+        failed[:known[0]] = False  # the link's start row: before the first command
+        out[failed] = kept[failed]
     return out
 
 
@@ -208,8 +216,8 @@ def read_log(path: Path, dbc: Path | None = None, sampled: Sampled | None = None
     if not np.all(np.isfinite(t)) or np.any(np.abs(h - h[0]) > 1e-6 * h[0]) or h[0] <= 0:
         raise InputError(f"{path}: the time column is not a uniform grid")
     signals = {what: _pick(columns, what, path) for what in COLUMNS}
-    if U_SENT in columns:
-        signals["u_v"] = _from_first_command(signals["u_v"], path)
+    if U_SENT in columns and SENT in columns:
+        signals["u_v"] = kept_on_failed_sends(signals["u_v"], columns[U_SENT][0], columns[SENT][0])
     for what, values in signals.items():
         if not np.all(np.isfinite(values)):
             raise InputError(f"{path}: column {what} has values that are not finite")

@@ -108,6 +108,9 @@ METRICS: Final = MappingProxyType(
         "overruns": MetricSpec("real-time overruns in the window (HIL)", "plant.overruns", "none", "count"),
         "max_feedback_age": MetricSpec("oldest feedback used (HIL)", "plant.feedback_age", "none", "time"),
         "max_loop_delay": MetricSpec("longest loop delay (HIL)", "plant.loop_delay", "none", "time"),
+        "max_command_hold": MetricSpec(
+            "longest time a valve command was in force, from the send times (HIL)", "plant.command_sent", "none", "time"
+        ),
     }
 )
 
@@ -251,6 +254,8 @@ def _metric_value(check: Check, result: np.ndarray, t_end: float) -> float:
         return metrics.time_mean(t, y)
     if name in _COUNTERS:
         return metrics.counter_increase(y)
+    if name == "max_command_hold":
+        return metrics.longest_hold(y)
     raise AssertionError(f"metric {name!r} has no evaluation")  # METRICS and this function disagree
 
 

@@ -353,3 +353,24 @@ def counter_increase(y: np.ndarray) -> float:
     """How much a cumulative counter grew over the window: ``y[-1] - y[0]``."""
     (y,) = _arrays(y)
     return float(y[-1] - y[0])
+
+
+def longest_hold(sent: np.ndarray) -> float:
+    """The longest time a command was in force, s, from the send times of a run's commands
+    (``plant.command_sent``, one per row): the longest gap between successive sends. A NaN
+    is a send that failed, after which the command before stayed in force: its gap spans it.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two send times (a log without them: the fit could not hold each command
+        for its real time), or send times that go back (not the times they were sent at).
+    """
+    (sent,) = _arrays(sent)
+    times = sent[np.isfinite(sent)]
+    if times.size < 2:
+        raise ValueError("fewer than two send times in the window: the log does not say how long each command was held")
+    gaps = np.diff(times)
+    if np.any(gaps < 0):
+        raise ValueError("the send times go back: not the times the commands were sent at")
+    return float(np.max(gaps))

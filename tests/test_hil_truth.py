@@ -20,9 +20,16 @@ from typing import Any
 import can
 import numpy as np
 import pytest
+from test_emulator_answer import MS
 from test_hil_answer_wait import ScriptedRig
+from test_identify_align import emulator_blf, staircase
+from test_identify_time import sends
 
+import smartbrake.scenarios
 from smartbrake.hil import rig_slot as rig_slot_module
+from smartbrake.hil.hidden_plant import hidden_plant
+from smartbrake.hil.emulator import DEFAULT_NOISE
+from smartbrake.hil.identify import PlantModel
 from smartbrake.hil.canlog import read_log as read_frames
 from smartbrake.hil.codec import decode_numbers, load_database, quantize
 from smartbrake.hil.identify_blf import SENT, read_blf
@@ -32,10 +39,16 @@ from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.rig_slot import OUTPUT_NAMES, RigSlot
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+from smartbrake.scenarios.checks import CheckResult, evaluate_check
+from smartbrake.scenarios.load import load_scenario
+from smartbrake.scenarios.metrics import longest_hold
+from smartbrake.scenarios.schema import RigPlant
 
-MS = 1_000_000
+EXCITATION = Path(smartbrake.scenarios.__file__).parent / "identify_excitation.toml"
 STEP = 1e-3
 SENT_AT = OUTPUT_NAMES.index("command_sent")
+#: The emulated rig's sensor noise on p_c, Pa.
+NOISE = DEFAULT_NOISE["p_c"]
 #: The wall clock's steps during the clock test: (step index, seconds added from then on).
 WALL_STEPS = ((80, -3600.0), (150, 7200.0))
 
@@ -140,3 +153,63 @@ def test_a_failed_send_is_recorded_as_the_voltage_the_rig_kept(fmu_build, monkey
     log = read_log(tmp_path / "run.csv")
     assert np.array_equal(log.u_v[1:][sorted(FAILED)], u_sent[sorted(FAILED)])
     assert np.isnan(result["plant.u_v_sent"][0])  # nothing sent before row 1
+
+
+def hold_check(result_sent: np.ndarray) -> tuple[CheckResult, float]:
+    """The excitation's check "commands held within the rig's watchdog" on a log's send times
+    (s, one per row), and the emulated rig's watchdog the excitation sets."""
+    scenario = load_scenario(EXCITATION)
+    (check,) = [c for c in scenario.checks if c.metric == "max_command_hold"]
+    assert isinstance(scenario.plant, RigPlant)
+    plant = scenario.plant
+    # the bound is the rig's watchdog, and so are the link's abort bounds (open loop: see the scenario)
+    assert check.max == plant.watchdog == plant.max_feedback_age == plant.max_loop_delay == pytest.approx(0.05)
+    result = np.zeros(len(result_sent), dtype=[("time", float), ("plant.command_sent", float)])
+    result["time"], result["plant.command_sent"] = np.arange(len(result_sent)) * STEP, result_sent
+    return evaluate_check(check, result), plant.watchdog
+
+
+def test_the_excitation_fails_a_log_whose_rig_did_not_hold_its_commands(fmu_build, tmp_path: Path) -> None:
+    """A stalling master against the emulated rig on a fake clock (``tests/test_identify_time.py``'s:
+    sends 0.05-0.4 ms late, one in 60 stalled 2-8 ms), with the excitation's watchdog. Its
+    stalls are far below the watchdog: the hold check passes (and such a log fits within the
+    goal: ``test_a_stalling_masters_log_is_fitted_on_its_send_times``). One stall of 60 ms more
+    and the rig went to its safe state: the log's commands are not what the rig did (at the
+    hidden plant's own parameters the log's model is off by far more than the noise from the
+    stall on: no fit can be the plant's), and the check fails. A log without send times fails
+    it too (its fit would hold every command one period)."""
+    plant, seed, n = fmu_build("HydraulicBrake"), 2, 1500
+    rng = np.random.default_rng(seed)
+    arrivals, volts = np.array(sends(n, rng)), staircase(rng, n, 150)
+    fine = read_log(emulator_blf(plant, tmp_path / "fine.blf", list(arrivals), volts, hidden_plant(seed), seed,
+                                 watchdog=0.05), DBC_PATH, "on-arrival")
+    assert fine.sent is not None
+    check, watchdog = hold_check(fine.sent)
+    assert check.passed and 2e-3 < check.value < 0.2 * watchdog, check
+    arrivals[1200:] += 60 * MS  # the master stalls 60 ms before command 1200
+    stalled = read_log(emulator_blf(plant, tmp_path / "stalled.blf", list(arrivals), volts, hidden_plant(seed), seed,
+                                    watchdog=0.05), DBC_PATH, "on-arrival")
+    assert stalled.sent is not None
+    check, _ = hold_check(stalled.sent)
+    assert not check.passed and check.value == pytest.approx((arrivals[1200] - arrivals[1199]) / 1e9, abs=1e-9)
+    # what the fit takes each log for (each command held from its send to the next) at the hidden
+    # plant's own parameters: the first log is that, to the sensor noise; the stalled one is not,
+    # from the stall on (the rig stayed safe: the valve at its safe voltage), so no fit of it is the plant's
+    for log, true_from_1200 in ((fine, True), (stalled, False)):
+        model = PlantModel(log, plant)
+        try:
+            p_c, _ = model.feedback(hidden_plant(seed), n)
+        finally:
+            model.close()
+        error = np.abs(log.p_c - p_c)
+        assert np.sqrt(np.mean(error[:1200] ** 2)) < 1.5 * NOISE
+        assert bool(np.sqrt(np.mean(error[1200:] ** 2)) < 1.5 * NOISE) is true_from_1200
+    check, _ = hold_check(np.full(n, np.nan))
+    assert not check.passed and "send times" in check.message
+
+
+def test_the_hold_spans_a_failed_send_and_send_times_that_go_back_are_refused() -> None:
+    """Row 3's send failed (NaN): the rig kept row 2's command until row 4's went out, 2.8 ms."""
+    assert longest_hold(np.array([np.nan, 0.0, 1.2e-3, np.nan, 4.0e-3, 5.0e-3])) == pytest.approx(2.8e-3)
+    with pytest.raises(ValueError, match="go back"):
+        longest_hold(np.array([0.0, 2e-3, 1e-3]))

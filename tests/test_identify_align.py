@@ -93,16 +93,17 @@ def test_a_lockstep_csv_is_after_period_and_a_statement_against_it_is_one_line_e
 
 
 def emulator_blf(plant: Path, path: Path, arrivals: Sequence[int], volts: Sequence[float],
-                 plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None) -> Path:
+                 plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None,
+                 watchdog: float = 1.0) -> Path:
     """The CAN log of a real-time run against the emulator answering on arrival, on a fake
     clock: command k (``volts[k]``) arrives at ``arrivals[k]`` ns, every frame is logged at
-    its fake-clock time, the emulator's as it sent them."""
+    its fake-clock time, the emulator's as it sent them. ``watchdog``: the emulator's, s."""
     master, clock = Codec(), FakeClock()
     commands = [(t, master.encode(ValveCommand(float(v), True, k % 256)))
                 for k, (t, v) in enumerate(zip(arrivals, volts, strict=True))]
     bus = ScriptedBus(clock, list(commands))
     end = commands[-1][0] + MS // 2
-    rig = RigEmulator(plant, bus, watchdog=1.0, clock=clock, should_stop=lambda: clock.now > end,
+    rig = RigEmulator(plant, bus, watchdog=watchdog, clock=clock, should_stop=lambda: clock.now > end,
                       plant_parameters=plant_parameters, noise_seed=noise_seed)
     assert rig.run() == "stopped"
     frames: list[tuple[float, int, RigMessage | can.Message, bool]] = [
