@@ -18,7 +18,9 @@ data-age and loop-delay bounds are set to 1 s, and the emulator's watchdog too, 
 excitation's check that each command was held within its 50-ms watchdog is left out, so
 that even a stall of the shared machine longer than that does not end a run; each line gives the run's timing: the median loop delay, the longest
 master lateness, the share of rows whose answer came after the master's wait, and the
-share of commands held longer than 1.5 periods. Timing varies from run to run: these are
+share of commands held longer than 1.5 periods, and what one FMU run of the whole log costs
+the fit (the best of 3, ms: on the real time axis, 10 grid steps a period, for ``sent``; on
+the rows for ``period``). Timing varies from run to run: these are
 measurements, never a test's verdict; the machine's load is printed at the start and end.
 
 Measured with ``--seeds 2 3`` on the shared 2-core VM (load 6.5 at the start, 8.7 at the end;
@@ -30,6 +32,9 @@ dead times up to 1.43 ms off; residual up to 1.92x the noise), on the same logs.
 each other. With ``--seeds 1 7`` (load 7.6, then 6.2; 1.0-1.5 % of the commands held longer
 than 1.5 periods) both rules met both goals, 8/8 each: ``sent`` worst 0.81 % and 0.19 ms,
 residual 1.00-1.05x the noise; ``period`` worst 2.91 % and 0.52 ms, residual 1.11-1.58x.
+With the default (plant 7; load 8.3, then 7.3): ``sent`` 4/4 (worst 1.31 %, k_po; 0.31 ms),
+``period`` 2/4 (worst 3.53 %, valve_zeta; 0.65 ms); one FMU run of the whole log took
+70.5-116.6 ms on the real time axis and 33.7-55.4 ms on the rows.
 
     .venv/bin/python benchmarks/identification_realtime.py               # plant 7, both modes (~8 min)
     .venv/bin/python benchmarks/identification_realtime.py --seeds 2 3   # plants 2 and 3 (~17 min)
@@ -45,6 +50,7 @@ import math
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -53,8 +59,8 @@ from identification import DEAD_TIMES, DEFAULTS, EXCITATION, RELATIVE
 from smartbrake.arguments import WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.hil.hidden_plant import hidden_plant
-from smartbrake.hil.identify import identify
-from smartbrake.hil.identify_log import read_log
+from smartbrake.hil.identify import PlantModel, identify
+from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.hil.make_dbc import DBC_PATH
 
 #: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
@@ -104,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine load (1-min average) at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores", flush=True)
     print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'rule':>6} {'worst rel. error':>26} "
           f"{'dead time err (ms)':>20} {'res/noise':>9} {'loop delay':>11} {'max late':>9} {'late rows':>9} "
-          f"{'held > 1.5 periods':>18}", flush=True)
+          f"{'held > 1.5 periods':>18} {'ms/FMU run':>10}", flush=True)
     with tempfile.TemporaryDirectory(prefix="identification-rt-") as tmp:
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
@@ -123,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
                     total += 1
                     held = float(np.mean(np.diff(log.sent) > 1.5 * log.step)) if log.sent is not None else math.nan
                     for rule in RULES:
-                        fit = identify(log if rule == "sent" else dataclasses.replace(log, sent=None))
+                        ruled = log if rule == "sent" else dataclasses.replace(log, sent=None)
+                        fit = identify(ruled)
                         rel = {n: abs(fit.values[n] / float(truth[n]) - 1.0) for n in RELATIVE}
                         dead = {n: fit.values[n] - float(truth[n]) for n in DEAD_TIMES}
                         worst = max(rel, key=lambda n: rel[n])
@@ -135,13 +142,29 @@ def main(argv: list[str] | None = None) -> int:
                               f"{100 * rel[worst]:7.3f} % {1e3 * dead['dead_time']:+9.3f} "
                               f"{1e3 * dead['dead_time_fall']:+9.3f} {fit.rms['p_c'] / fit.noise['p_c']:9.2f} "
                               f"{1e3 * delay:8.3f} ms {1e3 * lateness:6.1f} ms {100 * late_rows:7.1f} % "
-                              f"{100 * held:16.2f} %", flush=True)
+                              f"{100 * held:16.2f} % {1e3 * run_cost(ruled, truth):10.1f}", flush=True)
     print(f"machine load (1-min average) at the end: {os.getloadavg()[0]:.1f}")
     for rule in RULES:
         print(f"rule {rule!r}: fits within 3 % and dead times within 1 ms of the truth: {ok[rule]}/{total}; "
               f"worst parameter error {100 * worst_rel[rule]:.2f} %, worst dead-time error "
               f"{1e3 * worst_dead[rule]:.2f} ms")
     return 0 if ok["sent"] == total else 1
+
+
+def run_cost(log: PlantLog, values: dict[str, float | int]) -> float:
+    """Wall time of one FMU run of the whole log at ``values`` as the fit makes it, s (the best of 3,
+    after one that loads the FMU)."""
+    model = PlantModel(log)
+    try:
+        model.simulate(values)
+        took = []
+        for _ in range(3):
+            start = time.perf_counter()
+            model.simulate(values)
+            took.append(time.perf_counter() - start)
+    finally:
+        model.close()
+    return min(took)
 
 
 def timing(csv: Path) -> tuple[float, float, float]:

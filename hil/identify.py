@@ -1,10 +1,13 @@
 """Identify the plant from a logged run: the fit behind ``smartbrake identify``.
 
 Model: the plant FMU itself (HydraulicBrake in Co-Simulation, one instance kept loaded and
-stepped by the master's C loop, about 3 ms per 13 s of log), driven by the logged valve
-command and shaft speed, on the log's rows (each command held one period) or, for a
-real-time log with its send times, on the real time axis
-(:mod:`smartbrake.hil.identify_time`). Output error in p_c and p_o, each divided by its noise level,
+stepped by the master's C loop), driven by the logged valve command and shaft speed, on
+the log's rows (each command held one period) or, for a real-time log with its send
+times, on the real time axis (:mod:`smartbrake.hil.identify_time`: 10 grid steps a
+period). One run of the FMU over a 13-s excitation log took 34-55 ms on its rows and
+71-117 ms on the real time axis (``benchmarks/identification_realtime.py``, its "ms/FMU
+run" column, plant 7, on a 2-core VM at load 7-8); the fit file says how many runs a fit
+made (``fmu_runs``). Output error in p_c and p_o, each divided by its noise level,
 minimised by :func:`scipy.optimize.least_squares` (trust region, bounds):
 
 1. the dead time on a grid (0-60 ms, one value for rising and falling), the rest at the

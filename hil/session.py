@@ -43,8 +43,10 @@ from smartbrake.hil.rig_slot import RigSlot
 SPAWN_TIMEOUT = 120.0
 #: Exit code of ``smartbrake rig`` that died by fault injection.
 RIG_DIED_EXIT = 3
-#: How long a rig subprocess that died by fault injection gets to exit by itself before it is terminated [s].
-DIED_EXIT_GRACE = 5.0
+#: How long a rig subprocess that died by fault injection gets to exit by itself before it is terminated [s]:
+#: it only bounds a hang (a loaded 2-core machine took over 5 s to let one exit, and it was then
+#: reported as terminated, exit -15, not as died).
+DIED_EXIT_GRACE = 60.0
 #: SCHED_FIFO priority of the built-in emulator's real-time loop (the master's pacer's default).
 RIG_PRIORITY = 10
 
