@@ -49,7 +49,6 @@ import io
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -62,6 +61,7 @@ from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify
 from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.hil.make_dbc import DBC_PATH
+from smartbrake.tempdirs import TempFolder
 
 #: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
 HOLD_CHECK = 'name = "commands held within the rig\'s watchdog"'
@@ -111,13 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'plant':>5} {'answer':>8} {'log':>4} {'sampled':>12} {'rule':>6} {'worst rel. error':>26} "
           f"{'dead time err (ms)':>20} {'res/noise':>9} {'loop delay':>11} {'max late':>9} {'late rows':>9} "
           f"{'held > 1.5 periods':>18} {'ms/FMU run':>10}", flush=True)
-    with tempfile.TemporaryDirectory(prefix="identification-rt-") as tmp:
+    with TempFolder("identification_rt") as tmp:
         for seed in seeds:
             truth = {**DEFAULTS, **hidden_plant(seed)}
             for answer, sampled in SAMPLED.items():
                 print(f"plant {seed}, answer {answer}: a 13-s real-time run ...", file=sys.stderr, flush=True)
                 try:
-                    run = realtime_run(seed, answer, Path(tmp))
+                    run = realtime_run(seed, answer, tmp)
                 except SystemExit as exc:  # a run the loaded machine aborted: counted as a miss
                     print(f"{seed:5d} {answer:>8} {exc}", flush=True)
                     total += 2
