@@ -214,6 +214,9 @@ class RigEmulator:
     clock
         The real-time loops' monotonic clock in ns (``time.monotonic_ns``; a test's fake
         clock with a bus whose ``recv`` advances it).
+    sleep
+        The own schedule's sleep until a time on ``clock`` (``None``: the real one,
+        :func:`~smartbrake.hil.realtime.sleep_until`; a test's fake moves its clock there).
     """
 
     def __init__(self, plant_fmu: Path | str, bus: Mapping[str, Any] | can.BusABC, *, step: float = 1e-3,
@@ -222,7 +225,7 @@ class RigEmulator:
                  noise: Mapping[str, float] | None = None, watchdog: float = 0.01, faults: Sequence[FaultSpec] = (),
                  fault_seed: int = 0, safe_voltage: float = U_ZERO, priority: int | None = None,
                  lock_memory: bool = False, should_stop: Callable[[], bool] | None = None,
-                 clock: Callable[[], int] = time.monotonic_ns) -> None:
+                 clock: Callable[[], int] = time.monotonic_ns, sleep: Callable[[int], None] | None = None) -> None:
         if not step > 0:
             raise InputError(f"emulator step must be positive, got {step}")
         if answer not in ("command", "schedule"):
@@ -236,6 +239,7 @@ class RigEmulator:
         self.lockstep = lockstep
         self.answer = answer
         self._now = clock
+        self._sleep = sleep
         self.plant_parameters = dict(plant_parameters or {})
         self.noise_std = {**DEFAULT_NOISE, **(noise or {})}
         self.noise_seed = noise_seed
@@ -649,7 +653,8 @@ class RigEmulator:
 
     def _scheduled_loop(self) -> str:
         assert self._bus is not None
-        pacer = RealTimePacer(priority=self.priority, lock_memory=self.lock_memory, catch_up=True, lead=0.0)
+        timing: dict[str, Any] = {} if self._sleep is None else {"clock": self._now, "sleep": self._sleep, "busy_tail": 0.0}
+        pacer = RealTimePacer(priority=self.priority, lock_memory=self.lock_memory, catch_up=True, lead=0.0, **timing)
         self._pacer = pacer
         pacer.start(self.step_ns)
         self._ready.set()
@@ -663,7 +668,7 @@ class RigEmulator:
                 k += 1
                 if k % 100 == 0 and self._told_to_stop():
                     return "stopped"
-                now = time.monotonic_ns()
+                now = self._now()
                 while True:
                     try:
                         msg = self._bus.recv(timeout=0.0)
@@ -673,7 +678,7 @@ class RigEmulator:
                         break
                     self._receive(msg, now)
                 self._period(now)
-                self._release(time.monotonic_ns())
+                self._release(self._now())
                 if self._die:
                     return "died"
         finally:

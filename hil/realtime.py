@@ -36,7 +36,7 @@ import math
 import os
 import threading
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -283,16 +283,22 @@ class RealTimePacer:
         Run missed periods late, back to back (default: skip them).
     lead
         Time (s) from :meth:`start` to the deadline of step 0.
+    clock, sleep
+        The monotonic clock (ns) and a sleep until a time on it (:func:`sleep_until`); a
+        test's fake clock with a sleep that moves it (then ``busy_tail = 0``: a spin on a
+        clock that only a sleep moves never ends).
     """
 
     def __init__(self, policy: OverrunPolicy | None = None, *, priority: int | None = 10, lock_memory: bool = True,
-                 busy_tail: float = 100e-6, catch_up: bool = False, lead: float | None = None) -> None:
+                 busy_tail: float = 100e-6, catch_up: bool = False, lead: float | None = None,
+                 clock: Callable[[], int] = time.monotonic_ns, sleep: Callable[[int], None] = sleep_until) -> None:
         self.policy = policy or OverrunPolicy()
         self.priority = priority
         self.lock_memory = lock_memory
         self.busy_tail_ns = int(busy_tail * NS)
         self.catch_up = catch_up
         self.lead = lead
+        self._now, self._sleep = clock, sleep
         self.stats = PacerStatistics()
         self.last_lateness_ns = 0
         self._t0 = 0
@@ -326,7 +332,7 @@ class RealTimePacer:
         COLLECTOR.pause()
         self._gc_paused = True
         lead = step_ns if self.lead is None else int(self.lead * NS)
-        self._t0 = time.monotonic_ns() + lead
+        self._t0 = self._now() + lead
 
     def prepare(self) -> None:
         """Collect garbage and lock memory now, ahead of the run (``mlockall`` of a large
@@ -387,7 +393,7 @@ class RealTimePacer:
             After ``policy.max_consecutive_overruns`` overruns in a row.
         """
         deadline = self.deadline_ns(k)
-        now = time.monotonic_ns()
+        now = self._now()
         stats = self.stats
         if now > deadline:
             stats.overruns += 1
@@ -407,8 +413,8 @@ class RealTimePacer:
         else:
             self._consecutive = 0
             if deadline - now > self.busy_tail_ns:
-                sleep_until(deadline - self.busy_tail_ns)
-        while (now := time.monotonic_ns()) < deadline:
+                self._sleep(deadline - self.busy_tail_ns)
+        while (now := self._now()) < deadline:
             pass
         late = now - deadline
         self.last_lateness_ns = late

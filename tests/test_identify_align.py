@@ -8,6 +8,7 @@ The truth is the construction of each log, or a second simulation of the plant F
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import can
@@ -19,7 +20,7 @@ from test_identify import blf_of
 from smartbrake.cli import main
 from smartbrake.errors import InputError
 from smartbrake.hil.codec import Codec
-from smartbrake.hil.emulator import RigEmulator
+from smartbrake.hil.emulator import Answer, RigEmulator
 from smartbrake.hil.identify import PlantModel
 from smartbrake.hil.identify_align import by_command
 from smartbrake.hil.identify_log import read_log
@@ -94,17 +95,19 @@ def test_a_lockstep_csv_is_after_period_and_a_statement_against_it_is_one_line_e
 
 def emulator_blf(plant: Path, path: Path, arrivals: Sequence[int], volts: Sequence[float],
                  plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None,
-                 watchdog: float = 1.0) -> Path:
-    """The CAN log of a real-time run against the emulator answering on arrival, on a fake
-    clock: command k (``volts[k]``) arrives at ``arrivals[k]`` ns, every frame is logged at
-    its fake-clock time, the emulator's as it sent them. ``watchdog``: the emulator's, s."""
+                 watchdog: float = 1.0, answer: Answer = "command") -> Path:
+    """The CAN log of a real-time run against the emulator answering on arrival (or on its
+    own 1-ms schedule, from fake time 0), on a fake clock: command k (``volts[k]``) arrives at
+    ``arrivals[k]`` ns, every frame is logged at its fake-clock time, the emulator's as it sent
+    them. ``watchdog``: the emulator's, s."""
     master, clock = Codec(), FakeClock()
     commands = [(t, master.encode(ValveCommand(float(v), True, k % 256)))
                 for k, (t, v) in enumerate(zip(arrivals, volts, strict=True))]
     bus = ScriptedBus(clock, list(commands))
     end = commands[-1][0] + MS // 2
     rig = RigEmulator(plant, bus, watchdog=watchdog, clock=clock, should_stop=lambda: clock.now > end,
-                      plant_parameters=plant_parameters, noise_seed=noise_seed)
+                      plant_parameters=plant_parameters, noise_seed=noise_seed, answer=answer,
+                      sleep=lambda t: setattr(clock, "now", max(clock.now, t)))
     assert rig.run() == "stopped"
     frames: list[tuple[float, int, RigMessage | can.Message, bool]] = [
         (t, 0, master.encode(RigSetpoint(0.0, True)), False) for t, _ in commands[::10]]
@@ -136,3 +139,33 @@ def test_answer_on_arrival_is_the_plant_at_the_commands_own_row(fmu_build, tmp_p
     np.testing.assert_allclose(log.p_c, p_c, rtol=0, atol=12.5 + 1e-6)
     np.testing.assert_allclose(log.p_o, p_o, rtol=0, atol=12.5 + 1e-6)
     assert np.max(np.abs(log.p_c[:-1] - p_c[1:])) > 100 * 12.5  # a period later (after-period): far off
+
+
+def test_answer_after_period_is_the_plant_a_period_after_each_send(fmu_build, tmp_path: Path) -> None:
+    """The emulator on its own schedule (``--answer schedule``, on a fake clock: no real timing)
+    takes each command at its next tick, steps a period with it and then answers. A master
+    that sends 0.3 ms before a tick, and now and then stalls for whole periods: with
+    ``after-period`` the BLF's rows match a simulation on the send times sample for sample
+    (to half the DBC's 25 Pa: 12.48 Pa; the 0.3 ms to the tick is the same for every
+    command, so it is no part of the time axis), and ``on-arrival``, or each command held
+    one period, is more than 40 kPa off."""
+    plant = fmu_build("HydraulicBrake")
+    n, rng = 400, np.random.default_rng(6)
+    skips = np.cumsum(np.where(rng.random(n) < 1 / 40, rng.integers(1, 6, n), 0))  # whole periods missed
+    arrivals = [int((k + skip + 1) * MS - 300_000) for k, skip in enumerate(skips)]
+    assert skips[-1] >= 5  # the log's send times are not one period apart
+    blf = emulator_blf(plant, tmp_path / "can.blf", arrivals, staircase(rng, n, 20), answer="schedule")
+    model_errors = {}
+    for sampled in ("after-period", "on-arrival"):
+        log = read_log(blf, DBC_PATH, sampled)
+        assert log.sent is not None and len(log.t) >= n - 2  # the last commands' answers may come after the end
+        rows = len(log.t) - log.feedback_shift  # the rows whose feedback the log holds a period of input for
+        for rule, ruled in (("sent", log), ("period", replace(log, sent=None))):
+            model = PlantModel(ruled, plant)
+            try:
+                p_c, p_o = model.feedback({}, rows)
+            finally:
+                model.close()
+            model_errors[sampled, rule] = max(np.max(np.abs(log.p_c[:rows] - p_c)), np.max(np.abs(log.p_o[:rows] - p_o)))
+    assert model_errors["after-period", "sent"] <= 12.5 + 1.0, model_errors  # half the DBC's 25 Pa, plus rounding
+    assert min(e for key, e in model_errors.items() if key != ("after-period", "sent")) > 100 * 12.5, model_errors
