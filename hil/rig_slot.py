@@ -80,9 +80,9 @@ time: the wall clock is read once, when the slot starts (the anchor, so the BLF 
 the run was), and each frame's time is the anchor plus the monotonic time since. A step of
 the wall clock during a run (NTP, a user setting the time) therefore moves neither the
 BLF's times nor the CSV's, and a ValveCommand's BLF time is its ``command_sent`` (the one
-reading of the clock both come from) to the resolution of an epoch time in a double, 0.24 us. A received frame is logged at
-its reception time on the same clock (its bus timestamp, where plausible, else when it
-was taken in).
+reading of the clock both come from) to the resolution of an epoch time in a double,
+0.24 us. A received frame is logged at its reception time on the same clock (its bus
+timestamp, where plausible, else when it was taken in).
 """
 
 from __future__ import annotations
@@ -142,7 +142,6 @@ _OWN_COUNTS = tuple(_O[n] for n in ("late_frames", "send_errors", "stale_steps",
 SYNC_SEQUENCE = 255
 #: Step index of a sequence never sent.
 _NEVER = -(1 << 40)
-
 
 
 class RigSlot(Slot):
