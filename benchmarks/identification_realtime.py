@@ -15,8 +15,9 @@ A line per fit gives the largest relative error over the identifiable parameters
 3 %), the dead-time errors (goal 1 ms) and the residual RMS of p_c over the noise; the
 last lines give, per rule, the fits that meet both goals and the worst errors. The
 data-age and loop-delay bounds are set to 1 s, and the emulator's watchdog too, and the
-excitation's check that each command was held within its 50-ms watchdog is left out, so
-that even a stall of the shared machine longer than that does not end a run; each line gives the run's timing: the median loop delay, the longest
+excitation's checks that each command was held within its 50-ms watchdog and answered
+within 5 periods are left out, so that even a stall of the shared machine longer than that
+does not end a run (this measures the fit of such runs); each line gives the run's timing: the median loop delay, the longest
 master lateness, the share of rows whose answer came after the master's wait, and the
 share of commands held longer than 1.5 periods, and what one FMU run of the whole log costs
 the fit (the best of 3, ms: on the real time axis, 10 grid steps a period, for ``sent``; on
@@ -63,8 +64,8 @@ from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.tempdirs import TempFolder
 
-#: The excitation's check that this benchmark leaves out (see :func:`realtime_run`).
-HOLD_CHECK = 'name = "commands held within the rig\'s watchdog"'
+#: The excitation's checks that this benchmark leaves out (see :func:`realtime_run`).
+LEFT_OUT = ('name = "commands held within the rig\'s watchdog"', 'name = "loop delay within 5 periods"')
 #: What each answer mode of the emulator samples, as ``smartbrake identify --sampled`` states it.
 SAMPLED = {"command": "on-arrival", "schedule": "after-period"}
 
@@ -77,12 +78,12 @@ def realtime_run(seed: int, answer: str, folder: Path) -> Path:
            f'answer = "{answer}"\nmax_feedback_age = "1 s"\nmax_loop_delay = "1 s"\nwatchdog = "1 s"\n'
            f"noise_seed = {seed}\nhidden_plant = {seed}\n\n")
     path = folder / f"excitation_{seed}_{answer}.toml"
-    # the hold check (the excitation's 50-ms watchdog) fails a run that a long stall of the loaded
-    # machine delays: this benchmark measures the fit of such runs (a watchdog of 1 s held the
-    # commands), not the link, as the bounds of 1 s above say
+    # the hold and loop-delay checks fail a run that a long stall of the loaded machine delays:
+    # this benchmark measures the fit of such runs (a watchdog of 1 s held the commands), not
+    # the link, as the bounds of 1 s above say
     head, *checks = text.replace(block, rig).split("\n[[checks]]\n")
-    kept = [c for c in checks if HOLD_CHECK not in c]
-    assert len(kept) == len(checks) - 1, f"no check {HOLD_CHECK} in {EXCITATION}"
+    kept = [c for c in checks if not any(name in c for name in LEFT_OUT)]
+    assert len(kept) == len(checks) - len(LEFT_OUT), f"not every check of {LEFT_OUT} in {EXCITATION}"
     path.write_text("\n[[checks]]\n".join([head, *kept]))
     out = folder / f"run_{seed}_{answer}"
     said = io.StringIO()

@@ -155,6 +155,14 @@ def test_a_failed_send_is_recorded_as_the_voltage_the_rig_kept(fmu_build, monkey
     assert np.isnan(result["plant.u_v_sent"][0])  # nothing sent before row 1
 
 
+def excitation_check(metric: str, column: np.ndarray) -> CheckResult:
+    """The excitation's check with ``metric`` on a log's column (one value per row)."""
+    (check,) = [c for c in load_scenario(EXCITATION).checks if c.metric == metric]
+    result = np.zeros(len(column), dtype=[("time", float), (check.column, float)])
+    result["time"], result[check.column] = np.arange(len(column)) * STEP, column
+    return evaluate_check(check, result)
+
+
 def hold_check(result_sent: np.ndarray) -> tuple[CheckResult, float]:
     """The excitation's check "commands held within the rig's watchdog" on a log's send times
     (s, one per row), and the emulated rig's watchdog the excitation sets."""
@@ -164,9 +172,7 @@ def hold_check(result_sent: np.ndarray) -> tuple[CheckResult, float]:
     plant = scenario.plant
     # the bound is the rig's watchdog, and so are the link's abort bounds (open loop: see the scenario)
     assert check.max == plant.watchdog == plant.max_feedback_age == plant.max_loop_delay == pytest.approx(0.05)
-    result = np.zeros(len(result_sent), dtype=[("time", float), ("plant.command_sent", float)])
-    result["time"], result["plant.command_sent"] = np.arange(len(result_sent)) * STEP, result_sent
-    return evaluate_check(check, result), plant.watchdog
+    return excitation_check("max_command_hold", result_sent), plant.watchdog
 
 
 def test_the_excitation_fails_a_log_whose_rig_did_not_hold_its_commands(fmu_build, tmp_path: Path) -> None:
@@ -206,6 +212,38 @@ def test_the_excitation_fails_a_log_whose_rig_did_not_hold_its_commands(fmu_buil
         assert bool(np.sqrt(np.mean(error[1200:] ** 2)) < 1.5 * NOISE) is true_from_1200
     check, _ = hold_check(np.full(n, np.nan))
     assert not check.passed and "send times" in check.message
+
+
+def test_the_excitation_fails_a_log_whose_rig_took_commands_late(fmu_build, tmp_path: Path) -> None:
+    """A master that sends on time (0.2 ms into each period) to a rig whose process stalls 2-10 ms
+    at each level change of a staircase (the commands sent meanwhile arrive together at the
+    stall's end: the emulator on a fake clock applies and answers each as it arrives), as the
+    emulator in a subprocess did on a loaded machine. The fit holds each command from its send
+    time: at the hidden plant's own parameters the log is that on time, to the noise, and far
+    from it with the late rig; the loop delays (answer minus send) say so, and the excitation's
+    check "loop delay within 5 periods" fails that log and passes the other."""
+    plant, seed, n = fmu_build("HydraulicBrake"), 3, 1500
+    rng = np.random.default_rng(seed)
+    sent = np.arange(n) * MS + 200_000
+    volts = staircase(rng, n, 100)
+    late = sent.copy()
+    for start in range(100, n, 100):  # the rig stalls from the command that changes the level
+        until = sent[start] + int(rng.integers(2, 11)) * MS
+        late[start:][late[start:] < until] = until
+    errors = {}
+    for name, arrivals in (("on time", sent), ("late", late)):
+        log = read_log(emulator_blf(plant, tmp_path / f"{name}.blf", list(arrivals), volts, hidden_plant(seed), seed,
+                                    sent=list(sent)), DBC_PATH, "on-arrival")
+        assert log.sent is not None and np.allclose(log.sent, (sent - sent[0]) / 1e9, atol=1e-9)
+        model = PlantModel(log, plant)
+        try:
+            p_c, _ = model.feedback(hidden_plant(seed), n)
+        finally:
+            model.close()
+        errors[name] = float(np.sqrt(np.mean((log.p_c - p_c) ** 2)))
+        check = excitation_check("max_loop_delay", (arrivals - sent) / 1e9)  # on arrival: answered as it came
+        assert check.passed is (name == "on time"), check
+    assert errors["on time"] < 1.5 * NOISE < 3 * NOISE < errors["late"], errors
 
 
 def test_the_hold_spans_a_failed_send_and_send_times_that_go_back_are_refused() -> None:

@@ -95,11 +95,12 @@ def test_a_lockstep_csv_is_after_period_and_a_statement_against_it_is_one_line_e
 
 def emulator_blf(plant: Path, path: Path, arrivals: Sequence[int], volts: Sequence[float],
                  plant_parameters: Mapping[str, ParameterValue] | None = None, noise_seed: int | None = None,
-                 watchdog: float = 1.0, answer: Answer = "command") -> Path:
+                 watchdog: float = 1.0, answer: Answer = "command", sent: Sequence[int] | None = None) -> Path:
     """The CAN log of a real-time run against the emulator answering on arrival (or on its
     own 1-ms schedule, from fake time 0), on a fake clock: command k (``volts[k]``) arrives at
     ``arrivals[k]`` ns, every frame is logged at its fake-clock time, the emulator's as it sent
-    them. ``watchdog``: the emulator's, s."""
+    them. ``watchdog``: the emulator's, s. ``sent``: when the master sent each command, ns, the
+    BLF's frame time (default: when it arrived; later arrivals: a rig that takes them late)."""
     master, clock = Codec(), FakeClock()
     commands = [(t, master.encode(ValveCommand(float(v), True, k % 256)))
                 for k, (t, v) in enumerate(zip(arrivals, volts, strict=True))]
@@ -111,7 +112,8 @@ def emulator_blf(plant: Path, path: Path, arrivals: Sequence[int], volts: Sequen
     assert rig.run() == "stopped"
     frames: list[tuple[float, int, RigMessage | can.Message, bool]] = [
         (t, 0, master.encode(RigSetpoint(0.0, True)), False) for t, _ in commands[::10]]
-    frames += [(t, 1, msg, False) for t, msg in commands] + [(t, 2, msg, True) for t, msg in bus.sent]
+    frames += [(t, 1, msg, False) for t, (_, msg) in zip(sent or arrivals, commands, strict=True)]
+    frames += [(t, 2, msg, True) for t, msg in bus.sent]
     frames.sort(key=lambda f: (f[0], f[1]))
     return blf_of(path, [(msg, rx) for _, _, msg, rx in frames], [t / 1e9 for t, _, _, _ in frames])
 
