@@ -46,7 +46,7 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 from scipy.stats import chi2
 
-from smartbrake.errors import InputError
+from smartbrake.errors import InputError, RunAborted
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, PLANT_STARTS
 from smartbrake.hil.identify_log import PlantLog
@@ -388,12 +388,16 @@ def _identify(log: PlantLog, model: PlantModel, say: Progress) -> Fit:
     # polish by Levenberg-Marquardt from there (inside the bounds): the trust-region steps stop
     # on a small decrease of the cost while k_dc and u_zero still move along their valley
     x4 = _clip(r4.x, free_all)
-    r4 = least_squares(residual, x4, method="lm", x_scale=scale, diff_step=np.full(len(free_all), 1e-6),
-                       args=(free_all, current, everywhere), xtol=1e-14, ftol=1e-14, gtol=1e-14,
-                       max_nfev=6 * (len(free_all) + 1))
+    outside = "the fit left the parameters' physical bounds; the log does not fit this plant model"
+    try:
+        r4 = least_squares(residual, x4, method="lm", x_scale=scale, diff_step=np.full(len(free_all), 1e-6),
+                           args=(free_all, current, everywhere), xtol=1e-14, ftol=1e-14, gtol=1e-14,
+                           max_nfev=6 * (len(free_all) + 1))
+    except RunAborted as exc:  # LM is unbounded: the FMU refused a value past its range (the log ran before)
+        raise InputError(f"{outside} ({exc.reason})") from None
     lo, hi = _bounds(free_all)
     if not np.all((r4.x > lo) & (r4.x < hi)):
-        raise InputError("identify: the fit left the parameters' physical bounds; the log does not fit this plant model")
+        raise InputError(outside)
     current.update({n: float(v) for n, v in zip(free_all, r4.x, strict=True)})
     say(f"identify: converged ({r4.nfev} evaluations in the Levenberg-Marquardt polish)")
 
