@@ -15,6 +15,14 @@ RMS, the Ljung-Box whiteness test and the parameters the log could not identify 
 warning line each on stderr). The plot (default ``FIT.png``; none with ``--no-plots``, as
 ``run`` and ``simulate`` take it) shows measured and fitted p_o and p_c with the residual. Bad
 input: one line on stderr (``smartbrake identify: ...``, as every verb's), exit code 2.
+
+A real-time log is fitted on its commands' real send times, each held to the next
+(:mod:`smartbrake.hil.identify_time`; one FMU run of a 13-s excitation log costs about
+0.07-0.12 s there, against 0.03-0.06 s on a lock-step log's rows: the figures of
+:mod:`smartbrake.hil.identify`). That takes the rig to have applied each command when it
+was sent and held it: what the excitation's checks "commands held within the rig's
+watchdog" and "loop delay within 5 periods" say of a run. A residual well above the noise
+says the log is not that.
 """
 
 from __future__ import annotations
