@@ -20,23 +20,38 @@ its check (the reference run first), and a row passes only when its scenario pas
 (the steady state, no rig fault bits) and its reference runs pass theirs.
 
 Table 2 runs the paper's shipped design (no design file, mode 2's ``"paper"`` schedule) against
-each hidden plant, a plant it was not designed for: mode 2 with its default settings and with
-the online identification of the loop's response (:data:`PAPER_VARIANTS`), over mode 1 with the
-same design, in the last second of 6 s (the identification needs a few windows); goal <= 0.2
-(issue 15: the adaptive canceller on plants it was not designed for).
+each hidden plant, a plant it was not designed for: mode 2 with its default settings (the online
+identification of the loop's response) and per tick (the design's kappa, ``w2_cancellation.py``'s
+:data:`PER_TICK`: :data:`PAPER_VARIANTS`), over mode 1 with the same design, in the last second of
+6 s (the identification needs a few windows); goal <= 0.2 (issue 15: the adaptive canceller on
+plants it was not designed for).
+
+The valve at the w2 scenario's operating point (a table before both): the u_v exact cancellation
+needs on each TRUE plant (``w2_voltage_bound.needed_voltage``: the regulator equations on its mean
+linearisation, and the peak on its rising and on its falling valve model alone), the plant
+"reachable" when that fits in the valve's range, "voltage-limited" when not, and there the LP's
+bound on the mean linearisation (``w2_voltage_bound.voltage_floor``): the smallest residual any
+u_v in range gives, over table 1's and table 2's mode 1. The mode-2 summaries count the reachable
+plants apart.
 
 Everything is lock-step, so no figure depends on the machine's timing. Only the excitation runs
 are reused from ``--logs DIR``: every other run is made anew (a changed canceller changes them).
 Per plant about 30 s of simulated lock-step runs (~1 min CPU) after the excitation run (~25 s
-CPU, once). Progress per plant on stderr; the exit code is 0 when every row of table 1 and the
-adaptive column of table 2 pass, 1 otherwise, 2 for bad arguments (one line).
+CPU, once). ``--mode2-only`` re-runs only the w2 scenarios (modes 1 and 2, both tables) on the
+fits, designs and tracking runs an earlier run kept in ``--logs DIR`` (about 18 s of lock-step
+runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
+take the longer of it and 6 s), the residual always the last second. Progress per plant on
+stderr; the exit code is 0 when every row of table 1 and the default column of table 2 pass, 1
+otherwise, 2 for bad arguments (one line).
 
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2 --plot out/rig_to_design.png
+    .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --mode2-only --mode2-duration 6
     .venv/bin/python benchmarks/rig_to_design.py --plants 2                 # while developing
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import csv
 import io
@@ -47,7 +62,7 @@ import shutil
 import sys
 import tempfile
 import tomllib
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -56,14 +71,20 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
+from w2_cancellation import PER_TICK
+from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
-from smartbrake.arguments import Parser, WholeNumber
+from smartbrake import units
+from smartbrake.arguments import Parser, Quantity, WholeNumber
 from smartbrake.cli import main as cli_main
+from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import parameter_set_text
+from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios import metrics
+from smartbrake.scenarios.load import load_scenario
 
 IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
 #: The shipped end-to-end scenarios (hidden plant 7) the runs are made from.
@@ -74,20 +95,88 @@ W2_TEMPLATE = IDENTIFIED / "mode2_hidden_plant_7.toml"
 TRACKING_GOAL = 1.2
 MODE2_GOAL = 0.15
 PAPER_GOAL = 0.2
-#: Mode 2's settings of table 2: the shipped defaults, and the online identification of the
-#: loop's response (as ``w2_cancellation.py --adaptive``'s "identification" variant and
-#: ``scenarios/mode2_identification_rig_fit.toml``).
-PAPER_VARIANTS: dict[str, dict[str, str | float]] = {"default": {},
-                                                     "adaptive": {"adapt_id_dwell": "0.15 s", "adapt_id_e_ok": 0.01}}
-ADAPTIVE = "adaptive"
-#: Table 2's runs: duration and the window of the residual (s).
-PAPER_DURATION, PAPER_WINDOW = 6.0, 1.0
+#: Mode 2's settings of table 2: the shipped defaults (the online identification of the loop's
+#: response), and the per-tick Newton step with the design's kappa (``w2_cancellation.PER_TICK``).
+DEFAULT = "default"
+PAPER_VARIANTS: dict[str, Mapping[str, str | float]] = {DEFAULT: {}, "per tick": PER_TICK}
+#: Table 2's runs' shortest duration, and the window of every w2 run's residual, its last (s).
+PAPER_DURATION, WINDOW = 6.0, 1.0
 #: The bound written into a reference run's first check (it only measures).
 LOOSE_BOUND = "10 MPa"
 #: The quantities the first check of each template measures.
 TRACKING_RMS, RESIDUAL = "tracking RMS", "residual p-p at 400 rpm"
 #: The tracking template's check that a held step does not hide a limit cycle (its value is reported).
 LIMIT_CYCLE = "no limit cycle at 0.4 MPa"
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Where the w2 scenario measures: the constant reference (MPa) and shaft speed (rpm) at its
+    end, and its duration (s)."""
+
+    p_ref: float
+    rpm: float
+    duration: float
+
+
+def operating_point(template: Path) -> OperatingPoint:
+    """The operating point of a w2 scenario file, read as the runner reads it."""
+    scenario = load_scenario(template)
+    end = np.array([scenario.duration])
+    return OperatingPoint(float(scenario.inputs.p_ref.evaluate(end)[0]) / 1e6,
+                          float(scenario.inputs.shaft_speed_profile().evaluate(end)[0]) / RPM_TO_RAD_S,
+                          float(scenario.duration))
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a benchmark run does: its folder, whether it re-runs only the w2 scenarios on the kept
+    fits and designs, and the w2 scenario's operating point with table 1's w2 run length (s)."""
+
+    folder: Path
+    point: OperatingPoint
+    mode2_only: bool = False
+    w2_duration: float | None = None  # None: the template's
+
+    @property
+    def duration(self) -> float:
+        """Table 1's w2 runs (s)."""
+        return self.point.duration if self.w2_duration is None else self.w2_duration
+
+    @property
+    def paper_duration(self) -> float:
+        """Table 2's runs (s): the identification needs a few windows."""
+        return max(PAPER_DURATION, self.duration)
+
+
+@dataclass(frozen=True)
+class Voltage:
+    """What the valve must do to cancel a plant's w2 exactly at the w2 scenario's operating point.
+
+    Attributes
+    ----------
+    needed : Needed
+        On the plant's mean linearisation (``w2_voltage_bound.needed_voltage``): its class.
+    rising, falling : float
+        The highest u_v (V) on the rising and on the falling valve's model alone.
+    floor : float
+        The smallest residual p-p (Pa) any u_v in range gives on the mean linearisation (the
+        LP's bound; 0 where the plant is reachable).
+    """
+
+    needed: Needed
+    rising: float
+    falling: float
+    floor: float
+
+
+def plant_voltage(parameters: Mapping[str, Any], point: OperatingPoint) -> Voltage:
+    """:class:`Voltage` of a HydraulicBrake parameter set at ``point``."""
+    p = {**PLANT_STARTS, **parameters}
+    rising = needed_voltage({**p, "valve_zeta_fall": p["valve_zeta"]}, point.rpm, point.p_ref)
+    falling = needed_voltage({**p, "valve_zeta": p["valve_zeta_fall"]}, point.rpm, point.p_ref)
+    return Voltage(needed_voltage(p, point.rpm, point.p_ref), rising.high, falling.high,
+                   voltage_floor(p, point.rpm, point.p_ref, point.duration))
 
 
 @dataclass(frozen=True)
@@ -180,7 +269,7 @@ def _set(table: dict[str, Any], key: str, value: Any, where: str) -> None:
 
 def scenario_text(template: str, *, name: str, description: str, seed: int, mode: int, design: str | None,
                   mode2_design: str | None, check: str, bound: str, parameters: Mapping[str, str | float] | None = None,
-                  duration: float | None = None, window: float = PAPER_WINDOW) -> str:
+                  duration: float | None = None, window: float = WINDOW) -> str:
     """A shipped end-to-end scenario pointed at hidden plant ``seed`` (and its noise seed), with
     ``design`` (a file beside it, or the shipped default for ``None``), ``mode``, the mode-2
     design and ``[controller.parameters]``; its first check named ``check`` with the bound
@@ -235,17 +324,36 @@ def run_scenario(path: Path, check: str, log: Path) -> Outcome:
         code = cli_main(["run", str(path), "-o", str(out)])
     with log.open("a") as f:
         f.write(f"$ smartbrake run {path} -o {out}\n{buffer.getvalue()}")
-    summaries = sorted(out.glob("*/summary.json"))
-    data = json.loads(summaries[0].read_text()) if summaries else {}
+    summary, data = run_summary(out)
     if code not in (0, 1) or not data or data.get("error"):
         raise RuntimeError(f"{path.name}: the run failed (exit {code}): {data.get('error') or 'no summary'} (see {log})")
+    return outcome(summary, data, check)
+
+
+def kept_outcome(path: Path, check: str) -> Outcome:
+    """The outcome of the run of scenario ``path`` an earlier call kept (``--mode2-only``)."""
+    summary, data = run_summary(path.with_suffix(""))
+    if not data or data.get("error"):
+        raise RuntimeError(f"{path.with_suffix('')}: no kept run (run without --mode2-only first)")
+    return outcome(summary, data, check)
+
+
+def run_summary(out: Path) -> tuple[Path, dict[str, Any]]:
+    """The ``summary.json`` of the run in ``out`` and its data (empty when there is none)."""
+    summaries = sorted(out.glob("*/summary.json"))
+    return (summaries[0], json.loads(summaries[0].read_text())) if summaries else (out, {})
+
+
+def outcome(summary: Path, data: Mapping[str, Any], check: str) -> Outcome:
+    """A run's :class:`Outcome` from its summary: the value of ``check``, the failed checks, the
+    valve's share at its limits in that check's window, the held step's p-p."""
     found = [c for c in data["checks"] if c["name"] == check]
     if len(found) != 1:
-        raise RuntimeError(f"{path.name}: no single check {check!r} in its summary")
+        raise RuntimeError(f"{summary}: no single check {check!r}")
     window = (float(found[0]["window"][0]), float(found[0]["window"][1]))
     held = [float(c["value"]) for c in data["checks"] if c["name"] == LIMIT_CYCLE]
     return Outcome(float(found[0]["value"]), tuple(c["name"] for c in data["checks"] if not c["passed"]),
-                   valve_at_limits(summaries[0].with_name("timeseries.csv"), data["design"]["inputs"], window),
+                   valve_at_limits(summary.with_name("timeseries.csv"), data["design"]["inputs"], window),
                    held[0] if held else math.nan)
 
 
@@ -269,19 +377,25 @@ def progress(seed: int, what: str) -> None:
     print(f"plant {seed}: {what}", file=sys.stderr, flush=True)
 
 
-def plant_flow(seed: int, folder: Path) -> PlantResult:
-    """Identify, design and run both tables' scenarios for hidden plant ``seed`` (files in ``folder``)."""
-    progress(seed, "excitation run (reused when kept) ...")
-    csv = emulator_run(seed, folder)
-    work = folder / f"flow_{seed}"
-    work.mkdir(parents=True, exist_ok=True)
+def plant_flow(seed: int, plan: Plan) -> PlantResult:
+    """Identify, design and run both tables' scenarios for hidden plant ``seed`` (files in
+    ``plan.folder``); with ``plan.mode2_only`` only the w2 scenarios, on the kept fit and designs."""
+    work = plan.folder / f"flow_{seed}"
     log = work / "cli.log"
-    log.write_text("")
-    progress(seed, "identify, design for the fit and for the true plant ...")
-    cli(["identify", str(csv), "-o", str(work / "fit.toml"), "--plot", str(work / "fit.png")], log)
-    (work / "truth.toml").write_text(parameter_set_text(hidden_plant(seed)))
-    for plant in ("fit", "truth"):
-        cli(["design", "--plant", str(work / f"{plant}.toml"), "-o", str(work / f"{plant}.json")], log)
+    if plan.mode2_only:
+        for kept in (work / "fit.toml", work / "fit.json"):
+            if not kept.is_file():
+                raise RuntimeError(f"{kept}: not kept (run without --mode2-only first)")
+    else:
+        progress(seed, "excitation run (reused when kept) ...")
+        csv = emulator_run(seed, plan.folder)
+        work.mkdir(parents=True, exist_ok=True)
+        log.write_text("")
+        progress(seed, "identify, design for the fit and for the true plant ...")
+        cli(["identify", str(csv), "-o", str(work / "fit.toml"), "--plot", str(work / "fit.png")], log)
+        (work / "truth.toml").write_text(parameter_set_text(hidden_plant(seed)))
+        for plant in ("fit", "truth"):
+            cli(["design", "--plant", str(work / f"{plant}.toml"), "-o", str(work / f"{plant}.json")], log)
 
     def measure(stem: str, setup: Setup, check: str, bound: str) -> Outcome:
         path = work / f"{stem}.toml"
@@ -292,23 +406,32 @@ def plant_flow(seed: int, folder: Path) -> PlantResult:
             duration=setup.duration, check=check, bound=bound))
         return run_scenario(path, check, log)
 
+    def checked(goal: float, quantity: str) -> str:
+        return f"{quantity} within {goal:g}x the reference's"
+
     def within(goal: float, reference: Outcome, stem: str, setup: Setup, quantity: str) -> Ratio:
-        check = f"{quantity} within {goal:g}x the reference's"
+        check = checked(goal, quantity)
         return Ratio(measure(stem, setup, check, kpa(goal * reference.value)), reference, goal, check)
 
-    progress(seed, "tracking scenario, the true plant's design and the fit's ...")
-    tracking = Setup(TRACKING_TEMPLATE, mode=1, design="truth.json")
-    true_rms = measure("tracking_truth", tracking, TRACKING_RMS, LOOSE_BOUND)
-    fit_rms = within(TRACKING_GOAL, true_rms, "tracking_fit", replace(tracking, design="fit.json"), TRACKING_RMS)
-    progress(seed, "w2 scenario with the fit's design, mode 1 and mode 2 ...")
-    w2 = Setup(W2_TEMPLATE, mode=1, design="fit.json")
+    if plan.mode2_only:
+        progress(seed, "the kept tracking runs ...")
+        check = checked(TRACKING_GOAL, TRACKING_RMS)
+        fit_rms = Ratio(kept_outcome(work / "tracking_fit.toml", check),
+                        kept_outcome(work / "tracking_truth.toml", TRACKING_RMS), TRACKING_GOAL, check)
+    else:
+        progress(seed, "tracking scenario, the true plant's design and the fit's ...")
+        tracking = Setup(TRACKING_TEMPLATE, mode=1, design="truth.json")
+        true_rms = measure("tracking_truth", tracking, TRACKING_RMS, LOOSE_BOUND)
+        fit_rms = within(TRACKING_GOAL, true_rms, "tracking_fit", replace(tracking, design="fit.json"), TRACKING_RMS)
+    progress(seed, f"w2 scenario with the fit's design, mode 1 and mode 2 ({plan.duration:g} s) ...")
+    w2 = Setup(W2_TEMPLATE, mode=1, design="fit.json", duration=plan.w2_duration)
     mode1 = measure("mode1_fit", w2, RESIDUAL, LOOSE_BOUND)
     mode2 = within(MODE2_GOAL, mode1, "mode2_fit", replace(w2, mode=2, mode2_design="fit.toml"), RESIDUAL)
     progress(seed, "the paper's design, mode 1 and mode 2 " + " and ".join(PAPER_VARIANTS) + " ...")
-    paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=PAPER_DURATION)
+    paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=plan.paper_duration)
     paper1 = measure("mode1_paper", paper, RESIDUAL, LOOSE_BOUND)
-    papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant}", replace(paper, mode=2, parameters=settings),
-                              RESIDUAL)
+    papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
+                              replace(paper, mode=2, parameters=settings), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
     result = PlantResult(seed, fit_rms, mode2, papers)
     progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f}, paper's design "
@@ -316,19 +439,19 @@ def plant_flow(seed: int, folder: Path) -> PlantResult:
     return result
 
 
-def _flow(job: tuple[int, Path]) -> Row:
+def _flow(job: tuple[int, Plan]) -> Row:
     """One plant's flow; a plant whose flow fails is a row saying why, and the others go on."""
-    seed, folder = job
+    seed, plan = job
     try:
-        return plant_flow(seed, folder)
+        return plant_flow(seed, plan)
     except (Exception, SystemExit) as e:  # identification.emulator_run exits with its message
         progress(seed, f"failed: {e}")
         return Failed(seed, str(e).splitlines()[0] if str(e) else type(e).__name__)
 
 
-def results(seeds: Sequence[int], folder: Path, jobs: int) -> Iterator[Row]:
+def results(seeds: Sequence[int], plan: Plan, jobs: int) -> Iterator[Row]:
     """Every plant's row, in the order of ``seeds`` (``jobs`` worker processes)."""
-    jobs_list = [(seed, folder) for seed in seeds]
+    jobs_list = [(seed, plan) for seed in seeds]
     if jobs == 1:
         yield from map(_flow, jobs_list)
         return
@@ -336,14 +459,28 @@ def results(seeds: Sequence[int], folder: Path, jobs: int) -> Iterator[Row]:
         yield from pool.map(_flow, jobs_list)
 
 
+def voltage_header() -> str:
+    return (f"{'plant':>5} | {'u_v needed (V)':>14} {'peak rising/falling (V)':>23} {'':15} | {'bound (kPa)':>11} "
+            f"{'bound / mode 1, fit design / paper design':>41}")
+
+
+def voltage_row(r: Row, v: Voltage) -> str:
+    cells = (f"{r.seed:5d} | {v.needed.low:6.2f}-{v.needed.high:<7.2f} {v.rising:11.2f}/{v.falling:<11.2f} "
+             f"{v.needed.label:<15} | {v.floor / 1e3:11.2f}")
+    if isinstance(r, Failed) or v.floor == 0.0:
+        return cells
+    paper = next(iter(r.paper.values())).reference
+    return f"{cells} {v.floor / r.mode2.reference.value:20.3f} / {v.floor / paper.value:<18.3f}"
+
+
 def flow_header() -> str:
     return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} "
             f"{'held p-p fit/true (kPa)':>23} | "
-            f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} {'at limits 2/1':>13} | "
-            "other failed checks")
+            f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} {'at limits 2/1':>13} "
+            f"{'valve':<15} | other failed checks")
 
 
-def flow_row(r: Row) -> str:
+def flow_row(r: Row, v: Voltage) -> str:
     if isinstance(r, Failed):
         return f"{r.seed:5d} | the flow failed: {r.error}"
     t, m = r.tracking, r.mode2
@@ -351,7 +488,7 @@ def flow_row(r: Row) -> str:
     return (f"{r.seed:5d} | {t.run.value / 1e3:13.2f} / {t.reference.value / 1e3:13.2f} {t.ratio:6.3f} {t.goal:5g} "
             f"{t.verdict():4} {t.run.held / 1e3:11.1f}/{t.reference.held / 1e3:<11.1f} | "
             f"{m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
-            f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} | {why}")
+            f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} {v.needed.label:<15} | {why}")
 
 
 def limits(*runs: Outcome) -> str:
@@ -371,51 +508,75 @@ def summary(label: str, ratios: Iterable[tuple[int, Ratio]], plants: int, goal: 
     return f"  {label}: {worst}, {passing}/{plants} pass (goal <= {goal:g})"
 
 
+def mode2_summaries(label: str, rows: Sequence[Row], ratio: Callable[[PlantResult], Ratio],
+                    voltages: Mapping[int, Voltage], goal: float) -> list[str]:
+    """The mode-2 summary over every plant, then over the reachable and the voltage-limited ones apart."""
+    lines = [summary(label, ((r.seed, ratio(r)) for r in rows if isinstance(r, PlantResult)), len(rows), goal)]
+    for kind in ("reachable", "voltage-limited"):
+        some = [r for r in rows if voltages[r.seed].needed.label == kind]
+        lines.append(summary(f"  of which the {len(some)} {kind}", ((r.seed, ratio(r)) for r in some
+                                                                    if isinstance(r, PlantResult)), len(some), goal))
+    return lines
+
+
 def paper_header() -> str:
     cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'':4} {'at limits':>9}" for v in PAPER_VARIANTS)
-    return f"{'plant':>5} {'mode 1 (kPa)':>13} {'at limits':>9}{cells} | other failed checks"
+    return f"{'plant':>5} {'mode 1 (kPa)':>13} {'at limits':>9} {'valve':<15}{cells} | other failed checks"
 
 
-def paper_row(r: Row) -> str:
+def paper_row(r: Row, v: Voltage) -> str:
     if isinstance(r, Failed):
         return f"{r.seed:5d} the flow failed: {r.error}"
     reference = next(iter(r.paper.values())).reference
     cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {x.verdict():4} {limits(x.run):>9}"
                     for x in r.paper.values())
     why = "; ".join(f"{v}: {x}" for v, ratio in r.paper.items() for x in ratio.failed_checks())
-    return f"{r.seed:5d} {reference.value / 1e3:13.2f} {limits(reference):>9}{cells} | {why}"
+    return f"{r.seed:5d} {reference.value / 1e3:13.2f} {limits(reference):>9} {v.needed.label:<15}{cells} | {why}"
 
 
 def passed(rows: Sequence[Row]) -> bool:
     """The benchmark's verdict: every plant's flow ran, and every row of table 1 and the
-    adaptive column of table 2 pass."""
-    return all(isinstance(r, PlantResult) and r.tracking.passed and r.mode2.passed and r.paper[ADAPTIVE].passed
+    default column of table 2 pass."""
+    return all(isinstance(r, PlantResult) and r.tracking.passed and r.mode2.passed and r.paper[DEFAULT].passed
                for r in rows)
 
 
-def report(rows: Sequence[Row]) -> str:
-    """Both tables with their summary lines."""
+def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> str:
+    """The valve's table and both goal tables with their summary lines."""
     n = len(rows)
     done = [r for r in rows if isinstance(r, PlantResult)]
-    lines = [f"end to end over {n} hidden plant{'s' * (n != 1)} (lock-step emulator, the rig's sensor noise): identify -> "
-             "design --plant -> the tracking and w2 scenarios (0.7 MPa, w2 0.15 MPa, 400 rpm, last 1 s of 3 s)",
-             flow_header(), *map(flow_row, rows),
+    at = f"{plan.point.p_ref:g} MPa, w2 {PLANT_STARTS['w2_amplitude'] / 1e6:g} MPa, {plan.point.rpm:g} rpm"
+    limited = [r.seed for r in rows if not voltages[r.seed].needed.reachable]
+    beyond = [r.seed for r in done if voltages[r.seed].floor > MODE2_GOAL * r.mode2.reference.value]
+    lines = [f"the valve at the w2 scenario's operating point ({at}) on each TRUE plant: the u_v exact cancellation "
+             f"needs (its mean linearisation; the peak on the rising and the falling valve model alone), within the "
+             f"valve's range or not, and where not, the smallest residual p-p any u_v in range gives (LP, mean "
+             f"linearisation) over mode 1's of tables 1 and 2:",
+             voltage_header(), *(voltage_row(r, voltages[r.seed]) for r in rows),
+             f"  {n - len(limited)}/{n} reachable; voltage-limited: {', '.join(map(str, limited)) or 'none'}; of "
+             f"which the bound is above table 1's goal ({MODE2_GOAL:g} x mode 1): {', '.join(map(str, beyond)) or 'none'}",
+             "",
+             f"end to end over {n} hidden plant{'s' * (n != 1)} (lock-step emulator, the rig's sensor noise): identify -> "
+             f"design --plant -> the tracking and w2 scenarios ({at}, last {WINDOW:g} s of {plan.duration:g} s)",
+             flow_header(), *(flow_row(r, voltages[r.seed]) for r in rows),
              summary("tracking fit design / true design", ((r.seed, r.tracking) for r in done), n, TRACKING_GOAL),
-             summary("mode 2 / mode 1 with the fit's design", ((r.seed, r.mode2) for r in done), n, MODE2_GOAL),
+             *mode2_summaries("mode 2 / mode 1 with the fit's design", rows, lambda r: r.mode2, voltages, MODE2_GOAL),
              f"  both goals: {sum(r.tracking.passed and r.mode2.passed for r in done)}/{n} plants",
              "",
              f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
-             f"(0.7 MPa, w2 0.15 MPa, 400 rpm, last {PAPER_WINDOW:g} s of {PAPER_DURATION:g} s; adaptive: "
-             + ", ".join(f"{k} = {v}" for k, v in PAPER_VARIANTS[ADAPTIVE].items()) + ")",
-             paper_header(), *map(paper_row, rows),
-             *(summary(f"mode 2 {v} / mode 1", ((r.seed, r.paper[v]) for r in done), n, PAPER_GOAL)
-               for v in PAPER_VARIANTS)]
+             f"({at}, last {WINDOW:g} s of {plan.paper_duration:g} s; "
+             + "; ".join(f"{v}: " + (", ".join(f"{k} = {x}" for k, x in settings.items()) or "mode 2's defaults")
+                         for v, settings in PAPER_VARIANTS.items()) + ")",
+             paper_header(), *(paper_row(r, voltages[r.seed]) for r in rows),
+             *(line for v in PAPER_VARIANTS
+               for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL))]
     return "\n".join(lines)
 
 
-def plot(rows: Sequence[Row], path: Path) -> Path:
+def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Path:
     """The tables' ratios per plant against their goals (PNG): the tracking and mode-2 ratios of
-    the flow, and the paper's design's mode 2 (default and adaptive)."""
+    the flow, and the paper's design's mode 2 (default and per tick); the voltage-limited plants
+    shaded, with the voltage they need and the valve's bound."""
     import matplotlib  # heavy: only for the figure
 
     matplotlib.use("Agg")
@@ -423,24 +584,44 @@ def plot(rows: Sequence[Row], path: Path) -> Path:
 
     done = [r for r in rows if isinstance(r, PlantResult)]
     seeds, failed = [r.seed for r in done], [r.seed for r in rows if isinstance(r, Failed)]
-    panels: list[tuple[str, float, dict[str, list[float]]]] = [
-        ("tracking RMS, fit's design / true plant's", TRACKING_GOAL, {"fit's design": [r.tracking.ratio for r in done]}),
-        ("w2 residual p-p, mode 2 / mode 1, fit's design", MODE2_GOAL, {"fit's design": [r.mode2.ratio for r in done]}),
+    limited = [r.seed for r in rows if not voltages[r.seed].needed.reachable]
+    # per panel: its title, goal, series, and for the mode-2 panels (log scale) the valve's bound per plant
+    panels: list[tuple[str, float, dict[str, list[float]], list[float] | None]] = [
+        ("tracking RMS, fit's design / true plant's", TRACKING_GOAL, {"fit's design": [r.tracking.ratio for r in done]},
+         None),
+        ("w2 residual p-p, mode 2 / mode 1, fit's design", MODE2_GOAL, {"fit's design": [r.mode2.ratio for r in done]},
+         [voltages[s].floor / r.mode2.reference.value for s, r in zip(seeds, done)]),
         ("w2 residual p-p, mode 2 / mode 1, the paper's design", PAPER_GOAL,
-         {f"mode 2 {v}": [r.paper[v].ratio for r in done] for v in PAPER_VARIANTS}),
+         {f"mode 2 {v}": [r.paper[v].ratio for r in done] for v in PAPER_VARIANTS},
+         [voltages[s].floor / r.paper[DEFAULT].reference.value for s, r in zip(seeds, done)]),
     ]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 8), sharex=True)
-    for ax, (title, goal, series) in zip(axes, panels):
-        for (label, values), marker in zip(series.items(), "os^"):
-            ax.plot(seeds, values, marker, label=label)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(12, 9), sharex=True)
+    for i, (ax, (title, goal, series, floors)) in enumerate(zip(axes, panels)):
+        for k, seed in enumerate(limited):
+            ax.axvspan(seed - 0.4, seed + 0.4, color="0.85", lw=0,
+                       label="voltage-limited (exact cancellation needs > 10 V)" if k == 0 else None)
+        for k, (label, values) in enumerate(series.items()):  # the second series hollow: both stay visible
+            ax.plot(seeds, values, "os"[k], label=label, markersize=7 if k else 6, markerfacecolor="none" if k else None)
+        bounded = [(s, f) for s, f in zip(seeds, floors or []) if f > 0]
+        if bounded:
+            ax.plot(*zip(*bounded), "_", color="black", markersize=14, mew=2, label="the valve's bound (LP)")
+        low = 0.0 if floors is None else 1e-3
         if failed:
-            ax.plot(failed, [0.0] * len(failed), "x", color="black", label="the flow failed")
+            ax.plot(failed, [low] * len(failed), "x", color="black", label="the flow failed")
         ax.axhline(goal, color="tab:red", linestyle="--", label=f"goal <= {goal:g}")
         ax.set_title(title, fontsize=10)
-        ax.set_ylabel("ratio (1)")
-        ax.set_ylim(0.0, 1.15 * max([goal, *(v for values in series.values() for v in values)]))
+        ax.set_ylabel("ratio (1)" + ("" if floors is None else ", log scale"))
+        top = 1.15 * max([goal, *(v for values in series.values() for v in values)])
+        if floors is None:
+            ax.set_ylim(0.0, top)
+        else:  # mode 2's ratios span decades: the goal and the small ratios stay readable
+            ax.set_yscale("log")
+            ax.set_ylim(low, 2 * top)
+        if i == 1:  # the voltage exact cancellation needs, at the bottom of the mode-2 panel
+            for seed in limited:
+                ax.annotate(f"{voltages[seed].needed.high:.1f} V", (seed, 1.5 * low), ha="center", fontsize=7)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("hidden plant (seed)")
     axes[-1].set_xticks([r.seed for r in rows])
     fig.suptitle("From the rig to its controller: the end-to-end goals over the hidden plants (lock-step emulator)",
@@ -452,7 +633,7 @@ def plot(rows: Sequence[Row], path: Path) -> Path:
     return path
 
 
-def parse(argv: Sequence[str] | None) -> tuple[int, Path | None, int, Path | None]:
+def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p = Parser(prog="rig_to_design.py", description=__doc__.splitlines()[0])
     p.add_argument("--plants", type=WholeNumber("a number of plants", 1), default=20, help="hidden plants 1..N (default 20)")
     p.add_argument("--logs", type=Path, default=None, metavar="DIR",
@@ -460,28 +641,42 @@ def parse(argv: Sequence[str] | None) -> tuple[int, Path | None, int, Path | Non
     p.add_argument("--jobs", type=WholeNumber("a number of processes", 1), default=1,
                    help="worker processes, one plant each at a time (default 1)")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="also draw the ratios per plant into PNG")
+    p.add_argument("--mode2-only", action="store_true",
+                   help="re-run only the w2 scenarios, on the fits, designs and tracking runs kept in --logs DIR")
+    duration = Quantity(units.DURATION, positive=True)
+    p.add_argument("--mode2-duration", type=duration, default=None, metavar="T",
+                   help=duration.help("table 1's w2 runs (table 2's: the longer of it and 6 s)", "the template's 3 s"))
     a = p.parse_args(argv)
     if a.logs is not None and a.logs.exists() and not a.logs.is_dir():
         raise InputError(f"--logs {a.logs}: not a folder")
+    if a.mode2_only and (a.logs is None or not a.logs.is_dir()):
+        raise InputError("--mode2-only needs --logs DIR, the folder of an earlier run" +
+                         (f" ({a.logs} is none)" if a.logs is not None else ""))
+    if a.mode2_duration is not None and a.mode2_duration <= WINDOW:
+        raise InputError(f"--mode2-duration {a.mode2_duration:g} s: must be longer than the residual's {WINDOW:g} s window")
     if a.plot is not None and a.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {a.plot}: the figure is a .png file")
-    return a.plants, a.logs, a.jobs, a.plot
+    return a
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     try:
-        plants, logs, jobs, figure = parse(argv)
+        a = parse(argv)
     except InputError as e:
         print(f"rig_to_design.py: {e}", file=sys.stderr)
         return 2
-    seeds = list(range(1, plants + 1))
+    seeds = list(range(1, a.plants + 1))
     with tempfile.TemporaryDirectory(prefix="rig-to-design-") as tmp:
-        folder = (logs or Path(tmp)).resolve()
+        folder = (a.logs or Path(tmp)).resolve()
         folder.mkdir(parents=True, exist_ok=True)
-        rows = list(results(seeds, folder, min(jobs, plants)))
-    print(report(rows), flush=True)
-    if figure is not None:
-        print(f"figure: {plot(rows, figure)}")
+        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration)
+        rows = list(results(seeds, plan, min(a.jobs, a.plants)))
+    print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
+    point = replace(plan.point, duration=plan.duration)
+    voltages = {seed: plant_voltage(hidden_plant(seed), point) for seed in seeds}
+    print(report(rows, voltages, plan), flush=True)
+    if a.plot is not None:
+        print(f"figure: {plot(rows, voltages, a.plot)}")
     return 0 if passed(rows) else 1
 
 

@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir build/fmu]
+    .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir build/fmu] [--pressures 0.4 0.5 0.6 0.7]
 
 For every row of ``w2_cancellation.py --adaptive`` (the nominal plant, the 8 corners of
 k_pc, k_po, k_dc +-30 %, the rig-fit plant; 200 and 400 rpm) it prints the smallest residual
@@ -30,11 +30,18 @@ exact cancellation fits in the range, so that linear model's bound is 0, which s
 of the asymmetric valve; the row's figure is an ACHIEVABLE one, not a bound: an iterative
 shooting on the FMU itself (:func:`shoot`: the periodic voltage updated from the FMU's
 open-loop error through the linear model's inverse, kept in range).
+
+A second table is the evidence for restating the goal of the four k_dc x 0.7 corners (<= 0.2 at
+0.7 MPa, where no voltage in range reaches it): per corner and speed, at each of ``--pressures``
+(MPa), the u_v exact cancellation needs (:func:`needed_voltage`), the LP's bound over mode 1 (0
+where exact cancellation fits), and mode 2's default (adaptive) ratio, judged against the goal
+where the bound allows it and given as a ratio to the bound (and to the bound at mode 2's own mean
+p_c, which sags where the valve rails) where it does not (:func:`restated`): the goal stated at a
+pressure the valve reaches with headroom, or as a ratio to the bound.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -53,14 +60,25 @@ from w2_cancellation import (
     WINDOW,
     Case,
     adaptive_cases,
+    mean_pressure,
     residual,
     simulate,
 )
+from w2_cancellation import MEAN_TOLERANCE as MEAN_SHARE
 
-from smartbrake.controller.cancellation import LoopPlant, discretize_with_oscillator, valve_plant_matrices
+from smartbrake import units
+from smartbrake.arguments import Parser, Quantity
+
+from smartbrake.controller.cancellation import (
+    LoopPlant,
+    cancelling_input_range,
+    discretize_with_oscillator,
+    valve_plant_matrices,
+)
 from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.plant_file import loop_plant
-from smartbrake.fmu_src.plant_defaults import PLANT_STARTS, U_V_MAX, U_V_MIN
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.plant_defaults import K_DC, PLANT_STARTS, U_V_MAX, U_V_MIN
 from smartbrake.master.closed_loop import plant_fmu_slot
 from smartbrake.master.master import Master
 from smartbrake.master.recorder import Result
@@ -160,12 +178,13 @@ class Bound:
     u: np.ndarray
 
 
-def lp_bound(model: PeriodicModel, u_range: tuple[float, float] | None, p_ref: float = P_REF) -> Bound:
+def lp_bound(model: PeriodicModel, u_range: tuple[float, float] | None, p_ref: float = P_REF,
+             duration: float = ADAPTIVE_DURATION) -> Bound:
     """min (hi - lo) over the periodic valve input ``u`` (V above u_zero, within ``u_range``;
-    None: unlimited) with every detrended window sample of p_c in [lo, hi] and the period's
-    mean p_c at ``p_ref`` (MPa). HiGHS (scipy.optimize.linprog)."""
+    None: unlimited) with every detrended window sample of p_c in [lo, hi] (the last ``WINDOW``
+    of ``duration`` s) and the period's mean p_c at ``p_ref`` (MPa). HiGHS (scipy.optimize.linprog)."""
     n = model.n
-    W = window_operator(n)
+    W = window_operator(n, duration)
     G = W @ model.M  # detrended window samples = G u + g
     g = W @ (model.M @ np.full(n, model.w1) + model.p_w)
     rows = G.shape[0]
@@ -202,6 +221,61 @@ def valve_range(parameters: Mapping[str, Any]) -> tuple[float, float]:
     [U_V_MIN, U_V_MAX] (it refuses a value outside) and ignores what is below u_zero."""
     u_zero = float(parameters.get("u_zero", PLANT_STARTS["u_zero"]))
     return max(U_V_MIN, u_zero) - u_zero, U_V_MAX - u_zero
+
+
+@dataclass(frozen=True)
+class Needed:
+    """The valve command that cancels w2 exactly (:func:`needed_voltage`) beside the one that acts.
+
+    Attributes
+    ----------
+    low, high : float
+        Lowest and highest u_v (V) of the exact cancellation.
+    acting : tuple of float
+        The u_v range (V) the valve acts on (:func:`valve_range` above u_zero).
+    """
+
+    low: float
+    high: float
+    acting: tuple[float, float]
+
+    @property
+    def reachable(self) -> bool:
+        """Whether exact cancellation fits in the valve's range."""
+        return self.acting[0] <= self.low and self.high <= self.acting[1]
+
+    @property
+    def label(self) -> str:
+        return "reachable" if self.reachable else "voltage-limited"
+
+
+def needed_voltage(parameters: Mapping[str, Any], rpm: float, p_ref: float = P_REF) -> Needed:
+    """The u_v (V) exact cancellation of the plant's w2 needs at a constant ``p_ref`` (MPa) and
+    shaft speed ``rpm``: the regulator equations on the plant's linear model
+    (:func:`~smartbrake.controller.cancellation.cancelling_input_range`, ZOH at ``TS``), the mean
+    ``p_ref / k_dc - w1`` above u_zero. w2 is the parameters' (amplitude and order); the linear
+    model is ``plant_file.loop_plant``'s, the mean of an asymmetric valve's rising and falling
+    damping (the dead time does not change the amplitude)."""
+    p = {**PLANT_STARTS, **parameters}
+    omega = float(p["w2_order"]) * rpm * RPM_TO_RAD_S
+    low, high = cancelling_input_range(loop_plant(p), omega, p_ref, float(p["w2_amplitude"]) / MPA, TS)
+    u_zero = float(p["u_zero"])
+    shift = u_zero - float(p["w1"])
+    lo, hi = valve_range(p)
+    return Needed(shift + low, shift + high, (u_zero + lo, u_zero + hi))
+
+
+def voltage_floor(parameters: Mapping[str, Any], rpm: float, p_ref: float = P_REF,
+                  duration: float = ADAPTIVE_DURATION) -> float:
+    """The smallest residual p_c p-p (Pa; the last ``WINDOW`` of ``duration`` s) any u_v in the
+    valve's range gives on the plant's linear model (:func:`lp_bound`; the model of
+    :func:`needed_voltage`, w2 of order ``w2_order``). 0 where exact cancellation fits in the
+    range (:func:`analytic_inverse`), without an LP."""
+    p = {**PLANT_STARTS, **parameters}
+    if needed_voltage(p, rpm, p_ref).reachable:
+        return 0.0
+    model = periodic_model(loop_plant(p), rpm * float(p["w2_order"]), float(p["w1"]), float(p["w2_amplitude"]) / MPA)
+    return lp_bound(model, valve_range(p), p_ref, duration).pp
 
 
 def command(model: PeriodicModel, u: np.ndarray, u_zero: float, steps: int) -> np.ndarray:
@@ -378,14 +452,124 @@ def print_rows(rows: list[Row]) -> None:
               f"{r.mode2 / r.mode1:6.3f} {r.mode2_mean / MPA:5.3f}MPa {there}{kind}")
 
 
+#: The k_dc x 0.7 corners' table (:func:`restated`): the operating pressures (MPa), and the goal's group.
+PRESSURES = (0.4, 0.5, 0.6, 0.7)
+CORNERS = "paper design, +-30 % corner"
+
+
+@dataclass(frozen=True)
+class AtPressure:
+    """A k_dc x 0.7 corner at one operating pressure: what the valve allows and what mode 2 does.
+
+    Attributes
+    ----------
+    case : Case
+        The corner and speed (the goal table's row).
+    p_ref : float
+        The constant reference (MPa).
+    needed : Needed
+        The u_v exact cancellation needs there.
+    mode1, bound, mode2 : float
+        Mode 1's residual, the LP's bound (0 where exact cancellation fits), mode 2's (its default,
+        adaptive), all the table's metric (Pa).
+    mode2_mean : float
+        Mode 2's mean p_c over the metric's window (Pa).
+    at_mean : float
+        The LP's bound at that mean (Pa; ``bound`` where it is within :data:`MEAN_TOLERANCE` of
+        ``p_ref``): where the valve rails, mode 2 holds a lower pressure, with less ripple.
+    """
+
+    case: Case
+    p_ref: float
+    needed: Needed
+    mode1: float
+    bound: float
+    mode2: float
+    mode2_mean: float
+    at_mean: float
+
+    @property
+    def goal(self) -> float:
+        return ADAPTIVE_GOALS[self.case.group]
+
+    @property
+    def allowed(self) -> bool:
+        """Whether the bound allows the goal: the LP's residual over mode 1's is within it."""
+        return self.bound / self.mode1 <= self.goal
+
+    def verdict(self) -> str:
+        """Mode 2 against the goal where the bound allows it (the mean p_c held within MEAN_SHARE)."""
+        if not self.allowed:
+            return f"out of reach: the bound is {self.bound / self.mode1:.3f}"
+        if abs(self.mode2_mean - self.p_ref * MPA) > MEAN_SHARE * self.p_ref * MPA:
+            return f"FAIL, mean p_c {self.mode2_mean / MPA:.3f} MPa"
+        return "pass" if self.mode2 / self.mode1 <= self.goal else "FAIL"
+
+
+def limited_corners() -> list[Case]:
+    """The goal table's k_dc x 0.7 corners (both speeds): exact cancellation needs more than 10 V at 0.7 MPa."""
+    return [c for c in adaptive_cases() if c.group == CORNERS and float(c.plant["k_dc"]) < K_DC]
+
+
+def at_pressure(fmu_dir: Path, case: Case, p_ref: float) -> AtPressure:
+    """``case`` at the constant reference ``p_ref`` (MPa): the needed voltage, the bound, and the
+    closed loop in mode 1 and 2 (the table's runs, :data:`ADAPTIVE_DURATION` s)."""
+    run = {"rpm": case.rpm, "p_ref": p_ref, "duration": ADAPTIVE_DURATION}
+    mode1 = residual(simulate(fmu_dir, 1, case.plant, **run))
+    run2 = simulate(fmu_dir, 2, case.plant, controller=case.controller, **run)
+    bound, mean = voltage_floor(case.plant, case.rpm, p_ref), mean_pressure(run2)
+    at_mean = voltage_floor(case.plant, case.rpm, mean / MPA) if abs(mean / MPA - p_ref) > MEAN_TOLERANCE else bound
+    return AtPressure(case, p_ref, needed_voltage(case.plant, case.rpm, p_ref), mode1, bound, residual(run2), mean, at_mean)
+
+
+def restated(rows: list[AtPressure]) -> str:
+    """The k_dc x 0.7 corners' table at each pressure, and its summary: the evidence for a goal
+    stated at a pressure the valve reaches with headroom, or as a ratio to the bound."""
+    goal = ADAPTIVE_GOALS[CORNERS]
+    lines = [f"the k_dc x 0.7 corners (goal <= {goal:g} x mode 1) at lower operating pressures: the u_v exact "
+             f"cancellation needs, the smallest residual any u_v in the valve's range gives (the LP's bound; 0 where "
+             f"exact cancellation fits), and mode 2's default (adaptive); the table's metric, w2 {W2_AMPLITUDE / MPA} MPa:",
+             f"  {'k_pc/k_po/k_dc':<14} {'rpm':>4} {'p_ref':>8} {'u_v needed':>13} {'':15} {'mode 1':>9} {'bound':>9} "
+             f"{'ratio':>6} {'mode 2':>9} {'ratio':>6} {'/bound':>6} {'mean p_c':>9} {'/bound there':>12}  verdict"]
+    for r in rows:
+        over = f"{r.mode2 / r.bound:6.2f}" if r.bound > 0 else f"{'-':>6}"
+        there = f"{r.mode2 / r.at_mean:12.2f}" if r.at_mean > 0 and r.at_mean != r.bound else f"{'-':>12}"
+        lines.append(f"  {r.case.name:<14} {r.case.rpm:4.0f} {r.p_ref:5.2f}MPa {r.needed.low:6.2f}-{r.needed.high:5.2f}V "
+                     f"{r.needed.label:<15} {r.mode1 / 1e3:6.1f}kPa {r.bound / 1e3:6.2f}kPa {r.bound / r.mode1:6.3f} "
+                     f"{r.mode2 / 1e3:6.2f}kPa {r.mode2 / r.mode1:6.3f} {over} {r.mode2_mean / MPA:6.3f}MPa {there}  "
+                     f"{r.verdict()}")
+    allowed = [r for r in rows if r.allowed]
+    top = [r for r in rows if r.p_ref == max(x.p_ref for x in rows) and r.bound > 0]
+    lines.append(f"  where the bound allows <= {goal:g}: mode 2 passes {sum(r.verdict() == 'pass' for r in allowed)}/"
+                 f"{len(allowed)}" + (f", worst {max(r.mode2 / r.mode1 for r in allowed):.3f}" if allowed else ""))
+    if top:
+        lines.append(f"  at {top[0].p_ref:g} MPa mode 2 is {min(r.mode2 / r.bound for r in top):.2f}-"
+                     f"{max(r.mode2 / r.bound for r in top):.2f} x the bound ({len(top)} rows), "
+                     f"{min(r.mode2 / r.at_mean for r in top):.2f}-{max(r.mode2 / r.at_mean for r in top):.2f} x the "
+                     f"bound at its own mean p_c")
+    return "\n".join(lines)
+
+
+def parse(argv: list[str] | None) -> tuple[Path, tuple[float, ...]]:
+    p = Parser(prog="w2_voltage_bound.py", description=__doc__.splitlines()[0])
+    p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"), help="the FMUs' folder (default build/fmu)")
+    pressure = Quantity(units.PRESSURE, positive=True)
+    p.add_argument("--pressures", type=pressure, nargs="+", default=[x * MPA for x in PRESSURES], metavar="P",
+                   help=pressure.help("the k_dc x 0.7 corners' operating pressures",
+                                      " ".join(f"{x:g} MPa" for x in PRESSURES)))
+    a = p.parse_args(argv)
+    missing = [name for name in ("HydraulicBrake.fmu", "BrakeController.fmu") if not (a.fmu_dir / name).is_file()]
+    if missing:
+        raise InputError(f"no {' or '.join(missing)} in {a.fmu_dir} (build them with `make fmus`)")
+    return a.fmu_dir, tuple(sorted(x / MPA for x in a.pressures))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"))
-    args = p.parse_args(argv)
-    missing = [name for name in ("HydraulicBrake.fmu", "BrakeController.fmu") if not (args.fmu_dir / name).is_file()]
-    if missing:
-        print(f"w2_voltage_bound: no {' or '.join(missing)} in {args.fmu_dir} (build them with `make fmus`)", file=sys.stderr)
+    try:
+        fmu_dir, pressures = parse(argv)
+    except InputError as e:
+        print(f"w2_voltage_bound.py: {e}", file=sys.stderr)
         return 2
     t0 = time.time()
     cases = adaptive_cases()
@@ -400,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[Row] = []
     for i, case in enumerate(cases):
         print(f"  [{i + 1}/{len(cases)}] {case.group}, {case.name}, {case.rpm:.0f} rpm", file=sys.stderr, flush=True)
-        rows.append(evaluate(args.fmu_dir, case))
+        rows.append(evaluate(fmu_dir, case))
     print_rows(rows)
     lin = [r for r in rows if r.linear]
     print(f"\nchecks on the {len(lin)} linear rows: HydraulicBrake.fmu in open loop with the LP's voltage vs the LP, "
@@ -410,12 +594,18 @@ def main(argv: list[str] | None = None) -> int:
           f"{min(r.inverse_range[0] for r in lin):.2f}-{max(r.inverse_range[1] for r in lin):.2f} V")
     for r in rows:
         if not r.linear:
-            lo_v, hi_v = r.inverse_range
-            inside = lo_v >= r.u_zero + valve_range(r.case.plant)[0] and hi_v <= r.u_zero + valve_range(r.case.plant)[1]
+            needed = needed_voltage(r.case.plant, r.case.rpm)
+            inside = needed.reachable
             print(f"  {r.case.group}, {r.case.rpm:.0f} rpm: on the mean linearisation (the design's loop plant) exact "
-                  f"cancellation needs {lo_v:.2f}-{hi_v:.2f} V, {'inside' if inside else 'outside'} the range: its bound "
-                  f"is {'0' if inside else 'above 0'}, for that linear model only; the asymmetric valve's figure is the "
-                  f"shooting's")
+                  f"cancellation needs {needed.low:.2f}-{needed.high:.2f} V, {'inside' if inside else 'outside'} the "
+                  f"range: its bound is {'0' if inside else 'above 0'}, for that linear model only; the asymmetric "
+                  f"valve's figure is the shooting's")
+    corners = [(case, p_ref) for case in limited_corners() for p_ref in pressures]
+    at: list[AtPressure] = []
+    for i, (case, p_ref) in enumerate(corners):
+        print(f"  [{i + 1}/{len(corners)}] {case.name}, {case.rpm:.0f} rpm, {p_ref:g} MPa", file=sys.stderr, flush=True)
+        at.append(at_pressure(fmu_dir, case, p_ref))
+    print(f"\n{restated(at)}")
     print(f"({time.time() - t0:.1f} s)")
     return 0
 

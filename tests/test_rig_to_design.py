@@ -1,10 +1,12 @@
 """``benchmarks/rig_to_design.py``'s own logic, without a run: the ratios and verdicts of its
-tables on fixed numbers, the scenarios it makes from the shipped templates, and its argument
-errors (exit 2, one line). The end-to-end flow itself is ``test_identify_e2e.py``'s."""
+tables on fixed numbers, the valve's class of a plant, the scenarios it makes from the shipped
+templates, ``--mode2-only`` on kept files, and its argument errors (exit 2, one line). The
+end-to-end flow itself is ``test_identify_e2e.py``'s."""
 
 from __future__ import annotations
 
 import importlib
+import json
 import sys
 import tomllib
 from pathlib import Path
@@ -12,6 +14,7 @@ from types import ModuleType
 
 import pytest
 
+from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios.load import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,6 +30,8 @@ def _bench() -> ModuleType:
 
 
 bench = _bench()
+#: The shipped w2 template's operating point (0.7 MPa, 400 rpm, 3 s).
+POINT = bench.OperatingPoint(0.7, 400.0, 3.0)
 
 
 def ratio(run: float, reference: float, goal: float, failed: tuple[str, ...] = (), reference_failed: tuple[str, ...] = ()):
@@ -47,36 +52,85 @@ def test_a_ratio_passes_within_its_goal_and_only_with_every_other_check() -> Non
     assert ref.verdict() == "FAIL" and ref.failed_checks() == ["reference: steady state at 0.4 MPa"]
 
 
-def plant(seed: int, tracking: float, mode2: float, default: float, adaptive: float):
+def plant(seed: int, tracking: float, mode2: float, default: float, per_tick: float):
     return bench.PlantResult(seed, ratio(tracking * 50e3, 50e3, 1.2), ratio(mode2 * 500e3, 500e3, 0.15),
-                             {"default": ratio(default * 400e3, 400e3, 0.2), "adaptive": ratio(adaptive * 400e3, 400e3, 0.2)})
+                             {"default": ratio(default * 400e3, 400e3, 0.2), "per tick": ratio(per_tick * 400e3, 400e3, 0.2)})
+
+
+def voltage(high: float, floor: float = 0.0):
+    """A plant's valve figures: exact cancellation up to ``high`` V (limited above 10 V)."""
+    return bench.Voltage(bench.Needed(8.0, high, (7.0, 10.0)), high - 0.2, high + 0.3, floor)
+
+
+#: Plants 1 and 3 reachable, 2 voltage-limited (its bound 20 kPa).
+VOLTAGES = {1: voltage(9.5), 2: voltage(10.6, 20e3), 3: voltage(9.9)}
+
+
+def report(rows, voltages=VOLTAGES, plan=None) -> str:
+    return bench.report(rows, voltages, plan or bench.Plan(Path("."), POINT))
 
 
 def test_the_tables_rows_summary_and_verdict() -> None:
     rows = [plant(1, 1.0, 0.08, 1.0, 0.15), plant(2, 1.25, 0.28, 0.9, 0.1), plant(3, 0.99, 0.04, 1.0, 0.3)]
-    text = bench.report(rows)
+    text = report(rows)
     lines = text.splitlines()
-    (row2,) = [line for line in lines if line.startswith("    2 |")]
+    (row2,) = [line for line in lines if line.startswith("    2 |") and "62.50" in line]
     assert "62.50 /         50.00  1.250" in row2 and row2.count("FAIL") == 2  # tracking and mode 2
+    assert "voltage-limited" in row2
     assert "tracking fit design / true design: worst 1.250 (plant 2), 2/3 pass (goal <= 1.2)" in text
     assert "mode 2 / mode 1 with the fit's design: worst 0.280 (plant 2), 2/3 pass (goal <= 0.15)" in text
     assert "both goals: 2/3 plants" in text
     assert "mode 2 default / mode 1: worst 1.000 (plant 1), 0/3 pass (goal <= 0.2)" in text
-    assert "mode 2 adaptive / mode 1: worst 0.300 (plant 3), 2/3 pass (goal <= 0.2)" in text
-    # the exit verdict: table 1 and the adaptive column; the default column is a figure only
-    assert bench.passed([plant(1, 1.0, 0.08, 1.0, 0.15)])
-    assert not bench.passed([plant(1, 1.0, 0.08, 1.0, 0.25)])
+    assert "mode 2 per tick / mode 1: worst 0.300 (plant 3), 2/3 pass (goal <= 0.2)" in text
+    assert "per tick: adapt_id_dwell = 0.0, adapt_harmonics = 1" in text and "default: mode 2's defaults" in text
+    assert "0.7 MPa, w2 0.15 MPa, 400 rpm, last 1 s of 3 s" in text and "last 1 s of 6 s" in text
+    # the exit verdict: table 1 and the default column of table 2; the per-tick column is a figure only
+    assert bench.passed([plant(1, 1.0, 0.08, 0.15, 1.0)])
+    assert not bench.passed([plant(1, 1.0, 0.08, 0.25, 0.1)])
     assert not bench.passed([plant(1, 1.21, 0.08, 0.1, 0.1)])
+
+
+def test_the_valve_table_and_the_mode2_goal_over_the_reachable_plants() -> None:
+    rows = [plant(1, 1.0, 0.10, 0.15, 0.5), plant(2, 1.0, 0.30, 0.5, 0.1), plant(3, 1.0, 0.12, 0.3, 0.1)]
+    text = report(rows)
+    lines = text.splitlines()
+    (valve2,) = [line for line in lines if line.startswith("    2 |") and "10.60" in line]
+    # the range needed, the rising / falling peaks, the class, the bound in kPa and over both mode 1s
+    assert "8.00-10.60" in valve2 and "10.40/10.90" in valve2 and "voltage-limited" in valve2
+    assert "20.00" in valve2 and f"{20e3 / 500e3:.3f} / {20e3 / 400e3:.3f}" in valve2
+    (valve1,) = [line for line in lines if line.startswith("    1 |") and "9.50" in line]
+    assert "reachable" in valve1 and valve1.rstrip().endswith("0.00")  # no bound where exact cancellation fits
+    assert "2/3 reachable; voltage-limited: 2; of which the bound is above table 1's goal (0.15 x mode 1): none" in text
+    beyond = report(rows, {**VOLTAGES, 2: voltage(10.6, 80e3)})  # 0.16 x its mode 1
+    assert "voltage-limited: 2; of which the bound is above table 1's goal (0.15 x mode 1): 2" in beyond
+    assert "of which the 2 reachable: worst 0.120 (plant 3), 2/2 pass (goal <= 0.15)" in text
+    assert "of which the 1 voltage-limited: worst 0.300 (plant 2), 0/1 pass (goal <= 0.15)" in text
+    assert "of which the 2 reachable: worst 0.300 (plant 3), 1/2 pass (goal <= 0.2)" in text  # table 2, default
+    # a failed flow still has its class, and counts as not passing within it
+    failed = report([plant(1, 1.0, 0.10, 0.15, 0.5), bench.Failed(3, "x")])
+    assert "of which the 2 reachable: worst 0.100 (plant 1), 1/2 pass (goal <= 0.15)" in failed
+
+
+def test_the_valve_of_a_hidden_plant() -> None:
+    # hidden plant 7 reaches exact cancellation at 0.7 MPa and 400 rpm; 15 needs 11.0 V (k_dc 0.77 x)
+    seven, fifteen = (bench.plant_voltage(hidden_plant(seed), POINT) for seed in (7, 15))
+    assert seven.needed.reachable and seven.floor == 0.0
+    assert not fifteen.needed.reachable and fifteen.floor > 0.0
+    # its rising valve (damping 0.3-0.7) needs less than the mean of both, the falling one (0.8-1.3) more
+    assert fifteen.rising < fifteen.needed.high < fifteen.falling
+    paper = bench.plant_voltage({}, POINT)  # the first-order valve has one model
+    assert paper.rising == paper.needed.high == paper.falling
+    assert bench.operating_point(bench.W2_TEMPLATE) == POINT
 
 
 def test_a_plant_whose_flow_failed_is_a_failing_row(tmp_path: Path) -> None:
     rows = [plant(1, 1.0, 0.08, 1.0, 0.15), bench.Failed(2, "mode2_fit.toml: the run failed (exit 2): no FMU")]
-    text = bench.report(rows)
+    text = report(rows)
     assert "    2 | the flow failed: mode2_fit.toml: the run failed (exit 2): no FMU" in text
     assert "worst 1.000 (plant 1), 1/2 pass (goal <= 1.2)" in text and "both goals: 1/2 plants" in text
     assert not bench.passed(rows)
-    assert "no plant measured, 0/1 pass" in bench.report([bench.Failed(3, "x")])
-    figure = bench.plot(rows, tmp_path / "ratios.png")
+    assert "no plant measured, 0/1 pass" in report([bench.Failed(3, "x")])
+    figure = bench.plot(rows, VOLTAGES, tmp_path / "ratios.png")
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -110,6 +164,61 @@ def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
                             design=None, mode2_design=None, check="c", bound="1 MPa")
 
 
+def kept_run(folder: Path, checks: list[tuple[str, float]]) -> None:
+    """A kept run's summary and time series, as ``smartbrake run`` leaves them."""
+    run = folder / "run"
+    run.mkdir(parents=True)
+    (run / "summary.json").write_text(json.dumps({
+        "checks": [{"name": name, "value": value, "passed": True, "window": [0.5, 2.5]} for name, value in checks],
+        "design": {"inputs": {"u_v_min": 7.0, "u_v_max": 10.0}}}))
+    (run / "timeseries.csv").write_text("time [s],controller.u_v [V]\n" + "".join(f"{k / 10},8.0\n" for k in range(31)))
+
+
+def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    work = tmp_path / "flow_4"
+    work.mkdir()
+    (work / "fit.toml").write_text("")
+    (work / "fit.json").write_text("")
+    tracking = "tracking RMS within 1.2x the reference's"
+    kept_run(work / "tracking_truth", [(bench.TRACKING_RMS, 50e3), (bench.LIMIT_CYCLE, 14e3)])
+    kept_run(work / "tracking_fit", [(tracking, 55e3), (bench.LIMIT_CYCLE, 15e3)])
+
+    def nothing_else(*args: object) -> None:
+        raise AssertionError(f"--mode2-only ran {args}")
+
+    monkeypatch.setattr(bench, "emulator_run", nothing_else)
+    monkeypatch.setattr(bench, "cli", nothing_else)
+    ran: dict[str, dict] = {}
+
+    def run(path: Path, check: str, log: Path):
+        ran[path.stem] = tomllib.loads(path.read_text())
+        return bench.Outcome(400e3 if path.stem.startswith("mode1") else 40e3, ())
+
+    monkeypatch.setattr(bench, "run_scenario", run)
+    result = bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True, w2_duration=8.0))
+    assert list(ran) == ["mode1_fit", "mode2_fit", "mode1_paper", "mode2_paper_default", "mode2_paper_per_tick"]
+    # the kept tracking runs' figures, and the w2 runs the longer run length with the last second measured
+    assert (result.tracking.run.value, result.tracking.reference.value, result.tracking.run.held) == (55e3, 50e3, 15e3)
+    assert result.mode2.ratio == 0.1 and result.paper["per tick"].ratio == 0.1
+    for data in ran.values():
+        assert (data["duration"], data["checks"][0]["t_start"], data["checks"][0]["t_end"]) == ("8 s", "7 s", "8 s")
+    assert ran["mode2_fit"]["controller"] == {"mode": 2, "design": "fit.json", "mode2_design": "fit.toml"}
+    assert ran["mode2_paper_per_tick"]["controller"]["parameters"] == bench.PER_TICK
+    # without --mode2-duration table 1 keeps the template's 3 s and table 2 its 6 s
+    ran.clear()
+    bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True))
+    assert ran["mode2_fit"]["duration"] == "3 s" and ran["mode1_paper"]["duration"] == "6 s"
+    # what was not kept is a failed row that names it
+    (work / "fit.json").unlink()
+    row = bench._flow((4, bench.Plan(tmp_path, POINT, mode2_only=True)))
+    assert isinstance(row, bench.Failed) and row.error == f"{work / 'fit.json'}: not kept (run without --mode2-only first)"
+    (work / "fit.json").write_text("")
+    for run_folder in (work / "tracking_fit").rglob("summary.json"):
+        run_folder.unlink()
+    row = bench._flow((4, bench.Plan(tmp_path, POINT, mode2_only=True)))
+    assert isinstance(row, bench.Failed) and "tracking_fit: no kept run" in row.error
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--plants", "0"], "argument --plants: 0 is not a number of plants (must be >= 1)"),
     (["--jobs", "0"], "argument --jobs: 0 is not a number of processes (must be >= 1)"),
@@ -117,28 +226,32 @@ def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
     (["--logs", "{file}"], "not a folder"),
     (["--seeds", "3"], "unrecognized arguments: --seeds 3"),
     (["--plot", "ratios.pdf"], "the figure is a .png file"),
+    (["--mode2-only"], "--mode2-only needs --logs DIR, the folder of an earlier run"),
+    (["--mode2-only", "--logs", "{missing}"], "is none"),
+    (["--mode2-duration", "1 s"], "must be longer than the residual's 1 s window"),
+    (["--mode2-duration", "6 V"], "--mode2-duration"),
 ])
 def test_bad_arguments_exit_2_in_one_line(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "file").write_text("")
-    assert bench.main([a.format(file=tmp_path / "file") for a in argv]) == 2
+    assert bench.main([a.format(file=tmp_path / "file", missing=tmp_path / "missing") for a in argv]) == 2
     out, err = capsys.readouterr()
     assert out == "" and err.count("\n") == 1 and err.startswith("rig_to_design.py: ") and message in err
 
 
 def test_main_prints_the_tables_and_a_failed_flow_exits_1(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                           capsys: pytest.CaptureFixture[str]) -> None:
-    def flow(seed: int, folder: Path):
+    def flow(seed: int, plan):
         if seed == 2:
             raise RuntimeError("smartbrake identify failed (exit 2): too short a log")
-        return plant(seed, 1.0, 0.05, 1.0, 0.1)
+        return plant(seed, 1.0, 0.05, 0.1, 1.0)
 
     monkeypatch.setattr(bench, "plant_flow", flow)
     assert bench.main(["--plants", "2", "--logs", str(tmp_path)]) == 1
     out, err = capsys.readouterr()
     assert "    1 |" in out and "    2 | the flow failed: smartbrake identify failed (exit 2): too short a log" in out
     assert "plant 2: failed: smartbrake identify failed" in err
-    monkeypatch.setattr(bench, "plant_flow", lambda seed, folder: plant(seed, 1.0, 0.05, 1.0, 0.1))
+    monkeypatch.setattr(bench, "plant_flow", lambda seed, plan: plant(seed, 1.0, 0.05, 0.1, 1.0))
     assert bench.main(["--plants", "2"]) == 0
 
 
