@@ -60,7 +60,6 @@ import math
 import multiprocessing
 import shutil
 import sys
-import tempfile
 import tomllib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -85,6 +84,7 @@ from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios import metrics
 from smartbrake.scenarios.load import load_scenario
+from smartbrake.tempdirs import TempFolder
 
 IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
 #: The shipped end-to-end scenarios (hidden plant 7) the runs are made from.
@@ -161,7 +161,7 @@ class Voltage:
         The highest u_v (V) on the rising and on the falling valve's model alone.
     floor : float
         The smallest residual p-p (Pa) any u_v in range gives on the mean linearisation (the
-        LP's bound; 0 where the plant is reachable).
+        LP's bound; 0 where the plant is reachable; NaN where the LP found no optimum).
     """
 
     needed: Needed
@@ -175,8 +175,11 @@ def plant_voltage(parameters: Mapping[str, Any], point: OperatingPoint) -> Volta
     p = {**PLANT_STARTS, **parameters}
     rising = needed_voltage({**p, "valve_zeta_fall": p["valve_zeta"]}, point.rpm, point.p_ref)
     falling = needed_voltage({**p, "valve_zeta": p["valve_zeta_fall"]}, point.rpm, point.p_ref)
-    return Voltage(needed_voltage(p, point.rpm, point.p_ref), rising.high, falling.high,
-                   voltage_floor(p, point.rpm, point.p_ref, point.duration))
+    try:
+        floor = voltage_floor(p, point.rpm, point.p_ref, point.duration)
+    except RuntimeError:  # HiGHS without an optimum: the table says so rather than losing the runs
+        floor = math.nan
+    return Voltage(needed_voltage(p, point.rpm, point.p_ref), rising.high, falling.high, floor)
 
 
 @dataclass(frozen=True)
@@ -666,14 +669,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rig_to_design.py: {e}", file=sys.stderr)
         return 2
     seeds = list(range(1, a.plants + 1))
-    with tempfile.TemporaryDirectory(prefix="rig-to-design-") as tmp:
-        folder = (a.logs or Path(tmp)).resolve()
+    with TempFolder("rig_to_design") as tmp:
+        folder = (a.logs or tmp).resolve()
         folder.mkdir(parents=True, exist_ok=True)
         plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration)
+        print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
+        point = replace(plan.point, duration=plan.duration)
+        voltages = {seed: plant_voltage(hidden_plant(seed), point) for seed in seeds}
         rows = list(results(seeds, plan, min(a.jobs, a.plants)))
-    print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
-    point = replace(plan.point, duration=plan.duration)
-    voltages = {seed: plant_voltage(hidden_plant(seed), point) for seed in seeds}
     print(report(rows, voltages, plan), flush=True)
     if a.plot is not None:
         print(f"figure: {plot(rows, voltages, a.plot)}")

@@ -106,13 +106,9 @@ def test_a_folder_goes_with_its_owner_and_on_remove() -> None:
         TempFolder("Bad-Kind")
 
 
-#: Benchmarks still on tempfile's folders, owned by other work (to convert there, then drop from here).
-NOT_YET_CONVERTED = {"rig_to_design.py"}
-
-
 def test_the_benchmarks_make_their_folders_as_the_package_does() -> None:
     """A benchmark's scratch folder is a TempFolder, so a benchmark killed by SIGKILL leaves a folder the next
     TempFolder reaps (tempfile's folders stay for ever). A temporary *file* (unlinked at once) is fine."""
     uses = {path.name for path in (ROOT / "benchmarks").glob("*.py")
             if any(call in path.read_text() for call in ("TemporaryDirectory(", "mkdtemp("))}
-    assert uses <= NOT_YET_CONVERTED, sorted(uses - NOT_YET_CONVERTED)
+    assert not uses, sorted(uses)
