@@ -38,7 +38,7 @@ Everything is lock-step, so no figure depends on the machine's timing. Only the 
 are reused from ``--logs DIR``: every other run is made anew (a changed canceller changes them).
 Per plant about 30 s of simulated lock-step runs (~1 min CPU) after the excitation run (~25 s
 CPU, once). ``--mode2-only`` re-runs only the w2 scenarios (modes 1 and 2, both tables) on the
-fits, designs and tracking runs an earlier run kept in ``--logs DIR`` (about 18 s of lock-step
+fits, designs and tracking runs an earlier run kept in ``--logs DIR`` (24 s of lock-step
 runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
 take the longer of it and 6 s), the residual always the last second. Progress per plant on
 stderr; the exit code is 0 when every row of table 1 and the default column of table 2 pass, 1
