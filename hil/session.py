@@ -200,12 +200,17 @@ def _spawn(options: RigOptions, step: float) -> tuple[subprocess.Popen[str], int
                 break
         if process.poll() is not None:
             break
-    err = ""
-    if process.poll() is not None and process.stderr is not None:
-        err = " ".join(process.stderr.read().split())[-300:]
+    if process.poll() is None and time.monotonic() < deadline:
+        try:  # its stdout closed: it is exiting, so say why rather than blame a time-out
+            process.wait(5.0)
+        except subprocess.TimeoutExpired:
+            pass
+    code = process.poll()
+    err = " ".join(process.stderr.read().split())[-300:] if code is not None and process.stderr else ""
     _end_process(process)
-    raise BusError(f"the rig emulator subprocess did not start listening within {SPAWN_TIMEOUT:g} s"
-                   + (f": {err}" if err else ""))
+    what = (f"exited with code {code} before it listened" if code is not None
+            else f"did not start listening within {SPAWN_TIMEOUT:g} s")
+    raise BusError(f"the rig emulator subprocess {what}" + (f": {err}" if err else ""))
 
 
 def _end_process(process: subprocess.Popen[str], grace: float = 0.0) -> dict[str, int]:

@@ -92,6 +92,20 @@ def test_hil_lockstep_run_over_socketcand_writes_everything(tmp_path: Path, fmu_
     assert sum(c["Enable"] for c in commands) == 600 and not commands[-1]["Enable"]
 
 
+def test_an_emulator_that_refuses_its_plant_value_is_reported_as_such(tmp_path: Path, fmu_build) -> None:
+    """The rig subprocess exits on a value its FMU refuses (u_v outside 0-10 V): the master says it exited and
+    why, at once, not that it did not listen within the spawn time-out (a wrong reason)."""
+    plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
+    done = smartbrake("hil", "--lockstep", "--duration", "0.2", "-o", str(tmp_path), "--plant-fmu", str(plant),
+                      "--controller-fmu", str(controller), "--set", "plant.u_v=12")
+    assert done.returncode == 2, done
+    assert "Traceback" not in done.stderr and "did not start listening" not in done.stderr
+    line = next(x for x in done.stderr.splitlines() if x.startswith("smartbrake hil:"))
+    assert "the rig emulator subprocess exited with code 2 before it listened" in line
+    assert "out of range [0, 10]" in line
+    assert not (tmp_path / "run.csv").exists()
+
+
 def test_hil_real_time_run_prints_timing(tmp_path: Path, fmu_build) -> None:
     plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
     done = smartbrake("hil", "--duration", "0.3", "--transport", "virtual", "-o", str(tmp_path),
