@@ -1,10 +1,13 @@
 """Identify the plant from a logged run: the fit behind ``smartbrake identify``.
 
 Model: the plant FMU itself (HydraulicBrake in Co-Simulation, one instance kept loaded and
-stepped by the master's C loop, about 3 ms per 13 s of log), driven by the logged valve
-command and shaft speed, on the log's rows (each command held one period) or, for a
-real-time log with its send times, on the real time axis
-(:mod:`smartbrake.hil.identify_time`). Output error in p_c and p_o, each divided by its noise level,
+stepped by the master's C loop), driven by the logged valve command and shaft speed, on
+the log's rows (each command held one period) or, for a real-time log with its send
+times, on the real time axis (:mod:`smartbrake.hil.identify_time`: 10 grid steps a
+period). One run of the FMU over a 13-s excitation log took 34-55 ms on its rows and
+71-117 ms on the real time axis (``benchmarks/identification_realtime.py``, its "ms/FMU
+run" column, plant 7, on a 2-core VM at load 7-8); the fit file says how many runs a fit
+made (``fmu_runs``). Output error in p_c and p_o, each divided by its noise level,
 minimised by :func:`scipy.optimize.least_squares` (trust region, bounds):
 
 1. the dead time on a grid (0-60 ms, one value for rising and falling), the rest at the
@@ -43,7 +46,7 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 from scipy.stats import chi2
 
-from smartbrake.errors import InputError
+from smartbrake.errors import InputError, RunAborted
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, PLANT_STARTS
 from smartbrake.hil.identify_log import PlantLog
@@ -385,12 +388,16 @@ def _identify(log: PlantLog, model: PlantModel, say: Progress) -> Fit:
     # polish by Levenberg-Marquardt from there (inside the bounds): the trust-region steps stop
     # on a small decrease of the cost while k_dc and u_zero still move along their valley
     x4 = _clip(r4.x, free_all)
-    r4 = least_squares(residual, x4, method="lm", x_scale=scale, diff_step=np.full(len(free_all), 1e-6),
-                       args=(free_all, current, everywhere), xtol=1e-14, ftol=1e-14, gtol=1e-14,
-                       max_nfev=6 * (len(free_all) + 1))
+    outside = "the fit left the parameters' physical bounds; the log does not fit this plant model"
+    try:
+        r4 = least_squares(residual, x4, method="lm", x_scale=scale, diff_step=np.full(len(free_all), 1e-6),
+                           args=(free_all, current, everywhere), xtol=1e-14, ftol=1e-14, gtol=1e-14,
+                           max_nfev=6 * (len(free_all) + 1))
+    except RunAborted as exc:  # LM is unbounded: the FMU refused a value past its range (the log ran before)
+        raise InputError(f"{outside} ({exc.reason})") from None
     lo, hi = _bounds(free_all)
     if not np.all((r4.x > lo) & (r4.x < hi)):
-        raise InputError("identify: the fit left the parameters' physical bounds; the log does not fit this plant model")
+        raise InputError(outside)
     current.update({n: float(v) for n, v in zip(free_all, r4.x, strict=True)})
     say(f"identify: converged ({r4.nfev} evaluations in the Levenberg-Marquardt polish)")
 

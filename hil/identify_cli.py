@@ -17,6 +17,14 @@ warning line each on stderr). The plot (default ``FIT.png``; none with ``--no-pl
 input: one line on stderr (``smartbrake identify: ...``, as every verb's), exit code 2. So is a fit
 whose residual is not finite (the plant FMU did not follow the log): ``FIT.toml`` is not written, the
 fit is kept to look at as ``FIT.failed.toml`` (its first line says why) with its plot.
+
+A real-time log is fitted on its commands' real send times, each held to the next
+(:mod:`smartbrake.hil.identify_time`; one FMU run of a 13-s excitation log costs about
+0.07-0.12 s there, against 0.03-0.06 s on a lock-step log's rows: the figures of
+:mod:`smartbrake.hil.identify`). That takes the rig to have applied each command when it
+was sent and held it: what the excitation's checks "commands held within the rig's
+watchdog" and "loop delay within 5 periods" say of a run. A residual well above the noise
+says the log is not that.
 """
 
 from __future__ import annotations
