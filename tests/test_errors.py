@@ -61,7 +61,7 @@ def test_a_value_the_fmu_refuses_names_the_function_and_status(fmu_build) -> Non
             slot.start(0, 1_000_000, {"k_pc": -1.0})  # below the variable's min = 1e-3
     finally:
         slot.stop()
-    assert (info.value.function, info.value.status_name) == ("fmi2SetReal", "Error")
+    assert (info.value.function, info.value.status_name) == ("fmi2SetReal", "Discard")  # out of range: FMI 2.0 2.1.3
 
 
 def test_a_file_problem_has_no_fmi_call(tmp_path: Path) -> None:
