@@ -15,7 +15,7 @@ import pytest
 
 import smartbrake.scenarios
 from smartbrake.cli import main as cli_main
-from smartbrake.controller.cancellation import ID_FAILS, GuardTrip, LoopPlant, design_mode2, loop_residual
+from smartbrake.controller.cancellation import ID_FAILS, GuardTrip, LoopPlant, Mode2Design, design_mode2, loop_residual
 from smartbrake.controller.design import RPM_TO_RAD_S, Design
 from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
@@ -224,24 +224,37 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     assert np.any(c[t > 2.3] != before)  # then it steps on from there
 
 
-def test_mode2_falls_back_to_mode_1_on_a_valve_resonant_at_the_shaft_frequency(fmu_dir: Path, tmp_path: Path) -> None:
-    # hidden plant 13 (hil.hidden_plant): its valve resonates at 36.9 rad/s, at 400 rpm's w2
-    # (41.9 rad/s), damped 0.41 rising and 0.92 falling; the design `smartbrake design --plant`
-    # makes for it, mode 2 loop-aware for it (its rising and falling loops differ 2.4x in gain
-    # at w2). Cancelling there makes the residual grow (main: 1.35 x mode 1 in the last second
-    # of 3 s, no noise; 2.1 x on the noisy rig emulator); the guard's level monitor (cancellation
-    # docstring, 7) sees it grow, measures mode 1's level with the cancellation off, and holds mode 1
+@pytest.fixture(scope="module")
+def plant_13(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, Mode2Design]:
+    """Hidden plant 13 (hil.hidden_plant), whose valve resonates near 400 rpm's w2, and the design
+    `smartbrake design --plant` makes for its true parameters: the plant, mode 1's and mode 2's
+    controller parameters, and the mode-2 design the Python reference ticks."""
+    tmp = tmp_path_factory.mktemp("plant_13")
     plant = hidden_plant(13)
-    toml = tmp_path / "plant.toml"
+    toml = tmp / "plant.toml"
     toml.write_text(parameter_set_text(plant))
     with contextlib.redirect_stdout(io.StringIO()):
-        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp_path / "design.json")]) == 0
-    d = Design.from_json(tmp_path / "design.json")
+        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp / "design.json")]) == 0
+    d = Design.from_json(tmp / "design.json")
     mode1 = design_parameters(d)
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml))))
+    return plant, mode1, {**mode1, **named_mode2_design(str(toml), base=d)}, m2
+
+
+#: what the guard's tests record of the controller
+GUARD_RECORD = ("w2_fallback", "w2_level_mode1", "w2_guard", "w2_correction_re", "w2_correction_im")
+
+
+def test_mode2_falls_back_to_mode_1_on_a_valve_resonant_at_the_shaft_frequency(fmu_dir: Path, plant_13) -> None:
+    # hidden plant 13: its valve resonates at 36.9 rad/s, at 400 rpm's w2 (41.9 rad/s), damped 0.41
+    # rising and 0.92 falling; the design `smartbrake design --plant` makes for it, mode 2 loop-aware
+    # for it (its rising and falling loops differ 2.4x in gain at w2). Cancelling there makes the
+    # residual grow (main: 1.35 x mode 1 in the last second of 3 s, no noise; 2.1 x on the noisy rig
+    # emulator); the guard's level monitor (cancellation docstring, 7) sees it grow, measures mode 1's
+    # level with the cancellation off, and holds mode 1
+    plant, mode1, controller, m2 = plant_13
     r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=mode1)
-    r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0,
-                        controller={**mode1, **named_mode2_design(str(toml), base=d)},
-                        record=("w2_fallback", "w2_level_mode1", "w2_correction_re", "w2_correction_im"))
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0, controller=controller, record=GUARD_RECORD)
     # after the fall-back mode 2 is mode 1 but for its estimator (scheduled at the shaft's w2, as
     # mode 2's), so 1 % for that difference (measured 0.994; no noise in this run)
     assert bench.residual(r2) <= 1.01 * bench.residual(r1)
@@ -256,12 +269,78 @@ def test_mode2_falls_back_to_mode_1_on_a_valve_resonant_at_the_shaft_frequency(f
     rms1 = np.sqrt(np.mean((e - np.polyval(np.polyfit(t[m], e, 1), t[m])) ** 2))
     assert 0.6 * rms1 < r2["controller.w2_level_mode1"][-1] < rms1
     # the FMU and the Python reference agree on every tick, through the trip
-    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml))))
     ref, c_ref, u_ref = _replayed(m2, r2)
     assert ref.fallback == GuardTrip.LEVEL
-    c = r2["controller.w2_correction_re"] + 1j * r2["controller.w2_correction_im"]
+    _assert_ticks_as(r2, c_ref, u_ref)
+
+
+def _assert_ticks_as(r, c_ref: np.ndarray, u_ref: np.ndarray) -> None:
+    """The FMU's c and u_v equal the Python reference's on every tick (row k of the record holds
+    the outputs of the reference's tick k - 1)."""
+    c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
     assert np.max(np.abs(c[1:] - c_ref[:-1])) < 1e-9
-    assert np.max(np.abs(r2["controller.u_v"][1:] - u_ref[:-1])) < 1e-9
+    assert np.max(np.abs(r["controller.u_v"][1:] - u_ref[:-1])) < 1e-9
+
+
+def test_the_per_tick_path_falls_back_to_mode_1_too(fmu_dir: Path, plant_13) -> None:
+    # the same plant with c by per-tick Newton steps alone (adapt_id_dwell = 0, the design's kappa):
+    # without the guard the residual grows to 1.8-2.7 x mode 1's (measured over 2-3 s); the level
+    # monitor sees it grow and falls back (measured at 1.89 s), after which mode 2 is mode 1 but
+    # for its estimator (measured 1.019 x in the last second)
+    plant, mode1, controller, m2 = plant_13
+    per_tick = {**controller, "adapt_id_dwell": 0.0}
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=mode1)
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0, controller=per_tick, record=GUARD_RECORD)
+    off = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0, controller={**per_tick, "guard_fade_out": 0.0})
+    assert bench.residual(off) > 1.5 * bench.residual(r1)  # what the guard is for (measured 2.7 x)
+    assert bench.residual(r2) <= 1.03 * bench.residual(r1)
+    fb = r2["controller.w2_fallback"]
+    assert fb[-1] == GuardTrip.LEVEL and np.all(np.isin(fb, (GuardTrip.NONE, GuardTrip.LEVEL)))
+    t = r2["time"]
+    assert np.all(r2["controller.w2_guard"][t >= t[np.argmax(fb > 0)]] == 0.0)  # the cut holds
+    ref, c_ref, u_ref = _replayed(m2.with_adaptation(adapt_id_dwell=0.0), r2)
+    assert ref.fallback == GuardTrip.LEVEL and not ref.ident[0].have  # no window: the per-tick path
+    _assert_ticks_as(r2, c_ref, u_ref)
+
+
+@pytest.mark.parametrize("move", ["speed 400 -> 200 rpm", "reference 0.7 -> 0.5 MPa", "speed 400 -> 380 rpm"])
+def test_a_move_by_guard_rearm_re_arms_the_tripped_guard(fmu_dir: Path, plant_13, move: str) -> None:
+    # plant 13 at 400 rpm trips the guard (above); at 2.5 s the operating point moves: by more than
+    # guard_rearm (0.1, relative) the guard re-arms on the next tick (w2_fallback 0), fades the
+    # cancellation in over guard_fade_in (the guard's gain a straight line in time), and the level
+    # monitor starts afresh at the new point; at 200 rpm, where the valve does not resonate, mode 2
+    # then cancels (measured 0.10 x mode 1 over the last second). A move by 5 % holds mode 1.
+    plant, mode1, controller, m2 = plant_13
+    t_move = 2.5
+    rpm = {"speed 400 -> 200 rpm": 200.0, "speed 400 -> 380 rpm": 380.0}.get(move, 400.0)
+    p_ref = 0.5 if move.startswith("reference") else bench.P_REF
+    speed = (lambda t: np.where(t < t_move, 400.0, rpm)) if rpm != 400.0 else 400.0
+    ref_of = (lambda t: np.where(t < t_move, bench.P_REF, p_ref)) if p_ref != bench.P_REF else bench.P_REF
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=speed, p_ref=ref_of, duration=4.5, controller=controller,
+                        record=GUARD_RECORD)
+    t, fb, guard = r2["time"], r2["controller.w2_fallback"], r2["controller.w2_guard"]
+    before = (t > 2.0) & (t <= t_move)  # (row k holds the outputs of the step from row k - 1)
+    assert np.all(fb[before] == GuardTrip.LEVEL) and np.all(guard[before] == 0.0)
+    ref, c_ref, u_ref = _replayed(m2, r2)
+    _assert_ticks_as(r2, c_ref, u_ref)
+    after = t > t_move + 1e-9
+    if rpm == 380.0:  # 5 %, below guard_rearm: mode 1 holds
+        assert np.all(fb[after] == GuardTrip.LEVEL) and np.all(guard[after] == 0.0)
+        return
+    fade_in = controller["guard_fade_in"]
+    assert np.all(fb[after] == GuardTrip.NONE)
+    ramp = after & (t <= t_move + fade_in)
+    assert guard[ramp] == pytest.approx(np.round((t[ramp] - t_move) / 1e-3) * 1e-3 / fade_in, abs=1e-9)
+    assert np.all(guard[t > t_move + fade_in + 1e-9] == 1.0)
+    assert ref.lv_op == [pytest.approx(m2.base.inputs.w2_order * rpm * RPM_TO_RAD_S), p_ref]  # its new point
+    if rpm == 200.0:
+        r1 = bench.simulate(fmu_dir, 1, plant, rpm=speed, duration=4.5, controller=mode1)
+        m = t >= 3.5
+        p2p = bench.metrics.peak_to_peak
+        assert p2p(t[m], r2["plant.p_c"][m]) < 0.2 * p2p(t[m], r1["plant.p_c"][m])
+    else:  # the identification searches afresh from the c of before (1: the trip reset it)
+        c = r2["controller.w2_correction_re"] + 1j * r2["controller.w2_correction_im"]
+        assert np.any(c[after] != 1.0)
 
 
 def _timeseries(folder: Path) -> dict[str, np.ndarray]:
