@@ -40,12 +40,14 @@ Per plant about 30 s of simulated lock-step runs (~1 min CPU) after the excitati
 CPU, once). ``--mode2-only`` re-runs only the w2 scenarios (modes 1 and 2, both tables) on the
 fits, designs and tracking runs an earlier run kept in ``--logs DIR`` (24 s of lock-step
 runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
-take the longer of it and 6 s), the residual always the last second. Progress per plant on
+take the longer of it and 6 s), the residual always the last second; ``--only 13,16,17`` runs
+those of the plants 1..N alone (the tables count only them). Progress per plant on
 stderr; the exit code is 0 when every row of table 1 and the default column of table 2 pass, 1
 otherwise, 2 for bad arguments (one line).
 
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2 --plot out/rig_to_design.png
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --mode2-only --mode2-duration 6
+    .venv/bin/python benchmarks/rig_to_design.py --plants 20 --only 13,16,17 --logs out/identification --mode2-only
     .venv/bin/python benchmarks/rig_to_design.py --plants 2                 # while developing
 """
 
@@ -644,6 +646,8 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--jobs", type=WholeNumber("a number of processes", 1), default=1,
                    help="worker processes, one plant each at a time (default 1)")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="also draw the ratios per plant into PNG")
+    p.add_argument("--only", default=None, metavar="N,N,...",
+                   help="only these of the hidden plants 1..N of --plants, comma-separated (default: all of them)")
     p.add_argument("--mode2-only", action="store_true",
                    help="re-run only the w2 scenarios, on the fits, designs and tracking runs kept in --logs DIR")
     duration = Quantity(units.DURATION, positive=True)
@@ -657,6 +661,13 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
                          (f" ({a.logs} is none)" if a.logs is not None else ""))
     if a.mode2_duration is not None and a.mode2_duration <= WINDOW:
         raise InputError(f"--mode2-duration {a.mode2_duration:g} s: must be longer than the residual's {WINDOW:g} s window")
+    if a.only is not None:
+        try:
+            a.only = sorted({int(n) for n in a.only.split(",")})
+        except ValueError:
+            raise InputError(f"--only {a.only}: not a comma-separated list of whole numbers") from None
+        if not all(1 <= n <= a.plants for n in a.only):
+            raise InputError(f"--only {','.join(map(str, a.only))}: each plant must be within 1..{a.plants} (--plants)")
     if a.plot is not None and a.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {a.plot}: the figure is a .png file")
     return a
@@ -668,7 +679,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as e:
         print(f"rig_to_design.py: {e}", file=sys.stderr)
         return 2
-    seeds = list(range(1, a.plants + 1))
+    seeds = a.only or list(range(1, a.plants + 1))
     with TempFolder("rig_to_design") as tmp:
         folder = (a.logs or tmp).resolve()
         folder.mkdir(parents=True, exist_ok=True)

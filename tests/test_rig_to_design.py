@@ -230,6 +230,8 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     (["--mode2-only", "--logs", "{missing}"], "is none"),
     (["--mode2-duration", "1 s"], "must be longer than the residual's 1 s window"),
     (["--mode2-duration", "6 V"], "--mode2-duration"),
+    (["--plants", "5", "--only", "13,16"], "--only 13,16: each plant must be within 1..5 (--plants)"),
+    (["--only", "13;16"], "--only 13;16: not a comma-separated list of whole numbers"),
 ])
 def test_bad_arguments_exit_2_in_one_line(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
@@ -253,6 +255,21 @@ def test_main_prints_the_tables_and_a_failed_flow_exits_1(tmp_path: Path, monkey
     assert "plant 2: failed: smartbrake identify failed" in err
     monkeypatch.setattr(bench, "plant_flow", lambda seed, plan: plant(seed, 1.0, 0.05, 0.1, 1.0))
     assert bench.main(["--plants", "2"]) == 0
+
+
+def test_only_runs_the_plants_it_names(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    seeds: list[int] = []
+
+    def flow(seed: int, plan):
+        seeds.append(seed)
+        return plant(seed, 1.0, 0.05, 0.1, 1.0)
+
+    monkeypatch.setattr(bench, "plant_flow", flow)
+    assert bench.main(["--plants", "20", "--only", "17,13,17", "--logs", str(tmp_path)]) == 0
+    assert seeds == [13, 17]
+    out, _ = capsys.readouterr()
+    assert "   13 |" in out and "   17 |" in out and "    1 |" not in out
 
 
 def test_the_share_of_the_window_at_the_valves_limits(tmp_path: Path) -> None:
