@@ -43,9 +43,9 @@ from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.session import RIG_DIED_EXIT, RigOptions, open_rig
 from smartbrake.hil.socketcand_server import DEFAULT_PORT, PORT, SocketcandServer
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
-from smartbrake.master.export import CONTROLLER, PLANT, parse_assignment
+from smartbrake.master.export import CONTROLLER, PLANT, parse_assignment, start_value
 from smartbrake.master.slot import ParameterValue
-from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, dimension_for, to_si
+from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE, to_si
 
 #: The fault syntax of ``rig --fault`` and ``hil --fault`` (both read by :func:`parse_fault`).
 FAULT_HELP = ("a scheduled fault KIND[:VALUE][@TIME][+DURATION][/TARGET], times in s, e.g. drop:0.3@2.0+1.0 "
@@ -71,7 +71,9 @@ SLOT_MODELS = {PLANT: fmu_cache.PLANT, CONTROLLER: fmu_cache.CONTROLLER}
 def parse_start_value(text: str, slots: Sequence[str] = (PLANT, CONTROLLER)) -> tuple[str, str, ParameterValue]:
     """``--set SLOT.NAME=VALUE``, as simulate's and export's (:func:`parse_assignment`): the start
     value of variable ``NAME`` of slot ``SLOT`` (one of ``slots``): true/false, a number (the
-    variable's SI unit), or a number with a unit (``plant.k_dc=0.35 MPa/V``), read as in a file.
+    variable's SI unit), or a number with a unit (``plant.k_dc=0.35 MPa/V``), read as in a file,
+    typed and range-checked by :func:`start_value` on the model's variable table (the source of its
+    modelDescription), so a bad value is refused before any FMU is built or any rig or bus starts.
 
     Returns
     -------
@@ -80,21 +82,14 @@ def parse_start_value(text: str, slots: Sequence[str] = (PLANT, CONTROLLER)) -> 
     slot, name, raw = parse_assignment(text)
     if slot not in slots:
         raise InputError(f"--set {text!r}: no slot {slot!r} here, use " + " or ".join(f"{s}.NAME=VALUE" for s in slots))
-    if raw.lower() in ("true", "false"):
-        return slot, name, raw.lower() == "true"
-    if raw.lstrip("-").isdigit():
-        return slot, name, int(raw)
-    value = number_or_text(raw)
-    if isinstance(value, float):
-        return slot, name, value
     model = SLOT_MODELS[slot]
     try:
-        unit = _table(model).by_name(name).unit
+        variable = _table(model).by_name(name)
     except KeyError:
         raise InputError(f"--set {text!r}: {model} has no variable {name!r}") from None
     try:
-        return slot, name, to_si(value, dimension_for(unit))
-    except ValueError as exc:
+        return slot, name, start_value(variable, slot, name, raw, model)
+    except InputError as exc:
         raise InputError(f"--set {text!r}: {exc}") from None
 
 

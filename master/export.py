@@ -51,6 +51,7 @@ import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 from xml.sax.saxutils import quoteattr
 
 from smartbrake.arguments import Parser, Quantity, WholeNumber, number_or_text
@@ -240,40 +241,55 @@ def parse_reference(text: str, plant: Mapping[str, ParameterValue] | None = None
     return steps
 
 
+class StartVariable(Protocol):
+    """What types a start value: a modelDescription's variable, or the variable table's
+    (:class:`smartbrake.fmu_src.vartable.Variable`, from which the modelDescription is generated)."""
+
+    @property
+    def type(self) -> str: ...
+    @property
+    def causality(self) -> str: ...
+    @property
+    def variability(self) -> str: ...
+    @property
+    def unit(self) -> str | None: ...
+    @property
+    def min(self) -> float | int | str | None: ...
+    @property
+    def max(self) -> float | int | str | None: ...
+
+
 def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | str,
                 connections: Sequence[Connection] = CONNECTIONS) -> ParameterValue:
-    """``value`` as the type of variable ``name``; refuse variables that cannot take a start
-    value (``connections``: the system's, the closed loop's by default).
+    """``value`` as the type of variable ``name`` of the FMU's modelDescription (:func:`start_value`)."""
+    return start_value(fmu.variables.get(name), slot, name, value, fmu.path.name, connections)
+
+
+def start_value(v: StartVariable | None, slot: str, name: str, value: ParameterValue | str, source: str,
+                connections: Sequence[Connection] = CONNECTIONS) -> ParameterValue:
+    """``value`` as the type of variable ``v`` (``slot.name`` of ``source``, None: no such variable),
+    within its range; refuse variables that cannot take a start value (``connections``: the
+    system's, the closed loop's by default). The one typing of every ``--set`` and file value.
 
     Raises
     ------
     InputError
-        The variable does not exist, is an output, a connected input or a local, or the
-        value does not fit its type.
+        The variable does not exist, the value does not fit its type or range, or the variable
+        is an output, a connected input or a local.
     """
-    v = fmu.variables.get(name)
     if v is None:
-        raise InputError(f"{slot}.{name}: {fmu.path.name} has no variable {name!r}")
-    connected = {(c[2], c[3]) for c in connections}
-    if (slot, name) in connected:
-        raise InputError(f"{slot}.{name} is driven by a connection; it cannot be set")
-    if v.causality not in ("parameter", "input"):
-        raise InputError(f"{slot}.{name} is {v.causality}; only parameters and inputs take a start value")
-    if v.variability == "constant":
-        raise InputError(f"{slot}.{name} is a constant")
+        raise InputError(f"{slot}.{name}: {source} has no variable {name!r}")
+    symbol = ""  # the unit the range is reported in
     try:
         if v.type == "Real":
             # as in a scenario file: a bare number in the variable's SI unit, or a number with a unit
-            dimension = dimension_for(v.unit or getattr(v.declaredType, "unit", None))
+            dimension = dimension_for(v.unit or getattr(getattr(v, "declaredType", None), "unit", None))
             try:
                 out: ParameterValue = to_si(number_or_text(value) if isinstance(value, str) else float(value),
                                             dimension)
             except ValueError as exc:
                 raise InputError(f"{slot}.{name} = {value!r}: {exc}") from None
-            low, high = (float(b) if b is not None else None for b in (v.min, v.max))
-            if (low is not None and out < low) or (high is not None and out > high):
-                raise InputError(f"{slot}.{name} = {out:g} {dimension.symbol} is outside {fmu.path.name}'s range "
-                                 f"[{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}]")
+            symbol = f" {dimension.symbol}" if dimension.symbol else ""
         elif v.type == "Integer":
             if isinstance(value, float) and not value.is_integer():
                 raise ValueError
@@ -291,6 +307,16 @@ def typed_value(fmu: CheckedFMU, slot: str, name: str, value: ParameterValue | s
         raise
     except (TypeError, ValueError):
         raise InputError(f"{slot}.{name} = {value!r} is not a valid {v.type}") from None
+    low, high = (float(b) if b is not None else None for b in (v.min, v.max))
+    if not isinstance(out, bool) and ((low is not None and out < low) or (high is not None and out > high)):
+        raise InputError(f"{slot}.{name} = {out:g}{symbol} is outside {source}'s range "
+                         f"[{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}]")
+    if (slot, name) in {(c[2], c[3]) for c in connections}:
+        raise InputError(f"{slot}.{name} is driven by a connection; it cannot be set")
+    if v.causality not in ("parameter", "input"):
+        raise InputError(f"{slot}.{name} is {v.causality}; only parameters and inputs take a start value")
+    if v.variability == "constant":
+        raise InputError(f"{slot}.{name} is a constant")
     return out
 
 

@@ -12,12 +12,12 @@ from pathlib import Path
 import pytest
 
 from smartbrake.cli import main
-from smartbrake.errors import InputError
+from smartbrake.errors import BusError, InputError
 from smartbrake.fmu_src.plant_defaults import K_DC
 from smartbrake.hil.canlog import valve_commands
 from smartbrake.hil.cli import load_profile, parse_start_value, start_values
 from smartbrake.hil.messages import NodeState
-from smartbrake.hil.session import RigOptions, rig_command
+from smartbrake.hil.session import RigOptions, open_rig, rig_command
 
 
 def smartbrake(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
@@ -92,18 +92,15 @@ def test_hil_lockstep_run_over_socketcand_writes_everything(tmp_path: Path, fmu_
     assert sum(c["Enable"] for c in commands) == 600 and not commands[-1]["Enable"]
 
 
-def test_an_emulator_that_refuses_its_plant_value_is_reported_as_such(tmp_path: Path, fmu_build) -> None:
-    """The rig subprocess exits on a value its FMU refuses (u_v outside 0-10 V): the master says it exited and
-    why, at once, not that it did not listen within the spawn time-out (a wrong reason)."""
-    plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
-    done = smartbrake("hil", "--lockstep", "--duration", "0.2", "-o", str(tmp_path), "--plant-fmu", str(plant),
-                      "--controller-fmu", str(controller), "--set", "plant.u_v=12")
-    assert done.returncode == 2, done
-    assert "Traceback" not in done.stderr and "did not start listening" not in done.stderr
-    line = next(x for x in done.stderr.splitlines() if x.startswith("smartbrake hil:"))
-    assert "the rig emulator subprocess exited with code 2 before it listened" in line
-    assert "out of range [0, 10]" in line
-    assert not (tmp_path / "run.csv").exists()
+def test_an_emulator_subprocess_that_exits_before_it_listens_is_reported_as_such(fmu_build) -> None:
+    """The rig subprocess exits on a value it refuses (u_v outside 0-10 V; the command lines refuse it before
+    they start a rig, so it comes through the options here): the master says it exited and why, at once, not
+    that it did not listen within the spawn time-out (a wrong reason)."""
+    options = RigOptions(lockstep=True, plant_fmu=fmu_build("HydraulicBrake"), plant_parameters={"u_v": 12.0})
+    with pytest.raises(BusError) as caught:
+        open_rig(options, 1e-3)
+    assert str(caught.value).startswith("the rig emulator subprocess exited with code 2 before it listened")
+    assert "plant.u_v = 12 V is outside HydraulicBrake's range [0, 10]" in str(caught.value)
 
 
 def test_hil_real_time_run_prints_timing(tmp_path: Path, fmu_build) -> None:
@@ -192,6 +189,17 @@ def test_a_parameter_on_the_command_line_reads_as_in_a_file() -> None:
                                             "use plant.NAME=VALUE"),
     ("rig", ["--set", "plant.k_dc=3 V"], "smartbrake rig: --set 'plant.k_dc=3 V': "),
     ("rig", ["--param", "k_dc=3"], "smartbrake rig: unrecognized arguments: --param k_dc=3"),
+    # out of the variable's range: refused by the variable table's range, before the rig or the bus starts
+    ("hil", ["--lockstep", "--set", "plant.u_v=12"],
+     "smartbrake hil: --set 'plant.u_v=12': plant.u_v = 12 V is outside HydraulicBrake's range [0, 10]"),
+    ("rig", ["--lockstep", "--set", "plant.u_v=12"],
+     "smartbrake rig: --set 'plant.u_v=12': plant.u_v = 12 V is outside HydraulicBrake's range [0, 10]"),
+    ("hil", ["--set", "plant.k_dc=-1 MPa/V"],
+     "smartbrake hil: --set 'plant.k_dc=-1 MPa/V': plant.k_dc = -1e+06 Pa/V is outside HydraulicBrake's range"),
+    ("hil", ["--set", "controller.mode=7"],
+     "smartbrake hil: --set 'controller.mode=7': controller.mode = 7 is outside BrakeController's range [0, 2]"),
+    # an input the loop drives (the rig's ValveCommands) takes no start value
+    ("hil", ["--set", "plant.u_v=5"], "smartbrake hil: --set 'plant.u_v=5': plant.u_v is driven by a connection"),
 ])
 def test_a_bad_start_value_is_one_line_and_exit_2(verb: str, args: list[str], message: str, tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
