@@ -43,8 +43,12 @@ Fail safe (every mode, every entry point)
 ``do_step`` raises, and the master then stops every slot (``stop``: the safe state),
 when the data age exceeds ``max_feedback_age``, a loop delay exceeds ``max_loop_delay``
 (defaults: :meth:`~smartbrake.hil.realtime.OverrunPolicy.bounds`, from the period and the
-rig's watchdog; never off), ``max_send_errors`` sends in a row failed, or the rig
-reports SAFE by itself (its watchdog tripped: the trip latches until re-enabled).
+rig's watchdog; never off), ``max_send_errors`` sends in a row failed, so many ValveCommand
+sends failed in a row that the rig would refuse the next one, or the rig reports SAFE by
+itself (its watchdog tripped: the trip latches until re-enabled). The E2E alive counter
+counts send requests, as AUTOSAR E2E profile 2's, so a failed send is a gap in it, which the
+rig tolerates up to the DBC's ``E2EMaxDeltaCounter`` (2: one failed send); in lock-step a
+command the emulator refused ends its period on the command before, which aborts at once.
 
 Outputs are ``p_c, p_o, brake_torque, w2`` (the plant contract; ``w2`` is NaN: a rig
 cannot measure it), the measured ``shaft_speed``, and the link's health as cumulative
@@ -230,6 +234,7 @@ class RigSlot(Slot):
         self.stale_steps = 0  # steps that ended without new usable feedback
         self.safe_commands_sent = 0
         self._send_errors_in_row = 0
+        self._commands_failed_in_row = 0  # ValveCommands: each failed send is a gap in its E2E alive counter
         self._last_send_error = ""
         self.rig_dead = False
         self.states_seen: set[str] = set()
@@ -304,6 +309,7 @@ class RigSlot(Slot):
         self._tx_step[seq] = step
         ok = self._send(frame, mono)
         self.commands_sent += 1
+        self._commands_failed_in_row = 0 if ok else self._commands_failed_in_row + 1
         return ok
 
     def _uptime(self) -> float:
@@ -529,6 +535,12 @@ class RigSlot(Slot):
         if self._send_errors_in_row >= self.policy.max_send_errors:
             raise BusError(f"{self._send_errors_in_row} sends to the rig failed in a row at t = {t:.6f} s "
                            f"({describe(self.bus_config)}: {self._last_send_error})")
+        gap, bound = self._commands_failed_in_row + 1, self.codec.e2e_config("ValveCommand").max_delta_counter
+        if gap > bound:  # the rig's E2E check would refuse the next command: stop before sending one it cannot use
+            raise BusError(f"{self._commands_failed_in_row} ValveCommand sends failed in a row at t = {t:.6f} s "
+                           f"({describe(self.bus_config)}: {self._last_send_error}): the next one's E2E alive counter "
+                           f"would step by {gap}, beyond the rig's E2EMaxDeltaCounter {bound}, and the rig would "
+                           "refuse it as a wrong sequence")
         if self._late:
             raise FeedbackAgeError(f"late rig feedback at t = {t:.6f} s: loop delay {self._late * 1e3:.1f} ms "
                                    f"(limit {self._delay_limit * 1e3:g} ms)",
@@ -566,13 +578,17 @@ class RigSlot(Slot):
                                f"({describe(self.bus_config)}; is it in lock-step?)")
             if msg.arbitration_id == marker:
                 end = self.period_end.decode(msg)
-                if end is not None and end.sequence == k % 256:
-                    self.rig_dead = end.dead
-                    self._round_trips.append(time.monotonic() - sent_at)
-                    if self._fresh_echo == k % 256 and self._fresh_step == k:
-                        self.fresh_feedback += 1
-                    return
-                continue
+                if end is None:
+                    continue
+                if end.sequence != k % 256:  # one period per ValveCommand it got: it got this one, and refused it
+                    raise BusError(f"lock-step: the emulator ended the period of ValveCommand {k} "
+                                   f"(t = {(sim_ns - self._step_ns) / NS:.6f} s) on the command with sequence "
+                                   f"{end.sequence}: it refused ValveCommand {k} ({describe(self.bus_config)})")
+                self.rig_dead = end.dead
+                self._round_trips.append(time.monotonic() - sent_at)
+                if self._fresh_echo == k % 256 and self._fresh_step == k:
+                    self.fresh_feedback += 1
+                return
             self._handle(msg, sim_ns)
 
     def _update_counts(self) -> None:

@@ -38,6 +38,8 @@ from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.rig_slot import OUTPUT_NAMES, RigSlot
 from smartbrake.hil.session import RigOptions, open_rig
+from smartbrake.errors import RunAborted
+from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 from smartbrake.scenarios.checks import CheckResult, evaluate_check
 from smartbrake.scenarios.load import load_scenario
@@ -107,9 +109,8 @@ class FailingSends:
         return getattr(self.bus, name)
 
 
-#: The steps whose ValveCommand does not go out (one at a time: two in a row make the next
-#: frame's E2E counter jump by 3, which the emulator refuses, and a lock-step run then waits
-#: for a period that never ends).
+#: The steps whose ValveCommand does not go out (one at a time: two in a row would make the next
+#: frame's E2E counter jump by 3, which the rig refuses; the run aborts there, see below).
 FAILED = {60, 95, 130}
 SIGNALS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "p_ref": lambda t: np.where(t >= 0.02, 0.4e6, 0.0) + np.where(t >= 0.1, 0.2e6, 0.0),
@@ -153,6 +154,68 @@ def test_a_failed_send_is_recorded_as_the_voltage_the_rig_kept(fmu_build, monkey
     log = read_log(tmp_path / "run.csv")
     assert np.array_equal(log.u_v[1:][sorted(FAILED)], u_sent[sorted(FAILED)])
     assert np.isnan(result["plant.u_v_sent"][0])  # nothing sent before row 1
+
+
+def test_two_failed_sends_in_a_row_abort_safely_naming_the_e2e_counter(fmu_build, monkeypatch: pytest.MonkeyPatch,
+                                                                         tmp_path: Path) -> None:
+    """The alive counter counts send requests (AUTOSAR E2E profile 2), so two failed ValveCommand sends in a
+    row make the next frame's counter step by 3, beyond the DBC's E2EMaxDeltaCounter 2: the rig would refuse
+    it. The run stops there, at once (lock-step: no wait for a period that never ends), naming that cause;
+    the rig ends in its safe state, and the CAN log holds the two failed frames as error frames only."""
+    opened = rig_slot_module.open_bus
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: FailingSends(opened(**config), {60, 61}))
+    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"),
+                         can_log=tmp_path / "can.blf")
+    with open_rig(options, STEP) as rig:
+        with pytest.raises(RunAborted) as caught:
+            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.2, SIGNALS)
+        emulator = rig.emulator
+        assert emulator is not None
+    reason = str(caught.value)
+    assert "2 ValveCommand sends failed in a row at t = 0.062000 s" in reason, reason
+    assert "E2E alive counter would step by 3, beyond the rig's E2EMaxDeltaCounter 2" in reason, reason
+    assert "is it in lock-step?" not in reason and len(caught.value.result.data) == 62  # rows 0..61: to step 61
+    # the master's safe commands: the first one's counter steps by 3 and the rig refuses it (and resynchronises
+    # on it, as the profile's receiver does); the next two are applied: valve at the safe voltage, not driven
+    assert emulator.counts.commands_invalid == 1 and emulator.counts.commands_valid == 60 + 2
+    assert emulator.trace.u_applied[-2:] == [U_ZERO, U_ZERO] and emulator.trace.u_applied[59] != U_ZERO
+    message = load_database().get_message_by_name("ValveCommand")
+    frames = [m for m in read_frames(tmp_path / "can.blf") if m.arbitration_id == message.frame_id
+              and (m.is_error_frame or not m.is_rx)]
+    enabled = [m for m in frames if decode_numbers(message, bytes(m.data))["Enable"]]
+    assert [i for i, m in enumerate(enabled) if m.is_error_frame] == [60, 61] and len(enabled) == 62
+    assert [decode_numbers(message, bytes(m.data))["Enable"] for m in frames[62:]] == [0, 0, 0]
+    assert not any(m.is_error_frame for m in frames[62:])
+
+
+class CorruptingSends(FailingSends):
+    """A bus that flips the CRC byte of the chosen enabled ValveCommands on the wire (they go out, and fail the
+    rig's E2E check)."""
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.arbitration_id == self.message.frame_id and decode_numbers(self.message, bytes(msg.data))["Enable"]:
+            self.enabled += 1
+            if self.enabled - 1 in self.fail:
+                msg = can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False,
+                                  data=bytes([msg.data[0] ^ 0xFF, *msg.data[1:]]), dlc=msg.dlc)
+        self.bus.send(msg, timeout)
+
+
+def test_a_command_the_lockstep_emulator_refuses_aborts_at_once_naming_it(fmu_build, monkeypatch: pytest.MonkeyPatch
+                                                                          ) -> None:
+    """The emulator ends one period per ValveCommand it gets; a refused one (here: its CRC corrupted on the
+    wire) ends on the command before. The master says so at once, not after a 30 s wait for a period end."""
+    opened = rig_slot_module.open_bus
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: CorruptingSends(opened(**config), {40}))
+    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"))
+    with open_rig(options, STEP) as rig:
+        with pytest.raises(RunAborted) as caught:
+            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.2, SIGNALS)
+        emulator = rig.emulator
+        assert emulator is not None and emulator.counts.commands_invalid == 1
+    assert ("the emulator ended the period of ValveCommand 40 (t = 0.040000 s) on the command with sequence 39: "
+            "it refused ValveCommand 40") in str(caught.value)
+    assert emulator.trace.u_applied[-1] == U_ZERO  # the safe state
 
 
 def excitation_check(metric: str, column: np.ndarray) -> CheckResult:
