@@ -114,7 +114,7 @@ METRICS: Final = MappingProxyType(
     }
 )
 
-_MAXIMA = {"max_value", "max_feedback_age", "max_loop_delay"}
+_MAXIMA = {"max_value", "max_feedback_age"}
 _COUNTERS = {"counter_increase", "overruns"}
 
 
@@ -248,6 +248,12 @@ def _metric_value(check: Check, result: np.ndarray, t_end: float) -> float:
         return metrics.saturation_time(t, y, check.lower, check.upper)
     if name in _MAXIMA:
         return float(np.max(y))
+    if name == "max_loop_delay":  # NaN until a feedback answered a run command (row 0, the link's start)
+        measured = y[~np.isnan(y)]
+        if not measured.size:
+            raise ValueError(f"no loop delay in the window [{check.t_start:g}, {t_end:g}] s: "
+                             "no rig feedback answered a command there")
+        return float(np.max(measured))
     if name == "min_value":
         return float(np.min(y))
     if name == "mean_value":

@@ -98,6 +98,21 @@ def test_saturation_time_and_hil_counters() -> None:
     assert evaluate_check(check(metric="max_feedback_age", max="5 ms"), data).value == pytest.approx(0.003)
 
 
+def test_max_loop_delay_skips_the_rows_before_the_first_feedback() -> None:
+    """A HIL result's row 0 is the link's start: no feedback answered a run command yet, its loop delay is NaN.
+    The longest loop delay is that of the rows that have one, without a t_start; none at all fails, saying so."""
+    t = times(0.01)
+    delay = np.where(t < 0.5e-3, math.nan, 1.2e-3 + 0.1e-3 * (np.abs(t - 0.006) < 1e-9))
+    outcome = evaluate_check(check(metric="max_loop_delay", max="5 ms"), result(0.01, plant__loop_delay=delay))
+    assert outcome.value == pytest.approx(1.3e-3) and outcome.passed
+    over = evaluate_check(check(metric="max_loop_delay", max="1.25 ms"), result(0.01, plant__loop_delay=delay))
+    assert over.value == pytest.approx(1.3e-3) and not over.passed
+    none = evaluate_check(check(metric="max_loop_delay", max="5 ms"),
+                          result(0.01, plant__loop_delay=np.full_like(t, math.nan)))
+    assert math.isnan(none.value) and not none.passed
+    assert none.message == "no loop delay in the window [0, 0.01] s: no rig feedback answered a command there"
+
+
 def test_a_missing_column_is_an_input_error() -> None:
     data = np.zeros(3, dtype=[(TIME, np.float64), ("plant.p_c", np.float64)])
     with pytest.raises(InputError, match=r"input\.p_ref"):
