@@ -306,7 +306,8 @@ def hil_main(argv: Sequence[str]) -> int:
     r.add_argument("--max-feedback-age", type=TIME, default=None,
                    help=TIME.help("data age bound", "max(10 periods, watchdog)"))
     r.add_argument("--max-loop-delay", type=TIME, default=None, help=TIME.help("loop delay bound", "5 periods"))
-    r.add_argument("--max-send-errors", type=COUNT, default=3, help="failed sends in a row (default 3)")
+    r.add_argument("--max-send-errors", type=COUNT, default=3, help="failed sends in a row (default 3; two failed ValveCommands in a row stop "
+                   "the run anyway: the rig's E2E check would refuse the next, its alive counter a step of 3)")
     args = p.parse_args(list(argv))
     values = start_values(args.set, (PLANT, CONTROLLER))
     plant = _emulated_plant(args, values)
