@@ -16,7 +16,9 @@ warning line each on stderr). The plot (default ``FIT.png``; none with ``--no-pl
 ``run`` and ``simulate`` take it) shows measured and fitted p_o and p_c with the residual. Bad
 input: one line on stderr (``smartbrake identify: ...``, as every verb's), exit code 2. So is a fit
 whose residual is not finite (the plant FMU did not follow the log): ``FIT.toml`` is not written, the
-fit is kept to look at as ``FIT.failed.toml`` (its first line says why) with its plot.
+fit is kept to look at as ``FIT.failed.toml`` (its first line says why) with its plot
+``FIT.failed.png``; an earlier fit's ``FIT.toml`` stays, and the line says it is an earlier
+fit's. A good fit removes an earlier failed fit's files: what is on disk is the last fit.
 
 A real-time log is fitted on its commands' real send times, each held to the next
 (:mod:`smartbrake.hil.identify_time`; one FMU run of a 13-s excitation log costs about
@@ -167,19 +169,29 @@ def identify_main(argv: list[str]) -> int:
     for name, reason in fit.unidentified.items():
         print(f"{PROG}: warning: {name} not identifiable: {reason}", file=sys.stderr)
     problem = not_finite(fit)
-    target = ns.output if problem is None else failed_path(ns.output)
-    target.parent.mkdir(parents=True, exist_ok=True)  # an OSError names the path (the dispatcher)
+    good = [ns.output] if ns.no_plots else [ns.output, ns.plot or ns.output.with_suffix(".png")]
+    failed = [failed_path(path) for path in good]
+    target = good if problem is None else failed
+    target[0].parent.mkdir(parents=True, exist_ok=True)  # an OSError names the path (the dispatcher)
     header = "" if problem is None else f"# NOT A FIT, kept to look at: {problem}\n"
-    target.write_text(header + fit_toml(fit), encoding="utf-8")
-    written = [target] if ns.no_plots else [target, plot_fit(fit, ns.plot or target.with_suffix(".png"))]
-    if problem is not None:
-        raise InputError(f"{ns.log}: {problem}; {ns.output} not written, the failed fit is in "
-                         f"{' and '.join(map(str, written))}")
+    target[0].write_text(header + fit_toml(fit), encoding="utf-8")
+    if not ns.no_plots:
+        plot_fit(fit, target[1])
+    if problem is not None:  # an earlier good fit stays, and the line says it is one
+        earlier = [path for path in good if path.exists()]
+        kept = (f" ({' and '.join(map(str, earlier))} there {'is' if len(earlier) == 1 else 'are'} an earlier "
+                "fit's)" if earlier else "")
+        raise InputError(f"{ns.log}: {problem}; {ns.output} not written{kept}, the failed fit is in "
+                         f"{' and '.join(map(str, target))}")
+    stale = [path for path in failed if path.exists()]  # an earlier failed fit's: this one replaces it
+    for path in stale:
+        path.unlink()
     whiteness = ", ".join(f"{s} p = {fit.ljung_box[s][1]:.2f}" for s in ("p_c", "p_o"))
     print("\n".join(summary(fit)))
-    print(f"wrote {' and '.join(map(str, written))}: residual RMS p_c {fit.rms['p_c'] / 1e3:.3g} kPa, "
+    print(f"wrote {' and '.join(map(str, target))}: residual RMS p_c {fit.rms['p_c'] / 1e3:.3g} kPa, "
           f"p_o {fit.rms['p_o'] / 1e3:.3g} kPa (noise {fit.noise['p_c'] / 1e3:.3g} kPa); "
-          f"Ljung-Box whiteness {whiteness}; {fit.fmu_runs} FMU runs")
+          f"Ljung-Box whiteness {whiteness}; {fit.fmu_runs} FMU runs"
+          + (f"; removed an earlier failed fit's {' and '.join(map(str, stale))}" if stale else ""))
     return 0
 
 

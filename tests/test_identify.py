@@ -349,3 +349,17 @@ def test_identify_cli_a_fit_whose_residual_is_not_finite_is_one_line_exit_2_and_
     assert "wrote" not in captured.out and not fit_file.exists()
     assert kept.read_text().startswith("# NOT A FIT, kept to look at: the fit's residual RMS is not finite")
     assert math.isnan(tomllib.loads(kept.read_text())["identify"]["residual_rms_p_c"]) and plot.stat().st_size > 10_000
+    # what is on disk stays true: a good fit removes the earlier failed one's files and says so ...
+    monkeypatch.setattr(identify_cli, "identify", identify)
+    assert main(["identify", str(log), "-o", str(fit_file)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].endswith(f"; removed an earlier failed fit's {kept} and {plot}")
+    assert not kept.exists() and not plot.exists()
+    good = fit_file.read_text()
+    assert "NOT A FIT" not in good and math.isfinite(tomllib.loads(good)["identify"]["residual_rms_p_c"])
+    # ... and a later failed fit leaves the good one as it was (nothing lost), saying it is an earlier fit's
+    monkeypatch.setattr(identify_cli, "identify", diverged)
+    assert main(["identify", str(log), "-o", str(fit_file)]) == 2
+    assert capsys.readouterr().err.splitlines()[-1].endswith(
+        f"; {fit_file} not written ({fit_file} and {tmp_path / 'fit.png'} there are an earlier fit's), the failed "
+        f"fit is in {kept} and {plot}")
+    assert fit_file.read_text() == good and kept.exists()
