@@ -144,6 +144,37 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    start failed the goal table's rows it meets. The floor is absolute (0.05 MPa RMS, against the
    60-145 kPa RMS of mode 1 with w2 0.15 MPa here): a residual below it is not judged.
 
+   *Why the cut is abrupt, and the floor absolute* (measured; none of these landed). Plant 17
+   (``rig_to_design.py --only 17 --mode2-only``, p_c peak to peak over 2-3 s, mode 1's 273.8 kPa):
+   the cut to measure mode 1's level comes at 1.888 s, when the cancelled residual, growing, is
+   already as large as mode 1's and about half a period off its phase; mode 1's loop then swings
+   once (+150 / -165 kPa at 2.0-2.1 s) and follows mode 1 from 2.25 s. The cut at once gives 314 kPa
+   (1.147 x). Fading the cancellation out instead, over ``guard_fade_out``, gives more: 339 kPa
+   over 0.05 s, 365 over 0.15 s, 371 over 0.5 s (the growing loop stays closed while it fades);
+   fading it out with the tracking filter predicting only (an open-loop sine, the loop through
+   the estimator's w2 cut) 354-359 over 0.1-0.5 s; holding that open-loop sine on at full gain
+   405 (its phasor is the inflated estimate); the cut 20-140 ticks later (another phase) 349-400;
+   setting the estimator's w2 states to 0 at the cut 313.5 (the estimator is not the swing: the
+   plant's own state, half a period off mode 1's trajectory, is). Only a cut before the growth
+   gets to about 1.0 x (at 1.588 s, the first rise; the rules that fire there, tried, broke the goal
+   table's rig-fit rows, whose searches jump more). A floor relative to the
+   estimated w2, :data:`LEVEL_FLOOR` times the lowest window mean of ``|q|`` at this operating
+   point (0.33: 0.05 MPa at 0.15 MPa, scaling down for a small w2 so a residual far above a small
+   mode 1's is judged, and up for a large one so a good search's jumps are not): plants 13, 16
+   and 17 unchanged, but the goal table's rig-fit reference step, where ``|q|`` is 108 kPa against
+   the true 150, measures mode 1 after a harmless growth 21 -> 43 kPa and settles in 1.85 s at
+   0.445 x (goal 1.0 s; 0.35 s, 0.289 x with the absolute floor). The factor that keeps that row
+   and still catches plant 17 (``|q|`` 137 kPa, trip at 59.5 kPa) is 0.395-0.435: too narrow, since
+   the cancellation moves ``|q|`` both ways (41-464 kPa on plant 13). Plant 16's fall-back (0.988
+   x; 0.716 before the monitor): the identification's first step, ``c = 0`` at 0.7-0.84 s, measures
+   mode 1 while its residual still builds up (44.7 kPa RMS; the monitor's own window at 1.29-1.74
+   s: 97.7), and the secant steps after it grow the level 44.7 -> 58 -> 89 -> 103 kPa, three rises
+   to above twice that low first level, and 103 is above mode 1's 97.7: by the rule it is worse than mode
+   1, but the search would have gone on to 0.716. Plant 13 with the paper's design (1.132 x over
+   5-6 s): mode 1 itself beats there (0.15-s windows 190-850 kPa peak to peak), mode 2's windows
+   swing 42-216 kPa RMS at the identification's final ``c``, never three rises in a row, so mode 1's
+   level is never measured; a comparison with one window of a beating mode 1 would trip at random.
+
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
    --adaptive`` at once; ``adapt_id_dwell = 0`` is the per-tick Newton step with the design's

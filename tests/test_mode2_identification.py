@@ -284,15 +284,15 @@ def _assert_ticks_as(r, c_ref: np.ndarray, u_ref: np.ndarray) -> None:
 
 def test_the_per_tick_path_falls_back_to_mode_1_too(fmu_dir: Path, plant_13) -> None:
     # the same plant with c by per-tick Newton steps alone (adapt_id_dwell = 0, the design's kappa):
-    # without the guard the residual grows to 1.8-2.7 x mode 1's (measured over 2-3 s); the level
-    # monitor sees it grow and falls back (measured at 1.89 s), after which mode 2 is mode 1 but
-    # for its estimator (measured 1.019 x in the last second)
+    # without the guard the residual grows (2.52 x mode 1's in the last second of 3 s); the level
+    # monitor sees it grow and falls back (at 1.888 s), after which mode 2 is mode 1 but for its
+    # estimator (measured 1.008 x)
     plant, mode1, controller, m2 = plant_13
     per_tick = {**controller, "adapt_id_dwell": 0.0}
     r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=mode1)
     r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0, controller=per_tick, record=GUARD_RECORD)
     off = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0, controller={**per_tick, "guard_fade_out": 0.0})
-    assert bench.residual(off) > 1.5 * bench.residual(r1)  # what the guard is for (measured 2.7 x)
+    assert bench.residual(off) > 1.5 * bench.residual(r1)  # what the guard is for
     assert bench.residual(r2) <= 1.03 * bench.residual(r1)
     fb = r2["controller.w2_fallback"]
     assert fb[-1] == GuardTrip.LEVEL and np.all(np.isin(fb, (GuardTrip.NONE, GuardTrip.LEVEL)))
@@ -309,7 +309,8 @@ def test_a_move_by_guard_rearm_re_arms_the_tripped_guard(fmu_dir: Path, plant_13
     # guard_rearm (0.1, relative) the guard re-arms on the next tick (w2_fallback 0), fades the
     # cancellation in over guard_fade_in (the guard's gain a straight line in time), and the level
     # monitor starts afresh at the new point; at 200 rpm, where the valve does not resonate, mode 2
-    # then cancels (measured 0.10 x mode 1 over the last second). A move by 5 % holds mode 1.
+    # then cancels (measured 0.152 x mode 1 over 3.5-4.5 s, 1 s after the re-arm, and falling).
+    # A move by 5 % holds mode 1.
     plant, mode1, controller, m2 = plant_13
     t_move = 2.5
     rpm = {"speed 400 -> 200 rpm": 200.0, "speed 400 -> 380 rpm": 380.0}.get(move, 400.0)
