@@ -174,6 +174,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    5-6 s): mode 1 itself beats there (0.15-s windows 190-850 kPa peak to peak), mode 2's windows
    swing 42-216 kPa RMS at the identification's final ``c``, never three rises in a row, so mode 1's
    level is never measured; a comparison with one window of a beating mode 1 would trip at random.
+   Nor does a residual that settles above mode 1's without growing trip it, whatever the floor:
+   plant 13 with its own design and w2 0.03 MPa (no noise, ``benchmarks/w2_cancellation.simulate``,
+   last 1 s of 3 s) settles at 1.109 x mode 1, its windows flat at 9-11 kPa RMS from 1.1 s on
+   (0.862 x at 0.05 MPa, 0.995 x with the trip at 0.15, 0.254 x at 0.3, with either floor).
 
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
