@@ -31,6 +31,7 @@ from smartbrake.errors import FMUError, fmi_status_name
 from smartbrake.master.fast_loop import LoopSlot
 from smartbrake.master.fmi2_library import FMI2_COSIMULATION, FMI2Library, library_path
 from smartbrake.master.fmu_check import CheckedFMU, check_fmu
+from smartbrake.master.fmu_log import Notices
 from smartbrake.master.slot import Capability, ParameterValue, Slot
 from smartbrake.tempdirs import TempFolder
 
@@ -81,6 +82,8 @@ class FMUSlot(Slot):
         self._label = f"{name} ({fmu.path.name})"
         self._input_starts = [float(fmu.variables[n].start or 0.0) for n in self.input_names]
         self.messages: deque[str] = deque(maxlen=200)
+        #: What the FMU logged at Warning or worse in this run, once per message (:mod:`.fmu_log`).
+        self.notices = Notices()
         self._last_error = ""
         self._library: FMI2Library | None = None
         self._unzip: TempFolder | None = None
@@ -107,6 +110,7 @@ class FMUSlot(Slot):
     def _log(self, env: object, instance: bytes, status: int, category: bytes, message: bytes) -> None:
         text = message.decode(errors="replace") if message else ""
         self.messages.append(f"[{fmi_status_name(status)}] {text}")
+        self.notices.add(status, text, self.now_ns)
         if status >= 2:  # Discard (a value outside its range: the call changed nothing), Error, Fatal
             self._last_error = text
 
@@ -134,6 +138,8 @@ class FMUSlot(Slot):
         initialize at ``start_ns``."""
         self._last_error = ""
         self.messages.clear()
+        self.notices.clear()
+        self.now_ns = start_ns
         md = self.fmu.model_description
         identifier = md.coSimulation.modelIdentifier
         self._in[:] = self._input_starts  # a restarted slot starts from the FMU's start values again
@@ -226,6 +232,7 @@ class FMUSlot(Slot):
             raise self._error("fmi2SetReal", status)
 
     def do_step(self, t_ns: int, step_ns: int) -> None:
+        self.now_ns = t_ns
         status = self._c_step(self._component, t_ns * 1e-9, step_ns * 1e-9, 1)
         if status > 1:
             raise self._error("fmi2DoStep", status, f" at t = {t_ns * 1e-9:.6f} s")
@@ -241,6 +248,7 @@ class FMUSlot(Slot):
     def _loop_slot(self) -> LoopSlot:
         lib = self._library
         assert lib is not None
+        self.now_ns = None  # the C loop steps without Python: the time of a message there is unknown
         return LoopSlot(self._component.value, lib.address("fmi2SetReal"), lib.address("fmi2GetReal"),
                         lib.address("fmi2DoStep"), self._n_in, ctypes.addressof(self._in_vr), self._in.ctypes.data,
                         self._n_out, ctypes.addressof(self._out_vr), self._out.ctypes.data, self._prev.ctypes.data)

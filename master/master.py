@@ -364,10 +364,14 @@ class Master:
         while ev < len(plan.events) and plan.events[ev][0] <= k:
             event = plan.events[ev][1]
             slot = self._slot(event.target)
-            if isinstance(event, FaultEvent):
-                slot.inject_fault(event.fault)
-            else:
-                slot.set_parameters(event.values)
+            slot.now_ns = plan.start_ns + k * self.step_ns
+            try:
+                if isinstance(event, FaultEvent):
+                    slot.inject_fault(event.fault)
+                else:
+                    slot.set_parameters(event.values)
+            finally:
+                slot.now_ns = None  # the C loop steps on: it does not say when
             ev += 1
         return ev
 

@@ -90,6 +90,9 @@ class Slot(abc.ABC):
         self.input_units: dict[str, str] = {n: input_units[n] for n in self.input_names}
         self.output_units: dict[str, str] = {n: output_units[n] for n in self.output_names}
         self._running = False
+        #: The simulated time [ns] the slot is at where the master knows it (its start, a step of the
+        #: Python loop, an event); None in the C step loop. What the slot reports is stamped with it.
+        self.now_ns: int | None = None
 
     # ------------------------------------------------------------------ lifecycle
     @property

@@ -160,6 +160,7 @@ def summary(outcome: Outcome) -> dict[str, Any]:
         "design": outcome.design,
         "rig_health": outcome.rig_health,
         "timing": outcome.timing_summary(),
+        "fmu_log": outcome.fmu_log,
     })
 
 
@@ -202,6 +203,8 @@ def _scenario_html(outcome: Outcome, files: Sequence[str], plots: Sequence[str])
         f"run in {outcome.elapsed:.2f} s. Scenario file: <code>{e(str(outcome.source or ''))}</code>.</p>",
         f"<p>Timing: <b>{e(outcome.timing_text())}</b>.</p>",
         f'<p class="error">Error: {e(outcome.error)}</p>' if outcome.error else "",
+        ("<h2>FMU log</h2><p>What the FMUs logged at Warning or worse, once per message:</p><ul>"
+         + "".join(f"<li><code>{e(line)}</code></li>" for line in outcome.fmu_log) + "</ul>") if outcome.fmu_log else "",
         "<h2>Checks</h2>" if outcome.checks else "",
         ("<p>The number of a check marks its window on the plots.</p>"
          "<table><tr><th>#</th><th>check</th><th>metric</th><th>signal</th><th>window</th><th>value</th>"

@@ -153,6 +153,8 @@ class Outcome:
     started_at: float = 0.0
     #: Wall-clock seconds each check's evaluation took (in the order of ``checks``).
     check_seconds: list[float] = field(default_factory=list)
+    #: What the FMUs logged at Warning or worse, one line per distinct message (:mod:`smartbrake.master.fmu_log`).
+    fmu_log: list[str] = field(default_factory=list)
 
     @property
     def verdict(self) -> Verdict:
@@ -479,19 +481,23 @@ class Runner:
         step = scenario.communication_step
         duration = scenario.steps() * step
         events = _events(scenario)
-        with self._progress(scenario) as progress:
-            if not on_rig:
-                master = closed_loop(self._slot("plant", plant_file.path), controller, step)
-                result = master.run(duration, _signals(scenario, overrides.inputs), {"plant": plant_parameters, "controller": start_values},
-                                    events, progress=progress, stream=stream)
-            else:
-                if any(isinstance(e, SetParameter) and e.target == "plant" for e in scenario.events):
-                    raise InputError("set_parameter events on the plant cannot run on a rig (the rig slot takes faults only)")
-                from . import rig_run  # python-can and what it imports, for a rig run only
+        fmu_slots = [controller] if on_rig else [controller, self._slot("plant", plant_file.path)]
+        try:
+            with self._progress(scenario) as progress:
+                if not on_rig:
+                    master = closed_loop(fmu_slots[1], controller, step)
+                    result = master.run(duration, _signals(scenario, overrides.inputs), {"plant": plant_parameters, "controller": start_values},
+                                        events, progress=progress, stream=stream)
+                else:
+                    if any(isinstance(e, SetParameter) and e.target == "plant" for e in scenario.events):
+                        raise InputError("set_parameter events on the plant cannot run on a rig (the rig slot takes faults only)")
+                    from . import rig_run  # python-can and what it imports, for a rig run only
 
-                options = rig_run.rig_options(plant, plant_file.path, plant_parameters, can_log, self._rig_lockstep(plant))
-                result = rig_run.run_on_rig(options, controller, step, duration, _signals(scenario, overrides.inputs),
-                                            start_values, events, progress, stream, outcome)
+                    options = rig_run.rig_options(plant, plant_file.path, plant_parameters, can_log, self._rig_lockstep(plant))
+                    result = rig_run.run_on_rig(options, controller, step, duration, _signals(scenario, overrides.inputs),
+                                                start_values, events, progress, stream, outcome)
+        finally:  # what the FMUs logged at Warning or worse, also in a run that failed
+            outcome.fmu_log = [line for slot in fmu_slots for line in slot.notices.lines(slot.name)]
         outcome.result = result
 
     def _controller_design(self, scenario: Scenario, overrides: Mapping[str, Any]

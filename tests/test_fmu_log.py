@@ -1,0 +1,82 @@
+"""What the FMUs log at Warning or worse reaches ``smartbrake run``'s console and report, once per
+message, with its count; the truth is the controller's own fall-back line (``model.c``'s text for
+a bound trip) on a run made to trip it, and, for the bookkeeping, messages given by hand."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from smartbrake.cli import main
+from smartbrake.master.fmu_log import LIMIT, Notices
+
+#: Mode 2 per tick (no identification) with a bound on the correction c it reaches at once: the guard's
+#: bound trip falls back to mode 1 and the controller FMU logs one warning per trip (0.7 MPa, then 0.5 MPa).
+SCENARIO = """
+name = "fmu-warning"
+description = "mode 2 with a bound on c that it reaches at once: the guard falls back to mode 1, and says so"
+duration = "3 s"
+communication_step = "1 ms"
+
+[plant]
+kind = "fmu"
+
+[plant.parameters]
+w2_amplitude = "0.15 MPa"
+
+[controller]
+mode = 2
+
+[controller.parameters]
+adapt_c_max = 0.001
+adapt_id_dwell = 0
+
+[inputs.p_ref]
+kind = "steps"
+initial = "0.7 MPa"
+steps = [["1 s", "0.5 MPa"]]
+
+[inputs.shaft_speed]
+kind = "constant"
+value = "200 rpm"
+
+[[checks]]
+name = "p_c below 1 MPa"
+metric = "max_value"
+signal = "p_c"
+max = "1 MPa"
+"""
+TRIP = ("controller: Warning: mode 2 fell back to mode 1 at 20.944 rad/s, {} MPa: the correction c reached its "
+        "bound adapt_c_max; mode 1 holds until the w2 frequency or the reference moves by guard_rearm")
+
+
+def test_the_controllers_fall_back_warning_is_in_the_runs_console_and_report(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "warn.toml"
+    path.write_text(SCENARIO)
+    assert main(["run", str(path), "-o", str(tmp_path / "out"), "--no-plots"]) == 0
+    expected = [TRIP.format("0.7"), TRIP.format("0.5")]  # the C loop steps without Python: no time known
+    shown = [line.strip() for line in capsys.readouterr().out.splitlines() if line.strip().startswith("fmu: ")]
+    assert shown == [f"fmu: {line}" for line in expected]
+    folder = tmp_path / "out" / "fmu-warning"
+    assert json.loads((folder / "summary.json").read_text())["fmu_log"] == expected
+    report = (folder / "report.html").read_text()
+    assert "<h2>FMU log</h2>" in report and all(line in report for line in expected)
+
+
+def test_a_message_is_kept_once_with_its_count_and_first_time_and_the_rest_are_counted() -> None:
+    notices = Notices()
+    notices.add(0, "debug logging", 0)  # OK: not kept
+    for k in range(3):
+        notices.add(1, "the same warning", 1_500_000 + k * 1_000_000)
+    notices.add(2, "a value out of range", None)
+    assert notices.lines("plant") == ["plant: Warning at t = 0.0015 s: the same warning (3 times)",
+                                      "plant: Discard: a value out of range"]
+    for k in range(LIMIT + 5):
+        notices.add(1, f"warning {k}", None)
+    lines = notices.lines("plant")
+    assert len(lines) == LIMIT + 1 and lines[-1] == "plant: 7 more messages at Warning or worse, not shown"
+    notices.clear()
+    assert notices.lines("plant") == []
