@@ -3,7 +3,7 @@ the 8 corners, saturation, and the figures.
 
 Usage::
 
-    .venv/bin/python benchmarks/w2_cancellation.py [--fmu-dir build/fmu] [--out out/w2_cancellation]
+    .venv/bin/python benchmarks/w2_cancellation.py [--fmu-dir DIR] [--out out/w2_cancellation]
                                                   [--no-figures] [--grid] [--adaptive]
 
 ``--adaptive`` prints only the table of the adaptive canceller's goals (online
@@ -30,6 +30,7 @@ import numpy as np
 
 from smartbrake.controller.cancellation import SCHED_N, LoopPlant, cancelling_input_range, design_mode2
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
+from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.controller_defaults import design_parameters, rig_fit_loop_plant, rig_fit_mode2_design
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_V_MAX, U_ZERO
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, closed_loop, plant_fmu_slot
@@ -570,14 +571,33 @@ def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point."""
+def options(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line; ``fmu_dir`` defaults to the FMU cache's folder for the current sources (built
+    now if missing), which ``make fmus`` and the tests use: a C change is measured without a rebuild."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"))
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="a folder with HydraulicBrake.fmu and BrakeController.fmu (default: the FMU cache's, "
+                        "built from the current sources if missing)")
     p.add_argument("--out", type=Path, default=Path("out/w2_cancellation"))
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--adaptive", action="store_true", help="only the adaptive canceller's goals")
     args = p.parse_args(argv)
+    if args.fmu_dir is None:
+        args.fmu_dir = current_fmu_dir()
+    return args
+
+
+def current_fmu_dir() -> Path:
+    """The FMU cache's folder of HydraulicBrake.fmu and BrakeController.fmu for the current sources
+    (built now if missing): what ``make fmus`` and the tests use."""
+    plant, controller = fmu_cache.fmu(fmu_cache.PLANT), fmu_cache.fmu(fmu_cache.CONTROLLER)
+    assert plant.parent == controller.parent  # one cache entry per source key
+    return controller.parent
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    args = options(argv)
     t0 = time.time()
     if args.adaptive:
         adaptive_table(args.fmu_dir)

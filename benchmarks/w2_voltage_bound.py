@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir build/fmu] [--pressures 0.4 0.5 0.6 0.7]
+    .venv/bin/python benchmarks/w2_voltage_bound.py [--fmu-dir DIR] [--pressures 0.4 0.5 0.6 0.7]
 
 For every row of ``w2_cancellation.py --adaptive`` (the nominal plant, the 8 corners of
 k_pc, k_po, k_dc +-30 %, the rig-fit plant; 200 and 400 rpm) it prints the smallest residual
@@ -60,6 +60,7 @@ from w2_cancellation import (
     WINDOW,
     Case,
     adaptive_cases,
+    current_fmu_dir,
     mean_pressure,
     residual,
     simulate,
@@ -552,12 +553,15 @@ def restated(rows: list[AtPressure]) -> str:
 
 def parse(argv: list[str] | None) -> tuple[Path, tuple[float, ...]]:
     p = Parser(prog="w2_voltage_bound.py", description=__doc__.splitlines()[0])
-    p.add_argument("--fmu-dir", type=Path, default=Path("build/fmu"), help="the FMUs' folder (default build/fmu)")
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="the FMUs' folder (default: the FMU cache's, built from the current sources if missing)")
     pressure = Quantity(units.PRESSURE, positive=True)
     p.add_argument("--pressures", type=pressure, nargs="+", default=[x * MPA for x in PRESSURES], metavar="P",
                    help=pressure.help("the k_dc x 0.7 corners' operating pressures",
                                       " ".join(f"{x:g} MPa" for x in PRESSURES)))
     a = p.parse_args(argv)
+    if a.fmu_dir is None:
+        a.fmu_dir = current_fmu_dir()
     missing = [name for name in ("HydraulicBrake.fmu", "BrakeController.fmu") if not (a.fmu_dir / name).is_file()]
     if missing:
         raise InputError(f"no {' or '.join(missing)} in {a.fmu_dir} (build them with `make fmus`)")
