@@ -185,10 +185,13 @@ def noise_level(y: np.ndarray) -> float:
 
 
 def ljung_box(r: np.ndarray, lags: int = LJUNG_BOX_LAGS) -> tuple[float, float]:
-    """Ljung-Box statistic Q and its p-value (chi-squared, ``lags`` degrees of freedom)."""
+    """Ljung-Box statistic Q and its p-value (chi-squared, ``lags`` degrees of freedom); both NaN for a
+    residual that is constant (a noise-free log the model fits exactly): it has no autocorrelation to test."""
     r = r - r.mean()
     n = len(r)
     denom = float(r @ r)
+    if denom == 0.0:
+        return math.nan, math.nan
     acf = np.array([float(r[k:] @ r[:-k]) / denom for k in range(1, lags + 1)])
     q = n * (n + 2) * float(np.sum(acf**2 / (n - np.arange(1, lags + 1))))
     return q, float(chi2.sf(q, lags))

@@ -28,7 +28,7 @@ from smartbrake.hil.emulator import DEFAULT_NOISE
 from smartbrake.hil.emulator_control import PeriodEndCodec
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil import identify_cli
-from smartbrake.hil.identify import Fit, PlantModel, identify, w2_fmu_parameters
+from smartbrake.hil.identify import Fit, PlantModel, identify, ljung_box, w2_fmu_parameters
 from smartbrake.hil.identify_log import PlantLog, read_log
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.messages import RigFeedback, RigMessage, RigSetpoint, ValveCommand
@@ -363,3 +363,17 @@ def test_identify_cli_a_fit_whose_residual_is_not_finite_is_one_line_exit_2_and_
         f"; {fit_file} not written ({fit_file} and {tmp_path / 'fit.png'} there are an earlier fit's), the failed "
         f"fit is in {kept} and {plot}")
     assert fit_file.read_text() == good and kept.exists()
+
+
+def test_the_whiteness_test_of_a_residual_that_is_exactly_zero_is_nan_not_a_crash() -> None:
+    """A noise-free lock-step log of the plant FMU is fitted exactly (``smartbrake hil --lockstep`` then
+    ``identify``): the residual is all zeros, and the Ljung-Box test divided by its zero variance (a
+    traceback). It has nothing to test: NaN. A residual with a lag-1 correlation still gives the statistic."""
+    q, p = ljung_box(np.zeros(200))
+    assert math.isnan(q) and math.isnan(p)
+    r = np.tile([1.0, -1.0], 100)  # autocorrelation -1, 1, -1, ... at lags 1, 2, ...: Q by hand
+    lags = 10
+    q, p = ljung_box(r, lags)
+    n = len(r)
+    acf = [sum(r[k:] * r[:-k]) / sum(r * r) for k in range(1, lags + 1)]
+    assert q == pytest.approx(n * (n + 2) * sum(a * a / (n - k) for k, a in enumerate(acf, 1))) and p < 1e-10
