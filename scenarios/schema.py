@@ -337,7 +337,9 @@ class SetParameter(Strict):
     def _known_name(cls, name: str, info: ValidationInfo) -> str:
         target = info.data.get("target")
         if target is not None and name not in _parameter_table(target):
-            known = ", ".join(_parameter_table(target))
+            # an array once, as NAME[...] (its elements listed one by one made a line of 40 kB)
+            known = ", ".join(dict.fromkeys(n.partition("[")[0] + ("[...]" if "[" in n else "")
+                                            for n in _parameter_table(target)))
             raise ValueError(f"{target} has no parameter {name!r}; known: {known}")
         return name
 

@@ -153,6 +153,18 @@ def test_one_bad_thing_gives_one_problem_at_its_key_and_line(tmp_path: Path, cas
     assert str(problem).startswith(f"{path}:{line}: ")
 
 
+def test_an_unknown_event_parameter_lists_each_array_once(tmp_path: Path) -> None:
+    """The known names of a bad set_parameter event: an array once as NAME[...], not its 1300 elements
+    (a one-line error of 40 kB)."""
+    path = tmp_path / "bad.toml"
+    path.write_text(BASE + '[[events]]\naction = "set_parameter"\nat = 1\ntarget = "controller"\n'
+                    'name = "mode"\nvalue = 2\n', encoding="utf-8")
+    (problem,) = validate(path)
+    text = str(problem)
+    assert "controller has no parameter 'mode'; known: design_speed, " in text and len(text) < 2000
+    assert "sched_omega[...]" in text and "sched_omega[2]" not in text and text.count("Phi[...]") == 1
+
+
 def test_every_problem_is_reported_not_only_the_first(tmp_path: Path) -> None:
     text = change('duration = "5 s"', 'duration = "5 V"').replace("mode = 1", "mode = 7").replace('"400 rpm"', '"1 Hz"')
     path = tmp_path / "many.toml"
