@@ -36,7 +36,7 @@ def _text(page: Path) -> str:
 
 
 def test_the_site_has_a_tutorial_a_howto_per_use_and_the_references(site: Path) -> None:
-    for page in ("index", "tutorial", "howto/import-fmus", "howto/scenario", "howto/hil", "howto/sweep",
+    for page in ("index", "tutorial", "howto/import-fmus", "howto/scenario", "howto/hil", "howto/sweep", "howto/identify",
                  "reference/scenario", "reference/cli", "reference/api", "architecture"):
         assert (site / f"{page}.html").is_file(), page
 
