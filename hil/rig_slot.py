@@ -43,11 +43,17 @@ Fail safe (every mode, every entry point)
 ``do_step`` raises, and the master then stops every slot (``stop``: the safe state),
 when the data age exceeds ``max_feedback_age``, a loop delay exceeds ``max_loop_delay``
 (defaults: :meth:`~smartbrake.hil.realtime.OverrunPolicy.bounds`, from the period and the
-rig's watchdog; never off), ``max_send_errors`` sends in a row failed, so many ValveCommand
-sends failed in a row that the rig would refuse the next one, or the rig reports SAFE by
-itself (its watchdog tripped: the trip latches until re-enabled). The E2E alive counter
-counts send requests, as AUTOSAR E2E profile 2's, so a failed send is a gap in it, which the
-rig tolerates up to the DBC's ``E2EMaxDeltaCounter`` (2: one failed send); in lock-step a
+rig's watchdog; never off), ``max_send_errors`` sends in a row failed, so many sends of one
+of the master's frames (:data:`MASTER_MESSAGES`) failed in a row that the rig would refuse
+the next one, or the rig reports SAFE by itself (its watchdog tripped: the trip latches until
+re-enabled). Every frame the master sends carries an E2E alive counter that counts send
+requests, as AUTOSAR E2E profile 2's, so a failed send is a gap in it, which the rig
+tolerates up to the DBC's ``E2EMaxDeltaCounter`` (2 for each: one failed send). Two failed
+sends in a row of the same frame therefore end the run at once, whichever it is: the
+ValveCommand (the valve's drive; the rig's 10 ms command watchdog comes later), the
+RigSetpoint (the servo's shaft speed: the rig would keep an old one) or the MasterHeartbeat
+(the master's liveness: the rig would see no valid one). Each frame's rig-side timeout is
+several of its cycle times (FaultTimeout), so that counter gap comes first. In lock-step a
 command the emulator refused ends its period on the command before, which aborts at once.
 
 Outputs are ``p_c, p_o, brake_torque, w2`` (the plant contract; ``w2`` is NaN: a rig
@@ -134,6 +140,8 @@ UNITS: dict[str, str] = {
 }
 #: What the rig sends.
 RIG_MESSAGES: tuple[str, ...] = ("RigFeedback", "RigStatus", "RigHeartbeat")
+#: What the master sends, each with an E2E alive counter the rig checks.
+MASTER_MESSAGES: tuple[str, ...] = ("ValveCommand", "RigSetpoint", "MasterHeartbeat")
 
 _O = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 # indices of the outputs written per frame or per period (no dict lookup there)
@@ -234,7 +242,8 @@ class RigSlot(Slot):
         self.stale_steps = 0  # steps that ended without new usable feedback
         self.safe_commands_sent = 0
         self._send_errors_in_row = 0
-        self._commands_failed_in_row = 0  # ValveCommands: each failed send is a gap in its E2E alive counter
+        # frame id -> failed sends in a row of that master frame (each is a gap in its E2E alive counter)
+        self._failed_in_row = {self.codec.frame_id(name): 0 for name in MASTER_MESSAGES}
         self._last_send_error = ""
         self.rig_dead = False
         self.states_seen: set[str] = set()
@@ -289,12 +298,16 @@ class RigSlot(Slot):
             self.send_errors += 1
             self._send_errors_in_row += 1
             self._last_send_error = error_text(exc, 120)
+            if msg.arbitration_id in self._failed_in_row:
+                self._failed_in_row[msg.arbitration_id] += 1
             if self._log is not None:
                 self._log.log(can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
                                           is_extended_id=msg.is_extended_id, is_error_frame=True, is_rx=False,
                                           data=msg.data, dlc=msg.dlc))
             return False
         self._send_errors_in_row = 0
+        if msg.arbitration_id in self._failed_in_row:
+            self._failed_in_row[msg.arbitration_id] = 0
         if self._log is not None:
             self._log.log(msg)
         return True
@@ -309,7 +322,6 @@ class RigSlot(Slot):
         self._tx_step[seq] = step
         ok = self._send(frame, mono)
         self.commands_sent += 1
-        self._commands_failed_in_row = 0 if ok else self._commands_failed_in_row + 1
         return ok
 
     def _uptime(self) -> float:
@@ -535,12 +547,14 @@ class RigSlot(Slot):
         if self._send_errors_in_row >= self.policy.max_send_errors:
             raise BusError(f"{self._send_errors_in_row} sends to the rig failed in a row at t = {t:.6f} s "
                            f"({describe(self.bus_config)}: {self._last_send_error})")
-        gap, bound = self._commands_failed_in_row + 1, self.codec.e2e_config("ValveCommand").max_delta_counter
-        if gap > bound:  # the rig's E2E check would refuse the next command: stop before sending one it cannot use
-            raise BusError(f"{self._commands_failed_in_row} ValveCommand sends failed in a row at t = {t:.6f} s "
-                           f"({describe(self.bus_config)}: {self._last_send_error}): the next one's E2E alive counter "
-                           f"would step by {gap}, beyond the rig's E2EMaxDeltaCounter {bound}, and the rig would "
-                           "refuse it as a wrong sequence")
+        for name in MASTER_MESSAGES:
+            failed = self._failed_in_row[self.codec.frame_id(name)]
+            gap, bound = failed + 1, self.codec.e2e_config(name).max_delta_counter
+            if gap > bound:  # the rig's E2E check would refuse the next one: stop before sending one it cannot use
+                raise BusError(f"{failed} {name} sends failed in a row at t = {t:.6f} s "
+                               f"({describe(self.bus_config)}: {self._last_send_error}): the next one's E2E alive "
+                               f"counter would step by {gap}, beyond the rig's E2EMaxDeltaCounter {bound}, and the "
+                               "rig would refuse it as a wrong sequence")
         if self._late:
             raise FeedbackAgeError(f"late rig feedback at t = {t:.6f} s: loop delay {self._late * 1e3:.1f} ms "
                                    f"(limit {self._delay_limit * 1e3:g} ms)",

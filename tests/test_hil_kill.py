@@ -116,9 +116,10 @@ def test_kill_9_of_the_rig_the_master_aborts_into_the_safe_state(fmus, tmp_path:
     assert master.returncode == 2, err
     lines = err.strip().splitlines()
     assert "Traceback" not in err and lines[-1].startswith("smartbrake hil: run aborted")
-    # The dead rig is noticed by whichever comes first: its data going stale, the sends failing, or
-    # (socketcand) the connection reset on receive.
-    assert any(reason in lines[-1] for reason in ("ms old", "sends to the rig failed",
+    # The dead rig is noticed by whichever comes first: its data going stale, the sends failing (so
+    # many in all, or two of one frame, whose E2E counter the rig would then refuse), or (socketcand)
+    # the connection reset on receive.
+    assert any(reason in lines[-1] for reason in ("ms old", "sends to the rig failed", "sends failed in a row",
                                                    "receiving from the rig failed")), lines[-1]
     health = json.loads((tmp_path / "health.json").read_text())
     assert health["verdict"] == "aborted" and health["rows"] >= 500

@@ -90,16 +90,18 @@ def test_a_wall_clock_step_moves_neither_the_blf_nor_the_csv(monkeypatch: pytest
 
 
 class FailingSends:
-    """A bus whose send of the chosen enabled ValveCommands (the k-th sent, k in ``fail``) raises,
-    as a bus that has lost its link does; everything else is the real bus's."""
+    """A bus whose send of the chosen frames of message ``name`` (the k-th sent, k in ``fail``; of a
+    ValveCommand only the enabled ones are counted) raises, as a bus that has lost its link does;
+    everything else is the real bus's."""
 
-    def __init__(self, bus: can.BusABC, fail: set[int]) -> None:
+    def __init__(self, bus: can.BusABC, fail: set[int], name: str = "ValveCommand") -> None:
         self.bus, self.fail = bus, fail
-        self.message = load_database().get_message_by_name("ValveCommand")
+        self.message = load_database().get_message_by_name(name)
         self.enabled = 0
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if msg.arbitration_id == self.message.frame_id and decode_numbers(self.message, bytes(msg.data))["Enable"]:
+        if msg.arbitration_id == self.message.frame_id and \
+                decode_numbers(self.message, bytes(msg.data)).get("Enable", 1):
             self.enabled += 1
             if self.enabled - 1 in self.fail:
                 raise can.CanOperationError("injected: the frame did not go out")
@@ -186,6 +188,51 @@ def test_two_failed_sends_in_a_row_abort_safely_naming_the_e2e_counter(fmu_build
     assert [i for i, m in enumerate(enabled) if m.is_error_frame] == [60, 61] and len(enabled) == 62
     assert [decode_numbers(message, bytes(m.data))["Enable"] for m in frames[62:]] == [0, 0, 0]
     assert not any(m.is_error_frame for m in frames[62:])
+
+
+@pytest.mark.parametrize(("name", "fail", "steps"), [
+    # RigSetpoint (the servo's shaft speed) every 10 ms, steps 0, 10, ...: the 4th and 5th, at steps 30 and 40
+    ("RigSetpoint", {3, 4}, (30, 40)),
+    # MasterHeartbeat (the master's liveness) every 100 ms, the first (READY) at the start: at steps 100 and 200
+    ("MasterHeartbeat", {2, 3}, (100, 200)),
+])
+def test_two_failed_sends_in_a_row_of_any_master_frame_abort_safely(fmu_build, monkeypatch: pytest.MonkeyPatch,
+                                                                    tmp_path: Path, name: str, fail: set[int],
+                                                                    steps: tuple[int, int]) -> None:
+    """Every frame the master sends has an E2E alive counter that the rig checks with E2EMaxDeltaCounter 2 (the
+    DBC's default, none of them sets its own); two failed sends in a row of the same frame would make its next
+    counter step by 3, and the rig would refuse it (keep an old shaft speed, or see the master dead). The run ends at the second failure, in the safe
+    state, naming the frame; the log holds the failed frames as error frames, and no frame of that message after
+    them (none the rig would refuse)."""
+    database = load_database()
+    message = database.get_message_by_name(name)
+    assert "E2EMaxDeltaCounter" not in message.dbc.attributes  # the default, 2, holds (as the reason says)
+    opened = rig_slot_module.open_bus
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: FailingSends(opened(**config), fail, name))
+    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"),
+                         can_log=tmp_path / "can.blf")
+    with open_rig(options, STEP) as rig:
+        with pytest.raises(RunAborted) as caught:
+            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.25, SIGNALS)
+        emulator = rig.emulator
+        assert emulator is not None
+    reason = str(caught.value)
+    assert f"2 {name} sends failed in a row at t = {(steps[1] + 1) * STEP:.6f} s" in reason, reason
+    assert "E2E alive counter would step by 3, beyond the rig's E2EMaxDeltaCounter 2" in reason, reason
+    assert len(caught.value.result.data) == steps[1] + 1  # rows 0..steps[1]: stopped at the second failure
+    assert emulator.counts.commands_invalid == 0 and emulator.trace.u_applied[-1] == U_ZERO  # the safe state
+    assert emulator.trace.u_applied[steps[1] - 1] != U_ZERO  # driven until then
+    frames = [m for m in read_frames(tmp_path / "can.blf") if m.arbitration_id == message.frame_id
+              and (m.is_error_frame or not m.is_rx)]
+    failed = [i for i, m in enumerate(frames) if m.is_error_frame]
+    assert failed == sorted(fail), failed
+    counters = [decode_numbers(message, bytes(m.data))["AliveCounter"] for m in frames]
+    assert np.all(np.diff(counters) % 16 == 1)  # the counter counts send requests: the failed ones made the gap
+    # after the failures only the stop's SAFE heartbeat (the valve is made safe by the ValveCommands)
+    after = [decode_numbers(message, bytes(m.data)).get("NodeState") for m in frames[failed[-1] + 1:]]
+    assert after == ([] if name == "RigSetpoint" else [3]), after
+    assert not [m for m in read_frames(tmp_path / "can.blf") if m.is_error_frame and m.arbitration_id !=
+                message.frame_id]
 
 
 class CorruptingSends(FailingSends):
