@@ -43,7 +43,8 @@ from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.stop_signals import interrupted
-from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, HIL_CONTROLLER_INPUTS, closed_loop
+from smartbrake.master.closed_loop import (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, HIL_CONTROLLER_INPUTS,
+                                           MODE2_GUARD_OUTPUTS, closed_loop)
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import AnyEvent, Event, FaultEvent
@@ -343,7 +344,7 @@ class Runner:
         self._files: dict[Path, FmuFile] = {}
         self._checked: dict[tuple[str, Path], CheckedFMU] = {}
         self.keep_loaded = keep_loaded
-        self._kept: dict[tuple[str, Path, bool], FMUSlot] = {}
+        self._kept: dict[tuple[str, Path, bool, bool], FMUSlot] = {}
         self._designs: dict[tuple[Any, ...], tuple[str, dict[str, Any], dict[str, float], Design]] = {}
 
     def fmu(self, identifier: str) -> FmuFile:
@@ -359,21 +360,24 @@ class Runner:
             self._files[path] = FmuFile.of(path)
         return self._files[path]
 
-    def _slot(self, kind: str, path: Path, *, rig: bool = False) -> FMUSlot:
+    def _slot(self, kind: str, path: Path, *, rig: bool = False, mode2: bool = False) -> FMUSlot:
         """The FMU slot for ``path``; the FMU is checked (its model description read) once.
 
-        A fresh slot per run, or with ``keep_loaded`` the one slot of ``(kind, path)``, whose
-        instance is reset at its next start (with the FMU's start values for its inputs).
-        A controller for a rig also takes the rig's ``feedback_age``.
+        A fresh slot per run, or with ``keep_loaded`` the one slot of ``(kind, path, rig, mode2)``,
+        whose instance is reset at its next start (with the FMU's start values for its inputs).
+        A controller for a rig also takes the rig's ``feedback_age``; one in mode 2 also records
+        its guard (:data:`~smartbrake.master.closed_loop.MODE2_GUARD_OUTPUTS`, those the FMU has).
         """
-        key = (kind, path, rig)
+        key = (kind, path, rig, mode2)
         if key in self._kept:
             return self._kept[key]
         if (kind, path) not in self._checked:
             self._checked[(kind, path)] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
+        checked = self._checked[(kind, path)]
+        guard = tuple(n for n in MODE2_GUARD_OUTPUTS if n in checked.variables) if mode2 else ()
         inputs, outputs = ((PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else
-                           (HIL_CONTROLLER_INPUTS if rig else CONTROLLER_INPUTS, CONTROLLER_OUTPUTS))
-        slot = FMUSlot(self._checked[(kind, path)], kind, inputs, outputs, keep_loaded=self.keep_loaded)
+                           (HIL_CONTROLLER_INPUTS if rig else CONTROLLER_INPUTS, (*CONTROLLER_OUTPUTS, *guard)))
+        slot = FMUSlot(checked, kind, inputs, outputs, keep_loaded=self.keep_loaded)
         if self.keep_loaded:
             self._kept[key] = slot
         return slot
@@ -475,7 +479,7 @@ class Runner:
         if not (isinstance(plant, RigPlant) and plant.bus is not None):
             outcome.fmus["plant"] = plant_file
 
-        controller = self._slot("controller", controller_file.path, rig=on_rig)
+        controller = self._slot("controller", controller_file.path, rig=on_rig, mode2=controller_parameters["mode"] == 2)
         start_values = {**design_values, **mode2_parameters,
                         **controller_parameters}
         step = scenario.communication_step

@@ -7,9 +7,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from smartbrake.cli import main
+from smartbrake.controller.cancellation import GuardTrip
+from smartbrake.controller.reference_mode2 import Mode2Reference
+from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.master.fmu_log import LIMIT, Notices
 
 #: Mode 2 per tick (no identification) with a bound on the correction c it reaches at once: the guard's
@@ -64,6 +68,34 @@ def test_the_controllers_fall_back_warning_is_in_the_runs_console_and_report(
     assert json.loads((folder / "summary.json").read_text())["fmu_log"] == expected
     report = (folder / "report.html").read_text()
     assert "<h2>FMU log</h2>" in report and all(line in report for line in expected)
+
+
+def test_a_mode_2_runs_csv_records_when_and_why_the_guard_fell_back(tmp_path: Path) -> None:
+    """The guard's outputs are columns of a mode-2 run's timeseries.csv, with units; truth: the Python
+    reference of mode 2 (the scenario's settings on the FMU's built-in design) ticked through the CSV's own
+    inputs trips where the column says, for the reason it says (row k holds the outputs of tick k - 1)."""
+    path = tmp_path / "warn.toml"
+    path.write_text(SCENARIO)
+    assert main(["run", str(path), "-o", str(tmp_path / "out"), "--no-plots"]) == 0
+    csv = tmp_path / "out" / "fmu-warning" / "timeseries.csv"
+    header = csv.read_text().partition("\n")[0].split(",")
+    for column in ("controller.w2_fallback [1]", "controller.w2_level [Pa]", "controller.w2_level_mode1 [Pa]"):
+        assert column in header, header
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    col = {name.partition(" ")[0]: data[:, i] for i, name in enumerate(header)}
+    ref = Mode2Reference(default_mode2_design().with_adaptation(adapt_c_max=0.001, adapt_id_dwell=0.0))
+    why = []
+    for p_ref, p_c, p_o, speed in zip(col["input.p_ref"], col["plant.p_c"], col["plant.p_o"],
+                                      col["input.shaft_speed"], strict=True):
+        ref.tick(p_ref / 1e6, p_c / 1e6, p_o / 1e6, speed)
+        why.append(int(ref.fallback))
+    fallback = col["controller.w2_fallback"]
+    np.testing.assert_array_equal(fallback[1:], why[:-1])
+    # the two trips of the FMU's log (0.7 MPa, then 0.5 MPa after the re-arm at the step at 1 s), both on the bound
+    trips = np.flatnonzero(np.diff(fallback) > 0) + 1
+    assert list(col["input.p_ref"][trips]) == [0.7e6, 0.5e6] and np.all(fallback[trips] == GuardTrip.BOUND)
+    t = col["time"]
+    assert t[trips[0]] < 1.0 < t[trips[1]] and np.all(fallback[(t > 1.0) & (t < t[trips[1]])] == GuardTrip.NONE)
 
 
 def test_a_message_is_kept_once_with_its_count_and_first_time_and_the_rest_are_counted() -> None:
