@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from smartbrake.arguments import Parser
-from smartbrake.errors import InputError, RunAborted
+from smartbrake.errors import RunAborted
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
-from smartbrake.master.export import (MPA, REFERENCE_HELP, assignments, common_options, fmu_paths, parse_reference,
-                                      typed_value)
+from smartbrake.master.export import (CONNECTIONS, MPA, REFERENCE_HELP, SIGNAL_FEEDS, assignments, common_options,
+                                      fmu_paths, parse_reference, typed_value)
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import to_ns
 from smartbrake.master.recorder import Result
@@ -34,14 +34,9 @@ def staircase(steps: list[tuple[float, float]], time: np.ndarray) -> np.ndarray:
 
 
 def _parameters(slot: FMUSlot, values: dict[str, ParameterValue | str]) -> dict[str, ParameterValue]:
-    out: dict[str, ParameterValue] = {}
-    for name, value in values.items():
-        v = slot.fmu.variables.get(name)
-        if v is not None and v.causality == "input":
-            raise InputError(f"{slot.name}.{name} is an input the loop drives every step; "
-                             "use --p-ref, --shaft-speed or --u-v-open-loop")
-        out[name] = typed_value(slot.fmu, slot.name, name, value)
-    return out
+    """The start values of ``slot``; the loop's connections and the signals it feeds every step refuse theirs."""
+    return {name: typed_value(slot.fmu, slot.name, name, value, (*CONNECTIONS, *SIGNAL_FEEDS))
+            for name, value in values.items()}
 
 
 def plot(result: Result, png: Path, title: str) -> Path:

@@ -80,6 +80,10 @@ UNCONNECTED_INPUTS: Mapping[str, tuple[str, ...]] = {
     PLANT: tuple(n for n in PLANT_INPUTS if (PLANT, n) not in {(c[2], c[3]) for c in CONNECTIONS}),
     CONTROLLER: tuple(n for n in CONTROLLER_INPUTS if (CONTROLLER, n) not in {(c[2], c[3]) for c in CONNECTIONS}),
 }
+#: The external signals as the master feeds them every step (``input.NAME``, as the recorded columns), for
+#: :func:`start_value` in a run (``smartbrake simulate``); an exported system takes them as start values.
+SIGNAL_FEEDS: tuple[Connection, ...] = tuple(("input", n, slot, n) for slot, names in UNCONNECTED_INPUTS.items()
+                                             for n in names)
 _OUTPUTS = {PLANT: PLANT_OUTPUTS, CONTROLLER: CONTROLLER_OUTPUTS}
 
 MPA = 1e6
@@ -269,7 +273,8 @@ def start_value(v: StartVariable | None, slot: str, name: str, value: ParameterV
                 connections: Sequence[Connection] = CONNECTIONS) -> ParameterValue:
     """``value`` as the type of variable ``v`` (``slot.name`` of ``source``, None: no such variable),
     within its range; refuse variables that cannot take a start value (``connections``: the
-    system's, the closed loop's by default). The one typing of every ``--set`` and file value.
+    system's, the closed loop's by default; a run's also holds :data:`SIGNAL_FEEDS`), a connected
+    input first. The one typing of every ``--set`` and file value.
 
     Raises
     ------
@@ -279,6 +284,9 @@ def start_value(v: StartVariable | None, slot: str, name: str, value: ParameterV
     """
     if v is None:
         raise InputError(f"{slot}.{name}: {source} has no variable {name!r}")
+    for c in connections:
+        if (c[2], c[3]) == (slot, name):
+            raise InputError(f"{slot}.{name} is driven by a connection (from {c[0]}.{c[1]}, every step); it cannot be set")
     symbol = ""  # the unit the range is reported in
     try:
         if v.type == "Real":
@@ -311,8 +319,6 @@ def start_value(v: StartVariable | None, slot: str, name: str, value: ParameterV
     if not isinstance(out, bool) and ((low is not None and out < low) or (high is not None and out > high)):
         raise InputError(f"{slot}.{name} = {out:g}{symbol} is outside {source}'s range "
                          f"[{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}]")
-    if (slot, name) in {(c[2], c[3]) for c in connections}:
-        raise InputError(f"{slot}.{name} is driven by a connection; it cannot be set")
     if v.causality not in ("parameter", "input"):
         raise InputError(f"{slot}.{name} is {v.causality}; only parameters and inputs take a start value")
     if v.variability == "constant":

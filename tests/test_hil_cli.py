@@ -93,14 +93,14 @@ def test_hil_lockstep_run_over_socketcand_writes_everything(tmp_path: Path, fmu_
 
 
 def test_an_emulator_subprocess_that_exits_before_it_listens_is_reported_as_such(fmu_build) -> None:
-    """The rig subprocess exits on a value it refuses (u_v outside 0-10 V; the command lines refuse it before
+    """The rig subprocess exits on a value it refuses (u_v, which the master's commands drive; the command lines refuse it before
     they start a rig, so it comes through the options here): the master says it exited and why, at once, not
     that it did not listen within the spawn time-out (a wrong reason)."""
     options = RigOptions(lockstep=True, plant_fmu=fmu_build("HydraulicBrake"), plant_parameters={"u_v": 12.0})
     with pytest.raises(BusError) as caught:
         open_rig(options, 1e-3)
     assert str(caught.value).startswith("the rig emulator subprocess exited with code 2 before it listened")
-    assert "plant.u_v = 12 V is outside HydraulicBrake's range [0, 10]" in str(caught.value)
+    assert "plant.u_v is driven by a connection (from controller.u_v, every step)" in str(caught.value)
 
 
 def test_hil_real_time_run_prints_timing(tmp_path: Path, fmu_build) -> None:
@@ -190,10 +190,13 @@ def test_a_parameter_on_the_command_line_reads_as_in_a_file() -> None:
     ("rig", ["--set", "plant.k_dc=3 V"], "smartbrake rig: --set 'plant.k_dc=3 V': "),
     ("rig", ["--param", "k_dc=3"], "smartbrake rig: unrecognized arguments: --param k_dc=3"),
     # out of the variable's range: refused by the variable table's range, before the rig or the bus starts
-    ("hil", ["--lockstep", "--set", "plant.u_v=12"],
-     "smartbrake hil: --set 'plant.u_v=12': plant.u_v = 12 V is outside HydraulicBrake's range [0, 10]"),
+    ("hil", ["--lockstep", "--set", "plant.k_po=0"],
+     "smartbrake hil: --set 'plant.k_po=0': plant.k_po = 0 1/s is outside HydraulicBrake's range [0.001, 100000]"),
+    ("rig", ["--lockstep", "--set", "plant.k_po=0"],
+     "smartbrake rig: --set 'plant.k_po=0': plant.k_po = 0 1/s is outside HydraulicBrake's range [0.001, 100000]"),
+    # a connected input is refused as such, before its range
     ("rig", ["--lockstep", "--set", "plant.u_v=12"],
-     "smartbrake rig: --set 'plant.u_v=12': plant.u_v = 12 V is outside HydraulicBrake's range [0, 10]"),
+     "smartbrake rig: --set 'plant.u_v=12': plant.u_v is driven by a connection (from controller.u_v, every step)"),
     ("hil", ["--set", "plant.k_dc=-1 MPa/V"],
      "smartbrake hil: --set 'plant.k_dc=-1 MPa/V': plant.k_dc = -1e+06 Pa/V is outside HydraulicBrake's range"),
     ("hil", ["--set", "controller.mode=7"],

@@ -89,7 +89,11 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
     (["--p-ref", "0:1,0:2"], "times must increase"),
     (["--p-ref", "5 MPa"], "outside [0, 1.05] MPa"),
     (["--set", "plant.k_pc"], "use plant.NAME=VALUE"),
-    (["--set", "plant.u_v=3"], "is an input the loop drives"),
+    # the loop's connections and the signals it feeds every step: export's and hil's one message
+    (["--set", "plant.u_v=3"], "plant.u_v is driven by a connection (from controller.u_v, every step); it cannot be set"),
+    (["--set", "plant.u_v=12"], "plant.u_v is driven by a connection (from controller.u_v, every step)"),
+    (["--set", "controller.p_ref=0.3 MPa"], "controller.p_ref is driven by a connection (from input.p_ref, every step)"),
+    (["--set", "plant.shaft_speed=10"], "plant.shaft_speed is driven by a connection (from input.shaft_speed, every"),
     (["--set", "controller.nope=3"], "has no variable 'nope'"),
     (["--set", "controller.mode=one"], "not a valid Integer"),
     (["--algorithm", "newton"], "invalid choice"),
@@ -102,3 +106,16 @@ def test_bad_input_exits_2_with_one_line(fmus, tmp_path: Path, capsys, argv, mes
     err = capsys.readouterr().err.strip().splitlines()
     assert message in err[-1] and err[-1].startswith("smartbrake simulate: ")
     assert len(err) <= 2  # the line, and for a run that started, where its partial result is
+
+
+@pytest.mark.parametrize("verb", ["simulate", "export", "hil"])
+def test_an_input_the_loop_drives_is_refused_in_the_same_line_by_every_command(fmus, tmp_path: Path, capsys,
+                                                                                 verb: str) -> None:
+    """One check (``master.export.start_value``) for every command's ``--set``; hil's names the option it read."""
+    out = tmp_path / "out"
+    argv = ["hil", "-o", str(out)] if verb == "hil" else [verb, *fmus, "-o", str(out)]
+    assert smartbrake([*argv, "--set", "controller.p_c=0.2 MPa"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    prefix = f"smartbrake {verb}: " + ("--set 'controller.p_c=0.2 MPa': " if verb == "hil" else "")
+    assert err == [prefix + "controller.p_c is driven by a connection (from plant.p_c, every step); it cannot be set"]
+    assert not out.exists()
