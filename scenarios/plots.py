@@ -2,7 +2,8 @@
 
 A scenario run: :func:`plot_outcome` writes ``pressures.png`` (reference and pressures),
 ``valve.png`` (the valve voltage with its 7 V zero and 10 V limit), ``estimates.png``
-(measured against estimated) and ``disturbance.png``. Every check's window is shaded on
+(measured against estimated) and ``disturbance.png`` (in mode 2 with the spans where the guard
+held mode 1, :func:`fallback_spans`, and why). Every check's window is shaded on
 the figure of its signal (green passed, red failed) and numbered as in the report's
 table; the bounds of value checks (``max_value``, ``mean_value``, ...) and of error checks
 (about the reference) are drawn over their window.
@@ -32,7 +33,7 @@ from .parameters import CONTROLLER_PARAMETERS, PLANT_PARAMETERS
 from .runner import Outcome
 from .schema import Scenario
 
-__all__ = ["PLOTS", "plot_outcome", "plot_sweep_checks", "plot_worst_case", "plot_file_name", "parameter_unit",
+__all__ = ["PLOTS", "fallback_spans", "plot_outcome", "plot_sweep_checks", "plot_worst_case", "plot_file_name", "parameter_unit",
            "U_V_ZERO", "U_V_MAX"]
 
 #: The figures of one scenario run.
@@ -106,6 +107,16 @@ def _figure_of(check: CheckResult) -> str:
     if check.signal == "controller.u_v":
         return PLOTS[1]
     return PLOTS[0]
+
+
+def fallback_spans(t: np.ndarray, fallback: np.ndarray) -> list[tuple[float, float, int]]:
+    """The spans ``(start s, end s, why)`` where mode 2's guard held mode 1 (``controller.w2_fallback``
+    non-zero; ``why`` its value, :class:`~smartbrake.controller.cancellation.GuardTrip`): each from the
+    first row of a value to the first row of the next (the run's last time for the last)."""
+    why = np.nan_to_num(np.asarray(fallback, dtype=float)).astype(int)
+    edges = np.flatnonzero(np.diff(why) != 0) + 1
+    starts, ends = np.r_[0, edges], np.r_[edges, len(why) - 1]
+    return [(float(t[a]), float(t[b]), int(why[a])) for a, b in zip(starts, ends, strict=True) if why[a] and b > a]
 
 
 def plot_outcome(outcome: Outcome, folder: Path, figures: Sequence[str] = PLOTS) -> list[str]:
@@ -186,6 +197,11 @@ def plot_outcome(outcome: Outcome, folder: Path, figures: Sequence[str] = PLOTS)
         top, bottom = fig.subplots(2, 1, sharex=True)
         line(top, "plant.w2", _MPA, color="tab:brown", lw=2.0, alpha=0.6, label="w2 (plant)")
         line(top, "controller.w2_hat", _MPA, color="k", ls="--", lw=1.0, label="w2 estimate")
+        if "controller.w2_fallback" in names:  # a mode-2 run: where its guard held mode 1, and why
+            for i, (a, b, why) in enumerate(fallback_spans(t, data["controller.w2_fallback"])):
+                top.axvspan(a, b, color="tab:red", alpha=0.12, lw=0,
+                            label="mode 2 held mode 1 (w2_fallback: 1 bound, 2 saturated, 3 level)" if not i else None)
+                top.text(a, 1.0, f" {why}", transform=top.get_xaxis_transform(), va="top", fontsize=7, color="tab:red")
         top.set(ylabel="pressure [MPa]")
         top.set_title(f"{title}: disturbance", fontsize=9)
         line(bottom, "input.shaft_speed", _RPM, color="tab:gray", lw=2.0, label="shaft speed (set)")

@@ -15,6 +15,7 @@ from smartbrake.controller.cancellation import GuardTrip
 from smartbrake.controller.reference_mode2 import Mode2Reference
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.master.fmu_log import LIMIT, Notices
+from smartbrake.scenarios.plots import fallback_spans
 
 #: Mode 2 per tick (no identification) with a bound on the correction c it reaches at once: the guard's
 #: bound trip falls back to mode 1 and the controller FMU logs one warning per trip (0.7 MPa, then 0.5 MPa).
@@ -96,6 +97,10 @@ def test_a_mode_2_runs_csv_records_when_and_why_the_guard_fell_back(tmp_path: Pa
     assert list(col["input.p_ref"][trips]) == [0.7e6, 0.5e6] and np.all(fallback[trips] == GuardTrip.BOUND)
     t = col["time"]
     assert t[trips[0]] < 1.0 < t[trips[1]] and np.all(fallback[(t > 1.0) & (t < t[trips[1]])] == GuardTrip.NONE)
+    # the report's disturbance figure shades these spans: from each trip to the re-arm, and to the end
+    rearm = np.flatnonzero(np.diff(fallback) < 0) + 1
+    assert fallback_spans(t, fallback) == [(t[trips[0]], t[rearm[0]], GuardTrip.BOUND),
+                                           (t[trips[1]], t[-1], GuardTrip.BOUND)]
 
 
 def test_a_message_is_kept_once_with_its_count_and_first_time_and_the_rest_are_counted() -> None:
