@@ -76,7 +76,8 @@ Faults are injected into the emulator through its test-only EmulatorControl mess
 (``inject_fault``), or scheduled with ``faults=``. The rig has no parameters to set.
 
 ``stop`` commands the safe valve voltage (enable off) a few times, sends a SAFE
-heartbeat, closes the bus and the CAN log; it is safe to call twice.
+heartbeat (twice after heartbeats failed so often that the rig refuses the first), closes
+the bus and the CAN log; it is safe to call twice.
 
 The CAN log holds what was on the bus: a frame whose send failed is logged as an error
 frame (same id and data; python-can's BLF reader returns it with ``is_error_frame``),
@@ -662,7 +663,11 @@ class RigSlot(Slot):
                                                                   self.commands_sent, time.monotonic_ns())
                     if not self.lockstep and i < 2:
                         time.sleep(self._step_ns / NS)
-                self._send(self.codec.encode(MasterHeartbeat(NodeState.SAFE, self._uptime())))
+                # after so many failed heartbeats that the rig refuses the next one (it resynchronises on it), twice
+                heartbeat = self.codec.frame_id("MasterHeartbeat")
+                again = self._failed_in_row[heartbeat] >= self.codec.e2e_config("MasterHeartbeat").max_delta_counter
+                for _ in range(1 + again):
+                    self._send(self.codec.encode(MasterHeartbeat(NodeState.SAFE, self._uptime())))
             except (SignalRangeError, OSError, can.CanError):
                 pass
             finally:

@@ -35,6 +35,7 @@ from smartbrake.hil.codec import decode_numbers, load_database, quantize
 from smartbrake.hil.identify_blf import SENT, read_blf
 from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
+from smartbrake.hil.messages import NodeState
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.rig_slot import OUTPUT_NAMES, RigSlot
 from smartbrake.hil.session import RigOptions, open_rig
@@ -228,9 +229,11 @@ def test_two_failed_sends_in_a_row_of_any_master_frame_abort_safely(fmu_build, m
     assert failed == sorted(fail), failed
     counters = [decode_numbers(message, bytes(m.data))["AliveCounter"] for m in frames]
     assert np.all(np.diff(counters) % 16 == 1)  # the counter counts send requests: the failed ones made the gap
-    # after the failures only the stop's SAFE heartbeat (the valve is made safe by the ValveCommands)
+    # after the failures only the stop's SAFE heartbeats: twice after failed heartbeats (the rig refuses the
+    # first, whose counter steps by 3, and resynchronises on it); the rig took one and is SAFE
     after = [decode_numbers(message, bytes(m.data)).get("NodeState") for m in frames[failed[-1] + 1:]]
-    assert after == ([] if name == "RigSetpoint" else [3]), after
+    assert after == ([] if name == "RigSetpoint" else [NodeState.SAFE] * 2), after
+    assert emulator.state == NodeState.SAFE
     assert not [m for m in read_frames(tmp_path / "can.blf") if m.is_error_frame and m.arbitration_id !=
                 message.frame_id]
 
