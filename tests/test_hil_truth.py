@@ -28,7 +28,7 @@ from test_identify_time import sends
 import smartbrake.scenarios
 from smartbrake.hil import rig_slot as rig_slot_module
 from smartbrake.hil.hidden_plant import hidden_plant
-from smartbrake.hil.emulator import DEFAULT_NOISE
+from smartbrake.hil.emulator import DEFAULT_NOISE, RigEmulator
 from smartbrake.hil.identify import PlantModel
 from smartbrake.hil.canlog import read_log as read_frames
 from smartbrake.hil.codec import decode_numbers, load_database, quantize
@@ -122,6 +122,21 @@ SIGNALS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 }
 
 
+def run_until_abort(fmu_build, monkeypatch: pytest.MonkeyPatch, bus: Callable[[can.BusABC], FailingSends],
+                    duration: float, can_log: Path | None = None) -> tuple[RunAborted, RigEmulator]:
+    """A lock-step run against the emulator on ``bus`` (wrapping the real one), which must abort: the
+    abort and the emulator."""
+    opened = rig_slot_module.open_bus
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: bus(opened(**config)))
+    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"), can_log=can_log)
+    with open_rig(options, STEP) as rig:
+        with pytest.raises(RunAborted) as caught:
+            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(duration, SIGNALS)
+        emulator = rig.emulator
+        assert emulator is not None
+    return caught.value, emulator
+
+
 def test_a_failed_send_is_recorded_as_the_voltage_the_rig_kept(fmu_build, monkeypatch: pytest.MonkeyPatch,
                                                                 tmp_path: Path) -> None:
     opened = rig_slot_module.open_bus
@@ -165,19 +180,12 @@ def test_two_failed_sends_in_a_row_abort_safely_naming_the_e2e_counter(fmu_build
     row make the next frame's counter step by 3, beyond the DBC's E2EMaxDeltaCounter 2: the rig would refuse
     it. The run stops there, at once (lock-step: no wait for a period that never ends), naming that cause;
     the rig ends in its safe state, and the CAN log holds the two failed frames as error frames only."""
-    opened = rig_slot_module.open_bus
-    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: FailingSends(opened(**config), {60, 61}))
-    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"),
-                         can_log=tmp_path / "can.blf")
-    with open_rig(options, STEP) as rig:
-        with pytest.raises(RunAborted) as caught:
-            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.2, SIGNALS)
-        emulator = rig.emulator
-        assert emulator is not None
-    reason = str(caught.value)
+    abort, emulator = run_until_abort(fmu_build, monkeypatch, lambda bus: FailingSends(bus, {60, 61}), 0.2,
+                                      tmp_path / "can.blf")
+    reason = str(abort)
     assert "2 ValveCommand sends failed in a row at t = 0.062000 s" in reason, reason
     assert "E2E alive counter would step by 3, beyond the rig's E2EMaxDeltaCounter 2" in reason, reason
-    assert "is it in lock-step?" not in reason and len(caught.value.result.data) == 62  # rows 0..61: to step 61
+    assert "is it in lock-step?" not in reason and len(abort.result.data) == 62  # rows 0..61: to step 61
     # the master's safe commands: the first one's counter steps by 3 and the rig refuses it (and resynchronises
     # on it, as the profile's receiver does); the next two are applied: valve at the safe voltage, not driven
     assert emulator.counts.commands_invalid == 1 and emulator.counts.commands_valid == 60 + 2
@@ -202,25 +210,18 @@ def test_two_failed_sends_in_a_row_of_any_master_frame_abort_safely(fmu_build, m
                                                                     steps: tuple[int, int]) -> None:
     """Every frame the master sends has an E2E alive counter that the rig checks with E2EMaxDeltaCounter 2 (the
     DBC's default, none of them sets its own); two failed sends in a row of the same frame would make its next
-    counter step by 3, and the rig would refuse it (keep an old shaft speed, or see the master dead). The run ends at the second failure, in the safe
-    state, naming the frame; the log holds the failed frames as error frames, and no frame of that message after
-    them (none the rig would refuse)."""
+    counter step by 3, and the rig would refuse it (keep an old shaft speed, or see the master dead). The run
+    ends at the second failure, in the safe state, naming the frame; the log holds the failed frames as error
+    frames, and no frame of that message after them (none the rig would refuse)."""
     database = load_database()
     message = database.get_message_by_name(name)
     assert "E2EMaxDeltaCounter" not in message.dbc.attributes  # the default, 2, holds (as the reason says)
-    opened = rig_slot_module.open_bus
-    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: FailingSends(opened(**config), fail, name))
-    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"),
-                         can_log=tmp_path / "can.blf")
-    with open_rig(options, STEP) as rig:
-        with pytest.raises(RunAborted) as caught:
-            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.25, SIGNALS)
-        emulator = rig.emulator
-        assert emulator is not None
-    reason = str(caught.value)
+    abort, emulator = run_until_abort(fmu_build, monkeypatch, lambda bus: FailingSends(bus, fail, name), 0.25,
+                                      tmp_path / "can.blf")
+    reason = str(abort)
     assert f"2 {name} sends failed in a row at t = {(steps[1] + 1) * STEP:.6f} s" in reason, reason
     assert "E2E alive counter would step by 3, beyond the rig's E2EMaxDeltaCounter 2" in reason, reason
-    assert len(caught.value.result.data) == steps[1] + 1  # rows 0..steps[1]: stopped at the second failure
+    assert len(abort.result.data) == steps[1] + 1  # rows 0..steps[1]: stopped at the second failure
     assert emulator.counts.commands_invalid == 0 and emulator.trace.u_applied[-1] == U_ZERO  # the safe state
     assert emulator.trace.u_applied[steps[1] - 1] != U_ZERO  # driven until then
     frames = [m for m in read_frames(tmp_path / "can.blf") if m.arbitration_id == message.frame_id
@@ -255,16 +256,10 @@ def test_a_command_the_lockstep_emulator_refuses_aborts_at_once_naming_it(fmu_bu
                                                                           ) -> None:
     """The emulator ends one period per ValveCommand it gets; a refused one (here: its CRC corrupted on the
     wire) ends on the command before. The master says so at once, not after a 30 s wait for a period end."""
-    opened = rig_slot_module.open_bus
-    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: CorruptingSends(opened(**config), {40}))
-    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"))
-    with open_rig(options, STEP) as rig:
-        with pytest.raises(RunAborted) as caught:
-            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.2, SIGNALS)
-        emulator = rig.emulator
-        assert emulator is not None and emulator.counts.commands_invalid == 1
+    abort, emulator = run_until_abort(fmu_build, monkeypatch, lambda bus: CorruptingSends(bus, {40}), 0.2)
+    assert emulator.counts.commands_invalid == 1
     assert ("the emulator ended the period of ValveCommand 40 (t = 0.040000 s) on the command with sequence 39: "
-            "it refused ValveCommand 40") in str(caught.value)
+            "it refused ValveCommand 40") in str(abort)
     assert emulator.trace.u_applied[-1] == U_ZERO  # the safe state
 
 
