@@ -30,7 +30,7 @@ from smartbrake.errors import InputError
 from smartbrake.hil.e2e import E2EChecker, E2EConfig, E2ECounts, E2EProtector, E2EResult, E2EStatus
 from smartbrake.hil.layout import FrameLayout, SignalLayout, raw_limits, signal_layout
 from smartbrake.hil.make_dbc import DBC_PATH
-from smartbrake.hil.messages import MESSAGE_TYPES, MessageT, RigMessage
+from smartbrake.hil.messages import FAULT_SIGNALS, MESSAGE_TYPES, MessageT, RigFault, RigMessage
 
 __all__ = ["Codec", "Reception", "ReceiveCounts", "decode_numbers", "load_database", "quantize", "raw_limits",
            "read_e2e_config", "resolution", "scaled"]
@@ -160,6 +160,14 @@ class _Entry:
     out_of_range: int = 0
     out_of_range_by_signal: dict[str, int] = field(default_factory=dict)
 
+
+
+def describe_faults(faults: int) -> str:
+    """The fault bits set in ``faults``, each with what it means (its comment in the DBC), or
+    ``"no fault bits"``: e.g. ``"TIMEOUT: A master message (ValveCommand, RigSetpoint, heartbeat) timed out"``."""
+    status = load_database().get_message_by_name("RigStatus")
+    return "; ".join(f"{bit.name}: {str(status.get_signal_by_name(FAULT_SIGNALS[bit]).comment).rstrip('.')}"
+                     for bit in RigFault if bit and bit in RigFault(faults)) or "no fault bits"
 
 
 def read_e2e_config(message: Message, timeout_cycles: float, database: Database) -> E2EConfig:

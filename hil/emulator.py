@@ -57,6 +57,16 @@ lock-step
     counts periods without a valid command and a ``delay`` fault holds frames for whole
     periods of simulated time. Nothing depends on the wall clock.
 
+In every mode the RigSetpoint and the MasterHeartbeat time out as the DBC's FaultTimeout bit
+says a rig's do: no valid frame of one for :data:`TIMEOUT_CYCLES` of its cycle times since its
+last (100 ms and 1 s; in lock-step on simulated time, the periods stepped) -> valve at the safe
+voltage, state SAFE, fault bit TIMEOUT, latched as the watchdog's trip; an Enable-0 command
+re-enables only while neither is timed out. A stale set point goes SAFE rather than keeping the
+shaft on its last speed: the DBC names the set point with the command and the heartbeat as the
+messages whose timeout is a fault, and no stale value reaches the rig's controller as valid. A
+refused frame of any master message (E2E or range) sets its CRC, COUNTER or RANGE bit in the
+next RigStatus and is counted in ``counts.refused``.
+
 Held (delayed) frames leave in the order they were sent, also when the delay ends: a
 fresh frame waits behind the held ones.
 
@@ -106,6 +116,12 @@ STOP_CHECK_NS = 100_000_000
 Answer = Literal["command", "schedule"]
 #: Name under which the lock-step marker is counted in ``counts.sent``.
 PERIOD_END_NAME = "EmulatorPeriodEnd"
+#: A received message times out after this many of its DBC cycle times (``GenMsgCycleTime``) without a
+#: valid frame: ValveCommand 10 ms (the watchdog's default), RigSetpoint 100 ms, MasterHeartbeat 1 s.
+TIMEOUT_CYCLES = 10.0
+#: The master's messages whose timeout (:data:`TIMEOUT_CYCLES`) sends the rig SAFE with the TIMEOUT fault bit
+#: (the ValveCommand's is the watchdog, whose time is set apart).
+TIMED_MESSAGES = ("RigSetpoint", "MasterHeartbeat")
 
 #: Standard deviation of the sensor noise (with a ``noise_seed``), SI units.
 DEFAULT_NOISE: dict[str, float] = {"p_c": 2.0e3, "p_o": 2.0e3, "shaft_speed": 0.02, "brake_torque": 0.1,
@@ -135,6 +151,10 @@ class EmulatorCounts:
     stalls: int = 0
     #: Per watchdog trip: (run time it tripped, run time the master re-enabled it or None), s.
     trips: list[tuple[float, float | None]] = field(default_factory=list)
+    #: Per timeout of a :data:`TIMED_MESSAGES` message: (run time it timed out, s; the message).
+    timeout_trips: list[tuple[float, str]] = field(default_factory=list)
+    #: Received frames refused (E2E or range), by message (ValveCommand's also in ``commands_invalid``).
+    refused: dict[str, int] = field(default_factory=dict)
     sent: dict[str, int] = field(default_factory=dict)
     dropped: dict[str, int] = field(default_factory=dict)
     delayed: dict[str, int] = field(default_factory=dict)
@@ -275,7 +295,7 @@ class RigEmulator:
         if self._bus is None:
             given, self._given_bus = self._given_bus, None
             self._bus = given if given is not None else open_bus(**self.bus_config)
-            self._codec = Codec(timeout_cycles=10.0)
+            self._codec = Codec(timeout_cycles=TIMEOUT_CYCLES)
             self._control = ControlCodec()
             self._period_end = PeriodEndCodec()
             self._reset()
@@ -341,6 +361,8 @@ class RigEmulator:
         self._speed = 0.0
         self._temperature = AMBIENT
         self._safe = False
+        self._safe_bits = RigFault.NONE  # why the rig is SAFE (WATCHDOG, TIMEOUT), reported while it is
+        self._timed_out: tuple[str, ...] = ()  # the TIMED_MESSAGES timed out now
         self._master_safe = False
         self._sticky = RigFault.NONE
         self._active: list[_Active] = []
@@ -378,20 +400,23 @@ class RigEmulator:
         rec = self._codec.decode(msg, now)
         if rec is None:
             return False
+        if rec.value is None:  # refused, of any master message: counted and reported in the next RigStatus
+            self.counts.bump("refused", rec.name)
+            self._sticky |= RigFault.RANGE if rec.out_of_range else (
+                RigFault.CRC if rec.e2e.status.name in ("WRONG_CRC", "WRONG_LENGTH") else RigFault.COUNTER)
         if rec.name == "ValveCommand":
             if rec.value is None:
                 self.counts.commands_invalid += 1
-                self._sticky |= RigFault.RANGE if rec.out_of_range else (
-                    RigFault.CRC if rec.e2e.status.name in ("WRONG_CRC", "WRONG_LENGTH") else RigFault.COUNTER)
                 return True
             assert isinstance(rec.value, ValveCommand)
             self.counts.commands_valid += 1
             self._cmd, self._cmd_counter = rec.value, rec.e2e.counter
             self._last_valid_cmd = self._n if self.lockstep else now
-            if not rec.value.enable:  # the explicit re-enable of a latched safe state
+            if not rec.value.enable and not self._timed_out:  # the explicit re-enable of a latched safe state
                 if self._safe and self.counts.trips and self.counts.trips[-1][1] is None:
                     self.counts.trips[-1] = (self.counts.trips[-1][0], self._run_time())
                 self._safe = False
+                self._safe_bits = RigFault.NONE
                 self._master_safe = False
             if self._origin is None:
                 self._origin = self._n
@@ -450,14 +475,28 @@ class RigEmulator:
         return self._die
 
     def _watch(self, now: int) -> None:
-        """The command watchdog: no valid command for longer than ``watchdog`` -> SAFE (latched)."""
+        """The command watchdog (no valid command for longer than ``watchdog``) and the timeouts of
+        :data:`TIMED_MESSAGES` (no valid frame for :data:`TIMEOUT_CYCLES` cycle times since the last
+        one, on the clock their frames were received on: simulated in lock-step) -> SAFE, latched
+        until a valid Enable-0 command while none is timed out."""
         if self._cmd is not None and not self._safe:
             elapsed = (self._n - self._last_valid_cmd) * self.step_ns if self.lockstep else now - self._last_valid_cmd
             if elapsed > self.watchdog_ns:
-                self._safe = True
-                self._sticky |= RigFault.WATCHDOG
+                self._trip(RigFault.WATCHDOG)
                 self.counts.watchdog_trips += 1
                 self.counts.trips.append((self._run_time(), None))
+        timed_out = tuple(name for name in self._codec.check_timeouts(now) if name in TIMED_MESSAGES)
+        for name in timed_out:
+            if name not in self._timed_out:
+                self.counts.timeout_trips.append((self._run_time(), name))
+                self._trip(RigFault.TIMEOUT)
+        self._timed_out = timed_out
+
+    def _trip(self, why: RigFault) -> None:
+        """Go SAFE (latched) for ``why``, reported in every RigStatus while SAFE."""
+        self._safe = True
+        self._safe_bits |= why
+        self._sticky |= why
 
     def _step_plant(self, h_ns: int) -> None:
         """Step the plant ``h_ns`` with the voltage and speed in force now; trace the step."""
@@ -539,7 +578,7 @@ class RigEmulator:
         speed = self._noisy("shaft_speed", self._speed)
         if self._range_fault("RigStatus"):
             speed = RANGE_FAULT_VALUES["shaft_speed"]
-        bits = self._sticky | (RigFault.WATCHDOG if self._safe else RigFault.NONE)
+        bits = self._sticky | (self._safe_bits if self._safe else RigFault.NONE)
         status = RigStatus(_carry("RigStatus", "ShaftSpeed", speed),
                            _carry("RigStatus", "BrakeTorque", self._noisy("brake_torque", self._outputs[2])),
                            _carry("RigStatus", "DiscTemperature", self._noisy("disc_temperature", self._temperature)),

@@ -45,9 +45,10 @@ when the data age exceeds ``max_feedback_age``, a loop delay exceeds ``max_loop_
 (defaults: :meth:`~smartbrake.hil.realtime.OverrunPolicy.bounds`, from the period and the
 rig's watchdog; never off), ``max_send_errors`` sends in a row failed, so many sends of one
 of the master's frames (:data:`MASTER_MESSAGES`) failed in a row that the rig would refuse
-the next one, or the rig reports SAFE by itself (its watchdog tripped: the trip latches until
-re-enabled). Every frame the master sends carries an E2E alive counter that counts send
-requests, as AUTOSAR E2E profile 2's, so a failed send is a gap in it, which the rig
+the next one, or the rig reports SAFE by itself (its watchdog tripped or a RigSetpoint or
+heartbeat timed out: the trip latches until re-enabled; the reason names the fault bits).
+Every frame the master sends carries an E2E alive counter that counts send requests, as
+AUTOSAR E2E profile 2's, so a failed send is a gap in it, which the rig
 tolerates up to the DBC's ``E2EMaxDeltaCounter`` (2 for each: one failed send). Two failed
 sends in a row of the same frame therefore end the run at once, whichever it is: the
 ValveCommand (the valve's drive; the rig's 10 ms command watchdog comes later), the
@@ -111,7 +112,7 @@ from smartbrake.errors import BusError, FeedbackAgeError, InputError, SignalRang
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.bus import describe, error_text, open_bus
 from smartbrake.hil.canlog import CanLog
-from smartbrake.hil.codec import Codec, quantize
+from smartbrake.hil.codec import Codec, describe_faults, quantize
 from smartbrake.hil.e2e import E2EStatus
 from smartbrake.hil.emulator_control import (ControlCodec, PeriodEndCodec, Request, frame_id as control_frame_id,
                                              period_end_frame_id)
@@ -450,10 +451,14 @@ class RigSlot(Slot):
         else:
             seq, step = SYNC_SEQUENCE, -(1 << 20)  # steps before the run, increasing in time like the run's
             next_send = time.monotonic()
+            next_heartbeat = next_send + self._heartbeat_every * step_ns / NS
             while self._fresh_echo < 0 or self.rig_status is None or self.rig_status.state == NodeState.SAFE:
                 now = time.monotonic()
                 if now > deadline:
                     self._no_answer()
+                if now >= next_heartbeat:  # a rig whose heartbeat timed out re-enables only on a fresh one
+                    self._send(self.codec.encode(MasterHeartbeat(NodeState.READY, self._uptime())))
+                    next_heartbeat = now + self._heartbeat_every * step_ns / NS
                 if now >= next_send:
                     self._send_command(self.safe_voltage, False, seq, step)
                     seq, step = (seq - 1) % 256, step + 1
@@ -566,8 +571,8 @@ class RigSlot(Slot):
                                    what="feedback", age=self._data_age, limit=self._age_limit, time=t)
         status = self.rig_status
         if status is not None and status.state in (NodeState.SAFE, NodeState.FAULT):
-            bits = ", ".join(b.name or "" for b in RigFault if b and b in RigFault(int(status.faults))) or "no fault bits"
-            raise BusError(f"the rig went to its {status.state.name} state by itself at t = {t:.6f} s ({bits})")
+            raise BusError(f"the rig went to its {status.state.name} state by itself at t = {t:.6f} s "
+                           f"({describe_faults(int(status.faults))})")
 
     def _await_answer(self, k: int, until_ns: int) -> None:
         """Real time: take frames until the feedback of command ``k`` is in use or ``until_ns``

@@ -152,7 +152,7 @@ def rig_status(bus: can.BusABC, timeout: float) -> dict[str, float] | None:
     return None
 
 
-def test_kill_9_of_the_master_the_rig_watchdog_goes_safe_and_latches(fmus, tmp_path: Path) -> None:
+def test_kill_9_of_the_master_the_rig_goes_safe_by_itself_and_latches(fmus, tmp_path: Path) -> None:
     plant, _ = fmus
     watchdog = 1.0
     rig, port = start_rig(plant, watchdog=watchdog)
@@ -174,20 +174,25 @@ def test_kill_9_of_the_master_the_rig_watchdog_goes_safe_and_latches(fmus, tmp_p
             status = rig_status(observer, 0.1)
             safe = status is not None and status["RigState"] == 3
         assert safe and status is not None, "the rig never went safe after its master died"
-        assert status["FaultWatchdog"] == 1  # by its watchdog (how soon is the scheduler's business)
+        # by the RigSetpoint's timeout (100 ms, before the 1 s watchdog; how soon is the scheduler's business)
+        assert status["FaultTimeout"] == 1
         # latched: an enabled command alone does not re-enable the valve (an enable-off one must come first)
         message = load_database().get_message_by_name("ValveCommand")
         from smartbrake.hil.codec import Codec
-        from smartbrake.hil.messages import ValveCommand
+        from smartbrake.hil.messages import MasterHeartbeat, NodeState, RigSetpoint, ValveCommand
 
         codec = Codec()
         for k in range(5):
             observer.send(codec.encode(ValveCommand(9.0, True, k)))
             time.sleep(0.005)
         later = rig_status(observer, HANG)
-        assert later is not None and later["RigState"] == 3 and later["FaultWatchdog"] == 1
-        # the explicit re-enable: one command with Enable 0, then enabled ones -> RUNNING again
+        assert later is not None and later["RigState"] == 3 and later["FaultTimeout"] == 1
+        # the explicit re-enable: fresh set points and heartbeats (two each: the rig's E2E check resynchronises
+        # on the first of a new sender), one command with Enable 0, then enabled ones -> RUNNING again
         # (so the enabled commands above were taken, and the latch alone kept the rig safe)
+        for _ in range(2):
+            observer.send(codec.encode(RigSetpoint(0.0, True)))
+            observer.send(codec.encode(MasterHeartbeat(NodeState.READY, 0.0)))
         observer.send(codec.encode(ValveCommand(7.0, False, 5)))
         running = None
         k, since = 6, time.monotonic()
@@ -197,7 +202,7 @@ def test_kill_9_of_the_master_the_rig_watchdog_goes_safe_and_latches(fmus, tmp_p
             status = rig_status(observer, 0.005)
             if status is not None and status["RigState"] == 2:
                 running = status
-        assert running is not None and running["FaultWatchdog"] == 0
+        assert running is not None and running["FaultWatchdog"] == 0 and running["FaultTimeout"] == 0
         assert message.frame_id == 0x100
     finally:
         observer.shutdown()
