@@ -328,6 +328,12 @@ class Codec:
             self._checkers.append((entry.message.name, entry.checker))
         return entry.checker
 
+    def timed_out(self, message_name: str, now_ns: int, timeout_ns: int) -> bool:
+        """Whether a received message's last usable frame is older than ``timeout_ns`` at ``now_ns``
+        (never received, nor armed: no)."""
+        checker = self._entry(message_name).checker
+        return checker is not None and checker.check_timeout(now_ns, timeout_ns)
+
     def check_timeouts(self, now_ns: int) -> tuple[str, ...]:
         """Names of the received (or armed) messages that are timed out at ``now_ns``."""
         timed_out: tuple[str, ...] = ()

@@ -293,8 +293,8 @@ class E2EChecker:
         self.counts.by_status[result.status] += 1
         return result
 
-    def check_timeout(self, now_ns: int) -> bool:
-        """Whether the last usable frame is older than the configured timeout.
+    def check_timeout(self, now_ns: int, timeout_ns: int | None = None) -> bool:
+        """Whether the last usable frame is older than the configured timeout (or ``timeout_ns``).
 
         A timeout is counted once per episode: from the first call that finds it until a
         usable frame arrives again. Before any usable frame the age is measured from
@@ -310,9 +310,10 @@ class E2EChecker:
         bool
             ``True`` while the message is timed out.
         """
-        if self.config.timeout_ns == 0 or self._last_valid_ns is None:
+        timeout = self.config.timeout_ns if timeout_ns is None else timeout_ns
+        if timeout == 0 or self._last_valid_ns is None:
             return False
-        if now_ns - self._last_valid_ns <= self.config.timeout_ns:
+        if now_ns - self._last_valid_ns <= timeout:
             return False
         if not self._timed_out:
             self._timed_out = True

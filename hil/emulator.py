@@ -59,7 +59,8 @@ lock-step
 
 In every mode the RigSetpoint and the MasterHeartbeat time out as the DBC's FaultTimeout bit
 says a rig's do: no valid frame of one for :data:`TIMEOUT_CYCLES` of its cycle times since its
-last (100 ms and 1 s; in lock-step on simulated time, the periods stepped) -> valve at the safe
+last, or ``watchdog`` if longer (100 ms and 1 s by default: a watchdog set long to ride out a
+host's stalls lengthens them too; in lock-step on simulated time, the periods stepped) -> valve at the safe
 voltage, state SAFE, fault bit TIMEOUT, latched as the watchdog's trip; an Enable-0 command
 re-enables only while neither is timed out. A stale set point goes SAFE rather than keeping the
 shaft on its last speed: the DBC names the set point with the command and the heartbeat as the
@@ -117,7 +118,8 @@ Answer = Literal["command", "schedule"]
 #: Name under which the lock-step marker is counted in ``counts.sent``.
 PERIOD_END_NAME = "EmulatorPeriodEnd"
 #: A received message times out after this many of its DBC cycle times (``GenMsgCycleTime``) without a
-#: valid frame: ValveCommand 10 ms (the watchdog's default), RigSetpoint 100 ms, MasterHeartbeat 1 s.
+#: valid frame, or the watchdog's time if longer: ValveCommand 10 ms (the watchdog's default), RigSetpoint
+#: 100 ms, MasterHeartbeat 1 s.
 TIMEOUT_CYCLES = 10.0
 #: The master's messages whose timeout (:data:`TIMEOUT_CYCLES`) sends the rig SAFE with the TIMEOUT fault bit
 #: (the ValveCommand's is the watchdog, whose time is set apart).
@@ -476,8 +478,8 @@ class RigEmulator:
 
     def _watch(self, now: int) -> None:
         """The command watchdog (no valid command for longer than ``watchdog``) and the timeouts of
-        :data:`TIMED_MESSAGES` (no valid frame for :data:`TIMEOUT_CYCLES` cycle times since the last
-        one, on the clock their frames were received on: simulated in lock-step) -> SAFE, latched
+        :data:`TIMED_MESSAGES` (no valid frame for :data:`TIMEOUT_CYCLES` cycle times, or ``watchdog`` if
+        longer, since the last one, on the clock their frames were received on: simulated in lock-step) -> SAFE, latched
         until a valid Enable-0 command while none is timed out."""
         if self._cmd is not None and not self._safe:
             elapsed = (self._n - self._last_valid_cmd) * self.step_ns if self.lockstep else now - self._last_valid_cmd
@@ -485,7 +487,9 @@ class RigEmulator:
                 self._trip(RigFault.WATCHDOG)
                 self.counts.watchdog_trips += 1
                 self.counts.trips.append((self._run_time(), None))
-        timed_out = tuple(name for name in self._codec.check_timeouts(now) if name in TIMED_MESSAGES)
+        timed_out = tuple(name for name in TIMED_MESSAGES
+                          if self._codec.timed_out(name, now, max(self._codec.e2e_config(name).timeout_ns,
+                                                                  self.watchdog_ns)))
         for name in timed_out:
             if name not in self._timed_out:
                 self.counts.timeout_trips.append((self._run_time(), name))

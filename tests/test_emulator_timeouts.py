@@ -137,11 +137,13 @@ def test_a_refused_setpoint_or_heartbeat_sets_its_fault_bit(fmu_build, monkeypat
     assert emulator.counts.timeout_trips == [] and "SAFE" not in health["states_seen"]
 
 
-def test_in_real_time_a_setpoint_that_stops_sends_the_rig_safe_at_its_timeout(fmu_build) -> None:
+@pytest.mark.parametrize("watchdog", [0.01, 0.2])
+def test_in_real_time_a_setpoint_that_stops_sends_the_rig_safe_at_its_timeout(fmu_build, watchdog: float) -> None:
     """Real time, answering each command as it arrives, on a fake clock (no real timing): commands every
-    1 ms for 300 ms, RigSetpoints every 10 ms up to 40 ms. The first command more than the timeout (100 ms)
-    after the last set point finds the rig SAFE: from then on the valve is at the safe voltage, RigStatus
-    says SAFE with FaultTimeout, and Enable-0 commands do not re-enable it while the set point is stale."""
+    1 ms for 300 ms, RigSetpoints every 10 ms up to 40 ms. The first command more than the timeout (10 cycle
+    times, 100 ms, or the watchdog if longer) after the last set point finds the rig SAFE: from then on the
+    valve is at the safe voltage, RigStatus says SAFE with FaultTimeout, and Enable-0 commands do not
+    re-enable it while the set point is stale."""
     master = Codec()
     last_setpoint = 40 * MS
     script = [(k * MS, master.encode(ValveCommand(8.0 if k < 250 else 7.0, k < 250, k % 256))) for k in range(300)]
@@ -149,9 +151,10 @@ def test_in_real_time_a_setpoint_that_stops_sends_the_rig_safe_at_its_timeout(fm
     script.sort(key=lambda entry: entry[0])  # a set point before the command of its millisecond
     clock = FakeClock()
     bus = ScriptedBus(clock, script)
-    rig = RigEmulator(fmu_build("HydraulicBrake"), bus, clock=clock, should_stop=lambda: clock.now > 300 * MS)
+    rig = RigEmulator(fmu_build("HydraulicBrake"), bus, watchdog=watchdog, clock=clock,
+                      should_stop=lambda: clock.now > 300 * MS)
     assert rig.run() == "stopped"
-    timeout = round(TIMEOUT_CYCLES) * cycle_steps("RigSetpoint") * MS
+    timeout = max(round(TIMEOUT_CYCLES) * cycle_steps("RigSetpoint") * MS, round(watchdog * 1e9))
     trip = last_setpoint + timeout + MS  # the first arrival more than the timeout after it
     t = np.asarray(rig.trace.t)
     safe = np.asarray(rig.trace.safe)

@@ -174,7 +174,8 @@ def test_kill_9_of_the_master_the_rig_goes_safe_by_itself_and_latches(fmus, tmp_
             status = rig_status(observer, 0.1)
             safe = status is not None and status["RigState"] == 3
         assert safe and status is not None, "the rig never went safe after its master died"
-        # by the RigSetpoint's timeout (100 ms, before the 1 s watchdog; how soon is the scheduler's business)
+        # by the timeout of its heartbeat or set point (max(10 cycle times, the watchdog) = 1 s, and their last
+        # frames came before its last command; how soon is the scheduler's business)
         assert status["FaultTimeout"] == 1
         # latched: an enabled command alone does not re-enable the valve (an enable-off one must come first)
         message = load_database().get_message_by_name("ValveCommand")
