@@ -452,13 +452,19 @@ class RigSlot(Slot):
             seq, step = SYNC_SEQUENCE, -(1 << 20)  # steps before the run, increasing in time like the run's
             next_send = time.monotonic()
             next_heartbeat = next_send + self._heartbeat_every * step_ns / NS
+            next_setpoint = next_send + self._setpoint_every * step_ns / NS
             while self._fresh_echo < 0 or self.rig_status is None or self.rig_status.state == NodeState.SAFE:
                 now = time.monotonic()
                 if now > deadline:
                     self._no_answer()
-                if now >= next_heartbeat:  # a rig whose heartbeat timed out re-enables only on a fresh one
+                # a rig whose heartbeat or set point timed out (a master before this one stopped) re-enables only
+                # once both are fresh: READY, and the motor coasting until the run sets its speed
+                if now >= next_heartbeat:
                     self._send(self.codec.encode(MasterHeartbeat(NodeState.READY, self._uptime())))
                     next_heartbeat = now + self._heartbeat_every * step_ns / NS
+                if now >= next_setpoint:
+                    self._send(self.codec.encode(RigSetpoint(0.0, False)))
+                    next_setpoint = now + self._setpoint_every * step_ns / NS
                 if now >= next_send:
                     self._send_command(self.safe_voltage, False, seq, step)
                     seq, step = (seq - 1) % 256, step + 1

@@ -205,6 +205,19 @@ def test_kill_9_of_the_master_the_rig_goes_safe_by_itself_and_latches(fmus, tmp_
                 running = status
         assert running is not None and running["FaultWatchdog"] == 0 and running["FaultTimeout"] == 0
         assert message.frame_id == 0x100
+        # left again, the rig goes SAFE again; the next master's link start (fresh heartbeats and set points,
+        # then Enable-0 commands) re-enables it, and that master runs
+        safe, since = False, time.monotonic()
+        while not safe and time.monotonic() - since < HANG:
+            status = rig_status(observer, 0.1)
+            safe = status is not None and status["RigState"] == 3 and status["FaultTimeout"] == 1
+        assert safe, "the rig did not go safe again once left"
+        second = start_master(fmus, tmp_path / "second", port, "--max-feedback-age", str(VM_BOUND),
+                              "--max-loop-delay", str(VM_BOUND))
+        try:
+            wait_rows(tmp_path / "second" / "run.csv", 100, rig, second)
+        finally:
+            end(second)
     finally:
         observer.shutdown()
         end(master)
