@@ -32,7 +32,7 @@ from smartbrake.hil.layout import FrameLayout, SignalLayout, raw_limits, signal_
 from smartbrake.hil.make_dbc import DBC_PATH
 from smartbrake.hil.messages import FAULT_SIGNALS, MESSAGE_TYPES, MessageT, RigFault, RigMessage
 
-__all__ = ["Codec", "Reception", "ReceiveCounts", "decode_numbers", "load_database", "quantize", "raw_limits",
+__all__ = ["Codec", "Reception", "ReceiveCounts", "decode_numbers", "describe_faults", "load_database", "quantize", "raw_limits",
            "read_e2e_config", "resolution", "scaled"]
 
 
