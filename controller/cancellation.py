@@ -88,7 +88,13 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    complex number commutes with ``S``), ``kappa_inv = 1 / (kappa c*)``: the FMU's
    parameters change, the C code does not, and the adaptation starts at ``c = 1`` from the
    loop-aware cancellation. For the paper's plant the loop-aware design is the plain one
-   (``c* = 1``, the same ``kappa``).
+   (``c* = 1``, the same ``kappa``). The schedule's own delay ``D`` (the FMU's ``dead_time``: the
+   estimator's input delay and the cancellation's prediction horizon) stays the design's, 20 ms,
+   whatever the plant's dead time: the loop is solved with both as they are, so the difference
+   is in ``c*`` and ``kappa``. ``D`` set to a fit's mean dead time instead (15-30 ms on the hidden
+   plants of ``benchmarks/rig_to_design.py``; fit's design, last 1 s of 3 s) took plant 3 from
+   0.441 to 0.204 x mode 1, left plant 7 at 0.057, and took plants 13, 17 and 20 from 0.987,
+   1.147 and 0.405 to 1.822, 1.594 and 0.536, so it stays.
 
 7. **Guard: never worse than mode 1.** A cancellation that does not fit the plant (a
    design for another plant: the paper design on the rig-fit plant at 400 rpm, 1.2 x mode
