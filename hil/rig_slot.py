@@ -244,8 +244,11 @@ class RigSlot(Slot):
         self.stale_steps = 0  # steps that ended without new usable feedback
         self.safe_commands_sent = 0
         self._send_errors_in_row = 0
-        # frame id -> failed sends in a row of that master frame (each is a gap in its E2E alive counter)
-        self._failed_in_row = {self.codec.frame_id(name): 0 for name in MASTER_MESSAGES}
+        # frame id -> (master frame, the rig's E2EMaxDeltaCounter for it), and its failed sends in a row (each
+        # is a gap in its E2E alive counter)
+        self._e2e_bounds = {self.codec.frame_id(name): (name, self.codec.e2e_config(name).max_delta_counter)
+                            for name in MASTER_MESSAGES}
+        self._failed_in_row = dict.fromkeys(self._e2e_bounds, 0)
         self._last_send_error = ""
         self.rig_dead = False
         self.states_seen: set[str] = set()
@@ -559,9 +562,8 @@ class RigSlot(Slot):
         if self._send_errors_in_row >= self.policy.max_send_errors:
             raise BusError(f"{self._send_errors_in_row} sends to the rig failed in a row at t = {t:.6f} s "
                            f"({describe(self.bus_config)}: {self._last_send_error})")
-        for name in MASTER_MESSAGES:
-            failed = self._failed_in_row[self.codec.frame_id(name)]
-            gap, bound = failed + 1, self.codec.e2e_config(name).max_delta_counter
+        for frame_id, failed in self._failed_in_row.items():
+            (name, bound), gap = self._e2e_bounds[frame_id], failed + 1
             if gap > bound:  # the rig's E2E check would refuse the next one: stop before sending one it cannot use
                 raise BusError(f"{failed} {name} sends failed in a row at t = {t:.6f} s "
                                f"({describe(self.bus_config)}: {self._last_send_error}): the next one's E2E alive "
@@ -676,7 +678,7 @@ class RigSlot(Slot):
                         time.sleep(self._step_ns / NS)
                 # after so many failed heartbeats that the rig refuses the next one (it resynchronises on it), twice
                 heartbeat = self.codec.frame_id("MasterHeartbeat")
-                again = self._failed_in_row[heartbeat] >= self.codec.e2e_config("MasterHeartbeat").max_delta_counter
+                again = self._failed_in_row[heartbeat] >= self._e2e_bounds[heartbeat][1]
                 for _ in range(1 + again):
                     self._send(self.codec.encode(MasterHeartbeat(NodeState.SAFE, self._uptime())))
             except (SignalRangeError, OSError, can.CanError):

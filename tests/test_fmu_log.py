@@ -4,6 +4,8 @@ a bound trip) on a run made to trip it, and, for the bookkeeping, messages given
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 
@@ -57,28 +59,33 @@ TRIP = ("controller: Warning: mode 2 fell back to mode 1 at 20.944 rad/s, {} MPa
         "bound adapt_c_max; mode 1 holds until the w2 frequency or the reference moves by guard_rearm")
 
 
-def test_the_controllers_fall_back_warning_is_in_the_runs_console_and_report(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = tmp_path / "warn.toml"
+@pytest.fixture(scope="module")
+def warning_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """``smartbrake run`` of :data:`SCENARIO` once for the module: its output folder and its console."""
+    tmp = tmp_path_factory.mktemp("fmu_log")
+    path = tmp / "warn.toml"
     path.write_text(SCENARIO)
-    assert main(["run", str(path), "-o", str(tmp_path / "out"), "--no-plots"]) == 0
+    console = io.StringIO()
+    with contextlib.redirect_stdout(console):
+        assert main(["run", str(path), "-o", str(tmp / "out"), "--no-plots"]) == 0
+    return tmp / "out" / "fmu-warning", console.getvalue()
+
+
+def test_the_controllers_fall_back_warning_is_in_the_runs_console_and_report(warning_run: tuple[Path, str]) -> None:
+    folder, console = warning_run
     expected = [TRIP.format("0.7"), TRIP.format("0.5")]  # the C loop steps without Python: no time known
-    shown = [line.strip() for line in capsys.readouterr().out.splitlines() if line.strip().startswith("fmu: ")]
+    shown = [line.strip() for line in console.splitlines() if line.strip().startswith("fmu: ")]
     assert shown == [f"fmu: {line}" for line in expected]
-    folder = tmp_path / "out" / "fmu-warning"
     assert json.loads((folder / "summary.json").read_text())["fmu_log"] == expected
     report = (folder / "report.html").read_text()
     assert "<h2>FMU log</h2>" in report and all(line in report for line in expected)
 
 
-def test_a_mode_2_runs_csv_records_when_and_why_the_guard_fell_back(tmp_path: Path) -> None:
+def test_a_mode_2_runs_csv_records_when_and_why_the_guard_fell_back(warning_run: tuple[Path, str]) -> None:
     """The guard's outputs are columns of a mode-2 run's timeseries.csv, with units; truth: the Python
     reference of mode 2 (the scenario's settings on the FMU's built-in design) ticked through the CSV's own
     inputs trips where the column says, for the reason it says (row k holds the outputs of tick k - 1)."""
-    path = tmp_path / "warn.toml"
-    path.write_text(SCENARIO)
-    assert main(["run", str(path), "-o", str(tmp_path / "out"), "--no-plots"]) == 0
-    csv = tmp_path / "out" / "fmu-warning" / "timeseries.csv"
+    csv = warning_run[0] / "timeseries.csv"
     header = csv.read_text().partition("\n")[0].split(",")
     for column in ("controller.w2_fallback [1]", "controller.w2_level [Pa]", "controller.w2_level_mode1 [Pa]"):
         assert column in header, header
