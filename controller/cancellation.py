@@ -402,6 +402,9 @@ DEFAULT_ADAPT_HARM_U_MAX = 1.0
 #: Feedback older than this (s) is stale (module docstring, 10): 2.5 ticks at 1 ms, where a
 #: lock-step HIL period's feedback is 1 tick old.
 DEFAULT_FEEDBACK_AGE_MAX = 0.0025
+#: How mode 2 cancels the fundamental (module docstring, 8): 0, the model-based feed-forward times
+#: the adapted correction c; 1, an adaptive feed-forward U_1 on the valve input with c = 0.
+DEFAULT_W2_AFC = 1
 
 
 def default_schedule_omegas(w2_order: float = 1.0) -> np.ndarray:
@@ -714,7 +717,7 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     -------
     complex
     """
-    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1)
+    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1, True)
     return complex(x[iX] / (1j * x[iW]))
 
 
@@ -724,16 +727,27 @@ def loop_harmonic_response(base: Design, D: int, track_sigma: float, omega: floa
     ``omega``, in the closed loop with ``c = 1`` and no w2 (:func:`_loop_phasors`): the
     response ``G_h`` the harmonic canceller's Newton step divides by (module docstring, 9).
     The estimator gets the harmonic's input with the dead time, as the FMU feeds it."""
-    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h)
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h, False)
+    return complex(x[iX])
+
+
+def loop_afc_response(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray,
+                      L_c: np.ndarray, plant: LoopPlant) -> complex:
+    """The p_c phasor (MPa) per valve-input phasor (V) at the w2 frequency ``omega`` in mode 1's
+    loop (``c = 0``, no w2; :func:`_loop_phasors`): the response ``G_1`` the fundamental's adaptive
+    feed-forward divides by (``w2_afc = 1``, module docstring, 8). The estimator gets ``u_1`` with
+    the dead time, as the FMU feeds it."""
+    zero = np.zeros(2)
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, zero, zero, plant, 0j, 1, False)
     return complex(x[iX])
 
 
 def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray, L_c: np.ndarray,
                   Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, c: complex,
-                  h: int) -> tuple[np.ndarray, int, int]:
+                  h: int, w2: bool) -> tuple[np.ndarray, int, int]:
     """The loop's steady state in phasors at ``h omega``: unknowns the plant state, the estimate
-    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``h = 1``: under the
-    plant's w2 at ``omega`` (unit w2 amplitude); ``h > 1``: under a unit valve-input phasor at
+    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``w2`` (``h = 1``): under
+    the plant's w2 at ``omega`` (unit w2 amplitude); else under a unit valve-input phasor at
     ``h omega`` added to the command (and, D ticks later, to the estimator's input), no w2.
     Returns the solution and the indices of p_c and of ``w[0]``."""
     Ts = base.inputs.Ts
@@ -758,7 +772,7 @@ def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * wh * plant.dead_time)
     IL = np.eye(5) - L_c @ base.H
     late = z ** (-1 - D) - 1.0 / z  # an input part the estimator gets D ticks late
-    if h == 1:
+    if w2:
         rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
     else:
         rhs[iU] = 1.0
@@ -802,6 +816,7 @@ class AdaptationSettings(TypedDict, total=False):
     adapt_id_e_ok: float
     adapt_harm_u_max: float
     feedback_age_max: float
+    w2_afc: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -858,6 +873,7 @@ class Mode2Design:
     L: np.ndarray
     kappa_inv: np.ndarray
     harm_G: np.ndarray
+    afc_G: np.ndarray = field(default_factory=lambda: np.zeros((SCHED_N, 2)))
     adapt_gain: float = DEFAULT_ADAPT_GAIN
     adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN
     adapt_c_max: float = DEFAULT_ADAPT_C_MAX
@@ -874,6 +890,7 @@ class Mode2Design:
     adapt_id_e_ok: float = DEFAULT_ADAPT_ID_E_OK
     adapt_harm_u_max: float = DEFAULT_ADAPT_HARM_U_MAX
     feedback_age_max: float = DEFAULT_FEEDBACK_AGE_MAX
+    w2_afc: int = DEFAULT_W2_AFC
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -896,6 +913,7 @@ class Mode2Design:
             "sched_L": self.L.tolist(),
             "sched_kappa_inv": self.kappa_inv.tolist(),
             "sched_harm_G": self.harm_G.tolist(),
+            "sched_afc_G": self.afc_G.tolist(),
             "adapt_gain": float(self.adapt_gain),
             "adapt_omega_min": float(self.adapt_omega_min),
             "adapt_c_max": float(self.adapt_c_max),
@@ -912,6 +930,7 @@ class Mode2Design:
             "adapt_id_e_ok": float(self.adapt_id_e_ok),
             "adapt_harm_u_max": float(self.adapt_harm_u_max),
             "feedback_age_max": float(self.feedback_age_max),
+            "w2_afc": int(self.w2_afc),
             "dead_time": float(self.dead_time),
         }
 
@@ -1015,8 +1034,16 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
             else:
                 G = closed_loop_response(Phi_n, Gamma_n, base.K, D, (j + 2) * float(w), inp.Ts)
             harm_G[i, j] = [G.real, G.imag]
+    # the fundamental's adaptive feed-forward: G_1 in mode 1's loop (c = 0)
+    afc_G = np.zeros((SCHED_N, 2))
+    for i, w in enumerate(om):
+        if loop_plant is not None and w > 0.0:
+            G = loop_afc_response(base, D, float(track_sigma), float(w), Phi_w2[i], L_c[i], loop_plant)
+        else:
+            G = closed_loop_response(Phi_n, Gamma_n, base.K, D, float(w), inp.Ts)
+        afc_G[i] = [G.real, G.imag]
     return Mode2Design(base=base, dead_time=float(dead_time), valve=valve, omega=om,
-                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G,
+                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G, afc_G=afc_G,
                        adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
                        adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
                        track_sigma=float(track_sigma), guard_sigma=float(guard_sigma),

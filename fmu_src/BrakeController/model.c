@@ -350,6 +350,55 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     }
 }
 
+/* G_1 (MPa/V), the loop's response of p_c to U_1 (sched_afc_G), at least HARM_G_MIN in magnitude. */
+static cplx afc_response(double re, double im) {
+    cplx G;
+    double g2 = re * re + im * im;
+    G.re = re;
+    G.im = im;
+    if (g2 < HARM_G_MIN * HARM_G_MIN) {
+        double fg = HARM_G_MIN / sqrt(g2 > 0.0 ? g2 : HARM_G_MIN * HARM_G_MIN);
+        G.re = G.re * fg;
+        G.im = G.im * fg;
+    }
+    return G;
+}
+
+/* The fundamental's adaptive feed-forward, one per-tick Newton step (controller.cancellation, 8):
+ * U_1 -= gs E / kappa, kappa the identified dE/dU_1 (with windows) or the design's G_1 / |q|, |E| at
+ * most 1, |U_1| at most the valve's range. Returns 1 if it was bounded there. */
+static int afc_step(ModelState *s, int windows, double gs, double E_re, double E_im, double qa, double g_re, double g_im,
+                    double rad) {
+    cplx kap, E, st;
+    double E2 = E_re * E_re + E_im * E_im, u2;
+    if (windows && s->id_kknown[0]) {
+        kap.re = s->id_kap[0][0];
+        kap.im = s->id_kap[0][1];
+    } else {
+        kap = afc_response(g_re, g_im);
+        kap.re = kap.re / qa;
+        kap.im = kap.im / qa;
+    }
+    E.re = E_re;
+    E.im = E_im;
+    if (E2 > 1.0) { /* |E| > 1 is a transient */
+        double fe = 1.0 / sqrt(E2);
+        E.re = E.re * fe;
+        E.im = E.im * fe;
+    }
+    st = cdiv(E, kap);
+    s->harm_u[0][0] = s->harm_u[0][0] - gs * st.re;
+    s->harm_u[0][1] = s->harm_u[0][1] - gs * st.im;
+    u2 = s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1];
+    if (u2 > rad * rad) {
+        double f2 = rad / sqrt(u2);
+        s->harm_u[0][0] = s->harm_u[0][0] * f2;
+        s->harm_u[0][1] = s->harm_u[0][1] * f2;
+        return 1;
+    }
+    return 0;
+}
+
 /* The guard's level monitor (controller.cancellation, 7) on a fresh tick with a residual e = p_c - r
  * (MPa). Its level is the mean square of e about its least-squares line over a window: whole w2
  * periods, at least LEVEL_DWELL, one after the other, the first after ID_SETTLE tracking-filter time
@@ -464,6 +513,7 @@ static void tick_mode2(ModelInstance *m) {
     double lv_on = s->lv_state == LV_MEASURE ? 0.0 : 1.0; /* off while the level monitor measures mode 1 */
     int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
     int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
+    int afc = I(m, w2_afc) != 0; /* the fundamental by U_1 (AFC, c = 0), not by the model-based c */
     cplx zh[MAX_HARM];
     if (n_h < 1) n_h = 1;
     if (n_h > MAX_HARM) n_h = MAX_HARM;
@@ -534,6 +584,9 @@ static void tick_mode2(ModelInstance *m) {
     zh[0].im = qa > 0.0 ? q_im / qa : 0.0;
     u_hsum = 0.0;
     A_h = 0.0;
+    /* the fundamental's adaptive feed-forward (c = 0): u_1 = Re(U_1 z), outside the headroom's shrink
+     * (the command it acts against oscillates: mode 1's feedback fights it); the valve's limits bound it */
+    u_h[0] = afc ? sg * (s->harm_u[0][0] * zh[0].re - s->harm_u[0][1] * zh[0].im) : 0.0;
     for (k = 1; k < MAX_HARM; k++) {
         zh[k] = cmul(zh[k - 1], zh[0]);
         u_h[k] = 0.0;
@@ -563,6 +616,8 @@ static void tick_mode2(ModelInstance *m) {
         u_La = u_La * scale;
         limited = 1;
     }
+    u_ff = u_ff + u_h[0];
+    u_La = u_La + u_h[0];
     u = u_base + u_ff;
     u_v_raw = u + R(m, u_zero);
     u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
@@ -608,7 +663,12 @@ static void tick_mode2(ModelInstance *m) {
                 double gs = ((gain * sf) * s->guard) * lv_on, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step;
-                if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
+                if (afc && (!windows || s->id_pt)) {
+                    if (afc_step(s, windows, gs, E_re, E_im, qa, SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1),
+                                 R(m, u_v_max) - R(m, u_v_min)) &&
+                        windows)
+                        id_to_windows(s); /* U_1 ran to its bound: the per-tick step does not help */
+                } else if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
                 double rad = windows ? ID_BOUND * c_max : c_max;
                 k_re = SCHED(sched_kappa_inv, 2, 0);
                 k_im = SCHED(sched_kappa_inv, 2, 1);
@@ -680,6 +740,7 @@ static void tick_mode2(ModelInstance *m) {
                 double rearm = R(m, guard_rearm);
                 if (fabs(omega - s->id_op[0]) > rearm * s->id_op[0] || fabs(r_ref - s->id_op[1]) > rearm * fabs(s->id_op[1])) {
                     id_restart(s, fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0]);
+                    s->id_pt = afc; /* the AFC starts per tick, the windows watch it */
                     s->id_op[0] = omega;
                     s->id_op[1] = r_ref;
                 }
@@ -722,10 +783,24 @@ static void tick_mode2(ModelInstance *m) {
                             prior = cdiv(one, kinv_d);
                             if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
                                 double mag = sqrt(cabs2(Ew));
-                                if (lim || mag > e_max || (mag > e_ok && mag >= s->id_plast)) {
+                                if (lim || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
                                     id_to_windows(s);
                                 } else
                                     s->id_plast = mag;
+                            } else if (afc) { /* x = U_1 (V), kappa = dE/dU_1 = G_1 / |q| */
+                                cplx G1 = afc_response(SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1));
+                                prior.re = G1.re / qa;
+                                prior.im = G1.im / qa;
+                                x[0] = s->harm_u[0][0];
+                                x[1] = s->harm_u[0][1];
+                                ctr[0] = ctr[1] = 0.0;
+                                id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, R(m, u_v_max) - R(m, u_v_min), x);
+                                s->harm_u[0][0] = x[0];
+                                s->harm_u[0][1] = x[1];
+                                if (s->id_best[0] <= e_ok) {
+                                    s->id_pt = 1;
+                                    s->id_plast = HUGE_VAL;
+                                }
                             } else {
                                 x[0] = s->c_re;
                                 x[1] = s->c_im;
@@ -793,8 +868,9 @@ static void tick_mode2(ModelInstance *m) {
                 s->mon_t = 0.0;
                 s->trip_why = 0;
                 id_restart(s, 0);
+                s->id_pt = afc;
             }
-            at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
+            at_bound = !afc && c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
             /* the saturation monitors judge once settled: a start or a step is a transient */
             trouble = at_bound || (!windows && s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
                                    P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
@@ -809,9 +885,9 @@ static void tick_mode2(ModelInstance *m) {
                 gd = s->guard - R(m, Ts) / R(m, guard_fade_out);
                 s->guard = gd > 0.0 ? gd : 0.0;
                 if (s->guard == 0.0) {
-                    s->c_re = 1.0;
+                    s->c_re = afc ? 0.0 : 1.0;
                     s->c_im = 0.0;
-                    for (k = 1; k < MAX_HARM; k++) s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
+                    for (k = 0; k < MAX_HARM; k++) s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                 }
             } else {
                 gd = s->guard + (R(m, guard_fade_in) > 0.0 ? R(m, Ts) / R(m, guard_fade_in) : 1.0);
@@ -835,6 +911,7 @@ static void init_identification(ModelInstance *m) {
     ModelState *s = &m->v.model;
     int k;
     id_restart(s, 1);
+    s->id_pt = I(m, w2_afc) != 0; /* the AFC starts per tick, the windows watch it */
     for (k = 0; k < MAX_HARM; k++) {
         s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
         s->id_kap[k][0] = s->id_kap[k][1] = 0.0;
@@ -894,7 +971,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->ticks = 0;
     for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = 0.0;
     for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = 0.0;
-    s->c_re = 1.0;
+    s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
     s->c_im = 0.0;
     s->wf[0] = s->wf[1] = 0.0;
     s->guard = 1.0;
