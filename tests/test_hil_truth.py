@@ -28,13 +28,14 @@ from test_identify_time import sends
 import smartbrake.scenarios
 from smartbrake.hil import rig_slot as rig_slot_module
 from smartbrake.hil.hidden_plant import hidden_plant
-from smartbrake.hil.emulator import DEFAULT_NOISE
+from smartbrake.hil.emulator import DEFAULT_NOISE, RigEmulator
 from smartbrake.hil.identify import PlantModel
 from smartbrake.hil.canlog import read_log as read_frames
 from smartbrake.hil.codec import decode_numbers, load_database, quantize
 from smartbrake.hil.identify_blf import SENT, read_blf
 from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
+from smartbrake.hil.messages import NodeState
 from smartbrake.hil.realtime import OverrunPolicy
 from smartbrake.hil.rig_slot import OUTPUT_NAMES, RigSlot
 from smartbrake.hil.session import RigOptions, open_rig
@@ -90,16 +91,18 @@ def test_a_wall_clock_step_moves_neither_the_blf_nor_the_csv(monkeypatch: pytest
 
 
 class FailingSends:
-    """A bus whose send of the chosen enabled ValveCommands (the k-th sent, k in ``fail``) raises,
-    as a bus that has lost its link does; everything else is the real bus's."""
+    """A bus whose send of the chosen frames of message ``name`` (the k-th sent, k in ``fail``; of a
+    ValveCommand only the enabled ones are counted) raises, as a bus that has lost its link does;
+    everything else is the real bus's."""
 
-    def __init__(self, bus: can.BusABC, fail: set[int]) -> None:
+    def __init__(self, bus: can.BusABC, fail: set[int], name: str = "ValveCommand") -> None:
         self.bus, self.fail = bus, fail
-        self.message = load_database().get_message_by_name("ValveCommand")
+        self.message = load_database().get_message_by_name(name)
         self.enabled = 0
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if msg.arbitration_id == self.message.frame_id and decode_numbers(self.message, bytes(msg.data))["Enable"]:
+        if msg.arbitration_id == self.message.frame_id and \
+                decode_numbers(self.message, bytes(msg.data)).get("Enable", 1):
             self.enabled += 1
             if self.enabled - 1 in self.fail:
                 raise can.CanOperationError("injected: the frame did not go out")
@@ -117,6 +120,21 @@ SIGNALS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "shaft_speed": lambda t: np.full_like(t, 20.94),
     "u_v_open_loop": lambda t: np.full_like(t, 7.0),
 }
+
+
+def run_until_abort(fmu_build, monkeypatch: pytest.MonkeyPatch, bus: Callable[[can.BusABC], FailingSends],
+                    duration: float, can_log: Path | None = None) -> tuple[RunAborted, RigEmulator]:
+    """A lock-step run against the emulator on ``bus`` (wrapping the real one), which must abort: the
+    abort and the emulator."""
+    opened = rig_slot_module.open_bus
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: bus(opened(**config)))
+    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"), can_log=can_log)
+    with open_rig(options, STEP) as rig:
+        with pytest.raises(RunAborted) as caught:
+            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(duration, SIGNALS)
+        emulator = rig.emulator
+        assert emulator is not None
+    return caught.value, emulator
 
 
 def test_a_failed_send_is_recorded_as_the_voltage_the_rig_kept(fmu_build, monkeypatch: pytest.MonkeyPatch,
@@ -162,19 +180,12 @@ def test_two_failed_sends_in_a_row_abort_safely_naming_the_e2e_counter(fmu_build
     row make the next frame's counter step by 3, beyond the DBC's E2EMaxDeltaCounter 2: the rig would refuse
     it. The run stops there, at once (lock-step: no wait for a period that never ends), naming that cause;
     the rig ends in its safe state, and the CAN log holds the two failed frames as error frames only."""
-    opened = rig_slot_module.open_bus
-    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: FailingSends(opened(**config), {60, 61}))
-    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"),
-                         can_log=tmp_path / "can.blf")
-    with open_rig(options, STEP) as rig:
-        with pytest.raises(RunAborted) as caught:
-            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.2, SIGNALS)
-        emulator = rig.emulator
-        assert emulator is not None
-    reason = str(caught.value)
+    abort, emulator = run_until_abort(fmu_build, monkeypatch, lambda bus: FailingSends(bus, {60, 61}), 0.2,
+                                      tmp_path / "can.blf")
+    reason = str(abort)
     assert "2 ValveCommand sends failed in a row at t = 0.062000 s" in reason, reason
     assert "E2E alive counter would step by 3, beyond the rig's E2EMaxDeltaCounter 2" in reason, reason
-    assert "is it in lock-step?" not in reason and len(caught.value.result.data) == 62  # rows 0..61: to step 61
+    assert "is it in lock-step?" not in reason and len(abort.result.data) == 62  # rows 0..61: to step 61
     # the master's safe commands: the first one's counter steps by 3 and the rig refuses it (and resynchronises
     # on it, as the profile's receiver does); the next two are applied: valve at the safe voltage, not driven
     assert emulator.counts.commands_invalid == 1 and emulator.counts.commands_valid == 60 + 2
@@ -186,6 +197,46 @@ def test_two_failed_sends_in_a_row_abort_safely_naming_the_e2e_counter(fmu_build
     assert [i for i, m in enumerate(enabled) if m.is_error_frame] == [60, 61] and len(enabled) == 62
     assert [decode_numbers(message, bytes(m.data))["Enable"] for m in frames[62:]] == [0, 0, 0]
     assert not any(m.is_error_frame for m in frames[62:])
+
+
+@pytest.mark.parametrize(("name", "fail", "steps"), [
+    # RigSetpoint (the servo's shaft speed) every 10 ms, steps 0, 10, ...: the 4th and 5th, at steps 30 and 40
+    ("RigSetpoint", {3, 4}, (30, 40)),
+    # MasterHeartbeat (the master's liveness) every 100 ms, the first (READY) at the start: at steps 100 and 200
+    ("MasterHeartbeat", {2, 3}, (100, 200)),
+])
+def test_two_failed_sends_in_a_row_of_any_master_frame_abort_safely(fmu_build, monkeypatch: pytest.MonkeyPatch,
+                                                                    tmp_path: Path, name: str, fail: set[int],
+                                                                    steps: tuple[int, int]) -> None:
+    """Every frame the master sends has an E2E alive counter that the rig checks with E2EMaxDeltaCounter 2 (the
+    DBC's default, none of them sets its own); two failed sends in a row of the same frame would make its next
+    counter step by 3, and the rig would refuse it (keep an old shaft speed, or see the master dead). The run
+    ends at the second failure, in the safe state, naming the frame; the log holds the failed frames as error
+    frames, and no frame of that message after them (none the rig would refuse)."""
+    database = load_database()
+    message = database.get_message_by_name(name)
+    assert "E2EMaxDeltaCounter" not in message.dbc.attributes  # the default, 2, holds (as the reason says)
+    abort, emulator = run_until_abort(fmu_build, monkeypatch, lambda bus: FailingSends(bus, fail, name), 0.25,
+                                      tmp_path / "can.blf")
+    reason = str(abort)
+    assert f"2 {name} sends failed in a row at t = {(steps[1] + 1) * STEP:.6f} s" in reason, reason
+    assert "E2E alive counter would step by 3, beyond the rig's E2EMaxDeltaCounter 2" in reason, reason
+    assert len(abort.result.data) == steps[1] + 1  # rows 0..steps[1]: stopped at the second failure
+    assert emulator.counts.commands_invalid == 0 and emulator.trace.u_applied[-1] == U_ZERO  # the safe state
+    assert emulator.trace.u_applied[steps[1] - 1] != U_ZERO  # driven until then
+    frames = [m for m in read_frames(tmp_path / "can.blf") if m.arbitration_id == message.frame_id
+              and (m.is_error_frame or not m.is_rx)]
+    failed = [i for i, m in enumerate(frames) if m.is_error_frame]
+    assert failed == sorted(fail), failed
+    counters = [decode_numbers(message, bytes(m.data))["AliveCounter"] for m in frames]
+    assert np.all(np.diff(counters) % 16 == 1)  # the counter counts send requests: the failed ones made the gap
+    # after the failures only the stop's SAFE heartbeats: twice after failed heartbeats (the rig refuses the
+    # first, whose counter steps by 3, and resynchronises on it); the rig took one and is SAFE
+    after = [decode_numbers(message, bytes(m.data)).get("NodeState") for m in frames[failed[-1] + 1:]]
+    assert after == ([] if name == "RigSetpoint" else [NodeState.SAFE] * 2), after
+    assert emulator.state == NodeState.SAFE
+    assert not [m for m in read_frames(tmp_path / "can.blf") if m.is_error_frame and m.arbitration_id !=
+                message.frame_id]
 
 
 class CorruptingSends(FailingSends):
@@ -205,16 +256,10 @@ def test_a_command_the_lockstep_emulator_refuses_aborts_at_once_naming_it(fmu_bu
                                                                           ) -> None:
     """The emulator ends one period per ValveCommand it gets; a refused one (here: its CRC corrupted on the
     wire) ends on the command before. The master says so at once, not after a 30 s wait for a period end."""
-    opened = rig_slot_module.open_bus
-    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: CorruptingSends(opened(**config), {40}))
-    options = RigOptions(transport="virtual", lockstep=True, plant_fmu=fmu_build("HydraulicBrake"))
-    with open_rig(options, STEP) as rig:
-        with pytest.raises(RunAborted) as caught:
-            closed_loop(rig.slot, controller_fmu_slot(fmu_build("BrakeController")), STEP).run(0.2, SIGNALS)
-        emulator = rig.emulator
-        assert emulator is not None and emulator.counts.commands_invalid == 1
+    abort, emulator = run_until_abort(fmu_build, monkeypatch, lambda bus: CorruptingSends(bus, {40}), 0.2)
+    assert emulator.counts.commands_invalid == 1
     assert ("the emulator ended the period of ValveCommand 40 (t = 0.040000 s) on the command with sequence 39: "
-            "it refused ValveCommand 40") in str(caught.value)
+            "it refused ValveCommand 40") in str(abort)
     assert emulator.trace.u_applied[-1] == U_ZERO  # the safe state
 
 
