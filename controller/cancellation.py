@@ -250,6 +250,18 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the tracking filter and stays in the residual. A window at a constant ``x`` measures the
    steady response the step needs, with no excitation beyond the steps themselves.
 
+   The fundamental's adaptive feed-forward (``w2_afc = 1``, a prototype on branch wip/afc-v5):
+   ``u_1 = Re(U_1 z)`` with ``c = 0``, ``U_1 -= gs E / kappa``, ``kappa = G_1 / |q|`` (the design's
+   ``sched_afc_G``, :func:`loop_afc_response`). ``u_1`` is not shrunk per tick (the base command
+   it acts against oscillates, and a per-tick shrink kinks it); its headroom is judged on the
+   total command: the mean and the fundamental phasor of ``u_v_raw`` through two first-order
+   low-passes at ``omega / 5`` each. While mean +- amplitude is outside the valve's range less 1 %
+   of it, the AFC's step keeps no part that grows ``|U_1|``, ``|U_1|`` shrinks by the excess at
+   ``omega / 20`` (so it falls back to mode 1 where the valve has no headroom), and the window
+   counts as limited. Measured: at the k_dc x 0.7 corners (voltage-limited) the AFC is mode 1
+   (1.000 x), where without the headroom the valve clipped it and the mean sagged to
+   0.57-0.66 MPa; none of the goal table's rows is worse than mode 1.
+
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
    omega does not reach. Harmonic ``h >= 2`` is a plain adaptive feed-forward on the valve

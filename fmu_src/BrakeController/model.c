@@ -201,6 +201,9 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_MOVED 0.25    /* a move of the w2 frequency by more than this (relative) forgets kappa */
 #define ID_MAX_LEN 1e9   /* ticks: the longest window (a w2 frequency near 0 with adapt_omega_min = 0) */
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
+#define AFC_LP_DIV 5.0     /* the AFC's headroom low-passes run at omega / this */
+#define AFC_PULL_DIV 4.0   /* ... and U_1 is pulled back into the headroom at their rate / this */
+#define AFC_HEAD_MARGIN 0.01 /* ... of the valve's range (u_v_max - u_v_min) kept free */
 #define HARM_G_MIN 0.05 /* MPa/V: a harmonic's Newton step divides by a response at least this large */
 #define ID_BOUND 0.99    /* the identification keeps |c - 1| within this times adapt_c_max (the guard trips at it) */
 #define LV_WATCH 0       /* the level monitor watches the cancellation's level (mode 1's unknown) */
@@ -364,13 +367,47 @@ static cplx afc_response(double re, double im) {
     return G;
 }
 
+/* The AFC's headroom (controller.cancellation, 8), judged on the total command, not per tick (the
+ * base command oscillates: a per-tick shrink kinks u_1): the mean and the fundamental phasor V of
+ * u_v_raw (relative to z), two first-order low-passes each at omega / AFC_LP_DIV. Returns by how
+ * much (V) mean +- |V| leaves the valve's range less AFC_HEAD_MARGIN of it (<= 0: inside). */
+static double afc_headroom(ModelInstance *m, double omega, cplx z, double u_v_raw, cplx *V) {
+    ModelState *s = &m->v.model;
+    double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
+    double a = 1.0 - exp(-rate * R(m, Ts)), d, pr, pi, va, lo, hi, mg;
+    int j;
+    if (!s->afc_init) {
+        s->afc_m[0] = s->afc_m[1] = u_v_raw;
+        for (j = 0; j < 2; j++) s->afc_p[j][0] = s->afc_p[j][1] = 0.0;
+        s->afc_init = 1;
+    }
+    s->afc_m[0] = s->afc_m[0] + a * (u_v_raw - s->afc_m[0]);
+    s->afc_m[1] = s->afc_m[1] + a * (s->afc_m[0] - s->afc_m[1]);
+    d = 2.0 * (u_v_raw - s->afc_m[1]);
+    pr = d * z.re;
+    pi = -d * z.im;
+    s->afc_p[0][0] = s->afc_p[0][0] + a * (pr - s->afc_p[0][0]);
+    s->afc_p[0][1] = s->afc_p[0][1] + a * (pi - s->afc_p[0][1]);
+    s->afc_p[1][0] = s->afc_p[1][0] + a * (s->afc_p[0][0] - s->afc_p[1][0]);
+    s->afc_p[1][1] = s->afc_p[1][1] + a * (s->afc_p[0][1] - s->afc_p[1][1]);
+    V->re = s->afc_p[1][0];
+    V->im = s->afc_p[1][1];
+    va = sqrt(cabs2(*V));
+    mg = AFC_HEAD_MARGIN * (R(m, u_v_max) - R(m, u_v_min));
+    hi = (s->afc_m[1] + va) - (R(m, u_v_max) - mg);
+    lo = (R(m, u_v_min) + mg) - (s->afc_m[1] - va);
+    return hi > lo ? hi : lo;
+}
+
 /* The fundamental's adaptive feed-forward, one per-tick Newton step (controller.cancellation, 8):
  * U_1 -= gs E / kappa, kappa the identified dE/dU_1 (with windows) or the design's G_1 / |q|, |E| at
- * most 1, |U_1| at most the valve's range. Returns 1 if it was bounded there. */
+ * most 1, |U_1| at most the valve's range; with the total command out of the headroom (ex > 0),
+ * the step's part that would grow |U_1| is dropped (no windup). Returns 1 if it
+ * was bounded there. */
 static int afc_step(ModelState *s, int windows, double gs, double E_re, double E_im, double qa, double g_re, double g_im,
-                    double rad) {
+                    double rad, double ex) {
     cplx kap, E, st;
-    double E2 = E_re * E_re + E_im * E_im, u2;
+    double E2 = E_re * E_re + E_im * E_im, u2, v2;
     if (windows && s->id_kknown[0]) {
         kap.re = s->id_kap[0][0];
         kap.im = s->id_kap[0][1];
@@ -387,8 +424,18 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
         E.im = E.im * fe;
     }
     st = cdiv(E, kap);
-    s->harm_u[0][0] = s->harm_u[0][0] - gs * st.re;
-    s->harm_u[0][1] = s->harm_u[0][1] - gs * st.im;
+    st.re = -gs * st.re;
+    st.im = -gs * st.im;
+    v2 = s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1];
+    if (ex > 0.0 && v2 > 0.0) { /* out of the headroom: no step that grows |U_1| */
+        double dot = st.re * s->harm_u[0][0] + st.im * s->harm_u[0][1];
+        if (dot > 0.0) {
+            st.re = st.re - (dot / v2) * s->harm_u[0][0];
+            st.im = st.im - (dot / v2) * s->harm_u[0][1];
+        }
+    }
+    s->harm_u[0][0] = s->harm_u[0][0] + st.re;
+    s->harm_u[0][1] = s->harm_u[0][1] + st.im;
     u2 = s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1];
     if (u2 > rad * rad) {
         double f2 = rad / sqrt(u2);
@@ -514,7 +561,8 @@ static void tick_mode2(ModelInstance *m) {
     int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
     int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
     int afc = I(m, w2_afc) != 0; /* the fundamental by U_1 (AFC, c = 0), not by the model-based c */
-    cplx zh[MAX_HARM];
+    double afc_ex = 0.0;         /* by how much the total command leaves the AFC's headroom (V) */
+    cplx zh[MAX_HARM], afc_V;
     if (n_h < 1) n_h = 1;
     if (n_h > MAX_HARM) n_h = MAX_HARM;
     r_ref = R(m, p_ref) / MPA;
@@ -622,6 +670,18 @@ static void tick_mode2(ModelInstance *m) {
     u_v_raw = u + R(m, u_zero);
     u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
     saturated = limited || u_v != u_v_raw;
+    afc_V.re = afc_V.im = 0.0;
+    if (afc) { /* the headroom on the total command: out of it, U_1 is pulled back along its phasor */
+        double va;
+        afc_ex = afc_headroom(m, omega, zh[0], u_v_raw, &afc_V);
+        va = sqrt(s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1]);
+        if (afc_ex > 0.0 && va > 0.0 && sg > 0.0) { /* |U_1| shrinks by the excess at a rate: mode 1 without headroom */
+            double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
+            double pull = ((rate / AFC_PULL_DIV) * R(m, Ts)) * (afc_ex < va ? afc_ex : va) / va;
+            s->harm_u[0][0] = s->harm_u[0][0] * (1.0 - pull);
+            s->harm_u[0][1] = s->harm_u[0][1] * (1.0 - pull);
+        }
+    }
     /* the estimator's next input: this tick's applied input, its cancelling part D ticks older */
     u_applied = u_v - R(m, u_zero);
     u_slow = u_applied - u_La;
@@ -665,7 +725,7 @@ static void tick_mode2(ModelInstance *m) {
                 cplx kinv, step;
                 if (afc && (!windows || s->id_pt)) {
                     if (afc_step(s, windows, gs, E_re, E_im, qa, SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1),
-                                 R(m, u_v_max) - R(m, u_v_min)) &&
+                                 R(m, u_v_max) - R(m, u_v_min), afc_ex) &&
                         windows)
                         id_to_windows(s); /* U_1 ran to its bound: the per-tick step does not help */
                 } else if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
@@ -766,7 +826,7 @@ static void tick_mode2(ModelInstance *m) {
                             s->id_sum[k][0] = s->id_sum[k][0] + ((2.0 * e) * zh[k].re) / qa;
                             s->id_sum[k][1] = s->id_sum[k][1] + (-(2.0 * e) * zh[k].im) / qa;
                         }
-                        if (limited) s->id_sat = s->id_sat + 1; /* the cancellation shrunk to the headroom */
+                        if (limited || afc_ex > 0.0) s->id_sat = s->id_sat + 1; /* the cancellation shrunk to the headroom, or the AFC out of it */
                     }
                     if (s->id_n >= settle_n + s->id_len) {
                         { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
@@ -783,7 +843,7 @@ static void tick_mode2(ModelInstance *m) {
                             prior = cdiv(one, kinv_d);
                             if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
                                 double mag = sqrt(cabs2(Ew));
-                                if (lim || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
+                                if ((lim && !afc) || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
                                     id_to_windows(s);
                                 } else
                                     s->id_plast = mag;
@@ -972,6 +1032,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = 0.0;
     for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = 0.0;
     s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
+    s->afc_init = 0;
     s->c_im = 0.0;
     s->wf[0] = s->wf[1] = 0.0;
     s->guard = 1.0;
