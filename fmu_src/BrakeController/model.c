@@ -367,6 +367,30 @@ static cplx afc_response(double re, double im) {
     return G;
 }
 
+/* The model's cancelling valve phasor per unit |q| at omega (V/MPa, relative to z): the c = 1
+ * feed-forward K[1] Pi_po w + L S(D Ts) w written as Re(M q), M = b omega - j a for a w2 + b dw2/dt.
+ * The AFC's warm start on a speed move scales U_1 by M(new) / M(old) (controller.cancellation, 8). */
+static cplx afc_model(const ModelInstance *m, double omega) {
+    const double *om = &m->v.r[VR_sched_omega];
+    double SD[2][2], Pi[2], L[2], t, a, b;
+    int i = 0, j;
+    cplx M;
+    if (omega <= om[0]) omega = om[0];
+    if (omega >= om[SCHED_N - 1]) omega = om[SCHED_N - 1];
+    while (i < SCHED_N - 2 && om[i + 1] <= omega) i++;
+    t = (omega - om[i]) / (om[i + 1] - om[i]);
+    for (j = 0; j < 2; j++) {
+        Pi[j] = m->v.r[VR_sched_Pi_po + 2 * i + j] + t * (m->v.r[VR_sched_Pi_po + 2 * (i + 1) + j] - m->v.r[VR_sched_Pi_po + 2 * i + j]);
+        L[j] = m->v.r[VR_sched_L + 2 * i + j] + t * (m->v.r[VR_sched_L + 2 * (i + 1) + j] - m->v.r[VR_sched_L + 2 * i + j]);
+    }
+    oscillator(omega, (double)m->v.model.delay_ticks * R(m, Ts), SD);
+    a = m->v.r[VR_K + 1] * Pi[0] + (L[0] * SD[0][0] + L[1] * SD[1][0]);
+    b = m->v.r[VR_K + 1] * Pi[1] + (L[0] * SD[0][1] + L[1] * SD[1][1]);
+    M.re = b * omega;
+    M.im = -a;
+    return M;
+}
+
 /* The AFC's headroom (controller.cancellation, 8), judged on the total command, not per tick (the
  * base command oscillates: a per-tick shrink kinks u_1): the mean and the fundamental phasor V of
  * u_v_raw (relative to z), two first-order low-passes each at omega / AFC_LP_DIV. Returns by how
@@ -799,6 +823,17 @@ static void tick_mode2(ModelInstance *m) {
             if (windows) { /* the identification: windows at a constant x (c, U_h), every tick with a residual */
                 double rearm = R(m, guard_rearm);
                 if (fabs(omega - s->id_op[0]) > rearm * s->id_op[0] || fabs(r_ref - s->id_op[1]) > rearm * fabs(s->id_op[1])) {
+                    if (afc && s->id_op[0] > 0.0) { /* warm start: U_1 moves with the model's cancelling phasor */
+                        cplx Mo = afc_model(m, s->id_op[0]), Mn = afc_model(m, omega), rot, Un;
+                        if (cabs2(Mo) > 0.0) {
+                            rot = cdiv(Mn, Mo);
+                            Un.re = s->harm_u[0][0];
+                            Un.im = s->harm_u[0][1];
+                            Un = cmul(Un, rot);
+                            s->harm_u[0][0] = Un.re;
+                            s->harm_u[0][1] = Un.im;
+                        }
+                    }
                     id_restart(s, fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0]);
                     s->id_pt = afc; /* the AFC starts per tick, the windows watch it */
                     s->id_op[0] = omega;
