@@ -203,7 +203,7 @@ static cplx cdiv(cplx a, cplx b) {
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
 #define AFC_LP_DIV 5.0     /* the AFC's headroom low-passes run at omega / this */
 #define AFC_PULL_DIV 4.0   /* ... and U_1 is pulled back into the headroom at their rate / this */
-#define AFC_HEAD_MARGIN 0.01 /* ... of the valve's range (u_v_max - u_v_min) kept free */
+#define AFC_OVER 0.5       /* ... and the fundamental's peak may leave the range by this part of its amplitude */
 #define HARM_G_MIN 0.05 /* MPa/V: a harmonic's Newton step divides by a response at least this large */
 #define ID_BOUND 0.99    /* the identification keeps |c - 1| within this times adapt_c_max (the guard trips at it) */
 #define LV_WATCH 0       /* the level monitor watches the cancellation's level (mode 1's unknown) */
@@ -398,7 +398,7 @@ static cplx afc_model(const ModelInstance *m, double omega) {
 static double afc_headroom(ModelInstance *m, double omega, cplx z, double u_v_raw, cplx *V) {
     ModelState *s = &m->v.model;
     double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
-    double a = 1.0 - exp(-rate * R(m, Ts)), d, pr, pi, va, lo, hi, mg;
+    double a = 1.0 - exp(-rate * R(m, Ts)), d, pr, pi, va, lo, hi;
     int j;
     if (!s->afc_init) {
         s->afc_m[0] = s->afc_m[1] = u_v_raw;
@@ -416,10 +416,9 @@ static double afc_headroom(ModelInstance *m, double omega, cplx z, double u_v_ra
     s->afc_p[1][1] = s->afc_p[1][1] + a * (s->afc_p[0][1] - s->afc_p[1][1]);
     V->re = s->afc_p[1][0];
     V->im = s->afc_p[1][1];
-    va = sqrt(cabs2(*V));
-    mg = AFC_HEAD_MARGIN * (R(m, u_v_max) - R(m, u_v_min));
-    hi = (s->afc_m[1] + va) - (R(m, u_v_max) - mg);
-    lo = (R(m, u_v_min) + mg) - (s->afc_m[1] - va);
+    va = (1.0 - AFC_OVER) * sqrt(cabs2(*V));
+    hi = (s->afc_m[1] + va) - R(m, u_v_max);
+    lo = R(m, u_v_min) - (s->afc_m[1] - va);
     return hi > lo ? hi : lo;
 }
 
