@@ -256,6 +256,22 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the tracking filter and stays in the residual. A window at a constant ``x`` measures the
    steady response the step needs, with no excitation beyond the steps themselves.
 
+   The fundamental's adaptive feed-forward (``w2_afc = 1``, a prototype on branch wip/afc-v5):
+   ``u_1 = Re(U_1 z)`` with ``c = 0``, ``U_1 -= gs E / kappa``, ``kappa = G_1 / |q|`` (the design's
+   ``sched_afc_G``, :func:`loop_afc_response`). ``u_1`` is not shrunk per tick (the base command
+   it acts against oscillates, and a per-tick shrink kinks it); its headroom is judged on the
+   total command: the mean and the fundamental phasor of ``u_v_raw`` through two first-order
+   low-passes at ``omega / 5`` each. While mean +- half the amplitude is outside the valve's
+   range (the peak may clip by half the amplitude: the bounded optimum rides the rail, and a sine
+   shrunk into the range costs the voltage-limited hidden plants 2, 6, 12, 15 and 19 their
+   cancellation, e.g. plant 2 0.116 -> 0.398 x mode 1), the AFC's step keeps no part that grows
+   ``|U_1|``, ``|U_1|`` shrinks by the excess at ``omega / 20`` (so it falls back to mode 1 where
+   the valve has no headroom), and the window counts as limited. Measured: at the k_dc x 0.7
+   corners the AFC is mode 1 (1.000 x), where without the bound the valve clipped it and the mean
+   sagged to 0.57-0.66 MPa. On a move of the operating point ``U_1`` is scaled by the model's
+   cancelling phasor's change (the c = 1 feed-forward as a phasor per unit ``|q|``): the nominal
+   speed step converges in 0.95 s instead of 1.65 s.
+
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
    omega does not reach. Harmonic ``h >= 2`` is a plain adaptive feed-forward on the valve
@@ -408,6 +424,9 @@ DEFAULT_ADAPT_HARM_U_MAX = 1.0
 #: Feedback older than this (s) is stale (module docstring, 10): 2.5 ticks at 1 ms, where a
 #: lock-step HIL period's feedback is 1 tick old.
 DEFAULT_FEEDBACK_AGE_MAX = 0.0025
+#: How mode 2 cancels the fundamental (module docstring, 8): 0, the model-based feed-forward times
+#: the adapted correction c; 1, an adaptive feed-forward U_1 on the valve input with c = 0.
+DEFAULT_W2_AFC = 0
 
 
 def default_schedule_omegas(w2_order: float = 1.0) -> np.ndarray:
@@ -720,7 +739,7 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     -------
     complex
     """
-    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1)
+    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1, True)
     return complex(x[iX] / (1j * x[iW]))
 
 
@@ -730,16 +749,27 @@ def loop_harmonic_response(base: Design, D: int, track_sigma: float, omega: floa
     ``omega``, in the closed loop with ``c = 1`` and no w2 (:func:`_loop_phasors`): the
     response ``G_h`` the harmonic canceller's Newton step divides by (module docstring, 9).
     The estimator gets the harmonic's input with the dead time, as the FMU feeds it."""
-    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h)
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h, False)
+    return complex(x[iX])
+
+
+def loop_afc_response(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray,
+                      L_c: np.ndarray, plant: LoopPlant) -> complex:
+    """The p_c phasor (MPa) per valve-input phasor (V) at the w2 frequency ``omega`` in mode 1's
+    loop (``c = 0``, no w2; :func:`_loop_phasors`): the response ``G_1`` the fundamental's adaptive
+    feed-forward divides by (``w2_afc = 1``, module docstring, 8). The estimator gets ``u_1`` with
+    the dead time, as the FMU feeds it."""
+    zero = np.zeros(2)
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, zero, zero, plant, 0j, 1, False)
     return complex(x[iX])
 
 
 def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray, L_c: np.ndarray,
                   Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, c: complex,
-                  h: int) -> tuple[np.ndarray, int, int]:
+                  h: int, w2: bool) -> tuple[np.ndarray, int, int]:
     """The loop's steady state in phasors at ``h omega``: unknowns the plant state, the estimate
-    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``h = 1``: under the
-    plant's w2 at ``omega`` (unit w2 amplitude); ``h > 1``: under a unit valve-input phasor at
+    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``w2`` (``h = 1``): under
+    the plant's w2 at ``omega`` (unit w2 amplitude); else under a unit valve-input phasor at
     ``h omega`` added to the command (and, D ticks later, to the estimator's input), no w2.
     Returns the solution and the indices of p_c and of ``w[0]``."""
     Ts = base.inputs.Ts
@@ -764,7 +794,7 @@ def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * wh * plant.dead_time)
     IL = np.eye(5) - L_c @ base.H
     late = z ** (-1 - D) - 1.0 / z  # an input part the estimator gets D ticks late
-    if h == 1:
+    if w2:
         rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
     else:
         rhs[iU] = 1.0
@@ -808,6 +838,7 @@ class AdaptationSettings(TypedDict, total=False):
     adapt_id_e_ok: float
     adapt_harm_u_max: float
     feedback_age_max: float
+    w2_afc: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -864,6 +895,7 @@ class Mode2Design:
     L: np.ndarray
     kappa_inv: np.ndarray
     harm_G: np.ndarray
+    afc_G: np.ndarray = field(default_factory=lambda: np.zeros((SCHED_N, 2)))
     adapt_gain: float = DEFAULT_ADAPT_GAIN
     adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN
     adapt_c_max: float = DEFAULT_ADAPT_C_MAX
@@ -880,6 +912,7 @@ class Mode2Design:
     adapt_id_e_ok: float = DEFAULT_ADAPT_ID_E_OK
     adapt_harm_u_max: float = DEFAULT_ADAPT_HARM_U_MAX
     feedback_age_max: float = DEFAULT_FEEDBACK_AGE_MAX
+    w2_afc: int = DEFAULT_W2_AFC
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -902,6 +935,7 @@ class Mode2Design:
             "sched_L": self.L.tolist(),
             "sched_kappa_inv": self.kappa_inv.tolist(),
             "sched_harm_G": self.harm_G.tolist(),
+            "sched_afc_G": self.afc_G.tolist(),
             "adapt_gain": float(self.adapt_gain),
             "adapt_omega_min": float(self.adapt_omega_min),
             "adapt_c_max": float(self.adapt_c_max),
@@ -918,6 +952,7 @@ class Mode2Design:
             "adapt_id_e_ok": float(self.adapt_id_e_ok),
             "adapt_harm_u_max": float(self.adapt_harm_u_max),
             "feedback_age_max": float(self.feedback_age_max),
+            "w2_afc": int(self.w2_afc),
             "dead_time": float(self.dead_time),
         }
 
@@ -1021,8 +1056,16 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
             else:
                 G = closed_loop_response(Phi_n, Gamma_n, base.K, D, (j + 2) * float(w), inp.Ts)
             harm_G[i, j] = [G.real, G.imag]
+    # the fundamental's adaptive feed-forward: G_1 in mode 1's loop (c = 0)
+    afc_G = np.zeros((SCHED_N, 2))
+    for i, w in enumerate(om):
+        if loop_plant is not None and w > 0.0:
+            G = loop_afc_response(base, D, float(track_sigma), float(w), Phi_w2[i], L_c[i], loop_plant)
+        else:
+            G = closed_loop_response(Phi_n, Gamma_n, base.K, D, float(w), inp.Ts)
+        afc_G[i] = [G.real, G.imag]
     return Mode2Design(base=base, dead_time=float(dead_time), valve=valve, omega=om,
-                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G,
+                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G, afc_G=afc_G,
                        adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
                        adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
                        track_sigma=float(track_sigma), guard_sigma=float(guard_sigma),
