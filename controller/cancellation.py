@@ -256,7 +256,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the tracking filter and stays in the residual. A window at a constant ``x`` measures the
    steady response the step needs, with no excitation beyond the steps themselves.
 
-   The fundamental's adaptive feed-forward (``w2_afc = 1``, a prototype on branch wip/afc-v5):
+   The fundamental's adaptive feed-forward (``w2_afc = 1``, opt-in: the default 0 is the
+   model-based cancellation above; :class:`~smartbrake.controller.reference_mode2.Mode2Reference`
+   mirrors both tick for tick):
    ``u_1 = Re(U_1 z)`` with ``c = 0``, ``U_1 -= gs E / kappa``, ``kappa = G_1 / |q|`` (the design's
    ``sched_afc_G``, :func:`loop_afc_response`). ``u_1`` is not shrunk per tick (the base command
    it acts against oscillates, and a per-tick shrink kinks it); its headroom is judged on the
@@ -370,6 +372,12 @@ ID_BOUND = 0.99
 HARM_G_MIN = 0.05
 #: model.c's HARM_C_SETTLED: with windows, U_h starts once a window of c has |E| below this.
 HARM_C_SETTLED = 0.05
+#: model.c's AFC_* (``w2_afc = 1``, module docstring, 8): the headroom's low-passes run at
+#: ``omega / AFC_LP_DIV``; out of the headroom ``|U_1|`` is pulled back at that rate over AFC_PULL_DIV;
+#: the fundamental's peak may leave the valve's range by AFC_OVER of its amplitude.
+AFC_LP_DIV = 5.0
+AFC_PULL_DIV = 4.0
+AFC_OVER = 0.5
 ID_MAX_LEN = 1e9
 #: 2 pi as model.c's TWO_PI.
 TWO_PI = 2.0 * 3.14159265358979323846

@@ -8,7 +8,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
 (b) schedule: the largest ``i <= N-2`` with ``sched_omega[i] <= omega``,
     ``t = (omega - sched_omega[i]) / (sched_omega[i+1] - sched_omega[i])`` and
     ``M = M[i] + t * (M[i+1] - M[i])`` for ``Phi_w2``, ``L_c``, ``Pi_po``, ``L``,
-    ``kappa_inv`` and ``harm_G``;
+    ``kappa_inv``, ``harm_G`` and ``afc_G``;
 (c) the estimator model: ``Phi`` (the parameter) with ``Phi[0:2, 3:5] = Phi_w2`` and
     ``Phi[3:5, 3:5] = oscillator(omega, Ts)``
     (:func:`~smartbrake.controller.cancellation.oscillator`);
@@ -85,6 +85,17 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     with ``kappa_inv = 1 / kappa`` identified (the design's if none) and ``|c - 1|`` bounded to
     ``ID_BOUND c_max``; back to windows (:meth:`Mode2Reference._to_windows`) at that bound, or at
     a window's end that was limited or has ``|E| > adapt_id_e_ok`` and ``|E| >=`` the last one's.
+(k) ``w2_afc = 1``, the fundamental by an adaptive feed-forward (cancellation docstring, 8):
+    ``c = 0`` from the start and at the guard's fade-out; ``u_1 = sg Re(U_1 z)`` added to ``u_ff``
+    and ``u_La`` after the shrink of (f) (outside it); then the headroom on the total command
+    (:meth:`Mode2Reference._afc_headroom`), and out of it (``ex > 0``, with ``sg > 0``) ``U_1`` times
+    ``1 - (rate / AFC_PULL_DIV) Ts min(ex, |U_1|) / |U_1|``, ``rate = omega / AFC_LP_DIV``
+    (``track_sigma`` at 0); such a tick counts as limited in a window. In (g) the per-tick step is
+    :meth:`Mode2Reference._afc_step` in place of ``c``'s, from the start (``id_pt`` set at every
+    restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling, and
+    without it takes a point of ``x = U_1`` with the prior ``G_1 / |q|`` (``sched_afc_G``), centre 0,
+    radius the valve's range; on a move of the operating point ``U_1`` is first multiplied by
+    ``M(omega) / M(omega_old)`` (:meth:`Mode2Reference._afc_model`); ``c`` has no bound trip.
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
 ``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, no identified point.
@@ -96,7 +107,8 @@ import math
 
 import numpy as np
 
-from .cancellation import (ADAPT_HOLD, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED, HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
+from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED,
+                           HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
@@ -116,6 +128,16 @@ def _cdiv(a: Cplx, b: Cplx) -> Cplx:
 
 def _f(M: np.ndarray) -> list:
     return np.asarray(M, dtype=float).tolist()
+
+
+def _response(G: Cplx) -> Cplx:
+    """A loop response ``G_h`` or ``G_1`` (MPa/V) raised to at least HARM_G_MIN in magnitude (model.c
+    ``afc_response``): a Newton step divides by it."""
+    g2 = G[0] * G[0] + G[1] * G[1]
+    if g2 < HARM_G_MIN * HARM_G_MIN:
+        fg = HARM_G_MIN / math.sqrt(g2 if g2 > 0.0 else HARM_G_MIN * HARM_G_MIN)
+        G = (G[0] * fg, G[1] * fg)
+    return G
 
 
 class LoopIdentifier:
@@ -246,7 +268,9 @@ class Mode2Reference:
             "L": _f(design.L),
             "kappa_inv": _f(design.kappa_inv),
             "harm_G": _f(design.harm_G.reshape(len(self._om), -1)),
+            "afc_G": _f(design.afc_G),
         }
+        self._afc = bool(design.w2_afc)
         self.D = design.delay_ticks
         self._gain = float(design.adapt_gain)
         self._om_min = float(design.adapt_omega_min)
@@ -280,7 +304,7 @@ class Mode2Reference:
         self._filter.reset()
         self._wf = [0.0, 0.0]
         self._slow_prev = 0.0
-        self.a = 1.0
+        self.a = 0.0 if self._afc else 1.0  # the AFC cancels the fundamental by U_1: c = 0
         self.b = 0.0
         self.guard = 1.0
         self.sat_f = 0.0
@@ -325,11 +349,19 @@ class Mode2Reference:
         self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_op = [0.0, 0.0]
         self.id_rho: Cplx = (1.0, 0.0)
-        #: the hybrid: per-tick steps of c while the windows' |E| falls (id_plast: the last one's)
-        self.id_pt = False
+        #: the hybrid: per-tick steps of c while the windows' |E| falls (id_plast: the last one's);
+        #: the AFC starts per tick, the windows watch it
+        self.id_pt = self._afc
         self.id_plast = math.inf
-        #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V)
+        #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V); index 0: the
+        #: AFC's U_1 (w2_afc = 1)
         self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
+        #: the AFC's headroom (model.c afc_headroom): the total command's mean and fundamental phasor,
+        #: each through two first-order low-passes (V), started from the first tick's command
+        self.afc_init = False
+        self.afc_m = [0.0, 0.0]
+        self.afc_p = [[0.0, 0.0], [0.0, 0.0]]
+        self._afc_ex = 0.0
 
     def _interp(self, x: float) -> dict[str, list[float]]:
         s = self._om
@@ -449,6 +481,8 @@ class Mode2Reference:
         zh = [(q_re / qa, q_im / qa) if qa > 0.0 else (1.0, 0.0)]
         u_hsum = 0.0
         A_h = 0.0
+        U1 = self.harm_u[0]  # the AFC's u_1 = Re(U_1 z), outside the headroom's shrink
+        u_1 = sg * (U1[0] * zh[0][0] - U1[1] * zh[0][1]) if self._afc else 0.0
         for k in range(1, MAX_HARMONICS):
             zh.append(_cmul(zh[k - 1], zh[0]))
             u_k = 0.0
@@ -473,12 +507,23 @@ class Mode2Reference:
             u_ff = u_ff * scale
             u_La = u_La * scale
             limited = True
+        u_ff = u_ff + u_1
+        u_La = u_La + u_1
         u = u_base + u_ff
         u_v_raw = u + self._u_zero
         u_v = min(max(u_v_raw, self._u_v_min), self._u_v_max)
         railed = u_v != u_v_raw
         saturated = limited or railed
         self._limited = limited
+        self._afc_ex = 0.0
+        if self._afc:  # the headroom on the total command: out of it, |U_1| shrinks by the excess
+            self._afc_ex = ex = self._afc_headroom(omega, zh[0], u_v_raw)
+            va = math.sqrt(U1[0] * U1[0] + U1[1] * U1[1])
+            if ex > 0.0 and va > 0.0 and sg > 0.0:
+                rate = omega / AFC_LP_DIV if omega > 0.0 else self._sigma
+                pull = ((rate / AFC_PULL_DIV) * self._Ts) * (ex if ex < va else va) / va
+                U1[0] = U1[0] * (1.0 - pull)
+                U1[1] = U1[1] * (1.0 - pull)
         u_applied = u_v - self._u_zero
         self._slow_prev = u_applied - u_La
         self._buffer[self._head] = u_La
@@ -528,7 +573,10 @@ class Mode2Reference:
             Q = Q + alpha * (q2 - Q)
             if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:  # c per tick without windows
                 gs = ((self._gain * s) * self.guard) * lv_on
-                if not self._windows:
+                if self._afc and (not self._windows or self.id_pt):
+                    if self._afc_step(g["afc_G"], gs, E_re, E_im, qa) and self._windows:
+                        self._to_windows()  # U_1 ran to its bound: the per-tick step does not help
+                elif not self._windows:
                     self._step_c(g["kappa_inv"], gs, E_re, E_im, self._c_max)
                 elif self.id_pt:  # the hybrid's per-tick phase: the identified kappa, or the design's
                     id0 = self.ident[0]
@@ -538,11 +586,7 @@ class Mode2Reference:
                 for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / G_h
                     if self._windows and (self.ident[k].e0known != 1 or self.ident[k].fails != 0):
                         continue  # measuring E0_h at U_h = 0, or off: it made E_h worse
-                    G = (g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1])
-                    g2 = G[0] * G[0] + G[1] * G[1]
-                    if g2 < HARM_G_MIN * HARM_G_MIN:  # a small response: the step bounded
-                        fg = HARM_G_MIN / math.sqrt(g2 if g2 > 0.0 else HARM_G_MIN * HARM_G_MIN)
-                        G = (G[0] * fg, G[1] * fg)
+                    G = _response((g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1]))
                     eps = (((2.0 * e) * zh[k][0]) / qa, (-(2.0 * e) * zh[k][1]) / qa)
                     U = self.harm_u[k]
                     e2 = eps[0] * eps[0] + eps[1] * eps[1]
@@ -581,8 +625,9 @@ class Mode2Reference:
                 self.mon_t = 0.0
                 self.trip_why = GuardTrip.NONE
                 self._id_restart(False)
+                self.id_pt = self._afc
             d_re = self.a - 1.0
-            at_bound = self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
+            at_bound = not self._afc and self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
             trouble = at_bound or (not self._windows and self.mon_t >= self._settle and self.sat_f > self._g_sat_max and
                                    (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
             if trouble and not self.tripped:
@@ -594,7 +639,7 @@ class Mode2Reference:
                 gd = self.guard - self._Ts / self._g_out
                 self.guard = gd if gd > 0.0 else 0.0
                 if self.guard == 0.0:
-                    self.a, self.b = 1.0, 0.0
+                    self.a, self.b = (0.0 if self._afc else 1.0), 0.0
                     self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
             else:
                 gd = self.guard + (self._Ts / self._g_in if self._g_in > 0.0 else 1.0)
@@ -686,6 +731,76 @@ class Mode2Reference:
         self.a, self.b = a, b
         return bounded
 
+    def _afc_step(self, G: list[float], gs: float, E_re: float, E_im: float, qa: float) -> bool:
+        """(k)'s per-tick Newton step of the AFC (model.c ``afc_step``): ``U_1 -= gs E / kappa``,
+        ``kappa`` identified (with windows) or ``G_1 / |q|``, ``|E|`` at most 1; out of the headroom
+        no part that grows ``|U_1|``; ``|U_1|`` at most the valve's range; True if bounded there."""
+        U = self.harm_u[0]
+        id0 = self.ident[0]
+        if self._windows and id0.kknown:
+            kap = id0.kap
+        else:
+            G1 = _response((G[0], G[1]))
+            kap = (G1[0] / qa, G1[1] / qa)
+        E2 = E_re * E_re + E_im * E_im
+        if E2 > 1.0:  # |E| > 1 is a transient
+            fe = 1.0 / math.sqrt(E2)
+            E_re = E_re * fe
+            E_im = E_im * fe
+        st = _cdiv((E_re, E_im), kap)
+        st = (-gs * st[0], -gs * st[1])
+        v2 = U[0] * U[0] + U[1] * U[1]
+        if self._afc_ex > 0.0 and v2 > 0.0:  # out of the headroom: no step that grows |U_1|
+            dot = st[0] * U[0] + st[1] * U[1]
+            if dot > 0.0:
+                st = (st[0] - (dot / v2) * U[0], st[1] - (dot / v2) * U[1])
+        U[0] = U[0] + st[0]
+        U[1] = U[1] + st[1]
+        u2 = U[0] * U[0] + U[1] * U[1]
+        rad = self._u_v_max - self._u_v_min
+        if u2 > rad * rad:
+            f2 = rad / math.sqrt(u2)
+            U[0] = U[0] * f2
+            U[1] = U[1] * f2
+            return True
+        return False
+
+    def _afc_headroom(self, omega: float, z: Cplx, u_v_raw: float) -> float:
+        """By how much (V) the total command's mean +- (1 - AFC_OVER) times its fundamental's amplitude
+        leaves the valve's range (model.c ``afc_headroom``; <= 0: inside)."""
+        rate = omega / AFC_LP_DIV if omega > 0.0 else self._sigma
+        a = 1.0 - math.exp(-rate * self._Ts)
+        m, p = self.afc_m, self.afc_p
+        if not self.afc_init:
+            m[0] = m[1] = u_v_raw
+            p[0] = [0.0, 0.0]
+            p[1] = [0.0, 0.0]
+            self.afc_init = True
+        m[0] = m[0] + a * (u_v_raw - m[0])
+        m[1] = m[1] + a * (m[0] - m[1])
+        d = 2.0 * (u_v_raw - m[1])
+        pr = d * z[0]
+        pi = -d * z[1]
+        p[0][0] = p[0][0] + a * (pr - p[0][0])
+        p[0][1] = p[0][1] + a * (pi - p[0][1])
+        p[1][0] = p[1][0] + a * (p[0][0] - p[1][0])
+        p[1][1] = p[1][1] + a * (p[0][1] - p[1][1])
+        va = (1.0 - AFC_OVER) * math.sqrt(p[1][0] * p[1][0] + p[1][1] * p[1][1])
+        hi = (m[1] + va) - self._u_v_max
+        lo = self._u_v_min - (m[1] - va)
+        return hi if hi > lo else lo
+
+    def _afc_model(self, omega: float) -> Cplx:
+        """The model's cancelling valve phasor per unit ``|q|`` at ``omega`` (V/MPa, model.c ``afc_model``):
+        the c = 1 feed-forward ``K[1] Pi_po w + L S(D Ts) w`` as ``Re(M q)``."""
+        omega = min(max(omega, self._om[0]), self._om[-1])
+        g = self._interp(omega)
+        Pi, L = g["Pi_po"], g["L"]
+        SD = oscillator(omega, self.D * self._Ts)
+        a = self._K[1] * Pi[0] + (L[0] * float(SD[0, 0]) + L[1] * float(SD[1, 0]))
+        b = self._K[1] * Pi[1] + (L[0] * float(SD[0, 1]) + L[1] * float(SD[1, 1]))
+        return (b * omega, -a)
+
     def _to_windows(self) -> None:
         """The hybrid's per-tick phase stops helping: windows at a constant ``c`` from here (warm)."""
         self.id_pt = False
@@ -707,7 +822,13 @@ class Mode2Reference:
         point, none while faded or re-locking; at a window's end each harmonic's point."""
         rearm = self._g_rearm
         if abs(omega - self.id_op[0]) > rearm * self.id_op[0] or abs(r - self.id_op[1]) > rearm * abs(self.id_op[1]):
+            if self._afc and self.id_op[0] > 0.0:  # warm start: U_1 moves with the model's cancelling phasor
+                Mo, Mn = self._afc_model(self.id_op[0]), self._afc_model(omega)
+                if Mo[0] * Mo[0] + Mo[1] * Mo[1] > 0.0:
+                    U = _cmul((self.harm_u[0][0], self.harm_u[0][1]), _cdiv(Mn, Mo))
+                    self.harm_u[0] = [U[0], U[1]]
             self._id_restart(abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0])
+            self.id_pt = self._afc  # the AFC starts per tick, the windows watch it
             self.id_op = [omega, r]
         if sg != 1.0 or self.hold_t < self._hold:
             self.id_n = 0
@@ -730,7 +851,7 @@ class Mode2Reference:
             for k in range(1, self._n_h):
                 S[k][0] = S[k][0] + ((2.0 * e) * zh[k][0]) / qa
                 S[k][1] = S[k][1] + (-(2.0 * e) * zh[k][1]) / qa
-            if self._limited:
+            if self._limited or self._afc_ex > 0.0:  # shrunk to the headroom, or the AFC out of it
                 self.id_sat = self.id_sat + 1
         if self.id_n >= self._settle_n + self.id_len:
             lim = float(self.id_sat) > self._g_sat_max * float(self.id_len)
@@ -739,10 +860,20 @@ class Mode2Reference:
             kinv = (g["kappa_inv"][0], g["kappa_inv"][1])  # kappa of c: the design's 1 / kappa_inv
             if self.id_pt:  # per tick: c moved over the window, so it is no point; it helps while |E| falls
                 mag = math.sqrt(Ew[0] * Ew[0] + Ew[1] * Ew[1])
-                if lim or mag > self._g_e_max or (mag > self._e_ok and mag >= self.id_plast):
+                if ((lim and not self._afc) or (not self._afc and mag > self._g_e_max) or
+                        (mag > self._e_ok and mag >= self.id_plast)):
                     self._to_windows()
                 else:
                     self.id_plast = mag
+            elif self._afc:  # x = U_1 (V), kappa = dE/dU_1 = G_1 / |q|
+                G1 = _response((g["afc_G"][0], g["afc_G"][1]))
+                x = list(self.harm_u[0])
+                self.ident[0].point(Ew, (G1[0] / qa, G1[1] / qa), self._e_ok, self._g_e_max, lim, True, (0.0, 0.0),
+                                    self._u_v_max - self._u_v_min, x)
+                self.harm_u[0] = x
+                if self.ident[0].best <= self._e_ok:
+                    self.id_pt = True
+                    self.id_plast = math.inf
             else:
                 x = [self.a, self.b]
                 self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
@@ -785,6 +916,11 @@ class Mode2Reference:
     def kappa_ratio(self) -> complex:
         """``rho``: the identified loop response to ``c`` over the design's (1 until identified)."""
         return complex(*self.id_rho)
+
+    @property
+    def afc(self) -> complex:
+        """The AFC's cancelling valve-input phasor ``U_1`` at the w2 frequency (V; 0 with ``w2_afc = 0``)."""
+        return complex(*self.harm_u[0])
 
     @property
     def harmonic(self) -> complex:

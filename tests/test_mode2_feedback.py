@@ -1,5 +1,5 @@
 """Mode 2 knows its feedback (issue 9) and its adaptive parts (issue 15): the C FMU against
-the Python reference with the online identification, the 2x harmonic and stale feedback;
+the Python reference with the online identification, the 2x harmonic, the AFC and stale feedback;
 the freeze directly on the FMU; and the freeze in lock-step HIL with a ``silent`` fault."""
 
 from __future__ import annotations
@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from smartbrake.controller.cancellation import Mode2Design
 from smartbrake.controller.reference_mode2 import Mode2Reference
 from smartbrake.fmu_src.controller_defaults import default_mode2_design, design_parameters
 from smartbrake.hil.faults import parse_fault
@@ -21,7 +22,7 @@ MPA = 1e6
 STEP = 1e-3
 #: Controller locals read besides the outputs.
 STATE = ("w2_correction_re", "w2_correction_im", "w2_guard", "w2_kappa_ratio_re", "w2_kappa_ratio_im",
-         "w2_harmonic2_re", "w2_harmonic2_im", "u_ff", "feedback_fresh")
+         "w2_harmonic2_re", "w2_harmonic2_im", "w2_afc_re", "w2_afc_im", "u_ff", "feedback_fresh")
 #: guard_rearm 10: these inputs are no plant and never settle, so the hold of the adaptation after
 #: a change (cancellation.ADAPT_HOLD) would keep c still; test_mode2 checks the hold in a closed loop
 ADAPTIVE = {"adapt_id_dwell": 0.1, "adapt_harmonics": 2, "guard_rearm": 10.0}
@@ -68,19 +69,31 @@ def controller(fmu_build) -> Path:
     return fmu_build("BrakeController")
 
 
-@pytest.mark.parametrize("dwell", [0.0, ADAPTIVE["adapt_id_dwell"]], ids=["per-tick", "identification"])
-def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path, dwell: float) -> None:
-    m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **{**ADAPTIVE, "adapt_id_dwell": dwell})
-    params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("adapt_", "guard_"))}}
+#: the cases of the tick-for-tick tests: c per tick or with the identification, and the AFC (w2_afc = 1) both ways
+CASES = pytest.mark.parametrize(("dwell", "afc"), [(0.0, 0), (ADAPTIVE["adapt_id_dwell"], 0), (0.0, 1),
+                                                   (ADAPTIVE["adapt_id_dwell"], 1)],
+                                ids=["per-tick", "identification", "afc-per-tick", "afc-identification"])
+
+
+def _design(dwell: float, afc: int) -> tuple[Mode2Design, dict]:
+    """The default mode-2 design with these settings, and the FMU parameters that set them."""
+    m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, w2_afc=afc, **{**ADAPTIVE, "adapt_id_dwell": dwell})
+    return m2, {"mode": 2, "w2_afc": afc, **{k: v for k, v in design_parameters(m2.base, m2).items()
+                                             if k.startswith(("adapt_", "guard_"))}}
+
+
+@CASES
+def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path, dwell: float, afc: int) -> None:
+    m2, params = _design(dwell, afc)
     x = _inputs(3000)
     out = _run_fmu(controller, x, params)
     ref = Mode2Reference(m2)
     expected = []
     for r, pc, po, sp, age in x:
         u_v = ref.tick(r, pc, po, sp, age)
-        rho, u2 = ref.kappa_ratio, ref.harmonic
+        rho, u2, u1 = ref.kappa_ratio, ref.harmonic, ref.afc
         expected.append([u_v, *(ref.x_hat * [MPA, MPA, 1, MPA, MPA]), ref.a, ref.b, ref.guard, rho.real, rho.imag,
-                         u2.real, u2.imag, ref.u_ff, float(ref.fresh)])
+                         u2.real, u2.imag, u1.real, u1.imag, ref.u_ff, float(ref.fresh)])
     expected = np.array(expected)
     got = out[:, [0, 1, 2, 3, 5, 6, *range(7, 7 + len(STATE))]]
     # equal but for the rounding of the Pa <-> MPa conversion at the FMU boundary
@@ -91,20 +104,21 @@ def test_adaptive_mode2_ticks_equal_the_python_reference(controller: Path, dwell
     # harmonic adapted (with the identification it starts only once c has cancelled the
     # fundamental, which it cannot here), with the identification rho moved; stale ticks seen
     fresh = got[:, -1]
-    if dwell > 0:
+    if afc:  # U_1 moved, c stayed 0
+        assert np.abs(got[:, 13] + 1j * got[:, 14]).max() > 1e-3 and np.all(got[:, 6:8] == 0.0)
+    elif dwell > 0:
         assert np.any(got[:, 9] + 1j * got[:, 10] != 1.0)
     else:
         assert np.abs(got[:, 11] + 1j * got[:, 12]).max() > 1e-3
     assert fresh.min() == 0.0 and np.count_nonzero(fresh == 0.0) == 50 + 4 + 100
 
 
-@pytest.mark.parametrize("dwell", [0.0, ADAPTIVE["adapt_id_dwell"]], ids=["per-tick", "identification"])
-def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dwell: float) -> None:
+@CASES
+def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dwell: float, afc: int) -> None:
     """While the feedback is stale the controller predicts: its command cannot depend on the
     measurements it was given then, and the adapted state does not move (per-tick Newton steps
     with the design's kappa, or the identification's windows)."""
-    m2 = default_mode2_design().with_adaptation(adapt_gain=0.01, **{**ADAPTIVE, "adapt_id_dwell": dwell})
-    params = {"mode": 2, **{k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(("adapt_", "guard_"))}}
+    m2, params = _design(dwell, afc)
     x = _inputs(2700)
     stale = ~(x[:, 4] <= m2.feedback_age_max)
     garbage = x.copy()
@@ -113,9 +127,10 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dw
     a, b = _run_fmu(controller, x, params), _run_fmu(controller, garbage, params)
     np.testing.assert_array_equal(a, b)  # bit for bit: the stale measurements were never used
     window = np.nonzero((np.arange(len(x)) * STEP >= 1.0) & stale)[0][:100]
-    held = a[window][:, 7:14]  # c, guard, rho, U_2
-    np.testing.assert_array_equal(held, np.broadcast_to(a[window[0] - 1, 7:14], held.shape))
-    assert np.any(a[window[-1] + 1:, 7:9] != a[window[0], 7:9])  # and it moves again after
+    held = a[window][:, 7:16]  # c, guard, rho, U_2, U_1
+    np.testing.assert_array_equal(held, np.broadcast_to(a[window[0] - 1, 7:16], held.shape))
+    moving = slice(14, 16) if afc else slice(7, 9)  # U_1, or c
+    assert np.any(a[window[-1] + 1:, moving] != a[window[0], moving])  # and it moves again after
     # the control of the feedback that is fresh again is not a jump: the command stays in range
     assert np.all((a[:, 0] >= 7.0) & (a[:, 0] <= 10.0))
 

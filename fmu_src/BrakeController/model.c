@@ -114,6 +114,8 @@ static void publish(ModelInstance *m) {
     R(m, w2_kappa_ratio_im) = s->id_rho[1];
     R(m, w2_harmonic2_re) = s->harm_u[1][0];
     R(m, w2_harmonic2_im) = s->harm_u[1][1];
+    R(m, w2_afc_re) = s->harm_u[0][0];
+    R(m, w2_afc_im) = s->harm_u[0][1];
     R(m, w2_fallback) = s->tripped ? (double)s->trip_why : 0.0;
     R(m, w2_level_mode1) = sqrt(s->lv_ref) * MPA;
     R(m, w2_level) = sqrt(s->lv_last) * MPA;
@@ -394,7 +396,7 @@ static cplx afc_model(const ModelInstance *m, double omega) {
 /* The AFC's headroom (controller.cancellation, 8), judged on the total command, not per tick (the
  * base command oscillates: a per-tick shrink kinks u_1): the mean and the fundamental phasor V of
  * u_v_raw (relative to z), two first-order low-passes each at omega / AFC_LP_DIV. Returns by how
- * much (V) mean +- |V| leaves the valve's range less AFC_HEAD_MARGIN of it (<= 0: inside). */
+ * much (V) mean +- (1 - AFC_OVER) |V| leaves the valve's range (<= 0: inside). */
 static double afc_headroom(ModelInstance *m, double omega, cplx z, double u_v_raw, cplx *V) {
     ModelState *s = &m->v.model;
     double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
@@ -694,7 +696,7 @@ static void tick_mode2(ModelInstance *m) {
     u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
     saturated = limited || u_v != u_v_raw;
     afc_V.re = afc_V.im = 0.0;
-    if (afc) { /* the headroom on the total command: out of it, U_1 is pulled back along its phasor */
+    if (afc) { /* the headroom on the total command: out of it, |U_1| shrinks by the excess */
         double va;
         afc_ex = afc_headroom(m, omega, zh[0], u_v_raw, &afc_V);
         va = sqrt(s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1]);

@@ -48,7 +48,7 @@ typedef struct {
     double id_rho[2];             /* kappa of c over the design's */
     int id_pt;                    /* the hybrid: c takes per-tick steps while the windows' |E| falls */
     double id_plast;              /* ... the last such window's |E| */
-    double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V; [0] unused) */
+    double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V); [0]: the AFC's U_1 (w2_afc = 1, else 0) */
     /* mode 2, the AFC's headroom (w2_afc = 1): the total command u_v_raw's mean and fundamental
      * phasor relative to z, each through two first-order low-passes (V) */
     double afc_m[2], afc_p[2][2];
