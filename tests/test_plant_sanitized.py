@@ -26,9 +26,9 @@ RERUN = {
     "HydraulicBrake": (["test_plant_response.py", "test_plant_state.py", "test_plant_errors.py",
                         "test_plant_history.py", "test_plant_w2.py", "test_plant_exact.py"], "not libcosim"),
     "BrakeController": (["test_controller_fmu.py", "test_controller_state.py", "test_mode2.py",
-                         "test_mode2_identification.py"],
+                         "test_mode2_identification.py", "test_mode2_afc.py"],
                         "equal_the_python_reference or start_values or ticks or step or state or explicit or open_loop "
-                        "or identified_loop"),
+                        "or identified_loop or afc"),
     "Drivetrain": (["test_drivetrain_fmu.py", "test_drivetrain_physics.py", "test_drivetrain_exact.py"], "not validator"),
     "BrakeSupervisor": (["test_brake_supervisor.py"], "not validator"),
 }
