@@ -72,7 +72,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
-from w2_cancellation import PER_TICK
+from w2_cancellation import PER_TICK, controller_settings
 from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
@@ -81,6 +81,7 @@ from smartbrake.arguments import Parser, Quantity, WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.errors import InputError
+from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.parameter_sets import parameter_set_text
 from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 from smartbrake.hil.hidden_plant import hidden_plant
@@ -133,12 +134,14 @@ def operating_point(template: Path) -> OperatingPoint:
 @dataclass(frozen=True)
 class Plan:
     """What a benchmark run does: its folder, whether it re-runs only the w2 scenarios on the kept
-    fits and designs, and the w2 scenario's operating point with table 1's w2 run length (s)."""
+    fits and designs, the w2 scenario's operating point with table 1's w2 run length (s), and further
+    controller parameters of every mode-2 run (``--set``, e.g. ``{"w2_afc": 1}``)."""
 
     folder: Path
     point: OperatingPoint
     mode2_only: bool = False
     w2_duration: float | None = None  # None: the template's
+    mode2_set: Mapping[str, int | float] = field(default_factory=dict)
 
     @property
     def duration(self) -> float:
@@ -431,12 +434,13 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     progress(seed, f"w2 scenario with the fit's design, mode 1 and mode 2 ({plan.duration:g} s) ...")
     w2 = Setup(W2_TEMPLATE, mode=1, design="fit.json", duration=plan.w2_duration)
     mode1 = measure("mode1_fit", w2, RESIDUAL, LOOSE_BOUND)
-    mode2 = within(MODE2_GOAL, mode1, "mode2_fit", replace(w2, mode=2, mode2_design="fit.toml"), RESIDUAL)
+    mode2 = within(MODE2_GOAL, mode1, "mode2_fit", replace(w2, mode=2, mode2_design="fit.toml", parameters=plan.mode2_set),
+                   RESIDUAL)
     progress(seed, "the paper's design, mode 1 and mode 2 " + " and ".join(PAPER_VARIANTS) + " ...")
     paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=plan.paper_duration)
     paper1 = measure("mode1_paper", paper, RESIDUAL, LOOSE_BOUND)
     papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
-                              replace(paper, mode=2, parameters=settings), RESIDUAL)
+                              replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
     result = PlantResult(seed, fit_rms, mode2, papers)
     progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f}, paper's design "
@@ -575,6 +579,8 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
              paper_header(), *(paper_row(r, voltages[r.seed]) for r in rows),
              *(line for v in PAPER_VARIANTS
                for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL))]
+    if plan.mode2_set:  # --set: what every mode-2 run had on top
+        lines.insert(0, "every mode-2 run with " + ", ".join(f"{k} = {x}" for k, x in plan.mode2_set.items()))
     return "\n".join(lines)
 
 
@@ -653,6 +659,9 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     duration = Quantity(units.DURATION, positive=True)
     p.add_argument("--mode2-duration", type=duration, default=None, metavar="T",
                    help=duration.help("table 1's w2 runs (table 2's: the longer of it and 6 s)", "the template's 3 s"))
+    p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
+                   help="a controller parameter of every mode-2 run, typed as smartbrake's --set, e.g. "
+                        "controller.w2_afc=1 (the AFC; repeatable)")
     a = p.parse_args(argv)
     if a.logs is not None and a.logs.exists() and not a.logs.is_dir():
         raise InputError(f"--logs {a.logs}: not a folder")
@@ -670,6 +679,7 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
             raise InputError(f"--only {','.join(map(str, a.only))}: each plant must be within 1..{a.plants} (--plants)")
     if a.plot is not None and a.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {a.plot}: the figure is a .png file")
+    a.set = controller_settings(a.set, fmu_cache.fmu(fmu_cache.CONTROLLER)) if a.set else {}
     return a
 
 
@@ -683,7 +693,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with TempFolder("rig_to_design") as tmp:
         folder = (a.logs or tmp).resolve()
         folder.mkdir(parents=True, exist_ok=True)
-        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration)
+        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set)
         print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
         point = replace(plan.point, duration=plan.duration)
         voltages = {seed: plant_voltage(hidden_plant(seed), point) for seed in seeds}

@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,13 +30,16 @@ import numpy as np
 
 from smartbrake.controller.cancellation import SCHED_N, LoopPlant, cancelling_input_range, design_mode2
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
+from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.controller_defaults import design_parameters, rig_fit_loop_plant, rig_fit_mode2_design
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_V_MAX, U_ZERO
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, closed_loop, plant_fmu_slot
+from smartbrake.master.export import parse_assignment, typed_value
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, check_fmu
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.recorder import Result
+from smartbrake.master.slot import ParameterValue
 from smartbrake.scenarios import metrics
 
 #: Constant caliper-pressure reference of the table (MPa).
@@ -404,7 +407,7 @@ def settling_time(result: Result, t_change: float, floor: float) -> tuple[float,
     return float(last_bad - t_change), final
 
 
-def convergence_rows(fmu_dir: Path) -> list[dict[str, Any]]:
+def convergence_rows(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None = None) -> list[dict[str, Any]]:
     """Settling after a speed step (200 -> 400 rpm) and a reference step (0.7 -> 0.5 MPa) at
     :data:`CHANGE_AT`, on the nominal plant, a k_dc x 0.7 corner and the rig-fit plant."""
     rows = []
@@ -415,7 +418,7 @@ def convergence_rows(fmu_dir: Path) -> list[dict[str, Any]]:
     for pname, plant in (("nominal", {}), ("corner 0.7/0.7/0.7", corner), ("rig-fit", rig_fit_parameters())):
         for cname, kw in changes.items():
             r1 = simulate(fmu_dir, 1, plant, duration=CHANGE_AT + 3.0, **kw)
-            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + 3.0, controller=ADAPTIVE_VARIANTS[SEARCH], **kw)
+            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + 3.0, controller={**ADAPTIVE_VARIANTS[SEARCH], **(settings or {})}, **kw)
             floor = 0.02 * residual(r1)
             settle, final = settling_time(r2, CHANGE_AT, floor)
             rows.append({"plant": pname, "change": cname, "settle": settle, "final": final, "res1": residual(r1)})
@@ -513,16 +516,21 @@ def voltage_check(fmu_dir: Path, case: Case) -> VoltageCheck:
     return VoltageCheck(U_ZERO + P_REF * 1e6 / float(p["k_dc"]), swing, residual(r2) / residual(r1))
 
 
-def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
+def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None = None) -> list[tuple[str, Case, float]]:
     """Print and return the adaptive canceller's goals (ratio per variant and case) and the convergence rows.
 
     First the valve voltage exact cancellation needs at the k_dc x 0.7 corners, measured
     (:func:`voltage_check`) beside the design's regulator-equation figure (:func:`valve_peak`):
     above the valve's 10 V no controller cancels w2 there, and a failed goal on such a corner
-    says so, with the ratio the best bounded cancellation leaves.
+    says so, with the ratio the best bounded cancellation leaves. ``settings`` are further
+    controller parameters of every mode-2 run of the table and the convergence rows
+    (:func:`controller_settings`, e.g. ``{"w2_afc": 1}``; the voltage check keeps the default).
     """
     rows = []
     cases = adaptive_cases()
+    settings = dict(settings or {})
+    if settings:
+        print("every mode-2 run with " + ", ".join(f"{k} = {v}" for k, v in settings.items()))
     print(f"the valve at 0.7 MPa: exact cancellation needs the mean plus the cancelling swing (measured at "
           f"{SWING_P_REF} MPa, mode 2 converged; 'regulator eq.' is the design's figure for the true plant);\n"
           f"where that peak is above u_v_max = {U_V_MAX:.0f} V the best a bounded valve does is the sine shrunk "
@@ -540,7 +548,7 @@ def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
         print(f"  {'condition':<30} {'k_pc/k_po/k_dc':<14} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
               f"{'ratio':>7} {'goal':>6}  verdict")
         for case in cases:
-            run1, run2 = runs(fmu_dir, case.plant, case.rpm, {**case.controller, **extra}, ADAPTIVE_DURATION)
+            run1, run2 = runs(fmu_dir, case.plant, case.rpm, {**case.controller, **extra, **settings}, ADAPTIVE_DURATION)
             r1, r2 = residual(run1), residual(run2)
             q, mean = r2 / r1, mean_pressure(run2)
             goal = ADAPTIVE_GOALS[case.group]
@@ -562,7 +570,7 @@ def adaptive_table(fmu_dir: Path) -> list[tuple[str, Case, float]]:
                   f"{goal:6.2f}  {flag}")
     print(f"\nconvergence (identification): time after the change until the residual stays within 2x its final value "
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under 2 % of mode 1's counts as 2 %):")
-    for row in convergence_rows(fmu_dir):
+    for row in convergence_rows(fmu_dir, settings):
         # settling to a residual above mode 1's is no convergence: it fails "never worse than mode 1"
         worse = row["final"] > NEVER_WORSE * row["res1"]
         flag = "FAIL, settles above mode 1" if worse else "pass" if row["settle"] <= CONVERGENCE_GOAL else "FAIL"
@@ -581,10 +589,32 @@ def options(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("out/w2_cancellation"))
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--adaptive", action="store_true", help="only the adaptive canceller's goals")
+    p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
+                   help="with --adaptive: a controller parameter of every mode-2 run, typed as smartbrake's --set, "
+                        "e.g. controller.w2_afc=1 (the AFC; repeatable)")
     args = p.parse_args(argv)
     if args.fmu_dir is None:
         args.fmu_dir = current_fmu_dir()
     return args
+
+
+def controller_settings(texts: Sequence[str], controller_fmu: Path) -> dict[str, ParameterValue]:
+    """``--set controller.NAME=VALUE`` options as controller parameters of the mode-2 runs, typed and
+    range-checked against the controller FMU as smartbrake's ``--set`` (e.g. ``{"w2_afc": 1}``).
+
+    Raises
+    ------
+    InputError
+        Not of that form, another slot, or a value the FMU's variable does not take.
+    """
+    fmu = check_fmu(controller_fmu, CONTROLLER_CONTRACT, "controller")
+    out: dict[str, ParameterValue] = {}
+    for text in texts:
+        slot, name, value = parse_assignment(text)
+        if slot != "controller":
+            raise InputError(f"--set {text!r}: only controller parameters of the mode-2 runs")
+        out[name] = typed_value(fmu, slot, name, value)
+    return out
 
 
 def current_fmu_dir() -> Path:
@@ -599,8 +629,15 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     args = options(argv)
     t0 = time.time()
+    try:
+        if args.set and not args.adaptive:
+            raise InputError("--set: only with --adaptive")
+        settings = controller_settings(args.set, args.fmu_dir / "BrakeController.fmu")
+    except InputError as e:
+        print(f"w2_cancellation.py: {e}", file=sys.stderr)
+        return 2
     if args.adaptive:
-        adaptive_table(args.fmu_dir)
+        adaptive_table(args.fmu_dir, settings)
         print(f"({time.time() - t0:.1f} s)")
         return 0
     print_table(args.fmu_dir)

@@ -208,6 +208,13 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     ran.clear()
     bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True))
     assert ran["mode2_fit"]["duration"] == "3 s" and ran["mode1_paper"]["duration"] == "6 s"
+    # --set: on every mode-2 run, on top of the paper variant's settings, and on no mode-1 run
+    ran.clear()
+    bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True, mode2_set={"w2_afc": 1}))
+    assert ran["mode2_fit"]["controller"]["parameters"] == {"w2_afc": 1}
+    assert ran["mode2_paper_per_tick"]["controller"]["parameters"] == {**bench.PER_TICK, "w2_afc": 1}
+    assert ran["mode2_paper_default"]["controller"]["parameters"] == {"w2_afc": 1}
+    assert all("parameters" not in data["controller"] for stem, data in ran.items() if stem.startswith("mode1"))
     # what was not kept is a failed row that names it
     (work / "fit.json").unlink()
     row = bench._flow((4, bench.Plan(tmp_path, POINT, mode2_only=True)))
@@ -232,6 +239,8 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     (["--mode2-duration", "6 V"], "--mode2-duration"),
     (["--plants", "5", "--only", "13,16"], "--only 13,16: each plant must be within 1..5 (--plants)"),
     (["--only", "13;16"], "--only 13;16: not a comma-separated list of whole numbers"),
+    (["--set", "plant.k_pc=3"], "--set 'plant.k_pc=3': only controller parameters of the mode-2 runs"),
+    (["--set", "controller.w2_afc=2"], "controller.w2_afc = 2 is outside BrakeController.fmu's range [0, 1]"),
 ])
 def test_bad_arguments_exit_2_in_one_line(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
