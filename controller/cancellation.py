@@ -272,7 +272,19 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    corners the AFC is mode 1 (1.000 x), where without the bound the valve clipped it and the mean
    sagged to 0.57-0.66 MPa. On a move of the operating point ``U_1`` is scaled by the model's
    cancelling phasor's change (the c = 1 feed-forward as a phasor per unit ``|q|``): the nominal
-   speed step converges in 0.95 s instead of 1.65 s.
+   speed step converges in 0.95 s instead of 1.65 s. ``w2_afc`` is off by default since the AFC
+   fails goal-table rows the model-based cancellation passes (``benchmarks/w2_cancellation.py
+   --adaptive --set controller.w2_afc=1``, the default variant, AFC / main): paper design on the
+   rig-fit plant 0.212 / 0.174 at 200 rpm and 0.654 / 0.111 at 400 rpm, the rig-fit design on it
+   0.069 / 0.047 and 1.000 / 0.067, the corner reference step 1.70 s (main passes); it passes
+   the nominal, k_dc x 1.3 and rig-fit-design-on-the-paper's-plant rows as main does, and holds
+   mode 1 at the k_dc x 0.7 corners (1.000; main 0.79-0.88 there, which fails the mean pressure).
+   On the hidden plants with the fit's design (``benchmarks/rig_to_design.py --set
+   controller.w2_afc=1``) it met the 0.15 goal on 7 of 20 (main 4 of 20), none worse than mode 1
+   (session 8, branch figures); with the paper's design plant 11 went to 1.59 x mode 1, so a
+   design picks it per plant. On the rig-fit design at 400 rpm the residual grows from 80 to
+   500 kPa at a constant ``U_1`` while the tracked w2 drifts from 113 to 168 kPa: the phase
+   reference ``z`` is the estimated w2, which ``u_1`` itself shifts (open).
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
