@@ -284,7 +284,27 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (session 8, branch figures); with the paper's design plant 11 went to 1.59 x mode 1, so a
    design picks it per plant. On the rig-fit design at 400 rpm the residual grows from 80 to
    500 kPa at a constant ``U_1`` while the tracked w2 drifts from 113 to 168 kPa: the phase
-   reference ``z`` is the estimated w2, which ``u_1`` itself shifts (open).
+   reference ``z`` is the estimated w2, which ``u_1`` itself shifts.
+
+   ``w2_afc = 2`` is the same AFC with its phase reference the w2 frequency integrated,
+   ``z_a = exp(j th)``, ``th += omega Ts``, for ``u_1``, its headroom, its step and its windows
+   (``E_a = 2 e conj(z_a) / |q|``; ``|q|`` stays the scale, so ``kappa = G_1 / |q|`` as before):
+   a constant ``U_1`` is then a sine locked to the shaft, whatever the estimate does. Measured
+   (w2_afc = 0 / 1 / 2):
+
+   - hidden plants with the fit's design (``benchmarks/rig_to_design.py --plants 20 --only
+     3,13,17 --mode2-only --set controller.w2_afc=N``, last 1 s of 3 s): plant 3 0.441 / 0.160 /
+     0.163, plant 13 0.987 / 0.571 / 0.132, plant 17 1.147 / 0.219 / 0.115 x mode 1; the paper's
+     design there (6 s): 3 1.020 / 0.989 / 0.979, 13 1.132 / 0.989 / 0.948, 17 1.009 / 1.051 /
+     0.669; per tick (adapt_id_dwell 0) 3 0.976 / 1.026 / 1.044;
+   - the true plants' own designs, no noise, 400 rpm, last 1 s of 3 s: plant 13 0.995 (the guard
+     fell back) / 2.205 (not caught) / 0.113, plant 17 1.015 / 0.198 / 0.074;
+   - the goal table (the default variant, 1 / 2): paper design on the rig-fit plant 0.212 / 0.262
+     and 0.654 / 0.778, the rig-fit design on it 0.069 / 0.089 and 1.000 / 0.921 (the residual
+     cycles between 100 and 550 kPa over seconds at 400 rpm, an adaptation cycle, not the phase
+     reference), convergence after the nominal speed and reference steps 0.95 / 0.85 s and 0.55 /
+     0.40 s, after the rig-fit speed step 0.00 s at 0.612 x / 1.60 s at 0.526 x (fails); the
+     other rows as ``w2_afc = 1``.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
@@ -445,7 +465,8 @@ DEFAULT_ADAPT_HARM_U_MAX = 1.0
 #: lock-step HIL period's feedback is 1 tick old.
 DEFAULT_FEEDBACK_AGE_MAX = 0.0025
 #: How mode 2 cancels the fundamental (module docstring, 8): 0, the model-based feed-forward times
-#: the adapted correction c; 1, an adaptive feed-forward U_1 on the valve input with c = 0.
+#: the adapted correction c; 1, an adaptive feed-forward U_1 on the valve input with c = 0, relative
+#: to the estimated w2's phase; 2, the same relative to the integrated w2 frequency.
 DEFAULT_W2_AFC = 0
 
 

@@ -96,6 +96,10 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     without it takes a point of ``x = U_1`` with the prior ``G_1 / |q|`` (``sched_afc_G``), centre 0,
     radius the valve's range; on a move of the operating point ``U_1`` is first multiplied by
     ``M(omega) / M(omega_old)`` (:meth:`Mode2Reference._afc_model`); ``c`` has no bound trip.
+    ``w2_afc = 2``: the same with ``z_a = exp(j th)`` in place of ``z`` for ``u_1``, the headroom,
+    the AFC's step and its windows (``E_a = 2 e conj(z_a) / |q|``), ``th`` the w2 frequency
+    integrated (``th += omega Ts`` at each tick's end, less ``2 pi floor(th / 2 pi)`` from
+    ``2 pi`` on; 0 at the start).
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
 ``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, no identified point.
@@ -271,6 +275,7 @@ class Mode2Reference:
             "afc_G": _f(design.afc_G),
         }
         self._afc = bool(design.w2_afc)
+        self._afc_shaft = int(design.w2_afc) == 2  # the AFC's phase reference: the integrated w2 frequency
         self.D = design.delay_ticks
         self._gain = float(design.adapt_gain)
         self._om_min = float(design.adapt_omega_min)
@@ -362,6 +367,10 @@ class Mode2Reference:
         self.afc_m = [0.0, 0.0]
         self.afc_p = [[0.0, 0.0], [0.0, 0.0]]
         self._afc_ex = 0.0
+        #: w2_afc = 2: the AFC's phase reference, the w2 frequency integrated (rad, within [0, 2 pi))
+        self.afc_th = 0.0
+        self._za: Cplx = (1.0, 0.0)
+        self._Ea: Cplx = (0.0, 0.0)
 
     def _interp(self, x: float) -> dict[str, list[float]]:
         s = self._om
@@ -481,8 +490,9 @@ class Mode2Reference:
         zh = [(q_re / qa, q_im / qa) if qa > 0.0 else (1.0, 0.0)]
         u_hsum = 0.0
         A_h = 0.0
-        U1 = self.harm_u[0]  # the AFC's u_1 = Re(U_1 z), outside the headroom's shrink
-        u_1 = sg * (U1[0] * zh[0][0] - U1[1] * zh[0][1]) if self._afc else 0.0
+        U1 = self.harm_u[0]  # the AFC's u_1 = Re(U_1 z_a), outside the headroom's shrink
+        za = self._za = (math.cos(self.afc_th), math.sin(self.afc_th)) if self._afc_shaft else zh[0]
+        u_1 = sg * (U1[0] * za[0] - U1[1] * za[1]) if self._afc else 0.0
         for k in range(1, MAX_HARMONICS):
             zh.append(_cmul(zh[k - 1], zh[0]))
             u_k = 0.0
@@ -517,7 +527,7 @@ class Mode2Reference:
         self._limited = limited
         self._afc_ex = 0.0
         if self._afc:  # the headroom on the total command: out of it, |U_1| shrinks by the excess
-            self._afc_ex = ex = self._afc_headroom(omega, zh[0], u_v_raw)
+            self._afc_ex = ex = self._afc_headroom(omega, za, u_v_raw)
             va = math.sqrt(U1[0] * U1[0] + U1[1] * U1[1])
             if ex > 0.0 and va > 0.0 and sg > 0.0:
                 rate = omega / AFC_LP_DIV if omega > 0.0 else self._sigma
@@ -538,6 +548,9 @@ class Mode2Reference:
         self.omega = omega
         self.u_v = u_v
         self.fresh = fresh
+        if self._afc_shaft:  # the AFC's phase reference: the w2 frequency integrated, within [0, 2 pi)
+            th = self.afc_th + omega * self._Ts
+            self.afc_th = th - TWO_PI * math.floor(th / TWO_PI) if th >= TWO_PI else th
         return u_v
 
     def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float, lv_on: float,
@@ -561,6 +574,8 @@ class Mode2Reference:
             f = 2.0 * e / q2
             E_re = f * q_re
             E_im = -f * q_im
+            za = self._za  # the AFC's residual phasor, relative to its reference
+            self._Ea = (((2.0 * e) * za[0]) / qa, (-(2.0 * e) * za[1]) / qa) if self._afc_shaft else (E_re, E_im)
             pr = (2.0 * e) * q_re
             pi = -(2.0 * e) * q_im
             Em = E_re * E_re + E_im * E_im
@@ -574,7 +589,7 @@ class Mode2Reference:
             if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:  # c per tick without windows
                 gs = ((self._gain * s) * self.guard) * lv_on
                 if self._afc and (not self._windows or self.id_pt):
-                    if self._afc_step(g["afc_G"], gs, E_re, E_im, qa) and self._windows:
+                    if self._afc_step(g["afc_G"], gs, self._Ea[0], self._Ea[1], qa) and self._windows:
                         self._to_windows()  # U_1 ran to its bound: the per-tick step does not help
                 elif not self._windows:
                     self._step_c(g["kappa_inv"], gs, E_re, E_im, self._c_max)
@@ -845,8 +860,8 @@ class Mode2Reference:
         self.id_n = self.id_n + 1
         if self.id_n > self._settle_n:
             S = self.id_sum
-            S[0][0] = S[0][0] + f * q_re
-            S[0][1] = S[0][1] - f * q_im
+            S[0][0] = S[0][0] + (self._Ea[0] if self._afc_shaft else f * q_re)
+            S[0][1] = S[0][1] + (self._Ea[1] if self._afc_shaft else -f * q_im)
             self.id_sq = self.id_sq + e * e
             for k in range(1, self._n_h):
                 S[k][0] = S[k][0] + ((2.0 * e) * zh[k][0]) / qa

@@ -42,13 +42,15 @@ def _assert_ticks_as_the_reference(m2: Mode2Design, r) -> Mode2Reference:
     return ref
 
 
-def test_the_afc_ticks_as_the_python_reference_on_the_rig_fit_plant(fmu_dir: Path) -> None:
+@pytest.mark.parametrize("afc", [1, 2], ids=["estimated-w2-phase", "integrated-w2-frequency"])
+def test_the_afc_ticks_as_the_python_reference_on_the_rig_fit_plant(fmu_dir: Path, afc: int) -> None:
     # the paper's design on the rig-fit plant at 400 rpm (where the model-based c is far off), the
     # windows watching, and a speed move to 300 rpm at 2 s (the warm start scales U_1 by the model's
-    # cancelling phasor's change)
-    m2 = default_mode2_design().with_adaptation(**WINDOWS)
+    # cancelling phasor's change); U_1 relative to the estimated w2's phase, or to the integrated w2 frequency
+    settings = {**WINDOWS, "w2_afc": afc}
+    m2 = default_mode2_design().with_adaptation(**settings)
     r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=lambda t: np.where(t < 2.0, 400.0, 300.0),
-                       duration=3.0, controller=WINDOWS, record=RECORD)
+                       duration=3.0, controller=settings, record=RECORD)
     _assert_ticks_as_the_reference(m2, r)
     u1 = _u1(r)
     assert np.abs(u1).max() > 0.5  # the AFC acted (measured 1.75 V)

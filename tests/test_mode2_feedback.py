@@ -69,10 +69,12 @@ def controller(fmu_build) -> Path:
     return fmu_build("BrakeController")
 
 
-#: the cases of the tick-for-tick tests: c per tick or with the identification, and the AFC (w2_afc = 1) both ways
+#: the cases of the tick-for-tick tests: c per tick or with the identification, the AFC (w2_afc = 1) both ways,
+#: and the AFC on the integrated w2 frequency (w2_afc = 2)
 CASES = pytest.mark.parametrize(("dwell", "afc"), [(0.0, 0), (ADAPTIVE["adapt_id_dwell"], 0), (0.0, 1),
-                                                   (ADAPTIVE["adapt_id_dwell"], 1)],
-                                ids=["per-tick", "identification", "afc-per-tick", "afc-identification"])
+                                                   (ADAPTIVE["adapt_id_dwell"], 1), (ADAPTIVE["adapt_id_dwell"], 2)],
+                                ids=["per-tick", "identification", "afc-per-tick", "afc-identification",
+                                     "afc-shaft-identification"])
 
 
 def _design(dwell: float, afc: int) -> tuple[Mode2Design, dict]:

@@ -368,3 +368,22 @@ def test_the_fmu_ticks_as_the_python_reference_on_a_noisy_rig_run(tmp_path: Path
     assert np.ptp(r["plant.shaft_speed"]) > 0.0 and np.ptp(r["plant.p_c"][-1000:]) > 10e3  # noisy, and busy
     assert ref.ident[0].have >= 3 and abs(c_ref[-1] - 1.0) > 0.01  # the identification moved c
     assert np.max(np.abs(r["controller.u_v"][1:] - u_ref[:-1])) < 1e-8  # (measured 5e-10: the CSV's rounding)
+
+
+def test_the_afc_on_the_integrated_w2_frequency_cancels_on_plant_13(fmu_dir: Path, plant_13) -> None:
+    # plant 13 at 400 rpm with its design, where the model-based cancellation falls back to mode 1
+    # (above): the AFC (controller.cancellation, 8) with its phase reference the integrated w2
+    # frequency (w2_afc = 2) cancels there (measured 0.113 x mode 1 over the last 1 s of 3 s, no
+    # fall-back, the mean pressure the reference's), where the AFC on the estimated w2's phase
+    # (w2_afc = 1) made it worse than mode 1 (measured 2.2 x; the guard did not catch it).
+    # The FMU and the Python reference agree on every tick.
+    plant, mode1, controller, m2 = plant_13
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=mode1)
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=3.0, controller={**controller, "w2_afc": 2},
+                        record=(*GUARD_RECORD, "w2_afc_re", "w2_afc_im"))
+    assert bench.residual(r2) < 0.2 * bench.residual(r1)
+    assert np.all(r2["controller.w2_fallback"] == GuardTrip.NONE)
+    assert abs(bench.mean_pressure(r2) - bench.P_REF * MPA) < 0.005 * bench.P_REF * MPA
+    _, c_ref, u_ref = _replayed(m2.with_adaptation(w2_afc=2), r2)
+    _assert_ticks_as(r2, c_ref, u_ref)  # c stays 0: U_1 does the cancelling
+    assert np.all(c_ref == 0.0) and abs(r2["controller.w2_afc_re"][-1] + 1j * r2["controller.w2_afc_im"][-1]) > 0.1

@@ -240,7 +240,7 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     (["--plants", "5", "--only", "13,16"], "--only 13,16: each plant must be within 1..5 (--plants)"),
     (["--only", "13;16"], "--only 13;16: not a comma-separated list of whole numbers"),
     (["--set", "plant.k_pc=3"], "--set 'plant.k_pc=3': only controller parameters of the mode-2 runs"),
-    (["--set", "controller.w2_afc=2"], "controller.w2_afc = 2 is outside BrakeController.fmu's range [0, 1]"),
+    (["--set", "controller.w2_afc=3"], "controller.w2_afc = 3 is outside BrakeController.fmu's range [0, 2]"),
 ])
 def test_bad_arguments_exit_2_in_one_line(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:

@@ -33,7 +33,7 @@ def test_set_types_controller_parameters_of_the_mode_2_runs() -> None:
 
 @pytest.mark.parametrize(("argv", "message"), [
     (["--adaptive", "--set", "plant.k_pc=3"], "--set 'plant.k_pc=3': only controller parameters of the mode-2 runs"),
-    (["--adaptive", "--set", "controller.w2_afc=2"], "controller.w2_afc = 2 is outside BrakeController.fmu's range [0, 1]"),
+    (["--adaptive", "--set", "controller.w2_afc=3"], "controller.w2_afc = 3 is outside BrakeController.fmu's range [0, 2]"),
     (["--adaptive", "--set", "controller.w2_afx=1"], "BrakeController.fmu has no variable 'w2_afx'"),
     (["--set", "controller.w2_afc=1"], "--set: only with --adaptive"),
 ])

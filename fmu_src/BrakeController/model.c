@@ -586,8 +586,9 @@ static void tick_mode2(ModelInstance *m) {
     int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
     int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
     int afc = I(m, w2_afc) != 0; /* the fundamental by U_1 (AFC, c = 0), not by the model-based c */
+    int afc_shaft = I(m, w2_afc) == 2; /* ... its phase reference the integrated w2 frequency, not the estimated w2 */
     double afc_ex = 0.0;         /* by how much the total command leaves the AFC's headroom (V) */
-    cplx zh[MAX_HARM], afc_V;
+    cplx zh[MAX_HARM], afc_V, za;
     if (n_h < 1) n_h = 1;
     if (n_h > MAX_HARM) n_h = MAX_HARM;
     r_ref = R(m, p_ref) / MPA;
@@ -659,7 +660,12 @@ static void tick_mode2(ModelInstance *m) {
     A_h = 0.0;
     /* the fundamental's adaptive feed-forward (c = 0): u_1 = Re(U_1 z), outside the headroom's shrink
      * (the command it acts against oscillates: mode 1's feedback fights it); the valve's limits bound it */
-    u_h[0] = afc ? sg * (s->harm_u[0][0] * zh[0].re - s->harm_u[0][1] * zh[0].im) : 0.0;
+    za = zh[0];
+    if (afc_shaft) {
+        za.re = cos(s->afc_th);
+        za.im = sin(s->afc_th);
+    }
+    u_h[0] = afc ? sg * (s->harm_u[0][0] * za.re - s->harm_u[0][1] * za.im) : 0.0;
     for (k = 1; k < MAX_HARM; k++) {
         zh[k] = cmul(zh[k - 1], zh[0]);
         u_h[k] = 0.0;
@@ -698,7 +704,7 @@ static void tick_mode2(ModelInstance *m) {
     afc_V.re = afc_V.im = 0.0;
     if (afc) { /* the headroom on the total command: out of it, |U_1| shrinks by the excess */
         double va;
-        afc_ex = afc_headroom(m, omega, zh[0], u_v_raw, &afc_V);
+        afc_ex = afc_headroom(m, omega, za, u_v_raw, &afc_V);
         va = sqrt(s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1]);
         if (afc_ex > 0.0 && va > 0.0 && sg > 0.0) { /* |U_1| shrinks by the excess at a rate: mode 1 without headroom */
             double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
@@ -735,6 +741,8 @@ static void tick_mode2(ModelInstance *m) {
         }
         if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
             double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
+            double Ea_re = afc_shaft ? ((2.0 * e) * za.re) / qa : E_re; /* the AFC's residual phasor, relative to its reference */
+            double Ea_im = afc_shaft ? (-(2.0 * e) * za.im) / qa : E_im;
             double pr = (2.0 * e) * q_re, pi = -(2.0 * e) * q_im, Em = E_re * E_re + E_im * E_im;
             if (Em > GUARD_E_CLIP * GUARD_E_CLIP) { /* a transient (the start, a step) does not trip the guard */
                 double fm = GUARD_E_CLIP / sqrt(Em);
@@ -749,7 +757,7 @@ static void tick_mode2(ModelInstance *m) {
                 double E2;
                 cplx kinv, step;
                 if (afc && (!windows || s->id_pt)) {
-                    if (afc_step(s, windows, gs, E_re, E_im, qa, SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1),
+                    if (afc_step(s, windows, gs, Ea_re, Ea_im, qa, SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1),
                                  R(m, u_v_max) - R(m, u_v_min), afc_ex) &&
                         windows)
                         id_to_windows(s); /* U_1 ran to its bound: the per-tick step does not help */
@@ -855,9 +863,9 @@ static void tick_mode2(ModelInstance *m) {
                     }
                     s->id_n = s->id_n + 1;
                     if (s->id_n > settle_n) {
-                        s->id_sum[0][0] = s->id_sum[0][0] + f * q_re;
+                        s->id_sum[0][0] = s->id_sum[0][0] + (afc_shaft ? Ea_re : f * q_re);
                         s->id_sq = s->id_sq + e * e;
-                        s->id_sum[0][1] = s->id_sum[0][1] - f * q_im;
+                        s->id_sum[0][1] = s->id_sum[0][1] + (afc_shaft ? Ea_im : -f * q_im);
                         for (k = 1; k < n_h; k++) {
                             s->id_sum[k][0] = s->id_sum[k][0] + ((2.0 * e) * zh[k].re) / qa;
                             s->id_sum[k][1] = s->id_sum[k][1] + (-(2.0 * e) * zh[k].im) / qa;
@@ -992,6 +1000,10 @@ static void tick_mode2(ModelInstance *m) {
         }
     }
 #undef SCHED
+    if (afc_shaft) { /* the AFC's phase reference: the w2 frequency integrated, within [0, 2 pi) */
+        s->afc_th = s->afc_th + omega * R(m, Ts);
+        if (s->afc_th >= TWO_PI) s->afc_th = s->afc_th - TWO_PI * floor(s->afc_th / TWO_PI);
+    }
     R(m, u_ff) = u_ff;
     R(m, u_unsaturated) = u_v_raw;
     R(m, u_v) = u_v;
@@ -1069,6 +1081,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = 0.0;
     s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
     s->afc_init = 0;
+    s->afc_th = 0.0;
     s->c_im = 0.0;
     s->wf[0] = s->wf[1] = 0.0;
     s->guard = 1.0;

@@ -48,11 +48,12 @@ typedef struct {
     double id_rho[2];             /* kappa of c over the design's */
     int id_pt;                    /* the hybrid: c takes per-tick steps while the windows' |E| falls */
     double id_plast;              /* ... the last such window's |E| */
-    double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V); [0]: the AFC's U_1 (w2_afc = 1, else 0) */
+    double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V); [0]: the AFC's U_1 (w2_afc = 1 or 2, else 0) */
     /* mode 2, the AFC's headroom (w2_afc = 1): the total command u_v_raw's mean and fundamental
      * phasor relative to z, each through two first-order low-passes (V) */
     double afc_m[2], afc_p[2][2];
     int afc_init;          /* the low-passes start from the first mode-2 tick's command */
+    double afc_th;         /* w2_afc = 2: the AFC's phase reference, the w2 frequency integrated (rad) */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     /* mode 2, the guard's level monitor (controller.cancellation, 7): windows of whole w2 periods
      * with the cancellation on; when the residual grows, one with it off (mode 1's level) */
