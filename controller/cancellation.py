@@ -298,7 +298,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
      design there (6 s): 3 1.020 / 0.989 / 0.979, 13 1.132 / 0.989 / 0.948, 17 1.009 / 1.051 /
      0.669; per tick (adapt_id_dwell 0) 3 0.976 / 1.026 / 1.044;
    - the true plants' own designs, no noise, 400 rpm, last 1 s of 3 s: plant 13 0.995 (the guard
-     fell back) / 2.205 (not caught) / 0.113, plant 17 1.015 / 0.198 / 0.074;
+     fell back) / 2.205 / 0.113, plant 17 1.015 / 0.198 / 0.074 (plant 13 with ``w2_afc = 1`` is a
+     transient: a burst at 2.5-3 s the guard does not cut, then 75 kPa, 0.34 x mode 1, over 3.5-6 s);
    - the goal table (the default variant, 1 / 2): paper design on the rig-fit plant 0.212 / 0.262
      and 0.654 / 0.778, the rig-fit design on it 0.069 / 0.089 and 1.000 / 0.921 (the residual
      cycles between 100 and 550 kPa over seconds at 400 rpm, an adaptation cycle, not the phase

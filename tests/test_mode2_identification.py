@@ -375,7 +375,8 @@ def test_the_afc_on_the_integrated_w2_frequency_cancels_on_plant_13(fmu_dir: Pat
     # (above): the AFC (controller.cancellation, 8) with its phase reference the integrated w2
     # frequency (w2_afc = 2) cancels there (measured 0.113 x mode 1 over the last 1 s of 3 s, no
     # fall-back, the mean pressure the reference's), where the AFC on the estimated w2's phase
-    # (w2_afc = 1) made it worse than mode 1 (measured 2.2 x; the guard did not catch it).
+    # (w2_afc = 1) is worse than mode 1 in that second (measured 2.2 x: a burst at 2.5-3 s the guard does
+    # not cut, 0.34 x over 3.5-6 s).
     # The FMU and the Python reference agree on every tick.
     plant, mode1, controller, m2 = plant_13
     r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=mode1)
