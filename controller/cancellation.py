@@ -297,6 +297,14 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
      0.163, plant 13 0.987 / 0.571 / 0.132, plant 17 1.147 / 0.219 / 0.115 x mode 1; the paper's
      design there (6 s): 3 1.020 / 0.989 / 0.979, 13 1.132 / 0.989 / 0.948, 17 1.009 / 1.051 /
      0.669; per tick (adapt_id_dwell 0) 3 0.976 / 1.026 / 1.044;
+   - all 20 hidden plants with ``w2_afc = 2`` (the same command without ``--only``; 21 min):
+     table 1 13/20 at or below 0.15 (main 4/20, ``w2_afc = 1`` 7/20), 7 of the 11 reachable,
+     worst 0.385 (plant 15), none worse than mode 1: 1 0.107, 2 0.112, 3 0.163, 4 0.163, 5 0.112,
+     6 0.111, 7 0.057, 8 0.063, 9 0.069, 10 0.085, 11 0.095, 12 0.107, 13 0.132, 14 0.254,
+     15 0.385, 16 0.136, 17 0.115, 18 0.165, 19 0.325, 20 0.259; table 2 (the paper's design,
+     6 s) 1/20 at or below 0.2, worst 1.005 (plant 11), and per tick (the design's far-off
+     ``G_1``, no windows) worse than mode 1 on plants 11 1.531, 12 1.418, 14 1.368, 15 1.176,
+     7 1.055 and 3 1.044: no watchdog stops a per-tick AFC that diverges;
    - the true plants' own designs, no noise, 400 rpm, last 1 s of 3 s: plant 13 0.995 (the guard
      fell back) / 2.205 / 0.113, plant 17 1.015 / 0.198 / 0.074 (plant 13 with ``w2_afc = 1`` is a
      transient: a burst at 2.5-3 s the guard does not cut, then 75 kPa, 0.34 x mode 1, over 3.5-6 s);
