@@ -316,10 +316,11 @@ class Codec:
             return Reception(layout.name, result, None, bad)
         return Reception(layout.name, result, entry.kind.from_values(physical))
 
-    def arm_timeouts(self, now_ns: int, message_names: tuple[str, ...]) -> None:
-        """Start the timeout clock of messages expected from now on, before their first frame."""
+    def arm_timeouts(self, now_ns: int, message_names: tuple[str, ...], *, restart: bool = False) -> None:
+        """Start the timeout clock of messages expected from now on, before their first frame
+        (``restart``: also of those received before, see :meth:`~smartbrake.hil.e2e.E2EChecker.arm`)."""
         for name in message_names:
-            self._receiver(self._entry(name)).arm(now_ns)
+            self._receiver(self._entry(name)).arm(now_ns, restart=restart)
 
     def _receiver(self, entry: _Entry) -> E2EChecker:
         """The message's checker, created on first use."""

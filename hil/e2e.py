@@ -320,10 +320,12 @@ class E2EChecker:
             self.counts.timeouts += 1
         return True
 
-    def arm(self, now_ns: int) -> None:
-        """Start the timeout clock before the first frame (e.g. when the link starts)."""
-        if self._last_valid_ns is None:
+    def arm(self, now_ns: int, *, restart: bool = False) -> None:
+        """Start the timeout clock before the first frame (e.g. when the link starts); ``restart``: also
+        after frames, as if the last usable one came at ``now_ns`` (a receiver that restarts)."""
+        if restart or self._last_valid_ns is None:
             self._last_valid_ns = now_ns
+            self._timed_out = False
 
     def reset(self) -> None:
         """Forget the last counter and the timeout clock (after a deliberate restart)."""

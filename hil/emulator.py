@@ -59,7 +59,7 @@ lock-step
 
 In every mode the RigSetpoint and the MasterHeartbeat time out as the DBC's FaultTimeout bit
 says a rig's do: no valid frame of one for :data:`TIMEOUT_CYCLES` of its cycle times since its
-last, or ``watchdog`` if longer (100 ms and 1 s by default: a watchdog set long to ride out a
+last (since the emulator started or was reset, if none came), or ``watchdog`` if longer (100 ms and 1 s by default: a watchdog set long to ride out a
 host's stalls lengthens them too; in lock-step on simulated time, the periods stepped) -> valve at the safe
 voltage, state SAFE, fault bit TIMEOUT, latched as the watchdog's trip; an Enable-0 command
 re-enables only while neither is timed out. A stale set point goes SAFE rather than keeping the
@@ -350,7 +350,7 @@ class RigEmulator:
 
     # ------------------------------------------------------------------ state
     def _reset(self) -> None:
-        """Fresh plant at t = 0, no faults, no command, watchdog clear."""
+        """Fresh plant at t = 0, no faults, no command, watchdog clear, the timeouts' clocks started now."""
         self.plant.start(0, self.step_ns, self.plant_parameters)
         self._n = 0  # periods stepped since the reset (answering on arrival: the period the plant time is in)
         self._plant_ns = 0  # the plant's time
@@ -379,6 +379,8 @@ class RigEmulator:
         self._outputs: list[float] = self.plant.get_outputs().tolist()
         self._die = False
         self._tx_step = 0
+        # a rig that has never heard the master (or has just been reset) times out from now, as after a last frame
+        self._codec.arm_timeouts(self._clock(), TIMED_MESSAGES, restart=True)
 
     @property
     def state(self) -> NodeState:
@@ -479,7 +481,8 @@ class RigEmulator:
     def _watch(self, now: int) -> None:
         """The command watchdog (no valid command for longer than ``watchdog``) and the timeouts of
         :data:`TIMED_MESSAGES` (no valid frame for :data:`TIMEOUT_CYCLES` cycle times, or ``watchdog`` if
-        longer, since the last one, on the clock their frames were received on: simulated in lock-step) -> SAFE, latched
+        longer, since the last one or, if none came, since the start or reset, on the clock their frames were received
+        on: simulated in lock-step) -> SAFE, latched
         until a valid Enable-0 command while none is timed out."""
         if self._cmd is not None and not self._safe:
             elapsed = (self._n - self._last_valid_cmd) * self.step_ns if self.lockstep else now - self._last_valid_cmd

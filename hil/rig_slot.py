@@ -413,8 +413,9 @@ class RigSlot(Slot):
 
         Lock-step resets the emulator (EmulatorControl Reset) and takes its answer as the
         values at ``start_ns``; real time sends safe commands (enable off, which also
-        re-enables a rig whose safe state latched) each period until the rig answers and
-        reports a state other than SAFE.
+        re-enables a rig whose safe state latched), READY heartbeats and coasting set points
+        (the first of each at once) until the rig answers and then reports a state other
+        than SAFE.
 
         Raises
         ------
@@ -455,8 +456,11 @@ class RigSlot(Slot):
             seq, step = SYNC_SEQUENCE, -(1 << 20)  # steps before the run, increasing in time like the run's
             next_send = time.monotonic()
             next_heartbeat = next_send + self._heartbeat_every * step_ns / NS
-            next_setpoint = next_send + self._setpoint_every * step_ns / NS
-            while self._fresh_echo < 0 or self.rig_status is None or self.rig_status.state == NodeState.SAFE:
+            next_setpoint = next_send  # at once: a rig times its set point out from its own start too
+            # up once a RigStatus that the rig sent after answering this master says it is not SAFE: a status
+            # from before (a rig whose set point timed out before this master's first came) may be stale
+            settled = False
+            while not settled:
                 now = time.monotonic()
                 if now > deadline:
                     self._no_answer()
@@ -473,8 +477,9 @@ class RigSlot(Slot):
                     seq, step = (seq - 1) % 256, step + 1
                     next_send = now + step_ns / NS
                 msg = self._receive(max(0.0, min(next_send, deadline) - time.monotonic()))
-                if msg is not None:
-                    self._handle(msg, self._rx_ns(msg, time.monotonic_ns()))
+                if msg is not None and self._handle(msg, self._rx_ns(msg, time.monotonic_ns())) == "RigStatus":
+                    settled = self._fresh_echo >= 0 and self.rig_status is not None \
+                        and self.rig_status.state != NodeState.SAFE
             self._origin_ns = time.monotonic_ns()
             self.codec.arm_timeouts(self._origin_ns, RIG_MESSAGES)
         self.states_seen.clear()

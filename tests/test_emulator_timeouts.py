@@ -1,13 +1,15 @@
 """The rig emulator checks the master's RigSetpoint and MasterHeartbeat as a real rig does (the DBC's
 FaultTimeout, FaultCrc and FaultCounter bits of RigStatus), and the master stops on what it reports.
 
-Lock-step only: the timeouts run on simulated time, so nothing here depends on the machine's timing.
+Lock-step or the real-time emulator on a fake clock: the timeouts run on simulated time, so nothing here
+depends on the machine's timing (one real-time link start is judged on the order of events only).
 The truth is the DBC (each message's cycle time, its E2E parameters) and the emulator's own trace of
 what it applied; the master's view is its abort reason and the fault bits it saw in RigStatus.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -22,7 +24,8 @@ from smartbrake.hil import rig_slot as rig_slot_module
 from smartbrake.hil.codec import Codec, load_database
 from smartbrake.hil.e2e import COUNTER_MASK, compute_crc
 from smartbrake.hil.emulator import TIMEOUT_CYCLES, RigEmulator
-from smartbrake.hil.messages import NodeState, RigFault, RigSetpoint, RigStatus, ValveCommand
+from smartbrake.hil.rig_slot import RigSlot
+from smartbrake.hil.messages import MasterHeartbeat, NodeState, RigFault, RigSetpoint, RigStatus, ValveCommand
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
 
@@ -166,3 +169,88 @@ def test_in_real_time_a_setpoint_that_stops_sends_the_rig_safe_at_its_timeout(fm
     after = [s for at, s in statuses if at > trip]
     assert after and all(s.state == NodeState.SAFE and RigFault.TIMEOUT in s.faults for s in after)
     assert rig.counts.timeout_trips == [(pytest.approx(trip / 1e9), "RigSetpoint")]
+
+
+def rig_statuses(sent: list[tuple[int, can.Message]]) -> list[tuple[int, RigStatus]]:
+    """The RigStatus frames a scripted bus recorded, decoded, with their fake-clock times."""
+    rig_side = Codec()
+    return [(at, rec.value) for at, msg in sent
+            if (rec := rig_side.decode(msg, at)) is not None and isinstance(rec.value, RigStatus)]
+
+
+@pytest.mark.parametrize("lockstep", [True, False], ids=["lockstep", "real-time"])
+@pytest.mark.parametrize("name", ["RigSetpoint", "MasterHeartbeat"])
+def test_a_message_the_rig_never_receives_times_out_from_its_start(fmu_build, name: str, lockstep: bool) -> None:
+    """Commands every 1 ms from the start and the other timed message every cycle, but never ``name``: the
+    rig goes SAFE with FaultTimeout once 10 of its cycle times have passed since the emulator started, as if
+    its last frame had come then (lock-step: in the period after that many periods; real time on a fake
+    clock: at the first arrival after it), and stays SAFE."""
+    other = "MasterHeartbeat" if name == "RigSetpoint" else "RigSetpoint"
+    every, other_every = cycle_steps(name), cycle_steps(other)
+    trip = round(TIMEOUT_CYCLES) * every + 1  # the first period (ms) more than the timeout after the start
+    n = trip + 20
+    master = Codec()
+    frames = {"RigSetpoint": RigSetpoint(10.0, True), "MasterHeartbeat": MasterHeartbeat(NodeState.RUNNING, 0.0)}
+    script = [(k * MS, master.encode(frames[other])) for k in range(0, n, other_every)]
+    script += [(k * MS, master.encode(ValveCommand(8.0, True, k % 256))) for k in range(n)]
+    script.sort(key=lambda entry: entry[0])  # the other message before the command of its millisecond
+    clock = FakeClock()
+    bus = ScriptedBus(clock, script)
+    rig = RigEmulator(fmu_build("HydraulicBrake"), bus, lockstep=lockstep, clock=clock,
+                      should_stop=lambda: not bus.script and clock.now >= n * MS)
+    assert rig.run() == "stopped"
+    assert rig.counts.timeout_trips == [(pytest.approx(trip * STEP), name)]
+    assert rig.counts.watchdog_trips == 0 and rig.state == NodeState.SAFE
+    if lockstep:
+        safe = np.asarray(rig.trace.safe)
+        assert len(safe) == n and not safe[:trip].any() and safe[trip:].all(), np.flatnonzero(safe)[:3]
+        assert set(rig.trace.u_applied[trip:]) == {U_ZERO}
+    else:
+        t, safe = np.asarray(rig.trace.t), np.asarray(rig.trace.safe)
+        assert not safe[(t > 1e-3) & (t <= trip * STEP)].any() and safe[t > trip * STEP].all()
+    statuses = rig_statuses(bus.sent)
+    after = [s for at, s in statuses if at >= trip * MS] if not lockstep else [s for _, s in statuses[trip // 10 + 1:]]
+    assert after and all(s.state == NodeState.SAFE and RigFault.TIMEOUT in s.faults for s in after)
+
+
+def test_a_rig_that_never_hears_a_master_goes_safe_with_the_setpoint_timeout(fmu_build) -> None:
+    """Real time on a fake clock, nothing on the bus: the rig reports READY without faults until 100 ms (the
+    RigSetpoint's timeout since it started), SAFE with FaultTimeout from the next RigStatus on, and the
+    heartbeat's own timeout (1 s) follows; both trips are counted once."""
+    clock = FakeClock()
+    bus = ScriptedBus(clock, [])
+    rig = RigEmulator(fmu_build("HydraulicBrake"), bus, clock=clock, should_stop=lambda: clock.now > 1200 * MS)
+    assert rig.run() == "stopped"
+    setpoint_timeout = round(TIMEOUT_CYCLES) * cycle_steps("RigSetpoint") * MS
+    statuses = rig_statuses(bus.sent)
+    assert [at for at, _ in statuses][:12] == [k * 10 * MS for k in range(12)]
+    assert all(s.state == NodeState.READY and not s.faults for at, s in statuses if at <= setpoint_timeout)
+    after = [s for at, s in statuses if at > setpoint_timeout]
+    assert len(after) > 100 and all(s.state == NodeState.SAFE and RigFault.TIMEOUT in s.faults for s in after)
+    assert rig.counts.timeout_trips == [(0.0, "RigSetpoint"), (0.0, "MasterHeartbeat")]
+
+
+def test_a_master_that_comes_after_the_rig_timed_out_brings_it_up(fmu_build) -> None:
+    """Real time, but judged on the order of events only: an emulator that no master has talked to reports
+    SAFE with FaultTimeout (its set point's timeout since it started; how soon is the scheduler's business,
+    60 s only bound a hang). A master's link start then brings it up: its READY heartbeats, coasting set
+    points and Enable-0 commands re-enable it, and the start ends on a RigStatus, sent after the rig answered
+    this master, that is not SAFE."""
+    config = {"interface": "virtual", "channel": f"never-heard-{time.monotonic_ns()}"}
+    with can.Bus(**config) as observer, RigEmulator(fmu_build("HydraulicBrake"), config) as rig:
+        observed = Codec()
+        deadline = time.monotonic() + 60.0
+        status: RigStatus | None = None
+        while time.monotonic() < deadline and not (status is not None and status.state == NodeState.SAFE):
+            msg = observer.recv(0.05)
+            rec = observed.decode(msg) if msg is not None else None
+            if rec is not None and isinstance(rec.value, RigStatus):
+                status = rec.value
+        assert status is not None and status.state == NodeState.SAFE and RigFault.TIMEOUT in status.faults, status
+        assert rig.counts.timeout_trips[0] == (0.0, "RigSetpoint")
+        slot = RigSlot(config)
+        slot.start(0, round(STEP * 1e9), {})
+        try:
+            assert slot.rig_status is not None and slot.rig_status.state != NodeState.SAFE, slot.rig_status
+        finally:
+            slot.stop()

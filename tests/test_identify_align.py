@@ -25,7 +25,7 @@ from smartbrake.hil.identify import PlantModel
 from smartbrake.hil.identify_align import by_command
 from smartbrake.hil.identify_log import read_log
 from smartbrake.hil.make_dbc import DBC_PATH
-from smartbrake.hil.messages import RigMessage, RigSetpoint, ValveCommand
+from smartbrake.hil.messages import MasterHeartbeat, NodeState, RigMessage, RigSetpoint, ValveCommand
 from smartbrake.master.slot import ParameterValue
 
 HEADER = ("time [s],controller.u_v [V],input.shaft_speed [rad/s],plant.p_c [Pa],plant.p_o [Pa],"
@@ -104,14 +104,17 @@ def emulator_blf(plant: Path, path: Path, arrivals: Sequence[int], volts: Sequen
     master, clock = Codec(), FakeClock()
     commands = [(t, master.encode(ValveCommand(float(v), True, k % 256)))
                 for k, (t, v) in enumerate(zip(arrivals, volts, strict=True))]
-    bus = ScriptedBus(clock, list(commands))
+    # a set point every 10 commands and a heartbeat every 100, each just before its command, as the master sends them
+    setpoints = [(t, master.encode(RigSetpoint(0.0, True))) for t, _ in commands[::10]]
+    heartbeats = [(t, master.encode(MasterHeartbeat(NodeState.RUNNING, 0.0))) for t, _ in commands[::100]]
+    bus = ScriptedBus(clock, sorted(heartbeats + setpoints + commands, key=lambda entry: entry[0]))
     end = commands[-1][0] + MS // 2
     rig = RigEmulator(plant, bus, watchdog=watchdog, clock=clock, should_stop=lambda: clock.now > end,
                       plant_parameters=plant_parameters, noise_seed=noise_seed, answer=answer,
                       sleep=lambda t: setattr(clock, "now", max(clock.now, t)))
     assert rig.run() == "stopped"
     frames: list[tuple[float, int, RigMessage | can.Message, bool]] = [
-        (t, 0, master.encode(RigSetpoint(0.0, True)), False) for t, _ in commands[::10]]
+        (t, 0, msg, False) for t, msg in heartbeats + setpoints]
     frames += [(t, 1, msg, False) for t, (_, msg) in zip(sent or arrivals, commands, strict=True)]
     frames += [(t, 2, msg, True) for t, msg in bus.sent]
     frames.sort(key=lambda f: (f[0], f[1]))
