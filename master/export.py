@@ -85,6 +85,9 @@ UNCONNECTED_INPUTS: Mapping[str, tuple[str, ...]] = {
 SIGNAL_FEEDS: tuple[Connection, ...] = tuple(("input", n, slot, n) for slot, names in UNCONNECTED_INPUTS.items()
                                              for n in names)
 _OUTPUTS = {PLANT: PLANT_OUTPUTS, CONTROLLER: CONTROLLER_OUTPUTS}
+#: The option of each external signal: export writes the signals as start values, so a ``--set`` of one
+#: would be a second way in.
+SIGNAL_OPTIONS = {"p_ref": "--p-ref", "shaft_speed": "--shaft-speed", "u_v_open_loop": "--u-v-open-loop"}
 
 MPA = 1e6
 #: The controller's modes (BrakeController's ``mode``, min to max), as ``--mode`` lists them.
@@ -530,14 +533,37 @@ def parse_assignment(text: str) -> tuple[str, str, str]:
 
 
 def assignments(texts: Sequence[str], mode: int | None = None) -> dict[str, dict[str, ParameterValue | str]]:
-    """``--set`` options (and ``--mode``) as parameters by slot; values stay text until typed."""
+    """``--set`` options (and ``--mode``) as parameters by slot; values stay text until typed.
+
+    Raises
+    ------
+    InputError
+        ``--mode`` and a ``--set controller.mode`` both given: one line naming both.
+    """
     out: dict[str, dict[str, ParameterValue | str]] = {}
     if mode is not None:
         out.setdefault(CONTROLLER, {})["mode"] = mode
     for text in texts:
         slot, name, value = parse_assignment(text)
+        if mode is not None and (slot, name) == (CONTROLLER, "mode"):
+            raise InputError(f"--mode {mode} and --set {text} both set controller.mode: give one of them")
         out.setdefault(slot, {})[name] = value
     return out
+
+
+def refuse_signal_sets(params: Mapping[str, Mapping[str, ParameterValue | str]]) -> None:
+    """Refuse a ``--set`` of an external signal in an export (each has its own option, with a default).
+
+    Raises
+    ------
+    InputError
+        One line naming the ``--set`` and the signal's option.
+    """
+    for _, signal, slot, name in SIGNAL_FEEDS:
+        if name in params.get(slot, {}):
+            option = SIGNAL_OPTIONS[signal]
+            raise InputError(f"--set {slot}.{name}={params[slot][name]} and {option} both give {slot}.{name} "
+                             f"(an external signal, exported as its start value): give it with {option} only")
 
 
 def common_options(parser: argparse.ArgumentParser) -> None:
@@ -579,6 +605,7 @@ def main(argv: list[str] | None = None) -> int:
     common_options(parser)
     args = parser.parse_args(argv)
     params = assignments(args.set, args.mode)
+    refuse_signal_sets(params)
     plant_fmu, controller_fmu = fmu_paths(args)
     plant = check_fmu(plant_fmu, PLANT_CONTRACT, "plant")
     steps = parse_reference(args.p_ref, {name: typed_value(plant, PLANT, name, value)

@@ -128,12 +128,23 @@ def test_the_command_writes_both_and_prints_where(fmus, tmp_path: Path, capsys) 
     (["--p-ref", "2 MPa"], "outside [0, 1.05] MPa"),
     (["--p-ref", "0:0.2 MPa,1:0.4 MPa"], "not a staircase"),
     (["--plant-fmu", "missing.fmu"], "no such file"),
+    # one way in for each value: an external signal has its own option, the mode --mode or --set
+    (["--set", "controller.p_ref=0.3 MPa", "--p-ref", "0.6 MPa"],
+     "--set controller.p_ref=0.3 MPa and --p-ref both give controller.p_ref (an external signal, exported as its "
+     "start value): give it with --p-ref only"),
+    (["--set", "controller.p_ref=0.3 MPa"], "and --p-ref both give controller.p_ref"),  # --p-ref has a default
+    (["--set", "plant.shaft_speed=10"], "--set plant.shaft_speed=10 and --shaft-speed both give plant.shaft_speed"),
+    (["--set", "controller.shaft_speed=10"], "and --shaft-speed both give controller.shaft_speed"),
+    (["--set", "controller.u_v_open_loop=8 V"], "--set controller.u_v_open_loop=8 V and --u-v-open-loop both give"),
+    (["--mode", "1", "--set", "controller.mode=2"],
+     "--mode 1 and --set controller.mode=2 both set controller.mode: give one of them"),
 ])
 def test_bad_command_lines_exit_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
     base = ["export", "-o", str(tmp_path / "out"), "--plant-fmu", str(fmus[0]), "--controller-fmu", str(fmus[1])]
     assert smartbrake(base + argv) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_set_takes_a_unit_as_a_scenario_file_does_and_the_fmus_range(fmus) -> None:

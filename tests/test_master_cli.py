@@ -100,6 +100,7 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
     (["--shaft-speed", "fast"], "cannot read"),
     (["--mode", "3"], "argument --mode: invalid choice: 3"),
     (["--set", "controller.mode=3"], "controller.mode = 3 is outside BrakeController.fmu's range [0, 2]"),
+    (["--mode", "2", "--set", "controller.mode=1"], "--mode 2 and --set controller.mode=1 both set controller.mode"),
 ])
 def test_bad_input_exits_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
     assert smartbrake(["simulate", *fmus, "-o", str(tmp_path), "--no-plots", *argv]) == 2
