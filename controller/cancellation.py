@@ -256,6 +256,56 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the tracking filter and stays in the residual. A window at a constant ``x`` measures the
    steady response the step needs, with no excitation beyond the steps themselves.
 
+   The fundamental's adaptive feed-forward (``w2_afc = 1``, opt-in: the default 0 is the
+   model-based cancellation above; :class:`~smartbrake.controller.reference_mode2.Mode2Reference`
+   mirrors both tick for tick):
+   ``u_1 = Re(U_1 z)`` with ``c = 0``, ``U_1 -= gs E / kappa``, ``kappa = G_1 / |q|`` (the design's
+   ``sched_afc_G``, :func:`loop_afc_response`). ``u_1`` is not shrunk per tick (the base command
+   it acts against oscillates, and a per-tick shrink kinks it); its headroom is judged on the
+   total command: the mean and the fundamental phasor of ``u_v_raw`` through two first-order
+   low-passes at ``omega / 5`` each. While mean +- half the amplitude is outside the valve's
+   range (the peak may clip by half the amplitude: the bounded optimum rides the rail, and a sine
+   shrunk into the range costs the voltage-limited hidden plants 2, 6, 12, 15 and 19 their
+   cancellation, e.g. plant 2 0.116 -> 0.398 x mode 1), the AFC's step keeps no part that grows
+   ``|U_1|``, ``|U_1|`` shrinks by the excess at ``omega / 20`` (so it falls back to mode 1 where
+   the valve has no headroom), and the window counts as limited. Measured: at the k_dc x 0.7
+   corners the AFC is mode 1 (1.000 x), where without the bound the valve clipped it and the mean
+   sagged to 0.57-0.66 MPa. On a move of the operating point ``U_1`` is scaled by the model's
+   cancelling phasor's change (the c = 1 feed-forward as a phasor per unit ``|q|``): the nominal
+   speed step converges in 0.95 s instead of 1.65 s. ``w2_afc`` is off by default since the AFC
+   fails goal-table rows the model-based cancellation passes (``benchmarks/w2_cancellation.py
+   --adaptive --set controller.w2_afc=1``, the default variant, AFC / main): paper design on the
+   rig-fit plant 0.212 / 0.174 at 200 rpm and 0.654 / 0.111 at 400 rpm, the rig-fit design on it
+   0.069 / 0.047 and 1.000 / 0.067, the corner reference step 1.70 s (main passes); it passes
+   the nominal, k_dc x 1.3 and rig-fit-design-on-the-paper's-plant rows as main does, and holds
+   mode 1 at the k_dc x 0.7 corners (1.000; main 0.79-0.88 there, which fails the mean pressure).
+   On the hidden plants with the fit's design (``benchmarks/rig_to_design.py --set
+   controller.w2_afc=1``) it met the 0.15 goal on 7 of 20 (main 4 of 20), none worse than mode 1
+   (session 8, branch figures); with the paper's design plant 11 went to 1.59 x mode 1, so a
+   design picks it per plant. On the rig-fit design at 400 rpm the residual grows from 80 to
+   500 kPa at a constant ``U_1`` while the tracked w2 drifts from 113 to 168 kPa: the phase
+   reference ``z`` is the estimated w2, which ``u_1`` itself shifts.
+
+   ``w2_afc = 2`` is the same AFC with its phase reference the w2 frequency integrated,
+   ``z_a = exp(j th)``, ``th += omega Ts``, for ``u_1``, its headroom, its step and its windows
+   (``E_a = 2 e conj(z_a) / |q|``; ``|q|`` stays the scale, so ``kappa = G_1 / |q|`` as before):
+   a constant ``U_1`` is then a sine locked to the shaft, whatever the estimate does. Measured
+   (w2_afc = 0 / 1 / 2):
+
+   - hidden plants with the fit's design (``benchmarks/rig_to_design.py --plants 20 --only
+     3,13,17 --mode2-only --set controller.w2_afc=N``, last 1 s of 3 s): plant 3 0.441 / 0.160 /
+     0.163, plant 13 0.987 / 0.571 / 0.132, plant 17 1.147 / 0.219 / 0.115 x mode 1; the paper's
+     design there (6 s): 3 1.020 / 0.989 / 0.979, 13 1.132 / 0.989 / 0.948, 17 1.009 / 1.051 /
+     0.669; per tick (adapt_id_dwell 0) 3 0.976 / 1.026 / 1.044;
+   - the true plants' own designs, no noise, 400 rpm, last 1 s of 3 s: plant 13 0.995 (the guard
+     fell back) / 2.205 (not caught) / 0.113, plant 17 1.015 / 0.198 / 0.074;
+   - the goal table (the default variant, 1 / 2): paper design on the rig-fit plant 0.212 / 0.262
+     and 0.654 / 0.778, the rig-fit design on it 0.069 / 0.089 and 1.000 / 0.921 (the residual
+     cycles between 100 and 550 kPa over seconds at 400 rpm, an adaptation cycle, not the phase
+     reference), convergence after the nominal speed and reference steps 0.95 / 0.85 s and 0.55 /
+     0.40 s, after the rig-fit speed step 0.00 s at 0.612 x / 1.60 s at 0.526 x (fails); the
+     other rows as ``w2_afc = 1``.
+
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
    omega does not reach. Harmonic ``h >= 2`` is a plain adaptive feed-forward on the valve
@@ -354,6 +404,12 @@ ID_BOUND = 0.99
 HARM_G_MIN = 0.05
 #: model.c's HARM_C_SETTLED: with windows, U_h starts once a window of c has |E| below this.
 HARM_C_SETTLED = 0.05
+#: model.c's AFC_* (``w2_afc = 1``, module docstring, 8): the headroom's low-passes run at
+#: ``omega / AFC_LP_DIV``; out of the headroom ``|U_1|`` is pulled back at that rate over AFC_PULL_DIV;
+#: the fundamental's peak may leave the valve's range by AFC_OVER of its amplitude.
+AFC_LP_DIV = 5.0
+AFC_PULL_DIV = 4.0
+AFC_OVER = 0.5
 ID_MAX_LEN = 1e9
 #: 2 pi as model.c's TWO_PI.
 TWO_PI = 2.0 * 3.14159265358979323846
@@ -408,6 +464,10 @@ DEFAULT_ADAPT_HARM_U_MAX = 1.0
 #: Feedback older than this (s) is stale (module docstring, 10): 2.5 ticks at 1 ms, where a
 #: lock-step HIL period's feedback is 1 tick old.
 DEFAULT_FEEDBACK_AGE_MAX = 0.0025
+#: How mode 2 cancels the fundamental (module docstring, 8): 0, the model-based feed-forward times
+#: the adapted correction c; 1, an adaptive feed-forward U_1 on the valve input with c = 0, relative
+#: to the estimated w2's phase; 2, the same relative to the integrated w2 frequency.
+DEFAULT_W2_AFC = 0
 
 
 def default_schedule_omegas(w2_order: float = 1.0) -> np.ndarray:
@@ -720,7 +780,7 @@ def loop_residual(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     -------
     complex
     """
-    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1)
+    x, iX, iW = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, c, 1, True)
     return complex(x[iX] / (1j * x[iW]))
 
 
@@ -730,16 +790,27 @@ def loop_harmonic_response(base: Design, D: int, track_sigma: float, omega: floa
     ``omega``, in the closed loop with ``c = 1`` and no w2 (:func:`_loop_phasors`): the
     response ``G_h`` the harmonic canceller's Newton step divides by (module docstring, 9).
     The estimator gets the harmonic's input with the dead time, as the FMU feeds it."""
-    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h)
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, Pi_po, L, plant, 1 + 0j, h, False)
+    return complex(x[iX])
+
+
+def loop_afc_response(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray,
+                      L_c: np.ndarray, plant: LoopPlant) -> complex:
+    """The p_c phasor (MPa) per valve-input phasor (V) at the w2 frequency ``omega`` in mode 1's
+    loop (``c = 0``, no w2; :func:`_loop_phasors`): the response ``G_1`` the fundamental's adaptive
+    feed-forward divides by (``w2_afc = 1``, module docstring, 8). The estimator gets ``u_1`` with
+    the dead time, as the FMU feeds it."""
+    zero = np.zeros(2)
+    x, iX, _ = _loop_phasors(base, D, track_sigma, omega, Phi_w2, L_c, zero, zero, plant, 0j, 1, False)
     return complex(x[iX])
 
 
 def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2: np.ndarray, L_c: np.ndarray,
                   Pi_po: np.ndarray, L: np.ndarray, plant: LoopPlant, c: complex,
-                  h: int) -> tuple[np.ndarray, int, int]:
+                  h: int, w2: bool) -> tuple[np.ndarray, int, int]:
     """The loop's steady state in phasors at ``h omega``: unknowns the plant state, the estimate
-    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``h = 1``: under the
-    plant's w2 at ``omega`` (unit w2 amplitude); ``h > 1``: under a unit valve-input phasor at
+    ``x_hat``, the tracking filter state ``w`` and the valve input ``u``. ``w2`` (``h = 1``): under
+    the plant's w2 at ``omega`` (unit w2 amplitude); else under a unit valve-input phasor at
     ``h omega`` added to the command (and, D ticks later, to the estimator's input), no w2.
     Returns the solution and the indices of p_c and of ``w[0]``."""
     Ts = base.inputs.Ts
@@ -764,7 +835,7 @@ def _loop_phasors(base: Design, D: int, track_sigma: float, omega: float, Phi_w2
     M[iX:iX + n, iU] = -Gamma_p * np.exp(-1j * wh * plant.dead_time)
     IL = np.eye(5) - L_c @ base.H
     late = z ** (-1 - D) - 1.0 / z  # an input part the estimator gets D ticks late
-    if h == 1:
+    if w2:
         rhs[iX:iX + n] = Gamma_w @ np.array([1.0, 1j * omega])
     else:
         rhs[iU] = 1.0
@@ -808,6 +879,7 @@ class AdaptationSettings(TypedDict, total=False):
     adapt_id_e_ok: float
     adapt_harm_u_max: float
     feedback_age_max: float
+    w2_afc: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -864,6 +936,7 @@ class Mode2Design:
     L: np.ndarray
     kappa_inv: np.ndarray
     harm_G: np.ndarray
+    afc_G: np.ndarray = field(default_factory=lambda: np.zeros((SCHED_N, 2)))
     adapt_gain: float = DEFAULT_ADAPT_GAIN
     adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN
     adapt_c_max: float = DEFAULT_ADAPT_C_MAX
@@ -880,6 +953,7 @@ class Mode2Design:
     adapt_id_e_ok: float = DEFAULT_ADAPT_ID_E_OK
     adapt_harm_u_max: float = DEFAULT_ADAPT_HARM_U_MAX
     feedback_age_max: float = DEFAULT_FEEDBACK_AGE_MAX
+    w2_afc: int = DEFAULT_W2_AFC
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -902,6 +976,7 @@ class Mode2Design:
             "sched_L": self.L.tolist(),
             "sched_kappa_inv": self.kappa_inv.tolist(),
             "sched_harm_G": self.harm_G.tolist(),
+            "sched_afc_G": self.afc_G.tolist(),
             "adapt_gain": float(self.adapt_gain),
             "adapt_omega_min": float(self.adapt_omega_min),
             "adapt_c_max": float(self.adapt_c_max),
@@ -918,6 +993,7 @@ class Mode2Design:
             "adapt_id_e_ok": float(self.adapt_id_e_ok),
             "adapt_harm_u_max": float(self.adapt_harm_u_max),
             "feedback_age_max": float(self.feedback_age_max),
+            "w2_afc": int(self.w2_afc),
             "dead_time": float(self.dead_time),
         }
 
@@ -1021,8 +1097,16 @@ def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_
             else:
                 G = closed_loop_response(Phi_n, Gamma_n, base.K, D, (j + 2) * float(w), inp.Ts)
             harm_G[i, j] = [G.real, G.imag]
+    # the fundamental's adaptive feed-forward: G_1 in mode 1's loop (c = 0)
+    afc_G = np.zeros((SCHED_N, 2))
+    for i, w in enumerate(om):
+        if loop_plant is not None and w > 0.0:
+            G = loop_afc_response(base, D, float(track_sigma), float(w), Phi_w2[i], L_c[i], loop_plant)
+        else:
+            G = closed_loop_response(Phi_n, Gamma_n, base.K, D, float(w), inp.Ts)
+        afc_G[i] = [G.real, G.imag]
     return Mode2Design(base=base, dead_time=float(dead_time), valve=valve, omega=om,
-                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G,
+                       Phi_w2=Phi_w2, L_c=L_c, Pi_po=Pi_po, L=L, kappa_inv=kinv, harm_G=harm_G, afc_G=afc_G,
                        adapt_gain=float(adapt_gain), adapt_omega_min=float(adapt_omega_min),
                        adapt_c_max=float(adapt_c_max), adapt_q2_min=float(adapt_q2_min),
                        track_sigma=float(track_sigma), guard_sigma=float(guard_sigma),
