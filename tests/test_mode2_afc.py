@@ -81,13 +81,15 @@ def test_the_afc_converges_to_the_phasor_that_cancels_mode_1s_residual(fmu_dir: 
     _assert_ticks_as_the_reference(m2, r)
 
 
-def test_at_the_valve_limit_the_afc_does_not_wind_up(fmu_dir: Path) -> None:
+@pytest.mark.parametrize("afc", [1, 2], ids=["estimated-w2-phase", "integrated-w2-frequency"])
+def test_at_the_valve_limit_the_afc_does_not_wind_up(fmu_dir: Path, afc: int) -> None:
     # the k_pc, k_po, k_dc x 0.7 corner at 400 rpm: mode 1 alone sits at 10 V on 40-50 % of the ticks,
     # and cancelling needs 10.95 V (w2_cancellation.py's voltage check). The AFC's headroom on the total
     # command keeps U_1 from growing: it stays at mode 1 (without the rule U_1 grew, the valve clipped it,
     # and the mean pressure sagged to 0.57-0.66 MPa)
     corner = {"k_pc": bench.K_PC * 0.7, "k_po": bench.K_PO * 0.7, "k_dc": bench.K_DC * 0.7}
-    r = bench.simulate(fmu_dir, 2, corner, rpm=400.0, duration=4.0, controller=PER_TICK, record=RECORD)
+    r = bench.simulate(fmu_dir, 2, corner, rpm=400.0, duration=4.0, controller={**PER_TICK, "w2_afc": afc},
+                       record=RECORD)
     r1 = bench.simulate(fmu_dir, 1, corner, rpm=400.0, duration=4.0)
     t, a = r["time"], np.abs(_u1(r))
     assert np.mean(r1["controller.u_v"][t >= 3.0] >= 9.999) > 0.3  # mode 1 at the valve's limit
