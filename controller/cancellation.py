@@ -304,7 +304,11 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
      15 0.385, 16 0.136, 17 0.115, 18 0.165, 19 0.325, 20 0.259; table 2 (the paper's design,
      6 s) 1/20 at or below 0.2, worst 1.005 (plant 11), and per tick (the design's far-off
      ``G_1``, no windows) worse than mode 1 on plants 11 1.531, 12 1.418, 14 1.368, 15 1.176,
-     7 1.055 and 3 1.044: no watchdog stops a per-tick AFC that diverges;
+     7 1.055 and 3 1.044: no watchdog stops a per-tick AFC that goes the wrong way. The level
+     monitor trips on growth only, and there the level jumps within 0.5 s and then stays (plant
+     11, its true parameters, no noise, 400 rpm: ``|U_1|`` 1.78 V after 1.5 s, the valve at a
+     limit 62 % of the time, the level flat at 150-166 kPa, 1.55 x mode 1 over the last 1 s of 6 s),
+     so mode 1's level is never measured;
    - the true plants' own designs, no noise, 400 rpm, last 1 s of 3 s: plant 13 0.995 (the guard
      fell back) / 2.205 / 0.113, plant 17 1.015 / 0.198 / 0.074 (plant 13 with ``w2_afc = 1`` is a
      transient: a burst at 2.5-3 s the guard does not cut, then 75 kPa, 0.34 x mode 1, over 3.5-6 s);
