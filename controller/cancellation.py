@@ -448,6 +448,11 @@ LEVEL_MARGIN = 1.0
 #: ... and the window with the cancellation off settles LEVEL_SETTLE tracking-filter time constants
 #: (mode 1's residual builds up: after ID_SETTLE it measured 0.6 x mode 1's on hidden plant 13).
 LEVEL_SETTLE = 3.0
+#: With the AFC (``w2_afc``) by per-tick steps alone (``adapt_id_dwell = 0``), LEVEL_AFC_FLAT windows in a
+#: row at an operating point none of which is a new lowest level there, the last above LEVEL_FLOOR,
+#: measure mode 1's level too, and that last one above it trips the guard (a level that jumps
+#: and stays never grows on and on).
+LEVEL_AFC_FLAT = 4
 
 
 class LevelState(enum.IntEnum):

@@ -114,7 +114,7 @@ import numpy as np
 from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED,
                            HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
-                           LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
+                           LEVEL_AFC_FLAT, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
 from .filter import SosFilter
 
@@ -336,6 +336,10 @@ class Mode2Reference:
         self.lv_ref = 0.0
         self.lv_last = 0.0
         self.lv_worse = 0
+        #: the AFC's windows in a row with no new lowest level (while watching); mode 1's level measured
+        #: since the AFC's level did not fall (not since it grew)
+        self.lv_count = 0
+        self.lv_flat = False
         self.lv_op = [0.0, 0.0]
         self.w1_filtered = 0.0
         self.u_ff = 0.0
@@ -670,6 +674,7 @@ class Mode2Reference:
             self.lv_op = [omega, r]
             self.lv_n = 0
             self.lv_worse = 0
+            self.lv_count = 0
             self.lv_best = math.inf
         if self.hold_t < self._hold or (self.lv_state != LevelState.MEASURE and sg != 1.0):
             self.lv_n = 0  # settling, or the cancellation is not fully on: no window
@@ -705,8 +710,10 @@ class Mode2Reference:
             self.lv_state = LevelState.ARMED
             self.lv_n = 0
             self.lv_worse = 0
-            return self.lv_last > (LEVEL_FRAC * LEVEL_FRAC) * level
+            # a level that stopped falling trips above mode 1's, one that grew above half of it
+            return self.lv_last > ((LEVEL_MARGIN * LEVEL_MARGIN) if self.lv_flat else (LEVEL_FRAC * LEVEL_FRAC)) * level
         rise = self.lv_best < math.inf and level > (LEVEL_STEP * LEVEL_STEP) * self.lv_last  # above the last here
+        flat = level >= self.lv_best  # no new lowest level at this point
         if level < self.lv_best:
             self.lv_best = level
         self.lv_last = level
@@ -718,6 +725,14 @@ class Mode2Reference:
                 and level > LEVEL_FLOOR * LEVEL_FLOOR):  # the residual grows on and on: measure mode 1's level
             self.lv_state = LevelState.MEASURE
             self.lv_n = 0
+            self.lv_flat = False
+        elif self._afc and not self._windows:  # the AFC by per-tick steps alone
+            self.lv_count = self.lv_count + 1 if flat else 0
+            if self.lv_count >= LEVEL_AFC_FLAT and level > LEVEL_FLOOR * LEVEL_FLOOR:
+                # the AFC's level does not fall, above the floor: the growth rule might never measure mode 1's
+                self.lv_state = LevelState.MEASURE
+                self.lv_n = 0
+                self.lv_flat = True
         return False
 
     @property

@@ -1,6 +1,7 @@
 """Mode 2's adaptive feed-forward on the fundamental (``w2_afc = 1``, controller.cancellation, 8): the
 C FMU against the Python reference tick for tick in closed loops, the cancelling phasor it converges
-to against the loop's steady state in phasors, and no windup at the valve's limit."""
+to against the loop's steady state in phasors, no windup at the valve's limit, and the level monitor's
+watch on a per-tick AFC whose level stays above mode 1's (7)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smartbrake.controller.cancellation import LoopPlant, Mode2Design, loop_afc_response, loop_residual
+from smartbrake.controller.cancellation import GuardTrip, LoopPlant, Mode2Design, loop_afc_response, loop_residual
 from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.reference_mode2 import Mode2Reference
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
+from smartbrake.hil.hidden_plant import hidden_plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
@@ -22,7 +24,7 @@ MPA = 1e6
 #: the AFC with the identification's windows watching it, and with per-tick steps alone (the design's G_1)
 WINDOWS = {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01, "adapt_harmonics": 1, "w2_afc": 1}
 PER_TICK = {"adapt_id_dwell": 0.0, "adapt_harmonics": 1, "w2_afc": 1}
-RECORD = ("w2_afc_re", "w2_afc_im", "w2_correction_re", "w2_correction_im", "w2_fallback")
+RECORD = ("w2_afc_re", "w2_afc_im", "w2_correction_re", "w2_correction_im", "w2_fallback", "w2_level_mode1")
 
 
 def _u1(r) -> np.ndarray:
@@ -97,3 +99,44 @@ def test_at_the_valve_limit_the_afc_does_not_wind_up(fmu_dir: Path, afc: int) ->
     assert a[t >= 3.0].max() <= a[(t >= 2.0) & (t < 3.0)].max()  # and not growing
     assert bench.residual(r) == pytest.approx(bench.residual(r1), rel=0.01)  # (measured 1.0000)
     assert abs(bench.mean_pressure(r) - bench.mean_pressure(r1)) < 1e3  # Pa (measured 33 Pa)
+
+
+def test_a_per_tick_afc_whose_level_jumps_and_stays_above_mode_1s_falls_back(fmu_dir: Path) -> None:
+    # hidden plant 11 (hil.hidden_plant, its true parameters, no noise) with the paper's design at 400 rpm,
+    # w2_afc = 2 by per-tick steps with the design's far-off G_1: the level jumps within 0.5 s to about
+    # 2.7 x mode 1's RMS and stays (never three rises to twice the lowest, so the growth rule does not
+    # measure mode 1). With the guard off the residual is 1.70 x mode 1's (measured, last 1 s of 4 s);
+    # LEVEL_AFC_FLAT windows with no new lowest level measure mode 1's level with the AFC off, the AFC's
+    # is above it, and the guard falls back (at 1.74 s): mode 2 then ends at mode 1's (measured 0.997)
+    settings = {**PER_TICK, "w2_afc": 2}
+    plant = hidden_plant(11)
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=4.0)
+    r = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=4.0, controller=settings, record=RECORD)
+    off = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=4.0, controller={**settings, "guard_fade_out": 0.0})
+    assert bench.residual(off) > 1.4 * bench.residual(r1)  # what the watch is for
+    assert bench.residual(r) <= 1.03 * bench.residual(r1)
+    fb = r["controller.w2_fallback"]
+    assert fb[-1] == GuardTrip.LEVEL and np.all(np.isin(fb, (GuardTrip.NONE, GuardTrip.LEVEL)))
+    # the level it compared with is mode 1's: the RMS of p_c - p_ref about a straight line, against an
+    # independent mode-1 run's over its last second: lower (measured 61 against 97 kPa: mode 1's residual
+    # still builds up, as on plant 13 in test_mode2_identification), which trips sooner, not later
+    t = r1["time"]
+    m = t >= 3.0
+    e = r1["plant.p_c"][m] - r1["input.p_ref"][m]
+    rms1 = np.sqrt(np.mean((e - np.polyval(np.polyfit(t[m], e, 1), t[m])) ** 2))
+    assert 0.5 * rms1 < r["controller.w2_level_mode1"][-1] < rms1
+    m2 = default_mode2_design().with_adaptation(**settings)
+    assert _assert_ticks_as_the_reference(m2, r).fallback == GuardTrip.LEVEL
+
+
+def test_a_per_tick_afc_that_brings_its_level_down_is_not_cut(fmu_dir: Path) -> None:
+    # the rig-fit design on the rig-fit plant at 400 rpm, w2_afc = 2 by per-tick steps: its level stays
+    # near mode 1's for three windows (130, 147, 142 kPa RMS at 0.7-1.0 s), then falls window by window
+    # to below LEVEL_FLOOR; the watch never measures mode 1 there, and the AFC ends at 0.132 x mode 1
+    settings = {**bench.rig_fit_controller(), **PER_TICK, "w2_afc": 2}
+    r1 = bench.simulate(fmu_dir, 1, bench.rig_fit_parameters(), rpm=400.0, duration=4.0)
+    r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=400.0, duration=4.0, controller=settings,
+                       record=RECORD)
+    assert np.all(r["controller.w2_fallback"] == GuardTrip.NONE)
+    assert np.all(r["controller.w2_level_mode1"] == 0.0)  # mode 1's level never measured
+    assert bench.residual(r) < 0.2 * bench.residual(r1)

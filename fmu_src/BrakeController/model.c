@@ -220,6 +220,8 @@ static cplx cdiv(cplx a, cplx b) {
 #define LEVEL_WORSE 2    /* then LEVEL_WORSE windows in a row above LEVEL_MARGIN times mode 1's trip it */
 #define LEVEL_MARGIN 1.0
 #define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
+#define LEVEL_AFC_FLAT 4 /* the AFC per tick (w2_afc): this many windows in a row with no new lowest level at */
+                         /* the operating point, the last above LEVEL_FLOOR, measure mode 1's level too */
 #define GUARD_WHY_BOUND 1     /* the guard tripped: c at its bound */
 #define GUARD_WHY_SATURATED 2 /* ... the valve saturated with a residual above guard_e_max */
 #define GUARD_WHY_LEVEL 3     /* ... the residual above mode 1's */
@@ -481,18 +483,23 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
  * on (a transient dips and settles): LV_MEASURE, one window with the cancellation off, measures
  * mode 1's level there. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
  * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
- * above LEVEL_MARGIN^2 times mode 1's level trip it. A move of the operating point by guard_rearm starts afresh. Returns 1: trip. */
+ * above LEVEL_MARGIN^2 times mode 1's level trip it. With the AFC (w2_afc) by per-tick steps alone (no
+ * identification windows, which measure mode 1's residual themselves) a level that does not grow is
+ * judged too: LEVEL_AFC_FLAT windows in a row at this operating point none below the lowest before it
+ * (the first is), the last above LEVEL_FLOOR^2, say the AFC does not bring it down:
+ * LV_MEASURE, and the last window above mode 1's level trips the guard, else LV_ARMED. A move of the operating point by guard_rearm starts afresh. Returns 1: trip. */
 static int level_monitor(ModelInstance *m, double e, double omega, double r_ref, double sg, double hold) {
     ModelState *s = &m->v.model;
     double rearm = R(m, guard_rearm), n, mj, sjj, sje, level;
     long settle_n;
-    int rise;
+    int rise, flat;
     if (fabs(omega - s->lv_op[0]) > rearm * s->lv_op[0] || fabs(r_ref - s->lv_op[1]) > rearm * fabs(s->lv_op[1])) {
         s->lv_state = LV_WATCH; /* a new operating point */
         s->lv_op[0] = omega;
         s->lv_op[1] = r_ref;
         s->lv_n = 0;
         s->lv_worse = 0;
+        s->lv_count = 0;
         s->lv_best = HUGE_VAL;
     }
     if (s->hold_t < hold || (s->lv_state != LV_MEASURE && sg != 1.0)) {
@@ -528,9 +535,11 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         s->lv_state = LV_ARMED;
         s->lv_n = 0;
         s->lv_worse = 0;
-        return s->lv_last > (LEVEL_FRAC * LEVEL_FRAC) * level;
+        /* a level that stopped falling trips above mode 1's, one that grew above half of it */
+        return s->lv_last > (s->lv_flat ? LEVEL_MARGIN * LEVEL_MARGIN : LEVEL_FRAC * LEVEL_FRAC) * level;
     }
     rise = s->lv_best < HUGE_VAL && level > (LEVEL_STEP * LEVEL_STEP) * s->lv_last; /* above the last at this point */
+    flat = level >= s->lv_best; /* no new lowest level at this point */
     if (level < s->lv_best) s->lv_best = level;
     s->lv_last = level;
     if (s->lv_state == LV_ARMED) {
@@ -542,6 +551,15 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         /* the residual grows on and on: measure mode 1's level */
         s->lv_state = LV_MEASURE;
         s->lv_n = 0;
+        s->lv_flat = 0;
+    } else if (I(m, w2_afc) != 0 && !(R(m, adapt_id_dwell) > 0.0 && R(m, adapt_gain) > 0.0)) {
+        s->lv_count = flat ? s->lv_count + 1 : 0;
+        if (s->lv_count >= LEVEL_AFC_FLAT && level > LEVEL_FLOOR * LEVEL_FLOOR) {
+            /* the AFC's level does not fall, above the floor: the growth rule might never measure mode 1's */
+            s->lv_state = LV_MEASURE;
+            s->lv_n = 0;
+            s->lv_flat = 1;
+        }
     }
     return 0;
 }
@@ -1098,7 +1116,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->lv_n = s->lv_len = 0;
     s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
     s->lv_ref = s->lv_last = 0.0;
-    s->lv_worse = 0;
+    s->lv_worse = s->lv_count = s->lv_flat = 0;
     s->lv_op[0] = s->lv_op[1] = 0.0;
     init_identification(m);
     R(m, u_ff) = 0.0;
@@ -1155,7 +1173,9 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
                                "(%.3g kPa, measured there with the cancellation off); mode 1 holds until the w2 frequency "
                                "or the reference moves by guard_rearm", s->trip_omega, s->trip_ref,
                             sqrt(s->lv_last) * MPA / 1e3,
-                            s->lv_worse >= LEVEL_WORSE ? "was above, in windows in a row," : "grew on and on to above half of",
+                            s->lv_worse >= LEVEL_WORSE ? "was above, in windows in a row,"
+                            : s->lv_flat           ? "stopped falling above"
+                                                   : "grew on and on to above half of",
                             sqrt(s->lv_ref) * MPA / 1e3);
         else
             fmu_log_warning(m, "mode 2 fell back to mode 1 at %g rad/s, %g MPa: %s; mode 1 holds until the w2 frequency "
