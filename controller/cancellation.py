@@ -150,6 +150,30 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    start failed the goal table's rows it meets. The floor is absolute (0.05 MPa RMS, against the
    60-145 kPa RMS of mode 1 with w2 0.15 MPa here): a residual below it is not judged.
 
+   *A level that jumps and stays* (the AFC of 8 by per-tick steps alone, ``w2_afc`` 1 or 2 with
+   ``adapt_id_dwell = 0``: nothing else there measures mode 1's residual, where the identification's
+   windows do). With the design's far-off ``G_1`` the per-tick AFC's level jumps within 0.5 s and then
+   stays (hidden plant 11 with the paper's design, its true parameters, no noise: 92, 109, 141, 163,
+   162, 162 kPa RMS from 0.7 s on, against mode 1's 97), never twice the lowest, so the growth rule
+   never measures mode 1's level. So :data:`LEVEL_AFC_FLAT` windows in a row none of which is
+   :data:`LEVEL_STEP` below the lowest level at this operating point before it, the last above
+   :data:`LEVEL_FLOOR`, measure it too (the same window, the AFC off and ``U_1`` held), and that last
+   window above it trips the guard at once; else the monitor is armed as after a growth. A search
+   that brings its level down makes a new low by 10 % within five windows and is let be (the rig-fit
+   design on the rig-fit plant at 400 rpm per tick: 130, 147, 142, 120, 89 kPa, then on down to 0.116
+   x mode 1, mode 1 never measured). Measured (``w2_cancellation.py --adaptive --set
+   controller.w2_afc=2``, per-tick rows, before / after): the rig-fit design on the paper's plant at
+   400 rpm 1.457 / 1.000, the four k_dc x 0.7 corners at 400 rpm with the 2x harmonic 1.006, 1.034,
+   1.028, 1.103 / 1.000; every other row of that table as before (the rows with windows and the
+   convergence figures identical), and ``w2_afc = 0`` identical row for row. The measured mode-1 level
+   is low (plant 11: 61 kPa against 97 kPa from a mode-1 run: its residual still builds up), which
+   trips sooner, not later. Tried and not kept: the rule with the identification's windows too (the
+   rig-fit design on the paper's plant 0.000 -> 1.000, the rig-fit steps' convergence failed,
+   settling above mode 1); a window that is not 10 % below the one before (the rig-fit row 0.116 ->
+   0.130: it measured mode 1 at 1 s, before the search came down); no new low at all for four windows
+   (a level creeping down 1-3 % a window above mode 1's, hidden plant 3 on the emulator, 1.044, was
+   never judged).
+
    *Why the cut is abrupt, and the floor absolute* (measured; none of these landed). Plant 17
    (``rig_to_design.py --only 17 --mode2-only``, p_c peak to peak over 2-3 s, mode 1's 273.8 kPa):
    the cut to measure mode 1's level comes at 1.888 s, when the cancelled residual, growing, is
@@ -304,11 +328,13 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
      15 0.385, 16 0.136, 17 0.115, 18 0.165, 19 0.325, 20 0.259; table 2 (the paper's design,
      6 s) 1/20 at or below 0.2, worst 1.005 (plant 11), and per tick (the design's far-off
      ``G_1``, no windows) worse than mode 1 on plants 11 1.531, 12 1.418, 14 1.368, 15 1.176,
-     7 1.055 and 3 1.044: no watchdog stops a per-tick AFC that goes the wrong way. The level
-     monitor trips on growth only, and there the level jumps within 0.5 s and then stays (plant
-     11, its true parameters, no noise, 400 rpm: ``|U_1|`` 1.78 V after 1.5 s, the valve at a
-     limit 62 % of the time, the level flat at 150-166 kPa, 1.55 x mode 1 over the last 1 s of 6 s),
-     so mode 1's level is never measured;
+     7 1.055 and 3 1.044: the level monitor tripped on growth only, and there the level jumps
+     within 0.5 s and then stays (plant 11, its true parameters, no noise, 400 rpm: ``|U_1|`` 1.78
+     V after 1.5 s, the valve at a limit 62 % of the time, the level flat at 150-166 kPa, 1.55 x
+     mode 1 over the last 1 s of 6 s), so mode 1's level was never measured. The monitor's watch
+     on a level that does not fall (7, *A level that jumps and stays*) measures it: the same
+     command with ``--only 3,11,12,13,17`` (the kept logs), per tick 11 0.998, 12 0.999, 3 1.016,
+     13 0.948 and 17 0.972 (13 and 17 as before), table 1 and the default column unchanged;
    - the true plants' own designs, no noise, 400 rpm, last 1 s of 3 s: plant 13 0.995 (the guard
      fell back) / 2.205 / 0.113, plant 17 1.015 / 0.198 / 0.074 (plant 13 with ``w2_afc = 1`` is a
      transient: a burst at 2.5-3 s the guard does not cut, then 75 kPa, 0.34 x mode 1, over 3.5-6 s);
@@ -449,10 +475,10 @@ LEVEL_MARGIN = 1.0
 #: (mode 1's residual builds up: after ID_SETTLE it measured 0.6 x mode 1's on hidden plant 13).
 LEVEL_SETTLE = 3.0
 #: With the AFC (``w2_afc``) by per-tick steps alone (``adapt_id_dwell = 0``), LEVEL_AFC_FLAT windows in a
-#: row at an operating point none of which is a new lowest level there, the last above LEVEL_FLOOR,
-#: measure mode 1's level too, and that last one above it trips the guard (a level that jumps
+#: row at an operating point none of which is LEVEL_STEP below the lowest level there before it, the last
+#: above LEVEL_FLOOR, measure mode 1's level too, and that last one above it trips the guard (a level that jumps
 #: and stays never grows on and on).
-LEVEL_AFC_FLAT = 4
+LEVEL_AFC_FLAT = 5
 
 
 class LevelState(enum.IntEnum):

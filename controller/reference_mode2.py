@@ -336,7 +336,7 @@ class Mode2Reference:
         self.lv_ref = 0.0
         self.lv_last = 0.0
         self.lv_worse = 0
-        #: the AFC's windows in a row with no new lowest level (while watching); mode 1's level measured
+        #: the AFC's windows in a row not LEVEL_STEP below the lowest (while watching); mode 1's level measured
         #: since the AFC's level did not fall (not since it grew)
         self.lv_count = 0
         self.lv_flat = False
@@ -713,7 +713,7 @@ class Mode2Reference:
             # a level that stopped falling trips above mode 1's, one that grew above half of it
             return self.lv_last > ((LEVEL_MARGIN * LEVEL_MARGIN) if self.lv_flat else (LEVEL_FRAC * LEVEL_FRAC)) * level
         rise = self.lv_best < math.inf and level > (LEVEL_STEP * LEVEL_STEP) * self.lv_last  # above the last here
-        flat = level >= self.lv_best  # no new lowest level at this point
+        flat = level * (LEVEL_STEP * LEVEL_STEP) >= self.lv_best  # not LEVEL_STEP below the lowest level at this point
         if level < self.lv_best:
             self.lv_best = level
         self.lv_last = level

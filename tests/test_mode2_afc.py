@@ -106,8 +106,8 @@ def test_a_per_tick_afc_whose_level_jumps_and_stays_above_mode_1s_falls_back(fmu
     # w2_afc = 2 by per-tick steps with the design's far-off G_1: the level jumps within 0.5 s to about
     # 2.7 x mode 1's RMS and stays (never three rises to twice the lowest, so the growth rule does not
     # measure mode 1). With the guard off the residual is 1.70 x mode 1's (measured, last 1 s of 4 s);
-    # LEVEL_AFC_FLAT windows with no new lowest level measure mode 1's level with the AFC off, the AFC's
-    # is above it, and the guard falls back (at 1.74 s): mode 2 then ends at mode 1's (measured 0.997)
+    # LEVEL_AFC_FLAT windows none LEVEL_STEP below the lowest measure mode 1's level with the AFC off, the
+    # AFC's is above it, and the guard falls back (at 1.89 s): mode 2 then ends at mode 1's (measured 0.997)
     settings = {**PER_TICK, "w2_afc": 2}
     plant = hidden_plant(11)
     r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=4.0)
@@ -131,7 +131,7 @@ def test_a_per_tick_afc_whose_level_jumps_and_stays_above_mode_1s_falls_back(fmu
 
 def test_a_per_tick_afc_that_brings_its_level_down_is_not_cut(fmu_dir: Path) -> None:
     # the rig-fit design on the rig-fit plant at 400 rpm, w2_afc = 2 by per-tick steps: its level stays
-    # near mode 1's for three windows (130, 147, 142 kPa RMS at 0.7-1.0 s), then falls window by window
+    # near mode 1's for four windows (130, 147, 142, 120 kPa RMS at 0.7-1.1 s), then falls window by window
     # to below LEVEL_FLOOR; the watch never measures mode 1 there, and the AFC ends at 0.132 x mode 1
     settings = {**bench.rig_fit_controller(), **PER_TICK, "w2_afc": 2}
     r1 = bench.simulate(fmu_dir, 1, bench.rig_fit_parameters(), rpm=400.0, duration=4.0)

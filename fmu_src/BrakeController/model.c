@@ -220,8 +220,8 @@ static cplx cdiv(cplx a, cplx b) {
 #define LEVEL_WORSE 2    /* then LEVEL_WORSE windows in a row above LEVEL_MARGIN times mode 1's trip it */
 #define LEVEL_MARGIN 1.0
 #define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
-#define LEVEL_AFC_FLAT 4 /* the AFC per tick (w2_afc): this many windows in a row with no new lowest level at */
-                         /* the operating point, the last above LEVEL_FLOOR, measure mode 1's level too */
+#define LEVEL_AFC_FLAT 5 /* the AFC per tick (w2_afc): this many windows in a row none LEVEL_STEP below the */
+                         /* lowest level at the operating point, the last above LEVEL_FLOOR, measure mode 1's */
 #define GUARD_WHY_BOUND 1     /* the guard tripped: c at its bound */
 #define GUARD_WHY_SATURATED 2 /* ... the valve saturated with a residual above guard_e_max */
 #define GUARD_WHY_LEVEL 3     /* ... the residual above mode 1's */
@@ -485,8 +485,8 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
  * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
  * above LEVEL_MARGIN^2 times mode 1's level trip it. With the AFC (w2_afc) by per-tick steps alone (no
  * identification windows, which measure mode 1's residual themselves) a level that does not grow is
- * judged too: LEVEL_AFC_FLAT windows in a row at this operating point none below the lowest before it
- * (the first is), the last above LEVEL_FLOOR^2, say the AFC does not bring it down:
+ * judged too: LEVEL_AFC_FLAT windows in a row at this operating point none below LEVEL_STEP^-2 times the
+ * lowest before it (the first is), the last above LEVEL_FLOOR^2, say the AFC does not bring it down:
  * LV_MEASURE, and the last window above mode 1's level trips the guard, else LV_ARMED. A move of the operating point by guard_rearm starts afresh. Returns 1: trip. */
 static int level_monitor(ModelInstance *m, double e, double omega, double r_ref, double sg, double hold) {
     ModelState *s = &m->v.model;
@@ -539,7 +539,7 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         return s->lv_last > (s->lv_flat ? LEVEL_MARGIN * LEVEL_MARGIN : LEVEL_FRAC * LEVEL_FRAC) * level;
     }
     rise = s->lv_best < HUGE_VAL && level > (LEVEL_STEP * LEVEL_STEP) * s->lv_last; /* above the last at this point */
-    flat = level >= s->lv_best; /* no new lowest level at this point */
+    flat = level * (LEVEL_STEP * LEVEL_STEP) >= s->lv_best; /* not LEVEL_STEP below the lowest level at this point */
     if (level < s->lv_best) s->lv_best = level;
     s->lv_last = level;
     if (s->lv_state == LV_ARMED) {

@@ -64,7 +64,7 @@ typedef struct {
     double lv_last;        /* the last window's, with the cancellation on (MPa^2; 0 before one) */
     double lv_best;        /* the lowest such level at this operating point (MPa^2) */
     int lv_worse;          /* windows in a row above mode 1's level */
-    int lv_count;          /* the AFC's windows in a row with no new lowest level (while watching) */
+    int lv_count;          /* the AFC's windows in a row not LEVEL_STEP below the lowest (while watching) */
     int lv_flat;           /* mode 1's level measured since the AFC's level stopped falling (not grew) */
     double lv_op[2];       /* the operating point (omega, r) the level belongs to */
     int trip_why;          /* why the guard tripped: GUARD_WHY_* (0 while it has not) */
