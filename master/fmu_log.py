@@ -1,12 +1,15 @@
 """What an FMU logged at Warning or worse during a run, once per message, for people.
 
 An FMU's logger can say the same thing every step; a run shows each message once, with how
-often it came and the simulated time it first came at, where the master knew it (the
-Python step loop, an event; the C step loop steps without Python, so there it is unknown).
+often it came and the simulated time it first came at. The smartbrake FMUs begin every
+message with their model time (``fmu_src/fmi/fmu_model.h``'s ``TIME_PREFIX``: in a step, the
+step's communication point), also inside the C step loop, which steps without Python; for
+another FMU the time is the master's, where it knows it (the Python step loop, an event).
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from smartbrake.errors import fmi_status_name
@@ -15,6 +18,19 @@ from smartbrake.errors import fmi_status_name
 WARNING = 1
 #: Distinct messages kept per slot and run; further ones are only counted.
 LIMIT = 20
+#: The model time a smartbrake FMU's message begins with (``TIME_PREFIX``, ``"t = %.9g s: "``).
+_TIME_PREFIX = re.compile(r"t = ([-+0-9.eE]+) s: ")
+
+
+def split_time(message: str) -> tuple[float | None, str]:
+    """The model time [s] that ``message`` begins with (None: none) and the text after it."""
+    match = _TIME_PREFIX.match(message)
+    if match is None:
+        return None, message
+    try:
+        return float(match.group(1)), message[match.end():]
+    except ValueError:
+        return None, message
 
 
 @dataclass
@@ -44,16 +60,18 @@ class Notices:
         self._by_key.clear()
         self.dropped = 0
 
-    def add(self, status: int, text: str, now_ns: int | None) -> None:
-        """Keep a message of ``status`` >= Warning, at simulated time ``now_ns`` (None: unknown)."""
+    def add(self, status: int, message: str, now_ns: int | None) -> None:
+        """Keep a message of ``status`` >= Warning, at the model time it begins with (:func:`split_time`),
+        else at the master's simulated time ``now_ns`` (None: unknown)."""
         if status < WARNING:
             return
+        at, text = split_time(message)
         notice = self._by_key.get((status, text))
         if notice is not None:
             notice.count += 1
         elif len(self._by_key) < LIMIT:
             self._by_key[(status, text)] = Notice(fmi_status_name(status), text,
-                                                  None if now_ns is None else now_ns * 1e-9)
+                                                  at if at is not None or now_ns is None else now_ns * 1e-9)
         else:
             self.dropped += 1
 

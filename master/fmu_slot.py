@@ -31,7 +31,7 @@ from smartbrake.errors import FMUError, fmi_status_name
 from smartbrake.master.fast_loop import LoopSlot
 from smartbrake.master.fmi2_library import FMI2_COSIMULATION, FMI2Library, library_path
 from smartbrake.master.fmu_check import CheckedFMU, check_fmu
-from smartbrake.master.fmu_log import Notices
+from smartbrake.master.fmu_log import Notices, split_time
 from smartbrake.master.slot import Capability, ParameterValue, Slot
 from smartbrake.tempdirs import TempFolder
 
@@ -112,7 +112,7 @@ class FMUSlot(Slot):
         self.messages.append(f"[{fmi_status_name(status)}] {text}")
         self.notices.add(status, text, self.now_ns)
         if status >= 2:  # Discard (a value outside its range: the call changed nothing), Error, Fatal
-            self._last_error = text
+            self._last_error = split_time(text)[1]  # its call's error names the time where it matters
 
     def _error(self, function: str, status: int, where: str = "") -> FMUError:
         detail = self._last_error or "no message logged"
@@ -248,7 +248,7 @@ class FMUSlot(Slot):
     def _loop_slot(self) -> LoopSlot:
         lib = self._library
         assert lib is not None
-        self.now_ns = None  # the C loop steps without Python: the time of a message there is unknown
+        self.now_ns = None  # the C loop steps without Python: only a message that carries its model time has one
         return LoopSlot(self._component.value, lib.address("fmi2SetReal"), lib.address("fmi2GetReal"),
                         lib.address("fmi2DoStep"), self._n_in, ctypes.addressof(self._in_vr), self._in.ctypes.data,
                         self._n_out, ctypes.addressof(self._out_vr), self._out.ctypes.data, self._prev.ctypes.data)

@@ -55,8 +55,8 @@ metric = "max_value"
 signal = "p_c"
 max = "1 MPa"
 """
-TRIP = ("controller: Warning: mode 2 fell back to mode 1 at 20.944 rad/s, {} MPa: the correction c reached its "
-        "bound adapt_c_max; mode 1 holds until the w2 frequency or the reference moves by guard_rearm")
+TRIP = ("controller: Warning at t = {:.6g} s: mode 2 fell back to mode 1 at 20.944 rad/s, {} MPa: the correction c "
+        "reached its bound adapt_c_max; mode 1 holds until the w2 frequency or the reference moves by guard_rearm")
 
 
 @pytest.fixture(scope="module")
@@ -72,8 +72,16 @@ def warning_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
 
 
 def test_the_controllers_fall_back_warning_is_in_the_runs_console_and_report(warning_run: tuple[Path, str]) -> None:
+    """Each trip's warning is shown once, at the model time of the step that raised it (the FMU's own, also
+    inside the C step loop): truth, the CSV's w2_fallback column, whose row k holds tick k - 1's outputs, so a
+    trip first seen in row k was raised by the step from row k - 1's time."""
     folder, console = warning_run
-    expected = [TRIP.format("0.7"), TRIP.format("0.5")]  # the C loop steps without Python: no time known
+    data = np.loadtxt(folder / "timeseries.csv", delimiter=",", skiprows=1)
+    header = (folder / "timeseries.csv").read_text().partition("\n")[0].split(",")
+    fallback, t = data[:, header.index("controller.w2_fallback [1]")], data[:, header.index("time [s]")]
+    trips = np.flatnonzero(np.diff(fallback) > 0) + 1
+    assert len(trips) == 2
+    expected = [TRIP.format(t[k - 1], p) for k, p in zip(trips, ("0.7", "0.5"), strict=True)]
     shown = [line.strip() for line in console.splitlines() if line.strip().startswith("fmu: ")]
     assert shown == [f"fmu: {line}" for line in expected]
     assert json.loads((folder / "summary.json").read_text())["fmu_log"] == expected
@@ -118,9 +126,15 @@ def test_a_message_is_kept_once_with_its_count_and_first_time_and_the_rest_are_c
     notices.add(2, "a value out of range", None)
     assert notices.lines("plant") == ["plant: Warning at t = 0.0015 s: the same warning (3 times)",
                                       "plant: Discard: a value out of range"]
+    # a smartbrake FMU's message begins with its model time: that time, and the same text counts once
+    for t in ("0.25", "0.5"):
+        notices.add(1, f"t = {t} s: a step's warning", None)
+    notices.add(1, "t = 2e-05 s: early", 7_000_000)
+    assert notices.lines("plant")[2:] == ["plant: Warning at t = 0.25 s: a step's warning (2 times)",
+                                          "plant: Warning at t = 2e-05 s: early"]
     for k in range(LIMIT + 5):
         notices.add(1, f"warning {k}", None)
     lines = notices.lines("plant")
-    assert len(lines) == LIMIT + 1 and lines[-1] == "plant: 7 more messages at Warning or worse, not shown"
+    assert len(lines) == LIMIT + 1 and lines[-1] == "plant: 9 more messages at Warning or worse, not shown"
     notices.clear()
     assert notices.lines("plant") == []

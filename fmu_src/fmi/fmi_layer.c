@@ -22,14 +22,19 @@
 
 /* ---------------------------------------------------------------- logging */
 
-/* Format, double every '%' (the message is the logger's format string: importers that print
- * it as it is, like fmpy, and importers that format it both show it right), and emit. */
-static void emit(const fmi2CallbackFunctions *cb, const char *name, fmi2Status status, const char *category,
-                 const char *fmt, va_list ap) {
+/* Format behind the model time (TIME_PREFIX, if there is an instance: a message raised in fmi2DoStep
+ * has the step's communication point), double every '%' (the message is the logger's format string:
+ * importers that print it as it is, like fmpy, and importers that format it both show it right), and emit. */
+static void emit(const fmi2CallbackFunctions *cb, const char *name, const double *time, fmi2Status status,
+                 const char *category, const char *fmt, va_list ap) {
     char buf[512], msg[1024];
-    size_t i, j = 0;
+    size_t i, j = 0, n = 0;
     if (cb == NULL || cb->logger == NULL) return;
-    vsnprintf(buf, sizeof buf, fmt, ap);
+    if (time != NULL) {
+        int k = snprintf(buf, sizeof buf, TIME_PREFIX, *time);
+        if (k > 0 && (size_t)k < sizeof buf) n = (size_t)k;
+    }
+    vsnprintf(buf + n, sizeof buf - n, fmt, ap);
     for (i = 0; buf[i] != '\0' && j + 2 < sizeof msg; i++) {
         if (buf[i] == '%') msg[j++] = '%';
         msg[j++] = buf[i];
@@ -40,13 +45,13 @@ static void emit(const fmi2CallbackFunctions *cb, const char *name, fmi2Status s
 
 static void log_v(ModelInstance *m, fmi2Status status, const char *category, const char *fmt, va_list ap) {
     if (m == NULL) return;
-    emit(&m->cb, m->instance_name, status, category, fmt, ap);
+    emit(&m->cb, m->instance_name, &m->v.time, status, category, fmt, ap);
 }
 
 static void instantiate_error(const fmi2CallbackFunctions *cb, const char *name, const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);
-    emit(cb, name, fmi2Error, "logStatusError", fmt, ap);
+    emit(cb, name, NULL, fmi2Error, "logStatusError", fmt, ap);
     va_end(ap);
 }
 

@@ -45,6 +45,10 @@ __asm__(".symver pow,pow@" FMU_GLIBC_BASE);
 #define FMU_INTERNAL
 #endif
 
+/* What every message an instance logs begins with: its model time in s (in a step, the step's
+ * communication point); smartbrake.master.fmu_log reads it back. */
+#define TIME_PREFIX "t = %.9g s: "
+
 typedef enum {
     CAUS_PARAMETER, CAUS_CALCULATED_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL
 } Causality;

@@ -24,23 +24,30 @@
 
 /* ---------------------------------------------------------------- logging */
 
-static void emit(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, fmi3Status status, const char *category,
-                 const char *fmt, va_list ap) {
+/* Format behind the model time (TIME_PREFIX, if there is an instance: a message raised in fmi3DoStep
+ * has the step's communication point), and emit. */
+static void emit(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, const double *time, fmi3Status status,
+                 const char *category, const char *fmt, va_list ap) {
     char buf[1024];
+    size_t n = 0;
     if (log == NULL) return;
-    vsnprintf(buf, sizeof buf, fmt, ap);
+    if (time != NULL) {
+        int k = snprintf(buf, sizeof buf, TIME_PREFIX, *time);
+        if (k > 0 && (size_t)k < sizeof buf) n = (size_t)k;
+    }
+    vsnprintf(buf + n, sizeof buf - n, fmt, ap);
     log(env, status, category, buf); /* FMI 3.0: the message is text, not a format */
 }
 
 static void log_v(ModelInstance *m, fmi3Status status, const char *category, const char *fmt, va_list ap) {
     if (m == NULL) return;
-    emit(m->log_message, m->environment, status, category, fmt, ap);
+    emit(m->log_message, m->environment, &m->v.time, status, category, fmt, ap);
 }
 
 static void instantiate_error(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);
-    emit(log, env, fmi3Error, "logStatusError", fmt, ap);
+    emit(log, env, NULL, fmi3Error, "logStatusError", fmt, ap);
     va_end(ap);
 }
 
