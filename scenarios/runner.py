@@ -367,6 +367,8 @@ class Runner:
         whose instance is reset at its next start (with the FMU's start values for its inputs).
         A controller for a rig also takes the rig's ``feedback_age``; one in mode 2 also records
         its guard (:data:`~smartbrake.master.closed_loop.MODE2_GUARD_OUTPUTS`, those the FMU has).
+        The start mode is the run's only one: neither a ``set_parameter`` event nor a sweep's grid
+        can name ``mode`` (:data:`~smartbrake.scenarios.parameters.CONTROLLER_PARAMETERS` leaves it out).
         """
         key = (kind, path, rig, mode2)
         if key in self._kept:
