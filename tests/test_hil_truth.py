@@ -354,6 +354,18 @@ def test_the_excitation_fails_a_log_whose_rig_took_commands_late(fmu_build, tmp_
     assert errors["on time"] < 1.5 * NOISE < 3 * NOISE < errors["late"], errors
 
 
+def test_the_excitations_loop_delay_check_judges_every_row_of_the_run() -> None:
+    """Its window is the whole run: row 0, the link's start, has no loop delay (NaN) and the metric skips it
+    without a t_start; an answer more than 5 periods late fails it in any row, the first included."""
+    delays = np.full(100, 1e-3)
+    delays[0] = np.nan
+    check = excitation_check("max_loop_delay", delays)
+    assert check.passed and check.value == pytest.approx(1e-3), check
+    delays[0] = 6e-3
+    check = excitation_check("max_loop_delay", delays)
+    assert not check.passed and check.value == pytest.approx(6e-3), check
+
+
 def test_the_hold_spans_a_failed_send_and_send_times_that_go_back_are_refused() -> None:
     """Row 3's send failed (NaN): the rig kept row 2's command until row 4's went out, 2.8 ms."""
     assert longest_hold(np.array([np.nan, 0.0, 1.2e-3, np.nan, 4.0e-3, 5.0e-3])) == pytest.approx(2.8e-3)
