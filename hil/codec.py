@@ -335,6 +335,11 @@ class Codec:
         checker = self._entry(message_name).checker
         return checker is not None and checker.check_timeout(now_ns, timeout_ns)
 
+    def timeout_due(self, message_name: str, timeout_ns: int) -> int | None:
+        """When a received (or armed) message times out if no usable frame comes before, ns (None: never)."""
+        checker = self._entry(message_name).checker
+        return None if checker is None else checker.timeout_due(timeout_ns)
+
     def check_timeouts(self, now_ns: int) -> tuple[str, ...]:
         """Names of the received (or armed) messages that are timed out at ``now_ns``."""
         timed_out: tuple[str, ...] = ()

@@ -320,6 +320,14 @@ class E2EChecker:
             self.counts.timeouts += 1
         return True
 
+    def timeout_due(self, timeout_ns: int | None = None) -> int | None:
+        """The first time (ns, the clock of ``rx_ns``) at which :meth:`check_timeout` will find the
+        message timed out, if no usable frame comes before; ``None``: never (not armed, or disabled)."""
+        timeout = self.config.timeout_ns if timeout_ns is None else timeout_ns
+        if timeout == 0 or self._last_valid_ns is None:
+            return None
+        return self._last_valid_ns + timeout + 1
+
     def arm(self, now_ns: int, *, restart: bool = False) -> None:
         """Start the timeout clock before the first frame (e.g. when the link starts); ``restart``: also
         after frames, as if the last usable one came at ``now_ns`` (a receiver that restarts)."""

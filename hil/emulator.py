@@ -20,8 +20,8 @@ Modes
 real time, answering each command (``answer="command"``, the default)
     as a rig controller triggered by the command frame: the loop blocks on the bus until
     the next of its own deadlines (RigStatus every 10 ms, RigHeartbeat every 100 ms, the
-    watchdog's expiry, a held frame's release, a scheduled fault, the stop check every
-    100 ms). When a ValveCommand arrives it steps the plant from its last step to now
+    watchdog's expiry, a set point's or heartbeat's timeout, a held frame's release, a
+    scheduled fault, the stop check every 100 ms). When a ValveCommand arrives it steps the plant from its last step to now
     with the voltage that was in force over that time (the previous command, held: a
     zero-order hold on the wall clock), applies the new command, and sends RigFeedback
     at once, with the state sampled at the command's arrival. That is the physics of a
@@ -298,6 +298,9 @@ class RigEmulator:
             given, self._given_bus = self._given_bus, None
             self._bus = given if given is not None else open_bus(**self.bus_config)
             self._codec = Codec(timeout_cycles=TIMEOUT_CYCLES)
+            #: Each TIMED_MESSAGES message's timeout, ns: its cycle times, or the watchdog if longer.
+            self._timeouts = {name: max(self._codec.e2e_config(name).timeout_ns, self.watchdog_ns)
+                              for name in TIMED_MESSAGES}
             self._control = ControlCodec()
             self._period_end = PeriodEndCodec()
             self._reset()
@@ -490,9 +493,7 @@ class RigEmulator:
                 self._trip(RigFault.WATCHDOG)
                 self.counts.watchdog_trips += 1
                 self.counts.trips.append((self._run_time(), None))
-        timed_out = tuple(name for name in TIMED_MESSAGES
-                          if self._codec.timed_out(name, now, max(self._codec.e2e_config(name).timeout_ns,
-                                                                  self.watchdog_ns)))
+        timed_out = tuple(name for name, timeout in self._timeouts.items() if self._codec.timed_out(name, now, timeout))
         for name in timed_out:
             if name not in self._timed_out:
                 self.counts.timeout_trips.append((self._run_time(), name))
@@ -798,10 +799,14 @@ class RigEmulator:
         return "died" if self._advance(self._now()) else "stopped"
 
     def _own_deadline(self) -> int:
-        """Clock time of the next watchdog expiry, held frame's release or scheduled fault (far off: none)."""
+        """Clock time of the next watchdog expiry, timeout of a :data:`TIMED_MESSAGES` message, held frame's
+        release or scheduled fault (far off: none)."""
         due = 1 << 62
         if self._cmd is not None and not self._safe:
             due = self._last_valid_cmd + self.watchdog_ns + 1
+        for name, timeout in self._timeouts.items():
+            if name not in self._timed_out and (at := self._codec.timeout_due(name, timeout)) is not None:
+                due = min(due, at)
         if self._delayed:
             due = min(due, self._delayed[0][0])
         if self._pending and self._origin is not None:

@@ -143,10 +143,10 @@ def test_a_refused_setpoint_or_heartbeat_sets_its_fault_bit(fmu_build, monkeypat
 @pytest.mark.parametrize("watchdog", [0.01, 0.2])
 def test_in_real_time_a_setpoint_that_stops_sends_the_rig_safe_at_its_timeout(fmu_build, watchdog: float) -> None:
     """Real time, answering each command as it arrives, on a fake clock (no real timing): commands every
-    1 ms for 300 ms, RigSetpoints every 10 ms up to 40 ms. The first command more than the timeout (10 cycle
-    times, 100 ms, or the watchdog if longer) after the last set point finds the rig SAFE: from then on the
-    valve is at the safe voltage, RigStatus says SAFE with FaultTimeout, and Enable-0 commands do not
-    re-enable it while the set point is stale."""
+    1 ms for 300 ms, RigSetpoints every 10 ms up to 40 ms. The rig goes SAFE at the timeout (10 cycle times,
+    100 ms, or the watchdog if longer) after the last set point, woken for it: from then on the valve is at
+    the safe voltage, RigStatus says SAFE with FaultTimeout, and Enable-0 commands do not re-enable it while
+    the set point is stale."""
     master = Codec()
     last_setpoint = 40 * MS
     script = [(k * MS, master.encode(ValveCommand(8.0 if k < 250 else 7.0, k < 250, k % 256))) for k in range(300)]
@@ -158,7 +158,7 @@ def test_in_real_time_a_setpoint_that_stops_sends_the_rig_safe_at_its_timeout(fm
                       should_stop=lambda: clock.now > 300 * MS)
     assert rig.run() == "stopped"
     timeout = max(round(TIMEOUT_CYCLES) * cycle_steps("RigSetpoint") * MS, round(watchdog * 1e9))
-    trip = last_setpoint + timeout + MS  # the first arrival more than the timeout after it
+    trip = last_setpoint + timeout  # the loop wakes at the timeout (1 ns past it: the plant's time, in us, is it)
     t = np.asarray(rig.trace.t)
     safe = np.asarray(rig.trace.safe)
     assert not safe[(t > 1e-3) & (t <= trip / 1e9)].any() and safe[t > trip / 1e9].all()
@@ -184,10 +184,11 @@ def test_a_message_the_rig_never_receives_times_out_from_its_start(fmu_build, na
     """Commands every 1 ms from the start and the other timed message every cycle, but never ``name``: the
     rig goes SAFE with FaultTimeout once 10 of its cycle times have passed since the emulator started, as if
     its last frame had come then (lock-step: in the period after that many periods; real time on a fake
-    clock: at the first arrival after it), and stays SAFE."""
+    clock: at that time, woken for it), and stays SAFE."""
     other = "MasterHeartbeat" if name == "RigSetpoint" else "RigSetpoint"
     every, other_every = cycle_steps(name), cycle_steps(other)
-    trip = round(TIMEOUT_CYCLES) * every + 1  # the first period (ms) more than the timeout after the start
+    # lock-step: the first period more than the timeout after the start; real time: the timeout itself (ms)
+    trip = round(TIMEOUT_CYCLES) * every + lockstep
     n = trip + 20
     master = Codec()
     frames = {"RigSetpoint": RigSetpoint(10.0, True), "MasterHeartbeat": MasterHeartbeat(NodeState.RUNNING, 0.0)}
@@ -209,7 +210,7 @@ def test_a_message_the_rig_never_receives_times_out_from_its_start(fmu_build, na
         t, safe = np.asarray(rig.trace.t), np.asarray(rig.trace.safe)
         assert not safe[(t > 1e-3) & (t <= trip * STEP)].any() and safe[t > trip * STEP].all()
     statuses = rig_statuses(bus.sent)
-    after = [s for at, s in statuses if at >= trip * MS] if not lockstep else [s for _, s in statuses[trip // 10 + 1:]]
+    after = [s for at, s in statuses if at > trip * MS] if not lockstep else [s for _, s in statuses[trip // 10 + 1:]]
     assert after and all(s.state == NodeState.SAFE and RigFault.TIMEOUT in s.faults for s in after)
 
 
@@ -254,3 +255,23 @@ def test_a_master_that_comes_after_the_rig_timed_out_brings_it_up(fmu_build) -> 
             assert slot.rig_status is not None and slot.rig_status.state != NodeState.SAFE, slot.rig_status
         finally:
             slot.stop()
+
+
+def test_in_real_time_the_rig_goes_safe_at_the_timeout_itself_not_at_its_next_wake_up(fmu_build) -> None:
+    """Real time on a fake clock: commands every 7 ms (8 V, within a 50-ms watchdog), never a set point. The
+    loop wakes at the set point's timeout itself (100 ms after the start; a deadline of its own, as the
+    watchdog's): the plant runs on the command up to 100 ms and at the safe voltage from there, not on to the
+    next command's arrival at 105 ms."""
+    master = Codec()
+    script = [(k * 7 * MS, master.encode(ValveCommand(8.0, True, k % 256))) for k in range(30)]
+    clock = FakeClock()
+    bus = ScriptedBus(clock, script)
+    rig = RigEmulator(fmu_build("HydraulicBrake"), bus, watchdog=0.05, clock=clock,
+                      should_stop=lambda: clock.now > 200 * MS)
+    assert rig.run() == "stopped"
+    timeout = round(TIMEOUT_CYCLES) * cycle_steps("RigSetpoint") * MS
+    t, safe, u = np.asarray(rig.trace.t), np.asarray(rig.trace.safe), np.asarray(rig.trace.u_applied)
+    driven = (t > 7e-3) & (t <= timeout / 1e9 + 1e-12)
+    assert driven.any() and not safe[driven].any() and set(u[driven]) == {8.0}
+    assert safe[t > timeout / 1e9 + 1e-12].all() and set(u[t > timeout / 1e9 + 1e-12]) == {U_ZERO}
+    assert rig.counts.timeout_trips == [(pytest.approx(timeout / 1e9), "RigSetpoint")] and rig.counts.watchdog_trips == 0
