@@ -333,8 +333,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
      V after 1.5 s, the valve at a limit 62 % of the time, the level flat at 150-166 kPa, 1.55 x
      mode 1 over the last 1 s of 6 s), so mode 1's level was never measured. The monitor's watch
      on a level that does not fall (7, *A level that jumps and stays*) measures it: the same
-     command with ``--only 3,11,12,13,17`` (the kept logs), per tick 11 0.998, 12 0.999, 3 1.016,
-     13 0.948 and 17 0.972 (13 and 17 as before), table 1 and the default column unchanged;
+     command with ``--only 3,11,12,13,17`` and ``--only 7,14,15`` (the kept logs), per tick 11
+     0.998, 12 0.999, 14 0.999, 15 0.999, 7 1.000, 3 1.016, 13 0.948 and 17 0.972 (13 and 17 as
+     before), table 1 and the default column unchanged;
    - the true plants' own designs, no noise, 400 rpm, last 1 s of 3 s: plant 13 0.995 (the guard
      fell back) / 2.205 / 0.113, plant 17 1.015 / 0.198 / 0.074 (plant 13 with ``w2_afc = 1`` is a
      transient: a burst at 2.5-3 s the guard does not cut, then 75 kPa, 0.34 x mode 1, over 3.5-6 s);
