@@ -15,7 +15,12 @@ user's flow, through the CLI as a user types it:
 
 Table 1 gives, per plant, the tracking RMS with the fit's design over the true plant's design's
 (goal <= 1.2) and the mode-2 residual p_c peak-to-peak over mode 1's (goal <= 0.15; 0.7 MPa,
-w2 0.15 MPa, 400 rpm, the last second of 3 s). Each bound is also written into the scenario as
+w2 0.15 MPa, 400 rpm, the last second of 3 s) with the mode 2 ``design --plant`` ships (its
+prediction's choice, :mod:`smartbrake.scenarios.predict`; the design is made anew with
+``--mode2-only`` too). Beside it: mode 2 as designed, without the choice ("as designed", a run of
+its own where the choice changes mode 2), the ratio the prediction gave for it at the scenario's
+speed ("predicted"), what ships ("ships") and whether the choice made table 1's ratio better or
+worse ("choice"), with a summary of both. Each bound is also written into the scenario as
 its check (the reference run first), and a row passes only when its scenario passes every check
 (the steady state, no rig fault bits) and its reference runs pass theirs.
 
@@ -80,6 +85,7 @@ from smartbrake import units
 from smartbrake.arguments import Parser, Quantity, WholeNumber
 from smartbrake.cli import main as cli_main
 from smartbrake.controller.design import RPM_TO_RAD_S
+from smartbrake.controller.mode2_choice import Mode2Choice
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import parameter_set_text
 from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
@@ -103,6 +109,8 @@ DEFAULT = "default"
 PAPER_VARIANTS: dict[str, Mapping[str, str | float]] = {DEFAULT: {}, "per tick": PER_TICK}
 #: Table 2's runs' shortest duration, and the window of every w2 run's residual, its last (s).
 PAPER_DURATION, WINDOW = 6.0, 1.0
+#: Table 1's mode 2 with the prediction's choice against without it: closer than this (relative) is the same.
+CHOICE_TOLERANCE = 0.005
 #: The bound written into a reference run's first check (it only measures).
 LOOSE_BOUND = "10 MPa"
 #: The quantities the first check of each template measures.
@@ -236,12 +244,22 @@ class Ratio:
 
 @dataclass(frozen=True)
 class PlantResult:
-    """Both tables' figures of one hidden plant."""
+    """Both tables' figures of one hidden plant: table 1's mode 2 as ``design --plant`` ships it
+    (``mode2``, the prediction's choice applied), as designed without the choice (``raw``), and
+    the ratio the prediction gave for the latter at the w2 scenario's speed (``predicted``)."""
 
     seed: int
     tracking: Ratio
     mode2: Ratio
     paper: dict[str, Ratio]
+    raw: Ratio
+    choice: Mode2Choice
+    predicted: float
+
+    def changed(self) -> str:
+        """What the prediction's choice did to table 1's mode 2: better, worse or same (within 0.5 %)."""
+        shipped, raw = self.mode2.ratio, self.raw.ratio
+        return "better" if shipped < raw * (1 - CHOICE_TOLERANCE) else "worse" if shipped > raw * (1 + CHOICE_TOLERANCE) else "same"
 
 
 @dataclass(frozen=True)
@@ -399,8 +417,15 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
         progress(seed, "identify, design for the fit and for the true plant ...")
         cli(["identify", str(csv), "-o", str(work / "fit.toml"), "--plot", str(work / "fit.png")], log)
         (work / "truth.toml").write_text(parameter_set_text(hidden_plant(seed)))
-        for plant in ("fit", "truth"):
-            cli(["design", "--plant", str(work / f"{plant}.toml"), "-o", str(work / f"{plant}.json")], log)
+        # the true plant's design is the tracking reference only: its mode 2 is not run
+        cli(["design", "--plant", str(work / "truth.toml"), "-o", str(work / "truth.json"), "--no-predict"], log)
+    # the fit's design, with the prediction's mode 2 (made anew with --mode2-only too: the choice
+    # depends on the canceller); the design without the choice beside it, for the comparison
+    progress(seed, "design for the fit, with the prediction of mode 2 ...")
+    cli(["design", "--plant", str(work / "fit.toml"), "-o", str(work / "fit.json")], log)
+    designed = json.loads((work / "fit.json").read_text())
+    choice = Mode2Choice.from_dict(designed.pop("mode2"))
+    (work / "fit_raw.json").write_text(json.dumps(designed, indent=1))
 
     def measure(stem: str, setup: Setup, check: str, bound: str) -> Outcome:
         path = work / f"{stem}.toml"
@@ -431,15 +456,22 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     progress(seed, f"w2 scenario with the fit's design, mode 1 and mode 2 ({plan.duration:g} s) ...")
     w2 = Setup(W2_TEMPLATE, mode=1, design="fit.json", duration=plan.w2_duration)
     mode1 = measure("mode1_fit", w2, RESIDUAL, LOOSE_BOUND)
-    mode2 = within(MODE2_GOAL, mode1, "mode2_fit", replace(w2, mode=2, mode2_design="fit.toml"), RESIDUAL)
+    raw = within(MODE2_GOAL, mode1, "mode2_fit_raw", replace(w2, mode=2, design="fit_raw.json", mode2_design="fit.toml"),
+                 RESIDUAL)
+    first, *_ = choice.predicted  # the first candidate: the loop-aware design as it is
+    # the shipped mode 2 runs only where the choice changes it; else it is the same run
+    mode2 = raw if choice.candidate == first and not choice.parameters else within(
+        MODE2_GOAL, mode1, "mode2_fit", replace(w2, mode=2, mode2_design="fit.toml"), RESIDUAL)
     progress(seed, "the paper's design, mode 1 and mode 2 " + " and ".join(PAPER_VARIANTS) + " ...")
     paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=plan.paper_duration)
     paper1 = measure("mode1_paper", paper, RESIDUAL, LOOSE_BOUND)
     papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
                               replace(paper, mode=2, parameters=settings), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
-    result = PlantResult(seed, fit_rms, mode2, papers)
-    progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f}, paper's design "
+    result = PlantResult(seed, fit_rms, mode2, papers, raw, choice,
+                         choice.predicted[first].get(f"{plan.point.rpm:g} rpm", math.nan))
+    progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f} shipping "
+                   f"{choice.candidate}, {raw.ratio:.3f} as designed, predicted {result.predicted:.3f}; paper's design "
                    + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + ")")
     return result
 
@@ -482,7 +514,7 @@ def flow_header() -> str:
     return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} "
             f"{'held p-p fit/true (kPa)':>23} | "
             f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} {'at limits 2/1':>13} "
-            f"{'valve':<15} | other failed checks")
+            f"{'valve':<15} | {'as designed':>11} {'predicted':>9} {'ships':<11} {'choice':<6} | other failed checks")
 
 
 def flow_row(r: Row, v: Voltage) -> str:
@@ -493,7 +525,8 @@ def flow_row(r: Row, v: Voltage) -> str:
     return (f"{r.seed:5d} | {t.run.value / 1e3:13.2f} / {t.reference.value / 1e3:13.2f} {t.ratio:6.3f} {t.goal:5g} "
             f"{t.verdict():4} {t.run.held / 1e3:11.1f}/{t.reference.held / 1e3:<11.1f} | "
             f"{m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
-            f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} {v.needed.label:<15} | {why}")
+            f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} {v.needed.label:<15} | "
+            f"{r.raw.ratio:11.3f} {r.predicted:9.3f} {r.choice.candidate:<11} {r.changed():<6} | {why}")
 
 
 def limits(*runs: Outcome) -> str:
@@ -522,6 +555,23 @@ def mode2_summaries(label: str, rows: Sequence[Row], ratio: Callable[[PlantResul
         lines.append(summary(f"  of which the {len(some)} {kind}", ((r.seed, ratio(r)) for r in some
                                                                     if isinstance(r, PlantResult)), len(some), goal))
     return lines
+
+
+def choice_summary(done: Sequence[PlantResult], plan: Plan) -> list[str]:
+    """How the prediction did against the truth, and what its choice did to table 1's mode 2."""
+    if not done:
+        return []
+    error = max(done, key=lambda r: abs(r.predicted - r.raw.ratio))
+    counts = {kind: [r.seed for r in done if r.changed() == kind] for kind in ("better", "worse", "same")}
+    as_mode_1 = [r.seed for r in done if r.choice.as_mode_1]
+    return [f"  mode 2 as designed (the loop-aware design, no choice) against design --plant's prediction on the fit "
+            f"(the emulator's noise with another seed, {plan.point.rpm:g} rpm, last {WINDOW:g} s of 3 s): worst |predicted - measured| "
+            f"{abs(error.predicted - error.raw.ratio):.3f} (plant {error.seed}); measured > 1 on "
+            f"{', '.join(str(r.seed) for r in done if r.raw.ratio > 1) or 'none'}, predicted > 1 on "
+            f"{', '.join(str(r.seed) for r in done if r.predicted > 1) or 'none'}",
+            f"  the prediction's choice: ships mode 1 on {', '.join(map(str, as_mode_1)) or 'none'}; table 1's mode 2 "
+            + ", ".join(f"{kind} on {len(seeds)}" + (f" ({', '.join(map(str, seeds))})" if seeds and kind != "same" else "")
+                        for kind, seeds in counts.items())]
 
 
 def paper_header() -> str:
@@ -567,6 +617,7 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
              summary("tracking fit design / true design", ((r.seed, r.tracking) for r in done), n, TRACKING_GOAL),
              *mode2_summaries("mode 2 / mode 1 with the fit's design", rows, lambda r: r.mode2, voltages, MODE2_GOAL),
              f"  both goals: {sum(r.tracking.passed and r.mode2.passed for r in done)}/{n} plants",
+             *choice_summary(done, plan),
              "",
              f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
              f"({at}, last {WINDOW:g} s of {plan.paper_duration:g} s; "

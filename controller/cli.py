@@ -2,7 +2,8 @@
 
 Usage::
 
-    smartbrake design [--plant FIT.toml | --k-pc K --k-po K --k-dc K --w2-order N] [--ts T]
+    smartbrake design [--plant FIT.toml [--no-predict] [--mode2-candidate NAME:PARAM=VALUE,...]
+                       | --k-pc K --k-po K --k-dc K --w2-order N] [--ts T]
                       [--design-speed W] [--poles Z Z Z Z Z] -o FILE
 
 ``--plant`` takes a plant parameter set (a file from ``smartbrake identify``, or a named
@@ -11,7 +12,10 @@ u_zero and w2 order, tuned (unless ``--poles`` is given) so that the loop with t
 times and valve has the modulus margin of :mod:`~smartbrake.controller.loop_margin` (the
 design file's ``inputs.tuning`` says which tuning and why), and the loop-aware mode-2
 schedule for its valve and dead time (a scenario applies it with
-``[controller] mode2_design = "FIT.toml"`` beside ``design = "FILE"``).
+``[controller] mode2_design = "FIT.toml"`` beside ``design = "FILE"``). The ``smartbrake design``
+verb then predicts mode 2 on the plant and keeps the mode 2 to ship in the design file
+(:mod:`smartbrake.scenarios.predict`, passed in as ``predict``: this layer cannot run scenarios);
+``--no-predict`` skips that.
 
 Values with a unit are read as in a scenario file: a bare number in SI (1/s, Pa/V, s,
 rad/s) or a number with a unit (``--k-dc "0.35 MPa/V"``, ``--design-speed "200 rpm"``).
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 
 from smartbrake.arguments import Parser, Quantity, finite
 from smartbrake.errors import InputError
@@ -33,7 +38,7 @@ from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE_PER_VOLT, RATE, format_quantity
 
 from .cancellation import design_mode2
-from .design import DEFAULT_ESTIMATOR_POLES, design
+from .design import DEFAULT_ESTIMATOR_POLES, Design, design
 from .loop_margin import robust_tuning
 from .plant_file import design_keywords, loop_plant, plant_parameters
 
@@ -91,6 +96,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="5 estimator poles in the z-plane (default " + " ".join(_format_pole(z) for z in DEFAULT_ESTIMATOR_POLES) + ")",
     )
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="design file to write")
+    p.add_argument("--no-predict", action="store_true",
+                   help="with --plant: skip the prediction of mode 2 on the plant (the loop-aware mode 2 ships as it is)")
+    p.add_argument("--mode2-candidate", action="append", default=None, metavar="NAME[:PARAM=VALUE,...]",
+                   help="with --plant: a mode-2 candidate for the prediction, the loop-aware design with these "
+                        "BrakeController parameters (repeatable; default: the model-based canceller, and the "
+                        "adaptive feed-forward one where the FMU has w2_afc)")
     return p
 
 
@@ -101,13 +112,22 @@ def _option_for(message: str) -> str:
     return ""
 
 
-def design_command(args: list[str]) -> int:
+#: The prediction step of ``design --plant`` (:func:`smartbrake.scenarios.predict.choose_mode2`, a
+#: layer above): (plant, the design, ``--mode2-candidate`` texts or None) -> the design with its
+#: mode-2 choice.
+Mode2Step = Callable[[str, Design, "list[str] | None"], Design]
+
+
+def design_command(args: list[str], predict: Mode2Step | None = None) -> int:
     """Run ``smartbrake design`` with the arguments after the verb.
 
     Parameters
     ----------
     args : list of str
         Command-line arguments, e.g. ``["--design-speed", "200 rpm", "-o", "d.json"]``.
+    predict : callable, optional
+        With ``--plant`` (and no ``--no-predict``), what chooses the mode 2 the design ships
+        (the ``smartbrake design`` verb passes :func:`smartbrake.scenarios.predict.choose_mode2`).
 
     Returns
     -------
@@ -124,6 +144,8 @@ def design_command(args: list[str]) -> int:
     given = [_OPTION_OF[k] for k, v in plant_options.items() if v is not None]
     if ns.plant is not None and given:
         raise InputError(f"--plant: give the plant's parameter set or {', '.join(given)}, not both")
+    if ns.plant is None and (ns.no_predict or ns.mode2_candidate):
+        raise InputError(f"{'--no-predict' if ns.no_predict else '--mode2-candidate'}: only with --plant")
     try:
         plant = plant_parameters(ns.plant) if ns.plant is not None else {}
         keywords = design_keywords(plant) if ns.plant is not None else {
@@ -137,6 +159,8 @@ def design_command(args: list[str]) -> int:
     except InputError as exc:
         option = _option_for(str(exc))
         raise InputError(f"{option + ': ' if option else ''}{exc}") from None
+    if mode2 is not None and predict is not None and not ns.no_predict:
+        d = predict(ns.plant, d, ns.mode2_candidate)
     d.to_json(ns.output)  # an OSError names the path (the dispatcher)
     gains = ", ".join(f"{k:.4g}" for k in d.K)
     print(f"wrote {ns.output}: K = [{gains}] V/MPa, N_bar = {d.N_bar:.4g} V/MPa, "
@@ -155,4 +179,8 @@ def design_command(args: list[str]) -> int:
         print(f"  mode 2: loop-aware for {valve}, dead time {lp.dead_time * 1e3:.3g} ms "
               f"({len(mode2.omega)} schedule points); a scenario applies it with "
               f'design = "{ns.output}" and mode2_design = "{ns.plant}"')
+        if d.mode2 is not None:
+            print("\n".join(d.mode2.table()))
+        if d.mode2 is not None and d.mode2.as_mode_1:
+            print(f"{PROG}: warning: --plant: {d.mode2.why()}", file=sys.stderr)
     return 0

@@ -43,6 +43,7 @@ from .estimator import (
 )
 from .filter import butterworth_sos
 from .lqr import lqr_gain, reference_gain, validate_weights
+from .mode2_choice import Mode2Choice
 from .model import (
     N_AUGMENTED_STATES,
     N_OUTPUTS,
@@ -189,6 +190,10 @@ class Design:
         Reference gain in V/MPa.
     filter_sos : ndarray, shape (n_sections, 6)
         w1 low-pass, rows ``[b0, b1, b2, a0, a1, a2]``.
+    mode2 : Mode2Choice, optional
+        What mode 2 ships for the plant ``design --plant`` designed for, chosen by a prediction
+        (:mod:`~smartbrake.controller.mode2_choice`); the design file's ``"mode2"``. None: the
+        loop-aware mode-2 design as it is.
     """
 
     inputs: DesignInputs
@@ -199,6 +204,7 @@ class Design:
     K: np.ndarray
     N_bar: float
     filter_sos: np.ndarray = field(repr=False)
+    mode2: Mode2Choice | None = None
 
     @property
     def omega0(self) -> float:
@@ -218,6 +224,7 @@ class Design:
             "K": self.K.tolist(),
             "N_bar": float(self.N_bar),
             "filter_sos": self.filter_sos.tolist(),
+            **({"mode2": self.mode2.to_dict()} if self.mode2 is not None else {}),
         }
 
     @classmethod
@@ -248,6 +255,7 @@ class Design:
             K=_as_array(d, "K", (N_PLANT_STATES,)),
             N_bar=N_bar,
             filter_sos=_as_array(d, "filter_sos", (-1, 6)),
+            mode2=Mode2Choice.from_dict(d["mode2"]) if "mode2" in d else None,
         )
 
     def to_json(self, path: str | os.PathLike[str]) -> None:

@@ -177,12 +177,16 @@ def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[
     base : Design, optional
         The mode-1 design a parameter-set file's schedule is made for (default: the
         shipped design); the design ``smartbrake design --plant`` wrote for the same file.
+        Its ``mode2`` choice (:mod:`~smartbrake.controller.mode2_choice`, the prediction's),
+        if any, goes on top of a plant's schedule (a file or ``"rig-fit"``, not ``"paper"``):
+        the chosen candidate's parameters, or ``mode = 1`` where mode 2 ships as mode 1.
 
     Returns
     -------
     dict
         Scalar FMU parameter name (``sched_L[3,1]``, ``adapt_gain``, ``guard_e_max``, ...)
-        -> value: every ``sched_*``, ``adapt_*``, ``track_*`` and ``guard_*`` parameter.
+        -> value: every ``sched_*``, ``adapt_*``, ``track_*`` and ``guard_*`` parameter, and
+        the choice's (``mode`` among them: the runner runs a mode-2 scenario in that mode).
         Applied as the controller's parameters of a run; no rebuild.
 
     Raises
@@ -199,4 +203,6 @@ def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[
     else:
         known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
         raise InputError(f"unknown mode-2 design {name!r} (known: {known})")
-    return {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(MODE2_PARAMETER_PREFIXES)}
+    schedule = {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(MODE2_PARAMETER_PREFIXES)}
+    chosen = base.mode2.parameters if base is not None and base.mode2 is not None and name != "paper" else {}
+    return {**schedule, **chosen}

@@ -82,6 +82,8 @@ def run_main(argv: list[str]) -> int:
             print(f"      timing: {outcome.timing_text()}")
         if outcome.error:
             print(f"      error: {outcome.error}")
+        for line in outcome.notes:
+            print(f"      note: {line}")
         for line in outcome.fmu_log:
             print(f"      fmu: {line}")
         for check in outcome.failed:

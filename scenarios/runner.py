@@ -156,6 +156,8 @@ class Outcome:
     check_seconds: list[float] = field(default_factory=list)
     #: What the FMUs logged at Warning or worse, one line per distinct message (:mod:`smartbrake.master.fmu_log`).
     fmu_log: list[str] = field(default_factory=list)
+    #: What the run did other than the scenario says, one line each (mode 2 shipped as mode 1 by its design).
+    notes: list[str] = field(default_factory=list)
 
     @property
     def verdict(self) -> Verdict:
@@ -461,6 +463,11 @@ class Runner:
         mode2_parameters: dict[str, Any] = {}
         if scenario.controller.mode2_design is not None:
             mode2_parameters = named_mode2_design(scenario.controller.mode2_design, base=design)
+            shipped = mode2_parameters.pop("mode", None)  # the design ships mode 2 as mode 1 (predicted worse)
+            if shipped is not None and scenario.controller.mode == 2:
+                controller_parameters["mode"] = int(shipped)
+                outcome.notes.append(f"mode 2 runs as mode {int(shipped)}: the design {origin} ships it so "
+                                     f"({design.mode2.why() if design.mode2 is not None else 'its mode-2 choice'})")
         controller_parameters.update(scenario.controller.parameters.values())
         controller_parameters.update(overrides.controller)
         outcome.plant_parameters = plant_parameters

@@ -25,7 +25,7 @@ EXIT_BROKEN_PIPE = 141
 #: verb -> (module, function, one-line help)
 VERBS: dict[str, tuple[str, str, str]] = {
     "build": ("smartbrake.fmu_src.build", "main", "build the FMUs from fmu_src/"),
-    "design": ("smartbrake.controller.cli", "design_command", "design the controller and write a design file"),
+    "design": ("smartbrake.scenarios.predict", "design_main", "design the controller and write a design file"),
     "demo": ("smartbrake.demo", "main", "the showcase: build, simulate, report"),
     "simulate": ("smartbrake.master.cli", "simulate_main", "run the closed loop (controller FMU + plant FMU) once"),
     "export": ("smartbrake.master.export", "main", "write the closed loop as SSP and OSP system structures"),

@@ -41,3 +41,30 @@ max = "{limit} MPa"
 def scenario_text(name: str = "step", limit: float = 0.8) -> str:
     """The step scenario named ``name``, its second check at ``limit`` MPa."""
     return STEP.format(name=name, limit=limit)
+
+#: A w2 scenario at 0.7 MPa and 400 rpm, its first check the residual p_c peak to peak in the last
+#: second of 3 s; ``{rig}`` is the whole ``[plant]`` table, ``{mode2}`` a ``mode2_design`` line or nothing.
+W2 = """name = "{name}"
+duration = "3 s"
+communication_step = "1 ms"
+{rig}
+[controller]
+mode = {mode}
+design = "{design}"
+{mode2}
+[inputs.p_ref]
+kind = "constant"
+value = "0.7 MPa"
+
+[inputs.shaft_speed]
+kind = "constant"
+value = "400 rpm"
+
+[[checks]]
+name = "residual at 400 rpm"
+metric = "peak_to_peak"
+signal = "p_c"
+t_start = "2 s"
+t_end = "3 s"
+max = "{bound}"
+"""

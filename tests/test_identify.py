@@ -134,8 +134,8 @@ def test_identify_cli_warns_once_per_parameter_the_log_cannot_identify(tmp_path:
     assert float(values["k_dc"]) == pytest.approx(truth["k_dc"], rel=REL)
     assert abs(float(values["dead_time"]) - truth["dead_time"]) < DEAD
     assert (tmp_path / "fit.png").stat().st_size > 10_000
-    # and the design takes the file
-    assert main(["design", "--plant", str(fit_file), "-o", str(tmp_path / "design.json")]) == 0
+    # and the design takes the file (--no-predict: this plant has no w2 for mode 2 to cancel)
+    assert main(["design", "--plant", str(fit_file), "-o", str(tmp_path / "design.json"), "--no-predict"]) == 0
     assert "mode 2: loop-aware" in capsys.readouterr().out
 
 

@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 import smartbrake.scenarios
+from scenario_texts import W2
 from smartbrake.cli import main
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
@@ -78,30 +79,6 @@ signal = "p_c"
 t_start = "2.1 s"
 t_end = "2.5 s"
 max = "100 kPa"
-"""
-W2 = """name = "{name}"
-duration = "3 s"
-communication_step = "1 ms"
-{rig}
-[controller]
-mode = {mode}
-design = "{design}"
-{mode2}
-[inputs.p_ref]
-kind = "constant"
-value = "0.7 MPa"
-
-[inputs.shaft_speed]
-kind = "constant"
-value = "400 rpm"
-
-[[checks]]
-name = "residual at 400 rpm"
-metric = "peak_to_peak"
-signal = "p_c"
-t_start = "2 s"
-t_end = "3 s"
-max = "{bound}"
 """
 
 
@@ -161,11 +138,18 @@ def test_from_the_rig_to_its_controller(tmp_path: Path, capsys: pytest.CaptureFi
                                                                     rel=1e-6, abs=1e-9)
     truth = hidden_plant(SEED)
     (tmp_path / "truth.toml").write_text(parameter_set_text(truth))
-    for plant in ("fit", "truth"):
-        assert main(["design", "--plant", str(tmp_path / f"{plant}.toml"), "-o", str(tmp_path / f"{plant}.json")]) == 0
+    # the fit's design as the user makes it (with the prediction of mode 2); the true plant's is
+    # the tracking reference only
+    for plant, predict in (("fit", []), ("truth", ["--no-predict"])):
+        assert main(["design", "--plant", str(tmp_path / f"{plant}.toml"), "-o", str(tmp_path / f"{plant}.json"),
+                     *predict]) == 0
     design, shipped_design = (json.loads(p.read_text()) for p in (tmp_path / "fit.json",
                                                                   IDENTIFIED / "hidden_plant_7_design.json"))
-    assert numbers(design) == pytest.approx(numbers(shipped_design), rel=1e-6, abs=1e-9)
+    # the controller's numbers; the mode 2 it ships is the prediction's, which depends on the
+    # candidates the controller FMU has: here it is mode 2 (it meets the goal below), not mode 1
+    assert "mode 1" not in (design["mode2"]["candidate"], shipped_design["mode2"]["candidate"])
+    assert numbers({k: v for k, v in design.items() if k != "mode2"}) == pytest.approx(
+        numbers({k: v for k, v in shipped_design.items() if k != "mode2"}), rel=1e-6, abs=1e-9)
 
     rms = {}
     for plant in ("fit", "truth"):

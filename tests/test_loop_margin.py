@@ -88,7 +88,7 @@ def test_a_long_falling_dead_time_gets_a_tuning_with_margin_that_holds_a_step(tm
     old = design(**design_keywords(plant))
     assert not all(m.holds for m in loop_margins(old, plant))
     assert max(m.spectral_radius for m in loop_margins(old, plant)) > 1.0  # the rising model is unstable
-    assert main(["design", "--plant", str(tmp_path / "plant.toml"), "-o", str(tmp_path / "new.json")]) == 0
+    assert main(["design", "--plant", str(tmp_path / "plant.toml"), "-o", str(tmp_path / "new.json"), "--no-predict"]) == 0
     new = Design.from_json(tmp_path / "new.json")
     margins = loop_margins(new, plant)
     assert [m.direction for m in margins] == ["rising", "falling"]

@@ -233,8 +233,10 @@ def plant_13(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict
     plant = hidden_plant(13)
     toml = tmp / "plant.toml"
     toml.write_text(parameter_set_text(plant))
+    # --no-predict: these tests measure mode 2's guard itself (the prediction ships mode 1 on this
+    # plant, tests/test_mode2_predict.py)
     with contextlib.redirect_stdout(io.StringIO()):
-        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp / "design.json")]) == 0
+        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp / "design.json"), "--no-predict"]) == 0
     d = Design.from_json(tmp / "design.json")
     mode1 = design_parameters(d)
     m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml))))

@@ -1,0 +1,113 @@
+"""What ``smartbrake design --plant`` ships as mode 2, chosen by a prediction on the fitted plant.
+
+``design --plant FIT.toml`` simulates mode 1 and mode 2 on the plant FMU with the fit's
+parameters (:mod:`smartbrake.scenarios.predict`) for each candidate: the loop-aware mode-2
+design for the fit with some of its parameters overridden. It keeps the candidate with the
+lowest predicted worst-speed ratio (mode 2's residual over mode 1's); where even that one is
+predicted worse than mode 1, mode 2 is shipped as mode 1 (:data:`AS_MODE_1`: its parameters set
+``mode = 1``, so a scenario in mode 2 runs mode 1's controller tick for tick).
+
+The choice is the design file's ``"mode2"`` object, and a scenario with ``design = D.json`` and
+``mode2_design = FIT.toml`` applies it (:func:`smartbrake.fmu_src.controller_defaults.named_mode2_design`):
+on top of the loop-aware schedule for the fit, the chosen candidate's parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from smartbrake.errors import InputError
+
+#: The choice's name when the prediction says every candidate is worse than mode 1.
+AS_MODE_1 = "mode 1"
+
+
+@dataclass(frozen=True)
+class Mode2Choice:
+    """The mode 2 a design ships, and the prediction that chose it.
+
+    Attributes
+    ----------
+    candidate : str
+        The candidate kept, or :data:`AS_MODE_1`.
+    parameters : mapping of str to float
+        The BrakeController parameters it sets on top of the loop-aware mode-2 design
+        (``{"mode": 1}`` for :data:`AS_MODE_1`).
+    predicted : mapping of str to mapping of str to float
+        Candidate -> operating point (``"400 rpm"``) -> predicted ratio, mode 2's residual p_c
+        peak to peak over mode 1's.
+    fell_back : mapping of str to tuple of str
+        Candidate -> the operating points where mode 2's guard fell back to mode 1 in the
+        prediction (``w2_fallback`` above 0).
+    plant : str
+        The plant parameter set the prediction simulated (information only).
+    """
+
+    candidate: str
+    parameters: Mapping[str, float] = field(default_factory=dict)
+    predicted: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    fell_back: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    plant: str = ""
+
+    @property
+    def as_mode_1(self) -> bool:
+        """Mode 2 is shipped as mode 1."""
+        return self.candidate == AS_MODE_1
+
+    def to_dict(self) -> dict[str, Any]:
+        """The design file's ``"mode2"`` object."""
+        return {"candidate": self.candidate, "parameters": dict(self.parameters), "plant": self.plant,
+                "predicted": {name: dict(ratios) for name, ratios in self.predicted.items()},
+                "fell_back": {name: list(points) for name, points in self.fell_back.items() if points}}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> Mode2Choice:
+        """Inverse of :meth:`to_dict`.
+
+        Raises
+        ------
+        InputError
+            Not an object with a ``candidate`` string and ``parameters`` of numbers.
+        """
+        if not isinstance(d, dict) or not isinstance(d.get("candidate"), str):
+            raise InputError("design file: 'mode2' must be an object with a 'candidate' string")
+        parameters, predicted, fell_back = d.get("parameters", {}), d.get("predicted", {}), d.get("fell_back", {})
+        try:
+            return cls(d["candidate"], {str(k): float(v) for k, v in parameters.items()},
+                       {str(n): {str(p): float(r) for p, r in ratios.items()} for n, ratios in predicted.items()},
+                       {str(n): tuple(str(p) for p in points) for n, points in fell_back.items()},
+                       str(d.get("plant", "")))
+        except (AttributeError, TypeError, ValueError):
+            raise InputError("design file: mode2.parameters and mode2.predicted must map names to numbers, "
+                             "mode2.fell_back names to lists") from None
+
+    def score(self, name: str) -> float:
+        """A candidate's predicted worst-speed ratio; ``inf`` where its guard fell back (worse than mode 1)."""
+        return math.inf if self.fell_back.get(name) else max(self.predicted[name].values())
+
+    def why(self) -> str:
+        """One line: what ships and why (for people)."""
+        if not self.as_mode_1:
+            return f"mode 2 ships as {self.candidate!r}, predicted worst-speed ratio {self.score(self.candidate):.3f}"
+        scores = {name: self.score(name) for name in self.predicted}
+        best = min(scores, key=lambda name: scores[name], default="")
+        because = (f"the best, {best!r}, at {scores[best]:.3f} x mode 1" if best and math.isfinite(scores[best])
+                   else "every candidate's guard fell back to mode 1")
+        return f"every mode-2 candidate is predicted worse than mode 1 on {self.plant or 'this plant'} ({because}): mode 2 ships as mode 1"
+
+    def table(self) -> list[str]:
+        """The predicted ratios, candidate x operating point, and the choice, for people."""
+        points = list(next(iter(self.predicted.values()), {}))
+        lines = ["  mode 2 predicted on the plant (residual p_c peak to peak, mode 2 / mode 1; "
+                 "(fb): the guard fell back to mode 1):",
+                 f"    {'candidate':<24}" + "".join(f"{p:>12}" for p in points)]
+        for name, ratios in self.predicted.items():
+            back = self.fell_back.get(name, ())
+            cells = "".join(f"{f'{r:.3f}' + (' (fb)' if p in back else ''):>12}" for p, r in ratios.items())
+            lines.append(f"    {name:<24}{cells}")
+        settings = ", ".join(f"{k} = {v:g}" for k, v in self.parameters.items())
+        lines.append(f"  mode 2 ships: {self.candidate}" + (f" ({settings})" if settings else ""))
+        return lines

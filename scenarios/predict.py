@@ -1,0 +1,221 @@
+"""What mode 2 will do on a plant, predicted by simulating it, and the mode 2 ``design --plant`` ships.
+
+A fit from ``smartbrake identify`` is within a fraction of a percent of the rig, so a closed-loop
+simulation of the fit predicts the rig's mode-2 residual. :func:`predict` runs, on the
+HydraulicBrake FMU with the plant's parameter set (its w2 as fitted), the scenarios a user's
+``design = D.json`` and ``mode2_design = FIT.toml`` would run: mode 1, and mode 2 for each
+candidate, at :data:`SPEEDS_RPM` and :data:`P_REF` for :data:`DURATION`, through the scenario
+runner; the residual is p_c peak to peak in the last :data:`WINDOW` (``benchmarks/rig_to_design.py``'s
+table 1), and a mode-2 run whose guard fell back (``w2_fallback`` above 0) says so.
+
+The plant FMU runs behind the rig emulator in lock-step, with the emulator's sensor noise
+(seed :data:`NOISE_SEED`): the guard's windows judge noisy residuals on a rig, and without
+the noise the prediction misses where that makes mode 2 fall back (hidden plant 16 of
+``rig_to_design.py``: 0.549 x mode 1 predicted without noise, 0.97-0.99 with it for three seeds,
+0.988 measured). Deterministic: lock-step, one seed.
+
+:func:`choose` keeps the candidate with the lowest predicted worst-speed ratio (mode 2 / mode 1),
+and ships mode 2 as mode 1 where even that one is worse than mode 1 (a ratio above 1, or a
+fall-back): :class:`~smartbrake.controller.mode2_choice.Mode2Choice`, which the design file keeps
+and a scenario applies. The ``smartbrake design`` verb is :func:`design_main`: the controller's
+``design`` command (:mod:`smartbrake.controller.cli`, a layer below, which cannot run scenarios)
+with :func:`choose_mode2` as its prediction step.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import tomli_w
+
+from smartbrake.controller.cli import design_command
+from smartbrake.controller.design import Design
+from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.parameter_sets import is_parameter_file
+from smartbrake.tempdirs import TempFolder
+
+from .load import validate_text
+from .parameters import CONTROLLER_PARAMETERS
+from .runner import Runner
+from .schema import Scenario
+
+__all__ = ["SPEEDS_RPM", "P_REF", "DURATION", "WINDOW", "NOISE_SEED", "CANDIDATES", "Candidate", "Prediction",
+           "candidates", "parse_candidate", "predict", "choose", "choose_mode2", "design_main"]
+
+#: The operating points of the prediction: shaft speeds (rpm) at the reference (Pa), each run
+#: this long (s), the residual over its last WINDOW (s): rig_to_design.py's table 1.
+SPEEDS_RPM: tuple[float, ...] = (200.0, 400.0)
+P_REF = 0.7e6
+DURATION, WINDOW = 3.0, 1.0
+#: The seed of the emulator's sensor noise in the prediction's runs.
+NOISE_SEED = 1
+#: The candidates by default: (name, BrakeController parameters on top of the loop-aware
+#: mode-2 design); one whose parameters the controller FMU lacks is left out (:func:`candidates`).
+CANDIDATES: tuple[tuple[str, Mapping[str, float]], ...] = (("model-based", {}), ("afc", {"w2_afc": 1}))
+
+Candidate = tuple[str, Mapping[str, float]]
+
+
+def candidates(texts: Sequence[str] | None = None) -> list[Candidate]:
+    """The candidates of a prediction: ``--mode2-candidate`` texts (:func:`parse_candidate`), or
+    :data:`CANDIDATES` that the controller FMU has the parameters of."""
+    if texts:
+        found = [parse_candidate(text) for text in texts]
+        names = [name for name, _ in found]
+        twice = sorted({name for name in names if names.count(name) > 1})
+        if twice:
+            raise InputError(f"--mode2-candidate: {', '.join(map(repr, twice))} given more than once")
+        return found
+    return [(name, dict(values)) for name, values in CANDIDATES if all(k in CONTROLLER_PARAMETERS for k in values)]
+
+
+def parse_candidate(text: str) -> Candidate:
+    """``NAME`` or ``NAME:PARAM=VALUE,...`` -> (name, parameters); the parameters must be the
+    BrakeController's (the scenario's ``[controller.parameters]`` then checks their ranges).
+
+    Raises
+    ------
+    InputError
+        An empty or reserved name, a malformed override, or a parameter the FMU does not have.
+    """
+    name, _, rest = text.partition(":")
+    name = name.strip()
+    where = f"--mode2-candidate {text!r}"
+    if not name or name == AS_MODE_1:
+        raise InputError(f"{where}: a candidate needs a name (not {AS_MODE_1!r}), as NAME or NAME:PARAM=VALUE,...")
+    values: dict[str, float] = {}
+    for item in filter(None, (part.strip() for part in rest.split(","))):
+        key, eq, value = (s.strip() for s in item.partition("="))
+        if not eq or not key:
+            raise InputError(f"{where}: {item!r} is not PARAM=VALUE")
+        if key not in CONTROLLER_PARAMETERS:
+            raise InputError(f"{where}: the controller FMU has no parameter {key!r}")
+        try:
+            values[key] = float(value)
+        except ValueError:
+            raise InputError(f"{where}: {key} = {value!r} is not a number") from None
+        if not math.isfinite(values[key]):
+            raise InputError(f"{where}: {key} = {value!r} is not finite")
+    return name, values
+
+
+def _label(rpm: float) -> str:
+    return f"{rpm:g} rpm"
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Predicted residuals (p_c peak to peak, Pa) by operating point (``"400 rpm"``): mode 1's,
+    and per candidate mode 2's and where its guard fell back."""
+
+    plant: str
+    mode1: Mapping[str, float]
+    mode2: Mapping[str, Mapping[str, float]]
+    fell_back: Mapping[str, tuple[str, ...]]
+    parameters: Mapping[str, Mapping[str, float]]
+
+    def ratios(self, name: str) -> dict[str, float]:
+        """A candidate's mode 2 / mode 1 per operating point."""
+        return {point: self.mode2[name][point] / self.mode1[point] for point in self.mode1}
+
+
+def _scenario(name: str, plant: str, design: Path, mode: int, rpm: float, parameters: Mapping[str, float],
+              folder: Path) -> Scenario:
+    """The run a user's scenario with ``design`` and ``mode2_design = plant`` makes at ``rpm``
+    (``name``: the candidate, for an error)."""
+    controller: dict[str, object] = {"mode": mode, "design": str(design)}
+    if mode == 2:
+        controller["mode2_design"] = plant
+    if parameters:
+        controller["parameters"] = dict(parameters)
+    text = tomli_w.dumps({
+        "name": f"predict-mode{mode}-{rpm:g}rpm", "duration": f"{DURATION:g} s", "communication_step": "1 ms",
+        "plant": {"kind": "rig", "emulator": True, "real_time": False, "transport": "virtual", "noise_seed": NOISE_SEED,
+                  "parameter_set": plant},
+        "controller": controller,
+        "inputs": {"p_ref": {"kind": "constant", "value": f"{P_REF / 1e6:g} MPa"},
+                   "shaft_speed": {"kind": "constant", "value": f"{rpm:g} rpm"}},
+        "checks": [{"name": "residual", "metric": "peak_to_peak", "signal": "p_c",
+                    "t_start": f"{DURATION - WINDOW:g} s", "t_end": f"{DURATION:g} s", "max": "100 MPa"}],
+    })
+    scenario, problems = validate_text(text, "the prediction", folder)
+    if scenario is None:  # a candidate's value the FMU refuses, named at its key
+        raise InputError(f"--mode2-candidate {name!r}: " + "; ".join(f"{p.key or 'scenario'}: {p.message}" for p in problems))
+    return scenario
+
+
+def _run(runner: Runner, scenario: Scenario) -> tuple[float, bool]:
+    """A prediction run's residual (Pa) and whether mode 2's guard fell back in it."""
+    outcome = runner.run(scenario)
+    if outcome.error or outcome.result is None:
+        raise InputError(f"the prediction's run {scenario.name} failed: {outcome.error or 'no result'}")
+    data = outcome.result.data
+    fallback = "controller.w2_fallback"
+    fell_back = fallback in data.dtype.names and bool((data[fallback] > 0).any())
+    return float(outcome.checks[0].value), fell_back
+
+
+def predict(plant: str, design: Design, chosen: Sequence[Candidate]) -> Prediction:
+    """Simulate mode 1 and each candidate's mode 2 on ``plant`` with ``design`` (progress on stderr).
+
+    Parameters
+    ----------
+    plant : str
+        A parameter-set file (``FIT.toml``) or a named set: the plant FMU's parameters, and the
+        mode-2 design's plant.
+    design : Design
+        The mode-1 design (its own ``mode2`` choice is not applied: the candidates are).
+    chosen : sequence of (name, parameters)
+        The candidates (:func:`candidates`).
+
+    Returns
+    -------
+    Prediction
+    """
+    resolved = str(Path(plant).resolve()) if is_parameter_file(plant) else plant
+    runner = Runner(keep_loaded=True)
+    runs: list[tuple[str, Mapping[str, float], int]] = [(AS_MODE_1, {}, 1), *((name, values, 2) for name, values in chosen)]
+    results: dict[str, dict[str, tuple[float, bool]]] = {}
+    with TempFolder("predict") as folder:
+        path = folder / "design.json"
+        replace(design, mode2=None).to_json(path)
+        # every run's scenario first: a value the FMU refuses stops the prediction before any run
+        scenarios = [(name, rpm, _scenario(name, resolved, path, mode, rpm, values, folder))
+                     for name, values, mode in runs for rpm in SPEEDS_RPM]
+        print(f"predicting mode 2 on {plant}: mode 1 and {len(chosen)} candidate(s) at {len(SPEEDS_RPM)} speeds, "
+              f"{P_REF / 1e6:g} MPa, {DURATION:g} s each (lock-step rig emulator, sensor noise) ...",
+              file=sys.stderr, flush=True)
+        for k, (name, rpm, scenario) in enumerate(scenarios):
+            print(f"  predicting {k + 1}/{len(scenarios)}: {name} at {_label(rpm)} ...", file=sys.stderr, flush=True)
+            results.setdefault(name, {})[_label(rpm)] = _run(runner, scenario)
+    mode1 = {point: r for point, (r, _) in results.pop(AS_MODE_1).items()}
+    return Prediction(plant, mode1, {name: {p: r for p, (r, _) in by.items()} for name, by in results.items()},
+                      {name: tuple(p for p, (_, back) in by.items() if back) for name, by in results.items()},
+                      {name: dict(values) for name, values in chosen})
+
+
+def choose(prediction: Prediction, plant: str = "") -> Mode2Choice:
+    """The candidate with the lowest predicted worst-speed ratio, or mode 1 where even it is worse
+    than mode 1 (a ratio above 1, or its guard fell back)."""
+    ratios = {name: prediction.ratios(name) for name in prediction.mode2}
+    draft = Mode2Choice(AS_MODE_1, {"mode": 1}, ratios, dict(prediction.fell_back), plant or prediction.plant)
+    best = min(ratios, key=draft.score)
+    if draft.score(best) > 1.0:
+        return draft
+    return Mode2Choice(best, dict(prediction.parameters[best]), ratios, draft.fell_back, draft.plant)
+
+
+def choose_mode2(plant: str, design: Design, texts: list[str] | None) -> Design:
+    """``design --plant``'s prediction step: ``design`` with the mode 2 :func:`choose` keeps."""
+    chosen = candidates(texts)
+    return replace(design, mode2=choose(predict(plant, design, chosen), plant))
+
+
+def design_main(args: list[str]) -> int:
+    """``smartbrake design``: :func:`smartbrake.controller.cli.design_command` with the prediction."""
+    return design_command(args, choose_mode2)
