@@ -25,6 +25,13 @@ from smartbrake.errors import InputError
 AS_MODE_1 = "mode 1"
 
 
+def _number(value: Any) -> float:
+    """A parameter's value: a whole number stays an int (an Integer parameter such as ``mode``)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(f"not a number: {value!r}")
+    return value
+
+
 @dataclass(frozen=True)
 class Mode2Choice:
     """The mode 2 a design ships, and the prediction that chose it.
@@ -38,10 +45,10 @@ class Mode2Choice:
         (``{"mode": 1}`` for :data:`AS_MODE_1`).
     predicted : mapping of str to mapping of str to float
         Candidate -> operating point (``"400 rpm"``) -> predicted ratio, mode 2's residual p_c
-        peak to peak over mode 1's.
+        peak to peak over mode 1's (the median over the prediction's noise seeds).
     fell_back : mapping of str to tuple of str
         Candidate -> the operating points where mode 2's guard fell back to mode 1 in the
-        prediction (``w2_fallback`` above 0).
+        prediction (``w2_fallback`` above 0, with most of the seeds).
     plant : str
         The plant parameter set the prediction simulated (information only).
     """
@@ -76,7 +83,7 @@ class Mode2Choice:
             raise InputError("design file: 'mode2' must be an object with a 'candidate' string")
         parameters, predicted, fell_back = d.get("parameters", {}), d.get("predicted", {}), d.get("fell_back", {})
         try:
-            return cls(d["candidate"], {str(k): float(v) for k, v in parameters.items()},
+            return cls(d["candidate"], {str(k): _number(v) for k, v in parameters.items()},
                        {str(n): {str(p): float(r) for p, r in ratios.items()} for n, ratios in predicted.items()},
                        {str(n): tuple(str(p) for p in points) for n, points in fell_back.items()},
                        str(d.get("plant", "")))
@@ -101,8 +108,8 @@ class Mode2Choice:
     def table(self) -> list[str]:
         """The predicted ratios, candidate x operating point, and the choice, for people."""
         points = list(next(iter(self.predicted.values()), {}))
-        lines = ["  mode 2 predicted on the plant (residual p_c peak to peak, mode 2 / mode 1; "
-                 "(fb): the guard fell back to mode 1):",
+        lines = ["  mode 2 predicted on the plant (residual p_c peak to peak, mode 2 / mode 1, the median over the "
+                 "noise seeds; (fb): the guard fell back to mode 1 with most of them):",
                  f"    {'candidate':<24}" + "".join(f"{p:>12}" for p in points)]
         for name, ratios in self.predicted.items():
             back = self.fell_back.get(name, ())

@@ -8,11 +8,14 @@ candidate, at :data:`SPEEDS_RPM` and :data:`P_REF` for :data:`DURATION`, through
 runner; the residual is p_c peak to peak in the last :data:`WINDOW` (``benchmarks/rig_to_design.py``'s
 table 1), and a mode-2 run whose guard fell back (``w2_fallback`` above 0) says so.
 
-The plant FMU runs behind the rig emulator in lock-step, with the emulator's sensor noise
-(seed :data:`NOISE_SEED`): the guard's windows judge noisy residuals on a rig, and without
-the noise the prediction misses where that makes mode 2 fall back (hidden plant 16 of
-``rig_to_design.py``: 0.549 x mode 1 predicted without noise, 0.97-0.99 with it for three seeds,
-0.988 measured). Deterministic: lock-step, one seed.
+The plant FMU runs behind the rig emulator in lock-step, with the emulator's sensor noise: the
+guard's windows judge noisy residuals on a rig, and without the noise the prediction misses where
+that makes mode 2 fall back (hidden plant 16 of ``rig_to_design.py``: 0.549 x mode 1 predicted
+without noise, 0.97-0.99 with it for three seeds, 0.988 measured). One noise realisation is not
+enough either: on plant 18's fit mode 2 gives 1.614, 0.245 and 0.523 x mode 1 with seeds 1, 2
+and 3 (0.268 measured with the rig's seed), so each point runs with each of :data:`NOISE_SEEDS`
+and the prediction is the median ratio, a fall-back one with more than half of the seeds.
+Deterministic: lock-step, fixed seeds.
 
 :func:`choose` keeps the candidate with the lowest predicted worst-speed ratio (mode 2 / mode 1),
 and ships mode 2 as mode 1 where even that one is worse than mode 1 (a ratio above 1, or a
@@ -30,6 +33,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
 from smartbrake.controller.cli import design_command
@@ -44,7 +48,7 @@ from .parameters import CONTROLLER_PARAMETERS
 from .runner import Runner
 from .schema import Scenario
 
-__all__ = ["SPEEDS_RPM", "P_REF", "DURATION", "WINDOW", "NOISE_SEED", "CANDIDATES", "Candidate", "Prediction",
+__all__ = ["SPEEDS_RPM", "P_REF", "DURATION", "WINDOW", "NOISE_SEEDS", "CANDIDATES", "Candidate", "Prediction",
            "candidates", "parse_candidate", "predict", "choose", "choose_mode2", "design_main"]
 
 #: The operating points of the prediction: shaft speeds (rpm) at the reference (Pa), each run
@@ -52,8 +56,9 @@ __all__ = ["SPEEDS_RPM", "P_REF", "DURATION", "WINDOW", "NOISE_SEED", "CANDIDATE
 SPEEDS_RPM: tuple[float, ...] = (200.0, 400.0)
 P_REF = 0.7e6
 DURATION, WINDOW = 3.0, 1.0
-#: The seed of the emulator's sensor noise in the prediction's runs.
-NOISE_SEED = 1
+#: The seeds of the emulator's sensor noise: each operating point runs once with each, and the
+#: prediction is the median ratio (a fall-back: with more than half of them).
+NOISE_SEEDS: tuple[int, ...] = (1, 2, 3)
 #: The candidates by default: (name, BrakeController parameters on top of the loop-aware
 #: mode-2 design); one whose parameters the controller FMU lacks is left out (:func:`candidates`).
 CANDIDATES: tuple[tuple[str, Mapping[str, float]], ...] = (("model-based", {}), ("afc", {"w2_afc": 1}))
@@ -95,8 +100,8 @@ def parse_candidate(text: str) -> Candidate:
             raise InputError(f"{where}: {item!r} is not PARAM=VALUE")
         if key not in CONTROLLER_PARAMETERS:
             raise InputError(f"{where}: the controller FMU has no parameter {key!r}")
-        try:
-            values[key] = float(value)
+        try:  # a whole number stays an int (an Integer parameter)
+            values[key] = int(value) if value.lstrip("+-").isdigit() else float(value)
         except ValueError:
             raise InputError(f"{where}: {key} = {value!r} is not a number") from None
         if not math.isfinite(values[key]):
@@ -110,22 +115,36 @@ def _label(rpm: float) -> str:
 
 @dataclass(frozen=True)
 class Prediction:
-    """Predicted residuals (p_c peak to peak, Pa) by operating point (``"400 rpm"``): mode 1's,
-    and per candidate mode 2's and where its guard fell back."""
+    """The prediction's runs: the residual (p_c peak to peak, Pa) of each (candidate, or
+    :data:`AS_MODE_1` for mode 1; noise seed; operating point such as ``"400 rpm"``), the runs whose
+    guard fell back, and each candidate's parameters."""
 
     plant: str
-    mode1: Mapping[str, float]
-    mode2: Mapping[str, Mapping[str, float]]
-    fell_back: Mapping[str, tuple[str, ...]]
+    seeds: tuple[int, ...]
+    residuals: Mapping[tuple[str, int, str], float]
+    fell_back: frozenset[tuple[str, int, str]]
     parameters: Mapping[str, Mapping[str, float]]
 
+    @property
+    def points(self) -> list[str]:
+        return list(dict.fromkeys(point for name, _, point in self.residuals if name == AS_MODE_1))
+
+    def ratio(self, name: str, seed: int, point: str) -> float:
+        """Mode 2 / mode 1 of one seed's runs."""
+        return self.residuals[(name, seed, point)] / self.residuals[(AS_MODE_1, seed, point)]
+
     def ratios(self, name: str) -> dict[str, float]:
-        """A candidate's mode 2 / mode 1 per operating point."""
-        return {point: self.mode2[name][point] / self.mode1[point] for point in self.mode1}
+        """A candidate's mode 2 / mode 1 per operating point, the median over the noise seeds."""
+        return {point: float(np.median([self.ratio(name, seed, point) for seed in self.seeds])) for point in self.points}
+
+    def fallbacks(self, name: str) -> tuple[str, ...]:
+        """The operating points where a candidate's guard fell back with more than half of the seeds."""
+        return tuple(point for point in self.points
+                     if 2 * sum((name, seed, point) in self.fell_back for seed in self.seeds) > len(self.seeds))
 
 
 def _scenario(name: str, plant: str, design: Path, mode: int, rpm: float, parameters: Mapping[str, float],
-              folder: Path) -> Scenario:
+              seed: int, folder: Path) -> Scenario:
     """The run a user's scenario with ``design`` and ``mode2_design = plant`` makes at ``rpm``
     (``name``: the candidate, for an error)."""
     controller: dict[str, object] = {"mode": mode, "design": str(design)}
@@ -134,8 +153,8 @@ def _scenario(name: str, plant: str, design: Path, mode: int, rpm: float, parame
     if parameters:
         controller["parameters"] = dict(parameters)
     text = tomli_w.dumps({
-        "name": f"predict-mode{mode}-{rpm:g}rpm", "duration": f"{DURATION:g} s", "communication_step": "1 ms",
-        "plant": {"kind": "rig", "emulator": True, "real_time": False, "transport": "virtual", "noise_seed": NOISE_SEED,
+        "name": f"predict-mode{mode}-{rpm:g}rpm-seed{seed}", "duration": f"{DURATION:g} s", "communication_step": "1 ms",
+        "plant": {"kind": "rig", "emulator": True, "real_time": False, "transport": "virtual", "noise_seed": seed,
                   "parameter_set": plant},
         "controller": controller,
         "inputs": {"p_ref": {"kind": "constant", "value": f"{P_REF / 1e6:g} MPa"},
@@ -160,18 +179,20 @@ def _run(runner: Runner, scenario: Scenario) -> tuple[float, bool]:
     return float(outcome.checks[0].value), fell_back
 
 
-def predict(plant: str, design: Design, chosen: Sequence[Candidate]) -> Prediction:
+def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequence[int] = NOISE_SEEDS) -> Prediction:
     """Simulate mode 1 and each candidate's mode 2 on ``plant`` with ``design`` (progress on stderr).
 
     Parameters
     ----------
     plant : str
-        A parameter-set file (``FIT.toml``) or a named set: the plant FMU's parameters, and the
-        mode-2 design's plant.
+        A parameter-set file (``FIT.toml``) or a named set: the emulated plant's parameters, and
+        the mode-2 design's plant.
     design : Design
         The mode-1 design (its own ``mode2`` choice is not applied: the candidates are).
     chosen : sequence of (name, parameters)
         The candidates (:func:`candidates`).
+    seeds : sequence of int
+        The noise seeds (:data:`NOISE_SEEDS`).
 
     Returns
     -------
@@ -180,30 +201,33 @@ def predict(plant: str, design: Design, chosen: Sequence[Candidate]) -> Predicti
     resolved = str(Path(plant).resolve()) if is_parameter_file(plant) else plant
     runner = Runner(keep_loaded=True)
     runs: list[tuple[str, Mapping[str, float], int]] = [(AS_MODE_1, {}, 1), *((name, values, 2) for name, values in chosen)]
-    results: dict[str, dict[str, tuple[float, bool]]] = {}
+    residuals: dict[tuple[str, int, str], float] = {}
+    fell_back: set[tuple[str, int, str]] = set()
     with TempFolder("predict") as folder:
         path = folder / "design.json"
         replace(design, mode2=None).to_json(path)
         # every run's scenario first: a value the FMU refuses stops the prediction before any run
-        scenarios = [(name, rpm, _scenario(name, resolved, path, mode, rpm, values, folder))
-                     for name, values, mode in runs for rpm in SPEEDS_RPM]
+        scenarios = [((name, seed, _label(rpm)), _scenario(name, resolved, path, mode, rpm, values, seed, folder))
+                     for name, values, mode in runs for seed in seeds for rpm in SPEEDS_RPM]
         print(f"predicting mode 2 on {plant}: mode 1 and {len(chosen)} candidate(s) at {len(SPEEDS_RPM)} speeds, "
-              f"{P_REF / 1e6:g} MPa, {DURATION:g} s each (lock-step rig emulator, sensor noise) ...",
+              f"{P_REF / 1e6:g} MPa, {DURATION:g} s each, with {len(seeds)} noise seeds (lock-step rig emulator) ...",
               file=sys.stderr, flush=True)
-        for k, (name, rpm, scenario) in enumerate(scenarios):
-            print(f"  predicting {k + 1}/{len(scenarios)}: {name} at {_label(rpm)} ...", file=sys.stderr, flush=True)
-            results.setdefault(name, {})[_label(rpm)] = _run(runner, scenario)
-    mode1 = {point: r for point, (r, _) in results.pop(AS_MODE_1).items()}
-    return Prediction(plant, mode1, {name: {p: r for p, (r, _) in by.items()} for name, by in results.items()},
-                      {name: tuple(p for p, (_, back) in by.items() if back) for name, by in results.items()},
-                      {name: dict(values) for name, values in chosen})
+        for k, (key, scenario) in enumerate(scenarios):
+            name, seed, point = key
+            print(f"  predicting {k + 1}/{len(scenarios)}: {name} at {point}, noise seed {seed} ...",
+                  file=sys.stderr, flush=True)
+            residuals[key], back = _run(runner, scenario)
+            if back:
+                fell_back.add(key)
+    return Prediction(plant, tuple(seeds), residuals, frozenset(fell_back), {name: dict(values) for name, values in chosen})
 
 
 def choose(prediction: Prediction, plant: str = "") -> Mode2Choice:
     """The candidate with the lowest predicted worst-speed ratio, or mode 1 where even it is worse
     than mode 1 (a ratio above 1, or its guard fell back)."""
-    ratios = {name: prediction.ratios(name) for name in prediction.mode2}
-    draft = Mode2Choice(AS_MODE_1, {"mode": 1}, ratios, dict(prediction.fell_back), plant or prediction.plant)
+    ratios = {name: prediction.ratios(name) for name in prediction.parameters}
+    fell_back = {name: prediction.fallbacks(name) for name in prediction.parameters}
+    draft = Mode2Choice(AS_MODE_1, {"mode": 1}, ratios, fell_back, plant or prediction.plant)
     best = min(ratios, key=draft.score)
     if draft.score(best) > 1.0:
         return draft

@@ -27,7 +27,7 @@ from smartbrake.fmu_src.controller_defaults import named_mode2_design
 from smartbrake.fmu_src.parameter_sets import parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios import predict as prediction
-from smartbrake.scenarios.predict import NOISE_SEED, Prediction, choose, predict
+from smartbrake.scenarios.predict import NOISE_SEEDS, Prediction, choose, predict
 
 IDENTIFIED = Path(__file__).resolve().parents[1] / "scenarios" / "identified"
 
@@ -70,17 +70,18 @@ def test_the_prediction_is_the_run_of_the_scenario_a_user_writes(tmp_path: Path)
     fit = IDENTIFIED / "hidden_plant_7_fit.toml"
     design = Design.from_json(IDENTIFIED / "hidden_plant_7_design.json")
     (tmp_path / "d.json").write_text(json.dumps({k: v for k, v in design.to_dict().items() if k != "mode2"}))
-    predicted = predict(str(fit), design, [("model-based", {})])
-    plant = RIG.format(seed=NOISE_SEED, fit=fit)
+    seed = NOISE_SEEDS[1]  # one seed of the prediction's (the median over seeds: the test below)
+    predicted = predict(str(fit), design, [("model-based", {})], seeds=[seed])
+    plant = RIG.format(seed=seed, fit=fit)
     out = {mode: run(tmp_path, f"mode{mode}", rig=plant, mode=mode, design="d.json",
                      mode2=f'mode2_design = "{fit}"' if mode == 2 else "") for mode in (1, 2)}
     measured = {mode: json.loads((out[mode] / "summary.json").read_text())["checks"][0]["value"] for mode in (1, 2)}
     for mode in (1, 2):  # the check's figure is p_c's peak to peak about its line
         assert measured[mode] == pytest.approx(residual(out[mode]), rel=1e-9)
-    assert predicted.mode1["400 rpm"] == pytest.approx(measured[1], rel=1e-12)
+    assert predicted.residuals[("mode 1", seed, "400 rpm")] == pytest.approx(measured[1], rel=1e-12)
     assert predicted.ratios("model-based")["400 rpm"] == pytest.approx(measured[2] / measured[1], rel=1e-12)
     assert predicted.ratios("model-based")["400 rpm"] < 0.15  # mode 2 cancels on this plant
-    assert predicted.fell_back == {"model-based": ()}
+    assert predicted.fell_back == frozenset()
 
 
 @pytest.fixture(scope="module")
@@ -145,23 +146,38 @@ def test_no_predict_and_candidates_need_a_plant(tmp_path: Path, capsys: pytest.C
     assert "mode2" not in json.loads((tmp_path / "d.json").read_text())
 
 
-def _prediction(mode2: dict[str, dict[str, float]], fell_back: dict[str, tuple[str, ...]] | None = None) -> Prediction:
-    return Prediction("p.toml", {"200 rpm": 100.0, "400 rpm": 200.0}, mode2,
-                      fell_back or {name: () for name in mode2}, {name: {"adapt_gain": float(k)} for k, name in enumerate(mode2)})
+def _prediction(mode2: dict[str, list[dict[str, float]]], fell_back: set[tuple[str, int, str]] | None = None) -> Prediction:
+    """A prediction with mode 1 at 100 kPa (200 rpm) and 200 kPa (400 rpm) for every seed, and
+    each candidate's mode-2 residuals per seed (a list, seeds 1, 2, ...)."""
+    seeds = tuple(range(1, len(next(iter(mode2.values()))) + 1))
+    residuals = {("mode 1", seed, point): r for seed in seeds for point, r in (("200 rpm", 100.0), ("400 rpm", 200.0))}
+    residuals |= {(name, seed, point): r for name, runs in mode2.items() for seed, run in zip(seeds, runs)
+                  for point, r in run.items()}
+    return Prediction("p.toml", seeds, residuals, frozenset(fell_back or ()),
+                      {name: {"adapt_gain": float(k)} for k, name in enumerate(mode2)})
 
 
-def test_the_choice_keeps_the_lowest_worst_speed_ratio_and_else_mode_1() -> None:
-    # a: worst 0.5 (400 rpm); b: worst 0.3 -> b
-    two = _prediction({"a": {"200 rpm": 10.0, "400 rpm": 100.0}, "b": {"200 rpm": 30.0, "400 rpm": 60.0}})
+def test_the_choice_keeps_the_lowest_worst_speed_median_ratio_and_else_mode_1() -> None:
+    # a: worst 0.5 (400 rpm); b: worst 0.3 -> b; each the median of three seeds (b's 1.5 at 400 rpm
+    # with seed 3 is out-voted)
+    two = _prediction({"a": [{"200 rpm": 10.0, "400 rpm": 100.0}] * 3,
+                       "b": [{"200 rpm": 30.0, "400 rpm": 60.0}, {"200 rpm": 20.0, "400 rpm": 40.0},
+                             {"200 rpm": 40.0, "400 rpm": 300.0}]})
     chosen = choose(two)
     assert (chosen.candidate, dict(chosen.parameters)) == ("b", {"adapt_gain": 1.0})
     assert chosen.predicted["b"] == {"200 rpm": 0.3, "400 rpm": 0.3} and chosen.score("a") == 0.5
-    # b's guard fell back at 200 rpm: a, though its ratio is higher
-    assert choose(_prediction(two.mode2, {"a": (), "b": ("200 rpm",)})).candidate == "a"
+    # b's guard fell back at 200 rpm with two of the three seeds: a, though its ratio is higher;
+    # with one of three, b still
+    fb = {("b", 1, "200 rpm"), ("b", 3, "200 rpm")}
+    assert choose(_prediction({k: v for k, v in [("a", [{"200 rpm": 10.0, "400 rpm": 100.0}] * 3),
+                                                  ("b", [{"200 rpm": 30.0, "400 rpm": 60.0}] * 3)]}, fb)).candidate == "a"
+    assert choose(_prediction({"a": [{"200 rpm": 10.0, "400 rpm": 100.0}] * 3,
+                               "b": [{"200 rpm": 30.0, "400 rpm": 60.0}] * 3}, {("b", 1, "200 rpm")})).candidate == "b"
     # every candidate worse than mode 1 at one speed, or fallen back: mode 1
-    worse = _prediction({"a": {"200 rpm": 10.0, "400 rpm": 201.0}, "b": {"200 rpm": 101.0, "400 rpm": 20.0}})
-    assert (choose(worse).candidate, dict(choose(worse).parameters)) == (AS_MODE_1, {"mode": 1})
-    fallen = choose(_prediction(two.mode2, {"a": ("400 rpm",), "b": ("200 rpm",)}))
+    worse = choose(_prediction({"a": [{"200 rpm": 10.0, "400 rpm": 201.0}], "b": [{"200 rpm": 101.0, "400 rpm": 20.0}]}))
+    assert (worse.candidate, dict(worse.parameters)) == (AS_MODE_1, {"mode": 1})
+    fallen = choose(_prediction({"a": [{"200 rpm": 10.0, "400 rpm": 100.0}], "b": [{"200 rpm": 30.0, "400 rpm": 60.0}]},
+                                {("a", 1, "400 rpm"), ("b", 1, "200 rpm")}))
     assert fallen.as_mode_1 and math.isinf(fallen.score("a")) and "every candidate's guard fell back" in fallen.why()
 
 
