@@ -161,6 +161,7 @@ def summary(outcome: Outcome) -> dict[str, Any]:
         "rig_health": outcome.rig_health,
         "timing": outcome.timing_summary(),
         "fmu_log": outcome.fmu_log,
+        "notes": outcome.notes,
     })
 
 
@@ -203,6 +204,7 @@ def _scenario_html(outcome: Outcome, files: Sequence[str], plots: Sequence[str])
         f"run in {outcome.elapsed:.2f} s. Scenario file: <code>{e(str(outcome.source or ''))}</code>.</p>",
         f"<p>Timing: <b>{e(outcome.timing_text())}</b>.</p>",
         f'<p class="error">Error: {e(outcome.error)}</p>' if outcome.error else "",
+        "".join(f"<p><b>Note:</b> {e(line)}</p>" for line in outcome.notes),
         ("<h2>FMU log</h2><p>What the FMUs logged at Warning or worse, once per message:</p><ul>"
          + "".join(f"<li><code>{e(line)}</code></li>" for line in outcome.fmu_log) + "</ul>") if outcome.fmu_log else "",
         "<h2>Checks</h2>" if outcome.checks else "",

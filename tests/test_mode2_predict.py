@@ -112,6 +112,8 @@ def test_where_mode_2_is_predicted_worse_it_ships_as_mode_1_tick_for_tick(plant_
     shipped = columns(run(tmp, "shipped", rig=plant, mode=2, design="d.json", mode2=mode2))
     said = [line.strip() for line in (tmp / "shipped" / "stdout.txt").read_text().splitlines() if "note:" in line]
     assert len(said) == 1 and said[0].startswith("note: mode 2 runs as mode 1: the design ") and "d.json" in said[0]
+    summary = json.loads(next((tmp / "shipped").glob("*/summary.json")).read_text())
+    assert summary["notes"] == [said[0].removeprefix("note: ")] and summary["controller_parameters"]["mode"] == 1
     raw = columns(run(tmp, "raw", rig=plant, mode=2, design="raw.json", mode2=mode2))
     for name in ("plant.p_c [Pa]", "plant.p_o [Pa]", "controller.u_v [V]"):
         np.testing.assert_array_equal(shipped[name], mode1[name])

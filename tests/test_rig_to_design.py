@@ -14,6 +14,7 @@ from types import ModuleType
 
 import pytest
 
+from smartbrake.controller.mode2_choice import Mode2Choice
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios.load import load_scenario
 
@@ -52,9 +53,17 @@ def test_a_ratio_passes_within_its_goal_and_only_with_every_other_check() -> Non
     assert ref.verdict() == "FAIL" and ref.failed_checks() == ["reference: steady state at 0.4 MPa"]
 
 
-def plant(seed: int, tracking: float, mode2: float, default: float, per_tick: float):
-    return bench.PlantResult(seed, ratio(tracking * 50e3, 50e3, 1.2), ratio(mode2 * 500e3, 500e3, 0.15),
-                             {"default": ratio(default * 400e3, 400e3, 0.2), "per tick": ratio(per_tick * 400e3, 400e3, 0.2)})
+#: What design --plant ships where the prediction keeps the loop-aware mode 2.
+MODEL_BASED = Mode2Choice("model-based", {}, {"model-based": {"200 rpm": 0.1, "400 rpm": 0.2}})
+
+
+def plant(seed: int, tracking: float, mode2: float, default: float, per_tick: float,
+          raw: float | None = None, choice: Mode2Choice = MODEL_BASED, predicted: float = 0.2):
+    """A plant's row; ``raw``: mode 2 as designed, where the choice changed it (default: ``mode2``)."""
+    shipped = ratio(mode2 * 500e3, 500e3, 0.15)
+    return bench.PlantResult(seed, ratio(tracking * 50e3, 50e3, 1.2), shipped,
+                             {"default": ratio(default * 400e3, 400e3, 0.2), "per tick": ratio(per_tick * 400e3, 400e3, 0.2)},
+                             shipped if raw is None else ratio(raw * 500e3, 500e3, 0.15), choice, predicted)
 
 
 def voltage(high: float, floor: float = 0.0):
@@ -88,6 +97,19 @@ def test_the_tables_rows_summary_and_verdict() -> None:
     assert bench.passed([plant(1, 1.0, 0.08, 0.15, 1.0)])
     assert not bench.passed([plant(1, 1.0, 0.08, 0.25, 0.1)])
     assert not bench.passed([plant(1, 1.21, 0.08, 0.1, 0.1)])
+
+
+def test_the_prediction_columns_and_what_the_choice_did() -> None:
+    as_mode_1 = Mode2Choice("mode 1", {"mode": 1}, {"model-based": {"200 rpm": 1.4, "400 rpm": 1.05}})
+    rows = [plant(1, 1.0, 0.08, 1.0, 0.15, predicted=0.1),
+            plant(2, 1.0, 1.0, 0.9, 0.1, raw=1.147, choice=as_mode_1, predicted=1.05),  # better
+            plant(3, 1.0, 1.0, 1.0, 0.3, raw=0.98, choice=as_mode_1, predicted=1.4)]    # worse
+    text = report(rows)
+    (row2,) = [line for line in text.splitlines() if line.startswith("    2 |") and "1.147" in line]  # table 1's
+    assert "1.147     1.050 mode 1      better" in row2
+    assert [r.changed() for r in rows] == ["same", "better", "worse"]
+    assert "worst |predicted - measured| 0.420 (plant 3); measured > 1 on 2, predicted > 1 on 2, 3" in text
+    assert "ships mode 1 on 2, 3; table 1's mode 2 better on 1 (2), worse on 1 (3), same on 1" in text
 
 
 def test_the_valve_table_and_the_mode2_goal_over_the_reachable_plants() -> None:
@@ -187,7 +209,14 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
         raise AssertionError(f"--mode2-only ran {args}")
 
     monkeypatch.setattr(bench, "emulator_run", nothing_else)
-    monkeypatch.setattr(bench, "cli", nothing_else)
+    designed: list[list[str]] = []
+    choice = {"candidate": "model-based", "parameters": {}, "predicted": {"model-based": {"400 rpm": 0.125}}}
+
+    def design(args: list[str], log: Path) -> None:  # design --plant for the fit, anew: its choice
+        designed.append(list(args))
+        (work / "fit.json").write_text(json.dumps({"format": "x", "mode2": choice}))
+
+    monkeypatch.setattr(bench, "cli", design)
     ran: dict[str, dict] = {}
 
     def run(path: Path, check: str, log: Path):
@@ -196,18 +225,26 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
 
     monkeypatch.setattr(bench, "run_scenario", run)
     result = bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True, w2_duration=8.0))
-    assert list(ran) == ["mode1_fit", "mode2_fit", "mode1_paper", "mode2_paper_default", "mode2_paper_per_tick"]
+    assert designed == [["design", "--plant", str(work / "fit.toml"), "-o", str(work / "fit.json")]]
+    # the choice keeps mode 2 as designed: one run of it, in the design file without the choice
+    assert list(ran) == ["mode1_fit", "mode2_fit_raw", "mode1_paper", "mode2_paper_default", "mode2_paper_per_tick"]
+    assert json.loads((work / "fit_raw.json").read_text()) == {"format": "x"}
+    assert result.mode2 is result.raw and result.predicted == 0.125 and result.choice.candidate == "model-based"
     # the kept tracking runs' figures, and the w2 runs the longer run length with the last second measured
     assert (result.tracking.run.value, result.tracking.reference.value, result.tracking.run.held) == (55e3, 50e3, 15e3)
     assert result.mode2.ratio == 0.1 and result.paper["per tick"].ratio == 0.1
     for data in ran.values():
         assert (data["duration"], data["checks"][0]["t_start"], data["checks"][0]["t_end"]) == ("8 s", "7 s", "8 s")
-    assert ran["mode2_fit"]["controller"] == {"mode": 2, "design": "fit.json", "mode2_design": "fit.toml"}
+    assert ran["mode2_fit_raw"]["controller"] == {"mode": 2, "design": "fit_raw.json", "mode2_design": "fit.toml"}
     assert ran["mode2_paper_per_tick"]["controller"]["parameters"] == bench.PER_TICK
-    # without --mode2-duration table 1 keeps the template's 3 s and table 2 its 6 s
+    # without --mode2-duration table 1 keeps the template's 3 s and table 2 its 6 s; a choice that
+    # changes mode 2 (mode 1 here) runs the shipped mode 2 as well, with the design file that has it
     ran.clear()
-    bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True))
+    choice.update(candidate="mode 1", parameters={"mode": 1})
+    result = bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True))
     assert ran["mode2_fit"]["duration"] == "3 s" and ran["mode1_paper"]["duration"] == "6 s"
+    assert ran["mode2_fit"]["controller"] == {"mode": 2, "design": "fit.json", "mode2_design": "fit.toml"}
+    assert result.mode2 is not result.raw and result.choice.as_mode_1
     # what was not kept is a failed row that names it
     (work / "fit.json").unlink()
     row = bench._flow((4, bench.Plan(tmp_path, POINT, mode2_only=True)))
