@@ -1,8 +1,8 @@
 """What ``smartbrake design --plant`` ships as mode 2, chosen by a prediction on the fitted plant.
 
 ``design --plant FIT.toml`` simulates mode 1 and mode 2 on the plant FMU with the fit's
-parameters (:mod:`smartbrake.scenarios.predict`) for each candidate: the loop-aware mode-2
-design for the fit with some of its parameters overridden. It keeps the candidate with the
+parameters, behind the lock-step rig emulator with its sensor noise (:mod:`smartbrake.scenarios.predict`),
+for each candidate: the loop-aware mode-2 design for the fit with some of its parameters overridden. It keeps the candidate with the
 lowest predicted worst-speed ratio (mode 2's residual over mode 1's); where even that one is
 predicted worse than mode 1, mode 2 is shipped as mode 1 (:data:`AS_MODE_1`: its parameters set
 ``mode = 1``, so a scenario in mode 2 runs mode 1's controller tick for tick).
