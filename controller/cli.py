@@ -101,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode2-candidate", action="append", default=None, metavar="NAME[:PARAM=VALUE,...]",
                    help="with --plant: a mode-2 candidate for the prediction, the loop-aware design with these "
                         "BrakeController parameters (repeatable; default: the model-based canceller, and the "
-                        "adaptive feed-forward one where the FMU has w2_afc)")
+                        "adaptive feed-forward one, w2_afc = 2, where the FMU has w2_afc)")
     return p
 
 

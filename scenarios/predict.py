@@ -61,7 +61,10 @@ DURATION, WINDOW = 3.0, 1.0
 NOISE_SEEDS: tuple[int, ...] = (1, 2, 3)
 #: The candidates by default: (name, BrakeController parameters on top of the loop-aware
 #: mode-2 design); one whose parameters the controller FMU lacks is left out (:func:`candidates`).
-CANDIDATES: tuple[tuple[str, Mapping[str, float]], ...] = (("model-based", {}), ("afc", {"w2_afc": 1}))
+#: The adaptive feed-forward is its variant on the integrated w2 frequency (``w2_afc = 2``,
+#: controller.cancellation, 8): the one with the estimated w2's phase (1) was 2.2 x mode 1 on
+#: hidden plant 13 where 2 cancels (0.113); ``--mode2-candidate "afc1:w2_afc=1"`` tries it.
+CANDIDATES: tuple[tuple[str, Mapping[str, float]], ...] = (("model-based", {}), ("afc", {"w2_afc": 2}))
 
 Candidate = tuple[str, Mapping[str, float]]
 

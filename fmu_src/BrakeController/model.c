@@ -114,6 +114,8 @@ static void publish(ModelInstance *m) {
     R(m, w2_kappa_ratio_im) = s->id_rho[1];
     R(m, w2_harmonic2_re) = s->harm_u[1][0];
     R(m, w2_harmonic2_im) = s->harm_u[1][1];
+    R(m, w2_afc_re) = s->harm_u[0][0];
+    R(m, w2_afc_im) = s->harm_u[0][1];
     R(m, w2_fallback) = s->tripped ? (double)s->trip_why : 0.0;
     R(m, w2_level_mode1) = sqrt(s->lv_ref) * MPA;
     R(m, w2_level) = sqrt(s->lv_last) * MPA;
@@ -201,6 +203,9 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_MOVED 0.25    /* a move of the w2 frequency by more than this (relative) forgets kappa */
 #define ID_MAX_LEN 1e9   /* ticks: the longest window (a w2 frequency near 0 with adapt_omega_min = 0) */
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
+#define AFC_LP_DIV 5.0     /* the AFC's headroom low-passes run at omega / this */
+#define AFC_PULL_DIV 4.0   /* ... and U_1 is pulled back into the headroom at their rate / this */
+#define AFC_OVER 0.5       /* ... and the fundamental's peak may leave the range by this part of its amplitude */
 #define HARM_G_MIN 0.05 /* MPa/V: a harmonic's Newton step divides by a response at least this large */
 #define ID_BOUND 0.99    /* the identification keeps |c - 1| within this times adapt_c_max (the guard trips at it) */
 #define LV_WATCH 0       /* the level monitor watches the cancellation's level (mode 1's unknown) */
@@ -350,6 +355,122 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     }
 }
 
+/* G_1 (MPa/V), the loop's response of p_c to U_1 (sched_afc_G), at least HARM_G_MIN in magnitude. */
+static cplx afc_response(double re, double im) {
+    cplx G;
+    double g2 = re * re + im * im;
+    G.re = re;
+    G.im = im;
+    if (g2 < HARM_G_MIN * HARM_G_MIN) {
+        double fg = HARM_G_MIN / sqrt(g2 > 0.0 ? g2 : HARM_G_MIN * HARM_G_MIN);
+        G.re = G.re * fg;
+        G.im = G.im * fg;
+    }
+    return G;
+}
+
+/* The model's cancelling valve phasor per unit |q| at omega (V/MPa, relative to z): the c = 1
+ * feed-forward K[1] Pi_po w + L S(D Ts) w written as Re(M q), M = b omega - j a for a w2 + b dw2/dt.
+ * The AFC's warm start on a speed move scales U_1 by M(new) / M(old) (controller.cancellation, 8). */
+static cplx afc_model(const ModelInstance *m, double omega) {
+    const double *om = &m->v.r[VR_sched_omega];
+    double SD[2][2], Pi[2], L[2], t, a, b;
+    int i = 0, j;
+    cplx M;
+    if (omega <= om[0]) omega = om[0];
+    if (omega >= om[SCHED_N - 1]) omega = om[SCHED_N - 1];
+    while (i < SCHED_N - 2 && om[i + 1] <= omega) i++;
+    t = (omega - om[i]) / (om[i + 1] - om[i]);
+    for (j = 0; j < 2; j++) {
+        Pi[j] = m->v.r[VR_sched_Pi_po + 2 * i + j] + t * (m->v.r[VR_sched_Pi_po + 2 * (i + 1) + j] - m->v.r[VR_sched_Pi_po + 2 * i + j]);
+        L[j] = m->v.r[VR_sched_L + 2 * i + j] + t * (m->v.r[VR_sched_L + 2 * (i + 1) + j] - m->v.r[VR_sched_L + 2 * i + j]);
+    }
+    oscillator(omega, (double)m->v.model.delay_ticks * R(m, Ts), SD);
+    a = m->v.r[VR_K + 1] * Pi[0] + (L[0] * SD[0][0] + L[1] * SD[1][0]);
+    b = m->v.r[VR_K + 1] * Pi[1] + (L[0] * SD[0][1] + L[1] * SD[1][1]);
+    M.re = b * omega;
+    M.im = -a;
+    return M;
+}
+
+/* The AFC's headroom (controller.cancellation, 8), judged on the total command, not per tick (the
+ * base command oscillates: a per-tick shrink kinks u_1): the mean and the fundamental phasor V of
+ * u_v_raw (relative to z), two first-order low-passes each at omega / AFC_LP_DIV. Returns by how
+ * much (V) mean +- (1 - AFC_OVER) |V| leaves the valve's range (<= 0: inside). */
+static double afc_headroom(ModelInstance *m, double omega, cplx z, double u_v_raw, cplx *V) {
+    ModelState *s = &m->v.model;
+    double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
+    double a = 1.0 - exp(-rate * R(m, Ts)), d, pr, pi, va, lo, hi;
+    int j;
+    if (!s->afc_init) {
+        s->afc_m[0] = s->afc_m[1] = u_v_raw;
+        for (j = 0; j < 2; j++) s->afc_p[j][0] = s->afc_p[j][1] = 0.0;
+        s->afc_init = 1;
+    }
+    s->afc_m[0] = s->afc_m[0] + a * (u_v_raw - s->afc_m[0]);
+    s->afc_m[1] = s->afc_m[1] + a * (s->afc_m[0] - s->afc_m[1]);
+    d = 2.0 * (u_v_raw - s->afc_m[1]);
+    pr = d * z.re;
+    pi = -d * z.im;
+    s->afc_p[0][0] = s->afc_p[0][0] + a * (pr - s->afc_p[0][0]);
+    s->afc_p[0][1] = s->afc_p[0][1] + a * (pi - s->afc_p[0][1]);
+    s->afc_p[1][0] = s->afc_p[1][0] + a * (s->afc_p[0][0] - s->afc_p[1][0]);
+    s->afc_p[1][1] = s->afc_p[1][1] + a * (s->afc_p[0][1] - s->afc_p[1][1]);
+    V->re = s->afc_p[1][0];
+    V->im = s->afc_p[1][1];
+    va = (1.0 - AFC_OVER) * sqrt(cabs2(*V));
+    hi = (s->afc_m[1] + va) - R(m, u_v_max);
+    lo = R(m, u_v_min) - (s->afc_m[1] - va);
+    return hi > lo ? hi : lo;
+}
+
+/* The fundamental's adaptive feed-forward, one per-tick Newton step (controller.cancellation, 8):
+ * U_1 -= gs E / kappa, kappa the identified dE/dU_1 (with windows) or the design's G_1 / |q|, |E| at
+ * most 1, |U_1| at most the valve's range; with the total command out of the headroom (ex > 0),
+ * the step's part that would grow |U_1| is dropped (no windup). Returns 1 if it
+ * was bounded there. */
+static int afc_step(ModelState *s, int windows, double gs, double E_re, double E_im, double qa, double g_re, double g_im,
+                    double rad, double ex) {
+    cplx kap, E, st;
+    double E2 = E_re * E_re + E_im * E_im, u2, v2;
+    if (windows && s->id_kknown[0]) {
+        kap.re = s->id_kap[0][0];
+        kap.im = s->id_kap[0][1];
+    } else {
+        kap = afc_response(g_re, g_im);
+        kap.re = kap.re / qa;
+        kap.im = kap.im / qa;
+    }
+    E.re = E_re;
+    E.im = E_im;
+    if (E2 > 1.0) { /* |E| > 1 is a transient */
+        double fe = 1.0 / sqrt(E2);
+        E.re = E.re * fe;
+        E.im = E.im * fe;
+    }
+    st = cdiv(E, kap);
+    st.re = -gs * st.re;
+    st.im = -gs * st.im;
+    v2 = s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1];
+    if (ex > 0.0 && v2 > 0.0) { /* out of the headroom: no step that grows |U_1| */
+        double dot = st.re * s->harm_u[0][0] + st.im * s->harm_u[0][1];
+        if (dot > 0.0) {
+            st.re = st.re - (dot / v2) * s->harm_u[0][0];
+            st.im = st.im - (dot / v2) * s->harm_u[0][1];
+        }
+    }
+    s->harm_u[0][0] = s->harm_u[0][0] + st.re;
+    s->harm_u[0][1] = s->harm_u[0][1] + st.im;
+    u2 = s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1];
+    if (u2 > rad * rad) {
+        double f2 = rad / sqrt(u2);
+        s->harm_u[0][0] = s->harm_u[0][0] * f2;
+        s->harm_u[0][1] = s->harm_u[0][1] * f2;
+        return 1;
+    }
+    return 0;
+}
+
 /* The guard's level monitor (controller.cancellation, 7) on a fresh tick with a residual e = p_c - r
  * (MPa). Its level is the mean square of e about its least-squares line over a window: whole w2
  * periods, at least LEVEL_DWELL, one after the other, the first after ID_SETTLE tracking-filter time
@@ -464,7 +585,10 @@ static void tick_mode2(ModelInstance *m) {
     double lv_on = s->lv_state == LV_MEASURE ? 0.0 : 1.0; /* off while the level monitor measures mode 1 */
     int i = 0, r, c, saturated, limited, k, n_h = I(m, adapt_harmonics);
     int fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
-    cplx zh[MAX_HARM];
+    int afc = I(m, w2_afc) != 0; /* the fundamental by U_1 (AFC, c = 0), not by the model-based c */
+    int afc_shaft = I(m, w2_afc) == 2; /* ... its phase reference the integrated w2 frequency, not the estimated w2 */
+    double afc_ex = 0.0;         /* by how much the total command leaves the AFC's headroom (V) */
+    cplx zh[MAX_HARM], afc_V, za;
     if (n_h < 1) n_h = 1;
     if (n_h > MAX_HARM) n_h = MAX_HARM;
     r_ref = R(m, p_ref) / MPA;
@@ -534,6 +658,14 @@ static void tick_mode2(ModelInstance *m) {
     zh[0].im = qa > 0.0 ? q_im / qa : 0.0;
     u_hsum = 0.0;
     A_h = 0.0;
+    /* the fundamental's adaptive feed-forward (c = 0): u_1 = Re(U_1 z), outside the headroom's shrink
+     * (the command it acts against oscillates: mode 1's feedback fights it); the valve's limits bound it */
+    za = zh[0];
+    if (afc_shaft) {
+        za.re = cos(s->afc_th);
+        za.im = sin(s->afc_th);
+    }
+    u_h[0] = afc ? sg * (s->harm_u[0][0] * za.re - s->harm_u[0][1] * za.im) : 0.0;
     for (k = 1; k < MAX_HARM; k++) {
         zh[k] = cmul(zh[k - 1], zh[0]);
         u_h[k] = 0.0;
@@ -563,10 +695,24 @@ static void tick_mode2(ModelInstance *m) {
         u_La = u_La * scale;
         limited = 1;
     }
+    u_ff = u_ff + u_h[0];
+    u_La = u_La + u_h[0];
     u = u_base + u_ff;
     u_v_raw = u + R(m, u_zero);
     u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
     saturated = limited || u_v != u_v_raw;
+    afc_V.re = afc_V.im = 0.0;
+    if (afc) { /* the headroom on the total command: out of it, |U_1| shrinks by the excess */
+        double va;
+        afc_ex = afc_headroom(m, omega, za, u_v_raw, &afc_V);
+        va = sqrt(s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1]);
+        if (afc_ex > 0.0 && va > 0.0 && sg > 0.0) { /* |U_1| shrinks by the excess at a rate: mode 1 without headroom */
+            double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
+            double pull = ((rate / AFC_PULL_DIV) * R(m, Ts)) * (afc_ex < va ? afc_ex : va) / va;
+            s->harm_u[0][0] = s->harm_u[0][0] * (1.0 - pull);
+            s->harm_u[0][1] = s->harm_u[0][1] * (1.0 - pull);
+        }
+    }
     /* the estimator's next input: this tick's applied input, its cancelling part D ticks older */
     u_applied = u_v - R(m, u_zero);
     u_slow = u_applied - u_La;
@@ -595,6 +741,8 @@ static void tick_mode2(ModelInstance *m) {
         }
         if (sf > 0.0 && q2 > R(m, adapt_q2_min)) {
             double e = y[0] - r_ref, f = 2.0 * e / q2, E_re = f * q_re, E_im = -f * q_im;
+            double Ea_re = afc_shaft ? ((2.0 * e) * za.re) / qa : E_re; /* the AFC's residual phasor, relative to its reference */
+            double Ea_im = afc_shaft ? (-(2.0 * e) * za.im) / qa : E_im;
             double pr = (2.0 * e) * q_re, pi = -(2.0 * e) * q_im, Em = E_re * E_re + E_im * E_im;
             if (Em > GUARD_E_CLIP * GUARD_E_CLIP) { /* a transient (the start, a step) does not trip the guard */
                 double fm = GUARD_E_CLIP / sqrt(Em);
@@ -608,7 +756,12 @@ static void tick_mode2(ModelInstance *m) {
                 double gs = ((gain * sf) * s->guard) * lv_on, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step;
-                if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
+                if (afc && (!windows || s->id_pt)) {
+                    if (afc_step(s, windows, gs, Ea_re, Ea_im, qa, SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1),
+                                 R(m, u_v_max) - R(m, u_v_min), afc_ex) &&
+                        windows)
+                        id_to_windows(s); /* U_1 ran to its bound: the per-tick step does not help */
+                } else if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
                 double rad = windows ? ID_BOUND * c_max : c_max;
                 k_re = SCHED(sched_kappa_inv, 2, 0);
                 k_im = SCHED(sched_kappa_inv, 2, 1);
@@ -679,7 +832,19 @@ static void tick_mode2(ModelInstance *m) {
             if (windows) { /* the identification: windows at a constant x (c, U_h), every tick with a residual */
                 double rearm = R(m, guard_rearm);
                 if (fabs(omega - s->id_op[0]) > rearm * s->id_op[0] || fabs(r_ref - s->id_op[1]) > rearm * fabs(s->id_op[1])) {
+                    if (afc && s->id_op[0] > 0.0) { /* warm start: U_1 moves with the model's cancelling phasor */
+                        cplx Mo = afc_model(m, s->id_op[0]), Mn = afc_model(m, omega), rot, Un;
+                        if (cabs2(Mo) > 0.0) {
+                            rot = cdiv(Mn, Mo);
+                            Un.re = s->harm_u[0][0];
+                            Un.im = s->harm_u[0][1];
+                            Un = cmul(Un, rot);
+                            s->harm_u[0][0] = Un.re;
+                            s->harm_u[0][1] = Un.im;
+                        }
+                    }
                     id_restart(s, fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0]);
+                    s->id_pt = afc; /* the AFC starts per tick, the windows watch it */
                     s->id_op[0] = omega;
                     s->id_op[1] = r_ref;
                 }
@@ -698,14 +863,14 @@ static void tick_mode2(ModelInstance *m) {
                     }
                     s->id_n = s->id_n + 1;
                     if (s->id_n > settle_n) {
-                        s->id_sum[0][0] = s->id_sum[0][0] + f * q_re;
+                        s->id_sum[0][0] = s->id_sum[0][0] + (afc_shaft ? Ea_re : f * q_re);
                         s->id_sq = s->id_sq + e * e;
-                        s->id_sum[0][1] = s->id_sum[0][1] - f * q_im;
+                        s->id_sum[0][1] = s->id_sum[0][1] + (afc_shaft ? Ea_im : -f * q_im);
                         for (k = 1; k < n_h; k++) {
                             s->id_sum[k][0] = s->id_sum[k][0] + ((2.0 * e) * zh[k].re) / qa;
                             s->id_sum[k][1] = s->id_sum[k][1] + (-(2.0 * e) * zh[k].im) / qa;
                         }
-                        if (limited) s->id_sat = s->id_sat + 1; /* the cancellation shrunk to the headroom */
+                        if (limited || afc_ex > 0.0) s->id_sat = s->id_sat + 1; /* the cancellation shrunk to the headroom, or the AFC out of it */
                     }
                     if (s->id_n >= settle_n + s->id_len) {
                         { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
@@ -722,10 +887,24 @@ static void tick_mode2(ModelInstance *m) {
                             prior = cdiv(one, kinv_d);
                             if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
                                 double mag = sqrt(cabs2(Ew));
-                                if (lim || mag > e_max || (mag > e_ok && mag >= s->id_plast)) {
+                                if ((lim && !afc) || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
                                     id_to_windows(s);
                                 } else
                                     s->id_plast = mag;
+                            } else if (afc) { /* x = U_1 (V), kappa = dE/dU_1 = G_1 / |q| */
+                                cplx G1 = afc_response(SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1));
+                                prior.re = G1.re / qa;
+                                prior.im = G1.im / qa;
+                                x[0] = s->harm_u[0][0];
+                                x[1] = s->harm_u[0][1];
+                                ctr[0] = ctr[1] = 0.0;
+                                id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, R(m, u_v_max) - R(m, u_v_min), x);
+                                s->harm_u[0][0] = x[0];
+                                s->harm_u[0][1] = x[1];
+                                if (s->id_best[0] <= e_ok) {
+                                    s->id_pt = 1;
+                                    s->id_plast = HUGE_VAL;
+                                }
                             } else {
                                 x[0] = s->c_re;
                                 x[1] = s->c_im;
@@ -793,8 +972,9 @@ static void tick_mode2(ModelInstance *m) {
                 s->mon_t = 0.0;
                 s->trip_why = 0;
                 id_restart(s, 0);
+                s->id_pt = afc;
             }
-            at_bound = c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
+            at_bound = !afc && c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
             /* the saturation monitors judge once settled: a start or a step is a transient */
             trouble = at_bound || (!windows && s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
                                    P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
@@ -809,9 +989,9 @@ static void tick_mode2(ModelInstance *m) {
                 gd = s->guard - R(m, Ts) / R(m, guard_fade_out);
                 s->guard = gd > 0.0 ? gd : 0.0;
                 if (s->guard == 0.0) {
-                    s->c_re = 1.0;
+                    s->c_re = afc ? 0.0 : 1.0;
                     s->c_im = 0.0;
-                    for (k = 1; k < MAX_HARM; k++) s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
+                    for (k = 0; k < MAX_HARM; k++) s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                 }
             } else {
                 gd = s->guard + (R(m, guard_fade_in) > 0.0 ? R(m, Ts) / R(m, guard_fade_in) : 1.0);
@@ -820,6 +1000,10 @@ static void tick_mode2(ModelInstance *m) {
         }
     }
 #undef SCHED
+    if (afc_shaft) { /* the AFC's phase reference: the w2 frequency integrated, within [0, 2 pi) */
+        s->afc_th = s->afc_th + omega * R(m, Ts);
+        if (s->afc_th >= TWO_PI) s->afc_th = s->afc_th - TWO_PI * floor(s->afc_th / TWO_PI);
+    }
     R(m, u_ff) = u_ff;
     R(m, u_unsaturated) = u_v_raw;
     R(m, u_v) = u_v;
@@ -835,6 +1019,7 @@ static void init_identification(ModelInstance *m) {
     ModelState *s = &m->v.model;
     int k;
     id_restart(s, 1);
+    s->id_pt = I(m, w2_afc) != 0; /* the AFC starts per tick, the windows watch it */
     for (k = 0; k < MAX_HARM; k++) {
         s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
         s->id_kap[k][0] = s->id_kap[k][1] = 0.0;
@@ -894,7 +1079,9 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->ticks = 0;
     for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = 0.0;
     for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = 0.0;
-    s->c_re = 1.0;
+    s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
+    s->afc_init = 0;
+    s->afc_th = 0.0;
     s->c_im = 0.0;
     s->wf[0] = s->wf[1] = 0.0;
     s->guard = 1.0;
