@@ -91,7 +91,7 @@ from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.parameter_sets import parameter_set_text
 from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 from smartbrake.hil.hidden_plant import hidden_plant
-from smartbrake.scenarios import metrics
+from smartbrake.scenarios import metrics, predict
 from smartbrake.scenarios.load import load_scenario
 from smartbrake.tempdirs import TempFolder
 
@@ -568,7 +568,8 @@ def choice_summary(done: Sequence[PlantResult], plan: Plan) -> list[str]:
     counts = {kind: [r.seed for r in done if r.changed() == kind] for kind in ("better", "worse", "same")}
     as_mode_1 = [r.seed for r in done if r.choice.as_mode_1]
     return [f"  mode 2 as designed (the loop-aware design, no choice) against design --plant's prediction on the fit "
-            f"(the median over its noise seeds, {plan.point.rpm:g} rpm, last {WINDOW:g} s of 3 s): worst |predicted - measured| "
+            f"(the median over its noise seeds, {plan.point.rpm:g} rpm, last {predict.WINDOW:g} s of {predict.DURATION:g} s): "
+            f"worst |predicted - measured| "
             f"{abs(error.predicted - error.raw.ratio):.3f} (plant {error.seed}); measured > 1 on "
             f"{', '.join(str(r.seed) for r in done if r.raw.ratio > 1) or 'none'}, predicted > 1 on "
             f"{', '.join(str(r.seed) for r in done if r.predicted > 1) or 'none'}",

@@ -136,7 +136,7 @@ def _f(M: np.ndarray) -> list:
 
 def _response(G: Cplx) -> Cplx:
     """A loop response ``G_h`` or ``G_1`` (MPa/V) raised to at least HARM_G_MIN in magnitude (model.c
-    ``afc_response``): a Newton step divides by it."""
+    ``bounded_response``): a Newton step divides by it."""
     g2 = G[0] * G[0] + G[1] * G[1]
     if g2 < HARM_G_MIN * HARM_G_MIN:
         fg = HARM_G_MIN / math.sqrt(g2 if g2 > 0.0 else HARM_G_MIN * HARM_G_MIN)

@@ -19,8 +19,8 @@ from smartbrake.hil.hidden_plant import hidden_plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
+from mode2_replay import MPA, assert_ticks_as, replayed
 
-MPA = 1e6
 #: the AFC with the identification's windows watching it, and with per-tick steps alone (the design's G_1)
 WINDOWS = {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01, "adapt_harmonics": 1, "w2_afc": 1}
 PER_TICK = {"adapt_id_dwell": 0.0, "adapt_harmonics": 1, "w2_afc": 1}
@@ -32,16 +32,10 @@ def _u1(r) -> np.ndarray:
 
 
 def _assert_ticks_as_the_reference(m2: Mode2Design, r) -> Mode2Reference:
-    """The Python reference ticked through the run's recorded inputs has the FMU's U_1 and u_v on
-    every tick (row k of the record holds the outputs of the reference's tick k - 1)."""
-    ref = Mode2Reference(m2)
-    u1, u_v = [], []
-    for p_ref, p_c, p_o, w in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"], strict=True):
-        u_v.append(ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, w))
-        u1.append(ref.afc)
-    assert np.max(np.abs(_u1(r)[1:] - np.array(u1)[:-1])) < 1e-9
-    assert np.max(np.abs(r["controller.u_v"][1:] - np.array(u_v)[:-1])) < 1e-9
-    return ref
+    """The Python reference ticked through the run's recorded inputs has the FMU's U_1 and u_v on every tick."""
+    replay = replayed(m2, r)
+    assert_ticks_as(r, "w2_afc", replay.u1, replay.u_v)
+    return replay.ref
 
 
 @pytest.mark.parametrize("afc", [1, 2], ids=["estimated-w2-phase", "integrated-w2-frequency"])

@@ -18,7 +18,7 @@ from smartbrake.cli import main as cli_main
 from smartbrake.controller.cancellation import ID_FAILS, GuardTrip, LoopPlant, Mode2Design, design_mode2, loop_residual
 from smartbrake.controller.design import RPM_TO_RAD_S, Design
 from smartbrake.controller.plant_file import loop_plant
-from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
+from smartbrake.controller.reference_mode2 import LoopIdentifier
 from smartbrake.fmu_src.controller_defaults import (default_mode2_design, design_parameters, named_mode2_design,
                                                     rig_fit_mode2_design)
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
@@ -26,6 +26,7 @@ from smartbrake.hil.hidden_plant import hidden_plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
+from mode2_replay import assert_ticks_as, replayed
 
 MPA = 1e6
 IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
@@ -125,20 +126,6 @@ def test_a_warm_start_whose_cautious_step_fails_stays_at_the_c_of_before() -> No
     assert pts[1][0] != c0 and all(x == c0 for x, _ in pts[2:])
 
 
-def _replayed(m2, r, speed: str = "input.shaft_speed", feedback_age: str | None = None
-              ) -> tuple[Mode2Reference, np.ndarray, np.ndarray]:
-    """The Python reference ticked through a run's recorded inputs (the shaft speed the controller
-    got from column ``speed``, the feedback age from column ``feedback_age``, else 0), and its
-    correction c and valve command u_v per tick."""
-    ref = Mode2Reference(m2)
-    age = r[feedback_age] if feedback_age else np.zeros(len(r["plant.p_c"]))
-    c_ref, u_ref = [], []
-    for p_ref, p_c, p_o, w, a in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r[speed], age, strict=True):
-        u_ref.append(ref.tick(p_ref / MPA, p_c / MPA, p_o / MPA, w, a))
-        c_ref.append(ref.correction)
-    return ref, np.array(c_ref), np.array(u_ref)
-
-
 @pytest.fixture(scope="module")
 def fits_nothing(fmu_dir: Path):
     """The rig-fit design on the paper's plant at 400 rpm, mode 2 with the identification, and
@@ -146,8 +133,8 @@ def fits_nothing(fmu_dir: Path):
     m2 = rig_fit_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, {}, rpm=400.0, duration=4.0, controller={**bench.rig_fit_controller(), **IDENTIFY},
                        record=("w2_correction_re", "w2_correction_im"))
-    ref, c_ref, _ = _replayed(m2, r)
-    return m2, r, ref, c_ref
+    replay = replayed(m2, r)
+    return m2, r, replay.ref, replay.c
 
 
 def test_the_identified_loop_is_the_one_computed_from_the_model(fits_nothing) -> None:
@@ -212,7 +199,8 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     m2 = default_mode2_design().with_adaptation(adapt_id_dwell=0.15, adapt_id_e_ok=E_OK, adapt_harmonics=1)
     r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=400.0, duration=3.5, controller=IDENTIFY,
                        p_ref=lambda t: np.where(t < 2.0, 0.7, 0.5), record=("w2_correction_re", "w2_correction_im"))
-    ref, c_ref, _ = _replayed(m2, r)
+    replay = replayed(m2, r)
+    ref, c_ref = replay.ref, replay.c
     c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
     # (row k of the record holds the outputs of the step from row k - 1: the reference's tick k - 1)
     assert np.max(np.abs(c[1:] - c_ref[:-1])) < 1e-9
@@ -271,17 +259,10 @@ def test_mode2_falls_back_to_mode_1_on_a_valve_resonant_at_the_shaft_frequency(f
     rms1 = np.sqrt(np.mean((e - np.polyval(np.polyfit(t[m], e, 1), t[m])) ** 2))
     assert 0.6 * rms1 < r2["controller.w2_level_mode1"][-1] < rms1
     # the FMU and the Python reference agree on every tick, through the trip
-    ref, c_ref, u_ref = _replayed(m2, r2)
+    replay = replayed(m2, r2)
+    ref = replay.ref
     assert ref.fallback == GuardTrip.LEVEL
-    _assert_ticks_as(r2, c_ref, u_ref)
-
-
-def _assert_ticks_as(r, c_ref: np.ndarray, u_ref: np.ndarray) -> None:
-    """The FMU's c and u_v equal the Python reference's on every tick (row k of the record holds
-    the outputs of the reference's tick k - 1)."""
-    c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
-    assert np.max(np.abs(c[1:] - c_ref[:-1])) < 1e-9
-    assert np.max(np.abs(r["controller.u_v"][1:] - u_ref[:-1])) < 1e-9
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
 
 
 def test_the_per_tick_path_falls_back_to_mode_1_too(fmu_dir: Path, plant_13) -> None:
@@ -300,9 +281,10 @@ def test_the_per_tick_path_falls_back_to_mode_1_too(fmu_dir: Path, plant_13) -> 
     assert fb[-1] == GuardTrip.LEVEL and np.all(np.isin(fb, (GuardTrip.NONE, GuardTrip.LEVEL)))
     t = r2["time"]
     assert np.all(r2["controller.w2_guard"][t >= t[np.argmax(fb > 0)]] == 0.0)  # the cut holds
-    ref, c_ref, u_ref = _replayed(m2.with_adaptation(adapt_id_dwell=0.0), r2)
+    replay = replayed(m2.with_adaptation(adapt_id_dwell=0.0), r2)
+    ref = replay.ref
     assert ref.fallback == GuardTrip.LEVEL and not ref.ident[0].have  # no window: the per-tick path
-    _assert_ticks_as(r2, c_ref, u_ref)
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
 
 
 @pytest.mark.parametrize("move", ["speed 400 -> 200 rpm", "reference 0.7 -> 0.5 MPa", "speed 400 -> 380 rpm"])
@@ -324,8 +306,9 @@ def test_a_move_by_guard_rearm_re_arms_the_tripped_guard(fmu_dir: Path, plant_13
     t, fb, guard = r2["time"], r2["controller.w2_fallback"], r2["controller.w2_guard"]
     before = (t > 2.0) & (t <= t_move)  # (row k holds the outputs of the step from row k - 1)
     assert np.all(fb[before] == GuardTrip.LEVEL) and np.all(guard[before] == 0.0)
-    ref, c_ref, u_ref = _replayed(m2, r2)
-    _assert_ticks_as(r2, c_ref, u_ref)
+    replay = replayed(m2, r2)
+    ref = replay.ref
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
     after = t > t_move + 1e-9
     if rpm == 380.0:  # 5 %, below guard_rearm: mode 1 holds
         assert np.all(fb[after] == GuardTrip.LEVEL) and np.all(guard[after] == 0.0)
@@ -366,7 +349,8 @@ def test_the_fmu_ticks_as_the_python_reference_on_a_noisy_rig_run(tmp_path: Path
     r = _timeseries(tmp_path)
     m2 = design_mode2(Design.from_json(IDENTIFIED / "hidden_plant_7_design.json"),
                       loop_plant=loop_plant(load_parameter_set(str(IDENTIFIED / "hidden_plant_7_fit.toml"))))
-    ref, c_ref, u_ref = _replayed(m2, r, speed="plant.shaft_speed", feedback_age="plant.feedback_age")
+    replay = replayed(m2, r, speed="plant.shaft_speed", feedback_age="plant.feedback_age")
+    ref, c_ref, u_ref = replay.ref, replay.c, replay.u_v
     assert np.ptp(r["plant.shaft_speed"]) > 0.0 and np.ptp(r["plant.p_c"][-1000:]) > 10e3  # noisy, and busy
     assert ref.ident[0].have >= 3 and abs(c_ref[-1] - 1.0) > 0.01  # the identification moved c
     assert np.max(np.abs(r["controller.u_v"][1:] - u_ref[:-1])) < 1e-8  # (measured 5e-10: the CSV's rounding)
@@ -387,6 +371,6 @@ def test_the_afc_on_the_integrated_w2_frequency_cancels_on_plant_13(fmu_dir: Pat
     assert bench.residual(r2) < 0.2 * bench.residual(r1)
     assert np.all(r2["controller.w2_fallback"] == GuardTrip.NONE)
     assert abs(bench.mean_pressure(r2) - bench.P_REF * MPA) < 0.005 * bench.P_REF * MPA
-    _, c_ref, u_ref = _replayed(m2.with_adaptation(w2_afc=2), r2)
-    _assert_ticks_as(r2, c_ref, u_ref)  # c stays 0: U_1 does the cancelling
-    assert np.all(c_ref == 0.0) and abs(r2["controller.w2_afc_re"][-1] + 1j * r2["controller.w2_afc_im"][-1]) > 0.1
+    replay = replayed(m2.with_adaptation(w2_afc=2), r2)
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)  # c stays 0: U_1 does the cancelling
+    assert np.all(replay.c == 0.0) and abs(r2["controller.w2_afc_re"][-1] + 1j * r2["controller.w2_afc_im"][-1]) > 0.1

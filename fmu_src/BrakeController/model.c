@@ -357,8 +357,9 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     }
 }
 
-/* G_1 (MPa/V), the loop's response of p_c to U_1 (sched_afc_G), at least HARM_G_MIN in magnitude. */
-static cplx afc_response(double re, double im) {
+/* A loop response (MPa/V) a Newton step divides by, raised to at least HARM_G_MIN in magnitude: a
+ * harmonic's G_h (sched_harm_G) or the AFC's G_1, the response of p_c to U_1 (sched_afc_G). */
+static cplx bounded_response(double re, double im) {
     cplx G;
     double g2 = re * re + im * im;
     G.re = re;
@@ -439,7 +440,7 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
         kap.re = s->id_kap[0][0];
         kap.im = s->id_kap[0][1];
     } else {
-        kap = afc_response(g_re, g_im);
+        kap = bounded_response(g_re, g_im);
         kap.re = kap.re / qa;
         kap.im = kap.im / qa;
     }
@@ -817,17 +818,11 @@ static void tick_mode2(ModelInstance *m) {
                 }
                 for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
                     cplx G, eps, st;
-                    double ue, u_max = R(m, adapt_harm_u_max), e2, g2;
+                    double ue, u_max = R(m, adapt_harm_u_max), e2;
                     if (windows && (s->id_e0known[k] != 1 || s->id_fails[k] != 0))
                         continue; /* measuring E0_h at U_h = 0, or off: it made E_h worse */
-                    G.re = SCHED(sched_harm_G, 4, 2 * (k - 1));
-                    G.im = SCHED(sched_harm_G, 4, 2 * (k - 1) + 1);
-                    g2 = G.re * G.re + G.im * G.im;
-                    if (g2 < HARM_G_MIN * HARM_G_MIN) { /* a small response: the step bounded */
-                        double fg = HARM_G_MIN / sqrt(g2 > 0.0 ? g2 : HARM_G_MIN * HARM_G_MIN);
-                        G.re = G.re * fg;
-                        G.im = G.im * fg;
-                    }
+                    /* a small response: the step bounded */
+                    G = bounded_response(SCHED(sched_harm_G, 4, 2 * (k - 1)), SCHED(sched_harm_G, 4, 2 * (k - 1) + 1));
                     eps.re = ((2.0 * e) * zh[k].re) / qa;
                     eps.im = (-(2.0 * e) * zh[k].im) / qa;
                     e2 = eps.re * eps.re + eps.im * eps.im;
@@ -910,7 +905,7 @@ static void tick_mode2(ModelInstance *m) {
                                 } else
                                     s->id_plast = mag;
                             } else if (afc) { /* x = U_1 (V), kappa = dE/dU_1 = G_1 / |q| */
-                                cplx G1 = afc_response(SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1));
+                                cplx G1 = bounded_response(SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1));
                                 prior.re = G1.re / qa;
                                 prior.im = G1.im / qa;
                                 x[0] = s->harm_u[0][0];
