@@ -201,9 +201,13 @@ def test_kill_9_of_the_master_the_rig_goes_safe_by_itself_and_latches(fmus, tmp_
             observer.send(codec.encode(ValveCommand(7.0, True, k % 256)))
             k += 1
             status = rig_status(observer, 0.005)
-            if status is not None and status["RigState"] == 2:
+            # a RigStatus reports a trip since the one before it once, also when a re-enable came between: the
+            # killed master's heartbeat can time out just before our frames land, so the first RUNNING status may
+            # carry its FaultTimeout; the rig runs clean once a RUNNING status carries no fault bit
+            if status is not None and status["RigState"] == 2 and status["FaultWatchdog"] == 0 \
+                    and status["FaultTimeout"] == 0:
                 running = status
-        assert running is not None and running["FaultWatchdog"] == 0 and running["FaultTimeout"] == 0
+        assert running is not None, "the rig never ran clean again after the explicit re-enable"
         assert message.frame_id == 0x100
         # left again, the rig goes SAFE again; the next master's link start (fresh heartbeats and set points,
         # then Enable-0 commands) re-enables it, and that master runs
