@@ -5,16 +5,23 @@ watch on a per-tick AFC whose level stays above mode 1's (7)."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from smartbrake.controller.cancellation import GuardTrip, LoopPlant, Mode2Design, loop_afc_response, loop_residual
-from smartbrake.controller.design import RPM_TO_RAD_S
+from smartbrake.cli import main as cli_main
+from smartbrake.controller.cancellation import (GuardTrip, LoopPlant, Mode2Design, design_mode2, loop_afc_response,
+                                                loop_residual)
+from smartbrake.controller.design import RPM_TO_RAD_S, Design
+from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import Mode2Reference
-from smartbrake.fmu_src.controller_defaults import default_mode2_design
+from smartbrake.fmu_src.controller_defaults import default_mode2_design, design_parameters, named_mode2_design
+from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
+from smartbrake.scenarios import metrics
 from smartbrake.hil.hidden_plant import hidden_plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -134,3 +141,36 @@ def test_a_per_tick_afc_that_brings_its_level_down_is_not_cut(fmu_dir: Path) -> 
     assert np.all(r["controller.w2_fallback"] == GuardTrip.NONE)
     assert np.all(r["controller.w2_level_mode1"] == 0.0)  # mode 1's level never measured
     assert bench.residual(r) < 0.2 * bench.residual(r1)
+
+
+def test_on_a_voltage_limited_plant_the_afcs_level_holds_once_reached(fmu_dir: Path, tmp_path: Path) -> None:
+    # hidden plant 19 (its true parameters, no noise) with the design `design --plant` makes for it, at
+    # 400 rpm: cancelling needs more than the valve's 10 V (its LP bound over mode 1 is 0.43), so the AFC
+    # (w2_afc = 2, the windows watching) rides the valve's rail, out of its headroom, and its windows'
+    # |E| stops falling: at about 2.2 s they take over from the per-tick steps and hold U_1. Before, the
+    # headroom's pull-back went on shrinking the held U_1 (0.64 -> 0.62 V over 3-6 s on the fit's design), and
+    # the windows' fall-back was mode 1 (U_1 = 0), to which a limited window sent it: on the noisy rig
+    # emulator the fit's design went 0.325 -> 0.538 x mode 1 over 3 -> 6 s. Now U_1 holds where the per-tick
+    # steps left it, and so does the residual
+    plant = hidden_plant(19)
+    (tmp_path / "plant.toml").write_text(parameter_set_text(plant))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["design", "--plant", str(tmp_path / "plant.toml"), "-o", str(tmp_path / "design.json"),
+                         "--no-predict"]) == 0
+    d = Design.from_json(tmp_path / "design.json")
+    settings = {**design_parameters(d), **named_mode2_design(str(tmp_path / "plant.toml"), base=d), "w2_afc": 2}
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=design_parameters(d))
+    r = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=6.0, controller=settings, record=RECORD)
+    t, u1 = r["time"], _u1(r)
+
+    def ratio(start: float) -> float:  # mode 2's residual over [start, start + 1 s] / mode 1's over its last second
+        m = metrics.window_mask(t, start, start + 1.0)
+        return metrics.peak_to_peak(t[m], r["plant.p_c"][m]) / bench.residual(r1)
+
+    assert np.mean(r["controller.u_v"][t >= 2.0] >= 9.999) > 0.1  # on the rail (measured 0.26)
+    held = t >= 3.0
+    assert np.all(u1[held] == u1[held][0]) and abs(u1[-1]) > 0.5  # held, not pulled back (measured 0.71 V)
+    assert ratio(5.0) < 1.05 * ratio(2.0) and ratio(5.0) < 0.35  # (measured 0.288, 0.292)
+    assert np.all(r["controller.w2_fallback"] == GuardTrip.NONE)
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(tmp_path / "plant.toml"))))
+    _assert_ticks_as_the_reference(m2.with_adaptation(w2_afc=2), r)

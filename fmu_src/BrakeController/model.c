@@ -723,9 +723,12 @@ static void tick_mode2(ModelInstance *m) {
     afc_V.re = afc_V.im = 0.0;
     if (afc) { /* the headroom on the total command: out of it, |U_1| shrinks by the excess */
         double va;
+        int windows_on = R(m, adapt_id_dwell) > 0.0 && gain > 0.0;
         afc_ex = afc_headroom(m, omega, za, u_v_raw, &afc_V);
         va = sqrt(s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1]);
-        if (afc_ex > 0.0 && va > 0.0 && sg > 0.0) { /* |U_1| shrinks by the excess at a rate: mode 1 without headroom */
+        if (afc_ex > 0.0 && va > 0.0 && sg > 0.0 && (!windows_on || s->id_pt)) {
+            /* |U_1| shrinks by the excess at a rate while it steps per tick: mode 1 without headroom (the
+             * windows hold it at a point, and a limited window goes back to the best) */
             double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
             double pull = ((rate / AFC_PULL_DIV) * R(m, Ts)) * (afc_ex < va ? afc_ex : va) / va;
             s->harm_u[0][0] = s->harm_u[0][0] * (1.0 - pull);
@@ -902,6 +905,10 @@ static void tick_mode2(ModelInstance *m) {
                                 double mag = sqrt(cabs2(Ew));
                                 if ((lim && !afc) || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
                                     id_to_windows(s);
+                                    if (afc) { /* the windows' fall-back: where the per-tick AFC got to, not mode 1 */
+                                        s->id_bx[0][0] = s->harm_u[0][0];
+                                        s->id_bx[0][1] = s->harm_u[0][1];
+                                    }
                                 } else
                                     s->id_plast = mag;
                             } else if (afc) { /* x = U_1 (V), kappa = dE/dU_1 = G_1 / |q| */
