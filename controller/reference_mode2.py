@@ -88,13 +88,13 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
 (k) ``w2_afc = 1``, the fundamental by an adaptive feed-forward (cancellation docstring, 8):
     ``c = 0`` from the start and at the guard's fade-out; ``u_1 = sg Re(U_1 z)`` added to ``u_ff``
     and ``u_La`` after the shrink of (f) (outside it); then the headroom on the total command
-    (:meth:`Mode2Reference._afc_headroom`), and out of it (``ex > 0``, with ``sg > 0``, and stepping per
-    tick: without windows or with ``id_pt``) ``U_1`` times
+    (:meth:`Mode2Reference._afc_headroom`), and out of it (``ex > 0``, with ``sg > 0``) ``U_1`` times
     ``1 - (rate / AFC_PULL_DIV) Ts min(ex, |U_1|) / |U_1|``, ``rate = omega / AFC_LP_DIV``
     (``track_sigma`` at 0); such a tick counts as limited in a window. In (g) the per-tick step is
     :meth:`Mode2Reference._afc_step` in place of ``c``'s, from the start (``id_pt`` set at every
-    restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling, with
-    their fall-back (best point) the ``U_1`` of then, not 0, and
+    restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling (a
+    window's end with ``id_pt`` and no best point makes its ``|E|`` the best; one below the best makes
+    it the best and the ``U_1`` of then the best point: the windows' fall-back after the hand-over), and
     without it takes a point of ``x = U_1`` with the prior ``G_1 / |q|`` (``sched_afc_G``), centre 0,
     radius the valve's range; on a move of the operating point ``U_1`` is first multiplied by
     ``M(omega) / M(omega_old)`` (:meth:`Mode2Reference._afc_model`); ``c`` has no bound trip.
@@ -535,8 +535,7 @@ class Mode2Reference:
         if self._afc:  # the headroom on the total command: out of it, |U_1| shrinks by the excess
             self._afc_ex = ex = self._afc_headroom(omega, za, u_v_raw)
             va = math.sqrt(U1[0] * U1[0] + U1[1] * U1[1])
-            if ex > 0.0 and va > 0.0 and sg > 0.0 and (not self._windows or self.id_pt):
-                # while U_1 steps per tick (the windows hold it at a point; a limited one goes back to the best)
+            if ex > 0.0 and va > 0.0 and sg > 0.0:
                 rate = omega / AFC_LP_DIV if omega > 0.0 else self._sigma
                 pull = ((rate / AFC_PULL_DIV) * self._Ts) * (ex if ex < va else va) / va
                 U1[0] = U1[0] * (1.0 - pull)
@@ -895,10 +894,16 @@ class Mode2Reference:
                 mag = math.sqrt(Ew[0] * Ew[0] + Ew[1] * Ew[1])
                 if ((lim and not self._afc) or (not self._afc and mag > self._g_e_max) or
                         (mag > self._e_ok and mag >= self.id_plast)):
+                    low = self.ident[0].bx
                     self._to_windows()
-                    if self._afc:  # the windows' fall-back: where the per-tick AFC got to, not mode 1
-                        self.ident[0].bx = (self.harm_u[0][0], self.harm_u[0][1])
+                    if self._afc:  # the windows' fall-back: U_1 at the per-tick AFC's lowest window, not mode 1
+                        self.ident[0].bx = low
                 else:
+                    if self._afc and self.ident[0].best == math.inf:
+                        self.ident[0].best = mag  # the AFC's first window: the fall-back stays (mode 1, or the best point)
+                    elif self._afc and mag < self.ident[0].best:  # a lower one: the fall-back is its U_1
+                        self.ident[0].best = mag
+                        self.ident[0].bx = (self.harm_u[0][0], self.harm_u[0][1])
                     self.id_plast = mag
             elif self._afc:  # x = U_1 (V), kappa = dE/dU_1 = G_1 / |q|
                 G1 = _response((g["afc_G"][0], g["afc_G"][1]))

@@ -146,12 +146,12 @@ def test_a_per_tick_afc_that_brings_its_level_down_is_not_cut(fmu_dir: Path) -> 
 def test_on_a_voltage_limited_plant_the_afcs_level_holds_once_reached(fmu_dir: Path, tmp_path: Path) -> None:
     # hidden plant 19 (its true parameters, no noise) with the design `design --plant` makes for it, at
     # 400 rpm: cancelling needs more than the valve's 10 V (its LP bound over mode 1 is 0.43), so the AFC
-    # (w2_afc = 2, the windows watching) rides the valve's rail, out of its headroom, and its windows'
-    # |E| stops falling: at about 2.2 s they take over from the per-tick steps and hold U_1. Before, the
-    # headroom's pull-back went on shrinking the held U_1 (0.64 -> 0.62 V over 3-6 s on the fit's design), and
-    # the windows' fall-back was mode 1 (U_1 = 0), to which a limited window sent it: on the noisy rig
-    # emulator the fit's design went 0.325 -> 0.538 x mode 1 over 3 -> 6 s. Now U_1 holds where the per-tick
-    # steps left it, and so does the residual
+    # (w2_afc = 2, the windows watching) rides the valve's rail, out of its headroom, and its per-tick
+    # windows' |E| stops falling: the windows take over. Their fall-back (best point) was mode 1, U_1 = 0,
+    # where a window the valve limited sent them: U_1 fell to 0 after 2.5 s and the residual went 0.302 ->
+    # 0.885 -> 0.530 x mode 1 over the seconds 2-3, 3-4 and 5-6 (on the noisy rig emulator the fit's design
+    # went 0.325 -> 0.538 over 3 -> 6 s). Now the fall-back is U_1 at the per-tick steps' lowest window
+    # (below their first): U_1 stays near it, and the residual holds
     plant = hidden_plant(19)
     (tmp_path / "plant.toml").write_text(parameter_set_text(plant))
     with contextlib.redirect_stdout(io.StringIO()):
@@ -168,9 +168,8 @@ def test_on_a_voltage_limited_plant_the_afcs_level_holds_once_reached(fmu_dir: P
         return metrics.peak_to_peak(t[m], r["plant.p_c"][m]) / bench.residual(r1)
 
     assert np.mean(r["controller.u_v"][t >= 2.0] >= 9.999) > 0.1  # on the rail (measured 0.26)
-    held = t >= 3.0
-    assert np.all(u1[held] == u1[held][0]) and abs(u1[-1]) > 0.5  # held, not pulled back (measured 0.71 V)
-    assert ratio(5.0) < 1.05 * ratio(2.0) and ratio(5.0) < 0.35  # (measured 0.288, 0.292)
+    assert np.abs(u1[t >= 2.5]).min() > 0.5  # no fall to mode 1 (measured 0.635 V; before, 0)
+    assert ratio(5.0) < 1.05 * ratio(2.0) and ratio(5.0) < 0.35  # (measured 0.284 against 0.302)
     assert np.all(r["controller.w2_fallback"] == GuardTrip.NONE)
     m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(tmp_path / "plant.toml"))))
     _assert_ticks_as_the_reference(m2.with_adaptation(w2_afc=2), r)

@@ -723,12 +723,9 @@ static void tick_mode2(ModelInstance *m) {
     afc_V.re = afc_V.im = 0.0;
     if (afc) { /* the headroom on the total command: out of it, |U_1| shrinks by the excess */
         double va;
-        int windows_on = R(m, adapt_id_dwell) > 0.0 && gain > 0.0;
         afc_ex = afc_headroom(m, omega, za, u_v_raw, &afc_V);
         va = sqrt(s->harm_u[0][0] * s->harm_u[0][0] + s->harm_u[0][1] * s->harm_u[0][1]);
-        if (afc_ex > 0.0 && va > 0.0 && sg > 0.0 && (!windows_on || s->id_pt)) {
-            /* |U_1| shrinks by the excess at a rate while it steps per tick: mode 1 without headroom (the
-             * windows hold it at a point, and a limited window goes back to the best) */
+        if (afc_ex > 0.0 && va > 0.0 && sg > 0.0) { /* |U_1| shrinks by the excess at a rate: mode 1 without headroom */
             double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
             double pull = ((rate / AFC_PULL_DIV) * R(m, Ts)) * (afc_ex < va ? afc_ex : va) / va;
             s->harm_u[0][0] = s->harm_u[0][0] * (1.0 - pull);
@@ -904,13 +901,24 @@ static void tick_mode2(ModelInstance *m) {
                             if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
                                 double mag = sqrt(cabs2(Ew));
                                 if ((lim && !afc) || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
+                                    double low[2];
+                                    low[0] = s->id_bx[0][0];
+                                    low[1] = s->id_bx[0][1];
                                     id_to_windows(s);
-                                    if (afc) { /* the windows' fall-back: where the per-tick AFC got to, not mode 1 */
+                                    if (afc) { /* the windows' fall-back: U_1 at the per-tick AFC's lowest window, not mode 1 */
+                                        s->id_bx[0][0] = low[0];
+                                        s->id_bx[0][1] = low[1];
+                                    }
+                                } else {
+                                    if (afc && s->id_best[0] == HUGE_VAL) {
+                                        s->id_best[0] = mag; /* the AFC's first window: the fall-back stays (mode 1, or the best point) */
+                                    } else if (afc && mag < s->id_best[0]) { /* a lower one: the fall-back is its U_1 */
+                                        s->id_best[0] = mag;
                                         s->id_bx[0][0] = s->harm_u[0][0];
                                         s->id_bx[0][1] = s->harm_u[0][1];
                                     }
-                                } else
                                     s->id_plast = mag;
+                                }
                             } else if (afc) { /* x = U_1 (V), kappa = dE/dU_1 = G_1 / |q| */
                                 cplx G1 = bounded_response(SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1));
                                 prior.re = G1.re / qa;
