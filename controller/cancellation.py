@@ -204,6 +204,14 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    5-6 s): mode 1 itself beats there (0.15-s windows 190-850 kPa peak to peak), mode 2's windows
    swing 42-216 kPa RMS at the identification's final ``c``, never three rises in a row, so mode 1's
    level is never measured; a comparison with one window of a beating mode 1 would trip at random.
+   The beat is mode 1's own: the paper's mode-1 loop on plant 13 is a limit cycle, with no w2 at all
+   827 kPa peak to peak at 34.5 rad/s (not w2's 41.9), u_v rail to rail (7-10 V; no noise, last 1 s
+   of 4 s, ``tests/test_mode2_identification.py``); so are hidden plants 4, 9, 16, 17 and 18 with
+   the paper's design (562-863 kPa with no w2). A canceller at the w2 frequency does not reach it,
+   so table 2's ratio there is about 1 whatever mode 2 does: the guard tripped at once
+   (``adapt_c_max`` 0.05) gives 1.030 on the emulator, ``c`` held at the identification's best point
+   1.132, and over noise seeds 1-3 the same mode 2 gives 0.977, 1.169 and 1.050 against mode 1's
+   722-729 kPa.
    Nor does a residual that settles above mode 1's without growing trip it, whatever the floor:
    plant 13 with its own design and w2 0.03 MPa (no noise, ``benchmarks/w2_cancellation.simulate``,
    last 1 s of 3 s) settles at 1.109 x mode 1, its windows flat at 9-11 kPa RMS from 1.1 s on

@@ -287,6 +287,27 @@ def test_the_per_tick_path_falls_back_to_mode_1_too(fmu_dir: Path, plant_13) -> 
     assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
 
 
+def test_mode_1_with_the_paper_design_on_plant_13_is_a_limit_cycle(fmu_dir: Path) -> None:
+    # why table 2 of benchmarks/rig_to_design.py (the paper's shipped design on each hidden plant)
+    # leaves plant 13 near 1 x mode 1 whatever mode 2 does (cancellation docstring, 7): mode 1's
+    # loop oscillates by itself there. With no w2 at all (independent of any canceller) its p_c
+    # swings rail to rail at about 33.5 rad/s, not at the w2 frequency (41.9 rad/s at 400 rpm);
+    # measured 811 kPa peak to peak, u_v 7-10 V, no noise. On the paper's plant it is still.
+    quiet = {**hidden_plant(13), "w2_amplitude": 0.0}
+    r = bench.simulate(fmu_dir, 1, quiet, rpm=400.0, duration=4.0)
+    t = r["time"]
+    last = t >= t[-1] - bench.WINDOW
+    assert bench.residual(r) > 0.5e6
+    u_v = r["controller.u_v"][last]
+    assert u_v.min() == pytest.approx(bench.U_ZERO) and u_v.max() == pytest.approx(bench.U_V_MAX)
+    e = (r["plant.p_c"] - r["input.p_ref"])[t >= 2.0]
+    spectrum = np.abs(np.fft.rfft((e - e.mean()) * np.hanning(len(e))))
+    top = np.fft.rfftfreq(len(e), t[1] - t[0])[np.argmax(spectrum)] * 2.0 * np.pi
+    assert 30.0 < top < 37.0  # rad/s: the loop's own, not 400 rpm's w2
+    still = bench.simulate(fmu_dir, 1, {"w2_amplitude": 0.0}, rpm=400.0, duration=4.0)
+    assert bench.residual(still) < 1e3  # Pa
+
+
 @pytest.mark.parametrize("move", ["speed 400 -> 200 rpm", "reference 0.7 -> 0.5 MPa", "speed 400 -> 380 rpm"])
 def test_a_move_by_guard_rearm_re_arms_the_tripped_guard(fmu_dir: Path, plant_13, move: str) -> None:
     # plant 13 at 400 rpm trips the guard (above); at 2.5 s the operating point moves: by more than
