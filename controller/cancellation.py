@@ -208,10 +208,22 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    827 kPa peak to peak at 34.5 rad/s (not w2's 41.9), u_v rail to rail (7-10 V; no noise, last 1 s
    of 4 s, ``tests/test_mode2_identification.py``); so are hidden plants 4, 9, 16, 17 and 18 with
    the paper's design (562-863 kPa with no w2). A canceller at the w2 frequency does not reach it,
-   so table 2's ratio there is about 1 whatever mode 2 does: the guard tripped at once
-   (``adapt_c_max`` 0.05) gives 1.030 on the emulator, ``c`` held at the identification's best point
-   1.132, and over noise seeds 1-3 the same mode 2 gives 0.977, 1.169 and 1.050 against mode 1's
-   722-729 kPa.
+   and the identification's windows of a loop that rails both ways do not judge ``c`` (its secant
+   there: -12.2-9.5j against the linear loop's -0.98-0.19j). Hence *the rails* (:data:`LEVEL_RAILS`):
+   a level window with the model-based cancellation on in which the valve command (before the
+   clamp) reached both ``u_v_min`` and ``u_v_max`` counts, and the third at an operating point trips
+   the guard at once (:attr:`GuardTrip.RAILS`; the AFC's command is not counted: :data:`AFC_OVER`
+   lets it clip by design, and counting it cut the goal table's paper design on the rig-fit plant at
+   400 rpm with ``w2_afc = 2`` from 0.778 to 0.999). Measured on table 2 (``rig_to_design.py
+   --mode2-only``, the last 1 s of 6 s): plant 13 1.132 -> 1.015 x mode 1 (the trip at 2.038 s);
+   it trips on plants 3, 4, 9, 16, 17, 18 and 20 too (0.966 -> 1.012, 1.011 -> 0.879, 0.937 -> 1.000,
+   1.006 -> 1.001, 1.009 -> 0.972, 0.898 -> 0.871, 0.931 -> 0.985), and plant 10, whose first
+   windows rail twice while its cancellation comes in, is not cut (0.397). The goal table
+   (``w2_cancellation.py --adaptive``, with and without ``--set controller.w2_afc=2``) prints the
+   same, row for row: there no mode-2 command reaches both limits. These ratios are of two limit
+   cycles, not a canceller's: with the guard fallen back (LEVEL) at 1.5-2.0 s, plant 13 with noise
+   seeds 1-3 ends at 0.977, 1.169 and 1.050 x mode 1 (722-729 kPa), and tripped at once
+   (``adapt_c_max`` 0.05) at 1.030.
    Nor does a residual that settles above mode 1's without growing trip it, whatever the floor:
    plant 13 with its own design and w2 0.03 MPa (no noise, ``benchmarks/w2_cancellation.simulate``,
    last 1 s of 3 s) settles at 1.109 x mode 1, its windows flat at 9-11 kPa RMS from 1.1 s on
@@ -488,6 +500,10 @@ LEVEL_SETTLE = 3.0
 #: above LEVEL_FLOOR, measure mode 1's level too, and that last one above it trips the guard (a level that jumps
 #: and stays never grows on and on).
 LEVEL_AFC_FLAT = 5
+#: A window with the cancellation on in which the valve command reaches both u_v_min and u_v_max counts;
+#: the LEVEL_RAILS-th at an operating point trips the guard (:attr:`GuardTrip.RAILS`: the loop swings rail to
+#: rail, window after window; no headroom is left to cancel in).
+LEVEL_RAILS = 3
 
 
 class LevelState(enum.IntEnum):
@@ -505,6 +521,7 @@ class GuardTrip(enum.IntEnum):
     BOUND = 1  #: the correction c at its bound adapt_c_max
     SATURATED = 2  #: the valve saturated with the residual above guard_e_max (per-tick steps)
     LEVEL = 3  #: the residual above mode 1's level, measured at the same operating point
+    RAILS = 4  #: the valve command swung from u_v_min to u_v_max, window after window
 
 
 #: While the w2 frequency or the reference is further than guard_rearm (relative) from its

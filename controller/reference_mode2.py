@@ -114,7 +114,7 @@ import numpy as np
 from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED,
                            HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
-                           LEVEL_AFC_FLAT, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
+                           LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
 from .filter import SosFilter
 
@@ -340,6 +340,8 @@ class Mode2Reference:
         #: since the AFC's level did not fall (not since it grew)
         self.lv_count = 0
         self.lv_flat = False
+        self.lv_rail = 0  # the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max
+        self.lv_rails = 0  # windows at this operating point in which it reached both
         self.lv_op = [0.0, 0.0]
         self.w1_filtered = 0.0
         self.u_ff = 0.0
@@ -529,6 +531,7 @@ class Mode2Reference:
         railed = u_v != u_v_raw
         saturated = limited or railed
         self._limited = limited
+        self._u_v_raw = u_v_raw
         self._afc_ex = 0.0
         if self._afc:  # the headroom on the total command: out of it, |U_1| shrinks by the excess
             self._afc_ex = ex = self._afc_headroom(omega, za, u_v_raw)
@@ -621,11 +624,12 @@ class Mode2Reference:
                         U[0], U[1] = U[0] * f2, U[1] * f2
             if self._windows:  # the identification: windows at a constant x (c, U_h)
                 self._window(g, e, omega, r, sg, f, q_re, q_im, qa, zh)
-            if self._g_out > 0.0 and self._level_monitor(e, omega, r, sg) and not self.tripped:
+            why = self._level_monitor(e, omega, r, sg) if self._g_out > 0.0 else GuardTrip.NONE
+            if why and not self.tripped:
                 self.tripped = True  # worse than mode 1: the cancellation off at once, until the operating point moves
                 self.trip_omega = omega
                 self.trip_ref = r
-                self.trip_why = GuardTrip.LEVEL
+                self.trip_why = why
                 self.guard = 0.0
                 self.lv_state = LevelState.ARMED
         else:
@@ -665,9 +669,9 @@ class Mode2Reference:
                 self.guard = gd if gd < 1.0 else 1.0
             self.trouble = trouble
 
-    def _level_monitor(self, e: float, omega: float, r: float, sg: float) -> bool:
+    def _level_monitor(self, e: float, omega: float, r: float, sg: float) -> GuardTrip:
         """The guard's level monitor on a fresh tick with a residual ``e`` (MPa; model.c ``level_monitor``,
-        cancellation docstring, 7): True when the guard trips."""
+        cancellation docstring, 7): why the guard trips (``LEVEL`` or ``RAILS``), ``NONE`` while it does not."""
         rearm = self._g_rearm
         if abs(omega - self.lv_op[0]) > rearm * self.lv_op[0] or abs(r - self.lv_op[1]) > rearm * abs(self.lv_op[1]):
             self.lv_state = LevelState.WATCH  # a new operating point
@@ -675,15 +679,16 @@ class Mode2Reference:
             self.lv_n = 0
             self.lv_worse = 0
             self.lv_count = 0
+            self.lv_rails = 0
             self.lv_best = math.inf
         if self.hold_t < self._hold or (self.lv_state != LevelState.MEASURE and sg != 1.0):
             self.lv_n = 0  # settling, or the cancellation is not fully on: no window
-            return False
+            return GuardTrip.NONE
         settle_n = self._settle_n if self.lv_state != LevelState.MEASURE else (
             math.floor(LEVEL_SETTLE / self._sigma / self._Ts + 0.5) if self._sigma > 0.0 else 0)
         self.lv_n = self.lv_n + 1
         if self.lv_n <= settle_n:
-            return False  # settling
+            return GuardTrip.NONE  # settling
         S = self.lv_sum
         if self.lv_n == settle_n + 1:  # a window's first measuring tick
             periods = float(math.ceil(LEVEL_DWELL * omega / TWO_PI))
@@ -692,12 +697,17 @@ class Mode2Reference:
             n_len = max(math.floor(periods * TWO_PI / (omega * self._Ts) + 0.5), 1)
             self.lv_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
             S = self.lv_sum = [0.0, 0.0, 0.0]
+            self.lv_rail = 0
+        if self._u_v_raw <= self._u_v_min:
+            self.lv_rail = self.lv_rail | 1
+        if self._u_v_raw >= self._u_v_max:
+            self.lv_rail = self.lv_rail | 2
         j = float(self.lv_n - settle_n - 1)
         S[0] = S[0] + e
         S[1] = S[1] + j * e
         S[2] = S[2] + e * e
         if self.lv_n < settle_n + self.lv_len:
-            return False
+            return GuardTrip.NONE
         n = float(self.lv_len)
         mj = 0.5 * (n - 1.0)
         sjj = n * (n * n - 1.0) / 12.0
@@ -711,7 +721,12 @@ class Mode2Reference:
             self.lv_n = 0
             self.lv_worse = 0
             # a level that stopped falling trips above mode 1's, one that grew above half of it
-            return self.lv_last > ((LEVEL_MARGIN * LEVEL_MARGIN) if self.lv_flat else (LEVEL_FRAC * LEVEL_FRAC)) * level
+            worse = self.lv_last > ((LEVEL_MARGIN * LEVEL_MARGIN) if self.lv_flat else (LEVEL_FRAC * LEVEL_FRAC)) * level
+            return GuardTrip.LEVEL if worse else GuardTrip.NONE
+        if self.lv_rail == 3 and not self._afc:  # the command reached both limits in this window (the AFC's may clip)
+            self.lv_rails = self.lv_rails + 1
+            if self.lv_rails >= LEVEL_RAILS:
+                return GuardTrip.RAILS
         rise = self.lv_best < math.inf and level > (LEVEL_STEP * LEVEL_STEP) * self.lv_last  # above the last here
         flat = level * (LEVEL_STEP * LEVEL_STEP) >= self.lv_best  # not LEVEL_STEP below the lowest level at this point
         if level < self.lv_best:
@@ -719,7 +734,7 @@ class Mode2Reference:
         self.lv_last = level
         if self.lv_state == LevelState.ARMED:
             self.lv_worse = self.lv_worse + 1 if level > (LEVEL_MARGIN * LEVEL_MARGIN) * self.lv_ref else 0
-            return self.lv_worse >= LEVEL_WORSE
+            return GuardTrip.LEVEL if self.lv_worse >= LEVEL_WORSE else GuardTrip.NONE
         self.lv_worse = self.lv_worse + 1 if rise else 0
         if (self.lv_worse >= LEVEL_RISES and level > (LEVEL_GROW * LEVEL_GROW) * self.lv_best
                 and level > LEVEL_FLOOR * LEVEL_FLOOR):  # the residual grows on and on: measure mode 1's level
@@ -733,7 +748,7 @@ class Mode2Reference:
                 self.lv_state = LevelState.MEASURE
                 self.lv_n = 0
                 self.lv_flat = True
-        return False
+        return GuardTrip.NONE
 
     @property
     def fallback(self) -> GuardTrip:

@@ -200,7 +200,7 @@ def plot_outcome(outcome: Outcome, folder: Path, figures: Sequence[str] = PLOTS)
         if "controller.w2_fallback" in names:  # a mode-2 run: where its guard held mode 1, and why
             for i, (a, b, why) in enumerate(fallback_spans(t, data["controller.w2_fallback"])):
                 top.axvspan(a, b, color="tab:red", alpha=0.12, lw=0,
-                            label="mode 2 held mode 1 (w2_fallback: 1 bound, 2 saturated, 3 level)" if not i else None)
+                            label="mode 2 held mode 1 (w2_fallback: 1 bound, 2 saturated, 3 level, 4 rails)" if not i else None)
                 top.text(a, 1.0, f" {why}", transform=top.get_xaxis_transform(), va="top", fontsize=7, color="tab:red")
         top.set(ylabel="pressure [MPa]")
         top.set_title(f"{title}: disturbance", fontsize=9)

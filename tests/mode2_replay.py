@@ -4,7 +4,9 @@ reference's tick k - 1)."""
 
 from __future__ import annotations
 
+import csv
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -43,3 +45,12 @@ def assert_ticks_as(r, column: str, reference: np.ndarray, u_v: np.ndarray) -> N
     fmu = r[f"controller.{column}_re"] + 1j * r[f"controller.{column}_im"]
     assert np.max(np.abs(fmu[1:] - reference[:-1])) < 1e-9
     assert np.max(np.abs(r["controller.u_v"][1:] - u_v[:-1])) < 1e-9
+
+
+def timeseries(folder: Path) -> dict[str, np.ndarray]:
+    """A run's ``timeseries.csv`` (in a folder below ``folder``) by column name (units dropped)."""
+    path = next(folder.glob("*/timeseries.csv"))
+    with path.open() as f:
+        header = next(csv.reader(f))
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    return {name.split(" [")[0]: data[:, i] for i, name in enumerate(header)}

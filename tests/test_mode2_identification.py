@@ -5,7 +5,6 @@ against the loop's response computed from the design's model (``loop_residual``)
 from __future__ import annotations
 
 import contextlib
-import csv
 import io
 import sys
 from pathlib import Path
@@ -26,7 +25,7 @@ from smartbrake.hil.hidden_plant import hidden_plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
-from mode2_replay import assert_ticks_as, replayed
+from mode2_replay import assert_ticks_as, replayed, timeseries
 
 MPA = 1e6
 IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
@@ -350,15 +349,6 @@ def test_a_move_by_guard_rearm_re_arms_the_tripped_guard(fmu_dir: Path, plant_13
         assert np.any(c[after] != 1.0)
 
 
-def _timeseries(folder: Path) -> dict[str, np.ndarray]:
-    """A run's ``timeseries.csv`` by column name (units dropped)."""
-    path = next(folder.glob("*/timeseries.csv"))
-    with path.open() as f:
-        header = next(csv.reader(f))
-    data = np.loadtxt(path, delimiter=",", skiprows=1)
-    return {name.split(" [")[0]: data[:, i] for i, name in enumerate(header)}
-
-
 def test_the_fmu_ticks_as_the_python_reference_on_a_noisy_rig_run(tmp_path: Path) -> None:
     # the shipped end-to-end mode-2 scenario (hidden plant 7 on the lock-step emulator, the rig's
     # sensor noise, the identified plant's design, mode 2's default identification and 2x
@@ -367,7 +357,7 @@ def test_the_fmu_ticks_as_the_python_reference_on_a_noisy_rig_run(tmp_path: Path
     # equals the reference's on every tick to the CSV's 10 digits (row k + 1 holds the command
     # of the reference's tick k)
     assert cli_main(["run", str(IDENTIFIED / "mode2_hidden_plant_7.toml"), "-o", str(tmp_path)]) == 0
-    r = _timeseries(tmp_path)
+    r = timeseries(tmp_path)
     m2 = design_mode2(Design.from_json(IDENTIFIED / "hidden_plant_7_design.json"),
                       loop_plant=loop_plant(load_parameter_set(str(IDENTIFIED / "hidden_plant_7_fit.toml"))))
     replay = replayed(m2, r, speed="plant.shaft_speed", feedback_age="plant.feedback_age")

@@ -222,9 +222,12 @@ static cplx cdiv(cplx a, cplx b) {
 #define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
 #define LEVEL_AFC_FLAT 5 /* the AFC per tick (w2_afc): this many windows in a row none LEVEL_STEP below the */
                          /* lowest level at the operating point, the last above LEVEL_FLOOR, measure mode 1's */
+#define LEVEL_RAILS 3    /* this many windows at the operating point in which the valve command reaches both */
+                         /* its limits (the loop swings rail to rail: no headroom to cancel in) trip the guard */
 #define GUARD_WHY_BOUND 1     /* the guard tripped: c at its bound */
 #define GUARD_WHY_SATURATED 2 /* ... the valve saturated with a residual above guard_e_max */
 #define GUARD_WHY_LEVEL 3     /* ... the residual above mode 1's */
+#define GUARD_WHY_RAILS 4     /* ... the valve command swung rail to rail, window after window */
 
 static double cabs2(cplx a) {
     return a.re * a.re + a.im * a.im;
@@ -488,8 +491,13 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
  * identification windows, which measure mode 1's residual themselves) a level that does not grow is
  * judged too: LEVEL_AFC_FLAT windows in a row at this operating point none below LEVEL_STEP^-2 times the
  * lowest before it (the first is), the last above LEVEL_FLOOR^2, say the AFC does not bring it down:
- * LV_MEASURE, and the last window above mode 1's level trips the guard, else LV_ARMED. A move of the operating point by guard_rearm starts afresh. Returns 1: trip. */
-static int level_monitor(ModelInstance *m, double e, double omega, double r_ref, double sg, double hold) {
+ * LV_MEASURE, and the last window above mode 1's level trips the guard, else LV_ARMED. A window with the
+ * cancellation on in which the valve command (u_v_raw) reached both u_v_min and u_v_max counts; the
+ * LEVEL_RAILS-th at this operating point trips the guard too (GUARD_WHY_RAILS: the loop swings rail to
+ * rail, a limit cycle of mode 1's loop or a cancellation that drives it there; no headroom is left to
+ * cancel in, and no window of it judges c). A move of the operating point by guard_rearm starts afresh.
+ * Returns GUARD_WHY_LEVEL or GUARD_WHY_RAILS: trip; 0: none. */
+static int level_monitor(ModelInstance *m, double e, double omega, double r_ref, double sg, double hold, double u_v_raw) {
     ModelState *s = &m->v.model;
     double rearm = R(m, guard_rearm), n, mj, sjj, sje, level;
     long settle_n;
@@ -501,6 +509,7 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         s->lv_n = 0;
         s->lv_worse = 0;
         s->lv_count = 0;
+        s->lv_rails = 0;
         s->lv_best = HUGE_VAL;
     }
     if (s->hold_t < hold || (s->lv_state != LV_MEASURE && sg != 1.0)) {
@@ -518,7 +527,10 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         if (len < 1.0) len = 1.0;
         s->lv_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
         s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
+        s->lv_rail = 0;
     }
+    if (u_v_raw <= R(m, u_v_min)) s->lv_rail = s->lv_rail | 1;
+    if (u_v_raw >= R(m, u_v_max)) s->lv_rail = s->lv_rail | 2;
     n = (double)(s->lv_n - settle_n - 1);
     s->lv_sum[0] = s->lv_sum[0] + e;
     s->lv_sum[1] = s->lv_sum[1] + n * e;
@@ -537,7 +549,11 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         s->lv_n = 0;
         s->lv_worse = 0;
         /* a level that stopped falling trips above mode 1's, one that grew above half of it */
-        return s->lv_last > (s->lv_flat ? LEVEL_MARGIN * LEVEL_MARGIN : LEVEL_FRAC * LEVEL_FRAC) * level;
+        return s->lv_last > (s->lv_flat ? LEVEL_MARGIN * LEVEL_MARGIN : LEVEL_FRAC * LEVEL_FRAC) * level ? GUARD_WHY_LEVEL : 0;
+    }
+    if (s->lv_rail == 3 && I(m, w2_afc) == 0) { /* the command reached both limits in this window (the AFC's may clip: AFC_OVER) */
+        s->lv_rails = s->lv_rails + 1;
+        if (s->lv_rails >= LEVEL_RAILS) return GUARD_WHY_RAILS;
     }
     rise = s->lv_best < HUGE_VAL && level > (LEVEL_STEP * LEVEL_STEP) * s->lv_last; /* above the last at this point */
     flat = level * (LEVEL_STEP * LEVEL_STEP) >= s->lv_best; /* not LEVEL_STEP below the lowest level at this point */
@@ -545,7 +561,7 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
     s->lv_last = level;
     if (s->lv_state == LV_ARMED) {
         s->lv_worse = level > (LEVEL_MARGIN * LEVEL_MARGIN) * s->lv_ref ? s->lv_worse + 1 : 0;
-        return s->lv_worse >= LEVEL_WORSE;
+        return s->lv_worse >= LEVEL_WORSE ? GUARD_WHY_LEVEL : 0;
     }
     s->lv_worse = rise ? s->lv_worse + 1 : 0;
     if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR) {
@@ -952,11 +968,12 @@ static void tick_mode2(ModelInstance *m) {
                     }
                 }
             }
-            if (R(m, guard_fade_out) > 0.0 && level_monitor(m, e, omega, r_ref, sg, hold) && !s->tripped) {
+            int why = R(m, guard_fade_out) > 0.0 ? level_monitor(m, e, omega, r_ref, sg, hold, u_v_raw) : 0;
+            if (why && !s->tripped) {
                 s->tripped = 1; /* worse than mode 1: the cancellation off at once, until the operating point moves */
                 s->trip_omega = omega;
                 s->trip_ref = r_ref;
-                s->trip_why = GUARD_WHY_LEVEL;
+                s->trip_why = why;
                 s->trip_event = 1;
                 s->guard = 0.0;
                 s->lv_state = LV_ARMED;
@@ -1112,6 +1129,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
     s->lv_ref = s->lv_last = 0.0;
     s->lv_worse = s->lv_count = s->lv_flat = 0;
+    s->lv_rail = s->lv_rails = 0;
     s->lv_op[0] = s->lv_op[1] = 0.0;
     init_identification(m);
     R(m, u_ff) = 0.0;
@@ -1176,7 +1194,8 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
             fmu_log_warning(m, "mode 2 fell back to mode 1 at %g rad/s, %g MPa: %s; mode 1 holds until the w2 frequency "
                                "or the reference moves by guard_rearm", s->trip_omega, s->trip_ref,
                             s->trip_why == GUARD_WHY_BOUND ? "the correction c reached its bound adapt_c_max"
-                                                           : "the valve saturated with the residual above guard_e_max");
+                            : s->trip_why == GUARD_WHY_RAILS ? "the valve command swung from u_v_min to u_v_max, window after window"
+                                                             : "the valve saturated with the residual above guard_e_max");
     }
     publish(m);
     return fmi2OK;

@@ -66,6 +66,8 @@ typedef struct {
     int lv_worse;          /* windows in a row above mode 1's level */
     int lv_count;          /* the AFC's windows in a row not LEVEL_STEP below the lowest (while watching) */
     int lv_flat;           /* mode 1's level measured since the AFC's level stopped falling (not grew) */
+    int lv_rail;           /* the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max */
+    int lv_rails;          /* windows at this operating point in which it reached both */
     double lv_op[2];       /* the operating point (omega, r) the level belongs to */
     int trip_why;          /* why the guard tripped: GUARD_WHY_* (0 while it has not) */
     int trip_event;        /* a trip to report in the step's log */
