@@ -9,17 +9,23 @@ predicted worse than mode 1, mode 2 is shipped as mode 1 (:data:`AS_MODE_1`: its
 
 The choice is the design file's ``"mode2"`` object, and a scenario with ``design = D.json`` and
 ``mode2_design = FIT.toml`` applies it (:func:`smartbrake.fmu_src.controller_defaults.named_mode2_design`):
-on top of the loop-aware schedule for the fit, the chosen candidate's parameters.
+on top of the loop-aware schedule for the fit, the chosen candidate's parameters. The choice holds
+for the plant it was predicted on only: it records that plant's :func:`plant_digest`, and a
+plant whose parameter values differ is refused (:meth:`Mode2Choice.plant_mismatch`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.vartable import ParameterValue
 
 #: The choice's name when the prediction says every candidate is worse than mode 1.
 AS_MODE_1 = "mode 1"
@@ -30,6 +36,16 @@ def _number(value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise TypeError(f"not a number: {value!r}")
     return value
+
+
+def plant_digest(values: Mapping[str, ParameterValue]) -> str:
+    """SHA-256 (hex) of a plant parameter set's values: the names sorted, each value as a float.
+
+    Of the values, not of a file's bytes: a file reformatted, reordered, commented or with
+    ``3`` written ``3.0`` has the same digest; any value changed gives another.
+    """
+    canonical = json.dumps({name: float(values[name]) for name in sorted(values)}, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -50,7 +66,10 @@ class Mode2Choice:
         Candidate -> the operating points where mode 2's guard fell back to mode 1 in the
         prediction (``w2_fallback`` above 0, with most of the seeds).
     plant : str
-        The plant parameter set the prediction simulated (information only).
+        The plant parameter set the prediction simulated, as named to ``design --plant``.
+    plant_sha256 : str
+        :func:`plant_digest` of that set's values; empty in a design file written before it
+        was recorded (such a choice is applied to any plant, with a note).
     """
 
     candidate: str
@@ -58,6 +77,7 @@ class Mode2Choice:
     predicted: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     fell_back: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     plant: str = ""
+    plant_sha256: str = ""
 
     @property
     def as_mode_1(self) -> bool:
@@ -67,6 +87,7 @@ class Mode2Choice:
     def to_dict(self) -> dict[str, Any]:
         """The design file's ``"mode2"`` object."""
         return {"candidate": self.candidate, "parameters": dict(self.parameters), "plant": self.plant,
+                **({"plant_sha256": self.plant_sha256} if self.plant_sha256 else {}),
                 "predicted": {name: dict(ratios) for name, ratios in self.predicted.items()},
                 "fell_back": {name: list(points) for name, points in self.fell_back.items() if points}}
 
@@ -86,10 +107,22 @@ class Mode2Choice:
             return cls(d["candidate"], {str(k): _number(v) for k, v in parameters.items()},
                        {str(n): {str(p): float(r) for p, r in ratios.items()} for n, ratios in predicted.items()},
                        {str(n): tuple(str(p) for p in points) for n, points in fell_back.items()},
-                       str(d.get("plant", "")))
+                       str(d.get("plant", "")), str(d.get("plant_sha256", "")))
         except (AttributeError, TypeError, ValueError):
             raise InputError("design file: mode2.parameters and mode2.predicted must map names to numbers, "
                              "mode2.fell_back names to lists") from None
+
+    def plant_mismatch(self, name: str, values: Mapping[str, ParameterValue], design: str = "the design") -> str | None:
+        """Why the choice (of ``design``, for the message) does not hold for the plant ``name`` with
+        parameter ``values``, or None where it was predicted on that plant (or where no digest was
+        recorded: :attr:`plant_sha256`)."""
+        digest = plant_digest(values)
+        if not self.plant_sha256 or digest == self.plant_sha256:
+            return None
+        return (f"the mode-2 choice of {design} ({self.candidate!r}) was predicted on the plant {self.plant or '?'} "
+                f"(parameter digest {self.plant_sha256[:12]}), not on {name} ({digest[:12]}): "
+                f"re-run `smartbrake design --plant {name}` to predict and choose for this plant, "
+                "or name the plant it was predicted on")
 
     def score(self, name: str) -> float:
         """A candidate's predicted worst-speed ratio; ``inf`` where its guard fell back (worse than mode 1)."""
@@ -118,3 +151,14 @@ class Mode2Choice:
         settings = ", ".join(f"{k} = {v:g}" for k, v in self.parameters.items())
         lines.append(f"  mode 2 ships: {self.candidate}" + (f" ({settings})" if settings else ""))
         return lines
+
+
+def design_file_choice(path: Path) -> Mode2Choice | None:
+    """The ``"mode2"`` choice a design file keeps, read without the design maths (for a
+    scenario's validation); None where it keeps none, or where the file is one the design
+    reader (:meth:`smartbrake.controller.design.Design.from_json`) refuses with its own error."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return Mode2Choice.from_dict(data["mode2"]) if isinstance(data, dict) and "mode2" in data else None
+    except (OSError, ValueError, InputError):
+        return None

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
@@ -192,7 +193,8 @@ def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[
     Raises
     ------
     InputError
-        ``name`` is not one of :data:`MODE2_DESIGN_NAMES`.
+        ``name`` is not one of :data:`MODE2_DESIGN_NAMES`, or ``base``'s choice was predicted on
+        another plant (:meth:`~smartbrake.controller.mode2_choice.Mode2Choice.plant_mismatch`).
     """
     if name == "paper":
         m2 = default_mode2_design()
@@ -204,5 +206,45 @@ def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[
         known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
         raise InputError(f"unknown mode-2 design {name!r} (known: {known})")
     schedule = {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(MODE2_PARAMETER_PREFIXES)}
-    chosen = base.mode2.parameters if base is not None and base.mode2 is not None and name != "paper" else {}
-    return {**schedule, **chosen}
+    choice = base.mode2 if base is not None and name != "paper" else None
+    if choice is None:
+        return schedule
+    mismatch = choice.plant_mismatch(name, load_parameter_set(name))
+    if mismatch is not None:
+        raise InputError(mismatch)
+    return {**schedule, **choice.parameters}
+
+
+@dataclass(frozen=True)
+class AppliedMode2:
+    """What a run (the scenario runner) or an exported system (``smartbrake export``) sets for a
+    named mode-2 design on a design: :func:`applied_mode2`."""
+
+    #: Every parameter of :func:`named_mode2_design` but ``mode``.
+    parameters: dict[str, float]
+    #: The controller's mode: the one asked for, or 1 where mode 2 is asked for and the design ships it as mode 1.
+    mode: int
+    #: One line each, for people: mode 2 shipped as mode 1; a choice that records no plant digest.
+    notes: tuple[str, ...]
+
+
+def applied_mode2(name: str, base: Design, mode: int, origin: str) -> AppliedMode2:
+    """:func:`named_mode2_design` ``name`` on ``base`` (from ``origin``, for the notes), for a controller in ``mode``.
+
+    Raises
+    ------
+    InputError
+        As :func:`named_mode2_design`.
+    """
+    parameters = named_mode2_design(name, base=base)
+    shipped = parameters.pop("mode", None)  # the design ships mode 2 as mode 1 (predicted worse)
+    choice = base.mode2 if name != "paper" else None
+    notes = []
+    if choice is not None and not choice.plant_sha256:
+        notes.append(f"the design {origin} was written before mode-2 choices recorded their plant: its choice "
+                     f"({choice.candidate!r}) is applied to {name} unchecked; re-run `smartbrake design --plant "
+                     f"{name}` to record it")
+    if choice is not None and shipped is not None and mode == 2:
+        mode = int(shipped)
+        notes.append(f"mode 2 runs as mode {mode}: the design {origin} ships it so ({choice.why()})")
+    return AppliedMode2(parameters, mode, tuple(notes))

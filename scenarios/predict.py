@@ -38,9 +38,9 @@ import tomli_w
 
 from smartbrake.controller.cli import design_command
 from smartbrake.controller.design import Design
-from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice
+from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice, plant_digest
 from smartbrake.errors import InputError
-from smartbrake.fmu_src.parameter_sets import is_parameter_file
+from smartbrake.fmu_src.parameter_sets import is_parameter_file, load_parameter_set
 from smartbrake.tempdirs import TempFolder
 
 from .load import validate_text
@@ -238,9 +238,11 @@ def choose(prediction: Prediction, plant: str = "") -> Mode2Choice:
 
 
 def choose_mode2(plant: str, design: Design, texts: list[str] | None) -> Design:
-    """``design --plant``'s prediction step: ``design`` with the mode 2 :func:`choose` keeps."""
+    """``design --plant``'s prediction step: ``design`` with the mode 2 :func:`choose` keeps, tied to
+    ``plant`` by the digest of its parameter values (a scenario that names another plant is refused)."""
     chosen = candidates(texts)
-    return replace(design, mode2=choose(predict(plant, design, chosen), plant))
+    choice = choose(predict(plant, design, chosen), plant)
+    return replace(design, mode2=replace(choice, plant_sha256=plant_digest(load_parameter_set(plant))))
 
 
 def design_main(args: list[str]) -> int:

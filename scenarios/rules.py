@@ -12,12 +12,18 @@ problems with file and line. The rules:
 - a rig plant is either a bus or the emulator; fault events need a rig;
   ``rig.*`` signals exist only on a rig;
 - checks use only the keys their metric reads, have a reference where they need one,
-  and have unique names; a sweep sweeps something.
+  and have unique names; a sweep sweeps something;
+- a design file's mode-2 choice (``design --plant``'s) was predicted on the plant that
+  ``mode2_design`` names.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
+
+from smartbrake.controller.mode2_choice import design_file_choice
+from smartbrake.fmu_src.parameter_sets import load_parameter_set
 
 from .checks import METRICS, NO_REFERENCE
 from .parameters import U_V_MAX, U_V_MIN, max_reference_pressure
@@ -55,6 +61,7 @@ def cross_field_problems(scenario: Scenario) -> list[Finding]:
         *_events(scenario),
         *_checks(scenario),
         *_sweep(scenario),
+        *_mode2_choice(scenario),
     ]
 
 
@@ -172,3 +179,13 @@ def _sweep(scenario: Scenario) -> Iterator[Finding]:
         low, high = getattr(axis, "low", None), getattr(axis, "high", None)
         if low is not None and high is not None and high <= low:
             yield (("sweep", target, name, "high"), f"high ({high:g}) must be above low ({low:g})")
+
+
+def _mode2_choice(scenario: Scenario) -> Iterator[Finding]:
+    design, name = scenario.controller.design, scenario.controller.mode2_design
+    if not isinstance(design, Path) or name is None or name == "paper":
+        return
+    choice = design_file_choice(design)
+    mismatch = choice and choice.plant_mismatch(name, load_parameter_set(name), f"the design {design.name}")
+    if mismatch:
+        yield (("controller", "mode2_design"), mismatch)

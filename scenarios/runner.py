@@ -39,7 +39,7 @@ from smartbrake.controller.design import Design, DesignInputs, design_from_input
 from smartbrake.errors import InputError, RunAborted, SmartbrakeError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.build import build
-from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
+from smartbrake.fmu_src.controller_defaults import applied_mode2, design_parameters
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.stop_signals import interrupted
@@ -464,12 +464,9 @@ class Runner:
         controller_parameters: dict[str, Any] = {"mode": scenario.controller.mode}
         mode2_parameters: dict[str, Any] = {}
         if scenario.controller.mode2_design is not None:
-            mode2_parameters = named_mode2_design(scenario.controller.mode2_design, base=design)
-            shipped = mode2_parameters.pop("mode", None)  # the design ships mode 2 as mode 1 (predicted worse)
-            if shipped is not None and scenario.controller.mode == 2:
-                controller_parameters["mode"] = int(shipped)
-                outcome.notes.append(f"mode 2 runs as mode {int(shipped)}: the design {origin} ships it so "
-                                     f"({design.mode2.why() if design.mode2 is not None else 'its mode-2 choice'})")
+            applied = applied_mode2(scenario.controller.mode2_design, design, scenario.controller.mode, origin)
+            mode2_parameters, controller_parameters["mode"] = applied.parameters, applied.mode
+            outcome.notes.extend(applied.notes)
         controller_parameters.update(scenario.controller.parameters.values())
         controller_parameters.update(overrides.controller)
         outcome.plant_parameters = plant_parameters

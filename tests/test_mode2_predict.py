@@ -22,9 +22,9 @@ from scenario_texts import W2
 
 from smartbrake.cli import main
 from smartbrake.controller.design import Design, load_default_design
-from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice
+from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice, plant_digest
 from smartbrake.fmu_src.controller_defaults import named_mode2_design
-from smartbrake.fmu_src.parameter_sets import parameter_set_text
+from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios import predict as prediction
 from smartbrake.scenarios.predict import NOISE_SEEDS, Prediction, choose, predict
@@ -101,6 +101,7 @@ def test_where_mode_2_is_predicted_worse_it_ships_as_mode_1_tick_for_tick(plant_
     tmp, err = plant_13
     choice = Design.from_json(tmp / "d.json").mode2
     assert choice is not None and choice.candidate == AS_MODE_1 and dict(choice.parameters) == {"mode": 1}
+    assert choice.plant_sha256 == plant_digest(load_parameter_set(str(tmp / "plant.toml")))  # tied to its plant
     assert min(choice.score(name) for name in choice.predicted) > 1.0  # every candidate worse, or it fell back
     warnings = [line for line in err.splitlines() if "warning" in line]
     assert len(warnings) == 1 and warnings[0].endswith("mode 2 ships as mode 1"), err
