@@ -55,8 +55,10 @@ from typing import Protocol
 from xml.sax.saxutils import quoteattr
 
 from smartbrake.arguments import Parser, Quantity, WholeNumber, number_or_text
+from smartbrake.controller.design import Design, load_default_design
 from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.controller_defaults import applied_mode2, design_parameters
 from smartbrake.fmu_src.plant_defaults import U_V_MAX, U_V_MIN, U_ZERO, max_reference_pressure
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
@@ -566,6 +568,41 @@ def refuse_signal_sets(params: Mapping[str, Mapping[str, ParameterValue | str]])
                              f"(an external signal, exported as its start value): give it with {option} only")
 
 
+def controller_design(params: Mapping[str, Mapping[str, ParameterValue | str]], controller: CheckedFMU,
+                      design: Path | None, mode2_design: str | None) -> tuple[dict[str, ParameterValue | str], list[str]]:
+    """The controller's parameters of an export with ``--design`` and ``--mode2-design``: the values a run
+    of a scenario with ``design`` and ``mode2_design`` in its ``[controller]`` sets, under those of
+    ``params`` (``--set``, ``--mode``), and the run's notes.
+
+    As the scenario runner: the design's parameters (:func:`~smartbrake.fmu_src.controller_defaults.design_parameters`),
+    then mode 2's schedule and the design's choice of canceller
+    (:func:`~smartbrake.fmu_src.controller_defaults.applied_mode2`, on ``design`` or the shipped one),
+    then ``params``; where mode 2 is asked for and the design ships it as mode 1, ``mode = 1``.
+
+    Raises
+    ------
+    InputError
+        An unreadable design file, an unknown mode-2 design, or a choice predicted on another plant.
+    """
+    given = dict(params.get(CONTROLLER, {}))
+    if design is None and mode2_design is None:
+        return given, []
+    base = Design.from_json(design) if design is not None else load_default_design()
+    values: dict[str, ParameterValue | str] = dict(design_parameters(base)) if design is not None else {}
+    if mode2_design is None:
+        return {**values, **given}, []
+    mode = (int(typed_value(controller, CONTROLLER, "mode", given["mode"])) if "mode" in given
+            else int(controller.variables["mode"].start))  # the FMU's start value, as a run without a mode
+    try:
+        applied = applied_mode2(mode2_design, base, mode, str(design or "default (controller/default_design.json)"))
+    except InputError as exc:
+        raise InputError(f"--mode2-design {mode2_design}: {exc}") from None
+    values = {**values, **applied.parameters, **given}
+    if applied.mode != mode:
+        values["mode"] = applied.mode
+    return values, list(applied.notes)
+
+
 def common_options(parser: argparse.ArgumentParser) -> None:
     """The options ``export`` and ``simulate`` share."""
     parser.add_argument("--plant-fmu", type=Path, default=None,
@@ -602,12 +639,20 @@ def main(argv: list[str] | None = None) -> int:
                             "every engine reading these files exchanges values one step late (jacobi).")
     parser.add_argument("-o", "--output", type=Path, default=Path("out/export"), help="output folder")
     parser.add_argument("--p-ref", default="0.5 MPa", help=REFERENCE_HELP + " (default 0.5 MPa)")
+    parser.add_argument("--design", type=Path, default=None,
+                        help="a design file (smartbrake design -o FILE): its controller parameters, as a scenario's "
+                        "[controller] design (default: the FMU's start values, the shipped design)")
+    parser.add_argument("--mode2-design", default=None, metavar="NAME",
+                        help="mode 2's design, as a scenario's [controller] mode2_design: 'paper', 'rig-fit' or a "
+                        "parameter-set file (FIT.toml), on --design; with the canceller design --plant chose")
     common_options(parser)
     args = parser.parse_args(argv)
     params = assignments(args.set, args.mode)
     refuse_signal_sets(params)
     plant_fmu, controller_fmu = fmu_paths(args)
     plant = check_fmu(plant_fmu, PLANT_CONTRACT, "plant")
+    params[CONTROLLER], notes = controller_design(params, check_fmu(controller_fmu, CONTROLLER_CONTRACT, CONTROLLER),
+                                                  args.design, args.mode2_design)
     steps = parse_reference(args.p_ref, {name: typed_value(plant, PLANT, name, value)
                                          for name, value in params.get(PLANT, {}).items()})
     if len(steps) > 1:
@@ -619,6 +664,8 @@ def main(argv: list[str] | None = None) -> int:
     osp = write_osp(system, args.output / "osp")
     print(f"SSP: {ssp}")
     print(f"OSP: {osp}")
+    for line in notes:
+        print(f"note: {line}", file=sys.stderr)
     print("note: p_ref, shaft_speed and u_v_open_loop are constant start values; engines exchange "
           "connected values one step late (the master's jacobi)", file=sys.stderr)
     return 0
