@@ -19,8 +19,9 @@ w2 0.15 MPa, 400 rpm, the last second of 3 s) with the mode 2 ``design --plant``
 prediction's choice, :mod:`smartbrake.scenarios.predict`; the design is made anew with
 ``--mode2-only`` too). Beside it: mode 2 as designed, without the choice ("as designed", a run of
 its own where the choice changes mode 2), the ratio the prediction gave for it at the scenario's
-speed ("predicted"), what ships ("ships") and whether the choice made table 1's ratio better or
-worse ("choice"), with a summary of both. Each bound is also written into the scenario as
+speed ("predicted"), what ships ("ships") and the ratio the prediction gave for that ("pred. ships":
+1 where mode 1 ships), and whether the choice made table 1's ratio better or worse ("choice"),
+with a summary of both. Each bound is also written into the scenario as
 its check (the reference run first), and a row passes only when its scenario passes every check
 (the steady state, no rig fault bits) and its reference runs pass theirs.
 
@@ -249,7 +250,8 @@ class Ratio:
 class PlantResult:
     """Both tables' figures of one hidden plant: table 1's mode 2 as ``design --plant`` ships it
     (``mode2``, the prediction's choice applied), as designed without the choice (``raw``), and
-    the ratio the prediction gave for the latter at the w2 scenario's speed (``predicted``)."""
+    the ratio the prediction gave for the latter at the w2 scenario's speed (``predicted``) and for
+    the candidate that ships (``predicted_shipped``, :func:`shipped_prediction`)."""
 
     seed: int
     tracking: Ratio
@@ -258,6 +260,7 @@ class PlantResult:
     raw: Ratio
     choice: Mode2Choice
     predicted: float
+    predicted_shipped: float
 
     def changed(self) -> str:
         """What the prediction's choice did to table 1's mode 2: better, worse or same (within 0.5 %)."""
@@ -471,12 +474,19 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
                               replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
-    result = PlantResult(seed, fit_rms, mode2, papers, raw, choice,
-                         choice.predicted[first].get(f"{plan.point.rpm:g} rpm", math.nan))
+    point = f"{plan.point.rpm:g} rpm"
+    result = PlantResult(seed, fit_rms, mode2, papers, raw, choice, choice.predicted[first].get(point, math.nan),
+                         shipped_prediction(choice, point))
     progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f} shipping "
                    f"{choice.candidate}, {raw.ratio:.3f} as designed, predicted {result.predicted:.3f}; paper's design "
                    + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + ")")
     return result
+
+
+def shipped_prediction(choice: Mode2Choice, point: str) -> float:
+    """The ratio the prediction gave at ``point`` (``"400 rpm"``) for the candidate the choice ships;
+    1 where it ships mode 1 (mode 1 over itself)."""
+    return 1.0 if choice.as_mode_1 else choice.predicted[choice.candidate].get(point, math.nan)
 
 
 def _flow(job: tuple[int, Plan]) -> Row:
@@ -517,7 +527,8 @@ def flow_header() -> str:
     return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} "
             f"{'held p-p fit/true (kPa)':>23} | "
             f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} {'at limits 2/1':>13} "
-            f"{'valve':<15} | {'as designed':>11} {'predicted':>9} {'ships':<11} {'choice':<6} | other failed checks")
+            f"{'valve':<15} | {'as designed':>11} {'predicted':>9} {'ships':<11} {'pred. ships':>11} {'choice':<6} | "
+            "other failed checks")
 
 
 def flow_row(r: Row, v: Voltage) -> str:
@@ -529,7 +540,8 @@ def flow_row(r: Row, v: Voltage) -> str:
             f"{t.verdict():4} {t.run.held / 1e3:11.1f}/{t.reference.held / 1e3:<11.1f} | "
             f"{m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
             f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} {v.needed.label:<15} | "
-            f"{r.raw.ratio:11.3f} {r.predicted:9.3f} {r.choice.candidate:<11} {r.changed():<6} | {why}")
+            f"{r.raw.ratio:11.3f} {r.predicted:9.3f} {r.choice.candidate:<11} {r.predicted_shipped:11.3f} "
+            f"{r.changed():<6} | {why}")
 
 
 def limits(*runs: Outcome) -> str:

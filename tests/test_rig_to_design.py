@@ -63,7 +63,8 @@ def plant(seed: int, tracking: float, mode2: float, default: float, per_tick: fl
     shipped = ratio(mode2 * 500e3, 500e3, 0.15)
     return bench.PlantResult(seed, ratio(tracking * 50e3, 50e3, 1.2), shipped,
                              {"default": ratio(default * 400e3, 400e3, 0.2), "per tick": ratio(per_tick * 400e3, 400e3, 0.2)},
-                             shipped if raw is None else ratio(raw * 500e3, 500e3, 0.15), choice, predicted)
+                             shipped if raw is None else ratio(raw * 500e3, 500e3, 0.15), choice, predicted,
+                             bench.shipped_prediction(choice, "400 rpm"))
 
 
 def voltage(high: float, floor: float = 0.0):
@@ -101,15 +102,21 @@ def test_the_tables_rows_summary_and_verdict() -> None:
 
 def test_the_prediction_columns_and_what_the_choice_did() -> None:
     as_mode_1 = Mode2Choice("mode 1", {"mode": 1}, {"model-based": {"200 rpm": 1.4, "400 rpm": 1.05}})
+    afc = Mode2Choice("afc", {"w2_afc": 2}, {"model-based": {"200 rpm": 0.3, "400 rpm": 0.45},
+                                             "afc": {"200 rpm": 0.2, "400 rpm": 0.125}})
     rows = [plant(1, 1.0, 0.08, 1.0, 0.15, predicted=0.1),
             plant(2, 1.0, 1.0, 0.9, 0.1, raw=1.147, choice=as_mode_1, predicted=1.05),  # better
-            plant(3, 1.0, 1.0, 1.0, 0.3, raw=0.98, choice=as_mode_1, predicted=1.4)]    # worse
-    text = report(rows)
+            plant(3, 1.0, 1.0, 1.0, 0.3, raw=0.98, choice=as_mode_1, predicted=1.4),    # worse
+            plant(4, 1.0, 0.11, 1.0, 0.3, raw=0.441, choice=afc, predicted=0.45)]       # better
+    text = report(rows, {**VOLTAGES, 4: voltage(9.0)})
     (row2,) = [line for line in text.splitlines() if line.startswith("    2 |") and "1.147" in line]  # table 1's
-    assert "1.147     1.050 mode 1      better" in row2
-    assert [r.changed() for r in rows] == ["same", "better", "worse"]
+    # as designed, its prediction, what ships and the prediction for that (mode 1: 1), what the choice did
+    assert "1.147     1.050 mode 1            1.000 better" in row2
+    (row4,) = [line for line in text.splitlines() if line.startswith("    4 |") and "0.441" in line]
+    assert "0.441     0.450 afc               0.125 better" in row4  # the afc's own prediction at 400 rpm
+    assert [r.changed() for r in rows] == ["same", "better", "worse", "better"]
     assert "worst |predicted - measured| 0.420 (plant 3); measured > 1 on 2, predicted > 1 on 2, 3" in text
-    assert "ships mode 1 on 2, 3; table 1's mode 2 better on 1 (2), worse on 1 (3), same on 1" in text
+    assert "ships mode 1 on 2, 3; table 1's mode 2 better on 2 (2, 4), worse on 1 (3), same on 1" in text
 
 
 def test_the_valve_table_and_the_mode2_goal_over_the_reachable_plants() -> None:
@@ -229,7 +236,8 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     # the choice keeps mode 2 as designed: one run of it, in the design file without the choice
     assert list(ran) == ["mode1_fit", "mode2_fit_raw", "mode1_paper", "mode2_paper_default", "mode2_paper_per_tick"]
     assert json.loads((work / "fit_raw.json").read_text()) == {"format": "x"}
-    assert result.mode2 is result.raw and result.predicted == 0.125 and result.choice.candidate == "model-based"
+    assert result.mode2 is result.raw and result.predicted == result.predicted_shipped == 0.125
+    assert result.choice.candidate == "model-based"
     # the kept tracking runs' figures, and the w2 runs the longer run length with the last second measured
     assert (result.tracking.run.value, result.tracking.reference.value, result.tracking.run.held) == (55e3, 50e3, 15e3)
     assert result.mode2.ratio == 0.1 and result.paper["per tick"].ratio == 0.1
