@@ -14,7 +14,8 @@ from smartbrake.hil.codec import Codec
 from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.emulator_control import ControlCodec, Request
 from smartbrake.hil.faults import FaultKind, FaultSpec, parse_fault
-from smartbrake.hil.messages import NodeState, RigFault, RigFeedback, RigStatus, ValveCommand
+from smartbrake.hil.messages import (MasterHeartbeat, NodeState, RigFault, RigFeedback, RigSetpoint, RigStatus,
+                                     ValveCommand)
 
 
 @pytest.fixture(scope="module")
@@ -29,8 +30,9 @@ def master_bus() -> Iterator[tuple[can.BusABC, dict]]:
         yield bus, config
 
 
-def answers(bus: can.BusABC, codec: Codec, until: str = "RigFeedback", timeout: float = 2.0) -> list:
-    """Frames received up to and including the next ``until`` message, decoded."""
+def answers(bus: can.BusABC, codec: Codec, until: str = "RigFeedback", timeout: float = 60.0) -> list:
+    """Frames received up to and including the next ``until`` message, decoded (``timeout`` only bounds a hang:
+    a loaded machine may deschedule the emulator's thread for seconds, and lock-step must not care)."""
     out = []
     while True:
         msg = bus.recv(timeout)
@@ -71,6 +73,11 @@ def test_realtime_watchdog_trips_when_the_master_goes_silent(plant: Path, master
     codec = Codec()
     with RigEmulator(plant, config, watchdog=0.01) as rig:
         for k in range(30):
+            # a master's set point and heartbeat with each command: without them the rig goes SAFE by the set
+            # point's timeout 100 ms after its start, whatever the commands do, and a loaded machine can take
+            # that long to send these 30 (then the watchdog never trips: the rig is already SAFE)
+            bus.send(codec.encode(RigSetpoint(0.0, True)))
+            bus.send(codec.encode(MasterHeartbeat(NodeState.READY, 0.0)))
             bus.send(codec.encode(ValveCommand(9.0, True, k)))
             time.sleep(0.001)
         silent_since = time.monotonic()
