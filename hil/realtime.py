@@ -392,7 +392,7 @@ class RealTimePacer:
         DeadlineError
             After ``policy.max_consecutive_overruns`` overruns in a row.
         """
-        deadline = self.deadline_ns(k)
+        deadline = due = self.deadline_ns(k)
         now = self._now()
         stats = self.stats
         if now > deadline:
@@ -407,7 +407,7 @@ class RealTimePacer:
                     deadline += int(missed) * self._step
             limit = self.policy.max_consecutive_overruns
             if limit is not None and self._consecutive >= limit:
-                late = (now - self.deadline_ns(k)) * 1e-9
+                late = (now - due) * 1e-9  # past the step's own deadline, not the one the skip moved it to
                 raise DeadlineError(f"{self._consecutive} consecutive overruns of the {self._step * 1e-6:g} ms period "
                                     f"at step {k} ({late * 1e3:.3f} ms late)", overruns=self._consecutive, step=k, late=late)
         else:

@@ -61,30 +61,60 @@ def test_pacer_never_returns_early_and_sleeps_most_of_the_period() -> None:
     assert pacer.notes == ["SCHED_OTHER (not requested)"]
 
 
+class FakeClock:
+    """A monotonic clock in ns that only moves when told: by a step's work (``advance``) or the pacer's sleep.
+
+    The pacer's counting is judged on it, not on the machine's: on the real clock a stall between
+    ``start`` and ``wait(0)`` makes step 0 late too, and the counts then depend on the scheduler.
+    """
+
+    def __init__(self) -> None:
+        self.now = 0
+
+    def __call__(self) -> int:
+        return self.now
+
+    def sleep(self, until_ns: int) -> None:
+        self.now = max(self.now, until_ns)
+
+    def advance(self, seconds: float) -> None:
+        self.now += round(seconds * 1e9)
+
+
+def fake_pacer(policy: OverrunPolicy | None = None) -> tuple[RealTimePacer, FakeClock]:
+    clock = FakeClock()
+    return RealTimePacer(policy, priority=None, lock_memory=False, busy_tail=0.0, clock=clock, sleep=clock.sleep), clock
+
+
 def test_pacer_counts_overruns_and_skips_missed_periods() -> None:
-    pacer = RealTimePacer(priority=None, lock_memory=False)
-    pacer.start(1_000_000)
+    pacer, clock = fake_pacer()
+    pacer.start(1_000_000)  # step 0 due at 1 ms
     pacer.wait(0)
-    time.sleep(0.0035)  # a step that takes 3.5 periods
+    clock.advance(0.0035)  # a step that takes 3.5 periods: step 1 (due at 2 ms) is called at 4.5 ms
     pacer.wait(1)
     pacer.wait(2)
     pacer.stop()
     stats = pacer.statistics()
-    assert stats.overruns >= 1 and stats.missed_periods >= 2
-    assert pacer.deadline_ns(2) - pacer.deadline_ns(1) == 1_000_000  # the schedule moved on, no burst
+    assert (stats.overruns, stats.missed_periods, stats.wakeups) == (1, 2, 3)
+    # the two whole periods missed are skipped: step 1 starts at once (4.5 ms, 0.5 ms past its moved deadline)
+    # and step 2 on the moved schedule, one period after step 1's deadline (no burst to catch up)
+    assert list(np.asarray(stats.lateness)) == [0, 500_000, 0] and clock.now == 5_000_000
+    assert pacer.deadline_ns(2) - pacer.deadline_ns(1) == 1_000_000
 
 
 def test_pacer_policy_aborts_after_consecutive_overruns() -> None:
-    pacer = RealTimePacer(OverrunPolicy(max_consecutive_overruns=2), priority=None, lock_memory=False)
+    pacer, clock = fake_pacer(OverrunPolicy(max_consecutive_overruns=2))
     pacer.start(1_000_000)
     pacer.wait(0)
     with pytest.raises(DeadlineError, match="2 consecutive overruns") as info:
         for k in range(1, 5):
-            time.sleep(0.0025)
+            clock.advance(0.0025)
             pacer.wait(k)
     pacer.stop()
-    # the error says what happened as fields: two overruns in a row, the last at step 2, late
-    assert (info.value.overruns, info.value.step) == (2, 2) and info.value.late > 0
+    # the error says what happened as fields: two overruns in a row, the last at step 2, called at 6 ms: 2 ms
+    # past its deadline of 4 ms (step 1's skipped period moved it), not past the 6 ms its own skip moves it to
+    assert (info.value.overruns, info.value.step) == (2, 2) and info.value.late == pytest.approx(0.002)
+    assert "(2.000 ms late)" in str(info.value)
 
 
 def test_pacer_applies_and_restores_the_realtime_measures() -> None:
@@ -271,7 +301,9 @@ def test_sigkilled_run_keeps_its_csv_and_blf(fmus, tmp_path: Path) -> None:
     script.write_text(KILLED_RUN)
     proc = subprocess.Popen([sys.executable, str(script), str(plant), str(controller), str(tmp_path)])
     csv = tmp_path / "run.csv"
-    deadline = time.monotonic() + 60
+    # only bounds a hang: a loaded 2-core machine took over 60 s to start a process and reach the rows (with
+    # 60 s here, a slow start ended this wait, the kill came early and the row count failed)
+    deadline = time.monotonic() + 600
     while time.monotonic() < deadline and (not csv.exists() or len(csv.read_text().splitlines()) < 600):
         assert proc.poll() is None, "the run ended by itself"
         time.sleep(0.05)
