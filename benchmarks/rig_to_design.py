@@ -577,6 +577,7 @@ def choice_summary(done: Sequence[PlantResult], plan: Plan) -> list[str]:
     if not done:
         return []
     error = max(done, key=lambda r: abs(r.predicted - r.raw.ratio))
+    shipped_error = max(done, key=lambda r: abs(r.predicted_shipped - r.mode2.ratio))
     counts = {kind: [r.seed for r in done if r.changed() == kind] for kind in ("better", "worse", "same")}
     as_mode_1 = [r.seed for r in done if r.choice.as_mode_1]
     return [f"  mode 2 as designed (the loop-aware design, no choice) against design --plant's prediction on the fit "
@@ -585,6 +586,8 @@ def choice_summary(done: Sequence[PlantResult], plan: Plan) -> list[str]:
             f"{abs(error.predicted - error.raw.ratio):.3f} (plant {error.seed}); measured > 1 on "
             f"{', '.join(str(r.seed) for r in done if r.raw.ratio > 1) or 'none'}, predicted > 1 on "
             f"{', '.join(str(r.seed) for r in done if r.predicted > 1) or 'none'}",
+            f"  mode 2 as shipped against the prediction for what ships (\"pred. ships\"): worst |predicted - measured| "
+            f"{abs(shipped_error.predicted_shipped - shipped_error.mode2.ratio):.3f} (plant {shipped_error.seed})",
             f"  the prediction's choice: ships mode 1 on {', '.join(map(str, as_mode_1)) or 'none'}; table 1's mode 2 "
             + ", ".join(f"{kind} on {len(seeds)}" + (f" ({', '.join(map(str, seeds))})" if seeds and kind != "same" else "")
                         for kind, seeds in counts.items())]

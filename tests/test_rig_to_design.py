@@ -116,6 +116,10 @@ def test_the_prediction_columns_and_what_the_choice_did() -> None:
     assert "0.441     0.450 afc               0.125 better" in row4  # the afc's own prediction at 400 rpm
     assert [r.changed() for r in rows] == ["same", "better", "worse", "better"]
     assert "worst |predicted - measured| 0.420 (plant 3); measured > 1 on 2, predicted > 1 on 2, 3" in text
+    # what ships against its own prediction: plant 1 0.08 against MODEL_BASED's 0.2 at 400 rpm, 2 and 3 mode 1
+    # (1 against 1), 4 0.11 against the afc's 0.125
+    assert 'mode 2 as shipped against the prediction for what ships ("pred. ships"): worst |predicted - measured| ' \
+           "0.120 (plant 1)" in text
     assert "ships mode 1 on 2, 3; table 1's mode 2 better on 2 (2, 4), worse on 1 (3), same on 1" in text
 
 
