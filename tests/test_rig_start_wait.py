@@ -1,9 +1,10 @@
 """The master's real-time link start ends on a RigStatus the rig sent after answering this master, in
 a state other than SAFE: a status from before the answer may be stale.
 
-A scripted bus hands the slot the rig's frames in a fixed order, whatever the master sends and
-whenever (nothing here depends on the machine's timing): the verdict is which status the start
-ended on and how many of the rig's frames it read, against the script.
+A scripted bus hands the slot the rig's frames in a fixed order, whatever the master sends, on a fake
+clock that moves only while the slot waits on an empty bus (nothing here depends on the machine's
+timing): the verdict is which status the start ended on and how many of the rig's frames it read,
+against the script.
 """
 
 from __future__ import annotations
@@ -22,22 +23,55 @@ from smartbrake.hil.rig_slot import SYNC_SEQUENCE, RigSlot
 STEP_NS = 1_000_000
 
 
-class OrderedRigBus(can.BusABC):
-    """The rig's frames, one per ``recv`` in the script's order (then nothing); what the master sends is recorded."""
+class FakeTime:
+    """The rig slot's ``time`` module: a clock (s) that only :class:`OrderedRigBus` moves."""
 
-    def __init__(self, frames: list[can.Message]) -> None:
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def monotonic_ns(self) -> int:
+        return round(self.now * 1e9)
+
+    def time(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+class OrderedRigBus(can.BusABC):
+    """The rig's frames, one per ``recv`` in the script's order, at once; then nothing, the clock moved by the
+    wait asked for. What the master sends is recorded."""
+
+    def __init__(self, clock: FakeTime, frames: list[can.Message]) -> None:
         super().__init__(channel="ordered-rig")
+        self.clock = clock
         self.frames = deque(frames)
         self.sent: list[can.Message] = []
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        return self.frames.popleft() if self.frames else None
+        if self.frames:
+            return self.frames.popleft()
+        self.clock.now += max(timeout or 0.0, 1e-6)
+        return None
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return self.recv(timeout), True
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.sent.append(msg)
+
+
+def _patched(monkeypatch: pytest.MonkeyPatch, frames: list[can.Message]) -> OrderedRigBus:
+    """The rig slot on a fake clock, its bus the rig's ``frames`` in order."""
+    clock = FakeTime()
+    bus = OrderedRigBus(clock, frames)
+    monkeypatch.setattr(rig_slot_module, "time", clock)
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: bus)
+    return bus
 
 
 def test_a_status_from_before_the_rig_answered_does_not_end_the_start(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -53,9 +87,8 @@ def test_a_status_from_before_the_rig_answered_does_not_end_the_start(monkeypatc
               rig.encode(RigFeedback(0.0, 0.0, 0, SYNC_SEQUENCE)),
               rig.encode(RigStatus(0.0, 0.0, 25.0, NodeState.SAFE, RigFault.TIMEOUT)),
               rig.encode(final)]
-    bus = OrderedRigBus(frames)
-    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: bus)
-    slot = RigSlot({"interface": "virtual", "channel": "ordered-rig"}, connect_timeout=30.0)
+    bus = _patched(monkeypatch, frames)
+    slot = RigSlot({"interface": "virtual", "channel": "ordered-rig"}, connect_timeout=1.0)
     slot.start(0, STEP_NS, {})
     try:
         assert not bus.frames  # every frame of the script read: the start did not end before the last
@@ -73,9 +106,8 @@ def test_a_rig_that_stays_safe_after_answering_does_not_end_the_start(monkeypatc
     frames = [rig.encode(RigStatus(0.0, 0.0, 25.0, NodeState.READY)),
               rig.encode(RigFeedback(0.0, 0.0, 0, SYNC_SEQUENCE)),
               *(rig.encode(RigStatus(0.0, 0.0, 25.0, NodeState.SAFE, RigFault.TIMEOUT)) for _ in range(3))]
-    bus = OrderedRigBus(frames)
-    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: bus)
-    slot = RigSlot({"interface": "virtual", "channel": "ordered-rig"}, connect_timeout=0.2)
+    bus = _patched(monkeypatch, frames)
+    slot = RigSlot({"interface": "virtual", "channel": "ordered-rig"}, connect_timeout=1.0)
     with pytest.raises(BusError, match="it stays SAFE"):
         slot.start(0, STEP_NS, {})
     assert not bus.frames
