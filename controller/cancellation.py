@@ -215,10 +215,11 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the guard at once (:attr:`GuardTrip.RAILS`; the AFC's command is not counted: :data:`AFC_OVER`
    lets it clip by design, and counting it cut the goal table's paper design on the rig-fit plant at
    400 rpm with ``w2_afc = 2`` from 0.778 to 0.999). Measured on table 2 (``rig_to_design.py
-   --mode2-only``, the last 1 s of 6 s): plant 13 1.132 -> 1.015 x mode 1 (the trip at 2.038 s);
-   it trips on plants 3, 4, 9, 16, 17, 18 and 20 too (0.966 -> 1.012, 1.011 -> 0.879, 0.937 -> 1.000,
-   1.006 -> 1.001, 1.009 -> 0.972, 0.898 -> 0.871, 0.931 -> 0.985), and plant 10, whose first
-   windows rail twice while its cancellation comes in, is not cut (0.397). The goal table
+   --mode2-only``'s scenarios, the last 1 s of 6 s, before / after): plant 13 1.132 / 1.015 x mode 1
+   (the trip at 2.038 s); it trips on plants 3, 4, 9, 16, 17, 18 and 20 too, at 1.1-1.7 s (1.020 /
+   1.012, 0.961 / 0.879, 0.937 / 1.000, 1.006 / 1.001, 1.009 / 0.972, 0.922 / 0.871, 0.931 / 0.985;
+   before, the level fell back on 3, 4 and 18 at 3.8-4.1 s), and plant 10, whose first windows rail
+   twice while its cancellation comes in, is not cut (0.397). The goal table
    (``w2_cancellation.py --adaptive``, with and without ``--set controller.w2_afc=2``) prints the
    same, row for row: there no mode-2 command reaches both limits. These ratios are of two limit
    cycles, not a canceller's: with the guard fallen back (LEVEL) at 1.5-2.0 s, plant 13 with noise
