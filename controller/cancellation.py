@@ -317,7 +317,24 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    corners the AFC is mode 1 (1.000 x), where without the bound the valve clipped it and the mean
    sagged to 0.57-0.66 MPa. On a move of the operating point ``U_1`` is scaled by the model's
    cancelling phasor's change (the c = 1 feed-forward as a phasor per unit ``|q|``): the nominal
-   speed step converges in 0.95 s instead of 1.65 s. ``w2_afc`` is off by default since the AFC
+   speed step converges in 0.95 s instead of 1.65 s. *A level that holds*: where the per-tick
+   windows' ``|E|`` stops falling the windows take over, and their fall-back (the best point, where
+   a window the valve limited sends them) was mode 1, ``U_1 = 0``; on the voltage-limited hidden
+   plants, whose windows are all limited, ``U_1`` fell there after about 3.5 s and the windows'
+   search from mode 1 wandered (``rig_to_design.py``'s fit's design, the noisy emulator, last 1 s
+   of 3 s / of 6 s: plant 15 0.385 / 0.607, 19 0.325 / 0.538 x mode 1). So per tick the AFC's
+   windows keep a best point too: the first window's ``|E|`` (the fall-back stays mode 1, or the
+   windows' best of before), and the ``U_1`` at the end of a window below it. Now 15 0.385 /
+   0.374, 19 0.325 / 0.310, 14 0.254 / 0.220 (0.219 before); every other hidden plant digit for
+   digit as before, and the goal table with ``w2_afc = 2`` row for row. Plant 13 still ends its
+   6 s higher (0.132 / 0.187): its 2x harmonic's doing (with ``adapt_harmonics = 1``, 0.131 /
+   0.112). Tried and left: the pull-back only while ``U_1`` steps per tick (the rig-fit reference
+   step then settles at 1.260 x mode 1, not 0.571); the fall-back at ``U_1`` of the hand-over (the
+   paper design on the rig-fit plant at 400 rpm 0.778 -> 1.020, where the steps make ``|E|`` worse
+   from their first window on); no hand-over but from a limited window (13 0.068 and 3 0.070 at 6 s,
+   but the rig-fit design on the paper's plant at 400 rpm with windows 1.920 x mode 1); twice the
+   step (``adapt_gain``; plant 3 0.172 at 3 s, not faster: what is left at 3 s is the loop's slow
+   settling, which the steps follow). ``w2_afc`` is off by default since the AFC
    fails goal-table rows the model-based cancellation passes (``benchmarks/w2_cancellation.py
    --adaptive --set controller.w2_afc=1``, the default variant, AFC / main): paper design on the
    rig-fit plant 0.212 / 0.174 at 200 rpm and 0.654 / 0.111 at 400 rpm, the rig-fit design on it
