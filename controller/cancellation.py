@@ -325,7 +325,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    of 3 s / of 6 s: plant 15 0.385 / 0.607, 19 0.325 / 0.538 x mode 1). So per tick the AFC's
    windows keep a best point too: the first window's ``|E|`` (the fall-back stays mode 1, or the
    windows' best of before), and the ``U_1`` at the end of a window below it. Now 15 0.385 /
-   0.374, 19 0.325 / 0.310, 14 0.254 / 0.220 (0.219 before); every other hidden plant digit for
+   0.375, 19 0.325 / 0.312 (``benchmarks/rig_to_design.py --plants 20 --only 15,19 --mode2-only
+   --mode2-duration 6``), 14 0.254 / 0.220 (0.219 before); every other hidden plant digit for
    digit as before, and the goal table with ``w2_afc = 2`` row for row. Plant 13 still ends its
    6 s higher (0.132 / 0.187): its 2x harmonic's doing (with ``adapt_harmonics = 1``, 0.131 /
    0.112). Tried and left: the pull-back only while ``U_1`` steps per tick (the rig-fit reference
