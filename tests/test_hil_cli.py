@@ -20,7 +20,12 @@ from smartbrake.hil.messages import NodeState
 from smartbrake.hil.session import RigOptions, open_rig, rig_command
 
 
-def smartbrake(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+#: s: how long a subprocess (or a wait for its first rows) may take; it only bounds a hang (a loaded 2-core
+#: machine took over 60 s to start two Python processes and reach the first rows).
+HANG = 600.0
+
+
+def smartbrake(*args: str, timeout: float = HANG) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "smartbrake", *args], capture_output=True, text=True,
                           timeout=timeout)
 
@@ -118,17 +123,23 @@ def test_ctrl_c_stops_a_real_time_run_safely_and_keeps_the_outputs(tmp_path: Pat
     import time
 
     plant, controller = fmu_build("HydraulicBrake"), fmu_build("BrakeController")
-    proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "hil", "--duration", "60", "--transport", "virtual",
-                             "-o", str(tmp_path), "--plant-fmu", str(plant), "--controller-fmu", str(controller),
-                             *VM_BOUNDS],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the child must take Ctrl-C as a terminal's process does, whatever this one inherited: a test run started in
+    # the background of a non-interactive shell ignores SIGINT, its children inherit that, and the run then went
+    # on to its end (exit 0). A handler here (not SIG_IGN) is reset to the default in the child at its exec.
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "smartbrake", "hil", "--duration", "60", "--transport",
+                                 "virtual", "-o", str(tmp_path), "--plant-fmu", str(plant), "--controller-fmu",
+                                 str(controller), *VM_BOUNDS], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     csv = tmp_path / "run.csv"
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + HANG  # with 60 s, a slow start-up ended the wait and the interrupt came too early
     while time.monotonic() < deadline and (not csv.exists() or len(csv.read_text().splitlines()) < 300):
         assert proc.poll() is None
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=300)
+    _, err = proc.communicate(timeout=HANG)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     health = json.loads((tmp_path / "health.json").read_text())
