@@ -37,7 +37,8 @@ import pytest
 
 from smartbrake.hil.bus import open_bus
 from smartbrake.hil.canlog import read_log
-from smartbrake.hil.codec import decode_numbers, load_database
+from smartbrake.hil.codec import Codec, decode_numbers, load_database
+from smartbrake.hil.messages import MasterHeartbeat, NodeState, RigSetpoint, ValveCommand
 
 VM_BOUND = 2.0  # s: feedback bounds and watchdogs of runs that must not end before their kill
 HANG = 60.0  # s: how long a wait for an event lasts before the test calls it a hang
@@ -152,6 +153,16 @@ def rig_status(bus: can.BusABC, timeout: float) -> dict[str, float] | None:
     return None
 
 
+def answers(bus: can.BusABC, count: int, timeout: float) -> bool:
+    """Whether ``count`` RigFeedback frames came within ``timeout`` (the rig answers every ValveCommand frame with one)."""
+    frame_id = load_database().get_message_by_name("RigFeedback").frame_id
+    deadline = time.monotonic() + timeout
+    while count and time.monotonic() < deadline:
+        m = bus.recv(timeout=0.05)
+        count -= m is not None and m.arbitration_id == frame_id
+    return count == 0
+
+
 def test_kill_9_of_the_master_the_rig_goes_safe_by_itself_and_latches(fmus, tmp_path: Path) -> None:
     plant, _ = fmus
     watchdog = 1.0
@@ -177,23 +188,29 @@ def test_kill_9_of_the_master_the_rig_goes_safe_by_itself_and_latches(fmus, tmp_
         # by the timeout of its heartbeat or set point (max(10 cycle times, the watchdog) = 1 s, and their last
         # frames came before its last command; how soon is the scheduler's business)
         assert status["FaultTimeout"] == 1
-        # latched: an enabled command alone does not re-enable the valve (an enable-off one must come first)
+        # latched: an enabled command alone does not re-enable the valve (an enable-off one must come first). Fresh
+        # set points and heartbeats first (two each: the rig's E2E check resynchronises on the first of a new
+        # sender): while either timed out, the rig stays SAFE latch or no latch, and the check would pass for that
         message = load_database().get_message_by_name("ValveCommand")
-        from smartbrake.hil.codec import Codec
-        from smartbrake.hil.messages import MasterHeartbeat, NodeState, RigSetpoint, ValveCommand
-
         codec = Codec()
+
+        def fresh_setpoint_and_heartbeat() -> None:
+            for _ in range(2):
+                observer.send(codec.encode(RigSetpoint(0.0, True)))
+                observer.send(codec.encode(MasterHeartbeat(NodeState.READY, 0.0)))
+
+        fresh_setpoint_and_heartbeat()
         for k in range(5):
             observer.send(codec.encode(ValveCommand(9.0, True, k)))
             time.sleep(0.005)
+        # the status judged is one the rig sent after it took all five (their five answers came first): the next
+        # status alone may have left before they landed, and then it says SAFE whatever the latch does
+        assert answers(observer, 5, HANG), "the rig did not answer the five commands"
         later = rig_status(observer, HANG)
         assert later is not None and later["RigState"] == 3 and later["FaultTimeout"] == 1
-        # the explicit re-enable: fresh set points and heartbeats (two each: the rig's E2E check resynchronises
-        # on the first of a new sender), one command with Enable 0, then enabled ones -> RUNNING again
-        # (so the enabled commands above were taken, and the latch alone kept the rig safe)
-        for _ in range(2):
-            observer.send(codec.encode(RigSetpoint(0.0, True)))
-            observer.send(codec.encode(MasterHeartbeat(NodeState.READY, 0.0)))
+        # the explicit re-enable: one command with Enable 0, then enabled ones -> RUNNING again (so the enabled
+        # commands above were taken, and the latch alone kept the rig safe)
+        fresh_setpoint_and_heartbeat()
         observer.send(codec.encode(ValveCommand(7.0, False, 5)))
         running = None
         k, since = 6, time.monotonic()
