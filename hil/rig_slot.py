@@ -74,7 +74,9 @@ between.
 
 Faults are injected into the emulator through its test-only EmulatorControl message: a
 :class:`~smartbrake.master.master.FaultEvent` with a :class:`~smartbrake.hil.faults.FaultSpec`
-(``inject_fault``), or scheduled with ``faults=``. The rig has no parameters to set.
+(``inject_fault``), or scheduled with ``faults=``. A request whose send fails aborts the run
+(``fault_requests_failed``): the rig would run on without that fault, and the run would show
+another run's outcome. The rig has no parameters to set.
 
 ``stop`` commands the safe valve voltage (enable off) a few times, sends a SAFE
 heartbeat (twice after heartbeats failed so often that the rig refuses the first), closes
@@ -276,6 +278,9 @@ class RigSlot(Slot):
         self.fresh_feedback = 0
         self.rig_restarts = 0
         self.faults_requested = 0
+        #: Fault requests (EmulatorControl Inject or Clear) whose send failed: each aborts the run.
+        self.fault_requests_failed = 0
+        self._next_t_ns = 0  # the time of the step to come (when a fault request goes out)
         self._rig_uptime = -1.0
         self._fresh_echo = -1
         self.rig_status: RigStatus | None = None
@@ -431,6 +436,7 @@ class RigSlot(Slot):
                              "a rig's physics cannot be set; give the emulator's plant_parameters instead")
         self._reset_state()
         self._start_ns, self._step_ns = start_ns, step_ns
+        self._next_t_ns = start_ns
         self._answer_wait_ns = round(0.3 * step_ns if self.answer_wait is None else self.answer_wait * NS)
         self._setpoint_every = max(1, round(10_000_000 / step_ns))
         self._heartbeat_every = max(1, round(100_000_000 / step_ns))
@@ -560,6 +566,7 @@ class RigSlot(Slot):
         if ok:  # what the rig applies: the command sent (a failed one leaves the one before in force)
             out[_U_SENT] = quantize("ValveCommand", "ValveVoltage", voltage)
         self._update_counts()
+        self._next_t_ns = t_ns + step_ns
         self._judge(k, (t_ns + step_ns) / NS)
 
     def _judge(self, k: int, t: float) -> None:
@@ -665,9 +672,21 @@ class RigSlot(Slot):
         self._request_fault(fault)
 
     def _request_fault(self, fault: FaultSpec | None) -> None:
+        """Send one fault request; one that does not go out aborts the run (counted in ``fault_requests_failed``).
+
+        Raises
+        ------
+        BusError
+            The request's send failed: the rig would run on without the fault (or with the faults it was to
+            clear), and whatever the run then showed would be another run's outcome.
+        """
         self.faults_requested += 1
         frame = self.control.encode(Request.CLEAR) if fault is None else self.control.encode(Request.INJECT, fault)
-        self._send(frame)
+        if not self._send(frame):
+            self.fault_requests_failed += 1
+            what = "clear every fault" if fault is None else f"inject {fault.text()}"
+            raise BusError(f"the request to {what} did not go out to the rig at t = {self._next_t_ns / NS:.6f} s "
+                           f"({describe(self.bus_config)}: {self._last_send_error}): the run would go on without it")
 
     # ------------------------------------------------------------------ end
     def _stop(self) -> None:
@@ -713,6 +732,7 @@ class RigSlot(Slot):
                    send_errors=self.send_errors, late_frames=self.late_frames, stale_steps=self.stale_steps,
                    watchdog_trips=len(self.watchdog_trips), stale_answers=self.stale_answers,
                    rig_restarts=self.rig_restarts, faults_requested=self.faults_requested,
+                   fault_requests_failed=self.fault_requests_failed,
                    rig_state=int(self._out[_O["rig_state"]]) if math.isfinite(self._out[_O["rig_state"]]) else -1,
                    rig_faults=int(self._out[_O["rig_faults"]]) if math.isfinite(self._out[_O["rig_faults"]]) else 0)
         out.update(percentiles(self._loop_delays, "loop_delay"))

@@ -11,13 +11,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import can
 import numpy as np
 import pytest
 
-from smartbrake.errors import FeedbackAgeError, RunAborted
+from smartbrake.errors import BusError, FeedbackAgeError, RunAborted
+from smartbrake.hil import rig_slot as rig_slot_module
 from smartbrake.hil.canlog import read_log, valve_commands as commands_in_log
-from smartbrake.hil.codec import quantize
+from smartbrake.hil.codec import decode_numbers, quantize
+from smartbrake.hil.emulator_control import MESSAGE as CONTROL, Request, load_database as control_database
 from smartbrake.hil.emulator import EmulatorCounts, EmulatorTrace
 from smartbrake.hil.faults import FaultKind, FaultSpec
 from smartbrake.hil.realtime import OverrunPolicy
@@ -217,6 +221,47 @@ def test_dying_emulator_process_over_socketcand(fmus, tmp_path: Path) -> None:
     frames = [m for m in read_log(r.blf) if m.arbitration_id == 0x100]
     tail = frames[-3:]
     assert all(m.is_error_frame or (m.data[1] >> 4) & 1 == 0 for m in tail)
+
+
+class InjectsFail:
+    """The rig's bus, on which every EmulatorControl Inject frame fails to go out (as on a bus that has just lost
+    its link); everything else, the lock-step Reset among it, is the real bus's."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self.bus = bus
+        self.control = control_database().get_message_by_name(CONTROL)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.arbitration_id == self.control.frame_id and \
+                decode_numbers(self.control, bytes(msg.data))["Request"] == Request.INJECT:
+            raise can.CanOperationError("injected: the frame did not go out")
+        self.bus.send(msg, timeout)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.bus, name)
+
+
+@pytest.mark.parametrize("scheduled", [True, False], ids=["faults=", "FaultEvent"])
+def test_a_fault_request_that_does_not_go_out_aborts_into_the_safe_state(fmus, tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch,
+                                                                         scheduled: bool) -> None:
+    """The rig would run on without the fault, and the run would show another run's outcome (a drop the link
+    rides through would pass without a frame dropped): the run stops at the fault's step, safe, and says why."""
+    opened = rig_slot_module.open_bus
+    monkeypatch.setattr(rig_slot_module, "open_bus", lambda **config: InjectsFail(opened(**config)))
+    drop = FaultSpec(FaultKind.DROP, 0.5, T0 if scheduled else 0.0, 0.05, "RigFeedback")
+    r = run(fmus, tmp_path, [] if scheduled else [FaultEvent(T0, "plant", drop)], faults=(drop,) if scheduled else ())
+    assert r.aborted is not None and isinstance(r.aborted.__cause__, BusError), r.aborted
+    reason = str(r.aborted.__cause__)
+    assert reason.startswith(f"the request to inject {drop.text()} did not go out to the rig at t = {T0:.6f} s")
+    assert reason.endswith("injected: the frame did not go out): the run would go on without it")
+    assert (r.health["faults_requested"], r.health["fault_requests_failed"], r.health["send_errors"]) == (1, 1, 1)
+    assert r.counts.controls == 1 and not r.counts.dropped  # the emulator got the Reset only, and dropped nothing
+    assert len(r.result.data) == K0 + 1  # rows 0..K0: the step of the fault did not run
+    assert_safe_after(r, K0 - 1)
+    control_id = control_database().get_message_by_name(CONTROL).frame_id
+    controls = [m for m in read_log(r.blf) if m.arbitration_id == control_id]
+    assert [m.is_error_frame for m in controls] == [False, True]  # the Reset went out; the Inject is an error frame
 
 
 def test_the_rig_slot_has_no_parameters_to_set(fmus, tmp_path: Path) -> None:
