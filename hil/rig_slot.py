@@ -160,6 +160,27 @@ SYNC_SEQUENCE = 255
 _NEVER = -(1 << 40)
 
 
+#: Readings of the wall clock :func:`clock_pair` brackets, of which it keeps the tightest.
+PAIR_READINGS = 3
+
+
+def clock_pair() -> tuple[int, float]:
+    """The monotonic clock (ns) and the wall clock (s) at one instant, for the anchor of the one clock.
+
+    Each reading of the wall clock sits between two of the monotonic one; of :data:`PAIR_READINGS`, the one they
+    bracket closest is kept, at its bracket's middle. Two plain reads in a row pair times as far apart as the
+    thread was descheduled between them (milliseconds on a loaded machine), and every frame time through the
+    anchor would then be off by that much: a received answer could even be logged before its command.
+    """
+    best: tuple[int, int, float] | None = None
+    for _ in range(PAIR_READINGS):
+        before, wall, after = time.monotonic_ns(), time.time(), time.monotonic_ns()
+        if best is None or after - before < best[0]:
+            best = (after - before, (before + after) // 2, wall)
+    assert best is not None
+    return best[1], best[2]
+
+
 class RigSlot(Slot):
     """A brake rig over CAN in the plant slot.
 
@@ -270,8 +291,7 @@ class RigSlot(Slot):
         self._step_ns = 1
         self._answer_wait_ns = 0
         # the one clock (see the module's "One clock"): the wall clock read once, here
-        self._anchor_mono = time.monotonic_ns()
-        self._anchor_wall = time.time()
+        self._anchor_mono, self._anchor_wall = clock_pair()
         self.commands_sent = 0
         self.send_errors = 0
         self.stale_answers = 0

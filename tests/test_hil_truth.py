@@ -56,6 +56,20 @@ NOISE = DEFAULT_NOISE["p_c"]
 WALL_STEPS = ((80, -3600.0), (150, 7200.0))
 
 
+def test_the_one_clocks_anchor_is_the_tightest_pair_of_readings(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A thread descheduled between reading the monotonic and the wall clock (5 ms here, on fake clocks) must not
+    shift every frame time by that much: the anchor is the reading bracketed closest, at its bracket's middle."""
+    mono = iter([0, 5_000_100, 6_000_000, 6_000_200, 7_000_000, 7_000_900])  # ns: brackets of 5 ms, 200 ns, 900 ns
+    wall = iter([1000.005, 1000.0061, 1000.0070])  # s: each read when the bracket's first monotonic read was
+    monkeypatch.setattr(time, "monotonic_ns", lambda: next(mono))
+    monkeypatch.setattr(time, "time", lambda: next(wall))
+    assert rig_slot_module.clock_pair() == (6_000_100, 1000.0061)
+    mono = iter([0, 5_000_100, 6_000_000, 6_000_200, 7_000_000, 7_000_900])
+    wall = iter([1000.005, 1000.0061, 1000.0070])
+    slot = RigSlot({"interface": "virtual"})  # its anchor: the frame time of monotonic 6_000_100 ns is 1000.0061 s
+    assert slot._log_time(6_000_100) == 1000.0061 and slot._log_time(7_000_100) == pytest.approx(1000.0071, abs=1e-9)
+
+
 def test_a_wall_clock_step_moves_neither_the_blf_nor_the_csv(monkeypatch: pytest.MonkeyPatch,
                                                               tmp_path: Path) -> None:
     rig = ScriptedRig()
