@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_emulator_answer import FakeClock
 
 from smartbrake.errors import DeadlineError, FeedbackAgeError, RunAborted
 from smartbrake.hil.canlog import read_log, valve_commands
@@ -61,36 +62,22 @@ def test_pacer_never_returns_early_and_sleeps_most_of_the_period() -> None:
     assert pacer.notes == ["SCHED_OTHER (not requested)"]
 
 
-class FakeClock:
-    """A monotonic clock in ns that only moves when told: by a step's work (``advance``) or the pacer's sleep.
-
-    The pacer's counting is judged on it, not on the machine's: on the real clock a stall between
-    ``start`` and ``wait(0)`` makes step 0 late too, and the counts then depend on the scheduler.
-    """
-
-    def __init__(self) -> None:
-        self.now = 0
-
-    def __call__(self) -> int:
-        return self.now
-
-    def sleep(self, until_ns: int) -> None:
-        self.now = max(self.now, until_ns)
-
-    def advance(self, seconds: float) -> None:
-        self.now += round(seconds * 1e9)
-
-
 def fake_pacer(policy: OverrunPolicy | None = None) -> tuple[RealTimePacer, FakeClock]:
+    """A pacer on a clock that only moves when told (a step's work: ``clock.now +=``) or by the pacer's sleep.
+
+    The pacer's counting is judged on it, not on the machine's: on the real clock a stall between ``start``
+    and ``wait(0)`` makes step 0 late too, and the counts then depend on the scheduler.
+    """
     clock = FakeClock()
-    return RealTimePacer(policy, priority=None, lock_memory=False, busy_tail=0.0, clock=clock, sleep=clock.sleep), clock
+    return RealTimePacer(policy, priority=None, lock_memory=False, busy_tail=0.0, clock=clock,
+                         sleep=lambda t: setattr(clock, "now", max(clock.now, t))), clock
 
 
 def test_pacer_counts_overruns_and_skips_missed_periods() -> None:
     pacer, clock = fake_pacer()
     pacer.start(1_000_000)  # step 0 due at 1 ms
     pacer.wait(0)
-    clock.advance(0.0035)  # a step that takes 3.5 periods: step 1 (due at 2 ms) is called at 4.5 ms
+    clock.now += 3_500_000  # a step that takes 3.5 periods: step 1 (due at 2 ms) is called at 4.5 ms
     pacer.wait(1)
     pacer.wait(2)
     pacer.stop()
@@ -108,7 +95,7 @@ def test_pacer_policy_aborts_after_consecutive_overruns() -> None:
     pacer.wait(0)
     with pytest.raises(DeadlineError, match="2 consecutive overruns") as info:
         for k in range(1, 5):
-            clock.advance(0.0025)
+            clock.now += 2_500_000
             pacer.wait(k)
     pacer.stop()
     # the error says what happened as fields: two overruns in a row, the last at step 2, called at 6 ms: 2 ms
