@@ -127,13 +127,14 @@ VM_BOUND = 2.0  # s
 VM_POLICY = OverrunPolicy(max_feedback_age=VM_BOUND, max_loop_delay=VM_BOUND)
 
 
-def run_realtime(fmus, tmp_path: Path, duration: float, **options):
+def run_realtime(fmus, tmp_path: Path, duration: float, answer_wait: float | None = None, **options):
     plant, controller = fmus
     options = {"overrun_policy": VM_POLICY, "watchdog": VM_BOUND, **options}
     opts = RigOptions(transport="virtual", plant_fmu=plant, can_log=tmp_path / "can.blf", **options)
     with open_rig(opts, STEP) as rig:
         emulator = rig.emulator
         assert rig.pacer is not None
+        rig.slot.answer_wait = answer_wait  # None: the default, 30 % of the period
         aborted = None
         try:
             result = closed_loop(rig.slot, controller_fmu_slot(controller), STEP).run(
@@ -199,7 +200,10 @@ def test_realtime_blf_and_csv_give_identify_the_same_rows(fmus, tmp_path: Path) 
     faults = (FaultSpec(FaultKind.DELAY, 0.005, time=0.05, duration=0.05, target="RigFeedback"),
               FaultSpec(FaultKind.DROP, 0.5, time=0.15, duration=0.03, target="RigFeedback"),
               FaultSpec(FaultKind.CRC, 0.5, time=0.2, duration=0.03, target="RigFeedback"))
-    _, _, _, aborted = run_realtime(fmus, tmp_path, 0.3, answer="command", faults=faults)
+    # the master waits up to 3 ms for each answer: every answer that comes by then is taken in at its own step
+    # (with the default 0.3 ms, how many are is the machine's timing, and the check below that most were would
+    # be too), while the 5-ms delay still holds its answers past the next command
+    _, _, _, aborted = run_realtime(fmus, tmp_path, 0.3, answer_wait=0.003, answer="command", faults=faults)
     assert aborted is None
     from_csv = read_plant_log(tmp_path / "run.csv")
     from_blf = read_plant_log(tmp_path / "can.blf", DBC_PATH)
