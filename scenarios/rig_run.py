@@ -32,8 +32,10 @@ __all__ = ["rig_options", "run_on_rig"]
 
 #: How long the in-process emulator gets to take the master's safe commands and go SAFE [s]: it does
 #: as soon as its thread is scheduled, which a loaded machine may delay by far more than a period;
-#: this bounds only a rig that never goes safe (then reported in the state it stays in).
-_SAFE_SETTLE = 5.0
+#: this bounds only a rig that never goes safe (then reported in the state it stays in). 60 s, as the HIL
+#: tests' hang bounds: with 5 s, a thread starved that long was reported RUNNING, and a check of the final
+#: state would have failed on the machine's timing.
+_SAFE_SETTLE = 60.0
 
 
 def _final_state(rig: RigSession) -> str | None:
