@@ -158,6 +158,8 @@ class EmulatorCounts:
     #: Received frames refused (E2E or range), by message (ValveCommand's also in ``commands_invalid``).
     refused: dict[str, int] = field(default_factory=dict)
     sent: dict[str, int] = field(default_factory=dict)
+    #: Frames the bus refused to send (``OSError`` or ``CanError``): never in ``sent``.
+    send_failed: dict[str, int] = field(default_factory=dict)
     dropped: dict[str, int] = field(default_factory=dict)
     delayed: dict[str, int] = field(default_factory=dict)
     corrupted: dict[str, int] = field(default_factory=dict)
@@ -641,9 +643,10 @@ class RigEmulator:
         assert self._bus is not None
         try:
             self._bus.send(frame)
-            self.counts.bump("sent", message)
         except (OSError, can.CanError):
-            pass
+            self.counts.bump("send_failed", message)
+            return
+        self.counts.bump("sent", message)
 
     def _release(self, now: int) -> None:
         while self._delayed and self._delayed[0][0] <= now:

@@ -159,3 +159,34 @@ def test_watchdog_trips_on_its_own_deadline_when_commands_stop(plant: Path) -> N
     assert trip_tick in ends.tolist()
     assert (u[(ends > arrivals[0]) & (ends <= trip_tick)] == 9.0).all()
     assert (u[ends > trip_tick] == U_ZERO).all() and (ends > trip_tick).sum() >= 3
+
+
+class RefusingBus(ScriptedBus):
+    """A scripted bus that refuses to send the RigFeedback answers to the commands in ``refused``."""
+
+    def __init__(self, clock: FakeClock, script: list[tuple[int, can.Message]], refused: set[int]) -> None:
+        super().__init__(clock, script)
+        self.refused, self.feedbacks = refused, 0
+        self.feedback_id = Codec().frame_id("RigFeedback")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.arbitration_id == self.feedback_id:
+            self.feedbacks += 1
+            if self.feedbacks - 1 in self.refused:
+                raise can.CanOperationError("injected: the frame did not go out")
+        super().send(msg, timeout)
+
+
+def test_a_send_the_bus_refuses_is_counted_as_failed_never_as_sent(plant: Path) -> None:
+    """The emulator's sends are counted by what the bus took: a refused one in ``send_failed``, not in ``sent``."""
+    arrivals, voltages = script(20)
+    clock, master = FakeClock(), Codec()
+    frames = [(t, master.encode(ValveCommand(v, True, k))) for k, (t, v) in enumerate(zip(arrivals, voltages,
+                                                                                             strict=True))]
+    bus = RefusingBus(clock, frames, refused={3, 7})
+    rig = RigEmulator(plant, bus, clock=clock, should_stop=lambda: clock.now > 25 * MS)
+    assert rig.run() == "stopped"
+    fed = [msg for _, msg in bus.sent if msg.arbitration_id == bus.feedback_id]
+    assert bus.feedbacks == 20 and len(fed) == 18  # one answer per command, two of them refused
+    assert rig.counts.send_failed == {"RigFeedback": 2} and rig.counts.sent["RigFeedback"] == 18
+    assert sum(rig.counts.sent.values()) == len(bus.sent)
