@@ -74,7 +74,9 @@ between.
 
 Faults are injected into the emulator through its test-only EmulatorControl message: a
 :class:`~smartbrake.master.master.FaultEvent` with a :class:`~smartbrake.hil.faults.FaultSpec`
-(``inject_fault``), or scheduled with ``faults=``. The rig has no parameters to set.
+(``inject_fault``), or scheduled with ``faults=``. A request whose send fails aborts the run
+(``fault_requests_failed``): the rig would run on without that fault, and the run would show
+another run's outcome. The rig has no parameters to set.
 
 ``stop`` commands the safe valve voltage (enable off) a few times, sends a SAFE
 heartbeat (twice after heartbeats failed so often that the rig refuses the first), closes
@@ -156,6 +158,27 @@ _OWN_COUNTS = tuple(_O[n] for n in ("late_frames", "send_errors", "stale_steps",
 SYNC_SEQUENCE = 255
 #: Step index of a sequence never sent.
 _NEVER = -(1 << 40)
+
+
+#: Readings of the wall clock :func:`clock_pair` brackets, of which it keeps the tightest.
+PAIR_READINGS = 3
+
+
+def clock_pair() -> tuple[int, float]:
+    """The monotonic clock (ns) and the wall clock (s) at one instant, for the anchor of the one clock.
+
+    Each reading of the wall clock sits between two of the monotonic one; of :data:`PAIR_READINGS`, the one they
+    bracket closest is kept, at its bracket's middle. Two plain reads in a row pair times as far apart as the
+    thread was descheduled between them (milliseconds on a loaded machine), and every frame time through the
+    anchor would then be off by that much: a received answer could even be logged before its command.
+    """
+    best: tuple[int, int, float] | None = None
+    for _ in range(PAIR_READINGS):
+        before, wall, after = time.monotonic_ns(), time.time(), time.monotonic_ns()
+        if best is None or after - before < best[0]:
+            best = (after - before, (before + after) // 2, wall)
+    assert best is not None
+    return best[1], best[2]
 
 
 class RigSlot(Slot):
@@ -268,14 +291,16 @@ class RigSlot(Slot):
         self._step_ns = 1
         self._answer_wait_ns = 0
         # the one clock (see the module's "One clock"): the wall clock read once, here
-        self._anchor_mono = time.monotonic_ns()
-        self._anchor_wall = time.time()
+        self._anchor_mono, self._anchor_wall = clock_pair()
         self.commands_sent = 0
         self.send_errors = 0
         self.stale_answers = 0
         self.fresh_feedback = 0
         self.rig_restarts = 0
         self.faults_requested = 0
+        #: Fault requests (EmulatorControl Inject or Clear) whose send failed: each aborts the run.
+        self.fault_requests_failed = 0
+        self._next_t_ns = 0  # the time of the step to come (when a fault request goes out)
         self._rig_uptime = -1.0
         self._fresh_echo = -1
         self.rig_status: RigStatus | None = None
@@ -431,6 +456,7 @@ class RigSlot(Slot):
                              "a rig's physics cannot be set; give the emulator's plant_parameters instead")
         self._reset_state()
         self._start_ns, self._step_ns = start_ns, step_ns
+        self._next_t_ns = start_ns
         self._answer_wait_ns = round(0.3 * step_ns if self.answer_wait is None else self.answer_wait * NS)
         self._setpoint_every = max(1, round(10_000_000 / step_ns))
         self._heartbeat_every = max(1, round(100_000_000 / step_ns))
@@ -560,6 +586,7 @@ class RigSlot(Slot):
         if ok:  # what the rig applies: the command sent (a failed one leaves the one before in force)
             out[_U_SENT] = quantize("ValveCommand", "ValveVoltage", voltage)
         self._update_counts()
+        self._next_t_ns = t_ns + step_ns
         self._judge(k, (t_ns + step_ns) / NS)
 
     def _judge(self, k: int, t: float) -> None:
@@ -665,9 +692,21 @@ class RigSlot(Slot):
         self._request_fault(fault)
 
     def _request_fault(self, fault: FaultSpec | None) -> None:
+        """Send one fault request; one that does not go out aborts the run (counted in ``fault_requests_failed``).
+
+        Raises
+        ------
+        BusError
+            The request's send failed: the rig would run on without the fault (or with the faults it was to
+            clear), and whatever the run then showed would be another run's outcome.
+        """
         self.faults_requested += 1
         frame = self.control.encode(Request.CLEAR) if fault is None else self.control.encode(Request.INJECT, fault)
-        self._send(frame)
+        if not self._send(frame):
+            self.fault_requests_failed += 1
+            what = "clear every fault" if fault is None else f"inject {fault.text()}"
+            raise BusError(f"the request to {what} did not go out to the rig at t = {self._next_t_ns / NS:.6f} s "
+                           f"({describe(self.bus_config)}: {self._last_send_error}): the run would go on without it")
 
     # ------------------------------------------------------------------ end
     def _stop(self) -> None:
@@ -713,6 +752,7 @@ class RigSlot(Slot):
                    send_errors=self.send_errors, late_frames=self.late_frames, stale_steps=self.stale_steps,
                    watchdog_trips=len(self.watchdog_trips), stale_answers=self.stale_answers,
                    rig_restarts=self.rig_restarts, faults_requested=self.faults_requested,
+                   fault_requests_failed=self.fault_requests_failed,
                    rig_state=int(self._out[_O["rig_state"]]) if math.isfinite(self._out[_O["rig_state"]]) else -1,
                    rig_faults=int(self._out[_O["rig_faults"]]) if math.isfinite(self._out[_O["rig_faults"]]) else 0)
         out.update(percentiles(self._loop_delays, "loop_delay"))

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_emulator_answer import FakeClock
 
 from smartbrake.errors import DeadlineError, FeedbackAgeError, RunAborted
 from smartbrake.hil.canlog import read_log, valve_commands
@@ -61,36 +62,22 @@ def test_pacer_never_returns_early_and_sleeps_most_of_the_period() -> None:
     assert pacer.notes == ["SCHED_OTHER (not requested)"]
 
 
-class FakeClock:
-    """A monotonic clock in ns that only moves when told: by a step's work (``advance``) or the pacer's sleep.
-
-    The pacer's counting is judged on it, not on the machine's: on the real clock a stall between
-    ``start`` and ``wait(0)`` makes step 0 late too, and the counts then depend on the scheduler.
-    """
-
-    def __init__(self) -> None:
-        self.now = 0
-
-    def __call__(self) -> int:
-        return self.now
-
-    def sleep(self, until_ns: int) -> None:
-        self.now = max(self.now, until_ns)
-
-    def advance(self, seconds: float) -> None:
-        self.now += round(seconds * 1e9)
-
-
 def fake_pacer(policy: OverrunPolicy | None = None) -> tuple[RealTimePacer, FakeClock]:
+    """A pacer on a clock that only moves when told (a step's work: ``clock.now +=``) or by the pacer's sleep.
+
+    The pacer's counting is judged on it, not on the machine's: on the real clock a stall between ``start``
+    and ``wait(0)`` makes step 0 late too, and the counts then depend on the scheduler.
+    """
     clock = FakeClock()
-    return RealTimePacer(policy, priority=None, lock_memory=False, busy_tail=0.0, clock=clock, sleep=clock.sleep), clock
+    return RealTimePacer(policy, priority=None, lock_memory=False, busy_tail=0.0, clock=clock,
+                         sleep=lambda t: setattr(clock, "now", max(clock.now, t))), clock
 
 
 def test_pacer_counts_overruns_and_skips_missed_periods() -> None:
     pacer, clock = fake_pacer()
     pacer.start(1_000_000)  # step 0 due at 1 ms
     pacer.wait(0)
-    clock.advance(0.0035)  # a step that takes 3.5 periods: step 1 (due at 2 ms) is called at 4.5 ms
+    clock.now += 3_500_000  # a step that takes 3.5 periods: step 1 (due at 2 ms) is called at 4.5 ms
     pacer.wait(1)
     pacer.wait(2)
     pacer.stop()
@@ -108,7 +95,7 @@ def test_pacer_policy_aborts_after_consecutive_overruns() -> None:
     pacer.wait(0)
     with pytest.raises(DeadlineError, match="2 consecutive overruns") as info:
         for k in range(1, 5):
-            clock.advance(0.0025)
+            clock.now += 2_500_000
             pacer.wait(k)
     pacer.stop()
     # the error says what happened as fields: two overruns in a row, the last at step 2, called at 6 ms: 2 ms
@@ -140,13 +127,14 @@ VM_BOUND = 2.0  # s
 VM_POLICY = OverrunPolicy(max_feedback_age=VM_BOUND, max_loop_delay=VM_BOUND)
 
 
-def run_realtime(fmus, tmp_path: Path, duration: float, **options):
+def run_realtime(fmus, tmp_path: Path, duration: float, answer_wait: float | None = None, **options):
     plant, controller = fmus
     options = {"overrun_policy": VM_POLICY, "watchdog": VM_BOUND, **options}
     opts = RigOptions(transport="virtual", plant_fmu=plant, can_log=tmp_path / "can.blf", **options)
     with open_rig(opts, STEP) as rig:
         emulator = rig.emulator
         assert rig.pacer is not None
+        rig.slot.answer_wait = answer_wait  # None: the default, 30 % of the period
         aborted = None
         try:
             result = closed_loop(rig.slot, controller_fmu_slot(controller), STEP).run(
@@ -212,7 +200,10 @@ def test_realtime_blf_and_csv_give_identify_the_same_rows(fmus, tmp_path: Path) 
     faults = (FaultSpec(FaultKind.DELAY, 0.005, time=0.05, duration=0.05, target="RigFeedback"),
               FaultSpec(FaultKind.DROP, 0.5, time=0.15, duration=0.03, target="RigFeedback"),
               FaultSpec(FaultKind.CRC, 0.5, time=0.2, duration=0.03, target="RigFeedback"))
-    _, _, _, aborted = run_realtime(fmus, tmp_path, 0.3, answer="command", faults=faults)
+    # the master waits up to 3 ms for each answer: every answer that comes by then is taken in at its own step
+    # (with the default 0.3 ms, how many are is the machine's timing, and the check below that most were would
+    # be too), while the 5-ms delay still holds its answers past the next command
+    _, _, _, aborted = run_realtime(fmus, tmp_path, 0.3, answer_wait=0.003, answer="command", faults=faults)
     assert aborted is None
     from_csv = read_plant_log(tmp_path / "run.csv")
     from_blf = read_plant_log(tmp_path / "can.blf", DBC_PATH)
