@@ -92,7 +92,9 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``1 - (rate / AFC_PULL_DIV) Ts min(ex, |U_1|) / |U_1|``, ``rate = omega / AFC_LP_DIV``
     (``track_sigma`` at 0); such a tick counts as limited in a window. In (g) the per-tick step is
     :meth:`Mode2Reference._afc_step` in place of ``c``'s, from the start (``id_pt`` set at every
-    restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling, and
+    restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling (a
+    window's end with ``id_pt`` and no best point makes its ``|E|`` the best; one below the best makes
+    it the best and the ``U_1`` of then the best point: the windows' fall-back after the hand-over), and
     without it takes a point of ``x = U_1`` with the prior ``G_1 / |q|`` (``sched_afc_G``), centre 0,
     radius the valve's range; on a move of the operating point ``U_1`` is first multiplied by
     ``M(omega) / M(omega_old)`` (:meth:`Mode2Reference._afc_model`); ``c`` has no bound trip.
@@ -907,8 +909,16 @@ class Mode2Reference:
                 mag = math.sqrt(Ew[0] * Ew[0] + Ew[1] * Ew[1])
                 if ((lim and not self._afc) or (not self._afc and mag > self._g_e_max) or
                         (mag > self._e_ok and mag >= self.id_plast)):
+                    low = self.ident[0].bx
                     self._to_windows()
+                    if self._afc:  # the windows' fall-back: U_1 at the per-tick AFC's lowest window, not mode 1
+                        self.ident[0].bx = low
                 else:
+                    if self._afc and self.ident[0].best == math.inf:
+                        self.ident[0].best = mag  # the AFC's first window: the fall-back stays (mode 1, or the best point)
+                    elif self._afc and mag < self.ident[0].best:  # a lower one: the fall-back is its U_1
+                        self.ident[0].best = mag
+                        self.ident[0].bx = (self.harm_u[0][0], self.harm_u[0][1])
                     self.id_plast = mag
             elif self._afc:  # x = U_1 (V), kappa = dE/dU_1 = G_1 / |q|
                 G1 = _response((g["afc_G"][0], g["afc_G"][1]))

@@ -917,9 +917,24 @@ static void tick_mode2(ModelInstance *m) {
                             if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
                                 double mag = sqrt(cabs2(Ew));
                                 if ((lim && !afc) || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
+                                    double low[2];
+                                    low[0] = s->id_bx[0][0];
+                                    low[1] = s->id_bx[0][1];
                                     id_to_windows(s);
-                                } else
+                                    if (afc) { /* the windows' fall-back: U_1 at the per-tick AFC's lowest window, not mode 1 */
+                                        s->id_bx[0][0] = low[0];
+                                        s->id_bx[0][1] = low[1];
+                                    }
+                                } else {
+                                    if (afc && s->id_best[0] == HUGE_VAL) {
+                                        s->id_best[0] = mag; /* the AFC's first window: the fall-back stays (mode 1, or the best point) */
+                                    } else if (afc && mag < s->id_best[0]) { /* a lower one: the fall-back is its U_1 */
+                                        s->id_best[0] = mag;
+                                        s->id_bx[0][0] = s->harm_u[0][0];
+                                        s->id_bx[0][1] = s->harm_u[0][1];
+                                    }
                                     s->id_plast = mag;
+                                }
                             } else if (afc) { /* x = U_1 (V), kappa = dE/dU_1 = G_1 / |q| */
                                 cplx G1 = bounded_response(SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1));
                                 prior.re = G1.re / qa;
