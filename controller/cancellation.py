@@ -385,6 +385,32 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
      0.40 s, after the rig-fit speed step 0.00 s at 0.612 x / 1.60 s at 0.526 x (fails); the
      other rows as ``w2_afc = 1``.
 
+   *Convergence on the hidden plants* (issue 15: the residual within 2x its final value within 1.0 s
+   of a change). ``rig_to_design.py``'s table 1 times it from the w2 scenario's start with the goal
+   table's ``settling_time`` (``--plants 20 --only 3,4,18,20,7 --mode2-only --mode2-duration 6``):
+   plants 3, 4, 18 and 20 (the AFC, ``w2_afc = 2``, ships) settle in 3.00, 1.70, 3.60 and 3.05 s, plant 7
+   (model-based) in 0.80 s; mode 1 on the same runs in 0.35, 0.00, 0.00, 0.35 and 0.00 s, so mode 1's
+   loop (the estimator and LQR) is not what is slow. Nor is the mean level
+   (``benchmarks/w2_residual_parts.py out/r2d/flow_20/mode2_fit``, plant 20, 0.3-s windows over 1-3 s):
+   its peak to peak is 4-13 kPa (mode 1's 1-7); the fundamental falls from 31 kPa at 1.0-1.3 s to 5 kPa
+   at 1.75-2.05 s and comes back to 16-21 kPa over 2.0-3.05 s, beside a 2x of 3-7 kPa (mode 1's about 2) and
+   12-40 kPa of the rest (mode 1's rest there, the sensor noise, is 12-17 kPa).
+   The per-tick steps alone (the same command with ``--set controller.adapt_id_dwell=0``, no windows)
+   settle in 1.65, 1.70, 1.85 and 1.40 s (plant 7 0.85 s), and lower the 6-s ratios: 0.069 / 0.071,
+   0.105 / 0.056, 0.099 / 0.065, 0.123 / 0.081, plant 7 0.069 / 0.038 (table 2's default worst 1.012 /
+   1.017): the windows' steps after the hand-over are what brings the fundamental back. Still none of the
+   four within 1.0 s: from ``U_1 = 0`` the per-tick steps take about a second to bring the fundamental
+   to the bound, and a larger step (``adapt_gain``) rings. Tried and left (branch warm, commit 146f63f, before drift13):
+   ``U_1`` set to the model's cancelling phasor (``afc_model``, ``Re(U_1 z_a) = Re(M q)``) on the AFC's
+   first tick in the headroom (at the very first AFC tick the headroom's low-passes still leave none,
+   and without that gate the k_dc x 0.7 corners wound up to 0.66 V). The same command: 3, 4, 18, 20
+   in 1.30, 1.35, 3.20, 2.30 s (6-s ratios 0.111, 0.105, 0.094, 0.108: plant 3 worse), and plant 7
+   then ships the AFC (0.039, but 1.85 s): 0/5 within 1 s instead of 1/5; table 2 digit for digit;
+   the goal table with ``w2_afc = 2`` (default variant) mixed: the rig-fit design on its plant at
+   400 rpm 0.921 -> 0.999, the rig-fit reference step's final 0.571 -> 0.770 x mode 1, the rig-fit
+   speed step 1.60 -> 1.85 s, the corner reference step 1.45 -> 1.10 s, the paper design on the
+   rig-fit plant at 400 rpm 0.778 -> 0.688.
+
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
    omega does not reach. Harmonic ``h >= 2`` is a plain adaptive feed-forward on the valve
@@ -404,6 +430,40 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``U_h`` round in circles, and the valve's non-linearity spreads it to the other
    harmonics, so ``|eps_h|`` alone does not show it). ``|U_h| <= adapt_harm_u_max``; the headroom
    shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
+
+   *The 2x's trial and the AFC* (``w2_afc`` 1 or 2; the model-based ``c`` is as before). On an
+   asymmetric valve (rising and falling dynamics apart) a valve input at ``2 omega`` also moves p_c
+   at ``omega``: the valve's switching between its two loops at the w2 frequency mixes ``2 omega``
+   down to ``omega``. Hidden plant 13 (its valve damped 0.41 rising, 0.92 falling) with the AFC of 8:
+   as ``U_2`` adapted over 2.2-2.8 s (0 -> 0.083 V, no noise) the 2x residual phasor fell 4.2 -> 2.3
+   kPa but the AFC's went 2.4 -> 7.9 kPa, 4-5 times ``|G_2|`` per volt. The AFC's per-tick watch
+   (8, the hybrid) read that rise as its own steps no longer helping and handed ``U_1`` to windows,
+   which searched on from the disturbed ``U_1`` while ``U_2`` went on per tick: on the noisy rig
+   emulator (its design, noise seed 13; ``tests/test_mode2_identification.py``) ``p0`` 6.5 kPa RMS at
+   2.14 s, the hand-over at 2.94 s (``|E|`` 0.029 against 0.013, the residual 4.8 kPa RMS, below
+   ``p0``), ``U_2`` off at 4.34 s (7.6 kPa) with ``U_1`` left where the windows had taken it, and
+   from there 10-11 kPa RMS: p_c 30.4 -> 43.1 kPa peak to peak over 2-3 s -> 5-6 s; the fit's design
+   in ``benchmarks/rig_to_design.py --only 13 --mode2-duration 6`` 0.132 -> 0.188 x mode 1 (3 s ->
+   6 s; 0.131 -> 0.112 with ``adapt_harmonics = 1``). So while a harmonic is on trial (``p0``
+   measured, not off) a window whose residual power is no worse than ``p0`` does not count a rise of
+   the AFC's ``|E|`` against its per-tick steps: ``U_1`` follows ``U_2`` and the two settle
+   together. A window worse than ``ID_MARGIN^2 p0`` ends the trial as before and is no point of the
+   AFC's: ``U_1`` goes back to where the trial began (``id_hx``), the per-tick watch starts afresh.
+   Measured (before / after): plant 13 with its design, no noise, 400 rpm, the last 1 s of 6 s 1.13 /
+   0.41 x the run with the 2x off (``U_2`` 0.185 V), 1-s windows from 2 s on at most 5.2 / 1.44 x it;
+   the noisy emulator run above 43.1 / 17.8 kPa (30.4 at 2-3 s both); ``rig_to_design.py --plants 20
+   --only 13 --mode2-only --mode2-duration 6`` (the fit's design, what ``design --plant`` ships:
+   ``w2_afc = 2``) 0.188 / 0.068 x mode 1, and 0.132 / 0.132 at 3 s; the same command with ``--only
+   3,10,16,18`` (6 s) 0.069 / 0.072, 0.068 / 0.070, 0.068 / 0.077, 0.099 / 0.096; the goal table
+   (``benchmarks/w2_cancellation.py --adaptive --no-figures``) row for row as before, and with ``--set
+   controller.w2_afc=2`` as before but three identification + 2x rows: the paper design on the rig-fit
+   plant at 200 rpm 0.262 / 0.218, the rig-fit design there 0.089 / 0.064, the rig-fit design on the
+   paper's plant at 400 rpm 0.01 / 0.04 kPa (0.000 x both). Tried and dropped: ending the
+   trial (and not the per-tick steps) on that rise (the rig-fit design on the rig-fit plant at 200
+   rpm with ``w2_afc = 2`` 0.089 -> 0.191: there the 2x helps while it raises the AFC's ``|E|``);
+   the exemption with no bound on the window's power (the AFC's rig-fit speed step 200 -> 400 rpm
+   then settled at 1.19 x mode 1: its 2x trial at 200 rpm, 22.3 kPa RMS against ``p0`` 21.3, had
+   handed over before, and the state at the step is another).
 
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
     data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).

@@ -92,10 +92,14 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``1 - (rate / AFC_PULL_DIV) Ts min(ex, |U_1|) / |U_1|``, ``rate = omega / AFC_LP_DIV``
     (``track_sigma`` at 0); such a tick counts as limited in a window. In (g) the per-tick step is
     :meth:`Mode2Reference._afc_step` in place of ``c``'s, from the start (``id_pt`` set at every
-    restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling (a
-    window's end with ``id_pt`` and no best point makes its ``|E|`` the best; one below the best makes
-    it the best and the ``U_1`` of then the best point: the windows' fall-back after the hand-over), and
-    without it takes a point of ``x = U_1`` with the prior ``G_1 / |q|`` (``sched_afc_G``), centre 0,
+    restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling, and not
+    while a harmonic is on trial (its ``p0`` measured, not off) with the window's mean square at most
+    its ``p0`` (a window's end with ``id_pt`` and no best point makes its ``|E|`` the best; one below
+    the best makes it the best and the ``U_1`` of then the best point: the windows' fall-back after the
+    hand-over); a window that turns a harmonic off (above ``ID_MARGIN^2 p0``) is no point of ``U_1``'s,
+    which goes back to its value where ``p0`` was measured (``id_hx``), ``id_plast = inf``
+    (cancellation docstring, 9); a window's end
+    without ``id_pt`` takes a point of ``x = U_1`` with the prior ``G_1 / |q|`` (``sched_afc_G``), centre 0,
     radius the valve's range; on a move of the operating point ``U_1`` is first multiplied by
     ``M(omega) / M(omega_old)`` (:meth:`Mode2Reference._afc_model`); ``c`` has no bound trip.
     ``w2_afc = 2``: the same with ``z_a = exp(j th)`` in place of ``z`` for ``u_1``, the headroom,
@@ -359,6 +363,8 @@ class Mode2Reference:
         self.id_sat = 0
         self.id_sq = 0.0
         self.id_p0 = [0.0] * MAX_HARMONICS
+        #: the AFC's U_1 where the harmonics' trial began (their p0 measured): where a failed trial sends it back
+        self.id_hx: Cplx = (0.0, 0.0)
         self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_op = [0.0, 0.0]
         self.id_rho: Cplx = (1.0, 0.0)
@@ -905,10 +911,24 @@ class Mode2Reference:
             n = float(self.id_len)
             Ew = (self.id_sum[0][0] / n, self.id_sum[0][1] / n)
             kinv = (g["kappa_inv"][0], g["kappa_inv"][1])  # kappa of c: the design's 1 / kappa_inv
-            if self.id_pt:  # per tick: c moved over the window, so it is no point; it helps while |E| falls
-                mag = math.sqrt(Ew[0] * Ew[0] + Ew[1] * Ew[1])
+            pw = self.id_sq / n
+            mag = math.sqrt(Ew[0] * Ew[0] + Ew[1] * Ew[1])
+            trial_failed = trial = False  # the harmonics on trial: adapting since their p0 was measured
+            for k in range(1, self._n_h):
+                ident = self.ident[k]
+                if ident.e0known == 1 and ident.fails == 0:
+                    if pw > (ID_MARGIN * ID_MARGIN) * self.id_p0[k]:  # worse than U_h = 0: off until the operating point moves
+                        ident.fails = 1
+                        self.harm_u[k] = [0.0, 0.0]
+                        trial_failed = self._afc
+                    elif pw <= self.id_p0[k]:  # no worse than at U_h = 0: what the AFC's E does is the trial's
+                        trial = self._afc
+            if trial_failed:  # the AFC: the window is the trial's, no point of U_1's, which goes back to where it began
+                self.harm_u[0] = [self.id_hx[0], self.id_hx[1]]
+                self.id_plast = math.inf
+            elif self.id_pt:  # per tick: c moved over the window, so it is no point; it helps while |E| falls
                 if ((lim and not self._afc) or (not self._afc and mag > self._g_e_max) or
-                        (mag > self._e_ok and mag >= self.id_plast)):
+                        (mag > self._e_ok and mag >= self.id_plast and not trial)):  # (U_h on trial moves the AFC's E)
                     low = self.ident[0].bx
                     self._to_windows()
                     if self._afc:  # the windows' fall-back: U_1 at the per-tick AFC's lowest window, not mode 1
@@ -939,17 +959,12 @@ class Mode2Reference:
                     self.id_plast = math.inf
             self.id_rho = _cmul(self.ident[0].kap, kinv)
             c_settled = Ew[0] * Ew[0] + Ew[1] * Ew[1] < HARM_C_SETTLED * HARM_C_SETTLED
-            for k in range(1, self._n_h):  # U_h's guard: the residual's power with U_h = 0, then each window against it
+            for k in range(1, self._n_h):  # U_h's guard: the residual's power with U_h = 0 (each window against it above)
                 ident = self.ident[k]
-                pw = self.id_sq / n
-                if ident.e0known != 1:  # measured once c cancels, the valve not limited
-                    if not c_settled or lim:
-                        continue
+                if ident.e0known != 1 and c_settled and not lim:  # measured once c cancels, the valve not limited
                     self.id_p0[k] = pw
                     ident.e0known = 1
-                elif ident.fails == 0 and pw > (ID_MARGIN * ID_MARGIN) * self.id_p0[k]:
-                    ident.fails = 1  # worse than U_h = 0: off until the operating point moves
-                    self.harm_u[k] = [0.0, 0.0]
+                    self.id_hx = (self.harm_u[0][0], self.harm_u[0][1])  # where the trial begins (the AFC's U_1)
             self.id_n = 0
 
     @property

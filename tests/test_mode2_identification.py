@@ -26,6 +26,7 @@ from smartbrake.hil.hidden_plant import hidden_plant
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
 from mode2_replay import assert_ticks_as, replayed, timeseries
+from scenario_texts import W2_INPUTS
 
 MPA = 1e6
 IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
@@ -212,19 +213,27 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
 
 
 @pytest.fixture(scope="module")
-def plant_13(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, Mode2Design]:
-    """Hidden plant 13 (hil.hidden_plant), whose valve resonates near 400 rpm's w2, and the design
-    `smartbrake design --plant` makes for its true parameters: the plant, mode 1's and mode 2's
-    controller parameters, and the mode-2 design the Python reference ticks."""
+def plant_13_files(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder with hidden plant 13's true parameters (``plant.toml``) and the design `smartbrake
+    design --plant` makes for them (``design.json``)."""
     tmp = tmp_path_factory.mktemp("plant_13")
-    plant = hidden_plant(13)
     toml = tmp / "plant.toml"
-    toml.write_text(parameter_set_text(plant))
+    toml.write_text(parameter_set_text(hidden_plant(13)))
     # --no-predict: these tests measure mode 2's guard itself (the prediction ships mode 1 on this
     # plant, tests/test_mode2_predict.py)
     with contextlib.redirect_stdout(io.StringIO()):
         assert cli_main(["design", "--plant", str(toml), "-o", str(tmp / "design.json"), "--no-predict"]) == 0
-    d = Design.from_json(tmp / "design.json")
+    return tmp
+
+
+@pytest.fixture(scope="module")
+def plant_13(plant_13_files: Path) -> tuple[dict, dict, dict, Mode2Design]:
+    """Hidden plant 13 (hil.hidden_plant), whose valve resonates near 400 rpm's w2, and the design
+    `smartbrake design --plant` makes for its true parameters: the plant, mode 1's and mode 2's
+    controller parameters, and the mode-2 design the Python reference ticks."""
+    plant = hidden_plant(13)
+    toml = plant_13_files / "plant.toml"
+    d = Design.from_json(plant_13_files / "design.json")
     mode1 = design_parameters(d)
     m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml))))
     return plant, mode1, {**mode1, **named_mode2_design(str(toml), base=d)}, m2
@@ -385,3 +394,87 @@ def test_the_afc_on_the_integrated_w2_frequency_cancels_on_plant_13(fmu_dir: Pat
     replay = replayed(m2.with_adaptation(w2_afc=2), r2)
     assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)  # c stays 0: U_1 does the cancelling
     assert np.all(replay.c == 0.0) and abs(r2["controller.w2_afc_re"][-1] + 1j * r2["controller.w2_afc_im"][-1]) > 0.1
+
+
+def test_the_afc_follows_the_2x_on_plant_13_and_the_level_holds(fmu_dir: Path, plant_13) -> None:
+    # plant 13 at 400 rpm with its design and the AFC on the integrated w2 frequency (w2_afc = 2, what
+    # `design --plant` ships there), the 2x harmonic on (the default): its asymmetric valve couples U_2
+    # into the fundamental's residual (controller.cancellation, 9, *the 2x's trial*), so while U_2 adapts
+    # the AFC's |E| rises. Before, that rise handed the AFC over from its per-tick steps to windows that
+    # searched on from the disturbed U_1 (1-s windows from 2.5 s: 4.2 and 5.2 x the run with the 2x off,
+    # the last one 1.13 x); on the noisy emulator the level drifted up from there. Now a rise during the
+    # trial does not end the per-tick steps: U_1 follows U_2 and the two settle together (the last 1 s
+    # of 6 s 0.41 x the run with the 2x off, every 1-s window from 2 s on within 1.6 x of it: measured
+    # at most 1.44 x, in the trial's first second). The truth is the same loop without the 2x canceller;
+    # the FMU ticks as the reference.
+    plant, _, controller, m2 = plant_13
+    settings = {**controller, "w2_afc": 2}
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=6.0, controller=settings,
+                        record=("w2_afc_re", "w2_afc_im", "w2_harmonic2_re", "w2_harmonic2_im", "w2_fallback"))
+    off = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=6.0, controller={**settings, "adapt_harmonics": 1})
+    t = r2["time"]
+
+    def pp(r, start: float) -> float:
+        m = bench.metrics.window_mask(t, start, start + 1.0)
+        return bench.metrics.peak_to_peak(t[m], r["plant.p_c"][m])
+
+    for start in np.arange(2.0, 5.01, 0.5):
+        assert pp(r2, start) < 1.6 * pp(off, start), start
+    assert pp(r2, 5.0) < 0.6 * pp(off, 5.0) and pp(r2, 5.0) < pp(r2, 2.0)  # the 2x helps, the level holds
+    u2 = r2["controller.w2_harmonic2_re"] + 1j * r2["controller.w2_harmonic2_im"]
+    assert abs(u2[-1]) > 0.1  # (measured 0.185 V)
+    assert np.all(r2["controller.w2_fallback"] == GuardTrip.NONE)
+    replay = replayed(m2.with_adaptation(w2_afc=2), r2)
+    assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+    assert replay.ref.ident[1].fails == 0 and replay.ref.id_pt  # the 2x on, the AFC per tick
+
+
+#: A user's w2 scenario on the lock-step rig emulator playing hidden plant 13 with the rig's sensor
+#: noise, mode 2 with the AFC on the integrated w2 frequency, for 5 s.
+NOISY_13 = """name = "w2-13"
+duration = "5 s"
+communication_step = "1 ms"
+
+[plant]
+kind = "rig"
+emulator = true
+real_time = false
+transport = "virtual"
+noise_seed = 13
+hidden_plant = 13
+
+[controller]
+mode = 2
+design = "design.json"
+mode2_design = "plant.toml"
+
+[controller.parameters]
+w2_afc = 2
+
+""" + W2_INPUTS
+
+
+def test_on_the_noisy_rig_emulator_plant_13s_level_holds_with_the_2x(plant_13_files: Path, plant_13) -> None:
+    # the drift `benchmarks/rig_to_design.py --only 13 --mode2-duration 6` measured (the fit's design,
+    # 0.132 -> 0.188 x mode 1 over the last 1 s of 3 s -> of 6 s): here with the true plant's design, the
+    # same noise seed, p_c peak to peak about its line over 2-3 s and 4-5 s, 30.4 -> 45.8 kPa before
+    # (the AFC handed to windows by the 2x's trial, which drifted in the noise; 43.1 over 5-6 s), now
+    # 30.4 -> 16.3 kPa (17.8 over 5-6 s). The FMU's valve command equals the reference's on every tick
+    # (the run's recorded measurements).
+    tmp = plant_13_files
+    (tmp / "noisy.toml").write_text(NOISY_13)
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["run", str(tmp / "noisy.toml"), "-o", str(tmp / "noisy")]) == 0
+    r = timeseries(tmp / "noisy")
+    t = r["time"]
+
+    def pp(start: float) -> float:
+        m = bench.metrics.window_mask(t, start, start + 1.0)
+        return bench.metrics.peak_to_peak(t[m], r["plant.p_c"][m])
+
+    assert pp(4.0) < pp(2.0)  # the level holds (measured 16.3 against 30.4 kPa; before, 45.8)
+    assert pp(4.0) < 0.15 * 229e3  # table 1's goal against mode 1's 229 kPa there
+    replay = replayed(plant_13[3].with_adaptation(w2_afc=2), r, speed="plant.shaft_speed",
+                      feedback_age="plant.feedback_age")
+    assert np.max(np.abs(r["controller.u_v"][1:] - replay.u_v[:-1])) < 1e-8
+    assert replay.ref.ident[1].e0known == 1  # the 2x was tried

@@ -903,8 +903,8 @@ static void tick_mode2(ModelInstance *m) {
                     }
                     if (s->id_n >= settle_n + s->id_len) {
                         { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
-                            int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len, c_settled;
-                            double x[2], ctr[2], e_max = R(m, guard_e_max);
+                            int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len, c_settled, trial_failed = 0, trial = 0;
+                            double x[2], ctr[2], e_max = R(m, guard_e_max), pw = s->id_sq / (double)s->id_len, mag;
                             cplx Ew, prior, one;
                             one.re = 1.0;
                             one.im = 0.0;
@@ -914,9 +914,25 @@ static void tick_mode2(ModelInstance *m) {
                             kinv_d.re = SCHED(sched_kappa_inv, 2, 0); /* kappa of c: the design's 1 / kappa_inv */
                             kinv_d.im = SCHED(sched_kappa_inv, 2, 1);
                             prior = cdiv(one, kinv_d);
-                            if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
-                                double mag = sqrt(cabs2(Ew));
-                                if ((lim && !afc) || (!afc && mag > e_max) || (mag > e_ok && mag >= s->id_plast)) {
+                            mag = sqrt(cabs2(Ew));
+                            for (k = 1; k < n_h; k++) { /* the harmonics on trial: adapting since their p0 was measured */
+                                if (s->id_e0known[k] == 1 && s->id_fails[k] == 0) {
+                                    if (pw > (ID_MARGIN * ID_MARGIN) * s->id_p0[k]) { /* worse than U_h = 0: off until the operating point moves */
+                                        s->id_fails[k] = 1;
+                                        s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
+                                        trial_failed = afc;
+                                    } else if (pw <= s->id_p0[k]) { /* no worse than at U_h = 0: what the AFC's E does is the trial's */
+                                        trial = afc;
+                                    }
+                                }
+                            }
+                            if (trial_failed) { /* the AFC: the window is the trial's, no point of U_1's, which goes back to where it began */
+                                s->harm_u[0][0] = s->id_hx[0];
+                                s->harm_u[0][1] = s->id_hx[1];
+                                s->id_plast = HUGE_VAL;
+                            } else if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
+                                if ((lim && !afc) || (!afc && mag > e_max) ||
+                                    (mag > e_ok && mag >= s->id_plast && !trial)) { /* (U_h on trial moves the AFC's E) */
                                     double low[2];
                                     low[0] = s->id_bx[0][0];
                                     low[1] = s->id_bx[0][1];
@@ -967,15 +983,12 @@ static void tick_mode2(ModelInstance *m) {
                             kap_now = cmul(kap_now, kinv_d);
                             s->id_rho[0] = kap_now.re;
                             s->id_rho[1] = kap_now.im;
-                            for (k = 1; k < n_h; k++) { /* U_h's guard: the residual's power with U_h = 0, then each window against it */
-                                double pw = s->id_sq / (double)s->id_len;
-                                if (s->id_e0known[k] != 1) { /* measured once c cancels, the valve not limited */
-                                    if (!c_settled || lim) continue;
+                            for (k = 1; k < n_h; k++) { /* U_h's guard: the residual's power with U_h = 0 (each window against it above) */
+                                if (s->id_e0known[k] != 1 && c_settled && !lim) { /* measured once c cancels, the valve not limited */
                                     s->id_p0[k] = pw;
                                     s->id_e0known[k] = 1;
-                                } else if (s->id_fails[k] == 0 && pw > (ID_MARGIN * ID_MARGIN) * s->id_p0[k]) {
-                                    s->id_fails[k] = 1; /* worse than U_h = 0: off until the operating point moves */
-                                    s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
+                                    s->id_hx[0] = s->harm_u[0][0]; /* where the trial begins (the AFC's U_1) */
+                                    s->id_hx[1] = s->harm_u[0][1];
                                 }
                             }
                         }
@@ -1076,6 +1089,7 @@ static void init_identification(ModelInstance *m) {
     s->id_len = s->id_sat = 0;
     s->id_sq = 0.0;
     for (k = 0; k < MAX_HARM; k++) s->id_p0[k] = 0.0;
+    s->id_hx[0] = s->id_hx[1] = 0.0;
     s->id_op[0] = s->id_op[1] = 0.0;
     s->id_rho[0] = 1.0;
     s->id_rho[1] = 0.0;
