@@ -21,7 +21,13 @@ prediction's choice, :mod:`smartbrake.scenarios.predict`; the design is made ane
 its own where the choice changes mode 2), the ratio the prediction gave for it at the scenario's
 speed ("predicted"), what ships ("ships") and the ratio the prediction gave for that ("pred. ships":
 1 where mode 1 ships), and whether the choice made table 1's ratio better or worse ("choice"),
-with a summary of both. Each bound is also written into the scenario as
+with a summary of both. Table 1's convergence ("converged 2/1"; issue 15: the residual within 2x
+its final value within 1.0 s of a speed or reference change), from the same w2 runs, timed from
+the scenario's start (p_ref steps to 0.7 MPa with w2 on, at 400 rpm) with the goal table's
+definition and code (``w2_cancellation.settling_time``: 0.3-s sliding windows, the final value the
+last 1 s): mode 2 as it ships, beside mode 1's, a summary counting the reachable plants apart, and
+a mark where the runs are shorter than 6 s (at 3 s a residual still falling counts as final).
+Each bound is also written into the scenario as
 its check (the reference run first), and a row passes only when its scenario passes every check
 (the steady state, no rig fault bits) and its reference runs pass theirs.
 
@@ -78,7 +84,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
-from w2_cancellation import PER_TICK, controller_settings
+from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, NEVER_WORSE, PER_TICK, controller_settings,
+                             settling_time)
 from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
@@ -119,6 +126,14 @@ LOOSE_BOUND = "10 MPa"
 TRACKING_RMS, RESIDUAL = "tracking RMS", "residual p-p at 400 rpm"
 #: The tracking template's check that a held step does not hide a limit cycle (its value is reported).
 LIMIT_CYCLE = "no limit cycle at 0.4 MPa"
+#: The w2 scenario's change (s), from which table 1's convergence is timed: its start, where p_ref
+#: steps to its constant value and w2 is on, at a constant speed (:func:`operating_point` checks it).
+CHANGE = 0.0
+#: Table 1's w2 runs from this length (s) on give the convergence a final value that is final: at
+#: 3 s (the goal table's 3 s after its change) plants 3, 4, 18 and 20 still fall (0.163, 0.163,
+#: 0.165, 0.259 x mode 1 at 3 s; 0.069, 0.105, 0.099, 0.123 at 6 s), so a slow convergence counts
+#: as settled at its 3-s level; shorter runs mark the column.
+CONVERGENCE_DURATION = 6.0
 
 
 @dataclass(frozen=True)
@@ -132,12 +147,14 @@ class OperatingPoint:
 
 
 def operating_point(template: Path) -> OperatingPoint:
-    """The operating point of a w2 scenario file, read as the runner reads it."""
+    """The operating point of a w2 scenario file, read as the runner reads it; its p_ref and shaft
+    speed must be constant from :data:`CHANGE` on (the change table 1's convergence is timed from)."""
     scenario = load_scenario(template)
-    end = np.array([scenario.duration])
-    return OperatingPoint(float(scenario.inputs.p_ref.evaluate(end)[0]) / 1e6,
-                          float(scenario.inputs.shaft_speed_profile().evaluate(end)[0]) / RPM_TO_RAD_S,
-                          float(scenario.duration))
+    t = np.linspace(CHANGE, scenario.duration, 301)
+    p_ref, speed = scenario.inputs.p_ref.evaluate(t), scenario.inputs.shaft_speed_profile().evaluate(t)
+    if np.ptp(p_ref) or np.ptp(speed):
+        raise ValueError(f"{template.name}: p_ref and the shaft speed must be constant from {CHANGE:g} s on")
+    return OperatingPoint(float(p_ref[-1]) / 1e6, float(speed[-1]) / RPM_TO_RAD_S, float(scenario.duration))
 
 
 @dataclass(frozen=True)
@@ -211,13 +228,56 @@ class Setup:
 @dataclass(frozen=True)
 class Outcome:
     """One scenario run: its first check's value (SI), the names of the checks that failed, the
-    share of that check's window the valve command sits at the design's limits (1), and the value
-    of its :data:`LIMIT_CYCLE` check (p_c peak to peak at the held step, Pa; NaN without one)."""
+    share of that check's window the valve command sits at the design's limits (1), the value
+    of its :data:`LIMIT_CYCLE` check (p_c peak to peak at the held step, Pa; NaN without one), and
+    its ``timeseries.csv`` (None: none kept)."""
 
     value: float
     failed: tuple[str, ...]
     at_limits: float = 0.0
     held: float = math.nan
+    series: Path | None = None
+
+
+@dataclass(frozen=True)
+class Settling:
+    """How a w2 run's residual settles after :data:`CHANGE` (``w2_cancellation.settling_time``, the
+    goal table's convergence): the time (s) from which its p_c peak to peak in sliding windows stays
+    within 2x its final value, and that final value (Pa, the last 1 s); NaN where not measured."""
+
+    time: float = math.nan
+    final: float = math.nan
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """Table 1's convergence: mode 2 as it ships and mode 1, on the same w2 scenario. Mode 2 passes
+    when it settles within :data:`~w2_cancellation.CONVERGENCE_GOAL` and not above mode 1's final
+    residual (``NEVER_WORSE``), as in the goal table."""
+
+    mode2: Settling = Settling()
+    mode1: Settling = Settling()
+
+    @property
+    def worse(self) -> bool:
+        """Mode 2 settles above mode 1 (no convergence: "never worse than mode 1" fails)."""
+        return self.mode2.final > NEVER_WORSE * self.mode1.final
+
+    @property
+    def passed(self) -> bool:
+        return self.mode2.time <= CONVERGENCE_GOAL and not self.worse
+
+    def verdict(self) -> str:
+        return "pass" if self.passed else "FAIL"
+
+
+def settling(run: Outcome, mode1: Outcome) -> Settling:
+    """:class:`Settling` of ``run`` from its time series, a final value below the goal table's
+    ``CONVERGENCE_FLOOR`` of ``mode1``'s residual counting as that; unmeasured without a series."""
+    if run.series is None:
+        return Settling()
+    t, p_c = series(run.series, "time [s]", "plant.p_c [Pa]")
+    return Settling(*settling_time(t, p_c, CHANGE, CONVERGENCE_FLOOR * mode1.value))
 
 
 @dataclass(frozen=True)
@@ -261,6 +321,7 @@ class PlantResult:
     choice: Mode2Choice
     predicted: float
     predicted_shipped: float
+    convergence: Convergence = Convergence()
 
     def changed(self) -> str:
         """What the prediction's choice did to table 1's mode 2: better, worse or same (within 0.5 %)."""
@@ -381,18 +442,24 @@ def outcome(summary: Path, data: Mapping[str, Any], check: str) -> Outcome:
         raise RuntimeError(f"{summary}: no single check {check!r}")
     window = (float(found[0]["window"][0]), float(found[0]["window"][1]))
     held = [float(c["value"]) for c in data["checks"] if c["name"] == LIMIT_CYCLE]
+    timeseries = summary.with_name("timeseries.csv")
     return Outcome(float(found[0]["value"]), tuple(c["name"] for c in data["checks"] if not c["passed"]),
-                   valve_at_limits(summary.with_name("timeseries.csv"), data["design"]["inputs"], window),
-                   held[0] if held else math.nan)
+                   valve_at_limits(timeseries, data["design"]["inputs"], window), held[0] if held else math.nan,
+                   timeseries)
+
+
+def series(timeseries: Path, *columns: str) -> tuple[np.ndarray, ...]:
+    """The named columns (``name [unit]``, as the recorder writes them) of a run's ``timeseries.csv``."""
+    with timeseries.open() as f:
+        header = next(csv.reader(f))
+    return tuple(np.loadtxt(timeseries, delimiter=",", skiprows=1, unpack=True, ndmin=2,
+                            usecols=[header.index(c) for c in columns]))
 
 
 def valve_at_limits(timeseries: Path, design: Mapping[str, float], window: tuple[float, float]) -> float:
     """The share of ``window`` (s) the run's valve command sits at the design's limits
     (``u_v_min``, ``u_v_max``, within 1 mV): where it does, the cancellation has no headroom."""
-    with timeseries.open() as f:
-        header = next(csv.reader(f))
-    t, u = np.loadtxt(timeseries, delimiter=",", skiprows=1, unpack=True,
-                      usecols=(header.index("time [s]"), header.index("controller.u_v [V]")))
+    t, u = series(timeseries, "time [s]", "controller.u_v [V]")
     mask = metrics.window_mask(t, *window)
     at = metrics.saturation_time(t[mask], u[mask], float(design["u_v_min"]), float(design["u_v_max"]), tolerance=1e-3)
     return at / (window[1] - window[0])
@@ -475,10 +542,12 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
                               replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
     point = f"{plan.point.rpm:g} rpm"
+    convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1))
     result = PlantResult(seed, fit_rms, mode2, papers, raw, choice, choice.predicted[first].get(point, math.nan),
-                         shipped_prediction(choice, point))
+                         shipped_prediction(choice, point), convergence)
     progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f} shipping "
-                   f"{choice.candidate}, {raw.ratio:.3f} as designed, predicted {result.predicted:.3f}; paper's design "
+                   f"{choice.candidate}, {raw.ratio:.3f} as designed, predicted {result.predicted:.3f}, converged in "
+                   f"{convergence.mode2.time:.2f} s (mode 1 {convergence.mode1.time:.2f} s); paper's design "
                    + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + ")")
     return result
 
@@ -523,12 +592,13 @@ def voltage_row(r: Row, v: Voltage) -> str:
     return f"{cells} {v.floor / r.mode2.reference.value:20.3f} / {v.floor / paper.value:<18.3f}"
 
 
-def flow_header() -> str:
+def flow_header(short: bool = False) -> str:
+    """Table 1's header; ``short``: the w2 runs are shorter than :data:`CONVERGENCE_DURATION` (a mark)."""
     return (f"{'plant':>5} | {'tracking RMS fit / true (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} "
             f"{'held p-p fit/true (kPa)':>23} | "
             f"{'w2 p-p mode 2 / mode 1 (kPa)':>29} {'ratio':>6} {'goal':>5} {'':4} {'at limits 2/1':>13} "
             f"{'valve':<15} | {'as designed':>11} {'predicted':>9} {'ships':<11} {'pred. ships':>11} {'choice':<6} | "
-            "other failed checks")
+            f"{'converged 2/1 (s)' + '*' * short:>17} {'':4} | other failed checks")
 
 
 def flow_row(r: Row, v: Voltage) -> str:
@@ -541,7 +611,37 @@ def flow_row(r: Row, v: Voltage) -> str:
             f"{m.run.value / 1e3:13.2f} / {m.reference.value / 1e3:13.2f} {m.ratio:6.3f} "
             f"{m.goal:5g} {m.verdict():4} {limits(m.run, m.reference):>13} {v.needed.label:<15} | "
             f"{r.raw.ratio:11.3f} {r.predicted:9.3f} {r.choice.candidate:<11} {r.predicted_shipped:11.3f} "
-            f"{r.changed():<6} | {why}")
+            f"{r.changed():<6} | {convergence_cell(r.convergence)} | {why}")
+
+
+def convergence_cell(c: Convergence) -> str:
+    """Mode 2's and mode 1's settling times and mode 2's verdict (why, where it settles above mode 1)."""
+    if math.isnan(c.mode2.time):
+        return f"{'not measured':>17} {'':4}"
+    return f"{c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}" + (" (settles above mode 1)" * c.worse)
+
+
+def convergence_summaries(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
+    """Table 1's convergence over every plant, then over the reachable and the voltage-limited ones apart,
+    with mode 1's on the same runs; a note where the runs are too short for a final value."""
+    def line(label: str, some: Sequence[Row]) -> str:
+        done = [r for r in some if isinstance(r, PlantResult)]
+        slow = max(done, key=lambda r: r.convergence.mode2.time, default=None)
+        worst = "no plant measured" if slow is None else \
+            f"slowest {slow.convergence.mode2.time:.2f} s (plant {slow.seed})"
+        within = sum(r.convergence.passed for r in done)
+        mode1 = sum(r.convergence.mode1.time <= CONVERGENCE_GOAL for r in done)
+        return f"  {label}: {worst}, {within}/{len(some)} within {CONVERGENCE_GOAL:g} s (mode 1 on the same runs: {mode1})"
+
+    lines = [line(f"mode 2 convergence after the scenario's start at {CHANGE:g} s (residual within 2x its final value, "
+                  "sliding windows, w2_cancellation.settling_time)", rows)]
+    for kind in ("reachable", "voltage-limited"):
+        some = [r for r in rows if voltages[r.seed].needed.label == kind]
+        lines.append(line(f"  of which the {len(some)} {kind}", some))
+    if plan.duration < CONVERGENCE_DURATION:
+        lines.append(f"  (*) the final value is the last {WINDOW:g} s of {plan.duration:g} s, where some plants' residual "
+                     f"still falls: --mode2-duration {CONVERGENCE_DURATION:g} for one that is final")
+    return lines
 
 
 def limits(*runs: Outcome) -> str:
@@ -632,10 +732,11 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
              "",
              f"end to end over {n} hidden plant{'s' * (n != 1)} (lock-step emulator, the rig's sensor noise): identify -> "
              f"design --plant -> the tracking and w2 scenarios ({at}, last {WINDOW:g} s of {plan.duration:g} s)",
-             flow_header(), *(flow_row(r, voltages[r.seed]) for r in rows),
+             flow_header(plan.duration < CONVERGENCE_DURATION), *(flow_row(r, voltages[r.seed]) for r in rows),
              summary("tracking fit design / true design", ((r.seed, r.tracking) for r in done), n, TRACKING_GOAL),
              *mode2_summaries("mode 2 / mode 1 with the fit's design", rows, lambda r: r.mode2, voltages, MODE2_GOAL),
              f"  both goals: {sum(r.tracking.passed and r.mode2.passed for r in done)}/{n} plants",
+             *convergence_summaries(rows, voltages, plan),
              *choice_summary(done, plan),
              "",
              f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
@@ -653,7 +754,8 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
 def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Path:
     """The tables' ratios per plant against their goals (PNG): the tracking and mode-2 ratios of
     the flow, and the paper's design's mode 2 (default and per tick); the voltage-limited plants
-    shaded, with the voltage they need and the valve's bound."""
+    shaded, with the voltage they need and the valve's bound; and table 1's convergence times
+    (mode 2 as shipped and mode 1) against their goal."""
     import matplotlib  # heavy: only for the figure
 
     matplotlib.use("Agg")
@@ -672,11 +774,12 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
          {f"mode 2 {v}": [r.paper[v].ratio for r in done] for v in PAPER_VARIANTS},
          [voltages[s].floor / r.paper[DEFAULT].reference.value for s, r in zip(seeds, done)]),
     ]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(12, 9), sharex=True)
-    for i, (ax, (title, goal, series, floors)) in enumerate(zip(axes, panels)):
+    fig, axes = plt.subplots(len(panels) + 1, 1, figsize=(12, 11.5), sharex=True)
+    for ax in axes:
         for k, seed in enumerate(limited):
             ax.axvspan(seed - 0.4, seed + 0.4, color="0.85", lw=0,
                        label="voltage-limited (exact cancellation needs > 10 V)" if k == 0 else None)
+    for i, (ax, (title, goal, series, floors)) in enumerate(zip(axes, panels)):
         for k, (label, values) in enumerate(series.items()):  # the second series hollow: both stay visible
             ax.plot(seeds, values, "os"[k], label=label, markersize=7 if k else 6, markerfacecolor="none" if k else None)
         bounded = [(s, f) for s, f in zip(seeds, floors or []) if f > 0]
@@ -697,6 +800,14 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
         if i == 1:  # the voltage exact cancellation needs, at the bottom of the mode-2 panel
             for seed in limited:
                 ax.annotate(f"{voltages[seed].needed.high:.1f} V", (seed, 1.5 * low), ha="center", fontsize=7)
+    ax = axes[-1]
+    ax.plot(seeds, [r.convergence.mode2.time for r in done], "o", label="mode 2 as shipped")
+    ax.plot(seeds, [r.convergence.mode1.time for r in done], "s", markersize=7, markerfacecolor="none", label="mode 1")
+    ax.axhline(CONVERGENCE_GOAL, color="tab:red", linestyle="--", label=f"goal <= {CONVERGENCE_GOAL:g} s")
+    ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value", fontsize=10)
+    ax.set_ylabel("convergence (s)")
+    ax.set_ylim(0.0, None)
+    for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("hidden plant (seed)")

@@ -154,9 +154,13 @@ def simulate(fmu_dir: Path, mode: int, plant: Mapping[str, Any], *, rpm: float |
 
 def residual(result: Result, window: float = WINDOW) -> float:
     """Peak-to-peak of p_c (Pa) over the last ``window`` seconds, linear detrend."""
-    t = result["time"]
+    return final_residual(result["time"], result["plant.p_c"], window)
+
+
+def final_residual(t: np.ndarray, p_c: np.ndarray, window: float = WINDOW) -> float:
+    """:func:`residual` of the samples ``p_c`` (Pa) at the times ``t`` (s)."""
     m = metrics.window_mask(t, t[-1] - window, t[-1])
-    return metrics.peak_to_peak(t[m], result["plant.p_c"][m])
+    return metrics.peak_to_peak(t[m], p_c[m])
 
 
 def mean_pressure(result: Result, window: float = WINDOW) -> float:
@@ -368,9 +372,15 @@ def compare_designs(fmu_dir: Path) -> None:
 ADAPTIVE_GOALS = {"paper design, +-30 % corner": 0.2, "paper design, rig-fit plant": 0.2,
                   "rig-fit design, rig-fit plant": 0.1, "paper design, nominal": 0.01,
                   "rig-fit design, paper's plant": 1.005}  # never worse than mode 1 (0.5 % for numerical noise)
-#: Convergence: a change at CHANGE_AT s, the residual then measured over sliding windows.
+#: Convergence: a change at CHANGE_AT s, the residual then measured over sliding windows; the
+#: runs go on CONVERGENCE_RUN s after it (the final value: their last WINDOW).
 CHANGE_AT = 3.0
+CONVERGENCE_RUN = 3.0
 CONVERGENCE_GOAL = 1.0
+#: A final residual below this share of mode 1's counts as this share (:func:`settling_time`'s floor).
+CONVERGENCE_FLOOR = 0.02
+#: The sliding windows of :func:`settling_time` (s): one w2 period at 200 rpm, every 0.05 s.
+SETTLING_WINDOW, SETTLING_STEP = 0.3, 0.05
 
 
 def adaptive_cases() -> list[Case]:
@@ -389,19 +399,21 @@ def adaptive_cases() -> list[Case]:
     return cases
 
 
-def settling_time(result: Result, t_change: float, floor: float) -> tuple[float, float]:
-    """(time after ``t_change`` from which the residual stays within 2x its final value, final p-p).
+def settling_time(t: np.ndarray, p_c: np.ndarray, t_change: float, floor: float) -> tuple[float, float]:
+    """(time after ``t_change`` from which the residual stays within 2x its final value, final p-p),
+    of the p_c samples ``p_c`` (Pa) at the times ``t`` (s).
 
-    The residual is the p_c peak-to-peak over sliding windows of 0.3 s (one w2 period at
-    200 rpm) every 0.05 s; the final value is the last 1 s's. A final value below ``floor``
-    counts as ``floor`` (a residual of nearly nothing has no meaningful "2x").
+    The residual is the p_c peak-to-peak over sliding windows of :data:`SETTLING_WINDOW` (one w2
+    period at 200 rpm) every :data:`SETTLING_STEP`; the final value is the last 1 s's
+    (:func:`final_residual`). A final value below ``floor`` counts as ``floor`` (a residual of
+    nearly nothing has no meaningful "2x"). A residual still outside the bound in the last
+    window gives the whole time from the change to the end.
     """
-    t = result["time"]
-    p = result["plant.p_c"]
-    final = residual(result)
+    final = final_residual(t, p_c)
     bound = 2.0 * max(final, floor)
-    ends = np.arange(t_change + 0.3, t[-1] + 1e-9, 0.05)
-    ok = np.array([metrics.peak_to_peak(t[m], p[m]) <= bound for m in (metrics.window_mask(t, e - 0.3, e) for e in ends)])
+    ends = np.arange(t_change + SETTLING_WINDOW, t[-1] + 1e-9, SETTLING_STEP)
+    ok = np.array([metrics.peak_to_peak(t[m], p_c[m]) <= bound
+                   for m in (metrics.window_mask(t, e - SETTLING_WINDOW, e) for e in ends)])
     bad = np.nonzero(~ok)[0]
     last_bad = ends[bad[-1]] if bad.size else t_change
     return float(last_bad - t_change), final
@@ -417,10 +429,11 @@ def convergence_rows(fmu_dir: Path, settings: Mapping[str, ParameterValue] | Non
         "p_ref 0.7 -> 0.5 MPa": {"rpm": 400.0, "p_ref": lambda t: np.where(t < CHANGE_AT, 0.7, 0.5)}}
     for pname, plant in (("nominal", {}), ("corner 0.7/0.7/0.7", corner), ("rig-fit", rig_fit_parameters())):
         for cname, kw in changes.items():
-            r1 = simulate(fmu_dir, 1, plant, duration=CHANGE_AT + 3.0, **kw)
-            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + 3.0, controller={**ADAPTIVE_VARIANTS[SEARCH], **(settings or {})}, **kw)
-            floor = 0.02 * residual(r1)
-            settle, final = settling_time(r2, CHANGE_AT, floor)
+            r1 = simulate(fmu_dir, 1, plant, duration=CHANGE_AT + CONVERGENCE_RUN, **kw)
+            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + CONVERGENCE_RUN,
+                          controller={**ADAPTIVE_VARIANTS[SEARCH], **(settings or {})}, **kw)
+            floor = CONVERGENCE_FLOOR * residual(r1)
+            settle, final = settling_time(r2["time"], r2["plant.p_c"], CHANGE_AT, floor)
             rows.append({"plant": pname, "change": cname, "settle": settle, "final": final, "res1": residual(r1)})
     return rows
 
@@ -569,7 +582,8 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
             print(f"  {case.group:<30} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
                   f"{goal:6.2f}  {flag}")
     print(f"\nconvergence (identification): time after the change until the residual stays within 2x its final value "
-          f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under 2 % of mode 1's counts as 2 %):")
+          f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under {100 * CONVERGENCE_FLOOR:g} % of mode 1's counts as "
+          f"{100 * CONVERGENCE_FLOOR:g} %):")
     for row in convergence_rows(fmu_dir, settings):
         # settling to a residual above mode 1's is no convergence: it fails "never worse than mode 1"
         worse = row["final"] > NEVER_WORSE * row["res1"]

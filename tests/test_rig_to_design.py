@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 import sys
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from types import ModuleType
 
@@ -142,6 +144,54 @@ def test_the_valve_table_and_the_mode2_goal_over_the_reachable_plants() -> None:
     # a failed flow still has its class, and counts as not passing within it
     failed = report([plant(1, 1.0, 0.10, 0.15, 0.5), bench.Failed(3, "x")])
     assert "of which the 2 reachable: worst 0.100 (plant 1), 1/2 pass (goal <= 0.15)" in failed
+
+
+def converging(seed: int, mode2: float, mode1: float, final2: float = 20e3, final1: float = 400e3):
+    """A plant's row whose w2 runs settle in ``mode2`` and ``mode1`` s at the final residuals given (Pa)."""
+    return replace(plant(seed, 1.0, 0.05, 0.1, 0.1),
+                   convergence=bench.Convergence(bench.Settling(mode2, final2), bench.Settling(mode1, final1)))
+
+
+def test_table_1s_convergence_column_and_its_summary_over_the_reachable_plants() -> None:
+    rows = [converging(1, 0.55, 0.40), converging(2, 1.85, 0.45), converging(3, 0.90, 0.35, final2=403e3),
+            bench.Failed(4, "x")]
+    voltages = {**VOLTAGES, 4: voltage(9.0)}
+    text = report(rows, voltages)
+    lines = text.splitlines()
+    row = {seed: next(line for line in lines if line.startswith(f"    {seed} |") and "converged" not in line
+                      and " | " in line and "held" not in line and line.count("|") >= 4) for seed in (1, 2, 3)}
+    assert "    0.55/0.40     pass |" in row[1] and "    1.85/0.45     FAIL |" in row[2]
+    # settling within the goal, but above mode 1's final residual (more than 0.5 % above), is no convergence
+    assert "    0.90/0.35     FAIL (settles above mode 1) |" in row[3]
+    assert ("mode 2 convergence after the scenario's start at 0 s (residual within 2x its final value, sliding "
+            "windows, w2_cancellation.settling_time): slowest 1.85 s (plant 2), 1/4 within 1 s (mode 1 on the same "
+            "runs: 3)") in text
+    assert "of which the 3 reachable: slowest 0.90 s (plant 3), 1/3 within 1 s (mode 1 on the same runs: 2)" in text
+    assert "of which the 1 voltage-limited: slowest 1.85 s (plant 2), 0/1 within 1 s" in text
+    # the template's 3 s is too short a run for a final value: the column is marked and the table says so
+    assert "converged 2/1 (s)*" in text and "(*) the final value is the last 1 s of 3 s" in text
+    long = report(rows, voltages, bench.Plan(Path("."), POINT, w2_duration=6.0))
+    assert "converged 2/1 (s) " in long and "(*)" not in long
+    assert bench.Convergence(bench.Settling(1.0, 401e3), bench.Settling(0.2, 400e3)).passed  # 1.0 s, 0.25 % above
+    assert not bench.Convergence().passed  # not measured
+
+
+def test_the_convergence_of_a_kept_run_from_its_time_series(tmp_path: Path) -> None:
+    # the final oscillation 10 kPa about 0.7 MPa (a 5-Hz cosine), a residual of +-200 kPa tick to tick
+    # before 1.52 s: the last 0.3-s window that holds a tick of it ends at 1.8 s (tests/test_settling_time.py)
+    t = [round(k * 1e-3, 3) for k in range(6001)]
+    p_c = [0.7e6 + (200e3 * (-1) ** (k + 1) if x < 1.52 - 1e-9 else 10e3 * math.cos(2 * math.pi * 5 * x))
+           for k, x in enumerate(t)]
+    series = tmp_path / "timeseries.csv"
+    series.write_text("time [s],plant.p_c [Pa],controller.u_v [V]\n"
+                      + "".join(f"{x:.3f},{p:.6f},8.0\n" for x, p in zip(t, p_c)))
+    mode1 = bench.Outcome(300e3, ())
+    settled = bench.settling(bench.Outcome(20e3, (), series=series), mode1)
+    assert settled.time == pytest.approx(1.8) and settled.final == pytest.approx(20e3, rel=1e-3)
+    # a final value under 2 % of mode 1's counts as 2 %: 2x 6 kPa of a 1-MPa mode 1's is within 2x 20 kPa's bound
+    assert bench.settling(bench.Outcome(20e3, (), series=series), bench.Outcome(1e6, ())).time == pytest.approx(1.8)
+    assert bench.settling(bench.Outcome(20e3, (), series=series), bench.Outcome(21e6, ())).time == 0.0
+    assert math.isnan(bench.settling(bench.Outcome(20e3, ()), mode1).time)  # no series kept
 
 
 def test_the_valve_of_a_hidden_plant() -> None:

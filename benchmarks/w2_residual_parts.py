@@ -1,0 +1,131 @@
+"""What a w2 run's residual is made of, window by window: the mean level against the w2 harmonics.
+
+The residual the goals measure is p_c's peak to peak about its least-squares line
+(``scenarios.metrics.peak_to_peak``): a mean level that settles along a curve counts in it as well
+as the disturbance's harmonics. Per sliding window (0.3 s every 0.25 s by default, the convergence
+windows' length) of a run's ``timeseries.csv`` (``smartbrake run``'s, e.g. the runs that
+``rig_to_design.py --logs DIR`` keeps under ``DIR/flow_N/mode2_fit/``) this prints
+
+- ``p-p``: that residual;
+- ``mean p-p``: the peak to peak, about its line, of the mean level, p_c averaged over one w2 period
+  (a moving mean that removes every harmonic of the shaft frequency exactly);
+- ``mean - ref``: the mean level's offset from the reference over the window;
+- ``1x``, ``2x``: the amplitudes at the w2 frequency (the run's last shaft speed times ``--order``)
+  and twice it, least squares together with a line;
+- ``rest p-p``: the peak to peak of what the line and both harmonics leave (sensor noise, other
+  frequencies, a changing amplitude).
+
+    .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_20/mode2_fit
+    .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_20/mode1_fit/mode1-fit/timeseries.csv --window 1
+
+Exit code 0; 2 for bad arguments (one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smartbrake.errors import InputError
+from smartbrake.scenarios import metrics
+
+#: The columns read, as the recorder names them.
+TIME, P_C, P_REF, SPEED = "time [s]", "plant.p_c [Pa]", "input.p_ref [Pa]", "input.shaft_speed [rad/s]"
+
+
+@dataclass(frozen=True)
+class Parts:
+    """One window's residual and its parts (Pa; see the module's notes)."""
+
+    start: float
+    end: float
+    peak_to_peak: float
+    mean_peak_to_peak: float
+    mean_offset: float
+    first: float
+    second: float
+    rest: float
+
+
+def timeseries(path: Path) -> Path:
+    """A run's ``timeseries.csv``: ``path`` itself, or the one file in the run folder ``path`` (or in its one
+    subfolder, as ``smartbrake run -o`` leaves it)."""
+    if path.is_file():
+        return path
+    found = sorted(path.glob("timeseries.csv")) or sorted(path.glob("*/timeseries.csv"))
+    if len(found) != 1:
+        raise InputError(f"{path}: no single timeseries.csv in it" if path.is_dir() else f"{path}: no such file")
+    return found[0]
+
+
+def read(path: Path) -> dict[str, np.ndarray]:
+    """The columns :data:`TIME`, :data:`P_C`, :data:`P_REF` and :data:`SPEED` of a ``timeseries.csv``."""
+    with path.open() as f:
+        header = next(csv.reader(f), [])
+    missing = [c for c in (TIME, P_C, P_REF, SPEED) if c not in header]
+    if missing:
+        raise InputError(f"{path}: no column {missing[0]!r}")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {c: data[:, header.index(c)] for c in (TIME, P_C, P_REF, SPEED)}
+
+
+def parts(t: np.ndarray, p_c: np.ndarray, p_ref: np.ndarray, omega: float, window: float = 0.3,
+          step: float = 0.25) -> list[Parts]:
+    """:class:`Parts` of every window of ``window`` s ending at ``window``, ``window + step``, ... up to
+    the end, for the w2 frequency ``omega`` (rad/s, > 0) on uniformly sampled ``t``."""
+    n = max(1, int(round(2 * np.pi / omega / float(np.median(np.diff(t))))))  # samples in one w2 period
+    level = np.convolve(p_c, np.ones(n) / n, mode="valid")  # centred on the period's middle
+    t_level = t[n - 1:] - (t[n - 1] - t[0]) / 2
+    out = []
+    for end in np.arange(t[0] + window, t[-1] + 1e-9, step):
+        m = metrics.window_mask(t, end - window, end)
+        tm, pm = t[m], p_c[m]
+        c = tm - tm.mean()
+        x = np.column_stack([np.ones_like(c), c, *(f(k * omega * tm) for k in (1, 2) for f in (np.cos, np.sin))])
+        beta, *_ = np.linalg.lstsq(x, pm, rcond=None)
+        lm = metrics.window_mask(t_level, end - window, end)
+        mean_pp = metrics.peak_to_peak(t_level[lm], level[lm]) if lm.sum() > 1 else float("nan")
+        out.append(Parts(float(end - window), float(end), metrics.peak_to_peak(tm, pm), mean_pp,
+                         float(np.mean(pm - p_ref[m])), float(np.hypot(beta[2], beta[3])),
+                         float(np.hypot(beta[4], beta[5])), float(np.ptp(pm - x @ beta))))
+    return out
+
+
+def report(rows: Sequence[Parts], source: Path, omega: float) -> str:
+    lines = [f"{source}: w2 at {omega:.2f} rad/s; kPa per window",
+             f"{'window (s)':>11} {'p-p':>8} {'mean p-p':>8} {'mean - ref':>10} {'1x':>7} {'2x':>7} {'rest p-p':>8}"]
+    lines += [f"{r.start:5.2f}-{r.end:<5.2f} {r.peak_to_peak / 1e3:8.2f} {r.mean_peak_to_peak / 1e3:8.2f} "
+              f"{r.mean_offset / 1e3:10.2f} {r.first / 1e3:7.2f} {r.second / 1e3:7.2f} {r.rest / 1e3:8.2f}" for r in rows]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="w2_residual_parts.py", description=__doc__.splitlines()[0])
+    p.add_argument("run", type=Path, help="a run's timeseries.csv, or its run folder")
+    p.add_argument("--window", type=float, default=0.3, help="window length (s, default 0.3)")
+    p.add_argument("--step", type=float, default=0.25, help="from one window's end to the next's (s, default 0.25)")
+    p.add_argument("--order", type=float, default=1.0, help="w2's order: its frequency over the shaft's (default 1)")
+    a = p.parse_args(argv)
+    try:
+        if not (a.window > 0 and a.step > 0 and a.order > 0):
+            raise InputError("--window, --step and --order must be > 0")
+        path = timeseries(a.run)
+        data = read(path)
+        omega = a.order * abs(float(data[SPEED][-1]))
+        if omega <= 0 or data[TIME].size < 2 or data[TIME][-1] - data[TIME][0] < a.window:
+            raise InputError(f"{path}: the run must end at a shaft speed above 0 and last at least --window")
+    except InputError as e:
+        print(f"w2_residual_parts.py: {e}", file=sys.stderr)
+        return 2
+    print(report(parts(data[TIME], data[P_C], data[P_REF], omega, a.window, a.step), path, omega))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""``benchmarks/w2_residual_parts.py``: a run's residual taken apart per window, on a synthetic signal
+whose parts are known (a mean level that settles, the w2 harmonics at 1x and 2x, nothing else)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import w2_residual_parts as bench
+
+from smartbrake.controller.design import RPM_TO_RAD_S
+from smartbrake.scenarios import metrics
+
+OMEGA = 400 * RPM_TO_RAD_S  # one period is 150 ms: the moving mean removes the harmonics exactly
+
+
+def test_the_parts_of_a_settling_mean_under_two_harmonics(tmp_path: Path) -> None:
+    t = np.round(np.arange(0.0, 3.0 + 5e-4, 1e-3), 9)
+    level = 0.7e6 - 40e3 * np.exp(-t / 0.4)  # the mean settles from 0.66 MPa
+    p_c = level + 8e3 * np.cos(OMEGA * t + 0.3) + 3e3 * np.sin(2 * OMEGA * t)
+    csv = tmp_path / "run" / "timeseries.csv"
+    csv.parent.mkdir()
+    columns = np.column_stack([t, np.full_like(t, 0.7e6), np.full_like(t, OMEGA), p_c])
+    csv.write_text("time [s],input.p_ref [Pa],input.shaft_speed [rad/s],plant.p_c [Pa]\n"
+                   + "".join(",".join(f"{v:.9g}" for v in row) + "\n" for row in columns))
+    assert bench.timeseries(tmp_path / "run") == csv
+    data = bench.read(csv)
+    rows = bench.parts(data[bench.TIME], data[bench.P_C], data[bench.P_REF], OMEGA)
+    assert [r.end for r in rows][:3] == pytest.approx([0.3, 0.55, 0.8])
+    late = rows[-1]  # 2.7-3.0 s: the mean settled to within 40 kPa e^-6.75, under 50 Pa
+    assert late.first == pytest.approx(8e3, rel=1e-3) and late.second == pytest.approx(3e3, rel=1e-3)
+    assert late.mean_peak_to_peak < 10.0 and abs(late.mean_offset) < 60.0 and late.rest < 20.0
+    for r in rows[2:]:  # the moving mean's windows begin 75 ms in: from 0.5 s on
+        m = metrics.window_mask(t, r.start, r.end)
+        truth = metrics.peak_to_peak(t[m], level[m])  # the mean level's own p-p about its line
+        assert r.mean_peak_to_peak == pytest.approx(truth, rel=0.02, abs=5.0)
+        assert r.mean_offset == pytest.approx(float(np.mean(level[m] - 0.7e6)), abs=50.0)  # 301 samples: 1 over 2 periods
+
+
+def test_bad_arguments_exit_2_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "timeseries.csv").write_text("time [s],plant.p_c [Pa]\n0,1\n")
+    for argv, message in (([str(tmp_path / "none")], "no such file"),
+                          ([str(tmp_path / "timeseries.csv")], "no column 'input.p_ref [Pa]'"),
+                          ([str(tmp_path), "--window", "0"], "must be > 0")):
+        assert bench.main(argv) == 2
+        out, err = capsys.readouterr()
+        assert out == "" and err.count("\n") == 1 and message in err
