@@ -6,17 +6,19 @@
   FMU interpolates when a user sets only ``design_speed``.
 - The mode-2 schedule (``sched_*``, ``adapt_*``): parameters, not compiled in, so another
   design applies as parameter values (:func:`design_parameters`) without a rebuild.
-- The named mode-2 designs a scenario selects (:func:`named_mode2_design`): the schedule of
-  the shipped design (:func:`default_mode2_design`) and the loop-aware one for the plant's
-  "rig-fit" parameter set (:func:`rig_fit_mode2_design`). Their maths is
+- The named mode-2 designs a scenario selects (:func:`named_mode2_design`): the schedule on
+  the paper's plant and the loop-aware one for the plant's "rig-fit" parameter set, each made
+  for the scenario's design (:func:`mode2_schedule`; for the shipped design
+  :func:`default_mode2_design` and :func:`rig_fit_mode2_design`). Their maths is
   :mod:`smartbrake.controller.cancellation`.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
-from dataclasses import dataclass
-from functools import cache
+from dataclasses import dataclass, replace
+from functools import cache, lru_cache
 from typing import Any
 
 import numpy as np
@@ -171,13 +173,14 @@ def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[
     Parameters
     ----------
     name : str
-        ``"paper"`` (the default: the schedule of the shipped design on the paper's plant,
-        the FMU's start values), ``"rig-fit"`` (:func:`rig_fit_mode2_design`, loop-aware
-        for HydraulicBrake's "rig-fit" parameter set), or a parameter-set file (``*.toml``,
-        e.g. from ``smartbrake identify``): loop-aware for that plant, on ``base``.
+        ``"paper"`` (the default: the schedule on the paper's plant; for the shipped design,
+        the FMU's start values), ``"rig-fit"`` (loop-aware for HydraulicBrake's "rig-fit"
+        parameter set; for the shipped design :func:`rig_fit_mode2_design`), or a
+        parameter-set file (``*.toml``, e.g. from ``smartbrake identify``): loop-aware for
+        that plant. Each is made for ``base`` (:func:`mode2_schedule`).
     base : Design, optional
-        The mode-1 design a parameter-set file's schedule is made for (default: the
-        shipped design); the design ``smartbrake design --plant`` wrote for the same file.
+        The mode-1 design the schedule is made for (default: the shipped design): the
+        scenario's; for a file, the design ``smartbrake design --plant`` wrote for it.
         Its ``mode2`` choice (:mod:`~smartbrake.controller.mode2_choice`, the prediction's),
         if any, goes on top of a plant's schedule (a file or ``"rig-fit"``, not ``"paper"``):
         the chosen candidate's parameters, or ``mode = 1`` where mode 2 ships as mode 1.
@@ -196,15 +199,10 @@ def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[
         ``name`` is not one of :data:`MODE2_DESIGN_NAMES`, or ``base``'s choice was predicted on
         another plant (:meth:`~smartbrake.controller.mode2_choice.Mode2Choice.plant_mismatch`).
     """
-    if name == "paper":
-        m2 = default_mode2_design()
-    elif name == "rig-fit":
-        m2 = rig_fit_mode2_design()
-    elif is_parameter_file(name):
-        m2 = design_mode2(base or load_default_design(), loop_plant=loop_plant(load_parameter_set(name)))
-    else:
+    if name not in MODE2_DESIGN_NAMES and not is_parameter_file(name):
         known = ", ".join(repr(n) for n in MODE2_DESIGN_NAMES)
         raise InputError(f"unknown mode-2 design {name!r} (known: {known})")
+    m2 = mode2_schedule(name, base)
     schedule = {k: v for k, v in design_parameters(m2.base, m2).items() if k.startswith(MODE2_PARAMETER_PREFIXES)}
     choice = base.mode2 if base is not None and name != "paper" else None
     if choice is None:
@@ -213,6 +211,39 @@ def named_mode2_design(name: str = "paper", base: Design | None = None) -> dict[
     if mismatch is not None:
         raise InputError(mismatch)
     return {**schedule, **choice.parameters}
+
+
+def mode2_schedule(name: str, base: Design | None = None) -> Mode2Design:
+    """The mode-2 schedule of a named mode-2 design (:func:`named_mode2_design`'s ``name``) for the
+    mode-1 design ``base`` (default: the shipped one) it runs with.
+
+    The schedule is loop-aware: it is made for the LQR and estimator of ``base``, so it is
+    :func:`~smartbrake.controller.cancellation.design_mode2` of ``base`` for that name's plant
+    (``"paper"``: the paper's plant; ``"rig-fit"``: :func:`rig_fit_loop_plant`; a parameter-set
+    file: :func:`~smartbrake.controller.plant_file.loop_plant` of its values). On the shipped design
+    the first two are :func:`default_mode2_design` and :func:`rig_fit_mode2_design`.
+    """
+    default = load_default_design()
+    base_json = _design_json(base or default)
+    if name in MODE2_DESIGN_NAMES and base_json == _design_json(default):
+        return default_mode2_design() if name == "paper" else rig_fit_mode2_design()
+    plant = None if name == "paper" else json.dumps(load_parameter_set(name), sort_keys=True)
+    return _mode2_schedule_of(base_json, plant)
+
+
+def _design_json(design: Design) -> str:
+    """A mode-1 design's file text without its mode-2 choice: what a schedule is made from."""
+    return json.dumps(replace(design, mode2=None).to_dict(), sort_keys=True)
+
+
+@lru_cache(maxsize=8)
+def _mode2_schedule_of(design_json: str, plant_json: str | None) -> Mode2Design:
+    """:func:`mode2_schedule` of a design and a plant given as JSON texts (``None``: the paper's
+    plant), kept for the last few (a sweep's runs share one design and plant)."""
+    base = Design.from_dict(json.loads(design_json))
+    if plant_json is None:
+        return design_mode2(base)
+    return design_mode2(base, loop_plant=loop_plant(json.loads(plant_json)))
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ residuals). Wherever a set's name is taken, such a file's path is taken too.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -51,6 +52,16 @@ def parameter_set_text(values: Mapping[str, ParameterValue], table: str | None =
     return tomli_w.dumps({table: body} if table else body)
 
 
+def _read_file(path: Path) -> dict[str, object]:
+    """A parameter-set file's TOML; unreadable or malformed: InputError."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the parameter-set file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: {exc}") from None
+
+
 def load_parameter_file(path: Path) -> dict[str, ParameterValue]:
     """The start values of a parameter-set file, without its description and ``[identify]`` table.
 
@@ -59,12 +70,7 @@ def load_parameter_file(path: Path) -> dict[str, ParameterValue]:
     InputError
         Unreadable or malformed file, or a value that is not a number or a boolean.
     """
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the parameter-set file ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: {exc}") from None
+    data = _read_file(path)
     values = {k: v for k, v in data.items() if k not in ("description", INFORMATION_TABLE)}
     return _checked(values, f"{path}:")
 
@@ -97,3 +103,35 @@ def load_parameter_set(name: str, model: str = "HydraulicBrake") -> dict[str, Pa
         raise InputError(f"unknown parameter set {name!r} of {model} (known: {known})")
     values = {k: v for k, v in data[name].items() if k != "description"}
     return _checked(values, f"{path}: [{name}]")
+
+
+#: The sensor noise a parameter-set file's ``[identify]`` table reports: its key of each signal.
+NOISE_KEYS: dict[str, str] = {"p_c": "noise_p_c", "p_o": "noise_p_o"}
+
+
+def parameter_set_noise(name: str) -> dict[str, float]:
+    """The sensor noise (standard deviation, Pa) of p_c and p_o that a parameter-set file's
+    ``[identify]`` table reports (``noise_p_c``, ``noise_p_o``: what ``smartbrake identify``
+    estimated from the log); empty for a named set or a file that reports none.
+
+    Raises
+    ------
+    InputError
+        Unreadable or malformed file, or a noise figure that is not a finite number >= 0.
+    """
+    if not is_parameter_file(name):
+        return {}
+    path = Path(name)
+    data = _read_file(path)
+    table = data.get(INFORMATION_TABLE, {})
+    if not isinstance(table, dict):
+        return {}
+    noise: dict[str, float] = {}
+    for signal, key in NOISE_KEYS.items():
+        if key not in table:
+            continue
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise InputError(f"{path}: [{INFORMATION_TABLE}] {key} = {value!r} is not a noise level (a number >= 0, Pa)")
+        noise[signal] = float(value)
+    return noise

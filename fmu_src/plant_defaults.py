@@ -43,6 +43,9 @@ K_DC: Final = _real("k_dc")
 U_ZERO: Final = _real("u_zero")
 #: Valve dead time [s] (paper: 0.02 s).
 DEAD_TIME: Final = _real("dead_time")
+#: The rig's pressure sensors' noise, standard deviation [Pa] of p_c and p_o: the rig emulator's
+#: default (``smartbrake.hil.emulator.DEFAULT_NOISE``), where no fit says what a rig's is.
+PRESSURE_NOISE: Final = 2.0e3
 
 
 

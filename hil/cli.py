@@ -30,6 +30,7 @@ import numpy as np
 from smartbrake.arguments import Parser, Quantity, WholeNumber, number_or_text
 from smartbrake.errors import InputError, RunAborted
 from smartbrake.fmu_src import fmu_cache
+from smartbrake.fmu_src.parameter_sets import NOISE_KEYS
 from smartbrake.fmu_src.plant_defaults import U_ZERO, max_reference_pressure
 from smartbrake.fmu_src.vartable import Table, load_table, table_path
 from smartbrake.hil.bus import open_bus, resolve_config
@@ -118,6 +119,21 @@ def _bus_kwarg(text: str) -> tuple[str, object]:
     return name.strip(), int(raw) if raw.lstrip("-").isdigit() else raw
 
 
+#: The signals whose sensor noise ``--noise`` sets (as a scenario's ``[plant.noise]``).
+NOISE_SIGNALS = tuple(NOISE_KEYS)
+
+
+def parse_noise(text: str) -> tuple[str, float]:
+    """``SIGNAL=STD`` of ``--noise``: p_c or p_o, and a pressure >= 0 (Pa without a unit)."""
+    name, sep, raw = (part.strip() for part in text.partition("="))
+    if not sep or name not in NOISE_SIGNALS:
+        raise InputError(f"--noise {text!r}: expected SIGNAL=STD with SIGNAL one of {', '.join(NOISE_SIGNALS)}")
+    try:
+        return name, Quantity(PRESSURE, low=0.0)(raw)
+    except argparse.ArgumentTypeError as exc:
+        raise InputError(f"--noise {text!r}: {exc}") from None
+
+
 #: How often a dead rig looks whether its clients have left [s].
 _DEAD_POLL = 0.02
 
@@ -160,6 +176,9 @@ def rig_main(argv: Sequence[str]) -> int:
                    help="real time: answer each ValveCommand as it arrives, or on the emulator's own period")
     p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("command watchdog", "10 ms"))
     p.add_argument("--noise-seed", type=SEED, default=None, help="add sensor noise from this seed (default: no noise)")
+    p.add_argument("--noise", action="append", default=[], metavar="SIGNAL=STD",
+                   help="that noise's standard deviation of p_c or p_o, e.g. p_c='1.5 kPa' (Pa without a unit; "
+                   "default 2 kPa; repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="plant.NAME=VALUE",
                    help=_set_help("the emulated plant's", "plant.k_dc='0.35 MPa/V'"))
     p.add_argument("--hidden-plant", type=SEED, default=None, metavar="SEED", help=HIDDEN_PLANT_HELP)
@@ -179,6 +198,7 @@ def rig_main(argv: Sequence[str]) -> int:
     args = p.parse_args(list(argv))
     faults = [parse_fault(f) for f in args.fault]  # bad input first, before the signal handlers
     params = _emulated_plant(args, start_values(args.set, (PLANT,)))
+    noise = dict(parse_noise(text) for text in args.noise)
     stop = _Stop(args.exit_with_parent)
     signal.signal(signal.SIGTERM, stop.handler)
     signal.signal(signal.SIGINT, stop.handler)
@@ -186,7 +206,7 @@ def rig_main(argv: Sequence[str]) -> int:
     def emulator(bus: dict[str, object]) -> RigEmulator:
         return RigEmulator(args.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=args.step, lockstep=args.lockstep, answer=args.answer,
                            plant_parameters=params,
-                           noise_seed=args.noise_seed, watchdog=args.watchdog, faults=faults,
+                           noise_seed=args.noise_seed, noise=noise, watchdog=args.watchdog, faults=faults,
                            fault_seed=args.fault_seed, priority=args.priority, lock_memory=args.lock_memory,
                            should_stop=stop)
 

@@ -95,7 +95,7 @@ import can
 import numpy as np
 
 from smartbrake.errors import InputError
-from smartbrake.fmu_src.plant_defaults import U_ZERO
+from smartbrake.fmu_src.plant_defaults import PRESSURE_NOISE, U_ZERO
 from smartbrake.hil.bus import open_bus
 from smartbrake.hil.codec import Codec, load_database, raw_limits, scaled
 from smartbrake.hil.e2e import COUNTER_MASK, compute_crc
@@ -126,7 +126,7 @@ TIMEOUT_CYCLES = 10.0
 TIMED_MESSAGES = ("RigSetpoint", "MasterHeartbeat")
 
 #: Standard deviation of the sensor noise (with a ``noise_seed``), SI units.
-DEFAULT_NOISE: dict[str, float] = {"p_c": 2.0e3, "p_o": 2.0e3, "shaft_speed": 0.02, "brake_torque": 0.1,
+DEFAULT_NOISE: dict[str, float] = {"p_c": PRESSURE_NOISE, "p_o": PRESSURE_NOISE, "shaft_speed": 0.02, "brake_torque": 0.1,
                                    "disc_temperature": 0.2}
 #: Out-of-range values sent by the ``range`` fault: inside what the bits carry, outside the valid range.
 RANGE_FAULT_VALUES: dict[str, float] = {"p_c": 25.1e6, "p_o": 25.1e6, "shaft_speed": 155.0}

@@ -74,6 +74,9 @@ class RigOptions:
         Start values of the emulator's plant parameters.
     noise_seed
         Seed of the emulator's sensor noise (``None``: no noise).
+    noise
+        Standard deviations of that noise by signal (SI), over the emulator's defaults
+        (:data:`~smartbrake.hil.emulator.DEFAULT_NOISE`).
     watchdog
         The emulator's command watchdog, s.
     overrun_policy
@@ -91,6 +94,7 @@ class RigOptions:
     plant_fmu: Path | None = None
     plant_parameters: Mapping[str, float | int | bool] = field(default_factory=dict)
     noise_seed: int | None = None
+    noise: Mapping[str, float] = field(default_factory=dict)
     watchdog: float = 0.01
     overrun_policy: OverrunPolicy = field(default_factory=OverrunPolicy)
     can_log: Path | None = None
@@ -179,6 +183,8 @@ def rig_command(options: RigOptions, step: float, port: int = 0) -> list[str]:
         cmd += ["--priority", str(RIG_PRIORITY), "--lock-memory", "--answer", options.answer]
     if options.noise_seed is not None:
         cmd += ["--noise-seed", str(options.noise_seed)]
+    for name, std in options.noise.items():
+        cmd += ["--noise", f"{name}={std!r}"]
     for name, value in options.plant_parameters.items():
         cmd += ["--set", f"plant.{name}={value}"]
     return cmd
@@ -288,7 +294,7 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
         emulator = RigEmulator(options.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=step, lockstep=options.lockstep,
                                answer=options.answer,
                                plant_parameters=options.plant_parameters, noise_seed=options.noise_seed,
-                               watchdog=options.watchdog, priority=None if options.lockstep else RIG_PRIORITY,
+                               noise=options.noise, watchdog=options.watchdog, priority=None if options.lockstep else RIG_PRIORITY,
                                lock_memory=not options.lockstep)
         emulator.start()
         endpoint = f"virtual:{channel}"

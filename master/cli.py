@@ -2,7 +2,10 @@
 
 Writes ``result.csv`` (every signal and output per communication point, header
 ``name [unit]``) and ``result.png`` (reference and pressures, valve voltage, estimates)
-into the output folder and prints where they are. A run that fails part-way still writes
+into the output folder and prints where they are. ``--plant``, ``--design`` and
+``--mode2-design`` set the plant's and the controller's parameters as ``smartbrake export``'s
+do (a scenario's ``[plant] parameter_set`` and ``[controller] design`` and ``mode2_design``:
+:func:`~smartbrake.master.export.plant_parameters`, :func:`~smartbrake.master.export.controller_design`). A run that fails part-way still writes
 the rows recorded before the failure, then reports the failure in one line (exit 2).
 """
 
@@ -16,8 +19,9 @@ import numpy as np
 from smartbrake.arguments import Parser
 from smartbrake.errors import RunAborted
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
-from smartbrake.master.export import (CONNECTIONS, MPA, REFERENCE_HELP, SIGNAL_FEEDS, assignments, common_options,
-                                      fmu_paths, parse_reference, typed_value)
+from smartbrake.master.export import (CONNECTIONS, CONTROLLER, MPA, PLANT, REFERENCE_HELP, SIGNAL_FEEDS, assignments,
+                                      common_options, controller_design, fmu_paths, parse_reference, plant_parameters,
+                                      typed_value)
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import to_ns
 from smartbrake.master.recorder import Result
@@ -88,11 +92,15 @@ def simulate_main(argv: list[str] | None = None) -> int:
     common_options(parser)
     args = parser.parse_args(argv)
     params = assignments(args.set, args.mode)
+    params[PLANT] = plant_parameters(params, args.plant)
     plant_fmu, controller_fmu = fmu_paths(args)
     plant = plant_fmu_slot(plant_fmu)
     controller = controller_fmu_slot(controller_fmu)
-    parameters = {"plant": _parameters(plant, params.get("plant", {})),
-                  "controller": _parameters(controller, params.get("controller", {}))}
+    params[CONTROLLER], notes = controller_design(params, controller.fmu, args.design, args.mode2_design)
+    parameters = {"plant": _parameters(plant, params[PLANT]),
+                  "controller": _parameters(controller, params[CONTROLLER])}
+    for line in notes:
+        print(f"note: {line}", file=sys.stderr)
     steps = parse_reference(args.p_ref, parameters["plant"])
     master = closed_loop(plant, controller, args.step, args.algorithm)
     signals = {"p_ref": lambda t: staircase(steps, t), "shaft_speed": lambda t: np.full(t.shape, args.shaft_speed),

@@ -59,6 +59,7 @@ from smartbrake.controller.design import Design, load_default_design
 from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.fmu_src.controller_defaults import applied_mode2, design_parameters
+from smartbrake.fmu_src.parameter_sets import load_parameter_set
 from smartbrake.fmu_src.plant_defaults import U_V_MAX, U_V_MIN, U_ZERO, max_reference_pressure
 from smartbrake.master.closed_loop import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
@@ -568,9 +569,30 @@ def refuse_signal_sets(params: Mapping[str, Mapping[str, ParameterValue | str]])
                              f"(an external signal, exported as its start value): give it with {option} only")
 
 
+def plant_parameters(params: Mapping[str, Mapping[str, ParameterValue | str]],
+                     parameter_set: str | None) -> dict[str, ParameterValue | str]:
+    """The plant's parameters of an export or a simulation with ``--plant``: the values of the parameter
+    set (a file or a named set, as a scenario's ``[plant] parameter_set``), under those of ``params``
+    (``--set plant.NAME=VALUE``).
+
+    Raises
+    ------
+    InputError
+        An unknown set, or an unreadable or malformed file: one line naming ``--plant``.
+    """
+    given = dict(params.get(PLANT, {}))
+    if parameter_set is None:
+        return given
+    try:
+        values = load_parameter_set(parameter_set)
+    except InputError as exc:
+        raise InputError(f"--plant {parameter_set}: {exc}") from None
+    return {**values, **given}
+
+
 def controller_design(params: Mapping[str, Mapping[str, ParameterValue | str]], controller: CheckedFMU,
                       design: Path | None, mode2_design: str | None) -> tuple[dict[str, ParameterValue | str], list[str]]:
-    """The controller's parameters of an export with ``--design`` and ``--mode2-design``: the values a run
+    """The controller's parameters of an export or a simulation with ``--design`` and ``--mode2-design``: the values a run
     of a scenario with ``design`` and ``mode2_design`` in its ``[controller]`` sets, under those of
     ``params`` (``--set``, ``--mode``), and the run's notes.
 
@@ -604,7 +626,8 @@ def controller_design(params: Mapping[str, Mapping[str, ParameterValue | str]], 
 
 
 def common_options(parser: argparse.ArgumentParser) -> None:
-    """The options ``export`` and ``simulate`` share."""
+    """The options ``export`` and ``simulate`` share; ``--plant`` becomes the plant's parameters through
+    :func:`plant_parameters`, ``--design`` and ``--mode2-design`` the controller's through :func:`controller_design`."""
     parser.add_argument("--plant-fmu", type=Path, default=None,
                         help="plant FMU, as hil's and rig's (default: built from fmu_src/ once, into the FMU cache)")
     parser.add_argument("--controller-fmu", type=Path, default=None,
@@ -624,6 +647,16 @@ def common_options(parser: argparse.ArgumentParser) -> None:
                         help="a parameter start value as in a scenario file: a bare number in the variable's SI "
                         "unit or a number with a unit, e.g. plant.k_pc=45, plant.w2_amplitude='0.2 MPa', "
                         "controller.mode=1 (repeatable)")
+    parser.add_argument("--plant", default=None, metavar="FIT.toml",
+                        help="the plant's parameter set, as a scenario's [plant] parameter_set: a parameter-set file "
+                        "(smartbrake identify -o FIT.toml) or a named set (rig-fit); --set plant.NAME=VALUE overrides "
+                        "its values")
+    parser.add_argument("--design", type=Path, default=None,
+                        help="a design file (smartbrake design -o FILE): its controller parameters, as a scenario's "
+                        "[controller] design (default: the FMU's start values, the shipped design)")
+    parser.add_argument("--mode2-design", default=None, metavar="NAME",
+                        help="mode 2's design, as a scenario's [controller] mode2_design: 'paper', 'rig-fit' or a "
+                        "parameter-set file (FIT.toml), on --design; with the canceller design --plant chose")
 
 
 def fmu_paths(args: argparse.Namespace) -> tuple[Path, Path]:
@@ -639,16 +672,11 @@ def main(argv: list[str] | None = None) -> int:
                             "every engine reading these files exchanges values one step late (jacobi).")
     parser.add_argument("-o", "--output", type=Path, default=Path("out/export"), help="output folder")
     parser.add_argument("--p-ref", default="0.5 MPa", help=REFERENCE_HELP + " (default 0.5 MPa)")
-    parser.add_argument("--design", type=Path, default=None,
-                        help="a design file (smartbrake design -o FILE): its controller parameters, as a scenario's "
-                        "[controller] design (default: the FMU's start values, the shipped design)")
-    parser.add_argument("--mode2-design", default=None, metavar="NAME",
-                        help="mode 2's design, as a scenario's [controller] mode2_design: 'paper', 'rig-fit' or a "
-                        "parameter-set file (FIT.toml), on --design; with the canceller design --plant chose")
     common_options(parser)
     args = parser.parse_args(argv)
     params = assignments(args.set, args.mode)
     refuse_signal_sets(params)
+    params[PLANT] = plant_parameters(params, args.plant)
     plant_fmu, controller_fmu = fmu_paths(args)
     plant = check_fmu(plant_fmu, PLANT_CONTRACT, "plant")
     params[CONTROLLER], notes = controller_design(params, check_fmu(controller_fmu, CONTROLLER_CONTRACT, CONTROLLER),

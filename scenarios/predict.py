@@ -8,13 +8,16 @@ candidate, at :data:`SPEEDS_RPM` and :data:`P_REF` for :data:`DURATION`, through
 runner; the residual is p_c peak to peak in the last :data:`WINDOW` (``benchmarks/rig_to_design.py``'s
 table 1), and a mode-2 run whose guard fell back (``w2_fallback`` above 0) says so.
 
-The plant FMU runs behind the rig emulator in lock-step, with the emulator's sensor noise: the
+The plant FMU runs behind the rig emulator in lock-step, with the rig's sensor noise: the
 guard's windows judge noisy residuals on a rig, and without the noise the prediction misses where
 that makes mode 2 fall back (hidden plant 16 of ``rig_to_design.py``: 0.549 x mode 1 predicted
 without noise, 0.97-0.99 with it for three seeds, 0.988 measured). One noise realisation is not
 enough either: on plant 18's fit mode 2 gives 1.614, 0.245 and 0.523 x mode 1 with seeds 1, 2
 and 3 (0.268 measured with the rig's seed), so each point runs with each of :data:`NOISE_SEEDS`
 and the prediction is the median ratio, a fall-back one with more than half of the seeds.
+The noise's level is the one the fit measured (its ``[identify]`` table's ``noise_p_c`` and
+``noise_p_o``, :func:`~smartbrake.fmu_src.parameter_sets.parameter_set_noise`: the emulator's
+``[plant.noise]``), the emulator's default 2 kPa where the plant file carries none (a named set).
 Deterministic: lock-step, fixed seeds.
 
 :func:`choose` keeps the candidate with the lowest predicted worst-speed ratio (mode 2 / mode 1),
@@ -40,7 +43,8 @@ from smartbrake.controller.cli import design_command
 from smartbrake.controller.design import Design
 from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice, plant_digest
 from smartbrake.errors import InputError
-from smartbrake.fmu_src.parameter_sets import is_parameter_file, load_parameter_set
+from smartbrake.fmu_src.parameter_sets import NOISE_KEYS, is_parameter_file, load_parameter_set, parameter_set_noise
+from smartbrake.fmu_src.plant_defaults import PRESSURE_NOISE
 from smartbrake.tempdirs import TempFolder
 
 from .load import validate_text
@@ -116,6 +120,17 @@ def _label(rpm: float) -> str:
     return f"{rpm:g} rpm"
 
 
+def noise_text(noise: Mapping[str, float]) -> str:
+    """What the prediction's sensor noise is and where it comes from, for its printout."""
+    default = f"{PRESSURE_NOISE / 1e3:g} kPa"
+    if not noise:
+        return f"{default} (the emulator's default: the plant file reports no noise_p_c, noise_p_o)"
+    levels = ", ".join(f"{signal} {std / 1e3:.3g} kPa" for signal, std in noise.items())
+    missing = [signal for signal in NOISE_KEYS if signal not in noise]
+    return (f"{levels} (the fit's [identify] noise estimate"
+            + (f"; {', '.join(missing)} {default}, the emulator's default" if missing else "") + ")")
+
+
 @dataclass(frozen=True)
 class Prediction:
     """The prediction's runs: the residual (p_c peak to peak, Pa) of each (candidate, or
@@ -147,18 +162,22 @@ class Prediction:
 
 
 def _scenario(name: str, plant: str, design: Path, mode: int, rpm: float, parameters: Mapping[str, float],
-              seed: int, folder: Path) -> Scenario:
-    """The run a user's scenario with ``design`` and ``mode2_design = plant`` makes at ``rpm``
-    (``name``: the candidate, for an error)."""
+              seed: int, noise: Mapping[str, float], folder: Path) -> Scenario:
+    """The run a user's scenario with ``design`` and ``mode2_design = plant`` makes at ``rpm``, on the
+    emulator with sensor noise from ``seed`` of standard deviations ``noise`` (Pa by signal; none given:
+    the emulator's default) (``name``: the candidate, for an error)."""
     controller: dict[str, object] = {"mode": mode, "design": str(design)}
     if mode == 2:
         controller["mode2_design"] = plant
     if parameters:
         controller["parameters"] = dict(parameters)
+    rig: dict[str, object] = {"kind": "rig", "emulator": True, "real_time": False, "transport": "virtual",
+                              "noise_seed": seed, "parameter_set": plant}
+    if noise:
+        rig["noise"] = dict(noise)  # Pa
     text = tomli_w.dumps({
         "name": f"predict-mode{mode}-{rpm:g}rpm-seed{seed}", "duration": f"{DURATION:g} s", "communication_step": "1 ms",
-        "plant": {"kind": "rig", "emulator": True, "real_time": False, "transport": "virtual", "noise_seed": seed,
-                  "parameter_set": plant},
+        "plant": rig,
         "controller": controller,
         "inputs": {"p_ref": {"kind": "constant", "value": f"{P_REF / 1e6:g} MPa"},
                    "shaft_speed": {"kind": "constant", "value": f"{rpm:g} rpm"}},
@@ -202,6 +221,7 @@ def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequ
     Prediction
     """
     resolved = str(Path(plant).resolve()) if is_parameter_file(plant) else plant
+    noise = parameter_set_noise(resolved)
     runner = Runner(keep_loaded=True)
     runs: list[tuple[str, Mapping[str, float], int]] = [(AS_MODE_1, {}, 1), *((name, values, 2) for name, values in chosen)]
     residuals: dict[tuple[str, int, str], float] = {}
@@ -210,11 +230,12 @@ def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequ
         path = folder / "design.json"
         replace(design, mode2=None).to_json(path)
         # every run's scenario first: a value the FMU refuses stops the prediction before any run
-        scenarios = [((name, seed, _label(rpm)), _scenario(name, resolved, path, mode, rpm, values, seed, folder))
+        scenarios = [((name, seed, _label(rpm)), _scenario(name, resolved, path, mode, rpm, values, seed, noise, folder))
                      for name, values, mode in runs for seed in seeds for rpm in SPEEDS_RPM]
         print(f"predicting mode 2 on {plant}: mode 1 and {len(chosen)} candidate(s) at {len(SPEEDS_RPM)} speeds, "
               f"{P_REF / 1e6:g} MPa, {DURATION:g} s each, with {len(seeds)} noise seeds (lock-step rig emulator) ...",
               file=sys.stderr, flush=True)
+        print(f"  sensor noise: {noise_text(noise)}", file=sys.stderr, flush=True)
         for k, (key, scenario) in enumerate(scenarios):
             name, seed, point = key
             print(f"  predicting {k + 1}/{len(scenarios)}: {name} at {point}, noise seed {seed} ...",

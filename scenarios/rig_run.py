@@ -61,7 +61,8 @@ def rig_options(plant: FmuPlant | RigPlant, plant_fmu: Path, plant_parameters: M
     if plant.bus is not None:
         return RigOptions(bus=plant.bus.bus_kwargs(), can_log=can_log, overrun_policy=policy)
     return RigOptions(transport=plant.transport, lockstep=lockstep, plant_fmu=plant_fmu,
-                      plant_parameters=plant_parameters, noise_seed=plant.noise_seed, can_log=can_log,
+                      plant_parameters=plant_parameters, noise_seed=plant.noise_seed,
+                      noise=plant.noise.values() if plant.noise is not None else {}, can_log=can_log,
                       overrun_policy=policy, watchdog=plant.watchdog, answer=plant.answer)
 
 

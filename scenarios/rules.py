@@ -87,9 +87,11 @@ def _plant(scenario: Scenario) -> Iterator[Finding]:
     if plant.bus is not None and not plant.real_time:
         yield (("plant", "real_time"), "a real rig runs in real time only (real_time = false is for the emulator)")
     if plant.bus is not None and not plant.emulator:
-        for key in ("parameters", "parameter_set", "noise_seed", "transport", "watchdog", "hidden_plant"):
+        for key in ("parameters", "parameter_set", "noise_seed", "noise", "transport", "watchdog", "hidden_plant"):
             if key in plant.model_fields_set:
                 yield (("plant", key), "plant parameters apply to the rig emulator only, not to a real rig")
+    elif plant.noise is not None and plant.noise_seed is None:
+        yield (("plant", "noise"), "the emulator adds sensor noise only with a noise_seed: give one, or leave out [plant.noise]")
 
 
 def _range(profile: Profile, path: KeyPath, low: float, high: float, what: str, unit: str, scale: float) -> Iterator[Finding]:

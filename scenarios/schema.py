@@ -40,6 +40,7 @@ from smartbrake.units import (
     Dimension,
     Dimensionless,
     Duration,
+    Pressure,
     quantity_type,
     to_si,
 )
@@ -68,6 +69,7 @@ __all__ = [
     "Strict",
     "FmuPlant",
     "BusConfig",
+    "SensorNoise",
     "RigPlant",
     "Plant",
     "Controller",
@@ -187,11 +189,25 @@ class BusConfig(Strict):
         return {**kwargs, **self.options}
 
 
+class SensorNoise(Strict):
+    """``[plant.noise]``: the standard deviation of the emulator's pressure sensor noise (with a
+    ``noise_seed``), e.g. the ``noise_p_c`` and ``noise_p_o`` that ``smartbrake identify`` reports;
+    a signal not given keeps the emulator's default
+    (:data:`~smartbrake.fmu_src.plant_defaults.PRESSURE_NOISE`, 2 kPa)."""
+
+    p_c: Pressure | None = Field(default=None, ge=0)
+    p_o: Pressure | None = Field(default=None, ge=0)
+
+    def values(self) -> dict[str, float]:
+        """The given standard deviations by signal, SI."""
+        return {k: v for k, v in (("p_c", self.p_c), ("p_o", self.p_o)) if v is not None}
+
+
 class RigPlant(Strict):
     """``[plant] kind = "rig"``: the CAN rig, on a real bus or its emulator.
 
-    Exactly one of ``bus`` and ``emulator = true``; ``parameters``, ``parameter_set`` and
-    ``noise_seed`` configure the emulator's plant model only. ``real_time = false`` runs the
+    Exactly one of ``bus`` and ``emulator = true``; ``parameters``, ``parameter_set``,
+    ``noise_seed`` and ``noise`` configure the emulator's plant model only. ``real_time = false`` runs the
     emulator in lock-step with the master (deterministic, as fast as the machine allows;
     a real rig always runs in real time). The master aborts into the safe state (valve
     at its safe voltage, enable off, SAFE heartbeat) when the data in use is older than
@@ -209,6 +225,8 @@ class RigPlant(Strict):
     #: a ``smartbrake rig`` subprocess over socketcand (loopback TCP).
     transport: Literal["virtual", "socketcand"] = "socketcand"
     noise_seed: int | None = None
+    #: The sensor noise's standard deviations (with ``noise_seed``); default 2 kPa.
+    noise: SensorNoise | None = None
     #: The real-time emulator answers each ValveCommand as it arrives (``"command"``) or on its
     #: own period (``"schedule"``), as ``smartbrake hil --answer``.
     answer: Literal["command", "schedule"] = "command"
@@ -255,8 +273,8 @@ class Controller(Strict):
     controller's shipped default design. ``mode2_design``: the named w2-cancellation
     design (``"paper"``, the default, or ``"rig-fit"`` for the rig-fit plant), or a
     parameter-set file (``*.toml``, relative to the scenario, e.g. from ``smartbrake
-    identify``) to make it loop-aware for that plant on the scenario's ``design``;
-    applied as parameter values.
+    identify``) to make it loop-aware for that plant; each is made for the scenario's
+    ``design`` and applied as parameter values.
     """
 
     fmu: Path | None = None

@@ -42,6 +42,16 @@ def scenario_text(name: str = "step", limit: float = 0.8) -> str:
     """The step scenario named ``name``, its second check at ``limit`` MPa."""
     return STEP.format(name=name, limit=limit)
 
+#: The inputs of a w2 scenario: 0.7 MPa at a constant 400 rpm.
+W2_INPUTS = """[inputs.p_ref]
+kind = "constant"
+value = "0.7 MPa"
+
+[inputs.shaft_speed]
+kind = "constant"
+value = "400 rpm"
+"""
+
 #: A w2 scenario at 0.7 MPa and 400 rpm, its first check the residual p_c peak to peak in the last
 #: second of 3 s; ``{rig}`` is the whole ``[plant]`` table, ``{mode2}`` a ``mode2_design`` line or nothing.
 W2 = """name = "{name}"
@@ -52,14 +62,7 @@ communication_step = "1 ms"
 mode = {mode}
 design = "{design}"
 {mode2}
-[inputs.p_ref]
-kind = "constant"
-value = "0.7 MPa"
-
-[inputs.shaft_speed]
-kind = "constant"
-value = "400 rpm"
-
+""" + W2_INPUTS + """
 [[checks]]
 name = "residual at 400 rpm"
 metric = "peak_to_peak"

@@ -1,5 +1,6 @@
 """``smartbrake export --design D.json --mode2-design FIT.toml`` writes the controller parameters a
-run of the scenario with that design and mode-2 design applies.
+run of the scenario with that design and mode-2 design applies, and ``--plant FIT.toml`` the plant
+parameters a run of the scenario with that ``[plant] parameter_set`` applies.
 
 The truth is the scenario runner itself: the start values it hands the master for the
 controller (captured where it calls the master) are compared, name for name and value for
@@ -36,13 +37,13 @@ class _Started(Exception):
     """Raised by the fake master: the run's start values are captured, nothing runs."""
 
 
-def _runner_controller_values(monkeypatch: pytest.MonkeyPatch, scenario: Path) -> dict[str, Any]:
+def _runner_controller_values(monkeypatch: pytest.MonkeyPatch, scenario: Path, slot: str = "controller") -> dict[str, Any]:
     captured: dict[str, Any] = {}
 
     class Master:
         def run(self, duration: float, signals: Any, parameters: dict[str, dict[str, Any]], *args: Any,
                 **kwargs: Any) -> None:
-            captured.update(parameters["controller"])
+            captured.update(parameters[slot])
             raise _Started
 
     monkeypatch.setattr(runner_module, "closed_loop", lambda *args, **kwargs: Master())
@@ -80,3 +81,22 @@ def test_export_writes_the_mode_2_design_the_runner_applies(choice: Mode2Choice,
         assert float(written[name]) == float(value), name  # written with the shortest round-trip repr
     notes = [line for line in err.getvalue().splitlines() if line.startswith("note: mode 2 runs as mode 1")]
     assert len(notes) == (1 if choice.as_mode_1 else 0), err.getvalue()
+
+
+def test_export_writes_the_plant_parameter_set_the_runner_applies(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the fit's values under a --set, as a scenario's parameter_set under its [plant.parameters]
+    scenario = tmp_path / "s.toml"
+    plant = FMU.format(fit=FIT) + '[plant.parameters]\nw2_amplitude = "0.1 MPa"\n'
+    scenario.write_text(W2.format(name="s", rig=plant, mode=1, design=IDENTIFIED / "hidden_plant_7_design.json",
+                                  mode2="", bound="10 MPa"))
+    applied = _runner_controller_values(monkeypatch, scenario, "plant")
+    assert applied == {**load_parameter_set(str(FIT)), "w2_amplitude": 0.1e6}
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["export", "--plant", str(FIT), "--set", "plant.w2_amplitude=0.1 MPa", "--p-ref", "0.7 MPa",
+                     "-o", str(tmp_path / "export")]) == 0
+    written = {p.name.removeprefix("plant."): p.value
+               for p in fmpy_parameter_set(tmp_path / "export" / "smartbrake.ssp").parameters
+               if p.name.startswith("plant.")}
+    assert set(written) - set(UNCONNECTED_INPUTS["plant"]) == set(applied)
+    for name, value in applied.items():  # a Boolean written as xs:boolean
+        assert (written[name] == str(value).lower()) if isinstance(value, bool) else float(written[name]) == float(value), name

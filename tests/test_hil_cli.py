@@ -15,7 +15,7 @@ from smartbrake.cli import main
 from smartbrake.errors import BusError, InputError
 from smartbrake.fmu_src.plant_defaults import K_DC
 from smartbrake.hil.canlog import valve_commands
-from smartbrake.hil.cli import load_profile, parse_start_value, start_values
+from smartbrake.hil.cli import load_profile, parse_noise, parse_start_value, start_values
 from smartbrake.hil.messages import NodeState
 from smartbrake.hil.session import RigOptions, open_rig, rig_command
 
@@ -223,6 +223,19 @@ def test_a_bad_start_value_is_one_line_and_exit_2(verb: str, args: list[str], me
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith(message), err
     assert not out.exists()
+
+
+def test_the_emulator_subprocess_takes_its_sensor_noise_exactly(capsys: pytest.CaptureFixture[str]) -> None:
+    """A scenario's ``[plant.noise]`` on the socketcand transport: ``smartbrake rig --noise SIGNAL=STD``, read
+    back the same; a bad one is one line and exit 2."""
+    noise = {"p_c": 1234.5678, "p_o": 0.1 + 0.2}
+    cmd = rig_command(RigOptions(lockstep=True, plant_fmu=Path("HydraulicBrake.fmu"), noise_seed=3, noise=noise), 1e-3)
+    assert dict(parse_noise(cmd[i + 1]) for i, arg in enumerate(cmd) if arg == "--noise") == noise
+    assert parse_noise("p_o=1.5 kPa") == ("p_o", 1500.0)
+    for bad, says in (("p_x=1", "SIGNAL one of p_c, p_o"), ("p_c=-1", "out of range"), ("p_c=1 V", "pressure")):
+        assert main(["rig", "--noise", bad]) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert len(err) == 1 and err[0].startswith(f"smartbrake rig: --noise {bad!r}: ") and says in err[0], err
 
 
 def test_the_emulator_subprocess_takes_its_plant_parameters_exactly() -> None:

@@ -10,6 +10,10 @@ import pytest
 from smartbrake.cli import main as smartbrake
 from smartbrake.errors import InputError
 from smartbrake.master.cli import parse_reference, simulate_main, staircase
+from smartbrake.scenarios.load import load_scenario
+from smartbrake.scenarios.runner import Runner
+
+IDENTIFIED = Path(__file__).resolve().parents[1] / "scenarios" / "identified"
 
 
 @pytest.fixture(scope="module")
@@ -51,6 +55,31 @@ def test_mode_0_passes_the_open_loop_voltage_through(fmus, tmp_path: Path) -> No
     assert simulate_main([*fmus, "-o", str(tmp_path), "--duration", "0.05", "--no-plots", "--mode", "0",
                           "--u-v-open-loop", "8.25"]) == 0
     assert np.all(_csv(tmp_path / "result.csv")["controller.u_v"][1:] == 8.25)
+
+
+def test_design_and_mode2_design_run_as_a_scenario_with_them(fmus, fmu_build, tmp_path: Path, capsys) -> None:
+    """``--plant FIT --design D --mode2-design NAME`` (export's options): the run of a scenario with
+    ``parameter_set = FIT`` in its ``[plant]`` and ``design = D``, ``mode2_design = NAME`` in its
+    ``[controller]``, tick for tick; without them, another run. (NAME "paper": a fit's loop-aware
+    schedule takes the same code path, and seconds to design.)"""
+    design, fit, plant = IDENTIFIED / "hidden_plant_7_design.json", "paper", IDENTIFIED / "hidden_plant_7_fit.toml"
+    common = ["--mode", "2", "--shaft-speed", "400 rpm", "--p-ref", "0.7 MPa", "--duration", "0.4",
+              "--set", "plant.w2_amplitude=0.15 MPa", "--no-plots"]
+    assert smartbrake(["simulate", *fmus, "-o", str(tmp_path / "d"), *common, "--plant", str(plant),
+                       "--design", str(design), "--mode2-design", str(fit)]) == 0
+    assert smartbrake(["simulate", *fmus, "-o", str(tmp_path / "none"), *common]) == 0
+    (tmp_path / "s.toml").write_text(
+        f'name = "s"\nduration = "0.4 s"\ncommunication_step = "1 ms"\n[plant]\nkind = "fmu"\n'
+        f'parameter_set = "{plant}"\n[plant.parameters]\nw2_amplitude = "0.15 MPa"\n[controller]\nmode = 2\ndesign = "{design}"\n'
+        f'mode2_design = "{fit}"\n[inputs.p_ref]\nkind = "constant"\nvalue = "0.7 MPa"\n'
+        f'[inputs.shaft_speed]\nkind = "constant"\nvalue = "400 rpm"\n')
+    runner = Runner(fmus={"HydraulicBrake": fmu_build("HydraulicBrake"), "BrakeController": fmu_build("BrakeController")})
+    outcome = runner.run(load_scenario(tmp_path / "s.toml"))
+    assert not outcome.error and outcome.result is not None
+    got, plain = _csv(tmp_path / "d" / "result.csv"), _csv(tmp_path / "none" / "result.csv")
+    for name in ("plant.p_c", "plant.p_o", "controller.u_v"):
+        np.testing.assert_allclose(got[name], outcome.result[name], rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(got["controller.u_v"] - plain["controller.u_v"])) > 0.01
 
 
 def test_a_staircase_holds_each_value_from_its_time() -> None:
@@ -101,6 +130,9 @@ def test_a_bad_reference_is_an_input_error(text: str) -> None:
     (["--mode", "3"], "argument --mode: invalid choice: 3"),
     (["--set", "controller.mode=3"], "controller.mode = 3 is outside BrakeController.fmu's range [0, 2]"),
     (["--mode", "2", "--set", "controller.mode=1"], "--mode 2 and --set controller.mode=1 both set controller.mode"),
+    (["--mode2-design", "rig-fat"], "--mode2-design rig-fat: unknown mode-2 design 'rig-fat'"),
+    (["--design", "nope.json"], "nope.json"),
+    (["--plant", "rig-fat"], "--plant rig-fat: unknown parameter set 'rig-fat' of HydraulicBrake (known: rig-fit)"),
 ])
 def test_bad_input_exits_2_with_one_line(fmus, tmp_path: Path, capsys, argv, message) -> None:
     assert smartbrake(["simulate", *fmus, "-o", str(tmp_path), "--no-plots", *argv]) == 2

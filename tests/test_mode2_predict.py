@@ -14,6 +14,7 @@ import csv
 import io
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,15 +25,19 @@ from smartbrake.cli import main
 from smartbrake.controller.design import Design, load_default_design
 from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice, plant_digest
 from smartbrake.fmu_src.controller_defaults import named_mode2_design
-from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
+from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_noise, parameter_set_text
+from smartbrake.hil import session
+from smartbrake.hil.emulator import RigEmulator
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios import predict as prediction
 from smartbrake.scenarios.predict import NOISE_SEEDS, Prediction, choose, predict
 
 IDENTIFIED = Path(__file__).resolve().parents[1] / "scenarios" / "identified"
 
-#: The plant of the rig emulator in lock-step with the rig's sensor noise, as the prediction runs it.
-RIG = '[plant]\nkind = "rig"\nemulator = true\nreal_time = false\ntransport = "virtual"\nnoise_seed = {seed}\nparameter_set = "{fit}"\n'
+#: The plant of the rig emulator in lock-step with the rig's sensor noise, as the prediction runs it
+#: (the noise the fit reports: its [identify] table's noise_p_c and noise_p_o).
+RIG = ('[plant]\nkind = "rig"\nemulator = true\nreal_time = false\ntransport = "virtual"\nnoise_seed = {seed}\n'
+       'parameter_set = "{fit}"\nnoise = {{ p_c = {p_c!r}, p_o = {p_o!r} }}\n')
 FMU = '[plant]\nkind = "fmu"\nparameter_set = "{fit}"\n'
 
 
@@ -72,7 +77,7 @@ def test_the_prediction_is_the_run_of_the_scenario_a_user_writes(tmp_path: Path)
     (tmp_path / "d.json").write_text(json.dumps({k: v for k, v in design.to_dict().items() if k != "mode2"}))
     seed = NOISE_SEEDS[1]  # one seed of the prediction's (the median over seeds: the test below)
     predicted = predict(str(fit), design, [("model-based", {})], seeds=[seed])
-    plant = RIG.format(seed=seed, fit=fit)
+    plant = RIG.format(seed=seed, fit=fit, **parameter_set_noise(str(fit)))
     out = {mode: run(tmp_path, f"mode{mode}", rig=plant, mode=mode, design="d.json",
                      mode2=f'mode2_design = "{fit}"' if mode == 2 else "") for mode in (1, 2)}
     measured = {mode: json.loads((out[mode] / "summary.json").read_text())["checks"][0]["value"] for mode in (1, 2)}
@@ -82,6 +87,35 @@ def test_the_prediction_is_the_run_of_the_scenario_a_user_writes(tmp_path: Path)
     assert predicted.ratios("model-based")["400 rpm"] == pytest.approx(measured[2] / measured[1], rel=1e-12)
     assert predicted.ratios("model-based")["400 rpm"] < 0.15  # mode 2 cancels on this plant
     assert predicted.fell_back == frozenset()
+
+
+@pytest.mark.parametrize(("plant_set", "expected", "says"), [
+    ("fit", {"p_c": 5.0e3, "p_o": 3.5e3}, "p_c 5 kPa, p_o 3.5 kPa (the fit's [identify] noise estimate)"),
+    ("rig-fit", {"p_c": 2.0e3, "p_o": 2.0e3}, "2 kPa (the emulator's default"),
+])
+def test_the_prediction_runs_with_the_noise_the_fit_measured(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                            capsys: pytest.CaptureFixture[str], plant_set: str,
+                                                            expected: dict[str, float], says: str) -> None:
+    # a fit whose [identify] table reports 5 and 3.5 kPa: every run's emulator has that noise (a named
+    # set reports none: the emulator's 2 kPa), and the printout says which
+    fit = tmp_path / "fit.toml"
+    text = (IDENTIFIED / "hidden_plant_7_fit.toml").read_text()
+    text = re.sub(r"(?m)^noise_p_c = .*$", "noise_p_c = 5000.0", text)
+    fit.write_text(re.sub(r"(?m)^noise_p_o = .*$", "noise_p_o = 3500.0", text))
+    seen: list[dict[str, float]] = []
+
+    class Recording(RigEmulator):
+        def start(self) -> Recording:
+            seen.append({k: self.noise_std[k] for k in ("p_c", "p_o")})
+            return super().start()
+
+    monkeypatch.setattr(session, "RigEmulator", Recording)
+    monkeypatch.setattr(prediction, "DURATION", 0.1)  # the noise reaches the runs at any length
+    monkeypatch.setattr(prediction, "WINDOW", 0.05)
+    plant = str(fit) if plant_set == "fit" else plant_set
+    predict(plant, load_default_design(), [], seeds=[1])  # mode 1's runs (mode 2's are made alike)
+    assert seen == [expected] * len(prediction.SPEEDS_RPM)
+    assert f"sensor noise: {says}" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")

@@ -117,6 +117,14 @@ CASES = {
         change('kind = "fmu"', 'kind = "rig"\n[plant.bus]\ninterface = "sockcan"\nchannel = "can0"'),
         "plant.bus.interface", 8, "unknown python-can interface",
     ),
+    "emulator noise without a noise seed": (
+        change('kind = "fmu"', 'kind = "rig"\nemulator = true\n[plant.noise]\np_c = "1.5 kPa"'),
+        "plant.noise", 8, "noise_seed",
+    ),
+    "emulator noise of the wrong unit": (
+        change('kind = "fmu"', 'kind = "rig"\nemulator = true\nnoise_seed = 1\n[plant.noise]\np_o = "1.5 V"'),
+        "plant.noise.p_o", 10, "not a pressure",
+    ),
     "sweep over nothing": (BASE + '\n[sweep]\nmethod = "grid"\n', "sweep", 27, "no parameter"),
     "sweep without a seed": (
         BASE + '\n[sweep]\nmethod = "monte_carlo"\nsamples = 3\n[sweep.plant.k_pc]\ndistribution = "uniform"\nlow = 1\nhigh = 2\n',
