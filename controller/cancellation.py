@@ -493,6 +493,7 @@ import numpy as np
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 
+from .blas import one_blas_thread
 from .design import RPM_TO_RAD_S, Design, design_grid, load_default_design
 from .model import plant_matrices
 from .reference import DEFAULT_DEAD_TIME, delay_ticks
@@ -1147,6 +1148,7 @@ class Mode2Design:
         }
 
 
+@one_blas_thread
 def design_mode2(base: Design | None = None, *, dead_time: float = DEFAULT_DEAD_TIME,
                  valve: ValveModel | None = None, omegas: np.ndarray | None = None,
                  adapt_gain: float = DEFAULT_ADAPT_GAIN, adapt_omega_min: float = DEFAULT_ADAPT_OMEGA_MIN,

@@ -29,6 +29,7 @@ import numpy as np
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_ZERO
 
+from .blas import one_blas_thread
 from .design_file import DESIGN_FORMAT, check_design_object, default_design_path, read_design_file
 from .estimator import (
     OBSERVABILITY_TOLERANCE,
@@ -475,6 +476,7 @@ def design(
     return design_from_inputs(inputs)
 
 
+@one_blas_thread
 def design_from_inputs(inputs: DesignInputs) -> Design:
     """Compute the design for a :class:`DesignInputs` (see :func:`design`).
 
@@ -498,6 +500,7 @@ def design_from_inputs(inputs: DesignInputs) -> Design:
     return Design(inputs=inputs, Phi=Phi, Gamma=Gamma, H=H, L_c=L_c, K=K, N_bar=N_bar, filter_sos=sos)
 
 
+@one_blas_thread
 def design_grid(speeds_rad_s: Sequence[float] | np.ndarray | None = None, **inputs: Any) -> dict[str, np.ndarray]:
     """The speed-dependent part of the design over a grid of shaft speeds.
 

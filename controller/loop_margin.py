@@ -35,6 +35,7 @@ import scipy.linalg
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 
+from .blas import one_blas_thread
 from .cancellation import ValveModel, valve_plant_matrices
 from .design import DEFAULT_ESTIMATOR_POLES, DEFAULT_R, Design, DesignInputs, design_from_inputs
 
@@ -191,6 +192,7 @@ def return_ratio(d: Design, parameters: Mapping[str, Any], direction: ValveDirec
     return -u
 
 
+@one_blas_thread
 def loop_margins(d: Design, parameters: Mapping[str, Any]) -> tuple[Margin, ...]:
     """The modulus margin and closed-loop spectral radius of design ``d`` on each valve
     direction's linear model of the plant ``parameters`` (HydraulicBrake's, SI)."""
@@ -245,6 +247,7 @@ def _worst(tuning: Tuning) -> tuple[bool, float]:
     return (all(m.spectral_radius < 1.0 for m in tuning.margins), min(m.modulus for m in tuning.margins))
 
 
+@one_blas_thread
 def robust_tuning(inputs: DesignInputs, parameters: Mapping[str, Any],
                   slowdowns: Sequence[float] = SLOWDOWNS) -> Tuning:
     """The fastest tuning of ``slowdowns`` whose loop has the margin on every direction's model

@@ -279,6 +279,7 @@ class RigEmulator:
         self.ended: str | None = None
         self._bus: can.BusABC | None = None
         self._thread: threading.Thread | None = None
+        self._inline = False  # lock-step in the caller's thread (start(inline=True)): pump() runs the periods
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._error: BaseException | None = None
@@ -307,10 +308,22 @@ class RigEmulator:
             self._period_end = PeriodEndCodec()
             self._reset()
 
-    def start(self) -> Self:
-        """Open the bus and run the loop in a new thread (joined by :meth:`stop`)."""
+    def start(self, *, inline: bool = False) -> Self:
+        """Open the bus and run the loop in a new thread (joined by :meth:`stop`).
+
+        ``inline`` (lock-step only): no thread; the master's thread runs each period itself with
+        :meth:`pump`, the same frames through the same bus (a run gives the same result, with no
+        hand-off between two threads per period: 1.2 x less CPU, 1.35 x less wall time for
+        ``smartbrake design --plant``'s prediction, ``benchmarks/design_speed.py``).
+        """
+        if inline and not self.lockstep:
+            raise InputError("an inline rig emulator runs in lock-step only")
         self.open()
         self._stop.clear()
+        self._inline = inline
+        if inline:
+            self._ready.set()
+            return self
         self._thread = threading.Thread(target=self._thread_main, name="rig-emulator", daemon=True)
         self._thread.start()
         self._ready.wait(5.0)
@@ -331,6 +344,9 @@ class RigEmulator:
             What ended the loop's thread, if it failed.
         """
         self._stop.set()
+        if self._inline and self._bus is not None:  # what came last (the master's safe commands), then the end
+            self.pump()
+            self.ended = self.ended or "stopped"
         thread, self._thread = self._thread, None
         if thread is not None:
             thread.join(10.0)
@@ -350,8 +366,25 @@ class RigEmulator:
 
     @property
     def alive(self) -> bool:
-        """Whether the loop's thread is running."""
+        """Whether the loop's thread is running (inline: whether it runs periods)."""
+        if self._inline:
+            return self._bus is not None
         return self._thread is not None and self._thread.is_alive()
+
+    def pump(self) -> None:
+        """Inline lock-step (:meth:`start`): take every frame that has come, as the thread's loop does.
+
+        A ValveCommand closes its period (the plant steps, the answer and EmulatorPeriodEnd go out);
+        after a ``die`` fault the emulator ends, as its thread would.
+        """
+        bus = self._bus
+        if bus is None:
+            return
+        while (msg := bus.recv(timeout=0.0)) is not None:
+            if self._lockstep_frame(msg):
+                self.ended = "died"
+                self._close()
+                return
 
     # ------------------------------------------------------------------ state
     def _reset(self) -> None:
@@ -693,13 +726,18 @@ class RigEmulator:
                 if self._stop.is_set():
                     return "stopped"
                 continue
-            if self._receive(msg, self._n * self.step_ns):
-                sequence = self._cmd.sequence if self._cmd is not None else 0
-                self._period(self._n * self.step_ns)
-                self._release(self._clock())
-                self._transmit(PERIOD_END_NAME, self._period_end.encode(sequence, dead=self._die))
-                if self._die:
-                    return "died"
+            if self._lockstep_frame(msg):
+                return "died"
+
+    def _lockstep_frame(self, msg: can.Message) -> bool:
+        """Lock-step: take one frame; a ValveCommand closes its period. True: the rig died (a ``die`` fault)."""
+        if not self._receive(msg, self._n * self.step_ns):
+            return False
+        sequence = self._cmd.sequence if self._cmd is not None else 0
+        self._period(self._n * self.step_ns)
+        self._release(self._clock())
+        self._transmit(PERIOD_END_NAME, self._period_end.encode(sequence, dead=self._die))
+        return self._die
 
     def _scheduled_loop(self) -> str:
         assert self._bus is not None

@@ -103,7 +103,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -226,9 +226,13 @@ class RigSlot(Slot):
     def __init__(self, bus: Mapping[str, Any], *, lockstep: bool = False, pacer: RealTimePacer | None = None,
                  policy: OverrunPolicy | None = None, can_log: Path | None = None, faults: Sequence[FaultSpec] = (),
                  timeout_cycles: float = 10.0, connect_timeout: float = 10.0, answer_wait: float | None = None,
-                 reply_timeout: float = 30.0, safe_voltage: float = U_ZERO, rig_watchdog: float = 0.01, name: str = "plant") -> None:
+                 reply_timeout: float = 30.0, safe_voltage: float = U_ZERO, rig_watchdog: float = 0.01, name: str = "plant",
+                 pump: Callable[[], None] | None = None) -> None:
         super().__init__(name, INPUT_NAMES, OUTPUT_NAMES, INPUT_UNITS, UNITS)
         self.bus_config = dict(bus)
+        #: An inline lock-step emulator's :meth:`~smartbrake.hil.emulator.RigEmulator.pump`, called before
+        #: each receive and before the bus closes: it answers in this thread what was sent.
+        self.pump = pump
         self.lockstep = lockstep
         self.pacer = pacer
         self.policy = policy or OverrunPolicy()
@@ -359,6 +363,8 @@ class RigSlot(Slot):
 
     def _receive(self, timeout: float) -> can.Message | None:
         assert self._bus is not None
+        if self.pump is not None:
+            self.pump()
         try:
             msg = self._bus.recv(timeout=timeout)
         except (OSError, can.CanError) as exc:
@@ -728,6 +734,8 @@ class RigSlot(Slot):
             except (SignalRangeError, OSError, can.CanError):
                 pass
             finally:
+                if self.pump is not None:
+                    self.pump()
                 self._bus = None
                 try:
                     bus.shutdown()

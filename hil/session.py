@@ -61,8 +61,10 @@ class RigOptions:
         python-can configuration (``interface``, ``channel``, ``bitrate``, ...) of a
         rig's bus; ``None`` starts the built-in emulator.
     transport
-        How to reach the built-in emulator: ``"virtual"`` (same process) or
-        ``"socketcand"`` (a subprocess, over loopback TCP).
+        How to reach the built-in emulator: ``"virtual"`` (same process, its own thread),
+        ``"inline"`` (same process and thread, lock-step only: the master's thread runs each of
+        its periods; the same frames and results as ``"virtual"``, faster) or ``"socketcand"``
+        (a subprocess, over loopback TCP).
     lockstep
         Lock-step (deterministic, emulator only) instead of real time.
     answer
@@ -88,7 +90,7 @@ class RigOptions:
     """
 
     bus: Mapping[str, Any] | None = None
-    transport: Literal["virtual", "socketcand"] = "socketcand"
+    transport: Literal["virtual", "inline", "socketcand"] = "socketcand"
     lockstep: bool = False
     answer: Answer = "command"
     plant_fmu: Path | None = None
@@ -277,8 +279,10 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
     """
     if not step > 0:
         raise InputError(f"communication step must be positive, got {step}")
-    if options.transport not in ("virtual", "socketcand"):
-        raise InputError(f"transport {options.transport!r}: use virtual or socketcand")
+    if options.transport not in ("virtual", "inline", "socketcand"):
+        raise InputError(f"transport {options.transport!r}: use virtual, inline or socketcand")
+    if options.transport == "inline" and options.bus is None and not options.lockstep:
+        raise InputError("transport 'inline' runs the emulator in lock-step only")
     pacer = None if options.lockstep else RealTimePacer(options.overrun_policy)
     if pacer is not None:
         pacer.prepare()
@@ -288,7 +292,7 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
         bus = dict(options.bus)
         open_bus(**bus).shutdown()  # a bad configuration fails here, in one line, before any run
         endpoint = str(bus)
-    elif options.transport == "virtual":
+    elif options.transport in ("virtual", "inline"):
         channel = f"smartbrake-rig-{os.getpid()}-{time.monotonic_ns()}"
         bus = {"interface": "virtual", "channel": channel}
         emulator = RigEmulator(options.plant_fmu or fmu_cache.fmu(fmu_cache.PLANT), bus, step=step, lockstep=options.lockstep,
@@ -296,12 +300,13 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
                                plant_parameters=options.plant_parameters, noise_seed=options.noise_seed,
                                noise=options.noise, watchdog=options.watchdog, priority=None if options.lockstep else RIG_PRIORITY,
                                lock_memory=not options.lockstep)
-        emulator.start()
+        emulator.start(inline=options.transport == "inline")
         endpoint = f"virtual:{channel}"
     else:
         process, port = _spawn(options, step)
         bus = {"interface": "socketcand", "channel": "can0", "host": "127.0.0.1", "port": port}
         endpoint = f"socketcand 127.0.0.1:{port}"
     slot = RigSlot(bus, lockstep=options.lockstep, pacer=pacer, policy=options.overrun_policy,
-                   can_log=options.can_log, faults=options.faults, rig_watchdog=options.watchdog)
+                   can_log=options.can_log, faults=options.faults, rig_watchdog=options.watchdog,
+                   pump=emulator.pump if emulator is not None and options.transport == "inline" else None)
     return RigSession(slot, pacer, emulator, process, endpoint)

@@ -72,6 +72,11 @@ CANDIDATES: tuple[tuple[str, Mapping[str, float]], ...] = (("model-based", {}), 
 
 Candidate = tuple[str, Mapping[str, float]]
 
+#: How a prediction's run reaches the rig emulator: in lock-step in this thread (``"inline"``; the
+#: same runs as on ``"virtual"``, the emulator's own thread, with 1.2 x less CPU and 1.35 x less wall
+#: time, no hand-off between two threads per period: ``benchmarks/design_speed.py``).
+TRANSPORT = "inline"
+
 
 def candidates(texts: Sequence[str] | None = None) -> list[Candidate]:
     """The candidates of a prediction: ``--mode2-candidate`` texts (:func:`parse_candidate`), or
@@ -171,7 +176,7 @@ def _scenario(name: str, plant: str, design: Path, mode: int, rpm: float, parame
         controller["mode2_design"] = plant
     if parameters:
         controller["parameters"] = dict(parameters)
-    rig: dict[str, object] = {"kind": "rig", "emulator": True, "real_time": False, "transport": "virtual",
+    rig: dict[str, object] = {"kind": "rig", "emulator": True, "real_time": False, "transport": TRANSPORT,
                               "noise_seed": seed, "parameter_set": plant}
     if noise:
         rig["noise"] = dict(noise)  # Pa

@@ -221,9 +221,10 @@ class RigPlant(Strict):
     bus: BusConfig | None = None
     emulator: bool = False
     real_time: bool = True
-    #: How the master reaches the emulator: a python-can virtual bus in this process, or
+    #: How the master reaches the emulator: a python-can virtual bus in this process (its own
+    #: thread; ``"inline"``: the master's thread, lock-step only, the same results, faster), or
     #: a ``smartbrake rig`` subprocess over socketcand (loopback TCP).
-    transport: Literal["virtual", "socketcand"] = "socketcand"
+    transport: Literal["virtual", "inline", "socketcand"] = "socketcand"
     noise_seed: int | None = None
     #: The sensor noise's standard deviations (with ``noise_seed``); default 2 kPa.
     noise: SensorNoise | None = None
