@@ -22,8 +22,9 @@ from threadpoolctl import ThreadpoolController
 P = ParamSpec("P")
 R = TypeVar("R")
 
-#: The BLAS threads a design runs with.
-BLAS_THREADS = 1
+#: The BLAS threads a design runs with (None: no limit, OpenBLAS's own number, the path before it;
+#: ``benchmarks/design_speed.py`` times both).
+BLAS_THREADS: int | None = 1
 
 _controller: ThreadpoolController | None = None
 

@@ -76,7 +76,9 @@ emulator's own schedule (``faults=``, times from its first valid command) or on 
 over the test-only EmulatorControl message (:mod:`smartbrake.hil.emulator_control`).
 
 Threads: :meth:`RigEmulator.start` runs the loop in one thread, joined by
-:meth:`RigEmulator.stop`; :meth:`RigEmulator.run` runs it in the calling thread.
+:meth:`RigEmulator.stop`; :meth:`RigEmulator.run` runs it in the calling thread. An ``inline``
+emulator (lock-step) has no loop: the master's rig slot calls :meth:`RigEmulator.pump` before each
+receive, which takes what was sent and answers it, in the master's thread.
 """
 
 from __future__ import annotations
@@ -249,13 +251,16 @@ class RigEmulator:
                  noise: Mapping[str, float] | None = None, watchdog: float = 0.01, faults: Sequence[FaultSpec] = (),
                  fault_seed: int = 0, safe_voltage: float = U_ZERO, priority: int | None = None,
                  lock_memory: bool = False, should_stop: Callable[[], bool] | None = None,
-                 clock: Callable[[], int] = time.monotonic_ns, sleep: Callable[[int], None] | None = None) -> None:
+                 clock: Callable[[], int] = time.monotonic_ns, sleep: Callable[[int], None] | None = None,
+                 inline: bool = False) -> None:
         if not step > 0:
             raise InputError(f"emulator step must be positive, got {step}")
         if answer not in ("command", "schedule"):
             raise InputError(f"emulator answer {answer!r}: use command or schedule")
         if not watchdog > 0:
             raise InputError(f"watchdog must be positive, got {watchdog}")
+        if inline and not lockstep:
+            raise InputError("an inline rig emulator runs in lock-step only")
         self.plant = plant_fmu_slot(plant_fmu, name="rig")
         self._given_bus = bus if isinstance(bus, can.BusABC) else None
         self.bus_config = {} if isinstance(bus, can.BusABC) else dict(bus)
@@ -279,7 +284,8 @@ class RigEmulator:
         self.ended: str | None = None
         self._bus: can.BusABC | None = None
         self._thread: threading.Thread | None = None
-        self._inline = False  # lock-step in the caller's thread (start(inline=True)): pump() runs the periods
+        #: Lock-step in the caller's thread: :meth:`start` starts no thread, :meth:`pump` runs the periods.
+        self._inline = inline
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._error: BaseException | None = None
@@ -308,20 +314,17 @@ class RigEmulator:
             self._period_end = PeriodEndCodec()
             self._reset()
 
-    def start(self, *, inline: bool = False) -> Self:
+    def start(self) -> Self:
         """Open the bus and run the loop in a new thread (joined by :meth:`stop`).
 
-        ``inline`` (lock-step only): no thread; the master's thread runs each period itself with
-        :meth:`pump`, the same frames through the same bus (a run gives the same result, with no
-        hand-off between two threads per period: 1.2 x less CPU, 1.35 x less wall time for
-        ``smartbrake design --plant``'s prediction, ``benchmarks/design_speed.py``).
+        An ``inline`` emulator (lock-step only) starts no thread: the master's thread runs each period
+        with :meth:`pump`, the same frames through the same bus, so a run gives the same result with
+        no hand-off between two threads per period (``smartbrake design --plant``'s prediction,
+        ``benchmarks/design_speed.py``).
         """
-        if inline and not self.lockstep:
-            raise InputError("an inline rig emulator runs in lock-step only")
         self.open()
         self._stop.clear()
-        self._inline = inline
-        if inline:
+        if self._inline:
             self._ready.set()
             return self
         self._thread = threading.Thread(target=self._thread_main, name="rig-emulator", daemon=True)

@@ -170,11 +170,18 @@ class PeriodEndCodec:
         config = read_e2e_config(self._message, 0.0, load_database())
         self._protector = E2EProtector(config)
         self._checker = E2EChecker(config, self._message.length)
+        # one marker a period, of 512 possible payloads: each encoded (before E2E) and decoded once
+        self._payloads: dict[tuple[int, bool], bytes] = {}
+        self._decoded: dict[bytes, PeriodEnd] = {}
 
     def encode(self, sequence: int, dead: bool = False) -> can.Message:
         """The frame ending the period of ValveCommand ``sequence``."""
-        signals = {"Crc": 0, "AliveCounter": 0, "Dead": int(dead), "Sequence": sequence % 256}
-        data = bytearray(self._message.encode(signals, scaling=True, padding=False, strict=True))
+        key = (sequence % 256, bool(dead))
+        payload = self._payloads.get(key)
+        if payload is None:
+            signals = {"Crc": 0, "AliveCounter": 0, "Dead": int(dead), "Sequence": sequence % 256}
+            payload = self._payloads[key] = bytes(self._message.encode(signals, scaling=True, padding=False, strict=True))
+        data = bytearray(payload)
         self._protector.protect(data)
         return can.Message(arbitration_id=self._message.frame_id, is_extended_id=False, data=data, dlc=len(data))
 
@@ -186,5 +193,8 @@ class PeriodEndCodec:
         result = self._checker.check(data, 0)
         if result.status.name in ("WRONG_CRC", "WRONG_LENGTH"):
             return None
-        s = decode_numbers(self._message, data)
-        return PeriodEnd(int(s["Sequence"]), bool(s["Dead"]))
+        end = self._decoded.get(data)
+        if end is None:
+            s = decode_numbers(self._message, data)
+            end = self._decoded[data] = PeriodEnd(int(s["Sequence"]), bool(s["Dead"]))
+        return end

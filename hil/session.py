@@ -299,8 +299,8 @@ def open_rig(options: RigOptions, step: float) -> RigSession:
                                answer=options.answer,
                                plant_parameters=options.plant_parameters, noise_seed=options.noise_seed,
                                noise=options.noise, watchdog=options.watchdog, priority=None if options.lockstep else RIG_PRIORITY,
-                               lock_memory=not options.lockstep)
-        emulator.start(inline=options.transport == "inline")
+                               lock_memory=not options.lockstep, inline=options.transport == "inline")
+        emulator.start()
         endpoint = f"virtual:{channel}"
     else:
         process, port = _spawn(options, step)
