@@ -34,10 +34,10 @@ from collections.abc import Callable
 
 from smartbrake.arguments import Parser, Quantity, finite
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.controller_defaults import mode2_schedule
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE_PER_VOLT, RATE, format_quantity
 
-from .cancellation import design_mode2
 from .design import DEFAULT_ESTIMATOR_POLES, Design, design
 from .loop_margin import robust_tuning
 from .plant_file import design_keywords, loop_plant, plant_parameters
@@ -155,7 +155,8 @@ def design_command(args: list[str], predict: Mode2Step | None = None) -> int:
         d = design(Ts=ns.ts, design_speed=ns.design_speed, estimator_poles=ns.poles, **keywords)
         tuning = robust_tuning(d.inputs, plant) if ns.plant is not None and ns.poles is None else None
         d = d if tuning is None else tuning.design
-        mode2 = design_mode2(d, loop_plant=loop_plant(plant)) if ns.plant is not None else None
+        # the schedule the prediction's mode-2 runs apply (mode2_design = the plant), made once for both
+        mode2 = mode2_schedule(ns.plant, d) if ns.plant is not None else None
     except InputError as exc:
         option = _option_for(str(exc))
         raise InputError(f"{option + ': ' if option else ''}{exc}") from None
