@@ -2,8 +2,10 @@
 
 Each run is the same command in a fresh subprocess (imports and all, as a user meets it), on the
 path as shipped (*after*) and on the path before (*before*: the design's BLAS with OpenBLAS's own
-number of threads, :data:`smartbrake.controller.blas.BLAS_THREADS` = None, and the prediction's rig
-emulator on its own thread, :data:`smartbrake.scenarios.predict.TRANSPORT` = ``"virtual"``), in
+number of threads, :data:`smartbrake.controller.blas.BLAS_THREADS` = None, the prediction's rig
+emulator on its own thread, :data:`smartbrake.scenarios.predict.TRANSPORT` = ``"virtual"``, and its
+runs one at a time, :data:`smartbrake.scenarios.predict.JOBS` = 1; the design makes its mode-2
+schedule once on both, and the profile's run has ``JOBS`` = 1: cProfile sees this process only), in
 turns, ``--runs`` times each. Printed: the median wall time and CPU time (user + system of the
 subprocess) of each path, their ratio before / after (the baseline is measured in the same run, on
 the same machine under the same load), whether the design files and printouts are byte for byte the
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import io
 import pstats
+import re
 import resource
 import statistics
 import subprocess
@@ -37,6 +40,8 @@ CHILD = """
 import sys
 import smartbrake.controller.blas as blas
 import smartbrake.scenarios.predict as predict
+if sys.argv[1] != "after":
+    predict.JOBS = 1  # "profile": the runs in this process, where cProfile sees them
 if sys.argv[1] == "before":
     blas.BLAS_THREADS = None
     predict.TRANSPORT = "virtual"
@@ -76,8 +81,9 @@ def top_entries(profile: Path, top: int) -> str:
     stats = pstats.Stats(str(profile), stream=out)
     stats.sort_stats("cumulative").print_stats(r"smartbrake/(controller|scenarios|hil|master)/", top)
     stats.sort_stats("tottime").print_stats(top)
-    lines = [line for line in out.getvalue().splitlines() if line.strip() and not line.startswith(("   Ordered", "   List"))]
-    return "\n".join(line.replace(str(Path(sys.prefix)), "") for line in lines)
+    lines = [line for line in out.getvalue().splitlines()
+             if line.strip() and not line.startswith(("   Ordered", "   List")) and not re.match(r"\w{3} \w{3} +\d", line)]
+    return "\n".join(re.sub(r"\S*/(smartbrake|site-packages)/", r"\1/", line) for line in lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
                 outputs[path].add((output.read_bytes(), printed))
                 print(f"  run {k + 1} {path:<6}: {wall:6.2f} s wall, {cpu:6.2f} s CPU", file=sys.stderr, flush=True)
         profile = folder / "after.prof"
-        run("after", design_args, folder / "profiled.json", profile)
+        run("profile", design_args, folder / "profiled.json", profile)
         profiled = top_entries(profile, a.top)
     wall = {path: statistics.median(w for w, _ in times[path]) for path in PATHS}
     cpu = {path: statistics.median(c for _, c in times[path]) for path in PATHS}

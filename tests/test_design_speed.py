@@ -5,7 +5,8 @@ with OpenBLAS's own number of threads (two here, set so) give the same numbers b
 limit is in force inside them and gone after; for the prediction's inline lock-step emulator
 (``transport = "inline"``), the emulator on its own thread (``"virtual"``) gives the same run, sample
 for sample, the same health counts and the same end (with sensor noise, a delay fault that holds
-frames, and a ``die`` fault).
+frames, and a ``die`` fault); for the prediction's runs in worker processes, the same runs one at a
+time on the emulator's own thread give the same prediction.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from smartbrake.errors import InputError, RunAborted
 from smartbrake.hil.faults import FaultKind, FaultSpec
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
+from smartbrake.scenarios import predict as prediction
 
 STEP = 1e-3
 SIGNALS = {
@@ -116,3 +118,20 @@ def test_the_inline_emulator_runs_as_the_threaded_one(fmu_build: Callable[[str],
 def test_an_inline_emulator_runs_in_lock_step_only(fmu_build: Callable[[str], Path]) -> None:
     with pytest.raises(InputError, match="lock-step only"):
         open_rig(RigOptions(transport="inline", lockstep=False, plant_fmu=fmu_build("HydraulicBrake")), STEP)
+
+
+def test_the_prediction_in_worker_processes_is_the_one_by_one_prediction(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the runs of the shipped path (inline emulator, two worker processes) against the path before
+    # (the emulator's own thread, one run at a time): the same residuals, the same fall-backs
+    monkeypatch.setattr(prediction, "DURATION", 0.3)
+    monkeypatch.setattr(prediction, "WINDOW", 0.15)
+    monkeypatch.setattr(prediction, "SPEEDS_RPM", (400.0,))
+    plant = "rig-fit"
+    d = robust_tuning(design_module.design(**design_keywords(plant_parameters(plant))).inputs,
+                      plant_parameters(plant)).design
+    chosen = prediction.candidates(None)
+    shipped = prediction.predict(plant, d, chosen, seeds=[1, 2], jobs=2)
+    monkeypatch.setattr(prediction, "TRANSPORT", "virtual")
+    before = prediction.predict(plant, d, chosen, seeds=[1, 2], jobs=1)
+    assert shipped == before
+    assert len(shipped.residuals) == 2 * (1 + len(chosen)) and len(set(shipped.residuals.values())) > 3
