@@ -19,7 +19,7 @@ The noise's level is the one the fit measured (its ``[identify]`` table's ``nois
 ``noise_p_o``, :func:`~smartbrake.fmu_src.parameter_sets.parameter_set_noise`: the emulator's
 ``[plant.noise]``), the emulator's default 2 kPa where the plant file carries none (a named set).
 Deterministic: lock-step, fixed seeds. ``design --plant`` runs them :data:`JOBS` at a time in worker
-processes, each on the emulator in its own thread (:data:`TRANSPORT`): the same prediction as one by one
+processes, each with the emulator inline in the run's thread (:data:`TRANSPORT`): the same prediction as one by one
 (``benchmarks/design_speed.py`` times both).
 
 :func:`choose` keeps the candidate with the lowest predicted worst-speed ratio (mode 2 / mode 1),
