@@ -84,8 +84,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
-from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, NEVER_WORSE, PER_TICK, controller_settings,
-                             settling_time)
+from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, NEVER_WORSE, PER_TICK,
+                             controller_settings, final_residual, settling_time)
 from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
@@ -134,6 +134,36 @@ CHANGE = 0.0
 #: 0.165, 0.259 x mode 1 at 3 s; 0.069, 0.105, 0.099, 0.123 at 6 s), so a slow convergence counts
 #: as settled at its 3-s level; shorter runs mark the column.
 CONVERGENCE_DURATION = 6.0
+#: Table 3's changes come at this time (s) of their w2 runs, once mode 2 has adapted from its cold start:
+#: table 1's convergence from the scenario's start took 0.8-3.75 s over the 20 hidden plants (6-s runs).
+#: The runs go on :data:`~w2_cancellation.CONVERGENCE_RUN` s after it (the goal table's), the final value
+#: their last 1 s.
+STEP_AT = 4.0
+#: Table 3's changes, the goal table's (``w2_cancellation.CONVERGENCE_CHANGES``): the shaft speed from this
+#: (rpm) to the w2 scenario's, and the reference from the scenario's to this (MPa).
+STEP_FROM_RPM, STEP_TO_P_REF = 200.0, 0.5
+
+
+@dataclass(frozen=True)
+class Change:
+    """One of table 3's changes: its name in the run files, its label, and the w2 scenario's
+    ``[inputs]`` tables it replaces (as a scenario file writes them)."""
+
+    stem: str
+    label: str
+    inputs: Mapping[str, Mapping[str, Any]]
+
+
+def changes(rpm: float, p_ref: float, at: float = STEP_AT) -> tuple[Change, ...]:
+    """Table 3's changes at ``at`` s into the w2 scenario's operating point ``rpm``, ``p_ref`` (MPa): the
+    speed from :data:`STEP_FROM_RPM`, and the reference from ``p_ref`` to :data:`STEP_TO_P_REF`."""
+    def steps(initial: str, final: str) -> dict[str, Any]:
+        return {"kind": "steps", "initial": initial, "steps": [[f"{at:g} s", final]]}
+
+    return (Change("speed_step", f"speed {STEP_FROM_RPM:g} -> {rpm:g} rpm",
+                   {"shaft_speed": steps(f"{STEP_FROM_RPM:g} rpm", f"{rpm:g} rpm")}),
+            Change("p_ref_step", f"p_ref {p_ref:g} -> {STEP_TO_P_REF:g} MPa",
+                   {"p_ref": steps(f"{p_ref:g} MPa", f"{STEP_TO_P_REF:g} MPa")}))
 
 
 @dataclass(frozen=True)
@@ -223,6 +253,7 @@ class Setup:
     mode2_design: str | None = None
     parameters: Mapping[str, str | float] = field(default_factory=dict)
     duration: float | None = None  # None: the template's
+    inputs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # [inputs] tables replaced
 
 
 @dataclass(frozen=True)
@@ -251,12 +282,15 @@ class Settling:
 
 @dataclass(frozen=True)
 class Convergence:
-    """Table 1's convergence: mode 2 as it ships and mode 1, on the same w2 scenario. Mode 2 passes
-    when it settles within :data:`~w2_cancellation.CONVERGENCE_GOAL` and not above mode 1's final
-    residual (``NEVER_WORSE``), as in the goal table."""
+    """Tables 1's and 3's convergence: mode 2 as it ships and mode 1, on the same w2 scenario. Mode 2
+    passes when it settles within :data:`~w2_cancellation.CONVERGENCE_GOAL`, not above mode 1's final
+    residual (``NEVER_WORSE``), and to a final residual that meets its own goal (``final_passed``: the
+    run's :class:`Ratio` passes), as in the goal table: within 2x of a final value that misses its goal
+    is no pass."""
 
     mode2: Settling = Settling()
     mode1: Settling = Settling()
+    final_passed: bool = True
 
     @property
     def worse(self) -> bool:
@@ -265,19 +299,49 @@ class Convergence:
 
     @property
     def passed(self) -> bool:
-        return self.mode2.time <= CONVERGENCE_GOAL and not self.worse
+        return self.mode2.time <= CONVERGENCE_GOAL and not self.worse and self.final_passed
 
     def verdict(self) -> str:
         return "pass" if self.passed else "FAIL"
 
 
-def settling(run: Outcome, mode1: Outcome) -> Settling:
-    """:class:`Settling` of ``run`` from its time series, a final value below the goal table's
-    ``CONVERGENCE_FLOOR`` of ``mode1``'s residual counting as that; unmeasured without a series."""
+def settling(run: Outcome, mode1: Outcome, change: float = CHANGE) -> Settling:
+    """:class:`Settling` of ``run`` from its time series after the change at ``change`` (s), a final
+    value below the goal table's ``CONVERGENCE_FLOOR`` of ``mode1``'s residual counting as that;
+    unmeasured without a series."""
     if run.series is None:
         return Settling()
     t, p_c = series(run.series, "time [s]", "plant.p_c [Pa]")
-    return Settling(*settling_time(t, p_c, CHANGE, CONVERGENCE_FLOOR * mode1.value))
+    return Settling(*settling_time(t, p_c, change, CONVERGENCE_FLOOR * mode1.value))
+
+
+def residual_before(run: Outcome, change: float) -> float:
+    """A run's residual p-p (Pa) over the :data:`WINDOW` before ``change`` (s), as its checks measure
+    the last one (``w2_cancellation.final_residual``); NaN without a series."""
+    if run.series is None:
+        return math.nan
+    t, p_c = series(run.series, "time [s]", "plant.p_c [Pa]")
+    before = t <= change
+    return final_residual(t[before], p_c[before], WINDOW)
+
+
+@dataclass(frozen=True)
+class Step:
+    """Table 3's figures of one change of one plant: mode 2 as it ships over mode 1 on the same w2
+    scenario with the change, over its last second (``final``, table 1's goal) and over the second
+    before the change (``before``: whether mode 2 had adapted), and both runs' convergence from the
+    change (its verdict needs ``final`` to pass)."""
+
+    final: Ratio
+    before: float
+    convergence: Convergence
+
+
+def step(final: Ratio, change: float) -> Step:
+    """:class:`Step` of the runs of ``final`` (mode 2 over mode 1) with their change at ``change`` (s)."""
+    run, mode1 = final.run, final.reference
+    return Step(final, residual_before(run, change) / residual_before(mode1, change),
+                Convergence(settling(run, mode1, change), settling(mode1, mode1, change), final.passed))
 
 
 @dataclass(frozen=True)
@@ -322,6 +386,7 @@ class PlantResult:
     predicted: float
     predicted_shipped: float
     convergence: Convergence = Convergence()
+    steps: Mapping[str, Step] = field(default_factory=dict)  # table 3's, by the change's label
 
     def changed(self) -> str:
         """What the prediction's choice did to table 1's mode 2: better, worse or same (within 0.5 %)."""
@@ -359,10 +424,12 @@ def _set(table: dict[str, Any], key: str, value: Any, where: str) -> None:
 
 def scenario_text(template: str, *, name: str, description: str, seed: int, mode: int, design: str | None,
                   mode2_design: str | None, check: str, bound: str, parameters: Mapping[str, str | float] | None = None,
-                  duration: float | None = None, window: float = WINDOW) -> str:
+                  duration: float | None = None, window: float = WINDOW,
+                  inputs: Mapping[str, Mapping[str, Any]] | None = None) -> str:
     """A shipped end-to-end scenario pointed at hidden plant ``seed`` (and its noise seed), with
     ``design`` (a file beside it, or the shipped default for ``None``), ``mode``, the mode-2
-    design and ``[controller.parameters]``; its first check named ``check`` with the bound
+    design and ``[controller.parameters]``, the ``[inputs]`` tables ``inputs`` in place of the
+    template's; its first check named ``check`` with the bound
     ``bound`` and, given a ``duration``, its window the last ``window`` seconds. The template's
     description (about its own plant) gives way to ``description``; its comments are not kept."""
     data = tomllib.loads(template)
@@ -385,6 +452,8 @@ def scenario_text(template: str, *, name: str, description: str, seed: int, mode
     if duration is not None:
         _set(data, "duration", f"{duration:g} s", "the scenario")
         checks[0]["t_start"], checks[0]["t_end"] = f"{duration - window:g} s", f"{duration:g} s"
+    for signal, profile in (inputs or {}).items():
+        _set(_table(data, "inputs"), signal, dict(profile), "[inputs]")
     if parameters:
         if "parameters" in controller:
             raise ValueError("the template already has [controller.parameters]")
@@ -506,7 +575,7 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
             setup.template.read_text(), name=stem.replace("_", "-"), seed=seed,
             description=f"rig_to_design.py: {stem} against hidden plant {seed}, from {setup.template.name}",
             mode=setup.mode, design=setup.design, mode2_design=setup.mode2_design, parameters=setup.parameters,
-            duration=setup.duration, check=check, bound=bound))
+            duration=setup.duration, inputs=setup.inputs, check=check, bound=bound))
         return run_scenario(path, check, log)
 
     def checked(goal: float, quantity: str) -> str:
@@ -541,14 +610,24 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
                               replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
+    progress(seed, f"table 3: a speed and a reference step at {STEP_AT:g} s, mode 1 and mode 2 as shipped ...")
+    steps = {}
+    for change in changes(plan.point.rpm, plan.point.p_ref):
+        stepped = replace(w2, duration=STEP_AT + CONVERGENCE_RUN, inputs=change.inputs)
+        reference = measure(f"mode1_fit_{change.stem}", stepped, RESIDUAL, LOOSE_BOUND)
+        steps[change.label] = step(within(MODE2_GOAL, reference, f"mode2_fit_{change.stem}",
+                                          replace(stepped, mode=2, mode2_design="fit.toml", parameters=plan.mode2_set),
+                                          RESIDUAL), STEP_AT)
     point = f"{plan.point.rpm:g} rpm"
-    convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1))
+    convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1), mode2.passed)
     result = PlantResult(seed, fit_rms, mode2, papers, raw, choice, choice.predicted[first].get(point, math.nan),
-                         shipped_prediction(choice, point), convergence)
+                         shipped_prediction(choice, point), convergence, steps)
     progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f} shipping "
                    f"{choice.candidate}, {raw.ratio:.3f} as designed, predicted {result.predicted:.3f}, converged in "
                    f"{convergence.mode2.time:.2f} s (mode 1 {convergence.mode1.time:.2f} s); paper's design "
-                   + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + ")")
+                   + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + "; after "
+                   + ", ".join(f"the {c}: {x.final.ratio:.3f} in {x.convergence.mode2.time:.2f} s"
+                               for c, x in steps.items()) + ")")
     return result
 
 
@@ -615,32 +694,86 @@ def flow_row(r: Row, v: Voltage) -> str:
 
 
 def convergence_cell(c: Convergence) -> str:
-    """Mode 2's and mode 1's settling times and mode 2's verdict (why, where it settles above mode 1)."""
+    """Mode 2's and mode 1's settling times and mode 2's verdict (why, where it settles above mode 1
+    or to a final residual that misses its goal)."""
     if math.isnan(c.mode2.time):
         return f"{'not measured':>17} {'':4}"
-    return f"{c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}" + (" (settles above mode 1)" * c.worse)
+    why = " (settles above mode 1)" if c.worse else "" if c.final_passed else " (final misses its goal)"
+    return f"{c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}{why}"
 
 
-def convergence_summaries(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
-    """Table 1's convergence over every plant, then over the reachable and the voltage-limited ones apart,
-    with mode 1's on the same runs; a note where the runs are too short for a final value."""
+def convergence_lines(label: str, rows: Sequence[Row], voltages: Mapping[int, Voltage],
+                      convergence: Callable[[PlantResult], Convergence]) -> list[str]:
+    """A convergence's summary (``convergence`` of a plant's result) over every plant, then over the
+    reachable and the voltage-limited ones apart, with mode 1's on the same runs."""
     def line(label: str, some: Sequence[Row]) -> str:
-        done = [r for r in some if isinstance(r, PlantResult)]
-        slow = max(done, key=lambda r: r.convergence.mode2.time, default=None)
-        worst = "no plant measured" if slow is None else \
-            f"slowest {slow.convergence.mode2.time:.2f} s (plant {slow.seed})"
-        within = sum(r.convergence.passed for r in done)
-        mode1 = sum(r.convergence.mode1.time <= CONVERGENCE_GOAL for r in done)
+        done = [(r.seed, convergence(r)) for r in some if isinstance(r, PlantResult)]
+        slow = max(done, key=lambda sc: sc[1].mode2.time, default=None)
+        worst = "no plant measured" if slow is None else f"slowest {slow[1].mode2.time:.2f} s (plant {slow[0]})"
+        within = sum(c.passed for _, c in done)
+        mode1 = sum(c.mode1.time <= CONVERGENCE_GOAL for _, c in done)
         return f"  {label}: {worst}, {within}/{len(some)} within {CONVERGENCE_GOAL:g} s (mode 1 on the same runs: {mode1})"
 
-    lines = [line(f"mode 2 convergence after the scenario's start at {CHANGE:g} s (residual within 2x its final value, "
-                  "sliding windows, w2_cancellation.settling_time)", rows)]
+    lines = [line(label, rows)]
     for kind in ("reachable", "voltage-limited"):
         some = [r for r in rows if voltages[r.seed].needed.label == kind]
         lines.append(line(f"  of which the {len(some)} {kind}", some))
+    return lines
+
+
+def convergence_summaries(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
+    """Table 1's convergence summary (:func:`convergence_lines`); a note where the runs are too short
+    for a final value."""
+    lines = convergence_lines(f"mode 2 convergence after the scenario's start at {CHANGE:g} s (residual within 2x its "
+                              "final value, sliding windows, w2_cancellation.settling_time)", rows, voltages,
+                              lambda r: r.convergence)
     if plan.duration < CONVERGENCE_DURATION:
         lines.append(f"  (*) the final value is the last {WINDOW:g} s of {plan.duration:g} s, where some plants' residual "
                      f"still falls: --mode2-duration {CONVERGENCE_DURATION:g} for one that is final")
+    return lines
+
+
+def step_header(labels: Sequence[str]) -> str:
+    cells = "".join(f" | {label + ': before':>28} {'final 2 / 1 (kPa)':>19} {'ratio':>6} {'converged 2/1 (s)':>17} "
+                    f"{'':4}" for label in labels)
+    return f"{'plant':>5} {'valve':<15}{cells} | why not, other failed checks"
+
+
+def step_row(r: Row, v: Voltage, labels: Sequence[str]) -> str:
+    if isinstance(r, Failed):
+        return f"{r.seed:5d} the flow failed: {r.error}"
+    cells, why = "", []
+    for label in labels:
+        x = r.steps.get(label)
+        if x is None:
+            cells += f" | {'not measured':>28}"
+            continue
+        c = x.convergence
+        cells += (f" | {x.before:28.3f} {x.final.run.value / 1e3:9.2f}/{x.final.reference.value / 1e3:<9.2f} "
+                  f"{x.final.ratio:6.3f} {c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}")
+        reasons = ([f"settles in {c.mode2.time:.2f} s"] * (c.mode2.time > CONVERGENCE_GOAL)
+                   + ["settles above mode 1"] * c.worse
+                   + [f"final above {x.final.goal:g}"] * (x.final.ratio > x.final.goal and not c.worse)
+                   + x.final.failed_checks())
+        why += [f"{label.split()[0]}: {reason}" for reason in reasons]
+    return f"{r.seed:5d} {v.needed.label:<15}{cells} | {'; '.join(why)}"
+
+
+def step_table(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
+    """Table 3: each plant's mode 2 as it ships (the fit's design) and mode 1 after a speed and a
+    reference step at :data:`STEP_AT` s, once mode 2 has adapted; its summary lines per change."""
+    labels = [c.label for c in changes(plan.point.rpm, plan.point.p_ref)]
+    lines = [f"table 3: convergence after a change at {STEP_AT:g} s, once mode 2 has adapted, in the w2 scenario "
+             f"with the fit's design as design --plant ships it, mode 1 on the same runs (goal: the residual within "
+             f"2x its final value within {CONVERGENCE_GOAL:g} s of the change, w2_cancellation.settling_time; runs "
+             f"of {STEP_AT + CONVERGENCE_RUN:g} s, the final value their last {WINDOW:g} s). 'before': mode 2 / mode 1 "
+             f"over the {WINDOW:g} s before the change. A pass needs the residual settled within "
+             f"{CONVERGENCE_GOAL:g} s AND its final value within table 1's goal ({MODE2_GOAL:g} x mode 1, every other "
+             f"check passed), not above mode 1:",
+             step_header(labels), *(step_row(r, voltages[r.seed], labels) for r in rows)]
+    for label in labels:
+        lines += convergence_lines(f"mode 2 after the {label}", rows, voltages,
+                                   lambda r, label=label: r.steps[label].convergence if label in r.steps else Convergence())
     return lines
 
 
@@ -745,7 +878,9 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
                          for v, settings in PAPER_VARIANTS.items()) + ")",
              paper_header(), *(paper_row(r, voltages[r.seed]) for r in rows),
              *(line for v in PAPER_VARIANTS
-               for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL))]
+               for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL)),
+             "",
+             *step_table(rows, voltages, plan)]
     if plan.mode2_set:  # --set: what every mode-2 run had on top
         lines.insert(0, "every mode-2 run with " + ", ".join(f"{k} = {x}" for k, x in plan.mode2_set.items()))
     return "\n".join(lines)

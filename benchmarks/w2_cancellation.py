@@ -41,6 +41,7 @@ from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.recorder import Result
 from smartbrake.master.slot import ParameterValue
 from smartbrake.scenarios import metrics
+from smartbrake.scenarios.predict import CANDIDATES
 
 #: Constant caliper-pressure reference of the table (MPa).
 P_REF = 0.7
@@ -419,22 +420,92 @@ def settling_time(t: np.ndarray, p_c: np.ndarray, t_change: float, floor: float)
     return float(last_bad - t_change), final
 
 
-def convergence_rows(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None = None) -> list[dict[str, Any]]:
+#: The convergence rows' changes at :data:`CHANGE_AT`: the shaft speed (rpm) and the reference (MPa).
+CONVERGENCE_CHANGES: dict[str, dict[str, Any]] = {
+    "speed 200 -> 400 rpm": {"rpm": lambda t: np.where(t < CHANGE_AT, 200.0, 400.0)},
+    "p_ref 0.7 -> 0.5 MPa": {"rpm": 400.0, "p_ref": lambda t: np.where(t < CHANGE_AT, 0.7, 0.5)}}
+
+
+@dataclass(frozen=True)
+class ConvergenceRow:
+    """One convergence row: a plant, a change, a mode-2 variant; the settling time after the change
+    (s, :func:`settling_time`), the final residuals of mode 2 and mode 1 (Pa, the last 1 s), the ratio
+    goal the final residual must meet (its plant's rows'), mode 2's mean p_c over that second and the
+    reference then (Pa)."""
+
+    plant: str
+    change: str
+    variant: str
+    settle: float
+    final: float
+    res1: float
+    goal: float
+    mean: float
+    p_ref: float
+
+    @property
+    def ratio(self) -> float:
+        return self.final / self.res1
+
+    def failures(self) -> list[str]:
+        """Why the row fails: its settling time, its final residual (above mode 1's, or above its goal),
+        its mean pressure; none for a pass."""
+        out = []
+        if self.settle > CONVERGENCE_GOAL:
+            out.append(f"settles in {self.settle:.2f} s")
+        if self.final > NEVER_WORSE * self.res1:  # settling above mode 1 is no convergence: "never worse" fails
+            out.append("settles above mode 1")
+        elif self.ratio > self.goal:
+            out.append(f"final {self.ratio:.3f} x mode 1 above its goal {self.goal:g}")
+        if abs(self.mean - self.p_ref) > MEAN_TOLERANCE * self.p_ref:
+            out.append(f"mean p_c {self.mean / 1e6:.3f} MPa, not the reference's {self.p_ref / 1e6:g} MPa")
+        return out
+
+    def verdict(self) -> str:
+        """``pass`` only when the residual settles within :data:`CONVERGENCE_GOAL` to a final value that
+        meets its ratio goal around the reference: a residual that is at once within 2x a final value
+        that misses the goal does not pass; else ``FAIL`` and why."""
+        failures = self.failures()
+        return "FAIL, " + ", ".join(failures) if failures else "pass"
+
+
+def convergence_plants() -> dict[str, tuple[dict[str, Any], str]]:
+    """The plants of the convergence rows, each with the group of the table's rows whose ratio goal
+    (:data:`ADAPTIVE_GOALS`) its final residual must meet: the paper's design on each."""
+    return {"nominal": ({}, "paper design, nominal"),
+            "corner 0.7/0.7/0.7": ({"k_pc": K_PC * 0.7, "k_po": K_PO * 0.7, "k_dc": K_DC * 0.7},
+                                   "paper design, +-30 % corner"),
+            "rig-fit": (rig_fit_parameters(), "paper design, rig-fit plant")}
+
+
+def convergence_variants(settings: Mapping[str, ParameterValue] | None = None) -> dict[str, dict[str, ParameterValue]]:
+    """The convergence rows' mode-2 variants: each of the table's (:data:`ADAPTIVE_VARIANTS`, ``settings``
+    on top, as its rows run them) and, unless ``settings`` sets ``w2_afc``, each with the adaptive
+    feed-forward that ``design --plant`` ships as ``"afc"`` (``scenarios.predict.CANDIDATES``)."""
+    settings = dict(settings or {})
+    afc = dict(dict(CANDIDATES)["afc"])
+    out: dict[str, dict[str, ParameterValue]] = {}
+    for name, extra in ADAPTIVE_VARIANTS.items():
+        out[name] = {**extra, **settings}
+        if "w2_afc" not in settings:
+            out[f"{name} + afc (" + ", ".join(f"{k} {v:g}" for k, v in afc.items()) + ")"] = {**extra, **afc, **settings}
+    return out
+
+
+def convergence_rows(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None = None) -> list[ConvergenceRow]:
     """Settling after a speed step (200 -> 400 rpm) and a reference step (0.7 -> 0.5 MPa) at
-    :data:`CHANGE_AT`, on the nominal plant, a k_dc x 0.7 corner and the rig-fit plant."""
+    :data:`CHANGE_AT`, on the nominal plant, a k_dc x 0.7 corner and the rig-fit plant, for each of
+    :func:`convergence_variants` (mode 1 once per plant and change)."""
     rows = []
-    corner = {"k_pc": K_PC * 0.7, "k_po": K_PO * 0.7, "k_dc": K_DC * 0.7}
-    changes: dict[str, dict[str, Any]] = {
-        "speed 200 -> 400 rpm": {"rpm": lambda t: np.where(t < CHANGE_AT, 200.0, 400.0)},
-        "p_ref 0.7 -> 0.5 MPa": {"rpm": 400.0, "p_ref": lambda t: np.where(t < CHANGE_AT, 0.7, 0.5)}}
-    for pname, plant in (("nominal", {}), ("corner 0.7/0.7/0.7", corner), ("rig-fit", rig_fit_parameters())):
-        for cname, kw in changes.items():
+    for pname, (plant, group) in convergence_plants().items():
+        for cname, kw in CONVERGENCE_CHANGES.items():
             r1 = simulate(fmu_dir, 1, plant, duration=CHANGE_AT + CONVERGENCE_RUN, **kw)
-            r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + CONVERGENCE_RUN,
-                          controller={**ADAPTIVE_VARIANTS[SEARCH], **(settings or {})}, **kw)
-            floor = CONVERGENCE_FLOOR * residual(r1)
-            settle, final = settling_time(r2["time"], r2["plant.p_c"], CHANGE_AT, floor)
-            rows.append({"plant": pname, "change": cname, "settle": settle, "final": final, "res1": residual(r1)})
+            res1 = residual(r1)
+            for variant, controller in convergence_variants(settings).items():
+                r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + CONVERGENCE_RUN, controller=controller, **kw)
+                settle, final = settling_time(r2["time"], r2["plant.p_c"], CHANGE_AT, CONVERGENCE_FLOOR * res1)
+                rows.append(ConvergenceRow(pname, cname, variant, settle, final, res1, ADAPTIVE_GOALS[group],
+                                           mean_pressure(r2), float(r2["input.p_ref"][-1])))
     return rows
 
 
@@ -449,8 +520,6 @@ ADAPTIVE_VARIANTS: dict[str, dict[str, float]] = {
     "identification + 2x harmonic (adapt_harmonics 2; the default)": {"adapt_id_dwell": 0.15, "adapt_id_e_ok": 0.01,
                                                                       "adapt_harmonics": 2},
 }
-#: The variant the convergence rows run (windows for c, per-tick Newton steps for U_2): the default.
-SEARCH = "identification + 2x harmonic (adapt_harmonics 2; the default)"
 #: The mode-2 run's mean p_c over the residual's window must be within this share of the
 #: reference for a row to pass (where the valve rails at 10 V it sits lower, 30 kPa at the rig-fit
 #: plant's 400 rpm with the design's kappa).
@@ -581,15 +650,17 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
                 flag = "FAIL"
             print(f"  {case.group:<30} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
                   f"{goal:6.2f}  {flag}")
-    print(f"\nconvergence (identification): time after the change until the residual stays within 2x its final value "
+    print(f"\nconvergence: time after the change until the residual stays within 2x its final value "
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under {100 * CONVERGENCE_FLOOR:g} % of mode 1's counts as "
-          f"{100 * CONVERGENCE_FLOOR:g} %):")
-    for row in convergence_rows(fmu_dir, settings):
-        # settling to a residual above mode 1's is no convergence: it fails "never worse than mode 1"
-        worse = row["final"] > NEVER_WORSE * row["res1"]
-        flag = "FAIL, settles above mode 1" if worse else "pass" if row["settle"] <= CONVERGENCE_GOAL else "FAIL"
-        print(f"  {row['plant']:<20} {row['change']:<22} {row['settle']:5.2f} s  final {row['final'] / 1e3:6.2f} kPa "
-              f"= {row['final'] / row['res1']:5.3f} x mode 1 ({row['res1'] / 1e3:5.1f} kPa) {flag}")
+          f"{100 * CONVERGENCE_FLOOR:g} %). A row passes only when it settles within {CONVERGENCE_GOAL:g} s AND its "
+          f"final residual meets the ratio goal of its plant's rows above (mode 2 / mode 1, p_c's mean within "
+          f"{100 * MEAN_TOLERANCE:g} % of the reference): within 2x of a final value that misses its goal is no pass.")
+    converged = convergence_rows(fmu_dir, settings)
+    for variant in dict.fromkeys(row.variant for row in converged):
+        print(f"  {variant}:")
+        for row in (r for r in converged if r.variant == variant):
+            print(f"    {row.plant:<20} {row.change:<22} {row.settle:5.2f} s  final {row.final / 1e3:6.2f} kPa "
+                  f"= {row.ratio:5.3f} x mode 1 ({row.res1 / 1e3:5.1f} kPa), goal {row.goal:<5g} {row.verdict()}")
     return rows
 
 

@@ -12,10 +12,13 @@ import sys
 import tomllib
 from dataclasses import replace
 from pathlib import Path
+from collections.abc import Callable, Sequence
 from types import ModuleType
 
+import numpy as np
 import pytest
 
+from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.mode2_choice import Mode2Choice
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios.load import load_scenario
@@ -194,6 +197,101 @@ def test_the_convergence_of_a_kept_run_from_its_time_series(tmp_path: Path) -> N
     assert math.isnan(bench.settling(bench.Outcome(20e3, ()), mode1).time)  # no series kept
 
 
+def kept_series(path: Path, amplitude: Callable[[float], float], bursts: Sequence[tuple[float, float]] = ()) -> Path:
+    """A kept run's ``timeseries.csv`` over 7 s: p_c about 0.7 MPa, a 5-Hz cosine of ``amplitude(t)`` (Pa;
+    whole periods in every 1-s window from a whole second, no tilt), and +-200 kPa tick to tick over each
+    ``[start, end)`` of ``bursts`` (s)."""
+    t = [round(k * 1e-3, 3) for k in range(7001)]
+    p_c = [0.7e6 + (200e3 * (-1) ** k if any(a - 1e-9 <= x < b - 1e-9 for a, b in bursts)
+                    else amplitude(x) * math.cos(2 * math.pi * 5 * x)) for k, x in enumerate(t)]
+    path.mkdir(parents=True)
+    series = path / "timeseries.csv"
+    series.write_text("time [s],plant.p_c [Pa],controller.u_v [V]\n"
+                      + "".join(f"{x:.3f},{p:.6f},8.0\n" for x, p in zip(t, p_c)))
+    return series
+
+
+def stepped(tmp_path: Path, name: str, after: float, bursts: Sequence[tuple[float, float]] = (), failed=()):
+    """Table 3's figures of a change at 4 s: mode 1 a 100-kPa cosine throughout (200 kPa p-p), mode 2 one
+    of 5 kPa before the change and of ``after`` (Pa) after it, with ``bursts``; both runs' first checks'
+    values their last second's p-p, as ``smartbrake run`` measures them."""
+    mode1 = bench.Outcome(200e3, (), series=kept_series(tmp_path / f"{name}_1", lambda x: 100e3))
+    mode2 = bench.Outcome(2 * after, tuple(failed), series=kept_series(
+        tmp_path / f"{name}_2", lambda x: 5e3 if x <= bench.STEP_AT else after, bursts))
+    return bench.step(bench.Ratio(mode2, mode1, bench.MODE2_GOAL, "residual"), bench.STEP_AT)
+
+
+def test_table_3s_figures_of_a_change_from_the_kept_runs(tmp_path: Path) -> None:
+    # a burst over [4.001, 4.62) s after the change at 4 s: the last 0.3-s window holding it ends at 4.9 s
+    settled = stepped(tmp_path, "settled", 10e3, [(4.001, 4.62)])
+    assert settled.before == pytest.approx(10e3 / 200e3, rel=1e-3)  # mode 2 had adapted: 0.05 x mode 1
+    assert settled.final.ratio == pytest.approx(0.1)
+    assert settled.convergence.mode2.time == pytest.approx(0.9) and settled.convergence.mode1.time == 0.0
+    assert settled.convergence.mode2.final == pytest.approx(20e3, rel=1e-3) and settled.convergence.passed
+    slow = stepped(tmp_path, "slow", 10e3, [(4.001, 4.82)])  # the window [4.8, 5.1]: 1.1 s
+    assert slow.convergence.mode2.time == pytest.approx(1.1) and not slow.convergence.passed
+    # at once within 2x a final value of 0.2 x mode 1: settled in 0 s, yet its final value misses
+    # table 1's 0.15, so no pass
+    missed = stepped(tmp_path, "missed", 20e3)
+    assert missed.convergence.mode2.time == 0.0 and not missed.convergence.worse
+    assert not missed.final.passed and not missed.convergence.passed
+    # nor where its final run fails another check
+    faulted = stepped(tmp_path, "faulted", 10e3, failed=("no rig fault bits",))
+    assert faulted.convergence.mode2.time == 0.0 and not faulted.convergence.passed
+
+
+def test_table_3_its_rows_and_summary(tmp_path: Path) -> None:
+    steps = {"speed 200 -> 400 rpm": stepped(tmp_path, "a", 10e3, [(4.001, 4.62)]),
+             "p_ref 0.7 -> 0.5 MPa": stepped(tmp_path, "b", 20e3)}
+    slow = {"speed 200 -> 400 rpm": stepped(tmp_path, "c", 10e3, [(4.001, 4.82)]),
+            "p_ref 0.7 -> 0.5 MPa": stepped(tmp_path, "d", 10e3)}
+    rows = [replace(plant(1, 1.0, 0.05, 0.1, 0.1), steps=steps), replace(plant(2, 1.0, 0.05, 0.1, 0.1), steps=slow),
+            plant(3, 1.0, 0.05, 0.1, 0.1)]  # 3: not measured
+    text = report(rows)
+    assert "table 3: convergence after a change at 4 s" in text and "runs of 7 s" in text
+    lines = text.splitlines()
+    (row1,) = [line for line in lines if line.startswith("    1 reachable")]
+    assert ("0.050     20.00/200.00     0.100     0.90/0.00     pass |" in row1
+            and "0.050     40.00/200.00     0.200     0.00/0.00     FAIL |" in row1)
+    assert row1.endswith("| p_ref: final above 0.15")
+    (row2,) = [line for line in lines if line.startswith("    2 voltage-limited")]
+    assert row2.endswith("| speed: settles in 1.10 s")
+    (row3,) = [line for line in lines if line.startswith("    3 reachable")]
+    assert row3.count("not measured") == 2
+    assert "mode 2 after the speed 200 -> 400 rpm: slowest 1.10 s (plant 2), 1/3 within 1 s (mode 1 on the same runs: 2)" in text
+    assert "mode 2 after the p_ref 0.7 -> 0.5 MPa: slowest 0.00 s (plant 1), 1/3 within 1 s" in text
+    assert "of which the 2 reachable: slowest 0.90 s (plant 1), 1/2 within 1 s" in text
+
+
+def test_table_3s_scenarios_step_at_the_change(tmp_path: Path) -> None:
+    speed, reference = bench.changes(400.0, 0.7)
+    assert (speed.label, reference.label) == ("speed 200 -> 400 rpm", "p_ref 0.7 -> 0.5 MPa")
+    for change in (speed, reference):
+        text = bench.scenario_text(bench.W2_TEMPLATE.read_text(), name="step", description="d", seed=3, mode=2,
+                                   design=None, mode2_design=None, check="residual", bound="1 MPa", duration=7.0,
+                                   inputs=change.inputs)
+        (tmp_path / f"{change.stem}.toml").write_text(text)
+        scenario = load_scenario(tmp_path / f"{change.stem}.toml")
+        t = np.array([0.0, 3.999, 4.0, 7.0])
+        rpm = scenario.inputs.shaft_speed_profile().evaluate(t) / RPM_TO_RAD_S
+        p_ref = scenario.inputs.p_ref.evaluate(t) / 1e6
+        if change is speed:
+            assert rpm == pytest.approx([200.0, 200.0, 400.0, 400.0]) and p_ref == pytest.approx([0.7] * 4)
+        else:
+            assert rpm == pytest.approx([400.0] * 4) and p_ref == pytest.approx([0.7, 0.7, 0.5, 0.5])
+    with pytest.raises(ValueError, match="no 'u_v' in \\[inputs\\]"):
+        bench.scenario_text(bench.W2_TEMPLATE.read_text(), name="x", description="d", seed=3, mode=1, design=None,
+                            mode2_design=None, check="c", bound="1 MPa", inputs={"u_v": {"kind": "constant", "value": "8 V"}})
+
+
+def test_table_1s_convergence_fails_where_its_final_residual_misses_the_goal() -> None:
+    settled = bench.Convergence(bench.Settling(0.0, 100e3), bench.Settling(0.0, 400e3), final_passed=False)
+    assert not settled.passed and not settled.worse
+    row = replace(plant(1, 1.0, 0.25, 0.1, 0.1), convergence=settled)
+    (line,) = [x for x in report([row]).splitlines() if x.startswith("    1 |") and "0.250" in x]
+    assert "    0.00/0.00     FAIL (final misses its goal) |" in line
+
+
 def test_the_valve_of_a_hidden_plant() -> None:
     # hidden plant 7 reaches exact cancellation at 0.7 MPa and 400 rpm; 15 needs 11.0 V (k_dc 0.77 x)
     seven, fifteen = (bench.plant_voltage(hidden_plant(seed), POINT) for seed in (7, 15))
@@ -288,15 +386,31 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     result = bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True, w2_duration=8.0))
     assert designed == [["design", "--plant", str(work / "fit.toml"), "-o", str(work / "fit.json")]]
     # the choice keeps mode 2 as designed: one run of it, in the design file without the choice
-    assert list(ran) == ["mode1_fit", "mode2_fit_raw", "mode1_paper", "mode2_paper_default", "mode2_paper_per_tick"]
+    assert list(ran) == ["mode1_fit", "mode2_fit_raw", "mode1_paper", "mode2_paper_default", "mode2_paper_per_tick",
+                         "mode1_fit_speed_step", "mode2_fit_speed_step", "mode1_fit_p_ref_step", "mode2_fit_p_ref_step"]
     assert json.loads((work / "fit_raw.json").read_text()) == {"format": "x"}
     assert result.mode2 is result.raw and result.predicted == result.predicted_shipped == 0.125
     assert result.choice.candidate == "model-based"
     # the kept tracking runs' figures, and the w2 runs the longer run length with the last second measured
     assert (result.tracking.run.value, result.tracking.reference.value, result.tracking.run.held) == (55e3, 50e3, 15e3)
     assert result.mode2.ratio == 0.1 and result.paper["per tick"].ratio == 0.1
-    for data in ran.values():
+    stepped = {stem: data for stem, data in ran.items() if stem.endswith("_step")}
+    for data in (data for stem, data in ran.items() if stem not in stepped):
         assert (data["duration"], data["checks"][0]["t_start"], data["checks"][0]["t_end"]) == ("8 s", "7 s", "8 s")
+    # table 3's runs: the w2 scenario with a step at 4 s, 3 s after it whatever --mode2-duration, the last
+    # second measured; mode 1 and mode 2 as design --plant ships it, the other input as the template has it
+    for stem, data in stepped.items():
+        assert (data["duration"], data["checks"][0]["t_start"], data["checks"][0]["t_end"]) == ("7 s", "6 s", "7 s")
+        assert data["controller"] == ({"mode": 1, "design": "fit.json"} if stem.startswith("mode1") else
+                                      {"mode": 2, "design": "fit.json", "mode2_design": "fit.toml"})
+    speed = {"kind": "steps", "initial": "200 rpm", "steps": [["4 s", "400 rpm"]]}
+    assert stepped["mode2_fit_speed_step"]["inputs"] == {"p_ref": {"kind": "constant", "value": "0.7 MPa"},
+                                                         "shaft_speed": speed}
+    reference = {"kind": "steps", "initial": "0.7 MPa", "steps": [["4 s", "0.5 MPa"]]}
+    assert stepped["mode1_fit_p_ref_step"]["inputs"] == {"p_ref": reference,
+                                                         "shaft_speed": {"kind": "constant", "value": "400 rpm"}}
+    assert [x.final.ratio for x in result.steps.values()] == [0.1, 0.1]
+    assert list(result.steps) == ["speed 200 -> 400 rpm", "p_ref 0.7 -> 0.5 MPa"]
     assert ran["mode2_fit_raw"]["controller"] == {"mode": 2, "design": "fit_raw.json", "mode2_design": "fit.toml"}
     assert ran["mode2_paper_per_tick"]["controller"]["parameters"] == bench.PER_TICK
     # without --mode2-duration table 1 keeps the template's 3 s and table 2 its 6 s; a choice that
@@ -311,6 +425,7 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     ran.clear()
     bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True, mode2_set={"w2_afc": 1}))
     assert ran["mode2_fit"]["controller"]["parameters"] == ran["mode2_fit_raw"]["controller"]["parameters"] == {"w2_afc": 1}
+    assert ran["mode2_fit_speed_step"]["controller"]["parameters"] == {"w2_afc": 1}
     assert ran["mode2_paper_per_tick"]["controller"]["parameters"] == {**bench.PER_TICK, "w2_afc": 1}
     assert ran["mode2_paper_default"]["controller"]["parameters"] == {"w2_afc": 1}
     assert all("parameters" not in data["controller"] for stem, data in ran.items() if stem.startswith("mode1"))
