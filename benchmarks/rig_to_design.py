@@ -26,7 +26,9 @@ its final value within 1.0 s of a speed or reference change), from the same w2 r
 the scenario's start (p_ref steps to 0.7 MPa with w2 on, at 400 rpm) with the goal table's
 definition and code (``w2_cancellation.settling_time``: 0.3-s sliding windows, the final value the
 last 1 s): mode 2 as it ships, beside mode 1's, a summary counting the reachable plants apart, and
-a mark where the runs are shorter than 6 s (at 3 s a residual still falling counts as final).
+a mark where the runs are shorter than 6 s (at 3 s a residual still falling counts as final);
+its verdict needs the final residual to meet its own goal too (table 1's ratio), as the goal
+table's convergence rows do.
 Each bound is also written into the scenario as
 its check (the reference run first), and a row passes only when its scenario passes every check
 (the steady state, no rig fault bits) and its reference runs pass theirs.
@@ -38,6 +40,18 @@ identification of the loop's response) and per tick (the design's kappa, ``w2_ca
 6 s (the identification needs a few windows); goal <= 0.2 (issue 15: the adaptive canceller on
 plants it was not designed for).
 
+Table 3 times issue 15's convergence from a change once mode 2 has adapted: the w2 scenario with
+a speed step from 200 rpm to its 400 rpm, and with a reference step from its 0.7 MPa to 0.5 MPa
+(the goal table's changes, ``w2_cancellation.convergence_rows``), each at :data:`STEP_AT` = 4 s
+(table 1's convergence from the scenario's start took 0.8-3.75 s over the 20 hidden plants), the
+runs 3 s on after it (the goal table's ``CONVERGENCE_RUN``; 7 s whatever ``--mode2-duration``),
+mode 2 as ``design --plant`` ships it (the fit's design file with its choice) and mode 1 on the
+same run: per change the residual over the second before it ("before", mode 2 / mode 1: adapted
+or not), the final residual mode 2 / mode 1 (table 1's goal, as the scenario's check), and both
+settling times from the change (``w2_cancellation.settling_time``). A change passes only when mode
+2 settles within 1 s AND its final residual meets table 1's goal (and every other check): within
+2x of a final value that misses its goal is no pass. Table 3 is a figure, not part of the exit code.
+
 The valve at the w2 scenario's operating point (a table before both): the u_v exact cancellation
 needs on each TRUE plant (``w2_voltage_bound.needed_voltage``: the regulator equations on its mean
 linearisation, and the peak on its rising and on its falling valve model alone), the plant
@@ -48,10 +62,10 @@ plants apart.
 
 Everything is lock-step, so no figure depends on the machine's timing. Only the excitation runs
 are reused from ``--logs DIR``: every other run is made anew (a changed canceller changes them).
-Per plant about 30 s of simulated lock-step runs (~1 min CPU) after the excitation run (~25 s
-CPU, once). ``--mode2-only`` re-runs only the w2 scenarios (modes 1 and 2, both tables) on the
-fits, designs and tracking runs an earlier run kept in ``--logs DIR`` (24 s of lock-step
-runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
+Per plant about 58 s of simulated lock-step runs after the excitation run (~25 s
+CPU, once), 28 s of them table 3's. ``--mode2-only`` re-runs only the w2 scenarios (modes 1 and 2,
+all three tables) on the fits, designs and tracking runs an earlier run kept in ``--logs DIR``
+(52 s of lock-step runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
 take the longer of it and 6 s), the residual always the last second; ``--only 13,16,17`` runs
 those of the plants 1..N alone (the tables count only them). Progress per plant on
 stderr; the exit code is 0 when every row of table 1 and the default column of table 2 pass, 1
@@ -938,8 +952,12 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
     ax = axes[-1]
     ax.plot(seeds, [r.convergence.mode2.time for r in done], "o", label="mode 2 as shipped")
     ax.plot(seeds, [r.convergence.mode1.time for r in done], "s", markersize=7, markerfacecolor="none", label="mode 1")
+    for marker, label in zip("^v", dict.fromkeys(c for r in done for c in r.steps)):  # table 3's
+        ax.plot(seeds, [r.steps[label].convergence.mode2.time if label in r.steps else math.nan for r in done], marker,
+                label=f"mode 2 after the {label} at {STEP_AT:g} s")
     ax.axhline(CONVERGENCE_GOAL, color="tab:red", linestyle="--", label=f"goal <= {CONVERGENCE_GOAL:g} s")
-    ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value", fontsize=10)
+    ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value (from the "
+                 "start; table 3: from a change)", fontsize=10)
     ax.set_ylabel("convergence (s)")
     ax.set_ylim(0.0, None)
     for ax in axes:
