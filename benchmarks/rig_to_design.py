@@ -48,7 +48,7 @@ runs 3 s on after it (the goal table's ``CONVERGENCE_RUN``; 7 s whatever ``--mod
 mode 2 as ``design --plant`` ships it (the fit's design file with its choice) and mode 1 on the
 same run: per change the residual over the second before it ("before", mode 2 / mode 1: adapted
 or not), the final residual mode 2 / mode 1 (table 1's goal, as the scenario's check), and both
-settling times from the change (``w2_cancellation.settling_time``). A change passes only when mode
+settling times from the change (``w2_cancellation.settling_time``); ``--step-at T`` moves the changes. A change passes only when mode
 2 settles within 1 s AND its final residual meets table 1's goal (and every other check): within
 2x of a final value that misses its goal is no pass. Table 3 is a figure, not part of the exit code.
 
@@ -204,14 +204,16 @@ def operating_point(template: Path) -> OperatingPoint:
 @dataclass(frozen=True)
 class Plan:
     """What a benchmark run does: its folder, whether it re-runs only the w2 scenarios on the kept
-    fits and designs, the w2 scenario's operating point with table 1's w2 run length (s), and further
-    controller parameters of every mode-2 run (``--set``, e.g. ``{"w2_afc": 1}``)."""
+    fits and designs, the w2 scenario's operating point with table 1's w2 run length (s), further
+    controller parameters of every mode-2 run (``--set``, e.g. ``{"w2_afc": 1}``), and the time of
+    table 3's changes (s, ``--step-at``)."""
 
     folder: Path
     point: OperatingPoint
     mode2_only: bool = False
     w2_duration: float | None = None  # None: the template's
     mode2_set: Mapping[str, int | float] = field(default_factory=dict)
+    step_at: float = STEP_AT  # table 3's change (s)
 
     @property
     def duration(self) -> float:
@@ -624,14 +626,14 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
                               replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
-    progress(seed, f"table 3: a speed and a reference step at {STEP_AT:g} s, mode 1 and mode 2 as shipped ...")
+    progress(seed, f"table 3: a speed and a reference step at {plan.step_at:g} s, mode 1 and mode 2 as shipped ...")
     steps = {}
-    for change in changes(plan.point.rpm, plan.point.p_ref):
-        stepped = replace(w2, duration=STEP_AT + CONVERGENCE_RUN, inputs=change.inputs)
+    for change in changes(plan.point.rpm, plan.point.p_ref, plan.step_at):
+        stepped = replace(w2, duration=plan.step_at + CONVERGENCE_RUN, inputs=change.inputs)
         reference = measure(f"mode1_fit_{change.stem}", stepped, RESIDUAL, LOOSE_BOUND)
         steps[change.label] = step(within(MODE2_GOAL, reference, f"mode2_fit_{change.stem}",
                                           replace(stepped, mode=2, mode2_design="fit.toml", parameters=plan.mode2_set),
-                                          RESIDUAL), STEP_AT)
+                                          RESIDUAL), plan.step_at)
     point = f"{plan.point.rpm:g} rpm"
     convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1), mode2.passed)
     result = PlantResult(seed, fit_rms, mode2, papers, raw, choice, choice.predicted[first].get(point, math.nan),
@@ -775,12 +777,12 @@ def step_row(r: Row, v: Voltage, labels: Sequence[str]) -> str:
 
 def step_table(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
     """Table 3: each plant's mode 2 as it ships (the fit's design) and mode 1 after a speed and a
-    reference step at :data:`STEP_AT` s, once mode 2 has adapted; its summary lines per change."""
+    reference step at ``plan.step_at`` s, once mode 2 has adapted; its summary lines per change."""
     labels = [c.label for c in changes(plan.point.rpm, plan.point.p_ref)]
-    lines = [f"table 3: convergence after a change at {STEP_AT:g} s, once mode 2 has adapted, in the w2 scenario "
+    lines = [f"table 3: convergence after a change at {plan.step_at:g} s, once mode 2 has adapted, in the w2 scenario "
              f"with the fit's design as design --plant ships it, mode 1 on the same runs (goal: the residual within "
              f"2x its final value within {CONVERGENCE_GOAL:g} s of the change, w2_cancellation.settling_time; runs "
-             f"of {STEP_AT + CONVERGENCE_RUN:g} s, the final value their last {WINDOW:g} s). 'before': mode 2 / mode 1 "
+             f"of {plan.step_at + CONVERGENCE_RUN:g} s, the final value their last {WINDOW:g} s). 'before': mode 2 / mode 1 "
              f"over the {WINDOW:g} s before the change. A pass needs the residual settled within "
              f"{CONVERGENCE_GOAL:g} s AND its final value within table 1's goal ({MODE2_GOAL:g} x mode 1, every other "
              f"check passed), not above mode 1:",
@@ -954,7 +956,7 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
     ax.plot(seeds, [r.convergence.mode1.time for r in done], "s", markersize=7, markerfacecolor="none", label="mode 1")
     for marker, label in zip("^v", dict.fromkeys(c for r in done for c in r.steps)):  # table 3's
         ax.plot(seeds, [r.steps[label].convergence.mode2.time if label in r.steps else math.nan for r in done], marker,
-                label=f"mode 2 after the {label} at {STEP_AT:g} s")
+                label=f"mode 2 after the {label} (table 3)")
     ax.axhline(CONVERGENCE_GOAL, color="tab:red", linestyle="--", label=f"goal <= {CONVERGENCE_GOAL:g} s")
     ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value (from the "
                  "start; table 3: from a change)", fontsize=10)
@@ -989,6 +991,8 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     duration = Quantity(units.DURATION, positive=True)
     p.add_argument("--mode2-duration", type=duration, default=None, metavar="T",
                    help=duration.help("table 1's w2 runs (table 2's: the longer of it and 6 s)", "the template's 3 s"))
+    p.add_argument("--step-at", type=duration, default=STEP_AT, metavar="T",
+                   help=duration.help("the time of table 3's speed and reference steps", f"{STEP_AT:g} s"))
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="a controller parameter of every mode-2 run, typed as smartbrake's --set, e.g. "
                         "controller.w2_afc=1 (the AFC; repeatable)")
@@ -1000,6 +1004,8 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
                          (f" ({a.logs} is none)" if a.logs is not None else ""))
     if a.mode2_duration is not None and a.mode2_duration <= WINDOW:
         raise InputError(f"--mode2-duration {a.mode2_duration:g} s: must be longer than the residual's {WINDOW:g} s window")
+    if a.step_at < WINDOW:
+        raise InputError(f"--step-at {a.step_at:g} s: must be at least the residual's {WINDOW:g} s window (the one before it)")
     if a.only is not None:
         try:
             a.only = sorted({int(n) for n in a.only.split(",")})
@@ -1023,7 +1029,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with TempFolder("rig_to_design") as tmp:
         folder = (a.logs or tmp).resolve()
         folder.mkdir(parents=True, exist_ok=True)
-        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set)
+        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set, a.step_at)
         print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
         point = replace(plan.point, duration=plan.duration)
         voltages = {seed: plant_voltage(hidden_plant(seed), point) for seed in seeds}

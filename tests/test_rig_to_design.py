@@ -429,6 +429,11 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     assert ran["mode2_paper_per_tick"]["controller"]["parameters"] == {**bench.PER_TICK, "w2_afc": 1}
     assert ran["mode2_paper_default"]["controller"]["parameters"] == {"w2_afc": 1}
     assert all("parameters" not in data["controller"] for stem, data in ran.items() if stem.startswith("mode1"))
+    # --step-at: table 3's changes later, its runs 3 s on after them
+    ran.clear()
+    later = bench.plant_flow(4, bench.Plan(tmp_path, POINT, mode2_only=True, step_at=6.0))
+    assert ran["mode1_fit_p_ref_step"]["inputs"]["p_ref"]["steps"] == [["6 s", "0.5 MPa"]]
+    assert ran["mode2_fit_speed_step"]["duration"] == "9 s" and len(later.steps) == 2
     # what was not kept is a failed row that names it
     (work / "fit.json").unlink()
     row = bench._flow((4, bench.Plan(tmp_path, POINT, mode2_only=True)))
@@ -451,6 +456,7 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     (["--mode2-only", "--logs", "{missing}"], "is none"),
     (["--mode2-duration", "1 s"], "must be longer than the residual's 1 s window"),
     (["--mode2-duration", "6 V"], "--mode2-duration"),
+    (["--step-at", "0.5 s"], "--step-at 0.5 s: must be at least the residual's 1 s window"),
     (["--plants", "5", "--only", "13,16"], "--only 13,16: each plant must be within 1..5 (--plants)"),
     (["--only", "13;16"], "--only 13;16: not a comma-separated list of whole numbers"),
     (["--set", "plant.k_pc=3"], "--set 'plant.k_pc=3': only controller parameters of the mode-2 runs"),
