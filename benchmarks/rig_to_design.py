@@ -43,14 +43,15 @@ plants it was not designed for).
 Table 3 times issue 15's convergence from a change once mode 2 has adapted: the w2 scenario with
 a speed step from 200 rpm to its 400 rpm, and with a reference step from its 0.7 MPa to 0.5 MPa
 (the goal table's changes, ``w2_cancellation.convergence_rows``), each at :data:`STEP_AT` = 4 s
-(table 1's convergence from the scenario's start took 0.8-3.75 s over the 20 hidden plants), the
-runs 3 s on after it (the goal table's ``CONVERGENCE_RUN``; 7 s whatever ``--mode2-duration``),
-mode 2 as ``design --plant`` ships it (the fit's design file with its choice) and mode 1 on the
-same run: per change the residual over the second before it ("before", mode 2 / mode 1: adapted
-or not), the final residual mode 2 / mode 1 (table 1's goal, as the scenario's check), and both
-settling times from the change (``w2_cancellation.settling_time``); ``--step-at T`` moves the changes. A change passes only when mode
-2 settles within 1 s AND its final residual meets table 1's goal (and every other check): within
-2x of a final value that misses its goal is no pass. Table 3 is a figure, not part of the exit code.
+(table 1's convergence from the scenario's start took 0.8-3.75 s over the 20 hidden plants;
+``--step-at T`` moves it), the runs 3 s on after it (the goal table's ``CONVERGENCE_RUN``, whatever
+``--mode2-duration``), mode 2 as ``design --plant`` ships it (the fit's design file with its
+choice) and mode 1 on the same run: per change the residual over the second before it ("before",
+mode 2 / mode 1: adapted or not), the final residual mode 2 / mode 1 (table 1's goal, as the
+scenario's check), and both settling times from the change (``w2_cancellation.settling_time``). A
+change passes only when mode 2 settles within 1 s AND its final residual meets table 1's goal (and
+every other check): within 2x of a final value that misses its goal is no pass. Table 3 is a
+figure, not part of the exit code.
 
 The valve at the w2 scenario's operating point (a table before both): the u_v exact cancellation
 needs on each TRUE plant (``w2_voltage_bound.needed_voltage``: the regulator equations on its mean
