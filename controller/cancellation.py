@@ -410,6 +410,11 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    400 rpm 0.921 -> 0.999, the rig-fit reference step's final 0.571 -> 0.770 x mode 1, the rig-fit
    speed step 1.60 -> 1.85 s, the corner reference step 1.45 -> 1.10 s, the paper design on the
    rig-fit plant at 400 rpm 0.778 -> 0.688.
+   After a change once mode 2 has adapted (``rig_to_design.py`` table 3, the same command: a speed
+   step 200 -> 400 rpm and a reference step 0.7 -> 0.5 MPa at 4 s, 3 s on after it), plants 3, 4, 7,
+   18, 20 settle in 0.75, 0.90, 0.40, 1.00, 0.85 s and 0.65, 0.35, 0.60, 0.80, 1.50 s, but to final
+   ratios 0.205, 0.147, 0.087, 0.150, 0.157 and 0.161, 0.260, 0.071, 0.097, 0.085: 3/5 and 2/5 pass
+   (settled within 1 s to a final within 0.15 x mode 1); ``--step-at 6`` also 3/5 and 2/5.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
