@@ -5,11 +5,12 @@ path as shipped (*after*) and on the path before (*before*: the design's BLAS wi
 number of threads, :data:`smartbrake.controller.blas.BLAS_THREADS` = None, the prediction's rig
 emulator on its own thread, :data:`smartbrake.scenarios.predict.TRANSPORT` = ``"virtual"``, and its
 runs one at a time, :data:`smartbrake.scenarios.predict.JOBS` = 1; the design makes its mode-2
-schedule once on both, and the profile's run has ``JOBS`` = 1: cProfile sees this process only), in
-turns, ``--runs`` times each. Printed: the median wall time and CPU time (user + system of the
-subprocess) of each path, their ratio before / after (the baseline is measured in the same run, on
-the same machine under the same load), whether the design files and printouts are byte for byte the
-same, then a cProfile of one more run on the shipped path: the top entries by cumulative time (the
+schedule once on both), and on the shipped path with the runs in this process (*one-process*:
+``JOBS`` = 1, as the profile's run: cProfile sees this process only), in turns, ``--runs`` times
+each. Printed: the median wall time and CPU time (user + system of the subprocess and its workers)
+of each path, the ratios before / the others (the baseline is measured in the same run, on the same
+machine under the same load), whether the design files and printouts are byte for byte the same on
+every path and run, then a cProfile of one more run on the shipped path: the top entries by cumulative time (the
 project's own functions) and by own time.
 
     .venv/bin/python benchmarks/design_speed.py [--plant rig-fit] [--runs 1] [--no-predict] [--top 15]
@@ -22,6 +23,7 @@ loaded machine moves them, the ratio less so.
 from __future__ import annotations
 
 import argparse
+import difflib
 import io
 import pstats
 import re
@@ -41,7 +43,7 @@ import sys
 import smartbrake.controller.blas as blas
 import smartbrake.scenarios.predict as predict
 if sys.argv[1] != "after":
-    predict.JOBS = 1  # "profile": the runs in this process, where cProfile sees them
+    predict.JOBS = 1  # "one-process" and "profile": the runs in this process (where cProfile sees them)
 if sys.argv[1] == "before":
     blas.BLAS_THREADS = None
     predict.TRANSPORT = "virtual"
@@ -56,7 +58,7 @@ else:
     code = main(args)
 sys.exit(code)
 """
-PATHS = ("before", "after")
+PATHS = ("before", "one-process", "after")
 
 
 def _children_cpu() -> float:
@@ -109,13 +111,19 @@ def main(argv: list[str] | None = None) -> int:
         profiled = top_entries(profile, a.top)
     wall = {path: statistics.median(w for w, _ in times[path]) for path in PATHS}
     cpu = {path: statistics.median(c for _, c in times[path]) for path in PATHS}
-    same = len(outputs["before"] | outputs["after"]) == 1
+    same = len(set().union(*outputs.values())) == 1
     print(f"smartbrake design {' '.join(design_args)}: median of {a.runs} run(s) each, fresh processes")
     print(f"  {'path':<8} {'wall (s)':>9} {'CPU (s)':>9}")
     for path in PATHS:
         print(f"  {path:<8} {wall[path]:9.2f} {cpu[path]:9.2f}")
-    print(f"  before / after: {wall['before'] / wall['after']:.2f} x wall, {cpu['before'] / cpu['after']:.2f} x CPU")
-    print(f"  design file and printout byte for byte the same on both paths: {'yes' if same else 'NO'}")
+    for path in PATHS[1:]:
+        print(f"  before / {path}: {wall['before'] / wall[path]:.2f} x wall, {cpu['before'] / cpu[path]:.2f} x CPU")
+    print(f"  design file and printout byte for byte the same on every path and run: {'yes' if same else 'NO'}")
+    if not same:  # what differs, for a look
+        (first, first_printed), *others = sorted(set().union(*outputs.values()))
+        for data, printed in others:
+            print("\n".join(difflib.unified_diff(first_printed.splitlines(), printed.splitlines(), lineterm="", n=0)))
+            print("  (the design files differ too)" if data != first else "  (the design files are the same)")
     print(f"\nwhere the time goes now (cProfile of one more run on the shipped path, {time.strftime('%H:%M')}):")
     print(profiled)
     return 0 if same else 1

@@ -62,8 +62,8 @@ def design_starts(d: Design, mode2: Mode2Design | None = None) -> dict[str, Any]
     identity section ``[1, 0, 0, 1, 0, 0]``. The mode-2 schedule is ``mode2``, or
     :func:`~smartbrake.controller.cancellation.design_mode2` of ``d`` by default.
     """
-    if mode2 is None:  # the shipped design's schedule is cached; another design's is made (not both)
-        mode2 = default_mode2_design() if d.to_dict() == load_default_design().to_dict() else design_mode2(d)
+    if mode2 is None:  # the paper plant's schedule for d, kept (mode2_schedule) for the runs that share d
+        mode2 = mode2_schedule("paper", d)
     elif mode2.base is not d and mode2.base.to_dict() != d.to_dict():
         raise ValueError("design_starts: mode2 was designed for another base design")
     sos = np.tile(np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]), (N_SOS, 1))

@@ -32,6 +32,7 @@ with :func:`choose_mode2` as its prediction step.
 
 from __future__ import annotations
 
+import importlib
 import math
 import multiprocessing
 import os
@@ -48,6 +49,7 @@ from smartbrake.controller.cli import design_command
 from smartbrake.controller.design import Design
 from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice, plant_digest
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.controller_defaults import mode2_schedule
 from smartbrake.fmu_src.parameter_sets import NOISE_KEYS, is_parameter_file, load_parameter_set, parameter_set_noise
 from smartbrake.fmu_src.plant_defaults import PRESSURE_NOISE
 from smartbrake.tempdirs import TempFolder
@@ -293,6 +295,10 @@ def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequ
               file=sys.stderr, flush=True)
         print(f"  sensor noise: {noise_text(noise)}", file=sys.stderr, flush=True)
         workers = min(jobs, len(scenarios)) if "fork" in multiprocessing.get_all_start_methods() else 1
+        if workers > 1:  # what every run needs, made or imported once here for the workers to inherit
+            mode2_schedule("paper", replace(design, mode2=None))
+            mode2_schedule(resolved, replace(design, mode2=None))
+            importlib.import_module("smartbrake.scenarios.rig_run")  # the rig's layer (the runner imports it late)
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) if workers > 1 else \
                 _Serial() as pool:
             pending = [pool.submit(_run_in_worker, scenario) for _, scenario in scenarios]
