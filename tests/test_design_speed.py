@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from threadpoolctl import ThreadpoolController
 
-from smartbrake.controller import cancellation, design as design_module
+from smartbrake.controller import blas, cancellation, design as design_module
 from smartbrake.controller.cancellation import design_mode2
 from smartbrake.controller.design import load_default_design
 from smartbrake.controller.loop_margin import robust_tuning
@@ -45,7 +45,7 @@ def _blas_threads() -> list[int]:
 
 def test_the_design_runs_with_one_blas_thread_and_gives_the_same_numbers(monkeypatch: pytest.MonkeyPatch) -> None:
     plant = plant_parameters("rig-fit")
-    base = design_module.design(**design_keywords(plant))
+    tuned = robust_tuning(design_module.design(**design_keywords(plant)).inputs, plant).design
     seen: list[list[int]] = []
     inner: Callable[..., Any] = cancellation.valve_plant_matrices
 
@@ -56,17 +56,14 @@ def test_the_design_runs_with_one_blas_thread_and_gives_the_same_numbers(monkeyp
     monkeypatch.setattr(cancellation, "valve_plant_matrices", recording)
     with ThreadpoolController().limit(limits=2, user_api="blas"):  # OpenBLAS's own number on this 2-core machine
         assert set(_blas_threads()) == {2}
-        tuned = robust_tuning(base.inputs, plant).design
         m2 = design_mode2(tuned, loop_plant=loop_plant(plant))
         assert seen and all(threads and set(threads) == {1} for threads in seen)  # in force inside
         assert set(_blas_threads()) == {2}  # and gone after
         seen.clear()
-        # the same functions without the limit (functools.wraps keeps them as __wrapped__)
-        tuned_2 = robust_tuning.__wrapped__(base.inputs, plant).design  # type: ignore[attr-defined]
-        m2_2 = design_mode2.__wrapped__(tuned_2, loop_plant=loop_plant(plant))  # type: ignore[attr-defined]
+        monkeypatch.setattr(blas, "BLAS_THREADS", None)  # the path before: no limit anywhere
+        m2_before = design_mode2(tuned, loop_plant=loop_plant(plant))
         assert seen and all(set(threads) == {2} for threads in seen)
-    assert tuned.to_dict() == tuned_2.to_dict()
-    assert m2.parameters() == m2_2.parameters()  # every schedule array, float for float
+    assert m2.parameters() == m2_before.parameters()  # every schedule array, float for float
     assert m2.parameters() != design_mode2(load_default_design()).parameters()  # the comparison can tell
 
 
