@@ -6,7 +6,8 @@ limit is in force inside them and gone after; for the prediction's inline lock-s
 (``transport = "inline"``), the emulator on its own thread (``"virtual"``) gives the same run, sample
 for sample, the same health counts and the same end (with sensor noise, a delay fault that holds
 frames, and a ``die`` fault); for the prediction's runs in worker processes, the same runs one at a
-time on the emulator's own thread give the same prediction.
+time on the emulator's own thread give the same prediction; the EmulatorPeriodEnd frames the codec
+keeps are the ones cantools encodes.
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ from smartbrake.controller.design import load_default_design
 from smartbrake.controller.loop_margin import robust_tuning
 from smartbrake.controller.plant_file import design_keywords, loop_plant, plant_parameters
 from smartbrake.errors import InputError, RunAborted
+from smartbrake.hil.codec import read_e2e_config
+from smartbrake.hil.e2e import E2EProtector
+from smartbrake.hil.emulator_control import PERIOD_END, PeriodEnd, PeriodEndCodec, load_database
 from smartbrake.hil.faults import FaultKind, FaultSpec
 from smartbrake.hil.session import RigOptions, open_rig
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot
@@ -132,3 +136,18 @@ def test_the_prediction_in_worker_processes_is_the_one_by_one_prediction(monkeyp
     before = prediction.predict(plant, d, chosen, seeds=[1, 2], jobs=1)
     assert shipped == before
     assert len(shipped.residuals) == 2 * (1 + len(chosen)) and len(set(shipped.residuals.values())) > 3
+
+
+def test_the_period_end_markers_kept_are_the_ones_cantools_encodes() -> None:
+    # each of the 512 payloads twice (made, then kept) against cantools' own encoding and E2E, and decoded back
+    message = load_database().get_message_by_name(PERIOD_END)
+    codec, protector = PeriodEndCodec(), E2EProtector(read_e2e_config(message, 0.0, load_database()))
+    for _ in range(2):
+        for dead in (False, True):
+            for sequence in range(256):
+                frame = codec.encode(sequence, dead)
+                truth = bytearray(message.encode({"Crc": 0, "AliveCounter": 0, "Dead": int(dead), "Sequence": sequence},
+                                                 scaling=True, padding=False, strict=True))
+                protector.protect(truth)
+                assert bytes(frame.data) == bytes(truth), (sequence, dead)
+                assert PeriodEndCodec().decode(frame) == codec.decode(frame) == PeriodEnd(sequence, dead)
