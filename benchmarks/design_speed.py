@@ -2,11 +2,9 @@
 
 Each run is the same command in a fresh subprocess (imports and all, as a user meets it), on the
 path as shipped (*after*) and on the path before (*before*: the design's BLAS with OpenBLAS's own
-number of threads, :data:`smartbrake.controller.blas.BLAS_THREADS` = None, the prediction's rig
-emulator on its own thread, :data:`smartbrake.scenarios.predict.TRANSPORT` = ``"virtual"``, and its
-runs one at a time, :data:`smartbrake.scenarios.predict.JOBS` = 1; the design makes its mode-2
-schedule once on both), and on the shipped path with the runs in this process (*one-process*:
-``JOBS`` = 1, as the profile's run: cProfile sees this process only), in turns, ``--runs`` times
+number of threads, :data:`smartbrake.controller.blas.BLAS_THREADS` = None, and the prediction's rig
+emulator on its own thread, :data:`smartbrake.scenarios.predict.TRANSPORT` = ``"virtual"``; both
+make the mode-2 schedule once and keep EmulatorPeriodEnd's payloads), in turns, ``--runs`` times
 each. Printed: the median wall time and CPU time (user + system of the subprocess and its workers)
 of each path, the ratios before / the others (the baseline is measured in the same run, on the same
 machine under the same load), whether the design files and printouts are byte for byte the same on
@@ -17,7 +15,15 @@ project's own functions) and by own time.
 
 ``--plant`` takes what ``design --plant`` takes (default the shipped rig-fit set; a fit from
 ``smartbrake identify`` such as ``/work/r2d_logs/flow_3/fit.toml``). Figures, not assertions: a
-loaded machine moves them, the ratio less so.
+loaded machine moves them, the ratio less so. The gain is largest on a loaded machine, where
+OpenBLAS's waiting threads cost the most.
+
+Tried and not kept: the prediction's 18 runs in worker processes forked from the design's (as many as
+cores, the schedules and the rig layer made before the fork for the workers to inherit; the same
+prediction). On this 2-core machine under load (load average 5-7 from other work) it cost CPU and
+gained no wall time: rig-fit, the median of 2 runs, 25.6 s wall and 13.5 s CPU against 22.7 s and
+11.9 s with the runs in one process (before: 32.0 s, 14.5 s); a core is only there to use when the
+machine is otherwise idle.
 """
 
 from __future__ import annotations
@@ -42,8 +48,6 @@ CHILD = """
 import sys
 import smartbrake.controller.blas as blas
 import smartbrake.scenarios.predict as predict
-if sys.argv[1] != "after":
-    predict.JOBS = 1  # "one-process" and "profile": the runs in this process (where cProfile sees them)
 if sys.argv[1] == "before":
     blas.BLAS_THREADS = None
     predict.TRANSPORT = "virtual"
@@ -58,7 +62,7 @@ else:
     code = main(args)
 sys.exit(code)
 """
-PATHS = ("before", "one-process", "after")
+PATHS = ("before", "after")
 
 
 def _children_cpu() -> float:
@@ -116,8 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'path':<8} {'wall (s)':>9} {'CPU (s)':>9}")
     for path in PATHS:
         print(f"  {path:<8} {wall[path]:9.2f} {cpu[path]:9.2f}")
-    for path in PATHS[1:]:
-        print(f"  before / {path}: {wall['before'] / wall[path]:.2f} x wall, {cpu['before'] / cpu[path]:.2f} x CPU")
+    print(f"  before / after: {wall['before'] / wall['after']:.2f} x wall, {cpu['before'] / cpu['after']:.2f} x CPU")
     print(f"  design file and printout byte for byte the same on every path and run: {'yes' if same else 'NO'}")
     if not same:  # what differs, for a look
         (first, first_printed), *others = sorted(set().union(*outputs.values()))

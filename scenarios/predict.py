@@ -18,9 +18,9 @@ and the prediction is the median ratio, a fall-back one with more than half of t
 The noise's level is the one the fit measured (its ``[identify]`` table's ``noise_p_c`` and
 ``noise_p_o``, :func:`~smartbrake.fmu_src.parameter_sets.parameter_set_noise`: the emulator's
 ``[plant.noise]``), the emulator's default 2 kPa where the plant file carries none (a named set).
-Deterministic: lock-step, fixed seeds. ``design --plant`` runs them :data:`JOBS` at a time in worker
-processes, each with the emulator inline in the run's thread (:data:`TRANSPORT`): the same prediction as one by one
-(``benchmarks/design_speed.py`` times both).
+Deterministic: lock-step, fixed seeds. The runs' emulator is inline, in the run's own thread
+(:data:`TRANSPORT`): the same prediction as with the emulator on its thread (``benchmarks/design_speed.py``
+times both).
 
 :func:`choose` keeps the candidate with the lowest predicted worst-speed ratio (mode 2 / mode 1),
 and ships mode 2 as mode 1 where even that one is worse than mode 1 (a ratio above 1, or a
@@ -32,13 +32,9 @@ with :func:`choose_mode2` as its prediction step.
 
 from __future__ import annotations
 
-import importlib
 import math
-import multiprocessing
-import os
 import sys
-from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -49,7 +45,6 @@ from smartbrake.controller.cli import design_command
 from smartbrake.controller.design import Design
 from smartbrake.controller.mode2_choice import AS_MODE_1, Mode2Choice, plant_digest
 from smartbrake.errors import InputError
-from smartbrake.fmu_src.controller_defaults import mode2_schedule
 from smartbrake.fmu_src.parameter_sets import NOISE_KEYS, is_parameter_file, load_parameter_set, parameter_set_noise
 from smartbrake.fmu_src.plant_defaults import PRESSURE_NOISE
 from smartbrake.tempdirs import TempFolder
@@ -83,10 +78,6 @@ Candidate = tuple[str, Mapping[str, float]]
 #: same runs as on ``"virtual"``, the emulator's own thread, with 1.2 x less CPU and 1.35 x less wall
 #: time, no hand-off between two threads per period: ``benchmarks/design_speed.py``).
 TRANSPORT = "inline"
-#: How many runs of ``design --plant``'s prediction run at once, each in a worker process forked from
-#: the design's (it inherits the mode-2 schedule made there): the machine's cores. The runs are
-#: deterministic and apart, so the prediction is the same; :func:`predict` alone runs them one by one.
-JOBS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def candidates(texts: Sequence[str] | None = None) -> list[Candidate]:
@@ -206,45 +197,6 @@ def _scenario(name: str, plant: str, design: Path, mode: int, rpm: float, parame
     return scenario
 
 
-#: A prediction worker's runner (one per process: it keeps the FMUs loaded from run to run).
-_WORKER_RUNNER: Runner | None = None
-
-
-def _run_in_worker(scenario: Scenario) -> tuple[float, bool]:
-    """:func:`_run` in a worker process of :func:`predict`."""
-    global _WORKER_RUNNER
-    if _WORKER_RUNNER is None:
-        _WORKER_RUNNER = Runner(keep_loaded=True)
-    return _run(_WORKER_RUNNER, scenario)
-
-
-class _Later:
-    """A run made when its result is asked for (:class:`_Serial`)."""
-
-    def __init__(self, runner: Runner, scenario: Scenario) -> None:
-        self.runner, self.scenario = runner, scenario
-
-    def result(self) -> tuple[float, bool]:
-        return _run(self.runner, self.scenario)
-
-
-class _Serial:
-    """The prediction's runs one at a time in this process, each when its result is asked for (a pool's
-    futures, without the pool)."""
-
-    def __init__(self) -> None:
-        self.runner = Runner(keep_loaded=True)
-
-    def __enter__(self) -> _Serial:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    def submit(self, _function: Callable[[Scenario], tuple[float, bool]], scenario: Scenario) -> _Later:
-        return _Later(self.runner, scenario)
-
-
 def _run(runner: Runner, scenario: Scenario) -> tuple[float, bool]:
     """A prediction run's residual (Pa) and whether mode 2's guard fell back in it."""
     outcome = runner.run(scenario)
@@ -256,8 +208,7 @@ def _run(runner: Runner, scenario: Scenario) -> tuple[float, bool]:
     return float(outcome.checks[0].value), fell_back
 
 
-def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequence[int] = NOISE_SEEDS,
-            jobs: int = 1) -> Prediction:
+def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequence[int] = NOISE_SEEDS) -> Prediction:
     """Simulate mode 1 and each candidate's mode 2 on ``plant`` with ``design`` (progress on stderr).
 
     Parameters
@@ -271,9 +222,6 @@ def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequ
         The candidates (:func:`candidates`).
     seeds : sequence of int
         The noise seeds (:data:`NOISE_SEEDS`).
-    jobs : int
-        Runs at once: above 1, in that many worker processes forked from this one (where ``fork``
-        is; else one by one). The same prediction either way.
 
     Returns
     -------
@@ -281,6 +229,7 @@ def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequ
     """
     resolved = str(Path(plant).resolve()) if is_parameter_file(plant) else plant
     noise = parameter_set_noise(resolved)
+    runner = Runner(keep_loaded=True)
     runs: list[tuple[str, Mapping[str, float], int]] = [(AS_MODE_1, {}, 1), *((name, values, 2) for name, values in chosen)]
     residuals: dict[tuple[str, int, str], float] = {}
     fell_back: set[tuple[str, int, str]] = set()
@@ -294,21 +243,13 @@ def predict(plant: str, design: Design, chosen: Sequence[Candidate], seeds: Sequ
               f"{P_REF / 1e6:g} MPa, {DURATION:g} s each, with {len(seeds)} noise seeds (lock-step rig emulator) ...",
               file=sys.stderr, flush=True)
         print(f"  sensor noise: {noise_text(noise)}", file=sys.stderr, flush=True)
-        workers = min(jobs, len(scenarios)) if "fork" in multiprocessing.get_all_start_methods() else 1
-        if workers > 1:  # what every run needs, made or imported once here for the workers to inherit
-            mode2_schedule("paper", replace(design, mode2=None))
-            mode2_schedule(resolved, replace(design, mode2=None))
-            importlib.import_module("smartbrake.scenarios.rig_run")  # the rig's layer (the runner imports it late)
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) if workers > 1 else \
-                _Serial() as pool:
-            pending = [pool.submit(_run_in_worker, scenario) for _, scenario in scenarios]
-            for k, ((key, _), run) in enumerate(zip(scenarios, pending, strict=True)):
-                name, seed, point = key
-                print(f"  predicting {k + 1}/{len(scenarios)}: {name} at {point}, noise seed {seed} ...",
-                      file=sys.stderr, flush=True)
-                residuals[key], back = run.result()
-                if back:
-                    fell_back.add(key)
+        for k, (key, scenario) in enumerate(scenarios):
+            name, seed, point = key
+            print(f"  predicting {k + 1}/{len(scenarios)}: {name} at {point}, noise seed {seed} ...",
+                  file=sys.stderr, flush=True)
+            residuals[key], back = _run(runner, scenario)
+            if back:
+                fell_back.add(key)
     return Prediction(plant, tuple(seeds), residuals, frozenset(fell_back), {name: dict(values) for name, values in chosen})
 
 
@@ -328,7 +269,7 @@ def choose_mode2(plant: str, design: Design, texts: list[str] | None) -> Design:
     """``design --plant``'s prediction step: ``design`` with the mode 2 :func:`choose` keeps, tied to
     ``plant`` by the digest of its parameter values (a scenario that names another plant is refused)."""
     chosen = candidates(texts)
-    choice = choose(predict(plant, design, chosen, jobs=JOBS), plant)
+    choice = choose(predict(plant, design, chosen), plant)
     return replace(design, mode2=replace(choice, plant_sha256=plant_digest(load_parameter_set(plant))))
 
 

@@ -5,9 +5,8 @@ with OpenBLAS's own number of threads (two here, set so) give the same numbers b
 limit is in force inside them and gone after; for the prediction's inline lock-step emulator
 (``transport = "inline"``), the emulator on its own thread (``"virtual"``) gives the same run, sample
 for sample, the same health counts and the same end (with sensor noise, a delay fault that holds
-frames, and a ``die`` fault); for the prediction's runs in worker processes, the same runs one at a
-time on the emulator's own thread give the same prediction; the EmulatorPeriodEnd frames the codec
-keeps are the ones cantools encodes.
+frames, and a ``die`` fault), and the same prediction; the EmulatorPeriodEnd frames the codec keeps
+are the ones cantools encodes.
 """
 
 from __future__ import annotations
@@ -121,9 +120,9 @@ def test_an_inline_emulator_runs_in_lock_step_only(fmu_build: Callable[[str], Pa
         open_rig(RigOptions(transport="inline", lockstep=False, plant_fmu=fmu_build("HydraulicBrake")), STEP)
 
 
-def test_the_prediction_in_worker_processes_is_the_one_by_one_prediction(monkeypatch: pytest.MonkeyPatch) -> None:
-    # the runs of the shipped path (inline emulator, two worker processes) against the path before
-    # (the emulator's own thread, one run at a time): the same residuals, the same fall-backs
+def test_the_prediction_on_the_inline_emulator_is_the_one_on_its_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the runs of the shipped path (the emulator inline) against the path before (the emulator's own
+    # thread): the same residuals, the same fall-backs
     monkeypatch.setattr(prediction, "DURATION", 0.3)
     monkeypatch.setattr(prediction, "WINDOW", 0.15)
     monkeypatch.setattr(prediction, "SPEEDS_RPM", (400.0,))
@@ -131,9 +130,9 @@ def test_the_prediction_in_worker_processes_is_the_one_by_one_prediction(monkeyp
     d = robust_tuning(design_module.design(**design_keywords(plant_parameters(plant))).inputs,
                       plant_parameters(plant)).design
     chosen = prediction.candidates(None)
-    shipped = prediction.predict(plant, d, chosen, seeds=[1, 2], jobs=2)
+    shipped = prediction.predict(plant, d, chosen, seeds=[1, 2])
     monkeypatch.setattr(prediction, "TRANSPORT", "virtual")
-    before = prediction.predict(plant, d, chosen, seeds=[1, 2], jobs=1)
+    before = prediction.predict(plant, d, chosen, seeds=[1, 2])
     assert shipped == before
     assert len(shipped.residuals) == 2 * (1 + len(chosen)) and len(set(shipped.residuals.values())) > 3
 
