@@ -549,11 +549,6 @@ HARM_C_SETTLED = 0.05
 AFC_LP_DIV = 5.0
 AFC_PULL_DIV = 4.0
 AFC_OVER = 0.5
-#: model.c's AFC_BOOST, AFC_BOOST_T (``w2_afc = 2``, module docstring, 8, *From cold*): ``t`` s after the
-#: start its per-tick step takes ``b = 1 + AFC_BOOST exp(-t / AFC_BOOST_T)`` times the rate and ``|E|`` of
-#: at most ``b``; it does not wait for the start's hold.
-AFC_BOOST = 1.0
-AFC_BOOST_T = 0.5
 ID_MAX_LEN = 1e9
 #: 2 pi as model.c's TWO_PI.
 TWO_PI = 2.0 * 3.14159265358979323846

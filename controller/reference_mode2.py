@@ -105,10 +105,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``w2_afc = 2``: the same with ``z_a = exp(j th)`` in place of ``z`` for ``u_1``, the headroom,
     the AFC's step and its windows (``E_a = 2 e conj(z_a) / |q|``), ``th`` the w2 frequency
     integrated (``th += omega Ts`` at each tick's end, less ``2 pi floor(th / 2 pi)`` from
-    ``2 pi`` on; 0 at the start); its per-tick step takes the rate times ``b = 1 + AFC_BOOST exp(-t /
-    AFC_BOOST_T)`` and ``|E_a|`` of at most ``b``, ``t`` the time since the start (``t += Ts`` at each
-    tick's end), and does not wait for the start's hold (until ``hold_t`` first reaches ``hold``; the
-    harmonics' steps and every later hold wait).
+    ``2 pi`` on; 0 at the start).
 
 Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c = a + jb = 1``,
 ``guard = 1``, monitors 0, ``mon_t = hold_t = 0``, ``op = [0, 0]``, not tripped, every ``U_h = 0``, no identified point.
@@ -120,7 +117,7 @@ import math
 
 import numpy as np
 
-from .cancellation import (ADAPT_HOLD, AFC_BOOST, AFC_BOOST_T, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED,
+from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED,
                            HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
@@ -386,9 +383,6 @@ class Mode2Reference:
         self._afc_ex = 0.0
         #: w2_afc = 2: the AFC's phase reference, the w2 frequency integrated (rad, within [0, 2 pi))
         self.afc_th = 0.0
-        #: time (s) since the start (the AFC's boost), and the start's hold not over yet (w2_afc = 2 steps in it)
-        self.afc_t = 0.0
-        self.afc_cold = True
         self._za: Cplx = (1.0, 0.0)
         self._Ea: Cplx = (0.0, 0.0)
 
@@ -569,7 +563,6 @@ class Mode2Reference:
         self.omega = omega
         self.u_v = u_v
         self.fresh = fresh
-        self.afc_t = self.afc_t + self._Ts  # time since the start
         if self._afc_shaft:  # the AFC's phase reference: the w2 frequency integrated, within [0, 2 pi)
             th = self.afc_th + omega * self._Ts
             self.afc_th = th - TWO_PI * math.floor(th / TWO_PI) if th >= TWO_PI else th
@@ -608,15 +601,10 @@ class Mode2Reference:
             P0 = P0 + alpha * (pr - P0)
             P1 = P1 + alpha * (pi - P1)
             Q = Q + alpha * (q2 - Q)
-            held = self.hold_t < self._hold
-            if not held:
-                self.afc_cold = False  # the start's hold is over
-            # c per tick without windows; the AFC on the integrated w2 frequency also in the start's hold
-            if not saturated and self._gain > 0.0 and (not held or (self._afc_shaft and self.afc_cold)):
+            if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:  # c per tick without windows
                 gs = ((self._gain * s) * self.guard) * lv_on
                 if self._afc and (not self._windows or self.id_pt):
-                    boost = 1.0 + AFC_BOOST * math.exp(-self.afc_t / AFC_BOOST_T) if self._afc_shaft else 1.0
-                    if self._afc_step(g["afc_G"], gs * boost, self._Ea[0], self._Ea[1], qa, boost) and self._windows:
+                    if self._afc_step(g["afc_G"], gs, self._Ea[0], self._Ea[1], qa) and self._windows:
                         self._to_windows()  # U_1 ran to its bound: the per-tick step does not help
                 elif not self._windows:
                     self._step_c(g["kappa_inv"], gs, E_re, E_im, self._c_max)
@@ -625,7 +613,7 @@ class Mode2Reference:
                     kinv = _cdiv((1.0, 0.0), id0.kap) if id0.kknown else (g["kappa_inv"][0], g["kappa_inv"][1])
                     if self._step_c(kinv, gs, E_re, E_im, ID_BOUND * self._c_max):
                         self._to_windows()  # c ran to its bound: the per-tick step does not help
-                for k in range(1, self._n_h if not held else 1):  # the harmonics: U_h -= gs |q| eps_h / G_h
+                for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / G_h
                     if self._windows and (self.ident[k].e0known != 1 or self.ident[k].fails != 0):
                         continue  # measuring E0_h at U_h = 0, or off: it made E_h worse
                     G = _response((g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1]))
@@ -796,9 +784,9 @@ class Mode2Reference:
         self.a, self.b = a, b
         return bounded
 
-    def _afc_step(self, G: list[float], gs: float, E_re: float, E_im: float, qa: float, clip: float) -> bool:
+    def _afc_step(self, G: list[float], gs: float, E_re: float, E_im: float, qa: float) -> bool:
         """(k)'s per-tick Newton step of the AFC (model.c ``afc_step``): ``U_1 -= gs E / kappa``,
-        ``kappa`` identified (with windows) or ``G_1 / |q|``, ``|E|`` at most ``clip``; out of the headroom
+        ``kappa`` identified (with windows) or ``G_1 / |q|``, ``|E|`` at most 1; out of the headroom
         no part that grows ``|U_1|``; ``|U_1|`` at most the valve's range; True if bounded there."""
         U = self.harm_u[0]
         id0 = self.ident[0]
@@ -807,9 +795,9 @@ class Mode2Reference:
         else:
             G1 = _response((G[0], G[1]))
             kap = (G1[0] / qa, G1[1] / qa)
-        mag2 = E_re * E_re + E_im * E_im
-        if mag2 > clip * clip:  # a larger |E| is a transient
-            fe = clip / math.sqrt(mag2)
+        E2 = E_re * E_re + E_im * E_im
+        if E2 > 1.0:  # |E| > 1 is a transient
+            fe = 1.0 / math.sqrt(E2)
             E_re = E_re * fe
             E_im = E_im * fe
         st = _cdiv((E_re, E_im), kap)

@@ -205,8 +205,6 @@ static cplx cdiv(cplx a, cplx b) {
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
 #define AFC_LP_DIV 5.0     /* the AFC's headroom low-passes run at omega / this */
 #define AFC_PULL_DIV 4.0   /* ... and U_1 is pulled back into the headroom at their rate / this */
-#define AFC_BOOST 1.0      /* w2_afc = 2 from cold (controller.cancellation, 8): the per-tick step's rate and its bound on |E| */
-#define AFC_BOOST_T 0.5    /* start at 1 + AFC_BOOST times theirs, falling back with this time constant (s) from the start */
 #define AFC_OVER 0.5       /* ... and the fundamental's peak may leave the range by this part of its amplitude */
 #define HARM_G_MIN 0.05 /* MPa/V: a harmonic's Newton step divides by a response at least this large */
 #define ID_BOUND 0.99    /* the identification keeps |c - 1| within this times adapt_c_max (the guard trips at it) */
@@ -434,11 +432,11 @@ static double afc_headroom(ModelInstance *m, double omega, cplx z, double u_v_ra
 
 /* The fundamental's adaptive feed-forward, one per-tick Newton step (controller.cancellation, 8):
  * U_1 -= gs E / kappa, kappa the identified dE/dU_1 (with windows) or the design's G_1 / |q|, |E| at
- * most e_clip, |U_1| at most the valve's range; with the total command out of the headroom (ex > 0),
+ * most 1, |U_1| at most the valve's range; with the total command out of the headroom (ex > 0),
  * the step's part that would grow |U_1| is dropped (no windup). Returns 1 if it
  * was bounded there. */
 static int afc_step(ModelState *s, int windows, double gs, double E_re, double E_im, double qa, double g_re, double g_im,
-                    double rad, double ex, double e_clip) {
+                    double rad, double ex) {
     cplx kap, E, st;
     double E2 = E_re * E_re + E_im * E_im, u2, v2;
     if (windows && s->id_kknown[0]) {
@@ -451,8 +449,8 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
     }
     E.re = E_re;
     E.im = E_im;
-    if (E2 > e_clip * e_clip) { /* a larger |E| is a transient */
-        double fe = e_clip / sqrt(E2);
+    if (E2 > 1.0) { /* |E| > 1 is a transient */
+        double fe = 1.0 / sqrt(E2);
         E.re = E.re * fe;
         E.im = E.im * fe;
     }
@@ -789,16 +787,13 @@ static void tick_mode2(ModelInstance *m) {
             P0 = P0 + alpha * (pr - P0);
             P1 = P1 + alpha * (pi - P1);
             Q = Q + alpha * (q2 - Q);
-            if (s->hold_t >= hold) s->afc_cold = 0; /* the start's hold is over */
-            if (!saturated && gain > 0.0 && (s->hold_t >= hold || (afc_shaft && s->afc_cold))) { /* c per tick without windows, U_h always; */
-                /* the AFC on the integrated w2 frequency also in the start's hold (its phase reference is not the tracking filter's) */
+            if (!saturated && gain > 0.0 && s->hold_t >= hold) { /* c per tick without windows, U_h always */
                 double gs = ((gain * sf) * s->guard) * lv_on, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step;
                 if (afc && (!windows || s->id_pt)) {
-                    double boost = afc_shaft ? 1.0 + AFC_BOOST * exp(-s->afc_t / AFC_BOOST_T) : 1.0;
-                    if (afc_step(s, windows, gs * boost, Ea_re, Ea_im, qa, SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1),
-                                 R(m, u_v_max) - R(m, u_v_min), afc_ex, boost) &&
+                    if (afc_step(s, windows, gs, Ea_re, Ea_im, qa, SCHED(sched_afc_G, 2, 0), SCHED(sched_afc_G, 2, 1),
+                                 R(m, u_v_max) - R(m, u_v_min), afc_ex) &&
                         windows)
                         id_to_windows(s); /* U_1 ran to its bound: the per-tick step does not help */
                 } else if (!windows || s->id_pt) { /* per tick: without windows, or the hybrid's per-tick phase */
@@ -837,7 +832,7 @@ static void tick_mode2(ModelInstance *m) {
                 s->c_im = b;
                 if (windows && d2 > rad * rad) id_to_windows(s); /* c ran to its bound: the per-tick step does not help */
                 }
-                for (k = 1; k < n_h && s->hold_t >= hold; k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
+                for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
                     cplx G, eps, st;
                     double ue, u_max = R(m, adapt_harm_u_max), e2;
                     if (windows && (s->id_e0known[k] != 1 || s->id_fails[k] != 0))
@@ -1063,7 +1058,6 @@ static void tick_mode2(ModelInstance *m) {
         }
     }
 #undef SCHED
-    s->afc_t = s->afc_t + R(m, Ts); /* time since the start (the AFC's boost) */
     if (afc_shaft) { /* the AFC's phase reference: the w2 frequency integrated, within [0, 2 pi) */
         s->afc_th = s->afc_th + omega * R(m, Ts);
         if (s->afc_th >= TWO_PI) s->afc_th = s->afc_th - TWO_PI * floor(s->afc_th / TWO_PI);
@@ -1147,8 +1141,6 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
     s->afc_init = 0;
     s->afc_th = 0.0;
-    s->afc_t = 0.0;
-    s->afc_cold = 1;
     s->c_im = 0.0;
     s->wf[0] = s->wf[1] = 0.0;
     s->guard = 1.0;

@@ -54,8 +54,6 @@ typedef struct {
      * phasor relative to z, each through two first-order low-passes (V) */
     double afc_m[2], afc_p[2][2];
     int afc_init;          /* the low-passes start from the first mode-2 tick's command */
-    double afc_t;          /* time (s) since the start (the AFC's boost) */
-    int afc_cold;          /* the start's hold not over yet: the AFC (w2_afc = 2) steps all the same */
     double afc_th;         /* w2_afc = 2: the AFC's phase reference, the w2 frequency integrated (rad) */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     /* mode 2, the guard's level monitor (controller.cancellation, 7): windows of whole w2 periods
