@@ -410,6 +410,34 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    400 rpm 0.921 -> 0.999, the rig-fit reference step's final 0.571 -> 0.770 x mode 1, the rig-fit
    speed step 1.60 -> 1.85 s, the corner reference step 1.45 -> 1.10 s, the paper design on the
    rig-fit plant at 400 rpm 0.778 -> 0.688.
+   *From cold* (branch conv, commit 22edb87, tried and reverted). With the kept logs of plants 3, 4, 7,
+   18, 20 (the command above with ``--only 3,4,7,18,20 --logs DIR``) main converges in 2.75, 1.60, 0.80,
+   1.85 and 1.50 s at 0.072, 0.116, 0.069, 0.096 and 0.108 x mode 1. What 1.0 s allows at all:
+   mode 1's run less its steady 1x and 2x (an ideal canceller from t = 0; ``benchmarks/w2_settling_floor.py
+   DIR/flow_N/mode1_fit``) settles in 1.00, 1.40, 1.50 and 0.90 s on plants 3, 4, 18 and 20: the
+   start's pressure step (mode 1's mean level 30-85 kPa peak to peak over 0.7-1.0 s) and the 12-17 kPa of
+   sensor noise stay above twice a final of 0.04-0.07 x mode 1 until then. The AFC's own slowness
+   there: its per-tick steps wait 0.44 s for the start's hold (the operating point's low-pass re-locks
+   from 0 in 0.24 s, then ``ADAPT_HOLD``), and then ``|E| <= 1`` clips 47-93 % of the ticks over
+   0.2-0.8 s (the step in ``e``, ``|q|`` still building; plant 18). Tried for ``w2_afc = 2``: the steps
+   from the start, within its hold (``E_a`` is not the tracking filter's phase), the rate and the bound
+   on ``|E|`` both ``1 + exp(-t / 0.5 s)`` times theirs. The fundamental came down 2-4x sooner (plant 3
+   over 0.6-0.9 s 19.6 kPa against 79.0; hidden plant 7 with its shipped fit's design and the AFC, no
+   noise, over 0.7-1.0 s 0.31 x mode 1's fundamental against 0.67) and the same command gave 1.30, 1.35,
+   0.80, 1.65, 1.10 s, but at 0.106, 0.123, 0.069, 0.096, 0.093 x mode 1: plant 3's level lost. The 2x's
+   trial (9) is the cause: its ``p0`` is now measured with the fundamental already cancelled, and
+   ``U_2``'s coupling into the fundamental then fails it (plant 3: ``U_2`` off from 2.3 s, the 2x 6 kPa
+   at the end against 0.3-0.6 kPa on main, whose ``p0`` window, 0.5 s later in the fundamental's fall,
+   held 8-13 kPa of it against 5). Over
+   noise seeds 3 and 101-103 (a scratch harness, the same scenarios) plant 3 ended at 0.100 x mode 1 on
+   average against main's 0.085, plant 18 at 0.088 against 0.061. Variants, same command (plants 3, 4,
+   18, 20): the start within its hold alone 1.00, 1.60, 1.75, 1.25 s at 0.131, 0.107, 0.096, 0.112;
+   all of it also after every move of the operating point (bound 2) 1.60, 1.35, 1.35, 1.60 s at 0.071,
+   0.105, 0.098, 0.074, but the goal table's rig-fit speed step with ``w2_afc = 2`` then settled at 1.177
+   x mode 1 (main 0.526, 1.60 s) and its reference step at 0.933 (main 0.571); the rate's boost alone
+   at the start's bound 1.35, 1.40, 3.05, 2.10 s at 0.086, 0.102, 0.055, 0.071; no hand-over to windows
+   plant 3 0.160; a trial that fails only on two windows in a row plant 18 0.194 on seed 102. The rig-fit
+   rows with ``w2_afc = 2`` are an adaptation cycle whose last second lands anywhere as the start moves.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
