@@ -26,7 +26,9 @@ its final value within 1.0 s of a speed or reference change), from the same w2 r
 the scenario's start (p_ref steps to 0.7 MPa with w2 on, at 400 rpm) with the goal table's
 definition and code (``w2_cancellation.settling_time``: 0.3-s sliding windows, the final value the
 last 1 s): mode 2 as it ships, beside mode 1's, a summary counting the reachable plants apart, and
-a mark where the runs are shorter than 6 s (at 3 s a residual still falling counts as final).
+a mark where the runs are shorter than 6 s (at 3 s a residual still falling counts as final);
+its verdict needs the final residual to meet its own goal too (table 1's ratio), as the goal
+table's convergence rows do.
 Each bound is also written into the scenario as
 its check (the reference run first), and a row passes only when its scenario passes every check
 (the steady state, no rig fault bits) and its reference runs pass theirs.
@@ -38,6 +40,19 @@ identification of the loop's response) and per tick (the design's kappa, ``w2_ca
 6 s (the identification needs a few windows); goal <= 0.2 (issue 15: the adaptive canceller on
 plants it was not designed for).
 
+Table 3 times issue 15's convergence from a change once mode 2 has adapted: the w2 scenario with
+a speed step from 200 rpm to its 400 rpm, and with a reference step from its 0.7 MPa to 0.5 MPa
+(the goal table's changes, ``w2_cancellation.convergence_rows``), each at :data:`STEP_AT` = 4 s
+(table 1's convergence from the scenario's start took 0.8-3.75 s over the 20 hidden plants;
+``--step-at T`` moves it), the runs 3 s on after it (the goal table's ``CONVERGENCE_RUN``, whatever
+``--mode2-duration``), mode 2 as ``design --plant`` ships it (the fit's design file with its
+choice) and mode 1 on the same run: per change the residual over the second before it ("before",
+mode 2 / mode 1: adapted or not), the final residual mode 2 / mode 1 (table 1's goal, as the
+scenario's check), and both settling times from the change (``w2_cancellation.settling_time``). A
+change passes only when mode 2 settles within 1 s AND its final residual meets table 1's goal (and
+every other check): within 2x of a final value that misses its goal is no pass. Table 3 is a
+figure, not part of the exit code.
+
 The valve at the w2 scenario's operating point (a table before both): the u_v exact cancellation
 needs on each TRUE plant (``w2_voltage_bound.needed_voltage``: the regulator equations on its mean
 linearisation, and the peak on its rising and on its falling valve model alone), the plant
@@ -48,10 +63,10 @@ plants apart.
 
 Everything is lock-step, so no figure depends on the machine's timing. Only the excitation runs
 are reused from ``--logs DIR``: every other run is made anew (a changed canceller changes them).
-Per plant about 30 s of simulated lock-step runs (~1 min CPU) after the excitation run (~25 s
-CPU, once). ``--mode2-only`` re-runs only the w2 scenarios (modes 1 and 2, both tables) on the
-fits, designs and tracking runs an earlier run kept in ``--logs DIR`` (24 s of lock-step
-runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
+Per plant about 58 s of simulated lock-step runs after the excitation run (~25 s
+CPU, once), 28 s of them table 3's. ``--mode2-only`` re-runs only the w2 scenarios (modes 1 and 2,
+all three tables) on the fits, designs and tracking runs an earlier run kept in ``--logs DIR``
+(52 s of lock-step runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
 take the longer of it and 6 s), the residual always the last second; ``--only 13,16,17`` runs
 those of the plants 1..N alone (the tables count only them). Progress per plant on
 stderr; the exit code is 0 when every row of table 1 and the default column of table 2 pass, 1
@@ -84,8 +99,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
-from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, NEVER_WORSE, PER_TICK, controller_settings,
-                             settling_time)
+from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, NEVER_WORSE, PER_TICK,
+                             controller_settings, final_residual, settling_time)
 from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
@@ -134,6 +149,36 @@ CHANGE = 0.0
 #: 0.165, 0.259 x mode 1 at 3 s; 0.069, 0.105, 0.099, 0.123 at 6 s), so a slow convergence counts
 #: as settled at its 3-s level; shorter runs mark the column.
 CONVERGENCE_DURATION = 6.0
+#: Table 3's changes come at this time (s) of their w2 runs, once mode 2 has adapted from its cold start:
+#: table 1's convergence from the scenario's start took 0.8-3.75 s over the 20 hidden plants (6-s runs).
+#: The runs go on :data:`~w2_cancellation.CONVERGENCE_RUN` s after it (the goal table's), the final value
+#: their last 1 s.
+STEP_AT = 4.0
+#: Table 3's changes, the goal table's (``w2_cancellation.CONVERGENCE_CHANGES``): the shaft speed from this
+#: (rpm) to the w2 scenario's, and the reference from the scenario's to this (MPa).
+STEP_FROM_RPM, STEP_TO_P_REF = 200.0, 0.5
+
+
+@dataclass(frozen=True)
+class Change:
+    """One of table 3's changes: its name in the run files, its label, and the w2 scenario's
+    ``[inputs]`` tables it replaces (as a scenario file writes them)."""
+
+    stem: str
+    label: str
+    inputs: Mapping[str, Mapping[str, Any]]
+
+
+def changes(rpm: float, p_ref: float, at: float = STEP_AT) -> tuple[Change, ...]:
+    """Table 3's changes at ``at`` s into the w2 scenario's operating point ``rpm``, ``p_ref`` (MPa): the
+    speed from :data:`STEP_FROM_RPM`, and the reference from ``p_ref`` to :data:`STEP_TO_P_REF`."""
+    def steps(initial: str, final: str) -> dict[str, Any]:
+        return {"kind": "steps", "initial": initial, "steps": [[f"{at:g} s", final]]}
+
+    return (Change("speed_step", f"speed {STEP_FROM_RPM:g} -> {rpm:g} rpm",
+                   {"shaft_speed": steps(f"{STEP_FROM_RPM:g} rpm", f"{rpm:g} rpm")}),
+            Change("p_ref_step", f"p_ref {p_ref:g} -> {STEP_TO_P_REF:g} MPa",
+                   {"p_ref": steps(f"{p_ref:g} MPa", f"{STEP_TO_P_REF:g} MPa")}))
 
 
 @dataclass(frozen=True)
@@ -160,14 +205,16 @@ def operating_point(template: Path) -> OperatingPoint:
 @dataclass(frozen=True)
 class Plan:
     """What a benchmark run does: its folder, whether it re-runs only the w2 scenarios on the kept
-    fits and designs, the w2 scenario's operating point with table 1's w2 run length (s), and further
-    controller parameters of every mode-2 run (``--set``, e.g. ``{"w2_afc": 1}``)."""
+    fits and designs, the w2 scenario's operating point with table 1's w2 run length (s), further
+    controller parameters of every mode-2 run (``--set``, e.g. ``{"w2_afc": 1}``), and the time of
+    table 3's changes (s, ``--step-at``)."""
 
     folder: Path
     point: OperatingPoint
     mode2_only: bool = False
     w2_duration: float | None = None  # None: the template's
     mode2_set: Mapping[str, int | float] = field(default_factory=dict)
+    step_at: float = STEP_AT  # table 3's change (s)
 
     @property
     def duration(self) -> float:
@@ -223,6 +270,7 @@ class Setup:
     mode2_design: str | None = None
     parameters: Mapping[str, str | float] = field(default_factory=dict)
     duration: float | None = None  # None: the template's
+    inputs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # [inputs] tables replaced
 
 
 @dataclass(frozen=True)
@@ -251,12 +299,15 @@ class Settling:
 
 @dataclass(frozen=True)
 class Convergence:
-    """Table 1's convergence: mode 2 as it ships and mode 1, on the same w2 scenario. Mode 2 passes
-    when it settles within :data:`~w2_cancellation.CONVERGENCE_GOAL` and not above mode 1's final
-    residual (``NEVER_WORSE``), as in the goal table."""
+    """Tables 1's and 3's convergence: mode 2 as it ships and mode 1, on the same w2 scenario. Mode 2
+    passes when it settles within :data:`~w2_cancellation.CONVERGENCE_GOAL`, not above mode 1's final
+    residual (``NEVER_WORSE``), and to a final residual that meets its own goal (``final_passed``: the
+    run's :class:`Ratio` passes), as in the goal table: within 2x of a final value that misses its goal
+    is no pass."""
 
     mode2: Settling = Settling()
     mode1: Settling = Settling()
+    final_passed: bool = True
 
     @property
     def worse(self) -> bool:
@@ -265,19 +316,49 @@ class Convergence:
 
     @property
     def passed(self) -> bool:
-        return self.mode2.time <= CONVERGENCE_GOAL and not self.worse
+        return self.mode2.time <= CONVERGENCE_GOAL and not self.worse and self.final_passed
 
     def verdict(self) -> str:
         return "pass" if self.passed else "FAIL"
 
 
-def settling(run: Outcome, mode1: Outcome) -> Settling:
-    """:class:`Settling` of ``run`` from its time series, a final value below the goal table's
-    ``CONVERGENCE_FLOOR`` of ``mode1``'s residual counting as that; unmeasured without a series."""
+def settling(run: Outcome, mode1: Outcome, change: float = CHANGE) -> Settling:
+    """:class:`Settling` of ``run`` from its time series after the change at ``change`` (s), a final
+    value below the goal table's ``CONVERGENCE_FLOOR`` of ``mode1``'s residual counting as that;
+    unmeasured without a series."""
     if run.series is None:
         return Settling()
     t, p_c = series(run.series, "time [s]", "plant.p_c [Pa]")
-    return Settling(*settling_time(t, p_c, CHANGE, CONVERGENCE_FLOOR * mode1.value))
+    return Settling(*settling_time(t, p_c, change, CONVERGENCE_FLOOR * mode1.value))
+
+
+def residual_before(run: Outcome, change: float) -> float:
+    """A run's residual p-p (Pa) over the :data:`WINDOW` before ``change`` (s), as its checks measure
+    the last one (``w2_cancellation.final_residual``); NaN without a series."""
+    if run.series is None:
+        return math.nan
+    t, p_c = series(run.series, "time [s]", "plant.p_c [Pa]")
+    before = t <= change
+    return final_residual(t[before], p_c[before], WINDOW)
+
+
+@dataclass(frozen=True)
+class Step:
+    """Table 3's figures of one change of one plant: mode 2 as it ships over mode 1 on the same w2
+    scenario with the change, over its last second (``final``, table 1's goal) and over the second
+    before the change (``before``: whether mode 2 had adapted), and both runs' convergence from the
+    change (its verdict needs ``final`` to pass)."""
+
+    final: Ratio
+    before: float
+    convergence: Convergence
+
+
+def step(final: Ratio, change: float) -> Step:
+    """:class:`Step` of the runs of ``final`` (mode 2 over mode 1) with their change at ``change`` (s)."""
+    run, mode1 = final.run, final.reference
+    return Step(final, residual_before(run, change) / residual_before(mode1, change),
+                Convergence(settling(run, mode1, change), settling(mode1, mode1, change), final.passed))
 
 
 @dataclass(frozen=True)
@@ -322,6 +403,7 @@ class PlantResult:
     predicted: float
     predicted_shipped: float
     convergence: Convergence = Convergence()
+    steps: Mapping[str, Step] = field(default_factory=dict)  # table 3's, by the change's label
 
     def changed(self) -> str:
         """What the prediction's choice did to table 1's mode 2: better, worse or same (within 0.5 %)."""
@@ -359,10 +441,12 @@ def _set(table: dict[str, Any], key: str, value: Any, where: str) -> None:
 
 def scenario_text(template: str, *, name: str, description: str, seed: int, mode: int, design: str | None,
                   mode2_design: str | None, check: str, bound: str, parameters: Mapping[str, str | float] | None = None,
-                  duration: float | None = None, window: float = WINDOW) -> str:
+                  duration: float | None = None, window: float = WINDOW,
+                  inputs: Mapping[str, Mapping[str, Any]] | None = None) -> str:
     """A shipped end-to-end scenario pointed at hidden plant ``seed`` (and its noise seed), with
     ``design`` (a file beside it, or the shipped default for ``None``), ``mode``, the mode-2
-    design and ``[controller.parameters]``; its first check named ``check`` with the bound
+    design and ``[controller.parameters]``, the ``[inputs]`` tables ``inputs`` in place of the
+    template's; its first check named ``check`` with the bound
     ``bound`` and, given a ``duration``, its window the last ``window`` seconds. The template's
     description (about its own plant) gives way to ``description``; its comments are not kept."""
     data = tomllib.loads(template)
@@ -385,6 +469,8 @@ def scenario_text(template: str, *, name: str, description: str, seed: int, mode
     if duration is not None:
         _set(data, "duration", f"{duration:g} s", "the scenario")
         checks[0]["t_start"], checks[0]["t_end"] = f"{duration - window:g} s", f"{duration:g} s"
+    for signal, profile in (inputs or {}).items():
+        _set(_table(data, "inputs"), signal, dict(profile), "[inputs]")
     if parameters:
         if "parameters" in controller:
             raise ValueError("the template already has [controller.parameters]")
@@ -506,7 +592,7 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
             setup.template.read_text(), name=stem.replace("_", "-"), seed=seed,
             description=f"rig_to_design.py: {stem} against hidden plant {seed}, from {setup.template.name}",
             mode=setup.mode, design=setup.design, mode2_design=setup.mode2_design, parameters=setup.parameters,
-            duration=setup.duration, check=check, bound=bound))
+            duration=setup.duration, inputs=setup.inputs, check=check, bound=bound))
         return run_scenario(path, check, log)
 
     def checked(goal: float, quantity: str) -> str:
@@ -541,14 +627,24 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
                               replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
               for variant, settings in PAPER_VARIANTS.items()}
+    progress(seed, f"table 3: a speed and a reference step at {plan.step_at:g} s, mode 1 and mode 2 as shipped ...")
+    steps = {}
+    for change in changes(plan.point.rpm, plan.point.p_ref, plan.step_at):
+        stepped = replace(w2, duration=plan.step_at + CONVERGENCE_RUN, inputs=change.inputs)
+        reference = measure(f"mode1_fit_{change.stem}", stepped, RESIDUAL, LOOSE_BOUND)
+        steps[change.label] = step(within(MODE2_GOAL, reference, f"mode2_fit_{change.stem}",
+                                          replace(stepped, mode=2, mode2_design="fit.toml", parameters=plan.mode2_set),
+                                          RESIDUAL), plan.step_at)
     point = f"{plan.point.rpm:g} rpm"
-    convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1))
+    convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1), mode2.passed)
     result = PlantResult(seed, fit_rms, mode2, papers, raw, choice, choice.predicted[first].get(point, math.nan),
-                         shipped_prediction(choice, point), convergence)
+                         shipped_prediction(choice, point), convergence, steps)
     progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f} shipping "
                    f"{choice.candidate}, {raw.ratio:.3f} as designed, predicted {result.predicted:.3f}, converged in "
                    f"{convergence.mode2.time:.2f} s (mode 1 {convergence.mode1.time:.2f} s); paper's design "
-                   + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + ")")
+                   + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + "; after "
+                   + ", ".join(f"the {c}: {x.final.ratio:.3f} in {x.convergence.mode2.time:.2f} s"
+                               for c, x in steps.items()) + ")")
     return result
 
 
@@ -615,32 +711,86 @@ def flow_row(r: Row, v: Voltage) -> str:
 
 
 def convergence_cell(c: Convergence) -> str:
-    """Mode 2's and mode 1's settling times and mode 2's verdict (why, where it settles above mode 1)."""
+    """Mode 2's and mode 1's settling times and mode 2's verdict (why, where it settles above mode 1
+    or to a final residual that misses its goal)."""
     if math.isnan(c.mode2.time):
         return f"{'not measured':>17} {'':4}"
-    return f"{c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}" + (" (settles above mode 1)" * c.worse)
+    why = " (settles above mode 1)" if c.worse else "" if c.final_passed else " (final misses its goal)"
+    return f"{c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}{why}"
 
 
-def convergence_summaries(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
-    """Table 1's convergence over every plant, then over the reachable and the voltage-limited ones apart,
-    with mode 1's on the same runs; a note where the runs are too short for a final value."""
+def convergence_lines(label: str, rows: Sequence[Row], voltages: Mapping[int, Voltage],
+                      convergence: Callable[[PlantResult], Convergence]) -> list[str]:
+    """A convergence's summary (``convergence`` of a plant's result) over every plant, then over the
+    reachable and the voltage-limited ones apart, with mode 1's on the same runs."""
     def line(label: str, some: Sequence[Row]) -> str:
-        done = [r for r in some if isinstance(r, PlantResult)]
-        slow = max(done, key=lambda r: r.convergence.mode2.time, default=None)
-        worst = "no plant measured" if slow is None else \
-            f"slowest {slow.convergence.mode2.time:.2f} s (plant {slow.seed})"
-        within = sum(r.convergence.passed for r in done)
-        mode1 = sum(r.convergence.mode1.time <= CONVERGENCE_GOAL for r in done)
+        done = [(r.seed, convergence(r)) for r in some if isinstance(r, PlantResult)]
+        slow = max(done, key=lambda sc: sc[1].mode2.time, default=None)
+        worst = "no plant measured" if slow is None else f"slowest {slow[1].mode2.time:.2f} s (plant {slow[0]})"
+        within = sum(c.passed for _, c in done)
+        mode1 = sum(c.mode1.time <= CONVERGENCE_GOAL for _, c in done)
         return f"  {label}: {worst}, {within}/{len(some)} within {CONVERGENCE_GOAL:g} s (mode 1 on the same runs: {mode1})"
 
-    lines = [line(f"mode 2 convergence after the scenario's start at {CHANGE:g} s (residual within 2x its final value, "
-                  "sliding windows, w2_cancellation.settling_time)", rows)]
+    lines = [line(label, rows)]
     for kind in ("reachable", "voltage-limited"):
         some = [r for r in rows if voltages[r.seed].needed.label == kind]
         lines.append(line(f"  of which the {len(some)} {kind}", some))
+    return lines
+
+
+def convergence_summaries(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
+    """Table 1's convergence summary (:func:`convergence_lines`); a note where the runs are too short
+    for a final value."""
+    lines = convergence_lines(f"mode 2 convergence after the scenario's start at {CHANGE:g} s (residual within 2x its "
+                              "final value, sliding windows, w2_cancellation.settling_time)", rows, voltages,
+                              lambda r: r.convergence)
     if plan.duration < CONVERGENCE_DURATION:
         lines.append(f"  (*) the final value is the last {WINDOW:g} s of {plan.duration:g} s, where some plants' residual "
                      f"still falls: --mode2-duration {CONVERGENCE_DURATION:g} for one that is final")
+    return lines
+
+
+def step_header(labels: Sequence[str]) -> str:
+    cells = "".join(f" | {label + ': before':>28} {'final 2 / 1 (kPa)':>19} {'ratio':>6} {'converged 2/1 (s)':>17} "
+                    f"{'':4}" for label in labels)
+    return f"{'plant':>5} {'valve':<15}{cells} | why not, other failed checks"
+
+
+def step_row(r: Row, v: Voltage, labels: Sequence[str]) -> str:
+    if isinstance(r, Failed):
+        return f"{r.seed:5d} the flow failed: {r.error}"
+    cells, why = "", []
+    for label in labels:
+        x = r.steps.get(label)
+        if x is None:
+            cells += f" | {'not measured':>28}"
+            continue
+        c = x.convergence
+        cells += (f" | {x.before:28.3f} {x.final.run.value / 1e3:9.2f}/{x.final.reference.value / 1e3:<9.2f} "
+                  f"{x.final.ratio:6.3f} {c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}")
+        reasons = ([f"settles in {c.mode2.time:.2f} s"] * (c.mode2.time > CONVERGENCE_GOAL)
+                   + ["settles above mode 1"] * c.worse
+                   + [f"final above {x.final.goal:g}"] * (x.final.ratio > x.final.goal and not c.worse)
+                   + x.final.failed_checks())
+        why += [f"{label.split()[0]}: {reason}" for reason in reasons]
+    return f"{r.seed:5d} {v.needed.label:<15}{cells} | {'; '.join(why)}"
+
+
+def step_table(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
+    """Table 3: each plant's mode 2 as it ships (the fit's design) and mode 1 after a speed and a
+    reference step at ``plan.step_at`` s, once mode 2 has adapted; its summary lines per change."""
+    labels = [c.label for c in changes(plan.point.rpm, plan.point.p_ref)]
+    lines = [f"table 3: convergence after a change at {plan.step_at:g} s, once mode 2 has adapted, in the w2 scenario "
+             f"with the fit's design as design --plant ships it, mode 1 on the same runs (goal: the residual within "
+             f"2x its final value within {CONVERGENCE_GOAL:g} s of the change, w2_cancellation.settling_time; runs "
+             f"of {plan.step_at + CONVERGENCE_RUN:g} s, the final value their last {WINDOW:g} s). 'before': mode 2 / mode 1 "
+             f"over the {WINDOW:g} s before the change. A pass needs the residual settled within "
+             f"{CONVERGENCE_GOAL:g} s AND its final value within table 1's goal ({MODE2_GOAL:g} x mode 1, every other "
+             f"check passed), not above mode 1:",
+             step_header(labels), *(step_row(r, voltages[r.seed], labels) for r in rows)]
+    for label in labels:
+        lines += convergence_lines(f"mode 2 after the {label}", rows, voltages,
+                                   lambda r, label=label: r.steps[label].convergence if label in r.steps else Convergence())
     return lines
 
 
@@ -745,7 +895,9 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
                          for v, settings in PAPER_VARIANTS.items()) + ")",
              paper_header(), *(paper_row(r, voltages[r.seed]) for r in rows),
              *(line for v in PAPER_VARIANTS
-               for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL))]
+               for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL)),
+             "",
+             *step_table(rows, voltages, plan)]
     if plan.mode2_set:  # --set: what every mode-2 run had on top
         lines.insert(0, "every mode-2 run with " + ", ".join(f"{k} = {x}" for k, x in plan.mode2_set.items()))
     return "\n".join(lines)
@@ -803,8 +955,12 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
     ax = axes[-1]
     ax.plot(seeds, [r.convergence.mode2.time for r in done], "o", label="mode 2 as shipped")
     ax.plot(seeds, [r.convergence.mode1.time for r in done], "s", markersize=7, markerfacecolor="none", label="mode 1")
+    for marker, label in zip("^v", dict.fromkeys(c for r in done for c in r.steps)):  # table 3's
+        ax.plot(seeds, [r.steps[label].convergence.mode2.time if label in r.steps else math.nan for r in done], marker,
+                label=f"mode 2 after the {label} (table 3)")
     ax.axhline(CONVERGENCE_GOAL, color="tab:red", linestyle="--", label=f"goal <= {CONVERGENCE_GOAL:g} s")
-    ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value", fontsize=10)
+    ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value (from the "
+                 "start; table 3: from a change)", fontsize=10)
     ax.set_ylabel("convergence (s)")
     ax.set_ylim(0.0, None)
     for ax in axes:
@@ -836,6 +992,8 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     duration = Quantity(units.DURATION, positive=True)
     p.add_argument("--mode2-duration", type=duration, default=None, metavar="T",
                    help=duration.help("table 1's w2 runs (table 2's: the longer of it and 6 s)", "the template's 3 s"))
+    p.add_argument("--step-at", type=duration, default=STEP_AT, metavar="T",
+                   help=duration.help("the time of table 3's speed and reference steps", f"{STEP_AT:g} s"))
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="a controller parameter of every mode-2 run, typed as smartbrake's --set, e.g. "
                         "controller.w2_afc=1 (the AFC; repeatable)")
@@ -847,6 +1005,8 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
                          (f" ({a.logs} is none)" if a.logs is not None else ""))
     if a.mode2_duration is not None and a.mode2_duration <= WINDOW:
         raise InputError(f"--mode2-duration {a.mode2_duration:g} s: must be longer than the residual's {WINDOW:g} s window")
+    if a.step_at < WINDOW:
+        raise InputError(f"--step-at {a.step_at:g} s: must be at least the residual's {WINDOW:g} s window (the one before it)")
     if a.only is not None:
         try:
             a.only = sorted({int(n) for n in a.only.split(",")})
@@ -870,7 +1030,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with TempFolder("rig_to_design") as tmp:
         folder = (a.logs or tmp).resolve()
         folder.mkdir(parents=True, exist_ok=True)
-        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set)
+        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set, a.step_at)
         print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
         point = replace(plan.point, duration=plan.duration)
         voltages = {seed: plant_voltage(hidden_plant(seed), point) for seed in seeds}
