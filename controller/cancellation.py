@@ -441,7 +441,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    0.105, 0.098, 0.074, but the goal table's rig-fit speed step with ``w2_afc = 2`` then settled at 1.177
    x mode 1 (main 0.526, 1.60 s) and its reference step at 0.933 (main 0.571); the rate's boost alone
    at the start's bound 1.35, 1.40, 3.05, 2.10 s at 0.086, 0.102, 0.055, 0.071; no hand-over to windows
-   plant 3 0.160; a trial that fails only on two windows in a row plant 18 0.194 on seed 102. The rig-fit
+   plant 3 0.160; a trial that fails only on two windows in a row plant 18 0.194 on seed 102; a trial
+   that judges the window's mean square less the AFC's fundamental (``|E_w|^2 |q|^2 / 2``) 1.40, 1.35,
+   3.20, 1.10 s at 0.077, 0.123, 0.055, 0.093, plant 3 on seeds 101, 102 0.124, 0.066 (main 0.092,
+   0.060), plant 18 0.049, 0.047 (main 0.055, 0.049): mixed, none within 1.0 s. The rig-fit
    rows with ``w2_afc = 2`` are an adaptation cycle whose last second lands anywhere as the start moves.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
