@@ -76,7 +76,9 @@ emulator's own schedule (``faults=``, times from its first valid command) or on 
 over the test-only EmulatorControl message (:mod:`smartbrake.hil.emulator_control`).
 
 Threads: :meth:`RigEmulator.start` runs the loop in one thread, joined by
-:meth:`RigEmulator.stop`; :meth:`RigEmulator.run` runs it in the calling thread.
+:meth:`RigEmulator.stop`; :meth:`RigEmulator.run` runs it in the calling thread. An ``inline``
+emulator (lock-step) has no loop: the master's rig slot calls :meth:`RigEmulator.pump` before each
+receive, which takes what was sent and answers it, in the master's thread.
 """
 
 from __future__ import annotations
@@ -249,13 +251,16 @@ class RigEmulator:
                  noise: Mapping[str, float] | None = None, watchdog: float = 0.01, faults: Sequence[FaultSpec] = (),
                  fault_seed: int = 0, safe_voltage: float = U_ZERO, priority: int | None = None,
                  lock_memory: bool = False, should_stop: Callable[[], bool] | None = None,
-                 clock: Callable[[], int] = time.monotonic_ns, sleep: Callable[[int], None] | None = None) -> None:
+                 clock: Callable[[], int] = time.monotonic_ns, sleep: Callable[[int], None] | None = None,
+                 inline: bool = False) -> None:
         if not step > 0:
             raise InputError(f"emulator step must be positive, got {step}")
         if answer not in ("command", "schedule"):
             raise InputError(f"emulator answer {answer!r}: use command or schedule")
         if not watchdog > 0:
             raise InputError(f"watchdog must be positive, got {watchdog}")
+        if inline and not lockstep:
+            raise InputError("an inline rig emulator runs in lock-step only")
         self.plant = plant_fmu_slot(plant_fmu, name="rig")
         self._given_bus = bus if isinstance(bus, can.BusABC) else None
         self.bus_config = {} if isinstance(bus, can.BusABC) else dict(bus)
@@ -279,6 +284,8 @@ class RigEmulator:
         self.ended: str | None = None
         self._bus: can.BusABC | None = None
         self._thread: threading.Thread | None = None
+        #: Lock-step in the caller's thread: :meth:`start` starts no thread, :meth:`pump` runs the periods.
+        self._inline = inline
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._error: BaseException | None = None
@@ -308,9 +315,18 @@ class RigEmulator:
             self._reset()
 
     def start(self) -> Self:
-        """Open the bus and run the loop in a new thread (joined by :meth:`stop`)."""
+        """Open the bus and run the loop in a new thread (joined by :meth:`stop`).
+
+        An ``inline`` emulator (lock-step only) starts no thread: the master's thread runs each period
+        with :meth:`pump`, the same frames through the same bus, so a run gives the same result with
+        no hand-off between two threads per period (``smartbrake design --plant``'s prediction,
+        ``benchmarks/design_speed.py``).
+        """
         self.open()
         self._stop.clear()
+        if self._inline:
+            self._ready.set()
+            return self
         self._thread = threading.Thread(target=self._thread_main, name="rig-emulator", daemon=True)
         self._thread.start()
         self._ready.wait(5.0)
@@ -331,6 +347,9 @@ class RigEmulator:
             What ended the loop's thread, if it failed.
         """
         self._stop.set()
+        if self._inline and self._bus is not None:  # what came last (the master's safe commands), then the end
+            self.pump()
+            self.ended = self.ended or "stopped"
         thread, self._thread = self._thread, None
         if thread is not None:
             thread.join(10.0)
@@ -350,8 +369,25 @@ class RigEmulator:
 
     @property
     def alive(self) -> bool:
-        """Whether the loop's thread is running."""
+        """Whether the loop's thread is running (inline: whether it runs periods)."""
+        if self._inline:
+            return self._bus is not None
         return self._thread is not None and self._thread.is_alive()
+
+    def pump(self) -> None:
+        """Inline lock-step (:meth:`start`): take every frame that has come, as the thread's loop does.
+
+        A ValveCommand closes its period (the plant steps, the answer and EmulatorPeriodEnd go out);
+        after a ``die`` fault the emulator ends, as its thread would.
+        """
+        bus = self._bus
+        if bus is None:
+            return
+        while (msg := bus.recv(timeout=0.0)) is not None:
+            if self._lockstep_frame(msg):
+                self.ended = "died"
+                self._close()
+                return
 
     # ------------------------------------------------------------------ state
     def _reset(self) -> None:
@@ -693,13 +729,18 @@ class RigEmulator:
                 if self._stop.is_set():
                     return "stopped"
                 continue
-            if self._receive(msg, self._n * self.step_ns):
-                sequence = self._cmd.sequence if self._cmd is not None else 0
-                self._period(self._n * self.step_ns)
-                self._release(self._clock())
-                self._transmit(PERIOD_END_NAME, self._period_end.encode(sequence, dead=self._die))
-                if self._die:
-                    return "died"
+            if self._lockstep_frame(msg):
+                return "died"
+
+    def _lockstep_frame(self, msg: can.Message) -> bool:
+        """Lock-step: take one frame; a ValveCommand closes its period. True: the rig died (a ``die`` fault)."""
+        if not self._receive(msg, self._n * self.step_ns):
+            return False
+        sequence = self._cmd.sequence if self._cmd is not None else 0
+        self._period(self._n * self.step_ns)
+        self._release(self._clock())
+        self._transmit(PERIOD_END_NAME, self._period_end.encode(sequence, dead=self._die))
+        return self._die
 
     def _scheduled_loop(self) -> str:
         assert self._bus is not None

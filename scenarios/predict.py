@@ -18,7 +18,9 @@ and the prediction is the median ratio, a fall-back one with more than half of t
 The noise's level is the one the fit measured (its ``[identify]`` table's ``noise_p_c`` and
 ``noise_p_o``, :func:`~smartbrake.fmu_src.parameter_sets.parameter_set_noise`: the emulator's
 ``[plant.noise]``), the emulator's default 2 kPa where the plant file carries none (a named set).
-Deterministic: lock-step, fixed seeds.
+Deterministic: lock-step, fixed seeds. The runs' emulator is inline, in the run's own thread
+(:data:`TRANSPORT`): the same prediction as with the emulator on its thread (``benchmarks/design_speed.py``
+times both).
 
 :func:`choose` keeps the candidate with the lowest predicted worst-speed ratio (mode 2 / mode 1),
 and ships mode 2 as mode 1 where even that one is worse than mode 1 (a ratio above 1, or a
@@ -71,6 +73,11 @@ NOISE_SEEDS: tuple[int, ...] = (1, 2, 3)
 CANDIDATES: tuple[tuple[str, Mapping[str, float]], ...] = (("model-based", {}), ("afc", {"w2_afc": 2}))
 
 Candidate = tuple[str, Mapping[str, float]]
+
+#: How a prediction's run reaches the rig emulator: in lock-step in this thread (``"inline"``; the
+#: same runs as on ``"virtual"``, the emulator's own thread, with 1.2 x less CPU and 1.35 x less wall
+#: time, no hand-off between two threads per period: ``benchmarks/design_speed.py``).
+TRANSPORT = "inline"
 
 
 def candidates(texts: Sequence[str] | None = None) -> list[Candidate]:
@@ -171,7 +178,7 @@ def _scenario(name: str, plant: str, design: Path, mode: int, rpm: float, parame
         controller["mode2_design"] = plant
     if parameters:
         controller["parameters"] = dict(parameters)
-    rig: dict[str, object] = {"kind": "rig", "emulator": True, "real_time": False, "transport": "virtual",
+    rig: dict[str, object] = {"kind": "rig", "emulator": True, "real_time": False, "transport": TRANSPORT,
                               "noise_seed": seed, "parameter_set": plant}
     if noise:
         rig["noise"] = dict(noise)  # Pa
