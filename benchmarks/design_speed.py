@@ -14,7 +14,7 @@ project's own functions) and by own time.
     .venv/bin/python benchmarks/design_speed.py [--plant rig-fit] [--runs 1] [--no-predict] [--top 15]
 
 ``--plant`` takes what ``design --plant`` takes (default the shipped rig-fit set; a fit from
-``smartbrake identify`` such as ``/work/r2d_logs/flow_3/fit.toml``). Figures, not assertions: a
+``smartbrake identify`` such as ``DIR/flow_3/fit.toml`` kept by ``rig_to_design.py --logs DIR``). Figures, not assertions: a
 loaded machine moves them, the ratio less so. The gain is largest on a loaded machine, where
 OpenBLAS's waiting threads cost the most.
 
