@@ -15,10 +15,9 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
-from functools import cache, lru_cache
+from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -26,6 +25,7 @@ import numpy as np
 from smartbrake.controller.cancellation import LoopPlant, Mode2Design, design_mode2
 from smartbrake.controller.design import Design, design_grid, load_default_design
 from smartbrake.controller.plant_file import loop_plant
+from smartbrake.controller.schedule_cache import design_json, mode2_schedule_for
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import is_parameter_file, load_parameter_set
 from smartbrake.fmu_src.vartable import Table, Variable, load_table, table_path
@@ -223,26 +223,9 @@ def mode2_schedule(name: str, base: Design | None = None) -> Mode2Design:
     the first two are :func:`default_mode2_design` and :func:`rig_fit_mode2_design`.
     """
     default = load_default_design()
-    base_json = _design_json(base or default)
-    if name in MODE2_DESIGN_NAMES and base_json == _design_json(default):
+    if name in MODE2_DESIGN_NAMES and design_json(base or default) == design_json(default):
         return default_mode2_design() if name == "paper" else rig_fit_mode2_design()
-    plant = None if name == "paper" else json.dumps(load_parameter_set(name), sort_keys=True)
-    return _mode2_schedule_of(base_json, plant)
-
-
-def _design_json(design: Design) -> str:
-    """A mode-1 design's file text without its mode-2 choice: what a schedule is made from."""
-    return json.dumps(replace(design, mode2=None).to_dict(), sort_keys=True)
-
-
-@lru_cache(maxsize=8)
-def _mode2_schedule_of(design_json: str, plant_json: str | None) -> Mode2Design:
-    """:func:`mode2_schedule` of a design and a plant given as JSON texts (``None``: the paper's
-    plant), kept for the last few (a sweep's runs share one design and plant)."""
-    base = Design.from_dict(json.loads(design_json))
-    if plant_json is None:
-        return design_mode2(base)
-    return design_mode2(base, loop_plant=loop_plant(json.loads(plant_json)))
+    return mode2_schedule_for(base or default, None if name == "paper" else load_parameter_set(name))
 
 
 @dataclass(frozen=True)
