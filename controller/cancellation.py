@@ -447,8 +447,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    0.060), plant 18 0.049, 0.047 (main 0.055, 0.049): mixed, none within 1.0 s. The rig-fit
    rows with ``w2_afc = 2`` are an adaptation cycle whose last second lands anywhere as the start moves.
    *A speed step once adapted* (``rig_to_design.py`` table 3, speed 200 -> 400 rpm at 4 s; replayed
-   tick for tick through :class:`~smartbrake.controller.reference_mode2.Mode2Reference` with the shaft speed
-   the controller got, ``plant.shaft_speed``). Hidden plant 15 (voltage-limited) with the AFC: the
+   tick for tick through :class:`~smartbrake.controller.reference_mode2.Mode2Reference` with the inputs
+   the controller got, ``benchmarks/w2_replay_windows.py DIR/flow_15 mode2_fit_speed_step``). Hidden plant 15 (voltage-limited) with the AFC: the
    per-tick steps hand over to windows at 5.17 s with no window below their first, so the fall-back is
    mode 1, unmeasured; every window after it is limited (no better point known, so ``U_1`` held), but
    each counted as a failed step, and the third sent ``U_1`` to that fall-back, 0, at 6.57 s: ``|E|``
