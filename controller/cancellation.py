@@ -464,7 +464,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    to 0.18+1.80j (limited), and the search wanders as from cold. Timed from the start of the search at
    400 rpm the cold start is little faster (``benchmarks/w2_readapt.py``, 1-s windows from 0 to 6 s:
    cold 1.521, 0.495, 0.337, 0.237, 0.126, 0.111; after the step 0.751, 0.523, 0.418, 0.292, 0.283,
-   0.182 x mode 1): its 0.111 is 5-6 s in. Left as it is (no small fix: it is the windows' search).
+   0.182 x mode 1): its 0.111 is 5-6 s in. Left as it is (no small fix: it is the windows' search). Tried
+   and dropped: no secant through a limited window (either end): the same command's cold start 0.999 and
+   the step 0.999 x mode 1 over their 5-6 s (the design's ``kappa``, 160 degrees off, then steers).
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
