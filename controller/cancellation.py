@@ -446,27 +446,6 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    3.20, 1.10 s at 0.077, 0.123, 0.055, 0.093, plant 3 on seeds 101, 102 0.124, 0.066 (main 0.092,
    0.060), plant 18 0.049, 0.047 (main 0.055, 0.049): mixed, none within 1.0 s. The rig-fit
    rows with ``w2_afc = 2`` are an adaptation cycle whose last second lands anywhere as the start moves.
-   *A speed step once adapted* (``rig_to_design.py`` table 3, speed 200 -> 400 rpm at 4 s; replayed
-   tick for tick through :class:`~smartbrake.controller.reference_mode2.Mode2Reference` with the inputs
-   the controller got, ``benchmarks/w2_replay_windows.py DIR/flow_15 mode2_fit_speed_step``). Hidden plant 15 (voltage-limited) with the AFC: the
-   per-tick steps hand over to windows at 5.17 s with no window below their first, so the fall-back is
-   mode 1, unmeasured; every window after it is limited (no better point known, so ``U_1`` held), but
-   each counted as a failed step, and the third sent ``U_1`` to that fall-back, 0, at 6.57 s: ``|E|``
-   0.32 -> 0.68, 1.022 x mode 1 over 6-7 s. Now a limited window at which ``x`` held with no fall-back
-   but the unmeasured mode 1 is no step: 0.443 x (``--plants 20 --only 15 --logs DIR --mode2-only
-   --mode2-duration 6``; table 1 0.375 and the reference step 0.123 tick for tick as before). Counting
-   no limited window as a step, tried: table 1 0.375 -> 0.514 and the reference step 0.123 -> 0.617
-   (there the fall-back is the per-tick steps' lowest window, and going to it helps). The goal table's
-   rig-fit speed step (the paper's design, 0.418 x mode 1 over 2-3 s after the step) is no guard's
-   hold: the speed doubled (> :data:`ID_MOVED`), so the windows start afresh without ``kappa``; their
-   first window, at the 200-rpm ``c``, is limited (``|E|`` 1.16), ``c = 0`` measures 1.24, the secant
-   through the limited point (0.11-0.30j, where the cold start's windows find 0.4-1.4 in modulus) steps
-   to 0.18+1.80j (limited), and the search wanders as from cold. Timed from the start of the search at
-   400 rpm the cold start is little faster (``benchmarks/w2_readapt.py``, 1-s windows from 0 to 6 s:
-   cold 1.521, 0.495, 0.337, 0.237, 0.126, 0.111; after the step 0.751, 0.523, 0.418, 0.292, 0.283,
-   0.182 x mode 1): its 0.111 is 5-6 s in. Left as it is (no small fix: it is the windows' search). Tried
-   and dropped: no secant through a limited window (either end): the same command's cold start 0.999 and
-   the step 0.999 x mode 1 over their 5-6 s (the design's ``kappa``, 160 degrees off, then steers).
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at

@@ -212,8 +212,7 @@ class LoopIdentifier:
             self.fails = self.fails - 1 if self.fails > 0 else 0  # measured better again: one more try
         elif improved:
             self.fails = self.fails if first else 0  # a first point keeps a warm start's caution
-        elif known_before and not at_best and not (limited and self.best == math.inf and self.bx == (0.0, 0.0)):
-            # (x held at a limited window with no fall-back but the unmeasured mode 1: no step)
+        elif known_before and not at_best:
             self.fails = self.fails + 1  # a step that did not help
         self.px = (x[0], x[1])
         self.pe = E

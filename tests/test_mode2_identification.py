@@ -126,23 +126,6 @@ def test_a_warm_start_whose_cautious_step_fails_stays_at_the_c_of_before() -> No
     assert pts[1][0] != c0 and all(x == c0 for x, _ in pts[2:])
 
 
-def test_windows_the_valve_limits_hold_x_and_do_not_fall_back_to_mode_1() -> None:
-    # the AFC on a voltage-limited plant (hidden plant 15, rig_to_design.py table 3 after the speed
-    # step): the per-tick steps hand over to windows at U_1 = x0 with kappa known (a warm start), and
-    # every window is limited, so no better point is known and x holds. Such a window is no step: it
-    # used to count as a failed one, and after ID_FAILS of them x went to the best point of none,
-    # U_1 = 0, mode 1 (plant 15: 0.32 -> 0.68 in |E|, 1.022 x mode 1 over the last 1 s)
-    E0, kappa = 0.7 + 0.2j, -0.3 + 0.8j
-    ident = LoopIdentifier()
-    _run(ident, lambda u: E0 + kappa * u, 0j, kappa, True, 4)
-    assert ident.kknown
-    x0 = -0.12 - 0.65j
-    ident.restart(False, True)
-    pts = _run(ident, lambda u: 0.32 + 0.05 * abs(u), x0, kappa, True, 2 * ID_FAILS, limited=lambda u: True)
-    assert all(x == x0 for x, _ in pts)
-    assert complex(*ident.bx) == 0j and ident.best == np.inf  # no better point was known all along
-
-
 @pytest.fixture(scope="module")
 def fits_nothing(fmu_dir: Path):
     """The rig-fit design on the paper's plant at 400 rpm, mode 2 with the identification, and
