@@ -30,6 +30,7 @@ naming the interface and channel.
 
 from __future__ import annotations
 
+import logging
 import queue
 import socket
 import time
@@ -43,6 +44,8 @@ from smartbrake.errors import BusError
 from smartbrake.hil.make_dbc import BITRATE
 from smartbrake.logs import one_line
 
+#: python-can's bus logger (``VirtualClient.recv`` logs what ``BusABC.recv`` logs).
+_CAN_LOG = logging.getLogger("can.bus")
 #: How long the socketcand port probe waits for the server to accept [s].
 PROBE_TIMEOUT_S = 1.0
 
@@ -88,6 +91,22 @@ class VirtualClient(VirtualBus):
                 fast: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
                 self.channel[self.channel.index(self.queue)] = fast  # type: ignore[call-overload]
                 self.queue = fast  # type: ignore[assignment]  # the same put/get interface
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """python-can's ``recv``, taking a frame already queued straight from the queue when no filter is set
+        (the lock-step path's every call): the same frame, and the same debug record, as ``BusABC.recv``
+        would give; an empty queue with a timeout other than 0 waits in ``BusABC.recv``."""
+        if self._filters is None:
+            self._check_if_open()
+            try:
+                msg = self.queue.get_nowait()
+            except queue.Empty:
+                if timeout == 0:
+                    return None
+            else:
+                _CAN_LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+                return msg
+        return super().recv(timeout)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._check_if_open()

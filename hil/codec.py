@@ -55,7 +55,9 @@ def _shipped_layouts() -> dict[str, FrameLayout]:
     return _layouts(load_database())
 
 
+@functools.cache
 def _signal(message_name: str, signal_name: str) -> tuple[Signal, SignalLayout]:
+    """A shipped signal and its compiled layout, made once per process (:func:`quantize` runs every period)."""
     try:
         message = load_database().get_message_by_name(message_name)
         signal = message.get_signal_by_name(signal_name)

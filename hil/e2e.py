@@ -178,6 +178,10 @@ class E2EStatus(enum.Enum):
     #: Payload too short to hold the header, or of a length the message does not have.
     WRONG_LENGTH = "wrong_length"
 
+    # members are singletons compared by identity: hash them by identity too, in C (Enum's own hashes the name
+    # in Python, and every received frame is counted in a dict keyed by its status)
+    __hash__ = object.__hash__
+
     @property
     def usable(self) -> bool:
         """Whether the frame's data may be used."""

@@ -88,12 +88,18 @@ class SignalLayout:
             ``value`` is not finite, or the bits cannot carry it.
         """
         if not math.isfinite(value):
-            raise SignalRangeError(message, self.name, value, "not a finite number")
+            raise self.not_carried(message, value)
         raw = round((value - self.offset) / self.scale)
         if not self.raw_low <= raw <= self.raw_high:
-            raise SignalRangeError(message, self.name, value,
-                                   f"not representable in [{self.scaled(self.raw_low)}, {self.scaled(self.raw_high)}]")
+            raise self.not_carried(message, value)
         return raw
+
+    def not_carried(self, message: str, value: float) -> SignalRangeError:
+        """The error for a value the bits cannot carry (not finite, or not representable)."""
+        if not math.isfinite(value):
+            return SignalRangeError(message, self.name, value, "not a finite number")
+        return SignalRangeError(message, self.name, value,
+                                f"not representable in [{self.scaled(self.raw_low)}, {self.scaled(self.raw_high)}]")
 
     def range_error(self, message: str, value: float) -> SignalRangeError:
         """The error for a value outside the valid range."""
@@ -162,6 +168,9 @@ class FrameLayout:
         self._encoded = self.signals[:len(order)]
         self._any_big = any(s.big_endian for s in layouts.values())
         self._unpack = tuple((s.big_endian, s.shift, s.mask, s.sign_bit, s.scale, s.offset) for s in self.signals)
+        #: What :meth:`encode` needs of each encoded signal, unpacked once (no attribute look-up per frame).
+        self._pack = tuple((s, s.minimum, s.maximum, s.offset, s.scale, s.raw_low, s.raw_high, s.mask, s.shift,
+                            s.big_endian) for s in self._encoded)
         position = {s.name: i for i, s in enumerate(self.signals)}
         #: (index in :attr:`signals`, minimum, maximum, name) of every signal whose valid range is
         #: narrower than its bits, in the message's signal order (the order of ``out_of_range``).
@@ -180,14 +189,20 @@ class FrameLayout:
         """
         name = self.name
         little = big = 0
-        for signal, value in zip(self._encoded, values, strict=True):
-            if check_range and (value < signal.minimum or value > signal.maximum):
+        isfinite = math.isfinite
+        for (signal, low, high, offset, scale, raw_low, raw_high, mask, shift, big_endian), value in zip(
+                self._pack, values, strict=True):
+            if check_range and (value < low or value > high):
                 raise signal.range_error(name, value)
-            field = (signal.to_raw(name, value) & signal.mask) << signal.shift
-            if signal.big_endian:
-                big |= field
+            if not isfinite(value):
+                raise signal.not_carried(name, value)
+            raw = round((value - offset) / scale)  # SignalLayout.to_raw's arithmetic, inlined
+            if raw < raw_low or raw > raw_high:
+                raise signal.not_carried(name, value)
+            if big_endian:
+                big |= (raw & mask) << shift
             else:
-                little |= field
+                little |= (raw & mask) << shift
         data = bytearray(little.to_bytes(self.length, "little"))
         if big:
             merged = int.from_bytes(data, "big") | big
