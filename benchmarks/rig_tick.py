@@ -12,7 +12,9 @@ ticks after one warm-up run), the ratio before / after (measured in the same run
 under the same load), and whether the CAN logs of the two paths (every frame's id, direction, flags and
 data; heartbeats' wall-clock uptime left out) are the same.
 
-    .venv/bin/python benchmarks/rig_tick.py [--ticks 3000] [--runs 3] [--baseline 37e5b35]
+    .venv/bin/python benchmarks/rig_tick.py [--ticks 3000] [--runs 3] [--baseline 37e5b35] [--top 25]
+
+Then a cProfile of one more run of the after path: the top functions by own time, per tick.
 
 Figures, not assertions: a loaded machine moves them, the ratio less so.
 """
@@ -22,6 +24,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
+import pstats
+import re
 import shutil
 import statistics
 import subprocess
@@ -43,12 +47,12 @@ SUBPACKAGES = ("fmu_src", "controller", "master", "hil", "scenarios")
 #: The subprocess: argv = plant FMU, ticks, CAN log. Prints where the package is, the CPU us per tick and the
 #: digest of the CAN log.
 CHILD = """
-import hashlib, sys, time
+import cProfile, hashlib, sys, time
 from pathlib import Path
 import smartbrake.hil.layout
 from smartbrake.hil.canlog import read_log
 from smartbrake.hil.session import RigOptions, open_rig
-plant, ticks, log = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
+plant, ticks, log, profile = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]), sys.argv[4]
 STEP = 1_000_000
 def run(can_log):
     options = RigOptions(transport="inline", lockstep=True, noise_seed=3, plant_fmu=plant, can_log=can_log)
@@ -56,14 +60,20 @@ def run(can_log):
         slot = rig.slot
         slot.start(0, STEP, {})
         started = time.process_time()
+        profiler = cProfile.Profile() if profile and can_log is None else None
+        if profiler is not None:
+            profiler.enable()
         for k in range(ticks):
             slot.set_inputs((4.0 + 0.0137 * (k % 97), 10.0 + 0.05 * (k % 31)))
             slot.do_step(k * STEP, STEP)
+        if profiler is not None:
+            profiler.disable()
+            profiler.dump_stats(profile)
         cpu = time.process_time() - started
         slot.stop()
     return cpu
 run(None)
-cpu = run(None)
+cpu = run(None)  # profiled if asked: then its time is cProfile's
 run(log)
 digest = hashlib.sha256()
 for m in read_log(log):
@@ -91,12 +101,12 @@ def export(revision: str, folder: Path) -> Path:
     return folder
 
 
-def run(path: str, plant: Path, ticks: int, log: Path, baseline: Path) -> tuple[float, str]:
-    """One run of ``path``: CPU us per tick and the digest of its CAN log."""
+def run(path: str, plant: Path, ticks: int, log: Path, baseline: Path, profile: Path | None = None) -> tuple[float, str]:
+    """One run of ``path``: CPU us per tick and the digest of its CAN log (``profile``: a cProfile of its ticks)."""
     env = dict(os.environ)
     if path == "before":
         env["PYTHONPATH"] = os.pathsep.join([str(baseline), *filter(None, [env.get("PYTHONPATH")])])
-    proc = subprocess.run([sys.executable, "-c", CHILD, str(plant), str(ticks), str(log)],
+    proc = subprocess.run([sys.executable, "-c", CHILD, str(plant), str(ticks), str(log), str(profile or "")],
                           capture_output=True, text=True, env=env, cwd=log.parent)
     if proc.returncode != 0:
         raise SystemExit(f"the {path} path exited {proc.returncode}:\n{proc.stdout}{proc.stderr}")
@@ -106,11 +116,27 @@ def run(path: str, plant: Path, ticks: int, log: Path, baseline: Path) -> tuple[
     return float(us), digest
 
 
+def top_entries(profile: Path, top: int, ticks: int) -> str:
+    """The profile's top functions by own time: calls, own and cumulative microseconds per tick, share."""
+    stats = pstats.Stats(str(profile))
+    entries = stats.stats  # type: ignore[attr-defined]  # pstats keeps its table in an undocumented dict
+    total = sum(own for _, _, own, _, _ in entries.values()) or 1.0
+    rows = sorted(entries.items(), key=lambda item: -item[1][2])[:top]
+    lines = [f"  {'calls/tick':>10} {'own us':>8} {'cum us':>8} {'share':>6}  function"]
+    for (file, line, name), (_, calls, own, cumulative, _) in rows:
+        where = re.sub(r".*/(smartbrake|site-packages|python3\.\d+)/", r"\1/", file)
+        lines.append(f"  {calls / ticks:10.2f} {own / ticks * 1e6:8.2f} {cumulative / ticks * 1e6:8.2f} "
+                     f"{own / total:6.1%}  {where}:{line}({name})")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--ticks", type=WholeNumber("a count", 1), default=3000, help="ticks per run (default 3000)")
     p.add_argument("--runs", type=WholeNumber("a count", 1), default=3, help="runs of each path (default 3)")
     p.add_argument("--baseline", default=BASELINE, help=f"the revision of the before path (default {BASELINE})")
+    p.add_argument("--top", type=WholeNumber("a count", 0), default=25,
+                   help="entries of the after path's profile shown (default 25; 0: no profile)")
     a = p.parse_args(argv)
     plant = fmu_cache.fmu(fmu_cache.PLANT)
     us: dict[str, list[float]] = {path: [] for path in PATHS}
@@ -123,6 +149,11 @@ def main(argv: list[str] | None = None) -> int:
                 us[path].append(tick)
                 digests.add(digest)
                 print(f"  run {k + 1} {path:<6}: {tick:6.1f} us/tick", file=sys.stderr, flush=True)
+        profiled = ""
+        if a.top:
+            profile = folder / "after.prof"
+            run("after", plant, a.ticks, folder / "profiled.blf", baseline, profile)
+            profiled = top_entries(profile, a.top, a.ticks)
     median = {path: statistics.median(us[path]) for path in PATHS}
     print(f"lock-step rig path (inline emulator, plant FMU, no controller): {a.ticks} ticks, "
           f"median of {a.runs} run(s) each, fresh processes")
@@ -133,6 +164,9 @@ def main(argv: list[str] | None = None) -> int:
     same = len(digests) == 1
     print(f"  CAN logs (ids, directions, flags, data) the same on both paths and every run: {'yes' if same else 'NO'}"
           f" (digest {hashlib.sha256(''.join(sorted(digests)).encode()).hexdigest()[:12]})")
+    if profiled:
+        print(f"\nwhere a tick's time goes on the after path (cProfile of one more run: its overhead inflates "
+              f"every call, so the shares matter more than the microseconds):\n{profiled}")
     return 0 if same else 1
 
 
