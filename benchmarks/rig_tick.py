@@ -17,6 +17,15 @@ data; heartbeats' wall-clock uptime left out) are the same.
 Then a cProfile of one more run of the after path: the top functions by own time, per tick.
 
 Figures, not assertions: a loaded machine moves them, the ratio less so.
+
+What is left per tick is spread thin (the profile): about 270 Python calls, none above ~6 % of the time,
+across the E2E protection and check of each frame, the message dataclasses, the codec's classification,
+the virtual bus's copy of each frame, the emulator's period (fault schedule, watchdog, noise) and the slot's
+judging of the link (data age, loop delay, counts). cantools is no longer called per tick (the layouts
+and the CRC table were already compiled before this speed-up); the EmulatorPeriodEnd payloads are now made
+by cantools once per process rather than once per run (256 encodes and decodes). Not done, for small
+gains on code a real brake runs behind: building ``can.Message`` objects through their slots instead of
+their constructor (python-can's internals), drawing the sensor noise in blocks.
 """
 
 from __future__ import annotations

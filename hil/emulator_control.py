@@ -161,6 +161,12 @@ def period_end_frame_id() -> int:
     return int(load_database().get_message_by_name(PERIOD_END).frame_id)
 
 
+#: One marker a period, of 512 possible payloads (the shipped DBC's): each encoded (before E2E) and decoded by
+#: cantools once per process, not once per codec (a lock-step run's first 256 periods otherwise).
+_END_PAYLOADS: dict[tuple[int, bool], bytes] = {}
+_END_VALUES: dict[bytes, PeriodEnd] = {}
+
+
 class PeriodEndCodec:
     """Encoder (emulator side) and decoder (master side) of EmulatorPeriodEnd, with E2E."""
 
@@ -170,9 +176,8 @@ class PeriodEndCodec:
         config = read_e2e_config(self._message, 0.0, load_database())
         self._protector = E2EProtector(config)
         self._checker = E2EChecker(config, self._message.length)
-        # one marker a period, of 512 possible payloads: each encoded (before E2E) and decoded once
-        self._payloads: dict[tuple[int, bool], bytes] = {}
-        self._decoded: dict[bytes, PeriodEnd] = {}
+        self._payloads = _END_PAYLOADS
+        self._decoded = _END_VALUES
 
     def encode(self, sequence: int, dead: bool = False) -> can.Message:
         """The frame ending the period of ValveCommand ``sequence``."""
