@@ -7,7 +7,7 @@ and the period's end received, decoded and judged. No controller FMU: the valve 
 follow a fixed pattern. Each path runs in a fresh subprocess, in turns, ``--runs`` times: *after* is this
 tree, *before* the package as of ``--baseline`` (default 37e5b35, before the per-tick speed-up), laid out
 from ``git archive`` as setup.py lays it out and put first on ``PYTHONPATH``; both step this build's
-plant FMU. Printed: the median CPU microseconds per tick of each path (process time over ``--ticks``
+plant FMU. Printed: the median and the least CPU microseconds per tick of each path (process time over ``--ticks``
 ticks after one warm-up run), the ratio before / after (measured in the same run, on the same machine
 under the same load), and whether the CAN logs of the two paths (every frame's id, direction, flags and
 data; heartbeats' wall-clock uptime left out) are the same.
@@ -164,12 +164,14 @@ def main(argv: list[str] | None = None) -> int:
             run("after", plant, a.ticks, folder / "profiled.blf", baseline, profile)
             profiled = top_entries(profile, a.top, a.ticks)
     median = {path: statistics.median(us[path]) for path in PATHS}
+    least = {path: min(us[path]) for path in PATHS}
     print(f"lock-step rig path (inline emulator, plant FMU, no controller): {a.ticks} ticks, "
           f"median of {a.runs} run(s) each, fresh processes")
     for path in PATHS:
         label = f"{path} ({a.baseline})" if path == "before" else f"{path} (this tree)"
-        print(f"  {label:<22} {median[path]:7.1f} us CPU per tick")
-    print(f"  before / after: {median['before'] / median['after']:.2f} x")
+        print(f"  {label:<22} {median[path]:7.1f} us CPU per tick (median), {least[path]:7.1f} (least)")
+    print(f"  before / after: {median['before'] / median['after']:.2f} x (medians), "
+          f"{least['before'] / least['after']:.2f} x (least: the run least disturbed by other load)")
     same = len(digests) == 1
     print(f"  CAN logs (ids, directions, flags, data) the same on both paths and every run: {'yes' if same else 'NO'}"
           f" (digest {hashlib.sha256(''.join(sorted(digests)).encode()).hexdigest()[:12]})")
