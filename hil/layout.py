@@ -5,9 +5,7 @@ dispatches per conversion on every frame (15-20 us each here). A :class:`FrameLa
 is made once per message from cantools' own signal definitions (start bit, length, byte
 order, sign, scale, offset, valid range) and then packs and unpacks a frame with one
 ``int.from_bytes``/``to_bytes`` and a shift and a mask per signal, in a fixed signal
-order (the message dataclass's :attr:`~smartbrake.hil.messages.RigMessage.SIGNALS`). Each
-layout's encoder and decoder are straight-line functions made once from it (one block per signal,
-its constants bound by name): no loop, no tuple unpacking per signal and frame.
+order (the message dataclass's :attr:`~smartbrake.hil.messages.RigMessage.SIGNALS`).
 
 The arithmetic is cantools' own, so the bits are the same (``tests/test_can_layout.py``
 checks that against cantools over random and edge values of every signal):
@@ -27,9 +25,8 @@ none): :func:`compile_layout` refuses them.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import cast
 
 from cantools.database import Message, Signal
 
@@ -139,52 +136,6 @@ def _narrower(signal: SignalLayout) -> bool:
     return signal.minimum > min(ends) or signal.maximum < max(ends)
 
 
-def _compile_encode(layout_name: str, length: int, signals: Sequence[SignalLayout]) -> Callable[..., bytearray]:
-    """:meth:`FrameLayout.encode` as straight-line code for one message: each signal's checks and arithmetic
-    in turn, its constants (cantools' own scale and offset objects) bound by name, not written as literals."""
-    env: dict[str, object] = {"isfinite": math.isfinite, "NAME": layout_name}
-    names = [f"v{i}" for i in range(len(signals))]
-    lines = ["def encode(values, check_range=True):",
-             f"    {', '.join(names)}{',' if len(names) == 1 else ''} = values"]
-    little: list[str] = []
-    big: list[str] = []
-    for i, s in enumerate(signals):
-        env.update({f"S{i}": s, f"LO{i}": s.minimum, f"HI{i}": s.maximum, f"OF{i}": s.offset, f"SC{i}": s.scale,
-                    f"RL{i}": s.raw_low, f"RH{i}": s.raw_high, f"M{i}": s.mask, f"SH{i}": s.shift})
-        lines += [f"    if check_range and (v{i} < LO{i} or v{i} > HI{i}):",
-                  f"        raise S{i}.range_error(NAME, v{i})",
-                  f"    if not isfinite(v{i}):",
-                  f"        raise S{i}.not_carried(NAME, v{i})",
-                  f"    r{i} = round((v{i} - OF{i}) / SC{i})",
-                  f"    if r{i} < RL{i} or r{i} > RH{i}:",
-                  f"        raise S{i}.not_carried(NAME, v{i})"]
-        (big if s.big_endian else little).append(f"((r{i} & M{i}) << SH{i})")
-    lines.append(f"    data = bytearray(({' | '.join(little) or '0'}).to_bytes({length}, 'little'))")
-    if big:
-        lines += [f"    big = {' | '.join(big)}",
-                  "    if big:",
-                  f"        data[:] = (int.from_bytes(data, 'big') | big).to_bytes({length}, 'big')"]
-    lines.append("    return data")
-    exec("\n".join(lines), env)  # the source is made here, from the layout alone
-    return cast("Callable[..., bytearray]", env["encode"])
-
-
-def _compile_decode(signals: Sequence[SignalLayout]) -> Callable[[bytes | bytearray], list[float]]:
-    """:meth:`FrameLayout.decode` as straight-line code for one message (constants bound by name)."""
-    env: dict[str, object] = {}
-    lines = ["def decode(data):", "    little = int.from_bytes(data, 'little')"]
-    if any(s.big_endian for s in signals):
-        lines.append("    big = int.from_bytes(data, 'big')")
-    for i, s in enumerate(signals):
-        env.update({f"M{i}": s.mask, f"SH{i}": s.shift, f"SB{i}": s.sign_bit, f"SC{i}": s.scale, f"OF{i}": s.offset})
-        lines.append(f"    r{i} = ({'big' if s.big_endian else 'little'} >> SH{i}) & M{i}")
-        if s.sign_bit:
-            lines += [f"    if r{i} & SB{i}:", f"        r{i} -= SB{i} << 1"]
-    lines.append(f"    return [{', '.join(f'r{i} * SC{i} + OF{i}' for i in range(len(signals)))}]")
-    exec("\n".join(lines), env)  # the source is made here, from the layout alone
-    return cast("Callable[[bytes | bytearray], list[float]]", env["decode"])
-
-
 class FrameLayout:
     """The compiled layout of one message, for values in a fixed signal order.
 
@@ -215,8 +166,11 @@ class FrameLayout:
         #: Every decoded signal: the named ones, then the unnamed ones with a range to check.
         self.signals: tuple[SignalLayout, ...] = tuple(layouts[n] for n in (*order, *extra))
         self._encoded = self.signals[:len(order)]
-        self._encode = _compile_encode(self.name, self.length, self._encoded)
-        self._decode = _compile_decode(self.signals)
+        self._any_big = any(s.big_endian for s in layouts.values())
+        self._unpack = tuple((s.big_endian, s.shift, s.mask, s.sign_bit, s.scale, s.offset) for s in self.signals)
+        #: What :meth:`encode` needs of each encoded signal, unpacked once (no attribute look-up per frame).
+        self._pack = tuple((s, s.minimum, s.maximum, s.offset, s.scale, s.raw_low, s.raw_high, s.mask, s.shift,
+                            s.big_endian) for s in self._encoded)
         position = {s.name: i for i, s in enumerate(self.signals)}
         #: (index in :attr:`signals`, minimum, maximum, name) of every signal whose valid range is
         #: narrower than its bits, in the message's signal order (the order of ``out_of_range``).
@@ -233,11 +187,39 @@ class FrameLayout:
             For the first value outside its valid range (``check_range``), not finite,
             or not representable.
         """
-        return self._encode(values, check_range)
+        name = self.name
+        little = big = 0
+        isfinite = math.isfinite
+        for (signal, low, high, offset, scale, raw_low, raw_high, mask, shift, big_endian), value in zip(
+                self._pack, values, strict=True):
+            if check_range and (value < low or value > high):
+                raise signal.range_error(name, value)
+            if not isfinite(value):
+                raise signal.not_carried(name, value)
+            raw = round((value - offset) / scale)  # SignalLayout.to_raw's arithmetic, inlined
+            if raw < raw_low or raw > raw_high:
+                raise signal.not_carried(name, value)
+            if big_endian:
+                big |= (raw & mask) << shift
+            else:
+                little |= (raw & mask) << shift
+        data = bytearray(little.to_bytes(self.length, "little"))
+        if big:
+            merged = int.from_bytes(data, "big") | big
+            data[:] = merged.to_bytes(self.length, "big")
+        return data
 
     def decode(self, data: bytes | bytearray) -> list[float]:
         """The physical values of :attr:`signals` in ``data`` (exactly :attr:`length` bytes)."""
-        return self._decode(data)
+        little = int.from_bytes(data, "little")
+        big = int.from_bytes(data, "big") if self._any_big else 0
+        out = []
+        for big_endian, shift, mask, sign_bit, scale, offset in self._unpack:
+            raw = ((big if big_endian else little) >> shift) & mask
+            if raw & sign_bit:
+                raw -= sign_bit << 1
+            out.append(raw * scale + offset)
+        return out
 
     def out_of_range(self, values: Sequence[float]) -> tuple[str, ...]:
         """Names of the decoded ``values`` outside their valid range, in the message's order."""
