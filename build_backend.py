@@ -1,8 +1,8 @@
 """The package's build backend: setuptools', plus what building a wheel's FMUs imports.
 
 A wheel ships the FMUs prebuilt (``setup.py``), and building them imports fmpy (the FMI
-headers), the controller design (numpy, scipy, control), the unit module (pydantic, pint) and the
-parameter-set module (tomli-w). Those are added to the wheel's
+headers), the controller design (numpy, scipy, control, and threadpoolctl for its BLAS threads),
+the unit module (pydantic, pint) and the parameter-set module (tomli-w). Those are added to the wheel's
 build requirements only, with the version bounds of ``[project] dependencies``; an editable
 install, which builds the FMUs on demand, needs no more than setuptools.
 """
@@ -17,8 +17,9 @@ from setuptools import build_meta
 from setuptools.build_meta import *  # noqa: F403  (the whole PEP 517 interface)
 
 #: The runtime dependencies that building the FMUs imports (pydantic and pint: smartbrake.units;
-#: tomli-w: smartbrake.fmu_src.parameter_sets, which the controller defaults import).
-FMU_BUILD_IMPORTS = ("fmpy", "numpy", "scipy", "control", "pydantic", "pint", "tomli-w")
+#: tomli-w: smartbrake.fmu_src.parameter_sets, which the controller defaults import; threadpoolctl:
+#: smartbrake.controller.blas, which the mode-2 design imports).
+FMU_BUILD_IMPORTS = ("fmpy", "numpy", "scipy", "control", "pydantic", "pint", "tomli-w", "threadpoolctl")
 
 
 def _fmu_build_requires() -> list[str]:
