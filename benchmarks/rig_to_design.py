@@ -99,8 +99,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
-from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, NEVER_WORSE, PER_TICK,
-                             controller_settings, final_residual, settling_time)
+from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, NEVER_WORSE, PER_TICK, STEP_FROM_RPM,
+                             STEP_TO_P_REF, controller_settings, final_residual, settling_time)
 from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
@@ -154,9 +154,6 @@ CONVERGENCE_DURATION = 6.0
 #: The runs go on :data:`~w2_cancellation.CONVERGENCE_RUN` s after it (the goal table's), the final value
 #: their last 1 s.
 STEP_AT = 4.0
-#: Table 3's changes, the goal table's (``w2_cancellation.CONVERGENCE_CHANGES``): the shaft speed from this
-#: (rpm) to the w2 scenario's, and the reference from the scenario's to this (MPa).
-STEP_FROM_RPM, STEP_TO_P_REF = 200.0, 0.5
 
 
 @dataclass(frozen=True)

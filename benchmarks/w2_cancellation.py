@@ -420,10 +420,14 @@ def settling_time(t: np.ndarray, p_c: np.ndarray, t_change: float, floor: float)
     return float(last_bad - t_change), final
 
 
+#: The convergence rows' changes: the shaft speed from this (rpm) to 400 rpm, the reference from
+#: :data:`P_REF` to this (MPa); ``rig_to_design.py``'s table 3 makes the same ones.
+STEP_FROM_RPM, STEP_TO_P_REF = 200.0, 0.5
 #: The convergence rows' changes at :data:`CHANGE_AT`: the shaft speed (rpm) and the reference (MPa).
 CONVERGENCE_CHANGES: dict[str, dict[str, Any]] = {
-    "speed 200 -> 400 rpm": {"rpm": lambda t: np.where(t < CHANGE_AT, 200.0, 400.0)},
-    "p_ref 0.7 -> 0.5 MPa": {"rpm": 400.0, "p_ref": lambda t: np.where(t < CHANGE_AT, 0.7, 0.5)}}
+    f"speed {STEP_FROM_RPM:g} -> 400 rpm": {"rpm": lambda t: np.where(t < CHANGE_AT, STEP_FROM_RPM, 400.0)},
+    f"p_ref {P_REF:g} -> {STEP_TO_P_REF:g} MPa": {"rpm": 400.0,
+                                                   "p_ref": lambda t: np.where(t < CHANGE_AT, P_REF, STEP_TO_P_REF)}}
 
 
 @dataclass(frozen=True)

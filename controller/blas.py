@@ -26,14 +26,10 @@ R = TypeVar("R")
 #: ``benchmarks/design_speed.py`` times both).
 BLAS_THREADS: int | None = 1
 
-_controller: ThreadpoolController | None = None
-
-
+@functools.cache
 def _blas() -> ThreadpoolController:
-    global _controller
-    if _controller is None:  # made once: finding the loaded libraries takes ~2 ms, a limit then 0.01 ms
-        _controller = ThreadpoolController()
-    return _controller
+    """Made once: finding the loaded libraries takes ~2 ms, a limit then 0.01 ms."""
+    return ThreadpoolController()
 
 
 def one_blas_thread(function: Callable[P, R]) -> Callable[P, R]:

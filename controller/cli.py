@@ -34,7 +34,6 @@ from collections.abc import Callable
 
 from smartbrake.arguments import Parser, Quantity, finite
 from smartbrake.errors import InputError
-from smartbrake.fmu_src.parameter_sets import load_parameter_set
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 from smartbrake.units import ANGULAR_SPEED, DURATION, PRESSURE_PER_VOLT, RATE, format_quantity
 
@@ -157,7 +156,7 @@ def design_command(args: list[str], predict: Mode2Step | None = None) -> int:
         tuning = robust_tuning(d.inputs, plant) if ns.plant is not None and ns.poles is None else None
         d = d if tuning is None else tuning.design
         # the schedule the prediction's mode-2 runs apply (mode2_design = the plant), made once for both
-        mode2 = mode2_schedule_for(d, load_parameter_set(ns.plant)) if ns.plant is not None else None
+        mode2 = mode2_schedule_for(d, plant) if ns.plant is not None else None
     except InputError as exc:
         option = _option_for(str(exc))
         raise InputError(f"{option + ': ' if option else ''}{exc}") from None

@@ -24,7 +24,7 @@ import numpy as np
 
 from smartbrake.controller.cancellation import LoopPlant, Mode2Design, design_mode2
 from smartbrake.controller.design import Design, design_grid, load_default_design
-from smartbrake.controller.plant_file import loop_plant
+from smartbrake.controller.plant_file import loop_plant, plant_parameters
 from smartbrake.controller.schedule_cache import design_json, mode2_schedule_for
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.parameter_sets import is_parameter_file, load_parameter_set
@@ -225,7 +225,7 @@ def mode2_schedule(name: str, base: Design | None = None) -> Mode2Design:
     default = load_default_design()
     if name in MODE2_DESIGN_NAMES and design_json(base or default) == design_json(default):
         return default_mode2_design() if name == "paper" else rig_fit_mode2_design()
-    return mode2_schedule_for(base or default, None if name == "paper" else load_parameter_set(name))
+    return mode2_schedule_for(base or default, None if name == "paper" else plant_parameters(name))
 
 
 @dataclass(frozen=True)

@@ -176,16 +176,14 @@ class PeriodEndCodec:
         config = read_e2e_config(self._message, 0.0, load_database())
         self._protector = E2EProtector(config)
         self._checker = E2EChecker(config, self._message.length)
-        self._payloads = _END_PAYLOADS
-        self._decoded = _END_VALUES
 
     def encode(self, sequence: int, dead: bool = False) -> can.Message:
         """The frame ending the period of ValveCommand ``sequence``."""
         key = (sequence % 256, bool(dead))
-        payload = self._payloads.get(key)
+        payload = _END_PAYLOADS.get(key)
         if payload is None:
             signals = {"Crc": 0, "AliveCounter": 0, "Dead": int(dead), "Sequence": sequence % 256}
-            payload = self._payloads[key] = bytes(self._message.encode(signals, scaling=True, padding=False, strict=True))
+            payload = _END_PAYLOADS[key] = bytes(self._message.encode(signals, scaling=True, padding=False, strict=True))
         data = bytearray(payload)
         self._protector.protect(data)
         return can.Message(arbitration_id=self._message.frame_id, is_extended_id=False, data=data, dlc=len(data))
@@ -198,8 +196,8 @@ class PeriodEndCodec:
         result = self._checker.check(data, 0)
         if result.status.name in ("WRONG_CRC", "WRONG_LENGTH"):
             return None
-        end = self._decoded.get(data)
+        end = _END_VALUES.get(data)
         if end is None:
             s = decode_numbers(self._message, data)
-            end = self._decoded[data] = PeriodEnd(int(s["Sequence"]), bool(s["Dead"]))
+            end = _END_VALUES[data] = PeriodEnd(int(s["Sequence"]), bool(s["Dead"]))
         return end
