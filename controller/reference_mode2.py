@@ -217,7 +217,10 @@ class LoopIdentifier:
         self.px = (x[0], x[1])
         self.pe = E
         self.have = self.have + 1
-        if (self.have > 0 and (self.best <= e_ok or self.fails >= ID_FAILS)) or (limited and worse):
+        if limited and self.e0known and not worse and self.best == math.inf and self.bx == (0.0, 0.0) and self.fails >= ID_FAILS:
+            x[0], x[1] = 0.5 * x[0], 0.5 * x[1]  # limited, nothing better measured, not worse than mode 1:
+            self.fails = ID_FAILS - 1  # halfway towards mode 1, not to it (a cut swings above mode 1), one more try
+        elif (self.have > 0 and (self.best <= e_ok or self.fails >= ID_FAILS)) or (limited and worse):
             x[0], x[1] = self.bx
         elif fundamental and not self.kknown and self.e0known != 1 and mag > e_max:
             x[0], x[1] = 0.0, 0.0  # the fundamental, a residual above guard_e_max: measure mode 1's first

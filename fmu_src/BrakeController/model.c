@@ -331,7 +331,12 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     s->id_pe[k][0] = E.re;
     s->id_pe[k][1] = E.im;
     s->id_have[k] = s->id_have[k] + 1;
-    if ((s->id_have[k] > 0 && (s->id_best[k] <= e_ok || s->id_fails[k] >= ID_FAILS)) || (limited && worse)) {
+    if (limited && s->id_e0known[k] && !worse && s->id_best[k] == HUGE_VAL && s->id_bx[k][0] == 0.0 && s->id_bx[k][1] == 0.0 &&
+        s->id_fails[k] >= ID_FAILS) {
+        x[0] = 0.5 * x[0]; /* the valve limits it, no better point measured, not worse than mode 1: halfway */
+        x[1] = 0.5 * x[1]; /* towards mode 1, not to it (a cut makes a swing above mode 1's), one more try */
+        s->id_fails[k] = ID_FAILS - 1;
+    } else if ((s->id_have[k] > 0 && (s->id_best[k] <= e_ok || s->id_fails[k] >= ID_FAILS)) || (limited && worse)) {
         x[0] = s->id_bx[k][0]; /* good enough, nothing better found, or back from a limited point */
         x[1] = s->id_bx[k][1];
     } else if (k == 0 && !s->id_kknown[k] && s->id_e0known[k] != 1 && mag > e_max) {

@@ -1,0 +1,106 @@
+"""Mode 2 never worse than mode 1 after a change (issue 15; controller.cancellation, 7 and 8): the
+identification's fall-back from windows the valve limits, when nothing better was measured."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartbrake.cli import main as cli_main
+from smartbrake.controller.cancellation import ID_FAILS, design_mode2
+from smartbrake.controller.design import Design
+from smartbrake.controller.plant_file import loop_plant
+from smartbrake.controller.reference_mode2 import LoopIdentifier
+from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
+from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
+from smartbrake.hil.hidden_plant import hidden_plant
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import w2_cancellation as bench
+from mode2_replay import assert_ticks_as, replayed
+
+E_OK = 0.01
+#: the affine loop of the unit tests, E(x) = E0 + KAPPA x: E0 is mode 1's residual phasor (x = 0)
+E0, KAPPA = 0.7 + 0.2j, -0.3 + 0.8j
+
+
+def _windows(ident: LoopIdentifier, x0: complex, n: int, limited) -> list[complex]:
+    """n windows of the identifier from x0 on the affine loop: the x of each."""
+    x = [x0.real, x0.imag]
+    xs = []
+    for _ in range(n):
+        xc = complex(*x)
+        xs.append(xc)
+        E = E0 + KAPPA * xc
+        ident.point((E.real, E.imag), (KAPPA.real, KAPPA.imag), E_OK, 1.0, limited(xc), True, (0.0, 0.0), 10.0, x)
+    return xs
+
+
+def _warm() -> LoopIdentifier:
+    """An identifier that knows kappa from a search at the last operating point, restarted warm."""
+    ident = LoopIdentifier()
+    _windows(ident, 0.3 + 0j, 4, lambda x: False)
+    assert ident.kknown and complex(*ident.kap) == pytest.approx(KAPPA)
+    ident.restart(False, True)
+    return ident
+
+
+def test_a_limited_point_better_than_mode_1_goes_halfway_towards_it_not_to_it() -> None:
+    # the warm start's first window, the valve limiting it (|x| above 0.5) and no point measured: its
+    # |E| is 0.2 |E0|, and E0 extrapolated by the known kappa says so. The failed step sends x halfway
+    # towards mode 1 (0.34 V, not limited), not to mode 1 itself (x = 0), whose window is a cut of the
+    # cancellation that swings above mode 1's residual (main went to 0 at once)
+    x0 = -0.8 * E0 / KAPPA
+    ident = _warm()
+    xs = _windows(ident, x0, 2 * ID_FAILS, lambda x: abs(x) > 0.5)
+    assert xs[1] == pytest.approx(0.5 * x0, abs=1e-15)
+    assert all(x != 0j for x in xs)
+    assert ident.best < 0.6 * abs(E0)  # the search goes on from the measured point
+
+
+def test_a_limited_point_worse_than_mode_1_still_goes_to_mode_1() -> None:
+    # the same, but the held point is 1.8 |E0|: worse than mode 1 by the extrapolated E0, so mode 1
+    x0 = 0.8 * E0 / KAPPA
+    ident = _warm()
+    xs = _windows(ident, x0, 2, lambda x: abs(x) > 0.5)
+    assert xs[1] == 0j
+
+
+@pytest.fixture(scope="module")
+def plant_15(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, object]:
+    """Hidden plant 15 (voltage-limited: exact cancellation needs about 11 V of a 10-V valve), the design
+    ``smartbrake design --plant`` makes for its true parameters, with the AFC (``w2_afc = 2``, what
+    ``design --plant`` ships for its fit): the plant, mode 1's and mode 2's controller parameters and the
+    mode-2 design the Python reference ticks."""
+    tmp = tmp_path_factory.mktemp("plant_15")
+    toml = tmp / "plant.toml"
+    toml.write_text(parameter_set_text(hidden_plant(15)))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp / "design.json"), "--no-predict"]) == 0
+    d = Design.from_json(tmp / "design.json")
+    mode1 = design_parameters(d)
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml)))).with_adaptation(w2_afc=2)
+    return hidden_plant(15), mode1, {**mode1, **named_mode2_design(str(toml), base=d), "w2_afc": 2}, m2
+
+
+def test_after_a_speed_step_the_limited_windows_end_below_mode_1(fmu_dir: Path, plant_15) -> None:
+    # rig_to_design.py's table 3 on plant 15, no noise: 200 -> 400 rpm at 4 s, mode 2 adapted. The AFC's
+    # per-tick steps hand over to windows at 5.1 s; every window is limited (U_1 holds) and none is
+    # measured better, so the third failed step's fall-back was mode 1 (U_1 = 0 at 6.12 s), whose cut
+    # left the last 1 s at 1.083 x mode 1 (1.022 on the noisy rig emulator). Now U_1 goes halfway there
+    # (the held windows' |E| 0.33 against the extrapolated E0's 0.74) and the search goes on: 0.805
+    plant, mode1, controller, m2 = plant_15
+    speed = {"rpm": lambda t: np.where(t < 4.0, 200.0, 400.0)}
+    r1 = bench.simulate(fmu_dir, 1, plant, duration=7.0, controller=mode1, **speed)
+    r2 = bench.simulate(fmu_dir, 2, plant, duration=7.0, controller=controller, record=("w2_afc_re", "w2_afc_im"),
+                        **speed)
+    replay = replayed(m2, r2)
+    assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+    t, u1 = r2["time"], r2["controller.w2_afc_re"] + 1j * r2["controller.w2_afc_im"]
+    assert np.all(u1[t > 4.5] != 0.0)  # never back at mode 1
+    assert bench.final_residual(t, r2["plant.p_c"]) <= 0.9 * bench.final_residual(r1["time"], r1["plant.p_c"])
