@@ -230,6 +230,19 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    last 1 s of 3 s) settles at 1.109 x mode 1, its windows flat at 9-11 kPa RMS from 1.1 s on
    (0.862 x at 0.05 MPa, 0.995 x with the trip at 0.15, 0.254 x at 0.3, with either floor).
 
+   *After a change, per tick* (the goal table's convergence rows with ``adapt_id_dwell = 0`` on the
+   rig-fit plant, the paper's design; ``benchmarks/w2_guard_timeline.py``). Those that settle above mode
+   1 (the reference step 1.027, with the 2x 1.029; with ``w2_afc = 2`` the speed step 1.083, the
+   reference step 1.195 and 1.203) are caught: the saturation trip fires 1.2-1.7 s after the change
+   (the reference step re-arms a guard that tripped at 1.1-1.2 s, and the design's ``kappa``, 160 degrees
+   off, drives it the wrong way again), but its 0.5-s fade and mode 1's lightly damped loop there (590
+   kPa peak to peak) leave their tail in the last 1 s of 3. Tried (``--set``), not kept:
+   ``guard_fade_out`` 0.2 / 0.05 / 0.002 s (reference step 1.007 / 1.002 / 1.000, with the AFC 1.017 /
+   1.005 / 1.006, its speed step 1.032 / 1.020 / 1.020); ``guard_sigma`` 3 with ``guard_fade_in`` 0.5 s
+   (all five 0.995-0.999), but in the goal table the per-tick rig-fit speed step went 0.921 -> 1.020
+   (with the 2x 0.737 -> 1.021) and the k_dc x 0.7 corner at 200 rpm 0.817 -> 1.000 (the start's trip
+   ``GUARD_SETTLE`` keeps away); with ``guard_fade_out`` 0.25 s instead the same.
+
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
    --adaptive`` at once; ``adapt_id_dwell = 0`` is the per-tick Newton step with the design's
@@ -253,7 +266,18 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the rig-fit design at 400 rpm wandered at 0.10 x mode 1 instead of settling at 0.07). A window whose cancellation the valve limited more
    than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known
    (no windup: the k_dc x 0.7 corners), goes halfway back to the best point, or to it at once
-   when it was worse than :data:`ID_MARGIN` ``|E0|``. A move of the operating point by
+   when it was worse than :data:`ID_MARGIN` ``|E0|``. When the failed steps run out at such a window
+   with nothing measured better (the fall-back mode 1, ``x = 0``, never measured), and ``E0`` (measured,
+   or extrapolated ``E - kappa x``) says it is not worse than mode 1, ``x`` goes halfway towards mode 1,
+   one more try, not to it: the cut to mode 1 swings the loop above mode 1's residual (hidden plant 15,
+   ``rig_to_design.py`` table 3's speed step: the AFC's per-tick steps hand over at 5.17 s, every window
+   limited at ``|E|`` 0.32 against ``E0``'s 0.74, ``U_1 = 0`` at 6.57 s, ``|E|`` 0.68, the last 1 s 1.022 x
+   mode 1; now halfway at 6.57 s, 0.50 unlimited, the search on from there, 0.767; ``--only
+   3,7,13,15,19 --mode2-only`` otherwise digit for digit, the goal table with and without ``w2_afc=2``
+   row for row; ``tests/test_mode2_never_worse.py``). Tried and dropped: no failed step at such windows
+   (``x`` then held there for good: plant 15 with ``--mode2-duration 6``, table 1 0.375 -> 0.514, its
+   reference step 0.123 -> 0.617); halfway also where the AFC's per-tick phase left a fall-back ``U_1``
+   (table 1 0.486). A move of the operating point by
    ``guard_rearm`` starts afresh (``kappa`` kept unless the w2 frequency moved by more than
    :data:`ID_MOVED`); with ``kappa`` kept the start is warm: the first point is the ``c`` of
    before and the fundamental's first step from it a cautious one, :data:`ID_FAILS` - 1
