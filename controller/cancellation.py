@@ -271,7 +271,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    or extrapolated ``E - kappa x``) says it is not worse than mode 1, ``x`` goes halfway towards mode 1,
    one more try, not to it: the cut to mode 1 swings the loop above mode 1's residual (hidden plant 15,
    ``rig_to_design.py`` table 3's speed step: the AFC's per-tick steps hand over at 5.17 s, every window
-   limited at ``|E|`` 0.32 against ``E0``'s 0.74, ``U_1 = 0`` at 6.57 s, ``|E|`` 0.68, the last 1 s 1.022 x
+   limited at ``|E|`` 0.32 against ``E0``'s 0.89 extrapolated, ``U_1 = 0`` at 6.57 s, where ``|E|`` measured
+   0.68, the last 1 s 1.022 x
    mode 1; now halfway at 6.57 s, 0.50 unlimited, the search on from there, 0.767; ``--only
    3,7,13,15,19 --mode2-only`` otherwise digit for digit, the goal table with and without ``w2_afc=2``
    row for row; ``tests/test_mode2_never_worse.py``). Tried and dropped: no failed step at such windows
