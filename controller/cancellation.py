@@ -242,7 +242,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (all five 0.995-0.999), but in the goal table the per-tick rig-fit speed step went 0.921 -> 1.020
    (with the 2x 0.737 -> 1.021) and the k_dc x 0.7 corner at 200 rpm 0.817 -> 1.000 (the start's trip
    ``GUARD_SETTLE`` keeps away); with ``guard_fade_out`` 0.25 s instead the same. That speed step's 0.921
-   on main is a late trip's (5.1 s, the fade in the last second): tripped at 3.9 s, the loop's tail is
+   on main is a late trip's (5.45 s, the fade in the last second): tripped at 3.96 s, the loop's tail is
    still 1.043 x mode 1 over 5.0-5.5 s. Switching the cancellation off on this plant costs 1-1.5 s
    above mode 1's peak to peak, so a guarantee over the last 1 s of 3 needs the trip within about 0.5 s
    of the change, or none after it; left open.
