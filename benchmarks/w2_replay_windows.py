@@ -1,0 +1,98 @@
+"""A kept rig run's mode 2 replayed tick for tick through the Python twin, with its identification's windows.
+
+``rig_to_design.py --logs DIR`` keeps each hidden plant's runs under ``DIR/flow_N/`` beside the fit
+(``fit.toml``) and its design (``fit.json``). This replays one mode-2 run of the fit's design
+(``mode2_fit``, ``mode2_fit_speed_step``, ``mode2_fit_p_ref_step``, ...) through
+:class:`~smartbrake.controller.reference_mode2.Mode2Reference` with the inputs the controller got (the
+rig's measured pressures and shaft speed, the feedback age) and prints the largest difference of its
+u_v from the FMU's (about 1e-9 when they agree) and each of the fundamental's window points: the time,
+``x`` (``c``, or ``U_1`` with the AFC), the window's ``|E|``, whether the valve limited it, the ``x``
+it goes to, the failed steps, the best ``|E|`` so far and ``|E0|``, mode 1's residual phasor, with how it is
+known (1: measured at ``x = 0``, 2: extrapolated by the secant; cancellation docstring, 8)::
+
+    .venv/bin/python benchmarks/w2_replay_windows.py DIR/flow_15 mode2_fit_speed_step
+
+Exit code 0; 2 for bad arguments (one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from smartbrake.controller.cancellation import design_mode2
+from smartbrake.controller.design import Design
+from smartbrake.controller.plant_file import loop_plant
+from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
+from smartbrake.errors import InputError
+from smartbrake.fmu_src.parameter_sets import load_parameter_set
+from w2_residual_parts import timeseries
+
+MPA = 1e6
+#: The columns of a rig run the controller's inputs and output are taken from
+COLUMNS = ("time", "input.p_ref", "plant.p_c", "plant.p_o", "plant.shaft_speed", "plant.feedback_age", "controller.u_v")
+
+
+def columns(path: Path) -> dict[str, np.ndarray]:
+    """:data:`COLUMNS` of a ``timeseries.csv`` (units dropped from the names)."""
+    with path.open() as f:
+        names = [n.split(" [")[0] for n in next(csv.reader(f), [])]
+    missing = [c for c in COLUMNS if c not in names]
+    if missing:
+        raise InputError(f"{path}: no column {missing[0]!r} (a rig run's timeseries.csv)")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {c: data[:, names.index(c)] for c in COLUMNS}
+
+
+def replay(flow: Path, run: str) -> tuple[float, list[str]]:
+    """(largest |u_v twin - FMU| in V, one line per window point of the fundamental) of ``flow/run``."""
+    d = Design.from_json(flow / "fit.json")
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(flow / "fit.toml"))))
+    if d.mode2 is not None:
+        m2 = m2.with_adaptation(**{k: v for k, v in d.mode2.parameters.items() if k != "mode"})  # type: ignore[misc]
+    r = columns(timeseries(flow / run))
+    ref = Mode2Reference(m2)
+    lines: list[str] = []
+    now = [0.0]
+    ident = ref.ident[0]
+    point = LoopIdentifier.point
+
+    def logged(E, prior, e_ok, e_max, limited, fundamental, ctr, rad, x):  # type: ignore[no-untyped-def]
+        x0 = complex(x[0], x[1])
+        point(ident, E, prior, e_ok, e_max, limited, fundamental, ctr, rad, x)
+        lines.append(f"{now[0]:7.3f} s  x {x0:.3f}  |E| {abs(complex(*E)):.3f}  limited {int(limited)}  -> x "
+                     f"{complex(x[0], x[1]):.3f}  fails {ident.fails}  best {ident.best:.3f}  |E0| {abs(complex(*ident.e0)):.3f} e0k {ident.e0known}")
+
+    ident.point = logged  # type: ignore[method-assign]
+    u_v = np.empty(r["time"].size)
+    for k in range(u_v.size):
+        now[0] = float(r["time"][k])
+        u_v[k] = ref.tick(r["input.p_ref"][k] / MPA, r["plant.p_c"][k] / MPA, r["plant.p_o"][k] / MPA,
+                          r["plant.shaft_speed"][k], r["plant.feedback_age"][k])
+    return float(np.max(np.abs(r["controller.u_v"][1:] - u_v[:-1]))), lines  # row k: tick k - 1's output
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
+    p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")
+    p.add_argument("run", help="a mode-2 run of the fit's design in it (e.g. mode2_fit_speed_step)")
+    a = p.parse_args(argv)
+    try:
+        if not (a.flow / "fit.json").is_file() or not (a.flow / "fit.toml").is_file():
+            raise InputError(f"{a.flow}: no fit.json and fit.toml (rig_to_design.py --logs DIR's flow_N)")
+        diff, lines = replay(a.flow, a.run)
+    except InputError as e:
+        print(f"w2_replay_windows.py: {e}", file=sys.stderr)
+        return 2
+    print(f"{a.flow / a.run}: max |u_v twin - FMU| {diff:.1e} V; the fundamental's window points:")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
