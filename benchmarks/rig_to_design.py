@@ -50,8 +50,8 @@ choice) and mode 1 on the same run: per change the residual over the second befo
 mode 2 / mode 1: adapted or not), the final residual mode 2 / mode 1 (table 1's goal, as the
 scenario's check), and both settling times from the change (``w2_cancellation.settling_time``). A
 change passes only when mode 2 settles within 1 s AND its final residual meets table 1's goal (and
-every other check): within 2x of a final value that misses its goal is no pass. Table 3 is a
-figure, not part of the exit code.
+every other check): within 2x of a final value that misses its goal is no pass. A failing change
+of table 3 fails the exit code, as table 1 does.
 
 The valve at the w2 scenario's operating point (a table before both): the u_v exact cancellation
 needs on each TRUE plant (``w2_voltage_bound.needed_voltage``: the regulator equations on its mean
@@ -69,8 +69,9 @@ all three tables) on the fits, designs and tracking runs an earlier run kept in 
 (52 s of lock-step runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
 take the longer of it and 6 s), the residual always the last second; ``--only 13,16,17`` runs
 those of the plants 1..N alone (the tables count only them). Progress per plant on
-stderr; the exit code is 0 when every row of table 1 and the default column of table 2 pass, 1
-otherwise, 2 for bad arguments (one line).
+stderr; the exit code is 0 when every row of table 1, the default column of table 2 and both
+changes of every row of table 3 pass, 1 otherwise, 2 for bad arguments (one line). Table 1's
+convergence column and table 2's per-tick column are figures, not part of it.
 
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2 --plot out/rig_to_design.png
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --mode2-only --mode2-duration 6
@@ -99,8 +100,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
-from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, NEVER_WORSE, PER_TICK, STEP_FROM_RPM,
-                             STEP_TO_P_REF, controller_settings, final_residual, settling_time)
+from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, PER_TICK, STEP_FROM_RPM, STEP_TO_P_REF,
+                             Settled, controller_settings, final_residual, settling_time)
 from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
@@ -296,24 +297,34 @@ class Settling:
 
 @dataclass(frozen=True)
 class Convergence:
-    """Tables 1's and 3's convergence: mode 2 as it ships and mode 1, on the same w2 scenario. Mode 2
-    passes when it settles within :data:`~w2_cancellation.CONVERGENCE_GOAL`, not above mode 1's final
-    residual (``NEVER_WORSE``), and to a final residual that meets its own goal (``final_passed``: the
-    run's :class:`Ratio` passes), as in the goal table: within 2x of a final value that misses its goal
-    is no pass."""
+    """Tables 1's and 3's convergence: mode 2 as it ships and mode 1, on the same w2 scenario, under the
+    goal table's rule (``w2_cancellation.Settled``): mode 2 passes when it settles within
+    :data:`~w2_cancellation.CONVERGENCE_GOAL`, not above mode 1's final residual (``NEVER_WORSE``), to a
+    final residual within ``goal`` x mode 1's (table 1's goal; inf: none), and its run and mode 1's
+    passed every other check (``others``, the names of those that failed): within 2x of a final value
+    that misses its goal is no pass."""
 
     mode2: Settling = Settling()
     mode1: Settling = Settling()
-    final_passed: bool = True
+    goal: float = math.inf
+    others: tuple[str, ...] = ()
+
+    @property
+    def settled(self) -> Settled:
+        return Settled(self.mode2.time, self.mode2.final, self.mode1.final, self.goal)
 
     @property
     def worse(self) -> bool:
         """Mode 2 settles above mode 1 (no convergence: "never worse than mode 1" fails)."""
-        return self.mode2.final > NEVER_WORSE * self.mode1.final
+        return self.settled.worse
+
+    def failures(self) -> list[str]:
+        """Why mode 2's convergence fails (``Settled.failures``, then the other failed checks); none for a pass."""
+        return [*self.settled.failures(), *self.others]
 
     @property
     def passed(self) -> bool:
-        return self.mode2.time <= CONVERGENCE_GOAL and not self.worse and self.final_passed
+        return not self.failures()
 
     def verdict(self) -> str:
         return "pass" if self.passed else "FAIL"
@@ -355,7 +366,8 @@ def step(final: Ratio, change: float) -> Step:
     """:class:`Step` of the runs of ``final`` (mode 2 over mode 1) with their change at ``change`` (s)."""
     run, mode1 = final.run, final.reference
     return Step(final, residual_before(run, change) / residual_before(mode1, change),
-                Convergence(settling(run, mode1, change), settling(mode1, mode1, change), final.passed))
+                Convergence(settling(run, mode1, change), settling(mode1, mode1, change), final.goal,
+                            tuple(final.failed_checks())))
 
 
 @dataclass(frozen=True)
@@ -633,7 +645,8 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
                                           replace(stepped, mode=2, mode2_design="fit.toml", parameters=plan.mode2_set),
                                           RESIDUAL), plan.step_at)
     point = f"{plan.point.rpm:g} rpm"
-    convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1), mode2.passed)
+    convergence = Convergence(settling(mode2.run, mode1), settling(mode1, mode1), mode2.goal,
+                              tuple(mode2.failed_checks()))
     result = PlantResult(seed, fit_rms, mode2, papers, raw, choice, choice.predicted[first].get(point, math.nan),
                          shipped_prediction(choice, point), convergence, steps)
     progress(seed, f"done (tracking {result.tracking.ratio:.3f}, mode 2 {result.mode2.ratio:.3f} shipping "
@@ -712,8 +725,8 @@ def convergence_cell(c: Convergence) -> str:
     or to a final residual that misses its goal)."""
     if math.isnan(c.mode2.time):
         return f"{'not measured':>17} {'':4}"
-    why = " (settles above mode 1)" if c.worse else "" if c.final_passed else " (final misses its goal)"
-    return f"{c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}{why}"
+    why = "; ".join(c.settled.final_failures())  # the other failed checks: the row's last column
+    return f"{c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}" + (f" ({why})" if why else "")
 
 
 def convergence_lines(label: str, rows: Sequence[Row], voltages: Mapping[int, Voltage],
@@ -765,11 +778,7 @@ def step_row(r: Row, v: Voltage, labels: Sequence[str]) -> str:
         c = x.convergence
         cells += (f" | {x.before:28.3f} {x.final.run.value / 1e3:9.2f}/{x.final.reference.value / 1e3:<9.2f} "
                   f"{x.final.ratio:6.3f} {c.mode2.time:8.2f}/{c.mode1.time:<8.2f} {c.verdict():4}")
-        reasons = ([f"settles in {c.mode2.time:.2f} s"] * (c.mode2.time > CONVERGENCE_GOAL)
-                   + ["settles above mode 1"] * c.worse
-                   + [f"final above {x.final.goal:g}"] * (x.final.ratio > x.final.goal and not c.worse)
-                   + x.final.failed_checks())
-        why += [f"{label.split()[0]}: {reason}" for reason in reasons]
+        why += [f"{label.split()[0]}: {reason}" for reason in c.failures()]
     return f"{r.seed:5d} {v.needed.label:<15}{cells} | {'; '.join(why)}"
 
 
@@ -856,10 +865,10 @@ def paper_row(r: Row, v: Voltage) -> str:
 
 
 def passed(rows: Sequence[Row]) -> bool:
-    """The benchmark's verdict: every plant's flow ran, and every row of table 1 and the
-    default column of table 2 pass."""
+    """The benchmark's verdict: every plant's flow ran, and every row of table 1, the default
+    column of table 2 and every change table 3 measured pass."""
     return all(isinstance(r, PlantResult) and r.tracking.passed and r.mode2.passed and r.paper[DEFAULT].passed
-               for r in rows)
+               and all(s.convergence.passed for s in r.steps.values()) for r in rows)
 
 
 def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> str:
@@ -898,6 +907,12 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
     if plan.mode2_set:  # --set: what every mode-2 run had on top
         lines.insert(0, "every mode-2 run with " + ", ".join(f"{k} = {x}" for k, x in plan.mode2_set.items()))
     return "\n".join(lines)
+
+
+def plotted_time(c: Convergence) -> float:
+    """Mode 2's convergence time as the figure draws it (s): none (NaN) where it settles above mode 1,
+    whose time from the change is no convergence (the figure marks it at the panel's top instead)."""
+    return math.nan if c.worse else c.mode2.time
 
 
 def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Path:
@@ -950,16 +965,33 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
             for seed in limited:
                 ax.annotate(f"{voltages[seed].needed.high:.1f} V", (seed, 1.5 * low), ha="center", fontsize=7)
     ax = axes[-1]
-    ax.plot(seeds, [r.convergence.mode2.time for r in done], "o", label="mode 2 as shipped")
-    ax.plot(seeds, [r.convergence.mode1.time for r in done], "s", markersize=7, markerfacecolor="none", label="mode 1")
-    for marker, label in zip("^v", dict.fromkeys(c for r in done for c in r.steps)):  # table 3's
-        ax.plot(seeds, [r.steps[label].convergence.mode2.time if label in r.steps else math.nan for r in done], marker,
-                label=f"mode 2 after the {label} (table 3)")
+    modes2 = {"mode 2 as shipped": [r.convergence for r in done]}
+    for label in dict.fromkeys(c for r in done for c in r.steps):  # table 3's
+        modes2[f"mode 2 after the {label} (table 3)"] = [r.steps[label].convergence if label in r.steps
+                                                         else Convergence() for r in done]
+    # a mode 2 that settles above mode 1 has no convergence time (its "0 s" is within 2x of a final
+    # value worse than mode 1's): no point among the times, a mark at the panel's top instead
+    times = [plotted_time(c) for cs in modes2.values() for c in cs] + [r.convergence.mode1.time for r in done]
+    top = 1.15 * max([CONVERGENCE_GOAL, *(x for x in times if math.isfinite(x))])
+    above_label = "settles above mode 1: no convergence time (marker of its series)"
+    for k, (marker, color, (label, cs)) in enumerate(zip("o^v", ("C0", "C2", "C4"), modes2.items())):
+        ax.plot(seeds, [plotted_time(c) for c in cs], marker, color=color, label=label)
+        if k == 0:
+            ax.plot(seeds, [r.convergence.mode1.time for r in done], "s", color="C1", markersize=7, markerfacecolor="none",
+                    label="mode 1")
+        above = [s + 0.2 * (k - 1) for s, c in zip(seeds, cs) if c.worse]
+        if above:
+            ax.plot(above, [top] * len(above), marker, color=color, markersize=8, markerfacecolor="none", mew=1.5,
+                    label=above_label)
+            above_label = None  # once in the legend
+        for x in above:
+            ax.annotate("above\nmode 1", (x, top), xytext=(0, -6), textcoords="offset points", ha="center", va="top",
+                        fontsize=6)
     ax.axhline(CONVERGENCE_GOAL, color="tab:red", linestyle="--", label=f"goal <= {CONVERGENCE_GOAL:g} s")
     ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value (from the "
                  "start; table 3: from a change)", fontsize=10)
     ax.set_ylabel("convergence (s)")
-    ax.set_ylim(0.0, None)
+    ax.set_ylim(0.0, 1.08 * top)
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))

@@ -19,6 +19,7 @@ is mode 2 over mode 1 on the same plant.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -431,6 +432,41 @@ CONVERGENCE_CHANGES: dict[str, dict[str, Any]] = {
 
 
 @dataclass(frozen=True)
+class Settled:
+    """Issue 15's convergence rule on one change's figures, the one verdict of the goal table's
+    convergence rows (:class:`ConvergenceRow`) and of ``rig_to_design.py``'s tables 1 and 3: mode 2's
+    settling time after the change (s, :func:`settling_time`; NaN: not measured), its final residual
+    and mode 1's on the same change (Pa), and the ratio goal the final residual must meet."""
+
+    settle: float
+    final: float
+    mode1: float
+    goal: float
+
+    @property
+    def ratio(self) -> float:
+        return self.final / self.mode1
+
+    @property
+    def worse(self) -> bool:
+        """Mode 2 settles above mode 1 (no convergence: "never worse than mode 1" fails)."""
+        return self.final > NEVER_WORSE * self.mode1
+
+    def final_failures(self) -> list[str]:
+        """Why the final residual fails: above mode 1's, or else above its goal; none where it meets it."""
+        if self.worse:
+            return ["settles above mode 1"]
+        return [f"final {self.ratio:.3f} x mode 1 above its goal {self.goal:g}"] if self.ratio > self.goal else []
+
+    def failures(self) -> list[str]:
+        """Why the convergence fails: its settling time (not within :data:`CONVERGENCE_GOAL`, or not
+        measured), then :meth:`final_failures`; none for a pass."""
+        slow = [] if self.settle <= CONVERGENCE_GOAL else [
+            "not measured" if math.isnan(self.settle) else f"settles in {self.settle:.2f} s"]
+        return [*slow, *self.final_failures()]
+
+
+@dataclass(frozen=True)
 class ConvergenceRow:
     """One convergence row: a plant, a change, a mode-2 variant; the settling time after the change
     (s, :func:`settling_time`), the final residuals of mode 2 and mode 1 (Pa, the last 1 s), the ratio
@@ -448,19 +484,18 @@ class ConvergenceRow:
     p_ref: float
 
     @property
+    def settled(self) -> Settled:
+        """The row's figures under issue 15's convergence rule."""
+        return Settled(self.settle, self.final, self.res1, self.goal)
+
+    @property
     def ratio(self) -> float:
-        return self.final / self.res1
+        return self.settled.ratio
 
     def failures(self) -> list[str]:
-        """Why the row fails: its settling time, its final residual (above mode 1's, or above its goal),
-        its mean pressure; none for a pass."""
-        out = []
-        if self.settle > CONVERGENCE_GOAL:
-            out.append(f"settles in {self.settle:.2f} s")
-        if self.final > NEVER_WORSE * self.res1:  # settling above mode 1 is no convergence: "never worse" fails
-            out.append("settles above mode 1")
-        elif self.ratio > self.goal:
-            out.append(f"final {self.ratio:.3f} x mode 1 above its goal {self.goal:g}")
+        """Why the row fails: :meth:`Settled.failures` (its settling time, its final residual above
+        mode 1's or above its goal), then its mean pressure; none for a pass."""
+        out = self.settled.failures()
         if abs(self.mean - self.p_ref) > MEAN_TOLERANCE * self.p_ref:
             out.append(f"mean p_c {self.mean / 1e6:.3f} MPa, not the reference's {self.p_ref / 1e6:g} MPa")
         return out

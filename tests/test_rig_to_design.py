@@ -253,7 +253,7 @@ def test_table_3_its_rows_and_summary(tmp_path: Path) -> None:
     (row1,) = [line for line in lines if line.startswith("    1 reachable")]
     assert ("0.050     20.00/200.00     0.100     0.90/0.00     pass |" in row1
             and "0.050     40.00/200.00     0.200     0.00/0.00     FAIL |" in row1)
-    assert row1.endswith("| p_ref: final above 0.15")
+    assert row1.endswith("| p_ref: final 0.200 x mode 1 above its goal 0.15")  # the goal table's words
     (row2,) = [line for line in lines if line.startswith("    2 voltage-limited")]
     assert row2.endswith("| speed: settles in 1.10 s")
     (row3,) = [line for line in lines if line.startswith("    3 reachable")]
@@ -261,6 +261,26 @@ def test_table_3_its_rows_and_summary(tmp_path: Path) -> None:
     assert "mode 2 after the speed 200 -> 400 rpm: slowest 1.10 s (plant 2), 1/3 within 1 s (mode 1 on the same runs: 2)" in text
     assert "mode 2 after the p_ref 0.7 -> 0.5 MPa: slowest 0.00 s (plant 1), 1/3 within 1 s" in text
     assert "of which the 2 reachable: slowest 0.90 s (plant 1), 1/2 within 1 s" in text
+
+
+def test_a_failing_change_of_table_3_fails_the_exit_code(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    settled = {"speed 200 -> 400 rpm": stepped(tmp_path, "a", 10e3, [(4.001, 4.62)]),
+               "p_ref 0.7 -> 0.5 MPa": stepped(tmp_path, "b", 10e3)}
+    good = replace(plant(1, 1.0, 0.05, 0.1, 1.0), steps=settled)
+    assert bench.passed([good])
+    # tables 1 and 2 pass; table 3's speed step settles in 1.10 s, its reference step's final value
+    # misses table 1's goal, and a third run of it fails another check: each alone fails the benchmark
+    for name, change, bursts, after, failed in (("c", "speed 200 -> 400 rpm", [(4.001, 4.82)], 10e3, ()),
+                                                ("d", "p_ref 0.7 -> 0.5 MPa", [], 20e3, ()),
+                                                ("e", "p_ref 0.7 -> 0.5 MPa", [], 10e3, ("no rig fault bits",))):
+        bad = replace(good, steps={**settled, change: stepped(tmp_path, name, after, bursts, failed)})
+        assert not bench.passed([bad])
+    monkeypatch.setattr(bench, "plant_flow", lambda seed, plan: bad)
+    assert bench.main(["--plants", "1"]) == 1
+    assert "p_ref: no rig fault bits" in capsys.readouterr().out
+    monkeypatch.setattr(bench, "plant_flow", lambda seed, plan: good)
+    assert bench.main(["--plants", "1"]) == 0
 
 
 def test_table_3s_scenarios_step_at_the_change(tmp_path: Path) -> None:
@@ -285,11 +305,14 @@ def test_table_3s_scenarios_step_at_the_change(tmp_path: Path) -> None:
 
 
 def test_table_1s_convergence_fails_where_its_final_residual_misses_the_goal() -> None:
-    settled = bench.Convergence(bench.Settling(0.0, 100e3), bench.Settling(0.0, 400e3), final_passed=False)
+    settled = bench.Convergence(bench.Settling(0.0, 100e3), bench.Settling(0.0, 400e3), goal=0.15)
     assert not settled.passed and not settled.worse
     row = replace(plant(1, 1.0, 0.25, 0.1, 0.1), convergence=settled)
     (line,) = [x for x in report([row]).splitlines() if x.startswith("    1 |") and "0.250" in x]
-    assert "    0.00/0.00     FAIL (final misses its goal) |" in line
+    assert "    0.00/0.00     FAIL (final 0.250 x mode 1 above its goal 0.15) |" in line
+    # within its goal, but its run failed another check: no pass, the check named in the row's last column
+    faulted = bench.Convergence(bench.Settling(0.0, 40e3), bench.Settling(0.0, 400e3), 0.15, ("no rig fault bits",))
+    assert not faulted.passed and faulted.failures() == ["no rig fault bits"]
 
 
 def test_the_valve_of_a_hidden_plant() -> None:
@@ -313,6 +336,12 @@ def test_a_plant_whose_flow_failed_is_a_failing_row(tmp_path: Path) -> None:
     assert "no plant measured, 0/1 pass" in report([bench.Failed(3, "x")])
     figure = bench.plot(rows, VOLTAGES, tmp_path / "ratios.png")
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # a mode 2 that settles above mode 1 at once is no 0-s convergence in the figure: no time, a mark
+    above = bench.Convergence(bench.Settling(0.0, 410e3), bench.Settling(0.3, 400e3))
+    assert above.worse and math.isnan(bench.plotted_time(above))
+    assert bench.plotted_time(bench.Convergence(bench.Settling(0.6, 20e3), bench.Settling(0.3, 400e3))) == 0.6
+    worse = replace(rows[0], convergence=above)
+    assert bench.plot([worse], VOLTAGES, tmp_path / "above.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
