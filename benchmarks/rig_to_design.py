@@ -54,10 +54,10 @@ every other check): within 2x of a final value that misses its goal is no pass. 
 of table 3 fails the exit code, as table 1 does.
 
 The valve at the w2 scenario's operating point (a table before both): the u_v exact cancellation
-needs on each TRUE plant (``w2_voltage_bound.needed_voltage``: the regulator equations on its mean
+needs on each TRUE plant (``scenarios.valve_bound.plant_voltage``: the regulator equations on its mean
 linearisation, and the peak on its rising and on its falling valve model alone), the plant
 "reachable" when that fits in the valve's range, "voltage-limited" when not, and there the LP's
-bound on the mean linearisation (``w2_voltage_bound.voltage_floor``): the smallest residual any
+bound on the mean linearisation (``valve_bound.voltage_floor``): the smallest residual any
 u_v in range gives, over table 1's and table 2's mode 1. The mode-2 summaries count the reachable
 plants apart.
 
@@ -102,7 +102,6 @@ import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
 from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, PER_TICK, STEP_FROM_RPM, STEP_TO_P_REF,
                              Settled, controller_settings, final_residual, settling_time)
-from w2_voltage_bound import Needed, needed_voltage, voltage_floor
 
 import smartbrake.scenarios
 from smartbrake import units
@@ -117,6 +116,7 @@ from smartbrake.fmu_src.plant_defaults import PLANT_STARTS
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios import metrics, predict
 from smartbrake.scenarios.load import load_scenario
+from smartbrake.scenarios.valve_bound import Voltage, plant_voltage
 from smartbrake.tempdirs import TempFolder
 
 IDENTIFIED = Path(smartbrake.scenarios.__file__).parent / "identified"
@@ -223,39 +223,6 @@ class Plan:
     def paper_duration(self) -> float:
         """Table 2's runs (s): the identification needs a few windows."""
         return max(PAPER_DURATION, self.duration)
-
-
-@dataclass(frozen=True)
-class Voltage:
-    """What the valve must do to cancel a plant's w2 exactly at the w2 scenario's operating point.
-
-    Attributes
-    ----------
-    needed : Needed
-        On the plant's mean linearisation (``w2_voltage_bound.needed_voltage``): its class.
-    rising, falling : float
-        The highest u_v (V) on the rising and on the falling valve's model alone.
-    floor : float
-        The smallest residual p-p (Pa) any u_v in range gives on the mean linearisation (the
-        LP's bound; 0 where the plant is reachable; NaN where the LP found no optimum).
-    """
-
-    needed: Needed
-    rising: float
-    falling: float
-    floor: float
-
-
-def plant_voltage(parameters: Mapping[str, Any], point: OperatingPoint) -> Voltage:
-    """:class:`Voltage` of a HydraulicBrake parameter set at ``point``."""
-    p = {**PLANT_STARTS, **parameters}
-    rising = needed_voltage({**p, "valve_zeta_fall": p["valve_zeta"]}, point.rpm, point.p_ref)
-    falling = needed_voltage({**p, "valve_zeta": p["valve_zeta_fall"]}, point.rpm, point.p_ref)
-    try:
-        floor = voltage_floor(p, point.rpm, point.p_ref, point.duration)
-    except RuntimeError:  # HiGHS without an optimum: the table says so rather than losing the runs
-        floor = math.nan
-    return Voltage(needed_voltage(p, point.rpm, point.p_ref), rising.high, falling.high, floor)
 
 
 @dataclass(frozen=True)
@@ -1062,7 +1029,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set, a.step_at)
         print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
         point = replace(plan.point, duration=plan.duration)
-        voltages = {seed: plant_voltage(hidden_plant(seed), point) for seed in seeds}
+        voltages = {seed: plant_voltage(hidden_plant(seed), point.rpm, point.p_ref, point.duration, WINDOW)
+                    for seed in seeds}
         rows = list(results(seeds, plan, min(a.jobs, a.plants)))
     print(report(rows, voltages, plan), flush=True)
     if a.plot is not None:

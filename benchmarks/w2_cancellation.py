@@ -43,6 +43,7 @@ from smartbrake.master.recorder import Result
 from smartbrake.master.slot import ParameterValue
 from smartbrake.scenarios import metrics
 from smartbrake.scenarios.predict import CANDIDATES
+from smartbrake.scenarios.valve_bound import Voltage, plant_voltage
 
 #: Constant caliper-pressure reference of the table (MPa).
 P_REF = 0.7
@@ -496,7 +497,7 @@ class ConvergenceRow:
         """Why the row fails: :meth:`Settled.failures` (its settling time, its final residual above
         mode 1's or above its goal), then its mean pressure; none for a pass."""
         out = self.settled.failures()
-        if abs(self.mean - self.p_ref) > MEAN_TOLERANCE * self.p_ref:
+        if not mean_held(self.mean, self.p_ref):
             out.append(f"mean p_c {self.mean / 1e6:.3f} MPa, not the reference's {self.p_ref / 1e6:g} MPa")
         return out
 
@@ -579,6 +580,35 @@ def valve_peak(case: Case) -> float:
         float(p["k_pc"]), float(p["k_po"]), float(p["k_dc"]) / 1e6)
     _, high = cancelling_input_range(plant, case.rpm * RPM_TO_RAD_S, P_REF, W2_AMPLITUDE / 1e6, 1e-3)
     return U_ZERO + high
+
+
+def case_voltage(case: Case) -> Voltage:
+    """What the valve allows on ``case``'s plant at the table's operating point: the u_v exact
+    cancellation needs and the smallest residual any u_v in range gives (Pa; the table's metric, the
+    last :data:`WINDOW` of :data:`ADAPTIVE_DURATION` s), an estimate on the plant's mean linearisation
+    (``scenarios.valve_bound.plant_voltage``, as ``rig_to_design.py``'s valve table)."""
+    return plant_voltage({"w2_amplitude": W2_AMPLITUDE, **case.plant}, case.rpm, P_REF, ADAPTIVE_DURATION, WINDOW)
+
+
+#: The goal table's second verdict: mode 2 / mode 1 within this of the valve's bound over mode 1.
+BOUND_MARGIN = 0.05
+
+
+def mean_held(mean: float, p_ref: float = P_REF * 1e6) -> bool:
+    """Whether a mode-2 run's mean p_c (Pa) is within :data:`MEAN_TOLERANCE` of the reference ``p_ref``
+    (Pa): a small residual around the wrong pressure is no pass (the valve rails, tracking is lost)."""
+    return abs(mean - p_ref) <= MEAN_TOLERANCE * p_ref
+
+
+def bound_verdict(ratio: float, bound: float, mean: float) -> str:
+    """The goal table's second verdict, beside the issue's own (never instead of it): mode 2 / mode 1
+    ``ratio`` within :data:`BOUND_MARGIN` of ``bound`` (the valve's bound over mode 1, :func:`case_voltage`;
+    NaN: the LP found none), the mean p_c (Pa) held (:func:`mean_held`)."""
+    if math.isnan(bound):
+        return "no bound"
+    if not mean_held(mean):
+        return "FAIL, mean"
+    return "pass" if ratio <= bound + BOUND_MARGIN else "FAIL"
 
 
 #: Reference (MPa) of the run that measures the cancelling swing: low enough for the valve
@@ -664,18 +694,28 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
             v = checks[case.name, case.rpm] = voltage_check(fmu_dir, case)
             print(f"  {case.name:<14} {case.rpm:5.0f} {v.mean:6.2f}V {v.swing:6.2f}V {v.peak:6.2f}V "
                   f"{valve_peak(case):12.2f}V {v.residual_ratio:13.3f} {v.best_ratio:11.3f}")
+    floors = {(case.group, case.name, case.rpm): case_voltage(case).floor for case in cases}
+    print(f"'bound': the smallest residual any u_v in the valve's range gives over mode 1's (an LP, "
+          f"scenarios.valve_bound.voltage_floor; 0 where exact cancellation fits), an ESTIMATE from the plant's mean "
+          f"linearisation, not a proof: a global minimum on the paper's first-order valve, the mean of the rising and "
+          f"falling valve on the rig-fit plant. 'bound+{BOUND_MARGIN:g}': a second verdict, mode 2 within "
+          f"{BOUND_MARGIN:g} of that bound (mean p_c held), beside the issue's own ('verdict'), never instead of it.")
     for variant, extra in ADAPTIVE_VARIANTS.items():
         print(f"{variant}:")
         print(f"  {'condition':<30} {'k_pc/k_po/k_dc':<14} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
-              f"{'ratio':>7} {'goal':>6}  verdict")
+              f"{'ratio':>7} {'bound':>6} {f'bound+{BOUND_MARGIN:g}':>10} {'goal':>6}  verdict (the issue's goal)")
+        within = passing = 0
         for case in cases:
             run1, run2 = runs(fmu_dir, case.plant, case.rpm, {**case.controller, **extra, **settings}, ADAPTIVE_DURATION)
             r1, r2 = residual(run1), residual(run2)
             q, mean = r2 / r1, mean_pressure(run2)
             goal = ADAPTIVE_GOALS[case.group]
             rows.append((variant, case, q))
+            bound = floors[case.group, case.name, case.rpm] / r1
+            second = bound_verdict(q, bound, mean)
+            within += second == "pass"
             v = checks.get((case.name, case.rpm)) if case.group == "paper design, +-30 % corner" else None
-            if abs(mean - P_REF * 1e6) > MEAN_TOLERANCE * P_REF * 1e6:
+            if not mean_held(mean):
                 # a small residual around the wrong pressure is no pass: the valve rails and tracking is lost
                 flag = f"FAIL, mean p_c {mean / 1e6:.3f} MPa, not the reference's {P_REF} MPa"
                 if v is not None and v.limited:
@@ -687,8 +727,11 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
                         f"{v.swing:.2f} V swing (linear estimate {v.best_ratio:.3f})")
             else:
                 flag = "FAIL"
+            passing += flag == "pass"
             print(f"  {case.group:<30} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
-                  f"{goal:6.2f}  {flag}")
+                  f"{bound:6.3f} {second:>10} {goal:6.2f}  {flag}")
+        print(f"  the issue's goals: {passing}/{len(cases)} pass; within {BOUND_MARGIN:g} of the valve's bound: "
+              f"{within}/{len(cases)}")
     print(f"\nconvergence: time after the change until the residual stays within 2x its final value "
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under {100 * CONVERGENCE_FLOOR:g} % of mode 1's counts as "
           f"{100 * CONVERGENCE_FLOOR:g} %). A row passes only when it settles within {CONVERGENCE_GOAL:g} s AND its "

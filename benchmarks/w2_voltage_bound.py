@@ -15,7 +15,9 @@ current ratio (the table's default variant), its mean p_c and, where that mean i
 input range (``u_v``'s min and max, ``plant_defaults.U_V_MIN``, ``U_V_MAX``) above its ``u_zero``.
 
 The first-order valve (the paper's, at the corners and nominal) is linear between the
-valve's limits, so the bound is a linear programme (scipy's HiGHS) over one w2 period of
+valve's limits, so the bound is a linear programme (scipy's HiGHS; the model and the LP are
+:mod:`smartbrake.scenarios.valve_bound`'s, which the goal table and ``rig_to_design.py`` print
+too) over one w2 period of
 voltage samples on the exact zero-order-hold discretisation of the FMU's equations (w2 an
 exact sinusoid), the detrended window of the metric unrolled from the period: a global
 minimum. Above a goal there it proves that no controller, of any structure, meets the goal.
@@ -51,7 +53,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 from w2_cancellation import (
     ADAPTIVE_DURATION,
     ADAPTIVE_GOALS,
@@ -70,12 +71,6 @@ from w2_cancellation import MEAN_TOLERANCE as MEAN_SHARE
 from smartbrake import units
 from smartbrake.arguments import Parser, Quantity
 
-from smartbrake.controller.cancellation import (
-    LoopPlant,
-    cancelling_input_range,
-    discretize_with_oscillator,
-    valve_plant_matrices,
-)
 from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.plant_file import loop_plant
 from smartbrake.errors import InputError
@@ -84,125 +79,17 @@ from smartbrake.master.closed_loop import plant_fmu_slot
 from smartbrake.master.master import Master
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
-
-#: Communication step of the table's runs (s).
-TS = 1e-3
-MPA = 1e6
-
-
-@dataclass(frozen=True)
-class PeriodicModel:
-    """The plant's periodic steady state on the 1-ms grid, in MPa and V.
-
-    ``p_c[k] = M @ u + p_w`` for the valve input ``u`` (V above u_zero, the command in
-    effect at sample k, one w2 period of ``n`` samples) and w2's own response ``p_w``.
-
-    Attributes
-    ----------
-    M : ndarray, shape (n, n)
-        Circulant map from the periodic valve input to the sampled periodic p_c.
-    p_w : ndarray, shape (n,)
-        p_c of w2 alone (w2 = A sin(omega t), the FMU's angle from 0 at t = 0).
-    n : int
-        Samples per w2 period.
-    dead : int
-        Dead time in samples (the command leads the input in effect by it; an asymmetric
-        valve's mean, as the linear model's).
-    plant : LoopPlant
-        The linear plant (k_dc in MPa/V).
-    w1 : float
-        The plant's constant input disturbance (V).
-    rpm : float
-        Shaft speed (rpm); w2 of order 1.
-    """
-
-    M: np.ndarray
-    p_w: np.ndarray
-    n: int
-    dead: int
-    plant: LoopPlant
-    w1: float
-    rpm: float
-
-    def response(self, u: np.ndarray) -> np.ndarray:
-        """Periodic p_c (MPa) for the periodic valve input ``u`` (V above u_zero)."""
-        return self.M @ (np.asarray(u) + self.w1) + self.p_w
-
-    def transfer(self, m: np.ndarray) -> np.ndarray:
-        """The discrete transfer from the valve input to p_c at harmonics ``m`` of the period."""
-        return np.fft.fft(self.M[:, 0])[m]
-
-
-def periodic_model(plant: LoopPlant, rpm: float, w1: float = 0.0, amplitude: float = W2_AMPLITUDE / MPA) -> PeriodicModel:
-    """The exact discretisation of the FMU's equations in periodic steady state at ``rpm``.
-
-    The ZOH step and w2's effect over one tick come from the design's own discretisation
-    (``cancellation.discretize_with_oscillator``: one matrix exponential with w2 as an
-    oscillator state, exact for a sinusoid); the periodic solution is the DFT of the
-    resolvent at the period's harmonics.
-    """
-    omega = rpm * RPM_TO_RAD_S
-    n = round(2.0 * math.pi / omega / TS)
-    if not math.isclose(n * TS * omega, 2.0 * math.pi, rel_tol=1e-9):
-        raise ValueError(f"{rpm} rpm: the w2 period is not a whole number of {TS} s steps")
-    A, B_u, B_w2 = valve_plant_matrices(plant.k_pc, plant.k_po, plant.k_dc, plant.valve)
-    Phi, Gamma, Gamma_w = discretize_with_oscillator(A, B_u, B_w2, omega, TS)
-    eye = np.eye(A.shape[0])
-    z = np.exp(2j * np.pi * np.arange(n) / n)
-    H = np.array([np.linalg.solve(zm * eye - Phi, Gamma)[0] for zm in z])
-    h = np.fft.ifft(H).real
-    M = h[(np.arange(n)[:, None] - np.arange(n)[None, :]) % n]
-    # w2 = Im(a e^{j omega t}), its oscillator state [w2, dw2/dt] = Im(a [1, j omega] e^{j omega t})
-    X = np.linalg.solve(z[1] * eye - Phi, Gamma_w @ np.array([1.0, 1j * omega]) * amplitude)
-    p_w = np.imag(X[0] * z[1] ** np.arange(n))
-    dead = round(plant.dead_time / TS)
-    return PeriodicModel(M, p_w, n, dead, plant, w1, rpm)
-
-
-def window_operator(n: int, duration: float = ADAPTIVE_DURATION, window: float = WINDOW) -> np.ndarray:
-    """The table's metric as a matrix on one period: the detrended window samples of a
-    periodic sequence (``metrics.detrended`` of ``w2_cancellation.residual``'s window)."""
-    t = np.arange(round(duration / TS) + 1) * TS
-    mask = metrics.window_mask(t, t[-1] - window, t[-1])
-    tw = t[mask]
-    phase = np.nonzero(mask)[0] % n
-    select = np.zeros((tw.size, n))
-    select[np.arange(tw.size), phase] = 1.0
-    return np.column_stack([metrics.detrended(tw, select[:, j]) for j in range(n)])
-
-
-@dataclass(frozen=True)
-class Bound:
-    """The LP's optimum: the residual p-p (Pa) and the valve input in effect (V above u_zero)."""
-
-    pp: float
-    u: np.ndarray
-
-
-def lp_bound(model: PeriodicModel, u_range: tuple[float, float] | None, p_ref: float = P_REF,
-             duration: float = ADAPTIVE_DURATION) -> Bound:
-    """min (hi - lo) over the periodic valve input ``u`` (V above u_zero, within ``u_range``;
-    None: unlimited) with every detrended window sample of p_c in [lo, hi] (the last ``WINDOW``
-    of ``duration`` s) and the period's mean p_c at ``p_ref`` (MPa). HiGHS (scipy.optimize.linprog)."""
-    n = model.n
-    W = window_operator(n, duration)
-    G = W @ model.M  # detrended window samples = G u + g
-    g = W @ (model.M @ np.full(n, model.w1) + model.p_w)
-    rows = G.shape[0]
-    # variables [u_0 .. u_{n-1}, hi, lo]: G u + g - hi <= 0, lo - G u - g <= 0
-    A_ub = np.block([[G, -np.ones((rows, 1)), np.zeros((rows, 1))], [-G, np.zeros((rows, 1)), np.ones((rows, 1))]])
-    b_ub = np.concatenate([-g, g])
-    mean_row = model.M.mean(axis=0)
-    A_eq = np.concatenate([mean_row, [0.0, 0.0]])[None, :]
-    b_eq = [p_ref - float(np.mean(model.M @ np.full(n, model.w1) + model.p_w))]
-    cost = np.zeros(n + 2)
-    cost[n], cost[n + 1] = 1.0, -1.0
-    bounds = [u_range if u_range is not None else (None, None)] * n + [(None, None)] * 2
-    res = scipy.optimize.linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
-    if res.status != 0:
-        raise RuntimeError(f"linprog: {res.message}")
-    return Bound(float(res.fun) * MPA, res.x[:n])
-
+from smartbrake.scenarios.valve_bound import (
+    MPA,
+    TS,
+    Needed,
+    PeriodicModel,
+    lp_bound,
+    needed_voltage,
+    periodic_model,
+    valve_range,
+    voltage_floor,
+)
 
 def analytic_inverse(model: PeriodicModel, p_ref: float = P_REF) -> np.ndarray:
     """The valve input (V above u_zero) that holds p_c at ``p_ref`` on every sample: the
@@ -215,68 +102,6 @@ def analytic_inverse(model: PeriodicModel, p_ref: float = P_REF) -> np.ndarray:
     m = np.array([1, n - 1])
     U[m] = -Pw[m] / model.transfer(m)
     return np.fft.ifft(U).real
-
-
-def valve_range(parameters: Mapping[str, Any]) -> tuple[float, float]:
-    """The valve input range (V above u_zero) that acts: the plant takes u_v within
-    [U_V_MIN, U_V_MAX] (it refuses a value outside) and ignores what is below u_zero."""
-    u_zero = float(parameters.get("u_zero", PLANT_STARTS["u_zero"]))
-    return max(U_V_MIN, u_zero) - u_zero, U_V_MAX - u_zero
-
-
-@dataclass(frozen=True)
-class Needed:
-    """The valve command that cancels w2 exactly (:func:`needed_voltage`) beside the one that acts.
-
-    Attributes
-    ----------
-    low, high : float
-        Lowest and highest u_v (V) of the exact cancellation.
-    acting : tuple of float
-        The u_v range (V) the valve acts on (:func:`valve_range` above u_zero).
-    """
-
-    low: float
-    high: float
-    acting: tuple[float, float]
-
-    @property
-    def reachable(self) -> bool:
-        """Whether exact cancellation fits in the valve's range."""
-        return self.acting[0] <= self.low and self.high <= self.acting[1]
-
-    @property
-    def label(self) -> str:
-        return "reachable" if self.reachable else "voltage-limited"
-
-
-def needed_voltage(parameters: Mapping[str, Any], rpm: float, p_ref: float = P_REF) -> Needed:
-    """The u_v (V) exact cancellation of the plant's w2 needs at a constant ``p_ref`` (MPa) and
-    shaft speed ``rpm``: the regulator equations on the plant's linear model
-    (:func:`~smartbrake.controller.cancellation.cancelling_input_range`, ZOH at ``TS``), the mean
-    ``p_ref / k_dc - w1`` above u_zero. w2 is the parameters' (amplitude and order); the linear
-    model is ``plant_file.loop_plant``'s, the mean of an asymmetric valve's rising and falling
-    damping (the dead time does not change the amplitude)."""
-    p = {**PLANT_STARTS, **parameters}
-    omega = float(p["w2_order"]) * rpm * RPM_TO_RAD_S
-    low, high = cancelling_input_range(loop_plant(p), omega, p_ref, float(p["w2_amplitude"]) / MPA, TS)
-    u_zero = float(p["u_zero"])
-    shift = u_zero - float(p["w1"])
-    lo, hi = valve_range(p)
-    return Needed(shift + low, shift + high, (u_zero + lo, u_zero + hi))
-
-
-def voltage_floor(parameters: Mapping[str, Any], rpm: float, p_ref: float = P_REF,
-                  duration: float = ADAPTIVE_DURATION) -> float:
-    """The smallest residual p_c p-p (Pa; the last ``WINDOW`` of ``duration`` s) any u_v in the
-    valve's range gives on the plant's linear model (:func:`lp_bound`; the model of
-    :func:`needed_voltage`, w2 of order ``w2_order``). 0 where exact cancellation fits in the
-    range (:func:`analytic_inverse`), without an LP."""
-    p = {**PLANT_STARTS, **parameters}
-    if needed_voltage(p, rpm, p_ref).reachable:
-        return 0.0
-    model = periodic_model(loop_plant(p), rpm * float(p["w2_order"]), float(p["w1"]), float(p["w2_amplitude"]) / MPA)
-    return lp_bound(model, valve_range(p), p_ref, duration).pp
 
 
 def command(model: PeriodicModel, u: np.ndarray, u_zero: float, steps: int) -> np.ndarray:
@@ -411,13 +236,14 @@ def is_linear(parameters: Mapping[str, Any]) -> bool:
 def evaluate(fmu_dir: Path, case: Case) -> Row:
     """The bound of ``case``'s plant and speed, its checks, and the table's mode-1 and mode-2 figures."""
     parameters = dict(case.plant)
-    model = periodic_model(loop_plant(parameters), case.rpm, float(parameters.get("w1", PLANT_STARTS["w1"])))
+    model = periodic_model(loop_plant(parameters), case.rpm, float(parameters.get("w1", PLANT_STARTS["w1"])),
+                           W2_AMPLITUDE / MPA)
     u_range = valve_range(parameters)
     u_zero = float(parameters.get("u_zero", PLANT_STARTS["u_zero"]))
     inverse = analytic_inverse(model)
     linear = is_linear(parameters)
     if linear:
-        bound, free = lp_bound(model, u_range), lp_bound(model, None)
+        bound, free = (lp_bound(model, limits, P_REF, ADAPTIVE_DURATION, WINDOW) for limits in (u_range, None))
         pp, u, unlimited, error = bound.pp, bound.u, free.pp, float(np.max(np.abs(free.u - inverse)))
     else:
         u = shoot(fmu_dir, parameters, model, np.clip(inverse, *u_range), u_range)
@@ -430,7 +256,7 @@ def evaluate(fmu_dir: Path, case: Case) -> Row:
     t = run2["time"]
     mean2 = float(np.mean(run2["plant.p_c"][metrics.window_mask(t, t[-1] - WINDOW, t[-1])]))
     sags = linear and abs(mean2 / MPA - P_REF) > MEAN_TOLERANCE
-    at_mean2 = lp_bound(model, u_range, mean2 / MPA).pp if sags else math.nan
+    at_mean2 = lp_bound(model, u_range, mean2 / MPA, ADAPTIVE_DURATION, WINDOW).pp if sags else math.nan
     return Row(case, r1, residual(run2), pp, u, u_zero, linear, fmu, float(np.mean(p)) * MPA, unlimited, error,
                (u_zero + float(inverse.min()), u_zero + float(inverse.max())), mean2, at_mean2)
 
@@ -518,8 +344,9 @@ def at_pressure(fmu_dir: Path, case: Case, p_ref: float) -> AtPressure:
     run = {"rpm": case.rpm, "p_ref": p_ref, "duration": ADAPTIVE_DURATION}
     mode1 = residual(simulate(fmu_dir, 1, case.plant, **run))
     run2 = simulate(fmu_dir, 2, case.plant, controller=case.controller, **run)
-    bound, mean = voltage_floor(case.plant, case.rpm, p_ref), mean_pressure(run2)
-    at_mean = voltage_floor(case.plant, case.rpm, mean / MPA) if abs(mean / MPA - p_ref) > MEAN_TOLERANCE else bound
+    bound, mean = voltage_floor(case.plant, case.rpm, p_ref, ADAPTIVE_DURATION, WINDOW), mean_pressure(run2)
+    at_mean = (voltage_floor(case.plant, case.rpm, mean / MPA, ADAPTIVE_DURATION, WINDOW)
+               if abs(mean / MPA - p_ref) > MEAN_TOLERANCE else bound)
     return AtPressure(case, p_ref, needed_voltage(case.plant, case.rpm, p_ref), mode1, bound, residual(run2), mean, at_mean)
 
 
@@ -598,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{min(r.inverse_range[0] for r in lin):.2f}-{max(r.inverse_range[1] for r in lin):.2f} V")
     for r in rows:
         if not r.linear:
-            needed = needed_voltage(r.case.plant, r.case.rpm)
+            needed = needed_voltage(r.case.plant, r.case.rpm, P_REF)
             inside = needed.reachable
             print(f"  {r.case.group}, {r.case.rpm:.0f} rpm: on the mean linearisation (the design's loop plant) exact "
                   f"cancellation needs {needed.low:.2f}-{needed.high:.2f} V, {'inside' if inside else 'outside'} the "

@@ -22,6 +22,7 @@ from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.mode2_choice import Mode2Choice
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios.load import load_scenario
+from smartbrake.scenarios.valve_bound import Needed, Voltage, plant_voltage
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,7 +75,7 @@ def plant(seed: int, tracking: float, mode2: float, default: float, per_tick: fl
 
 def voltage(high: float, floor: float = 0.0):
     """A plant's valve figures: exact cancellation up to ``high`` V (limited above 10 V)."""
-    return bench.Voltage(bench.Needed(8.0, high, (7.0, 10.0)), high - 0.2, high + 0.3, floor)
+    return Voltage(Needed(8.0, high, (7.0, 10.0)), high - 0.2, high + 0.3, floor)
 
 
 #: Plants 1 and 3 reachable, 2 voltage-limited (its bound 20 kPa).
@@ -317,12 +318,13 @@ def test_table_1s_convergence_fails_where_its_final_residual_misses_the_goal() -
 
 def test_the_valve_of_a_hidden_plant() -> None:
     # hidden plant 7 reaches exact cancellation at 0.7 MPa and 400 rpm; 15 needs 11.0 V (k_dc 0.77 x)
-    seven, fifteen = (bench.plant_voltage(hidden_plant(seed), POINT) for seed in (7, 15))
+    at = (POINT.rpm, POINT.p_ref, POINT.duration, bench.WINDOW)
+    seven, fifteen = (plant_voltage(hidden_plant(seed), *at) for seed in (7, 15))
     assert seven.needed.reachable and seven.floor == 0.0
     assert not fifteen.needed.reachable and fifteen.floor > 0.0
     # its rising valve (damping 0.3-0.7) needs less than the mean of both, the falling one (0.8-1.3) more
     assert fifteen.rising < fifteen.needed.high < fifteen.falling
-    paper = bench.plant_voltage({}, POINT)  # the first-order valve has one model
+    paper = plant_voltage({}, *at)  # the first-order valve has one model
     assert paper.rising == paper.needed.high == paper.falling
     assert bench.operating_point(bench.W2_TEMPLATE) == POINT
 

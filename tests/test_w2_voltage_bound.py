@@ -24,6 +24,8 @@ w2 = importlib.import_module("w2_cancellation")
 
 #: A corner with the valve's headroom binding: k_pc, k_po, k_dc x 0.7 (mean 9.86 V at 0.7 MPa).
 HEADROOM_CORNER = {"k_pc": K_PC * 0.7, "k_po": K_PO * 0.7, "k_dc": K_DC * 0.7}
+#: The goal table's operating pressure (MPa) and metric: the last 1 s of 6 s.
+METRIC = (w2.P_REF, w2.ADAPTIVE_DURATION, w2.WINDOW)
 
 
 def test_the_periodic_model_is_the_fmu_response_to_a_random_voltage(fmu_dir: Path) -> None:
@@ -43,7 +45,7 @@ def test_the_periodic_model_is_the_fmu_response_to_a_random_voltage(fmu_dir: Pat
 
 def test_without_limits_the_bound_is_zero_with_the_analytic_inverse(fmu_dir: Path) -> None:
     model = bound.periodic_model(loop_plant({}), 400.0)
-    free = bound.lp_bound(model, None)
+    free = bound.lp_bound(model, None, *METRIC)
     inverse = bound.analytic_inverse(model)
     assert free.pp < 1e-3  # Pa
     np.testing.assert_allclose(free.u, inverse, rtol=0, atol=1e-6)  # V
@@ -58,7 +60,7 @@ def test_without_limits_the_bound_is_zero_with_the_analytic_inverse(fmu_dir: Pat
 def test_at_the_headroom_corner_the_fmu_gives_the_lp_bound(fmu_dir: Path) -> None:
     model = bound.periodic_model(loop_plant(HEADROOM_CORNER), 400.0)
     u_range = bound.valve_range(HEADROOM_CORNER)
-    limited = bound.lp_bound(model, u_range)
+    limited = bound.lp_bound(model, u_range, *METRIC)
     pp, p = bound.run_periodic(fmu_dir, HEADROOM_CORNER, model, limited.u)
     assert abs(pp - limited.pp) < 1.0  # Pa
     assert abs(np.mean(p) - w2.P_REF) < 1e-9  # MPa: the mean is held
@@ -104,15 +106,15 @@ def test_the_needed_voltage_is_the_plants_harmonic_solution(seed: int) -> None:
 
 def test_reachable_is_exact_cancellation_within_the_acting_range() -> None:
     # the paper's plant at 0.7 MPa: 9.0 V +- 0.98 V fits
-    assert bound.needed_voltage({}, 400.0).label == "reachable"
+    assert bound.needed_voltage({}, 400.0, 0.7).label == "reachable"
     # the k_dc x 0.7 corner: its mean 9.86 V leaves no room for the swing at the top (10.95 V)
-    top = bound.needed_voltage(HEADROOM_CORNER, 400.0)
+    top = bound.needed_voltage(HEADROOM_CORNER, 400.0, 0.7)
     assert top.label == "voltage-limited" and top.high > 10.0 > top.low > 7.0
     # at 0.1 MPa the swing dips below u_zero, where the valve does nothing
     bottom = bound.needed_voltage({}, 400.0, 0.1)
     assert bottom.label == "voltage-limited" and bottom.low < 7.0 < bottom.high < 10.0
     # a u_zero of 7.5 V moves the mean and the acting range up: the top no longer holds the swing
-    shifted = bound.needed_voltage({"u_zero": 7.5}, 400.0)
+    shifted = bound.needed_voltage({"u_zero": 7.5}, 400.0, 0.7)
     assert shifted.acting == (7.5, 10.0) and shifted.label == "voltage-limited" and shifted.low > 7.5
 
 
@@ -124,14 +126,14 @@ def test_the_voltage_floor_of_a_second_order_valve_is_what_the_fmu_gives(fmu_dir
     zeta, dead = (truth["valve_zeta"] + truth["valve_zeta_fall"]) / 2, round((truth["dead_time"] + truth["dead_time_fall"]) / 2, 3)
     symmetric = {**truth, "valve_zeta": zeta, "valve_zeta_fall": zeta, "dead_time": dead, "dead_time_fall": dead,
                  "dead_time_asymmetric": False}
-    floor = bound.voltage_floor(truth, 400.0)
-    assert floor == bound.voltage_floor(symmetric, 400.0) > 1e3  # Pa: the limit costs something
+    floor = bound.voltage_floor(truth, 400.0, *METRIC)
+    assert floor == bound.voltage_floor(symmetric, 400.0, *METRIC) > 1e3  # Pa: the limit costs something
     model = bound.periodic_model(loop_plant(symmetric), 400.0)
-    limited = bound.lp_bound(model, bound.valve_range(symmetric))
+    limited = bound.lp_bound(model, bound.valve_range(symmetric), *METRIC)
     assert limited.pp == floor
     pp, p = bound.run_periodic(fmu_dir, symmetric, model, limited.u)
     assert abs(pp - floor) < 1.0 and abs(np.mean(p) - 0.7) < 1e-9  # Pa, MPa
-    assert bound.voltage_floor(hidden_plant(7), 400.0) == 0.0  # exact cancellation fits
+    assert bound.voltage_floor(hidden_plant(7), 400.0, *METRIC) == 0.0  # exact cancellation fits
 
 
 def at(p_ref: float, lp: float, mode2: float, mean: float | None = None, at_mean: float | None = None):
