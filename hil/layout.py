@@ -169,8 +169,7 @@ class FrameLayout:
         self._any_big = any(s.big_endian for s in layouts.values())
         self._unpack = tuple((s.big_endian, s.shift, s.mask, s.sign_bit, s.scale, s.offset) for s in self.signals)
         #: What :meth:`encode` needs of each encoded signal, unpacked once (no attribute look-up per frame).
-        self._pack = tuple((s, s.minimum, s.maximum, s.offset, s.scale, s.raw_low, s.raw_high, s.mask, s.shift,
-                            s.big_endian) for s in self._encoded)
+        self._pack = tuple((s, s.minimum, s.maximum, s.mask, s.shift, s.big_endian) for s in self._encoded)
         position = {s.name: i for i, s in enumerate(self.signals)}
         #: (index in :attr:`signals`, minimum, maximum, name) of every signal whose valid range is
         #: narrower than its bits, in the message's signal order (the order of ``out_of_range``).
@@ -189,16 +188,10 @@ class FrameLayout:
         """
         name = self.name
         little = big = 0
-        isfinite = math.isfinite
-        for (signal, low, high, offset, scale, raw_low, raw_high, mask, shift, big_endian), value in zip(
-                self._pack, values, strict=True):
+        for (signal, low, high, mask, shift, big_endian), value in zip(self._pack, values, strict=True):
             if check_range and (value < low or value > high):
                 raise signal.range_error(name, value)
-            if not isfinite(value):
-                raise signal.not_carried(name, value)
-            raw = round((value - offset) / scale)  # SignalLayout.to_raw's arithmetic, inlined
-            if raw < raw_low or raw > raw_high:
-                raise signal.not_carried(name, value)
+            raw = signal.to_raw(name, value)
             if big_endian:
                 big |= (raw & mask) << shift
             else:
