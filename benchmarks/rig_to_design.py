@@ -885,8 +885,9 @@ def plotted_time(c: Convergence) -> float:
 def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Path:
     """The tables' ratios per plant against their goals (PNG): the tracking and mode-2 ratios of
     the flow, and the paper's design's mode 2 (default and per tick); the voltage-limited plants
-    shaded, with the voltage they need and the valve's bound; and table 1's convergence times
-    (mode 2 as shipped and mode 1) against their goal."""
+    shaded, with the voltage they need and the valve's bound; and table 1's and 3's convergence times
+    (mode 2 as shipped and mode 1) against their goal, a mode 2 that settles above mode 1 marked at the
+    panel's top ("above mode 1", :func:`plotted_time`), not drawn as a time."""
     import matplotlib  # heavy: only for the figure
 
     matplotlib.use("Agg")

@@ -191,7 +191,7 @@ class FrameLayout:
         for (signal, low, high, mask, shift, big_endian), value in zip(self._pack, values, strict=True):
             if check_range and (value < low or value > high):
                 raise signal.range_error(name, value)
-            raw = signal.to_raw(name, value)
+            raw = signal.to_raw(name, value)  # a call per signal: 0-2 % of a lock-step tick (rig_tick.py)
             if big_endian:
                 big |= (raw & mask) << shift
             else:
