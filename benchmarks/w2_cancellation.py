@@ -698,12 +698,12 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
     print(f"'bound': the smallest residual any u_v in the valve's range gives over mode 1's (an LP, "
           f"scenarios.valve_bound.voltage_floor; 0 where exact cancellation fits), an ESTIMATE from the plant's mean "
           f"linearisation, not a proof: a global minimum on the paper's first-order valve, the mean of the rising and "
-          f"falling valve on the rig-fit plant. 'bound+{BOUND_MARGIN:g}': a second verdict, mode 2 within "
+          f"falling valve on the rig-fit plant. 'within {BOUND_MARGIN:g} of bound': a second verdict, mode 2 within "
           f"{BOUND_MARGIN:g} of that bound (mean p_c held), beside the issue's own ('verdict'), never instead of it.")
     for variant, extra in ADAPTIVE_VARIANTS.items():
         print(f"{variant}:")
         print(f"  {'condition':<30} {'k_pc/k_po/k_dc':<14} {'rpm':>5} {'mode 1 p-p':>11} {'mode 2 p-p':>11} "
-              f"{'ratio':>7} {'bound':>6} {f'bound+{BOUND_MARGIN:g}':>10} {'goal':>6}  verdict (the issue's goal)")
+              f"{'ratio':>7} {'bound':>6} {f'within {BOUND_MARGIN:g} of bound':>20} {'goal':>6}  verdict (the issue's goal)")
         within = passing = 0
         for case in cases:
             run1, run2 = runs(fmu_dir, case.plant, case.rpm, {**case.controller, **extra, **settings}, ADAPTIVE_DURATION)
@@ -729,7 +729,7 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
                 flag = "FAIL"
             passing += flag == "pass"
             print(f"  {case.group:<30} {case.name:<14} {case.rpm:5.0f} {r1 / 1e3:9.1f}kPa {r2 / 1e3:9.2f}kPa {q:7.3f} "
-                  f"{bound:6.3f} {second:>10} {goal:6.2f}  {flag}")
+                  f"{bound:6.3f} {second:>20} {goal:6.2f}  {flag}")
         print(f"  the issue's goals: {passing}/{len(cases)} pass; within {BOUND_MARGIN:g} of the valve's bound: "
               f"{within}/{len(cases)}")
     print(f"\nconvergence: time after the change until the residual stays within 2x its final value "
