@@ -22,6 +22,7 @@ from smartbrake.controller.design import RPM_TO_RAD_S
 from smartbrake.controller.mode2_choice import Mode2Choice
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.scenarios.load import load_scenario
+from smartbrake.scenarios.valve_bound import Needed, Voltage, plant_voltage
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,7 +75,7 @@ def plant(seed: int, tracking: float, mode2: float, default: float, per_tick: fl
 
 def voltage(high: float, floor: float = 0.0):
     """A plant's valve figures: exact cancellation up to ``high`` V (limited above 10 V)."""
-    return bench.Voltage(bench.Needed(8.0, high, (7.0, 10.0)), high - 0.2, high + 0.3, floor)
+    return Voltage(Needed(8.0, high, (7.0, 10.0)), high - 0.2, high + 0.3, floor)
 
 
 #: Plants 1 and 3 reachable, 2 voltage-limited (its bound 20 kPa).
@@ -253,7 +254,7 @@ def test_table_3_its_rows_and_summary(tmp_path: Path) -> None:
     (row1,) = [line for line in lines if line.startswith("    1 reachable")]
     assert ("0.050     20.00/200.00     0.100     0.90/0.00     pass |" in row1
             and "0.050     40.00/200.00     0.200     0.00/0.00     FAIL |" in row1)
-    assert row1.endswith("| p_ref: final above 0.15")
+    assert row1.endswith("| p_ref: final 0.200 x mode 1 above its goal 0.15")  # the goal table's words
     (row2,) = [line for line in lines if line.startswith("    2 voltage-limited")]
     assert row2.endswith("| speed: settles in 1.10 s")
     (row3,) = [line for line in lines if line.startswith("    3 reachable")]
@@ -261,6 +262,26 @@ def test_table_3_its_rows_and_summary(tmp_path: Path) -> None:
     assert "mode 2 after the speed 200 -> 400 rpm: slowest 1.10 s (plant 2), 1/3 within 1 s (mode 1 on the same runs: 2)" in text
     assert "mode 2 after the p_ref 0.7 -> 0.5 MPa: slowest 0.00 s (plant 1), 1/3 within 1 s" in text
     assert "of which the 2 reachable: slowest 0.90 s (plant 1), 1/2 within 1 s" in text
+
+
+def test_a_failing_change_of_table_3_fails_the_exit_code(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    settled = {"speed 200 -> 400 rpm": stepped(tmp_path, "a", 10e3, [(4.001, 4.62)]),
+               "p_ref 0.7 -> 0.5 MPa": stepped(tmp_path, "b", 10e3)}
+    good = replace(plant(1, 1.0, 0.05, 0.1, 1.0), steps=settled)
+    assert bench.passed([good])
+    # tables 1 and 2 pass; table 3's speed step settles in 1.10 s, its reference step's final value
+    # misses table 1's goal, and a third run of it fails another check: each alone fails the benchmark
+    for name, change, bursts, after, failed in (("c", "speed 200 -> 400 rpm", [(4.001, 4.82)], 10e3, ()),
+                                                ("d", "p_ref 0.7 -> 0.5 MPa", [], 20e3, ()),
+                                                ("e", "p_ref 0.7 -> 0.5 MPa", [], 10e3, ("no rig fault bits",))):
+        bad = replace(good, steps={**settled, change: stepped(tmp_path, name, after, bursts, failed)})
+        assert not bench.passed([bad])
+    monkeypatch.setattr(bench, "plant_flow", lambda seed, plan: bad)
+    assert bench.main(["--plants", "1"]) == 1
+    assert "p_ref: no rig fault bits" in capsys.readouterr().out
+    monkeypatch.setattr(bench, "plant_flow", lambda seed, plan: good)
+    assert bench.main(["--plants", "1"]) == 0
 
 
 def test_table_3s_scenarios_step_at_the_change(tmp_path: Path) -> None:
@@ -285,21 +306,25 @@ def test_table_3s_scenarios_step_at_the_change(tmp_path: Path) -> None:
 
 
 def test_table_1s_convergence_fails_where_its_final_residual_misses_the_goal() -> None:
-    settled = bench.Convergence(bench.Settling(0.0, 100e3), bench.Settling(0.0, 400e3), final_passed=False)
+    settled = bench.Convergence(bench.Settling(0.0, 100e3), bench.Settling(0.0, 400e3), goal=0.15)
     assert not settled.passed and not settled.worse
     row = replace(plant(1, 1.0, 0.25, 0.1, 0.1), convergence=settled)
     (line,) = [x for x in report([row]).splitlines() if x.startswith("    1 |") and "0.250" in x]
-    assert "    0.00/0.00     FAIL (final misses its goal) |" in line
+    assert "    0.00/0.00     FAIL (final 0.250 x mode 1 above its goal 0.15) |" in line
+    # within its goal, but its run failed another check: no pass, the check named in the row's last column
+    faulted = bench.Convergence(bench.Settling(0.0, 40e3), bench.Settling(0.0, 400e3), 0.15, ("no rig fault bits",))
+    assert not faulted.passed and faulted.failures() == ["no rig fault bits"]
 
 
 def test_the_valve_of_a_hidden_plant() -> None:
     # hidden plant 7 reaches exact cancellation at 0.7 MPa and 400 rpm; 15 needs 11.0 V (k_dc 0.77 x)
-    seven, fifteen = (bench.plant_voltage(hidden_plant(seed), POINT) for seed in (7, 15))
+    at = (POINT.rpm, POINT.p_ref, POINT.duration, bench.WINDOW)
+    seven, fifteen = (plant_voltage(hidden_plant(seed), *at) for seed in (7, 15))
     assert seven.needed.reachable and seven.floor == 0.0
     assert not fifteen.needed.reachable and fifteen.floor > 0.0
     # its rising valve (damping 0.3-0.7) needs less than the mean of both, the falling one (0.8-1.3) more
     assert fifteen.rising < fifteen.needed.high < fifteen.falling
-    paper = bench.plant_voltage({}, POINT)  # the first-order valve has one model
+    paper = plant_voltage({}, *at)  # the first-order valve has one model
     assert paper.rising == paper.needed.high == paper.falling
     assert bench.operating_point(bench.W2_TEMPLATE) == POINT
 
@@ -313,6 +338,12 @@ def test_a_plant_whose_flow_failed_is_a_failing_row(tmp_path: Path) -> None:
     assert "no plant measured, 0/1 pass" in report([bench.Failed(3, "x")])
     figure = bench.plot(rows, VOLTAGES, tmp_path / "ratios.png")
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # a mode 2 that settles above mode 1 at once is no 0-s convergence in the figure: no time, a mark
+    above = bench.Convergence(bench.Settling(0.0, 410e3), bench.Settling(0.3, 400e3))
+    assert above.worse and math.isnan(bench.plotted_time(above))
+    assert bench.plotted_time(bench.Convergence(bench.Settling(0.6, 20e3), bench.Settling(0.3, 400e3))) == 0.6
+    worse = replace(rows[0], convergence=above)
+    assert bench.plot([worse], VOLTAGES, tmp_path / "above.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
