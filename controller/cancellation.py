@@ -624,6 +624,10 @@ GUARD_E_CLIP = 2.0
 #: ... and judges the saturation once it has run this many of its time constants 1 / guard_sigma
 #: since it restarted (model.c GUARD_SETTLE).
 GUARD_SETTLE = 1.0
+#: Re-armed by a move of the reference alone after a saturation or bound trip of the per-tick steps, the
+#: guard cuts the cancellation at once when ``c - 1`` (the AFC's ``U_1``) is this fraction of the way along
+#: its value at that trip (module docstring, 7; model.c GUARD_MEMORY): the same fixed ``kappa`` again.
+GUARD_MEMORY = 0.25
 #: The guard's level monitor (module docstring, 7; model.c LEVEL_*): windows of whole w2 periods, at
 #: least LEVEL_DWELL (s); LEVEL_RISES windows in a row whose RMS residual is each above LEVEL_STEP times
 #: the one before, the last above LEVEL_GROW times the lowest at this operating point and above

@@ -62,6 +62,9 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     0 while it measures mode 1's level (else 1);
     trouble = ``c`` at its bound (``|c-1|^2 >= 0.999 c_max^2``) or ``mon_t >= settle``,
     ``sat_f > guard_sat_max`` and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
+    without windows it keeps ``x = c - 1`` (the AFC's ``U_1``) as ``mem_x`` and ``mem_on``, which a re-arm by a move
+    of the frequency clears; untripped with ``mem_on`` and no windows, ``Re(x conj mem_x) > GUARD_MEMORY |mem_x|^2``
+    (before trouble) trips it with ``guard = 0`` at once and the remembered why;
     tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else
     ``guard += Ts / guard_fade_in`` (to 1).
     Adapt, if ``s > 0``, not saturated, ``adapt_gain > 0`` and ``hold_t >= hold``: ``q_re = w[1] / omega``,
@@ -117,7 +120,7 @@ import math
 
 import numpy as np
 
-from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_SETTLE, HARM_C_SETTLED,
+from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_MEMORY, GUARD_SETTLE, HARM_C_SETTLED,
                            HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
@@ -334,6 +337,11 @@ class Mode2Reference:
         self.trip_ref = 0.0
         #: why the guard tripped (GuardTrip.NONE while it has not)
         self.trip_why = GuardTrip.NONE
+        #: the guard's memory (model.c mem_*): c - 1 (the AFC's U_1) at its last saturation or bound trip,
+        #: kept across a reference move with the per-tick steps, and why it tripped
+        self.mem_x = (0.0, 0.0)
+        self.mem_on = False
+        self.mem_why = GuardTrip.NONE
         #: the guard's level monitor: its state, window (ticks, measuring ticks, sums of e, j e, e^2),
         #: the lowest level at this operating point, mode 1's and the last window's (MPa^2), windows
         #: in a row above the bound, and the operating point it belongs to
@@ -653,6 +661,8 @@ class Mode2Reference:
             if self.tripped and (abs(omega - self.trip_omega) > self._g_rearm * self.trip_omega or
                                  abs(r - self.trip_ref) > self._g_rearm * abs(self.trip_ref)):
                 self.tripped = False  # a new operating point: the monitors start afresh
+                if abs(omega - self.trip_omega) > self._g_rearm * self.trip_omega:
+                    self.mem_on = False  # another kappa
                 self.sat_f = 0.0
                 P0 = P1 = Q = 0.0
                 self.P_f = [0.0, 0.0, 0.0]
@@ -662,6 +672,15 @@ class Mode2Reference:
                 self.id_pt = self._afc
             d_re = self.a - 1.0
             at_bound = not self._afc and self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
+            if not self.tripped and self.mem_on and not self._windows:  # the fixed kappa that failed here: the same way again
+                x_re, x_im = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)
+                m_re, m_im = self.mem_x
+                if x_re * m_re + x_im * m_im > GUARD_MEMORY * (m_re * m_re + m_im * m_im):
+                    self.tripped = True
+                    self.trip_omega = omega
+                    self.trip_ref = r
+                    self.trip_why = self.mem_why
+                    self.guard = 0.0
             trouble = at_bound or (not self._windows and self.mon_t >= self._settle and self.sat_f > self._g_sat_max and
                                    (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
             if trouble and not self.tripped:
@@ -669,6 +688,9 @@ class Mode2Reference:
                 self.trip_omega = omega
                 self.trip_ref = r
                 self.trip_why = GuardTrip.BOUND if at_bound else GuardTrip.SATURATED
+                self.mem_on = not self._windows  # remembered across a reference move
+                self.mem_why = self.trip_why
+                self.mem_x = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)
             if self.tripped:
                 gd = self.guard - self._Ts / self._g_out
                 self.guard = gd if gd > 0.0 else 0.0

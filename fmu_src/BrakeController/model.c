@@ -195,6 +195,8 @@ static cplx cdiv(cplx a, cplx b) {
 
 #define GUARD_E_CLIP 2.0 /* the guard's monitor takes a residual phasor |E| of at most this */
 #define GUARD_SETTLE 1.0 /* ... and judges saturation after this many of its time constants */
+#define GUARD_MEMORY 0.25 /* re-armed by a reference move after a saturation or bound trip (per tick), the guard */
+                          /* cuts at once when c - 1 (the AFC's U_1) is this far along its value at that trip */
 #define ADAPT_HOLD 2.0   /* c and U_h adapt this many tracking-filter time constants after a change */
 #define TWO_PI (2.0 * 3.14159265358979323846)
 #define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
@@ -1029,6 +1031,7 @@ static void tick_mode2(ModelInstance *m) {
             if (s->tripped && (fabs(omega - s->trip_omega) > rearm * s->trip_omega ||
                                fabs(r_ref - s->trip_ref) > rearm * fabs(s->trip_ref))) {
                 s->tripped = 0; /* a new operating point: the monitors start afresh */
+                if (fabs(omega - s->trip_omega) > rearm * s->trip_omega) s->mem_on = 0; /* another kappa */
                 s->sat_f = 0.0;
                 P0 = P1 = Q = 0.0;
                 s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
@@ -1038,6 +1041,18 @@ static void tick_mode2(ModelInstance *m) {
                 s->id_pt = afc;
             }
             at_bound = !afc && c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
+            if (!s->tripped && s->mem_on && !windows) { /* the fixed kappa that failed here: the same way again */
+                double x_re = afc ? s->harm_u[0][0] : d_re, x_im = afc ? s->harm_u[0][1] : s->c_im;
+                if (x_re * s->mem_x[0] + x_im * s->mem_x[1] >
+                    GUARD_MEMORY * (s->mem_x[0] * s->mem_x[0] + s->mem_x[1] * s->mem_x[1])) {
+                    s->tripped = 1;
+                    s->trip_omega = omega;
+                    s->trip_ref = r_ref;
+                    s->trip_why = s->mem_why;
+                    s->trip_event = 1;
+                    s->guard = 0.0;
+                }
+            }
             /* the saturation monitors judge once settled: a start or a step is a transient */
             trouble = at_bound || (!windows && s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
                                    P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
@@ -1047,6 +1062,10 @@ static void tick_mode2(ModelInstance *m) {
                 s->trip_ref = r_ref;
                 s->trip_why = at_bound ? GUARD_WHY_BOUND : GUARD_WHY_SATURATED;
                 s->trip_event = 1;
+                s->mem_on = !windows; /* remembered across a reference move */
+                s->mem_why = s->trip_why;
+                s->mem_x[0] = afc ? s->harm_u[0][0] : d_re;
+                s->mem_x[1] = afc ? s->harm_u[0][1] : s->c_im;
             }
             if (s->tripped) {
                 gd = s->guard - R(m, Ts) / R(m, guard_fade_out);
@@ -1157,6 +1176,8 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
     s->trip_why = s->trip_event = 0;
+    s->mem_x[0] = s->mem_x[1] = 0.0;
+    s->mem_on = s->mem_why = 0;
     s->lv_state = LV_WATCH;
     s->lv_best = HUGE_VAL;
     s->lv_n = s->lv_len = 0;

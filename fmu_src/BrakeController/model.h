@@ -72,6 +72,8 @@ typedef struct {
     double lv_op[2];       /* the operating point (omega, r) the level belongs to */
     int trip_why;          /* why the guard tripped: GUARD_WHY_* (0 while it has not) */
     int trip_event;        /* a trip to report in the step's log */
+    double mem_x[2];       /* the guard's memory: c - 1 (the AFC's U_1) at its last saturation or bound trip */
+    int mem_on, mem_why;   /* ... kept across a reference move (per tick only), and why it tripped */
     int hist_pos;
     int delay_ticks;
     long long ticks;
