@@ -245,7 +245,19 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    on main is a late trip's (5.45 s, the fade in the last second): tripped at 3.96 s, the loop's tail is
    still 1.043 x mode 1 over 5.0-5.5 s. Switching the cancellation off on this plant costs 1-1.5 s
    above mode 1's peak to peak, so a guarantee over the last 1 s of 3 needs the trip within about 0.5 s
-   of the change, or none after it; left open.
+   of the change, or none after it. *The guard's memory* (:data:`GUARD_MEMORY`): a saturation or bound
+   trip of the per-tick steps (no windows) keeps ``x = c - 1`` (the AFC's ``U_1``) as it was at the trip;
+   re-armed by a move of the reference alone (a move of the w2 frequency forgets it: another ``kappa``),
+   the guard cuts the cancellation at once (no fade) with the same ``w2_fallback`` when ``Re(x conj x_trip)``
+   exceeds ``GUARD_MEMORY |x_trip|^2``: the same fixed ``kappa`` driving ``x`` the same way. The identification
+   (8) measures its own ``kappa`` and is not touched. Measured (the goal table, with and without ``--set
+   controller.w2_afc=2``, before / after): the four per-tick rig-fit reference steps 1.027, 1.029, 1.195,
+   1.203 / 0.998 x mode 1 (the second trip 0.51-0.53 s after the step, 1.19-1.39 s before;
+   ``tests/test_mode2_guard_memory.py``), every other row digit for digit. Left open: the per-tick AFC's
+   speed step 200 -> 400 rpm (1.083): no trip at 400 rpm before it, nothing to remember; its ``U_1`` carried
+   from 200 rpm leaves the residual above mode 1's from the step on (424 against 163 kPa peak to peak at
+   3.2-3.3 s) while ``|P| / |Q|`` climbs 0.13 -> 1.02 over 1.8 s to the saturation trip at 4.75 s, and the
+   AFC's flat watch measured mode 1 at 4.4 s and armed without tripping.
 
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
