@@ -640,6 +640,10 @@ GUARD_SETTLE = 1.0
 #: guard cuts the cancellation at once when ``c - 1`` (the AFC's ``U_1``) is this fraction of the way along
 #: its value at that trip (module docstring, 7; model.c GUARD_MEMORY): the same fixed ``kappa`` again.
 GUARD_MEMORY = 0.25
+#: The per-tick AFC after a move of the operating point from a settled one: the saturation trip's bound on
+#: the residual phasor is this times the monitor's ``|P| / Q`` just before the move (at most ``guard_e_max``),
+#: and it cuts at once (module docstring, 7; model.c GUARD_MOVE_E).
+GUARD_MOVE_E = 3.0
 #: The guard's level monitor (module docstring, 7; model.c LEVEL_*): windows of whole w2 periods, at
 #: least LEVEL_DWELL (s); LEVEL_RISES windows in a row whose RMS residual is each above LEVEL_STEP times
 #: the one before, the last above LEVEL_GROW times the lowest at this operating point and above

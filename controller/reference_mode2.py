@@ -64,7 +64,9 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``sat_f > guard_sat_max`` and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
     without windows it keeps ``x = c - 1`` (the AFC's ``U_1``) as ``mem_x`` and ``mem_on``, which a re-arm by a move
     of the frequency clears; untripped with ``mem_on`` and no windows, ``Re(x conj mem_x) > GUARD_MEMORY |mem_x|^2``
-    (before trouble) trips it with ``guard = 0`` at once and the remembered why;
+    (before trouble) trips it with ``guard = 0`` at once and the remembered why; a move (``hold_t = 0``) from
+    ``hold_t >= hold`` with ``mon_t >= settle`` and ``Q > 0`` keeps ``mv_e = |P| / Q`` (``mv_on``); with the AFC, no
+    windows, ``mv_on`` and ``GUARD_MOVE_E mv_e < e_max``, trouble's ``e_max`` is ``GUARD_MOVE_E mv_e`` and its trip sets ``guard = 0``;
     tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else
     ``guard += Ts / guard_fade_in`` (to 1).
     Adapt, if ``s > 0``, not saturated, ``adapt_gain > 0`` and ``hold_t >= hold``: ``q_re = w[1] / omega``,
@@ -120,7 +122,7 @@ import math
 
 import numpy as np
 
-from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_MEMORY, GUARD_SETTLE, HARM_C_SETTLED,
+from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
                            HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
@@ -342,6 +344,9 @@ class Mode2Reference:
         self.mem_x = (0.0, 0.0)
         self.mem_on = False
         self.mem_why = GuardTrip.NONE
+        #: the monitor's |P| / Q at the last move from a settled point, and whether there was one (model.c mv_*)
+        self.mv_e = 0.0
+        self.mv_on = False
         #: the guard's level monitor: its state, window (ticks, measuring ticks, sums of e, j e, e^2),
         #: the lowest level at this operating point, mode 1's and the last window's (MPa^2), windows
         #: in a row above the bound, and the operating point it belongs to
@@ -592,6 +597,10 @@ class Mode2Reference:
         op[0] = op[0] + lp * (omega - op[0])
         op[1] = op[1] + lp * (r - op[1])
         if abs(omega - op[0]) > rearm * op[0] or abs(r - op[1]) > rearm * abs(op[1]):
+            Pm = self.P_f
+            if self.hold_t >= self._hold and self.mon_t >= self._settle and Pm[2] > 0.0:  # a move from a settled point
+                self.mv_e = math.sqrt(Pm[0] * Pm[0] + Pm[1] * Pm[1]) / Pm[2]
+                self.mv_on = True
             self.hold_t = 0.0  # a step or a fast ramp: the tracking filter re-locks first
         elif self.hold_t < self._hold:
             self.hold_t = self.hold_t + self._Ts
@@ -681,8 +690,10 @@ class Mode2Reference:
                     self.trip_ref = r
                     self.trip_why = self.mem_why
                     self.guard = 0.0
+            moved = self._afc and not self._windows and self.mv_on and GUARD_MOVE_E * self.mv_e < self._g_e_max
+            e_max = GUARD_MOVE_E * self.mv_e if moved else self._g_e_max  # judged against the evidence before the move
             trouble = at_bound or (not self._windows and self.mon_t >= self._settle and self.sat_f > self._g_sat_max and
-                                   (self._g_e_max * self._g_e_max) * (Q * Q) < P0 * P0 + P1 * P1)
+                                   (e_max * e_max) * (Q * Q) < P0 * P0 + P1 * P1)
             if trouble and not self.tripped:
                 self.tripped = True
                 self.trip_omega = omega
@@ -691,6 +702,8 @@ class Mode2Reference:
                 self.mem_on = not self._windows  # remembered across a reference move
                 self.mem_why = self.trip_why
                 self.mem_x = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)
+                if moved:
+                    self.guard = 0.0  # cut at once: the change already made it worse
             if self.tripped:
                 gd = self.guard - self._Ts / self._g_out
                 self.guard = gd if gd > 0.0 else 0.0

@@ -20,7 +20,7 @@ from mode2_replay import assert_ticks_as, replayed
 
 #: the goal table's per-tick rows (the design's kappa, no identification), the paper's design
 PER_TICK = {"adapt_id_dwell": 0.0, "adapt_harmonics": 1}
-RECORD = ("w2_correction_re", "w2_correction_im", "w2_afc_re", "w2_afc_im", "w2_fallback")
+RECORD = ("w2_correction_re", "w2_correction_im", "w2_afc_re", "w2_afc_im", "w2_fallback", "w2_guard")
 #: the goal table's reference step 0.7 -> 0.5 MPa at CHANGE_AT, 400 rpm
 STEP = bench.CONVERGENCE_CHANGES[next(k for k in bench.CONVERGENCE_CHANGES if k.startswith("p_ref"))]
 DURATION = bench.CHANGE_AT + bench.CONVERGENCE_RUN
@@ -54,3 +54,24 @@ def test_a_reference_step_does_not_re_engage_what_already_failed(fmu_dir: Path, 
     assert change < second < change + 0.6  # ... and it cut again soon (measured 0.51 and 0.53 s; before 1.19 and 1.39 s)
     assert np.all(fb[t > second] == GuardTrip.SATURATED)
     assert bench.final_residual(t, r["plant.p_c"]) <= mode1
+
+
+def test_after_a_speed_step_the_per_tick_afc_is_judged_against_the_residual_before_it(fmu_dir: Path) -> None:
+    # the same plant and design, the per-tick AFC (w2_afc = 2) settled at 200 rpm (the monitor's |P| / Q 0.13),
+    # a speed step to 400 rpm at 3 s: U_1 carried from 200 rpm leaves the residual above mode 1's from the step
+    # on, the valve saturates, and |P| / Q climbs to guard_e_max only 1.72 s later; the trip and its fade then
+    # left the last 1 s of 3 at 1.083 x mode 1. Now, after a move from a settled point, the saturation trip's
+    # bound is GUARD_MOVE_E times that |P| / Q before the move and cuts at once: 0.996 x mode 1
+    settings = {**PER_TICK, "w2_afc": 2}
+    speed = bench.CONVERGENCE_CHANGES[next(k for k in bench.CONVERGENCE_CHANGES if k.startswith("speed"))]
+    r1 = bench.simulate(fmu_dir, 1, bench.rig_fit_parameters(), duration=DURATION, **speed)
+    r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), duration=DURATION, controller=settings,
+                       record=RECORD, **speed)
+    replay = replayed(default_mode2_design().with_adaptation(**settings), r)
+    assert_ticks_as(r, "w2_afc", replay.u1, replay.u_v)
+    t, fb = r["time"], r["controller.w2_fallback"]
+    assert np.all(fb[t < bench.CHANGE_AT] == GuardTrip.NONE)  # nothing tripped before the step
+    trip = t[np.argmax(fb != GuardTrip.NONE)]
+    assert bench.CHANGE_AT < trip < bench.CHANGE_AT + 0.9  # (measured 0.69 s; before 1.72 s)
+    assert r["controller.w2_guard"][np.searchsorted(t, trip) + 1] == 0.0  # cut at once, no fade
+    assert bench.final_residual(t, r["plant.p_c"]) <= bench.final_residual(r1["time"], r1["plant.p_c"])

@@ -197,6 +197,8 @@ static cplx cdiv(cplx a, cplx b) {
 #define GUARD_SETTLE 1.0 /* ... and judges saturation after this many of its time constants */
 #define GUARD_MEMORY 0.25 /* re-armed by a reference move after a saturation or bound trip (per tick), the guard */
                           /* cuts at once when c - 1 (the AFC's U_1) is this far along its value at that trip */
+#define GUARD_MOVE_E 3.0 /* the per-tick AFC after a move: the saturation trip's residual bound is this times */
+                         /* the monitor's |P| / Q before the move (at most guard_e_max), and it cuts at once */
 #define ADAPT_HOLD 2.0   /* c and U_h adapt this many tracking-filter time constants after a change */
 #define TWO_PI (2.0 * 3.14159265358979323846)
 #define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
@@ -776,8 +778,13 @@ static void tick_mode2(ModelInstance *m) {
             double rearm = R(m, guard_rearm), lp = 1.0 - exp(-R(m, track_sigma) * R(m, Ts));
             s->hold_op[0] = s->hold_op[0] + lp * (omega - s->hold_op[0]);
             s->hold_op[1] = s->hold_op[1] + lp * (r_ref - s->hold_op[1]);
-            if (fabs(omega - s->hold_op[0]) > rearm * s->hold_op[0] || fabs(r_ref - s->hold_op[1]) > rearm * fabs(s->hold_op[1]))
+            if (fabs(omega - s->hold_op[0]) > rearm * s->hold_op[0] || fabs(r_ref - s->hold_op[1]) > rearm * fabs(s->hold_op[1])) {
+                if (s->hold_t >= hold && s->mon_t >= settle && Q > 0.0) { /* a move from a settled point */
+                    s->mv_e = sqrt(P0 * P0 + P1 * P1) / Q;
+                    s->mv_on = 1;
+                }
                 s->hold_t = 0.0;
+            }
             else if (s->hold_t < hold)
                 s->hold_t = s->hold_t + R(m, Ts);
         }
@@ -1027,7 +1034,7 @@ static void tick_mode2(ModelInstance *m) {
         if (R(m, guard_fade_out) > 0.0) {
             double c_max = R(m, adapt_c_max), e_max = R(m, guard_e_max), rearm = R(m, guard_rearm);
             double d_re = s->c_re - 1.0, gd;
-            int at_bound, trouble;
+            int at_bound, trouble, moved = afc && !windows && s->mv_on && GUARD_MOVE_E * s->mv_e < e_max;
             if (s->tripped && (fabs(omega - s->trip_omega) > rearm * s->trip_omega ||
                                fabs(r_ref - s->trip_ref) > rearm * fabs(s->trip_ref))) {
                 s->tripped = 0; /* a new operating point: the monitors start afresh */
@@ -1054,6 +1061,7 @@ static void tick_mode2(ModelInstance *m) {
                 }
             }
             /* the saturation monitors judge once settled: a start or a step is a transient */
+            if (moved) e_max = GUARD_MOVE_E * s->mv_e; /* judged against the evidence before the move */
             trouble = at_bound || (!windows && s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
                                    P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
             if (trouble && !s->tripped) {
@@ -1066,6 +1074,7 @@ static void tick_mode2(ModelInstance *m) {
                 s->mem_why = s->trip_why;
                 s->mem_x[0] = afc ? s->harm_u[0][0] : d_re;
                 s->mem_x[1] = afc ? s->harm_u[0][1] : s->c_im;
+                if (moved) s->guard = 0.0; /* cut at once: the change already made it worse */
             }
             if (s->tripped) {
                 gd = s->guard - R(m, Ts) / R(m, guard_fade_out);
@@ -1178,6 +1187,8 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->trip_why = s->trip_event = 0;
     s->mem_x[0] = s->mem_x[1] = 0.0;
     s->mem_on = s->mem_why = 0;
+    s->mv_e = 0.0;
+    s->mv_on = 0;
     s->lv_state = LV_WATCH;
     s->lv_best = HUGE_VAL;
     s->lv_n = s->lv_len = 0;

@@ -74,6 +74,8 @@ typedef struct {
     int trip_event;        /* a trip to report in the step's log */
     double mem_x[2];       /* the guard's memory: c - 1 (the AFC's U_1) at its last saturation or bound trip */
     int mem_on, mem_why;   /* ... kept across a reference move (per tick only), and why it tripped */
+    double mv_e;           /* the guard's monitor |P| / Q at the last move from a settled point ... */
+    int mv_on;             /* ... since there was one */
     int hist_pos;
     int delay_ticks;
     long long ticks;
