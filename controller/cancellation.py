@@ -253,11 +253,18 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (8) measures its own ``kappa`` and is not touched. Measured (the goal table, with and without ``--set
    controller.w2_afc=2``, before / after): the four per-tick rig-fit reference steps 1.027, 1.029, 1.195,
    1.203 / 0.998 x mode 1 (the second trip 0.51-0.53 s after the step, 1.19-1.39 s before;
-   ``tests/test_mode2_guard_memory.py``), every other row digit for digit. Left open: the per-tick AFC's
-   speed step 200 -> 400 rpm (1.083): no trip at 400 rpm before it, nothing to remember; its ``U_1`` carried
-   from 200 rpm leaves the residual above mode 1's from the step on (424 against 163 kPa peak to peak at
-   3.2-3.3 s) while ``|P| / |Q|`` climbs 0.13 -> 1.02 over 1.8 s to the saturation trip at 4.75 s, and the
-   AFC's flat watch measured mode 1 at 4.4 s and armed without tripping.
+   ``tests/test_mode2_guard_memory.py``), every other row digit for digit. *After a move, the per-tick
+   AFC* (:data:`GUARD_MOVE_E`): the speed step 200 -> 400 rpm (1.083) had no trip at 400 rpm before it,
+   nothing to remember; ``U_1`` carried from 200 rpm leaves the residual above mode 1's from the step on (424
+   against 163 kPa peak to peak at 3.2-3.3 s) while the monitor's ``|P| / Q`` climbs 0.13 -> 1.02 over 1.7 s
+   to the saturation trip at 4.72 s (the AFC's flat watch measured mode 1 at 4.4 s and armed without
+   tripping). A cut at 3.3, 3.5 or 3.7 s (a scratch trip at a fixed tick) gives 0.999, 0.998, 0.996. So a
+   move of the operating point from a settled one (``hold_t`` at its hold, the monitors settled) keeps
+   ``|P| / Q`` as it was just before; with the AFC's per-tick steps the saturation trip then takes
+   ``GUARD_MOVE_E`` times it as its bound (at most ``guard_e_max``) and cuts at once: the trip at 3.69 s,
+   0.996 x mode 1; with the 2x harmonic 0.985 -> 0.998 (a trip at 3.7 s instead of a late one whose fade
+   fell into the last second); the nominal plant's speed step is not touched (``|P| / Q`` 0.11-0.20 there,
+   the valve never saturated) and every other row of both tables digit for digit.
 
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
