@@ -340,5 +340,6 @@ def test_closed_loop_ticks_equal_the_python_reference(fmu_dir: Path) -> None:
     fmu_c = r["controller.w2_correction_re"] + 1j * r["controller.w2_correction_im"]
     np.testing.assert_allclose(c[:-1], fmu_c[1:], rtol=1e-9, atol=1e-9)
     t = r["time"]
-    assert np.ptp(fmu_c[(t >= 1.5) & (t < 1.6)]) == 0.0  # held while the tracking filter re-locks
+    # carried to 400 rpm at the step (model.c id_carry), then held while the tracking filter re-locks
+    assert np.ptp(fmu_c[(t > 1.5) & (t < 1.6)]) == 0.0
     assert np.abs(fmu_c - 1.0).max() > 0.1
