@@ -1,10 +1,10 @@
 """Mode 2 after a speed step once adapted, against a cold start, both timed from the search's start.
 
 The goal table's rig-fit speed-step row (``w2_cancellation.py --adaptive``: the paper's design on the
-rig-fit plant, the default mode 2, 200 -> 400 rpm at 3 s) ends at 0.235 x mode 1 over 2-3 s after the
+rig-fit plant, the default mode 2, 200 -> 400 rpm at 3 s) ends at 0.287 x mode 1 over 2-3 s after the
 step (0.418 before model.c's ``id_carry``), its cold start at 400 rpm at 0.337 over 2-3 s and 0.111 over
-5-6 s. The speed doubles, more than ``ID_MOVED``: the identification restarts with ``c`` and ``kappa``
-carried to the new frequency (cancellation docstring, 8): this prints both runs' residual p-p over mode 1's
+5-6 s. The speed doubles, more than ``ID_MOVED``: the identification restarts with ``c``
+carried to the new frequency, its phase scaled (cancellation docstring, 8): this prints both runs' residual p-p over mode 1's
 (the last 1 s of a 6-s mode-1 run at 400 rpm) in 1-s windows from the start of the search at 400 rpm
 (0 s for the cold start, the step for the other), lock-step, no noise (~20 s)::
 

@@ -259,22 +259,25 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    before and the fundamental's first step from it a cautious one, :data:`ID_FAILS` - 1
    halvings (a full step on the old secant overshot: the rig-fit reference step 0.7 -> 0.5 MPa
    settled in 1.35 s, with this 0.35 s). *A move beyond* :data:`ID_MOVED` (model.c ``id_carry``)
-   does not forget what was learned either: ``c``, the model's correction, is carried as a time
-   shift, ``c = |c| exp(j r arg c)`` for the frequency ratio ``r`` (within ``ID_BOUND adapt_c_max``
-   of 1), and an identified ``kappa`` as its ratio to the design's, ``rho``, at the new frequency,
-   with the warm start's cautious first step. Before, ``c`` of the old frequency was kept and
-   ``kappa`` forgotten: after the goal table's rig-fit speed step 200 -> 400 rpm the first window
-   at the old ``c`` (0.97+0.63j) was valve-limited, the secant through it wrong, and the search
-   wandered as from cold (``benchmarks/w2_readapt.py``, p-p over mode 1 per 1-s
-   window from the search's start: cold start 1.521 0.495 0.337 0.237 0.126 0.111, after the
-   step 0.751 0.523 0.418 0.292 0.283 0.182; the phase-scaled ``c`` is 0.47+1.05j, beside the
-   0.05-0.35+1.1-1.3j the searches end at). Now after the step 0.266 0.240 0.235 0.203 0.210
-   0.223 (the phase-scaled ``c`` alone, ``kappa`` forgotten: 0.453 0.269 0.287 0.263 0.203
-   0.189; with ``rho`` and a full first step 0.286 0.301 0.239 0.251 0.252 0.279); the goal
-   table's row 0.418 -> 0.235 x mode 1 (the identification without the 2x 0.510 -> 0.255), every
-   other row as before (the AFC, ``w2_afc`` > 0, is not touched: its ``U_1`` moves with the
-   model's phasor, 8). The search then stalls at the carried point (0.20-0.25 x mode 1 to 6 s,
-   the cold start reaching 0.111 at 5-6 s). **The hybrid**: once the identification has a window at or
+   carries ``c``, the model's correction, over as a time shift: ``c = |c| exp(j r arg c)`` for the
+   frequency ratio ``r`` (within ``ID_BOUND adapt_c_max`` of 1); ``kappa`` is forgotten. Before,
+   ``c`` of the old frequency was kept as it was: after the goal table's rig-fit speed step 200 ->
+   400 rpm its first window at the old ``c`` (0.97+0.63j) was valve-limited, the secant through it
+   wrong, and the search wandered as from cold (``benchmarks/w2_readapt.py``, p-p over mode 1 per
+   1-s window from the search's start: cold start 1.521 0.495 0.337 0.237 0.126 0.111, after the
+   step 0.751 0.523 0.418 0.292 0.283 0.182). The carried ``c`` is 0.47+1.05j, beside the
+   0.05-0.35+1.1-1.3j the searches end at; now after the step 0.453 0.269 0.287 0.263 0.203 0.189,
+   the goal table's row 0.418 -> 0.287 x mode 1 (without the 2x 0.510 -> 0.276), every other row as
+   before; the AFC (``w2_afc`` > 0) is not touched (its ``U_1`` moves with the model's phasor).
+   Tried and dropped: ``kappa`` carried too, as its identified ratio to the design's, ``rho``, at
+   the new frequency: the goal row 0.266 0.240 0.235 0.203 0.210 0.223 with the warm start's
+   cautious first step (``ID_FAILS`` - 1), 0.286 0.301 0.239 0.251 0.252 0.279 with a full one,
+   but hidden plant 11 (model-based, ``rig_to_design.py --only 7,11 --mode2-only --mode2-duration
+   6``, table 3) went from 0.101 to 0.810 x mode 1 after its speed step: its first window after
+   the step is valve-limited, and with ``kappa`` known ``id_point`` counts it as a failed step, the
+   last one allowed, so ``c`` went to the best point, mode 1 (0.133 and 0.135 x mode 1 with 0 and
+   1 halvings). The search after the carry stalls at about 0.2 x mode 1 to 6 s (the cold start
+   reaches 0.111 at 5-6 s). **The hybrid**: once the identification has a window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
    with the identified ``kappa`` (the design's if none), bounded to ``ID_BOUND adapt_c_max``: the
    windows stop at the noise level of their means, the per-tick step goes on to about 0 where it

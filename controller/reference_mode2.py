@@ -869,10 +869,9 @@ class Mode2Reference:
         for k in range(1, MAX_HARMONICS):  # U_h measures its E0_h at 0 first
             self.harm_u[k] = [0.0, 0.0]
 
-    def _carry(self, ratio: float, known: bool, kinv_new: Cplx) -> None:
+    def _carry(self, ratio: float) -> None:
         """After a move of the w2 frequency by more than ID_MOVED, by ``ratio`` (model.c ``id_carry``):
-        ``c = |c| exp(j ratio arg c)`` within ``ID_BOUND c_max`` of 1; ``kappa = rho / kappa_inv`` at the
-        new frequency if it was identified (``known``), the first step a cautious one."""
+        ``c = |c| exp(j ratio arg c)`` within ``ID_BOUND c_max`` of 1 (``kappa`` forgotten)."""
         rad = ID_BOUND * self._c_max
         mag, ph = math.sqrt(self.a * self.a + self.b * self.b), math.atan2(self.b, self.a) * ratio
         d_re, d_im = mag * math.cos(ph) - 1.0, mag * math.sin(ph)
@@ -881,11 +880,6 @@ class Mode2Reference:
             f = rad / math.sqrt(r2)
             d_re, d_im = d_re * f, d_im * f
         self.a, self.b = 1.0 + d_re, d_im
-        if known and kinv_new[0] * kinv_new[0] + kinv_new[1] * kinv_new[1] > 0.0:
-            ident = self.ident[0]
-            ident.kap = _cdiv(self.id_rho, kinv_new)
-            ident.kknown = True
-            ident.fails = ID_FAILS - 1
 
     def _window(self, g: dict[str, list[float]], e: float, omega: float, r: float, sg: float, f: float,
                 q_re: float, q_im: float, qa: float, zh: list[Cplx]) -> None:
@@ -898,10 +892,10 @@ class Mode2Reference:
                 if Mo[0] * Mo[0] + Mo[1] * Mo[1] > 0.0:
                     U = _cmul((self.harm_u[0][0], self.harm_u[0][1]), _cdiv(Mn, Mo))
                     self.harm_u[0] = [U[0], U[1]]
-            far_away, known = abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0], self.ident[0].kknown
+            far_away = abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0]
             self._id_restart(far_away)
-            if far_away and not self._afc and self.id_op[0] > 0.0:  # what was learned, carried to the new frequency
-                self._carry(omega / self.id_op[0], known, (g["kappa_inv"][0], g["kappa_inv"][1]))
+            if far_away and not self._afc and self.id_op[0] > 0.0:  # c carried to the new frequency
+                self._carry(omega / self.id_op[0])
             self.id_pt = self._afc  # the AFC starts per tick, the windows watch it
             self.id_op = [omega, r]
         if sg != 1.0 or self.hold_t < self._hold:

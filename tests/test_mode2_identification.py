@@ -194,9 +194,9 @@ def test_the_2x_canceller_with_the_loop_plants_response_meets_the_goal(fmu_dir: 
 def test_after_a_speed_step_mode_2_re_adapts_faster_than_from_a_cold_start(fmu_dir: Path) -> None:
     # the paper's design on the rig-fit plant, the default mode 2, adapted at 200 rpm, then 400 rpm
     # from 3 s: the second second after the step against the same second of a cold start at 400 rpm
-    # (p_c peak to peak; the goal table's figures over mode 1: 0.240 against the cold start's 0.495).
-    # With kappa and c forgotten (c of 200 rpm kept, the secant through its valve-limited window) it
-    # was 0.523, worse than the cold start; id_carry keeps the phase-scaled c and rho
+    # (p_c peak to peak; benchmarks/w2_readapt.py's figures over mode 1: 0.269 against the cold
+    # start's 0.495). With c of 200 rpm kept as it was (the secant through its valve-limited window)
+    # it was 0.523, worse than the cold start; model.c's id_carry scales c's phase with the frequency
     plant = bench.rig_fit_parameters()
     step = bench.simulate(fmu_dir, 2, plant, rpm=lambda t: np.where(t < 3.0, 200.0, 400.0), duration=5.0)
     cold = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=2.0)
@@ -206,8 +206,8 @@ def test_after_a_speed_step_mode_2_re_adapts_faster_than_from_a_cold_start(fmu_d
         m = (t >= lo) & (t <= lo + 1.0)
         return float(bench.metrics.peak_to_peak(t[m], r["plant.p_c"][m]))
 
-    assert pp(step, 4.0) < 0.75 * pp(cold, 1.0)  # (measured 0.48; 1.06 without the carry)
-    assert pp(step, 3.0) < 0.5 * pp(cold, 0.0)  # the first second (0.17; 0.49)
+    assert pp(step, 4.0) < 0.75 * pp(cold, 1.0)  # (measured 0.54; 1.06 without the carry)
+    assert pp(step, 3.0) < 0.5 * pp(cold, 0.0)  # the first second (0.30; 0.49)
 
 
 def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu_dir: Path) -> None:

@@ -254,10 +254,8 @@ static void id_restart(ModelState *s, int far_away) {
 
 /* After a move of the w2 frequency by more than ID_MOVED, by the factor ratio (controller.cancellation,
  * 8): c's correction of the model is carried over as a time shift, its phase scaled by ratio and its
- * magnitude kept (c = |c| exp(j ratio arg c)), within rad of 1; and if kappa was identified (known), the
- * identified response over the design's, rho, is kept: kappa = rho / kappa_inv at the new frequency
- * (kinv_new), the first step a cautious one (ID_FAILS - 1 halvings, as a warm start's). */
-static void id_carry(ModelState *s, double ratio, double rad, int known, cplx kinv_new) {
+ * magnitude kept (c = |c| exp(j ratio arg c)), within rad of 1 (kappa is forgotten: id_restart). */
+static void id_carry(ModelState *s, double ratio, double rad) {
     double mag = sqrt(s->c_re * s->c_re + s->c_im * s->c_im), ph = atan2(s->c_im, s->c_re) * ratio, d_re, d_im, r2;
     d_re = mag * cos(ph) - 1.0;
     d_im = mag * sin(ph);
@@ -269,16 +267,6 @@ static void id_carry(ModelState *s, double ratio, double rad, int known, cplx ki
     }
     s->c_re = 1.0 + d_re;
     s->c_im = d_im;
-    if (known && cabs2(kinv_new) > 0.0) {
-        cplx rho, kap;
-        rho.re = s->id_rho[0];
-        rho.im = s->id_rho[1];
-        kap = cdiv(rho, kinv_new);
-        s->id_kap[0][0] = kap.re;
-        s->id_kap[0][1] = kap.im;
-        s->id_kknown[0] = 1;
-        s->id_fails[0] = ID_FAILS - 1;
-    }
 }
 
 /* The hybrid's per-tick phase stops helping: windows at a constant c from here (the fundamental's
@@ -902,14 +890,10 @@ static void tick_mode2(ModelInstance *m) {
                         }
                     }
                     {
-                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0], known = s->id_kknown[0];
+                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0];
                         id_restart(s, far_away);
-                        if (far_away && !afc && s->id_op[0] > 0.0) { /* what was learned, carried to the new frequency */
-                            cplx kinv_new;
-                            kinv_new.re = SCHED(sched_kappa_inv, 2, 0);
-                            kinv_new.im = SCHED(sched_kappa_inv, 2, 1);
-                            id_carry(s, omega / s->id_op[0], ID_BOUND * R(m, adapt_c_max), known, kinv_new);
-                        }
+                        if (far_away && !afc && s->id_op[0] > 0.0) /* c carried to the new frequency */
+                            id_carry(s, omega / s->id_op[0], ID_BOUND * R(m, adapt_c_max));
                     }
                     s->id_pt = afc; /* the AFC starts per tick, the windows watch it */
                     s->id_op[0] = omega;
