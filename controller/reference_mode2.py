@@ -893,7 +893,10 @@ class Mode2Reference:
                     U = _cmul((self.harm_u[0][0], self.harm_u[0][1]), _cdiv(Mn, Mo))
                     self.harm_u[0] = [U[0], U[1]]
             far_away = abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0]
+            kept = [(i.e0known, i.fails, list(u)) for i, u in zip(self.ident, self.harm_u, strict=True)]
             self._id_restart(far_away)
+            for k in range(1, MAX_HARMONICS) if not far_away else ():  # a near move (the reference) keeps the harmonics' trials
+                self.ident[k].e0known, self.ident[k].fails, self.harm_u[k] = kept[k][0], kept[k][1], kept[k][2]
             if far_away and not self._afc and self.id_op[0] > 0.0:  # c carried to the new frequency
                 self._carry(omega / self.id_op[0])
             self.id_pt = self._afc  # the AFC starts per tick, the windows watch it

@@ -890,8 +890,21 @@ static void tick_mode2(ModelInstance *m) {
                         }
                     }
                     {
-                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0];
+                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0], he[MAX_HARM], hf[MAX_HARM];
+                        double hu[MAX_HARM][2];
+                        for (k = 1; k < MAX_HARM; k++) { /* a near move (the reference) keeps the harmonics' trials */
+                            he[k] = s->id_e0known[k];
+                            hf[k] = s->id_fails[k];
+                            hu[k][0] = s->harm_u[k][0];
+                            hu[k][1] = s->harm_u[k][1];
+                        }
                         id_restart(s, far_away);
+                        for (k = 1; k < MAX_HARM && !far_away; k++) {
+                            s->id_e0known[k] = he[k];
+                            s->id_fails[k] = hf[k];
+                            s->harm_u[k][0] = hu[k][0];
+                            s->harm_u[k][1] = hu[k][1];
+                        }
                         if (far_away && !afc && s->id_op[0] > 0.0) /* c carried to the new frequency */
                             id_carry(s, omega / s->id_op[0], ID_BOUND * R(m, adapt_c_max));
                     }
