@@ -448,6 +448,35 @@ def test_the_afc_follows_the_2x_on_plant_13_and_the_level_holds(fmu_dir: Path, p
     assert replay.ref.ident[1].fails == 0 and replay.ref.id_pt  # the 2x on, the AFC per tick
 
 
+def test_a_reference_step_keeps_the_2x_off_where_its_trial_failed(fmu_dir: Path, tmp_path: Path) -> None:
+    # hidden plant 20 with the design `design --plant` makes for its true parameters, the AFC on the
+    # integrated w2 frequency (what ships there), 400 rpm, no noise: at 0.7 MPa the 2x's trial fails
+    # (U_2 = 0 from before 3 s), and a reference step 0.7 -> 0.5 MPa at 4 s keeps that verdict. The
+    # truth is the same loop without the 2x canceller (adapt_harmonics 1): 1.0-1.5 s after the step
+    # the residual is its (measured 1.00 x). Before, the step began a new trial, whose U_2 moved the
+    # fundamental through the asymmetric valve (measured 1.81 x; table 3 of rig_to_design.py settled
+    # 1.50 s after the step on this plant, 0.65 s with the verdict kept)
+    toml = tmp_path / "plant.toml"
+    toml.write_text(parameter_set_text(hidden_plant(20)))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp_path / "design.json"), "--no-predict"]) == 0
+    d = Design.from_json(tmp_path / "design.json")
+    controller = {**design_parameters(d), **named_mode2_design(str(toml), base=d), "w2_afc": 2}
+    plant = hidden_plant(20)
+
+    def run(extra: dict) -> dict:
+        return bench.simulate(fmu_dir, 2, plant, rpm=400.0, p_ref=lambda t: np.where(t < 4.0, 0.7, 0.5), duration=5.5,
+                              controller={**controller, **extra}, record=("w2_harmonic2_re", "w2_harmonic2_im"))
+
+    r2, off = run({}), run({"adapt_harmonics": 1})
+    t = r2["time"]
+    u2 = np.abs(r2["controller.w2_harmonic2_re"] + 1j * r2["controller.w2_harmonic2_im"])
+    assert np.all(u2[(t > 3.0) & (t < 4.0)] == 0.0)  # the trial failed before the step
+    m = t >= 5.0
+    pp = [bench.metrics.peak_to_peak(t[m], r["plant.p_c"][m]) for r in (r2, off)]
+    assert pp[0] < 1.1 * pp[1]
+
+
 #: A user's w2 scenario on the lock-step rig emulator playing hidden plant 13 with the rig's sensor
 #: noise, mode 2 with the AFC on the integrated w2 frequency, for 5 s.
 NOISY_13 = """name = "w2-13"
