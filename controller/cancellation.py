@@ -485,6 +485,19 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``U_h`` round in circles, and the valve's non-linearity spreads it to the other
    harmonics, so ``|eps_h|`` alone does not show it). ``|U_h| <= adapt_harm_u_max``; the headroom
    shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
+   *Across a change*: a move of the w2 frequency by more than :data:`ID_MOVED` starts every
+   harmonic afresh (``U_h = 0``, ``p0`` measured again); a nearer move, the reference's, keeps
+   each harmonic's ``U_h`` and its trial's state (on, or off since a failed trial). Before, a
+   reference step set ``U_h`` to 0 and began a new trial: where the 2x was on it was lost until
+   the new trial (hidden plant 3), and where it was off the new trial's ``U_2`` moved the AFC's
+   fundamental through the asymmetric valve. ``rig_to_design.py --plants 20 --only 3,4,16,17,20
+   --mode2-only --mode2-duration 6``, table 3's reference step 0.7 -> 0.5 MPa (before / after,
+   final x mode 1 and settling): 3 0.161 / 0.133 (0.65 / 0.60 s), 4 0.260 / 0.112 (0.35 / 0.65 s),
+   16 0.081 / 0.082 (1.75 / 0.50 s), 17 0.070 / 0.107 (1.10 / 0.60 s), 20 0.085 / 0.118 (1.50 /
+   0.65 s): all five pass now, none before (17's and 20's finals are higher: the new trial's 2x
+   helped there at 0.5 MPa once it settled). Their speed steps and tables 1 and 2 are unchanged;
+   the goal table (``w2_cancellation.py --adaptive``, with and without ``--set
+   controller.w2_afc=2``) prints the same.
 
    *The 2x's trial and the AFC* (``w2_afc`` 1 or 2; the model-based ``c`` is as before). On an
    asymmetric valve (rising and falling dynamics apart) a valve input at ``2 omega`` also moves p_c
