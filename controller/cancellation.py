@@ -526,7 +526,11 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    0.65 s): all five pass now, none before (17's and 20's finals are higher: the new trial's 2x
    helped there at 0.5 MPa once it settled). Their speed steps and tables 1 and 2 are unchanged;
    the goal table (``w2_cancellation.py --adaptive``, with and without ``--set
-   controller.w2_afc=2``) prints the same.
+   controller.w2_afc=2``) prints the same. All 20 plants (the same command without ``--only``):
+   the reference step passes on 17/20 (12/20 before; 11/11 of the reachable, 6/11 before), no pass
+   lost, the speed step 7/20 as before; but some finals that passed are higher (5 0.071 -> 0.095,
+   8 0.049 -> 0.072, 9 0.033 -> 0.057, 12 0.102 -> 0.133: the 2x's new trial at 0.5 MPa helped
+   there), others lower (2 0.079 -> 0.075, 18 0.097 -> 0.088).
 
    *The 2x's trial and the AFC* (``w2_afc`` 1 or 2; the model-based ``c`` is as before). On an
    asymmetric valve (rising and falling dynamics apart) a valve input at ``2 omega`` also moves p_c
