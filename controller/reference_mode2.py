@@ -383,6 +383,10 @@ class Mode2Reference:
         self._afc_ex = 0.0
         #: w2_afc = 2: the AFC's phase reference, the w2 frequency integrated (rad, within [0, 2 pi))
         self.afc_th = 0.0
+        #: the headroom's mean (model.c hr_m): v_base through two first-order low-passes at
+        #: omega / AFC_LP_DIV (V), started from the first tick's v_base
+        self.hr_init = False
+        self.hr_m = [0.0, 0.0]
         self._za: Cplx = (1.0, 0.0)
         self._Ea: Cplx = (0.0, 0.0)
 
@@ -517,7 +521,8 @@ class Mode2Reference:
             u_hsum = u_hsum + u_k
         u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
         v_base = (u_base + u_tr) + self._u_zero
-        h = min(self._u_v_max - v_base, v_base - self._u_v_min)
+        mid = self._headroom_mean(omega, v_base)
+        h = min(self._u_v_max - mid, mid - self._u_v_min)
         A = math.sqrt(u_L * u_L + u_q * u_q) + A_h
         u_ff = (u_tr + u_L) + u_hsum
         limited = False
@@ -535,7 +540,12 @@ class Mode2Reference:
         u_La = u_La + u_1
         u = u_base + u_ff
         u_v_raw = u + self._u_zero
-        u_v = min(max(u_v_raw, self._u_v_min), self._u_v_max)
+        lo, hi = self._u_v_min, self._u_v_max
+        if 2.0 * mid - hi > lo:  # the valve's range symmetric about the headroom's mean
+            lo = 2.0 * mid - hi if 2.0 * mid - hi < hi else hi
+        if 2.0 * mid - self._u_v_min < hi:
+            hi = 2.0 * mid - self._u_v_min if 2.0 * mid - self._u_v_min > self._u_v_min else self._u_v_min
+        u_v = min(max(u_v_raw, lo), hi)
         railed = u_v != u_v_raw
         saturated = limited or railed
         self._limited = limited
@@ -817,6 +827,18 @@ class Mode2Reference:
             U[1] = U[1] * f2
             return True
         return False
+
+    def _headroom_mean(self, omega: float, v_base: float) -> float:
+        """The headroom's mean (V, model.c ``hr_m``): ``v_base`` through two first-order low-passes at
+        ``omega / AFC_LP_DIV`` (``track_sigma`` at 0), started from the first tick's."""
+        a = 1.0 - math.exp(-(omega / AFC_LP_DIV if omega > 0.0 else self._sigma) * self._Ts)
+        m = self.hr_m
+        if not self.hr_init:
+            m[0] = m[1] = v_base
+            self.hr_init = True
+        m[0] = m[0] + a * (v_base - m[0])
+        m[1] = m[1] + a * (m[0] - m[1])
+        return m[1]
 
     def _afc_headroom(self, omega: float, z: Cplx, u_v_raw: float) -> float:
         """By how much (V) the total command's mean +- (1 - AFC_OVER) times its fundamental's amplitude
