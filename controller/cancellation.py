@@ -70,9 +70,38 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    delayed estimator input.
 
 5. **Saturation.** The cancelling sine is shrunk to the valve headroom around the
-   non-oscillating part of the command instead of being clipped (no harmonics, no shift of
-   the mean pressure); the estimator is fed the applied input and the adaptation freezes
-   while the cancelling signal is limited or the valve saturates, so nothing winds up.
+   non-oscillating part of the command instead of being clipped (no harmonics); the estimator is
+   fed the applied input and the adaptation freezes while the cancelling signal is limited or the
+   valve saturates, so nothing winds up.
+
+   *The mean it costs* (a known tracking fault, not fixed; ``tests/test_mode2.py``'s strict xfail
+   ``test_mode2_holds_the_mean_pressure_where_the_valve_limits_the_cancellation``). At the k_dc x 0.7
+   corners 0.7 MPa needs a mean command of 9.86 V, 0.14 V below the valve's top, and any ripple of
+   the command above that is clipped there, which lowers the mean. Mode 1 has it too: its loop's own
+   ripple (9.29-10 V, at 10 V 40-52 % of the ticks) leaves the mean p_c at 0.666-0.694 MPa, within 2 %
+   only at 0.7/0.7 and 0.7/1.3 at 400 rpm (``benchmarks/w2_mean.py``: the four corners at 200 and 400
+   rpm, 6 s, last 1 s), so no headroom rule alone gets mode 2 within 2 %. The loop's integral state,
+   the estimated w1, does not make up for it: it estimates the input disturbance from the applied
+   (clipped) input, not the tracking error (``-w1_filtered`` 0.82-0.85 V in both modes). Mode 2 adds
+   to it: the headroom is taken per tick around ``v_base``, which carries the feedback's ripple, so
+   the shrink factor follows that ripple's phase and rectifies the sine: ``u_ff`` has a mean of -0.127
+   to -0.137 V at 200 rpm and -0.023 to -0.075 V at 400, its mean u_v is 0.06 V below mode 1's at 200
+   rpm, and its mean p_c 0.652-0.686 MPa (0.7/0.7, 1.3/1.3 x 200, 400 rpm: 0.665, 0.686, 0.658,
+   0.676; mode 1 0.679, 0.692, 0.673, 0.682). Tried (commit 10e03cd, reverted): the headroom
+   around ``v_base`` through the AFC's two low-passes at ``omega / AFC_LP_DIV`` (a shrink constant
+   over a period: ``u_ff``'s mean +0.013-0.018 V) and alone that only matches mode 1's mean (0.680,
+   0.694, 0.674, 0.685) at mode 1's residual (the goal table's corners at 200 rpm 0.79-0.82 -> 0.93-1.00
+   x mode 1, and the rig-fit design at 400 rpm per tick 0.096 -> 0.567); with the valve's range
+   also made symmetric about that mean (a ripple clipped on both sides keeps its mean) the mean p_c
+   is 0.691 / 0.701 / 0.687 / 0.701 (7 of the 8 within 2 %; 1.3/0.7 at 200 rpm 0.684) and the goal table holds the mean on 31 rows of the default
+   variant and 26 of ``w2_afc = 2`` that failed it (none lost; the corners at 200 rpm at 1.04-1.13 x
+   mode 1, at 400 rpm 0.89-0.94, the rig-fit reference step with the AFC 0.571 -> 0.401 with its mean
+   held), but three rows that passed fail (the rig-fit design on its plant at 400 rpm with the
+   identification 0.067 -> 0.112, goal 0.1; with ``w2_afc = 2`` at 200 rpm 0.064 -> 0.190), the
+   clamp saturates where the shrink did not (``test_saturation_degrades_gracefully``: 15 % of the
+   ticks at 0.9 MPa) and ``c`` no longer holds at the corner (``test_no_windup_...``). The symmetric
+   range only while the sine is limited lost the means at 200 rpm and the paper design on the rig-fit
+   plant at 400 rpm (0.111 -> 1.035).
 
 6. **Loop-aware design for a known plant** (``loop_plant``; :func:`smartbrake.fmu_src.controller_defaults.rig_fit_mode2_design`).
    ``kappa`` above assumes the estimator's w2 is the true w2. On a plant that differs

@@ -38,7 +38,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     headroom ``h = min(u_v_max - v_base, v_base - u_v_min)``: if ``h <= 0`` then ``u_ff = 0``,
     else if ``u_L^2 + u_q^2 > h^2`` scale ``u_ff`` by ``h / sqrt(u_L^2 + u_q^2)`` (the
     cancelling sine is shrunk to fit the valve range instead of being clipped: no
-    harmonics, no shift of the mean) and call the tick limited;
+    harmonics; its per-tick shrink does shift the mean: cancellation point 5) and call the tick limited;
     ``u = u_base + u_ff``, ``u_v = clamp(u + u_zero, u_v_min, u_v_max)``, saturated when
     limited or ``u_v != u + u_zero``; ``u_applied = u_v - u_zero``; ``u_La`` is ``u_L``
     times the same shrink factor (0 when ``h <= 0``) and goes into the delay buffer,
@@ -383,10 +383,6 @@ class Mode2Reference:
         self._afc_ex = 0.0
         #: w2_afc = 2: the AFC's phase reference, the w2 frequency integrated (rad, within [0, 2 pi))
         self.afc_th = 0.0
-        #: the headroom's mean (model.c hr_m): v_base through two first-order low-passes at
-        #: omega / AFC_LP_DIV (V), started from the first tick's v_base
-        self.hr_init = False
-        self.hr_m = [0.0, 0.0]
         self._za: Cplx = (1.0, 0.0)
         self._Ea: Cplx = (0.0, 0.0)
 
@@ -521,8 +517,7 @@ class Mode2Reference:
             u_hsum = u_hsum + u_k
         u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
         v_base = (u_base + u_tr) + self._u_zero
-        mid = self._headroom_mean(omega, v_base)
-        h = min(self._u_v_max - mid, mid - self._u_v_min)
+        h = min(self._u_v_max - v_base, v_base - self._u_v_min)
         A = math.sqrt(u_L * u_L + u_q * u_q) + A_h
         u_ff = (u_tr + u_L) + u_hsum
         limited = False
@@ -540,12 +535,7 @@ class Mode2Reference:
         u_La = u_La + u_1
         u = u_base + u_ff
         u_v_raw = u + self._u_zero
-        lo, hi = self._u_v_min, self._u_v_max
-        if 2.0 * mid - hi > lo:  # the valve's range symmetric about the headroom's mean
-            lo = 2.0 * mid - hi if 2.0 * mid - hi < hi else hi
-        if 2.0 * mid - self._u_v_min < hi:
-            hi = 2.0 * mid - self._u_v_min if 2.0 * mid - self._u_v_min > self._u_v_min else self._u_v_min
-        u_v = min(max(u_v_raw, lo), hi)
+        u_v = min(max(u_v_raw, self._u_v_min), self._u_v_max)
         railed = u_v != u_v_raw
         saturated = limited or railed
         self._limited = limited
@@ -827,18 +817,6 @@ class Mode2Reference:
             U[1] = U[1] * f2
             return True
         return False
-
-    def _headroom_mean(self, omega: float, v_base: float) -> float:
-        """The headroom's mean (V, model.c ``hr_m``): ``v_base`` through two first-order low-passes at
-        ``omega / AFC_LP_DIV`` (``track_sigma`` at 0), started from the first tick's."""
-        a = 1.0 - math.exp(-(omega / AFC_LP_DIV if omega > 0.0 else self._sigma) * self._Ts)
-        m = self.hr_m
-        if not self.hr_init:
-            m[0] = m[1] = v_base
-            self.hr_init = True
-        m[0] = m[0] + a * (v_base - m[0])
-        m[1] = m[1] + a * (m[0] - m[1])
-        return m[1]
 
     def _afc_headroom(self, omega: float, z: Cplx, u_v_raw: float) -> float:
         """By how much (V) the total command's mean +- (1 - AFC_OVER) times its fundamental's amplitude

@@ -712,19 +712,8 @@ static void tick_mode2(ModelInstance *m) {
     }
     u_base = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) - R(m, w1_filtered);
     v_base = (u_base + u_tr) + R(m, u_zero);
-    { /* the headroom around the mean of v_base, not its per-tick value: a shrink that follows the
-       * feedback's ripple rectifies the cancelling sine and lowers the mean command (controller.cancellation, 5) */
-        double rate = omega > 0.0 ? omega / AFC_LP_DIV : R(m, track_sigma);
-        double a = 1.0 - exp(-rate * R(m, Ts));
-        if (!s->hr_init) {
-            s->hr_m[0] = s->hr_m[1] = v_base;
-            s->hr_init = 1;
-        }
-        s->hr_m[0] = s->hr_m[0] + a * (v_base - s->hr_m[0]);
-        s->hr_m[1] = s->hr_m[1] + a * (s->hr_m[0] - s->hr_m[1]);
-    }
-    h = R(m, u_v_max) - s->hr_m[1];
-    if (s->hr_m[1] - R(m, u_v_min) < h) h = s->hr_m[1] - R(m, u_v_min);
+    h = R(m, u_v_max) - v_base;
+    if (v_base - R(m, u_v_min) < h) h = v_base - R(m, u_v_min);
     A = sqrt(u_L * u_L + u_q * u_q) + A_h;
     u_ff = (u_tr + u_L) + u_hsum;
     limited = 0;
@@ -745,13 +734,7 @@ static void tick_mode2(ModelInstance *m) {
     u_La = u_La + u_h[0];
     u = u_base + u_ff;
     u_v_raw = u + R(m, u_zero);
-    { /* the valve's range, symmetric about the headroom's mean: a ripple clipped at one rail only
-       * lowers (raises) the mean command, and tracking comes first (controller.cancellation, 5) */
-        double lo = R(m, u_v_min), hi = R(m, u_v_max), mid = s->hr_m[1];
-        if (2.0 * mid - hi > lo) lo = 2.0 * mid - hi < hi ? 2.0 * mid - hi : hi;
-        if (2.0 * mid - R(m, u_v_min) < hi) hi = 2.0 * mid - R(m, u_v_min) > R(m, u_v_min) ? 2.0 * mid - R(m, u_v_min) : R(m, u_v_min);
-        u_v = clamp(u_v_raw, lo, hi);
-    }
+    u_v = clamp(u_v_raw, R(m, u_v_min), R(m, u_v_max));
     saturated = limited || u_v != u_v_raw;
     afc_V.re = afc_V.im = 0.0;
     if (afc) { /* the headroom on the total command: out of it, |U_1| shrinks by the excess */
@@ -1158,7 +1141,6 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
     s->afc_init = 0;
     s->afc_th = 0.0;
-    s->hr_init = 0;
     s->c_im = 0.0;
     s->wf[0] = s->wf[1] = 0.0;
     s->guard = 1.0;

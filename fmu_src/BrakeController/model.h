@@ -55,9 +55,6 @@ typedef struct {
     double afc_m[2], afc_p[2][2];
     int afc_init;          /* the low-passes start from the first mode-2 tick's command */
     double afc_th;         /* w2_afc = 2: the AFC's phase reference, the w2 frequency integrated (rad) */
-    double hr_m[2];        /* mode 2, the headroom's mean: the non-oscillating command v_base through two
-                            * first-order low-passes at omega / AFC_LP_DIV (V) */
-    int hr_init;           /* ... started from the first mode-2 tick's v_base */
     int tripped;           /* mode 2: the guard tripped and holds the cancellation off */
     /* mode 2, the guard's level monitor (controller.cancellation, 7): windows of whole w2 periods
      * with the cancellation on; when the residual grows, one with it off (mode 1's level) */
