@@ -38,7 +38,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     headroom ``h = min(u_v_max - v_base, v_base - u_v_min)``: if ``h <= 0`` then ``u_ff = 0``,
     else if ``u_L^2 + u_q^2 > h^2`` scale ``u_ff`` by ``h / sqrt(u_L^2 + u_q^2)`` (the
     cancelling sine is shrunk to fit the valve range instead of being clipped: no
-    harmonics, no shift of the mean) and call the tick limited;
+    harmonics; its per-tick shrink does shift the mean: cancellation point 5) and call the tick limited;
     ``u = u_base + u_ff``, ``u_v = clamp(u + u_zero, u_v_min, u_v_max)``, saturated when
     limited or ``u_v != u + u_zero``; ``u_applied = u_v - u_zero``; ``u_La`` is ``u_L``
     times the same shrink factor (0 when ``h <= 0``) and goes into the delay buffer,
