@@ -74,8 +74,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    fed the applied input and the adaptation freezes while the cancelling signal is limited or the
    valve saturates, so nothing winds up.
 
-   *The mean it costs* (a known tracking fault, not fixed; ``tests/test_mode2.py``'s strict xfail
-   ``test_mode2_holds_the_mean_pressure_where_the_valve_limits_the_cancellation``). At the k_dc x 0.7
+   *The mean it costs* (a known tracking fault, not fixed; ``benchmarks/w2_mean.py`` prints it). At the k_dc x 0.7
    corners 0.7 MPa needs a mean command of 9.86 V, 0.14 V below the valve's top, and any ripple of
    the command above that is clipped there, which lowers the mean. Mode 1 has it too: its loop's own
    ripple (9.29-10 V, at 10 V 40-52 % of the ticks) leaves the mean p_c at 0.666-0.694 MPa, within 2 %

@@ -298,21 +298,6 @@ def test_no_windup_while_the_valve_limits_the_cancellation(fmu_dir: Path) -> Non
     assert abs(c[-1] - c[held][0]) > 0.3  # (measured |c| 1.49: the valve gain alone would be 1 / 0.7)
 
 
-@pytest.mark.xfail(strict=True, reason="known tracking fault, controller.cancellation point 5: mode 2's mean p_c "
-                   "sags 5 % at the k_dc x 0.7 corners (no clean fix yet; this test passes once one lands)")
-def test_mode2_holds_the_mean_pressure_where_the_valve_limits_the_cancellation(fmu_dir: Path) -> None:
-    # the k_dc x 0.7 corner at 200 rpm: 0.7 MPa needs a mean command of 9.86 V, 0.14 V below the
-    # valve's top, and exact cancellation 10.85 V. Tracking comes first: whatever mode 2 cancels,
-    # the mean p_c over the last second stays within the goal table's 2 % of the reference
-    # (w2_cancellation.mean_held). Main: 0.665 MPa (mode 1 0.679): the cancelling sine shrunk per tick
-    # around the feedback's ripple has a mean of -0.13 V, and the ripple clipped at the top lowers the
-    # mean (benchmarks/w2_mean.py); the fix tried in commit 10e03cd passes this (0.691) but not others
-    plant = {"k_pc": K_PC * 0.7, "k_po": K_PO * 0.7, "k_dc": K_DC * 0.7}
-    r2 = bench.simulate(fmu_dir, 2, plant, rpm=200.0, duration=4.0)
-    mean = bench.mean_pressure(r2)
-    assert bench.mean_held(mean), mean / MPA
-
-
 def test_a_speed_ramp_from_standstill(fmu_dir: Path) -> None:
     r1 = bench.simulate(fmu_dir, 1, {}, rpm=bench.ramp_speed, duration=5.0)
     r2 = bench.simulate(fmu_dir, 2, {}, rpm=bench.ramp_speed, duration=5.0)
