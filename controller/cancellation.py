@@ -315,7 +315,26 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    :data:`ID_MOVED`); with ``kappa`` kept the start is warm: the first point is the ``c`` of
    before and the fundamental's first step from it a cautious one, :data:`ID_FAILS` - 1
    halvings (a full step on the old secant overshot: the rig-fit reference step 0.7 -> 0.5 MPa
-   settled in 1.35 s, with this 0.35 s). **The hybrid**: once the identification has a window at or
+   settled in 1.35 s, with this 0.35 s). *A move beyond* :data:`ID_MOVED` (model.c ``id_carry``)
+   carries ``c``, the model's correction, over as a time shift: ``c = |c| exp(j r arg c)`` for the
+   frequency ratio ``r`` (within ``ID_BOUND adapt_c_max`` of 1); ``kappa`` is forgotten. Before,
+   ``c`` of the old frequency was kept as it was: after the goal table's rig-fit speed step 200 ->
+   400 rpm its first window at the old ``c`` (0.97+0.63j) was valve-limited, the secant through it
+   wrong, and the search wandered as from cold (``benchmarks/w2_readapt.py``, p-p over mode 1 per
+   1-s window from the search's start: cold start 1.521 0.495 0.337 0.237 0.126 0.111, after the
+   step 0.751 0.523 0.418 0.292 0.283 0.182). The carried ``c`` is 0.47+1.05j, beside the
+   0.05-0.35+1.1-1.3j the searches end at; now after the step 0.453 0.269 0.287 0.263 0.203 0.189,
+   the goal table's row 0.418 -> 0.287 x mode 1 (without the 2x 0.510 -> 0.276), every other row as
+   before; the AFC (``w2_afc`` > 0) is not touched (its ``U_1`` moves with the model's phasor).
+   Tried and dropped: ``kappa`` carried too, as its identified ratio to the design's, ``rho``, at
+   the new frequency: the goal row 0.266 0.240 0.235 0.203 0.210 0.223 with the warm start's
+   cautious first step (``ID_FAILS`` - 1), 0.286 0.301 0.239 0.251 0.252 0.279 with a full one,
+   but hidden plant 11 (model-based, ``rig_to_design.py --only 7,11 --mode2-only --mode2-duration
+   6``, table 3) went from 0.101 to 0.810 x mode 1 after its speed step: its first window after
+   the step is valve-limited, and with ``kappa`` known ``id_point`` counts it as a failed step, the
+   last one allowed, so ``c`` went to the best point, mode 1 (0.133 and 0.135 x mode 1 with 0 and
+   1 halvings). The search after the carry stalls at about 0.2 x mode 1 to 6 s (the cold start
+   reaches 0.111 at 5-6 s). **The hybrid**: once the identification has a window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
    with the identified ``kappa`` (the design's if none), bounded to ``ID_BOUND adapt_c_max``: the
    windows stop at the noise level of their means, the per-tick step goes on to about 0 where it
@@ -523,6 +542,23 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``U_h`` round in circles, and the valve's non-linearity spreads it to the other
    harmonics, so ``|eps_h|`` alone does not show it). ``|U_h| <= adapt_harm_u_max``; the headroom
    shrink of 5 takes the sum of all amplitudes; a guard that fades out resets ``U_h``.
+   *Across a change*: a move of the w2 frequency by more than :data:`ID_MOVED` starts every
+   harmonic afresh (``U_h = 0``, ``p0`` measured again); a nearer move, the reference's, keeps
+   each harmonic's ``U_h`` and its trial's state (on, or off since a failed trial). Before, a
+   reference step set ``U_h`` to 0 and began a new trial: where the 2x was on it was lost until
+   the new trial (hidden plant 3), and where it was off the new trial's ``U_2`` moved the AFC's
+   fundamental through the asymmetric valve. ``rig_to_design.py --plants 20 --only 3,4,16,17,20
+   --mode2-only --mode2-duration 6``, table 3's reference step 0.7 -> 0.5 MPa (before / after,
+   final x mode 1 and settling): 3 0.161 / 0.133 (0.65 / 0.60 s), 4 0.260 / 0.112 (0.35 / 0.65 s),
+   16 0.081 / 0.082 (1.75 / 0.50 s), 17 0.070 / 0.107 (1.10 / 0.60 s), 20 0.085 / 0.118 (1.50 /
+   0.65 s): all five pass now, none before (17's and 20's finals are higher: the new trial's 2x
+   helped there at 0.5 MPa once it settled). Their speed steps and tables 1 and 2 are unchanged;
+   the goal table (``w2_cancellation.py --adaptive``, with and without ``--set
+   controller.w2_afc=2``) prints the same. All 20 plants (the same command without ``--only``):
+   the reference step passes on 17/20 (12/20 before; 11/11 of the reachable, 6/11 before), no pass
+   lost, the speed step 7/20 as before; but some finals that passed are higher (5 0.071 -> 0.095,
+   8 0.049 -> 0.072, 9 0.033 -> 0.057, 12 0.102 -> 0.133: the 2x's new trial at 0.5 MPa helped
+   there), others lower (2 0.079 -> 0.075, 18 0.097 -> 0.088).
 
    *The 2x's trial and the AFC* (``w2_afc`` 1 or 2; the model-based ``c`` is as before). On an
    asymmetric valve (rising and falling dynamics apart) a valve input at ``2 omega`` also moves p_c
