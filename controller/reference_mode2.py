@@ -38,7 +38,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     headroom ``h = min(u_v_max - v_base, v_base - u_v_min)``: if ``h <= 0`` then ``u_ff = 0``,
     else if ``u_L^2 + u_q^2 > h^2`` scale ``u_ff`` by ``h / sqrt(u_L^2 + u_q^2)`` (the
     cancelling sine is shrunk to fit the valve range instead of being clipped: no
-    harmonics, no shift of the mean) and call the tick limited;
+    harmonics; its per-tick shrink does shift the mean: cancellation point 5) and call the tick limited;
     ``u = u_base + u_ff``, ``u_v = clamp(u + u_zero, u_v_min, u_v_max)``, saturated when
     limited or ``u_v != u + u_zero``; ``u_applied = u_v - u_zero``; ``u_La`` is ``u_L``
     times the same shrink factor (0 when ``h <= 0``) and goes into the delay buffer,
@@ -907,6 +907,18 @@ class Mode2Reference:
         for k in range(1, MAX_HARMONICS):  # U_h measures its E0_h at 0 first
             self.harm_u[k] = [0.0, 0.0]
 
+    def _carry(self, ratio: float) -> None:
+        """After a move of the w2 frequency by more than ID_MOVED, by ``ratio`` (model.c ``id_carry``):
+        ``c = |c| exp(j ratio arg c)`` within ``ID_BOUND c_max`` of 1 (``kappa`` forgotten)."""
+        rad = ID_BOUND * self._c_max
+        mag, ph = math.sqrt(self.a * self.a + self.b * self.b), math.atan2(self.b, self.a) * ratio
+        d_re, d_im = mag * math.cos(ph) - 1.0, mag * math.sin(ph)
+        r2 = d_re * d_re + d_im * d_im
+        if r2 > rad * rad:
+            f = rad / math.sqrt(r2)
+            d_re, d_im = d_re * f, d_im * f
+        self.a, self.b = 1.0 + d_re, d_im
+
     def _window(self, g: dict[str, list[float]], e: float, omega: float, r: float, sg: float, f: float,
                 q_re: float, q_im: float, qa: float, zh: list[Cplx]) -> None:
         """The identification's windows (model.c, ``if (windows)``): restarted at a new operating
@@ -918,7 +930,13 @@ class Mode2Reference:
                 if Mo[0] * Mo[0] + Mo[1] * Mo[1] > 0.0:
                     U = _cmul((self.harm_u[0][0], self.harm_u[0][1]), _cdiv(Mn, Mo))
                     self.harm_u[0] = [U[0], U[1]]
-            self._id_restart(abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0])
+            far_away = abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0]
+            kept = [(i.e0known, i.fails, list(u)) for i, u in zip(self.ident, self.harm_u, strict=True)]
+            self._id_restart(far_away)
+            for k in range(1, MAX_HARMONICS) if not far_away else ():  # a near move (the reference) keeps the harmonics' trials
+                self.ident[k].e0known, self.ident[k].fails, self.harm_u[k] = kept[k][0], kept[k][1], kept[k][2]
+            if far_away and not self._afc and self.id_op[0] > 0.0:  # c carried to the new frequency
+                self._carry(omega / self.id_op[0])
             self.id_pt = self._afc  # the AFC starts per tick, the windows watch it
             self.id_op = [omega, r]
         if sg != 1.0 or self.hold_t < self._hold:

@@ -256,6 +256,23 @@ static void id_restart(ModelState *s, int far_away) {
     }
 }
 
+/* After a move of the w2 frequency by more than ID_MOVED, by the factor ratio (controller.cancellation,
+ * 8): c's correction of the model is carried over as a time shift, its phase scaled by ratio and its
+ * magnitude kept (c = |c| exp(j ratio arg c)), within rad of 1 (kappa is forgotten: id_restart). */
+static void id_carry(ModelState *s, double ratio, double rad) {
+    double mag = sqrt(s->c_re * s->c_re + s->c_im * s->c_im), ph = atan2(s->c_im, s->c_re) * ratio, d_re, d_im, r2;
+    d_re = mag * cos(ph) - 1.0;
+    d_im = mag * sin(ph);
+    r2 = d_re * d_re + d_im * d_im;
+    if (r2 > rad * rad) {
+        double f = rad / sqrt(r2);
+        d_re = d_re * f;
+        d_im = d_im * f;
+    }
+    s->c_re = 1.0 + d_re;
+    s->c_im = d_im;
+}
+
 /* The hybrid's per-tick phase stops helping: windows at a constant c from here (the fundamental's
  * points restarted warm). */
 static void id_to_windows(ModelState *s) {
@@ -886,7 +903,25 @@ static void tick_mode2(ModelInstance *m) {
                             s->harm_u[0][1] = Un.im;
                         }
                     }
-                    id_restart(s, fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0]);
+                    {
+                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0], he[MAX_HARM], hf[MAX_HARM];
+                        double hu[MAX_HARM][2];
+                        for (k = 1; k < MAX_HARM; k++) { /* a near move (the reference) keeps the harmonics' trials */
+                            he[k] = s->id_e0known[k];
+                            hf[k] = s->id_fails[k];
+                            hu[k][0] = s->harm_u[k][0];
+                            hu[k][1] = s->harm_u[k][1];
+                        }
+                        id_restart(s, far_away);
+                        for (k = 1; k < MAX_HARM && !far_away; k++) {
+                            s->id_e0known[k] = he[k];
+                            s->id_fails[k] = hf[k];
+                            s->harm_u[k][0] = hu[k][0];
+                            s->harm_u[k][1] = hu[k][1];
+                        }
+                        if (far_away && !afc && s->id_op[0] > 0.0) /* c carried to the new frequency */
+                            id_carry(s, omega / s->id_op[0], ID_BOUND * R(m, adapt_c_max));
+                    }
                     s->id_pt = afc; /* the AFC starts per tick, the windows watch it */
                     s->id_op[0] = omega;
                     s->id_op[1] = r_ref;
