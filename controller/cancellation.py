@@ -292,7 +292,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``GUARD_MOVE_E`` times it as its bound (at most ``guard_e_max``) and cuts at once: the trip at 3.69 s,
    0.996 x mode 1; with the 2x harmonic 0.985 -> 0.998 (a trip at 3.7 s instead of a late one whose fade
    fell into the last second); the nominal plant's speed step is not touched (``|P| / Q`` 0.11-0.20 there,
-   the valve never saturated) and every other row of both tables digit for digit.
+   the valve never saturated) and every other row of both tables digit for digit. Both rules are off with
+   the identification's windows: ``rig_to_design.py --plants 20 --only 3,15 --mode2-only --mode2-duration 6``
+   prints the same tables before and after (its per-tick column too: 0.976, 0.999).
 
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
