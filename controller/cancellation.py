@@ -273,7 +273,28 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    on main is a late trip's (5.45 s, the fade in the last second): tripped at 3.96 s, the loop's tail is
    still 1.043 x mode 1 over 5.0-5.5 s. Switching the cancellation off on this plant costs 1-1.5 s
    above mode 1's peak to peak, so a guarantee over the last 1 s of 3 needs the trip within about 0.5 s
-   of the change, or none after it; left open.
+   of the change, or none after it. *The guard's memory* (:data:`GUARD_MEMORY`): a saturation or bound
+   trip of the per-tick steps (no windows) keeps ``x = c - 1`` (the AFC's ``U_1``) as it was at the trip;
+   re-armed by a move of the reference alone (a move of the w2 frequency forgets it: another ``kappa``),
+   the guard cuts the cancellation at once (no fade) with the same ``w2_fallback`` when ``Re(x conj x_trip)``
+   exceeds ``GUARD_MEMORY |x_trip|^2``: the same fixed ``kappa`` driving ``x`` the same way. The identification
+   (8) measures its own ``kappa`` and is not touched. Measured (the goal table, with and without ``--set
+   controller.w2_afc=2``, before / after): the four per-tick rig-fit reference steps 1.027, 1.029, 1.195,
+   1.203 / 0.998 x mode 1 (the second trip 0.51-0.53 s after the step, 1.19-1.39 s before;
+   ``tests/test_mode2_guard_memory.py``), every other row digit for digit. *After a move, the per-tick
+   AFC* (:data:`GUARD_MOVE_E`): the speed step 200 -> 400 rpm (1.083) had no trip at 400 rpm before it,
+   nothing to remember; ``U_1`` carried from 200 rpm leaves the residual above mode 1's from the step on (424
+   against 163 kPa peak to peak at 3.2-3.3 s) while the monitor's ``|P| / Q`` climbs 0.13 -> 1.02 over 1.7 s
+   to the saturation trip at 4.72 s (the AFC's flat watch measured mode 1 at 4.4 s and armed without
+   tripping). A cut at 3.3, 3.5 or 3.7 s (a scratch trip at a fixed tick) gives 0.999, 0.998, 0.996. So a
+   move of the operating point from a settled one (``hold_t`` at its hold, the monitors settled) keeps
+   ``|P| / Q`` as it was just before; with the AFC's per-tick steps the saturation trip then takes
+   ``GUARD_MOVE_E`` times it as its bound (at most ``guard_e_max``) and cuts at once: the trip at 3.69 s,
+   0.996 x mode 1; with the 2x harmonic 0.985 -> 0.998 (a trip at 3.7 s instead of a late one whose fade
+   fell into the last second); the nominal plant's speed step is not touched (``|P| / Q`` 0.11-0.20 there,
+   the valve never saturated) and every other row of both tables digit for digit. Both rules are off with
+   the identification's windows: ``rig_to_design.py --plants 20 --only 3,15 --mode2-only --mode2-duration 6``
+   prints the same tables before and after (its per-tick column too: 0.976, 0.999).
 
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
@@ -688,6 +709,14 @@ GUARD_E_CLIP = 2.0
 #: ... and judges the saturation once it has run this many of its time constants 1 / guard_sigma
 #: since it restarted (model.c GUARD_SETTLE).
 GUARD_SETTLE = 1.0
+#: Re-armed by a move of the reference alone after a saturation or bound trip of the per-tick steps, the
+#: guard cuts the cancellation at once when ``c - 1`` (the AFC's ``U_1``) is this fraction of the way along
+#: its value at that trip (module docstring, 7; model.c GUARD_MEMORY): the same fixed ``kappa`` again.
+GUARD_MEMORY = 0.25
+#: The per-tick AFC after a move of the operating point from a settled one: the saturation trip's bound on
+#: the residual phasor is this times the monitor's ``|P| / Q`` just before the move (at most ``guard_e_max``),
+#: and it cuts at once (module docstring, 7; model.c GUARD_MOVE_E).
+GUARD_MOVE_E = 3.0
 #: The guard's level monitor (module docstring, 7; model.c LEVEL_*): windows of whole w2 periods, at
 #: least LEVEL_DWELL (s); LEVEL_RISES windows in a row whose RMS residual is each above LEVEL_STEP times
 #: the one before, the last above LEVEL_GROW times the lowest at this operating point and above
