@@ -20,12 +20,12 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from smartbrake.controller.cancellation import design_mode2
+from smartbrake.controller.cancellation import Mode2Design, design_mode2
 from smartbrake.controller.design import Design
 from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
@@ -56,6 +56,13 @@ def replay(flow: Path, run: str) -> tuple[float, list[str]]:
     if d.mode2 is not None:
         m2 = m2.with_adaptation(**{k: v for k, v in d.mode2.parameters.items() if k != "mode"})  # type: ignore[misc]
     r = columns(timeseries(flow / run))
+    return window_points(m2, r, "plant.shaft_speed", "plant.feedback_age")
+
+
+def window_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str,
+                  age: str | None) -> tuple[float, list[str]]:
+    """:func:`replay`'s figures of a run's columns ``r`` through ``m2``'s twin (the shaft speed the
+    controller got from column ``speed``, the feedback age from column ``age``, else 0)."""
     ref = Mode2Reference(m2)
     lines: list[str] = []
     now = [0.0]
@@ -73,7 +80,7 @@ def replay(flow: Path, run: str) -> tuple[float, list[str]]:
     for k in range(u_v.size):
         now[0] = float(r["time"][k])
         u_v[k] = ref.tick(r["input.p_ref"][k] / MPA, r["plant.p_c"][k] / MPA, r["plant.p_o"][k] / MPA,
-                          r["plant.shaft_speed"][k], r["plant.feedback_age"][k])
+                          r[speed][k], r[age][k] if age is not None else 0.0)
     return float(np.max(np.abs(r["controller.u_v"][1:] - u_v[:-1]))), lines  # row k: tick k - 1's output
 
 

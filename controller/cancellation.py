@@ -355,7 +355,24 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the step is valve-limited, and with ``kappa`` known ``id_point`` counts it as a failed step, the
    last one allowed, so ``c`` went to the best point, mode 1 (0.133 and 0.135 x mode 1 with 0 and
    1 halvings). The search after the carry stalls at about 0.2 x mode 1 to 6 s (the cold start
-   reaches 0.111 at 5-6 s). **The hybrid**: once the identification has a window at or
+   reaches 0.111 at 5-6 s). *Why* (``benchmarks/w2_readapt.py --windows``, the step run's points
+   through the twin, which ticks as the FMU): not the first window (the carried ``c`` 0.47+1.05j is
+   unlimited, ``|E|`` 0.63), but that the steps that help are the ones the valve limits (``|E|`` 0.055
+   at 0.07+1.73j, 0.046 at 0.12+1.31j; the cold start's smallest, 0.085 and 0.106, are limited too):
+   each counts as a failed step and goes back halfway, three in a row return ``x`` to the best
+   unlimited point, and that point measured again at one ``c`` gives 0.48-0.72 (its windows are a
+   transient, below), so the search creeps about the carried ``c`` and ends at 0.36+1.19j, every window
+   there limited, ``|E|`` 0.47; the secants through limited windows swing (-0.06-0.45j to 2.45+2.08j).
+   Tried, none kept (``w2_readapt.py``, after the step, 2-3 / 5-6 s; the goal table with and
+   without ``w2_afc = 2``; ``rig_to_design.py --only 7,11,15 --mode2-only --mode2-duration 6``):
+   no secant through a limited window, after the step 0.252 / 0.213, but the cold start 1.069 /
+   0.999; a cautious first step after the carry (``ID_FAILS`` - 1), 0.249 / 0.280; a limited window
+   half the best's ``|E|`` taken as the best point, 0.125 / 0.124, but the cold start held a limited
+   point (0.386 / 0.376); a limited window no failed step where a best point exists, 0.232 / 0.118,
+   but the cold start's row 0.111 -> 0.210 (goal 0.2); that only after a carry, 0.232 / 0.118 and the
+   cold start as before, but the goal table's identification row without the 2x 0.276 -> 0.511, plant
+   11's speed step 0.099 -> 0.105 (``w2_afc = 2`` and plants 7, 15 the same): a search on windows
+   that move 0.1-0.3 at one ``c`` trades one row's luck for another's. **The hybrid**: once the identification has a window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
    with the identified ``kappa`` (the design's if none), bounded to ``ID_BOUND adapt_c_max``: the
    windows stop at the noise level of their means, the per-tick step goes on to about 0 where it
