@@ -217,8 +217,8 @@ class LoopIdentifier:
             self.fails = self.fails - 1 if self.fails > 0 else 0  # measured better again: one more try
         elif improved:
             self.fails = self.fails if first else 0  # a first point keeps a warm start's caution
-        elif known_before and not at_best:
-            self.fails = self.fails + 1  # a step that did not help
+        elif known_before and not at_best and (x[0], x[1]) != self.px:
+            self.fails = self.fails + 1  # a step that did not help (x where it was: a re-measurement, no step)
         self.px = (x[0], x[1])
         self.pe = E
         self.have = self.have + 1

@@ -71,6 +71,21 @@ def test_a_limited_point_worse_than_mode_1_still_goes_to_mode_1() -> None:
     assert xs[1] == 0j
 
 
+
+def test_a_limited_window_where_x_was_is_no_failed_step() -> None:
+    # the warm start after a reference move: its first windows are at the c of before (the search's
+    # end), the valve limits them (|x| above 0.5) and they are 0.0 |E0|, but nothing is measured better
+    # at the new point. A window at the x of the window before is a re-measurement, no step: x holds
+    # there. Main counted each as a failed step, the warm start's last one allowed, and went halfway
+    # towards mode 1 at the first (hidden plant 11's table-3 reference step: |E| 0.052 against E0's
+    # 0.377 at c = 1, then 0.459 at c = 0.5, the last 1 s 0.997 x mode 1; 0.625 when it cut to mode 1)
+    ident = _warm()
+    x0 = complex(*ident.px)
+    assert abs(x0) > 0.5
+    xs = _windows(ident, x0, 2 * ID_FAILS, lambda x: abs(x) > 0.5)
+    assert xs == [x0] * (2 * ID_FAILS)
+    assert ident.fails == ID_FAILS - 1
+
 @pytest.fixture(scope="module")
 def plant_15(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, object]:
     """Hidden plant 15 (voltage-limited: exact cancellation needs about 11 V of a 10-V valve), the design

@@ -346,7 +346,8 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     }
     if (improved && at_best) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0; /* measured better again: one more try */
     else if (improved) s->id_fails[k] = first ? s->id_fails[k] : 0; /* a first point keeps a warm start's caution */
-    else if (known_before && !at_best) s->id_fails[k] = s->id_fails[k] + 1; /* a step that did not help */
+    else if (known_before && !at_best && (x[0] != s->id_px[k][0] || x[1] != s->id_px[k][1]))
+        s->id_fails[k] = s->id_fails[k] + 1; /* a step that did not help (x where it was: a re-measurement, no step) */
     s->id_px[k][0] = x[0];
     s->id_px[k][1] = x[1];
     s->id_pe[k][0] = E.re;
