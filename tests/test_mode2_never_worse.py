@@ -119,3 +119,30 @@ def test_after_a_speed_step_the_limited_windows_end_below_mode_1(fmu_dir: Path, 
     t, u1 = r2["time"], r2["controller.w2_afc_re"] + 1j * r2["controller.w2_afc_im"]
     assert np.all(u1[t > 4.5] != 0.0)  # never back at mode 1
     assert bench.final_residual(t, r2["plant.p_c"]) <= 0.9 * bench.final_residual(r1["time"], r1["plant.p_c"])
+
+
+def test_after_a_reference_step_the_limited_windows_at_the_c_of_before_hold_it(fmu_dir: Path,
+                                                                                tmp_path: Path) -> None:
+    # rig_to_design.py's table 3 on hidden plant 11 (voltage-limited), the model-based design `design
+    # --plant` makes for its true parameters, no noise: 0.7 -> 0.5 MPa at 4 s, 400 rpm, mode 2 adapted
+    # (c = 1). The warm start's windows at c = 1 are limited but far below mode 1; main counted the
+    # first as the warm start's last failed step and halved c (0.5 at 4.6 s): the last 1 s 0.576 x mode 1
+    # (0.997 on the noisy rig emulator). Now c holds at 1: 0.067. The FMU ticks as the Python twin.
+    toml = tmp_path / "plant.toml"
+    toml.write_text(parameter_set_text(hidden_plant(11)))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp_path / "design.json"), "--no-predict"]) == 0
+    d = Design.from_json(tmp_path / "design.json")
+    mode1 = design_parameters(d)
+    controller = {**mode1, **named_mode2_design(str(toml), base=d)}
+    assert controller["w2_afc"] == 0
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml))))
+    step = {"rpm": 400.0, "p_ref": lambda t: np.where(t < 4.0, 0.7, 0.5), "duration": 7.0}
+    r1 = bench.simulate(fmu_dir, 1, hidden_plant(11), controller=mode1, **step)
+    r2 = bench.simulate(fmu_dir, 2, hidden_plant(11), controller=controller,
+                        record=("w2_correction_re", "w2_correction_im"), **step)
+    replay = replayed(m2, r2)
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
+    t, c = r2["time"], r2["controller.w2_correction_re"] + 1j * r2["controller.w2_correction_im"]
+    assert np.all(c[t > 3.5] == c[np.searchsorted(t, 3.5)])  # held through the step
+    assert bench.final_residual(t, r2["plant.p_c"]) <= 0.15 * bench.final_residual(r1["time"], r1["plant.p_c"])
