@@ -331,7 +331,14 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    row for row; ``tests/test_mode2_never_worse.py``). Tried and dropped: no failed step at such windows
    (``x`` then held there for good: plant 15 with ``--mode2-duration 6``, table 1 0.375 -> 0.514, its
    reference step 0.123 -> 0.617); halfway also where the AFC's per-tick phase left a fall-back ``U_1``
-   (table 1 0.486). A move of the operating point by
+   (table 1 0.486). A window at the ``x`` of the window before (held: no step was taken) is a
+   re-measurement, no failed step: the warm start after hidden plant 11's table-3 reference step
+   (``rig_to_design.py --only 11 --mode2-only --mode2-duration 6``) measured its first window at the
+   ``c`` of before (1.0, limited, ``|E|`` 0.052 against the extrapolated ``E0``'s 0.377), counted it as the
+   warm start's last failed step, and went halfway (``c`` 0.5, ``|E|`` 0.459; the search from there ended
+   at 0.997 x mode 1; to mode 1 before the halfway rule, 0.625); now ``c`` holds at 1, 0.112 in 0.65 s
+   (plants 3 and 15, the goal table with and without ``w2_afc = 2`` as before;
+   ``tests/test_mode2_never_worse.py``, noise-free 0.576 -> 0.067). A move of the operating point by
    ``guard_rearm`` starts afresh (``kappa`` kept unless the w2 frequency moved by more than
    :data:`ID_MOVED`); with ``kappa`` kept the start is warm: the first point is the ``c`` of
    before and the fundamental's first step from it a cautious one, :data:`ID_FAILS` - 1

@@ -291,7 +291,8 @@ static void id_to_windows(ModelState *s) {
  * step, from a residual above e_max, is x = 0, mode 1, which measures E0); a step that did not
  * improve on the best point halves the next one, and after ID_FAILS in a row x stays at the best
  * point (the best point measured better again gives back one halving; a warm restart, kappa
- * kept, starts at ID_FAILS - 1 and a first point keeps them). A window the valve limited is no step: x holds, or goes halfway back to the best point,
+ * kept, starts at ID_FAILS - 1 and a first point keeps them; a window at the x of the one before is no
+ * failed step: a re-measurement). A window the valve limited is no step: x holds, or goes halfway back to the best point,
  * or to it at once if worse than mode 1. x stays within rad of ctr. */
 static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, double e_max, int limited,
                      const double ctr[2], double rad, double x[2]) {
