@@ -337,7 +337,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``c`` of before (1.0, limited, ``|E|`` 0.052 against the extrapolated ``E0``'s 0.377), counted it as the
    warm start's last failed step, and went halfway (``c`` 0.5, ``|E|`` 0.459; the search from there ended
    at 0.997 x mode 1; to mode 1 before the halfway rule, 0.625); now ``c`` holds at 1, 0.112 in 0.65 s
-   (plants 3 and 15, the goal table with and without ``w2_afc = 2`` as before;
+   (plants 3, 7, 13, 15, 19, 20 digit for digit, the goal table with and without ``w2_afc = 2`` row for row;
    ``tests/test_mode2_never_worse.py``, noise-free 0.576 -> 0.067). A move of the operating point by
    ``guard_rearm`` starts afresh (``kappa`` kept unless the w2 frequency moved by more than
    :data:`ID_MOVED`); with ``kappa`` kept the start is warm: the first point is the ``c`` of
