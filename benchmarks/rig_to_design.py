@@ -876,10 +876,29 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
     return "\n".join(lines)
 
 
-def plotted_time(c: Convergence) -> float:
-    """Mode 2's convergence time as the figure draws it (s): none (NaN) where it settles above mode 1,
-    whose time from the change is no convergence (the figure marks it at the panel's top instead)."""
-    return math.nan if c.worse else c.mode2.time
+ABOVE, MISSES, TIMED = "above mode 1", "misses its goal", "timed"  # the kinds of :func:`plotted_time`'s points
+
+
+def plotted_time(c: Convergence) -> tuple[str, float]:
+    """Mode 2's convergence as the figure draws it, under the goal table's rule (``Settled``): its kind
+    and its time (s). ``ABOVE`` where it settles above mode 1, whose time from the change is no
+    convergence (NaN: the figure marks it at the panel's top instead); ``MISSES`` where its final
+    residual misses its goal, its time drawn hollow (within 2x of that final from the start is a 0-s
+    time, not a convergence); ``TIMED`` otherwise, its time."""
+    if c.worse:
+        return ABOVE, math.nan
+    return (MISSES if c.settled.final_failures() else TIMED), c.mode2.time
+
+
+def convergence_points(done: Sequence[PlantResult]) -> dict[str, list[tuple[str, float]]]:
+    """The figure's convergence panel per series, table 1's mode 2 as shipped then table 3's per
+    change (in the order of the rows' changes): per row its :func:`plotted_time` (a row without that
+    change: not measured)."""
+    modes2 = {"mode 2 as shipped": [r.convergence for r in done]}
+    for label in dict.fromkeys(c for r in done for c in r.steps):  # table 3's
+        modes2[f"mode 2 after the {label} (table 3)"] = [r.steps[label].convergence if label in r.steps
+                                                         else Convergence() for r in done]
+    return {label: [plotted_time(c) for c in cs] for label, cs in modes2.items()}
 
 
 def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Path:
@@ -887,7 +906,8 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
     the flow, and the paper's design's mode 2 (default and per tick); the voltage-limited plants
     shaded, with the voltage they need and the valve's bound; and table 1's and 3's convergence times
     (mode 2 as shipped and mode 1) against their goal, a mode 2 that settles above mode 1 marked at the
-    panel's top ("above mode 1", :func:`plotted_time`), not drawn as a time."""
+    panel's top ("above mode 1", :func:`plotted_time`), not drawn as a time, and one whose final
+    residual misses its goal drawn hollow at its time ("final misses its goal": not a convergence)."""
     import matplotlib  # heavy: only for the figure
 
     matplotlib.use("Agg")
@@ -933,21 +953,24 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
             for seed in limited:
                 ax.annotate(f"{voltages[seed].needed.high:.1f} V", (seed, 1.5 * low), ha="center", fontsize=7)
     ax = axes[-1]
-    modes2 = {"mode 2 as shipped": [r.convergence for r in done]}
-    for label in dict.fromkeys(c for r in done for c in r.steps):  # table 3's
-        modes2[f"mode 2 after the {label} (table 3)"] = [r.steps[label].convergence if label in r.steps
-                                                         else Convergence() for r in done]
     # a mode 2 that settles above mode 1 has no convergence time (its "0 s" is within 2x of a final
-    # value worse than mode 1's): no point among the times, a mark at the panel's top instead
-    times = [plotted_time(c) for cs in modes2.values() for c in cs] + [r.convergence.mode1.time for r in done]
+    # value worse than mode 1's): no point among the times, a mark at the panel's top instead; one whose
+    # final misses its goal keeps its time, hollow (its "0 s" is within 2x of a final that fails)
+    points = convergence_points(done)
+    times = [t for ps in points.values() for _, t in ps] + [r.convergence.mode1.time for r in done]
     top = 1.15 * max([CONVERGENCE_GOAL, *(x for x in times if math.isfinite(x))])
     above_label = "settles above mode 1: no convergence time (marker of its series)"
-    for k, (marker, color, (label, cs)) in enumerate(zip("o^v", ("C0", "C2", "C4"), modes2.items())):
-        ax.plot(seeds, [plotted_time(c) for c in cs], marker, color=color, label=label)
+    misses_label = "final misses its goal: time not meaningful (hollow, marker of its series)"
+    for k, (marker, color, (label, ps)) in enumerate(zip("o^v", ("C0", "C2", "C4"), points.items())):
+        ax.plot(seeds, [t if kind == TIMED else math.nan for kind, t in ps], marker, color=color, label=label)
         if k == 0:
             ax.plot(seeds, [r.convergence.mode1.time for r in done], "s", color="C1", markersize=7, markerfacecolor="none",
                     label="mode 1")
-        above = [s + 0.2 * (k - 1) for s, c in zip(seeds, cs) if c.worse]
+        misses = [(s, t) for s, (kind, t) in zip(seeds, ps) if kind == MISSES and math.isfinite(t)]
+        if misses:
+            ax.plot(*zip(*misses), marker, color=color, markersize=8, markerfacecolor="none", mew=1.5, label=misses_label)
+            misses_label = None  # once in the legend
+        above = [s + 0.2 * (k - 1) for s, (kind, _) in zip(seeds, ps) if kind == ABOVE]
         if above:
             ax.plot(above, [top] * len(above), marker, color=color, markersize=8, markerfacecolor="none", mew=1.5,
                     label=above_label)

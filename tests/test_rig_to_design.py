@@ -340,10 +340,39 @@ def test_a_plant_whose_flow_failed_is_a_failing_row(tmp_path: Path) -> None:
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # a mode 2 that settles above mode 1 at once is no 0-s convergence in the figure: no time, a mark
     above = bench.Convergence(bench.Settling(0.0, 410e3), bench.Settling(0.3, 400e3))
-    assert above.worse and math.isnan(bench.plotted_time(above))
-    assert bench.plotted_time(bench.Convergence(bench.Settling(0.6, 20e3), bench.Settling(0.3, 400e3))) == 0.6
+    kind, time = bench.plotted_time(above)
+    assert above.worse and kind == bench.ABOVE and math.isnan(time)
+    assert bench.plotted_time(bench.Convergence(bench.Settling(0.6, 20e3), bench.Settling(0.3, 400e3))) == (bench.TIMED, 0.6)
     worse = replace(rows[0], convergence=above)
     assert bench.plot([worse], VOLTAGES, tmp_path / "above.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_convergence_panel_marks_a_final_that_misses_its_goal(tmp_path: Path) -> None:
+    # plant 15's speed step on main: within 2x of its final value from the change (0.00 s), that final
+    # 0.767 x mode 1 against the goal 0.15: no convergence in 0 s, its own (hollow) point, as the table's
+    # verdict says (Settled); table 1's points and table 3's alike
+    def converged(time: float, final: float, goal: float = bench.MODE2_GOAL):
+        return bench.Convergence(bench.Settling(time, final * 400e3), bench.Settling(0.2, 400e3), goal)
+
+    def speed_step(c):
+        return {"speed 200 -> 400 rpm": bench.Step(ratio(c.mode2.final, c.mode1.final, c.goal), 0.05, c)}
+
+    missed, passing, at_goal, above = converged(0.0, 0.767), converged(0.55, 0.10), converged(0.4, 0.15), converged(0.0, 1.01)
+    rows = [replace(plant(1, 1.0, 0.10, 0.1, 0.1), convergence=passing, steps=speed_step(missed)),
+            replace(plant(2, 1.0, 0.767, 0.1, 0.1), convergence=missed, steps=speed_step(at_goal)),
+            replace(plant(3, 1.0, 0.15, 0.1, 0.1), convergence=at_goal, steps=speed_step(above))]
+    assert [c.passed for c in (missed, passing, at_goal, above)] == [False, True, True, False]
+    assert missed.failures() == ["final 0.767 x mode 1 above its goal 0.15"]  # the table's words for it
+    points = bench.convergence_points(rows)
+    assert list(points) == ["mode 2 as shipped", "mode 2 after the speed 200 -> 400 rpm (table 3)"]
+    assert points["mode 2 as shipped"] == [(bench.TIMED, 0.55), (bench.MISSES, 0.0), (bench.TIMED, 0.4)]
+    (k1, t1), (k2, t2), (k3, t3) = points["mode 2 after the speed 200 -> 400 rpm (table 3)"]
+    assert (k1, t1, k2, t2, k3) == (bench.MISSES, 0.0, bench.TIMED, 0.4, bench.ABOVE) and math.isnan(t3)
+    # without a goal (inf) a 0-s time is a time; not measured stays no point
+    assert bench.plotted_time(converged(0.0, 0.767, math.inf)) == (bench.TIMED, 0.0)
+    kind, time = bench.plotted_time(bench.Convergence())
+    assert kind == bench.TIMED and math.isnan(time)
+    assert bench.plot(rows, VOLTAGES, tmp_path / "misses.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_the_scenarios_made_from_the_shipped_templates(tmp_path: Path) -> None:
