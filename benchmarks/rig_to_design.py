@@ -982,7 +982,7 @@ def plot(rows: Sequence[Row], voltages: Mapping[int, Voltage], path: Path) -> Pa
     ax.set_title("w2 scenario, fit's design: time until the residual p-p stays within 2x its final value (from the "
                  "start; table 3: from a change)", fontsize=10)
     ax.set_ylabel("convergence (s)")
-    ax.set_ylim(0.0, 1.08 * top)
+    ax.set_ylim(-0.05 * top, 1.08 * top)  # the points at 0 s (the hollow ones among them) drawn whole
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
