@@ -27,9 +27,9 @@ import numpy as np
 
 import w2_cancellation as bench
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
-from w2_replay_windows import window_points
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
+from w2_replay_windows import window_points
 
 STEP_AT = 3.0
 #: 1-s windows from the search's start at 400 rpm

@@ -170,17 +170,20 @@ class LoopIdentifier:
         self.be: Cplx = (0.0, 0.0)
         self.restart(True)
 
-    def restart(self, far_away: bool, fundamental: bool = False) -> None:
+    def restart(self, far_away: bool, fundamental: bool = False, keep_trial: bool = False) -> None:
         """Forget the points of the last operating point (``kappa`` too if ``far_away``); the
-        fundamental's warm start (``kappa`` kept) takes a cautious first step."""
+        fundamental's warm start (``kappa`` kept) takes a cautious first step; ``keep_trial``: a
+        harmonic keeps its trial's verdict (``E0`` known, failed steps) across a near move."""
         self.have = 0
-        self.e0known = 0  # 1: measured at x = 0; 2: extrapolated by the secant
         self.best = math.inf
         self.bx = (0.0, 0.0)  # the fallback before any point: mode 1
-        self.fails = 0
         if far_away:
             self.kknown = False
-        elif fundamental and self.kknown:
+        if keep_trial:
+            return
+        self.e0known = 0  # 1: measured at x = 0; 2: extrapolated by the secant
+        self.fails = 0
+        if not far_away and fundamental and self.kknown:
             self.fails = ID_FAILS - 1  # warm: c and kappa of before, a cautious first step
 
     def point(self, E: Cplx, prior: Cplx, e_ok: float, e_max: float, limited: bool, fundamental: bool, ctr: Cplx,
@@ -654,10 +657,7 @@ class Mode2Reference:
                 self._window(g, e, omega, r, sg, f, q_re, q_im, qa, zh)
             why = self._level_monitor(e, omega, r, sg) if self._g_out > 0.0 else GuardTrip.NONE
             if why and not self.tripped:
-                self.tripped = True  # worse than mode 1: the cancellation off at once, until the operating point moves
-                self.trip_omega = omega
-                self.trip_ref = r
-                self.trip_why = why
+                self._trip(omega, r, why)  # worse than mode 1: the cancellation off at once, until the operating point moves
                 self.guard = 0.0
                 self.lv_state = LevelState.ARMED
         else:
@@ -685,20 +685,14 @@ class Mode2Reference:
                 x_re, x_im = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)
                 m_re, m_im = self.mem_x
                 if x_re * m_re + x_im * m_im > GUARD_MEMORY * (m_re * m_re + m_im * m_im):
-                    self.tripped = True
-                    self.trip_omega = omega
-                    self.trip_ref = r
-                    self.trip_why = self.mem_why
+                    self._trip(omega, r, self.mem_why)
                     self.guard = 0.0
             moved = self._afc and not self._windows and self.mv_on and GUARD_MOVE_E * self.mv_e < self._g_e_max
             e_max = GUARD_MOVE_E * self.mv_e if moved else self._g_e_max  # judged against the evidence before the move
             trouble = at_bound or (not self._windows and self.mon_t >= self._settle and self.sat_f > self._g_sat_max and
                                    (e_max * e_max) * (Q * Q) < P0 * P0 + P1 * P1)
             if trouble and not self.tripped:
-                self.tripped = True
-                self.trip_omega = omega
-                self.trip_ref = r
-                self.trip_why = GuardTrip.BOUND if at_bound else GuardTrip.SATURATED
+                self._trip(omega, r, GuardTrip.BOUND if at_bound else GuardTrip.SATURATED)
                 self.mem_on = not self._windows  # remembered across a reference move
                 self.mem_why = self.trip_why
                 self.mem_x = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)
@@ -898,14 +892,22 @@ class Mode2Reference:
         self.id_n = 0
         self.ident[0].restart(False, True)
 
-    def _id_restart(self, far_away: bool) -> None:
+    def _id_restart(self, far_away: bool, keep_trials: bool = False) -> None:
+        """model.c ``id_restart``: ``keep_trials``, the harmonics keep ``U_h`` and their trial's verdict."""
         self.id_n = 0
         self.id_pt = False  # windows first: per tick once a window is good
         self.id_plast = math.inf
         for k, ident in enumerate(self.ident):
-            ident.restart(far_away, k == 0)
-        for k in range(1, MAX_HARMONICS):  # U_h measures its E0_h at 0 first
+            ident.restart(far_away, k == 0, keep_trials and k > 0)
+        for k in range(1, MAX_HARMONICS) if not keep_trials else ():  # U_h measures its E0_h at 0 first
             self.harm_u[k] = [0.0, 0.0]
+
+    def _trip(self, omega: float, r: float, why: GuardTrip) -> None:
+        """model.c ``guard_trip``: the guard trips at the operating point ``(omega, r)`` for ``why``."""
+        self.tripped = True
+        self.trip_omega = omega
+        self.trip_ref = r
+        self.trip_why = why
 
     def _carry(self, ratio: float) -> None:
         """After a move of the w2 frequency by more than ID_MOVED, by ``ratio`` (model.c ``id_carry``):
@@ -931,10 +933,7 @@ class Mode2Reference:
                     U = _cmul((self.harm_u[0][0], self.harm_u[0][1]), _cdiv(Mn, Mo))
                     self.harm_u[0] = [U[0], U[1]]
             far_away = abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0]
-            kept = [(i.e0known, i.fails, list(u)) for i, u in zip(self.ident, self.harm_u, strict=True)]
-            self._id_restart(far_away)
-            for k in range(1, MAX_HARMONICS) if not far_away else ():  # a near move (the reference) keeps the harmonics' trials
-                self.ident[k].e0known, self.ident[k].fails, self.harm_u[k] = kept[k][0], kept[k][1], kept[k][2]
+            self._id_restart(far_away, not far_away)  # a near move (the reference) keeps the harmonics' trials
             if far_away and not self._afc and self.id_op[0] > 0.0:  # c carried to the new frequency
                 self._carry(omega / self.id_op[0])
             self.id_pt = self._afc  # the AFC starts per tick, the windows watch it

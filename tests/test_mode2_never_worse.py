@@ -86,21 +86,28 @@ def test_a_limited_window_where_x_was_is_no_failed_step() -> None:
     assert xs == [x0] * (2 * ID_FAILS)
     assert ident.fails == ID_FAILS - 1
 
+def _designed_for(seed: int, folder: Path) -> tuple[dict, dict, Design, Path]:
+    """Hidden plant ``seed``, and what ``smartbrake design --plant`` makes for its true parameters: the
+    plant, mode 1's controller parameters, mode 2's (``named_mode2_design``, as ``design --plant``
+    ships it), the design and its parameter-set file."""
+    toml = folder / "plant.toml"
+    toml.write_text(parameter_set_text(hidden_plant(seed)))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["design", "--plant", str(toml), "-o", str(folder / "design.json"), "--no-predict"]) == 0
+    d = Design.from_json(folder / "design.json")
+    mode1 = design_parameters(d)
+    return mode1, {**mode1, **named_mode2_design(str(toml), base=d)}, d, toml
+
+
 @pytest.fixture(scope="module")
 def plant_15(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, object]:
     """Hidden plant 15 (voltage-limited: exact cancellation needs about 11 V of a 10-V valve), the design
     ``smartbrake design --plant`` makes for its true parameters, with the AFC (``w2_afc = 2``, what
     ``design --plant`` ships for its fit): the plant, mode 1's and mode 2's controller parameters and the
     mode-2 design the Python reference ticks."""
-    tmp = tmp_path_factory.mktemp("plant_15")
-    toml = tmp / "plant.toml"
-    toml.write_text(parameter_set_text(hidden_plant(15)))
-    with contextlib.redirect_stdout(io.StringIO()):
-        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp / "design.json"), "--no-predict"]) == 0
-    d = Design.from_json(tmp / "design.json")
-    mode1 = design_parameters(d)
+    mode1, controller, d, toml = _designed_for(15, tmp_path_factory.mktemp("plant_15"))
     m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml)))).with_adaptation(w2_afc=2)
-    return hidden_plant(15), mode1, {**mode1, **named_mode2_design(str(toml), base=d), "w2_afc": 2}, m2
+    return hidden_plant(15), mode1, {**controller, "w2_afc": 2}, m2
 
 
 def test_after_a_speed_step_the_limited_windows_end_below_mode_1(fmu_dir: Path, plant_15) -> None:
@@ -128,13 +135,7 @@ def test_after_a_reference_step_the_limited_windows_at_the_c_of_before_hold_it(f
     # (c = 1). The warm start's windows at c = 1 are limited but far below mode 1; main counted the
     # first as the warm start's last failed step and halved c (0.5 at 4.6 s): the last 1 s 0.576 x mode 1
     # (0.997 on the noisy rig emulator). Now c holds at 1: 0.067. The FMU ticks as the Python twin.
-    toml = tmp_path / "plant.toml"
-    toml.write_text(parameter_set_text(hidden_plant(11)))
-    with contextlib.redirect_stdout(io.StringIO()):
-        assert cli_main(["design", "--plant", str(toml), "-o", str(tmp_path / "design.json"), "--no-predict"]) == 0
-    d = Design.from_json(tmp_path / "design.json")
-    mode1 = design_parameters(d)
-    controller = {**mode1, **named_mode2_design(str(toml), base=d)}
+    mode1, controller, d, toml = _designed_for(11, tmp_path)
     assert controller["w2_afc"] == 0
     m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml))))
     step = {"rpm": 400.0, "p_ref": lambda t: np.where(t < 4.0, 0.7, 0.5), "duration": 7.0}

@@ -237,21 +237,32 @@ static double cabs2(cplx a) {
     return a.re * a.re + a.im * a.im;
 }
 
+/* The guard trips at the operating point (omega, r_ref), for why (GUARD_WHY_*), reported in the step's log. */
+static void guard_trip(ModelState *s, double omega, double r_ref, int why) {
+    s->tripped = 1;
+    s->trip_omega = omega;
+    s->trip_ref = r_ref;
+    s->trip_why = why;
+    s->trip_event = 1;
+}
+
 /* The identification forgets the points of the last operating point; kappa too if far_away, else
- * the fundamental starts warm (its c and kappa of before, a cautious first step). */
-static void id_restart(ModelState *s, int far_away) {
+ * the fundamental starts warm (its c and kappa of before, a cautious first step). keep_trials: the
+ * harmonics keep U_h and their trial's verdict (E0_h known, failed steps): a near move, the reference. */
+static void id_restart(ModelState *s, int far_away, int keep_trials) {
     int k;
     s->id_n = 0;
     s->id_pt = 0; /* windows first: per tick once a window is good */
     s->id_plast = HUGE_VAL;
     for (k = 0; k < MAX_HARM; k++) {
         s->id_have[k] = 0;
-        s->id_e0known[k] = 0;
         s->id_best[k] = HUGE_VAL;
         s->id_bx[k][0] = s->id_bx[k][1] = 0.0; /* the fallback before any point: mode 1 */
-        s->id_fails[k] = 0;
         if (far_away) s->id_kknown[k] = 0;
-        else if (k == 0 && s->id_kknown[k]) s->id_fails[k] = ID_FAILS - 1; /* warm: c and kappa of before, a cautious first step */
+        if (k > 0 && keep_trials) continue;
+        s->id_e0known[k] = 0;
+        s->id_fails[k] = 0;
+        if (!far_away && k == 0 && s->id_kknown[k]) s->id_fails[k] = ID_FAILS - 1; /* warm: c and kappa of before, a cautious first step */
         if (k > 0) s->harm_u[k][0] = s->harm_u[k][1] = 0.0; /* U_h measures its E0_h at 0 first */
     }
 }
@@ -906,21 +917,8 @@ static void tick_mode2(ModelInstance *m) {
                         }
                     }
                     {
-                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0], he[MAX_HARM], hf[MAX_HARM];
-                        double hu[MAX_HARM][2];
-                        for (k = 1; k < MAX_HARM; k++) { /* a near move (the reference) keeps the harmonics' trials */
-                            he[k] = s->id_e0known[k];
-                            hf[k] = s->id_fails[k];
-                            hu[k][0] = s->harm_u[k][0];
-                            hu[k][1] = s->harm_u[k][1];
-                        }
-                        id_restart(s, far_away);
-                        for (k = 1; k < MAX_HARM && !far_away; k++) {
-                            s->id_e0known[k] = he[k];
-                            s->id_fails[k] = hf[k];
-                            s->harm_u[k][0] = hu[k][0];
-                            s->harm_u[k][1] = hu[k][1];
-                        }
+                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0];
+                        id_restart(s, far_away, !far_away); /* a near move (the reference) keeps the harmonics' trials */
                         if (far_away && !afc && s->id_op[0] > 0.0) /* c carried to the new frequency */
                             id_carry(s, omega / s->id_op[0], ID_BOUND * R(m, adapt_c_max));
                     }
@@ -1049,11 +1047,7 @@ static void tick_mode2(ModelInstance *m) {
             }
             int why = R(m, guard_fade_out) > 0.0 ? level_monitor(m, e, omega, r_ref, sg, hold, u_v_raw) : 0;
             if (why && !s->tripped) {
-                s->tripped = 1; /* worse than mode 1: the cancellation off at once, until the operating point moves */
-                s->trip_omega = omega;
-                s->trip_ref = r_ref;
-                s->trip_why = why;
-                s->trip_event = 1;
+                guard_trip(s, omega, r_ref, why); /* worse than mode 1: the cancellation off at once, until the operating point moves */
                 s->guard = 0.0;
                 s->lv_state = LV_ARMED;
             }
@@ -1081,7 +1075,7 @@ static void tick_mode2(ModelInstance *m) {
                 s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
                 s->mon_t = 0.0;
                 s->trip_why = 0;
-                id_restart(s, 0);
+                id_restart(s, 0, 0);
                 s->id_pt = afc;
             }
             at_bound = !afc && c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
@@ -1089,11 +1083,7 @@ static void tick_mode2(ModelInstance *m) {
                 double x_re = afc ? s->harm_u[0][0] : d_re, x_im = afc ? s->harm_u[0][1] : s->c_im;
                 if (x_re * s->mem_x[0] + x_im * s->mem_x[1] >
                     GUARD_MEMORY * (s->mem_x[0] * s->mem_x[0] + s->mem_x[1] * s->mem_x[1])) {
-                    s->tripped = 1;
-                    s->trip_omega = omega;
-                    s->trip_ref = r_ref;
-                    s->trip_why = s->mem_why;
-                    s->trip_event = 1;
+                    guard_trip(s, omega, r_ref, s->mem_why);
                     s->guard = 0.0;
                 }
             }
@@ -1102,11 +1092,7 @@ static void tick_mode2(ModelInstance *m) {
             trouble = at_bound || (!windows && s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
                                    P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
             if (trouble && !s->tripped) {
-                s->tripped = 1;
-                s->trip_omega = omega;
-                s->trip_ref = r_ref;
-                s->trip_why = at_bound ? GUARD_WHY_BOUND : GUARD_WHY_SATURATED;
-                s->trip_event = 1;
+                guard_trip(s, omega, r_ref, at_bound ? GUARD_WHY_BOUND : GUARD_WHY_SATURATED);
                 s->mem_on = !windows; /* remembered across a reference move */
                 s->mem_why = s->trip_why;
                 s->mem_x[0] = afc ? s->harm_u[0][0] : d_re;
@@ -1146,7 +1132,7 @@ static void tick_mode2(ModelInstance *m) {
 static void init_identification(ModelInstance *m) {
     ModelState *s = &m->v.model;
     int k;
-    id_restart(s, 1);
+    id_restart(s, 1, 0);
     s->id_pt = I(m, w2_afc) != 0; /* the AFC starts per tick, the windows watch it */
     for (k = 0; k < MAX_HARM; k++) {
         s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
