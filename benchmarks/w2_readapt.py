@@ -8,10 +8,14 @@ carried to the new frequency, its phase scaled (cancellation docstring, 8): this
 (the last 1 s of a 6-s mode-1 run at 400 rpm) in 1-s windows from the start of the search at 400 rpm
 (0 s for the cold start, the step for the other), lock-step, no noise (~20 s)::
 
-    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows]
+    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring]
 
 ``--windows`` also prints the step run's window points (``c``, ``|E|``, valve-limited, failed steps,
-...) through the Python twin, as ``w2_replay_windows.py`` does for a rig log.
+...) through the Python twin, as ``w2_replay_windows.py`` does for a rig log; ``--periods`` the residual
+phasor per w2 period over the 3 s after the step (what a window at one ``c`` measures, period by period:
+``w2_replay_windows.period_points``); ``--ring`` mode 1's own loop on this plant without w2 after a
+reference step 0.7 -> 0.5 MPa at 400 rpm, the largest ``|p_c - r|`` per 0.25 s (its decay is what a
+window after a move of ``c`` measures of the move; cancellation docstring, 8).
 
 Exit code 0.
 """
@@ -29,16 +33,30 @@ import w2_cancellation as bench
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
-from w2_replay_windows import window_points
+from w2_replay_windows import period_points, window_points
 
 STEP_AT = 3.0
 #: 1-s windows from the search's start at 400 rpm
 WINDOWS = 6
 
 
-def table(fmu_dir: Path, windows: list[str] | None = None) -> list[tuple[float, float]]:
+#: --ring: the reference step's time (s) and the spacing of its peaks (s)
+RING_AT, RING_STEP = 2.0, 0.25
+
+
+def ring(fmu_dir: Path) -> list[float]:
+    """Mode 1 on the rig-fit plant without w2 at 400 rpm, the reference 0.7 -> 0.5 MPa at :data:`RING_AT`:
+    the largest ``|p_c - r|`` (kPa) per :data:`RING_STEP` from the step on, over 2 s."""
+    r = bench.simulate(fmu_dir, 1, bench.rig_fit_parameters(), rpm=400.0, duration=RING_AT + 2.0, w2_amplitude=0.0,
+                       p_ref=lambda t: np.where(t < RING_AT, 0.7, 0.5))
+    t, e = r["time"], (r["plant.p_c"] - r["input.p_ref"]) / 1e3
+    return [float(np.max(np.abs(e[(t >= a) & (t < a + RING_STEP)])))
+            for a in np.arange(RING_AT, RING_AT + 2.0 - 1e-9, RING_STEP)]
+
+
+def table(fmu_dir: Path, windows: list[str] | None = None, periods: list[str] | None = None) -> list[tuple[float, float]]:
     """(cold start, after the step) p-p over mode 1's, per 1-s window from the search's start; the
-    step run's window points appended to ``windows`` if given."""
+    step run's window points appended to ``windows`` and its period points to ``periods`` if given."""
     plant = bench.rig_fit_parameters()
     res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=6.0))
     cold = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=float(WINDOWS))
@@ -47,6 +65,10 @@ def table(fmu_dir: Path, windows: list[str] | None = None) -> list[tuple[float, 
     if windows is not None:
         diff, lines = window_points(default_mode2_design(), {c: step[c] for c in step.columns}, "input.shaft_speed", None)
         windows.extend([f"max |u_v twin - FMU| {diff:.1e} V; the step run's window points:", *lines])
+    if periods is not None:
+        periods.extend(["the step run's residual phasor per w2 period after the step:",
+                        *period_points(default_mode2_design(), {c: step[c] for c in step.columns}, "input.shaft_speed",
+                                       STEP_AT, STEP_AT + 3.0)])
 
     def pp(r: Result, start: float) -> float:
         t = r["time"]
@@ -60,14 +82,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="w2_readapt.py", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=None, help="a folder with the FMUs (default: the FMU cache's)")
     p.add_argument("--windows", action="store_true", help="also the step run's window points (the Python twin)")
+    p.add_argument("--periods", action="store_true", help="also the step run's residual phasor per w2 period")
+    p.add_argument("--ring", action="store_true", help="also mode 1's own loop after a reference step, no w2")
     a = p.parse_args(argv)
     fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     windows: list[str] | None = [] if a.windows else None
+    periods: list[str] | None = [] if a.periods else None
     print("the paper's design on the rig-fit plant, mode 2 as default; p-p / mode 1 from the search's start at 400 rpm")
-    for s, (c, st) in enumerate(table(fmu_dir, windows)):
+    for s, (c, st) in enumerate(table(fmu_dir, windows, periods)):
         print(f"  {s}-{s + 1} s: cold start {c:.3f}, after the 200 -> 400 rpm step {st:.3f}")
-    if windows is not None:
-        print("\n".join(windows))
+    for lines in (windows, periods):
+        if lines is not None:
+            print("\n".join(lines))
+    if a.ring:
+        peaks = " ".join(f"{v:.1f}" for v in ring(fmu_dir))
+        print(f"mode 1, no w2, 400 rpm, p_ref 0.7 -> 0.5 MPa: max |p_c - r| per {RING_STEP:g} s from the step (kPa): {peaks}")
     return 0
 
 

@@ -84,6 +84,42 @@ def window_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str,
     return float(np.max(np.abs(r["controller.u_v"][1:] - u_v[:-1]))), lines  # row k: tick k - 1's output
 
 
+def period_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: float, t1: float) -> list[str]:
+    """One line per whole w2 period from ``t0`` to ``t1`` (s) of the run's columns ``r`` through ``m2``'s twin
+    (the shaft speed from column ``speed``, fresh feedback): ``c`` at its start, the mean over the period of
+    the residual phasor the identification's windows sum (``E``, its magnitude), the share of its ticks
+    whose cancellation the valve limited (the windows' ``limited`` counts them), and ``|q|`` (kPa): what a
+    window at one ``c`` would measure, period by period (cancellation docstring, 8)."""
+    ref = Mode2Reference(m2)
+    ticks: list[tuple[float, float, float, float, float]] = []
+    window = ref._window
+    now = [0.0]
+
+    def logged(g, e, omega, rr, sg, f, q_re, q_im, qa, zh):  # type: ignore[no-untyped-def]
+        if t0 <= now[0] < t1:
+            ticks.append((now[0], f * q_re, -f * q_im, float(ref._limited), qa))
+        window(g, e, omega, rr, sg, f, q_re, q_im, qa, zh)
+
+    ref._window = logged  # type: ignore[method-assign]
+    cs: dict[float, complex] = {}
+    for k in range(r["time"].size):
+        now[0] = float(r["time"][k])
+        cs[now[0]] = ref.correction
+        ref.tick(r["input.p_ref"][k] / MPA, r["plant.p_c"][k] / MPA, r["plant.p_o"][k] / MPA, r[speed][k], 0.0)
+    lines: list[str] = []
+    if not ticks:
+        return lines
+    a = np.array(ticks)
+    Ts = float(r["time"][1] - r["time"][0])
+    n = max(int(round(2.0 * np.pi / (m2.base.inputs.w2_order * abs(float(r[speed][-1])) * Ts))), 1)
+    for i in range(0, a.shape[0] - n + 1, n):
+        sl = a[i:i + n]
+        E = complex(float(sl[:, 1].mean()), float(sl[:, 2].mean()))
+        lines.append(f"{sl[0, 0]:7.3f} s  c {cs[float(sl[0, 0])]:.3f}  |E| {abs(E):.3f}  E {E:.3f}  limited "
+                     f"{sl[:, 3].mean():.2f}  |q| {1e3 * sl[:, 4].mean():5.1f} kPa")
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")

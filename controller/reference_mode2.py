@@ -89,7 +89,9 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     hybrid (``id_pt``): after a window at or below ``adapt_id_e_ok``, (g)'s per-tick step of ``c``
     with ``kappa_inv = 1 / kappa`` identified (the design's if none) and ``|c - 1|`` bounded to
     ``ID_BOUND c_max``; back to windows (:meth:`Mode2Reference._to_windows`) at that bound, or at
-    a window's end that was limited or has ``|E| > adapt_id_e_ok`` and ``|E| >=`` the last one's.
+    a window's end that was limited or has ``|E| > adapt_id_e_ok`` and ``|E| >=`` the last one's. After a move
+    of the operating point (not from the start) a limited window with ``|E| < ID_LIMITED`` times the best holds
+    ``x``; the next one at that ``x``, limited and below it again, is the best point (:meth:`LoopIdentifier.point`).
 (k) ``w2_afc = 1``, the fundamental by an adaptive feed-forward (cancellation docstring, 8):
     ``c = 0`` from the start and at the guard's fade-out; ``u_1 = sg Re(U_1 z)`` added to ``u_ff``
     and ``u_La`` after the shrink of (f) (outside it); then the headroom on the total command
@@ -123,7 +125,7 @@ import math
 import numpy as np
 
 from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
-                           HARM_G_MIN, ID_BOUND, ID_FAILS, ID_MARGIN,
+                           HARM_G_MIN, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
@@ -158,7 +160,9 @@ def _response(G: Cplx) -> Cplx:
 class LoopIdentifier:
     """The online identification of one harmonic's loop response (model.c ``id_point``;
     cancellation docstring, 8): points ``(x, E)`` of windows at a constant ``x`` (``c`` or
-    ``U_h``), a secant for ``kappa``, ``E0`` measured at ``x = 0`` or extrapolated."""
+    ``U_h``), a secant for ``kappa``, ``E0`` measured at ``x = 0`` or extrapolated; after a move of the
+    operating point (``moved``) a valve-limited window far below the best (``ID_LIMITED``), measured so twice
+    at one ``x``, is the best point (``blim``)."""
 
     def __init__(self) -> None:
         self.kap: Cplx = (0.0, 0.0)
@@ -168,6 +172,8 @@ class LoopIdentifier:
         self.pe: Cplx = (0.0, 0.0)
         self.bx: Cplx = (0.0, 0.0)
         self.be: Cplx = (0.0, 0.0)
+        self.blim = False  # the best point's window was valve-limited (ID_LIMITED)
+        self.moved = False  # the operating point moved since the start (set by Mode2Reference)
         self.restart(True)
 
     def restart(self, far_away: bool, fundamental: bool = False, keep_trial: bool = False) -> None:
@@ -177,6 +183,7 @@ class LoopIdentifier:
         self.have = 0
         self.best = math.inf
         self.bx = (0.0, 0.0)  # the fallback before any point: mode 1
+        self.blim = False
         if far_away:
             self.kknown = False
         if keep_trial:
@@ -210,17 +217,21 @@ class LoopIdentifier:
             self.e0known = 2
         worse = bool(self.e0known) and mag > ID_MARGIN * math.sqrt(self.e0[0] * self.e0[0] + self.e0[1] * self.e0[1]) + e_ok
         at_best = x[0] == self.bx[0] and x[1] == self.bx[1] and self.have > 0
-        improved = not limited and mag < self.best
+        # a limited window far below the best: a candidate, the best point once measured so again at its x
+        cand = limited and self.moved and e_ok < self.best < math.inf and mag < ID_LIMITED * self.best
+        confirmed = cand and (x[0], x[1]) == self.px
+        improved = mag < self.best and (not limited or confirmed)
         first = self.best == math.inf
-        if improved or (not limited and at_best):
-            self.best = mag  # a better point, or the best one measured again
+        if improved or (at_best and (not limited or self.blim)):
+            self.best = mag  # a better point, or the best one measured again (a limited best, limited or not)
             self.bx = (x[0], x[1])
             self.be = E
+            self.blim = limited
         if improved and at_best:
             self.fails = self.fails - 1 if self.fails > 0 else 0  # measured better again: one more try
         elif improved:
             self.fails = self.fails if first else 0  # a first point keeps a warm start's caution
-        elif known_before and not at_best and (x[0], x[1]) != self.px:
+        elif known_before and not at_best and (x[0], x[1]) != self.px and not cand:
             self.fails = self.fails + 1  # a step that did not help (x where it was: a re-measurement, no step)
         self.px = (x[0], x[1])
         self.pe = E
@@ -228,13 +239,15 @@ class LoopIdentifier:
         if limited and self.e0known and not worse and self.best == math.inf and self.bx == (0.0, 0.0) and self.fails >= ID_FAILS:
             x[0], x[1] = 0.5 * x[0], 0.5 * x[1]  # limited, nothing better measured, not worse than mode 1:
             self.fails = ID_FAILS - 1  # halfway towards mode 1, not to it (a cut swings above mode 1), one more try
+        elif cand and not confirmed and not worse:
+            pass  # a limited candidate: x holds, measured again before it is the best point
         elif (self.have > 0 and (self.best <= e_ok or self.fails >= ID_FAILS)) or (limited and worse):
             x[0], x[1] = self.bx
         elif fundamental and not self.kknown and self.e0known != 1 and mag > e_max:
             x[0], x[1] = 0.0, 0.0  # the fundamental, a residual above guard_e_max: measure mode 1's first
         elif limited and self.best == math.inf:
             pass  # the valve limits the cancellation, no better point known: x holds (no windup)
-        elif limited:  # halfway back to the best point
+        elif limited and not (self.blim and (x[0], x[1]) == self.bx):  # halfway back to the best point
             x[0] = 0.5 * (x[0] + self.bx[0])
             x[1] = 0.5 * (x[1] + self.bx[1])
         else:
@@ -937,6 +950,7 @@ class Mode2Reference:
             if far_away and not self._afc and self.id_op[0] > 0.0:  # c carried to the new frequency
                 self._carry(omega / self.id_op[0])
             self.id_pt = self._afc  # the AFC starts per tick, the windows watch it
+            self.ident[0].moved = self.id_op[0] > 0.0  # a move, not the start
             self.id_op = [omega, r]
         if sg != 1.0 or self.hold_t < self._hold:
             self.id_n = 0
@@ -994,6 +1008,7 @@ class Mode2Reference:
                     elif self._afc and mag < self.ident[0].best:  # a lower one: the fall-back is its U_1
                         self.ident[0].best = mag
                         self.ident[0].bx = (self.harm_u[0][0], self.harm_u[0][1])
+                        self.ident[0].blim = False
                     self.id_plast = mag
             elif self._afc:  # x = U_1 (V), kappa = dE/dU_1 = G_1 / |q|
                 G1 = _response((g["afc_G"][0], g["afc_G"][1]))

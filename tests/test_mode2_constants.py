@@ -21,7 +21,8 @@ SHARED = sorted(name for name in DEFINES if isinstance(getattr(cancellation, nam
 
 def test_the_shared_constants_are_found() -> None:
     # the names the guard, the identification and the harmonics use: the regex read them all
-    assert {"ID_BOUND", "ID_FAILS", "LEVEL_FLOOR", "LEVEL_SETTLE", "LEVEL_RAILS", "GUARD_E_CLIP", "ADAPT_HOLD", "AFC_LP_DIV", "AFC_PULL_DIV",
+    assert {"ID_BOUND", "ID_FAILS", "ID_LIMITED", "LEVEL_FLOOR", "LEVEL_SETTLE", "LEVEL_RAILS", "GUARD_E_CLIP", "ADAPT_HOLD", "AFC_LP_DIV",
+            "AFC_PULL_DIV",
             "AFC_OVER"} <= set(SHARED)
 
 

@@ -96,6 +96,38 @@ def test_a_limited_first_point_holds_c() -> None:
     assert all(x == 1.0 for x, _ in pts)
 
 
+def _limited_candidate(moved: bool) -> tuple[LoopIdentifier, list[complex]]:
+    """A best point (unlimited, |E| 0.6), then two valve-limited windows far below it at the c it stepped
+    to (|E| 0.05, then 0.1): the c of each window after the first one and the one after them."""
+    ident = LoopIdentifier()
+    ident.moved = moved
+    x = [1.0, 0.0]
+    xs = []
+    for E, lim in ((0.36 - 0.48j, False), (0.03 + 0.04j, True), (0.06 + 0.08j, True)):
+        ident.point((E.real, E.imag), (1.0, 0.0), E_OK, 1.0, lim, True, (1.0, 0.0), 1.98, x)
+        xs.append(complex(*x))
+    return ident, xs
+
+
+def test_after_a_move_a_limited_window_far_below_the_best_is_measured_again_and_becomes_it() -> None:
+    # after a move of the operating point (the goal table's rig-fit speed step 200 -> 400 rpm) the windows
+    # near the correction that cancels are valve-limited; a limited window below ID_LIMITED times the best
+    # |E| holds c (measured again: the first window at a new c can be a transient's dip), and measured so
+    # again it is the best point, from which the next step goes (not halfway back to the unlimited one)
+    ident, (x2, x3, x4) = _limited_candidate(True)
+    assert x3 == x2 and ident.fails == 0  # held, no failed step
+    assert ident.best == pytest.approx(0.1) and complex(*ident.bx) == x2 and ident.blim
+    kap = complex(*ident.kap)
+    assert x4 == pytest.approx(x2 - (0.06 + 0.08j) / kap, abs=1e-12)
+
+
+def test_from_the_start_a_limited_window_is_no_best_point() -> None:
+    # the start's first steps from mode 1 run to the bound, where a limited window is windup: halfway back
+    ident, (x2, x3, _) = _limited_candidate(False)
+    assert x3 == pytest.approx(0.5 * (x2 + 1.0), abs=1e-12) and ident.best == pytest.approx(0.6)
+    assert not ident.blim
+
+
 def test_a_warm_start_takes_a_cautious_step_then_the_exact_correction() -> None:
     # after a reference step the loop's kappa is the same and E0 moved: the identifier keeps c
     # and kappa (far_away False), measures there, steps a quarter of the Newton step (ID_FAILS - 1
@@ -208,6 +240,24 @@ def test_after_a_speed_step_mode_2_re_adapts_faster_than_from_a_cold_start(fmu_d
 
     assert pp(step, 4.0) < 0.75 * pp(cold, 1.0)  # (measured 0.54; 1.06 without the carry)
     assert pp(step, 3.0) < 0.5 * pp(cold, 0.0)  # the first second (0.30; 0.49)
+
+
+def test_after_a_speed_step_the_limited_correction_that_cancels_is_kept(fmu_dir: Path) -> None:
+    # the goal table's rig-fit speed-step row (the paper's design on the rig-fit plant, the default mode 2,
+    # 200 -> 400 rpm at 3 s): the windows near the correction that cancels are valve-limited (75 % of the
+    # ticks at 0.07+1.73j), each counted as a failed step, and the search crept about the carried c to
+    # 0.287 x mode 1's residual over 2-3 s after the step (benchmarks/w2_readapt.py); kept as the best point
+    # once measured so twice (ID_LIMITED), 0.079. The FMU's c every tick equals the Python reference's.
+    plant = bench.rig_fit_parameters()
+    res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=6.0))
+    r = bench.simulate(fmu_dir, 2, plant, rpm=lambda t: np.where(t < 3.0, 200.0, 400.0), duration=6.0,
+                       record=("w2_correction_re", "w2_correction_im"))
+    t = r["time"]
+    m = t >= 5.0
+    assert bench.metrics.peak_to_peak(t[m], r["plant.p_c"][m]) < 0.15 * res1  # (measured 0.079; 0.287 before)
+    replay = replayed(default_mode2_design(), r)
+    assert_ticks_as(r, "w2_correction", replay.c, replay.u_v)
+    assert replay.ref.ident[0].blim  # it ends at a limited best point
 
 
 def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu_dir: Path) -> None:

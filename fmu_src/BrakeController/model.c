@@ -204,6 +204,7 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
 #define ID_MARGIN 1.1    /* a point with |E| above this times |E0| (plus adapt_id_e_ok) is worse than mode 1 */
 #define ID_FAILS 3       /* after this many such steps in a row, x stays at the best point */
+#define ID_LIMITED 0.5   /* a valve-limited window below this times the best |E| is the best point */
 #define ID_MOVED 0.25    /* a move of the w2 frequency by more than this (relative) forgets kappa */
 #define ID_MAX_LEN 1e9   /* ticks: the longest window (a w2 frequency near 0 with adapt_omega_min = 0) */
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
@@ -258,6 +259,7 @@ static void id_restart(ModelState *s, int far_away, int keep_trials) {
         s->id_have[k] = 0;
         s->id_best[k] = HUGE_VAL;
         s->id_bx[k][0] = s->id_bx[k][1] = 0.0; /* the fallback before any point: mode 1 */
+        s->id_blim[k] = 0;
         if (far_away) s->id_kknown[k] = 0;
         if (k > 0 && keep_trials) continue;
         s->id_e0known[k] = 0;
@@ -293,6 +295,7 @@ static void id_to_windows(ModelState *s) {
     s->id_e0known[0] = 0;
     s->id_best[0] = HUGE_VAL;
     s->id_bx[0][0] = s->id_bx[0][1] = 0.0;
+    s->id_blim[0] = 0;
     s->id_fails[0] = s->id_kknown[0] ? ID_FAILS - 1 : 0;
 }
 
@@ -304,12 +307,13 @@ static void id_to_windows(ModelState *s) {
  * point (the best point measured better again gives back one halving; a warm restart, kappa
  * kept, starts at ID_FAILS - 1 and a first point keeps them; a window at the x of the one before is no
  * failed step: a re-measurement). A window the valve limited is no step: x holds, or goes halfway back to the best point,
- * or to it at once if worse than mode 1. x stays within rad of ctr. */
+ * or to it at once if worse than mode 1; after a move of the operating point (id_moved) one below ID_LIMITED times
+ * the best |E| holds x and, measured so again, is the best point, stepped from. x stays within rad of ctr. */
 static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, double e_max, int limited,
                      const double ctr[2], double rad, double x[2]) {
     cplx xp, kap, d;
     double mag = sqrt(cabs2(E));
-    int known_before = s->id_kknown[k], worse, improved, at_best, first;
+    int known_before = s->id_kknown[k], worse, improved, at_best, first, cand, confirmed;
     xp.re = x[0];
     xp.im = x[1];
     if (x[0] == 0.0 && x[1] == 0.0) { /* nothing cancelled: this is mode 1's residual */
@@ -347,18 +351,23 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     worse = s->id_e0known[k] &&
             mag > ID_MARGIN * sqrt(s->id_e0[k][0] * s->id_e0[k][0] + s->id_e0[k][1] * s->id_e0[k][1]) + e_ok;
     at_best = x[0] == s->id_bx[k][0] && x[1] == s->id_bx[k][1] && s->id_have[k] > 0;
-    improved = !limited && mag < s->id_best[k];
+    /* a limited window far below the best: a candidate, the best point once measured so again at its x */
+    cand = limited && s->id_moved && e_ok < s->id_best[k] && s->id_best[k] < HUGE_VAL && mag < ID_LIMITED * s->id_best[k];
+    confirmed = cand && x[0] == s->id_px[k][0] && x[1] == s->id_px[k][1];
+    improved = mag < s->id_best[k] && (!limited || confirmed);
     first = s->id_best[k] == HUGE_VAL;
-    if (improved || (!limited && at_best)) {
-        s->id_best[k] = mag; /* a better point, or the best one measured again */
+    if (improved || (at_best && (!limited || s->id_blim[k]))) {
+        s->id_best[k] = mag; /* a better point, or the best one measured again (a limited best, limited or not) */
         s->id_bx[k][0] = x[0];
         s->id_bx[k][1] = x[1];
         s->id_be[k][0] = E.re;
         s->id_be[k][1] = E.im;
+        s->id_blim[k] = limited;
     }
+
     if (improved && at_best) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0; /* measured better again: one more try */
     else if (improved) s->id_fails[k] = first ? s->id_fails[k] : 0; /* a first point keeps a warm start's caution */
-    else if (known_before && !at_best && (x[0] != s->id_px[k][0] || x[1] != s->id_px[k][1]))
+    else if (known_before && !at_best && (x[0] != s->id_px[k][0] || x[1] != s->id_px[k][1]) && !cand)
         s->id_fails[k] = s->id_fails[k] + 1; /* a step that did not help (x where it was: a re-measurement, no step) */
     s->id_px[k][0] = x[0];
     s->id_px[k][1] = x[1];
@@ -370,6 +379,8 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
         x[0] = 0.5 * x[0]; /* the valve limits it, no better point measured, not worse than mode 1: halfway */
         x[1] = 0.5 * x[1]; /* towards mode 1, not to it (a cut makes a swing above mode 1's), one more try */
         s->id_fails[k] = ID_FAILS - 1;
+    } else if (cand && !confirmed && !worse) {
+        /* a limited candidate: x holds, measured again before it is the best point */
     } else if ((s->id_have[k] > 0 && (s->id_best[k] <= e_ok || s->id_fails[k] >= ID_FAILS)) || (limited && worse)) {
         x[0] = s->id_bx[k][0]; /* good enough, nothing better found, or back from a limited point */
         x[1] = s->id_bx[k][1];
@@ -377,7 +388,7 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
         x[0] = x[1] = 0.0; /* a residual above guard_e_max: measure mode 1's first */
     } else if (limited && s->id_best[k] == HUGE_VAL) {
         /* the valve limits the cancellation, no better point known: x holds (no windup) */
-    } else if (limited) { /* halfway back to the best point */
+    } else if (limited && !(s->id_blim[k] && x[0] == s->id_bx[k][0] && x[1] == s->id_bx[k][1])) { /* halfway back to the best point */
         x[0] = 0.5 * (x[0] + s->id_bx[k][0]);
         x[1] = 0.5 * (x[1] + s->id_bx[k][1]);
     } else {
@@ -923,6 +934,7 @@ static void tick_mode2(ModelInstance *m) {
                             id_carry(s, omega / s->id_op[0], ID_BOUND * R(m, adapt_c_max));
                     }
                     s->id_pt = afc; /* the AFC starts per tick, the windows watch it */
+                    s->id_moved = s->id_op[0] > 0.0; /* a move, not the start */
                     s->id_op[0] = omega;
                     s->id_op[1] = r_ref;
                 }
@@ -997,6 +1009,7 @@ static void tick_mode2(ModelInstance *m) {
                                         s->id_best[0] = mag;
                                         s->id_bx[0][0] = s->harm_u[0][0];
                                         s->id_bx[0][1] = s->harm_u[0][1];
+                                        s->id_blim[0] = 0;
                                     }
                                     s->id_plast = mag;
                                 }
@@ -1140,9 +1153,11 @@ static void init_identification(ModelInstance *m) {
         s->id_e0[k][0] = s->id_e0[k][1] = 0.0;
         s->id_px[k][0] = s->id_px[k][1] = s->id_pe[k][0] = s->id_pe[k][1] = 0.0;
         s->id_bx[k][0] = s->id_bx[k][1] = s->id_be[k][0] = s->id_be[k][1] = 0.0;
+        s->id_blim[k] = 0;
         s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
     }
     s->id_len = s->id_sat = 0;
+    s->id_moved = 0;
     s->id_sq = 0.0;
     for (k = 0; k < MAX_HARM; k++) s->id_p0[k] = 0.0;
     s->id_hx[0] = s->id_hx[1] = 0.0;

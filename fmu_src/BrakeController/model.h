@@ -45,6 +45,8 @@ typedef struct {
     int id_have[MAX_HARM];        /* points at this operating point */
     double id_best[MAX_HARM];     /* the smallest |E| of those points ... */
     double id_bx[MAX_HARM][2], id_be[MAX_HARM][2]; /* ... its x and E */
+    int id_blim[MAX_HARM];        /* ... and whether the valve limited it (ID_LIMITED) */
+    int id_moved;                 /* the operating point moved since the start (a limited best only then) */
     int id_fails[MAX_HARM];       /* steps in a row that made it worse than mode 1 */
     double id_rho[2];             /* kappa of c over the design's */
     int id_pt;                    /* the hybrid: c takes per-tick steps while the windows' |E| falls */
