@@ -96,20 +96,38 @@ def _split_header(name: str) -> tuple[str, str]:
 
 
 def _read_csv(path: Path) -> dict[str, tuple[np.ndarray, str]]:
+    """The log's columns by name, each with its unit; a bad row is named by its line."""
+    rows: list[list[float]] = []
     try:
         with path.open(newline="") as f:
             reader = csv.reader(f)
             header = next(reader)
-            rows = [row for row in reader if row]
+            for row in reader:
+                if not row:
+                    continue
+                if len(row) != len(header):
+                    raise InputError(f"{path}, line {reader.line_num}: {len(row)} cells, "
+                                     f"the header has {len(header)} columns")
+                try:
+                    rows.append([float(cell) for cell in row])
+                except ValueError:
+                    column, cell = next((h, c) for h, c in zip(header, row) if not _is_number(c))
+                    raise InputError(f"{path}, line {reader.line_num}: {column!r} is {cell!r}, "
+                                     "not a number") from None
     except (OSError, StopIteration, csv.Error) as exc:
-        raise InputError(f"{path}: cannot read the log ({exc})") from None
-    try:
-        data = np.array(rows, dtype=float)
-    except ValueError:
-        raise InputError(f"{path}: the log has cells that are not numbers") from None
-    if data.ndim != 2 or data.shape[1] != len(header):
-        raise InputError(f"{path}: rows do not match the header's {len(header)} columns")
+        raise InputError(f"{path}: cannot read the log ({str(exc) or 'the file is empty'})") from None
+    if not rows:
+        raise InputError(f"{path}: the log has a header and no rows")
+    data = np.array(rows)
     return {base: (data[:, i], unit) for i, (base, unit) in enumerate(map(_split_header, header))}
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
 
 
 def _read_mf4(path: Path) -> dict[str, tuple[np.ndarray, str]]:

@@ -190,6 +190,22 @@ def test_identify_cli_bad_log_is_one_line_and_exit_2(tmp_path: Path, capsys: pyt
     assert len(err) == 1 and message in err[0] and str(path) in err[0]
 
 
+@pytest.mark.parametrize(("text", "message"), [
+    ("", ": cannot read the log (the file is empty)"),
+    (FULL + "\n", ": the log has a header and no rows"),
+    (FULL + "\n0,1,0,0,0\n0.001,1,0,0\n", ", line 3: 4 cells, the header has 5 columns"),
+    (FULL + "\n0,1,0,0,0\n0.001,1,0,x,0\n", ", line 3: 'plant.p_c [Pa]' is 'x', not a number"),
+])
+def test_a_malformed_log_is_named_by_its_line_in_one_line_and_exit_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str) -> None:
+    path = tmp_path / "timeseries.csv"
+    path.write_text(text)
+    assert main(["identify", str(path), "-o", str(tmp_path / "fit.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"smartbrake identify: {path}{message}"], err
+    assert list(tmp_path.iterdir()) == [path]
+
+
 def test_a_rig_log_is_aligned_as_the_rig_received_it(tmp_path: Path) -> None:
     """Lock-step feedback answers the command of its own row (shift 1); the speed set point
     goes out every 10 ms, DBC-quantized, and acts a period after the valve command."""
