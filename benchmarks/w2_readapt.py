@@ -8,14 +8,15 @@ carried to the new frequency, its phase scaled (cancellation docstring, 8): this
 (the last 1 s of a 6-s mode-1 run at 400 rpm) in 1-s windows from the start of the search at 400 rpm
 (0 s for the cold start, the step for the other), lock-step, no noise (~20 s)::
 
-    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring]
+    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring] [--p-ref-step]
 
 ``--windows`` also prints the step run's window points (``c``, ``|E|``, valve-limited, failed steps,
 ...) through the Python twin, as ``w2_replay_windows.py`` does for a rig log; ``--periods`` the residual
 phasor per w2 period over the 3 s after the step (what a window at one ``c`` measures, period by period:
 ``w2_replay_windows.period_points``); ``--ring`` mode 1's own loop on this plant without w2 after a
 reference step 0.7 -> 0.5 MPa at 400 rpm, the largest ``|p_c - r|`` per 0.25 s (its decay is what a
-window after a move of ``c`` measures of the move; cancellation docstring, 8).
+window after a move of ``c`` measures of the move; cancellation docstring, 8); ``--p-ref-step``: the step
+run is the goal table's other convergence row instead, the reference 0.7 -> 0.5 MPa at 400 rpm.
 
 Exit code 0.
 """
@@ -54,14 +55,18 @@ def ring(fmu_dir: Path) -> list[float]:
             for a in np.arange(RING_AT, RING_AT + 2.0 - 1e-9, RING_STEP)]
 
 
-def table(fmu_dir: Path, windows: list[str] | None = None, periods: list[str] | None = None) -> list[tuple[float, float]]:
+def table(fmu_dir: Path, windows: list[str] | None = None, periods: list[str] | None = None,
+          p_ref_step: bool = False) -> list[tuple[float, float]]:
     """(cold start, after the step) p-p over mode 1's, per 1-s window from the search's start; the
-    step run's window points appended to ``windows`` and its period points to ``periods`` if given."""
+    step run's window points appended to ``windows`` and its period points to ``periods`` if given;
+    ``p_ref_step``: the step is the reference's 0.7 -> 0.5 MPa at 400 rpm instead (the goal table's other
+    convergence row)."""
     plant = bench.rig_fit_parameters()
     res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=6.0))
     cold = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=float(WINDOWS))
-    step = bench.simulate(fmu_dir, 2, plant, rpm=lambda t: np.where(t < STEP_AT, 200.0, 400.0),
-                          duration=STEP_AT + WINDOWS)
+    change = ({"rpm": 400.0, "p_ref": lambda t: np.where(t < STEP_AT, 0.7, 0.5)} if p_ref_step else
+              {"rpm": lambda t: np.where(t < STEP_AT, 200.0, 400.0)})
+    step = bench.simulate(fmu_dir, 2, plant, duration=STEP_AT + WINDOWS, **change)
     if windows is not None:
         diff, lines = window_points(default_mode2_design(), {c: step[c] for c in step.columns}, "input.shaft_speed", None)
         windows.extend([f"max |u_v twin - FMU| {diff:.1e} V; the step run's window points:", *lines])
@@ -84,13 +89,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--windows", action="store_true", help="also the step run's window points (the Python twin)")
     p.add_argument("--periods", action="store_true", help="also the step run's residual phasor per w2 period")
     p.add_argument("--ring", action="store_true", help="also mode 1's own loop after a reference step, no w2")
+    p.add_argument("--p-ref-step", action="store_true", help="the step run: the reference 0.7 -> 0.5 MPa at 400 rpm")
     a = p.parse_args(argv)
     fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     windows: list[str] | None = [] if a.windows else None
     periods: list[str] | None = [] if a.periods else None
     print("the paper's design on the rig-fit plant, mode 2 as default; p-p / mode 1 from the search's start at 400 rpm")
-    for s, (c, st) in enumerate(table(fmu_dir, windows, periods)):
-        print(f"  {s}-{s + 1} s: cold start {c:.3f}, after the 200 -> 400 rpm step {st:.3f}")
+    name = "p_ref 0.7 -> 0.5 MPa" if a.p_ref_step else "200 -> 400 rpm"
+    for s, (c, st) in enumerate(table(fmu_dir, windows, periods, a.p_ref_step)):
+        print(f"  {s}-{s + 1} s: cold start {c:.3f}, after the {name} step {st:.3f}")
     for lines in (windows, periods):
         if lines is not None:
             print("\n".join(lines))

@@ -380,40 +380,43 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    cold start as before, but the goal table's identification row without the 2x 0.276 -> 0.511, plant
    11's speed step 0.099 -> 0.105 (``w2_afc = 2`` and plants 7, 15 the same): a search on windows
    that move 0.1-0.3 at one ``c`` trades one row's luck for another's. *What limits both rig-fit rows*
-   (``benchmarks/w2_readapt.py --windows --periods --ring``: the residual phasor per w2 period through the
-   twin, and mode 1's own loop). Mode 1's loop on the rig-fit plant rings at 35-45 rad/s, beside w2's 41.9
-   at 400 rpm: after a reference step with no w2 its largest ``|p_c - r|`` per 0.25 s is 200, 67, 19, 4.9, 1.4
-   kPa (a decay of about 4.8/s, 0.21 s). Every move of ``c`` or of the operating point rings it, near the w2
-   frequency, so whole periods do not average its transient out, and the settle gap (:data:`ID_SETTLE`, 0.1 s)
-   leaves about half of it in the window: the windows see dips. Per period after the speed step, at
-   0.07+1.73j (the window's 0.055): 0.23, 0.13, 0.03, 0.05, 0.10, and, held there later, 0.24-0.26 with 75 %
-   of the ticks limited. After the reference step the warm ``c``'s first window (0.237) is the step's
-   transient crossing 0 (that ``c`` settles at 0.55-0.62), and the failed steps against it cost three
-   windows. The second limit is the valve: the settled residual at the limited points next to the bound
-   (-0.12+1.64j: ``|E|`` 0.127, 75 % limited) is below every unlimited point these searches measure (0.43-0.63).
-   Kept, :data:`ID_LIMITED`: after a move of the operating point (not from the start), a limited window below
-   ``ID_LIMITED`` times the best ``|E|`` holds ``c`` (no failed step) and is measured again; below it again,
-   it is the best point, measured again it stays so, and the next step goes from it, not halfway back. The
-   goal table (before / after): the default's speed step 0.287 / 0.079 x mode 1, settling in 1.40 s, mean p_c
-   0.675 MPa (the shrink's mean of 5), so the row still fails, now on its settling time and its mean; without
-   the 2x 0.276 / 0.110 (1.40 s); the corner 0.7/0.7/0.7's reference step 0.268 / 0.228; every other row of
-   both tables as before (with ``w2_afc = 2`` row for row). The rig-fit reference step stays at 0.289: its
-   search has no limited window far below its best. ``rig_to_design.py --plants 20 --only 3,11,13,15,16,20
-   --mode2-only --mode2-duration 6``: every table identical. Tried and dropped (the same figures): the rule
-   from the start too (the start's first step from mode 1 runs to the bound, 1.38+1.94j, limited, 0.755 and
-   0.847 against mode 1's 1.902, and holds there: the paper design on the rig-fit plant at 400 rpm 0.111 ->
-   0.376), with a limited best dropped when it is measured again above ``ID_LIMITED`` times the best
-   unlimited one's (halfway back to that) 0.219, with limited candidates only inside the bound 0.302 (the
-   speed step 0.122); a window a point only once two at one ``c`` agree (to 0.25 ``|E|`` + ``adapt_id_e_ok``,
-   at most three): 400 rpm 0.111 -> 0.075 but 200 rpm 0.174 -> 0.245 (the 2x's per-tick steps move its
-   windows: 0.50, 0.34, 0.43 at one ``c``), and the speed step 1.002 (the slower search at 200 rpm carries a
-   ``c`` whose first window is above ``guard_e_max``: ``c = 0``, and the level monitor trips), and only for a
-   window that would be the best 0.091, 0.233, 1.002 (the rig-fit design at 400 rpm 0.067 -> 0.119);
-   ``ID_SETTLE`` 2: the speed step 0.176 (1.30 s), the reference step 0.143 (2.00 s), but 400 rpm from cold
-   0.251 and the AFC's speed step 0.526 -> 1.194; the best point measured again far above its figure voiding
-   the failed steps against it: the reference step 0.212 (1.75 s), 400 rpm from cold 0.186; the first window
-   after a move no point: 0.244 and 0.319. What it would take: a window that models the ring (its decay and
-   frequency identified from the windows), not a longer gap. **The hybrid**: once the identification has a window at or
+   (``benchmarks/w2_readapt.py --windows --periods --ring``, with ``--p-ref-step`` for the reference step: the
+   residual phasor per w2 period through the twin, and mode 1's own loop). Mode 1's loop on the rig-fit plant
+   rings at 35-45 rad/s, beside w2's 41.9 at 400 rpm: after a reference step with no w2 its largest
+   ``|p_c - r|`` per 0.25 s is 200, 67, 19, 4.9, 1.4 kPa (a decay of about 4.8/s, 0.21 s). Every move of ``c``
+   or of the operating point rings it, near the w2 frequency, so whole periods do not average its transient out,
+   and the settle gap (:data:`ID_SETTLE`, 0.1 s) leaves about half of it in the window: the windows see dips.
+   After the speed step the window at 0.07+1.73j measured 0.055 and the next one at the same ``c`` 0.299 (per
+   period 0.131, 0.097, 0.302; 72-88 % of the ticks limited). After the reference step the warm ``c``'s first
+   window (0.237) is the step's transient crossing 0 (per period 2.500, 0.946, 0.578, 0.226, ...; measured again
+   at that ``c`` 0.569, 0.614, 0.545), and the failed steps against it cost three windows. The second limit is
+   the valve: the settled residual at the limited points next to the bound (-0.12+1.64j: ``|E|`` 0.114-0.127,
+   77-78 % limited) is below every unlimited point these searches measure (0.43-0.72). Kept, :data:`ID_LIMITED`:
+   after a move of the operating point (not from the start), a limited window below ``ID_LIMITED`` times the
+   best ``|E|`` holds ``c`` (no failed step) and is measured again; below it again, it is the best point,
+   measured again it stays so, and the next step goes from it, not halfway back. The goal table (before /
+   after): the default's speed step 0.287 / 0.079 x mode 1, settling in 1.40 s, mean p_c 0.675 MPa (the shrink's
+   mean of 5), so the row still fails, now on its settling time and its mean; without the 2x 0.276 / 0.110 (1.40
+   s); the corner 0.7/0.7/0.7's reference step 0.268 / 0.228; every other row of both tables as before (with
+   ``w2_afc = 2`` row for row). The rig-fit reference step stays at 0.289: its search has no limited window far
+   below its best. ``rig_to_design.py --plants 20 --only 3,11,13,15,16,20 --mode2-only --mode2-duration 6``:
+   every table identical. Tried and dropped (the same figures): the rule from the start too (the start's first
+   step from mode 1 runs to the bound, 1.38+1.94j, limited, 0.755 and 0.847 against mode 1's 1.902, and holds
+   there: the paper design on the rig-fit plant at 400 rpm 0.111 -> 0.376), with a limited best dropped when it
+   is measured again above ``ID_LIMITED`` times the best unlimited one's (halfway back to that) 0.219, with
+   limited candidates only inside the bound 0.302 (the speed step 0.122); a window a point only once two at one
+   ``c`` agree (to 0.25 ``|E|`` + ``adapt_id_e_ok``, at most three): 400 rpm 0.111 -> 0.075 but 200 rpm 0.174 ->
+   0.245 (the 2x's per-tick steps move its windows: 0.50, 0.34, 0.43 at one ``c``), and the speed step 1.002
+   (the slower search at 200 rpm carries a ``c`` whose first window is above ``guard_e_max``: ``c = 0``, and the
+   level monitor trips), and only for a window that would be the best 0.091, 0.233, 1.002 (the rig-fit design at
+   400 rpm 0.067 -> 0.119); ``ID_SETTLE`` 2: the speed step 0.176 (1.30 s), the reference step 0.143 (2.00 s),
+   but 400 rpm from cold 0.251 and the AFC's speed step 0.526 -> 1.194; the best point measured again far above
+   its figure voiding the failed steps against it: the reference step 0.212 (1.75 s), 400 rpm from cold 0.186,
+   only after a move (with ``ID_LIMITED``) 0.254 (its windows at one ``c`` still 0.33 then 0.57); the first
+   window after a move no point: 0.244 and 0.319; ``adapt_id_dwell`` 0.3: the speed step 0.074 (1.85 s), the
+   reference step 0.554, 400 rpm from cold 0.999. What it would take: a window that models the ring (its decay
+   and frequency identified from the windows), not a longer gap. **The hybrid**: once the identification has a
+   window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
    with the identified ``kappa`` (the design's if none), bounded to ``ID_BOUND adapt_c_max``: the
    windows stop at the noise level of their means, the per-tick step goes on to about 0 where it

@@ -244,7 +244,7 @@ def test_after_a_speed_step_mode_2_re_adapts_faster_than_from_a_cold_start(fmu_d
 
 def test_after_a_speed_step_the_limited_correction_that_cancels_is_kept(fmu_dir: Path) -> None:
     # the goal table's rig-fit speed-step row (the paper's design on the rig-fit plant, the default mode 2,
-    # 200 -> 400 rpm at 3 s): the windows near the correction that cancels are valve-limited (75 % of the
+    # 200 -> 400 rpm at 3 s): the windows near the correction that cancels are valve-limited (72-88 % of the
     # ticks at 0.07+1.73j), each counted as a failed step, and the search crept about the carried c to
     # 0.287 x mode 1's residual over 2-3 s after the step (benchmarks/w2_readapt.py); kept as the best point
     # once measured so twice (ID_LIMITED), 0.079. The FMU's c every tick equals the Python reference's.
