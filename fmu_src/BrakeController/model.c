@@ -204,7 +204,7 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
 #define ID_MARGIN 1.1    /* a point with |E| above this times |E0| (plus adapt_id_e_ok) is worse than mode 1 */
 #define ID_FAILS 3       /* after this many such steps in a row, x stays at the best point */
-#define ID_LIMITED 0.5   /* a valve-limited window below this times the best |E| is the best point */
+#define ID_LIMITED 0.5   /* after a move, a valve-limited window below this times the best |E|, twice, is the best point */
 #define ID_MOVED 0.25    /* a move of the w2 frequency by more than this (relative) forgets kappa */
 #define ID_MAX_LEN 1e9   /* ticks: the longest window (a w2 frequency near 0 with adapt_omega_min = 0) */
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
@@ -364,7 +364,6 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
         s->id_be[k][1] = E.im;
         s->id_blim[k] = limited;
     }
-
     if (improved && at_best) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0; /* measured better again: one more try */
     else if (improved) s->id_fails[k] = first ? s->id_fails[k] : 0; /* a first point keeps a warm start's caution */
     else if (known_before && !at_best && (x[0] != s->id_px[k][0] || x[1] != s->id_px[k][1]) && !cand)
