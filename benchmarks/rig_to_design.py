@@ -70,8 +70,10 @@ all three tables) on the fits, designs and tracking runs an earlier run kept in 
 take the longer of it and 6 s), the residual always the last second; ``--only 13,16,17`` runs
 those of the plants 1..N alone (the tables count only them). Progress per plant on
 stderr; the exit code is 0 when every row of table 1, the default column of table 2 and both
-changes of every row of table 3 pass, 1 otherwise, 2 for bad arguments (one line). Table 1's
-convergence column and table 2's per-tick column are figures, not part of it.
+changes of every row of table 3 pass and no column of table 2 ends above mode 1 (beyond
+``w2_cancellation.NEVER_WORSE``, the goal table's rule: verdict WORSE), 1 otherwise, 2 for bad
+arguments (one line). Table 1's convergence column and table 2's per-tick column are otherwise figures,
+not part of it.
 
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2 --plot out/rig_to_design.png
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --mode2-only --mode2-duration 6
@@ -101,7 +103,7 @@ import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
 from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, PER_TICK, STEP_FROM_RPM, STEP_TO_P_REF,
-                             Settled, controller_settings, final_residual, settling_time)
+                             NEVER_WORSE, Settled, above_mode1, controller_settings, final_residual, settling_time)
 
 import smartbrake.scenarios
 from smartbrake import units
@@ -358,6 +360,11 @@ class Ratio:
     def passed(self) -> bool:
         """The ratio is within its goal, and both runs passed every other check."""
         return self.ratio <= self.goal and not self.failed_checks()
+
+    @property
+    def worse(self) -> bool:
+        """The run ends above its reference, mode 1 (``w2_cancellation.above_mode1``, ``Settled``'s rule)."""
+        return above_mode1(self.run.value, self.reference.value)
 
     def verdict(self) -> str:
         return "pass" if self.passed else "FAIL"
@@ -787,7 +794,9 @@ def summary(label: str, ratios: Iterable[tuple[int, Ratio]], plants: int, goal: 
 def mode2_summaries(label: str, rows: Sequence[Row], ratio: Callable[[PlantResult], Ratio],
                     voltages: Mapping[int, Voltage], goal: float) -> list[str]:
     """The mode-2 summary over every plant, then over the reachable and the voltage-limited ones apart."""
-    lines = [summary(label, ((r.seed, ratio(r)) for r in rows if isinstance(r, PlantResult)), len(rows), goal)]
+    above = [str(r.seed) for r in rows if isinstance(r, PlantResult) and ratio(r).worse]
+    lines = [summary(label, ((r.seed, ratio(r)) for r in rows if isinstance(r, PlantResult)), len(rows), goal)
+             + f", above mode 1 (beyond {NEVER_WORSE:g} x): {', '.join(above) or 'none'}"]
     for kind in ("reachable", "voltage-limited"):
         some = [r for r in rows if voltages[r.seed].needed.label == kind]
         lines.append(summary(f"  of which the {len(some)} {kind}", ((r.seed, ratio(r)) for r in some
@@ -817,15 +826,21 @@ def choice_summary(done: Sequence[PlantResult], plan: Plan) -> list[str]:
 
 
 def paper_header() -> str:
-    cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'':4} {'at limits':>9}" for v in PAPER_VARIANTS)
+    cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'':5} {'at limits':>9}" for v in PAPER_VARIANTS)
     return f"{'plant':>5} {'mode 1 (kPa)':>13} {'at limits':>9} {'valve':<15}{cells} | other failed checks"
+
+
+def paper_verdict(x: Ratio) -> str:
+    """A cell of table 2: WORSE where mode 2 ends above mode 1 (:attr:`Ratio.worse`, which fails the exit code
+    in either column), else its verdict against the goal."""
+    return "WORSE" if x.worse else x.verdict()
 
 
 def paper_row(r: Row, v: Voltage) -> str:
     if isinstance(r, Failed):
         return f"{r.seed:5d} the flow failed: {r.error}"
     reference = next(iter(r.paper.values())).reference
-    cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {x.verdict():4} {limits(x.run):>9}"
+    cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {paper_verdict(x):5} {limits(x.run):>9}"
                     for x in r.paper.values())
     why = "; ".join(f"{v}: {x}" for v, ratio in r.paper.items() for x in ratio.failed_checks())
     return f"{r.seed:5d} {reference.value / 1e3:13.2f} {limits(reference):>9} {v.needed.label:<15}{cells} | {why}"
@@ -833,8 +848,10 @@ def paper_row(r: Row, v: Voltage) -> str:
 
 def passed(rows: Sequence[Row]) -> bool:
     """The benchmark's verdict: every plant's flow ran, and every row of table 1, the default
-    column of table 2 and every change table 3 measured pass."""
+    column of table 2 and every change table 3 measured pass, and no column of table 2 ends above
+    mode 1 (:attr:`Ratio.worse`)."""
     return all(isinstance(r, PlantResult) and r.tracking.passed and r.mode2.passed and r.paper[DEFAULT].passed
+               and not any(x.worse for x in r.paper.values())
                and all(s.convergence.passed for s in r.steps.values()) for r in rows)
 
 

@@ -451,7 +451,7 @@ class Settled:
     @property
     def worse(self) -> bool:
         """Mode 2 settles above mode 1 (no convergence: "never worse than mode 1" fails)."""
-        return self.final > NEVER_WORSE * self.mode1
+        return above_mode1(self.final, self.mode1)
 
     def final_failures(self) -> list[str]:
         """Why the final residual fails: above mode 1's, or else above its goal; none where it meets it."""
@@ -567,6 +567,12 @@ MEAN_TOLERANCE = 0.02
 #: A settled residual above this times mode 1's fails the convergence row (the 0.5 % noise
 #: tolerance of the "design that fits nothing" row).
 NEVER_WORSE = 1.005
+
+
+def above_mode1(mode2: float, mode1: float) -> bool:
+    """Issue 15's "never worse than mode 1" broken: mode 2's final residual above :data:`NEVER_WORSE` times
+    mode 1's on the same run (the one rule of :class:`Settled` and of ``rig_to_design.py``'s table 2)."""
+    return mode2 > NEVER_WORSE * mode1
 #: Simulated time of the adaptive table's runs (s): the identification needs a few windows.
 ADAPTIVE_DURATION = 6.0
 

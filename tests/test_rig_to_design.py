@@ -106,6 +106,26 @@ def test_the_tables_rows_summary_and_verdict() -> None:
     assert not bench.passed([plant(1, 1.21, 0.08, 0.1, 0.1)])
 
 
+def test_table_2_flags_a_column_above_mode_1_and_it_fails_the_exit_code() -> None:
+    # issue 15's "never worse than mode 1" on table 2, by the goal table's one rule (Settled.worse): the
+    # per-tick column is a figure against its goal 0.2, but ending above mode 1 beyond 1.005 x fails the run
+    import w2_cancellation as goal_table  # on sys.path through _bench's import of rig_to_design
+
+    for r in (1.005, 1.0051, 1.02):
+        assert ratio(r * 400e3, 400e3, 0.2).worse == goal_table.Settled(0.5, r * 400e3, 400e3, 0.2).worse
+    assert not ratio(1.005 * 400e3, 400e3, 0.2).worse and ratio(1.0051 * 400e3, 400e3, 0.2).worse
+    rows = [plant(1, 1.0, 0.08, 0.15, 0.976), plant(2, 1.0, 0.08, 0.15, 1.016), plant(3, 1.0, 0.08, 1.012, 0.5)]
+    lines = report(rows).splitlines()
+    table2 = {seed: next(line for line in lines if line.startswith(f"    {seed} ") and "|" in line and
+                         line.count("|") == 3) for seed in (1, 2, 3)}
+    assert "0.976 FAIL" in table2[1] and "1.016 WORSE" in table2[2] and "1.012 WORSE" in table2[3]
+    assert table2[1].count("WORSE") == 0 and "0.150 pass" in table2[2]
+    text = "\n".join(lines)
+    assert "mode 2 per tick / mode 1: worst 1.016 (plant 2), 0/3 pass (goal <= 0.2), above mode 1 (beyond 1.005 x): 2" in text
+    assert "mode 2 default / mode 1: worst 1.012 (plant 3), 2/3 pass (goal <= 0.2), above mode 1 (beyond 1.005 x): 3" in text
+    assert bench.passed([rows[0]]) and not bench.passed([rows[1]]) and not bench.passed([rows[2]])
+
+
 def test_the_prediction_columns_and_what_the_choice_did() -> None:
     as_mode_1 = Mode2Choice("mode 1", {"mode": 1}, {"model-based": {"200 rpm": 1.4, "400 rpm": 1.05}})
     afc = Mode2Choice("afc", {"w2_afc": 2}, {"model-based": {"200 rpm": 0.3, "400 rpm": 0.45},
