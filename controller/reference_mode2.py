@@ -33,7 +33,10 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     steady state cancels the feedback's reaction to p_o = Pi_po w),
     ``u_L = s * (L[0] * wd0 + L[1] * wd1)`` (the valve input that cancels) and its quadrature
     ``u_q = s * (L[0] * jd0 + L[1] * jd1)``;
-    ``u_base = (N_bar r - (K[0] x_hat[0] + K[1] x_hat[1])) - w1_f``,
+    ``u_base = (N_bar r - (K[0] x_hat[0] + K[1] x_hat[1])) - w1_f``; while ``guard < 1``,
+    ``u_base = guard * u_base + (1 - guard) * u_m1`` with ``u_m1`` mode 1's law on mode 1's own
+    estimate (the base design's ``Phi`` and ``L_c``, fed ``u_applied[k-1]``, corrected every tick,
+    its own ``SOS`` for ``w1_f``; run every tick between (e) and (e'));
     ``v_base = (u_base + u_tr) + u_zero``, ``u_ff = u_tr + u_L``;
     headroom ``h = min(u_v_max - v_base, v_base - u_v_min)``: if ``h <= 0`` then ``u_ff = 0``,
     else if ``u_L^2 + u_q^2 > h^2`` scale ``u_ff`` by ``h / sqrt(u_L^2 + u_q^2)`` (the
@@ -316,6 +319,8 @@ class Mode2Reference:
         self._age_max = float(design.feedback_age_max)
         self._Phi_p = [row[:2] for row in self._Phi[:2]]
         self._filter = SosFilter(b.filter_sos)
+        self._L_c1 = _f(b.L_c)  # mode 1's estimator beside the scheduled one (model.c m1_x_hat)
+        self._filter1 = SosFilter(b.filter_sos)
         self.reset()
 
     def reset(self) -> None:
@@ -324,6 +329,9 @@ class Mode2Reference:
         self._buffer = [0.0] * (self.D + 1)
         self._head = 0
         self._filter.reset()
+        self._x1 = [0.0] * 5
+        self._u1_prev = 0.0
+        self._filter1.reset()
         self._wf = [0.0, 0.0]
         self._slow_prev = 0.0
         self.a = 0.0 if self._afc else 1.0  # the AFC cancels the fundamental by U_1: c = 0
@@ -477,6 +485,8 @@ class Mode2Reference:
         else:
             xh = x_bar
         w1f = self._filter.step(xh[2])
+        x1 = self._x1_estimate(y)  # mode 1's estimator and w1 filter, as mode 1 runs them (every tick corrects)
+        w1_m1 = self._filter1.step(x1[2])
         rho = math.exp(-self._sigma * self._Ts)
         S00, S01, S10, S11 = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
         l0 = 1.0 - rho * rho
@@ -535,6 +545,9 @@ class Mode2Reference:
                 A_h = A_h + sg * math.sqrt(U[0] * U[0] + U[1] * U[1])
             u_hsum = u_hsum + u_k
         u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
+        if self.guard < 1.0:  # the guard fades the feedback over to mode 1's (its estimator, not the scheduled one)
+            u_m1 = (self._N_bar * r - (K[0] * x1[0] + K[1] * x1[1])) - w1_m1
+            u_base = self.guard * u_base + (1.0 - self.guard) * u_m1
         v_base = (u_base + u_tr) + self._u_zero
         h = min(self._u_v_max - v_base, v_base - self._u_v_min)
         A = math.sqrt(u_L * u_L + u_q * u_q) + A_h
@@ -569,6 +582,7 @@ class Mode2Reference:
                 U1[0] = U1[0] * (1.0 - pull)
                 U1[1] = U1[1] * (1.0 - pull)
         u_applied = u_v - self._u_zero
+        self._u1_prev = u_applied  # mode 1's estimator input (delay_estimator_input is not modelled: false)
         self._slow_prev = u_applied - u_La
         self._buffer[self._head] = u_La
         self._head = (self._head + 1) % len(self._buffer)
@@ -586,6 +600,25 @@ class Mode2Reference:
             th = self.afc_th + omega * self._Ts
             self.afc_th = th - TWO_PI * math.floor(th / TWO_PI) if th >= TWO_PI else th
         return u_v
+
+    def _x1_estimate(self, y: tuple[float, float]) -> list[float]:
+        """Mode 1's estimate beside the scheduled one (model.c ``m1_x_hat``): the base design's Phi and L_c,
+        fed the applied input of the last tick, corrected every tick as mode 1 is."""
+        x = self._x1
+        x_bar = [0.0] * 5
+        for i in range(5):
+            acc = 0.0
+            for j in range(5):
+                acc = acc + self._Phi[i][j] * x[j]
+            x_bar[i] = acc + self._Gamma[i] * self._u1_prev
+        innov = [0.0, 0.0]
+        for m in range(2):
+            acc = 0.0
+            for j in range(5):
+                acc = acc + self._H[m][j] * x_bar[j]
+            innov[m] = y[m] - acc
+        self._x1 = [x_bar[i] + (self._L_c1[i][0] * innov[0] + self._L_c1[i][1] * innov[1]) for i in range(5)]
+        return self._x1
 
     def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float, lv_on: float,
                saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:

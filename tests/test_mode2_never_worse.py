@@ -16,7 +16,7 @@ from smartbrake.controller.cancellation import ID_FAILS, design_mode2
 from smartbrake.controller.design import Design
 from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import LoopIdentifier
-from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
+from smartbrake.fmu_src.controller_defaults import default_mode2_design, design_parameters, named_mode2_design
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
 
@@ -147,3 +147,23 @@ def test_after_a_reference_step_the_limited_windows_at_the_c_of_before_hold_it(f
     t, c = r2["time"], r2["controller.w2_correction_re"] + 1j * r2["controller.w2_correction_im"]
     assert np.all(c[t > 3.5] == c[np.searchsorted(t, 3.5)])  # held through the step
     assert bench.final_residual(t, r2["plant.p_c"]) <= 0.15 * bench.final_residual(r1["time"], r1["plant.p_c"])
+
+
+def test_once_faded_out_mode_2_is_mode_1s_loop_from_a_cold_start(fmu_dir: Path) -> None:
+    # rig_to_design.py's table 2, per tick, on hidden plant 15 (not the paper design's plant), no noise: the
+    # guard's saturation trip at 1.43 s fades the cancellation out by 1.93 s. Faded out, mode 2 ran mode 1's
+    # law on its own speed-scheduled estimator (w2 at 41.9 rad/s, where the paper's design_speed puts it at
+    # 0): another loop, which never came onto mode 1's trajectory (p_c 135 Pa off mode 1's over 4-5 s). Now
+    # the guard fades the feedback over to mode 1's own estimator, run beside the scheduled one: mode 2 comes
+    # onto the run of mode 1 itself (a second FMU run), and the FMU ticks as the Python twin.
+    plant, run = hidden_plant(15), {"rpm": 400.0, "duration": 5.0}
+    r1 = bench.simulate(fmu_dir, 1, plant, **run)
+    r2 = bench.simulate(fmu_dir, 2, plant, controller=bench.PER_TICK, record=("w2_correction_re", "w2_correction_im",
+                                                                               "w2_guard"), **run)
+    replay = replayed(default_mode2_design().with_adaptation(**bench.PER_TICK), r2)
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
+    t = r2["time"]
+    assert np.all(r2["controller.w2_guard"][t > 2.0] == 0.0)  # faded out
+    last = t > 4.0
+    assert np.max(np.abs(r2["plant.p_c"][last] - r1["plant.p_c"][last])) < 20.0  # Pa: mode 1's own trajectory
+    assert bench.final_residual(t, r2["plant.p_c"]) <= bench.NEVER_WORSE * bench.final_residual(r1["time"], r1["plant.p_c"])

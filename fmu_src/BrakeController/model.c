@@ -24,7 +24,9 @@
  * tracking filter re-locks after a change of speed or reference), and a
  * guard that fades the cancellation out (mode-1 behaviour) while the adaptation cannot reduce
  * the residual, back in when the operating point moves. Only the cancelling part of the input
- * reaches the estimator delayed by D, so with nothing cancelled the estimator is mode 1's.
+ * reaches the estimator delayed by D. Mode 1's own estimator and w1 filter (the design_speed model,
+ * mode 1's input) run beside the scheduled one, and the guard fades the feedback over to them with the
+ * cancellation: faded out, mode 2 is mode 1's loop itself, not mode 1's law on the scheduled estimator.
  *
  * A communication step of n * Ts runs n ticks on the inputs sampled at its start (n = 0 for a
  * step shorter than the rounding tolerance, a no-op).
@@ -122,15 +124,14 @@ static void publish(ModelInstance *m) {
 }
 
 /* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
-static double filter_w1(ModelInstance *m, double x) {
-    ModelState *s = &m->v.model;
+static double filter_w1(ModelInstance *m, double z[NSOS][2], double x) {
     int k;
     for (k = 0; k < NSOS; k++) {
         const double *c = &m->v.r[VR_filter_sos + 6 * k];
         double b0 = c[0] / c[3], b1 = c[1] / c[3], b2 = c[2] / c[3], a1 = c[4] / c[3], a2 = c[5] / c[3];
-        double y = b0 * x + s->z[k][0];
-        s->z[k][0] = b1 * x - a1 * y + s->z[k][1];
-        s->z[k][1] = b2 * x - a2 * y;
+        double y = b0 * x + z[k][0];
+        z[k][0] = b1 * x - a1 * y + z[k][1];
+        z[k][1] = b2 * x - a2 * y;
         x = y;
     }
     return x;
@@ -149,20 +150,20 @@ static double store_input(ModelInstance *m, double u_applied, int delayed) {
     return delayed ? u_old : u_applied;
 }
 
-/* Predict with (phi, gamma), correct with lc: eqs. (7)-(8), the reference's order. With
- * stale feedback (fresh == 0) only the prediction: x_hat = x_bar. */
+/* Predict x_hat with (phi, gamma) from the input u_prev, correct with lc: eqs. (7)-(8), the reference's
+ * order. With stale feedback (fresh == 0) only the prediction: x_hat = x_bar. */
 static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double lc[NXA][NY], const double y[NY],
-                     int fresh) {
+                     int fresh, double x_hat[NXA], double u_prev) {
     ModelState *s = &m->v.model;
     double x_bar[NXA], innov[NY];
     int r, c;
     for (r = 0; r < NXA; r++) {
         double acc = 0.0;
-        for (c = 0; c < NXA; c++) acc = acc + phi[r][c] * s->x_hat[c];
-        x_bar[r] = acc + s->gamma[r] * s->u_prev;
+        for (c = 0; c < NXA; c++) acc = acc + phi[r][c] * x_hat[c];
+        x_bar[r] = acc + s->gamma[r] * u_prev;
     }
     if (!fresh) {
-        for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r];
+        for (r = 0; r < NXA; r++) x_hat[r] = x_bar[r];
         return;
     }
     for (r = 0; r < NY; r++) {
@@ -170,7 +171,7 @@ static void estimate(ModelInstance *m, const double phi[NXA][NXA], const double 
         for (c = 0; c < NXA; c++) acc = acc + m->v.r[VR_H + r * NXA + c] * x_bar[c];
         innov[r] = y[r] - acc;
     }
-    for (r = 0; r < NXA; r++) s->x_hat[r] = x_bar[r] + (lc[r][0] * innov[0] + lc[r][1] * innov[1]);
+    for (r = 0; r < NXA; r++) x_hat[r] = x_bar[r] + (lc[r][0] * innov[0] + lc[r][1] * innov[1]);
 }
 
 /* Complex numbers as two doubles (complex.h's I would shadow the I() accessor). */
@@ -627,8 +628,8 @@ static void tick(ModelInstance *m) {
     y[0] = R(m, p_c) / MPA;
     y[1] = R(m, p_o) / MPA;
     /* the arithmetic order is controller.reference's, so the two agree to the last bit */
-    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, 1);
-    R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
+    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, 1, s->x_hat, s->u_prev);
+    R(m, w1_filtered) = filter_w1(m, s->z, s->x_hat[2]);
     if (mode == 0) {
         u_v = R(m, u_v_open_loop);
         R(m, u_unsaturated) = u_v;
@@ -652,7 +653,7 @@ static void tick_mode2(ModelInstance *m) {
     const double *om = &m->v.r[VR_sched_omega];
     double y[NY], phi[NXA][NXA], lc[NXA][NY], S[2][2], SD[2][2];
     double omega, t, sf, J0, J1, wc0, wc1, jc0, jc1, wd0, wd1, jd0, jd1, Pi0, Pi1, L0, L1, k_re, k_im;
-    double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A, u_v_raw, u_v, u_applied, u_slow, sg;
+    double r_ref, u, u_ff, u_tr, u_L, u_q, u_La, u_base, v_base, h, A, u_v_raw, u_v, u_applied, u_slow, sg, w1_m1;
     double u_h[MAX_HARM], u_hsum, A_h, scale, q_re, q_im, q2, qa;
     cplx kinv_d, kap_now;
     double om_min = R(m, adapt_omega_min), gain = R(m, adapt_gain);
@@ -685,8 +686,11 @@ static void tick_mode2(ModelInstance *m) {
         for (c = 0; c < 2; c++) phi[3 + r][3 + c] = S[r][c];
     for (r = 0; r < NXA; r++)
         for (c = 0; c < NY; c++) lc[r][c] = SCHED(sched_L_c, 10, 2 * r + c);
-    estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y, fresh);
-    R(m, w1_filtered) = filter_w1(m, s->x_hat[2]);
+    estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y, fresh, s->x_hat, s->u_prev);
+    R(m, w1_filtered) = filter_w1(m, s->z, s->x_hat[2]);
+    /* mode 1's estimator and w1 filter beside it, as mode 1 runs them (every tick corrects) */
+    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, 1, s->m1_x_hat, s->m1_u_prev);
+    w1_m1 = filter_w1(m, s->m1_z, s->m1_x_hat[2]);
     { /* the tracking filter: a narrow observer of the oscillator at omega, input x_hat[3]
        * (prediction only on stale feedback) */
         double rho = exp(-R(m, track_sigma) * R(m, Ts));
@@ -750,6 +754,10 @@ static void tick_mode2(ModelInstance *m) {
         u_hsum = u_hsum + u_h[k];
     }
     u_base = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) - R(m, w1_filtered);
+    if (s->guard < 1.0) { /* the guard fades the feedback over to mode 1's (its estimator, not the scheduled one) */
+        double u_m1 = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->m1_x_hat[0] + m->v.r[VR_K + 1] * s->m1_x_hat[1])) - w1_m1;
+        u_base = s->guard * u_base + (1.0 - s->guard) * u_m1;
+    }
     v_base = (u_base + u_tr) + R(m, u_zero);
     h = R(m, u_v_max) - v_base;
     if (v_base - R(m, u_v_min) < h) h = v_base - R(m, u_v_min);
@@ -790,6 +798,11 @@ static void tick_mode2(ModelInstance *m) {
     /* the estimator's next input: this tick's applied input, its cancelling part D ticks older */
     u_applied = u_v - R(m, u_zero);
     u_slow = u_applied - u_La;
+    s->m1_u_prev = u_applied; /* mode 1's estimator: mode 1's input (delay_estimator_input: the whole of it delayed) */
+    if (B(m, delay_estimator_input) && s->delay_ticks > 0) {
+        s->m1_u_prev = s->m1_hist[s->hist_pos];
+        s->m1_hist[s->hist_pos] = u_applied;
+    }
     s->u_prev = u_slow + store_input(m, u_La, 1);
     if (fresh) { /* monitors of the saturation and of the residual phasor; the adaptation of c and
                   * U_h (per-tick Newton steps on the demodulated p_c residual, frozen while
@@ -1192,8 +1205,10 @@ fmi2Status model_initialize(ModelInstance *m) {
     s->u_prev = 0.0;
     s->hist_pos = 0;
     s->ticks = 0;
-    for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = 0.0;
-    for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = 0.0;
+    for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = s->m1_hist[k] = 0.0;
+    for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = s->m1_z[k][0] = s->m1_z[k][1] = 0.0;
+    for (k = 0; k < NXA; k++) s->m1_x_hat[k] = 0.0;
+    s->m1_u_prev = 0.0;
     s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
     s->afc_init = 0;
     s->afc_th = 0.0;

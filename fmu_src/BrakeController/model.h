@@ -17,6 +17,12 @@ typedef struct {
     double u_prev;         /* input fed to the prediction, V above u_zero */
     double z[NSOS][2];     /* filter states, Direct Form II transposed */
     double u_hist[MAX_DELAY];
+    /* mode 2: mode 1's estimator and w1 filter beside the scheduled one (the design_speed model, mode 1's
+     * input): once the guard has faded the cancellation out, the feedback is mode 1's own */
+    double m1_x_hat[NXA];
+    double m1_u_prev;
+    double m1_z[NSOS][2];
+    double m1_hist[MAX_DELAY];
     double c_re, c_im;     /* mode 2: adapted correction c of the cancelling signal */
     double wf[2];          /* mode 2: tracking filter of the oscillator state (MPa, MPa/s) */
     double guard;          /* mode 2: guard gain of the cancellation, 0..1 */
