@@ -142,8 +142,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    there needs 10.7-11.2 V, ``benchmarks/w2_cancellation.py --adaptive``). ``c`` at its
    bound trips at once. A tripped guard fades the cancellation (``c`` times a gain 1 -> 0) out over
    ``guard_fade_out`` and resets ``c`` to 1 (nothing winds up: the adaptation runs at the
-   rate ``adapt_gain * guard``); mode 2 is then mode 1 but for the estimator's
-   frequency. It re-arms when the w2 frequency or the reference moves by ``guard_rearm``
+   rate ``adapt_gain * guard``), and the feedback goes over to mode 1's own estimator with
+   it: mode 2 is then mode 1 (*Faded out is mode 1's loop*, below). It re-arms when the w2 frequency or the reference moves by ``guard_rearm``
    (relative), monitors restarted, and fades back in over ``guard_fade_in``. The Newton
    step uses ``|E| <= 1`` (a larger ``E`` is a transient: a reference step, the start).
 
@@ -296,6 +296,40 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the identification's windows: ``rig_to_design.py --plants 20 --only 3,15 --mode2-only --mode2-duration 6``
    prints the same tables before and after (its per-tick column too: 0.976, 0.999).
 
+   *Faded out is mode 1's loop* (``rig_to_design.py`` table 2: the paper's design from a cold start on the
+   hidden plants). Rows ended 1.0-1.6 % above mode 1 with the guard tripped and faded (the emulator:
+   plants 3 and 13 default, RAILS at 1.29 and 2.04 s; 18 per tick, RAILS at 1.29 s; every ``U_h`` and the
+   AFC are 0 then): at ``guard = 0`` mode 2 ran mode 1's law on its *scheduled* estimator (w2 at 41.9 rad/s;
+   the paper's ``design_speed`` puts mode 1's at 0), another loop, which never came onto mode 1's
+   trajectory (plant 15 per tick, no noise: p_c 135 Pa off mode 1's at 4-5 s; plant 13 default 1.008 x).
+   So mode 1's estimator and w1 filter run beside the scheduled one (mode 1's input, every tick
+   corrected), and ``u_base`` goes over to mode 1's law on them as ``1 - guard``: faded out, mode 2 is
+   mode 1's loop, and comes onto mode 1's run where that loop has one attractor (plant 15 per tick 0 Pa
+   off at 4-5 s, 13 default 1.000; ``tests/test_mode2_never_worse.py``). Table 2 (``--plants 20 --only
+   3,5,7,11,13,15,18 --logs DIR --mode2-only --mode2-duration 6``, before / after), per tick: 3 0.976 /
+   0.992, 5 0.995 / 1.000, 7 1.000 / 1.000, 11 0.998 / 1.000, 13 0.937 / 0.909, 15 0.999 / 1.000, 18 1.016
+   / 0.941 (the tripped rows at mode 1's kPa to the digit); default: 3 1.012 / 1.014, 13 1.015 / 1.056,
+   18 0.871 / 0.905; tables 1 and 3 as before but for plant 13's "as designed" 1.000 / 1.002; the goal
+   table's tripped rows 0.996-0.999 / 0.998-1.000 x mode 1, every verdict as before (with and without
+   ``w2_afc = 2``). Rows 3 and 13 default stay above mode 1 (table 2 says WORSE, by ``Settled``'s rule):
+   there mode 1 does not repeat from second to second, and one second's ratio is the phase of that (mode
+   1's own last four 1-s residuals 341-375 kPa on plant 3, a beat that persists without noise too: mode 2
+   fallen back at 1.14 s is 0.990-1.011 x mode 1 per second out to 12 s; 682-962 kPa on plant 13's limit
+   cycle). Row 15 default (voltage-limited, never tripped, 1.010) was the identification (8): every step
+   from mode 1 limited, the failed steps ran out at ``x = 0``, and each window there lower than the one
+   before (mode 1's own level moving) gave back a halving, a limited trial every third window; mode 1 as the
+   best point measured better again gives none now (0.999; no noise 1.083 -> 0.999; every other row of the
+   three tables and of the goal table as before). Tried and dropped: the rails count only once the monitors
+   settled (``GUARD_SETTLE``, as the saturation trip): plant 3's rails at 0.69-0.99 s are the start's (mode 1's
+   own at ``c = 0`` among them), but its search then ran to a level trip at 4.29 s, 1.037 (no noise; 1.005
+   with the rails trip). Plants 3 and 5 (clean mode 1, reachable; default 1.012 and 0.287, goal 0.2): the
+   windows measure a transient of a slow loop, not ``E(c)``. The linear loop on the true plant
+   (:func:`loop_residual`, its mean linearisation) has ``kappa`` 162 / 179 degrees from the design's and
+   ``c*`` -0.40+0.61j / -0.28+0.76j; plant 5's search held -0.44+0.60j, measured at |E| 0.126 at 1.99 s and
+   0.22-0.27 after at the same ``c`` (the linear loop: 0.28), so the best point was a transient's; plant 3's
+   windows at one ``c`` (-0.40+0.08j) gave 0.145-0.99. Longer windows (``adapt_id_dwell`` 0.5 / 1 s, no
+   noise, 10 s) bring plant 5 to 0.203 / 0.133 x mode 1 at 9-10 s, not within 6 s, and plant 3 still trips.
+
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
    --adaptive`` at once; ``adapt_id_dwell = 0`` is the per-tick Newton step with the design's
@@ -314,7 +348,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    that does not improve on the best halves the next one, and after :data:`ID_FAILS` such
    steps ``x`` stays at the best point (mode 1 if nothing was better), as it does once the
    best window is below ``adapt_id_e_ok``. The best point measured again and found better
-   gives back one of those halvings, not all: a re-measurement is no step (with all of them
+   gives back one of those halvings, not all, and none when it is mode 1 (``x = 0``: its own level
+   moves; table 2's plant 15, 7): a re-measurement is no step (with all of them
    back, ``x`` left the best point again and again on a secant taken near convergence, and
    the rig-fit design at 400 rpm wandered at 0.10 x mode 1 instead of settling at 0.07). A window whose cancellation the valve limited more
    than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known

@@ -219,8 +219,9 @@ class LoopIdentifier:
             self.best = mag  # a better point, or the best one measured again
             self.bx = (x[0], x[1])
             self.be = E
-        if improved and at_best:
-            self.fails = self.fails - 1 if self.fails > 0 else 0  # measured better again: one more try
+        if improved and at_best:  # measured better again: one more try; not mode 1 (x = 0), whose own level moves
+            if x[0] != 0.0 or x[1] != 0.0:
+                self.fails = self.fails - 1 if self.fails > 0 else 0
         elif improved:
             self.fails = self.fails if first else 0  # a first point keeps a warm start's caution
         elif known_before and not at_best and (x[0], x[1]) != self.px:

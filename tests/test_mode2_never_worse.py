@@ -167,3 +167,36 @@ def test_once_faded_out_mode_2_is_mode_1s_loop_from_a_cold_start(fmu_dir: Path) 
     last = t > 4.0
     assert np.max(np.abs(r2["plant.p_c"][last] - r1["plant.p_c"][last])) < 20.0  # Pa: mode 1's own trajectory
     assert bench.final_residual(t, r2["plant.p_c"]) <= bench.NEVER_WORSE * bench.final_residual(r1["time"], r1["plant.p_c"])
+
+
+def test_mode_1_measured_better_again_gives_no_step_back() -> None:
+    # a cold start whose every step away from mode 1 (x = 0) the valve limits (hidden plant 15, table 2's default
+    # column: voltage-limited), while mode 1's own level moves 2 % from window to window. The failed steps run
+    # out at x = 0; each window there that came out lower than the one before gave back a halving, and x left
+    # mode 1 for another limited trial every third window (no noise: the last 1 s of 6 s 1.083 x mode 1). A
+    # best point of mode 1 measured better again is mode 1's level moving, no evidence for a step: x stays
+    ident, x, xs, at_zero = LoopIdentifier(), [1.0, 0.0], [], 0
+    for _ in range(8 * ID_FAILS):
+        xc = complex(*x)
+        xs.append(xc)
+        if xc == 0:
+            E, at_zero = E0 * (1.0 - 0.02 * (at_zero % 2)), at_zero + 1
+        else:
+            E = E0 + KAPPA * xc  # better than mode 1, but limited
+        ident.point((E.real, E.imag), (KAPPA.real, KAPPA.imag), E_OK, 1.0, xc != 0, True, (0.0, 0.0), 10.0, x)
+    assert xs[1] == 0j and xs[2] != 0j  # mode 1 measured first, then a step
+    assert all(x == 0j for x in xs[2 * ID_FAILS:])
+
+
+def test_a_cold_start_the_valve_limits_everywhere_ends_at_mode_1(fmu_dir: Path) -> None:
+    # the same on the FMU: rig_to_design.py's table 2, the default column, hidden plant 15, no noise (1.083 x
+    # mode 1 over the last 1 s of 6 s; 1.010 on the rig emulator): now x stays at mode 1, 0.999, and the FMU
+    # ticks as the Python twin
+    plant, run = hidden_plant(15), {"rpm": 400.0, "duration": 6.0}
+    r1 = bench.simulate(fmu_dir, 1, plant, **run)
+    r2 = bench.simulate(fmu_dir, 2, plant, record=("w2_correction_re", "w2_correction_im"), **run)
+    replay = replayed(default_mode2_design(), r2)
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
+    t = r2["time"]
+    assert np.all(replay.c[t > 4.0] == 0.0)
+    assert bench.final_residual(t, r2["plant.p_c"]) <= bench.NEVER_WORSE * bench.final_residual(r1["time"], r1["plant.p_c"])
