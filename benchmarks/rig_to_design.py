@@ -68,7 +68,8 @@ CPU, once), 28 s of them table 3's. ``--mode2-only`` re-runs only the w2 scenari
 all three tables) on the fits, designs and tracking runs an earlier run kept in ``--logs DIR``
 (52 s of lock-step runs per plant); ``--mode2-duration`` lengthens table 1's w2 runs (the template's 3 s; table 2's
 take the longer of it and 6 s), the residual always the last second; ``--only 13,16,17`` runs
-those of the plants 1..N alone (the tables count only them). Progress per plant on
+those of the plants 1..N alone (the tables count only them); ``--table2`` runs and prints table 2
+alone (3 runs of 6 s per plant, no fit or kept run needed; its exit code by table 2's rule). Progress per plant on
 stderr; the exit code is 0 when every row of table 1, the default column of table 2 and both
 changes of every row of table 3 pass and no column of table 2 ends above mode 1 (beyond
 ``w2_cancellation.NEVER_WORSE``, the goal table's rule: verdict WORSE), 1 otherwise, 2 for bad
@@ -78,6 +79,7 @@ not part of it.
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --jobs 2 --plot out/rig_to_design.png
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --logs out/identification --mode2-only --mode2-duration 6
     .venv/bin/python benchmarks/rig_to_design.py --plants 20 --only 13,16,17 --logs out/identification --mode2-only
+    .venv/bin/python benchmarks/rig_to_design.py --plants 20 --only 3,5 --table2          # table 2 alone, fast
     .venv/bin/python benchmarks/rig_to_design.py --plants 2                 # while developing
 """
 
@@ -215,6 +217,7 @@ class Plan:
     w2_duration: float | None = None  # None: the template's
     mode2_set: Mapping[str, int | float] = field(default_factory=dict)
     step_at: float = STEP_AT  # table 3's change (s)
+    table2: bool = False  # only table 2's runs (``--table2``)
 
     @property
     def duration(self) -> float:
@@ -395,6 +398,14 @@ class PlantResult:
 
 
 @dataclass(frozen=True)
+class PaperResult:
+    """Table 2's figures of one hidden plant alone (``--table2``): :attr:`PlantResult.paper`."""
+
+    seed: int
+    paper: dict[str, Ratio]
+
+
+@dataclass(frozen=True)
 class Failed:
     """A hidden plant whose flow stopped: a run failed or reported an error."""
 
@@ -402,7 +413,7 @@ class Failed:
     error: str
 
 
-Row = PlantResult | Failed
+Row = PlantResult | PaperResult | Failed
 
 
 def _table(data: dict[str, Any], key: str) -> dict[str, Any]:
@@ -542,6 +553,51 @@ def progress(seed: int, what: str) -> None:
     print(f"plant {seed}: {what}", file=sys.stderr, flush=True)
 
 
+def measure(seed: int, work: Path, log: Path, stem: str, setup: Setup, check: str, bound: str) -> Outcome:
+    """Run ``setup`` against hidden plant ``seed`` as ``work/stem.toml`` with ``check``'s bound (the CLI's
+    log into ``log``)."""
+    path = work / f"{stem}.toml"
+    path.write_text(scenario_text(
+        setup.template.read_text(), name=stem.replace("_", "-"), seed=seed,
+        description=f"rig_to_design.py: {stem} against hidden plant {seed}, from {setup.template.name}",
+        mode=setup.mode, design=setup.design, mode2_design=setup.mode2_design, parameters=setup.parameters,
+        duration=setup.duration, inputs=setup.inputs, check=check, bound=bound))
+    return run_scenario(path, check, log)
+
+
+def checked(goal: float, quantity: str) -> str:
+    return f"{quantity} within {goal:g}x the reference's"
+
+
+def within(seed: int, work: Path, log: Path, goal: float, reference: Outcome, stem: str, setup: Setup,
+           quantity: str) -> Ratio:
+    """:func:`measure`'s run against ``goal`` times ``reference``'s value, as a :class:`Ratio`."""
+    check = checked(goal, quantity)
+    return Ratio(measure(seed, work, log, stem, setup, check, kpa(goal * reference.value)), reference, goal, check)
+
+
+def paper_flow(seed: int, plan: Plan, work: Path, log: Path) -> dict[str, Ratio]:
+    """Table 2's runs of hidden plant ``seed``: the paper's shipped design, mode 1 and mode 2 per variant
+    (:data:`PAPER_VARIANTS`), no fit needed."""
+    progress(seed, "the paper's design, mode 1 and mode 2 " + " and ".join(PAPER_VARIANTS) + " ...")
+    paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=plan.paper_duration)
+    paper1 = measure(seed, work, log, "mode1_paper", paper, RESIDUAL, LOOSE_BOUND)
+    return {variant: within(seed, work, log, PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
+                            replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
+            for variant, settings in PAPER_VARIANTS.items()}
+
+
+def table2_flow(seed: int, plan: Plan) -> PaperResult:
+    """``--table2``: table 2's runs of hidden plant ``seed`` alone (files in ``plan.folder/flow_SEED``)."""
+    work = plan.folder / f"flow_{seed}"
+    work.mkdir(parents=True, exist_ok=True)
+    log = work / "cli.log"
+    log.write_text("")
+    papers = paper_flow(seed, plan, work, log)
+    progress(seed, "done (paper's design " + ", ".join(f"{v} {r.ratio:.3f}" for v, r in papers.items()) + ")")
+    return PaperResult(seed, papers)
+
+
 def plant_flow(seed: int, plan: Plan) -> PlantResult:
     """Identify, design and run both tables' scenarios for hidden plant ``seed`` (files in
     ``plan.folder``); with ``plan.mode2_only`` only the w2 scenarios, on the kept fit and designs."""
@@ -569,21 +625,11 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     choice = Mode2Choice.from_dict(designed.pop("mode2"))
     (work / "fit_raw.json").write_text(json.dumps(designed, indent=1))
 
-    def measure(stem: str, setup: Setup, check: str, bound: str) -> Outcome:
-        path = work / f"{stem}.toml"
-        path.write_text(scenario_text(
-            setup.template.read_text(), name=stem.replace("_", "-"), seed=seed,
-            description=f"rig_to_design.py: {stem} against hidden plant {seed}, from {setup.template.name}",
-            mode=setup.mode, design=setup.design, mode2_design=setup.mode2_design, parameters=setup.parameters,
-            duration=setup.duration, inputs=setup.inputs, check=check, bound=bound))
-        return run_scenario(path, check, log)
+    def run(stem: str, setup: Setup, check: str, bound: str) -> Outcome:
+        return measure(seed, work, log, stem, setup, check, bound)
 
-    def checked(goal: float, quantity: str) -> str:
-        return f"{quantity} within {goal:g}x the reference's"
-
-    def within(goal: float, reference: Outcome, stem: str, setup: Setup, quantity: str) -> Ratio:
-        check = checked(goal, quantity)
-        return Ratio(measure(stem, setup, check, kpa(goal * reference.value)), reference, goal, check)
+    def against(goal: float, reference: Outcome, stem: str, setup: Setup, quantity: str) -> Ratio:
+        return within(seed, work, log, goal, reference, stem, setup, quantity)
 
     if plan.mode2_only:
         progress(seed, "the kept tracking runs ...")
@@ -593,29 +639,24 @@ def plant_flow(seed: int, plan: Plan) -> PlantResult:
     else:
         progress(seed, "tracking scenario, the true plant's design and the fit's ...")
         tracking = Setup(TRACKING_TEMPLATE, mode=1, design="truth.json")
-        true_rms = measure("tracking_truth", tracking, TRACKING_RMS, LOOSE_BOUND)
-        fit_rms = within(TRACKING_GOAL, true_rms, "tracking_fit", replace(tracking, design="fit.json"), TRACKING_RMS)
+        true_rms = run("tracking_truth", tracking, TRACKING_RMS, LOOSE_BOUND)
+        fit_rms = against(TRACKING_GOAL, true_rms, "tracking_fit", replace(tracking, design="fit.json"), TRACKING_RMS)
     progress(seed, f"w2 scenario with the fit's design, mode 1 and mode 2 ({plan.duration:g} s) ...")
     w2 = Setup(W2_TEMPLATE, mode=1, design="fit.json", duration=plan.w2_duration)
-    mode1 = measure("mode1_fit", w2, RESIDUAL, LOOSE_BOUND)
-    raw = within(MODE2_GOAL, mode1, "mode2_fit_raw", replace(w2, mode=2, design="fit_raw.json", mode2_design="fit.toml",
+    mode1 = run("mode1_fit", w2, RESIDUAL, LOOSE_BOUND)
+    raw = against(MODE2_GOAL, mode1, "mode2_fit_raw", replace(w2, mode=2, design="fit_raw.json", mode2_design="fit.toml",
                                                              parameters=plan.mode2_set), RESIDUAL)
     first, *_ = choice.predicted  # the first candidate: the loop-aware design as it is
     # the shipped mode 2 runs only where the choice changes it; else it is the same run
-    mode2 = raw if choice.candidate == first and not choice.parameters else within(
+    mode2 = raw if choice.candidate == first and not choice.parameters else against(
         MODE2_GOAL, mode1, "mode2_fit", replace(w2, mode=2, mode2_design="fit.toml", parameters=plan.mode2_set), RESIDUAL)
-    progress(seed, "the paper's design, mode 1 and mode 2 " + " and ".join(PAPER_VARIANTS) + " ...")
-    paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=plan.paper_duration)
-    paper1 = measure("mode1_paper", paper, RESIDUAL, LOOSE_BOUND)
-    papers = {variant: within(PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
-                              replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
-              for variant, settings in PAPER_VARIANTS.items()}
+    papers = paper_flow(seed, plan, work, log)
     progress(seed, f"table 3: a speed and a reference step at {plan.step_at:g} s, mode 1 and mode 2 as shipped ...")
     steps = {}
     for change in changes(plan.point.rpm, plan.point.p_ref, plan.step_at):
         stepped = replace(w2, duration=plan.step_at + CONVERGENCE_RUN, inputs=change.inputs)
-        reference = measure(f"mode1_fit_{change.stem}", stepped, RESIDUAL, LOOSE_BOUND)
-        steps[change.label] = step(within(MODE2_GOAL, reference, f"mode2_fit_{change.stem}",
+        reference = run(f"mode1_fit_{change.stem}", stepped, RESIDUAL, LOOSE_BOUND)
+        steps[change.label] = step(against(MODE2_GOAL, reference, f"mode2_fit_{change.stem}",
                                           replace(stepped, mode=2, mode2_design="fit.toml", parameters=plan.mode2_set),
                                           RESIDUAL), plan.step_at)
     point = f"{plan.point.rpm:g} rpm"
@@ -642,7 +683,7 @@ def _flow(job: tuple[int, Plan]) -> Row:
     """One plant's flow; a plant whose flow fails is a row saying why, and the others go on."""
     seed, plan = job
     try:
-        return plant_flow(seed, plan)
+        return table2_flow(seed, plan) if plan.table2 else plant_flow(seed, plan)
     except (Exception, SystemExit) as e:  # identification.emulator_run exits with its message
         progress(seed, f"failed: {e}")
         return Failed(seed, str(e).splitlines()[0] if str(e) else type(e).__name__)
@@ -791,16 +832,16 @@ def summary(label: str, ratios: Iterable[tuple[int, Ratio]], plants: int, goal: 
     return f"  {label}: {worst}, {passing}/{plants} pass (goal <= {goal:g})"
 
 
-def mode2_summaries(label: str, rows: Sequence[Row], ratio: Callable[[PlantResult], Ratio],
+def mode2_summaries(label: str, rows: Sequence[Row], ratio: Callable[[Any], Ratio],
                     voltages: Mapping[int, Voltage], goal: float) -> list[str]:
     """The mode-2 summary over every plant, then over the reachable and the voltage-limited ones apart."""
-    above = [str(r.seed) for r in rows if isinstance(r, PlantResult) and ratio(r).worse]
-    lines = [summary(label, ((r.seed, ratio(r)) for r in rows if isinstance(r, PlantResult)), len(rows), goal)
+    above = [str(r.seed) for r in rows if not isinstance(r, Failed) and ratio(r).worse]
+    lines = [summary(label, ((r.seed, ratio(r)) for r in rows if not isinstance(r, Failed)), len(rows), goal)
              + f", above mode 1 (beyond {NEVER_WORSE:g} x): {', '.join(above) or 'none'}"]
     for kind in ("reachable", "voltage-limited"):
         some = [r for r in rows if voltages[r.seed].needed.label == kind]
         lines.append(summary(f"  of which the {len(some)} {kind}", ((r.seed, ratio(r)) for r in some
-                                                                    if isinstance(r, PlantResult)), len(some), goal))
+                                                                    if not isinstance(r, Failed)), len(some), goal))
     return lines
 
 
@@ -839,7 +880,7 @@ def paper_verdict(x: Ratio) -> str:
 def paper_row(r: Row, v: Voltage) -> str:
     if isinstance(r, Failed):
         return f"{r.seed:5d} the flow failed: {r.error}"
-    reference = next(iter(r.paper.values())).reference
+    reference = next(iter(r.paper.values())).reference  # PlantResult or PaperResult
     cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {paper_verdict(x):5} {limits(x.run):>9}"
                     for x in r.paper.values())
     why = "; ".join(f"{v}: {x}" for v, ratio in r.paper.items() for x in ratio.failed_checks())
@@ -849,14 +890,39 @@ def paper_row(r: Row, v: Voltage) -> str:
 def passed(rows: Sequence[Row]) -> bool:
     """The benchmark's verdict: every plant's flow ran, and every row of table 1, the default
     column of table 2 and every change table 3 measured pass, and no column of table 2 ends above
-    mode 1 (:attr:`Ratio.worse`)."""
-    return all(isinstance(r, PlantResult) and r.tracking.passed and r.mode2.passed and r.paper[DEFAULT].passed
-               and not any(x.worse for x in r.paper.values())
-               and all(s.convergence.passed for s in r.steps.values()) for r in rows)
+    mode 1 (:attr:`Ratio.worse`); with ``--table2`` (:class:`PaperResult` rows) table 2's alone."""
+    def table2(r: PlantResult | PaperResult) -> bool:
+        return r.paper[DEFAULT].passed and not any(x.worse for x in r.paper.values())
+
+    def whole(r: PlantResult) -> bool:
+        return (table2(r) and r.tracking.passed and r.mode2.passed
+                and all(s.convergence.passed for s in r.steps.values()))
+
+    return all((isinstance(r, PaperResult) and table2(r)) or (isinstance(r, PlantResult) and whole(r)) for r in rows)
+
+
+def paper_table(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
+    """Table 2: the paper's shipped design against each plant, with its summary lines."""
+    at = f"{plan.point.p_ref:g} MPa, w2 {PLANT_STARTS['w2_amplitude'] / 1e6:g} MPa, {plan.point.rpm:g} rpm"
+    return [f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
+            f"({at}, last {WINDOW:g} s of {plan.paper_duration:g} s; "
+            + "; ".join(f"{v}: " + (", ".join(f"{k} = {x}" for k, x in settings.items()) or "mode 2's defaults")
+                        for v, settings in PAPER_VARIANTS.items()) + ")",
+            paper_header(), *(paper_row(r, voltages[r.seed]) for r in rows),
+            *(line for v in PAPER_VARIANTS
+              for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL))]
 
 
 def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> str:
-    """The valve's table and both goal tables with their summary lines."""
+    """The valve's table and the three goal tables with their summary lines; table 2 alone with ``--table2``."""
+    lines = paper_table(rows, voltages, plan) if plan.table2 else full_report(rows, voltages, plan)
+    if plan.mode2_set:  # --set: what every mode-2 run had on top
+        lines.insert(0, "every mode-2 run with " + ", ".join(f"{k} = {x}" for k, x in plan.mode2_set.items()))
+    return "\n".join(lines)
+
+
+def full_report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
+    """:func:`report`'s tables of a whole run."""
     n = len(rows)
     done = [r for r in rows if isinstance(r, PlantResult)]
     at = f"{plan.point.p_ref:g} MPa, w2 {PLANT_STARTS['w2_amplitude'] / 1e6:g} MPa, {plan.point.rpm:g} rpm"
@@ -879,18 +945,10 @@ def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> 
              *convergence_summaries(rows, voltages, plan),
              *choice_summary(done, plan),
              "",
-             f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
-             f"({at}, last {WINDOW:g} s of {plan.paper_duration:g} s; "
-             + "; ".join(f"{v}: " + (", ".join(f"{k} = {x}" for k, x in settings.items()) or "mode 2's defaults")
-                         for v, settings in PAPER_VARIANTS.items()) + ")",
-             paper_header(), *(paper_row(r, voltages[r.seed]) for r in rows),
-             *(line for v in PAPER_VARIANTS
-               for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL)),
+             *paper_table(rows, voltages, plan),
              "",
              *step_table(rows, voltages, plan)]
-    if plan.mode2_set:  # --set: what every mode-2 run had on top
-        lines.insert(0, "every mode-2 run with " + ", ".join(f"{k} = {x}" for k, x in plan.mode2_set.items()))
-    return "\n".join(lines)
+    return lines
 
 
 ABOVE, MISSES, TIMED = "above mode 1", "misses its goal", "timed"  # the kinds of :func:`plotted_time`'s points
@@ -1024,6 +1082,8 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="also draw the ratios per plant into PNG")
     p.add_argument("--only", default=None, metavar="N,N,...",
                    help="only these of the hidden plants 1..N of --plants, comma-separated (default: all of them)")
+    p.add_argument("--table2", action="store_true",
+                   help="run and print table 2 alone (the paper's design: no fit, no kept runs needed)")
     p.add_argument("--mode2-only", action="store_true",
                    help="re-run only the w2 scenarios, on the fits, designs and tracking runs kept in --logs DIR")
     duration = Quantity(units.DURATION, positive=True)
@@ -1051,6 +1111,8 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
             raise InputError(f"--only {a.only}: not a comma-separated list of whole numbers") from None
         if not all(1 <= n <= a.plants for n in a.only):
             raise InputError(f"--only {','.join(map(str, a.only))}: each plant must be within 1..{a.plants} (--plants)")
+    if a.plot is not None and a.table2:
+        raise InputError("--plot: the figure is of tables 1 and 3, which --table2 does not run")
     if a.plot is not None and a.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {a.plot}: the figure is a .png file")
     a.set = controller_settings(a.set, fmu_cache.fmu(fmu_cache.CONTROLLER)) if a.set else {}
@@ -1067,7 +1129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with TempFolder("rig_to_design") as tmp:
         folder = (a.logs or tmp).resolve()
         folder.mkdir(parents=True, exist_ok=True)
-        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set, a.step_at)
+        plan = Plan(folder, operating_point(W2_TEMPLATE), a.mode2_only, a.mode2_duration, a.set, a.step_at, a.table2)
         print("the valve at the operating point of each true plant ...", file=sys.stderr, flush=True)
         point = replace(plan.point, duration=plan.duration)
         voltages = {seed: plant_voltage(hidden_plant(seed), point.rpm, point.p_ref, point.duration, WINDOW)

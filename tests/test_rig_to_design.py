@@ -541,6 +541,7 @@ def test_mode2_only_reruns_the_w2_scenarios_on_the_kept_fit(tmp_path: Path, monk
     (["--only", "13;16"], "--only 13;16: not a comma-separated list of whole numbers"),
     (["--set", "plant.k_pc=3"], "--set 'plant.k_pc=3': only controller parameters of the mode-2 runs"),
     (["--set", "controller.w2_afc=3"], "controller.w2_afc = 3 is outside BrakeController.fmu's range [0, 2]"),
+    (["--table2", "--plot", "ratios.png"], "--plot: the figure is of tables 1 and 3, which --table2 does not run"),
 ])
 def test_bad_arguments_exit_2_in_one_line(argv: list[str], message: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
@@ -579,6 +580,28 @@ def test_only_runs_the_plants_it_names(tmp_path: Path, monkeypatch: pytest.Monke
     assert seeds == [13, 17]
     out, _ = capsys.readouterr()
     assert "   13 |" in out and "   17 |" in out and "    1 |" not in out
+
+
+def test_table2_runs_and_prints_table_2_alone(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    # --table2: each plant's paper_flow alone (the same runs as table 2 of a whole run: no fit, no table 1 or 3),
+    # its rows as a whole run prints them, the exit code by table 2's rule
+    seeds: list[int] = []
+
+    def papers(seed: int, plan, work: Path, log: Path) -> dict:
+        seeds.append(seed)
+        assert plan.table2 and work == plan.folder / f"flow_{seed}" and work.is_dir()
+        whole = plant(seed, 1.0, 0.05, 0.1, 0.5 if seed == 3 else 1.01)
+        return whole.paper
+
+    monkeypatch.setattr(bench, "paper_flow", papers)
+    monkeypatch.setattr(bench, "plant_flow", lambda seed, plan: pytest.fail("table 1's flow ran"))
+    assert bench.main(["--plants", "20", "--only", "5,3", "--table2"]) == 1  # plant 5 per tick above mode 1
+    out, _ = capsys.readouterr()
+    assert seeds == [3, 5] and "end to end" not in out and "table 3" not in out
+    rows = [line for line in out.splitlines() if line.startswith(("    3 ", "    5 "))]
+    assert len(rows) == 2 and "0.500 FAIL" in rows[0] and "1.010 WORSE" in rows[1]
+    assert "mode 2 per tick / mode 1: worst 1.010 (plant 5), 0/2 pass (goal <= 0.2), above mode 1 (beyond 1.005 x): 5" in out
+    assert bench.passed([bench.PaperResult(3, plant(3, 9.9, 9.9, 0.1, 0.9).paper)])  # table 1's figures do not count
 
 
 def test_the_share_of_the_window_at_the_valves_limits(tmp_path: Path) -> None:
