@@ -328,7 +328,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``c*`` -0.40+0.61j / -0.28+0.76j; plant 5's search held -0.44+0.60j, measured at |E| 0.126 at 1.99 s and
    0.22-0.27 after at the same ``c`` (the linear loop: 0.28), so the best point was a transient's; plant 3's
    windows at one ``c`` (-0.40+0.08j) gave 0.145-0.99. Longer windows (``adapt_id_dwell`` 0.5 / 1 s, no
-   noise, 10 s) bring plant 5 to 0.203 / 0.133 x mode 1 at 9-10 s, not within 6 s, and plant 3 still trips.
+   noise, 10 s) bring plant 5 to 0.203 / 0.133 x mode 1 at 9-10 s, not within 6 s, and plant 3 still trips;
+   so does :data:`ID_SETTLE` 4 (plant 5 0.215 at 5-6 s, 0.188 at 7-8 s; not kept, not run on the goal table:
+   every window 0.3 s longer, where its convergence rows have 1 s).
 
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
