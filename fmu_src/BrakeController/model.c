@@ -1211,6 +1211,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     for (k = 0; k < NSOS; k++) s->z[k][0] = s->z[k][1] = s->m1_z[k][0] = s->m1_z[k][1] = 0.0;
     for (k = 0; k < NXA; k++) s->m1_x_hat[k] = 0.0;
     s->m1_u_prev = 0.0;
+    s->mode_run = I(m, mode);
     s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
     s->afc_init = 0;
     s->afc_th = 0.0;
@@ -1248,6 +1249,36 @@ fmi2Status model_initialize(ModelInstance *m) {
     return fmi2OK;
 }
 
+/* A tunable change of mode between steps hands the estimator over without a bump. Into mode 2 the
+ * running estimate becomes mode 1's beside the scheduled one (m1_*), which goes on from the same
+ * estimate, and the history of cancelling inputs starts empty (mode 1's history holds whole inputs);
+ * out of mode 2, mode 1 goes on from its own estimator beside it. Modes 0 and 1 share one estimator. */
+static void hand_over(ModelInstance *m, int from, int to) {
+    ModelState *s = &m->v.model;
+    int k;
+    if (to == 2 && from != 2) {
+        for (k = 0; k < NXA; k++) s->m1_x_hat[k] = s->x_hat[k];
+        for (k = 0; k < NSOS; k++) {
+            s->m1_z[k][0] = s->z[k][0];
+            s->m1_z[k][1] = s->z[k][1];
+        }
+        s->m1_u_prev = s->u_prev;
+        for (k = 0; k < MAX_DELAY; k++) {
+            s->m1_hist[k] = s->u_hist[k];
+            s->u_hist[k] = 0.0;
+        }
+    } else if (from == 2 && to != 2) {
+        for (k = 0; k < NXA; k++) s->x_hat[k] = s->m1_x_hat[k];
+        for (k = 0; k < NSOS; k++) {
+            s->z[k][0] = s->m1_z[k][0];
+            s->z[k][1] = s->m1_z[k][1];
+        }
+        s->u_prev = s->m1_u_prev;
+        for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = s->m1_hist[k];
+    }
+    if (from != to) fmu_log_info(m, "mode %d -> %d: the estimator handed over", from, to);
+}
+
 void model_update(ModelInstance *m) {
     (void)m; /* outputs change only in ticks */
 }
@@ -1279,6 +1310,10 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
     if (n == 0) {
         fmu_log_info(m, "fmi2DoStep: a step of %g s is below the rounding of Ts = %g s: no tick", h, R(m, Ts));
         return fmi2OK;
+    }
+    if (I(m, mode) != m->v.model.mode_run) {
+        hand_over(m, m->v.model.mode_run, I(m, mode));
+        m->v.model.mode_run = I(m, mode);
     }
     for (k = 0; k < n; k++) {
         if (I(m, mode) == 2) tick_mode2(m);

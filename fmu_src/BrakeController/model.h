@@ -84,6 +84,7 @@ typedef struct {
     int mv_on;             /* ... since there was one */
     int hist_pos;
     int delay_ticks;
+    int mode_run;          /* the mode the last tick ran: a tunable mode change hands the estimator over */
     long long ticks;
 } ModelState;
 
