@@ -3,54 +3,34 @@ between steps): the estimator is handed over, so a loop resting at its equilibri
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+
+from fmu_harness import Instance
 
 MPA = 1e6
 TS = 1e-3
 RPM_400 = 400.0 * np.pi / 30.0
 
 
-def _slave(path: Path, name: str) -> tuple[FMU2Slave, dict[str, int]]:
-    md = read_model_description(str(path))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), instanceName=name,
-                  modelIdentifier=md.coSimulation.modelIdentifier)
-    s.instantiate(loggingOn=True)
-    return s, {v.name: v.valueReference for v in md.modelVariables}
-
-
-def _loop(fmu_build, switches: dict[int, int], n: int, w2_amplitude: float) -> np.ndarray:
+def _loop(fmu_build, switches: dict[int, int], n: int, w2_amplitude: float) -> tuple[np.ndarray, list[str]]:
     """p_c (Pa) of the closed loop at 0.7 MPa and 400 rpm, lock-step at Ts, ``mode`` set to
-    ``switches[k]`` before step k."""
-    ctrl, cv = _slave(fmu_build("BrakeController"), "controller")
-    plant, pv = _slave(fmu_build("HydraulicBrake"), "plant")
-    try:
-        for s in (ctrl, plant):
-            s.setupExperiment(startTime=0.0)
-        plant.setReal([pv["w2_amplitude"]], [w2_amplitude])
-        ctrl.setInteger([cv["mode"]], [switches.get(0, 1)])
-        for s in (ctrl, plant):
-            s.enterInitializationMode()
-            s.exitInitializationMode()
+    ``switches[k]`` before step k; and the controller's log."""
+    # the plant first: fmpy's logger proxy is one per process, and the last instance's log gets every message
+    with Instance(fmu_build("HydraulicBrake"), name="plant") as plant, \
+            Instance(fmu_build("BrakeController"), name="controller", logging_on=True) as ctrl:
+        ctrl.initialize(mode=switches.get(0, 1))
+        plant.initialize(w2_amplitude=w2_amplitude)
         p_c = np.zeros(n)
         for k in range(n):
             if k in switches and k > 0:
-                ctrl.setInteger([cv["mode"]], [switches[k]])
-            y = plant.getReal([pv["p_c"], pv["p_o"]])
-            ctrl.setReal([cv["p_ref"], cv["p_c"], cv["p_o"], cv["shaft_speed"]],
-                         [0.7 * MPA if k >= 200 else 0.0, y[0], y[1], RPM_400])
-            ctrl.doStep(k * TS, TS)
-            plant.setReal([pv["u_v"], pv["shaft_speed"]], [ctrl.getReal([cv["u_v"]])[0], RPM_400])
-            plant.doStep(k * TS, TS)
+                ctrl.set(mode=switches[k])
+            y = plant.get("p_c", "p_o")
+            ctrl.set(p_ref=0.7 * MPA if k >= 200 else 0.0, p_c=y[0], p_o=y[1], shaft_speed=RPM_400)
+            ctrl.fmu.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+            plant.set(u_v=ctrl.get("u_v")[0], shaft_speed=RPM_400)
+            plant.fmu.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
             p_c[k] = y[0]
-    finally:
-        for s in (ctrl, plant):
-            s.terminate()
-            s.freeInstance()
-    return p_c
+        return p_c, [m for _, _, m in ctrl.log.messages]
 
 
 def test_a_mode_change_at_rest_leaves_the_loop_at_rest(fmu_build) -> None:
@@ -58,5 +38,7 @@ def test_a_mode_change_at_rest_leaves_the_loop_at_rest(fmu_build) -> None:
     # nothing to correct, so p_c stays at the reference. Before the hand-over, mode 2 took mode 1's history
     # of whole inputs for the history of its cancelling part, and fed its estimator twice the input for a
     # dead time: p_c 0.682..0.733 MPa after the change
-    p_c = _loop(fmu_build, {0: 1, 2000: 2, 3500: 1}, 4500, 0.0)
+    p_c, log = _loop(fmu_build, {0: 1, 2000: 2, 3500: 1}, 4500, 0.0)
     assert np.max(np.abs(p_c[1900:] - 0.7 * MPA)) < 50.0  # Pa
+    assert [m for m in log if "handed over" in m] == ["t = 2 s: mode 1 -> 2: the estimator handed over",
+                                                      "t = 3.5 s: mode 2 -> 1: the estimator handed over"]
