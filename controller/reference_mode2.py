@@ -124,6 +124,7 @@ Initial values: ``x_hat = 0``, past inputs 0, filter states 0, ``wf = 0``, ``c =
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -481,23 +482,7 @@ class Mode2Reference:
         lc = g["L_c"]
         # predict, correct (prediction only on stale feedback)
         u_est = self._slow_prev + self._buffer[self._head]
-        xh = self._x_hat
-        x_bar = [0.0] * 5
-        for i in range(5):
-            acc = 0.0
-            for j in range(5):
-                acc = acc + phi[i][j] * xh[j]
-            x_bar[i] = acc + self._Gamma[i] * u_est
-        if fresh:
-            innov = [0.0, 0.0]
-            for m in range(2):
-                acc = 0.0
-                for j in range(5):
-                    acc = acc + self._H[m][j] * x_bar[j]
-                innov[m] = y[m] - acc
-            xh = [x_bar[i] + (lc[2 * i] * innov[0] + lc[2 * i + 1] * innov[1]) for i in range(5)]
-        else:
-            xh = x_bar
+        xh = self._estimate(phi, [(lc[2 * i], lc[2 * i + 1]) for i in range(5)], self._x_hat, u_est, y, fresh)
         w1f = self._filter.step(xh[2])
         x1 = self._x1_estimate(y)  # mode 1's estimator and w1 filter, as mode 1 runs them (every tick corrects)
         w1_m1 = self._filter1.step(x1[2])
@@ -618,21 +603,28 @@ class Mode2Reference:
     def _x1_estimate(self, y: tuple[float, float]) -> list[float]:
         """Mode 1's estimate beside the scheduled one (model.c ``m1_x_hat``): the base design's Phi and L_c,
         fed the applied input of the last tick, corrected every tick as mode 1 is."""
-        x = self._x1
+        self._x1 = self._estimate(self._Phi, [(l[0], l[1]) for l in self._L_c1], self._x1, self._u1_prev, y, True)
+        return self._x1
+
+    def _estimate(self, phi: Sequence[Sequence[float]], lc: Sequence[tuple[float, float]], x: Sequence[float],
+                  u: float, y: tuple[float, float], fresh: bool) -> list[float]:
+        """Predict x with (phi, Gamma) from the input u, correct with lc (model.c ``estimate``, its order of
+        operations): eqs. (7)-(8); the prediction alone on stale feedback."""
         x_bar = [0.0] * 5
         for i in range(5):
             acc = 0.0
             for j in range(5):
-                acc = acc + self._Phi[i][j] * x[j]
-            x_bar[i] = acc + self._Gamma[i] * self._u1_prev
+                acc = acc + phi[i][j] * x[j]
+            x_bar[i] = acc + self._Gamma[i] * u
+        if not fresh:
+            return x_bar
         innov = [0.0, 0.0]
         for m in range(2):
             acc = 0.0
             for j in range(5):
                 acc = acc + self._H[m][j] * x_bar[j]
             innov[m] = y[m] - acc
-        self._x1 = [x_bar[i] + (self._L_c1[i][0] * innov[0] + self._L_c1[i][1] * innov[1]) for i in range(5)]
-        return self._x1
+        return [x_bar[i] + (lc[i][0] * innov[0] + lc[i][1] * innov[1]) for i in range(5)]
 
     def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float, lv_on: float,
                saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:
