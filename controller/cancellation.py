@@ -788,6 +788,8 @@ ID_MARGIN = 1.1
 ID_FAILS = 3
 #: a valve-limited window whose |E| is below ID_LIMITED times the best one's is the best point (8)
 ID_LIMITED = 0.5
+#: a window whose E moved by more than ID_RING |E| over half the settle gap (the loop's ring) is no point, once (8)
+ID_RING = 0.5
 ID_MOVED = 0.25
 ID_BOUND = 0.99
 #: model.c's HARM_G_MIN (MPa/V): a harmonic's Newton step divides by a response at least this large.
