@@ -1053,7 +1053,7 @@ class Mode2Reference:
                 if self.ident[0].best <= self._e_ok:
                     self.id_pt = True
                     self.id_plast = math.inf
-            elif (self.ident[0].kknown or not self.ident[0].moved) and not self.id_again and ((Ew[0] - self.id_sb[0] / n) * (Ew[0] - self.id_sb[0] / n) +
+            elif self.ident[0].moved and self.ident[0].kknown and not self.id_again and ((Ew[0] - self.id_sb[0] / n) * (Ew[0] - self.id_sb[0] / n) +
                                         (Ew[1] - self.id_sb[1] / n) * (Ew[1] - self.id_sb[1] / n) >
                                         (ID_RING * ID_RING) * (Ew[0] * Ew[0] + Ew[1] * Ew[1])):
                 self.id_again = True  # the loop's ring still in the window: c holds, measured again

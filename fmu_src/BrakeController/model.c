@@ -1047,7 +1047,7 @@ static void tick_mode2(ModelInstance *m) {
                                     s->id_pt = 1;
                                     s->id_plast = HUGE_VAL;
                                 }
-                            } else if ((s->id_kknown[0] || !s->id_moved) && !s->id_again && (Ew.re - s->id_sb[0] / (double)s->id_len) * (Ew.re - s->id_sb[0] / (double)s->id_len) +
+                            } else if (s->id_moved && s->id_kknown[0] && !s->id_again && (Ew.re - s->id_sb[0] / (double)s->id_len) * (Ew.re - s->id_sb[0] / (double)s->id_len) +
                                                                  (Ew.im - s->id_sb[1] / (double)s->id_len) * (Ew.im - s->id_sb[1] / (double)s->id_len) >
                                                              (ID_RING * ID_RING) * cabs2(Ew)) {
                                 s->id_again = 1; /* the loop's ring still in the window: c holds, measured again */
