@@ -129,7 +129,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
-                           HARM_G_MIN, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN, ID_RING,
+                           HARM_G_MIN, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
@@ -404,9 +404,6 @@ class Mode2Reference:
         self.id_len = 0
         self.id_sat = 0
         self.id_sq = 0.0
-        #: the fundamental's phasor summed over as many ticks, half the settle gap earlier; the window before no point
-        self.id_sb = [0.0, 0.0]
-        self.id_again = False
         self.id_p0 = [0.0] * MAX_HARMONICS
         #: the AFC's U_1 where the harmonics' trial began (their p0 measured): where a failed trial sends it back
         self.id_hx: Cplx = (0.0, 0.0)
@@ -992,13 +989,8 @@ class Mode2Reference:
             self.id_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
             self.id_sat = 0
             self.id_sq = 0.0
-            self.id_sb = [0.0, 0.0]
             self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_n = self.id_n + 1
-        half = self._settle_n // 2
-        if half < self.id_n <= half + self.id_len and not self._afc_shaft:  # the same sum, settle_n / 2 ticks earlier
-            self.id_sb[0] = self.id_sb[0] + f * q_re
-            self.id_sb[1] = self.id_sb[1] - f * q_im
         if self.id_n > self._settle_n:
             S = self.id_sum
             S[0][0] = S[0][0] + (self._Ea[0] if self._afc_shaft else f * q_re)
@@ -1053,12 +1045,7 @@ class Mode2Reference:
                 if self.ident[0].best <= self._e_ok:
                     self.id_pt = True
                     self.id_plast = math.inf
-            elif self.ident[0].moved and self.ident[0].kknown and not self.id_again and ((Ew[0] - self.id_sb[0] / n) * (Ew[0] - self.id_sb[0] / n) +
-                                        (Ew[1] - self.id_sb[1] / n) * (Ew[1] - self.id_sb[1] / n) >
-                                        (ID_RING * ID_RING) * (Ew[0] * Ew[0] + Ew[1] * Ew[1])):
-                self.id_again = True  # the loop's ring still in the window: c holds, measured again
             else:
-                self.id_again = False
                 x = [self.a, self.b]
                 self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
                                     ID_BOUND * self._c_max, x)

@@ -281,23 +281,6 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     assert np.any(c[t > 2.3] != before)  # then it steps on from there
 
 
-def test_after_a_reference_step_a_window_the_loops_ring_still_moves_is_measured_again(fmu_dir: Path) -> None:
-    # the goal table's rig-fit reference-step row (the paper's design on the rig-fit plant, the default mode 2,
-    # 400 rpm, 0.7 -> 0.5 MPa at 3 s): the warm c's first window after the step measured |E| 0.235, the loop's
-    # ring (35-45 rad/s, beside w2's 41.9) crossing 0, where that c settles at 0.55-0.61; taken as the best
-    # point it cost three failed steps, 0.289 x mode 1 over the last second. The same window sum half the
-    # settle gap earlier differs from it by 0.226 (ID_RING: more than half |E|), so it is no point: c holds and
-    # is measured again, 0.180 (the goal 0.2). The FMU's c every tick equals the Python reference's.
-    plant = bench.rig_fit_parameters()
-    change = bench.CONVERGENCE_CHANGES["p_ref 0.7 -> 0.5 MPa"]
-    duration = bench.CHANGE_AT + bench.CONVERGENCE_RUN
-    res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, duration=duration, **change))
-    r = bench.simulate(fmu_dir, 2, plant, duration=duration, record=("w2_correction_re", "w2_correction_im"), **change)
-    assert bench.residual(r) < 0.2 * res1  # (measured 0.180; 0.289 before)
-    replay = replayed(default_mode2_design(), r)
-    assert_ticks_as(r, "w2_correction", replay.c, replay.u_v)
-
-
 @pytest.fixture(scope="module")
 def plant_13_files(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A folder with hidden plant 13's true parameters (``plant.toml``) and the design `smartbrake

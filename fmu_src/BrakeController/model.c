@@ -203,7 +203,6 @@ static cplx cdiv(cplx a, cplx b) {
 #define ADAPT_HOLD 2.0   /* c and U_h adapt this many tracking-filter time constants after a change */
 #define TWO_PI (2.0 * 3.14159265358979323846)
 #define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
-#define ID_RING 0.5      /* a window whose E moved more than this times |E| over half the settle gap is no point (once) */
 #define ID_MARGIN 1.1    /* a point with |E| above this times |E0| (plus adapt_id_e_ok) is worse than mode 1 */
 #define ID_FAILS 3       /* after this many such steps in a row, x stays at the best point */
 #define ID_LIMITED 0.5   /* after a move, a valve-limited window below this times the best |E|, twice, is the best point */
@@ -964,14 +963,9 @@ static void tick_mode2(ModelInstance *m) {
                         s->id_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
                         s->id_sat = 0;
                         s->id_sq = 0.0;
-                        s->id_sb[0] = s->id_sb[1] = 0.0;
                         for (k = 0; k < MAX_HARM; k++) s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
                     }
                     s->id_n = s->id_n + 1;
-                    if (s->id_n > settle_n / 2 && s->id_n <= settle_n / 2 + s->id_len && !afc_shaft) {
-                        s->id_sb[0] = s->id_sb[0] + f * q_re; /* the same sum, settle_n / 2 ticks earlier */
-                        s->id_sb[1] = s->id_sb[1] - f * q_im;
-                    }
                     if (s->id_n > settle_n) {
                         s->id_sum[0][0] = s->id_sum[0][0] + (afc_shaft ? Ea_re : f * q_re);
                         s->id_sq = s->id_sq + e * e;
@@ -1047,12 +1041,7 @@ static void tick_mode2(ModelInstance *m) {
                                     s->id_pt = 1;
                                     s->id_plast = HUGE_VAL;
                                 }
-                            } else if (s->id_moved && s->id_kknown[0] && !s->id_again && (Ew.re - s->id_sb[0] / (double)s->id_len) * (Ew.re - s->id_sb[0] / (double)s->id_len) +
-                                                                 (Ew.im - s->id_sb[1] / (double)s->id_len) * (Ew.im - s->id_sb[1] / (double)s->id_len) >
-                                                             (ID_RING * ID_RING) * cabs2(Ew)) {
-                                s->id_again = 1; /* the loop's ring still in the window: c holds, measured again */
                             } else {
-                                s->id_again = 0;
                                 x[0] = s->c_re;
                                 x[1] = s->c_im;
                                 ctr[0] = 1.0;
@@ -1184,8 +1173,6 @@ static void init_identification(ModelInstance *m) {
     s->id_len = s->id_sat = 0;
     s->id_moved = 0;
     s->id_sq = 0.0;
-    s->id_sb[0] = s->id_sb[1] = 0.0;
-    s->id_again = 0;
     for (k = 0; k < MAX_HARM; k++) s->id_p0[k] = 0.0;
     s->id_hx[0] = s->id_hx[1] = 0.0;
     s->id_op[0] = s->id_op[1] = 0.0;

@@ -40,8 +40,6 @@ typedef struct {
     long id_len;                  /* measuring ticks of this window: whole w2 periods */
     long id_sat;                  /* saturated ticks in its measuring part */
     double id_sq;                 /* (p_c - r)^2 summed over it (MPa^2) */
-    double id_sb[2];              /* the fundamental's phasor summed over as many ticks, half the settle gap earlier */
-    int id_again;                 /* the window before was no point (unsettled): this one is one */
     double id_p0[MAX_HARM];       /* U_h's guard: the window's mean (p_c - r)^2 with U_h = 0 (MPa^2) */
     double id_hx[2];              /* the AFC's U_1 where the harmonics' trial began (their p0 measured) */
     double id_op[2];              /* the operating point (omega, r) the points belong to */
