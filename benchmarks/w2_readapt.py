@@ -8,7 +8,7 @@ carried to the new frequency, its phase scaled (cancellation docstring, 8): this
 (the last 1 s of a 6-s mode-1 run at 400 rpm) in 1-s windows from the start of the search at 400 rpm
 (0 s for the cold start, the step for the other), lock-step, no noise (~20 s)::
 
-    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring] [--p-ref-step]
+    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring] [--drift] [--p-ref-step]
 
 ``--windows`` also prints the step run's window points (``c``, ``|E|``, valve-limited, failed steps,
 ...) through the Python twin, as ``w2_replay_windows.py`` does for a rig log; ``--periods`` the residual
@@ -16,7 +16,9 @@ phasor per w2 period over the 3 s after the step (what a window at one ``c`` mea
 ``w2_replay_windows.period_points``); ``--ring`` mode 1's own loop on this plant without w2 after a
 reference step 0.7 -> 0.5 MPa at 400 rpm, the largest ``|p_c - r|`` per 0.25 s (its decay is what a
 window after a move of ``c`` measures of the move; cancellation docstring, 8); ``--p-ref-step``: the step
-run is the goal table's other convergence row instead, the reference 0.7 -> 0.5 MPa at 400 rpm.
+run is the goal table's other convergence row instead, the reference 0.7 -> 0.5 MPa at 400 rpm; ``--drift`` each
+window's ``|E|`` after the step and ``|E - E'|``, ``E'`` the same mean half the settle gap earlier
+(``w2_replay_windows.window_drift``: the loop's ring still in the window; cancellation docstring, 8).
 
 Exit code 0.
 """
@@ -34,7 +36,7 @@ import w2_cancellation as bench
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
-from w2_replay_windows import period_points, window_points
+from w2_replay_windows import period_points, window_drift, window_points
 
 STEP_AT = 3.0
 #: 1-s windows from the search's start at 400 rpm
@@ -56,7 +58,7 @@ def ring(fmu_dir: Path) -> list[float]:
 
 
 def table(fmu_dir: Path, windows: list[str] | None = None, periods: list[str] | None = None,
-          p_ref_step: bool = False) -> list[tuple[float, float]]:
+          p_ref_step: bool = False, drift: list[str] | None = None) -> list[tuple[float, float]]:
     """(cold start, after the step) p-p over mode 1's, per 1-s window from the search's start; the
     step run's window points appended to ``windows`` and its period points to ``periods`` if given;
     ``p_ref_step``: the step is the reference's 0.7 -> 0.5 MPa at 400 rpm instead (the goal table's other
@@ -75,6 +77,11 @@ def table(fmu_dir: Path, windows: list[str] | None = None, periods: list[str] | 
                         *period_points(default_mode2_design(), {c: step[c] for c in step.columns}, "input.shaft_speed",
                                        STEP_AT, STEP_AT + 3.0)])
 
+    if drift is not None:
+        drift.extend(["the step run's windows after the step, |E| and how far it moved over half the settle gap:",
+                      *window_drift(default_mode2_design(), {c: step[c] for c in step.columns}, "input.shaft_speed",
+                                    STEP_AT, STEP_AT + 3.0)])
+
     def pp(r: Result, start: float) -> float:
         t = r["time"]
         m = metrics.window_mask(t, start, start + 1.0)
@@ -89,16 +96,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--windows", action="store_true", help="also the step run's window points (the Python twin)")
     p.add_argument("--periods", action="store_true", help="also the step run's residual phasor per w2 period")
     p.add_argument("--ring", action="store_true", help="also mode 1's own loop after a reference step, no w2")
+    p.add_argument("--drift", action="store_true", help="also the step run's windows' |E - E'| (E' half the settle gap earlier)")
     p.add_argument("--p-ref-step", action="store_true", help="the step run: the reference 0.7 -> 0.5 MPa at 400 rpm")
     a = p.parse_args(argv)
     fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     windows: list[str] | None = [] if a.windows else None
     periods: list[str] | None = [] if a.periods else None
+    drift: list[str] | None = [] if a.drift else None
     print("the paper's design on the rig-fit plant, mode 2 as default; p-p / mode 1 from the search's start at 400 rpm")
     name = "p_ref 0.7 -> 0.5 MPa" if a.p_ref_step else "200 -> 400 rpm"
-    for s, (c, st) in enumerate(table(fmu_dir, windows, periods, a.p_ref_step)):
+    for s, (c, st) in enumerate(table(fmu_dir, windows, periods, a.p_ref_step, drift)):
         print(f"  {s}-{s + 1} s: cold start {c:.3f}, after the {name} step {st:.3f}")
-    for lines in (windows, periods):
+    for lines in (windows, periods, drift):
         if lines is not None:
             print("\n".join(lines))
     if a.ring:

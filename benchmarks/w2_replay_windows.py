@@ -120,6 +120,38 @@ def period_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: 
     return lines
 
 
+def window_drift(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: float, t1: float) -> list[str]:
+    """One line per identification window of the fundamental ending from ``t0`` to ``t1`` (s) of the run's
+    columns ``r`` through ``m2``'s twin: its start, the ``c`` it measured at, its ``|E|`` (the mean of the residual
+    phasor over its measuring part) and ``|E - E'|``, ``E'`` the same mean over as many ticks half the settle
+    gap earlier: how far the loop's ring still moves the window (cancellation docstring, 8)."""
+    ref = Mode2Reference(m2)
+    window = ref._window
+    now = [0.0]
+    ticks: list[tuple[float, complex, int, complex]] = []
+    lines: list[str] = []
+
+    def logged(g, e, omega, rr, sg, f, q_re, q_im, qa, zh):  # type: ignore[no-untyped-def]
+        window(g, e, omega, rr, sg, f, q_re, q_im, qa, zh)
+        n = ref.id_n
+        if n == 0 and ticks and ticks[-1][2] == ref._settle_n + ref.id_len - 1 and t0 <= now[0] < t1:
+            y = np.array([v for _, v, _, _ in ticks[-ref.id_len - ref._settle_n:]] + [complex(f * q_re, -f * q_im)])
+            m, h = ref.id_len, ref._settle_n // 2
+            E, E_early = y[-m:].mean(), y[h:h + m].mean()
+            lines.append(f"{ticks[-ref._settle_n - ref.id_len + 1][0]:7.3f} s  c {ticks[-1][3]:.3f}  |E| {abs(E):.3f}  "
+                         f"|E - E'| {abs(E - E_early):.3f}")
+        if n == 0:
+            ticks.clear()
+        else:
+            ticks.append((now[0], complex(f * q_re, -f * q_im), n, ref.correction))
+
+    ref._window = logged  # type: ignore[method-assign]
+    for k in range(r["time"].size):
+        now[0] = float(r["time"][k])
+        ref.tick(r["input.p_ref"][k] / MPA, r["plant.p_c"][k] / MPA, r["plant.p_o"][k] / MPA, r[speed][k], 0.0)
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")

@@ -472,7 +472,30 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    only after a move (with ``ID_LIMITED``) 0.254 (its windows at one ``c`` still 0.33 then 0.57); the first
    window after a move no point: 0.244 and 0.319; ``adapt_id_dwell`` 0.3: the speed step 0.074 (1.85 s), the
    reference step 0.554, 400 rpm from cold 0.999. What it would take: a window that models the ring (its decay
-   and frequency identified from the windows), not a longer gap. **The hybrid**: once the identification has a
+   and frequency identified from the windows), not a longer gap. *Windows that see their own ring*
+   (``benchmarks/w2_readapt.py --drift [--p-ref-step]``: each window's ``|E|`` and ``|E - E'|``, ``E'`` the same
+   mean over as many ticks half the settle gap earlier, O(1) per tick in C). The false windows stand out: after
+   the reference step 0.237 against 0.224 of movement, after the speed step 0.055 against 0.181; the others there
+   0.005-0.084, but three right after a large move of ``c`` (0.226-0.238). Tried and dropped (C and twin, branch ``ring``): a window
+   that moved more than half its ``|E|`` is no point, once (``c`` holds, measured again): the goal table's rig-fit
+   reference step 0.289 -> 0.180 x mode 1 (passes), the speed step 0.079 -> 0.100, steady rows better (the corner
+   0.7/1.3/1.3 at 200 rpm 0.029 -> 0.000, the rig-fit design at 200 rpm 0.047 -> 0.019) and worse (the paper's
+   design on the rig-fit plant at 400 rpm 0.111 -> 0.151, at 200 rpm 0.174 -> 0.189), ``w2_afc = 2`` row for row,
+   table 2's plant 3 1.014 -> 0.993 (no longer above mode 1), plant 11 0.691 -> 0.537; but table 3's plant 11
+   speed step 0.099 -> 0.179 (fails), and ``tests/test_mode2_feedback.py``'s stale-feedback inputs held ``c`` for
+   good. Only where ``kappa`` is known or from the start: the feedback test as on main, every figure above the same,
+   but table 2's plant 5 0.287 -> 1.003, plant 13's valve resonance (``test_mode2_identification.py``) 1.73 x
+   mode 1, the guard-rail and re-arm tests fail. Only where ``kappa`` is known: the rig-fit design at 400 rpm
+   0.067 -> 0.105 (its goal 0.1 fails). Only after a move with ``kappa`` known: everything identical (the goal
+   table, ``w2_afc = 2``, ``rig_to_design.py --only 3,11,15,20 --mode2-only --mode2-duration 6`` tables 1 and 3,
+   table 2 on 3, 5, the guard-rail, identification and feedback tests) but the reference step 0.289 -> 0.244
+   and the speed step 0.079 -> 0.105: a trade again. A Shanks limit of three such shifted means
+   (``(S_a S_c - S_b^2) / (S_a - 2 S_b + S_c)``, shifts of 20-50 ticks) and a least-squares fit with the ring
+   (``exp(-4.8 t)``) and the tracking filter (``exp(-10 t)``) as regressors, offline on the twin's ticks: the
+   reference step's first window 0.237 -> 0.25-0.34 (settled 0.55-0.61), the speed step's 0.055 -> 0.13-0.85
+   (0.299), the fitted ratio ``z`` 0.05-11 from window to window, the fit 0.4-3.1 where windows read 0.2-1.9:
+   one mode does not describe the window (the loop rings in several, the valve limits 72-88 % of the ticks).
+   **The hybrid**: once the identification has a
    window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
    with the identified ``kappa`` (the design's if none), bounded to ``ID_BOUND adapt_c_max``: the
