@@ -73,7 +73,8 @@ def window_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str,
         x0 = complex(x[0], x[1])
         point(ident, E, prior, e_ok, e_max, limited, fundamental, ctr, rad, x)
         lines.append(f"{now[0]:7.3f} s  x {x0:.3f}  |E| {abs(complex(*E)):.3f}  limited {int(limited)}  -> x "
-                     f"{complex(x[0], x[1]):.3f}  fails {ident.fails}  best {ident.best:.3f}  |E0| {abs(complex(*ident.e0)):.3f} e0k {ident.e0known}")
+                     f"{complex(x[0], x[1]):.3f}  fails {ident.fails}  best {ident.best:.3f}  |E0| {abs(complex(*ident.e0)):.3f} e0k {ident.e0known}"
+                     f"  kappa {complex(*ident.kap):.3f} known {int(ident.kknown)}")
 
     ident.point = logged  # type: ignore[method-assign]
     u_v = np.empty(r["time"].size)

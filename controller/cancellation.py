@@ -398,7 +398,25 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    6``, table 3) went from 0.101 to 0.810 x mode 1 after its speed step: its first window after
    the step is valve-limited, and with ``kappa`` known ``id_point`` counts it as a failed step, the
    last one allowed, so ``c`` went to the best point, mode 1 (0.133 and 0.135 x mode 1 with 0 and
-   1 halvings). The search after the carry stalls at about 0.2 x mode 1 to 6 s (the cold start
+   1 halvings). Tried again with :data:`ID_LIMITED` in place, none kept (``benchmarks/w2_readapt.py
+   --windows``, per 1-s window after the step, against 0.453 0.264 0.079 0.077 0.076 0.075 settling in
+   1.40 s): ``rho`` (0.888-0.903j at 200 rpm) as the first step's prior only, ``kappa`` still unknown,
+   0.286 0.379 0.625 0.477 0.222 0.256 (the step to 0.726+1.612j, limited, 0.476); ``rho``'s phase
+   scaled by the frequency ratio as ``c``'s is 0.257 0.231 0.273 0.171 0.191 0.185 (the step to
+   0.251+1.626j, limited, 0.261, measured again 0.332, not below ``ID_LIMITED`` times the carried
+   point's 0.633: halfway back, and the search creeps), digit for digit the same with that ``kappa``
+   taken as known; that first limited window the best point at once 0.259 0.199 0.156 0.156 0.162 0.157
+   (it holds at 0.251+1.626j, 0.35-0.37 there); ``rho`` unscaled as the known ``kappa`` 0.286 0.301
+   0.239 0.251 0.252 0.279, as before digit for digit; a half first step after the carry (the design's
+   ``kappa``, one halving) 0.335 0.869 0.734 0.249 0.230 0.110. *Why 1 s is beyond the carry*: the first
+   window after the step ends 0.618 s after it, and the settling time runs to the end of the last 0.3-s
+   window above 2x the final p-p, so within 1 s the ``c`` that first window sets must be the final one
+   (about -0.12+1.64j; carried 0.472+1.052j) and its ring gone by 0.7 s: one step on a ``kappa`` right to
+   some 10-20 %. What 200 rpm knows is not that: ``rho`` there 0.888-0.903j (-46 degrees), the secants at
+   400 rpm about -0.60-0.79j (-127 degrees) and swinging (``kappa`` -0.06-0.45j, 0.25-0.76j, 0.32-0.74j,
+   -0.15-0.78j: ``--windows`` prints it); the design's first step is the wrong way (1.203+1.319j, 0.967),
+   but its long secant is what finds 0.067+1.734j. The search after the carry stalls at about 0.2 x
+   mode 1 to 6 s (the cold start
    reaches 0.111 at 5-6 s). *Why* (``benchmarks/w2_readapt.py --windows``, the step run's points
    through the twin, which ticks as the FMU): not the first window (the carried ``c`` 0.47+1.05j is
    unlimited, ``|E|`` 0.63), but that the steps that help are the ones the valve limits (``|E|`` 0.055
