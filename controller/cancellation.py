@@ -408,7 +408,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    taken as known; that first limited window the best point at once 0.259 0.199 0.156 0.156 0.162 0.157
    (it holds at 0.251+1.626j, 0.35-0.37 there); ``rho`` unscaled as the known ``kappa`` 0.286 0.301
    0.239 0.251 0.252 0.279, as before digit for digit; a half first step after the carry (the design's
-   ``kappa``, one halving) 0.335 0.869 0.734 0.249 0.230 0.110. *Why 1 s is beyond the carry*: the first
+   ``kappa``, one halving) 0.335 0.869 0.734 0.249 0.230 0.110; that first step, limited and worse, followed
+   by a step from the best point on its secant (-0.06-0.44j) instead of back to it, 0.486 0.428 0.097 0.091
+   0.093 0.092 (to -0.727+0.968j, 0.925). *Why 1 s is beyond the carry*: the first
    window after the step ends 0.618 s after it, and the settling time runs to the end of the last 0.3-s
    window above 2x the final p-p, so within 1 s the ``c`` that first window sets must be the final one
    (about -0.12+1.64j; carried 0.472+1.052j) and its ring gone by 0.7 s: one step on a ``kappa`` right to
