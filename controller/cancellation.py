@@ -351,7 +351,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    steps ``x`` stays at the best point (mode 1 if nothing was better), as it does once the
    best window is below ``adapt_id_e_ok``. The best point measured again and found better
    gives back one of those halvings, not all, and none when it is mode 1 (``x = 0``: its own level
-   moves; table 2's plant 15, 7): a re-measurement is no step (with all of them
+   moves; table 2's plant 15, 7) once the failed steps ran out there (:data:`ID_FAILS`; before that it
+   does: table 2's plant 12 default, one step limited and worse than mode 1, then mode 1 lower, 1.002 x mode 1
+   with none, the half step's secant ending in a guard trip, 0.463 with it; 15 and 19 stay 0.999, 3, 4, 5
+   and the goal table as before): a re-measurement is no step (with all of them
    back, ``x`` left the best point again and again on a secant taken near convergence, and
    the rig-fit design at 400 rpm wandered at 0.10 x mode 1 instead of settling at 0.07). A window whose cancellation the valve limited more
    than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known

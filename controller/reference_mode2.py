@@ -231,8 +231,8 @@ class LoopIdentifier:
             self.bx = (x[0], x[1])
             self.be = E
             self.blim = limited
-        if improved and at_best:  # measured better again: one more try; not mode 1 (x = 0), whose own level moves
-            if x[0] != 0.0 or x[1] != 0.0:
+        if improved and at_best:  # measured better again: one more try; not mode 1 (x = 0) once the steps ran out there
+            if x[0] != 0.0 or x[1] != 0.0 or self.fails < ID_FAILS:  # (its own level moves: no evidence for a step)
                 self.fails = self.fails - 1 if self.fails > 0 else 0
         elif improved:
             self.fails = self.fails if first else 0  # a first point keeps a warm start's caution

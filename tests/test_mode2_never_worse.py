@@ -188,6 +188,20 @@ def test_mode_1_measured_better_again_gives_no_step_back() -> None:
     assert all(x == 0j for x in xs[2 * ID_FAILS:])
 
 
+def test_mode_1_measured_better_again_before_the_steps_ran_out_gives_a_step_back() -> None:
+    # rig_to_design.py's table 2, the default column, hidden plant 12 (rig emulator): mode 1 (x = 0) at |E|
+    # 1.184, the secant's first step 2.05+1.68j limited and worse (1.916), x back at mode 1, measured 1.147.
+    # One failed step of ID_FAILS: the better mode 1 gives its halving back (the full step, -E/kappa), as
+    # before 50f5667; with none (main) the half step led to a guard trip, 1.002 x mode 1 over the last 1 s of
+    # 6 s, the full one to 0.463. Only once the steps ran out at mode 1 (plant 15, the test above) none
+    ident, x = LoopIdentifier(), [1.0, 0.0]
+    for E, limited in ((E0 + KAPPA, True), (E0, False), (2.0 * E0, True), (0.97 * E0, False)):
+        xc = complex(*x)
+        ident.point((E.real, E.imag), (KAPPA.real, KAPPA.imag), E_OK, 1.0, limited, True, (0.0, 0.0), 10.0, x)
+    assert xc == 0j and ident.fails == 0
+    assert complex(*x) == pytest.approx(-complex(*ident.be) / complex(*ident.kap), abs=1e-12)
+
+
 def test_a_cold_start_the_valve_limits_everywhere_ends_at_mode_1(fmu_dir: Path) -> None:
     # the same on the FMU: rig_to_design.py's table 2, the default column, hidden plant 15, no noise (1.083 x
     # mode 1 over the last 1 s of 6 s; 1.010 on the rig emulator): now x stays at mode 1, 0.999, and the FMU

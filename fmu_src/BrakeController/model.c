@@ -305,7 +305,7 @@ static void id_to_windows(ModelState *s) {
  * x = 0 or extrapolated, and x steps to the best point's -E/kappa (the fundamental's first
  * step, from a residual above e_max, is x = 0, mode 1, which measures E0); a step that did not
  * improve on the best point halves the next one, and after ID_FAILS in a row x stays at the best
- * point (the best point measured better again gives back one halving, but not mode 1 (x = 0); a warm restart, kappa
+ * point (the best point measured better again gives back one halving, but not mode 1 (x = 0) once ID_FAILS ran out there; a warm restart, kappa
  * kept, starts at ID_FAILS - 1 and a first point keeps them; a window at the x of the one before is no
  * failed step: a re-measurement). A window the valve limited is no step: x holds, or goes halfway back to the best point,
  * or to it at once if worse than mode 1; after a move of the operating point (id_moved) one below ID_LIMITED times
@@ -365,8 +365,8 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
         s->id_be[k][1] = E.im;
         s->id_blim[k] = limited;
     }
-    if (improved && at_best) { /* measured better again: one more try; not mode 1 (x = 0), whose own level moves */
-        if (x[0] != 0.0 || x[1] != 0.0) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0;
+    if (improved && at_best) { /* measured better again: one more try; not mode 1 (x = 0) once the steps ran out there */
+        if (x[0] != 0.0 || x[1] != 0.0 || s->id_fails[k] < ID_FAILS) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0;
     }
     else if (improved) s->id_fails[k] = first ? s->id_fails[k] : 0; /* a first point keeps a warm start's caution */
     else if (known_before && !at_best && (x[0] != s->id_px[k][0] || x[1] != s->id_px[k][1]) && !cand)
