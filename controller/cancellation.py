@@ -354,7 +354,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    moves; table 2's plant 15, 7) once the failed steps ran out there (:data:`ID_FAILS`; before that it
    does: table 2's plant 12 default, one step limited and worse than mode 1, then mode 1 lower, 1.002 x mode 1
    with none, the half step's secant ending in a guard trip, 0.463 with it; 15 and 19 stay 0.999, 3, 4, 5
-   and the goal table as before): a re-measurement is no step (with all of them
+   and the goal table as before; 19's 0.971 before 50f5667 was the cycle of 15's 1.010, a limited trial
+   every other window at mode 1, that fell into its last second): a re-measurement is no step (with all of them
    back, ``x`` left the best point again and again on a secant taken near convergence, and
    the rig-fit design at 400 rpm wandered at 0.10 x mode 1 instead of settling at 0.07). A window whose cancellation the valve limited more
    than ``guard_sat_max`` of the time is no step: ``x`` holds when no better point is known
