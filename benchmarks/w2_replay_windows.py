@@ -11,6 +11,7 @@ it goes to, the failed steps, the best ``|E|`` so far and ``|E0|``, mode 1's res
 known (1: measured at ``x = 0``, 2: extrapolated by the secant; cancellation docstring, 8)::
 
     .venv/bin/python benchmarks/w2_replay_windows.py DIR/flow_15 mode2_fit_speed_step
+    .venv/bin/python benchmarks/w2_replay_windows.py --paper DIR/flow_12 mode2_paper_default   # table 2's run
 
 Exit code 0; 2 for bad arguments (one line).
 """
@@ -30,6 +31,7 @@ from smartbrake.controller.design import Design
 from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
 from smartbrake.errors import InputError
+from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
 from w2_residual_parts import timeseries
 
@@ -57,6 +59,12 @@ def replay(flow: Path, run: str) -> tuple[float, list[str]]:
         m2 = m2.with_adaptation(**{k: v for k, v in d.mode2.parameters.items() if k != "mode"})  # type: ignore[misc]
     r = columns(timeseries(flow / run))
     return window_points(m2, r, "plant.shaft_speed", "plant.feedback_age")
+
+
+def replay_paper(flow: Path, run: str) -> tuple[float, list[str]]:
+    """:func:`replay` of a table-2 run (``rig_to_design.py --table2``): the paper's shipped mode 2, defaults."""
+    return window_points(default_mode2_design(), columns(timeseries(flow / run)), "plant.shaft_speed",
+                         "plant.feedback_age")
 
 
 def window_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str,
@@ -157,11 +165,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")
     p.add_argument("run", help="a mode-2 run of the fit's design in it (e.g. mode2_fit_speed_step)")
+    p.add_argument("--paper", action="store_true", help="a table-2 run of the paper's design (mode2_paper_default)")
     a = p.parse_args(argv)
     try:
-        if not (a.flow / "fit.json").is_file() or not (a.flow / "fit.toml").is_file():
+        if a.paper:
+            diff, lines = replay_paper(a.flow, a.run)
+        elif not (a.flow / "fit.json").is_file() or not (a.flow / "fit.toml").is_file():
             raise InputError(f"{a.flow}: no fit.json and fit.toml (rig_to_design.py --logs DIR's flow_N)")
-        diff, lines = replay(a.flow, a.run)
+        else:
+            diff, lines = replay(a.flow, a.run)
     except InputError as e:
         print(f"w2_replay_windows.py: {e}", file=sys.stderr)
         return 2
