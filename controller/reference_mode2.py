@@ -334,7 +334,8 @@ class Mode2Reference:
         self._age_max = float(design.feedback_age_max)
         self._Phi_p = [row[:2] for row in self._Phi[:2]]
         self._filter = SosFilter(b.filter_sos)
-        self._L_c1 = _f(b.L_c)  # mode 1's estimator beside the scheduled one (model.c m1_x_hat)
+        # mode 1's estimator beside the scheduled one (model.c m1_x_hat): L_c row by row, as the schedule's L_c
+        self._L_c1 = [v for row in _f(b.L_c) for v in row]
         self._filter1 = SosFilter(b.filter_sos)
         self.reset()
 
@@ -482,7 +483,7 @@ class Mode2Reference:
         lc = g["L_c"]
         # predict, correct (prediction only on stale feedback)
         u_est = self._slow_prev + self._buffer[self._head]
-        xh = self._estimate(phi, [(lc[2 * i], lc[2 * i + 1]) for i in range(5)], self._x_hat, u_est, y, fresh)
+        xh = self._estimate(phi, lc, self._x_hat, u_est, y, fresh)
         w1f = self._filter.step(xh[2])
         x1 = self._x1_estimate(y)  # mode 1's estimator and w1 filter, as mode 1 runs them (every tick corrects)
         w1_m1 = self._filter1.step(x1[2])
@@ -603,13 +604,13 @@ class Mode2Reference:
     def _x1_estimate(self, y: tuple[float, float]) -> list[float]:
         """Mode 1's estimate beside the scheduled one (model.c ``m1_x_hat``): the base design's Phi and L_c,
         fed the applied input of the last tick, corrected every tick as mode 1 is."""
-        self._x1 = self._estimate(self._Phi, [(l[0], l[1]) for l in self._L_c1], self._x1, self._u1_prev, y, True)
+        self._x1 = self._estimate(self._Phi, self._L_c1, self._x1, self._u1_prev, y, True)
         return self._x1
 
-    def _estimate(self, phi: Sequence[Sequence[float]], lc: Sequence[tuple[float, float]], x: Sequence[float],
+    def _estimate(self, phi: Sequence[Sequence[float]], lc: Sequence[float], x: Sequence[float],
                   u: float, y: tuple[float, float], fresh: bool) -> list[float]:
-        """Predict x with (phi, Gamma) from the input u, correct with lc (model.c ``estimate``, its order of
-        operations): eqs. (7)-(8); the prediction alone on stale feedback."""
+        """Predict x with (phi, Gamma) from the input u, correct with lc (L_c row by row, 10 values; model.c
+        ``estimate``, its order of operations): eqs. (7)-(8); the prediction alone on stale feedback."""
         x_bar = [0.0] * 5
         for i in range(5):
             acc = 0.0
@@ -624,7 +625,7 @@ class Mode2Reference:
             for j in range(5):
                 acc = acc + self._H[m][j] * x_bar[j]
             innov[m] = y[m] - acc
-        return [x_bar[i] + (lc[i][0] * innov[0] + lc[i][1] * innov[1]) for i in range(5)]
+        return [x_bar[i] + (lc[2 * i] * innov[0] + lc[2 * i + 1] * innov[1]) for i in range(5)]
 
     def _adapt(self, g: dict[str, list[float]], e: float, omega: float, r: float, s: float, sg: float, lv_on: float,
                saturated: bool, q_re: float, q_im: float, q2: float, qa: float, zh: list[Cplx]) -> None:

@@ -33,6 +33,7 @@
  * The same order of operations is controller.reference.ControllerReference (modes 0, 1) and
  * controller.reference_mode2.Mode2Reference (mode 2). */
 #include <math.h>
+#include <string.h>
 #include "fmi_layer.h"
 #include "design_grid.h"
 
@@ -1269,26 +1270,17 @@ fmi2Status model_initialize(ModelInstance *m) {
  * out of mode 2, mode 1 goes on from its own estimator beside it. Modes 0 and 1 share one estimator. */
 static void hand_over(ModelInstance *m, int from, int to) {
     ModelState *s = &m->v.model;
-    int k;
     if (to == 2 && from != 2) {
-        for (k = 0; k < NXA; k++) s->m1_x_hat[k] = s->x_hat[k];
-        for (k = 0; k < NSOS; k++) {
-            s->m1_z[k][0] = s->z[k][0];
-            s->m1_z[k][1] = s->z[k][1];
-        }
+        memcpy(s->m1_x_hat, s->x_hat, sizeof s->m1_x_hat);
+        memcpy(s->m1_z, s->z, sizeof s->m1_z);
+        memcpy(s->m1_hist, s->u_hist, sizeof s->m1_hist);
+        memset(s->u_hist, 0, sizeof s->u_hist);
         s->m1_u_prev = s->u_prev;
-        for (k = 0; k < MAX_DELAY; k++) {
-            s->m1_hist[k] = s->u_hist[k];
-            s->u_hist[k] = 0.0;
-        }
     } else if (from == 2 && to != 2) {
-        for (k = 0; k < NXA; k++) s->x_hat[k] = s->m1_x_hat[k];
-        for (k = 0; k < NSOS; k++) {
-            s->z[k][0] = s->m1_z[k][0];
-            s->z[k][1] = s->m1_z[k][1];
-        }
+        memcpy(s->x_hat, s->m1_x_hat, sizeof s->x_hat);
+        memcpy(s->z, s->m1_z, sizeof s->z);
+        memcpy(s->u_hist, s->m1_hist, sizeof s->u_hist);
         s->u_prev = s->m1_u_prev;
-        for (k = 0; k < MAX_DELAY; k++) s->u_hist[k] = s->m1_hist[k];
     }
     if (from != to) fmu_log_info(m, "mode %d -> %d: the estimator handed over", from, to);
 }
