@@ -64,7 +64,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    step, a fast ramp) and for :data:`ADAPT_HOLD` time constants ``1 / track_sigma`` after:
    while the tracking filter re-locks, ``E`` is the filter's transient, and the Newton steps
    it drove pushed ``c`` 0.13 away in 0.1 s, which then took 1.1 s to relax after a
-   200 -> 400 rpm step on the design's plant (0.55 s with the hold). The whole cancelling signal fades in between ``omega_min``
+   200 -> 400 rpm step on the design's plant (0.55 s with the hold; the AFC on the integrated w2
+   frequency does not hold after a move of the frequency from a settled point: 8, *After a speed move*).
+   The whole cancelling signal fades in between ``omega_min``
    and ``2 omega_min`` (near standstill w2 is a constant, which the paper does not see at
    0 rpm, and its phase is meaningless), so mode 2 at standstill is mode 1 with the
    delayed estimator input.
@@ -688,6 +690,36 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    3.20, 1.10 s at 0.077, 0.123, 0.055, 0.093, plant 3 on seeds 101, 102 0.124, 0.066 (main 0.092,
    0.060), plant 18 0.049, 0.047 (main 0.055, 0.049): mixed, none within 1.0 s. The rig-fit
    rows with ``w2_afc = 2`` are an adaptation cycle whose last second lands anywhere as the start moves.
+
+   *After a speed move* (model.c ``hold_r``). Traced (hidden plant 13's kept table-3 run through the twin,
+   the fit's design): at the step 200 -> 400 rpm the warm start takes ``U_1`` from -0.668+0.051j to
+   0.393-0.129j (the AFC ends at 0.13-0.61j), and it then stays there 0.375 s, the hold of 4 (the
+   operating point's low-pass 10 % off for 0.175 s, then ``ADAPT_HOLD / track_sigma``): that is the half
+   second in which mode 2 cancels nothing; the per-tick steps then bring the 1x down about x0.45 per
+   0.25 s. The AFC on the integrated w2 frequency needs no such hold: its step is ``gs 2 e conj(z_a) /
+   G_1`` (``|q|`` cancels but for the ``|E| <= 1`` clip), no tracking filter in it. So after a move of the
+   w2 frequency from a settled point it steps at once; after a move of the reference it holds as before
+   (the residual there is the step's transient, not w2: without that hold plants 13, 9, 3, 20 with their
+   true parameters' designs, no noise, settled 1.20 -> 1.30, 0.80 -> 0.85, 1.05 -> 1.30, 0.80 -> 1.00 s),
+   and so it does at the start and after a move within a hold (the start's steps within the hold were
+   *From cold*'s plant 3 loss: with the frequency's hold dropped there too, table 1 went 0.072 -> 0.114
+   on plant 3, 0.108 -> 0.131 on plant 20). ``rig_to_design.py --plants 20 --only 3,7,9,11,13,16,20
+   --logs DIR --mode2-only --mode2-duration 6`` (table 3, speed step, before / after): plant 3 0.205 in
+   0.75 s / 0.125 in 0.55 s, 9 0.053 in 1.25 / 0.058 in 1.05, 13 0.118 in 1.35 / 0.124 in 1.00, 16 0.078
+   in 1.10 / 0.073 in 1.05, 20 0.157 in 0.85 / 0.127 in 0.75: 2/7 -> 5/7 pass (7 and 11, model-based,
+   as before); the reference step and tables 1 and 2 digit for digit. The goal table (with and without
+   ``--set controller.w2_afc=2``, the same rows move): the AFC's nominal speed step per tick 1.75 s at
+   0.013 -> 1.45 s at 0.006 x mode 1, with the identification 0.85 -> 0.45 s; the rig-fit speed step
+   (the paper's design, its ``G_1`` far off there) with the identification 0.765 -> 0.546 x mode 1, with
+   the 2x too 0.526 (1.60 s) -> 0.975 (both fail; its windows' search lands elsewhere); every other row
+   as before. The warm start itself (plant 13, its true parameters' design, no noise, the 1x over 0.3-s
+   windows every 0.1 s from the step, main: 100, 115, 105, 92 kPa; mode 1 124, 115, 106, 103): ``U_1``
+   kept 135, 173, 177, 168; ``U_1 = 0`` 103, 119, 114, 107; the model's ratio with ``c``'s time shift
+   (``id_carry``) on top 94, 107, 98, 84: the model's ratio stays (without the hold 104, 118, 98, 58, 23;
+   with the time shift 96, 109, 89, 52, 18, one plant, not taken). Left: plants 9 and 16 settle 0.05 s late;
+   on plant 13 (its true parameters' design, no noise) the first window after the step is now below the
+   next (the loop rings near w2 on the valve's resonance), which hands the AFC to the windows. Checked in
+   ``tests/test_mode2_identification.py`` (the 1x 0.3-0.6 s after the step 0.89 -> 0.56 x mode 1's).
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at

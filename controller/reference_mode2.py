@@ -55,7 +55,8 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     tick of (g)) while below ``settle = GUARD_SETTLE / guard_sigma`` (infinite at 0); the hold:
     ``lp = 1 - exp(-track_sigma Ts)``, ``op += lp ([omega, r] - op)``; if ``|omega - op[0]| >
     guard_rearm op[0]`` or ``|r - op[1]| > guard_rearm |op[1]|`` then ``hold_t = 0``, else
-    ``hold_t += Ts`` while below ``hold = ADAPT_HOLD / track_sigma`` (0 at 0). Then the adaptation
+    ``hold_t += Ts`` while below ``hold = ADAPT_HOLD / track_sigma`` (0 at 0); ``hold_r`` likewise, reset when the
+    reference is off, or ``omega`` is off with ``hold_t < hold`` and ``hold_r < hold`` (both before this tick's reset). Then the adaptation
     (below, with ``E`` scaled to ``|E| <= 1`` and ``g = adapt_gain * s * guard``), then the
     guard (if ``guard_fade_out > 0``; code of :meth:`Mode2Reference.tick`): re-arm if
     tripped and the frequency or the reference moved by ``guard_rearm`` (monitors and ``mon_t`` reset);
@@ -72,7 +73,8 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     windows, ``mv_on`` and ``GUARD_MOVE_E mv_e < e_max``, trouble's ``e_max`` is ``GUARD_MOVE_E mv_e`` and its trip sets ``guard = 0``;
     tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else
     ``guard += Ts / guard_fade_in`` (to 1).
-    Adapt, if ``s > 0``, not saturated, ``adapt_gain > 0`` and ``hold_t >= hold``: ``q_re = w[1] / omega``,
+    Adapt, if ``s > 0``, not saturated, ``adapt_gain > 0`` and ``hold_t >= hold`` (the AFC's ``U_1`` with
+    ``w2_afc = 2``: or ``hold_r >= hold``; the harmonics only with ``hold_t >= hold``): ``q_re = w[1] / omega``,
     ``q_im = w[0]``, ``q2 = q_re * q_re + q_im * q_im``; if ``q2 > adapt_q2_min``:
     ``e = y[0] - r``, ``f = 2 e / q2``, ``E_re = f q_re``, ``E_im = -f q_im``,
     ``g = adapt_gain * s``, ``a = a - g (E_re k_re - E_im k_im)``,
@@ -360,6 +362,7 @@ class Mode2Reference:
         #: the operating point (omega, r) low-passed at track_sigma, and the time (s) it has been near it
         self.hold_op = [0.0, 0.0]
         self.hold_t = 0.0
+        self.hold_r = 0.0
         self.trouble = False
         self.tripped = False
         self.trip_omega = 0.0
@@ -639,7 +642,15 @@ class Mode2Reference:
         op = self.hold_op
         op[0] = op[0] + lp * (omega - op[0])
         op[1] = op[1] + lp * (r - op[1])
-        if abs(omega - op[0]) > rearm * op[0] or abs(r - op[1]) > rearm * abs(op[1]):
+        far_w = abs(omega - op[0]) > rearm * op[0]
+        far_r = abs(r - op[1]) > rearm * abs(op[1])
+        # the AFC on the integrated w2 frequency holds after a move of the reference, and after a move of the w2
+        # frequency that does not start from a settled point (the start, a move during a hold)
+        if far_r or (far_w and self.hold_t < self._hold and self.hold_r < self._hold):
+            self.hold_r = 0.0
+        elif self.hold_r < self._hold:
+            self.hold_r = self.hold_r + self._Ts
+        if far_w or far_r:
             Pm = self.P_f
             if self.hold_t >= self._hold and self.mon_t >= self._settle and Pm[2] > 0.0:  # a move from a settled point
                 self.mv_e = math.sqrt(Pm[0] * Pm[0] + Pm[1] * Pm[1]) / Pm[2]
@@ -664,7 +675,9 @@ class Mode2Reference:
             P0 = P0 + alpha * (pr - P0)
             P1 = P1 + alpha * (pi - P1)
             Q = Q + alpha * (q2 - Q)
-            if not saturated and self._gain > 0.0 and self.hold_t >= self._hold:  # c per tick without windows
+            held = self.hold_t < self._hold  # c and U_h wait while the tracking filter re-locks; the AFC on the
+            afc_free = self._afc_shaft and self.hold_r >= self._hold  # integrated w2 frequency only after the reference moved
+            if not saturated and self._gain > 0.0 and (not held or afc_free):  # c per tick without windows
                 gs = ((self._gain * s) * self.guard) * lv_on
                 if self._afc and (not self._windows or self.id_pt):
                     if self._afc_step(g["afc_G"], gs, self._Ea[0], self._Ea[1], qa) and self._windows:
@@ -676,7 +689,7 @@ class Mode2Reference:
                     kinv = _cdiv((1.0, 0.0), id0.kap) if id0.kknown else (g["kappa_inv"][0], g["kappa_inv"][1])
                     if self._step_c(kinv, gs, E_re, E_im, ID_BOUND * self._c_max):
                         self._to_windows()  # c ran to its bound: the per-tick step does not help
-                for k in range(1, self._n_h):  # the harmonics: U_h -= gs |q| eps_h / G_h
+                for k in range(1, 1 if held else self._n_h):  # the harmonics: U_h -= gs |q| eps_h / G_h
                     if self._windows and (self.ident[k].e0known != 1 or self.ident[k].fails != 0):
                         continue  # measuring E0_h at U_h = 0, or off: it made E_h worse
                     G = _response((g["harm_G"][2 * (k - 1)], g["harm_G"][2 * (k - 1) + 1]))

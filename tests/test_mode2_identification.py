@@ -498,6 +498,50 @@ def test_the_afc_follows_the_2x_on_plant_13_and_the_level_holds(fmu_dir: Path, p
     assert replay.ref.ident[1].fails == 0 and replay.ref.id_pt  # the 2x on, the AFC per tick
 
 
+def _first_harmonic(r, start: float, end: float, rpm: float) -> float:
+    """The amplitude (Pa) of p_c at the w2 frequency of ``rpm`` over ``start`` to ``end`` (s): least squares
+    together with a line and the 2x, as benchmarks/w2_residual_parts.py's ``1x``."""
+    t = r["time"]
+    m = (t >= start) & (t < end)
+    om = rpm * RPM_TO_RAD_S
+    tt = t[m]
+    A = np.column_stack([np.ones_like(tt), tt, np.cos(om * tt), np.sin(om * tt), np.cos(2 * om * tt), np.sin(2 * om * tt)])
+    x = np.linalg.lstsq(A, r["plant.p_c"][m], rcond=None)[0]
+    return float(np.hypot(x[2], x[3]))
+
+
+def test_the_afc_adapts_at_once_after_a_speed_step_and_holds_after_a_reference_step(fmu_dir: Path, plant_13) -> None:
+    # plant 13 with its design and the AFC on the integrated w2 frequency (w2_afc = 2): its residual
+    # phasor is demodulated by its own phase reference, not the tracking filter, so after a move of the w2
+    # frequency it adapts at once (the warm start's U_1, scaled by the model's phasor, is off here: its
+    # valve resonates near 400 rpm's w2); the hold of c and U_h (ADAPT_HOLD) used to keep it still for
+    # 0.375 s, cancelling nothing (the 1x over 0.3-0.6 s after the step measured 0.89 x mode 1's, now 0.56 x;
+    # over 0.4-0.7 s 0.74 x, now 0.23 x). After a move of the reference the residual is the step's transient,
+    # not w2: there U_1 still holds (measured without that hold: the settling 1.20 -> 1.30 s on this plant).
+    # Truth: mode 1 on the same step; the FMU ticks as the Python reference.
+    plant, mode1, controller, m2 = plant_13
+    settings = {**controller, "w2_afc": 2}
+    step = 2.0
+    speed = lambda t: np.where(t < step, 200.0, 400.0)  # noqa: E731
+    r1 = bench.simulate(fmu_dir, 1, plant, rpm=speed, duration=2.8, controller=mode1)
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=speed, duration=2.8, controller=settings, record=("w2_afc_re", "w2_afc_im"))
+    for start, frac in ((0.3, 0.7), (0.4, 0.4)):
+        a = [_first_harmonic(r, step + start, step + start + 0.3, 400.0) for r in (r1, r2)]
+        assert a[1] < frac * a[0], (start, a)
+    t = r2["time"]
+    u1 = r2["controller.w2_afc_re"] + 1j * r2["controller.w2_afc_im"]
+    moved = (t > step + 0.005) & (t < step + 0.1)
+    assert np.abs(u1[moved] - u1[moved][0]).max() > 0.01  # it adapts within 0.1 s of the step
+    replay = replayed(m2.with_adaptation(w2_afc=2), r2)
+    assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+    rr = bench.simulate(fmu_dir, 2, plant, rpm=400.0, p_ref=lambda t: np.where(t < step, 0.7, 0.5), duration=2.6,
+                        controller=settings, record=("w2_afc_re", "w2_afc_im"))
+    t = rr["time"]
+    u1 = rr["controller.w2_afc_re"] + 1j * rr["controller.w2_afc_im"]
+    held = (t > step) & (t < step + 0.3)  # the reference 10 % off its low-pass for 0.13 s, then ADAPT_HOLD / track_sigma
+    assert np.all(u1[held] == u1[held][0]) and np.any(u1[t > step + 0.4] != u1[held][0])
+
+
 def test_a_reference_step_keeps_the_2x_off_where_its_trial_failed(fmu_dir: Path, tmp_path: Path) -> None:
     # hidden plant 20 with the design `design --plant` makes for its true parameters, the AFC on the
     # integrated w2 frequency (what ships there), 400 rpm, no noise: at 0.7 MPa the 2x's trial fails

@@ -832,9 +832,18 @@ static void tick_mode2(ModelInstance *m) {
            * further from it than guard_rearm (a step, a fast ramp) the filter re-locks, and c
            * and U_h adapt only from hold after that */
             double rearm = R(m, guard_rearm), lp = 1.0 - exp(-R(m, track_sigma) * R(m, Ts));
+            int far_w, far_r;
             s->hold_op[0] = s->hold_op[0] + lp * (omega - s->hold_op[0]);
             s->hold_op[1] = s->hold_op[1] + lp * (r_ref - s->hold_op[1]);
-            if (fabs(omega - s->hold_op[0]) > rearm * s->hold_op[0] || fabs(r_ref - s->hold_op[1]) > rearm * fabs(s->hold_op[1])) {
+            far_w = fabs(omega - s->hold_op[0]) > rearm * s->hold_op[0];
+            far_r = fabs(r_ref - s->hold_op[1]) > rearm * fabs(s->hold_op[1]);
+            /* the AFC on the integrated w2 frequency holds after a move of the reference, and after a move of
+             * the w2 frequency that does not start from a settled point (the start, a move during a hold) */
+            if (far_r || (far_w && s->hold_t < hold && s->hold_r < hold))
+                s->hold_r = 0.0;
+            else if (s->hold_r < hold)
+                s->hold_r = s->hold_r + R(m, Ts);
+            if (far_w || far_r) {
                 if (s->hold_t >= hold && s->mon_t >= settle && Q > 0.0) { /* a move from a settled point */
                     s->mv_e = sqrt(P0 * P0 + P1 * P1) / Q;
                     s->mv_on = 1;
@@ -857,7 +866,12 @@ static void tick_mode2(ModelInstance *m) {
             P0 = P0 + alpha * (pr - P0);
             P1 = P1 + alpha * (pi - P1);
             Q = Q + alpha * (q2 - Q);
-            if (!saturated && gain > 0.0 && s->hold_t >= hold) { /* c per tick without windows, U_h always */
+            /* c and U_h wait while the tracking filter re-locks (their E is demodulated by its phasor); the AFC on
+             * the integrated w2 frequency (w2_afc = 2) has its own phase reference and after a move of the w2
+             * frequency alone adapts at once: its residual there is the disturbance it has not cancelled yet
+             * (controller.cancellation, 8, *after a speed move*) */
+            int held = s->hold_t < hold, afc_free = afc_shaft && s->hold_r >= hold;
+            if (!saturated && gain > 0.0 && (!held || afc_free)) { /* c per tick without windows, U_h always */
                 double gs = ((gain * sf) * s->guard) * lv_on, a, b, d_re, d2, c_max = R(m, adapt_c_max);
                 double E2;
                 cplx kinv, step;
@@ -902,7 +916,7 @@ static void tick_mode2(ModelInstance *m) {
                 s->c_im = b;
                 if (windows && d2 > rad * rad) id_to_windows(s); /* c ran to its bound: the per-tick step does not help */
                 }
-                for (k = 1; k < n_h; k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
+                for (k = 1; k < (held ? 1 : n_h); k++) { /* the harmonics: U_h -= gs |q| eps_h / G_h (sched_harm_G) */
                     cplx G, eps, st;
                     double ue, u_max = R(m, adapt_harm_u_max), e2;
                     if (windows && (s->id_e0known[k] != 1 || s->id_fails[k] != 0))

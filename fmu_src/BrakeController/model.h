@@ -32,6 +32,8 @@ typedef struct {
     double mon_t;          /* mode 2: time (s) the guard's monitors have run since they restarted */
     double hold_op[2];     /* mode 2: the operating point (omega, r) low-passed at track_sigma */
     double hold_t;         /* mode 2: time (s) since it changed; c and U_h adapt from ADAPT_HOLD / track_sigma on */
+    double hold_r;         /* mode 2: ... since the reference changed, or the w2 frequency not from a settled point: the AFC on the
+                            * integrated w2 frequency (w2_afc = 2) adapts from ADAPT_HOLD / track_sigma on */
     /* mode 2, the online identification of the loop's response (adapt_id_dwell > 0), per harmonic k
      * (0: c, the others U_h): the residual phasor E is affine in x, E = E0 + kappa x; windows of
      * whole w2 periods at a constant x give points, a secant gives kappa, x steps to -E0 / kappa */
