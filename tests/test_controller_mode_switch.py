@@ -12,13 +12,14 @@ TS = 1e-3
 RPM_400 = 400.0 * np.pi / 30.0
 
 
-def _loop(fmu_build, switches: dict[int, int], n: int, w2_amplitude: float) -> tuple[np.ndarray, list[str]]:
+def _loop(fmu_build, switches: dict[int, int], n: int, w2_amplitude: float,
+          **controller: float | int | bool) -> tuple[np.ndarray, list[str]]:
     """p_c (Pa) of the closed loop at 0.7 MPa and 400 rpm, lock-step at Ts, ``mode`` set to
-    ``switches[k]`` before step k; and the controller's log."""
+    ``switches[k]`` before step k, the controller's other parameters ``controller``; and its log."""
     # the plant first: fmpy's logger proxy is one per process, and the last instance's log gets every message
     with Instance(fmu_build("HydraulicBrake"), name="plant") as plant, \
             Instance(fmu_build("BrakeController"), name="controller", logging_on=True) as ctrl:
-        ctrl.initialize(mode=switches.get(0, 1))
+        ctrl.initialize(mode=switches.get(0, 1), **controller)
         plant.initialize(w2_amplitude=w2_amplitude)
         p_c = np.zeros(n)
         for k in range(n):
@@ -42,3 +43,18 @@ def test_a_mode_change_at_rest_leaves_the_loop_at_rest(fmu_build) -> None:
     assert np.max(np.abs(p_c[1900:] - 0.7 * MPA)) < 50.0  # Pa
     assert [m for m in log if "handed over" in m] == ["t = 2 s: mode 1 -> 2: the estimator handed over",
                                                       "t = 3.5 s: mode 2 -> 1: the estimator handed over"]
+
+
+def test_mode_2_entered_again_starts_as_it_did_the_first_time(fmu_build) -> None:
+    # the AFC (w2_afc 2) adapts to w2 in mode 2 from the start, mode 1 takes over at 3 s, mode 2 again at
+    # 6 s. The truth: a run in mode 1 until 6 s, whose mode 2 starts there for the first time. After 3 s
+    # of mode 1 both loops are at mode 1's periodic state, so from 6 s on both must run the same. Before,
+    # the second entry went on from the state mode 2 had left at 3 s: U_1 relative to a phase reference
+    # that had stood still for 3 s while the shaft turned, p_c up to 129.8 kPa off
+    again, log = _loop(fmu_build, {0: 2, 3000: 1, 6000: 2}, 7500, 0.15 * MPA, w2_afc=2)
+    first, _ = _loop(fmu_build, {0: 1, 6000: 2}, 7500, 0.15 * MPA, w2_afc=2)
+    assert np.max(np.abs(again[5500:6000] - first[5500:6000])) < 1.0  # Pa: the same mode 1 state at 6 s
+    assert np.max(np.abs(again[6000:] - first[6000:])) < 1.0
+    assert np.ptp(first[7000:]) < 0.5 * np.ptp(first[5500:6000])  # and mode 2 cancels there (about 0.33)
+    assert [m for m in log if "handed over" in m] == ["t = 3 s: mode 2 -> 1: the estimator handed over",
+                                                      "t = 6 s: mode 1 -> 2: the estimator handed over"]

@@ -1181,6 +1181,41 @@ static void init_identification(ModelInstance *m) {
     s->id_rho[1] = 0.0;
 }
 
+/* Mode 2's adaptation as it starts: nothing cancelled yet, the guard on, its monitors and the
+ * identification empty. At initialization, and on each entry into mode 2 by a tunable mode change:
+ * what mode 2 had learned when it was left belongs to an operating point and a phase reference
+ * (afc_th) that did not follow the shaft while mode 1 ran. */
+static void mode2_afresh(ModelInstance *m) {
+    ModelState *s = &m->v.model;
+    s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
+    s->afc_init = 0;
+    s->afc_th = 0.0;
+    s->c_im = 0.0;
+    s->wf[0] = s->wf[1] = 0.0;
+    s->guard = 1.0;
+    s->sat_f = 0.0;
+    s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
+    s->mon_t = 0.0;
+    s->hold_op[0] = s->hold_op[1] = 0.0;
+    s->hold_t = 0.0;
+    s->trip_omega = s->trip_ref = 0.0;
+    s->tripped = 0;
+    s->trip_why = s->trip_event = 0;
+    s->mem_x[0] = s->mem_x[1] = 0.0;
+    s->mem_on = s->mem_why = 0;
+    s->mv_e = 0.0;
+    s->mv_on = 0;
+    s->lv_state = LV_WATCH;
+    s->lv_best = HUGE_VAL;
+    s->lv_n = s->lv_len = 0;
+    s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
+    s->lv_ref = s->lv_last = 0.0;
+    s->lv_worse = s->lv_count = s->lv_flat = 0;
+    s->lv_rail = s->lv_rails = 0;
+    s->lv_op[0] = s->lv_op[1] = 0.0;
+    init_identification(m);
+}
+
 void model_reset(ModelInstance *m) {
     (void)m; /* the layer zeroes ModelState; initialization fills it */
 }
@@ -1227,33 +1262,7 @@ fmi2Status model_initialize(ModelInstance *m) {
     for (k = 0; k < NXA; k++) s->m1_x_hat[k] = 0.0;
     s->m1_u_prev = 0.0;
     s->mode_run = I(m, mode);
-    s->c_re = I(m, w2_afc) ? 0.0 : 1.0; /* the AFC cancels the fundamental by U_1: c = 0 */
-    s->afc_init = 0;
-    s->afc_th = 0.0;
-    s->c_im = 0.0;
-    s->wf[0] = s->wf[1] = 0.0;
-    s->guard = 1.0;
-    s->sat_f = 0.0;
-    s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
-    s->mon_t = 0.0;
-    s->hold_op[0] = s->hold_op[1] = 0.0;
-    s->hold_t = 0.0;
-    s->trip_omega = s->trip_ref = 0.0;
-    s->tripped = 0;
-    s->trip_why = s->trip_event = 0;
-    s->mem_x[0] = s->mem_x[1] = 0.0;
-    s->mem_on = s->mem_why = 0;
-    s->mv_e = 0.0;
-    s->mv_on = 0;
-    s->lv_state = LV_WATCH;
-    s->lv_best = HUGE_VAL;
-    s->lv_n = s->lv_len = 0;
-    s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
-    s->lv_ref = s->lv_last = 0.0;
-    s->lv_worse = s->lv_count = s->lv_flat = 0;
-    s->lv_rail = s->lv_rails = 0;
-    s->lv_op[0] = s->lv_op[1] = 0.0;
-    init_identification(m);
+    mode2_afresh(m);
     R(m, u_ff) = 0.0;
     R(m, w2_omega) = 0.0;
     R(m, u_v) = I(m, mode) == 0 ? R(m, u_v_open_loop) : clamp(R(m, u_zero), R(m, u_v_min), R(m, u_v_max));
@@ -1271,6 +1280,7 @@ fmi2Status model_initialize(ModelInstance *m) {
 static void hand_over(ModelInstance *m, int from, int to) {
     ModelState *s = &m->v.model;
     if (to == 2 && from != 2) {
+        mode2_afresh(m);
         memcpy(s->m1_x_hat, s->x_hat, sizeof s->m1_x_hat);
         memcpy(s->m1_z, s->z, sizeof s->m1_z);
         memcpy(s->m1_hist, s->u_hist, sizeof s->m1_hist);
