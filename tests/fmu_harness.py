@@ -8,10 +8,12 @@ equations (Hansen et al., eqs. 1-6) with scipy.
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 import os
 import subprocess
 import sys
+import weakref
 import zipfile
 from ctypes import byref
 from dataclasses import dataclass, field
@@ -82,13 +84,32 @@ class Log:
         self.messages.clear()
 
 
+#: Each instance's logger by the key its callbacks pass as componentEnvironment. fmpy's native proxy
+#: (it formats the variadic message) holds one Python logger per process, the last one given to it:
+#: every instance gets the one dispatcher below, and the FMU hands its key back with each message.
+_LOGGERS: weakref.WeakValueDictionary[int, Callable[[Any, Any, int, Any, Any], None]] = weakref.WeakValueDictionary()
+_KEYS = itertools.count(1)
+
+
+def _dispatch(env, instance, status, category, message) -> None:
+    log = _LOGGERS.get(env or 0)
+    if log is not None:
+        log(env, instance, status, category, message)
+
+
+_DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
+
+
 def callbacks(log: Callable[[Any, Any, int, Any, Any], None]) -> fmi2CallbackFunctions:
-    """Callbacks with ``log`` (a Log, or any callable of its signature) as the logger (fmpy's
-    C proxy formats the variadic message), fmpy's calloc and free as the memory functions."""
+    """Callbacks with ``log`` (a Log, or any callable of its signature, held weakly: keep it alive)
+    as this instance's logger, fmpy's calloc and free as the memory functions."""
     from fmpy.logging import addLoggerProxy
 
+    key = next(_KEYS)
+    _LOGGERS[key] = log
     cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(log)
+    cb.logger = _DISPATCH
+    cb.componentEnvironment = key
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(byref(cb))

@@ -16,7 +16,6 @@ def _loop(fmu_build, switches: dict[int, int], n: int, w2_amplitude: float,
           **controller: float | int | bool) -> tuple[np.ndarray, list[str]]:
     """p_c (Pa) of the closed loop at 0.7 MPa and 400 rpm, lock-step at Ts, ``mode`` set to
     ``switches[k]`` before step k, the controller's other parameters ``controller``; and its log."""
-    # the plant first: fmpy's logger proxy is one per process, and the last instance's log gets every message
     with Instance(fmu_build("HydraulicBrake"), name="plant") as plant, \
             Instance(fmu_build("BrakeController"), name="controller", logging_on=True) as ctrl:
         ctrl.initialize(mode=switches.get(0, 1), **controller)
