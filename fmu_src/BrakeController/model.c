@@ -1211,7 +1211,7 @@ static void mode2_afresh(ModelInstance *m) {
     s->p_f[0] = s->p_f[1] = s->p_f[2] = 0.0;
     s->mon_t = 0.0;
     s->hold_op[0] = s->hold_op[1] = 0.0;
-    s->hold_t = 0.0;
+    s->hold_t = s->hold_r = 0.0;
     s->trip_omega = s->trip_ref = 0.0;
     s->tripped = 0;
     s->trip_why = s->trip_event = 0;
