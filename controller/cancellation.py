@@ -716,7 +716,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    windows every 0.1 s from the step, main: 100, 115, 105, 92 kPa; mode 1 124, 115, 106, 103): ``U_1``
    kept 135, 173, 177, 168; ``U_1 = 0`` 103, 119, 114, 107; the model's ratio with ``c``'s time shift
    (``id_carry``) on top 94, 107, 98, 84: the model's ratio stays (without the hold 104, 118, 98, 58, 23;
-   with the time shift 96, 109, 89, 52, 18, one plant, not taken). Left: plants 9 and 16 settle 0.05 s late;
+   with the time shift 96, 109, 89, 52, 18; not taken: with the steps at once it settled plants 9, 16, 13
+   in 1.20, 0.90, 1.40 s against 0.90, 1.00, 1.40, and 3, 11, 20 as before, their true parameters' designs,
+   no noise, a scratch harness of the FMU plant and the twin). Left: plants 9 and 16 settle 0.05 s late;
    on plant 13 (its true parameters' design, no noise) the first window after the step is now below the
    next (the loop rings near w2 on the valve's resonance), which hands the AFC to the windows. Checked in
    ``tests/test_mode2_identification.py`` (the 1x 0.3-0.6 s after the step 0.89 -> 0.56 x mode 1's).
