@@ -38,7 +38,12 @@ each hidden plant, a plant it was not designed for: mode 2 with its default sett
 identification of the loop's response) and per tick (the design's kappa, ``w2_cancellation.py``'s
 :data:`PER_TICK`: :data:`PAPER_VARIANTS`), over mode 1 with the same design, in the last second of
 6 s (the identification needs a few windows); goal <= 0.2 (issue 15: the adaptive canceller on
-plants it was not designed for).
+plants it was not designed for). Its "never worse than mode 1" is judged on the 1-s residuals of the
+runs' last half (:data:`PAPER_JUDGED`: 3 s of 6; ``w2_cancellation.above_mode1``): mode 2's mean above
+1.005 x mode 1's and above it by more than 2 standard errors of mode 1's mean, since with the paper's
+design mode 1 itself beats or limit-cycles on some plants and one second's ratio is then where its
+cycle happens to be; the row prints mode 1's judged mean, range and that margin beside the last
+second's ratio and the ratio of the means.
 
 Table 3 times issue 15's convergence from a change once mode 2 has adapted: the w2 scenario with
 a speed step from 200 rpm to its 400 rpm, and with a reference step from its 0.7 MPa to 0.5 MPa
@@ -71,8 +76,8 @@ take the longer of it and 6 s), the residual always the last second; ``--only 13
 those of the plants 1..N alone (the tables count only them); ``--table2`` runs and prints table 2
 alone (3 runs of 6 s per plant, no fit or kept run needed; its exit code by table 2's rule). Progress per plant on
 stderr; the exit code is 0 when every row of table 1, the default column of table 2 and both
-changes of every row of table 3 pass and no column of table 2 ends above mode 1 (beyond
-``w2_cancellation.NEVER_WORSE``, the goal table's rule: verdict WORSE), 1 otherwise, 2 for bad
+changes of every row of table 3 pass and no column of table 2 is above mode 1 (over its judged
+seconds, ``w2_cancellation.above_mode1``, the goal table's rule: verdict WORSE), 1 otherwise, 2 for bad
 arguments (one line). Table 1's convergence column and table 2's per-tick column are otherwise figures,
 not part of it.
 
@@ -104,8 +109,9 @@ from typing import Any
 import numpy as np
 import tomli_w
 from identification import emulator_run  # the lock-step excitation runs, reused from --logs DIR
-from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, PER_TICK, STEP_FROM_RPM, STEP_TO_P_REF,
-                             NEVER_WORSE, Settled, above_mode1, controller_settings, final_residual, settling_time)
+from w2_cancellation import (CONVERGENCE_FLOOR, CONVERGENCE_GOAL, CONVERGENCE_RUN, PER_TICK, SPREAD_ERRORS, STEP_FROM_RPM,
+                             STEP_TO_P_REF, NEVER_WORSE, Settled, above_mode1, controller_settings, final_residual,
+                             mean_error, settling_time, window_residuals)
 
 import smartbrake.scenarios
 from smartbrake import units
@@ -138,6 +144,10 @@ DEFAULT = "default"
 PAPER_VARIANTS: dict[str, Mapping[str, str | float]] = {DEFAULT: {}, "per tick": PER_TICK}
 #: Table 2's runs' shortest duration, and the window of every w2 run's residual, its last (s).
 PAPER_DURATION, WINDOW = 6.0, 1.0
+#: Table 2 judges "above mode 1" on the 1-s residuals of its runs' last half (whole seconds: 3 of 6 s), not
+#: on the last second alone: with the paper's design mode 1 itself beats or limit-cycles on some plants (3:
+#: 341-375 kPa, 13: 682-962 kPa per second over 2-6 s), and one second's ratio is then the phase of that.
+PAPER_JUDGED = 0.5
 #: Table 1's mode 2 with the prediction's choice against without it: closer than this (relative) is the same.
 CHOICE_TOLERANCE = 0.005
 #: The bound written into a reference run's first check (it only measures).
@@ -229,6 +239,11 @@ class Plan:
         """Table 2's runs (s): the identification needs a few windows."""
         return max(PAPER_DURATION, self.duration)
 
+    @property
+    def paper_judged(self) -> int:
+        """How many 1-s windows at the end of table 2's runs its "above mode 1" judges (:data:`PAPER_JUDGED`)."""
+        return max(1, int(PAPER_JUDGED * self.paper_duration / WINDOW + 1e-9))
+
 
 @dataclass(frozen=True)
 class Setup:
@@ -247,14 +262,21 @@ class Setup:
 class Outcome:
     """One scenario run: its first check's value (SI), the names of the checks that failed, the
     share of that check's window the valve command sits at the design's limits (1), the value
-    of its :data:`LIMIT_CYCLE` check (p_c peak to peak at the held step, Pa; NaN without one), and
-    its ``timeseries.csv`` (None: none kept)."""
+    of its :data:`LIMIT_CYCLE` check (p_c peak to peak at the held step, Pa; NaN without one),
+    its ``timeseries.csv`` (None: none kept) and, for table 2, the residuals (Pa) of the 1-s windows
+    of its judged seconds (:data:`PAPER_JUDGED`, :func:`judged`; none: its value alone)."""
 
     value: float
     failed: tuple[str, ...]
     at_limits: float = 0.0
     held: float = math.nan
     series: Path | None = None
+    windows: tuple[float, ...] = ()
+
+    @property
+    def residuals(self) -> tuple[float, ...]:
+        """The residuals ``above_mode1`` judges: the judged windows', else the first check's value alone."""
+        return self.windows or (self.value,)
 
 
 @dataclass(frozen=True)
@@ -312,6 +334,15 @@ def settling(run: Outcome, mode1: Outcome, change: float = CHANGE) -> Settling:
     return Settling(*settling_time(t, p_c, change, CONVERGENCE_FLOOR * mode1.value))
 
 
+def judged(run: Outcome, count: int) -> Outcome:
+    """``run`` with the residuals of the last ``count`` 1-s windows of its series (``windows``), which
+    table 2 judges; the run itself without a series."""
+    if run.series is None:
+        return run
+    t, p_c = series(run.series, "time [s]", "plant.p_c [Pa]")
+    return replace(run, windows=tuple(float(x) for x in window_residuals(t, p_c, count, WINDOW)))
+
+
 def residual_before(run: Outcome, change: float) -> float:
     """A run's residual p-p (Pa) over the :data:`WINDOW` before ``change`` (s), as its checks measure
     the last one (``w2_cancellation.final_residual``); NaN without a series."""
@@ -365,9 +396,15 @@ class Ratio:
         return self.ratio <= self.goal and not self.failed_checks()
 
     @property
+    def mean_ratio(self) -> float:
+        """The mean of the run's judged residuals over its reference's (:attr:`Outcome.residuals`)."""
+        return float(np.mean(self.run.residuals) / np.mean(self.reference.residuals))
+
+    @property
     def worse(self) -> bool:
-        """The run ends above its reference, mode 1 (``w2_cancellation.above_mode1``, ``Settled``'s rule)."""
-        return above_mode1(self.run.value, self.reference.value)
+        """The run is above its reference, mode 1 (``w2_cancellation.above_mode1``, ``Settled``'s rule), on
+        their judged residuals (:attr:`Outcome.residuals`: table 2's windows, else the last second)."""
+        return above_mode1(self.run.residuals, self.reference.residuals)
 
     def verdict(self) -> str:
         return "pass" if self.passed else "FAIL"
@@ -581,10 +618,13 @@ def paper_flow(seed: int, plan: Plan, work: Path, log: Path) -> dict[str, Ratio]
     (:data:`PAPER_VARIANTS`), no fit needed."""
     progress(seed, "the paper's design, mode 1 and mode 2 " + " and ".join(PAPER_VARIANTS) + " ...")
     paper = Setup(W2_TEMPLATE, mode=1, design=None, duration=plan.paper_duration)
-    paper1 = measure(seed, work, log, "mode1_paper", paper, RESIDUAL, LOOSE_BOUND)
-    return {variant: within(seed, work, log, PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
-                            replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
-            for variant, settings in PAPER_VARIANTS.items()}
+    paper1 = judged(measure(seed, work, log, "mode1_paper", paper, RESIDUAL, LOOSE_BOUND), plan.paper_judged)
+    out = {}
+    for variant, settings in PAPER_VARIANTS.items():
+        x = within(seed, work, log, PAPER_GOAL, paper1, f"mode2_paper_{variant.replace(' ', '_')}",
+                   replace(paper, mode=2, parameters={**settings, **plan.mode2_set}), RESIDUAL)
+        out[variant] = replace(x, run=judged(x.run, plan.paper_judged))
+    return out
 
 
 def table2_flow(seed: int, plan: Plan) -> PaperResult:
@@ -833,11 +873,12 @@ def summary(label: str, ratios: Iterable[tuple[int, Ratio]], plants: int, goal: 
 
 
 def mode2_summaries(label: str, rows: Sequence[Row], ratio: Callable[[Any], Ratio],
-                    voltages: Mapping[int, Voltage], goal: float) -> list[str]:
-    """The mode-2 summary over every plant, then over the reachable and the voltage-limited ones apart."""
+                    voltages: Mapping[int, Voltage], goal: float, judge: str = f"beyond {NEVER_WORSE:g} x") -> list[str]:
+    """The mode-2 summary over every plant, then over the reachable and the voltage-limited ones apart;
+    ``judge`` says what "above mode 1" (:attr:`Ratio.worse`) is."""
     above = [str(r.seed) for r in rows if not isinstance(r, Failed) and ratio(r).worse]
     lines = [summary(label, ((r.seed, ratio(r)) for r in rows if not isinstance(r, Failed)), len(rows), goal)
-             + f", above mode 1 (beyond {NEVER_WORSE:g} x): {', '.join(above) or 'none'}"]
+             + f", above mode 1 ({judge}): {', '.join(above) or 'none'}"]
     for kind in ("reachable", "voltage-limited"):
         some = [r for r in rows if voltages[r.seed].needed.label == kind]
         lines.append(summary(f"  of which the {len(some)} {kind}", ((r.seed, ratio(r)) for r in some
@@ -867,30 +908,41 @@ def choice_summary(done: Sequence[PlantResult], plan: Plan) -> list[str]:
 
 
 def paper_header() -> str:
-    cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'':5} {'at limits':>9}" for v in PAPER_VARIANTS)
-    return f"{'plant':>5} {'mode 1 (kPa)':>13} {'at limits':>9} {'valve':<15}{cells} | other failed checks"
+    cells = "".join(f" | {f'mode 2 {v} (kPa)':>22} {'ratio':>6} {'mean':>6} {'':5} {'at limits':>9}" for v in PAPER_VARIANTS)
+    return (f"{'plant':>5} {'mode 1 (kPa)':>13} {'mode 1 judged: mean, min-max, 2 s.e.':>36} {'at limits':>9} "
+            f"{'valve':<15}{cells} | other failed checks")
 
 
 def paper_verdict(x: Ratio) -> str:
-    """A cell of table 2: WORSE where mode 2 ends above mode 1 (:attr:`Ratio.worse`, which fails the exit code
-    in either column), else its verdict against the goal."""
+    """A cell of table 2: WORSE where mode 2 is above mode 1 over the judged seconds (:attr:`Ratio.worse`, which
+    fails the exit code in either column), else its verdict against the goal (the last second's ratio)."""
     return "WORSE" if x.worse else x.verdict()
+
+
+def spread(run: Outcome) -> str:
+    """A run's judged residuals (:attr:`Outcome.residuals`, kPa): their mean, their smallest and largest, and
+    :data:`~w2_cancellation.SPREAD_ERRORS` standard errors of the mean (``above_mode1``'s margin)."""
+    mean, error = mean_error(run.residuals)
+    return (f"{mean / 1e3:9.1f} {min(run.residuals) / 1e3:9.1f}-{max(run.residuals) / 1e3:<9.1f} "
+            f"{SPREAD_ERRORS * error / 1e3:6.1f}")
 
 
 def paper_row(r: Row, v: Voltage) -> str:
     if isinstance(r, Failed):
         return f"{r.seed:5d} the flow failed: {r.error}"
     reference = next(iter(r.paper.values())).reference  # PlantResult or PaperResult
-    cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {paper_verdict(x):5} {limits(x.run):>9}"
-                    for x in r.paper.values())
+    cells = "".join(f" | {x.run.value / 1e3:22.2f} {x.ratio:6.3f} {x.mean_ratio:6.3f} {paper_verdict(x):5} "
+                    f"{limits(x.run):>9}" for x in r.paper.values())
     why = "; ".join(f"{v}: {x}" for v, ratio in r.paper.items() for x in ratio.failed_checks())
-    return f"{r.seed:5d} {reference.value / 1e3:13.2f} {limits(reference):>9} {v.needed.label:<15}{cells} | {why}"
+    return (f"{r.seed:5d} {reference.value / 1e3:13.2f} {spread(reference):>36} {limits(reference):>9} "
+            f"{v.needed.label:<15}{cells} | {why}")
 
 
 def passed(rows: Sequence[Row]) -> bool:
     """The benchmark's verdict: every plant's flow ran, and every row of table 1, the default
-    column of table 2 and every change table 3 measured pass, and no column of table 2 ends above
-    mode 1 (:attr:`Ratio.worse`); with ``--table2`` (:class:`PaperResult` rows) table 2's alone."""
+    column of table 2 and every change table 3 measured pass, and no column of table 2 is above
+    mode 1 over its judged seconds (:attr:`Ratio.worse`); with ``--table2`` (:class:`PaperResult` rows)
+    table 2's alone."""
     def table2(r: PlantResult | PaperResult) -> bool:
         return r.paper[DEFAULT].passed and not any(x.worse for x in r.paper.values())
 
@@ -904,13 +956,21 @@ def passed(rows: Sequence[Row]) -> bool:
 def paper_table(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> list[str]:
     """Table 2: the paper's shipped design against each plant, with its summary lines."""
     at = f"{plan.point.p_ref:g} MPa, w2 {PLANT_STARTS['w2_amplitude'] / 1e6:g} MPa, {plan.point.rpm:g} rpm"
+    n = plan.paper_judged
+    judge = f"mean of the last {n * WINDOW:g} s beyond {NEVER_WORSE:g} x and {SPREAD_ERRORS:g} s.e."
     return [f"the paper's shipped design against each hidden plant (not designed for it): residual p-p mode 2 / mode 1 "
             f"({at}, last {WINDOW:g} s of {plan.paper_duration:g} s; "
             + "; ".join(f"{v}: " + (", ".join(f"{k} = {x}" for k, x in settings.items()) or "mode 2's defaults")
-                        for v, settings in PAPER_VARIANTS.items()) + ")",
+                        for v, settings in PAPER_VARIANTS.items()) + "). "
+            f"'mean': mode 2's mean {WINDOW:g}-s residual over the judged seconds, the last {n * WINDOW:g} s "
+            f"(the {n} windows of {WINDOW:g} s that end the run), over mode 1's; WORSE (fails the exit code): that mean "
+            f"above {NEVER_WORSE:g} x mode 1's and above it by more than {SPREAD_ERRORS:g} standard errors of mode 1's "
+            f"mean (its own second-to-second spread; w2_cancellation.above_mode1), else the last second's ratio "
+            f"against the goal:",
             paper_header(), *(paper_row(r, voltages[r.seed]) for r in rows),
             *(line for v in PAPER_VARIANTS
-              for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL))]
+              for line in mode2_summaries(f"mode 2 {v} / mode 1", rows, lambda r, v=v: r.paper[v], voltages, PAPER_GOAL,
+                                          judge))]
 
 
 def report(rows: Sequence[Row], voltages: Mapping[int, Voltage], plan: Plan) -> str:

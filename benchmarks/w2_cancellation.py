@@ -166,6 +166,15 @@ def final_residual(t: np.ndarray, p_c: np.ndarray, window: float = WINDOW) -> fl
     return metrics.peak_to_peak(t[m], p_c[m])
 
 
+def window_residuals(t: np.ndarray, p_c: np.ndarray, count: int, window: float = WINDOW) -> np.ndarray:
+    """The residuals (Pa, :func:`final_residual`'s) of the last ``count`` windows of ``window`` s one after
+    the other, the earliest first: the last is :func:`final_residual`."""
+    ends = t[-1] - window * np.arange(count - 1, -1, -1)
+    if ends[0] - window < t[0] - 1e-9:
+        raise ValueError(f"{count} windows of {window:g} s are longer than the run's {t[-1] - t[0]:g} s")
+    return np.array([metrics.peak_to_peak(t[m], p_c[m]) for m in (metrics.window_mask(t, e - window, e) for e in ends)])
+
+
 def mean_pressure(result: Result, window: float = WINDOW) -> float:
     """Mean p_c (Pa) over the last ``window`` seconds (the residual's window)."""
     t = result["time"]
@@ -567,12 +576,31 @@ MEAN_TOLERANCE = 0.02
 #: A settled residual above this times mode 1's fails the convergence row (the 0.5 % noise
 #: tolerance of the "design that fits nothing" row).
 NEVER_WORSE = 1.005
+#: Mode 1's own spread from second to second (a beat, a limit cycle: ``rig_to_design.py`` table 2's plants
+#: 3 and 13) is no excess of mode 2's: over several 1-s windows, mode 2's mean must also be above mode 1's
+#: by more than this many standard errors of mode 1's mean.
+SPREAD_ERRORS = 2.0
 
 
-def above_mode1(mode2: float, mode1: float) -> bool:
-    """Issue 15's "never worse than mode 1" broken: mode 2's final residual above :data:`NEVER_WORSE` times
-    mode 1's on the same run (the one rule of :class:`Settled` and of ``rig_to_design.py``'s table 2)."""
-    return mode2 > NEVER_WORSE * mode1
+def above_mode1(mode2: float | Sequence[float], mode1: float | Sequence[float]) -> bool:
+    """Issue 15's "never worse than mode 1" broken, the one rule of :class:`Settled` and of
+    ``rig_to_design.py``'s tables: mode 2's residual above :data:`NEVER_WORSE` times mode 1's on the same
+    run. Given the residuals of the same 1-s windows of both runs (:func:`window_residuals`; a single
+    final residual is one window), their means, and mode 2's must also exceed mode 1's by more than
+    :data:`SPREAD_ERRORS` standard errors of mode 1's mean (none for one window): an excess beyond mode
+    1's own second-to-second spread, not the phase of its beat in one second."""
+    two, one = np.atleast_1d(np.asarray(mode2, dtype=float)), np.atleast_1d(np.asarray(mode1, dtype=float))
+    if two.shape != one.shape or two.ndim != 1 or not one.size:
+        raise ValueError(f"mode 2's and mode 1's residuals must be of the same windows ({two.size} and {one.size})")
+    mean, error = mean_error(one)
+    return float(two.mean()) > max(NEVER_WORSE * mean, mean + SPREAD_ERRORS * error)
+
+
+def mean_error(residuals: float | Sequence[float]) -> tuple[float, float]:
+    """The mean of ``residuals`` and its standard error (the sample deviation over the root of their
+    number; 0 for one)."""
+    x = np.atleast_1d(np.asarray(residuals, dtype=float))
+    return float(x.mean()), float(x.std(ddof=1)) / math.sqrt(x.size) if x.size > 1 else 0.0
 #: Simulated time of the adaptive table's runs (s): the identification needs a few windows.
 ADAPTIVE_DURATION = 6.0
 

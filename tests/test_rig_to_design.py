@@ -121,9 +121,91 @@ def test_table_2_flags_a_column_above_mode_1_and_it_fails_the_exit_code() -> Non
     assert "0.976 FAIL" in table2[1] and "1.016 WORSE" in table2[2] and "1.012 WORSE" in table2[3]
     assert table2[1].count("WORSE") == 0 and "0.150 pass" in table2[2]
     text = "\n".join(lines)
-    assert "mode 2 per tick / mode 1: worst 1.016 (plant 2), 0/3 pass (goal <= 0.2), above mode 1 (beyond 1.005 x): 2" in text
-    assert "mode 2 default / mode 1: worst 1.012 (plant 3), 2/3 pass (goal <= 0.2), above mode 1 (beyond 1.005 x): 3" in text
+    judge = "above mode 1 (mean of the last 3 s beyond 1.005 x and 2 s.e.)"
+    assert f"mode 2 per tick / mode 1: worst 1.016 (plant 2), 0/3 pass (goal <= 0.2), {judge}: 2" in text
+    assert f"mode 2 default / mode 1: worst 1.012 (plant 3), 2/3 pass (goal <= 0.2), {judge}: 3" in text
     assert bench.passed([rows[0]]) and not bench.passed([rows[1]]) and not bench.passed([rows[2]])
+
+
+def per_second(path: Path, amplitudes: Sequence[float]) -> Path:
+    """A kept run's ``timeseries.csv`` of ``len(amplitudes)`` s: p_c about 0.7 MPa and, in each whole second k,
+    a cosine of ``amplitudes[k]`` (Pa) at 5.5 Hz even about the second's middle and 0 at its ends (no tilt, no
+    step between seconds): every 1-s window from a whole second has the residual p-p 2 x its amplitude."""
+    t = np.round(np.arange(1000 * len(amplitudes) + 1) * 1e-3, 3)
+    k = np.minimum(np.floor(t + 1e-9).astype(int), len(amplitudes) - 1)
+    p_c = 0.7e6 + np.asarray(amplitudes)[k] * np.cos(2 * np.pi * 5.5 * (t - k - 0.5))
+    path.mkdir(parents=True)
+    series = path / "timeseries.csv"
+    series.write_text("time [s],plant.p_c [Pa],controller.u_v [V]\n" + "".join(f"{x:.3f},{p:.6f},8.0\n" for x, p in zip(t, p_c)))
+    return series
+
+
+def test_the_1s_windows_table_2_judges(tmp_path: Path) -> None:
+    import w2_cancellation as goal_table  # on sys.path through _bench's import of rig_to_design
+
+    amplitudes = [400e3, 190e3, 170e3, 187e3, 185e3, 172e3]
+    t, p_c = bench.series(per_second(tmp_path / "run", amplitudes), "time [s]", "plant.p_c [Pa]")
+    windows = goal_table.window_residuals(t, p_c, 6)
+    assert windows == pytest.approx(2 * np.array(amplitudes), rel=1e-4)  # the analytic p-p, second by second
+    assert windows[-1] == goal_table.final_residual(t, p_c)  # the last is the final residual
+    with pytest.raises(ValueError, match="longer than the run"):
+        goal_table.window_residuals(t, p_c, 7)
+    kept = bench.judged(bench.Outcome(2 * 172e3, (), series=tmp_path / "run" / "timeseries.csv"), 3)
+    assert kept.residuals == pytest.approx((374e3, 370e3, 344e3), rel=1e-4)  # the last 3 s
+    assert bench.Outcome(5.0, ()).residuals == (5.0,) and bench.judged(bench.Outcome(5.0, ()), 3).windows == ()
+    # table 2 judges the last half of its runs: 3 of 6 s, 8 of 16 s
+    assert bench.Plan(Path("."), POINT).paper_judged == 3 and bench.Plan(Path("."), POINT, w2_duration=16.0).paper_judged == 8
+
+
+def test_table_2_is_worse_on_the_mean_beyond_mode_1s_spread_not_in_single_seconds(tmp_path: Path) -> None:
+    # issue 15's "never worse than mode 1" where mode 1 itself beats from second to second (table 2's plant 3 with
+    # the paper's design: 341-375 kPa per second): mode 2 the same seconds in another order is above mode 1 in
+    # its last second (1.087 x) but not on average; mode 2 10 % above in every second is, beyond mode 1's spread
+    # (2 s.e. of its mean over the last 3 s: 5.2 %); above a steady mode 1 by more than 0.5 % (NEVER_WORSE) it is too
+    def row(name: str, mode1: Sequence[float], mode2: Sequence[float]) -> bench.Ratio:
+        one, two = (bench.judged(bench.Outcome(2 * a[-1], (), series=per_second(tmp_path / f"{name}_{k}", a)), 3)
+                    for k, a in ((1, mode1), (2, mode2)))
+        return bench.Ratio(two, one, 0.2, "residual")
+
+    beat = [400e3, 190e3, 170e3, 187e3, 185e3, 172e3]
+    shuffled = row("shuffled", beat, [400e3, 190e3, 170e3, 185e3, 172e3, 187e3])
+    above = row("above", beat, [400e3, 190e3, 170e3, *(1.1 * a for a in beat[3:])])
+    assert shuffled.ratio == pytest.approx(187 / 172, rel=1e-4) and shuffled.mean_ratio == pytest.approx(1.0, rel=1e-4)
+    assert not shuffled.worse and above.worse and above.mean_ratio == pytest.approx(1.1, rel=1e-4)
+    # 3 % above on average is within that spread: 3 s of this beat do not tell it from mode 1 (plant 13's mode 2,
+    # fallen back to mode 1's loop, was 1.020 x over the last 3 s of 16, 0.993 over the last 10)
+    within = row("within", beat, [400e3, 190e3, 170e3, *(1.03 * a for a in beat[3:])])
+    assert not within.worse and within.mean_ratio == pytest.approx(1.03, rel=1e-4)
+    steady = [180e3] * 6
+    assert row("steady_above", steady, [180e3] * 3 + [1.006 * 180e3] * 3).worse
+    assert not row("steady_within", steady, [180e3] * 3 + [1.004 * 180e3] * 3).worse
+    # the verdict and the exit code follow it; the row prints mode 1's judged mean, range and 2 s.e. (kPa)
+    result = bench.PaperResult(3, {"default": shuffled, "per tick": shuffled})
+    assert bench.paper_verdict(shuffled) == "FAIL" and bench.paper_verdict(above) == "WORSE"
+    assert not bench.passed([result])  # the goal 0.2 fails, not "never worse"
+    good = bench.Ratio(bench.judged(bench.Outcome(2 * 17e3, (), series=per_second(tmp_path / "good", [40e3] * 3 + [17e3] * 3)), 3),
+                       shuffled.reference, 0.2, "residual")
+    assert bench.passed([bench.PaperResult(3, {"default": good, "per tick": shuffled})])
+    assert not bench.passed([bench.PaperResult(3, {"default": good, "per tick": above})])
+    text = report([result], {3: voltage(9.9)}, bench.Plan(Path("."), POINT, table2=True))
+    (line,) = [x for x in text.splitlines() if x.startswith("    3 ")]
+    assert "    362.7     344.0-374.0       18.8 " in line and "1.087  1.000 FAIL" in line and "WORSE" not in line
+    assert "the last 3 s (the 3 windows of 1 s that end the run)" in text
+
+
+def test_table_2s_runs_keep_their_judged_windows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # paper_flow gives mode 1 and each variant of mode 2 the 1-s residuals of their runs' last half
+    def measured(seed, work, log, stem, setup, check, bound):
+        seconds = int(setup.duration)
+        return bench.Outcome(1.0, (), series=per_second(work / stem, [100e3 + 1e3 * k for k in range(seconds)]))
+
+    monkeypatch.setattr(bench, "measure", measured)
+    for duration, judged in ((None, (206e3, 208e3, 210e3)), (16.0, tuple(2e3 * k + 200e3 for k in range(8, 16)))):
+        plan = bench.Plan(tmp_path / f"{duration}", POINT, w2_duration=duration, table2=True)
+        papers = bench.paper_flow(3, plan, tmp_path / f"{duration}", tmp_path / "log")
+        for x in papers.values():
+            assert x.run.residuals == pytest.approx(judged, rel=1e-4) and x.reference.residuals == pytest.approx(judged, rel=1e-4)
+            assert not x.worse and x.mean_ratio == pytest.approx(1.0)
 
 
 def test_the_prediction_columns_and_what_the_choice_did() -> None:
@@ -600,7 +682,8 @@ def test_table2_runs_and_prints_table_2_alone(monkeypatch: pytest.MonkeyPatch, c
     assert seeds == [3, 5] and "end to end" not in out and "table 3" not in out
     rows = [line for line in out.splitlines() if line.startswith(("    3 ", "    5 "))]
     assert len(rows) == 2 and "0.500 FAIL" in rows[0] and "1.010 WORSE" in rows[1]
-    assert "mode 2 per tick / mode 1: worst 1.010 (plant 5), 0/2 pass (goal <= 0.2), above mode 1 (beyond 1.005 x): 5" in out
+    judge = "above mode 1 (mean of the last 3 s beyond 1.005 x and 2 s.e.)"
+    assert f"mode 2 per tick / mode 1: worst 1.010 (plant 5), 0/2 pass (goal <= 0.2), {judge}: 5" in out
     assert bench.passed([bench.PaperResult(3, plant(3, 9.9, 9.9, 0.1, 0.9).paper)])  # table 1's figures do not count
 
 
