@@ -13,10 +13,16 @@ windows' length) of a run's ``timeseries.csv`` (``smartbrake run``'s, e.g. the r
 - ``1x``, ``2x``: the amplitudes at the w2 frequency (the run's last shaft speed times ``--order``)
   and twice it, least squares together with a line;
 - ``rest p-p``: the peak to peak of what the line and both harmonics leave (sensor noise, other
-  frequencies, a changing amplitude).
+  frequencies, a changing amplitude);
+- ``guard``: the controller's ``w2_fallback`` at the window's end (why mode 2's guard holds mode 1,
+  ``controller.cancellation.GuardTrip``; 0: it does not), where the run records it;
+- with ``--against RUN``, ``apart``: the largest ``|p_c - p_c of RUN|`` in the window, RUN another run of the
+  same scenario on the same ticks (mode 1's: whether mode 2, its guard fallen back, runs on mode 1's trajectory).
 
     .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_20/mode2_fit
     .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_20/mode1_fit/mode1-fit/timeseries.csv --window 1
+    .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_13/mode2_paper_default --window 1 --step 1 \
+        --against out/r2d/flow_13/mode1_paper
 
 Exit code 0; 2 for bad arguments (one line).
 """
@@ -35,8 +41,9 @@ import numpy as np
 from smartbrake.errors import InputError
 from smartbrake.scenarios import metrics
 
-#: The columns read, as the recorder names them.
+#: The columns read, as the recorder names them (the last where the run has it).
 TIME, P_C, P_REF, SPEED = "time [s]", "plant.p_c [Pa]", "input.p_ref [Pa]", "input.shaft_speed [rad/s]"
+FALLBACK = "controller.w2_fallback [1]"
 
 
 @dataclass(frozen=True)
@@ -51,6 +58,8 @@ class Parts:
     first: float
     second: float
     rest: float
+    guard: float = float("nan")  # w2_fallback at the window's end (NaN: not recorded)
+    apart: float = float("nan")  # max |p_c - the other run's| (NaN: no other run)
 
 
 def timeseries(path: Path) -> Path:
@@ -65,20 +74,22 @@ def timeseries(path: Path) -> Path:
 
 
 def read(path: Path) -> dict[str, np.ndarray]:
-    """The columns :data:`TIME`, :data:`P_C`, :data:`P_REF` and :data:`SPEED` of a ``timeseries.csv``."""
+    """The columns :data:`TIME`, :data:`P_C`, :data:`P_REF` and :data:`SPEED` of a ``timeseries.csv``, and
+    :data:`FALLBACK` where it has it."""
     with path.open() as f:
         header = next(csv.reader(f), [])
     missing = [c for c in (TIME, P_C, P_REF, SPEED) if c not in header]
     if missing:
         raise InputError(f"{path}: no column {missing[0]!r}")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return {c: data[:, header.index(c)] for c in (TIME, P_C, P_REF, SPEED)}
+    return {c: data[:, header.index(c)] for c in (TIME, P_C, P_REF, SPEED, FALLBACK) if c in header}
 
 
 def parts(t: np.ndarray, p_c: np.ndarray, p_ref: np.ndarray, omega: float, window: float = 0.3,
-          step: float = 0.25) -> list[Parts]:
+          step: float = 0.25, guard: np.ndarray | None = None, other: np.ndarray | None = None) -> list[Parts]:
     """:class:`Parts` of every window of ``window`` s ending at ``window``, ``window + step``, ... up to
-    the end, for the w2 frequency ``omega`` (rad/s, > 0) on uniformly sampled ``t``."""
+    the end, for the w2 frequency ``omega`` (rad/s, > 0) on uniformly sampled ``t``; with the run's
+    ``w2_fallback`` samples ``guard`` and another run's p_c on the same ticks ``other``, those columns too."""
     n = max(1, int(round(2 * np.pi / omega / float(np.median(np.diff(t))))))  # samples in one w2 period
     level = np.convolve(p_c, np.ones(n) / n, mode="valid")  # centred on the period's middle
     t_level = t[n - 1:] - (t[n - 1] - t[0]) / 2
@@ -93,15 +104,19 @@ def parts(t: np.ndarray, p_c: np.ndarray, p_ref: np.ndarray, omega: float, windo
         mean_pp = metrics.peak_to_peak(t_level[lm], level[lm]) if lm.sum() > 1 else float("nan")
         out.append(Parts(float(end - window), float(end), metrics.peak_to_peak(tm, pm), mean_pp,
                          float(np.mean(pm - p_ref[m])), float(np.hypot(beta[2], beta[3])),
-                         float(np.hypot(beta[4], beta[5])), float(np.ptp(pm - x @ beta))))
+                         float(np.hypot(beta[4], beta[5])), float(np.ptp(pm - x @ beta)),
+                         float("nan") if guard is None else float(guard[m][-1]),
+                         float("nan") if other is None else float(np.max(np.abs(pm - other[m])))))
     return out
 
 
 def report(rows: Sequence[Parts], source: Path, omega: float) -> str:
     lines = [f"{source}: w2 at {omega:.2f} rad/s; kPa per window",
-             f"{'window (s)':>11} {'p-p':>8} {'mean p-p':>8} {'mean - ref':>10} {'1x':>7} {'2x':>7} {'rest p-p':>8}"]
+             f"{'window (s)':>11} {'p-p':>8} {'mean p-p':>8} {'mean - ref':>10} {'1x':>7} {'2x':>7} {'rest p-p':>8} "
+             f"{'guard':>5} {'apart':>8}"]
     lines += [f"{r.start:5.2f}-{r.end:<5.2f} {r.peak_to_peak / 1e3:8.2f} {r.mean_peak_to_peak / 1e3:8.2f} "
-              f"{r.mean_offset / 1e3:10.2f} {r.first / 1e3:7.2f} {r.second / 1e3:7.2f} {r.rest / 1e3:8.2f}" for r in rows]
+              f"{r.mean_offset / 1e3:10.2f} {r.first / 1e3:7.2f} {r.second / 1e3:7.2f} {r.rest / 1e3:8.2f} "
+              f"{r.guard:5.0f} {r.apart / 1e3:8.3f}" for r in rows]
     return "\n".join(lines)
 
 
@@ -111,6 +126,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--window", type=float, default=0.3, help="window length (s, default 0.3)")
     p.add_argument("--step", type=float, default=0.25, help="from one window's end to the next's (s, default 0.25)")
     p.add_argument("--order", type=float, default=1.0, help="w2's order: its frequency over the shaft's (default 1)")
+    p.add_argument("--against", type=Path, default=None, metavar="RUN",
+                   help="another run of the same ticks (its timeseries.csv or run folder): the largest |p_c difference| per window")
     a = p.parse_args(argv)
     try:
         if not (a.window > 0 and a.step > 0 and a.order > 0):
@@ -120,10 +137,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         omega = a.order * abs(float(data[SPEED][-1]))
         if omega <= 0 or data[TIME].size < 2 or data[TIME][-1] - data[TIME][0] < a.window:
             raise InputError(f"{path}: the run must end at a shaft speed above 0 and last at least --window")
+        other = None
+        if a.against is not None:
+            second = read(timeseries(a.against))
+            if second[TIME].shape != data[TIME].shape or np.any(second[TIME] != data[TIME]):
+                raise InputError(f"--against {a.against}: not the same ticks as {path}")
+            other = second[P_C]
     except InputError as e:
         print(f"w2_residual_parts.py: {e}", file=sys.stderr)
         return 2
-    print(report(parts(data[TIME], data[P_C], data[P_REF], omega, a.window, a.step), path, omega))
+    print(report(parts(data[TIME], data[P_C], data[P_REF], omega, a.window, a.step, data.get(FALLBACK), other), path, omega))
     return 0
 
 

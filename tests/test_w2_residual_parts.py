@@ -3,6 +3,7 @@ whose parts are known (a mean level that settles, the w2 harmonics at 1x and 2x,
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -50,3 +51,33 @@ def test_bad_arguments_exit_2_in_one_line(tmp_path: Path, capsys: pytest.Capture
         assert bench.main(argv) == 2
         out, err = capsys.readouterr()
         assert out == "" and err.count("\n") == 1 and message in err
+
+
+def test_the_guard_and_how_far_apart_from_another_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # mode 2 whose guard falls back (w2_fallback 4, RAILS) at 1.2 s, off mode 1's p_c by 5 kPa until 1.5 s and on
+    # it after: per 0.5-s window the guard at its end and the largest difference
+    t = np.round(np.arange(0.0, 2.0 + 5e-4, 1e-3), 9)
+    p_c = 0.7e6 + 8e3 * np.cos(OMEGA * t)
+    off = np.where((t > 1.0 + 1e-9) & (t < 1.5 - 1e-9), 5e3 * np.sin(20 * t) ** 2 + 1e3, 0.0)  # largest 6 kPa at 1.178 s
+    for name, p, guard in (("mode1", p_c, np.zeros_like(t)), ("mode2", p_c + off, np.where(t >= 1.2, 4.0, 0.0))):
+        path = tmp_path / name / "timeseries.csv"
+        path.parent.mkdir()
+        columns = np.column_stack([t, np.full_like(t, 0.7e6), np.full_like(t, OMEGA), p, guard])
+        path.write_text(f"time [s],input.p_ref [Pa],input.shaft_speed [rad/s],plant.p_c [Pa],{bench.FALLBACK}\n"
+                        + "".join(",".join(f"{v:.9g}" for v in row) + "\n" for row in columns))
+    data, other = bench.read(tmp_path / "mode2" / "timeseries.csv"), bench.read(tmp_path / "mode1" / "timeseries.csv")
+    rows = bench.parts(data[bench.TIME], data[bench.P_C], data[bench.P_REF], OMEGA, 0.5, 0.5, data[bench.FALLBACK],
+                       other[bench.P_C])
+    assert [r.guard for r in rows] == [0.0, 0.0, 4.0, 4.0]
+    assert [r.apart for r in rows] == pytest.approx([0.0, 0.0, float(np.max(off)), 0.0], abs=1e-3)
+    assert float(np.max(off)) == pytest.approx(6e3, abs=1.0)
+    assert math.isnan(bench.parts(data[bench.TIME], data[bench.P_C], data[bench.P_REF], OMEGA)[0].apart)
+    assert bench.main([str(tmp_path / "mode2"), "--window", "0.5", "--step", "0.5", "--against", str(tmp_path / "mode1")]) == 0
+    out, _ = capsys.readouterr()
+    assert out.splitlines()[-2].endswith("    4    6.000") and out.splitlines()[-1].endswith("    4    0.000")
+    (tmp_path / "short").mkdir()
+    (tmp_path / "short" / "timeseries.csv").write_text(
+        "time [s],input.p_ref [Pa],input.shaft_speed [rad/s],plant.p_c [Pa]\n0,0,1,0\n0.001,0,1,0\n")
+    assert bench.main([str(tmp_path / "mode2"), "--against", str(tmp_path / "short")]) == 2
+    _, err = capsys.readouterr()
+    assert "not the same ticks" in err and err.count("\n") == 1
