@@ -311,11 +311,13 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    / 0.941 (the tripped rows at mode 1's kPa to the digit); default: 3 1.012 / 1.014, 13 1.015 / 1.056,
    18 0.871 / 0.905; tables 1 and 3 as before but for plant 13's "as designed" 1.000 / 1.002; the goal
    table's tripped rows 0.996-0.999 / 0.998-1.000 x mode 1, every verdict as before (with and without
-   ``w2_afc = 2``). Rows 3 and 13 default stay above mode 1 (table 2 says WORSE, by ``Settled``'s rule):
-   there mode 1 does not repeat from second to second, and one second's ratio is the phase of that (mode
-   1's own last four 1-s residuals 341-375 kPa on plant 3, a beat that persists without noise too: mode 2
-   fallen back at 1.14 s is 0.990-1.011 x mode 1 per second out to 12 s; 682-962 kPa on plant 13's limit
-   cycle). Row 15 default (voltage-limited, never tripped, 1.010) was the identification (8): every step
+   ``w2_afc = 2``). Rows 3 and 13 default stay above mode 1 in the last second (table 2 said WORSE, by
+   ``Settled``'s rule on it alone): there mode 1 does not repeat from second to second, and one second's
+   ratio is the phase of that (mode 1's own last four 1-s residuals 341-375 kPa on plant 3, a beat that
+   persists without noise too: mode 2 fallen back at 1.14 s is 0.990-1.011 x mode 1 per second out to 12 s;
+   682-962 kPa on plant 13's limit cycle). So table 2 judges the mean 1-s residual of its runs' last half
+   beyond mode 1's own spread (``rig_to_design.PAPER_JUDGED``, ``w2_cancellation.above_mode1``): 3 and 13
+   default 0.990 and 0.931 x mode 1 over 3-6 s, not above it. Row 15 default (voltage-limited, never tripped, 1.010) was the identification (8): every step
    from mode 1 limited, the failed steps ran out at ``x = 0``, and each window there lower than the one
    before (mode 1's own level moving) gave back a halving, a limited trial every third window; mode 1 as the
    best point measured better again gives none now (0.999; no noise 1.083 -> 0.999; every other row of the

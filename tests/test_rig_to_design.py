@@ -172,8 +172,8 @@ def test_table_2_is_worse_on_the_mean_beyond_mode_1s_spread_not_in_single_second
     above = row("above", beat, [400e3, 190e3, 170e3, *(1.1 * a for a in beat[3:])])
     assert shuffled.ratio == pytest.approx(187 / 172, rel=1e-4) and shuffled.mean_ratio == pytest.approx(1.0, rel=1e-4)
     assert not shuffled.worse and above.worse and above.mean_ratio == pytest.approx(1.1, rel=1e-4)
-    # 3 % above on average is within that spread: 3 s of this beat do not tell it from mode 1 (plant 13's mode 2,
-    # fallen back to mode 1's loop, was 1.020 x over the last 3 s of 16, 0.993 over the last 10)
+    # 3 % above on average is within that spread: 3 s of this beat do not tell it from mode 1 (plant 13's default,
+    # fallen back to mode 1's loop, ends 1.036 x mode 1 in the last second of 16 s, 0.991 x on the last 8 s' mean)
     within = row("within", beat, [400e3, 190e3, 170e3, *(1.03 * a for a in beat[3:])])
     assert not within.worse and within.mean_ratio == pytest.approx(1.03, rel=1e-4)
     steady = [180e3] * 6
