@@ -317,7 +317,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    persists without noise too: mode 2 fallen back at 1.14 s is 0.990-1.011 x mode 1 per second out to 12 s;
    682-962 kPa on plant 13's limit cycle). So table 2 judges the mean 1-s residual of its runs' last half
    beyond mode 1's own spread (``rig_to_design.PAPER_JUDGED``, ``w2_cancellation.above_mode1``): 3 and 13
-   default 0.990 and 0.931 x mode 1 over 3-6 s, not above it. Row 15 default (voltage-limited, never tripped, 1.010) was the identification (8): every step
+   default 0.990 and 0.931 x mode 1 over 3-6 s, not above it.
+   Row 15 default (voltage-limited, never tripped, 1.010) was the identification (8): every step
    from mode 1 limited, the failed steps ran out at ``x = 0``, and each window there lower than the one
    before (mode 1's own level moving) gave back a halving, a limited trial every third window; mode 1 as the
    best point measured better again gives none now (0.999; no noise 1.083 -> 0.999; every other row of the
