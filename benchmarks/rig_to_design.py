@@ -147,6 +147,13 @@ PAPER_DURATION, WINDOW = 6.0, 1.0
 #: Table 2 judges "above mode 1" on the 1-s residuals of its runs' last half (whole seconds: 3 of 6 s), not
 #: on the last second alone: with the paper's design mode 1 itself beats or limit-cycles on some plants (3:
 #: 341-375 kPa, 13: 682-962 kPa per second over 2-6 s), and one second's ratio is then the phase of that.
+#: Measured (``--table2``, mean ratio over the judged seconds): at 6 s plants 3 and 13 default 0.990 and
+#: 0.931 (1.014 and 1.056 in the last second), and plant 3 per tick 1.101 (0.992 in the last second: 1.23
+#: and 1.07 x mode 1 at 3-5 s, its loop back on mode 1's trajectory after the saturation trip only by 6-7
+#: s); at ``--mode2-duration 16`` (8 s judged) 3 and 13 1.000 and 0.991, but 18 default 1.052 and 20 per
+#: tick 1.021 above their margins, which over the last 20 s of 40 are 1.016 and 1.002, within them: where
+#: mode 2 fell back onto another phase of mode 1's cycle its seconds swing wider than mode 1's, whose spread
+#: alone sets the margin, so the rule errs towards WORSE (2 of the 40 cells at 16 s).
 PAPER_JUDGED = 0.5
 #: Table 1's mode 2 with the prediction's choice against without it: closer than this (relative) is the same.
 CHOICE_TOLERANCE = 0.005
