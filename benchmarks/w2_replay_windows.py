@@ -12,6 +12,12 @@ known (1: measured at ``x = 0``, 2: extrapolated by the secant; cancellation doc
 
     .venv/bin/python benchmarks/w2_replay_windows.py DIR/flow_15 mode2_fit_speed_step
     .venv/bin/python benchmarks/w2_replay_windows.py --paper DIR/flow_12 mode2_paper_default   # table 2's run
+    .venv/bin/python benchmarks/w2_replay_windows.py --afc 3.9 5.5 DIR/flow_13 mode2_fit_speed_step
+
+``--afc T0 T1`` prints instead, every 25 ticks from ``T0`` to ``T1`` (s), the AFC's ``U_1`` (V), the time
+since the operating point moved (``hold_t``) and the AFC's own (``hold_r``; the steps wait until it reaches
+``ADAPT_HOLD / track_sigma``) and whether the AFC steps per tick (``id_pt``; cancellation docstring, 8,
+*After a speed move*).
 
 Exit code 0; 2 for bad arguments (one line).
 """
@@ -51,14 +57,20 @@ def columns(path: Path) -> dict[str, np.ndarray]:
     return {c: data[:, names.index(c)] for c in COLUMNS}
 
 
-def replay(flow: Path, run: str) -> tuple[float, list[str]]:
-    """(largest |u_v twin - FMU| in V, one line per window point of the fundamental) of ``flow/run``."""
+def fit_mode2(flow: Path) -> Mode2Design:
+    """The mode 2 the fit's design in ``flow`` ships (``fit.json`` on ``fit.toml``)."""
+    if not (flow / "fit.json").is_file() or not (flow / "fit.toml").is_file():
+        raise InputError(f"{flow}: no fit.json and fit.toml (rig_to_design.py --logs DIR's flow_N)")
     d = Design.from_json(flow / "fit.json")
     m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(flow / "fit.toml"))))
     if d.mode2 is not None:
         m2 = m2.with_adaptation(**{k: v for k, v in d.mode2.parameters.items() if k != "mode"})  # type: ignore[misc]
-    r = columns(timeseries(flow / run))
-    return window_points(m2, r, "plant.shaft_speed", "plant.feedback_age")
+    return m2
+
+
+def replay(flow: Path, run: str) -> tuple[float, list[str]]:
+    """(largest |u_v twin - FMU| in V, one line per window point of the fundamental) of ``flow/run``."""
+    return window_points(fit_mode2(flow), columns(timeseries(flow / run)), "plant.shaft_speed", "plant.feedback_age")
 
 
 def replay_paper(flow: Path, run: str) -> tuple[float, list[str]]:
@@ -91,6 +103,21 @@ def window_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str,
         u_v[k] = ref.tick(r["input.p_ref"][k] / MPA, r["plant.p_c"][k] / MPA, r["plant.p_o"][k] / MPA,
                           r[speed][k], r[age][k] if age is not None else 0.0)
     return float(np.max(np.abs(r["controller.u_v"][1:] - u_v[:-1]))), lines  # row k: tick k - 1's output
+
+
+def afc_points(m2: Mode2Design, r: Mapping[str, np.ndarray], t0: float, t1: float) -> list[str]:
+    """``--afc``'s lines of a rig run's columns ``r`` through ``m2``'s twin (the module's notes)."""
+    ref = Mode2Reference(m2)
+    lines: list[str] = []
+    for k in range(r["time"].size):
+        ref.tick(r["input.p_ref"][k] / MPA, r["plant.p_c"][k] / MPA, r["plant.p_o"][k] / MPA, r["plant.shaft_speed"][k],
+                 r["plant.feedback_age"][k])
+        t = float(r["time"][k])
+        if t0 <= t < t1 and k % 25 == 0:
+            u = complex(*ref.harm_u[0])
+            lines.append(f"{t:7.3f} s  hold_t {ref.hold_t:.3f}  hold_r {ref.hold_r:.3f}  U_1 {u:.3f}  |U_1| {abs(u):.3f}  "
+                         f"per tick {int(ref.id_pt)}")
+    return lines
 
 
 def period_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: float, t1: float) -> list[str]:
@@ -166,14 +193,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")
     p.add_argument("run", help="a mode-2 run of the fit's design in it (e.g. mode2_fit_speed_step)")
     p.add_argument("--paper", action="store_true", help="a table-2 run of the paper's design (mode2_paper_default)")
+    p.add_argument("--afc", nargs=2, type=float, metavar=("T0", "T1"),
+                   help="the AFC's U_1 and its holds every 25 ticks from T0 to T1 (s) instead")
     a = p.parse_args(argv)
     try:
-        if a.paper:
-            diff, lines = replay_paper(a.flow, a.run)
-        elif not (a.flow / "fit.json").is_file() or not (a.flow / "fit.toml").is_file():
-            raise InputError(f"{a.flow}: no fit.json and fit.toml (rig_to_design.py --logs DIR's flow_N)")
-        else:
-            diff, lines = replay(a.flow, a.run)
+        if a.afc is not None:
+            print("\n".join(afc_points(fit_mode2(a.flow), columns(timeseries(a.flow / a.run)), a.afc[0], a.afc[1])))
+            return 0
+        diff, lines = replay_paper(a.flow, a.run) if a.paper else replay(a.flow, a.run)
     except InputError as e:
         print(f"w2_replay_windows.py: {e}", file=sys.stderr)
         return 2
