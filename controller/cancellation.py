@@ -699,7 +699,10 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    0.393-0.129j (the AFC ends at 0.13-0.61j), and it then stays there 0.375 s, the hold of 4 (the
    operating point's low-pass 10 % off for 0.175 s, then ``ADAPT_HOLD / track_sigma``): that is the half
    second in which mode 2 cancels nothing; the per-tick steps then bring the 1x down about x0.45 per
-   0.25 s. The AFC on the integrated w2 frequency needs no such hold: its step is ``gs 2 e conj(z_a) /
+   0.25 s (``w2_residual_parts.py DIR/flow_13/mode2_fit_speed_step``, the 1x per 0.3-s window from the
+   step: 96.7, 99.4, 61.1, 25.5, 19.9, 8.4 kPa, mode 1's 105; now 100.4, 70.7, 22.4, 16.7, 7.7, 6.6, ``U_1``
+   and the holds by ``w2_replay_windows.py --afc 3.95 5.05`` on the same run). The AFC on the integrated w2
+   frequency needs no such hold: its step is ``gs 2 e conj(z_a) /
    G_1`` (``|q|`` cancels but for the ``|E| <= 1`` clip), no tracking filter in it. So after a move of the
    w2 frequency from a settled point it steps at once; after a move of the reference it holds as before
    (the residual there is the step's transient, not w2: without that hold plants 13, 9, 3, 20 with their
