@@ -9,6 +9,7 @@ carried to the new frequency, its phase scaled (cancellation docstring, 8): this
 (0 s for the cold start, the step for the other), lock-step, no noise (~20 s)::
 
     .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring] [--drift] [--p-ref-step]
+    .venv/bin/python benchmarks/w2_readapt.py --cold-p-ref P [--phases A,B,...]
 
 ``--windows`` also prints the step run's window points (``c``, ``|E|``, valve-limited, failed steps,
 ...) through the Python twin, as ``w2_replay_windows.py`` does for a rig log; ``--periods`` the residual
@@ -19,6 +20,9 @@ window after a move of ``c`` measures of the move; cancellation docstring, 8); `
 run is the goal table's other convergence row instead, the reference 0.7 -> 0.5 MPa at 400 rpm; ``--drift`` each
 window's ``|E|`` after the step and ``|E - E'|``, ``E'`` the same mean half the settle gap earlier
 (``w2_replay_windows.window_drift``: the loop's ring still in the window; cancellation docstring, 8).
+``--cold-p-ref P`` prints only cold starts at the constant reference P (MPa) at 400 rpm, each over mode 1
+at P with the same w2 phase (``--phases``, rad, the plant's ``w2_phase``; default 0), per 1-s window: the
+level the reference step's search would reach at its new operating point from cold.
 
 Exit code 0.
 """
@@ -57,13 +61,25 @@ def ring(fmu_dir: Path) -> list[float]:
             for a in np.arange(RING_AT, RING_AT + 2.0 - 1e-9, RING_STEP)]
 
 
+def cold_at(fmu_dir: Path, p_ref: float, phase: float = 0.0) -> list[float]:
+    """A cold start of mode 2 at the constant reference ``p_ref`` (MPa), 400 rpm, the plant's w2 phase
+    ``phase`` (rad): its p-p over mode 1's at the same operating point and phase (the last 1 s of a 6-s run),
+    per 1-s window from the start."""
+    plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
+    res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, rpm=400.0, p_ref=p_ref, duration=6.0))
+    run = bench.simulate(fmu_dir, 2, plant, rpm=400.0, p_ref=p_ref, duration=float(WINDOWS))
+    t = run["time"]
+    return [metrics.peak_to_peak(t[m], run["plant.p_c"][m]) / res1
+            for m in (metrics.window_mask(t, float(s), float(s) + 1.0) for s in range(WINDOWS))]
+
+
 def table(fmu_dir: Path, windows: list[str] | None = None, periods: list[str] | None = None,
-          p_ref_step: bool = False, drift: list[str] | None = None) -> list[tuple[float, float]]:
+          p_ref_step: bool = False, drift: list[str] | None = None, phase: float = 0.0) -> list[tuple[float, float]]:
     """(cold start, after the step) p-p over mode 1's, per 1-s window from the search's start; the
     step run's window points appended to ``windows`` and its period points to ``periods`` if given;
     ``p_ref_step``: the step is the reference's 0.7 -> 0.5 MPa at 400 rpm instead (the goal table's other
-    convergence row)."""
-    plant = bench.rig_fit_parameters()
+    convergence row); ``phase``: the plant's w2 phase (rad)."""
+    plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
     res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=6.0))
     cold = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=float(WINDOWS))
     change = ({"rpm": 400.0, "p_ref": lambda t: np.where(t < STEP_AT, 0.7, 0.5)} if p_ref_step else
@@ -98,15 +114,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--ring", action="store_true", help="also mode 1's own loop after a reference step, no w2")
     p.add_argument("--drift", action="store_true", help="also the step run's windows' |E - E'| (E' half the settle gap earlier)")
     p.add_argument("--p-ref-step", action="store_true", help="the step run: the reference 0.7 -> 0.5 MPa at 400 rpm")
+    p.add_argument("--cold-p-ref", type=float, default=None, metavar="P",
+                   help="only cold starts at the constant reference P (MPa), 400 rpm, over mode 1 there")
+    p.add_argument("--phases", default="0", help="the plant's w2 phases (rad, comma-separated), a table each")
     a = p.parse_args(argv)
     fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
+    phases = [float(v) for v in a.phases.split(",")]
+    if a.cold_p_ref is not None:
+        print(f"the paper's design on the rig-fit plant, mode 2 as default, cold at {a.cold_p_ref:g} MPa, 400 rpm; "
+              "p-p / mode 1's there per 1-s window")
+        for phase in phases:
+            cells = " ".join(f"{v:.3f}" for v in cold_at(fmu_dir, a.cold_p_ref, phase))
+            print(f"  w2 phase {phase:g} rad: {cells}")
+        return 0
     windows: list[str] | None = [] if a.windows else None
     periods: list[str] | None = [] if a.periods else None
     drift: list[str] | None = [] if a.drift else None
     print("the paper's design on the rig-fit plant, mode 2 as default; p-p / mode 1 from the search's start at 400 rpm")
     name = "p_ref 0.7 -> 0.5 MPa" if a.p_ref_step else "200 -> 400 rpm"
-    for s, (c, st) in enumerate(table(fmu_dir, windows, periods, a.p_ref_step, drift)):
-        print(f"  {s}-{s + 1} s: cold start {c:.3f}, after the {name} step {st:.3f}")
+    for phase in phases:
+        if len(phases) > 1:
+            print(f" w2 phase {phase:g} rad:")
+        for s, (c, st) in enumerate(table(fmu_dir, windows, periods, a.p_ref_step, drift, phase)):
+            print(f"  {s}-{s + 1} s: cold start {c:.3f}, after the {name} step {st:.3f}")
     for lines in (windows, periods, drift):
         if lines is not None:
             print("\n".join(lines))
