@@ -481,7 +481,8 @@ class ConvergenceRow:
     """One convergence row: a plant, a change, a mode-2 variant; the settling time after the change
     (s, :func:`settling_time`), the final residuals of mode 2 and mode 1 (Pa, the last 1 s), the ratio
     goal the final residual must meet (its plant's rows'), mode 2's mean p_c over that second and the
-    reference then (Pa)."""
+    reference then (Pa), and ``cold``: the same variant from a cold start at the operating point the change
+    leads to, its final residual over mode 1's there (NaN: not measured; :func:`convergence_rows`)."""
 
     plant: str
     change: str
@@ -492,6 +493,7 @@ class ConvergenceRow:
     goal: float
     mean: float
     p_ref: float
+    cold: float = math.nan
 
     @property
     def settled(self) -> Settled:
@@ -509,6 +511,15 @@ class ConvergenceRow:
         if not mean_held(self.mean, self.p_ref):
             out.append(f"mean p_c {self.mean / 1e6:.3f} MPa, not the reference's {self.p_ref / 1e6:g} MPa")
         return out
+
+    def cold_level(self) -> str:
+        """A second verdict beside :meth:`verdict`, never instead of it: ``at it`` when the final ratio is
+        within :data:`BOUND_MARGIN` of :attr:`cold`'s (the change's final operating point's own level from a
+        cold start: a final above the goal there is that point's, not the search after the change), else
+        ``above it``; ``-`` when not measured."""
+        if math.isnan(self.cold):
+            return "-"
+        return "at it" if self.ratio <= self.cold + BOUND_MARGIN else "above it"
 
     def verdict(self) -> str:
         """``pass`` only when the residual settles within :data:`CONVERGENCE_GOAL` to a final value that
@@ -544,18 +555,30 @@ def convergence_variants(settings: Mapping[str, ParameterValue] | None = None) -
 def convergence_rows(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None = None) -> list[ConvergenceRow]:
     """Settling after a speed step (200 -> 400 rpm) and a reference step (0.7 -> 0.5 MPa) at
     :data:`CHANGE_AT`, on the nominal plant, a k_dc x 0.7 corner and the rig-fit plant, for each of
-    :func:`convergence_variants` (mode 1 once per plant and change)."""
+    :func:`convergence_variants` (mode 1 once per plant and change); each row's ``cold`` from runs as long
+    at the change's final operating point (:func:`after_change`) from the start, mode 1's and the variant's."""
     rows = []
+    duration = CHANGE_AT + CONVERGENCE_RUN
     for pname, (plant, group) in convergence_plants().items():
         for cname, kw in CONVERGENCE_CHANGES.items():
-            r1 = simulate(fmu_dir, 1, plant, duration=CHANGE_AT + CONVERGENCE_RUN, **kw)
+            r1 = simulate(fmu_dir, 1, plant, duration=duration, **kw)
             res1 = residual(r1)
+            there = after_change(kw, duration)
+            cold1 = residual(simulate(fmu_dir, 1, plant, duration=duration, **there))
             for variant, controller in convergence_variants(settings).items():
-                r2 = simulate(fmu_dir, 2, plant, duration=CHANGE_AT + CONVERGENCE_RUN, controller=controller, **kw)
+                r2 = simulate(fmu_dir, 2, plant, duration=duration, controller=controller, **kw)
                 settle, final = settling_time(r2["time"], r2["plant.p_c"], CHANGE_AT, CONVERGENCE_FLOOR * res1)
+                cold = residual(simulate(fmu_dir, 2, plant, duration=duration, controller=controller, **there)) / cold1
                 rows.append(ConvergenceRow(pname, cname, variant, settle, final, res1, ADAPTIVE_GOALS[group],
-                                           mean_pressure(r2), float(r2["input.p_ref"][-1])))
+                                           mean_pressure(r2), float(r2["input.p_ref"][-1]), cold))
     return rows
+
+
+def after_change(change: Mapping[str, Any], end: float) -> dict[str, float]:
+    """The constant operating point (``simulate``'s ``rpm`` and ``p_ref``) a change of
+    :data:`CONVERGENCE_CHANGES` leads to: its schedules' values at ``end`` (s)."""
+    at = np.array([end])
+    return {k: float(v(at)[0]) if callable(v) else float(v) for k, v in change.items()}
 
 
 #: The adaptive variants compared: the design's kappa (per-tick Newton steps), with the 2x
@@ -770,13 +793,17 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
           f"(goal {CONVERGENCE_GOAL:.1f} s; a final value under {100 * CONVERGENCE_FLOOR:g} % of mode 1's counts as "
           f"{100 * CONVERGENCE_FLOOR:g} %). A row passes only when it settles within {CONVERGENCE_GOAL:g} s AND its "
           f"final residual meets the ratio goal of its plant's rows above (mode 2 / mode 1, p_c's mean within "
-          f"{100 * MEAN_TOLERANCE:g} % of the reference): within 2x of a final value that misses its goal is no pass.")
+          f"{100 * MEAN_TOLERANCE:g} % of the reference): within 2x of a final value that misses its goal is no pass. "
+          f"'cold there': the same variant from a cold start at the operating point after the change, its final over "
+          f"mode 1's there; 'at it': the row's final within {BOUND_MARGIN:g} of that (a second verdict, beside the "
+          f"issue's, never instead of it: a final above the goal that is the operating point's own level).")
     converged = convergence_rows(fmu_dir, settings)
     for variant in dict.fromkeys(row.variant for row in converged):
         print(f"  {variant}:")
         for row in (r for r in converged if r.variant == variant):
             print(f"    {row.plant:<20} {row.change:<22} {row.settle:5.2f} s  final {row.final / 1e3:6.2f} kPa "
-                  f"= {row.ratio:5.3f} x mode 1 ({row.res1 / 1e3:5.1f} kPa), goal {row.goal:<5g} {row.verdict()}")
+                  f"= {row.ratio:5.3f} x mode 1 ({row.res1 / 1e3:5.1f} kPa), cold there {row.cold:5.3f}: "
+                  f"{row.cold_level():<8}, goal {row.goal:<5g} {row.verdict()}")
     return rows
 
 

@@ -7,13 +7,15 @@ the rows' runs are the benchmark's."""
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from w2_cancellation import ADAPTIVE_GOALS, ADAPTIVE_VARIANTS, ConvergenceRow, convergence_plants, convergence_variants
+from w2_cancellation import (ADAPTIVE_GOALS, ADAPTIVE_VARIANTS, CHANGE_AT, CONVERGENCE_CHANGES, CONVERGENCE_RUN, ConvergenceRow,
+                             after_change, convergence_plants, convergence_variants)
 
 from smartbrake.scenarios.predict import CANDIDATES
 
@@ -49,3 +51,18 @@ def test_each_plants_goal_is_its_rows_in_the_table() -> None:
     goals = {name: ADAPTIVE_GOALS[group] for name, (_, group) in convergence_plants().items()}
     assert goals == {"nominal": 0.01, "corner 0.7/0.7/0.7": 0.2, "rig-fit": 0.2}
     assert convergence_plants()["rig-fit"][0]["valve_order"] == pytest.approx(2)
+
+
+def test_beside_its_verdict_a_row_says_whether_its_final_is_the_cold_starts_level_there() -> None:
+    # the goal table's rig-fit reference step (phase 0): final 0.289 x mode 1, from cold at 0.5 MPa 0.248
+    at = ConvergenceRow("rig-fit", "p_ref 0.7 -> 0.5 MPa", "default", 0.35, 0.289 * 490e3, 490e3, 0.2, 0.5e6, 0.5e6, 0.248)
+    assert at.cold_level() == "at it" and at.verdict() == "FAIL, final 0.289 x mode 1 above its goal 0.2"
+    assert replace(at, cold=0.2).cold_level() == "above it"  # 0.089 above the cold start's level
+    assert replace(at, final=0.298 * 490e3).cold_level() == "at it"  # within BOUND_MARGIN of it
+    assert row(0.5, 30e3).cold_level() == "-"  # not measured
+
+
+def test_the_changes_lead_to_400_rpm_at_the_reference_of_after_the_step() -> None:
+    there = [after_change(kw, CHANGE_AT + CONVERGENCE_RUN) for kw in CONVERGENCE_CHANGES.values()]
+    assert there == [{"rpm": 400.0}, {"rpm": 400.0, "p_ref": 0.5}]
+    assert after_change(next(iter(CONVERGENCE_CHANGES.values())), CHANGE_AT - 0.1) == {"rpm": 200.0}

@@ -1,0 +1,29 @@
+"""``benchmarks/w2_readapt.py --cold-p-ref P --phases ...``: mode 2 (the default, the paper's design) from a
+cold start on the rig-fit plant at a constant reference, over mode 1 at the same operating point and w2
+phase. Truth: the plant's w2 phase is an angle (2 pi is 0), the cold start at 0.7 MPa is the table's
+own cold column (a second computation of it), and the search's outcome depends on the phase the start meets
+(cancellation docstring 8, *A reference step's level*)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from w2_readapt import cold_at, table
+
+
+def test_a_cold_start_at_0_7_mpa_is_the_tables_cold_column(fmu_dir: Path) -> None:
+    assert cold_at(fmu_dir, 0.7) == pytest.approx([c for c, _ in table(fmu_dir)], rel=1e-12)
+
+
+def test_the_w2_phase_is_an_angle_and_the_search_at_0_5_mpa_depends_on_it(fmu_dir: Path) -> None:
+    zero = cold_at(fmu_dir, 0.5)
+    assert cold_at(fmu_dir, 0.5, 2.0 * math.pi) == pytest.approx(zero, rel=1e-6)
+    # from cold at 0.5 MPa the search ends at 0.248 x mode 1 at phase 0, fallen back to mode 1 at 1.5 rad
+    assert zero[-1] == pytest.approx(0.248, abs=0.0005)
+    assert cold_at(fmu_dir, 0.5, 1.5)[-1] == pytest.approx(1.0, abs=0.005)
