@@ -1,0 +1,75 @@
+"""The goal table's rig-fit rows with the paper's design at several phases of the plant's w2.
+
+``w2_cancellation.py --adaptive`` runs each row at one w2 phase (the plant's ``w2_phase`` 0). On the
+rig-fit plant with the paper's design the identification's search (cancellation docstring 8) ends where
+its windows' transients send it, and those depend on the phase the start or the change meets: this prints
+the final residual (the last 1 s of 6 s) over mode 1's on the same scenario and phase, for mode 2 from cold
+at 400 rpm at 0.7 and at 0.5 MPa, after the reference step 0.7 -> 0.5 MPa and after the speed step
+200 -> 400 rpm (at 3 s, as the convergence rows), per phase, with the median and the count within the
+issue's 0.2; lock-step, no noise (~20 s)::
+
+    .venv/bin/python benchmarks/w2_phases.py [--fmu-dir DIR] [--phases A,B,...] [--set controller.NAME=VALUE ...]
+
+Exit code 0 (2 for a bad ``--set``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import w2_cancellation as bench
+from smartbrake.errors import InputError
+
+#: The plant's w2 phases (rad) by default: eight, 45 degrees apart.
+PHASES = tuple(float(v) for v in np.arange(8) * np.pi / 4)
+#: The scenarios (``w2_cancellation.simulate``'s ``rpm`` and ``p_ref``): the cold starts at the two references
+#: and the convergence rows' two changes (``w2_cancellation.CONVERGENCE_CHANGES``).
+SCENARIOS: dict[str, dict[str, float | Callable[[np.ndarray], np.ndarray]]] = {
+    "cold, 0.7 MPa": {"rpm": 400.0},
+    "cold, 0.5 MPa": {"rpm": 400.0, "p_ref": bench.STEP_TO_P_REF},
+    **bench.CONVERGENCE_CHANGES}
+DURATION = bench.CHANGE_AT + bench.CONVERGENCE_RUN
+
+
+def final_ratio(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
+                controller: Mapping[str, Any] | None = None) -> float:
+    """Mode 2's final residual over mode 1's (the last 1 s of :data:`DURATION`), the paper's design on the
+    rig-fit plant with its w2 at ``phase`` (rad), in ``scenario``; ``controller``: further mode-2 parameters."""
+    plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
+    one = bench.residual(bench.simulate(fmu_dir, 1, plant, duration=DURATION, **scenario))
+    return bench.residual(bench.simulate(fmu_dir, 2, plant, duration=DURATION, controller=controller, **scenario)) / one
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="w2_phases.py", description=__doc__.splitlines()[0])
+    p.add_argument("--fmu-dir", type=Path, default=None, help="a folder with the FMUs (default: the FMU cache's)")
+    p.add_argument("--phases", default=",".join(f"{v:.4f}" for v in PHASES), help="w2 phases (rad, comma-separated)")
+    p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
+                   help="a controller parameter of every mode-2 run (as w2_cancellation.py --set; repeatable)")
+    a = p.parse_args(argv)
+    fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
+    try:
+        settings = bench.controller_settings(a.set, fmu_dir / "BrakeController.fmu")
+    except InputError as e:
+        print(f"w2_phases.py: {e}", file=sys.stderr)
+        return 2
+    phases = [float(v) for v in a.phases.split(",")]
+    print("the paper's design on the rig-fit plant, mode 2 as default" +
+          "".join(f", {k} = {v}" for k, v in settings.items()) +
+          "; final p-p over mode 1's, per w2 phase (rad): " + " ".join(f"{v:.2f}" for v in phases))
+    for name, scenario in SCENARIOS.items():
+        ratios = [final_ratio(fmu_dir, scenario, phase, settings) for phase in phases]
+        within = sum(r <= bench.ADAPTIVE_GOALS["paper design, rig-fit plant"] for r in ratios)
+        print(f"  {name:<22} median {float(np.median(ratios)):.3f}, within 0.2 {within}/{len(ratios)}: "
+              + " ".join(f"{r:.3f}" for r in ratios))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
