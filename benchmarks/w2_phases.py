@@ -6,7 +6,9 @@ its windows' transients send it, and those depend on the phase the start or the 
 the final residual (the last 1 s of 6 s) over mode 1's on the same scenario and phase, for mode 2 from cold
 at 400 rpm at 0.7 and at 0.5 MPa, after the reference step 0.7 -> 0.5 MPa and after the speed step
 200 -> 400 rpm (at 3 s, as the convergence rows), per phase, with the median and the count within the
-issue's 0.2; lock-step, no noise (~20 s)::
+issue's 0.2, and the settling time (from the change, or the start) with the count that passes both the
+convergence rule's time and its final (``w2_cancellation.Settled``; the mean pressure not judged here);
+lock-step, no noise (~10 s)::
 
     .venv/bin/python benchmarks/w2_phases.py [--fmu-dir DIR] [--phases A,B,...] [--set controller.NAME=VALUE ...]
 
@@ -41,9 +43,19 @@ def final_ratio(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
                 controller: Mapping[str, Any] | None = None) -> float:
     """Mode 2's final residual over mode 1's (the last 1 s of :data:`DURATION`), the paper's design on the
     rig-fit plant with its w2 at ``phase`` (rad), in ``scenario``; ``controller``: further mode-2 parameters."""
+    return settled(fmu_dir, scenario, phase, controller).ratio
+
+
+def settled(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
+            controller: Mapping[str, Any] | None = None) -> bench.Settled:
+    """:func:`final_ratio`'s run under issue 15's convergence rule (``w2_cancellation.Settled``, the goal
+    table's: the settling time after the change at ``CHANGE_AT``; from the start, 0, for a cold start)."""
     plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
     one = bench.residual(bench.simulate(fmu_dir, 1, plant, duration=DURATION, **scenario))
-    return bench.residual(bench.simulate(fmu_dir, 2, plant, duration=DURATION, controller=controller, **scenario)) / one
+    run = bench.simulate(fmu_dir, 2, plant, duration=DURATION, controller=controller, **scenario)
+    at = bench.CHANGE_AT if any(callable(v) for v in scenario.values()) else 0.0
+    settle, final = bench.settling_time(run["time"], run["plant.p_c"], at, bench.CONVERGENCE_FLOOR * one)
+    return bench.Settled(settle, final, one, bench.ADAPTIVE_GOALS["paper design, rig-fit plant"])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -64,10 +76,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           "".join(f", {k} = {v}" for k, v in settings.items()) +
           "; final p-p over mode 1's, per w2 phase (rad): " + " ".join(f"{v:.2f}" for v in phases))
     for name, scenario in SCENARIOS.items():
-        ratios = [final_ratio(fmu_dir, scenario, phase, settings) for phase in phases]
-        within = sum(r <= bench.ADAPTIVE_GOALS["paper design, rig-fit plant"] for r in ratios)
+        runs = [settled(fmu_dir, scenario, phase, settings) for phase in phases]
+        ratios = [r.ratio for r in runs]
+        within = sum(not r.final_failures() for r in runs)
         print(f"  {name:<22} median {float(np.median(ratios)):.3f}, within 0.2 {within}/{len(ratios)}: "
               + " ".join(f"{r:.3f}" for r in ratios))
+        print(f"  {'':<22} settled (s), median {float(np.median([r.settle for r in runs])):.2f}, "
+              f"a pass of both {sum(not r.failures() for r in runs)}/{len(runs)}: " + " ".join(f"{r.settle:5.2f}" for r in runs))
     return 0
 
 

@@ -504,6 +504,31 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    reference step's first window 0.237 -> 0.25-0.34 (settled 0.55-0.61), the speed step's 0.055 -> 0.13-0.85
    (0.299), the fitted ratio ``z`` 0.05-11 from window to window, the fit 0.4-3.1 where windows read 0.2-1.9:
    one mode does not describe the window (the loop rings in several, the valve limits 72-88 % of the ticks).
+   *The reference step's level* (``benchmarks/w2_readapt.py --cold-p-ref 0.5 [--phases ...]``,
+   ``benchmarks/w2_phases.py [--set ...]``; the goal table's convergence rows print it as ``cold there``). The
+   rig-fit reference step's 0.289 x mode 1 is not a search that fails after the move: from cold at 0.5 MPa
+   (400 rpm, mode 1 there) mode 2 ends at 0.248, and at the plant's w2 phases k pi / 4 at 0.248 0.530 1.000
+   0.328 0.192 0.206 1.000 0.253 (median 0.290). Every rig-fit row is a sample of the phase its start or change
+   meets: from cold at 0.7 MPa 0.111 (phase 0, the table's row, goal 0.2) 0.260 0.255 0.240 0.250 1.000 1.000
+   0.259; the reference step 0.289 0.361 0.157 0.300 0.304 0.370 0.412 0.397, settled within 1 s and 0.2 at 0/8
+   (``--phases 5.25,3.75``: 1.066 x mode 1, above it, and 0.139 in 0.60 s, a pass); the speed step 0.079
+   0.076 0.291 0.268 0.083 0.197 0.250 0.102 (0/8 within both). What the windows see is the loop's ring (above),
+   and a longer settle gap or window brings every cold start down, at every phase, and the speed step's 3-s
+   search up (``w2_phases.py``, median final and count within 0.2 of cold 0.7 / cold 0.5 / speed step /
+   reference step; reference step passing both rules): the default 0.257 1/8, 0.290 1/8, 0.150 5/8, 0.332 1/8,
+   0/8; :data:`ID_SETTLE` 1.5 0.214 3/8, 0.200 4/8, 0.189 4/8, 0.311 3/8; 2 0.229 3/8, 0.186 4/8, 0.084 7/8,
+   0.230 3/8; 2.5 0.141 8/8, 0.193 4/8, 0.207 4/8, 0.130 5/8; 3 0.099 7/8, 0.140 8/8, 0.269 2/8, 0.146 7/8, 7/8
+   (the cold starts settle in 2.5 s); ``adapt_id_dwell`` 0.3 0.531 2/8, 0.275 1/8, 0.094 6/8, 0.343 0/8; 0.45
+   0.147 6/8, 0.162 6/8, 0.251 0/8, 0.245 2/8; 0.6 0.095 6/8, 0.117 8/8, 0.301 0/8, 0.145 8/8, 6/8. At phase 0
+   alone (the goal table) ``ID_SETTLE`` 2 lost the paper design at 400 rpm (0.111 -> 0.251) and took the AFC's
+   rig-fit reference step above mode 1 (1.439), so no constant is kept; ``adapt_id_dwell`` 0.6 there: the
+   reference step 0.157 in 0.60 s (passes), 400 rpm 0.069, the rig-fit design at 400 rpm 0.087, the speed step
+   0.219 (a design's choice: table 2 and 3 not run). Tried, C only, not kept (``w2_phases.py``): the windows
+   doubled (to 4x) when the best point measured again is more than 0.5 (0.2) of its ``|E|`` off its figure,
+   0.328 0/8, 0.341 0/8, 0.137 5/8, 0.365 1/8 (0.351, 0.341, 0.142, 0.359); the gap 3 after a move of the
+   reference alone, the reference step 0.346 0/8 (the rest as the default): a long gap helps the reference
+   step through the point the search at 0.7 MPa reached, not after the move. A rule for the gap from the
+   ring's own decay, measured online, is what is left.
    **The hybrid**: once the identification has a
    window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
