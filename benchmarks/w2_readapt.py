@@ -8,7 +8,7 @@ carried to the new frequency, its phase scaled (cancellation docstring, 8): this
 (the last 1 s of a 6-s mode-1 run at 400 rpm) in 1-s windows from the start of the search at 400 rpm
 (0 s for the cold start, the step for the other), lock-step, no noise (~20 s)::
 
-    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring] [--drift] [--p-ref-step]
+    .venv/bin/python benchmarks/w2_readapt.py [--fmu-dir DIR] [--windows] [--periods] [--ring] [--drift] [--p-ref-step] [--phases A,B,...]
     .venv/bin/python benchmarks/w2_readapt.py --cold-p-ref P [--phases A,B,...]
 
 ``--windows`` also prints the step run's window points (``c``, ``|E|``, valve-limited, failed steps,
@@ -22,7 +22,9 @@ window's ``|E|`` after the step and ``|E - E'|``, ``E'`` the same mean half the 
 (``w2_replay_windows.window_drift``: the loop's ring still in the window; cancellation docstring, 8).
 ``--cold-p-ref P`` prints only cold starts at the constant reference P (MPa) at 400 rpm, each over mode 1
 at P with the same w2 phase (``--phases``, rad, the plant's ``w2_phase``; default 0), per 1-s window: the
-level the reference step's search would reach at its new operating point from cold.
+level the reference step's search would reach at its new operating point from cold. ``--phases`` runs every
+table at each of those phases (the plant's w2 at the start; ``benchmarks/w2_phases.py`` summarises the goal
+table's rig-fit rows over them).
 
 Exit code 0.
 """
