@@ -523,7 +523,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    alone (the goal table) ``ID_SETTLE`` 2 lost the paper design at 400 rpm (0.111 -> 0.251) and took the AFC's
    rig-fit reference step above mode 1 (1.439), so no constant is kept; ``adapt_id_dwell`` 0.6 there: the
    reference step 0.157 in 0.60 s (passes), 400 rpm 0.069, the rig-fit design at 400 rpm 0.087, the speed step
-   0.219 (a design's choice: table 2 and 3 not run). Tried, C only, not kept (``w2_phases.py``): the windows
+   0.219, but with the AFC (``w2_afc = 2``) both rig-fit steps settle above mode 1 (1.175, 1.286; tables 2 and
+   3 not run). Tried, C only, not kept (``w2_phases.py``): the windows
    doubled (to 4x) when the best point measured again is more than 0.5 (0.2) of its ``|E|`` off its figure,
    0.328 0/8, 0.341 0/8, 0.137 5/8, 0.365 1/8 (0.351, 0.341, 0.142, 0.359); the gap 3 after a move of the
    reference alone, the reference step 0.346 0/8 (the rest as the default): a long gap helps the reference
