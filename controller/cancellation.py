@@ -521,7 +521,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (the cold starts settle in 2.5 s); ``adapt_id_dwell`` 0.3 0.531 2/8, 0.275 1/8, 0.094 6/8, 0.343 0/8; 0.45
    0.147 6/8, 0.162 6/8, 0.251 0/8, 0.245 2/8; 0.6 0.095 6/8, 0.117 8/8, 0.301 0/8, 0.145 8/8, 6/8. At phase 0
    alone (the goal table) ``ID_SETTLE`` 2 lost the paper design at 400 rpm (0.111 -> 0.251) and took the AFC's
-   rig-fit reference step above mode 1 (1.439), so no constant is kept; ``adapt_id_dwell`` 0.6 there: the
+   rig-fit reference step above mode 1 (1.439), and 3 there passes the reference step (0.102 in 0.70 s) but
+   fails the rig-fit design at 400 rpm (0.067 -> 0.102, goal 0.1) and takes the AFC's rig-fit speed step above
+   mode 1 (1.142), so no constant is kept; ``adapt_id_dwell`` 0.6 there: the
    reference step 0.157 in 0.60 s (passes), 400 rpm 0.069, the rig-fit design at 400 rpm 0.087, the speed step
    0.219, but with the AFC (``w2_afc = 2``) both rig-fit steps settle above mode 1 (1.175, 1.286; tables 2 and
    3 not run). Tried, C only, not kept (``w2_phases.py``): the windows
