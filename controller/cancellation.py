@@ -259,6 +259,25 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    plant 13 with its own design and w2 0.03 MPa (no noise, ``benchmarks/w2_cancellation.simulate``,
    last 1 s of 3 s) settles at 1.109 x mode 1, its windows flat at 9-11 kPa RMS from 1.1 s on
    (0.862 x at 0.05 MPa, 0.995 x with the trip at 0.15, 0.254 x at 0.3, with either floor).
+   *A search's rise read as growth* (not fixed; ``benchmarks/w2_guard_timeline.py --phase 5.25``, the goal
+   table's rig-fit reference step at w2 phase 5.25 rad, ``w2_phases.py``'s 1.066 x mode 1). Mode 1 is steady
+   there (1-s windows 463-484 kPa p-p, 3-12 s), so the excess is real, and the guard makes it: the
+   identification's failed step (``c`` 0.446+1.901j at 4.75 s) and its halfway step back (0.154+1.761j at 5.0
+   s) raise the level windows 25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS, three rises to above twice the lowest
+   and the floor, so mode 1 is measured from 5.15 s: 94.8 kPa, its residual still building up (178 at the
+   start's trip, 194.5-199.2 built up), 66.6 above LEVEL_FRAC of it, a LEVEL trip at 5.6 s, and mode 1's
+   loop's tail after the cut fills the last second (5.5-6 s 510 / 491 and 491 / 468 kPa); 1.013 over 6-7
+   s, within 0.1 kPa of mode 1 from 7 s on. Without the guard (``guard_fade_out = 0``) the same search is 0.301 x
+   mode 1 over 5-6 s, 0.165 at 11-12 s. Tried, none kept (``w2_phases.py``, the goal table with and without
+   ``w2_afc = 2``, ``rig_to_design.py --plants 20 --only 3,5,8,12,13 --table2``): LEVEL_SETTLE 6 (the row
+   0.406, the 5.25 / 3.75 cold starts 1.000 -> 0.517 / 0.202, but table 2's plant 8 default 0.199 -> 0.399,
+   losing its pass, and with ``w2_afc = 2`` the rig-fit design on its plant at 400 rpm with the
+   identification 0.921 -> 0.999); 6 only after a growth, the same; measuring on while each window is
+   LEVEL_STEP above the one before (up to 4 more) 0.406 too, but by another path (the start's trip at 2.0 s
+   went, no growth after the step), plant 8 0.238, the same 0.999; that only at a point moved to (the
+   step's) reads 94.8 -> 103.5 kPa, not LEVEL_STEP up, and still trips (1.065). Proposed: rises counted
+   only between windows at the same identification ``x``, so that a failed step and its step back are no
+   growth (untried).
 
    *After a change, per tick* (the goal table's convergence rows with ``adapt_id_dwell = 0`` on the
    rig-fit plant, the paper's design; ``benchmarks/w2_guard_timeline.py``). Those that settle above mode
