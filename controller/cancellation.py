@@ -270,7 +270,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    s, within 0.1 kPa of mode 1 from 7 s on. Without the guard (``guard_fade_out = 0``) the same search is 0.301 x
    mode 1 over 5-6 s, 0.165 at 11-12 s. Tried, none kept (``w2_phases.py``, the goal table with and without
    ``w2_afc = 2``, ``rig_to_design.py --plants 20 --only 3,5,8,12,13 --table2``): LEVEL_SETTLE 6 (the row
-   0.406, the 5.25 / 3.75 cold starts 1.000 -> 0.517 / 0.202, but table 2's plant 8 default 0.199 -> 0.399,
+   0.406, the cold starts at 0.7 MPa / 5.25 rad and 0.5 MPa / 3.75 rad 1.000 -> 0.517 / 0.202, but table 2's plant 8 default 0.199 -> 0.399,
    losing its pass, and with ``w2_afc = 2`` the rig-fit design on its plant at 400 rpm with the
    identification 0.921 -> 0.999); 6 only after a growth, the same; measuring on while each window is
    LEVEL_STEP above the one before (up to 4 more) 0.406 too, but by another path (the start's trip at 2.0 s
