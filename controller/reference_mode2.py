@@ -153,6 +153,21 @@ def _f(M: np.ndarray) -> list:
     return np.asarray(M, dtype=float).tolist()
 
 
+def _afc_limited_step(kap: Cplx, fails: int, E: Cplx, x: list[float]) -> list[float]:
+    """model.c ``afc_limited_step``: from the AFC's window that the headroom limited, no better point known,
+    ``U_1 - 2^-fails E / kappa`` without the step's part that would grow ``|U_1|``."""
+    v2 = x[0] * x[0] + x[1] * x[1]
+    if v2 <= 0.0 or kap[0] * kap[0] + kap[1] * kap[1] <= 0.0:
+        return x
+    lam = math.ldexp(1.0, -fails)
+    st = _cdiv(E, kap)
+    st = (-lam * st[0], -lam * st[1])
+    dot = st[0] * x[0] + st[1] * x[1]
+    if dot > 0.0:
+        st = (st[0] - (dot / v2) * x[0], st[1] - (dot / v2) * x[1])
+    return [x[0] + st[0], x[1] + st[1]]
+
+
 def _response(G: Cplx) -> Cplx:
     """A loop response ``G_h`` or ``G_1`` (MPa/V) raised to at least HARM_G_MIN in magnitude (model.c
     ``bounded_response``): a Newton step divides by it."""
@@ -1055,6 +1070,9 @@ class Mode2Reference:
                 x = list(self.harm_u[0])
                 self.ident[0].point(Ew, (G1[0] / qa, G1[1] / qa), self._e_ok, self._g_e_max, lim, True, (0.0, 0.0),
                                     self._u_v_max - self._u_v_min, x)
+                id0 = self.ident[0]
+                if lim and id0.best == math.inf and id0.fails < ID_FAILS and x == self.harm_u[0]:
+                    x = _afc_limited_step(id0.kap, id0.fails, Ew, x)  # held at a limited window: a step not growing |U_1|
                 self.harm_u[0] = x
                 if self.ident[0].best <= self._e_ok:
                     self.id_pt = True

@@ -530,6 +530,27 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
     return 0;
 }
 
+/* The AFC's window that the headroom limited, no better point known (id_point held x = U_1, controller.cancellation,
+ * 8, *after a speed move*): the step -lam E / kappa (lam the failed steps' halvings) without its part that would grow
+ * |U_1|, as the per-tick step out of the headroom; a hold there keeps a U_1 off the cancelling one for good. */
+static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
+    cplx kap, st;
+    double lam = ldexp(1.0, -s->id_fails[0]), v2 = x[0] * x[0] + x[1] * x[1], dot;
+    kap.re = s->id_kap[0][0];
+    kap.im = s->id_kap[0][1];
+    if (v2 <= 0.0 || cabs2(kap) <= 0.0) return;
+    st = cdiv(E, kap);
+    st.re = -lam * st.re;
+    st.im = -lam * st.im;
+    dot = st.re * x[0] + st.im * x[1];
+    if (dot > 0.0) {
+        st.re = st.re - (dot / v2) * x[0];
+        st.im = st.im - (dot / v2) * x[1];
+    }
+    x[0] = x[0] + st.re;
+    x[1] = x[1] + st.im;
+}
+
 /* The guard's level monitor (controller.cancellation, 7) on a fresh tick with a residual e = p_c - r
  * (MPa). Its level is the mean square of e about its least-squares line over a window: whole w2
  * periods, at least LEVEL_DWELL, one after the other, the first after ID_SETTLE tracking-filter time
@@ -1050,6 +1071,9 @@ static void tick_mode2(ModelInstance *m) {
                                 x[1] = s->harm_u[0][1];
                                 ctr[0] = ctr[1] = 0.0;
                                 id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, R(m, u_v_max) - R(m, u_v_min), x);
+                                if (lim && s->id_best[0] == HUGE_VAL && s->id_fails[0] < ID_FAILS && x[0] == s->harm_u[0][0] &&
+                                    x[1] == s->harm_u[0][1])
+                                    afc_limited_step(s, Ew, x); /* held at a limited window: the step that does not grow |U_1| */
                                 s->harm_u[0][0] = x[0];
                                 s->harm_u[0][1] = x[1];
                                 if (s->id_best[0] <= e_ok) {
