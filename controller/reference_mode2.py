@@ -1051,7 +1051,7 @@ class Mode2Reference:
                 self.harm_u[0] = [self.id_hx[0], self.id_hx[1]]
                 self.id_plast = math.inf
             elif self.id_pt:  # per tick: c moved over the window, so it is no point; it helps while |E| falls
-                if ((lim and not self._afc) or (not self._afc and mag > self._g_e_max) or
+                if ((lim and (not self._afc or self.ident[0].moved)) or (not self._afc and mag > self._g_e_max) or
                         (mag > self._e_ok and mag >= self.id_plast and not trial)):  # (U_h on trial moves the AFC's E)
                     low = self.ident[0].bx
                     self._to_windows()

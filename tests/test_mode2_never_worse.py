@@ -128,6 +128,32 @@ def test_after_a_speed_step_the_limited_windows_end_below_mode_1(fmu_dir: Path, 
     assert bench.final_residual(t, r2["plant.p_c"]) <= 0.9 * bench.final_residual(r1["time"], r1["plant.p_c"])
 
 
+@pytest.fixture(scope="module")
+def plant_6(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, object]:
+    """Hidden plant 6 (voltage-limited) with its true parameters' design and the AFC (``w2_afc = 2``), as
+    :func:`plant_15`."""
+    mode1, controller, d, toml = _designed_for(6, tmp_path_factory.mktemp("plant_6"))
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml)))).with_adaptation(w2_afc=2)
+    return hidden_plant(6), mode1, {**controller, "w2_afc": 2}, m2
+
+
+def test_after_a_speed_step_the_afcs_limited_windows_step_within_the_headroom(fmu_dir: Path, plant_6) -> None:
+    # table 3's speed step 200 -> 400 rpm at 4 s on plant 6, no noise. The warm start leaves U_1 33 degrees
+    # off the cancelling phasor; the uncancelled 1x swells the command's fundamental out of the AFC's
+    # headroom, so every window after the step is limited: per tick the steps that grow |U_1| are dropped,
+    # and the windows held U_1 (no better point known). Main stayed at 0.16 x mode 1 from 7 s on (the last
+    # 1 s 0.197; from a cold start 0.082). Now a limited window after a move hands the AFC to the windows,
+    # whose step there drops only its part that grows |U_1|: 0.097
+    plant, mode1, controller, m2 = plant_6
+    speed = {"rpm": lambda t: np.where(t < 4.0, 200.0, 400.0)}
+    r1 = bench.simulate(fmu_dir, 1, plant, duration=7.0, controller=mode1, **speed)
+    r2 = bench.simulate(fmu_dir, 2, plant, duration=7.0, controller=controller, record=("w2_afc_re", "w2_afc_im"),
+                        **speed)
+    replay = replayed(m2, r2)
+    assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+    assert bench.final_residual(r2["time"], r2["plant.p_c"]) <= 0.15 * bench.final_residual(r1["time"], r1["plant.p_c"])
+
+
 def test_after_a_reference_step_the_limited_windows_at_the_c_of_before_hold_it(fmu_dir: Path,
                                                                                 tmp_path: Path) -> None:
     # rig_to_design.py's table 3 on hidden plant 11 (voltage-limited), the model-based design `design

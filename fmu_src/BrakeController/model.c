@@ -1042,7 +1042,7 @@ static void tick_mode2(ModelInstance *m) {
                                 s->harm_u[0][1] = s->id_hx[1];
                                 s->id_plast = HUGE_VAL;
                             } else if (s->id_pt) { /* per tick: c moved over the window, so it is no point; it helps while |E| falls */
-                                if ((lim && !afc) || (!afc && mag > e_max) ||
+                                if ((lim && (!afc || s->id_moved)) || (!afc && mag > e_max) ||
                                     (mag > e_ok && mag >= s->id_plast && !trial)) { /* (U_h on trial moves the AFC's E) */
                                     double low[2];
                                     low[0] = s->id_bx[0][0];
