@@ -728,6 +728,29 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    on plant 13 (its true parameters' design, no noise) the first window after the step is now below the
    next (the loop rings near w2 on the valve's resonance), which hands the AFC to the windows. Checked in
    ``tests/test_mode2_identification.py`` (the 1x 0.3-0.6 s after the step 0.89 -> 0.56 x mode 1's).
+   *Stuck at the headroom after a speed move* (model.c ``afc_limited_step``; table 3's voltage-limited
+   plants, whose speed-step finals were above their cold starts'). Traced (the kept runs of ``--logs``
+   through the twin, ``w2_replay_windows.py``, and ``w2_residual_parts.py``): on plants 1 and 2 it is
+   no stuck state, ``U_1`` reaches the cold start's (2: 1.05 V at -121 deg against 1.06 at -120) and the last second holds the 2x's trial
+   instead, which fails there as it did from cold (``U_2`` on 1.5 s after the step, off at 6.2-6.4 s, ``U_1``
+   back to where the trial began; its ``p0`` and windows are dominated by the clipped valve's mean offset,
+   9-15 kPa of their 12-15 kPa RMS: left). Plant 6 was stuck: the warm start leaves ``U_1`` 33 deg off the
+   cancelling phasor, the uncancelled 1x swells the command's fundamental (``|V|`` 1.3-1.45 V, cold 1.2) out
+   of the AFC's headroom on 30-100 % of the ticks, so per tick the steps that grow ``|U_1|`` were dropped
+   (its windows crawled 0.27 -> 0.11 over 2 s), and once handed to the windows (8.2 s) every window was
+   limited with no better point known, and ``U_1`` held for good: a 12-s run's 1x 15 kPa from 7 to 12 s (cold
+   1-4), 0.19 x mode 1. Now after a move a limited window hands the per-tick AFC to the windows, and a
+   limited window with no better point known (fewer than ``ID_FAILS`` failed steps) takes the step
+   ``-2^-fails E / kappa`` less its part that would grow ``|U_1|`` (no windup) instead of holding; each alone
+   does not (the hold alone 0.197, the hand-over alone 0.430 x mode 1 in the test below). ``rig_to_design.py
+   --plants 20 --only 2,3,6,12,13,20 --logs DIR --mode2-only --mode2-duration 6``: plant 6's speed step
+   0.231 in 0.75 s -> 0.115 in 1.20 s (still FAIL, now by its settling: its first window's step comes 0.87 s
+   after the step), every other figure of tables 1-3 digit for digit; the goal table (with and without
+   ``--set controller.w2_afc=2``) every verdict as before; its AFC convergence rows: the k_dc x 0.7 corner's
+   speed step 1.000 -> 0.954 and reference step 0.223 -> 0.064 x mode 1 (1.45 -> 1.25 s), the rig-fit speed step 0.546 -> 0.457 (1.85
+   -> 1.50 s; with the 2x 0.975 -> 0.620), its reference step 0.571 -> 0.597, the paper design's corner
+   0.7/1.3/0.7 at 400 rpm with ``w2_afc = 2`` 1.000 -> 1.004. ``tests/test_mode2_never_worse.py`` (plant 6,
+   its true parameters' design, no noise: the last 1 s 0.197 -> 0.097 x mode 1, cold 0.082).
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
