@@ -16,8 +16,10 @@ known (1: measured at ``x = 0``, 2: extrapolated by the secant; cancellation doc
 
 ``--afc T0 T1`` prints instead, every 25 ticks from ``T0`` to ``T1`` (s), the AFC's ``U_1`` (V), the time
 since the operating point moved (``hold_t``) and the AFC's own (``hold_r``; the steps wait until it reaches
-``ADAPT_HOLD / track_sigma``) and whether the AFC steps per tick (``id_pt``; cancellation docstring, 8,
-*After a speed move*).
+``ADAPT_HOLD / track_sigma``), whether the AFC steps per tick (``id_pt``; cancellation docstring, 8,
+*After a speed move*), the AFC's headroom (V; negative: the total command out of it, ``afc_headroom``) with
+the command's fundamental ``|V|`` it judges, and the 2x's ``|U_2|`` (8, *Stuck at the headroom after a speed
+move*).
 
 Exit code 0; 2 for bad arguments (one line).
 """
@@ -114,9 +116,10 @@ def afc_points(m2: Mode2Design, r: Mapping[str, np.ndarray], t0: float, t1: floa
                  r["plant.feedback_age"][k])
         t = float(r["time"][k])
         if t0 <= t < t1 and k % 25 == 0:
-            u = complex(*ref.harm_u[0])
+            u, v = complex(*ref.harm_u[0]), complex(*ref.afc_p[1])
             lines.append(f"{t:7.3f} s  hold_t {ref.hold_t:.3f}  hold_r {ref.hold_r:.3f}  U_1 {u:.3f}  |U_1| {abs(u):.3f}  "
-                         f"per tick {int(ref.id_pt)}")
+                         f"per tick {int(ref.id_pt)}  headroom {-ref._afc_ex:+.3f} V (|V| {abs(v):.3f})  "
+                         f"|U_2| {abs(ref.harmonic):.3f}")
     return lines
 
 
