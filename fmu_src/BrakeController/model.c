@@ -530,8 +530,8 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
     return 0;
 }
 
-/* The AFC's window that the headroom limited, no better point known (id_point held x = U_1, controller.cancellation,
- * 8, *after a speed move*): the step -lam E / kappa (lam the failed steps' halvings) without its part that would grow
+/* The AFC's window after a move that the headroom limited, no better point known (id_point held x = U_1,
+ * controller.cancellation, 8, *stuck at the headroom after a speed move*): the step -lam E / kappa (lam the failed steps' halvings) without its part that would grow
  * |U_1|, as the per-tick step out of the headroom; a hold there keeps a U_1 off the cancelling one for good. */
 static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
     cplx kap, st;
@@ -1071,9 +1071,9 @@ static void tick_mode2(ModelInstance *m) {
                                 x[1] = s->harm_u[0][1];
                                 ctr[0] = ctr[1] = 0.0;
                                 id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, R(m, u_v_max) - R(m, u_v_min), x);
-                                if (lim && s->id_best[0] == HUGE_VAL && s->id_fails[0] < ID_FAILS && x[0] == s->harm_u[0][0] &&
+                                if (lim && s->id_moved && !s->id_kknown[0] && s->id_best[0] == HUGE_VAL && x[0] == s->harm_u[0][0] &&
                                     x[1] == s->harm_u[0][1])
-                                    afc_limited_step(s, Ew, x); /* held at a limited window: the step that does not grow |U_1| */
+                                    afc_limited_step(s, Ew, x); /* held at a limited window after a move: the step not growing |U_1| */
                                 s->harm_u[0][0] = x[0];
                                 s->harm_u[0][1] = x[1];
                                 if (s->id_best[0] <= e_ok) {
