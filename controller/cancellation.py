@@ -740,21 +740,21 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    (its windows crawled 0.27 -> 0.11 over 2 s), and once handed to the windows (8.2 s) every window was
    limited with no better point known, and ``U_1`` held for good: a 12-s run's 1x 15 kPa from 7 to 12 s (cold
    1-4), 0.19 x mode 1. Now after a move a limited window hands the per-tick AFC to the windows, and a
-   limited window with no better point known, while ``kappa`` is the design's (none identified since the
-   move), takes the step ``-2^-fails E / kappa`` less its part that would grow ``|U_1|`` (no windup)
-   instead of holding; neither alone does it (the test below: the hold alone 0.197, the hand-over alone
-   0.430 x mode 1). Tried and narrowed: the step at every such window, the start's too, lost table 1's plant
-   15 (0.375 -> 0.500) and its reference step (0.123 -> 0.250); after a move only, also with an identified
-   ``kappa`` (secants through the limited windows' small steps), plant 6 0.115 and 15 0.708 but 19 0.576.
-   ``rig_to_design.py --plants 20 --only 6,15,19 --logs DIR --mode2-only --mode2-duration 6`` (table 3's
-   speed step, main / now): plant 6 0.231 in 0.75 s / 0.141 in 1.20 s, 15 0.790 / 0.432 (its LP bound
-   0.383), 19 0.346 / 0.585 (bound 0.430; all FAIL before and after; 6 now by its settling: its first
-   window's step comes 0.87 s after the step); tables 1 and 2 and the reference steps digit for digit. The
-   goal table (with and without ``--set controller.w2_afc=2``): every verdict as before, only AFC
-   convergence rows move, all FAIL before and after: the k_dc x 0.7 corner's speed step 1.000 -> 0.976 x
+   limited window with no better point known (fewer than ``ID_FAILS`` failed steps) takes the step
+   ``-2^-fails E / kappa`` less its part that would grow ``|U_1|`` (no windup) instead of holding; neither
+   alone does it (the test below: the hold alone 0.197, the hand-over alone 0.430 x mode 1). Tried and
+   dropped: that step at the start too (table 1's plant 15 0.375 -> 0.500, its reference step 0.123 ->
+   0.250); only while ``kappa`` is the design's (no secant through the limited windows' small steps yet):
+   table 3's speed step 6 0.141, 15 0.432, 19 0.585, but 14 0.219 -> 0.655. ``rig_to_design.py --plants 20
+   --only 1,2,3,6,8,12,13,14,15,19,20 --logs DIR --mode2-only --mode2-duration 6`` (table 3's speed step,
+   main / now, all FAIL before and after): plant 6 0.231 in 0.75 s / 0.115 in 1.20 s (now by its settling:
+   its first window's step comes 0.87 s after the step), 15 0.790 / 0.708 (LP bound 0.383), 19 0.346 / 0.576
+   (bound 0.430), 14 0.219 in 0.90 / 1.00 s; tables 1 and 2, the reference steps and every other plant digit
+   for digit. The goal table (with and without ``--set controller.w2_afc=2``): every verdict as before, only
+   AFC convergence rows move, all FAIL before and after: the k_dc x 0.7 corner's speed step 1.000 -> 0.908 x
    mode 1, the rig-fit speed step 0.546 -> 0.457 (1.85 -> 1.50 s; with the 2x 0.975 -> 0.620), the rig-fit
    reference step 0.571 -> 0.597. ``tests/test_mode2_never_worse.py`` (plant 6, its true
-   parameters' design, no noise: the last 1 s 0.197 -> below 0.15 x mode 1, cold 0.082).
+   parameters' design, no noise: the last 1 s 0.197 -> 0.097 x mode 1, cold 0.082).
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at

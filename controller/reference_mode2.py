@@ -1071,7 +1071,7 @@ class Mode2Reference:
                 self.ident[0].point(Ew, (G1[0] / qa, G1[1] / qa), self._e_ok, self._g_e_max, lim, True, (0.0, 0.0),
                                     self._u_v_max - self._u_v_min, x)
                 id0 = self.ident[0]
-                if lim and id0.moved and not id0.kknown and id0.best == math.inf and x == self.harm_u[0]:
+                if lim and id0.moved and id0.best == math.inf and id0.fails < ID_FAILS and x == self.harm_u[0]:
                     x = _afc_limited_step(id0.kap, id0.fails, Ew, x)  # held at a limited window: a step not growing |U_1|
                 self.harm_u[0] = x
                 if self.ident[0].best <= self._e_ok:

@@ -143,7 +143,7 @@ def test_after_a_speed_step_the_afcs_limited_windows_step_within_the_headroom(fm
     # headroom, so every window after the step is limited: per tick the steps that grow |U_1| are dropped,
     # and the windows held U_1 (no better point known). Main stayed at 0.16 x mode 1 from 7 s on (the last
     # 1 s 0.197; from a cold start 0.082). Now a limited window after a move hands the AFC to the windows,
-    # whose step there (kappa still the design's) drops only its part that grows |U_1|: 0.133
+    # whose step there drops only its part that grows |U_1|: 0.097
     plant, mode1, controller, m2 = plant_6
     speed = {"rpm": lambda t: np.where(t < 4.0, 200.0, 400.0)}
     r1 = bench.simulate(fmu_dir, 1, plant, duration=7.0, controller=mode1, **speed)

@@ -1071,7 +1071,7 @@ static void tick_mode2(ModelInstance *m) {
                                 x[1] = s->harm_u[0][1];
                                 ctr[0] = ctr[1] = 0.0;
                                 id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, R(m, u_v_max) - R(m, u_v_min), x);
-                                if (lim && s->id_moved && !s->id_kknown[0] && s->id_best[0] == HUGE_VAL && x[0] == s->harm_u[0][0] &&
+                                if (lim && s->id_moved && s->id_best[0] == HUGE_VAL && s->id_fails[0] < ID_FAILS && x[0] == s->harm_u[0][0] &&
                                     x[1] == s->harm_u[0][1])
                                     afc_limited_step(s, Ew, x); /* held at a limited window after a move: the step not growing |U_1| */
                                 s->harm_u[0][0] = x[0];
