@@ -530,9 +530,10 @@ static int afc_step(ModelState *s, int windows, double gs, double E_re, double E
     return 0;
 }
 
-/* The AFC's window after a move that the headroom limited, no better point known (id_point held x = U_1,
- * controller.cancellation, 8, *stuck at the headroom after a speed move*): the step -lam E / kappa (lam the failed steps' halvings) without its part that would grow
- * |U_1|, as the per-tick step out of the headroom; a hold there keeps a U_1 off the cancelling one for good. */
+/* The AFC's window after a move that the headroom limited, no better point known (id_point held x = U_1;
+ * controller.cancellation, 8, *stuck at the headroom after a speed move*): the step -lam E / kappa, lam the
+ * failed steps' halvings, without its part that would grow |U_1|, as the per-tick step out of the headroom;
+ * a hold there kept a U_1 off the cancelling one for good. */
 static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
     cplx kap, st;
     double lam = ldexp(1.0, -s->id_fails[0]), v2 = x[0] * x[0] + x[1] * x[1], dot;
