@@ -826,6 +826,18 @@ def options(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def phase_list(option: str, text: str) -> list[float]:
+    """A ``--phases`` option's comma-separated w2 phases (rad); an InputError naming ``option`` if one
+    is not a finite number."""
+    try:
+        phases = [float(v) for v in text.split(",")]
+    except ValueError:
+        phases = []
+    if not phases or not all(np.isfinite(phases)):
+        raise InputError(f"{option} {text}: not a comma-separated list of phases in rad")
+    return phases
+
+
 def controller_settings(texts: Sequence[str], controller_fmu: Path) -> dict[str, ParameterValue]:
     """``--set controller.NAME=VALUE`` options as controller parameters of the mode-2 runs, typed and
     range-checked against the controller FMU as smartbrake's ``--set`` (e.g. ``{"w2_afc": 1}``).

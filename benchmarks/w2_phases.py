@@ -12,7 +12,7 @@ lock-step, no noise (~10 s)::
 
     .venv/bin/python benchmarks/w2_phases.py [--fmu-dir DIR] [--phases A,B,...] [--set controller.NAME=VALUE ...]
 
-Exit code 0 (2 for a bad ``--set``).
+Exit code 0 (2 for a bad ``--set`` or ``--phases``).
 """
 
 from __future__ import annotations
@@ -68,10 +68,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     try:
         settings = bench.controller_settings(a.set, fmu_dir / "BrakeController.fmu")
+        phases = bench.phase_list("--phases", a.phases)
     except InputError as e:
         print(f"w2_phases.py: {e}", file=sys.stderr)
         return 2
-    phases = [float(v) for v in a.phases.split(",")]
     print("the paper's design on the rig-fit plant, mode 2 as default" +
           "".join(f", {k} = {v}" for k, v in settings.items()) +
           "; final p-p over mode 1's, per w2 phase (rad): " + " ".join(f"{v:.2f}" for v in phases))

@@ -26,7 +26,7 @@ level the reference step's search would reach at its new operating point from co
 table at each of those phases (the plant's w2 at the start; ``benchmarks/w2_phases.py`` summarises the goal
 table's rig-fit rows over them).
 
-Exit code 0.
+Exit code 0; 2 for a bad ``--phases`` (one line).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 import w2_cancellation as bench
+from smartbrake.errors import InputError
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.master.recorder import Result
 from smartbrake.scenarios import metrics
@@ -121,7 +122,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--phases", default="0", help="the plant's w2 phases (rad, comma-separated), a table each")
     a = p.parse_args(argv)
     fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
-    phases = [float(v) for v in a.phases.split(",")]
+    try:
+        phases = bench.phase_list("--phases", a.phases)
+    except InputError as e:
+        print(f"w2_readapt.py: {e}", file=sys.stderr)
+        return 2
     if a.cold_p_ref is not None:
         print(f"the paper's design on the rig-fit plant, mode 2 as default, cold at {a.cold_p_ref:g} MPa, 400 rpm; "
               "p-p / mode 1's there per 1-s window")

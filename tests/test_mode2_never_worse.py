@@ -19,6 +19,7 @@ from smartbrake.controller.reference_mode2 import LoopIdentifier
 from smartbrake.fmu_src.controller_defaults import default_mode2_design, design_parameters, named_mode2_design
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
+from smartbrake.master.recorder import Result
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import w2_cancellation as bench
@@ -99,15 +100,33 @@ def _designed_for(seed: int, folder: Path) -> tuple[dict, dict, Design, Path]:
     return mode1, {**mode1, **named_mode2_design(str(toml), base=d)}, d, toml
 
 
+def _with_afc(seed: int, folder: Path) -> tuple[dict, dict, dict, object]:
+    """Hidden plant ``seed``, the design ``smartbrake design --plant`` makes for its true parameters, with the
+    AFC (``w2_afc = 2``, what ``design --plant`` ships for its fit): the plant, mode 1's and mode 2's controller
+    parameters and the mode-2 design the Python reference ticks."""
+    mode1, controller, d, toml = _designed_for(seed, folder)
+    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml)))).with_adaptation(w2_afc=2)
+    return hidden_plant(seed), mode1, {**controller, "w2_afc": 2}, m2
+
+
+def _speed_step(fmu_dir: Path, designed: tuple[dict, dict, dict, object]) -> tuple[Result, Result]:
+    """Mode 1's and mode 2's runs (no noise, 7 s) of table 3's speed step 200 -> 400 rpm at 4 s on a plant
+    of :func:`_with_afc`; mode 2's U_1 and valve command checked tick for tick against the Python twin."""
+    plant, mode1, controller, m2 = designed
+    speed = {"rpm": lambda t: np.where(t < 4.0, 200.0, 400.0)}
+    r1 = bench.simulate(fmu_dir, 1, plant, duration=7.0, controller=mode1, **speed)
+    r2 = bench.simulate(fmu_dir, 2, plant, duration=7.0, controller=controller, record=("w2_afc_re", "w2_afc_im"),
+                        **speed)
+    replay = replayed(m2, r2)
+    assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+    return r1, r2
+
+
 @pytest.fixture(scope="module")
 def plant_15(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, object]:
-    """Hidden plant 15 (voltage-limited: exact cancellation needs about 11 V of a 10-V valve), the design
-    ``smartbrake design --plant`` makes for its true parameters, with the AFC (``w2_afc = 2``, what
-    ``design --plant`` ships for its fit): the plant, mode 1's and mode 2's controller parameters and the
-    mode-2 design the Python reference ticks."""
-    mode1, controller, d, toml = _designed_for(15, tmp_path_factory.mktemp("plant_15"))
-    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml)))).with_adaptation(w2_afc=2)
-    return hidden_plant(15), mode1, {**controller, "w2_afc": 2}, m2
+    """Hidden plant 15 (voltage-limited: exact cancellation needs about 11 V of a 10-V valve), as
+    :func:`_with_afc`."""
+    return _with_afc(15, tmp_path_factory.mktemp("plant_15"))
 
 
 def test_after_a_speed_step_the_limited_windows_end_below_mode_1(fmu_dir: Path, plant_15) -> None:
@@ -116,13 +135,7 @@ def test_after_a_speed_step_the_limited_windows_end_below_mode_1(fmu_dir: Path, 
     # measured better, so the third failed step's fall-back was mode 1 (U_1 = 0 at 6.12 s), whose cut
     # left the last 1 s at 1.083 x mode 1 (1.022 on the noisy rig emulator). Now U_1 goes halfway there
     # (the held windows' |E| 0.33 against the extrapolated E0's 0.74) and the search goes on: 0.805
-    plant, mode1, controller, m2 = plant_15
-    speed = {"rpm": lambda t: np.where(t < 4.0, 200.0, 400.0)}
-    r1 = bench.simulate(fmu_dir, 1, plant, duration=7.0, controller=mode1, **speed)
-    r2 = bench.simulate(fmu_dir, 2, plant, duration=7.0, controller=controller, record=("w2_afc_re", "w2_afc_im"),
-                        **speed)
-    replay = replayed(m2, r2)
-    assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+    r1, r2 = _speed_step(fmu_dir, plant_15)
     t, u1 = r2["time"], r2["controller.w2_afc_re"] + 1j * r2["controller.w2_afc_im"]
     assert np.all(u1[t > 4.5] != 0.0)  # never back at mode 1
     assert bench.final_residual(t, r2["plant.p_c"]) <= 0.9 * bench.final_residual(r1["time"], r1["plant.p_c"])
@@ -130,11 +143,8 @@ def test_after_a_speed_step_the_limited_windows_end_below_mode_1(fmu_dir: Path, 
 
 @pytest.fixture(scope="module")
 def plant_6(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, dict, object]:
-    """Hidden plant 6 (voltage-limited) with its true parameters' design and the AFC (``w2_afc = 2``), as
-    :func:`plant_15`."""
-    mode1, controller, d, toml = _designed_for(6, tmp_path_factory.mktemp("plant_6"))
-    m2 = design_mode2(d, loop_plant=loop_plant(load_parameter_set(str(toml)))).with_adaptation(w2_afc=2)
-    return hidden_plant(6), mode1, {**controller, "w2_afc": 2}, m2
+    """Hidden plant 6 (voltage-limited), as :func:`_with_afc`."""
+    return _with_afc(6, tmp_path_factory.mktemp("plant_6"))
 
 
 def test_after_a_speed_step_the_afcs_limited_windows_step_within_the_headroom(fmu_dir: Path, plant_6) -> None:
@@ -144,13 +154,7 @@ def test_after_a_speed_step_the_afcs_limited_windows_step_within_the_headroom(fm
     # and the windows held U_1 (no better point known). Main stayed at 0.16 x mode 1 from 7 s on (the last
     # 1 s 0.197; from a cold start 0.082). Now a limited window after a move hands the AFC to the windows,
     # whose step there drops only its part that grows |U_1|: 0.097
-    plant, mode1, controller, m2 = plant_6
-    speed = {"rpm": lambda t: np.where(t < 4.0, 200.0, 400.0)}
-    r1 = bench.simulate(fmu_dir, 1, plant, duration=7.0, controller=mode1, **speed)
-    r2 = bench.simulate(fmu_dir, 2, plant, duration=7.0, controller=controller, record=("w2_afc_re", "w2_afc_im"),
-                        **speed)
-    replay = replayed(m2, r2)
-    assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+    r1, r2 = _speed_step(fmu_dir, plant_6)
     assert bench.final_residual(r2["time"], r2["plant.p_c"]) <= 0.15 * bench.final_residual(r1["time"], r1["plant.p_c"])
 
 

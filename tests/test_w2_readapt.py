@@ -15,6 +15,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
+import w2_phases
+import w2_readapt
 from w2_phases import SCENARIOS, final_ratio
 from w2_readapt import cold_at, table
 
@@ -36,3 +38,12 @@ def test_the_phase_sweep_at_phase_0_is_the_goal_tables_rows(fmu_dir: Path) -> No
     # plant (the adaptive table's 400-rpm row 0.111, the reference step's convergence row 0.289 x mode 1)
     assert final_ratio(fmu_dir, SCENARIOS["cold, 0.7 MPa"], 0.0) == pytest.approx(0.111, abs=0.0005)
     assert final_ratio(fmu_dir, SCENARIOS["p_ref 0.7 -> 0.5 MPa"], 0.0) == pytest.approx(0.289, abs=0.0005)
+
+
+@pytest.mark.parametrize("main", [w2_phases.main, w2_readapt.main])
+@pytest.mark.parametrize("phases", ["1,x", "", "nan"])
+def test_bad_phases_are_one_line_and_exit_2(main, phases: str, fmu_dir: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--fmu-dir", str(fmu_dir), "--phases", phases]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and f"--phases {phases}: not a comma-separated list" in err
