@@ -549,30 +549,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    doubled (to 4x) when the best point measured again is more than 0.5 (0.2) of its ``|E|`` off its figure,
    0.328 0/8, 0.341 0/8, 0.137 5/8, 0.365 1/8 (0.351, 0.341, 0.142, 0.359); the gap 3 after a move of the
    reference alone, the reference step 0.346 0/8 (the rest as the default): a long gap helps the reference
-   step through the point the search at 0.7 MPa reached, not after the move. *The gap from the ring's own
-   movement* (kept: :data:`ID_DRIFT`, :data:`ID_GAP_MAX`; model.c ``id_gap``, ``id_dsum``): a window of ``c``
-   (not the AFC's, not the hybrid's per-tick phase) keeps its settle gap open, one window length at a time,
-   while its mean moved more than ``ID_DRIFT`` (0.5) of its ``|E|`` against the same mean ``ID_SETTLE / 2``
-   earlier (``--drift``'s ``|E - E'|``, one more running sum, O(1) per tick, no buffer), up to a gap of
-   ``ID_GAP_MAX`` (2.5) time constants: at 400 rpm (windows of 0.15 s) one window more at most, at 200 rpm
-   (0.3 s) none. ``w2_phases.py`` (median, within 0.2; main / now): cold 0.7 MPa 0.257 1/8 / 0.184 5/8, cold
-   0.5 MPa 0.290 1/8 / 0.212 4/8, the speed step 0.150 5/8 / 0.151 5/8, the reference step 0.332 1/8 / 0.279
-   2/8 (now per phase 0.152 0.186 0.164 0.182 0.223 1.000 0.142 0.999; 0.231 0.192 1.000 0.169 0.108 0.339
-   1.000 0.154; 0.128 0.066 0.291 0.268 0.095 0.174 0.250 0.060; 0.165 0.311 0.319 0.170 0.228 0.335 0.247
-   0.997): lost the reference step at 1.57 rad (0.157 -> 0.319) and, out of 0.2 before, the cold start at
-   5.50 rad (0.259 -> 0.999: a limited window at the first step's half, 0.69+0.97j, sends ``c`` halfway back
-   to mode 1, which then stays the best point) and the reference step there (0.397 -> 0.997). The goal table
-   (phase 0): the rig-fit reference step 0.289 -> 0.165 x mode 1 in 0.65 s (passes;
-   ``tests/test_mode2_identification.py``), the paper design on the rig-fit plant at 400 rpm 0.111 -> 0.152
-   (goal 0.2), the rig-fit design there 0.067 -> 0.059 (goal 0.1), the rig-fit speed step 0.079 -> 0.128 (1.25
-   s; fails on its mean as before), the corners at 400 rpm 0.000-0.001; the AFC rows, and the whole table with
-   ``w2_afc = 2``, row for row. Tried (``w2_phases.py``, the same four): ``ID_DRIFT`` 0.5 with ``ID_GAP_MAX``
-   4 (two windows more at 400 rpm, one at 200) 0.204 4/8, 0.222 3/8, 0.111 6/8, 0.290 0/8; 1.0 and 4 0.260
-   1/8, 0.275 2/8, 0.151 5/8, 0.302 2/8; 0.7 and 2.5 0.201 3/8, 0.296 1/8, 0.151 5/8, 0.252 2/8; 0.3 and 2.5
-   0.224 3/8, 0.280 0/8 (cold 0.5 MPa at 3.14 rad 0.192 -> 0.990), 0.126 5/8, 0.195 4/8; the AFC's windows
-   too (0.5 and 2.5; ``--set controller.w2_afc=2``, main / that) 0.814 0/8 / 0.999 0/8, 0.705 0/8 / 0.480 3/8,
-   0.588 0/8 / 0.543 0/8, 0.676 0/8 / 0.435 3/8, but the goal table's AFC rig-fit reference step 0.597 ->
-   1.100 x mode 1 (above it): the AFC's windows keep the constant gap.
+   step through the point the search at 0.7 MPa reached, not after the move. A rule for the gap from the
+   ring's own decay, measured online, is what is left.
    **The hybrid**: once the identification has a
    window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
@@ -967,12 +945,6 @@ DEFAULT_ADAPT_ID_E_OK = 0.01
 #: frequency by more than ID_MOVED (relative) forgets kappa; |c - 1| stays within ID_BOUND
 #: adapt_c_max (the guard trips at it); a window has at most ID_MAX_LEN ticks.
 ID_SETTLE = 1.0
-#: ... and its gap stays open, a window at a time, while its mean moved more than ID_DRIFT of its |E|
-#: against the same mean ID_SETTLE / 2 earlier (the loop's ring, 8), up to ID_GAP_MAX time constants.
-ID_DRIFT = 0.5
-#: ... and more than ID_DRIFT_MIN (a window near the noise floor measures at once).
-ID_DRIFT_MIN = 0.05
-ID_GAP_MAX = 2.5
 ID_MARGIN = 1.1
 ID_FAILS = 3
 #: a valve-limited window whose |E| is below ID_LIMITED times the best one's is the best point (8)

@@ -131,7 +131,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
-                           HARM_G_MIN, ID_BOUND, ID_DRIFT, ID_DRIFT_MIN, ID_FAILS, ID_GAP_MAX, ID_LIMITED, ID_MARGIN,
+                           HARM_G_MIN, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
@@ -346,7 +346,6 @@ class Mode2Reference:
         self._dwell = float(design.adapt_id_dwell)
         self._windows = self._dwell > 0.0 and self._gain > 0.0
         self._settle_n = math.floor(ID_SETTLE / self._sigma / self._Ts + 0.5) if self._sigma > 0.0 else 0
-        self._gap_max = float(math.floor(ID_GAP_MAX / self._sigma / self._Ts + 0.5)) if self._sigma > 0.0 else 0.0
         self._e_ok = float(design.adapt_id_e_ok)
         self._u_h_max = float(design.adapt_harm_u_max)
         self._age_max = float(design.feedback_age_max)
@@ -422,15 +421,6 @@ class Mode2Reference:
         self.ident = [LoopIdentifier() for _ in range(MAX_HARMONICS)]
         self.id_n = 0
         self.id_len = 0
-        #: the window's settle gap (ticks; ID_SETTLE, open longer while the ring moves it, ID_DRIFT) and the
-        #: fundamental's phasor summed over as many ticks settle_n - settle_n // 2 earlier: running, its last
-        #: whole sum, the running one's ticks
-        self.id_gap = 0
-        self.id_dsum = [0.0, 0.0]
-        self.id_dmean = [0.0, 0.0]
-        self.id_dn = 0
-        #: a window still moving at the gap's cap: the loop rings for good, no gap kept open until a move
-        self.id_ringoff = False
         self.id_sat = 0
         self.id_sq = 0.0
         self.id_p0 = [0.0] * MAX_HARMONICS
@@ -975,7 +965,6 @@ class Mode2Reference:
         self.id_n = 0
         self.id_pt = False  # windows first: per tick once a window is good
         self.id_plast = math.inf
-        self.id_ringoff = False
         for k, ident in enumerate(self.ident):
             ident.restart(far_away, k == 0, keep_trials and k > 0)
         for k in range(1, MAX_HARMONICS) if not keep_trials else ():  # U_h measures its E0_h at 0 first
@@ -1021,52 +1010,27 @@ class Mode2Reference:
         if sg != 1.0 or self.hold_t < self._hold:
             self.id_n = 0
             return
-        y_re, y_im = (self._Ea[0], self._Ea[1]) if self._afc_shaft else (f * q_re, -f * q_im)
         if self.id_n == 0:  # a new window: whole w2 periods, at least adapt_id_dwell
             periods = float(math.ceil(self._dwell * omega / TWO_PI))
             if periods < 1.0:
                 periods = 1.0
             n_len = math.floor(periods * TWO_PI / (omega * self._Ts) + 0.5) if omega * self._Ts > 0.0 else math.inf
             self.id_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
-            self.id_gap = self._settle_n
-            self.id_dn = 0
-            self.id_dsum = [0.0, 0.0]
-            self.id_dmean = [0.0, 0.0]
             self.id_sat = 0
             self.id_sq = 0.0
             self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_n = self.id_n + 1
-        if self.id_n > self._settle_n // 2:  # the same mean (settle_n - settle_n // 2) ticks earlier, window after window
-            self.id_dsum = [self.id_dsum[0] + y_re, self.id_dsum[1] + y_im]
-            self.id_dn = self.id_dn + 1
-            if self.id_dn >= self.id_len:
-                self.id_dmean = self.id_dsum
-                self.id_dsum = [0.0, 0.0]
-                self.id_dn = 0
-        if self.id_n >= self.id_gap + self.id_len and not self.id_pt and not self._afc and not self.id_ringoff:
-            w_re, w_im = self.id_sum[0][0] + y_re, self.id_sum[0][1] + y_im
-            d_re, d_im = w_re - self.id_dmean[0], w_im - self.id_dmean[1]
-            d_min = ID_DRIFT_MIN * float(self.id_len)
-            if (d_re * d_re + d_im * d_im > (ID_DRIFT * ID_DRIFT) * (w_re * w_re + w_im * w_im) and
-                    d_re * d_re + d_im * d_im > d_min * d_min):
-                if float(self.id_gap) + float(self.id_len) <= self._gap_max:
-                    self.id_gap = self.id_gap + self.id_len  # the ring still moves the window: the gap stays open
-                    self.id_sat = 0
-                    self.id_sq = 0.0
-                    self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
-                else:
-                    self.id_ringoff = True  # still moving at the cap: the loop rings for good, no gap kept open here
-        if self.id_n > self.id_gap:
+        if self.id_n > self._settle_n:
             S = self.id_sum
-            S[0][0] = S[0][0] + y_re
-            S[0][1] = S[0][1] + y_im
+            S[0][0] = S[0][0] + (self._Ea[0] if self._afc_shaft else f * q_re)
+            S[0][1] = S[0][1] + (self._Ea[1] if self._afc_shaft else -f * q_im)
             self.id_sq = self.id_sq + e * e
             for k in range(1, self._n_h):
                 S[k][0] = S[k][0] + ((2.0 * e) * zh[k][0]) / qa
                 S[k][1] = S[k][1] + (-(2.0 * e) * zh[k][1]) / qa
             if self._limited or self._afc_ex > 0.0:  # shrunk to the headroom, or the AFC out of it
                 self.id_sat = self.id_sat + 1
-        if self.id_n >= self.id_gap + self.id_len:
+        if self.id_n >= self._settle_n + self.id_len:
             lim = float(self.id_sat) > self._g_sat_max * float(self.id_len)
             n = float(self.id_len)
             Ew = (self.id_sum[0][0] / n, self.id_sum[0][1] / n)

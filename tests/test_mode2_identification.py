@@ -17,7 +17,7 @@ from smartbrake.cli import main as cli_main
 from smartbrake.controller.cancellation import ID_FAILS, GuardTrip, LoopPlant, Mode2Design, design_mode2, loop_residual
 from smartbrake.controller.design import RPM_TO_RAD_S, Design
 from smartbrake.controller.plant_file import loop_plant
-from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
+from smartbrake.controller.reference_mode2 import LoopIdentifier
 from smartbrake.fmu_src.controller_defaults import (default_mode2_design, design_parameters, named_mode2_design,
                                                     rig_fit_mode2_design)
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
@@ -280,34 +280,6 @@ def test_the_warm_start_after_a_reference_step_ticks_as_the_python_reference(fmu
     assert np.all(after == before)
     assert np.any(c[t > 2.3] != before)  # then it steps on from there
 
-
-def test_a_window_the_loops_ring_still_moves_keeps_its_gap_open(fmu_dir: Path) -> None:
-    # the goal table's rig-fit reference step (the paper's design on the rig-fit plant, the default mode 2, 400 rpm,
-    # 0.7 -> 0.5 MPa at 3 s, w2 phase 0): every move of c rings mode 1's loop (35-45 rad/s beside w2's 41.9,
-    # decaying at about 4.8/s), and windows read the ring as the residual (cancellation docstring, 8). A window
-    # whose mean moved more than ID_DRIFT of its |E| against the same mean half the settle gap earlier keeps its
-    # gap open (at most ID_GAP_MAX): the last 1 s 0.165 x mode 1 (0.289 with the constant gap). The FMU ticks as
-    # the Python reference, whose windows' gaps opened.
-    plant = bench.rig_fit_parameters()
-    p_ref = lambda t: np.where(t < 3.0, 0.7, 0.5)  # noqa: E731
-    res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=6.0, p_ref=p_ref))
-    r = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=6.0, p_ref=p_ref, record=("w2_correction_re", "w2_correction_im"))
-    assert bench.residual(r) < 0.2 * res1  # (measured 0.165; 0.289 before)
-    ref = Mode2Reference(default_mode2_design())
-    gaps = []
-    point = ref.ident[0].point
-
-    def logged(*args):  # type: ignore[no-untyped-def]
-        gaps.append(getattr(ref, "id_gap", ref._settle_n))
-        point(*args)
-
-    ref.ident[0].point = logged  # type: ignore[method-assign]
-    c, u_v = [], []
-    for p_r, p_c, p_o, w in zip(r["input.p_ref"], r["plant.p_c"], r["plant.p_o"], r["input.shaft_speed"], strict=True):
-        u_v.append(ref.tick(p_r / MPA, p_c / MPA, p_o / MPA, w, 0.0))
-        c.append(ref.correction)
-    assert_ticks_as(r, "w2_correction", np.array(c), np.array(u_v))
-    assert max(gaps) > ref._settle_n  # some windows' gaps stayed open (3 of 19)
 
 @pytest.fixture(scope="module")
 def plant_13_files(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -204,10 +204,6 @@ static cplx cdiv(cplx a, cplx b) {
 #define ADAPT_HOLD 2.0   /* c and U_h adapt this many tracking-filter time constants after a change */
 #define TWO_PI (2.0 * 3.14159265358979323846)
 #define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
-#define ID_DRIFT 0.5     /* ... and its gap stays open, a window at a time, while its mean moved more than this part */
-                         /* of its |E| against the same mean ID_SETTLE / 2 earlier (the loop's ring, 8) ... */
-#define ID_DRIFT_MIN 0.05 /* ... and more than this (a window near the noise floor measures at once) */
-#define ID_GAP_MAX 2.5   /* ... up to a gap of this many tracking-filter time constants */
 #define ID_MARGIN 1.1    /* a point with |E| above this times |E0| (plus adapt_id_e_ok) is worse than mode 1 */
 #define ID_FAILS 3       /* after this many such steps in a row, x stays at the best point */
 #define ID_LIMITED 0.5   /* after a move, a valve-limited window below this times the best |E|, twice, is the best point */
@@ -261,7 +257,6 @@ static void id_restart(ModelState *s, int far_away, int keep_trials) {
     s->id_n = 0;
     s->id_pt = 0; /* windows first: per tick once a window is good */
     s->id_plast = HUGE_VAL;
-    s->id_ringoff = 0;
     for (k = 0; k < MAX_HARM; k++) {
         s->id_have[k] = 0;
         s->id_best[k] = HUGE_VAL;
@@ -998,60 +993,27 @@ static void tick_mode2(ModelInstance *m) {
                     s->id_n = 0; /* faded, or the tracking filter re-locks: no window */
                 } else {
                     long settle_n = R(m, track_sigma) > 0.0 ? (long)floor(ID_SETTLE / R(m, track_sigma) / R(m, Ts) + 0.5) : 0;
-                    double gap_max = R(m, track_sigma) > 0.0 ? floor(ID_GAP_MAX / R(m, track_sigma) / R(m, Ts) + 0.5) : 0.0;
-                    double y_re = afc_shaft ? Ea_re : f * q_re, y_im = afc_shaft ? Ea_im : -f * q_im;
                     if (s->id_n == 0) { /* a new window: whole w2 periods, at least adapt_id_dwell */
                         double periods = ceil(R(m, adapt_id_dwell) * omega / (TWO_PI));
                         if (periods < 1.0) periods = 1.0;
                         double len = floor(periods * TWO_PI / (omega * R(m, Ts)) + 0.5);
                         s->id_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
-                        s->id_gap = settle_n;
-                        s->id_dn = 0;
-                        s->id_dsum[0] = s->id_dsum[1] = 0.0;
-                        s->id_dmean[0] = s->id_dmean[1] = 0.0;
                         s->id_sat = 0;
                         s->id_sq = 0.0;
                         for (k = 0; k < MAX_HARM; k++) s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
                     }
                     s->id_n = s->id_n + 1;
-                    if (s->id_n > settle_n / 2) { /* the same mean (settle_n - settle_n / 2) ticks earlier, window after window */
-                        s->id_dsum[0] = s->id_dsum[0] + y_re;
-                        s->id_dsum[1] = s->id_dsum[1] + y_im;
-                        s->id_dn = s->id_dn + 1;
-                        if (s->id_dn >= s->id_len) {
-                            s->id_dmean[0] = s->id_dsum[0];
-                            s->id_dmean[1] = s->id_dsum[1];
-                            s->id_dsum[0] = s->id_dsum[1] = 0.0;
-                            s->id_dn = 0;
-                        }
-                    }
-                    if (s->id_n >= s->id_gap + s->id_len && !s->id_pt && !afc && !s->id_ringoff) {
-                        double d_re = s->id_sum[0][0] + y_re - s->id_dmean[0], d_im = s->id_sum[0][1] + y_im - s->id_dmean[1];
-                        double w_re = s->id_sum[0][0] + y_re, w_im = s->id_sum[0][1] + y_im;
-                        double d_min = ID_DRIFT_MIN * (double)s->id_len;
-                        if (d_re * d_re + d_im * d_im > (ID_DRIFT * ID_DRIFT) * (w_re * w_re + w_im * w_im) &&
-                            d_re * d_re + d_im * d_im > d_min * d_min) {
-                            if ((double)s->id_gap + (double)s->id_len <= gap_max) {
-                                s->id_gap = s->id_gap + s->id_len; /* the ring still moves the window: the gap stays open */
-                                s->id_sat = 0;
-                                s->id_sq = 0.0;
-                                for (k = 0; k < MAX_HARM; k++) s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
-                            } else {
-                                s->id_ringoff = 1; /* still moving at the cap: the loop rings for good, no gap kept open here */
-                            }
-                        }
-                    }
-                    if (s->id_n > s->id_gap) {
-                        s->id_sum[0][0] = s->id_sum[0][0] + y_re;
+                    if (s->id_n > settle_n) {
+                        s->id_sum[0][0] = s->id_sum[0][0] + (afc_shaft ? Ea_re : f * q_re);
                         s->id_sq = s->id_sq + e * e;
-                        s->id_sum[0][1] = s->id_sum[0][1] + y_im;
+                        s->id_sum[0][1] = s->id_sum[0][1] + (afc_shaft ? Ea_im : -f * q_im);
                         for (k = 1; k < n_h; k++) {
                             s->id_sum[k][0] = s->id_sum[k][0] + ((2.0 * e) * zh[k].re) / qa;
                             s->id_sum[k][1] = s->id_sum[k][1] + (-(2.0 * e) * zh[k].im) / qa;
                         }
                         if (limited || afc_ex > 0.0) s->id_sat = s->id_sat + 1; /* the cancellation shrunk to the headroom, or the AFC out of it */
                     }
-                    if (s->id_n >= s->id_gap + s->id_len) {
+                    if (s->id_n >= settle_n + s->id_len) {
                         { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
                             int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len, c_settled, trial_failed = 0, trial = 0;
                             double x[2], ctr[2], e_max = R(m, guard_e_max), pw = s->id_sq / (double)s->id_len, mag;

@@ -39,10 +39,6 @@ typedef struct {
      * whole w2 periods at a constant x give points, a secant gives kappa, x steps to -E0 / kappa */
     double id_sum[MAX_HARM][2];   /* residual phasor summed over the window's measuring part */
     long id_n;                    /* ticks into the window (settling, then measuring) */
-    long id_gap;                  /* its settle gap (ticks): ID_SETTLE, open longer while the ring moves it (ID_DRIFT) */
-    double id_dsum[2], id_dmean[2]; /* the fundamental's phasor summed over as many ticks settle_n - settle_n / 2 earlier: */
-    long id_dn;                   /* running, its last whole sum, and the running one's ticks */
-    int id_ringoff;               /* a window still moving at the gap's cap: no gap kept open until a move */
     long id_len;                  /* measuring ticks of this window: whole w2 periods */
     long id_sat;                  /* saturated ticks in its measuring part */
     double id_sq;                 /* (p_c - r)^2 summed over it (MPa^2) */
