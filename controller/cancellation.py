@@ -549,8 +549,39 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    doubled (to 4x) when the best point measured again is more than 0.5 (0.2) of its ``|E|`` off its figure,
    0.328 0/8, 0.341 0/8, 0.137 5/8, 0.365 1/8 (0.351, 0.341, 0.142, 0.359); the gap 3 after a move of the
    reference alone, the reference step 0.346 0/8 (the rest as the default): a long gap helps the reference
-   step through the point the search at 0.7 MPa reached, not after the move. A rule for the gap from the
-   ring's own decay, measured online, is what is left.
+   step through the point the search at 0.7 MPa reached, not after the move. *The gap from the ring's own
+   movement* (tried, C and twin, ``ringgap`` e48356f, reverted; not kept): a window of ``c`` (not the AFC's, not the
+   hybrid's per-tick phase) kept its settle gap open, one window length at a time, while its mean moved more
+   than ``ID_DRIFT`` (0.5) of its ``|E|`` against the same mean ``ID_SETTLE / 2`` earlier (``--drift``'s
+   ``|E - E'|``, one more running sum, O(1) per tick, no buffer; the twin to 1e-9 on the FMU), up to a gap of
+   ``ID_GAP_MAX`` (2.5) time constants: at 400 rpm (windows of 0.15 s) one window more at most, at 200 rpm
+   (0.3 s) none. ``w2_phases.py`` (median, within 0.2; main / that): cold 0.7 MPa 0.257 1/8 / 0.184 5/8,
+   cold 0.5 MPa 0.290 1/8 / 0.212 4/8, the speed step 0.150 5/8 / 0.151 5/8, the reference step 0.332 1/8 /
+   0.279 2/8 (per phase 0.152 0.186 0.164 0.182 0.223 1.000 0.142 0.999; 0.231 0.192 1.000 0.169 0.108 0.339
+   1.000 0.154; 0.128 0.066 0.291 0.268 0.095 0.174 0.250 0.060; 0.165 0.311 0.319 0.170 0.228 0.335 0.247
+   0.997: the reference step at 1.57 rad 0.157 -> 0.319 lost, and the cold start at 5.50 rad 0.259 -> 0.999,
+   a limited window at the first step's half, 0.72+0.96j, sending ``c`` halfway back to mode 1, which stays
+   the best point). The goal table (phase 0): the rig-fit reference step 0.289 -> 0.165 x mode 1 in 0.65 s
+   (a pass), the paper design on the rig-fit plant at 400 rpm 0.111 -> 0.152 (goal 0.2), the rig-fit design
+   there 0.067 -> 0.059, the rig-fit speed step 0.079 -> 0.128 (fails on its mean as before), the AFC rows and
+   the whole table with ``w2_afc = 2`` row for row; ``rig_to_design.py --plants 20 --only 3,5,8,11,13,20
+   --mode2-only --mode2-duration 6``: table 1's plant 11 (model-based) 0.085 -> 0.151 (fails 0.15: its
+   windows at ``|E|`` 0.02-0.07 move by more than half of it, every one waits), table 2 (``--only 1,3,5,8
+   --table2``) plant 1 0.092 -> 0.075, 3 1.014 -> 0.973, 11 0.691 -> 1.060, table 3's plant 11 reference step
+   0.112 -> 0.054, the rest digit for digit. What cannot be kept: on a loop that rings by itself (hidden plant
+   13, the valve resonant at 400 rpm, ``tests/test_mode2_identification.py``) the search takes another path,
+   427 kPa over the last second of 3 s against mode 1's 225 (the test's bound 1.01 x), no LEVEL trip by 2 s in
+   its guard re-arm tests, and ``test_mode2_guard_rails.py``'s cancellation that helps is cut by the rails;
+   neither a floor (the move also above 0.05; ``w2_phases.py`` as above) nor, on top, no gap kept open at an
+   operating point once a window still moved at the cap (0.193 4/8, 0.264 3/8, 0.151 5/8, 0.315 2/8) changed
+   those tests (427 kPa again; tables 1-3 of these two not run). Also tried (``w2_phases.py``, the same four): ``ID_DRIFT`` 0.5 with
+   ``ID_GAP_MAX`` 4 (two windows more at 400 rpm, one at 200) 0.204 4/8, 0.222 3/8, 0.111 6/8, 0.290 0/8;
+   1.0 and 4 0.260 1/8, 0.275 2/8, 0.151 5/8, 0.302 2/8; 0.7 and 2.5 0.201 3/8, 0.296 1/8, 0.151 5/8, 0.252
+   2/8; 0.3 and 2.5 0.224 3/8, 0.280 0/8, 0.126 5/8, 0.195 4/8; only after a move 0.257 1/8, 0.290 1/8 (the
+   cold starts as main), 0.151 5/8, 0.379 1/8; the AFC's windows too (``--set controller.w2_afc=2``, main /
+   that) 0.814 0/8 / 0.999 0/8, 0.705 0/8 / 0.480 3/8, 0.588 0/8 / 0.543 0/8, 0.676 0/8 / 0.435 3/8, with the
+   goal table's AFC rig-fit reference step 0.597 -> 1.100 x mode 1 (above it). A gap from the ring's movement
+   helps the rig-fit cold starts but cannot tell the move's ring from a loop that rings for good.
    **The hybrid**: once the identification has a
    window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
