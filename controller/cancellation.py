@@ -978,6 +978,14 @@ GUARD_MEMORY = 0.25
 #: the residual phasor is this times the monitor's ``|P| / Q`` just before the move (at most ``guard_e_max``),
 #: and it cuts at once (module docstring, 7; model.c GUARD_MOVE_E).
 GUARD_MOVE_E = 3.0
+#: The per-tick steps of the model-based ``c`` (no windows) at the full rate, the valve saturated more than
+#: ``guard_sat_max`` of the time: the monitor's ``|P| / Q`` above GUARD_GROW times its lowest since the steps
+#: ran at this operating point, ``c`` moved GUARD_GROW_DC from where that lowest was and ``|P| / Q`` above
+#: GUARD_GROW_E ``guard_e_max`` trip the guard at once (:attr:`GuardTrip.GROWTH`; module docstring, 7; model.c
+#: GUARD_GROW*): the steps grow the residual they should shrink, a ``kappa`` the wrong way.
+GUARD_GROW = 1.5
+GUARD_GROW_DC = 0.1
+GUARD_GROW_E = 0.5
 #: The guard's level monitor (module docstring, 7; model.c LEVEL_*): windows of whole w2 periods, at
 #: least LEVEL_DWELL (s); LEVEL_RISES windows in a row whose RMS residual is each above LEVEL_STEP times
 #: the one before, the last above LEVEL_GROW times the lowest at this operating point and above
@@ -1021,6 +1029,7 @@ class GuardTrip(enum.IntEnum):
     SATURATED = 2  #: the valve saturated with the residual above guard_e_max (per-tick steps)
     LEVEL = 3  #: the residual above mode 1's level, measured at the same operating point
     RAILS = 4  #: the valve command swung from u_v_min to u_v_max, window after window
+    GROWTH = 5  #: the per-tick steps of c grew the residual, the valve saturated (a kappa the wrong way)
 
 
 #: While the w2 frequency or the reference is further than guard_rearm (relative) from its

@@ -130,7 +130,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
+from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_GROW, GUARD_GROW_DC, GUARD_GROW_E,
+                           GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
                            HARM_G_MIN, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
@@ -392,6 +393,10 @@ class Mode2Reference:
         #: the monitor's |P| / Q at the last move from a settled point, and whether there was one (model.c mv_*)
         self.mv_e = 0.0
         self.mv_on = False
+        #: the per-tick steps' monitor |P| / Q at its lowest since they ran at this operating point, and c there
+        #: (model.c gw_*: the growth trip)
+        self.gw_min = math.inf
+        self.gw_c: Cplx = (1.0, 0.0)
         #: the guard's level monitor: its state, window (ticks, measuring ticks, sums of e, j e, e^2),
         #: the lowest level at this operating point, mode 1's and the last window's (MPa^2), windows
         #: in a row above the bound, and the operating point it belongs to
@@ -755,6 +760,22 @@ class Mode2Reference:
                 if x_re * m_re + x_im * m_im > GUARD_MEMORY * (m_re * m_re + m_im * m_im):
                     self._trip(omega, r, self.mem_why)
                     self.guard = 0.0
+            if not self.tripped and not self._afc and not self._windows and sg == 1.0 and self.hold_t >= self._hold and Q > 0.0:
+                # the per-tick steps of c at the full rate: a residual that grows as they move c is a kappa the wrong way
+                pe = math.sqrt(P0 * P0 + P1 * P1) / Q
+                dc0, dc1 = self.a - self.gw_c[0], self.b - self.gw_c[1]
+                if pe < self.gw_min:
+                    self.gw_min = pe
+                    self.gw_c = (self.a, self.b)
+                elif (pe > GUARD_GROW * self.gw_min and pe > GUARD_GROW_E * self._g_e_max and self.sat_f > self._g_sat_max
+                      and dc0 * dc0 + dc1 * dc1 >= GUARD_GROW_DC * GUARD_GROW_DC):
+                    self._trip(omega, r, GuardTrip.GROWTH)
+                    self.mem_on = True  # remembered across a reference move, as the saturation trip
+                    self.mem_why = GuardTrip.GROWTH
+                    self.mem_x = (d_re, self.b)
+                    self.guard = 0.0  # cut at once: each step made it worse
+            else:
+                self.gw_min = math.inf
             moved = self._afc and not self._windows and self.mv_on and GUARD_MOVE_E * self.mv_e < self._g_e_max
             e_max = GUARD_MOVE_E * self.mv_e if moved else self._g_e_max  # judged against the evidence before the move
             trouble = at_bound or (not self._windows and self.mon_t >= self._settle and self.sat_f > self._g_sat_max and

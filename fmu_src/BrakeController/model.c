@@ -201,6 +201,9 @@ static cplx cdiv(cplx a, cplx b) {
                           /* cuts at once when c - 1 (the AFC's U_1) is this far along its value at that trip */
 #define GUARD_MOVE_E 3.0 /* the per-tick AFC after a move: the saturation trip's residual bound is this times */
                          /* the monitor's |P| / Q before the move (at most guard_e_max), and it cuts at once */
+#define GUARD_GROW 1.5   /* the per-tick steps (model-based c, no windows), the valve saturated: the monitor's |P| / Q */
+#define GUARD_GROW_DC 0.1 /* above this times its lowest since the steps ran, c moved this far from there and */
+#define GUARD_GROW_E 0.5  /* |P| / Q above this times guard_e_max: the steps grow the residual (kappa the wrong way) */
 #define ADAPT_HOLD 2.0   /* c and U_h adapt this many tracking-filter time constants after a change */
 #define TWO_PI (2.0 * 3.14159265358979323846)
 #define ID_SETTLE 1.0    /* a window settles this many tracking-filter time constants before it measures */
@@ -235,6 +238,7 @@ static cplx cdiv(cplx a, cplx b) {
 #define GUARD_WHY_SATURATED 2 /* ... the valve saturated with a residual above guard_e_max */
 #define GUARD_WHY_LEVEL 3     /* ... the residual above mode 1's */
 #define GUARD_WHY_RAILS 4     /* ... the valve command swung rail to rail, window after window */
+#define GUARD_WHY_GROWTH 5    /* ... the per-tick steps of c grew the residual, the valve saturated */
 
 static double cabs2(cplx a) {
     return a.re * a.re + a.im * a.im;
@@ -1154,6 +1158,25 @@ static void tick_mode2(ModelInstance *m) {
                     s->guard = 0.0;
                 }
             }
+            /* the per-tick steps of c at the full rate: a residual that grows as they move c is a kappa the wrong way */
+            if (!s->tripped && !afc && !windows && sg == 1.0 && s->hold_t >= hold && Q > 0.0) {
+                double pe = sqrt(P0 * P0 + P1 * P1) / Q, dc0 = s->c_re - s->gw_c[0], dc1 = s->c_im - s->gw_c[1];
+                if (pe < s->gw_min) {
+                    s->gw_min = pe;
+                    s->gw_c[0] = s->c_re;
+                    s->gw_c[1] = s->c_im;
+                } else if (pe > GUARD_GROW * s->gw_min && pe > GUARD_GROW_E * e_max && s->sat_f > R(m, guard_sat_max) &&
+                           dc0 * dc0 + dc1 * dc1 >= GUARD_GROW_DC * GUARD_GROW_DC) {
+                    guard_trip(s, omega, r_ref, GUARD_WHY_GROWTH);
+                    s->mem_on = 1; /* remembered across a reference move, as the saturation trip */
+                    s->mem_why = GUARD_WHY_GROWTH;
+                    s->mem_x[0] = d_re;
+                    s->mem_x[1] = s->c_im;
+                    s->guard = 0.0; /* cut at once: each step made it worse */
+                }
+            } else {
+                s->gw_min = HUGE_VAL;
+            }
             /* the saturation monitors judge once settled: a start or a step is a transient */
             if (moved) e_max = GUARD_MOVE_E * s->mv_e; /* judged against the evidence before the move */
             trouble = at_bound || (!windows && s->mon_t >= settle && s->sat_f > R(m, guard_sat_max) &&
@@ -1244,6 +1267,9 @@ static void mode2_afresh(ModelInstance *m) {
     s->mem_on = s->mem_why = 0;
     s->mv_e = 0.0;
     s->mv_on = 0;
+    s->gw_min = HUGE_VAL;
+    s->gw_c[0] = 1.0;
+    s->gw_c[1] = 0.0;
     s->lv_state = LV_WATCH;
     s->lv_best = HUGE_VAL;
     s->lv_n = s->lv_len = 0;
@@ -1391,6 +1417,7 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h) {
                                "or the reference moves by guard_rearm", s->trip_omega, s->trip_ref,
                             s->trip_why == GUARD_WHY_BOUND ? "the correction c reached its bound adapt_c_max"
                             : s->trip_why == GUARD_WHY_RAILS ? "the valve command swung from u_v_min to u_v_max, window after window"
+                            : s->trip_why == GUARD_WHY_GROWTH ? "the per-tick steps of c grew the residual, the valve saturated"
                                                              : "the valve saturated with the residual above guard_e_max");
     }
     publish(m);

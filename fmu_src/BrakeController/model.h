@@ -86,6 +86,8 @@ typedef struct {
     int mem_on, mem_why;   /* ... kept across a reference move (per tick only), and why it tripped */
     double mv_e;           /* the guard's monitor |P| / Q at the last move from a settled point ... */
     int mv_on;             /* ... since there was one */
+    double gw_min;         /* the per-tick steps' monitor |P| / Q at its lowest since they ran at this point ... */
+    double gw_c[2];        /* ... and c there (the growth trip, GUARD_WHY_GROWTH) */
     int hist_pos;
     int delay_ticks;
     int mode_run;          /* the mode the last tick ran: a tunable mode change hands the estimator over */
