@@ -68,7 +68,11 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``sat_f > guard_sat_max`` and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
     without windows it keeps ``x = c - 1`` (the AFC's ``U_1``) as ``mem_x`` and ``mem_on``, which a re-arm by a move
     of the frequency clears; untripped with ``mem_on`` and no windows, ``Re(x conj mem_x) > GUARD_MEMORY |mem_x|^2``
-    (before trouble) trips it with ``guard = 0`` at once and the remembered why; a move (``hold_t = 0``) from
+    (before trouble) trips it with ``guard = 0`` at once and the remembered why; then (untripped, no AFC, no windows,
+    ``sg == 1``, ``hold_t >= hold``, ``Q > 0``) the growth trip: ``pe = |P| / Q`` below ``gw_min`` sets ``gw_min = pe``
+    and ``gw_c = c``, else ``pe > GUARD_GROW gw_min``, ``pe > GUARD_GROW_E e_max``, ``sat_f > guard_sat_max`` and
+    ``|c - gw_c| >= GUARD_GROW_DC`` trip it (GROWTH, remembered as above) with ``guard = 0``; otherwise ``gw_min = inf``;
+    a move (``hold_t = 0``) from
     ``hold_t >= hold`` with ``mon_t >= settle`` and ``Q > 0`` keeps ``mv_e = |P| / Q`` (``mv_on``); with the AFC, no
     windows, ``mv_on`` and ``GUARD_MOVE_E mv_e < e_max``, trouble's ``e_max`` is ``GUARD_MOVE_E mv_e`` and its trip sets ``guard = 0``;
     tripped: ``guard -= Ts / guard_fade_out`` (to 0, where ``c = 1``), else

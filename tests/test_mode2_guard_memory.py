@@ -36,7 +36,8 @@ def mode1(fmu_dir: Path) -> float:
 @pytest.mark.parametrize("afc", [0, 2], ids=["model-based-c", "afc"])
 def test_a_reference_step_does_not_re_engage_what_already_failed(fmu_dir: Path, mode1: float, afc: int) -> None:
     # the paper's design on the rig-fit plant (its kappa ~160 degrees off there), per tick: the saturation trip
-    # fires at 1.1-1.2 s, the reference step at 3 s re-arms it, and the same kappa drives c (U_1) the same way
+    # fires at 1.1-1.2 s (the model-based c: the growth trip at 0.64 s, the second 0.39 s after the step), the
+    # reference step at 3 s re-arms it, and the same kappa drives c (U_1) the same way
     # again. Before, the second trip came 1.19 (the AFC: 1.39) s after the step, and its fade and mode 1's lightly damped
     # loop left the last 1 s of 3 at 1.027 (the AFC: 1.195) x mode 1. Now the guard cuts once c - 1 (U_1) is a
     # quarter of the way along its value at the first trip: within 0.6 s of the step, 0.998 x mode 1 (both); with
@@ -48,12 +49,13 @@ def test_a_reference_step_does_not_re_engage_what_already_failed(fmu_dir: Path, 
     assert_ticks_as(r, "w2_afc" if afc else "w2_correction", replay.u1 if afc else replay.c, replay.u_v)
     t, fb = r["time"], r["controller.w2_fallback"]
     change = bench.CHANGE_AT
-    assert np.all(fb[(t > 2.0) & (t < change)] == GuardTrip.SATURATED)  # the first trip held mode 1
+    why = GuardTrip.SATURATED if afc else GuardTrip.GROWTH  # c's steps grow the residual: cut before saturation trips
+    assert np.all(fb[(t > 2.0) & (t < change)] == why)  # the first trip held mode 1
     after = t > change + 0.01
     assert np.any(fb[after] == GuardTrip.NONE)  # the step re-armed the guard ...
     second = t[after][np.argmax(fb[after] != GuardTrip.NONE)]
     assert change < second < change + 0.6  # ... and it cut again soon (measured 0.51 and 0.53 s; before 1.19 and 1.39 s)
-    assert np.all(fb[t > second] == GuardTrip.SATURATED)
+    assert np.all(fb[t > second] == why)
     assert not bench.above_mode1(bench.final_residual(t, r["plant.p_c"]), mode1)
 
 
