@@ -316,6 +316,31 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the valve never saturated) and every other row of both tables digit for digit. Both rules are off with
    the identification's windows: ``rig_to_design.py --plants 20 --only 3,15 --mode2-only --mode2-duration 6``
    prints the same tables before and after (its per-tick column too: 0.976, 0.999).
+   *A kappa the wrong way, seen early* (:data:`GUARD_GROW`, :attr:`GuardTrip.GROWTH`; ``rig_to_design.py`` table 2,
+   per tick, hidden plant 3: 1.101 x mode 1 over the last 3 s, WORSE). Traced (no noise, the FMU plant and the twin):
+   the design's ``kappa`` (162 degrees off) walks ``c`` from 1 to 0.72-0.48j while the monitor's ``|P| / Q`` grows
+   0.42 -> 0.97 (the valve saturated 20-40 % of the time, mode 1's own loop rail to rail at the start too); the
+   saturation trip waits for ``GUARD_SETTLE`` and comes at 1.27 s, p_c then 400 kPa off mode 1's run, and mode 1's
+   loop there forgets that at about 1/e per 0.8 s whatever the fall-back does: the fade (a cut at once at the same
+   trip 1.040, faded 1.054 x mode 1 over 3-6 s), its estimator is mode 1's own already (*Faded out*, below). A cut
+   at a fixed earlier tick (scratch) gives 0.996 / 1.006 / 1.006 / 1.009 at 0.5 / 0.7 / 0.9 / 1.05 s. A secant of
+   the per-tick ``E`` against the steps taken (both low-passed at ``track_sigma``) does not show the wrong way
+   there (its angle against the design's ``kappa`` 83, -56, 127 degrees over 0.8-1.2 s: the railing loop is not
+   affine in ``c``); the slow monitor's growth does. So with the per-tick steps of the model-based ``c`` at the
+   full rate (no windows, no AFC, ``guard`` 1, out of the hold), ``|P| / Q`` above ``GUARD_GROW`` times its lowest
+   since they ran at this operating point, ``c`` ``GUARD_GROW_DC`` from where that lowest was, ``|P| / Q`` above
+   ``GUARD_GROW_E guard_e_max`` and the valve saturated more than ``guard_sat_max`` of the time cut the
+   cancellation at once, remembered as the saturation trip (*The guard's memory*). Plant 3 no noise: the trip at
+   0.71 s, 1.004 x mode 1 (``tests/test_mode2_guard_growth.py``). ``rig_to_design.py --plants 20 --logs DIR
+   --table2`` (before / after, the per-tick mean over the last 3 s): plant 3 1.101 WORSE / 0.996, 5 1.001 /
+   1.002, 13 0.836 / 1.067 (its last 1 s 0.909 / 1.230; cut at 0.63 s, was RAILS at 2.49 s: two limit cycles, mode 1's own 682-962 kPa per
+   second, not above it by the 2 s.e. rule), 20 0.989 / 0.993, every other cell digit for digit; above mode 1:
+   3 -> none. The goal table (``w2_cancellation.py --adaptive --no-figures``): the cold starts digit for digit;
+   per tick, the paper design's rig-fit speed step 0.913 / 1.004 (with the 2x 0.725 / 1.001: main's were a late
+   saturation trip's fade in the last second), the rig-fit reference step 1.000 / 1.000 (the first trip 0.64 s,
+   the second 0.39 s after the step), every verdict as before; with ``--set controller.w2_afc=2`` (the AFC: not
+   this rule's) digit for digit. Not done: a wrong-way ``kappa`` whose loop stays
+   below the valve's limits still runs to the bound trip.
 
    *Faded out is mode 1's loop* (``rig_to_design.py`` table 2: the paper's design from a cold start on the
    hidden plants). Rows ended 1.0-1.6 % above mode 1 with the guard tripped and faded (the emulator:
