@@ -332,15 +332,16 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    ``GUARD_GROW_E guard_e_max`` and the valve saturated more than ``guard_sat_max`` of the time cut the
    cancellation at once, remembered as the saturation trip (*The guard's memory*). Plant 3 no noise: the trip at
    0.71 s, 1.004 x mode 1 (``tests/test_mode2_guard_growth.py``). ``rig_to_design.py --plants 20 --logs DIR
-   --table2`` (before / after, the per-tick mean over the last 3 s): plant 3 1.101 WORSE / 0.996, 5 1.001 /
-   1.002, 13 0.836 / 1.067 (its last 1 s 0.909 / 1.230; cut at 0.63 s, was RAILS at 2.49 s: two limit cycles, mode 1's own 682-962 kPa per
-   second, not above it by the 2 s.e. rule), 20 0.989 / 0.993, every other cell digit for digit; above mode 1:
-   3 -> none. The goal table (``w2_cancellation.py --adaptive --no-figures``): the cold starts digit for digit;
+   --table2`` (before / after, the per-tick mean over the last 3 s; the emulator's first trip): plant 3 1.101
+   WORSE / 0.996 (1.20 / 0.70 s), 5 1.001 / 1.002 (1.26 / 0.81 s), 20 0.989 / 0.993 (2.23 / 1.21 s), 13 0.836 /
+   1.067 (its last 1 s 0.909 / 1.230; RAILS at 2.49 s / this trip at 0.63 s: two limit cycles, mode 1's own
+   682-962 kPa per second, not above it by the 2 s.e. rule), every other cell digit for digit (4 and 18 trip as
+   before); above mode 1: plant 3 / none. The goal table (``w2_cancellation.py --adaptive --no-figures``): the cold starts digit for digit;
    per tick, the paper design's rig-fit speed step 0.913 / 1.004 (with the 2x 0.725 / 1.001: main's were a late
    saturation trip's fade in the last second), the rig-fit reference step 1.000 / 1.000 (the first trip 0.64 s,
    the second 0.39 s after the step), every verdict as before; with ``--set controller.w2_afc=2`` (the AFC: not
-   this rule's) digit for digit. Not done: a wrong-way ``kappa`` whose loop stays
-   below the valve's limits still runs to the bound trip.
+   this rule's) digit for digit. Not done: a wrong-way ``kappa`` whose loop stays below the valve's limits still
+   runs to the bound trip.
 
    *Faded out is mode 1's loop* (``rig_to_design.py`` table 2: the paper's design from a cold start on the
    hidden plants). Rows ended 1.0-1.6 % above mode 1 with the guard tripped and faded (the emulator:
