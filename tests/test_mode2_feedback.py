@@ -121,6 +121,8 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dw
     measurements it was given then, and the adapted state does not move (per-tick Newton steps
     with the design's kappa, or the identification's windows)."""
     m2, params = _design(dwell, afc)
+    if dwell == 0.0 and not afc:  # c per tick: the growth trip (GuardTrip.GROWTH) fired at tick 1189, and faded out
+        params["guard_sat_max"] = 1.0  # mode 2 is mode 1, whose estimator corrects on every tick, stale or not
     x = _inputs(2700)
     stale = ~(x[:, 4] <= m2.feedback_age_max)
     garbage = x.copy()
