@@ -802,6 +802,30 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    mode 1, the rig-fit speed step 0.546 -> 0.457 (1.85 -> 1.50 s; with the 2x 0.975 -> 0.620), the rig-fit
    reference step 0.571 -> 0.597. ``tests/test_mode2_never_worse.py`` (plant 6, its true
    parameters' design, no noise: the last 1 s 0.197 -> 0.097 x mode 1, cold 0.082).
+   *Settling 0.05-0.15 s late* (not fixed; table 3's speed step on hidden plants 9, 16, 17: 1.05, 1.05, 1.15 s
+   at 0.058, 0.073, 0.071 x mode 1; ``benchmarks/w2_afc_newton.py DIR/flow_N mode2_fit_speed_step --against
+   mode1_fit_speed_step``, the kept runs). No hand-over, no hold: the AFC steps per tick from the move to
+   past 5.3 s. On 9 and 16 the last windows above the bound (63-67 against 56-59 kPa at 1.00-1.05 s) are the
+   1x still coming down (11-17 kPa at 4.75-5.05 s) at about the Newton rate ``adapt_gain / Ts`` (2/s) from a
+   warm start 0.21 / 0.34 V off the last ``U_1`` (49 / 90 % of it: the fit's model is right at 200 rpm, its
+   ``U_1 / M`` at 0 deg there, and 23 / 34 deg off at 400, 17 3 -> 15 deg, so nothing 200 rpm knows corrects
+   it), beside the 2x (``U_2`` set to 0 by the move, back from 0.8-0.9 s on 16 and 17, still 0 at 1.3 s on 9:
+   9-12 kPa at 4.75-5.05 s) and 25-37 kPa p-p of the rest; 16's
+   ``U_1`` still creeps 0.08 V over 5-7 s. Plant 17 is flat at 31-37 kPa from 0.80 s against a bound of 36.5
+   (the noise's 12-17 kPa p-p, 1x and 2x 5-11 kPa each, the 1x up again at 5.0-5.3 s as ``U_2`` comes back).
+   The clip ``|E| <= 1`` costs little: without it (scratch C) 1.05 / 0.95 / 0.75 s, finals as before (17's
+   0.75 s is its plateau just under the bound). Tried (scratch C; ``smartbrake run
+   DIR/flow_N/mode2_fit_speed_step.toml``; 9 / 16 / 17), none kept: one Newton step ``U_1 = mean U_1 - mean P
+   / G_1`` on the first whole period after the hold (``P = 2 e conj(z_a)``, the design's ``G_1``; replayed,
+   at 4.35-4.55 s its target is 0.05-0.10 V from the last ``U_1`` where ``U_1`` is 0.08-0.22 off) 0.80 / 1.20 /
+   1.25 s at 0.085 / 0.127 / 0.079 x mode 1 (16's 1x 18 kPa at 4.5-4.8 s, then 51 at 4.75-5.05: the steps
+   after the jump run back off); the
+   same step spread over the next period 1.45 / 0.75 / 0.55 s at 0.053 / 0.175 / 0.113; the rate 1.5x for
+   1 s after a move (a constant, for the figure) 1.05 / 0.80 / 1.25 s at 0.039 / 0.114 / 0.062: the windows
+   come down 0.1-0.15 s sooner (9: 41 kPa at 1.00 s against 63), but the last second moves with the search
+   and the 2x's trial after it, so the 2x-of-final bound moves too. The implied response ``mean P / (U_1 -
+   U_1 last)`` swings 0.14-0.20j to -0.62-0.17j against the design's -0.41+0.04j on plant 9 (the last
+   ``U_1`` is no fixed point either), too loose for a step sized by it.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
