@@ -316,6 +316,32 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the valve never saturated) and every other row of both tables digit for digit. Both rules are off with
    the identification's windows: ``rig_to_design.py --plants 20 --only 3,15 --mode2-only --mode2-duration 6``
    prints the same tables before and after (its per-tick column too: 0.976, 0.999).
+   *A kappa the wrong way, seen early* (:data:`GUARD_GROW`, :attr:`GuardTrip.GROWTH`; ``rig_to_design.py`` table 2,
+   per tick, hidden plant 3: 1.101 x mode 1 over the last 3 s, WORSE). Traced (no noise, the FMU plant and the twin):
+   the design's ``kappa`` (162 degrees off) walks ``c`` from 1 to 0.72-0.48j while the monitor's ``|P| / Q`` grows
+   0.42 -> 0.97 (the valve saturated 20-40 % of the time, mode 1's own loop rail to rail at the start too); the
+   saturation trip waits for ``GUARD_SETTLE`` and comes at 1.27 s, p_c then 400 kPa off mode 1's run, and mode 1's
+   loop there forgets that at about 1/e per 0.8 s whatever the fall-back does: the fade (a cut at once at the same
+   trip 1.040, faded 1.054 x mode 1 over 3-6 s), its estimator is mode 1's own already (*Faded out*, below). A cut
+   at a fixed earlier tick (scratch) gives 0.996 / 1.006 / 1.006 / 1.009 at 0.5 / 0.7 / 0.9 / 1.05 s. A secant of
+   the per-tick ``E`` against the steps taken (both low-passed at ``track_sigma``) does not show the wrong way
+   there (its angle against the design's ``kappa`` 83, -56, 127 degrees over 0.8-1.2 s: the railing loop is not
+   affine in ``c``); the slow monitor's growth does. So with the per-tick steps of the model-based ``c`` at the
+   full rate (no windows, no AFC, ``guard`` 1, out of the hold), ``|P| / Q`` above ``GUARD_GROW`` times its lowest
+   since they ran at this operating point, ``c`` ``GUARD_GROW_DC`` from where that lowest was, ``|P| / Q`` above
+   ``GUARD_GROW_E guard_e_max`` and the valve saturated more than ``guard_sat_max`` of the time cut the
+   cancellation at once, remembered as the saturation trip (*The guard's memory*). Plant 3 no noise: the trip at
+   0.71 s, 1.004 x mode 1 (``tests/test_mode2_guard_growth.py``). ``rig_to_design.py --plants 20 --logs DIR
+   --table2`` (before / after, the per-tick mean over the last 3 s; the emulator's first trip): plant 3 1.101
+   WORSE / 0.996 (1.20 / 0.70 s), 5 1.001 / 1.002 (1.26 / 0.81 s), 20 0.989 / 0.993 (2.23 / 1.21 s), 13 0.836 /
+   1.067 (its last 1 s 0.909 / 1.230; RAILS at 2.49 s / this trip at 0.63 s: two limit cycles, mode 1's own
+   682-962 kPa per second, not above it by the 2 s.e. rule), every other cell digit for digit (4 and 18 trip as
+   before); above mode 1: plant 3 / none. The goal table (``w2_cancellation.py --adaptive --no-figures``): the cold starts digit for digit;
+   per tick, the paper design's rig-fit speed step 0.913 / 1.004 (with the 2x 0.725 / 1.001: main's were a late
+   saturation trip's fade in the last second), the rig-fit reference step 1.000 / 1.000 (the first trip 0.64 s,
+   the second 0.39 s after the step), every verdict as before; with ``--set controller.w2_afc=2`` (the AFC: not
+   this rule's) digit for digit. Not done: a wrong-way ``kappa`` whose loop stays below the valve's limits still
+   runs to the bound trip.
 
    *Faded out is mode 1's loop* (``rig_to_design.py`` table 2: the paper's design from a cold start on the
    hidden plants). Rows ended 1.0-1.6 % above mode 1 with the guard tripped and faded (the emulator:
@@ -833,6 +859,30 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    mode 1, the rig-fit speed step 0.546 -> 0.457 (1.85 -> 1.50 s; with the 2x 0.975 -> 0.620), the rig-fit
    reference step 0.571 -> 0.597. ``tests/test_mode2_never_worse.py`` (plant 6, its true
    parameters' design, no noise: the last 1 s 0.197 -> 0.097 x mode 1, cold 0.082).
+   *Settling 0.05-0.15 s late* (not fixed; table 3's speed step on hidden plants 9, 16, 17: 1.05, 1.05, 1.15 s
+   at 0.058, 0.073, 0.071 x mode 1; ``benchmarks/w2_afc_newton.py DIR/flow_N mode2_fit_speed_step --against
+   mode1_fit_speed_step``, the kept runs). No hand-over, no hold: the AFC steps per tick from the move to
+   past 5.3 s. On 9 and 16 the last windows above the bound (63-67 against 56-59 kPa at 1.00-1.05 s) are the
+   1x still coming down (11-17 kPa at 4.75-5.05 s) at about the Newton rate ``adapt_gain / Ts`` (2/s) from a
+   warm start 0.21 / 0.34 V off the last ``U_1`` (49 / 90 % of it: the fit's model is right at 200 rpm, its
+   ``U_1 / M`` at 0 deg there, and 23 / 34 deg off at 400, 17 3 -> 15 deg, so nothing 200 rpm knows corrects
+   it), beside the 2x (``U_2`` set to 0 by the move, back from 0.8-0.9 s on 16 and 17, still 0 at 1.3 s on 9:
+   9-12 kPa at 4.75-5.05 s) and 25-37 kPa p-p of the rest; 16's
+   ``U_1`` still creeps 0.08 V over 5-7 s. Plant 17 is flat at 31-37 kPa from 0.80 s against a bound of 36.5
+   (the noise's 12-17 kPa p-p, 1x and 2x 5-11 kPa each, the 1x up again at 5.0-5.3 s as ``U_2`` comes back).
+   The clip ``|E| <= 1`` costs little: without it (scratch C) 1.05 / 0.95 / 0.75 s, finals as before (17's
+   0.75 s is its plateau just under the bound). Tried (scratch C; ``smartbrake run
+   DIR/flow_N/mode2_fit_speed_step.toml``; 9 / 16 / 17), none kept: one Newton step ``U_1 = mean U_1 - mean P
+   / G_1`` on the first whole period after the hold (``P = 2 e conj(z_a)``, the design's ``G_1``; replayed,
+   at 4.35-4.55 s its target is 0.05-0.10 V from the last ``U_1`` where ``U_1`` is 0.08-0.22 off) 0.80 / 1.20 /
+   1.25 s at 0.085 / 0.127 / 0.079 x mode 1 (16's 1x 18 kPa at 4.5-4.8 s, then 51 at 4.75-5.05: the steps
+   after the jump run back off); the
+   same step spread over the next period 1.45 / 0.75 / 0.55 s at 0.053 / 0.175 / 0.113; the rate 1.5x for
+   1 s after a move (a constant, for the figure) 1.05 / 0.80 / 1.25 s at 0.039 / 0.114 / 0.062: the windows
+   come down 0.1-0.15 s sooner (9: 41 kPa at 1.00 s against 63), but the last second moves with the search
+   and the 2x's trial after it, so the 2x-of-final bound moves too. The implied response ``mean P / (U_1 -
+   U_1 last)`` swings 0.14-0.20j to -0.62-0.17j against the design's -0.41+0.04j on plant 9 (the last
+   ``U_1`` is no fixed point either), too loose for a step sized by it.
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
@@ -1009,6 +1059,14 @@ GUARD_MEMORY = 0.25
 #: the residual phasor is this times the monitor's ``|P| / Q`` just before the move (at most ``guard_e_max``),
 #: and it cuts at once (module docstring, 7; model.c GUARD_MOVE_E).
 GUARD_MOVE_E = 3.0
+#: The per-tick steps of the model-based ``c`` (no windows) at the full rate, the valve saturated more than
+#: ``guard_sat_max`` of the time: the monitor's ``|P| / Q`` above GUARD_GROW times its lowest since the steps
+#: ran at this operating point, ``c`` moved GUARD_GROW_DC from where that lowest was and ``|P| / Q`` above
+#: GUARD_GROW_E ``guard_e_max`` trip the guard at once (:attr:`GuardTrip.GROWTH`; module docstring, 7; model.c
+#: GUARD_GROW*): the steps grow the residual they should shrink, a ``kappa`` the wrong way.
+GUARD_GROW = 1.5
+GUARD_GROW_DC = 0.1
+GUARD_GROW_E = 0.5
 #: The guard's level monitor (module docstring, 7; model.c LEVEL_*): windows of whole w2 periods, at
 #: least LEVEL_DWELL (s); LEVEL_RISES windows in a row whose RMS residual is each above LEVEL_STEP times
 #: the one before, the last above LEVEL_GROW times the lowest at this operating point and above
@@ -1052,6 +1110,7 @@ class GuardTrip(enum.IntEnum):
     SATURATED = 2  #: the valve saturated with the residual above guard_e_max (per-tick steps)
     LEVEL = 3  #: the residual above mode 1's level, measured at the same operating point
     RAILS = 4  #: the valve command swung from u_v_min to u_v_max, window after window
+    GROWTH = 5  #: the per-tick steps of c grew the residual, the valve saturated (a kappa the wrong way)
 
 
 #: While the w2 frequency or the reference is further than guard_rearm (relative) from its
