@@ -581,7 +581,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    than ``ID_DRIFT`` (0.5) of its ``|E|`` against the same mean ``ID_SETTLE / 2`` earlier (``--drift``'s
    ``|E - E'|``, one more running sum, O(1) per tick, no buffer; the twin to 1e-9 on the FMU), up to a gap of
    ``ID_GAP_MAX`` (2.5) time constants: at 400 rpm (windows of 0.15 s) one window more at most, at 200 rpm
-   (0.3 s) none. ``w2_phases.py`` (median, within 0.2; main / that): cold 0.7 MPa 0.257 1/8 / 0.184 5/8,
+   (0.3 s) none. ``w2_phases.py`` (median, within 0.2; main at af1f086 / that): cold 0.7 MPa 0.257 1/8 / 0.184 5/8,
    cold 0.5 MPa 0.290 1/8 / 0.212 4/8, the speed step 0.150 5/8 / 0.151 5/8, the reference step 0.332 1/8 /
    0.279 2/8 (per phase 0.152 0.186 0.164 0.182 0.223 1.000 0.142 0.999; 0.231 0.192 1.000 0.169 0.108 0.339
    1.000 0.154; 0.128 0.066 0.291 0.268 0.095 0.174 0.250 0.060; 0.165 0.311 0.319 0.170 0.228 0.335 0.247
