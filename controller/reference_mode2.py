@@ -35,7 +35,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     ``u_q = s * (L[0] * jd0 + L[1] * jd1)``;
     ``u_base = (N_bar r - (K[0] x_hat[0] + K[1] x_hat[1])) - w1_f``; while ``guard < 1``,
     ``u_base = guard * u_base + (1 - guard) * u_m1`` with ``u_m1`` mode 1's law on mode 1's own
-    estimate (the base design's ``Phi`` and ``L_c``, fed ``u_applied[k-1]``, corrected every tick,
+    estimate (the base design's ``Phi`` and ``L_c``, fed ``u_applied[k-1]``, corrected on fresh feedback,
     its own ``SOS`` for ``w1_f``; run every tick between (e) and (e'));
     ``v_base = (u_base + u_tr) + u_zero``, ``u_ff = u_tr + u_L``;
     headroom ``h = min(u_v_max - v_base, v_base - u_v_min)``: if ``h <= 0`` then ``u_ff = 0``,
@@ -512,7 +512,7 @@ class Mode2Reference:
         u_est = self._slow_prev + self._buffer[self._head]
         xh = self._estimate(phi, lc, self._x_hat, u_est, y, fresh)
         w1f = self._filter.step(xh[2])
-        x1 = self._x1_estimate(y)  # mode 1's estimator and w1 filter, as mode 1 runs them (every tick corrects)
+        x1 = self._x1_estimate(y, fresh)  # mode 1's estimator and w1 filter (prediction only on stale feedback)
         w1_m1 = self._filter1.step(x1[2])
         rho = math.exp(-self._sigma * self._Ts)
         S00, S01, S10, S11 = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
@@ -628,10 +628,11 @@ class Mode2Reference:
             self.afc_th = th - TWO_PI * math.floor(th / TWO_PI) if th >= TWO_PI else th
         return u_v
 
-    def _x1_estimate(self, y: tuple[float, float]) -> list[float]:
+    def _x1_estimate(self, y: tuple[float, float], fresh: bool) -> list[float]:
         """Mode 1's estimate beside the scheduled one (model.c ``m1_x_hat``): the base design's Phi and L_c,
-        fed the applied input of the last tick, corrected every tick as mode 1 is."""
-        self._x1 = self._estimate(self._Phi, self._L_c1, self._x1, self._u1_prev, y, True)
+        fed the applied input of the last tick, corrected as mode 1 is, but only on fresh feedback: the command
+        faded to mode 1's law after a trip never uses a stale measurement."""
+        self._x1 = self._estimate(self._Phi, self._L_c1, self._x1, self._u1_prev, y, fresh)
         return self._x1
 
     def _estimate(self, phi: Sequence[Sequence[float]], lc: Sequence[float], x: Sequence[float],

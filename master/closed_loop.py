@@ -26,8 +26,9 @@ CONTROLLER_INPUTS: tuple[str, ...] = ("p_ref", "p_c", "p_o", "shaft_speed", "u_v
 HIL_CONTROLLER_INPUTS: tuple[str, ...] = (*CONTROLLER_INPUTS, "feedback_age")
 CONTROLLER_OUTPUTS: tuple[str, ...] = ("u_v", "p_c_hat", "p_o_hat", "w1_hat", "w1_filtered", "w2_hat", "w2_dot_hat")
 #: Mode 2's guard, recorded besides :data:`CONTROLLER_OUTPUTS` in a mode-2 scenario run: why it holds
-#: mode 1 (``w2_fallback``: 0 it does not, 1 the correction's bound, 2 saturation, 3 the level, 4 the valve command rail to rail) and the two
-#: levels it compares (``w2_level`` and ``w2_level_mode1``, Pa).
+#: mode 1 (``w2_fallback``, ``controller.cancellation.GuardTrip``: 0 it does not, 1 the correction's bound,
+#: 2 saturation, 3 the level, 4 the valve command rail to rail, 5 the per-tick steps grew the residual) and
+#: the two levels it compares (``w2_level`` and ``w2_level_mode1``, Pa).
 MODE2_GUARD_OUTPUTS: tuple[str, ...] = ("w2_fallback", "w2_level", "w2_level_mode1")
 #: The external signals of the closed loop.
 SIGNALS: tuple[str, ...] = ("p_ref", "shaft_speed", "u_v_open_loop")

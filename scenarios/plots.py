@@ -25,6 +25,7 @@ import numpy as np
 
 from pydantic import BaseModel
 
+from smartbrake.controller.cancellation import GuardTrip
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import U_V_MAX, U_ZERO
 
@@ -107,6 +108,10 @@ def _figure_of(check: CheckResult) -> str:
     if check.signal == "controller.u_v":
         return PLOTS[1]
     return PLOTS[0]
+
+
+#: The legend of the spans where mode 2 held mode 1: each ``w2_fallback`` value and its name.
+_TRIPS = ", ".join(f"{w.value} {w.name.lower()}" for w in GuardTrip if w)
 
 
 def fallback_spans(t: np.ndarray, fallback: np.ndarray) -> list[tuple[float, float, int]]:
@@ -200,7 +205,7 @@ def plot_outcome(outcome: Outcome, folder: Path, figures: Sequence[str] = PLOTS)
         if "controller.w2_fallback" in names:  # a mode-2 run: where its guard held mode 1, and why
             for i, (a, b, why) in enumerate(fallback_spans(t, data["controller.w2_fallback"])):
                 top.axvspan(a, b, color="tab:red", alpha=0.12, lw=0,
-                            label="mode 2 held mode 1 (w2_fallback: 1 bound, 2 saturated, 3 level, 4 rails)" if not i else None)
+                            label=f"mode 2 held mode 1 (w2_fallback: {_TRIPS})" if not i else None)
                 top.text(a, 1.0, f" {why}", transform=top.get_xaxis_transform(), va="top", fontsize=7, color="tab:red")
         top.set(ylabel="pressure [MPa]")
         top.set_title(f"{title}: disturbance", fontsize=9)

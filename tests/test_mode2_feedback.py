@@ -121,8 +121,6 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dw
     measurements it was given then, and the adapted state does not move (per-tick Newton steps
     with the design's kappa, or the identification's windows)."""
     m2, params = _design(dwell, afc)
-    if dwell == 0.0 and not afc:  # c per tick: the growth trip (GuardTrip.GROWTH) fired at tick 1189, and faded out
-        params["guard_sat_max"] = 1.0  # mode 2 is mode 1, whose estimator corrects on every tick, stale or not
     x = _inputs(2700)
     stale = ~(x[:, 4] <= m2.feedback_age_max)
     garbage = x.copy()
@@ -130,6 +128,10 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dw
     garbage[stale, 1:3] = rng.uniform(-5.0, 5.0, size=(int(stale.sum()), 2))  # nonsense in the stale ticks
     a, b = _run_fmu(controller, x, params), _run_fmu(controller, garbage, params)
     np.testing.assert_array_equal(a, b)  # bit for bit: the stale measurements were never used
+    guard = a[:, len(CONTROLLER_OUTPUTS) + STATE.index("w2_guard")]
+    if dwell == 0.0 and not afc:  # c per tick: the growth trip cut to mode 1's law (tick 1189) before stale ticks,
+        cut = np.flatnonzero(guard == 0.0)
+        assert cut.size and np.any(stale[cut[0]:])  # which mode 1's own estimate beside it predicts through too
     window = np.nonzero((np.arange(len(x)) * STEP >= 1.0) & stale)[0][:100]
     held = a[window][:, 7:16]  # c, guard, rho, U_2, U_1
     np.testing.assert_array_equal(held, np.broadcast_to(a[window[0] - 1, 7:16], held.shape))

@@ -727,8 +727,9 @@ static void tick_mode2(ModelInstance *m) {
         for (c = 0; c < NY; c++) lc[r][c] = SCHED(sched_L_c, 10, 2 * r + c);
     estimate(m, (const double(*)[NXA])phi, (const double(*)[NY])lc, y, fresh, s->x_hat, s->u_prev);
     R(m, w1_filtered) = filter_w1(m, s->z, s->x_hat[2]);
-    /* mode 1's estimator and w1 filter beside it, as mode 1 runs them (every tick corrects) */
-    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, 1, s->m1_x_hat, s->m1_u_prev);
+    /* mode 1's estimator and w1 filter beside it, as mode 1 runs them, but prediction only on stale feedback:
+     * mode 2's command, faded to mode 1's law after a trip, never uses a stale measurement */
+    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, fresh, s->m1_x_hat, s->m1_u_prev);
     w1_m1 = filter_w1(m, s->m1_z, s->m1_x_hat[2]);
     { /* the tracking filter: a narrow observer of the oscillator at omega, input x_hat[3]
        * (prediction only on stale feedback) */
