@@ -32,6 +32,8 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
         innov[m] = y[m] - acc
 
     then for i = 0..4: ``x_hat[i] = x_bar[i] + (L_c[i][0] * innov[0] + L_c[i][1] * innov[1])``;
+    on stale feedback (``tick(..., fresh=False)``, the FMU's ``feedback_age > feedback_age_max``)
+    no correction: ``x_hat = x_bar``;
 (d) ``w1_filtered = SOS(x_hat[2])``: sections in order, Direct Form II transposed
     (see :mod:`smartbrake.controller.filter`);
 (e) compute u and saturate as above; store ``u_applied`` for the next prediction
@@ -140,7 +142,7 @@ class ControllerReference:
         self._u_v = self._u_zero
         self._ticks = 0
 
-    def tick(self, p_ref_MPa: float, p_c_MPa: float, p_o_MPa: float) -> float:
+    def tick(self, p_ref_MPa: float, p_c_MPa: float, p_o_MPa: float, *, fresh: bool = True) -> float:
         """Run one controller tick.
 
         Parameters
@@ -149,6 +151,9 @@ class ControllerReference:
             Caliper pressure reference r[k].
         p_c_MPa, p_o_MPa : float
             Measured caliper and valve outlet pressures y[k].
+        fresh : bool, optional
+            The measurement is fresh (the FMU's ``feedback_age <= feedback_age_max``; default True).
+            A stale one is not corrected with: (c) is skipped, ``x_hat = x_bar`` and the innovation is 0.
 
         Returns
         -------
@@ -169,17 +174,18 @@ class ControllerReference:
             for j in range(n):
                 acc = acc + row[j] * x_hat[j]
             x_bar[i] = acc + self._Gamma[i] * u_est
-        # (c) correct
+        # (c) correct, on fresh feedback only
         innov = [0.0] * len(self._H)
-        for m, row in enumerate(self._H):
-            acc = 0.0
-            for j in range(n):
-                acc = acc + row[j] * x_bar[j]
-            innov[m] = y[m] - acc
-        new_hat = [0.0] * n
-        for i in range(n):
-            L = self._L[i]
-            new_hat[i] = x_bar[i] + (L[0] * innov[0] + L[1] * innov[1])
+        new_hat = list(x_bar)
+        if fresh:
+            for m, row in enumerate(self._H):
+                acc = 0.0
+                for j in range(n):
+                    acc = acc + row[j] * x_bar[j]
+                innov[m] = y[m] - acc
+            for i in range(n):
+                L = self._L[i]
+                new_hat[i] = x_bar[i] + (L[0] * innov[0] + L[1] * innov[1])
         # (d) filter w1_hat
         w1f = self._filter.step(new_hat[2])
         # (e) control law, saturation, store the applied input

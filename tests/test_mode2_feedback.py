@@ -1,6 +1,7 @@
 """Mode 2 knows its feedback (issue 9) and its adaptive parts (issue 15): the C FMU against
 the Python reference with the online identification, the 2x harmonic, the AFC and stale feedback;
-the freeze directly on the FMU; and the freeze in lock-step HIL with a ``silent`` fault."""
+the freeze directly on the FMU (and mode 1's prediction on stale feedback, against its reference);
+and the freeze in lock-step HIL with a ``silent`` fault."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import numpy as np
 import pytest
 
 from smartbrake.controller.cancellation import Mode2Design
+from smartbrake.controller.design import load_default_design
+from smartbrake.controller.reference import ControllerReference
 from smartbrake.controller.reference_mode2 import Mode2Reference
 from smartbrake.fmu_src.controller_defaults import default_mode2_design, design_parameters
 from smartbrake.hil.faults import parse_fault
@@ -139,6 +142,28 @@ def test_stale_feedback_is_ignored_and_the_adaptation_holds(controller: Path, dw
     assert np.any(a[window[-1] + 1:, moving] != a[window[0], moving])  # and it moves again after
     # the control of the feedback that is fresh again is not a jump: the command stays in range
     assert np.all((a[:, 0] >= 7.0) & (a[:, 0] <= 10.0))
+
+
+def test_mode1_predicts_on_stale_feedback_as_its_reference(controller: Path) -> None:
+    """Mode 1 (no cancellation) does as mode 2 does: on stale feedback its estimator predicts without
+    correcting, so garbage measurements in the stale ticks change nothing, and it is
+    controller.reference's tick with the freshness given."""
+    params = {"mode": 1}
+    x = _inputs(2700)
+    stale = ~(x[:, 4] <= default_mode2_design().feedback_age_max)
+    garbage = x.copy()
+    garbage[stale, 1:3] = np.random.default_rng(3).uniform(-5.0, 5.0, size=(int(stale.sum()), 2))
+    a, b = _run_fmu(controller, x, params), _run_fmu(controller, garbage, params)
+    np.testing.assert_array_equal(a, b)  # bit for bit: the stale measurements were never used
+    ref = ControllerReference(load_default_design())
+    expected = []
+    for (r, pc, po, _, _), fresh in zip(x, ~stale, strict=True):
+        u_v = ref.tick(r, pc, po, fresh=bool(fresh))
+        expected.append([u_v, *(ref.x_hat[:3] * [MPA, MPA, 1]), ref.w1_filtered, *(ref.x_hat[3:] * MPA), float(fresh)])
+    got = a[:, [*range(len(CONTROLLER_OUTPUTS)), len(CONTROLLER_OUTPUTS) + STATE.index("feedback_fresh")]]
+    # equal but for the rounding of the Pa <-> MPa conversion at the FMU boundary
+    np.testing.assert_allclose(got, np.array(expected), rtol=1e-9, atol=1e-6)
+    assert np.count_nonzero(got[:, -1] == 0.0) == 50 + 4 + 100 and got[:, 0].max() == 10.0 and got[:, 0].min() == 7.0
 
 
 def _hil(plant: Path, controller: Path, tmp: Path, faults: list[str], params: dict) -> dict[str, np.ndarray]:

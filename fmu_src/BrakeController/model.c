@@ -663,11 +663,13 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
 static void tick(ModelInstance *m) {
     ModelState *s = &m->v.model;
     double y[NY], u, u_v, u_applied;
-    int mode = I(m, mode);
+    int mode = I(m, mode), fresh;
     y[0] = R(m, p_c) / MPA;
     y[1] = R(m, p_o) / MPA;
-    /* the arithmetic order is controller.reference's, so the two agree to the last bit */
-    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, 1, s->x_hat, s->u_prev);
+    /* the arithmetic order is controller.reference's, so the two agree to the last bit; a stale
+     * measurement (older than feedback_age_max) is not corrected with, as in mode 2 */
+    fresh = R(m, feedback_age) <= R(m, feedback_age_max); /* false for a NaN age */
+    estimate(m, (const double(*)[NXA])s->phi, (const double(*)[NY])s->lc, y, fresh, s->x_hat, s->u_prev);
     R(m, w1_filtered) = filter_w1(m, s->z, s->x_hat[2]);
     if (mode == 0) {
         u_v = R(m, u_v_open_loop);
@@ -683,6 +685,7 @@ static void tick(ModelInstance *m) {
     if (mode == 0 && u_applied < 0.0) u_applied = 0.0;
     s->u_prev = store_input(m, u_applied, B(m, delay_estimator_input));
     R(m, u_ff) = 0.0;
+    R(m, feedback_fresh) = fresh ? 1.0 : 0.0;
     s->ticks++;
 }
 
