@@ -166,7 +166,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    While the cancellation searches it is compared only with itself: :data:`LEVEL_RISES` windows in
    a row each above :data:`LEVEL_STEP` times the one before, the last above :data:`LEVEL_GROW`
    times the lowest at this operating point and above :data:`LEVEL_FLOOR`, say it grows on and on
-   (a search's failed step rises once and settles). Then one window with the cancellation off
+   (a search's failed step rises once and settles; one the identification judges failed ends the row:
+   *A search's rise read as growth*, below). Then one window with the cancellation off
    (after :data:`LEVEL_SETTLE` tracking-filter time constants) measures mode 1's level there; the
    growing level above :data:`LEVEL_FRAC` times it trips the guard, else each later window is
    compared with mode 1's level and :data:`LEVEL_WORSE` in a row above it trip. This trip cuts
@@ -259,25 +260,34 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    plant 13 with its own design and w2 0.03 MPa (no noise, ``benchmarks/w2_cancellation.simulate``,
    last 1 s of 3 s) settles at 1.109 x mode 1, its windows flat at 9-11 kPa RMS from 1.1 s on
    (0.862 x at 0.05 MPa, 0.995 x with the trip at 0.15, 0.254 x at 0.3, with either floor).
-   *A search's rise read as growth* (not fixed; ``benchmarks/w2_guard_timeline.py --phase 5.25``, the goal
-   table's rig-fit reference step at w2 phase 5.25 rad, ``w2_phases.py``'s 1.066 x mode 1). Mode 1 is steady
-   there (1-s windows 463-484 kPa p-p, 3-12 s), so the excess is real, and the guard makes it: the
-   identification's failed step (``c`` 0.446+1.901j at 4.75 s) and its halfway step back (0.154+1.761j at 5.0
-   s) raise the level windows 25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS, three rises to above twice the lowest
-   and the floor, so mode 1 is measured from 5.15 s: 94.8 kPa, its residual still building up (178 at the
-   start's trip, 194.5-199.2 built up), 66.6 above LEVEL_FRAC of it, a LEVEL trip at 5.6 s, and mode 1's
-   loop's tail after the cut fills the last second (5.5-6 s 510 / 491 and 491 / 468 kPa); 1.013 over 6-7
-   s, within 0.1 kPa of mode 1 from 7 s on. Without the guard (``guard_fade_out = 0``) the same search is 0.301 x
-   mode 1 over 5-6 s, 0.165 at 11-12 s. Tried, none kept (``w2_phases.py``, the goal table with and without
-   ``w2_afc = 2``, ``rig_to_design.py --plants 20 --only 3,5,8,12,13 --table2``): LEVEL_SETTLE 6 (the row
-   0.406, the cold starts at 0.7 MPa / 5.25 rad and 0.5 MPa / 3.75 rad 1.000 -> 0.517 / 0.202, but table 2's plant 8 default 0.199 -> 0.399,
-   losing its pass, and with ``w2_afc = 2`` the rig-fit design on its plant at 400 rpm with the
-   identification 0.921 -> 0.999); 6 only after a growth, the same; measuring on while each window is
-   LEVEL_STEP above the one before (up to 4 more) 0.406 too, but by another path (the start's trip at 2.0 s
-   went, no growth after the step), plant 8 0.238, the same 0.999; that only at a point moved to (the
-   step's) reads 94.8 -> 103.5 kPa, not LEVEL_STEP up, and still trips (1.065). Proposed: rises counted
-   only between windows at the same identification ``x``, so that a failed step and its step back are no
-   growth (untried).
+   *A search's rise read as growth* (``benchmarks/w2_guard_timeline.py --phase 5.25``, the goal table's rig-fit
+   reference step at w2 phase 5.25 rad, ``w2_phases.py``'s 1.066 x mode 1). Mode 1 is steady there (1-s windows
+   463-484 kPa p-p, 3-12 s), so the excess was real, and the guard made it: the identification's failed step
+   (``c`` 0.446+1.901j at 4.75 s) and its halfway step back (0.154+1.761j at 5.0 s) raised the level windows
+   25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS, three rises to above twice the lowest and the floor, so mode 1 was
+   measured from 5.15 s: 94.8 kPa, its residual still building up (194.5-199.2 built up), a LEVEL trip at 5.6 s,
+   and mode 1's loop's tail after the cut filled the last second. So a step the identification judges failed
+   (a point's ``id_fails`` up, a harmonic's trial off: ``id_backs``) ends the rises in a row, as a fall does:
+   the rises up to it and the one across its step back are that step's own measurement, which the
+   identification judges. Rises across steps it keeps count (plant 13 with its own design: 15 -> 27 -> 120 ->
+   154 kPa over two secant steps, mode 1 measured from 1.14 s, 0.995 x mode 1), as do rises at a constant point. Measured
+   (before / after): the row at 5.25 rad 1.066 / 0.301 (as with the guard off; 0.165 at 11-12 s), its cold
+   starts at 0.7 MPa / 5.25 rad and 0.5 MPa / 3.75 rad 1.000 / 0.235 and 0.226 (the start's trips went);
+   ``w2_phases.py``'s eight phases, median and count within 0.2, cold 0.7 / cold 0.5 / speed step / reference
+   step: 0.257 1/8 / 0.237 2/8, 0.290 1/8 / 0.250 2/8, 0.150 5/8 unchanged, 0.332 1/8 / 0.296 2/8 (passing
+   both rules 0/8 / 1/8; the lists of 8 are from before), but per phase a sample of another search: the
+   reference step at 0.79 rad 0.361 / 0.551 and 4.71 rad 0.412 / 0.458, cold 0.7 MPa at 0.79 rad 0.260 /
+   0.270 (no trip in either: before, the start's three rises across a failed step cut it for a mode-1
+   window at 2.64 s that the step at 3 s ended, and another search followed); table 2 (``--only
+   3,5,8,12,13,16,17,18``) the same but plant 8 default 0.199 / 0.125; the goal
+   table the same, with ``w2_afc = 2`` but the rig-fit design on its plant at 400 rpm with the identification
+   0.921 / 0.376 (goal 0.1). Tried first and dropped: rises counted only between level windows with no step
+   of the identification at all (any window's end that moved ``x``): the row 0.301 too and plant 8 0.125, but
+   plant 13 with its own design was never caught (0.995 -> 1.352 x mode 1,
+   ``tests/test_mode2_identification.py``). Tried before, none kept: LEVEL_SETTLE 6 (the row 0.406, table 2's
+   plant 8 default 0.199 -> 0.399, losing its pass; with ``w2_afc = 2`` the rig-fit design on its plant
+   0.921 -> 0.999); measuring on while each window is LEVEL_STEP above the one before (0.406, plant 8 0.238),
+   or that only at a point moved to (still trips, 1.065).
 
    *After a change, per tick* (the goal table's convergence rows with ``adapt_id_dwell = 0`` on the
    rig-fit plant, the paper's design; ``benchmarks/w2_guard_timeline.py``). Those that settle above mode

@@ -251,9 +251,10 @@ def test_a_failed_identification_step_and_its_step_back_are_no_growth(fmu_dir: P
     # 0.5 MPa at 3 s, 400 rpm) with the plant's w2 at phase 5.25 rad (w2_phases.py). The identification's failed
     # step (4.75 s) and its halfway step back (5.0 s) raised the level windows 25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS;
     # the level monitor read the three rises as growth, measured mode 1's level while it still built up (94.8 kPa)
-    # and tripped at 5.6 s: the last 1 s 1.066 x mode 1, mode 1's swing after the cut. A rise now counts only
-    # between level windows with no step of the identification (cancellation docstring, 7): no trip, the search
-    # goes on, 0.301 (as with the guard off). The FMU ticks as the Python twin.
+    # and tripped at 5.6 s: the last 1 s 1.066 x mode 1, mode 1's swing after the cut. Now a step the
+    # identification judges failed ends the rises in a row (cancellation docstring, 7: the rises up to it and
+    # across its step back are its own measurement): no trip, the search goes on, 0.301 (as with the guard
+    # off). The FMU ticks as the Python twin.
     change = bench.CONVERGENCE_CHANGES[next(k for k in bench.CONVERGENCE_CHANGES if k.startswith("p_ref"))]
     plant, run = {**bench.rig_fit_parameters(), "w2_phase": 5.25}, {"duration": 6.0, **change}
     r1 = bench.simulate(fmu_dir, 1, plant, **run)

@@ -561,7 +561,8 @@ static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
  * fully on (sg < 1) but for the measuring one. LV_WATCH: the cancellation searches; LEVEL_RISES
  * windows in a row each above LEVEL_STEP^2 times the one before, the last above LEVEL_GROW^2 times
  * the lowest level at this operating point and above LEVEL_FLOOR^2, say the residual grows on and
- * on (a transient dips and settles): LV_MEASURE, one window with the cancellation off, measures
+ * on (a transient dips and settles; a step the identification judged failed since the last window began,
+ * id_backs, ends the row as a fall does: those rises are that step's own): LV_MEASURE, one window with the cancellation off, measures
  * mode 1's level there. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
  * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
  * above LEVEL_MARGIN^2 times mode 1's level trip it. With the AFC (w2_afc) by per-tick steps alone (no
