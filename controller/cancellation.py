@@ -166,8 +166,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    While the cancellation searches it is compared only with itself: :data:`LEVEL_RISES` windows in
    a row each above :data:`LEVEL_STEP` times the one before, the last above :data:`LEVEL_GROW`
    times the lowest at this operating point and above :data:`LEVEL_FLOOR`, say it grows on and on
-   (a search's failed step rises once and settles; one the identification judges failed ends the row:
-   *A search's rise read as growth*, below). Then one window with the cancellation off
+   (a search's failed step rises once and settles). Then one window with the cancellation off
    (after :data:`LEVEL_SETTLE` tracking-filter time constants) measures mode 1's level there; the
    growing level above :data:`LEVEL_FRAC` times it trips the guard, else each later window is
    compared with mode 1's level and :data:`LEVEL_WORSE` in a row above it trip. This trip cuts
@@ -260,34 +259,37 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    plant 13 with its own design and w2 0.03 MPa (no noise, ``benchmarks/w2_cancellation.simulate``,
    last 1 s of 3 s) settles at 1.109 x mode 1, its windows flat at 9-11 kPa RMS from 1.1 s on
    (0.862 x at 0.05 MPa, 0.995 x with the trip at 0.15, 0.254 x at 0.3, with either floor).
-   *A search's rise read as growth* (``benchmarks/w2_guard_timeline.py --phase 5.25``, the goal table's rig-fit
-   reference step at w2 phase 5.25 rad, ``w2_phases.py``'s 1.066 x mode 1). Mode 1 is steady there (1-s windows
-   463-484 kPa p-p, 3-12 s), so the excess was real, and the guard made it: the identification's failed step
-   (``c`` 0.446+1.901j at 4.75 s) and its halfway step back (0.154+1.761j at 5.0 s) raised the level windows
-   25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS, three rises to above twice the lowest and the floor, so mode 1 was
-   measured from 5.15 s: 94.8 kPa, its residual still building up (194.5-199.2 built up), a LEVEL trip at 5.6 s,
-   and mode 1's loop's tail after the cut filled the last second. So a step the identification judges failed
-   (a point's ``id_fails`` up, a harmonic's trial off: ``id_backs``) ends the rises in a row, as a fall does:
-   the rises up to it and the one across its step back are that step's own measurement, which the
-   identification judges. Rises across steps it keeps count (plant 13 with its own design: 15 -> 27 -> 120 ->
-   154 kPa over two secant steps, mode 1 measured from 1.14 s, 0.995 x mode 1), as do rises at a constant point. Measured
-   (before / after): the row at 5.25 rad 1.066 / 0.301 (as with the guard off; 0.165 at 11-12 s), its cold
-   starts at 0.7 MPa / 5.25 rad and 0.5 MPa / 3.75 rad 1.000 / 0.235 and 0.226 (the start's trips went);
-   ``w2_phases.py``'s eight phases, median and count within 0.2, cold 0.7 / cold 0.5 / speed step / reference
-   step: 0.257 1/8 / 0.237 2/8, 0.290 1/8 / 0.250 2/8, 0.150 5/8 unchanged, 0.332 1/8 / 0.296 2/8 (passing
-   both rules 0/8 / 1/8; the lists of 8 are from before), but per phase a sample of another search: the
-   reference step at 0.79 rad 0.361 / 0.551 and 4.71 rad 0.412 / 0.458, cold 0.7 MPa at 0.79 rad 0.260 /
-   0.270 (no trip in either: before, the start's three rises across a failed step cut it for a mode-1
-   window at 2.64 s that the step at 3 s ended, and another search followed); table 2 (``--only
-   3,5,8,12,13,16,17,18``) the same but plant 8 default 0.199 / 0.125; the goal
-   table the same, with ``w2_afc = 2`` but the rig-fit design on its plant at 400 rpm with the identification
-   0.921 / 0.376 (goal 0.1). Tried first and dropped: rises counted only between level windows with no step
-   of the identification at all (any window's end that moved ``x``): the row 0.301 too and plant 8 0.125, but
-   plant 13 with its own design was never caught (0.995 -> 1.352 x mode 1,
-   ``tests/test_mode2_identification.py``). Tried before, none kept: LEVEL_SETTLE 6 (the row 0.406, table 2's
-   plant 8 default 0.199 -> 0.399, losing its pass; with ``w2_afc = 2`` the rig-fit design on its plant
-   0.921 -> 0.999); measuring on while each window is LEVEL_STEP above the one before (0.406, plant 8 0.238),
-   or that only at a point moved to (still trips, 1.065).
+   *A search's rise read as growth* (not fixed; ``benchmarks/w2_guard_timeline.py --phase 5.25``, the goal
+   table's rig-fit reference step at w2 phase 5.25 rad, ``w2_phases.py``'s 1.066 x mode 1). Mode 1 is steady
+   there (1-s windows 463-484 kPa p-p, 3-12 s), so the excess is real, and the guard makes it: the
+   identification's failed step (``c`` 0.446+1.901j at 4.75 s) and its halfway step back (0.154+1.761j at 5.0
+   s) raise the level windows 25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS, three rises to above twice the lowest
+   and the floor, so mode 1 is measured from 5.15 s: 94.8 kPa, its residual still building up (194.5-199.2
+   built up), 66.6 above LEVEL_FRAC of it, a LEVEL trip at 5.6 s, and mode 1's loop's tail after the cut
+   fills the last second; within 0.1 kPa of mode 1 from 7 s on. Without the guard (``guard_fade_out = 0``)
+   the same search is 0.301 x mode 1 over 5-6 s, 0.165 at 11-12 s. Tried, none kept: LEVEL_SETTLE 6 (the row
+   0.406, table 2's plant 8 default 0.199 -> 0.399, losing its pass; with ``w2_afc = 2`` the rig-fit design
+   on its plant at 400 rpm 0.921 -> 0.999); measuring on while each window is LEVEL_STEP above the one before
+   (0.406, plant 8 0.238), or that only at a point moved to (still trips, 1.065). Rises counted only between
+   level windows with no step of the identification (any window's end that moved ``x``): the row 0.301, plant
+   8 0.125, but plant 13 with its own design is never caught (0.995 -> 1.352 x mode 1,
+   ``tests/test_mode2_identification.py``: its 15 -> 27 -> 120 -> 154 kPa rise spans two secant steps). A
+   step the identification judges failed (``id_fails`` up, a harmonic's trial off) ending the rises in a row,
+   as a fall does (rises across accepted steps still counted): plant 13 caught as before (0.995), the row
+   1.066 -> 0.301, its cold starts at 0.7 MPa / 5.25 rad and 0.5 MPa / 3.75 rad 1.000 -> 0.235 / 0.226;
+   ``w2_phases.py``'s eight phases, median and count within 0.2 (cold 0.7 / cold 0.5 / speed step /
+   reference step) 0.257 1/8 -> 0.237 2/8, 0.290 1/8 -> 0.250 2/8, 0.150 5/8 the same, 0.332 1/8 -> 0.296
+   2/8 (but the reference step at 0.79 rad 0.361 -> 0.551, at 4.71 rad 0.412 -> 0.458: other searches);
+   table 2 (``--only 3,5,8,12,13,16,17,18``) the same but plant 8 default 0.199 -> 0.125; the goal table the
+   same, with ``w2_afc = 2`` the rig-fit design on its plant at 400 rpm 0.921 -> 0.376; table 1's mode 2 as
+   designed (``rig_to_design.py --only 13,16,17 --mode2-only``) plant 16 0.998 -> 0.716, but plant 17 1.147
+   -> 2.293, the loss this monitor is for, so not kept: there (its own design, no noise, 3 s) the step to
+   ``c`` 1.242-0.831j rises 21 -> 34 -> 88 -> 153 kPa, is judged failed, and the steps back to the best
+   point (1.052-0.777j, ``|E|`` 0.100 in its first window) leave the level flat at 148-160 kPa there, seven
+   times its 21 before: the loop grew into another state at the same ``c``, which ``|E|`` over the inflated
+   estimated w2 does not see. A failed step's rises are not growth only if the step back brings the level
+   down; a rule that waits for that sees plant 17 at about 2.6 s, too late for its 3-s run (the catch at
+   1.888 s gives 1.147).
 
    *After a change, per tick* (the goal table's convergence rows with ``adapt_id_dwell = 0`` on the
    rig-fit plant, the paper's design; ``benchmarks/w2_guard_timeline.py``). Those that settle above mode

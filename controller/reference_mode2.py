@@ -215,10 +215,8 @@ class LoopIdentifier:
             self.fails = ID_FAILS - 1  # warm: c and kappa of before, a cautious first step
 
     def point(self, E: Cplx, prior: Cplx, e_ok: float, e_max: float, limited: bool, fundamental: bool, ctr: Cplx,
-              rad: float, x: list[float]) -> bool:
-        """A window's point ``(x, E)``; ``x`` takes the next value in place. True: the point was a step that did
-        not help (``fails`` up; model.c ``id_backs``)."""
-        failed = False
+              rad: float, x: list[float]) -> None:
+        """A window's point ``(x, E)``; ``x`` takes the next value in place."""
         mag = math.sqrt(E[0] * E[0] + E[1] * E[1])
         known_before = self.kknown
         if x[0] == 0.0 and x[1] == 0.0:  # nothing cancelled: mode 1's residual
@@ -257,7 +255,6 @@ class LoopIdentifier:
             self.fails = self.fails if first else 0  # a first point keeps a warm start's caution
         elif known_before and not at_best and (x[0], x[1]) != self.px and not cand:
             self.fails = self.fails + 1  # a step that did not help (x where it was: a re-measurement, no step)
-            failed = True
         self.px = (x[0], x[1])
         self.pe = E
         self.have = self.have + 1
@@ -287,7 +284,6 @@ class LoopIdentifier:
                 d1 = d1 * f
             x[0] = ctr[0] + d0
             x[1] = ctr[1] + d1
-        return failed
 
 
 class Mode2Reference:
@@ -414,8 +410,6 @@ class Mode2Reference:
         self.lv_rail = 0  # the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max
         self.lv_rails = 0  # windows at this operating point in which it reached both
         self.lv_op = [0.0, 0.0]
-        #: id_backs at the start of the last finished level window and of this one (model.c lv_backs)
-        self.lv_backs = [0, 0]
         self.w1_filtered = 0.0
         self.u_ff = 0.0
         self.u_unsaturated = 0.0
@@ -439,8 +433,6 @@ class Mode2Reference:
         #: the AFC starts per tick, the windows watch it
         self.id_pt = self._afc
         self.id_plast = math.inf
-        #: the steps the identification's windows judged failed (a point's, a harmonic's trial): the level monitor's
-        self.id_backs = 0
         #: per harmonic h >= 2 (index h - 1): the cancelling valve-input phasor U_h (V); index 0: the
         #: AFC's U_1 (w2_afc = 1)
         self.harm_u = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
@@ -814,7 +806,6 @@ class Mode2Reference:
             self.lv_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
             S = self.lv_sum = [0.0, 0.0, 0.0]
             self.lv_rail = 0
-            self.lv_backs[1] = self.id_backs  # the identification's failed steps so far
         if self._u_v_raw <= self._u_v_min:
             self.lv_rail = self.lv_rail | 1
         if self._u_v_raw >= self._u_v_max:
@@ -832,8 +823,6 @@ class Mode2Reference:
         level = (S[2] - S[0] * S[0] / n) - (sje * sje / sjj if sjj > 0.0 else 0.0)
         level = level / n if level > 0.0 else 0.0
         self.lv_n = settle_n  # the next window measures on at once
-        back = self.lv_backs[0] != self.id_backs  # a failed step of the identification since the last window began
-        self.lv_backs[0] = self.lv_backs[1]
         if self.lv_state == LevelState.MEASURE:  # mode 1's level: the cancellation goes on again, and settles
             self.lv_ref = level
             self.lv_state = LevelState.ARMED
@@ -854,9 +843,7 @@ class Mode2Reference:
         if self.lv_state == LevelState.ARMED:
             self.lv_worse = self.lv_worse + 1 if level > (LEVEL_MARGIN * LEVEL_MARGIN) * self.lv_ref else 0
             return GuardTrip.LEVEL if self.lv_worse >= LEVEL_WORSE else GuardTrip.NONE
-        # the rises up to a step the identification judged failed (and steps back from) and the one across it are
-        # that step's own measurement, not growth: it ends the rises in a row as a fall does
-        self.lv_worse = self.lv_worse + 1 if rise and not back else 0
+        self.lv_worse = self.lv_worse + 1 if rise else 0
         if (self.lv_worse >= LEVEL_RISES and level > (LEVEL_GROW * LEVEL_GROW) * self.lv_best
                 and level > LEVEL_FLOOR * LEVEL_FLOOR):  # the residual grows on and on: measure mode 1's level
             self.lv_state = LevelState.MEASURE
@@ -1056,7 +1043,6 @@ class Mode2Reference:
                 if ident.e0known == 1 and ident.fails == 0:
                     if pw > (ID_MARGIN * ID_MARGIN) * self.id_p0[k]:  # worse than U_h = 0: off until the operating point moves
                         ident.fails = 1
-                        self.id_backs = self.id_backs + 1
                         self.harm_u[k] = [0.0, 0.0]
                         trial_failed = self._afc
                     elif pw <= self.id_p0[k]:  # no worse than at U_h = 0: what the AFC's E does is the trial's
@@ -1082,9 +1068,8 @@ class Mode2Reference:
             elif self._afc:  # x = U_1 (V), kappa = dE/dU_1 = G_1 / |q|
                 G1 = _response((g["afc_G"][0], g["afc_G"][1]))
                 x = list(self.harm_u[0])
-                if self.ident[0].point(Ew, (G1[0] / qa, G1[1] / qa), self._e_ok, self._g_e_max, lim, True, (0.0, 0.0),
-                                       self._u_v_max - self._u_v_min, x):
-                    self.id_backs = self.id_backs + 1
+                self.ident[0].point(Ew, (G1[0] / qa, G1[1] / qa), self._e_ok, self._g_e_max, lim, True, (0.0, 0.0),
+                                    self._u_v_max - self._u_v_min, x)
                 id0 = self.ident[0]
                 if lim and id0.moved and id0.best == math.inf and id0.fails < ID_FAILS and x == self.harm_u[0]:
                     x = _afc_limited_step(id0.kap, id0.fails, Ew, x)  # held at a limited window: a step not growing |U_1|
@@ -1094,9 +1079,8 @@ class Mode2Reference:
                     self.id_plast = math.inf
             else:
                 x = [self.a, self.b]
-                if self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
-                                       ID_BOUND * self._c_max, x):
-                    self.id_backs = self.id_backs + 1
+                self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
+                                    ID_BOUND * self._c_max, x)
                 self.a, self.b = x
                 if self.ident[0].best <= self._e_ok:  # a good point: per tick from it, the identified kappa
                     self.id_pt = True

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from smartbrake.cli import main as cli_main
-from smartbrake.controller.cancellation import ID_FAILS, GuardTrip, design_mode2
+from smartbrake.controller.cancellation import ID_FAILS, design_mode2
 from smartbrake.controller.design import Design
 from smartbrake.controller.plant_file import loop_plant
 from smartbrake.controller.reference_mode2 import LoopIdentifier
@@ -244,23 +244,3 @@ def test_a_cold_start_the_valve_limits_everywhere_ends_at_mode_1(fmu_dir: Path) 
     t = r2["time"]
     assert np.all(replay.c[t > 4.0] == 0.0)
     assert bench.final_residual(t, r2["plant.p_c"]) <= bench.NEVER_WORSE * bench.final_residual(r1["time"], r1["plant.p_c"])
-
-
-def test_a_failed_identification_step_and_its_step_back_are_no_growth(fmu_dir: Path) -> None:
-    # the goal table's rig-fit reference step (the paper's design on the rig-fit plant, mode 2's defaults, 0.7 ->
-    # 0.5 MPa at 3 s, 400 rpm) with the plant's w2 at phase 5.25 rad (w2_phases.py). The identification's failed
-    # step (4.75 s) and its halfway step back (5.0 s) raised the level windows 25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS;
-    # the level monitor read the three rises as growth, measured mode 1's level while it still built up (94.8 kPa)
-    # and tripped at 5.6 s: the last 1 s 1.066 x mode 1, mode 1's swing after the cut. Now a step the
-    # identification judges failed ends the rises in a row (cancellation docstring, 7: the rises up to it and
-    # across its step back are its own measurement): no trip, the search goes on, 0.301 (as with the guard
-    # off). The FMU ticks as the Python twin.
-    change = bench.CONVERGENCE_CHANGES[next(k for k in bench.CONVERGENCE_CHANGES if k.startswith("p_ref"))]
-    plant, run = {**bench.rig_fit_parameters(), "w2_phase": 5.25}, {"duration": 6.0, **change}
-    r1 = bench.simulate(fmu_dir, 1, plant, **run)
-    r2 = bench.simulate(fmu_dir, 2, plant, record=("w2_correction_re", "w2_correction_im", "w2_fallback"), **run)
-    replay = replayed(default_mode2_design(), r2)
-    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
-    t = r2["time"]
-    assert np.all(r2["controller.w2_fallback"][t > 3.5] == GuardTrip.NONE)
-    assert bench.final_residual(t, r2["plant.p_c"]) <= 0.5 * bench.final_residual(r1["time"], r1["plant.p_c"])

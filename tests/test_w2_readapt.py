@@ -28,10 +28,9 @@ def test_a_cold_start_at_0_7_mpa_is_the_tables_cold_column(fmu_dir: Path) -> Non
 def test_the_w2_phase_is_an_angle_and_the_search_at_0_5_mpa_depends_on_it(fmu_dir: Path) -> None:
     zero = cold_at(fmu_dir, 0.5)
     assert cold_at(fmu_dir, 0.5, 2.0 * math.pi) == pytest.approx(zero, rel=1e-6)
-    # from cold at 0.5 MPa the search ends at 0.248 x mode 1 at phase 0, at 0.222 at 1.5 rad (fallen back to
-    # mode 1 there, 1.000, while a failed identification step's rises counted as growth: cancellation, 7)
+    # from cold at 0.5 MPa the search ends at 0.248 x mode 1 at phase 0, fallen back to mode 1 at 1.5 rad
     assert zero[-1] == pytest.approx(0.248, abs=0.0005)
-    assert cold_at(fmu_dir, 0.5, 1.5)[-1] == pytest.approx(0.222, abs=0.0005)
+    assert cold_at(fmu_dir, 0.5, 1.5)[-1] == pytest.approx(1.0, abs=0.005)
 
 
 def test_the_phase_sweep_at_phase_0_is_the_goal_tables_rows(fmu_dir: Path) -> None:

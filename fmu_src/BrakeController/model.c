@@ -370,10 +370,8 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
         if (x[0] != 0.0 || x[1] != 0.0 || s->id_fails[k] < ID_FAILS) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0;
     }
     else if (improved) s->id_fails[k] = first ? s->id_fails[k] : 0; /* a first point keeps a warm start's caution */
-    else if (known_before && !at_best && (x[0] != s->id_px[k][0] || x[1] != s->id_px[k][1]) && !cand) {
+    else if (known_before && !at_best && (x[0] != s->id_px[k][0] || x[1] != s->id_px[k][1]) && !cand)
         s->id_fails[k] = s->id_fails[k] + 1; /* a step that did not help (x where it was: a re-measurement, no step) */
-        s->id_backs = s->id_backs + 1;
-    }
     s->id_px[k][0] = x[0];
     s->id_px[k][1] = x[1];
     s->id_pe[k][0] = E.re;
@@ -561,8 +559,7 @@ static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
  * fully on (sg < 1) but for the measuring one. LV_WATCH: the cancellation searches; LEVEL_RISES
  * windows in a row each above LEVEL_STEP^2 times the one before, the last above LEVEL_GROW^2 times
  * the lowest level at this operating point and above LEVEL_FLOOR^2, say the residual grows on and
- * on (a transient dips and settles; a step the identification judged failed since the last window began,
- * id_backs, ends the row as a fall does: those rises are that step's own): LV_MEASURE, one window with the cancellation off, measures
+ * on (a transient dips and settles): LV_MEASURE, one window with the cancellation off, measures
  * mode 1's level there. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
  * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
  * above LEVEL_MARGIN^2 times mode 1's level trip it. With the AFC (w2_afc) by per-tick steps alone (no
@@ -579,7 +576,7 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
     ModelState *s = &m->v.model;
     double rearm = R(m, guard_rearm), n, mj, sjj, sje, level;
     long settle_n;
-    int rise, flat, back;
+    int rise, flat;
     if (fabs(omega - s->lv_op[0]) > rearm * s->lv_op[0] || fabs(r_ref - s->lv_op[1]) > rearm * fabs(s->lv_op[1])) {
         s->lv_state = LV_WATCH; /* a new operating point */
         s->lv_op[0] = omega;
@@ -606,7 +603,6 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         s->lv_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
         s->lv_sum[0] = s->lv_sum[1] = s->lv_sum[2] = 0.0;
         s->lv_rail = 0;
-        s->lv_backs[1] = s->id_backs; /* the identification's failed steps so far */
     }
     if (u_v_raw <= R(m, u_v_min)) s->lv_rail = s->lv_rail | 1;
     if (u_v_raw >= R(m, u_v_max)) s->lv_rail = s->lv_rail | 2;
@@ -622,8 +618,6 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
     level = (s->lv_sum[2] - s->lv_sum[0] * s->lv_sum[0] / n) - (sjj > 0.0 ? sje * sje / sjj : 0.0);
     level = level > 0.0 ? level / n : 0.0;
     s->lv_n = settle_n; /* the next window measures on at once */
-    back = s->lv_backs[0] != s->id_backs; /* a failed step of the identification since the last window began */
-    s->lv_backs[0] = s->lv_backs[1];
     if (s->lv_state == LV_MEASURE) { /* mode 1's level: the cancellation goes on again, and settles */
         s->lv_ref = level;
         s->lv_state = LV_ARMED;
@@ -644,9 +638,7 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         s->lv_worse = level > (LEVEL_MARGIN * LEVEL_MARGIN) * s->lv_ref ? s->lv_worse + 1 : 0;
         return s->lv_worse >= LEVEL_WORSE ? GUARD_WHY_LEVEL : 0;
     }
-    /* the rises up to a step the identification judged failed (and steps back from) and the one across it
-     * are that step's own measurement, not growth: it ends the rises in a row as a fall does */
-    s->lv_worse = rise && !back ? s->lv_worse + 1 : 0;
+    s->lv_worse = rise ? s->lv_worse + 1 : 0;
     if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR) {
         /* the residual grows on and on: measure mode 1's level */
         s->lv_state = LV_MEASURE;
@@ -1039,7 +1031,6 @@ static void tick_mode2(ModelInstance *m) {
                                 if (s->id_e0known[k] == 1 && s->id_fails[k] == 0) {
                                     if (pw > (ID_MARGIN * ID_MARGIN) * s->id_p0[k]) { /* worse than U_h = 0: off until the operating point moves */
                                         s->id_fails[k] = 1;
-                                        s->id_backs = s->id_backs + 1;
                                         s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                                         trial_failed = afc;
                                     } else if (pw <= s->id_p0[k]) { /* no worse than at U_h = 0: what the AFC's E does is the trial's */
@@ -1221,7 +1212,6 @@ static void init_identification(ModelInstance *m) {
     }
     s->id_len = s->id_sat = 0;
     s->id_moved = 0;
-    s->id_backs = 0;
     s->id_sq = 0.0;
     for (k = 0; k < MAX_HARM; k++) s->id_p0[k] = 0.0;
     s->id_hx[0] = s->id_hx[1] = 0.0;
@@ -1262,7 +1252,6 @@ static void mode2_afresh(ModelInstance *m) {
     s->lv_worse = s->lv_count = s->lv_flat = 0;
     s->lv_rail = s->lv_rails = 0;
     s->lv_op[0] = s->lv_op[1] = 0.0;
-    s->lv_backs[0] = s->lv_backs[1] = 0;
     init_identification(m);
 }
 

@@ -59,7 +59,6 @@ typedef struct {
     double id_rho[2];             /* kappa of c over the design's */
     int id_pt;                    /* the hybrid: c takes per-tick steps while the windows' |E| falls */
     double id_plast;              /* ... the last such window's |E| */
-    unsigned long id_backs;       /* steps the windows judged failed (id_fails up; a harmonic's trial off): the level monitor's */
     double harm_u[MAX_HARM][2]; /* mode 2: cancelling phasor U_h of harmonic h >= 2 (V); [0]: the AFC's U_1 (w2_afc = 1 or 2, else 0) */
     /* mode 2, the AFC's headroom (w2_afc = 1): the total command u_v_raw's mean and fundamental
      * phasor relative to z, each through two first-order low-passes (V) */
@@ -81,7 +80,6 @@ typedef struct {
     int lv_rail;           /* the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max */
     int lv_rails;          /* windows at this operating point in which it reached both */
     double lv_op[2];       /* the operating point (omega, r) the level belongs to */
-    unsigned long lv_backs[2]; /* id_backs at the start of the last finished window and of this one */
     int trip_why;          /* why the guard tripped: GUARD_WHY_* (0 while it has not) */
     int trip_event;        /* a trip to report in the step's log */
     double mem_x[2];       /* the guard's memory: c - 1 (the AFC's U_1) at its last saturation or bound trip */
