@@ -288,8 +288,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    point (1.052-0.777j, ``|E|`` 0.100 in its first window) leave the level flat at 148-160 kPa there, seven
    times its 21 before: the loop grew into another state at the same ``c``, which ``|E|`` over the inflated
    estimated w2 does not see. A failed step's rises are not growth only if the step back brings the level
-   down; a rule that waits for that sees plant 17 at about 2.6 s, too late for its 3-s run (the catch at
-   1.888 s gives 1.147).
+   down (untried, read off the twin's windows: the three after plant 17's first step back, 153-160 kPa, end
+   at 1.89 s, as the catch that gives 1.147; the three after its last one at 2.64 s, too late for the 3-s
+   run; and at 5.25 rad the windows after the step back run at 44-47 kPa, near twice the lowest, 22-25).
 
    *After a change, per tick* (the goal table's convergence rows with ``adapt_id_dwell = 0`` on the
    rig-fit plant, the paper's design; ``benchmarks/w2_guard_timeline.py``). Those that settle above mode
