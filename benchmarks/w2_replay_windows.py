@@ -14,6 +14,14 @@ known (1: measured at ``x = 0``, 2: extrapolated by the secant; cancellation doc
     .venv/bin/python benchmarks/w2_replay_windows.py --paper DIR/flow_12 mode2_paper_default   # table 2's run
     .venv/bin/python benchmarks/w2_replay_windows.py --afc 3.9 5.5 DIR/flow_13 mode2_fit_speed_step
 
+``--trial`` prints instead one line per identification window while the 2x harmonic is measured or on trial
+(cancellation docstring, 9): its end, the window's mean square of ``p_c - r`` (kPa^2) and its parts by least
+squares over the window (numpy, on the twin's own phase ``z`` and ``z^2``): the mean's, the 1x's, the 2x's and
+the rest, the twin's ``p0`` and the trial's state after it (``p0``: measured at this window, ``on``, ``off``:
+failed), ``|U_2|`` and whether the AFC steps per tick::
+
+    .venv/bin/python benchmarks/w2_replay_windows.py --trial DIR/flow_2 mode2_fit
+
 ``--afc T0 T1`` prints instead, every 25 ticks from ``T0`` to ``T1`` (s), the AFC's ``U_1`` (V), the time
 since the operating point moved (``hold_t``) and the AFC's own (``hold_r``; the steps wait until it reaches
 ``ADAPT_HOLD / track_sigma``), whether the AFC steps per tick (``id_pt``; cancellation docstring, 8,
@@ -191,6 +199,42 @@ def window_drift(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: f
     return lines
 
 
+def trial_points(m2: Mode2Design, r: Mapping[str, np.ndarray]) -> list[str]:
+    """``--trial``'s lines of a rig run's columns ``r`` through ``m2``'s twin (the module's notes)."""
+    ref = Mode2Reference(m2)
+    window = ref._window
+    now = [0.0]
+    ticks: list[tuple[float, complex, complex]] = []
+    lines: list[str] = []
+
+    def logged(g, e, omega, rr, sg, f, q_re, q_im, qa, zh):  # type: ignore[no-untyped-def]
+        ident = ref.ident[1]
+        before, fails, u2, n = ident.e0known, ident.fails, abs(complex(*ref.harm_u[1])), ref.id_n
+        window(g, e, omega, rr, sg, f, q_re, q_im, qa, zh)
+        if n >= ref._settle_n:  # a measuring tick
+            ticks.append((e, complex(*zh[0]), complex(*zh[1])))
+        if ref.id_n == 0:
+            if n == ref._settle_n + ref.id_len - 1 and ((before == 1 and fails == 0) or (ident.e0known == 1 and before != 1)):
+                y = np.array([t[0] for t in ticks])
+                A = np.column_stack([np.ones(y.size)] + [f(np.array([t[k] for t in ticks]))
+                                                         for k in (1, 2) for f in (np.real, np.imag)])
+                a = np.linalg.lstsq(A, y, rcond=None)[0]
+                parts = [np.mean((A[:, cols] @ a[cols]) ** 2) for cols in ([0], [1, 2], [3, 4])]
+                rest = np.mean((y - A @ a) ** 2)
+                state = "p0" if before != 1 else ("off" if ident.fails else "on")
+                lines.append(f"{now[0]:7.3f} s  mean square {1e6 * np.mean(y * y):8.2f}: mean {1e6 * parts[0]:7.2f}  1x "
+                             f"{1e6 * parts[1]:7.2f}  2x {1e6 * parts[2]:7.2f}  rest {1e6 * rest:6.2f} kPa^2  p0 "
+                             f"{1e6 * ref.id_p0[1]:7.2f}  {state:3s}  |U_2| {u2:.3f} V  per tick {int(ref.id_pt)}")
+            ticks.clear()
+
+    ref._window = logged  # type: ignore[method-assign]
+    for k in range(r["time"].size):
+        now[0] = float(r["time"][k])
+        ref.tick(r["input.p_ref"][k] / MPA, r["plant.p_c"][k] / MPA, r["plant.p_o"][k] / MPA, r["plant.shaft_speed"][k],
+                 r["plant.feedback_age"][k])
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")
@@ -198,8 +242,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--paper", action="store_true", help="a table-2 run of the paper's design (mode2_paper_default)")
     p.add_argument("--afc", nargs=2, type=float, metavar=("T0", "T1"),
                    help="the AFC's U_1 and its holds every 25 ticks from T0 to T1 (s) instead")
+    p.add_argument("--trial", action="store_true", help="the 2x harmonic's trial windows and their parts instead")
     a = p.parse_args(argv)
     try:
+        if a.trial:
+            print("\n".join(trial_points(fit_mode2(a.flow), columns(timeseries(a.flow / a.run)))))
+            return 0
         if a.afc is not None:
             print("\n".join(afc_points(fit_mode2(a.flow), columns(timeseries(a.flow / a.run)), a.afc[0], a.afc[1])))
             return 0
