@@ -902,20 +902,25 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    needs more than ``u_v_max``). The trial judges each window's raw mean square of ``p_c - r``, and there the
    valve's clipped mean offset is most of it (plant 2 from cold: ``p0`` 156.7 kPa^2, its mean 102.8), but it is
    not what fails the trial: the failing window's mean is ``p0``'s, its excess is the 1x, which ``U_2`` moves
-   through the asymmetric valve (``w2_replay_windows.py --trial DIR/flow_N RUN``, kPa^2, failing window /
-   ``p0``'s: plant 2 from cold at 3.44 s mean 106.1 / 102.8, 1x 112.4 / 32.3, 2x 13.0 / 17.1; its speed step
-   at 6.42 s mean 125.9 / 116.0, 1x 76.6 / 20.1; plant 1 from cold at 2.79 s 1x 52.1 / 4.3, 2x 4.5 / 30.0,
-   after the AFC handed ``U_1`` to windows at 2.39 s; its speed step at 6.37 s 1x 68.7 / 17.4, 2x 9.7 / 24.2).
-   Tried and dropped (C and twin, tick for tick; ``rig_to_design.py --plants 20 --only 1,2,4,8,12,18 --logs DIR
-   --mode2-only --mode2-duration 6`` and the goal table with and without ``w2_afc = 2``, before / after): the
-   window less its mean and its 1x (least squares on ``z``), so ``U_2`` stays and the 1x it moves is left to
-   the AFC, whose windows hold ``U_1``: table 1 plant 1 0.105 / 0.067, 2 0.078 / 0.073, 18 0.096 / 0.106;
-   table 3's speed step plant 1 0.158 / 0.136 (1.05 / 1.10 s, a fail both), 18 0.136 / 0.119, but 2 0.119 /
-   0.207 (the trial fails at 6.82 s, the 1x at 225 kPa^2), 4 0.149 / 0.161 and 12 0.121 / 0.177 lose their
-   passes; the goal table's verdicts as before. The window less its mean alone: plant 1 table 1 0.105 / 0.067,
-   its speed step 0.158 / 0.158, plant 2 as before (0.078, 0.119), but the goal table's rig-fit design on its
-   plant at 200 rpm with the 2x 0.047 / 0.190 (goal 0.1) loses its pass. So the mean square stays the
-   trial's measure; what would keep the 2x on 1 and 2 is ``U_1`` following the 1x ``U_2`` moves (untried).
+   through the asymmetric valve (``w2_replay_windows.py --trial DIR/flow_N RUN`` on main's runs, kPa^2, failing
+   window / ``p0``'s: plant 2 from cold at 3.44 s mean 106.1 / 102.8, 1x 112.4 / 32.3, 2x 13.0 / 17.1; its
+   speed step at 6.42 s mean 125.9 / 116.0, 1x 76.6 / 20.1; plant 1 from cold at 2.79 s 1x 52.1 / 4.3, 2x 4.5
+   / 30.0, the AFC having handed ``U_1`` to windows at 2.39 s on a window 43.5 against ``p0`` 42.4, its 1x
+   28.9, its 2x 8.3; its speed step the same at 5.97 and 6.37 s, 1x 68.7 / 17.4, 2x 9.7 / 24.2). So the
+   trial's verdict stays on the mean square, and the AFC's exemption (above) judges the window less its
+   mean and its 1x (``harm_power``, ``id_p0h`` its value at ``p0``): a 1x that ``U_2`` moves no longer hands
+   ``U_1`` to windows that hold it. ``rig_to_design.py --plants 20 --only 1,2,4,8,12,18 --logs DIR
+   --mode2-only --mode2-duration 6`` (before / after): table 1 plant 1 0.105 / 0.067, 18 0.096 / 0.098, the
+   rest digit for digit; table 3 plant 1's reference step 0.119 / 0.110, its speed step 0.158 / 0.158
+   (1.05 s, a fail both: the trial still fails at 6.37 s), every other change as before; table 2 and the goal
+   table with and without ``w2_afc = 2`` digit for digit; ``tests/test_mode2_harmonic_trial.py``. Tried and
+   dropped (C and twin): the trial's verdict and ``p0`` on the window less its mean and its 1x (``U_2`` then
+   stays, the 1x it moves is left to the AFC's windows, which hold ``U_1``): table 1 plant 1 0.105 / 0.067,
+   2 0.078 / 0.073, 18 0.096 / 0.106, table 3's speed step plant 1 0.158 / 0.136 (1.10 s), 18 0.136 / 0.119,
+   but 2 0.119 / 0.207 (the trial fails at 6.82 s, the 1x at 225 kPa^2), 4 0.149 / 0.161, 12 0.121 / 0.177
+   lose their passes; on the window less its mean alone: the goal table's rig-fit design on its plant at
+   200 rpm with the 2x 0.047 / 0.190 (goal 0.1) loses its pass. What would keep the 2x on 1 and 2 is ``U_1``
+   following the 1x in windows too (untried).
 
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
     data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).
