@@ -909,7 +909,9 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    28.9, its 2x 8.3; its speed step the same at 5.97 and 6.37 s, 1x 68.7 / 17.4, 2x 9.7 / 24.2). So the
    trial's verdict stays on the mean square, and the AFC's exemption (above) judges the window less its
    mean and its 1x (``harm_power``, ``id_p0h`` its value at ``p0``): a 1x that ``U_2`` moves no longer hands
-   ``U_1`` to windows that hold it. ``rig_to_design.py --plants 20 --only 1,2,4,8,12,18 --logs DIR
+   ``U_1`` to windows that hold it (plant 1 from cold: per tick on through 2.39 s, the 1x 28.9 -> 0.3 and the
+   2x 8.3 -> 0.1 kPa^2 by 4.09 s; its speed step's window at 5.97 s, 31.5 against 28.2, still hands over).
+   ``rig_to_design.py --plants 20 --only 1,2,4,8,12,18 --logs DIR
    --mode2-only --mode2-duration 6`` (before / after): table 1 plant 1 0.105 / 0.067, 18 0.096 / 0.098, the
    rest digit for digit; table 3 plant 1's reference step 0.119 / 0.110, its speed step 0.158 / 0.158
    (1.05 s, a fail both: the trial still fails at 6.37 s), every other change as before; table 2 and the goal
