@@ -316,6 +316,32 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the valve never saturated) and every other row of both tables digit for digit. Both rules are off with
    the identification's windows: ``rig_to_design.py --plants 20 --only 3,15 --mode2-only --mode2-duration 6``
    prints the same tables before and after (its per-tick column too: 0.976, 0.999).
+   *A kappa the wrong way, seen early* (:data:`GUARD_GROW`, :attr:`GuardTrip.GROWTH`; ``rig_to_design.py`` table 2,
+   per tick, hidden plant 3: 1.101 x mode 1 over the last 3 s, WORSE). Traced (no noise, the FMU plant and the twin):
+   the design's ``kappa`` (162 degrees off) walks ``c`` from 1 to 0.72-0.48j while the monitor's ``|P| / Q`` grows
+   0.42 -> 0.97 (the valve saturated 20-40 % of the time, mode 1's own loop rail to rail at the start too); the
+   saturation trip waits for ``GUARD_SETTLE`` and comes at 1.27 s, p_c then 400 kPa off mode 1's run, and mode 1's
+   loop there forgets that at about 1/e per 0.8 s whatever the fall-back does: the fade (a cut at once at the same
+   trip 1.040, faded 1.054 x mode 1 over 3-6 s), its estimator is mode 1's own already (*Faded out*, below). A cut
+   at a fixed earlier tick (scratch) gives 0.996 / 1.006 / 1.006 / 1.009 at 0.5 / 0.7 / 0.9 / 1.05 s. A secant of
+   the per-tick ``E`` against the steps taken (both low-passed at ``track_sigma``) does not show the wrong way
+   there (its angle against the design's ``kappa`` 83, -56, 127 degrees over 0.8-1.2 s: the railing loop is not
+   affine in ``c``); the slow monitor's growth does. So with the per-tick steps of the model-based ``c`` at the
+   full rate (no windows, no AFC, ``guard`` 1, out of the hold), ``|P| / Q`` above ``GUARD_GROW`` times its lowest
+   since they ran at this operating point, ``c`` ``GUARD_GROW_DC`` from where that lowest was, ``|P| / Q`` above
+   ``GUARD_GROW_E guard_e_max`` and the valve saturated more than ``guard_sat_max`` of the time cut the
+   cancellation at once, remembered as the saturation trip (*The guard's memory*). Plant 3 no noise: the trip at
+   0.71 s, 1.004 x mode 1 (``tests/test_mode2_guard_growth.py``). ``rig_to_design.py --plants 20 --logs DIR
+   --table2`` (before / after, the per-tick mean over the last 3 s; the emulator's first trip): plant 3 1.101
+   WORSE / 0.996 (1.20 / 0.70 s), 5 1.001 / 1.002 (1.26 / 0.81 s), 20 0.989 / 0.993 (2.23 / 1.21 s), 13 0.836 /
+   1.067 (its last 1 s 0.909 / 1.230; RAILS at 2.49 s / this trip at 0.63 s: two limit cycles, mode 1's own
+   682-962 kPa per second, not above it by the 2 s.e. rule), every other cell digit for digit (4 and 18 trip as
+   before); above mode 1: plant 3 / none. The goal table (``w2_cancellation.py --adaptive --no-figures``): the cold starts digit for digit;
+   per tick, the paper design's rig-fit speed step 0.913 / 1.004 (with the 2x 0.725 / 1.001: main's were a late
+   saturation trip's fade in the last second), the rig-fit reference step 1.000 / 1.000 (the first trip 0.64 s,
+   the second 0.39 s after the step), every verdict as before; with ``--set controller.w2_afc=2`` (the AFC: not
+   this rule's) digit for digit. Not done: a wrong-way ``kappa`` whose loop stays below the valve's limits still
+   runs to the bound trip.
 
    *Faded out is mode 1's loop* (``rig_to_design.py`` table 2: the paper's design from a cold start on the
    hidden plants). Rows ended 1.0-1.6 % above mode 1 with the guard tripped and faded (the emulator:
@@ -549,8 +575,39 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    doubled (to 4x) when the best point measured again is more than 0.5 (0.2) of its ``|E|`` off its figure,
    0.328 0/8, 0.341 0/8, 0.137 5/8, 0.365 1/8 (0.351, 0.341, 0.142, 0.359); the gap 3 after a move of the
    reference alone, the reference step 0.346 0/8 (the rest as the default): a long gap helps the reference
-   step through the point the search at 0.7 MPa reached, not after the move. A rule for the gap from the
-   ring's own decay, measured online, is what is left.
+   step through the point the search at 0.7 MPa reached, not after the move. *The gap from the ring's own
+   movement* (tried, C and twin, ``ringgap`` e48356f, reverted; not kept): a window of ``c`` (not the AFC's, not the
+   hybrid's per-tick phase) kept its settle gap open, one window length at a time, while its mean moved more
+   than ``ID_DRIFT`` (0.5) of its ``|E|`` against the same mean ``ID_SETTLE / 2`` earlier (``--drift``'s
+   ``|E - E'|``, one more running sum, O(1) per tick, no buffer; the twin to 1e-9 on the FMU), up to a gap of
+   ``ID_GAP_MAX`` (2.5) time constants: at 400 rpm (windows of 0.15 s) one window more at most, at 200 rpm
+   (0.3 s) none. ``w2_phases.py`` (median, within 0.2; main at af1f086 / that): cold 0.7 MPa 0.257 1/8 / 0.184 5/8,
+   cold 0.5 MPa 0.290 1/8 / 0.212 4/8, the speed step 0.150 5/8 / 0.151 5/8, the reference step 0.332 1/8 /
+   0.279 2/8 (per phase 0.152 0.186 0.164 0.182 0.223 1.000 0.142 0.999; 0.231 0.192 1.000 0.169 0.108 0.339
+   1.000 0.154; 0.128 0.066 0.291 0.268 0.095 0.174 0.250 0.060; 0.165 0.311 0.319 0.170 0.228 0.335 0.247
+   0.997: the reference step at 1.57 rad 0.157 -> 0.319 lost, and the cold start at 5.50 rad 0.259 -> 0.999,
+   a limited window at the first step's half, 0.72+0.96j, sending ``c`` halfway back to mode 1, which stays
+   the best point). The goal table (phase 0): the rig-fit reference step 0.289 -> 0.165 x mode 1 in 0.65 s
+   (a pass), the paper design on the rig-fit plant at 400 rpm 0.111 -> 0.152 (goal 0.2), the rig-fit design
+   there 0.067 -> 0.059, the rig-fit speed step 0.079 -> 0.128 (fails on its mean as before), the AFC rows and
+   the whole table with ``w2_afc = 2`` row for row; ``rig_to_design.py --plants 20 --only 3,5,8,11,13,20
+   --mode2-only --mode2-duration 6``: table 1's plant 11 (model-based) 0.085 -> 0.151 (fails 0.15: its
+   windows at ``|E|`` 0.02-0.07 move by more than half of it, every one waits), table 2 (``--only 1,3,5,8
+   --table2``) plant 1 0.092 -> 0.075, 3 1.014 -> 0.973, 11 0.691 -> 1.060, table 3's plant 11 reference step
+   0.112 -> 0.054, the rest digit for digit. What cannot be kept: on a loop that rings by itself (hidden plant
+   13, the valve resonant at 400 rpm, ``tests/test_mode2_identification.py``) the search takes another path,
+   427 kPa over the last second of 3 s against mode 1's 225 (the test's bound 1.01 x), no LEVEL trip by 2 s in
+   its guard re-arm tests, and ``test_mode2_guard_rails.py``'s cancellation that helps is cut by the rails;
+   neither a floor (the move also above 0.05; ``w2_phases.py`` as above) nor, on top, no gap kept open at an
+   operating point once a window still moved at the cap (0.193 4/8, 0.264 3/8, 0.151 5/8, 0.315 2/8) changed
+   those tests (427 kPa again; tables 1-3 of these two not run). Also tried (``w2_phases.py``, the same four): ``ID_DRIFT`` 0.5 with
+   ``ID_GAP_MAX`` 4 (two windows more at 400 rpm, one at 200) 0.204 4/8, 0.222 3/8, 0.111 6/8, 0.290 0/8;
+   1.0 and 4 0.260 1/8, 0.275 2/8, 0.151 5/8, 0.302 2/8; 0.7 and 2.5 0.201 3/8, 0.296 1/8, 0.151 5/8, 0.252
+   2/8; 0.3 and 2.5 0.224 3/8, 0.280 0/8, 0.126 5/8, 0.195 4/8; only after a move 0.257 1/8, 0.290 1/8 (the
+   cold starts as main), 0.151 5/8, 0.379 1/8; the AFC's windows too (``--set controller.w2_afc=2``, main /
+   that) 0.814 0/8 / 0.999 0/8, 0.705 0/8 / 0.480 3/8, 0.588 0/8 / 0.543 0/8, 0.676 0/8 / 0.435 3/8, with the
+   goal table's AFC rig-fit reference step 0.597 -> 1.100 x mode 1 (above it). A gap from the ring's movement
+   helps the rig-fit cold starts but cannot tell the move's ring from a loop that rings for good.
    **The hybrid**: once the identification has a
    window at or
    below ``adapt_id_e_ok`` (``c`` at that best point), ``c`` takes the per-tick Newton step of 7 again,
@@ -1028,6 +1085,14 @@ GUARD_MEMORY = 0.25
 #: the residual phasor is this times the monitor's ``|P| / Q`` just before the move (at most ``guard_e_max``),
 #: and it cuts at once (module docstring, 7; model.c GUARD_MOVE_E).
 GUARD_MOVE_E = 3.0
+#: The per-tick steps of the model-based ``c`` (no windows) at the full rate, the valve saturated more than
+#: ``guard_sat_max`` of the time: the monitor's ``|P| / Q`` above GUARD_GROW times its lowest since the steps
+#: ran at this operating point, ``c`` moved GUARD_GROW_DC from where that lowest was and ``|P| / Q`` above
+#: GUARD_GROW_E ``guard_e_max`` trip the guard at once (:attr:`GuardTrip.GROWTH`; module docstring, 7; model.c
+#: GUARD_GROW*): the steps grow the residual they should shrink, a ``kappa`` the wrong way.
+GUARD_GROW = 1.5
+GUARD_GROW_DC = 0.1
+GUARD_GROW_E = 0.5
 #: The guard's level monitor (module docstring, 7; model.c LEVEL_*): windows of whole w2 periods, at
 #: least LEVEL_DWELL (s); LEVEL_RISES windows in a row whose RMS residual is each above LEVEL_STEP times
 #: the one before, the last above LEVEL_GROW times the lowest at this operating point and above
@@ -1071,6 +1136,7 @@ class GuardTrip(enum.IntEnum):
     SATURATED = 2  #: the valve saturated with the residual above guard_e_max (per-tick steps)
     LEVEL = 3  #: the residual above mode 1's level, measured at the same operating point
     RAILS = 4  #: the valve command swung from u_v_min to u_v_max, window after window
+    GROWTH = 5  #: the per-tick steps of c grew the residual, the valve saturated (a kappa the wrong way)
 
 
 #: While the w2 frequency or the reference is further than guard_rearm (relative) from its
