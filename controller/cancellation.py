@@ -264,20 +264,33 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    there (1-s windows 463-484 kPa p-p, 3-12 s), so the excess is real, and the guard makes it: the
    identification's failed step (``c`` 0.446+1.901j at 4.75 s) and its halfway step back (0.154+1.761j at 5.0
    s) raise the level windows 25.4 -> 36.8 -> 48.9 -> 66.6 kPa RMS, three rises to above twice the lowest
-   and the floor, so mode 1 is measured from 5.15 s: 94.8 kPa, its residual still building up (178 at the
-   start's trip, 194.5-199.2 built up), 66.6 above LEVEL_FRAC of it, a LEVEL trip at 5.6 s, and mode 1's
-   loop's tail after the cut fills the last second (5.5-6 s 510 / 491 and 491 / 468 kPa); 1.013 over 6-7
-   s, within 0.1 kPa of mode 1 from 7 s on. Without the guard (``guard_fade_out = 0``) the same search is 0.301 x
-   mode 1 over 5-6 s, 0.165 at 11-12 s. Tried, none kept (``w2_phases.py``, the goal table with and without
-   ``w2_afc = 2``, ``rig_to_design.py --plants 20 --only 3,5,8,12,13 --table2``): LEVEL_SETTLE 6 (the row
-   0.406, the cold starts at 0.7 MPa / 5.25 rad and 0.5 MPa / 3.75 rad 1.000 -> 0.517 / 0.202, but table 2's plant 8 default 0.199 -> 0.399,
-   losing its pass, and with ``w2_afc = 2`` the rig-fit design on its plant at 400 rpm with the
-   identification 0.921 -> 0.999); 6 only after a growth, the same; measuring on while each window is
-   LEVEL_STEP above the one before (up to 4 more) 0.406 too, but by another path (the start's trip at 2.0 s
-   went, no growth after the step), plant 8 0.238, the same 0.999; that only at a point moved to (the
-   step's) reads 94.8 -> 103.5 kPa, not LEVEL_STEP up, and still trips (1.065). Proposed: rises counted
-   only between windows at the same identification ``x``, so that a failed step and its step back are no
-   growth (untried).
+   and the floor, so mode 1 is measured from 5.15 s: 94.8 kPa, its residual still building up (194.5-199.2
+   built up), 66.6 above LEVEL_FRAC of it, a LEVEL trip at 5.6 s, and mode 1's loop's tail after the cut
+   fills the last second; within 0.1 kPa of mode 1 from 7 s on. Without the guard (``guard_fade_out = 0``)
+   the same search is 0.301 x mode 1 over 5-6 s, 0.165 at 11-12 s. Tried, none kept: LEVEL_SETTLE 6 (the row
+   0.406, table 2's plant 8 default 0.199 -> 0.399, losing its pass; with ``w2_afc = 2`` the rig-fit design
+   on its plant at 400 rpm 0.921 -> 0.999); measuring on while each window is LEVEL_STEP above the one before
+   (0.406, plant 8 0.238), or that only at a point moved to (still trips, 1.065). Rises counted only between
+   level windows with no step of the identification (any window's end that moved ``x``): the row 0.301, plant
+   8 0.125, but plant 13 with its own design is never caught (0.995 -> 1.352 x mode 1,
+   ``tests/test_mode2_identification.py``: its 15 -> 27 -> 120 -> 154 kPa rise spans two secant steps). A
+   step the identification judges failed (``id_fails`` up, a harmonic's trial off) ending the rises in a row,
+   as a fall does (rises across accepted steps still counted): plant 13 caught as before (0.995), the row
+   1.066 -> 0.301, its cold starts at 0.7 MPa / 5.25 rad and 0.5 MPa / 3.75 rad 1.000 -> 0.235 / 0.226;
+   ``w2_phases.py``'s eight phases, median and count within 0.2 (cold 0.7 / cold 0.5 / speed step /
+   reference step) 0.257 1/8 -> 0.237 2/8, 0.290 1/8 -> 0.250 2/8, 0.150 5/8 the same, 0.332 1/8 -> 0.296
+   2/8 (but the reference step at 0.79 rad 0.361 -> 0.551, at 4.71 rad 0.412 -> 0.458: other searches);
+   table 2 (``--only 3,5,8,12,13,16,17,18``) the same but plant 8 default 0.199 -> 0.125; the goal table the
+   same, with ``w2_afc = 2`` the rig-fit design on its plant at 400 rpm 0.921 -> 0.376; table 1's mode 2 as
+   designed (``rig_to_design.py --only 13,16,17 --mode2-only``) plant 16 0.998 -> 0.716, but plant 17 1.147
+   -> 2.293, the loss this monitor is for, so not kept: there (its own design, no noise, 3 s) the step to
+   ``c`` 1.242-0.831j rises 21 -> 34 -> 88 -> 153 kPa, is judged failed, and the steps back to the best
+   point (1.052-0.777j, ``|E|`` 0.100 in its first window) leave the level flat at 148-160 kPa there, seven
+   times its 21 before: the loop grew into another state at the same ``c``, which ``|E|`` over the inflated
+   estimated w2 does not see. A failed step's rises are not growth only if the step back brings the level
+   down (untried, read off the twin's windows: the three after plant 17's first step back, 153-160 kPa, end
+   at 1.89 s, as the catch that gives 1.147; the three after its last one at 2.64 s, too late for the 3-s
+   run; and at 5.25 rad the windows after the step back run at 44-47 kPa, near twice the lowest, 22-25).
 
    *After a change, per tick* (the goal table's convergence rows with ``adapt_id_dwell = 0`` on the
    rig-fit plant, the paper's design; ``benchmarks/w2_guard_timeline.py``). Those that settle above mode
@@ -954,6 +967,32 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the exemption with no bound on the window's power (the AFC's rig-fit speed step 200 -> 400 rpm
    then settled at 1.19 x mode 1: its 2x trial at 200 rpm, 22.3 kPa RMS against ``p0`` 21.3, had
    handed over before, and the state at the step is another).
+
+   *The trial on a voltage-limited plant* (hidden plants 1 and 2 of ``rig_to_design.py``: exact cancellation
+   needs more than ``u_v_max``). The trial judges each window's raw mean square of ``p_c - r``, and there the
+   valve's clipped mean offset is most of it (plant 2 from cold: ``p0`` 156.7 kPa^2, its mean 102.8), but it is
+   not what fails the trial: the failing window's mean is ``p0``'s, its excess is the 1x, which ``U_2`` moves
+   through the asymmetric valve (``w2_replay_windows.py --trial DIR/flow_N RUN`` on main's runs, kPa^2, failing
+   window / ``p0``'s: plant 2 from cold at 3.44 s mean 106.1 / 102.8, 1x 112.4 / 32.3, 2x 13.0 / 17.1; its
+   speed step at 6.42 s mean 125.9 / 116.0, 1x 76.6 / 20.1; plant 1 from cold at 2.79 s 1x 52.1 / 4.3, 2x 4.5
+   / 30.0, the AFC having handed ``U_1`` to windows at 2.39 s on a window 43.5 against ``p0`` 42.4, its 1x
+   28.9, its 2x 8.3; its speed step the same at 5.97 and 6.37 s, 1x 68.7 / 17.4, 2x 9.7 / 24.2). So the
+   trial's verdict stays on the mean square, and the AFC's exemption (above) judges the window less its
+   mean and its 1x (``harm_power``, ``id_p0h`` its value at ``p0``): a 1x that ``U_2`` moves no longer hands
+   ``U_1`` to windows that hold it (plant 1 from cold: per tick on through 2.39 s, the 1x 28.9 -> 0.3 and the
+   2x 8.3 -> 0.1 kPa^2 by 4.09 s; its speed step's window at 5.97 s, 31.5 against 28.2, still hands over).
+   ``rig_to_design.py --plants 20 --only 1,2,4,8,12,18 --logs DIR
+   --mode2-only --mode2-duration 6`` (before / after): table 1 plant 1 0.105 / 0.067, 18 0.096 / 0.098, the
+   rest digit for digit; table 3 plant 1's reference step 0.119 / 0.110, its speed step 0.158 / 0.158
+   (1.05 s, a fail both: the trial still fails at 6.37 s), every other change as before; table 2 and the goal
+   table with and without ``w2_afc = 2`` digit for digit; ``tests/test_mode2_harmonic_trial.py``. Tried and
+   dropped (C and twin): the trial's verdict and ``p0`` on the window less its mean and its 1x (``U_2`` then
+   stays, the 1x it moves is left to the AFC's windows, which hold ``U_1``): table 1 plant 1 0.105 / 0.067,
+   2 0.078 / 0.073, 18 0.096 / 0.106, table 3's speed step plant 1 0.158 / 0.136 (1.10 s), 18 0.136 / 0.119,
+   but 2 0.119 / 0.207 (the trial fails at 6.82 s, the 1x at 225 kPa^2), 4 0.149 / 0.161, 12 0.121 / 0.177
+   lose their passes; on the window less its mean alone: the goal table's rig-fit design on its plant at
+   200 rpm with the 2x 0.047 / 0.190 (goal 0.1) loses its pass. What would keep the 2x on 1 and 2 is ``U_1``
+   following the 1x in windows too (untried).
 
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
     data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).
