@@ -150,7 +150,9 @@ PAPER_DURATION, WINDOW = 6.0, 1.0
 #: Measured (``--table2``, mean ratio over the judged seconds): at 6 s plants 3 and 13 default 0.990 and
 #: 0.931 (1.014 and 1.056 in the last second), and plant 3 per tick 1.101 (0.992 in the last second: 1.23
 #: and 1.07 x mode 1 at 3-5 s, its loop back on mode 1's trajectory after the saturation trip only by 6-7
-#: s); at ``--mode2-duration 16`` (8 s judged) 3 and 13 1.000 and 0.991, but 18 default 1.052 and 20 per
+#: s; since the growth trip, model.c GUARD_WHY_GROWTH, it trips at 0.70 s and reads 0.996, and plant 13 per
+#: tick, which then follows mode 1's cycle, 1.067, 1.230 in the last second, inside mode 1's spread of 177 kPa
+#: at 2 s.e.); at ``--mode2-duration 16`` (8 s judged) 3 and 13 1.000 and 0.991, but 18 default 1.052 and 20 per
 #: tick 1.021 above their margins, which over the last 20 s of 40 are 1.016 and 1.002, within them: where
 #: mode 2 fell back onto another phase of mode 1's cycle its seconds swing wider than mode 1's, whose spread
 #: alone sets the margin, so the rule errs towards WORSE (2 of the 40 cells at 16 s).
