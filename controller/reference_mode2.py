@@ -109,8 +109,7 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     (``track_sigma`` at 0); such a tick counts as limited in a window. In (g) the per-tick step is
     :meth:`Mode2Reference._afc_step` in place of ``c``'s, from the start (``id_pt`` set at every
     restart); a window's end with ``id_pt`` goes back to windows only on ``|E|`` not falling, and not
-    while a harmonic is on trial (its ``p0`` measured, not off) with the window's mean square less its mean
-    and its 1x (:meth:`Mode2Reference._harm_power`) at most that at ``p0`` (``id_p0h``) (a window's end
+    while a harmonic is on trial (its ``p0`` measured, not off), whatever the window (a window's end
     with ``id_pt`` and no best point makes its ``|E|`` the best; one below the best makes it the best and
     the ``U_1`` of then the best point: the windows' fall-back after the hand-over); a window that turns a
     harmonic off (above ``ID_MARGIN^2 p0``) is no point of ``U_1``'s,
@@ -433,10 +432,7 @@ class Mode2Reference:
         self.id_len = 0
         self.id_sat = 0
         self.id_sq = 0.0
-        self.id_se = 0.0
-        self.id_s1 = [0.0, 0.0]
         self.id_p0 = [0.0] * MAX_HARMONICS
-        self.id_p0h = [0.0] * MAX_HARMONICS
         #: the AFC's U_1 where the harmonics' trial began (their p0 measured): where a failed trial sends it back
         self.id_hx: Cplx = (0.0, 0.0)
         self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
@@ -1048,8 +1044,6 @@ class Mode2Reference:
             self.id_len = int(n_len) if n_len < ID_MAX_LEN else int(ID_MAX_LEN)
             self.id_sat = 0
             self.id_sq = 0.0
-            self.id_se = 0.0
-            self.id_s1 = [0.0, 0.0]
             self.id_sum = [[0.0, 0.0] for _ in range(MAX_HARMONICS)]
         self.id_n = self.id_n + 1
         if self.id_n > self._settle_n:
@@ -1057,8 +1051,6 @@ class Mode2Reference:
             S[0][0] = S[0][0] + (self._Ea[0] if self._afc_shaft else f * q_re)
             S[0][1] = S[0][1] + (self._Ea[1] if self._afc_shaft else -f * q_im)
             self.id_sq = self.id_sq + e * e
-            self.id_se = self.id_se + e
-            self.id_s1 = [self.id_s1[0] + e * zh[0][0], self.id_s1[1] + e * zh[0][1]]
             for k in range(1, self._n_h):
                 S[k][0] = S[k][0] + ((2.0 * e) * zh[k][0]) / qa
                 S[k][1] = S[k][1] + (-(2.0 * e) * zh[k][1]) / qa
@@ -1070,7 +1062,6 @@ class Mode2Reference:
             Ew = (self.id_sum[0][0] / n, self.id_sum[0][1] / n)
             kinv = (g["kappa_inv"][0], g["kappa_inv"][1])  # kappa of c: the design's 1 / kappa_inv
             pw = self.id_sq / n
-            ph = self._harm_power()  # the power less the mean and the 1x: the AFC's exemption
             mag = math.sqrt(Ew[0] * Ew[0] + Ew[1] * Ew[1])
             trial_failed = trial = False  # the harmonics on trial: adapting since their p0 was measured
             for k in range(1, self._n_h):
@@ -1080,7 +1071,7 @@ class Mode2Reference:
                         ident.fails = 1
                         self.harm_u[k] = [0.0, 0.0]
                         trial_failed = self._afc
-                    elif ph <= self.id_p0h[k]:  # no worse than at U_h = 0: what the AFC's E does is the trial's
+                    else:  # on trial: what the AFC's E does is the trial's, U_1 follows it per tick
                         trial = self._afc
             if trial_failed:  # the AFC: the window is the trial's, no point of U_1's, which goes back to where it began
                 self.harm_u[0] = [self.id_hx[0], self.id_hx[1]]
@@ -1126,19 +1117,9 @@ class Mode2Reference:
                 ident = self.ident[k]
                 if ident.e0known != 1 and c_settled and not lim:  # measured once c cancels, the valve not limited
                     self.id_p0[k] = pw
-                    self.id_p0h[k] = ph
                     ident.e0known = 1
                     self.id_hx = (self.harm_u[0][0], self.harm_u[0][1])  # where the trial begins (the AFC's U_1)
             self.id_n = 0
-
-    def _harm_power(self) -> float:
-        """model.c ``harm_power``: a finished window's mean square of ``p_c - r`` less that of its mean and of its
-        part on ``z`` (the 1x), at least 0 (MPa^2; the AFC's exemption while a harmonic is on trial,
-        cancellation docstring, 9)."""
-        n = float(self.id_len)
-        mean = self.id_se / n
-        pw = self.id_sq / n - mean * mean - 2.0 * (self.id_s1[0] * self.id_s1[0] + self.id_s1[1] * self.id_s1[1]) / (n * n)
-        return pw if pw > 0.0 else 0.0
 
     @property
     def x_hat(self) -> np.ndarray:

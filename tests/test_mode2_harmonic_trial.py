@@ -1,7 +1,7 @@
 """The 2x harmonic's trial and the AFC (controller.cancellation, 9, *The trial on a voltage-limited
-plant*): while ``U_2`` is on trial, a window whose residual less its mean and its 1x is no worse than at
-``U_2 = 0`` keeps the AFC's per-tick steps, which follow the 1x that ``U_2`` moves through an asymmetric
-valve, where the window's raw mean square (the 1x included) handed ``U_1`` to windows that held it."""
+plant*): while ``U_2`` is on trial the AFC keeps its per-tick steps whatever the window, which follow the
+1x that ``U_2`` moves through an asymmetric valve, where the window's mean square handed ``U_1`` to windows
+that held it."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from smartbrake.cli import main as cli_main
 from smartbrake.controller.cancellation import design_mode2
 from smartbrake.controller.design import Design
 from smartbrake.controller.plant_file import loop_plant
-from smartbrake.fmu_src.controller_defaults import design_parameters, named_mode2_design
+from smartbrake.fmu_src.controller_defaults import default_mode2_design, design_parameters, named_mode2_design
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
 from smartbrake.hil.hidden_plant import hidden_plant
 
@@ -55,3 +55,17 @@ def test_after_a_speed_step_the_afc_follows_the_1x_the_2x_moves(fmu_dir: Path, p
     assert abs(complex(r2["controller.w2_harmonic2_re"][-1], r2["controller.w2_harmonic2_im"][-1])) > 0.1  # the 2x on
     replay = replayed(m2, r2)
     assert_ticks_as(r2, "w2_afc", replay.u1, replay.u_v)
+
+
+def test_on_trial_the_afc_steps_per_tick_whatever_the_window(fmu_dir: Path) -> None:
+    # the goal table's paper design on the rig-fit plant at 200 rpm, its default adaptation (windows, the 2x)
+    # with w2_afc = 2: while U_2 is on trial the AFC keeps its per-tick steps whatever the window; where a
+    # window less its mean and 1x above its p0's handed U_1 to windows, the run ended at 0.218 x mode 1
+    # (above the goal 0.2), 0.181 now; the Python twin ticks as the FMU
+    settings = {**bench.ADAPTIVE_VARIANTS["identification + 2x harmonic (adapt_harmonics 2; the default)"], "w2_afc": 2}
+    r1, r2 = bench.runs(fmu_dir, bench.rig_fit_parameters(), 200.0, settings, bench.ADAPTIVE_DURATION)
+    assert bench.residual(r2) < 0.2 * bench.residual(r1)
+    r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), rpm=200.0, duration=bench.ADAPTIVE_DURATION,
+                       controller=settings, record=("w2_afc_re", "w2_afc_im"))
+    replay = replayed(default_mode2_design().with_adaptation(**settings), r)
+    assert_ticks_as(r, "w2_afc", replay.u1, replay.u_v)

@@ -253,17 +253,6 @@ static void guard_trip(ModelState *s, double omega, double r_ref, int why) {
     s->trip_event = 1;
 }
 
-/* A finished window's power less its mean and 1x (controller.cancellation, 9, *The trial on a
- * voltage-limited plant*; MPa^2): the mean square of e = p_c - r over its measuring ticks less that of
- * its mean and of its part on z (the 1x; whole w2 periods), 0 at least. While a harmonic is on trial, a
- * window with this no worse than at U_h = 0 keeps the AFC's per-tick steps: the 1x that U_h moves
- * through an asymmetric valve is the AFC's to follow, the valve's clipped mean no harmonic's. */
-static double harm_power(const ModelState *s) {
-    double n = (double)s->id_len, mean = s->id_se / n,
-           pw = s->id_sq / n - mean * mean - 2.0 * (s->id_s1[0] * s->id_s1[0] + s->id_s1[1] * s->id_s1[1]) / (n * n);
-    return pw > 0.0 ? pw : 0.0;
-}
-
 /* The identification forgets the points of the last operating point; kappa too if far_away, else
  * the fundamental starts warm (its c and kappa of before, a cautious first step). keep_trials: the
  * harmonics keep U_h and their trial's verdict (E0_h known, failed steps): a near move, the reference. */
@@ -1019,16 +1008,12 @@ static void tick_mode2(ModelInstance *m) {
                         s->id_len = len < ID_MAX_LEN ? (long)len : (long)ID_MAX_LEN;
                         s->id_sat = 0;
                         s->id_sq = 0.0;
-                        s->id_se = s->id_s1[0] = s->id_s1[1] = 0.0;
                         for (k = 0; k < MAX_HARM; k++) s->id_sum[k][0] = s->id_sum[k][1] = 0.0;
                     }
                     s->id_n = s->id_n + 1;
                     if (s->id_n > settle_n) {
                         s->id_sum[0][0] = s->id_sum[0][0] + (afc_shaft ? Ea_re : f * q_re);
                         s->id_sq = s->id_sq + e * e;
-                        s->id_se = s->id_se + e;
-                        s->id_s1[0] = s->id_s1[0] + e * zh[0].re;
-                        s->id_s1[1] = s->id_s1[1] + e * zh[0].im;
                         s->id_sum[0][1] = s->id_sum[0][1] + (afc_shaft ? Ea_im : -f * q_im);
                         for (k = 1; k < n_h; k++) {
                             s->id_sum[k][0] = s->id_sum[k][0] + ((2.0 * e) * zh[k].re) / qa;
@@ -1039,7 +1024,7 @@ static void tick_mode2(ModelInstance *m) {
                     if (s->id_n >= settle_n + s->id_len) {
                         { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
                             int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len, c_settled, trial_failed = 0, trial = 0;
-                            double x[2], ctr[2], e_max = R(m, guard_e_max), pw = s->id_sq / (double)s->id_len, ph = harm_power(s), mag;
+                            double x[2], ctr[2], e_max = R(m, guard_e_max), pw = s->id_sq / (double)s->id_len, mag;
                             cplx Ew, prior, one;
                             one.re = 1.0;
                             one.im = 0.0;
@@ -1056,7 +1041,7 @@ static void tick_mode2(ModelInstance *m) {
                                         s->id_fails[k] = 1;
                                         s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                                         trial_failed = afc;
-                                    } else if (ph <= s->id_p0h[k]) { /* no worse than at U_h = 0: what the AFC's E does is the trial's */
+                                    } else { /* on trial: what the AFC's E does is the trial's, U_1 follows it per tick */
                                         trial = afc;
                                     }
                                 }
@@ -1125,7 +1110,6 @@ static void tick_mode2(ModelInstance *m) {
                             for (k = 1; k < n_h; k++) { /* U_h's guard: the residual's power with U_h = 0 (each window against it above) */
                                 if (s->id_e0known[k] != 1 && c_settled && !lim) { /* measured once c cancels, the valve not limited */
                                     s->id_p0[k] = pw;
-                                    s->id_p0h[k] = ph;
                                     s->id_e0known[k] = 1;
                                     s->id_hx[0] = s->harm_u[0][0]; /* where the trial begins (the AFC's U_1) */
                                     s->id_hx[1] = s->harm_u[0][1];
@@ -1255,8 +1239,8 @@ static void init_identification(ModelInstance *m) {
     }
     s->id_len = s->id_sat = 0;
     s->id_moved = 0;
-    s->id_sq = s->id_se = s->id_s1[0] = s->id_s1[1] = 0.0;
-    for (k = 0; k < MAX_HARM; k++) s->id_p0[k] = s->id_p0h[k] = 0.0;
+    s->id_sq = 0.0;
+    for (k = 0; k < MAX_HARM; k++) s->id_p0[k] = 0.0;
     s->id_hx[0] = s->id_hx[1] = 0.0;
     s->id_op[0] = s->id_op[1] = 0.0;
     s->id_rho[0] = 1.0;

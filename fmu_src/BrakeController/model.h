@@ -42,9 +42,7 @@ typedef struct {
     long id_len;                  /* measuring ticks of this window: whole w2 periods */
     long id_sat;                  /* saturated ticks in its measuring part */
     double id_sq;                 /* (p_c - r)^2 summed over it (MPa^2) */
-    double id_se, id_s1[2];       /* p_c - r and (p_c - r) z summed over it (MPa): its mean and 1x (harm_power) */
     double id_p0[MAX_HARM];       /* U_h's guard: the window's mean (p_c - r)^2 with U_h = 0 (MPa^2) */
-    double id_p0h[MAX_HARM];      /* ... and its power less its mean and 1x (harm_power) */
     double id_hx[2];              /* the AFC's U_1 where the harmonics' trial began (their p0 measured) */
     double id_op[2];              /* the operating point (omega, r) the points belong to */
     double id_kap[MAX_HARM][2];   /* kappa: identified, or the design's */
