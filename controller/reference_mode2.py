@@ -215,7 +215,6 @@ class LoopIdentifier:
             self.kknown = False
         if keep_trial:
             return
-        self.warm = False  # U_h carried warm across a far move (model.c harm_carry)
         self.e0known = 0  # 1: measured at x = 0; 2: extrapolated by the secant
         self.fails = 0
         if not far_away and fundamental and self.kknown:
@@ -1001,28 +1000,6 @@ class Mode2Reference:
         for k in range(1, MAX_HARMONICS) if not keep_trials else ():  # U_h measures its E0_h at 0 first
             self.harm_u[k] = [0.0, 0.0]
 
-    def _harm_response_at(self, omega: float, k: int) -> Cplx:
-        """model.c ``harm_response_at``: ``G_h`` (``sched_harm_G``, bounded) at the w2 frequency ``omega``."""
-        g = self._interp(min(max(omega, self._om[0]), self._om[-1]))["harm_G"]
-        return _response((g[2 * (k - 1)], g[2 * (k - 1) + 1]))
-
-    def _harm_carry(self, omega_o: float, omega_n: float, passed: list[bool], uh: list[list[float]]) -> None:
-        """model.c ``harm_carry``: a passed trial's ``U_h`` (``uh``, before the restart) scaled by
-        ``G_h(omega_o) / G_h(omega_n)`` within ``adapt_harm_u_max``, on trial against its old ``p0``."""
-        for k in range(1, self._n_h):
-            if not passed[k]:
-                continue
-            U = _cmul((uh[k][0], uh[k][1]), _cdiv(self._harm_response_at(omega_o, k), self._harm_response_at(omega_n, k)))
-            ue = U[0] * U[0] + U[1] * U[1]
-            if ue > self._u_h_max * self._u_h_max:
-                f = self._u_h_max / math.sqrt(ue)
-                U = (U[0] * f, U[1] * f)
-            self.harm_u[k] = [U[0], U[1]]
-            ident = self.ident[k]
-            ident.e0known = 1
-            ident.fails = 0
-            ident.warm = True
-
     def _trip(self, omega: float, r: float, why: GuardTrip) -> None:
         """model.c ``guard_trip``: the guard trips at the operating point ``(omega, r)`` for ``why``."""
         self.tripped = True
@@ -1054,12 +1031,7 @@ class Mode2Reference:
                     U = _cmul((self.harm_u[0][0], self.harm_u[0][1]), _cdiv(Mn, Mo))
                     self.harm_u[0] = [U[0], U[1]]
             far_away = abs(omega - self.id_op[0]) > ID_MOVED * self.id_op[0]
-            passed = [k > 0 and self.id_op[0] > 0.0 and self.ident[k].e0known == 1 and self.ident[k].fails == 0
-                      for k in range(MAX_HARMONICS)]
-            uh = [list(u) for u in self.harm_u]
             self._id_restart(far_away, not far_away)  # a near move (the reference) keeps the harmonics' trials
-            if far_away:  # a passed trial's U_h carried warm (model.c harm_carry)
-                self._harm_carry(self.id_op[0], omega, passed, uh)
             if far_away and not self._afc and self.id_op[0] > 0.0:  # c carried to the new frequency
                 self._carry(omega / self.id_op[0])
             self.id_pt = self._afc  # the AFC starts per tick, the windows watch it
@@ -1104,11 +1076,7 @@ class Mode2Reference:
             for k in range(1, self._n_h):
                 ident = self.ident[k]
                 if ident.e0known == 1 and ident.fails == 0:
-                    if pw > (ID_MARGIN * ID_MARGIN) * self.id_p0[k] and ident.warm:  # a warm U_h that hurts: cold, E0_h at 0
-                        ident.warm = False
-                        ident.e0known = 0
-                        self.harm_u[k] = [0.0, 0.0]
-                    elif pw > (ID_MARGIN * ID_MARGIN) * self.id_p0[k]:  # worse than U_h = 0: off until the operating point moves
+                    if pw > (ID_MARGIN * ID_MARGIN) * self.id_p0[k]:  # worse than U_h = 0: off until the operating point moves
                         ident.fails = 1
                         self.harm_u[k] = [0.0, 0.0]
                         trial_failed = self._afc

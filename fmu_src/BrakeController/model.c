@@ -283,7 +283,6 @@ static void id_restart(ModelState *s, int far_away, int keep_trials) {
         s->id_fails[k] = 0;
         if (!far_away && k == 0 && s->id_kknown[k]) s->id_fails[k] = ID_FAILS - 1; /* warm: c and kappa of before, a cautious first step */
         if (k > 0) s->harm_u[k][0] = s->harm_u[k][1] = 0.0; /* U_h measures its E0_h at 0 first */
-        s->id_warm[k] = 0;
     }
 }
 
@@ -442,48 +441,6 @@ static cplx bounded_response(double re, double im) {
         G.im = G.im * fg;
     }
     return G;
-}
-
-/* G_h, the loop's response to U_h (sched_harm_G, k >= 1), at the w2 frequency omega (bounded_response). */
-static cplx harm_response_at(const ModelInstance *m, double omega, int k) {
-    const double *om = &m->v.r[VR_sched_omega];
-    const double *g = &m->v.r[VR_sched_harm_G];
-    double t;
-    int i = 0, j = 2 * (k - 1);
-    if (omega <= om[0]) omega = om[0];
-    if (omega >= om[SCHED_N - 1]) omega = om[SCHED_N - 1];
-    while (i < SCHED_N - 2 && om[i + 1] <= omega) i++;
-    t = (omega - om[i]) / (om[i + 1] - om[i]);
-    return bounded_response(g[4 * i + j] + t * (g[4 * (i + 1) + j] - g[4 * i + j]),
-                            g[4 * i + j + 1] + t * (g[4 * (i + 1) + j + 1] - g[4 * i + j + 1]));
-}
-
-/* After a far move from omega_o to omega_n: a harmonic whose trial had passed (p0 known, no failed
- * check) keeps it with U_h scaled by G_h(omega_o) / G_h(omega_n) (the same E_h cancelled), within
- * adapt_harm_u_max, on trial against its old p0 (id_warm: a failed check restarts it cold). */
-static void harm_carry(ModelInstance *m, int n_h, double omega_o, double omega_n, const int passed[MAX_HARM]) {
-    ModelState *s = &m->v.model;
-    double u_max = R(m, adapt_harm_u_max), ue;
-    int k;
-    for (k = 1; k < n_h; k++) {
-        cplx U, r;
-        if (!passed[k]) continue;
-        r = cdiv(harm_response_at(m, omega_o, k), harm_response_at(m, omega_n, k));
-        U.re = s->harm_u[k][0];
-        U.im = s->harm_u[k][1];
-        U = cmul(U, r);
-        ue = U.re * U.re + U.im * U.im;
-        if (ue > u_max * u_max) {
-            double f = u_max / sqrt(ue);
-            U.re = U.re * f;
-            U.im = U.im * f;
-        }
-        s->harm_u[k][0] = U.re;
-        s->harm_u[k][1] = U.im;
-        s->id_e0known[k] = 1;
-        s->id_fails[k] = 0;
-        s->id_warm[k] = 1;
-    }
 }
 
 /* The model's cancelling valve phasor per unit |q| at omega (V/MPa, relative to z): the c = 1
@@ -1041,22 +998,8 @@ static void tick_mode2(ModelInstance *m) {
                         }
                     }
                     {
-                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0], passed[MAX_HARM];
-                        double uh[MAX_HARM][2];
-                        for (k = 0; k < MAX_HARM; k++) {
-                            passed[k] = k > 0 && s->id_op[0] > 0.0 && s->id_e0known[k] == 1 && s->id_fails[k] == 0;
-                            uh[k][0] = s->harm_u[k][0];
-                            uh[k][1] = s->harm_u[k][1];
-                        }
+                        int far_away = fabs(omega - s->id_op[0]) > ID_MOVED * s->id_op[0];
                         id_restart(s, far_away, !far_away); /* a near move (the reference) keeps the harmonics' trials */
-                        if (far_away) { /* a passed trial's U_h carried warm (harm_carry) */
-                            for (k = 1; k < MAX_HARM; k++)
-                                if (passed[k]) {
-                                    s->harm_u[k][0] = uh[k][0];
-                                    s->harm_u[k][1] = uh[k][1];
-                                }
-                            harm_carry(m, n_h, s->id_op[0], omega, passed);
-                        }
                         if (far_away && !afc && s->id_op[0] > 0.0) /* c carried to the new frequency */
                             id_carry(s, omega / s->id_op[0], ID_BOUND * R(m, adapt_c_max));
                     }
@@ -1109,11 +1052,7 @@ static void tick_mode2(ModelInstance *m) {
                             mag = sqrt(cabs2(Ew));
                             for (k = 1; k < n_h; k++) { /* the harmonics on trial: adapting since their p0 was measured */
                                 if (s->id_e0known[k] == 1 && s->id_fails[k] == 0) {
-                                    if (pw > (ID_MARGIN * ID_MARGIN) * s->id_p0[k] && s->id_warm[k]) { /* a warm U_h that hurts: cold, E0_h at 0 */
-                                        s->id_warm[k] = 0;
-                                        s->id_e0known[k] = 0;
-                                        s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
-                                    } else if (pw > (ID_MARGIN * ID_MARGIN) * s->id_p0[k]) { /* worse than U_h = 0: off until the operating point moves */
+                                    if (pw > (ID_MARGIN * ID_MARGIN) * s->id_p0[k]) { /* worse than U_h = 0: off until the operating point moves */
                                         s->id_fails[k] = 1;
                                         s->harm_u[k][0] = s->harm_u[k][1] = 0.0;
                                         trial_failed = afc;

@@ -58,7 +58,6 @@ typedef struct {
     int id_blim[MAX_HARM];        /* ... and whether the valve limited it (ID_LIMITED) */
     int id_moved;                 /* the operating point moved since the start (a limited best only then) */
     int id_fails[MAX_HARM];       /* steps in a row that made it worse than mode 1 */
-    int id_warm[MAX_HARM];        /* U_h carried warm across a far move, on trial against the old p0 */
     double id_rho[2];             /* kappa of c over the design's */
     int id_pt;                    /* the hybrid: c takes per-tick steps while the windows' |E| falls */
     double id_plast;              /* ... the last such window's |E| */
