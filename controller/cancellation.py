@@ -932,7 +932,12 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    the reference step passes on 17/20 (12/20 before; 11/11 of the reachable, 6/11 before), no pass
    lost, the speed step 7/20 as before; but some finals that passed are higher (5 0.071 -> 0.095,
    8 0.049 -> 0.072, 9 0.033 -> 0.057, 12 0.102 -> 0.133: the 2x's new trial at 0.5 MPa helped
-   there), others lower (2 0.079 -> 0.075, 18 0.097 -> 0.088).
+   there), others lower (2 0.079 -> 0.075, 18 0.097 -> 0.088). Tried (scratch C + twin), none kept: a passed
+   trial's ``U_h`` carried over a far move by ``G_h(old) / G_h(new)`` (``sched_harm_G``); table 3's speed step
+   (``smartbrake run DIR/flow_N/mode2_fit_speed_step.toml``, ``w2_afc_newton.py``; 2 / 16 / 17 settle, final kPa;
+   main 0.75, 38.9 / 1.05, 29.5 / 1.15, 18.3) on trial against the old ``p0``: 0.40, 58.1 / 1.15, 62.1 / 0.55, 18.9
+   (2's and 16's finals fail); ``|U_h|`` not grown 0.40, 60.4 / 0.90, 71.9 / 0.70, 15.4; as the start of a new trial
+   (``p0`` at 0 first) 0.75, 39.2 / 1.65, 31.9 / 1.35, 15.8. The old ``p0`` drops ``U_2`` late, the new trial fails.
 
    *The 2x's trial and the AFC* (``w2_afc`` 1 or 2; the model-based ``c`` is as before). On an
    asymmetric valve (rising and falling dynamics apart) a valve input at ``2 omega`` also moves p_c
