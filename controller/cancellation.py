@@ -999,7 +999,7 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
    200 rpm with the 2x 0.047 / 0.190 (goal 0.1) loses its pass. What would keep the 2x on 1 and 2 is ``U_1``
    following the 1x in windows too. *U_1 following* (since): while a harmonic is on trial the AFC keeps its
    per-tick steps whatever the window says (``harm_power``, ``id_p0h`` gone). Before / after: table 1 18 0.098 /
-   0.096, table 3 plant 1's speed step 0.158 / 0.141 (1.05 / 1.10 s: still a fail), the rest digit for digit;
+   0.096, table 3 plant 1's speed step 0.158 / 0.141 (1.05 / 1.10 s: a fail), 18's 'before' 0.188 / 0.181;
    the goal table with ``w2_afc = 2`` the paper design on the rig-fit plant at 200 rpm 0.218 / 0.181 (now a
    pass), both tables' convergence row of its speed step 0.620 / 0.439 (a fail both; the unbounded exemption
    dropped above at 1.19 x mode 1 predates the failed trial's return of ``U_1``), every other row as before.
