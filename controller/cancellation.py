@@ -1007,7 +1007,8 @@ and :mod:`smartbrake.controller.reference_mode2` only evaluate them.
 10. **Stale feedback** (``feedback_age`` input, ``feedback_age_max``). A HIL run feeds the
     data age of the rig's feedback (the rig slot's ``feedback_age``; 0 in a simulation).
     While it is above the bound the measurements are not news: the estimator predicts
-    without correcting, the tracking filter predicts, and the monitors, the phase
+    without correcting (and so does mode 1's estimate beside it, the law a trip fades to,
+    and mode 1's own in modes 0 and 1), the tracking filter predicts, and the monitors, the phase
     identification, the adaptation and the guard hold their state; the cancellation goes
     on from the predicted oscillator. When fresh feedback returns the estimator corrects
     from where the prediction is, with the adapted ``c`` and ``U_h`` of before.
