@@ -30,6 +30,10 @@ CONTROLLER_OUTPUTS: tuple[str, ...] = ("u_v", "p_c_hat", "p_o_hat", "w1_hat", "w
 #: 2 saturation, 3 the level, 4 the valve command rail to rail, 5 the per-tick steps grew the residual) and
 #: the two levels it compares (``w2_level`` and ``w2_level_mode1``, Pa).
 MODE2_GUARD_OUTPUTS: tuple[str, ...] = ("w2_fallback", "w2_level", "w2_level_mode1")
+#: Recorded besides :data:`CONTROLLER_OUTPUTS` when the controller takes the rig's data age
+#: (:data:`HIL_CONTROLLER_INPUTS`): 1 on a tick whose feedback was fresh, 0 on one where every
+#: estimator predicted without correcting (``feedback_age`` above ``feedback_age_max``).
+FEEDBACK_OUTPUTS: tuple[str, ...] = ("feedback_fresh",)
 #: The external signals of the closed loop.
 SIGNALS: tuple[str, ...] = ("p_ref", "shaft_speed", "u_v_open_loop")
 
@@ -41,9 +45,13 @@ def plant_fmu_slot(path: str | Path, name: str = "plant") -> FMUSlot:
 
 def controller_fmu_slot(path: str | Path, name: str = "controller", *, feedback_age: bool = False) -> FMUSlot:
     """The controller FMU (BrakeController) in the controller slot; with ``feedback_age`` the
-    slot also takes that input (:data:`HIL_CONTROLLER_INPUTS`), for a plant that measures it."""
-    inputs = HIL_CONTROLLER_INPUTS if feedback_age else CONTROLLER_INPUTS
-    return FMUSlot(check_fmu(path, CONTROLLER_CONTRACT, name), name, inputs, CONTROLLER_OUTPUTS)
+    slot also takes that input (:data:`HIL_CONTROLLER_INPUTS`), for a plant that measures it, and
+    records whether each tick's feedback was fresh (:data:`FEEDBACK_OUTPUTS`)."""
+    checked = check_fmu(path, CONTROLLER_CONTRACT, name)
+    if not feedback_age:
+        return FMUSlot(checked, name, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
+    fresh = tuple(n for n in FEEDBACK_OUTPUTS if n in checked.variables)
+    return FMUSlot(checked, name, HIL_CONTROLLER_INPUTS, (*CONTROLLER_OUTPUTS, *fresh))
 
 
 def closed_loop(plant: Slot, controller: Slot, step: float, algorithm: Algorithm = "gauss-seidel") -> Master:

@@ -43,7 +43,7 @@ from smartbrake.fmu_src.controller_defaults import applied_mode2, design_paramet
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.stop_signals import interrupted
-from smartbrake.master.closed_loop import (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, HIL_CONTROLLER_INPUTS,
+from smartbrake.master.closed_loop import (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, FEEDBACK_OUTPUTS, HIL_CONTROLLER_INPUTS,
                                            MODE2_GUARD_OUTPUTS, closed_loop)
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
 from smartbrake.master.fmu_slot import FMUSlot
@@ -379,6 +379,7 @@ class Runner:
             self._checked[(kind, path)] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
         checked = self._checked[(kind, path)]
         guard = tuple(n for n in MODE2_GUARD_OUTPUTS if n in checked.variables) if mode2 else ()
+        guard += tuple(n for n in FEEDBACK_OUTPUTS if n in checked.variables) if rig and kind != "plant" else ()
         inputs, outputs = ((PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else
                            (HIL_CONTROLLER_INPUTS if rig else CONTROLLER_INPUTS, (*CONTROLLER_OUTPUTS, *guard)))
         slot = FMUSlot(checked, kind, inputs, outputs, keep_loaded=self.keep_loaded)

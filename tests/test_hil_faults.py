@@ -58,7 +58,8 @@ def fmus(fmu_build) -> tuple[Path, Path]:
 
 
 def run(fmus: tuple[Path, Path], tmp_path: Path, events: list[Event] = (), *, duration: float = 0.2,
-        policy: OverrunPolicy | None = None, faults: tuple[FaultSpec, ...] = (), transport: str = "virtual") -> Run:
+        policy: OverrunPolicy | None = None, faults: tuple[FaultSpec, ...] = (), transport: str = "virtual",
+        feedback_age: bool = False) -> Run:
     plant, controller = fmus
     opts = RigOptions(transport=transport, lockstep=True, plant_fmu=plant, can_log=tmp_path / "can.blf",
                       overrun_policy=policy or OverrunPolicy(), faults=faults)
@@ -66,7 +67,7 @@ def run(fmus: tuple[Path, Path], tmp_path: Path, events: list[Event] = (), *, du
     with open_rig(opts, STEP) as rig:
         emulator = rig.emulator
         try:
-            result = closed_loop(rig.slot, controller_fmu_slot(controller), STEP).run(
+            result = closed_loop(rig.slot, controller_fmu_slot(controller, feedback_age=feedback_age), STEP).run(
                 duration, SIGNALS, events=events, stream=tmp_path / "run.csv")
         except RunAborted as exc:
             aborted, result = exc, exc.result
@@ -145,6 +146,20 @@ def test_short_delay_in_lockstep_is_seen_in_data_age_and_ends_without_reordering
     # the values shown are the true ones of the command echoed, never a fresher one
     true, p_c = np.asarray(r.trace.p_c), r.result["plant.p_c"]
     assert p_c[K0 + hold + 1] == quantize("RigFeedback", "CaliperPressure", true[K0])
+
+
+def test_a_delay_the_controller_is_told_of_is_recorded_as_its_prediction_ticks(fmus, tmp_path: Path) -> None:
+    # smartbrake hil's wiring: the rig slot's data age reaches the controller, and the run records on
+    # which ticks the controller's estimators predicted without correcting (feedback_fresh 0)
+    hold = 3  # periods: the data age reaches 4 ms, above the controller's feedback_age_max of 2.5 ms
+    r = run(fmus, tmp_path / "delay", fault_event("delay", 0.01, "RigFeedback", value=hold * STEP), feedback_age=True)
+    assert r.aborted is None
+    age, fresh = r.result["plant.feedback_age"], r.result["controller.feedback_fresh"]
+    # the controller steps first: tick k sees the data age the rig slot gave at k - 1
+    np.testing.assert_array_equal(fresh[1:], (age[:-1] <= 2.5e-3).astype(float))
+    assert 5 <= np.count_nonzero(fresh == 0.0) <= 12 and fresh[0] == 1.0
+    header = r.csv.read_text().splitlines()[0]
+    assert "controller.feedback_fresh" in header  # and it is on disk
 
 
 def assert_safe_after(r: Run, last_enabled: int) -> None:
