@@ -14,6 +14,7 @@ Wiring (Gauss-Seidel order: controller, then plant)::
 
 from __future__ import annotations
 
+from collections.abc import Container
 from pathlib import Path
 
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, check_fmu
@@ -48,10 +49,15 @@ def controller_fmu_slot(path: str | Path, name: str = "controller", *, feedback_
     slot also takes that input (:data:`HIL_CONTROLLER_INPUTS`), for a plant that measures it, and
     records whether each tick's feedback was fresh (:data:`FEEDBACK_OUTPUTS`)."""
     checked = check_fmu(path, CONTROLLER_CONTRACT, name)
-    if not feedback_age:
-        return FMUSlot(checked, name, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)
-    fresh = tuple(n for n in FEEDBACK_OUTPUTS if n in checked.variables)
-    return FMUSlot(checked, name, HIL_CONTROLLER_INPUTS, (*CONTROLLER_OUTPUTS, *fresh))
+    return FMUSlot(checked, name, HIL_CONTROLLER_INPUTS if feedback_age else CONTROLLER_INPUTS,
+                   controller_outputs(checked.variables, feedback_age=feedback_age))
+
+
+def controller_outputs(variables: Container[str], *, mode2: bool = False, feedback_age: bool = False) -> tuple[str, ...]:
+    """What a controller slot records: :data:`CONTROLLER_OUTPUTS`, and of :data:`MODE2_GUARD_OUTPUTS`
+    (a mode-2 run) and :data:`FEEDBACK_OUTPUTS` (the rig's data age wired in) those in ``variables``."""
+    extra = (*(MODE2_GUARD_OUTPUTS if mode2 else ()), *(FEEDBACK_OUTPUTS if feedback_age else ()))
+    return (*CONTROLLER_OUTPUTS, *(n for n in extra if n in variables))
 
 
 def closed_loop(plant: Slot, controller: Slot, step: float, algorithm: Algorithm = "gauss-seidel") -> Master:

@@ -43,8 +43,8 @@ from smartbrake.fmu_src.controller_defaults import applied_mode2, design_paramet
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.stop_signals import interrupted
-from smartbrake.master.closed_loop import (CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, FEEDBACK_OUTPUTS, HIL_CONTROLLER_INPUTS,
-                                           MODE2_GUARD_OUTPUTS, closed_loop)
+from smartbrake.master.closed_loop import (CONTROLLER_INPUTS, HIL_CONTROLLER_INPUTS, closed_loop,
+                                           controller_outputs)
 from smartbrake.master.fmu_check import CONTROLLER_CONTRACT, PLANT_CONTRACT, CheckedFMU, check_fmu
 from smartbrake.master.fmu_slot import FMUSlot
 from smartbrake.master.master import AnyEvent, Event, FaultEvent
@@ -367,8 +367,8 @@ class Runner:
 
         A fresh slot per run, or with ``keep_loaded`` the one slot of ``(kind, path, rig, mode2)``,
         whose instance is reset at its next start (with the FMU's start values for its inputs).
-        A controller for a rig also takes the rig's ``feedback_age``; one in mode 2 also records
-        its guard (:data:`~smartbrake.master.closed_loop.MODE2_GUARD_OUTPUTS`, those the FMU has).
+        A controller for a rig also takes the rig's ``feedback_age`` and records ``feedback_fresh``; one in
+        mode 2 also records its guard (:func:`~smartbrake.master.closed_loop.controller_outputs`).
         The start mode is the run's only one: neither a ``set_parameter`` event nor a sweep's grid
         can name ``mode`` (:data:`~smartbrake.scenarios.parameters.CONTROLLER_PARAMETERS` leaves it out).
         """
@@ -378,10 +378,9 @@ class Runner:
         if (kind, path) not in self._checked:
             self._checked[(kind, path)] = check_fmu(path, PLANT_CONTRACT if kind == "plant" else CONTROLLER_CONTRACT, kind)
         checked = self._checked[(kind, path)]
-        guard = tuple(n for n in MODE2_GUARD_OUTPUTS if n in checked.variables) if mode2 else ()
-        guard += tuple(n for n in FEEDBACK_OUTPUTS if n in checked.variables) if rig and kind != "plant" else ()
         inputs, outputs = ((PLANT_INPUTS, PLANT_OUTPUTS) if kind == "plant" else
-                           (HIL_CONTROLLER_INPUTS if rig else CONTROLLER_INPUTS, (*CONTROLLER_OUTPUTS, *guard)))
+                           (HIL_CONTROLLER_INPUTS if rig else CONTROLLER_INPUTS,
+                            controller_outputs(checked.variables, mode2=mode2, feedback_age=rig)))
         slot = FMUSlot(checked, kind, inputs, outputs, keep_loaded=self.keep_loaded)
         if self.keep_loaded:
             self._kept[key] = slot
