@@ -5,7 +5,8 @@ at most phases and falls back to mode 1 at two. Per phase this prints, lock-step
 identification's windows and the level monitor's replayed through the Python twin (which ticks as the FMU):
 
 - the final p-p over mode 1's (the last 1 s of ``--duration``) and what the last second is made of
-  (``w2_residual_parts``: the 1x and 2x amplitudes and the rest's p-p, kPa; mode 1's 1x beside them);
+  (``w2_residual_parts``: the 1x and 2x amplitudes, the rest's p-p and the mean's offset from the reference,
+  kPa; mode 1's beside them);
 - the search: *stalled* (``x`` held, the failed steps :data:`ID_FAILS` used up, since when, and whether
   every window there is valve-limited) or *searching* (the time of its last move of ``x``), its last
   window, and how many valve-limited windows measured below the best unlimited point's ``|E|`` of their
@@ -111,14 +112,16 @@ def why(fmu_dir: Path, phase: float, duration: float, p_ref: float) -> list[str]
         parts(r2["time"], r2["plant.p_c"], r2["input.p_ref"], omega, 1.0, 1.0)[-1]
     points, levels = replay({c: r2[c] for c in r2.columns})
     out = [f"w2 phase {phase:.2f} rad: final {bench.residual(r2) / bench.residual(r1):.3f} x mode 1; the last 1 s "
-           f"1x {two.first / 1e3:.1f}, 2x {two.second / 1e3:.1f}, rest p-p {two.rest / 1e3:.1f} kPa "
-           f"(mode 1's 1x {one.first / 1e3:.1f}, 2x {one.second / 1e3:.1f})"]
+           f"1x {two.first / 1e3:.1f}, 2x {two.second / 1e3:.1f}, rest p-p {two.rest / 1e3:.1f}, mean - ref "
+           f"{two.mean_offset / 1e3:.1f} kPa (mode 1's 1x {one.first / 1e3:.1f}, 2x {one.second / 1e3:.1f}, mean - ref "
+           f"{one.mean_offset / 1e3:.1f})"]
     if points:
         p, best_unlimited, helpful = points[-1], math.inf, 0
         for q in points:
             helpful += q.limited and q.mag < best_unlimited < math.inf
             best_unlimited = q.mag if not q.limited and q.mag < best_unlimited else best_unlimited
-        out.append(f"  search: {verdict(points)}; last window at {p.t:.2f} s x {p.x:.3f} |E| {p.mag:.3f} limited "
+        state = verdict(points) if not np.any(r2["controller.w2_fallback"]) else "cut by the guard (below)"
+        out.append(f"  search: {state}; last window at {p.t:.2f} s x {p.x:.3f} |E| {p.mag:.3f} limited "
                    f"{int(p.limited)} fails {p.fails} best {p.best:.3f}; limited windows below the best unlimited "
                    f"|E| then: {helpful} of {sum(q.limited for q in points)} limited, {len(points)} windows")
     fb = r2["controller.w2_fallback"]
