@@ -1,7 +1,7 @@
 """The goal table's rig-fit rows with the paper's design at several phases of the plant's w2.
 
 ``w2_cancellation.py --adaptive`` runs each row at one w2 phase (the plant's ``w2_phase`` 0). On the
-rig-fit plant with the paper's design the identification's search (cancellation docstring 8) ends where
+rig-fit plant with the paper's design the identification's search (controller.cancellation, 8) ends where
 its windows' transients send it, and those depend on the phase the start or the change meets: this prints
 the final residual (the last 1 s of 6 s) over mode 1's on the same scenario and phase, for mode 2 from cold
 at 400 rpm at 0.7 and at 0.5 MPa, after the reference step 0.7 -> 0.5 MPa and after the speed step

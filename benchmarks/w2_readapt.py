@@ -4,7 +4,7 @@ The goal table's rig-fit speed-step row (``w2_cancellation.py --adaptive``: the 
 rig-fit plant, the default mode 2, 200 -> 400 rpm at 3 s) ends at 0.287 x mode 1 over 2-3 s after the
 step (0.418 before model.c's ``id_carry``), its cold start at 400 rpm at 0.337 over 2-3 s and 0.111 over
 5-6 s. The speed doubles, more than ``ID_MOVED``: the identification restarts with ``c``
-carried to the new frequency, its phase scaled (cancellation docstring, 8): this prints both runs' residual p-p over mode 1's
+carried to the new frequency, its phase scaled (controller.cancellation, 8): this prints both runs' residual p-p over mode 1's
 (the last 1 s of a 6-s mode-1 run at 400 rpm) in 1-s windows from the start of the search at 400 rpm
 (0 s for the cold start, the step for the other), lock-step, no noise (~20 s)::
 
@@ -16,10 +16,10 @@ carried to the new frequency, its phase scaled (cancellation docstring, 8): this
 phasor per w2 period over the 3 s after the step (what a window at one ``c`` measures, period by period:
 ``w2_replay_windows.period_points``); ``--ring`` mode 1's own loop on this plant without w2 after a
 reference step 0.7 -> 0.5 MPa at 400 rpm, the largest ``|p_c - r|`` per 0.25 s (its decay is what a
-window after a move of ``c`` measures of the move; cancellation docstring, 8); ``--p-ref-step``: the step
+window after a move of ``c`` measures of the move; docs/mode2-record.md, 8, *What limits both rig-fit rows*); ``--p-ref-step``: the step
 run is the goal table's other convergence row instead, the reference 0.7 -> 0.5 MPa at 400 rpm; ``--drift`` each
 window's ``|E|`` after the step and ``|E - E'|``, ``E'`` the same mean half the settle gap earlier
-(``w2_replay_windows.window_drift``: the loop's ring still in the window; cancellation docstring, 8).
+(``w2_replay_windows.window_drift``: the loop's ring still in the window; docs/mode2-record.md, 8, *Windows that see their own ring*).
 ``--cold-p-ref P`` prints only cold starts at the constant reference P (MPa) at 400 rpm, each over mode 1
 at P with the same w2 phase (``--phases``, rad, the plant's ``w2_phase``; default 0), per 1-s window: the
 level the reference step's search would reach at its new operating point from cold. ``--phases`` runs every

@@ -8,14 +8,14 @@ rig's measured pressures and shaft speed, the feedback age) and prints the large
 u_v from the FMU's (about 1e-9 when they agree) and each of the fundamental's window points: the time,
 ``x`` (``c``, or ``U_1`` with the AFC), the window's ``|E|``, whether the valve limited it, the ``x``
 it goes to, the failed steps, the best ``|E|`` so far and ``|E0|``, mode 1's residual phasor, with how it is
-known (1: measured at ``x = 0``, 2: extrapolated by the secant; cancellation docstring, 8)::
+known (1: measured at ``x = 0``, 2: extrapolated by the secant; controller.cancellation, 8)::
 
     .venv/bin/python benchmarks/w2_replay_windows.py DIR/flow_15 mode2_fit_speed_step
     .venv/bin/python benchmarks/w2_replay_windows.py --paper DIR/flow_12 mode2_paper_default   # table 2's run
     .venv/bin/python benchmarks/w2_replay_windows.py --afc 3.9 5.5 DIR/flow_13 mode2_fit_speed_step
 
 ``--trial`` prints instead one line per identification window while the 2x harmonic is measured or on trial
-(cancellation docstring, 9): its end, the window's mean square of ``p_c - r`` (kPa^2) and its parts by least
+(controller.cancellation, 9): its end, the window's mean square of ``p_c - r`` (kPa^2) and its parts by least
 squares over the window (numpy, on the twin's own phase ``z`` and ``z^2``): the mean's, the 1x's, the 2x's and
 the rest, the twin's ``p0`` and the trial's state after it (``p0``: measured at this window, ``on``, ``off``:
 failed), ``|U_2|`` and whether the AFC steps per tick::
@@ -24,7 +24,7 @@ failed), ``|U_2|`` and whether the AFC steps per tick::
 
 ``--afc T0 T1`` prints instead, every 25 ticks from ``T0`` to ``T1`` (s), the AFC's ``U_1`` (V), the time
 since the operating point moved (``hold_t``) and the AFC's own (``hold_r``; the steps wait until it reaches
-``ADAPT_HOLD / track_sigma``), whether the AFC steps per tick (``id_pt``; cancellation docstring, 8,
+``ADAPT_HOLD / track_sigma``), whether the AFC steps per tick (``id_pt``; docs/mode2-record.md, 8,
 *After a speed move*), the AFC's headroom (V; negative: the total command out of it, ``afc_headroom``) with
 the command's fundamental ``|V|`` it judges, and the 2x's ``|U_2|`` (8, *Stuck at the headroom after a speed
 move*).
@@ -136,7 +136,7 @@ def period_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: 
     (the shaft speed from column ``speed``, fresh feedback): ``c`` at its start, the mean over the period of
     the residual phasor the identification's windows sum (``E``, its magnitude), the share of its ticks
     whose cancellation the valve limited (the windows' ``limited`` counts them), and ``|q|`` (kPa): what a
-    window at one ``c`` would measure, period by period (cancellation docstring, 8)."""
+    window at one ``c`` would measure, period by period (docs/mode2-record.md, 8, *What limits both rig-fit rows*)."""
     ref = Mode2Reference(m2)
     ticks: list[tuple[float, float, float, float, float]] = []
     window = ref._window
@@ -171,7 +171,7 @@ def window_drift(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: f
     """One line per identification window of the fundamental ending from ``t0`` to ``t1`` (s) of the run's
     columns ``r`` through ``m2``'s twin: its start, the ``c`` it measured at, its ``|E|`` (the mean of the residual
     phasor over its measuring part) and ``|E - E'|``, ``E'`` the same mean over as many ticks half the settle
-    gap earlier: how far the loop's ring still moves the window (cancellation docstring, 8)."""
+    gap earlier: how far the loop's ring still moves the window (docs/mode2-record.md, 8, *Windows that see their own ring*)."""
     ref = Mode2Reference(m2)
     window = ref._window
     now = [0.0]

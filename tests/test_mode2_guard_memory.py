@@ -41,7 +41,7 @@ def test_a_reference_step_does_not_re_engage_what_already_failed(fmu_dir: Path, 
     # again. Before, the second trip came 1.19 (the AFC: 1.39) s after the step, and its fade and mode 1's lightly damped
     # loop left the last 1 s of 3 at 1.027 (the AFC: 1.195) x mode 1. Now the guard cuts once c - 1 (U_1) is a
     # quarter of the way along its value at the first trip: within 0.6 s of the step, 0.998 x mode 1 (both); with
-    # mode 1's own estimator once faded out (cancellation docstring, 7) 1.0001: mode 1's loop, not above it
+    # mode 1's own estimator once faded out (controller.cancellation, 7, *Faded out*) 1.0001: mode 1's loop, not above it
     settings = {**PER_TICK, "w2_afc": afc}
     r = bench.simulate(fmu_dir, 2, bench.rig_fit_parameters(), duration=DURATION, controller=settings,
                        record=RECORD, **STEP)

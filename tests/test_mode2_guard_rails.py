@@ -47,7 +47,7 @@ def test_a_loop_swinging_rail_to_rail_falls_back_to_mode_1(tmp_path: Path) -> No
     # (measured at 2.038 s): mode 2 ends at 1.015 x mode 1 (1.056 with mode 1's own estimator once faded out).
     # A figure of two limit cycles, not of a canceller: this lock-step run is deterministic, but with noise seeds
     # 1-3 a fall-back at 1.5-2 s (by the level, before three such windows) ends at 0.98-1.17 x mode 1, and mode
-    # 1's own last seconds here are 682-962 kPa (cancellation docstring, 7): mode 2's last second is judged
+    # 1's own last seconds here are 682-962 kPa (docs/mode2-record.md, 7, *Faded out*): mode 2's last second is judged
     # against mode 1's from second to second
     r1 = _table2(tmp_path, 13, 1)
     r2 = _table2(tmp_path, 13, 2)

@@ -1,5 +1,5 @@
-"""The 2x harmonic's trial and the AFC (controller.cancellation, 9, *The trial on a voltage-limited
-plant*): while ``U_2`` is on trial the AFC keeps its per-tick steps whatever the window, which follow the
+"""The 2x harmonic's trial and the AFC (controller.cancellation, 9; docs/mode2-record.md, 9, *The trial on a
+voltage-limited plant*): while ``U_2`` is on trial the AFC keeps its per-tick steps whatever the window, which follow the
 1x that ``U_2`` moves through an asymmetric valve, where the window's mean square handed ``U_1`` to windows
 that held it."""
 

@@ -317,7 +317,7 @@ def test_mode2_falls_back_to_mode_1_on_a_valve_resonant_at_the_shaft_frequency(f
     # rising and 0.92 falling; the design `smartbrake design --plant` makes for it, mode 2 loop-aware
     # for it (its rising and falling loops differ 2.4x in gain at w2). Cancelling there makes the
     # residual grow (main: 1.35 x mode 1 in the last second of 3 s, no noise; 2.1 x on the noisy rig
-    # emulator); the guard's level monitor (cancellation docstring, 7) sees it grow, measures mode 1's
+    # emulator); the guard's level monitor (controller.cancellation, 7) sees it grow, measures mode 1's
     # level with the cancellation off, and holds mode 1
     plant, mode1, controller, m2 = plant_13
     r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=3.0, controller=mode1)
@@ -366,7 +366,7 @@ def test_the_per_tick_path_falls_back_to_mode_1_too(fmu_dir: Path, plant_13) -> 
 
 def test_mode_1_with_the_paper_design_on_plant_13_is_a_limit_cycle(fmu_dir: Path) -> None:
     # why table 2 of benchmarks/rig_to_design.py (the paper's shipped design on each hidden plant)
-    # leaves plant 13 near 1 x mode 1 whatever mode 2 does (cancellation docstring, 7): mode 1's
+    # leaves plant 13 near 1 x mode 1 whatever mode 2 does (docs/mode2-record.md, 7, *Why the cut is abrupt*): mode 1's
     # loop oscillates by itself there. With no w2 at all (independent of any canceller) its p_c
     # swings rail to rail at about 33.5 rad/s, not at the w2 frequency (41.9 rad/s at 400 rpm);
     # measured 811 kPa peak to peak, u_v 7-10 V, no noise. On the paper's plant it is still.

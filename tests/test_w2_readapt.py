@@ -2,7 +2,7 @@
 default, the paper's design) on the rig-fit plant from a cold start at a constant reference and at the plant's
 w2 phases, over mode 1 at the same operating point and phase. Truth: the plant's w2 phase is an angle (2 pi is
 0), the cold start at 0.7 MPa is w2_readapt's table's own cold column and phase 0 the goal table's rows (second
-computations of them), and the search's outcome depends on the phase the start meets (cancellation docstring
+computations of them), and the search's outcome depends on the phase the start meets (docs/mode2-record.md,
 8, *The reference step's level*)."""
 
 from __future__ import annotations
