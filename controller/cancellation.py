@@ -119,7 +119,7 @@ the way, with every figure and the command that printed it, is the record, ``doc
    rate ``adapt_gain * guard``: nothing winds up); a move of the w2 frequency or the reference by
    ``guard_rearm`` (relative) re-arms it, monitors restarted, faded in over ``guard_fade_in``. The
    Newton step uses ``|E| <= 1`` (a larger ``E`` is a transient). ``w2_fallback`` says why
-   (:class:`GuardTrip`). Besides, each cutting at once (no fade):
+   (:class:`GuardTrip`). Further trips, each cutting at once (no fade):
 
    - *The level monitor* (``LEVEL_*``; per-tick steps and the windows of 8 alike) judges the
      residual itself, the mean square of ``p_c - r`` about its line over windows of whole w2 periods
@@ -145,11 +145,12 @@ the way, with every figure and the command that printed it, is the record, ``doc
      move (the rig-fit speed step 1.083 -> 0.996); *a kappa the wrong way, seen early*
      (:data:`GUARD_GROW`, ``GUARD_GROW_DC``, ``GUARD_GROW_E``): ``|P| / Q`` grown while ``c`` moved and
      the valve saturates trips before ``GUARD_SETTLE`` (hidden plant 3 1.101 -> 0.996).
-   - *Faded out is mode 1's loop*: mode 1's estimator and w1 filter run beside the scheduled one,
-     and the feedback goes over to mode 1's law on them as ``1 - guard``, so a faded-out mode 2 comes
-     onto mode 1's run (plant 15 per tick: 135 Pa off it before, 0 after). Where mode 1 itself beats,
-     table 2 of ``rig_to_design.py`` judges a run's last half beyond mode 1's own spread
-     (``rig_to_design.PAPER_JUDGED``, ``w2_cancellation.above_mode1``), not its last second.
+
+   *Faded out is mode 1's loop*: mode 1's estimator and w1 filter run beside the scheduled one, and
+   the feedback goes over to mode 1's law on them as ``1 - guard``, so a faded-out mode 2 comes onto
+   mode 1's run (plant 15 per tick: 135 Pa off it before, 0 after). Where mode 1 itself beats, table
+   2 of ``rig_to_design.py`` judges a run's last half beyond mode 1's own spread
+   (``rig_to_design.PAPER_JUDGED``, ``w2_cancellation.above_mode1``), not its last second.
 
 8. **Online identification of the loop's response** (``adapt_id_*``; on by default, with the
    2x harmonic of 9, since it meets every reachable goal of ``benchmarks/w2_cancellation.py
@@ -205,8 +206,9 @@ the way, with every figure and the command that printed it, is the record, ``doc
    move*, ``afc_limited_step``). ``w2_afc = 2`` meets 0.15 x mode 1 on 13 of the 20 hidden plants
    (the default 4) but fails goal-table rows the default passes (the paper design on the rig-fit
    plant at 400 rpm 0.778, the default 0.111): a design picks it per plant (``design --plant`` ships
-   it). Issue 15's 1.0 s to converge is not met from cold (hidden plants 3, 4, 7, 18, 20: 0.80-2.75
-   s, an ideal canceller 0.90-1.50 s; record 8, *Convergence on the hidden plants*).
+   it). From cold issue 15's 1.0 s to converge is met on hidden plant 7 alone of 3, 4, 7, 18 and 20
+   (0.80-2.75 s; an ideal canceller needs 0.90-1.50 s on the four others; record 8, *Convergence on
+   the hidden plants*).
 
 9. **Harmonics** (``adapt_harmonics``, at most :data:`MAX_HARMONICS`). The asymmetric valve
    of the rig-fit plant turns w2 into p_c ripple at 2 omega as well, which a canceller at
