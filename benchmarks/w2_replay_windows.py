@@ -34,7 +34,6 @@ Exit code 0; 2 for bad arguments (one line).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 from collections.abc import Mapping, Sequence
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smartbrake.arguments import Parser
 from smartbrake.controller.cancellation import Mode2Design, design_mode2
 from smartbrake.controller.design import Design
 from smartbrake.controller.plant_file import loop_plant
@@ -49,7 +49,7 @@ from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
-from w2_residual_parts import timeseries
+from w2_residual_parts import fit, timeseries
 
 MPA = 1e6
 #: The columns of a rig run the controller's inputs and output are taken from
@@ -199,6 +199,14 @@ def window_drift(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: f
     return lines
 
 
+def trial_parts(y: np.ndarray, z1: np.ndarray, z2: np.ndarray) -> str:
+    """``--trial``'s split of a window's ``p_c - r`` samples ``y`` (MPa): its mean square and its parts', in kPa^2,
+    by least squares on the twin's phase ``z1`` (the w2 frequency's ``exp(j theta)``) and ``z2`` (twice it)."""
+    split = fit(y, [z1, z2])
+    ms = [float(np.mean(v * v)) * 1e6 for v in (y, split.level, *split.harmonics, split.rest)]
+    return f"mean square {ms[0]:8.2f}: mean {ms[1]:7.2f}  1x {ms[2]:7.2f}  2x {ms[3]:7.2f}  rest {ms[4]:6.2f} kPa^2"
+
+
 def trial_points(m2: Mode2Design, r: Mapping[str, np.ndarray]) -> list[str]:
     """``--trial``'s lines of a rig run's columns ``r`` through ``m2``'s twin (the module's notes)."""
     ref = Mode2Reference(m2)
@@ -215,16 +223,10 @@ def trial_points(m2: Mode2Design, r: Mapping[str, np.ndarray]) -> list[str]:
             ticks.append((e, complex(*zh[0]), complex(*zh[1])))
         if ref.id_n == 0:
             if n == ref._settle_n + ref.id_len - 1 and ((before == 1 and fails == 0) or (ident.e0known == 1 and before != 1)):
-                y = np.array([t[0] for t in ticks])
-                A = np.column_stack([np.ones(y.size)] + [f(np.array([t[k] for t in ticks]))
-                                                         for k in (1, 2) for f in (np.real, np.imag)])
-                a = np.linalg.lstsq(A, y, rcond=None)[0]
-                parts = [np.mean((A[:, cols] @ a[cols]) ** 2) for cols in ([0], [1, 2], [3, 4])]
-                rest = np.mean((y - A @ a) ** 2)
+                y, z1, z2 = (np.array(c) for c in zip(*ticks, strict=True))
                 state = "p0" if before != 1 else ("off" if ident.fails else "on")
-                lines.append(f"{now[0]:7.3f} s  mean square {1e6 * np.mean(y * y):8.2f}: mean {1e6 * parts[0]:7.2f}  1x "
-                             f"{1e6 * parts[1]:7.2f}  2x {1e6 * parts[2]:7.2f}  rest {1e6 * rest:6.2f} kPa^2  p0 "
-                             f"{1e6 * ref.id_p0[1]:7.2f}  {state:3s}  |U_2| {u2:.3f} V  per tick {int(ref.id_pt)}")
+                lines.append(f"{now[0]:7.3f} s  {trial_parts(y, z1, z2)}  p0 {1e6 * ref.id_p0[1]:7.2f}  {state:3s}  "
+                             f"|U_2| {u2:.3f} V  per tick {int(ref.id_pt)}")
             ticks.clear()
 
     ref._window = logged  # type: ignore[method-assign]
@@ -236,15 +238,15 @@ def trial_points(m2: Mode2Design, r: Mapping[str, np.ndarray]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")
     p.add_argument("run", help="a mode-2 run of the fit's design in it (e.g. mode2_fit_speed_step)")
     p.add_argument("--paper", action="store_true", help="a table-2 run of the paper's design (mode2_paper_default)")
     p.add_argument("--afc", nargs=2, type=float, metavar=("T0", "T1"),
                    help="the AFC's U_1 and its holds every 25 ticks from T0 to T1 (s) instead")
     p.add_argument("--trial", action="store_true", help="the 2x harmonic's trial windows and their parts instead")
-    a = p.parse_args(argv)
     try:
+        a = p.parse_args(argv)
         if a.trial:
             print("\n".join(trial_points(fit_mode2(a.flow), columns(timeseries(a.flow / a.run)))))
             return 0

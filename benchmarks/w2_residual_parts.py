@@ -29,7 +29,6 @@ Exit code 0; 2 for bad arguments (one line).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 from collections.abc import Sequence
@@ -38,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 from smartbrake.scenarios import metrics
 
@@ -60,6 +60,27 @@ class Parts:
     rest: float
     guard: float = float("nan")  # w2_fallback at the window's end (NaN: not recorded)
     apart: float = float("nan")  # max |p_c - the other run's| (NaN: no other run)
+
+
+@dataclass(frozen=True)
+class Fit:
+    """``y`` by least squares on a constant, trend columns and each harmonic's phasor (:func:`fit`), per sample."""
+
+    level: np.ndarray  # the constant and the trend
+    harmonics: list[np.ndarray]  # each harmonic's part
+    amplitudes: list[float]  # ... its amplitude
+    rest: np.ndarray  # what they leave
+
+
+def fit(y: np.ndarray, phasors: Sequence[np.ndarray], trend: Sequence[np.ndarray] = ()) -> Fit:
+    """``y`` by least squares on a constant, the ``trend`` columns and the real and imaginary parts of each of
+    ``phasors`` (``exp(j k theta)`` on the samples of ``y``: the k-th harmonic of the phase ``theta``)."""
+    x = np.column_stack([np.ones(y.size), *trend, *(f(z) for z in phasors for f in (np.real, np.imag))])
+    beta = np.linalg.lstsq(x, y, rcond=None)[0]
+    h = 1 + len(trend)  # the first harmonic's column
+    cols = [[h + 2 * k, h + 2 * k + 1] for k in range(len(phasors))]
+    return Fit(x[:, :h] @ beta[:h], [x[:, c] @ beta[c] for c in cols], [float(np.hypot(*beta[c])) for c in cols],
+               y - x @ beta)
 
 
 def timeseries(path: Path) -> Path:
@@ -97,14 +118,11 @@ def parts(t: np.ndarray, p_c: np.ndarray, p_ref: np.ndarray, omega: float, windo
     for end in np.arange(t[0] + window, t[-1] + 1e-9, step):
         m = metrics.window_mask(t, end - window, end)
         tm, pm = t[m], p_c[m]
-        c = tm - tm.mean()
-        x = np.column_stack([np.ones_like(c), c, *(f(k * omega * tm) for k in (1, 2) for f in (np.cos, np.sin))])
-        beta, *_ = np.linalg.lstsq(x, pm, rcond=None)
+        split = fit(pm, [np.cos(k * omega * tm) + 1j * np.sin(k * omega * tm) for k in (1, 2)], [tm - tm.mean()])
         lm = metrics.window_mask(t_level, end - window, end)
         mean_pp = metrics.peak_to_peak(t_level[lm], level[lm]) if lm.sum() > 1 else float("nan")
         out.append(Parts(float(end - window), float(end), metrics.peak_to_peak(tm, pm), mean_pp,
-                         float(np.mean(pm - p_ref[m])), float(np.hypot(beta[2], beta[3])),
-                         float(np.hypot(beta[4], beta[5])), float(np.ptp(pm - x @ beta)),
+                         float(np.mean(pm - p_ref[m])), split.amplitudes[0], split.amplitudes[1], float(np.ptp(split.rest)),
                          float("nan") if guard is None else float(guard[m][-1]),
                          float("nan") if other is None else float(np.max(np.abs(pm - other[m])))))
     return out
@@ -121,15 +139,15 @@ def report(rows: Sequence[Parts], source: Path, omega: float) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_residual_parts.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_residual_parts.py", description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path, help="a run's timeseries.csv, or its run folder")
     p.add_argument("--window", type=float, default=0.3, help="window length (s, default 0.3)")
     p.add_argument("--step", type=float, default=0.25, help="from one window's end to the next's (s, default 0.25)")
     p.add_argument("--order", type=float, default=1.0, help="w2's order: its frequency over the shaft's (default 1)")
     p.add_argument("--against", type=Path, default=None, metavar="RUN",
                    help="another run of the same ticks (its timeseries.csv or run folder): the largest |p_c difference| per window")
-    a = p.parse_args(argv)
     try:
+        a = p.parse_args(argv)
         if not (a.window > 0 and a.step > 0 and a.order > 0):
             raise InputError("--window, --step and --order must be > 0")
         path = timeseries(a.run)

@@ -47,7 +47,9 @@ def test_bad_arguments_exit_2_in_one_line(tmp_path: Path, capsys: pytest.Capture
     (tmp_path / "timeseries.csv").write_text("time [s],plant.p_c [Pa]\n0,1\n")
     for argv, message in (([str(tmp_path / "none")], "no such file"),
                           ([str(tmp_path / "timeseries.csv")], "no column 'input.p_ref [Pa]'"),
-                          ([str(tmp_path), "--window", "0"], "must be > 0")):
+                          ([str(tmp_path), "--window", "0"], "must be > 0"),
+                          ([str(tmp_path), "--bogus"], "unrecognized arguments: --bogus"),
+                          ([str(tmp_path), "--step", "x"], "invalid float value: 'x'")):
         assert bench.main(argv) == 2
         out, err = capsys.readouterr()
         assert out == "" and err.count("\n") == 1 and message in err
