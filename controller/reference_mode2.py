@@ -66,7 +66,8 @@ Order of operations in tick k (all arithmetic float64, evaluated exactly as writ
     0 while it measures mode 1's level (else 1);
     trouble = ``c`` at its bound (``|c-1|^2 >= 0.999 c_max^2``) or ``mon_t >= settle``,
     ``sat_f > guard_sat_max`` and ``P0^2 + P1^2 > e_max^2 Q^2``; trouble trips it (the operating point is kept);
-    without windows it keeps ``x = c - 1`` (the AFC's ``U_1``) as ``mem_x`` and ``mem_on``, which a re-arm by a move
+    without windows it keeps ``x = c - 1`` (the AFC's ``U_1``) as ``mem_x`` and ``mem_on`` (:meth:`Mode2Reference._remember`,
+    model.c ``guard_remember``, which the growth trip's memory shares), which a re-arm by a move
     of the frequency clears; untripped with ``mem_on`` and no windows, ``Re(x conj mem_x) > GUARD_MEMORY |mem_x|^2``
     (before trouble) trips it with ``guard = 0`` at once and the remembered why; then (untripped, no AFC, no windows,
     ``sg == 1``, ``hold_t >= hold``, ``Q > 0``) the growth trip: ``pe = |P| / Q`` below ``gw_min`` sets ``gw_min = pe``
@@ -759,8 +760,9 @@ class Mode2Reference:
                 self.id_pt = self._afc
             d_re = self.a - 1.0
             at_bound = not self._afc and self._c_max > 0.0 and d_re * d_re + self.b * self.b >= 0.999 * (self._c_max * self._c_max)
+            x = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)  # what the memory keeps
             if not self.tripped and self.mem_on and not self._windows:  # the fixed kappa that failed here: the same way again
-                x_re, x_im = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)
+                x_re, x_im = x
                 m_re, m_im = self.mem_x
                 if x_re * m_re + x_im * m_im > GUARD_MEMORY * (m_re * m_re + m_im * m_im):
                     self._trip(omega, r, self.mem_why)
@@ -775,9 +777,7 @@ class Mode2Reference:
                 elif (pe > GUARD_GROW * self.gw_min and pe > GUARD_GROW_E * self._g_e_max and self.sat_f > self._g_sat_max
                       and dc0 * dc0 + dc1 * dc1 >= GUARD_GROW_DC * GUARD_GROW_DC):
                     self._trip(omega, r, GuardTrip.GROWTH)
-                    self.mem_on = True  # remembered across a reference move, as the saturation trip
-                    self.mem_why = GuardTrip.GROWTH
-                    self.mem_x = (d_re, self.b)
+                    self._remember(True, x)  # as the saturation trip (no AFC: x is c - 1)
                     self.guard = 0.0  # cut at once: each step made it worse
             else:
                 self.gw_min = math.inf
@@ -787,9 +787,7 @@ class Mode2Reference:
                                    (e_max * e_max) * (Q * Q) < P0 * P0 + P1 * P1)
             if trouble and not self.tripped:
                 self._trip(omega, r, GuardTrip.BOUND if at_bound else GuardTrip.SATURATED)
-                self.mem_on = not self._windows  # remembered across a reference move
-                self.mem_why = self.trip_why
-                self.mem_x = (self.harm_u[0][0], self.harm_u[0][1]) if self._afc else (d_re, self.b)
+                self._remember(not self._windows, x)  # across a reference move, with the per-tick steps
                 if moved:
                     self.guard = 0.0  # cut at once: the change already made it worse
             if self.tripped:
@@ -1002,6 +1000,14 @@ class Mode2Reference:
         self.trip_omega = omega
         self.trip_ref = r
         self.trip_why = why
+
+    def _remember(self, on: bool, x: Cplx) -> None:
+        """model.c ``guard_remember``: the trip just made (its why) and ``x`` (``c - 1``, the AFC's ``U_1``) kept,
+        remembered across a reference move if ``on``; untripped there, ``x`` along it again trips at once
+        (``GUARD_MEMORY``)."""
+        self.mem_on = on
+        self.mem_why = self.trip_why
+        self.mem_x = x
 
     def _carry(self, ratio: float) -> None:
         """After a move of the w2 frequency by more than ID_MOVED, by ``ratio`` (model.c ``id_carry``):

@@ -253,6 +253,15 @@ static void guard_trip(ModelState *s, double omega, double r_ref, int why) {
     s->trip_event = 1;
 }
 
+/* The guard keeps the trip just made (its why) and x (c - 1, the AFC's U_1), remembered across a reference
+ * move if on: untripped there, x along it again trips at once (GUARD_MEMORY). */
+static void guard_remember(ModelState *s, int on, const double x[2]) {
+    s->mem_on = on;
+    s->mem_why = s->trip_why;
+    s->mem_x[0] = x[0];
+    s->mem_x[1] = x[1];
+}
+
 /* The identification forgets the points of the last operating point; kappa too if far_away, else
  * the fundamental starts warm (its c and kappa of before, a cautious first step). keep_trials: the
  * harmonics keep U_h and their trial's verdict (E0_h known, failed steps): a near move, the reference. */
@@ -1139,7 +1148,7 @@ static void tick_mode2(ModelInstance *m) {
          * hold it off once faded out until the operating point moves by guard_rearm */
         if (R(m, guard_fade_out) > 0.0) {
             double c_max = R(m, adapt_c_max), e_max = R(m, guard_e_max), rearm = R(m, guard_rearm);
-            double d_re = s->c_re - 1.0, gd;
+            double d_re = s->c_re - 1.0, gd, x[2];
             int at_bound, trouble, moved = afc && !windows && s->mv_on && GUARD_MOVE_E * s->mv_e < e_max;
             if (s->tripped && (fabs(omega - s->trip_omega) > rearm * s->trip_omega ||
                                fabs(r_ref - s->trip_ref) > rearm * fabs(s->trip_ref))) {
@@ -1154,9 +1163,10 @@ static void tick_mode2(ModelInstance *m) {
                 s->id_pt = afc;
             }
             at_bound = !afc && c_max > 0.0 && d_re * d_re + s->c_im * s->c_im >= 0.999 * (c_max * c_max);
+            x[0] = afc ? s->harm_u[0][0] : d_re; /* what the memory keeps */
+            x[1] = afc ? s->harm_u[0][1] : s->c_im;
             if (!s->tripped && s->mem_on && !windows) { /* the fixed kappa that failed here: the same way again */
-                double x_re = afc ? s->harm_u[0][0] : d_re, x_im = afc ? s->harm_u[0][1] : s->c_im;
-                if (x_re * s->mem_x[0] + x_im * s->mem_x[1] >
+                if (x[0] * s->mem_x[0] + x[1] * s->mem_x[1] >
                     GUARD_MEMORY * (s->mem_x[0] * s->mem_x[0] + s->mem_x[1] * s->mem_x[1])) {
                     guard_trip(s, omega, r_ref, s->mem_why);
                     s->guard = 0.0;
@@ -1172,10 +1182,7 @@ static void tick_mode2(ModelInstance *m) {
                 } else if (pe > GUARD_GROW * s->gw_min && pe > GUARD_GROW_E * e_max && s->sat_f > R(m, guard_sat_max) &&
                            dc0 * dc0 + dc1 * dc1 >= GUARD_GROW_DC * GUARD_GROW_DC) {
                     guard_trip(s, omega, r_ref, GUARD_WHY_GROWTH);
-                    s->mem_on = 1; /* remembered across a reference move, as the saturation trip */
-                    s->mem_why = GUARD_WHY_GROWTH;
-                    s->mem_x[0] = d_re;
-                    s->mem_x[1] = s->c_im;
+                    guard_remember(s, 1, x); /* as the saturation trip (no AFC: x is c - 1) */
                     s->guard = 0.0; /* cut at once: each step made it worse */
                 }
             } else {
@@ -1187,10 +1194,7 @@ static void tick_mode2(ModelInstance *m) {
                                    P0 * P0 + P1 * P1 > (e_max * e_max) * (Q * Q));
             if (trouble && !s->tripped) {
                 guard_trip(s, omega, r_ref, at_bound ? GUARD_WHY_BOUND : GUARD_WHY_SATURATED);
-                s->mem_on = !windows; /* remembered across a reference move */
-                s->mem_why = s->trip_why;
-                s->mem_x[0] = afc ? s->harm_u[0][0] : d_re;
-                s->mem_x[1] = afc ? s->harm_u[0][1] : s->c_im;
+                guard_remember(s, !windows, x); /* across a reference move, with the per-tick steps */
                 if (moved) s->guard = 0.0; /* cut at once: the change already made it worse */
             }
             if (s->tripped) {
