@@ -1,6 +1,7 @@
 """``benchmarks/w2_replay_windows.py``: ``--trial``'s split of a window's ``p_c - r`` into its mean, the w2
-frequency's 1x, twice it (2x) and the rest, on a synthetic window whose parts are known analytically, and
-its bad arguments (one line on stderr, exit code 2)."""
+frequency's 1x, twice it (2x) and the rest, on a synthetic window whose parts are known analytically and on
+a closed-loop run's trial windows against the twin's own window measure and a split on the shaft's phase,
+and its bad arguments (one line on stderr, exit code 2)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,13 @@ import numpy as np
 import pytest
 
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
+from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.fmu_src.parameter_sets import load_parameter_set, parameter_set_text
+from smartbrake.scenarios import metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
+import w2_cancellation
 import w2_replay_windows as bench
 
 OMEGA = 200 * RPM_TO_RAD_S  # one w2 period is 300 ms
@@ -58,6 +62,35 @@ def test_the_trial_split_of_a_known_mean_1x_2x_and_noise() -> None:
     split = bench.fit(y, [z1, z2])
     assert split.amplitudes == pytest.approx([FIRST, SECOND], rel=0.02)
     assert np.allclose(split.level + sum(split.harmonics) + split.rest, y, rtol=0.0, atol=1e-15)
+
+
+def test_the_trial_windows_of_a_closed_loop_run(fmu_dir: Path) -> None:
+    # the goal table's paper design on the rig-fit plant at 200 rpm with the AFC (w2_afc = 2): the asymmetric valve
+    # makes a 2x of about 29 kPa, whose U_2 goes on trial. The window that measures p0 has the mean square the twin
+    # measured as p0; each window's verdict follows its mean square (off: above ID_MARGIN^2 p0); and until a window
+    # fails, its 2x on the twin's phase is the 2x of p_c on the shaft's (least squares with a line over the window's
+    # 300 ms: 29.76 and 30.34 kPa against 29.09 and 29.92), which no other harmonic's column would give
+    settings = {**w2_cancellation.ADAPTIVE_VARIANTS["identification + 2x harmonic (adapt_harmonics 2; the default)"], "w2_afc": 2}
+    r = w2_cancellation.simulate(fmu_dir, 2, w2_cancellation.rig_fit_parameters(), rpm=200.0,
+                                 duration=w2_cancellation.ADAPTIVE_DURATION, controller=settings)
+    t = r["time"]
+    columns = {c: r[c] for c in ("time", "input.p_ref", "plant.p_c", "plant.p_o", "controller.u_v")}
+    columns |= {"plant.shaft_speed": r["input.shaft_speed"], "plant.feedback_age": np.zeros_like(t)}  # as the FMU got them
+    lines = bench.trial_points(default_mode2_design().with_adaptation(**settings), columns)
+    states = [line.split()[line.split().index("p0") + 2] for line in lines]
+    assert states[:2] == ["p0", "on"], lines
+    for line, state in zip(lines, states, strict=True):
+        parts, p0 = kpa2(line), float(line.split()[line.split().index("p0") + 1])
+        if state == "p0":
+            assert parts["mean square"] == pytest.approx(p0, abs=0.011)
+        else:
+            assert (state == "off") == (parts["mean square"] > 1.1**2 * p0)
+        if state != "off":
+            end = float(line.split()[0])
+            m = metrics.window_mask(t, end - 0.3, end)
+            shaft = bench.fit(r["plant.p_c"][m], [np.exp(1j * k * OMEGA * t[m]) for k in (1, 2)], [t[m] - t[m].mean()])
+            assert np.sqrt(2 * parts["2x"]) == pytest.approx(shaft.amplitudes[1] / 1e3, rel=0.05)
+            assert shaft.amplitudes[1] > 25e3
 
 
 def test_bad_arguments_exit_2_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
