@@ -52,6 +52,7 @@ def test_the_trial_split_of_a_known_mean_1x_2x_and_noise() -> None:
     # chi-square spread 4 %), and each part within 4 of its standard errors: m^2's 2 m sigma / sqrt(N), A^2 / 2's
     # A sigma sqrt(2 / N) (each of the phasor's two coefficients has the variance 2 sigma^2 / N)
     y, z1, z2 = window(4, NOISE)
+    print(bench.trial_parts(y, z1, z2))
     parts, n = kpa2(bench.trial_parts(y, z1, z2)), y.size
     assert parts["rest"] == pytest.approx(1e6 * NOISE**2 * (1 - 5 / n), rel=0.12)
     for name, truth, error in (("mean", MEAN**2, 2 * MEAN * NOISE / np.sqrt(n)),
@@ -89,6 +90,7 @@ def test_the_trial_windows_of_a_closed_loop_run(fmu_dir: Path) -> None:
             end = float(line.split()[0])
             m = metrics.window_mask(t, end - 0.3, end)
             shaft = bench.fit(r["plant.p_c"][m], [np.exp(1j * k * OMEGA * t[m]) for k in (1, 2)], [t[m] - t[m].mean()])
+            print(f"{line}\n  2x {np.sqrt(2 * parts['2x']):.2f} kPa; on the shaft's phase {shaft.amplitudes[1] / 1e3:.2f} kPa")
             assert np.sqrt(2 * parts["2x"]) == pytest.approx(shaft.amplitudes[1] / 1e3, rel=0.05)
             assert shaft.amplitudes[1] > 25e3
 
