@@ -1142,6 +1142,10 @@ LEVEL_AFC_FLAT = 5
 #: the LEVEL_RAILS-th at an operating point trips the guard (:attr:`GuardTrip.RAILS`: the loop swings rail to
 #: rail, window after window; no headroom is left to cancel in).
 LEVEL_RAILS = 3
+#: Rises across a failed identification step's step back (c or U_1 back from it) are judged by the LEVEL_BACK
+#: windows after it: one below LEVEL_GROW times the level before the rises forgets them (the step's own); else
+#: mode 1's level is measured as after a growth.
+LEVEL_BACK = 2
 
 
 class LevelState(enum.IntEnum):

@@ -138,7 +138,7 @@ from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD
                            GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
                            HARM_G_MIN, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
-                           LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
+                           LEVEL_AFC_FLAT, LEVEL_BACK, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
 from .filter import SosFilter
 
@@ -419,6 +419,14 @@ class Mode2Reference:
         self.lv_rail = 0  # the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max
         self.lv_rails = 0  # windows at this operating point in which it reached both
         self.lv_op = [0.0, 0.0]
+        #: the identification stepped back from a failed step since the last level window; level windows since the
+        #: one in which it did; a step back during the present rises; windows waited for the windows after it (0:
+        #: no growth pending); the level before the present rises' first (MPa^2)
+        self.lv_back = False
+        self.lv_since = LEVEL_BACK
+        self.lv_stepped = False
+        self.lv_wait = 0
+        self.lv_start = 0.0
         self.w1_filtered = 0.0
         self.u_ff = 0.0
         self.u_unsaturated = 0.0
@@ -815,6 +823,8 @@ class Mode2Reference:
             self.lv_count = 0
             self.lv_rails = 0
             self.lv_best = math.inf
+            self.lv_wait = 0
+            self.lv_stepped = False
         if self.hold_t < self._hold or (self.lv_state != LevelState.MEASURE and sg != 1.0):
             self.lv_n = 0  # settling, or the cancellation is not fully on: no window
             return GuardTrip.NONE
@@ -863,15 +873,42 @@ class Mode2Reference:
                 return GuardTrip.RAILS
         rise = self.lv_best < math.inf and level > (LEVEL_STEP * LEVEL_STEP) * self.lv_last  # above the last here
         flat = level * (LEVEL_STEP * LEVEL_STEP) >= self.lv_best  # not LEVEL_STEP below the lowest level at this point
+        back = self.lv_back  # the identification stepped back from a failed step during this window
+        self.lv_back = False
+        self.lv_since = 0 if back else min(self.lv_since + 1, LEVEL_BACK)
         if level < self.lv_best:
             self.lv_best = level
-        self.lv_last = level
         if self.lv_state == LevelState.ARMED:
+            self.lv_last = level
             self.lv_worse = self.lv_worse + 1 if level > (LEVEL_MARGIN * LEVEL_MARGIN) * self.lv_ref else 0
             return GuardTrip.LEVEL if self.lv_worse >= LEVEL_WORSE else GuardTrip.NONE
+        if self.lv_wait > 0:  # a growth across a step back, judged by the windows after it
+            self.lv_last = level
+            self.lv_wait = self.lv_wait + 1
+            if self.lv_since > 0 and level < (LEVEL_GROW * LEVEL_GROW) * self.lv_start:
+                self.lv_wait = self.lv_worse = 0  # down again: the rises were the failed step's own
+                self.lv_stepped = False
+                return GuardTrip.NONE
+            if self.lv_since < LEVEL_BACK and self.lv_wait <= LEVEL_BACK:
+                return GuardTrip.NONE
+            self.lv_wait = 0  # up there: it grows
+            self.lv_stepped = False
+            self.lv_state = LevelState.MEASURE
+            self.lv_n = 0
+            self.lv_flat = False
+            return GuardTrip.NONE
         self.lv_worse = self.lv_worse + 1 if rise else 0
-        if (self.lv_worse >= LEVEL_RISES and level > (LEVEL_GROW * LEVEL_GROW) * self.lv_best
-                and level > LEVEL_FLOOR * LEVEL_FLOOR):  # the residual grows on and on: measure mode 1's level
+        if self.lv_worse == 1:
+            self.lv_start = self.lv_last
+            self.lv_stepped = False
+        self.lv_last = level
+        if back and self.lv_worse > 0:
+            self.lv_stepped = True
+        grows = (self.lv_worse >= LEVEL_RISES and level > (LEVEL_GROW * LEVEL_GROW) * self.lv_best
+                 and level > LEVEL_FLOOR * LEVEL_FLOOR)
+        if grows and self.lv_stepped and self.lv_since < LEVEL_BACK:
+            self.lv_wait = 1  # rises across a failed step's step back: the windows after it say whether it grows
+        elif grows:  # the residual grows on and on: measure mode 1's level
             self.lv_state = LevelState.MEASURE
             self.lv_n = 0
             self.lv_flat = False
@@ -1094,19 +1131,25 @@ class Mode2Reference:
             elif self._afc:  # x = U_1 (V), kappa = dE/dU_1 = G_1 / |q|
                 G1 = _response((g["afc_G"][0], g["afc_G"][1]))
                 x = list(self.harm_u[0])
+                fails0 = self.ident[0].fails
                 self.ident[0].point(Ew, (G1[0] / qa, G1[1] / qa), self._e_ok, self._g_e_max, lim, True, (0.0, 0.0),
                                     self._u_v_max - self._u_v_min, x)
                 id0 = self.ident[0]
                 if lim and id0.moved and id0.best == math.inf and id0.fails < ID_FAILS and x == self.harm_u[0]:
                     x = _afc_limited_step(id0.kap, id0.fails, Ew, x)  # held at a limited window: a step not growing |U_1|
+                if id0.fails > fails0 and x != self.harm_u[0]:
+                    self.lv_back = True  # a failed step, U_1 back from it (the level monitor)
                 self.harm_u[0] = x
                 if self.ident[0].best <= self._e_ok:
                     self.id_pt = True
                     self.id_plast = math.inf
             else:
                 x = [self.a, self.b]
+                fails0 = self.ident[0].fails
                 self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
                                     ID_BOUND * self._c_max, x)
+                if self.ident[0].fails > fails0 and x != [self.a, self.b]:
+                    self.lv_back = True  # a failed step, c back from it (the level monitor)
                 self.a, self.b = x
                 if self.ident[0].best <= self._e_ok:  # a good point: per tick from it, the identified kappa
                     self.id_pt = True

@@ -232,6 +232,8 @@ static cplx cdiv(cplx a, cplx b) {
 #define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
 #define LEVEL_AFC_FLAT 5 /* the AFC per tick (w2_afc): this many windows in a row none LEVEL_STEP below the */
                          /* lowest level at the operating point, the last above LEVEL_FLOOR, measure mode 1's */
+#define LEVEL_BACK 2     /* rises across a failed identification step's step back: the LEVEL_BACK windows after it */
+                         /* judge them; one back below LEVEL_GROW times the level before the rises forgets them */
 #define LEVEL_RAILS 3    /* this many windows at the operating point in which the valve command reaches both */
                          /* its limits (the loop swings rail to rail: no headroom to cancel in) trip the guard */
 #define GUARD_WHY_BOUND 1     /* the guard tripped: c at its bound */
@@ -564,7 +566,9 @@ static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
  * windows in a row each above LEVEL_STEP^2 times the one before, the last above LEVEL_GROW^2 times
  * the lowest level at this operating point and above LEVEL_FLOOR^2, say the residual grows on and
  * on (a transient dips and settles): LV_MEASURE, one window with the cancellation off, measures
- * mode 1's level there. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
+ * mode 1's level there. Rises across a failed identification step's step back (lv_back) wait for
+ * the LEVEL_BACK windows after it: one below LEVEL_GROW^2 times the level before the rises (lv_start)
+ * forgets them (the step's own measurement), else they grow: LV_MEASURE. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
  * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
  * above LEVEL_MARGIN^2 times mode 1's level trip it. With the AFC (w2_afc) by per-tick steps alone (no
  * identification windows, which measure mode 1's residual themselves) a level that does not grow is
@@ -580,7 +584,7 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
     ModelState *s = &m->v.model;
     double rearm = R(m, guard_rearm), n, mj, sjj, sje, level;
     long settle_n;
-    int rise, flat;
+    int rise, flat, back;
     if (fabs(omega - s->lv_op[0]) > rearm * s->lv_op[0] || fabs(r_ref - s->lv_op[1]) > rearm * fabs(s->lv_op[1])) {
         s->lv_state = LV_WATCH; /* a new operating point */
         s->lv_op[0] = omega;
@@ -590,6 +594,7 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         s->lv_count = 0;
         s->lv_rails = 0;
         s->lv_best = HUGE_VAL;
+        s->lv_wait = s->lv_stepped = 0;
     }
     if (s->hold_t < hold || (s->lv_state != LV_MEASURE && sg != 1.0)) {
         s->lv_n = 0; /* settling, or the cancellation is not fully on: no window */
@@ -636,14 +641,40 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
     }
     rise = s->lv_best < HUGE_VAL && level > (LEVEL_STEP * LEVEL_STEP) * s->lv_last; /* above the last at this point */
     flat = level * (LEVEL_STEP * LEVEL_STEP) >= s->lv_best; /* not LEVEL_STEP below the lowest level at this point */
+    back = s->lv_back; /* the identification stepped back from a failed step during this window */
+    s->lv_back = 0;
+    s->lv_since = back ? 0 : (s->lv_since < LEVEL_BACK ? s->lv_since + 1 : LEVEL_BACK);
     if (level < s->lv_best) s->lv_best = level;
-    s->lv_last = level;
     if (s->lv_state == LV_ARMED) {
+        s->lv_last = level;
         s->lv_worse = level > (LEVEL_MARGIN * LEVEL_MARGIN) * s->lv_ref ? s->lv_worse + 1 : 0;
         return s->lv_worse >= LEVEL_WORSE ? GUARD_WHY_LEVEL : 0;
     }
+    if (s->lv_wait > 0) { /* a growth across a step back, judged by the windows after it */
+        s->lv_last = level;
+        s->lv_wait = s->lv_wait + 1;
+        if (s->lv_since > 0 && level < (LEVEL_GROW * LEVEL_GROW) * s->lv_start) {
+            s->lv_wait = s->lv_worse = s->lv_stepped = 0; /* down again: the rises were the failed step's own */
+            return 0;
+        }
+        if (s->lv_since < LEVEL_BACK && s->lv_wait <= LEVEL_BACK) return 0;
+        s->lv_wait = s->lv_stepped = 0; /* up there: it grows */
+        s->lv_state = LV_MEASURE;
+        s->lv_n = 0;
+        s->lv_flat = 0;
+        return 0;
+    }
     s->lv_worse = rise ? s->lv_worse + 1 : 0;
-    if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR) {
+    if (s->lv_worse == 1) {
+        s->lv_start = s->lv_last;
+        s->lv_stepped = 0;
+    }
+    s->lv_last = level;
+    if (back && s->lv_worse > 0) s->lv_stepped = 1;
+    if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR &&
+        s->lv_stepped && s->lv_since < LEVEL_BACK) {
+        s->lv_wait = 1; /* rises across a failed step's step back: the windows after it say whether it grows */
+    } else if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR) {
         /* the residual grows on and on: measure mode 1's level */
         s->lv_state = LV_MEASURE;
         s->lv_n = 0;
@@ -1024,6 +1055,7 @@ static void tick_mode2(ModelInstance *m) {
                     if (s->id_n >= settle_n + s->id_len) {
                         { /* a window whose cancellation the valve limited more than guard_sat_max of the time holds x */
                             int lim = (double)s->id_sat > R(m, guard_sat_max) * (double)s->id_len, c_settled, trial_failed = 0, trial = 0;
+                            int fails0;
                             double x[2], ctr[2], e_max = R(m, guard_e_max), pw = s->id_sq / (double)s->id_len, mag;
                             cplx Ew, prior, one;
                             one.re = 1.0;
@@ -1079,10 +1111,13 @@ static void tick_mode2(ModelInstance *m) {
                                 x[0] = s->harm_u[0][0];
                                 x[1] = s->harm_u[0][1];
                                 ctr[0] = ctr[1] = 0.0;
+                                fails0 = s->id_fails[0];
                                 id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, R(m, u_v_max) - R(m, u_v_min), x);
                                 if (lim && s->id_moved && s->id_best[0] == HUGE_VAL && s->id_fails[0] < ID_FAILS && x[0] == s->harm_u[0][0] &&
                                     x[1] == s->harm_u[0][1])
                                     afc_limited_step(s, Ew, x); /* held at a limited window after a move: the step not growing |U_1| */
+                                if (s->id_fails[0] > fails0 && (x[0] != s->harm_u[0][0] || x[1] != s->harm_u[0][1]))
+                                    s->lv_back = 1; /* a failed step, U_1 back from it (the level monitor) */
                                 s->harm_u[0][0] = x[0];
                                 s->harm_u[0][1] = x[1];
                                 if (s->id_best[0] <= e_ok) {
@@ -1094,7 +1129,10 @@ static void tick_mode2(ModelInstance *m) {
                                 x[1] = s->c_im;
                                 ctr[0] = 1.0;
                                 ctr[1] = 0.0;
+                                fails0 = s->id_fails[0];
                                 id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, ID_BOUND * R(m, adapt_c_max), x);
+                                if (s->id_fails[0] > fails0 && (x[0] != s->c_re || x[1] != s->c_im))
+                                    s->lv_back = 1; /* a failed step, c back from it (the level monitor) */
                                 s->c_re = x[0];
                                 s->c_im = x[1];
                                 if (s->id_best[0] <= e_ok) { /* a good point: per tick from it, the identified kappa */
@@ -1282,6 +1320,9 @@ static void mode2_afresh(ModelInstance *m) {
     s->lv_worse = s->lv_count = s->lv_flat = 0;
     s->lv_rail = s->lv_rails = 0;
     s->lv_op[0] = s->lv_op[1] = 0.0;
+    s->lv_back = s->lv_stepped = s->lv_wait = 0;
+    s->lv_since = LEVEL_BACK;
+    s->lv_start = 0.0;
     init_identification(m);
 }
 

@@ -80,6 +80,11 @@ typedef struct {
     int lv_rail;           /* the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max */
     int lv_rails;          /* windows at this operating point in which it reached both */
     double lv_op[2];       /* the operating point (omega, r) the level belongs to */
+    int lv_back;           /* the identification stepped back from a failed step since the last level window */
+    int lv_since;          /* level windows since the one in which it did (LEVEL_BACK: long enough) */
+    int lv_stepped;        /* a step back came during the present rises */
+    int lv_wait;           /* windows waited for the windows after that step back (0: no growth pending) */
+    double lv_start;       /* the level before the present rises' first (MPa^2) */
     int trip_why;          /* why the guard tripped: GUARD_WHY_* (0 while it has not) */
     int trip_event;        /* a trip to report in the step's log */
     double mem_x[2];       /* the guard's memory: c - 1 (the AFC's U_1) at its last saturation or bound trip */
