@@ -1,0 +1,40 @@
+"""The guard's level monitor and a failed identification step (issue 15, controller.cancellation, 7): rises
+of the level across a failed step's step back are growth only if the windows after the step back stay up."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from smartbrake.controller.cancellation import GuardTrip
+from smartbrake.fmu_src.controller_defaults import default_mode2_design
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import w2_cancellation as bench
+from mode2_replay import assert_ticks_as, replayed
+
+RECORD = ("w2_correction_re", "w2_correction_im", "w2_fallback", "w2_level_mode1")
+
+
+def test_a_failed_steps_own_rise_that_its_step_back_brings_down_is_no_growth(fmu_dir: Path) -> None:
+    # the goal table's rig-fit reference step (0.7 -> 0.5 MPa at 3 s, 400 rpm, the paper's design, mode 2's
+    # defaults) with the plant's w2 at phase 5.25 rad, no noise. The identification's step to c 0.446+1.901j
+    # at 4.75 s fails and steps halfway back at 5.0 s; the level windows rise 25.4 -> 36.8 -> 48.9 -> 66.6 kPa
+    # RMS across it. Main read that as growth, measured mode 1's level while it still built up (94.8 kPa against
+    # 178 measured settled at the cold start) and tripped the guard at 5.6 s: the last 1 s 1.066 x mode 1. Now
+    # the window after the step back (28.9 kPa, below twice the 25.4 before the rises) says the rises were the
+    # step's own: no second measurement of mode 1, no trip, and the search goes on (0.477). The FMU ticks as
+    # the Python twin through it.
+    kw = bench.CONVERGENCE_CHANGES[next(k for k in bench.CONVERGENCE_CHANGES if k.startswith("p_ref"))]
+    plant = {**bench.convergence_plants()["rig-fit"][0], "w2_phase": 5.25}
+    run = {"duration": bench.CHANGE_AT + bench.CONVERGENCE_RUN, **kw}
+    r1 = bench.simulate(fmu_dir, 1, plant, **run)
+    r2 = bench.simulate(fmu_dir, 2, plant, controller={}, record=RECORD, **run)
+    replay = replayed(default_mode2_design(), r2)
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
+    t, level1 = r2["time"], r2["controller.w2_level_mode1"]
+    assert np.all(r2["controller.w2_fallback"][t > bench.CHANGE_AT] == GuardTrip.NONE)
+    assert np.all(level1[t > bench.CHANGE_AT] == level1[np.searchsorted(t, bench.CHANGE_AT)])  # measured once, at the start
+    assert bench.final_residual(t, r2["plant.p_c"]) <= 0.7 * bench.final_residual(r1["time"], r1["plant.p_c"])
