@@ -420,12 +420,12 @@ class Mode2Reference:
         self.lv_rails = 0  # windows at this operating point in which it reached both
         self.lv_op = [0.0, 0.0]
         #: the identification stepped back from a failed step since the last level window; level windows since the
-        #: one in which it did; a step back during the present rises; windows waited for the windows after it (0:
-        #: no growth pending); the level before the present rises' first (MPa^2)
+        #: one in which it did (at most LEVEL_BACK); a step back during the present rises; a growth across it waiting
+        #: for the next window; the level before the present rises' first (MPa^2)
         self.lv_back = False
         self.lv_since = LEVEL_BACK
         self.lv_stepped = False
-        self.lv_wait = 0
+        self.lv_wait = False
         self.lv_start = 0.0
         self.w1_filtered = 0.0
         self.u_ff = 0.0
@@ -823,7 +823,7 @@ class Mode2Reference:
             self.lv_count = 0
             self.lv_rails = 0
             self.lv_best = math.inf
-            self.lv_wait = 0
+            self.lv_wait = False
             self.lv_stepped = False
         if self.hold_t < self._hold or (self.lv_state != LevelState.MEASURE and sg != 1.0):
             self.lv_n = 0  # settling, or the cancellation is not fully on: no window
@@ -882,17 +882,14 @@ class Mode2Reference:
             self.lv_last = level
             self.lv_worse = self.lv_worse + 1 if level > (LEVEL_MARGIN * LEVEL_MARGIN) * self.lv_ref else 0
             return GuardTrip.LEVEL if self.lv_worse >= LEVEL_WORSE else GuardTrip.NONE
-        if self.lv_wait > 0:  # a growth across a step back, judged by the windows after it
+        if self.lv_wait:  # a growth across a step back, judged by the window after it
             self.lv_last = level
-            self.lv_wait = self.lv_wait + 1
-            if self.lv_since > 0 and level < (LEVEL_GROW * LEVEL_GROW) * self.lv_start:
-                self.lv_wait = self.lv_worse = 0  # down again: the rises were the failed step's own
+            self.lv_wait = False
+            if level < (LEVEL_GROW * LEVEL_GROW) * self.lv_start:
+                self.lv_worse = 0  # down again: the rises were the failed step's own
                 self.lv_stepped = False
                 return GuardTrip.NONE
-            if self.lv_since < LEVEL_BACK and self.lv_wait <= LEVEL_BACK:
-                return GuardTrip.NONE
-            self.lv_wait = 0  # up there: it grows
-            self.lv_stepped = False
+            self.lv_stepped = False  # up there: it grows
             self.lv_state = LevelState.MEASURE
             self.lv_n = 0
             self.lv_flat = False
@@ -906,8 +903,9 @@ class Mode2Reference:
             self.lv_stepped = True
         grows = (self.lv_worse >= LEVEL_RISES and level > (LEVEL_GROW * LEVEL_GROW) * self.lv_best
                  and level > LEVEL_FLOOR * LEVEL_FLOOR)
-        if grows and self.lv_stepped and self.lv_since < LEVEL_BACK:
-            self.lv_wait = 1  # rises across a failed step's step back: the windows after it say whether it grows
+        if (grows and self.lv_stepped and self.lv_since < LEVEL_BACK
+                and level < (LEVEL_GROW * LEVEL_GROW) * (LEVEL_GROW * LEVEL_GROW) * self.lv_start):
+            self.lv_wait = True  # across a failed step's step back, within LEVEL_GROW^2 of their start: the next window says
         elif grows:  # the residual grows on and on: measure mode 1's level
             self.lv_state = LevelState.MEASURE
             self.lv_n = 0

@@ -232,8 +232,9 @@ static cplx cdiv(cplx a, cplx b) {
 #define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
 #define LEVEL_AFC_FLAT 5 /* the AFC per tick (w2_afc): this many windows in a row none LEVEL_STEP below the */
                          /* lowest level at the operating point, the last above LEVEL_FLOOR, measure mode 1's */
-#define LEVEL_BACK 2     /* rises across a failed identification step's step back: the LEVEL_BACK windows after it */
-                         /* judge them; one back below LEVEL_GROW times the level before the rises forgets them */
+#define LEVEL_BACK 2     /* rises to a growth within LEVEL_GROW^2 times the level before them, across a failed */
+                         /* identification step's step back in the last LEVEL_BACK windows: the window after */
+                         /* judges them, back below LEVEL_GROW times that level forgets them (the step's own) */
 #define LEVEL_RAILS 3    /* this many windows at the operating point in which the valve command reaches both */
                          /* its limits (the loop swings rail to rail: no headroom to cancel in) trip the guard */
 #define GUARD_WHY_BOUND 1     /* the guard tripped: c at its bound */
@@ -566,9 +567,9 @@ static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
  * windows in a row each above LEVEL_STEP^2 times the one before, the last above LEVEL_GROW^2 times
  * the lowest level at this operating point and above LEVEL_FLOOR^2, say the residual grows on and
  * on (a transient dips and settles): LV_MEASURE, one window with the cancellation off, measures
- * mode 1's level there. Rises across a failed identification step's step back (lv_back) wait for
- * the LEVEL_BACK windows after it: one below LEVEL_GROW^2 times the level before the rises (lv_start)
- * forgets them (the step's own measurement), else they grow: LV_MEASURE. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
+ * mode 1's level there. Rises across a failed identification step's step back (lv_back, in the last
+ * LEVEL_BACK windows), the last below LEVEL_GROW^4 times the level before them (lv_start), wait for the
+ * window after: below LEVEL_GROW^2 times lv_start forgets them (the step's own measurement), else LV_MEASURE. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
  * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
  * above LEVEL_MARGIN^2 times mode 1's level trip it. With the AFC (w2_afc) by per-tick steps alone (no
  * identification windows, which measure mode 1's residual themselves) a level that does not grow is
@@ -650,15 +651,14 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
         s->lv_worse = level > (LEVEL_MARGIN * LEVEL_MARGIN) * s->lv_ref ? s->lv_worse + 1 : 0;
         return s->lv_worse >= LEVEL_WORSE ? GUARD_WHY_LEVEL : 0;
     }
-    if (s->lv_wait > 0) { /* a growth across a step back, judged by the windows after it */
+    if (s->lv_wait) { /* a growth across a step back, judged by the window after it */
         s->lv_last = level;
-        s->lv_wait = s->lv_wait + 1;
-        if (s->lv_since > 0 && level < (LEVEL_GROW * LEVEL_GROW) * s->lv_start) {
-            s->lv_wait = s->lv_worse = s->lv_stepped = 0; /* down again: the rises were the failed step's own */
+        s->lv_wait = 0;
+        if (level < (LEVEL_GROW * LEVEL_GROW) * s->lv_start) {
+            s->lv_worse = s->lv_stepped = 0; /* down again: the rises were the failed step's own */
             return 0;
         }
-        if (s->lv_since < LEVEL_BACK && s->lv_wait <= LEVEL_BACK) return 0;
-        s->lv_wait = s->lv_stepped = 0; /* up there: it grows */
+        s->lv_stepped = 0; /* up there: it grows */
         s->lv_state = LV_MEASURE;
         s->lv_n = 0;
         s->lv_flat = 0;
@@ -672,8 +672,8 @@ static int level_monitor(ModelInstance *m, double e, double omega, double r_ref,
     s->lv_last = level;
     if (back && s->lv_worse > 0) s->lv_stepped = 1;
     if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR &&
-        s->lv_stepped && s->lv_since < LEVEL_BACK) {
-        s->lv_wait = 1; /* rises across a failed step's step back: the windows after it say whether it grows */
+        s->lv_stepped && s->lv_since < LEVEL_BACK && level < (LEVEL_GROW * LEVEL_GROW) * (LEVEL_GROW * LEVEL_GROW) * s->lv_start) {
+        s->lv_wait = 1; /* rises across a failed step's step back, within LEVEL_GROW^2 of their start: the window after says */
     } else if (s->lv_worse >= LEVEL_RISES && level > (LEVEL_GROW * LEVEL_GROW) * s->lv_best && level > LEVEL_FLOOR * LEVEL_FLOOR) {
         /* the residual grows on and on: measure mode 1's level */
         s->lv_state = LV_MEASURE;

@@ -81,9 +81,9 @@ typedef struct {
     int lv_rails;          /* windows at this operating point in which it reached both */
     double lv_op[2];       /* the operating point (omega, r) the level belongs to */
     int lv_back;           /* the identification stepped back from a failed step since the last level window */
-    int lv_since;          /* level windows since the one in which it did (LEVEL_BACK: long enough) */
+    int lv_since;          /* level windows since the one in which it did (at most LEVEL_BACK) */
     int lv_stepped;        /* a step back came during the present rises */
-    int lv_wait;           /* windows waited for the windows after that step back (0: no growth pending) */
+    int lv_wait;           /* a growth across it waits for the next window (0: none pending) */
     double lv_start;       /* the level before the present rises' first (MPa^2) */
     int trip_why;          /* why the guard tripped: GUARD_WHY_* (0 while it has not) */
     int trip_event;        /* a trip to report in the step's log */
