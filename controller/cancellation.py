@@ -1142,8 +1142,9 @@ LEVEL_AFC_FLAT = 5
 #: the LEVEL_RAILS-th at an operating point trips the guard (:attr:`GuardTrip.RAILS`: the loop swings rail to
 #: rail, window after window; no headroom is left to cancel in).
 LEVEL_RAILS = 3
-#: Rises to a growth, within LEVEL_GROW^2 times the level before them, across a failed identification step's
-#: step back (c or U_1 back from it) in the last LEVEL_BACK windows wait for the window after: below LEVEL_GROW
+#: Rises to a growth, within LEVEL_GROW^2 times the level before them, across the step back from a failed
+#: identification step the valve limited (c or U_1 back from it) in the last LEVEL_BACK windows wait for the
+#: window after: below LEVEL_GROW
 #: times that level forgets them (the step's own); else mode 1's level is measured as after a growth.
 LEVEL_BACK = 2
 

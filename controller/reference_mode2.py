@@ -419,7 +419,7 @@ class Mode2Reference:
         self.lv_rail = 0  # the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max
         self.lv_rails = 0  # windows at this operating point in which it reached both
         self.lv_op = [0.0, 0.0]
-        #: the identification stepped back from a failed step since the last level window; level windows since the
+        #: the identification stepped back from a failed step the valve limited, since the last level window; level windows since the
         #: one in which it did (at most LEVEL_BACK); a step back during the present rises; a growth across it waiting
         #: for the next window; the level before the present rises' first (MPa^2)
         self.lv_back = False
@@ -1135,8 +1135,8 @@ class Mode2Reference:
                 id0 = self.ident[0]
                 if lim and id0.moved and id0.best == math.inf and id0.fails < ID_FAILS and x == self.harm_u[0]:
                     x = _afc_limited_step(id0.kap, id0.fails, Ew, x)  # held at a limited window: a step not growing |U_1|
-                if id0.fails > fails0 and x != self.harm_u[0]:
-                    self.lv_back = True  # a failed step, U_1 back from it (the level monitor)
+                if lim and id0.fails > fails0 and x != self.harm_u[0]:
+                    self.lv_back = True  # a failed step the valve limited, U_1 back from it (the level monitor)
                 self.harm_u[0] = x
                 if self.ident[0].best <= self._e_ok:
                     self.id_pt = True
@@ -1146,8 +1146,8 @@ class Mode2Reference:
                 fails0 = self.ident[0].fails
                 self.ident[0].point(Ew, _cdiv((1.0, 0.0), kinv), self._e_ok, self._g_e_max, lim, True, (1.0, 0.0),
                                     ID_BOUND * self._c_max, x)
-                if self.ident[0].fails > fails0 and x != [self.a, self.b]:
-                    self.lv_back = True  # a failed step, c back from it (the level monitor)
+                if lim and self.ident[0].fails > fails0 and x != [self.a, self.b]:
+                    self.lv_back = True  # a failed step the valve limited, c back from it (the level monitor)
                 self.a, self.b = x
                 if self.ident[0].best <= self._e_ok:  # a good point: per tick from it, the identified kappa
                     self.id_pt = True

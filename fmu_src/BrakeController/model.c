@@ -232,8 +232,8 @@ static cplx cdiv(cplx a, cplx b) {
 #define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
 #define LEVEL_AFC_FLAT 5 /* the AFC per tick (w2_afc): this many windows in a row none LEVEL_STEP below the */
                          /* lowest level at the operating point, the last above LEVEL_FLOOR, measure mode 1's */
-#define LEVEL_BACK 2     /* rises to a growth within LEVEL_GROW^2 times the level before them, across a failed */
-                         /* identification step's step back in the last LEVEL_BACK windows: the window after */
+#define LEVEL_BACK 2     /* rises to a growth within LEVEL_GROW^2 times the level before them, across the step back */
+                         /* from a failed, valve-limited identification step in the last LEVEL_BACK windows: the window after */
                          /* judges them, back below LEVEL_GROW times that level forgets them (the step's own) */
 #define LEVEL_RAILS 3    /* this many windows at the operating point in which the valve command reaches both */
                          /* its limits (the loop swings rail to rail: no headroom to cancel in) trip the guard */
@@ -567,7 +567,7 @@ static void afc_limited_step(const ModelState *s, cplx E, double x[2]) {
  * windows in a row each above LEVEL_STEP^2 times the one before, the last above LEVEL_GROW^2 times
  * the lowest level at this operating point and above LEVEL_FLOOR^2, say the residual grows on and
  * on (a transient dips and settles): LV_MEASURE, one window with the cancellation off, measures
- * mode 1's level there. Rises across a failed identification step's step back (lv_back, in the last
+ * mode 1's level there. Rises across the step back from a failed identification step the valve limited (lv_back, in the last
  * LEVEL_BACK windows), the last below LEVEL_GROW^4 times the level before them (lv_start), wait for the
  * window after: below LEVEL_GROW^2 times lv_start forgets them (the step's own measurement), else LV_MEASURE. A last window above LEVEL_FRAC^2 times it trips the guard (growing and half
  * of mode 1's already: the cancellation loses); else LV_ARMED, where LEVEL_WORSE windows in a row
@@ -1116,8 +1116,8 @@ static void tick_mode2(ModelInstance *m) {
                                 if (lim && s->id_moved && s->id_best[0] == HUGE_VAL && s->id_fails[0] < ID_FAILS && x[0] == s->harm_u[0][0] &&
                                     x[1] == s->harm_u[0][1])
                                     afc_limited_step(s, Ew, x); /* held at a limited window after a move: the step not growing |U_1| */
-                                if (s->id_fails[0] > fails0 && (x[0] != s->harm_u[0][0] || x[1] != s->harm_u[0][1]))
-                                    s->lv_back = 1; /* a failed step, U_1 back from it (the level monitor) */
+                                if (lim && s->id_fails[0] > fails0 && (x[0] != s->harm_u[0][0] || x[1] != s->harm_u[0][1]))
+                                    s->lv_back = 1; /* a failed step the valve limited, U_1 back from it (the level monitor) */
                                 s->harm_u[0][0] = x[0];
                                 s->harm_u[0][1] = x[1];
                                 if (s->id_best[0] <= e_ok) {
@@ -1131,8 +1131,8 @@ static void tick_mode2(ModelInstance *m) {
                                 ctr[1] = 0.0;
                                 fails0 = s->id_fails[0];
                                 id_point(s, 0, Ew, prior, e_ok, e_max, lim, ctr, ID_BOUND * R(m, adapt_c_max), x);
-                                if (s->id_fails[0] > fails0 && (x[0] != s->c_re || x[1] != s->c_im))
-                                    s->lv_back = 1; /* a failed step, c back from it (the level monitor) */
+                                if (lim && s->id_fails[0] > fails0 && (x[0] != s->c_re || x[1] != s->c_im))
+                                    s->lv_back = 1; /* a failed step the valve limited, c back from it (the level monitor) */
                                 s->c_re = x[0];
                                 s->c_im = x[1];
                                 if (s->id_best[0] <= e_ok) { /* a good point: per tick from it, the identified kappa */

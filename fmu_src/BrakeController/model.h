@@ -80,7 +80,7 @@ typedef struct {
     int lv_rail;           /* the limits the valve command reached in this window: 1 u_v_min, 2 u_v_max */
     int lv_rails;          /* windows at this operating point in which it reached both */
     double lv_op[2];       /* the operating point (omega, r) the level belongs to */
-    int lv_back;           /* the identification stepped back from a failed step since the last level window */
+    int lv_back;           /* the identification stepped back from a failed step the valve limited, since the last level window */
     int lv_since;          /* level windows since the one in which it did (at most LEVEL_BACK) */
     int lv_stepped;        /* a step back came during the present rises */
     int lv_wait;           /* a growth across it waits for the next window (0: none pending) */
