@@ -1144,8 +1144,8 @@ LEVEL_AFC_FLAT = 5
 LEVEL_RAILS = 3
 #: Rises to a growth, within LEVEL_GROW^2 times the level before them, across the step back from a failed
 #: identification step the valve limited (c or U_1 back from it) in the last LEVEL_BACK windows wait for the
-#: window after: below LEVEL_GROW
-#: times that level forgets them (the step's own); else mode 1's level is measured as after a growth.
+#: window after: below LEVEL_GROW times that level forgets them (the step's own); else mode 1's level is
+#: measured as after a growth.
 LEVEL_BACK = 2
 
 
