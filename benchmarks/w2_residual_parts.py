@@ -17,12 +17,16 @@ windows' length) of a run's ``timeseries.csv`` (``smartbrake run``'s, e.g. the r
 - ``guard``: the controller's ``w2_fallback`` at the window's end (why mode 2's guard holds mode 1,
   ``controller.cancellation.GuardTrip``; 0: it does not), where the run records it;
 - with ``--against RUN``, ``apart``: the largest ``|p_c - p_c of RUN|`` in the window, RUN another run of the
-  same scenario on the same ticks (mode 1's: whether mode 2, its guard fallen back, runs on mode 1's trajectory).
+  same scenario on the same ticks (mode 1's: whether mode 2, its guard fallen back, runs on mode 1's trajectory);
+- with ``--less``, ``p-p less 1x``, ``less 2x``, ``less both``: the window's p-p (about its line, as ``p-p``) of
+  p_c less the least-squares 1x, the 2x, and both: what the residual would be without that part, to set beside a
+  settling bound (``w2_cancellation.settling_time``'s 2x the final p-p; peak to peak does not add up by parts).
 
     .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_20/mode2_fit
     .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_20/mode1_fit/mode1-fit/timeseries.csv --window 1
     .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_13/mode2_paper_default --window 1 --step 1 \
         --against out/r2d/flow_13/mode1_paper
+    .venv/bin/python benchmarks/w2_residual_parts.py out/r2d/flow_9/mode2_fit_speed_step --step 0.05 --less
 
 Exit code 0; 2 for bad arguments (one line).
 """
@@ -60,6 +64,9 @@ class Parts:
     rest: float
     guard: float = float("nan")  # w2_fallback at the window's end (NaN: not recorded)
     apart: float = float("nan")  # max |p_c - the other run's| (NaN: no other run)
+    less_first: float = float("nan")  # p-p of p_c less the fitted 1x
+    less_second: float = float("nan")  # p-p of p_c less the fitted 2x
+    less_both: float = float("nan")  # p-p of p_c less both
 
 
 def timeseries(path: Path) -> Path:
@@ -100,23 +107,30 @@ def parts(t: np.ndarray, p_c: np.ndarray, p_ref: np.ndarray, omega: float, windo
         c = tm - tm.mean()
         x = np.column_stack([np.ones_like(c), c, *(f(k * omega * tm) for k in (1, 2) for f in (np.cos, np.sin))])
         beta, *_ = np.linalg.lstsq(x, pm, rcond=None)
+        h1, h2 = x[:, 2:4] @ beta[2:4], x[:, 4:6] @ beta[4:6]
         lm = metrics.window_mask(t_level, end - window, end)
         mean_pp = metrics.peak_to_peak(t_level[lm], level[lm]) if lm.sum() > 1 else float("nan")
         out.append(Parts(float(end - window), float(end), metrics.peak_to_peak(tm, pm), mean_pp,
                          float(np.mean(pm - p_ref[m])), float(np.hypot(beta[2], beta[3])),
                          float(np.hypot(beta[4], beta[5])), float(np.ptp(pm - x @ beta)),
                          float("nan") if guard is None else float(guard[m][-1]),
-                         float("nan") if other is None else float(np.max(np.abs(pm - other[m])))))
+                         float("nan") if other is None else float(np.max(np.abs(pm - other[m]))),
+                         metrics.peak_to_peak(tm, pm - h1), metrics.peak_to_peak(tm, pm - h2),
+                         metrics.peak_to_peak(tm, pm - h1 - h2)))
     return out
 
 
-def report(rows: Sequence[Parts], source: Path, omega: float) -> str:
+def report(rows: Sequence[Parts], source: Path, omega: float, less: bool = False) -> str:
+    """The table of ``rows`` (kPa); ``less``: with the ``--less`` columns."""
+    extra = f" {'less 1x':>8} {'less 2x':>8} {'less both':>9}" if less else ""
     lines = [f"{source}: w2 at {omega:.2f} rad/s; kPa per window",
              f"{'window (s)':>11} {'p-p':>8} {'mean p-p':>8} {'mean - ref':>10} {'1x':>7} {'2x':>7} {'rest p-p':>8} "
-             f"{'guard':>5} {'apart':>8}"]
+             f"{'guard':>5} {'apart':>8}" + extra]
     lines += [f"{r.start:5.2f}-{r.end:<5.2f} {r.peak_to_peak / 1e3:8.2f} {r.mean_peak_to_peak / 1e3:8.2f} "
               f"{r.mean_offset / 1e3:10.2f} {r.first / 1e3:7.2f} {r.second / 1e3:7.2f} {r.rest / 1e3:8.2f} "
-              f"{r.guard:5.0f} {r.apart / 1e3:8.3f}" for r in rows]
+              f"{r.guard:5.0f} {r.apart / 1e3:8.3f}"
+              + (f" {r.less_first / 1e3:8.2f} {r.less_second / 1e3:8.2f} {r.less_both / 1e3:9.2f}" if less else "")
+              for r in rows]
     return "\n".join(lines)
 
 
@@ -128,6 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--order", type=float, default=1.0, help="w2's order: its frequency over the shaft's (default 1)")
     p.add_argument("--against", type=Path, default=None, metavar="RUN",
                    help="another run of the same ticks (its timeseries.csv or run folder): the largest |p_c difference| per window")
+    p.add_argument("--less", action="store_true", help="also each window's p-p less the 1x, the 2x and both")
     a = p.parse_args(argv)
     try:
         if not (a.window > 0 and a.step > 0 and a.order > 0):
@@ -146,7 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as e:
         print(f"w2_residual_parts.py: {e}", file=sys.stderr)
         return 2
-    print(report(parts(data[TIME], data[P_C], data[P_REF], omega, a.window, a.step, data.get(FALLBACK), other), path, omega))
+    print(report(parts(data[TIME], data[P_C], data[P_REF], omega, a.window, a.step, data.get(FALLBACK), other), path, omega,
+                 a.less))
     return 0
 
 

@@ -81,3 +81,31 @@ def test_the_guard_and_how_far_apart_from_another_run(tmp_path: Path, capsys: py
     assert bench.main([str(tmp_path / "mode2"), "--against", str(tmp_path / "short")]) == 2
     _, err = capsys.readouterr()
     assert "not the same ticks" in err and err.count("\n") == 1
+
+
+def test_the_peak_to_peak_less_each_harmonic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # a line, the 1x and the 2x, and a rest at 3.3x the w2 frequency: per window, p-p less the 1x is the p-p of the
+    # known line + 2x + rest, less the 2x that of line + 1x + rest, less both that of line + rest
+    t = np.round(np.arange(0.0, 2.0 + 5e-4, 1e-3), 9)
+    line, rest = 0.7e6 + 5e3 * t, 2e3 * np.cos(3.3 * OMEGA * t)
+    first, second = 12e3 * np.cos(OMEGA * t + 0.7), 5e3 * np.sin(2 * OMEGA * t + 0.2)
+    p_c = line + first + second + rest
+    rows = bench.parts(t, p_c, np.full_like(t, 0.7e6), OMEGA, window=0.3, step=0.1)
+    for r in rows:
+        m = metrics.window_mask(t, r.start, r.end)
+        assert r.less_first == pytest.approx(metrics.peak_to_peak(t[m], (line + second + rest)[m]), rel=0.03)
+        assert r.less_second == pytest.approx(metrics.peak_to_peak(t[m], (line + first + rest)[m]), rel=0.03)
+        assert r.less_both == pytest.approx(metrics.peak_to_peak(t[m], (line + rest)[m]), rel=0.1)
+        assert r.less_first < 0.7 * r.peak_to_peak  # the 1x is the largest part here
+    csv = tmp_path / "timeseries.csv"
+    columns = np.column_stack([t, np.full_like(t, 0.7e6), np.full_like(t, OMEGA), p_c])
+    csv.write_text("time [s],input.p_ref [Pa],input.shaft_speed [rad/s],plant.p_c [Pa]\n"
+                   + "".join(",".join(f"{v:.9g}" for v in row) + "\n" for row in columns))
+    assert bench.main([str(csv), "--step", "0.1"]) == 0
+    plain = capsys.readouterr().out
+    assert "less 1x" not in plain  # the columns only with --less
+    assert bench.main([str(csv), "--step", "0.1", "--less"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[-6:] == ["less", "1x", "less", "2x", "less", "both"]
+    assert [float(v) for v in lines[-1].split()[-3:]] == pytest.approx(
+        [rows[-1].less_first / 1e3, rows[-1].less_second / 1e3, rows[-1].less_both / 1e3], abs=0.006)
