@@ -33,7 +33,6 @@ Exit code 0; 2 for bad arguments (one line).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 from collections.abc import Sequence
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 from smartbrake.scenarios import metrics
 
@@ -67,6 +67,27 @@ class Parts:
     less_first: float = float("nan")  # p-p of p_c less the fitted 1x
     less_second: float = float("nan")  # p-p of p_c less the fitted 2x
     less_both: float = float("nan")  # p-p of p_c less both
+
+
+@dataclass(frozen=True)
+class Fit:
+    """``y`` by least squares on a constant, trend columns and each harmonic's phasor (:func:`fit`), per sample."""
+
+    level: np.ndarray  # the constant and the trend
+    harmonics: list[np.ndarray]  # each harmonic's part
+    amplitudes: list[float]  # ... its amplitude
+    rest: np.ndarray  # what they leave
+
+
+def fit(y: np.ndarray, phasors: Sequence[np.ndarray], trend: Sequence[np.ndarray] = ()) -> Fit:
+    """``y`` by least squares on a constant, the ``trend`` columns and the real and imaginary parts of each of
+    ``phasors`` (``exp(j k theta)`` on the samples of ``y``: the k-th harmonic of the phase ``theta``)."""
+    x = np.column_stack([np.ones(y.size), *trend, *(f(z) for z in phasors for f in (np.real, np.imag))])
+    beta = np.linalg.lstsq(x, y, rcond=None)[0]
+    h = 1 + len(trend)  # the first harmonic's column
+    cols = [[h + 2 * k, h + 2 * k + 1] for k in range(len(phasors))]
+    return Fit(x[:, :h] @ beta[:h], [x[:, c] @ beta[c] for c in cols], [float(np.hypot(*beta[c])) for c in cols],
+               y - x @ beta)
 
 
 def timeseries(path: Path) -> Path:
@@ -104,15 +125,12 @@ def parts(t: np.ndarray, p_c: np.ndarray, p_ref: np.ndarray, omega: float, windo
     for end in np.arange(t[0] + window, t[-1] + 1e-9, step):
         m = metrics.window_mask(t, end - window, end)
         tm, pm = t[m], p_c[m]
-        c = tm - tm.mean()
-        x = np.column_stack([np.ones_like(c), c, *(f(k * omega * tm) for k in (1, 2) for f in (np.cos, np.sin))])
-        beta, *_ = np.linalg.lstsq(x, pm, rcond=None)
-        h1, h2 = x[:, 2:4] @ beta[2:4], x[:, 4:6] @ beta[4:6]
+        split = fit(pm, [np.cos(k * omega * tm) + 1j * np.sin(k * omega * tm) for k in (1, 2)], [tm - tm.mean()])
+        h1, h2 = split.harmonics
         lm = metrics.window_mask(t_level, end - window, end)
         mean_pp = metrics.peak_to_peak(t_level[lm], level[lm]) if lm.sum() > 1 else float("nan")
         out.append(Parts(float(end - window), float(end), metrics.peak_to_peak(tm, pm), mean_pp,
-                         float(np.mean(pm - p_ref[m])), float(np.hypot(beta[2], beta[3])),
-                         float(np.hypot(beta[4], beta[5])), float(np.ptp(pm - x @ beta)),
+                         float(np.mean(pm - p_ref[m])), split.amplitudes[0], split.amplitudes[1], float(np.ptp(split.rest)),
                          float("nan") if guard is None else float(guard[m][-1]),
                          float("nan") if other is None else float(np.max(np.abs(pm - other[m]))),
                          metrics.peak_to_peak(tm, pm - h1), metrics.peak_to_peak(tm, pm - h2),
@@ -135,7 +153,7 @@ def report(rows: Sequence[Parts], source: Path, omega: float, less: bool = False
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_residual_parts.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_residual_parts.py", description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path, help="a run's timeseries.csv, or its run folder")
     p.add_argument("--window", type=float, default=0.3, help="window length (s, default 0.3)")
     p.add_argument("--step", type=float, default=0.25, help="from one window's end to the next's (s, default 0.25)")
@@ -143,8 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--against", type=Path, default=None, metavar="RUN",
                    help="another run of the same ticks (its timeseries.csv or run folder): the largest |p_c difference| per window")
     p.add_argument("--less", action="store_true", help="also each window's p-p less the 1x, the 2x and both")
-    a = p.parse_args(argv)
     try:
+        a = p.parse_args(argv)
         if not (a.window > 0 and a.step > 0 and a.order > 0):
             raise InputError("--window, --step and --order must be > 0")
         path = timeseries(a.run)
