@@ -8,14 +8,14 @@ rig's measured pressures and shaft speed, the feedback age) and prints the large
 u_v from the FMU's (about 1e-9 when they agree) and each of the fundamental's window points: the time,
 ``x`` (``c``, or ``U_1`` with the AFC), the window's ``|E|``, whether the valve limited it, the ``x``
 it goes to, the failed steps, the best ``|E|`` so far and ``|E0|``, mode 1's residual phasor, with how it is
-known (1: measured at ``x = 0``, 2: extrapolated by the secant; cancellation docstring, 8)::
+known (1: measured at ``x = 0``, 2: extrapolated by the secant; controller.cancellation, 8)::
 
     .venv/bin/python benchmarks/w2_replay_windows.py DIR/flow_15 mode2_fit_speed_step
     .venv/bin/python benchmarks/w2_replay_windows.py --paper DIR/flow_12 mode2_paper_default   # table 2's run
     .venv/bin/python benchmarks/w2_replay_windows.py --afc 3.9 5.5 DIR/flow_13 mode2_fit_speed_step
 
 ``--trial`` prints instead one line per identification window while the 2x harmonic is measured or on trial
-(cancellation docstring, 9): its end, the window's mean square of ``p_c - r`` (kPa^2) and its parts by least
+(controller.cancellation, 9): its end, the window's mean square of ``p_c - r`` (kPa^2) and its parts by least
 squares over the window (numpy, on the twin's own phase ``z`` and ``z^2``): the mean's, the 1x's, the 2x's and
 the rest, the twin's ``p0`` and the trial's state after it (``p0``: measured at this window, ``on``, ``off``:
 failed), ``|U_2|`` and whether the AFC steps per tick::
@@ -24,7 +24,7 @@ failed), ``|U_2|`` and whether the AFC steps per tick::
 
 ``--afc T0 T1`` prints instead, every 25 ticks from ``T0`` to ``T1`` (s), the AFC's ``U_1`` (V), the time
 since the operating point moved (``hold_t``) and the AFC's own (``hold_r``; the steps wait until it reaches
-``ADAPT_HOLD / track_sigma``), whether the AFC steps per tick (``id_pt``; cancellation docstring, 8,
+``ADAPT_HOLD / track_sigma``), whether the AFC steps per tick (``id_pt``; docs/mode2-record.md, 8,
 *After a speed move*), the AFC's headroom (V; negative: the total command out of it, ``afc_headroom``) with
 the command's fundamental ``|V|`` it judges, and the 2x's ``|U_2|`` (8, *Stuck at the headroom after a speed
 move*).
@@ -34,7 +34,6 @@ Exit code 0; 2 for bad arguments (one line).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 from collections.abc import Mapping, Sequence
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smartbrake.arguments import Parser
 from smartbrake.controller.cancellation import Mode2Design, design_mode2
 from smartbrake.controller.design import Design
 from smartbrake.controller.plant_file import loop_plant
@@ -49,7 +49,7 @@ from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.fmu_src.parameter_sets import load_parameter_set
-from w2_residual_parts import timeseries
+from w2_residual_parts import fit, timeseries
 
 MPA = 1e6
 #: The columns of a rig run the controller's inputs and output are taken from
@@ -136,7 +136,7 @@ def period_points(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: 
     (the shaft speed from column ``speed``, fresh feedback): ``c`` at its start, the mean over the period of
     the residual phasor the identification's windows sum (``E``, its magnitude), the share of its ticks
     whose cancellation the valve limited (the windows' ``limited`` counts them), and ``|q|`` (kPa): what a
-    window at one ``c`` would measure, period by period (cancellation docstring, 8)."""
+    window at one ``c`` would measure, period by period (docs/mode2-record.md, 8, *What limits both rig-fit rows*)."""
     ref = Mode2Reference(m2)
     ticks: list[tuple[float, float, float, float, float]] = []
     window = ref._window
@@ -171,7 +171,7 @@ def window_drift(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: f
     """One line per identification window of the fundamental ending from ``t0`` to ``t1`` (s) of the run's
     columns ``r`` through ``m2``'s twin: its start, the ``c`` it measured at, its ``|E|`` (the mean of the residual
     phasor over its measuring part) and ``|E - E'|``, ``E'`` the same mean over as many ticks half the settle
-    gap earlier: how far the loop's ring still moves the window (cancellation docstring, 8)."""
+    gap earlier: how far the loop's ring still moves the window (docs/mode2-record.md, 8, *Windows that see their own ring*)."""
     ref = Mode2Reference(m2)
     window = ref._window
     now = [0.0]
@@ -199,6 +199,14 @@ def window_drift(m2: Mode2Design, r: Mapping[str, np.ndarray], speed: str, t0: f
     return lines
 
 
+def trial_parts(y: np.ndarray, z1: np.ndarray, z2: np.ndarray) -> str:
+    """``--trial``'s split of a window's ``p_c - r`` samples ``y`` (MPa): its mean square and its parts', in kPa^2,
+    by least squares on the twin's phase ``z1`` (the w2 frequency's ``exp(j theta)``) and ``z2`` (twice it)."""
+    split = fit(y, [z1, z2])
+    ms = [float(np.mean(v * v)) * 1e6 for v in (y, split.level, *split.harmonics, split.rest)]
+    return f"mean square {ms[0]:8.2f}: mean {ms[1]:7.2f}  1x {ms[2]:7.2f}  2x {ms[3]:7.2f}  rest {ms[4]:6.2f} kPa^2"
+
+
 def trial_points(m2: Mode2Design, r: Mapping[str, np.ndarray]) -> list[str]:
     """``--trial``'s lines of a rig run's columns ``r`` through ``m2``'s twin (the module's notes)."""
     ref = Mode2Reference(m2)
@@ -215,16 +223,10 @@ def trial_points(m2: Mode2Design, r: Mapping[str, np.ndarray]) -> list[str]:
             ticks.append((e, complex(*zh[0]), complex(*zh[1])))
         if ref.id_n == 0:
             if n == ref._settle_n + ref.id_len - 1 and ((before == 1 and fails == 0) or (ident.e0known == 1 and before != 1)):
-                y = np.array([t[0] for t in ticks])
-                A = np.column_stack([np.ones(y.size)] + [f(np.array([t[k] for t in ticks]))
-                                                         for k in (1, 2) for f in (np.real, np.imag)])
-                a = np.linalg.lstsq(A, y, rcond=None)[0]
-                parts = [np.mean((A[:, cols] @ a[cols]) ** 2) for cols in ([0], [1, 2], [3, 4])]
-                rest = np.mean((y - A @ a) ** 2)
+                y, z1, z2 = (np.array(c) for c in zip(*ticks, strict=True))
                 state = "p0" if before != 1 else ("off" if ident.fails else "on")
-                lines.append(f"{now[0]:7.3f} s  mean square {1e6 * np.mean(y * y):8.2f}: mean {1e6 * parts[0]:7.2f}  1x "
-                             f"{1e6 * parts[1]:7.2f}  2x {1e6 * parts[2]:7.2f}  rest {1e6 * rest:6.2f} kPa^2  p0 "
-                             f"{1e6 * ref.id_p0[1]:7.2f}  {state:3s}  |U_2| {u2:.3f} V  per tick {int(ref.id_pt)}")
+                lines.append(f"{now[0]:7.3f} s  {trial_parts(y, z1, z2)}  p0 {1e6 * ref.id_p0[1]:7.2f}  {state:3s}  "
+                             f"|U_2| {u2:.3f} V  per tick {int(ref.id_pt)}")
             ticks.clear()
 
     ref._window = logged  # type: ignore[method-assign]
@@ -236,15 +238,15 @@ def trial_points(m2: Mode2Design, r: Mapping[str, np.ndarray]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_replay_windows.py", description=__doc__.splitlines()[0])
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N)")
     p.add_argument("run", help="a mode-2 run of the fit's design in it (e.g. mode2_fit_speed_step)")
     p.add_argument("--paper", action="store_true", help="a table-2 run of the paper's design (mode2_paper_default)")
     p.add_argument("--afc", nargs=2, type=float, metavar=("T0", "T1"),
                    help="the AFC's U_1 and its holds every 25 ticks from T0 to T1 (s) instead")
     p.add_argument("--trial", action="store_true", help="the 2x harmonic's trial windows and their parts instead")
-    a = p.parse_args(argv)
     try:
+        a = p.parse_args(argv)
         if a.trial:
             print("\n".join(trial_points(fit_mode2(a.flow), columns(timeseries(a.flow / a.run)))))
             return 0
