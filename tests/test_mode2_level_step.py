@@ -3,12 +3,14 @@ of the level across a failed step's step back are growth only if the windows aft
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from smartbrake.controller.cancellation import GuardTrip
+from smartbrake.controller.cancellation import LEVEL_RISES, GuardTrip, LevelState
+from smartbrake.controller.reference_mode2 import Mode2Reference
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -38,3 +40,43 @@ def test_a_failed_steps_own_rise_that_its_step_back_brings_down_is_no_growth(fmu
     assert np.all(r2["controller.w2_fallback"][t > bench.CHANGE_AT] == GuardTrip.NONE)
     assert np.all(level1[t > bench.CHANGE_AT] == level1[np.searchsorted(t, bench.CHANGE_AT)])  # measured once, at the start
     assert bench.final_residual(t, r2["plant.p_c"]) <= 0.7 * bench.final_residual(r1["time"], r1["plant.p_c"])
+
+
+OMEGA, R_REF = 41.9, 0.5  # rad/s (400 rpm's w2), MPa
+
+
+def _monitor(levels: list[float], back_in: int | None) -> tuple[list[LevelState], list[int]]:
+    """The Python twin's level monitor fed a sine at w2 per window, of RMS ``levels[k]`` (MPa) in window k (about
+    its straight line an RMS of A / sqrt(2) over whole periods), the identification's step back from a failed,
+    valve-limited step flagged during window ``back_in``: the monitor's state and rises in a row after each."""
+    ref = Mode2Reference(default_mode2_design())
+    ref.hold_t = math.inf  # the operating point settled
+    ref._u_v_raw = 0.5 * (ref._u_v_min + ref._u_v_max)  # the valve command off its limits
+    states, rises, j = [], [], 0
+    for k, rms in enumerate(levels):
+        if k == back_in:
+            ref.lv_back = True
+        last = ref.lv_last
+        while ref.lv_last == last and ref.lv_state != LevelState.MEASURE:
+            ref._level_monitor(math.sqrt(2.0) * rms * math.sin(OMEGA * ref._Ts * j), OMEGA, R_REF, 1.0)
+            j += 1
+        states.append(ref.lv_state)
+        rises.append(ref.lv_worse)
+    return states, rises
+
+
+def test_the_window_after_a_limited_step_back_tells_its_rises_from_growth() -> None:
+    # phase 5.25's windows (kPa RMS): 25.4 -> 36.8 -> 48.9 -> 66.6, the step back during the 48.9 one. Without the
+    # step back the third rise measures mode 1's level at once (main, and a failed step the valve did not limit:
+    # plant 17 on the rig emulator, 29.0 -> 42.3 -> 51.2 -> 59.5). With it the window after judges: back at 28.9,
+    # below twice the 25.4 before the rises, they are forgotten; up at 70 they grow, measured one window later
+    rises = [0.0254, 0.0368, 0.0489, 0.0666]
+    states, count = _monitor(rises, None)
+    assert states[-1] == LevelState.MEASURE and count[-1] == LEVEL_RISES
+    states, count = _monitor([*rises, 0.0289], 2)
+    assert states == [LevelState.WATCH] * 5 and count[-1] == 0
+    states, count = _monitor([*rises, 0.070], 2)
+    assert states == [LevelState.WATCH] * 4 + [LevelState.MEASURE]
+    # a growth above LEVEL_GROW^2 (RMS) of its start is no step's: at once (plant 17, no noise: 21 -> 153 kPa)
+    states, _ = _monitor([0.021, 0.0337, 0.0884, 0.1532], 2)
+    assert states[-1] == LevelState.MEASURE
