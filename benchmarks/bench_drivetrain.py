@@ -16,7 +16,6 @@ figures; it asserts nothing.
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import math
 import subprocess
@@ -27,7 +26,8 @@ import numpy as np
 
 from bench_master import harness  # fmu_cost.c compiled, both harness prototypes declared
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.fmu_src import build as fmu_build
 from smartbrake.tempdirs import TempFolder
 
@@ -63,10 +63,14 @@ def run(dll: ctypes.CDLL, lib: tuple[bytes, bytes, list[int]], n: int) -> tuple[
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="bench_drivetrain.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=WholeNumber("a number of steps", 1), default=30_000, help="communication steps of 1 ms (default 30000: 30 s)")
     parser.add_argument("--repeat", type=WholeNumber("a number of runs", 1), default=5, help="runs of each build; the best counts (default 5)")
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except InputError as e:
+        print(f"bench_drivetrain.py: {e}", file=sys.stderr)
+        return 2
     with TempFolder("drivetrain") as tmp:
         work = tmp
         dll = harness(work)

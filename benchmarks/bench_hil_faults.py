@@ -25,12 +25,15 @@ the detection figures those of the fault, not of the host).
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from smartbrake.arguments import Quantity, WholeNumber
+from smartbrake.arguments import Parser, Quantity, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.hil.canlog import read_log
 from smartbrake.hil.codec import decode_numbers, load_database
 from smartbrake.hil.faults import parse_fault
@@ -91,8 +94,8 @@ def stats(values: list[float]) -> str:
     return f"{np.percentile(values, 50):5.1f} / {max(values):5.1f}"
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def main(argv: Sequence[str] | None = None) -> int:
+    p = Parser(prog="bench_hil_faults.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--repeat", type=WholeNumber("a number of runs", 1), default=3, help="runs per fault (default 3)")
     p.add_argument("--transport", choices=("socketcand", "virtual"), default="socketcand")
     p.add_argument("--plant-fmu", type=Path, default=Path("build/fmu/HydraulicBrake.fmu"))
@@ -102,7 +105,11 @@ def main() -> None:
     p.add_argument("--max-loop-delay", type=TIME, default=None,
                    help=TIME.help("the loop-delay bound", "the fail-safe default"))
     p.add_argument("--watchdog", type=TIME, default=0.01, help=TIME.help("the emulator's watchdog", "10 ms"))
-    args = p.parse_args()
+    try:
+        args = p.parse_args(argv)
+    except InputError as e:
+        print(f"bench_hil_faults.py: {e}", file=sys.stderr)
+        return 2
     age, delay = OverrunPolicy(max_feedback_age=args.max_feedback_age,
                                max_loop_delay=args.max_loop_delay).bounds(STEP, args.watchdog)
     print(f"HIL fault matrix, real time, {args.transport}, {args.repeat} runs per fault, period {STEP * 1e3:g} ms, "
@@ -118,7 +125,8 @@ def main() -> None:
             verdicts = ", ".join(f"{cause} x{n}" for cause, n in Counter(str(r["cause"]) for r in runs).items())
             print(f"{name:<11} {stats(detected):>26} {stats(safe):>24}  {verdicts:<40} "
                   f"{sum(int(r['overruns']) for r in runs):>8} {sum(int(r['stalls']) for r in runs):>10}")  # type: ignore[call-overload]
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -21,7 +21,6 @@ figures; it asserts nothing.
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import math
 import os
@@ -35,7 +34,8 @@ from typing import Any
 import fmpy
 import numpy as np
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.master import fast_loop
@@ -245,10 +245,14 @@ def ctypes_call_cost(n: int = 200_000) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="bench_master.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=WholeNumber("a number of steps", 1), default=10_000, help="communication steps (default 10,000 = 10 s)")
     parser.add_argument("--repeat", type=WholeNumber("a number of runs", 1), default=3, help="runs per engine; the best is reported")
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except InputError as e:
+        print(f"bench_master.py: {e}", file=sys.stderr)
+        return 2
     n, repeat = args.steps, args.repeat
     if fast_loop.library() is None:
         print("warning: the C step loop is not available; the master's C rows use the Python loop", file=sys.stderr)

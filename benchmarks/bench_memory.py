@@ -18,7 +18,6 @@ the child, the same ImportError path python-can takes when it is absent).
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
@@ -26,6 +25,8 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from smartbrake.arguments import Parser
+from smartbrake.errors import InputError
 from smartbrake.tempdirs import TempFolder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,11 +58,15 @@ def peak_rss_mb(cmd: Sequence[str]) -> float:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="bench_memory.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", default="*.toml", help="glob in scenarios/ (default *.toml: every shipped one)")
     parser.add_argument("--no-asammdf", action="store_true", help="measure as installed without the mf4 extra")
     parser.add_argument("--no-imports", action="store_true", help="skip the per-import figures")
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except InputError as e:
+        print(f"bench_memory.py: {e}", file=sys.stderr)
+        return 2
     files = sorted((ROOT / "scenarios").glob(args.scenarios))
     if not files:
         raise SystemExit(f"no scenario matches scenarios/{args.scenarios}")

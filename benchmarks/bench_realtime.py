@@ -57,17 +57,18 @@ Run: ``.venv/bin/python benchmarks/bench_realtime.py [--duration 3] [--step 1e-3
 
 from __future__ import annotations
 
-import argparse
 import gc
 import itertools
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import can
 import numpy as np
 
-from smartbrake.arguments import Quantity, WholeNumber
+from smartbrake.arguments import Parser, Quantity, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import U_ZERO
 from smartbrake.hil.codec import Codec, load_database, read_e2e_config
 from smartbrake.hil.bus import open_bus
@@ -275,8 +276,8 @@ def _feedback_frames(layout: FrameLayout, config: E2EConfig, n: int) -> list[byt
     return frames
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: Sequence[str] | None = None) -> int:
+    p = Parser(prog="bench_realtime.py", description=__doc__.splitlines()[0])
     time_ = Quantity(DURATION, positive=True)
     p.add_argument("--duration", type=time_, default=3.0, help=time_.help("duration of each loop", "3 s"))
     p.add_argument("--step", type=time_, default=1e-3, help=time_.help("period", "1 ms"))
@@ -286,7 +287,11 @@ def main() -> None:
     p.add_argument("--max-loop-delay", type=time_, default=0.1, help=time_.help("loop delay bound of the HIL run", "100 ms"))
     p.add_argument("--watchdog", type=time_, default=0.2, help=time_.help("the emulator's command watchdog", "200 ms"))
     p.add_argument("--calls", type=WholeNumber("a number of calls", 1), default=2000, help="calls per batch of the cost breakdown")
-    args = p.parse_args()
+    try:
+        args = p.parse_args(argv)
+    except InputError as e:
+        print(f"bench_realtime.py: {e}", file=sys.stderr)
+        return 2
     n, step_ns = round(args.duration / args.step), round(args.step * 1e9)
     rows = {"busy": bare(n, step_ns, busy=True), "nanosleep": bare(n, step_ns, busy=False)}
     policy = OverrunPolicy(max_feedback_age=args.max_feedback_age, max_loop_delay=args.max_loop_delay)
@@ -328,7 +333,8 @@ def main() -> None:
     answer = answer_cost(args.plant_fmu, args.calls)
     print("in-process emulator, CPU per answered command [us]: "
           + ", ".join(f"{name} {v:.1f}" for name, v in answer.items()) + f"; total {sum(answer.values()):.1f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

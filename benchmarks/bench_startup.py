@@ -19,7 +19,6 @@ machine (figures, not assertions).
 
 from __future__ import annotations
 
-import argparse
 import resource
 import statistics
 import subprocess
@@ -28,7 +27,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.tempdirs import TempFolder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,10 +60,14 @@ def timed(cmd: Sequence[str], runs: int, cwd: Path | None = None) -> tuple[float
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = Parser(prog="bench_startup.py", description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=WholeNumber("a number of runs", 1), default=7, help="runs per figure (default 7); the median is printed")
     parser.add_argument("--top", type=WholeNumber("a number of packages", 1), default=8, help="packages listed by import time (default 8)")
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except InputError as e:
+        print(f"bench_startup.py: {e}", file=sys.stderr)
+        return 2
     n = args.runs
     py = sys.executable
     with TempFolder("startup") as tmp:

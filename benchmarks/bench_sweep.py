@@ -32,11 +32,13 @@ import re
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from smartbrake.arguments import Quantity, WholeNumber
+from smartbrake.arguments import Parser, Quantity, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.fmu_src.build import build
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
 from smartbrake.scenarios.load import load_scenario
@@ -137,15 +139,19 @@ def _load() -> str:
     return "load average " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = Parser(prog="bench_sweep.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("scenario", nargs="?", type=Path, default=ROOT / "scenarios" / "sweep_plant_tolerance.toml")
     parser.add_argument("--samples", type=WholeNumber("a number of samples", 1), default=1000, help="runs of the Monte Carlo (default 1000)")
     duration = Quantity(DURATION, positive=True)
     parser.add_argument("--duration", type=duration, default=10.0, help=duration.help("simulated time per run", "10 s"))
     parser.add_argument("--workers", type=WholeNumber("a number of workers", 1), nargs="+", default=[1, 2], help="worker counts to compare")
     parser.add_argument("--quick", action="store_true", help="100 runs of 3 s: that it works, not the goal")
-    args = parser.parse_args()
+    try:
+        args = parser.parse_args(argv)
+    except InputError as e:
+        print(f"bench_sweep.py: {e}", file=sys.stderr)
+        return 2
     if args.quick:
         args.samples, args.duration = 100, 3.0
     print(f"the machine is shared with other work: {_load()} at the start; the goals are for an idle machine, "

@@ -28,7 +28,6 @@ machine is otherwise idle.
 
 from __future__ import annotations
 
-import argparse
 import difflib
 import io
 import pstats
@@ -40,7 +39,8 @@ import sys
 import time
 from pathlib import Path
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.tempdirs import TempFolder
 
 #: The subprocess: the path's switches, then ``smartbrake design`` (profiled into argv[2] when given).
@@ -93,12 +93,16 @@ def top_entries(profile: Path, top: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = Parser(prog="design_speed.py", description=__doc__.splitlines()[0])
     p.add_argument("--plant", default="rig-fit", help="the plant parameter set (default rig-fit)")
     p.add_argument("--runs", type=WholeNumber("a count", 1), default=1, help="runs of each path (default 1)")
     p.add_argument("--no-predict", action="store_true", help="time the design without its prediction")
     p.add_argument("--top", type=WholeNumber("a count", 1), default=15, help="profile entries shown (default 15)")
-    a = p.parse_args(argv)
+    try:
+        a = p.parse_args(argv)
+    except InputError as e:
+        print(f"design_speed.py: {e}", file=sys.stderr)
+        return 2
     design_args = ["--plant", a.plant, *(["--no-predict"] if a.no_predict else [])]
     times: dict[str, list[tuple[float, float]]] = {path: [] for path in PATHS}
     outputs: dict[str, set[tuple[bytes, str]]] = {path: set() for path in PATHS}

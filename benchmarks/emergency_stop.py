@@ -19,9 +19,11 @@ import argparse
 import math
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.tempdirs import TempFolder
 
 
@@ -38,18 +40,22 @@ def explain(turbine) -> str:  # type: ignore[no-untyped-def]
             f"{2 * brake * j_r / (j_r + j_hss) / turbine.nominal_torque:.3f} x nominal")
 
 
-def main() -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     from smartbrake.fmu_src.build import build
     from smartbrake.scenarios import compare, emergency, emergency_sweep
 
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="emergency_stop.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sweep", action="store_true", help="also run the uncertainty sweep on Dask")
     parser.add_argument("--interior", type=WholeNumber("a number of interior points", 0), default=0, metavar="N",
                         help="with --sweep: also N random points inside the box (seed --seed)")
     parser.add_argument("--seed", type=WholeNumber("a seed", 0), default=1)
     parser.add_argument("--workers", type=WholeNumber("a number of workers", 1), default=2)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/bench_emergency_stop"))
-    args = parser.parse_args()
+    try:
+        args = parser.parse_args(argv)
+    except InputError as e:
+        print(f"emergency_stop.py: {e}", file=sys.stderr)
+        return 2
     with TempFolder("emergency") as tmp:
         fmus = {name: build(name, tmp).path for name in compare.FMUS}
         started = time.perf_counter()

@@ -12,7 +12,6 @@ and the number of problems; the exit code is 1 if there were any.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -23,7 +22,8 @@ sys.path.insert(0, str(REPO / "tests"))
 
 from fmu_harness import TESTS, run_python, sanitizer_reports  # noqa: E402
 
-from smartbrake.arguments import WholeNumber  # noqa: E402
+from smartbrake.arguments import Parser, WholeNumber  # noqa: E402
+from smartbrake.errors import InputError  # noqa: E402
 
 
 def run_from(fmu: Path, seed: int, start: int, count: int, max_len: int):
@@ -40,12 +40,16 @@ def last_sequence(stderr: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = Parser(prog="fuzz_fmu.py", description=__doc__.splitlines()[0])
     p.add_argument("fmu", nargs="?", type=Path, default=REPO / "build" / "fmu-sanitize" / "HydraulicBrake.fmu")
     p.add_argument("--count", type=WholeNumber("a number of sequences", 1), default=100_000)
     p.add_argument("--seed", type=WholeNumber("a seed", 0), default=0)
     p.add_argument("--max-len", type=WholeNumber("a number of calls", 1), default=40)
-    a = p.parse_args(argv)
+    try:
+        a = p.parse_args(argv)
+    except InputError as e:
+        print(f"fuzz_fmu.py: {e}", file=sys.stderr)
+        return 2
     if not a.fmu.is_file():
         from smartbrake.fmu_src.build import build
 

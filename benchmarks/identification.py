@@ -23,7 +23,6 @@ from the white-noise Jacobian, still cover).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import sys
@@ -32,8 +31,9 @@ from pathlib import Path
 import numpy as np
 
 import smartbrake.scenarios
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
 from smartbrake.cli import main as cli_main
+from smartbrake.errors import InputError
 from smartbrake.hil.emulator import DEFAULT_NOISE
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify
@@ -83,7 +83,7 @@ def simulated_log(seed: int) -> PlantLog:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = Parser(prog="identification.py", description=__doc__.splitlines()[0])
     p.add_argument("--plants", type=WholeNumber("a number of plants", 1), default=20, help="number of random plants (default 20)")
     p.add_argument("--short", action="store_true", help="3 plants")
     source = p.add_mutually_exclusive_group()
@@ -92,7 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     source.add_argument("--simulated", action="store_true", help="FMU logs with the rig's noise instead of the emulator")
     p.add_argument("--logs", type=Path, default=None, metavar="DIR",
                    help="keep the emulator runs in DIR and reuse those already there (default: a temporary folder)")
-    a = p.parse_args(argv)
+    try:
+        a = p.parse_args(argv)
+    except InputError as e:
+        print(f"identification.py: {e}", file=sys.stderr)
+        return 2
     seeds = range(1, (3 if a.short else a.plants) + 1)
     rows, within, dead_ok, covered, compared, worst_dead = [], 0, 0, 0, 0, 0.0
     print(f"{'plant':>5} {'worst rel. error':>24} {'dead time err (ms)':>20} {'CI covers':>10} "

@@ -43,7 +43,6 @@ With the default (plant 7; load 8.3, then 7.3): ``sent`` 4/4 (worst 1.31 %, k_po
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
 import io
@@ -56,8 +55,9 @@ from pathlib import Path
 import numpy as np
 from identification import DEAD_TIMES, DEFAULTS, EXCITATION, RELATIVE
 
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
 from smartbrake.cli import main as cli_main
+from smartbrake.errors import InputError
 from smartbrake.hil.hidden_plant import hidden_plant
 from smartbrake.hil.identify import PlantModel, identify
 from smartbrake.hil.identify_log import PlantLog, read_log
@@ -100,9 +100,13 @@ RULES = ("sent", "period")
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = Parser(prog="identification_realtime.py", description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=WholeNumber("a seed", 0), nargs="+", default=[7], metavar="SEED", help="hidden plants (default 7)")
-    a = p.parse_args(argv)
+    try:
+        a = p.parse_args(argv)
+    except InputError as e:
+        print(f"identification_realtime.py: {e}", file=sys.stderr)
+        return 2
     seeds = a.seeds
     ok = dict.fromkeys(RULES, 0)
     worst_rel = dict.fromkeys(RULES, 0.0)

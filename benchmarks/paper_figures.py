@@ -24,6 +24,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from smartbrake.arguments import Parser
+from smartbrake.errors import InputError
 from smartbrake.fmu_src.build import build
 from smartbrake.fmu_src.plant_defaults import K_DC, U_ZERO
 from smartbrake.master.closed_loop import closed_loop, controller_fmu_slot, plant_fmu_slot
@@ -149,9 +151,13 @@ def tracking_figure(plant: Path, controller: Path, out: Path, rpm: float, number
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="paper_figures.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("-o", "--output", type=Path, default=Path("out/paper"))
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except InputError as e:
+        print(f"paper_figures.py: {e}", file=sys.stderr)
+        return 2
     args.output.mkdir(parents=True, exist_ok=True)
     plant = build("HydraulicBrake", Path("build/fmu")).path
     controller = build("BrakeController", Path("build/fmu")).path

@@ -30,7 +30,6 @@ their constructor (python-can's internals), drawing the sensor noise in blocks.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import os
 import pstats
@@ -43,7 +42,8 @@ import tarfile
 from pathlib import Path
 
 import smartbrake.master as master
-from smartbrake.arguments import WholeNumber
+from smartbrake.arguments import Parser, WholeNumber
+from smartbrake.errors import InputError
 from smartbrake.fmu_src import fmu_cache
 from smartbrake.tempdirs import TempFolder
 
@@ -140,13 +140,17 @@ def top_entries(profile: Path, top: int, ticks: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = Parser(prog="rig_tick.py", description=__doc__.splitlines()[0])
     p.add_argument("--ticks", type=WholeNumber("a count", 1), default=3000, help="ticks per run (default 3000)")
     p.add_argument("--runs", type=WholeNumber("a count", 1), default=3, help="runs of each path (default 3)")
     p.add_argument("--baseline", default=BASELINE, help=f"the revision of the before path (default {BASELINE})")
     p.add_argument("--top", type=WholeNumber("a count", 0), default=25,
                    help="entries of the after path's profile shown (default 25; 0: no profile)")
-    a = p.parse_args(argv)
+    try:
+        a = p.parse_args(argv)
+    except InputError as e:
+        print(f"rig_tick.py: {e}", file=sys.stderr)
+        return 2
     plant = fmu_cache.fmu(fmu_cache.PLANT)
     us: dict[str, list[float]] = {path: [] for path in PATHS}
     digests: set[str] = set()

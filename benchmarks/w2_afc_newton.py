@@ -24,7 +24,6 @@ absolute. Exit code 0; 2 for bad arguments (one line).
 
 from __future__ import annotations
 
-import argparse
 import cmath
 import math
 import sys
@@ -34,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import w2_cancellation
+from smartbrake.arguments import Parser
 from smartbrake.controller.reference_mode2 import Mode2Reference
 from smartbrake.errors import InputError
 from w2_replay_windows import MPA, columns, fit_mode2
@@ -107,15 +107,15 @@ def newton_lines(flow: Path, run: dict[str, np.ndarray], t0: float, t1: float) -
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_afc_newton.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_afc_newton.py", description=__doc__.splitlines()[0])
     p.add_argument("flow", type=Path, help="a plant's folder of kept runs (DIR/flow_N: fit.json, fit.toml)")
     p.add_argument("run", type=Path, help="a mode-2 run of the fit's design (e.g. mode2_fit_speed_step)")
     p.add_argument("--against", type=Path, default=None, metavar="RUN", help="mode 1's run of the same scenario")
     p.add_argument("--change", type=float, default=4.0, help="the speed move's time (s, default 4)")
     p.add_argument("--t0", type=float, default=4.0, help="the first replayed line (s, default 4)")
     p.add_argument("--t1", type=float, default=5.3, help="the last line's end (s, default 5.3)")
-    a = p.parse_args(argv)
     try:
+        a = p.parse_args(argv)
         if not a.t0 < a.t1:
             raise InputError("--t0 must be below --t1")
         run = columns(timeseries(a.run if a.run.is_absolute() else a.flow / a.run))

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from smartbrake.arguments import Parser
 from smartbrake.controller.cancellation import SCHED_N, LoopPlant, cancelling_input_range, design_mode2
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
 from smartbrake.errors import InputError
@@ -809,8 +810,9 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
 
 def options(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line; ``fmu_dir`` defaults to the FMU cache's folder for the current sources (built
-    now if missing), which ``make fmus`` and the tests use: a C change is measured without a rebuild."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    now if missing), which ``make fmus`` and the tests use: a C change is measured without a rebuild. A bad
+    option or value: an InputError."""
+    p = Parser(prog="w2_cancellation.py", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=None,
                    help="a folder with HydraulicBrake.fmu and BrakeController.fmu (default: the FMU cache's, "
                         "built from the current sources if missing)")
@@ -867,9 +869,9 @@ def current_fmu_dir() -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    args = options(argv)
     t0 = time.time()
     try:
+        args = options(argv)
         if args.set and not args.adaptive:
             raise InputError("--set: only with --adaptive")
         settings = controller_settings(args.set, args.fmu_dir / "BrakeController.fmu")

@@ -15,13 +15,13 @@ Exit code 0; 2 for bad arguments (one line).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 from smartbrake.master.slot import ParameterValue
 from smartbrake.scenarios import metrics
@@ -60,7 +60,7 @@ def timeline(fmu_dir: Path, plant: str, change: str, controller: Mapping[str, Pa
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_guard_timeline.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_guard_timeline.py", description=__doc__.splitlines()[0])
     p.add_argument("--plant", default="rig-fit", help="a convergence plant: " + ", ".join(convergence_plants()))
     p.add_argument("--change", default="p_ref", choices=("speed", "p_ref"))
     p.add_argument("--step", type=float, default=0.25, help="s per line (default 0.25)")
@@ -68,9 +68,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=CHANGE_AT + CONVERGENCE_RUN, help="simulated s (default: the row's 6)")
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="a controller parameter of the mode-2 run (repeatable)")
-    args = p.parse_args(argv)
-    fmu_dir = current_fmu_dir()
     try:
+        args = p.parse_args(argv)
+        fmu_dir = current_fmu_dir()
         if args.plant not in convergence_plants():
             raise InputError(f"--plant {args.plant!r}: one of " + ", ".join(convergence_plants()))
         if not args.step > 0.0:

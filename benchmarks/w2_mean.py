@@ -15,7 +15,6 @@ is ``-w1_filtered``) and the mean and half the range of mode 2's feed-forward u_
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import w2_cancellation as bench
 
+from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO, U_V_MAX
 from smartbrake.master.recorder import Result
@@ -47,13 +47,13 @@ def row(result: Result) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_mean.py", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=None, help="default: the FMU cache's for the current sources")
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="a controller parameter of the mode-2 runs (repeatable)")
-    args = p.parse_args(argv)
-    fmu_dir = args.fmu_dir or bench.current_fmu_dir()
     try:
+        args = p.parse_args(argv)
+        fmu_dir = args.fmu_dir or bench.current_fmu_dir()
         settings: dict[str, ParameterValue] = bench.controller_settings(args.set, fmu_dir / "BrakeController.fmu")
     except InputError as e:
         print(f"w2_mean.py: {e}", file=sys.stderr)

@@ -17,7 +17,6 @@ Exit code 0 (2 for a bad ``--set`` or ``--phases``).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 import w2_cancellation as bench
+from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 
 #: The plant's w2 phases (rad) by default: eight, 45 degrees apart.
@@ -59,14 +59,14 @@ def settled(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_phases.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_phases.py", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=None, help="a folder with the FMUs (default: the FMU cache's)")
     p.add_argument("--phases", default=",".join(f"{v:.4f}" for v in PHASES), help="w2 phases (rad, comma-separated)")
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="a controller parameter of every mode-2 run (as w2_cancellation.py --set; repeatable)")
-    a = p.parse_args(argv)
-    fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     try:
+        a = p.parse_args(argv)
+        fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
         settings = bench.controller_settings(a.set, fmu_dir / "BrakeController.fmu")
         phases = bench.phase_list("--phases", a.phases)
     except InputError as e:

@@ -31,7 +31,6 @@ Exit code 0; 2 for a bad ``--phases`` (one line).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -39,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 import w2_cancellation as bench
+from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 from smartbrake.fmu_src.controller_defaults import default_mode2_design
 from smartbrake.master.recorder import Result
@@ -110,7 +110,7 @@ def table(fmu_dir: Path, windows: list[str] | None = None, periods: list[str] | 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_readapt.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_readapt.py", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=None, help="a folder with the FMUs (default: the FMU cache's)")
     p.add_argument("--windows", action="store_true", help="also the step run's window points (the Python twin)")
     p.add_argument("--periods", action="store_true", help="also the step run's residual phasor per w2 period")
@@ -120,9 +120,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--cold-p-ref", type=float, default=None, metavar="P",
                    help="only cold starts at the constant reference P (MPa), 400 rpm, over mode 1 there")
     p.add_argument("--phases", default="0", help="the plant's w2 phases (rad, comma-separated), a table each")
-    a = p.parse_args(argv)
-    fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     try:
+        a = p.parse_args(argv)
+        fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
         phases = bench.phase_list("--phases", a.phases)
     except InputError as e:
         print(f"w2_readapt.py: {e}", file=sys.stderr)

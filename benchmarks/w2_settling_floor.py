@@ -17,7 +17,6 @@ Exit code 0; 2 for bad arguments (one line).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 import w2_cancellation as bench
 from w2_residual_parts import P_C, SPEED, TIME, read, timeseries
 
+from smartbrake.arguments import Parser
 from smartbrake.errors import InputError
 
 
@@ -43,13 +43,13 @@ def floor_settling(t: np.ndarray, p_c: np.ndarray, omega: float, fit_from: float
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_settling_floor.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_settling_floor.py", description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path, help="a mode-1 run's timeseries.csv, or its run folder")
     p.add_argument("--fit-from", type=float, default=3.0, help="the steady phasors' fit starts here (s, default 3)")
     p.add_argument("--floor", type=float, default=bench.CONVERGENCE_FLOOR,
                    help=f"the final's floor, a share of the run's residual (default {bench.CONVERGENCE_FLOOR:g})")
-    a = p.parse_args(argv)
     try:
+        a = p.parse_args(argv)
         path = timeseries(a.run)
         data = read(path)
         t = data[TIME]
