@@ -9,14 +9,18 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
+import numpy as np
 import pytest
 
 from smartbrake.arguments import plain_text
+from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SCRIPTS = sorted(BENCHMARKS.glob("*.py"))
@@ -76,3 +80,132 @@ def test_a_bad_option_exits_2_in_one_line_naming_the_script(script: Path, capsys
     assert (code, out) == (2, ""), err
     assert err.count("\n") == 1 and err.startswith(f"{script.name}: "), err
     assert BAD in err or "required" in err  # a script with positionals asks for them first
+
+
+def detrended_peak_to_peak(t: np.ndarray, y: np.ndarray) -> float:
+    """max - min of ``y`` less its least-squares line over ``t`` (numpy's polyfit: a second way to the
+    residual's peak to peak)."""
+    line = np.polyval(np.polyfit(t - t[0], y, 1), t - t[0])
+    return float(np.ptp(y - line))
+
+
+TIMELINE_LINE = re.compile(r"^ *([0-9.]+)-([0-9.]+) s  p-p +([0-9.]+) / +([0-9.]+) kPa  guard ([0-9.]+)  fallback (\d+)  "
+                           r"c .*  level +([0-9.]+) / mode 1's +([0-9.]+) kPa RMS$")
+
+
+def test_guard_timeline_figures_from_the_runs_own_data(fmu_dir: Path, capsys: pytest.CaptureFixture[str],
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    # a short row (4.5 s, the change at 3 s) at w2 phase 0.3 rad: every line's p-p of mode 2 and mode 1, the
+    # guard and the level, and the final ratio, again from the two runs the script made (numpy, not metrics)
+    timeline = module(BENCHMARKS / "w2_guard_timeline.py")
+    runs: dict[int, Any] = {}
+    phases: list[float] = []
+    simulate = timeline.simulate
+
+    def recording(fmu_dir: Path, mode: int, params: dict[str, Any], **kw: Any) -> Any:
+        phases.append(params["w2_phase"])
+        runs[mode] = simulate(fmu_dir, mode, params, **kw)
+        return runs[mode]
+
+    monkeypatch.setattr(timeline, "simulate", recording)
+    monkeypatch.setattr(timeline, "current_fmu_dir", lambda: fmu_dir)
+    code, out, err = run(BENCHMARKS / "w2_guard_timeline.py", ["--duration", "4.5", "--step", "0.5", "--phase", "0.3"],
+                         capsys)
+    assert (code, err) == (0, "")
+    print(out)
+    assert phases == [0.3, 0.3] and sorted(runs) == [1, 2]
+    lines = out.splitlines()
+    rows = [TIMELINE_LINE.match(line) for line in lines[:-2]]
+    assert len(rows) == 9 and all(rows)
+    t1, t2 = runs[1]["time"], runs[2]["time"]
+    assert t2[-1] == pytest.approx(4.5)
+    for k, row in enumerate(rows):
+        assert row is not None
+        a, b = float(row[1]), float(row[2])
+        assert (a, b) == pytest.approx((0.5 * k, 0.5 * k + 0.5))
+        m1, m2 = (t1 >= a) & (t1 < b), (t2 >= a) & (t2 < b)
+        i = int(np.nonzero(m2)[0][-1])
+        assert float(row[3]) == pytest.approx(detrended_peak_to_peak(t2[m2], runs[2]["plant.p_c"][m2]) / 1e3, abs=0.051)
+        assert float(row[4]) == pytest.approx(detrended_peak_to_peak(t1[m1], runs[1]["plant.p_c"][m1]) / 1e3, abs=0.051)
+        assert float(row[5]) == pytest.approx(runs[2]["controller.w2_guard"][i], abs=0.0051)
+        assert int(row[6]) == int(runs[2]["controller.w2_fallback"][i])
+        assert float(row[7]) == pytest.approx(runs[2]["controller.w2_level"][i] / 1e3, abs=0.051)
+    last1, last2 = t1 >= t1[-1] - 1.0 - 1e-9, t2 >= t2[-1] - 1.0 - 1e-9
+    ratio = (detrended_peak_to_peak(t2[last2], runs[2]["plant.p_c"][last2])
+             / detrended_peak_to_peak(t1[last1], runs[1]["plant.p_c"][last1]))
+    assert lines[-1] == f"final (last 1 s) mode 2 / mode 1: {ratio:.3f}"
+    pair = re.fullmatch(r"the last 1 1-s windows, p-p mode 2 / mode 1 \(kPa\): ([0-9.]+)/([0-9.]+)", lines[-2])
+    assert pair is not None and float(pair[1]) / float(pair[2]) == pytest.approx(ratio, rel=2e-3)
+
+
+MEAN_LINE = re.compile(r"^(\d\.\d)/(\d\.\d)/0\.7 +(\d+) rpm mode ([12]): mean p_c ([0-9.]+) MPa (held|LOW |HIGH) u_v mean +"
+                       r"([0-9.]+) V, +([0-9.]+)- *([0-9.]+) V, at 10 V ([0-9.]+), w1_filtered +(-?[0-9.]+) V, u_ff mean +"
+                       r"(-?[0-9.]+) V, half range +([0-9.]+) V$")
+
+
+def test_w2_mean_figures_from_the_runs_own_data(fmu_dir: Path, capsys: pytest.CaptureFixture[str],
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    # the 16 runs (4 corners x 200/400 rpm x modes 1, 2; 6 s): each printed figure again from the run's
+    # last 1 s with numpy, the verdict from the goal table's 2 % of 0.7 MPa, and mode 1's u_ff exactly 0
+    mean = module(BENCHMARKS / "w2_mean.py")
+    bench = mean.bench
+    runs: list[tuple[dict[str, float], float, int, Any]] = []
+    simulate = bench.simulate
+
+    def recording(fmu_dir: Path, mode: int, plant: dict[str, float], **kw: Any) -> Any:
+        assert kw["duration"] == 6.0 and (kw["controller"] is None) == (mode == 1)
+        runs.append((plant, kw["rpm"], mode, simulate(fmu_dir, mode, plant, **kw)))
+        return runs[-1][3]
+
+    monkeypatch.setattr(bench, "simulate", recording)
+    code, out, err = run(BENCHMARKS / "w2_mean.py", ["--fmu-dir", str(fmu_dir)], capsys)
+    assert (code, err) == (0, "")
+    print(out)
+    lines = out.splitlines()
+    assert len(lines) == len(runs) == 16
+    for line, (plant, rpm, mode, result) in zip(lines, runs, strict=True):
+        row = MEAN_LINE.match(line)
+        assert row is not None, line
+        s_pc, s_po = float(row[1]), float(row[2])
+        assert plant == pytest.approx({"k_pc": K_PC * s_pc, "k_po": K_PO * s_po, "k_dc": K_DC * 0.7})
+        assert (float(row[3]), int(row[4])) == (rpm, mode)
+        t = result["time"]
+        last = t >= t[-1] - 1.0 - 1e-9
+        p_c, u_v, u_ff = (result[name][last] for name in ("plant.p_c", "controller.u_v", "controller.u_ff"))
+        p = float(np.mean(p_c))
+        assert float(row[5]) == pytest.approx(p / 1e6, abs=5.1e-5)
+        assert row[6].strip() == ("held" if abs(p - 0.7e6) <= 0.02 * 0.7e6 else "LOW" if p < 0.7e6 else "HIGH")
+        assert float(row[7]) == pytest.approx(np.mean(u_v), abs=5.1e-4)
+        assert (float(row[8]), float(row[9])) == pytest.approx((u_v.min(), u_v.max()), abs=5.1e-3)
+        assert float(row[10]) == pytest.approx(np.count_nonzero(u_v >= 10.0) / u_v.size, abs=5.1e-4)
+        assert float(row[11]) == pytest.approx(np.mean(result["controller.w1_filtered"][last]), abs=5.1e-5)
+        assert (float(row[12]), float(row[13])) == pytest.approx((np.mean(u_ff), (u_ff.max() - u_ff.min()) / 2),
+                                                                 abs=5.1e-4)
+        if mode == 1:
+            assert not np.any(u_ff) and row[12] == "0.0000"
+    assert sorted({(p["k_pc"], p["k_po"]) for p, *_ in runs}) == sorted((K_PC * a, K_PO * b) for a, b in mean.CORNERS)
+
+
+def test_rig_tick_ratio_and_frames_against_the_baseline(capsys: pytest.CaptureFixture[str]) -> None:
+    # 20 ticks, one run of each path and a profile of 3 entries: the ratio printed is that of the medians
+    # printed (never a timing), and the frames of this tree are the baseline revision's (the script's own
+    # second implementation: the package as of 37e5b35)
+    tick = module(BENCHMARKS / "rig_tick.py")
+    known = subprocess.run(["git", "-C", str(BENCHMARKS.parent), "cat-file", "-e", f"{tick.BASELINE}^{{commit}}"],
+                           capture_output=True)
+    if known.returncode != 0:
+        pytest.skip(f"no commit {tick.BASELINE} in this clone (a shallow one)")
+    code, out, err = run(BENCHMARKS / "rig_tick.py", ["--ticks", "20", "--runs", "1", "--top", "3"], capsys)
+    print(out)
+    assert code == 0, err
+    medians = {path: float(m[1]) for path, m in (
+        (path, re.search(rf"^  {path} \(.*\) +([0-9.]+) us CPU per tick \(median\)", out, re.M)) for path in tick.PATHS)
+        if m is not None}
+    assert sorted(medians) == sorted(tick.PATHS) and all(v > 0 for v in medians.values())
+    ratio = re.search(r"before / after: ([0-9.]+) x \(medians\)", out)
+    assert ratio is not None
+    assert float(ratio[1]) == pytest.approx(medians["before"] / medians["after"], abs=0.01 + 0.001 * float(ratio[1]))
+    assert "the same on both paths and every run: yes" in out
+    profile = out.split("where a tick's time goes on the after path")[1].splitlines()[2:]
+    own = [float(line.split()[1]) for line in profile if line.strip()]
+    assert len(own) == 3 and own == sorted(own, reverse=True)
