@@ -183,7 +183,10 @@ def test_w2_mean_figures_from_the_runs_own_data(fmu_dir: Path, capsys: pytest.Ca
                                                                  abs=5.1e-4)
         if mode == 1:
             assert not np.any(u_ff) and row[12] == "0.0000"
-    assert sorted({(p["k_pc"], p["k_po"]) for p, *_ in runs}) == sorted((K_PC * a, K_PO * b) for a, b in mean.CORNERS)
+    # the k_dc x 0.7 corners of +-30 % (the docstring), at both speeds
+    corners = sorted((K_PC * a, K_PO * b) for a in (0.7, 1.3) for b in (0.7, 1.3))
+    assert sorted({(p["k_pc"], p["k_po"]) for p, *_ in runs}) == corners
+    assert sorted({rpm for _, rpm, *_ in runs}) == [200.0, 400.0]
 
 
 def test_rig_tick_ratio_and_frames_against_the_baseline(capsys: pytest.CaptureFixture[str]) -> None:
