@@ -21,7 +21,6 @@ identification's windows and the level monitor's replayed through the Python twi
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from collections.abc import Sequence
@@ -31,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import w2_cancellation as bench
+from smartbrake.arguments import Parser
 from smartbrake.controller.cancellation import ID_FAILS, GuardTrip
 from smartbrake.controller.reference_mode2 import LoopIdentifier, Mode2Reference
 from smartbrake.errors import InputError
@@ -143,14 +143,14 @@ def why(fmu_dir: Path, phase: float, duration: float, p_ref: float) -> list[str]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="w2_phase_why.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="w2_phase_why.py", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=None, help="a folder with the FMUs (default: the FMU cache's)")
     p.add_argument("--phases", default=",".join(f"{v:.4f}" for v in PHASES), help="w2 phases (rad, comma-separated)")
     p.add_argument("--duration", type=float, default=bench.CHANGE_AT + bench.CONVERGENCE_RUN, help="s (default 6)")
     p.add_argument("--p-ref", type=float, default=bench.P_REF, help="the constant reference (MPa, default 0.7)")
-    a = p.parse_args(argv)
-    fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     try:
+        a = p.parse_args(argv)
+        fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
         phases = bench.phase_list("--phases", a.phases)
     except InputError as e:
         print(f"w2_phase_why.py: {e}", file=sys.stderr)
