@@ -819,6 +819,8 @@ def options(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("out/w2_cancellation"))
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--adaptive", action="store_true", help="only the adaptive canceller's goals")
+    p.add_argument("--grid", action="store_true",
+                   help="only the mode-2 schedule's interpolation error at its midpoints (grid_check)")
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="with --adaptive: a controller parameter of every mode-2 run, typed as smartbrake's --set, "
                         "e.g. controller.w2_afc=1 (the AFC; repeatable)")
@@ -878,6 +880,11 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"w2_cancellation.py: {e}", file=sys.stderr)
         return 2
+    if args.grid:
+        for spacing, l_c, gain in grid_check():
+            print(f"schedule every {spacing:g} rpm, at its midpoints: L_c off by {l_c:.1e}, the cancelling gain by "
+                  f"{gain:.1e} (of each one's largest value)")
+        return 0
     if args.adaptive:
         adaptive_table(args.fmu_dir, settings)
         print(f"({time.time() - t0:.1f} s)")

@@ -10,6 +10,7 @@ import importlib
 import inspect
 import os
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from smartbrake.arguments import plain_text
+from smartbrake.arguments import Parser, plain_text
 from smartbrake.fmu_src.plant_defaults import K_DC, K_PC, K_PO
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -212,3 +213,64 @@ def test_rig_tick_ratio_and_frames_against_the_baseline(capsys: pytest.CaptureFi
     profile = out.split("where a tick's time goes on the after path")[1].splitlines()[2:]
     own = [float(line.split()[1]) for line in profile if line.strip()]
     assert len(own) == 3 and own == sorted(own, reverse=True)
+
+
+ROOT = BENCHMARKS.parent
+NAMES = "|".join(re.escape(s.stem) for s in SCRIPTS)
+#: A command as the docs write one: the script, with or without the interpreter and its folder, then its arguments.
+COMMAND = re.compile(rf"^\s*(?:\.venv/bin/)?(?:python3? )?(?:benchmarks/)?({NAMES})\.py((?:\s.*)?)$")
+INLINE = re.compile(r"(?<!`)`(?!`)([^`]+)`(?!`)")
+
+
+def documented_commands() -> list[tuple[str, str, list[str], bool]]:
+    """(where, script, arguments, whole) of every run of a benchmark script that the docs and the scripts'
+    docstrings show: a code line or span of its own, lines continued with a backslash joined; usage synopses
+    (``[--steps N]``, ``A,B,...``) and a script's bare name left out. ``whole``: a command with the interpreter
+    (its positional arguments all there), else a mention of the options (``w2_replay_windows.py --afc 3.95 5.05``)."""
+    texts = [(str(p.relative_to(ROOT)), p.read_text(encoding="utf-8"), True)
+             for p in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))] if "_build" not in p.parts]
+    texts += [(s.name, module(s).__doc__ or "", False) for s in SCRIPTS]
+    found = []
+    for where, text, markdown in texts:
+        text = re.sub(r"\\\n\s*", " ", text)
+        candidates = [line.split("`")[0] for line in text.splitlines()]
+        if markdown:
+            candidates += [m[1].replace("\n", " ") for m in INLINE.finditer(text)]
+        for line in candidates:
+            m = COMMAND.match(line.split(" # ")[0])
+            whole = "python" in line
+            if m is None or not (whole or (markdown and m[2].strip())) or re.search(r"[\[\]<>|$]|\.\.\.|  +[a-z]", m[2]):
+                continue
+            found.append((where, m[1], shlex.split(m[2]), whole))
+    return found
+
+
+class _Parsed(Exception):
+    pass
+
+
+def test_every_documented_command_parses(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    # each through the script's own parser, stopped right after it (nothing runs): a renamed or dropped option
+    # the docs still show fails here
+    parse = Parser.parse_args
+
+    whole = [True]
+
+    def parsed(self: Parser, args: Any = None, namespace: Any = None) -> Any:
+        for action in self._actions:  # a mention of options: its positionals may be left out
+            if not action.option_strings and not whole[0]:
+                action.required, action.nargs = False, "?" if action.nargs is None else action.nargs
+        parse(self, args, namespace)
+        raise _Parsed
+
+    monkeypatch.setattr(Parser, "parse_args", parsed)
+    commands = documented_commands()
+    assert len({script for _, script, _, _ in commands}) >= 12
+    bad = []
+    for where, script, argv, whole[0] in commands:
+        try:
+            code, _, err = run(BENCHMARKS / f"{script}.py", argv, capsys)
+        except _Parsed:
+            continue
+        bad.append(f"{where}: {script}.py {' '.join(argv)}: exit {code} {err.strip()}")
+    assert not bad, "\n".join(bad)
