@@ -13,6 +13,7 @@ import re
 import shlex
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -274,3 +275,26 @@ def test_every_documented_command_parses(capsys: pytest.CaptureFixture[str], mon
             continue
         bad.append(f"{where}: {script}.py {' '.join(argv)}: exit {code} {err.strip()}")
     assert not bad, "\n".join(bad)
+
+
+def test_bench_drivetrain_stop_time_and_the_two_builds_agreeing(capsys: pytest.CaptureFixture[str]) -> None:
+    # the default 30 s emergency stop, one run of each build: the disc stops where the rigid drivetrain does
+    # (no aero or generator torque: J w0 = T_b (t - ramp / 2) at the high-speed shaft, the NREL 5-MW start
+    # values of variables.toml; the shaft's torsion moves it by milliseconds), RK4 follows the exact step, and
+    # the ratio printed is that of the two costs printed (never a timing)
+    drive = module(BENCHMARKS / "bench_drivetrain.py")
+    table = tomllib.loads((ROOT / "fmu_src" / "Drivetrain" / "variables.toml").read_text(encoding="utf-8"))
+    start = {v["name"]: v.get("start") for v in table["variable"]}
+    n = start["gear_ratio"]
+    inertia = start["rotor_inertia"] / n**2 + start["hss_inertia"]
+    rigid = drive.RAMP / 2 + inertia * n * start["rotor_speed_start"] / drive.BRAKE
+    code, out, err = run(BENCHMARKS / "bench_drivetrain.py", ["--repeat", "1"], capsys)
+    print(out)
+    assert code == 0, err
+    stop = re.search(r"the disc stops at ([0-9.]+) s \(exact\) and stays stuck", out)
+    assert stop is not None and float(stop[1]) == pytest.approx(rigid, abs=0.02)  # 20.644 s, rigid 20.642 s
+    exact, rk4, ratio = (float(re.search(rf"{label} +([0-9.]+)", out)[1])  # type: ignore[index]
+                         for label in ("exact step", "RK4 with bisection", "RK4 / exact"))
+    assert ratio == pytest.approx(rk4 / exact, abs=0.006 + 1e-3 * ratio)
+    deviations = dict(re.findall(r"(\w+) ([0-9.]+e[-+][0-9]+)", out.split("relative to each output's largest value:")[1]))
+    assert sorted(deviations) == sorted(drive.OUTPUTS) and all(float(d) < 1e-6 for d in deviations.values())
