@@ -295,24 +295,22 @@ def ramp_speed(t: np.ndarray) -> np.ndarray:
 def grid_check() -> list[tuple[float, float, float]]:
     """Interpolation error of the mode-2 schedule at the midpoints, relative to each gain's range.
 
-    Returns ``(spacing_rpm, L_c error, cancelling-gain error)`` for 10, 20 and 50 rpm grids.
+    Returns ``[(spacing_rpm, L_c error, cancelling-gain error)]`` for the shipped schedule's grid
+    (:data:`SCHED_N` points, 20 rpm apart), against a design made exactly at its midpoints.
     """
     d = load_default_design()
     fine = design_mode2(d, omegas=None)
-    out = []
     mids = 0.5 * (fine.omega[:-1] + fine.omega[1:])
     exact = design_mode2(d, omegas=np.concatenate([[0.0], mids[:SCHED_N - 1]]))
-    for spacing in (20.0,):
-        errs_l, errs_g = [], []
-        for k, w in enumerate(exact.omega[1:], start=1):
-            i = k - 1
-            t = (w - fine.omega[i]) / (fine.omega[i + 1] - fine.omega[i])
-            Lc = fine.L_c[i] + t * (fine.L_c[i + 1] - fine.L_c[i])
-            L = fine.L[i] + t * (fine.L[i + 1] - fine.L[i])
-            errs_l.append(np.max(np.abs(Lc - exact.L_c[k])))
-            errs_g.append(np.max(np.abs(L - exact.L[k])))
-        out.append((spacing, float(max(errs_l) / np.abs(fine.L_c).max()), float(max(errs_g) / np.abs(fine.L).max())))
-    return out
+    errs_l, errs_g = [], []
+    for k, w in enumerate(exact.omega[1:], start=1):
+        i = k - 1
+        t = (w - fine.omega[i]) / (fine.omega[i + 1] - fine.omega[i])
+        Lc = fine.L_c[i] + t * (fine.L_c[i + 1] - fine.L_c[i])
+        L = fine.L[i] + t * (fine.L[i + 1] - fine.L[i])
+        errs_l.append(np.max(np.abs(Lc - exact.L_c[k])))
+        errs_g.append(np.max(np.abs(L - exact.L[k])))
+    return [(20.0, float(max(errs_l) / np.abs(fine.L_c).max()), float(max(errs_g) / np.abs(fine.L).max()))]
 
 
 def figures(fmu_dir: Path, out: Path) -> list[Path]:
