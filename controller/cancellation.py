@@ -134,8 +134,11 @@ the way, with every figure and the command that printed it, is the record, ``doc
      2.099 -> 0.987 x mode 1, plant 17 2.293 -> 1.147). *The rails* (:data:`LEVEL_RAILS`): the third
      level window at an operating point in which the model-based command reached both ``u_v_min``
      and ``u_v_max`` trips, a limit cycle no canceller at the w2 frequency reaches (plant 13 with the
-     paper's design 1.132 -> 1.015). Known, not fixed: a search's failed step can read as growth
-     (*A search's rise read as growth*: 1.066 x mode 1).
+     paper's design 1.132 -> 1.015). A search's failed step can read as growth (*A search's rise read
+     as growth*): rises within :data:`LEVEL_GROW` squared of the level before them, across the step
+     back from a failed, valve-limited identification step in the last :data:`LEVEL_BACK` windows,
+     wait one window; below :data:`LEVEL_GROW` times that level they are forgotten (the rig-fit
+     reference step at w2 phase 5.25 rad 1.066 -> 0.477 x mode 1), else mode 1 is measured.
    - For the per-tick steps only (the windows of 8 measure their own ``kappa``): *the guard's
      memory* (:data:`GUARD_MEMORY`): re-armed by a move of the reference alone after a saturation or
      bound trip, it trips when ``x = c - 1`` (the AFC's ``U_1``) moves the way it did to that trip,
