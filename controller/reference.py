@@ -53,6 +53,7 @@ estimator reads ``buffer[head]``; in (e) it writes ``buffer[head] = u_applied`` 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -64,6 +65,12 @@ from .filter import SosFilter
 
 #: Default dead time of the valve in s (paper, section III.D).
 DEFAULT_DEAD_TIME = DEAD_TIME  # s, the plant's (HydraulicBrake's dead_time)
+
+
+def control_law(N_bar: float, K: Sequence[float], r: float, x_hat: Sequence[float], w1f: float) -> float:
+    """The paper's law ``u = (N_bar r - (K[0] x_hat[0] + K[1] x_hat[1])) - w1f`` (V about ``u_zero``), in the
+    FMU's order of operations (model.c ``lqr_law``): mode 1's, and mode 2's on either estimate."""
+    return (N_bar * r - (K[0] * x_hat[0] + K[1] * x_hat[1])) - w1f
 
 
 def _rows(M: np.ndarray) -> tuple[tuple[float, ...], ...]:
@@ -189,7 +196,7 @@ class ControllerReference:
         # (d) filter w1_hat
         w1f = self._filter.step(new_hat[2])
         # (e) control law, saturation, store the applied input
-        u = (self._N_bar * r - (self._K[0] * new_hat[0] + self._K[1] * new_hat[1])) - w1f
+        u = control_law(self._N_bar, self._K, r, new_hat, w1f)
         u_v = u + self._u_zero
         u_v_sat = min(max(u_v, self._u_v_min), self._u_v_max)
         u_applied = u_v_sat - self._u_zero

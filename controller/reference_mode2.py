@@ -142,6 +142,7 @@ from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD
                            LEVEL_AFC_FLAT, LEVEL_BACK, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
 from .filter import SosFilter
+from .reference import control_law
 
 Cplx = tuple[float, float]
 
@@ -580,9 +581,9 @@ class Mode2Reference:
                 u_k = sg * (U[0] * zh[k][0] - U[1] * zh[k][1])
                 A_h = A_h + sg * math.sqrt(U[0] * U[0] + U[1] * U[1])
             u_hsum = u_hsum + u_k
-        u_base = (self._N_bar * r - (K[0] * xh[0] + K[1] * xh[1])) - w1f
+        u_base = control_law(self._N_bar, K, r, xh, w1f)
         if self.guard < 1.0:  # the guard fades the feedback over to mode 1's (its estimator, not the scheduled one)
-            u_m1 = (self._N_bar * r - (K[0] * x1[0] + K[1] * x1[1])) - w1_m1
+            u_m1 = control_law(self._N_bar, K, r, x1, w1_m1)
             u_base = self.guard * u_base + (1.0 - self.guard) * u_m1
         v_base = (u_base + u_tr) + self._u_zero
         h = min(self._u_v_max - v_base, v_base - self._u_v_min)

@@ -125,6 +125,12 @@ static void publish(ModelInstance *m) {
 }
 
 /* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
+/* The paper's law, u = N_bar r - K x_hat - w1 (V about u_zero), for reference r (MPa) on an estimate
+ * x_hat and its filtered w1: mode 1's, mode 2's on the scheduled estimate, and the fall-back's on mode 1's own */
+static double lqr_law(const ModelInstance *m, double r, const double x_hat[NXA], double w1) {
+    return (R(m, N_bar) * r - (m->v.r[VR_K] * x_hat[0] + m->v.r[VR_K + 1] * x_hat[1])) - w1;
+}
+
 static double filter_w1(ModelInstance *m, double z[NSOS][2], double x) {
     int k;
     for (k = 0; k < NSOS; k++) {
@@ -715,8 +721,7 @@ static void tick(ModelInstance *m) {
         u_v = R(m, u_v_open_loop);
         R(m, u_unsaturated) = u_v;
     } else {
-        u = (R(m, N_bar) * (R(m, p_ref) / MPA) - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) -
-            R(m, w1_filtered);
+        u = lqr_law(m, R(m, p_ref) / MPA, s->x_hat, R(m, w1_filtered));
         R(m, u_unsaturated) = u + R(m, u_zero);
         u_v = clamp(u + R(m, u_zero), R(m, u_v_min), R(m, u_v_max));
     }
@@ -836,9 +841,9 @@ static void tick_mode2(ModelInstance *m) {
         }
         u_hsum = u_hsum + u_h[k];
     }
-    u_base = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->x_hat[0] + m->v.r[VR_K + 1] * s->x_hat[1])) - R(m, w1_filtered);
+    u_base = lqr_law(m, r_ref, s->x_hat, R(m, w1_filtered));
     if (s->guard < 1.0) { /* the guard fades the feedback over to mode 1's (its estimator, not the scheduled one) */
-        double u_m1 = (R(m, N_bar) * r_ref - (m->v.r[VR_K] * s->m1_x_hat[0] + m->v.r[VR_K + 1] * s->m1_x_hat[1])) - w1_m1;
+        double u_m1 = lqr_law(m, r_ref, s->m1_x_hat, w1_m1);
         u_base = s->guard * u_base + (1.0 - s->guard) * u_m1;
     }
     v_base = (u_base + u_tr) + R(m, u_zero);
