@@ -3,14 +3,14 @@
 ``w2_cancellation.py --adaptive`` runs each row at one w2 phase (the plant's ``w2_phase`` 0). On the
 rig-fit plant with the paper's design the identification's search (controller.cancellation, 8) ends where
 its windows' transients send it, and those depend on the phase the start or the change meets: this prints
-the final residual (the last 1 s of 6 s) over mode 1's on the same scenario and phase, for mode 2 from cold
+the final residual (the last 1 s of ``--duration``, 6 s by default) over mode 1's on the same scenario and phase, for mode 2 from cold
 at 400 rpm at 0.7 and at 0.5 MPa, after the reference step 0.7 -> 0.5 MPa and after the speed step
 200 -> 400 rpm (at 3 s, as the convergence rows), per phase, with the median and the count within the
 issue's 0.2, and the settling time (from the change, or the start) with the count that passes both the
 convergence rule's time and its final (``w2_cancellation.Settled``; the mean pressure not judged here);
 lock-step, no noise (~10 s)::
 
-    .venv/bin/python benchmarks/w2_phases.py [--fmu-dir DIR] [--phases A,B,...] [--set controller.NAME=VALUE ...]
+    .venv/bin/python benchmarks/w2_phases.py [--fmu-dir DIR] [--phases A,B,...] [--duration S] [--set controller.NAME=VALUE ...]
 
 Exit code 0 (2 for a bad ``--set`` or ``--phases``).
 """
@@ -40,19 +40,20 @@ DURATION = bench.CHANGE_AT + bench.CONVERGENCE_RUN
 
 
 def final_ratio(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
-                controller: Mapping[str, Any] | None = None) -> float:
-    """Mode 2's final residual over mode 1's (the last 1 s of :data:`DURATION`), the paper's design on the
-    rig-fit plant with its w2 at ``phase`` (rad), in ``scenario``; ``controller``: further mode-2 parameters."""
-    return settled(fmu_dir, scenario, phase, controller).ratio
+                controller: Mapping[str, Any] | None = None, duration: float = DURATION) -> float:
+    """Mode 2's final residual over mode 1's (the last 1 s of ``duration``, :data:`DURATION` s by default), the
+    paper's design on the rig-fit plant with its w2 at ``phase`` (rad), in ``scenario``; ``controller``: further
+    mode-2 parameters."""
+    return settled(fmu_dir, scenario, phase, controller, duration).ratio
 
 
 def settled(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
-            controller: Mapping[str, Any] | None = None) -> bench.Settled:
+            controller: Mapping[str, Any] | None = None, duration: float = DURATION) -> bench.Settled:
     """:func:`final_ratio`'s run under issue 15's convergence rule (``w2_cancellation.Settled``, the goal
     table's: the settling time after the change at ``CHANGE_AT``; from the start, 0, for a cold start)."""
     plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
-    one = bench.residual(bench.simulate(fmu_dir, 1, plant, duration=DURATION, **scenario))
-    run = bench.simulate(fmu_dir, 2, plant, duration=DURATION, controller=controller, **scenario)
+    one = bench.residual(bench.simulate(fmu_dir, 1, plant, duration=duration, **scenario))
+    run = bench.simulate(fmu_dir, 2, plant, duration=duration, controller=controller, **scenario)
     at = bench.CHANGE_AT if any(callable(v) for v in scenario.values()) else 0.0
     settle, final = bench.settling_time(run["time"], run["plant.p_c"], at, bench.CONVERGENCE_FLOOR * one)
     return bench.Settled(settle, final, one, bench.ADAPTIVE_GOALS["paper design, rig-fit plant"])
@@ -64,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--phases", default=",".join(f"{v:.4f}" for v in PHASES), help="w2 phases (rad, comma-separated)")
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="a controller parameter of every mode-2 run (as w2_cancellation.py --set; repeatable)")
+    p.add_argument("--duration", type=float, default=DURATION, help=f"s, every run's (default {DURATION:g})")
     a = p.parse_args(argv)
     fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
     try:
@@ -73,10 +75,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"w2_phases.py: {e}", file=sys.stderr)
         return 2
     print("the paper's design on the rig-fit plant, mode 2 as default" +
-          "".join(f", {k} = {v}" for k, v in settings.items()) +
+          "".join(f", {k} = {v}" for k, v in settings.items()) + f", {a.duration:g} s" +
           "; final p-p over mode 1's, per w2 phase (rad): " + " ".join(f"{v:.2f}" for v in phases))
     for name, scenario in SCENARIOS.items():
-        runs = [settled(fmu_dir, scenario, phase, settings) for phase in phases]
+        runs = [settled(fmu_dir, scenario, phase, settings, a.duration) for phase in phases]
         ratios = [r.ratio for r in runs]
         within = sum(not r.final_failures() for r in runs)
         print(f"  {name:<22} median {float(np.median(ratios)):.3f}, within 0.2 {within}/{len(ratios)}: "
