@@ -171,7 +171,9 @@ the way, with every figure and the command that printed it, is the record, ``doc
    fits nothing (2.2 x with ``c = 1``) 0.003. Around that (record 8, under these titles):
 
    - *The best point measured again* and better gives back one halving (none at mode 1 once the
-     failed steps ran out); *a window at the x of the one before* is no failed step.
+     failed steps ran out); *a window at the x of the one before* is no failed step; an unlimited best
+     point measured again limited twice, the two agreeing and far above its figure (:data:`ID_AGREE`), takes
+     their figure and gives back one halving (a dip's figure held ``c`` for good: 0.247 -> 0.106 at 5.50 rad).
    - *Valve-limited windows* (more than ``guard_sat_max`` of the time) are no step: ``x`` holds with
      no better point known (no windup), else goes halfway back to the best point, or to it when
      worse than :data:`ID_MARGIN` ``|E0|``; with mode 1 never measured and not worse by ``E0``, halfway
@@ -314,6 +316,9 @@ ID_MARGIN = 1.1
 ID_FAILS = 3
 #: a valve-limited window whose |E| is below ID_LIMITED times the best one's is the best point (8)
 ID_LIMITED = 0.5
+#: an unlimited best point measured again valve-limited twice in a row, the two within ID_AGREE |E| +
+#: adapt_id_e_ok of each other and both more than that above its figure, replace it and give back one halving (8)
+ID_AGREE = 0.1
 ID_MOVED = 0.25
 ID_BOUND = 0.99
 #: model.c's HARM_G_MIN (MPa/V): a harmonic's Newton step divides by a response at least this large.

@@ -137,7 +137,7 @@ import numpy as np
 
 from .cancellation import (ADAPT_HOLD, AFC_LP_DIV, AFC_OVER, AFC_PULL_DIV, GUARD_E_CLIP, GUARD_GROW, GUARD_GROW_DC, GUARD_GROW_E,
                            GUARD_MEMORY, GUARD_MOVE_E, GUARD_SETTLE, HARM_C_SETTLED,
-                           HARM_G_MIN, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN,
+                           HARM_G_MIN, ID_AGREE, ID_BOUND, ID_FAILS, ID_LIMITED, ID_MARGIN,
                            ID_MAX_LEN, ID_MOVED, ID_SETTLE, LEVEL_DWELL, LEVEL_FLOOR, LEVEL_FRAC, LEVEL_GROW, LEVEL_MARGIN, LEVEL_RISES,
                            LEVEL_AFC_FLAT, LEVEL_RAILS, LEVEL_SETTLE, LEVEL_STEP, LEVEL_WORSE, MAX_HARMONICS,
                            TWO_PI, GuardTrip, LevelState, Mode2Design, oscillator)
@@ -249,12 +249,22 @@ class LoopIdentifier:
         confirmed = cand and (x[0], x[1]) == self.px
         improved = mag < self.best and (not limited or confirmed)
         first = self.best == math.inf
-        if improved or (at_best and (not limited or self.blim)):
+        # an unlimited best point measured again limited, twice in a row, the two within ID_AGREE |E| + e_ok of each
+        # other and both more than that above its figure: the figure was a passing dip, so they replace it and give
+        # back one halving: the search steps again
+        band = ID_AGREE * mag + e_ok
+        d_re, d_im = E[0] - self.pe[0], E[1] - self.pe[1]
+        again = (at_best and limited and not self.blim and not improved and (x[0], x[1]) == self.px
+                 and mag - self.best > band and math.sqrt(self.pe[0] * self.pe[0] + self.pe[1] * self.pe[1]) - self.best > band
+                 and math.sqrt(d_re * d_re + d_im * d_im) <= band)
+        if improved or again or (at_best and (not limited or self.blim)):
             self.best = mag  # a better point, or the best one measured again (a limited best, limited or not)
             self.bx = (x[0], x[1])
             self.be = E
             self.blim = limited
-        if improved and at_best:  # measured better again: one more try; not mode 1 (x = 0) once the steps ran out there
+        if again:
+            self.fails = self.fails - 1 if self.fails > 0 else 0
+        elif improved and at_best:  # measured better again: one more try; not mode 1 (x = 0) once the steps ran out there
             if x[0] != 0.0 or x[1] != 0.0 or self.fails < ID_FAILS:  # (its own level moves: no evidence for a step)
                 self.fails = self.fails - 1 if self.fails > 0 else 0
         elif improved:

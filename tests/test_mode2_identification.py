@@ -128,6 +128,61 @@ def test_from_the_start_a_limited_window_is_no_best_point() -> None:
     assert not ident.blim
 
 
+def _held_at_a_dip(again: tuple[tuple[complex, bool], ...]) -> tuple[LoopIdentifier, list[complex]]:
+    """From the start on the loop ``E(c) = 2.4 - 1.5 c``: an unlimited best point at c = 1 whose window read 0.5 (a
+    passing dip; the loop's 0.9), the prior's step the wrong way and three more, all valve-limited (failed steps,
+    each sent halfway back, the last to the best point), then the windows ``again`` at the best point (E,
+    limited): the c each of them set."""
+    ident = LoopIdentifier()
+    x = [1.0, 0.0]
+    for lim in (False, True, True, True, True):
+        E = 0.5 if lim is False else 2.4 - 1.5 * x[0]
+        ident.point((E, 0.0), (1.0, 0.0), E_OK, 1.0, lim, True, (1.0, 0.0), 10.0, x)
+    assert complex(*x) == 1.0 and ident.fails == ID_FAILS and ident.best == 0.5  # held at the best point
+    xs = []
+    for E, lim in again:
+        ident.point((E.real, E.imag), (1.0, 0.0), E_OK, 1.0, lim, True, (1.0, 0.0), 10.0, x)
+        xs.append(complex(*x))
+    return ident, xs
+
+
+def test_a_best_point_measured_again_limited_above_its_figure_twice_steps_again() -> None:
+    # the paper's design on the rig-fit plant from cold at w2 phase 5.50 rad (benchmarks/w2_phases.py): the best
+    # point's figure (0.525) was a window that caught a passing dip, every window there since is valve-limited at
+    # 0.633; such a window updated nothing and gave back no halving, so c was held there for good (0.247 x mode 1
+    # at 14 s). Two such windows in a row that agree and both lie far above the figure (ID_AGREE) replace it and
+    # give back one halving: the next c is a quarter Newton step from the best point on the figure measured again
+    # (the loop's kappa -1.5, the secant's through the limited windows)
+    ident, xs = _held_at_a_dip(((0.9 + 0j, True), (0.9 + 0j, True)))
+    assert xs[0] == 1.0  # one window is no evidence: held
+    assert ident.best == pytest.approx(0.9) and ident.blim and ident.fails == ID_FAILS - 1
+    assert complex(*ident.kap) == pytest.approx(-1.5, abs=1e-12)
+    assert xs[1] == pytest.approx(1.0 + 0.25 * 0.9 / 1.5, abs=1e-12)
+
+
+@pytest.mark.parametrize("again", [((0.9 + 0j, True), (1.3 + 0j, True)),  # two that disagree
+                                   ((0.9 + 0j, True), (0.3 + 0j, True)),  # below the figure: limited, no evidence
+                                   ((0.52 + 0j, True), (0.53 + 0j, True)),  # within ID_AGREE of the figure
+                                   ((0.9 + 0j, False), (0.92 + 0j, True))])  # unlimited: the figure, as before
+def test_a_best_point_measured_again_otherwise_holds(again: tuple[tuple[complex, bool], ...]) -> None:
+    # the same windows on main's rules: c held at the best point
+    _, xs = _held_at_a_dip(again)
+    assert xs == [1.0, 1.0]
+
+
+def test_the_dip_at_w2_phase_5_50_is_no_trap_and_the_fmu_ticks_as_the_python_reference(fmu_dir: Path) -> None:
+    # benchmarks/w2_phases.py's cold start at 0.7 MPa, 400 rpm, w2 phase 5.50 rad (the paper's design on the
+    # rig-fit plant): the best point's figure 0.525 was a passing dip, every window there since valve-limited at
+    # 0.63, c held there for good from 3.94 s, 0.259 x mode 1 over 5-6 s; now those windows replace the figure
+    # at 4.44 s and the search goes on (0.120). The FMU's c every tick equals the Python reference's.
+    plant = {**bench.rig_fit_parameters(), "w2_phase": 7.0 * np.pi / 4.0}
+    res1 = bench.residual(bench.simulate(fmu_dir, 1, plant, rpm=400.0, duration=6.0))
+    r = bench.simulate(fmu_dir, 2, plant, rpm=400.0, duration=6.0, record=("w2_correction_re", "w2_correction_im"))
+    assert bench.residual(r) < 0.2 * res1  # (measured 0.120; 0.259 before)
+    replay = replayed(default_mode2_design(), r)
+    assert_ticks_as(r, "w2_correction", replay.c, replay.u_v)
+
+
 def test_a_warm_start_takes_a_cautious_step_then_the_exact_correction() -> None:
     # after a reference step the loop's kappa is the same and E0 moved: the identifier keeps c
     # and kappa (far_away False), measures there, steps a quarter of the Newton step (ID_FAILS - 1

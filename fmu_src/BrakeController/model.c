@@ -210,6 +210,7 @@ static cplx cdiv(cplx a, cplx b) {
 #define ID_MARGIN 1.1    /* a point with |E| above this times |E0| (plus adapt_id_e_ok) is worse than mode 1 */
 #define ID_FAILS 3       /* after this many such steps in a row, x stays at the best point */
 #define ID_LIMITED 0.5   /* after a move, a valve-limited window below this times the best |E|, twice, is the best point */
+#define ID_AGREE 0.1     /* two windows at the best point agree within this times |E| (plus adapt_id_e_ok) */
 #define ID_MOVED 0.25    /* a move of the w2 frequency by more than this (relative) forgets kappa */
 #define ID_MAX_LEN 1e9   /* ticks: the longest window (a w2 frequency near 0 with adapt_omega_min = 0) */
 #define HARM_C_SETTLED 0.05 /* U_h starts once a window of c has |E| below this (the fundamental cancelled) */
@@ -327,8 +328,8 @@ static void id_to_windows(ModelState *s) {
 static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, double e_max, int limited,
                      const double ctr[2], double rad, double x[2]) {
     cplx xp, kap, d;
-    double mag = sqrt(cabs2(E));
-    int known_before = s->id_kknown[k], worse, improved, at_best, first, cand, confirmed;
+    double mag = sqrt(cabs2(E)), band;
+    int known_before = s->id_kknown[k], worse, improved, at_best, first, cand, confirmed, again;
     xp.re = x[0];
     xp.im = x[1];
     if (x[0] == 0.0 && x[1] == 0.0) { /* nothing cancelled: this is mode 1's residual */
@@ -371,7 +372,14 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
     confirmed = cand && x[0] == s->id_px[k][0] && x[1] == s->id_px[k][1];
     improved = mag < s->id_best[k] && (!limited || confirmed);
     first = s->id_best[k] == HUGE_VAL;
-    if (improved || (at_best && (!limited || s->id_blim[k]))) {
+    /* an unlimited best point measured again limited, twice in a row, the two within ID_AGREE |E| + e_ok of each
+     * other and both more than that above its figure: the figure was a passing dip, so they replace it and give
+     * back one halving: the search steps again */
+    band = ID_AGREE * mag + e_ok;
+    again = at_best && limited && !s->id_blim[k] && !improved && x[0] == s->id_px[k][0] && x[1] == s->id_px[k][1] &&
+            mag - s->id_best[k] > band && sqrt(s->id_pe[k][0] * s->id_pe[k][0] + s->id_pe[k][1] * s->id_pe[k][1]) - s->id_best[k] > band &&
+            sqrt((E.re - s->id_pe[k][0]) * (E.re - s->id_pe[k][0]) + (E.im - s->id_pe[k][1]) * (E.im - s->id_pe[k][1])) <= band;
+    if (improved || again || (at_best && (!limited || s->id_blim[k]))) {
         s->id_best[k] = mag; /* a better point, or the best one measured again (a limited best, limited or not) */
         s->id_bx[k][0] = x[0];
         s->id_bx[k][1] = x[1];
@@ -379,7 +387,8 @@ static void id_point(ModelState *s, int k, cplx E, cplx prior, double e_ok, doub
         s->id_be[k][1] = E.im;
         s->id_blim[k] = limited;
     }
-    if (improved && at_best) { /* measured better again: one more try; not mode 1 (x = 0) once the steps ran out there */
+    if (again) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0;
+    else if (improved && at_best) { /* measured better again: one more try; not mode 1 (x = 0) once the steps ran out there */
         if (x[0] != 0.0 || x[1] != 0.0 || s->id_fails[k] < ID_FAILS) s->id_fails[k] = s->id_fails[k] > 0 ? s->id_fails[k] - 1 : 0;
     }
     else if (improved) s->id_fails[k] = first ? s->id_fails[k] : 0; /* a first point keeps a warm start's caution */
