@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from smartbrake.arguments import Parser
 from smartbrake.controller.cancellation import SCHED_N, LoopPlant, cancelling_input_range, design_mode2
 from smartbrake.controller.design import RPM_TO_RAD_S, load_default_design
 from smartbrake.errors import InputError
@@ -294,24 +295,22 @@ def ramp_speed(t: np.ndarray) -> np.ndarray:
 def grid_check() -> list[tuple[float, float, float]]:
     """Interpolation error of the mode-2 schedule at the midpoints, relative to each gain's range.
 
-    Returns ``(spacing_rpm, L_c error, cancelling-gain error)`` for 10, 20 and 50 rpm grids.
+    Returns ``[(spacing_rpm, L_c error, cancelling-gain error)]`` for the shipped schedule's grid
+    (:data:`SCHED_N` points, 20 rpm apart), against a design made exactly at its midpoints.
     """
     d = load_default_design()
     fine = design_mode2(d, omegas=None)
-    out = []
     mids = 0.5 * (fine.omega[:-1] + fine.omega[1:])
     exact = design_mode2(d, omegas=np.concatenate([[0.0], mids[:SCHED_N - 1]]))
-    for spacing in (20.0,):
-        errs_l, errs_g = [], []
-        for k, w in enumerate(exact.omega[1:], start=1):
-            i = k - 1
-            t = (w - fine.omega[i]) / (fine.omega[i + 1] - fine.omega[i])
-            Lc = fine.L_c[i] + t * (fine.L_c[i + 1] - fine.L_c[i])
-            L = fine.L[i] + t * (fine.L[i + 1] - fine.L[i])
-            errs_l.append(np.max(np.abs(Lc - exact.L_c[k])))
-            errs_g.append(np.max(np.abs(L - exact.L[k])))
-        out.append((spacing, float(max(errs_l) / np.abs(fine.L_c).max()), float(max(errs_g) / np.abs(fine.L).max())))
-    return out
+    errs_l, errs_g = [], []
+    for k, w in enumerate(exact.omega[1:], start=1):
+        i = k - 1
+        t = (w - fine.omega[i]) / (fine.omega[i + 1] - fine.omega[i])
+        Lc = fine.L_c[i] + t * (fine.L_c[i + 1] - fine.L_c[i])
+        L = fine.L[i] + t * (fine.L[i + 1] - fine.L[i])
+        errs_l.append(np.max(np.abs(Lc - exact.L_c[k])))
+        errs_g.append(np.max(np.abs(L - exact.L[k])))
+    return [(20.0, float(max(errs_l) / np.abs(fine.L_c).max()), float(max(errs_g) / np.abs(fine.L).max()))]
 
 
 def figures(fmu_dir: Path, out: Path) -> list[Path]:
@@ -809,14 +808,17 @@ def adaptive_table(fmu_dir: Path, settings: Mapping[str, ParameterValue] | None 
 
 def options(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line; ``fmu_dir`` defaults to the FMU cache's folder for the current sources (built
-    now if missing), which ``make fmus`` and the tests use: a C change is measured without a rebuild."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    now if missing), which ``make fmus`` and the tests use: a C change is measured without a rebuild. A bad
+    option or value: an InputError."""
+    p = Parser(prog="w2_cancellation.py", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", type=Path, default=None,
                    help="a folder with HydraulicBrake.fmu and BrakeController.fmu (default: the FMU cache's, "
                         "built from the current sources if missing)")
     p.add_argument("--out", type=Path, default=Path("out/w2_cancellation"))
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--adaptive", action="store_true", help="only the adaptive canceller's goals")
+    p.add_argument("--grid", action="store_true",
+                   help="only the mode-2 schedule's interpolation error at its midpoints (grid_check)")
     p.add_argument("--set", action="append", default=[], metavar="controller.NAME=VALUE",
                    help="with --adaptive: a controller parameter of every mode-2 run, typed as smartbrake's --set, "
                         "e.g. controller.w2_afc=1 (the AFC; repeatable)")
@@ -867,15 +869,20 @@ def current_fmu_dir() -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    args = options(argv)
     t0 = time.time()
     try:
+        args = options(argv)
         if args.set and not args.adaptive:
             raise InputError("--set: only with --adaptive")
         settings = controller_settings(args.set, args.fmu_dir / "BrakeController.fmu")
     except InputError as e:
         print(f"w2_cancellation.py: {e}", file=sys.stderr)
         return 2
+    if args.grid:
+        for spacing, l_c, gain in grid_check():
+            print(f"schedule every {spacing:g} rpm, at its midpoints: L_c off by {l_c:.1e}, the cancelling gain by "
+                  f"{gain:.1e} (of each one's largest value)")
+        return 0
     if args.adaptive:
         adaptive_table(args.fmu_dir, settings)
         print(f"({time.time() - t0:.1f} s)")
