@@ -138,7 +138,8 @@ the way, with every figure and the command that printed it, is the record, ``doc
      as growth*): rises within :data:`LEVEL_GROW` squared of the level before them, across the step
      back from a failed, valve-limited identification step in the last :data:`LEVEL_BACK` windows,
      wait one window; below :data:`LEVEL_GROW` times that level they are forgotten (the rig-fit
-     reference step at w2 phase 5.25 rad 1.066 -> 0.477 x mode 1), else mode 1 is measured.
+     reference step at w2 phase 5.25 rad 1.066 -> 0.477 x mode 1; the cold start at 3.93 / 4.71 rad,
+     its third rise two windows after the step back, 1.000 -> 0.084 / 0.233), else mode 1 is measured.
    - For the per-tick steps only (the windows of 8 measure their own ``kappa``): *the guard's
      memory* (:data:`GUARD_MEMORY`): re-armed by a move of the reference alone after a saturation or
      bound trip, it trips when ``x = c - 1`` (the AFC's ``U_1``) moves the way it did to that trip,
@@ -387,8 +388,9 @@ LEVEL_RAILS = 3
 #: Rises to a growth, within LEVEL_GROW^2 times the level before them, across the step back from a failed
 #: identification step the valve limited (c or U_1 back from it) in the last LEVEL_BACK windows wait for the
 #: window after: below LEVEL_GROW times that level forgets them (the step's own); else mode 1's level is
-#: measured as after a growth.
-LEVEL_BACK = 2
+#: measured as after a growth. 3: a step back's own rise runs on to the end of the identification window after
+#: it (the cold start at w2 phase 3.93 rad: its third rise two windows after the step back).
+LEVEL_BACK = 3
 
 
 class LevelState(enum.IntEnum):

@@ -80,3 +80,29 @@ def test_the_window_after_a_limited_step_back_tells_its_rises_from_growth() -> N
     # a growth above LEVEL_GROW^2 (RMS) of its start is no step's: at once (plant 17, no noise: 21 -> 153 kPa)
     states, _ = _monitor([0.021, 0.0337, 0.0884, 0.1532], 2)
     assert states[-1] == LevelState.MEASURE
+
+
+def test_rises_two_windows_after_the_last_limited_step_back_are_still_judged_by_the_window_after() -> None:
+    # w2_phases.py's cold start at 0.7 MPa, phases 3.93 / 4.71 rad (kPa RMS): 24.0 -> 41.7 -> 55.2 -> 62.6 / 44.4 ->
+    # 59.2 -> 85.7 -> 100.1, the second halfway step back towards mode 1 (both valve-limited) during the first rise,
+    # the third rise two windows after it. LEVEL_BACK 2 measured mode 1's level at once (110 / 168 kPa, 2.19 s:
+    # LEVEL, the run 1.000 x mode 1); the window after, 29.2 / 58.0 (the guard-off run's), below twice the level
+    # before the rises, says they were the steps' own
+    for before, after in (([0.0240, 0.0417, 0.0552, 0.0626], 0.0292), ([0.0444, 0.0592, 0.0857, 0.1001], 0.0580)):
+        states, count = _monitor([*before, after], 1)
+        assert states == [LevelState.WATCH] * 5 and count[-1] == 0
+        states, _ = _monitor([*before, 2.5 * before[0]], 1)  # up there: it grows, measured one window later
+        assert states == [LevelState.WATCH] * 4 + [LevelState.MEASURE]
+
+
+def test_the_cold_start_at_w2_phase_3_93_keeps_its_cancellation(fmu_dir: Path) -> None:
+    # w2_phases.py's cold start, 0.7 MPa, 400 rpm, the paper's design, mode 2's defaults, w2 at 3.93 rad, no
+    # noise: the halfway steps back towards mode 1 at 1.19 / 1.44 s (valve-limited) raise the level windows
+    # 24.0 -> 62.6 kPa RMS by 1.74 s; main tripped LEVEL at 2.19 s. Now the window after (29.2) forgets them:
+    # no measurement of mode 1, no trip, and the FMU ticks as the twin through it
+    plant = {**bench.rig_fit_parameters(), "w2_phase": 3.93}
+    r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, p_ref=bench.P_REF, duration=2.6, controller={}, record=RECORD)
+    replay = replayed(default_mode2_design(), r2)
+    assert_ticks_as(r2, "w2_correction", replay.c, replay.u_v)
+    assert np.all(r2["controller.w2_fallback"] == GuardTrip.NONE)
+    assert np.all(r2["controller.w2_level_mode1"] == 0.0)  # mode 1's level never measured

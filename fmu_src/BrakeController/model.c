@@ -239,7 +239,7 @@ static cplx cdiv(cplx a, cplx b) {
 #define LEVEL_SETTLE 3.0 /* the measuring window settles this many tracking-filter time constants */
 #define LEVEL_AFC_FLAT 5 /* the AFC per tick (w2_afc): this many windows in a row none LEVEL_STEP below the */
                          /* lowest level at the operating point, the last above LEVEL_FLOOR, measure mode 1's */
-#define LEVEL_BACK 2     /* rises to a growth within LEVEL_GROW^2 times the level before them, across the step back */
+#define LEVEL_BACK 3     /* rises to a growth within LEVEL_GROW^2 times the level before them, across the step back */
                          /* from a failed, valve-limited identification step in the last LEVEL_BACK windows: the window after */
                          /* judges them, back below LEVEL_GROW times that level forgets them (the step's own) */
 #define LEVEL_RAILS 3    /* this many windows at the operating point in which the valve command reaches both */
