@@ -7,7 +7,9 @@ the final residual (the last 1 s of ``--duration``, 6 s by default) over mode 1'
 at 400 rpm at 0.7 and at 0.5 MPa, after the reference step 0.7 -> 0.5 MPa and after the speed step
 200 -> 400 rpm (at 3 s, as the convergence rows), per phase, with the median and the count within the
 issue's 0.2, and the settling time (from the change, or the start) with the count that passes both the
-convergence rule's time and its final (``w2_cancellation.Settled``; the mean pressure not judged here);
+convergence rule's time and its final (``w2_cancellation.Settled``; the mean pressure not judged here),
+and the phases above mode 1 by the judge of ``rig_to_design.py``'s table 2 (``w2_cancellation.above_mode1``
+on the last :data:`JUDGED` 1-s windows: one second's ratio can be mode 1's beat), with a count over all runs;
 lock-step, no noise (~10 s)::
 
     .venv/bin/python benchmarks/w2_phases.py [--fmu-dir DIR] [--phases A,B,...] [--duration S] [--set controller.NAME=VALUE ...]
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +40,24 @@ SCENARIOS: dict[str, dict[str, float | Callable[[np.ndarray], np.ndarray]]] = {
     "cold, 0.5 MPa": {"rpm": 400.0, "p_ref": bench.STEP_TO_P_REF},
     **bench.CONVERGENCE_CHANGES}
 DURATION = bench.CHANGE_AT + bench.CONVERGENCE_RUN
+#: How many 1-s windows that end a run the judge reads (the last 3 s: ``rig_to_design.py``'s table 2 reads
+#: the last half of its 6 s).
+JUDGED = 3
+
+
+def above(t1: np.ndarray, p_c1: np.ndarray, t2: np.ndarray, p_c2: np.ndarray, count: int = JUDGED) -> bool:
+    """Whether mode 2's run (``t2``, ``p_c2``: s, Pa) is above mode 1's (``t1``, ``p_c1``) by issue 15's judge,
+    ``w2_cancellation.above_mode1`` on the residuals of the last ``count`` 1-s windows of each."""
+    return bench.above_mode1(bench.window_residuals(t2, p_c2, count), bench.window_residuals(t1, p_c1, count))
+
+
+@dataclass(frozen=True)
+class PhaseRun:
+    """One scenario at one w2 phase: issue 15's convergence rule (``w2_cancellation.Settled``) and whether the
+    judge finds mode 2 above mode 1 (:func:`above`)."""
+
+    settled: bench.Settled
+    above: bool
 
 
 def final_ratio(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
@@ -44,19 +65,22 @@ def final_ratio(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
     """Mode 2's final residual over mode 1's (the last 1 s of ``duration``, :data:`DURATION` s by default), the
     paper's design on the rig-fit plant with its w2 at ``phase`` (rad), in ``scenario``; ``controller``: further
     mode-2 parameters."""
-    return settled(fmu_dir, scenario, phase, controller, duration).ratio
+    return phase_run(fmu_dir, scenario, phase, controller, duration).settled.ratio
 
 
-def settled(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
-            controller: Mapping[str, Any] | None = None, duration: float = DURATION) -> bench.Settled:
+def phase_run(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
+              controller: Mapping[str, Any] | None = None, duration: float = DURATION) -> PhaseRun:
     """:func:`final_ratio`'s run under issue 15's convergence rule (``w2_cancellation.Settled``, the goal
-    table's: the settling time after the change at ``CHANGE_AT``; from the start, 0, for a cold start)."""
+    table's: the settling time after the change at ``CHANGE_AT``; from the start, 0, for a cold start) and
+    under the judge (:func:`above`)."""
     plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
-    one = bench.residual(bench.simulate(fmu_dir, 1, plant, duration=duration, **scenario))
+    mode1 = bench.simulate(fmu_dir, 1, plant, duration=duration, **scenario)
+    one = bench.residual(mode1)
     run = bench.simulate(fmu_dir, 2, plant, duration=duration, controller=controller, **scenario)
     at = bench.CHANGE_AT if any(callable(v) for v in scenario.values()) else 0.0
     settle, final = bench.settling_time(run["time"], run["plant.p_c"], at, bench.CONVERGENCE_FLOOR * one)
-    return bench.Settled(settle, final, one, bench.ADAPTIVE_GOALS["paper design, rig-fit plant"])
+    return PhaseRun(bench.Settled(settle, final, one, bench.ADAPTIVE_GOALS["paper design, rig-fit plant"]),
+                    above(mode1["time"], mode1["plant.p_c"], run["time"], run["plant.p_c"]))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -71,20 +95,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
         settings = bench.controller_settings(a.set, fmu_dir / "BrakeController.fmu")
         phases = bench.phase_list("--phases", a.phases)
+        if not a.duration >= JUDGED * bench.WINDOW:
+            raise InputError(f"--duration {a.duration}: at least the judged {JUDGED} windows of {bench.WINDOW:g} s (s)")
     except InputError as e:
         print(f"w2_phases.py: {e}", file=sys.stderr)
         return 2
     print("the paper's design on the rig-fit plant, mode 2 as default" +
           "".join(f", {k} = {v}" for k, v in settings.items()) + f", {a.duration:g} s" +
           "; final p-p over mode 1's, per w2 phase (rad): " + " ".join(f"{v:.2f}" for v in phases))
+    flagged = 0
     for name, scenario in SCENARIOS.items():
-        runs = [settled(fmu_dir, scenario, phase, settings, a.duration) for phase in phases]
+        judged = [phase_run(fmu_dir, scenario, phase, settings, a.duration) for phase in phases]
+        runs = [r.settled for r in judged]
         ratios = [r.ratio for r in runs]
         within = sum(not r.final_failures() for r in runs)
         print(f"  {name:<22} median {float(np.median(ratios)):.3f}, within 0.2 {within}/{len(ratios)}: "
               + " ".join(f"{r:.3f}" for r in ratios))
         print(f"  {'':<22} settled (s), median {float(np.median([r.settle for r in runs])):.2f}, "
               f"a pass of both {sum(not r.failures() for r in runs)}/{len(runs)}: " + " ".join(f"{r.settle:5.2f}" for r in runs))
+        above_at = [f"{phase:.2f}" for phase, r in zip(phases, judged, strict=True) if r.above]
+        flagged += len(above_at)
+        print(f"  {'':<22} above mode 1 (w2_cancellation.above_mode1, the last {JUDGED} s) {len(above_at)}/{len(judged)}"
+              + (": at " + " ".join(above_at) if above_at else ""))
+    print(f"above mode 1 by the judge (the last {JUDGED} s): {flagged} of {len(SCENARIOS) * len(phases)} runs")
     return 0
 
 
