@@ -45,19 +45,30 @@ DURATION = bench.CHANGE_AT + bench.CONVERGENCE_RUN
 JUDGED = 3
 
 
-def above(t1: np.ndarray, p_c1: np.ndarray, t2: np.ndarray, p_c2: np.ndarray, count: int = JUDGED) -> bool:
-    """Whether mode 2's run (``t2``, ``p_c2``: s, Pa) is above mode 1's (``t1``, ``p_c1``) by issue 15's judge,
-    ``w2_cancellation.above_mode1`` on the residuals of the last ``count`` 1-s windows of each."""
-    return bench.above_mode1(bench.window_residuals(t2, p_c2, count), bench.window_residuals(t1, p_c1, count))
+def judged(t: np.ndarray, p_c: np.ndarray, count: int = JUDGED) -> tuple[float, ...]:
+    """The residuals (Pa) of the last ``count`` 1-s windows of a run's p_c (``p_c``, Pa, at ``t``, s) the judge
+    reads, the earliest first (``w2_cancellation.window_residuals``)."""
+    return tuple(float(x) for x in bench.window_residuals(t, p_c, count))
 
 
 @dataclass(frozen=True)
 class PhaseRun:
-    """One scenario at one w2 phase: issue 15's convergence rule (``w2_cancellation.Settled``) and whether the
-    judge finds mode 2 above mode 1 (:func:`above`)."""
+    """One scenario at one w2 phase: issue 15's convergence rule (``w2_cancellation.Settled``) and the residuals
+    (Pa) of the judged windows (:func:`judged`) of mode 2's run and of mode 1's."""
 
     settled: bench.Settled
-    above: bool
+    mode2: tuple[float, ...]
+    mode1: tuple[float, ...]
+
+    @property
+    def above(self) -> bool:
+        """Mode 2 above mode 1 by issue 15's judge (``w2_cancellation.above_mode1`` on the judged windows)."""
+        return bench.above_mode1(self.mode2, self.mode1)
+
+    @property
+    def mean_ratio(self) -> float:
+        """The judged windows' mean residual of mode 2 over mode 1's."""
+        return float(np.mean(self.mode2) / np.mean(self.mode1))
 
 
 def final_ratio(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
@@ -72,7 +83,7 @@ def phase_run(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
               controller: Mapping[str, Any] | None = None, duration: float = DURATION) -> PhaseRun:
     """:func:`final_ratio`'s run under issue 15's convergence rule (``w2_cancellation.Settled``, the goal
     table's: the settling time after the change at ``CHANGE_AT``; from the start, 0, for a cold start) and
-    under the judge (:func:`above`)."""
+    the judged windows of both runs (:attr:`PhaseRun.above`)."""
     plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
     mode1 = bench.simulate(fmu_dir, 1, plant, duration=duration, **scenario)
     one = bench.residual(mode1)
@@ -80,7 +91,7 @@ def phase_run(fmu_dir: Path, scenario: Mapping[str, Any], phase: float,
     at = bench.CHANGE_AT if any(callable(v) for v in scenario.values()) else 0.0
     settle, final = bench.settling_time(run["time"], run["plant.p_c"], at, bench.CONVERGENCE_FLOOR * one)
     return PhaseRun(bench.Settled(settle, final, one, bench.ADAPTIVE_GOALS["paper design, rig-fit plant"]),
-                    above(mode1["time"], mode1["plant.p_c"], run["time"], run["plant.p_c"]))
+                    judged(run["time"], run["plant.p_c"]), judged(mode1["time"], mode1["plant.p_c"]))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -105,17 +116,18 @@ def main(argv: Sequence[str] | None = None) -> int:
           "; final p-p over mode 1's, per w2 phase (rad): " + " ".join(f"{v:.2f}" for v in phases))
     flagged = 0
     for name, scenario in SCENARIOS.items():
-        judged = [phase_run(fmu_dir, scenario, phase, settings, a.duration) for phase in phases]
-        runs = [r.settled for r in judged]
+        runs_at = [phase_run(fmu_dir, scenario, phase, settings, a.duration) for phase in phases]
+        runs = [r.settled for r in runs_at]
         ratios = [r.ratio for r in runs]
         within = sum(not r.final_failures() for r in runs)
         print(f"  {name:<22} median {float(np.median(ratios)):.3f}, within 0.2 {within}/{len(ratios)}: "
               + " ".join(f"{r:.3f}" for r in ratios))
         print(f"  {'':<22} settled (s), median {float(np.median([r.settle for r in runs])):.2f}, "
               f"a pass of both {sum(not r.failures() for r in runs)}/{len(runs)}: " + " ".join(f"{r.settle:5.2f}" for r in runs))
-        above_at = [f"{phase:.2f}" for phase, r in zip(phases, judged, strict=True) if r.above]
+        above_at = [f"{phase:.2f}" for phase, r in zip(phases, runs_at, strict=True) if r.above]
         flagged += len(above_at)
-        print(f"  {'':<22} above mode 1 (w2_cancellation.above_mode1, the last {JUDGED} s) {len(above_at)}/{len(judged)}"
+        print(f"  {'':<22} the last {JUDGED} s' mean over mode 1's: " + " ".join(f"{r.mean_ratio:.3f}" for r in runs_at))
+        print(f"  {'':<22} above mode 1 (w2_cancellation.above_mode1, the last {JUDGED} s) {len(above_at)}/{len(runs_at)}"
               + (": at " + " ".join(above_at) if above_at else ""))
     print(f"above mode 1 by the judge (the last {JUDGED} s): {flagged} of {len(SCENARIOS) * len(phases)} runs")
     return 0

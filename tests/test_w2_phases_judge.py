@@ -14,7 +14,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from w2_phases import JUDGED, above
+import w2_cancellation as bench
+from w2_phases import JUDGED, PhaseRun, judged
 
 #: 6 s at 1 ms; the sine's zeros fall on the whole seconds, where the windows meet.
 T = np.linspace(0.0, 6.0, 6001)
@@ -27,6 +28,12 @@ def series(amplitudes: Sequence[float]) -> np.ndarray:
 
 
 FLAT = series([1.0] * 6)
+
+
+def above(t1: np.ndarray, p_c1: np.ndarray, t2: np.ndarray, p_c2: np.ndarray, count: int = JUDGED) -> bool:
+    """w2_phases.py's flag of a made-up mode-1 run (``t1``, ``p_c1``) and mode-2 run (``t2``, ``p_c2``); the
+    convergence rule's figures, not judged here, made up."""
+    return PhaseRun(bench.Settled(1.0, 1.0, 1.0, 0.2), judged(t2, p_c2, count), judged(t1, p_c1, count)).above
 
 
 def test_the_judge_reads_the_last_three_seconds() -> None:
@@ -59,4 +66,9 @@ def test_mode_1s_beat_is_no_excess() -> None:
 
 def test_a_run_shorter_than_the_judged_windows_is_refused() -> None:
     with pytest.raises(ValueError, match="longer than the run"):
-        above(T[:2001], FLAT[:2001], T[:2001], FLAT[:2001])
+        judged(T[:2001], FLAT[:2001])
+
+
+def test_the_mean_ratio_is_mode_2_over_mode_1() -> None:
+    run = PhaseRun(bench.Settled(1.0, 1.0, 1.0, 0.2), judged(T, series([1.0, 1.0, 1.0, 1.0, 1.2, 1.4])), judged(T, FLAT))
+    assert run.mean_ratio == pytest.approx(1.2, rel=1e-3)
