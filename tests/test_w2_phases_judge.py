@@ -1,7 +1,8 @@
 """``benchmarks/w2_phases.py``'s judgement lines: a phase is above mode 1 where ``w2_cancellation.above_mode1`` finds
 mode 2 above on the last ``JUDGED`` (3) 1-s windows. Truth: made-up p_c series, a 10-Hz sine whose amplitude is
 constant over each whole second (its peak to peak there known: twice it), so the judge's answer is worked out by
-hand from the windows' means and mode 1's spread."""
+hand from the windows' means and mode 1's spread; and one run of the benchmark, its last judged window against the
+convergence rule's final ratio."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import w2_cancellation as bench
-from w2_phases import JUDGED, PhaseRun, judged
+from w2_phases import JUDGED, SCENARIOS, PhaseRun, judged, phase_run
 
 #: 6 s at 1 ms; the sine's zeros fall on the whole seconds, where the windows meet.
 T = np.linspace(0.0, 6.0, 6001)
@@ -72,3 +73,13 @@ def test_a_run_shorter_than_the_judged_windows_is_refused() -> None:
 def test_the_mean_ratio_is_mode_2_over_mode_1() -> None:
     run = PhaseRun(bench.Settled(1.0, 1.0, 1.0, 0.2), judged(T, series([1.0, 1.0, 1.0, 1.0, 1.2, 1.4])), judged(T, FLAT))
     assert run.mean_ratio == pytest.approx(1.2, rel=1e-3)
+
+
+def test_a_run_judges_mode_2_over_mode_1s_windows_that_end_it(fmu_dir: Path) -> None:
+    # the goal table's rig-fit reference step at phase 0 (0.289 x mode 1 in its last second): the judged windows'
+    # last is each run's final residual, mode 2's over mode 1's the convergence rule's ratio (a second computation)
+    run = phase_run(fmu_dir, SCENARIOS["p_ref 0.7 -> 0.5 MPa"], 0.0)
+    assert len(run.mode2) == len(run.mode1) == JUDGED
+    assert run.mode2[-1] / run.mode1[-1] == pytest.approx(run.settled.ratio, rel=1e-12)
+    assert run.settled.ratio == pytest.approx(0.289, abs=0.0005)
+    assert run.mean_ratio < 1.0 and not run.above
