@@ -14,7 +14,7 @@ identification's windows and the level monitor's replayed through the Python twi
 - the guard: its trip (:class:`GuardTrip`) and time, the level windows before it (kPa RMS) and mode 1's
   level the monitor measured against mode 1's own settled level (the mode-1 run's last 1 s)::
 
-    .venv/bin/python benchmarks/w2_phase_why.py [--fmu-dir DIR] [--phases A,B,...] [--duration S] [--p-ref P]
+    .venv/bin/python benchmarks/w2_phase_why.py [--fmu-dir DIR] [--phases A,B,...] [--duration S] [--p-ref P] [--windows]
 
 ~20 s a phase at 6 s. Exit code 0 (2 for a bad ``--phases``).
 """
@@ -48,7 +48,7 @@ RECORD = ("w2_fallback",)
 @dataclass(frozen=True)
 class Point:
     """One window of the fundamental's identification: its end (s), ``x``, ``|E|``, valve-limited, the
-    ``x`` it set, the failed steps and the best ``|E|`` after it."""
+    ``x`` it set, the failed steps and the best ``|E|`` after it, and ``|kappa|`` after it (the secant's)."""
 
     t: float
     x: complex
@@ -57,6 +57,7 @@ class Point:
     after: complex
     fails: int
     best: float
+    kappa: float = math.nan
 
 
 def verdict(points: Sequence[Point]) -> str:
@@ -85,7 +86,8 @@ def replay(r: dict[str, np.ndarray]) -> tuple[list[Point], list[tuple[float, flo
     def logged(E, prior, e_ok, e_max, limited, fundamental, ctr, rad, x):  # type: ignore[no-untyped-def]
         x0 = complex(x[0], x[1])
         point(ident, E, prior, e_ok, e_max, limited, fundamental, ctr, rad, x)
-        points.append(Point(now[0], x0, abs(complex(*E)), bool(limited), complex(x[0], x[1]), ident.fails, ident.best))
+        points.append(Point(now[0], x0, abs(complex(*E)), bool(limited), complex(x[0], x[1]), ident.fails, ident.best,
+                            abs(complex(*ident.kap))))
 
     def level(e: float, omega: float, rr: float, sg: float) -> GuardTrip:
         before = (ref.lv_last, ref.lv_ref)
@@ -102,8 +104,8 @@ def replay(r: dict[str, np.ndarray]) -> tuple[list[Point], list[tuple[float, flo
     return points, levels
 
 
-def why(fmu_dir: Path, phase: float, duration: float, p_ref: float) -> list[str]:
-    """The lines of one phase."""
+def why(fmu_dir: Path, phase: float, duration: float, p_ref: float, windows: bool = False) -> list[str]:
+    """The lines of one phase (``windows``: each window's point too)."""
     plant = {**bench.rig_fit_parameters(), "w2_phase": phase}
     r1 = bench.simulate(fmu_dir, 1, plant, rpm=400.0, p_ref=p_ref, duration=duration)
     r2 = bench.simulate(fmu_dir, 2, plant, rpm=400.0, p_ref=p_ref, duration=duration, record=RECORD)
@@ -124,6 +126,10 @@ def why(fmu_dir: Path, phase: float, duration: float, p_ref: float) -> list[str]
         out.append(f"  search: {state}; last window at {p.t:.2f} s x {p.x:.3f} |E| {p.mag:.3f} limited "
                    f"{int(p.limited)} fails {p.fails} best {p.best:.3f}; limited windows below the best unlimited "
                    f"|E| then: {helpful} of {sum(q.limited for q in points)} limited, {len(points)} windows")
+    for q, before in zip(points if windows else [], [None, *points]):
+        dx = abs(q.x - before.x) if before is not None else math.nan
+        out.append(f"  window {q.t:6.2f} s x {q.x.real:+.4f}{q.x.imag:+.4f}j |dx| {dx:.4f} |E| {q.mag:.3f} limited "
+                   f"{int(q.limited)} |kappa| {q.kappa:.3f} fails {q.fails} best {q.best:.3f}")
     fb = r2["controller.w2_fallback"]
     trip = np.nonzero(fb)[0]
     t = r1["time"]
@@ -148,6 +154,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--phases", default=",".join(f"{v:.4f}" for v in PHASES), help="w2 phases (rad, comma-separated)")
     p.add_argument("--duration", type=float, default=bench.CHANGE_AT + bench.CONVERGENCE_RUN, help="s (default 6)")
     p.add_argument("--p-ref", type=float, default=bench.P_REF, help="the constant reference (MPa, default 0.7)")
+    p.add_argument("--windows", action="store_true", help="also each window: x, |dx| from the one before, |E|, "
+                   "valve-limited, |kappa| after its secant (the prior's until one), failed steps, best |E|")
     try:
         a = p.parse_args(argv)
         fmu_dir = a.fmu_dir if a.fmu_dir is not None else bench.current_fmu_dir()
@@ -157,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     print(f"the paper's design on the rig-fit plant, mode 2 as default, cold at {a.p_ref:g} MPa, 400 rpm, {a.duration:g} s")
     for phase in phases:
-        print("\n".join(why(fmu_dir, phase, a.duration, a.p_ref)))
+        print("\n".join(why(fmu_dir, phase, a.duration, a.p_ref, a.windows)))
     return 0
 
 
