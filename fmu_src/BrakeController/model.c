@@ -124,13 +124,13 @@ static void publish(ModelInstance *m) {
     R(m, w2_level) = sqrt(s->lv_last) * MPA;
 }
 
-/* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
 /* The paper's law, u = N_bar r - K x_hat - w1 (V about u_zero), for reference r (MPa) on an estimate
  * x_hat and its filtered w1: mode 1's, mode 2's on the scheduled estimate, and the fall-back's on mode 1's own */
 static double lqr_law(const ModelInstance *m, double r, const double x_hat[NXA], double w1) {
     return (R(m, N_bar) * r - (m->v.r[VR_K] * x_hat[0] + m->v.r[VR_K + 1] * x_hat[1])) - w1;
 }
 
+/* The w1 low-pass: cascaded second-order sections, Direct Form II transposed. */
 static double filter_w1(ModelInstance *m, double z[NSOS][2], double x) {
     int k;
     for (k = 0; k < NSOS; k++) {
