@@ -134,8 +134,7 @@ def why(fmu_dir: Path, phase: float, duration: float, p_ref: float, windows: boo
     trip = np.nonzero(fb)[0]
     t = r1["time"]
     m = metrics.window_mask(t, t[-1] - 1.0, t[-1])
-    e1 = r1["plant.p_c"][m] - r1["input.p_ref"][m]
-    e1 = e1 - np.polyval(np.polyfit(t[m], e1, 1), t[m])
+    e1 = metrics.detrended(t[m], r1["plant.p_c"][m] - r1["input.p_ref"][m])
     if trip.size:
         at = float(r2["time"][trip[0]])
         seen = [(v, m1) for s, v, m1 in levels if s <= at + 1e-9]
